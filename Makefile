@@ -1,0 +1,29 @@
+# One-command entry points. Each creates the virtualenv in .venv when it is missing or
+# older than pyproject.toml, so a fresh clone needs nothing installed beforehand.
+PYTHON ?= python3
+VENV := .venv
+STAMP := $(VENV)/.installed
+
+# DDS traffic stays on this machine; the test fixtures also pick private domain ids.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+
+.PHONY: test bench venv clean
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(VENV)/bin/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+## Run the whole test suite.
+test: $(STAMP)
+	$(VENV)/bin/python -m pytest
+
+## Print the benchmark figures of the control law.
+bench: $(STAMP)
+	$(VENV)/bin/ric bench law
+
+clean:
+	rm -rf $(VENV) build *.egg-info

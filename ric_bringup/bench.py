@@ -1,0 +1,113 @@
+"""`ric bench`: benchmark figures (never timed tests).
+
+``law``: one full control step (model evaluation + law) per mode, median and p99 µs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ric_controller.law import MODES, ControlState, Gains, Target, compute_torque
+from ric_controller.model import RobotModel
+from ric_controller.task import CartesianTask, PolarTask
+
+from .chains import write_planar_chain
+from .paths import PLANAR_URDF
+
+Q0_PLANAR = np.deg2rad([90.0, 30.0, -110.0, -40.0])
+
+
+def _gains(m: int, l: int, mode: str) -> Gains:
+    """Paper-like gains for any m, l: heavier impedance on the first and last joint."""
+    if l == 2 and m == 4:
+        return Gains.from_diagonals([2.25e-3, 0.1], [0.45, 2.0], [22.5, 10.0],
+                                    [0.001, 0.0001, 0.0001, 0.001], [2.0, 0.2, 0.2, 2.0],
+                                    [1000.0, 100.0, 100.0, 1000.0], [50.0, 1.0, 1.0, 50.0],
+                                    mode=mode, damping=1e-6)
+    w = np.ones(m)
+    w[0] = w[-1] = 50.0
+    return Gains(np.eye(l) * 0.1, np.eye(l) * 2.0, np.eye(l) * 10.0, np.diag(w * 2e-5),
+                 np.diag(w * 0.04), np.diag(w * 20.0), w, mode=mode, damping=1e-6)
+
+
+def _cases():
+    import pybullet_data
+
+    yield "planar arm", RobotModel(PLANAR_URDF), Q0_PLANAR, "polar"
+    yield "iiwa", RobotModel(pybullet_data.getDataPath() + "/kuka_iiwa/model.urdf",
+                             "lbr_iiwa_link_7", friction=0.5), \
+        np.array([0.1, 0.5, -0.2, -1.2, 0.3, 0.8, 0.0]), "cartesian3"
+    for m in (4, 8, 16, 32):
+        q0 = np.full(m, 0.6 / m)
+        q0[0] = 0.3
+        yield f"planar chain m={m}", RobotModel(write_planar_chain(m)), q0, "cartesian2"
+
+
+def time_law(model: RobotModel, q0: np.ndarray, task_kind: str, mode: str,
+             n: int = 3000, rng=None) -> np.ndarray:
+    """Wall time [µs] of ``n`` calls of :func:`compute_torque` at states near ``q0``."""
+    rng = rng or np.random.default_rng(0)
+    m = model.m
+    p0 = model.evaluate(q0, np.zeros(m)).p
+    if task_kind == "polar":
+        task = PolarTask(p0[:2] + np.array([0.15, 0.0]))
+        x_d = np.array([math.pi, 0.15])
+    else:
+        task = CartesianTask(2 if task_kind == "cartesian2" else 3)
+        x_d = p0[: task.dim].copy()
+    gains = _gains(m, task.dim, mode)
+    l = task.dim
+    states = [ControlState(q0 + rng.normal(size=m) * 0.05, rng.normal(size=m) * 0.5,
+                           np.array([*rng.normal(size=2), 0.0])) for _ in range(64)]
+    target = Target(x_d, np.zeros(l), np.zeros(l), q0, np.zeros(m), np.zeros(m))
+    for s in states:  # warm-up
+        compute_torque(s, target, gains, model, task)
+    out = np.empty(n)
+    clock = time.perf_counter_ns
+    for i in range(n):
+        s = states[i % 64]
+        t0 = clock()
+        compute_torque(s, target, gains, model, task)
+        out[i] = (clock() - t0) / 1000.0
+    return out
+
+
+def bench_law(n: int = 3000) -> list[dict]:
+    rows = []
+    for name, model, q0, kind in _cases():
+        for mode in MODES:
+            us = time_law(model, q0, kind, mode, n)
+            rows.append({"case": name, "m": model.m, "mode": mode,
+                         "median_us": float(np.median(us)),
+                         "p99_us": float(np.percentile(us, 99))})
+    return rows
+
+
+def machine() -> dict:
+    import os
+
+    return {"python": platform.python_version(), "machine": platform.machine(),
+            "processor": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+            "numpy": np.__version__}
+
+
+def print_table(rows: list[dict]) -> None:
+    print(f"{'case':<20} {'m':>3} {'mode':<13} {'median µs':>10} {'p99 µs':>9}")
+    for r in rows:
+        print(f"{r['case']:<20} {r['m']:>3} {r['mode']:<13} {r['median_us']:>10.1f} "
+              f"{r['p99_us']:>9.1f}")
+
+
+def write_results(section: str, rows, path: Path = Path("bench/results.json")) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = json.loads(path.read_text()) if path.exists() else {}
+    data[section] = {"machine": machine(), "when": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                     "rows": rows}
+    path.write_text(json.dumps(data, indent=2))
+    return path

@@ -1,0 +1,11 @@
+"""Redundant Impedance Control (RIC): the control law as pure numpy functions.
+
+Modules:
+    model       -- rigid-body model of an arm from a URDF (Pinocchio): M, h, J, J̇q̇.
+    task        -- task coordinates: polar crank coordinates (φ, r) or Cartesian.
+    trajectory  -- the paper's equilibrium trajectory, eq. (19).
+    projection  -- joint-impedance projectors: eq. (16) and the dynamically consistent one.
+    law         -- the torque of one control step, eq. (3)-(7).
+
+Nothing here imports rclpy; the ROS 2 node lives in ``ric_controller.node``.
+"""

@@ -1,0 +1,254 @@
+"""The torque of one control step: conventional impedance control and RIC.
+
+Conventional impedance control, eq. (3)-(5) (no inverse Jacobian):
+
+    τ = τ_effector + τ_comp
+    τ_effector = Jᵀ [Λ {M_e⁻¹(−K_e dX − B_e dẊ) + Ẍ_d − J̇θ̇} + (I − Λ M_e⁻¹) F_ext]   (4)
+    τ_comp     = Jᵀ Λ J M⁻¹ h                                                       (5)
+
+with Λ = (J M⁻¹ Jᵀ)⁻¹ the task-space inertia (the paper's W(θ)⁻¹, called
+``task_mobility``⁻¹ here so that W stays the weighting matrix).
+
+RIC, eq. (6)-(7), adds the joint impedance
+
+    τ_joint = −M_j dθ̈ − B_j dθ̇ − K_j dθ,   M_j = Γ M_j*, B_j = Γ B_j*, K_j = Γ K_j*,
+
+with Γ from eq. (16) (mode ``ric``) or the dynamically consistent projector (mode
+``consistent``).
+
+The joint-acceleration term: dθ̈ = θ̈ − θ̈_d needs the acceleration that τ_joint itself
+produces. The law resolves it through the model: with τ₀ = τ_effector + τ_comp − B_j dθ̇
+− K_j dθ, the arm's equation M θ̈ + h = τ₀ − M_j(θ̈ − θ̈_d) − Jᵀ F_ext gives
+
+    (M + M_j) θ̈ = τ₀ + M_j θ̈_d − h − Jᵀ F_ext,   then τ = τ₀ − M_j (θ̈ − θ̈_d).
+
+With exact model terms the closed loop is then (DESIGN.md)
+
+    M_e dẌ + B_e dẊ + K_e dX = −F_ext + M_e J M⁻¹ τ_joint,
+
+the target impedance (2) for ``conventional`` and ``consistent`` (J M⁻¹ τ_joint = 0), and
+for ``ric`` a deviation M_e J M⁻¹ τ_joint (the paper's projection is only static).
+
+Sign convention: F_ext is the force the end-effector exerts on the environment (eq. (1)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import ModelTerms, RobotModel
+from .projection import _consistent_projector, _paper_projector
+from .task import TaskTerms
+
+MODES = ("conventional", "ric", "consistent")
+
+ERR_MODE = "mode must be one of {modes}, got {value!r}"
+ERR_SHAPE = "{name} must be a finite {shape} matrix, got shape {got}"
+ERR_FINITE = "{name} must be finite"
+ERR_POSITIVE = "{name} must be positive definite (every diagonal entry > 0)"
+ERR_NONNEG = "{name} must have non-negative diagonal entries"
+ERR_DAMPING = "singularity damping must be finite and >= 0, got {value!r}"
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Impedance gains of the law (l task coordinates, m joints).
+
+    Attributes:
+        M_e, B_e, K_e: (l, l) target end-effector inertia, damping, stiffness (task units).
+        M_j_des, B_j_des, K_j_des: (m, m) desired joint impedance M_j*, B_j*, K_j*.
+        weight: (m,) diagonal of the weighting matrix W of eq. (13), all > 0.
+        mode: ``conventional`` (eq. 3-5), ``ric`` (eq. 6-7 with Γ of eq. 16) or
+            ``consistent`` (eq. 6-7 with the dynamically consistent projector).
+        damping: λ² ≥ 0 of the damped least squares used in every l×l inversion.
+    """
+
+    M_e: np.ndarray
+    B_e: np.ndarray
+    K_e: np.ndarray
+    M_j_des: np.ndarray
+    B_j_des: np.ndarray
+    K_j_des: np.ndarray
+    weight: np.ndarray
+    mode: str = "ric"
+    damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight"):
+            object.__setattr__(self, name, np.array(getattr(self, name), dtype=float))
+        errors = validate_gains(self)
+        if errors:
+            raise ValueError("; ".join(errors))
+        object.__setattr__(self, "_inv_w2", 1.0 / (self.weight * self.weight))
+
+    @classmethod
+    def from_diagonals(cls, M_e, B_e, K_e, M_j_des, B_j_des, K_j_des, weight, mode="ric",
+                       damping=0.0) -> "Gains":
+        """Gains from the diagonals of every matrix (the form of the paper's values)."""
+        d = np.diag
+        return cls(d(M_e), d(B_e), d(K_e), d(M_j_des), d(B_j_des), d(K_j_des),
+                   np.asarray(weight, dtype=float), mode, damping)
+
+    @property
+    def l(self) -> int:
+        return self.M_e.shape[0]
+
+    @property
+    def m(self) -> int:
+        return self.weight.shape[0]
+
+
+def validate_gains(g: Gains) -> list[str]:
+    """Every reason why ``g`` is not a usable set of gains (empty when it is)."""
+    errors: list[str] = []
+    if g.mode not in MODES:
+        errors.append(ERR_MODE.format(modes=MODES, value=g.mode))
+    l = g.M_e.shape[0] if g.M_e.ndim == 2 else -1
+    m = g.weight.shape[0] if g.weight.ndim == 1 else -1
+    for name, n in (("M_e", l), ("B_e", l), ("K_e", l),
+                    ("M_j_des", m), ("B_j_des", m), ("K_j_des", m)):
+        a = getattr(g, name)
+        if n < 1 or a.shape != (n, n):
+            errors.append(ERR_SHAPE.format(name=name, shape=f"({n}, {n})", got=a.shape))
+        elif not np.all(np.isfinite(a)):
+            errors.append(ERR_FINITE.format(name=name))
+        elif name == "M_e" and np.any(np.diag(a) <= 0):
+            errors.append(ERR_POSITIVE.format(name=name))
+        elif name != "M_e" and np.any(np.diag(a) < 0):
+            errors.append(ERR_NONNEG.format(name=name))
+    if m < 1 or not np.all(np.isfinite(g.weight)):
+        errors.append(ERR_FINITE.format(name="weight"))
+    elif np.any(g.weight <= 0):
+        errors.append(ERR_POSITIVE.format(name="weight"))
+    if not (np.isfinite(g.damping) and g.damping >= 0):
+        errors.append(ERR_DAMPING.format(value=g.damping))
+    return errors
+
+
+@dataclass(slots=True)
+class ControlState:
+    """Measured state of the arm.
+
+    Attributes:
+        q, dq: (m,) joint positions [rad] and velocities [rad/s].
+        f_ext: (3,) force the end-effector exerts on the environment, world frame [N]
+            (the paper's F_ext; in the experiment, the low-passed sensor force).
+    """
+
+    q: np.ndarray
+    dq: np.ndarray
+    f_ext: np.ndarray
+
+
+@dataclass(slots=True)
+class Target:
+    """Desired motion: task equilibrium trajectory and desired joint trajectory.
+
+    Attributes:
+        x_d, dx_d, ddx_d: (l,) X_d, Ẋ_d, Ẍ_d (task units).
+        q_d, dq_d, ddq_d: (m,) θ_d, θ̇_d, θ̈_d [rad, rad/s, rad/s²].
+    """
+
+    x_d: np.ndarray
+    dx_d: np.ndarray
+    ddx_d: np.ndarray
+    q_d: np.ndarray
+    dq_d: np.ndarray
+    ddq_d: np.ndarray
+
+
+@dataclass(slots=True)
+class TorqueParts:
+    """Result of one control step (m joints, l task coordinates).
+
+    Attributes:
+        tau: (m,) commanded torque τ = τ_effector + τ_comp + τ_joint [Nm].
+        tau_effector, tau_comp, tau_joint: (m,) its parts, eq. (4), (5), (7).
+        ddq: (m,) joint acceleration the model predicts under τ [rad/s²].
+        x, xdot: (l,) task coordinates X and Ẋ (φ on the branch nearest X_d).
+        dx: (l,) deviation dX = X − X_d.
+        f_task: (l,) F_ext in task coordinates.
+        Gamma: (m, m) projector used, or None in ``conventional`` mode.
+    """
+
+    tau: np.ndarray
+    tau_effector: np.ndarray
+    tau_comp: np.ndarray
+    tau_joint: np.ndarray
+    ddq: np.ndarray
+    x: np.ndarray
+    xdot: np.ndarray
+    dx: np.ndarray
+    f_task: np.ndarray
+    Gamma: np.ndarray | None
+
+
+def torque_law(terms: ModelTerms, task_terms: TaskTerms, f_task: np.ndarray,
+               state: ControlState, target: Target, gains: Gains) -> TorqueParts:
+    """RIC / conventional torque from already evaluated model and task terms.
+
+    Args:
+        terms: model terms at ``state`` (M, M⁻¹, h; world point quantities unused here).
+        task_terms: task terms at ``state`` (X, Ẋ, J (l, m), J̇θ̇).
+        f_task: (l,) F_ext in task coordinates.
+        state, target, gains: as in :func:`compute_torque`.
+    """
+    J, Minv, h = task_terms.J, terms.Minv, terms.h
+    Jt = J.T
+    dx = task_terms.x - target.x_d
+    ddx = task_terms.xdot - target.dx_d
+    MinvJt = Minv @ Jt  # (m, l)
+    task_mobility = J @ MinvJt  # J M⁻¹ Jᵀ (l, l)
+    S = task_mobility + gains.damping * np.eye(J.shape[0]) if gains.damping else task_mobility
+    # Λ applied to the two right-hand sides of (4) and (5) in one solve.
+    u_eff = (np.linalg.solve(gains.M_e, -gains.K_e @ dx - gains.B_e @ ddx - f_task)
+             + target.ddx_d - task_terms.dJ_dq)
+    u_comp = J @ (Minv @ h)
+    lam_u = np.linalg.solve(S, np.column_stack((u_eff, u_comp)))
+    tau_effector = Jt @ (lam_u[:, 0] + f_task)  # eq. (4)
+    tau_comp = Jt @ lam_u[:, 1]  # eq. (5)
+    tau_0 = tau_effector + tau_comp
+    JtF = Jt @ f_task
+
+    if gains.mode == "conventional":
+        ddq = Minv @ (tau_0 - h - JtF)
+        return TorqueParts(tau_0, tau_effector, tau_comp, np.zeros_like(tau_0), ddq,
+                           task_terms.x, task_terms.xdot, dx, f_task, None)
+
+    if gains.mode == "ric":
+        Gamma = _paper_projector(J, gains._inv_w2, gains.damping)  # eq. (16)
+    else:
+        Gamma = _consistent_projector(J, MinvJt, task_mobility, gains.damping)
+    M_j = Gamma @ gains.M_j_des  # eq. (15)
+    B_j = Gamma @ gains.B_j_des  # eq. (17)
+    K_j = Gamma @ gains.K_j_des  # eq. (18)
+    dq_err = state.dq - target.dq_d
+    q_err = state.q - target.q_d
+    tau_bk = -B_j @ dq_err - K_j @ q_err
+    # Resolve dθ̈ through the model (module docstring).
+    ddq = np.linalg.solve(terms.M + M_j, tau_0 + tau_bk + M_j @ target.ddq_d - h - JtF)
+    tau_joint = tau_bk - M_j @ (ddq - target.ddq_d)  # eq. (7)
+    return TorqueParts(tau_0 + tau_joint, tau_effector, tau_comp, tau_joint, ddq,
+                       task_terms.x, task_terms.xdot, dx, f_task, Gamma)
+
+
+def compute_torque(state: ControlState, target: Target, gains: Gains, model: RobotModel,
+                   task) -> TorqueParts:
+    """The whole torque of one control step, eq. (3)-(7).
+
+    Args:
+        state: measured q, dq (m,) and F_ext (3,) world frame.
+        target: X_d, Ẋ_d, Ẍ_d (l,) and θ_d, θ̇_d, θ̈_d (m,).
+        gains: impedance gains and mode.
+        model: the arm's :class:`RobotModel`.
+        task: a task (``PolarTask`` or ``CartesianTask``) of dimension l.
+
+    Returns:
+        :class:`TorqueParts`. No hidden state: the same inputs give the same torque.
+    """
+    terms = model.evaluate(state.q, state.dq)
+    task_terms = task.evaluate(terms.p, terms.J, terms.dJ_dq, state.dq, reference=target.x_d)
+    f_task = task.force_to_task(terms.p, state.f_ext)
+    return torque_law(terms, task_terms, f_task, state, target, gains)

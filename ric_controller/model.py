@@ -1,0 +1,119 @@
+"""Rigid-body model of a fixed-base arm, built from a URDF with Pinocchio.
+
+The controller's model is independent of the simulator's engine (pybullet): both read the
+same URDF, and the tests compare them.
+
+Frames: every vector is in the world frame (the URDF root). The end-effector point is the
+origin of the frame named ``ee_frame``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+ERR_UNKNOWN_FRAME = "URDF {path!r} has no frame named {frame!r}; frames: {frames}"
+ERR_FRICTION = "friction must be a finite, non-negative scalar or one value per joint ({m})"
+ERR_NOT_REVOLUTE = (
+    "URDF {path!r}: joint {name!r} is not a one-degree-of-freedom joint; "
+    "the model supports revolute and prismatic joints only"
+)
+
+
+@dataclass(slots=True)
+class ModelTerms:
+    """Model quantities at one state (m joints).
+
+    Attributes:
+        M: (m, m) joint-space inertia matrix M(q), symmetric positive definite.
+        Minv: (m, m) its inverse, from Pinocchio's O(m²) articulated-body algorithm.
+        h: (m,) bias torque h(q, dq) = Coriolis/centrifugal + gravity + viscous friction.
+        p: (3,) end-effector position, world frame [m].
+        J: (3, m) linear Jacobian of the end-effector point, world frame: ṗ = J dq.
+        dJ_dq: (3,) drift term J̇ dq, world frame: p̈ = J ddq + dJ_dq.
+    """
+
+    M: np.ndarray
+    Minv: np.ndarray
+    h: np.ndarray
+    p: np.ndarray
+    J: np.ndarray
+    dJ_dq: np.ndarray
+
+
+class RobotModel:
+    """Pinocchio model of a serial arm with viscous joint friction.
+
+    Args:
+        urdf_path: path of the URDF file.
+        ee_frame: name of the end-effector frame (link or joint) in the URDF.
+        friction: viscous friction coefficient [Nms/rad], a scalar for every joint or an
+            (m,) array; it enters h as ``friction * dq``.
+        gravity: (3,) gravity vector in the world frame [m/s²].
+    """
+
+    def __init__(
+        self,
+        urdf_path: str,
+        ee_frame: str = "ee",
+        friction: float | np.ndarray = 10.0,
+        gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
+    ) -> None:
+        self.urdf_path = str(urdf_path)
+        self.model = pin.buildModelFromUrdf(self.urdf_path)
+        self.model.gravity.linear = np.asarray(gravity, dtype=float)
+        self.data = self.model.createData()
+        for jid in range(1, self.model.njoints):
+            if self.model.joints[jid].nq != 1 or self.model.joints[jid].nv != 1:
+                raise ValueError(
+                    ERR_NOT_REVOLUTE.format(path=self.urdf_path, name=self.model.names[jid])
+                )
+        if not self.model.existFrame(ee_frame):
+            frames = [f.name for f in self.model.frames]
+            raise ValueError(
+                ERR_UNKNOWN_FRAME.format(path=self.urdf_path, frame=ee_frame, frames=frames)
+            )
+        self.ee_frame = ee_frame
+        self._fid = self.model.getFrameId(ee_frame)
+        self.m = self.model.nv
+        self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
+        self.effort_limits = np.array(self.model.effortLimit, dtype=float)
+        self.friction = self._check_friction(friction)
+        self._zero = np.zeros(self.m)
+
+    def _check_friction(self, friction) -> np.ndarray:
+        f = np.broadcast_to(np.asarray(friction, dtype=float), (self.m,)).copy() \
+            if np.ndim(friction) == 0 else np.asarray(friction, dtype=float)
+        if f.shape != (self.m,) or not np.all(np.isfinite(f)) or np.any(f < 0):
+            raise ValueError(ERR_FRICTION.format(m=self.m))
+        return f
+
+    def evaluate(self, q: np.ndarray, dq: np.ndarray) -> ModelTerms:
+        """Evaluate the model at joint positions ``q`` (m,) [rad] and velocities ``dq`` (m,).
+
+        Returns fresh arrays (the caller may keep them).
+        """
+        model, data, fid = self.model, self.data, self._fid
+        # Forward kinematics with zero acceleration: the frame's classical acceleration
+        # is then exactly the drift J̇ dq.
+        pin.forwardKinematics(model, data, q, dq, self._zero)
+        pin.updateFramePlacement(model, data, fid)
+        pin.computeJointJacobians(model, data, q)
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3].copy()
+        dJ_dq = pin.getFrameClassicalAcceleration(
+            model, data, fid, pin.LOCAL_WORLD_ALIGNED
+        ).linear.copy()
+        p = data.oMf[fid].translation.copy()
+        M = pin.crba(model, data, q).copy()
+        Minv = pin.computeMinverse(model, data, q).copy()
+        # Pinocchio fills the upper triangles; mirror them.
+        M = np.triu(M) + np.triu(M, 1).T
+        Minv = np.triu(Minv) + np.triu(Minv, 1).T
+        h = pin.rnea(model, data, q, dq, self._zero) + self.friction * dq
+        return ModelTerms(M=M, Minv=Minv, h=h, p=p, J=J, dJ_dq=dJ_dq)
+
+    def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        """Joint torques (m,) for the motion (q, dq, ddq) in free space, friction included."""
+        return pin.rnea(self.model, self.data, q, dq, ddq) + self.friction * dq

@@ -1,0 +1,152 @@
+"""Task coordinates of the end-effector: polar crank coordinates or plain Cartesian.
+
+Polar coordinates (the paper's section 4): X = (φ, r) about the crank centre c in the
+horizontal plane, with d = p_xy − c, φ = atan2(d_y, d_x), r = |d|.
+
+Every task maps the world-frame point quantities of :class:`~ric_controller.model.ModelTerms`
+to task quantities: x (l,), its rate (l,), J (l, m), J̇ dq (l,).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+ERR_CENTRE = "crank centre must be two finite numbers (x, y) in metres, got {value!r}"
+ERR_AT_CENTRE = (
+    "end-effector is {dist:.3g} m from the crank centre: polar coordinates are undefined there"
+)
+ERR_CART_DIM = "Cartesian task dimension must be 2 (x, y) or 3 (x, y, z), got {dim!r}"
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_to_pi(angle: float) -> float:
+    """Angle [rad] wrapped into [−π, π)."""
+    return (angle + math.pi) % TWO_PI - math.pi
+
+
+def unwrap_angle(raw: float, reference: float) -> float:
+    """The angle equal to ``raw`` modulo 2π that lies nearest to ``reference`` [rad].
+
+    Used with the previous value as reference, it makes φ continuous across ±π; used with
+    the desired angle as reference, it takes the deviation dφ on the right branch.
+    """
+    return reference + wrap_to_pi(raw - reference)
+
+
+@dataclass(slots=True)
+class TaskTerms:
+    """Task quantities at one state (l task coordinates, m joints).
+
+    Attributes:
+        x: (l,) task coordinates X.
+        xdot: (l,) their rate Ẋ = J dq.
+        J: (l, m) task Jacobian.
+        dJ_dq: (l,) drift J̇ dq, so that Ẍ = J ddq + dJ_dq.
+    """
+
+    x: np.ndarray
+    xdot: np.ndarray
+    J: np.ndarray
+    dJ_dq: np.ndarray
+
+
+class PolarTask:
+    """Crank task X = (φ, r) about ``centre`` (x, y) in the world frame; l = 2.
+
+    φ [rad] is the crank angle of the end-effector, r [m] its distance from the centre.
+    """
+
+    dim = 2
+    labels = ("phi", "r")
+    units = ("rad", "m")
+
+    def __init__(self, centre) -> None:
+        c = np.asarray(centre, dtype=float)
+        if c.shape != (2,) or not np.all(np.isfinite(c)):
+            raise ValueError(ERR_CENTRE.format(value=centre))
+        self.centre = c
+
+    def coordinates(self, p: np.ndarray, phi_reference: float = 0.0) -> np.ndarray:
+        """X = (φ, r) of the world point ``p`` (≥2,), φ on the branch nearest ``phi_reference``."""
+        dx, dy = p[0] - self.centre[0], p[1] - self.centre[1]
+        return np.array([unwrap_angle(math.atan2(dy, dx), phi_reference), math.hypot(dx, dy)])
+
+    def evaluate(self, p, J_p, dJ_dq_p, dq, reference: np.ndarray | None = None) -> TaskTerms:
+        """Task terms from the world point terms.
+
+        Args:
+            p: (3,) end-effector position; J_p: (3, m) its Jacobian; dJ_dq_p: (3,) its drift.
+            dq: (m,) joint velocities.
+            reference: (2,) a task value whose φ selects the branch of φ (for example the
+                desired X_d, so dX = X − X_d is taken on the right branch); None → (−π, π].
+        """
+        dx, dy = p[0] - self.centre[0], p[1] - self.centre[1]
+        r2 = dx * dx + dy * dy
+        r = math.sqrt(r2)
+        if r < 1e-9:
+            raise ValueError(ERR_AT_CENTRE.format(dist=r))
+        phi_ref = 0.0 if reference is None else float(reference[0])
+        phi = unwrap_angle(math.atan2(dy, dx), phi_ref)
+        # T = ∂(φ, r)/∂(x, y): rows (−d_y, d_x)/r² and (d_x, d_y)/r.
+        T = np.array([[-dy / r2, dx / r2], [dx / r, dy / r]])
+        J = T @ J_p[:2]
+        v = J_p[:2] @ dq
+        a = dJ_dq_p[:2]
+        rate = T @ v
+        phi_dot, r_dot = rate[0], rate[1]
+        # Differentiating φ̇ r² = d×v and ṙ r = d·v once more (with ddq = 0):
+        #   φ̈ = (d × a)/r² − 2 ṙ φ̇ / r,   r̈ = (d·a + |v|² − ṙ²)/r.
+        drift = T @ a + np.array(
+            [-2.0 * r_dot * phi_dot / r, (v[0] * v[0] + v[1] * v[1] - r_dot * r_dot) / r]
+        )
+        return TaskTerms(x=np.array([phi, r]), xdot=rate, J=J, dJ_dq=drift)
+
+    def force_to_task(self, p: np.ndarray, f_world: np.ndarray) -> np.ndarray:
+        """Task force (torque about the centre [Nm], radial force [N]) equivalent to the
+        world force ``f_world`` (≥2,) [N] at ``p``: Jᵀ F_task = J_xyᵀ F_xy."""
+        dx, dy = p[0] - self.centre[0], p[1] - self.centre[1]
+        r = math.hypot(dx, dy)
+        return np.array(
+            [dx * f_world[1] - dy * f_world[0], (dx * f_world[0] + dy * f_world[1]) / r]
+        )
+
+    def force_to_world(self, p: np.ndarray, f_task: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`force_to_task`: the planar world force (2,) [N]."""
+        dx, dy = p[0] - self.centre[0], p[1] - self.centre[1]
+        r2 = dx * dx + dy * dy
+        r = math.sqrt(r2)
+        # F_xy = T^T F_task
+        return np.array(
+            [-dy / r2 * f_task[0] + dx / r * f_task[1], dx / r2 * f_task[0] + dy / r * f_task[1]]
+        )
+
+
+class CartesianTask:
+    """Cartesian task X = p_xy (dim 2) or p (dim 3) in the world frame [m]."""
+
+    def __init__(self, dim: int = 2) -> None:
+        if dim not in (2, 3):
+            raise ValueError(ERR_CART_DIM.format(dim=dim))
+        self.dim = dim
+        self.labels = ("x", "y", "z")[:dim]
+        self.units = ("m",) * dim
+
+    def coordinates(self, p: np.ndarray, phi_reference: float = 0.0) -> np.ndarray:
+        return np.array(p[: self.dim], dtype=float)
+
+    def evaluate(self, p, J_p, dJ_dq_p, dq, reference=None) -> TaskTerms:
+        J = J_p[: self.dim].copy()
+        return TaskTerms(
+            x=np.array(p[: self.dim], dtype=float), xdot=J @ dq, J=J,
+            dJ_dq=np.array(dJ_dq_p[: self.dim], dtype=float),
+        )
+
+    def force_to_task(self, p: np.ndarray, f_world: np.ndarray) -> np.ndarray:
+        return np.array(f_world[: self.dim], dtype=float)
+
+    def force_to_world(self, p: np.ndarray, f_task: np.ndarray) -> np.ndarray:
+        return np.array(f_task, dtype=float)
