@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._linalg import solve
 from .model import ModelTerms, RobotModel
 from .projection import _consistent_projector, _paper_projector
 from .task import TaskTerms
@@ -47,7 +48,7 @@ MODES = ("conventional", "ric", "consistent")
 ERR_MODE = "mode must be one of {modes}, got {value!r}"
 ERR_SHAPE = "{name} must be a finite {shape} matrix, got shape {got}"
 ERR_FINITE = "{name} must be finite"
-ERR_POSITIVE = "{name} must be positive definite (every diagonal entry > 0)"
+ERR_POSITIVE = "{name} must be positive definite (symmetric, every diagonal entry > 0)"
 ERR_NONNEG = "{name} must have non-negative diagonal entries"
 ERR_DAMPING = "singularity damping must be finite and >= 0, got {value!r}"
 
@@ -81,7 +82,10 @@ class Gains:
         errors = validate_gains(self)
         if errors:
             raise ValueError("; ".join(errors))
+        # Derived once here, not in the per-step path.
         object.__setattr__(self, "_inv_w2", 1.0 / (self.weight * self.weight))
+        object.__setattr__(self, "_M_e_inv", np.linalg.inv(self.M_e))
+        object.__setattr__(self, "_damping_eye", self.damping * np.eye(self.l))
 
     @classmethod
     def from_diagonals(cls, M_e, B_e, K_e, M_j_des, B_j_des, K_j_des, weight, mode="ric",
@@ -114,7 +118,8 @@ def validate_gains(g: Gains) -> list[str]:
             errors.append(ERR_SHAPE.format(name=name, shape=f"({n}, {n})", got=a.shape))
         elif not np.all(np.isfinite(a)):
             errors.append(ERR_FINITE.format(name=name))
-        elif name == "M_e" and np.any(np.diag(a) <= 0):
+        elif name == "M_e" and (np.any(np.diag(a) <= 0) or not np.allclose(a, a.T)
+                                or np.linalg.eigvalsh(a).min() <= 0):
             errors.append(ERR_POSITIVE.format(name=name))
         elif name != "M_e" and np.any(np.diag(a) < 0):
             errors.append(ERR_NONNEG.format(name=name))
@@ -201,12 +206,11 @@ def torque_law(terms: ModelTerms, task_terms: TaskTerms, f_task: np.ndarray,
     ddx = task_terms.xdot - target.dx_d
     MinvJt = Minv @ Jt  # (m, l)
     task_mobility = J @ MinvJt  # J M⁻¹ Jᵀ (l, l)
-    S = task_mobility + gains.damping * np.eye(J.shape[0]) if gains.damping else task_mobility
-    # Λ applied to the two right-hand sides of (4) and (5) in one solve.
-    u_eff = (np.linalg.solve(gains.M_e, -gains.K_e @ dx - gains.B_e @ ddx - f_task)
+    S = task_mobility + gains._damping_eye if gains.damping else task_mobility
+    u_eff = (gains._M_e_inv @ (-gains.K_e @ dx - gains.B_e @ ddx - f_task)
              + target.ddx_d - task_terms.dJ_dq)
-    u_comp = J @ (Minv @ h)
-    lam_u = np.linalg.solve(S, np.column_stack((u_eff, u_comp)))
+    # Λ = S⁻¹ applied to the right-hand sides of (4) and (5) in one solve.
+    lam_u = solve(S, np.array((u_eff, J @ (Minv @ h))).T)
     tau_effector = Jt @ (lam_u[:, 0] + f_task)  # eq. (4)
     tau_comp = Jt @ lam_u[:, 1]  # eq. (5)
     tau_0 = tau_effector + tau_comp
@@ -218,18 +222,17 @@ def torque_law(terms: ModelTerms, task_terms: TaskTerms, f_task: np.ndarray,
                            task_terms.x, task_terms.xdot, dx, f_task, None)
 
     if gains.mode == "ric":
-        Gamma = _paper_projector(J, gains._inv_w2, gains.damping)  # eq. (16)
+        Gamma = _paper_projector(J, gains._inv_w2,
+                                 gains._damping_eye if gains.damping else None)  # eq. (16)
     else:
-        Gamma = _consistent_projector(J, MinvJt, task_mobility, gains.damping)
-    M_j = Gamma @ gains.M_j_des  # eq. (15)
-    B_j = Gamma @ gains.B_j_des  # eq. (17)
-    K_j = Gamma @ gains.K_j_des  # eq. (18)
-    dq_err = state.dq - target.dq_d
-    q_err = state.q - target.q_d
-    tau_bk = -B_j @ dq_err - K_j @ q_err
-    # Resolve dθ̈ through the model (module docstring).
-    ddq = np.linalg.solve(terms.M + M_j, tau_0 + tau_bk + M_j @ target.ddq_d - h - JtF)
-    tau_joint = tau_bk - M_j @ (ddq - target.ddq_d)  # eq. (7)
+        Gamma = _consistent_projector(J, MinvJt, S)
+    # τ_joint = −Γ [M_j*(θ̈ − θ̈_d) + B_j* dθ̇ + K_j* dθ]  (eq. (7) with (15), (17), (18))
+    #         = −Γ (M_j* θ̈ + z),   z = B_j* dθ̇ + K_j* dθ − M_j* θ̈_d.
+    z = (gains.B_j_des @ (state.dq - target.dq_d) + gains.K_j_des @ (state.q - target.q_d)
+         - gains.M_j_des @ target.ddq_d)
+    # Resolve θ̈ through the model (module docstring): (M + Γ M_j*) θ̈ = τ₀ − Γ z − h − Jᵀ F.
+    ddq = solve(terms.M + Gamma @ gains.M_j_des, tau_0 - Gamma @ z - h - JtF)
+    tau_joint = -(Gamma @ (gains.M_j_des @ ddq + z))
     return TorqueParts(tau_0 + tau_joint, tau_effector, tau_comp, tau_joint, ddq,
                        task_terms.x, task_terms.xdot, dx, f_task, Gamma)
 

@@ -82,6 +82,11 @@ class RobotModel:
         self.effort_limits = np.array(self.model.effortLimit, dtype=float)
         self.friction = self._check_friction(friction)
         self._zero = np.zeros(self.m)
+        # Pinocchio >= 3 fills the whole of M and M⁻¹; older releases only the upper
+        # triangle. Find out once instead of mirroring at every step.
+        probe = self._raw_evaluate(np.linspace(0.1, 0.7, self.m), np.zeros(self.m))
+        self._mirror = not (np.array_equal(probe.M, probe.M.T)
+                            and np.array_equal(probe.Minv, probe.Minv.T))
 
     def _check_friction(self, friction) -> np.ndarray:
         f = np.broadcast_to(np.asarray(friction, dtype=float), (self.m,)).copy() \
@@ -95,6 +100,13 @@ class RobotModel:
 
         Returns fresh arrays (the caller may keep them).
         """
+        t = self._raw_evaluate(q, dq)
+        if self._mirror:
+            t.M = np.triu(t.M) + np.triu(t.M, 1).T
+            t.Minv = np.triu(t.Minv) + np.triu(t.Minv, 1).T
+        return t
+
+    def _raw_evaluate(self, q: np.ndarray, dq: np.ndarray) -> ModelTerms:
         model, data, fid = self.model, self.data, self._fid
         # Forward kinematics with zero acceleration: the frame's classical acceleration
         # is then exactly the drift J̇ dq.
@@ -108,9 +120,6 @@ class RobotModel:
         p = data.oMf[fid].translation.copy()
         M = pin.crba(model, data, q).copy()
         Minv = pin.computeMinverse(model, data, q).copy()
-        # Pinocchio fills the upper triangles; mirror them.
-        M = np.triu(M) + np.triu(M, 1).T
-        Minv = np.triu(Minv) + np.triu(Minv, 1).T
         h = pin.rnea(model, data, q, dq, self._zero) + self.friction * dq
         return ModelTerms(M=M, Minv=Minv, h=h, p=p, J=J, dJ_dq=dJ_dq)
 

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._linalg import eye, solve
+
 ERR_WEIGHT = "weight must be {m} finite, positive numbers (the diagonal of W), got {value!r}"
 ERR_J = "J must be a finite (l, m) matrix with 0 < l < m, got shape {shape}"
 
@@ -51,16 +53,17 @@ def paper_projector(J: np.ndarray, weight: np.ndarray, damping: float = 0.0) -> 
     w = np.asarray(weight, dtype=float)
     if w.shape != (J.shape[1],) or not np.all(np.isfinite(w)) or np.any(w <= 0):
         raise ValueError(ERR_WEIGHT.format(m=J.shape[1], value=weight))
-    return _paper_projector(J, 1.0 / (w * w), damping)
+    return _paper_projector(J, 1.0 / (w * w), damping * eye(J.shape[0]) if damping else None)
 
 
-def _paper_projector(J: np.ndarray, inv_w2: np.ndarray, damping: float) -> np.ndarray:
-    """eq. (16) for validated inputs; ``inv_w2`` is the (m,) diagonal of W⁻²."""
+def _paper_projector(J: np.ndarray, inv_w2: np.ndarray, damping_eye) -> np.ndarray:
+    """eq. (16) for validated inputs; ``inv_w2`` is the (m,) diagonal of W⁻², and
+    ``damping_eye`` λ²I (l, l) or None."""
     JW = J * inv_w2  # J W⁻²  (l, m)
     S = JW @ J.T
-    if damping:
-        S = S + damping * np.eye(J.shape[0])
-    return np.eye(J.shape[1]) - JW.T @ np.linalg.solve(S, J)
+    if damping_eye is not None:
+        S = S + damping_eye
+    return eye(J.shape[1]) - JW.T @ solve(S, J)
 
 
 def consistent_projector(J: np.ndarray, M: np.ndarray, damping: float = 0.0) -> np.ndarray:
@@ -79,12 +82,12 @@ def consistent_projector(J: np.ndarray, M: np.ndarray, damping: float = 0.0) -> 
     J = np.asarray(J, dtype=float)
     _check_J(J)
     MinvJt = np.linalg.solve(np.asarray(M, dtype=float), J.T)
-    return _consistent_projector(J, MinvJt, J @ MinvJt, damping)
-
-
-def _consistent_projector(J, MinvJt, task_mobility, damping: float) -> np.ndarray:
-    """Γ_c from precomputed M⁻¹Jᵀ (m, l) and J M⁻¹ Jᵀ (l, l)."""
-    S = task_mobility
+    S = J @ MinvJt
     if damping:
-        S = S + damping * np.eye(J.shape[0])
-    return np.eye(J.shape[1]) - J.T @ np.linalg.solve(S, MinvJt.T)
+        S = S + damping * eye(J.shape[0])
+    return _consistent_projector(J, MinvJt, S)
+
+
+def _consistent_projector(J, MinvJt, S) -> np.ndarray:
+    """Γ_c from precomputed M⁻¹Jᵀ (m, l) and the (damped) task mobility S (l, l)."""
+    return eye(J.shape[1]) - J.T @ solve(S, MinvJt.T)

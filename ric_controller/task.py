@@ -69,6 +69,7 @@ class PolarTask:
         if c.shape != (2,) or not np.all(np.isfinite(c)):
             raise ValueError(ERR_CENTRE.format(value=centre))
         self.centre = c
+        self._cx, self._cy = float(c[0]), float(c[1])
 
     def coordinates(self, p: np.ndarray, phi_reference: float = 0.0) -> np.ndarray:
         """X = (φ, r) of the world point ``p`` (≥2,), φ on the branch nearest ``phi_reference``."""
@@ -84,7 +85,8 @@ class PolarTask:
             reference: (2,) a task value whose φ selects the branch of φ (for example the
                 desired X_d, so dX = X − X_d is taken on the right branch); None → (−π, π].
         """
-        dx, dy = p[0] - self.centre[0], p[1] - self.centre[1]
+        px, py = p[0], p[1]
+        dx, dy = float(px) - self._cx, float(py) - self._cy
         r2 = dx * dx + dy * dy
         r = math.sqrt(r2)
         if r < 1e-9:
@@ -92,18 +94,19 @@ class PolarTask:
         phi_ref = 0.0 if reference is None else float(reference[0])
         phi = unwrap_angle(math.atan2(dy, dx), phi_ref)
         # T = ∂(φ, r)/∂(x, y): rows (−d_y, d_x)/r² and (d_x, d_y)/r.
-        T = np.array([[-dy / r2, dx / r2], [dx / r, dy / r]])
-        J = T @ J_p[:2]
-        v = J_p[:2] @ dq
-        a = dJ_dq_p[:2]
-        rate = T @ v
-        phi_dot, r_dot = rate[0], rate[1]
+        T = np.array(((-dy / r2, dx / r2), (dx / r, dy / r)))
+        J_xy = J_p[:2]
+        J = T @ J_xy
+        vx, vy = (J_xy @ dq).tolist()
+        phi_dot = (dx * vy - dy * vx) / r2
+        r_dot = (dx * vx + dy * vy) / r
         # Differentiating φ̇ r² = d×v and ṙ r = d·v once more (with ddq = 0):
         #   φ̈ = (d × a)/r² − 2 ṙ φ̇ / r,   r̈ = (d·a + |v|² − ṙ²)/r.
-        drift = T @ a + np.array(
-            [-2.0 * r_dot * phi_dot / r, (v[0] * v[0] + v[1] * v[1] - r_dot * r_dot) / r]
-        )
-        return TaskTerms(x=np.array([phi, r]), xdot=rate, J=J, dJ_dq=drift)
+        ax, ay = dJ_dq_p[0], dJ_dq_p[1]
+        drift = np.array(((dx * ay - dy * ax) / r2 - 2.0 * r_dot * phi_dot / r,
+                          (dx * ax + dy * ay + vx * vx + vy * vy - r_dot * r_dot) / r))
+        return TaskTerms(x=np.array((phi, r)), xdot=np.array((phi_dot, r_dot)), J=J,
+                         dJ_dq=drift)
 
     def force_to_task(self, p: np.ndarray, f_world: np.ndarray) -> np.ndarray:
         """Task force (torque about the centre [Nm], radial force [N]) equivalent to the

@@ -135,9 +135,13 @@ def test_iiwa_with_a_cartesian_task():
 @pytest.mark.parametrize("field,value,message", [
     ("mode", "admittance", ERR_MODE.format(modes=MODES, value="admittance")),
     ("K_e", np.diag([-1.0, 10.0]), "K_e must have non-negative diagonal entries"),
-    ("M_e", np.diag([0.0, 0.1]), "M_e must be positive definite (every diagonal entry > 0)"),
+    ("M_e", np.diag([0.0, 0.1]), "M_e must be positive definite (symmetric, every diagonal entry > 0)"),
     ("B_j_des", np.eye(3), "B_j_des must be a finite (4, 4) matrix, got shape (3, 3)"),
+    ("M_e", np.array([[0.1, 0.2], [0.2, 0.1]]),
+     "M_e must be positive definite (symmetric, every diagonal entry > 0)"),
     ("weight", np.array([1.0, np.nan, 1.0, 1.0]), "weight must be finite"),
+    ("weight", np.array([1.0, 0.0, 1.0, 1.0]),
+     "weight must be positive definite (symmetric, every diagonal entry > 0)"),
     ("damping", -1.0, "singularity damping must be finite and >= 0, got -1.0"),
 ])
 def test_invalid_gains_are_refused_with_the_reason(field, value, message):

@@ -130,3 +130,14 @@ def test_bad_weights_are_refused(bad):
     with pytest.raises(ValueError) as exc:
         paper_projector(np.ones((2, 4)) + np.eye(2, 4), np.array(bad))
     assert str(exc.value) == ERR_WEIGHT.format(m=4, value=np.array(bad))
+
+
+def test_small_solve_matches_numpy():
+    from ric_controller._linalg import solve
+
+    rng = np.random.default_rng(9)
+    for n in (1, 2, 3, 4, 7, 32):
+        a = rng.normal(size=(n, n)) + n * np.eye(n)
+        b, B = rng.normal(size=n), rng.normal(size=(n, 3))
+        np.testing.assert_allclose(solve(a, b), np.linalg.solve(a, b), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(solve(a, B), np.linalg.solve(a, B), rtol=1e-12, atol=1e-12)
