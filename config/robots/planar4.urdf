@@ -8,7 +8,10 @@
      play no part in planar motion; they are chosen so the tensor is physical.
      No collision geometry: the links of a planar arm overlap in the plane by design. -->
 <robot name="planar4">
-  <link name="base_link"/>
+  <link name="base_link">
+    <inertial><origin xyz="0 0 0"/><mass value="0"/>
+      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>
+  </link>
   <joint name="joint1" type="revolute">
     <parent link="base_link"/>
     <child link="link1"/>
