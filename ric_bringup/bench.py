@@ -111,3 +111,22 @@ def write_results(section: str, rows, path: Path = Path("bench/results.json")) -
                      "rows": rows}
     path.write_text(json.dumps(data, indent=2))
     return path
+
+
+def bench_world(n: int = 3000) -> list[dict]:
+    """pybullet steps per wall-clock second of the crank world alone (no ROS)."""
+    from ric_sim.world import CrankWorld, WorldConfig
+
+    rows = []
+    for name, cfg in (("arm + crank (closed chain)", WorldConfig(str(PLANAR_URDF))),
+                      ("arm alone", WorldConfig(str(PLANAR_URDF), with_crank=False))):
+        world = CrankWorld(cfg)
+        tau = np.array([1.0, -0.5, 0.2, 0.1])
+        for _ in range(200):
+            world.step(tau)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            world.step(tau)
+        rows.append({"case": name, "steps_per_s": n / (time.perf_counter() - t0)})
+        world.close()
+    return rows

@@ -1,27 +1,39 @@
-"""Silence C-level writes to stdout (pybullet prints banners there on import and
-connect), so that the ``ric`` command's own output stays readable."""
+"""Silence C-level writes to stdout and stderr while pybullet loads and connects (it
+prints its build time and argv there), so that the ``ric`` command's output and the
+nodes' logs stay readable."""
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import sys
+
+_libc = ctypes.CDLL(None)
 
 
 @contextlib.contextmanager
 def quiet_stdout():
-    try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # captured or replaced stdout
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(fd)
+    streams = [s for s in (sys.stdout, sys.stderr) if _has_fd(s)]
+    saved = []
+    for s in streams:
+        s.flush()
+        saved.append((s.fileno(), os.dup(s.fileno())))
     try:
         with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), fd)
+            for fd, _ in saved:
+                os.dup2(null.fileno(), fd)
         yield
     finally:
-        sys.stdout.flush()
-        os.dup2(saved, fd)
-        os.close(saved)
+        _libc.fflush(None)  # C stdio buffers go to the silenced descriptors
+        for fd, copy in saved:
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
+def _has_fd(stream) -> bool:
+    try:
+        stream.fileno()
+        return True
+    except (AttributeError, OSError, ValueError):
+        return False

@@ -1,0 +1,169 @@
+"""Topic names, QoS profiles, joint names and message <-> numpy conversions.
+
+Time: every stamp is simulation time. The simulator counts steps and derives stamps from
+the integer step count (``step * step_ns``), so stamps are exact and a command's stamp
+can be compared with a state's stamp for equality.
+"""
+
+from __future__ import annotations
+
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+__all__ = [
+    "CLOCK", "JOINT_STATES", "WRENCH", "EFFORT_COMMANDS", "DIAGNOSTICS", "CONTROLLER_NS",
+    "CONTROLLER_TOPICS", "SIM_NODE", "CONTROLLER_NODE", "CRANK_JOINT", "WORLD_FRAME",
+    "CONTROL_QOS", "COMMAND_QOS", "CLOCK_QOS", "RECORD_QOS", "ContractError", "stamp_to_ns", "ns_to_stamp",
+    "joint_state_msg", "parse_joint_state", "effort_command_msg", "parse_effort_command",
+    "wrench_msg", "parse_wrench",
+]
+
+# Topics (absolute names, so a node's namespace never changes the contract).
+CLOCK = "/clock"
+JOINT_STATES = "/joint_states"
+WRENCH = "/ft_sensor/wrench"
+EFFORT_COMMANDS = "/effort_commands"
+DIAGNOSTICS = "/diagnostics"
+CONTROLLER_NS = "/ric_controller"
+# What the controller computed, for tools and recording (name: meaning).
+CONTROLLER_TOPICS = {
+    "task_state": f"{CONTROLLER_NS}/task_state",  # JointState: x, x_d, dx per task coordinate
+    "force": f"{CONTROLLER_NS}/force",  # WrenchStamped: the filtered F_ext the law used
+    "torques": f"{CONTROLLER_NS}/torques",  # JointState per part: tau, effector, comp, joint
+    "compute_time": f"{CONTROLLER_NS}/compute_time",  # std_msgs/Float64 [µs]
+}
+
+SIM_NODE = "ric_sim"
+CONTROLLER_NODE = "ric_controller"
+CRANK_JOINT = "crank_joint"
+WORLD_FRAME = "world"
+
+# State and wrench: RELIABLE so that lockstep never loses a step; KEEP_LAST 1 because a
+# controller only ever wants the newest sample (in lockstep at most one is in flight, in
+# realtime a backlog would only add latency); VOLATILE because a late joiner must not
+# act on old data.
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+# Effort commands: the same, but a queue of 100 so the simulator sees (and counts) every
+# command even when a burst arrives between two of its turns; handling one is cheap and
+# only the newest valid one is applied.
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+# /clock: as rclpy's own time source subscribes (newest only, best effort is enough).
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.BEST_EFFORT)
+# Recorders and test probes: reliable with a deep queue, so no sample is dropped.
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
+
+class ContractError(ValueError):
+    """A message that breaks the contract. ``kind`` is a short counter key
+    (``names``, ``length``, ``non_finite``, ``frame``); the message says what is wrong."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
+def stamp_to_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def joint_state_msg(stamp_ns: int, names, position, velocity, effort) -> JointState:
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.name = list(names)
+    msg.position = [float(v) for v in position]
+    msg.velocity = [float(v) for v in velocity]
+    msg.effort = [float(v) for v in effort]
+    return msg
+
+
+def _index(msg_names, names, what: str) -> list[int]:
+    got = list(msg_names)
+    if len(set(got)) != len(got):
+        raise ContractError("names", f"{what}: duplicate joint names {got}")
+    missing = [n for n in names if n not in got]
+    if missing:
+        raise ContractError("names", f"{what}: missing joints {missing} (got {got})")
+    return [got.index(n) for n in names]
+
+
+def parse_joint_state(msg: JointState, names) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, dq, effort) of the joints ``names``, matched by name; other joints (the crank)
+    are allowed. Raises :class:`ContractError` for missing names, short arrays, NaN/inf."""
+    idx = _index(msg.name, names, "joint state")
+    n = len(msg.name)
+    if len(msg.position) != n or len(msg.velocity) != n:
+        raise ContractError("length", f"joint state: {n} names but {len(msg.position)} "
+                                      f"positions and {len(msg.velocity)} velocities")
+    q = np.array([msg.position[i] for i in idx])
+    dq = np.array([msg.velocity[i] for i in idx])
+    eff = np.array([msg.effort[i] for i in idx]) if len(msg.effort) == n else np.zeros(len(idx))
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+        raise ContractError("non_finite", "joint state: non-finite position or velocity")
+    return q, dq, eff
+
+
+def effort_command_msg(stamp_ns: int, names, effort) -> JointState:
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.name = list(names)
+    msg.effort = [float(v) for v in effort]
+    return msg
+
+
+def parse_effort_command(msg: JointState, names) -> np.ndarray:
+    """Efforts (m,) ordered as ``names``. The command must name exactly the arm joints,
+    once each, with one finite effort per name."""
+    got = list(msg.name)
+    if len(got) != len(names) or set(got) != set(names):
+        unknown = sorted(set(got) - set(names))
+        missing = sorted(set(names) - set(got))
+        raise ContractError("names", f"effort command: unknown joints {unknown}, missing "
+                                     f"{missing} (expected {list(names)})")
+    if len(msg.effort) != len(got):
+        raise ContractError("length", f"effort command: {len(got)} names but "
+                                      f"{len(msg.effort)} efforts")
+    idx = _index(got, names, "effort command")
+    tau = np.array([msg.effort[i] for i in idx])
+    if not np.all(np.isfinite(tau)):
+        raise ContractError("non_finite", "effort command: non-finite effort")
+    return tau
+
+
+def wrench_msg(stamp_ns: int, force, torque=(0.0, 0.0, 0.0), frame: str = WORLD_FRAME):
+    msg = WrenchStamped()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame
+    f = msg.wrench.force
+    f.x, f.y, f.z = (float(v) for v in force)
+    t = msg.wrench.torque
+    t.x, t.y, t.z = (float(v) for v in torque)
+    return msg
+
+
+def parse_wrench(msg: WrenchStamped) -> np.ndarray:
+    """The force (3,) [N] of a wrench in the world frame."""
+    if msg.header.frame_id != WORLD_FRAME:
+        raise ContractError("frame", f"wrench: frame {msg.header.frame_id!r}, expected "
+                                     f"{WORLD_FRAME!r}")
+    f = msg.wrench.force
+    force = np.array([f.x, f.y, f.z])
+    if not np.all(np.isfinite(force)):
+        raise ContractError("non_finite", "wrench: non-finite force")
+    return force
+
+

@@ -1,0 +1,343 @@
+"""The ``ric_sim`` node: steps the pybullet crank world and speaks the topic contract.
+
+Publishes /clock, /joint_states (arm joints + crank joint; effort = the torque the motors
+applied), /ft_sensor/wrench (force the end-effector exerts on the crank, world frame) and
+/diagnostics; subscribes /effort_commands; serves ~/reset (std_srvs/Trigger).
+
+Modes:
+    lockstep  publish the state of step k, wait for the command whose stamp is that of
+              step k, then step. Until a controller has answered once (after start or
+              reset) the node waits and re-publishes the state; after that, a command that
+              does not come within ``deadline_s`` (wall clock) is a missed deadline and the
+              step applies ``fallback``.
+    realtime  step on a wall-clock timer at ``rate_hz`` with the newest valid command
+              (zero-order hold); a command older than ``watchdog_s`` (simulation time since
+              the state it answers) is dropped and zero torque applied: friction brakes.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import Counter
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+import ric_msgs_py as contract
+from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
+
+from .world import CrankWorld, WorldConfig
+
+DEFAULT_URDF = "planar4.urdf (the package's config/robots)"
+
+SHARED_PARAMS = (
+    ParamSpec("urdf_path", "", "Arm description (URDF). Empty: the package's "
+              "config/robots/planar4.urdf.", read_only=True),
+    ParamSpec("initial_joint_angles_deg", [90.0, 30.0, -110.0, -40.0],
+              "Initial joint angles [deg], relative as in the URDF.", length=4,
+              read_only=True),
+    ParamSpec("friction", 10.0, "Viscous friction of every arm joint [Nms/rad].", 0.0, 1e3,
+              read_only=True),
+    ParamSpec("crank.radius", 0.15, "Crank radius [m].", 1e-3, 2.0, read_only=True),
+    ParamSpec("crank.centre", [], "Crank centre (x, y) in the world frame [m]. Unset: the "
+              "initial end-effector position + (radius, 0), so the end-effector starts at "
+              "crank angle pi.", length=2, allow_empty=True, read_only=True),
+)
+
+SIM_PARAMS = SHARED_PARAMS + (
+    ParamSpec("mode", "lockstep", "How the simulation advances: lockstep waits for the "
+              "command answering each state; realtime steps on a wall-clock timer.",
+              choices=("lockstep", "realtime"), read_only=True),
+    ParamSpec("rate_hz", 1000.0, "Control rate: states published per simulated second "
+              "[Hz].", 10.0, 20000.0, read_only=True),
+    ParamSpec("substeps", 1, "Physics steps per control step.", 1, 100, read_only=True),
+    ParamSpec("deadline_s", 0.25, "Lockstep: wall-clock time to wait for the answering "
+              "command before the step applies the fallback [s].", 1e-4, 60.0),
+    ParamSpec("watchdog_s", 0.05, "Realtime: a command answering a state older than this "
+              "(simulation time) is dropped and zero torque applied [s].", 1e-4, 10.0),
+    ParamSpec("fallback", "zero", "Torque applied on a missed lockstep deadline: zero, or "
+              "hold the last valid command.", choices=("zero", "hold")),
+    ParamSpec("crank.inertia", 1e-3, "Crank inertia about its axis [kg m^2].", 1e-6, 10.0,
+              read_only=True),
+    ParamSpec("crank.friction", 0.0, "Viscous friction of the crank axis [Nms/rad].", 0.0,
+              1e3, read_only=True),
+    ParamSpec("effort_limits", [], "Torque limit of each arm joint [Nm]. Unset: the URDF's "
+              "effort limits.", length=4, allow_empty=True, low=0.0, read_only=True),
+)
+
+
+# WorldConfig field -> the ROS parameter a user sets for it.
+WORLD_TO_PARAM = {
+    "urdf_path": "urdf_path", "q0": "initial_joint_angles_deg", "friction": "friction",
+    "time_step": "rate_hz", "crank_radius": "crank.radius", "crank_inertia": "crank.inertia",
+    "crank_friction": "crank.friction", "crank_centre": "crank.centre",
+    "effort_limits": "effort_limits", "ee_link": "urdf_path",
+}
+
+
+def package_urdf() -> str:
+    from pathlib import Path
+
+    return str(Path(__file__).resolve().parents[1] / "config" / "robots" / "planar4.urdf")
+
+
+class SimNode(Node):
+    """pybullet crank world behind the topic contract (see module docstring)."""
+
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__(contract.SIM_NODE, **node_kwargs)
+        p = self.params = declare(self, SIM_PARAMS)
+        try:
+            self.world = CrankWorld(WorldConfig(
+                urdf_path=p["urdf_path"] or package_urdf(),
+                time_step=1.0 / (p["rate_hz"] * p["substeps"]),
+                friction=p["friction"],
+                q0=tuple(np.deg2rad(p["initial_joint_angles_deg"])),
+                crank_radius=p["crank.radius"], crank_inertia=p["crank.inertia"],
+                crank_friction=p["crank.friction"],
+                crank_centre=tuple(p["crank.centre"]) or None,
+                effort_limits=tuple(p["effort_limits"]) or None))
+        except ValueError as exc:
+            field, _, reason = str(exc).replace("world parameter ", "", 1).partition(": ")
+            raise ParameterConfigError(WORLD_TO_PARAM.get(field, field), reason) from None
+        self.mode = p["mode"]
+        self.substeps = p["substeps"]
+        self.step_ns = int(round(1e9 / p["rate_hz"]))
+        self.arm_joints = list(self.world.joint_names)
+        self.state_names = self.arm_joints + [contract.CRANK_JOINT]
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.pub_clock = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
+        self.pub_state = self.create_publisher(JointState, contract.JOINT_STATES,
+                                               contract.CONTROL_QOS)
+        self.pub_wrench = self.create_publisher(WrenchStamped, contract.WRENCH,
+                                                contract.CONTROL_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.create_subscription(JointState, contract.EFFORT_COMMANDS, self._on_command,
+                                 contract.COMMAND_QOS)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+
+        self.k = 0  # index of the published state; its stamp is k * step_ns
+        self.rejected: Counter = Counter()
+        self.stale_commands = 0
+        self.clamped_commands = 0
+        self.missed_deadlines = 0
+        self.watchdog_trips = 0
+        self.watchdog_active = False
+        self._answer = None  # lockstep: efforts answering state k
+        self._last_valid = np.zeros(self.world.m)
+        self._newest = None  # realtime: (stamp_ns, efforts)
+        self._engaged = False
+        self._published_at = 0.0
+        self._rate_window = (time.monotonic(), 0)
+        self.achieved_rate = 0.0
+        self.create_timer(1.0, self._publish_diagnostics)
+        if self.mode == "realtime":
+            self.create_timer(1.0 / p["rate_hz"], self._realtime_tick)
+        self.get_logger().info(
+            f"{self.mode} at {p['rate_hz']:g} Hz x {self.substeps} substeps, crank centre "
+            f"{np.round(self.world.crank_centre, 4).tolist()} m, radius "
+            f"{p['crank.radius']} m")
+        self.publish_state()
+
+    # -- parameters --------------------------------------------------------------------
+    def _on_set_parameters(self, params):
+        from rcl_interfaces.msg import SetParametersResult
+
+        specs = {s.name: s for s in SIM_PARAMS}
+        for prm in params:
+            spec = specs.get(prm.name)
+            if spec is None:
+                continue
+            reason = spec.check(prm.value)
+            if reason:
+                return SetParametersResult(successful=False, reason=f"{prm.name}: {reason}")
+        for prm in params:
+            if prm.name in self.params:
+                self.params[prm.name] = prm.value
+        return SetParametersResult(successful=True)
+
+    # -- state out ---------------------------------------------------------------------
+    @property
+    def stamp_ns(self) -> int:
+        return self.k * self.step_ns
+
+    def publish_state(self) -> None:
+        s = self.world.state()
+        ns = self.stamp_ns
+        self.pub_clock.publish(Clock(clock=contract.ns_to_stamp(ns)))
+        self.pub_state.publish(contract.joint_state_msg(
+            ns, self.state_names, [*s.q, s.crank_angle], [*s.dq, s.crank_velocity],
+            [*s.tau, 0.0]))
+        self.pub_wrench.publish(contract.wrench_msg(ns, s.force))
+        self._published_at = time.monotonic()
+
+    def _advance(self, tau: np.ndarray) -> None:
+        self.world.step(tau, self.substeps)
+        self.k += 1
+        t0, n0 = self._rate_window
+        now = time.monotonic()
+        if now - t0 >= 1.0:
+            self.achieved_rate = (self.k - n0) / (now - t0)
+            self._rate_window = (now, self.k)
+        self.publish_state()
+
+    # -- commands in -------------------------------------------------------------------
+    def _reject(self, kind: str, why: str) -> None:
+        self.rejected[kind] += 1
+        self.get_logger().warning(f"rejected effort command ({kind}): {why}; "
+                                  f"{sum(self.rejected.values())} rejected so far",
+                                  throttle_duration_sec=1.0)
+
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            tau = contract.parse_effort_command(msg, self.arm_joints)
+        except contract.ContractError as exc:
+            self._reject(exc.kind, str(exc))
+            return
+        stamp = contract.stamp_to_ns(msg.header.stamp)
+        if stamp > self.stamp_ns:
+            self._reject("future_stamp", f"stamp {stamp} ns is ahead of the simulation "
+                                         f"({self.stamp_ns} ns)")
+            return
+        clamped = self.world.clamp(tau)
+        if not np.array_equal(clamped, tau):
+            self.clamped_commands += 1
+        if self.mode == "lockstep":
+            if stamp == self.stamp_ns:
+                self._answer = clamped
+            else:
+                self.stale_commands += 1
+            return
+        if self._newest is not None and stamp < self._newest[0]:
+            self.stale_commands += 1
+            return
+        self._newest = (stamp, clamped)
+
+    # -- stepping ----------------------------------------------------------------------
+    def lockstep_poll(self) -> None:
+        """Called after every executor turn in lockstep mode."""
+        if self._answer is not None:
+            tau, self._answer = self._answer, None
+            self._last_valid = tau
+            self._engaged = True
+            self._advance(tau)
+            return
+        waited = time.monotonic() - self._published_at
+        if not self._engaged:
+            if waited > 0.05:  # reach a controller whose subscription matched late
+                self.publish_state()
+            return
+        if waited > self.params["deadline_s"]:
+            self.missed_deadlines += 1
+            self.get_logger().warning(
+                f"no command within {self.params['deadline_s']} s for t = "
+                f"{self.stamp_ns * 1e-9:.3f} s: applying '{self.params['fallback']}' "
+                f"({self.missed_deadlines} missed)", throttle_duration_sec=1.0)
+            fallback = (self._last_valid if self.params["fallback"] == "hold"
+                        else np.zeros(self.world.m))
+            self._advance(fallback)
+
+    def _realtime_tick(self) -> None:
+        tau = np.zeros(self.world.m)
+        fresh = (self._newest is not None and
+                 (self.stamp_ns - self._newest[0]) * 1e-9 <= self.params["watchdog_s"])
+        if fresh:
+            tau = self._newest[1]
+            self.watchdog_active = False
+        elif self._newest is not None:
+            if not self.watchdog_active:
+                self.watchdog_trips += 1
+            self.watchdog_active = True
+            self.get_logger().warning(
+                f"newest command answers t = {self._newest[0] * 1e-9:.3f} s, older than the "
+                f"{self.params['watchdog_s']} s watchdog: applying zero torque",
+                throttle_duration_sec=1.0)
+        self._advance(tau)
+
+    def _on_reset(self, request, response):
+        self.world.reset()
+        self.k = 0
+        self._answer, self._newest, self._engaged = None, None, False
+        self._last_valid = np.zeros(self.world.m)
+        self.watchdog_active = False
+        self.publish_state()
+        response.success = True
+        response.message = "world reset to the initial posture at t = 0"
+        return response
+
+    # -- diagnostics -------------------------------------------------------------------
+    def diagnostics_values(self) -> dict:
+        return {
+            "mode": self.mode, "steps": self.k, "sim_time_s": f"{self.stamp_ns * 1e-9:.6f}",
+            "achieved_rate_hz": f"{self.achieved_rate:.1f}",
+            "missed_deadlines": self.missed_deadlines,
+            "rejected_commands": sum(self.rejected.values()),
+            **{f"rejected_{k}": v for k, v in sorted(self.rejected.items())},
+            "stale_commands": self.stale_commands, "clamped_commands": self.clamped_commands,
+            "watchdog_active": self.watchdog_active, "watchdog_trips": self.watchdog_trips,
+        }
+
+    def _publish_diagnostics(self) -> None:
+        values = self.diagnostics_values()
+        level = DiagnosticStatus.OK
+        message = "running"
+        if self.watchdog_active:
+            level, message = DiagnosticStatus.WARN, "watchdog: stale commands, zero torque"
+        elif self.mode == "lockstep" and not self._engaged:
+            message = "waiting for a controller"
+        status = DiagnosticStatus(level=level, name=f"{contract.SIM_NODE}: loop",
+                                  message=message, hardware_id="pybullet",
+                                  values=[KeyValue(key=k, value=str(v))
+                                          for k, v in values.items()])
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = contract.ns_to_stamp(self.stamp_ns)
+        self.pub_diag.publish(arr)
+
+    def destroy_node(self):
+        self.world.close()
+        return super().destroy_node()
+
+
+def spin(node: SimNode, executor) -> None:
+    """Run the node until its context shuts down."""
+    ctx = node.context
+    if node.mode == "lockstep":
+        while ctx.ok():
+            executor.spin_once(timeout_sec=0.002)
+            node.lockstep_poll()
+    else:
+        while ctx.ok():
+            executor.spin_once(timeout_sec=0.1)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv if argv is None else argv
+    rclpy.init(args=argv)
+    try:
+        try:
+            node = SimNode()
+        except ParameterConfigError as exc:
+            print(f"{contract.SIM_NODE}: invalid {exc}", file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            spin(node, executor)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,174 @@
+"""The ric_sim node in a private rclpy Context on a private domain."""
+
+import math
+
+import numpy as np
+import pytest
+from std_srvs.srv import Trigger
+
+import ric_msgs_py as contract
+from sim_harness import SimHarness
+
+
+@pytest.fixture
+def harness_factory(ros_context):
+    made = []
+
+    def make(**params):
+        h = SimHarness(ros_context, **params)
+        made.append(h)
+        return h
+
+    yield make
+    for h in made:
+        h.close()
+
+
+def stamps(states):
+    return [contract.stamp_to_ns(s.header.stamp) for s in states]
+
+
+def test_realtime_publishes_at_the_configured_rate(harness_factory):
+    h = harness_factory(mode="realtime", rate_hz=100.0)
+    h.wait_matched()
+    h.states.clear()
+    h.spin_for(1.0)
+    got = stamps(h.states)
+    assert len(got) >= 30, f"only {len(got)} states in 1 s at 100 Hz"
+    assert len(got) <= 130
+    # Each state is one 10 ms step after the previous one, in simulation time.
+    assert set(np.diff(got)) == {10_000_000}
+    msg = h.states[-1]
+    assert list(msg.name) == h.arm + [contract.CRANK_JOINT]
+    assert len(msg.position) == len(msg.velocity) == len(msg.effort) == 5
+
+
+def test_lockstep_waits_and_advances_one_step_per_answer(harness_factory):
+    h = harness_factory(mode="lockstep", deadline_s=5.0)
+    h.wait_matched()
+    h.spin_for(0.4)
+    assert h.sim.k == 0 and set(stamps(h.states)) == {0}, "advanced without a command"
+    step = h.sim.step_ns
+    for k in range(10):
+        h.send(k * step, [1.0, 0.0, 0.0, 0.0])
+        assert h.spin_until(lambda: h.sim.k == k + 1), f"no step for the answer to {k}"
+        h.spin_for(0.02)
+        assert h.sim.k == k + 1, "more than one step for one command"
+    assert stamps(h.states)[-1] == 10 * step
+    # An answer to an old state does not step.
+    h.send(3 * step, [1.0, 0.0, 0.0, 0.0])
+    h.spin_until(lambda: h.sim.stale_commands == 1, 2.0)
+    h.spin_for(0.1)
+    assert h.sim.k == 10 and h.sim.stale_commands == 1
+    # effort in the state is the torque applied
+    assert h.states[-1].effort[0] == pytest.approx(1.0)
+
+
+def test_lockstep_missed_deadline_applies_the_fallback(harness_factory):
+    h = harness_factory(mode="lockstep", deadline_s=0.05)
+    h.wait_matched()
+    h.send(0, [5.0, 0.0, 0.0, 0.0])
+    assert h.spin_until(lambda: h.sim.k >= 1)
+    assert h.spin_until(lambda: h.sim.missed_deadlines >= 2, 3.0)
+    assert h.states[-1].effort[0] == 0.0  # zero-torque fallback
+
+
+@pytest.mark.parametrize("bad,kind", [
+    (dict(efforts=[float("nan"), 0.0, 0.0, 0.0]), "non_finite"),
+    (dict(efforts=[1.0, 2.0, 3.0]), "length"),
+    (dict(efforts=[1.0, 0.0, 0.0, 0.0], names=["joint1", "joint2", "joint3", "elbow"]),
+     "names"),
+    (dict(efforts=[1.0] * 5, names=["joint1", "joint2", "joint3", "joint4", "joint5"]),
+     "names"),
+])
+def test_bad_commands_are_rejected_counted_and_not_applied(harness_factory, bad, kind):
+    h = harness_factory(mode="lockstep", deadline_s=5.0)
+    h.wait_matched()
+    names = bad.get("names")
+    efforts = bad["efforts"]
+    if kind == "length":
+        msg = contract.effort_command_msg(0, h.arm, [0.0] * 4)
+        msg.effort = efforts
+        for _ in range(3):
+            h.pub.publish(msg)
+    else:
+        for _ in range(3):
+            h.send(0, efforts, names)
+    assert h.spin_until(lambda: h.sim.rejected[kind] == 3), dict(h.sim.rejected)
+    h.spin_for(0.1)
+    assert h.sim.k == 0, "a rejected command advanced the simulation"
+    # the node keeps running: a valid command still steps
+    h.send(0, [0.0] * 4)
+    assert h.spin_until(lambda: h.sim.k == 1)
+    assert h.spin_until(lambda: any(
+        kv.key == f"rejected_{kind}" and kv.value == "3"
+        for d in h.diagnostics for st in d.status for kv in st.values), 3.0)
+
+
+def test_commands_are_matched_by_name_not_position(harness_factory):
+    h = harness_factory(mode="lockstep", deadline_s=5.0)
+    h.wait_matched()
+    h.step_and_wait([4.0, 3.0, 2.0, 1.0], names=list(reversed(h.arm)))
+    assert list(h.states[-1].effort[:4]) == [1.0, 2.0, 3.0, 4.0]
+
+
+def test_efforts_are_clamped_to_the_limits(harness_factory):
+    h = harness_factory(mode="lockstep", deadline_s=5.0)
+    h.wait_matched()
+    h.step_and_wait([1e4, -1e4, 0.0, 0.0])
+    assert list(h.states[-1].effort[:2]) == [100.0, -100.0]
+    assert h.sim.clamped_commands == 1
+
+
+def test_watchdog_zeroes_torque_after_its_timeout(harness_factory):
+    h = harness_factory(mode="realtime", rate_hz=200.0, watchdog_s=0.05)
+    h.wait_matched()
+    h.spin_until(lambda: h.sim.k > 2)
+    h.send(h.sim.stamp_ns, [2.0, 0.0, 0.0, 0.0])
+    assert h.spin_until(lambda: h.states and h.states[-1].effort[0] == 2.0, 2.0)
+    sent_at = h.sim.stamp_ns
+    assert h.spin_until(lambda: h.sim.watchdog_active, 3.0)
+    assert h.spin_until(lambda: h.states[-1].effort[0] == 0.0, 2.0)
+    # zero torque only once the command is older than the watchdog, in simulation time
+    first_zero = next(s for s in h.states if contract.stamp_to_ns(s.header.stamp) > sent_at
+                      and s.effort[0] == 0.0)
+    assert (contract.stamp_to_ns(first_zero.header.stamp) - sent_at) * 1e-9 >= 0.05 - 1e-9
+    assert h.sim.watchdog_trips == 1
+
+
+def test_reset_restores_the_initial_state(harness_factory):
+    h = harness_factory(mode="lockstep", deadline_s=5.0)
+    h.wait_matched()
+    for k in range(50):
+        h.step_and_wait([20.0, -10.0, 5.0, 2.0])
+    moved = np.array(h.states[-1].position[:4])
+    q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])
+    assert np.abs(moved - q0).max() > 1e-3
+    client = h.probe.create_client(Trigger, f"/{contract.SIM_NODE}/reset")
+    assert client.wait_for_service(timeout_sec=5.0)
+    future = client.call_async(Trigger.Request())
+    assert h.spin_until(future.done)
+    assert future.result().success
+    assert h.spin_until(lambda: contract.stamp_to_ns(h.states[-1].header.stamp) == 0)
+    last = h.states[-1]
+    np.testing.assert_allclose(last.position[:4], q0, atol=1e-12)
+    np.testing.assert_allclose(last.velocity, 0.0, atol=1e-12)
+    assert last.position[4] == pytest.approx(math.pi)
+    assert h.sim.k == 0
+
+
+def test_invalid_parameter_stops_the_node_naming_it(ros_context):
+    from ric_msgs_py.params import ParameterConfigError
+    from rclpy.parameter import Parameter
+
+    from ric_sim.node import SimNode
+
+    with pytest.raises(ParameterConfigError) as exc:
+        SimNode(context=ros_context,
+                parameter_overrides=[Parameter("fallback", value="brake")])
+    assert str(exc.value) == "parameter 'fallback': must be one of ['zero', 'hold'], got 'brake'"
+    with pytest.raises(ParameterConfigError) as exc:
+        SimNode(context=ros_context,
+                parameter_overrides=[Parameter("crank.centre", value=[0.0, 0.0])])
+    assert exc.value.name == "crank.centre"
+    assert "not the crank radius 0.15 m" in exc.value.reason
