@@ -24,3 +24,28 @@ ric_sim:
     crank:
       inertia: 0.001                   # [kg m^2]
       friction: 0.0                    # [Nms/rad]
+
+ric_controller:
+  ros__parameters:
+    use_sim_time: true
+    mode: ric                          # conventional | ric | consistent
+    # Target end-effector impedance, diagonals in polar coordinates (phi, r).
+    M_e: [0.00225, 0.1]                # [kg m^2, kg]
+    B_e: [0.45, 2.0]                   # [Nms/rad, Ns/m]
+    K_e: [22.5, 10.0]                  # [Nm/rad, N/m]
+    # Desired joint impedance (diagonals) and the weighting of eq. (13).
+    M_j_des: [0.001, 0.0001, 0.0001, 0.001]   # [kg m^2]
+    B_j_des: [2.0, 0.2, 0.2, 2.0]             # [Nms/rad]
+    K_j_des: [1000.0, 100.0, 100.0, 1000.0]   # [Nm/rad]
+    weight: [50.0, 1.0, 1.0, 50.0]
+    # q_d_deg: [90.0, 30.0, -110.0, -40.0]    # theta_d [deg]; unset: the initial posture
+    trajectory:
+      t_f: 2.0                         # one turn in 2 s, eq. (19)
+      turns: 1.0
+      start_s: 0.0
+    force_filter_tau_s: 0.05           # low-pass on the measured force [s]
+    gain_blend_tau_s: 0.05             # blend time constant after a parameter change [s]
+    singularity_damping: 1.0e-6
+    # torque_limits: [100.0, 100.0, 100.0, 100.0]   # [Nm]; unset: the URDF's limits
+    input_timeout_s: 0.1
+    publish_internals: true

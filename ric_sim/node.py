@@ -335,6 +335,9 @@ def main(argv: list[str] | None = None) -> int:
             spin(node, executor)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        except Exception:  # a callback racing the shutdown of the context
+            if node.context.ok():
+                raise
         finally:
             executor.shutdown()
             node.destroy_node()

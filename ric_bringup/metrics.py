@@ -1,0 +1,99 @@
+"""Metrics of a run, computed only from what the nodes published (see ``monitor``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+import ric_msgs_py as contract
+
+
+def _f(x) -> float:
+    return float(x)
+
+
+def _diag(series: dict, node: str, key: str, default=0) -> int:
+    d = series.get("diagnostics", {}).get(f"{node}: loop", {})
+    try:
+        return int(float(d.get(key, default)))
+    except ValueError:
+        return default
+
+
+def impedance_residual(series: dict, ctl: dict) -> np.ndarray:
+    """M_e dẌ + B_e dẊ + K_e dX + F_ext (K, l) along the run; dẌ by central differences of
+    dẊ over the controller's stamps (task units: Nm for φ, N for r)."""
+    t = series["task_t"]
+    d_xdot = series["xdot"] - series["dx_d"]
+    dd = np.gradient(d_xdot, t, axis=0) if len(t) > 2 else np.zeros_like(d_xdot)
+    M_e, B_e, K_e = (np.array(ctl.get(k, [0.0, 0.0]), float) for k in ("M_e", "B_e", "K_e"))
+    return dd * M_e + d_xdot * B_e + series["dx"] * K_e + series["f_task"]
+
+
+def truncate(series: dict, t_end: float) -> dict:
+    """The series restricted to simulation time <= ``t_end``."""
+    out = dict(series)
+    for time_key, keys in (("state_t", ("state_src_ns", "q", "dq", "effort", "crank")),
+                           ("cmd_t", ("cmd_recv_ns", "cmd_effort")),
+                           ("task_t", ("x", "x_d", "dx", "xdot", "dx_d", "f_task", "ddx_d")),
+                           ("torque_t", ("tau", "tau_effector", "tau_comp", "tau_joint")),
+                           ("force_t", ("force",))):
+        if time_key in series:
+            keep = series[time_key] <= t_end + 1e-9
+            out[time_key] = series[time_key][keep]
+            for k in keys:
+                out[k] = series[k][keep]
+    return out
+
+
+def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None = None) -> dict:
+    """The run's metrics (JSON-ready) from :func:`monitor.series_from_records` arrays and
+    the controller's and simulator's parameters, over simulation time [0, duration]."""
+    if duration is not None:
+        series = truncate(series, duration)
+    m: dict = {"mode": ctl.get("mode", "ric"), "sim_mode": sim.get("mode", "lockstep")}
+    if "state_t" not in series or len(series["state_t"]) < 2:
+        raise ValueError("the run published fewer than two states: nothing to measure")
+    q, crank = series["q"], series["crank"]
+    names = series["joint_names"]
+    m["crank_angle_final_deg"] = _f(math.degrees(crank[-1] - crank[0]))
+    exc = np.degrees(np.abs(q - q[0]).max(axis=0))
+    m["joint_excursion_deg"] = {n: _f(v) for n, v in zip(names, exc)}
+    m["peak_torque_nm"] = _f(np.abs(series["effort"]).max())
+    if "task_t" in series:
+        dphi = np.degrees(series["dx"][:, 0])
+        m["crank_tracking_max_deg"] = _f(np.abs(dphi).max())
+        m["crank_tracking_rms_deg"] = _f(np.sqrt(np.mean(dphi ** 2)))
+        m["radius_error_max_mm"] = _f(np.abs(series["dx"][:, 1]).max() * 1e3)
+        res = impedance_residual(series, ctl)
+        m["ee_impedance_residual_rms"] = {n: _f(np.sqrt(np.mean(res[:, i] ** 2)))
+                                          for i, n in enumerate(series["task_names"])}
+    else:
+        m["crank_tracking_max_deg"] = m["crank_tracking_rms_deg"] = math.nan
+        m["radius_error_max_mm"] = math.nan
+        m["ee_impedance_residual_rms"] = {}
+    m["steps"] = int(len(series["state_t"]) - 1)
+    m["sim_time_s"] = _f(series["state_t"][-1])
+    m["missed_deadlines"] = _diag(series, contract.SIM_NODE, "missed_deadlines")
+    m["rejected_inputs"] = (_diag(series, contract.SIM_NODE, "rejected_commands")
+                            + _diag(series, contract.CONTROLLER_NODE, "rejected_inputs"))
+    m["control_latency_us"] = latency_us(series)
+    m["finite"] = bool(np.all(np.isfinite(series["effort"])) and np.all(np.isfinite(q)))
+    m["parameters"] = {"ric_controller": ctl, "ric_sim": sim}
+    return m
+
+
+def latency_us(series: dict) -> dict:
+    """State published by the simulator → its command received (DDS timestamps) [µs]."""
+    if "cmd_t" not in series:
+        return {"p50": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
+    src = dict(zip(np.round(series["state_t"] * 1e9).astype(np.int64), series["state_src_ns"]))
+    lat = [(recv - src[k]) * 1e-3
+           for k, recv in zip(np.round(series["cmd_t"] * 1e9).astype(np.int64),
+                              series["cmd_recv_ns"]) if k in src]
+    if not lat:
+        return {"p50": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
+    a = np.array(lat)
+    return {"p50": _f(np.percentile(a, 50)), "p99": _f(np.percentile(a, 99)),
+            "max": _f(a.max()), "n": int(a.size)}

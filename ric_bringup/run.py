@@ -1,0 +1,271 @@
+"""The orchestrator: start ``ric_sim`` and ``ric_controller`` as OS processes, watch them,
+collect what they publish, stop them, and compute the run's metrics.
+
+Plain Python (no launch). Every process runs in a private ROS domain with discovery
+limited to this machine. Use it from Python::
+
+    from ric_bringup import run
+    metrics = run(mode="ric", lockstep=True, duration=3.0, out="runs/ric")
+
+or from the shell as ``ric run``.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import yaml
+
+from .metrics import compute_metrics
+from .paths import DEFAULT_CONFIG
+from .rosenv import reserve_domain, ros_environment
+from .shm import remove_stale_fastdds_files
+
+NODES = ("ric_sim", "ric_controller")
+STOP_TIMEOUT_S = 5.0
+READY_TIMEOUT_S = 60.0
+
+
+class RunError(RuntimeError):
+    """The run could not be completed; the message says why."""
+
+
+class NodeCrashed(RunError):
+    """A node process exited while the run needed it."""
+
+    def __init__(self, node: str, returncode: int, log: Path, sim_time: float) -> None:
+        how = (f"killed by {signal.Signals(-returncode).name}" if returncode < 0
+               else f"exit status {returncode}")
+        super().__init__(f"{node} stopped unexpectedly ({how}) at t = {sim_time:.3f} s; "
+                         f"its log: {log}")
+        self.node = node
+        self.returncode = returncode
+
+
+class Interrupted(RunError):
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"interrupted by {signal.Signals(signum).name}")
+        self.signum = signum
+
+
+def load_config(path: Path) -> dict:
+    with open(path) as f:
+        data = yaml.safe_load(f)
+    if not isinstance(data, dict):
+        raise RunError(f"{path}: not a ROS 2 params file (expected a mapping of node names)")
+    return data
+
+
+def node_params(cfg: dict, node: str) -> dict:
+    """Parameters of ``node`` in a params file, wildcard section first (flattened)."""
+    out: dict = {}
+
+    def flatten(prefix, d):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                flatten(f"{prefix}{k}.", v)
+            else:
+                out[f"{prefix}{k}"] = v
+
+    for section in ("/**", node):
+        flatten("", (cfg.get(section) or {}).get("ros__parameters", {}))
+    return out
+
+
+def _set(cfg: dict, node: str, name: str, value) -> None:
+    d = cfg.setdefault(node, {}).setdefault("ros__parameters", {})
+    *groups, leaf = name.split(".")
+    for g in groups:
+        d = d.setdefault(g, {})
+    d[leaf] = value
+
+
+class _Processes:
+    """The node processes of one run."""
+
+    def __init__(self, out: Path, env: dict, params_file: Path) -> None:
+        self.out, self.env, self.params_file = out, env, params_file
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logs: dict[str, Path] = {}
+
+    def start(self, node: str) -> None:
+        log = self.out / f"{node}.log"
+        self.logs[node] = log
+        with open(log, "wb") as f:
+            # A session of its own: a Ctrl-C on the terminal reaches the orchestrator,
+            # which stops the nodes in order.
+            self.procs[node] = subprocess.Popen(
+                [sys.executable, "-m", node, "--ros-args", "--params-file",
+                 str(self.params_file)],
+                env=self.env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                start_new_session=True)
+
+    def exited(self) -> list[tuple[str, int]]:
+        return [(n, p.returncode) for n, p in self.procs.items() if p.poll() is not None]
+
+    def stop(self) -> dict[str, int]:
+        """SIGINT to every node still running, then SIGTERM, then SIGKILL, by PID."""
+        codes = {}
+        for sig, wait in ((signal.SIGINT, STOP_TIMEOUT_S), (signal.SIGTERM, 2.0),
+                          (signal.SIGKILL, 2.0)):
+            alive = [p for p in self.procs.values() if p.poll() is None]
+            for p in alive:
+                try:
+                    p.send_signal(sig)
+                except ProcessLookupError:
+                    pass
+            end = time.monotonic() + wait
+            for p in alive:
+                try:
+                    p.wait(timeout=max(0.0, end - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+        for n, p in self.procs.items():
+            codes[n] = p.wait()
+        return codes
+
+
+def run(config: str | Path | None = None, mode: str | None = None, lockstep: bool = True,
+        duration: float | None = None, out: str | Path | None = None,
+        params: dict | None = None, domain_id: int | None = None, progress=None,
+        ready_timeout: float = READY_TIMEOUT_S) -> dict:
+    """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
+
+    Args:
+        config: ROS 2 params file (default ``config/crank_task.yaml``).
+        mode: controller mode (``conventional``, ``ric``, ``consistent``); None: the file's.
+        lockstep: lockstep (deterministic) or realtime simulation.
+        duration: simulated seconds; None: the turn plus 1 s to settle.
+        out: output folder (created); None: ``runs/<time>-<mode>``.
+        params: extra parameters, {node: {name: value}} (dotted names for groups).
+        domain_id: ROS domain id; None: a free private one.
+        progress: callable(sim_time, crank_deg, target_deg) called about twice a second.
+    Raises:
+        NodeCrashed: a node exited during the run (the other one is stopped first).
+        Interrupted: SIGINT/SIGTERM arrived (the nodes are stopped first).
+        RunError: the nodes did not come up.
+    """
+    config = Path(config or DEFAULT_CONFIG)
+    cfg = copy.deepcopy(load_config(config))
+    if mode is not None:
+        _set(cfg, "ric_controller", "mode", mode)
+    _set(cfg, "ric_sim", "mode", "lockstep" if lockstep else "realtime")
+    for node, values in (params or {}).items():
+        for name, value in values.items():
+            _set(cfg, node, name, value)
+    ctl = node_params(cfg, "ric_controller")
+    mode = ctl.get("mode", "ric")
+    if duration is None:
+        duration = (ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0)
+    out = Path(out or Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{mode}")
+    out.mkdir(parents=True, exist_ok=True)
+    params_file = out / "params.yaml"
+    params_file.write_text(yaml.safe_dump(cfg, sort_keys=False))
+
+    reservation = reserve_domain(domain_id)
+    env = ros_environment(reservation.domain_id)
+    procs = _Processes(out, env, params_file)
+    from .monitor import Monitor
+
+    monitor = Monitor(reservation.domain_id)
+    signals = _SignalCatcher()
+    wall0 = time.monotonic()
+    started_wall = None
+    try:
+        for node in NODES:
+            procs.start(node)
+        _wait_ready(monitor, procs, ready_timeout, signals)
+        started_wall = time.monotonic()
+        last_progress = 0.0
+        while monitor.sim_time < duration:
+            signals.check()
+            monitor.spin(0.02)
+            for node, code in procs.exited():
+                raise NodeCrashed(node, code, procs.logs[node], monitor.sim_time)
+            if monitor.stalled_for() > 30.0:
+                raise RunError(f"no state for 30 s at t = {monitor.sim_time:.3f} s; logs in "
+                               f"{out}")
+            now = time.monotonic()
+            if progress is not None and now - last_progress > 0.5:
+                progress(monitor.sim_time, *monitor.crank_progress())
+                last_progress = now
+        wall = time.monotonic() - started_wall
+        monitor.collect_final_diagnostics(timeout=2.5)
+        for node, code in procs.exited():
+            raise NodeCrashed(node, code, procs.logs[node], monitor.sim_time)
+    finally:
+        codes = procs.stop()
+        monitor.spin(0.05)
+        series = monitor.series()
+        monitor.close()
+        signals.restore()
+        reservation.release()
+        remove_stale_fastdds_files()
+        (out / "exit_codes.json").write_text(json.dumps(codes))
+    metrics = compute_metrics(series, node_params(cfg, "ric_controller"),
+                              node_params(cfg, "ric_sim"), duration)
+    metrics["wall_time_s"] = wall
+    metrics["realtime_factor"] = duration / wall if wall > 0 else math.nan
+    metrics["startup_s"] = started_wall - wall0
+    metrics["domain_id"] = reservation.domain_id
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    return metrics
+
+
+def _wait_ready(monitor, procs: _Processes, timeout: float, signals) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        signals.check()
+        monitor.spin(0.05)
+        for node, code in procs.exited():
+            raise NodeCrashed(node, code, procs.logs[node], 0.0)
+        if monitor.graph_ready():
+            return
+    raise RunError(f"the nodes did not appear on the ROS graph within {timeout:.0f} s; "
+                   f"logs in {procs.out}")
+
+
+class _SignalCatcher:
+    """SIGINT/SIGTERM become :class:`Interrupted` at the next check (main thread only)."""
+
+    def __init__(self) -> None:
+        self.signum = None
+        self._old = {}
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._old[s] = signal.signal(s, self._handle)
+
+    def _handle(self, signum, frame) -> None:
+        self.signum = signum
+
+    def check(self) -> None:
+        if self.signum is not None:
+            raise Interrupted(self.signum)
+
+    def restore(self) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        self._old = {}
+
+
+def format_summary(m: dict) -> str:
+    lines = [
+        f"mode {m['mode']}: crank turned {m['crank_angle_final_deg']:.2f} deg; tracking error "
+        f"max {m['crank_tracking_max_deg']:.3f} deg, rms {m['crank_tracking_rms_deg']:.3f} deg; "
+        f"radius error max {m['radius_error_max_mm']:.3f} mm",
+        "joint excursion [deg]: " + ", ".join(f"{k} {v:.2f}"
+                                              for k, v in m["joint_excursion_deg"].items()),
+        f"{m['steps']} steps, {m['missed_deadlines']} missed deadlines, "
+        f"{m['rejected_inputs']} rejected inputs; wall {m['wall_time_s']:.2f} s "
+        f"(x{m['realtime_factor']:.2f} real time); latency p50 "
+        f"{m['control_latency_us']['p50']:.0f} us, p99 {m['control_latency_us']['p99']:.0f} us",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,494 @@
+"""The ``ric_controller`` node: RIC torques from the simulator's state, event-driven.
+
+Subscribes /joint_states and /ft_sensor/wrench; for every state (paired with the wrench
+of the same stamp when it comes) computes one torque with :func:`compute_torque` and
+publishes /effort_commands stamped with the state it answers. Publishes what it computed
+on /ric_controller/* and /diagnostics at 1 Hz (wall clock). Runs on simulation time: the
+state's stamp is the time of the law and of the trajectory.
+
+Parameters come from a ROS 2 params file and can be changed while running; every change is
+validated as a whole before anything changes, and accepted gain, weight, θ_d and mode
+changes reach the law through a first-order blend (time constant ``gain_blend_tau_s``)
+so the torque has no jump.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import Counter, deque
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+import ric_msgs_py as contract
+from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
+
+from .law import MODES, ControlState, Gains, Target, compute_torque, validate_gains
+from .model import RobotModel
+from .task import PolarTask, unwrap_angle
+from .trajectory import CrankTrajectory
+
+GAIN_PARAMS = ("M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight")
+TORQUE_PARTS = ("tau", "tau_effector", "tau_comp", "tau_joint")
+
+
+def shared_params():
+    # Imported here so the controller does not depend on the simulator package at import.
+    from ric_sim.node import SHARED_PARAMS
+
+    return SHARED_PARAMS
+
+
+def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
+    """The controller's own parameters for an arm of m joints (task: polar, l = 2)."""
+    return (
+        ParamSpec("mode", "ric", "Control law: conventional (eq. 3-5), ric (eq. 6-7 with the "
+                  "projector of eq. 16) or consistent (eq. 6-7 with the dynamically "
+                  "consistent projector).", choices=MODES),
+        ParamSpec("M_e", [2.25e-3, 0.1], "Target end-effector inertia, diagonal in polar "
+                  "coordinates (phi [kg m^2], r [kg]).", length=2, low=0.0),
+        ParamSpec("B_e", [0.45, 2.0], "Target end-effector damping, diagonal (phi [Nms/rad], "
+                  "r [Ns/m]).", length=2, low=0.0),
+        ParamSpec("K_e", [22.5, 10.0], "Target end-effector stiffness, diagonal (phi "
+                  "[Nm/rad], r [N/m]).", length=2, low=0.0),
+        ParamSpec("M_j_des", [0.001, 0.0001, 0.0001, 0.001][:m] + [0.0001] * (m - 4),
+                  "Desired joint inertia M_j*, diagonal [kg m^2].", length=m, low=0.0),
+        ParamSpec("B_j_des", [2.0, 0.2, 0.2, 2.0][:m] + [0.2] * (m - 4),
+                  "Desired joint damping B_j*, diagonal [Nms/rad].", length=m, low=0.0),
+        ParamSpec("K_j_des", [1000.0, 100.0, 100.0, 1000.0][:m] + [100.0] * (m - 4),
+                  "Desired joint stiffness K_j*, diagonal [Nm/rad].", length=m, low=0.0),
+        ParamSpec("weight", [50.0, 1.0, 1.0, 50.0][:m] + [1.0] * (m - 4),
+                  "Weighting W of eq. (13), diagonal, > 0: a larger weight keeps more of that "
+                  "joint's desired impedance.", length=m, low=0.0),
+        ParamSpec("q_d_deg", [], "Desired joint posture theta_d [deg]. Unset: the initial "
+                  "joint angles.", length=m, allow_empty=True),
+        ParamSpec("trajectory.t_f", 2.0, "Duration of one crank turn, eq. (19) [s]; used "
+                  "from the next turn on.", 0.05, 600.0),
+        ParamSpec("trajectory.turns", 1.0, "Turns per trajectory (negative: clockwise); used "
+                  "from the next turn on.", -100.0, 100.0),
+        ParamSpec("trajectory.start_s", 0.0, "Simulation time at which the first turn "
+                  "starts [s].", 0.0, 1e6, read_only=True),
+        ParamSpec("force_filter_tau_s", 0.05, "Time constant of the first-order low-pass on "
+                  "the measured force [s] (0: unfiltered; DESIGN.md explains why an "
+                  "unfiltered force destabilises this loop).", 0.0, 10.0),
+        ParamSpec("gain_blend_tau_s", 0.05, "Time constant of the blend from old to new gains "
+                  "and mode after a parameter change [s] (0: immediate).", 0.0, 10.0),
+        ParamSpec("singularity_damping", 1e-6, "Damped least squares: lambda^2 added to every "
+                  "task-space matrix that is inverted.", 0.0, 1.0),
+        ParamSpec("torque_limits", [], "Limit of each commanded torque [Nm]. Unset: the "
+                  "URDF's effort limits.", length=m, allow_empty=True, low=0.0),
+        ParamSpec("input_timeout_s", 0.1, "Wall-clock time without a valid state after which "
+                  "the controller reports a stale state in /diagnostics [s].", 1e-3, 60.0),
+        ParamSpec("publish_internals", True, "Publish the computed quantities on "
+                  "/ric_controller/* (task state, force, torque parts, compute time)."),
+    )
+
+
+def format_errors(errors: list[tuple[str, str]]) -> str:
+    return "; ".join(r if n == "gains" else f"{n}: {r}" for n, r in errors)
+
+
+@dataclass
+class _Blend:
+    """A first-order transition from ``old`` gains/mode to the live target."""
+
+    old: Gains
+    started_ns: int
+
+
+class ControllerNode(Node):
+    """RIC controller node (see module docstring)."""
+
+    def __init__(self, **node_kwargs) -> None:
+        overrides = node_kwargs.pop("parameter_overrides", None) or []
+        if not any(p.name == "use_sim_time" for p in overrides):
+            overrides = [*overrides, Parameter("use_sim_time", value=True)]
+        super().__init__(contract.CONTROLLER_NODE, parameter_overrides=overrides,
+                         **node_kwargs)
+        shared = declare(self, shared_params())
+        from ric_sim.node import package_urdf
+
+        try:
+            self.model = RobotModel(shared["urdf_path"] or package_urdf(), "ee",
+                                    friction=shared["friction"])
+        except (ValueError, RuntimeError) as exc:
+            raise ParameterConfigError("urdf_path", str(exc)) from None
+        m = self.model.m
+        self.specs = {s.name: s for s in controller_params(m)}
+        self.params = declare(self, self.specs.values())
+        self.params.update(shared)
+        self.arm_joints = list(self.model.joint_names)
+        self.q0 = np.deg2rad(shared["initial_joint_angles_deg"])
+        p0 = self.model.evaluate(self.q0, np.zeros(m)).p
+        radius = shared["crank.radius"]
+        centre = (np.array(shared["crank.centre"]) if shared["crank.centre"]
+                  else p0[:2] + np.array([radius, 0.0]))
+        self.task = PolarTask(centre)
+        self.phi_initial = self.task.coordinates(p0, math.pi)[0]
+        self.radius = radius
+        errors = self._check(self.params)
+        if errors:
+            raise ParameterConfigError(*errors[0])
+        self.gains = self._gains_from(self.params)  # live target
+        self.q_d = self._q_d_from(self.params)
+        self.blend: _Blend | None = None
+        self.limits = self._limits_from(self.params)
+        self.trajectory = self._new_trajectory(self.phi_initial,
+                                               self.params["trajectory.start_s"])
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+
+        self.pub_cmd = self.create_publisher(JointState, contract.EFFORT_COMMANDS,
+                                             contract.COMMAND_QOS)
+        t = contract.CONTROLLER_TOPICS
+        self.pub_task = self.create_publisher(JointState, t["task_state"], 10)
+        self.pub_force = self.create_publisher(WrenchStamped, t["force"], 10)
+        self.pub_torques = self.create_publisher(JointState, t["torques"], 10)
+        self.pub_compute = self.create_publisher(Float64, t["compute_time"], 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.create_subscription(JointState, contract.JOINT_STATES, self._on_state,
+                                 contract.CONTROL_QOS)
+        self.create_subscription(WrenchStamped, contract.WRENCH, self._on_wrench,
+                                 contract.CONTROL_QOS)
+        self.create_service(Trigger, "~/start_turn", self._on_start_turn)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+
+        self.rejected: Counter = Counter()
+        self.steps = 0
+        self.non_finite_torques = 0
+        self.clamped_torques = 0
+        self._pending_state = None  # (stamp_ns, q, dq)
+        self._wrench = None  # (stamp_ns, force (3,))
+        self._f_filtered = np.zeros(3)
+        self._last_t_ns = None
+        self._last_valid_wall = time.monotonic()
+        self._compute_us = deque(maxlen=1000)
+        self._rate_window = (time.monotonic(), 0)
+        self.achieved_rate = 0.0
+        self.last_parts = None
+        self._part_names = [f"{part}.{j}" for part in TORQUE_PARTS for j in self.arm_joints]
+        self.get_logger().info(
+            f"mode {self.gains.mode}, crank centre {np.round(centre, 4).tolist()} m, "
+            f"radius {radius} m, turn of {self.params['trajectory.t_f']} s from "
+            f"t = {self.params['trajectory.start_s']} s")
+
+    # -- parameters --------------------------------------------------------------------
+    def _gains_from(self, p: dict) -> Gains:
+        return Gains.from_diagonals(p["M_e"], p["B_e"], p["K_e"], p["M_j_des"], p["B_j_des"],
+                                    p["K_j_des"], p["weight"], mode=p["mode"],
+                                    damping=p["singularity_damping"])
+
+    def _q_d_from(self, p: dict) -> np.ndarray:
+        return np.deg2rad(p["q_d_deg"]) if p["q_d_deg"] else self.q0.copy()
+
+    def _limits_from(self, p: dict) -> np.ndarray:
+        return (np.array(p["torque_limits"], float) if p["torque_limits"]
+                else self.model.effort_limits.copy())
+
+    def _check(self, p: dict) -> list[tuple[str, str]]:
+        """Every (parameter, reason) that makes ``p`` unusable; ``gains`` stands for a
+        reason that concerns the gains together (its text names the matrix)."""
+        errors = [(name, reason) for name, spec in self.specs.items()
+                  if (reason := spec.check(p[name]))]
+        if not errors:
+            try:
+                self._gains_from(p)
+            except ValueError as exc:
+                errors += [("gains", e) for e in str(exc).split("; ")]
+        return errors
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate the whole request (no side effects here)."""
+        candidate = dict(self.params)
+        for prm in params:
+            if prm.name == "use_sim_time":
+                continue
+            if prm.name not in self.specs:
+                if prm.name in candidate:  # shared, read-only by descriptor
+                    return SetParametersResult(successful=False,
+                                               reason=f"{prm.name}: read-only")
+                continue
+            value = prm.value
+            if self.specs[prm.name].kind == "float[]" and value is not None:
+                value = list(value)
+            candidate[prm.name] = [] if value is None else value
+        errors = self._check(candidate)
+        if errors:
+            return SetParametersResult(successful=False, reason=format_errors(errors))
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params: list[Parameter]) -> None:
+        """Apply an accepted request: the law blends toward the new values."""
+        changed = set()
+        for prm in params:
+            if prm.name in self.specs:
+                value = prm.value
+                if self.specs[prm.name].kind == "float[]":
+                    value = [] if value is None else list(value)
+                self.params[prm.name] = value
+                changed.add(prm.name)
+        if changed & {*GAIN_PARAMS, "mode", "singularity_damping", "q_d_deg"}:
+            now = self._last_t_ns or 0
+            self.blend = _Blend(old=self._blended_gains(now), started_ns=now)
+            self._blend_q_d_old = self._blended_q_d(now)
+            self.gains = self._gains_from(self.params)
+            self.q_d = self._q_d_from(self.params)
+        if "torque_limits" in changed:
+            self.limits = self._limits_from(self.params)
+        self.get_logger().info("parameters changed: " + ", ".join(sorted(changed)))
+
+    # -- blending ----------------------------------------------------------------------
+    def _alpha(self, t_ns: int) -> float:
+        """Blend weight of the new values, 0 → 1 (first order, rate independent)."""
+        if self.blend is None:
+            return 1.0
+        tau = self.params["gain_blend_tau_s"]
+        if tau <= 0:
+            return 1.0
+        a = 1.0 - math.exp(-max(0, t_ns - self.blend.started_ns) * 1e-9 / tau)
+        return 1.0 if a > 0.9999 else a
+
+    def _blended_gains(self, t_ns: int) -> Gains:
+        a = self._alpha(t_ns)
+        if a >= 1.0:
+            return self.gains
+        old, new = self.blend.old, self.gains
+        g = Gains.__new__(Gains)  # convex combinations of valid gains are valid
+        for k in GAIN_PARAMS:
+            object.__setattr__(g, k, (1 - a) * getattr(old, k) + a * getattr(new, k))
+        object.__setattr__(g, "mode", new.mode)
+        object.__setattr__(g, "damping", (1 - a) * old.damping + a * new.damping)
+        object.__setattr__(g, "_inv_w2", 1.0 / (g.weight * g.weight))
+        object.__setattr__(g, "_M_e_inv", np.linalg.inv(g.M_e))
+        object.__setattr__(g, "_damping_eye", g.damping * np.eye(g.l))
+        return g
+
+    def _blended_q_d(self, t_ns: int) -> np.ndarray:
+        a = self._alpha(t_ns)
+        if a >= 1.0 or self.blend is None:
+            return self.q_d
+        return (1 - a) * self._blend_q_d_old + a * self.q_d
+
+    # -- trajectory --------------------------------------------------------------------
+    def _new_trajectory(self, phi_0: float, t_start: float) -> CrankTrajectory:
+        return CrankTrajectory(phi_0=phi_0, r_0=self.radius,
+                               t_f=self.params["trajectory.t_f"],
+                               turns=self.params["trajectory.turns"], t_start=t_start)
+
+    def _on_start_turn(self, request, response):
+        t = (self._last_t_ns or 0) * 1e-9
+        x_d, _, _ = self.trajectory.sample(t)
+        self.trajectory = self._new_trajectory(float(x_d[0]), t)
+        response.success = True
+        response.message = (f"turn of {self.trajectory.turns:g} in {self.trajectory.t_f:g} s "
+                            f"from phi = {math.degrees(x_d[0]):.1f} deg at t = {t:.3f} s")
+        self.get_logger().info(response.message)
+        return response
+
+    # -- inputs ------------------------------------------------------------------------
+    def _reject(self, kind: str, why: str) -> None:
+        self.rejected[kind] += 1
+        self.get_logger().warning(f"rejected input ({kind}): {why}; "
+                                  f"{sum(self.rejected.values())} rejected so far",
+                                  throttle_duration_sec=1.0)
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        try:
+            force = contract.parse_wrench(msg)
+        except contract.ContractError as exc:
+            self._reject(f"wrench_{exc.kind}", str(exc))
+            return
+        self._wrench = (contract.stamp_to_ns(msg.header.stamp), force)
+        if self._pending_state is not None and self._pending_state[0] == self._wrench[0]:
+            self._step(*self._pending_state)
+
+    def _on_state(self, msg: JointState) -> None:
+        try:
+            q, dq, _ = contract.parse_joint_state(msg, self.arm_joints)
+        except contract.ContractError as exc:
+            self._reject(f"state_{exc.kind}", str(exc))
+            return
+        stamp = contract.stamp_to_ns(msg.header.stamp)
+        if self._last_t_ns is not None and stamp < self._last_t_ns:
+            self._restart(stamp)
+        elif self._last_t_ns is not None and stamp == self._last_t_ns:
+            # The simulator re-sends a state until it is answered; answer it again.
+            if self.last_parts is not None:
+                self.pub_cmd.publish(contract.effort_command_msg(
+                    stamp, self.arm_joints, self._last_tau))
+            return
+        # A state still waiting for its wrench is superseded by a newer one.
+        self._pending_state = (stamp, q, dq)
+        if self._wrench is not None and self._wrench[0] == stamp:
+            self._step(stamp, q, dq)
+        elif self._wrench is None or self._wrench[0] < stamp - self._max_wrench_lag_ns():
+            self._step(stamp, q, dq)
+
+    def _max_wrench_lag_ns(self) -> int:
+        # Wait for the wrench of the same stamp, but never hold a state for a stamp older
+        # than 50 ms of simulation time (a simulator without force sensing).
+        return 50_000_000
+
+    def _restart(self, stamp: int) -> None:
+        """Simulation time went back (the simulator was reset): start over."""
+        self.get_logger().info(f"simulation time went back to {stamp * 1e-9:.3f} s: "
+                               "restarting filter and trajectory")
+        self._f_filtered = np.zeros(3)
+        self._last_t_ns = None
+        self._wrench = None
+        self.blend = None
+        self.trajectory = self._new_trajectory(self.phi_initial,
+                                               self.params["trajectory.start_s"])
+
+    # -- the control step --------------------------------------------------------------
+    def _step(self, stamp: int, q: np.ndarray, dq: np.ndarray) -> None:
+        t0 = time.perf_counter()
+        self._pending_state = None
+        force = self._wrench[1] if self._wrench is not None else np.zeros(3)
+        dt = 0.0 if self._last_t_ns is None else (stamp - self._last_t_ns) * 1e-9
+        tau_f = self.params["force_filter_tau_s"]
+        if self._last_t_ns is None or tau_f <= 0:
+            self._f_filtered = force.copy() if tau_f <= 0 else self._f_filtered
+        else:
+            self._f_filtered += (force - self._f_filtered) * (1.0 - math.exp(-dt / tau_f))
+        t = stamp * 1e-9
+        x_d, dx_d, ddx_d = self.trajectory.sample(t)
+        m = self.model.m
+        gains = self._blended_gains(stamp)
+        target = Target(x_d, dx_d, ddx_d, self._blended_q_d(stamp), np.zeros(m), np.zeros(m))
+        state = ControlState(q, dq, self._f_filtered)
+        try:
+            parts = compute_torque(state, target, gains, self.model, self.task)
+            a = self._alpha(stamp)
+            if a < 1.0 and self.blend.old.mode != gains.mode:
+                # Mode change: blend the torques of the two laws.
+                old_parts = compute_torque(state, target, self._with_mode(
+                    gains, self.blend.old.mode), self.model, self.task)
+                for name in TORQUE_PARTS:
+                    setattr(parts, name, (1 - a) * getattr(old_parts, name)
+                            + a * getattr(parts, name))
+            elif a >= 1.0:
+                self.blend = None
+        except (ValueError, FloatingPointError) as exc:
+            self._reject("law", str(exc))
+            return
+        tau = parts.tau
+        if not np.all(np.isfinite(tau)):
+            self.non_finite_torques += 1
+            self.get_logger().error("the law produced a non-finite torque; nothing sent",
+                                    throttle_duration_sec=1.0)
+            return
+        limited = np.clip(tau, -self.limits, self.limits)
+        if not np.array_equal(limited, tau):
+            self.clamped_torques += 1
+        self._last_tau = limited
+        self._last_t_ns = stamp
+        self.pub_cmd.publish(contract.effort_command_msg(stamp, self.arm_joints, limited))
+        compute_us = (time.perf_counter() - t0) * 1e6
+        self._compute_us.append(compute_us)
+        self.steps += 1
+        self.last_parts = parts
+        self._last_valid_wall = time.monotonic()
+        if self.params["publish_internals"]:
+            self._publish_internals(stamp, parts, target, limited, compute_us)
+
+    @staticmethod
+    def _with_mode(g: Gains, mode: str) -> Gains:
+        h = Gains.__new__(Gains)
+        h.__dict__.update(g.__dict__)
+        object.__setattr__(h, "mode", mode)
+        return h
+
+    def _publish_internals(self, stamp, parts, target, tau_sent, compute_us) -> None:
+        labels = self.task.labels
+        self.pub_task.publish(contract.joint_state_msg(
+            stamp, [*labels, *(f"{n}_d" for n in labels), *(f"d{n}" for n in labels)],
+            [*parts.x, *target.x_d, *parts.dx],
+            [*parts.xdot, *target.dx_d, *(parts.xdot - target.dx_d)],
+            [*parts.f_task, *target.ddx_d, *np.zeros(len(labels))]))
+        self.pub_force.publish(contract.wrench_msg(stamp, self._f_filtered))
+        values = np.concatenate([tau_sent, parts.tau_effector, parts.tau_comp,
+                                 parts.tau_joint])
+        msg = JointState()
+        msg.header.stamp = contract.ns_to_stamp(stamp)
+        msg.name = self._part_names
+        msg.effort = values.tolist()
+        self.pub_torques.publish(msg)
+        self.pub_compute.publish(Float64(data=compute_us))
+
+    # -- diagnostics -------------------------------------------------------------------
+    def diagnostics_values(self) -> dict:
+        us = np.array(self._compute_us) if self._compute_us else np.zeros(1)
+        stale = time.monotonic() - self._last_valid_wall
+        return {
+            "mode": self.gains.mode, "steps": self.steps,
+            "achieved_rate_hz": f"{self.achieved_rate:.1f}",
+            "compute_us_p50": f"{np.percentile(us, 50):.1f}",
+            "compute_us_p99": f"{np.percentile(us, 99):.1f}",
+            "rejected_inputs": sum(self.rejected.values()),
+            **{f"rejected_{k}": v for k, v in sorted(self.rejected.items())},
+            "non_finite_torques": self.non_finite_torques,
+            "clamped_torques": self.clamped_torques,
+            "state_age_s": f"{stale:.3f}",
+            "stale_state": stale > self.params["input_timeout_s"],
+            "blending": self.blend is not None,
+        }
+
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        t0, n0 = self._rate_window
+        self.achieved_rate = (self.steps - n0) / max(now - t0, 1e-9)
+        self._rate_window = (now, self.steps)
+        values = self.diagnostics_values()
+        level, message = DiagnosticStatus.OK, "running"
+        if values["stale_state"]:
+            level = DiagnosticStatus.WARN
+            message = (f"no valid state for {values['state_age_s']} s: sending nothing "
+                       "(the simulator's watchdog brakes the arm)")
+        status = DiagnosticStatus(level=level, name=f"{contract.CONTROLLER_NODE}: loop",
+                                  message=message, hardware_id="ric",
+                                  values=[KeyValue(key=k, value=str(v))
+                                          for k, v in values.items()])
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(arr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv if argv is None else argv
+    rclpy.init(args=argv)
+    try:
+        try:
+            node = ControllerNode()
+        except ParameterConfigError as exc:
+            print(f"{contract.CONTROLLER_NODE}: invalid {exc}", file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            executor.spin()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except Exception:  # a callback racing the shutdown of the context
+            if node.context.ok():
+                raise
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    return 0
