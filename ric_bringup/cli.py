@@ -23,6 +23,36 @@ def _bench(args) -> int:
     return 0
 
 
+def _run(args) -> int:
+    from .run import Interrupted, RunError, format_summary, run
+
+    tty = sys.stdout.isatty()
+
+    def progress(t, crank, target):
+        line = f"  t = {t:6.3f} s   crank {crank:7.2f} deg   target {target:7.2f} deg"
+        print("\r" + line if tty else line, end="" if tty else "\n", flush=True)
+
+    sim_mode = "realtime" if args.realtime else "lockstep"
+    print(f"ric run: {args.mode or 'mode from ' + str(args.config or 'config/crank_task.yaml')}"
+          f", {sim_mode}", flush=True)
+    try:
+        m = run(config=args.config, mode=args.mode, lockstep=not args.realtime,
+                duration=args.duration, out=args.out, domain_id=args.domain_id,
+                progress=progress)
+    except Interrupted as exc:
+        print(f"\nric run: {exc}; nodes stopped", file=sys.stderr)
+        return 130
+    except RunError as exc:
+        print(f"\nric run: {exc}", file=sys.stderr)
+        return 1
+    if tty:
+        print()
+    print(format_summary(m))
+    out = args.out or "runs"
+    print(f"metrics: {m.get('out', out)}/metrics.json")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ric", description="Redundant Impedance Control on ROS 2")
     sub = p.add_subparsers(dest="command", required=True)
@@ -31,6 +61,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="law: one control step per mode and arm; world: pybullet steps/s")
     b.add_argument("-n", type=int, default=3000, help="calls per row (default 3000)")
     b.set_defaults(func=_bench)
+    r = sub.add_parser("run", help="run the crank experiment headless and write its metrics")
+    r.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
+    r.add_argument("--mode", choices=["conventional", "ric", "consistent"],
+                   help="controller mode (default: the config's)")
+    g = r.add_mutually_exclusive_group()
+    g.add_argument("--lockstep", action="store_true", help="deterministic lockstep (default)")
+    g.add_argument("--realtime", action="store_true", help="simulate on the wall clock")
+    r.add_argument("--duration", type=float, help="simulated seconds (default: turn + 1 s)")
+    r.add_argument("--out", help="output folder (default runs/<time>-<mode>)")
+    r.add_argument("--domain-id", type=int, help="ROS domain id (default: a free private one)")
+    r.set_defaults(func=_run)
     s = sub.add_parser("sim", help="run the simulator node alone (arguments after 'sim' "
                                    "go to the node, e.g. --ros-args --params-file F)",
                        add_help=False)

@@ -133,6 +133,91 @@ class _Processes:
         return codes
 
 
+def prepare_config(config: str | Path | None = None, mode: str | None = None,
+                   lockstep: bool = True, params: dict | None = None) -> dict:
+    """The params-file contents of a run: ``config`` with mode, simulation mode and
+    ``params`` ({node: {dotted name: value}}) written in."""
+    cfg = copy.deepcopy(load_config(Path(config or DEFAULT_CONFIG)))
+    if mode is not None:
+        _set(cfg, "ric_controller", "mode", mode)
+    _set(cfg, "ric_sim", "mode", "lockstep" if lockstep else "realtime")
+    for node, values in (params or {}).items():
+        for name, value in values.items():
+            _set(cfg, node, name, value)
+    return cfg
+
+
+class System:
+    """Both nodes running as processes, watched by a :class:`Monitor` — a context manager.
+
+    ``with System(cfg, out) as system:`` starts the nodes, waits until they are on the ROS
+    graph, and on exit stops them (SIGINT, then SIGTERM, then SIGKILL, by PID), releases
+    the domain and removes Fast DDS files that dead processes left in /dev/shm.
+    """
+
+    def __init__(self, cfg: dict, out: str | Path, domain_id: int | None = None,
+                 ready_timeout: float = READY_TIMEOUT_S) -> None:
+        self.cfg = cfg
+        self.out = Path(out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.params_file = self.out / "params.yaml"
+        self.params_file.write_text(yaml.safe_dump(cfg, sort_keys=False))
+        self._domain = domain_id
+        self.ready_timeout = ready_timeout
+        self.exit_codes: dict[str, int] = {}
+
+    def __enter__(self) -> "System":
+        from .monitor import Monitor
+
+        self.reservation = reserve_domain(self._domain)
+        self.domain_id = self.reservation.domain_id
+        self.env = ros_environment(self.domain_id)
+        self.procs = _Processes(self.out, self.env, self.params_file)
+        self.signals = _SignalCatcher()
+        try:
+            self.monitor = Monitor(self.domain_id)
+            for node in NODES:
+                self.procs.start(node)
+            self._wait_ready()
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def _wait_ready(self) -> None:
+        end = time.monotonic() + self.ready_timeout
+        while time.monotonic() < end:
+            self.check()
+            self.monitor.spin(0.05)
+            if self.monitor.graph_ready():
+                return
+        raise RunError(f"the nodes did not appear on the ROS graph within "
+                       f"{self.ready_timeout:.0f} s; logs in {self.out}")
+
+    def pid(self, node: str) -> int:
+        return self.procs.procs[node].pid
+
+    def check(self) -> None:
+        """Raise if a node has exited or a stop signal arrived."""
+        self.signals.check()
+        for node, code in self.procs.exited():
+            raise NodeCrashed(node, code, self.procs.logs[node], self.monitor.sim_time)
+
+    def __exit__(self, *exc) -> None:
+        try:
+            if hasattr(self, "procs"):
+                self.exit_codes = self.procs.stop()
+            if hasattr(self, "monitor"):
+                self.monitor.spin(0.05)
+                self.series = self.monitor.series()
+                self.monitor.close()
+        finally:
+            self.signals.restore()
+            self.reservation.release()
+            remove_stale_fastdds_files()
+            (self.out / "exit_codes.json").write_text(json.dumps(self.exit_codes))
+
+
 def run(config: str | Path | None = None, mode: str | None = None, lockstep: bool = True,
         duration: float | None = None, out: str | Path | None = None,
         params: dict | None = None, domain_id: int | None = None, progress=None,
@@ -153,43 +238,20 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         Interrupted: SIGINT/SIGTERM arrived (the nodes are stopped first).
         RunError: the nodes did not come up.
     """
-    config = Path(config or DEFAULT_CONFIG)
-    cfg = copy.deepcopy(load_config(config))
-    if mode is not None:
-        _set(cfg, "ric_controller", "mode", mode)
-    _set(cfg, "ric_sim", "mode", "lockstep" if lockstep else "realtime")
-    for node, values in (params or {}).items():
-        for name, value in values.items():
-            _set(cfg, node, name, value)
-    ctl = node_params(cfg, "ric_controller")
+    cfg = prepare_config(config, mode, lockstep, params)
+    ctl, sim = node_params(cfg, "ric_controller"), node_params(cfg, "ric_sim")
     mode = ctl.get("mode", "ric")
     if duration is None:
-        duration = (ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0)
+        duration = ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0
     out = Path(out or Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{mode}")
-    out.mkdir(parents=True, exist_ok=True)
-    params_file = out / "params.yaml"
-    params_file.write_text(yaml.safe_dump(cfg, sort_keys=False))
-
-    reservation = reserve_domain(domain_id)
-    env = ros_environment(reservation.domain_id)
-    procs = _Processes(out, env, params_file)
-    from .monitor import Monitor
-
-    monitor = Monitor(reservation.domain_id)
-    signals = _SignalCatcher()
     wall0 = time.monotonic()
-    started_wall = None
-    try:
-        for node in NODES:
-            procs.start(node)
-        _wait_ready(monitor, procs, ready_timeout, signals)
+    with System(cfg, out, domain_id, ready_timeout) as system:
+        monitor = system.monitor
         started_wall = time.monotonic()
         last_progress = 0.0
         while monitor.sim_time < duration:
-            signals.check()
+            system.check()
             monitor.spin(0.02)
-            for node, code in procs.exited():
-                raise NodeCrashed(node, code, procs.logs[node], monitor.sim_time)
             if monitor.stalled_for() > 30.0:
                 raise RunError(f"no state for 30 s at t = {monitor.sim_time:.3f} s; logs in "
                                f"{out}")
@@ -199,38 +261,15 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
                 last_progress = now
         wall = time.monotonic() - started_wall
         monitor.collect_final_diagnostics(timeout=2.5)
-        for node, code in procs.exited():
-            raise NodeCrashed(node, code, procs.logs[node], monitor.sim_time)
-    finally:
-        codes = procs.stop()
-        monitor.spin(0.05)
-        series = monitor.series()
-        monitor.close()
-        signals.restore()
-        reservation.release()
-        remove_stale_fastdds_files()
-        (out / "exit_codes.json").write_text(json.dumps(codes))
-    metrics = compute_metrics(series, node_params(cfg, "ric_controller"),
-                              node_params(cfg, "ric_sim"), duration)
+        system.check()
+    metrics = compute_metrics(system.series, ctl, sim, duration)
     metrics["wall_time_s"] = wall
     metrics["realtime_factor"] = duration / wall if wall > 0 else math.nan
     metrics["startup_s"] = started_wall - wall0
-    metrics["domain_id"] = reservation.domain_id
+    metrics["domain_id"] = system.domain_id
+    metrics["out"] = str(out)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
-
-
-def _wait_ready(monitor, procs: _Processes, timeout: float, signals) -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        signals.check()
-        monitor.spin(0.05)
-        for node, code in procs.exited():
-            raise NodeCrashed(node, code, procs.logs[node], 0.0)
-        if monitor.graph_ready():
-            return
-    raise RunError(f"the nodes did not appear on the ROS graph within {timeout:.0f} s; "
-                   f"logs in {procs.out}")
 
 
 class _SignalCatcher:
