@@ -18,7 +18,7 @@ ric_sim:
     mode: lockstep                     # lockstep | realtime
     rate_hz: 1000.0
     substeps: 1
-    deadline_s: 0.25                   # lockstep: wall-clock wait for each command [s]
+    deadline_s: 2.0                    # lockstep: wall-clock wait for each command [s]
     watchdog_s: 0.05                   # realtime: stale-command timeout [s]
     fallback: zero                     # zero | hold
     crank:

@@ -74,6 +74,9 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
         m["radius_error_max_mm"] = math.nan
         m["ee_impedance_residual_rms"] = {}
     m["steps"] = int(len(series["state_t"]) - 1)
+    m["samples"] = {k: int(len(series[t])) for k, t in (
+        ("states", "state_t"), ("commands", "cmd_t"), ("task", "task_t"),
+        ("torques", "torque_t"), ("force", "force_t")) if t in series}
     m["sim_time_s"] = _f(series["state_t"][-1])
     m["missed_deadlines"] = _diag(series, contract.SIM_NODE, "missed_deadlines")
     m["rejected_inputs"] = (_diag(series, contract.SIM_NODE, "rejected_commands")

@@ -18,7 +18,19 @@ import ric_msgs_py as contract
 
 
 class Monitor:
-    """A node in a private Context on ``domain_id`` that records the run in memory."""
+    """A node in a private Context on ``domain_id`` that records the run in memory.
+
+    Subscriptions are raw (serialized CDR bytes, no conversion in the callback), so the
+    monitor keeps up with every topic at 1 kHz on a loaded machine; messages are
+    deserialized only when the series are asked for.
+    """
+
+    TOPICS = (
+        (contract.JOINT_STATES, JointState), (contract.EFFORT_COMMANDS, JointState),
+        (contract.CONTROLLER_TOPICS["task_state"], JointState),
+        (contract.CONTROLLER_TOPICS["torques"], JointState),
+        (contract.CONTROLLER_TOPICS["force"], WrenchStamped),
+    )
 
     def __init__(self, domain_id: int) -> None:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -28,47 +40,41 @@ class Monitor:
         self.node = rclpy.create_node("ric_monitor", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        n, t = self.node, contract.CONTROLLER_TOPICS
-        q = contract.RECORD_QOS
-        self.states: list = []
-        self.commands: list = []
-        self.task: list = []
-        self.torques: list = []
-        self.forces: list = []
+        self.types = dict(self.TOPICS)
+        self.raw: dict[str, list] = {topic: [] for topic, _ in self.TOPICS}
+        for topic, msg_type in self.TOPICS:
+            self.node.create_subscription(msg_type, topic, self._recorder(topic),
+                                          contract.RECORD_QOS, raw=True)
         self.diagnostics: dict[str, dict] = {}
         self._diag_seen: dict[str, float] = {}
         self.sim_time = 0.0
         self._last_state_wall = time.monotonic()
-        n.create_subscription(JointState, contract.JOINT_STATES, self._on_state, q)
-        n.create_subscription(JointState, contract.EFFORT_COMMANDS, self._on_command, q)
-        n.create_subscription(JointState, t["task_state"], self._on_task, q)
-        n.create_subscription(JointState, t["torques"], self._on_torques, q)
-        n.create_subscription(WrenchStamped, t["force"], self._on_force, q)
-        n.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diag, 100)
+        self._latest_task = None
+        self.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diag, 100)
 
-    # -- callbacks (msg, info): info carries DDS source and reception timestamps ----------
-    def _on_state(self, msg, info) -> None:
-        stamp = contract.stamp_to_ns(msg.header.stamp)
-        self.states.append((stamp, info["source_timestamp"], list(msg.name),
-                            list(msg.position), list(msg.velocity), list(msg.effort)))
-        self.sim_time = max(self.sim_time, stamp * 1e-9)
-        self._last_state_wall = time.monotonic()
+    def _recorder(self, topic: str):
+        rows = self.raw[topic]
+        if topic == contract.JOINT_STATES:
+            def record(data, info):
+                rows.append((info["received_timestamp"], info["source_timestamp"], data))
+                self._last_state_wall = time.monotonic()
+        else:
+            def record(data, info):
+                rows.append((info["received_timestamp"], info["source_timestamp"], data))
+        return record
 
-    def _on_command(self, msg, info) -> None:
-        self.commands.append((contract.stamp_to_ns(msg.header.stamp),
-                              info["received_timestamp"], list(msg.name), list(msg.effort)))
+    def messages(self, topic: str):
+        """(received ns, source ns, message) of everything recorded on ``topic``."""
+        from rclpy.serialization import deserialize_message
 
-    def _on_task(self, msg) -> None:
-        self.task.append((contract.stamp_to_ns(msg.header.stamp), list(msg.name),
-                          list(msg.position), list(msg.velocity), list(msg.effort)))
+        t = self.types[topic]
+        return [(r, s, deserialize_message(d, t)) for r, s, d in self.raw[topic]]
 
-    def _on_torques(self, msg) -> None:
-        self.torques.append((contract.stamp_to_ns(msg.header.stamp), list(msg.name),
-                             list(msg.effort)))
+    def _last(self, topic: str):
+        from rclpy.serialization import deserialize_message
 
-    def _on_force(self, msg) -> None:
-        f = msg.wrench.force
-        self.forces.append((contract.stamp_to_ns(msg.header.stamp), [f.x, f.y, f.z]))
+        rows = self.raw[topic]
+        return deserialize_message(rows[-1][2], self.types[topic]) if rows else None
 
     def _on_diag(self, msg) -> None:
         for st in msg.status:
@@ -94,15 +100,65 @@ class Monitor:
                 and n.count_publishers(contract.EFFORT_COMMANDS) >= 1
                 and n.count_subscribers(contract.EFFORT_COMMANDS) >= 2)
 
+    def data_flows(self) -> bool:
+        """Every topic of the run has reached the monitor at least once."""
+        return all(self.raw.values())
+
+    def start_simulation(self, timeout: float = 10.0) -> None:
+        """Call the simulator's ~/start service."""
+        from std_srvs.srv import Trigger
+
+        client = self.node.create_client(Trigger, f"/{contract.SIM_NODE}/start")
+        # Forget the handshake traffic: the run starts now at t = 0 (re-sent copies of the
+        # state at t = 0 that still arrive are recorded and merged by stamp).
+        for rows in self.raw.values():
+            rows.clear()
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise RuntimeError("the simulator's ~/start service did not appear")
+            future = client.call_async(Trigger.Request())
+            end = time.monotonic() + timeout
+            while not future.done() and time.monotonic() < end:
+                self.executor.spin_once(timeout_sec=0.01)
+            if not future.done():
+                raise RuntimeError("the simulator did not answer ~/start")
+        finally:
+            self.node.destroy_client(client)
+
+    def last_stamp_ns(self, topic: str) -> int:
+        msg = self._last(topic)
+        return -1 if msg is None else contract.stamp_to_ns(msg.header.stamp)
+
+    def drain(self, t_end_ns: int, timeout: float) -> bool:
+        """Wait until every topic has delivered its message stamped ``t_end_ns``; False if
+        some had not within ``timeout`` wall seconds."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if all(self.last_stamp_ns(t) >= t_end_ns for t in self.raw):
+                return True
+            self.spin(0.02)
+        return False
+
     def stalled_for(self) -> float:
         return time.monotonic() - self._last_state_wall
 
+    def update_sim_time(self) -> float:
+        msg = self._last(contract.JOINT_STATES)
+        if msg is not None:
+            self.sim_time = max(self.sim_time, contract.stamp_to_ns(msg.header.stamp) * 1e-9)
+        return self.sim_time
+
     def crank_progress(self) -> tuple[float, float]:
         """(crank angle turned, target angle turned) [deg] from the controller's topics."""
-        if not self.task:
+        topic = contract.CONTROLLER_TOPICS["task_state"]
+        if not self.raw[topic]:
             return 0.0, 0.0
-        first, last = self.task[0], self.task[-1]
-        return (math.degrees(last[2][0] - first[2][2]), math.degrees(last[2][2] - first[2][2]))
+        from rclpy.serialization import deserialize_message
+
+        first = deserialize_message(self.raw[topic][0][2], JointState)
+        last = deserialize_message(self.raw[topic][-1][2], JointState)
+        phi0 = first.position[2]
+        return math.degrees(last.position[0] - phi0), math.degrees(last.position[2] - phi0)
 
     def collect_final_diagnostics(self, timeout: float) -> None:
         """Wait for one diagnostics message from each node newer than now."""
@@ -115,8 +171,19 @@ class Monitor:
                 return
 
     def series(self) -> dict:
-        return series_from_records(self.states, self.commands, self.task, self.torques,
-                                   self.forces, self.diagnostics)
+        t = contract.CONTROLLER_TOPICS
+        st = lambda m: contract.stamp_to_ns(m.header.stamp)  # noqa: E731
+        states = [(st(m), src, list(m.name), list(m.position), list(m.velocity),
+                   list(m.effort)) for _, src, m in self.messages(contract.JOINT_STATES)]
+        commands = [(st(m), recv, list(m.name), list(m.effort))
+                    for recv, _, m in self.messages(contract.EFFORT_COMMANDS)]
+        task = [(st(m), list(m.name), list(m.position), list(m.velocity), list(m.effort))
+                for _, _, m in self.messages(t["task_state"])]
+        torques = [(st(m), list(m.name), list(m.effort))
+                   for _, _, m in self.messages(t["torques"])]
+        forces = [(st(m), [m.wrench.force.x, m.wrench.force.y, m.wrench.force.z])
+                  for _, _, m in self.messages(t["force"])]
+        return series_from_records(states, commands, task, torques, forces, self.diagnostics)
 
     def close(self) -> None:
         self.executor.shutdown()

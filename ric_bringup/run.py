@@ -141,6 +141,7 @@ def prepare_config(config: str | Path | None = None, mode: str | None = None,
     if mode is not None:
         _set(cfg, "ric_controller", "mode", mode)
     _set(cfg, "ric_sim", "mode", "lockstep" if lockstep else "realtime")
+    _set(cfg, "ric_sim", "wait_for_start", True)
     for node, values in (params or {}).items():
         for name, value in values.items():
             _set(cfg, node, name, value)
@@ -185,11 +186,17 @@ class System:
         return self
 
     def _wait_ready(self) -> None:
+        """Both nodes on the graph and data flowing on every topic (the simulator holds
+        at t = 0 meanwhile); then start the simulation."""
         end = time.monotonic() + self.ready_timeout
         while time.monotonic() < end:
             self.check()
             self.monitor.spin(0.05)
-            if self.monitor.graph_ready():
+            if self.monitor.graph_ready() and self.monitor.data_flows():
+                try:
+                    self.monitor.start_simulation()
+                except RuntimeError as exc:
+                    raise RunError(f"{exc}; logs in {self.out}") from None
                 return
         raise RunError(f"the nodes did not appear on the ROS graph within "
                        f"{self.ready_timeout:.0f} s; logs in {self.out}")
@@ -239,17 +246,19 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         RunError: the nodes did not come up.
     """
     cfg = prepare_config(config, mode, lockstep, params)
-    ctl, sim = node_params(cfg, "ric_controller"), node_params(cfg, "ric_sim")
+    ctl = node_params(cfg, "ric_controller")
     mode = ctl.get("mode", "ric")
     if duration is None:
         duration = ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0
+    _set(cfg, "ric_sim", "stop_at_s", float(duration))
+    sim = node_params(cfg, "ric_sim")
     out = Path(out or Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{mode}")
     wall0 = time.monotonic()
     with System(cfg, out, domain_id, ready_timeout) as system:
         monitor = system.monitor
         started_wall = time.monotonic()
         last_progress = 0.0
-        while monitor.sim_time < duration:
+        while monitor.update_sim_time() < duration:
             system.check()
             monitor.spin(0.02)
             if monitor.stalled_for() > 30.0:
@@ -260,9 +269,13 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
                 progress(monitor.sim_time, *monitor.crank_progress())
                 last_progress = now
         wall = time.monotonic() - started_wall
+        # The simulator holds at the end: wait until everything published has arrived.
+        complete = monitor.drain(round(duration * 1e9), timeout=30.0)
         monitor.collect_final_diagnostics(timeout=2.5)
         system.check()
     metrics = compute_metrics(system.series, ctl, sim, duration)
+    metrics["complete"] = complete and metrics["samples"].get("states", 0) == \
+        metrics["steps"] + 1 and len(set(metrics["samples"].values())) == 1
     metrics["wall_time_s"] = wall
     metrics["realtime_factor"] = duration / wall if wall > 0 else math.nan
     metrics["startup_s"] = started_wall - wall0

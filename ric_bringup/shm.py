@@ -1,9 +1,10 @@
-"""Fast DDS shared-memory files in /dev/shm whose owner process has died.
+"""Fast DDS shared-memory files in /dev/shm that no living process uses any more.
 
-Fast DDS's shared-memory transport keeps, for every segment and port, a file and a
-companion ``<name>_el`` on which the owning process holds an flock while it lives. A
-process that is killed leaves both behind. A file whose ``_el`` lock can be taken belongs
-to no living process and is removed; live processes' files are never touched.
+Fast DDS's shared-memory transport keeps segment and port files in /dev/shm (with a
+companion ``<name>_el`` lock file and, for ports, a ``sem.<name>_mutex`` semaphore). A
+process that is killed leaves them behind. A file is stale when no process maps it
+(``/proc/*/maps``) and, where it has a lock file, nobody holds that lock; only such files
+are removed, so the files of runs still going on are never touched.
 """
 
 from __future__ import annotations
@@ -14,33 +15,66 @@ import time
 from pathlib import Path
 
 SHM_DIR = Path("/dev/shm")
-MIN_AGE_S = 1.0  # a file younger than this may be between creation and locking
+MIN_AGE_S = 1.0  # a file younger than this may be between creation and mapping
+
+
+def _mapped_paths() -> set[str]:
+    paths: set[str] = set()
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            with open(d / "maps") as f:
+                for line in f:
+                    if "/dev/shm/" in line:
+                        paths.add(line.split(None, 5)[-1].strip().removesuffix(" (deleted)"))
+        except OSError:
+            continue
+    return paths
+
+
+def _lock_held(path: Path) -> bool:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return False
+    except OSError:
+        return True
+    finally:
+        os.close(fd)  # closing drops a lock we may have taken
 
 
 def stale_fastdds_files(shm_dir: Path = SHM_DIR, min_age_s: float = MIN_AGE_S) -> list[Path]:
-    """Fast DDS files in ``shm_dir`` whose owner is gone."""
-    stale: list[Path] = []
+    """Fast DDS files in ``shm_dir`` that no living process maps or locks."""
+    mapped = _mapped_paths()
     now = time.time()
-    for el in sorted(shm_dir.glob("fastrtps_*_el")):
-        try:
-            if now - el.stat().st_mtime < min_age_s:
-                continue
-            fd = os.open(el, os.O_RDONLY)
-        except OSError:
+    groups: dict[str, list[Path]] = {}
+    for p in shm_dir.iterdir():
+        name = p.name
+        if name.startswith("sem.fastrtps_") and name.endswith("_mutex"):
+            base = name[len("sem."):-len("_mutex")]
+        elif name.startswith("fastrtps_"):
+            base = name.removesuffix("_el")
+        else:
             continue
+        groups.setdefault(base, []).append(p)
+    stale: list[Path] = []
+    for base, files in groups.items():
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            continue  # held: its owner is alive
-        finally:
-            os.close(fd)  # closing drops a lock we may have taken
-        base = el.with_name(el.name[: -len("_el")])
-        stale += [p for p in (base, el) if p.exists()]
-        if base.name.startswith("fastrtps_port"):
-            mutex = shm_dir / f"sem.{base.name}_mutex"
-            if mutex.exists():
-                stale.append(mutex)
-    return stale
+            if any(now - f.stat().st_mtime < min_age_s for f in files):
+                continue
+        except FileNotFoundError:
+            continue
+        if any(str(f) in mapped for f in files):
+            continue
+        el = shm_dir / f"{base}_el"
+        if el.exists() and _lock_held(el):
+            continue
+        stale += files
+    return sorted(stale)
 
 
 def remove_stale_fastdds_files(shm_dir: Path = SHM_DIR, min_age_s: float = MIN_AGE_S) -> int:

@@ -15,18 +15,15 @@ so the torque has no jump.
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections import Counter, deque
 from dataclasses import dataclass
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -35,6 +32,7 @@ from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
+from ric_msgs_py.process import run_node
 
 from .law import MODES, ControlState, Gains, Target, compute_torque, validate_gains
 from .model import RobotModel
@@ -154,10 +152,11 @@ class ControllerNode(Node):
         self.pub_cmd = self.create_publisher(JointState, contract.EFFORT_COMMANDS,
                                              contract.COMMAND_QOS)
         t = contract.CONTROLLER_TOPICS
-        self.pub_task = self.create_publisher(JointState, t["task_state"], 10)
-        self.pub_force = self.create_publisher(WrenchStamped, t["force"], 10)
-        self.pub_torques = self.create_publisher(JointState, t["torques"], 10)
-        self.pub_compute = self.create_publisher(Float64, t["compute_time"], 10)
+        q = contract.STATE_PUB_QOS
+        self.pub_task = self.create_publisher(JointState, t["task_state"], q)
+        self.pub_force = self.create_publisher(WrenchStamped, t["force"], q)
+        self.pub_torques = self.create_publisher(JointState, t["torques"], q)
+        self.pub_compute = self.create_publisher(Float64, t["compute_time"], q)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.create_subscription(JointState, contract.JOINT_STATES, self._on_state,
                                  contract.CONTROL_QOS)
@@ -325,12 +324,8 @@ class ControllerNode(Node):
         stamp = contract.stamp_to_ns(msg.header.stamp)
         if self._last_t_ns is not None and stamp < self._last_t_ns:
             self._restart(stamp)
-        elif self._last_t_ns is not None and stamp == self._last_t_ns:
-            # The simulator re-sends a state until it is answered; answer it again.
-            if self.last_parts is not None:
-                self.pub_cmd.publish(contract.effort_command_msg(
-                    stamp, self.arm_joints, self._last_tau))
-            return
+        # A state the simulator re-sends (same stamp) is answered again: with dt = 0 the
+        # step is the same computation and changes no state of the controller.
         # A state still waiting for its wrench is superseded by a newer one.
         self._pending_state = (stamp, q, dq)
         if self._wrench is not None and self._wrench[0] == stamp:
@@ -468,27 +463,9 @@ class ControllerNode(Node):
         self.pub_diag.publish(arr)
 
 
+def _spin_once(node: ControllerNode, executor) -> None:
+    executor.spin_once(timeout_sec=0.05)
+
+
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv if argv is None else argv
-    rclpy.init(args=argv)
-    try:
-        try:
-            node = ControllerNode()
-        except ParameterConfigError as exc:
-            print(f"{contract.CONTROLLER_NODE}: invalid {exc}", file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            executor.spin()
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except Exception:  # a callback racing the shutdown of the context
-            if node.context.ok():
-                raise
-        finally:
-            executor.shutdown()
-            node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
-    return 0
+    return run_node(ControllerNode, _spin_once, contract.CONTROLLER_NODE, argv)

@@ -17,7 +17,7 @@ from sensor_msgs.msg import JointState
 __all__ = [
     "CLOCK", "JOINT_STATES", "WRENCH", "EFFORT_COMMANDS", "DIAGNOSTICS", "CONTROLLER_NS",
     "CONTROLLER_TOPICS", "SIM_NODE", "CONTROLLER_NODE", "CRANK_JOINT", "WORLD_FRAME",
-    "CONTROL_QOS", "COMMAND_QOS", "CLOCK_QOS", "RECORD_QOS", "ContractError", "stamp_to_ns", "ns_to_stamp",
+    "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "CLOCK_QOS", "RECORD_QOS", "ContractError", "stamp_to_ns", "ns_to_stamp",
     "joint_state_msg", "parse_joint_state", "effort_command_msg", "parse_effort_command",
     "wrench_msg", "parse_wrench",
 ]
@@ -42,17 +42,24 @@ CONTROLLER_NODE = "ric_controller"
 CRANK_JOINT = "crank_joint"
 WORLD_FRAME = "world"
 
-# State and wrench: RELIABLE so that lockstep never loses a step; KEEP_LAST 1 because a
-# controller only ever wants the newest sample (in lockstep at most one is in flight, in
-# realtime a backlog would only add latency); VOLATILE because a late joiner must not
-# act on old data.
+# Subscribing to state and wrench for control: RELIABLE so that lockstep never loses a
+# step; KEEP_LAST 1 because a controller only ever wants the newest sample (in lockstep at
+# most one is in flight, in realtime a backlog would only add latency); VOLATILE because a
+# late joiner must not act on old data.
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
-# Effort commands: the same, but a queue of 100 so the simulator sees (and counts) every
-# command even when a burst arrives between two of its turns; handling one is cheap and
-# only the newest valid one is applied.
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+# Publishing state, wrench and the controller's quantities: the same, but the writer keeps
+# the last 1000 samples (1 s at 1 kHz), so a reliable recorder that falls behind on a
+# loaded machine still receives every one (a short writer history overwrites samples a
+# slow reader has not acknowledged yet, and the recording would have holes).
+STATE_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE)
+# Effort commands: the same depth, so the simulator sees (and counts) every command even
+# when a burst arrives between two of its turns, and the recorder gets every one;
+# handling one is cheap and only the newest valid one is applied.
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 # /clock: as rclpy's own time source subscribes (newest only, best effort is enough).

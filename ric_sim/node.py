@@ -18,14 +18,11 @@ Modes:
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections import Counter
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from geometry_msgs.msg import WrenchStamped
@@ -34,6 +31,7 @@ from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
+from ric_msgs_py.process import run_node
 
 from .world import CrankWorld, WorldConfig
 
@@ -60,10 +58,17 @@ SIM_PARAMS = SHARED_PARAMS + (
     ParamSpec("rate_hz", 1000.0, "Control rate: states published per simulated second "
               "[Hz].", 10.0, 20000.0, read_only=True),
     ParamSpec("substeps", 1, "Physics steps per control step.", 1, 100, read_only=True),
-    ParamSpec("deadline_s", 0.25, "Lockstep: wall-clock time to wait for the answering "
-              "command before the step applies the fallback [s].", 1e-4, 60.0),
+    ParamSpec("deadline_s", 2.0, "Lockstep: wall-clock time to wait for the answering "
+              "command before the step applies the fallback [s]. A safety net against a "
+              "controller that hangs, generous so that a loaded machine does not change the "
+              "result of a deterministic run.", 1e-4, 60.0),
     ParamSpec("watchdog_s", 0.05, "Realtime: a command answering a state older than this "
               "(simulation time) is dropped and zero torque applied [s].", 1e-4, 10.0),
+    ParamSpec("wait_for_start", False, "Hold at t = 0, re-publishing the initial state, "
+              "until ~/start is called (the orchestrator uses this to start a run only once "
+              "every topic reaches its recorder).", read_only=True),
+    ParamSpec("stop_at_s", 0.0, "Simulation time at which to stop stepping and hold the "
+              "final state [s]; 0: never.", 0.0, 1e9),
     ParamSpec("fallback", "zero", "Torque applied on a missed lockstep deadline: zero, or "
               "hold the last valid command.", choices=("zero", "hold")),
     ParamSpec("crank.inertia", 1e-3, "Crank inertia about its axis [kg m^2].", 1e-6, 10.0,
@@ -118,13 +123,15 @@ class SimNode(Node):
 
         self.pub_clock = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
         self.pub_state = self.create_publisher(JointState, contract.JOINT_STATES,
-                                               contract.CONTROL_QOS)
+                                               contract.STATE_PUB_QOS)
         self.pub_wrench = self.create_publisher(WrenchStamped, contract.WRENCH,
-                                                contract.CONTROL_QOS)
+                                                contract.STATE_PUB_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.create_subscription(JointState, contract.EFFORT_COMMANDS, self._on_command,
                                  contract.COMMAND_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(Trigger, "~/start", self._on_start)
+        self.started = not p["wait_for_start"]
 
         self.k = 0  # index of the published state; its stamp is k * step_ns
         self.rejected: Counter = Counter()
@@ -224,8 +231,31 @@ class SimNode(Node):
         self._newest = (stamp, clamped)
 
     # -- stepping ----------------------------------------------------------------------
+    def _hold(self) -> None:
+        """Not started yet: keep the initial state visible to late subscribers."""
+        if time.monotonic() - self._published_at > 0.05:
+            self.publish_state()
+
+    def _on_start(self, request, response):
+        response.success = not self.started
+        response.message = "started" if not self.started else "already running"
+        self.started = True
+        return response
+
+    @property
+    def finished(self) -> bool:
+        stop = self.params["stop_at_s"]
+        return stop > 0 and self.stamp_ns >= round(stop * 1e9)
+
     def lockstep_poll(self) -> None:
         """Called after every executor turn in lockstep mode."""
+        if self.finished:
+            self._answer = None
+            return
+        if not self.started:
+            self._answer = None
+            self._hold()
+            return
         if self._answer is not None:
             tau, self._answer = self._answer, None
             self._last_valid = tau
@@ -248,6 +278,11 @@ class SimNode(Node):
             self._advance(fallback)
 
     def _realtime_tick(self) -> None:
+        if self.finished:
+            return
+        if not self.started:
+            self._hold()
+            return
         tau = np.zeros(self.world.m)
         fresh = (self._newest is not None and
                  (self.stamp_ns - self._newest[0]) * 1e-9 <= self.params["watchdog_s"])
@@ -293,6 +328,10 @@ class SimNode(Node):
         message = "running"
         if self.watchdog_active:
             level, message = DiagnosticStatus.WARN, "watchdog: stale commands, zero torque"
+        elif self.finished:
+            message = f"finished at t = {self.stamp_ns * 1e-9:.3f} s"
+        elif not self.started:
+            message = "holding at t = 0 until ~/start"
         elif self.mode == "lockstep" and not self._engaged:
             message = "waiting for a controller"
         status = DiagnosticStatus(level=level, name=f"{contract.SIM_NODE}: loop",
@@ -308,39 +347,14 @@ class SimNode(Node):
         return super().destroy_node()
 
 
-def spin(node: SimNode, executor) -> None:
-    """Run the node until its context shuts down."""
-    ctx = node.context
+def spin_once(node: SimNode, executor) -> None:
+    """One turn of the node's loop: serve callbacks, then (lockstep) maybe step."""
     if node.mode == "lockstep":
-        while ctx.ok():
-            executor.spin_once(timeout_sec=0.002)
-            node.lockstep_poll()
+        executor.spin_once(timeout_sec=0.002)
+        node.lockstep_poll()
     else:
-        while ctx.ok():
-            executor.spin_once(timeout_sec=0.1)
+        executor.spin_once(timeout_sec=0.05)
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv if argv is None else argv
-    rclpy.init(args=argv)
-    try:
-        try:
-            node = SimNode()
-        except ParameterConfigError as exc:
-            print(f"{contract.SIM_NODE}: invalid {exc}", file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            spin(node, executor)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except Exception:  # a callback racing the shutdown of the context
-            if node.context.ok():
-                raise
-        finally:
-            executor.shutdown()
-            node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SimNode, spin_once, contract.SIM_NODE, argv)

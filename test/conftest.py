@@ -21,6 +21,15 @@ CONFIG = ROOT / "config"
 PLANAR_URDF = CONFIG / "robots" / "planar4.urdf"
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _clean_shared_memory():
+    """Fast DDS files that processes killed by the tests left in /dev/shm are removed."""
+    yield
+    from ric_bringup.shm import remove_stale_fastdds_files
+
+    remove_stale_fastdds_files()
+
+
 @pytest.fixture(scope="session")
 def domain_id() -> int:
     return _RESERVATION.domain_id

@@ -1,0 +1,122 @@
+"""The experiment end to end through `ric run`: real processes, lockstep, every mode.
+
+The three runs go in parallel, each in its own private domain: that they do not disturb
+each other is part of what is tested.
+"""
+
+import json
+import signal
+import subprocess
+import time
+
+import pytest
+
+from procs import RIC, alive, children, ros_env, wait_for
+
+MODES = ("conventional", "ric", "consistent")
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    base = tmp_path_factory.mktemp("e2e")
+    procs = {mode: subprocess.Popen([RIC, "run", "--mode", mode, "--lockstep", "--out",
+                                     str(base / mode)], env=ros_env(),
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for mode in MODES}
+    results = {}
+    for mode, p in procs.items():
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0, f"ric run --mode {mode} failed:\n{out}\n{err}"
+        results[mode] = {"stdout": out, "metrics": json.loads(
+            (base / mode / "metrics.json").read_text()), "out": base / mode}
+    return results
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_every_mode_turns_the_crank_once(runs, mode):
+    m = runs[mode]["metrics"]
+    assert m["mode"] == mode
+    assert abs(m["crank_angle_final_deg"] - 360.0) <= 1.0
+    assert m["radius_error_max_mm"] < 1.0
+    assert m["missed_deadlines"] == 0 and m["rejected_inputs"] == 0
+    assert m["steps"] == 3000  # 3 s at 1 kHz, one command per state
+    # every topic recorded from t = 0 to the end without a hole
+    assert m["complete"] and set(m["samples"].values()) == {3001}, m["samples"]
+    assert m["finite"]
+
+
+def test_conventional_moves_every_joint(runs):
+    exc = runs["conventional"]["metrics"]["joint_excursion_deg"]
+    assert all(v > 5.0 for v in exc.values()), exc
+
+
+def test_ric_holds_joints_1_and_4_and_moves_2_and_3(runs):
+    m = runs["ric"]["metrics"]
+    exc = m["joint_excursion_deg"]
+    assert exc["joint1"] < 2.0 and exc["joint4"] < 2.0, exc
+    assert exc["joint2"] > 30.0 and exc["joint3"] > 30.0, exc
+    assert m["crank_tracking_max_deg"] < 5.0
+
+
+def test_consistent_tracks_the_crank_exactly(runs):
+    assert runs["consistent"]["metrics"]["crank_tracking_max_deg"] < 0.1
+
+
+def test_metrics_hold_what_a_user_needs(runs):
+    m = runs["ric"]["metrics"]
+    for key in ("crank_angle_final_deg", "crank_tracking_max_deg", "crank_tracking_rms_deg",
+                "radius_error_max_mm", "joint_excursion_deg", "ee_impedance_residual_rms",
+                "steps", "missed_deadlines", "rejected_inputs", "wall_time_s",
+                "realtime_factor", "control_latency_us", "mode", "parameters"):
+        assert key in m, key
+    assert set(m["control_latency_us"]) >= {"p50", "p99"}
+    assert m["parameters"]["ric_controller"]["weight"] == [50.0, 1.0, 1.0, 50.0]
+    # the summary names where the metrics are
+    assert "metrics.json" in runs["ric"]["stdout"]
+
+
+def test_nodes_exit_cleanly_at_the_end(runs):
+    for mode in MODES:
+        codes = json.loads((runs[mode]["out"] / "exit_codes.json").read_text())
+        assert codes == {"ric_sim": 0, "ric_controller": 0}, (mode, codes)
+
+
+def test_lockstep_is_deterministic(runs, tmp_path):
+    p = subprocess.run([RIC, "run", "--mode", "ric", "--lockstep", "--out", str(tmp_path)],
+                       env=ros_env(), capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    again = json.loads((tmp_path / "metrics.json").read_text())
+    first = runs["ric"]["metrics"]
+    for key in ("crank_angle_final_deg", "crank_tracking_max_deg", "crank_tracking_rms_deg",
+                "joint_excursion_deg"):
+        assert again[key] == first[key], key
+
+
+def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
+    p = subprocess.Popen([RIC, "run", "--mode", "ric", "--duration", "60", "--out",
+                          str(tmp_path)], env=ros_env(), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        kids = wait_for(lambda: (lambda c: c if len(c) == 2 else None)(children(p.pid)), 30)
+        assert kids, "ric run did not start its two nodes"
+        ctl = next(pid for pid, cmd in kids.items() if "ric_controller" in cmd)
+        sim = next(pid for pid, cmd in kids.items() if "ric_sim" in cmd)
+        # let it run until the controller is answering
+        assert wait_for(lambda: "t = " in (tmp_path / "ric_controller.log").read_text()
+                        or (tmp_path / "ric_controller.log").stat().st_size > 0, 30)
+        time.sleep(2.0)
+        import os
+
+        os.kill(ctl, signal.SIGKILL)
+        out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode != 0
+    assert "ric_controller stopped unexpectedly (killed by SIGKILL)" in err, err
+    assert not alive(sim), "the simulator outlived the orchestrator"
+    assert not alive(ctl)
+    # the killed process's shared-memory files were cleaned up by the orchestrator
+    from ric_bringup.shm import stale_fastdds_files
+
+    assert stale_fastdds_files(min_age_s=0.0) == []
