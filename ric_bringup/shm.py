@@ -15,7 +15,8 @@ import time
 from pathlib import Path
 
 SHM_DIR = Path("/dev/shm")
-MIN_AGE_S = 1.0  # a file younger than this may be between creation and mapping
+MIN_AGE_S = 0.0
+RECHECK_S = 0.2  # a file found stale twice this far apart is not one being created
 
 
 def _mapped_paths() -> set[str]:
@@ -78,9 +79,16 @@ def stale_fastdds_files(shm_dir: Path = SHM_DIR, min_age_s: float = MIN_AGE_S) -
 
 
 def remove_stale_fastdds_files(shm_dir: Path = SHM_DIR, min_age_s: float = MIN_AGE_S) -> int:
-    """Remove :func:`stale_fastdds_files`; the number of files removed."""
+    """Remove the files that :func:`stale_fastdds_files` finds twice, ``RECHECK_S`` apart
+    (a process may be between creating a file and mapping or locking it); the number of
+    files removed."""
+    first = stale_fastdds_files(shm_dir, min_age_s)
+    if not first:
+        return 0
+    time.sleep(RECHECK_S)
+    again = set(stale_fastdds_files(shm_dir, min_age_s))
     n = 0
-    for p in stale_fastdds_files(shm_dir, min_age_s):
+    for p in (p for p in first if p in again):
         try:
             p.unlink()
             n += 1
