@@ -20,9 +20,13 @@ RECHECK_S = 0.2  # a file found stale twice this far apart is not one being crea
 
 
 def _mapped_paths() -> set[str]:
+    """/dev/shm files mapped by any process but this one. Fast DDS keeps the segments of
+    peers mapped after its own participants are gone, so this process's mappings say
+    nothing; its live segments are still protected by the locks it holds."""
     paths: set[str] = set()
+    me = str(os.getpid())
     for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
+        if not d.name.isdigit() or d.name == me:
             continue
         try:
             with open(d / "maps") as f:
