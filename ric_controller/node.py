@@ -101,9 +101,10 @@ def format_errors(errors: list[tuple[str, str]]) -> str:
 
 @dataclass
 class _Blend:
-    """A first-order transition from ``old`` gains/mode to the live target."""
+    """A first-order transition from ``old`` gains/mode and ``old_q_d`` to the live target."""
 
     old: Gains
+    old_q_d: np.ndarray
     started_ns: int
 
 
@@ -242,8 +243,9 @@ class ControllerNode(Node):
                 changed.add(prm.name)
         if changed & {*GAIN_PARAMS, "mode", "singularity_damping", "q_d_deg"}:
             now = self._last_t_ns or 0
-            self.blend = _Blend(old=self._blended_gains(now), started_ns=now)
-            self._blend_q_d_old = self._blended_q_d(now)
+            # Start from where the law is now (possibly mid-way through an earlier blend).
+            self.blend = _Blend(old=self._blended_gains(now), old_q_d=self._blended_q_d(now),
+                                started_ns=now)
             self.gains = self._gains_from(self.params)
             self.q_d = self._q_d_from(self.params)
         if "torque_limits" in changed:
@@ -280,7 +282,7 @@ class ControllerNode(Node):
         a = self._alpha(t_ns)
         if a >= 1.0 or self.blend is None:
             return self.q_d
-        return (1 - a) * self._blend_q_d_old + a * self.q_d
+        return (1 - a) * self.blend.old_q_d + a * self.q_d
 
     # -- trajectory --------------------------------------------------------------------
     def _new_trajectory(self, phi_0: float, t_start: float) -> CrankTrajectory:

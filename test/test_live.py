@@ -1,0 +1,203 @@
+"""A running system in realtime mode, inspected and retuned through the ROS 2 graph and
+parameter services (the ones `ros2 node/topic/param` use)."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+
+import ric_msgs_py as contract
+from ric_bringup.run import System, prepare_config
+
+Q0_DEG = [90.0, 30.0, -110.0, -40.0]
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    cfg = prepare_config(mode="ric", lockstep=False)
+    with System(cfg, tmp_path_factory.mktemp("live")) as system:
+        yield system
+
+
+@pytest.fixture(scope="module")
+def params(live):
+    client = AsyncParameterClient(live.monitor.node, contract.CONTROLLER_NODE)
+    assert client.wait_for_services(timeout_sec=10.0)
+    return client
+
+
+def wait(live, future, timeout=10.0):
+    end = time.monotonic() + timeout
+    while not future.done() and time.monotonic() < end:
+        live.monitor.spin(0.01)
+    assert future.done(), "no answer from the parameter service"
+    return future.result()
+
+
+def get(live, params, name):
+    return wait(live, params.get_parameters([name])).values[0]
+
+
+def _pv(pv):
+    """The Python value of a rcl_interfaces/ParameterValue."""
+    t = pv.type
+    return {1: pv.bool_value, 2: pv.integer_value, 3: pv.double_value, 4: pv.string_value,
+            8: list(pv.double_array_value)}.get(t)
+
+
+def settle(live, sim_seconds):
+    t0 = live.monitor.update_sim_time()
+    end = time.monotonic() + 60
+    while live.monitor.update_sim_time() < t0 + sim_seconds and time.monotonic() < end:
+        live.check()
+        live.monitor.spin(0.02)
+
+
+def torques(live, last_n):
+    rows = live.monitor.raw[contract.CONTROLLER_TOPICS["torques"]][-last_n:]
+    msgs = [deserialize_message(r[2], JointState) for r in rows]
+    vals = np.array([m.effort for m in msgs])
+    return vals[:, 12:16], vals[:, 0:4]  # tau_joint, tau sent
+
+
+def test_graph_shows_both_nodes_topics_and_parameter_services(live):
+    n = live.monitor.node
+    settle(live, 0.1)
+    names = {name for name, ns in n.get_node_names_and_namespaces()}
+    assert {contract.SIM_NODE, contract.CONTROLLER_NODE} <= names
+    topics = dict(n.get_topic_names_and_types())
+    expected = {
+        contract.CLOCK: "rosgraph_msgs/msg/Clock",
+        contract.JOINT_STATES: "sensor_msgs/msg/JointState",
+        contract.WRENCH: "geometry_msgs/msg/WrenchStamped",
+        contract.EFFORT_COMMANDS: "sensor_msgs/msg/JointState",
+        contract.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+        contract.CONTROLLER_TOPICS["task_state"]: "sensor_msgs/msg/JointState",
+        contract.CONTROLLER_TOPICS["force"]: "geometry_msgs/msg/WrenchStamped",
+        contract.CONTROLLER_TOPICS["torques"]: "sensor_msgs/msg/JointState",
+        contract.CONTROLLER_TOPICS["compute_time"]: "std_msgs/msg/Float64",
+    }
+    for topic, type_name in expected.items():
+        assert topics.get(topic) == [type_name], (topic, topics.get(topic))
+    for node in (contract.SIM_NODE, contract.CONTROLLER_NODE):
+        services = {s for s, _ in n.get_service_names_and_types_by_node(node, "/")}
+        for srv in ("get_parameters", "set_parameters", "set_parameters_atomically",
+                    "describe_parameters", "list_parameters", "get_parameter_types"):
+            assert f"/{node}/{srv}" in services, (node, srv)
+    assert f"/{contract.SIM_NODE}/reset" in {
+        s for s, _ in n.get_service_names_and_types_by_node(contract.SIM_NODE, "/")}
+    assert f"/{contract.CONTROLLER_NODE}/start_turn" in {
+        s for s, _ in n.get_service_names_and_types_by_node(contract.CONTROLLER_NODE, "/")}
+
+
+def test_state_rate_matches_the_configuration(live):
+    rows = live.monitor.raw[contract.JOINT_STATES]
+    settle(live, 0.2)
+    n0, w0 = len(rows), time.monotonic()
+    live.monitor.spin(1.0)
+    n1, w1 = len(rows), time.monotonic()
+    rate = (n1 - n0) / (w1 - w0)
+    # 1 kHz configured; behaviour, not speed: loosely, and exactly in simulation time
+    assert 300.0 < rate < 1300.0, rate
+    stamps = [contract.stamp_to_ns(deserialize_message(r[2], JointState).header.stamp)
+              for r in rows[n0:n1]]
+    assert set(np.diff(stamps)) == {1_000_000}
+
+
+def test_every_parameter_is_described(live, params):
+    names = wait(live, params.list_parameters()).result.names
+    for name in ("mode", "M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight",
+                 "q_d_deg", "trajectory.t_f", "force_filter_tau_s", "gain_blend_tau_s",
+                 "singularity_damping", "torque_limits", "input_timeout_s"):
+        assert name in names, name
+    descs = wait(live, params.describe_parameters(list(names))).descriptors
+    for d in descs:
+        if d.name == "use_sim_time":
+            continue
+        assert d.description, f"{d.name} has no description"
+    by_name = {d.name: d for d in descs}
+    rng = by_name["force_filter_tau_s"].floating_point_range[0]
+    assert (rng.from_value, rng.to_value) == (0.0, 10.0)
+    assert "conventional" in by_name["mode"].description
+
+
+@pytest.mark.parametrize("name,bad,why", [
+    ("K_e", [math.nan, 10.0], "must be finite"),
+    ("weight", [1.0, 1.0, 1.0], "needs 4 values, got 3"),
+    ("K_j_des", [-1000.0, 100.0, 100.0, 1000.0], "every value must be >= 0.0"),
+    ("mode", "admittance", "must be one of ['conventional', 'ric', 'consistent']"),
+    ("M_e", [0.0, 0.1], "M_e must be positive definite"),
+])
+def test_invalid_values_are_refused_with_a_reason_and_change_nothing(live, params, name, bad,
+                                                                     why):
+    before = _pv(get(live, params, name))
+    result = wait(live, params.set_parameters([Parameter(name, value=bad)])).results[0]
+    assert not result.successful
+    assert why in result.reason, result.reason
+    assert _pv(get(live, params, name)) == before
+
+
+def test_wrong_type_is_refused(live, params):
+    result = wait(live, params.set_parameters([Parameter("K_e", value="stiff")])).results[0]
+    assert not result.successful and result.reason
+
+
+def test_atomic_request_with_one_bad_value_changes_nothing(live, params):
+    before_ke = _pv(get(live, params, "K_e"))
+    before_w = _pv(get(live, params, "weight"))
+    result = wait(live, params.set_parameters_atomically([
+        Parameter("K_e", value=[30.0, 12.0]), Parameter("weight", value=[50.0, 1.0, -1.0, 50.0]),
+    ])).result
+    assert not result.successful
+    assert "weight" in result.reason
+    assert _pv(get(live, params, "K_e")) == before_ke
+    assert _pv(get(live, params, "weight")) == before_w
+
+
+def joint_positions(live, since_row):
+    rows = live.monitor.raw[contract.JOINT_STATES][since_row:]
+    return np.array([deserialize_message(r[2], JointState).position[:4] for r in rows])
+
+
+def test_valid_change_reaches_the_torques_smoothly(live, params):
+    settle(live, max(0.05, 2.6 - live.monitor.update_sim_time()))  # after the turn, at rest
+    before, _ = torques(live, 100)
+    n_before = len(live.monitor.raw[contract.CONTROLLER_TOPICS["torques"]])
+    s_before = len(live.monitor.raw[contract.JOINT_STATES])
+    q_start = joint_positions(live, s_before - 1)[-1]
+    q_d = [Q0_DEG[0] + 2.0, *Q0_DEG[1:]]
+    result = wait(live, params.set_parameters([Parameter("q_d_deg", value=q_d)])).results[0]
+    assert result.successful, result.reason
+    assert _pv(get(live, params, "q_d_deg")) == q_d
+    settle(live, 0.8)
+    rows = live.monitor.raw[contract.CONTROLLER_TOPICS["torques"]]
+    after = np.array([deserialize_message(r[2], JointState).effort
+                      for r in rows[n_before - 1:]])[:, 12:16]
+    peak = np.abs(after - before[-1]).max()
+    # The new θ_d pulls joint 1 through the null space: a joint torque appears ...
+    assert peak > 1.0, f"tau_joint changed by only {peak} Nm"
+    # ... without a step between two consecutive control steps (first-order blend) ...
+    assert np.abs(np.diff(after, axis=0)).max() < 0.2 * peak
+    # ... and joint 1 moves toward its new desired angle.
+    q_end = joint_positions(live, s_before)[-1]
+    assert math.degrees(q_end[0] - q_start[0]) > 1.0
+
+
+def test_mode_change_takes_effect(live, params):
+    tau_joint, _ = torques(live, 20)
+    assert np.abs(tau_joint).max() > 0.0  # ric: a (small, at rest) joint torque
+    result = wait(live, params.set_parameters([Parameter("mode", value="conventional")]))
+    assert result.results[0].successful
+    settle(live, 0.8)
+    tau_joint, _ = torques(live, 20)
+    np.testing.assert_array_equal(tau_joint, 0.0)  # conventional: none at all
+    result = wait(live, params.set_parameters([Parameter("mode", value="ric")]))
+    assert result.results[0].successful
+    settle(live, 0.8)
+    tau_joint, _ = torques(live, 20)
+    assert np.abs(tau_joint).max() > 0.0
