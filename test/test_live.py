@@ -164,28 +164,41 @@ def joint_positions(live, since_row):
     return np.array([deserialize_message(r[2], JointState).position[:4] for r in rows])
 
 
-def test_valid_change_reaches_the_torques_smoothly(live, params):
-    settle(live, max(0.05, 2.6 - live.monitor.update_sim_time()))  # after the turn, at rest
-    before, _ = torques(live, 100)
-    n_before = len(live.monitor.raw[contract.CONTROLLER_TOPICS["torques"]])
-    s_before = len(live.monitor.raw[contract.JOINT_STATES])
-    q_start = joint_positions(live, s_before - 1)[-1]
-    q_d = [Q0_DEG[0] + 2.0, *Q0_DEG[1:]]
-    result = wait(live, params.set_parameters([Parameter("q_d_deg", value=q_d)])).results[0]
-    assert result.successful, result.reason
+def set_ok(live, params, **values):
+    result = wait(live, params.set_parameters([Parameter(k, value=v)
+                                               for k, v in values.items()]))
+    for r in result.results:
+        assert r.successful, r.reason
+
+
+def largest_step(live, params, q_d):
+    """Set θ_d and return (largest one-step change of τ_joint over the next 50 commands,
+    joint angles before and after 0.8 s)."""
+    topic = contract.CONTROLLER_TOPICS["torques"]
+    n0 = len(live.monitor.raw[topic])
+    s0 = len(live.monitor.raw[contract.JOINT_STATES])
+    q_before = joint_positions(live, s0 - 1)[-1]
+    set_ok(live, params, q_d_deg=q_d)
     assert _pv(get(live, params, "q_d_deg")) == q_d
     settle(live, 0.8)
-    rows = live.monitor.raw[contract.CONTROLLER_TOPICS["torques"]]
-    after = np.array([deserialize_message(r[2], JointState).effort
-                      for r in rows[n_before - 1:]])[:, 12:16]
-    peak = np.abs(after - before[-1]).max()
-    # The new θ_d pulls joint 1 through the null space: a joint torque appears ...
-    assert peak > 1.0, f"tau_joint changed by only {peak} Nm"
-    # ... without a step between two consecutive control steps (first-order blend) ...
-    assert np.abs(np.diff(after, axis=0)).max() < 0.2 * peak
-    # ... and joint 1 moves toward its new desired angle.
-    q_end = joint_positions(live, s_before)[-1]
-    assert math.degrees(q_end[0] - q_start[0]) > 1.0
+    rows = live.monitor.raw[topic][n0 - 1:n0 + 50]
+    tj = np.array([deserialize_message(r[2], JointState).effort for r in rows])[:, 12:16]
+    return np.abs(np.diff(tj, axis=0)).max(), q_before, joint_positions(live, s0)[-1]
+
+
+def test_valid_change_reaches_the_torques_smoothly(live, params):
+    settle(live, max(0.05, 2.6 - live.monitor.update_sim_time()))  # after the turn, at rest
+    # Without blending, moving θ_d by 1 degree steps the joint torque at once ...
+    set_ok(live, params, gain_blend_tau_s=0.0)
+    step_raw, q0, q1 = largest_step(live, params, [Q0_DEG[0] + 1.0, *Q0_DEG[1:]])
+    assert step_raw > 5.0, f"tau_joint stepped by only {step_raw} Nm"
+    # ... and the new θ_d pulls joint 1 toward it through the null space.
+    assert math.degrees(q1[0] - q0[0]) > 0.5
+    # With the blend, the same change back arrives in small steps.
+    set_ok(live, params, gain_blend_tau_s=0.05)
+    step_blended, q1, q2 = largest_step(live, params, list(Q0_DEG))
+    assert step_blended < 0.25 * step_raw, (step_blended, step_raw)
+    assert math.degrees(q2[0] - q1[0]) < -0.5
 
 
 def test_mode_change_takes_effect(live, params):

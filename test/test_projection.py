@@ -17,6 +17,14 @@ def full_rank_J(seed, l, m):
     return J
 
 
+def usable_weights(w, m):
+    """The first m weights; cases whose spread makes J W⁻² Jᵀ too ill-conditioned for a
+    1e-9 check in double precision are skipped (the paper's spread is 50)."""
+    w = np.array(w[:m])
+    assume(w.max() / w.min() < 1e3)
+    return w
+
+
 def literal_eq16(J, w):
     """Eq. (16) as printed: Γ = I − {J⁺ (W⁻¹ J⁺)⁺ W⁻¹}ᵀ, with pseudo-inverses."""
     Winv = np.diag(1.0 / w)
@@ -52,7 +60,7 @@ def brute_force_minimiser(J, w, M_des):
 def test_eq16_satisfies_conditions_9_to_11(lm, seed, w):
     l, m = lm
     J = full_rank_J(seed, l, m)
-    w = np.array(w[:m])
+    w = usable_weights(w, m)
     Gamma = paper_projector(J, w)
     rng = np.random.default_rng(seed + 1)
     for _ in range(3):  # M_j*, B_j*, K_j*: any matrix, (9)-(11) alike
@@ -66,8 +74,7 @@ def test_eq16_satisfies_conditions_9_to_11(lm, seed, w):
 def test_eq16_is_the_weighted_least_squares_optimum(lm, seed, w):
     l, m = lm
     J = full_rank_J(seed, l, m)
-    w = np.array(w[:m])
-    assume(w.max() / w.min() < 1e3)
+    w = usable_weights(w, m)
     M_des = np.diag(np.random.default_rng(seed + 2).uniform(1e-4, 10.0, m))
     expected = brute_force_minimiser(J, w, M_des)
     got = paper_projector(J, w) @ M_des
