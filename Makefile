@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # DDS traffic stays on this machine; the test fixtures also pick private domain ids.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: test bench venv clean
+.PHONY: demo test bench venv clean
 
 venv: $(STAMP)
 
@@ -16,6 +16,10 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/python -m pip install --quiet --upgrade pip
 	$(VENV)/bin/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
+
+## Run the paper's experiment headless (lockstep, mode ric) and write its results.
+demo: $(STAMP)
+	$(VENV)/bin/ric run --mode ric --out runs/demo
 
 ## Run the whole test suite.
 test: $(STAMP)

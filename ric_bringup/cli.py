@@ -35,10 +35,14 @@ def _run(args) -> int:
     sim_mode = "realtime" if args.realtime else "lockstep"
     print(f"ric run: {args.mode or 'mode from ' + str(args.config or 'config/crank_task.yaml')}"
           f", {sim_mode}", flush=True)
+    def ready(system):
+        print(f"nodes up in ROS domain {system.domain_id} (discovery: this machine only); "
+              f"logs in {system.out}", flush=True)
+
     try:
         m = run(config=args.config, mode=args.mode, lockstep=not args.realtime,
                 duration=args.duration, out=args.out, domain_id=args.domain_id,
-                progress=progress)
+                progress=progress, on_ready=ready)
     except Interrupted as exc:
         print(f"\nric run: {exc}; nodes stopped", file=sys.stderr)
         return 130
@@ -48,8 +52,14 @@ def _run(args) -> int:
     if tty:
         print()
     print(format_summary(m))
-    out = args.out or "runs"
-    print(f"metrics: {m.get('out', out)}/metrics.json")
+    print(f"metrics: {m['out']}/metrics.json")
+    return 0
+
+
+def _params(args) -> int:
+    from .docs import parameter_table
+
+    print(parameter_table())
     return 0
 
 
@@ -72,6 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="output folder (default runs/<time>-<mode>)")
     r.add_argument("--domain-id", type=int, help="ROS domain id (default: a free private one)")
     r.set_defaults(func=_run)
+    p_ = sub.add_parser("params", help="print the table of every node parameter (Markdown)")
+    p_.set_defaults(func=_params)
     s = sub.add_parser("sim", help="run the simulator node alone (arguments after 'sim' "
                                    "go to the node, e.g. --ros-args --params-file F)",
                        add_help=False)

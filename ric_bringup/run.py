@@ -228,7 +228,7 @@ class System:
 def run(config: str | Path | None = None, mode: str | None = None, lockstep: bool = True,
         duration: float | None = None, out: str | Path | None = None,
         params: dict | None = None, domain_id: int | None = None, progress=None,
-        ready_timeout: float = READY_TIMEOUT_S) -> dict:
+        ready_timeout: float = READY_TIMEOUT_S, on_ready=None) -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
     Args:
@@ -240,6 +240,7 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         params: extra parameters, {node: {name: value}} (dotted names for groups).
         domain_id: ROS domain id; None: a free private one.
         progress: callable(sim_time, crank_deg, target_deg) called about twice a second.
+        on_ready: callable(system) called once the nodes are up, before t = 0.
     Raises:
         NodeCrashed: a node exited during the run (the other one is stopped first).
         Interrupted: SIGINT/SIGTERM arrived (the nodes are stopped first).
@@ -255,6 +256,8 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     out = Path(out or Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{mode}")
     wall0 = time.monotonic()
     with System(cfg, out, domain_id, ready_timeout) as system:
+        if on_ready is not None:
+            on_ready(system)
         monitor = system.monitor
         started_wall = time.monotonic()
         last_progress = 0.0
