@@ -34,8 +34,8 @@ def impedance_residual(series: dict, ctl: dict) -> np.ndarray:
 def truncate(series: dict, t_end: float) -> dict:
     """The series restricted to simulation time <= ``t_end``."""
     out = dict(series)
-    for time_key, keys in (("state_t", ("state_src_ns", "q", "dq", "effort", "crank")),
-                           ("cmd_t", ("cmd_recv_ns", "cmd_effort")),
+    for time_key, keys in (("state_t", ("q", "dq", "effort", "crank")),
+                           ("cmd_t", ("cmd_effort",)),
                            ("task_t", ("x", "x_d", "dx", "xdot", "dx_d", "f_task", "ddx_d")),
                            ("torque_t", ("tau", "tau_effector", "tau_comp", "tau_joint")),
                            ("force_t", ("force",))):
@@ -88,15 +88,16 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
 
 
 def latency_us(series: dict) -> dict:
-    """State published by the simulator → its command received (DDS timestamps) [µs]."""
-    if "cmd_t" not in series:
-        return {"p50": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
-    src = dict(zip(np.round(series["state_t"] * 1e9).astype(np.int64), series["state_src_ns"]))
-    lat = [(recv - src[k]) * 1e-3
-           for k, recv in zip(np.round(series["cmd_t"] * 1e9).astype(np.int64),
-                              series["cmd_recv_ns"]) if k in src]
-    if not lat:
-        return {"p50": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
-    a = np.array(lat)
-    return {"p50": _f(np.percentile(a, 50)), "p99": _f(np.percentile(a, 99)),
-            "max": _f(a.max()), "n": int(a.size)}
+    """State published → its command received at the simulator [µs], as the simulator
+    measured it over the whole run (its last diagnostics)."""
+    d = series.get("diagnostics", {}).get(f"{contract.SIM_NODE}: loop", {})
+
+    def val(key):
+        try:
+            return float(d[key])
+        except (KeyError, ValueError):
+            return math.nan
+
+    return {"p50": val("latency_us_p50"), "p99": val("latency_us_p99"),
+            "max": val("latency_us_max"), "n": int(val("latency_samples") or 0)
+            if not math.isnan(val("latency_samples")) else 0}

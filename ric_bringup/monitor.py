@@ -10,11 +10,11 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
+from ric_msgs_py.process import make_executor
 
 
 class Monitor:
@@ -38,7 +38,7 @@ class Monitor:
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("ric_monitor", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
         self.types = dict(self.TOPICS)
         self.raw: dict[str, list] = {topic: [] for topic, _ in self.TOPICS}
@@ -55,26 +55,26 @@ class Monitor:
     def _recorder(self, topic: str):
         rows = self.raw[topic]
         if topic == contract.JOINT_STATES:
-            def record(data, info):
-                rows.append((info["received_timestamp"], info["source_timestamp"], data))
+            def record(data):
+                rows.append((time.time_ns(), data))
                 self._last_state_wall = time.monotonic()
         else:
-            def record(data, info):
-                rows.append((info["received_timestamp"], info["source_timestamp"], data))
+            def record(data):
+                rows.append((time.time_ns(), data))
         return record
 
     def messages(self, topic: str):
-        """(received ns, source ns, message) of everything recorded on ``topic``."""
+        """(received wall ns, message) of everything recorded on ``topic``."""
         from rclpy.serialization import deserialize_message
 
         t = self.types[topic]
-        return [(r, s, deserialize_message(d, t)) for r, s, d in self.raw[topic]]
+        return [(r, deserialize_message(d, t)) for r, d in self.raw[topic]]
 
     def _last(self, topic: str):
         from rclpy.serialization import deserialize_message
 
         rows = self.raw[topic]
-        return deserialize_message(rows[-1][2], self.types[topic]) if rows else None
+        return deserialize_message(rows[-1][1], self.types[topic]) if rows else None
 
     def _on_diag(self, msg) -> None:
         for st in msg.status:
@@ -155,8 +155,8 @@ class Monitor:
             return 0.0, 0.0
         from rclpy.serialization import deserialize_message
 
-        first = deserialize_message(self.raw[topic][0][2], JointState)
-        last = deserialize_message(self.raw[topic][-1][2], JointState)
+        first = deserialize_message(self.raw[topic][0][1], JointState)
+        last = deserialize_message(self.raw[topic][-1][1], JointState)
         phi0 = first.position[2]
         return math.degrees(last.position[0] - phi0), math.degrees(last.position[2] - phi0)
 
@@ -173,16 +173,16 @@ class Monitor:
     def series(self) -> dict:
         t = contract.CONTROLLER_TOPICS
         st = lambda m: contract.stamp_to_ns(m.header.stamp)  # noqa: E731
-        states = [(st(m), src, list(m.name), list(m.position), list(m.velocity),
-                   list(m.effort)) for _, src, m in self.messages(contract.JOINT_STATES)]
-        commands = [(st(m), recv, list(m.name), list(m.effort))
-                    for recv, _, m in self.messages(contract.EFFORT_COMMANDS)]
+        states = [(st(m), list(m.name), list(m.position), list(m.velocity), list(m.effort))
+                  for _, m in self.messages(contract.JOINT_STATES)]
+        commands = [(st(m), list(m.name), list(m.effort))
+                    for _, m in self.messages(contract.EFFORT_COMMANDS)]
         task = [(st(m), list(m.name), list(m.position), list(m.velocity), list(m.effort))
-                for _, _, m in self.messages(t["task_state"])]
+                for _, m in self.messages(t["task_state"])]
         torques = [(st(m), list(m.name), list(m.effort))
-                   for _, _, m in self.messages(t["torques"])]
+                   for _, m in self.messages(t["torques"])]
         forces = [(st(m), [m.wrench.force.x, m.wrench.force.y, m.wrench.force.z])
-                  for _, _, m in self.messages(t["force"])]
+                  for _, m in self.messages(t["force"])]
         return series_from_records(states, commands, task, torques, forces, self.diagnostics)
 
     def close(self) -> None:
@@ -204,30 +204,28 @@ def _dedupe(rows):
 def series_from_records(states, commands, task, torques, forces, diagnostics) -> dict:
     """Arrays of a run, one row per simulation stamp (re-sent duplicates dropped).
 
-    Keys: state_t (N,), joint_names, q, dq, effort (N, m), crank (N,), state_src_ns (N,);
-    cmd_t, cmd_recv_ns (K,), cmd_effort (K, m); task_t (K,), task_names, x, x_d, dx,
+    Keys: state_t (N,), joint_names, q, dq, effort (N, m), crank (N,);
+    cmd_t (K,), cmd_effort (K, m); task_t (K,), task_names, x, x_d, dx,
     xdot, dx_d, f_task (K, l); torque_t, tau, tau_effector, tau_comp, tau_joint (K, m);
     force_t, force (K, 3); diagnostics {status name: {key: value}}.
     """
     s: dict = {"diagnostics": diagnostics}
     states = _dedupe(states)
     if states:
-        names = states[0][2]
+        names = states[0][1]
         arm = [i for i, n in enumerate(names) if n != contract.CRANK_JOINT]
         ci = names.index(contract.CRANK_JOINT) if contract.CRANK_JOINT in names else None
         s["joint_names"] = [names[i] for i in arm]
         s["state_t"] = np.array([r[0] for r in states]) * 1e-9
-        s["state_src_ns"] = np.array([r[1] for r in states], dtype=np.int64)
-        s["q"] = np.array([[r[3][i] for i in arm] for r in states])
-        s["dq"] = np.array([[r[4][i] for i in arm] for r in states])
-        s["effort"] = np.array([[r[5][i] for i in arm] for r in states])
-        s["crank"] = (np.array([r[3][ci] for r in states]) if ci is not None
+        s["q"] = np.array([[r[2][i] for i in arm] for r in states])
+        s["dq"] = np.array([[r[3][i] for i in arm] for r in states])
+        s["effort"] = np.array([[r[4][i] for i in arm] for r in states])
+        s["crank"] = (np.array([r[2][ci] for r in states]) if ci is not None
                       else np.zeros(len(states)))
     commands = _dedupe(commands)
     if commands:
         s["cmd_t"] = np.array([r[0] for r in commands]) * 1e-9
-        s["cmd_recv_ns"] = np.array([r[1] for r in commands], dtype=np.int64)
-        s["cmd_effort"] = np.array([r[3] for r in commands])
+        s["cmd_effort"] = np.array([r[2] for r in commands])
     task = _dedupe(task)
     if task:
         l = len(task[0][1]) // 3

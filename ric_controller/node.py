@@ -90,6 +90,10 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
                   "URDF's effort limits.", length=m, allow_empty=True, low=0.0),
         ParamSpec("input_timeout_s", 0.1, "Wall-clock time without a valid state after which "
                   "the controller reports a stale state in /diagnostics [s].", 1e-3, 60.0),
+        ParamSpec("max_state_lag_s", 0.001, "A state older than the newest simulation time "
+                  "on /clock by more than this is skipped, not answered: in realtime a "
+                  "controller that fell behind catches up instead of answering old states "
+                  "[s].", 0.0, 10.0),
         ParamSpec("publish_internals", True, "Publish the computed quantities on "
                   "/ric_controller/* (task state, force, torque parts, compute time)."),
     )
@@ -147,6 +151,7 @@ class ControllerNode(Node):
         self.limits = self._limits_from(self.params)
         self.trajectory = self._new_trajectory(self.phi_initial,
                                                self.params["trajectory.start_s"])
+        self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
@@ -168,6 +173,7 @@ class ControllerNode(Node):
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
 
         self.rejected: Counter = Counter()
+        self.skipped_late_states = 0
         self.steps = 0
         self.non_finite_torques = 0
         self.clamped_torques = 0
@@ -250,6 +256,7 @@ class ControllerNode(Node):
             self.q_d = self._q_d_from(self.params)
         if "torque_limits" in changed:
             self.limits = self._limits_from(self.params)
+        self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
         self.get_logger().info("parameters changed: " + ", ".join(sorted(changed)))
 
     # -- blending ----------------------------------------------------------------------
@@ -326,6 +333,9 @@ class ControllerNode(Node):
         stamp = contract.stamp_to_ns(msg.header.stamp)
         if self._last_t_ns is not None and stamp < self._last_t_ns:
             self._restart(stamp)
+        elif stamp < self.get_clock().now().nanoseconds - self._max_lag_ns:
+            self.skipped_late_states += 1
+            return
         # A state the simulator re-sends (same stamp) is answered again: with dt = 0 the
         # step is the same computation and changes no state of the controller.
         # A state still waiting for its wrench is superseded by a newer one.
@@ -438,6 +448,7 @@ class ControllerNode(Node):
             "compute_us_p99": f"{np.percentile(us, 99):.1f}",
             "rejected_inputs": sum(self.rejected.values()),
             **{f"rejected_{k}": v for k, v in sorted(self.rejected.items())},
+            "skipped_late_states": self.skipped_late_states,
             "non_finite_torques": self.non_finite_torques,
             "clamped_torques": self.clamped_torques,
             "state_age_s": f"{stale:.3f}",

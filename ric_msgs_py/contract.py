@@ -43,10 +43,10 @@ CRANK_JOINT = "crank_joint"
 WORLD_FRAME = "world"
 
 # Subscribing to state and wrench for control: RELIABLE so that lockstep never loses a
-# step; KEEP_LAST 1 because a controller only ever wants the newest sample (in lockstep at
-# most one is in flight, in realtime a backlog would only add latency); VOLATILE because a
-# late joiner must not act on old data.
-CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+# step; a queue of 100 so that every sample is seen and a bad one counted even in a
+# burst (the controller itself skips states that fell behind the clock, so a backlog in
+# realtime adds no latency); VOLATILE because a late joiner must not act on old data.
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 # Publishing state, wrench and the controller's quantities: the same, but the writer keeps

@@ -26,12 +26,23 @@ class StopFlag:
         return self.signum is not None
 
 
+def make_executor(context=None):
+    """rclpy's EventsExecutor (callbacks dispatched from C++, several times cheaper per
+    message than the SingleThreadedExecutor), or the SingleThreadedExecutor where this
+    rclpy has none."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:  # pragma: no cover - older rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
+
+
 def run_node(make_node, spin_once, name: str, argv=None) -> int:
     """Create a node with ``make_node()`` and call ``spin_once(node, executor)`` until a
     stop signal. A :class:`~ric_msgs_py.params.ParameterConfigError` from ``make_node``
     ends the process with status 2 and a message naming the parameter."""
-    from rclpy.executors import SingleThreadedExecutor
-
     from .params import ParameterConfigError
 
     argv = sys.argv if argv is None else argv
@@ -43,7 +54,7 @@ def run_node(make_node, spin_once, name: str, argv=None) -> int:
         except ParameterConfigError as exc:
             print(f"{name}: invalid {exc}", file=sys.stderr)
             return 2
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         try:
             while not stop and rclpy.ok():

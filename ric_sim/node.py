@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections import Counter
+from collections import Counter, OrderedDict, deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -145,11 +145,16 @@ class SimNode(Node):
         self._newest = None  # realtime: (stamp_ns, efforts)
         self._engaged = False
         self._published_at = 0.0
+        # Wall time each recent state was published, to time its command's arrival.
+        self._publish_wall: OrderedDict[int, float] = OrderedDict()
+        self.latency_us: deque = deque(maxlen=1_000_000)
         self._rate_window = (time.monotonic(), 0)
         self.achieved_rate = 0.0
         self.create_timer(1.0, self._publish_diagnostics)
         if self.mode == "realtime":
             self.create_timer(1.0 / p["rate_hz"], self._realtime_tick)
+        else:
+            self.create_timer(0.01, self.lockstep_poll)
         self.get_logger().info(
             f"{self.mode} at {p['rate_hz']:g} Hz x {self.substeps} substeps, crank centre "
             f"{np.round(self.world.crank_centre, 4).tolist()} m, radius "
@@ -187,6 +192,10 @@ class SimNode(Node):
             [*s.tau, 0.0]))
         self.pub_wrench.publish(contract.wrench_msg(ns, s.force))
         self._published_at = time.monotonic()
+        if ns not in self._publish_wall:  # the first publication of a state counts
+            self._publish_wall[ns] = self._published_at
+            if len(self._publish_wall) > 1000:
+                self._publish_wall.popitem(last=False)
 
     def _advance(self, tau: np.ndarray) -> None:
         self.world.step(tau, self.substeps)
@@ -216,12 +225,17 @@ class SimNode(Node):
             self._reject("future_stamp", f"stamp {stamp} ns is ahead of the simulation "
                                          f"({self.stamp_ns} ns)")
             return
+        sent = self._publish_wall.pop(stamp, None)
+        if sent is not None and self.started:
+            # state published -> its command received, both on this node's wall clock
+            self.latency_us.append((time.monotonic() - sent) * 1e6)
         clamped = self.world.clamp(tau)
         if not np.array_equal(clamped, tau):
             self.clamped_commands += 1
         if self.mode == "lockstep":
             if stamp == self.stamp_ns:
                 self._answer = clamped
+                self.lockstep_poll()  # step now: event-driven, no polling delay
             else:
                 self.stale_commands += 1
             return
@@ -248,7 +262,8 @@ class SimNode(Node):
         return stop > 0 and self.stamp_ns >= round(stop * 1e9)
 
     def lockstep_poll(self) -> None:
-        """Called after every executor turn in lockstep mode."""
+        """Lockstep: step if the answer to the current state has come, else watch the
+        deadline (called on every answer and by a wall-clock timer)."""
         if self.finished:
             self._answer = None
             return
@@ -303,6 +318,8 @@ class SimNode(Node):
         self.world.reset()
         self.k = 0
         self._answer, self._newest, self._engaged = None, None, False
+        self._publish_wall.clear()
+        self.latency_us.clear()
         self._last_valid = np.zeros(self.world.m)
         self.watchdog_active = False
         self.publish_state()
@@ -312,6 +329,7 @@ class SimNode(Node):
 
     # -- diagnostics -------------------------------------------------------------------
     def diagnostics_values(self) -> dict:
+        lat = np.array(self.latency_us) if self.latency_us else np.full(1, np.nan)
         return {
             "mode": self.mode, "steps": self.k, "sim_time_s": f"{self.stamp_ns * 1e-9:.6f}",
             "achieved_rate_hz": f"{self.achieved_rate:.1f}",
@@ -320,6 +338,9 @@ class SimNode(Node):
             **{f"rejected_{k}": v for k, v in sorted(self.rejected.items())},
             "stale_commands": self.stale_commands, "clamped_commands": self.clamped_commands,
             "watchdog_active": self.watchdog_active, "watchdog_trips": self.watchdog_trips,
+            "latency_us_p50": f"{np.percentile(lat, 50):.1f}",
+            "latency_us_p99": f"{np.percentile(lat, 99):.1f}",
+            "latency_us_max": f"{lat.max():.1f}", "latency_samples": len(self.latency_us),
         }
 
     def _publish_diagnostics(self) -> None:
@@ -348,12 +369,8 @@ class SimNode(Node):
 
 
 def spin_once(node: SimNode, executor) -> None:
-    """One turn of the node's loop: serve callbacks, then (lockstep) maybe step."""
-    if node.mode == "lockstep":
-        executor.spin_once(timeout_sec=0.002)
-        node.lockstep_poll()
-    else:
-        executor.spin_once(timeout_sec=0.05)
+    """One turn of the node's loop (all the work happens in callbacks)."""
+    executor.spin_once(timeout_sec=0.05)
 
 
 def main(argv: list[str] | None = None) -> int:

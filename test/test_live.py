@@ -17,9 +17,12 @@ from ric_bringup.run import System, prepare_config
 Q0_DEG = [90.0, 30.0, -110.0, -40.0]
 
 
+RATE_HZ = 500.0  # a rate this 2-core machine holds in realtime while the tests run
+
+
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
-    cfg = prepare_config(mode="ric", lockstep=False)
+    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": RATE_HZ}})
     with System(cfg, tmp_path_factory.mktemp("live")) as system:
         yield system
 
@@ -60,7 +63,7 @@ def settle(live, sim_seconds):
 
 def torques(live, last_n):
     rows = live.monitor.raw[contract.CONTROLLER_TOPICS["torques"]][-last_n:]
-    msgs = [deserialize_message(r[2], JointState) for r in rows]
+    msgs = [deserialize_message(r[1], JointState) for r in rows]
     vals = np.array([m.effort for m in msgs])
     return vals[:, 12:16], vals[:, 0:4]  # tau_joint, tau sent
 
@@ -102,11 +105,11 @@ def test_state_rate_matches_the_configuration(live):
     live.monitor.spin(1.0)
     n1, w1 = len(rows), time.monotonic()
     rate = (n1 - n0) / (w1 - w0)
-    # 1 kHz configured; behaviour, not speed: loosely, and exactly in simulation time
-    assert 300.0 < rate < 1300.0, rate
-    stamps = [contract.stamp_to_ns(deserialize_message(r[2], JointState).header.stamp)
+    # behaviour, not speed: loosely on the wall clock, exactly in simulation time
+    assert 0.3 * RATE_HZ < rate < 1.3 * RATE_HZ, rate
+    stamps = [contract.stamp_to_ns(deserialize_message(r[1], JointState).header.stamp)
               for r in rows[n0:n1]]
-    assert set(np.diff(stamps)) == {1_000_000}
+    assert set(np.diff(stamps)) == {round(1e9 / RATE_HZ)}
 
 
 def test_every_parameter_is_described(live, params):
@@ -161,7 +164,7 @@ def test_atomic_request_with_one_bad_value_changes_nothing(live, params):
 
 def joint_positions(live, since_row):
     rows = live.monitor.raw[contract.JOINT_STATES][since_row:]
-    return np.array([deserialize_message(r[2], JointState).position[:4] for r in rows])
+    return np.array([deserialize_message(r[1], JointState).position[:4] for r in rows])
 
 
 def set_ok(live, params, **values):
@@ -182,7 +185,7 @@ def largest_step(live, params, q_d):
     assert _pv(get(live, params, "q_d_deg")) == q_d
     settle(live, 0.8)
     rows = live.monitor.raw[topic][n0 - 1:n0 + 50]
-    tj = np.array([deserialize_message(r[2], JointState).effort for r in rows])[:, 12:16]
+    tj = np.array([deserialize_message(r[1], JointState).effort for r in rows])[:, 12:16]
     return np.abs(np.diff(tj, axis=0)).max(), q_before, joint_positions(live, s0)[-1]
 
 

@@ -1,0 +1,165 @@
+"""The ric_controller node in a private rclpy Context: one torque per state, bad input
+refused and counted, stale state reported, new turns on request."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+import ric_msgs_py as contract
+from ric_controller.node import ControllerNode
+
+Q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])
+ARM = ["joint1", "joint2", "joint3", "joint4"]
+NAMES = ARM + [contract.CRANK_JOINT]
+
+
+class Harness:
+    def __init__(self, context, **params):
+        overrides = [Parameter(k.replace("__", "."), value=v) for k, v in params.items()]
+        self.ctl = ControllerNode(context=context, parameter_overrides=overrides)
+        self.probe = rclpy.create_node("probe", context=context)
+        self.commands, self.diags, self.task = [], [], []
+        q = contract.RECORD_QOS
+        self.probe.create_subscription(JointState, contract.EFFORT_COMMANDS,
+                                       self.commands.append, q)
+        self.probe.create_subscription(JointState, contract.CONTROLLER_TOPICS["task_state"],
+                                       self.task.append, q)
+        self.probe.create_subscription(DiagnosticArray, contract.DIAGNOSTICS,
+                                       self.diags.append, 10)
+        self.pub_state = self.probe.create_publisher(JointState, contract.JOINT_STATES,
+                                                     contract.STATE_PUB_QOS)
+        self.pub_wrench = self.probe.create_publisher(WrenchStamped, contract.WRENCH,
+                                                      contract.STATE_PUB_QOS)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.ctl)
+        self.executor.add_node(self.probe)
+        assert self.spin_until(lambda: self.pub_state.get_subscription_count() > 0
+                               and self.pub_wrench.get_subscription_count() > 0
+                               and len(self.probe.get_publishers_info_by_topic(
+                                   contract.EFFORT_COMMANDS)) > 0)
+
+    def spin_until(self, pred, timeout=5.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if pred():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return pred()
+
+    def state(self, stamp_ns, q=Q0, dq=np.zeros(4), names=NAMES, wrench=(0.0, 0.0, 0.0)):
+        pos = [*q, math.pi][:len(names)]
+        vel = [*dq, 0.0][:len(names)]
+        self.pub_state.publish(contract.joint_state_msg(stamp_ns, names, pos, vel,
+                                                        [0.0] * len(names)))
+        if wrench is not None:
+            self.pub_wrench.publish(contract.wrench_msg(stamp_ns, wrench))
+
+    def close(self):
+        self.executor.shutdown()
+        self.probe.destroy_node()
+        self.ctl.destroy_node()
+
+
+@pytest.fixture
+def harness(ros_context):
+    made = []
+
+    def make(**params):
+        made.append(Harness(ros_context, **params))
+        return made[-1]
+
+    yield make
+    for h in made:
+        h.close()
+
+
+def stamps(msgs):
+    return [contract.stamp_to_ns(m.header.stamp) for m in msgs]
+
+
+def test_one_command_per_state_with_its_stamp(harness):
+    h = harness()
+    for k in range(5):
+        h.state(k * 1_000_000)
+        assert h.spin_until(lambda: len(h.commands) == k + 1)
+    assert stamps(h.commands) == [k * 1_000_000 for k in range(5)]
+    cmd = h.commands[-1]
+    assert list(cmd.name) == ARM and len(cmd.effort) == 4
+    assert all(math.isfinite(e) for e in cmd.effort)
+
+
+def test_waits_for_the_wrench_of_the_same_stamp(harness):
+    h = harness()
+    h.state(0)
+    assert h.spin_until(lambda: len(h.commands) == 1)
+    h.state(1_000_000, wrench=None)  # its wrench has not come yet
+    h.spin_until(lambda: len(h.commands) == 2, timeout=0.3)
+    assert len(h.commands) == 1
+    h.pub_wrench.publish(contract.wrench_msg(1_000_000, (1.0, 0.0, 0.0)))
+    assert h.spin_until(lambda: len(h.commands) == 2)
+
+
+@pytest.mark.parametrize("bad,kind", [
+    (dict(q=[math.nan, *Q0[1:]]), "state_non_finite"),
+    (dict(dq=[0.0, math.inf, 0.0, 0.0]), "state_non_finite"),
+    (dict(names=["joint1", "joint2", "joint3", "elbow", contract.CRANK_JOINT]), "state_names"),
+])
+def test_bad_states_are_refused_and_counted(harness, bad, kind):
+    h = harness()
+    h.state(0)
+    assert h.spin_until(lambda: len(h.commands) == 1)
+    h.state(1_000_000, **bad)
+    assert h.spin_until(lambda: h.ctl.rejected[kind] == 1), dict(h.ctl.rejected)
+    h.spin_until(lambda: len(h.commands) > 1, timeout=0.3)
+    assert len(h.commands) == 1, "a torque was computed from a bad state"
+    h.state(2_000_000)
+    assert h.spin_until(lambda: len(h.commands) == 2)  # and it keeps working
+
+
+def test_bad_wrench_is_refused(harness):
+    h = harness()
+    h.pub_wrench.publish(contract.wrench_msg(0, (math.nan, 0.0, 0.0)))
+    msg = contract.wrench_msg(0, (1.0, 0.0, 0.0))
+    msg.header.frame_id = "tool0"
+    h.pub_wrench.publish(msg)
+    assert h.spin_until(lambda: h.ctl.rejected["wrench_non_finite"] == 1
+                        and h.ctl.rejected["wrench_frame"] == 1), dict(h.ctl.rejected)
+
+
+def test_stale_state_is_reported(harness):
+    h = harness(input_timeout_s=0.2)
+    h.state(0)
+    assert h.spin_until(lambda: len(h.commands) == 1)
+    time.sleep(0.3)
+
+    def stale_reported():
+        return any(kv.key == "stale_state" and kv.value == "True"
+                   for d in h.diags for s in d.status for kv in s.values)
+    assert h.spin_until(stale_reported, timeout=3.0)
+    assert len(h.commands) == 1  # nothing new was sent
+
+
+def test_start_turn_starts_a_new_turn_from_the_end_of_the_last(harness):
+    h = harness(trajectory__t_f=0.5)
+    h.state(0)
+    assert h.spin_until(lambda: len(h.task) == 1)
+    h.state(600_000_000)  # after the first turn
+    assert h.spin_until(lambda: len(h.task) == 2)
+    phi_d_end = h.task[-1].position[2]
+    assert phi_d_end == pytest.approx(3 * math.pi)
+    client = h.probe.create_client(Trigger, f"/{contract.CONTROLLER_NODE}/start_turn")
+    assert client.wait_for_service(timeout_sec=5.0)
+    fut = client.call_async(Trigger.Request())
+    assert h.spin_until(fut.done) and fut.result().success
+    h.state(850_000_000)  # half-way through the new turn
+    assert h.spin_until(lambda: len(h.task) == 3)
+    assert h.task[-1].position[2] == pytest.approx(3 * math.pi + math.pi, abs=1e-9)
