@@ -57,9 +57,13 @@ def _run(args) -> int:
 
 
 def _params(args) -> int:
-    from .docs import parameter_table
+    from .docs import parameter_table, update_readme
 
-    print(parameter_table())
+    if args.update:
+        changed = update_readme(args.update)
+        print(f"{args.update}: {'updated' if changed else 'already current'}")
+    else:
+        print(parameter_table())
     return 0
 
 
@@ -83,6 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--domain-id", type=int, help="ROS domain id (default: a free private one)")
     r.set_defaults(func=_run)
     p_ = sub.add_parser("params", help="print the table of every node parameter (Markdown)")
+    p_.add_argument("--update", metavar="FILE",
+                    help="rewrite the table between the params markers of FILE")
     p_.set_defaults(func=_params)
     s = sub.add_parser("sim", help="run the simulator node alone (arguments after 'sim' "
                                    "go to the node, e.g. --ros-args --params-file F)",
