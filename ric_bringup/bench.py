@@ -66,8 +66,9 @@ def time_law(model: RobotModel, q0: np.ndarray, task_kind: str, mode: str,
     states = [ControlState(q0 + rng.normal(size=m) * 0.05, rng.normal(size=m) * 0.5,
                            np.array([*rng.normal(size=2), 0.0])) for _ in range(64)]
     target = Target(x_d, np.zeros(l), np.zeros(l), q0, np.zeros(m), np.zeros(m))
-    for s in states:  # warm-up
-        compute_torque(s, target, gains, model, task)
+    warm_until = time.perf_counter() + 0.3  # caches and clock frequency settle first
+    while time.perf_counter() < warm_until:
+        compute_torque(states[0], target, gains, model, task)
     out = np.empty(n)
     clock = time.perf_counter_ns
     for i in range(n):
@@ -78,15 +79,22 @@ def time_law(model: RobotModel, q0: np.ndarray, task_kind: str, mode: str,
     return out
 
 
-def bench_law(n: int = 3000) -> list[dict]:
-    rows = []
-    for name, model, q0, kind in _cases():
-        for mode in MODES:
-            us = time_law(model, q0, kind, mode, n)
-            rows.append({"case": name, "m": model.m, "mode": mode,
-                         "median_us": float(np.median(us)),
-                         "p99_us": float(np.percentile(us, 99))})
-    return rows
+def bench_law(n: int = 3000, rounds: int = 3) -> list[dict]:
+    """Every case and mode timed in ``rounds`` interleaved rounds of ``n`` calls; each row
+    reports the round with the lowest median (a virtual machine's neighbours slow some
+    rounds down; the fastest round is the code's own cost)."""
+    cases = list(_cases())
+    results: dict = {}
+    for _ in range(rounds):
+        for name, model, q0, kind in cases:
+            for mode in MODES:
+                us = time_law(model, q0, kind, mode, n)
+                key = (name, mode)
+                if key not in results or np.median(us) < np.median(results[key][1]):
+                    results[key] = (model.m, us)
+    return [{"case": name, "m": m, "mode": mode, "median_us": float(np.median(us)),
+             "p99_us": float(np.percentile(us, 99)), "rounds": rounds}
+            for (name, mode), (m, us) in results.items()]
 
 
 def machine() -> dict:

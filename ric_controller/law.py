@@ -82,10 +82,7 @@ class Gains:
         errors = validate_gains(self)
         if errors:
             raise ValueError("; ".join(errors))
-        # Derived once here, not in the per-step path.
-        object.__setattr__(self, "_inv_w2", 1.0 / (self.weight * self.weight))
-        object.__setattr__(self, "_M_e_inv", np.linalg.inv(self.M_e))
-        object.__setattr__(self, "_damping_eye", self.damping * np.eye(self.l))
+        _derive(self)  # derived once here, not in the per-step path
 
     @classmethod
     def from_diagonals(cls, M_e, B_e, K_e, M_j_des, B_j_des, K_j_des, weight, mode="ric",
@@ -130,6 +127,19 @@ def validate_gains(g: Gains) -> list[str]:
     if not (np.isfinite(g.damping) and g.damping >= 0):
         errors.append(ERR_DAMPING.format(value=g.damping))
     return errors
+
+
+def _derive(g: "Gains") -> None:
+    """Matrices the per-step path uses, computed once per set of gains:
+    ``_G_eff`` = −M_e⁻¹ [K_e, B_e, I] (l, 3l), so that M_e⁻¹(−K_e dX − B_e dẊ − F) is one
+    product with [dX; dẊ; F]; ``_G_joint`` = [B_j*, K_j*, −M_j*] (m, 3m), so that
+    z = B_j* dθ̇ + K_j* dθ − M_j* θ̈_d is one product with [dθ̇; dθ; θ̈_d]."""
+    M_e_inv = np.linalg.inv(g.M_e)
+    object.__setattr__(g, "_inv_w2", 1.0 / (g.weight * g.weight))
+    object.__setattr__(g, "_M_e_inv", M_e_inv)
+    object.__setattr__(g, "_damping_eye", g.damping * np.eye(g.l))
+    object.__setattr__(g, "_G_eff", -np.hstack((M_e_inv @ g.K_e, M_e_inv @ g.B_e, M_e_inv)))
+    object.__setattr__(g, "_G_joint", np.hstack((g.B_j_des, g.K_j_des, -g.M_j_des)))
 
 
 @dataclass(slots=True)
@@ -207,8 +217,8 @@ def torque_law(terms: ModelTerms, task_terms: TaskTerms, f_task: np.ndarray,
     MinvJt = Minv @ Jt  # (m, l)
     task_mobility = J @ MinvJt  # J M⁻¹ Jᵀ (l, l)
     S = task_mobility + gains._damping_eye if gains.damping else task_mobility
-    u_eff = (gains._M_e_inv @ (-gains.K_e @ dx - gains.B_e @ ddx - f_task)
-             + target.ddx_d - task_terms.dJ_dq)
+    u_eff = (gains._G_eff @ np.concatenate((dx, ddx, f_task))
+             + (target.ddx_d - task_terms.dJ_dq))
     # Λ = S⁻¹ applied to the right-hand sides of (4) and (5) in one solve.
     lam_u = solve(S, np.array((u_eff, J @ (Minv @ h))).T)
     tau_effector = Jt @ (lam_u[:, 0] + f_task)  # eq. (4)
@@ -228,8 +238,8 @@ def torque_law(terms: ModelTerms, task_terms: TaskTerms, f_task: np.ndarray,
         Gamma = _consistent_projector(J, MinvJt, S)
     # τ_joint = −Γ [M_j*(θ̈ − θ̈_d) + B_j* dθ̇ + K_j* dθ]  (eq. (7) with (15), (17), (18))
     #         = −Γ (M_j* θ̈ + z),   z = B_j* dθ̇ + K_j* dθ − M_j* θ̈_d.
-    z = (gains.B_j_des @ (state.dq - target.dq_d) + gains.K_j_des @ (state.q - target.q_d)
-         - gains.M_j_des @ target.ddq_d)
+    z = gains._G_joint @ np.concatenate((state.dq - target.dq_d, state.q - target.q_d,
+                                         target.ddq_d))
     # Resolve θ̈ through the model (module docstring): (M + Γ M_j*) θ̈ = τ₀ − Γ z − h − Jᵀ F.
     ddq = solve(terms.M + Gamma @ gains.M_j_des, tau_0 - Gamma @ z - h - JtF)
     tau_joint = -(Gamma @ (gains.M_j_des @ ddq + z))
@@ -252,6 +262,6 @@ def compute_torque(state: ControlState, target: Target, gains: Gains, model: Rob
         :class:`TorqueParts`. No hidden state: the same inputs give the same torque.
     """
     terms = model.evaluate(state.q, state.dq)
-    task_terms = task.evaluate(terms.p, terms.J, terms.dJ_dq, state.dq, reference=target.x_d)
-    f_task = task.force_to_task(terms.p, state.f_ext)
-    return torque_law(terms, task_terms, f_task, state, target, gains)
+    task_terms = task.evaluate(terms.p, terms.J, terms.dJ_dq, state.dq, reference=target.x_d,
+                               f_world=state.f_ext)
+    return torque_law(terms, task_terms, task_terms.f, state, target, gains)

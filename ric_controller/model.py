@@ -111,16 +111,17 @@ class RobotModel:
         # Forward kinematics with zero acceleration: the frame's classical acceleration
         # is then exactly the drift J̇ dq.
         pin.forwardKinematics(model, data, q, dq, self._zero)
-        pin.updateFramePlacement(model, data, fid)
+        p = pin.updateFramePlacement(model, data, fid).translation.copy()
         pin.computeJointJacobians(model, data, q)
-        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3].copy()
+        # crba, computeMinverse, nonLinearEffects and getFrameJacobian return arrays of
+        # their own; the frame translation and acceleration are views and are copied.
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
         dJ_dq = pin.getFrameClassicalAcceleration(
             model, data, fid, pin.LOCAL_WORLD_ALIGNED
         ).linear.copy()
-        p = data.oMf[fid].translation.copy()
-        M = pin.crba(model, data, q).copy()
-        Minv = pin.computeMinverse(model, data, q).copy()
-        h = pin.rnea(model, data, q, dq, self._zero) + self.friction * dq
+        M = pin.crba(model, data, q)
+        Minv = pin.computeMinverse(model, data, q)
+        h = pin.nonLinearEffects(model, data, q, dq) + self.friction * dq
         return ModelTerms(M=M, Minv=Minv, h=h, p=p, J=J, dJ_dq=dJ_dq)
 
     def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:

@@ -34,7 +34,7 @@ import ric_msgs_py as contract
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
 from ric_msgs_py.process import run_node
 
-from .law import MODES, ControlState, Gains, Target, compute_torque, validate_gains
+from .law import MODES, ControlState, Gains, Target, _derive, compute_torque
 from .model import RobotModel
 from .task import PolarTask, unwrap_angle
 from .trajectory import CrankTrajectory
@@ -280,9 +280,7 @@ class ControllerNode(Node):
             object.__setattr__(g, k, (1 - a) * getattr(old, k) + a * getattr(new, k))
         object.__setattr__(g, "mode", new.mode)
         object.__setattr__(g, "damping", (1 - a) * old.damping + a * new.damping)
-        object.__setattr__(g, "_inv_w2", 1.0 / (g.weight * g.weight))
-        object.__setattr__(g, "_M_e_inv", np.linalg.inv(g.M_e))
-        object.__setattr__(g, "_damping_eye", g.damping * np.eye(g.l))
+        _derive(g)
         return g
 
     def _blended_q_d(self, t_ns: int) -> np.ndarray:

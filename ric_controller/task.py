@@ -46,12 +46,14 @@ class TaskTerms:
         xdot: (l,) their rate Ẋ = J dq.
         J: (l, m) task Jacobian.
         dJ_dq: (l,) drift J̇ dq, so that Ẍ = J ddq + dJ_dq.
+        f: (l,) a world force in task coordinates (Jᵀ f = J_xyᵀ F), when one was given.
     """
 
     x: np.ndarray
     xdot: np.ndarray
     J: np.ndarray
     dJ_dq: np.ndarray
+    f: np.ndarray | None = None
 
 
 class PolarTask:
@@ -76,7 +78,8 @@ class PolarTask:
         dx, dy = p[0] - self.centre[0], p[1] - self.centre[1]
         return np.array([unwrap_angle(math.atan2(dy, dx), phi_reference), math.hypot(dx, dy)])
 
-    def evaluate(self, p, J_p, dJ_dq_p, dq, reference: np.ndarray | None = None) -> TaskTerms:
+    def evaluate(self, p, J_p, dJ_dq_p, dq, reference: np.ndarray | None = None,
+                 f_world: np.ndarray | None = None) -> TaskTerms:
         """Task terms from the world point terms.
 
         Args:
@@ -84,6 +87,8 @@ class PolarTask:
             dq: (m,) joint velocities.
             reference: (2,) a task value whose φ selects the branch of φ (for example the
                 desired X_d, so dX = X − X_d is taken on the right branch); None → (−π, π].
+            f_world: (≥2,) a world force at the end-effector [N] to express in task
+                coordinates as well (see :meth:`force_to_task`).
         """
         px, py = p[0], p[1]
         dx, dy = float(px) - self._cx, float(py) - self._cy
@@ -105,8 +110,12 @@ class PolarTask:
         ax, ay = dJ_dq_p[0], dJ_dq_p[1]
         drift = np.array(((dx * ay - dy * ax) / r2 - 2.0 * r_dot * phi_dot / r,
                           (dx * ax + dy * ay + vx * vx + vy * vy - r_dot * r_dot) / r))
+        f = None
+        if f_world is not None:
+            fx, fy = float(f_world[0]), float(f_world[1])
+            f = np.array((dx * fy - dy * fx, (dx * fx + dy * fy) / r))
         return TaskTerms(x=np.array((phi, r)), xdot=np.array((phi_dot, r_dot)), J=J,
-                         dJ_dq=drift)
+                         dJ_dq=drift, f=f)
 
     def force_to_task(self, p: np.ndarray, f_world: np.ndarray) -> np.ndarray:
         """Task force (torque about the centre [Nm], radial force [N]) equivalent to the
@@ -141,11 +150,12 @@ class CartesianTask:
     def coordinates(self, p: np.ndarray, phi_reference: float = 0.0) -> np.ndarray:
         return np.array(p[: self.dim], dtype=float)
 
-    def evaluate(self, p, J_p, dJ_dq_p, dq, reference=None) -> TaskTerms:
+    def evaluate(self, p, J_p, dJ_dq_p, dq, reference=None, f_world=None) -> TaskTerms:
         J = J_p[: self.dim].copy()
         return TaskTerms(
             x=np.array(p[: self.dim], dtype=float), xdot=J @ dq, J=J,
             dJ_dq=np.array(dJ_dq_p[: self.dim], dtype=float),
+            f=None if f_world is None else np.array(f_world[: self.dim], dtype=float),
         )
 
     def force_to_task(self, p: np.ndarray, f_world: np.ndarray) -> np.ndarray:

@@ -145,3 +145,10 @@ def test_bad_duration_is_refused():
         with pytest.raises(ValueError) as exc:
             CrankTrajectory(0.0, 0.15, t_f=bad)
         assert str(exc.value) == ERR_TF.format(value=bad)
+
+
+def test_force_given_to_evaluate_equals_force_to_task(model, task):
+    t = model.evaluate(Q0, np.zeros(4))
+    F = np.array([2.0, -7.0, 0.0])
+    tt = task.evaluate(t.p, t.J, t.dJ_dq, np.zeros(4), f_world=F)
+    np.testing.assert_allclose(tt.f, task.force_to_task(t.p, F), atol=1e-15)
