@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # DDS traffic stays on this machine; the test fixtures also pick private domain ids.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: demo test bench venv clean
+.PHONY: demo compare test bench venv clean
 
 venv: $(STAMP)
 
@@ -20,6 +20,11 @@ $(STAMP): pyproject.toml
 ## Run the paper's experiment headless (lockstep, mode ric) and write its results.
 demo: $(STAMP)
 	$(VENV)/bin/ric run --mode ric --out runs/demo
+
+## Run the three control laws and regenerate the README's comparison (docs/compare).
+compare: $(STAMP)
+	$(VENV)/bin/ric compare --out docs/compare
+	rm -rf docs/compare/conventional docs/compare/ric docs/compare/consistent
 
 ## Run the whole test suite.
 test: $(STAMP)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 
 
@@ -45,14 +46,74 @@ def _run(args) -> int:
                 progress=progress, on_ready=ready)
     except Interrupted as exc:
         print(f"\nric run: {exc}; nodes stopped", file=sys.stderr)
+        _partial_metrics(args.out)
         return 130
     except RunError as exc:
         print(f"\nric run: {exc}", file=sys.stderr)
+        _partial_metrics(args.out)
         return 1
     if tty:
         print()
     print(format_summary(m))
+    print(f"recording: {m['out']}/run.mcap ({m['recording_bytes'] / 1e6:.1f} MB)")
     print(f"metrics: {m['out']}/metrics.json")
+    if not args.no_plot:
+        from .plots import plot_run
+
+        for path in plot_run(m["out"]):
+            print(f"figure: {path}")
+    return 0
+
+
+def _partial_metrics(out) -> None:
+    """After an early end, the metrics of what was recorded, if anything was."""
+    from pathlib import Path
+
+    from .metrics import metrics_from_recording
+
+    rec = Path(out) / "run.mcap" if out else None
+    if rec is None or not rec.exists():
+        return
+    try:
+        m = metrics_from_recording(rec)
+    except ValueError as exc:
+        print(f"ric run: no metrics from {rec}: {exc}", file=sys.stderr)
+        return
+    (rec.parent / "metrics.json").write_text(json.dumps(m, indent=2))
+    print(f"ric run: metrics of the recorded {m['sim_time_s']:.3f} s in "
+          f"{rec.parent / 'metrics.json'}", file=sys.stderr)
+
+
+def _metrics(args) -> int:
+    from pathlib import Path
+
+    from .metrics import metrics_from_recording
+    from .run import format_summary
+
+    m = metrics_from_recording(args.recording)
+    m.setdefault("wall_time_s", float("nan"))
+    m.setdefault("realtime_factor", float("nan"))
+    out = Path(args.out) if args.out else Path(args.recording).with_name("metrics.json")
+    out.write_text(json.dumps(m, indent=2))
+    print(format_summary(m))
+    print(f"metrics: {out}")
+    return 0
+
+
+def _plot(args) -> int:
+    from .plots import plot_run
+
+    for path in plot_run(args.dir):
+        print(f"figure: {path}")
+    return 0
+
+
+def _compare(args) -> int:
+    from .compare import compare
+
+    compare(args.out, config=args.config, jobs=args.jobs)
+    print(f"table: {args.out}/compare.md")
+    print(f"figure: {args.out}/compare.png")
     return 0
 
 
@@ -85,7 +146,21 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=float, help="simulated seconds (default: turn + 1 s)")
     r.add_argument("--out", help="output folder (default runs/<time>-<mode>)")
     r.add_argument("--domain-id", type=int, help="ROS domain id (default: a free private one)")
+    r.add_argument("--no-plot", action="store_true", help="do not draw the figures")
     r.set_defaults(func=_run)
+    mt = sub.add_parser("metrics", help="compute a run's metrics from its recording alone")
+    mt.add_argument("recording", help="a run.mcap")
+    mt.add_argument("--out", help="where to write the metrics (default: beside it)")
+    mt.set_defaults(func=_metrics)
+    pl = sub.add_parser("plot", help="draw the figures of a run from its recording")
+    pl.add_argument("dir", help="the run's folder (holding run.mcap)")
+    pl.set_defaults(func=_plot)
+    cp = sub.add_parser("compare", help="run conventional, ric and consistent; one figure "
+                                        "and a table")
+    cp.add_argument("--out", default="runs/compare", help="output folder (runs/compare)")
+    cp.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
+    cp.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
+    cp.set_defaults(func=_compare)
     p_ = sub.add_parser("params", help="print the table of every node parameter (Markdown)")
     p_.add_argument("--update", metavar="FILE",
                     help="rewrite the table between the params markers of FILE")

@@ -101,3 +101,27 @@ def latency_us(series: dict) -> dict:
     return {"p50": val("latency_us_p50"), "p99": val("latency_us_p99"),
             "max": val("latency_us_max"), "n": int(val("latency_samples") or 0)
             if not math.isnan(val("latency_samples")) else 0}
+
+
+def metrics_from_recording(path, duration: float | None = None) -> dict:
+    """The metrics of a run from its MCAP recording alone (parameters from its metadata).
+
+    ``duration`` defaults to the run's planned duration, or to the last recorded state
+    when the run ended early (interrupted, or a node crashed)."""
+    from .monitor import STEP_TOPICS, series_from_messages
+    from .recording import deserialize, read_recording
+    from .run import node_params
+
+    topics, meta = read_recording(path)
+    msgs = {t: deserialize(topics, t) for t in (*STEP_TOPICS, contract.DIAGNOSTICS)}
+    series = series_from_messages(msgs)
+    cfg = meta.get("params", {})
+    if duration is None:
+        planned = float(meta.get("duration_s", math.inf))
+        last = float(series["state_t"][-1]) if "state_t" in series else 0.0
+        duration = min(planned, last)
+    m = compute_metrics(series, node_params(cfg, "ric_controller"),
+                        node_params(cfg, "ric_sim"), duration)
+    m["recording"] = str(path)
+    m["ended_early"] = duration < float(meta.get("duration_s", duration)) - 1e-9
+    return m

@@ -17,22 +17,46 @@ import ric_msgs_py as contract
 from ric_msgs_py.process import make_executor
 
 
-class Monitor:
-    """A node in a private Context on ``domain_id`` that records the run in memory.
+def recorded_topics():
+    """(topic, message class, subscription QoS) of everything a run records."""
+    from rcl_interfaces.msg import Log, ParameterEvent
+    from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
+                           qos_profile_parameter_events)
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
 
-    Subscriptions are raw (serialized CDR bytes, no conversion in the callback), so the
-    monitor keeps up with every topic at 1 kHz on a loaded machine; messages are
-    deserialized only when the series are asked for.
-    """
-
-    TOPICS = (
-        (contract.JOINT_STATES, JointState), (contract.EFFORT_COMMANDS, JointState),
-        (contract.CONTROLLER_TOPICS["task_state"], JointState),
-        (contract.CONTROLLER_TOPICS["torques"], JointState),
-        (contract.CONTROLLER_TOPICS["force"], WrenchStamped),
+    t, q = contract.CONTROLLER_TOPICS, contract.RECORD_QOS
+    return (
+        (contract.CLOCK, Clock, q), (contract.JOINT_STATES, JointState, q),
+        (contract.WRENCH, WrenchStamped, q), (contract.EFFORT_COMMANDS, JointState, q),
+        (t["task_state"], JointState, q), (t["torques"], JointState, q),
+        (t["force"], WrenchStamped, q), (t["compute_time"], Float64, q),
+        (contract.DIAGNOSTICS, DiagnosticArray, q),
+        ("/parameter_events", ParameterEvent, qos_profile_parameter_events),
+        # /rosout keeps its last 1000 lines for late joiners: take them (the nodes' start-up
+        # messages come before the recorder has matched).
+        ("/rosout", Log, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                                    durability=DurabilityPolicy.TRANSIENT_LOCAL)),
     )
 
-    def __init__(self, domain_id: int) -> None:
+
+# Topics that carry a stamp and one message per control step.
+STEP_TOPICS = (contract.JOINT_STATES, contract.WRENCH, contract.EFFORT_COMMANDS,
+               contract.CONTROLLER_TOPICS["task_state"], contract.CONTROLLER_TOPICS["torques"],
+               contract.CONTROLLER_TOPICS["force"])
+
+
+class Monitor:
+    """A node in a private Context on ``domain_id`` that records the run.
+
+    Subscriptions are raw (serialized CDR bytes, no conversion in the callback), so the
+    monitor keeps up with every topic at 1 kHz on a loaded machine. Every message goes to
+    ``recorder`` (an MCAP file) if one is given and, with ``keep``, to ``raw`` in memory.
+    """
+
+    def __init__(self, domain_id: int, recorder=None, keep: bool = True) -> None:
+        from .recording import type_name_of
+
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id,
@@ -40,31 +64,45 @@ class Monitor:
         self.node = rclpy.create_node("ric_monitor", context=self.context)
         self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
-        self.types = dict(self.TOPICS)
-        self.raw: dict[str, list] = {topic: [] for topic, _ in self.TOPICS}
-        for topic, msg_type in self.TOPICS:
-            self.node.create_subscription(msg_type, topic, self._recorder(topic),
-                                          contract.RECORD_QOS, raw=True)
+        self.recorder = recorder
+        topics = recorded_topics()
+        self.types = {topic: cls for topic, cls, _ in topics}
+        self.raw: dict[str, list] = {topic: [] for topic, _, _ in topics}
+        self.last: dict[str, bytes | None] = {topic: None for topic, _, _ in topics}
+        self.count: dict[str, int] = {topic: 0 for topic, _, _ in topics}
+        self._keep = keep
+        for topic, cls, qos in topics:
+            if recorder is not None:
+                recorder.add_topic(topic, type_name_of(cls))
+            self.node.create_subscription(cls, topic, self._recorder(topic), qos, raw=True)
         self.diagnostics: dict[str, dict] = {}
         self._diag_seen: dict[str, float] = {}
         self.sim_time = 0.0
+        self._phi0 = None
         self._last_state_wall = time.monotonic()
-        self._latest_task = None
-        self.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diag, 100)
 
     def _recorder(self, topic: str):
-        rows = self.raw[topic]
-        if topic == contract.JOINT_STATES:
-            def record(data):
-                rows.append((time.time_ns(), data))
+        rows, last, count, rec = self.raw[topic], self.last, self.count, self.recorder
+        keep = self._keep
+        is_state = topic == contract.JOINT_STATES
+        is_diag = topic == contract.DIAGNOSTICS
+
+        def record(data):
+            now = time.time_ns()
+            last[topic] = data
+            count[topic] += 1
+            if keep:
+                rows.append((now, data))
+            if rec is not None:
+                rec.write(topic, data, now)
+            if is_state:
                 self._last_state_wall = time.monotonic()
-        else:
-            def record(data):
-                rows.append((time.time_ns(), data))
+            elif is_diag:
+                self._on_diag(data)
         return record
 
     def messages(self, topic: str):
-        """(received wall ns, message) of everything recorded on ``topic``."""
+        """(received wall ns, message) of everything kept in memory for ``topic``."""
         from rclpy.serialization import deserialize_message
 
         t = self.types[topic]
@@ -73,15 +111,15 @@ class Monitor:
     def _last(self, topic: str):
         from rclpy.serialization import deserialize_message
 
-        rows = self.raw[topic]
-        return deserialize_message(rows[-1][1], self.types[topic]) if rows else None
+        data = self.last[topic]
+        return None if data is None else deserialize_message(data, self.types[topic])
 
-    def _on_diag(self, msg) -> None:
+    def _on_diag(self, data: bytes) -> None:
+        from rclpy.serialization import deserialize_message
+
+        msg = deserialize_message(data, DiagnosticArray)
         for st in msg.status:
-            self.diagnostics[st.name] = {kv.key: kv.value for kv in st.values}
-            self.diagnostics[st.name]["_level"] = int.from_bytes(st.level, "little") \
-                if isinstance(st.level, bytes) else int(st.level)
-            self.diagnostics[st.name]["_message"] = st.message
+            self.diagnostics[st.name] = diag_values(st)
             self._diag_seen[st.name] = time.monotonic()
 
     # -- driving -------------------------------------------------------------------------
@@ -89,6 +127,8 @@ class Monitor:
         end = time.monotonic() + seconds
         while True:
             self.executor.spin_once(timeout_sec=max(0.0, min(0.01, end - time.monotonic())))
+            if self.recorder is not None:
+                self.recorder.maybe_flush()
             if time.monotonic() >= end:
                 return
 
@@ -101,18 +141,16 @@ class Monitor:
                 and n.count_subscribers(contract.EFFORT_COMMANDS) >= 2)
 
     def data_flows(self) -> bool:
-        """Every topic of the run has reached the monitor at least once."""
-        return all(self.raw.values())
+        """Every per-step topic of the run has reached the monitor at least once."""
+        return all(self.count[t] > 0 for t in STEP_TOPICS)
 
     def start_simulation(self, timeout: float = 10.0) -> None:
         """Call the simulator's ~/start service."""
         from std_srvs.srv import Trigger
 
         client = self.node.create_client(Trigger, f"/{contract.SIM_NODE}/start")
-        # Forget the handshake traffic: the run starts now at t = 0 (re-sent copies of the
-        # state at t = 0 that still arrive are recorded and merged by stamp).
-        for rows in self.raw.values():
-            rows.clear()
+        # The handshake traffic (the state at t = 0, re-sent until the run starts, and its
+        # answers) stays in the recording; readers merge messages by stamp.
         try:
             if not client.wait_for_service(timeout_sec=timeout):
                 raise RuntimeError("the simulator's ~/start service did not appear")
@@ -134,7 +172,7 @@ class Monitor:
         some had not within ``timeout`` wall seconds."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            if all(self.last_stamp_ns(t) >= t_end_ns for t in self.raw):
+            if all(self.last_stamp_ns(t) >= t_end_ns for t in STEP_TOPICS):
                 return True
             self.spin(0.02)
         return False
@@ -150,15 +188,13 @@ class Monitor:
 
     def crank_progress(self) -> tuple[float, float]:
         """(crank angle turned, target angle turned) [deg] from the controller's topics."""
-        topic = contract.CONTROLLER_TOPICS["task_state"]
-        if not self.raw[topic]:
+        last = self._last(contract.CONTROLLER_TOPICS["task_state"])
+        if last is None:
             return 0.0, 0.0
-        from rclpy.serialization import deserialize_message
-
-        first = deserialize_message(self.raw[topic][0][1], JointState)
-        last = deserialize_message(self.raw[topic][-1][1], JointState)
-        phi0 = first.position[2]
-        return math.degrees(last.position[0] - phi0), math.degrees(last.position[2] - phi0)
+        if self._phi0 is None:
+            self._phi0 = last.position[2]
+        return (math.degrees(last.position[0] - self._phi0),
+                math.degrees(last.position[2] - self._phi0))
 
     def collect_final_diagnostics(self, timeout: float) -> None:
         """Wait for one diagnostics message from each node newer than now."""
@@ -171,24 +207,44 @@ class Monitor:
                 return
 
     def series(self) -> dict:
-        t = contract.CONTROLLER_TOPICS
-        st = lambda m: contract.stamp_to_ns(m.header.stamp)  # noqa: E731
-        states = [(st(m), list(m.name), list(m.position), list(m.velocity), list(m.effort))
-                  for _, m in self.messages(contract.JOINT_STATES)]
-        commands = [(st(m), list(m.name), list(m.effort))
-                    for _, m in self.messages(contract.EFFORT_COMMANDS)]
-        task = [(st(m), list(m.name), list(m.position), list(m.velocity), list(m.effort))
-                for _, m in self.messages(t["task_state"])]
-        torques = [(st(m), list(m.name), list(m.effort))
-                   for _, m in self.messages(t["torques"])]
-        forces = [(st(m), [m.wrench.force.x, m.wrench.force.y, m.wrench.force.z])
-                  for _, m in self.messages(t["force"])]
-        return series_from_records(states, commands, task, torques, forces, self.diagnostics)
+        """The run's arrays from what was kept in memory (see :func:`series_from_messages`)."""
+        return series_from_messages({t: self.messages(t) for t in STEP_TOPICS},
+                                    self.diagnostics)
 
     def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
+
+
+def diag_values(status) -> dict:
+    d = {kv.key: kv.value for kv in status.values}
+    d["_level"] = int.from_bytes(status.level, "little") \
+        if isinstance(status.level, bytes) else int(status.level)
+    d["_message"] = status.message
+    return d
+
+
+def series_from_messages(msgs: dict, diagnostics: dict | None = None) -> dict:
+    """Arrays of a run from {topic: [(time, message), ...]} (see :func:`series_from_records`);
+    diagnostics default to the last status of each name on /diagnostics."""
+    t = contract.CONTROLLER_TOPICS
+    st = lambda m: contract.stamp_to_ns(m.header.stamp)  # noqa: E731
+    get = lambda topic: msgs.get(topic, [])  # noqa: E731
+    states = [(st(m), list(m.name), list(m.position), list(m.velocity), list(m.effort))
+              for _, m in get(contract.JOINT_STATES)]
+    commands = [(st(m), list(m.name), list(m.effort)) for _, m in get(contract.EFFORT_COMMANDS)]
+    task = [(st(m), list(m.name), list(m.position), list(m.velocity), list(m.effort))
+            for _, m in get(t["task_state"])]
+    torques = [(st(m), list(m.name), list(m.effort)) for _, m in get(t["torques"])]
+    forces = [(st(m), [m.wrench.force.x, m.wrench.force.y, m.wrench.force.z])
+              for _, m in get(t["force"])]
+    if diagnostics is None:
+        diagnostics = {}
+        for _, m in get(contract.DIAGNOSTICS):
+            for status in m.status:
+                diagnostics[status.name] = diag_values(status)
+    return series_from_records(states, commands, task, torques, forces, diagnostics)
 
 
 def _dedupe(rows):

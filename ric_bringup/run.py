@@ -24,7 +24,7 @@ from pathlib import Path
 
 import yaml
 
-from .metrics import compute_metrics
+from .metrics import metrics_from_recording
 from .paths import DEFAULT_CONFIG
 from .rosenv import reserve_domain, ros_environment
 from .shm import remove_stale_fastdds_files
@@ -157,8 +157,13 @@ class System:
     """
 
     def __init__(self, cfg: dict, out: str | Path, domain_id: int | None = None,
-                 ready_timeout: float = READY_TIMEOUT_S) -> None:
+                 ready_timeout: float = READY_TIMEOUT_S, record: dict | None = None,
+                 keep: bool = True) -> None:
+        """``record``: write every topic to ``out/run.mcap`` with this metadata (None: no
+        recording); ``keep``: also keep every message in memory (``monitor.raw``)."""
         self.cfg = cfg
+        self.record, self.keep = record, keep
+        self.recording = Path(out) / "run.mcap" if record is not None else None
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.params_file = self.out / "params.yaml"
@@ -169,6 +174,7 @@ class System:
 
     def __enter__(self) -> "System":
         from .monitor import Monitor
+        from .recording import McapRecorder
 
         self.reservation = reserve_domain(self._domain)
         self.domain_id = self.reservation.domain_id
@@ -176,7 +182,9 @@ class System:
         self.procs = _Processes(self.out, self.env, self.params_file)
         self.signals = _SignalCatcher()
         try:
-            self.monitor = Monitor(self.domain_id)
+            recorder = (McapRecorder(self.recording, {**self.record, "params": self.cfg})
+                        if self.recording is not None else None)
+            self.monitor = Monitor(self.domain_id, recorder, self.keep)
             for node in NODES:
                 self.procs.start(node)
             self._wait_ready()
@@ -216,8 +224,10 @@ class System:
                 self.exit_codes = self.procs.stop()
             if hasattr(self, "monitor"):
                 self.monitor.spin(0.05)
-                self.series = self.monitor.series()
+                self.series = self.monitor.series() if self.keep else None
                 self.monitor.close()
+                if self.monitor.recorder is not None:
+                    self.monitor.recorder.close()
         finally:
             self.signals.restore()
             self.reservation.release()
@@ -252,10 +262,12 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     if duration is None:
         duration = ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0
     _set(cfg, "ric_sim", "stop_at_s", float(duration))
-    sim = node_params(cfg, "ric_sim")
     out = Path(out or Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{mode}")
     wall0 = time.monotonic()
-    with System(cfg, out, domain_id, ready_timeout) as system:
+    record = {"duration_s": float(duration), "mode": mode,
+              "sim_mode": "lockstep" if lockstep else "realtime"}
+    system = System(cfg, out, domain_id, ready_timeout, record=record, keep=False)
+    with system:
         if on_ready is not None:
             on_ready(system)
         monitor = system.monitor
@@ -276,7 +288,7 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         complete = monitor.drain(round(duration * 1e9), timeout=30.0)
         monitor.collect_final_diagnostics(timeout=2.5)
         system.check()
-    metrics = compute_metrics(system.series, ctl, sim, duration)
+    metrics = metrics_from_recording(system.recording, duration)
     metrics["complete"] = complete and metrics["samples"].get("states", 0) == \
         metrics["steps"] + 1 and len(set(metrics["samples"].values())) == 1
     metrics["wall_time_s"] = wall
@@ -284,6 +296,7 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     metrics["startup_s"] = started_wall - wall0
     metrics["domain_id"] = system.domain_id
     metrics["out"] = str(out)
+    metrics["recording_bytes"] = system.recording.stat().st_size
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
 

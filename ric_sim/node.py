@@ -121,7 +121,9 @@ class SimNode(Node):
         self.state_names = self.arm_joints + [contract.CRANK_JOINT]
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.pub_clock = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
+        # Reliable with a deep history: best-effort subscribers such as rclpy's time source
+        # still match, and a recorder gets every tick.
+        self.pub_clock = self.create_publisher(Clock, contract.CLOCK, contract.STATE_PUB_QOS)
         self.pub_state = self.create_publisher(JointState, contract.JOINT_STATES,
                                                contract.STATE_PUB_QOS)
         self.pub_wrench = self.create_publisher(WrenchStamped, contract.WRENCH,

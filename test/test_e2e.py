@@ -1,4 +1,5 @@
-"""The experiment end to end through `ric run`: real processes, lockstep, every mode.
+"""The experiment end to end: `ric compare` runs `ric run` once per mode (real processes,
+lockstep), and writes the comparison figure and table.
 
 The three runs go in parallel, each in its own private domain: that they do not disturb
 each other is part of what is tested.
@@ -6,6 +7,7 @@ each other is part of what is tested.
 
 import json
 import signal
+from pathlib import Path
 import subprocess
 import time
 
@@ -17,19 +19,18 @@ MODES = ("conventional", "ric", "consistent")
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def compare_dir(tmp_path_factory):
     base = tmp_path_factory.mktemp("e2e")
-    procs = {mode: subprocess.Popen([RIC, "run", "--mode", mode, "--lockstep", "--out",
-                                     str(base / mode)], env=ros_env(),
-                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for mode in MODES}
-    results = {}
-    for mode, p in procs.items():
-        out, err = p.communicate(timeout=300)
-        assert p.returncode == 0, f"ric run --mode {mode} failed:\n{out}\n{err}"
-        results[mode] = {"stdout": out, "metrics": json.loads(
-            (base / mode / "metrics.json").read_text()), "out": base / mode}
-    return results
+    p = subprocess.run([RIC, "compare", "--out", str(base), "--jobs", "3"], env=ros_env(),
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, f"ric compare failed:\n{p.stdout}\n{p.stderr}"
+    return base
+
+
+@pytest.fixture(scope="module")
+def runs(compare_dir):
+    return {mode: {"metrics": json.loads((compare_dir / mode / "metrics.json").read_text()),
+                   "out": compare_dir / mode} for mode in MODES}
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -71,8 +72,6 @@ def test_metrics_hold_what_a_user_needs(runs):
         assert key in m, key
     assert set(m["control_latency_us"]) >= {"p50", "p99"}
     assert m["parameters"]["ric_controller"]["weight"] == [50.0, 1.0, 1.0, 50.0]
-    # the summary names where the metrics are
-    assert "metrics.json" in runs["ric"]["stdout"]
 
 
 def test_nodes_exit_cleanly_at_the_end(runs):
@@ -85,6 +84,12 @@ def test_lockstep_is_deterministic(runs, tmp_path):
     p = subprocess.run([RIC, "run", "--mode", "ric", "--lockstep", "--out", str(tmp_path)],
                        env=ros_env(), capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
+    # the run names what it wrote: recording, metrics and every figure
+    assert f"metrics: {tmp_path}/metrics.json" in p.stdout
+    assert f"recording: {tmp_path}/run.mcap" in p.stdout
+    figures = [line.split(": ", 1)[1] for line in p.stdout.splitlines()
+               if line.startswith("figure: ")]
+    assert len(figures) == 4 and all(Path(f).stat().st_size > 10_000 for f in figures)
     again = json.loads((tmp_path / "metrics.json").read_text())
     first = runs["ric"]["metrics"]
     for key in ("crank_angle_final_deg", "crank_tracking_max_deg", "crank_tracking_rms_deg",
@@ -120,3 +125,49 @@ def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
     from ric_bringup.shm import stale_fastdds_files
 
     assert stale_fastdds_files(min_age_s=0.0) == []
+
+
+def test_compare_writes_the_figure_and_a_table_of_the_runs_metrics(compare_dir, runs):
+    from PIL import Image
+
+    from ric_bringup.compare import ROWS
+
+    with Image.open(compare_dir / "compare.png") as img:
+        assert img.size[0] > 1200 and img.size[1] > 800
+    table = (compare_dir / "compare.md").read_text()
+    lines = {line.split(" | ")[0].lstrip("| "): line for line in table.splitlines()
+             if line.startswith("| ")}
+    for label, get, fmt in ROWS:
+        cells = [c.strip() for c in lines[label].strip("|").split("|")[1:]]
+        assert cells == [fmt.format(get(runs[m]["metrics"])) for m in MODES], label
+
+
+def test_metrics_are_reproduced_from_the_recording_alone(runs, tmp_path):
+    rec = runs["consistent"]["out"] / "run.mcap"
+    out = tmp_path / "m.json"
+    p = subprocess.run([RIC, "metrics", str(rec), "--out", str(out)], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    again = json.loads(out.read_text())
+    first = runs["consistent"]["metrics"]
+    for key in ("crank_angle_final_deg", "crank_tracking_max_deg", "crank_tracking_rms_deg",
+                "radius_error_max_mm", "joint_excursion_deg", "ee_impedance_residual_rms",
+                "steps", "samples", "missed_deadlines", "control_latency_us", "parameters"):
+        assert again[key] == first[key], key
+
+
+def test_plot_draws_every_figure_from_the_recording(runs, tmp_path):
+    import shutil
+
+    from PIL import Image
+
+    shutil.copy(runs["ric"]["out"] / "run.mcap", tmp_path / "run.mcap")
+    p = subprocess.run([RIC, "plot", str(tmp_path)], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    names = {"posture_and_joints.png", "crank.png", "torques.png", "impedance_residual.png"}
+    assert {f.name for f in tmp_path.glob("*.png")} == names
+    for name in names:
+        with Image.open(tmp_path / name) as img:
+            assert img.size[0] >= 900 and img.size[1] >= 500, (name, img.size)
+            assert len(set(img.convert("L").getdata())) > 20, f"{name} looks blank"

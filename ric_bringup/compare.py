@@ -1,0 +1,83 @@
+"""`ric compare`: the three control laws on one configuration, side by side."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+MODES = ("conventional", "ric", "consistent")
+
+ROWS = (  # (label, getter, format)
+    ("crank turned [deg]", lambda m: m["crank_angle_final_deg"], "{:.2f}"),
+    ("crank tracking error, max [deg]", lambda m: m["crank_tracking_max_deg"], "{:.3f}"),
+    ("crank tracking error, rms [deg]", lambda m: m["crank_tracking_rms_deg"], "{:.3f}"),
+    ("radius error, max [mm]", lambda m: m["radius_error_max_mm"], "{:.3f}"),
+    ("joint 1 excursion [deg]", lambda m: m["joint_excursion_deg"]["joint1"], "{:.2f}"),
+    ("joint 2 excursion [deg]", lambda m: m["joint_excursion_deg"]["joint2"], "{:.2f}"),
+    ("joint 3 excursion [deg]", lambda m: m["joint_excursion_deg"]["joint3"], "{:.2f}"),
+    ("joint 4 excursion [deg]", lambda m: m["joint_excursion_deg"]["joint4"], "{:.2f}"),
+    ("peak torque [Nm]", lambda m: m["peak_torque_nm"], "{:.1f}"),
+    ("impedance residual rms, phi [Nm]", lambda m: m["ee_impedance_residual_rms"]["phi"],
+     "{:.4f}"),
+    ("impedance residual rms, r [N]", lambda m: m["ee_impedance_residual_rms"]["r"], "{:.4f}"),
+    ("control steps", lambda m: m["steps"], "{:d}"),
+    ("wall time [s]", lambda m: m["wall_time_s"], "{:.2f}"),
+)
+
+
+def compare_table(metrics: dict) -> str:
+    """Markdown table of the metrics of each mode (columns in ``metrics`` order)."""
+    modes = list(metrics)
+    lines = ["| metric | " + " | ".join(f"`{m}`" for m in modes) + " |",
+             "|---|" + "---:|" * len(modes)]
+    for label, get, fmt in ROWS:
+        lines.append(f"| {label} | " + " | ".join(fmt.format(get(metrics[m])) for m in modes)
+                     + " |")
+    return "\n".join(lines) + "\n"
+
+
+def compare(out: str | Path, config: str | None = None, jobs: int | None = None,
+            progress=print) -> dict:
+    """Run every mode in lockstep (``jobs`` at a time, each `ric run` its own process and
+    domain), then write ``compare.png`` and ``compare.md`` into ``out``; the metrics."""
+    from .plots import plot_compare
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = jobs or min(len(MODES), os.cpu_count() or 1)
+    pending, running, metrics = list(MODES), {}, {}
+    while pending or running:
+        while pending and len(running) < jobs:
+            mode = pending.pop(0)
+            cmd = [sys.executable, "-m", "ric_bringup.cli", "run", "--mode", mode,
+                   "--lockstep", "--no-plot", "--out", str(out / mode)]
+            if config:
+                cmd += ["--config", str(config)]
+            progress(f"ric compare: running {mode}")
+            running[mode] = subprocess.Popen(cmd, stdout=subprocess.PIPE,
+                                             stderr=subprocess.STDOUT, text=True)
+        for mode, p in list(running.items()):
+            if p.poll() is None:
+                continue
+            log = p.stdout.read()
+            del running[mode]
+            if p.returncode != 0:
+                for q in running.values():
+                    q.terminate()
+                raise RuntimeError(f"ric run --mode {mode} failed ({p.returncode}):\n{log}")
+            metrics[mode] = json.loads((out / mode / "metrics.json").read_text())
+            progress(f"ric compare: {mode} done")
+        if running:
+            time.sleep(0.1)
+    metrics = {m: metrics[m] for m in MODES}
+    (out / "compare.md").write_text(
+        "# Conventional impedance control vs. RIC vs. dynamically consistent RIC\n\n"
+        "The paper's crank turn (one turn in 2 s, then 1 s at rest), lockstep, same "
+        "configuration for every mode.\n\n" + compare_table(metrics))
+    (out / "compare.json").write_text(json.dumps(metrics, indent=2))
+    plot_compare({m: out / m / "run.mcap" for m in MODES}, out)
+    return metrics

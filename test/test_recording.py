@@ -1,0 +1,111 @@
+"""The MCAP recording: schemas, counts and values read back with an independent decoder,
+and a readable file however the run ends."""
+
+import json
+import signal
+import subprocess
+import time
+
+import pytest
+import rclpy
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from sensor_msgs.msg import JointState
+
+import ric_msgs_py as contract
+from procs import RIC, alive, children, ros_env, wait_for
+from ric_bringup.monitor import Monitor
+from ric_bringup.recording import McapRecorder, read_recording
+
+
+def decoded(path):
+    out = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        schemas = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
+        for _, channel, _, msg in reader.iter_decoded_messages():
+            out.setdefault(channel.topic, []).append(msg)
+    return schemas, out
+
+
+def test_round_trip_of_published_messages(tmp_path, domain_id):
+    rec = McapRecorder(tmp_path / "run.mcap", {"duration_s": 1.0})
+    monitor = Monitor(domain_id, rec)
+    pub_ctx = rclpy.Context()
+    rclpy.init(context=pub_ctx, domain_id=domain_id)
+    node = rclpy.create_node("publisher", context=pub_ctx)
+    pub = node.create_publisher(JointState, contract.JOINT_STATES, contract.STATE_PUB_QOS)
+    try:
+        assert wait_for(lambda: (monitor.spin(0.02), pub.get_subscription_count() > 0)[1], 10)
+        sent = [contract.joint_state_msg(k * 1_000_000, ["joint1", "joint2"],
+                                         [0.1 * k, -0.2 * k], [k, k + 0.5], [1e-3 * k, 7.0])
+                for k in range(200)]
+        for msg in sent:
+            pub.publish(msg)
+        assert wait_for(lambda: (monitor.spin(0.02),
+                                 monitor.count[contract.JOINT_STATES] == 200)[1], 10)
+    finally:
+        node.destroy_node()
+        pub_ctx.try_shutdown()
+        monitor.close()
+        rec.close()
+    schemas, got = decoded(tmp_path / "run.mcap")
+    assert schemas[contract.JOINT_STATES].name == "sensor_msgs/msg/JointState"
+    assert schemas[contract.JOINT_STATES].encoding == "ros2msg"
+    assert set(schemas) == set(monitor.types)  # every topic has its channel and schema
+    states = got[contract.JOINT_STATES]
+    assert len(states) == len(sent)
+    for a, b in zip(states, sent):
+        assert (a.header.stamp.sec, a.header.stamp.nanosec) == (b.header.stamp.sec,
+                                                                b.header.stamp.nanosec)
+        assert list(a.name) == list(b.name)
+        assert list(a.position) == list(b.position)
+        assert list(a.velocity) == list(b.velocity)
+        assert list(a.effort) == list(b.effort)
+
+
+def start_run(tmp_path, seconds=60):
+    p = subprocess.Popen([RIC, "run", "--mode", "ric", "--duration", str(seconds), "--out",
+                          str(tmp_path), "--no-plot"], env=ros_env(),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    kids = wait_for(lambda: (lambda c: c if len(c) == 2 else None)(children(p.pid)), 30)
+    assert kids, "ric run did not start its nodes"
+    # wait until the run is under way: the recording grows past its first flushes
+    assert wait_for(lambda: (tmp_path / "run.mcap").exists()
+                    and (tmp_path / "run.mcap").stat().st_size > 300_000, 60)
+    return p, kids
+
+
+@pytest.mark.parametrize("how", ["sigint", "sigterm"])
+def test_interrupted_run_leaves_a_readable_recording_and_its_metrics(tmp_path, how):
+    p, kids = start_run(tmp_path)
+    p.send_signal(signal.SIGINT if how == "sigint" else signal.SIGTERM)
+    t0 = time.monotonic()
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 130, err
+    assert time.monotonic() - t0 < 8.0
+    assert not any(alive(pid) for pid in kids), "a node outlived the orchestrator"
+    topics, meta = read_recording(tmp_path / "run.mcap")
+    assert meta["duration_s"] == 60.0
+    assert len(topics[contract.JOINT_STATES][1]) > 100
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["ended_early"] and m["steps"] > 100
+    _, got = decoded(tmp_path / "run.mcap")  # the file is complete: summary and all
+    assert len(got[contract.JOINT_STATES]) == len(topics[contract.JOINT_STATES][1])
+
+
+def test_recording_survives_a_killed_controller(tmp_path):
+    p, kids = start_run(tmp_path)
+    ctl = next(pid for pid, cmd in kids.items() if "ric_controller" in cmd)
+    import os
+
+    os.kill(ctl, signal.SIGKILL)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 1 and "ric_controller" in err
+    topics, _ = read_recording(tmp_path / "run.mcap")
+    n_states = len(topics[contract.JOINT_STATES][1])
+    n_cmds = len(topics[contract.EFFORT_COMMANDS][1])
+    assert n_states > 100 and n_cmds > 100
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["ended_early"] and m["steps"] > 100
