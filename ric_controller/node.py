@@ -39,6 +39,9 @@ from .model import RobotModel
 from .task import PolarTask, unwrap_angle
 from .trajectory import CrankTrajectory
 
+# A state stamped further ahead of /clock than this is refused (a fault or an attack);
+# in lockstep a state can legitimately run one step ahead of the clock the node has seen.
+FUTURE_TOLERANCE_NS = 100_000_000
 GAIN_PARAMS = ("M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight")
 TORQUE_PARTS = ("tau", "tau_effector", "tau_comp", "tau_joint")
 
@@ -88,6 +91,8 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
                   "task-space matrix that is inverted.", 0.0, 1.0),
         ParamSpec("torque_limits", [], "Limit of each commanded torque [Nm]. Unset: the "
                   "URDF's effort limits.", length=m, allow_empty=True, low=0.0),
+        ParamSpec("max_torque_step", 20.0, "Largest change of a commanded torque from one "
+                  "control step to the next [Nm]; 0 turns the rate limit off.", 0.0, 1e4),
         ParamSpec("input_timeout_s", 0.1, "Wall-clock time without a valid state after which "
                   "the controller reports a stale state in /diagnostics [s].", 1e-3, 60.0),
         ParamSpec("max_state_lag_s", 0.001, "A state older than the newest simulation time "
@@ -177,6 +182,9 @@ class ControllerNode(Node):
         self.steps = 0
         self.non_finite_torques = 0
         self.clamped_torques = 0
+        self.rate_limited_torques = 0
+        self._last_tau = np.zeros(self.model.m)
+        self._tau_before = self._last_tau
         self._pending_state = None  # (stamp_ns, q, dq)
         self._wrench = None  # (stamp_ns, force (3,))
         self._f_filtered = np.zeros(3)
@@ -329,9 +337,19 @@ class ControllerNode(Node):
             self._reject(f"state_{exc.kind}", str(exc))
             return
         stamp = contract.stamp_to_ns(msg.header.stamp)
+        now = self.get_clock().now().nanoseconds
+        if now > 0 and stamp > now + FUTURE_TOLERANCE_NS:
+            self._reject("state_future_stamp", f"stamp {stamp * 1e-9:.3f} s is ahead of the "
+                                               f"simulation clock ({now * 1e-9:.3f} s)")
+            return
         if self._last_t_ns is not None and stamp < self._last_t_ns:
-            self._restart(stamp)
-        elif stamp < self.get_clock().now().nanoseconds - self._max_lag_ns:
+            if stamp != 0:
+                self._reject("state_past_stamp", f"stamp {stamp * 1e-9:.3f} s is older than "
+                                                 f"the last state ({self._last_t_ns * 1e-9:.3f}"
+                                                 " s)")
+                return
+            self._restart(stamp)  # the simulator was reset to t = 0
+        elif stamp < now - self._max_lag_ns:
             self.skipped_late_states += 1
             return
         # A state the simulator re-sends (same stamp) is answered again: with dt = 0 the
@@ -356,6 +374,7 @@ class ControllerNode(Node):
         self._last_t_ns = None
         self._wrench = None
         self.blend = None
+        self._last_tau = np.zeros(self.model.m)
         self.trajectory = self._new_trajectory(self.phi_initial,
                                                self.params["trajectory.start_s"])
 
@@ -400,6 +419,15 @@ class ControllerNode(Node):
         limited = np.clip(tau, -self.limits, self.limits)
         if not np.array_equal(limited, tau):
             self.clamped_torques += 1
+        step = self.params["max_torque_step"]
+        if step > 0:
+            # A re-sent state is answered from the same previous torque as the first time.
+            prev = self._tau_before if stamp == self._last_t_ns else self._last_tau
+            self._tau_before = prev
+            moved = prev + np.clip(limited - prev, -step, step)
+            if not np.array_equal(moved, limited):
+                self.rate_limited_torques += 1
+            limited = moved
         self._last_tau = limited
         self._last_t_ns = stamp
         self.pub_cmd.publish(contract.effort_command_msg(stamp, self.arm_joints, limited))
@@ -449,6 +477,7 @@ class ControllerNode(Node):
             "skipped_late_states": self.skipped_late_states,
             "non_finite_torques": self.non_finite_torques,
             "clamped_torques": self.clamped_torques,
+            "rate_limited_torques": self.rate_limited_torques,
             "state_age_s": f"{stale:.3f}",
             "stale_state": stale > self.params["input_timeout_s"],
             "blending": self.blend is not None,

@@ -15,6 +15,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 
 __all__ = [
+    "MAX_ABS_POSITION", "MAX_ABS_VELOCITY", "MAX_ABS_EFFORT", "MAX_ABS_FORCE",
     "CLOCK", "JOINT_STATES", "WRENCH", "EFFORT_COMMANDS", "DIAGNOSTICS", "CONTROLLER_NS",
     "CONTROLLER_TOPICS", "SIM_NODE", "CONTROLLER_NODE", "CRANK_JOINT", "WORLD_FRAME",
     "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "CLOCK_QOS", "RECORD_QOS", "ContractError", "stamp_to_ns", "ns_to_stamp",
@@ -71,6 +72,13 @@ RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                         durability=DurabilityPolicy.VOLATILE)
 
 
+# Values no real arm produces: beyond them a message is refused as a fault, not clamped.
+MAX_ABS_POSITION = 1e3  # rad
+MAX_ABS_VELOCITY = 1e4  # rad/s
+MAX_ABS_EFFORT = 1e5  # Nm
+MAX_ABS_FORCE = 1e6  # N
+
+
 class ContractError(ValueError):
     """A message that breaks the contract. ``kind`` is a short counter key
     (``names``, ``length``, ``non_finite``, ``frame``); the message says what is wrong."""
@@ -121,6 +129,10 @@ def parse_joint_state(msg: JointState, names) -> tuple[np.ndarray, np.ndarray, n
     eff = np.array([msg.effort[i] for i in idx]) if len(msg.effort) == n else np.zeros(len(idx))
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
         raise ContractError("non_finite", "joint state: non-finite position or velocity")
+    if np.abs(q).max() > MAX_ABS_POSITION or np.abs(dq).max() > MAX_ABS_VELOCITY:
+        raise ContractError("out_of_range", "joint state: position or velocity beyond "
+                                            f"{MAX_ABS_POSITION:g} rad / {MAX_ABS_VELOCITY:g} "
+                                            "rad/s")
     return q, dq, eff
 
 
@@ -148,6 +160,9 @@ def parse_effort_command(msg: JointState, names) -> np.ndarray:
     tau = np.array([msg.effort[i] for i in idx])
     if not np.all(np.isfinite(tau)):
         raise ContractError("non_finite", "effort command: non-finite effort")
+    if np.abs(tau).max() > MAX_ABS_EFFORT:
+        raise ContractError("out_of_range", f"effort command: effort beyond "
+                                            f"{MAX_ABS_EFFORT:g} Nm")
     return tau
 
 
@@ -171,6 +186,8 @@ def parse_wrench(msg: WrenchStamped) -> np.ndarray:
     force = np.array([f.x, f.y, f.z])
     if not np.all(np.isfinite(force)):
         raise ContractError("non_finite", "wrench: non-finite force")
+    if np.abs(force).max() > MAX_ABS_FORCE:
+        raise ContractError("out_of_range", f"wrench: force beyond {MAX_ABS_FORCE:g} N")
     return force
 
 

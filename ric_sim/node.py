@@ -242,7 +242,8 @@ class SimNode(Node):
                 self.stale_commands += 1
             return
         if self._newest is not None and stamp < self._newest[0]:
-            self.stale_commands += 1
+            self._reject("past_stamp", f"stamp {stamp} ns is older than the newest command "
+                                       f"({self._newest[0]} ns)")
             return
         self._newest = (stamp, clamped)
 
