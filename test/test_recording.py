@@ -3,6 +3,7 @@ and a readable file however the run ends."""
 
 import json
 import signal
+from pathlib import Path
 import subprocess
 import time
 
@@ -86,6 +87,10 @@ def test_interrupted_run_leaves_a_readable_recording_and_its_metrics(tmp_path, h
     assert p.returncode == 130, err
     assert time.monotonic() - t0 < 8.0
     assert not any(alive(pid) for pid in kids), "a node outlived the orchestrator"
+    assert not any(Path(f"/proc/{pid}").exists() for pid in kids), "a zombie is left"
+    from ric_bringup.shm import stale_fastdds_files
+
+    assert stale_fastdds_files() == [], "Fast DDS files were left in /dev/shm"
     topics, meta = read_recording(tmp_path / "run.mcap")
     assert meta["duration_s"] == 60.0
     assert len(topics[contract.JOINT_STATES][1]) > 100

@@ -1,0 +1,316 @@
+"""Faults and attacks on a running system: hostile publishers, parameter abuse, killed
+nodes, singular postures. Every fault must end in a refusal or a brake, never in motion."""
+
+import math
+import os
+import random
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+
+import ric_msgs_py as contract
+from procs import RIC, alive, ros_env
+from ric_bringup import run
+from ric_bringup.run import System, prepare_config
+
+ARM = ["joint1", "joint2", "joint3", "joint4"]
+Q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])
+MARK = 77.7  # an effort no real command has: if it is ever applied, an attack got through
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": 500.0}})
+    with System(cfg, tmp_path_factory.mktemp("faults")) as system:
+        yield system
+
+
+def settle(system, wall_s):
+    end = time.monotonic() + wall_s
+    while time.monotonic() < end:
+        system.check()
+        system.monitor.spin(0.02)
+
+
+def diag(system, node, key):
+    return int(float(system.monitor.diagnostics.get(f"{node}: loop", {}).get(key, 0)))
+
+
+def hostile_commands(now_ns):
+    """(message, the simulator's rejection kind) for every hostile command variant."""
+    def cmd(effort, names=ARM, stamp=now_ns):
+        return contract.effort_command_msg(stamp, names, effort)
+
+    short = cmd([MARK] * 4)
+    short.effort = [MARK] * 3
+    return [
+        (cmd([math.nan, 0.0, 0.0, 0.0]), "non_finite"),
+        (cmd([0.0, math.inf, 0.0, 0.0]), "non_finite"),
+        (cmd([1e9, 0.0, 0.0, 0.0]), "out_of_range"),
+        (short, "length"),
+        (cmd([MARK] * 4, names=["joint1", "joint2", "joint3", "gripper"]), "names"),
+        (cmd([MARK] * 4, stamp=1_000), "past_stamp"),
+        (cmd([MARK] * 4, stamp=now_ns + 10**12), "future_stamp"),
+    ]
+
+
+def hostile_states(now_ns):
+    """(message, the controller's rejection kind) for every hostile state variant."""
+    names = ARM + [contract.CRANK_JOINT]
+
+    def state(q, dq=(0.0,) * 5, names=names, stamp=now_ns):
+        return contract.joint_state_msg(stamp, names, q, dq, [0.0] * len(names))
+
+    short = state([*Q0, math.pi])
+    short.position = list(Q0)
+    return [
+        (state([math.nan, *Q0[1:], math.pi]), "state_non_finite"),
+        (state([*Q0, math.pi], dq=(0.0, math.inf, 0.0, 0.0, 0.0)), "state_non_finite"),
+        (state([1e9, *Q0[1:], math.pi]), "state_out_of_range"),
+        (short, "state_length"),
+        (state([*Q0[:3], 0.0], names=["joint1", "joint2", "joint3", "elbow"]), "state_names"),
+        (state([*Q0, math.pi], stamp=1_000), "state_past_stamp"),
+        (state([*Q0, math.pi], stamp=now_ns + 10**12), "state_future_stamp"),
+    ]
+
+
+def test_hostile_publisher_is_refused_counted_and_applies_nothing(live):
+    settle(live, 1.0)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=live.domain_id)
+    node = rclpy.create_node("hostile", context=ctx)
+    pub_cmd = node.create_publisher(JointState, contract.EFFORT_COMMANDS, contract.COMMAND_QOS)
+    pub_state = node.create_publisher(JointState, contract.JOINT_STATES, contract.STATE_PUB_QOS)
+    sim_before = {k: diag(live, contract.SIM_NODE, f"rejected_{k}") for k in
+                  ("non_finite", "out_of_range", "length", "names", "past_stamp", "future_stamp")}
+    ctl_before = {k: diag(live, contract.CONTROLLER_NODE, f"rejected_{k}") for k in
+                  ("state_non_finite", "state_out_of_range", "state_length", "state_names",
+                   "state_past_stamp", "state_future_stamp")}
+    sent_cmd, sent_state = {k: 0 for k in sim_before}, {k: 0 for k in ctl_before}
+    sim_steps0, ctl_steps0 = diag(live, contract.SIM_NODE, "steps"), \
+        diag(live, contract.CONTROLLER_NODE, "steps")
+    n_states0 = live.monitor.count[contract.JOINT_STATES]
+    try:
+        while pub_cmd.get_subscription_count() < 2 or pub_state.get_subscription_count() < 2:
+            live.monitor.spin(0.02)
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end:
+            now = live.monitor.update_sim_time()
+            now_ns = round(now * 1e9)
+            for msg, kind in hostile_commands(now_ns):
+                pub_cmd.publish(msg)
+                sent_cmd[kind] += 1
+            for msg, kind in hostile_states(now_ns):
+                pub_state.publish(msg)
+                sent_state[kind] += 1
+            live.monitor.spin(0.01)  # about 100 bursts a second on each topic
+            live.check()  # both nodes still running
+        settle(live, 2.5)  # a fresh /diagnostics from each node
+    finally:
+        node.destroy_node()
+        ctx.try_shutdown()
+    for kind, n in sent_cmd.items():
+        got = diag(live, contract.SIM_NODE, f"rejected_{kind}") - sim_before[kind]
+        assert got == n, f"simulator counted {got} '{kind}' commands of {n} sent"
+    for kind, n in sent_state.items():
+        got = diag(live, contract.CONTROLLER_NODE, f"rejected_{kind}") - ctl_before[kind]
+        assert got == n, f"controller counted {got} '{kind}' states of {n} sent"
+    assert sum(sent_cmd.values()) > 1000 and sum(sent_state.values()) > 1000
+    # both kept running at their rate meanwhile (500 Hz configured, 7.5 s of wall time)
+    assert diag(live, contract.SIM_NODE, "steps") - sim_steps0 > 0.3 * 500 * 7.5
+    assert diag(live, contract.CONTROLLER_NODE, "steps") - ctl_steps0 > 0.3 * 500 * 7.5
+    # nothing hostile was applied: the simulator's applied efforts never show the mark
+    rows = live.monitor.raw[contract.JOINT_STATES][n_states0:]
+    for _, data in rows:
+        msg = deserialize_message(data, JointState)
+        if msg.name and msg.name[-1] == contract.CRANK_JOINT and len(msg.effort) == 5:
+            assert MARK not in msg.effort[:4]
+
+
+def _pv(pv):
+    return {1: pv.bool_value, 2: pv.integer_value, 3: pv.double_value, 4: pv.string_value,
+            8: list(pv.double_array_value)}.get(pv.type)
+
+
+def bad_values(name, current):
+    """Values certainly refused for a parameter whose current value is ``current``."""
+    if isinstance(current, list):
+        n = len(current)
+        out = [[math.nan] * n, [math.inf] + current[1:], current + [1.0], current[:-1],
+               "text", True, 3, [-1.0] + current[1:]]
+        if name in ("M_e", "weight"):
+            out.append([0.0] + current[1:])
+        if name == "q_d_deg":
+            out.remove([-1.0] + current[1:])  # a negative angle is a fine angle
+        return out
+    if isinstance(current, str):
+        return ["admittance", "", 3, [1.0]]
+    if isinstance(current, bool):
+        return ["yes", 1.0]
+    return [math.nan, math.inf, -1.0, "text", [1.0, 2.0]]
+
+
+def good_value(name, current, rng):
+    if isinstance(current, list):
+        return [v * rng.uniform(0.9, 1.1) for v in current]
+    if isinstance(current, str):
+        return rng.choice(["ric", "consistent"])
+    return current * rng.uniform(0.9, 1.1)
+
+
+def test_parameter_abuse_is_refused_with_reasons_and_changes_nothing(live):
+    client = AsyncParameterClient(live.monitor.node, contract.CONTROLLER_NODE)
+    assert client.wait_for_services(timeout_sec=10.0)
+
+    def wait(future):
+        end = time.monotonic() + 10.0
+        while not future.done() and time.monotonic() < end:
+            live.monitor.spin(0.005)
+        assert future.done()
+        return future.result()
+
+    tunable = ["mode", "M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight",
+               "trajectory.t_f", "force_filter_tau_s", "gain_blend_tau_s",
+               "singularity_damping", "max_torque_step", "input_timeout_s"]
+    every = tunable + ["urdf_path", "crank.radius", "initial_joint_angles_deg", "friction"]
+
+    def snapshot():
+        vals = wait(client.get_parameters(every)).values
+        return {n: _pv(v) for n, v in zip(every, vals)}
+
+    rng = random.Random(1234)
+    refused = accepted = 0
+    for i in range(300):
+        before = snapshot()
+        kind = rng.random()
+        if kind < 0.1:
+            request = [Parameter(f"no_such_parameter_{i}", value=1.0)]
+        elif kind < 0.2:
+            name = rng.choice(["urdf_path", "crank.radius", "friction"])  # read-only
+            request = [Parameter(name, value=good_value(name, before[name], rng)
+                                 if name != "urdf_path" else "/tmp/other.urdf")]
+        else:
+            n_bad = rng.choice([1, 1, 2])
+            names = rng.sample(tunable, k=min(len(tunable), n_bad + rng.choice([0, 1, 2])))
+            request = []
+            for k, name in enumerate(names):
+                if k < n_bad:
+                    request.append(Parameter(name, value=rng.choice(bad_values(name,
+                                                                               before[name]))))
+                else:
+                    request.append(Parameter(name, value=good_value(name, before[name], rng)))
+        atomic = len(request) > 1 or rng.random() < 0.5
+        if atomic:
+            results = [wait(client.set_parameters_atomically(request)).result]
+        else:
+            results = wait(client.set_parameters(request)).results
+        for r in results:
+            assert not r.successful, f"request {i} was accepted: {request}"
+            assert r.reason, f"request {i} refused without a reason"
+        refused += 1
+        assert snapshot() == before, f"request {i} changed a live value: {request}"
+        live.check()
+        if i % 25 == 0:  # interleave accepted changes, so the refusals meet a moving target
+            name = rng.choice(tunable[1:8])
+            result = wait(client.set_parameters([Parameter(
+                name, value=good_value(name, before[name], rng))])).results[0]
+            assert result.successful, result.reason
+            accepted += 1
+    assert refused == 300 and accepted == 12
+    settle(live, 0.5)
+    assert diag(live, contract.CONTROLLER_NODE, "non_finite_torques") == 0
+
+
+def test_killed_controller_lets_the_simulator_brake_the_arm(tmp_path):
+    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": 500.0}})
+    with System(cfg, tmp_path) as system:
+        mon = system.monitor
+        while mon.update_sim_time() < 0.8:  # mid-turn: the arm is moving
+            mon.spin(0.02)
+        n0 = mon.count[contract.JOINT_STATES]
+        os.kill(system.pid(contract.CONTROLLER_NODE), signal.SIGKILL)
+        t_kill = mon.update_sim_time()
+        while mon.update_sim_time() < t_kill + 1.5:
+            mon.spin(0.02)
+        rows = [deserialize_message(d, JointState) for _, d in
+                mon.raw[contract.JOINT_STATES][n0:]]
+        t = np.array([contract.stamp_to_ns(m.header.stamp) * 1e-9 for m in rows])
+        eff = np.array([m.effort[:4] for m in rows])
+        vel = np.array([m.velocity[:4] for m in rows])
+        watchdog = 0.05
+        late = t > t_kill + watchdog + 0.05  # the controller may still have had a command out
+        assert late.any()
+        np.testing.assert_array_equal(eff[late], 0.0)  # zero torque after the watchdog
+        assert np.abs(vel[-1]).max() < 0.05, "the arm did not come to rest"
+        assert int(float(mon.diagnostics[f"{contract.SIM_NODE}: loop"]["watchdog_trips"])) >= 1
+        with pytest.raises(Exception, match="ric_controller stopped unexpectedly"):
+            system.check()
+
+
+def test_killed_simulator_is_reported_by_the_controller_and_ric_run(tmp_path):
+    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": 500.0}})
+    with System(cfg, tmp_path / "a") as system:
+        mon = system.monitor
+        while mon.update_sim_time() < 0.3:
+            mon.spin(0.02)
+        n_cmd = mon.count[contract.EFFORT_COMMANDS]
+        os.kill(system.pid(contract.SIM_NODE), signal.SIGKILL)
+        end = time.monotonic() + 5.0
+        stale = False
+        while time.monotonic() < end and not stale:
+            mon.spin(0.05)
+            stale = mon.diagnostics.get(f"{contract.CONTROLLER_NODE}: loop", {}).get(
+                "stale_state") == "True"
+        assert stale, "the controller did not report the stale state"
+        sent_after = mon.count[contract.EFFORT_COMMANDS] - n_cmd
+        mon.spin(1.0)
+        assert mon.count[contract.EFFORT_COMMANDS] - n_cmd == sent_after  # it stopped sending
+    p = subprocess.Popen([RIC, "run", "--duration", "60", "--no-plot", "--out",
+                          str(tmp_path / "b")], env=ros_env(), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    from procs import children, wait_for
+
+    kids = wait_for(lambda: (lambda c: c if len(c) == 2 else None)(children(p.pid)), 30)
+    assert wait_for(lambda: (tmp_path / "b" / "run.mcap").exists()
+                    and (tmp_path / "b" / "run.mcap").stat().st_size > 200_000, 60)
+    sim = next(pid for pid, cmd in kids.items() if "ric_sim" in cmd)
+    os.kill(sim, signal.SIGKILL)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 1 and "ric_sim stopped unexpectedly (killed by SIGKILL)" in err
+    assert not any(alive(pid) for pid in kids)
+
+
+@pytest.mark.parametrize("case,params", [
+    ("stretched arm", {"/**": {"initial_joint_angles_deg": [0.0, 0.0, 0.0, 0.0]}}),
+    ("crank beyond reach", {"/**": {"crank": {"radius": 0.6}}}),
+])
+def test_singular_posture_and_unreachable_trajectory_keep_torques_finite(tmp_path, case,
+                                                                          params):
+    from ric_bringup.plots import load_run
+
+    m = run(mode="ric", duration=2.5, out=tmp_path, params=params)
+    assert m["finite"]
+    assert m["peak_torque_nm"] <= 100.0 + 1e-9
+    series = load_run(tmp_path / "run.mcap")["series"]
+    assert np.all(np.isfinite(series["tau"]))
+    assert np.abs(series["cmd_effort"]).max() <= 100.0 + 1e-9
+
+
+def test_two_runs_in_parallel_do_not_see_each_other(tmp_path):
+    cfg = prepare_config(mode="ric", lockstep=True)
+    with System(cfg, tmp_path / "a") as a, System(cfg, tmp_path / "b") as b:
+        assert a.domain_id != b.domain_id
+        for s in (a, b):
+            s.monitor.spin(0.5)
+            names = [n for n, _ in s.monitor.node.get_node_names_and_namespaces()]
+            assert names.count(contract.SIM_NODE) == 1, names
+            assert names.count(contract.CONTROLLER_NODE) == 1, names
+            assert s.monitor.node.count_publishers(contract.JOINT_STATES) == 1
