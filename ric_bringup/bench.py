@@ -138,3 +138,93 @@ def bench_world(n: int = 3000) -> list[dict]:
         rows.append({"case": name, "steps_per_s": n / (time.perf_counter() - t0)})
         world.close()
     return rows
+
+
+def _proc_stats(pid: int) -> dict:
+    """CPU seconds (user + system) and peak RSS [MB] of a live process."""
+    import os
+
+    ticks = os.sysconf("SC_CLK_TCK")
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    cpu = (int(fields[11]) + int(fields[12])) / ticks
+    hwm = next(line for line in Path(f"/proc/{pid}/status").read_text().splitlines()
+               if line.startswith("VmHWM"))
+    return {"cpu_s": cpu, "peak_rss_mb": int(hwm.split()[1]) / 1024}
+
+
+def bench_pingpong(n: int = 3000) -> float:
+    """Round trips per second of the plain rclpy ping-pong (two processes)."""
+    import subprocess
+    import sys
+
+    from .rosenv import reserve_domain, ros_environment
+    from .shm import remove_stale_fastdds_files
+
+    res = reserve_domain()
+    env = ros_environment(res.domain_id)
+    pong = subprocess.Popen([sys.executable, "-m", "ric_bringup.pingpong", "pong"], env=env)
+    try:
+        out = subprocess.run([sys.executable, "-m", "ric_bringup.pingpong", "ping", str(n)],
+                             env=env, capture_output=True, text=True, timeout=300)
+        if out.returncode != 0:
+            raise RuntimeError(f"ping-pong failed: {out.stderr}")
+        return float(out.stdout.strip().splitlines()[-1])
+    finally:
+        pong.send_signal(2)
+        pong.wait(timeout=10)
+        res.release()
+        remove_stale_fastdds_files()
+
+
+def bench_loop(duration: float = 5.0) -> dict:
+    """Lockstep crank run (control steps per wall second) and, in the same invocation, the
+    ping-pong ceiling."""
+    import tempfile
+
+    from .run import run
+
+    with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
+        m = run(mode="ric", lockstep=True, duration=duration, out=d)
+    steps_per_s = m["steps"] / m["wall_time_s"]
+    ceiling = bench_pingpong()
+    return {"steps_per_s": steps_per_s, "pingpong_per_s": ceiling,
+            "ratio": steps_per_s / ceiling, "steps": m["steps"],
+            "wall_time_s": m["wall_time_s"], "duration_s": duration}
+
+
+def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0) -> dict:
+    """``duration`` simulated seconds in realtime at ``rate_hz``: achieved rate, latency
+    from state to command arrival at the simulator, missed steps, CPU and peak memory."""
+    import tempfile
+
+    from .run import System, _set, prepare_config
+    import ric_msgs_py as contract
+
+    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": rate_hz}})
+    _set(cfg, "ric_sim", "stop_at_s", float(duration))
+    with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
+        with System(cfg, d, keep=False) as system:
+            mon = system.monitor
+            t0 = time.monotonic()
+            while mon.update_sim_time() < duration:
+                system.check()
+                mon.spin(0.05)
+            wall = time.monotonic() - t0
+            mon.collect_final_diagnostics(timeout=2.5)
+            stats = {n: _proc_stats(system.pid(n)) for n in (contract.SIM_NODE,
+                                                              contract.CONTROLLER_NODE)}
+            sim = dict(mon.diagnostics.get(f"{contract.SIM_NODE}: loop", {}))
+            ctl = dict(mon.diagnostics.get(f"{contract.CONTROLLER_NODE}: loop", {}))
+    steps = int(sim.get("steps", 0))
+    return {
+        "rate_hz": rate_hz, "duration_s": duration, "wall_time_s": wall,
+        "achieved_rate_hz": steps / wall,
+        "latency_us": {k: float(sim.get(f"latency_us_{k}", "nan")) for k in ("p50", "p99",
+                                                                            "max")},
+        "commands_answered": int(float(sim.get("latency_samples", 0))),
+        "states_published": steps,
+        "watchdog_trips": int(sim.get("watchdog_trips", 0)),
+        "skipped_late_states": int(ctl.get("skipped_late_states", 0)),
+        "cpu_percent": {n: 100.0 * s["cpu_s"] / wall for n, s in stats.items()},
+        "peak_rss_mb": {n: s["peak_rss_mb"] for n, s in stats.items()},
+    }

@@ -10,6 +10,27 @@ import sys
 def _bench(args) -> int:
     from . import bench
 
+    if args.what == "loop":
+        print("lockstep crank loop and the plain rclpy ping-pong ceiling ...", flush=True)
+        r = bench.bench_loop()
+        print(f"crank loop (lockstep, ric): {r['steps_per_s']:8.0f} control steps/s")
+        print(f"ping-pong ceiling:          {r['pingpong_per_s']:8.0f} round trips/s")
+        print(f"ratio:                      {100 * r['ratio']:8.1f} %")
+        print(f"wrote {bench.write_results('loop', r)}")
+    if args.what == "realtime":
+        print("10 s of the crank experiment in realtime at 1 kHz ...", flush=True)
+        r = bench.bench_realtime()
+        lat = r["latency_us"]
+        print(f"achieved rate: {r['achieved_rate_hz']:.0f} Hz (of {r['rate_hz']:.0f}); "
+              f"states {r['states_published']}, answered {r['commands_answered']}, "
+              f"skipped by the controller {r['skipped_late_states']}, watchdog trips "
+              f"{r['watchdog_trips']}")
+        print(f"latency state -> command at the simulator: p50 {lat['p50']:.0f} us, "
+              f"p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us")
+        for n in r["cpu_percent"]:
+            print(f"{n:<15} CPU {r['cpu_percent'][n]:5.1f} %   peak RSS "
+                  f"{r['peak_rss_mb'][n]:6.1f} MB")
+        print(f"wrote {bench.write_results('realtime', r)}")
     if args.what == "world":
         rows = bench.bench_world(args.n)
         for r in rows:
@@ -132,8 +153,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ric", description="Redundant Impedance Control on ROS 2")
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="print benchmark figures")
-    b.add_argument("what", choices=["law", "world"],
-                   help="law: one control step per mode and arm; world: pybullet steps/s")
+    b.add_argument("what", choices=["law", "loop", "realtime", "world"],
+                   help="law: one control step per mode and arm; loop: lockstep steps/s "
+                        "against a ping-pong ceiling; realtime: 10 s at 1 kHz; world: "
+                        "pybullet steps/s")
     b.add_argument("-n", type=int, default=3000, help="calls per row (default 3000)")
     b.set_defaults(func=_bench)
     r = sub.add_parser("run", help="run the crank experiment headless and write its metrics")
