@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # DDS traffic stays on this machine; the test fixtures also pick private domain ids.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: demo compare test bench venv clean
+.PHONY: demo compare sweep test bench venv clean
 
 venv: $(STAMP)
 
@@ -25,6 +25,11 @@ demo: $(STAMP)
 compare: $(STAMP)
 	$(VENV)/bin/ric compare --out docs/compare
 	rm -rf docs/compare/conventional docs/compare/ric docs/compare/consistent
+
+## The stiffness trade-off study of the README (docs/sweep): 12 lockstep runs.
+sweep: $(STAMP)
+	$(VENV)/bin/ric sweep --out docs/sweep
+	rm -rf docs/sweep/ric-x* docs/sweep/consistent-x* docs/sweep/configs
 
 ## Run the whole test suite.
 test: $(STAMP)

@@ -149,6 +149,17 @@ def _params(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from .sweep import sweep
+
+    factors = [float(x) for x in args.factors.split(",")]
+    sweep(args.out, factors=factors, duration=args.duration, config=args.config,
+          jobs=args.jobs)
+    print(f"table: {args.out}/sweep.md")
+    print(f"figure: {args.out}/sweep.png")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ric", description="Redundant Impedance Control on ROS 2")
     sub = p.add_subparsers(dest="command", required=True)
@@ -188,6 +199,15 @@ def build_parser() -> argparse.ArgumentParser:
     p_.add_argument("--update", metavar="FILE",
                     help="rewrite the table between the params markers of FILE")
     p_.set_defaults(func=_params)
+    sw = sub.add_parser("sweep", help="scale the joint impedance of joints 1 and 4 for both "
+                                      "projections: the trade-off table and figure")
+    sw.add_argument("--out", default="runs/sweep", help="output folder (runs/sweep)")
+    sw.add_argument("--factors", default="1,3,10,30,50,100",
+                    help="comma-separated scale factors (default 1,3,10,30,50,100)")
+    sw.add_argument("--duration", type=float, help="simulated seconds per run")
+    sw.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
+    sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
+    sw.set_defaults(func=_sweep)
     s = sub.add_parser("sim", help="run the simulator node alone (arguments after 'sim' "
                                    "go to the node, e.g. --ros-args --params-file F)",
                        add_help=False)
