@@ -212,6 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "go to the node, e.g. --ros-args --params-file F)",
                        add_help=False)
     s.set_defaults(func=None)
+    c = sub.add_parser("controller", help="run the controller node alone (arguments after "
+                                          "'controller' go to the node)", add_help=False)
+    c.set_defaults(func=None)
     return p
 
 
@@ -221,6 +224,10 @@ def main(argv: list[str] | None = None) -> int:
         from ric_sim.node import main as sim_main
 
         return sim_main(["ric_sim", *argv[1:]])
+    if argv and argv[0] == "controller":
+        from ric_controller.node import main as controller_main
+
+        return controller_main(["ric_controller", *argv[1:]])
     args = build_parser().parse_args(argv)
     return args.func(args)
 

@@ -277,8 +277,14 @@ class SimNode(Node):
         if self._answer is not None:
             tau, self._answer = self._answer, None
             self._last_valid = tau
+            if not self._engaged:
+                self.get_logger().info(f"controller answered at t = {self.stamp_ns * 1e-9:.3f}"
+                                       " s: stepping")
             self._engaged = True
             self._advance(tau)
+            if self.finished:
+                self.get_logger().info(f"reached stop_at_s: holding at t = "
+                                       f"{self.stamp_ns * 1e-9:.3f} s")
             return
         waited = time.monotonic() - self._published_at
         if not self._engaged:
