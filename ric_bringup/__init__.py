@@ -6,7 +6,7 @@
 
 
 def run(*args, **kwargs):
-    """See :func:`ric_bringup.run.run`."""
-    from .run import run as _run
+    """See :func:`ric_bringup.orchestrator.run`."""
+    from .orchestrator import run as _run
 
     return _run(*args, **kwargs)

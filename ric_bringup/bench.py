@@ -181,7 +181,7 @@ def bench_loop(duration: float = 5.0) -> dict:
     ping-pong ceiling."""
     import tempfile
 
-    from .run import run
+    from .orchestrator import run
 
     with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
         m = run(mode="ric", lockstep=True, duration=duration, out=d)
@@ -197,7 +197,7 @@ def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0) -> dict:
     from state to command arrival at the simulator, missed steps, CPU and peak memory."""
     import tempfile
 
-    from .run import System, _set, prepare_config
+    from .orchestrator import System, _set, prepare_config
     import ric_msgs_py as contract
 
     cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": rate_hz}})

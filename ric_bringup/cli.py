@@ -46,7 +46,7 @@ def _bench(args) -> int:
 
 
 def _run(args) -> int:
-    from .run import Interrupted, RunError, format_summary, run
+    from .orchestrator import Interrupted, RunError, format_summary, run
 
     tty = sys.stdout.isatty()
 
@@ -109,7 +109,7 @@ def _metrics(args) -> int:
     from pathlib import Path
 
     from .metrics import metrics_from_recording
-    from .run import format_summary
+    from .orchestrator import format_summary
 
     m = metrics_from_recording(args.recording)
     m.setdefault("wall_time_s", float("nan"))

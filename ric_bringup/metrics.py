@@ -110,7 +110,7 @@ def metrics_from_recording(path, duration: float | None = None) -> dict:
     when the run ended early (interrupted, or a node crashed)."""
     from .monitor import STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
-    from .run import node_params
+    from .orchestrator import node_params
 
     topics, meta = read_recording(path)
     msgs = {t: deserialize(topics, t) for t in (*STEP_TOPICS, contract.DIAGNOSTICS)}

@@ -25,7 +25,7 @@ def load_run(recording: str | Path) -> dict:
     from .metrics import impedance_residual
     from .monitor import STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
-    from .run import node_params
+    from .orchestrator import node_params
     import ric_msgs_py as contract
 
     topics, meta = read_recording(recording)

@@ -19,7 +19,7 @@ from pathlib import Path
 import yaml
 
 from .paths import DEFAULT_CONFIG
-from .run import load_config, node_params, prepare_config
+from .orchestrator import load_config, node_params, prepare_config
 
 PROJECTIONS = ("ric", "consistent")
 DEFAULT_FACTORS = (1.0, 3.0, 10.0, 30.0, 50.0, 100.0)

@@ -51,23 +51,23 @@ CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 # Publishing state, wrench and the controller's quantities: the same, but the writer keeps
-# the last 1000 samples (1 s at 1 kHz), so a reliable recorder that falls behind on a
-# loaded machine still receives every one (a short writer history overwrites samples a
-# slow reader has not acknowledged yet, and the recording would have holes).
-STATE_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+# the last 10000 samples (10 s at 1 kHz, a few MB), so a reliable recorder that falls
+# behind on a loaded machine still receives every one (a short writer history overwrites
+# samples a slow reader has not acknowledged yet, and the recording would have holes).
+STATE_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)
 # Effort commands: the same depth, so the simulator sees (and counts) every command even
 # when a burst arrives between two of its turns, and the recorder gets every one;
 # handling one is cheap and only the newest valid one is applied.
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 # /clock: as rclpy's own time source subscribes (newest only, best effort is enough).
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.BEST_EFFORT)
 # Recorders and test probes: reliable with a deep queue, so no sample is dropped.
-RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 

@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 import ric_msgs_py as contract
 from procs import RIC, alive, ros_env
 from ric_bringup import run
-from ric_bringup.run import System, prepare_config
+from ric_bringup.orchestrator import System, prepare_config
 
 ARM = ["joint1", "joint2", "joint3", "joint4"]
 Q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])

@@ -12,7 +12,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from ric_bringup.run import System, prepare_config
+from ric_bringup.orchestrator import System, prepare_config
 
 Q0_DEG = [90.0, 30.0, -110.0, -40.0]
 

@@ -6,7 +6,7 @@ import subprocess
 from procs import RIC, ros_env
 from ric_bringup import run
 from ric_bringup.paths import DEFAULT_CONFIG
-from ric_bringup.run import load_config, node_params
+from ric_bringup.orchestrator import load_config, node_params
 from ric_bringup.sweep import scaled_gains
 
 
