@@ -228,3 +228,31 @@ def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0) -> dict:
         "cpu_percent": {n: 100.0 * s["cpu_s"] / wall for n, s in stats.items()},
         "peak_rss_mb": {n: s["peak_rss_mb"] for n, s in stats.items()},
     }
+
+
+def bench_recording(rounds: int = 4, duration: float = 3.0) -> dict:
+    """Wall time of the lockstep crank loop with and without the MCAP recorder (the
+    monitor subscribes in both), interleaved rounds; and the size of a recording."""
+    import tempfile
+
+    from .orchestrator import System, _set, prepare_config
+
+    walls: dict = {"with": [], "without": []}
+    size = 0
+    for _ in range(rounds):
+        for key in ("with", "without"):
+            cfg = prepare_config(mode="ric")
+            _set(cfg, "ric_sim", "stop_at_s", duration)
+            with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
+                record = {"duration_s": duration} if key == "with" else None
+                with System(cfg, d, record=record, keep=False) as system:
+                    t0 = time.monotonic()
+                    while system.monitor.update_sim_time() < duration:
+                        system.monitor.spin(0.02)
+                    walls[key].append(time.monotonic() - t0)
+                if key == "with":
+                    size = (Path(d) / "run.mcap").stat().st_size
+    med = {k: float(np.median(v)) for k, v in walls.items()}
+    return {"wall_s": walls, "median_with_s": med["with"], "median_without_s": med["without"],
+            "overhead_percent": 100.0 * (med["with"] / med["without"] - 1.0),
+            "recording_mb": size / 1e6, "duration_s": duration}

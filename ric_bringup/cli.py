@@ -31,6 +31,13 @@ def _bench(args) -> int:
             print(f"{n:<15} CPU {r['cpu_percent'][n]:5.1f} %   peak RSS "
                   f"{r['peak_rss_mb'][n]:6.1f} MB")
         print(f"wrote {bench.write_results('realtime', r)}")
+    if args.what == "recording":
+        print("lockstep crank loop with and without the recorder, 4 rounds ...", flush=True)
+        r = bench.bench_recording()
+        print(f"median wall time for {r['duration_s']:g} s simulated: with recording "
+              f"{r['median_with_s']:.2f} s, without {r['median_without_s']:.2f} s "
+              f"({r['overhead_percent']:+.1f} %); recording {r['recording_mb']:.1f} MB")
+        print(f"wrote {bench.write_results('recording', r)}")
     if args.what == "world":
         rows = bench.bench_world(args.n)
         for r in rows:
@@ -164,10 +171,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ric", description="Redundant Impedance Control on ROS 2")
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="print benchmark figures")
-    b.add_argument("what", choices=["law", "loop", "realtime", "world"],
+    b.add_argument("what", choices=["law", "loop", "realtime", "recording", "world"],
                    help="law: one control step per mode and arm; loop: lockstep steps/s "
-                        "against a ping-pong ceiling; realtime: 10 s at 1 kHz; world: "
-                        "pybullet steps/s")
+                        "against a ping-pong ceiling; realtime: 10 s at 1 kHz; recording: "
+                        "the recorder's cost; world: pybullet steps/s")
     b.add_argument("-n", type=int, default=3000, help="calls per row (default 3000)")
     b.set_defaults(func=_bench)
     r = sub.add_parser("run", help="run the crank experiment headless and write its metrics")

@@ -82,11 +82,11 @@ def start_run(tmp_path, seconds=60):
 def test_interrupted_run_leaves_a_readable_recording_and_its_metrics(tmp_path, how):
     p, kids = start_run(tmp_path)
     p.send_signal(signal.SIGINT if how == "sigint" else signal.SIGTERM)
-    t0 = time.monotonic()
+    # every child is gone within 5 s of the signal
+    assert wait_for(lambda: not any(alive(pid) for pid in kids), 5.0, interval=0.02), \
+        "a node was still running 5 s after the signal"
     out, err = p.communicate(timeout=30)
     assert p.returncode == 130, err
-    assert time.monotonic() - t0 < 8.0
-    assert not any(alive(pid) for pid in kids), "a node outlived the orchestrator"
     assert not any(Path(f"/proc/{pid}").exists() for pid in kids), "a zombie is left"
     from ric_bringup.shm import stale_fastdds_files
 
