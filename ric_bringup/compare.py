@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 MODES = ("conventional", "ric", "consistent")
@@ -44,36 +42,22 @@ def compare(out: str | Path, config: str | None = None, jobs: int | None = None,
             progress=print) -> dict:
     """Run every mode in lockstep (``jobs`` at a time, each `ric run` its own process and
     domain), then write ``compare.png`` and ``compare.md`` into ``out``; the metrics."""
+    from .jobs import run_jobs
     from .plots import plot_compare
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = jobs or min(len(MODES), os.cpu_count() or 1)
-    pending, running, metrics = list(MODES), {}, {}
-    while pending or running:
-        while pending and len(running) < jobs:
-            mode = pending.pop(0)
-            cmd = [sys.executable, "-m", "ric_bringup.cli", "run", "--mode", mode,
-                   "--lockstep", "--no-plot", "--out", str(out / mode)]
-            if config:
-                cmd += ["--config", str(config)]
-            progress(f"ric compare: running {mode}")
-            running[mode] = subprocess.Popen(cmd, stdout=subprocess.PIPE,
-                                             stderr=subprocess.STDOUT, text=True)
-        for mode, p in list(running.items()):
-            if p.poll() is None:
-                continue
-            log = p.stdout.read()
-            del running[mode]
-            if p.returncode != 0:
-                for q in running.values():
-                    q.terminate()
-                raise RuntimeError(f"ric run --mode {mode} failed ({p.returncode}):\n{log}")
-            metrics[mode] = json.loads((out / mode / "metrics.json").read_text())
-            progress(f"ric compare: {mode} done")
-        if running:
-            time.sleep(0.1)
-    metrics = {m: metrics[m] for m in MODES}
+    job_list = []
+    for mode in MODES:
+        cmd = [sys.executable, "-m", "ric_bringup.cli", "run", "--mode", mode, "--lockstep",
+               "--no-plot", "--out", str(out / mode)]
+        if config:
+            cmd += ["--config", str(config)]
+        job_list.append((mode, cmd))
+    progress(f"ric compare: {len(MODES)} runs, {jobs} at a time")
+    run_jobs(job_list, jobs, progress)
+    metrics = {m: json.loads((out / m / "metrics.json").read_text()) for m in MODES}
     (out / "compare.md").write_text(
         "# Conventional impedance control vs. RIC vs. dynamically consistent RIC\n\n"
         "The paper's crank turn (one turn in 2 s, then 1 s at rest), lockstep, same "

@@ -11,13 +11,12 @@ from __future__ import annotations
 import json
 import math
 import os
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import yaml
 
+from .jobs import run_jobs
 from .paths import DEFAULT_CONFIG
 from .orchestrator import load_config, node_params, prepare_config
 
@@ -38,31 +37,6 @@ def scaled_gains(base: dict, factor: float) -> dict:
             v[i] *= scale
         out[name] = v
     return out
-
-
-def run_jobs(jobs: list[tuple[str, list[str]]], parallel: int, progress=print) -> dict:
-    """Run (name, command) jobs, ``parallel`` at a time; {name: return code}. On the first
-    failure the others are stopped and RuntimeError names the failed job."""
-    pending, running, codes = list(jobs), {}, {}
-    while pending or running:
-        while pending and len(running) < parallel:
-            name, cmd = pending.pop(0)
-            progress(f"  started {name}")
-            running[name] = subprocess.Popen(cmd, stdout=subprocess.PIPE,
-                                             stderr=subprocess.STDOUT, text=True)
-        for name, p in list(running.items()):
-            if p.poll() is None:
-                continue
-            log = p.stdout.read()
-            del running[name]
-            codes[name] = p.returncode
-            if p.returncode != 0:
-                for q in running.values():
-                    q.terminate()
-                raise RuntimeError(f"{name} failed ({p.returncode}):\n{log}")
-            progress(f"  done {name} ({len(codes)}/{len(jobs)})")
-        time.sleep(0.1)
-    return codes
 
 
 def judge(m: dict) -> dict:

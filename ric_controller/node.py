@@ -42,6 +42,7 @@ from .trajectory import CrankTrajectory
 # A state stamped further ahead of /clock than this is refused (a fault or an attack);
 # in lockstep a state can legitimately run one step ahead of the clock the node has seen.
 FUTURE_TOLERANCE_NS = 100_000_000
+MAX_WRENCH_LAG_NS = 50_000_000
 GAIN_PARAMS = ("M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight")
 TORQUE_PARTS = ("tau", "tau_effector", "tau_comp", "tau_joint")
 
@@ -193,7 +194,6 @@ class ControllerNode(Node):
         self._compute_us = deque(maxlen=1000)
         self._rate_window = (time.monotonic(), 0)
         self.achieved_rate = 0.0
-        self.last_parts = None
         self._part_names = [f"{part}.{j}" for part in TORQUE_PARTS for j in self.arm_joints]
         self.get_logger().info(
             f"mode {self.gains.mode}, crank centre {np.round(centre, 4).tolist()} m, "
@@ -356,15 +356,11 @@ class ControllerNode(Node):
         # step is the same computation and changes no state of the controller.
         # A state still waiting for its wrench is superseded by a newer one.
         self._pending_state = (stamp, q, dq)
-        if self._wrench is not None and self._wrench[0] == stamp:
+        # Step with the wrench of the same stamp; wait for it unless the newest wrench is
+        # more than MAX_WRENCH_LAG_NS older (a simulator without force sensing).
+        if self._wrench is None or self._wrench[0] == stamp \
+                or self._wrench[0] < stamp - MAX_WRENCH_LAG_NS:
             self._step(stamp, q, dq)
-        elif self._wrench is None or self._wrench[0] < stamp - self._max_wrench_lag_ns():
-            self._step(stamp, q, dq)
-
-    def _max_wrench_lag_ns(self) -> int:
-        # Wait for the wrench of the same stamp, but never hold a state for a stamp older
-        # than 50 ms of simulation time (a simulator without force sensing).
-        return 50_000_000
 
     def _restart(self, stamp: int) -> None:
         """Simulation time went back (the simulator was reset): start over."""
@@ -434,7 +430,6 @@ class ControllerNode(Node):
         compute_us = (time.perf_counter() - t0) * 1e6
         self._compute_us.append(compute_us)
         self.steps += 1
-        self.last_parts = parts
         self._last_valid_wall = time.monotonic()
         if self.params["publish_internals"]:
             self._publish_internals(stamp, parts, target, limited, compute_us)

@@ -18,7 +18,7 @@ __all__ = [
     "MAX_ABS_POSITION", "MAX_ABS_VELOCITY", "MAX_ABS_EFFORT", "MAX_ABS_FORCE",
     "CLOCK", "JOINT_STATES", "WRENCH", "EFFORT_COMMANDS", "DIAGNOSTICS", "CONTROLLER_NS",
     "CONTROLLER_TOPICS", "SIM_NODE", "CONTROLLER_NODE", "CRANK_JOINT", "WORLD_FRAME",
-    "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "CLOCK_QOS", "RECORD_QOS", "ContractError", "stamp_to_ns", "ns_to_stamp",
+    "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "RECORD_QOS", "ContractError", "stamp_to_ns", "ns_to_stamp",
     "joint_state_msg", "parse_joint_state", "effort_command_msg", "parse_effort_command",
     "wrench_msg", "parse_wrench",
 ]
@@ -63,9 +63,6 @@ STATE_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
-# /clock: as rclpy's own time source subscribes (newest only, best effort is enough).
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.BEST_EFFORT)
 # Recorders and test probes: reliable with a deep queue, so no sample is dropped.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
                         reliability=ReliabilityPolicy.RELIABLE,

@@ -35,8 +35,6 @@ from ric_msgs_py.process import run_node
 
 from .world import CrankWorld, WorldConfig
 
-DEFAULT_URDF = "planar4.urdf (the package's config/robots)"
-
 SHARED_PARAMS = (
     ParamSpec("urdf_path", "", "Arm description (URDF). Empty: the package's "
               "config/robots/planar4.urdf.", read_only=True),
