@@ -92,6 +92,17 @@ class Gains:
         return cls(d(M_e), d(B_e), d(K_e), d(M_j_des), d(B_j_des), d(K_j_des),
                    np.asarray(weight, dtype=float), mode, damping)
 
+    @classmethod
+    def trusted(cls, **fields) -> "Gains":
+        """Gains from fields known to be valid (a convex combination of validated gains, or
+        validated gains with another mode), without re-validating: the per-step path of a
+        blend uses it."""
+        g = cls.__new__(cls)
+        for name, value in fields.items():
+            object.__setattr__(g, name, value)
+        _derive(g)
+        return g
+
     @property
     def l(self) -> int:
         return self.M_e.shape[0]

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections import Counter, deque
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,7 +34,7 @@ import ric_msgs_py as contract
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
 from ric_msgs_py.process import run_node
 
-from .law import MODES, ControlState, Gains, Target, _derive, compute_torque
+from .law import MODES, ControlState, Gains, Target, compute_torque
 from .model import RobotModel
 from .task import PolarTask, unwrap_angle
 from .trajectory import CrankTrajectory
@@ -178,7 +178,7 @@ class ControllerNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
 
-        self.rejected: Counter = Counter()
+        self.rejected = contract.Rejections(self.get_logger(), "input")
         self.skipped_late_states = 0
         self.steps = 0
         self.non_finite_torques = 0
@@ -283,13 +283,9 @@ class ControllerNode(Node):
         if a >= 1.0:
             return self.gains
         old, new = self.blend.old, self.gains
-        g = Gains.__new__(Gains)  # convex combinations of valid gains are valid
-        for k in GAIN_PARAMS:
-            object.__setattr__(g, k, (1 - a) * getattr(old, k) + a * getattr(new, k))
-        object.__setattr__(g, "mode", new.mode)
-        object.__setattr__(g, "damping", (1 - a) * old.damping + a * new.damping)
-        _derive(g)
-        return g
+        return Gains.trusted(  # convex combinations of valid gains are valid
+            **{k: (1 - a) * getattr(old, k) + a * getattr(new, k) for k in GAIN_PARAMS},
+            mode=new.mode, damping=(1 - a) * old.damping + a * new.damping)
 
     def _blended_q_d(self, t_ns: int) -> np.ndarray:
         a = self._alpha(t_ns)
@@ -314,17 +310,11 @@ class ControllerNode(Node):
         return response
 
     # -- inputs ------------------------------------------------------------------------
-    def _reject(self, kind: str, why: str) -> None:
-        self.rejected[kind] += 1
-        self.get_logger().warning(f"rejected input ({kind}): {why}; "
-                                  f"{sum(self.rejected.values())} rejected so far",
-                                  throttle_duration_sec=1.0)
-
     def _on_wrench(self, msg: WrenchStamped) -> None:
         try:
             force = contract.parse_wrench(msg)
         except contract.ContractError as exc:
-            self._reject(f"wrench_{exc.kind}", str(exc))
+            self.rejected.add(f"wrench_{exc.kind}", str(exc))
             return
         self._wrench = (contract.stamp_to_ns(msg.header.stamp), force)
         if self._pending_state is not None and self._pending_state[0] == self._wrench[0]:
@@ -334,17 +324,17 @@ class ControllerNode(Node):
         try:
             q, dq, _ = contract.parse_joint_state(msg, self.arm_joints)
         except contract.ContractError as exc:
-            self._reject(f"state_{exc.kind}", str(exc))
+            self.rejected.add(f"state_{exc.kind}", str(exc))
             return
         stamp = contract.stamp_to_ns(msg.header.stamp)
         now = self.get_clock().now().nanoseconds
         if now > 0 and stamp > now + FUTURE_TOLERANCE_NS:
-            self._reject("state_future_stamp", f"stamp {stamp * 1e-9:.3f} s is ahead of the "
+            self.rejected.add("state_future_stamp", f"stamp {stamp * 1e-9:.3f} s is ahead of the "
                                                f"simulation clock ({now * 1e-9:.3f} s)")
             return
         if self._last_t_ns is not None and stamp < self._last_t_ns:
             if stamp != 0:
-                self._reject("state_past_stamp", f"stamp {stamp * 1e-9:.3f} s is older than "
+                self.rejected.add("state_past_stamp", f"stamp {stamp * 1e-9:.3f} s is older than "
                                                  f"the last state ({self._last_t_ns * 1e-9:.3f}"
                                                  " s)")
                 return
@@ -396,15 +386,16 @@ class ControllerNode(Node):
             a = self._alpha(stamp)
             if a < 1.0 and self.blend.old.mode != gains.mode:
                 # Mode change: blend the torques of the two laws.
-                old_parts = compute_torque(state, target, self._with_mode(
-                    gains, self.blend.old.mode), self.model, self.task)
+                old_law = Gains.trusted(**{k: getattr(gains, k) for k in GAIN_PARAMS},
+                                        mode=self.blend.old.mode, damping=gains.damping)
+                old_parts = compute_torque(state, target, old_law, self.model, self.task)
                 for name in TORQUE_PARTS:
                     setattr(parts, name, (1 - a) * getattr(old_parts, name)
                             + a * getattr(parts, name))
             elif a >= 1.0:
                 self.blend = None
         except (ValueError, FloatingPointError) as exc:
-            self._reject("law", str(exc))
+            self.rejected.add("law", str(exc))
             return
         tau = parts.tau
         if not np.all(np.isfinite(tau)):
@@ -433,13 +424,6 @@ class ControllerNode(Node):
         self._last_valid_wall = time.monotonic()
         if self.params["publish_internals"]:
             self._publish_internals(stamp, parts, target, limited, compute_us)
-
-    @staticmethod
-    def _with_mode(g: Gains, mode: str) -> Gains:
-        h = Gains.__new__(Gains)
-        h.__dict__.update(g.__dict__)
-        object.__setattr__(h, "mode", mode)
-        return h
 
     def _publish_internals(self, stamp, parts, target, tau_sent, compute_us) -> None:
         labels = self.task.labels

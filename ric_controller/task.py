@@ -56,6 +56,12 @@ class TaskTerms:
     f: np.ndarray | None = None
 
 
+def _polar_force(dx: float, dy: float, r: float, f_world) -> np.ndarray:
+    """(d × F, d·F / r): the torque about the centre and the radial force of F at d."""
+    fx, fy = float(f_world[0]), float(f_world[1])
+    return np.array((dx * fy - dy * fx, (dx * fx + dy * fy) / r))
+
+
 class PolarTask:
     """Crank task X = (φ, r) about ``centre`` (x, y) in the world frame; l = 2.
 
@@ -110,21 +116,15 @@ class PolarTask:
         ax, ay = dJ_dq_p[0], dJ_dq_p[1]
         drift = np.array(((dx * ay - dy * ax) / r2 - 2.0 * r_dot * phi_dot / r,
                           (dx * ax + dy * ay + vx * vx + vy * vy - r_dot * r_dot) / r))
-        f = None
-        if f_world is not None:
-            fx, fy = float(f_world[0]), float(f_world[1])
-            f = np.array((dx * fy - dy * fx, (dx * fx + dy * fy) / r))
+        f = None if f_world is None else _polar_force(dx, dy, r, f_world)
         return TaskTerms(x=np.array((phi, r)), xdot=np.array((phi_dot, r_dot)), J=J,
                          dJ_dq=drift, f=f)
 
     def force_to_task(self, p: np.ndarray, f_world: np.ndarray) -> np.ndarray:
         """Task force (torque about the centre [Nm], radial force [N]) equivalent to the
         world force ``f_world`` (≥2,) [N] at ``p``: Jᵀ F_task = J_xyᵀ F_xy."""
-        dx, dy = p[0] - self.centre[0], p[1] - self.centre[1]
-        r = math.hypot(dx, dy)
-        return np.array(
-            [dx * f_world[1] - dy * f_world[0], (dx * f_world[0] + dy * f_world[1]) / r]
-        )
+        dx, dy = float(p[0]) - self._cx, float(p[1]) - self._cy
+        return _polar_force(dx, dy, math.hypot(dx, dy), f_world)
 
     def force_to_world(self, p: np.ndarray, f_task: np.ndarray) -> np.ndarray:
         """Inverse of :meth:`force_to_task`: the planar world force (2,) [N]."""

@@ -8,6 +8,8 @@ can be compared with a state's stamp for equality.
 from __future__ import annotations
 
 
+from collections import Counter
+
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
@@ -18,7 +20,7 @@ __all__ = [
     "MAX_ABS_POSITION", "MAX_ABS_VELOCITY", "MAX_ABS_EFFORT", "MAX_ABS_FORCE",
     "CLOCK", "JOINT_STATES", "WRENCH", "EFFORT_COMMANDS", "DIAGNOSTICS", "CONTROLLER_NS",
     "CONTROLLER_TOPICS", "SIM_NODE", "CONTROLLER_NODE", "CRANK_JOINT", "WORLD_FRAME",
-    "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "RECORD_QOS", "ContractError", "stamp_to_ns", "ns_to_stamp",
+    "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "RECORD_QOS", "ContractError", "Rejections", "stamp_to_ns", "ns_to_stamp",
     "joint_state_msg", "parse_joint_state", "effort_command_msg", "parse_effort_command",
     "wrench_msg", "parse_wrench",
 ]
@@ -43,30 +45,30 @@ CONTROLLER_NODE = "ric_controller"
 CRANK_JOINT = "crank_joint"
 WORLD_FRAME = "world"
 
+
+def _reliable(depth: int) -> QoSProfile:
+    """RELIABLE, VOLATILE (a late joiner must not act on old data), KEEP_LAST ``depth``."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
 # Subscribing to state and wrench for control: RELIABLE so that lockstep never loses a
 # step; a queue of 100 so that every sample is seen and a bad one counted even in a
 # burst (the controller itself skips states that fell behind the clock, so a backlog in
-# realtime adds no latency); VOLATILE because a late joiner must not act on old data.
-CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
+# realtime adds no latency).
+CONTROL_QOS = _reliable(100)
 # Publishing state, wrench and the controller's quantities: the same, but the writer keeps
 # the last 10000 samples (10 s at 1 kHz, a few MB), so a reliable recorder that falls
 # behind on a loaded machine still receives every one (a short writer history overwrites
 # samples a slow reader has not acknowledged yet, and the recording would have holes).
-STATE_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
-                           reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.VOLATILE)
+STATE_PUB_QOS = _reliable(10000)
 # Effort commands: the same depth, so the simulator sees (and counts) every command even
 # when a burst arrives between two of its turns, and the recorder gets every one;
 # handling one is cheap and only the newest valid one is applied.
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
+COMMAND_QOS = _reliable(10000)
 # Recorders and test probes: reliable with a deep queue, so no sample is dropped.
-RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+RECORD_QOS = _reliable(20000)
 
 
 # Values no real arm produces: beyond them a message is refused as a fault, not clamped.
@@ -83,6 +85,20 @@ class ContractError(ValueError):
     def __init__(self, kind: str, message: str) -> None:
         super().__init__(message)
         self.kind = kind
+
+
+class Rejections(Counter):
+    """Refused inputs counted per kind; :meth:`add` also logs a throttled warning."""
+
+    def __init__(self, logger, what: str) -> None:
+        super().__init__()
+        self._logger, self._what = logger, what
+
+    def add(self, kind: str, why: str) -> None:
+        self[kind] += 1
+        self._logger.warning(f"rejected {self._what} ({kind}): {why}; "
+                             f"{sum(self.values())} rejected so far",
+                             throttle_duration_sec=1.0)
 
 
 def stamp_to_ns(stamp) -> int:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections import Counter, OrderedDict, deque
+from collections import OrderedDict, deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -134,7 +134,7 @@ class SimNode(Node):
         self.started = not p["wait_for_start"]
 
         self.k = 0  # index of the published state; its stamp is k * step_ns
-        self.rejected: Counter = Counter()
+        self.rejected = contract.Rejections(self.get_logger(), "effort command")
         self.stale_commands = 0
         self.clamped_commands = 0
         self.missed_deadlines = 0
@@ -208,21 +208,15 @@ class SimNode(Node):
         self.publish_state()
 
     # -- commands in -------------------------------------------------------------------
-    def _reject(self, kind: str, why: str) -> None:
-        self.rejected[kind] += 1
-        self.get_logger().warning(f"rejected effort command ({kind}): {why}; "
-                                  f"{sum(self.rejected.values())} rejected so far",
-                                  throttle_duration_sec=1.0)
-
     def _on_command(self, msg: JointState) -> None:
         try:
             tau = contract.parse_effort_command(msg, self.arm_joints)
         except contract.ContractError as exc:
-            self._reject(exc.kind, str(exc))
+            self.rejected.add(exc.kind, str(exc))
             return
         stamp = contract.stamp_to_ns(msg.header.stamp)
         if stamp > self.stamp_ns:
-            self._reject("future_stamp", f"stamp {stamp} ns is ahead of the simulation "
+            self.rejected.add("future_stamp", f"stamp {stamp} ns is ahead of the simulation "
                                          f"({self.stamp_ns} ns)")
             return
         sent = self._publish_wall.pop(stamp, None)
@@ -240,7 +234,7 @@ class SimNode(Node):
                 self.stale_commands += 1
             return
         if self._newest is not None and stamp < self._newest[0]:
-            self._reject("past_stamp", f"stamp {stamp} ns is older than the newest command "
+            self.rejected.add("past_stamp", f"stamp {stamp} ns is older than the newest command "
                                        f"({self._newest[0]} ns)")
             return
         self._newest = (stamp, clamped)
