@@ -237,17 +237,26 @@ def test_killed_controller_lets_the_simulator_brake_the_arm(tmp_path):
             mon.spin(0.02)
         n0 = mon.count[contract.JOINT_STATES]
         os.kill(system.pid(contract.CONTROLLER_NODE), signal.SIGKILL)
-        t_kill = mon.update_sim_time()
-        while mon.update_sim_time() < t_kill + 1.5:
+        # The recorder's view of simulation time can lag the simulator on a loaded machine,
+        # so the kill is dated by the data itself: the last command the controller got out.
+        n_cmd, quiet_since = -1, time.monotonic()
+        while time.monotonic() - quiet_since < 0.5:
+            mon.spin(0.05)
+            if mon.count[contract.EFFORT_COMMANDS] != n_cmd:
+                n_cmd, quiet_since = mon.count[contract.EFFORT_COMMANDS], time.monotonic()
+        cmds = [deserialize_message(d, JointState) for _, d in
+                mon.raw[contract.EFFORT_COMMANDS]]
+        t_last = max(contract.stamp_to_ns(c.header.stamp) for c in cmds) * 1e-9
+        while mon.update_sim_time() < t_last + 1.5:
             mon.spin(0.02)
         rows = [deserialize_message(d, JointState) for _, d in
                 mon.raw[contract.JOINT_STATES][n0:]]
         t = np.array([contract.stamp_to_ns(m.header.stamp) * 1e-9 for m in rows])
         eff = np.array([m.effort[:4] for m in rows])
         vel = np.array([m.velocity[:4] for m in rows])
-        watchdog = 0.05
-        late = t > t_kill + watchdog + 0.05  # the controller may still have had a command out
-        assert late.any()
+        watchdog, step = 0.05, 1.0 / 500.0
+        late = t > t_last + watchdog + 2 * step
+        assert late.sum() > 500  # a second of simulation after the controller went silent
         np.testing.assert_array_equal(eff[late], 0.0)  # zero torque after the watchdog
         assert np.abs(vel[-1]).max() < 0.05, "the arm did not come to rest"
         assert int(float(mon.diagnostics[f"{contract.SIM_NODE}: loop"]["watchdog_trips"])) >= 1
