@@ -8,6 +8,7 @@ can be compared with a state's stamp for equality.
 from __future__ import annotations
 
 
+from array import array
 from collections import Counter
 
 import numpy as np
@@ -20,9 +21,11 @@ __all__ = [
     "MAX_ABS_POSITION", "MAX_ABS_VELOCITY", "MAX_ABS_EFFORT", "MAX_ABS_FORCE",
     "CLOCK", "JOINT_STATES", "WRENCH", "EFFORT_COMMANDS", "DIAGNOSTICS", "CONTROLLER_NS",
     "CONTROLLER_TOPICS", "SIM_NODE", "CONTROLLER_NODE", "CRANK_JOINT", "WORLD_FRAME",
-    "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "RECORD_QOS", "ContractError", "Rejections", "stamp_to_ns", "ns_to_stamp",
+    "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "RECORD_QOS", "ContractError",
+    "Rejections", "stamp_to_ns", "ns_to_stamp", "set_stamp",
     "joint_state_msg", "parse_joint_state", "effort_command_msg", "parse_effort_command",
-    "wrench_msg", "parse_wrench",
+    "wrench_msg", "parse_wrench", "parse_joint_state_cdr", "parse_effort_command_cdr",
+    "parse_wrench_cdr",
 ]
 
 # Topics (absolute names, so a node's namespace never changes the contract).
@@ -113,70 +116,112 @@ def joint_state_msg(stamp_ns: int, names, position, velocity, effort) -> JointSt
     msg = JointState()
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.name = list(names)
-    msg.position = [float(v) for v in position]
-    msg.velocity = [float(v) for v in velocity]
-    msg.effort = [float(v) for v in effort]
+    msg.position = array("d", position)
+    msg.velocity = array("d", velocity)
+    msg.effort = array("d", effort)
     return msg
 
 
+def set_stamp(header, stamp_ns: int) -> None:
+    """Write ``stamp_ns`` into an existing header (cheaper than a new Time)."""
+    header.stamp.sec = int(stamp_ns // 1_000_000_000)
+    header.stamp.nanosec = int(stamp_ns % 1_000_000_000)
+
+
+_last_index: dict = {}
+
+
 def _index(msg_names, names, what: str) -> list[int]:
+    """Positions of ``names`` in ``msg_names``; the last answer per caller's ``names`` is
+    kept, since a publisher sends the same names in every message."""
+    key = (tuple(names), what)
     got = list(msg_names)
+    cached = _last_index.get(key)
+    if cached is not None and cached[0] == got:
+        return cached[1]
     if len(set(got)) != len(got):
         raise ContractError("names", f"{what}: duplicate joint names {got}")
     missing = [n for n in names if n not in got]
     if missing:
         raise ContractError("names", f"{what}: missing joints {missing} (got {got})")
-    return [got.index(n) for n in names]
+    idx = [got.index(n) for n in names]
+    _last_index[key] = (got, idx)
+    return idx
+
+
+def _check_range(values: np.ndarray, limit: float, what: str, kind_of_limit: str) -> None:
+    """NaN/inf -> ``non_finite``; beyond ``limit`` -> ``out_of_range``."""
+    peak = np.abs(values).max() if values.size else 0.0
+    if peak <= limit:  # False for NaN as well
+        return
+    if not np.isfinite(values).all():
+        raise ContractError("non_finite", f"{what}: non-finite {kind_of_limit}")
+    raise ContractError("out_of_range", f"{what}: {kind_of_limit} beyond {limit:g}")
+
+
+def _joint_state_values(msg_names, position, velocity, effort, names):
+    idx = _index(msg_names, names, "joint state")
+    n = len(msg_names)
+    if len(position) != n or len(velocity) != n:
+        raise ContractError("length", f"joint state: {n} names but {len(position)} "
+                                      f"positions and {len(velocity)} velocities")
+    q = np.asarray(position, dtype=float)[idx]
+    dq = np.asarray(velocity, dtype=float)[idx]
+    eff = (np.asarray(effort, dtype=float)[idx] if len(effort) == n
+           else np.zeros(len(idx)))
+    _check_range(q, MAX_ABS_POSITION, "joint state", "position [rad]")
+    _check_range(dq, MAX_ABS_VELOCITY, "joint state", "velocity [rad/s]")
+    return q, dq, eff
 
 
 def parse_joint_state(msg: JointState, names) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(q, dq, effort) of the joints ``names``, matched by name; other joints (the crank)
     are allowed. Raises :class:`ContractError` for missing names, short arrays, NaN/inf."""
-    idx = _index(msg.name, names, "joint state")
-    n = len(msg.name)
-    if len(msg.position) != n or len(msg.velocity) != n:
-        raise ContractError("length", f"joint state: {n} names but {len(msg.position)} "
-                                      f"positions and {len(msg.velocity)} velocities")
-    q = np.array([msg.position[i] for i in idx])
-    dq = np.array([msg.velocity[i] for i in idx])
-    eff = np.array([msg.effort[i] for i in idx]) if len(msg.effort) == n else np.zeros(len(idx))
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-        raise ContractError("non_finite", "joint state: non-finite position or velocity")
-    if np.abs(q).max() > MAX_ABS_POSITION or np.abs(dq).max() > MAX_ABS_VELOCITY:
-        raise ContractError("out_of_range", "joint state: position or velocity beyond "
-                                            f"{MAX_ABS_POSITION:g} rad / {MAX_ABS_VELOCITY:g} "
-                                            "rad/s")
-    return q, dq, eff
+    return _joint_state_values(msg.name, msg.position, msg.velocity, msg.effort, names)
+
+
+def parse_joint_state_cdr(data: bytes, names):
+    """(stamp_ns, q, dq, effort) of a serialized JointState, checked as
+    :func:`parse_joint_state` does (and ``malformed`` for bytes that are no JointState)."""
+    stamp, _, msg_names, position, velocity, effort = _cdr.joint_state_fields(data)
+    return (stamp, *_joint_state_values(msg_names, position, velocity, effort, names))
 
 
 def effort_command_msg(stamp_ns: int, names, effort) -> JointState:
     msg = JointState()
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.name = list(names)
-    msg.effort = [float(v) for v in effort]
+    msg.effort = array("d", effort)
     return msg
 
 
-def parse_effort_command(msg: JointState, names) -> np.ndarray:
-    """Efforts (m,) ordered as ``names``. The command must name exactly the arm joints,
-    once each, with one finite effort per name."""
-    got = list(msg.name)
+def _effort_values(got, effort, names) -> np.ndarray:
     if len(got) != len(names) or set(got) != set(names):
         unknown = sorted(set(got) - set(names))
         missing = sorted(set(names) - set(got))
         raise ContractError("names", f"effort command: unknown joints {unknown}, missing "
                                      f"{missing} (expected {list(names)})")
-    if len(msg.effort) != len(got):
+    if len(effort) != len(got):
         raise ContractError("length", f"effort command: {len(got)} names but "
-                                      f"{len(msg.effort)} efforts")
+                                      f"{len(effort)} efforts")
     idx = _index(got, names, "effort command")
-    tau = np.array([msg.effort[i] for i in idx])
-    if not np.all(np.isfinite(tau)):
-        raise ContractError("non_finite", "effort command: non-finite effort")
-    if np.abs(tau).max() > MAX_ABS_EFFORT:
-        raise ContractError("out_of_range", f"effort command: effort beyond "
-                                            f"{MAX_ABS_EFFORT:g} Nm")
+    tau = np.asarray(effort, dtype=float)[idx]
+    _check_range(tau, MAX_ABS_EFFORT, "effort command", "effort [Nm]")
     return tau
+
+
+def parse_effort_command(msg: JointState, names) -> np.ndarray:
+    """Efforts (m,) ordered as ``names``. The command must name exactly the arm joints,
+    once each, with one finite effort per name."""
+    return _effort_values(msg.name, msg.effort, names)
+
+
+def parse_effort_command_cdr(data: bytes, names) -> tuple[int, np.ndarray]:
+    """(stamp_ns, efforts) of a serialized effort command, checked as
+    :func:`parse_effort_command` does (and ``malformed`` for bytes that are no
+    JointState)."""
+    stamp, _, got, _, _, effort = _cdr.joint_state_fields(data, "effort command")
+    return stamp, _effort_values(got, effort, names)
 
 
 def wrench_msg(stamp_ns: int, force, torque=(0.0, 0.0, 0.0), frame: str = WORLD_FRAME):
@@ -192,15 +237,26 @@ def wrench_msg(stamp_ns: int, force, torque=(0.0, 0.0, 0.0), frame: str = WORLD_
 
 def parse_wrench(msg: WrenchStamped) -> np.ndarray:
     """The force (3,) [N] of a wrench in the world frame."""
-    if msg.header.frame_id != WORLD_FRAME:
-        raise ContractError("frame", f"wrench: frame {msg.header.frame_id!r}, expected "
-                                     f"{WORLD_FRAME!r}")
     f = msg.wrench.force
-    force = np.array([f.x, f.y, f.z])
-    if not np.all(np.isfinite(force)):
-        raise ContractError("non_finite", "wrench: non-finite force")
-    if np.abs(force).max() > MAX_ABS_FORCE:
-        raise ContractError("out_of_range", f"wrench: force beyond {MAX_ABS_FORCE:g} N")
+    return _force_values(msg.header.frame_id, np.array([f.x, f.y, f.z]))
+
+
+def _force_values(frame: str, force: np.ndarray) -> np.ndarray:
+    if frame != WORLD_FRAME:
+        raise ContractError("frame", f"wrench: frame {frame!r}, expected {WORLD_FRAME!r}")
+    force = np.array(force, dtype=float)
+    _check_range(force, MAX_ABS_FORCE, "wrench", "force [N]")
     return force
+
+
+def parse_wrench_cdr(data: bytes) -> tuple[int, np.ndarray]:
+    """(stamp_ns, force (3,)) of a serialized WrenchStamped, checked as
+    :func:`parse_wrench` does (and ``malformed`` for bytes that are no WrenchStamped)."""
+    stamp, frame, force, _ = _cdr.wrench_fields(data)
+    return stamp, _force_values(frame, force)
+
+
+# At the end: cdr raises this module's ContractError.
+from . import cdr as _cdr  # noqa: E402
 
 

@@ -1,0 +1,107 @@
+"""Reading serialized messages (ric_msgs_py.cdr) against rclpy's own serializer, and
+hostile bytes: a bad buffer is a ContractError, never another exception."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rclpy.serialization import serialize_message
+
+import ric_msgs_py as contract
+from ric_msgs_py import cdr
+
+ARM = ["joint1", "joint2", "joint3", "joint4"]
+finite = st.floats(-1e3, 1e3, allow_nan=False)
+any_float = st.floats(allow_nan=True, allow_infinity=True)
+names = st.lists(st.text(st.characters(codec="utf-8", exclude_characters="\x00"),
+                         min_size=1, max_size=20), max_size=8)
+
+
+@settings(max_examples=200, deadline=None)
+@given(stamp=st.integers(0, 2**40), frame=st.sampled_from(["", "world", "base_link"]),
+       names=names, data=st.data())
+def test_joint_state_fields_equal_rclpy_serialization(stamp, frame, names, data):
+    n = len(names)
+    pos, vel = (data.draw(st.lists(any_float, min_size=n, max_size=n)) for _ in range(2))
+    eff = data.draw(st.lists(any_float, max_size=n))
+    msg = contract.joint_state_msg(stamp, names, pos, vel, eff)
+    msg.header.frame_id = frame
+    got = cdr.joint_state_fields(serialize_message(msg))
+    assert got[0] == stamp and got[1] == frame and got[2] == names
+    for a, b in zip(got[3:], (pos, vel, eff)):
+        np.testing.assert_array_equal(a, np.array(b, dtype=float))
+
+
+@settings(max_examples=100, deadline=None)
+@given(stamp=st.integers(0, 2**40), force=st.lists(any_float, min_size=3, max_size=3),
+       torque=st.lists(any_float, min_size=3, max_size=3))
+def test_wrench_fields_equal_rclpy_serialization(stamp, force, torque):
+    got = cdr.wrench_fields(serialize_message(contract.wrench_msg(stamp, force, torque)))
+    assert got[0] == stamp and got[1] == contract.WORLD_FRAME
+    np.testing.assert_array_equal(got[2], force)
+    np.testing.assert_array_equal(got[3], torque)
+
+
+@settings(max_examples=100, deadline=None)
+@given(q=st.lists(finite, min_size=5, max_size=5), dq=st.lists(finite, min_size=5, max_size=5),
+       order=st.permutations(range(5)))
+def test_cdr_parsers_agree_with_the_message_parsers(q, dq, order):
+    all_names = ARM + [contract.CRANK_JOINT]
+    msg = contract.joint_state_msg(123, [all_names[i] for i in order], q, dq, [0.0] * 5)
+    stamp, *parsed = contract.parse_joint_state_cdr(serialize_message(msg), ARM)
+    assert stamp == 123
+    for a, b in zip(parsed, contract.parse_joint_state(msg, ARM)):
+        np.testing.assert_array_equal(a, b)
+    cmd = contract.effort_command_msg(7, [ARM[i] for i in order if i < 4], q[:4])
+    stamp, tau = contract.parse_effort_command_cdr(serialize_message(cmd), ARM)
+    assert stamp == 7
+    np.testing.assert_array_equal(tau, contract.parse_effort_command(cmd, ARM))
+
+
+@pytest.mark.parametrize("values, kind", [
+    ([math.nan, 0, 0, 0], "non_finite"), ([math.inf, 0, 0, 0], "non_finite"),
+    ([1e9, 0, 0, 0], "out_of_range")])
+def test_cdr_command_checks_are_the_same(values, kind):
+    data = serialize_message(contract.effort_command_msg(1, ARM, values))
+    with pytest.raises(contract.ContractError) as e:
+        contract.parse_effort_command_cdr(data, ARM)
+    assert e.value.kind == kind
+
+
+def test_cdr_wrench_in_another_frame_is_refused():
+    data = serialize_message(contract.wrench_msg(1, (0, 0, 0), frame="tool0"))
+    with pytest.raises(contract.ContractError) as e:
+        contract.parse_wrench_cdr(data)
+    assert e.value.kind == "frame"
+
+
+VALID = serialize_message(contract.joint_state_msg(
+    5, ARM + [contract.CRANK_JOINT], [0.1] * 5, [0.2] * 5, [0.3] * 5))
+
+
+@settings(max_examples=300, deadline=None)
+@given(cut=st.integers(0, len(VALID) - 1))
+def test_truncated_state_is_malformed(cut):
+    with pytest.raises(contract.ContractError) as e:
+        contract.parse_joint_state_cdr(VALID[:cut], ARM)
+    assert e.value.kind == "malformed"
+
+
+@settings(max_examples=500, deadline=None)
+@given(data=st.one_of(st.binary(max_size=300),
+                      st.builds(lambda i, b: VALID[:i] + b + VALID[i + len(b):],
+                                st.integers(0, len(VALID)), st.binary(min_size=1,
+                                                                      max_size=8))))
+def test_garbage_is_refused_or_read_never_crashes(data):
+    for parse in (lambda d: contract.parse_joint_state_cdr(d, ARM),
+                  lambda d: contract.parse_effort_command_cdr(d, ARM),
+                  contract.parse_wrench_cdr):
+        try:
+            out = parse(data)
+        except contract.ContractError:
+            continue
+        # whatever is accepted passed every check: finite values within the limits
+        for arr in out[1:]:
+            assert np.all(np.isfinite(arr))
