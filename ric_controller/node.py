@@ -10,12 +10,19 @@ Parameters come from a ROS 2 params file and can be changed while running; every
 validated as a whole before anything changes, and accepted gain, weight, θ_d and mode
 changes reach the law through a first-order blend (time constant ``gain_blend_tau_s``)
 so the torque has no jump.
+
+Threads: the control path (state and wrench in, torque out) runs in the process's main
+thread on its own wait set (:class:`~ric_msgs_py.process.ControlInputs`); parameters,
+services, the diagnostics timer and the simulation clock are served by an executor in a
+second thread, under ``self.lock``.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
+from array import array
 from collections import deque
 from dataclasses import dataclass
 
@@ -31,17 +38,21 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
+from ric_msgs_py import cdr
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
-from ric_msgs_py.process import run_node
+from ric_msgs_py.process import ControlInputs, run_control_node
 
 from .law import MODES, ControlState, Gains, Target, compute_torque
 from .model import RobotModel
 from .task import PolarTask, unwrap_angle
 from .trajectory import CrankTrajectory
 
-# A state stamped further ahead of /clock than this is refused (a fault or an attack);
-# in lockstep a state can legitimately run one step ahead of the clock the node has seen.
-FUTURE_TOLERANCE_NS = 100_000_000
+# A state stamped further ahead than this of both /clock and the newest state accepted
+# is refused (a fault or an attack). Both, because /clock comes at a lower rate than the
+# states and through the executor thread, so on a loaded machine it can lag the states by
+# many steps; and a margin of a second, because a controller that stalled finds the next
+# state queued far ahead of the last one it took.
+FUTURE_TOLERANCE_NS = 1_000_000_000
 MAX_WRENCH_LAG_NS = 50_000_000
 GAIN_PARAMS = ("M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight")
 TORQUE_PARTS = ("tau", "tau_effector", "tau_comp", "tau_joint")
@@ -101,7 +112,8 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
                   "controller that fell behind catches up instead of answering old states "
                   "[s].", 0.0, 10.0),
         ParamSpec("publish_internals", True, "Publish the computed quantities on "
-                  "/ric_controller/* (task state, force, torque parts, compute time)."),
+                  "/ric_controller/* (task state, force, torque parts, compute time); a "
+                  "topic nobody subscribes to is skipped."),
     )
 
 
@@ -158,8 +170,10 @@ class ControllerNode(Node):
         self.trajectory = self._new_trajectory(self.phi_initial,
                                                self.params["trajectory.start_s"])
         self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._after_set_parameters)
+        # Held by the control path while it works, and by every executor callback.
+        self.lock = threading.RLock()
+        self.add_on_set_parameters_callback(self._locked(self._on_set_parameters))
+        self.add_post_set_parameters_callback(self._locked(self._after_set_parameters))
 
         self.pub_cmd = self.create_publisher(JointState, contract.EFFORT_COMMANDS,
                                              contract.COMMAND_QOS)
@@ -170,13 +184,12 @@ class ControllerNode(Node):
         self.pub_torques = self.create_publisher(JointState, t["torques"], q)
         self.pub_compute = self.create_publisher(Float64, t["compute_time"], q)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
-        self.create_subscription(JointState, contract.JOINT_STATES, self._on_state,
-                                 contract.CONTROL_QOS)
-        self.create_subscription(WrenchStamped, contract.WRENCH, self._on_wrench,
-                                 contract.CONTROL_QOS)
-        self.create_service(Trigger, "~/start_turn", self._on_start_turn)
+        self.inputs = ControlInputs(self, [
+            (JointState, contract.JOINT_STATES, contract.CONTROL_QOS),
+            (WrenchStamped, contract.WRENCH, contract.CONTROL_QOS)], raw=True)
+        self.create_service(Trigger, "~/start_turn", self._locked(self._on_start_turn))
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+        self.create_timer(1.0, self._locked(self._publish_diagnostics), clock=self._steady)
 
         self.rejected = contract.Rejections(self.get_logger(), "input")
         self.skipped_late_states = 0
@@ -187,6 +200,7 @@ class ControllerNode(Node):
         self._last_tau = np.zeros(self.model.m)
         self._tau_before = self._last_tau
         self._pending_state = None  # (stamp_ns, q, dq)
+        self._newest_state_ns = None  # stamp of the newest state accepted
         self._wrench = None  # (stamp_ns, force (3,))
         self._f_filtered = np.zeros(3)
         self._last_t_ns = None
@@ -195,10 +209,17 @@ class ControllerNode(Node):
         self._rate_window = (time.monotonic(), 0)
         self.achieved_rate = 0.0
         self._part_names = [f"{part}.{j}" for part in TORQUE_PARTS for j in self.arm_joints]
+        self._cmd_writer = cdr.JointStateWriter(self.arm_joints, counts=(0, 0, m))
         self.get_logger().info(
             f"mode {self.gains.mode}, crank centre {np.round(centre, 4).tolist()} m, "
             f"radius {radius} m, turn of {self.params['trajectory.t_f']} s from "
             f"t = {self.params['trajectory.start_s']} s")
+
+    def _locked(self, fn):
+        def call(*args):
+            with self.lock:
+                return fn(*args)
+        return call
 
     # -- parameters --------------------------------------------------------------------
     def _gains_from(self, p: dict) -> Gains:
@@ -310,47 +331,91 @@ class ControllerNode(Node):
         return response
 
     # -- inputs ------------------------------------------------------------------------
-    def _on_wrench(self, msg: WrenchStamped) -> None:
+    def control_turn(self, max_wait_s: float = 0.01) -> None:
+        """Wait (at most ``max_wait_s``) for states and wrenches, take every one that came
+        (each is validated and a bad one counted), and answer the newest state once its
+        wrench is in. Older states still queued behind a newer one are skipped, not
+        answered: a controller that fell behind catches up at once."""
+        ready = self.inputs.wait(max_wait_s)
+        if not ready:
+            return
+        with self.lock:
+            # The simulator publishes a step's wrench just before its state. Wrenches are
+            # taken one per turn (a take that finds nothing costs as much as one that finds
+            # a message; more queued: the next wait returns at once), plus as many as it
+            # takes to catch up with the newest state. States are drained to the newest.
+            if 1 in ready:
+                self._take_wrench()
+            if 0 in ready:
+                newest = None
+                while (msg := self.inputs.take(0)) is not None:
+                    if self._accept_state(msg):
+                        if newest is not None and self._pending_state[0] != newest:
+                            self.skipped_late_states += 1
+                        newest = self._pending_state[0]
+            while self._pending_state is not None and (
+                    self._wrench is None or self._wrench[0] < self._pending_state[0]):
+                if not self._take_wrench():
+                    break
+            self._try_step()
+
+    def _take_wrench(self) -> bool:
+        msg = self.inputs.take(1)
+        if msg is None:
+            return False
+        self._on_wrench(msg)
+        return True
+
+    def _on_wrench(self, data: bytes) -> None:
+        """One serialized wrench: validate, keep it or count why not."""
         try:
-            force = contract.parse_wrench(msg)
+            stamp, force = contract.parse_wrench_cdr(data)
         except contract.ContractError as exc:
             self.rejected.add(f"wrench_{exc.kind}", str(exc))
             return
-        self._wrench = (contract.stamp_to_ns(msg.header.stamp), force)
-        if self._pending_state is not None and self._pending_state[0] == self._wrench[0]:
-            self._step(*self._pending_state)
+        self._wrench = (stamp, force)
 
-    def _on_state(self, msg: JointState) -> None:
+    def _accept_state(self, data: bytes) -> bool:
+        """Validate a serialized state; a good one becomes the pending state (True)."""
         try:
-            q, dq, _ = contract.parse_joint_state(msg, self.arm_joints)
+            stamp, q, dq, _ = contract.parse_joint_state_cdr(data, self.arm_joints)
         except contract.ContractError as exc:
             self.rejected.add(f"state_{exc.kind}", str(exc))
-            return
-        stamp = contract.stamp_to_ns(msg.header.stamp)
+            return False
         now = self.get_clock().now().nanoseconds
-        if now > 0 and stamp > now + FUTURE_TOLERANCE_NS:
+        known = max(now, self._newest_state_ns or 0)
+        if known > 0 and stamp > known + FUTURE_TOLERANCE_NS:
             self.rejected.add("state_future_stamp", f"stamp {stamp * 1e-9:.3f} s is ahead of the "
-                                               f"simulation clock ({now * 1e-9:.3f} s)")
-            return
+                                               f"simulation clock ({now * 1e-9:.3f} s) and "
+                                               "of the last state")
+            return False
         if self._last_t_ns is not None and stamp < self._last_t_ns:
             if stamp != 0:
                 self.rejected.add("state_past_stamp", f"stamp {stamp * 1e-9:.3f} s is older than "
                                                  f"the last state ({self._last_t_ns * 1e-9:.3f}"
                                                  " s)")
-                return
+                return False
             self._restart(stamp)  # the simulator was reset to t = 0
         elif stamp < now - self._max_lag_ns:
             self.skipped_late_states += 1
-            return
+            return False
         # A state the simulator re-sends (same stamp) is answered again: with dt = 0 the
         # step is the same computation and changes no state of the controller.
         # A state still waiting for its wrench is superseded by a newer one.
         self._pending_state = (stamp, q, dq)
-        # Step with the wrench of the same stamp; wait for it unless the newest wrench is
-        # more than MAX_WRENCH_LAG_NS older (a simulator without force sensing).
+        self._newest_state_ns = stamp
+        return True
+
+    def _try_step(self) -> None:
+        """Answer the pending state with the wrench of the same stamp; do not wait for it
+        if the newest wrench is more than MAX_WRENCH_LAG_NS older (a simulator without
+        force sensing)."""
+        if self._pending_state is None:
+            return
+        stamp = self._pending_state[0]
         if self._wrench is None or self._wrench[0] == stamp \
                 or self._wrench[0] < stamp - MAX_WRENCH_LAG_NS:
-            self._step(stamp, q, dq)
+            self._step(*self._pending_state)
 
     def _restart(self, stamp: int) -> None:
         """Simulation time went back (the simulator was reset): start over."""
@@ -417,7 +482,8 @@ class ControllerNode(Node):
             limited = moved
         self._last_tau = limited
         self._last_t_ns = stamp
-        self.pub_cmd.publish(contract.effort_command_msg(stamp, self.arm_joints, limited))
+        # serialized in place (ric_msgs_py.cdr): no message object for rclpy to convert
+        self.pub_cmd.publish(self._cmd_writer.write(stamp, effort=limited))
         compute_us = (time.perf_counter() - t0) * 1e6
         self._compute_us.append(compute_us)
         self.steps += 1
@@ -426,21 +492,30 @@ class ControllerNode(Node):
             self._publish_internals(stamp, parts, target, limited, compute_us)
 
     def _publish_internals(self, stamp, parts, target, tau_sent, compute_us) -> None:
+        """The step's quantities on /ric_controller/*; a topic nobody subscribes to is
+        skipped (building its message would cost the loop time for no reader)."""
         labels = self.task.labels
+        if self.pub_task.get_subscription_count():
+            self._publish_task(stamp, parts, target, labels)
+        if self.pub_force.get_subscription_count():
+            self.pub_force.publish(contract.wrench_msg(stamp, self._f_filtered))
+        if self.pub_torques.get_subscription_count():
+            values = np.concatenate([tau_sent, parts.tau_effector, parts.tau_comp,
+                                     parts.tau_joint])
+            msg = JointState()
+            msg.header.stamp = contract.ns_to_stamp(stamp)
+            msg.name = self._part_names
+            msg.effort = array("d", values)
+            self.pub_torques.publish(msg)
+        if self.pub_compute.get_subscription_count():
+            self.pub_compute.publish(Float64(data=compute_us))
+
+    def _publish_task(self, stamp, parts, target, labels) -> None:
         self.pub_task.publish(contract.joint_state_msg(
             stamp, [*labels, *(f"{n}_d" for n in labels), *(f"d{n}" for n in labels)],
             [*parts.x, *target.x_d, *parts.dx],
             [*parts.xdot, *target.dx_d, *(parts.xdot - target.dx_d)],
             [*parts.f_task, *target.ddx_d, *np.zeros(len(labels))]))
-        self.pub_force.publish(contract.wrench_msg(stamp, self._f_filtered))
-        values = np.concatenate([tau_sent, parts.tau_effector, parts.tau_comp,
-                                 parts.tau_joint])
-        msg = JointState()
-        msg.header.stamp = contract.ns_to_stamp(stamp)
-        msg.name = self._part_names
-        msg.effort = values.tolist()
-        self.pub_torques.publish(msg)
-        self.pub_compute.publish(Float64(data=compute_us))
 
     # -- diagnostics -------------------------------------------------------------------
     def diagnostics_values(self) -> dict:
@@ -481,10 +556,10 @@ class ControllerNode(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(arr)
 
-
-def _spin_once(node: ControllerNode, executor) -> None:
-    executor.spin_once(timeout_sec=0.05)
+    def destroy_node(self):
+        self.inputs.destroy()
+        return super().destroy_node()
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_node(ControllerNode, _spin_once, contract.CONTROLLER_NODE, argv)
+    return run_control_node(ControllerNode, contract.CONTROLLER_NODE, argv)

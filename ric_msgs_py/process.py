@@ -4,6 +4,8 @@ the middle of a callback or a message conversion."""
 
 from __future__ import annotations
 
+import gc
+import os
 import signal
 import sys
 
@@ -60,6 +62,138 @@ def run_node(make_node, spin_once, name: str, argv=None) -> int:
             while not stop and rclpy.ok():
                 spin_once(node, executor)
         finally:
+            executor.shutdown()
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
+class ControlInputs:
+    """The topics of a node's control path, taken by the node's own thread instead of the
+    executor: one wait set over their subscriptions, and ``take`` straight from rcl.
+
+    Why: on this machine an rclpy executor costs a wake-up and a callback dispatch per
+    message, a good share of a 1 kHz budget. The subscriptions belong to the node (they
+    show on the ROS graph like any other) but are not registered with it, so the executor
+    that serves the node's parameters, services and timers never takes their messages.
+    This is the rcl wait set that ``rclpy.wait_for_message`` itself uses.
+    """
+
+    def __init__(self, node, topics, raw: bool = False) -> None:
+        """``topics``: sequence of (message class, topic, QoSProfile); ``raw``: take
+        serialized bytes (see :mod:`ric_msgs_py.cdr`) instead of message objects."""
+        self._raw = raw
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.type_support import check_is_valid_msg_type
+
+        self._subs = []
+        self._types = []
+        try:
+            for msg_type, topic, qos in topics:
+                check_is_valid_msg_type(msg_type)
+                with node.handle:
+                    self._subs.append(_rclpy.Subscription(node.handle, msg_type, topic,
+                                                          qos.get_c_qos_profile()))
+                self._types.append(msg_type)
+            self._wait_set = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0,
+                                            node.context.handle)
+            self._pointers = [s.pointer for s in self._subs]
+        except Exception:
+            self.destroy()
+            raise
+
+    def wait(self, timeout_s: float) -> list[int]:
+        """Block (without the GIL) until a message is there or ``timeout_s`` passed; the
+        indices of the topics that have messages waiting."""
+        ws = self._wait_set
+        ws.clear_entities()
+        for s in self._subs:
+            ws.add_subscription(s)
+        ws.wait(max(0, int(timeout_s * 1e9)))
+        ready = ws.get_ready_entities("subscription")
+        return [i for i, p in enumerate(self._pointers) if p in ready] if ready else []
+
+    def take(self, index: int):
+        """The oldest message (or its bytes) waiting on topic ``index``, or None."""
+        got = self._subs[index].take_message(self._types[index], self._raw)
+        return None if got is None else got[0]
+
+    def destroy(self) -> None:
+        """Release the wait set first (it holds the subscriptions), then the
+        subscriptions (they hold the node): the node can only go after both."""
+        ws, self._wait_set = getattr(self, "_wait_set", None), None
+        if ws is not None:
+            ws.clear_entities()
+            ws.destroy_when_not_in_use()
+        subs, self._subs = self._subs, []
+        for s in subs:
+            s.destroy_when_not_in_use()
+
+
+def _set_realtime_priority(logger, priority: int) -> bool:
+    """SCHED_FIFO at ``priority`` for every thread the process has now (the control path
+    and the DDS threads that deliver its messages); threads started later inherit it."""
+    try:
+        for tid in os.listdir("/proc/self/task"):
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        logger.warning(f"rt_priority {priority}: the kernel refused SCHED_FIFO ({exc}); "
+                       "running with the normal scheduler")
+        return False
+    logger.info(f"control path and DDS threads at SCHED_FIFO priority {priority}")
+    return True
+
+
+def run_control_node(make_node, name: str, argv=None) -> int:
+    """Like :func:`run_node` for a node with a control path of its own: the node's
+    ``control_turn(stop)`` runs in the main thread until a stop signal, while an
+    EventsExecutor in a second thread serves everything else (parameters, services,
+    timers). Executor callbacks that touch the node's state take ``node.lock``, so a
+    parameter change lands between two control steps, never inside one."""
+    import threading
+
+    from .params import ParameterConfigError
+
+    argv = sys.argv if argv is None else argv
+    stop = StopFlag()
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        try:
+            node = make_node()
+        except ParameterConfigError as exc:
+            print(f"{name}: invalid {exc}", file=sys.stderr)
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        done = threading.Event()
+
+        priority = int(getattr(node, "params", {}).get("rt_priority", 0))
+        if priority > 0:
+            _set_realtime_priority(node.get_logger(), priority)
+
+        # The executor thread keeps the priority too: it takes the GIL now and then, and
+        # preempted while holding it, it would hold up the control path.
+        def serve() -> None:
+            while not done.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.05)
+
+        server = threading.Thread(target=serve, name=f"{name}-executor", daemon=True)
+        # Everything built so far (modules, model, world) lives as long as the process:
+        # out of the collector's sight, a full collection no longer walks it, which
+        # would stall the control path for tens of milliseconds now and then.
+        gc.collect()
+        gc.freeze()
+        # The executor thread takes the GIL now and then (a parameter request, the 1 Hz
+        # diagnostics): hand it back within 0.2 ms instead of Python's 5 ms.
+        sys.setswitchinterval(2e-4)
+        server.start()
+        try:
+            while not stop and rclpy.ok():
+                node.control_turn()
+        finally:
+            done.set()
+            server.join(timeout=2.0)
             executor.shutdown()
             node.destroy_node()
     finally:

@@ -10,16 +10,26 @@ Modes:
               reset) the node waits and re-publishes the state; after that, a command that
               does not come within ``deadline_s`` (wall clock) is a missed deadline and the
               step applies ``fallback``.
-    realtime  step on a wall-clock timer at ``rate_hz`` with the newest valid command
+    realtime  step on a wall-clock schedule at ``rate_hz`` with the newest valid command
               (zero-order hold); a command older than ``watchdog_s`` (simulation time since
-              the state it answers) is dropped and zero torque applied: friction brakes.
+              the state it answers) is dropped and zero torque applied: friction brakes. A
+              step whose state's answer has not come by the next tick is a missed deadline
+              (the arm keeps the previous command for one more period, as a real drive does);
+              a tick that starts more than a period late is a late tick (the delayed ticks
+              follow at once, so simulated time keeps up with the wall clock).
+
+Threads: the control path (commands in, stepping, states out) runs in the process's main
+thread on its own wait set (:class:`~ric_msgs_py.process.ControlInputs`); parameters,
+services and the diagnostics timer are served by an executor in a second thread, under
+``self.lock``.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
-from collections import OrderedDict, deque
+from collections import Counter, OrderedDict
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -30,8 +40,9 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
+from ric_msgs_py import cdr
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
-from ric_msgs_py.process import run_node
+from ric_msgs_py.process import ControlInputs, run_control_node
 
 from .world import CrankWorld, WorldConfig
 
@@ -47,6 +58,10 @@ SHARED_PARAMS = (
     ParamSpec("crank.centre", [], "Crank centre (x, y) in the world frame [m]. Unset: the "
               "initial end-effector position + (radius, 0), so the end-effector starts at "
               "crank angle pi.", length=2, allow_empty=True, read_only=True),
+    ParamSpec("rt_priority", 0, "SCHED_FIFO priority (1-98) of the node's control path and "
+              "its DDS threads, as real-time control loops run; 0: the normal scheduler. "
+              "Needs CAP_SYS_NICE; if the kernel refuses, the node says so and runs on.", 0,
+              98, read_only=True),
 )
 
 SIM_PARAMS = SHARED_PARAMS + (
@@ -56,6 +71,10 @@ SIM_PARAMS = SHARED_PARAMS + (
     ParamSpec("rate_hz", 1000.0, "Control rate: states published per simulated second "
               "[Hz].", 10.0, 20000.0, read_only=True),
     ParamSpec("substeps", 1, "Physics steps per control step.", 1, 100, read_only=True),
+    ParamSpec("clock_rate_hz", 100.0, "Rate of /clock in simulated time [Hz] (at most "
+              "rate_hz). /clock serves the ROS time of nodes and tools; the control loop "
+              "runs on the states' own stamps, so a message per step would only cost time.",
+              20.0, 20000.0, read_only=True),
     ParamSpec("deadline_s", 2.0, "Lockstep: wall-clock time to wait for the answering "
               "command before the step applies the fallback [s]. A safety net against a "
               "controller that hangs, generous so that a loaded machine does not change the "
@@ -93,6 +112,12 @@ def package_urdf() -> str:
     return str(Path(__file__).resolve().parents[1] / "config" / "robots" / "planar4.urdf")
 
 
+# Percentiles of the state-to-command latency are over this many recent commands.
+LATENCY_WINDOW = 20_000
+# Realtime: how far behind the wall clock the simulation may fall and still catch up.
+MAX_CATCH_UP_S = 0.1
+
+
 class SimNode(Node):
     """pybullet crank world behind the topic contract (see module docstring)."""
 
@@ -115,9 +140,16 @@ class SimNode(Node):
         self.mode = p["mode"]
         self.substeps = p["substeps"]
         self.step_ns = int(round(1e9 / p["rate_hz"]))
+        # /clock every clock_every-th step (and whenever the state is re-sent or reset).
+        self.clock_every = max(1, int(round(p["rate_hz"] / p["clock_rate_hz"])))
         self.arm_joints = list(self.world.joint_names)
         self.state_names = self.arm_joints + [contract.CRANK_JOINT]
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        # Held by the control path while it works, and by every executor callback.
+        self.lock = threading.RLock()
+        self.add_on_set_parameters_callback(self._locked(self._on_set_parameters))
+        self._state_writer = cdr.JointStateWriter(self.state_names)
+        self._world_state = None
+        self._wrench_writer = cdr.WrenchWriter(contract.WORLD_FRAME)
 
         # Reliable with a deep history: best-effort subscribers such as rclpy's time source
         # still match, and a recorder gets every tick.
@@ -127,10 +159,10 @@ class SimNode(Node):
         self.pub_wrench = self.create_publisher(WrenchStamped, contract.WRENCH,
                                                 contract.STATE_PUB_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
-        self.create_subscription(JointState, contract.EFFORT_COMMANDS, self._on_command,
-                                 contract.COMMAND_QOS)
-        self.create_service(Trigger, "~/reset", self._on_reset)
-        self.create_service(Trigger, "~/start", self._on_start)
+        self.inputs = ControlInputs(self, [(JointState, contract.EFFORT_COMMANDS,
+                                            contract.COMMAND_QOS)], raw=True)
+        self.create_service(Trigger, "~/reset", self._locked(self._on_reset))
+        self.create_service(Trigger, "~/start", self._locked(self._on_start))
         self.started = not p["wait_for_start"]
 
         self.k = 0  # index of the published state; its stamp is k * step_ns
@@ -147,19 +179,30 @@ class SimNode(Node):
         self._published_at = 0.0
         # Wall time each recent state was published, to time its command's arrival.
         self._publish_wall: OrderedDict[int, float] = OrderedDict()
-        self.latency_us: deque = deque(maxlen=1_000_000)
+        # Latency of the last LATENCY_WINDOW commands (a ring), and the worst of the run.
+        self._latency = np.full(LATENCY_WINDOW, np.nan)
+        self.latency_samples = 0
+        self.latency_max_us = math.nan
         self._rate_window = (time.monotonic(), 0)
         self.achieved_rate = 0.0
+        self.missed_ticks = 0
+        self._run_started = None  # (wall time, step) of the first step
+        self._run_wall = None  # (wall seconds, steps) from the first step to stop_at_s
+        self.period_s = 1.0 / p["rate_hz"]
+        self._next_tick = None  # realtime: wall-clock time of the next step
+        self._answered = True  # realtime: the current state's command has come
         self.create_timer(1.0, self._publish_diagnostics)
-        if self.mode == "realtime":
-            self.create_timer(1.0 / p["rate_hz"], self._realtime_tick)
-        else:
-            self.create_timer(0.01, self.lockstep_poll)
         self.get_logger().info(
             f"{self.mode} at {p['rate_hz']:g} Hz x {self.substeps} substeps, crank centre "
             f"{np.round(self.world.crank_centre, 4).tolist()} m, radius "
             f"{p['crank.radius']} m")
         self.publish_state()
+
+    def _locked(self, fn):
+        def call(*args):
+            with self.lock:
+                return fn(*args)
+        return call
 
     # -- parameters --------------------------------------------------------------------
     def _on_set_parameters(self, params):
@@ -183,14 +226,19 @@ class SimNode(Node):
     def stamp_ns(self) -> int:
         return self.k * self.step_ns
 
-    def publish_state(self) -> None:
-        s = self.world.state()
+    def publish_state(self, resend: bool = True) -> None:
+        """State and wrench of step k (and /clock on its schedule, or when ``resend``)."""
+        # after a step, the state the step returned; else (start, reset, re-send) read it
+        s = self._world_state if not resend else self.world.state()
         ns = self.stamp_ns
-        self.pub_clock.publish(Clock(clock=contract.ns_to_stamp(ns)))
-        self.pub_state.publish(contract.joint_state_msg(
-            ns, self.state_names, [*s.q, s.crank_angle], [*s.dq, s.crank_velocity],
-            [*s.tau, 0.0]))
-        self.pub_wrench.publish(contract.wrench_msg(ns, s.force))
+        # Serialized in place from templates (ric_msgs_py.cdr): cheaper than building
+        # message objects for rclpy to convert. The wrench first: a controller woken by
+        # the state finds its wrench already in.
+        self.pub_wrench.publish(self._wrench_writer.write(ns, s.force))
+        self.pub_state.publish(self._state_writer.write(
+            ns, (*s.q, s.crank_angle), (*s.dq, s.crank_velocity), (*s.tau, 0.0)))
+        if resend or self.k % self.clock_every == 0:
+            self.pub_clock.publish(Clock(clock=contract.ns_to_stamp(ns)))
         self._published_at = time.monotonic()
         if ns not in self._publish_wall:  # the first publication of a state counts
             self._publish_wall[ns] = self._published_at
@@ -198,23 +246,28 @@ class SimNode(Node):
                 self._publish_wall.popitem(last=False)
 
     def _advance(self, tau: np.ndarray) -> None:
-        self.world.step(tau, self.substeps)
+        now = time.monotonic()
+        if self._run_started is None:
+            self._run_started = (now, self.k)
+        self._world_state = self.world.step(tau, self.substeps)
         self.k += 1
         t0, n0 = self._rate_window
-        now = time.monotonic()
         if now - t0 >= 1.0:
             self.achieved_rate = (self.k - n0) / (now - t0)
             self._rate_window = (now, self.k)
-        self.publish_state()
+        self.publish_state(resend=False)
+        if self.finished and self._run_wall is None:
+            w0, k0 = self._run_started
+            self._run_wall = (time.monotonic() - w0, self.k - k0)
 
     # -- commands in -------------------------------------------------------------------
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, data: bytes) -> None:
+        """One serialized effort command: validate, then use it or count why not."""
         try:
-            tau = contract.parse_effort_command(msg, self.arm_joints)
+            stamp, tau = contract.parse_effort_command_cdr(data, self.arm_joints)
         except contract.ContractError as exc:
             self.rejected.add(exc.kind, str(exc))
             return
-        stamp = contract.stamp_to_ns(msg.header.stamp)
         if stamp > self.stamp_ns:
             self.rejected.add("future_stamp", f"stamp {stamp} ns is ahead of the simulation "
                                          f"({self.stamp_ns} ns)")
@@ -222,7 +275,11 @@ class SimNode(Node):
         sent = self._publish_wall.pop(stamp, None)
         if sent is not None and self.started:
             # state published -> its command received, both on this node's wall clock
-            self.latency_us.append((time.monotonic() - sent) * 1e6)
+            us = (time.monotonic() - sent) * 1e6
+            self._latency[self.latency_samples % LATENCY_WINDOW] = us
+            self.latency_samples += 1
+            if not us <= self.latency_max_us:  # also the first (max is NaN)
+                self.latency_max_us = us
         clamped = self.world.clamp(tau)
         if not np.array_equal(clamped, tau):
             self.clamped_commands += 1
@@ -238,6 +295,39 @@ class SimNode(Node):
                                        f"({self._newest[0]} ns)")
             return
         self._newest = (stamp, clamped)
+        if stamp == self.stamp_ns:
+            self._answered = True
+
+    # -- the control path --------------------------------------------------------------
+    def control_turn(self, max_wait_s: float = 0.01) -> None:
+        """Wait for commands (at most ``max_wait_s``, less when a realtime step is due),
+        handle every one that came, and step when it is time."""
+        if self.mode == "realtime":
+            now = time.monotonic()
+            if not self.started or self.finished:
+                self._next_tick = None
+                if not self.started:
+                    with self.lock:
+                        self._hold()
+            elif self._next_tick is None:
+                self._next_tick = now
+            if self._next_tick is not None:
+                if now >= self._next_tick:
+                    with self.lock:
+                        self._realtime_tick(now)
+                    return
+                max_wait_s = min(max_wait_s, self._next_tick - now)
+        # One command per turn: if more are queued, the next wait returns at once (in
+        # lockstep one command comes per step, and a take that finds nothing costs as
+        # much as one that finds a message).
+        if self.inputs.wait(max_wait_s):
+            msg = self.inputs.take(0)
+            if msg is not None:
+                with self.lock:
+                    self._on_command(msg)
+        if self.mode == "lockstep":
+            with self.lock:
+                self.lockstep_poll()
 
     # -- stepping ----------------------------------------------------------------------
     def _hold(self) -> None:
@@ -293,12 +383,21 @@ class SimNode(Node):
                         else np.zeros(self.world.m))
             self._advance(fallback)
 
-    def _realtime_tick(self) -> None:
-        if self.finished:
-            return
-        if not self.started:
-            self._hold()
-            return
+    def _realtime_tick(self, now: float) -> None:
+        """One realtime step, due at ``self._next_tick`` (``now`` >= it)."""
+        # A fixed schedule, so the rate does not drift with the work per step. A tick
+        # more than a period late is counted; the ticks it delayed follow at once (the
+        # simulation keeps up with the wall clock), unless the node fell more than
+        # MAX_CATCH_UP_S behind: then the schedule starts again from now.
+        late = now - self._next_tick
+        if late > self.period_s:
+            self.missed_ticks += 1
+        self._next_tick += self.period_s
+        if late > MAX_CATCH_UP_S:
+            self._next_tick = now + self.period_s
+        if not self._answered and self._engaged:
+            self.missed_deadlines += 1
+        self._engaged = self._engaged or self._newest is not None
         tau = np.zeros(self.world.m)
         fresh = (self._newest is not None and
                  (self.stamp_ns - self._newest[0]) * 1e-9 <= self.params["watchdog_s"])
@@ -313,14 +412,18 @@ class SimNode(Node):
                 f"newest command answers t = {self._newest[0] * 1e-9:.3f} s, older than the "
                 f"{self.params['watchdog_s']} s watchdog: applying zero torque",
                 throttle_duration_sec=1.0)
+        self._answered = False
         self._advance(tau)
 
     def _on_reset(self, request, response):
         self.world.reset()
         self.k = 0
         self._answer, self._newest, self._engaged = None, None, False
+        self._next_tick, self._answered = None, True
+        self._run_started, self._run_wall = None, None
         self._publish_wall.clear()
-        self.latency_us.clear()
+        self._latency[:] = np.nan
+        self.latency_samples, self.latency_max_us = 0, math.nan
         self._last_valid = np.zeros(self.world.m)
         self.watchdog_active = False
         self.publish_state()
@@ -329,23 +432,41 @@ class SimNode(Node):
         return response
 
     # -- diagnostics -------------------------------------------------------------------
-    def diagnostics_values(self) -> dict:
-        lat = np.array(self.latency_us) if self.latency_us else np.full(1, np.nan)
+    def latency_us(self) -> np.ndarray:
+        """State-to-command latencies [µs] of the last LATENCY_WINDOW commands."""
+        return self._latency[:min(self.latency_samples, LATENCY_WINDOW)].copy()
+
+    def diagnostics_values(self, lat: np.ndarray | None = None) -> dict:
+        """What /diagnostics reports but the rejection counts; ``lat``:
+        :meth:`latency_us`, taken by the caller."""
+        lat = self.latency_us() if lat is None else lat
+        if lat.size == 0:
+            lat = np.full(1, np.nan)
         return {
             "mode": self.mode, "steps": self.k, "sim_time_s": f"{self.stamp_ns * 1e-9:.6f}",
             "achieved_rate_hz": f"{self.achieved_rate:.1f}",
-            "missed_deadlines": self.missed_deadlines,
-            "rejected_commands": sum(self.rejected.values()),
-            **{f"rejected_{k}": v for k, v in sorted(self.rejected.items())},
+            # first step to stop_at_s: the run's own pace, free of start-up and the 1 Hz
+            # sampling of these diagnostics
+            "run_wall_s": "" if self._run_wall is None else f"{self._run_wall[0]:.6f}",
+            "run_steps": "" if self._run_wall is None else self._run_wall[1],
+            "missed_deadlines": self.missed_deadlines, "missed_ticks": self.missed_ticks,
             "stale_commands": self.stale_commands, "clamped_commands": self.clamped_commands,
             "watchdog_active": self.watchdog_active, "watchdog_trips": self.watchdog_trips,
             "latency_us_p50": f"{np.percentile(lat, 50):.1f}",
             "latency_us_p99": f"{np.percentile(lat, 99):.1f}",
-            "latency_us_max": f"{lat.max():.1f}", "latency_samples": len(self.latency_us),
+            "latency_us_max": f"{self.latency_max_us:.1f}",
+            "latency_samples": self.latency_samples,
         }
 
     def _publish_diagnostics(self) -> None:
-        values = self.diagnostics_values()
+        # Only the copy under the lock: the percentiles are computed while the control
+        # path goes on.
+        with self.lock:
+            lat = self.latency_us()
+            rejected = Counter(self.rejected)
+        values = self.diagnostics_values(lat)
+        values.update({"rejected_commands": sum(rejected.values()),
+                       **{f"rejected_{k}": v for k, v in sorted(rejected.items())}})
         level = DiagnosticStatus.OK
         message = "running"
         if self.watchdog_active:
@@ -365,14 +486,10 @@ class SimNode(Node):
         self.pub_diag.publish(arr)
 
     def destroy_node(self):
+        self.inputs.destroy()
         self.world.close()
         return super().destroy_node()
 
 
-def spin_once(node: SimNode, executor) -> None:
-    """One turn of the node's loop (all the work happens in callbacks)."""
-    executor.spin_once(timeout_sec=0.05)
-
-
 def main(argv: list[str] | None = None) -> int:
-    return run_node(SimNode, spin_once, contract.SIM_NODE, argv)
+    return run_control_node(SimNode, contract.SIM_NODE, argv)

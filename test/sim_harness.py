@@ -34,8 +34,7 @@ class SimHarness:
 
     def turn(self) -> None:
         self.executor.spin_once(timeout_sec=0.001)
-        if self.sim.mode == "lockstep":
-            self.sim.lockstep_poll()
+        self.sim.control_turn(0.001)
 
     def spin_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds

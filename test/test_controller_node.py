@@ -52,7 +52,8 @@ class Harness:
         while time.monotonic() < end:
             if pred():
                 return True
-            self.executor.spin_once(timeout_sec=0.01)
+            self.executor.spin_once(timeout_sec=0.005)
+            self.ctl.control_turn(0.005)
         return pred()
 
     def state(self, stamp_ns, q=Q0, dq=np.zeros(4), names=NAMES, wrench=(0.0, 0.0, 0.0)):
@@ -163,3 +164,33 @@ def test_start_turn_starts_a_new_turn_from_the_end_of_the_last(harness):
     h.state(850_000_000)  # half-way through the new turn
     assert h.spin_until(lambda: len(h.task) == 3)
     assert h.task[-1].position[2] == pytest.approx(3 * math.pi + math.pi, abs=1e-9)
+
+
+def test_a_state_far_ahead_of_the_last_one_is_refused(harness):
+    h = harness()
+    h.state(1_000_000)
+    assert h.spin_until(lambda: len(h.commands) == 1)
+    h.state(5_000_000_000)  # 5 s after a state at 1 ms, no /clock at all
+    assert h.spin_until(lambda: h.ctl.rejected["state_future_stamp"] == 1)
+    h.state(2_000_000)  # the simulator's next state is still answered
+    assert h.spin_until(lambda: len(h.commands) == 2)
+    assert stamps(h.commands) == [1_000_000, 2_000_000]
+
+
+def test_a_lagging_clock_does_not_refuse_the_next_state(harness):
+    """/clock comes at a lower rate than the states and may lag them on a loaded machine:
+    states one step apart are answered even when they run far ahead of it."""
+    from rosgraph_msgs.msg import Clock
+
+    h = harness()
+    pub_clock = h.probe.create_publisher(Clock, contract.CLOCK, contract.STATE_PUB_QOS)
+    assert h.spin_until(lambda: pub_clock.get_subscription_count() > 0)
+    pub_clock.publish(Clock(clock=contract.ns_to_stamp(100_000_000)))
+    assert h.spin_until(lambda: h.ctl.get_clock().now().nanoseconds == 100_000_000)
+    # to 1.65 s: beyond the clock by more than the tolerance (1 s) for a future stamp
+    expected = [150_000_000 + k * 50_000_000 for k in range(31)]
+    for k, stamp in enumerate(expected):
+        h.state(stamp)
+        assert h.spin_until(lambda: len(h.commands) == k + 1), dict(h.ctl.rejected)
+    assert stamps(h.commands) == expected
+    assert not h.ctl.rejected
