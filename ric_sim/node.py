@@ -15,8 +15,8 @@ Modes:
               the state it answers) is dropped and zero torque applied: friction brakes. A
               step whose state's answer has not come by the next tick is a missed deadline
               (the arm keeps the previous command for one more period, as a real drive does);
-              a tick that starts more than a period late is a late tick (the delayed ticks
-              follow at once, so simulated time keeps up with the wall clock).
+              a tick that starts more than a fifth of a period late is a late tick (the
+              schedule starts again from it, so the controller always has a whole period).
 
 Threads: the control path (commands in, stepping, states out) runs in the process's main
 thread on its own wait set (:class:`~ric_msgs_py.process.ControlInputs`); parameters,
@@ -114,8 +114,8 @@ def package_urdf() -> str:
 
 # Percentiles of the state-to-command latency are over this many recent commands.
 LATENCY_WINDOW = 20_000
-# Realtime: how far behind the wall clock the simulation may fall and still catch up.
-MAX_CATCH_UP_S = 0.1
+# Realtime: a tick later than this fraction of a period restarts the schedule.
+LATE_TICK_FRACTION = 0.2
 
 
 class SimNode(Node):
@@ -314,6 +314,9 @@ class SimNode(Node):
             if self._next_tick is not None:
                 if now >= self._next_tick:
                     with self.lock:
+                        # a command that came while this thread was busy made its deadline
+                        while (msg := self.inputs.take(0)) is not None:
+                            self._on_command(msg)
                         self._realtime_tick(now)
                     return
                 max_wait_s = min(max_wait_s, self._next_tick - now)
@@ -385,16 +388,16 @@ class SimNode(Node):
 
     def _realtime_tick(self, now: float) -> None:
         """One realtime step, due at ``self._next_tick`` (``now`` >= it)."""
-        # A fixed schedule, so the rate does not drift with the work per step. A tick
-        # more than a period late is counted; the ticks it delayed follow at once (the
-        # simulation keeps up with the wall clock), unless the node fell more than
-        # MAX_CATCH_UP_S behind: then the schedule starts again from now.
+        # A fixed schedule, so the rate does not drift with the work per step; jitter up
+        # to LATE_TICK_FRACTION of a period is absorbed by it. A tick later than that is
+        # a late tick (counted): the schedule starts again from now, so the controller
+        # still has a whole period for its answer, as a real drive would give it.
         late = now - self._next_tick
-        if late > self.period_s:
+        if late > LATE_TICK_FRACTION * self.period_s:
             self.missed_ticks += 1
-        self._next_tick += self.period_s
-        if late > MAX_CATCH_UP_S:
             self._next_tick = now + self.period_s
+        else:
+            self._next_tick += self.period_s
         if not self._answered and self._engaged:
             self.missed_deadlines += 1
         self._engaged = self._engaged or self._newest is not None

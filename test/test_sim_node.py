@@ -1,6 +1,8 @@
 """The ric_sim node in a private rclpy Context on a private domain."""
 
+import gc
 import math
+import time
 
 import numpy as np
 import pytest
@@ -172,3 +174,39 @@ def test_invalid_parameter_stops_the_node_naming_it(ros_context):
                 parameter_overrides=[Parameter("crank.centre", value=[0.0, 0.0])])
     assert exc.value.name == "crank.centre"
     assert "not the crank radius 0.15 m" in exc.value.reason
+
+
+def test_realtime_counts_a_state_unanswered_by_the_next_tick_as_a_missed_deadline(
+        harness_factory):
+    # 100 ms per step (10 Hz, 10 physics substeps): this test's thread plays the
+    # controller, and a hiccup of the machine must not make it miss a deadline itself
+    h = harness_factory(mode="realtime", rate_hz=10.0, substeps=10)
+    h.wait_matched()
+    answered = set()
+
+    def answer_each_state(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            h.turn()
+            if h.states and (s := h.last_stamp()) not in answered:
+                answered.add(s)
+                h.send(s, [0.0] * 4)
+
+    # This thread plays the controller: a collection of the test process's large heap
+    # would stall it past a deadline, so the collector waits until the end.
+    gc.disable()
+    try:
+        answer_each_state(0.3)  # the first answer may be to a state already superseded
+        base = h.sim.missed_deadlines
+        answer_each_state(1.5)
+        assert len(answered) >= 10
+        assert h.sim.missed_deadlines == base, h.sim.diagnostics_values()
+        k0 = h.sim.k
+        h.spin_for(0.8)  # no answers
+        missed = h.sim.missed_deadlines
+        assert h.sim.k - k0 >= 5
+        assert abs(missed - (h.sim.k - k0)) <= 1, (missed, h.sim.k - k0)
+        answer_each_state(0.4)
+        assert h.sim.missed_deadlines <= missed + 2  # answered again: no more misses
+    finally:
+        gc.enable()
