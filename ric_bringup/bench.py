@@ -152,7 +152,7 @@ def _proc_stats(pid: int) -> dict:
     return {"cpu_s": cpu, "peak_rss_mb": int(hwm.split()[1]) / 1024}
 
 
-def bench_pingpong(n: int = 3000) -> float:
+def bench_pingpong(n: int = 3000, clock_every: int = 10) -> float:
     """Round trips per second of the plain rclpy ping-pong (two processes)."""
     import subprocess
     import sys
@@ -164,7 +164,8 @@ def bench_pingpong(n: int = 3000) -> float:
     env = ros_environment(res.domain_id)
     pong = subprocess.Popen([sys.executable, "-m", "ric_bringup.pingpong", "pong"], env=env)
     try:
-        out = subprocess.run([sys.executable, "-m", "ric_bringup.pingpong", "ping", str(n)],
+        out = subprocess.run([sys.executable, "-m", "ric_bringup.pingpong", "ping", str(n),
+                              str(clock_every)],
                              env=env, capture_output=True, text=True, timeout=300)
         if out.returncode != 0:
             raise RuntimeError(f"ping-pong failed: {out.stderr}")
@@ -176,57 +177,127 @@ def bench_pingpong(n: int = 3000) -> float:
         remove_stale_fastdds_files()
 
 
-def bench_loop(duration: float = 5.0) -> dict:
-    """Lockstep crank run (control steps per wall second) and, in the same invocation, the
-    ping-pong ceiling."""
+def _light_run(cfg: dict, duration: float, low_latency: bool) -> dict:
+    """Both nodes for ``duration`` simulated seconds, watched through /diagnostics only
+    (no recorder, so the two node processes have the machine to themselves); the
+    simulator's last diagnostics and the processes' CPU and memory."""
     import tempfile
 
-    from .orchestrator import run
-
-    with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
-        m = run(mode="ric", lockstep=True, duration=duration, out=d)
-    steps_per_s = m["steps"] / m["wall_time_s"]
-    ceiling = bench_pingpong()
-    return {"steps_per_s": steps_per_s, "pingpong_per_s": ceiling,
-            "ratio": steps_per_s / ceiling, "steps": m["steps"],
-            "wall_time_s": m["wall_time_s"], "duration_s": duration}
-
-
-def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0) -> dict:
-    """``duration`` simulated seconds in realtime at ``rate_hz``: achieved rate, latency
-    from state to command arrival at the simulator, missed steps, CPU and peak memory."""
-    import tempfile
-
-    from .orchestrator import System, _set, prepare_config
     import ric_msgs_py as contract
 
-    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": rate_hz}})
+    from .orchestrator import RunError, System, _set
+
     _set(cfg, "ric_sim", "stop_at_s", float(duration))
+    sim_key = f"{contract.SIM_NODE}: loop"
     with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
-        with System(cfg, d, keep=False) as system:
+        with System(cfg, d, keep=False, monitor_topics=(contract.DIAGNOSTICS,),
+                    low_latency=low_latency) as system:
             mon = system.monitor
-            t0 = time.monotonic()
-            while mon.update_sim_time() < duration:
+            nodes = (contract.SIM_NODE, contract.CONTROLLER_NODE)
+            # CPU of the run itself, without the start-up (imports, model loading)
+            cpu0 = {n: _proc_stats(system.pid(n))["cpu_s"] for n in nodes}
+            wall0 = time.monotonic()
+            end = time.monotonic() + 30.0 + 5.0 * duration
+            while not mon.diagnostics.get(sim_key, {}).get("run_wall_s"):
                 system.check()
                 mon.spin(0.05)
-            wall = time.monotonic() - t0
+                if time.monotonic() > end:
+                    raise RunError("the simulator did not report the end of the run")
+            stats = {n: _proc_stats(system.pid(n)) for n in nodes}
+            watched = time.monotonic() - wall0
+            for n in nodes:
+                stats[n]["cpu_percent"] = 100.0 * (stats[n]["cpu_s"] - cpu0[n]) / watched
             mon.collect_final_diagnostics(timeout=2.5)
-            stats = {n: _proc_stats(system.pid(n)) for n in (contract.SIM_NODE,
-                                                              contract.CONTROLLER_NODE)}
-            sim = dict(mon.diagnostics.get(f"{contract.SIM_NODE}: loop", {}))
-            ctl = dict(mon.diagnostics.get(f"{contract.CONTROLLER_NODE}: loop", {}))
-    steps = int(sim.get("steps", 0))
+            held = system.low_latency_held
+    sim = dict(mon.diagnostics[sim_key])
+    ctl = dict(mon.diagnostics.get(f"{contract.CONTROLLER_NODE}: loop", {}))
+    return {"sim": sim, "controller": ctl, "stats": stats, "low_latency_idle": held,
+            "steps": int(sim["run_steps"]), "wall_s": float(sim["run_wall_s"])}
+
+
+def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True) -> dict:
+    """Lockstep crank run (control steps per wall second, ric) and, interleaved with it
+    in the same invocation, the ping-pong ceiling; the median of ``rounds`` of each."""
+    from contextlib import nullcontext
+
+    from .lowlatency import LowLatencyIdle
+    from .orchestrator import prepare_config
+
+    loops, ceilings, held = [], [], []
+    for _ in range(rounds):
+        r = _light_run(prepare_config(mode="ric", lockstep=True), duration, low_latency)
+        loops.append(r["steps"] / r["wall_s"])
+        held.append(r["low_latency_idle"])
+        with LowLatencyIdle() if low_latency else nullcontext() as hold:
+            ceilings.append(bench_pingpong())
+            held.append(bool(hold and hold.active))
+    steps_per_s, ceiling = float(np.median(loops)), float(np.median(ceilings))
+    return {"steps_per_s": steps_per_s, "pingpong_per_s": ceiling,
+            "ratio": steps_per_s / ceiling, "rounds_steps_per_s": loops,
+            "rounds_pingpong_per_s": ceilings, "duration_s": duration,
+            "low_latency_idle": all(held)}
+
+
+def bench_wakeup(n: int = 5000, period_s: float = 0.0005, rt_priority: int = 50,
+                 low_latency: bool = True) -> dict:
+    """How late this machine wakes a thread that sleeps ``period_s`` (what cyclictest
+    measures), under the same idle-state request and scheduling as the realtime run: the
+    floor under any realtime figure of the nodes. Overshoot in µs."""
+    import os
+    from contextlib import nullcontext
+
+    from .lowlatency import LowLatencyIdle
+
+    fifo = False
+    if rt_priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
+            fifo = True
+        except OSError:
+            pass
+    late = np.empty(n)
+    try:
+        with LowLatencyIdle() if low_latency else nullcontext():
+            clock = time.perf_counter
+            for i in range(n):
+                t0 = clock()
+                time.sleep(period_s)
+                late[i] = (clock() - t0 - period_s) * 1e6
+    finally:
+        if fifo:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return {"period_us": period_s * 1e6, "samples": n, "sched_fifo": fifo,
+            "p50": float(np.percentile(late, 50)), "p99": float(np.percentile(late, 99)),
+            "max": float(late.max()), "over_1ms": int((late > 1000).sum())}
+
+
+def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0,
+                   low_latency: bool = True, rt_priority: int = 50) -> dict:
+    """``duration`` simulated seconds in realtime at ``rate_hz``: achieved rate, latency
+    from state to command arrival at the simulator, missed deadlines, CPU and peak
+    memory per process. ``rt_priority``: SCHED_FIFO priority of both nodes (0: none)."""
+    from .orchestrator import prepare_config
+
+    cfg = prepare_config(mode="ric", lockstep=False, params={
+        "ric_sim": {"rate_hz": rate_hz}, "/**": {"rt_priority": rt_priority}})
+    wakeup = bench_wakeup(rt_priority=rt_priority, low_latency=low_latency)
+    r = _light_run(cfg, duration, low_latency)
+    sim, ctl = r["sim"], r["controller"]
     return {
-        "rate_hz": rate_hz, "duration_s": duration, "wall_time_s": wall,
-        "achieved_rate_hz": steps / wall,
+        "rate_hz": rate_hz, "duration_s": duration, "wall_time_s": r["wall_s"],
+        "achieved_rate_hz": r["steps"] / r["wall_s"],
         "latency_us": {k: float(sim.get(f"latency_us_{k}", "nan")) for k in ("p50", "p99",
                                                                             "max")},
         "commands_answered": int(float(sim.get("latency_samples", 0))),
-        "states_published": steps,
+        "states_published": r["steps"],
+        "missed_deadlines": int(sim.get("missed_deadlines", 0)),
+        "missed_ticks": int(sim.get("missed_ticks", 0)),
         "watchdog_trips": int(sim.get("watchdog_trips", 0)),
         "skipped_late_states": int(ctl.get("skipped_late_states", 0)),
-        "cpu_percent": {n: 100.0 * s["cpu_s"] / wall for n, s in stats.items()},
-        "peak_rss_mb": {n: s["peak_rss_mb"] for n, s in stats.items()},
+        "cpu_percent": {n: s["cpu_percent"] for n, s in r["stats"].items()},
+        "peak_rss_mb": {n: s["peak_rss_mb"] for n, s in r["stats"].items()},
+        "low_latency_idle": r["low_latency_idle"], "rt_priority": rt_priority,
+        "machine_wakeup_us": wakeup,
     }
 
 

@@ -11,18 +11,25 @@ def _bench(args) -> int:
     from . import bench
 
     if args.what == "loop":
-        print("lockstep crank loop and the plain rclpy ping-pong ceiling ...", flush=True)
-        r = bench.bench_loop()
-        print(f"crank loop (lockstep, ric): {r['steps_per_s']:8.0f} control steps/s")
-        print(f"ping-pong ceiling:          {r['pingpong_per_s']:8.0f} round trips/s")
+        print("lockstep crank loop (two node processes, no recorder) and the plain rclpy "
+              "ping-pong ceiling, 3 interleaved rounds ...", flush=True)
+        r = bench.bench_loop(low_latency=not args.no_low_latency)
+        rounds = lambda k: ", ".join(f"{v:.0f}" for v in r[k])  # noqa: E731
+        print(f"crank loop (lockstep, ric): {r['steps_per_s']:8.0f} control steps/s "
+              f"(rounds: {rounds('rounds_steps_per_s')})")
+        print(f"ping-pong ceiling:          {r['pingpong_per_s']:8.0f} round trips/s "
+              f"(rounds: {rounds('rounds_pingpong_per_s')})")
         print(f"ratio:                      {100 * r['ratio']:8.1f} %")
+        _low_latency_note(r)
         print(f"wrote {bench.write_results('loop', r)}")
     if args.what == "realtime":
-        print("10 s of the crank experiment in realtime at 1 kHz ...", flush=True)
-        r = bench.bench_realtime()
+        print("10 s of the crank experiment in realtime at 1 kHz (no recorder) ...",
+              flush=True)
+        r = bench.bench_realtime(low_latency=not args.no_low_latency)
         lat = r["latency_us"]
-        print(f"achieved rate: {r['achieved_rate_hz']:.0f} Hz (of {r['rate_hz']:.0f}); "
+        print(f"achieved rate: {r['achieved_rate_hz']:.1f} Hz (of {r['rate_hz']:.0f}); "
               f"states {r['states_published']}, answered {r['commands_answered']}, "
+              f"missed deadlines {r['missed_deadlines']}, late ticks {r['missed_ticks']}, "
               f"skipped by the controller {r['skipped_late_states']}, watchdog trips "
               f"{r['watchdog_trips']}")
         print(f"latency state -> command at the simulator: p50 {lat['p50']:.0f} us, "
@@ -30,6 +37,12 @@ def _bench(args) -> int:
         for n in r["cpu_percent"]:
             print(f"{n:<15} CPU {r['cpu_percent'][n]:5.1f} %   peak RSS "
                   f"{r['peak_rss_mb'][n]:6.1f} MB")
+        w = r["machine_wakeup_us"]
+        print(f"this machine's own wake-up lateness (sleep {w['period_us']:.0f} us, "
+              f"{w['samples']} times{', SCHED_FIFO' if w['sched_fifo'] else ''}): p50 "
+              f"{w['p50']:.0f} us, p99 {w['p99']:.0f} us, max {w['max']:.0f} us, "
+              f"{w['over_1ms']} over 1 ms")
+        _low_latency_note(r)
         print(f"wrote {bench.write_results('realtime', r)}")
     if args.what == "recording":
         print("lockstep crank loop with and without the recorder, 4 rounds ...", flush=True)
@@ -52,6 +65,14 @@ def _bench(args) -> int:
     return 0
 
 
+def _low_latency_note(r: dict) -> None:
+    if r.get("low_latency_idle"):
+        print("CPUs held out of deep idle states (/dev/cpu_dma_latency = 0) while measuring")
+    else:
+        print("note: CPUs were free to enter deep idle states while measuring (no write "
+              "access to /dev/cpu_dma_latency, or --no-low-latency); figures are lower")
+
+
 def _run(args) -> int:
     from .orchestrator import Interrupted, RunError, format_summary, run
 
@@ -67,11 +88,14 @@ def _run(args) -> int:
     def ready(system):
         print(f"nodes up in ROS domain {system.domain_id} (discovery: this machine only); "
               f"logs in {system.out}", flush=True)
+        if not args.no_low_latency and not system.low_latency_held:
+            print(f"note: CPUs may enter deep idle states during the run "
+                  f"({system.low_latency.reason}); the loop runs slower", flush=True)
 
     try:
         m = run(config=args.config, mode=args.mode, lockstep=not args.realtime,
                 duration=args.duration, out=args.out, domain_id=args.domain_id,
-                progress=progress, on_ready=ready)
+                progress=progress, on_ready=ready, low_latency=not args.no_low_latency)
     except Interrupted as exc:
         print(f"\nric run: {exc}; nodes stopped", file=sys.stderr)
         _partial_metrics(args.out)
@@ -176,6 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "against a ping-pong ceiling; realtime: 10 s at 1 kHz; recording: "
                         "the recorder's cost; world: pybullet steps/s")
     b.add_argument("-n", type=int, default=3000, help="calls per row (default 3000)")
+    b.add_argument("--no-low-latency", action="store_true",
+                   help="loop, realtime: let the CPUs enter deep idle states while measuring")
     b.set_defaults(func=_bench)
     r = sub.add_parser("run", help="run the crank experiment headless and write its metrics")
     r.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
@@ -188,6 +214,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="output folder (default runs/<time>-<mode>)")
     r.add_argument("--domain-id", type=int, help="ROS domain id (default: a free private one)")
     r.add_argument("--no-plot", action="store_true", help="do not draw the figures")
+    r.add_argument("--no-low-latency", action="store_true",
+                   help="let the CPUs enter deep idle states during the run (by default the "
+                        "run holds /dev/cpu_dma_latency at 0 where it may)")
     r.set_defaults(func=_run)
     mt = sub.add_parser("metrics", help="compute a run's metrics from its recording alone")
     mt.add_argument("recording", help="a run.mcap")

@@ -54,7 +54,10 @@ class Monitor:
     ``recorder`` (an MCAP file) if one is given and, with ``keep``, to ``raw`` in memory.
     """
 
-    def __init__(self, domain_id: int, recorder=None, keep: bool = True) -> None:
+    def __init__(self, domain_id: int, recorder=None, keep: bool = True,
+                 topics=None) -> None:
+        """``topics``: the topics to subscribe to (default: every recorded topic); a
+        benchmark that must not load the machine watches /diagnostics alone."""
         from .recording import type_name_of
 
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -65,7 +68,8 @@ class Monitor:
         self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
         self.recorder = recorder
-        topics = recorded_topics()
+        topics = [t for t in recorded_topics() if topics is None or t[0] in topics]
+        self.watched = {t[0] for t in topics}
         self.types = {topic: cls for topic, cls, _ in topics}
         self.raw: dict[str, list] = {topic: [] for topic, _, _ in topics}
         self.last: dict[str, bytes | None] = {topic: None for topic, _, _ in topics}
@@ -99,6 +103,8 @@ class Monitor:
                 self._last_state_wall = time.monotonic()
             elif is_diag:
                 self._on_diag(data)
+                if contract.JOINT_STATES not in self.watched:
+                    self._last_state_wall = time.monotonic()
         return record
 
     def messages(self, topic: str):
@@ -135,14 +141,17 @@ class Monitor:
     def graph_ready(self) -> bool:
         n = self.node
         names = set(n.get_node_names())
+        mine = lambda topic: int(topic in self.watched)  # noqa: E731
         return (contract.SIM_NODE in names and contract.CONTROLLER_NODE in names
-                and n.count_subscribers(contract.JOINT_STATES) >= 2
+                and n.count_subscribers(contract.JOINT_STATES) >= 1 + mine(
+                    contract.JOINT_STATES)
                 and n.count_publishers(contract.EFFORT_COMMANDS) >= 1
-                and n.count_subscribers(contract.EFFORT_COMMANDS) >= 2)
+                and n.count_subscribers(contract.EFFORT_COMMANDS) >= 1 + mine(
+                    contract.EFFORT_COMMANDS))
 
     def data_flows(self) -> bool:
-        """Every per-step topic of the run has reached the monitor at least once."""
-        return all(self.count[t] > 0 for t in STEP_TOPICS)
+        """Every per-step topic the monitor watches has reached it at least once."""
+        return all(self.count[t] > 0 for t in STEP_TOPICS if t in self.watched)
 
     def start_simulation(self, timeout: float = 10.0) -> None:
         """Call the simulator's ~/start service."""
@@ -181,9 +190,15 @@ class Monitor:
         return time.monotonic() - self._last_state_wall
 
     def update_sim_time(self) -> float:
-        msg = self._last(contract.JOINT_STATES)
-        if msg is not None:
-            self.sim_time = max(self.sim_time, contract.stamp_to_ns(msg.header.stamp) * 1e-9)
+        """Newest simulation time seen: from /joint_states, or from the simulator's
+        diagnostics (1 Hz) when the monitor does not watch the states."""
+        if contract.JOINT_STATES in self.watched:
+            msg = self._last(contract.JOINT_STATES)
+            t = None if msg is None else contract.stamp_to_ns(msg.header.stamp) * 1e-9
+        else:
+            t = self.diagnostics.get(f"{contract.SIM_NODE}: loop", {}).get("sim_time_s")
+        if t is not None:
+            self.sim_time = max(self.sim_time, float(t))
         return self.sim_time
 
     def crank_progress(self) -> tuple[float, float]:

@@ -158,9 +158,16 @@ class System:
 
     def __init__(self, cfg: dict, out: str | Path, domain_id: int | None = None,
                  ready_timeout: float = READY_TIMEOUT_S, record: dict | None = None,
-                 keep: bool = True) -> None:
+                 keep: bool = True, monitor_topics=None, low_latency: bool = True) -> None:
         """``record``: write every topic to ``out/run.mcap`` with this metadata (None: no
-        recording); ``keep``: also keep every message in memory (``monitor.raw``)."""
+        recording); ``keep``: also keep every message in memory (``monitor.raw``);
+        ``monitor_topics``: what the monitor subscribes to (default: everything recorded);
+        ``low_latency``: keep the CPUs out of deep idle states while the system runs
+        (:mod:`ric_bringup.lowlatency`; ``self.low_latency.active`` says if it took)."""
+        from .lowlatency import LowLatencyIdle
+
+        self.low_latency = LowLatencyIdle(low_latency)
+        self.monitor_topics = monitor_topics
         self.cfg = cfg
         self.record, self.keep = record, keep
         self.recording = Path(out) / "run.mcap" if record is not None else None
@@ -181,10 +188,12 @@ class System:
         self.env = ros_environment(self.domain_id)
         self.procs = _Processes(self.out, self.env, self.params_file)
         self.signals = _SignalCatcher()
+        self.low_latency.__enter__()
+        self.low_latency_held = self.low_latency.active
         try:
             recorder = (McapRecorder(self.recording, {**self.record, "params": self.cfg})
                         if self.recording is not None else None)
-            self.monitor = Monitor(self.domain_id, recorder, self.keep)
+            self.monitor = Monitor(self.domain_id, recorder, self.keep, self.monitor_topics)
             for node in NODES:
                 self.procs.start(node)
             self._wait_ready()
@@ -229,6 +238,7 @@ class System:
                 if self.monitor.recorder is not None:
                     self.monitor.recorder.close()
         finally:
+            self.low_latency.close()
             self.signals.restore()
             self.reservation.release()
             remove_stale_fastdds_files()
@@ -238,7 +248,8 @@ class System:
 def run(config: str | Path | None = None, mode: str | None = None, lockstep: bool = True,
         duration: float | None = None, out: str | Path | None = None,
         params: dict | None = None, domain_id: int | None = None, progress=None,
-        ready_timeout: float = READY_TIMEOUT_S, on_ready=None) -> dict:
+        ready_timeout: float = READY_TIMEOUT_S, on_ready=None,
+        low_latency: bool = True) -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
     Args:
@@ -251,6 +262,8 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         domain_id: ROS domain id; None: a free private one.
         progress: callable(sim_time, crank_deg, target_deg) called about twice a second.
         on_ready: callable(system) called once the nodes are up, before t = 0.
+        low_latency: keep the CPUs out of deep idle states during the run (see
+            :mod:`ric_bringup.lowlatency`; ``metrics["low_latency_idle"]`` says if it took).
     Raises:
         NodeCrashed: a node exited during the run (the other one is stopped first).
         Interrupted: SIGINT/SIGTERM arrived (the nodes are stopped first).
@@ -266,7 +279,8 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     wall0 = time.monotonic()
     record = {"duration_s": float(duration), "mode": mode,
               "sim_mode": "lockstep" if lockstep else "realtime"}
-    system = System(cfg, out, domain_id, ready_timeout, record=record, keep=False)
+    system = System(cfg, out, domain_id, ready_timeout, record=record, keep=False,
+                    low_latency=low_latency)
     with system:
         if on_ready is not None:
             on_ready(system)
@@ -294,6 +308,7 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     metrics["wall_time_s"] = wall
     metrics["realtime_factor"] = duration / wall if wall > 0 else math.nan
     metrics["startup_s"] = started_wall - wall0
+    metrics["low_latency_idle"] = system.low_latency_held
     metrics["domain_id"] = system.domain_id
     metrics["out"] = str(out)
     metrics["recording_bytes"] = system.recording.stat().st_size

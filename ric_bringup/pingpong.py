@@ -1,14 +1,20 @@
-"""A plain rclpy ping-pong between two processes with the crank loop's message types and
-QoS, and no physics and no law: the ceiling of a lockstep loop on this machine.
+"""A plain rclpy ping-pong between two processes: the crank loop's messages, QoS and way
+of taking messages (:class:`~ric_msgs_py.process.ControlInputs`), and no physics and no
+law: the ceiling of a lockstep loop on this machine.
+
+Each round trip: ping publishes a wrench and a state (and a /clock every
+``clock_every``-th round, as the simulator does), pong answers with an effort command once
+it holds both, ping waits for it.
 
     python -m ric_bringup.pingpong pong
-    python -m ric_bringup.pingpong ping N     # prints round trips per second
+    python -m ric_bringup.pingpong ping N [CLOCK_EVERY]   # prints round trips per second
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from array import array
 
 import rclpy
 from geometry_msgs.msg import WrenchStamped
@@ -17,7 +23,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from ric_msgs_py.process import StopFlag, make_executor
+from ric_msgs_py.process import ControlInputs, StopFlag
 
 NAMES = ["joint1", "joint2", "joint3", "joint4", contract.CRANK_JOINT]
 STATE, WRENCH, CLOCK, CMD = "/pingpong/state", "/pingpong/wrench", "/pingpong/clock", \
@@ -25,76 +31,86 @@ STATE, WRENCH, CLOCK, CMD = "/pingpong/state", "/pingpong/wrench", "/pingpong/cl
 
 
 def pong() -> int:
-    """Answer every state (once its wrench of the same stamp is in) with a command."""
+    """Answer every state, once the wrench of the same stamp is in, with a command."""
     stop = StopFlag()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("pong")
     pub = node.create_publisher(JointState, CMD, contract.COMMAND_QOS)
-    pending = {"state": None, "wrench": None}
-
-    def answer():
-        s, w = pending["state"], pending["wrench"]
-        if s is not None and w is not None and s == w:
-            pub.publish(contract.effort_command_msg(s, NAMES[:4], [0.0] * 4))
-            pending["state"] = None
-
-    def on_state(msg):
-        pending["state"] = contract.stamp_to_ns(msg.header.stamp)
-        answer()
-
-    def on_wrench(msg):
-        pending["wrench"] = contract.stamp_to_ns(msg.header.stamp)
-        answer()
-
-    node.create_subscription(JointState, STATE, on_state, contract.CONTROL_QOS)
-    node.create_subscription(WrenchStamped, WRENCH, on_wrench, contract.CONTROL_QOS)
-    ex = make_executor()
-    ex.add_node(node)
+    inputs = ControlInputs(node, [(JointState, STATE, contract.CONTROL_QOS),
+                                  (WrenchStamped, WRENCH, contract.CONTROL_QOS)])
+    cmd = contract.effort_command_msg(0, NAMES[:4], [0.0] * 4)
+    state = wrench = None
     while not stop and rclpy.ok():
-        ex.spin_once(timeout_sec=0.05)
+        ready = inputs.wait(0.05)
+        if 1 in ready and (msg := inputs.take(1)) is not None:
+            wrench = contract.stamp_to_ns(msg.header.stamp)
+        if 0 in ready:
+            while (msg := inputs.take(0)) is not None:
+                q, dq, _ = contract.parse_joint_state(msg, NAMES[:4])
+                state = contract.stamp_to_ns(msg.header.stamp)
+        while state is not None and (wrench is None or wrench < state):
+            if (msg := inputs.take(1)) is None:
+                break
+            wrench = contract.stamp_to_ns(msg.header.stamp)
+        if state is not None and state == wrench:
+            contract.set_stamp(cmd.header, state)
+            pub.publish(cmd)
+            state = None
+    inputs.destroy()
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
 
 
-def ping(n: int) -> int:
-    """Send n states (clock, state, wrench), each after the answer to the previous one."""
+def ping(n: int, clock_every: int = 10) -> int:
+    """Send n states (wrench, state, every clock_every-th a clock), each after the answer
+    to the previous one; print round trips per second."""
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("ping")
     q = contract.STATE_PUB_QOS
     pub_clock = node.create_publisher(Clock, CLOCK, q)
     pub_state = node.create_publisher(JointState, STATE, q)
     pub_wrench = node.create_publisher(WrenchStamped, WRENCH, q)
-    answered = []
-    node.create_subscription(JointState, CMD, lambda m: answered.append(1),
-                             contract.COMMAND_QOS)
-    ex = make_executor()
-    ex.add_node(node)
+    inputs = ControlInputs(node, [(JointState, CMD, contract.CONTROL_QOS)])
     end = time.monotonic() + 30
     while (pub_state.get_subscription_count() == 0 or pub_wrench.get_subscription_count() == 0
            or node.count_publishers(CMD) == 0) and time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
+        time.sleep(0.05)
+    time.sleep(0.5)  # let the matching finish on both sides
+    state = contract.joint_state_msg(0, NAMES, [0.0] * 5, [0.0] * 5, [0.0] * 5)
+    wrench = contract.wrench_msg(0, (0.0, 0.0, 0.0))
+    values = (0.0,) * 5
 
-    def send(k):
+    def round_trip(k) -> bool:
         ns = k * 1_000_000
-        pub_clock.publish(Clock(clock=contract.ns_to_stamp(ns)))
-        pub_state.publish(contract.joint_state_msg(ns, NAMES, [0.0] * 5, [0.0] * 5, [0.0] * 5))
-        pub_wrench.publish(contract.wrench_msg(ns, (0.0, 0.0, 0.0)))
+        contract.set_stamp(wrench.header, ns)
+        contract.set_stamp(state.header, ns)
+        # the simulator's per-step message work: three arrays and a stamp per message
+        state.position = array("d", values)
+        state.velocity = array("d", values)
+        state.effort = array("d", values)
+        pub_wrench.publish(wrench)
+        pub_state.publish(state)
+        if k % clock_every == 0:
+            pub_clock.publish(Clock(clock=contract.ns_to_stamp(ns)))
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            if inputs.wait(0.05) and (msg := inputs.take(0)) is not None:
+                if contract.stamp_to_ns(msg.header.stamp) == ns:
+                    return True
+        return False
 
-    # warm up, then time n round trips
-    for phase, count in (("warm", 200), ("timed", n)):
-        answered.clear()
+    k = 0
+    for phase, count in (("warm", 300), ("timed", n)):
         t0 = time.perf_counter()
-        for k in range(count):
-            send(k)
-            deadline = time.monotonic() + 5.0
-            while len(answered) <= k and time.monotonic() < deadline:
-                ex.spin_once(timeout_sec=0.01)
-            if len(answered) <= k:
+        for _ in range(count):
+            if not round_trip(k):
                 print("no answer within 5 s", file=sys.stderr)
                 return 1
+            k += 1
         if phase == "timed":
             print(f"{count / (time.perf_counter() - t0):.1f}")
+    inputs.destroy()
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
@@ -103,4 +119,4 @@ def ping(n: int) -> int:
 if __name__ == "__main__":
     if sys.argv[1] == "pong":
         sys.exit(pong())
-    sys.exit(ping(int(sys.argv[2])))
+    sys.exit(ping(int(sys.argv[2]), int(sys.argv[3]) if len(sys.argv) > 3 else 10))
