@@ -44,7 +44,7 @@ from ric_msgs_py.process import ControlInputs, run_control_node
 
 from .law import MODES, ControlState, Gains, Target, compute_torque
 from .model import RobotModel
-from .task import PolarTask, unwrap_angle
+from .task import PolarTask
 from .trajectory import CrankTrajectory
 
 # A state stamped further ahead than this of both /clock and the newest state accepted

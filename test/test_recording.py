@@ -5,7 +5,6 @@ import json
 import signal
 from pathlib import Path
 import subprocess
-import time
 
 import pytest
 import rclpy
