@@ -10,6 +10,7 @@ position + (radius, 0).
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import tempfile
@@ -122,6 +123,13 @@ class CrankWorld:
         with quiet_stdout():  # and argv[0] on connect
             self.client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         c = self.client
+        # The per-step calls, bound once: BulletClient builds a new partial on every
+        # attribute access.
+        cid = {"physicsClientId": c._client}
+        self._calls = tuple(functools.partial(f, **cid) for f in (
+            pybullet.getJointStates, pybullet.getJointState, pybullet.setJointMotorControlArray,
+            pybullet.setJointMotorControl2, pybullet.stepSimulation,
+            pybullet.getConstraintState))
         c.setGravity(0.0, 0.0, -9.81)
         c.setTimeStep(config.time_step)
         c.setPhysicsEngineParameter(numSolverIterations=config.solver_iterations)
@@ -250,18 +258,17 @@ class CrankWorld:
 
         ``crank_torque`` [Nm] is an external torque on the crank axis (a disturbance or a
         load), added to the crank's own friction."""
-        c = self.client
+        get_states, get_state, set_array, set_one, step, _ = self._calls
         self.tau = self.clamp(np.asarray(tau, dtype=float))
         for _ in range(substeps):
-            states = c.getJointStates(self.arm, self.joints)
-            dq = np.array([s[1] for s in states])
-            c.setJointMotorControlArray(self.arm, self.joints, pybullet.TORQUE_CONTROL,
-                                        forces=(self.tau - self.friction * dq).tolist())
+            dq = np.array([s[1] for s in get_states(self.arm, self.joints)])
+            set_array(self.arm, self.joints, pybullet.TORQUE_CONTROL,
+                      forces=(self.tau - self.friction * dq).tolist())
             if self.crank is not None:
-                w = c.getJointState(self.crank, 0)[1]
-                c.setJointMotorControl2(self.crank, 0, pybullet.TORQUE_CONTROL,
-                                        force=crank_torque - self.config.crank_friction * w)
-            c.stepSimulation()
+                w = get_state(self.crank, 0)[1]
+                set_one(self.crank, 0, pybullet.TORQUE_CONTROL,
+                        force=crank_torque - self.config.crank_friction * w)
+            step()
             self.t += self.config.time_step
             self.steps += 1
         return self.state()
@@ -275,16 +282,16 @@ class CrankWorld:
         """
         if self.constraint is None:
             return np.zeros(3)
-        return np.array(self.client.getConstraintState(self.constraint)[:3])
+        return np.array(self._calls[5](self.constraint)[:3])
 
     def state(self) -> WorldState:
-        c = self.client
-        states = c.getJointStates(self.arm, self.joints)
+        get_states, get_state = self._calls[:2]
+        states = get_states(self.arm, self.joints)
         q = np.array([s[0] for s in states])
         dq = np.array([s[1] for s in states])
         ws = WorldState(self.t, q, dq, self.tau.copy())
         if self.crank is not None:
-            pos, vel = c.getJointState(self.crank, 0)[:2]
+            pos, vel = get_state(self.crank, 0)[:2]
             ws.crank_angle, ws.crank_velocity = pos, vel
             ws.force = self.constraint_force()
         return ws
