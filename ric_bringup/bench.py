@@ -152,7 +152,7 @@ def _proc_stats(pid: int) -> dict:
     return {"cpu_s": cpu, "peak_rss_mb": int(hwm.split()[1]) / 1024}
 
 
-def bench_pingpong(n: int = 3000, clock_every: int = 10) -> float:
+def bench_pingpong(n: int = 3000, clock_every: int = 10, rt_priority: int = 0) -> float:
     """Round trips per second of the plain rclpy ping-pong (two processes)."""
     import subprocess
     import sys
@@ -162,17 +162,24 @@ def bench_pingpong(n: int = 3000, clock_every: int = 10) -> float:
 
     res = reserve_domain()
     env = ros_environment(res.domain_id)
-    pong = subprocess.Popen([sys.executable, "-m", "ric_bringup.pingpong", "pong"], env=env)
+    import tempfile
+
+    log = tempfile.TemporaryFile()
+    pong = subprocess.Popen([sys.executable, "-m", "ric_bringup.pingpong", "pong",
+                             str(rt_priority)], env=env, stdout=log, stderr=subprocess.STDOUT)
     try:
         out = subprocess.run([sys.executable, "-m", "ric_bringup.pingpong", "ping", str(n),
-                              str(clock_every)],
+                              str(clock_every), str(rt_priority)],
                              env=env, capture_output=True, text=True, timeout=300)
         if out.returncode != 0:
-            raise RuntimeError(f"ping-pong failed: {out.stderr}")
+            log.seek(0)
+            raise RuntimeError(f"ping-pong failed: {out.stderr}\npong: "
+                               f"{log.read().decode(errors='replace')}")
         return float(out.stdout.strip().splitlines()[-1])
     finally:
         pong.send_signal(2)
         pong.wait(timeout=10)
+        log.close()
         res.release()
         remove_stale_fastdds_files()
 
@@ -215,27 +222,39 @@ def _light_run(cfg: dict, duration: float, low_latency: bool) -> dict:
             "steps": int(sim["run_steps"]), "wall_s": float(sim["run_wall_s"])}
 
 
-def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True) -> dict:
+def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True,
+               rt_priority: int = 50) -> dict:
     """Lockstep crank run (control steps per wall second, ric) and, interleaved with it
-    in the same invocation, the ping-pong ceiling; the median of ``rounds`` of each."""
+    in the same invocation, the ping-pong ceiling; the median of ``rounds`` of each.
+    ``rt_priority``: SCHED_FIFO priority of the nodes (0: none). The ping-pong runs both
+    at that priority and on the normal scheduler, and the ceiling is the faster of the
+    two (on this machine SCHED_FIFO makes the bare ping-pong slower)."""
     from contextlib import nullcontext
 
     from .lowlatency import LowLatencyIdle
     from .orchestrator import prepare_config
 
-    loops, ceilings, held = [], [], []
+    loops, held = [], []
+    ceilings: dict[int, list] = {rt_priority: [], 0: []}
     for _ in range(rounds):
-        r = _light_run(prepare_config(mode="ric", lockstep=True), duration, low_latency)
+        cfg = prepare_config(mode="ric", lockstep=True,
+                             params={"/**": {"rt_priority": rt_priority}})
+        r = _light_run(cfg, duration, low_latency)
         loops.append(r["steps"] / r["wall_s"])
         held.append(r["low_latency_idle"])
         with LowLatencyIdle() if low_latency else nullcontext() as hold:
-            ceilings.append(bench_pingpong())
+            for prio in ceilings:
+                ceilings[prio].append(bench_pingpong(rt_priority=prio))
             held.append(bool(hold and hold.active))
-    steps_per_s, ceiling = float(np.median(loops)), float(np.median(ceilings))
+    steps_per_s = float(np.median(loops))
+    medians = {prio: float(np.median(v)) for prio, v in ceilings.items()}
+    ceiling = max(medians.values())
     return {"steps_per_s": steps_per_s, "pingpong_per_s": ceiling,
             "ratio": steps_per_s / ceiling, "rounds_steps_per_s": loops,
-            "rounds_pingpong_per_s": ceilings, "duration_s": duration,
-            "low_latency_idle": all(held)}
+            "pingpong_by_rt_priority": {str(k): {"median": medians[k], "rounds": v}
+                                        for k, v in ceilings.items()},
+            "duration_s": duration, "low_latency_idle": all(held),
+            "rt_priority": rt_priority}
 
 
 def bench_wakeup(n: int = 5000, period_s: float = 0.0005, rt_priority: int = 50,

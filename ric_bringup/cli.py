@@ -12,20 +12,26 @@ def _bench(args) -> int:
 
     if args.what == "loop":
         print("lockstep crank loop (two node processes, no recorder) and the plain rclpy "
-              "ping-pong ceiling, 3 interleaved rounds ...", flush=True)
-        r = bench.bench_loop(low_latency=not args.no_low_latency)
+              "ping-pong ceiling, 3 interleaved rounds (about 1 min) ...", flush=True)
+        r = bench.bench_loop(low_latency=not args.no_low_latency, rt_priority=args.rt_priority)
         rounds = lambda k: ", ".join(f"{v:.0f}" for v in r[k])  # noqa: E731
         print(f"crank loop (lockstep, ric): {r['steps_per_s']:8.0f} control steps/s "
               f"(rounds: {rounds('rounds_steps_per_s')})")
-        print(f"ping-pong ceiling:          {r['pingpong_per_s']:8.0f} round trips/s "
-              f"(rounds: {rounds('rounds_pingpong_per_s')})")
+        for prio, pp in r["pingpong_by_rt_priority"].items():
+            how = f"SCHED_FIFO {prio}" if int(prio) else "normal scheduler"
+            print(f"ping-pong, {how + ':':<18}{pp['median']:8.0f} round trips/s (rounds: "
+                  + ", ".join(f"{v:.0f}" for v in pp["rounds"]) + ")")
+        print(f"ping-pong ceiling (faster): {r['pingpong_per_s']:8.0f} round trips/s")
         print(f"ratio:                      {100 * r['ratio']:8.1f} %")
         _low_latency_note(r)
+        print(f"nodes at SCHED_FIFO {r['rt_priority']}" if r["rt_priority"]
+              else "nodes on the normal scheduler")
         print(f"wrote {bench.write_results('loop', r)}")
     if args.what == "realtime":
         print("10 s of the crank experiment in realtime at 1 kHz (no recorder) ...",
               flush=True)
-        r = bench.bench_realtime(low_latency=not args.no_low_latency)
+        r = bench.bench_realtime(low_latency=not args.no_low_latency,
+                                 rt_priority=args.rt_priority)
         lat = r["latency_us"]
         print(f"achieved rate: {r['achieved_rate_hz']:.1f} Hz (of {r['rate_hz']:.0f}); "
               f"states {r['states_published']}, answered {r['commands_answered']}, "
@@ -202,6 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("-n", type=int, default=3000, help="calls per row (default 3000)")
     b.add_argument("--no-low-latency", action="store_true",
                    help="loop, realtime: let the CPUs enter deep idle states while measuring")
+    b.add_argument("--rt-priority", type=int, default=50, metavar="N",
+                   help="loop, realtime: SCHED_FIFO priority of the nodes and the ping-pong "
+                        "(default 50; 0: the normal scheduler)")
     b.set_defaults(func=_bench)
     r = sub.add_parser("run", help="run the crank experiment headless and write its metrics")
     r.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")

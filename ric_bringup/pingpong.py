@@ -6,8 +6,10 @@ Each round trip: ping publishes a wrench and a state (and a /clock every
 ``clock_every``-th round, as the simulator does), pong answers with an effort command once
 it holds both, ping waits for it.
 
-    python -m ric_bringup.pingpong pong
-    python -m ric_bringup.pingpong ping N [CLOCK_EVERY]   # prints round trips per second
+    python -m ric_bringup.pingpong pong [RT_PRIORITY]
+    python -m ric_bringup.pingpong ping N [CLOCK_EVERY [RT_PRIORITY]]   # round trips/s
+
+RT_PRIORITY > 0 runs the process at SCHED_FIFO, as the nodes do with ``rt_priority``.
 """
 
 from __future__ import annotations
@@ -23,18 +25,20 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from ric_msgs_py.process import ControlInputs, StopFlag
+from ric_msgs_py.process import ControlInputs, StopFlag, set_realtime_priority
 
 NAMES = ["joint1", "joint2", "joint3", "joint4", contract.CRANK_JOINT]
 STATE, WRENCH, CLOCK, CMD = "/pingpong/state", "/pingpong/wrench", "/pingpong/clock", \
     "/pingpong/cmd"
 
 
-def pong() -> int:
+def pong(rt_priority: int = 0) -> int:
     """Answer every state, once the wrench of the same stamp is in, with a command."""
     stop = StopFlag()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("pong")
+    if rt_priority > 0:
+        set_realtime_priority(node.get_logger(), rt_priority)
     pub = node.create_publisher(JointState, CMD, contract.COMMAND_QOS)
     inputs = ControlInputs(node, [(JointState, STATE, contract.CONTROL_QOS),
                                   (WrenchStamped, WRENCH, contract.CONTROL_QOS)])
@@ -62,11 +66,13 @@ def pong() -> int:
     return 0
 
 
-def ping(n: int, clock_every: int = 10) -> int:
+def ping(n: int, clock_every: int = 10, rt_priority: int = 0) -> int:
     """Send n states (wrench, state, every clock_every-th a clock), each after the answer
     to the previous one; print round trips per second."""
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("ping")
+    if rt_priority > 0:
+        set_realtime_priority(node.get_logger(), rt_priority)
     q = contract.STATE_PUB_QOS
     pub_clock = node.create_publisher(Clock, CLOCK, q)
     pub_state = node.create_publisher(JointState, STATE, q)
@@ -117,6 +123,8 @@ def ping(n: int, clock_every: int = 10) -> int:
 
 
 if __name__ == "__main__":
-    if sys.argv[1] == "pong":
-        sys.exit(pong())
-    sys.exit(ping(int(sys.argv[2]), int(sys.argv[3]) if len(sys.argv) > 3 else 10))
+    args = sys.argv[1:]
+    if args[0] == "pong":
+        sys.exit(pong(int(args[1]) if len(args) > 1 else 0))
+    sys.exit(ping(int(args[1]), int(args[2]) if len(args) > 2 else 10,
+                  int(args[3]) if len(args) > 3 else 0))

@@ -131,7 +131,7 @@ class ControlInputs:
             s.destroy_when_not_in_use()
 
 
-def _set_realtime_priority(logger, priority: int) -> bool:
+def set_realtime_priority(logger, priority: int) -> bool:
     """SCHED_FIFO at ``priority`` for every thread the process has now (the control path
     and the DDS threads that deliver its messages); threads started later inherit it."""
     try:
@@ -170,7 +170,7 @@ def run_control_node(make_node, name: str, argv=None) -> int:
 
         priority = int(getattr(node, "params", {}).get("rt_priority", 0))
         if priority > 0:
-            _set_realtime_priority(node.get_logger(), priority)
+            set_realtime_priority(node.get_logger(), priority)
 
         # The executor thread keeps the priority too: it takes the GIL now and then, and
         # preempted while holding it, it would hold up the control path.
