@@ -172,8 +172,9 @@ class ControllerNode(Node):
         self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
         # Held by the control path while it works, and by every executor callback.
         self.lock = threading.RLock()
-        self.add_on_set_parameters_callback(self._locked(self._on_set_parameters))
-        self.add_post_set_parameters_callback(self._locked(self._after_set_parameters))
+        # Validation reads only; applying takes the lock for the swap alone.
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
 
         self.pub_cmd = self.create_publisher(JointState, contract.EFFORT_COMMANDS,
                                              contract.COMMAND_QOS)
@@ -267,25 +268,31 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     def _after_set_parameters(self, params: list[Parameter]) -> None:
-        """Apply an accepted request: the law blends toward the new values."""
-        changed = set()
+        """Apply an accepted request: the law blends toward the new values. The new gains
+        are built first; the control path waits only for the swap."""
+        changed, new_params = set(), dict(self.params)
         for prm in params:
             if prm.name in self.specs:
                 value = prm.value
                 if self.specs[prm.name].kind == "float[]":
                     value = [] if value is None else list(value)
-                self.params[prm.name] = value
+                new_params[prm.name] = value
                 changed.add(prm.name)
-        if changed & {*GAIN_PARAMS, "mode", "singularity_damping", "q_d_deg"}:
-            now = self._last_t_ns or 0
-            # Start from where the law is now (possibly mid-way through an earlier blend).
-            self.blend = _Blend(old=self._blended_gains(now), old_q_d=self._blended_q_d(now),
-                                started_ns=now)
-            self.gains = self._gains_from(self.params)
-            self.q_d = self._q_d_from(self.params)
-        if "torque_limits" in changed:
-            self.limits = self._limits_from(self.params)
-        self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
+        law_changed = bool(changed & {*GAIN_PARAMS, "mode", "singularity_damping", "q_d_deg"})
+        gains = self._gains_from(new_params) if law_changed else None
+        q_d = self._q_d_from(new_params) if law_changed else None
+        limits = self._limits_from(new_params) if "torque_limits" in changed else None
+        with self.lock:
+            if law_changed:
+                now = self._last_t_ns or 0
+                # Start from where the law is now (possibly mid-way through a blend).
+                self.blend = _Blend(old=self._blended_gains(now),
+                                    old_q_d=self._blended_q_d(now), started_ns=now)
+                self.gains, self.q_d = gains, q_d
+            if limits is not None:
+                self.limits = limits
+            self.params = new_params
+            self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
         self.get_logger().info("parameters changed: " + ", ".join(sorted(changed)))
 
     # -- blending ----------------------------------------------------------------------

@@ -175,8 +175,10 @@ def set_ok(live, params, **values):
 
 
 def largest_step(live, params, q_d):
-    """Set θ_d and return (largest one-step change of τ_joint over the next 50 commands,
-    joint angles before and after 0.8 s)."""
+    """Set θ_d; return (largest change of τ_joint from one command to the next over the
+    next 50 commands, the same over commands one control step apart only, joint angles
+    before and after 0.8 s). In realtime a controller that fell behind skips states, and
+    across such a gap the blend has moved on by several steps."""
     topic = contract.CONTROLLER_TOPICS["torques"]
     n0 = len(live.monitor.raw[topic])
     s0 = len(live.monitor.raw[contract.JOINT_STATES])
@@ -184,22 +186,26 @@ def largest_step(live, params, q_d):
     set_ok(live, params, q_d_deg=q_d)
     assert _pv(get(live, params, "q_d_deg")) == q_d
     settle(live, 0.8)
-    rows = live.monitor.raw[topic][n0 - 1:n0 + 50]
-    tj = np.array([deserialize_message(r[1], JointState).effort for r in rows])[:, 12:16]
-    return np.abs(np.diff(tj, axis=0)).max(), q_before, joint_positions(live, s0)[-1]
+    msgs = [deserialize_message(r[1], JointState) for r in live.monitor.raw[topic][n0 - 1:n0 + 50]]
+    tj = np.array([m.effort for m in msgs])[:, 12:16]
+    t = np.array([contract.stamp_to_ns(m.header.stamp) for m in msgs])
+    one_step = np.diff(t) == round(1e9 / RATE_HZ)
+    assert one_step.sum() >= 25, f"only {one_step.sum()} of {len(t) - 1} commands one step apart"
+    change = np.abs(np.diff(tj, axis=0)).max(axis=1)
+    return change.max(), change[one_step].max(), q_before, joint_positions(live, s0)[-1]
 
 
 def test_valid_change_reaches_the_torques_smoothly(live, params):
     settle(live, max(0.05, 2.6 - live.monitor.update_sim_time()))  # after the turn, at rest
     # Without blending, moving θ_d by 1 degree steps the joint torque at once ...
     set_ok(live, params, gain_blend_tau_s=0.0)
-    step_raw, q0, q1 = largest_step(live, params, [Q0_DEG[0] + 1.0, *Q0_DEG[1:]])
+    step_raw, _, q0, q1 = largest_step(live, params, [Q0_DEG[0] + 1.0, *Q0_DEG[1:]])
     assert step_raw > 5.0, f"tau_joint stepped by only {step_raw} Nm"
     # ... and the new θ_d pulls joint 1 toward it through the null space.
     assert math.degrees(q1[0] - q0[0]) > 0.5
     # With the blend, the same change back arrives in small steps.
     set_ok(live, params, gain_blend_tau_s=0.05)
-    step_blended, q1, q2 = largest_step(live, params, list(Q0_DEG))
+    _, step_blended, q1, q2 = largest_step(live, params, list(Q0_DEG))
     assert step_blended < 0.25 * step_raw, (step_blended, step_raw)
     assert math.degrees(q2[0] - q1[0]) < -0.5
 
