@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from procs import RIC, alive, children, ros_env, wait_for
+from procs import RIC, alive, node_children, ros_env, wait_for
 
 MODES = ("conventional", "ric", "consistent")
 
@@ -102,7 +102,7 @@ def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
                           str(tmp_path)], env=ros_env(), stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     try:
-        kids = wait_for(lambda: (lambda c: c if len(c) == 2 else None)(children(p.pid)), 30)
+        kids = node_children(p.pid)
         assert kids, "ric run did not start its two nodes"
         ctl = next(pid for pid, cmd in kids.items() if "ric_controller" in cmd)
         sim = next(pid for pid, cmd in kids.items() if "ric_sim" in cmd)

@@ -285,9 +285,9 @@ def test_killed_simulator_is_reported_by_the_controller_and_ric_run(tmp_path):
     p = subprocess.Popen([RIC, "run", "--duration", "60", "--no-plot", "--out",
                           str(tmp_path / "b")], env=ros_env(), stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
-    from procs import children, wait_for
+    from procs import node_children, wait_for
 
-    kids = wait_for(lambda: (lambda c: c if len(c) == 2 else None)(children(p.pid)), 30)
+    kids = node_children(p.pid)
     assert wait_for(lambda: (tmp_path / "b" / "run.mcap").exists()
                     and (tmp_path / "b" / "run.mcap").stat().st_size > 200_000, 60)
     sim = next(pid for pid, cmd in kids.items() if "ric_sim" in cmd)

@@ -13,7 +13,7 @@ from mcap_ros2.decoder import DecoderFactory
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from procs import RIC, alive, children, ros_env, wait_for
+from procs import RIC, alive, node_children, ros_env, wait_for
 from ric_bringup.monitor import Monitor
 from ric_bringup.recording import McapRecorder, read_recording
 
@@ -69,7 +69,7 @@ def start_run(tmp_path, seconds=60):
     p = subprocess.Popen([RIC, "run", "--mode", "ric", "--duration", str(seconds), "--out",
                           str(tmp_path), "--no-plot"], env=ros_env(),
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    kids = wait_for(lambda: (lambda c: c if len(c) == 2 else None)(children(p.pid)), 30)
+    kids = node_children(p.pid)
     assert kids, "ric run did not start its nodes"
     # wait until the run is under way: the recording grows past its first flushes
     assert wait_for(lambda: (tmp_path / "run.mcap").exists()
