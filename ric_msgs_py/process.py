@@ -1,6 +1,7 @@
-"""How a node process starts and stops: rclpy without its own signal handlers, and
-SIGINT/SIGTERM turned into a flag that the spin loop checks, so a stop never lands in
-the middle of a callback or a message conversion."""
+"""How a node process runs: rclpy without its own signal handlers and SIGINT/SIGTERM
+turned into a flag that the loop checks (a stop never lands in the middle of a callback or
+a message conversion); the control path on a wait set of its own (:class:`ControlInputs`)
+beside an executor thread (:func:`run_control_node`); optional SCHED_FIFO."""
 
 from __future__ import annotations
 
@@ -39,34 +40,6 @@ def make_executor(context=None):
 
         return SingleThreadedExecutor(context=context)
     return EventsExecutor(context=context)
-
-
-def run_node(make_node, spin_once, name: str, argv=None) -> int:
-    """Create a node with ``make_node()`` and call ``spin_once(node, executor)`` until a
-    stop signal. A :class:`~ric_msgs_py.params.ParameterConfigError` from ``make_node``
-    ends the process with status 2 and a message naming the parameter."""
-    from .params import ParameterConfigError
-
-    argv = sys.argv if argv is None else argv
-    stop = StopFlag()
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        try:
-            node = make_node()
-        except ParameterConfigError as exc:
-            print(f"{name}: invalid {exc}", file=sys.stderr)
-            return 2
-        executor = make_executor()
-        executor.add_node(node)
-        try:
-            while not stop and rclpy.ok():
-                spin_once(node, executor)
-        finally:
-            executor.shutdown()
-            node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
-    return 0
 
 
 class ControlInputs:
@@ -146,11 +119,12 @@ def set_realtime_priority(logger, priority: int) -> bool:
 
 
 def run_control_node(make_node, name: str, argv=None) -> int:
-    """Like :func:`run_node` for a node with a control path of its own: the node's
-    ``control_turn(stop)`` runs in the main thread until a stop signal, while an
-    EventsExecutor in a second thread serves everything else (parameters, services,
-    timers). Executor callbacks that touch the node's state take ``node.lock``, so a
-    parameter change lands between two control steps, never inside one."""
+    """Create a node with ``make_node()`` and run it until SIGINT/SIGTERM: the node's
+    ``control_turn()`` in the main thread (its control path), an EventsExecutor in a
+    second thread for everything else (parameters, services, timers). Executor callbacks
+    that change the node's state take ``node.lock``, so a parameter change lands between
+    two control steps, never inside one. A :class:`~ric_msgs_py.params.ParameterConfigError`
+    from ``make_node`` ends the process with status 2 and a message naming the parameter."""
     import threading
 
     from .params import ParameterConfigError
