@@ -40,7 +40,7 @@ from std_srvs.srv import Trigger
 import ric_msgs_py as contract
 from ric_msgs_py import cdr
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
-from ric_msgs_py.process import ControlInputs, run_control_node
+from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
 from .law import MODES, ControlState, Gains, Target, compute_torque
 from .model import RobotModel
@@ -188,9 +188,11 @@ class ControllerNode(Node):
         self.inputs = ControlInputs(self, [
             (JointState, contract.JOINT_STATES, contract.CONTROL_QOS),
             (WrenchStamped, contract.WRENCH, contract.CONTROL_QOS)], raw=True)
-        self.create_service(Trigger, "~/start_turn", self._locked(self._on_start_turn))
+        self.create_service(Trigger, "~/start_turn",
+                            locked(self.lock, self._on_start_turn))
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0, self._locked(self._publish_diagnostics), clock=self._steady)
+        self.create_timer(1.0, locked(self.lock, self._publish_diagnostics),
+                          clock=self._steady)
 
         self.rejected = contract.Rejections(self.get_logger(), "input")
         self.skipped_late_states = 0
@@ -215,12 +217,6 @@ class ControllerNode(Node):
             f"mode {self.gains.mode}, crank centre {np.round(centre, 4).tolist()} m, "
             f"radius {radius} m, turn of {self.params['trajectory.t_f']} s from "
             f"t = {self.params['trajectory.start_s']} s")
-
-    def _locked(self, fn):
-        def call(*args):
-            with self.lock:
-                return fn(*args)
-        return call
 
     # -- parameters --------------------------------------------------------------------
     def _gains_from(self, p: dict) -> Gains:

@@ -104,6 +104,15 @@ class ControlInputs:
             s.destroy_when_not_in_use()
 
 
+def locked(lock, fn):
+    """``fn`` wrapped to run holding ``lock`` (for executor callbacks that change what
+    the control path uses)."""
+    def call(*args):
+        with lock:
+            return fn(*args)
+    return call
+
+
 def set_realtime_priority(logger, priority: int) -> bool:
     """SCHED_FIFO at ``priority`` for every thread the process has now (the control path
     and the DDS threads that deliver its messages); threads started later inherit it."""

@@ -42,7 +42,7 @@ from std_srvs.srv import Trigger
 import ric_msgs_py as contract
 from ric_msgs_py import cdr
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
-from ric_msgs_py.process import ControlInputs, run_control_node
+from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
 from .world import CrankWorld, WorldConfig
 
@@ -146,7 +146,7 @@ class SimNode(Node):
         self.state_names = self.arm_joints + [contract.CRANK_JOINT]
         # Held by the control path while it works, and by every executor callback.
         self.lock = threading.RLock()
-        self.add_on_set_parameters_callback(self._locked(self._on_set_parameters))
+        self.add_on_set_parameters_callback(locked(self.lock, self._on_set_parameters))
         self._state_writer = cdr.JointStateWriter(self.state_names)
         self._world_state = None
         self._wrench_writer = cdr.WrenchWriter(contract.WORLD_FRAME)
@@ -161,8 +161,8 @@ class SimNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.inputs = ControlInputs(self, [(JointState, contract.EFFORT_COMMANDS,
                                             contract.COMMAND_QOS)], raw=True)
-        self.create_service(Trigger, "~/reset", self._locked(self._on_reset))
-        self.create_service(Trigger, "~/start", self._locked(self._on_start))
+        self.create_service(Trigger, "~/reset", locked(self.lock, self._on_reset))
+        self.create_service(Trigger, "~/start", locked(self.lock, self._on_start))
         self.started = not p["wait_for_start"]
 
         self.k = 0  # index of the published state; its stamp is k * step_ns
@@ -197,12 +197,6 @@ class SimNode(Node):
             f"{np.round(self.world.crank_centre, 4).tolist()} m, radius "
             f"{p['crank.radius']} m")
         self.publish_state()
-
-    def _locked(self, fn):
-        def call(*args):
-            with self.lock:
-                return fn(*args)
-        return call
 
     # -- parameters --------------------------------------------------------------------
     def _on_set_parameters(self, params):
