@@ -196,7 +196,10 @@ def effort_command_msg(stamp_ns: int, names, effort) -> JointState:
 
 
 def _effort_values(got, effort, names) -> np.ndarray:
-    if len(got) != len(names) or set(got) != set(names):
+    # A name list seen before passed these checks (only then does _index keep it).
+    seen = _last_index.get((tuple(names), "effort command"))
+    if (seen is None or seen[0] != list(got)) and (
+            len(got) != len(names) or set(got) != set(names)):
         unknown = sorted(set(got) - set(names))
         missing = sorted(set(names) - set(got))
         raise ContractError("names", f"effort command: unknown joints {unknown}, missing "
