@@ -152,8 +152,10 @@ def _proc_stats(pid: int) -> dict:
     return {"cpu_s": cpu, "peak_rss_mb": int(hwm.split()[1]) / 1024}
 
 
-def bench_pingpong(n: int = 3000, clock_every: int = 10, rt_priority: int = 0) -> float:
-    """Round trips per second of the plain rclpy ping-pong (two processes)."""
+def bench_pingpong(n: int = 3000, clock_every: int = 10, rt_priority: int = 0,
+                   cpus: tuple[int, int] = (-1, -1)) -> float:
+    """Round trips per second of the plain rclpy ping-pong (two processes); ``cpus``: the
+    CPU of pong (the controller's side) and of ping (the simulator's), -1: any."""
     import subprocess
     import sys
 
@@ -166,10 +168,11 @@ def bench_pingpong(n: int = 3000, clock_every: int = 10, rt_priority: int = 0) -
 
     log = tempfile.TemporaryFile()
     pong = subprocess.Popen([sys.executable, "-m", "ric_bringup.pingpong", "pong",
-                             str(rt_priority)], env=env, stdout=log, stderr=subprocess.STDOUT)
+                             str(rt_priority), str(cpus[0])], env=env, stdout=log,
+                            stderr=subprocess.STDOUT)
     try:
         out = subprocess.run([sys.executable, "-m", "ric_bringup.pingpong", "ping", str(n),
-                              str(clock_every), str(rt_priority)],
+                              str(clock_every), str(rt_priority), str(cpus[1])],
                              env=env, capture_output=True, text=True, timeout=300)
         if out.returncode != 0:
             log.seek(0)
@@ -222,29 +225,40 @@ def _light_run(cfg: dict, duration: float, low_latency: bool) -> dict:
             "steps": int(sim["run_steps"]), "wall_s": float(sim["run_wall_s"])}
 
 
+def _schedule_params(rt_priority: int, pin: bool) -> dict:
+    """The nodes' ``rt_priority`` and, with ``pin``, a CPU of their own (``cpu``)."""
+    from .orchestrator import node_cpus
+
+    return {"/**": {"rt_priority": rt_priority}, **(node_cpus() if pin else {})}
+
+
 def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True,
-               rt_priority: int = 50) -> dict:
+               rt_priority: int = 50, pin: bool = True) -> dict:
     """Lockstep crank run (control steps per wall second, ric) and, interleaved with it
     in the same invocation, the ping-pong ceiling; the median of ``rounds`` of each.
-    ``rt_priority``: SCHED_FIFO priority of the nodes (0: none). The ping-pong runs both
-    at that priority and on the normal scheduler, and the ceiling is the faster of the
-    two (on this machine SCHED_FIFO makes the bare ping-pong slower)."""
+    ``rt_priority``: SCHED_FIFO priority of the nodes (0: none); ``pin``: each node on a
+    CPU of its own. The ping-pong runs on the same CPUs, both at that priority and on the
+    normal scheduler, and the ceiling is the faster of the two."""
     from contextlib import nullcontext
+
+    import ric_msgs_py as contract
 
     from .lowlatency import LowLatencyIdle
     from .orchestrator import prepare_config
 
     loops, held = [], []
     ceilings: dict[int, list] = {rt_priority: [], 0: []}
+    schedule = _schedule_params(rt_priority, pin)
+    cpus = (schedule.get(contract.CONTROLLER_NODE, {}).get("cpu", -1),
+            schedule.get(contract.SIM_NODE, {}).get("cpu", -1))
     for _ in range(rounds):
-        cfg = prepare_config(mode="ric", lockstep=True,
-                             params={"/**": {"rt_priority": rt_priority}})
+        cfg = prepare_config(mode="ric", lockstep=True, params=schedule)
         r = _light_run(cfg, duration, low_latency)
         loops.append(r["steps"] / r["wall_s"])
         held.append(r["low_latency_idle"])
         with LowLatencyIdle() if low_latency else nullcontext() as hold:
             for prio in ceilings:
-                ceilings[prio].append(bench_pingpong(rt_priority=prio))
+                ceilings[prio].append(bench_pingpong(rt_priority=prio, cpus=cpus))
             held.append(bool(hold and hold.active))
     steps_per_s = float(np.median(loops))
     medians = {prio: float(np.median(v)) for prio, v in ceilings.items()}
@@ -254,7 +268,8 @@ def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True,
             "pingpong_by_rt_priority": {str(k): {"median": medians[k], "rounds": v}
                                         for k, v in ceilings.items()},
             "duration_s": duration, "low_latency_idle": all(held),
-            "rt_priority": rt_priority}
+            "rt_priority": rt_priority, "cpus": {contract.CONTROLLER_NODE: cpus[0],
+                                                    contract.SIM_NODE: cpus[1]}}
 
 
 def bench_wakeup(n: int = 5000, period_s: float = 0.0005, rt_priority: int = 50,
@@ -291,14 +306,16 @@ def bench_wakeup(n: int = 5000, period_s: float = 0.0005, rt_priority: int = 50,
 
 
 def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0,
-                   low_latency: bool = True, rt_priority: int = 50) -> dict:
+                   low_latency: bool = True, rt_priority: int = 50, pin: bool = True) -> dict:
     """``duration`` simulated seconds in realtime at ``rate_hz``: achieved rate, latency
     from state to command arrival at the simulator, missed deadlines, CPU and peak
-    memory per process. ``rt_priority``: SCHED_FIFO priority of both nodes (0: none)."""
-    from .orchestrator import prepare_config
+    memory per process. ``rt_priority``: SCHED_FIFO priority of both nodes (0: none);
+    ``pin``: each node on a CPU of its own."""
+    from .orchestrator import _set, prepare_config
 
-    cfg = prepare_config(mode="ric", lockstep=False, params={
-        "ric_sim": {"rate_hz": rate_hz}, "/**": {"rt_priority": rt_priority}})
+    schedule = _schedule_params(rt_priority, pin)
+    cfg = prepare_config(mode="ric", lockstep=False, params=schedule)
+    _set(cfg, "ric_sim", "rate_hz", rate_hz)
     wakeup = bench_wakeup(rt_priority=rt_priority, low_latency=low_latency)
     r = _light_run(cfg, duration, low_latency)
     sim, ctl = r["sim"], r["controller"]
@@ -316,6 +333,7 @@ def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0,
         "cpu_percent": {n: s["cpu_percent"] for n, s in r["stats"].items()},
         "peak_rss_mb": {n: s["peak_rss_mb"] for n, s in r["stats"].items()},
         "low_latency_idle": r["low_latency_idle"], "rt_priority": rt_priority,
+        "cpus": {n: v["cpu"] for n, v in schedule.items() if "cpu" in v},
         "machine_wakeup_us": wakeup,
     }
 

@@ -13,7 +13,8 @@ def _bench(args) -> int:
     if args.what == "loop":
         print("lockstep crank loop (two node processes, no recorder) and the plain rclpy "
               "ping-pong ceiling, 3 interleaved rounds (about 1 min) ...", flush=True)
-        r = bench.bench_loop(low_latency=not args.no_low_latency, rt_priority=args.rt_priority)
+        r = bench.bench_loop(low_latency=not args.no_low_latency, rt_priority=args.rt_priority,
+                             pin=not args.no_pin)
         rounds = lambda k: ", ".join(f"{v:.0f}" for v in r[k])  # noqa: E731
         print(f"crank loop (lockstep, ric): {r['steps_per_s']:8.0f} control steps/s "
               f"(rounds: {rounds('rounds_steps_per_s')})")
@@ -26,12 +27,13 @@ def _bench(args) -> int:
         _low_latency_note(r)
         print(f"nodes at SCHED_FIFO {r['rt_priority']}" if r["rt_priority"]
               else "nodes on the normal scheduler")
+        _cpus_note(r["cpus"])
         print(f"wrote {bench.write_results('loop', r)}")
     if args.what == "realtime":
         print("10 s of the crank experiment in realtime at 1 kHz (no recorder) ...",
               flush=True)
         r = bench.bench_realtime(low_latency=not args.no_low_latency,
-                                 rt_priority=args.rt_priority)
+                                 rt_priority=args.rt_priority, pin=not args.no_pin)
         lat = r["latency_us"]
         print(f"achieved rate: {r['achieved_rate_hz']:.1f} Hz (of {r['rate_hz']:.0f}); "
               f"states {r['states_published']}, answered {r['commands_answered']}, "
@@ -49,6 +51,7 @@ def _bench(args) -> int:
               f"{w['p50']:.0f} us, p99 {w['p99']:.0f} us, max {w['max']:.0f} us, "
               f"{w['over_1ms']} over 1 ms")
         _low_latency_note(r)
+        _cpus_note(r["cpus"])
         print(f"wrote {bench.write_results('realtime', r)}")
     if args.what == "recording":
         print("lockstep crank loop with and without the recorder, 4 rounds ...", flush=True)
@@ -69,6 +72,12 @@ def _bench(args) -> int:
         bench.print_table(rows)
         print(f"wrote {bench.write_results('law', rows)}")
     return 0
+
+
+def _cpus_note(cpus: dict) -> None:
+    pinned = {n: c for n, c in cpus.items() if c >= 0}
+    print("each on a CPU of its own: " + ", ".join(f"{n} on CPU {c}" for n, c in pinned.items())
+          if pinned else "nodes free to run on any CPU")
 
 
 def _low_latency_note(r: dict) -> None:
@@ -211,6 +220,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--rt-priority", type=int, default=50, metavar="N",
                    help="loop, realtime: SCHED_FIFO priority of the nodes and the ping-pong "
                         "(default 50; 0: the normal scheduler)")
+    b.add_argument("--no-pin", action="store_true",
+                   help="loop, realtime: let the nodes and the ping-pong run on any CPU "
+                        "instead of one each (their cpu parameter)")
     b.set_defaults(func=_bench)
     r = sub.add_parser("run", help="run the crank experiment headless and write its metrics")
     r.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")

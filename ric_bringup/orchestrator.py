@@ -15,6 +15,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -146,6 +147,17 @@ def prepare_config(config: str | Path | None = None, mode: str | None = None,
         for name, value in values.items():
             _set(cfg, node, name, value)
     return cfg
+
+
+def node_cpus() -> dict:
+    """A CPU of its own for each node (``cpu`` parameters, {node: {"cpu": n}}): the first
+    two CPUs this process may run on; empty with fewer than two."""
+    import ric_msgs_py as contract
+
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        return {}
+    return {contract.CONTROLLER_NODE: {"cpu": cpus[0]}, contract.SIM_NODE: {"cpu": cpus[1]}}
 
 
 class System:

@@ -6,10 +6,11 @@ Each round trip: ping publishes a wrench and a state (and a /clock every
 ``clock_every``-th round, as the simulator does), pong answers with an effort command once
 it holds both, ping waits for it.
 
-    python -m ric_bringup.pingpong pong [RT_PRIORITY]
-    python -m ric_bringup.pingpong ping N [CLOCK_EVERY [RT_PRIORITY]]   # round trips/s
+    python -m ric_bringup.pingpong pong [RT_PRIORITY [CPU]]
+    python -m ric_bringup.pingpong ping N [CLOCK_EVERY [RT_PRIORITY [CPU]]]   # round trips/s
 
-RT_PRIORITY > 0 runs the process at SCHED_FIFO, as the nodes do with ``rt_priority``.
+RT_PRIORITY > 0 runs the process at SCHED_FIFO, as the nodes do with ``rt_priority``;
+CPU >= 0 keeps it on that CPU, as the nodes do with ``cpu``.
 """
 
 from __future__ import annotations
@@ -25,34 +26,39 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from ric_msgs_py.process import ControlInputs, StopFlag, set_realtime_priority
+from ric_msgs_py.process import ControlInputs, StopFlag, pin_to_cpu, set_realtime_priority
 
 NAMES = ["joint1", "joint2", "joint3", "joint4", contract.CRANK_JOINT]
 STATE, WRENCH, CLOCK, CMD = "/pingpong/state", "/pingpong/wrench", "/pingpong/clock", \
     "/pingpong/cmd"
 
 
-def pong(rt_priority: int = 0) -> int:
+def _schedule(node, rt_priority: int, cpu: int) -> None:
+    if cpu >= 0:
+        pin_to_cpu(node.get_logger(), cpu)
+    if rt_priority > 0:
+        set_realtime_priority(node.get_logger(), rt_priority)
+
+
+def pong(rt_priority: int = 0, cpu: int = -1) -> int:
     """Answer every state, once the wrench of the same stamp is in, with a command."""
     stop = StopFlag()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("pong")
-    if rt_priority > 0:
-        set_realtime_priority(node.get_logger(), rt_priority)
+    _schedule(node, rt_priority, cpu)
     pub = node.create_publisher(JointState, CMD, contract.COMMAND_QOS)
     inputs = ControlInputs(node, [(JointState, STATE, contract.CONTROL_QOS),
                                   (WrenchStamped, WRENCH, contract.CONTROL_QOS)])
     cmd = contract.effort_command_msg(0, NAMES[:4], [0.0] * 4)
     state = wrench = None
     while not stop and rclpy.ok():
-        ready = inputs.wait(0.05)
-        if 1 in ready and (msg := inputs.take(1)) is not None:
-            wrench = contract.stamp_to_ns(msg.header.stamp)
+        # as the controller: woken by states, by the wrench only if it is still missing
+        ready = inputs.wait(0.05, (0,) if state is None else (0, 1))
         if 0 in ready:
             while (msg := inputs.take(0)) is not None:
                 q, dq, _ = contract.parse_joint_state(msg, NAMES[:4])
                 state = contract.stamp_to_ns(msg.header.stamp)
-        while state is not None and (wrench is None or wrench < state):
+        while state is not None and (wrench is None or wrench != state):
             if (msg := inputs.take(1)) is None:
                 break
             wrench = contract.stamp_to_ns(msg.header.stamp)
@@ -66,13 +72,12 @@ def pong(rt_priority: int = 0) -> int:
     return 0
 
 
-def ping(n: int, clock_every: int = 10, rt_priority: int = 0) -> int:
+def ping(n: int, clock_every: int = 10, rt_priority: int = 0, cpu: int = -1) -> int:
     """Send n states (wrench, state, every clock_every-th a clock), each after the answer
     to the previous one; print round trips per second."""
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("ping")
-    if rt_priority > 0:
-        set_realtime_priority(node.get_logger(), rt_priority)
+    _schedule(node, rt_priority, cpu)
     q = contract.STATE_PUB_QOS
     pub_clock = node.create_publisher(Clock, CLOCK, q)
     pub_state = node.create_publisher(JointState, STATE, q)
@@ -125,6 +130,5 @@ def ping(n: int, clock_every: int = 10, rt_priority: int = 0) -> int:
 if __name__ == "__main__":
     args = sys.argv[1:]
     if args[0] == "pong":
-        sys.exit(pong(int(args[1]) if len(args) > 1 else 0))
-    sys.exit(ping(int(args[1]), int(args[2]) if len(args) > 2 else 10,
-                  int(args[3]) if len(args) > 3 else 0))
+        sys.exit(pong(*map(int, args[1:3])))
+    sys.exit(ping(*map(int, args[1:5])))

@@ -335,20 +335,25 @@ class ControllerNode(Node):
 
     # -- inputs ------------------------------------------------------------------------
     def control_turn(self, max_wait_s: float = 0.01) -> None:
-        """Wait (at most ``max_wait_s``) for states and wrenches, take every one that came
-        (each is validated and a bad one counted), and answer the newest state once its
-        wrench is in. Older states still queued behind a newer one are skipped, not
-        answered: a controller that fell behind catches up at once."""
-        ready = self.inputs.wait(max_wait_s)
-        if not ready:
-            return
+        """Wait (at most ``max_wait_s``) for states, take every one that came and the
+        wrenches that go with them (each is validated and a bad one counted), and answer
+        the newest state once its wrench is in. Older states still queued behind a newer
+        one are skipped, not answered: a controller that fell behind catches up at once."""
+        # Woken by states only: the simulator publishes a step's wrench just before its
+        # state, so it is normally there when the state is, and waking for it too would
+        # cost a second wake-up per step. Only a state still missing its wrench waits on
+        # the wrench topic as well; a turn that times out takes the wrenches that came
+        # meanwhile (so a stream of wrenches alone is still validated and counted).
+        ready = self.inputs.wait(max_wait_s,
+                                 (0,) if self._pending_state is None else (0, 1))
         with self.lock:
-            # The simulator publishes a step's wrench just before its state. Wrenches are
-            # taken one per turn (a take that finds nothing costs as much as one that finds
-            # a message; more queued: the next wait returns at once), plus as many as it
-            # takes to catch up with the newest state. States are drained to the newest.
-            if 1 in ready:
-                self._take_wrench()
+            if not ready:
+                while self._take_wrench():
+                    pass
+            # States are drained to the newest; wrenches are taken until the one of the
+            # newest state's stamp (a take that finds nothing costs as much as one that
+            # finds a message, so no take beyond that). Not "until one at least as new":
+            # a wrench stamped ahead (a refused state's, say) must not hide the right one.
             if 0 in ready:
                 newest = None
                 while (msg := self.inputs.take(0)) is not None:
@@ -357,7 +362,7 @@ class ControllerNode(Node):
                             self.skipped_late_states += 1
                         newest = self._pending_state[0]
             while self._pending_state is not None and (
-                    self._wrench is None or self._wrench[0] < self._pending_state[0]):
+                    self._wrench is None or self._wrench[0] != self._pending_state[0]):
                 if not self._take_wrench():
                     break
             self._try_step()

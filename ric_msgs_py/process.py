@@ -1,7 +1,7 @@
 """How a node process runs: rclpy without its own signal handlers and SIGINT/SIGTERM
 turned into a flag that the loop checks (a stop never lands in the middle of a callback or
 a message conversion); the control path on a wait set of its own (:class:`ControlInputs`)
-beside an executor thread (:func:`run_control_node`); optional SCHED_FIFO."""
+beside an executor thread (:func:`run_control_node`); optional SCHED_FIFO and CPU."""
 
 from __future__ import annotations
 
@@ -76,13 +76,15 @@ class ControlInputs:
             self.destroy()
             raise
 
-    def wait(self, timeout_s: float) -> list[int]:
+    def wait(self, timeout_s: float, topics=None) -> list[int]:
         """Block (without the GIL) until a message is there or ``timeout_s`` passed; the
-        indices of the topics that have messages waiting."""
+        indices of the topics that have messages waiting. ``topics``: the indices to wait
+        on (default: all); a message on another topic does not end the wait, and a take
+        still finds it."""
         ws = self._wait_set
         ws.clear_entities()
-        for s in self._subs:
-            ws.add_subscription(s)
+        for i in range(len(self._subs)) if topics is None else topics:
+            ws.add_subscription(self._subs[i])
         ws.wait(max(0, int(timeout_s * 1e9)))
         ready = ws.get_ready_entities("subscription")
         return [i for i, p in enumerate(self._pointers) if p in ready] if ready else []
@@ -127,6 +129,21 @@ def set_realtime_priority(logger, priority: int) -> bool:
     return True
 
 
+def pin_to_cpu(logger, cpu: int) -> bool:
+    """Run every thread the process has now on CPU ``cpu`` only; threads started later
+    inherit it. Why: each node on a CPU of its own keeps its caches and is never woken on
+    (or migrated to) the CPU where the other node is working."""
+    try:
+        for tid in os.listdir("/proc/self/task"):
+            os.sched_setaffinity(int(tid), {cpu})
+    except OSError as exc:
+        logger.warning(f"cpu {cpu}: the kernel refused to run the node there ({exc}); "
+                       "running on any CPU")
+        return False
+    logger.info(f"control path and DDS threads on CPU {cpu}")
+    return True
+
+
 def run_control_node(make_node, name: str, argv=None) -> int:
     """Create a node with ``make_node()`` and run it until SIGINT/SIGTERM: the node's
     ``control_turn()`` in the main thread (its control path), an EventsExecutor in a
@@ -151,7 +168,10 @@ def run_control_node(make_node, name: str, argv=None) -> int:
         executor.add_node(node)
         done = threading.Event()
 
-        priority = int(getattr(node, "params", {}).get("rt_priority", 0))
+        params = getattr(node, "params", {})
+        if int(params.get("cpu", -1)) >= 0:
+            pin_to_cpu(node.get_logger(), int(params["cpu"]))
+        priority = int(params.get("rt_priority", 0))
         if priority > 0:
             set_realtime_priority(node.get_logger(), priority)
 

@@ -62,6 +62,12 @@ SHARED_PARAMS = (
               "its DDS threads, as real-time control loops run; 0: the normal scheduler. "
               "Needs CAP_SYS_NICE; if the kernel refuses, the node says so and runs on.", 0,
               98, read_only=True),
+    ParamSpec("cpu", -1, "CPU the node's process runs on (its control path and DDS "
+              "threads); -1: any, as the kernel chooses. Give each node a CPU of its own "
+              "(ric bench does: ric_controller on the first it may use, ric_sim on the "
+              "second): a node kept on one CPU keeps its caches warm and is never woken "
+              "where the other is working. If the kernel refuses, the node says so and runs "
+              "on any CPU.", -1, 4095, read_only=True),
 )
 
 SIM_PARAMS = SHARED_PARAMS + (

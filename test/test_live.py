@@ -3,6 +3,7 @@ parameter services (the ones `ros2 node/topic/param` use)."""
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from ric_bringup.orchestrator import System, prepare_config
+from ric_bringup.orchestrator import System, node_cpus, prepare_config
 
 Q0_DEG = [90.0, 30.0, -110.0, -40.0]
 
@@ -22,7 +23,9 @@ RATE_HZ = 500.0  # a rate this 2-core machine holds in realtime while the tests 
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
-    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": RATE_HZ}})
+    # each node on a CPU of its own where the machine has two (the cpu parameter)
+    cfg = prepare_config(mode="ric", lockstep=False, params=node_cpus())
+    cfg["ric_sim"]["ros__parameters"]["rate_hz"] = RATE_HZ
     with System(cfg, tmp_path_factory.mktemp("live")) as system:
         yield system
 
@@ -110,6 +113,24 @@ def test_state_rate_matches_the_configuration(live):
     stamps = [contract.stamp_to_ns(deserialize_message(r[1], JointState).header.stamp)
               for r in rows[n0:n1]]
     assert set(np.diff(stamps)) == {round(1e9 / RATE_HZ)}
+
+
+def _allowed_cpus(pid: int) -> dict[int, str]:
+    """{thread id: Cpus_allowed_list} of every thread of process ``pid``."""
+    out = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        for line in (task / "status").read_text().splitlines():
+            if line.startswith("Cpus_allowed_list:"):
+                out[int(task.name)] = line.split(":", 1)[1].strip()
+    return out
+
+
+@pytest.mark.skipif(not node_cpus(), reason="needs two CPUs")
+def test_each_node_runs_on_its_own_cpu(live):
+    for node, value in node_cpus().items():
+        threads = _allowed_cpus(live.pid(node))
+        assert len(threads) > 3  # the control path, the executor and the DDS threads
+        assert set(threads.values()) == {str(value["cpu"])}, (node, threads)
 
 
 def test_every_parameter_is_described(live, params):
