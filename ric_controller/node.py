@@ -217,6 +217,9 @@ class ControllerNode(Node):
             f"mode {self.gains.mode}, crank centre {np.round(centre, 4).tolist()} m, "
             f"radius {radius} m, turn of {self.params['trajectory.t_f']} s from "
             f"t = {self.params['trajectory.start_s']} s")
+        # Status at once instead of a second later; and the first report, several times
+        # slower than the next ones (code run for the first time), is not paid in the loop.
+        self._publish_diagnostics()
 
     # -- parameters --------------------------------------------------------------------
     def _gains_from(self, p: dict) -> Gains:

@@ -203,6 +203,9 @@ class SimNode(Node):
             f"{np.round(self.world.crank_centre, 4).tolist()} m, radius "
             f"{p['crank.radius']} m")
         self.publish_state()
+        # Status at once instead of a second later; and the first report, several times
+        # slower than the next ones (code run for the first time), is not paid in the loop.
+        self._publish_diagnostics()
 
     # -- parameters --------------------------------------------------------------------
     def _on_set_parameters(self, params):
@@ -240,7 +243,9 @@ class SimNode(Node):
         if resend or self.k % self.clock_every == 0:
             self.pub_clock.publish(Clock(clock=contract.ns_to_stamp(ns)))
         self._published_at = time.monotonic()
-        if ns not in self._publish_wall:  # the first publication of a state counts
+        # The first publication of a state counts, once running: the answer to a state
+        # held before the start would otherwise be timed from its first publication.
+        if self.started and ns not in self._publish_wall:
             self._publish_wall[ns] = self._published_at
             if len(self._publish_wall) > 1000:
                 self._publish_wall.popitem(last=False)
