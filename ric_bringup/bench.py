@@ -305,6 +305,34 @@ def bench_wakeup(n: int = 5000, period_s: float = 0.0005, rt_priority: int = 50,
             "max": float(late.max()), "over_1ms": int((late > 1000).sum())}
 
 
+class _StallProbes:
+    """:mod:`ric_bringup.stallprobe` on each of ``cpus`` while the block runs;
+    ``results``: what each saw."""
+
+    def __init__(self, cpus, rt_priority: int) -> None:
+        self.cpus, self.rt_priority, self.results = cpus, rt_priority, []
+
+    def __enter__(self):
+        import subprocess
+        import sys
+
+        self.procs = [subprocess.Popen(
+            [sys.executable, "-m", "ric_bringup.stallprobe", str(c), "3600",
+             str(self.rt_priority)], stdout=subprocess.PIPE, text=True) for c in self.cpus]
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import json
+        import signal
+
+        for p in self.procs:
+            p.send_signal(signal.SIGINT)
+        for p in self.procs:
+            out, _ = p.communicate(timeout=10)
+            if p.returncode == 0 and out.strip():
+                self.results.append(json.loads(out))
+
+
 def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0,
                    low_latency: bool = True, rt_priority: int = 50, pin: bool = True) -> dict:
     """``duration`` simulated seconds in realtime at ``rate_hz``: achieved rate, latency
@@ -317,7 +345,9 @@ def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0,
     cfg = prepare_config(mode="ric", lockstep=False, params=schedule)
     _set(cfg, "ric_sim", "rate_hz", rate_hz)
     wakeup = bench_wakeup(rt_priority=rt_priority, low_latency=low_latency)
-    r = _light_run(cfg, duration, low_latency)
+    cpus = [v["cpu"] for v in schedule.values() if "cpu" in v] or [-1]
+    with _StallProbes(cpus, min(99, max(60, rt_priority + 10))) as probes:
+        r = _light_run(cfg, duration, low_latency)
     sim, ctl = r["sim"], r["controller"]
     return {
         "rate_hz": rate_hz, "duration_s": duration, "wall_time_s": r["wall_s"],
@@ -334,7 +364,7 @@ def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0,
         "peak_rss_mb": {n: s["peak_rss_mb"] for n, s in r["stats"].items()},
         "low_latency_idle": r["low_latency_idle"], "rt_priority": rt_priority,
         "cpus": {n: v["cpu"] for n, v in schedule.items() if "cpu" in v},
-        "machine_wakeup_us": wakeup,
+        "machine_wakeup_us": wakeup, "machine_stalls_during_run": probes.results,
     }
 
 

@@ -50,6 +50,12 @@ def _bench(args) -> int:
               f"{w['samples']} times{', SCHED_FIFO' if w['sched_fifo'] else ''}): p50 "
               f"{w['p50']:.0f} us, p99 {w['p99']:.0f} us, max {w['max']:.0f} us, "
               f"{w['over_1ms']} over 1 ms")
+        for st in r["machine_stalls_during_run"]:
+            where = f"CPU {st['cpu']}" if st["cpu"] >= 0 else "any CPU"
+            print(f"machine stalls during the run, seen by a probe on {where} above the "
+                  f"nodes' priority: {st['stalls_over_1ms']} wake-ups more than 1 ms late in "
+                  f"{st['duration_s']:.0f} s, longest {st['longest_ms']:.1f} ms, "
+                  f"{st['total_ms']:.0f} ms in all")
         _low_latency_note(r)
         _cpus_note(r["cpus"])
         print(f"wrote {bench.write_results('realtime', r)}")

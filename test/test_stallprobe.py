@@ -1,0 +1,31 @@
+"""The machine-stall probe of ``ric bench realtime``: it sees a stall of its own process
+and reports it when told to stop."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+
+def test_a_stall_is_seen_and_a_signal_ends_the_probe_with_its_report():
+    p = subprocess.Popen([sys.executable, "-m", "ric_bringup.stallprobe", "-1", "60"],
+                         stdout=subprocess.PIPE, text=True)
+    try:
+        time.sleep(1.0)  # started and sleeping its 1 ms periods
+        os.kill(p.pid, signal.SIGSTOP)  # a stall of 0.3 s that nothing in it could avoid
+        time.sleep(0.3)
+        os.kill(p.pid, signal.SIGCONT)
+        time.sleep(0.2)
+        p.send_signal(signal.SIGINT)
+        out, _ = p.communicate(timeout=10)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 0
+    r = json.loads(out)
+    assert r["duration_s"] < 30  # ended by the signal, not by its duration
+    assert r["stalls_over_1ms"] >= 1
+    assert 250 <= r["longest_ms"] <= r["total_ms"]
