@@ -281,14 +281,9 @@ def bench_wakeup(n: int = 5000, period_s: float = 0.0005, rt_priority: int = 50,
     from contextlib import nullcontext
 
     from .lowlatency import LowLatencyIdle
+    from .stallprobe import sched_fifo
 
-    fifo = False
-    if rt_priority > 0:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
-            fifo = True
-        except OSError:
-            pass
+    fifo = sched_fifo(rt_priority)
     late = np.empty(n)
     try:
         with LowLatencyIdle() if low_latency else nullcontext():

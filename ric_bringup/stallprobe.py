@@ -21,18 +21,23 @@ PERIOD_S = 0.001
 STALL_S = 0.001
 
 
+def sched_fifo(rt_priority: int) -> bool:
+    """The calling thread at SCHED_FIFO ``rt_priority`` if > 0 and the kernel allows it."""
+    if rt_priority <= 0:
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
+    except OSError:
+        return False
+    return True
+
+
 def probe(cpu: int, duration_s: float, rt_priority: int = 0) -> dict:
     """Sleep PERIOD_S for ``duration_s`` on CPU ``cpu`` (-1: any); wake-ups more than
     STALL_S late: count, longest and total [ms]."""
     if cpu >= 0:
         os.sched_setaffinity(0, {cpu})
-    fifo = False
-    if rt_priority > 0:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
-            fifo = True
-        except OSError:
-            pass
+    fifo = sched_fifo(rt_priority)
     stopped = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stopped.append(True))

@@ -135,7 +135,10 @@ def pin_to_cpu(logger, cpu: int) -> bool:
     (or migrated to) the CPU where the other node is working."""
     try:
         for tid in os.listdir("/proc/self/task"):
-            os.sched_setaffinity(int(tid), {cpu})
+            try:
+                os.sched_setaffinity(int(tid), {cpu})
+            except ProcessLookupError:  # a thread that ended meanwhile
+                pass
     except OSError as exc:
         logger.warning(f"cpu {cpu}: the kernel refused to run the node there ({exc}); "
                        "running on any CPU")
