@@ -5,6 +5,11 @@ rest of the take (on this machine about 17 µs of a 20 µs take, and several tim
 with cold caches in a 1 kHz loop). The nodes take /joint_states, /ft_sensor/wrench and
 /effort_commands raw and read the few fields they need with numpy views.
 
+A publisher sends the same names, frame and value counts in every message: once one of
+its messages has been parsed in full, the next ones whose other bytes are the same are
+read as one numpy view at known offsets (:class:`JointStateLayout`; 12 → 4 µs for a
+state here).
+
 Writing is the mirror image: a publisher of fixed names keeps the serialized message as a
 template and writes the stamp and the values into it (:class:`JointStateWriter`,
 :class:`WrenchWriter`); publishing those bytes skips rclpy's conversion of the message
@@ -126,6 +131,75 @@ def joint_state_fields(data: bytes, what: str = "joint state"):
     velocity = r.double_sequence()
     effort = r.double_sequence()
     return stamp, frame, names, position, velocity, effort
+
+
+class JointStateLayout:
+    """Where the values sit in a well-formed little-endian JointState, to read the next
+    messages of the same publisher without parsing them again.
+
+    A publisher sends the same frame, names and value counts in every message; only the
+    stamp and the values change. A message of the same length whose other bytes all equal
+    this one's has, field for field, the same layout: its values are one numpy view away
+    (:meth:`values`), and everything a full parse would check about it holds already. Any
+    other message gets ``None`` and takes the full parse."""
+
+    __slots__ = ("length", "fixed", "first", "count", "blocks")
+
+    def __init__(self, data: bytes, blocks) -> None:
+        """``blocks``: (count, offset in ``data``) of position, velocity, effort."""
+        self.length = len(data)
+        values = sorted((o, o + 8 * c) for c, o in blocks if c)
+        # every byte but the stamp (4-12) and the values: compared for equality
+        holes = [(4, 12)] + values
+        self.fixed, start = [], 0
+        for a, b in holes:
+            if a > start:
+                self.fixed.append((start, a, bytes(data[start:a])))
+            start = b
+        if start < len(data):
+            self.fixed.append((start, len(data), bytes(data[start:])))
+        self.first = values[0][0] if values else len(data)
+        self.count = (len(data) - self.first) // 8
+        # where each field starts among the doubles read from ``first`` on, and its count
+        self.blocks = [(c, (o - self.first) // 8 if c else 0) for c, o in blocks]
+
+    @classmethod
+    def of(cls, data: bytes, what: str = "joint state"):
+        """The layout of ``data`` (raises ``malformed`` as :func:`joint_state_fields`);
+        None for a big-endian message, which always takes the full parse."""
+        r = _Reader(data, what)
+        if r.order != "<":
+            return None
+        r.header()
+        r._align(4)
+        n = r.u32()
+        if n > _MAX_COUNT:
+            r.fail(f"{n} joint names")
+        for _ in range(n):
+            r.string()
+        blocks = []
+        for _ in range(3):
+            c = r.u32()
+            if c > _MAX_COUNT:
+                r.fail(f"sequence of {c} values")
+            r.doubles(c)  # checks the bounds
+            blocks.append((c, r.pos - 8 * c + 4))  # +4: the encapsulation header
+        return cls(data, blocks)
+
+    def values(self, data: bytes):
+        """(stamp_ns, doubles from ``first`` on) of a message with this layout, else
+        None. The doubles are a read-only view of ``data``."""
+        if len(data) != self.length:
+            return None
+        for a, b, ref in self.fixed:
+            if data[a:b] != ref:
+                return None
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        return (sec * 1_000_000_000 + nanosec,
+                np.frombuffer(data, "<f8", self.count, self.first))
+
+
+_STAMP = struct.Struct("<iI")
 
 
 def wrench_fields(data: bytes, what: str = "wrench"):

@@ -180,11 +180,62 @@ def parse_joint_state(msg: JointState, names) -> tuple[np.ndarray, np.ndarray, n
     return _joint_state_values(msg.name, msg.position, msg.velocity, msg.effort, names)
 
 
+# (what, names) -> (layout of the last message parsed in full, positions of the wanted
+# values among the layout's doubles): the next messages of that publisher are read with
+# one view (see cdr.JointStateLayout) instead of a parse.
+_layouts: dict = {}
+
+
+def _learn_layout(key, data: bytes, msg_names, names, fields) -> None:
+    """Remember the layout of ``data``, just parsed and accepted in full; ``fields``:
+    the blocks (0 position, 1 velocity, 2 effort) whose values a fast read returns."""
+    layout = _cdr.JointStateLayout.of(data, key[0])
+    if layout is None:
+        return
+    idx = _index(msg_names, names, key[0])
+    select = [layout.blocks[f][1] + i for f in fields for i in idx]
+    _layouts[key] = (layout, np.array(select, dtype=np.intp))
+
+
+def _fast_values(key, data: bytes):
+    """(stamp_ns, the wanted values) of a message laid out as the last one of ``key``,
+    else None."""
+    known = _layouts.get(key)
+    if known is None:
+        return None
+    got = known[0].values(data)
+    return None if got is None else (got[0], got[1][known[1]])
+
+
 def parse_joint_state_cdr(data: bytes, names):
     """(stamp_ns, q, dq, effort) of a serialized JointState, checked as
     :func:`parse_joint_state` does (and ``malformed`` for bytes that are no JointState)."""
+    key = ("joint state", tuple(names))
+    fast = _fast_values(key, data)
+    if fast is not None:
+        m = len(names)
+        values = fast[1]
+        # One test for both ranges (False for NaN too); a value out of range takes the
+        # full parse below, which says which one.
+        if (np.abs(values[:2 * m]) <= _state_limits(m)).all():
+            effort = values[2 * m:] if len(values) > 2 * m else np.zeros(m)
+            return fast[0], values[:m], values[m:2 * m], effort
     stamp, _, msg_names, position, velocity, effort = _cdr.joint_state_fields(data)
-    return (stamp, *_joint_state_values(msg_names, position, velocity, effort, names))
+    q, dq, eff = _joint_state_values(msg_names, position, velocity, effort, names)
+    _learn_layout(key, data, msg_names, names,
+                  (0, 1, 2) if len(effort) == len(msg_names) else (0, 1))
+    return stamp, q, dq, eff
+
+
+_limits: dict = {}
+
+
+def _state_limits(m: int) -> np.ndarray:
+    """|q| and |dq| limits of a state of m joints, (2m,)."""
+    lim = _limits.get(m)
+    if lim is None:
+        lim = _limits[m] = np.r_[np.full(m, MAX_ABS_POSITION), np.full(m, MAX_ABS_VELOCITY)]
+    return lim
 
 
 def effort_command_msg(stamp_ns: int, names, effort) -> JointState:
@@ -223,8 +274,14 @@ def parse_effort_command_cdr(data: bytes, names) -> tuple[int, np.ndarray]:
     """(stamp_ns, efforts) of a serialized effort command, checked as
     :func:`parse_effort_command` does (and ``malformed`` for bytes that are no
     JointState)."""
+    key = ("effort command", tuple(names))
+    fast = _fast_values(key, data)
+    if fast is not None and (np.abs(fast[1]) <= MAX_ABS_EFFORT).all():
+        return fast
     stamp, _, got, _, _, effort = _cdr.joint_state_fields(data, "effort command")
-    return stamp, _effort_values(got, effort, names)
+    tau = _effort_values(got, effort, names)
+    _learn_layout(key, data, got, names, (2,))
+    return stamp, tau
 
 
 def wrench_msg(stamp_ns: int, force, torque=(0.0, 0.0, 0.0), frame: str = WORLD_FRAME):

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
 
 import ric_msgs_py as contract
+import ric_msgs_py.contract as contract_module
 from ric_msgs_py import cdr
 
 ARM = ["joint1", "joint2", "joint3", "joint4"]
@@ -105,3 +106,75 @@ def test_garbage_is_refused_or_read_never_crashes(data):
         # whatever is accepted passed every check: finite values within the limits
         for arr in out[1:]:
             assert np.all(np.isfinite(arr))
+
+
+def _outcome(parse, data):
+    """What ``parse(data)`` gives: ("ok", values...) or ("refused", kind)."""
+    try:
+        out = parse(data)
+    except contract.ContractError as e:
+        return ("refused", e.kind)
+    return ("ok", out[0], *(np.asarray(a).tolist() for a in out[1:]))
+
+
+PARSERS = {"state": lambda d: contract.parse_joint_state_cdr(d, ARM),
+           "command": lambda d: contract.parse_effort_command_cdr(d, ARM)}
+
+
+@settings(max_examples=200, deadline=None)
+@given(rows=st.lists(st.lists(st.one_of(finite, any_float, st.just(1e9)), min_size=15,
+                              max_size=15), min_size=2, max_size=6),
+       order=st.permutations(range(5)), with_effort=st.booleans())
+def test_a_publishers_next_messages_read_as_a_full_parse_reads_them(rows, order,
+                                                                      with_effort):
+    """After the first message of a publisher, the next ones take the short read of the
+    same layout: what it gives, or refuses, is what the message-object parser does."""
+    all_names = ARM + [contract.CRANK_JOINT]
+    names = [all_names[i] for i in order]
+    for k, row in enumerate(rows):
+        msg = contract.joint_state_msg(k, names, row[:5], row[5:10],
+                                       row[10:] if with_effort else [])
+        try:
+            want = ("ok", k, *(a.tolist() for a in contract.parse_joint_state(msg, ARM)))
+        except contract.ContractError as e:
+            want = ("refused", e.kind)
+        assert _outcome(PARSERS["state"], serialize_message(msg)) == want
+        cmd = contract.effort_command_msg(k, [n for n in names if n in ARM], row[:4])
+        try:
+            want = ("ok", k, contract.parse_effort_command(cmd, ARM).tolist())
+        except contract.ContractError as e:
+            want = ("refused", e.kind)
+        assert _outcome(PARSERS["command"], serialize_message(cmd)) == want
+
+
+def test_the_next_message_of_a_publisher_is_not_parsed_again(monkeypatch):
+    writer = cdr.JointStateWriter(ARM + [contract.CRANK_JOINT])
+    first = writer.write(1, [0.1] * 5, [0.2] * 5, [0.3] * 5)
+    contract.parse_joint_state_cdr(first, ARM)
+
+    def full_parse(*_):
+        raise AssertionError("parsed in full")
+    monkeypatch.setattr(cdr, "joint_state_fields", full_parse)
+    stamp, q, dq, eff = contract.parse_joint_state_cdr(
+        writer.write(2_000_000_001, [1, 2, 3, 4, 5], [6, 7, 8, 9, 10], [0] * 5), ARM)
+    assert stamp == 2_000_000_001
+    assert q.tolist() == [1, 2, 3, 4] and dq.tolist() == [6, 7, 8, 9]
+
+
+COMMAND = serialize_message(contract.effort_command_msg(5, ARM, [1.0, 2.0, 3.0, 4.0]))
+
+
+@settings(max_examples=500, deadline=None)
+@given(which=st.sampled_from(["state", "command"]), data=st.data())
+def test_a_changed_byte_reads_as_a_full_parse_reads_it(which, data):
+    """Any byte of a learned layout changed: the short read agrees with a full parse."""
+    valid = VALID if which == "state" else COMMAND
+    at = data.draw(st.integers(0, len(valid) - 1))
+    byte = data.draw(st.integers(0, 255))
+    changed = valid[:at] + bytes([byte]) + valid[at + 1:]
+    parse = PARSERS[which]
+    contract_module._layouts.clear()
+    parse(valid)  # the layout of the publisher's first message
+    short = _outcome(parse, changed)
+    contract_module._layouts.clear()
+    assert short == _outcome(parse, changed)
