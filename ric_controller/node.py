@@ -474,21 +474,23 @@ class ControllerNode(Node):
             self.rejected.add("law", str(exc))
             return
         tau = parts.tau
-        if not np.all(np.isfinite(tau)):
+        if not np.isfinite(tau).all():
             self.non_finite_torques += 1
             self.get_logger().error("the law produced a non-finite torque; nothing sent",
                                     throttle_duration_sec=1.0)
             return
-        limited = np.clip(tau, -self.limits, self.limits)
-        if not np.array_equal(limited, tau):
+        # np.minimum/maximum and (a != b).any(): the same as np.clip and np.array_equal
+        # here, in half the time (no Python wrapper), which counts in the per-step path
+        limited = np.minimum(np.maximum(tau, -self.limits), self.limits)
+        if (limited != tau).any():
             self.clamped_torques += 1
         step = self.params["max_torque_step"]
         if step > 0:
             # A re-sent state is answered from the same previous torque as the first time.
             prev = self._tau_before if stamp == self._last_t_ns else self._last_tau
             self._tau_before = prev
-            moved = prev + np.clip(limited - prev, -step, step)
-            if not np.array_equal(moved, limited):
+            moved = prev + np.minimum(np.maximum(limited - prev, -step), step)
+            if (moved != limited).any():
                 self.rate_limited_torques += 1
             limited = moved
         self._last_tau = limited

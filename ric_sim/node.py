@@ -286,7 +286,7 @@ class SimNode(Node):
             if not us <= self.latency_max_us:  # also the first (max is NaN)
                 self.latency_max_us = us
         clamped = self.world.clamp(tau)
-        if not np.array_equal(clamped, tau):
+        if (clamped != tau).any():
             self.clamped_commands += 1
         if self.mode == "lockstep":
             if stamp == self.stamp_ns:

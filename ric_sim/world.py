@@ -250,7 +250,8 @@ class CrankWorld:
         return self.state()
 
     def clamp(self, tau: np.ndarray) -> np.ndarray:
-        return np.clip(tau, -self.effort_limits, self.effort_limits)
+        # as np.clip, without its wrapper's cost (this runs twice per step)
+        return np.minimum(np.maximum(tau, -self.effort_limits), self.effort_limits)
 
     def step(self, tau: np.ndarray, substeps: int = 1, crank_torque: float = 0.0) -> WorldState:
         """Apply joint torques ``tau`` (m,) [Nm] (clamped to the limits) for ``substeps``
