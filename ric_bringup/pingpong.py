@@ -26,18 +26,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from ric_msgs_py.process import ControlInputs, StopFlag, pin_to_cpu, set_realtime_priority
+from ric_msgs_py.process import ControlInputs, StopFlag, apply_schedule
 
 NAMES = ["joint1", "joint2", "joint3", "joint4", contract.CRANK_JOINT]
 STATE, WRENCH, CLOCK, CMD = "/pingpong/state", "/pingpong/wrench", "/pingpong/clock", \
     "/pingpong/cmd"
-
-
-def _schedule(node, rt_priority: int, cpu: int) -> None:
-    if cpu >= 0:
-        pin_to_cpu(node.get_logger(), cpu)
-    if rt_priority > 0:
-        set_realtime_priority(node.get_logger(), rt_priority)
 
 
 def pong(rt_priority: int = 0, cpu: int = -1) -> int:
@@ -45,7 +38,7 @@ def pong(rt_priority: int = 0, cpu: int = -1) -> int:
     stop = StopFlag()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("pong")
-    _schedule(node, rt_priority, cpu)
+    apply_schedule(node.get_logger(), rt_priority, cpu)
     pub = node.create_publisher(JointState, CMD, contract.COMMAND_QOS)
     inputs = ControlInputs(node, [(JointState, STATE, contract.CONTROL_QOS),
                                   (WrenchStamped, WRENCH, contract.CONTROL_QOS)])
@@ -77,7 +70,7 @@ def ping(n: int, clock_every: int = 10, rt_priority: int = 0, cpu: int = -1) -> 
     to the previous one; print round trips per second."""
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("ping")
-    _schedule(node, rt_priority, cpu)
+    apply_schedule(node.get_logger(), rt_priority, cpu)
     q = contract.STATE_PUB_QOS
     pub_clock = node.create_publisher(Clock, CLOCK, q)
     pub_state = node.create_publisher(JointState, STATE, q)

@@ -109,9 +109,9 @@ class _Reader:
 _names_seen: dict = {}
 
 
-def joint_state_fields(data: bytes, what: str = "joint state"):
-    """(stamp_ns, frame_id, names, position, velocity, effort) of a serialized
-    sensor_msgs/JointState; the arrays are read-only views of ``data``."""
+def _read_joint_state(data: bytes, what: str):
+    """(byte order, stamp_ns, frame_id, names, blocks) of a serialized JointState;
+    blocks: (values, offset of the values in ``data``) of position, velocity, effort."""
     r = _Reader(data, what)
     stamp, frame = r.header()
     r._align(4)
@@ -126,11 +126,18 @@ def joint_state_fields(data: bytes, what: str = "joint state"):
             r.fail(f"{n} joint names")
         names = [r.string() for _ in range(n)]
         _names_seen[what] = (bytes(r.buf[start:r.pos]), names, r.pos - start)
-    names = list(names)  # the caller's own list
-    position = r.double_sequence()
-    velocity = r.double_sequence()
-    effort = r.double_sequence()
-    return stamp, frame, names, position, velocity, effort
+    blocks = []
+    for _ in range(3):
+        values = r.double_sequence()
+        blocks.append((values, r.pos - 8 * len(values) + 4))  # +4: the CDR header
+    return r.order, stamp, frame, list(names), blocks  # names: the caller's own list
+
+
+def joint_state_fields(data: bytes, what: str = "joint state"):
+    """(stamp_ns, frame_id, names, position, velocity, effort) of a serialized
+    sensor_msgs/JointState; the arrays are read-only views of ``data``."""
+    _, stamp, frame, names, blocks = _read_joint_state(data, what)
+    return (stamp, frame, names, *(values for values, _ in blocks))
 
 
 class JointStateLayout:
@@ -167,24 +174,10 @@ class JointStateLayout:
     def of(cls, data: bytes, what: str = "joint state"):
         """The layout of ``data`` (raises ``malformed`` as :func:`joint_state_fields`);
         None for a big-endian message, which always takes the full parse."""
-        r = _Reader(data, what)
-        if r.order != "<":
+        order, *_, blocks = _read_joint_state(data, what)
+        if order != "<":
             return None
-        r.header()
-        r._align(4)
-        n = r.u32()
-        if n > _MAX_COUNT:
-            r.fail(f"{n} joint names")
-        for _ in range(n):
-            r.string()
-        blocks = []
-        for _ in range(3):
-            c = r.u32()
-            if c > _MAX_COUNT:
-                r.fail(f"sequence of {c} values")
-            r.doubles(c)  # checks the bounds
-            blocks.append((c, r.pos - 8 * c + 4))  # +4: the encapsulation header
-        return cls(data, blocks)
+        return cls(data, [(len(values), offset) for values, offset in blocks])
 
     def values(self, data: bytes):
         """(stamp_ns, doubles from ``first`` on) of a message with this layout, else

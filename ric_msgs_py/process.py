@@ -147,6 +147,15 @@ def pin_to_cpu(logger, cpu: int) -> bool:
     return True
 
 
+def apply_schedule(logger, rt_priority: int = 0, cpu: int = -1) -> None:
+    """The process on CPU ``cpu`` (if >= 0) and at SCHED_FIFO ``rt_priority`` (if > 0),
+    as the ``cpu`` and ``rt_priority`` parameters ask; a refusal is a warning."""
+    if cpu >= 0:
+        pin_to_cpu(logger, cpu)
+    if rt_priority > 0:
+        set_realtime_priority(logger, rt_priority)
+
+
 def run_control_node(make_node, name: str, argv=None) -> int:
     """Create a node with ``make_node()`` and run it until SIGINT/SIGTERM: the node's
     ``control_turn()`` in the main thread (its control path), an EventsExecutor in a
@@ -172,11 +181,8 @@ def run_control_node(make_node, name: str, argv=None) -> int:
         done = threading.Event()
 
         params = getattr(node, "params", {})
-        if int(params.get("cpu", -1)) >= 0:
-            pin_to_cpu(node.get_logger(), int(params["cpu"]))
-        priority = int(params.get("rt_priority", 0))
-        if priority > 0:
-            set_realtime_priority(node.get_logger(), priority)
+        apply_schedule(node.get_logger(), int(params.get("rt_priority", 0)),
+                       int(params.get("cpu", -1)))
 
         # The executor thread keeps the priority too: it takes the GIL now and then, and
         # preempted while holding it, it would hold up the control path.
