@@ -24,6 +24,11 @@ except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
     _solve_vec = _solve_mat = np.linalg.solve
 
 
+# np.dot instead of the @ operator in the per-step path: the same product, without the
+# matmul ufunc's dispatch (0.42 vs 0.59-0.75 µs for these shapes here).
+dot = np.dot
+
+
 def solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """x with a x = b; ``a`` (n, n), ``b`` (n,) or (n, k)."""
     return _solve_vec(a, b) if b.ndim == 1 else _solve_mat(a, b)

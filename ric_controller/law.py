@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._linalg import solve
+from ._linalg import dot, solve
 from .model import ModelTerms, RobotModel
 from .projection import _consistent_projector, _paper_projector
 from .task import TaskTerms
@@ -225,20 +225,24 @@ def torque_law(terms: ModelTerms, task_terms: TaskTerms, f_task: np.ndarray,
     Jt = J.T
     dx = task_terms.x - target.x_d
     ddx = task_terms.xdot - target.dx_d
-    MinvJt = Minv @ Jt  # (m, l)
-    task_mobility = J @ MinvJt  # J M⁻¹ Jᵀ (l, l)
+    MinvJt = dot(Minv, Jt)  # (m, l)
+    task_mobility = dot(J, MinvJt)  # J M⁻¹ Jᵀ (l, l)
     S = task_mobility + gains._damping_eye if gains.damping else task_mobility
-    u_eff = (gains._G_eff @ np.concatenate((dx, ddx, f_task))
+    u_eff = (dot(gains._G_eff, np.concatenate((dx, ddx, f_task)))
              + (target.ddx_d - task_terms.dJ_dq))
-    # Λ = S⁻¹ applied to the right-hand sides of (4) and (5) in one solve.
-    lam_u = solve(S, np.array((u_eff, J @ (Minv @ h))).T)
-    tau_effector = Jt @ (lam_u[:, 0] + f_task)  # eq. (4)
-    tau_comp = Jt @ lam_u[:, 1]  # eq. (5)
+    # Λ = S⁻¹ applied to the right-hand sides of (4) and (5) in one solve; J M⁻¹ h is
+    # hᵀ (M⁻¹ Jᵀ), M⁻¹ being symmetric.
+    lam_u = solve(S, np.array((u_eff, dot(h, MinvJt))).T)  # (l, 2)
+    tau_task = dot(Jt, lam_u)  # (m, 2): Jᵀ Λ u_eff, Jᵀ Λ J M⁻¹ h
+    JtF = dot(Jt, f_task)
+    tau_comp = tau_task[:, 1]  # eq. (5)
+    tau_effector = tau_task[:, 0] + JtF  # eq. (4)
     tau_0 = tau_effector + tau_comp
-    JtF = Jt @ f_task
+    # τ₀ − h − Jᵀ F, the torque left for acceleration (Jᵀ F cancels out of τ₀)
+    tau_free = tau_task[:, 0] + tau_comp - h
 
     if gains.mode == "conventional":
-        ddq = Minv @ (tau_0 - h - JtF)
+        ddq = dot(Minv, tau_free)
         return TorqueParts(tau_0, tau_effector, tau_comp, np.zeros_like(tau_0), ddq,
                            task_terms.x, task_terms.xdot, dx, f_task, None)
 
@@ -249,11 +253,11 @@ def torque_law(terms: ModelTerms, task_terms: TaskTerms, f_task: np.ndarray,
         Gamma = _consistent_projector(J, MinvJt, S)
     # τ_joint = −Γ [M_j*(θ̈ − θ̈_d) + B_j* dθ̇ + K_j* dθ]  (eq. (7) with (15), (17), (18))
     #         = −Γ (M_j* θ̈ + z),   z = B_j* dθ̇ + K_j* dθ − M_j* θ̈_d.
-    z = gains._G_joint @ np.concatenate((state.dq - target.dq_d, state.q - target.q_d,
-                                         target.ddq_d))
+    z = dot(gains._G_joint, np.concatenate((state.dq - target.dq_d, state.q - target.q_d,
+                                            target.ddq_d)))
     # Resolve θ̈ through the model (module docstring): (M + Γ M_j*) θ̈ = τ₀ − Γ z − h − Jᵀ F.
-    ddq = solve(terms.M + Gamma @ gains.M_j_des, tau_0 - Gamma @ z - h - JtF)
-    tau_joint = -(Gamma @ (gains.M_j_des @ ddq + z))
+    ddq = solve(terms.M + dot(Gamma, gains.M_j_des), tau_free - dot(Gamma, z))
+    tau_joint = -dot(Gamma, dot(gains.M_j_des, ddq) + z)
     return TorqueParts(tau_0 + tau_joint, tau_effector, tau_comp, tau_joint, ddq,
                        task_terms.x, task_terms.xdot, dx, f_task, Gamma)
 

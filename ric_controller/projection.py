@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._linalg import eye, solve
+from ._linalg import dot, eye, solve
 
 ERR_WEIGHT = "weight must be {m} finite, positive numbers (the diagonal of W), got {value!r}"
 ERR_J = "J must be a finite (l, m) matrix with 0 < l < m, got shape {shape}"
@@ -60,10 +60,10 @@ def _paper_projector(J: np.ndarray, inv_w2: np.ndarray, damping_eye) -> np.ndarr
     """eq. (16) for validated inputs; ``inv_w2`` is the (m,) diagonal of W⁻², and
     ``damping_eye`` λ²I (l, l) or None."""
     JW = J * inv_w2  # J W⁻²  (l, m)
-    S = JW @ J.T
+    S = dot(JW, J.T)
     if damping_eye is not None:
         S = S + damping_eye
-    return eye(J.shape[1]) - JW.T @ solve(S, J)
+    return eye(J.shape[1]) - dot(JW.T, solve(S, J))
 
 
 def consistent_projector(J: np.ndarray, M: np.ndarray, damping: float = 0.0) -> np.ndarray:
@@ -90,4 +90,4 @@ def consistent_projector(J: np.ndarray, M: np.ndarray, damping: float = 0.0) -> 
 
 def _consistent_projector(J, MinvJt, S) -> np.ndarray:
     """Γ_c from precomputed M⁻¹Jᵀ (m, l) and the (damped) task mobility S (l, l)."""
-    return eye(J.shape[1]) - J.T @ solve(S, MinvJt.T)
+    return eye(J.shape[1]) - dot(J.T, solve(S, MinvJt.T))

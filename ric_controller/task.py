@@ -96,8 +96,10 @@ class PolarTask:
             f_world: (≥2,) a world force at the end-effector [N] to express in task
                 coordinates as well (see :meth:`force_to_task`).
         """
-        px, py = p[0], p[1]
-        dx, dy = float(px) - self._cx, float(py) - self._cy
+        # Plain floats for the scalar work (numpy scalars cost several times more per
+        # operation); numpy only for the (2, m) Jacobian.
+        px, py = p[:2].tolist()
+        dx, dy = px - self._cx, py - self._cy
         r2 = dx * dx + dy * dy
         r = math.sqrt(r2)
         if r < 1e-9:
@@ -105,15 +107,14 @@ class PolarTask:
         phi_ref = 0.0 if reference is None else float(reference[0])
         phi = unwrap_angle(math.atan2(dy, dx), phi_ref)
         # T = ∂(φ, r)/∂(x, y): rows (−d_y, d_x)/r² and (d_x, d_y)/r.
-        T = np.array(((-dy / r2, dx / r2), (dx / r, dy / r)))
         J_xy = J_p[:2]
-        J = T @ J_xy
+        J = np.array(((-dy / r2, dx / r2), (dx / r, dy / r))) @ J_xy
         vx, vy = (J_xy @ dq).tolist()
         phi_dot = (dx * vy - dy * vx) / r2
         r_dot = (dx * vx + dy * vy) / r
         # Differentiating φ̇ r² = d×v and ṙ r = d·v once more (with ddq = 0):
         #   φ̈ = (d × a)/r² − 2 ṙ φ̇ / r,   r̈ = (d·a + |v|² − ṙ²)/r.
-        ax, ay = dJ_dq_p[0], dJ_dq_p[1]
+        ax, ay = dJ_dq_p[:2].tolist()
         drift = np.array(((dx * ay - dy * ax) / r2 - 2.0 * r_dot * phi_dot / r,
                           (dx * ax + dy * ay + vx * vx + vy * vy - r_dot * r_dot) / r))
         f = None if f_world is None else _polar_force(dx, dy, r, f_world)
