@@ -7,8 +7,8 @@ with cold caches in a 1 kHz loop). The nodes take /joint_states, /ft_sensor/wren
 
 A publisher sends the same names, frame and value counts in every message: once one of
 its messages has been parsed in full, the next ones whose other bytes are the same are
-read as one numpy view at known offsets (:class:`JointStateLayout`; 12 → 4 µs for a
-state here).
+read as one numpy view at known offsets (:class:`MessageLayout`; 12 → 4 µs for a
+state here, 5 → 2 µs for a wrench).
 
 Writing is the mirror image: a publisher of fixed names keeps the serialized message as a
 template and writes the stamp and the values into it (:class:`JointStateWriter`,
@@ -140,9 +140,9 @@ def joint_state_fields(data: bytes, what: str = "joint state"):
     return (stamp, frame, names, *(values for values, _ in blocks))
 
 
-class JointStateLayout:
-    """Where the values sit in a well-formed little-endian JointState, to read the next
-    messages of the same publisher without parsing them again.
+class MessageLayout:
+    """Where the values sit in a well-formed little-endian JointState or WrenchStamped,
+    to read the next messages of the same publisher without parsing them again.
 
     A publisher sends the same frame, names and value counts in every message; only the
     stamp and the values change. A message of the same length whose other bytes all equal
@@ -171,13 +171,23 @@ class JointStateLayout:
         self.blocks = [(c, (o - self.first) // 8 if c else 0) for c, o in blocks]
 
     @classmethod
-    def of(cls, data: bytes, what: str = "joint state"):
-        """The layout of ``data`` (raises ``malformed`` as :func:`joint_state_fields`);
-        None for a big-endian message, which always takes the full parse."""
+    def of_joint_state(cls, data: bytes, what: str = "joint state"):
+        """The layout of a JointState (raises ``malformed`` as :func:`joint_state_fields`);
+        None for a big-endian message, which always takes the full parse. Blocks:
+        position, velocity, effort."""
         order, *_, blocks = _read_joint_state(data, what)
         if order != "<":
             return None
         return cls(data, [(len(values), offset) for values, offset in blocks])
+
+    @classmethod
+    def of_wrench(cls, data: bytes, what: str = "wrench"):
+        """The layout of a WrenchStamped (raises ``malformed`` as :func:`wrench_fields`),
+        or None for a big-endian one. One block: force and torque, 6 doubles."""
+        order, *_, offset = _read_wrench(data, what)
+        if order != "<":
+            return None
+        return cls(data, [(6, offset)])
 
     def values(self, data: bytes):
         """(stamp_ns, doubles from ``first`` on) of a message with this layout, else
@@ -195,12 +205,19 @@ class JointStateLayout:
 _STAMP = struct.Struct("<iI")
 
 
-def wrench_fields(data: bytes, what: str = "wrench"):
-    """(stamp_ns, frame_id, force (3,), torque (3,)) of a serialized
-    geometry_msgs/WrenchStamped."""
+def _read_wrench(data: bytes, what: str):
+    """(byte order, stamp_ns, frame_id, the 6 doubles, their offset in ``data``) of a
+    serialized WrenchStamped."""
     r = _Reader(data, what)
     stamp, frame = r.header()
     values = r.doubles(6)
+    return r.order, stamp, frame, values, r.pos - 48 + 4  # +4: the CDR header
+
+
+def wrench_fields(data: bytes, what: str = "wrench"):
+    """(stamp_ns, frame_id, force (3,), torque (3,)) of a serialized
+    geometry_msgs/WrenchStamped."""
+    _, stamp, frame, values, _ = _read_wrench(data, what)
     return stamp, frame, values[:3], values[3:]
 
 

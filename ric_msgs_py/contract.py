@@ -180,16 +180,16 @@ def parse_joint_state(msg: JointState, names) -> tuple[np.ndarray, np.ndarray, n
     return _joint_state_values(msg.name, msg.position, msg.velocity, msg.effort, names)
 
 
-# (what, names) -> (layout of the last message parsed in full, positions of the wanted
-# values among the layout's doubles): the next messages of that publisher are read with
-# one view (see cdr.JointStateLayout) instead of a parse.
+# (what, names), or "wrench" -> (layout of the last message parsed in full, positions of
+# the wanted values among the layout's doubles): the next messages of that publisher are read with
+# one view (see cdr.MessageLayout) instead of a parse.
 _layouts: dict = {}
 
 
 def _learn_layout(key, data: bytes, msg_names, names, fields) -> None:
     """Remember the layout of ``data``, just parsed and accepted in full; ``fields``:
     the blocks (0 position, 1 velocity, 2 effort) whose values a fast read returns."""
-    layout = _cdr.JointStateLayout.of(data, key[0])
+    layout = _cdr.MessageLayout.of_joint_state(data, key[0])
     if layout is None:
         return
     idx = _index(msg_names, names, key[0])
@@ -312,8 +312,19 @@ def _force_values(frame: str, force: np.ndarray) -> np.ndarray:
 def parse_wrench_cdr(data: bytes) -> tuple[int, np.ndarray]:
     """(stamp_ns, force (3,)) of a serialized WrenchStamped, checked as
     :func:`parse_wrench` does (and ``malformed`` for bytes that are no WrenchStamped)."""
+    fast = _fast_values("wrench", data)
+    if fast is not None and (np.abs(fast[1]) <= MAX_ABS_FORCE).all():  # False for NaN
+        return fast
     stamp, frame, force, _ = _cdr.wrench_fields(data)
-    return stamp, _force_values(frame, force)
+    force = _force_values(frame, force)
+    # accepted in full: a message laid out as this one (frame and all) needs no parse
+    layout = _cdr.MessageLayout.of_wrench(data)
+    if layout is not None:
+        _layouts["wrench"] = (layout, _FORCE)
+    return stamp, force
+
+
+_FORCE = np.arange(3)  # the force among a wrench's six doubles
 
 
 # At the end: cdr raises this module's ContractError.

@@ -118,7 +118,8 @@ def _outcome(parse, data):
 
 
 PARSERS = {"state": lambda d: contract.parse_joint_state_cdr(d, ARM),
-           "command": lambda d: contract.parse_effort_command_cdr(d, ARM)}
+           "command": lambda d: contract.parse_effort_command_cdr(d, ARM),
+           "wrench": contract.parse_wrench_cdr}
 
 
 @settings(max_examples=200, deadline=None)
@@ -161,14 +162,43 @@ def test_the_next_message_of_a_publisher_is_not_parsed_again(monkeypatch):
     assert q.tolist() == [1, 2, 3, 4] and dq.tolist() == [6, 7, 8, 9]
 
 
+def test_the_next_wrench_of_a_publisher_is_not_parsed_again(monkeypatch):
+    writer = cdr.WrenchWriter(contract.WORLD_FRAME)
+    contract.parse_wrench_cdr(writer.write(1, (0.1, 0.2, 0.3)))
+
+    def full_parse(*_):
+        raise AssertionError("parsed in full")
+    monkeypatch.setattr(cdr, "wrench_fields", full_parse)
+    stamp, force = contract.parse_wrench_cdr(writer.write(2_000_000_001, (4.0, -5.0, 6.0)))
+    assert stamp == 2_000_000_001 and force.tolist() == [4.0, -5.0, 6.0]
+
+
+@settings(max_examples=200, deadline=None)
+@given(rows=st.lists(st.tuples(st.one_of(finite, any_float, st.just(1e9)), finite, finite),
+                     min_size=2, max_size=6),
+       frames=st.lists(st.sampled_from(["world", "world", "base_link"]), min_size=6,
+                       max_size=6))
+def test_a_publishers_next_wrenches_read_as_a_full_parse_reads_them(rows, frames):
+    """As for states: after a publisher's first wrench, what the short read gives or
+    refuses is what the message-object parser does (another frame among them too)."""
+    for k, (force, frame) in enumerate(zip(rows, frames)):
+        msg = contract.wrench_msg(k, force, frame=frame)
+        try:
+            want = ("ok", k, contract.parse_wrench(msg).tolist())
+        except contract.ContractError as e:
+            want = ("refused", e.kind)
+        assert _outcome(PARSERS["wrench"], serialize_message(msg)) == want
+
+
 COMMAND = serialize_message(contract.effort_command_msg(5, ARM, [1.0, 2.0, 3.0, 4.0]))
+WRENCH = serialize_message(contract.wrench_msg(7, (1.0, -2.0, 3.0), (0.5, 0.0, -0.5)))
 
 
 @settings(max_examples=500, deadline=None)
-@given(which=st.sampled_from(["state", "command"]), data=st.data())
+@given(which=st.sampled_from(["state", "command", "wrench"]), data=st.data())
 def test_a_changed_byte_reads_as_a_full_parse_reads_it(which, data):
     """Any byte of a learned layout changed: the short read agrees with a full parse."""
-    valid = VALID if which == "state" else COMMAND
+    valid = {"state": VALID, "command": COMMAND, "wrench": WRENCH}[which]
     at = data.draw(st.integers(0, len(valid) - 1))
     byte = data.draw(st.integers(0, 255))
     changed = valid[:at] + bytes([byte]) + valid[at + 1:]
