@@ -1,4 +1,4 @@
-"""Small dense solves for the per-step path.
+"""Small dense solves and products for the per-step path.
 
 ``np.linalg.solve`` spends most of its time on argument checks and an error-state context
 for matrices of a few rows; the control step calls it several times on 2×2 to 32×32
