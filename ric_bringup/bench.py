@@ -50,8 +50,9 @@ def _cases():
 
 
 def time_law(model: RobotModel, q0: np.ndarray, task_kind: str, mode: str,
-             n: int = 3000, rng=None) -> np.ndarray:
-    """Wall time [µs] of ``n`` calls of :func:`compute_torque` at states near ``q0``."""
+             n: int = 3000, rng=None, warm_s: float = 0.3) -> np.ndarray:
+    """Wall time [µs] of ``n`` calls of :func:`compute_torque` at states near ``q0``, after
+    ``warm_s`` of calls that are not timed."""
     rng = rng or np.random.default_rng(0)
     m = model.m
     p0 = model.evaluate(q0, np.zeros(m)).p
@@ -66,7 +67,7 @@ def time_law(model: RobotModel, q0: np.ndarray, task_kind: str, mode: str,
     states = [ControlState(q0 + rng.normal(size=m) * 0.05, rng.normal(size=m) * 0.5,
                            np.array([*rng.normal(size=2), 0.0])) for _ in range(64)]
     target = Target(x_d, np.zeros(l), np.zeros(l), q0, np.zeros(m), np.zeros(m))
-    warm_until = time.perf_counter() + 0.3  # caches and clock frequency settle first
+    warm_until = time.perf_counter() + warm_s  # caches and clock frequency settle first
     while time.perf_counter() < warm_until:
         compute_torque(states[0], target, gains, model, task)
     out = np.empty(n)
@@ -79,22 +80,70 @@ def time_law(model: RobotModel, q0: np.ndarray, task_kind: str, mode: str,
     return out
 
 
-def bench_law(n: int = 3000, rounds: int = 3) -> list[dict]:
+def bench_law(n: int = 3000, rounds: int = 3, warm_s: float = 0.3,
+              progress=None) -> list[dict]:
     """Every case and mode timed in ``rounds`` interleaved rounds of ``n`` calls; each row
     reports the round with the lowest median (a virtual machine's neighbours slow some
-    rounds down; the fastest round is the code's own cost)."""
+    rounds down; the fastest round is the code's own cost). ``progress(text)``, if given,
+    is told when each round starts."""
     cases = list(_cases())
     results: dict = {}
-    for _ in range(rounds):
+    for k in range(rounds):
+        if progress is not None:
+            progress(f"round {k + 1} of {rounds}: {len(cases)} arms x {len(MODES)} modes")
         for name, model, q0, kind in cases:
             for mode in MODES:
-                us = time_law(model, q0, kind, mode, n)
+                us = time_law(model, q0, kind, mode, n, warm_s=warm_s)
                 key = (name, mode)
                 if key not in results or np.median(us) < np.median(results[key][1]):
                     results[key] = (model.m, us)
     return [{"case": name, "m": m, "mode": mode, "median_us": float(np.median(us)),
              "p99_us": float(np.percentile(us, 99)), "rounds": rounds}
             for (name, mode), (m, us) in results.items()]
+
+
+MODE_COLORS = {"conventional": "tab:gray", "ric": "tab:blue", "consistent": "tab:orange"}
+
+
+def plot_law(rows: list[dict], path: Path) -> Path:
+    """Cost of one control step against the number of joints m (rows of
+    :func:`bench_law`): median (solid) and p99 (dotted) of the planar chains per mode, and
+    the planar arm and the iiwa as single points."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    markers = {"planar arm": "s", "iiwa": "^"}
+    for mode in MODES:
+        color = MODE_COLORS.get(mode, "k")
+        chain = sorted((r["m"], r["median_us"], r["p99_us"]) for r in rows
+                       if r["mode"] == mode and r["case"].startswith("planar chain"))
+        if chain:
+            m, med, p99 = zip(*chain)
+            ax.plot(m, med, "o-", color=color, label=f"{mode}, planar chains: median")
+            ax.plot(m, p99, ":", color=color, alpha=0.8, label=f"{mode}: p99")
+        for r in rows:
+            if r["mode"] == mode and r["case"] in markers:
+                ax.plot(r["m"], r["median_us"], markers[r["case"]], color=color, ms=9,
+                        mec="k")
+    for case, marker in markers.items():
+        ax.plot([], [], marker, color="w", mec="k", ms=9, label=f"{case}: median")
+    ms = sorted({r["m"] for r in rows})
+    ax.set_xscale("log", base=2)
+    ax.set_xticks(ms, [str(m) for m in ms])
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("joints m")
+    ax.set_ylabel("one control step, model + law [µs]")
+    ax.set_title("Cost of one control step against the number of joints", fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, ncol=2)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def machine() -> dict:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 
 def _bench(args) -> int:
@@ -74,9 +75,10 @@ def _bench(args) -> int:
     if args.what == "law":
         print("one control step (model + law), "
               f"{args.n} calls per row; machine: {bench.machine()}", flush=True)
-        rows = bench.bench_law(args.n)
+        rows = bench.bench_law(args.n, progress=lambda text: print(text, flush=True))
         bench.print_table(rows)
         print(f"wrote {bench.write_results('law', rows)}")
+        print(f"figure: {bench.plot_law(rows, Path('bench/law_scaling.png'))}")
     return 0
 
 
