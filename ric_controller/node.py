@@ -39,6 +39,7 @@ from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
 from ric_msgs_py import cdr
+from ric_msgs_py.fastnp import all_true, any_true
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
@@ -393,7 +394,7 @@ class ControllerNode(Node):
         except contract.ContractError as exc:
             self.rejected.add(f"state_{exc.kind}", str(exc))
             return False
-        now = self.get_clock().now().nanoseconds
+        now = self._sim_time_ns()
         known = max(now, self._newest_state_ns or 0)
         if known > 0 and stamp > known + FUTURE_TOLERANCE_NS:
             self.rejected.add("state_future_stamp", f"stamp {stamp * 1e-9:.3f} s is ahead of the "
@@ -416,6 +417,13 @@ class ControllerNode(Node):
         self._pending_state = (stamp, q, dq)
         self._newest_state_ns = stamp
         return True
+
+    def _sim_time_ns(self) -> int:
+        """The node's clock (simulation time from /clock) [ns], as get_clock().now() reads
+        it but without building a Time object: a cost paid for every state."""
+        handle = self.get_clock().handle
+        with handle:  # rclpy's guard against the clock being destroyed meanwhile
+            return handle.get_now().nanoseconds
 
     def _try_step(self) -> None:
         """Answer the pending state with the wrench of the same stamp; do not wait for it
@@ -474,15 +482,15 @@ class ControllerNode(Node):
             self.rejected.add("law", str(exc))
             return
         tau = parts.tau
-        if not np.isfinite(tau).all():
+        if not all_true(np.isfinite(tau)):
             self.non_finite_torques += 1
             self.get_logger().error("the law produced a non-finite torque; nothing sent",
                                     throttle_duration_sec=1.0)
             return
-        # np.minimum/maximum and (a != b).any(): the same as np.clip and np.array_equal
-        # here, in half the time (no Python wrapper), which counts in the per-step path
+        # np.minimum/maximum and any_true(a != b): the same as np.clip and np.array_equal
+        # here, in a third of the time (no Python wrapper), which counts in the per-step path
         limited = np.minimum(np.maximum(tau, -self.limits), self.limits)
-        if (limited != tau).any():
+        if any_true(limited != tau):
             self.clamped_torques += 1
         step = self.params["max_torque_step"]
         if step > 0:
@@ -490,7 +498,7 @@ class ControllerNode(Node):
             prev = self._tau_before if stamp == self._last_t_ns else self._last_tau
             self._tau_before = prev
             moved = prev + np.minimum(np.maximum(limited - prev, -step), step)
-            if (moved != limited).any():
+            if any_true(moved != limited):
                 self.rate_limited_torques += 1
             limited = moved
         self._last_tau = limited

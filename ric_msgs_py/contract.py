@@ -17,6 +17,8 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from .fastnp import all_true
+
 __all__ = [
     "MAX_ABS_POSITION", "MAX_ABS_VELOCITY", "MAX_ABS_EFFORT", "MAX_ABS_FORCE",
     "CLOCK", "JOINT_STATES", "WRENCH", "EFFORT_COMMANDS", "DIAGNOSTICS", "CONTROLLER_NS",
@@ -217,7 +219,7 @@ def parse_joint_state_cdr(data: bytes, names):
         values = fast[1]
         # One test for both ranges (False for NaN too); a value out of range takes the
         # full parse below, which says which one.
-        if (np.abs(values[:2 * m]) <= _state_limits(m)).all():
+        if all_true(np.abs(values[:2 * m]) <= _state_limits(m)):
             effort = values[2 * m:] if len(values) > 2 * m else np.zeros(m)
             return fast[0], values[:m], values[m:2 * m], effort
     stamp, _, msg_names, position, velocity, effort = _cdr.joint_state_fields(data)
@@ -276,7 +278,7 @@ def parse_effort_command_cdr(data: bytes, names) -> tuple[int, np.ndarray]:
     JointState)."""
     key = ("effort command", tuple(names))
     fast = _fast_values(key, data)
-    if fast is not None and (np.abs(fast[1]) <= MAX_ABS_EFFORT).all():
+    if fast is not None and all_true(np.abs(fast[1]) <= MAX_ABS_EFFORT):
         return fast
     stamp, _, got, _, _, effort = _cdr.joint_state_fields(data, "effort command")
     tau = _effort_values(got, effort, names)
@@ -313,7 +315,7 @@ def parse_wrench_cdr(data: bytes) -> tuple[int, np.ndarray]:
     """(stamp_ns, force (3,)) of a serialized WrenchStamped, checked as
     :func:`parse_wrench` does (and ``malformed`` for bytes that are no WrenchStamped)."""
     fast = _fast_values("wrench", data)
-    if fast is not None and (np.abs(fast[1]) <= MAX_ABS_FORCE).all():  # False for NaN
+    if fast is not None and all_true(np.abs(fast[1]) <= MAX_ABS_FORCE):  # False for NaN
         return fast
     stamp, frame, force, _ = _cdr.wrench_fields(data)
     force = _force_values(frame, force)

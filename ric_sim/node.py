@@ -41,6 +41,7 @@ from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
 from ric_msgs_py import cdr
+from ric_msgs_py.fastnp import any_true
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
@@ -286,7 +287,7 @@ class SimNode(Node):
             if not us <= self.latency_max_us:  # also the first (max is NaN)
                 self.latency_max_us = us
         clamped = self.world.clamp(tau)
-        if (clamped != tau).any():
+        if any_true(clamped != tau):
             self.clamped_commands += 1
         if self.mode == "lockstep":
             if stamp == self.stamp_ns:
