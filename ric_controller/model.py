@@ -112,7 +112,7 @@ class RobotModel:
         # is then exactly the drift J̇ dq.
         pin.forwardKinematics(model, data, q, dq, self._zero)
         p = pin.updateFramePlacement(model, data, fid).translation.copy()
-        pin.computeJointJacobians(model, data, q)
+        pin.computeJointJacobians(model, data)  # from the placements just computed
         # crba, computeMinverse, nonLinearEffects and getFrameJacobian return arrays of
         # their own; the frame translation and acceleration are views and are copied.
         J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]

@@ -97,7 +97,7 @@ class PolarTask:
                 coordinates as well (see :meth:`force_to_task`).
         """
         # Plain floats for the scalar work (numpy scalars cost several times more per
-        # operation); numpy only for the (2, m) Jacobian.
+        # operation); numpy only for the (2, m) Jacobian, with np.dot (cheaper than @ here).
         px, py = p[:2].tolist()
         dx, dy = px - self._cx, py - self._cy
         r2 = dx * dx + dy * dy
@@ -108,8 +108,8 @@ class PolarTask:
         phi = unwrap_angle(math.atan2(dy, dx), phi_ref)
         # T = ∂(φ, r)/∂(x, y): rows (−d_y, d_x)/r² and (d_x, d_y)/r.
         J_xy = J_p[:2]
-        J = np.array(((-dy / r2, dx / r2), (dx / r, dy / r))) @ J_xy
-        vx, vy = (J_xy @ dq).tolist()
+        J = np.dot(np.array(((-dy / r2, dx / r2), (dx / r, dy / r))), J_xy)
+        vx, vy = np.dot(J_xy, dq).tolist()
         phi_dot = (dx * vy - dy * vx) / r2
         r_dot = (dx * vx + dy * vy) / r
         # Differentiating φ̇ r² = d×v and ṙ r = d·v once more (with ddq = 0):
