@@ -239,8 +239,10 @@ class SimNode(Node):
         # message objects for rclpy to convert. The wrench first: a controller woken by
         # the state finds its wrench already in.
         self.pub_wrench.publish(self._wrench_writer.write(ns, s.force))
+        # lists, not (*array, x): iterating a numpy array costs a numpy scalar per value
         self.pub_state.publish(self._state_writer.write(
-            ns, (*s.q, s.crank_angle), (*s.dq, s.crank_velocity), (*s.tau, 0.0)))
+            ns, s.q.tolist() + [s.crank_angle], s.dq.tolist() + [s.crank_velocity],
+            s.tau.tolist() + [0.0]))
         if resend or self.k % self.clock_every == 0:
             self.pub_clock.publish(Clock(clock=contract.ns_to_stamp(ns)))
         self._published_at = time.monotonic()
