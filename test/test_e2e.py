@@ -11,6 +11,7 @@ from pathlib import Path
 import subprocess
 import time
 
+import numpy as np
 import pytest
 
 from procs import RIC, alive, node_children, ros_env, wait_for
@@ -170,4 +171,5 @@ def test_plot_draws_every_figure_from_the_recording(runs, tmp_path):
     for name in names:
         with Image.open(tmp_path / name) as img:
             assert img.size[0] >= 900 and img.size[1] >= 500, (name, img.size)
-            assert len(set(img.convert("L").getdata())) > 20, f"{name} looks blank"
+            grey_levels = np.unique(np.asarray(img.convert("L"))).size
+            assert grey_levels > 20, f"{name} looks blank"
