@@ -19,6 +19,7 @@ import time
 
 PERIOD_S = 0.001
 STALL_S = 0.001
+MAX_LISTED = 10_000  # stalls listed one by one (all are counted)
 
 
 def sched_fifo(rt_priority: int) -> bool:
@@ -34,7 +35,9 @@ def sched_fifo(rt_priority: int) -> bool:
 
 def probe(cpu: int, duration_s: float, rt_priority: int = 0) -> dict:
     """Sleep PERIOD_S for ``duration_s`` on CPU ``cpu`` (-1: any); wake-ups more than
-    STALL_S late: count, longest and total [ms]."""
+    STALL_S late: count, longest and total [ms], and ``stalls``: [start, length] of each
+    of the first MAX_LISTED, start on the monotonic clock [s] (every process shares it),
+    length [ms]."""
     if cpu >= 0:
         os.sched_setaffinity(0, {cpu})
     fifo = sched_fifo(rt_priority)
@@ -49,11 +52,12 @@ def probe(cpu: int, duration_s: float, rt_priority: int = 0) -> dict:
         time.sleep(PERIOD_S)
         late = clock() - t0 - PERIOD_S
         if late > STALL_S:
-            stalls.append(late)
+            stalls.append((t0 + PERIOD_S, late))
     return {"cpu": cpu, "duration_s": clock() - start, "sched_fifo": fifo,
             "stalls_over_1ms": len(stalls),
-            "longest_ms": 1e3 * max(stalls, default=0.0),
-            "total_ms": 1e3 * sum(stalls)}
+            "longest_ms": 1e3 * max((late for _, late in stalls), default=0.0),
+            "total_ms": 1e3 * sum(late for _, late in stalls),
+            "stalls": [[t, 1e3 * late] for t, late in stalls[:MAX_LISTED]]}
 
 
 if __name__ == "__main__":

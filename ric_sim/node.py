@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections import Counter, OrderedDict
+from collections import Counter, OrderedDict, deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -101,6 +101,10 @@ SIM_PARAMS = SHARED_PARAMS + (
               1e3, read_only=True),
     ParamSpec("effort_limits", [], "Torque limit of each arm joint [Nm]. Unset: the URDF's "
               "effort limits.", length=4, allow_empty=True, low=0.0, read_only=True),
+    ParamSpec("timing_log", "", "File (.npz) written when the node stops: for each of the "
+              "last 20000 answered states, when it was published (monotonic clock [s]) and "
+              "its state-to-command latency [us], and when each deadline was missed. "
+              "Empty: none. ric bench realtime draws its timeline from it.", read_only=True),
 )
 
 
@@ -188,6 +192,8 @@ class SimNode(Node):
         self._publish_wall: OrderedDict[int, float] = OrderedDict()
         # Latency of the last LATENCY_WINDOW commands (a ring), and the worst of the run.
         self._latency = np.full(LATENCY_WINDOW, np.nan)
+        self._latency_sent = np.full(LATENCY_WINDOW, np.nan)  # when each of those went out
+        self._missed_at = deque(maxlen=LATENCY_WINDOW)  # monotonic time of each miss
         self.latency_samples = 0
         self.latency_max_us = math.nan
         self._rate_window = (time.monotonic(), 0)
@@ -284,7 +290,9 @@ class SimNode(Node):
         if sent is not None and self.started:
             # state published -> its command received, both on this node's wall clock
             us = (time.monotonic() - sent) * 1e6
-            self._latency[self.latency_samples % LATENCY_WINDOW] = us
+            i = self.latency_samples % LATENCY_WINDOW
+            self._latency[i] = us
+            self._latency_sent[i] = sent
             self.latency_samples += 1
             if not us <= self.latency_max_us:  # also the first (max is NaN)
                 self.latency_max_us = us
@@ -386,6 +394,7 @@ class SimNode(Node):
             return
         if waited > self.params["deadline_s"]:
             self.missed_deadlines += 1
+            self._missed_at.append(time.monotonic())
             self.get_logger().warning(
                 f"no command within {self.params['deadline_s']} s for t = "
                 f"{self.stamp_ns * 1e-9:.3f} s: applying '{self.params['fallback']}' "
@@ -408,6 +417,7 @@ class SimNode(Node):
             self._next_tick += self.period_s
         if not self._answered and self._engaged:
             self.missed_deadlines += 1
+            self._missed_at.append(time.monotonic())
         self._engaged = self._engaged or self._newest is not None
         tau = np.zeros(self.world.m)
         fresh = (self._newest is not None and
@@ -434,6 +444,7 @@ class SimNode(Node):
         self._run_started, self._run_wall = None, None
         self._publish_wall.clear()
         self._latency[:] = np.nan
+        self._latency_sent[:] = np.nan
         self.latency_samples, self.latency_max_us = 0, math.nan
         self._last_valid = np.zeros(self.world.m)
         self.watchdog_active = False
@@ -496,7 +507,28 @@ class SimNode(Node):
         arr.header.stamp = contract.ns_to_stamp(self.stamp_ns)
         self.pub_diag.publish(arr)
 
+    def timing(self) -> dict:
+        """What ``timing_log`` holds, oldest first: ``sent_s`` (n,) when each answered
+        state was published and ``latency_us`` (n,) the arrival of its command after that
+        (both of the last LATENCY_WINDOW answers), ``missed_s`` (k,) when each deadline was
+        missed; times on the monotonic clock [s], which every process shares."""
+        n = min(self.latency_samples, LATENCY_WINDOW)
+        start = self.latency_samples % LATENCY_WINDOW if n == LATENCY_WINDOW else 0
+        order = (np.arange(n) + start) % LATENCY_WINDOW
+        return {"sent_s": self._latency_sent[order], "latency_us": self._latency[order],
+                "missed_s": np.array(self._missed_at, dtype=float)}
+
+    def _write_timing_log(self) -> None:
+        path = self.params["timing_log"]
+        if not path:
+            return
+        try:
+            np.savez(path, **self.timing())
+        except OSError as exc:
+            self.get_logger().error(f"timing_log: could not write {path!r} ({exc})")
+
     def destroy_node(self):
+        self._write_timing_log()
         self.inputs.destroy()
         self.world.close()
         return super().destroy_node()

@@ -210,3 +210,34 @@ def test_realtime_counts_a_state_unanswered_by_the_next_tick_as_a_missed_deadlin
         assert h.sim.missed_deadlines <= missed + 2  # answered again: no more misses
     finally:
         gc.enable()
+
+
+def test_timing_log_holds_each_answer_and_each_miss_when_the_node_stops(ros_context,
+                                                                        tmp_path):
+    path = tmp_path / "timing.npz"
+    t0 = time.monotonic()  # state 0 goes out as the node starts
+    h = SimHarness(ros_context, mode="lockstep", deadline_s=0.05, timing_log=str(path))
+    try:
+        h.wait_matched()
+        for _ in range(5):
+            h.step_and_wait([0.0] * 4)
+        answered = time.monotonic()
+        assert h.spin_until(lambda: h.sim.missed_deadlines >= 2, 3.0)  # no more answers
+        assert not path.exists()  # written when the node stops
+    finally:
+        h.close()
+    t1 = time.monotonic()
+    log = np.load(path)
+    sent, latency, missed = log["sent_s"], log["latency_us"], log["missed_s"]
+    assert len(sent) == len(latency) == 5
+    assert t0 <= sent[0] and np.all(np.diff(sent) > 0) and sent[-1] <= answered
+    # each answer came after its state went out, and before the test saw the next state
+    assert np.all(latency > 0) and np.all(sent + latency * 1e-6 <= answered)
+    assert len(missed) >= 2 and answered < missed[0] and missed[-1] <= t1
+    assert np.all(np.diff(missed) >= 0.05 - 1e-3)  # one per deadline_s without an answer
+
+
+def test_a_timing_log_that_cannot_be_written_is_reported_not_raised(ros_context, tmp_path):
+    h = SimHarness(ros_context, timing_log=str(tmp_path / "no" / "such" / "dir.npz"))
+    h.close()  # logs the error; nothing raised
+    assert not (tmp_path / "no").exists()

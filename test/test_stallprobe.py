@@ -14,6 +14,7 @@ def test_a_stall_is_seen_and_a_signal_ends_the_probe_with_its_report():
                          stdout=subprocess.PIPE, text=True)
     try:
         time.sleep(1.0)  # started and sleeping its 1 ms periods
+        stopped_at = time.monotonic()
         os.kill(p.pid, signal.SIGSTOP)  # a stall of 0.3 s that nothing in it could avoid
         time.sleep(0.3)
         os.kill(p.pid, signal.SIGCONT)
@@ -29,3 +30,7 @@ def test_a_stall_is_seen_and_a_signal_ends_the_probe_with_its_report():
     assert r["duration_s"] < 30  # ended by the signal, not by its duration
     assert r["stalls_over_1ms"] >= 1
     assert 250 <= r["longest_ms"] <= r["total_ms"]
+    # listed one by one, on the monotonic clock this process shares
+    assert len(r["stalls"]) == r["stalls_over_1ms"]
+    start, length = max(r["stalls"], key=lambda s: s[1])
+    assert length == r["longest_ms"] and abs(start - stopped_at) < 0.1
