@@ -146,6 +146,72 @@ def plot_law(rows: list[dict], path: Path) -> Path:
     return path
 
 
+def plot_realtime(timing: dict, stalls: list[dict], period_us: float, path: Path) -> Path:
+    """The realtime run over time: each answered state's latency (state published →
+    command at the simulator), the deadline (one period), each missed deadline, and the
+    machine's own stalls as the probes saw them; below, the latencies' histogram.
+
+    ``timing``: arrays of the simulator's ``timing_log``; ``stalls``: the probes' reports
+    (:mod:`ric_bringup.stallprobe`, with their ``stalls`` list); times on the monotonic
+    clock [s]."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sent, lat = np.asarray(timing["sent_s"]), np.asarray(timing["latency_us"])
+    missed = np.asarray(timing["missed_s"])
+    ok = np.isfinite(sent) & np.isfinite(lat) & (lat > 0)
+    sent, lat = sent[ok], lat[ok]
+    t0 = sent[0] if sent.size else 0.0
+    t1 = sent[-1] if sent.size else 1.0
+    fig, (ax, hist) = plt.subplots(2, 1, figsize=(10, 7.5),
+                                   gridspec_kw={"height_ratios": [2.2, 1]})
+    shades = ("tab:purple", "tab:green", "tab:brown", "tab:olive")
+    for probe, color in zip(stalls, shades):
+        spans = [(a, a + ms * 1e-3) for a, ms in probe.get("stalls", []) if a + ms * 1e-3 >= t0
+                 and a <= t1]
+        where = f"CPU {probe['cpu']}" if probe.get("cpu", -1) >= 0 else "any CPU"
+        for k, (a, b) in enumerate(spans):
+            ax.axvspan(a - t0, b - t0, color=color, alpha=0.25, lw=0,
+                       label=f"machine stall > 1 ms on {where} ({len(spans)})" if k == 0
+                       else None)
+    ax.plot(sent - t0, lat, ".", ms=2, color="tab:blue",
+            label=f"latency of each answered state ({lat.size})")
+    ax.axhline(period_us, color="k", lw=1, ls="--", label=f"deadline: one period, "
+               f"{period_us:g} µs")
+    if missed.size:
+        top = max(float(lat.max()) if lat.size else period_us, period_us) * 1.6
+        ax.plot(missed - t0, np.full(missed.size, top), "|", color="tab:red", ms=10,
+                label=f"missed deadline ({missed.size})")
+    ax.set_yscale("log")
+    ax.set_xlim(0, max(t1 - t0, 1e-3))
+    ax.set_xlabel("wall-clock time since the first timed state [s]")
+    ax.set_ylabel("state → command at the simulator [µs]")
+    ax.set_title("Realtime run: latency of every answered state, misses and the machine's "
+                 "own stalls", fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3)
+    if lat.size:
+        bins = np.logspace(np.log10(max(lat.min(), 1.0)), np.log10(lat.max() * 1.01), 80)
+        hist.hist(lat, bins=bins, color="tab:blue")
+        for q, ls in ((50, "-"), (99, ":")):
+            v = np.percentile(lat, q)
+            hist.axvline(v, color="k", ls=ls, lw=1, label=f"p{q} {v:.0f} µs")
+    hist.axvline(period_us, color="k", lw=1, ls="--")
+    hist.set_xscale("log")
+    hist.set_yscale("log")
+    hist.set_xlabel("state → command at the simulator [µs]")
+    hist.set_ylabel("states")
+    hist.grid(alpha=0.3, which="both")
+    hist.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def machine() -> dict:
     import os
 
@@ -236,10 +302,12 @@ def bench_pingpong(n: int = 3000, clock_every: int = 10, rt_priority: int = 0,
         remove_stale_fastdds_files()
 
 
-def _light_run(cfg: dict, duration: float, low_latency: bool) -> dict:
+def _light_run(cfg: dict, duration: float, low_latency: bool, timing: bool = False) -> dict:
     """Both nodes for ``duration`` simulated seconds, watched through /diagnostics only
     (no recorder, so the two node processes have the machine to themselves); the
-    simulator's last diagnostics and the processes' CPU and memory."""
+    simulator's last diagnostics and the processes' CPU and memory. ``timing``: also the
+    simulator's ``timing_log`` (``timing``: arrays of :meth:`SimNode.timing`, or None if
+    the simulator did not write it)."""
     import tempfile
 
     import ric_msgs_py as contract
@@ -249,6 +317,9 @@ def _light_run(cfg: dict, duration: float, low_latency: bool) -> dict:
     _set(cfg, "ric_sim", "stop_at_s", float(duration))
     sim_key = f"{contract.SIM_NODE}: loop"
     with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
+        log = Path(d) / "sim_timing.npz"
+        if timing:
+            _set(cfg, "ric_sim", "timing_log", str(log))
         with System(cfg, d, keep=False, monitor_topics=(contract.DIAGNOSTICS,),
                     low_latency=low_latency) as system:
             mon = system.monitor
@@ -268,10 +339,13 @@ def _light_run(cfg: dict, duration: float, low_latency: bool) -> dict:
                 stats[n]["cpu_percent"] = 100.0 * (stats[n]["cpu_s"] - cpu0[n]) / watched
             mon.collect_final_diagnostics(timeout=2.5)
             held = system.low_latency_held
+        # written by the simulator as it stopped, when the System stopped it
+        timings = dict(np.load(log)) if timing and log.exists() else None
     sim = dict(mon.diagnostics[sim_key])
     ctl = dict(mon.diagnostics.get(f"{contract.CONTROLLER_NODE}: loop", {}))
     return {"sim": sim, "controller": ctl, "stats": stats, "low_latency_idle": held,
-            "steps": int(sim["run_steps"]), "wall_s": float(sim["run_wall_s"])}
+            "steps": int(sim["run_steps"]), "wall_s": float(sim["run_wall_s"]),
+            "timing": timings}
 
 
 def _schedule_params(rt_priority: int, pin: bool) -> dict:
@@ -381,8 +455,9 @@ def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0,
                    low_latency: bool = True, rt_priority: int = 50, pin: bool = True) -> dict:
     """``duration`` simulated seconds in realtime at ``rate_hz``: achieved rate, latency
     from state to command arrival at the simulator, missed deadlines, CPU and peak
-    memory per process. ``rt_priority``: SCHED_FIFO priority of both nodes (0: none);
-    ``pin``: each node on a CPU of its own."""
+    memory per process, and (``timing``) when each state went out, its latency and each
+    miss, for :func:`plot_realtime`. ``rt_priority``: SCHED_FIFO priority of both nodes
+    (0: none); ``pin``: each node on a CPU of its own."""
     from .orchestrator import _set, prepare_config
 
     schedule = _schedule_params(rt_priority, pin)
@@ -391,9 +466,10 @@ def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0,
     wakeup = bench_wakeup(rt_priority=rt_priority, low_latency=low_latency)
     cpus = [v["cpu"] for v in schedule.values() if "cpu" in v] or [-1]
     with _StallProbes(cpus, min(99, max(60, rt_priority + 10))) as probes:
-        r = _light_run(cfg, duration, low_latency)
+        r = _light_run(cfg, duration, low_latency, timing=True)
     sim, ctl = r["sim"], r["controller"]
     return {
+        "timing": r["timing"],
         "rate_hz": rate_hz, "duration_s": duration, "wall_time_s": r["wall_s"],
         "achieved_rate_hz": r["steps"] / r["wall_s"],
         "latency_us": {k: float(sim.get(f"latency_us_{k}", "nan")) for k in ("p50", "p99",

@@ -35,6 +35,7 @@ def _bench(args) -> int:
               flush=True)
         r = bench.bench_realtime(low_latency=not args.no_low_latency,
                                  rt_priority=args.rt_priority, pin=not args.no_pin)
+        timing = r.pop("timing")
         lat = r["latency_us"]
         print(f"achieved rate: {r['achieved_rate_hz']:.1f} Hz (of {r['rate_hz']:.0f}); "
               f"states {r['states_published']}, answered {r['commands_answered']}, "
@@ -60,6 +61,12 @@ def _bench(args) -> int:
         _low_latency_note(r)
         _cpus_note(r["cpus"])
         print(f"wrote {bench.write_results('realtime', r)}")
+        if timing is not None:
+            path = bench.plot_realtime(timing, r["machine_stalls_during_run"],
+                                       1e6 / r["rate_hz"], Path("bench/realtime_timeline.png"))
+            print(f"figure: {path}")
+        else:
+            print("no figure: the simulator wrote no timing log")
     if args.what == "recording":
         print("lockstep crank loop with and without the recorder, 4 rounds ...", flush=True)
         r = bench.bench_recording()
