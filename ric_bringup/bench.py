@@ -109,12 +109,9 @@ def plot_law(rows: list[dict], path: Path) -> Path:
     """Cost of one control step against the number of joints m (rows of
     :func:`bench_law`): median (solid) and p99 (dotted) of the planar chains per mode, and
     the planar arm and the iiwa as single points."""
-    import matplotlib
+    from .plots import _mpl, _save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig, ax = _mpl().subplots(figsize=(8, 5))
     markers = {"planar arm": "s", "iiwa": "^"}
     for mode in MODES:
         color = MODE_COLORS.get(mode, "k")
@@ -139,11 +136,8 @@ def plot_law(rows: list[dict], path: Path) -> Path:
     ax.set_title("Cost of one control step against the number of joints", fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, ncol=2)
-    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_realtime(timing: dict, stalls: list[dict], period_us: float, path: Path) -> Path:
@@ -154,10 +148,7 @@ def plot_realtime(timing: dict, stalls: list[dict], period_us: float, path: Path
     ``timing``: arrays of the simulator's ``timing_log``; ``stalls``: the probes' reports
     (:mod:`ric_bringup.stallprobe`, with their ``stalls`` list); times on the monotonic
     clock [s]."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import _mpl, _save
 
     sent, lat = np.asarray(timing["sent_s"]), np.asarray(timing["latency_us"])
     missed = np.asarray(timing["missed_s"])
@@ -165,12 +156,12 @@ def plot_realtime(timing: dict, stalls: list[dict], period_us: float, path: Path
     sent, lat = sent[ok], lat[ok]
     t0 = sent[0] if sent.size else 0.0
     t1 = sent[-1] if sent.size else 1.0
-    fig, (ax, hist) = plt.subplots(2, 1, figsize=(10, 7.5),
-                                   gridspec_kw={"height_ratios": [2.2, 1]})
+    fig, (ax, hist) = _mpl().subplots(2, 1, figsize=(10, 7.5),
+                                      gridspec_kw={"height_ratios": [2.2, 1]})
     shades = ("tab:purple", "tab:green", "tab:brown", "tab:olive")
     for probe, color in zip(stalls, shades):
-        spans = [(a, a + ms * 1e-3) for a, ms in probe.get("stalls", []) if a + ms * 1e-3 >= t0
-                 and a <= t1]
+        spans = [(a, a + ms * 1e-3) for a, ms in probe.get("stalls", [])
+                 if a + ms * 1e-3 >= t0 and a <= t1]  # the run's own, not start-up's
         where = f"CPU {probe['cpu']}" if probe.get("cpu", -1) >= 0 else "any CPU"
         for k, (a, b) in enumerate(spans):
             ax.axvspan(a - t0, b - t0, color=color, alpha=0.25, lw=0,
@@ -204,12 +195,10 @@ def plot_realtime(timing: dict, stalls: list[dict], period_us: float, path: Path
     hist.set_xlabel("state → command at the simulator [µs]")
     hist.set_ylabel("states")
     hist.grid(alpha=0.3, which="both")
-    hist.legend(fontsize=8)
-    fig.tight_layout()
+    if lat.size:
+        hist.legend(fontsize=8)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def machine() -> dict:
