@@ -183,8 +183,8 @@ def parse_joint_state(msg: JointState, names) -> tuple[np.ndarray, np.ndarray, n
 
 
 # (what, names), or "wrench" -> (layout of the last message parsed in full, positions of
-# the wanted values among the layout's doubles): the next messages of that publisher are read with
-# one view (see cdr.MessageLayout) instead of a parse.
+# the wanted values among the layout's doubles): the next messages of that publisher are
+# read with one view (see cdr.MessageLayout) instead of a parse.
 _layouts: dict = {}
 
 

@@ -208,3 +208,12 @@ def test_a_changed_byte_reads_as_a_full_parse_reads_it(which, data):
     short = _outcome(parse, changed)
     contract_module._layouts.clear()
     assert short == _outcome(parse, changed)
+
+
+@settings(max_examples=200, deadline=None)
+@given(values=st.lists(st.one_of(finite, any_float), max_size=12), limit=finite)
+def test_the_per_step_reductions_equal_numpys_all_and_any(values, limit):
+    from ric_msgs_py.fastnp import all_true, any_true
+
+    mask = np.abs(np.array(values, dtype=float)) <= limit  # NaN compares False
+    assert all_true(mask) == bool(mask.all()) and any_true(mask) == bool(mask.any())
