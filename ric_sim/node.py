@@ -523,7 +523,8 @@ class SimNode(Node):
         if not path:
             return
         try:
-            np.savez(path, **self.timing())
+            with open(path, "wb") as f:  # the path as given (np.savez would add .npz)
+                np.savez(f, **self.timing())
         except OSError as exc:
             self.get_logger().error(f"timing_log: could not write {path!r} ({exc})")
 
