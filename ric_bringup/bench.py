@@ -345,12 +345,13 @@ def _schedule_params(rt_priority: int, pin: bool) -> dict:
 
 
 def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True,
-               rt_priority: int = 50, pin: bool = True) -> dict:
+               rt_priority: int = 50, pin: bool = True, progress=None) -> dict:
     """Lockstep crank run (control steps per wall second, ric) and, interleaved with it
     in the same invocation, the ping-pong ceiling; the median of ``rounds`` of each.
     ``rt_priority``: SCHED_FIFO priority of the nodes (0: none); ``pin``: each node on a
     CPU of its own. The ping-pong runs on the same CPUs, both at that priority and on the
-    normal scheduler, and the ceiling is the faster of the two."""
+    normal scheduler, and the ceiling is the faster of the two. ``progress(text)``, if
+    given, is told each round's figures."""
     from contextlib import nullcontext
 
     import ric_msgs_py as contract
@@ -363,7 +364,7 @@ def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True,
     schedule = _schedule_params(rt_priority, pin)
     cpus = (schedule.get(contract.CONTROLLER_NODE, {}).get("cpu", -1),
             schedule.get(contract.SIM_NODE, {}).get("cpu", -1))
-    for _ in range(rounds):
+    for k in range(rounds):
         cfg = prepare_config(mode="ric", lockstep=True, params=schedule)
         r = _light_run(cfg, duration, low_latency)
         loops.append(r["steps"] / r["wall_s"])
@@ -372,6 +373,9 @@ def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True,
             for prio in ceilings:
                 ceilings[prio].append(bench_pingpong(rt_priority=prio, cpus=cpus))
             held.append(bool(hold and hold.active))
+        if progress is not None:
+            progress(f"round {k + 1} of {rounds}: loop {loops[-1]:.0f} steps/s, ping-pong "
+                     + ", ".join(f"{v[-1]:.0f}" for v in ceilings.values()) + " round trips/s")
     steps_per_s = float(np.median(loops))
     medians = {prio: float(np.median(v)) for prio, v in ceilings.items()}
     ceiling = max(medians.values())

@@ -13,9 +13,11 @@ def _bench(args) -> int:
 
     if args.what == "loop":
         print("lockstep crank loop (two node processes, no recorder) and the plain rclpy "
-              "ping-pong ceiling, 3 interleaved rounds (about 1 min) ...", flush=True)
-        r = bench.bench_loop(low_latency=not args.no_low_latency, rt_priority=args.rt_priority,
-                             pin=not args.no_pin)
+              f"ping-pong ceiling, {args.rounds} interleaved rounds (about "
+              f"{8 * args.rounds} s) ...", flush=True)
+        r = bench.bench_loop(rounds=args.rounds, low_latency=not args.no_low_latency,
+                             rt_priority=args.rt_priority, pin=not args.no_pin,
+                             progress=lambda text: print(text, flush=True))
         rounds = lambda k: ", ".join(f"{v:.0f}" for v in r[k])  # noqa: E731
         print(f"crank loop (lockstep, ric): {r['steps_per_s']:8.0f} control steps/s "
               f"(rounds: {rounds('rounds_steps_per_s')})")
@@ -221,6 +223,16 @@ def _sweep(args) -> int:
     return 0
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not at least 1")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ric", description="Redundant Impedance Control on ROS 2")
     sub = p.add_subparsers(dest="command", required=True)
@@ -230,6 +242,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "against a ping-pong ceiling; realtime: 10 s at 1 kHz; recording: "
                         "the recorder's cost; world: pybullet steps/s")
     b.add_argument("-n", type=int, default=3000, help="calls per row (default 3000)")
+    b.add_argument("--rounds", type=_positive_int, default=3, metavar="N",
+                   help="loop: interleaved rounds of the loop and the ping-pong; the "
+                        "medians are reported (default 3)")
     b.add_argument("--no-low-latency", action="store_true",
                    help="loop, realtime: let the CPUs enter deep idle states while measuring")
     b.add_argument("--rt-priority", type=int, default=50, metavar="N",

@@ -46,3 +46,15 @@ def test_a_light_run_returns_the_simulators_timing_log():
     # every state of the run answered (lockstep), in order
     assert r["steps"] == 200 and len(t["sent_s"]) >= r["steps"]
     assert np.all(np.diff(t["sent_s"]) > 0) and np.all(t["latency_us"] > 0)
+
+
+def test_loop_rounds_must_be_a_positive_whole_number(capsys):
+    import pytest
+
+    from ric_bringup.cli import build_parser
+
+    assert build_parser().parse_args(["bench", "loop", "--rounds", "5"]).rounds == 5
+    for bad, why in (("0", "0 is not at least 1"), ("two", "'two' is not a whole number")):
+        with pytest.raises(SystemExit):
+            build_parser().parse_args(["bench", "loop", "--rounds", bad])
+        assert why in capsys.readouterr().err
