@@ -266,9 +266,10 @@ class CrankWorld:
             set_array(self.arm, self.joints, pybullet.TORQUE_CONTROL,
                       forces=(self.tau - self.friction * dq).tolist())
             if self.crank is not None:
-                w = get_state(self.crank, 0)[1]
-                set_one(self.crank, 0, pybullet.TORQUE_CONTROL,
-                        force=crank_torque - self.config.crank_friction * w)
+                friction = self.config.crank_friction
+                # the crank's velocity is read only when there is friction to take from it
+                w = get_state(self.crank, 0)[1] if friction else 0.0
+                set_one(self.crank, 0, pybullet.TORQUE_CONTROL, force=crank_torque - friction * w)
             step()
             self.t += self.config.time_step
             self.steps += 1

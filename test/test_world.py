@@ -121,3 +121,21 @@ def test_bad_world_parameters_name_the_parameter(field, value, reason):
     assert str(exc.value).startswith(f"world parameter {field}: ")
     if reason:
         assert str(exc.value) == ERR_CONFIG.format(name=field, reason=reason)
+
+
+def test_crank_friction_resists_the_cranks_motion():
+    """The same push turns a crank with viscous friction less. The arm's joint friction,
+    seen at the crank axis, is a damping of about 1 Nms/rad here, so a crank friction of
+    1 Nms/rad should about halve the turn, and even 0.05 must show."""
+    turned = {}
+    for friction in (0.0, 0.05, 1.0):
+        w = CrankWorld(WorldConfig(URDF, crank_friction=friction))
+        try:
+            for _ in range(1500):
+                s = w.step(np.zeros(4), crank_torque=0.5)
+            turned[friction] = s.crank_angle - math.pi
+        finally:
+            w.close()
+    assert turned[0.0] > math.radians(30.0)
+    assert turned[0.05] < 0.99 * turned[0.0]
+    assert 0.0 < turned[1.0] < 0.8 * turned[0.0]
