@@ -393,8 +393,7 @@ class SimNode(Node):
                 self.publish_state()
             return
         if waited > self.params["deadline_s"]:
-            self.missed_deadlines += 1
-            self._missed_at.append(time.monotonic())
+            self._missed_deadline(time.monotonic())
             self.get_logger().warning(
                 f"no command within {self.params['deadline_s']} s for t = "
                 f"{self.stamp_ns * 1e-9:.3f} s: applying '{self.params['fallback']}' "
@@ -402,6 +401,11 @@ class SimNode(Node):
             fallback = (self._last_valid if self.params["fallback"] == "hold"
                         else np.zeros(self.world.m))
             self._advance(fallback)
+
+    def _missed_deadline(self, at: float) -> None:
+        """Count a missed deadline and keep when it was (monotonic [s], for timing_log)."""
+        self.missed_deadlines += 1
+        self._missed_at.append(at)
 
     def _realtime_tick(self, now: float) -> None:
         """One realtime step, due at ``self._next_tick`` (``now`` >= it)."""
@@ -416,8 +420,7 @@ class SimNode(Node):
         else:
             self._next_tick += self.period_s
         if not self._answered and self._engaged:
-            self.missed_deadlines += 1
-            self._missed_at.append(time.monotonic())
+            self._missed_deadline(now)
         self._engaged = self._engaged or self._newest is not None
         tau = np.zeros(self.world.m)
         fresh = (self._newest is not None and
