@@ -2,7 +2,8 @@
 
 DDS discovery is limited to this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) and
 each run takes a ROS_DOMAIN_ID of its own, reserved with a lock file so that parallel
-runs on one machine never share a domain.
+runs on one machine never share a domain. Fast DDS reads the project's profile
+(config/dds/fastdds_profile.xml): reliable writers send a heartbeat every 50 ms.
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ import fcntl
 import os
 import tempfile
 from pathlib import Path
+
+from ric_msgs_py.dds import use_project_profile
 
 # Domain ids whose DDS ports stay below Linux's ephemeral range (ids 0-101 are safe);
 # the low ids are left to the user's own systems.
@@ -64,5 +67,7 @@ def ros_environment(domain_id: int, base: dict | None = None) -> dict:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.pop("ROS_STATIC_PEERS", None)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    # a reliable writer's heartbeat every 50 ms, so a missed sample is repaired at once
+    use_project_profile(env)
     env.setdefault("PYTHONUNBUFFERED", "1")
     return env

@@ -13,6 +13,8 @@ import sys
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
+from .dds import use_project_profile
+
 
 class StopFlag:
     """Set by SIGINT or SIGTERM."""
@@ -169,6 +171,7 @@ def run_control_node(make_node, name: str, argv=None) -> int:
 
     argv = sys.argv if argv is None else argv
     stop = StopFlag()
+    use_project_profile(os.environ)  # also for a node started by hand
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     try:
         try:
