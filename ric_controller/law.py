@@ -22,7 +22,7 @@ produces. The law resolves it through the model: with τ₀ = τ_effector + τ_c
 
     (M + M_j) θ̈ = τ₀ + M_j θ̈_d − h − Jᵀ F_ext,   then τ = τ₀ − M_j (θ̈ − θ̈_d).
 
-With exact model terms the closed loop is then (DESIGN.md)
+With exact model terms the closed loop is then (docs/paper.md)
 
     M_e dẌ + B_e dẊ + K_e dX = −F_ext + M_e J M⁻¹ τ_joint,
 

@@ -1,6 +1,6 @@
 """The paper's equilibrium trajectory of the crank, eq. (19).
 
-Eq. (19) as printed lost its time variable; read (see DESIGN.md) as
+Eq. (19) as printed lost its time variable; read (docs/paper.md) as
 
     φ_d(t) = φ_0 + 2π·turns·(10 s³ − 15 s⁴ + 6 s⁵),   s = t / t_f clipped to [0, 1],
     r_d(t) = r_0,
