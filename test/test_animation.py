@@ -1,0 +1,56 @@
+"""The run animation: one frame per 1/FPS simulated seconds, played at the run's pace,
+each panel showing the arm, its path and the target where the recording has them
+(synthetic runs, no ROS)."""
+
+from __future__ import annotations
+
+import numpy as np
+from PIL import Image, ImageChops
+
+from ric_bringup.animation import FPS, animate, frame, frame_times, target_points
+
+
+def _run(t_end: float, moving_until: float) -> dict:
+    """A two-link 'arm' whose tip turns about the origin until ``moving_until``, then rests."""
+    t = np.arange(0.0, t_end + 1e-9, 0.001)
+    angle = np.minimum(t, moving_until) * 2.0
+    tip = np.column_stack([np.cos(angle), np.sin(angle)]) * 0.3
+    points = np.stack([np.zeros_like(tip), tip / 2, tip], axis=1)  # (N, 3, 2)
+    x_d = np.column_stack([angle + 0.1, np.full_like(t, 0.3)])
+    series = {"state_t": t, "task_t": t, "x_d": x_d}
+    return {"series": series, "points": points, "centre": np.zeros(2), "radius": 0.3}
+
+
+def test_each_frame_shows_the_recorded_state_of_its_time():
+    run = _run(2.0, moving_until=1.0)
+    times = frame_times([run])
+    np.testing.assert_allclose(times, np.arange(round(2.0 * FPS) + 1) / FPS)
+    for t in times[[0, 7, 20, -1]]:
+        f = frame(run, t)
+        i = int(round(t * 1000))
+        assert f["t"] == run["series"]["state_t"][i]
+        np.testing.assert_array_equal(f["arm"], run["points"][i])
+        np.testing.assert_array_equal(f["trail"], run["points"][:i + 1, -1])
+        phi = run["series"]["x_d"][i, 0]
+        np.testing.assert_allclose(f["target"], 0.3 * np.array([np.cos(phi), np.sin(phi)]))
+
+
+def test_target_point_is_at_phi_d_and_r_d_about_the_centre():
+    run = _run(1.0, moving_until=1.0)
+    run["centre"] = np.array([0.5, 0.2])
+    t, pts = target_points(run)
+    phi, r = run["series"]["x_d"][:, 0], run["series"]["x_d"][:, 1]
+    np.testing.assert_allclose(pts[:, 0], 0.5 + r * np.cos(phi), atol=1e-15)
+    np.testing.assert_allclose(pts[:, 1], 0.2 + r * np.sin(phi), atol=1e-15)
+
+
+def test_gif_plays_at_the_runs_pace_and_side_by_side_panels_share_one_clock(tmp_path):
+    slow, short = _run(1.0, moving_until=1.0), _run(0.5, moving_until=0.5)
+    im = Image.open(animate({"a": slow, "b": short}, tmp_path / "two.gif"))
+    assert im.n_frames == round(1.0 * FPS) + 1  # the longer run sets the length
+    assert im.info["duration"] == round(1000 / FPS)
+    assert im.size[0] > im.size[1] * 1.5  # two panels side by side
+    im.seek(2)
+    a = im.convert("RGB")
+    im.seek(3)
+    assert ImageChops.difference(a, im.convert("RGB")).getbbox() is not None  # it moves
