@@ -1,0 +1,163 @@
+"""The arm's link frames and the task's frames as tf2 transforms, for viewers and bags.
+
+Each URDF joint gives one transform, parent link → child link, as robot_state_publisher
+publishes them: a moving joint's on ``/tf`` (it changes with the joint angle), a fixed
+joint's on ``/tf_static``. The link placements come from the controller's kinematic model
+(Pinocchio, from the same URDF), so a viewer draws the arm where the controller computes
+it. The task adds its own frames: the crank's centre (static, child of the world frame)
+and its handle (moving: the crank joint angle is the handle's polar angle about the
+centre).
+
+Messages are ``tf2_msgs/msg/TFMessage``, serialized with rosbags' Jazzy type store (the
+type has no Python type support on PyPI, so it is written into bags, not published).
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import numpy as np
+
+ERR_NO_LINK = "URDF {path}: joint {joint!r} names link {link!r}, which the model does not have"
+CRANK_FRAME = "crank"
+HANDLE_FRAME = "crank_handle"
+
+
+@dataclass(frozen=True)
+class Transform:
+    """parent → child: ``translation`` (3,) [m] and ``rotation`` (4,) quaternion x, y, z, w
+    of the child frame in the parent frame."""
+
+    parent: str
+    child: str
+    translation: np.ndarray
+    rotation: np.ndarray
+
+
+def _urdf_joints(path: str) -> list[tuple[str, str, str, str]]:
+    """(name, type, parent link, child link) of every joint of a URDF, in file order."""
+    root = ET.parse(path).getroot()
+    return [(j.get("name"), j.get("type"), j.find("parent").get("link"),
+             j.find("child").get("link")) for j in root.findall("joint")]
+
+
+def _quaternion(R: np.ndarray) -> np.ndarray:
+    import pinocchio as pin
+
+    q = pin.Quaternion(np.asarray(R, float))
+    return np.array([q.x, q.y, q.z, q.w])
+
+
+def _relative(parent, child) -> tuple[np.ndarray, np.ndarray]:
+    rel = parent.actInv(child)
+    return rel.translation.copy(), _quaternion(rel.rotation)
+
+
+class TransformTree:
+    """Transforms of one arm (URDF) and, optionally, a crank.
+
+    Args:
+        urdf_path: the arm's URDF.
+        world_frame: the fixed frame of the world (the wrench's frame); a static identity
+            transform joins it to the URDF's root link when they differ.
+        crank: (centre (2,), radius, height z) of a crank in the world frame, or None.
+    """
+
+    def __init__(self, urdf_path: str, world_frame: str = "world", crank=None) -> None:
+        import pinocchio as pin
+
+        self._pin = pin
+        self.model = pin.buildModelFromUrdf(str(urdf_path))
+        self.data = self.model.createData()
+        self.world_frame = world_frame
+        self.joint_names = [self.model.names[i] for i in range(1, self.model.njoints)]
+        self._joints = []
+        children = set()
+        for name, kind, parent, child in _urdf_joints(str(urdf_path)):
+            ids = []
+            for link in (parent, child):
+                if not self.model.existFrame(link, pin.FrameType.BODY):
+                    raise ValueError(ERR_NO_LINK.format(path=urdf_path, joint=name, link=link))
+                ids.append(self.model.getFrameId(link, pin.FrameType.BODY))
+            self._joints.append((kind != "fixed", parent, child, *ids))
+            children.add(child)
+        parents = {p for _, p, _, _, _ in self._joints}
+        self.root = next(iter(sorted(parents - children)), self.model.frames[0].name)
+        self.crank = None
+        if crank is not None:
+            centre, radius, z = crank
+            self.crank = (np.array([centre[0], centre[1], z], float), float(radius))
+
+    def _placements(self, q: np.ndarray) -> None:
+        self._pin.framesForwardKinematics(self.model, self.data, np.asarray(q, float))
+
+    def static(self) -> list[Transform]:
+        """The transforms that never change: fixed joints, world → root, world → crank."""
+        out = []
+        if self.root != self.world_frame:
+            out.append(Transform(self.world_frame, self.root, np.zeros(3),
+                                 np.array([0.0, 0.0, 0.0, 1.0])))
+        self._placements(self._pin.neutral(self.model))
+        for moving, parent, child, pid, cid in self._joints:
+            if not moving:
+                out.append(Transform(parent, child, *_relative(self.data.oMf[pid],
+                                                               self.data.oMf[cid])))
+        if self.crank is not None:
+            out.append(Transform(self.world_frame, CRANK_FRAME, self.crank[0].copy(),
+                                 np.array([0.0, 0.0, 0.0, 1.0])))
+        return out
+
+    def moving(self, q: np.ndarray, crank_angle: float | None = None) -> list[Transform]:
+        """The transforms of the moving joints at joint angles ``q`` (m,) [rad], and the
+        crank handle at ``crank_angle`` [rad] if there is a crank."""
+        self._placements(q)
+        out = [Transform(parent, child, *_relative(self.data.oMf[pid], self.data.oMf[cid]))
+               for moving, parent, child, pid, cid in self._joints if moving]
+        if self.crank is not None and crank_angle is not None:
+            c, s = math.cos(crank_angle), math.sin(crank_angle)
+            out.append(Transform(CRANK_FRAME, HANDLE_FRAME,
+                                 np.array([self.crank[1] * c, self.crank[1] * s, 0.0]),
+                                 np.array([0.0, 0.0, math.sin(crank_angle / 2),
+                                           math.cos(crank_angle / 2)])))
+        return out
+
+
+def compose(transforms: list[Transform], frame: str, root: str) -> tuple[np.ndarray,
+                                                                        np.ndarray]:
+    """Position (3,) and rotation matrix (3, 3) of ``frame`` in ``root`` by chaining the
+    parent → child transforms of ``transforms`` (as a tf2 buffer would)."""
+    import pinocchio as pin
+
+    by_child = {t.child: t for t in transforms}
+    M = pin.SE3.Identity()
+    while frame != root:
+        t = by_child[frame]
+        x, y, z, w = t.rotation
+        step = pin.SE3(pin.Quaternion(w, x, y, z).toRotationMatrix(), t.translation)
+        M = step * M
+        frame = t.parent
+    return M.translation.copy(), M.rotation.copy()
+
+
+def tf_message_cdr(transforms: list[Transform], stamp_ns: int, store=None) -> bytes:
+    """A ``tf2_msgs/msg/TFMessage`` of ``transforms``, all stamped ``stamp_ns``, as CDR."""
+    if store is None:
+        from .bag import typestore
+
+        store = typestore()
+    T = store.types
+    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
+    Vector3, Quaternion = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
+    Tf, Ts = T["geometry_msgs/msg/Transform"], T["geometry_msgs/msg/TransformStamped"]
+    stamp = Time(sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000))
+    msg = T["tf2_msgs/msg/TFMessage"](transforms=[
+        Ts(header=Header(stamp=stamp, frame_id=t.parent), child_frame_id=t.child,
+           transform=Tf(translation=Vector3(x=float(t.translation[0]),
+                                            y=float(t.translation[1]),
+                                            z=float(t.translation[2])),
+                        rotation=Quaternion(x=float(t.rotation[0]), y=float(t.rotation[1]),
+                                            z=float(t.rotation[2]), w=float(t.rotation[3]))))
+        for t in transforms])
+    return bytes(store.serialize_cdr(msg, "tf2_msgs/msg/TFMessage"))
