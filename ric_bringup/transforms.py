@@ -63,15 +63,18 @@ class TransformTree:
         world_frame: the fixed frame of the world (the wrench's frame); a static identity
             transform joins it to the URDF's root link when they differ.
         crank: (centre (2,), radius, height z) of a crank in the world frame, or None.
+        ee_frame: the end-effector's link.
     """
 
-    def __init__(self, urdf_path: str, world_frame: str = "world", crank=None) -> None:
+    def __init__(self, urdf_path: str, world_frame: str = "world", crank=None,
+                 ee_frame: str = "ee") -> None:
         import pinocchio as pin
 
         self._pin = pin
         self.model = pin.buildModelFromUrdf(str(urdf_path))
         self.data = self.model.createData()
         self.world_frame = world_frame
+        self.ee_frame = ee_frame
         self.joint_names = [self.model.names[i] for i in range(1, self.model.njoints)]
         self._joints = []
         children = set()
@@ -161,3 +164,98 @@ def tf_message_cdr(transforms: list[Transform], stamp_ns: int, store=None) -> by
                                             z=float(t.rotation[2]), w=float(t.rotation[3]))))
         for t in transforms])
     return bytes(store.serialize_cdr(msg, "tf2_msgs/msg/TFMessage"))
+
+
+def scene_from_params(params: dict) -> tuple[str, tuple | None]:
+    """(URDF path, crank (centre (2,), radius, z) or None) of a run from its parameters
+    ({name: value} of one node, shared ones included), as the simulator builds them: the
+    crank centre defaults to the initial end-effector position + (radius, 0)."""
+    from ric_controller.model import RobotModel
+    from ric_sim.node import package_urdf
+
+    urdf = params.get("urdf_path") or package_urdf()
+    if "crank.radius" not in params:
+        return urdf, None
+    model = RobotModel(urdf, "ee", friction=0.0)
+    q0 = np.deg2rad(params.get("initial_joint_angles_deg", [90.0, 30.0, -110.0, -40.0]))
+    p0 = model.evaluate(q0, np.zeros(model.m)).p
+    radius = float(params["crank.radius"])
+    centre = params.get("crank.centre") or (p0[:2] + np.array([radius, 0.0])).tolist()
+    return urdf, (np.asarray(centre, float), radius, float(p0[2]))
+
+
+TF_RATE_HZ = 50.0  # transforms per simulated second in a recording and a live view
+
+
+class FrameSource:
+    """Turns the run's serialized joint states into its transforms, at most TF_RATE_HZ
+    per simulated second (a viewer needs no more; every state is in the recording)."""
+
+    def __init__(self, tree: TransformTree, rate_hz: float = TF_RATE_HZ) -> None:
+        import ric_msgs_py as contract
+
+        self.tree = tree
+        self._names = list(tree.joint_names) + ([contract.CRANK_JOINT] if tree.crank else [])
+        self._m = len(tree.joint_names)
+        self._period_ns = int(round(1e9 / rate_hz))
+        self._next_ns: int | None = None
+        self._parse = contract.parse_joint_state_cdr
+        self._error = contract.ContractError
+
+    def transforms(self, state_cdr: bytes) -> tuple[int, list[Transform]] | None:
+        """(stamp ns, moving transforms) of a state when one is due, else None (also for a
+        state that is no valid JointState of the arm: it is not drawn)."""
+        try:
+            stamp, q, _, _ = self._parse(state_cdr, self._names)
+        except self._error:
+            return None
+        if self._next_ns is not None and self._next_ns - self._period_ns < stamp < \
+                self._next_ns:
+            return None
+        self._next_ns = stamp + self._period_ns  # a reset (stamp back to 0) starts again
+        crank = float(q[self._m]) if self.tree.crank else None
+        return stamp, self.tree.moving(q[:self._m], crank)
+
+
+class TransformRecorder:
+    """A recorder (``add_topic``/``write``/``maybe_flush``/``close``, as
+    :class:`~ric_bringup.bag.BagRecorder`) that also writes ``/tf`` (from every state,
+    at TF_RATE_HZ) and, once, ``/tf_static``, both tf2_msgs/msg/TFMessage."""
+
+    TF, TF_STATIC = "/tf", "/tf_static"
+
+    def __init__(self, inner, tree: TransformTree) -> None:
+        import ric_msgs_py as contract
+
+        from .bag import typestore
+
+        self.inner = inner
+        self.counts = inner.counts
+        self._store = typestore()
+        self._frames = FrameSource(tree)
+        self._state_topic = contract.JOINT_STATES
+        self._static = tf_message_cdr(tree.static(), 0, self._store)
+        inner.add_topic(self.TF, "tf2_msgs/msg/TFMessage")
+        inner.add_topic(self.TF_STATIC, "tf2_msgs/msg/TFMessage")
+        self._static_written = False
+
+    def add_topic(self, topic: str, type_name: str, *args) -> None:
+        self.inner.add_topic(topic, type_name, *args)
+
+    def write(self, topic: str, data: bytes, log_time_ns: int, *args) -> None:
+        self.inner.write(topic, data, log_time_ns, *args)
+        if topic != self._state_topic:
+            return
+        if not self._static_written:
+            self.inner.write(self.TF_STATIC, self._static, log_time_ns)
+            self._static_written = True
+        due = self._frames.transforms(data)
+        if due is not None:
+            self.inner.write(self.TF, tf_message_cdr(due[1], due[0], self._store),
+                             log_time_ns)
+
+    def maybe_flush(self) -> None:
+        self.inner.maybe_flush()
+
+    def close(self) -> None:
+        self.inner.close()

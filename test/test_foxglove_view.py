@@ -1,0 +1,132 @@
+"""The Foxglove view, as a client of its WebSocket server sees it: the channels it
+advertises, the messages it sends on them, and where it listens (no ROS needed)."""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+
+import numpy as np
+import pytest
+
+import ric_msgs_py as contract
+from ric_bringup.bag import typestore
+from ric_bringup.foxglove_view import (TOPIC_DESCRIPTION, TOPIC_IMPEDANCE, TOPIC_SCENE,
+                                       TOPIC_TF, FoxgloveView)
+from ric_bringup.transforms import TransformTree, scene_from_params
+from ric_msgs_py import cdr
+
+pytest.importorskip("websockets")
+
+
+def listening_addresses(port: int) -> set[str]:
+    """Local IPv4/IPv6 addresses with a socket listening on ``port`` (from /proc/net)."""
+    out = set()
+    for name in ("tcp", "tcp6"):
+        try:
+            lines = open(f"/proc/net/{name}").read().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            local, state = line.split()[1], line.split()[3]
+            addr, p = local.split(":")
+            if state == "0A" and int(p, 16) == port:  # 0A: LISTEN
+                raw = bytes.fromhex(addr)
+                if len(raw) == 4:
+                    out.add(".".join(str(b) for b in raw[::-1]))
+                else:
+                    out.add(raw.hex())
+    return out
+
+
+@pytest.fixture
+def view():
+    urdf, crank = scene_from_params({"crank.radius": 0.15})
+    v = FoxgloveView(TransformTree(urdf, crank=crank), urdf, port=0)
+    v.add_topic(contract.JOINT_STATES, "sensor_msgs/msg/JointState")
+    v.add_topic(contract.CONTROLLER_TOPICS["task_state"], "sensor_msgs/msg/JointState")
+    yield v
+    v.close()
+
+
+def _client(view):
+    from websockets.sync.client import connect
+
+    ws = connect(view.url, subprotocols=["foxglove.sdk.v1"])
+    channels, end = {}, time.monotonic() + 10
+    while time.monotonic() < end and len(channels) < 6:
+        try:
+            msg = ws.recv(timeout=0.2)
+        except TimeoutError:
+            continue
+        if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
+            channels.update({c["topic"]: c for c in json.loads(msg)["channels"]})
+    return ws, channels
+
+
+def test_channels_are_advertised_and_their_messages_arrive(view):
+    ws, channels = _client(view)
+    try:
+        assert {TOPIC_TF, TOPIC_SCENE, TOPIC_IMPEDANCE, TOPIC_DESCRIPTION,
+                contract.JOINT_STATES} <= set(channels)
+        js = channels[contract.JOINT_STATES]
+        assert (js["encoding"], js["schemaName"], js["schemaEncoding"]) == (
+            "cdr", "sensor_msgs/msg/JointState", "ros2msg")
+        assert "float64[] position" in js["schema"]
+        by_id = {c["id"]: t for t, c in channels.items()}
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+            {"id": cid, "channelId": cid} for cid in by_id]}))
+        names = list(view._tree.joint_names) + [contract.CRANK_JOINT]
+        state = cdr.JointStateWriter(names)
+        task = cdr.JointStateWriter(["phi", "r", "phi_d", "r_d", "dphi", "dr"])
+        # The protocol does not acknowledge a subscription: the first message on the
+        # description channel (sent once a second) says the server has it.
+        end = time.monotonic() + 10
+        while time.monotonic() < end:
+            view._sent_description = -1e9
+            view.maybe_flush()
+            try:
+                m = ws.recv(timeout=0.2)
+            except TimeoutError:
+                continue
+            if isinstance(m, bytes) and m[0] == 1:
+                break
+        got: dict[str, list[bytes]] = {}
+        for k in range(300):
+            q = [1.57 + 0.001 * k, 0.5, -1.9, -0.7, 3.1]
+            view.write(contract.JOINT_STATES, bytes(state.write(k * 1_000_000, q, [0.0] * 5,
+                                                                [0.0] * 5)), time.time_ns())
+            view.write(contract.CONTROLLER_TOPICS["task_state"], bytes(task.write(
+                k * 1_000_000, [3.1, 0.15, 3.2, 0.15, -0.1, 0.0], [0.0] * 6, [0.0] * 6)),
+                time.time_ns())
+            view.maybe_flush()
+            try:
+                while True:
+                    m = ws.recv(timeout=0.005)
+                    if isinstance(m, bytes) and m[0] == 1:
+                        sub = struct.unpack_from("<I", m, 1)[0]
+                        got.setdefault(by_id[sub], []).append(m[13:])
+            except TimeoutError:
+                pass
+        assert len(got[contract.JOINT_STATES]) == 300  # every state, unchanged
+        assert len(got[TOPIC_TF]) >= 10  # 0.3 s at 50 Hz, less what was queued at the end
+        assert got[TOPIC_SCENE]
+        store = typestore()
+        urdf = store.deserialize_cdr(got[TOPIC_DESCRIPTION][0], "std_msgs/msg/String").data
+        assert "<robot" in urdf and 'name="joint1"' in urdf
+        last = json.loads(got[TOPIC_IMPEDANCE][-1])
+        assert last["task"]["phi_d"] == 3.2 and last["task"]["dphi"] == -0.1
+    finally:
+        ws.close()
+
+
+def test_server_listens_on_loopback_only(view):
+    assert listening_addresses(view.port) == {"127.0.0.1"}
+
+
+def test_assets_come_from_the_urdf_folder_only(view, tmp_path):
+    urdf_name = next(view._urdf_dir.glob("*.urdf")).name
+    assert view._asset(f"package://robots/{urdf_name}") is not None
+    assert view._asset("file:///etc/passwd") is None
+    assert view._asset("package://../../../../etc/passwd") is None
