@@ -130,3 +130,37 @@ def test_assets_come_from_the_urdf_folder_only(view, tmp_path):
     assert view._asset(f"package://robots/{urdf_name}") is not None
     assert view._asset("file:///etc/passwd") is None
     assert view._asset("package://../../../../etc/passwd") is None
+
+
+def _layout_topics(node, out):
+    """Every topic a Foxglove layout names (plot paths, layer and panel topics)."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            if k == "value" and isinstance(v, str) and v.startswith("/"):
+                out.add(v.split(".", 1)[0])
+            elif k in ("topic", "topicToRender") and isinstance(v, str) and v:
+                out.add(v)
+            elif k == "topics" and isinstance(v, dict):
+                out.update(v)
+            _layout_topics(v, out)
+    elif isinstance(node, list):
+        for v in node:
+            _layout_topics(v, out)
+    return out
+
+
+def test_the_shipped_layout_names_only_topics_the_system_serves():
+    from conftest import CONFIG
+    from ric_bringup.monitor import recorded_topics
+
+    layout = json.loads((CONFIG / "foxglove" / "ric.json").read_text())
+    served = {t for t, _, _ in recorded_topics()} | {
+        TOPIC_TF, TOPIC_SCENE, TOPIC_IMPEDANCE, TOPIC_DESCRIPTION}
+    named = _layout_topics(layout["configById"], set())
+    assert named and named <= served, named - served
+
+    def panels(node):
+        return [node] if isinstance(node, str) else panels(node["first"]) + panels(
+            node["second"])
+
+    assert sorted(panels(layout["layout"])) == sorted(layout["configById"])
