@@ -33,6 +33,9 @@ class ModelTerms:
         p: (3,) end-effector position, world frame [m].
         J: (3, m) linear Jacobian of the end-effector point, world frame: ṗ = J dq.
         dJ_dq: (3,) drift term J̇ dq, world frame: p̈ = J ddq + dJ_dq.
+        R: (3, 3) end-effector orientation, world frame (columns: its axes).
+        J_w: (3, m) angular Jacobian, world frame: ω = J_w dq.
+        dJ_w_dq: (3,) angular drift, world frame: ω̇ = J_w ddq + dJ_w_dq.
     """
 
     M: np.ndarray
@@ -41,6 +44,9 @@ class ModelTerms:
     p: np.ndarray
     J: np.ndarray
     dJ_dq: np.ndarray
+    R: np.ndarray
+    J_w: np.ndarray
+    dJ_w_dq: np.ndarray
 
 
 class RobotModel:
@@ -111,18 +117,19 @@ class RobotModel:
         # Forward kinematics with zero acceleration: the frame's classical acceleration
         # is then exactly the drift J̇ dq.
         pin.forwardKinematics(model, data, q, dq, self._zero)
-        p = pin.updateFramePlacement(model, data, fid).translation.copy()
+        placement = pin.updateFramePlacement(model, data, fid)
+        p, R = placement.translation.copy(), placement.rotation.copy()
         pin.computeJointJacobians(model, data)  # from the placements just computed
         # crba, computeMinverse, nonLinearEffects and getFrameJacobian return arrays of
         # their own; the frame translation and acceleration are views and are copied.
-        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
-        dJ_dq = pin.getFrameClassicalAcceleration(
-            model, data, fid, pin.LOCAL_WORLD_ALIGNED
-        ).linear.copy()
+        J6 = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        acc = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        dJ_dq, dJ_w_dq = acc.linear.copy(), acc.angular.copy()
         M = pin.crba(model, data, q)
         Minv = pin.computeMinverse(model, data, q)
         h = pin.nonLinearEffects(model, data, q, dq) + self.friction * dq
-        return ModelTerms(M=M, Minv=Minv, h=h, p=p, J=J, dJ_dq=dJ_dq)
+        return ModelTerms(M=M, Minv=Minv, h=h, p=p, J=J6[:3], dJ_dq=dJ_dq, R=R, J_w=J6[3:],
+                          dJ_w_dq=dJ_w_dq)
 
     def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Joint torques (m,) for the motion (q, dq, ddq) in free space, friction included."""
