@@ -10,7 +10,7 @@ import time
 
 
 def test_a_stall_is_seen_and_a_signal_ends_the_probe_with_its_report():
-    p = subprocess.Popen([sys.executable, "-m", "ric_bringup.stallprobe", "-1", "60"],
+    p = subprocess.Popen([sys.executable, "-m", "ric_bringup.bench.stallprobe", "-1", "60"],
                          stdout=subprocess.PIPE, text=True)
     try:
         time.sleep(1.0)  # started and sleeping its 1 ms periods

@@ -1,0 +1,191 @@
+"""`ric bench loop | world | recording`: the lockstep loop over ROS 2 against a plain rclpy
+ping-pong ceiling, the pybullet world alone, and the recorder's cost."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..paths import PLANAR_URDF
+from .results import _proc_stats
+
+
+def bench_world(n: int = 3000) -> list[dict]:
+    """pybullet steps per wall-clock second of the crank world alone (no ROS)."""
+    from ric_sim.world import CrankWorld, WorldConfig
+
+    rows = []
+    for name, cfg in (("arm + crank (closed chain)", WorldConfig(str(PLANAR_URDF))),
+                      ("arm alone", WorldConfig(str(PLANAR_URDF), with_crank=False))):
+        world = CrankWorld(cfg)
+        tau = np.array([1.0, -0.5, 0.2, 0.1])
+        for _ in range(200):
+            world.step(tau)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            world.step(tau)
+        rows.append({"case": name, "steps_per_s": n / (time.perf_counter() - t0)})
+        world.close()
+    return rows
+
+
+def bench_pingpong(n: int = 3000, clock_every: int = 10, rt_priority: int = 0,
+                   cpus: tuple[int, int] = (-1, -1)) -> float:
+    """Round trips per second of the plain rclpy ping-pong (two processes); ``cpus``: the
+    CPU of pong (the controller's side) and of ping (the simulator's), -1: any."""
+    import subprocess
+    import sys
+
+    from ..rosenv import reserve_domain, ros_environment
+    from ..shm import remove_stale_fastdds_files
+
+    res = reserve_domain()
+    env = ros_environment(res.domain_id)
+    import tempfile
+
+    log = tempfile.TemporaryFile()
+    pong = subprocess.Popen([sys.executable, "-m", "ric_bringup.bench.pingpong", "pong",
+                             str(rt_priority), str(cpus[0])], env=env, stdout=log,
+                            stderr=subprocess.STDOUT)
+    try:
+        out = subprocess.run([sys.executable, "-m", "ric_bringup.bench.pingpong", "ping", str(n),
+                              str(clock_every), str(rt_priority), str(cpus[1])],
+                             env=env, capture_output=True, text=True, timeout=300)
+        if out.returncode != 0:
+            log.seek(0)
+            raise RuntimeError(f"ping-pong failed: {out.stderr}\npong: "
+                               f"{log.read().decode(errors='replace')}")
+        return float(out.stdout.strip().splitlines()[-1])
+    finally:
+        pong.send_signal(2)
+        pong.wait(timeout=10)
+        log.close()
+        res.release()
+        remove_stale_fastdds_files()
+
+
+def _light_run(cfg: dict, duration: float, low_latency: bool, timing: bool = False) -> dict:
+    """Both nodes for ``duration`` simulated seconds, watched through /diagnostics only
+    (no recorder, so the two node processes have the machine to themselves); the
+    simulator's last diagnostics and the processes' CPU and memory. ``timing``: also the
+    simulator's ``timing_log`` (``timing``: arrays of :meth:`SimNode.timing`, or None if
+    the simulator did not write it)."""
+    import tempfile
+
+    import ric_msgs_py as contract
+
+    from ..orchestrator import RunError, System, _set
+
+    _set(cfg, "ric_sim", "stop_at_s", float(duration))
+    sim_key = f"{contract.SIM_NODE}: loop"
+    with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
+        log = Path(d) / "sim_timing.npz"
+        if timing:
+            _set(cfg, "ric_sim", "timing_log", str(log))
+        with System(cfg, d, keep=False, monitor_topics=(contract.DIAGNOSTICS,),
+                    low_latency=low_latency) as system:
+            mon = system.monitor
+            nodes = (contract.SIM_NODE, contract.CONTROLLER_NODE)
+            # CPU of the run itself, without the start-up (imports, model loading)
+            cpu0 = {n: _proc_stats(system.pid(n))["cpu_s"] for n in nodes}
+            wall0 = time.monotonic()
+            end = time.monotonic() + 30.0 + 5.0 * duration
+            while not mon.diagnostics.get(sim_key, {}).get("run_wall_s"):
+                system.check()
+                mon.spin(0.05)
+                if time.monotonic() > end:
+                    raise RunError("the simulator did not report the end of the run")
+            stats = {n: _proc_stats(system.pid(n)) for n in nodes}
+            watched = time.monotonic() - wall0
+            for n in nodes:
+                stats[n]["cpu_percent"] = 100.0 * (stats[n]["cpu_s"] - cpu0[n]) / watched
+            mon.collect_final_diagnostics(timeout=2.5)
+            held = system.low_latency_held
+        # written by the simulator as it stopped, when the System stopped it
+        timings = dict(np.load(log)) if timing and log.exists() else None
+    sim = dict(mon.diagnostics[sim_key])
+    ctl = dict(mon.diagnostics.get(f"{contract.CONTROLLER_NODE}: loop", {}))
+    return {"sim": sim, "controller": ctl, "stats": stats, "low_latency_idle": held,
+            "steps": int(sim["run_steps"]), "wall_s": float(sim["run_wall_s"]),
+            "timing": timings}
+
+
+def _schedule_params(rt_priority: int, pin: bool) -> dict:
+    """The nodes' ``rt_priority`` and, with ``pin``, a CPU of their own (``cpu``)."""
+    from ..orchestrator import node_cpus
+
+    return {"/**": {"rt_priority": rt_priority}, **(node_cpus() if pin else {})}
+
+
+def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True,
+               rt_priority: int = 50, pin: bool = True, progress=None) -> dict:
+    """Lockstep crank run (control steps per wall second, ric) and, interleaved with it
+    in the same invocation, the ping-pong ceiling; the median of ``rounds`` of each.
+    ``rt_priority``: SCHED_FIFO priority of the nodes (0: none); ``pin``: each node on a
+    CPU of its own. The ping-pong runs on the same CPUs, both at that priority and on the
+    normal scheduler, and the ceiling is the faster of the two. ``progress(text)``, if
+    given, is told each round's figures."""
+    from contextlib import nullcontext
+
+    import ric_msgs_py as contract
+
+    from ..lowlatency import LowLatencyIdle
+    from ..orchestrator import prepare_config
+
+    loops, held = [], []
+    ceilings: dict[int, list] = {rt_priority: [], 0: []}
+    schedule = _schedule_params(rt_priority, pin)
+    cpus = (schedule.get(contract.CONTROLLER_NODE, {}).get("cpu", -1),
+            schedule.get(contract.SIM_NODE, {}).get("cpu", -1))
+    for k in range(rounds):
+        cfg = prepare_config(mode="ric", lockstep=True, params=schedule)
+        r = _light_run(cfg, duration, low_latency)
+        loops.append(r["steps"] / r["wall_s"])
+        held.append(r["low_latency_idle"])
+        with LowLatencyIdle() if low_latency else nullcontext() as hold:
+            for prio in ceilings:
+                ceilings[prio].append(bench_pingpong(rt_priority=prio, cpus=cpus))
+            held.append(bool(hold and hold.active))
+        if progress is not None:
+            progress(f"round {k + 1} of {rounds}: loop {loops[-1]:.0f} steps/s, ping-pong "
+                     + ", ".join(f"{v[-1]:.0f}" for v in ceilings.values()) + " round trips/s")
+    steps_per_s = float(np.median(loops))
+    medians = {prio: float(np.median(v)) for prio, v in ceilings.items()}
+    ceiling = max(medians.values())
+    return {"steps_per_s": steps_per_s, "pingpong_per_s": ceiling,
+            "ratio": steps_per_s / ceiling, "rounds_steps_per_s": loops,
+            "pingpong_by_rt_priority": {str(k): {"median": medians[k], "rounds": v}
+                                        for k, v in ceilings.items()},
+            "duration_s": duration, "low_latency_idle": all(held),
+            "rt_priority": rt_priority, "cpus": {contract.CONTROLLER_NODE: cpus[0],
+                                                    contract.SIM_NODE: cpus[1]}}
+
+
+def bench_recording(rounds: int = 4, duration: float = 3.0) -> dict:
+    """Wall time of the lockstep crank loop with and without the MCAP recorder (the
+    monitor subscribes in both), interleaved rounds; and the size of a recording."""
+    import tempfile
+
+    from ..orchestrator import System, _set, prepare_config
+
+    walls: dict = {"with": [], "without": []}
+    size = 0
+    for _ in range(rounds):
+        for key in ("with", "without"):
+            cfg = prepare_config(mode="ric")
+            _set(cfg, "ric_sim", "stop_at_s", duration)
+            with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
+                record = {"duration_s": duration} if key == "with" else None
+                with System(cfg, d, record=record, keep=False) as system:
+                    t0 = time.monotonic()
+                    while system.monitor.update_sim_time() < duration:
+                        system.monitor.spin(0.02)
+                    walls[key].append(time.monotonic() - t0)
+                if key == "with":
+                    size = (Path(d) / "run.mcap").stat().st_size
+    med = {k: float(np.median(v)) for k, v in walls.items()}
+    return {"wall_s": walls, "median_with_s": med["with"], "median_without_s": med["without"],
+            "overhead_percent": 100.0 * (med["with"] / med["without"] - 1.0),
+            "recording_mb": size / 1e6, "duration_s": duration}
