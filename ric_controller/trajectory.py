@@ -62,3 +62,130 @@ class CrankTrajectory:
             np.array([amp * vel, 0.0]),
             np.array([amp * acc, 0.0]),
         )
+
+
+ERR_DURATION = "a move needs a finite duration > 0 s, got {value!r}"
+ERR_SPEED = "a speed limit must be finite and > 0, got {value!r}"
+
+
+@dataclass(frozen=True)
+class QuinticPath:
+    """x(t) of n coordinates from (x0, v0, a0) at ``t0`` to (x1, 0, 0) at ``t0 + T``: per
+    coordinate the quintic polynomial with those six boundary values (for v0 = a0 = 0 the
+    rest-to-rest profile of eq. (19)). Before ``t0`` it holds x0; after, x1.
+
+    Attributes:
+        t0: start time [s]; T: duration [s].
+        coefficients: (6, n) c_k of x(t0 + τ) = Σ c_k τ^k.
+    """
+
+    t0: float
+    T: float
+    coefficients: np.ndarray
+
+    @classmethod
+    def between(cls, x0, v0, a0, x1, T: float, t0: float = 0.0) -> "QuinticPath":
+        """The path from position, velocity and acceleration (n,) each to rest at x1 (n,)."""
+        if not (math.isfinite(T) and T > 0):
+            raise ValueError(ERR_DURATION.format(value=T))
+        x0, v0, a0, x1 = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (x0, v0, a0, x1))
+        # c0..c2 from the start; c3..c5 solve x, v, a = (x1, 0, 0) at τ = T
+        c0, c1, c2 = x0, v0, a0 / 2.0
+        d = x1 - (c0 + c1 * T + c2 * T ** 2)
+        dv = -(c1 + 2.0 * c2 * T)
+        da = -(2.0 * c2)
+        A = np.array([[T ** 3, T ** 4, T ** 5], [3 * T ** 2, 4 * T ** 3, 5 * T ** 4],
+                      [6 * T, 12 * T ** 2, 20 * T ** 3]])
+        c345 = np.linalg.solve(A, np.vstack((d, dv, da)))
+        return cls(float(t0), float(T), np.vstack((c0, c1, c2, c345)))
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """x, ẋ, ẍ (n,) at time ``t`` [s]."""
+        tau = min(max(t - self.t0, 0.0), self.T)
+        c = self.coefficients
+        powers = tau ** np.arange(6)
+        x = powers @ c
+        if t < self.t0 or t >= self.t0 + self.T:  # held before the path, at rest after
+            return x, np.zeros_like(x), np.zeros_like(x)
+        v = (np.arange(1, 6) * powers[:5]) @ c[1:]
+        a = (np.array([2.0, 6.0, 12.0, 20.0]) * powers[:4]) @ c[2:]
+        return x, v, a
+
+    def peak_speed(self, samples: int = 201) -> float:
+        """Largest |ẋ| (Euclidean norm over the coordinates) along the path."""
+        ts = self.t0 + np.linspace(0.0, self.T, samples)
+        return max(float(np.linalg.norm(self.sample(t)[1])) for t in ts)
+
+
+def move_duration(x0, v0, a0, x1, min_duration: float, max_speed: float | None) -> float:
+    """The shortest duration ≥ ``min_duration`` [s] for which the :class:`QuinticPath`
+    from (x0, v0, a0) to x1 stays within ``max_speed`` (None: no limit), in steps of 10 %."""
+    if not (math.isfinite(min_duration) and min_duration > 0):
+        raise ValueError(ERR_DURATION.format(value=min_duration))
+    if max_speed is None:
+        return float(min_duration)
+    if not (math.isfinite(max_speed) and max_speed > 0):
+        raise ValueError(ERR_SPEED.format(value=max_speed))
+    # a rest-to-rest quintic peaks at 15/8 of the mean speed: start there
+    dist = float(np.linalg.norm(np.asarray(x1, float) - np.asarray(x0, float)))
+    T = max(float(min_duration), 1.875 * dist / max_speed)
+    for _ in range(200):
+        if QuinticPath.between(x0, v0, a0, x1, T).peak_speed() <= max_speed * (1 + 1e-9):
+            return T
+        T *= 1.1
+    return T
+
+
+class PoseMove:
+    """A move of the end-effector's pose target (world frame) from its current pose, velocity
+    and acceleration to rest at a goal pose.
+
+    Position: a :class:`QuinticPath`. Orientation: R(t) = exp(u(t)) R_start with u (3,) a
+    :class:`QuinticPath` from 0 to log(R_goal R_startᵀ); at u = 0 the angular velocity and
+    acceleration are u̇ and ü, so the move starts from the current ω and ω̇ without a jump.
+    :meth:`sample` gives X_d = (p, log R), Ẋ_d = (v, ω), Ẍ_d = (a, ω̇) as
+    :class:`~ric_controller.pose_task.PoseTask` takes them.
+    """
+
+    def __init__(self, p0, v0, a0, R0, w0, dw0, p1, R1, duration: float,
+                 t0: float = 0.0) -> None:
+        import pinocchio as pin
+
+        self._pin = pin
+        self.R0 = np.asarray(R0, dtype=float)
+        self.R1 = np.asarray(R1, dtype=float)
+        self.position = QuinticPath.between(p0, v0, a0, p1, duration, t0)
+        self.rotation = QuinticPath.between(np.zeros(3), w0, dw0,
+                                            pin.log3(self.R1 @ self.R0.T), duration, t0)
+        self.t0, self.T = float(t0), float(duration)
+
+    def _omega(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(R(t), ω(t)) from the polynomial u (also just outside the move, for ω̇)."""
+        c, tau = self.rotation.coefficients, t - self.t0
+        powers = tau ** np.arange(6)
+        u = powers @ c
+        du = (np.arange(1, 6) * powers[:5]) @ c[1:]
+        E = self._pin.exp3(u)
+        # ω = exp(u) J_r(u) u̇: pinocchio's Jexp3 is the right (body) Jacobian of exp
+        return E @ self.R0, E @ self._pin.Jexp3(u) @ du
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """X_d, Ẋ_d, Ẍ_d (6,) each at time ``t`` [s]."""
+        p, v, a = self.position.sample(t)
+        if t < self.t0 or t >= self.t0 + self.T:  # held before the move, at rest after it
+            R = self.R0 if t < self.t0 else self.R1
+            return (np.concatenate((p, self._pin.log3(R))), np.concatenate((v, np.zeros(3))),
+                    np.concatenate((a, np.zeros(3))))
+        R, w = self._omega(t)
+        h = 1e-6 * max(self.T, 1.0)  # ω̇ by a central difference of the closed form of ω
+        dw = (self._omega(t + h)[1] - self._omega(t - h)[1]) / (2.0 * h)
+        return (np.concatenate((p, self._pin.log3(R))), np.concatenate((v, w)),
+                np.concatenate((a, dw)))
+
+    def orientation(self, t: float) -> np.ndarray:
+        """R_d(t) (3, 3)."""
+        if t < self.t0:
+            return self.R0
+        if t >= self.t0 + self.T:
+            return self.R1
+        return self._omega(t)[0]
