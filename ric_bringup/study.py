@@ -1,0 +1,360 @@
+"""`ric study SPEC.yaml`: a table of runs — grids and random samples of any parameter of
+either node, repeated with seeds — on this machine's processes or on a Ray cluster.
+
+A spec (YAML)::
+
+    name: robustness
+    config: config/crank_task.yaml      # the params file every run starts from
+    duration: 3.0                       # simulated seconds per run (default: the file's)
+    repetitions: 5                      # runs per grid cell, each with its own seed
+    seed: 1
+    grid:                               # every combination of these values
+      ric_controller.mode: [ric, consistent]
+    random:                             # drawn per run from its seed
+      ric_controller.force_filter_tau_s: {uniform: [0.02, 0.08]}
+      ric_sim.crank.friction: {choice: [0.0, 0.1]}
+
+Each run has an id made of its inputs, so a study interrupted and started again skips the
+runs already in its table (``runs.csv``, one row per run, written as each ends) and
+computes only the rest: nothing computed is lost. Any row is reproduced by ``ric run``
+with the row's parameters (its ``params_file`` column names the file it ran).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+NODES = ("ric_sim", "ric_controller")
+ERR_SPEC = "study spec {path}: {reason}"
+ERR_NAME = "parameter {name!r} must be <node>.<parameter> with node one of {nodes}"
+ERR_RANDOM = ("random parameter {name!r}: give {{uniform: [low, high]}}, "
+              "{{normal: [mean, std]}} or {{choice: [v1, v2, ...]}}, got {value!r}")
+TABLE = "runs.csv"
+LOOPBACK = "127.0.0.1"
+SINGLE_NODE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"  # 0: Ray's single-node, loopback mode
+ERR_NOT_LOOPBACK = ("the local Ray came up on {ip}, not on 127.0.0.1: ray was imported before "
+                    "the study could ask for its single-node mode; start again with {env}=0 "
+                    "in the environment")
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """What a study runs (see the module docstring for the file)."""
+
+    name: str
+    config: str | None = None
+    duration: float | None = None
+    repetitions: int = 1
+    seed: int = 0
+    grid: dict = field(default_factory=dict)
+    random: dict = field(default_factory=dict)
+
+
+def _check_name(name: str) -> None:
+    node, _, param = name.partition(".")
+    if node not in NODES or not param:
+        raise ValueError(ERR_NAME.format(name=name, nodes=NODES))
+
+
+def load_spec(path: str | Path) -> StudySpec:
+    """Read and check a spec file; a ValueError names what is wrong."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(ERR_SPEC.format(path=path, reason=exc)) from None
+    if not isinstance(data, dict):
+        raise ValueError(ERR_SPEC.format(path=path, reason="not a mapping"))
+    unknown = set(data) - set(StudySpec.__dataclass_fields__)
+    if unknown:
+        raise ValueError(ERR_SPEC.format(path=path, reason=f"unknown keys {sorted(unknown)}"))
+    spec = StudySpec(**{"name": path.stem, **data})
+    for name, values in spec.grid.items():
+        _check_name(name)
+        if not isinstance(values, list) or not values:
+            raise ValueError(ERR_SPEC.format(path=path,
+                                             reason=f"grid {name!r} needs a list of values"))
+    for name, dist in spec.random.items():
+        _check_name(name)
+        ok = isinstance(dist, dict) and len(dist) == 1 and (
+            ("uniform" in dist and len(dist["uniform"]) == 2)
+            or ("normal" in dist and len(dist["normal"]) == 2)
+            or ("choice" in dist and len(dist["choice"]) > 0))
+        if not ok:
+            raise ValueError(ERR_RANDOM.format(name=name, value=dist))
+    if not (isinstance(spec.repetitions, int) and spec.repetitions >= 1):
+        raise ValueError(ERR_SPEC.format(path=path, reason="repetitions must be >= 1"))
+    return spec
+
+
+def _draw(dist: dict, rng: np.random.Generator):
+    if "uniform" in dist:
+        return float(rng.uniform(*dist["uniform"]))
+    if "normal" in dist:
+        return float(rng.normal(*dist["normal"]))
+    choices = dist["choice"]
+    return choices[int(rng.integers(len(choices)))]
+
+
+def run_id(inputs: dict) -> str:
+    """A short name of a run made of its inputs (the same inputs: the same id)."""
+    text = json.dumps(inputs, sort_keys=True, default=float)
+    return hashlib.sha1(text.encode()).hexdigest()[:12]
+
+
+def expand(spec: StudySpec) -> list[dict]:
+    """Every run of the study, in a fixed order: {"run_id", "seed", "inputs"}, the inputs
+    being {"node.param": value} of the grid cell and the random draws of the run's seed."""
+    names = list(spec.grid)
+    cells = list(itertools.product(*(spec.grid[n] for n in names))) or [()]
+    out = []
+    for cell in cells:
+        for rep in range(spec.repetitions):
+            seed = int(np.random.SeedSequence([spec.seed, rep]).generate_state(1)[0])
+            rng = np.random.default_rng(seed)
+            inputs = dict(zip(names, cell))
+            inputs.update({n: _draw(d, rng) for n, d in sorted(spec.random.items())})
+            out.append({"run_id": run_id({**inputs, "seed": seed}), "seed": seed,
+                        "inputs": inputs})
+    return out
+
+
+def params_of(inputs: dict) -> dict:
+    """{node: {param: value}} of a run's inputs, as :func:`orchestrator.run` takes them."""
+    out: dict = {}
+    for name, value in inputs.items():
+        node, _, param = name.partition(".")
+        out.setdefault(node, {})[param] = value
+    return out
+
+
+def flatten(metrics: dict, prefix: str = "") -> dict:
+    """Nested metrics as one level of ``a.b`` columns (lists and dicts of numbers)."""
+    out = {}
+    for k, v in metrics.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        elif isinstance(v, (int, float, str, bool)) or v is None:
+            out[key] = v
+    return out
+
+
+KEEP = ("crank_tracking_max_deg", "crank_tracking_rms_deg", "joint_excursion_deg",
+        "peak_torque_nm", "ee_impedance_residual_rms", "steps", "missed_deadlines",
+        "finite", "stable", "torque_saturation_fraction", "torque_rate_limited_fraction",
+        "torque_ripple_rms_nm", "healthy")
+
+
+def ros_runner(row: dict, spec: dict, out_dir: str) -> dict:
+    """One run as a ROS system (two node processes, private domain): its metrics."""
+    from .orchestrator import run
+
+    run_dir = Path(out_dir) / "runs" / row["run_id"]
+    m = run(config=spec.get("config"), lockstep=True, duration=spec.get("duration"),
+            out=run_dir, params=params_of(row["inputs"]), low_latency=False)
+    return {k: m[k] for k in KEEP if k in m} | {"params_file": str(run_dir / "params.yaml")}
+
+
+def check_runner(row: dict, spec: dict, out_dir: str) -> dict:
+    """A run that costs milliseconds (no ROS, no physics): a fixed computation of the row's
+    seed and inputs, and where it ran. ``ric study --check`` uses it to try an engine or a
+    cluster and a spec before spending hours on them; its table is the same on every
+    engine for the same spec."""
+    rng = np.random.default_rng(row["seed"])
+    A = rng.normal(size=(6, 6))
+    x = float(np.linalg.norm(np.linalg.solve(A @ A.T + np.eye(6), rng.normal(size=6))))
+    numbers = [v for v in row["inputs"].values() if isinstance(v, (int, float))]
+    host = "local"
+    try:
+        import ray
+
+        if ray.is_initialized():
+            host = ray.util.get_node_ip_address()
+    except ImportError:
+        pass
+    return {"check": x + float(sum(numbers)), "host": host, "pid": os.getpid()}
+
+
+def _safe(runner, row: dict, spec: dict, out_dir: str) -> dict:
+    """A run's row: its inputs and metrics, or the error that ended it."""
+    t0 = time.monotonic()
+    try:
+        metrics, error = runner(row, spec, out_dir), ""
+    except Exception as exc:  # a run that fails is a row too, marked, not the end
+        metrics, error = {}, f"{type(exc).__name__}: {exc}"
+    return {"run_id": row["run_id"], "seed": row["seed"], **row["inputs"],
+            **flatten(metrics), "error": error, "wall_s": round(time.monotonic() - t0, 3)}
+
+
+class LocalEngine:
+    """Runs on this machine, ``jobs`` worker processes at a time."""
+
+    name = "local"
+
+    def __init__(self, jobs: int | None = None) -> None:
+        self.jobs = jobs or os.cpu_count() or 1
+
+    def map(self, runner, rows, spec: dict, out_dir: str):
+        import concurrent.futures as cf
+        import multiprocessing as mp
+
+        # spawn: a worker starts clean (no rclpy context or threads of this process)
+        with cf.ProcessPoolExecutor(self.jobs, mp_context=mp.get_context("spawn")) as pool:
+            futures = [pool.submit(_safe, runner, r, spec, out_dir) for r in rows]
+            for f in cf.as_completed(futures):
+                yield f.result()
+
+
+class RayEngine:
+    """Runs as Ray tasks, one per run: on a local Ray (started here, bound to 127.0.0.1,
+    no dashboard, shut down at the end however the study ends) or on the cluster at
+    ``address``."""
+
+    name = "ray"
+
+    def __init__(self, address: str | None = None, jobs: int | None = None) -> None:
+        self.address, self.jobs = address, jobs
+
+    def map(self, runner, rows, spec: dict, out_dir: str):
+        local = not self.address
+        if local and "ray" not in sys.modules:
+            # Ray's single-node mode: every Ray server of this machine's Ray on 127.0.0.1
+            # (Ray reads the switch when it is imported)
+            os.environ.setdefault(SINGLE_NODE_ENV, "0")
+        import ray
+
+        env = {"env_vars": {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}}
+        try:
+            if local:
+                ctx = ray.init(num_cpus=self.jobs or os.cpu_count(), include_dashboard=False,
+                               logging_level="ERROR", runtime_env=env)
+                ip = ctx.address_info.get("node_ip_address")
+                if ip != LOOPBACK:
+                    raise RuntimeError(ERR_NOT_LOOPBACK.format(ip=ip, env=SINGLE_NODE_ENV))
+            else:
+                ray.init(address=self.address, logging_level="ERROR", runtime_env=env)
+            task = ray.remote(num_cpus=1)(_safe)
+            pending = [task.remote(runner, r, spec, out_dir) for r in rows]
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                yield ray.get(done[0])
+        finally:
+            if ray.is_initialized():
+                ray.shutdown()
+
+
+def read_table(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _write_table(path: Path, rows: list[dict]) -> None:
+    columns: list[str] = []
+    for r in rows:
+        columns += [k for k in r if k not in columns]
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=columns)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)  # never half a table on disk
+
+
+def run_study(spec: StudySpec, out: str | Path, engine, runner=ros_runner,
+              progress=print) -> list[dict]:
+    """Run every row of ``spec`` not yet in ``out/runs.csv`` on ``engine``; the table is
+    rewritten as each run ends. Returns all rows (old and new) in the spec's order."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    table = out / TABLE
+    rows = expand(spec)
+    done = {r["run_id"]: r for r in read_table(table)}
+    todo = [r for r in rows if r["run_id"] not in done]
+    results = dict(done)
+    spec_d = {"config": spec.config, "duration": spec.duration}
+    t0, failed = time.monotonic(), 0
+    progress(f"ric study {spec.name}: {len(rows)} runs, {len(done)} already done, "
+             f"{len(todo)} to run on {engine.name}")
+    for k, row in enumerate(engine.map(runner, todo, spec_d, str(out)), start=1):
+        results[row["run_id"]] = row
+        failed += bool(row.get("error"))
+        _write_table(table, [results[r["run_id"]] for r in rows if r["run_id"] in results])
+        left = (time.monotonic() - t0) / k * (len(todo) - k)
+        progress(f"  {k}/{len(todo)} done, {failed} failed, about {left:.0f} s left")
+    return [results[r["run_id"]] for r in rows]
+
+
+def _number(v) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def summary(rows: list[dict], by: list[str], metrics: list[str]) -> str:
+    """A Markdown table: per group of ``by`` columns, runs, failures, and mean / max of
+    each metric column."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(tuple(str(r.get(b, "")) for b in by), []).append(r)
+    head = [*by, "runs", "failed"] + [f"{m} mean / max" for m in metrics]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key, rs in sorted(groups.items()):
+        ok = [r for r in rs if not r.get("error")]
+        cells = [*key, str(len(rs)), str(len(rs) - len(ok))]
+        for m in metrics:
+            v = np.array([_number(r.get(m)) for r in ok])
+            v = v[np.isfinite(v)]
+            cells.append(f"{v.mean():.3g} / {v.max():.3g}" if v.size else "–")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``ric study SPEC.yaml [--engine local|ray] [--address A] [--jobs N] [--out DIR]``."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="ric study", description="run a study: a table of runs "
+                                "over grids and random samples of node parameters")
+    p.add_argument("spec", help="the study's YAML file")
+    p.add_argument("--engine", choices=("local", "ray"), default="local",
+                   help="local worker processes (default) or Ray tasks")
+    p.add_argument("--address", help="with --engine ray: an existing Ray cluster to join "
+                                     "(default: a local Ray on 127.0.0.1, shut down at the end)")
+    p.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
+    p.add_argument("--out", help="output folder (default runs/study-<name>)")
+    p.add_argument("--check", action="store_true",
+                   help="run each row as a millisecond computation instead of a simulation: "
+                        "tries the spec and the engine before a long study")
+    args = p.parse_args(argv)
+    try:
+        spec = load_spec(args.spec)
+    except ValueError as exc:
+        print(f"ric study: {exc}", file=sys.stderr)
+        return 2
+    engine = (RayEngine(args.address, args.jobs) if args.engine == "ray"
+              else LocalEngine(args.jobs))
+    out = Path(args.out or f"runs/study-{spec.name}")
+    rows = run_study(spec, out, engine, check_runner if args.check else ros_runner)
+    failed = sum(bool(r.get("error")) for r in rows)
+    print(f"table: {out / TABLE} ({len(rows)} runs, {failed} failed)")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

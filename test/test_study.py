@@ -1,0 +1,119 @@
+"""Studies: the runs a spec expands to, a table that survives an interruption, the same
+table on this machine's processes and on Ray, and a local Ray that stays on 127.0.0.1."""
+
+from __future__ import annotations
+
+import csv
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from ric_bringup.study import (LocalEngine, RayEngine, check_runner, expand, load_spec,
+                               read_table, run_study, summary)
+
+
+def _spec(tmp_path: Path, body: str):
+    path = tmp_path / "spec.yaml"
+    path.write_text(textwrap.dedent(body))
+    return load_spec(path)
+
+
+SPEC = """
+    name: demo
+    repetitions: 3
+    seed: 5
+    grid:
+      ric_controller.mode: [ric, consistent]
+      ric_sim.crank.friction: [0.0, 0.1]
+    random:
+      ric_controller.force_filter_tau_s: {uniform: [0.02, 0.08]}
+"""
+
+
+def test_a_spec_expands_to_every_cell_times_its_repetitions(tmp_path):
+    spec = _spec(tmp_path, SPEC)
+    rows = expand(spec)
+    assert len(rows) == 2 * 2 * 3
+    assert len({r["run_id"] for r in rows}) == len(rows)
+    assert rows == expand(spec)  # fixed order, fixed draws
+    taus = [r["inputs"]["ric_controller.force_filter_tau_s"] for r in rows]
+    assert all(0.02 <= t <= 0.08 for t in taus) and len(set(taus)) == 3  # one per seed
+    cells = {(r["inputs"]["ric_controller.mode"], r["inputs"]["ric_sim.crank.friction"])
+             for r in rows}
+    assert cells == {("ric", 0.0), ("ric", 0.1), ("consistent", 0.0), ("consistent", 0.1)}
+
+
+@pytest.mark.parametrize("body, words", [
+    ("grid: {mode: [ric]}", "<node>.<parameter>"),
+    ("random: {ric_controller.x: {gauss: [0, 1]}}", "uniform"),
+    ("repetitions: 0", "repetitions"),
+    ("colour: red", "unknown keys"),
+])
+def test_a_bad_spec_is_refused_naming_what_is_wrong(tmp_path, body, words):
+    with pytest.raises(ValueError, match=words):
+        _spec(tmp_path, body)
+
+
+def _strip(rows):
+    return [{k: v for k, v in r.items() if k not in ("pid", "wall_s", "host")} for r in rows]
+
+
+def test_an_interrupted_study_started_again_runs_only_what_is_missing(tmp_path):
+    spec = _spec(tmp_path, SPEC)
+    whole = run_study(spec, tmp_path / "a", LocalEngine(jobs=2), check_runner,
+                      progress=lambda s: None)
+    # interrupted after 5 runs: the table on disk holds those
+    table = tmp_path / "b" / "runs.csv"
+    run_study(spec, tmp_path / "b", LocalEngine(jobs=2), check_runner, progress=lambda s: None)
+    kept = read_table(table)[:5]
+    with open(table, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(kept[0]))
+        w.writeheader()
+        w.writerows(kept)
+    told = []
+    resumed = run_study(spec, tmp_path / "b", LocalEngine(jobs=2), check_runner,
+                        progress=told.append)
+    assert "5 already done, 7 to run" in told[0]
+    assert _strip(read_table(table)) == _strip(read_table(tmp_path / "a" / "runs.csv"))
+    assert [r["run_id"] for r in resumed] == [r["run_id"] for r in whole]
+
+
+def failing_runner(row, spec, out_dir):
+    if row["inputs"]["ric_controller.mode"] == "consistent":
+        raise RuntimeError("the node crashed")
+    return check_runner(row, spec, out_dir)
+
+
+def test_a_failed_run_is_a_marked_row_and_the_study_goes_on(tmp_path):
+    spec = _spec(tmp_path, SPEC)
+    rows = run_study(spec, tmp_path, LocalEngine(jobs=2), failing_runner,
+                     progress=lambda s: None)
+    failed = [r for r in rows if r["error"]]
+    assert len(failed) == 6 and all("the node crashed" in r["error"] for r in failed)
+    table = summary(rows, ["ric_controller.mode"], ["check"])
+    assert "| consistent | 6 | 6 |" in table and "| ric | 6 | 0 |" in table
+
+
+def test_ray_gives_the_same_table_as_local_processes_and_stays_on_loopback(tmp_path):
+    """As a user runs it: ``ric study SPEC --engine ray`` in a process of its own, with a
+    local Ray of 2 workers; its table equals the local engine's, every row ran on
+    127.0.0.1, and no Ray process is left when it ends."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("ray")
+    spec = _spec(tmp_path, SPEC)
+    local = run_study(spec, tmp_path / "local", LocalEngine(jobs=2), check_runner,
+                      progress=lambda s: None)
+    r = subprocess.run([sys.executable, "-m", "ric_bringup.study", str(tmp_path / "spec.yaml"),
+                        "--engine", "ray", "--jobs", "2", "--check", "--out",
+                        str(tmp_path / "ray")], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    on_ray = read_table(tmp_path / "ray" / "runs.csv")
+    assert _strip(on_ray) == _strip(read_table(tmp_path / "local" / "runs.csv"))
+    assert len(on_ray) == len(local)
+    assert {row["host"] for row in on_ray} == {"127.0.0.1"}
+    left = subprocess.run(["pgrep", "-f", f"ray.*{tmp_path.name}|gcs_server|raylet"],
+                          capture_output=True, text=True).stdout.split()
+    assert left == [], f"Ray processes left: {left}"
