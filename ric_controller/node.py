@@ -40,7 +40,7 @@ import ric_msgs_py as contract
 from ric_msgs_py import cdr
 from ric_msgs_py.diagnostics import OK, WARN, DiagnosticsReport
 from ric_msgs_py.fastnp import all_true, any_true
-from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
+from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare, fill_defaults
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
 from .law import MODES, ControlState, Gains, Target, compute_torque
@@ -88,8 +88,8 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
         ParamSpec("weight", [50.0, 1.0, 1.0, 50.0][:m] + [1.0] * (m - 4),
                   "Weighting W of eq. (13), diagonal, > 0: a larger weight keeps more of that "
                   "joint's desired impedance.", length=m, low=0.0),
-        ParamSpec("q_d_deg", [], "Desired joint posture theta_d [deg]. Unset: the initial "
-                  "joint angles.", length=m, allow_empty=True),
+        ParamSpec("q_d_deg", [], "Desired joint posture theta_d [deg].", length=m,
+                  allow_empty=True, computed="the initial joint angles"),
         ParamSpec("trajectory.t_f", 2.0, "Duration of one crank turn, eq. (19) [s]; used "
                   "from the next turn on.", 0.05, 600.0),
         ParamSpec("trajectory.turns", 1.0, "Turns per trajectory (negative: clockwise); used "
@@ -103,8 +103,8 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
                   "and mode after a parameter change [s] (0: immediate).", 0.0, 10.0),
         ParamSpec("singularity_damping", 1e-6, "Damped least squares: lambda^2 added to every "
                   "task-space matrix that is inverted.", 0.0, 1.0),
-        ParamSpec("torque_limits", [], "Limit of each commanded torque [Nm]. Unset: the "
-                  "URDF's effort limits.", length=m, allow_empty=True, low=0.0),
+        ParamSpec("torque_limits", [], "Limit of each commanded torque [Nm].", length=m,
+                  allow_empty=True, low=0.0, computed="the URDF's effort limits"),
         ParamSpec("max_torque_step", 20.0, "Largest change of a commanded torque from one "
                   "control step to the next [Nm]; 0 turns the rate limit off.", 0.0, 1e4),
         ParamSpec("input_timeout_s", 0.1, "Wall-clock time without a valid state after which "
@@ -162,6 +162,9 @@ class ControllerNode(Node):
         self.task = PolarTask(centre)
         self.phi_initial = self.task.coordinates(p0, math.pi)[0]
         self.radius = radius
+        fill_defaults(self, [*shared_params(), *self.specs.values()], self.params, {
+            "crank.centre": centre, "q_d_deg": shared["initial_joint_angles_deg"],
+            "torque_limits": self.model.effort_limits})
         errors = self._check(self.params)
         if errors:
             raise ParameterConfigError(*errors[0])

@@ -1,6 +1,8 @@
 """How the nodes describe their parameters: one table of specs per node, declared with
-type, description and range, so ``ros2 param describe`` tells a user what each means and
-what it accepts, and bad values are refused with a reason naming the parameter."""
+type, description, range and constraints, so ``ros2 param describe`` tells a user what
+each means and what it accepts, and bad values are refused with a reason naming the
+parameter. Every parameter holds a value, also those whose default the node computes at
+start (:func:`fill_defaults`), so ``ros2 param get/dump`` show the values in use."""
 
 from __future__ import annotations
 
@@ -36,9 +38,14 @@ class ParamSpec:
         default: default value; its type is the parameter's type (a list means float[]).
         description: what it means, with its unit.
         low, high: inclusive range for scalars (None: unbounded).
-        choices: allowed strings (checked by the node; listed in the description).
-        length: required length of an array, or None; ``allow_empty`` admits [] too.
+        choices: allowed strings (checked by the node; in the descriptor's constraints).
+        length: required length of an array, or None; ``allow_empty`` admits [] too
+            (meaning: the default).
         read_only: cannot be changed after start.
+        computed: for an array whose default the node computes at start (``default`` is
+            then []): what that default is, e.g. "the initial joint angles". The node
+            declares it with :func:`declare` and gives it its value with
+            :func:`fill_defaults`.
     """
 
     name: str
@@ -50,21 +57,37 @@ class ParamSpec:
     length: int | None = None
     allow_empty: bool = False
     read_only: bool = False
+    computed: str = ""
     kind: object = field(init=False)
 
     def __post_init__(self) -> None:
         kind = "float[]" if isinstance(self.default, (list, tuple)) else type(self.default)
         object.__setattr__(self, "kind", kind)
 
+    def constraints(self) -> str:
+        """What the value must be beyond its type and range fields, as
+        ``additional_constraints`` says it (choices, array length, element bounds)."""
+        if self.choices:
+            return "one of: " + ", ".join(self.choices)
+        if self.kind != "float[]":
+            return ""
+        parts = [f"{self.length} finite values" if self.length is not None
+                 else "finite values"]
+        if self.low is not None:
+            parts.append(f"each >= {self.low:g}")
+        if self.allow_empty:
+            parts.append("[] stands for the default")
+        return ", ".join(parts)
+
     def descriptor(self) -> ParameterDescriptor:
         text = self.description
-        if self.choices:
-            text += f" One of: {', '.join(self.choices)}."
-        if self.length is not None:
-            text += f" {self.length} values" + (" (leave unset for the default)."
-                                                 if self.allow_empty else ".")
+        if self.computed:
+            text += f" Default: {self.computed}, filled in at start."
+        # Array bounds go in additional_constraints only: ROS's range fields are for scalars
+        # (rclpy applies floating_point_range to a double, never to a double array).
         d = ParameterDescriptor(description=text, type=_TYPES[self.kind],
-                                read_only=self.read_only)
+                                read_only=self.read_only,
+                                additional_constraints=self.constraints())
         if self.kind is float and (self.low is not None or self.high is not None):
             d.floating_point_range = [FloatingPointRange(
                 from_value=float(-math.inf if self.low is None else self.low),
@@ -116,20 +139,26 @@ class ParamSpec:
 
 def declare(node, specs) -> dict:
     """Declare every spec on ``node`` and return {name: value}. Values from a params file
-    are checked; a bad one raises :class:`ParameterConfigError` naming it."""
+    are checked; a bad one raises :class:`ParameterConfigError` naming it.
+
+    A ``computed`` spec given no value (or []) is [] here, declared by type only and, for
+    now, writable: :func:`fill_defaults` must give it the node's value before the node
+    serves its parameters (rclpy's GetParameters answers nothing at all to a request that
+    names a parameter without a value, and ``ros2 param dump`` names them all)."""
     from rclpy.exceptions import (InvalidParameterTypeException,
                                   InvalidParameterValueException)
+    from rclpy.parameter import Parameter
 
     values = {}
     for spec in specs:
         default = list(map(float, spec.default)) if spec.kind == "float[]" else spec.default
-        if default == [] and spec.kind == "float[]":
-            # An empty list has no element type in ROS 2: declare the type, leave it unset.
-            from rclpy.parameter import Parameter
-
+        descriptor = spec.descriptor()
+        if spec.computed:
+            # An empty list has no element type in ROS 2: the type now, the value later.
             default = Parameter.Type.DOUBLE_ARRAY
+            descriptor.read_only = False  # until fill_defaults has set it
         try:
-            p = node.declare_parameter(spec.name, default, spec.descriptor())
+            p = node.declare_parameter(spec.name, default, descriptor)
         except InvalidParameterTypeException as exc:
             raise ParameterConfigError(spec.name, f"wrong type ({exc})") from None
         except InvalidParameterValueException as exc:
@@ -144,4 +173,26 @@ def declare(node, specs) -> dict:
         if reason:
             raise ParameterConfigError(spec.name, reason)
         values[spec.name] = value
+    return values
+
+
+def fill_defaults(node, specs, values: dict, defaults: dict) -> dict:
+    """Give each ``computed`` spec among ``specs`` that has no value yet (none given, or
+    []) the value the node computed and uses, ``defaults[name]``, and its final descriptor
+    (read-only where the spec is); ``values`` ({name: value}, as :func:`declare` returned
+    it) is updated and returned. Call it before the parameter callbacks are added: the
+    value is the node's own, not a request to check."""
+    from rclpy.parameter import Parameter
+
+    for spec in specs:
+        if not spec.computed:
+            continue
+        if not values[spec.name]:
+            value = [float(v) for v in defaults[spec.name]]
+            result = node.set_parameters([Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY,
+                                                    value)])[0]
+            if not result.successful:
+                raise ParameterConfigError(spec.name, result.reason)
+            values[spec.name] = value
+        node.set_descriptor(spec.name, spec.descriptor())
     return values

@@ -43,7 +43,7 @@ import ric_msgs_py as contract
 from ric_msgs_py import cdr
 from ric_msgs_py.diagnostics import OK, WARN, DiagnosticsReport
 from ric_msgs_py.fastnp import any_true
-from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
+from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare, fill_defaults
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
 from .world import CrankWorld, WorldConfig
@@ -57,9 +57,10 @@ SHARED_PARAMS = (
     ParamSpec("friction", 10.0, "Viscous friction of every arm joint [Nms/rad].", 0.0, 1e3,
               read_only=True),
     ParamSpec("crank.radius", 0.15, "Crank radius [m].", 1e-3, 2.0, read_only=True),
-    ParamSpec("crank.centre", [], "Crank centre (x, y) in the world frame [m]. Unset: the "
-              "initial end-effector position + (radius, 0), so the end-effector starts at "
-              "crank angle pi.", length=2, allow_empty=True, read_only=True),
+    ParamSpec("crank.centre", [], "Crank centre (x, y) in the world frame [m].", length=2,
+              allow_empty=True, read_only=True,
+              computed="the initial end-effector position + (radius, 0), so the "
+              "end-effector starts at crank angle pi"),
     ParamSpec("rt_priority", 0, "SCHED_FIFO priority (1-98) of the node's control path and "
               "its DDS threads, as real-time control loops run; 0: the normal scheduler. "
               "Needs CAP_SYS_NICE; if the kernel refuses, the node says so and runs on.", 0,
@@ -100,8 +101,8 @@ SIM_PARAMS = SHARED_PARAMS + (
               read_only=True),
     ParamSpec("crank.friction", 0.0, "Viscous friction of the crank axis [Nms/rad].", 0.0,
               1e3, read_only=True),
-    ParamSpec("effort_limits", [], "Torque limit of each arm joint [Nm]. Unset: the URDF's "
-              "effort limits.", length=4, allow_empty=True, low=0.0, read_only=True),
+    ParamSpec("effort_limits", [], "Torque limit of each arm joint [Nm].", length=4,
+              allow_empty=True, low=0.0, read_only=True, computed="the URDF's effort limits"),
     ParamSpec("timing_log", "", "File (.npz) written when the node stops: for each of the "
               "last 20000 answered states, when it was published (monotonic clock [s]) and "
               "its state-to-command latency [us], and when each deadline was missed. "
@@ -149,6 +150,8 @@ class SimNode(Node):
         except ValueError as exc:
             field, _, reason = str(exc).replace("world parameter ", "", 1).partition(": ")
             raise ParameterConfigError(WORLD_TO_PARAM.get(field, field), reason) from None
+        fill_defaults(self, SIM_PARAMS, p, {"crank.centre": self.world.crank_centre,
+                                            "effort_limits": self.world.effort_limits})
         self.mode = p["mode"]
         self.substeps = p["substeps"]
         self.step_ns = int(round(1e9 / p["rate_hz"]))
