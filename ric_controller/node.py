@@ -592,4 +592,6 @@ class ControllerNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_control_node(ControllerNode, contract.CONTROLLER_NODE, argv)
+    return run_control_node(ControllerNode, contract.CONTROLLER_NODE, argv,
+                            lambda: [*shared_params(), *controller_params(4)],
+                            __doc__.split("\n\n")[0])

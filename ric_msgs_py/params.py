@@ -13,6 +13,9 @@ from dataclasses import dataclass, field
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 
+# Type names as ``ros2 param describe`` prints them.
+TYPE_NAMES = {bool: "boolean", int: "integer", float: "double", str: "string",
+              "float[]": "double array"}
 _TYPES = {
     bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
     float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
@@ -79,10 +82,33 @@ class ParamSpec:
             parts.append("[] stands for the default")
         return ", ".join(parts)
 
+    def default_text(self) -> str:
+        """The default as a table shows it."""
+        if self.computed:
+            return self.computed
+        if self.kind == "float[]":
+            return "[" + ", ".join(f"{v:g}" for v in self.default) + "]"
+        if isinstance(self.default, str):
+            return f"`{self.default}`" if self.default else '""'
+        return f"{self.default:g}" if isinstance(self.default, float) else str(self.default)
+
+    def accepts_text(self) -> str:
+        """What the parameter accepts, as a table shows it: the choices, the range or the
+        array's constraints."""
+        if self.choices:
+            return " | ".join(self.choices)
+        if self.kind == "float[]":
+            return self.constraints()
+        if self.low is None and self.high is None:
+            return ""
+        lo = "" if self.low is None else f"{self.low:g}"
+        hi = "" if self.high is None else f"{self.high:g}"
+        return f"[{lo}, {hi}]"
+
     def descriptor(self) -> ParameterDescriptor:
         text = self.description
         if self.computed:
-            text += f" Default: {self.computed}, filled in at start."
+            text += f" Default, computed at start: {self.computed}."
         # Array bounds go in additional_constraints only: ROS's range fields are for scalars
         # (rclpy applies floating_point_range to a double, never to a double array).
         d = ParameterDescriptor(description=text, type=_TYPES[self.kind],
@@ -196,3 +222,32 @@ def fill_defaults(node, specs, values: dict, defaults: dict) -> dict:
             values[spec.name] = value
         node.set_descriptor(spec.name, spec.descriptor())
     return values
+
+
+def usage_text(node: str, summary: str, specs) -> str:
+    """A node's ``--help``: how to start it, what it is, and every parameter (name, type,
+    default, what it accepts, whether it can be changed while running, meaning)."""
+    import textwrap
+
+    specs = list(specs)
+    lines = [
+        f"usage: ric {node.removeprefix('ric_')} [-h] [--ros-args [--params-file FILE] "
+        "[-p NAME:=VALUE] ...]",
+        f"   or: python -m {node} [-h] [--ros-args ...]",
+        "",
+        summary.strip(),
+        "",
+        f"Parameters, from a params file (section {node}: or /**: above ros__parameters:) "
+        "or -p NAME:=VALUE; live: can be changed while running (ros2 param set).",
+        "",
+    ]
+    rows = [("name", "type", "default", "accepts", "live")]
+    rows += [(s.name, TYPE_NAMES[s.kind], s.default_text() if not s.computed else "computed",
+              s.accepts_text(), "no" if s.read_only else "yes") for s in specs]
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    for i, row in enumerate(rows):
+        lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths)) + "  " + row[4])
+        if i:
+            lines += textwrap.wrap(specs[i - 1].descriptor().description, 88,
+                                   initial_indent="    ", subsequent_indent="    ")
+    return "\n".join(lines)

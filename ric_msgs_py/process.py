@@ -158,18 +158,39 @@ def apply_schedule(logger, rt_priority: int = 0, cpu: int = -1) -> None:
         set_realtime_priority(logger, rt_priority)
 
 
-def run_control_node(make_node, name: str, argv=None) -> int:
+def wants_help(argv) -> bool:
+    """Whether ``-h``/``--help`` is among the program's own arguments (``argv[1:]``
+    outside ``--ros-args ... [--]``, which are ROS's)."""
+    ros = False
+    for arg in argv[1:]:
+        if arg == "--ros-args":
+            ros = True
+        elif arg == "--" and ros:
+            ros = False
+        elif not ros and arg in ("-h", "--help"):
+            return True
+    return False
+
+
+def run_control_node(make_node, name: str, argv=None, specs=None, summary: str = "") -> int:
     """Create a node with ``make_node()`` and run it until SIGINT/SIGTERM: the node's
     ``control_turn()`` in the main thread (its control path), an EventsExecutor in a
     second thread for everything else (parameters, services, timers). Executor callbacks
     that change the node's state take ``node.lock``, so a parameter change lands between
     two control steps, never inside one. A :class:`~ric_msgs_py.params.ParameterConfigError`
-    from ``make_node`` ends the process with status 2 and a message naming the parameter."""
+    from ``make_node`` ends the process with status 2 and a message naming the parameter.
+
+    With ``-h``/``--help`` (see :func:`wants_help`) it prints the node's usage, ``summary``
+    and the table of ``specs()`` (its ParamSpecs) and returns 0, starting nothing: no
+    rclpy.init, no node."""
     import threading
 
-    from .params import ParameterConfigError
+    from .params import ParameterConfigError, usage_text
 
     argv = sys.argv if argv is None else argv
+    if wants_help(argv):
+        print(usage_text(name, summary, specs() if specs is not None else ()))
+        return 0
     stop = StopFlag()
     use_project_profile(os.environ)  # also for a node started by hand
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)

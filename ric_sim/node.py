@@ -540,4 +540,5 @@ class SimNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_control_node(SimNode, contract.SIM_NODE, argv)
+    return run_control_node(SimNode, contract.SIM_NODE, argv, lambda: SIM_PARAMS,
+                            __doc__.split("\n\n")[0])
