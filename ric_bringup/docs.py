@@ -19,7 +19,9 @@ def parameter_table() -> str:
         for s in specs:
             desc = s.description.replace("|", "\\|")
             accepts = s.accepts_text().replace("|", "\\|").replace(">=", "≥")
-            default = f"computed at start: {s.computed}" if s.computed else s.default_text()
+            default = (f"computed at start: {s.computed}" if s.computed else
+                       f"`{s.default}`" if isinstance(s.default, str) and s.default else
+                       s.default_text())
             rows.append(f"| {node} | `{s.name}` | {default} | {accepts} | "
                         f"{'no' if s.read_only else 'yes'} | {desc} |")
     return "\n".join(rows)

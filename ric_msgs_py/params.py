@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import re
+import weakref
 from dataclasses import dataclass, field
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -89,7 +90,7 @@ class ParamSpec:
         if self.kind == "float[]":
             return "[" + ", ".join(f"{v:g}" for v in self.default) + "]"
         if isinstance(self.default, str):
-            return f"`{self.default}`" if self.default else '""'
+            return self.default or '""'
         return f"{self.default:g}" if isinstance(self.default, float) else str(self.default)
 
     def accepts_text(self) -> str:
@@ -199,7 +200,50 @@ def declare(node, specs) -> dict:
         if reason:
             raise ParameterConfigError(spec.name, reason)
         values[spec.name] = value
+    _accept_numbers_as_text(node, specs)
     return values
+
+
+# node -> {name: kind} of its double and double-array parameters
+_NUMBER_PARAMS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _accept_numbers_as_text(node, specs) -> None:
+    """A string given for a double or double-array parameter of ``specs`` that reads as
+    numbers becomes them, before rclpy's type check. Why: ``ros2 param set`` and
+    ``ros2 param load`` type a value by its YAML 1.1 text, where ``1e-06`` (how Python
+    writes 0.000001, and so how ``ros2 param load`` re-reads a dump's ``1.0e-06``) is a
+    string, and the parameter would be refused for its type.
+
+    One pre-set callback per node, however often :func:`declare` is called: rclpy joins
+    the lists that several pre-set callbacks return, so a second one would repeat every
+    parameter of the request."""
+    kinds = _NUMBER_PARAMS.get(node)
+    if kinds is None:
+        kinds = _NUMBER_PARAMS[node] = {}
+        node.add_pre_set_parameters_callback(_numbers_from_text(kinds))
+    kinds.update({s.name: s.kind for s in specs if s.kind in (float, "float[]")})
+
+
+def _numbers_from_text(kinds: dict):
+    from rclpy.parameter import Parameter
+
+    def convert(p):
+        text = p.value.strip()
+        try:
+            if kinds[p.name] is float:
+                return Parameter(p.name, Parameter.Type.DOUBLE, float(text))
+            if text.startswith("[") and text.endswith("]") and text[1:-1].strip():
+                return Parameter(p.name, Parameter.Type.DOUBLE_ARRAY,
+                                 [float(v) for v in text[1:-1].split(",")])
+        except ValueError:
+            pass
+        return p  # refused by rclpy for its type, as it was
+
+    def callback(params):
+        return [convert(p) if p.name in kinds and p.type_ == Parameter.Type.STRING else p
+                for p in params]
+    return callback
 
 
 def fill_defaults(node, specs, values: dict, defaults: dict) -> dict:
