@@ -147,7 +147,7 @@ def test_every_parameter_is_described(live, params):
     by_name = {d.name: d for d in descs}
     rng = by_name["force_filter_tau_s"].floating_point_range[0]
     assert (rng.from_value, rng.to_value) == (0.0, 10.0)
-    assert "conventional" in by_name["mode"].description
+    assert "conventional" in by_name["mode"].additional_constraints
 
 
 @pytest.mark.parametrize("name,bad,why", [

@@ -298,7 +298,7 @@ def test_run_with_a_dumped_config_reports_what_the_node_ran(tool, tmp_path):
 @pytest.mark.parametrize("argv", [
     [sys.executable, "-m", "ric_controller", "--help"],
     [sys.executable, "-m", "ric_bringup.cli", "controller", "--help"],
-    [sys.executable, "-m", "ric_bringup.cli", "sim", "-h", "--ros-args", "-p", "rate_hz:=50.0"],
+    [sys.executable, "-m", "ric_bringup.cli", "sim", "-h", "--ros-args", "-p", "rate_hz:=500.0"],
 ], ids=["python -m ric_controller", "ric controller", "ric sim"])
 def test_help_prints_the_parameter_table_and_starts_nothing(ros_context, argv):
     name = contract.SIM_NODE if "sim" in argv else contract.CONTROLLER_NODE
