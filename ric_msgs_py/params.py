@@ -264,7 +264,8 @@ def fill_defaults(node, specs, values: dict, defaults: dict) -> dict:
             if not result.successful:
                 raise ParameterConfigError(spec.name, result.reason)
             values[spec.name] = value
-        node.set_descriptor(spec.name, spec.descriptor())
+        if spec.read_only:  # the one difference from the descriptor declared
+            node.set_descriptor(spec.name, spec.descriptor())
     return values
 
 
