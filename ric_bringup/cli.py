@@ -313,11 +313,13 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
     sw.set_defaults(func=_sweep)
     s = sub.add_parser("sim", help="run the simulator node alone (arguments after 'sim' "
-                                   "go to the node, e.g. --ros-args --params-file F)",
+                                   "go to the node, e.g. --ros-args --params-file F; "
+                                   "--help: its parameters)",
                        add_help=False)
     s.set_defaults(func=None)
     c = sub.add_parser("controller", help="run the controller node alone (arguments after "
-                                          "'controller' go to the node)", add_help=False)
+                                          "'controller' go to the node; --help: its "
+                                          "parameters)", add_help=False)
     c.set_defaults(func=None)
     return p
 

@@ -17,6 +17,7 @@ reads the same YAML as the tool does. What is relied on, from ros2cli's jazzy br
   first floating_point_range or integer_range, and ``additional_constraints``.
 """
 
+import signal
 import subprocess
 import sys
 import time
@@ -75,10 +76,10 @@ class Tool:
         finally:
             self.node.destroy_client(client)
 
-    def dump(self, target: str) -> tuple[str, dict]:
+    def dump(self, target: str, timeout: float = 10.0) -> tuple[str, dict]:
         """``ros2 param dump /target``'s output, and {name: value}."""
         names = sorted(self.call(target, ListParameters, "list_parameters",
-                                 ListParameters.Request()).result.names)
+                                 ListParameters.Request(), timeout).result.names)
         response = self.call(target, GetParameters, "get_parameters",
                              GetParameters.Request(names=names))
         assert len(response.values) == len(names), \
@@ -170,6 +171,33 @@ def test_dump_holds_every_value_and_loads_back_both_ways(tool, tmp_path, name):
                            parameters=[p for p in loaded if p.name not in read_only]))
     assert result.result.successful, result.result.reason
     assert tool.dump(name)[1] == values
+
+
+def test_a_node_process_started_with_a_dump_has_its_values(tool, tmp_path):
+    # as a user starts it: python -m ric_controller --ros-args --params-file DUMP
+    node = tool.start(contract.CONTROLLER_NODE, parameter_overrides=[
+        Parameter("mode", value="consistent"), Parameter("q_d_deg", value=[85.0, 30.0,
+                                                                           -110.0, -40.0])])
+    text, values = tool.dump(contract.CONTROLLER_NODE)
+    tool.stop(node)
+    path = tmp_path / "dump.yaml"
+    path.write_text(text)
+    log = tmp_path / "ric_controller.log"
+    with open(log, "w") as f:
+        proc = subprocess.Popen([sys.executable, "-m", "ric_controller", "--ros-args",
+                                 "--params-file", str(path)], cwd=ROOT,
+                                stdout=f, stderr=subprocess.STDOUT)
+    try:
+        # a generous wait for the process to come up (imports, model), not a speed limit
+        assert tool.dump(contract.CONTROLLER_NODE, timeout=60.0)[1] == values
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, log.read_text()
 
 
 def test_set_takes_numbers_that_yaml_reads_as_text(tool):
