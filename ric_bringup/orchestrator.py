@@ -78,7 +78,7 @@ def _sections(cfg: dict) -> list[tuple[str, dict]]:
     def walk(prefix: str, d: dict) -> None:
         for k, v in d.items():
             if str(k).startswith(PARAMS_KEY):
-                found.setdefault(prefix, {}).update(v or {})
+                found.setdefault(prefix, {}).update(v if isinstance(v, dict) else {})
             elif isinstance(v, dict):
                 walk(f"{prefix}/{k}" if prefix else str(k), v)
 
