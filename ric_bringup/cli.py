@@ -321,6 +321,10 @@ def build_parser() -> argparse.ArgumentParser:
                                           "'controller' go to the node; --help: its "
                                           "parameters)", add_help=False)
     c.set_defaults(func=None)
+    st = sub.add_parser("study", help="a table of runs over grids and random samples of node "
+                                      "parameters, on local processes or Ray (ric study --help)",
+                        add_help=False)
+    st.set_defaults(func=None)
     return p
 
 
@@ -334,6 +338,10 @@ def main(argv: list[str] | None = None) -> int:
         from ric_controller.node import main as controller_main
 
         return controller_main(["ric_controller", *argv[1:]])
+    if argv and argv[0] == "study":  # its own options (ric study --help)
+        from .study import main as study_main
+
+        return study_main(argv[1:])
     args = build_parser().parse_args(argv)
     return args.func(args)
 
