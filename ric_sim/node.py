@@ -184,6 +184,7 @@ class SimNode(Node):
         self.missed_deadlines = 0
         self.watchdog_trips = 0
         self.watchdog_active = False
+        self.watchdog_steps = 0  # realtime steps with zero torque from the watchdog
         self._answer = None  # lockstep: efforts answering state k
         self._last_valid = np.zeros(self.world.m)
         self._newest = None  # realtime: (stamp_ns, efforts)
@@ -205,6 +206,7 @@ class SimNode(Node):
         self.period_s = 1.0 / p["rate_hz"]
         self._next_tick = None  # realtime: wall-clock time of the next step
         self._answered = True  # realtime: the current state's command has come
+        self._stamp_before_reset = -1  # the last state's stamp before the last ~/reset
         self._report = DiagnosticsReport(f"{contract.SIM_NODE}: loop", "pybullet")
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
@@ -285,6 +287,11 @@ class SimNode(Node):
             self.rejected.add(exc.kind, str(exc))
             return
         if stamp > self.stamp_ns:
+            if stamp <= self._stamp_before_reset:
+                # the answer to a state from before the last ~/reset, in flight when it
+                # came: not applied, and no fault of the sender's
+                self.stale_commands += 1
+                return
             self.rejected.add("future_stamp", f"stamp {stamp} ns is ahead of the simulation "
                                          f"({self.stamp_ns} ns)")
             return
@@ -321,23 +328,13 @@ class SimNode(Node):
         """Wait for commands (at most ``max_wait_s``, less when a realtime step is due),
         handle every one that came, and step when it is time."""
         if self.mode == "realtime":
-            now = time.monotonic()
-            if not self.started or self.finished:
-                self._next_tick = None
-                if not self.started:
-                    with self.lock:
-                        self._hold()
-            elif self._next_tick is None:
-                self._next_tick = now
-            if self._next_tick is not None:
-                if now >= self._next_tick:
-                    with self.lock:
-                        # a command that came while this thread was busy made its deadline
-                        while (msg := self.inputs.take(0)) is not None:
-                            self._on_command(msg)
-                        self._realtime_tick(now)
-                    return
-                max_wait_s = min(max_wait_s, self._next_tick - now)
+            # What the executor thread changes (started, the schedule, the step: ~/start,
+            # ~/reset, stop_at_s) is read under the lock; the wait is outside it.
+            with self.lock:
+                due_in = self._realtime_turn()
+            if due_in is None:
+                return
+            max_wait_s = min(max_wait_s, due_in)
         # One command per turn: if more are queued, the next wait returns at once (in
         # lockstep one command comes per step, and a take that finds nothing costs as
         # much as one that finds a message).
@@ -349,6 +346,25 @@ class SimNode(Node):
         if self.mode == "lockstep":
             with self.lock:
                 self.lockstep_poll()
+
+    def _realtime_turn(self) -> float | None:
+        """Realtime, under ``self.lock``: step if a tick is due (None), else the time until
+        the next tick [s] (inf: none scheduled: not started, or finished)."""
+        now = time.monotonic()
+        if not self.started or self.finished:
+            self._next_tick = None
+            if not self.started:
+                self._hold()
+            return math.inf
+        if self._next_tick is None:  # the first tick, or the first after a reset
+            self._next_tick = now
+        if now < self._next_tick:
+            return self._next_tick - now
+        # a command that came while this thread was busy made its deadline
+        while (msg := self.inputs.take(0)) is not None:
+            self._on_command(msg)
+        self._realtime_tick(now)
+        return None
 
     # -- stepping ----------------------------------------------------------------------
     def _hold(self) -> None:
@@ -434,6 +450,7 @@ class SimNode(Node):
             if not self.watchdog_active:
                 self.watchdog_trips += 1
             self.watchdog_active = True
+            self.watchdog_steps += 1
             self.get_logger().warning(
                 f"newest command answers t = {self._newest[0] * 1e-9:.3f} s, older than the "
                 f"{self.params['watchdog_s']} s watchdog: applying zero torque",
@@ -442,6 +459,7 @@ class SimNode(Node):
         self._advance(tau)
 
     def _on_reset(self, request, response):
+        self._stamp_before_reset = self.stamp_ns
         self.world.reset()
         self.k = 0
         self._answer, self._newest, self._engaged = None, None, False
