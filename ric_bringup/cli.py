@@ -122,7 +122,7 @@ def _low_latency_note(r: dict) -> None:
 
 
 def _run(args) -> int:
-    from .orchestrator import Interrupted, RunError, format_summary, run
+    from .orchestrator import HEALTH_LIMITS, Interrupted, RunError, format_summary, run
 
     tty = sys.stdout.isatty()
 
@@ -140,10 +140,13 @@ def _run(args) -> int:
             print(f"note: CPUs may enter deep idle states during the run "
                   f"({system.low_latency.reason}); the loop runs slower", flush=True)
 
+    limits = {name: getattr(args, name) for name in HEALTH_LIMITS
+              if getattr(args, name) is not None}
     try:
         m = run(config=args.config, mode=args.mode, lockstep=not args.realtime,
                 duration=args.duration, out=args.out, domain_id=args.domain_id,
-                progress=progress, on_ready=ready, low_latency=not args.no_low_latency)
+                progress=progress, on_ready=ready, low_latency=not args.no_low_latency,
+                limits=limits)
     except Interrupted as exc:
         print(f"\nric run: {exc}; nodes stopped", file=sys.stderr)
         _partial_metrics(args.out)
@@ -162,6 +165,10 @@ def _run(args) -> int:
 
         for path in plot_run(m["out"]):
             print(f"figure: {path}")
+    if not m["healthy"]:
+        print("ric run: the run was not healthy: " + "; ".join(m["health_problems"]),
+              file=sys.stderr)
+        return 3
     return 0
 
 
@@ -285,6 +292,22 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-low-latency", action="store_true",
                    help="let the CPUs enter deep idle states during the run (by default the "
                         "run holds /dev/cpu_dma_latency at 0 where it may)")
+    h = r.add_argument_group(
+        "run health", "limits past which the run counts as not healthy and ric run exits "
+        "3 naming each; shares are of the run's steps (defaults per simulation mode: "
+        "lockstep / realtime)")
+    from .orchestrator import HEALTH_LIMITS
+
+    what = {"max_missed_deadline_share": "steps whose command missed its deadline",
+            "max_watchdog_share": "steps braked with zero torque by the watchdog",
+            "max_skipped_state_share": "states the controller skipped as late",
+            "min_answered_state_share": "states answered by a command (of those recorded)",
+            "max_rejected_input_share": "inputs either node refused, per step",
+            "min_realtime_factor": "simulated / wall time"}
+    for name, by_mode in HEALTH_LIMITS.items():
+        h.add_argument("--" + name.replace("_", "-"), dest=name, type=float, metavar="X",
+                       help=f"{what[name]} (default {by_mode['lockstep']:g} / "
+                            f"{by_mode['realtime']:g})")
     r.set_defaults(func=_run)
     mt = sub.add_parser("metrics", help="compute a run's metrics from its recording alone")
     mt.add_argument("recording", help="a run.mcap")

@@ -259,11 +259,97 @@ class System:
             (self.out / "exit_codes.json").write_text(json.dumps(self.exit_codes))
 
 
+# What a healthy run stays within, per simulation mode: {limit: {sim mode: value}}.
+# Shares are of the run's steps. Lockstep misses no deadline: a missed one applied the
+# fallback, and the run is no longer the deterministic one. Realtime at 1 kHz misses 1-2 %
+# of its deadlines on this 2-core machine at rest (README, Benchmark) and up to ~22 % with
+# five test suites beside it; a broken run (a controller that answers nothing, or hangs)
+# misses more and is braked by the watchdog.
+HEALTH_LIMITS = {
+    "max_missed_deadline_share": {"lockstep": 0.0, "realtime": 0.30},
+    "max_watchdog_share": {"lockstep": 0.0, "realtime": 0.01},
+    "max_skipped_state_share": {"lockstep": 0.10, "realtime": 0.30},
+    "min_answered_state_share": {"lockstep": 0.90, "realtime": 0.50},
+    "max_rejected_input_share": {"lockstep": 0.01, "realtime": 0.01},
+    "min_realtime_factor": {"lockstep": 0.0, "realtime": 0.5},
+}
+
+
+def health_limits(sim_mode: str, overrides: dict | None = None) -> dict:
+    """The limits a run in ``sim_mode`` is held to: :data:`HEALTH_LIMITS`, with
+    ``overrides`` ({limit: value}) in place of the defaults."""
+    unknown = set(overrides or {}) - set(HEALTH_LIMITS)
+    if unknown:
+        raise ValueError(f"unknown health limits {sorted(unknown)}; known: "
+                         f"{sorted(HEALTH_LIMITS)}")
+    return {name: float((overrides or {}).get(name, by_mode[sim_mode]))
+            for name, by_mode in HEALTH_LIMITS.items()}
+
+
+def run_health(m: dict, diagnostics: dict, limits: dict) -> tuple[dict, list[str]]:
+    """The run's health signals, from its metrics ``m`` and the nodes' last
+    ``diagnostics`` ({status name: {key: value}}), and every limit they break (text naming
+    the cause, the count and the limit); no problem: a healthy run."""
+    def diag(node, key):
+        try:
+            return int(float(diagnostics.get(f"{node}: loop", {}).get(key, 0)))
+        except ValueError:
+            return 0
+
+    import ric_msgs_py as contract
+
+    steps = max(m["steps"], 1)
+    counts = {
+        "missed_deadlines": diag(contract.SIM_NODE, "missed_deadlines"),
+        "watchdog_steps": diag(contract.SIM_NODE, "watchdog_steps"),
+        "skipped_states": diag(contract.CONTROLLER_NODE, "skipped_late_states"),
+        "answered_states": m["samples"].get("commands", 0),
+        "rejected_inputs": m["rejected_inputs"],
+        "non_finite_torques": diag(contract.CONTROLLER_NODE, "non_finite_torques"),
+    }
+    states = max(m["samples"].get("states", 0), 1)
+    signals = {
+        **counts, "steps": m["steps"],
+        "missed_deadline_share": counts["missed_deadlines"] / steps,
+        "watchdog_share": counts["watchdog_steps"] / steps,
+        "skipped_state_share": counts["skipped_states"] / steps,
+        "answered_state_share": counts["answered_states"] / states,
+        "rejected_input_share": counts["rejected_inputs"] / steps,
+        "realtime_factor": m["realtime_factor"],
+    }
+    problems = []
+
+    def share(what, count, of, value, limit, most=True):
+        if (value > limit) if most else (value < limit):
+            problems.append(f"{what}: {count} of {of} ({100 * value:.1f} %), "
+                            f"{'at most' if most else 'at least'} {100 * limit:g} %")
+
+    share("missed deadlines", counts["missed_deadlines"], f"{m['steps']} steps",
+          signals["missed_deadline_share"], limits["max_missed_deadline_share"])
+    share("watchdog (zero torque)", counts["watchdog_steps"], f"{m['steps']} steps",
+          signals["watchdog_share"], limits["max_watchdog_share"])
+    share("states skipped by the controller", counts["skipped_states"],
+          f"{m['steps']} steps", signals["skipped_state_share"],
+          limits["max_skipped_state_share"])
+    share("states answered", counts["answered_states"], f"{states} states",
+          signals["answered_state_share"], limits["min_answered_state_share"], most=False)
+    share("rejected inputs", counts["rejected_inputs"], f"{m['steps']} steps",
+          signals["rejected_input_share"], limits["max_rejected_input_share"])
+    if counts["non_finite_torques"] or not m["finite"]:
+        problems.append(f"non-finite values: {counts['non_finite_torques']} torques not "
+                        f"sent, {'finite' if m['finite'] else 'NaN or inf in'} the recorded "
+                        "state and effort")
+    if not m["realtime_factor"] >= limits["min_realtime_factor"]:
+        problems.append(f"realtime factor {m['realtime_factor']:.2f}, at least "
+                        f"{limits['min_realtime_factor']:g}")
+    return signals, problems
+
+
 def run(config: str | Path | None = None, mode: str | None = None, lockstep: bool = True,
         duration: float | None = None, out: str | Path | None = None,
         params: dict | None = None, domain_id: int | None = None, progress=None,
         ready_timeout: float = READY_TIMEOUT_S, on_ready=None,
-        low_latency: bool = True) -> dict:
+        low_latency: bool = True, limits: dict | None = None) -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
     Args:
@@ -278,11 +364,15 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         on_ready: callable(system) called once the nodes are up, before t = 0.
         low_latency: keep the CPUs out of deep idle states during the run (see
             :mod:`ric_bringup.lowlatency`; ``metrics["low_latency_idle"]`` says if it took).
+        limits: health limits in place of :data:`HEALTH_LIMITS`' defaults ({limit:
+            value}); ``metrics["healthy"]`` is False, and ``metrics["health_problems"]``
+            names each, when the run breaks one.
     Raises:
         NodeCrashed: a node exited during the run (the other one is stopped first).
         Interrupted: SIGINT/SIGTERM arrived (the nodes are stopped first).
         RunError: the nodes did not come up.
     """
+    limits = health_limits("lockstep" if lockstep else "realtime", limits)
     cfg = prepare_config(config, mode, lockstep, params)
     ctl = node_params(cfg, "ric_controller")
     mode = ctl.get("mode", "ric")
@@ -326,6 +416,10 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     metrics["domain_id"] = system.domain_id
     metrics["out"] = str(out)
     metrics["recording_bytes"] = system.recording.stat().st_size
+    signals, problems = run_health(metrics, system.monitor.diagnostics, limits)
+    metrics["health"] = {"signals": signals, "limits": limits}
+    metrics["healthy"] = not problems
+    metrics["health_problems"] = problems
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
 
@@ -365,4 +459,7 @@ def format_summary(m: dict) -> str:
         f"(x{m['realtime_factor']:.2f} real time); latency p50 "
         f"{m['control_latency_us']['p50']:.0f} us, p99 {m['control_latency_us']['p99']:.0f} us",
     ]
+    if "healthy" in m:
+        lines.append("run healthy" if m["healthy"] else
+                     "RUN NOT HEALTHY: " + "; ".join(m["health_problems"]))
     return "\n".join(lines)

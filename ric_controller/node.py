@@ -254,6 +254,14 @@ class ControllerNode(Node):
         candidate = dict(self.params)
         for prm in params:
             if prm.name == "use_sim_time":
+                if prm.value != self.get_parameter("use_sim_time").value:
+                    # The law's time and the lag check run on /clock: on the wall clock
+                    # every state would look old and be skipped, and the arm left to the
+                    # simulator's watchdog.
+                    return SetParametersResult(
+                        successful=False, reason="use_sim_time: the time source cannot "
+                        "change while the controller runs (its states are stamped in "
+                        "simulation time); set it at start-up")
                 continue
             if prm.name not in self.specs:
                 if prm.name in candidate:  # shared, read-only by descriptor

@@ -41,7 +41,8 @@ from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
 from ric_msgs_py import cdr
-from ric_msgs_py.diagnostics import OK, WARN, DiagnosticsReport
+from ric_msgs_py import diagnostics as diag
+from ric_msgs_py.diagnostics import ERROR, OK, DiagnosticsReport, Verdict, Window
 from ric_msgs_py.fastnp import any_true
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
@@ -208,6 +209,7 @@ class SimNode(Node):
         self._answered = True  # realtime: the current state's command has come
         self._stamp_before_reset = -1  # the last state's stamp before the last ~/reset
         self._report = DiagnosticsReport(f"{contract.SIM_NODE}: loop", "pybullet")
+        self._window = Window()  # the reports' counts, for the rates of their level
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
             f"{self.mode} at {p['rate_hz']:g} Hz x {self.substeps} substeps, crank centre "
@@ -481,50 +483,109 @@ class SimNode(Node):
         """State-to-command latencies [µs] of the last LATENCY_WINDOW commands."""
         return self._latency[:min(self.latency_samples, LATENCY_WINDOW)].copy()
 
-    def diagnostics_values(self, lat: np.ndarray | None = None) -> dict:
-        """What /diagnostics reports but the rejection counts; ``lat``:
-        :meth:`latency_us`, taken by the caller."""
+    def _snapshot(self) -> dict:
+        """What a report reads of the control path's state, at one instant: taken under
+        ``self.lock`` (plain reads, a few microseconds), formatted outside it."""
+        return {
+            "steps": self.k, "stamp_ns": self.stamp_ns, "achieved_rate": self.achieved_rate,
+            "run_started": self._run_started, "run_wall": self._run_wall,
+            "missed_deadlines": self.missed_deadlines, "missed_ticks": self.missed_ticks,
+            "stale_commands": self.stale_commands, "clamped_commands": self.clamped_commands,
+            "watchdog_active": self.watchdog_active, "watchdog_trips": self.watchdog_trips,
+            "watchdog_steps": self.watchdog_steps, "latency_max_us": self.latency_max_us,
+            "latency_samples": self.latency_samples, "finished": self.finished,
+            "started": self.started, "engaged": self._engaged,
+        }
+
+    def diagnostics_values(self, lat: np.ndarray | None = None,
+                           snap: dict | None = None) -> dict:
+        """What /diagnostics reports but the rejection counts and the window's rates;
+        ``lat``: :meth:`latency_us` and ``snap``: :meth:`_snapshot`, taken by the caller
+        under the lock (None: taken here)."""
         lat = self.latency_us() if lat is None else lat
+        s = self._snapshot() if snap is None else snap
         # NaN with no sample yet, computed all the same: the start-up report runs
         # np.percentile's code for the first time (ten times slower than later) before
         # the loop instead of in it. One call for both: each sorts a copy of the window.
         p50, p99 = np.percentile(lat if lat.size else np.full(1, np.nan), [50, 99])
+        run_wall = s["run_wall"]
         return {
-            "mode": self.mode, "steps": self.k, "sim_time_s": f"{self.stamp_ns * 1e-9:.6f}",
-            "achieved_rate_hz": f"{self.achieved_rate:.1f}",
+            "mode": self.mode, "steps": s["steps"], "sim_time_s": f"{s['stamp_ns'] * 1e-9:.6f}",
+            "achieved_rate_hz": f"{s['achieved_rate']:.1f}",
             # first step to stop_at_s: the run's own pace, free of start-up and the 1 Hz
             # sampling of these diagnostics
-            "run_wall_s": "" if self._run_wall is None else f"{self._run_wall[0]:.6f}",
-            "run_steps": "" if self._run_wall is None else self._run_wall[1],
-            "missed_deadlines": self.missed_deadlines, "missed_ticks": self.missed_ticks,
-            "stale_commands": self.stale_commands, "clamped_commands": self.clamped_commands,
-            "watchdog_active": self.watchdog_active, "watchdog_trips": self.watchdog_trips,
+            "run_wall_s": "" if run_wall is None else f"{run_wall[0]:.6f}",
+            "run_steps": "" if run_wall is None else run_wall[1],
+            "missed_deadlines": s["missed_deadlines"], "missed_ticks": s["missed_ticks"],
+            "stale_commands": s["stale_commands"], "clamped_commands": s["clamped_commands"],
+            "watchdog_active": s["watchdog_active"], "watchdog_trips": s["watchdog_trips"],
+            "watchdog_steps": s["watchdog_steps"],
             "latency_us_p50": f"{p50:.1f}", "latency_us_p99": f"{p99:.1f}",
-            "latency_us_max": f"{self.latency_max_us:.1f}",
-            "latency_samples": self.latency_samples,
+            "latency_us_max": f"{s['latency_max_us']:.1f}",
+            "latency_samples": s["latency_samples"],
         }
 
+    def _verdict(self, s: dict, rejected: int, now: float) -> tuple[int, str, dict]:
+        """Level, message and the window's rates of a report (see
+        :mod:`ric_msgs_py.diagnostics` for the window and its thresholds)."""
+        span, (steps, missed, watchdog, rej) = self._window.update(
+            now, (s["steps"], s["missed_deadlines"], s["watchdog_steps"], rejected))
+        v = Verdict()
+        rates = dict.fromkeys(("rejected_per_s", "missed_deadline_share", "watchdog_share",
+                               "rate_fraction"), "")
+        rates["window_s"] = f"{span:.1f}"
+        if s["watchdog_active"]:
+            v.add(ERROR, "watchdog: stale commands, zero torque")
+        if span > 0:
+            per_step = 1.0 / max(steps, 1)
+            rates.update(rejected_per_s=f"{rej / span:.1f}",
+                         missed_deadline_share=f"{missed * per_step:.3f}",
+                         watchdog_share=f"{watchdog * per_step:.3f}")
+            v.check(rej / span, diag.REJECTED_PER_S,
+                    f"{rej / span:.1f} rejected commands/s over {span:.0f} s")
+            v.check(missed * per_step, diag.MISSED_DEADLINE_SHARE,
+                    f"missed deadlines: {100 * missed * per_step:.1f} % of the steps of "
+                    f"{span:.0f} s")
+            if not s["watchdog_active"]:
+                v.check(watchdog * per_step, diag.WATCHDOG_SHARE,
+                        f"watchdog braked {100 * watchdog * per_step:.1f} % of the steps "
+                        f"of {span:.0f} s")
+            # realtime, stepping throughout the window: its rate against the configured
+            started = s["run_started"]
+            if (self.mode == "realtime" and not s["finished"] and started is not None
+                    and started[0] <= now - span):
+                fraction = steps / span * self.period_s
+                rates["rate_fraction"] = f"{fraction:.3f}"
+                v.check(fraction, diag.RATE_FRACTION,
+                        f"{steps / span:.0f} steps/s of {1 / self.period_s:g} configured",
+                        below=True)
+        if v.problems:
+            return v.level, v.message(""), rates
+        if s["finished"]:
+            message = f"finished at t = {s['stamp_ns'] * 1e-9:.3f} s"
+        elif not s["started"]:
+            message = "holding at t = 0 until ~/start"
+        elif self.mode == "lockstep" and not s["engaged"]:
+            message = "waiting for a controller"
+        else:
+            message = "running"
+        return OK, message, rates
+
     def _publish_diagnostics(self) -> None:
-        # Only the copy under the lock: the percentiles are computed while the control
+        # Only the copies under the lock: the percentiles are computed while the control
         # path goes on.
         with self.lock:
             lat = self.latency_us()
             rejected = Counter(self.rejected)
-        values = self.diagnostics_values(lat)
-        values.update({"rejected_commands": sum(rejected.values()),
-                       **{f"rejected_{k}": v for k, v in sorted(rejected.items())}})
-        level = OK
-        message = "running"
-        if self.watchdog_active:
-            level, message = WARN, "watchdog: stale commands, zero torque"
-        elif self.finished:
-            message = f"finished at t = {self.stamp_ns * 1e-9:.3f} s"
-        elif not self.started:
-            message = "holding at t = 0 until ~/start"
-        elif self.mode == "lockstep" and not self._engaged:
-            message = "waiting for a controller"
+            snap = self._snapshot()
+        now = time.monotonic()
+        values = self.diagnostics_values(lat, snap)
+        total = sum(rejected.values())
+        level, message, rates = self._verdict(snap, total, now)
+        values.update({"rejected_commands": total,
+                       **{f"rejected_{k}": v for k, v in sorted(rejected.items())}, **rates})
         self.pub_diag.publish(self._report.fill(level, message, values,
-                                                contract.ns_to_stamp(self.stamp_ns)))
+                                                contract.ns_to_stamp(snap["stamp_ns"])))
 
     def timing(self) -> dict:
         """What ``timing_log`` holds, oldest first: ``sent_s`` (n,) when each answered
