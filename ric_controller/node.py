@@ -38,7 +38,8 @@ from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
 from ric_msgs_py import cdr
-from ric_msgs_py.diagnostics import OK, WARN, DiagnosticsReport
+from ric_msgs_py import diagnostics as diag
+from ric_msgs_py.diagnostics import WARN, DiagnosticsReport, Verdict, Window
 from ric_msgs_py.fastnp import all_true, any_true
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
@@ -216,6 +217,7 @@ class ControllerNode(Node):
         self._part_names = [f"{part}.{j}" for part in TORQUE_PARTS for j in self.arm_joints]
         self._cmd_writer = cdr.JointStateWriter(self.arm_joints, counts=(0, 0, m))
         self._report = DiagnosticsReport(f"{contract.CONTROLLER_NODE}: loop", "ric")
+        self._window = Window()  # the reports' counts, for the rates of their level
         self.get_logger().info(
             f"mode {self.gains.mode}, crank centre {np.round(centre, 4).tolist()} m, "
             f"radius {radius} m, turn of {self.params['trajectory.t_f']} s from "
@@ -551,43 +553,71 @@ class ControllerNode(Node):
 
     # -- diagnostics -------------------------------------------------------------------
     def diagnostics_values(self) -> dict:
-        """What /diagnostics reports. Only the copies of what the control path changes in
-        place are taken under the lock; the percentiles are computed while it goes on."""
+        """What /diagnostics reports but the window's rates. What the control path changes
+        is read under the lock at one instant (plain reads and one copy of the compute
+        times); the percentiles are computed while it goes on."""
         with self.lock:
             us = self._compute_us[:min(self._compute_n, COMPUTE_WINDOW)].copy()
             rejected = dict(self.rejected)
+            steps, skipped = self.steps, self.skipped_late_states
+            non_finite, clamped = self.non_finite_torques, self.clamped_torques
+            rate_limited, last_valid = self.rate_limited_torques, self._last_valid_wall
+            mode, blending = self.gains.mode, self.blend is not None
+            timeout = self.params["input_timeout_s"]
         # also with no step yet (0.0): the start-up report runs np.percentile's code for
         # the first time, ten times slower than later, before the loop instead of in it
         p50, p99 = np.percentile(us if us.size else np.zeros(1), [50, 99])
-        stale = time.monotonic() - self._last_valid_wall
+        stale = time.monotonic() - last_valid
         return {
-            "mode": self.gains.mode, "steps": self.steps,
+            "mode": mode, "steps": steps,
             "achieved_rate_hz": f"{self.achieved_rate:.1f}",
             "compute_us_p50": f"{p50:.1f}", "compute_us_p99": f"{p99:.1f}",
             "rejected_inputs": sum(rejected.values()),
             **{f"rejected_{k}": v for k, v in sorted(rejected.items())},
-            "skipped_late_states": self.skipped_late_states,
-            "non_finite_torques": self.non_finite_torques,
-            "clamped_torques": self.clamped_torques,
-            "rate_limited_torques": self.rate_limited_torques,
+            "skipped_late_states": skipped,
+            "non_finite_torques": non_finite,
+            "clamped_torques": clamped,
+            "rate_limited_torques": rate_limited,
             "state_age_s": f"{stale:.3f}",
-            "stale_state": stale > self.params["input_timeout_s"],
-            "blending": self.blend is not None,
+            "stale_state": stale > timeout,
+            "blending": blending,
         }
+
+    def _verdict(self, values: dict, now: float) -> tuple[int, str, dict]:
+        """Level, message and the window's rates of a report (see
+        :mod:`ric_msgs_py.diagnostics` for the window and its thresholds)."""
+        span, (steps, skipped, rejected, non_finite) = self._window.update(now, (
+            values["steps"], values["skipped_late_states"], values["rejected_inputs"],
+            values["non_finite_torques"]))
+        v = Verdict()
+        rates = dict.fromkeys(("rejected_per_s", "skipped_state_share"), "")
+        rates["window_s"] = f"{span:.1f}"
+        if values["stale_state"]:
+            v.add(WARN, f"no valid state for {values['state_age_s']} s: sending nothing "
+                        "(the simulator's watchdog brakes the arm)")
+        if span > 0:
+            share = skipped / max(steps + skipped, 1)
+            rates.update(rejected_per_s=f"{rejected / span:.1f}",
+                         skipped_state_share=f"{share:.3f}")
+            v.check(rejected / span, diag.REJECTED_PER_S,
+                    f"{rejected / span:.1f} rejected inputs/s over {span:.0f} s")
+            v.check(share, diag.SKIPPED_STATE_SHARE,
+                    f"skipped {100 * share:.1f} % of the states of {span:.0f} s as late")
+            v.check(non_finite / span, diag.NON_FINITE_PER_S,
+                    f"{non_finite} non-finite torques (not sent) in {span:.0f} s")
+        return v.level, v.message("running"), rates
 
     def _publish_diagnostics(self) -> None:
         # Not under the lock as a whole (diagnostics_values takes it for its copies): on
         # cold caches a report takes up to a millisecond, longer than a control step.
         now = time.monotonic()
-        t0, n0 = self._rate_window
-        self.achieved_rate = (self.steps - n0) / max(now - t0, 1e-9)
-        self._rate_window = (now, self.steps)
         values = self.diagnostics_values()
-        level, message = OK, "running"
-        if values["stale_state"]:
-            level = WARN
-            message = (f"no valid state for {values['state_age_s']} s: sending nothing "
-                       "(the simulator's watchdog brakes the arm)")
+        t0, n0 = self._rate_window
+        self.achieved_rate = (values["steps"] - n0) / max(now - t0, 1e-9)
+        self._rate_window = (now, values["steps"])
+        values["achieved_rate_hz"] = f"{self.achieved_rate:.1f}"
+        level, message, rates = self._verdict(values, now)
+        values.update(rates)
         self.pub_diag.publish(self._report.fill(level, message, values,
                                                 self.get_clock().now().to_msg()))
 
