@@ -119,16 +119,17 @@ def pause_controller(run, wall_s):
         os.kill(ctl, signal.SIGCONT)
 
 
-def test_realtime_run_refuses_a_new_time_source_and_exits_0(tmp_path):
+def test_realtime_run_refuses_a_new_time_source_and_keeps_answering(tmp_path):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
     import ric_msgs_py as contract
+    from ric_bringup.plots import load_run
 
     # 500 Hz: a rate this 2-core machine holds in realtime while other tests run
-    r = RicRun(tmp_path, "--realtime", "--duration", "4",
+    r = RicRun(tmp_path, "--realtime", "--duration", "3",
                "--config", str(config_file(tmp_path, rate_hz=500.0)))
     try:
         domain = int(r.wait_line(r"ROS domain (\d+)").group(1))
@@ -145,6 +146,7 @@ def test_realtime_run_refuses_a_new_time_source_and_exits_0(tmp_path):
             future = client.set_parameters([Parameter("use_sim_time", value=False)])
             executor.spin_until_future_complete(future, timeout_sec=10.0)
             result = future.result().results[0]
+            refused_at = float(r.wait_line(r"t = +([0-9.]+) s").group(1))
             assert not result.successful
             assert "use_sim_time" in result.reason and "cannot change" in result.reason
             future = client.get_parameters(["use_sim_time"])
@@ -157,12 +159,27 @@ def test_realtime_run_refuses_a_new_time_source_and_exits_0(tmp_path):
         code, out, err = r.finish()
     finally:
         r.kill()
+    assert code in (0, 3), (code, err)  # completed (healthy or not: the wall clock's say)
+    # still on simulation time: states after the refusal answered (none if accepted)
+    cmd_t = load_run(r.out / "run.mcap")["series"]["cmd_t"]
+    assert (cmd_t > refused_at + 0.5).sum() > 100, cmd_t[-5:]
     m = r.metrics()
-    assert code == 0, (out, err, m["health_problems"])
+    assert m["health"]["limits"] == health_limits("realtime")
+    assert m["healthy"] == (code == 0) and m["healthy"] == (not m["health_problems"])
+
+
+def test_normal_lockstep_run_is_healthy_and_exits_0(tmp_path):
+    r = RicRun(tmp_path, "--lockstep", "--duration", "1")
+    try:
+        code, out, err = r.finish()
+    finally:
+        r.kill()
+    m = r.metrics()
+    assert code == 0, (out, err)
     assert "run healthy" in out
     assert m["healthy"] and m["health_problems"] == []
-    assert m["health"]["limits"] == health_limits("realtime")
-    assert m["health"]["signals"]["watchdog_steps"] == 0
+    assert m["health"]["signals"]["missed_deadlines"] == 0
+    assert m["health"]["signals"]["answered_state_share"] == 1.0
 
 
 def test_realtime_run_with_a_hung_controller_exits_non_zero_naming_the_watchdog(tmp_path):
