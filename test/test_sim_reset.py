@@ -144,13 +144,21 @@ def test_reset_after_reset_through_the_service_in_a_realtime_run(tmp_path):
             system.check()
             return pred()
 
-        def stamps_since(topic, n):
-            return [contract.stamp_to_ns(deserialize_message(d, JointState).header.stamp)
-                    for _, d in mon.raw[topic][n:]]
+        class Stamps:
+            """Stamps of a topic's messages from now on, read as they come."""
+
+            def __init__(self, topic):
+                self.rows, self.stamps = mon.raw[topic], []
+                self.n = len(self.rows)
+
+            def __call__(self):
+                new, self.n = self.rows[self.n:], len(self.rows)
+                self.stamps += [contract.stamp_to_ns(deserialize_message(
+                    d, JointState).header.stamp) for _, d in new]
+                return self.stamps
 
         for i in range(40):
-            n_state = mon.count[contract.JOINT_STATES]
-            n_cmd = mon.count[contract.EFFORT_COMMANDS]
+            states, commands = Stamps(contract.JOINT_STATES), Stamps(contract.EFFORT_COMMANDS)
             client = mon.node.create_client(Trigger, f"/{contract.SIM_NODE}/reset")
             try:
                 assert client.wait_for_service(timeout_sec=10.0)
@@ -160,13 +168,11 @@ def test_reset_after_reset_through_the_service_in_a_realtime_run(tmp_path):
             finally:
                 mon.node.destroy_client(client)
             # from t = 0 again, and answered again: a command for a state after it
-            assert spin_until(lambda: 0 in stamps_since(contract.JOINT_STATES, n_state))
-            states = lambda: stamps_since(contract.JOINT_STATES, n_state)  # noqa: E731
+            assert spin_until(lambda: 0 in states()), f"no state at t = 0 after reset {i}"
             after = lambda: states()[states().index(0):]  # noqa: E731
             assert spin_until(lambda: max(after()) >= 50_000_000), f"no stepping after {i}"
-            assert spin_until(lambda: any(0 < s <= max(after()) for s in
-                                          stamps_since(contract.EFFORT_COMMANDS, n_cmd)
-                                          [-5:])), f"not answered after reset {i}"
+            assert spin_until(lambda: any(0 < s <= max(after()) for s in commands()[-5:])), \
+                f"not answered after reset {i}"
             t_end = time.monotonic() + rng.uniform(0.05, 0.2)
             spin_until(lambda: time.monotonic() > t_end)
         mon.collect_final_diagnostics(timeout=5.0)  # a report from each after the last
