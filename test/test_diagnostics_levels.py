@@ -8,12 +8,12 @@ import time
 
 import numpy as np
 import pytest
+from sim_harness import SimHarness
+from test_controller_node import Harness
 
 import ric_msgs_py as contract
 from ric_msgs_py import diagnostics as diag
 from ric_msgs_py.diagnostics import ERROR, OK, WARN
-from sim_harness import SimHarness
-from test_controller_node import Harness
 
 
 def status(msgs, node):

@@ -11,7 +11,6 @@ import time
 
 import pytest
 import yaml
-
 from conftest import CONFIG
 from procs import RIC, node_children, ros_env
 
@@ -156,7 +155,7 @@ def test_realtime_run_refuses_a_new_time_source_and_keeps_answering(tmp_path):
             executor.shutdown()
             node.destroy_node()
             ctx.try_shutdown()
-        code, out, err = r.finish()
+        code, _, err = r.finish()
     finally:
         r.kill()
     assert code in (0, 3), (code, err)  # completed (healthy or not: the wall clock's say)

@@ -107,7 +107,7 @@ def test_many_resets_during_a_realtime_run_neither_crash_nor_miscount(ros_contex
             assert spin_until(future.done), f"no answer to reset {i}"
             assert future.result().success
             # the state of t = 0 is published again, and from it the run goes on
-            assert spin_until(lambda: 0 in seen[n:]), f"no state at t = 0 after reset {i}"
+            assert spin_until(lambda n=n: 0 in seen[n:]), f"no state at t = 0 after reset {i}"
         assert spin_until(lambda: seen[-1] >= STEPS_BETWEEN * step)
         assert not running.errors, running.errors
         # Nothing bogus counted: an answer to a state from before a reset, in flight when
@@ -157,7 +157,7 @@ def test_reset_after_reset_through_the_service_in_a_realtime_run(tmp_path):
                     d, JointState).header.stamp) for _, d in new]
                 return self.stamps
 
-        for i in range(40):
+        def reset(i):
             states, commands = Stamps(contract.JOINT_STATES), Stamps(contract.EFFORT_COMMANDS)
             client = mon.node.create_client(Trigger, f"/{contract.SIM_NODE}/reset")
             try:
@@ -169,12 +169,17 @@ def test_reset_after_reset_through_the_service_in_a_realtime_run(tmp_path):
                 mon.node.destroy_client(client)
             # from t = 0 again, and answered again: a command for a state after it
             assert spin_until(lambda: 0 in states()), f"no state at t = 0 after reset {i}"
-            after = lambda: states()[states().index(0):]  # noqa: E731
+
+            def after():
+                return states()[states().index(0):]
             assert spin_until(lambda: max(after()) >= 50_000_000), f"no stepping after {i}"
             assert spin_until(lambda: any(0 < s <= max(after()) for s in commands()[-5:])), \
                 f"not answered after reset {i}"
             t_end = time.monotonic() + rng.uniform(0.05, 0.2)
             spin_until(lambda: time.monotonic() > t_end)
+
+        for i in range(40):
+            reset(i)
         mon.collect_final_diagnostics(timeout=5.0)  # a report from each after the last
         system.check()
         sim, ctl = (mon.diagnostics[f"{n}: loop"]
