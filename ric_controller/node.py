@@ -612,6 +612,7 @@ class ControllerNode(Node):
         # cold caches a report takes up to a millisecond, longer than a control step.
         now = time.monotonic()
         values = self.diagnostics_values()
+        # the rate from this report's own step count (read with the rest under the lock)
         t0, n0 = self._rate_window
         self.achieved_rate = (values["steps"] - n0) / max(now - t0, 1e-9)
         self._rate_window = (now, values["steps"])
