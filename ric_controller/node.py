@@ -33,7 +33,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, UInt32
 from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
@@ -189,7 +189,8 @@ class ControllerNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.inputs = ControlInputs(self, [
             (JointState, contract.JOINT_STATES, contract.CONTROL_QOS),
-            (WrenchStamped, contract.WRENCH, contract.CONTROL_QOS)], raw=True)
+            (WrenchStamped, contract.WRENCH, contract.CONTROL_QOS),
+            (UInt32, contract.SIM_RESETS, contract.RESET_QOS)], raw=True)
         self.create_service(Trigger, "~/start_turn",
                             locked(self.lock, self._on_start_turn))
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -205,6 +206,7 @@ class ControllerNode(Node):
         self._tau_before = self._last_tau
         self._pending_state = None  # (stamp_ns, q, dq)
         self._newest_state_ns = None  # stamp of the newest state accepted
+        self._reset_announced = False  # the simulator announced a reset not yet acted on
         self._wrench = None  # (stamp_ns, force (3,))
         self._f_filtered = np.zeros(3)
         self._last_t_ns = None
@@ -351,8 +353,10 @@ class ControllerNode(Node):
         # the wrench topic as well; a turn that times out takes the wrenches that came
         # meanwhile (so a stream of wrenches alone is still validated and counted).
         ready = self.inputs.wait(max_wait_s,
-                                 (0,) if self._pending_state is None else (0, 1))
+                                 (0, 2) if self._pending_state is None else (0, 1, 2))
         with self.lock:
+            if 2 in ready:  # before the states: the simulator announces a reset first
+                self._take_resets()
             if not ready:
                 while self._take_wrench():
                     pass
@@ -404,12 +408,19 @@ class ControllerNode(Node):
                                                "of the last state")
             return False
         if self._last_t_ns is not None and stamp < self._last_t_ns:
-            if stamp != 0:
-                self.rejected.add("state_past_stamp", f"stamp {stamp * 1e-9:.3f} s is older than "
-                                                 f"the last state ({self._last_t_ns * 1e-9:.3f}"
-                                                 " s)")
+            if not self._reset_announced:
+                self._take_resets()  # one that came after the wait returned
+            if not self._reset_announced:
+                # Time goes back only when the simulator says so (contract.SIM_RESETS): a
+                # state alone, even one at t = 0, is no proof of a reset.
+                self.rejected.add(
+                    "state_unannounced_reset" if stamp == 0 else "state_past_stamp",
+                    f"stamp {stamp * 1e-9:.3f} s is older than the last state "
+                    f"({self._last_t_ns * 1e-9:.3f} s) and no reset was announced")
                 return False
-            self._restart(stamp)  # the simulator was reset to t = 0
+            # The simulator was reset: the first state before the last one starts the
+            # controller over (normally t = 0, published right after the announcement).
+            self._restart(stamp)
         elif stamp < now - self._max_lag_ns:
             self.skipped_late_states += 1
             return False
@@ -419,6 +430,26 @@ class ControllerNode(Node):
         self._pending_state = (stamp, q, dq)
         self._newest_state_ns = stamp
         return True
+
+    def _take_resets(self) -> None:
+        """Take the simulator's reset announcements. One is trusted only while the
+        simulator node is the topic's one publisher (a second publisher on it is refused,
+        ``reset_untrusted``), and arms one restart if there is anything to restart."""
+        while (data := self.inputs.take(2)) is not None:
+            try:
+                count = cdr.uint32_field(data, "reset announcement")
+            except contract.ContractError as exc:
+                self.rejected.add(f"reset_{exc.kind}", str(exc))
+                continue
+            nodes = [p.node_name for p in
+                     self.get_publishers_info_by_topic(contract.SIM_RESETS)]
+            if nodes != [contract.SIM_NODE]:
+                self.rejected.add("reset_untrusted", f"reset {count} announced on "
+                                  f"{contract.SIM_RESETS}, published by {nodes}, not by "
+                                  f"{contract.SIM_NODE} alone")
+                continue
+            self.get_logger().info(f"the simulator announced reset {count}")
+            self._reset_announced = self._last_t_ns is not None
 
     def _sim_time_ns(self) -> int:
         """The node's clock (simulation time from /clock) [ns], as get_clock().now() reads
@@ -442,6 +473,7 @@ class ControllerNode(Node):
         """Simulation time went back (the simulator was reset): start over."""
         self.get_logger().info(f"simulation time went back to {stamp * 1e-9:.3f} s: "
                                "restarting filter and trajectory")
+        self._reset_announced = False
         self._f_filtered = np.zeros(3)
         self._last_t_ns = None
         self._wrench = None

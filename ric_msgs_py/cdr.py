@@ -221,6 +221,11 @@ def wrench_fields(data: bytes, what: str = "wrench"):
     return stamp, frame, values[:3], values[3:]
 
 
+def uint32_field(data: bytes, what: str) -> int:
+    """The value of a serialized std_msgs/UInt32."""
+    return _Reader(data, what).u32()
+
+
 class _Template:
     """A serialized message (little-endian CDR) with slots for a stamp and doubles."""
 

@@ -24,6 +24,7 @@ __all__ = [
     "CLOCK", "JOINT_STATES", "WRENCH", "EFFORT_COMMANDS", "DIAGNOSTICS", "CONTROLLER_NS",
     "CONTROLLER_TOPICS", "SIM_NODE", "CONTROLLER_NODE", "CRANK_JOINT", "WORLD_FRAME",
     "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "RECORD_QOS", "ContractError",
+    "SIM_RESETS", "RESET_QOS",
     "Rejections", "stamp_to_ns", "ns_to_stamp", "set_stamp",
     "joint_state_msg", "parse_joint_state", "effort_command_msg", "parse_effort_command",
     "wrench_msg", "parse_wrench", "parse_joint_state_cdr", "parse_effort_command_cdr",
@@ -46,6 +47,12 @@ CONTROLLER_TOPICS = {
 }
 
 SIM_NODE = "ric_sim"
+# std_msgs/UInt32, the number of resets so far: the simulator publishes it on every
+# ~/reset, just before the state at t = 0. The controller restarts (filter, trajectory) on
+# a state that goes back in time only after this announcement, and only while the
+# simulator node is the topic's one publisher; a state that goes back without it is refused
+# (``state_unannounced_reset``): one forged state on /joint_states cannot reset it.
+SIM_RESETS = f"/{SIM_NODE}/resets"
 CONTROLLER_NODE = "ric_controller"
 CRANK_JOINT = "crank_joint"
 WORLD_FRAME = "world"
@@ -74,6 +81,9 @@ STATE_PUB_QOS = _reliable(10000)
 COMMAND_QOS = _reliable(10000)
 # Recorders and test probes: reliable with a deep queue, so no sample is dropped.
 RECORD_QOS = _reliable(20000)
+# Reset announcements: reliable and volatile (a controller that starts later has nothing
+# to restart); a few deep, so that resets in quick succession are each seen.
+RESET_QOS = _reliable(10)
 
 
 # Values no real arm produces: beyond them a message is refused as a fault, not clamped.

@@ -37,6 +37,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
+from std_msgs.msg import UInt32
 from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
@@ -171,6 +172,9 @@ class SimNode(Node):
         self.pub_wrench = self.create_publisher(WrenchStamped, contract.WRENCH,
                                                 contract.STATE_PUB_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.pub_resets = self.create_publisher(UInt32, contract.SIM_RESETS,
+                                                contract.RESET_QOS)
+        self.resets = 0
         self.inputs = ControlInputs(self, [(JointState, contract.EFFORT_COMMANDS,
                                             contract.COMMAND_QOS)], raw=True)
         self.create_service(Trigger, "~/reset", locked(self.lock, self._on_reset))
@@ -453,10 +457,17 @@ class SimNode(Node):
         self.latency_samples, self.latency_max_us = 0, math.nan
         self._last_valid = np.zeros(self.world.m)
         self.watchdog_active = False
+        self._announce_reset()
         self.publish_state()
         response.success = True
         response.message = "world reset to the initial posture at t = 0"
         return response
+
+    def _announce_reset(self) -> None:
+        """Tell the controller that time goes back to 0, before the state at t = 0 goes
+        out: only an announced return in time restarts it (contract.SIM_RESETS)."""
+        self.resets += 1
+        self.pub_resets.publish(UInt32(data=self.resets))
 
     # -- diagnostics -------------------------------------------------------------------
     def latency_us(self) -> np.ndarray:
