@@ -80,6 +80,10 @@ class RobotModel:
         self.m = self.model.nv
         self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
         self.effort_limits = np.array(self.model.effortLimit, dtype=float)
+        # The URDF's links, by name: the frames a sensor may report a wrench in.
+        self._link_ids = {f.name: i for i, f in enumerate(self.model.frames)
+                          if f.type == pin.FrameType.BODY}
+        self.link_names = frozenset(self._link_ids)
         self.friction = self._check_friction(friction)
         self._zero = np.zeros(self.m)
         # Pinocchio >= 3 fills the whole of M and M⁻¹; older releases only the upper
@@ -123,6 +127,16 @@ class RobotModel:
         Minv = pin.computeMinverse(model, data, q)
         h = pin.nonLinearEffects(model, data, q, dq) + self.friction * dq
         return ModelTerms(M=M, Minv=Minv, h=h, p=p, J=J, dJ_dq=dJ_dq)
+
+    def link_placement(self, q: np.ndarray, link: str) -> tuple[np.ndarray, np.ndarray]:
+        """(R (3, 3), p (3,)): orientation and origin of the URDF link ``link`` in the world
+        frame at joint positions ``q`` (m,) [rad]. A vector with coordinates v in the link's
+        frame has world coordinates R v (a force measured in a sensor link, for instance).
+        Returns fresh arrays; raises KeyError for a name that is no link of the URDF."""
+        fid = self._link_ids[link]
+        pin.forwardKinematics(self.model, self.data, q)
+        placement = pin.updateFramePlacement(self.model, self.data, fid)
+        return placement.rotation.copy(), placement.translation.copy()
 
     def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Joint torques (m,) for the motion (q, dq, ddq) in free space, friction included."""

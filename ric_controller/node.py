@@ -23,6 +23,7 @@ import math
 import threading
 import time
 from array import array
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,7 +55,15 @@ from .trajectory import CrankTrajectory
 # many steps; and a margin of a second, because a controller that stalled finds the next
 # state queued far ahead of the last one it took.
 FUTURE_TOLERANCE_NS = 1_000_000_000
-MAX_WRENCH_LAG_NS = 50_000_000
+# Wrenches kept for pairing with states: a sensor at 4x the state rate over the steps of a
+# controller that fell behind.
+WRENCH_BUFFER = 64
+# Wall-clock time a state waits for the wrench of its own stamp, while the sensor stamps
+# its wrenches as the states (the simulator publishes a step's wrench just before its
+# state: it is in flight). Generous, so that a loaded machine does not change a lockstep
+# result; paid once when such a sensor stops (then it is no longer waited for: in realtime
+# the simulator's watchdog brakes meanwhile). A sensor on its own clock is never waited for.
+WRENCH_WAIT_S = 0.5
 COMPUTE_WINDOW = 1000  # compute times behind /diagnostics' percentiles: the last steps
 GAIN_PARAMS = ("M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight")
 TORQUE_PARTS = ("tau", "tau_effector", "tau_comp", "tau_joint")
@@ -99,6 +108,15 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
         ParamSpec("force_filter_tau_s", 0.05, "Time constant of the first-order low-pass on "
                   "the measured force [s] (0: unfiltered; DESIGN.md explains why an "
                   "unfiltered force destabilises this loop).", 0.0, 10.0),
+        ParamSpec("max_wrench_age_s", 0.05, "Each state is answered with the newest wrench "
+                  "stamped at most this long before it (and at most wrench_tolerance_s "
+                  "after it): a sensor on its own clock, at any rate. With no such wrench, "
+                  "or when it was refused, the step takes zero force (the filtered force "
+                  "decays to zero with force_filter_tau_s) and counts it in "
+                  "force_fallback_steps [s].", 0.0, 10.0),
+        ParamSpec("wrench_tolerance_s", 0.0005, "How far a wrench's stamp may lie after the "
+                  "state's and still be paired with it (a sensor clock a little ahead) "
+                  "[s].", 0.0, 1.0),
         ParamSpec("gain_blend_tau_s", 0.05, "Time constant of the blend from old to new gains "
                   "and mode after a parameter change [s] (0: immediate).", 0.0, 10.0),
         ParamSpec("singularity_damping", 1e-6, "Damped least squares: lambda^2 added to every "
@@ -207,7 +225,14 @@ class ControllerNode(Node):
         self._pending_state = None  # (stamp_ns, q, dq)
         self._newest_state_ns = None  # stamp of the newest state accepted
         self._reset_announced = False  # the simulator announced a reset not yet acted on
-        self._wrench = None  # (stamp_ns, force (3,))
+        # (stamp_ns, frame, force (3,) in that frame, or None for a refused one), in the
+        # order they came; and the stamp of the last one that came
+        self._wrenches = deque(maxlen=WRENCH_BUFFER)
+        self._wrench_last_ns = -1
+        self._wrench_synced = True  # the last step found the wrench of its own stamp
+        self._wrench_frames = self.model.link_names | {contract.WORLD_FRAME}
+        self._pending_since = 0.0  # monotonic time the pending state came
+        self.force_fallback_steps = 0
         self._f_filtered = np.zeros(3)
         self._last_t_ns = None
         self._last_valid_wall = time.monotonic()
@@ -371,11 +396,16 @@ class ControllerNode(Node):
                         if newest is not None and self._pending_state[0] != newest:
                             self.skipped_late_states += 1
                         newest = self._pending_state[0]
-            while self._pending_state is not None and (
-                    self._wrench is None or self._wrench[0] != self._pending_state[0]):
+            while self._pending_state is not None and self._wants_wrench():
                 if not self._take_wrench():
                     break
             self._try_step()
+
+    def _wants_wrench(self) -> bool:
+        """Take more wrenches for the pending state? While the sensor stamps its wrenches
+        as the states, until the one of its stamp (or a later one) came; else all there
+        are, so that it is paired with the newest."""
+        return not self._wrench_synced or self._wrench_last_ns < self._pending_state[0]
 
     def _take_wrench(self) -> bool:
         msg = self.inputs.take(1)
@@ -387,11 +417,16 @@ class ControllerNode(Node):
     def _on_wrench(self, data: bytes) -> None:
         """One serialized wrench: validate, keep it or count why not."""
         try:
-            stamp, force = contract.parse_wrench_cdr(data)
+            stamp, frame, force = contract.parse_wrench_in_frame_cdr(data,
+                                                                     self._wrench_frames)
         except contract.ContractError as exc:
             self.rejected.add(f"wrench_{exc.kind}", str(exc))
+            if exc.stamp_ns is not None:  # a measurement at that time, but no usable one
+                self._wrenches.append((exc.stamp_ns, None, None))
+                self._wrench_last_ns = exc.stamp_ns
             return
-        self._wrench = (stamp, force)
+        self._wrenches.append((stamp, frame, force))
+        self._wrench_last_ns = stamp
 
     def _accept_state(self, data: bytes) -> bool:
         """Validate a serialized state; a good one becomes the pending state (True)."""
@@ -428,6 +463,7 @@ class ControllerNode(Node):
         # step is the same computation and changes no state of the controller.
         # A state still waiting for its wrench is superseded by a newer one.
         self._pending_state = (stamp, q, dq)
+        self._pending_since = time.monotonic()
         self._newest_state_ns = stamp
         return True
 
@@ -459,15 +495,42 @@ class ControllerNode(Node):
             return handle.get_now().nanoseconds
 
     def _try_step(self) -> None:
-        """Answer the pending state with the wrench of the same stamp; do not wait for it
-        if the newest wrench is more than MAX_WRENCH_LAG_NS older (a simulator without
-        force sensing)."""
+        """Answer the pending state, unless the wrench of its own stamp is still on its way
+        from a sensor that stamps as the states do (at most WRENCH_WAIT_S): the lockstep
+        simulation keeps its exact pairing. Any other sensor is not waited for."""
         if self._pending_state is None:
             return
-        stamp = self._pending_state[0]
-        if self._wrench is None or self._wrench[0] == stamp \
-                or self._wrench[0] < stamp - MAX_WRENCH_LAG_NS:
-            self._step(*self._pending_state)
+        if (self._wrench_synced and self._wrench_last_ns < self._pending_state[0]
+                and time.monotonic() - self._pending_since < WRENCH_WAIT_S):
+            return
+        self._step(*self._pending_state)
+
+    def _paired_force(self, stamp: int, q: np.ndarray) -> np.ndarray:
+        """The measured force (3,) [N], world frame, for the state at ``stamp`` with joint
+        positions ``q``: the newest wrench stamped within [stamp − max_wrench_age_s,
+        stamp + wrench_tolerance_s], turned from its frame into the world frame at ``q``.
+        None qualifies, or it was refused: zero force, counted (``force_fallback_steps``)."""
+        w = self._wrenches[-1] if self._wrenches else None
+        if w is None or w[0] != stamp:  # (the lockstep simulation: the last one is it)
+            lo = stamp - round(self.params["max_wrench_age_s"] * 1e9)
+            hi = stamp + round(self.params["wrench_tolerance_s"] * 1e9)
+            w = None
+            for c in reversed(self._wrenches):  # newest first: they come in stamp order
+                if c[0] < lo:
+                    break
+                if c[0] <= hi and (w is None or c[0] > w[0]):
+                    w = c
+        self._wrench_synced = w is not None and w[0] == stamp
+        if w is None or w[2] is None:
+            self.force_fallback_steps += 1
+            self.get_logger().warning(
+                f"no usable wrench within max_wrench_age_s of the state at "
+                f"{stamp * 1e-9:.3f} s: zero force ({self.force_fallback_steps} steps so far)",
+                throttle_duration_sec=1.0)
+            return np.zeros(3)
+        if w[1] == contract.WORLD_FRAME:
+            return w[2]
+        return np.dot(self.model.link_placement(q, w[1])[0], w[2])
 
     def _restart(self, stamp: int) -> None:
         """Simulation time went back (the simulator was reset): start over."""
@@ -476,7 +539,12 @@ class ControllerNode(Node):
         self._reset_announced = False
         self._f_filtered = np.zeros(3)
         self._last_t_ns = None
-        self._wrench = None
+        # the old run's wrenches go; one of the new run that came already stays
+        keep = [w for w in self._wrenches
+                if w[0] <= stamp + round(self.params["wrench_tolerance_s"] * 1e9)]
+        self._wrenches.clear()
+        self._wrenches.extend(keep)
+        self._wrench_last_ns = keep[-1][0] if keep else -1
         self.blend = None
         self._last_tau = np.zeros(self.model.m)
         self.trajectory = self._new_trajectory(self.phi_initial,
@@ -486,7 +554,7 @@ class ControllerNode(Node):
     def _step(self, stamp: int, q: np.ndarray, dq: np.ndarray) -> None:
         t0 = time.perf_counter()
         self._pending_state = None
-        force = self._wrench[1] if self._wrench is not None else np.zeros(3)
+        force = self._paired_force(stamp, q)
         dt = 0.0 if self._last_t_ns is None else (stamp - self._last_t_ns) * 1e-9
         tau_f = self.params["force_filter_tau_s"]
         if self._last_t_ns is None or tau_f <= 0:
@@ -594,6 +662,7 @@ class ControllerNode(Node):
             "non_finite_torques": self.non_finite_torques,
             "clamped_torques": self.clamped_torques,
             "rate_limited_torques": self.rate_limited_torques,
+            "force_fallback_steps": self.force_fallback_steps,
             "state_age_s": f"{stale:.3f}",
             "stale_state": stale > self.params["input_timeout_s"],
             "blending": self.blend is not None,

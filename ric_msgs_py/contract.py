@@ -28,7 +28,7 @@ __all__ = [
     "Rejections", "stamp_to_ns", "ns_to_stamp", "set_stamp",
     "joint_state_msg", "parse_joint_state", "effort_command_msg", "parse_effort_command",
     "wrench_msg", "parse_wrench", "parse_joint_state_cdr", "parse_effort_command_cdr",
-    "parse_wrench_cdr",
+    "parse_wrench_cdr", "parse_wrench_in_frame_cdr",
 ]
 
 # Topics (absolute names, so a node's namespace never changes the contract).
@@ -95,11 +95,13 @@ MAX_ABS_FORCE = 1e6  # N
 
 class ContractError(ValueError):
     """A message that breaks the contract. ``kind`` is a short counter key
-    (``names``, ``length``, ``non_finite``, ``frame``); the message says what is wrong."""
+    (``names``, ``length``, ``non_finite``, ``frame``); the message says what is wrong.
+    ``stamp_ns``: the refused message's stamp when it could be read (a wrench), else None."""
 
     def __init__(self, kind: str, message: str) -> None:
         super().__init__(message)
         self.kind = kind
+        self.stamp_ns = None
 
 
 class Rejections(Counter):
@@ -307,33 +309,55 @@ def wrench_msg(stamp_ns: int, force, torque=(0.0, 0.0, 0.0), frame: str = WORLD_
     return msg
 
 
-def parse_wrench(msg: WrenchStamped) -> np.ndarray:
-    """The force (3,) [N] of a wrench in the world frame."""
+WORLD_ONLY = frozenset({WORLD_FRAME})
+
+
+def parse_wrench(msg: WrenchStamped, frames=WORLD_ONLY) -> np.ndarray:
+    """The force (3,) [N] of a wrench, in its own frame, one of ``frames``."""
     f = msg.wrench.force
-    return _force_values(msg.header.frame_id, np.array([f.x, f.y, f.z]))
+    return _force_values(msg.header.frame_id, np.array([f.x, f.y, f.z]), frames)
 
 
-def _force_values(frame: str, force: np.ndarray) -> np.ndarray:
-    if frame != WORLD_FRAME:
-        raise ContractError("frame", f"wrench: frame {frame!r}, expected {WORLD_FRAME!r}")
+def _force_values(frame: str, force: np.ndarray, frames=WORLD_ONLY) -> np.ndarray:
+    if frame not in frames:
+        expected = (repr(WORLD_FRAME) if frames == WORLD_ONLY
+                    else f"one of the arm's frames or {WORLD_FRAME!r}")
+        raise ContractError("frame", f"wrench: frame {frame!r}, expected {expected}")
     force = np.array(force, dtype=float)
     _check_range(force, MAX_ABS_FORCE, "wrench", "force [N]")
     return force
 
 
 def parse_wrench_cdr(data: bytes) -> tuple[int, np.ndarray]:
-    """(stamp_ns, force (3,)) of a serialized WrenchStamped, checked as
+    """(stamp_ns, force (3,)) of a serialized WrenchStamped in the world frame, checked as
     :func:`parse_wrench` does (and ``malformed`` for bytes that are no WrenchStamped)."""
-    fast = _fast_values("wrench", data)
-    if fast is not None and all_true(np.abs(fast[1]) <= MAX_ABS_FORCE):  # False for NaN
-        return fast
+    stamp, _, force = parse_wrench_in_frame_cdr(data, WORLD_ONLY)
+    return stamp, force
+
+
+def parse_wrench_in_frame_cdr(data: bytes, frames: frozenset) -> tuple[int, str, np.ndarray]:
+    """(stamp_ns, frame_id, force (3,) in that frame) of a serialized WrenchStamped whose
+    frame is one of ``frames``, checked as :func:`parse_wrench` does. A refusal of a
+    message whose stamp could be read carries it (``ContractError.stamp_ns``)."""
+    key = ("wrench", frames)
+    known = _layouts.get(key)
+    if known is not None:
+        got = known[0].values(data)
+        # same bytes but stamp and values: same frame as the message the layout was
+        # learned from, so the frame needs no reading
+        if got is not None and all_true(np.abs(got[1][_FORCE]) <= MAX_ABS_FORCE):
+            return got[0], known[2], got[1][_FORCE]  # (False for NaN: the full parse)
     stamp, frame, force, _ = _cdr.wrench_fields(data)
-    force = _force_values(frame, force)
+    try:
+        force = _force_values(frame, force, frames)
+    except ContractError as exc:
+        exc.stamp_ns = stamp
+        raise
     # accepted in full: a message laid out as this one (frame and all) needs no parse
     layout = _cdr.MessageLayout.of_wrench(data)
     if layout is not None:
-        _layouts["wrench"] = (layout, _FORCE)
-    return stamp, force
+        _layouts[key] = (layout, _FORCE, frame)
+    return stamp, frame, force
 
 
 _FORCE = np.arange(3)  # the force among a wrench's six doubles
