@@ -138,6 +138,11 @@ class RobotModel:
         placement = pin.updateFramePlacement(self.model, self.data, fid)
         return placement.rotation.copy(), placement.translation.copy()
 
+    def ee_position(self, q: np.ndarray) -> np.ndarray:
+        """End-effector position p (3,), world frame [m], at joint positions ``q`` (m,)."""
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, self._fid).translation.copy()
+
     def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Joint torques (m,) for the motion (q, dq, ddq) in free space, friction included."""
         return pin.rnea(self.model, self.data, q, dq, ddq) + self.friction * dq

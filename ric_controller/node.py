@@ -44,6 +44,7 @@ from ric_msgs_py.fastnp import all_true, any_true
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
+from .force_filter import FRAMES, ForceFilter
 from .law import MODES, ControlState, Gains, Target, compute_torque
 from .model import RobotModel
 from .task import PolarTask
@@ -108,6 +109,10 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
         ParamSpec("force_filter_tau_s", 0.05, "Time constant of the first-order low-pass on "
                   "the measured force [s] (0: unfiltered; DESIGN.md explains why an "
                   "unfiltered force destabilises this loop).", 0.0, 10.0),
+        ParamSpec("force_filter_frame", "world", "Coordinates the force is low-passed in: "
+                  "world (then converted to task coordinates at each step's posture) or "
+                  "task (converted first, so the filter does not turn the radial force of "
+                  "a crank that turns into a tangential one).", choices=FRAMES),
         ParamSpec("max_wrench_age_s", 0.05, "Each state is answered with the newest wrench "
                   "stamped at most this long before it (and at most wrench_tolerance_s "
                   "after it): a sensor on its own clock, at any rate. With no such wrench, "
@@ -233,7 +238,8 @@ class ControllerNode(Node):
         self._wrench_frames = self.model.link_names | {contract.WORLD_FRAME}
         self._pending_since = 0.0  # monotonic time the pending state came
         self.force_fallback_steps = 0
-        self._f_filtered = np.zeros(3)
+        self.force_filter = ForceFilter(self.task)
+        self._f_filtered = self.force_filter.world  # the force the law took, world frame
         self._last_t_ns = None
         self._last_valid_wall = time.monotonic()
         self._compute_us = np.full(COMPUTE_WINDOW, np.nan)  # ring of the last steps' [µs]
@@ -537,7 +543,8 @@ class ControllerNode(Node):
         self.get_logger().info(f"simulation time went back to {stamp * 1e-9:.3f} s: "
                                "restarting filter and trajectory")
         self._reset_announced = False
-        self._f_filtered = np.zeros(3)
+        self.force_filter.reset()
+        self._f_filtered = self.force_filter.world
         self._last_t_ns = None
         # the old run's wrenches go; one of the new run that came already stays
         keep = [w for w in self._wrenches
@@ -555,12 +562,11 @@ class ControllerNode(Node):
         t0 = time.perf_counter()
         self._pending_state = None
         force = self._paired_force(stamp, q)
-        dt = 0.0 if self._last_t_ns is None else (stamp - self._last_t_ns) * 1e-9
-        tau_f = self.params["force_filter_tau_s"]
-        if self._last_t_ns is None or tau_f <= 0:
-            self._f_filtered = force.copy() if tau_f <= 0 else self._f_filtered
-        else:
-            self._f_filtered += (force - self._f_filtered) * (1.0 - math.exp(-dt / tau_f))
+        dt = None if self._last_t_ns is None else (stamp - self._last_t_ns) * 1e-9
+        frame = self.params["force_filter_frame"]
+        self._f_filtered = self.force_filter.update(
+            force, dt, self.params["force_filter_tau_s"], frame,
+            self.model.ee_position(q) if frame == "task" else None)
         t = stamp * 1e-9
         x_d, dx_d, ddx_d = self.trajectory.sample(t)
         m = self.model.m
