@@ -109,7 +109,7 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
         ParamSpec("force_filter_tau_s", 0.05, "Time constant of the first-order low-pass on "
                   "the measured force [s] (0: unfiltered; DESIGN.md explains why an "
                   "unfiltered force destabilises this loop).", 0.0, 10.0),
-        ParamSpec("force_filter_frame", "world", "Coordinates the force is low-passed in: "
+        ParamSpec("force_filter_frame", "task", "Coordinates the force is low-passed in: "
                   "world (then converted to task coordinates at each step's posture) or "
                   "task (converted first, so the filter does not turn the radial force of "
                   "a crank that turns into a tangential one).", choices=FRAMES),
