@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from .law import ControlState, compute_torque
+
 FRAMES = ("world", "task")
 
 
@@ -85,8 +87,6 @@ def ideal_force(state, target, gains, model, task, crank_inertia: float,
             ``task`` a :class:`~ric_controller.task.PolarTask` (its centre is the crank's).
         crank_inertia: I_c [kg m²]; crank_friction: b_c [Nms/rad] (the simulator's).
     """
-    from .law import ControlState, compute_torque
-
     q, dq = state.q, state.dq
 
     def tau(f):
