@@ -156,14 +156,15 @@ def test_hostile_t0_states_mid_run_and_a_genuine_reset(tmp_path):
         assert _ctl_diag(mon, "rejected_state_unannounced_reset") == sent
         assert _ctl_diag(mon, "rejected_reset_untrusted") == sent // 2
         cmds = _stamped(mon, contract.EFFORT_COMMANDS, JointState, n_cmd0)
-        assert len(cmds) > 100 and all(contract.stamp_to_ns(c.header.stamp) > 0 for c in cmds), \
+        stamps = [contract.stamp_to_ns(c.header.stamp) for c in cmds]
+        assert max(stamps) > t_attack * 1e9 and min(stamps) > 0, \
             "a command answered a forged state"
         # neither filter nor trajectory started over: the filtered force never falls back
         # to its initial zero (a restarted filter is exactly zero for its first step), and
         # phi_d never jumps
         forces = _stamped(mon, force_topic, WrenchStamped)
         after = [f.wrench.force for f in forces if contract.stamp_to_ns(f.header.stamp) > 0]
-        assert len(after) > 1000
+        assert contract.stamp_to_ns(forces[-1].header.stamp) > t_attack * 1e9
         assert all((f.x, f.y, f.z) != (0.0, 0.0, 0.0) for f in after)
         task = _stamped(mon, task_topic, JointState)
         phi_d = np.array([t.position[2] for t in task if t.header.stamp.sec
@@ -176,13 +177,18 @@ def test_hostile_t0_states_mid_run_and_a_genuine_reset(tmp_path):
         mon.spin(0.5)
         n_cmd1, n_task1 = mon.count[contract.EFFORT_COMMANDS], mon.count[task_topic]
         _call(mon, mon.node.create_client(Trigger, f"/{contract.SIM_NODE}/reset"))
+
+        def since_reset():
+            """Stamps of the commands from the first one at t = 0 after the reset on."""
+            cmds = [contract.stamp_to_ns(c.header.stamp)
+                    for c in _stamped(mon, contract.EFFORT_COMMANDS, JointState, n_cmd1)]
+            return cmds[cmds.index(0):] if 0 in cmds else []
+
         end = time.monotonic() + 30.0
-        while time.monotonic() < end and mon.last_stamp_ns(contract.EFFORT_COMMANDS) < 0.2e9:
+        while time.monotonic() < end and max(since_reset(), default=0) < 0.2e9:
             system.check()
             mon.spin(0.05)
-        cmds = [contract.stamp_to_ns(c.header.stamp)
-                for c in _stamped(mon, contract.EFFORT_COMMANDS, JointState, n_cmd1)]
-        assert 0 in cmds and max(cmds) >= 0.2e9, "the run did not start over"
+        assert max(since_reset(), default=0) >= 0.2e9, "the run did not start over"
         task = _stamped(mon, task_topic, JointState, n_task1)
         first = next(t for t in task if contract.stamp_to_ns(t.header.stamp) == 0)
         # phi_d back on the first turn: at t = 0 it is the initial crank angle (pi)

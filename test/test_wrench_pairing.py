@@ -20,11 +20,13 @@ T0_NS = 1_000_000_000
 
 
 class SensorHarness(Harness):
-    """The controller with an unfiltered force (what /ric_controller/force shows is the
-    force the step paired with its state) and a probe that records that force."""
+    """The controller with an unfiltered force, taken in the world frame (what
+    /ric_controller/force shows is exactly the force the step paired with its state), and
+    a probe that records that force."""
 
     def __init__(self, context, **params):
-        super().__init__(context, force_filter_tau_s=0.0, **params)
+        super().__init__(context, force_filter_tau_s=0.0, force_filter_frame="world",
+                         **params)
         self.forces = []
         self.probe.create_subscription(WrenchStamped, contract.CONTROLLER_TOPICS["force"],
                                        self.forces.append, contract.RECORD_QOS)
