@@ -127,3 +127,30 @@ def test_the_default_filter_frame_is_the_one_closer_to_the_ideal_sensor(runs):
 
     assert all(d < o for d, o in zip(distance(default), distance(other))), (
         {s: distance(s) for s in ("world", "task")})
+
+
+def test_a_turning_force_lags_in_the_world_frame_and_not_in_task_coordinates():
+    """A radial force of constant size on a crank turning at ω: low-passed in the world
+    frame it lags by atan(ω τ_f) and shrinks by 1/√(1 + (ω τ_f)²) (a first-order filter
+    on a rotating vector); in task coordinates it stays exactly radial and whole."""
+    from ric_controller.force_filter import ForceFilter
+    from ric_controller.task import PolarTask, wrap_to_pi
+
+    task, omega, tau_f, dt, radial = PolarTask((0.0, 0.0)), 6.0, 0.05, 1e-4, 10.0
+    filters = {frame: ForceFilter(task) for frame in ("world", "task")}
+    out = {}
+    for k in range(30000):  # 3 s: 60 time constants, the transient is gone
+        phi = omega * k * dt
+        p = 0.15 * np.array([math.cos(phi), math.sin(phi), 0.0])
+        force = radial * p / 0.15
+        for frame, f in filters.items():
+            out[frame] = f.update(force, None if k == 0 else dt, tau_f, frame, p)
+    direction = wrap_to_pi(phi - math.atan2(out["world"][1], out["world"][0]))
+    # the discrete filter's own phase, exact for this step: a = 1 - exp(-dt / tau_f)
+    z = complex(math.cos(omega * dt), math.sin(omega * dt))
+    a = 1.0 - math.exp(-dt / tau_f)
+    response = a * z / (z - (1.0 - a))
+    assert direction == pytest.approx(-math.atan2(response.imag, response.real), abs=1e-9)
+    assert direction == pytest.approx(math.atan(omega * tau_f), abs=2e-3)  # 16.7 deg
+    assert np.linalg.norm(out["world"]) == pytest.approx(radial * abs(response), rel=1e-9)
+    np.testing.assert_allclose(out["task"], force, atol=1e-9)

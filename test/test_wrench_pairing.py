@@ -183,3 +183,32 @@ def test_a_wrench_in_an_unknown_frame_is_refused_and_the_fallback_used(sensor):
     # zero force, not the last good one of a millisecond before
     np.testing.assert_array_equal(h.send_state(stamp), 0.0)
     assert h.ctl.force_fallback_steps == 1
+
+
+def test_the_cdr_parser_gives_the_frame_and_reads_a_publishers_next_wrench_in_one_view(
+        monkeypatch):
+    from ric_msgs_py import cdr
+
+    frames = frozenset({"world", "link4"})
+    writer = cdr.WrenchWriter("link4")
+    assert contract.parse_wrench_in_frame_cdr(writer.write(1, (0.1, 0.2, 0.3)),
+                                              frames)[1] == "link4"
+
+    def full_parse(*_):
+        raise AssertionError("parsed in full")
+    monkeypatch.setattr(cdr, "wrench_fields", full_parse)
+    stamp, frame, force = contract.parse_wrench_in_frame_cdr(
+        writer.write(2_000_000_001, (4.0, -5.0, 6.0)), frames)
+    assert (stamp, frame, force.tolist()) == (2_000_000_001, "link4", [4.0, -5.0, 6.0])
+
+
+def test_a_refused_wrench_carries_its_stamp():
+    from rclpy.serialization import serialize_message
+
+    data = serialize_message(contract.wrench_msg(123, (1.0, 0.0, 0.0), frame="tool0"))
+    with pytest.raises(contract.ContractError) as e:
+        contract.parse_wrench_in_frame_cdr(data, frozenset({"world", "link4"}))
+    assert e.value.kind == "frame" and e.value.stamp_ns == 123
+    with pytest.raises(contract.ContractError) as e:  # no stamp in bytes that are no wrench
+        contract.parse_wrench_in_frame_cdr(b"\x00\x01\x00\x00\x01", frozenset({"world"}))
+    assert e.value.kind == "malformed" and e.value.stamp_ns is None
