@@ -129,13 +129,13 @@ class PolarTask:
 
     def force_to_world(self, p: np.ndarray, f_task: np.ndarray) -> np.ndarray:
         """Inverse of :meth:`force_to_task`: the planar world force (2,) [N]."""
-        dx, dy = p[0] - self.centre[0], p[1] - self.centre[1]
+        # plain floats: the force filter calls this at every step in task coordinates
+        dx, dy = float(p[0]) - self._cx, float(p[1]) - self._cy
         r2 = dx * dx + dy * dy
         r = math.sqrt(r2)
+        t, f_r = float(f_task[0]), float(f_task[1])
         # F_xy = T^T F_task
-        return np.array(
-            [-dy / r2 * f_task[0] + dx / r * f_task[1], dx / r2 * f_task[0] + dy / r * f_task[1]]
-        )
+        return np.array((-dy / r2 * t + dx / r * f_r, dx / r2 * t + dy / r * f_r))
 
 
 class CartesianTask:
