@@ -44,6 +44,9 @@ ric_controller:
       turns: 1.0
       start_s: 0.0
     force_filter_tau_s: 0.05           # low-pass on the measured force [s]
+    force_filter_frame: task           # world | task: the coordinates it is low-passed in
+    max_wrench_age_s: 0.05             # a state takes the newest wrench at most this old [s]
+    wrench_tolerance_s: 0.0005         # ... or at most this much newer [s]
     gain_blend_tau_s: 0.05             # blend time constant after a parameter change [s]
     singularity_damping: 1.0e-6
     # torque_limits: [100.0, 100.0, 100.0, 100.0]   # [Nm]; unset: the URDF's limits
