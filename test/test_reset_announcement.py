@@ -99,6 +99,16 @@ def test_an_announcement_beside_another_publisher_is_refused(node_harness, ros_c
     assert stamps(h.commands)[-1] == 9 * MS and len(h.commands) == 10
 
 
+def test_bytes_that_are_no_announcement_are_refused(node_harness, ros_context):
+    h = node_harness()
+    _, pub = announcer(h, ros_context, contract.SIM_NODE)
+    run_steps(h, 0, 3)
+    pub.publish(b"\x00\x01\x00\x00\x07")  # a CDR header and one byte: no UInt32
+    assert h.spin_until(lambda: h.ctl.rejected["reset_malformed"] == 1)
+    h.state(0)
+    assert h.spin_until(lambda: h.ctl.rejected["state_unannounced_reset"] == 1)
+
+
 def _stamped(mon, topic, cls, since=0):
     return [deserialize_message(d, cls) for _, d in mon.raw[topic][since:]]
 
