@@ -49,7 +49,8 @@ def announcer(h, context, name):
 def run_steps(h, first, n, force=(3.0, 0.0, 0.0)):
     for k in range(first, first + n):
         h.state(k * MS, wrench=force)
-        assert h.spin_until(lambda: stamps(h.commands)[-1:] == [k * MS]), dict(h.ctl.rejected)
+        assert h.spin_until(lambda k=k: stamps(h.commands)[-1:] == [k * MS]), \
+            dict(h.ctl.rejected)
 
 
 def test_a_forged_state_at_t0_is_refused_counted_and_restarts_nothing(node_harness):
