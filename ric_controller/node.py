@@ -396,12 +396,8 @@ class ControllerNode(Node):
             # finds a message, so no take beyond that). Not "until one at least as new":
             # a wrench stamped ahead (a refused state's, say) must not hide the right one.
             if 0 in ready:
-                newest = None
                 while (msg := self.inputs.take(0)) is not None:
-                    if self._accept_state(msg):
-                        if newest is not None and self._pending_state[0] != newest:
-                            self.skipped_late_states += 1
-                        newest = self._pending_state[0]
+                    self._accept_state(msg)
             while self._pending_state is not None and self._wants_wrench():
                 if not self._take_wrench():
                     break
@@ -467,7 +463,10 @@ class ControllerNode(Node):
             return False
         # A state the simulator re-sends (same stamp) is answered again: with dt = 0 the
         # step is the same computation and changes no state of the controller.
-        # A state still waiting for its wrench is superseded by a newer one.
+        # A state still waiting for its wrench is superseded by a newer one (counted, in
+        # this turn or from an earlier one: it is never answered).
+        if self._pending_state is not None and self._pending_state[0] != stamp:
+            self.skipped_late_states += 1
         self._pending_state = (stamp, q, dq)
         self._pending_since = time.monotonic()
         self._newest_state_ns = stamp

@@ -212,3 +212,20 @@ def test_a_refused_wrench_carries_its_stamp():
     with pytest.raises(contract.ContractError) as e:  # no stamp in bytes that are no wrench
         contract.parse_wrench_in_frame_cdr(b"\x00\x01\x00\x00\x01", frozenset({"world"}))
     assert e.value.kind == "malformed" and e.value.stamp_ns is None
+
+
+def test_a_state_superseded_while_it_waits_for_its_wrench_is_counted(sensor):
+    h = sensor()
+    h.send_wrench(T0_NS, (1.0, 0.0, 0.0))
+    h.send_state(T0_NS)  # the sensor stamps as the states: its wrench is waited for
+    h.state(T0_NS + MS, wrench=None)
+    h.turn_until(lambda: False, timeout=0.1)  # waiting, in turns of its own
+    assert len(h.commands) == 1 and h.ctl.skipped_late_states == 0
+    h.state(T0_NS + 2 * MS, wrench=None)  # a newer state before that wrench came
+    h.turn_until(lambda: h.ctl.skipped_late_states == 1, timeout=1.0)
+    assert h.ctl.skipped_late_states == 1 and len(h.commands) == 1
+    h.pub_wrench.publish(contract.wrench_msg(T0_NS + 2 * MS, (3.0, 0.0, 0.0)))
+    assert h.turn_until(lambda: len(h.forces) == 2)
+    f = h.forces[-1].wrench.force
+    assert (f.x, f.y, f.z) == (3.0, 0.0, 0.0)
+    assert stamps(h.commands) == [T0_NS, T0_NS + 2 * MS]  # T0 + 1 ms: counted, unanswered
