@@ -286,27 +286,6 @@ class CrankWorld:
             return np.zeros(3)
         return np.array(self._calls[5](self.constraint)[:3])
 
-    def forces_of_step(self, taus: np.ndarray, substeps: int = 1) -> np.ndarray:
-        """The forces (n, 3) [N], world frame, that ``step(tau, substeps)`` would measure
-        now for each of the torques ``taus`` (n, m); the world is put back exactly as it
-        was after each.
-
-        For comparisons with a delay-free ideal sensor only (the force of the step a torque
-        is applied in, which a real sensor can only report afterwards)."""
-        c = self.client
-        saved = c.saveState()
-        kept = (self.t, self.steps, self.tau)
-        try:
-            out = []
-            for tau in taus:
-                out.append(self.step(tau, substeps).force)
-                c.restoreState(saved)
-            return np.array(out)
-        finally:
-            c.restoreState(saved)
-            c.removeState(saved)
-            self.t, self.steps, self.tau = kept
-
     def state(self) -> WorldState:
         get_states, get_state = self._calls[:2]
         states = get_states(self.arm, self.joints)

@@ -4,9 +4,11 @@ The paper's crank turn in lockstep, in one process: the controller node's own co
 (``ControllerNode._step``, fed as the lockstep simulation feeds it, each state with the
 wrench of its stamp) against the pybullet world of the simulator. Three force sources:
 the measured force low-passed in world coordinates, the same low-passed in task
-coordinates, and an ideal sensor: the force of the very step the torque is applied in,
-unfiltered (``CrankWorld.forces_of_step`` and ``force_filter.ideal_force`` solve the
-algebraic loop). The default ``force_filter_frame`` must be the one closer to the ideal.
+coordinates, and an ideal sensor: the force of the very instant the torque acts,
+unfiltered (``force_filter.ideal_force`` solves the closed chain and the law together,
+with the simulator's crank inertia and friction; pybullet then measures that force in
+the step, to 1 % rms). The default ``force_filter_frame`` must be the one closer to the
+ideal.
 """
 
 import math
