@@ -23,6 +23,7 @@ import math
 import threading
 import time
 from array import array
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +34,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, UInt32
 from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
@@ -44,6 +45,7 @@ from ric_msgs_py.fastnp import all_true, any_true
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare, fill_defaults
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
+from .force_filter import FRAMES, ForceFilter
 from .law import MODES, ControlState, Gains, Target, compute_torque
 from .model import RobotModel
 from .task import PolarTask
@@ -55,7 +57,15 @@ from .trajectory import CrankTrajectory
 # many steps; and a margin of a second, because a controller that stalled finds the next
 # state queued far ahead of the last one it took.
 FUTURE_TOLERANCE_NS = 1_000_000_000
-MAX_WRENCH_LAG_NS = 50_000_000
+# Wrenches kept for pairing with states: a sensor at 4x the state rate over the steps of a
+# controller that fell behind.
+WRENCH_BUFFER = 64
+# Wall-clock time a state waits for the wrench of its own stamp, while the sensor stamps
+# its wrenches as the states (the simulator publishes a step's wrench just before its
+# state: it is in flight). Generous, so that a loaded machine does not change a lockstep
+# result; paid once when such a sensor stops (then it is no longer waited for: in realtime
+# the simulator's watchdog brakes meanwhile). A sensor on its own clock is never waited for.
+WRENCH_WAIT_S = 0.5
 COMPUTE_WINDOW = 1000  # compute times behind /diagnostics' percentiles: the last steps
 GAIN_PARAMS = ("M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight")
 TORQUE_PARTS = ("tau", "tau_effector", "tau_comp", "tau_joint")
@@ -100,6 +110,19 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
         ParamSpec("force_filter_tau_s", 0.05, "Time constant of the first-order low-pass on "
                   "the measured force [s] (0: unfiltered; DESIGN.md explains why an "
                   "unfiltered force destabilises this loop).", 0.0, 10.0),
+        ParamSpec("force_filter_frame", "task", "Coordinates the force is low-passed in: "
+                  "world (then converted to task coordinates at each step's posture) or "
+                  "task (converted first, so the filter does not turn the radial force of "
+                  "a crank that turns into a tangential one).", choices=FRAMES),
+        ParamSpec("max_wrench_age_s", 0.05, "Each state is answered with the newest wrench "
+                  "stamped at most this long before it (and at most wrench_tolerance_s "
+                  "after it): a sensor on its own clock, at any rate. With no such wrench, "
+                  "or when it was refused, the step takes zero force (the filtered force "
+                  "decays to zero with force_filter_tau_s) and counts it in "
+                  "force_fallback_steps [s].", 0.0, 10.0),
+        ParamSpec("wrench_tolerance_s", 0.0005, "How far a wrench's stamp may lie after the "
+                  "state's and still be paired with it (a sensor clock a little ahead) "
+                  "[s].", 0.0, 1.0),
         ParamSpec("gain_blend_tau_s", 0.05, "Time constant of the blend from old to new gains "
                   "and mode after a parameter change [s] (0: immediate).", 0.0, 10.0),
         ParamSpec("singularity_damping", 1e-6, "Damped least squares: lambda^2 added to every "
@@ -193,7 +216,8 @@ class ControllerNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.inputs = ControlInputs(self, [
             (JointState, contract.JOINT_STATES, contract.CONTROL_QOS),
-            (WrenchStamped, contract.WRENCH, contract.CONTROL_QOS)], raw=True)
+            (WrenchStamped, contract.WRENCH, contract.CONTROL_QOS),
+            (UInt32, contract.SIM_RESETS, contract.RESET_QOS)], raw=True)
         self.create_service(Trigger, "~/start_turn",
                             locked(self.lock, self._on_start_turn))
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -209,8 +233,17 @@ class ControllerNode(Node):
         self._tau_before = self._last_tau
         self._pending_state = None  # (stamp_ns, q, dq)
         self._newest_state_ns = None  # stamp of the newest state accepted
-        self._wrench = None  # (stamp_ns, force (3,))
-        self._f_filtered = np.zeros(3)
+        self._reset_announced = False  # the simulator announced a reset not yet acted on
+        # (stamp_ns, frame, force (3,) in that frame, or None for a refused one), in the
+        # order they came; and the stamp of the last one that came
+        self._wrenches = deque(maxlen=WRENCH_BUFFER)
+        self._wrench_last_ns = -1
+        self._wrench_synced = True  # the last step found the wrench of its own stamp
+        self._wrench_frames = self.model.link_names | {contract.WORLD_FRAME}
+        self._pending_since = 0.0  # monotonic time the pending state came
+        self.force_fallback_steps = 0
+        self.force_filter = ForceFilter(self.task)
+        self._f_filtered = self.force_filter.world  # the force the law took, world frame
         self._last_t_ns = None
         self._last_valid_wall = time.monotonic()
         self._compute_us = np.full(COMPUTE_WINDOW, np.nan)  # ring of the last steps' [µs]
@@ -364,8 +397,10 @@ class ControllerNode(Node):
         # the wrench topic as well; a turn that times out takes the wrenches that came
         # meanwhile (so a stream of wrenches alone is still validated and counted).
         ready = self.inputs.wait(max_wait_s,
-                                 (0,) if self._pending_state is None else (0, 1))
+                                 (0, 2) if self._pending_state is None else (0, 1, 2))
         with self.lock:
+            if 2 in ready:  # before the states: the simulator announces a reset first
+                self._take_resets()
             if not ready:
                 while self._take_wrench():
                     pass
@@ -374,17 +409,18 @@ class ControllerNode(Node):
             # finds a message, so no take beyond that). Not "until one at least as new":
             # a wrench stamped ahead (a refused state's, say) must not hide the right one.
             if 0 in ready:
-                newest = None
                 while (msg := self.inputs.take(0)) is not None:
-                    if self._accept_state(msg):
-                        if newest is not None and self._pending_state[0] != newest:
-                            self.skipped_late_states += 1
-                        newest = self._pending_state[0]
-            while self._pending_state is not None and (
-                    self._wrench is None or self._wrench[0] != self._pending_state[0]):
+                    self._accept_state(msg)
+            while self._pending_state is not None and self._wants_wrench():
                 if not self._take_wrench():
                     break
             self._try_step()
+
+    def _wants_wrench(self) -> bool:
+        """Take more wrenches for the pending state? While the sensor stamps its wrenches
+        as the states, until the one of its stamp (or a later one) came; else all there
+        are, so that it is paired with the newest."""
+        return not self._wrench_synced or self._wrench_last_ns < self._pending_state[0]
 
     def _take_wrench(self) -> bool:
         msg = self.inputs.take(1)
@@ -396,11 +432,16 @@ class ControllerNode(Node):
     def _on_wrench(self, data: bytes) -> None:
         """One serialized wrench: validate, keep it or count why not."""
         try:
-            stamp, force = contract.parse_wrench_cdr(data)
+            stamp, frame, force = contract.parse_wrench_in_frame_cdr(data,
+                                                                     self._wrench_frames)
         except contract.ContractError as exc:
             self.rejected.add(f"wrench_{exc.kind}", str(exc))
+            if exc.stamp_ns is not None:  # a measurement at that time, but no usable one
+                self._wrenches.append((exc.stamp_ns, None, None))
+                self._wrench_last_ns = exc.stamp_ns
             return
-        self._wrench = (stamp, force)
+        self._wrenches.append((stamp, frame, force))
+        self._wrench_last_ns = stamp
 
     def _accept_state(self, data: bytes) -> bool:
         """Validate a serialized state; a good one becomes the pending state (True)."""
@@ -417,21 +458,52 @@ class ControllerNode(Node):
                                                "of the last state")
             return False
         if self._last_t_ns is not None and stamp < self._last_t_ns:
-            if stamp != 0:
-                self.rejected.add("state_past_stamp", f"stamp {stamp * 1e-9:.3f} s is older than "
-                                                 f"the last state ({self._last_t_ns * 1e-9:.3f}"
-                                                 " s)")
+            if not self._reset_announced:
+                self._take_resets()  # one that came after the wait returned
+            if not self._reset_announced:
+                # Time goes back only when the simulator says so (contract.SIM_RESETS): a
+                # state alone, even one at t = 0, is no proof of a reset.
+                self.rejected.add(
+                    "state_unannounced_reset" if stamp == 0 else "state_past_stamp",
+                    f"stamp {stamp * 1e-9:.3f} s is older than the last state "
+                    f"({self._last_t_ns * 1e-9:.3f} s) and no reset was announced")
                 return False
-            self._restart(stamp)  # the simulator was reset to t = 0
+            # The simulator was reset: the first state before the last one starts the
+            # controller over (normally t = 0, published right after the announcement).
+            self._restart(stamp)
         elif stamp < now - self._max_lag_ns:
             self.skipped_late_states += 1
             return False
         # A state the simulator re-sends (same stamp) is answered again: with dt = 0 the
         # step is the same computation and changes no state of the controller.
-        # A state still waiting for its wrench is superseded by a newer one.
+        # A state still waiting for its wrench is superseded by a newer one (counted, in
+        # this turn or from an earlier one: it is never answered).
+        if self._pending_state is not None and self._pending_state[0] != stamp:
+            self.skipped_late_states += 1
         self._pending_state = (stamp, q, dq)
+        self._pending_since = time.monotonic()
         self._newest_state_ns = stamp
         return True
+
+    def _take_resets(self) -> None:
+        """Take the simulator's reset announcements. One is trusted only while the
+        simulator node is the topic's one publisher (a second publisher on it is refused,
+        ``reset_untrusted``), and arms one restart if there is anything to restart."""
+        while (data := self.inputs.take(2)) is not None:
+            try:
+                count = cdr.uint32_field(data, "reset announcement")
+            except contract.ContractError as exc:
+                self.rejected.add(f"reset_{exc.kind}", str(exc))
+                continue
+            nodes = [p.node_name for p in
+                     self.get_publishers_info_by_topic(contract.SIM_RESETS)]
+            if nodes != [contract.SIM_NODE]:
+                self.rejected.add("reset_untrusted", f"reset {count} announced on "
+                                  f"{contract.SIM_RESETS}, published by {nodes}, not by "
+                                  f"{contract.SIM_NODE} alone")
+                continue
+            self.get_logger().info(f"the simulator announced reset {count}")
+            self._reset_announced = self._last_t_ns is not None
 
     def _sim_time_ns(self) -> int:
         """The node's clock (simulation time from /clock) [ns], as get_clock().now() reads
@@ -441,23 +513,57 @@ class ControllerNode(Node):
             return handle.get_now().nanoseconds
 
     def _try_step(self) -> None:
-        """Answer the pending state with the wrench of the same stamp; do not wait for it
-        if the newest wrench is more than MAX_WRENCH_LAG_NS older (a simulator without
-        force sensing)."""
+        """Answer the pending state, unless the wrench of its own stamp is still on its way
+        from a sensor that stamps as the states do (at most WRENCH_WAIT_S): the lockstep
+        simulation keeps its exact pairing. Any other sensor is not waited for."""
         if self._pending_state is None:
             return
-        stamp = self._pending_state[0]
-        if self._wrench is None or self._wrench[0] == stamp \
-                or self._wrench[0] < stamp - MAX_WRENCH_LAG_NS:
-            self._step(*self._pending_state)
+        if (self._wrench_synced and self._wrench_last_ns < self._pending_state[0]
+                and time.monotonic() - self._pending_since < WRENCH_WAIT_S):
+            return
+        self._step(*self._pending_state)
+
+    def _paired_force(self, stamp: int, q: np.ndarray) -> np.ndarray:
+        """The measured force (3,) [N], world frame, for the state at ``stamp`` with joint
+        positions ``q``: the newest wrench stamped within [stamp − max_wrench_age_s,
+        stamp + wrench_tolerance_s], turned from its frame into the world frame at ``q``.
+        None qualifies, or it was refused: zero force, counted (``force_fallback_steps``)."""
+        w = self._wrenches[-1] if self._wrenches else None
+        if w is None or w[0] != stamp:  # (the lockstep simulation: the last one is it)
+            lo = stamp - round(self.params["max_wrench_age_s"] * 1e9)
+            hi = stamp + round(self.params["wrench_tolerance_s"] * 1e9)
+            w = None
+            for c in reversed(self._wrenches):  # newest first: they come in stamp order
+                if c[0] < lo:
+                    break
+                if c[0] <= hi and (w is None or c[0] > w[0]):
+                    w = c
+        self._wrench_synced = w is not None and w[0] == stamp
+        if w is None or w[2] is None:
+            self.force_fallback_steps += 1
+            self.get_logger().warning(
+                f"no usable wrench within max_wrench_age_s of the state at "
+                f"{stamp * 1e-9:.3f} s: zero force ({self.force_fallback_steps} steps so far)",
+                throttle_duration_sec=1.0)
+            return np.zeros(3)
+        if w[1] == contract.WORLD_FRAME:
+            return w[2]
+        return np.dot(self.model.link_placement(q, w[1])[0], w[2])
 
     def _restart(self, stamp: int) -> None:
         """Simulation time went back (the simulator was reset): start over."""
         self.get_logger().info(f"simulation time went back to {stamp * 1e-9:.3f} s: "
                                "restarting filter and trajectory")
-        self._f_filtered = np.zeros(3)
+        self._reset_announced = False
+        self.force_filter.reset()
+        self._f_filtered = self.force_filter.world
         self._last_t_ns = None
-        self._wrench = None
+        # the old run's wrenches go; one of the new run that came already stays
+        keep = [w for w in self._wrenches
+                if w[0] <= stamp + round(self.params["wrench_tolerance_s"] * 1e9)]
+        self._wrenches.clear()
+        self._wrenches.extend(keep)
+        self._wrench_last_ns = keep[-1][0] if keep else -1
         self.blend = None
         self._last_tau = np.zeros(self.model.m)
         self.trajectory = self._new_trajectory(self.phi_initial,
@@ -467,13 +573,12 @@ class ControllerNode(Node):
     def _step(self, stamp: int, q: np.ndarray, dq: np.ndarray) -> None:
         t0 = time.perf_counter()
         self._pending_state = None
-        force = self._wrench[1] if self._wrench is not None else np.zeros(3)
-        dt = 0.0 if self._last_t_ns is None else (stamp - self._last_t_ns) * 1e-9
-        tau_f = self.params["force_filter_tau_s"]
-        if self._last_t_ns is None or tau_f <= 0:
-            self._f_filtered = force.copy() if tau_f <= 0 else self._f_filtered
-        else:
-            self._f_filtered += (force - self._f_filtered) * (1.0 - math.exp(-dt / tau_f))
+        force = self._paired_force(stamp, q)
+        dt = None if self._last_t_ns is None else (stamp - self._last_t_ns) * 1e-9
+        frame = self.params["force_filter_frame"]
+        self._f_filtered = self.force_filter.update(
+            force, dt, self.params["force_filter_tau_s"], frame,
+            self.model.ee_position(q) if frame == "task" else None)
         t = stamp * 1e-9
         x_d, dx_d, ddx_d = self.trajectory.sample(t)
         m = self.model.m
@@ -567,6 +672,7 @@ class ControllerNode(Node):
             rate_limited, last_valid = self.rate_limited_torques, self._last_valid_wall
             mode, blending = self.gains.mode, self.blend is not None
             timeout = self.params["input_timeout_s"]
+            fallback_steps = self.force_fallback_steps
         # also with no step yet (0.0): the start-up report runs np.percentile's code for
         # the first time, ten times slower than later, before the loop instead of in it
         p50, p99 = np.percentile(us if us.size else np.zeros(1), [50, 99])
@@ -581,6 +687,7 @@ class ControllerNode(Node):
             "non_finite_torques": non_finite,
             "clamped_torques": clamped,
             "rate_limited_torques": rate_limited,
+            "force_fallback_steps": fallback_steps,
             "state_age_s": f"{stale:.3f}",
             "stale_state": stale > timeout,
             "blending": blending,
