@@ -108,7 +108,7 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
         ParamSpec("trajectory.start_s", 0.0, "Simulation time at which the first turn "
                   "starts [s].", 0.0, 1e6, read_only=True),
         ParamSpec("force_filter_tau_s", 0.05, "Time constant of the first-order low-pass on "
-                  "the measured force [s] (0: unfiltered; DESIGN.md explains why an "
+                  "the measured force [s] (0: unfiltered; docs/paper.md explains why an "
                   "unfiltered force destabilises this loop).", 0.0, 10.0),
         ParamSpec("force_filter_frame", "task", "Coordinates the force is low-passed in: "
                   "world (then converted to task coordinates at each step's posture) or "
