@@ -193,7 +193,8 @@ class TorqueParts:
         tau: (m,) commanded torque τ = τ_effector + τ_comp + τ_joint [Nm].
         tau_effector, tau_comp, tau_joint: (m,) its parts, eq. (4), (5), (7).
         ddq: (m,) joint acceleration the model predicts under τ [rad/s²].
-        x, xdot: (l,) task coordinates X and Ẋ (φ on the branch nearest X_d).
+        x, xdot: (l,) task coordinates X and Ẋ (φ continuous from the previous measurement
+            when one was given, else on the branch nearest X_d).
         dx: (l,) deviation dX = X − X_d.
         f_task: (l,) F_ext in task coordinates.
         Gamma: (m, m) projector used, or None in ``conventional`` mode.
@@ -263,7 +264,7 @@ def torque_law(terms: ModelTerms, task_terms: TaskTerms, f_task: np.ndarray,
 
 
 def compute_torque(state: ControlState, target: Target, gains: Gains, model: RobotModel,
-                   task) -> TorqueParts:
+                   task, x_previous: np.ndarray | None = None) -> TorqueParts:
     """The whole torque of one control step, eq. (3)-(7).
 
     Args:
@@ -272,11 +273,16 @@ def compute_torque(state: ControlState, target: Target, gains: Gains, model: Rob
         gains: impedance gains and mode.
         model: the arm's :class:`RobotModel`.
         task: a task (``PolarTask`` or ``CartesianTask``) of dimension l.
+        x_previous: (l,) the previous step's measured X. Its φ selects the branch of φ:
+            a crank turns continuously, so φ is the angle within π of the last one, and
+            dX = X − X_d can exceed π when the crank falls that far behind. None: the
+            branch nearest X_d (a single state with no history).
 
     Returns:
         :class:`TorqueParts`. No hidden state: the same inputs give the same torque.
     """
     terms = model.evaluate(state.q, state.dq)
-    task_terms = task.evaluate(terms.p, terms.J, terms.dJ_dq, state.dq, reference=target.x_d,
+    reference = target.x_d if x_previous is None else x_previous
+    task_terms = task.evaluate(terms.p, terms.J, terms.dJ_dq, state.dq, reference=reference,
                                f_world=state.f_ext)
     return torque_law(terms, task_terms, task_terms.f, state, target, gains)

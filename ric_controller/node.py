@@ -162,6 +162,7 @@ class ControllerNode(Node):
         self.task = PolarTask(centre)
         self.phi_initial = self.task.coordinates(p0, math.pi)[0]
         self.radius = radius
+        self._x_previous = self._x_start()
         errors = self._check(self.params)
         if errors:
             raise ParameterConfigError(*errors[0])
@@ -449,6 +450,11 @@ class ControllerNode(Node):
         self._last_tau = np.zeros(self.model.m)
         self.trajectory = self._new_trajectory(self.phi_initial,
                                                self.params["trajectory.start_s"])
+        self._x_previous = self._x_start()
+
+    def _x_start(self) -> np.ndarray:
+        """The measured X the first step continues from: the initial posture's."""
+        return np.array((self.phi_initial, self.radius))
 
     # -- the control step --------------------------------------------------------------
     def _step(self, stamp: int, q: np.ndarray, dq: np.ndarray) -> None:
@@ -468,13 +474,17 @@ class ControllerNode(Node):
         target = Target(x_d, dx_d, ddx_d, self._blended_q_d(stamp), np.zeros(m), np.zeros(m))
         state = ControlState(q, dq, self._f_filtered)
         try:
-            parts = compute_torque(state, target, gains, self.model, self.task)
+            # φ continuous from the last measurement: a crank that fell more than π behind
+            # its target is behind, not ahead (the branch nearest φ_d would say ahead).
+            parts = compute_torque(state, target, gains, self.model, self.task,
+                                   self._x_previous)
             a = self._alpha(stamp)
             if a < 1.0 and self.blend.old.mode != gains.mode:
                 # Mode change: blend the torques of the two laws.
                 old_law = Gains.trusted(**{k: getattr(gains, k) for k in GAIN_PARAMS},
                                         mode=self.blend.old.mode, damping=gains.damping)
-                old_parts = compute_torque(state, target, old_law, self.model, self.task)
+                old_parts = compute_torque(state, target, old_law, self.model, self.task,
+                                           self._x_previous)
                 for name in TORQUE_PARTS:
                     setattr(parts, name, (1 - a) * getattr(old_parts, name)
                             + a * getattr(parts, name))
@@ -483,6 +493,7 @@ class ControllerNode(Node):
         except (ValueError, FloatingPointError) as exc:
             self.rejected.add("law", str(exc))
             return
+        self._x_previous = parts.x
         tau = parts.tau
         if not all_true(np.isfinite(tau)):
             self.non_finite_torques += 1

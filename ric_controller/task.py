@@ -91,8 +91,9 @@ class PolarTask:
         Args:
             p: (3,) end-effector position; J_p: (3, m) its Jacobian; dJ_dq_p: (3,) its drift.
             dq: (m,) joint velocities.
-            reference: (2,) a task value whose φ selects the branch of φ (for example the
-                desired X_d, so dX = X − X_d is taken on the right branch); None → (−π, π].
+            reference: (2,) a task value whose φ selects the branch of φ, the one within π
+                of it: the previous measured X for a φ continuous in time (what a crank
+                does), or the desired X_d for a single state; None → (−π, π].
             f_world: (≥2,) a world force at the end-effector [N] to express in task
                 coordinates as well (see :meth:`force_to_task`).
         """
