@@ -157,6 +157,11 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
         ("states", "state_t"), ("commands", "cmd_t"), ("task", "task_t"),
         ("torques", "torque_t"), ("force", "force_t")) if t in series}
     m["sim_time_s"] = _f(series["state_t"][-1])
+    # The counters below default to 0 when a node's diagnostics never reached the
+    # recording; this says whether they did, so a 0 can be told from "not measured".
+    recorded = series.get("diagnostics", {})
+    m["diagnostics_recorded"] = {n: f"{n}: loop" in recorded
+                                 for n in (contract.SIM_NODE, contract.CONTROLLER_NODE)}
     m["missed_deadlines"] = _diag(series, contract.SIM_NODE, "missed_deadlines")
     m["rejected_inputs"] = (_diag(series, contract.SIM_NODE, "rejected_commands")
                             + _diag(series, contract.CONTROLLER_NODE, "rejected_inputs"))

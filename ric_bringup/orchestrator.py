@@ -147,7 +147,7 @@ def prepare_config(config: str | Path | None = None, mode: str | None = None,
     _set(cfg, "ric_sim", "wait_for_start", True)
     for node, values in (params or {}).items():
         for name, value in values.items():
-            _set(cfg, node, name, value)
+            _set(cfg, node, name, copy.deepcopy(value))  # no YAML aliases: rcl refuses them
     return cfg
 
 
