@@ -29,7 +29,7 @@ compare: $(STAMP)
 ## The stiffness trade-off study of the README (docs/sweep): 12 lockstep runs.
 sweep: $(STAMP)
 	$(VENV)/bin/ric sweep --out docs/sweep
-	rm -rf docs/sweep/ric-x* docs/sweep/consistent-x* docs/sweep/configs
+	rm -rf docs/sweep/runs docs/sweep/configs
 
 ## Run the whole test suite.
 test: $(STAMP)

@@ -229,13 +229,25 @@ def _params(args) -> int:
 
 
 def _sweep(args) -> int:
-    from .sweep import sweep
+    from .sweep import FACTOR, MODE_AXIS, PROJECTIONS, parse_axis, sweep
 
-    factors = [float(x) for x in args.factors.split(",")]
-    sweep(args.out, factors=factors, duration=args.duration, config=args.config,
-          jobs=args.jobs)
+    try:
+        axes = [parse_axis(a) for a in args.axis]
+        if args.factors is not None:
+            axes.insert(0, parse_axis(f"{FACTOR}={args.factors}"))
+        if not args.axis:  # the factor study: both projections unless one was fixed
+            axes = axes or [parse_axis(f"{FACTOR}=1,3,10,30,50,100")]
+            axes.append((MODE_AXIS, list(PROJECTIONS)))
+        rows = sweep(args.out, duration=args.duration, config=args.config, jobs=args.jobs,
+                     axes=axes)
+    except ValueError as exc:
+        print(f"ric sweep: {exc}", file=sys.stderr)
+        return 2
     print(f"table: {args.out}/sweep.md")
     print(f"figure: {args.out}/sweep.png")
+    if (Path(args.out) / "tradeoff.png").exists():
+        print(f"figure: {args.out}/tradeoff.png")
+    print(f"{sum(r['stable'] for r in rows.values())} of {len(rows)} runs stable")
     return 0
 
 
@@ -303,11 +315,17 @@ def build_parser() -> argparse.ArgumentParser:
     p_.add_argument("--update", metavar="FILE",
                     help="rewrite the table between the params markers of FILE")
     p_.set_defaults(func=_params)
-    sw = sub.add_parser("sweep", help="scale the joint impedance of joints 1 and 4 for both "
-                                      "projections: the trade-off table and figure")
+    sw = sub.add_parser("sweep", help="one lockstep run per cell of a grid of parameter "
+                                      "values (default: the joint impedance of joints 1 and "
+                                      "4 scaled, both projections): table, figure, verdicts")
     sw.add_argument("--out", default="runs/sweep", help="output folder (runs/sweep)")
-    sw.add_argument("--factors", default="1,3,10,30,50,100",
-                    help="comma-separated scale factors (default 1,3,10,30,50,100)")
+    sw.add_argument("--axis", action="append", default=[], metavar="NAME=V1,V2,...",
+                    help="a parameter to sweep: 'factor' (joint impedance of joints 1 and 4 "
+                         "scaled), ric_sim.PARAM or ric_controller.PARAM; repeat for a grid "
+                         "(the figure shows the first two with several values; one value "
+                         "fixes a parameter for every run)")
+    sw.add_argument("--factors", help="shorthand for --axis factor=... (default without "
+                                      "--axis: 1,3,10,30,50,100 for both projections)")
     sw.add_argument("--duration", type=float, help="simulated seconds per run")
     sw.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
     sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")

@@ -1,16 +1,22 @@
-"""`ric sweep`: how much the joint impedance of the weighted joints buys, and what it costs
-the end-effector, for the paper's projection and the dynamically consistent one.
+"""`ric sweep`: one lockstep `ric run` per cell of a grid of parameter values, a table and
+a figure of the results with each run's stability verdict (judged from its torque signal,
+see :func:`ric_bringup.metrics.torque_stability`).
 
-Each run scales the desired joint impedance of joints 1 and 4 (the joints the weighting
-W favours): M_j* and K_j* by the factor, B_j* by its square root (so the joints' damping
-ratio stays the same), and turns the crank once in lockstep through ``ric run``.
+An axis is a parameter of either node, ``ric_sim.NAME`` or ``ric_controller.NAME``, with
+the values to take, or ``factor``: the desired joint impedance of joints 1 and 4 (the
+joints the weighting W favours) scaled, M_j* and K_j* by the factor and B_j* by its square
+root (so the joints' damping ratio stays the same). The default study is ``factor`` ×
+``ric_controller.mode`` (the two projections): what "very large" joint impedance buys.
+An axis of one value fixes that parameter for every run.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -22,9 +28,18 @@ from .orchestrator import load_config, node_params, prepare_config
 
 PROJECTIONS = ("ric", "consistent")
 DEFAULT_FACTORS = (1.0, 3.0, 10.0, 30.0, 50.0, 100.0)
+FACTOR = "factor"
+MODE_AXIS = "ric_controller.mode"
 WEIGHTED = (0, 3)  # joints 1 and 4
-TRACKING_LIMIT_DEG = 10.0
-CONSTRAINT_LIMIT_MM = 5.0  # end-effector off the crank circle by more: the chain broke
+NODES = ("ric_sim", "ric_controller")
+
+ERR_AXIS = ("axis {text!r}: expected NAME=V1,V2,... with NAME 'factor', 'ric_sim.PARAM' or "
+            "'ric_controller.PARAM'")
+ERR_PARAM = "axis {name!r}: {node} has no parameter {param!r}"
+ERR_KIND = ("axis {name!r}: {param} is a list parameter; an axis takes a numeric (or "
+            "choice) parameter")
+ERR_VALUE = "axis {name!r}: {value!r} is not a valid value ({reason})"
+ERR_TWICE = "axis {name!r} given twice"
 
 
 def scaled_gains(base: dict, factor: float) -> dict:
@@ -39,36 +54,168 @@ def scaled_gains(base: dict, factor: float) -> dict:
     return out
 
 
+def _specs(node: str) -> dict:
+    if node == "ric_sim":
+        from ric_sim.node import SIM_PARAMS as specs
+    else:
+        from ric_controller.node import controller_params, shared_params
+
+        specs = shared_params() + controller_params()
+    return {s.name: s for s in specs}
+
+
+def parse_axis(text: str) -> tuple[str, list]:
+    """``NAME=V1,V2,...`` → (NAME, values typed as the parameter is); ValueError with the
+    reason for an unknown parameter, a list parameter or a value out of its range."""
+    name, sep, values = text.partition("=")
+    name = name.strip()
+    raw = [v.strip() for v in values.split(",") if v.strip()]
+    if not sep or not raw:
+        raise ValueError(ERR_AXIS.format(text=text))
+    if name == FACTOR:
+        kind, spec = float, None
+    else:
+        node, _, param = name.partition(".")
+        if node not in NODES or not param:
+            raise ValueError(ERR_AXIS.format(text=text))
+        spec = _specs(node).get(param)
+        if spec is None:
+            raise ValueError(ERR_PARAM.format(name=name, node=node, param=param))
+        kind = spec.kind
+        if kind == "float[]":
+            raise ValueError(ERR_KIND.format(name=name, param=param))
+    out = []
+    for v in raw:
+        try:
+            value = ({"true": True, "false": False}[v.lower()] if kind is bool
+                     else int(v) if kind is int else float(v) if kind is float else v)
+        except (KeyError, ValueError):
+            raise ValueError(ERR_VALUE.format(name=name, value=v,
+                                              reason=f"a {kind.__name__}")) from None
+        reason = spec.check(value) if spec is not None else (
+            None if math.isfinite(value) and value > 0 else "a factor > 0")
+        if reason:
+            raise ValueError(ERR_VALUE.format(name=name, value=v, reason=reason))
+        out.append(value)
+    return name, out
+
+
+def default_axes(factors=DEFAULT_FACTORS) -> list[tuple[str, list]]:
+    return [(FACTOR, [float(f) for f in factors]), (MODE_AXIS, list(PROJECTIONS))]
+
+
+def cell_params(base: dict, cell: dict) -> dict:
+    """{node: {name: value}} of one cell ({axis name: value})."""
+    params: dict = {}
+    for name, value in cell.items():
+        if name == FACTOR:
+            params.setdefault("ric_controller", {}).update(scaled_gains(base, value))
+        else:
+            node, _, param = name.partition(".")
+            params.setdefault(node, {})[param] = value
+    return params
+
+
+def cell_name(cell: dict) -> str:
+    """A directory name for a cell, e.g. ``factor30-rate_hz4000``."""
+    parts = []
+    for name, value in cell.items():
+        short = name.rpartition(".")[2]
+        parts.append(f"{short}{value:g}" if isinstance(value, float) else f"{short}{value}")
+    return re.sub(r"[^A-Za-z0-9_.+-]", "_", "-".join(parts))
+
+
 def judge(m: dict) -> dict:
-    """One sweep row from a run's metrics; stability from the recorded data."""
+    """One sweep row from a run's metrics; the verdict is the run's own (``stable``,
+    from its torque signal)."""
     exc = m["joint_excursion_deg"]
-    finite = bool(m["finite"]) and all(math.isfinite(v) for v in (
-        m["crank_tracking_max_deg"], m["radius_error_max_mm"]))
-    stable = (finite and m["crank_tracking_max_deg"] < TRACKING_LIMIT_DEG
-              and m["radius_error_max_mm"] < CONSTRAINT_LIMIT_MM)
     return {"joint1_deg": exc["joint1"], "joint4_deg": exc["joint4"],
             "weighted_excursion_deg": max(exc["joint1"], exc["joint4"]),
             "tracking_max_deg": m["crank_tracking_max_deg"],
             "tracking_rms_deg": m["crank_tracking_rms_deg"],
             "peak_torque_nm": m["peak_torque_nm"],
             "residual_rms_phi": m["ee_impedance_residual_rms"].get("phi", math.nan),
-            "residual_rms_r": m["ee_impedance_residual_rms"].get("r", math.nan),
-            "radius_error_max_mm": m["radius_error_max_mm"], "stable": stable}
+            "torque_saturation_fraction": m["torque_saturation_fraction"],
+            "torque_rate_limited_fraction": m["torque_rate_limited_fraction"],
+            "torque_ripple_rms_nm": m["torque_ripple_rms_nm"],
+            "stable": bool(m["stable"])}
 
 
-def sweep_table(rows: dict) -> str:
-    lines = ["| projection | factor | joint 1 [deg] | joint 4 [deg] | tracking max [deg] | "
-             "tracking rms [deg] | peak torque [Nm] | residual rms φ [Nm] | stable |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
-    for (proj, f), r in rows.items():
-        lines.append(f"| `{proj}` | {f:g} | {r['joint1_deg']:.2f} | {r['joint4_deg']:.2f} | "
+def _cell_text(value) -> str:
+    return f"{value:g}" if isinstance(value, float) else f"`{value}`"
+
+
+def sweep_table(axes: list, rows: dict) -> str:
+    names = [n for n, _ in axes]
+    lines = ["| " + " | ".join(names) + " | joint 1 [deg] | joint 4 [deg] | tracking max "
+             "[deg] | tracking rms [deg] | peak torque [Nm] | at limit [%] | rate-limited "
+             "[%] | ripple rms [Nm] | stable |",
+             "|" + "---:|" * len(names) + "---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for key, r in rows.items():
+        lines.append("| " + " | ".join(_cell_text(v) for v in key) + " | "
+                     f"{r['joint1_deg']:.2f} | {r['joint4_deg']:.2f} | "
                      f"{r['tracking_max_deg']:.3f} | {r['tracking_rms_deg']:.3f} | "
-                     f"{r['peak_torque_nm']:.1f} | {r['residual_rms_phi']:.4f} | "
+                     f"{r['peak_torque_nm']:.1f} | "
+                     f"{100 * r['torque_saturation_fraction']:.1f} | "
+                     f"{100 * r['torque_rate_limited_fraction']:.1f} | "
+                     f"{r['torque_ripple_rms_nm']:.3f} | "
                      f"{'yes' if r['stable'] else '**no**'} |")
     return "\n".join(lines) + "\n"
 
 
-def plot_sweep(rows: dict, path: Path) -> Path:
+def plot_grid(axes: list, rows: dict, path: Path) -> Path:
+    """The verdict of every cell: the first axis across, the second (if any) up; each cell
+    green (stable) or red (not), with its tracking error and torque ripple written in.
+    Axes of one value are named in the title."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    varied = [i for i, (_, v) in enumerate(axes) if len(v) > 1][:2] or [0]
+    fixed = [f"{n} = {v[0]:g}" if isinstance(v[0], float) else f"{n} = {v[0]}"
+             for i, (n, v) in enumerate(axes) if i not in varied]
+    xi = varied[0]
+    yi = varied[1] if len(varied) > 1 else None
+    xs = axes[xi][1]
+    ys = axes[yi][1] if yi is not None else [None]
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.45 * len(xs) + 2.5),
+                                    max(3.2, 1.0 * len(ys) + 2.2)))
+    for key, r in rows.items():
+        cx = xs.index(key[xi])
+        cy = ys.index(key[yi]) if yi is not None else 0
+        color = "#b7e4b0" if r["stable"] else "#f2a7a0"
+        ax.add_patch(plt.Rectangle((cx - 0.48, cy - 0.46), 0.96, 0.92, color=color))
+        ax.text(cx, cy, f"{'stable' if r['stable'] else 'UNSTABLE'}\n"
+                f"track {r['tracking_max_deg']:.3g}°\nripple {r['torque_ripple_rms_nm']:.2g} Nm"
+                f"\nat limit {100 * r['torque_saturation_fraction']:.0f} %",
+                ha="center", va="center", fontsize=7.5)
+    ax.set_xlim(-0.5, len(xs) - 0.5)
+    ax.set_ylim(-0.5, len(ys) - 0.5)
+    ax.set_xticks(range(len(xs)), [_tick(v) for v in xs])
+    ax.set_xlabel(axes[xi][0])
+    if yi is not None:
+        ax.set_yticks(range(len(ys)), [_tick(v) for v in ys])
+        ax.set_ylabel(axes[yi][0])
+    else:
+        ax.set_yticks([])
+    title = "Stability verdict per run (from the commanded torque)"
+    if fixed:
+        title += "\n" + ", ".join(fixed)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _tick(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def plot_tradeoff(rows: dict, fi: int, pi: int, path: Path) -> Path:
+    """The factor × projection study: excursion of joints 1 and 4 against the crank's
+    tracking error, one line per projection, unstable runs marked."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -76,8 +223,8 @@ def plot_sweep(rows: dict, path: Path) -> Path:
 
     fig, ax = plt.subplots(figsize=(8, 5.5))
     for proj, color in zip(PROJECTIONS, ("tab:orange", "tab:blue")):
-        pts = [(f, r) for (p, f), r in rows.items() if p == proj]
-        pts.sort(key=lambda x: x[0])
+        pts = sorted(((k[fi], r) for k, r in rows.items() if k[pi] == proj),
+                     key=lambda x: x[0])
         x = [r["tracking_max_deg"] for _, r in pts]
         y = [r["weighted_excursion_deg"] for _, r in pts]
         ax.plot(x, y, "-", color=color, alpha=0.6)
@@ -88,7 +235,7 @@ def plot_sweep(rows: dict, path: Path) -> Path:
             ax.annotate(f"×{f:g}", (r["tracking_max_deg"], r["weighted_excursion_deg"]),
                         textcoords="offset points", xytext=(6, 4), fontsize=8, color=color)
         ax.plot([], [], "o-", color=color, label=f"{proj} projection")
-    ax.plot([], [], "X", color="0.3", ms=10, label="unstable run")
+    ax.plot([], [], "X", color="0.3", ms=10, label="unstable run (torque verdict)")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("crank tracking error, max [deg]  (end-effector)")
@@ -104,36 +251,48 @@ def plot_sweep(rows: dict, path: Path) -> Path:
 
 
 def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = None,
-          config: str | Path | None = None, jobs: int | None = None, progress=print) -> dict:
-    """Run every projection × factor; write sweep.md, sweep.json and sweep.png into
-    ``out``. {(projection, factor): row}."""
+          config: str | Path | None = None, jobs: int | None = None, progress=print,
+          axes: list[tuple[str, list]] | None = None) -> dict:
+    """One lockstep run per cell of ``axes`` ([(name, values), ...]; default: ``factors``
+    × the two projections). Writes sweep.md, sweep.json, sweep.png (the verdict per cell)
+    and, for a factor × projection study, tradeoff.png into ``out``; each run's folder is
+    under ``out/runs``. Returns {(value per axis, ...): row}."""
     out = Path(out)
+    axes = axes or default_axes(factors)
+    names = [n for n, _ in axes]
+    if len(set(names)) != len(names):
+        raise ValueError(ERR_TWICE.format(name=next(n for n in names if names.count(n) > 1)))
     (out / "configs").mkdir(parents=True, exist_ok=True)
     base = node_params(load_config(Path(config or DEFAULT_CONFIG)), "ric_controller")
     job_list, dirs = [], {}
-    for proj in PROJECTIONS:
-        for f in factors:
-            name = f"{proj}-x{f:g}"
-            cfg = prepare_config(config, proj, True,
-                                 {"ric_controller": scaled_gains(base, f)})
-            cfg_path = out / "configs" / f"{name}.yaml"
-            cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
-            cmd = [sys.executable, "-m", "ric_bringup.cli", "run", "--config", str(cfg_path),
-                   "--lockstep", "--no-plot", "--out", str(out / name)]
-            if duration is not None:
-                cmd += ["--duration", str(duration)]
-            job_list.append((name, cmd))
-            dirs[(proj, f)] = out / name
+    for key in itertools.product(*(v for _, v in axes)):
+        cell = dict(zip(names, key))
+        name = cell_name(cell)
+        cfg = prepare_config(config, None, True, cell_params(base, cell))
+        cfg_path = out / "configs" / f"{name}.yaml"
+        cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
+        cmd = [sys.executable, "-m", "ric_bringup.cli", "run", "--config", str(cfg_path),
+               "--lockstep", "--no-plot", "--out", str(out / "runs" / name)]
+        if duration is not None:
+            cmd += ["--duration", str(duration)]
+        job_list.append((name, cmd))
+        dirs[key] = out / "runs" / name
     progress(f"ric sweep: {len(job_list)} runs, {jobs or os.cpu_count()} at a time")
     run_jobs(job_list, jobs or os.cpu_count() or 1, progress)
     rows = {key: judge(json.loads((d / "metrics.json").read_text())) for key, d in dirs.items()}
+    from .metrics import RATE_LIMITED_LIMIT, RIPPLE_LIMIT_NM, SATURATION_LIMIT
+
     (out / "sweep.md").write_text(
-        "# Stiffness trade-off: joints 1 and 4 scaled, two projections\n\n"
-        f"M_j*, K_j* of joints 1 and 4 times the factor, B_j* times its square root; "
-        f"stable = finite, tracking error below {TRACKING_LIMIT_DEG:g}° and the end-effector "
-        f"within {CONSTRAINT_LIMIT_MM:g} mm of the crank circle, judged from each recording."
-        "\n\n" + sweep_table(rows))
+        "# Sweep: " + " × ".join(names) + "\n\n"
+        + (f"`factor`: M_j*, K_j* of joints 1 and 4 times the factor, B_j* times its square "
+           "root. " if FACTOR in names else "")
+        + f"Stable = finite commanded torque, at a torque limit in at most "
+        f"{100 * SATURATION_LIMIT:g} % of the steps, at the rate limit in at most "
+        f"{100 * RATE_LIMITED_LIMIT:g} %, and rms of its second difference below "
+        f"{RIPPLE_LIMIT_NM:g} Nm, judged from each recording.\n\n" + sweep_table(axes, rows))
     (out / "sweep.json").write_text(json.dumps(
-        [{"projection": p, "factor": f, **r} for (p, f), r in rows.items()], indent=2))
-    plot_sweep(rows, out / "sweep.png")
+        [{**dict(zip(names, key)), **r} for key, r in rows.items()], indent=2))
+    plot_grid(axes, rows, out / "sweep.png")
+    if FACTOR in names and MODE_AXIS in names:
+        plot_tradeoff(rows, names.index(FACTOR), names.index(MODE_AXIS), out / "tradeoff.png")
     return rows
