@@ -42,8 +42,14 @@ def test_every_mode_turns_the_crank_once(runs, mode):
     m = runs[mode]["metrics"]
     assert m["mode"] == mode
     assert abs(m["crank_angle_final_deg"] - 360.0) <= 1.0
-    assert m["radius_error_max_mm"] < 1.0
+    # the crank's tracking, from the simulator's own crank angle (a force-sign bug gives
+    # 105-180° here). No bound on the radius error: the arm is tied to the crank, so it
+    # stays below a millimetre whatever the controller does.
+    assert m["crank_tracking_max_deg"] < 5.0
+    # the counters below default to 0: they mean something only if the diagnostics came
+    assert m["diagnostics_recorded"] == {"ric_sim": True, "ric_controller": True}
     assert m["missed_deadlines"] == 0 and m["rejected_inputs"] == 0
+    assert m["stable"] and m["torque_saturation_fraction"] == 0.0
     assert m["steps"] == 3000  # 3 s at 1 kHz, one command per state
     # every topic recorded from t = 0 to the end without a hole
     assert m["complete"] and set(m["samples"].values()) == {3001}, m["samples"]
@@ -168,6 +174,69 @@ def test_metrics_are_reproduced_from_the_recording_alone(runs, tmp_path):
                 "radius_error_max_mm", "joint_excursion_deg", "ee_impedance_residual_rms",
                 "steps", "samples", "missed_deadlines", "control_latency_us", "parameters"):
         assert again[key] == first[key], key
+
+
+def _independent_read(path):
+    """{topic: {stamp ns: message}} of the step topics, read with the mcap package's own
+    reader and the mcap_ros2 decoder (not the project's reader nor rclpy); the first
+    message of each stamp (the simulator re-sends the state at t = 0 until the start)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out = {"/joint_states": {}, "/ric_controller/task_state": {}}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages(topics=list(out)):
+            stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            out[channel.topic].setdefault(stamp, msg)
+    return out
+
+
+def test_metrics_agree_with_an_independent_read_of_the_recording(runs):
+    m = runs["ric"]["metrics"]
+    msgs = _independent_read(runs["ric"]["out"] / "run.mcap")
+    end = round(m["sim_time_s"] * 1e9)
+    states = [msgs["/joint_states"][t] for t in sorted(msgs["/joint_states"]) if t <= end]
+    task = msgs["/ric_controller/task_state"]
+    crank = [s.position[list(s.name).index("crank_joint")] for s in states]
+    # crank angle turned: the simulator's crank joint, first to last state (1 kHz: no step
+    # of the crank comes near π, so no unwrapping is needed)
+    assert max(abs(b - a) for a, b in zip(crank, crank[1:])) < 0.1
+    assert m["crank_angle_final_deg"] == pytest.approx(np.degrees(crank[-1] - crank[0]),
+                                                       abs=1e-9)
+    # tracking: that crank angle against the target the controller published for the stamp
+    stamps = [t for t in sorted(msgs["/joint_states"]) if t <= end and t in task]
+    by_t = dict(zip(sorted(t for t in msgs["/joint_states"] if t <= end), crank))
+    phi_d = [task[t].position[list(task[t].name).index("phi_d")] for t in stamps]
+    err = [by_t[t] - pd for t, pd in zip(stamps, phi_d)]
+    turns = round(-err[0] / (2 * np.pi))  # the crank joint may start at −π, φ_d at π
+    err = np.degrees(np.array(err) + 2 * np.pi * turns)
+    assert len(stamps) == m["steps"] + 1
+    assert m["crank_tracking_max_deg"] == pytest.approx(np.abs(err).max(), abs=1e-9)
+    assert m["crank_tracking_rms_deg"] == pytest.approx(np.sqrt(np.mean(err ** 2)), abs=1e-9)
+    # the excursion of joint 1 from the same read
+    q1 = [s.position[list(s.name).index("joint1")] for s in states]
+    assert m["joint_excursion_deg"]["joint1"] == pytest.approx(
+        np.degrees(max(abs(q - q1[0]) for q in q1)), abs=1e-9)
+
+
+def test_a_crank_that_falls_more_than_half_a_turn_behind_is_driven_forward(tmp_path):
+    """Crank centre on the other side of the end-effector: the crank falls more than 180°
+    behind its target. φ continuous from the last measurement, the controller reads the
+    lag and drives the crank on to its target, where the branch nearest φ_d read a 144°
+    lead and wound it back to 0°; the metric, from the simulator's crank, shows the lag."""
+    from ric_bringup import run
+    from ric_controller.model import RobotModel
+    from ric_sim.node import package_urdf
+
+    model = RobotModel(package_urdf(), "ee")
+    p0 = model.evaluate(np.deg2rad([90.0, 30.0, -110.0, -40.0]), np.zeros(4)).p
+    centre = [float(p0[0]) - 0.15, float(p0[1])]
+    m = run(mode="ric", out=tmp_path, params={"/**": {"crank.centre": centre}})
+    assert m["crank_tracking_max_deg"] > 180.0
+    assert abs(m["crank_angle_final_deg"] - 360.0) < 5.0, m["crank_angle_final_deg"]
+    # ... a run that lost the crank for a while is not a stable run
+    assert m["stable"] is False
 
 
 def test_plot_draws_every_figure_from_the_recording(runs, tmp_path):

@@ -1,41 +1,59 @@
-"""A small stiffness sweep: table and figure, numbers equal to single runs."""
+"""A small sweep: table and figure, numbers equal to single runs; the axes of `--axis`."""
 
 import json
 import subprocess
+
+import pytest
 
 from procs import RIC, ros_env
 from ric_bringup import run
 from ric_bringup.paths import DEFAULT_CONFIG
 from ric_bringup.orchestrator import load_config, node_params
-from ric_bringup.sweep import scaled_gains
+from ric_bringup.sweep import cell_name, cell_params, parse_axis, scaled_gains
 
 
 def test_small_sweep_writes_table_and_figure_equal_to_single_runs(tmp_path):
-    p = subprocess.run([RIC, "sweep", "--out", str(tmp_path), "--factors", "1,10",
+    # a grid of two axes (factor × projection) and a third of one value that every run takes
+    p = subprocess.run([RIC, "sweep", "--out", str(tmp_path), "--axis", "factor=1,10",
+                        "--axis", "ric_controller.mode=ric,consistent",
+                        "--axis", "ric_controller.force_filter_tau_s=0.04",
                         "--duration", "2.2", "--jobs", "2"], env=ros_env(),
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stdout + p.stderr
     rows = json.loads((tmp_path / "sweep.json").read_text())
-    assert {(r["projection"], r["factor"]) for r in rows} == {
-        ("ric", 1.0), ("ric", 10.0), ("consistent", 1.0), ("consistent", 10.0)}
+    assert {(r["factor"], r["ric_controller.mode"]) for r in rows} == {
+        (1.0, "ric"), (10.0, "ric"), (1.0, "consistent"), (10.0, "consistent")}
     table = (tmp_path / "sweep.md").read_text()
     assert table.count("| `ric` |") == 2 and table.count("| `consistent` |") == 2
     from PIL import Image
 
-    with Image.open(tmp_path / "sweep.png") as img:
-        assert img.size[0] > 700 and img.size[1] > 500
+    for name in ("sweep.png", "tradeoff.png"):
+        with Image.open(tmp_path / name) as img:
+            assert img.size[0] > 600 and img.size[1] > 300, name
+    # every row's verdict is its run's own, and the fixed axis reached every run
+    for r in rows:
+        cell = {k: r[k] for k in ("factor", "ric_controller.mode",
+                                  "ric_controller.force_filter_tau_s")}
+        m = json.loads((tmp_path / "runs" / cell_name(cell) / "metrics.json").read_text())
+        assert r["stable"] == m["stable"]
+        assert r["torque_ripple_rms_nm"] == m["torque_ripple_rms_nm"]
+        assert m["parameters"]["ric_controller"]["force_filter_tau_s"] == 0.04
+        assert m["mode"] == r["ric_controller.mode"]
     # the same parameters through a single run give the same numbers
     base = node_params(load_config(DEFAULT_CONFIG), "ric_controller")
     m = run(mode="consistent", duration=2.2, out=tmp_path / "single",
-            params={"ric_controller": scaled_gains(base, 10.0)})
-    row = next(r for r in rows if r["projection"] == "consistent" and r["factor"] == 10.0)
+            params={"ric_controller": {**scaled_gains(base, 10.0),
+                                       "force_filter_tau_s": 0.04}})
+    row = next(r for r in rows
+               if r["ric_controller.mode"] == "consistent" and r["factor"] == 10.0)
     assert row["joint1_deg"] == m["joint_excursion_deg"]["joint1"]
     assert row["joint4_deg"] == m["joint_excursion_deg"]["joint4"]
     assert row["tracking_max_deg"] == m["crank_tracking_max_deg"]
     assert row["peak_torque_nm"] == m["peak_torque_nm"]
     assert row["stable"] is True
     # stability is judged from the recorded data: each row's run left its recording
-    assert (tmp_path / "consistent-x10" / "run.mcap").stat().st_size > 100_000
+    assert (tmp_path / "runs" / "factor10-modeconsistent-force_filter_tau_s0.04"
+            / "run.mcap").stat().st_size > 100_000
 
 
 def test_scaled_gains_scale_only_joints_1_and_4():
@@ -45,3 +63,42 @@ def test_scaled_gains_scale_only_joints_1_and_4():
     assert g["M_j_des"] == [4.0, 2.0, 3.0, 16.0]
     assert g["K_j_des"] == [40.0, 20.0, 30.0, 160.0]
     assert g["B_j_des"] == [2.0, 1.0, 1.0, 2.0]
+
+
+def test_an_axis_takes_values_typed_as_its_parameter():
+    assert parse_axis("ric_sim.rate_hz=1000,4000") == ("ric_sim.rate_hz", [1000.0, 4000.0])
+    name, values = parse_axis("ric_sim.substeps=1,4")
+    assert values == [1, 4] and all(type(v) is int for v in values)
+    assert parse_axis("ric_controller.mode=ric,consistent")[1] == ["ric", "consistent"]
+    assert parse_axis("factor=3")[1] == [3.0]
+    base = {"M_j_des": [1.0] * 4, "B_j_des": [1.0] * 4, "K_j_des": [1.0] * 4}
+    params = cell_params(base, {"factor": 4.0, "ric_sim.rate_hz": 4000.0,
+                                "ric_controller.force_filter_tau_s": 0.01})
+    assert params == {"ric_controller": {**scaled_gains(base, 4.0),
+                                         "force_filter_tau_s": 0.01},
+                      "ric_sim": {"rate_hz": 4000.0}}
+
+
+@pytest.mark.parametrize("text, reason", [
+    ("rate_hz=1000", "expected NAME=V1,V2"),
+    ("ric_sim.rate_hz=", "expected NAME=V1,V2"),
+    ("ric_sim.no_such=1", "ric_sim has no parameter 'no_such'"),
+    ("ric_controller.K_e=1", "list parameter"),
+    ("ric_sim.rate_hz=5", "must be in [10.0, 20000.0]"),
+    ("ric_sim.substeps=1.5", "not a valid value"),
+    ("ric_controller.mode=fast", "must be one of"),
+    ("factor=0", "a factor > 0"),
+])
+def test_a_bad_axis_is_refused_with_its_reason(text, reason):
+    with pytest.raises(ValueError, match=None) as exc:
+        parse_axis(text)
+    assert reason in str(exc.value)
+
+
+def test_ric_sweep_refuses_a_bad_axis_before_running_anything(tmp_path):
+    p = subprocess.run([RIC, "sweep", "--out", str(tmp_path / "s"), "--axis",
+                        "ric_sim.rate_hz=5"], env=ros_env(), capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 2
+    assert "ric sweep: axis 'ric_sim.rate_hz': '5' is not a valid value" in p.stderr
+    assert not (tmp_path / "s").exists()
