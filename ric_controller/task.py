@@ -33,8 +33,11 @@ def unwrap_angle(raw: float, reference: float) -> float:
 
     Used with the previous value as reference, it makes φ continuous across ±π; used with
     the desired angle as reference, it takes the deviation dφ on the right branch.
+    ``raw`` plus a whole number of turns, exactly: the reference picks the branch and
+    nothing else, so the same ``raw`` gives the same bits whatever reference on that
+    branch (a re-answered state, or the same run twice, computes the same φ).
     """
-    return reference + wrap_to_pi(raw - reference)
+    return raw + TWO_PI * round((reference - raw) / TWO_PI)
 
 
 @dataclass(slots=True)

@@ -84,6 +84,21 @@ def test_deviation_is_taken_on_the_branch_of_the_target(model):
     assert unwrap_angle(-math.pi + 0.1, 4 * math.pi) == pytest.approx(3 * math.pi + 0.1)
 
 
+def test_the_reference_picks_the_branch_and_nothing_else():
+    # φ taken from the previous φ: the same measurement must give the same bits whatever
+    # reference on its branch (a re-answered state, the same lockstep run twice); a
+    # reference + wrap(raw − reference) differs in the last bits and a chaotic run then
+    # diverges from its twin.
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        raw = rng.uniform(-math.pi, math.pi)
+        turns = int(rng.integers(-3, 4))
+        ref = raw + 2 * math.pi * turns + rng.uniform(-3.0, 3.0)
+        phi = unwrap_angle(raw, ref)
+        assert phi == raw + 2 * math.pi * turns
+        assert unwrap_angle(raw, ref + 1e-3) == phi and unwrap_angle(raw, phi) == phi
+
+
 def test_force_conversion_preserves_joint_torque(model, task):
     for _ in range(20):
         q = Q0 + RNG.uniform(-0.3, 0.3, 4)
