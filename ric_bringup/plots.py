@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .metrics import crank_tracking
+
 STICK_PERIOD_S = 0.1
 DPI = 110
 
@@ -110,12 +112,15 @@ def plot_run(out_dir: str | Path, recording: str | Path | None = None) -> list[P
     paths.append(_save(fig, out_dir / "posture_and_joints.png"))
 
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    t = s["task_t"]
-    axes[0].plot(t, np.degrees(s["x"][:, 0] - s["x_d"][0, 0]), label="crank angle φ")
-    axes[0].plot(t, np.degrees(s["x_d"][:, 0] - s["x_d"][0, 0]), "--", label="target φ_d")
+    # the simulator's own crank angle (unwrapped), as the metrics take it
+    t = np.intersect1d(s["state_t"], s["task_t"])
+    phi_d = s["x_d"][np.searchsorted(s["task_t"], t), 0]
+    err = crank_tracking(s)
+    axes[0].plot(t, np.degrees(phi_d + err - phi_d[0]), label="crank angle φ (simulator)")
+    axes[0].plot(t, np.degrees(phi_d - phi_d[0]), "--", label="target φ_d")
     axes[0].set_ylabel("angle turned [deg]")
     axes[0].legend()
-    axes[1].plot(t, np.degrees(s["dx"][:, 0]), color="tab:red")
+    axes[1].plot(t, np.degrees(err), color="tab:red")
     axes[1].set_ylabel("φ − φ_d [deg]")
     axes[1].set_xlabel("t [s]")
     axes[0].set_title(f"{run['mode']}: crank angle and tracking error")
