@@ -239,7 +239,7 @@ def _sweep(args) -> int:
             axes = axes or [parse_axis(f"{FACTOR}=1,3,10,30,50,100")]
             axes.append((MODE_AXIS, list(PROJECTIONS)))
         rows = sweep(args.out, duration=args.duration, config=args.config, jobs=args.jobs,
-                     axes=axes)
+                     axes=axes, unclamped=args.unclamped)
     except ValueError as exc:
         print(f"ric sweep: {exc}", file=sys.stderr)
         return 2
@@ -326,6 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "fixes a parameter for every run)")
     sw.add_argument("--factors", help="shorthand for --axis factor=... (default without "
                                       "--axis: 1,3,10,30,50,100 for both projections)")
+    sw.add_argument("--unclamped", action="store_true",
+                    help="lift every torque clamp (torque_limits, effort_limits, "
+                         "max_torque_step) in every run: a verdict the clamps cannot hide")
     sw.add_argument("--duration", type=float, help="simulated seconds per run")
     sw.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
     sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")

@@ -104,9 +104,20 @@ def default_axes(factors=DEFAULT_FACTORS) -> list[tuple[str, list]]:
     return [(FACTOR, [float(f) for f in factors]), (MODE_AXIS, list(PROJECTIONS))]
 
 
-def cell_params(base: dict, cell: dict) -> dict:
-    """{node: {name: value}} of one cell ({axis name: value})."""
-    params: dict = {}
+UNCLAMPED_NM = 1e6
+
+
+def unclamped_params(m: int = 4) -> dict:
+    """Parameters that lift every clamp on the torque (both nodes' limits far beyond any
+    torque the arm takes, no rate limit), so that the verdict sees what they would hide."""
+    return {"ric_controller": {"torque_limits": [UNCLAMPED_NM] * m, "max_torque_step": 0.0},
+            "ric_sim": {"effort_limits": [UNCLAMPED_NM] * m}}
+
+
+def cell_params(base: dict, cell: dict, unclamped: bool = False) -> dict:
+    """{node: {name: value}} of one cell ({axis name: value}); with ``unclamped``, every
+    torque clamp lifted (:func:`unclamped_params`)."""
+    params: dict = unclamped_params(len(base["M_j_des"])) if unclamped else {}
     for name, value in cell.items():
         if name == FACTOR:
             params.setdefault("ric_controller", {}).update(scaled_gains(base, value))
@@ -163,7 +174,7 @@ def sweep_table(axes: list, rows: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_grid(axes: list, rows: dict, path: Path) -> Path:
+def plot_grid(axes: list, rows: dict, path: Path, unclamped: bool = False) -> Path:
     """The verdict of every cell: the first axis across, the second (if any) up; each cell
     green (stable) or red (not), with its tracking error and torque ripple written in.
     Axes of one value are named in the title."""
@@ -199,7 +210,8 @@ def plot_grid(axes: list, rows: dict, path: Path) -> Path:
         ax.set_ylabel(axes[yi][0])
     else:
         ax.set_yticks([])
-    title = "Stability verdict per run (from the commanded torque)"
+    title = "Stability verdict per run (from the commanded torque)" + (
+        ", torque clamps lifted" if unclamped else "")
     if fixed:
         title += "\n" + ", ".join(fixed)
     ax.set_title(title, fontsize=10)
@@ -252,11 +264,12 @@ def plot_tradeoff(rows: dict, fi: int, pi: int, path: Path) -> Path:
 
 def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = None,
           config: str | Path | None = None, jobs: int | None = None, progress=print,
-          axes: list[tuple[str, list]] | None = None) -> dict:
+          axes: list[tuple[str, list]] | None = None, unclamped: bool = False) -> dict:
     """One lockstep run per cell of ``axes`` ([(name, values), ...]; default: ``factors``
     × the two projections). Writes sweep.md, sweep.json, sweep.png (the verdict per cell)
     and, for a factor × projection study, tradeoff.png into ``out``; each run's folder is
-    under ``out/runs``. Returns {(value per axis, ...): row}."""
+    under ``out/runs``; ``unclamped`` lifts every torque clamp in every run. Returns
+    {(value per axis, ...): row}."""
     out = Path(out)
     axes = axes or default_axes(factors)
     names = [n for n, _ in axes]
@@ -268,7 +281,7 @@ def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = Non
     for key in itertools.product(*(v for _, v in axes)):
         cell = dict(zip(names, key))
         name = cell_name(cell)
-        cfg = prepare_config(config, None, True, cell_params(base, cell))
+        cfg = prepare_config(config, None, True, cell_params(base, cell, unclamped))
         cfg_path = out / "configs" / f"{name}.yaml"
         cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
         cmd = [sys.executable, "-m", "ric_bringup.cli", "run", "--config", str(cfg_path),
@@ -283,7 +296,8 @@ def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = Non
     from .metrics import RATE_LIMITED_LIMIT, RIPPLE_LIMIT_NM, SATURATION_LIMIT
 
     (out / "sweep.md").write_text(
-        "# Sweep: " + " × ".join(names) + "\n\n"
+        "# Sweep: " + " × ".join(names) + (", torque clamps lifted" if unclamped else "")
+        + "\n\n"
         + (f"`factor`: M_j*, K_j* of joints 1 and 4 times the factor, B_j* times its square "
            "root. " if FACTOR in names else "")
         + f"Stable = finite commanded torque, at a torque limit in at most "
@@ -292,7 +306,7 @@ def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = Non
         f"{RIPPLE_LIMIT_NM:g} Nm, judged from each recording.\n\n" + sweep_table(axes, rows))
     (out / "sweep.json").write_text(json.dumps(
         [{**dict(zip(names, key)), **r} for key, r in rows.items()], indent=2))
-    plot_grid(axes, rows, out / "sweep.png")
+    plot_grid(axes, rows, out / "sweep.png", unclamped)
     if FACTOR in names and MODE_AXIS in names:
         plot_tradeoff(rows, names.index(FACTOR), names.index(MODE_AXIS), out / "tradeoff.png")
     return rows

@@ -102,3 +102,17 @@ def test_ric_sweep_refuses_a_bad_axis_before_running_anything(tmp_path):
     assert p.returncode == 2
     assert "ric sweep: axis 'ric_sim.rate_hz': '5' is not a valid value" in p.stderr
     assert not (tmp_path / "s").exists()
+
+
+def test_unclamped_runs_lift_every_clamp_with_values_both_nodes_accept():
+    from ric_bringup.sweep import _specs
+
+    base = {"M_j_des": [1.0] * 4, "B_j_des": [1.0] * 4, "K_j_des": [1.0] * 4}
+    params = cell_params(base, {"factor": 1.0}, unclamped=True)
+    ctl, sim = params["ric_controller"], params["ric_sim"]
+    assert min(ctl["torque_limits"]) >= 1e6 and min(sim["effort_limits"]) >= 1e6
+    assert ctl["max_torque_step"] == 0.0  # 0: the rate limit off
+    for node, values in params.items():
+        specs = _specs(node)
+        for name, value in values.items():
+            assert specs[name].check(value) is None, (node, name)
