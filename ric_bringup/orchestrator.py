@@ -365,4 +365,20 @@ def format_summary(m: dict) -> str:
         f"(x{m['realtime_factor']:.2f} real time); latency p50 "
         f"{m['control_latency_us']['p50']:.0f} us, p99 {m['control_latency_us']['p99']:.0f} us",
     ]
+    if m.get("segments"):
+        n_resets = sum(e["kind"] == "reset" for e in m["events"])
+        lines.append(f"{len(m['segments'])} segments, cut at {n_resets} resets and "
+                     f"{len(m['events']) - n_resets} parameter changes (the figures above: "
+                     "the run up to its first reset; metrics.json 'segments': each one's)")
+        for k, seg in enumerate(m["segments"]):
+            what = seg["started_by"] + "".join(
+                f" {node} {', '.join(f'{k}={v}' for k, v in ch.items())}"
+                for node, ch in seg["changes"].items())
+            after = f" after reset {seg['epoch']}" if seg["epoch"] else ""
+            lines.append(f"  segment {k}: t {seg['t_start_s']:.3f}-{seg['t_end_s']:.3f} s"
+                         f"{after} ({what}): " + (
+                             seg["error"] if "error" in seg else
+                             f"mode {seg['mode']}, tracking max "
+                             f"{seg['crank_tracking_max_deg']:.3f} deg, "
+                             f"{'stable' if seg['stable'] else 'NOT stable'}"))
     return "\n".join(lines)

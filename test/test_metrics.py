@@ -126,3 +126,111 @@ def test_diagnostics_that_never_reached_the_recording_are_said_so():
     assert m["diagnostics_recorded"] == {contract.SIM_NODE: True,
                                          contract.CONTROLLER_NODE: True}
     assert m["missed_deadlines"] == 3 and m["rejected_inputs"] == 2
+
+
+def _write_run(path, epochs, events, stray=None):
+    """An MCAP recording of a run whose simulator was reset: ``epochs`` [(t_end, crank rate
+    [rad/s]), ...] at 100 Hz, each from t = 0; ``events`` [(epoch, after stamp [s], node,
+    {name: value})] logged after that stamp's state; ``stray``: (epoch, after stamp, stamp)
+    of a lone state stamped in the past. The last command of each epoch is recorded only
+    after the next epoch's first state, as a late answer is."""
+    from rcl_interfaces.msg import Parameter, ParameterEvent
+    from rclpy.parameter import Parameter as RclpyParameter
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from ric_bringup.recording import McapRecorder
+
+    cfg = {"ric_controller": {"ros__parameters": {"K_e": [22.5, 10.0], "mode": "ric"}}}
+    rec = McapRecorder(path, {"duration_s": epochs[0][0], "params": cfg})
+    for topic in ("/joint_states", "/effort_commands", "/ric_controller/task_state"):
+        rec.add_topic(topic, "sensor_msgs/msg/JointState")
+    rec.add_topic("/parameter_events", "rcl_interfaces/msg/ParameterEvent")
+    log = [1_000_000_000]
+
+    def write(topic, msg):
+        log[0] += 1000
+        rec.write(topic, serialize_message(msg), log[0])
+
+    def js(stamp_ns, names, pos, eff=()):
+        m = JointState(name=names, position=[float(p) for p in pos],
+                       velocity=[0.0] * len(pos), effort=[float(e) for e in eff] or
+                       [0.0] * len(pos))
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+        return m
+
+    late = None
+    for e, (t_end, rate) in enumerate(epochs):
+        for k in range(round(t_end * 100) + 1):
+            t = k * 10_000_000
+            crank = math.pi + rate * t * 1e-9
+            write("/joint_states", js(t, [*JOINTS, contract.CRANK_JOINT],
+                                      [0.1, 0.2, 0.3, 0.4, crank]))
+            if late is not None:
+                write("/effort_commands", late)
+                late = None
+            cmd = js(t, JOINTS, [0.0] * 4, [1.0, 1.0, 1.0, 1.0])
+            if k == round(t_end * 100):
+                late = cmd
+            else:
+                write("/effort_commands", cmd)
+            write("/ric_controller/task_state", js(
+                t, ["phi", "r", "phi_d", "r_d", "dphi", "dr"],
+                [crank, 0.15, crank, 0.15, 0.0, 0.0]))
+            for ep, after, node, changes in events:
+                if ep == e and k == round(after * 100):
+                    ev = ParameterEvent(node=node)
+                    ev.changed_parameters = [
+                        Parameter(name=n, value=RclpyParameter(n, value=v)
+                                  .get_parameter_value()) for n, v in changes.items()]
+                    write("/parameter_events", ev)
+            if stray is not None and stray[0] == e and k == round(stray[1] * 100):
+                write("/joint_states", js(round(stray[2] * 1e9), [*JOINTS,
+                                          contract.CRANK_JOINT], [9.0] * 5))
+    if late is not None:
+        write("/effort_commands", late)
+    rec.close()
+
+
+def test_a_reset_and_a_live_change_cut_the_run_into_segments(tmp_path):
+    from ric_bringup.metrics import metrics_from_recording
+
+    path = tmp_path / "run.mcap"
+    _write_run(path, epochs=[(1.0, math.radians(90.0)), (0.5, math.radians(-60.0))],
+               events=[(0, 0.4, "/ric_controller", {"K_e": [30.0, 10.0]}),
+                       (1, 0.2, "/ric_sim", {"stop_at_s": 2.0}),
+                       (0, 0.6, "/someone_else", {"x": 1.0})],
+               stray=(0, 0.7, 0.0))
+    m = metrics_from_recording(path)
+    assert [(e["kind"], e.get("node"), e["t_s"]) for e in m["events"]] == [
+        ("parameters", "ric_controller", 0.4), ("reset", None, 1.0),
+        ("parameters", "ric_sim", 0.2)]
+    # the top level: the run up to its reset, whole (the late answer included, the
+    # stray state no reset)
+    assert m["sim_time_s"] == pytest.approx(1.0)
+    assert m["samples"]["commands"] == 101 and m["samples"]["states"] == 101
+    assert m["crank_angle_final_deg"] == pytest.approx(90.0)
+    segs = m["segments"]
+    assert [(s["epoch"], s["started_by"], s["t_start_s"], s["t_end_s"]) for s in segs] == [
+        (0, "start", 0.0, pytest.approx(0.4)), (0, "parameters", pytest.approx(0.4), 1.0),
+        (1, "reset", 0.0, pytest.approx(0.2)), (1, "parameters", pytest.approx(0.2), 0.5)]
+    # each segment's metrics over its own stretch, with the parameters then in force
+    assert segs[0]["crank_angle_final_deg"] == pytest.approx(90.0 * 0.39)
+    assert segs[1]["crank_angle_final_deg"] == pytest.approx(90.0 * 0.6)
+    assert segs[3]["crank_angle_final_deg"] == pytest.approx(-60.0 * 0.3)
+    assert [s["samples"]["states"] for s in segs] == [40, 61, 20, 31]
+    assert [s["samples"]["commands"] for s in segs] == [40, 61, 20, 31]
+    assert segs[0]["parameters"]["ric_controller"]["K_e"] == [22.5, 10.0]
+    assert segs[1]["changes"] == {"ric_controller": {"K_e": [30.0, 10.0]}}
+    assert segs[1]["parameters"]["ric_controller"]["K_e"] == [30.0, 10.0]
+    assert segs[3]["parameters"]["ric_controller"]["K_e"] == [30.0, 10.0]
+    assert segs[3]["parameters"]["ric_sim"]["stop_at_s"] == 2.0
+
+
+def test_a_run_without_events_has_no_segments(tmp_path):
+    from ric_bringup.metrics import metrics_from_recording
+
+    _write_run(tmp_path / "run.mcap", epochs=[(1.0, 1.0)], events=[])
+    m = metrics_from_recording(tmp_path / "run.mcap")
+    assert m["events"] == [] and m["segments"] == []
+    assert m["samples"]["states"] == 101
