@@ -26,10 +26,16 @@ compare: $(STAMP)
 	$(VENV)/bin/ric compare --out docs/compare
 	rm -rf docs/compare/conventional docs/compare/ric docs/compare/consistent
 
-## The stiffness trade-off study of the README (docs/sweep): 12 lockstep runs.
+## The studies of the README (docs/sweep), 42 lockstep runs: the stiffness trade-off
+## (joint impedance factor x projection), and what limits it: the force filter, the rate.
 sweep: $(STAMP)
 	$(VENV)/bin/ric sweep --out docs/sweep
-	rm -rf docs/sweep/runs docs/sweep/configs
+	$(VENV)/bin/ric sweep --out docs/sweep/filter --axis factor=1,10,30,100 \
+		--axis ric_controller.force_filter_tau_s=0.01,0.05,0.2 \
+		--axis ric_controller.mode=ric,consistent
+	$(VENV)/bin/ric sweep --out docs/sweep/rate --axis ric_sim.rate_hz=1000,2000,4000 \
+		--axis ric_controller.force_filter_tau_s=0.05,0.2 --axis factor=30
+	rm -rf docs/sweep/runs docs/sweep/configs docs/sweep/*/runs docs/sweep/*/configs
 
 ## Run the whole test suite.
 test: $(STAMP)

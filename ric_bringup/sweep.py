@@ -175,26 +175,25 @@ def sweep_table(axes: list, rows: dict) -> str:
 
 
 def plot_grid(axes: list, rows: dict, path: Path, unclamped: bool = False) -> Path:
-    """The verdict of every cell: the first axis across, the second (if any) up; each cell
-    green (stable) or red (not), with its tracking error and torque ripple written in.
-    Axes of one value are named in the title."""
+    """The verdict of every cell: the first axis of several values across, the others of
+    several values (their combinations) up; each cell green (stable) or red (not), with
+    its tracking error, torque ripple and time at a limit written in. Axes of one value
+    are named in the title."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    varied = [i for i, (_, v) in enumerate(axes) if len(v) > 1][:2] or [0]
-    fixed = [f"{n} = {v[0]:g}" if isinstance(v[0], float) else f"{n} = {v[0]}"
-             for i, (n, v) in enumerate(axes) if i not in varied]
-    xi = varied[0]
-    yi = varied[1] if len(varied) > 1 else None
+    varied = [i for i, (_, v) in enumerate(axes) if len(v) > 1] or [0]
+    fixed = [f"{n} = {_tick(v[0])}" for i, (n, v) in enumerate(axes) if i not in varied]
+    xi, up = varied[0], varied[1:]
     xs = axes[xi][1]
-    ys = axes[yi][1] if yi is not None else [None]
+    ys = list(itertools.product(*(axes[i][1] for i in up)))  # [()] with no second axis
     fig, ax = plt.subplots(figsize=(max(6.0, 1.45 * len(xs) + 2.5),
                                     max(3.2, 1.0 * len(ys) + 2.2)))
     for key, r in rows.items():
         cx = xs.index(key[xi])
-        cy = ys.index(key[yi]) if yi is not None else 0
+        cy = ys.index(tuple(key[i] for i in up))
         color = "#b7e4b0" if r["stable"] else "#f2a7a0"
         ax.add_patch(plt.Rectangle((cx - 0.48, cy - 0.46), 0.96, 0.92, color=color))
         ax.text(cx, cy, f"{'stable' if r['stable'] else 'UNSTABLE'}\n"
@@ -205,9 +204,9 @@ def plot_grid(axes: list, rows: dict, path: Path, unclamped: bool = False) -> Pa
     ax.set_ylim(-0.5, len(ys) - 0.5)
     ax.set_xticks(range(len(xs)), [_tick(v) for v in xs])
     ax.set_xlabel(axes[xi][0])
-    if yi is not None:
-        ax.set_yticks(range(len(ys)), [_tick(v) for v in ys])
-        ax.set_ylabel(axes[yi][0])
+    if up:
+        ax.set_yticks(range(len(ys)), [", ".join(_tick(v) for v in y) for y in ys])
+        ax.set_ylabel(", ".join(axes[i][0] for i in up))
     else:
         ax.set_yticks([])
     title = "Stability verdict per run (from the commanded torque)" + (
