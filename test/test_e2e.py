@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from procs import RIC, alive, node_children, ros_env, wait_for
+from ric_bringup.orchestrator import format_summary
 
 MODES = ("conventional", "ric", "consistent")
 
@@ -78,10 +79,14 @@ def test_metrics_hold_what_a_user_needs(runs):
     for key in ("crank_angle_final_deg", "crank_tracking_max_deg", "crank_tracking_rms_deg",
                 "radius_error_max_mm", "joint_excursion_deg", "ee_impedance_residual_rms",
                 "steps", "missed_deadlines", "rejected_inputs", "wall_time_s",
-                "realtime_factor", "control_latency_us", "mode", "parameters"):
+                "realtime_factor", "control_latency_us", "mode", "parameters",
+                "torque_saturation_fraction", "torque_rate_limited_fraction",
+                "torque_ripple_rms_nm", "stable", "diagnostics_recorded"):
         assert key in m, key
     assert set(m["control_latency_us"]) >= {"p50", "p99"}
     assert m["parameters"]["ric_controller"]["weight"] == [50.0, 1.0, 1.0, 50.0]
+    # nothing was reset or changed during the run: one stretch, no segments
+    assert m["events"] == [] and m["segments"] == []
 
 
 def test_nodes_exit_cleanly_at_the_end(runs):
@@ -237,6 +242,46 @@ def test_a_crank_that_falls_more_than_half_a_turn_behind_is_driven_forward(tmp_p
     assert abs(m["crank_angle_final_deg"] - 360.0) < 5.0, m["crank_angle_final_deg"]
     # ... a run that lost the crank for a while is not a stable run
     assert m["stable"] is False
+
+
+def test_a_live_parameter_change_cuts_the_metrics_into_segments(tmp_path):
+    """K_e changed through the controller's SetParameters service while the run runs: the
+    metrics name the change and when, and give each stretch its own metrics."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    from ric_bringup import run
+
+    state = {}
+
+    def set_k_e(monitor):
+        client = monitor.node.create_client(SetParameters, "/ric_controller/set_parameters")
+        assert client.wait_for_service(timeout_sec=10.0)
+        future = client.call_async(SetParameters.Request(
+            parameters=[Parameter("K_e", value=[40.0, 10.0]).to_parameter_msg()]))
+        end = time.monotonic() + 10.0
+        while not future.done() and time.monotonic() < end:
+            monitor.executor.spin_once(timeout_sec=0.01)
+        state["result"] = future.result()
+
+    def progress(t, crank, target):
+        if t > 1.0 and "result" not in state:
+            set_k_e(state["system"].monitor)
+
+    m = run(mode="ric", out=tmp_path, on_ready=lambda s: state.update(system=s),
+            progress=progress)
+    assert state["result"].results[0].successful
+    (ev,) = m["events"]
+    assert ev["kind"] == "parameters" and ev["node"] == "ric_controller"
+    assert ev["changes"] == {"K_e": [40.0, 10.0]} and 1.0 < ev["t_s"] < 3.0
+    first, second = m["segments"]
+    assert (first["t_start_s"], first["t_end_s"]) == (0.0, pytest.approx(ev["t_s"]))
+    assert second["t_start_s"] == pytest.approx(ev["t_s"]) and second["t_end_s"] == 3.0
+    assert first["parameters"]["ric_controller"]["K_e"] == [22.5, 10.0]
+    assert second["parameters"]["ric_controller"]["K_e"] == [40.0, 10.0]
+    # every state in exactly one segment
+    assert first["samples"]["states"] + second["samples"]["states"] == 3001
+    assert "2 segments, cut at 0 resets and 1 parameter changes" in format_summary(m)
 
 
 def test_plot_draws_every_figure_from_the_recording(runs, tmp_path):
