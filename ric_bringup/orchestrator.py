@@ -372,7 +372,7 @@ def format_summary(m: dict) -> str:
                      "the run up to its first reset; metrics.json 'segments': each one's)")
         for k, seg in enumerate(m["segments"]):
             what = seg["started_by"] + "".join(
-                f" {node} {', '.join(f'{k}={v}' for k, v in ch.items())}"
+                f" {node} {', '.join(f'{name}={value}' for name, value in ch.items())}"
                 for node, ch in seg["changes"].items())
             after = f" after reset {seg['epoch']}" if seg["epoch"] else ""
             lines.append(f"  segment {k}: t {seg['t_start_s']:.3f}-{seg['t_end_s']:.3f} s"
