@@ -297,7 +297,7 @@ def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = Non
     (out / "sweep.md").write_text(
         "# Sweep: " + " × ".join(names) + (", torque clamps lifted" if unclamped else "")
         + "\n\n"
-        + (f"`factor`: M_j*, K_j* of joints 1 and 4 times the factor, B_j* times its square "
+        + ("`factor`: M_j*, K_j* of joints 1 and 4 times the factor, B_j* times its square "
            "root. " if FACTOR in names else "")
         + f"Stable = finite commanded torque, at a torque limit in at most "
         f"{100 * SATURATION_LIMIT:g} % of the steps, at the rate limit in at most "

@@ -67,7 +67,7 @@ def test_scaled_gains_scale_only_joints_1_and_4():
 
 def test_an_axis_takes_values_typed_as_its_parameter():
     assert parse_axis("ric_sim.rate_hz=1000,4000") == ("ric_sim.rate_hz", [1000.0, 4000.0])
-    name, values = parse_axis("ric_sim.substeps=1,4")
+    _, values = parse_axis("ric_sim.substeps=1,4")
     assert values == [1, 4] and all(type(v) is int for v in values)
     assert parse_axis("ric_controller.mode=ric,consistent")[1] == ["ric", "consistent"]
     assert parse_axis("factor=3")[1] == [3.0]
