@@ -149,7 +149,19 @@ def judge(m: dict) -> dict:
             "torque_saturation_fraction": m["torque_saturation_fraction"],
             "torque_rate_limited_fraction": m["torque_rate_limited_fraction"],
             "torque_ripple_rms_nm": m["torque_ripple_rms_nm"],
-            "stable": bool(m["stable"])}
+            "stable": bool(m["stable"]),
+            # a lockstep run refuses nothing and misses no deadline unless something else
+            # (a stray publisher in its domain, say) disturbed it: its numbers are suspect
+            "rejected_inputs": m["rejected_inputs"], "missed_deadlines": m["missed_deadlines"]}
+
+
+def _disturbed(names: list, rows: dict) -> str:
+    """A note naming the runs that refused inputs or missed deadlines (empty if none)."""
+    bad = [f"{cell_name(dict(zip(names, key)))} ({r['rejected_inputs']} rejected inputs, "
+           f"{r['missed_deadlines']} missed deadlines)" for key, r in rows.items()
+           if r["rejected_inputs"] or r["missed_deadlines"]]
+    return ("\n**Disturbed runs** (their numbers are suspect): " + "; ".join(bad) + "\n"
+            if bad else "")
 
 
 def _cell_text(value) -> str:
@@ -302,7 +314,8 @@ def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = Non
         + f"Stable = finite commanded torque, at a torque limit in at most "
         f"{100 * SATURATION_LIMIT:g} % of the steps, at the rate limit in at most "
         f"{100 * RATE_LIMITED_LIMIT:g} %, and rms of its second difference below "
-        f"{RIPPLE_LIMIT_NM:g} Nm, judged from each recording.\n\n" + sweep_table(axes, rows))
+        f"{RIPPLE_LIMIT_NM:g} Nm, judged from each recording.\n\n" + sweep_table(axes, rows)
+        + _disturbed(names, rows))
     (out / "sweep.json").write_text(json.dumps(
         [{**dict(zip(names, key)), **r} for key, r in rows.items()], indent=2))
     plot_grid(axes, rows, out / "sweep.png", unclamped)

@@ -39,6 +39,8 @@ def test_small_sweep_writes_table_and_figure_equal_to_single_runs(tmp_path):
         assert r["torque_ripple_rms_nm"] == m["torque_ripple_rms_nm"]
         assert m["parameters"]["ric_controller"]["force_filter_tau_s"] == 0.04
         assert m["mode"] == r["ric_controller.mode"]
+        assert r["rejected_inputs"] == 0 and r["missed_deadlines"] == 0
+    assert "Disturbed runs" not in table
     # the same parameters through a single run give the same numbers
     base = node_params(load_config(DEFAULT_CONFIG), "ric_controller")
     m = run(mode="consistent", duration=2.2, out=tmp_path / "single",
@@ -116,3 +118,14 @@ def test_unclamped_runs_lift_every_clamp_with_values_both_nodes_accept():
         specs = _specs(node)
         for name, value in values.items():
             assert specs[name].check(value) is None, (node, name)
+
+
+def test_the_table_names_runs_that_were_disturbed():
+    from ric_bringup.sweep import _disturbed
+
+    clean = {"rejected_inputs": 0, "missed_deadlines": 0}
+    rows = {(1.0, "ric"): clean, (3.0, "ric"): {"rejected_inputs": 7, "missed_deadlines": 0}}
+    note = _disturbed(["factor", "ric_controller.mode"], rows)
+    assert "factor3-moderic (7 rejected inputs, 0 missed deadlines)" in note
+    assert "factor1" not in note
+    assert _disturbed(["factor", "ric_controller.mode"], {(1.0, "ric"): clean}) == ""
