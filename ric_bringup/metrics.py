@@ -9,8 +9,73 @@ import numpy as np
 import ric_msgs_py as contract
 
 
+# The stability verdict (README "Metrics"): a run is stable when its commanded torque is
+# finite, sits at a torque limit or at the rate limit in at most this share of the steps,
+# and the rms of its second difference (τ[k+1] − 2τ[k] + τ[k−1], the worst joint) stays
+# below this: a smooth torque changes by micro- to millinewton-metres per step squared,
+# a limit cycle held by the clamps by newton-metres.
+SATURATION_LIMIT = 0.01
+RATE_LIMITED_LIMIT = 0.01
+RIPPLE_LIMIT_NM = 0.5
+AT_LIMIT = 1.0 - 1e-9  # a torque within this fraction of its limit is at the limit
+
+
 def _f(x) -> float:
     return float(x)
+
+
+def _limits(value, fallback: np.ndarray) -> np.ndarray:
+    """A torque-limit parameter's values, or ``fallback`` where it is unset (empty)."""
+    v = np.array(value if isinstance(value, (list, tuple)) else [], dtype=float)
+    return v if v.shape == fallback.shape and np.all(v > 0) else fallback
+
+
+def urdf_effort_limits(urdf_path: str, joints: list[str]) -> np.ndarray:
+    """The ``effort`` limit [Nm] of each joint of ``joints`` in the URDF (inf if none)."""
+    import xml.etree.ElementTree as ET
+
+    if not urdf_path:
+        from ric_sim.node import package_urdf
+
+        urdf_path = package_urdf()
+    found = {}
+    for j in ET.parse(urdf_path).getroot().iter("joint"):
+        lim = j.find("limit")
+        if lim is not None and lim.get("effort") is not None:
+            found[j.get("name")] = float(lim.get("effort"))
+    return np.array([found.get(n, math.inf) for n in joints])
+
+
+def _default(name: str):
+    """The controller's default of parameter ``name`` (for a params file without it)."""
+    from ric_controller.node import controller_params
+
+    return next(s.default for s in controller_params() if s.name == name)
+
+
+def torque_stability(tau: np.ndarray, limits: np.ndarray, max_step: float) -> dict:
+    """Stability of a run judged from its commanded torque ``tau`` (K, m) [Nm] alone.
+
+    ``limits`` (m,) [Nm]: the tighter of the controller's and the simulator's torque
+    limits; ``max_step`` [Nm]: the controller's rate limit (0: none). Returns the share of
+    steps with some joint at its limit, the share with some joint moved by the rate limit,
+    the rms of the torque's second difference (worst joint) and the verdict (rule above).
+    """
+    finite = bool(tau.size and np.all(np.isfinite(tau)))
+    k = len(tau)
+    if not finite or k < 3:
+        return {"torque_saturation_fraction": math.nan, "torque_rate_limited_fraction": math.nan,
+                "torque_ripple_rms_nm": math.nan, "stable": False}
+    at_limit = np.any(np.abs(tau) >= AT_LIMIT * limits, axis=1)
+    step = np.abs(np.diff(tau, axis=0))
+    rate_limited = (np.any(step >= AT_LIMIT * max_step, axis=1) if max_step > 0
+                    else np.zeros(k - 1, bool))
+    ripple = float(np.sqrt(np.mean(np.diff(tau, n=2, axis=0) ** 2, axis=0)).max())
+    sat, rate = float(np.mean(at_limit)), float(np.mean(rate_limited))
+    return {"torque_saturation_fraction": sat, "torque_rate_limited_fraction": rate,
+            "torque_ripple_rms_nm": ripple,
+            "stable": bool(sat <= SATURATION_LIMIT and rate <= RATE_LIMITED_LIMIT
+                           and ripple < RIPPLE_LIMIT_NM)}
 
 
 def _diag(series: dict, node: str, key: str, default=0) -> int:
@@ -29,6 +94,20 @@ def impedance_residual(series: dict, ctl: dict) -> np.ndarray:
     dd = np.gradient(d_xdot, t, axis=0) if len(t) > 2 else np.zeros_like(d_xdot)
     M_e, B_e, K_e = (np.array(ctl.get(k, [0.0, 0.0]), float) for k in ("M_e", "B_e", "K_e"))
     return dd * M_e + d_xdot * B_e + series["dx"] * K_e + series["f_task"]
+
+
+def crank_tracking(series: dict) -> np.ndarray:
+    """φ − φ_d [rad] at every stamp with both a state and a task message: φ the simulator's
+    own crank joint angle, unwrapped (a crank turns continuously, and an error beyond π is
+    an error, not a lead), φ_d the target the controller published for that stamp. The
+    crank angle is taken on the 2π branch of φ_d at the first common stamp."""
+    _, i, k = np.intersect1d(series["state_t"], series["task_t"], return_indices=True)
+    if len(i) == 0:
+        return np.zeros(0)
+    crank = np.unwrap(series["crank"])[i]
+    phi_d = series["x_d"][k, 0]
+    crank = crank + 2.0 * math.pi * round((phi_d[0] - crank[0]) / (2.0 * math.pi))
+    return crank - phi_d
 
 
 def truncate(series: dict, t_end: float) -> dict:
@@ -55,14 +134,14 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
     m: dict = {"mode": ctl.get("mode", "ric"), "sim_mode": sim.get("mode", "lockstep")}
     if "state_t" not in series or len(series["state_t"]) < 2:
         raise ValueError("the run published fewer than two states: nothing to measure")
-    q, crank = series["q"], series["crank"]
+    q, crank = series["q"], np.unwrap(series["crank"])
     names = series["joint_names"]
     m["crank_angle_final_deg"] = _f(math.degrees(crank[-1] - crank[0]))
     exc = np.degrees(np.abs(q - q[0]).max(axis=0))
     m["joint_excursion_deg"] = {n: _f(v) for n, v in zip(names, exc)}
     m["peak_torque_nm"] = _f(np.abs(series["effort"]).max())
     if "task_t" in series:
-        dphi = np.degrees(series["dx"][:, 0])
+        dphi = np.degrees(crank_tracking(series))
         m["crank_tracking_max_deg"] = _f(np.abs(dphi).max())
         m["crank_tracking_rms_deg"] = _f(np.sqrt(np.mean(dphi ** 2)))
         m["radius_error_max_mm"] = _f(np.abs(series["dx"][:, 1]).max() * 1e3)
@@ -78,11 +157,23 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
         ("states", "state_t"), ("commands", "cmd_t"), ("task", "task_t"),
         ("torques", "torque_t"), ("force", "force_t")) if t in series}
     m["sim_time_s"] = _f(series["state_t"][-1])
+    # The counters below default to 0 when a node's diagnostics never reached the
+    # recording; this says whether they did, so a 0 can be told from "not measured".
+    recorded = series.get("diagnostics", {})
+    m["diagnostics_recorded"] = {n: f"{n}: loop" in recorded
+                                 for n in (contract.SIM_NODE, contract.CONTROLLER_NODE)}
     m["missed_deadlines"] = _diag(series, contract.SIM_NODE, "missed_deadlines")
     m["rejected_inputs"] = (_diag(series, contract.SIM_NODE, "rejected_commands")
                             + _diag(series, contract.CONTROLLER_NODE, "rejected_inputs"))
     m["control_latency_us"] = latency_us(series)
     m["finite"] = bool(np.all(np.isfinite(series["effort"])) and np.all(np.isfinite(q)))
+    urdf = urdf_effort_limits(sim.get("urdf_path", ctl.get("urdf_path", "")), names)
+    limits = np.minimum(_limits(ctl.get("torque_limits"), urdf),
+                        _limits(sim.get("effort_limits"), urdf))
+    tau = series.get("cmd_effort", np.zeros((0, len(names))))
+    m.update(torque_stability(tau, limits, float(ctl.get("max_torque_step",
+                                                         _default("max_torque_step")))))
+    m["stable"] = m["stable"] and m["finite"]
     m["parameters"] = {"ric_controller": ctl, "ric_sim": sim}
     return m
 
@@ -103,25 +194,177 @@ def latency_us(series: dict) -> dict:
             if not math.isnan(val("latency_samples")) else 0}
 
 
+PARAMETER_NODES = {f"/{contract.CONTROLLER_NODE}": "ric_controller",
+                   f"/{contract.SIM_NODE}": "ric_sim"}
+
+
+def _stamp(msg) -> int:
+    return contract.stamp_to_ns(msg.header.stamp)
+
+
+def _resets(states: list) -> list[tuple[int, int]]:
+    """(log time ns, stamp ns reached before it) of every reset in the recorded states
+    (in the order they were recorded): the stamps go back and the next state goes on from
+    there. A lone state stamped in the past (a stray or forged message, followed by the
+    run's own next state) is no reset."""
+    out, newest = [], -1
+    for k, (log, msg) in enumerate(states):
+        s = _stamp(msg)
+        if s < newest:
+            nxt = _stamp(states[k + 1][1]) if k + 1 < len(states) else s
+            if s <= nxt < newest:
+                out.append((log, newest))
+                newest = s
+        else:
+            newest = s
+    return out
+
+
+def _epoch_of(log: int, stamp: int, reset_logs: list, epoch_states: list) -> int:
+    """The epoch (0: before the first reset) a message logged at ``log`` with ``stamp``
+    belongs to: the one its log time falls in, unless no state of that epoch so new had
+    been recorded yet (an answer to a state of the epoch before, recorded late)."""
+    import bisect
+
+    j = bisect.bisect_right(reset_logs, log)
+    while j > 0:
+        logs, stamps = epoch_states[j]
+        i = bisect.bisect_right(logs, log)
+        if i and stamps[i - 1] >= stamp:
+            break
+        j -= 1
+    return j
+
+
+def split_recording(msgs: dict) -> tuple[list[dict], list[dict], list[dict]]:
+    """The recorded run cut at every reset and every accepted parameter change.
+
+    ``msgs``: {topic: [(log time ns, message), ...]} with the step topics and
+    /parameter_events. Returns (events, segments, initial): each event {"kind": "reset" |
+    "parameters", "t_s": simulation time it happened at, "epoch", and for a change "node"
+    and "changes" {name: value}}; each segment {"epoch", "t_start_s", "t_end_s",
+    "started_by", "msgs": its messages}. Epoch k is the run after its k-th reset. A change
+    is placed at the newest state recorded before it (a few steps after the node took it,
+    the time its event takes to reach the recorder); changes before the first state
+    (``initial``, events as above) are part of the starting parameters and cut nothing."""
+    import bisect
+
+    from rclpy.parameter import parameter_value_to_python
+
+    from .monitor import STEP_TOPICS
+
+    states = msgs.get(contract.JOINT_STATES, [])
+    resets = _resets(states)
+    reset_logs = [log for log, _ in resets]
+    epoch_states = [([], []) for _ in range(len(resets) + 1)]
+    for log, msg in states:
+        logs, stamps = epoch_states[bisect.bisect_right(reset_logs, log)]
+        if not stamps or _stamp(msg) >= stamps[-1]:  # a stray past stamp joins nothing
+            logs.append(log)
+            stamps.append(_stamp(msg))
+    events = [{"kind": "reset", "t_s": newest * 1e-9, "epoch": j + 1}
+              for j, (_, newest) in enumerate(resets)]
+    cuts = [[] for _ in epoch_states]  # per epoch: (stamp ns, event)
+    initial: list[dict] = []
+    for log, ev in msgs.get("/parameter_events", []):
+        node = PARAMETER_NODES.get(ev.node)
+        if node is None or not ev.changed_parameters:
+            continue
+        changes = {p.name: parameter_value_to_python(p.value) for p in ev.changed_parameters}
+        j = bisect.bisect_right(reset_logs, log)
+        logs, stamps = epoch_states[j]
+        i = bisect.bisect_right(logs, log)
+        event = {"kind": "parameters", "node": node, "changes": changes, "epoch": j}
+        if i == 0 and j == 0:
+            initial.append(event)
+            continue
+        t = stamps[i - 1] if i else 0
+        event["t_s"] = t * 1e-9
+        events.append(event)
+        cuts[j].append((t, event))
+    events.sort(key=lambda e: (e["epoch"], e["kind"] != "reset", e["t_s"]))
+    segments = []
+    for j, (logs, stamps) in enumerate(epoch_states):
+        bounds = [(0 if j else -1, "reset" if j else "start", [])]
+        for t, ev in sorted(cuts[j], key=lambda c: c[0]):
+            if bounds[-1][0] == t:
+                bounds[-1][2].append(ev)
+            else:
+                bounds.append((t, "parameters", [ev]))
+        for k, (t0, why, evs) in enumerate(bounds):
+            t1 = bounds[k + 1][0] if k + 1 < len(bounds) else math.inf
+            segments.append({"epoch": j, "t_start_s": max(t0, 0) * 1e-9,
+                             "t_end_s": (t1 if t1 < math.inf else (stamps[-1] if stamps
+                                                                    else 0)) * 1e-9,
+                             "started_by": why, "_from": t0, "_to": t1, "_events": evs,
+                             "msgs": {}})
+    for topic in STEP_TOPICS:
+        for log, msg in msgs.get(topic, []):
+            stamp = _stamp(msg)
+            j = _epoch_of(log, stamp, reset_logs, epoch_states)
+            for seg in segments:
+                # a change cuts at its state: that state belongs to the segment after it
+                if seg["epoch"] == j and seg["_from"] <= stamp and (
+                        stamp < seg["_to"] or seg["_to"] == math.inf):
+                    seg["msgs"].setdefault(topic, []).append((log, msg))
+                    break
+    for seg in segments:
+        seg["changes"] = {}
+        for ev in seg.pop("_events"):
+            seg["changes"].setdefault(ev["node"], {}).update(ev["changes"])
+        del seg["_from"], seg["_to"]
+    return events, segments, initial
+
+
 def metrics_from_recording(path, duration: float | None = None) -> dict:
     """The metrics of a run from its MCAP recording alone (parameters from its metadata).
 
     ``duration`` defaults to the run's planned duration, or to the last recorded state
-    when the run ended early (interrupted, or a node crashed)."""
+    when the run ended early (interrupted, or a node crashed). The top-level metrics are
+    of the run up to its first reset (all of it, if none); when the run was reset or a
+    parameter changed while it ran, ``events`` lists what happened and when, and
+    ``segments`` the metrics of each stretch between them, with its parameters."""
     from .monitor import STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
     from .orchestrator import node_params
 
     topics, meta = read_recording(path)
-    msgs = {t: deserialize(topics, t) for t in (*STEP_TOPICS, contract.DIAGNOSTICS)}
-    series = series_from_messages(msgs)
+    msgs = {t: deserialize(topics, t)
+            for t in (*STEP_TOPICS, contract.DIAGNOSTICS, "/parameter_events")}
+    events, segments, initial = split_recording(msgs)
     cfg = meta.get("params", {})
+    params = {n: node_params(cfg, n) for n in ("ric_controller", "ric_sim")}
+    for ev in initial:
+        params[ev["node"]].update(ev["changes"])
+    # the top level: the first epoch, its segments together
+    first = {t: [r for seg in segments if seg["epoch"] == 0 for r in seg["msgs"].get(t, [])]
+             for t in STEP_TOPICS}
+    first[contract.DIAGNOSTICS] = msgs[contract.DIAGNOSTICS]
+    series = series_from_messages(first)
     if duration is None:
         planned = float(meta.get("duration_s", math.inf))
         last = float(series["state_t"][-1]) if "state_t" in series else 0.0
         duration = min(planned, last)
-    m = compute_metrics(series, node_params(cfg, "ric_controller"),
-                        node_params(cfg, "ric_sim"), duration)
+    m = compute_metrics(series, params["ric_controller"], params["ric_sim"], duration)
     m["recording"] = str(path)
     m["ended_early"] = duration < float(meta.get("duration_s", duration)) - 1e-9
+    m["events"] = events
+    m["segments"] = []
+    if len(segments) > 1:
+        for seg in segments:
+            for node, changes in seg["changes"].items():
+                params[node] = {**params[node], **changes}
+            row = {k: seg[k] for k in ("epoch", "t_start_s", "t_end_s", "started_by",
+                                       "changes")}
+            try:
+                sm = compute_metrics(series_from_messages(seg["msgs"], {}),
+                                     params["ric_controller"], params["ric_sim"])
+            except ValueError as exc:  # fewer than two states in it
+                row["error"] = str(exc)
+            else:
+                for k in ("diagnostics_recorded", "missed_deadlines", "rejected_inputs",
+                          "control_latency_us"):
+                    sm.pop(k)  # the nodes count over their whole life, not per segment
+                row.update(sm)
+            m["segments"].append(row)
     return m
