@@ -26,7 +26,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 FLUSH_PERIOD_S = 0.5
 METADATA_NAME = "ric_run"  # the run's own metadata record (parameters, duration, mode)
 ROSBAG2_VERSION = 9  # the metadata layout of Jazzy's rosbag2
-ERR_EXISTS = "{folder} exists already and is not empty: a bag is never written over"
+ERR_EXISTS = "{folder} holds a bag already ({what}): a bag is never written over"
 
 
 def typestore():
@@ -59,17 +59,19 @@ def qos_from_rclpy(profile) -> object:
 class BagRecorder:
     """Writes raw CDR messages of several topics into a rosbag2 bag folder.
 
-    ``folder`` is created (it may exist only if empty); the MCAP file is
-    ``folder/<folder name>_0.mcap``. ``metadata``: the run's own description, stored as
+    ``folder`` is created if needed (a run's folder holds its other files beside the bag);
+    the MCAP file is ``folder/<folder name>_0.mcap``. ``metadata``: the run's own description, stored as
     an MCAP metadata record (values JSON-encoded).
     """
 
     def __init__(self, folder: str | Path, metadata: dict | None = None) -> None:
-        self.folder = Path(folder)
-        if self.folder.exists() and any(self.folder.iterdir()):
-            raise FileExistsError(ERR_EXISTS.format(folder=self.folder))
-        self.folder.mkdir(parents=True, exist_ok=True)
+        self.folder = Path(folder).resolve()
         self.path = self.folder / f"{self.folder.name}_0.mcap"
+        for existing in (self.folder / "metadata.yaml", self.path):
+            if existing.exists():
+                raise FileExistsError(ERR_EXISTS.format(folder=self.folder,
+                                                        what=existing.name))
+        self.folder.mkdir(parents=True, exist_ok=True)
         self._store = typestore()
         self._file = open(self.path, "wb")
         # No attachment index: the bag has no attachments, and an empty index group with
@@ -203,3 +205,28 @@ def bag_file(path: str | Path) -> Path:
         raise FileNotFoundError(f"{path}: neither a rosbag2 bag (no metadata.yaml) nor a "
                                 "folder holding an MCAP file")
     return path
+
+
+class Fanout:
+    """Several recorder-like sinks fed as one (the bag and a live view, say); ``counts``
+    are the first one's."""
+
+    def __init__(self, *sinks) -> None:
+        self.sinks = sinks
+        self.counts = sinks[0].counts
+
+    def add_topic(self, *args) -> None:
+        for s in self.sinks:
+            s.add_topic(*args)
+
+    def write(self, *args) -> None:
+        for s in self.sinks:
+            s.write(*args)
+
+    def maybe_flush(self) -> None:
+        for s in self.sinks:
+            s.maybe_flush()
+
+    def close(self) -> None:
+        for s in self.sinks:
+            s.close()

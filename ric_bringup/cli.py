@@ -139,6 +139,9 @@ def _run(args) -> int:
         if not args.no_low_latency and not system.low_latency_held:
             print(f"note: CPUs may enter deep idle states during the run "
                   f"({system.low_latency.reason}); the loop runs slower", flush=True)
+        if system.view is not None:
+            print(f"Foxglove: open a Foxglove WebSocket connection to {system.view.url} "
+                  "(layout: config/foxglove/ric.json)", flush=True)
 
     limits = {name: getattr(args, name) for name in HEALTH_LIMITS
               if getattr(args, name) is not None}
@@ -146,7 +149,8 @@ def _run(args) -> int:
         m = run(config=args.config, mode=args.mode, lockstep=not args.realtime,
                 duration=args.duration, out=args.out, domain_id=args.domain_id,
                 progress=progress, on_ready=ready, low_latency=not args.no_low_latency,
-                limits=limits)
+                limits=limits,
+                foxglove=(args.foxglove_host, args.foxglove_port) if args.foxglove else None)
     except Interrupted as exc:
         print(f"\nric run: {exc}; nodes stopped", file=sys.stderr)
         _partial_metrics(args.out)
@@ -158,7 +162,10 @@ def _run(args) -> int:
     if tty:
         print()
     print(format_summary(m))
-    print(f"recording: {m['out']}/run.mcap ({m['recording_bytes'] / 1e6:.1f} MB)")
+    from .bag import bag_file
+
+    print(f"recording: {m['out']} (rosbag2 bag: metadata.yaml, {bag_file(m['out']).name}; "
+          f"{m['recording_bytes'] / 1e6:.1f} MB)")
     print(f"metrics: {m['out']}/metrics.json")
     if not args.no_plot:
         from .plots import plot_run
@@ -178,17 +185,19 @@ def _partial_metrics(out) -> None:
 
     from .metrics import metrics_from_recording
 
-    rec = Path(out) / "run.mcap" if out else None
-    if rec is None or not rec.exists():
-        return
+    from .bag import bag_file
+
+    rec = Path(out) if out else None
     try:
+        if rec is None or not bag_file(rec).exists():
+            return
         m = metrics_from_recording(rec)
-    except ValueError as exc:
+    except (ValueError, FileNotFoundError) as exc:
         print(f"ric run: no metrics from {rec}: {exc}", file=sys.stderr)
         return
-    (rec.parent / "metrics.json").write_text(json.dumps(m, indent=2))
+    (rec / "metrics.json").write_text(json.dumps(m, indent=2))
     print(f"ric run: metrics of the recorded {m['sim_time_s']:.3f} s in "
-          f"{rec.parent / 'metrics.json'}", file=sys.stderr)
+          f"{rec / 'metrics.json'}", file=sys.stderr)
 
 
 def _metrics(args) -> int:
@@ -200,7 +209,9 @@ def _metrics(args) -> int:
     m = metrics_from_recording(args.recording)
     m.setdefault("wall_time_s", float("nan"))
     m.setdefault("realtime_factor", float("nan"))
-    out = Path(args.out) if args.out else Path(args.recording).with_name("metrics.json")
+    rec = Path(args.recording)
+    out = Path(args.out) if args.out else (rec / "metrics.json" if rec.is_dir()
+                                           else rec.with_name("metrics.json"))
     out.write_text(json.dumps(m, indent=2))
     print(format_summary(m))
     print(f"metrics: {out}")
@@ -320,13 +331,21 @@ def build_parser() -> argparse.ArgumentParser:
         h.add_argument("--" + name.replace("_", "-"), dest=name, type=float, metavar="X",
                        help=f"{what[name]} (default {by_mode['lockstep']:g} / "
                             f"{by_mode['realtime']:g})")
+    fx = r.add_argument_group("live view")
+    fx.add_argument("--foxglove", action="store_true",
+                    help="serve the running system to the Foxglove app (WebSocket)")
+    fx.add_argument("--foxglove-host", default="127.0.0.1",
+                    help="address the Foxglove server listens on (default 127.0.0.1: this "
+                         "machine only)")
+    fx.add_argument("--foxglove-port", type=int, default=8765,
+                    help="its port (default 8765; 0: any free one)")
     r.set_defaults(func=_run)
     mt = sub.add_parser("metrics", help="compute a run's metrics from its recording alone")
-    mt.add_argument("recording", help="a run.mcap")
+    mt.add_argument("recording", help="a run's folder (a rosbag2 bag) or an MCAP file")
     mt.add_argument("--out", help="where to write the metrics (default: beside it)")
     mt.set_defaults(func=_metrics)
     pl = sub.add_parser("plot", help="draw the figures of a run from its recording")
-    pl.add_argument("dir", help="the run's folder (holding run.mcap)")
+    pl.add_argument("dir", help="the run's folder (its rosbag2 bag, or an older run.mcap)")
     pl.set_defaults(func=_plot)
     cp = sub.add_parser("compare", help="run conventional, ric and consistent; one figure "
                                         "and a table")

@@ -63,5 +63,5 @@ def compare(out: str | Path, config: str | None = None, jobs: int | None = None,
         "The paper's crank turn (one turn in 2 s, then 1 s at rest), lockstep, same "
         "configuration for every mode.\n\n" + compare_table(metrics))
     (out / "compare.json").write_text(json.dumps(metrics, indent=2))
-    plot_compare({m: out / m / "run.mcap" for m in MODES}, out)
+    plot_compare({m: out / m for m in MODES}, out)
     return metrics

@@ -23,7 +23,7 @@ def recorded_topics():
     from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                            qos_profile_parameter_events)
     from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import Float64
+    from std_msgs.msg import Float64, String, UInt32
 
     t, q = contract.CONTROLLER_TOPICS, contract.RECORD_QOS
     return (
@@ -32,6 +32,8 @@ def recorded_topics():
         (t["task_state"], JointState, q), (t["torques"], JointState, q),
         (t["force"], WrenchStamped, q), (t["compute_time"], Float64, q),
         (contract.DIAGNOSTICS, DiagnosticArray, q),
+        (contract.SIM_RESETS, UInt32, q),
+        (contract.ROBOT_DESCRIPTION, String, contract.DESCRIPTION_QOS),
         ("/parameter_events", ParameterEvent, qos_profile_parameter_events),
         # /rosout keeps its last 1000 lines for late joiners: take them (the nodes' start-up
         # messages come before the recorder has matched).

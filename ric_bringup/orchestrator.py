@@ -26,6 +26,7 @@ from pathlib import Path
 
 import yaml
 
+from .bag import bag_file
 from .metrics import metrics_from_recording
 from .paths import DEFAULT_CONFIG
 from .rosenv import reserve_domain, ros_environment
@@ -247,9 +248,11 @@ class System:
 
     def __init__(self, cfg: dict, out: str | Path, domain_id: int | None = None,
                  ready_timeout: float = READY_TIMEOUT_S, record: dict | None = None,
-                 keep: bool = True, monitor_topics=None, low_latency: bool = True) -> None:
-        """``record``: write every topic to ``out/run.mcap`` with this metadata (None: no
-        recording); ``keep``: also keep every message in memory (``monitor.raw``);
+                 keep: bool = True, monitor_topics=None, low_latency: bool = True,
+                 foxglove: tuple[str, int] | None = None) -> None:
+        """``record``: write every topic, and the transforms of the arm and the crank, into
+        ``out`` as a rosbag2 bag with this metadata (None: no recording); ``foxglove``:
+        (host, port) of a live Foxglove server fed with the same (None: none); ``keep``: also keep every message in memory (``monitor.raw``);
         ``monitor_topics``: what the monitor subscribes to (default: everything recorded);
         ``low_latency``: keep the CPUs out of deep idle states while the system runs
         (:mod:`ric_bringup.lowlatency`; ``self.low_latency.active`` says if it took)."""
@@ -259,7 +262,10 @@ class System:
         self.monitor_topics = monitor_topics
         self.cfg = cfg
         self.record, self.keep = record, keep
-        self.recording = Path(out) / "run.mcap" if record is not None else None
+        # the run's folder is the bag: metadata.yaml and <folder>_0.mcap beside the rest
+        self.recording = Path(out) if record is not None else None
+        self.foxglove = foxglove
+        self.view = None
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.params_file = self.out / "params.yaml"
@@ -270,7 +276,6 @@ class System:
 
     def __enter__(self) -> "System":
         from .monitor import Monitor
-        from .recording import McapRecorder
 
         self.reservation = reserve_domain(self._domain)
         self.domain_id = self.reservation.domain_id
@@ -280,8 +285,7 @@ class System:
         self.low_latency.__enter__()
         self.low_latency_held = self.low_latency.active
         try:
-            recorder = (McapRecorder(self.recording, {**self.record, "params": self.cfg})
-                        if self.recording is not None else None)
+            recorder = self._recorder()
             self.monitor = Monitor(self.domain_id, recorder, self.keep, self.monitor_topics)
             for node in NODES:
                 self.procs.start(node)
@@ -290,6 +294,24 @@ class System:
             self.__exit__(None, None, None)
             raise
         return self
+
+    def _recorder(self):
+        """The bag (with the arm's transforms) and, if asked for, the live view."""
+        from .bag import BagRecorder, Fanout
+        from .transforms import TransformRecorder, TransformTree, scene_from_params
+
+        if self.recording is None:
+            return None
+        urdf, crank = scene_from_params(node_params(self.cfg, "ric_sim"))
+        tree = TransformTree(urdf, crank=crank)
+        bag = BagRecorder(self.recording, {**self.record, "params": self.cfg})
+        recorder = TransformRecorder(bag, tree)
+        if self.foxglove is None:
+            return recorder
+        from .foxglove_view import FoxgloveView
+
+        self.view = FoxgloveView(tree, urdf, *self.foxglove)
+        return Fanout(recorder, self.view)
 
     def _wait_ready(self) -> None:
         """Both nodes on the graph and data flowing on every topic (the simulator holds
@@ -423,7 +445,8 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         duration: float | None = None, out: str | Path | None = None,
         params: dict | None = None, domain_id: int | None = None, progress=None,
         ready_timeout: float = READY_TIMEOUT_S, on_ready=None,
-        low_latency: bool = True, limits: dict | None = None) -> dict:
+        low_latency: bool = True, limits: dict | None = None,
+        foxglove: tuple[str, int] | None = None) -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
     Args:
@@ -441,6 +464,8 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         limits: health limits in place of :data:`HEALTH_LIMITS`' defaults ({limit:
             value}); ``metrics["healthy"]`` is False, and ``metrics["health_problems"]``
             names each, when the run breaks one.
+        foxglove: (host, port) to serve the running system to the Foxglove app on
+            (:mod:`ric_bringup.foxglove_view`); None: no live view.
     Raises:
         NodeCrashed: a node exited during the run (the other one is stopped first).
         Interrupted: SIGINT/SIGTERM arrived (the nodes are stopped first).
@@ -458,7 +483,7 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     record = {"duration_s": float(duration), "mode": mode,
               "sim_mode": "lockstep" if lockstep else "realtime"}
     system = System(cfg, out, domain_id, ready_timeout, record=record, keep=False,
-                    low_latency=low_latency)
+                    low_latency=low_latency, foxglove=foxglove)
     with system:
         if on_ready is not None:
             on_ready(system)
@@ -489,7 +514,7 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     metrics["low_latency_idle"] = system.low_latency_held
     metrics["domain_id"] = system.domain_id
     metrics["out"] = str(out)
-    metrics["recording_bytes"] = system.recording.stat().st_size
+    metrics["recording_bytes"] = bag_file(system.recording).stat().st_size
     signals, problems = run_health(metrics, system.monitor.diagnostics, limits)
     metrics["health"] = {"signals": signals, "limits": limits}
     metrics["healthy"] = not problems

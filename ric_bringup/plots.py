@@ -102,7 +102,7 @@ def plot_run(out_dir: str | Path, recording: str | Path | None = None) -> list[P
     """Write the run's figures into ``out_dir``; their paths."""
     plt = _mpl()
     out_dir = Path(out_dir)
-    run = load_run(recording or out_dir / "run.mcap")
+    run = load_run(recording or out_dir)
     s = run["series"]
     paths = []
 
@@ -151,12 +151,16 @@ def plot_run(out_dir: str | Path, recording: str | Path | None = None) -> list[P
                       "M_e dẌ + B_e dẊ + K_e dX + F_ext")
     axes[-1].set_xlabel("t [s]")
     paths.append(_save(fig, out_dir / "impedance_residual.png"))
+    from .animation import animate
+
+    paths.append(animate({run["mode"]: run}, out_dir / "arm.gif"))
     return paths
 
 
 def plot_compare(runs: dict, out_dir: str | Path) -> Path:
     """One figure with a column per mode: stick pictures above, joint angles below
-    (conventional vs. ric is the paper's Fig. 3 vs. Fig. 4)."""
+    (conventional vs. ric is the paper's Fig. 3 vs. Fig. 4); and ``compare.gif``, the runs
+    animated side by side."""
     plt = _mpl()
     loaded = {mode: load_run(rec) for mode, rec in runs.items()}
     n = len(loaded)
@@ -175,7 +179,11 @@ def plot_compare(runs: dict, out_dir: str | Path) -> Path:
     for ax in axes[1]:
         ax.set_ylim(ymin, ymax)
     fig.suptitle("Crank turn under each control law (posture every 0.1 s; joint angles)")
-    return _save(fig, Path(out_dir) / "compare.png")
+    path = _save(fig, Path(out_dir) / "compare.png")
+    from .animation import animate
+
+    animate(loaded, Path(out_dir) / "compare.gif")  # the three modes side by side, one clock
+    return path
 
 
 def _save(fig, path: Path) -> Path:

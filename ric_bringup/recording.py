@@ -142,7 +142,8 @@ class McapRecorder:
 
 
 def read_recording(path: str | Path) -> tuple[dict, dict]:
-    """({topic: (type name, [(log time ns, bytes), ...])}, metadata) of an MCAP file.
+    """({topic: (type name, [(log time ns, bytes), ...])}, metadata) of a recording: a
+    run's rosbag2 folder or an MCAP file.
 
     Reads records in order and stops at the first incomplete one, so a file whose writer
     was killed gives every message up to its last flushed chunk.
@@ -151,8 +152,10 @@ def read_recording(path: str | Path) -> tuple[dict, dict]:
     from mcap.stream_reader import StreamReader
     from mcap.records import Channel, Message, Metadata, Schema
 
+    from .bag import bag_file
+
     schemas, channels, topics, metadata = {}, {}, {}, {}
-    with open(path, "rb") as f:
+    with open(bag_file(path), "rb") as f:
         try:
             for record in StreamReader(f, skip_magic=False).records:
                 if isinstance(record, Schema):

@@ -40,6 +40,7 @@ from std_srvs.srv import Trigger
 import ric_msgs_py as contract
 from ric_msgs_py import cdr
 from ric_msgs_py import diagnostics as diag
+from ric_msgs_py.description import publish_robot_description
 from ric_msgs_py.diagnostics import WARN, DiagnosticsReport, Verdict, Window
 from ric_msgs_py.fastnp import all_true, any_true
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare, fill_defaults
@@ -214,6 +215,7 @@ class ControllerNode(Node):
         self.pub_force = self.create_publisher(WrenchStamped, t["force"], q)
         self.pub_torques = self.create_publisher(JointState, t["torques"], q)
         self.pub_compute = self.create_publisher(Float64, t["compute_time"], q)
+        self.pub_description = publish_robot_description(self, self.model.urdf_path)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         self.inputs = ControlInputs(self, [
             (JointState, contract.JOINT_STATES, contract.CONTROL_QOS),

@@ -24,7 +24,7 @@ __all__ = [
     "CLOCK", "JOINT_STATES", "WRENCH", "EFFORT_COMMANDS", "DIAGNOSTICS", "CONTROLLER_NS",
     "CONTROLLER_TOPICS", "SIM_NODE", "CONTROLLER_NODE", "CRANK_JOINT", "WORLD_FRAME",
     "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "RECORD_QOS", "ContractError",
-    "SIM_RESETS", "RESET_QOS",
+    "SIM_RESETS", "RESET_QOS", "ROBOT_DESCRIPTION", "DESCRIPTION_QOS",
     "Rejections", "stamp_to_ns", "ns_to_stamp", "set_stamp",
     "joint_state_msg", "parse_joint_state", "effort_command_msg", "parse_effort_command",
     "wrench_msg", "parse_wrench", "parse_joint_state_cdr", "parse_effort_command_cdr",
@@ -84,6 +84,12 @@ RECORD_QOS = _reliable(20000)
 # Reset announcements: reliable and volatile (a controller that starts later has nothing
 # to restart); a few deep, so that resets in quick succession are each seen.
 RESET_QOS = _reliable(10)
+# The arm's URDF (std_msgs/String), as robot_state_publisher offers it: reliable and
+# transient local, so a viewer that connects later still gets it.
+ROBOT_DESCRIPTION = "/robot_description"
+DESCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 # Values no real arm produces: beyond them a message is refused as a fault, not clamped.

@@ -43,6 +43,7 @@ from std_srvs.srv import Trigger
 import ric_msgs_py as contract
 from ric_msgs_py import cdr
 from ric_msgs_py import diagnostics as diag
+from ric_msgs_py.description import publish_robot_description
 from ric_msgs_py.diagnostics import ERROR, OK, DiagnosticsReport, Verdict, Window
 from ric_msgs_py.fastnp import any_true
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare, fill_defaults
@@ -176,6 +177,7 @@ class SimNode(Node):
         self.pub_wrench = self.create_publisher(WrenchStamped, contract.WRENCH,
                                                 contract.STATE_PUB_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.pub_description = publish_robot_description(self, p["urdf_path"] or package_urdf())
         self.pub_resets = self.create_publisher(UInt32, contract.SIM_RESETS,
                                                 contract.RESET_QOS)
         self.resets = 0

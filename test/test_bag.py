@@ -144,8 +144,10 @@ def test_a_writer_that_never_closed_leaves_every_flushed_message(tmp_path):
     assert all(on_disk.get(t, 0) >= n for t, n in promised.items()), (on_disk, promised)
 
 
-def test_a_bag_is_never_written_over(tmp_path):
-    (tmp_path / "bag").mkdir()
-    (tmp_path / "bag" / "old.txt").write_text("x")
+def test_a_bag_is_never_written_over_but_shares_its_folder(tmp_path):
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "params.yaml").write_text("x")  # a run's other files beside it
+    _record(tmp_path / "run", _messages()[:3])
     with pytest.raises(FileExistsError, match="never written over"):
-        BagRecorder(tmp_path / "bag")
+        BagRecorder(tmp_path / "run")
+    assert (tmp_path / "run" / "params.yaml").read_text() == "x"

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from procs import RIC, alive, node_children, ros_env, wait_for
+from ric_bringup.bag import bag_file
 from ric_bringup.orchestrator import format_summary
 
 MODES = ("conventional", "ric", "consistent")
@@ -111,10 +112,12 @@ def test_lockstep_is_deterministic(runs, tmp_path):
     assert p.returncode == 0, p.stderr
     # the run names what it wrote: recording, metrics and every figure
     assert f"metrics: {tmp_path}/metrics.json" in p.stdout
-    assert f"recording: {tmp_path}/run.mcap" in p.stdout
+    assert (f"recording: {tmp_path} (rosbag2 bag: metadata.yaml, {tmp_path.name}_0.mcap"
+            in p.stdout)
     figures = [line.split(": ", 1)[1] for line in p.stdout.splitlines()
                if line.startswith("figure: ")]
-    assert len(figures) == 4 and all(Path(f).stat().st_size > 10_000 for f in figures)
+    assert len(figures) == 5 and all(Path(f).stat().st_size > 10_000 for f in figures)
+    assert Path(figures[-1]).name == "arm.gif"
     again = json.loads((tmp_path / "metrics.json").read_text())
     first = runs["ric"]["metrics"]
     for key in ("crank_angle_final_deg", "crank_tracking_max_deg", "crank_tracking_rms_deg",
@@ -168,7 +171,7 @@ def test_compare_writes_the_figure_and_a_table_of_the_runs_metrics(compare_dir, 
 
 
 def test_metrics_are_reproduced_from_the_recording_alone(runs, tmp_path):
-    rec = runs["consistent"]["out"] / "run.mcap"
+    rec = runs["consistent"]["out"]  # the run's folder: a rosbag2 bag
     out = tmp_path / "m.json"
     p = subprocess.run([RIC, "metrics", str(rec), "--out", str(out)], capture_output=True,
                        text=True, timeout=120)
@@ -199,7 +202,7 @@ def _independent_read(path):
 
 def test_metrics_agree_with_an_independent_read_of_the_recording(runs):
     m = runs["ric"]["metrics"]
-    msgs = _independent_read(runs["ric"]["out"] / "run.mcap")
+    msgs = _independent_read(bag_file(runs["ric"]["out"]))
     end = round(m["sim_time_s"] * 1e9)
     states = [msgs["/joint_states"][t] for t in sorted(msgs["/joint_states"]) if t <= end]
     task = msgs["/ric_controller/task_state"]
@@ -289,14 +292,105 @@ def test_plot_draws_every_figure_from_the_recording(runs, tmp_path):
 
     from PIL import Image
 
-    shutil.copy(runs["ric"]["out"] / "run.mcap", tmp_path / "run.mcap")
+    # a recording in the layout of earlier versions (one run.mcap) is drawn too
+    shutil.copy(bag_file(runs["ric"]["out"]), tmp_path / "run.mcap")
     p = subprocess.run([RIC, "plot", str(tmp_path)], capture_output=True, text=True,
                        timeout=120)
     assert p.returncode == 0, p.stderr
     names = {"posture_and_joints.png", "crank.png", "torques.png", "impedance_residual.png"}
     assert {f.name for f in tmp_path.glob("*.png")} == names
+    assert (tmp_path / "arm.gif").stat().st_size > 10_000
     for name in names:
         with Image.open(tmp_path / name) as img:
             assert img.size[0] >= 900 and img.size[1] >= 500, (name, img.size)
             grey_levels = np.unique(np.asarray(img.convert("L"))).size
             assert grey_levels > 20, f"{name} looks blank"
+
+
+def test_a_run_is_a_rosbag2_bag_that_rosbags_reads_and_decodes_whole(runs):
+    """The run's folder and its MCAP file, each opened by rosbags; every message of every
+    topic decodes with rosbags' own Jazzy type store; the bag's metadata counts them."""
+    import yaml
+    from rosbags.rosbag2 import Reader
+
+    from ric_bringup.bag import typestore
+
+    store = typestore()
+    out = runs["ric"]["out"]
+    for path in (out, bag_file(out)):
+        with Reader(path) as reader:
+            counts: dict[str, int] = {}
+            for conn, _, raw in reader.messages():
+                store.deserialize_cdr(raw, conn.msgtype)  # raises on any undecodable one
+                counts[conn.topic] = counts.get(conn.topic, 0) + 1
+        assert {"/tf", "/tf_static", "/robot_description", "/joint_states",
+                "/effort_commands", "/diagnostics"} <= set(counts)
+    info = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert {t["topic_metadata"]["name"]: t["message_count"]
+            for t in info["topics_with_message_count"] if t["message_count"]} == counts
+    assert all(t["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
+               for t in info["topics_with_message_count"])
+
+
+def test_the_bag_passes_an_mcap_validator(runs):
+    exe = Path(__import__("sys").executable).parent / "pymcap-cli"
+    r = subprocess.run([str(exe), "doctor", "--format", "jsonl",
+                        str(bag_file(runs["consistent"]["out"]))],
+                       capture_output=True, text=True, timeout=300)
+    lines = [json.loads(line) for line in r.stdout.splitlines() if line.strip()]
+    summary = [x for x in lines if x.get("type") == "summary"][0]
+    assert summary["errors"] == 0 and summary["warnings"] == 0 and summary["complete"], lines
+    assert r.returncode == 0
+
+
+def test_recorded_transforms_put_the_arm_where_the_model_and_the_crank_where_the_simulator_has_them(runs):
+    """/tf chained as tf2 would: the end-effector frame where the controller's model puts it
+    for the recorded joint angles (1e-9 m), the crank handle where the simulator puts it for
+    the recorded crank angle (pybullet's single precision)."""
+    from rosbags.rosbag2 import Reader
+
+    from conftest import PLANAR_URDF
+    from ric_bringup.bag import typestore
+    from ric_bringup.transforms import HANDLE_FRAME, Transform, compose
+    from ric_controller.model import RobotModel
+    from ric_sim.world import CrankWorld, WorldConfig
+
+    store = typestore()
+    out = runs["ric"]["out"]
+    tfs, static, states = [], [], {}
+    with Reader(out) as reader:
+        for conn, _, raw in reader.messages():
+            if conn.topic in ("/tf", "/tf_static"):
+                msg = store.deserialize_cdr(raw, conn.msgtype)
+                rows = [(t.header.stamp.sec * 10**9 + t.header.stamp.nanosec, Transform(
+                    t.header.frame_id, t.child_frame_id,
+                    np.array([t.transform.translation.x, t.transform.translation.y,
+                              t.transform.translation.z]),
+                    np.array([t.transform.rotation.x, t.transform.rotation.y,
+                              t.transform.rotation.z, t.transform.rotation.w])))
+                    for t in msg.transforms]
+                (static if conn.topic == "/tf_static" else tfs).append(rows)
+            elif conn.topic == "/joint_states":
+                msg = store.deserialize_cdr(raw, conn.msgtype)
+                states.setdefault(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                                  (list(msg.name), np.array(msg.position)))
+    assert len(static) == 1 and len(tfs) > 100  # 3 s at 50 Hz
+    model = RobotModel(str(PLANAR_URDF), "ee", friction=0.0)
+    params = runs["ric"]["metrics"]["parameters"]["ric_sim"]
+    world = CrankWorld(WorldConfig(urdf_path=str(PLANAR_URDF), q0=tuple(
+        np.deg2rad(params["initial_joint_angles_deg"]))))
+    try:
+        for rows in tfs[::25]:
+            stamp = rows[0][0]
+            names, pos = states[stamp]
+            q = pos[:4]
+            frames = [t for _, t in static[0]] + [t for _, t in rows]
+            p_ee, _ = compose(frames, "ee", "world")
+            np.testing.assert_allclose(p_ee, model.evaluate(q, np.zeros(4)).p, atol=1e-9,
+                                       rtol=0)
+            world.client.resetJointState(world.crank, 0, float(pos[names.index("crank_joint")]))
+            p_handle, _ = compose(frames, HANDLE_FRAME, "world")
+            np.testing.assert_allclose(p_handle, world.handle_position(),
+                                       atol=float(np.finfo(np.float32).eps), rtol=0)
+    finally:
+        world.close()

@@ -50,6 +50,19 @@ def view():
     v.close()
 
 
+def _drain(ws, by_id, got, until, timeout):
+    """Receive message data into ``got`` ({topic: [payload]}) until ``until()`` or no
+    message came for ``timeout`` s."""
+    while not until():
+        try:
+            m = ws.recv(timeout=timeout)
+        except TimeoutError:
+            return
+        if isinstance(m, bytes) and m[0] == 1:  # 1: message data
+            sub = struct.unpack_from("<I", m, 1)[0]
+            got.setdefault(by_id[sub], []).append(m[13:])
+
+
 def _client(view):
     from websockets.sync.client import connect
 
@@ -101,14 +114,10 @@ def test_channels_are_advertised_and_their_messages_arrive(view):
                 k * 1_000_000, [3.1, 0.15, 3.2, 0.15, -0.1, 0.0], [0.0] * 6, [0.0] * 6)),
                 time.time_ns())
             view.maybe_flush()
-            try:
-                while True:
-                    m = ws.recv(timeout=0.005)
-                    if isinstance(m, bytes) and m[0] == 1:
-                        sub = struct.unpack_from("<I", m, 1)[0]
-                        got.setdefault(by_id[sub], []).append(m[13:])
-            except TimeoutError:
-                pass
+            _drain(ws, by_id, got, until=lambda: False, timeout=0.005)
+        # a loaded machine sends late: take what is still on its way
+        _drain(ws, by_id, got, timeout=30.0,
+               until=lambda: len(got.get(contract.JOINT_STATES, [])) >= 300)
         assert len(got[contract.JOINT_STATES]) == 300  # every state, unchanged
         assert len(got[TOPIC_TF]) >= 10  # 0.3 s at 50 Hz, less what was queued at the end
         assert got[TOPIC_SCENE]
@@ -164,3 +173,75 @@ def test_the_shipped_layout_names_only_topics_the_system_serves():
             node["second"])
 
     assert sorted(panels(layout["layout"])) == sorted(layout["configById"])
+
+
+def tcp_listeners(pid: int) -> set[tuple[str, int]]:
+    """(address, port) of every TCP socket that process ``pid`` listens on."""
+    import os
+
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    out = set()
+    for name in ("tcp", "tcp6"):
+        for line in open(f"/proc/{pid}/net/{name}").read().splitlines()[1:]:
+            f = line.split()
+            if f[3] == "0A" and f[9] in inodes:
+                addr, port = f[1].split(":")
+                raw = bytes.fromhex(addr)
+                ip = ".".join(str(b) for b in raw[::-1]) if len(raw) == 4 else raw.hex()
+                out.add((ip, int(port, 16)))
+    return out
+
+
+def test_ric_run_foxglove_serves_the_run_on_loopback_to_a_client(tmp_path):
+    """`ric run --foxglove` as a user starts it: a Foxglove client connects to the address it
+    prints, sees the view's channels advertised and receives messages on them; the run
+    listens on 127.0.0.1 only."""
+    import re
+    import subprocess
+
+    from procs import RIC, ros_env
+    from websockets.sync.client import connect
+
+    p = subprocess.Popen([RIC, "run", "--foxglove", "--foxglove-port", "0", "--no-plot",
+                          "--duration", "6", "--out", str(tmp_path / "run")],
+                         env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        url = None
+        for line in p.stdout:
+            if m := re.search(r"(ws://[0-9.]+:\d+)", line):
+                url = m.group(1)
+                break
+        assert url and url.startswith("ws://127.0.0.1:"), url
+        assert {ip for ip, _ in tcp_listeners(p.pid)} == {"127.0.0.1"}
+        with connect(url, subprotocols=["foxglove.sdk.v1"]) as ws:
+            channels, got, end = {}, {}, time.monotonic() + 60
+            while time.monotonic() < end and not (
+                    {TOPIC_TF, contract.JOINT_STATES} <= set(got)):
+                try:
+                    msg = ws.recv(timeout=0.5)
+                except TimeoutError:
+                    continue
+                if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
+                    new = {c["id"]: c["topic"] for c in json.loads(msg)["channels"]}
+                    channels.update(new)
+                    ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": cid, "channelId": cid} for cid in new]}))
+                elif isinstance(msg, bytes) and msg[0] == 1:
+                    topic = channels[struct.unpack_from("<I", msg, 1)[0]]
+                    got[topic] = got.get(topic, 0) + 1
+        assert {TOPIC_TF, TOPIC_SCENE, TOPIC_IMPEDANCE, TOPIC_DESCRIPTION,
+                contract.JOINT_STATES, contract.EFFORT_COMMANDS} <= set(channels.values())
+        assert got.get(TOPIC_TF) and got.get(contract.JOINT_STATES), got
+        assert p.wait(timeout=120) == 0, p.stderr.read()
+    finally:
+        if p.poll() is None:
+            p.send_signal(__import__("signal").SIGINT)
+            p.wait(timeout=30)

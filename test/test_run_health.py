@@ -160,7 +160,7 @@ def test_realtime_run_refuses_a_new_time_source_and_keeps_answering(tmp_path):
         r.kill()
     assert code in (0, 3), (code, err)  # completed (healthy or not: the wall clock's say)
     # still on simulation time: states after the refusal answered (none if accepted)
-    cmd_t = load_run(r.out / "run.mcap")["series"]["cmd_t"]
+    cmd_t = load_run(r.out)["series"]["cmd_t"]
     assert (cmd_t > refused_at + 0.5).sum() > 100, cmd_t[-5:]
     m = r.metrics()
     assert m["health"]["limits"] == health_limits("realtime")

@@ -54,8 +54,10 @@ def test_small_sweep_writes_table_and_figure_equal_to_single_runs(tmp_path):
     assert row["peak_torque_nm"] == m["peak_torque_nm"]
     assert row["stable"] is True
     # stability is judged from the recorded data: each row's run left its recording
-    assert (tmp_path / "runs" / "factor10-modeconsistent-force_filter_tau_s0.04"
-            / "run.mcap").stat().st_size > 100_000
+    from ric_bringup.bag import bag_file
+
+    assert bag_file(tmp_path / "runs" / "factor10-modeconsistent-force_filter_tau_s0.04"
+                    ).stat().st_size > 100_000
 
 
 def test_scaled_gains_scale_only_joints_1_and_4():

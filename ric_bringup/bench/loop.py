@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..bag import bag_file
 from ..paths import PLANAR_URDF
 from .results import _proc_stats
 
@@ -184,7 +185,7 @@ def bench_recording(rounds: int = 4, duration: float = 3.0) -> dict:
                         system.monitor.spin(0.02)
                     walls[key].append(time.monotonic() - t0)
                 if key == "with":
-                    size = (Path(d) / "run.mcap").stat().st_size
+                    size = bag_file(Path(d)).stat().st_size
     med = {k: float(np.median(v)) for k, v in walls.items()}
     return {"wall_s": walls, "median_with_s": med["with"], "median_without_s": med["without"],
             "overhead_percent": 100.0 * (med["with"] / med["without"] - 1.0),

@@ -1,0 +1,18 @@
+"""The arm's description on /robot_description, as robot_state_publisher offers it, so
+RViz, Foxglove and any other ROS tool can draw the arm of a running system."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from . import contract
+
+
+def publish_robot_description(node, urdf_path: str):
+    """Publish the URDF at ``urdf_path`` once on /robot_description (std_msgs/String,
+    transient local: later subscribers get it too); the publisher, to keep alive."""
+    from std_msgs.msg import String
+
+    pub = node.create_publisher(String, contract.ROBOT_DESCRIPTION, contract.DESCRIPTION_QOS)
+    pub.publish(String(data=Path(urdf_path).read_text()))
+    return pub
