@@ -181,10 +181,12 @@ class _Processes:
             # which stops the nodes in order.
             # No log files of ROS's own (~/.ros/log): what a node logs is in this log and,
             # through /rosout, in the recording.
+            from ric_msgs_py.process import PARENT_ENV
+
             self.procs[node] = subprocess.Popen(
                 [sys.executable, "-m", node, "--ros-args", "--params-file",
                  str(self.params_file), "--disable-external-lib-logs"],
-                env=self.env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                env={**self.env, PARENT_ENV: str(os.getpid())}, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                 start_new_session=True)
 
     def exited(self) -> list[tuple[str, int]]:

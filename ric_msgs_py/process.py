@@ -172,6 +172,28 @@ def wants_help(argv) -> bool:
     return False
 
 
+# Set by the orchestrator to its own pid for the nodes it starts (see exit_with_parent).
+PARENT_ENV = "RIC_PARENT_PID"
+
+
+def exit_with_parent() -> None:
+    """A node started by ``ric run`` ends with it: if RIC_PARENT_PID names this process's
+    parent, the kernel sends SIGTERM when the parent dies (PR_SET_PDEATHSIG), so an
+    orchestrator killed outright (SIGKILL, a crash) leaves no node running. A node
+    started by hand is left alone."""
+    import ctypes
+    import signal
+
+    parent = os.environ.get(PARENT_ENV)
+    if parent is None or not parent.isdigit():
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    PR_SET_PDEATHSIG = 1
+    libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    if os.getppid() != int(parent):  # the parent died before the request took
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
 def run_control_node(make_node, name: str, argv=None, specs=None, summary: str = "") -> int:
     """Create a node with ``make_node()`` and run it until SIGINT/SIGTERM: the node's
     ``control_turn()`` in the main thread (its control path), an EventsExecutor in a
@@ -192,6 +214,7 @@ def run_control_node(make_node, name: str, argv=None, specs=None, summary: str =
         print(usage_text(name, summary, specs() if specs is not None else ()))
         return 0
     stop = StopFlag()
+    exit_with_parent()
     use_project_profile(os.environ)  # also for a node started by hand
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     try:

@@ -155,6 +155,26 @@ def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
     assert stale_fastdds_files(min_age_s=0.0) == []
 
 
+def test_nodes_end_with_an_orchestrator_killed_outright(tmp_path):
+    """SIGKILL gives `ric run` no chance to stop its nodes; the kernel ends them then."""
+    import os
+
+    p = subprocess.Popen([RIC, "run", "--realtime", "--duration", "120", "--no-plot",
+                          "--out", str(tmp_path)], env=ros_env(), stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+    kids = node_children(p.pid)
+    try:
+        assert kids, "ric run did not start its two nodes"
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait(timeout=30)
+        assert wait_for(lambda: not any(alive(k) for k in kids), 30), \
+            "a node outlived its orchestrator"
+    finally:
+        for k in kids or {}:
+            if alive(k):
+                os.kill(k, signal.SIGKILL)
+
+
 def test_compare_writes_the_figure_and_a_table_of_the_runs_metrics(compare_dir, runs):
     from PIL import Image
 
