@@ -65,7 +65,7 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
     panel shows the state of the same simulated time. Returns the path."""
     from matplotlib.animation import FuncAnimation, PillowWriter
 
-    from .plots import _mpl
+    from .figures import headless as _mpl
 
     plt = _mpl()
     loaded = list(runs.values())

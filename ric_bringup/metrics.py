@@ -326,7 +326,7 @@ def metrics_from_recording(path, duration: float | None = None) -> dict:
     ``segments`` the metrics of each stretch between them, with its parameters."""
     from .monitor import STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
-    from .orchestrator import node_params
+    from .config import node_params
 
     topics, meta = read_recording(path)
     msgs = {t: deserialize(topics, t)

@@ -12,11 +12,9 @@ or from the shell as ``ric run``.
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -27,142 +25,15 @@ from pathlib import Path
 import yaml
 
 from .bag import bag_file
+from .config import _set, load_config, node_params, prepare_config  # noqa: F401 (API)
+from .errors import Interrupted, NodeCrashed, RunError  # noqa: F401 (API)
 from .metrics import metrics_from_recording
-from .paths import DEFAULT_CONFIG
 from .rosenv import reserve_domain, ros_environment
 from .shm import remove_stale_fastdds_files
 
 NODES = ("ric_sim", "ric_controller")
 STOP_TIMEOUT_S = 5.0
 READY_TIMEOUT_S = 60.0
-
-
-class RunError(RuntimeError):
-    """The run could not be completed; the message says why."""
-
-
-class NodeCrashed(RunError):
-    """A node process exited while the run needed it."""
-
-    def __init__(self, node: str, returncode: int, log: Path, sim_time: float) -> None:
-        how = (f"killed by {signal.Signals(-returncode).name}" if returncode < 0
-               else f"exit status {returncode}")
-        super().__init__(f"{node} stopped unexpectedly ({how}) at t = {sim_time:.3f} s; "
-                         f"its log: {log}")
-        self.node = node
-        self.returncode = returncode
-
-
-class Interrupted(RunError):
-    def __init__(self, signum: int) -> None:
-        super().__init__(f"interrupted by {signal.Signals(signum).name}")
-        self.signum = signum
-
-
-def load_config(path: Path) -> dict:
-    with open(path) as f:
-        data = yaml.safe_load(f)
-    if not isinstance(data, dict):
-        raise RunError(f"{path}: not a ROS 2 params file (expected a mapping of node names)")
-    return data
-
-
-PARAMS_KEY = "ros__parameters"
-
-
-def _sections(cfg: dict) -> list[tuple[str, dict]]:
-    """(node name, parameters) of every section of a params file, in the order rcl reads
-    them: the node names above ``ros__parameters`` joined by '/' (``ns: {name: {...}}`` is
-    ``ns/name``), one entry per distinct name at its first place."""
-    found: dict[str, dict] = {}
-
-    def walk(prefix: str, d: dict) -> None:
-        for k, v in d.items():
-            if str(k).startswith(PARAMS_KEY):
-                found.setdefault(prefix, {}).update(v if isinstance(v, dict) else {})
-            elif isinstance(v, dict):
-                walk(f"{prefix}/{k}" if prefix else str(k), v)
-
-    walk("", cfg)
-    return list(found.items())
-
-
-def _fqn(node: str) -> str:
-    return node if node.startswith("/") else "/" + node
-
-
-def section_matches(section: str, node: str) -> bool:
-    """Whether the params-file section ``section`` applies to the node ``node`` (its fully
-    qualified name, or its name in the root namespace), as rclpy decides: a leading '/' is
-    added, then '/*' stands for one name token and '/**' for any number of them
-    (``/**``, ``/*/ric_controller``, ``/ns/ric_controller``, ``ric_controller`` ...)."""
-    # rclpy's own rewrite, unescaped as there (a valid name has no other special character)
-    pattern = _fqn(section).replace("/*", "(/[A-Za-z0-9_]+)")
-    try:
-        return re.fullmatch(pattern, _fqn(node)) is not None
-    except re.error:  # not a node name; rcl refuses such a file
-        return False
-
-
-def _flatten(d: dict, prefix: str = "", out: dict | None = None) -> dict:
-    out = {} if out is None else out
-    for k, v in d.items():
-        if isinstance(v, dict):
-            _flatten(v, f"{prefix}{k}.", out)
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
-def node_params(cfg: dict, node: str) -> dict:
-    """The parameters (flattened, dotted names) that ``node`` gets from the params file
-    ``cfg``: every section that matches it (:func:`section_matches`), a later one over an
-    earlier one, as rclpy merges them."""
-    out: dict = {}
-    for section, params in _sections(cfg):
-        if section_matches(section, node):
-            _flatten(params, "", out)
-    return out
-
-
-def _pop(d: dict, name: str) -> None:
-    """Remove ``name`` from a section's parameters, however it is written there (dotted
-    key, nested groups, or a mix)."""
-    d.pop(name, None)
-    for k in list(d):
-        if isinstance(d[k], dict) and name.startswith(f"{k}."):
-            _pop(d[k], name[len(k) + 1:])
-            if not d[k]:
-                del d[k]
-
-
-def _set(cfg: dict, node: str, name: str, value) -> None:
-    """Set ``name`` for ``node`` in the params file ``cfg`` where the node reads it: in the
-    last top-level section that names the node itself (``node`` or ``/node``), else in a
-    new ``node`` section. ``node`` may be a wildcard section (``/**``): that section is
-    written. Raises :class:`RunError` if a later section matching the node sets the same
-    parameter (the node would take that one)."""
-    if "*" in node:
-        key = node
-    else:
-        own = [k for k in cfg if isinstance(k, str) and "*" not in k and _fqn(k) == _fqn(node)]
-        key = own[-1] if own else node
-    section = cfg.get(key)
-    if not isinstance(section, dict):
-        section = cfg[key] = {}
-    d = section.get(PARAMS_KEY)
-    if not isinstance(d, dict):
-        d = section[PARAMS_KEY] = {}
-    _pop(d, name)
-    *groups, leaf = name.split(".")
-    for g in groups:
-        d = d.setdefault(g, {})
-    d[leaf] = value
-    if "*" not in node and node_params(cfg, node).get(name, value) != value:
-        later = [s for s, p in _sections(cfg) if section_matches(s, node)
-                 and name in _flatten(p)][-1]
-        raise RunError(f"cannot set {name} for {node}: the params file's section "
-                       f"{later!r}, after {key!r}, sets it too and the node would take that")
 
 
 class _Processes:
@@ -212,21 +83,6 @@ class _Processes:
         for n, p in self.procs.items():
             codes[n] = p.wait()
         return codes
-
-
-def prepare_config(config: str | Path | None = None, mode: str | None = None,
-                   lockstep: bool = True, params: dict | None = None) -> dict:
-    """The params-file contents of a run: ``config`` with mode, simulation mode and
-    ``params`` ({node: {dotted name: value}}) written in."""
-    cfg = copy.deepcopy(load_config(Path(config or DEFAULT_CONFIG)))
-    if mode is not None:
-        _set(cfg, "ric_controller", "mode", mode)
-    _set(cfg, "ric_sim", "mode", "lockstep" if lockstep else "realtime")
-    _set(cfg, "ric_sim", "wait_for_start", True)
-    for node, values in (params or {}).items():
-        for name, value in values.items():
-            _set(cfg, node, name, copy.deepcopy(value))  # no YAML aliases: rcl refuses them
-    return cfg
 
 
 def node_cpus() -> dict:

@@ -6,19 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .figures import headless as _mpl, save as _save
+
 from .metrics import crank_tracking
 
 STICK_PERIOD_S = 0.1
-DPI = 110
-
-
-def _mpl():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def load_run(recording: str | Path) -> dict:
@@ -26,7 +18,7 @@ def load_run(recording: str | Path) -> dict:
     from .metrics import impedance_residual
     from .monitor import STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
-    from .orchestrator import node_params
+    from .config import node_params
     import ric_msgs_py as contract
 
     topics, meta = read_recording(recording)
@@ -184,12 +176,3 @@ def plot_compare(runs: dict, out_dir: str | Path) -> Path:
 
     animate(loaded, Path(out_dir) / "compare.gif")  # the three modes side by side, one clock
     return path
-
-
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    _mpl().close(fig)
-    return path
-
-

@@ -24,7 +24,7 @@ import yaml
 
 from .jobs import run_jobs
 from .paths import DEFAULT_CONFIG
-from .orchestrator import load_config, node_params, prepare_config
+from .config import load_config, node_params, prepare_config
 
 PROJECTIONS = ("ric", "consistent")
 DEFAULT_FACTORS = (1.0, 3.0, 10.0, 30.0, 50.0, 100.0)

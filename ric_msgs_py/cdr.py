@@ -29,7 +29,7 @@ import struct
 
 import numpy as np
 
-from .contract import ContractError
+from .errors import ContractError
 
 # encapsulation id (big-endian uint16) -> byte order of the body
 _BYTE_ORDER = {0x0000: ">", 0x0001: "<"}

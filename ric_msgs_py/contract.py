@@ -17,6 +17,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from .errors import ContractError
 from .fastnp import all_true
 
 __all__ = [
@@ -97,17 +98,6 @@ MAX_ABS_POSITION = 1e3  # rad
 MAX_ABS_VELOCITY = 1e4  # rad/s
 MAX_ABS_EFFORT = 1e5  # Nm
 MAX_ABS_FORCE = 1e6  # N
-
-
-class ContractError(ValueError):
-    """A message that breaks the contract. ``kind`` is a short counter key
-    (``names``, ``length``, ``non_finite``, ``frame``); the message says what is wrong.
-    ``stamp_ns``: the refused message's stamp when it could be read (a wrench), else None."""
-
-    def __init__(self, kind: str, message: str) -> None:
-        super().__init__(message)
-        self.kind = kind
-        self.stamp_ns = None
 
 
 class Rejections(Counter):
@@ -370,6 +360,6 @@ _FORCE = np.arange(3)  # the force among a wrench's six doubles
 
 
 # At the end: cdr raises this module's ContractError.
-from . import cdr as _cdr  # noqa: E402
+from . import cdr as _cdr  # noqa: E402  (cdr needs only .errors: no circle)
 
 

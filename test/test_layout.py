@@ -1,0 +1,94 @@
+"""The layout holds: no import circles between the project's modules, rclpy only in the
+node modules of ric_controller and ric_sim (the law and the world are plain Python), and
+the README's Python examples run as printed."""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+
+PACKAGES = ("ric_controller", "ric_sim", "ric_msgs_py", "ric_bringup")
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for pkg in PACKAGES:
+        for f in (ROOT / pkg).rglob("*.py"):
+            name = ".".join(f.relative_to(ROOT).with_suffix("").parts)
+            out[name.removesuffix(".__init__")] = f
+    return out
+
+
+def imports(name: str, path: Path, known: set[str]) -> set[str]:
+    """Project modules that ``name`` imports anywhere in its file (lazy imports too)."""
+    pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = pkg.split(".")
+                base = ".".join(parts[:len(parts) - node.level + 1] + ([base] if base else []))
+            targets = [base] + [f"{base}.{a.name}" for a in node.names]
+        else:
+            continue
+        out |= {t for t in targets if t in known and t != name}
+    return out
+
+
+def test_no_import_circles():
+    mods = modules()
+    graph = {n: imports(n, p, set(mods)) for n, p in mods.items()}
+    # a package's __init__ re-exporting its own modules is not a circle of the design
+    graph = {n: {d for d in deps if not (n.startswith(d + ".") and d in PACKAGES)}
+             for n, deps in graph.items()}
+    state: dict[str, int] = {}
+    cycles = []
+
+    def visit(n, path):
+        state[n] = 1
+        for d in graph[n]:
+            if state.get(d) == 1:
+                cycles.append(path[path.index(d):] + [d] if d in path else [n, d])
+            elif d not in state:
+                visit(d, path + [d])
+        state[n] = 2
+
+    for n in graph:
+        if n not in state:
+            visit(n, [n])
+    assert cycles == []
+
+
+def test_rclpy_only_in_the_node_modules():
+    allowed_prefixes = ("ric_msgs_py", "ric_bringup")  # the contract, the orchestrator
+    nodes = {"ric_controller.node", "ric_sim.node"}
+    offenders = []
+    for name, path in modules().items():
+        if name.startswith(allowed_prefixes) or name in nodes:
+            continue
+        text = path.read_text()
+        if re.search(r"^\s*(import rclpy|from rclpy)", text, re.M):
+            offenders.append(name)
+    assert offenders == []
+
+
+def python_blocks(md: Path) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", md.read_text(), re.S)
+
+
+@pytest.mark.parametrize("block", [b for b in python_blocks(ROOT / "README.md")
+                                   if "compute_torque" in b])
+def test_the_readmes_law_example_runs_as_printed(block, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    scope: dict = {}
+    exec(compile(block, "README.md", "exec"), scope)
+    parts = scope["parts"]
+    assert parts.tau.shape == (4,) and (abs(parts.tau) < 1e3).all()
