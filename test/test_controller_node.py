@@ -27,10 +27,12 @@ class Harness:
         overrides = [Parameter(k.replace("__", "."), value=v) for k, v in params.items()]
         self.ctl = ControllerNode(context=context, parameter_overrides=overrides)
         self.probe = rclpy.create_node("probe", context=context)
-        self.commands, self.diags, self.task = [], [], []
+        self.commands, self.diags, self.task, self.torques = [], [], [], []
         q = contract.RECORD_QOS
         self.probe.create_subscription(JointState, contract.EFFORT_COMMANDS,
                                        self.commands.append, q)
+        self.probe.create_subscription(JointState, contract.CONTROLLER_TOPICS["torques"],
+                                       self.torques.append, q)
         self.probe.create_subscription(JointState, contract.CONTROLLER_TOPICS["task_state"],
                                        self.task.append, q)
         self.probe.create_subscription(DiagnosticArray, contract.DIAGNOSTICS,
@@ -194,3 +196,56 @@ def test_a_lagging_clock_does_not_refuse_the_next_state(harness):
         assert h.spin_until(lambda: len(h.commands) == k + 1), dict(h.ctl.rejected)
     assert stamps(h.commands) == expected
     assert not h.ctl.rejected
+
+
+def law_torque(msg):
+    """The law's own torque τ = τ_effector + τ_comp + τ_joint of one /ric_controller/torques
+    message (its first four values are the torque sent, after the limits)."""
+    e = np.array(msg.effort)
+    return e[4:8] + e[8:12] + e[12:16]
+
+
+# Joint deviations that make the joint impedance (K_j* up to 1000 Nm/rad) demand tens of Nm.
+DEMANDING = [np.zeros(4), np.array([0.3, -0.2, 0.2, -0.3]), np.array([-0.3, 0.1, -0.2, 0.3]),
+             np.array([0.02, 0.0, 0.0, -0.02])]
+
+
+def test_a_torque_beyond_the_limits_is_clamped_to_them_and_counted(harness):
+    limits = np.array([5.0, 4.0, 3.0, 2.0])
+    h = harness(torque_limits=limits.tolist(), max_torque_step=0.0)
+    for k, dev in enumerate(DEMANDING):
+        h.state(k * 1_000_000, q=Q0 + dev)
+        assert h.spin_until(lambda: len(h.commands) == k + 1 and len(h.torques) == k + 1)
+    raw = np.array([law_torque(m) for m in h.torques])
+    sent = np.array([m.effort for m in h.commands])
+    beyond = np.any(np.abs(raw) > limits, axis=1)
+    assert beyond.sum() >= 2 and not beyond.all(), raw  # the states do demand more
+    np.testing.assert_array_equal(sent, np.clip(raw, -limits, limits))
+    assert np.any(np.abs(sent) == limits)
+    assert h.ctl.clamped_torques == beyond.sum()
+    assert h.ctl.diagnostics_values()["clamped_torques"] == beyond.sum()
+    assert h.ctl.rate_limited_torques == 0
+
+
+def test_a_torque_jump_is_limited_to_max_torque_step_and_counted(harness):
+    step = 0.5
+    h = harness(max_torque_step=step, torque_limits=[1e4] * 4)  # no clamp in the way
+    for k, dev in enumerate([*DEMANDING, DEMANDING[-1]]):
+        h.state(k * 1_000_000, q=Q0 + dev)
+        assert h.spin_until(lambda: len(h.commands) == k + 1 and len(h.torques) == k + 1)
+    h.state(4_000_000, q=Q0 + DEMANDING[-1])  # a state sent again: the same answer
+    assert h.spin_until(lambda: len(h.commands) == 6)
+    raw = np.array([law_torque(m) for m in h.torques])
+    assert np.all(np.abs(raw) < 1e4), raw
+    sent = np.array([m.effort for m in h.commands])
+    prev, limited = np.zeros(4), 0
+    for k in range(5):  # from the zero torque before the first state
+        expect = prev + np.clip(raw[k] - prev, -step, step)
+        np.testing.assert_allclose(sent[k], expect, rtol=0, atol=1e-12)
+        limited += int(np.any(np.abs(raw[k] - prev) > step))
+        prev = sent[k]
+    np.testing.assert_array_equal(sent[5], sent[4])
+    assert limited >= 3 and np.abs(np.diff(sent[:5], axis=0)).max() == pytest.approx(step)
+    assert h.ctl.rate_limited_torques == limited + 1  # the re-sent state's answer too
+    assert h.ctl.diagnostics_values()["rate_limited_torques"] == limited + 1
+    assert h.ctl.clamped_torques == 0
