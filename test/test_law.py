@@ -9,6 +9,7 @@ from conftest import PLANAR_URDF
 from helpers import IIWA_EE, IIWA_URDF
 from ric_controller.law import (ERR_MODE, MODES, ControlState, Gains, Target, compute_torque)
 from ric_controller.model import RobotModel
+from ric_controller.projection import consistent_projector, paper_projector
 from ric_controller.task import CartesianTask, PolarTask
 
 RNG = np.random.default_rng(5)
@@ -44,6 +45,48 @@ def random_case(model, task):
                     dx_d=RNG.normal(size=2), ddx_d=RNG.normal(size=2),
                     q_d=Q0, dq_d=RNG.normal(size=4) * 0.1, ddq_d=RNG.normal(size=4) * 0.1)
     return state, target
+
+
+def expected_torque(model, task, state, target, g):
+    """(τ, τ_joint) of eq. (3)-(7) computed here, independently of the law: eq. (4)-(5)
+    with a plain (damped) inverse for Λ, Γ from :mod:`ric_controller.projection` (eq. (16)
+    for ``ric``, the dynamically consistent projector for ``consistent``), and τ_joint of
+    eq. (7) with the acceleration the arm's own equation (1) gives under the whole τ."""
+    terms = model.evaluate(state.q, state.dq)
+    tt = task.evaluate(terms.p, terms.J, terms.dJ_dq, state.dq, reference=target.x_d)
+    f = task.force_to_task(terms.p, state.f_ext)
+    J, M, h = tt.J, terms.M, terms.h
+    l = J.shape[0]
+    Lam = np.linalg.inv(J @ np.linalg.solve(M, J.T) + g.damping * np.eye(l))
+    M_e_inv = np.linalg.inv(g.M_e)
+    dX, ddX = tt.x - target.x_d, tt.xdot - target.dx_d
+    tau_0 = J.T @ (Lam @ (M_e_inv @ (-g.K_e @ dX - g.B_e @ ddX) + target.ddx_d - tt.dJ_dq)
+                   + (np.eye(l) - Lam @ M_e_inv) @ f)  # eq. (4)
+    tau_0 = tau_0 + J.T @ Lam @ J @ np.linalg.solve(M, h)  # eq. (5)
+    if g.mode == "conventional":
+        return tau_0, np.zeros(model.m)
+    Gamma = (paper_projector(J, g.weight, g.damping) if g.mode == "ric"
+             else consistent_projector(J, M, g.damping))
+    # M θ̈ + h + Jᵀ F = τ₀ + τ_joint,  τ_joint = −Γ(M_j* (θ̈ − θ̈_d) + B_j* dθ̇ + K_j* dθ)
+    z = g.B_j_des @ (state.dq - target.dq_d) + g.K_j_des @ (state.q - target.q_d) \
+        - g.M_j_des @ target.ddq_d
+    ddq = np.linalg.solve(M + Gamma @ g.M_j_des, tau_0 - h - J.T @ f - Gamma @ z)
+    tau_joint = -Gamma @ (g.M_j_des @ ddq + z)
+    return tau_0 + tau_joint, tau_joint
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_torque_is_eq_3_to_7_with_the_projector_of_its_mode(model, task, mode):
+    """Ties each mode to its projector: the law's τ and τ_joint against a computation
+    from the projection module's own functions."""
+    g = paper_gains(mode)
+    for _ in range(20):
+        state, target = random_case(model, task)
+        parts = compute_torque(state, target, g, model, task)
+        tau, tau_joint = expected_torque(model, task, state, target, g)
+        assert np.abs(tau_joint).max() > 1e-2 or mode == "conventional"
+        np.testing.assert_allclose(parts.tau_joint, tau_joint, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(parts.tau, tau, rtol=1e-9, atol=1e-9)
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -109,8 +152,9 @@ def test_stretched_out_arm_gives_finite_torque(model, mode):
     target = Target(np.array([1.2, 0.05]), np.zeros(2), np.zeros(2), q, np.zeros(4),
                     np.zeros(4))
     parts = compute_torque(state, target, g, model, task)
-    assert np.all(np.isfinite(parts.tau))
-    assert np.abs(parts.tau).max() < 1e6
+    tau, _ = expected_torque(model, task, state, target, g)
+    assert np.abs(tau).max() > 1.0  # the target is out of reach: the law pulls
+    np.testing.assert_allclose(parts.tau, tau, rtol=1e-9, atol=1e-9)
 
 
 def test_iiwa_with_a_cartesian_task():
@@ -125,8 +169,9 @@ def test_iiwa_with_a_cartesian_task():
     target = Target(x + [0.01, 0.0, -0.01], np.zeros(3), np.zeros(3), q, np.zeros(m),
                     np.zeros(m))
     parts = compute_torque(state, target, g, model, task)
-    assert parts.tau.shape == (m,)
-    assert np.all(np.isfinite(parts.tau))
+    tau, tau_joint = expected_torque(model, task, state, target, g)
+    np.testing.assert_allclose(parts.tau, tau, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(parts.tau_joint, tau_joint, rtol=1e-9, atol=1e-9)
     # J M⁻¹ τ_joint ≠ 0 but Jᵀ-pseudo-inverse of τ_joint vanishes, as for the planar arm.
     terms = model.evaluate(q, state.dq)
     np.testing.assert_allclose(np.linalg.pinv(terms.J.T) @ parts.tau_joint, 0.0, atol=1e-8)

@@ -17,11 +17,13 @@ def full_rank_J(seed, l, m):
     return J
 
 
-def usable_weights(w, m):
+def usable_weights(w, J):
     """The first m weights; cases whose spread makes J W⁻² Jᵀ too ill-conditioned for a
-    1e-9 check in double precision are skipped (the paper's spread is 50)."""
-    w = np.array(w[:m])
-    assume(w.max() / w.min() < 1e3)
+    1e-9 check in double precision are skipped (the paper's spread is 50). The closed
+    form's error grows as cond(J W⁻¹)² · ε: the spread of W alone does not bound it (a
+    spread of 51 with cond(J) = 22 gave cond(J W⁻¹) = 669 and an error of 1.04e-9)."""
+    w = np.array(w[:J.shape[1]])
+    assume(w.max() / w.min() < 1e3 and np.linalg.cond(J / w) < 200)
     return w
 
 
@@ -60,7 +62,7 @@ def brute_force_minimiser(J, w, M_des):
 def test_eq16_satisfies_conditions_9_to_11(lm, seed, w):
     l, m = lm
     J = full_rank_J(seed, l, m)
-    w = usable_weights(w, m)
+    w = usable_weights(w, J)
     Gamma = paper_projector(J, w)
     rng = np.random.default_rng(seed + 1)
     for _ in range(3):  # M_j*, B_j*, K_j*: any matrix, (9)-(11) alike
@@ -74,7 +76,7 @@ def test_eq16_satisfies_conditions_9_to_11(lm, seed, w):
 def test_eq16_is_the_weighted_least_squares_optimum(lm, seed, w):
     l, m = lm
     J = full_rank_J(seed, l, m)
-    w = usable_weights(w, m)
+    w = usable_weights(w, J)
     M_des = np.diag(np.random.default_rng(seed + 2).uniform(1e-4, 10.0, m))
     expected = brute_force_minimiser(J, w, M_des)
     got = paper_projector(J, w) @ M_des
@@ -122,13 +124,21 @@ def test_consistent_projector_removes_the_dynamic_coupling(lm, seed):
     np.testing.assert_allclose(J @ Gc.T, 0.0, atol=1e-9)
 
 
-def test_paper_projector_stays_finite_at_a_singular_jacobian():
-    J = np.array([[1.0, 1.0, 1.0, 1.0], [2.0, 2.0, 2.0, 2.0]])  # rank 1
-    Gamma = paper_projector(J, np.array([50.0, 1.0, 1.0, 50.0]), damping=1e-6)
-    assert np.all(np.isfinite(Gamma))
-    assert np.abs(Gamma).max() < 10.0
-    Gc = consistent_projector(J, np.eye(4), damping=1e-6)
-    assert np.all(np.isfinite(Gc))
+def test_projectors_at_a_singular_jacobian_are_the_damped_closed_forms():
+    """J = u vᵀ has rank 1. With (c u uᵀ + λ²I)⁻¹ u = u / (c|u|² + λ²), the damped
+    projectors are, in closed form, Γ = I − |u|² W⁻² v vᵀ / (|u|² vᵀW⁻²v + λ²) and (M = I)
+    Γ_c = I − |u|² v vᵀ / (|u|² |v|² + λ²): finite, and near the rank-1 projectors."""
+    u, v = np.array([1.0, 2.0]), np.ones(4)
+    J = np.outer(u, v)
+    w, lam2 = np.array([50.0, 1.0, 1.0, 50.0]), 1e-6
+    inv_w2, uu = 1.0 / w**2, u @ u
+    Gamma = paper_projector(J, w, damping=lam2)
+    np.testing.assert_allclose(
+        Gamma, np.eye(4) - uu * np.outer(inv_w2 * v, v) / (uu * (inv_w2 @ v) + lam2),
+        rtol=0, atol=1e-9)
+    Gc = consistent_projector(J, np.eye(4), damping=lam2)
+    np.testing.assert_allclose(Gc, np.eye(4) - uu * np.outer(v, v) / (uu * (v @ v) + lam2),
+                               rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("bad", [[1.0, 1.0, 1.0], [1.0, 0.0, 1.0, 1.0], [1.0, -2.0, 1.0, 1.0],
