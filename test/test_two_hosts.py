@@ -88,6 +88,31 @@ def test_simulator_and_controller_on_two_hosts(two_hosts, tmp_path):
         remove_stale_fastdds_files()
 
 
+LOOK = """import json, sys, time
+import rclpy
+rclpy.init()
+n = rclpy.create_node("look")
+end = time.monotonic() + float(sys.argv[2])
+while True:
+    names = sorted(x for x, _ in n.get_node_names_and_namespaces())
+    if sys.argv[1] in names or time.monotonic() > end:
+        break
+    time.sleep(0.1)
+print(json.dumps(names))
+"""
+
+
+def look(ns, env, name, seconds):
+    """Node names seen from namespace ``ns`` once ``name`` shows up or after ``seconds``;
+    the look-up process must itself have worked (exit 0, its own node in the graph)."""
+    p = subprocess.run(["ip", "netns", "exec", ns, sys.executable, "-c", LOOK, name,
+                        str(seconds)], env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, f"the look-up failed ({p.returncode}): {p.stderr}"
+    names = json.loads(p.stdout)
+    assert "look" in names, names
+    return names
+
+
 def test_without_a_static_peer_the_hosts_do_not_see_each_other(two_hosts, tmp_path):
     res = reserve_domain()
     try:
@@ -97,14 +122,16 @@ def test_without_a_static_peer_the_hosts_do_not_see_each_other(two_hosts, tmp_pa
                                 "ric_controller"], env=e, stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL)
         try:
-            code = ("import rclpy, time\nrclpy.init()\nn = rclpy.create_node('look')\n"
-                    "end = time.time() + 4\nwhile time.time() < end: time.sleep(0.2)\n"
-                    "print(sorted(x for x, _ in n.get_node_names_and_namespaces()))\n")
-            out = subprocess.run(["ip", "netns", "exec", a, sys.executable, "-c", code],
-                                 env=e, capture_output=True, text=True, timeout=60).stdout
-            assert "ric_controller" not in out, out
+            # the controller is up and seen on its own host ...
+            assert "ric_controller" in look(b, e, "ric_controller", 60)
+            # ... and not from the other host (an absence: watched for 4 s)
+            names = look(a, e, "ric_controller", 4)
+            assert "ric_controller" not in names, names
         finally:
             ctl.send_signal(2)
             ctl.wait(timeout=10)
     finally:
         res.release()
+        from ric_bringup.shm import remove_stale_fastdds_files
+
+        remove_stale_fastdds_files()
