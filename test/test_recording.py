@@ -3,12 +3,16 @@ and a readable file however the run ends."""
 
 import json
 import signal
+import struct
 from pathlib import Path
 import subprocess
 
 import pytest
 import rclpy
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.records import DataEnd, Footer
+from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from sensor_msgs.msg import JointState
 
@@ -19,10 +23,18 @@ from ric_bringup.recording import McapRecorder, read_recording
 
 
 def decoded(path):
+    """({topic: schema}, {topic: [message, ...]}) decoded by the ``mcap`` package's own
+    reader and ``mcap_ros2``, strictly: a file that does not end in its footer and magic,
+    has no summary or fails a CRC raises instead of giving what was before the damage."""
+    with open(path, "rb") as f:
+        records = list(StreamReader(f, skip_magic=False, validate_crcs=True).records)
+    assert isinstance(records[-1], Footer), f"{path} ends in {type(records[-1]).__name__}"
+    assert any(isinstance(r, DataEnd) for r in records), f"{path} has no data end"
     out = {}
     with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        reader = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
         summary = reader.get_summary()
+        assert summary is not None, f"{path} has no summary"
         schemas = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
         for _, channel, _, msg in reader.iter_decoded_messages():
             out.setdefault(channel.topic, []).append(msg)
@@ -107,9 +119,32 @@ def test_recording_survives_a_killed_controller(tmp_path):
     os.kill(ctl, signal.SIGKILL)
     out, err = p.communicate(timeout=30)
     assert p.returncode == 1 and "ric_controller" in err
-    topics, _ = read_recording(tmp_path / "run.mcap")
-    n_states = len(topics[contract.JOINT_STATES][1])
-    n_cmds = len(topics[contract.EFFORT_COMMANDS][1])
+    _, got = decoded(tmp_path / "run.mcap")  # complete, summary and all
+    n_states, n_cmds = len(got[contract.JOINT_STATES]), len(got[contract.EFFORT_COMMANDS])
     assert n_states > 100 and n_cmds > 100
+    topics, _ = read_recording(tmp_path / "run.mcap")
+    assert len(topics[contract.JOINT_STATES][1]) == n_states
+    assert len(topics[contract.EFFORT_COMMANDS][1]) == n_cmds
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["ended_early"] and m["steps"] > 100
+
+
+def test_the_strict_decoder_refuses_a_truncated_recording(tmp_path):
+    """What the checks above rely on: ``decoded`` fails on a file cut short, where
+    ``read_recording`` gives what came before the cut."""
+    rec = McapRecorder(tmp_path / "run.mcap", {"duration_s": 1.0})
+    rec.add_topic(contract.JOINT_STATES, "sensor_msgs/msg/JointState")
+    from rclpy.serialization import serialize_message
+
+    for k in range(2000):
+        rec.write(contract.JOINT_STATES, serialize_message(contract.joint_state_msg(
+            k * 1_000_000, ["joint1"], [0.1 * k], [0.0], [0.0])), k * 1_000_000)
+    rec.close()
+    data = (tmp_path / "run.mcap").read_bytes()
+    _, got = decoded(tmp_path / "run.mcap")
+    assert len(got[contract.JOINT_STATES]) == 2000
+    for cut in (len(data) - 1, len(data) - 40, len(data) // 2):
+        (tmp_path / "cut.mcap").write_bytes(data[:cut])
+        read_recording(tmp_path / "cut.mcap")  # takes what it can, without a word
+        with pytest.raises((McapError, EOFError, struct.error, AssertionError)):
+            decoded(tmp_path / "cut.mcap")
