@@ -11,13 +11,16 @@ import time
 import numpy as np
 import pytest
 import rclpy
+from geometry_msgs.msg import WrenchStamped
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
+from conftest import PLANAR_URDF
 from procs import RIC, alive, ros_env
+from ric_controller.model import RobotModel
 from ric_bringup import run
 from ric_bringup.orchestrator import System, prepare_config
 
@@ -63,10 +66,12 @@ def hostile_commands(now_ns):
 
 
 def hostile_states(now_ns):
-    """(message, the controller's rejection kind) for every hostile state variant."""
+    """(message, the controller's rejection kind) for every hostile state variant. None is
+    stamped as a state of the simulator can be (a multiple of its step): a command that
+    answers one of them would show by its stamp."""
     names = ARM + [contract.CRANK_JOINT]
 
-    def state(q, dq=(0.0,) * 5, names=names, stamp=now_ns):
+    def state(q, dq=(0.0,) * 5, names=names, stamp=now_ns + 1):
         return contract.joint_state_msg(stamp, names, q, dq, [0.0] * len(names))
 
     short = state([*Q0, math.pi])
@@ -77,62 +82,142 @@ def hostile_states(now_ns):
         (state([1e9, *Q0[1:], math.pi]), "state_out_of_range"),
         (short, "state_length"),
         (state([*Q0[:3], 0.0], names=["joint1", "joint2", "joint3", "elbow"]), "state_names"),
-        (state([*Q0, math.pi], stamp=1_000), "state_past_stamp"),
-        (state([*Q0, math.pi], stamp=now_ns + 10**12), "state_future_stamp"),
+        (state([*Q0, math.pi], stamp=1_001), "state_past_stamp"),
+        (state([*Q0, math.pi], stamp=now_ns + 10**12 + 1), "state_future_stamp"),
     ]
 
 
-def test_hostile_publisher_is_refused_counted_and_applies_nothing(live):
+def wait_diag(system, pred, timeout=60.0):
+    """Spin until ``pred()`` holds (on diagnostics, which come once a second)."""
+    end = time.monotonic() + timeout
+    while not pred() and time.monotonic() < end:
+        system.check()
+        system.monitor.spin(0.05)
+    return pred()
+
+
+BURSTS = 300  # of every variant on both topics: 2100 messages each
+STEP_NS = round(1e9 / 500.0)
+
+
+def sim_now_ns(mon) -> int:
+    """Newest simulation time the controller answered [ns]: the monitor's own view of it
+    (the newest /joint_states) counts the hostile states too, stamped 1000 s ahead."""
+    return max(0, mon.last_stamp_ns(contract.CONTROLLER_TOPICS["torques"]))
+
+
+def _keep_only_the_simulators_states(mon, since: int) -> None:
+    """Drop the hostile states from what the monitor kept: the series the fixture builds at
+    its end take every /joint_states message, and a malformed one crashes them (a product
+    bug, see test_metrics' xfail)."""
+    rows = mon.raw[contract.JOINT_STATES]
+    rows[since:] = [r for r in rows[since:] if contract.stamp_to_ns(
+        deserialize_message(r[1], JointState).header.stamp) % STEP_NS == 0]
+
+
+def test_hostile_publisher_is_refused_counted_and_applies_nothing(live, request):
     settle(live, 1.0)
+    request.addfinalizer(lambda n0=live.monitor.count[contract.JOINT_STATES]:
+                         _keep_only_the_simulators_states(live.monitor, n0))
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=live.domain_id)
     node = rclpy.create_node("hostile", context=ctx)
     pub_cmd = node.create_publisher(JointState, contract.EFFORT_COMMANDS, contract.COMMAND_QOS)
     pub_state = node.create_publisher(JointState, contract.JOINT_STATES, contract.STATE_PUB_QOS)
-    sim_before = {k: diag(live, contract.SIM_NODE, f"rejected_{k}") for k in
-                  ("non_finite", "out_of_range", "length", "names", "past_stamp", "future_stamp")}
-    ctl_before = {k: diag(live, contract.CONTROLLER_NODE, f"rejected_{k}") for k in
-                  ("state_non_finite", "state_out_of_range", "state_length", "state_names",
-                   "state_past_stamp", "state_future_stamp")}
-    sent_cmd, sent_state = {k: 0 for k in sim_before}, {k: 0 for k in ctl_before}
-    sim_steps0, ctl_steps0 = diag(live, contract.SIM_NODE, "steps"), \
-        diag(live, contract.CONTROLLER_NODE, "steps")
-    n_states0 = live.monitor.count[contract.JOINT_STATES]
+    pub_wrench = node.create_publisher(WrenchStamped, contract.WRENCH, contract.STATE_PUB_QOS)
+    mon = live.monitor
+    sim_kinds = ("non_finite", "out_of_range", "length", "names", "past_stamp", "future_stamp")
+    ctl_kinds = ("state_non_finite", "state_out_of_range", "state_length", "state_names",
+                 "state_past_stamp", "state_future_stamp")
+
+    def counts():
+        return ({k: diag(live, contract.SIM_NODE, f"rejected_{k}") for k in sim_kinds},
+                {k: diag(live, contract.CONTROLLER_NODE, f"rejected_{k}") for k in ctl_kinds})
+
     try:
+        # Matched on the publisher's side is not yet matched on the nodes' side: what is
+        # sent before that is lost. So a warm-up until both nodes count what comes, and the
+        # counts of before the attack once they are steady.
         while pub_cmd.get_subscription_count() < 2 or pub_state.get_subscription_count() < 2:
-            live.monitor.spin(0.02)
-        end = time.monotonic() + 5.0
-        while time.monotonic() < end:
-            now = live.monitor.update_sim_time()
-            now_ns = round(now * 1e9)
+            mon.spin(0.02)
+        first = counts()
+        end = time.monotonic() + 60.0
+        while counts()[0]["names"] == first[0]["names"] or \
+                counts()[1]["state_names"] == first[1]["state_names"]:
+            assert time.monotonic() < end, "the nodes never counted a hostile message"
+            now_ns = sim_now_ns(mon)
+            pub_cmd.publish(hostile_commands(now_ns)[4][0])
+            pub_state.publish(hostile_states(now_ns)[4][0])
+            mon.spin(0.1)
+            live.check()
+        previous = None
+        while previous != counts():
+            previous = counts()
+            mon.collect_final_diagnostics(timeout=5.0)  # the next report of each node
+        sim_before, ctl_before = previous
+        sent_cmd, sent_state = {k: 0 for k in sim_kinds}, {k: 0 for k in ctl_kinds}
+        n_states0 = mon.count[contract.JOINT_STATES]
+        n_torques0 = mon.count[contract.CONTROLLER_TOPICS["torques"]]
+        for _ in range(BURSTS):
+            now_ns = sim_now_ns(mon)
             for msg, kind in hostile_commands(now_ns):
                 pub_cmd.publish(msg)
                 sent_cmd[kind] += 1
+            # a wrench of the hostile states' stamp first, as the simulator sends one: a
+            # state taken for good would then be answered, not wait for its wrench
+            pub_wrench.publish(contract.wrench_msg(now_ns + 1, (0.0, 0.0, 0.0)))
             for msg, kind in hostile_states(now_ns):
                 pub_state.publish(msg)
                 sent_state[kind] += 1
-            live.monitor.spin(0.01)  # about 100 bursts a second on each topic
+            mon.spin(0.01)  # about 100 bursts a second on each topic
             live.check()  # both nodes still running
-        settle(live, 2.5)  # a fresh /diagnostics from each node
+        t_attack_end = sim_now_ns(mon)
     finally:
         node.destroy_node()
         ctx.try_shutdown()
-    for kind, n in sent_cmd.items():
-        got = diag(live, contract.SIM_NODE, f"rejected_{kind}") - sim_before[kind]
-        assert got == n, f"simulator counted {got} '{kind}' commands of {n} sent"
+    # The simulator's command queue (COMMAND_QOS) is deeper than everything sent: it sees
+    # and counts every hostile command, however slowly it is served.
+    assert sum(sent_cmd.values()) < contract.COMMAND_QOS.depth
+    sim_got = lambda: {k: diag(live, contract.SIM_NODE, f"rejected_{k}") - sim_before[k]  # noqa: E731
+                       for k in sent_cmd}
+    assert wait_diag(live, lambda: sim_got() == sent_cmd), (sim_got(), sent_cmd)
+    # The controller's state queue (CONTROL_QOS, 100 deep, KEEP_LAST: the newest state is
+    # what matters) may drop the oldest states when a loaded machine holds the controller
+    # up; what it does take is counted, once. Its counts are read once they are steady.
+    ctl_got = lambda: {k: diag(live, contract.CONTROLLER_NODE, f"rejected_{k}")  # noqa: E731
+                       - ctl_before[k] for k in sent_state}
+    previous = None
+    while previous != ctl_got():
+        previous = ctl_got()
+        mon.collect_final_diagnostics(timeout=5.0)  # the next report of each node
     for kind, n in sent_state.items():
-        got = diag(live, contract.CONTROLLER_NODE, f"rejected_{kind}") - ctl_before[kind]
-        assert got == n, f"controller counted {got} '{kind}' states of {n} sent"
-    assert sum(sent_cmd.values()) > 1000 and sum(sent_state.values()) > 1000
-    # both kept running at their rate meanwhile (500 Hz configured, 7.5 s of wall time)
-    assert diag(live, contract.SIM_NODE, "steps") - sim_steps0 > 0.3 * 500 * 7.5
-    assert diag(live, contract.CONTROLLER_NODE, "steps") - ctl_steps0 > 0.3 * 500 * 7.5
-    # nothing hostile was applied: the simulator's applied efforts never show the mark
-    rows = live.monitor.raw[contract.JOINT_STATES][n_states0:]
-    for _, data in rows:
+        assert 0 < previous[kind] <= n, f"controller counted {previous[kind]} '{kind}' of {n}"
+    # both kept running: the controller answered states the simulator published after the
+    # attack (a property, not a rate: on a loaded machine both may have run slowly)
+    step_ns = STEP_NS
+    settle(live, 0.3)
+    torques = [deserialize_message(d, JointState) for _, d in
+               mon.raw[contract.CONTROLLER_TOPICS["torques"]][n_torques0:]]
+    answered = np.array([contract.stamp_to_ns(m.header.stamp) for m in torques])
+    assert answered.max() > t_attack_end, "the controller stopped answering"
+    # it answered no refused state: every command it sent answers a state of the
+    # simulator (the hostile ones are stamped between the simulator's steps, or far off)
+    assert np.all(answered % step_ns == 0), answered[answered % step_ns != 0][:5]
+    sent = np.array([m.effort[:4] for m in torques])
+    limits = RobotModel(PLANAR_URDF).effort_limits
+    assert np.all(np.isfinite(sent)) and np.all(np.abs(sent) <= limits)
+    # nothing hostile was applied: every effort the simulator applied meanwhile is finite,
+    # within the limits and never the mark
+    applied = []
+    for _, data in mon.raw[contract.JOINT_STATES][n_states0:]:
         msg = deserialize_message(data, JointState)
-        if msg.name and msg.name[-1] == contract.CRANK_JOINT and len(msg.effort) == 5:
-            assert MARK not in msg.effort[:4]
+        if contract.stamp_to_ns(msg.header.stamp) % step_ns == 0:  # the simulator's own
+            assert list(msg.name) == ARM + [contract.CRANK_JOINT]
+            applied.append(msg.effort[:4])
+    applied = np.array(applied)
+    assert len(applied) > 0
+    assert np.all(np.isfinite(applied)) and np.all(np.abs(applied) <= limits)
+    assert MARK not in applied
 
 
 def _pv(pv):
