@@ -1,9 +1,13 @@
-"""The end-effector impedance residual M_e dẌ + B_e dẊ + K_e dX + F_ext on synthetic
+"""The series a run is measured from, and the end-effector impedance residual
+M_e dẌ + B_e dẊ + K_e dX + F_ext on synthetic
 trajectories whose residual is known in closed form."""
 
 import numpy as np
+import pytest
 
+import ric_msgs_py as contract
 from ric_bringup.metrics import impedance_residual
+from ric_bringup.monitor import series_from_records
 
 CTL = {"M_e": [2.25e-3, 0.1], "B_e": [0.45, 2.0], "K_e": [22.5, 10.0]}
 
@@ -49,3 +53,17 @@ def test_residual_of_a_trajectory_that_is_the_target_impedance_is_the_difference
     bound = h**2 / 6 * 4 * zeta**3 * M
     assert np.all(np.abs(res[1:-1]) <= bound), (np.abs(res[1:-1]).max(axis=0), bound)
     assert np.all(np.abs(res[1:-1]).max(axis=0) > bound / 10)  # the check is not vacuous
+
+
+@pytest.mark.xfail(strict=True, raises=IndexError, reason=(
+    "product bug: series_from_records takes every /joint_states message, so one malformed "
+    "state of a hostile publisher in the recording (here a short position array) crashes "
+    "the metrics of the run (IndexError); well-formed hostile states enter them silently"))
+def test_a_hostile_state_in_the_recording_does_not_enter_the_series():
+    names = ["joint1", "joint2", "joint3", "joint4", contract.CRANK_JOINT]
+    good = [(k * 2_000_000, names, [0.1 * k] * 5, [0.0] * 5, [1.0] * 5) for k in range(3)]
+    hostile = (2_000_001, names, [0.1] * 4, [0.0] * 5, [0.0] * 5)
+    expect = series_from_records(good, [], [], [], [], {})
+    got = series_from_records([*good[:2], hostile, good[2]], [], [], [], [], {})
+    np.testing.assert_array_equal(got["state_t"], expect["state_t"])
+    np.testing.assert_array_equal(got["q"], expect["q"])
