@@ -1,7 +1,9 @@
 """A publisher or a subscriber of many states, for test_dds: run as a process.
 
-    python dds_peer.py sub N     # prints "ready", then "done COUNT MONOTONIC_TIME"
-    python dds_peer.py pub N     # prints "matched", publishes N states on a line of stdin
+    python dds_peer.py sub N     # prints "ready", "first" when the first state came, then
+                                 # "done COUNT MONOTONIC_TIME" once it has N + 1
+    python dds_peer.py pub N     # prints "matched"; on a line of stdin publishes one state,
+                                 # on the next N more
 """
 
 import sys
@@ -21,7 +23,11 @@ def sub(n: int) -> None:
     got = []
     node.create_subscription(JointState, TOPIC, lambda m: got.append(1), contract.RECORD_QOS)
     print("ready", flush=True)
-    end = time.monotonic() + 30
+    end = time.monotonic() + 60
+    while not got and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.01)
+    print("first", flush=True)  # matched on this side too: what follows is not lost
+    n += 1
     while len(got) < n and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.001)
     print(f"done {len(got)} {time.monotonic():.6f}", flush=True)
@@ -34,8 +40,10 @@ def pub(n: int) -> None:
     while pub.get_subscription_count() == 0 and time.monotonic() < end:
         time.sleep(0.01)
     print("matched", flush=True)
-    sys.stdin.readline()
     writer = cdr.JointStateWriter(["a", "b", "c", "d", "e"])
+    sys.stdin.readline()
+    pub.publish(writer.write(0, [0.0] * 5, [0.0] * 5, [0.0] * 5))
+    sys.stdin.readline()
     for k in range(n):
         pub.publish(writer.write(k, [0.0] * 5, [0.0] * 5, [0.0] * 5))
     print("sent", flush=True)
