@@ -13,6 +13,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
+from ric_bringup.monitor import Monitor
 from ric_bringup.orchestrator import System, node_cpus, prepare_config
 
 Q0_DEG = [90.0, 30.0, -110.0, -40.0]
@@ -26,8 +27,19 @@ def live(tmp_path_factory):
     # each node on a CPU of its own where the machine has two (the cpu parameter)
     cfg = prepare_config(mode="ric", lockstep=False, params=node_cpus())
     cfg["ric_sim"]["ros__parameters"]["rate_hz"] = RATE_HZ
-    with System(cfg, tmp_path_factory.mktemp("live")) as system:
-        yield system
+    started_ns = []  # when ~/start was called, on the clock of the monitor's receive times
+    start = Monitor.start_simulation
+
+    def start_and_note(self, *args, **kwargs):
+        started_ns.append(time.time_ns())
+        return start(self, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Monitor, "start_simulation", start_and_note)
+        with System(cfg, tmp_path_factory.mktemp("live")) as system:
+            system.started_ns = started_ns[0]
+            mp.undo()
+            yield system
 
 
 @pytest.fixture(scope="module")
@@ -101,18 +113,23 @@ def test_graph_shows_both_nodes_topics_and_parameter_services(live):
         s for s, _ in n.get_service_names_and_types_by_node(contract.CONTROLLER_NODE, "/")}
 
 
-def test_state_rate_matches_the_configuration(live):
+def test_states_come_one_step_apart_and_never_ahead_of_the_wall_clock(live):
+    """Realtime: each state on its tick of a fixed schedule that a late tick only delays,
+    so no state's simulated time runs ahead of the wall time since the start (a property a
+    slow machine keeps; how close to the rate it gets is ``ric bench``'s business)."""
     rows = live.monitor.raw[contract.JOINT_STATES]
-    settle(live, 0.2)
-    n0, w0 = len(rows), time.monotonic()
-    live.monitor.spin(1.0)
-    n1, w1 = len(rows), time.monotonic()
-    rate = (n1 - n0) / (w1 - w0)
-    # behaviour, not speed: loosely on the wall clock, exactly in simulation time
-    assert 0.3 * RATE_HZ < rate < 1.3 * RATE_HZ, rate
-    stamps = [contract.stamp_to_ns(deserialize_message(r[1], JointState).header.stamp)
-              for r in rows[n0:n1]]
-    assert set(np.diff(stamps)) == {round(1e9 / RATE_HZ)}
+    settle(live, 1.0)
+    period_ns = round(1e9 / RATE_HZ)
+    received = np.array([r[0] for r in rows])
+    stamps = np.array([contract.stamp_to_ns(deserialize_message(r[1], JointState).header.stamp)
+                       for r in rows])
+    assert stamps.max() >= 1_000_000_000
+    # state k + 1 goes out at tick k, T0 + k periods or later, T0 after ~/start (the states
+    # stamped 0 are the one held before it)
+    ahead = (stamps - period_ns - (received - live.started_ns))[stamps > 0]
+    assert ahead.max() <= 0, f"a state {ahead.max() * 1e-6:.1f} ms ahead of the wall clock"
+    running = np.unique(stamps[stamps > 0])  # after the hold at t = 0
+    assert set(np.diff(running)) == {period_ns}  # every step, one step apart
 
 
 def _allowed_cpus(pid: int) -> dict[int, str]:
@@ -197,9 +214,10 @@ def set_ok(live, params, **values):
 
 def largest_step(live, params, q_d):
     """Set θ_d; return (largest change of τ_joint from one command to the next over the
-    next 50 commands, the same over commands one control step apart only, joint angles
+    next 50 commands, the largest change per control step between them, joint angles
     before and after 0.8 s). In realtime a controller that fell behind skips states, and
-    across such a gap the blend has moved on by several steps."""
+    across such a gap of k steps the blend has moved on by k steps: per step, its change
+    is no larger than over one step, while a jump stays a jump over k steps."""
     topic = contract.CONTROLLER_TOPICS["torques"]
     n0 = len(live.monitor.raw[topic])
     s0 = len(live.monitor.raw[contract.JOINT_STATES])
@@ -210,10 +228,10 @@ def largest_step(live, params, q_d):
     msgs = [deserialize_message(r[1], JointState) for r in live.monitor.raw[topic][n0 - 1:n0 + 50]]
     tj = np.array([m.effort for m in msgs])[:, 12:16]
     t = np.array([contract.stamp_to_ns(m.header.stamp) for m in msgs])
-    one_step = np.diff(t) == round(1e9 / RATE_HZ)
-    assert one_step.sum() >= 25, f"only {one_step.sum()} of {len(t) - 1} commands one step apart"
+    steps = np.diff(t) / round(1e9 / RATE_HZ)
+    assert np.all(steps >= 1)  # every command answers a newer state
     change = np.abs(np.diff(tj, axis=0)).max(axis=1)
-    return change.max(), change[one_step].max(), q_before, joint_positions(live, s0)[-1]
+    return (change.max(), (change / steps).max(), q_before, joint_positions(live, s0)[-1])
 
 
 def test_valid_change_reaches_the_torques_smoothly(live, params):
