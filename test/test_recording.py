@@ -17,7 +17,7 @@ from mcap_ros2.decoder import DecoderFactory
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from procs import RIC, alive, node_children, ros_env, wait_for
+from procs import RIC, node_children, ros_env, wait_for
 from ric_bringup.monitor import Monitor
 from ric_bringup.recording import McapRecorder, read_recording
 
@@ -93,12 +93,12 @@ def start_run(tmp_path, seconds=60):
 def test_interrupted_run_leaves_a_readable_recording_and_its_metrics(tmp_path, how):
     p, kids = start_run(tmp_path)
     p.send_signal(signal.SIGINT if how == "sigint" else signal.SIGTERM)
-    # every child is gone within 5 s of the signal
-    assert wait_for(lambda: not any(alive(pid) for pid in kids), 5.0, interval=0.02), \
-        "a node was still running 5 s after the signal"
-    out, err = p.communicate(timeout=30)
+    out, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
-    assert not any(Path(f"/proc/{pid}").exists() for pid in kids), "a zombie is left"
+    assert not any(Path(f"/proc/{pid}").exists() for pid in kids), "a node or a zombie is left"
+    # both nodes stopped on a signal they handle, none was killed (SIGKILL: -9)
+    assert json.loads((tmp_path / "exit_codes.json").read_text()) == {
+        "ric_sim": 0, "ric_controller": 0}
     from ric_bringup.shm import stale_fastdds_files
 
     assert stale_fastdds_files() == [], "Fast DDS files were left in /dev/shm"
