@@ -96,6 +96,19 @@ def wait_diag(system, pred, timeout=60.0):
     return pred()
 
 
+def steady(system, read, rounds: int = 30):
+    """``read()`` once two reports of each node in a row give the same value (every message
+    sent has then been taken and counted)."""
+    previous = None
+    for _ in range(rounds):
+        value = read()
+        if value == previous:
+            return value
+        previous = value
+        system.monitor.collect_final_diagnostics(timeout=5.0)  # the next report of each node
+    raise AssertionError(f"the counts never settled: {previous}")
+
+
 BURSTS = 300  # of every variant on both topics: 2100 messages each
 STEP_NS = round(1e9 / 500.0)
 
@@ -106,19 +119,39 @@ def sim_now_ns(mon) -> int:
     return max(0, mon.last_stamp_ns(contract.CONTROLLER_TOPICS["torques"]))
 
 
-def _keep_only_the_simulators_states(mon, since: int) -> None:
-    """Drop the hostile states from what the monitor kept: the series the fixture builds at
-    its end take every /joint_states message, and a malformed one crashes them (a product
-    bug, see test_metrics' xfail)."""
-    rows = mon.raw[contract.JOINT_STATES]
-    rows[since:] = [r for r in rows[since:] if contract.stamp_to_ns(
-        deserialize_message(r[1], JointState).header.stamp) % STEP_NS == 0]
+def _keep_what_the_nodes_sent(mon, since: dict) -> None:
+    """Drop what a hostile publisher sent from what the monitor kept: the series the fixture
+    builds at its end take every message of the control topics, and one that is malformed
+    crashes them (a product bug, see test_metrics' xfail)."""
+    def ours(topic, data):
+        try:
+            msg = deserialize_message(data, mon.types[topic])
+        except Exception:  # raw bytes that are no message
+            return False
+        if topic == contract.EFFORT_COMMANDS:
+            e = np.array(msg.effort)
+            return (list(msg.name) == ARM and e.shape == (4,) and np.all(np.isfinite(e))
+                    and np.all(np.abs(e) <= 1e5) and MARK not in e)
+        ok = contract.stamp_to_ns(msg.header.stamp) % STEP_NS == 0
+        if topic == contract.JOINT_STATES:
+            ok = ok and list(msg.name) == ARM + [contract.CRANK_JOINT] and len(msg.position) == 5
+        return ok
+
+    for topic, n0 in since.items():
+        rows = mon.raw[topic]
+        rows[n0:] = [r for r in rows[n0:] if ours(topic, r[1])]
+
+
+def drop_hostile_messages_after(request, live) -> None:
+    """At the end of the test, :func:`_keep_what_the_nodes_sent` from now on."""
+    since = {t: live.monitor.count[t] for t in (contract.JOINT_STATES, contract.WRENCH,
+                                                  contract.EFFORT_COMMANDS)}
+    request.addfinalizer(lambda: _keep_what_the_nodes_sent(live.monitor, since))
 
 
 def test_hostile_publisher_is_refused_counted_and_applies_nothing(live, request):
     settle(live, 1.0)
-    request.addfinalizer(lambda n0=live.monitor.count[contract.JOINT_STATES]:
-                         _keep_only_the_simulators_states(live.monitor, n0))
+    drop_hostile_messages_after(request, live)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=live.domain_id)
     node = rclpy.create_node("hostile", context=ctx)
@@ -150,11 +183,7 @@ def test_hostile_publisher_is_refused_counted_and_applies_nothing(live, request)
             pub_state.publish(hostile_states(now_ns)[4][0])
             mon.spin(0.1)
             live.check()
-        previous = None
-        while previous != counts():
-            previous = counts()
-            mon.collect_final_diagnostics(timeout=5.0)  # the next report of each node
-        sim_before, ctl_before = previous
+        sim_before, ctl_before = steady(live, counts)
         sent_cmd, sent_state = {k: 0 for k in sim_kinds}, {k: 0 for k in ctl_kinds}
         n_states0 = mon.count[contract.JOINT_STATES]
         n_torques0 = mon.count[contract.CONTROLLER_TOPICS["torques"]]
@@ -186,10 +215,7 @@ def test_hostile_publisher_is_refused_counted_and_applies_nothing(live, request)
     # up; what it does take is counted, once. Its counts are read once they are steady.
     ctl_got = lambda: {k: diag(live, contract.CONTROLLER_NODE, f"rejected_{k}")  # noqa: E731
                        - ctl_before[k] for k in sent_state}
-    previous = None
-    while previous != ctl_got():
-        previous = ctl_got()
-        mon.collect_final_diagnostics(timeout=5.0)  # the next report of each node
+    previous = steady(live, ctl_got)
     for kind, n in sent_state.items():
         assert 0 < previous[kind] <= n, f"controller counted {previous[kind]} '{kind}' of {n}"
     # both kept running: the controller answered states the simulator published after the
@@ -218,6 +244,82 @@ def test_hostile_publisher_is_refused_counted_and_applies_nothing(live, request)
     assert len(applied) > 0
     assert np.all(np.isfinite(applied)) and np.all(np.abs(applied) <= limits)
     assert MARK not in applied
+
+
+def garbage(msg) -> list[bytes]:
+    """Bytes that are no message of ``msg``'s type: ``msg`` serialized and cut short, and
+    a CDR header followed by lengths that run past the end."""
+    from rclpy.serialization import serialize_message
+
+    data = serialize_message(msg)
+    return [data[:len(data) // 2], data[:9], b"\x00\x01\x00\x00" + b"\xff" * 11]
+
+
+def test_raw_bytes_that_are_no_message_are_refused_and_counted_as_malformed(live, request):
+    """A raw publisher on every control topic: each node counts what it takes of it as
+    ``malformed`` (and as nothing else), and goes on running."""
+    mon = live.monitor
+    drop_hostile_messages_after(request, live)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=live.domain_id)
+    node = rclpy.create_node("raw_bytes", context=ctx)
+    pubs = {
+        contract.EFFORT_COMMANDS: (node.create_publisher(JointState, contract.EFFORT_COMMANDS,
+                                                         contract.COMMAND_QOS),
+                                   garbage(contract.effort_command_msg(0, ARM, [0.0] * 4))),
+        contract.JOINT_STATES: (node.create_publisher(JointState, contract.JOINT_STATES,
+                                                      contract.STATE_PUB_QOS),
+                                garbage(contract.joint_state_msg(
+                                    0, ARM + [contract.CRANK_JOINT], [0.0] * 5, [0.0] * 5,
+                                    [0.0] * 5))),
+        contract.WRENCH: (node.create_publisher(WrenchStamped, contract.WRENCH,
+                                                contract.STATE_PUB_QOS),
+                          garbage(contract.wrench_msg(0, (0.0, 0.0, 0.0)))),
+    }
+    counted = {contract.EFFORT_COMMANDS: (contract.SIM_NODE, "rejected_malformed"),
+               contract.JOINT_STATES: (contract.CONTROLLER_NODE, "rejected_state_malformed"),
+               contract.WRENCH: (contract.CONTROLLER_NODE, "rejected_wrench_malformed")}
+
+    def rejections():
+        return {n: {k: v for k, v in mon.diagnostics[f"{n}: loop"].items()
+                    if k.startswith("rejected_")}
+                for n in (contract.SIM_NODE, contract.CONTROLLER_NODE)}
+
+    assert wait_diag(live, lambda: all(f"{n}: loop" in mon.diagnostics
+                                       for n in (contract.SIM_NODE, contract.CONTROLLER_NODE)))
+    before = rejections()
+    got = lambda topic: diag(live, *counted[topic]) - int(  # noqa: E731
+        before[counted[topic][0]].get(counted[topic][1], 0))
+    sent = {t: 0 for t in pubs}
+    n_torques0 = mon.count[contract.CONTROLLER_TOPICS["torques"]]
+    try:
+        # until each node has counted 30 of each topic's (a queue may drop some on a loaded
+        # machine, and what is sent before both sides matched is lost)
+        end = time.monotonic() + 120.0
+        while not all(got(t) >= 30 for t in pubs):
+            assert time.monotonic() < end, {t: (got(t), sent[t]) for t in pubs}
+            for topic, (pub, variants) in pubs.items():
+                for data in variants:
+                    pub.publish(data)
+                    sent[topic] += 1
+            mon.spin(0.02)
+            live.check()
+    finally:
+        node.destroy_node()
+        ctx.try_shutdown()
+    steady(live, rejections)
+    for topic in pubs:
+        assert 30 <= got(topic) <= sent[topic], (topic, got(topic), sent[topic])
+    # counted as malformed and as nothing else
+    after = rejections()
+    for n in after:
+        changed = {k for k in after[n] if after[n][k] != before[n].get(k, "0")}
+        assert changed <= {"rejected_commands", "rejected_inputs", "rejected_malformed",
+                           "rejected_state_malformed", "rejected_wrench_malformed"}, changed
+    # and the controller goes on answering the simulator
+    n_torques = mon.count[contract.CONTROLLER_TOPICS["torques"]]
+    settle(live, 0.3)
+    assert mon.count[contract.CONTROLLER_TOPICS["torques"]] > n_torques > n_torques0
 
 
 def _pv(pv):
