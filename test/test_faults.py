@@ -451,6 +451,137 @@ def test_killed_controller_lets_the_simulator_brake_the_arm(tmp_path):
             system.check()
 
 
+def rows(mon, topic, since=0):
+    """(stamps [ns], efforts (n, 4)) of what the monitor got on ``topic`` since row ``since``."""
+    msgs = [deserialize_message(d, JointState) for _, d in mon.raw[topic][since:]]
+    return (np.array([contract.stamp_to_ns(m.header.stamp) for m in msgs]),
+            np.array([list(m.effort[:4]) for m in msgs]))
+
+
+def newest_command_before_the_stop(system, lead_ns: int) -> int:
+    """The stamp of the controller's last command before it was stopped, once the
+    simulation has gone on for ``lead_ns`` without a new command reaching the monitor (a
+    command sent before the stop that was still on its way has come by then: the monitor
+    is served as fast as the states it watches)."""
+    mon = system.monitor
+    end = time.monotonic() + 60.0
+    n_cmd, since = -1, 0
+    while True:
+        system.check()
+        mon.spin(0.05)
+        if mon.count[contract.EFFORT_COMMANDS] != n_cmd:
+            n_cmd, since = mon.count[contract.EFFORT_COMMANDS], mon.last_stamp_ns(
+                contract.JOINT_STATES)
+        elif mon.last_stamp_ns(contract.JOINT_STATES) >= since + lead_ns:
+            return int(rows(mon, contract.EFFORT_COMMANDS)[0].max())
+        assert time.monotonic() < end, "the simulator did not go on without the controller"
+
+
+@pytest.mark.parametrize("fallback", ["zero", "hold"])
+def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tmp_path,
+                                                                              fallback):
+    """SIGSTOP: each step waits ``deadline_s`` for the answer, then applies ``fallback`` (zero
+    torque, or the last command applied again) and counts a missed deadline; SIGCONT: the
+    controller answers again and the simulator applies its commands."""
+    step_ns = 1_000_000
+    cfg = prepare_config(mode="ric", lockstep=True,
+                         params={"ric_sim": {"deadline_s": 0.2, "fallback": fallback}})
+    with System(cfg, tmp_path) as system:
+        mon = system.monitor
+        while mon.update_sim_time() < 0.5:  # mid-turn: the arm is moving
+            system.check()
+            mon.spin(0.02)
+        ctl = system.pid(contract.CONTROLLER_NODE)
+        missed0 = diag(system, contract.SIM_NODE, "missed_deadlines")
+        os.kill(ctl, signal.SIGSTOP)
+        try:
+            t_c = newest_command_before_the_stop(system, 5 * step_ns)
+            n_stopped = len(mon.raw[contract.JOINT_STATES])
+            s_cont = mon.last_stamp_ns(contract.JOINT_STATES)
+        finally:
+            os.kill(ctl, signal.SIGCONT)
+        n_cmd = mon.count[contract.EFFORT_COMMANDS]
+        while mon.count[contract.EFFORT_COMMANDS] < n_cmd + 200:  # answering again
+            system.check()
+            mon.spin(0.05)
+        stamps, applied = rows(mon, contract.JOINT_STATES)
+        cmd_t, cmd = rows(mon, contract.EFFORT_COMMANDS)
+        last = cmd[cmd_t == t_c][-1]
+        # state t_c + 1 step shows the last command applied; every later state up to the
+        # first answer after the resume shows the fallback (a controller stopped half-way
+        # through a step may first send that step's answer: too late, it is not applied)
+        t_resume = cmd_t[cmd_t >= s_cont].min()
+        assert t_resume > t_c + 3 * step_ns
+        after = {s: a for s, a in zip(stamps, applied)}
+        np.testing.assert_array_equal(after[t_c + step_ns], last)
+        fallback_steps = [s for s in after if t_c + step_ns < s <= t_resume]
+        assert len(fallback_steps) >= 3 and len(fallback_steps) == (t_resume - t_c) // step_ns - 1
+        expect = last if fallback == "hold" else np.zeros(4)
+        for s in fallback_steps:
+            np.testing.assert_array_equal(after[s], expect)
+        # counted: at least the fallback steps seen (more may come before the resume)
+        assert wait_diag(system, lambda: diag(system, contract.SIM_NODE, "missed_deadlines")
+                         - missed0 >= len(fallback_steps))
+        # and after the resume the simulator applies the controller's commands again
+        answered = {s: c for s, c in zip(cmd_t, cmd) if s > t_resume}
+        # (an answer that missed its deadline on a loaded machine gets the fallback instead)
+        late = [s for s in sorted(answered)[-100:] if s + step_ns in after]
+        assert len(late) > 50
+        applied_answer = 0
+        for s in late:
+            fallback_now = after[s] if fallback == "hold" else np.zeros(4)
+            if np.array_equal(after[s + step_ns], answered[s]):
+                applied_answer += 1
+            else:
+                np.testing.assert_array_equal(after[s + step_ns], fallback_now)
+        assert applied_answer >= 10, applied_answer
+        assert n_stopped < len(mon.raw[contract.JOINT_STATES])
+
+
+def test_hung_controller_in_realtime_lets_the_watchdog_brake_until_it_answers_again(
+        tmp_path):
+    """SIGSTOP: once the newest command is older than ``watchdog_s`` the simulator applies
+    zero torque and reports the watchdog; SIGCONT: the controller answers again, the
+    simulator applies its commands and the watchdog is released."""
+    step_ns, watchdog_ns = 2_000_000, 50_000_000
+    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": 500.0}})
+    with System(cfg, tmp_path) as system:
+        mon = system.monitor
+        while mon.update_sim_time() < 0.5:
+            system.check()
+            mon.spin(0.02)
+        ctl = system.pid(contract.CONTROLLER_NODE)
+        trips0 = diag(system, contract.SIM_NODE, "watchdog_trips")
+        os.kill(ctl, signal.SIGSTOP)
+        try:
+            t_c = newest_command_before_the_stop(system, 300_000_000)
+            mon.collect_final_diagnostics(timeout=5.0)
+            assert mon.diagnostics[f"{contract.SIM_NODE}: loop"]["watchdog_active"] == "True"
+            t_stop_seen = mon.update_sim_time()
+            s_cont = mon.last_stamp_ns(contract.JOINT_STATES)
+        finally:
+            os.kill(ctl, signal.SIGCONT)
+        assert wait_diag(system, lambda: mon.diagnostics[f"{contract.SIM_NODE}: loop"].get(
+            "watchdog_active") == "False"), "the watchdog was not released"
+        n_cmd = mon.count[contract.EFFORT_COMMANDS]
+        while mon.count[contract.EFFORT_COMMANDS] < n_cmd + 100:
+            system.check()
+            mon.spin(0.05)
+        stamps, applied = rows(mon, contract.JOINT_STATES)
+        cmd_t, cmd = rows(mon, contract.EFFORT_COMMANDS)
+        t_resume = cmd_t[cmd_t >= s_cont].min()  # as in lockstep: the first answer after it
+        braked = (stamps > t_c + watchdog_ns + 2 * step_ns) & (stamps <= t_resume)
+        assert braked.sum() > 0 and stamps[braked].max() * 1e-9 >= t_stop_seen - 1e-9
+        np.testing.assert_array_equal(applied[braked], 0.0)
+        assert diag(system, contract.SIM_NODE, "watchdog_trips") >= trips0 + 1
+        # after the resume: every effort applied is one of the controller's commands
+        resumed = stamps > t_resume + step_ns
+        sent = {tuple(c) for c in cmd}
+        assert resumed.sum() > 50
+        assert all(tuple(a) in sent for a in applied[resumed][-50:])
+        assert np.abs(applied[resumed][-50:]).max() > 0.0
+
+
 def test_killed_simulator_is_reported_by_the_controller_and_ric_run(tmp_path):
     cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": 500.0}})
     with System(cfg, tmp_path / "a") as system:
