@@ -23,11 +23,47 @@ PLANAR_URDF = CONFIG / "robots" / "planar4.urdf"
 
 @pytest.fixture(scope="session", autouse=True)
 def _clean_shared_memory():
-    """Fast DDS files that processes killed by the tests left in /dev/shm are removed."""
+    """Fast DDS files that processes killed by the tests left in /dev/shm are removed (after
+    a failure: :func:`_no_fastdds_file_left_by_a_run` has made the test fail first)."""
     yield
     from ric_bringup.shm import remove_stale_fastdds_files
 
     remove_stale_fastdds_files()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _no_fastdds_file_left_by_a_run():
+    """Every run (a :class:`ric_bringup.orchestrator.System`) leaves no Fast DDS file in
+    /dev/shm: the files its node processes and this process used while it ran (taken once
+    the nodes are up and again before they are stopped, so a node killed meanwhile counts)
+    must not be stale once it has ended. Only this run's files: other test sessions may be
+    running on the machine."""
+    from procs import fastdds_files_of, left_behind
+    from ric_bringup.orchestrator import System
+
+    enter, exit_ = System.__enter__, System.__exit__
+
+    def used(system):
+        pids = [p.pid for p in system.procs.procs.values()] + [os.getpid()]
+        system._shm_files = getattr(system, "_shm_files", set()) | fastdds_files_of(pids)
+
+    def entered(self):
+        out = enter(self)
+        used(self)
+        return out
+
+    def exited(self, *exc):
+        if hasattr(self, "procs"):
+            used(self)
+        exit_(self, *exc)
+        left = left_behind(getattr(self, "_shm_files", ()))
+        if left and exc[0] is None:
+            raise AssertionError(f"the run left Fast DDS files in /dev/shm: {left}")
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(System, "__enter__", entered)
+        mp.setattr(System, "__exit__", exited)
+        yield
 
 
 @pytest.fixture(scope="session")

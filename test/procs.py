@@ -60,3 +60,33 @@ def ros_env() -> dict:
     env = dict(os.environ)
     env.pop("ROS_DOMAIN_ID", None)  # ric picks a free private one itself
     return env
+
+
+def fastdds_files_of(pids) -> set[str]:
+    """The Fast DDS files in /dev/shm that the processes ``pids`` map or hold open (their
+    segments and ports, the peers' segments they write to, the lock files)."""
+    out = set()
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/maps") as f:
+                out.update(line.split(None, 5)[-1].strip().removesuffix(" (deleted)")
+                           for line in f if "/dev/shm/" in line)
+            for fd in Path(f"/proc/{pid}/fd").iterdir():
+                try:
+                    target = os.readlink(fd)
+                except OSError:
+                    continue
+                if target.startswith("/dev/shm/"):
+                    out.add(target.removesuffix(" (deleted)"))
+        except OSError:  # gone meanwhile
+            continue
+    return {f for f in out if Path(f).name.startswith(("fastrtps_", "sem.fastrtps_"))}
+
+
+def left_behind(files) -> list[str]:
+    """Those of ``files`` that are still in /dev/shm and stale (no living process maps or
+    locks them, see ric_bringup.shm): what processes that are gone left."""
+    from ric_bringup.shm import stale_fastdds_files
+
+    stale = {str(p) for p in stale_fastdds_files()}
+    return sorted(f for f in files if f in stale)

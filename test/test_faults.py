@@ -590,7 +590,7 @@ def test_killed_simulator_is_reported_by_the_controller_and_ric_run(tmp_path):
             mon.spin(0.02)
         n_cmd = mon.count[contract.EFFORT_COMMANDS]
         os.kill(system.pid(contract.SIM_NODE), signal.SIGKILL)
-        end = time.monotonic() + 5.0
+        end = time.monotonic() + 60.0  # a wait for the report, not a bound on its delay
         stale = False
         while time.monotonic() < end and not stale:
             mon.spin(0.05)

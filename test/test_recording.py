@@ -17,7 +17,7 @@ from mcap_ros2.decoder import DecoderFactory
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from procs import RIC, node_children, ros_env, wait_for
+from procs import RIC, fastdds_files_of, left_behind, node_children, ros_env, wait_for
 from ric_bringup.monitor import Monitor
 from ric_bringup.recording import McapRecorder, read_recording
 
@@ -86,12 +86,12 @@ def start_run(tmp_path, seconds=60):
     # wait until the run is under way: the recording grows past its first flushes
     assert wait_for(lambda: (tmp_path / "run.mcap").exists()
                     and (tmp_path / "run.mcap").stat().st_size > 300_000, 60)
-    return p, kids
+    return p, kids, fastdds_files_of([p.pid, *kids])
 
 
 @pytest.mark.parametrize("how", ["sigint", "sigterm"])
 def test_interrupted_run_leaves_a_readable_recording_and_its_metrics(tmp_path, how):
-    p, kids = start_run(tmp_path)
+    p, kids, shm_files = start_run(tmp_path)
     p.send_signal(signal.SIGINT if how == "sigint" else signal.SIGTERM)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
@@ -99,9 +99,7 @@ def test_interrupted_run_leaves_a_readable_recording_and_its_metrics(tmp_path, h
     # both nodes stopped on a signal they handle, none was killed (SIGKILL: -9)
     assert json.loads((tmp_path / "exit_codes.json").read_text()) == {
         "ric_sim": 0, "ric_controller": 0}
-    from ric_bringup.shm import stale_fastdds_files
-
-    assert stale_fastdds_files() == [], "Fast DDS files were left in /dev/shm"
+    assert left_behind(shm_files) == [], "the run left Fast DDS files in /dev/shm"
     topics, meta = read_recording(tmp_path / "run.mcap")
     assert meta["duration_s"] == 60.0
     assert len(topics[contract.JOINT_STATES][1]) > 100
@@ -112,13 +110,15 @@ def test_interrupted_run_leaves_a_readable_recording_and_its_metrics(tmp_path, h
 
 
 def test_recording_survives_a_killed_controller(tmp_path):
-    p, kids = start_run(tmp_path)
+    p, kids, shm_files = start_run(tmp_path)
     ctl = next(pid for pid, cmd in kids.items() if "ric_controller" in cmd)
     import os
 
     os.kill(ctl, signal.SIGKILL)
     out, err = p.communicate(timeout=30)
     assert p.returncode == 1 and "ric_controller" in err
+    # ric run removed the files the killed node left in /dev/shm
+    assert shm_files and left_behind(shm_files) == [], "Fast DDS files were left in /dev/shm"
     _, got = decoded(tmp_path / "run.mcap")  # complete, summary and all
     n_states, n_cmds = len(got[contract.JOINT_STATES]), len(got[contract.EFFORT_COMMANDS])
     assert n_states > 100 and n_cmds > 100
