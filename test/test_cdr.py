@@ -96,16 +96,20 @@ def test_truncated_state_is_malformed(cut):
                                 st.integers(0, len(VALID)), st.binary(min_size=1,
                                                                       max_size=8))))
 def test_garbage_is_refused_or_read_never_crashes(data):
-    for parse in (lambda d: contract.parse_joint_state_cdr(d, ARM),
-                  lambda d: contract.parse_effort_command_cdr(d, ARM),
-                  contract.parse_wrench_cdr):
+    c = contract
+    for parse, limits in (
+            (lambda d: c.parse_joint_state_cdr(d, ARM),
+             (c.MAX_ABS_POSITION, c.MAX_ABS_VELOCITY, np.inf)),  # a state's effort: finite
+            (lambda d: c.parse_effort_command_cdr(d, ARM), (c.MAX_ABS_EFFORT,)),
+            (c.parse_wrench_cdr, (c.MAX_ABS_FORCE,))):
         try:
             out = parse(data)
         except contract.ContractError:
             continue
         # whatever is accepted passed every check: finite values within the limits
-        for arr in out[1:]:
-            assert np.all(np.isfinite(arr))
+        assert len(out) == len(limits) + 1
+        for arr, limit in zip(out[1:], limits):
+            assert np.all(np.isfinite(arr)) and np.all(np.abs(arr) <= limit)
 
 
 def _outcome(parse, data):
