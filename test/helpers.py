@@ -7,6 +7,8 @@ import pybullet
 import pybullet_data
 from pybullet_utils import bullet_client
 
+from ric_controller.projection import consistent_projector, paper_projector
+
 IIWA_URDF = pybullet_data.getDataPath() + "/kuka_iiwa/model.urdf"
 IIWA_EE = "lbr_iiwa_link_7"
 LINK_LENGTHS = np.array([0.28, 0.28, 0.28, 0.25])
@@ -41,3 +43,31 @@ class BulletArm:
 
     def close(self):
         self.client.disconnect()
+
+
+def expected_torque(model, task, state, target, g):
+    """(τ, τ_joint) of eq. (3)-(7) computed here, independently of the law: eq. (4)-(5)
+    with a plain (damped) inverse for Λ, Γ from :mod:`ric_controller.projection` (eq. (16)
+    for ``ric``, the dynamically consistent projector for ``consistent``), and τ_joint of
+    eq. (7) with the acceleration the arm's own equation (1) gives under the whole τ."""
+    terms = model.evaluate(state.q, state.dq)
+    tt = task.evaluate(terms.p, terms.J, terms.dJ_dq, state.dq, reference=target.x_d)
+    f = task.force_to_task(terms.p, state.f_ext)
+    J, M, h = tt.J, terms.M, terms.h
+    l = J.shape[0]
+    Lam = np.linalg.inv(J @ np.linalg.solve(M, J.T) + g.damping * np.eye(l))
+    M_e_inv = np.linalg.inv(g.M_e)
+    dX, ddX = tt.x - target.x_d, tt.xdot - target.dx_d
+    tau_0 = J.T @ (Lam @ (M_e_inv @ (-g.K_e @ dX - g.B_e @ ddX) + target.ddx_d - tt.dJ_dq)
+                   + (np.eye(l) - Lam @ M_e_inv) @ f)  # eq. (4)
+    tau_0 = tau_0 + J.T @ Lam @ J @ np.linalg.solve(M, h)  # eq. (5)
+    if g.mode == "conventional":
+        return tau_0, np.zeros(model.m)
+    Gamma = (paper_projector(J, g.weight, g.damping) if g.mode == "ric"
+             else consistent_projector(J, M, g.damping))
+    # M θ̈ + h + Jᵀ F = τ₀ + τ_joint,  τ_joint = −Γ(M_j* (θ̈ − θ̈_d) + B_j* dθ̇ + K_j* dθ)
+    z = g.B_j_des @ (state.dq - target.dq_d) + g.K_j_des @ (state.q - target.q_d) \
+        - g.M_j_des @ target.ddq_d
+    ddq = np.linalg.solve(M + Gamma @ g.M_j_des, tau_0 - h - J.T @ f - Gamma @ z)
+    tau_joint = -Gamma @ (g.M_j_des @ ddq + z)
+    return tau_0 + tau_joint, tau_joint

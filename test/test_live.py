@@ -249,16 +249,80 @@ def test_valid_change_reaches_the_torques_smoothly(live, params):
     assert math.degrees(q2[0] - q1[0]) < -0.5
 
 
-def test_mode_change_takes_effect(live, params):
-    tau_joint, _ = torques(live, 20)
-    assert np.abs(tau_joint).max() > 0.0  # ric: a (small, at rest) joint torque
-    result = wait(live, params.set_parameters([Parameter("mode", value="conventional")]))
-    assert result.results[0].successful
-    settle(live, 0.8)
-    tau_joint, _ = torques(live, 20)
-    np.testing.assert_array_equal(tau_joint, 0.0)  # conventional: none at all
-    result = wait(live, params.set_parameters([Parameter("mode", value="ric")]))
-    assert result.results[0].successful
-    settle(live, 0.8)
-    tau_joint, _ = torques(live, 20)
-    assert np.abs(tau_joint).max() > 0.0
+def expected_tau_joint(live, params, t_from, t_to, q_d_deg):
+    """(τ_joint the controller published, τ_joint of eq. (7) recomputed here) for its steps
+    stamped in [t_from, t_to] [s]: from the recorded state, the filtered force and the
+    target of the same stamp, the controller's live gains and the projector of its mode
+    (helpers.expected_torque), with θ_d = ``q_d_deg``."""
+    from conftest import PLANAR_URDF
+    from helpers import expected_torque
+    from ric_controller.law import ControlState, Gains, Target
+    from ric_controller.model import RobotModel
+    from ric_controller.task import PolarTask
+
+    names = ["mode", "M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight",
+             "singularity_damping", "friction", "crank.radius"]
+    values = wait(live, params.get_parameters(names)).values
+    assert len(values) == len(names)
+    p = dict(zip(names, (_pv(v) for v in values)))
+    g = Gains.from_diagonals(p["M_e"], p["B_e"], p["K_e"], p["M_j_des"], p["B_j_des"],
+                             p["K_j_des"], p["weight"], mode=p["mode"],
+                             damping=p["singularity_damping"])
+    model = RobotModel(PLANAR_URDF, "ee", friction=p["friction"])
+    p0 = model.evaluate(np.deg2rad(Q0_DEG), np.zeros(4)).p
+    task = PolarTask(p0[:2] + np.array([p["crank.radius"], 0.0]))
+    t = contract.CONTROLLER_TOPICS
+
+    def by_stamp(topic):
+        msgs = [deserialize_message(d, live.monitor.types[topic])
+                for _, d in live.monitor.raw[topic][-2000:]]
+        return {s: m for m in msgs
+                if t_from <= (s := contract.stamp_to_ns(m.header.stamp)) * 1e-9 <= t_to}
+
+    torques = by_stamp(t["torques"])
+    assert len(torques) >= 5, len(torques)
+    states, forces, targets = (by_stamp(k) for k in (
+        contract.JOINT_STATES, t["force"], t["task_state"]))
+    got, expect = [], []
+    for stamp, msg in torques.items():
+        st, f, x = states[stamp], forces[stamp].wrench.force, targets[stamp]
+        state = ControlState(np.array(st.position[:4]), np.array(st.velocity[:4]),
+                             np.array([f.x, f.y, f.z]))
+        target = Target(np.array(x.position[2:4]), np.array(x.velocity[2:4]),
+                        np.array(x.effort[2:4]), np.deg2rad(q_d_deg), np.zeros(4),
+                        np.zeros(4))
+        got.append(np.array(msg.effort[12:16]))
+        expect.append(expected_torque(model, task, state, target, g)[1])
+    return np.array(got), np.array(expect)
+
+
+def test_each_mode_computes_the_joint_torque_of_its_projector(live, params):
+    """Live, in the transient after θ_d moved: τ_joint is eq. (7) with Γ of (16) in ``ric``,
+    the dynamically consistent Γ in ``consistent``, and none at all in ``conventional``."""
+    set_ok(live, params, gain_blend_tau_s=0.0)  # no blend: the law of the new values at once
+    try:
+        for k, mode in enumerate(["ric", "conventional", "consistent", "ric"]):
+            set_ok(live, params, mode=mode)
+            settle(live, 0.3)
+            unset = not wait(live, params.get_parameters(["q_d_deg"])).values
+            q_d_old = list(Q0_DEG) if unset else _pv(get(live, params, "q_d_deg")) or Q0_DEG
+            q_d = [Q0_DEG[0] + (1.0 if k % 2 == 0 else -1.0), *Q0_DEG[1:]]
+            t0 = live.monitor.update_sim_time()
+            set_ok(live, params, q_d_deg=q_d)
+            settle(live, 0.3)
+            # the steps around the change, each computed with the old θ_d or the new one
+            # (the monitor's view of the time may lag the controller's a little)
+            window = (t0 - 0.05, live.monitor.update_sim_time())
+            tau_joint, new = expected_tau_joint(live, params, *window, q_d_deg=q_d)
+            _, old = expected_tau_joint(live, params, *window, q_d_deg=q_d_old)
+            if mode == "conventional":
+                np.testing.assert_array_equal(tau_joint, 0.0)
+                continue
+            close = lambda a, b: np.allclose(a, b, rtol=1e-6, atol=1e-9)  # noqa: E731
+            with_new = [close(a, b) for a, b in zip(tau_joint, new)]
+            assert all(n or close(a, o) for n, a, o in zip(with_new, tau_joint, old)), mode
+            # and the new θ_d's torque is there and not small
+            assert sum(with_new) >= 3 and max(np.abs(b).max() for b, n in zip(new, with_new)
+                                               if n) > 0.1, mode
+    finally:
+        set_ok(live, params, gain_blend_tau_s=0.05, mode="ric", q_d_deg=list(Q0_DEG))
