@@ -207,15 +207,17 @@ def test_hostile_publisher_is_refused_counted_and_applies_nothing(live, request)
     # The simulator's command queue (COMMAND_QOS) is deeper than everything sent: it sees
     # and counts every hostile command, however slowly it is served.
     assert sum(sent_cmd.values()) < contract.COMMAND_QOS.depth
-    sim_got = lambda: {k: diag(live, contract.SIM_NODE, f"rejected_{k}") - sim_before[k]  # noqa: E731
-                       for k in sent_cmd}
-    assert wait_diag(live, lambda: sim_got() == sent_cmd), (sim_got(), sent_cmd)
+
+    def since_before():
+        sim, ctl = counts()
+        return ({k: sim[k] - sim_before[k] for k in sim},
+                {k: ctl[k] - ctl_before[k] for k in ctl})
+
+    assert wait_diag(live, lambda: since_before()[0] == sent_cmd), (since_before(), sent_cmd)
     # The controller's state queue (CONTROL_QOS, 100 deep, KEEP_LAST: the newest state is
     # what matters) may drop the oldest states when a loaded machine holds the controller
     # up; what it does take is counted, once. Its counts are read once they are steady.
-    ctl_got = lambda: {k: diag(live, contract.CONTROLLER_NODE, f"rejected_{k}")  # noqa: E731
-                       - ctl_before[k] for k in sent_state}
-    previous = steady(live, ctl_got)
+    previous = steady(live, lambda: since_before()[1])
     for kind, n in sent_state.items():
         assert 0 < previous[kind] <= n, f"controller counted {previous[kind]} '{kind}' of {n}"
     # both kept running: the controller answered states the simulator published after the
