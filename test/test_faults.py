@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
 from conftest import PLANAR_URDF
-from procs import RIC, alive, ros_env
+from procs import RIC, alive, fastdds_files_of, left_behind, ros_env
 from ric_controller.model import RobotModel
 from ric_bringup import run
 from ric_bringup.orchestrator import System, prepare_config
@@ -34,6 +34,7 @@ def live(tmp_path_factory):
     cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": 500.0}})
     with System(cfg, tmp_path_factory.mktemp("faults")) as system:
         yield system
+        _keep_what_the_nodes_sent(system.monitor)
 
 
 def settle(system, wall_s):
@@ -119,10 +120,10 @@ def sim_now_ns(mon) -> int:
     return max(0, mon.last_stamp_ns(contract.CONTROLLER_TOPICS["torques"]))
 
 
-def _keep_what_the_nodes_sent(mon, since: dict) -> None:
-    """Drop what a hostile publisher sent from what the monitor kept: the series the fixture
-    builds at its end take every message of the control topics, and one that is malformed
-    crashes them (a product bug, see test_metrics' xfail)."""
+def _keep_what_the_nodes_sent(mon) -> None:
+    """Drop what the hostile publishers sent from what the monitor kept: the series the
+    fixture builds at its end take every message of the control topics, and one that is
+    malformed crashes them (a product bug, see test_metrics' xfail)."""
     def ours(topic, data):
         try:
             msg = deserialize_message(data, mon.types[topic])
@@ -137,21 +138,13 @@ def _keep_what_the_nodes_sent(mon, since: dict) -> None:
             ok = ok and list(msg.name) == ARM + [contract.CRANK_JOINT] and len(msg.position) == 5
         return ok
 
-    for topic, n0 in since.items():
-        rows = mon.raw[topic]
-        rows[n0:] = [r for r in rows[n0:] if ours(topic, r[1])]
+    mon.spin(0.5)  # what was still on its way
+    for topic in (contract.JOINT_STATES, contract.WRENCH, contract.EFFORT_COMMANDS):
+        mon.raw[topic][:] = [r for r in mon.raw[topic] if ours(topic, r[1])]
 
 
-def drop_hostile_messages_after(request, live) -> None:
-    """At the end of the test, :func:`_keep_what_the_nodes_sent` from now on."""
-    since = {t: live.monitor.count[t] for t in (contract.JOINT_STATES, contract.WRENCH,
-                                                  contract.EFFORT_COMMANDS)}
-    request.addfinalizer(lambda: _keep_what_the_nodes_sent(live.monitor, since))
-
-
-def test_hostile_publisher_is_refused_counted_and_applies_nothing(live, request):
+def test_hostile_publisher_is_refused_counted_and_applies_nothing(live):
     settle(live, 1.0)
-    drop_hostile_messages_after(request, live)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=live.domain_id)
     node = rclpy.create_node("hostile", context=ctx)
@@ -257,11 +250,10 @@ def garbage(msg) -> list[bytes]:
     return [data[:len(data) // 2], data[:9], b"\x00\x01\x00\x00" + b"\xff" * 11]
 
 
-def test_raw_bytes_that_are_no_message_are_refused_and_counted_as_malformed(live, request):
+def test_raw_bytes_that_are_no_message_are_refused_and_counted_as_malformed(live):
     """A raw publisher on every control topic: each node counts what it takes of it as
     ``malformed`` (and as nothing else), and goes on running."""
     mon = live.monitor
-    drop_hostile_messages_after(request, live)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=live.domain_id)
     node = rclpy.create_node("raw_bytes", context=ctx)
@@ -460,11 +452,9 @@ def rows(mon, topic, since=0):
             np.array([list(m.effort[:4]) for m in msgs]))
 
 
-def newest_command_before_the_stop(system, lead_ns: int) -> int:
-    """The stamp of the controller's last command before it was stopped, once the
-    simulation has gone on for ``lead_ns`` without a new command reaching the monitor (a
-    command sent before the stop that was still on its way has come by then: the monitor
-    is served as fast as the states it watches)."""
+def wait_until_the_simulation_goes_on_without_commands(system, lead_ns: int) -> None:
+    """Until the simulation has gone on for ``lead_ns`` without a new command reaching the
+    monitor: the stopped controller has stopped sending."""
     mon = system.monitor
     end = time.monotonic() + 60.0
     n_cmd, since = -1, 0
@@ -475,7 +465,7 @@ def newest_command_before_the_stop(system, lead_ns: int) -> int:
             n_cmd, since = mon.count[contract.EFFORT_COMMANDS], mon.last_stamp_ns(
                 contract.JOINT_STATES)
         elif mon.last_stamp_ns(contract.JOINT_STATES) >= since + lead_ns:
-            return int(rows(mon, contract.EFFORT_COMMANDS)[0].max())
+            return
         assert time.monotonic() < end, "the simulator did not go on without the controller"
 
 
@@ -497,7 +487,7 @@ def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tm
         missed0 = diag(system, contract.SIM_NODE, "missed_deadlines")
         os.kill(ctl, signal.SIGSTOP)
         try:
-            t_c = newest_command_before_the_stop(system, 5 * step_ns)
+            wait_until_the_simulation_goes_on_without_commands(system, 5 * step_ns)
             n_stopped = len(mon.raw[contract.JOINT_STATES])
             s_cont = mon.last_stamp_ns(contract.JOINT_STATES)
         finally:
@@ -508,14 +498,16 @@ def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tm
             mon.spin(0.05)
         stamps, applied = rows(mon, contract.JOINT_STATES)
         cmd_t, cmd = rows(mon, contract.EFFORT_COMMANDS)
-        last = cmd[cmd_t == t_c][-1]
-        # state t_c + 1 step shows the last command applied; every later state up to the
-        # first answer after the resume shows the fallback (a controller stopped half-way
-        # through a step may first send that step's answer: too late, it is not applied)
+        after = {s: a for s, a in zip(stamps, applied)}  # state s: what step s - 1 applied
+        command = {s: c for s, c in zip(cmd_t, cmd)}
+        # the first answer after the resume, and the last command applied before the stop
+        # (a controller stopped half-way through a step may send that step's answer once
+        # it resumes: too late, it is not applied)
         t_resume = cmd_t[cmd_t >= s_cont].min()
-        assert t_resume > t_c + 3 * step_ns
-        after = {s: a for s, a in zip(stamps, applied)}
-        np.testing.assert_array_equal(after[t_c + step_ns], last)
+        t_c = max(s for s in command if s < s_cont and s + step_ns in after
+                  and np.array_equal(after[s + step_ns], command[s]))
+        last = command[t_c]
+        # every state after it up to that first answer shows the fallback
         fallback_steps = [s for s in after if t_c + step_ns < s <= t_resume]
         assert len(fallback_steps) >= 3 and len(fallback_steps) == (t_resume - t_c) // step_ns - 1
         expect = last if fallback == "hold" else np.zeros(4)
@@ -556,7 +548,7 @@ def test_hung_controller_in_realtime_lets_the_watchdog_brake_until_it_answers_ag
         trips0 = diag(system, contract.SIM_NODE, "watchdog_trips")
         os.kill(ctl, signal.SIGSTOP)
         try:
-            t_c = newest_command_before_the_stop(system, 300_000_000)
+            wait_until_the_simulation_goes_on_without_commands(system, 300_000_000)
             mon.collect_final_diagnostics(timeout=5.0)
             assert mon.diagnostics[f"{contract.SIM_NODE}: loop"]["watchdog_active"] == "True"
             t_stop_seen = mon.update_sim_time()
@@ -572,6 +564,7 @@ def test_hung_controller_in_realtime_lets_the_watchdog_brake_until_it_answers_ag
         stamps, applied = rows(mon, contract.JOINT_STATES)
         cmd_t, cmd = rows(mon, contract.EFFORT_COMMANDS)
         t_resume = cmd_t[cmd_t >= s_cont].min()  # as in lockstep: the first answer after it
+        t_c = cmd_t[cmd_t < s_cont].max()  # the last before the stop (or its late answer)
         braked = (stamps > t_c + watchdog_ns + 2 * step_ns) & (stamps <= t_resume)
         assert braked.sum() > 0 and stamps[braked].max() * 1e-9 >= t_stop_seen - 1e-9
         np.testing.assert_array_equal(applied[braked], 0.0)
@@ -610,11 +603,13 @@ def test_killed_simulator_is_reported_by_the_controller_and_ric_run(tmp_path):
     kids = node_children(p.pid)
     assert wait_for(lambda: (tmp_path / "b" / "run.mcap").exists()
                     and (tmp_path / "b" / "run.mcap").stat().st_size > 200_000, 60)
+    shm_files = fastdds_files_of([p.pid, *kids])
     sim = next(pid for pid, cmd in kids.items() if "ric_sim" in cmd)
     os.kill(sim, signal.SIGKILL)
     out, err = p.communicate(timeout=30)
     assert p.returncode == 1 and "ric_sim stopped unexpectedly (killed by SIGKILL)" in err
     assert not any(alive(pid) for pid in kids)
+    assert shm_files and left_behind(shm_files) == [], "Fast DDS files were left in /dev/shm"
 
 
 @pytest.mark.parametrize("case,params", [

@@ -212,6 +212,19 @@ def set_ok(live, params, **values):
         assert r.successful, r.reason
 
 
+def at_rest(live, timeout=60.0):
+    """Wait until the arm is at rest: every joint slower than 0.01 rad/s over the last 50
+    states (on a loaded machine the end of the turn can take longer to settle)."""
+    end = time.monotonic() + timeout
+    while True:
+        rows = live.monitor.raw[contract.JOINT_STATES][-50:]
+        dq = np.array([deserialize_message(r[1], JointState).velocity[:4] for r in rows])
+        if len(dq) == 50 and np.abs(dq).max() < 0.01:
+            return
+        assert time.monotonic() < end, f"the arm is not at rest: {np.abs(dq).max()} rad/s"
+        settle(live, 0.1)
+
+
 def largest_step(live, params, q_d):
     """Set θ_d; return (largest change of τ_joint from one command to the next over the
     next 50 commands, the largest change per control step between them, joint angles
@@ -235,7 +248,8 @@ def largest_step(live, params, q_d):
 
 
 def test_valid_change_reaches_the_torques_smoothly(live, params):
-    settle(live, max(0.05, 2.6 - live.monitor.update_sim_time()))  # after the turn, at rest
+    settle(live, max(0.05, 2.6 - live.monitor.update_sim_time()))  # after the turn
+    at_rest(live)
     # Without blending, moving θ_d by 1 degree steps the joint torque at once ...
     set_ok(live, params, gain_blend_tau_s=0.0)
     step_raw, _, q0, q1 = largest_step(live, params, [Q0_DEG[0] + 1.0, *Q0_DEG[1:]])
