@@ -57,7 +57,8 @@ def _no_fastdds_file_left_by_a_run():
             used(self)
         exit_(self, *exc)
         left = left_behind(getattr(self, "_shm_files", ()))
-        if left and exc[0] is None:
+        # not while another error propagates (a failed start calls __exit__ in an except)
+        if left and exc[0] is None and sys.exc_info()[0] is None:
             raise AssertionError(f"the run left Fast DDS files in /dev/shm: {left}")
 
     with pytest.MonkeyPatch.context() as mp:
