@@ -1,6 +1,6 @@
-"""The series a run is measured from, and the end-effector impedance residual
-M_e dẌ + B_e dẊ + K_e dX + F_ext on synthetic
-trajectories whose residual is known in closed form."""
+"""The end-effector impedance residual M_e dẌ + B_e dẊ + K_e dX + F_ext on synthetic
+trajectories whose residual is known in closed form, and the series a run is measured
+from."""
 
 import numpy as np
 import pytest
