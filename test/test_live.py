@@ -264,8 +264,7 @@ def test_valid_change_reaches_the_torques_smoothly(live, params):
     rested = at_rest(live)
     # Without blending, moving θ_d by 1 degree steps the joint torque at once ...
     set_ok(live, params, gain_blend_tau_s=0.0)
-    step_raw, _, q0, q1, kept = largest_step(live, params, [Q0_DEG[0] + 1.0,
-                                                                 *Q0_DEG[1:]])
+    step_raw, _, q0, q1, kept = largest_step(live, params, [Q0_DEG[0] + 1.0, *Q0_DEG[1:]])
     assert step_raw > 5.0, f"tau_joint stepped by only {step_raw} Nm"
     # ... which pulls joint 1 toward it through the null space (where the arm was at rest
     # and the loop kept its deadlines: on a machine too loaded for that, the motion says
