@@ -274,6 +274,32 @@ def _dedupe(rows):
     return out
 
 
+def simulator_states(states: list) -> list:
+    """The states of a recording that are the simulator's: a recording holds every message
+    on /joint_states, a stray or hostile publisher's too (the nodes refuse those; the
+    metrics must not use them). Kept: rows with the names most rows carry, one value per
+    name in each array, every value finite, and a stamp on the simulator's step grid (the
+    most common step between consecutive stamps)."""
+    from collections import Counter
+
+    if not states:
+        return states
+    names = Counter(tuple(r[1]) for r in states).most_common(1)[0][0]
+    n = len(names)
+
+    def sound(r):
+        return (tuple(r[1]) == names and all(len(a) == n for a in r[2:5])
+                and all(np.isfinite(a).all() for a in r[2:5]))
+
+    rows = [r for r in states if sound(r)]
+    stamps = sorted({r[0] for r in rows})
+    steps = Counter(b - a for a, b in zip(stamps, stamps[1:]) if b > a)
+    if steps:
+        step = steps.most_common(1)[0][0]
+        rows = [r for r in rows if r[0] % step == 0]
+    return rows
+
+
 def series_from_records(states, commands, task, torques, forces, diagnostics) -> dict:
     """Arrays of a run, one row per simulation stamp (re-sent duplicates dropped).
 
@@ -283,7 +309,7 @@ def series_from_records(states, commands, task, torques, forces, diagnostics) ->
     force_t, force (K, 3); diagnostics {status name: {key: value}}.
     """
     s: dict = {"diagnostics": diagnostics}
-    states = _dedupe(states)
+    states = _dedupe(simulator_states(states))
     if states:
         names = states[0][1]
         arm = [i for i, n in enumerate(names) if n != contract.CRANK_JOINT]

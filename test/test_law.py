@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import PLANAR_URDF
-from helpers import IIWA_EE, IIWA_URDF
+from helpers import IIWA_EE, IIWA_URDF, expected_torque
 from ric_controller.law import (ERR_MODE, MODES, ControlState, Gains, Target, compute_torque)
 from ric_controller.model import RobotModel
 from ric_controller.task import CartesianTask, PolarTask
@@ -44,6 +44,20 @@ def random_case(model, task):
                     dx_d=RNG.normal(size=2), ddx_d=RNG.normal(size=2),
                     q_d=Q0, dq_d=RNG.normal(size=4) * 0.1, ddq_d=RNG.normal(size=4) * 0.1)
     return state, target
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_torque_is_eq_3_to_7_with_the_projector_of_its_mode(model, task, mode):
+    """Ties each mode to its projector: the law's τ and τ_joint against a computation
+    from the projection module's own functions."""
+    g = paper_gains(mode)
+    for _ in range(20):
+        state, target = random_case(model, task)
+        parts = compute_torque(state, target, g, model, task)
+        tau, tau_joint = expected_torque(model, task, state, target, g)
+        assert np.abs(tau_joint).max() > 1e-2 or mode == "conventional"
+        np.testing.assert_allclose(parts.tau_joint, tau_joint, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(parts.tau, tau, rtol=1e-9, atol=1e-9)
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -109,8 +123,9 @@ def test_stretched_out_arm_gives_finite_torque(model, mode):
     target = Target(np.array([1.2, 0.05]), np.zeros(2), np.zeros(2), q, np.zeros(4),
                     np.zeros(4))
     parts = compute_torque(state, target, g, model, task)
-    assert np.all(np.isfinite(parts.tau))
-    assert np.abs(parts.tau).max() < 1e6
+    tau, _ = expected_torque(model, task, state, target, g)
+    assert np.abs(tau).max() > 1.0  # the target is out of reach: the law pulls
+    np.testing.assert_allclose(parts.tau, tau, rtol=1e-9, atol=1e-9)
 
 
 def test_iiwa_with_a_cartesian_task():
@@ -125,8 +140,9 @@ def test_iiwa_with_a_cartesian_task():
     target = Target(x + [0.01, 0.0, -0.01], np.zeros(3), np.zeros(3), q, np.zeros(m),
                     np.zeros(m))
     parts = compute_torque(state, target, g, model, task)
-    assert parts.tau.shape == (m,)
-    assert np.all(np.isfinite(parts.tau))
+    tau, tau_joint = expected_torque(model, task, state, target, g)
+    np.testing.assert_allclose(parts.tau, tau, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(parts.tau_joint, tau_joint, rtol=1e-9, atol=1e-9)
     # J M⁻¹ τ_joint ≠ 0 but Jᵀ-pseudo-inverse of τ_joint vanishes, as for the planar arm.
     terms = model.evaluate(q, state.dq)
     np.testing.assert_allclose(np.linalg.pinv(terms.J.T) @ parts.tau_joint, 0.0, atol=1e-8)

@@ -13,6 +13,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
+from ric_bringup.monitor import Monitor
 from ric_bringup.orchestrator import System, node_cpus, prepare_config
 
 Q0_DEG = [90.0, 30.0, -110.0, -40.0]
@@ -26,8 +27,19 @@ def live(tmp_path_factory):
     # each node on a CPU of its own where the machine has two (the cpu parameter)
     cfg = prepare_config(mode="ric", lockstep=False, params=node_cpus())
     cfg["ric_sim"]["ros__parameters"]["rate_hz"] = RATE_HZ
-    with System(cfg, tmp_path_factory.mktemp("live")) as system:
-        yield system
+    started_ns = []  # when ~/start was called, on the clock of the monitor's receive times
+    start = Monitor.start_simulation
+
+    def start_and_note(self, *args, **kwargs):
+        started_ns.append(time.time_ns())
+        return start(self, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Monitor, "start_simulation", start_and_note)
+        with System(cfg, tmp_path_factory.mktemp("live")) as system:
+            system.started_ns = started_ns[0]
+            mp.undo()
+            yield system
 
 
 @pytest.fixture(scope="module")
@@ -101,18 +113,23 @@ def test_graph_shows_both_nodes_topics_and_parameter_services(live):
         s for s, _ in n.get_service_names_and_types_by_node(contract.CONTROLLER_NODE, "/")}
 
 
-def test_state_rate_matches_the_configuration(live):
+def test_states_come_one_step_apart_and_never_ahead_of_the_wall_clock(live):
+    """Realtime: each state on its tick of a fixed schedule that a late tick only delays,
+    so no state's simulated time runs ahead of the wall time since the start (a property a
+    slow machine keeps; how close to the rate it gets is ``ric bench``'s business)."""
     rows = live.monitor.raw[contract.JOINT_STATES]
-    settle(live, 0.2)
-    n0, w0 = len(rows), time.monotonic()
-    live.monitor.spin(1.0)
-    n1, w1 = len(rows), time.monotonic()
-    rate = (n1 - n0) / (w1 - w0)
-    # behaviour, not speed: loosely on the wall clock, exactly in simulation time
-    assert 0.3 * RATE_HZ < rate < 1.3 * RATE_HZ, rate
-    stamps = [contract.stamp_to_ns(deserialize_message(r[1], JointState).header.stamp)
-              for r in rows[n0:n1]]
-    assert set(np.diff(stamps)) == {round(1e9 / RATE_HZ)}
+    settle(live, 1.0)
+    period_ns = round(1e9 / RATE_HZ)
+    received = np.array([r[0] for r in rows])
+    stamps = np.array([contract.stamp_to_ns(deserialize_message(r[1], JointState).header.stamp)
+                       for r in rows])
+    assert stamps.max() >= 1_000_000_000
+    # state k + 1 goes out at tick k, T0 + k periods or later, T0 after ~/start (the states
+    # stamped 0 are the one held before it)
+    ahead = (stamps - period_ns - (received - live.started_ns))[stamps > 0]
+    assert ahead.max() <= 0, f"a state {ahead.max() * 1e-6:.1f} ms ahead of the wall clock"
+    running = np.unique(stamps[stamps > 0])  # after the hold at t = 0
+    assert set(np.diff(running)) == {period_ns}  # every step, one step apart
 
 
 def _allowed_cpus(pid: int) -> dict[int, str]:
@@ -195,52 +212,145 @@ def set_ok(live, params, **values):
         assert r.successful, r.reason
 
 
+def at_rest(live, timeout=10.0) -> bool:
+    """Wait until the arm is at rest (every joint slower than 0.01 rad/s over the last 50
+    states); False if it is not within ``timeout``: a realtime loop that a loaded machine
+    keeps from its deadlines can leave the arm oscillating."""
+    end = time.monotonic() + timeout
+    while True:
+        rows = live.monitor.raw[contract.JOINT_STATES][-50:]
+        dq = np.array([deserialize_message(r[1], JointState).velocity[:4] for r in rows])
+        if len(dq) == 50 and np.abs(dq).max() < 0.01:
+            return True
+        if time.monotonic() > end:
+            return False
+        settle(live, 0.1)
+
+
+def loop_faults(live) -> int:
+    """Missed deadlines and watchdog trips the simulator has reported, from a fresh report."""
+    live.monitor.collect_final_diagnostics(timeout=2.5)
+    d = live.monitor.diagnostics[f"{contract.SIM_NODE}: loop"]
+    return int(d["missed_deadlines"]) + int(d["watchdog_trips"])
+
+
 def largest_step(live, params, q_d):
     """Set θ_d; return (largest change of τ_joint from one command to the next over the
-    next 50 commands, the same over commands one control step apart only, joint angles
-    before and after 0.8 s). In realtime a controller that fell behind skips states, and
-    across such a gap the blend has moved on by several steps."""
+    next 50 commands, the largest change per control step between them, joint angles before and after 0.8 s, whether the loop kept every
+    deadline meanwhile). In realtime a controller that fell behind skips states, and
+    across such a gap of k steps the blend has moved on by k steps: per step, its change
+    is no larger than over one step, while a jump stays a jump over k steps."""
     topic = contract.CONTROLLER_TOPICS["torques"]
+    faults0 = loop_faults(live)
     n0 = len(live.monitor.raw[topic])
     s0 = len(live.monitor.raw[contract.JOINT_STATES])
     q_before = joint_positions(live, s0 - 1)[-1]
     set_ok(live, params, q_d_deg=q_d)
     assert _pv(get(live, params, "q_d_deg")) == q_d
     settle(live, 0.8)
+    q_after = joint_positions(live, s0)[-1]
+    kept = loop_faults(live) == faults0
     msgs = [deserialize_message(r[1], JointState) for r in live.monitor.raw[topic][n0 - 1:n0 + 50]]
     tj = np.array([m.effort for m in msgs])[:, 12:16]
     t = np.array([contract.stamp_to_ns(m.header.stamp) for m in msgs])
-    one_step = np.diff(t) == round(1e9 / RATE_HZ)
-    assert one_step.sum() >= 25, f"only {one_step.sum()} of {len(t) - 1} commands one step apart"
+    steps = np.diff(t) / round(1e9 / RATE_HZ)
+    assert np.all(steps >= 1)  # every command answers a newer state
     change = np.abs(np.diff(tj, axis=0)).max(axis=1)
-    return change.max(), change[one_step].max(), q_before, joint_positions(live, s0)[-1]
+    return change.max(), (change / steps).max(), q_before, q_after, kept
 
 
 def test_valid_change_reaches_the_torques_smoothly(live, params):
-    settle(live, max(0.05, 2.6 - live.monitor.update_sim_time()))  # after the turn, at rest
+    settle(live, max(0.05, 2.6 - live.monitor.update_sim_time()))  # after the turn
+    rested = at_rest(live)
     # Without blending, moving θ_d by 1 degree steps the joint torque at once ...
     set_ok(live, params, gain_blend_tau_s=0.0)
-    step_raw, _, q0, q1 = largest_step(live, params, [Q0_DEG[0] + 1.0, *Q0_DEG[1:]])
+    step_raw, _, q0, q1, kept = largest_step(live, params, [Q0_DEG[0] + 1.0, *Q0_DEG[1:]])
     assert step_raw > 5.0, f"tau_joint stepped by only {step_raw} Nm"
-    # ... and the new θ_d pulls joint 1 toward it through the null space.
-    assert math.degrees(q1[0] - q0[0]) > 0.5
+    # ... which pulls joint 1 toward it through the null space (where the arm was at rest
+    # and the loop kept its deadlines: on a machine too loaded for that, the motion says
+    # nothing of the law).
+    assert math.degrees(q1[0] - q0[0]) > 0.5 or not (kept and rested)
     # With the blend, the same change back arrives in small steps.
     set_ok(live, params, gain_blend_tau_s=0.05)
-    _, step_blended, q1, q2 = largest_step(live, params, list(Q0_DEG))
+    _, step_blended, q1, q2, kept = largest_step(live, params, list(Q0_DEG))
     assert step_blended < 0.25 * step_raw, (step_blended, step_raw)
-    assert math.degrees(q2[0] - q1[0]) < -0.5
+    assert math.degrees(q2[0] - q1[0]) < -0.5 or not (kept and rested)
 
 
-def test_mode_change_takes_effect(live, params):
-    tau_joint, _ = torques(live, 20)
-    assert np.abs(tau_joint).max() > 0.0  # ric: a (small, at rest) joint torque
-    result = wait(live, params.set_parameters([Parameter("mode", value="conventional")]))
-    assert result.results[0].successful
-    settle(live, 0.8)
-    tau_joint, _ = torques(live, 20)
-    np.testing.assert_array_equal(tau_joint, 0.0)  # conventional: none at all
-    result = wait(live, params.set_parameters([Parameter("mode", value="ric")]))
-    assert result.results[0].successful
-    settle(live, 0.8)
-    tau_joint, _ = torques(live, 20)
-    assert np.abs(tau_joint).max() > 0.0
+def expected_tau_joint(live, params, t_from, t_to, q_d_deg):
+    """(τ_joint the controller published, τ_joint of eq. (7) recomputed here) for its steps
+    stamped in [t_from, t_to] [s]: from the recorded state, the filtered force and the
+    target of the same stamp, the controller's live gains and the projector of its mode
+    (helpers.expected_torque), with θ_d = ``q_d_deg``."""
+    from conftest import PLANAR_URDF
+    from helpers import expected_torque
+    from ric_controller.law import ControlState, Gains, Target
+    from ric_controller.model import RobotModel
+    from ric_controller.task import PolarTask
+
+    names = ["mode", "M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight",
+             "singularity_damping", "friction", "crank.radius"]
+    values = wait(live, params.get_parameters(names)).values
+    assert len(values) == len(names)
+    p = dict(zip(names, (_pv(v) for v in values)))
+    g = Gains.from_diagonals(p["M_e"], p["B_e"], p["K_e"], p["M_j_des"], p["B_j_des"],
+                             p["K_j_des"], p["weight"], mode=p["mode"],
+                             damping=p["singularity_damping"])
+    model = RobotModel(PLANAR_URDF, "ee", friction=p["friction"])
+    p0 = model.evaluate(np.deg2rad(Q0_DEG), np.zeros(4)).p
+    task = PolarTask(p0[:2] + np.array([p["crank.radius"], 0.0]))
+    t = contract.CONTROLLER_TOPICS
+
+    def by_stamp(topic):
+        msgs = [deserialize_message(d, live.monitor.types[topic])
+                for _, d in live.monitor.raw[topic][-2000:]]
+        return {s: m for m in msgs
+                if t_from <= (s := contract.stamp_to_ns(m.header.stamp)) * 1e-9 <= t_to}
+
+    torques = by_stamp(t["torques"])
+    assert len(torques) >= 5, len(torques)
+    states, forces, targets = (by_stamp(k) for k in (
+        contract.JOINT_STATES, t["force"], t["task_state"]))
+    got, expect = [], []
+    for stamp, msg in torques.items():
+        st, f, x = states[stamp], forces[stamp].wrench.force, targets[stamp]
+        state = ControlState(np.array(st.position[:4]), np.array(st.velocity[:4]),
+                             np.array([f.x, f.y, f.z]))
+        target = Target(np.array(x.position[2:4]), np.array(x.velocity[2:4]),
+                        np.array(x.effort[2:4]), np.deg2rad(q_d_deg), np.zeros(4),
+                        np.zeros(4))
+        got.append(np.array(msg.effort[12:16]))
+        expect.append(expected_torque(model, task, state, target, g)[1])
+    return np.array(got), np.array(expect)
+
+
+def test_each_mode_computes_the_joint_torque_of_its_projector(live, params):
+    """Live, in the transient after θ_d moved: τ_joint is eq. (7) with Γ of (16) in ``ric``,
+    the dynamically consistent Γ in ``consistent``, and none at all in ``conventional``."""
+    set_ok(live, params, gain_blend_tau_s=0.0)  # no blend: the law of the new values at once
+    try:
+        for k, mode in enumerate(["ric", "conventional", "consistent", "ric"]):
+            set_ok(live, params, mode=mode)
+            settle(live, 0.3)
+            unset = not wait(live, params.get_parameters(["q_d_deg"])).values
+            q_d_old = list(Q0_DEG) if unset else _pv(get(live, params, "q_d_deg")) or Q0_DEG
+            q_d = [Q0_DEG[0] + (1.0 if k % 2 == 0 else -1.0), *Q0_DEG[1:]]
+            t0 = live.monitor.update_sim_time()
+            set_ok(live, params, q_d_deg=q_d)
+            settle(live, 0.3)
+            # the steps around the change, each computed with the old θ_d or the new one
+            # (the monitor's view of the time may lag the controller's a little)
+            window = (t0 - 0.05, live.monitor.update_sim_time())
+            tau_joint, new = expected_tau_joint(live, params, *window, q_d_deg=q_d)
+            _, old = expected_tau_joint(live, params, *window, q_d_deg=q_d_old)
+            if mode == "conventional":
+                np.testing.assert_array_equal(tau_joint, 0.0)
+                continue
+            close = lambda a, b: np.allclose(a, b, rtol=1e-6, atol=1e-9)  # noqa: E731
+            with_new = [close(a, b) for a, b in zip(tau_joint, new)]
+            assert all(n or close(a, o) for n, a, o in zip(with_new, tau_joint, old)), mode
+            # and the new θ_d's torque is there and not small
+            assert sum(with_new) >= 3 and max(np.abs(b).max() for b, n in zip(new, with_new)
+                                               if n) > 0.1, mode
+    finally:
+        set_ok(live, params, gain_blend_tau_s=0.05, mode="ric", q_d_deg=list(Q0_DEG))

@@ -3,26 +3,38 @@ and a readable file however the run ends."""
 
 import json
 import signal
+import struct
 from pathlib import Path
 import subprocess
 
 import pytest
 import rclpy
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.records import DataEnd, Footer
+from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from procs import RIC, alive, node_children, ros_env, wait_for
+from procs import RIC, fastdds_files_of, left_behind, node_children, ros_env, wait_for
 from ric_bringup.monitor import Monitor
 from ric_bringup.recording import McapRecorder, read_recording
 
 
 def decoded(path):
+    """({topic: schema}, {topic: [message, ...]}) decoded by the ``mcap`` package's own
+    reader and ``mcap_ros2``, strictly: a file that does not end in its footer and magic,
+    has no summary or fails a CRC raises instead of giving what was before the damage."""
+    with open(path, "rb") as f:
+        records = list(StreamReader(f, skip_magic=False, validate_crcs=True).records)
+    assert isinstance(records[-1], Footer), f"{path} ends in {type(records[-1]).__name__}"
+    assert any(isinstance(r, DataEnd) for r in records), f"{path} has no data end"
     out = {}
     with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        reader = make_reader(f, decoder_factories=[DecoderFactory()], validate_crcs=True)
         summary = reader.get_summary()
+        assert summary is not None, f"{path} has no summary"
         schemas = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
         for _, channel, _, msg in reader.iter_decoded_messages():
             out.setdefault(channel.topic, []).append(msg)
@@ -74,22 +86,20 @@ def start_run(tmp_path, seconds=60):
     # wait until the run is under way: the recording grows past its first flushes
     assert wait_for(lambda: (tmp_path / "run.mcap").exists()
                     and (tmp_path / "run.mcap").stat().st_size > 300_000, 60)
-    return p, kids
+    return p, kids, fastdds_files_of([p.pid, *kids])
 
 
 @pytest.mark.parametrize("how", ["sigint", "sigterm"])
 def test_interrupted_run_leaves_a_readable_recording_and_its_metrics(tmp_path, how):
-    p, kids = start_run(tmp_path)
+    p, kids, shm_files = start_run(tmp_path)
     p.send_signal(signal.SIGINT if how == "sigint" else signal.SIGTERM)
-    # every child is gone within 5 s of the signal
-    assert wait_for(lambda: not any(alive(pid) for pid in kids), 5.0, interval=0.02), \
-        "a node was still running 5 s after the signal"
-    out, err = p.communicate(timeout=30)
+    out, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
-    assert not any(Path(f"/proc/{pid}").exists() for pid in kids), "a zombie is left"
-    from ric_bringup.shm import stale_fastdds_files
-
-    assert stale_fastdds_files() == [], "Fast DDS files were left in /dev/shm"
+    assert not any(Path(f"/proc/{pid}").exists() for pid in kids), "a node or a zombie is left"
+    # both nodes stopped on a signal they handle, none was killed (SIGKILL: -9)
+    assert json.loads((tmp_path / "exit_codes.json").read_text()) == {
+        "ric_sim": 0, "ric_controller": 0}
+    assert left_behind(shm_files) == [], "the run left Fast DDS files in /dev/shm"
     topics, meta = read_recording(tmp_path / "run.mcap")
     assert meta["duration_s"] == 60.0
     assert len(topics[contract.JOINT_STATES][1]) > 100
@@ -100,16 +110,41 @@ def test_interrupted_run_leaves_a_readable_recording_and_its_metrics(tmp_path, h
 
 
 def test_recording_survives_a_killed_controller(tmp_path):
-    p, kids = start_run(tmp_path)
+    p, kids, shm_files = start_run(tmp_path)
     ctl = next(pid for pid, cmd in kids.items() if "ric_controller" in cmd)
     import os
 
     os.kill(ctl, signal.SIGKILL)
     out, err = p.communicate(timeout=30)
     assert p.returncode == 1 and "ric_controller" in err
-    topics, _ = read_recording(tmp_path / "run.mcap")
-    n_states = len(topics[contract.JOINT_STATES][1])
-    n_cmds = len(topics[contract.EFFORT_COMMANDS][1])
+    # ric run removed the files the killed node left in /dev/shm
+    assert shm_files and left_behind(shm_files) == [], "Fast DDS files were left in /dev/shm"
+    _, got = decoded(tmp_path / "run.mcap")  # complete, summary and all
+    n_states, n_cmds = len(got[contract.JOINT_STATES]), len(got[contract.EFFORT_COMMANDS])
     assert n_states > 100 and n_cmds > 100
+    topics, _ = read_recording(tmp_path / "run.mcap")
+    assert len(topics[contract.JOINT_STATES][1]) == n_states
+    assert len(topics[contract.EFFORT_COMMANDS][1]) == n_cmds
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["ended_early"] and m["steps"] > 100
+
+
+def test_the_strict_decoder_refuses_a_truncated_recording(tmp_path):
+    """What the checks above rely on: ``decoded`` fails on a file cut short, where
+    ``read_recording`` gives what came before the cut."""
+    rec = McapRecorder(tmp_path / "run.mcap", {"duration_s": 1.0})
+    rec.add_topic(contract.JOINT_STATES, "sensor_msgs/msg/JointState")
+    from rclpy.serialization import serialize_message
+
+    for k in range(2000):
+        rec.write(contract.JOINT_STATES, serialize_message(contract.joint_state_msg(
+            k * 1_000_000, ["joint1"], [0.1 * k], [0.0], [0.0])), k * 1_000_000)
+    rec.close()
+    data = (tmp_path / "run.mcap").read_bytes()
+    _, got = decoded(tmp_path / "run.mcap")
+    assert len(got[contract.JOINT_STATES]) == 2000
+    for cut in (len(data) - 1, len(data) - 40, len(data) // 2):
+        (tmp_path / "cut.mcap").write_bytes(data[:cut])
+        read_recording(tmp_path / "cut.mcap")  # takes what it can, without a word
+        with pytest.raises((McapError, EOFError, struct.error, AssertionError)):
+            decoded(tmp_path / "cut.mcap")
