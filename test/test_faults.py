@@ -123,7 +123,7 @@ def sim_now_ns(mon) -> int:
 def _keep_what_the_nodes_sent(mon) -> None:
     """Drop what the hostile publishers sent from what the monitor kept: the series the
     fixture builds at its end take every message of the control topics, and one that is
-    malformed crashed them before monitor.simulator_states kept only the simulator's)."""
+    malformed crashed them before monitor.simulator_states kept only the simulator's."""
     def ours(topic, data):
         try:
             msg = deserialize_message(data, mon.types[topic])
