@@ -34,7 +34,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, UInt32
+from std_msgs.msg import Float64, Float64MultiArray, UInt32
 from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
@@ -137,6 +137,20 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
                   "on /clock by more than this is skipped, not answered: in realtime a "
                   "controller that fell behind catches up instead of answering old states "
                   "[s].", 0.0, 10.0),
+        ParamSpec("command_interface", "joint_state", "How torques go out: joint_state "
+                  "(sensor_msgs/JointState on /effort_commands, stamped with the state it "
+                  "answers, matched by name: the simulator's contract) or forward_effort "
+                  "(std_msgs/Float64MultiArray on command_topic, one value per joint of "
+                  "command_joints in that order: a ros2_control "
+                  "effort_controllers/JointGroupEffortController).",
+                  choices=contract.COMMAND_INTERFACES, read_only=True),
+        ParamSpec("command_topic", contract.FORWARD_COMMANDS, "forward_effort: the topic "
+                  "of the effort controller's commands (/<controller name>/commands; a "
+                  "relative name moves with the node's namespace).", read_only=True),
+        ParamSpec("command_joints", [], "forward_effort: the joints of the effort "
+                  "controller, in its order (its joints parameter); each controlled joint "
+                  "exactly once.", allow_empty=True, read_only=True, strings=True,
+                  computed="the URDF's controlled joints, in their order"),
         ParamSpec("publish_internals", True, "Publish the computed quantities on "
                   "/ric_controller/* (task state, force, torque parts, compute time); a "
                   "topic nobody subscribes to is skipped."),
@@ -145,6 +159,20 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
 
 def format_errors(errors: list[tuple[str, str]]) -> str:
     return "; ".join(r if n == "gains" else f"{n}: {r}" for n, r in errors)
+
+
+class _ForwardEffortWriter:
+    """Serialized Float64MultiArray commands: the arm's torques in the effort controller's
+    joint order. A forward command carries no stamp, so ``write`` drops it; same call as
+    :class:`~ric_msgs_py.cdr.JointStateWriter`'s, so the control step does not tell them
+    apart."""
+
+    def __init__(self, order: np.ndarray) -> None:
+        self._order = order
+        self._writer = cdr.Float64ArrayWriter(len(order))
+
+    def write(self, stamp_ns: int, effort) -> bytes:
+        return self._writer.write(effort[self._order])
 
 
 @dataclass
@@ -188,7 +216,12 @@ class ControllerNode(Node):
         self.radius = radius
         fill_defaults(self, [*shared_params(), *self.specs.values()], self.params, {
             "crank.centre": centre, "q_d_deg": shared["initial_joint_angles_deg"],
-            "torque_limits": self.model.effort_limits})
+            "torque_limits": self.model.effort_limits, "command_joints": self.arm_joints})
+        try:
+            command_order = contract.command_order(self.params["command_joints"],
+                                                   self.arm_joints)
+        except ValueError as exc:
+            raise ParameterConfigError("command_joints", str(exc)) from None
         self._x_previous = self._x_start()
         errors = self._check(self.params)
         if errors:
@@ -206,19 +239,29 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
-        self.pub_cmd = self.create_publisher(JointState, contract.EFFORT_COMMANDS,
-                                             contract.COMMAND_QOS)
+        if self.params["command_interface"] == "forward_effort":
+            self.pub_cmd = self.create_publisher(Float64MultiArray,
+                                                 self.params["command_topic"],
+                                                 contract.COMMAND_QOS)
+        else:
+            self.pub_cmd = self.create_publisher(JointState,
+                                                 contract.relative(contract.EFFORT_COMMANDS),
+                                                 contract.COMMAND_QOS)
         t = contract.CONTROLLER_TOPICS
         q = contract.STATE_PUB_QOS
-        self.pub_task = self.create_publisher(JointState, t["task_state"], q)
-        self.pub_force = self.create_publisher(WrenchStamped, t["force"], q)
-        self.pub_torques = self.create_publisher(JointState, t["torques"], q)
-        self.pub_compute = self.create_publisher(Float64, t["compute_time"], q)
-        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        rel = contract.relative  # every name relative: --ros-args -r __ns:=/left moves them
+        self.pub_task = self.create_publisher(JointState, rel(t["task_state"]), q)
+        self.pub_force = self.create_publisher(WrenchStamped, rel(t["force"]), q)
+        self.pub_torques = self.create_publisher(JointState, rel(t["torques"]), q)
+        self.pub_compute = self.create_publisher(Float64, rel(t["compute_time"]), q)
+        self.pub_diag = self.create_publisher(DiagnosticArray, rel(contract.DIAGNOSTICS), 10)
         self.inputs = ControlInputs(self, [
-            (JointState, contract.JOINT_STATES, contract.CONTROL_QOS),
-            (WrenchStamped, contract.WRENCH, contract.CONTROL_QOS),
-            (UInt32, contract.SIM_RESETS, contract.RESET_QOS)], raw=True)
+            (JointState, rel(contract.JOINT_STATES), contract.CONTROL_QOS),
+            (WrenchStamped, rel(contract.WRENCH), contract.CONTROL_QOS),
+            (UInt32, rel(contract.SIM_RESETS), contract.RESET_QOS)], raw=True)
+        # the simulator's announcements as this node's namespace puts them (its publisher
+        # is checked by name on that topic)
+        self._resets_topic = self.resolve_topic_name(rel(contract.SIM_RESETS))
         self.create_service(Trigger, "~/start_turn",
                             locked(self.lock, self._on_start_turn))
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -252,7 +295,10 @@ class ControllerNode(Node):
         self._rate_window = (time.monotonic(), 0)
         self.achieved_rate = 0.0
         self._part_names = [f"{part}.{j}" for part in TORQUE_PARTS for j in self.arm_joints]
-        self._cmd_writer = cdr.JointStateWriter(self.arm_joints, counts=(0, 0, m))
+        self._cmd_writer = (
+            _ForwardEffortWriter(command_order)
+            if self.params["command_interface"] == "forward_effort"
+            else cdr.JointStateWriter(self.arm_joints, counts=(0, 0, m)))
         self._report = DiagnosticsReport(f"{contract.CONTROLLER_NODE}: loop", "ric")
         self._window = Window()  # the reports' counts, for the rates of their level
         self.get_logger().info(
@@ -497,10 +543,10 @@ class ControllerNode(Node):
                 self.rejected.add(f"reset_{exc.kind}", str(exc))
                 continue
             nodes = [p.node_name for p in
-                     self.get_publishers_info_by_topic(contract.SIM_RESETS)]
+                     self.get_publishers_info_by_topic(self._resets_topic)]
             if nodes != [contract.SIM_NODE]:
                 self.rejected.add("reset_untrusted", f"reset {count} announced on "
-                                  f"{contract.SIM_RESETS}, published by {nodes}, not by "
+                                  f"{self._resets_topic}, published by {nodes}, not by "
                                   f"{contract.SIM_NODE} alone")
                 continue
             self.get_logger().info(f"the simulator announced reset {count}")

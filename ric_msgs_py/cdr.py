@@ -221,6 +221,20 @@ def wrench_fields(data: bytes, what: str = "wrench"):
     return stamp, frame, values[:3], values[3:]
 
 
+def float64_array_fields(data: bytes, what: str = "effort command") -> np.ndarray:
+    """The ``data`` values of a serialized std_msgs/Float64MultiArray (a read-only view);
+    the layout (dimensions, data_offset) is read past: a forward command controller
+    takes the values alone, in its joints' order."""
+    r = _Reader(data, what)
+    dims = r.u32()
+    if dims > _MAX_COUNT:
+        r.fail(f"{dims} dimensions")
+    for _ in range(dims):
+        r.string(), r.u32(), r.u32()  # label, size, stride
+    r.u32()  # data_offset
+    return r.double_sequence()
+
+
 def uint32_field(data: bytes, what: str) -> int:
     """The value of a serialized std_msgs/UInt32."""
     return _Reader(data, what).u32()
@@ -297,6 +311,25 @@ class JointStateWriter:
         for view, values in zip(self._views, (position, velocity, effort)):
             if values is not None:
                 view[:] = values
+        return bytes(self._buf)
+
+
+class Float64ArrayWriter:
+    """Serialized std_msgs/Float64MultiArray messages of ``count`` values and an empty
+    layout, as a forward command controller of ros2_controllers reads them."""
+
+    def __init__(self, count: int) -> None:
+        t = _Template()
+        t.u32(0)  # layout.dim: none
+        t.u32(0)  # layout.data_offset
+        t.u32(count)
+        offset = t.doubles(count)
+        self._buf = t.message()
+        self._values = np.frombuffer(self._buf, "<f8", count, offset) if count else None
+
+    def write(self, values) -> bytes:
+        if self._values is not None:
+            self._values[:] = values
         return bytes(self._buf)
 
 

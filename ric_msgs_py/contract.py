@@ -28,7 +28,8 @@ __all__ = [
     "Rejections", "stamp_to_ns", "ns_to_stamp", "set_stamp",
     "joint_state_msg", "parse_joint_state", "effort_command_msg", "parse_effort_command",
     "wrench_msg", "parse_wrench", "parse_joint_state_cdr", "parse_effort_command_cdr",
-    "parse_wrench_cdr", "parse_wrench_in_frame_cdr",
+    "parse_wrench_cdr", "parse_wrench_in_frame_cdr", "parse_forward_effort_cdr",
+    "command_order", "COMMAND_INTERFACES", "FORWARD_COMMANDS", "relative",
 ]
 
 # Topics (absolute names, so a node's namespace never changes the contract).
@@ -45,6 +46,22 @@ CONTROLLER_TOPICS = {
     "torques": f"{CONTROLLER_NS}/torques",  # JointState per part: tau, effector, comp, joint
     "compute_time": f"{CONTROLLER_NS}/compute_time",  # std_msgs/Float64 [µs]
 }
+
+# The controller's command interfaces: our own (JointState on /effort_commands, stamped
+# with the state it answers, matched by name) or ros2_control's forward command
+# controllers' (std_msgs/Float64MultiArray, one value per joint in a configured order).
+COMMAND_INTERFACES = ("joint_state", "forward_effort")
+# The topic of a JointGroupEffortController named effort_controller (relative: it moves
+# with the node's namespace, as the controller manager's does).
+FORWARD_COMMANDS = "effort_controller/commands"
+
+
+def relative(name: str) -> str:
+    """A topic name of this module as a node creates it: relative, so that the node's
+    namespace (``--ros-args -r __ns:=/left``) moves it; in the root namespace it is the
+    name itself."""
+    return name.lstrip("/")
+
 
 SIM_NODE = "ric_sim"
 # std_msgs/UInt32, the number of resets so far: the simulator publishes it on every
@@ -296,6 +313,29 @@ def parse_effort_command_cdr(data: bytes, names) -> tuple[int, np.ndarray]:
     tau = _effort_values(got, effort, names)
     _learn_layout(key, data, got, names, (2,))
     return stamp, tau
+
+
+def parse_forward_effort_cdr(data: bytes, count: int) -> np.ndarray:
+    """Efforts (count,) of a serialized std_msgs/Float64MultiArray, in the order of the
+    receiver's command joints, with a forward command controller's rule: exactly one value
+    per joint (else ``length``); beyond that, as an effort command (``non_finite``,
+    ``out_of_range``, ``malformed``)."""
+    tau = _cdr.float64_array_fields(data, "forward effort command")
+    if len(tau) != count:
+        raise ContractError("length", f"forward effort command: {len(tau)} values, "
+                                      f"expected {count} (one per command joint)")
+    _check_range(tau, MAX_ABS_EFFORT, "forward effort command", "effort [Nm]")
+    return np.array(tau, dtype=float)
+
+
+def command_order(command_joints, names) -> np.ndarray:
+    """Positions in ``names`` (the arm's joints) of ``command_joints``, the joint order of
+    a forward effort command: ``tau[order]`` is a command's values. Raises ValueError
+    unless ``command_joints`` names each of ``names`` exactly once."""
+    got, want = list(command_joints), list(names)
+    if len(got) != len(want) or set(got) != set(want):
+        raise ValueError(f"must name each controlled joint {want} exactly once, got {got}")
+    return np.array([want.index(n) for n in got], dtype=np.intp)
 
 
 def wrench_msg(stamp_ns: int, force, torque=(0.0, 0.0, 0.0), frame: str = WORLD_FRAME):

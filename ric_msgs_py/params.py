@@ -16,11 +16,12 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 
 # Type names as ``ros2 param describe`` prints them.
 TYPE_NAMES = {bool: "boolean", int: "integer", float: "double", str: "string",
-              "float[]": "double array"}
+              "float[]": "double array", "str[]": "string array"}
 _TYPES = {
     bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
     float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
     "float[]": ParameterType.PARAMETER_DOUBLE_ARRAY,
+    "str[]": ParameterType.PARAMETER_STRING_ARRAY,
 }
 
 
@@ -46,6 +47,7 @@ class ParamSpec:
         length: required length of an array, or None; ``allow_empty`` admits [] too
             (meaning: the default).
         read_only: cannot be changed after start.
+        strings: an array of strings (names), not of numbers.
         computed: for an array whose default the node computes at start (``default`` is
             then []): what that default is, e.g. "the initial joint angles". The node
             declares it with :func:`declare` and gives it its value with
@@ -62,10 +64,13 @@ class ParamSpec:
     allow_empty: bool = False
     read_only: bool = False
     computed: str = ""
+    strings: bool = False
     kind: object = field(init=False)
 
     def __post_init__(self) -> None:
         kind = "float[]" if isinstance(self.default, (list, tuple)) else type(self.default)
+        if self.strings:
+            kind = "str[]"
         object.__setattr__(self, "kind", kind)
 
     def constraints(self) -> str:
@@ -73,6 +78,8 @@ class ParamSpec:
         ``additional_constraints`` says it (choices, array length, element bounds)."""
         if self.choices:
             return "one of: " + ", ".join(self.choices)
+        if self.kind == "str[]":
+            return "names" + ("" if self.length is None else f", {self.length} of them")
         if self.kind != "float[]":
             return ""
         parts = [f"{self.length} finite values" if self.length is not None
@@ -98,7 +105,7 @@ class ParamSpec:
         array's constraints."""
         if self.choices:
             return " | ".join(self.choices)
-        if self.kind == "float[]":
+        if self.kind in ("float[]", "str[]"):
             return self.constraints()
         if self.low is None and self.high is None:
             return ""
@@ -149,6 +156,12 @@ class ParamSpec:
         elif self.kind is bool:
             if not isinstance(value, bool):
                 return f"expected true or false, got {value!r}"
+        elif self.kind == "str[]":
+            if isinstance(value, str) or not all(isinstance(v, str) for v in value):
+                return f"expected a list of names, got {value!r}"
+            if self.length is not None and len(value) != self.length and \
+                    not (self.allow_empty and len(value) == 0):
+                return f"needs {self.length} names, got {len(value)}"
         else:
             try:
                 values = [float(v) for v in value]
@@ -182,7 +195,8 @@ def declare(node, specs) -> dict:
         descriptor = spec.descriptor()
         if spec.computed:
             # An empty list has no element type in ROS 2: the type now, the value later.
-            default = Parameter.Type.DOUBLE_ARRAY
+            default = (Parameter.Type.STRING_ARRAY if spec.kind == "str[]"
+                       else Parameter.Type.DOUBLE_ARRAY)
             descriptor.read_only = False  # until fill_defaults has set it
         try:
             p = node.declare_parameter(spec.name, default, descriptor)
@@ -194,7 +208,7 @@ def declare(node, specs) -> dict:
                 spec.name, f"must be in [{spec.low}, {spec.high}]"
                 + (f", got {got.group(1)}" if got else "")) from None
         value = p.value
-        if spec.kind == "float[]":
+        if spec.kind in ("float[]", "str[]"):
             value = [] if value is None else list(value)
         reason = spec.check(value)
         if reason:
@@ -258,9 +272,11 @@ def fill_defaults(node, specs, values: dict, defaults: dict) -> dict:
         if not spec.computed:
             continue
         if not values[spec.name]:
-            value = [float(v) for v in defaults[spec.name]]
-            result = node.set_parameters([Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY,
-                                                    value)])[0]
+            if spec.kind == "str[]":
+                kind, value = Parameter.Type.STRING_ARRAY, [str(v) for v in defaults[spec.name]]
+            else:
+                kind, value = Parameter.Type.DOUBLE_ARRAY, [float(v) for v in defaults[spec.name]]
+            result = node.set_parameters([Parameter(spec.name, kind, value)])[0]
             if not result.successful:
                 raise ParameterConfigError(spec.name, result.reason)
             values[spec.name] = value

@@ -37,7 +37,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
-from std_msgs.msg import UInt32
+from std_msgs.msg import Float64MultiArray, UInt32
 from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
@@ -105,6 +105,24 @@ SIM_PARAMS = SHARED_PARAMS + (
               1e3, read_only=True),
     ParamSpec("effort_limits", [], "Torque limit of each arm joint [Nm].", length=4,
               allow_empty=True, low=0.0, read_only=True, computed="the URDF's effort limits"),
+    ParamSpec("command_interface", "joint_state", "How commands come in: joint_state "
+              "(sensor_msgs/JointState on /effort_commands, stamped with the state it "
+              "answers, matched by name) or forward_effort (std_msgs/Float64MultiArray on "
+              "command_topic, one value per joint of command_joints in that order, as a "
+              "ros2_control JointGroupEffortController takes them; realtime only: such a "
+              "command carries no stamp to match a state).",
+              choices=contract.COMMAND_INTERFACES, read_only=True),
+    ParamSpec("command_topic", contract.FORWARD_COMMANDS, "forward_effort: the topic of "
+              "the commands (relative: moves with the node's namespace).", read_only=True),
+    ParamSpec("command_joints", [], "forward_effort: the joints of a command's values, in "
+              "their order; each arm joint exactly once.", allow_empty=True,
+              read_only=True, strings=True, computed="the arm joints, in the URDF's order"),
+    ParamSpec("command_timeout_s", 0.05, "forward_effort: wall-clock time without a valid "
+              "command after which zero torque is applied (a forward command controller "
+              "would keep the last one forever) [s].", 1e-4, 10.0),
+    ParamSpec("publish_clock", True, "Publish /clock. Off: no simulation time for the "
+              "other nodes, as from a real driver (the states' stamps are the only "
+              "time).", read_only=True),
     ParamSpec("timing_log", "", "File (.npz) written when the node stops: for each of the "
               "last 20000 answered states, when it was published (monotonic clock [s]) and "
               "its state-to-command latency [us], and when each deadline was missed. "
@@ -153,7 +171,20 @@ class SimNode(Node):
             field, _, reason = str(exc).replace("world parameter ", "", 1).partition(": ")
             raise ParameterConfigError(WORLD_TO_PARAM.get(field, field), reason) from None
         fill_defaults(self, SIM_PARAMS, p, {"crank.centre": self.world.crank_centre,
-                                            "effort_limits": self.world.effort_limits})
+                                            "effort_limits": self.world.effort_limits,
+                                            "command_joints": self.world.joint_names})
+        self.forward = p["command_interface"] == "forward_effort"
+        if self.forward and p["mode"] != "realtime":
+            raise ParameterConfigError("command_interface", "forward_effort needs mode "
+                                       "realtime: its commands carry no stamp, so none can "
+                                       "be matched to a lockstep state")
+        try:
+            self._command_order = contract.command_order(p["command_joints"],
+                                                         self.world.joint_names)
+        except ValueError as exc:
+            raise ParameterConfigError("command_joints", str(exc)) from None
+        # forward_effort: a command's values -> arm order (tau[inverse] = values)
+        self._command_inverse = np.argsort(self._command_order)
         self.mode = p["mode"]
         self.substeps = p["substeps"]
         self.step_ns = int(round(1e9 / p["rate_hz"]))
@@ -170,17 +201,23 @@ class SimNode(Node):
 
         # Reliable with a deep history: best-effort subscribers such as rclpy's time source
         # still match, and a recorder gets every tick.
-        self.pub_clock = self.create_publisher(Clock, contract.CLOCK, contract.STATE_PUB_QOS)
-        self.pub_state = self.create_publisher(JointState, contract.JOINT_STATES,
-                                               contract.STATE_PUB_QOS)
-        self.pub_wrench = self.create_publisher(WrenchStamped, contract.WRENCH,
+        # Every name relative: --ros-args -r __ns:=/left moves them.
+        rel = contract.relative
+        self.pub_clock = (self.create_publisher(Clock, rel(contract.CLOCK),
                                                 contract.STATE_PUB_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
-        self.pub_resets = self.create_publisher(UInt32, contract.SIM_RESETS,
+                          if p["publish_clock"] else None)
+        self.pub_state = self.create_publisher(JointState, rel(contract.JOINT_STATES),
+                                               contract.STATE_PUB_QOS)
+        self.pub_wrench = self.create_publisher(WrenchStamped, rel(contract.WRENCH),
+                                                contract.STATE_PUB_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, rel(contract.DIAGNOSTICS), 10)
+        self.pub_resets = self.create_publisher(UInt32, rel(contract.SIM_RESETS),
                                                 contract.RESET_QOS)
         self.resets = 0
-        self.inputs = ControlInputs(self, [(JointState, contract.EFFORT_COMMANDS,
-                                            contract.COMMAND_QOS)], raw=True)
+        self.inputs = ControlInputs(self, [
+            (Float64MultiArray, p["command_topic"], contract.COMMAND_QOS) if self.forward
+            else (JointState, rel(contract.EFFORT_COMMANDS), contract.COMMAND_QOS)],
+            raw=True)
         self.create_service(Trigger, "~/reset", locked(self.lock, self._on_reset))
         self.create_service(Trigger, "~/start", locked(self.lock, self._on_start))
         self.started = not p["wait_for_start"]
@@ -196,6 +233,7 @@ class SimNode(Node):
         self._answer = None  # lockstep: efforts answering state k
         self._last_valid = np.zeros(self.world.m)
         self._newest = None  # realtime: (stamp_ns, efforts)
+        self._newest_wall = 0.0  # forward_effort: monotonic time the newest command came
         self._engaged = False
         self._published_at = 0.0
         # Wall time each recent state was published, to time its command's arrival.
@@ -262,7 +300,7 @@ class SimNode(Node):
         self.pub_state.publish(self._state_writer.write(
             ns, s.q.tolist() + [s.crank_angle], s.dq.tolist() + [s.crank_velocity],
             s.tau.tolist() + [0.0]))
-        if resend or self.k % self.clock_every == 0:
+        if self.pub_clock is not None and (resend or self.k % self.clock_every == 0):
             self.pub_clock.publish(Clock(clock=contract.ns_to_stamp(ns)))
         self._published_at = time.monotonic()
         # The first publication of a state counts, once running: the answer to a state
@@ -288,8 +326,51 @@ class SimNode(Node):
             self._run_wall = (time.monotonic() - w0, self.k - k0)
 
     # -- commands in -------------------------------------------------------------------
+    def _on_forward_command(self, data: bytes) -> None:
+        """One serialized Float64MultiArray: the forward command controller's size check,
+        and a message with a non-finite value dropped, both counted. It answers the newest
+        state published before it came (its latency is timed from that state)."""
+        try:
+            values = contract.parse_forward_effort_cdr(data, len(self._command_order))
+        except contract.ContractError as exc:
+            self.rejected.add(exc.kind, str(exc))
+            return
+        now = time.monotonic()
+        # the newest state published (the current one), timed by its first answer only
+        sent = self._publish_wall.pop(self.stamp_ns, None)
+        if sent is not None and self.started:
+            self._record_latency((now - sent) * 1e6, sent)
+        tau = values[self._command_inverse]
+        clamped = self.world.clamp(tau)
+        if any_true(clamped != tau):
+            self.clamped_commands += 1
+        self._newest = (self.stamp_ns, clamped)
+        self._newest_wall = now
+        self._answered = True
+
+    def _record_latency(self, us: float, sent: float) -> None:
+        i = self.latency_samples % LATENCY_WINDOW
+        self._latency[i] = us
+        self._latency_sent[i] = sent
+        self.latency_samples += 1
+        if not us <= self.latency_max_us:  # also the first (max is NaN)
+            self.latency_max_us = us
+
+    def _command_fresh(self, now: float) -> bool:
+        """Realtime: the newest command may still be applied: joint_state, it answers a
+        state at most watchdog_s (simulation time) old; forward_effort, it came at most
+        command_timeout_s (wall clock) ago."""
+        if self._newest is None:
+            return False
+        if self.forward:
+            return now - self._newest_wall <= self.params["command_timeout_s"]
+        return (self.stamp_ns - self._newest[0]) * 1e-9 <= self.params["watchdog_s"]
+
     def _on_command(self, data: bytes) -> None:
         """One serialized effort command: validate, then use it or count why not."""
+        if self.forward:
+            self._on_forward_command(data)
+            return
         try:
             stamp, tau = contract.parse_effort_command_cdr(data, self.arm_joints)
         except contract.ContractError as exc:
@@ -307,13 +388,7 @@ class SimNode(Node):
         sent = self._publish_wall.pop(stamp, None)
         if sent is not None and self.started:
             # state published -> its command received, both on this node's wall clock
-            us = (time.monotonic() - sent) * 1e6
-            i = self.latency_samples % LATENCY_WINDOW
-            self._latency[i] = us
-            self._latency_sent[i] = sent
-            self.latency_samples += 1
-            if not us <= self.latency_max_us:  # also the first (max is NaN)
-                self.latency_max_us = us
+            self._record_latency((time.monotonic() - sent) * 1e6, sent)
         clamped = self.world.clamp(tau)
         if any_true(clamped != tau):
             self.clamped_commands += 1
@@ -450,9 +525,7 @@ class SimNode(Node):
             self._missed_deadline(now)
         self._engaged = self._engaged or self._newest is not None
         tau = np.zeros(self.world.m)
-        fresh = (self._newest is not None and
-                 (self.stamp_ns - self._newest[0]) * 1e-9 <= self.params["watchdog_s"])
-        if fresh:
+        if self._command_fresh(now):
             tau = self._newest[1]
             self.watchdog_active = False
         elif self._newest is not None:
@@ -461,6 +534,9 @@ class SimNode(Node):
             self.watchdog_active = True
             self.watchdog_steps += 1
             self.get_logger().warning(
+                f"no command for {now - self._newest_wall:.3f} s (command_timeout_s "
+                f"{self.params['command_timeout_s']} s): applying zero torque"
+                if self.forward else
                 f"newest command answers t = {self._newest[0] * 1e-9:.3f} s, older than the "
                 f"{self.params['watchdog_s']} s watchdog: applying zero torque",
                 throttle_duration_sec=1.0)
