@@ -146,7 +146,7 @@ def _run(args) -> int:
         m = run(config=args.config, mode=args.mode, lockstep=not args.realtime,
                 duration=args.duration, out=args.out, domain_id=args.domain_id,
                 progress=progress, on_ready=ready, low_latency=not args.no_low_latency,
-                limits=limits)
+                limits=limits, namespace=args.namespace)
     except Interrupted as exc:
         print(f"\nric run: {exc}; nodes stopped", file=sys.stderr)
         _partial_metrics(args.out)
@@ -300,6 +300,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=float, help="simulated seconds (default: turn + 1 s)")
     r.add_argument("--out", help="output folder (default runs/<time>-<mode>)")
     r.add_argument("--domain-id", type=int, help="ROS domain id (default: a free private one)")
+    r.add_argument("--namespace", default="", metavar="NAME",
+                   help="run both nodes in the ROS namespace NAME (/NAME/joint_states, "
+                        "/NAME/ric_controller/...), so that several arms share a domain")
     r.add_argument("--no-plot", action="store_true", help="do not draw the figures")
     r.add_argument("--no-low-latency", action="store_true",
                    help="let the CPUs enter deep idle states during the run (by default the "

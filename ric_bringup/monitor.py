@@ -55,9 +55,14 @@ class Monitor:
     """
 
     def __init__(self, domain_id: int, recorder=None, keep: bool = True,
-                 topics=None) -> None:
+                 topics=None, namespace: str = "", command_topic: str | None = None) -> None:
         """``topics``: the topics to subscribe to (default: every recorded topic); a
-        benchmark that must not load the machine watches /diagnostics alone."""
+        benchmark that must not load the machine watches /diagnostics alone.
+        ``namespace``: the nodes' namespace ("" or "/left"): the contract's topics are
+        watched there (and kept and recorded under their root names, so readers need not
+        know it). ``command_topic``: the controller's forward_effort topic (relative to the
+        namespace), None for the JointState commands on /effort_commands; a forward
+        command is not recorded (it carries no stamp)."""
         from .recording import type_name_of
 
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -68,7 +73,12 @@ class Monitor:
         self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
         self.recorder = recorder
-        topics = [t for t in recorded_topics() if topics is None or t[0] in topics]
+        self.ns = namespace.rstrip("/")
+        topics = [t for t in recorded_topics() if (topics is None or t[0] in topics)
+                  and not (command_topic and t[0] == contract.EFFORT_COMMANDS)]
+        self.command_topic = (self.name(contract.EFFORT_COMMANDS) if not command_topic
+                              else command_topic if command_topic.startswith("/")
+                              else f"{self.ns}/{command_topic}")
         self.watched = {t[0] for t in topics}
         self.types = {topic: cls for topic, cls, _ in topics}
         self.raw: dict[str, list] = {topic: [] for topic, _, _ in topics}
@@ -78,12 +88,18 @@ class Monitor:
         for topic, cls, qos in topics:
             if recorder is not None:
                 recorder.add_topic(topic, type_name_of(cls))
-            self.node.create_subscription(cls, topic, self._recorder(topic), qos, raw=True)
+            self.node.create_subscription(cls, self.name(topic), self._recorder(topic), qos,
+                                          raw=True)
         self.diagnostics: dict[str, dict] = {}
         self._diag_seen: dict[str, float] = {}
         self.sim_time = 0.0
         self._phi0 = None
         self._last_state_wall = time.monotonic()
+
+    def name(self, topic: str) -> str:
+        """Where the nodes' ``topic`` (a root name of the contract) is in the namespace;
+        /rosout and /parameter_events stay where every node has them."""
+        return topic if topic in ("/rosout", "/parameter_events") else self.ns + topic
 
     def _recorder(self, topic: str):
         rows, last, count, rec = self.raw[topic], self.last, self.count, self.recorder
@@ -140,14 +156,15 @@ class Monitor:
 
     def graph_ready(self) -> bool:
         n = self.node
-        names = set(n.get_node_names())
+        names = set(n.get_node_names_and_namespaces())
         mine = lambda topic: int(topic in self.watched)  # noqa: E731
-        return (contract.SIM_NODE in names and contract.CONTROLLER_NODE in names
-                and n.count_subscribers(contract.JOINT_STATES) >= 1 + mine(
+        ns = self.ns or "/"
+        cmd = self.command_topic
+        return ((contract.SIM_NODE, ns) in names and (contract.CONTROLLER_NODE, ns) in names
+                and n.count_subscribers(self.name(contract.JOINT_STATES)) >= 1 + mine(
                     contract.JOINT_STATES)
-                and n.count_publishers(contract.EFFORT_COMMANDS) >= 1
-                and n.count_subscribers(contract.EFFORT_COMMANDS) >= 1 + mine(
-                    contract.EFFORT_COMMANDS))
+                and n.count_publishers(cmd) >= 1
+                and n.count_subscribers(cmd) >= 1 + mine(contract.EFFORT_COMMANDS))
 
     def data_flows(self) -> bool:
         """Every per-step topic the monitor watches has reached it at least once."""
@@ -157,7 +174,7 @@ class Monitor:
         """Call the simulator's ~/start service."""
         from std_srvs.srv import Trigger
 
-        client = self.node.create_client(Trigger, f"/{contract.SIM_NODE}/start")
+        client = self.node.create_client(Trigger, f"{self.ns}/{contract.SIM_NODE}/start")
         # The handshake traffic (the state at t = 0, re-sent until the run starts, and its
         # answers) stays in the recording; readers merge messages by stamp.
         try:
@@ -181,7 +198,8 @@ class Monitor:
         some had not within ``timeout`` wall seconds."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            if all(self.last_stamp_ns(t) >= t_end_ns for t in STEP_TOPICS):
+            if all(self.last_stamp_ns(t) >= t_end_ns for t in STEP_TOPICS
+                   if t in self.watched):
                 return True
             self.spin(0.02)
         return False
@@ -223,7 +241,8 @@ class Monitor:
 
     def series(self) -> dict:
         """The run's arrays from what was kept in memory (see :func:`series_from_messages`)."""
-        return series_from_messages({t: self.messages(t) for t in STEP_TOPICS},
+        return series_from_messages({t: self.messages(t) for t in STEP_TOPICS
+                                     if t in self.watched},
                                     self.diagnostics)
 
     def close(self) -> None:

@@ -164,11 +164,42 @@ def _set(cfg: dict, node: str, name: str, value) -> None:
                        f"{later!r}, after {key!r}, sets it too and the node would take that")
 
 
+def check_namespace(namespace: str | None) -> str:
+    """``namespace`` as a node takes it ("" for none, else "/a" or "/a/b"); RunError for a
+    name ROS would refuse."""
+    name = (namespace or "").strip("/")
+    if name and not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*", name):
+        raise RunError(f"namespace {namespace!r}: letters, digits and '_' in names "
+                       "separated by '/', each starting with a letter or '_'")
+    return f"/{name}" if name else ""
+
+
+def in_namespace(cfg: dict, namespace: str) -> dict:
+    """The params file for the nodes in ``namespace``: every section that names a node
+    (``ric_sim``, ``/ric_sim``, ``ns: {ric_sim: ...}``) moved under it; wildcard sections
+    (``/**``) stay, they match there too."""
+    if not namespace:
+        return cfg
+    return {k if "*" in str(k) else f"{namespace}/{str(k).lstrip('/')}": v
+            for k, v in cfg.items()}
+
+
+def namespace_args(namespace: str) -> list[str]:
+    """ROS arguments that put a node in ``namespace``: every topic of the contract is
+    relative and moves with it; /clock is absolute in rclpy's time source, so it is
+    remapped to the simulator's namespaced clock."""
+    if not namespace:
+        return []
+    return ["-r", f"__ns:={namespace}", "-r", f"/clock:={namespace}/clock"]
+
+
 class _Processes:
     """The node processes of one run."""
 
-    def __init__(self, out: Path, env: dict, params_file: Path) -> None:
+    def __init__(self, out: Path, env: dict, params_file: Path,
+                 ros_args: list[str] | None = None) -> None:
         self.out, self.env, self.params_file = out, env, params_file
+        self.ros_args = list(ros_args or [])
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
 
@@ -182,7 +213,7 @@ class _Processes:
             # through /rosout, in the recording.
             self.procs[node] = subprocess.Popen(
                 [sys.executable, "-m", node, "--ros-args", "--params-file",
-                 str(self.params_file), "--disable-external-lib-logs"],
+                 str(self.params_file), *self.ros_args, "--disable-external-lib-logs"],
                 env=self.env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                 start_new_session=True)
 
@@ -247,12 +278,15 @@ class System:
 
     def __init__(self, cfg: dict, out: str | Path, domain_id: int | None = None,
                  ready_timeout: float = READY_TIMEOUT_S, record: dict | None = None,
-                 keep: bool = True, monitor_topics=None, low_latency: bool = True) -> None:
+                 keep: bool = True, monitor_topics=None, low_latency: bool = True,
+                 namespace: str = "") -> None:
         """``record``: write every topic to ``out/run.mcap`` with this metadata (None: no
         recording); ``keep``: also keep every message in memory (``monitor.raw``);
         ``monitor_topics``: what the monitor subscribes to (default: everything recorded);
         ``low_latency``: keep the CPUs out of deep idle states while the system runs
-        (:mod:`ric_bringup.lowlatency`; ``self.low_latency.active`` says if it took)."""
+        (:mod:`ric_bringup.lowlatency`; ``self.low_latency.active`` says if it took);
+        ``namespace``: both nodes in it (``--ros-args -r __ns:=...``), watched there."""
+        import ric_msgs_py as contract
         from .lowlatency import LowLatencyIdle
 
         self.low_latency = LowLatencyIdle(low_latency)
@@ -262,8 +296,13 @@ class System:
         self.recording = Path(out) / "run.mcap" if record is not None else None
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
+        self.namespace = check_namespace(namespace)
+        ctl = node_params(cfg, contract.CONTROLLER_NODE)
+        self.command_topic = (ctl.get("command_topic", contract.FORWARD_COMMANDS)
+                              if ctl.get("command_interface") == "forward_effort" else None)
         self.params_file = self.out / "params.yaml"
-        self.params_file.write_text(yaml.safe_dump(cfg, sort_keys=False))
+        self.params_file.write_text(yaml.safe_dump(in_namespace(cfg, self.namespace),
+                                                   sort_keys=False))
         self._domain = domain_id
         self.ready_timeout = ready_timeout
         self.exit_codes: dict[str, int] = {}
@@ -275,14 +314,16 @@ class System:
         self.reservation = reserve_domain(self._domain)
         self.domain_id = self.reservation.domain_id
         self.env = ros_environment(self.domain_id)
-        self.procs = _Processes(self.out, self.env, self.params_file)
+        self.procs = _Processes(self.out, self.env, self.params_file,
+                                namespace_args(self.namespace))
         self.signals = _SignalCatcher()
         self.low_latency.__enter__()
         self.low_latency_held = self.low_latency.active
         try:
             recorder = (McapRecorder(self.recording, {**self.record, "params": self.cfg})
                         if self.recording is not None else None)
-            self.monitor = Monitor(self.domain_id, recorder, self.keep, self.monitor_topics)
+            self.monitor = Monitor(self.domain_id, recorder, self.keep, self.monitor_topics,
+                                   self.namespace, self.command_topic)
             for node in NODES:
                 self.procs.start(node)
             self._wait_ready()
@@ -377,7 +418,10 @@ def run_health(m: dict, diagnostics: dict, limits: dict) -> tuple[dict, list[str
         "missed_deadlines": diag(contract.SIM_NODE, "missed_deadlines"),
         "watchdog_steps": diag(contract.SIM_NODE, "watchdog_steps"),
         "skipped_states": diag(contract.CONTROLLER_NODE, "skipped_late_states"),
-        "answered_states": m["samples"].get("commands", 0),
+        # forward_effort commands carry no stamp and are not recorded: the simulator's
+        # count of states answered (each timed by its first command) stands for them
+        "answered_states": (m["samples"].get("commands", 0)
+                            or diag(contract.SIM_NODE, "latency_samples")),
         "rejected_inputs": m["rejected_inputs"],
         "non_finite_torques": diag(contract.CONTROLLER_NODE, "non_finite_torques"),
     }
@@ -423,7 +467,8 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         duration: float | None = None, out: str | Path | None = None,
         params: dict | None = None, domain_id: int | None = None, progress=None,
         ready_timeout: float = READY_TIMEOUT_S, on_ready=None,
-        low_latency: bool = True, limits: dict | None = None) -> dict:
+        low_latency: bool = True, limits: dict | None = None,
+        namespace: str = "") -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
     Args:
@@ -441,6 +486,8 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         limits: health limits in place of :data:`HEALTH_LIMITS`' defaults ({limit:
             value}); ``metrics["healthy"]`` is False, and ``metrics["health_problems"]``
             names each, when the run breaks one.
+        namespace: run both nodes in this ROS namespace ("/left": /left/joint_states,
+            /left/ric_controller/...), so that several systems share a domain.
     Raises:
         NodeCrashed: a node exited during the run (the other one is stopped first).
         Interrupted: SIGINT/SIGTERM arrived (the nodes are stopped first).
@@ -458,7 +505,7 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     record = {"duration_s": float(duration), "mode": mode,
               "sim_mode": "lockstep" if lockstep else "realtime"}
     system = System(cfg, out, domain_id, ready_timeout, record=record, keep=False,
-                    low_latency=low_latency)
+                    low_latency=low_latency, namespace=namespace)
     with system:
         if on_ready is not None:
             on_ready(system)

@@ -1,0 +1,69 @@
+"""End to end over the ros2_control command interface: `ric run --realtime` with both
+nodes on command_interface forward_effort (std_msgs/Float64MultiArray on
+/effort_controller/commands, no stamps) runs the paper's experiment and reaches the
+paper's joint excursions.
+
+Tolerance, and why: the lockstep run is deterministic (0.62, 64.47, 67.93, 0.52 deg);
+realtime is not: the simulator applies the newest command on each tick (one period of
+delay, as a real drive), and on a loaded machine misses some deadlines and the
+controller skips some states. Measured here at 500 Hz with the machine holding the rate,
+the excursions matched the lockstep ones to 0.01 deg. The bounds are those that tell RIC
+from the other two laws, not the noise of one machine: joints 1 and 4 (weight 50) below
+2 deg as in test_e2e (the dynamically consistent law moves them 12.9 and 5.0 deg, the
+conventional one 27.8 and 20.3), joints 2 and 3 within 3 deg of the paper's (the
+consistent law is 27 and 19 deg away). The run's health is the machine's say (exit 0 or
+3); the physics is asserted, not the health.
+"""
+
+import json
+
+import pytest
+import yaml
+from conftest import CONFIG
+from test_run_health import RicRun
+
+from ric_bringup.orchestrator import node_cpus
+
+RATE_HZ = 500.0  # a rate this 2-core machine holds in realtime while other tests run
+PAPER_DEG = {"joint1": 0.62, "joint2": 64.47, "joint3": 67.93, "joint4": 0.52}
+
+
+def forward_config(tmp_path):
+    cfg = yaml.safe_load((CONFIG / "crank_task.yaml").read_text())
+    sim, ctl = cfg["ric_sim"]["ros__parameters"], cfg["ric_controller"]["ros__parameters"]
+    # an effort controller's own joint order, not the URDF's: the simulator stands for
+    # that controller (its joints parameter), the controller sends in its order
+    order = ["joint4", "joint3", "joint2", "joint1"]
+    sim.update(rate_hz=RATE_HZ, command_interface="forward_effort", command_joints=order)
+    ctl.update(command_interface="forward_effort", command_joints=list(order))  # no alias
+    for node, values in node_cpus().items():  # a CPU of its own for each node
+        cfg[node]["ros__parameters"].update(values)
+    path = tmp_path / "forward.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def test_realtime_run_over_forward_effort_reaches_the_papers_excursions(tmp_path):
+    r = RicRun(tmp_path, "--realtime", "--config", str(forward_config(tmp_path)))
+    try:
+        code, out, err = r.finish(timeout=180)
+    finally:
+        r.kill()
+    assert code in (0, 3), (code, out, err)  # completed, healthy or not
+    m = r.metrics()
+    params = yaml.safe_load((r.out / "params.yaml").read_text())
+    assert params["ric_controller"]["ros__parameters"]["command_interface"] == \
+        "forward_effort"
+    assert "commands" not in m["samples"]  # nothing went on /effort_commands
+    assert m["health"]["signals"]["answered_state_share"] > 0.5, m["health"]
+    assert m["crank_angle_final_deg"] == pytest.approx(360.0, abs=1.0)
+    exc = m["joint_excursion_deg"]
+    assert exc["joint1"] < 2.0 and exc["joint4"] < 2.0, exc
+    for j in ("joint2", "joint3"):
+        assert exc[j] == pytest.approx(PAPER_DEG[j], abs=3.0), exc
+    # latency by the newest state published before each command: measured, finite
+    lat = m["control_latency_us"]
+    assert lat["n"] > 0.5 * m["steps"] and 0 < lat["p50"] <= lat["p99"], lat
+    print(json.dumps({"excursions_deg": exc, "latency_us": lat,
+                      "realtime_factor": m["realtime_factor"],
+                      "missed_deadlines": m["missed_deadlines"]}))
