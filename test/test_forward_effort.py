@@ -107,17 +107,18 @@ def broadcaster_state(q, dq):
 
 
 def test_controller_sends_forward_commands_in_command_joints_order(ros_context):
+    # no rate limit: the first torque is the law's, different on every joint
     h = ControllerProbe(ros_context, command_interface="forward_effort",
-                        command_joints=COMMAND_JOINTS)
+                        command_joints=COMMAND_JOINTS, max_torque_step=0.0)
     try:
         assert h.ctl.get_parameter("command_joints").value == COMMAND_JOINTS
-        q = Q0 + np.array([0.05, -0.03, 0.02, 0.04])  # off the target: a torque on each
-        dq = np.array([0.1, -0.2, 0.3, -0.1])
+        q = Q0 + np.array([0.004, -0.002, 0.003, 0.001])  # off the target: a torque on each
+        dq = np.array([0.01, -0.02, 0.03, -0.01])
         h.state(0, *broadcaster_state(q, dq))
         assert h.spin_until(lambda: len(h.commands) == 1)
         sent = np.array(h.commands[0].data)
         tau = h.ctl._last_tau  # the arm's torques, URDF order
-        assert np.all(np.abs(tau) > 1e-6), tau
+        assert len(set(np.round(tau, 6))) == 4, tau  # so that an order shows
         assert sent.tolist() == [tau[ARM.index(j)] for j in COMMAND_JOINTS]
         assert h.ctl.rejected.total() == 0, dict(h.ctl.rejected)
         # a state without a controlled joint: refused, counted, nothing sent
