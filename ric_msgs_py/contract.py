@@ -32,7 +32,9 @@ __all__ = [
     "command_order", "COMMAND_INTERFACES", "FORWARD_COMMANDS", "relative",
 ]
 
-# Topics (absolute names, so a node's namespace never changes the contract).
+# Topics, as tools see them in the root namespace. The nodes create them relative
+# (:func:`relative`), so ``--ros-args -r __ns:=/left`` moves a node set to
+# /left/joint_states, /left/ric_controller/... (``ric run --namespace left``).
 CLOCK = "/clock"
 JOINT_STATES = "/joint_states"
 WRENCH = "/ft_sensor/wrench"
