@@ -106,7 +106,8 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
         ParamSpec("trajectory.turns", 1.0, "Turns per trajectory (negative: clockwise); used "
                   "from the next turn on.", -100.0, 100.0),
         ParamSpec("trajectory.start_s", 0.0, "Simulation time at which the first turn "
-                  "starts [s].", 0.0, 1e6, read_only=True),
+                  "starts [s]; with use_sim_time false (a driver's clock), the time after "
+                  "the first state.", 0.0, 1e6, read_only=True),
         ParamSpec("force_filter_tau_s", 0.05, "Time constant of the first-order low-pass on "
                   "the measured force [s] (0: unfiltered; docs/paper.md explains why an "
                   "unfiltered force destabilises this loop).", 0.0, 10.0),
@@ -134,9 +135,9 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
         ParamSpec("input_timeout_s", 0.1, "Wall-clock time without a valid state after which "
                   "the controller reports a stale state in /diagnostics [s].", 1e-3, 60.0),
         ParamSpec("max_state_lag_s", 0.001, "A state older than the newest simulation time "
-                  "on /clock by more than this is skipped, not answered: in realtime a "
-                  "controller that fell behind catches up instead of answering old states "
-                  "[s].", 0.0, 10.0),
+                  "on /clock (with use_sim_time false: than the newest state) by more than "
+                  "this is skipped, not answered: in realtime a controller that fell behind "
+                  "catches up instead of answering old states [s].", 0.0, 10.0),
         ParamSpec("command_interface", "joint_state", "How torques go out: joint_state "
                   "(sensor_msgs/JointState on /effort_commands, stamped with the state it "
                   "answers, matched by name: the simulator's contract) or forward_effort "
@@ -233,6 +234,7 @@ class ControllerNode(Node):
         self.trajectory = self._new_trajectory(self.phi_initial,
                                                self.params["trajectory.start_s"])
         self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
+        self._driver_clock = not self.get_parameter("use_sim_time").value
         # Held by the control path while it works, and by every executor callback.
         self.lock = threading.RLock()
         # Validation reads only; applying takes the lock for the swap alone.
@@ -497,7 +499,9 @@ class ControllerNode(Node):
         except contract.ContractError as exc:
             self.rejected.add(f"state_{exc.kind}", str(exc))
             return False
-        now = self._sim_time_ns()
+        # On a driver's clock (use_sim_time false) the states' stamps are the only time:
+        # this node's own clock may be another machine's, or another epoch.
+        now = (self._newest_state_ns or 0) if self._driver_clock else self._sim_time_ns()
         known = max(now, self._newest_state_ns or 0)
         if known > 0 and stamp > known + FUTURE_TOLERANCE_NS:
             self.rejected.add("state_future_stamp", f"stamp {stamp * 1e-9:.3f} s is ahead of the "
@@ -521,6 +525,10 @@ class ControllerNode(Node):
         elif stamp < now - self._max_lag_ns:
             self.skipped_late_states += 1
             return False
+        if self._driver_clock and self._last_t_ns is None and self._pending_state is None:
+            # the first state (of the run, or after a reset) is the trajectory's origin
+            self.trajectory = self._new_trajectory(
+                self.phi_initial, stamp * 1e-9 + self.params["trajectory.start_s"])
         # A state the simulator re-sends (same stamp) is answered again: with dt = 0 the
         # step is the same computation and changes no state of the controller.
         # A state still waiting for its wrench is superseded by a newer one (counted, in

@@ -208,3 +208,29 @@ def test_sim_refuses_forward_effort_in_lockstep(ros_context):
     with pytest.raises(ParameterConfigError, match="command_interface.*realtime"):
         SimNode(context=ros_context, parameter_overrides=[
             Parameter("command_interface", value="forward_effort")])
+
+
+# -- a driver's clock ----------------------------------------------------------------------
+def test_on_a_drivers_clock_the_states_stamps_are_the_time(ros_context):
+    """use_sim_time false and no /clock: states stamped by a driver's clock, here one of
+    another epoch than this machine's, are all answered, and the turn starts at the first
+    of them (not at t = 0 of that clock, long past)."""
+    h = ControllerProbe(ros_context, use_sim_time=False, command_interface="forward_effort")
+    try:
+        t0 = 1_000_000_000 * 1_000_000_000 // 7  # about 4.5 years after the epoch
+        task = []
+        h.probe.create_subscription(JointState, contract.CONTROLLER_TOPICS["task_state"],
+                                    task.append, contract.RECORD_QOS)
+        h.spin_until(lambda: h.ctl.pub_task.get_subscription_count() > 0)
+        for k in range(5):
+            h.state(t0 + k * 1_000_000, *broadcaster_state(Q0, np.zeros(4)))
+            assert h.spin_until(lambda: len(h.commands) == k + 1), dict(h.ctl.rejected)
+        assert h.ctl.skipped_late_states == 0 and h.ctl.rejected.total() == 0
+        assert h.ctl.trajectory.t_start == pytest.approx(t0 * 1e-9)
+        phi_d = task[-1].position[2]  # (phi, r, phi_d, ...): at the start of the turn
+        assert phi_d == pytest.approx(h.ctl.phi_initial, abs=1e-6)
+        # a state far ahead of the newest one is still refused
+        h.state(t0 + 10 * 1_000_000_000, *broadcaster_state(Q0, np.zeros(4)))
+        assert h.spin_until(lambda: h.ctl.rejected["state_future_stamp"] == 1)
+    finally:
+        h.close()
