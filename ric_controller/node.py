@@ -189,11 +189,13 @@ class ControllerNode(Node):
     """RIC controller node (see module docstring)."""
 
     def __init__(self, **node_kwargs) -> None:
-        overrides = node_kwargs.pop("parameter_overrides", None) or []
-        if not any(p.name == "use_sim_time" for p in overrides):
-            overrides = [*overrides, Parameter("use_sim_time", value=True)]
-        super().__init__(contract.CONTROLLER_NODE, parameter_overrides=overrides,
-                         **node_kwargs)
+        super().__init__(contract.CONTROLLER_NODE, **node_kwargs)
+        # Simulation time unless the params file, the command line or the constructor
+        # says otherwise (an override passed to Node would win over the params file, and
+        # its use_sim_time: false for a real driver would be ignored). _parameter_overrides
+        # is where rclpy keeps what all of them gave.
+        if "use_sim_time" not in self._parameter_overrides:
+            self.set_parameters([Parameter("use_sim_time", value=True)])
         shared = declare(self, shared_params())
         from ric_sim.node import package_urdf
 
