@@ -3,8 +3,12 @@
 Subscribes /joint_states and /ft_sensor/wrench; for every state (paired with the wrench
 of the same stamp when it comes) computes one torque with :func:`compute_torque` and
 publishes /effort_commands stamped with the state it answers. Publishes what it computed
-on /ric_controller/* and /diagnostics at 1 Hz (wall clock). Runs on simulation time: the
-state's stamp is the time of the law and of the trajectory.
+on /ric_controller/* and /diagnostics at 1 Hz (wall clock). With ``command_interface:
+forward_effort`` the torques go out as a ros2_control JointGroupEffortController takes them
+instead (std_msgs/Float64MultiArray on ``command_topic``, in ``command_joints`` order). The
+state's stamp is the time of the law and of the trajectory: simulation time by default;
+with use_sim_time false, a driver's clock, checked against the newest state only. Every
+topic name is relative, so the node's namespace moves them.
 
 Parameters come from a ROS 2 params file and can be changed while running; every change is
 validated as a whole before anything changes, and accepted gain, weight, θ_d and mode

@@ -18,6 +18,13 @@ Modes:
               a tick that starts more than a fifth of a period late is a late tick (the
               schedule starts again from it, so the controller always has a whole period).
 
+Commands: ``command_interface: joint_state`` (above) or ``forward_effort``, as a ros2_control
+JointGroupEffortController takes them (std_msgs/Float64MultiArray on ``command_topic``, in
+the order of ``command_joints``; realtime only): a message of the wrong size or with a
+non-finite value is dropped and counted, and zero torque is applied once no command came
+for ``command_timeout_s`` (wall clock) instead of the ``watchdog_s`` rule. Every topic name
+is relative, so the node's namespace moves them; ``publish_clock: false`` leaves /clock out.
+
 Threads: the control path (commands in, stepping, states out) runs in the process's main
 thread on its own wait set (:class:`~ric_msgs_py.process.ControlInputs`); parameters,
 services and the diagnostics timer are served by an executor in a second thread, under
