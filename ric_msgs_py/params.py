@@ -272,10 +272,11 @@ def fill_defaults(node, specs, values: dict, defaults: dict) -> dict:
         if not spec.computed:
             continue
         if not values[spec.name]:
+            given = defaults[spec.name]
             if spec.kind == "str[]":
-                kind, value = Parameter.Type.STRING_ARRAY, [str(v) for v in defaults[spec.name]]
+                kind, value = Parameter.Type.STRING_ARRAY, [str(v) for v in given]
             else:
-                kind, value = Parameter.Type.DOUBLE_ARRAY, [float(v) for v in defaults[spec.name]]
+                kind, value = Parameter.Type.DOUBLE_ARRAY, [float(v) for v in given]
             result = node.set_parameters([Parameter(spec.name, kind, value)])[0]
             if not result.successful:
                 raise ParameterConfigError(spec.name, result.reason)

@@ -224,7 +224,7 @@ def test_on_a_drivers_clock_the_states_stamps_are_the_time(ros_context):
         h.spin_until(lambda: h.ctl.pub_task.get_subscription_count() > 0)
         for k in range(5):
             h.state(t0 + k * 1_000_000, *broadcaster_state(Q0, np.zeros(4)))
-            assert h.spin_until(lambda: len(h.commands) == k + 1), dict(h.ctl.rejected)
+            assert h.spin_until(lambda k=k: len(h.commands) == k + 1), dict(h.ctl.rejected)
         assert h.ctl.skipped_late_states == 0 and h.ctl.rejected.total() == 0
         assert h.ctl.trajectory.t_start == pytest.approx(t0 * 1e-9)
         phi_d = task[-1].position[2]  # (phi, r, phi_d, ...): at the start of the turn
