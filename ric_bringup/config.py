@@ -120,6 +120,35 @@ def _set(cfg: dict, node: str, name: str, value) -> None:
                        f"{later!r}, after {key!r}, sets it too and the node would take that")
 
 
+def check_namespace(namespace: str | None) -> str:
+    """``namespace`` as a node takes it ("" for none, else "/a" or "/a/b"); RunError for a
+    name ROS would refuse."""
+    name = (namespace or "").strip("/")
+    if name and not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*", name):
+        raise RunError(f"namespace {namespace!r}: letters, digits and '_' in names "
+                       "separated by '/', each starting with a letter or '_'")
+    return f"/{name}" if name else ""
+
+
+def in_namespace(cfg: dict, namespace: str) -> dict:
+    """The params file for the nodes in ``namespace``: every section that names a node
+    (``ric_sim``, ``/ric_sim``, ``ns: {ric_sim: ...}``) moved under it; wildcard sections
+    (``/**``) stay, they match there too."""
+    if not namespace:
+        return cfg
+    return {k if "*" in str(k) else f"{namespace}/{str(k).lstrip('/')}": v
+            for k, v in cfg.items()}
+
+
+def namespace_args(namespace: str) -> list[str]:
+    """ROS arguments that put a node in ``namespace``: every topic of the contract is
+    relative and moves with it; /clock is absolute in rclpy's time source, so it is
+    remapped to the simulator's namespaced clock."""
+    if not namespace:
+        return []
+    return ["-r", f"__ns:={namespace}", "-r", f"/clock:={namespace}/clock"]
+
+
 def prepare_config(config: str | Path | None = None, mode: str | None = None,
                    lockstep: bool = True, params: dict | None = None) -> dict:
     """The params-file contents of a run: ``config`` with mode, simulation mode and

@@ -25,7 +25,8 @@ from pathlib import Path
 import yaml
 
 from .bag import bag_file
-from .config import _set, load_config, node_params, prepare_config  # noqa: F401 (API)
+from .config import (_set, check_namespace, in_namespace, load_config,  # noqa: F401 (API)
+                     namespace_args, node_params, prepare_config)
 from .errors import Interrupted, NodeCrashed, RunError  # noqa: F401 (API)
 from .metrics import metrics_from_recording
 from .rosenv import reserve_domain, ros_environment
@@ -39,8 +40,10 @@ READY_TIMEOUT_S = 60.0
 class _Processes:
     """The node processes of one run."""
 
-    def __init__(self, out: Path, env: dict, params_file: Path) -> None:
+    def __init__(self, out: Path, env: dict, params_file: Path,
+                 ros_args: list[str] | None = None) -> None:
         self.out, self.env, self.params_file = out, env, params_file
+        self.ros_args = list(ros_args or [])
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
 
@@ -56,8 +59,9 @@ class _Processes:
 
             self.procs[node] = subprocess.Popen(
                 [sys.executable, "-m", node, "--ros-args", "--params-file",
-                 str(self.params_file), "--disable-external-lib-logs"],
-                env={**self.env, PARENT_ENV: str(os.getpid())}, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                 str(self.params_file), *self.ros_args, "--disable-external-lib-logs"],
+                env={**self.env, PARENT_ENV: str(os.getpid())}, stdout=f,
+                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                 start_new_session=True)
 
     def exited(self) -> list[tuple[str, int]]:
@@ -107,13 +111,17 @@ class System:
     def __init__(self, cfg: dict, out: str | Path, domain_id: int | None = None,
                  ready_timeout: float = READY_TIMEOUT_S, record: dict | None = None,
                  keep: bool = True, monitor_topics=None, low_latency: bool = True,
-                 foxglove: tuple[str, int] | None = None) -> None:
+                 foxglove: tuple[str, int] | None = None, namespace: str = "") -> None:
         """``record``: write every topic, and the transforms of the arm and the crank, into
         ``out`` as a rosbag2 bag with this metadata (None: no recording); ``foxglove``:
-        (host, port) of a live Foxglove server fed with the same (None: none); ``keep``: also keep every message in memory (``monitor.raw``);
+        (host, port) of a live Foxglove server fed with the same (None: none);
+        ``namespace``: the nodes' ROS namespace ("" for none); ``keep``: also keep every
+        message in memory (``monitor.raw``);
         ``monitor_topics``: what the monitor subscribes to (default: everything recorded);
         ``low_latency``: keep the CPUs out of deep idle states while the system runs
-        (:mod:`ric_bringup.lowlatency`; ``self.low_latency.active`` says if it took)."""
+        (:mod:`ric_bringup.lowlatency`; ``self.low_latency.active`` says if it took);
+        ``namespace``: both nodes in it (``--ros-args -r __ns:=...``), watched there."""
+        import ric_msgs_py as contract
         from .lowlatency import LowLatencyIdle
 
         self.low_latency = LowLatencyIdle(low_latency)
@@ -126,8 +134,13 @@ class System:
         self.view = None
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
+        self.namespace = check_namespace(namespace)
+        ctl = node_params(cfg, contract.CONTROLLER_NODE)
+        self.command_topic = (ctl.get("command_topic", contract.FORWARD_COMMANDS)
+                              if ctl.get("command_interface") == "forward_effort" else None)
         self.params_file = self.out / "params.yaml"
-        self.params_file.write_text(yaml.safe_dump(cfg, sort_keys=False))
+        self.params_file.write_text(yaml.safe_dump(in_namespace(cfg, self.namespace),
+                                                   sort_keys=False))
         self._domain = domain_id
         self.ready_timeout = ready_timeout
         self.exit_codes: dict[str, int] = {}
@@ -138,13 +151,15 @@ class System:
         self.reservation = reserve_domain(self._domain)
         self.domain_id = self.reservation.domain_id
         self.env = ros_environment(self.domain_id)
-        self.procs = _Processes(self.out, self.env, self.params_file)
+        self.procs = _Processes(self.out, self.env, self.params_file,
+                                namespace_args(self.namespace))
         self.signals = _SignalCatcher()
         self.low_latency.__enter__()
         self.low_latency_held = self.low_latency.active
         try:
             recorder = self._recorder()
-            self.monitor = Monitor(self.domain_id, recorder, self.keep, self.monitor_topics)
+            self.monitor = Monitor(self.domain_id, recorder, self.keep, self.monitor_topics,
+                                   self.namespace, self.command_topic)
             for node in NODES:
                 self.procs.start(node)
             self._wait_ready()
@@ -257,7 +272,10 @@ def run_health(m: dict, diagnostics: dict, limits: dict) -> tuple[dict, list[str
         "missed_deadlines": diag(contract.SIM_NODE, "missed_deadlines"),
         "watchdog_steps": diag(contract.SIM_NODE, "watchdog_steps"),
         "skipped_states": diag(contract.CONTROLLER_NODE, "skipped_late_states"),
-        "answered_states": m["samples"].get("commands", 0),
+        # forward_effort commands carry no stamp and are not recorded: the simulator's
+        # count of states answered (each timed by its first command) stands for them
+        "answered_states": (m["samples"].get("commands", 0)
+                            or diag(contract.SIM_NODE, "latency_samples")),
         "rejected_inputs": m["rejected_inputs"],
         "non_finite_torques": diag(contract.CONTROLLER_NODE, "non_finite_torques"),
     }
@@ -304,7 +322,7 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         params: dict | None = None, domain_id: int | None = None, progress=None,
         ready_timeout: float = READY_TIMEOUT_S, on_ready=None,
         low_latency: bool = True, limits: dict | None = None,
-        foxglove: tuple[str, int] | None = None) -> dict:
+        foxglove: tuple[str, int] | None = None, namespace: str = "") -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
     Args:
@@ -324,6 +342,8 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
             names each, when the run breaks one.
         foxglove: (host, port) to serve the running system to the Foxglove app on
             (:mod:`ric_bringup.foxglove_view`); None: no live view.
+        namespace: run both nodes in this ROS namespace ("/left": /left/joint_states,
+            /left/ric_controller/...), so that several systems share a domain.
     Raises:
         NodeCrashed: a node exited during the run (the other one is stopped first).
         Interrupted: SIGINT/SIGTERM arrived (the nodes are stopped first).
@@ -341,7 +361,7 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     record = {"duration_s": float(duration), "mode": mode,
               "sim_mode": "lockstep" if lockstep else "realtime"}
     system = System(cfg, out, domain_id, ready_timeout, record=record, keep=False,
-                    low_latency=low_latency, foxglove=foxglove)
+                    low_latency=low_latency, foxglove=foxglove, namespace=namespace)
     with system:
         if on_ready is not None:
             on_ready(system)

@@ -3,8 +3,12 @@
 Subscribes /joint_states and /ft_sensor/wrench; for every state (paired with the wrench
 of the same stamp when it comes) computes one torque with :func:`compute_torque` and
 publishes /effort_commands stamped with the state it answers. Publishes what it computed
-on /ric_controller/* and /diagnostics at 1 Hz (wall clock). Runs on simulation time: the
-state's stamp is the time of the law and of the trajectory.
+on /ric_controller/* and /diagnostics at 1 Hz (wall clock). With ``command_interface:
+forward_effort`` the torques go out as a ros2_control JointGroupEffortController takes them
+instead (std_msgs/Float64MultiArray on ``command_topic``, in ``command_joints`` order). The
+state's stamp is the time of the law and of the trajectory: simulation time by default;
+with use_sim_time false, a driver's clock, checked against the newest state only. Every
+topic name is relative, so the node's namespace moves them.
 
 Parameters come from a ROS 2 params file and can be changed while running; every change is
 validated as a whole before anything changes, and accepted gain, weight, θ_d and mode
@@ -34,7 +38,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, UInt32
+from std_msgs.msg import Float64, Float64MultiArray, UInt32
 from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
@@ -107,7 +111,8 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
         ParamSpec("trajectory.turns", 1.0, "Turns per trajectory (negative: clockwise); used "
                   "from the next turn on.", -100.0, 100.0),
         ParamSpec("trajectory.start_s", 0.0, "Simulation time at which the first turn "
-                  "starts [s].", 0.0, 1e6, read_only=True),
+                  "starts [s]; with use_sim_time false (a driver's clock), the time after "
+                  "the first state.", 0.0, 1e6, read_only=True),
         ParamSpec("force_filter_tau_s", 0.05, "Time constant of the first-order low-pass on "
                   "the measured force [s] (0: unfiltered; docs/paper.md explains why an "
                   "unfiltered force destabilises this loop).", 0.0, 10.0),
@@ -135,9 +140,23 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
         ParamSpec("input_timeout_s", 0.1, "Wall-clock time without a valid state after which "
                   "the controller reports a stale state in /diagnostics [s].", 1e-3, 60.0),
         ParamSpec("max_state_lag_s", 0.001, "A state older than the newest simulation time "
-                  "on /clock by more than this is skipped, not answered: in realtime a "
-                  "controller that fell behind catches up instead of answering old states "
-                  "[s].", 0.0, 10.0),
+                  "on /clock (with use_sim_time false: than the newest state) by more than "
+                  "this is skipped, not answered: in realtime a controller that fell behind "
+                  "catches up instead of answering old states [s].", 0.0, 10.0),
+        ParamSpec("command_interface", "joint_state", "How torques go out: joint_state "
+                  "(sensor_msgs/JointState on /effort_commands, stamped with the state it "
+                  "answers, matched by name: the simulator's contract) or forward_effort "
+                  "(std_msgs/Float64MultiArray on command_topic, one value per joint of "
+                  "command_joints in that order: a ros2_control "
+                  "effort_controllers/JointGroupEffortController).",
+                  choices=contract.COMMAND_INTERFACES, read_only=True),
+        ParamSpec("command_topic", contract.FORWARD_COMMANDS, "forward_effort: the topic "
+                  "of the effort controller's commands (/<controller name>/commands; a "
+                  "relative name moves with the node's namespace).", read_only=True),
+        ParamSpec("command_joints", [], "forward_effort: the joints of the effort "
+                  "controller, in its order (its joints parameter); each controlled joint "
+                  "exactly once.", allow_empty=True, read_only=True, strings=True,
+                  computed="the URDF's controlled joints, in their order"),
         ParamSpec("publish_internals", True, "Publish the computed quantities on "
                   "/ric_controller/* (task state, force, torque parts, compute time); a "
                   "topic nobody subscribes to is skipped."),
@@ -146,6 +165,20 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
 
 def format_errors(errors: list[tuple[str, str]]) -> str:
     return "; ".join(r if n == "gains" else f"{n}: {r}" for n, r in errors)
+
+
+class _ForwardEffortWriter:
+    """Serialized Float64MultiArray commands: the arm's torques in the effort controller's
+    joint order. A forward command carries no stamp, so ``write`` drops it; same call as
+    :class:`~ric_msgs_py.cdr.JointStateWriter`'s, so the control step does not tell them
+    apart."""
+
+    def __init__(self, order: np.ndarray) -> None:
+        self._order = order
+        self._writer = cdr.Float64ArrayWriter(len(order))
+
+    def write(self, stamp_ns: int, effort) -> bytes:
+        return self._writer.write(effort[self._order])
 
 
 @dataclass
@@ -161,11 +194,13 @@ class ControllerNode(Node):
     """RIC controller node (see module docstring)."""
 
     def __init__(self, **node_kwargs) -> None:
-        overrides = node_kwargs.pop("parameter_overrides", None) or []
-        if not any(p.name == "use_sim_time" for p in overrides):
-            overrides = [*overrides, Parameter("use_sim_time", value=True)]
-        super().__init__(contract.CONTROLLER_NODE, parameter_overrides=overrides,
-                         **node_kwargs)
+        super().__init__(contract.CONTROLLER_NODE, **node_kwargs)
+        # Simulation time unless the params file, the command line or the constructor
+        # says otherwise (an override passed to Node would win over the params file, and
+        # its use_sim_time: false for a real driver would be ignored). _parameter_overrides
+        # is where rclpy keeps what all of them gave.
+        if "use_sim_time" not in self._parameter_overrides:
+            self.set_parameters([Parameter("use_sim_time", value=True)])
         shared = declare(self, shared_params())
         from ric_sim.node import package_urdf
 
@@ -189,7 +224,12 @@ class ControllerNode(Node):
         self.radius = radius
         fill_defaults(self, [*shared_params(), *self.specs.values()], self.params, {
             "crank.centre": centre, "q_d_deg": shared["initial_joint_angles_deg"],
-            "torque_limits": self.model.effort_limits})
+            "torque_limits": self.model.effort_limits, "command_joints": self.arm_joints})
+        try:
+            command_order = contract.command_order(self.params["command_joints"],
+                                                   self.arm_joints)
+        except ValueError as exc:
+            raise ParameterConfigError("command_joints", str(exc)) from None
         self._x_previous = self._x_start()
         errors = self._check(self.params)
         if errors:
@@ -201,26 +241,37 @@ class ControllerNode(Node):
         self.trajectory = self._new_trajectory(self.phi_initial,
                                                self.params["trajectory.start_s"])
         self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
+        self._driver_clock = not self.get_parameter("use_sim_time").value
         # Held by the control path while it works, and by every executor callback.
         self.lock = threading.RLock()
         # Validation reads only; applying takes the lock for the swap alone.
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
-        self.pub_cmd = self.create_publisher(JointState, contract.EFFORT_COMMANDS,
-                                             contract.COMMAND_QOS)
+        if self.params["command_interface"] == "forward_effort":
+            self.pub_cmd = self.create_publisher(Float64MultiArray,
+                                                 self.params["command_topic"],
+                                                 contract.COMMAND_QOS)
+        else:
+            self.pub_cmd = self.create_publisher(JointState,
+                                                 contract.relative(contract.EFFORT_COMMANDS),
+                                                 contract.COMMAND_QOS)
         t = contract.CONTROLLER_TOPICS
         q = contract.STATE_PUB_QOS
-        self.pub_task = self.create_publisher(JointState, t["task_state"], q)
-        self.pub_force = self.create_publisher(WrenchStamped, t["force"], q)
-        self.pub_torques = self.create_publisher(JointState, t["torques"], q)
-        self.pub_compute = self.create_publisher(Float64, t["compute_time"], q)
+        rel = contract.relative  # every name relative: --ros-args -r __ns:=/left moves them
+        self.pub_task = self.create_publisher(JointState, rel(t["task_state"]), q)
+        self.pub_force = self.create_publisher(WrenchStamped, rel(t["force"]), q)
+        self.pub_torques = self.create_publisher(JointState, rel(t["torques"]), q)
+        self.pub_compute = self.create_publisher(Float64, rel(t["compute_time"]), q)
         self.pub_description = publish_robot_description(self, self.model.urdf_path)
-        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, rel(contract.DIAGNOSTICS), 10)
         self.inputs = ControlInputs(self, [
-            (JointState, contract.JOINT_STATES, contract.CONTROL_QOS),
-            (WrenchStamped, contract.WRENCH, contract.CONTROL_QOS),
-            (UInt32, contract.SIM_RESETS, contract.RESET_QOS)], raw=True)
+            (JointState, rel(contract.JOINT_STATES), contract.CONTROL_QOS),
+            (WrenchStamped, rel(contract.WRENCH), contract.CONTROL_QOS),
+            (UInt32, rel(contract.SIM_RESETS), contract.RESET_QOS)], raw=True)
+        # the simulator's announcements as this node's namespace puts them (its publisher
+        # is checked by name on that topic)
+        self._resets_topic = self.resolve_topic_name(rel(contract.SIM_RESETS))
         self.create_service(Trigger, "~/start_turn",
                             locked(self.lock, self._on_start_turn))
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -254,7 +305,10 @@ class ControllerNode(Node):
         self._rate_window = (time.monotonic(), 0)
         self.achieved_rate = 0.0
         self._part_names = [f"{part}.{j}" for part in TORQUE_PARTS for j in self.arm_joints]
-        self._cmd_writer = cdr.JointStateWriter(self.arm_joints, counts=(0, 0, m))
+        self._cmd_writer = (
+            _ForwardEffortWriter(command_order)
+            if self.params["command_interface"] == "forward_effort"
+            else cdr.JointStateWriter(self.arm_joints, counts=(0, 0, m)))
         self._report = DiagnosticsReport(f"{contract.CONTROLLER_NODE}: loop", "ric")
         self._window = Window()  # the reports' counts, for the rates of their level
         self.get_logger().info(
@@ -453,7 +507,9 @@ class ControllerNode(Node):
         except contract.ContractError as exc:
             self.rejected.add(f"state_{exc.kind}", str(exc))
             return False
-        now = self._sim_time_ns()
+        # On a driver's clock (use_sim_time false) the states' stamps are the only time:
+        # this node's own clock may be another machine's, or another epoch.
+        now = (self._newest_state_ns or 0) if self._driver_clock else self._sim_time_ns()
         known = max(now, self._newest_state_ns or 0)
         if known > 0 and stamp > known + FUTURE_TOLERANCE_NS:
             self.rejected.add("state_future_stamp", f"stamp {stamp * 1e-9:.3f} s is ahead of the "
@@ -477,6 +533,10 @@ class ControllerNode(Node):
         elif stamp < now - self._max_lag_ns:
             self.skipped_late_states += 1
             return False
+        if self._driver_clock and self._last_t_ns is None and self._pending_state is None:
+            # the first state (of the run, or after a reset) is the trajectory's origin
+            self.trajectory = self._new_trajectory(
+                self.phi_initial, stamp * 1e-9 + self.params["trajectory.start_s"])
         # A state the simulator re-sends (same stamp) is answered again: with dt = 0 the
         # step is the same computation and changes no state of the controller.
         # A state still waiting for its wrench is superseded by a newer one (counted, in
@@ -499,10 +559,10 @@ class ControllerNode(Node):
                 self.rejected.add(f"reset_{exc.kind}", str(exc))
                 continue
             nodes = [p.node_name for p in
-                     self.get_publishers_info_by_topic(contract.SIM_RESETS)]
+                     self.get_publishers_info_by_topic(self._resets_topic)]
             if nodes != [contract.SIM_NODE]:
                 self.rejected.add("reset_untrusted", f"reset {count} announced on "
-                                  f"{contract.SIM_RESETS}, published by {nodes}, not by "
+                                  f"{self._resets_topic}, published by {nodes}, not by "
                                   f"{contract.SIM_NODE} alone")
                 continue
             self.get_logger().info(f"the simulator announced reset {count}")

@@ -13,6 +13,8 @@ def publish_robot_description(node, urdf_path: str):
     transient local: later subscribers get it too); the publisher, to keep alive."""
     from std_msgs.msg import String
 
-    pub = node.create_publisher(String, contract.ROBOT_DESCRIPTION, contract.DESCRIPTION_QOS)
+    # relative: in a namespace (--ros-args -r __ns:=/left) it is /left/robot_description
+    pub = node.create_publisher(String, contract.relative(contract.ROBOT_DESCRIPTION),
+                                contract.DESCRIPTION_QOS)
     pub.publish(String(data=Path(urdf_path).read_text()))
     return pub
