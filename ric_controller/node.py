@@ -23,8 +23,6 @@ import math
 import threading
 import time
 from array import array
-from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -41,15 +39,13 @@ import ric_msgs_py as contract
 from ric_msgs_py import cdr
 from ric_msgs_py import diagnostics as diag
 from ric_msgs_py.diagnostics import WARN, DiagnosticsReport, Verdict, Window
-from ric_msgs_py.fastnp import all_true, any_true
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare, fill_defaults
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
-from .force_filter import FRAMES, ForceFilter
-from .law import MODES, ControlState, Gains, Target, compute_torque
+from .core import TORQUE_PARTS, ControllerCore, check_params, computed_defaults
+from .force_filter import FRAMES
+from .law import MODES
 from .model import RobotModel
-from .task import PolarTask
-from .trajectory import CrankTrajectory
 
 # A state stamped further ahead than this of both /clock and the newest state accepted
 # is refused (a fault or an attack). Both, because /clock comes at a lower rate than the
@@ -57,9 +53,6 @@ from .trajectory import CrankTrajectory
 # many steps; and a margin of a second, because a controller that stalled finds the next
 # state queued far ahead of the last one it took.
 FUTURE_TOLERANCE_NS = 1_000_000_000
-# Wrenches kept for pairing with states: a sensor at 4x the state rate over the steps of a
-# controller that fell behind.
-WRENCH_BUFFER = 64
 # Wall-clock time a state waits for the wrench of its own stamp, while the sensor stamps
 # its wrenches as the states (the simulator publishes a step's wrench just before its
 # state: it is in flight). Generous, so that a loaded machine does not change a lockstep
@@ -67,8 +60,6 @@ WRENCH_BUFFER = 64
 # the simulator's watchdog brakes meanwhile). A sensor on its own clock is never waited for.
 WRENCH_WAIT_S = 0.5
 COMPUTE_WINDOW = 1000  # compute times behind /diagnostics' percentiles: the last steps
-GAIN_PARAMS = ("M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight")
-TORQUE_PARTS = ("tau", "tau_effector", "tau_comp", "tau_joint")
 
 
 def shared_params():
@@ -143,21 +134,48 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
     )
 
 
+def model_from_params(p: dict) -> RobotModel:
+    """The controller's robot model from the shared parameters ``p``."""
+    from ric_sim.node import package_urdf
+
+    try:
+        return RobotModel(p["urdf_path"] or package_urdf(), "ee", friction=p["friction"])
+    except (ValueError, RuntimeError) as exc:
+        raise ParameterConfigError("urdf_path", str(exc)) from None
+
+
 def format_errors(errors: list[tuple[str, str]]) -> str:
     return "; ".join(r if n == "gains" else f"{n}: {r}" for n, r in errors)
 
 
-@dataclass
-class _Blend:
-    """A first-order transition from ``old`` gains/mode and ``old_q_d`` to the live target."""
-
-    old: Gains
-    old_q_d: np.ndarray
-    started_ns: int
+def _core_attribute(name: str, doc: str) -> property:
+    """The node's view of its core's ``name``."""
+    return property(lambda self: getattr(self.core, name),
+                    lambda self, value: setattr(self.core, name, value), doc=doc)
 
 
 class ControllerNode(Node):
-    """RIC controller node (see module docstring)."""
+    """RIC controller node (see module docstring). The per-step computation is its
+    :class:`~ric_controller.core.ControllerCore` (``self.core``); the attributes below are
+    the core's."""
+
+    params = _core_attribute("params", "every parameter value in use")
+    gains = _core_attribute("gains", "the live target gains")
+    q_d = _core_attribute("q_d", "the live target posture θ_d (m,) [rad]")
+    blend = _core_attribute("blend", "the blend after a parameter change, or None")
+    limits = _core_attribute("limits", "torque limits (m,) [Nm]")
+    trajectory = _core_attribute("trajectory", "the crank trajectory")
+    task = _core_attribute("task", "the polar task about the crank centre")
+    _wrenches = _core_attribute("wrenches", "wrenches kept for pairing")
+    _wrench_last_ns = _core_attribute("wrench_last_ns", "stamp of the last wrench")
+    _wrench_synced = _core_attribute("wrench_synced", "the last step had its own wrench")
+    _f_filtered = _core_attribute("f_filtered", "the force the law took, world frame")
+    _last_t_ns = _core_attribute("last_t_ns", "stamp of the last state answered")
+    _last_tau = _core_attribute("last_tau", "the last command (m,) [Nm]")
+    non_finite_torques = _core_attribute("non_finite_torques", "non-finite torques")
+    clamped_torques = _core_attribute("clamped_torques", "commands at a torque limit")
+    rate_limited_torques = _core_attribute("rate_limited_torques", "rate-limited commands")
+    force_fallback_steps = _core_attribute("force_fallback_steps", "steps at zero force")
 
     def __init__(self, **node_kwargs) -> None:
         overrides = node_kwargs.pop("parameter_overrides", None) or []
@@ -166,39 +184,21 @@ class ControllerNode(Node):
         super().__init__(contract.CONTROLLER_NODE, parameter_overrides=overrides,
                          **node_kwargs)
         shared = declare(self, shared_params())
-        from ric_sim.node import package_urdf
-
-        try:
-            self.model = RobotModel(shared["urdf_path"] or package_urdf(), "ee",
-                                    friction=shared["friction"])
-        except (ValueError, RuntimeError) as exc:
-            raise ParameterConfigError("urdf_path", str(exc)) from None
+        self.model = model_from_params(shared)
         m = self.model.m
         self.specs = {s.name: s for s in controller_params(m)}
-        self.params = declare(self, self.specs.values())
-        self.params.update(shared)
+        params = declare(self, self.specs.values())
+        params.update(shared)
         self.arm_joints = list(self.model.joint_names)
-        self.q0 = np.deg2rad(shared["initial_joint_angles_deg"])
-        p0 = self.model.evaluate(self.q0, np.zeros(m)).p
-        radius = shared["crank.radius"]
-        centre = (np.array(shared["crank.centre"]) if shared["crank.centre"]
-                  else p0[:2] + np.array([radius, 0.0]))
-        self.task = PolarTask(centre)
-        self.phi_initial = self.task.coordinates(p0, math.pi)[0]
-        self.radius = radius
-        fill_defaults(self, [*shared_params(), *self.specs.values()], self.params, {
-            "crank.centre": centre, "q_d_deg": shared["initial_joint_angles_deg"],
-            "torque_limits": self.model.effort_limits})
-        self._x_previous = self._x_start()
-        errors = self._check(self.params)
+        fill_defaults(self, [*shared_params(), *self.specs.values()], params,
+                      computed_defaults(self.model, params))
+        errors = self._check(params)
         if errors:
             raise ParameterConfigError(*errors[0])
-        self.gains = self._gains_from(self.params)  # live target
-        self.q_d = self._q_d_from(self.params)
-        self.blend: _Blend | None = None
-        self.limits = self._limits_from(self.params)
-        self.trajectory = self._new_trajectory(self.phi_initial,
-                                               self.params["trajectory.start_s"])
+        self.rejected = contract.Rejections(self.get_logger(), "input")
+        self.core = ControllerCore(self.model, params, contract.WORLD_FRAME,
+                                   self.get_logger(), self.rejected)
+        centre, radius = self.task.centre, self.core.radius
         self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
         # Held by the control path while it works, and by every executor callback.
         self.lock = threading.RLock()
@@ -224,28 +224,13 @@ class ControllerNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
 
-        self.rejected = contract.Rejections(self.get_logger(), "input")
         self.skipped_late_states = 0
         self.steps = 0
-        self.non_finite_torques = 0
-        self.clamped_torques = 0
-        self.rate_limited_torques = 0
-        self._last_tau = np.zeros(self.model.m)
-        self._tau_before = self._last_tau
         self._pending_state = None  # (stamp_ns, q, dq)
         self._newest_state_ns = None  # stamp of the newest state accepted
         self._reset_announced = False  # the simulator announced a reset not yet acted on
-        # (stamp_ns, frame, force (3,) in that frame, or None for a refused one), in the
-        # order they came; and the stamp of the last one that came
-        self._wrenches = deque(maxlen=WRENCH_BUFFER)
-        self._wrench_last_ns = -1
-        self._wrench_synced = True  # the last step found the wrench of its own stamp
         self._wrench_frames = self.model.link_names | {contract.WORLD_FRAME}
         self._pending_since = 0.0  # monotonic time the pending state came
-        self.force_fallback_steps = 0
-        self.force_filter = ForceFilter(self.task)
-        self._f_filtered = self.force_filter.world  # the force the law took, world frame
-        self._last_t_ns = None
         self._last_valid_wall = time.monotonic()
         self._compute_us = np.full(COMPUTE_WINDOW, np.nan)  # ring of the last steps' [µs]
         self._compute_n = 0
@@ -264,29 +249,9 @@ class ControllerNode(Node):
         self._publish_diagnostics()
 
     # -- parameters --------------------------------------------------------------------
-    def _gains_from(self, p: dict) -> Gains:
-        return Gains.from_diagonals(p["M_e"], p["B_e"], p["K_e"], p["M_j_des"], p["B_j_des"],
-                                    p["K_j_des"], p["weight"], mode=p["mode"],
-                                    damping=p["singularity_damping"])
-
-    def _q_d_from(self, p: dict) -> np.ndarray:
-        return np.deg2rad(p["q_d_deg"]) if p["q_d_deg"] else self.q0.copy()
-
-    def _limits_from(self, p: dict) -> np.ndarray:
-        return (np.array(p["torque_limits"], float) if p["torque_limits"]
-                else self.model.effort_limits.copy())
-
     def _check(self, p: dict) -> list[tuple[str, str]]:
-        """Every (parameter, reason) that makes ``p`` unusable; ``gains`` stands for a
-        reason that concerns the gains together (its text names the matrix)."""
-        errors = [(name, reason) for name, spec in self.specs.items()
-                  if (reason := spec.check(p[name]))]
-        if not errors:
-            try:
-                self._gains_from(p)
-            except ValueError as exc:
-                errors += [("gains", e) for e in str(exc).split("; ")]
-        return errors
+        """Every (parameter, reason) that makes ``p`` unusable (core.check_params)."""
+        return check_params(self.specs, p)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate the whole request (no side effects here)."""
@@ -327,62 +292,18 @@ class ControllerNode(Node):
                     value = [] if value is None else list(value)
                 new_params[prm.name] = value
                 changed.add(prm.name)
-        law_changed = bool(changed & {*GAIN_PARAMS, "mode", "singularity_damping", "q_d_deg"})
-        gains = self._gains_from(new_params) if law_changed else None
-        q_d = self._q_d_from(new_params) if law_changed else None
-        limits = self._limits_from(new_params) if "torque_limits" in changed else None
+        prepared = self.core.prepare(new_params, changed)
         with self.lock:
-            if law_changed:
-                now = self._last_t_ns or 0
-                # Start from where the law is now (possibly mid-way through a blend).
-                self.blend = _Blend(old=self._blended_gains(now),
-                                    old_q_d=self._blended_q_d(now), started_ns=now)
-                self.gains, self.q_d = gains, q_d
-            if limits is not None:
-                self.limits = limits
-            self.params = new_params
+            self.core.apply(prepared)
             self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
         self.get_logger().info("parameters changed: " + ", ".join(sorted(changed)))
 
-    # -- blending ----------------------------------------------------------------------
-    def _alpha(self, t_ns: int) -> float:
-        """Blend weight of the new values, 0 → 1 (first order, rate independent)."""
-        if self.blend is None:
-            return 1.0
-        tau = self.params["gain_blend_tau_s"]
-        if tau <= 0:
-            return 1.0
-        a = 1.0 - math.exp(-max(0, t_ns - self.blend.started_ns) * 1e-9 / tau)
-        return 1.0 if a > 0.9999 else a
-
-    def _blended_gains(self, t_ns: int) -> Gains:
-        a = self._alpha(t_ns)
-        if a >= 1.0:
-            return self.gains
-        old, new = self.blend.old, self.gains
-        return Gains.trusted(  # convex combinations of valid gains are valid
-            **{k: (1 - a) * getattr(old, k) + a * getattr(new, k) for k in GAIN_PARAMS},
-            mode=new.mode, damping=(1 - a) * old.damping + a * new.damping)
-
-    def _blended_q_d(self, t_ns: int) -> np.ndarray:
-        a = self._alpha(t_ns)
-        if a >= 1.0 or self.blend is None:
-            return self.q_d
-        return (1 - a) * self.blend.old_q_d + a * self.q_d
-
     # -- trajectory --------------------------------------------------------------------
-    def _new_trajectory(self, phi_0: float, t_start: float) -> CrankTrajectory:
-        return CrankTrajectory(phi_0=phi_0, r_0=self.radius,
-                               t_f=self.params["trajectory.t_f"],
-                               turns=self.params["trajectory.turns"], t_start=t_start)
-
     def _on_start_turn(self, request, response):
-        t = (self._last_t_ns or 0) * 1e-9
-        x_d, _, _ = self.trajectory.sample(t)
-        self.trajectory = self._new_trajectory(float(x_d[0]), t)
+        phi, t = self.core.start_turn()
         response.success = True
         response.message = (f"turn of {self.trajectory.turns:g} in {self.trajectory.t_f:g} s "
-                            f"from phi = {math.degrees(x_d[0]):.1f} deg at t = {t:.3f} s")
+                            f"from phi = {math.degrees(phi):.1f} deg at t = {t:.3f} s")
         self.get_logger().info(response.message)
         return response
 
@@ -438,11 +359,9 @@ class ControllerNode(Node):
         except contract.ContractError as exc:
             self.rejected.add(f"wrench_{exc.kind}", str(exc))
             if exc.stamp_ns is not None:  # a measurement at that time, but no usable one
-                self._wrenches.append((exc.stamp_ns, None, None))
-                self._wrench_last_ns = exc.stamp_ns
+                self.core.add_wrench(exc.stamp_ns, None, None)
             return
-        self._wrenches.append((stamp, frame, force))
-        self._wrench_last_ns = stamp
+        self.core.add_wrench(stamp, frame, force)
 
     def _accept_state(self, data: bytes) -> bool:
         """Validate a serialized state; a good one becomes the pending state (True)."""
@@ -524,116 +443,21 @@ class ControllerNode(Node):
             return
         self._step(*self._pending_state)
 
-    def _paired_force(self, stamp: int, q: np.ndarray) -> np.ndarray:
-        """The measured force (3,) [N], world frame, for the state at ``stamp`` with joint
-        positions ``q``: the newest wrench stamped within [stamp − max_wrench_age_s,
-        stamp + wrench_tolerance_s], turned from its frame into the world frame at ``q``.
-        None qualifies, or it was refused: zero force, counted (``force_fallback_steps``)."""
-        w = self._wrenches[-1] if self._wrenches else None
-        if w is None or w[0] != stamp:  # (the lockstep simulation: the last one is it)
-            lo = stamp - round(self.params["max_wrench_age_s"] * 1e9)
-            hi = stamp + round(self.params["wrench_tolerance_s"] * 1e9)
-            w = None
-            for c in reversed(self._wrenches):  # newest first: they come in stamp order
-                if c[0] < lo:
-                    break
-                if c[0] <= hi and (w is None or c[0] > w[0]):
-                    w = c
-        self._wrench_synced = w is not None and w[0] == stamp
-        if w is None or w[2] is None:
-            self.force_fallback_steps += 1
-            self.get_logger().warning(
-                f"no usable wrench within max_wrench_age_s of the state at "
-                f"{stamp * 1e-9:.3f} s: zero force ({self.force_fallback_steps} steps so far)",
-                throttle_duration_sec=1.0)
-            return np.zeros(3)
-        if w[1] == contract.WORLD_FRAME:
-            return w[2]
-        return np.dot(self.model.link_placement(q, w[1])[0], w[2])
-
     def _restart(self, stamp: int) -> None:
         """Simulation time went back (the simulator was reset): start over."""
         self.get_logger().info(f"simulation time went back to {stamp * 1e-9:.3f} s: "
                                "restarting filter and trajectory")
         self._reset_announced = False
-        self.force_filter.reset()
-        self._f_filtered = self.force_filter.world
-        self._last_t_ns = None
-        # the old run's wrenches go; one of the new run that came already stays
-        keep = [w for w in self._wrenches
-                if w[0] <= stamp + round(self.params["wrench_tolerance_s"] * 1e9)]
-        self._wrenches.clear()
-        self._wrenches.extend(keep)
-        self._wrench_last_ns = keep[-1][0] if keep else -1
-        self.blend = None
-        self._last_tau = np.zeros(self.model.m)
-        self.trajectory = self._new_trajectory(self.phi_initial,
-                                               self.params["trajectory.start_s"])
-        self._x_previous = self._x_start()
-
-    def _x_start(self) -> np.ndarray:
-        """The measured X the first step continues from: the initial posture's."""
-        return np.array((self.phi_initial, self.radius))
+        self.core.restart(stamp)
 
     # -- the control step --------------------------------------------------------------
     def _step(self, stamp: int, q: np.ndarray, dq: np.ndarray) -> None:
         t0 = time.perf_counter()
         self._pending_state = None
-        force = self._paired_force(stamp, q)
-        dt = None if self._last_t_ns is None else (stamp - self._last_t_ns) * 1e-9
-        frame = self.params["force_filter_frame"]
-        self._f_filtered = self.force_filter.update(
-            force, dt, self.params["force_filter_tau_s"], frame,
-            self.model.ee_position(q) if frame == "task" else None)
-        t = stamp * 1e-9
-        x_d, dx_d, ddx_d = self.trajectory.sample(t)
-        m = self.model.m
-        gains = self._blended_gains(stamp)
-        target = Target(x_d, dx_d, ddx_d, self._blended_q_d(stamp), np.zeros(m), np.zeros(m))
-        state = ControlState(q, dq, self._f_filtered)
-        try:
-            # φ continuous from the last measurement: a crank that fell more than π behind
-            # its target is behind, not ahead (the branch nearest φ_d would say ahead).
-            parts = compute_torque(state, target, gains, self.model, self.task,
-                                   self._x_previous)
-            a = self._alpha(stamp)
-            if a < 1.0 and self.blend.old.mode != gains.mode:
-                # Mode change: blend the torques of the two laws.
-                old_law = Gains.trusted(**{k: getattr(gains, k) for k in GAIN_PARAMS},
-                                        mode=self.blend.old.mode, damping=gains.damping)
-                old_parts = compute_torque(state, target, old_law, self.model, self.task,
-                                           self._x_previous)
-                for name in TORQUE_PARTS:
-                    setattr(parts, name, (1 - a) * getattr(old_parts, name)
-                            + a * getattr(parts, name))
-            elif a >= 1.0:
-                self.blend = None
-        except (ValueError, FloatingPointError) as exc:
-            self.rejected.add("law", str(exc))
+        out = self.core.step(stamp, q, dq)
+        if out is None:
             return
-        self._x_previous = parts.x
-        tau = parts.tau
-        if not all_true(np.isfinite(tau)):
-            self.non_finite_torques += 1
-            self.get_logger().error("the law produced a non-finite torque; nothing sent",
-                                    throttle_duration_sec=1.0)
-            return
-        # np.minimum/maximum and any_true(a != b): the same as np.clip and np.array_equal
-        # here, in a third of the time (no Python wrapper), which counts in the per-step path
-        limited = np.minimum(np.maximum(tau, -self.limits), self.limits)
-        if any_true(limited != tau):
-            self.clamped_torques += 1
-        step = self.params["max_torque_step"]
-        if step > 0:
-            # A re-sent state is answered from the same previous torque as the first time.
-            prev = self._tau_before if stamp == self._last_t_ns else self._last_tau
-            self._tau_before = prev
-            moved = prev + np.minimum(np.maximum(limited - prev, -step), step)
-            if any_true(moved != limited):
-                self.rate_limited_torques += 1
-            limited = moved
-        self._last_tau = limited
-        self._last_t_ns = stamp
+        parts, target, limited = out.parts, out.target, out.tau
         # serialized in place (ric_msgs_py.cdr): no message object for rclpy to convert
         self.pub_cmd.publish(self._cmd_writer.write(stamp, effort=limited))
         compute_us = (time.perf_counter() - t0) * 1e6

@@ -1,0 +1,334 @@
+"""The controller's per-step work on plain values: one state (stamp, q, dq) and the
+wrenches that came in, one effort command out. No ROS here.
+
+:class:`ControllerCore` is what the ``ric_controller`` node computes for every state it
+answers (the node adds the topics, validation of what arrives, parameters and
+diagnostics), and what ``ric run --transport inproc`` steps against the simulator's world
+in one process: both call the same methods, so both compute the same torques, bit for bit.
+
+A step: pair the state with a wrench (:meth:`ControllerCore.paired_force`), low-pass the
+force, sample the crank trajectory (eq. 19), blend gains, θ_d and mode after a parameter
+change, compute the torque (:func:`~ric_controller.law.compute_torque`, eq. 3-7), then
+limit it (torque limits, then the rate limit).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .force_filter import ForceFilter
+from .law import ControlState, Gains, Target, TorqueParts, compute_torque
+from .model import RobotModel
+from .task import PolarTask
+from .trajectory import CrankTrajectory
+
+# Wrenches kept for pairing with states: a sensor at 4x the state rate over the steps of a
+# controller that fell behind.
+WRENCH_BUFFER = 64
+GAIN_PARAMS = ("M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight")
+TORQUE_PARTS = ("tau", "tau_effector", "tau_comp", "tau_joint")
+
+
+def gains_from(p: dict) -> Gains:
+    """The law's gains from the parameters ``p`` (diagonals; ValueError if not valid)."""
+    return Gains.from_diagonals(p["M_e"], p["B_e"], p["K_e"], p["M_j_des"], p["B_j_des"],
+                                p["K_j_des"], p["weight"], mode=p["mode"],
+                                damping=p["singularity_damping"])
+
+
+def check_params(specs: dict, p: dict) -> list[tuple[str, str]]:
+    """Every (parameter, reason) that makes ``p`` unusable, ``specs`` {name: ParamSpec}
+    being the controller's own; ``gains`` stands for a reason that concerns the gains
+    together (its text names the matrix)."""
+    errors = [(name, reason) for name, spec in specs.items()
+              if (reason := spec.check(p[name]))]
+    if not errors:
+        try:
+            gains_from(p)
+        except ValueError as exc:
+            errors += [("gains", e) for e in str(exc).split("; ")]
+    return errors
+
+
+def crank_centre(model: RobotModel, p: dict) -> np.ndarray:
+    """The crank centre (2,) [m], world frame: ``crank.centre``, or when unset the initial
+    end-effector position + (radius, 0), so the end-effector starts at crank angle π."""
+    if p["crank.centre"]:
+        return np.array(p["crank.centre"])
+    q0 = np.deg2rad(p["initial_joint_angles_deg"])
+    p0 = model.evaluate(q0, np.zeros(model.m)).p
+    return p0[:2] + np.array([p["crank.radius"], 0.0])
+
+
+def computed_defaults(model: RobotModel, p: dict) -> dict:
+    """The values of the parameters whose default is computed at start."""
+    return {"crank.centre": crank_centre(model, p), "q_d_deg": p["initial_joint_angles_deg"],
+            "torque_limits": model.effort_limits}
+
+
+@dataclass
+class Blend:
+    """A first-order transition from ``old`` gains/mode and ``old_q_d`` to the live target."""
+
+    old: Gains
+    old_q_d: np.ndarray
+    started_ns: int
+
+
+@dataclass
+class Step:
+    """What one step computed: the command ``tau`` (m,) [Nm] after the limits, the law's
+    ``parts`` (before them) and the ``target`` it tracked; ``force``: (3,) [N], world
+    frame, the filtered force the law took."""
+
+    tau: np.ndarray
+    parts: TorqueParts
+    target: Target
+    force: np.ndarray
+
+
+class _Quiet:
+    def __getattr__(self, name):
+        return lambda *args, **kwargs: None
+
+
+class ControllerCore:
+    """The controller's state between steps and the step itself (module docstring).
+
+    Args:
+        model: the robot model.
+        params: every parameter of the controller, shared ones included, checked
+            (:func:`check_params`) and with the computed defaults filled in
+            (:func:`computed_defaults`). Read at each step (the dict may be replaced
+            through :meth:`apply`).
+        world_frame: the frame name of a wrench given in world coordinates.
+        log: where warnings go (``warning``/``error`` with ``throttle_duration_sec``, as a
+            ROS logger takes them); None: nowhere.
+        rejected: counts a step the law refused (``add(kind, why)``); None: not counted.
+    """
+
+    def __init__(self, model: RobotModel, params: dict, world_frame: str = "world",
+                 log=None, rejected=None) -> None:
+        self.model = model
+        self.params = params
+        self.world_frame = world_frame
+        self.log = log or _Quiet()
+        self.rejected = rejected if rejected is not None else _Quiet()
+        m = model.m
+        self.q0 = np.deg2rad(params["initial_joint_angles_deg"])
+        self.radius = params["crank.radius"]
+        self.task = PolarTask(crank_centre(model, params))
+        self.phi_initial = self.task.coordinates(
+            model.evaluate(self.q0, np.zeros(m)).p, math.pi)[0]
+        self.gains = gains_from(params)  # live target
+        self.q_d = self._q_d_from(params)
+        self.blend: Blend | None = None
+        self.limits = self._limits_from(params)
+        self.trajectory = self.new_trajectory(self.phi_initial, params["trajectory.start_s"])
+        self.x_previous = self._x_start()
+        self.non_finite_torques = 0
+        self.clamped_torques = 0
+        self.rate_limited_torques = 0
+        self.force_fallback_steps = 0
+        self.last_tau = np.zeros(m)
+        self._tau_before = self.last_tau
+        self.last_t_ns = None
+        # (stamp_ns, frame, force (3,) in that frame, or None for a refused one), in the
+        # order they came; and the stamp of the last one that came
+        self.wrenches = deque(maxlen=WRENCH_BUFFER)
+        self.wrench_last_ns = -1
+        self.wrench_synced = True  # the last step found the wrench of its own stamp
+        self.force_filter = ForceFilter(self.task)
+        self.f_filtered = self.force_filter.world  # the force the law took, world frame
+
+    # -- parameters --------------------------------------------------------------------
+    def _q_d_from(self, p: dict) -> np.ndarray:
+        return np.deg2rad(p["q_d_deg"]) if p["q_d_deg"] else self.q0.copy()
+
+    def _limits_from(self, p: dict) -> np.ndarray:
+        return (np.array(p["torque_limits"], float) if p["torque_limits"]
+                else self.model.effort_limits.copy())
+
+    def prepare(self, new_params: dict, changed: set) -> tuple:
+        """What :meth:`apply` needs for accepted parameters ``new_params`` of which
+        ``changed`` changed, built outside the control path's lock."""
+        law_changed = bool(changed & {*GAIN_PARAMS, "mode", "singularity_damping", "q_d_deg"})
+        gains = gains_from(new_params) if law_changed else None
+        q_d = self._q_d_from(new_params) if law_changed else None
+        limits = self._limits_from(new_params) if "torque_limits" in changed else None
+        return new_params, gains, q_d, limits
+
+    def apply(self, prepared: tuple) -> None:
+        """Take prepared parameters: the law blends toward new gains, mode and θ_d."""
+        new_params, gains, q_d, limits = prepared
+        if gains is not None:
+            now = self.last_t_ns or 0
+            # Start from where the law is now (possibly mid-way through a blend).
+            self.blend = Blend(old=self.blended_gains(now), old_q_d=self.blended_q_d(now),
+                               started_ns=now)
+            self.gains, self.q_d = gains, q_d
+        if limits is not None:
+            self.limits = limits
+        self.params = new_params
+
+    # -- blending ----------------------------------------------------------------------
+    def alpha(self, t_ns: int) -> float:
+        """Blend weight of the new values, 0 → 1 (first order, rate independent)."""
+        if self.blend is None:
+            return 1.0
+        tau = self.params["gain_blend_tau_s"]
+        if tau <= 0:
+            return 1.0
+        a = 1.0 - math.exp(-max(0, t_ns - self.blend.started_ns) * 1e-9 / tau)
+        return 1.0 if a > 0.9999 else a
+
+    def blended_gains(self, t_ns: int) -> Gains:
+        a = self.alpha(t_ns)
+        if a >= 1.0:
+            return self.gains
+        old, new = self.blend.old, self.gains
+        return Gains.trusted(  # convex combinations of valid gains are valid
+            **{k: (1 - a) * getattr(old, k) + a * getattr(new, k) for k in GAIN_PARAMS},
+            mode=new.mode, damping=(1 - a) * old.damping + a * new.damping)
+
+    def blended_q_d(self, t_ns: int) -> np.ndarray:
+        a = self.alpha(t_ns)
+        if a >= 1.0 or self.blend is None:
+            return self.q_d
+        return (1 - a) * self.blend.old_q_d + a * self.q_d
+
+    # -- trajectory --------------------------------------------------------------------
+    def new_trajectory(self, phi_0: float, t_start: float) -> CrankTrajectory:
+        return CrankTrajectory(phi_0=phi_0, r_0=self.radius,
+                               t_f=self.params["trajectory.t_f"],
+                               turns=self.params["trajectory.turns"], t_start=t_start)
+
+    def start_turn(self) -> tuple[float, float]:
+        """A new turn from the target's φ now; (that φ [rad], the time now [s])."""
+        t = (self.last_t_ns or 0) * 1e-9
+        x_d, _, _ = self.trajectory.sample(t)
+        self.trajectory = self.new_trajectory(float(x_d[0]), t)
+        return float(x_d[0]), t
+
+    def _x_start(self) -> np.ndarray:
+        """The measured X the first step continues from: the initial posture's."""
+        return np.array((self.phi_initial, self.radius))
+
+    def restart(self, stamp: int) -> None:
+        """Simulation time went back to ``stamp`` (the simulator was reset): start over."""
+        self.force_filter.reset()
+        self.f_filtered = self.force_filter.world
+        self.last_t_ns = None
+        # the old run's wrenches go; one of the new run that came already stays
+        keep = [w for w in self.wrenches
+                if w[0] <= stamp + round(self.params["wrench_tolerance_s"] * 1e9)]
+        self.wrenches.clear()
+        self.wrenches.extend(keep)
+        self.wrench_last_ns = keep[-1][0] if keep else -1
+        self.blend = None
+        self.last_tau = np.zeros(self.model.m)
+        self.trajectory = self.new_trajectory(self.phi_initial,
+                                              self.params["trajectory.start_s"])
+        self.x_previous = self._x_start()
+
+    # -- wrenches ----------------------------------------------------------------------
+    def add_wrench(self, stamp: int, frame: str | None, force: np.ndarray | None) -> None:
+        """A wrench that came, in the order they come: its force (3,) [N] in ``frame``, or
+        None for a refused measurement at ``stamp`` (pairs as no usable one)."""
+        self.wrenches.append((stamp, frame, force))
+        self.wrench_last_ns = stamp
+
+    def paired_force(self, stamp: int, q: np.ndarray) -> np.ndarray:
+        """The measured force (3,) [N], world frame, for the state at ``stamp`` with joint
+        positions ``q``: the newest wrench stamped within [stamp − max_wrench_age_s,
+        stamp + wrench_tolerance_s], turned from its frame into the world frame at ``q``.
+        None qualifies, or it was refused: zero force, counted (``force_fallback_steps``)."""
+        w = self.wrenches[-1] if self.wrenches else None
+        if w is None or w[0] != stamp:  # (the lockstep simulation: the last one is it)
+            lo = stamp - round(self.params["max_wrench_age_s"] * 1e9)
+            hi = stamp + round(self.params["wrench_tolerance_s"] * 1e9)
+            w = None
+            for c in reversed(self.wrenches):  # newest first: they come in stamp order
+                if c[0] < lo:
+                    break
+                if c[0] <= hi and (w is None or c[0] > w[0]):
+                    w = c
+        self.wrench_synced = w is not None and w[0] == stamp
+        if w is None or w[2] is None:
+            self.force_fallback_steps += 1
+            self.log.warning(
+                f"no usable wrench within max_wrench_age_s of the state at "
+                f"{stamp * 1e-9:.3f} s: zero force ({self.force_fallback_steps} steps so far)",
+                throttle_duration_sec=1.0)
+            return np.zeros(3)
+        if w[1] == self.world_frame:
+            return w[2]
+        return np.dot(self.model.link_placement(q, w[1])[0], w[2])
+
+    # -- the control step --------------------------------------------------------------
+    def step(self, stamp: int, q: np.ndarray, dq: np.ndarray) -> Step | None:
+        """Answer the state at ``stamp`` [ns] with joint positions ``q`` (m,) [rad] and
+        velocities ``dq`` (m,) [rad/s], paired with the wrenches added so far: the
+        command to send, or None when there is none (the law refused the state, counted
+        in ``rejected``, or gave a non-finite torque, counted in ``non_finite_torques``)."""
+        force = self.paired_force(stamp, q)
+        dt = None if self.last_t_ns is None else (stamp - self.last_t_ns) * 1e-9
+        frame = self.params["force_filter_frame"]
+        self.f_filtered = self.force_filter.update(
+            force, dt, self.params["force_filter_tau_s"], frame,
+            self.model.ee_position(q) if frame == "task" else None)
+        t = stamp * 1e-9
+        x_d, dx_d, ddx_d = self.trajectory.sample(t)
+        m = self.model.m
+        gains = self.blended_gains(stamp)
+        target = Target(x_d, dx_d, ddx_d, self.blended_q_d(stamp), np.zeros(m), np.zeros(m))
+        state = ControlState(q, dq, self.f_filtered)
+        try:
+            # φ continuous from the last measurement: a crank that fell more than π behind
+            # its target is behind, not ahead (the branch nearest φ_d would say ahead).
+            parts = compute_torque(state, target, gains, self.model, self.task,
+                                   self.x_previous)
+            a = self.alpha(stamp)
+            if a < 1.0 and self.blend.old.mode != gains.mode:
+                # Mode change: blend the torques of the two laws.
+                old_law = Gains.trusted(**{k: getattr(gains, k) for k in GAIN_PARAMS},
+                                        mode=self.blend.old.mode, damping=gains.damping)
+                old_parts = compute_torque(state, target, old_law, self.model, self.task,
+                                           self.x_previous)
+                for name in TORQUE_PARTS:
+                    setattr(parts, name, (1 - a) * getattr(old_parts, name)
+                            + a * getattr(parts, name))
+            elif a >= 1.0:
+                self.blend = None
+        except (ValueError, FloatingPointError) as exc:
+            self.rejected.add("law", str(exc))
+            return None
+        self.x_previous = parts.x
+        tau = parts.tau
+        # np.count_nonzero, not .all()/.any() (ric_msgs_py.fastnp: a third of the time on
+        # a few booleans, which counts in the per-step path)
+        if np.count_nonzero(np.isfinite(tau)) != tau.size:
+            self.non_finite_torques += 1
+            self.log.error("the law produced a non-finite torque; nothing sent",
+                           throttle_duration_sec=1.0)
+            return None
+        # np.minimum/maximum: the same as np.clip here, without its wrapper's cost
+        limited = np.minimum(np.maximum(tau, -self.limits), self.limits)
+        if np.count_nonzero(limited != tau):
+            self.clamped_torques += 1
+        step = self.params["max_torque_step"]
+        if step > 0:
+            # A re-sent state is answered from the same previous torque as the first time.
+            prev = self._tau_before if stamp == self.last_t_ns else self.last_tau
+            self._tau_before = prev
+            moved = prev + np.minimum(np.maximum(limited - prev, -step), step)
+            if np.count_nonzero(moved != limited):
+                self.rate_limited_torques += 1
+            limited = moved
+        self.last_tau = limited
+        self.last_t_ns = stamp
+        return Step(limited, parts, target, self.f_filtered)
