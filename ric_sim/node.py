@@ -44,10 +44,10 @@ import ric_msgs_py as contract
 from ric_msgs_py import cdr
 from ric_msgs_py import diagnostics as diag
 from ric_msgs_py.diagnostics import ERROR, OK, DiagnosticsReport, Verdict, Window
-from ric_msgs_py.fastnp import any_true
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare, fill_defaults
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
+from .core import SimCore, clock_every
 from .world import CrankWorld, WorldConfig
 
 SHARED_PARAMS = (
@@ -127,6 +127,30 @@ def package_urdf() -> str:
     return str(Path(__file__).resolve().parents[1] / "config" / "robots" / "planar4.urdf")
 
 
+def world_from_params(p: dict) -> CrankWorld:
+    """The crank world of the simulator's parameters ``p``; a bad value raises
+    :class:`ParameterConfigError` naming the parameter."""
+    try:
+        return CrankWorld(WorldConfig(
+            urdf_path=p["urdf_path"] or package_urdf(),
+            time_step=1.0 / (p["rate_hz"] * p["substeps"]),
+            friction=p["friction"],
+            q0=tuple(np.deg2rad(p["initial_joint_angles_deg"])),
+            crank_radius=p["crank.radius"], crank_inertia=p["crank.inertia"],
+            crank_friction=p["crank.friction"],
+            crank_centre=tuple(p["crank.centre"]) or None,
+            effort_limits=tuple(p["effort_limits"]) or None))
+    except ValueError as exc:
+        field, _, reason = str(exc).replace("world parameter ", "", 1).partition(": ")
+        raise ParameterConfigError(WORLD_TO_PARAM.get(field, field), reason) from None
+
+
+def _core_attribute(name: str, doc: str) -> property:
+    """The node's view of its core's ``name``."""
+    return property(lambda self: getattr(self.core, name),
+                    lambda self, value: setattr(self.core, name, value), doc=doc)
+
+
 # Percentiles of the state-to-command latency are over this many recent commands.
 LATENCY_WINDOW = 20_000
 # Realtime: a tick later than this fraction of a period restarts the schedule.
@@ -134,38 +158,31 @@ LATE_TICK_FRACTION = 0.2
 
 
 class SimNode(Node):
-    """pybullet crank world behind the topic contract (see module docstring)."""
+    """pybullet crank world behind the topic contract (see module docstring). The
+    per-step computation is its :class:`~ric_sim.core.SimCore` (``self.core``); the
+    attributes below are the core's."""
+
+    k = _core_attribute("k", "index of the published state; its stamp is k * step_ns")
+    clamped_commands = _core_attribute("clamped_commands", "commands beyond a limit")
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__(contract.SIM_NODE, **node_kwargs)
         p = self.params = declare(self, SIM_PARAMS)
-        try:
-            self.world = CrankWorld(WorldConfig(
-                urdf_path=p["urdf_path"] or package_urdf(),
-                time_step=1.0 / (p["rate_hz"] * p["substeps"]),
-                friction=p["friction"],
-                q0=tuple(np.deg2rad(p["initial_joint_angles_deg"])),
-                crank_radius=p["crank.radius"], crank_inertia=p["crank.inertia"],
-                crank_friction=p["crank.friction"],
-                crank_centre=tuple(p["crank.centre"]) or None,
-                effort_limits=tuple(p["effort_limits"]) or None))
-        except ValueError as exc:
-            field, _, reason = str(exc).replace("world parameter ", "", 1).partition(": ")
-            raise ParameterConfigError(WORLD_TO_PARAM.get(field, field), reason) from None
+        self.world = world_from_params(p)
+        self.core = SimCore(self.world, p["rate_hz"], p["substeps"])
         fill_defaults(self, SIM_PARAMS, p, {"crank.centre": self.world.crank_centre,
                                             "effort_limits": self.world.effort_limits})
         self.mode = p["mode"]
         self.substeps = p["substeps"]
-        self.step_ns = int(round(1e9 / p["rate_hz"]))
+        self.step_ns = self.core.step_ns
         # /clock every clock_every-th step (and whenever the state is re-sent or reset).
-        self.clock_every = max(1, int(round(p["rate_hz"] / p["clock_rate_hz"])))
+        self.clock_every = clock_every(p["rate_hz"], p["clock_rate_hz"])
         self.arm_joints = list(self.world.joint_names)
         self.state_names = self.arm_joints + [contract.CRANK_JOINT]
         # Held by the control path while it works, and by every executor callback.
         self.lock = threading.RLock()
         self.add_on_set_parameters_callback(locked(self.lock, self._on_set_parameters))
         self._state_writer = cdr.JointStateWriter(self.state_names)
-        self._world_state = None
         self._wrench_writer = cdr.WrenchWriter(contract.WORLD_FRAME)
 
         # Reliable with a deep history: best-effort subscribers such as rclpy's time source
@@ -185,16 +202,13 @@ class SimNode(Node):
         self.create_service(Trigger, "~/start", locked(self.lock, self._on_start))
         self.started = not p["wait_for_start"]
 
-        self.k = 0  # index of the published state; its stamp is k * step_ns
         self.rejected = contract.Rejections(self.get_logger(), "effort command")
         self.stale_commands = 0
-        self.clamped_commands = 0
         self.missed_deadlines = 0
         self.watchdog_trips = 0
         self.watchdog_active = False
         self.watchdog_steps = 0  # realtime steps with zero torque from the watchdog
         self._answer = None  # lockstep: efforts answering state k
-        self._last_valid = np.zeros(self.world.m)
         self._newest = None  # realtime: (stamp_ns, efforts)
         self._engaged = False
         self._published_at = 0.0
@@ -247,12 +261,12 @@ class SimNode(Node):
     # -- state out ---------------------------------------------------------------------
     @property
     def stamp_ns(self) -> int:
-        return self.k * self.step_ns
+        return self.core.stamp_ns
 
     def publish_state(self, resend: bool = True) -> None:
         """State and wrench of step k (and /clock on its schedule, or when ``resend``)."""
         # after a step, the state the step returned; else (start, reset, re-send) read it
-        s = self._world_state if not resend else self.world.state()
+        s = self.core.state if not resend else self.world.state()
         ns = self.stamp_ns
         # Serialized in place from templates (ric_msgs_py.cdr): cheaper than building
         # message objects for rclpy to convert. The wrench first: a controller woken by
@@ -272,12 +286,15 @@ class SimNode(Node):
             if len(self._publish_wall) > 1000:
                 self._publish_wall.popitem(last=False)
 
-    def _advance(self, tau: np.ndarray) -> None:
+    def _advance(self, tau: np.ndarray, answer: bool = False) -> None:
+        """One step with ``tau`` (``answer``: the command that answered the state)."""
         now = time.monotonic()
         if self._run_started is None:
             self._run_started = (now, self.k)
-        self._world_state = self.world.step(tau, self.substeps)
-        self.k += 1
+        if answer:
+            self.core.answer(tau)
+        else:
+            self.core.advance(tau)
         t0, n0 = self._rate_window
         if now - t0 >= 1.0:
             self.achieved_rate = (self.k - n0) / (now - t0)
@@ -314,9 +331,7 @@ class SimNode(Node):
             self.latency_samples += 1
             if not us <= self.latency_max_us:  # also the first (max is NaN)
                 self.latency_max_us = us
-        clamped = self.world.clamp(tau)
-        if any_true(clamped != tau):
-            self.clamped_commands += 1
+        clamped = self.core.clamp(tau)
         if self.mode == "lockstep":
             if stamp == self.stamp_ns:
                 self._answer = clamped
@@ -404,12 +419,11 @@ class SimNode(Node):
             return
         if self._answer is not None:
             tau, self._answer = self._answer, None
-            self._last_valid = tau
             if not self._engaged:
                 self.get_logger().info(f"controller answered at t = {self.stamp_ns * 1e-9:.3f}"
                                        " s: stepping")
             self._engaged = True
-            self._advance(tau)
+            self._advance(tau, answer=True)
             if self.finished:
                 self.get_logger().info(f"reached stop_at_s: holding at t = "
                                        f"{self.stamp_ns * 1e-9:.3f} s")
@@ -425,9 +439,7 @@ class SimNode(Node):
                 f"no command within {self.params['deadline_s']} s for t = "
                 f"{self.stamp_ns * 1e-9:.3f} s: applying '{self.params['fallback']}' "
                 f"({self.missed_deadlines} missed)", throttle_duration_sec=1.0)
-            fallback = (self._last_valid if self.params["fallback"] == "hold"
-                        else np.zeros(self.world.m))
-            self._advance(fallback)
+            self._advance(self.core.fallback(self.params["fallback"]))
 
     def _missed_deadline(self, at: float) -> None:
         """Count a missed deadline and keep when it was (monotonic [s], for timing_log)."""
@@ -469,8 +481,7 @@ class SimNode(Node):
 
     def _on_reset(self, request, response):
         self._stamp_before_reset = self.stamp_ns
-        self.world.reset()
-        self.k = 0
+        self.core.reset()
         self._answer, self._newest, self._engaged = None, None, False
         self._next_tick, self._answered = None, True
         self._run_started, self._run_wall = None, None
@@ -478,7 +489,6 @@ class SimNode(Node):
         self._latency[:] = np.nan
         self._latency_sent[:] = np.nan
         self.latency_samples, self.latency_max_us = 0, math.nan
-        self._last_valid = np.zeros(self.world.m)
         self.watchdog_active = False
         self._announce_reset()
         self.publish_state()
