@@ -131,8 +131,13 @@ def _run(args) -> int:
         print("\r" + line if tty else line, end="" if tty else "\n", flush=True)
 
     sim_mode = "realtime" if args.realtime else "lockstep"
+    if args.realtime and args.transport == "inproc":
+        print("ric run: --realtime needs --transport ros (an in-process run is lockstep)",
+              file=sys.stderr)
+        return 2
     print(f"ric run: {args.mode or 'mode from ' + str(args.config or 'config/crank_task.yaml')}"
-          f", {sim_mode}", flush=True)
+          f", {sim_mode}" + (", in-process" if args.transport == "inproc" else ""),
+          flush=True)
     def ready(system):
         print(f"nodes up in ROS domain {system.domain_id} (discovery: this machine only); "
               f"logs in {system.out}", flush=True)
@@ -146,7 +151,7 @@ def _run(args) -> int:
         m = run(config=args.config, mode=args.mode, lockstep=not args.realtime,
                 duration=args.duration, out=args.out, domain_id=args.domain_id,
                 progress=progress, on_ready=ready, low_latency=not args.no_low_latency,
-                limits=limits)
+                limits=limits, transport=args.transport)
     except Interrupted as exc:
         print(f"\nric run: {exc}; nodes stopped", file=sys.stderr)
         _partial_metrics(args.out)
@@ -297,6 +302,10 @@ def build_parser() -> argparse.ArgumentParser:
     g = r.add_mutually_exclusive_group()
     g.add_argument("--lockstep", action="store_true", help="deterministic lockstep (default)")
     g.add_argument("--realtime", action="store_true", help="simulate on the wall clock")
+    r.add_argument("--transport", choices=["ros", "inproc"], default="ros",
+                   help="ros: the two nodes as processes over DDS (default); inproc: their "
+                        "per-step code stepped in this process, lockstep, no DDS: the same "
+                        "states, commands and metrics, without the transport's cost")
     r.add_argument("--duration", type=float, help="simulated seconds (default: turn + 1 s)")
     r.add_argument("--out", help="output folder (default runs/<time>-<mode>)")
     r.add_argument("--domain-id", type=int, help="ROS domain id (default: a free private one)")

@@ -32,6 +32,7 @@ from .rosenv import reserve_domain, ros_environment
 from .shm import remove_stale_fastdds_files
 
 NODES = ("ric_sim", "ric_controller")
+TRANSPORTS = ("ros", "inproc")
 STOP_TIMEOUT_S = 5.0
 READY_TIMEOUT_S = 60.0
 
@@ -423,7 +424,8 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         duration: float | None = None, out: str | Path | None = None,
         params: dict | None = None, domain_id: int | None = None, progress=None,
         ready_timeout: float = READY_TIMEOUT_S, on_ready=None,
-        low_latency: bool = True, limits: dict | None = None) -> dict:
+        low_latency: bool = True, limits: dict | None = None,
+        transport: str = "ros") -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
     Args:
@@ -441,11 +443,19 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         limits: health limits in place of :data:`HEALTH_LIMITS`' defaults ({limit:
             value}); ``metrics["healthy"]`` is False, and ``metrics["health_problems"]``
             names each, when the run breaks one.
+        transport: ``ros`` (the two nodes as processes, over DDS) or ``inproc`` (their
+            per-step code stepped in this process, lockstep only: :mod:`.inproc`; the
+            same states, commands and metrics; ``domain_id``, ``ready_timeout``,
+            ``on_ready`` and ``low_latency`` do not apply).
     Raises:
         NodeCrashed: a node exited during the run (the other one is stopped first).
         Interrupted: SIGINT/SIGTERM arrived (the nodes are stopped first).
         RunError: the nodes did not come up.
     """
+    if transport not in TRANSPORTS:
+        raise ValueError(f"transport must be one of {TRANSPORTS}, got {transport!r}")
+    if transport == "inproc" and not lockstep:
+        raise ValueError("an in-process run is lockstep: realtime needs the ROS transport")
     limits = health_limits("lockstep" if lockstep else "realtime", limits)
     cfg = prepare_config(config, mode, lockstep, params)
     ctl = node_params(cfg, "ric_controller")
@@ -456,7 +466,13 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     out = Path(out or Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{mode}")
     wall0 = time.monotonic()
     record = {"duration_s": float(duration), "mode": mode,
-              "sim_mode": "lockstep" if lockstep else "realtime"}
+              "sim_mode": "lockstep" if lockstep else "realtime", "transport": transport}
+    if transport == "inproc":
+        from .inproc import run_inproc
+
+        r = run_inproc(cfg, float(duration), out, record, progress)
+        return _finish(r["recording"], duration, True, r["wall_s"], r["startup_s"], False,
+                       None, out, r["diagnostics"], limits, transport)
     system = System(cfg, out, domain_id, ready_timeout, record=record, keep=False,
                     low_latency=low_latency)
     with system:
@@ -480,17 +496,28 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         complete = monitor.drain(round(duration * 1e9), timeout=30.0)
         monitor.collect_final_diagnostics(timeout=2.5)
         system.check()
-    metrics = metrics_from_recording(system.recording, duration)
+    return _finish(system.recording, duration, complete, wall, started_wall - wall0,
+                   system.low_latency_held, system.domain_id, out,
+                   system.monitor.diagnostics, limits, transport)
+
+
+def _finish(recording: Path, duration: float, complete: bool, wall: float, startup: float,
+            low_latency: bool, domain_id, out: Path, diagnostics: dict, limits: dict,
+            transport: str) -> dict:
+    """The metrics of a run from its recording, with the facts of the run itself (wall
+    time, start-up, health) added; written to ``out/metrics.json``."""
+    metrics = metrics_from_recording(recording, duration)
     metrics["complete"] = complete and metrics["samples"].get("states", 0) == \
         metrics["steps"] + 1 and len(set(metrics["samples"].values())) == 1
     metrics["wall_time_s"] = wall
     metrics["realtime_factor"] = duration / wall if wall > 0 else math.nan
-    metrics["startup_s"] = started_wall - wall0
-    metrics["low_latency_idle"] = system.low_latency_held
-    metrics["domain_id"] = system.domain_id
+    metrics["startup_s"] = startup
+    metrics["low_latency_idle"] = low_latency
+    metrics["domain_id"] = domain_id
+    metrics["transport"] = transport
     metrics["out"] = str(out)
-    metrics["recording_bytes"] = system.recording.stat().st_size
-    signals, problems = run_health(metrics, system.monitor.diagnostics, limits)
+    metrics["recording_bytes"] = recording.stat().st_size
+    signals, problems = run_health(metrics, diagnostics, limits)
     metrics["health"] = {"signals": signals, "limits": limits}
     metrics["healthy"] = not problems
     metrics["health_problems"] = problems

@@ -22,7 +22,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from array import array
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -144,6 +143,42 @@ def model_from_params(p: dict) -> RobotModel:
         raise ParameterConfigError("urdf_path", str(exc)) from None
 
 
+def part_names(joints: list[str]) -> list[str]:
+    """The names of /ric_controller/torques' values: each part, each joint."""
+    return [f"{part}.{j}" for part in TORQUE_PARTS for j in joints]
+
+
+class InternalsWriter:
+    """The step's quantities as /ric_controller/* publishes them, serialized in place
+    (:mod:`ric_msgs_py.cdr`): the same bytes from the node and from an in-process run."""
+
+    def __init__(self, joints: list[str], labels) -> None:
+        self._task = cdr.JointStateWriter(
+            [*labels, *(f"{n}_d" for n in labels), *(f"d{n}" for n in labels)])
+        self._zeros = np.zeros(len(labels))
+        self._force = cdr.WrenchWriter(contract.WORLD_FRAME)
+        self._torques = cdr.JointStateWriter(part_names(joints),
+                                             counts=(0, 0, len(TORQUE_PARTS) * len(joints)))
+
+    def task_state(self, stamp: int, parts, target) -> bytes:
+        """/ric_controller/task_state: X, X_d and dX per task coordinate (positions),
+        their rates (velocities), the task force and the target's acceleration
+        (efforts)."""
+        return self._task.write(
+            stamp, np.concatenate([parts.x, target.x_d, parts.dx]),
+            np.concatenate([parts.xdot, target.dx_d, parts.xdot - target.dx_d]),
+            np.concatenate([parts.f_task, target.ddx_d, self._zeros]))
+
+    def force(self, stamp: int, f_filtered) -> bytes:
+        """/ric_controller/force: the filtered force the law took, world frame."""
+        return self._force.write(stamp, f_filtered)
+
+    def torques(self, stamp: int, tau_sent, parts) -> bytes:
+        """/ric_controller/torques: the torque sent, then the law's parts."""
+        return self._torques.write(stamp, effort=np.concatenate(
+            [tau_sent, parts.tau_effector, parts.tau_comp, parts.tau_joint]))
+
+
 def format_errors(errors: list[tuple[str, str]]) -> str:
     return "; ".join(r if n == "gains" else f"{n}: {r}" for n, r in errors)
 
@@ -236,7 +271,7 @@ class ControllerNode(Node):
         self._compute_n = 0
         self._rate_window = (time.monotonic(), 0)
         self.achieved_rate = 0.0
-        self._part_names = [f"{part}.{j}" for part in TORQUE_PARTS for j in self.arm_joints]
+        self._internals = InternalsWriter(self.arm_joints, self.task.labels)
         self._cmd_writer = cdr.JointStateWriter(self.arm_joints, counts=(0, 0, m))
         self._report = DiagnosticsReport(f"{contract.CONTROLLER_NODE}: loop", "ric")
         self._window = Window()  # the reports' counts, for the rates of their level
@@ -475,24 +510,14 @@ class ControllerNode(Node):
         if self.pub_task.get_subscription_count():
             self._publish_task(stamp, parts, target, labels)
         if self.pub_force.get_subscription_count():
-            self.pub_force.publish(contract.wrench_msg(stamp, self._f_filtered))
+            self.pub_force.publish(self._internals.force(stamp, self._f_filtered))
         if self.pub_torques.get_subscription_count():
-            values = np.concatenate([tau_sent, parts.tau_effector, parts.tau_comp,
-                                     parts.tau_joint])
-            msg = JointState()
-            msg.header.stamp = contract.ns_to_stamp(stamp)
-            msg.name = self._part_names
-            msg.effort = array("d", values)
-            self.pub_torques.publish(msg)
+            self.pub_torques.publish(self._internals.torques(stamp, tau_sent, parts))
         if self.pub_compute.get_subscription_count():
             self.pub_compute.publish(Float64(data=compute_us))
 
     def _publish_task(self, stamp, parts, target, labels) -> None:
-        self.pub_task.publish(contract.joint_state_msg(
-            stamp, [*labels, *(f"{n}_d" for n in labels), *(f"d{n}" for n in labels)],
-            [*parts.x, *target.x_d, *parts.dx],
-            [*parts.xdot, *target.dx_d, *(parts.xdot - target.dx_d)],
-            [*parts.f_task, *target.ddx_d, *np.zeros(len(labels))]))
+        self.pub_task.publish(self._internals.task_state(stamp, parts, target))
 
     # -- diagnostics -------------------------------------------------------------------
     def diagnostics_values(self) -> dict:

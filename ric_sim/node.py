@@ -48,7 +48,7 @@ from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare, fill_de
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
 from .core import SimCore, clock_every
-from .world import CrankWorld, WorldConfig
+from .world import CrankWorld, WorldConfig, WorldState
 
 SHARED_PARAMS = (
     ParamSpec("urdf_path", "", "Arm description (URDF). Empty: the package's "
@@ -143,6 +143,14 @@ def world_from_params(p: dict) -> CrankWorld:
     except ValueError as exc:
         field, _, reason = str(exc).replace("world parameter ", "", 1).partition(": ")
         raise ParameterConfigError(WORLD_TO_PARAM.get(field, field), reason) from None
+
+
+def state_bytes(writer: cdr.JointStateWriter, stamp_ns: int, s: WorldState) -> bytes:
+    """/joint_states of the world state ``s``, serialized: the arm joints and the crank
+    joint (its effort 0: nothing drives it)."""
+    # lists, not (*array, x): iterating a numpy array costs a numpy scalar per value
+    return writer.write(stamp_ns, s.q.tolist() + [s.crank_angle],
+                        s.dq.tolist() + [s.crank_velocity], s.tau.tolist() + [0.0])
 
 
 def _core_attribute(name: str, doc: str) -> property:
@@ -272,10 +280,7 @@ class SimNode(Node):
         # message objects for rclpy to convert. The wrench first: a controller woken by
         # the state finds its wrench already in.
         self.pub_wrench.publish(self._wrench_writer.write(ns, s.force))
-        # lists, not (*array, x): iterating a numpy array costs a numpy scalar per value
-        self.pub_state.publish(self._state_writer.write(
-            ns, s.q.tolist() + [s.crank_angle], s.dq.tolist() + [s.crank_velocity],
-            s.tau.tolist() + [0.0]))
+        self.pub_state.publish(state_bytes(self._state_writer, ns, s))
         if resend or self.k % self.clock_every == 0:
             self.pub_clock.publish(Clock(clock=contract.ns_to_stamp(ns)))
         self._published_at = time.monotonic()

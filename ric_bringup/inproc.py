@@ -1,0 +1,264 @@
+"""``ric run --transport inproc``: the lockstep run in one process, without ROS or DDS.
+
+The simulator's world (:class:`~ric_sim.core.SimCore`) and the controller's per-step code
+(:class:`~ric_controller.core.ControllerCore`) are the very objects the two nodes step;
+here they are stepped in the order the lockstep ROS loop steps them:
+
+1. the simulator has state k (stamp k * step_ns) and its wrench (the force of the step
+   that led to it); /clock, the wrench and the state are recorded, in that order;
+2. the controller takes the wrench (paired with the state of its stamp), then answers the
+   state: filter, trajectory, blend, law, torque and rate limits; the command and the
+   controller's quantities are recorded;
+3. the simulator clamps the command to its effort limits and steps with it; when the
+   controller sent nothing (the law refused the state, or its torque was not finite) the
+   step applies ``fallback`` and counts a missed deadline, as the node does when no
+   command comes.
+
+Parameters are those each node would declare from the same params file (same defaults,
+same checks, the same computed defaults), and the outputs those of a ROS run: the params
+file, ``run.mcap`` (the same topics, the messages serialized by the same writers) and
+``metrics.json``. What differs is what measures the transport or the wall clock:
+/diagnostics (one final report per node: no latency, the compute time in-process),
+/ric_controller/compute_time (measured here), /rosout (nothing logged to it), and the
+recording's log times (the simulation stamps, not the arrival times).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+import ric_msgs_py as contract
+from ric_msgs_py import cdr
+from ric_msgs_py.params import ParameterConfigError
+
+
+class _Log:
+    """A ROS-logger-like front (``throttle_duration_sec`` honoured) on :mod:`logging`."""
+
+    def __init__(self, name: str) -> None:
+        self._log = logging.getLogger(name)
+        self._last: dict = {}
+
+    def _emit(self, level: int, msg: str, throttle_duration_sec: float = 0.0) -> None:
+        now = time.monotonic()
+        if now - self._last.get(level, -math.inf) >= throttle_duration_sec:
+            self._last[level] = now
+            self._log.log(level, msg)
+
+    def info(self, msg, **kw):
+        self._emit(logging.INFO, msg, **kw)
+
+    def warning(self, msg, **kw):
+        self._emit(logging.WARNING, msg, **kw)
+
+    def error(self, msg, **kw):
+        self._emit(logging.ERROR, msg, **kw)
+
+
+_KINDS = {float: float, int: int, str: str, bool: bool}
+
+
+def declared_values(cfg: dict, node: str, specs) -> dict:
+    """{name: value} that ``node`` declares from the params file ``cfg``: the file's value
+    or the spec's default, with the types rclpy accepts (an integer for a double is
+    refused, as the node refuses it) and the spec's checks; a bad one raises
+    :class:`ParameterConfigError` naming it. Names the node does not declare are ignored,
+    as rclpy ignores them."""
+    from .orchestrator import node_params
+
+    given = node_params(cfg, node)
+    values = {}
+    for spec in specs:
+        if spec.name not in given:
+            value = (list(map(float, spec.default)) if spec.kind == "float[]"
+                     else spec.default)
+        else:
+            value = given[spec.name]
+            if spec.kind == "float[]":
+                ok = isinstance(value, list) and all(type(v) is float for v in value)
+            else:
+                ok = type(value) is _KINDS[spec.kind]
+            if not ok:
+                raise ParameterConfigError(spec.name, f"wrong type ({value!r})")
+        reason = spec.check(value)
+        if reason:
+            raise ParameterConfigError(spec.name, reason)
+        values[spec.name] = value
+    return values
+
+
+def build(cfg: dict, log_name: str = "ric_inproc"):
+    """The simulator's and the controller's cores for the params file ``cfg``, set up as
+    the nodes set themselves up: (sim core, sim params, controller core, controller
+    params). Raises :class:`ParameterConfigError` as the node that would refuse it."""
+    from ric_controller.core import ControllerCore, check_params, computed_defaults
+    from ric_controller.node import controller_params, model_from_params, shared_params
+    from ric_sim.core import SimCore
+    from ric_sim.node import SIM_PARAMS, world_from_params
+
+    sim_p = declared_values(cfg, contract.SIM_NODE, SIM_PARAMS)
+    world = world_from_params(sim_p)
+    for name, value in (("crank.centre", world.crank_centre),
+                        ("effort_limits", world.effort_limits)):
+        sim_p[name] = sim_p[name] or [float(v) for v in value]
+    sim = SimCore(world, sim_p["rate_hz"], sim_p["substeps"])
+    try:
+        shared = declared_values(cfg, contract.CONTROLLER_NODE, shared_params())
+        model = model_from_params(shared)
+        specs = {s.name: s for s in controller_params(model.m)}
+        ctl_p = declared_values(cfg, contract.CONTROLLER_NODE, specs.values())
+        ctl_p.update(shared)
+        for name, value in computed_defaults(model, ctl_p).items():
+            ctl_p[name] = ctl_p[name] or [float(v) for v in value]
+        errors = check_params(specs, ctl_p)
+        if errors:
+            raise ParameterConfigError(*errors[0])
+    except BaseException:
+        world.close()
+        raise
+    log = _Log(log_name)
+    rejected = contract.Rejections(log, "input")
+    ctl = ControllerCore(model, ctl_p, contract.WORLD_FRAME, log, rejected)
+    return sim, sim_p, ctl, ctl_p
+
+
+def _diagnostics(name: str, hardware: str, values: dict, level: int, message: str,
+                 stamp_ns: int) -> bytes:
+    from rclpy.serialization import serialize_message
+
+    from ric_msgs_py.diagnostics import DiagnosticsReport
+
+    return serialize_message(DiagnosticsReport(f"{name}: loop", hardware).fill(
+        level, message, values, contract.ns_to_stamp(stamp_ns)))
+
+
+def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=None) -> dict:
+    """Run the params file ``cfg`` (prepared as :func:`orchestrator.run` prepares it, with
+    ``stop_at_s``) for ``duration`` simulated seconds in this process, recording into
+    ``out/run.mcap`` with metadata ``record``. Returns {"wall_s", "startup_s",
+    "diagnostics": {status name: {key: value}}, "recording": path}."""
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+
+    from ric_controller.node import InternalsWriter
+    from ric_msgs_py.diagnostics import OK, WARN
+    from ric_sim.core import clock_every
+    from ric_sim.node import state_bytes
+
+    from .monitor import recorded_topics
+    from .orchestrator import Interrupted, RunError
+    from .recording import McapRecorder, type_name_of
+
+    wall0 = time.monotonic()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "params.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    try:
+        sim, sim_p, ctl, ctl_p = build(cfg)
+    except ParameterConfigError as exc:
+        raise RunError(f"in-process run: {exc}") from None
+    path = out / "run.mcap"
+    rec = McapRecorder(path, {**record, "params": cfg})
+    for topic, cls, _ in recorded_topics():
+        rec.add_topic(topic, type_name_of(cls))
+    arm = list(sim.world.joint_names)
+    m = len(arm)
+    state_w = cdr.JointStateWriter(arm + [contract.CRANK_JOINT])
+    wrench_w = cdr.WrenchWriter(contract.WORLD_FRAME)
+    cmd_w = cdr.JointStateWriter(arm, counts=(0, 0, m))
+    internals_w = InternalsWriter(arm, ctl.task.labels)
+    topics = contract.CONTROLLER_TOPICS
+    every = clock_every(sim_p["rate_hz"], sim_p["clock_rate_hz"])
+    stop_ns = round(sim_p["stop_at_s"] * 1e9)
+    internals = ctl_p["publish_internals"]
+    fallback = sim_p["fallback"]
+    missed, answered, compute_us = 0, 0, []
+    started = time.monotonic()
+    last_progress, phi0 = started, None
+    try:
+        while True:
+            ns, s = sim.stamp_ns, sim.state
+            # the simulator's publish_state: /clock on its schedule, the wrench, the state
+            if sim.k % every == 0:
+                rec.write(contract.CLOCK, serialize_message(
+                    Clock(clock=contract.ns_to_stamp(ns))), ns)
+            rec.write(contract.WRENCH, wrench_w.write(ns, s.force), ns)
+            rec.write(contract.JOINT_STATES, state_bytes(state_w, ns, s), ns)
+            # the controller: the wrench, then the state it pairs with
+            t0 = time.perf_counter()
+            ctl.add_wrench(ns, contract.WORLD_FRAME, s.force)
+            step = ctl.step(ns, s.q, s.dq)
+            us = (time.perf_counter() - t0) * 1e6
+            if step is not None:
+                answered += 1
+                compute_us.append(us)
+                rec.write(contract.EFFORT_COMMANDS, cmd_w.write(ns, effort=step.tau), ns)
+                if internals:
+                    rec.write(topics["task_state"], internals_w.task_state(
+                        ns, step.parts, step.target), ns)
+                    rec.write(topics["force"], internals_w.force(ns, step.force), ns)
+                    rec.write(topics["torques"], internals_w.torques(
+                        ns, step.tau, step.parts), ns)
+                    rec.write(topics["compute_time"], serialize_message(
+                        Float64(data=us)), ns)
+            if stop_ns > 0 and ns >= stop_ns:
+                break
+            # the simulator: the answer, clamped, or the fallback of a missed deadline
+            if step is None:
+                missed += 1
+                sim.advance(sim.fallback(fallback))
+            else:
+                sim.answer(sim.clamp(step.tau))
+            if phi0 is None and step is not None:
+                phi0 = step.target.x_d[0]
+            now = time.monotonic()
+            if progress is not None and now - last_progress > 0.5 and step is not None:
+                progress(ns * 1e-9, math.degrees(step.parts.x[0] - phi0),
+                         math.degrees(step.target.x_d[0] - phi0))
+                last_progress = now
+        wall = time.monotonic() - started
+        rejected = dict(ctl.rejected)
+        us = np.array(compute_us) if compute_us else np.full(1, np.nan)
+        p50, p99 = np.percentile(us, [50, 99])
+        diagnostics = {
+            f"{contract.SIM_NODE}: loop": {
+                "mode": "lockstep", "transport": "inproc", "steps": sim.k,
+                "sim_time_s": f"{sim.stamp_ns * 1e-9:.6f}", "run_wall_s": f"{wall:.6f}",
+                "run_steps": sim.k, "missed_deadlines": missed, "missed_ticks": 0,
+                "stale_commands": 0, "clamped_commands": sim.clamped_commands,
+                "watchdog_active": False, "watchdog_trips": 0, "watchdog_steps": 0,
+                "latency_us_p50": "nan", "latency_us_p99": "nan", "latency_us_max": "nan",
+                "latency_samples": 0, "rejected_commands": 0},
+            f"{contract.CONTROLLER_NODE}: loop": {
+                "mode": ctl.gains.mode, "transport": "inproc", "steps": answered,
+                "compute_us_p50": f"{p50:.1f}", "compute_us_p99": f"{p99:.1f}",
+                "rejected_inputs": sum(rejected.values()),
+                **{f"rejected_{k}": v for k, v in sorted(rejected.items())},
+                "skipped_late_states": 0, "non_finite_torques": ctl.non_finite_torques,
+                "clamped_torques": ctl.clamped_torques,
+                "rate_limited_torques": ctl.rate_limited_torques,
+                "force_fallback_steps": ctl.force_fallback_steps,
+                "blending": ctl.blend is not None},
+        }
+        for name, hardware in ((contract.SIM_NODE, "pybullet"),
+                               (contract.CONTROLLER_NODE, "ric")):
+            values = diagnostics[f"{name}: loop"]
+            bad = values.get("missed_deadlines", 0) or values.get("non_finite_torques", 0)
+            rec.write(contract.DIAGNOSTICS, _diagnostics(
+                name, hardware, values, WARN if bad else OK,
+                f"finished at t = {sim.stamp_ns * 1e-9:.3f} s (in-process)", sim.stamp_ns),
+                sim.stamp_ns)
+    except KeyboardInterrupt:
+        raise Interrupted(signal.SIGINT) from None
+    finally:
+        rec.close()
+        sim.world.close()
+    return {"wall_s": wall, "startup_s": started - wall0, "diagnostics": diagnostics,
+            "recording": path}

@@ -1,0 +1,128 @@
+"""``ric run --transport inproc`` is the lockstep ROS run, bit for bit.
+
+The same scenario is run over ROS (two node processes, DDS) and in one process (the
+nodes' own per-step cores, :mod:`ric_bringup.inproc`), and the two recordings and
+metrics are compared:
+
+- every per-step message (joint states, wrenches, effort commands and the controller's
+  task state, force and torque parts): the serialized bytes of each stamp, identical. A
+  ROS recording holds the state at t = 0 several times (the simulator re-sends it until
+  the run starts, and the controller answers each); readers take the first of a stamp,
+  and so does this comparison. The controller's quantities at t = 0 are compared by value
+  (0.0 == -0.0): a re-answer of the held state adds a zero to the force filter's state,
+  which can flip the sign of a zero, and the recorder may have matched only after the
+  first answer;
+- /clock: the same set of messages;
+- every metric but those that measure the transport or the wall clock (below).
+
+Left out, with the reason: /diagnostics (latency, achieved rate, compute-time percentiles:
+wall clock; the in-process run writes one final report per node), /ric_controller/
+compute_time (wall clock), /rosout (log lines with wall-clock stamps), and the metrics
+``control_latency_us`` (state-to-command latency over DDS), ``wall_time_s``,
+``realtime_factor``, ``startup_s``, ``low_latency_idle``, ``domain_id``, ``transport``,
+``out``, ``recording``, ``recording_bytes`` and ``health`` (its signals hold the realtime
+factor; ``healthy`` and ``health_problems`` are compared).
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+
+import numpy as np
+import pytest
+
+import ric_msgs_py as contract
+from ric_bringup.monitor import STEP_TOPICS
+from ric_bringup.orchestrator import run
+from ric_bringup.recording import deserialize, read_recording
+
+WALL_CLOCK_METRICS = {"control_latency_us", "wall_time_s", "realtime_factor", "startup_s",
+                      "low_latency_idle", "domain_id", "transport", "out", "recording",
+                      "recording_bytes", "health"}
+INTERNALS = {contract.CONTROLLER_TOPICS[k] for k in ("task_state", "force", "torques")}
+
+# The paper's run; and a run that goes through every limit: the conventional law with the
+# force low-passed in world coordinates, rate-limited by the controller and clamped by the
+# simulator's effort limits (the crank falls far behind: any difference would grow).
+SCENARIOS = {
+    "paper": dict(mode="ric"),
+    "limits": dict(mode="conventional", duration=1.0, params={
+        "ric_controller": {"force_filter_frame": "world", "max_torque_step": 0.2},
+        "ric_sim": {"effort_limits": [3.0, 3.0, 3.0, 3.0], "fallback": "hold"}}),
+}
+
+
+@pytest.fixture(scope="module", params=list(SCENARIOS))
+def both(request, tmp_path_factory):
+    base = tmp_path_factory.mktemp(request.param)
+    kwargs = SCENARIOS[request.param]
+    ros = run(out=base / "ros", transport="ros", **kwargs)
+    inproc = run(out=base / "inproc", transport="inproc", **kwargs)
+    return ros, inproc
+
+
+def _stamp(data: bytes) -> int:
+    sec, nanosec = struct.unpack_from("<iI", data, 4)  # header.stamp after the CDR header
+    return sec * 1_000_000_000 + nanosec
+
+
+def _first_per_stamp(rows) -> dict:
+    out = {}
+    for _, data in rows:
+        out.setdefault(_stamp(data), data)
+    return out
+
+
+def test_every_state_command_and_controller_quantity_is_the_same_bytes(both):
+    ros, inproc = both
+    a, _ = read_recording(ros["recording"])
+    b, _ = read_recording(inproc["recording"])
+    steps = ros["steps"]
+    assert steps > 900 and ros["healthy"] and ros["missed_deadlines"] == 0
+    for topic in STEP_TOPICS:
+        ra, rb = _first_per_stamp(a[topic][1]), _first_per_stamp(b[topic][1])
+        assert sorted(ra) == sorted(rb) == [k * 1_000_000 for k in range(steps + 1)], topic
+        if topic in INTERNALS:  # at t = 0: by value (module docstring)
+            assert _values(_message(a, topic, ra[0])) == _values(_message(b, topic, rb[0]))
+            ra.pop(0), rb.pop(0)
+        different = [k for k in ra if ra[k] != rb[k]]
+        assert not different, f"{topic}: {len(different)} stamps differ, first at {different[0]}"
+    assert set(d for _, d in a[contract.CLOCK][1]) == set(d for _, d in b[contract.CLOCK][1])
+
+
+def _message(topics: dict, topic: str, data: bytes):
+    return deserialize({topic: (topics[topic][0], [(0, data)])}, topic)[0][1]
+
+
+def _values(msg) -> list:
+    if hasattr(msg, "wrench"):
+        f, t = msg.wrench.force, msg.wrench.torque
+        return [f.x, f.y, f.z, t.x, t.y, t.z]
+    return [list(msg.name), list(msg.position), list(msg.velocity), list(msg.effort)]
+
+
+def test_the_metrics_are_the_same_but_those_of_the_wall_clock(both):
+    ros, inproc = both
+    assert ros["transport"] == "ros" and inproc["transport"] == "inproc"
+    assert set(ros) == set(inproc)
+    same = sorted(set(ros) - WALL_CLOCK_METRICS)
+    # as written to metrics.json (NaN included), key by key
+    differ = [k for k in same if json.dumps(ros[k], sort_keys=True)
+              != json.dumps(inproc[k], sort_keys=True)]
+    assert not differ, {k: (ros[k], inproc[k]) for k in differ}
+    assert "crank_tracking_max_deg" in same and "joint_excursion_deg" in same
+
+
+def test_the_limits_scenario_goes_through_every_limit(both):
+    """The second scenario is worth its run only if the clamps and the rate limit act."""
+    ros, inproc = both
+    if ros["mode"] != "conventional":
+        pytest.skip("the paper's scenario")
+    assert inproc["torque_rate_limited_fraction"] > 0.1
+    assert inproc["peak_torque_nm"] == 3.0  # the simulator clamped the commands
+    from ric_bringup.monitor import series_from_messages
+
+    topics, _ = read_recording(inproc["recording"])
+    series = series_from_messages({t: deserialize(topics, t) for t in STEP_TOPICS})
+    assert np.any(np.abs(series["cmd_effort"][:-1]) > np.abs(series["effort"][1:]) + 1e-9)
