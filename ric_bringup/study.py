@@ -17,7 +17,8 @@ A spec (YAML)::
 Each run has an id made of its inputs, so a study interrupted and started again skips the
 runs already in its table (``runs.csv``, one row per run, written as each ends) and
 computes only the rest: nothing computed is lost. Any row is reproduced by ``ric run``
-with the row's parameters (its ``params_file`` column names the file it ran).
+with the row's parameters (its ``params_file`` column names the file it ran; ``--transport
+inproc`` gives the same numbers as a ROS run, bit for bit).
 """
 
 from __future__ import annotations
@@ -158,14 +159,29 @@ KEEP = ("crank_tracking_max_deg", "crank_tracking_rms_deg", "joint_excursion_deg
         "torque_ripple_rms_nm", "healthy")
 
 
-def ros_runner(row: dict, spec: dict, out_dir: str) -> dict:
-    """One run as a ROS system (two node processes, private domain): its metrics."""
+def _run_row(row: dict, spec: dict, out_dir: str, transport: str) -> dict:
     from .orchestrator import run
 
     run_dir = Path(out_dir) / "runs" / row["run_id"]
     m = run(config=spec.get("config"), lockstep=True, duration=spec.get("duration"),
-            out=run_dir, params=params_of(row["inputs"]), low_latency=False)
+            out=run_dir, params=params_of(row["inputs"]), low_latency=False,
+            transport=transport)
     return {k: m[k] for k in KEEP if k in m} | {"params_file": str(run_dir / "params.yaml")}
+
+
+def ros_runner(row: dict, spec: dict, out_dir: str) -> dict:
+    """One run as a ROS system (two node processes, private domain): its metrics."""
+    return _run_row(row, spec, out_dir, "ros")
+
+
+def inproc_runner(row: dict, spec: dict, out_dir: str) -> dict:
+    """One run in the worker's own process (``ric run --transport inproc``: the nodes'
+    per-step code, no DDS; the same metrics as :func:`ros_runner`, bit for bit): its
+    metrics."""
+    return _run_row(row, spec, out_dir, "inproc")
+
+
+RUNNERS = {"inproc": inproc_runner, "ros": ros_runner}
 
 
 def check_runner(row: dict, spec: dict, out_dir: str) -> dict:
@@ -275,7 +291,7 @@ def _write_table(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)  # never half a table on disk
 
 
-def run_study(spec: StudySpec, out: str | Path, engine, runner=ros_runner,
+def run_study(spec: StudySpec, out: str | Path, engine, runner=inproc_runner,
               progress=print) -> list[dict]:
     """Run every row of ``spec`` not yet in ``out/runs.csv`` on ``engine``; the table is
     rewritten as each run ends. Returns all rows (old and new) in the spec's order."""
@@ -326,7 +342,8 @@ def summary(rows: list[dict], by: list[str], metrics: list[str]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``ric study SPEC.yaml [--engine local|ray] [--address A] [--jobs N] [--out DIR]``."""
+    """``ric study SPEC.yaml [--engine local|ray] [--address A] [--jobs N] [--out DIR]
+    [--transport inproc|ros]``."""
     import argparse
 
     p = argparse.ArgumentParser(prog="ric study", description="run a study: a table of runs "
@@ -338,6 +355,11 @@ def main(argv: list[str] | None = None) -> int:
                                      "(default: a local Ray on 127.0.0.1, shut down at the end)")
     p.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
     p.add_argument("--out", help="output folder (default runs/study-<name>)")
+    p.add_argument("--transport", choices=tuple(RUNNERS), default="inproc",
+                   help="inproc: each run in its worker's process, no DDS (default; the "
+                        "same table as ros, bit for bit, without the start-up and the "
+                        "transport); ros: each run as two node processes in a private "
+                        "ROS domain")
     p.add_argument("--check", action="store_true",
                    help="run each row as a millisecond computation instead of a simulation: "
                         "tries the spec and the engine before a long study")
@@ -350,7 +372,8 @@ def main(argv: list[str] | None = None) -> int:
     engine = (RayEngine(args.address, args.jobs) if args.engine == "ray"
               else LocalEngine(args.jobs))
     out = Path(args.out or f"runs/study-{spec.name}")
-    rows = run_study(spec, out, engine, check_runner if args.check else ros_runner)
+    rows = run_study(spec, out, engine,
+                     check_runner if args.check else RUNNERS[args.transport])
     failed = sum(bool(r.get("error")) for r in rows)
     print(f"table: {out / TABLE} ({len(rows)} runs, {failed} failed)")
     return 1 if failed else 0
