@@ -88,6 +88,22 @@ def _bench(args) -> int:
               f"{r['median_with_s']:.2f} s, without {r['median_without_s']:.2f} s "
               f"({r['overhead_percent']:+.1f} %); recording {r['recording_mb']:.1f} MB")
         print(f"wrote {bench.write_results('recording', r)}")
+    if args.what == "study":
+        print("a 3 s paper run in-process and over ROS "
+              "(about 15 s) ...", flush=True)
+        r = bench.bench_study(progress=lambda text: print(text, flush=True))
+        print(f"in-process: {r['inproc_steps_per_s']:8.0f} control steps/s (both cores and "
+              f"the recording; x{r['inproc_realtime_factor']:.1f} real time)")
+        print(f"3 s paper run, in-process, fresh worker: {r['inproc_cold_wall_s']:6.2f} s wall")
+        print(f"3 s paper run, in-process, warm worker:  {r['inproc_warm_wall_s']:6.2f} s wall "
+              f"({r['inproc_warm_runs_per_s']:.2f} runs/s; the loop {r['inproc_warm_loop_s']:.2f}"
+              " s, the rest set-up and the metrics from the recording)")
+        print(f"3 s paper run, ric run over ROS:         {r['ros_process_wall_s']:6.2f} s wall "
+              f"({r['ros_runs_per_s']:.2f} runs/s; start-up {r['ros_startup_s']:.2f} s, loop "
+              f"{r['ros_loop_wall_s']:.2f} s at {r['ros_steps_per_s']:.0f} steps/s)")
+        print(f"in-process (warm) against ric run: x{r['speedup']:.1f} the runs per second"
+              f"; same metrics: {'yes' if r['same_metrics'] else 'NO'}")
+        print(f"wrote {bench.write_results('study', r)}")
     if args.what == "world":
         rows = bench.bench_world(args.n)
         for r in rows:
@@ -277,10 +293,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ric", description="Redundant Impedance Control on ROS 2")
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="print benchmark figures")
-    b.add_argument("what", choices=["law", "loop", "realtime", "recording", "world"],
+    b.add_argument("what", choices=["law", "loop", "realtime", "recording", "study", "world"],
                    help="law: one control step per mode and arm; loop: lockstep steps/s "
                         "against a ping-pong ceiling; realtime: 10 s at 1 kHz; recording: "
-                        "the recorder's cost; world: pybullet steps/s")
+                        "the recorder's cost; study: a 3 s paper run in-process against "
+                        "ric run over ROS; world: pybullet steps/s")
     b.add_argument("-n", type=int, default=3000, help="calls per row (default 3000)")
     b.add_argument("--rounds", type=_positive_int, default=3, metavar="N",
                    help="loop: interleaved rounds of the loop and the ping-pong; the "

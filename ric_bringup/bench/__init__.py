@@ -11,8 +11,9 @@ from .loop import _light_run, bench_loop, bench_pingpong, bench_recording, bench
 from .realtime import (away_from_stalls, bench_realtime, bench_wakeup, machine_stopped_ms,
                        plot_realtime)
 from .results import machine, write_results
+from .study import bench_study
 
 __all__ = ["bench_law", "plot_law", "print_table", "time_law", "bench_loop", "bench_pingpong",
            "bench_recording", "bench_world", "bench_realtime", "bench_wakeup",
            "machine_stopped_ms", "away_from_stalls", "plot_realtime", "machine",
-           "write_results", "_cases", "_light_run"]
+           "write_results", "bench_study", "_cases", "_light_run"]
