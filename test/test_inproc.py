@@ -126,3 +126,40 @@ def test_the_limits_scenario_goes_through_every_limit(both):
     topics, _ = read_recording(inproc["recording"])
     series = series_from_messages({t: deserialize(topics, t) for t in STEP_TOPICS})
     assert np.any(np.abs(series["cmd_effort"][:-1]) > np.abs(series["effort"][1:]) + 1e-9)
+
+
+@pytest.mark.parametrize("params, words", [
+    ({"ric_controller": {"force_filter_tau_s": 20.0}}, "'force_filter_tau_s': must be in"),
+    ({"ric_controller": {"gain_blend_tau_s": 1}}, "'gain_blend_tau_s': wrong type"),
+    ({"ric_controller": {"weight": [50.0, 1.0, 1.0]}}, "'weight': needs 4 values"),
+    ({"ric_sim": {"crank.radius": 3.0}}, "'crank.radius': must be in"),
+    ({"ric_sim": {"fallback": "brake"}}, "'fallback': must be one of"),
+])
+def test_a_parameter_a_node_would_refuse_stops_the_inproc_run_naming_it(tmp_path, params,
+                                                                        words):
+    from ric_bringup.orchestrator import RunError
+
+    with pytest.raises(RunError, match=words):
+        run(out=tmp_path, transport="inproc", duration=0.1, params=params)
+
+
+def test_a_step_the_controller_does_not_answer_applies_the_fallback_and_is_counted(
+        tmp_path, monkeypatch):
+    """As the node: no command for a state (the law refused it, or its torque was not
+    finite) is a missed deadline, and the simulator applies ``fallback`` for that step."""
+    from ric_controller.core import ControllerCore
+
+    step = ControllerCore.step
+    unanswered = {k * 1_000_000 for k in range(100, 110)}
+    monkeypatch.setattr(ControllerCore, "step", lambda self, stamp, q, dq: (
+        None if stamp in unanswered else step(self, stamp, q, dq)))
+    m = run(out=tmp_path, transport="inproc", duration=0.2,
+            params={"ric_sim": {"fallback": "hold"}})
+    assert m["missed_deadlines"] == 10 and not m["healthy"]
+    topics, _ = read_recording(m["recording"])
+    from ric_bringup.monitor import series_from_messages
+
+    s = series_from_messages({t: deserialize(topics, t) for t in STEP_TOPICS})
+    assert len(s["cmd_t"]) == len(s["state_t"]) - 10
+    # held: the applied torque of steps 100-109 (in the states 101-110) is that of step 99
+    np.testing.assert_array_equal(s["effort"][101:111], np.tile(s["effort"][100], (10, 1)))
