@@ -163,3 +163,15 @@ def test_a_step_the_controller_does_not_answer_applies_the_fallback_and_is_count
     assert len(s["cmd_t"]) == len(s["state_t"]) - 10
     # held: the applied torque of steps 100-109 (in the states 101-110) is that of step 99
     np.testing.assert_array_equal(s["effort"][101:111], np.tile(s["effort"][100], (10, 1)))
+
+
+def test_ric_run_refuses_a_realtime_inproc_run(tmp_path):
+    import subprocess
+
+    from procs import RIC
+
+    p = subprocess.run([RIC, "run", "--transport", "inproc", "--realtime", "--out",
+                        str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "--realtime needs --transport ros" in p.stderr
+    with pytest.raises(ValueError, match="lockstep"):
+        run(out=tmp_path, transport="inproc", lockstep=False)
