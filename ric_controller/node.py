@@ -1,8 +1,9 @@
 """The ``ric_controller`` node: RIC torques from the simulator's state, event-driven.
 
 Subscribes /joint_states and /ft_sensor/wrench; for every state (paired with the wrench
-of the same stamp when it comes) computes one torque with :func:`compute_torque` and
-publishes /effort_commands stamped with the state it answers. Publishes what it computed
+of the same stamp when it comes) computes one torque with its
+:class:`~ric_controller.core.ControllerCore` (the per-step work, shared with the
+in-process run) and publishes /effort_commands stamped with the state it answers. Publishes what it computed
 on /ric_controller/* and /diagnostics at 1 Hz (wall clock). Runs on simulation time: the
 state's stamp is the time of the law and of the trajectory.
 
