@@ -46,10 +46,10 @@ INTERNALS = {contract.CONTROLLER_TOPICS[k] for k in ("task_state", "force", "tor
 # force low-passed in world coordinates, rate-limited by the controller and clamped by the
 # simulator's effort limits (the crank falls far behind: any difference would grow).
 SCENARIOS = {
-    "paper": dict(mode="ric"),
-    "limits": dict(mode="conventional", duration=1.0, params={
+    "paper": {"mode": "ric"},
+    "limits": {"mode": "conventional", "duration": 1.0, "params": {
         "ric_controller": {"force_filter_frame": "world", "max_torque_step": 0.2},
-        "ric_sim": {"effort_limits": [3.0, 3.0, 3.0, 3.0], "fallback": "hold"}}),
+        "ric_sim": {"effort_limits": [3.0, 3.0, 3.0, 3.0], "fallback": "hold"}}},
 }
 
 
@@ -88,7 +88,7 @@ def test_every_state_command_and_controller_quantity_is_the_same_bytes(both):
             ra.pop(0), rb.pop(0)
         different = [k for k in ra if ra[k] != rb[k]]
         assert not different, f"{topic}: {len(different)} stamps differ, first at {different[0]}"
-    assert set(d for _, d in a[contract.CLOCK][1]) == set(d for _, d in b[contract.CLOCK][1])
+    assert {d for _, d in a[contract.CLOCK][1]} == {d for _, d in b[contract.CLOCK][1]}
 
 
 def _message(topics: dict, topic: str, data: bytes):

@@ -8,7 +8,15 @@ import subprocess
 import textwrap
 
 from procs import RIC
-from ric_bringup.study import KEEP, LocalEngine, flatten, inproc_runner, load_spec, run_study
+
+from ric_bringup.study import (
+    KEEP,
+    LocalEngine,
+    flatten,
+    inproc_runner,
+    load_spec,
+    run_study,
+)
 
 
 def test_an_inproc_study_row_is_the_inproc_run_of_its_params_file(tmp_path):
