@@ -277,10 +277,13 @@ class ControllerCore:
         in ``rejected``, or gave a non-finite torque, counted in ``non_finite_torques``)."""
         force = self.paired_force(stamp, q)
         dt = None if self.last_t_ns is None else (stamp - self.last_t_ns) * 1e-9
-        frame = self.params["force_filter_frame"]
-        self.f_filtered = self.force_filter.update(
-            force, dt, self.params["force_filter_tau_s"], frame,
-            self.model.ee_position(q) if frame == "task" else None)
+        frame, tau_f = self.params["force_filter_frame"], self.params["force_filter_tau_s"]
+        if dt != 0.0 or tau_f <= 0:
+            self.f_filtered = self.force_filter.update(
+                force, dt, tau_f, frame, self.model.ee_position(q) if frame == "task" else None)
+        # else a re-sent state: a low-pass takes nothing in no time, and the filter is left
+        # as it is (adding (f - state) * 0 could flip the sign of a zero): the re-sent
+        # state is answered with exactly the bytes of its first answer
         t = stamp * 1e-9
         x_d, dx_d, ddx_d = self.trajectory.sample(t)
         m = self.model.m

@@ -7,11 +7,7 @@ metrics are compared:
 - every per-step message (joint states, wrenches, effort commands and the controller's
   task state, force and torque parts): the serialized bytes of each stamp, identical. A
   ROS recording holds the state at t = 0 several times (the simulator re-sends it until
-  the run starts, and the controller answers each); readers take the first of a stamp,
-  and so does this comparison. The controller's quantities at t = 0 are compared by value
-  (0.0 == -0.0): a re-answer of the held state adds a zero to the force filter's state,
-  which can flip the sign of a zero, and the recorder may have matched only after the
-  first answer;
+  the run starts, and the controller answers each): each of those is the same bytes too;
 - /clock: the same set of messages;
 - every metric but those that measure the transport or the wall clock (below).
 
@@ -40,7 +36,6 @@ from ric_bringup.recording import deserialize, read_recording
 WALL_CLOCK_METRICS = {"control_latency_us", "wall_time_s", "realtime_factor", "startup_s",
                       "low_latency_idle", "domain_id", "transport", "out", "recording",
                       "recording_bytes", "health"}
-INTERNALS = {contract.CONTROLLER_TOPICS[k] for k in ("task_state", "force", "torques")}
 
 # The paper's run; and a run that goes through every limit: the conventional law with the
 # force low-passed in world coordinates, rate-limited by the controller and clamped by the
@@ -83,23 +78,11 @@ def test_every_state_command_and_controller_quantity_is_the_same_bytes(both):
     for topic in STEP_TOPICS:
         ra, rb = _first_per_stamp(a[topic][1]), _first_per_stamp(b[topic][1])
         assert sorted(ra) == sorted(rb) == [k * 1_000_000 for k in range(steps + 1)], topic
-        if topic in INTERNALS:  # at t = 0: by value (module docstring)
-            assert _values(_message(a, topic, ra[0])) == _values(_message(b, topic, rb[0]))
-            ra.pop(0), rb.pop(0)
+        # every answer of the held state at t = 0, the same bytes
+        assert {d for _, d in a[topic][1] if _stamp(d) == 0} == {rb[0]}, topic
         different = [k for k in ra if ra[k] != rb[k]]
         assert not different, f"{topic}: {len(different)} stamps differ, first at {different[0]}"
     assert {d for _, d in a[contract.CLOCK][1]} == {d for _, d in b[contract.CLOCK][1]}
-
-
-def _message(topics: dict, topic: str, data: bytes):
-    return deserialize({topic: (topics[topic][0], [(0, data)])}, topic)[0][1]
-
-
-def _values(msg) -> list:
-    if hasattr(msg, "wrench"):
-        f, t = msg.wrench.force, msg.wrench.torque
-        return [f.x, f.y, f.z, t.x, t.y, t.z]
-    return [list(msg.name), list(msg.position), list(msg.velocity), list(msg.effort)]
 
 
 def test_the_metrics_are_the_same_but_those_of_the_wall_clock(both):
@@ -175,3 +158,27 @@ def test_ric_run_refuses_a_realtime_inproc_run(tmp_path):
     assert p.returncode == 2 and "--realtime needs --transport ros" in p.stderr
     with pytest.raises(ValueError, match="lockstep"):
         run(out=tmp_path, transport="inproc", lockstep=False)
+
+
+def test_a_re_sent_state_is_answered_with_the_bytes_of_its_first_answer():
+    """The simulator re-sends the state at t = 0 until the run starts (and after a
+    missed deadline): each answer must be the first one, to the sign of every zero."""
+    from ric_bringup.inproc import build
+    from ric_bringup.orchestrator import prepare_config
+    from ric_controller.node import InternalsWriter
+
+    sim, _, ctl, _ = build(prepare_config())
+    w = InternalsWriter(list(sim.world.joint_names), ctl.task.labels)
+    try:
+        for k in range(3):
+            s, ns = sim.state, sim.stamp_ns
+            answers = []
+            for _ in range(3):
+                ctl.add_wrench(ns, contract.WORLD_FRAME, s.force.copy())
+                a = ctl.step(ns, s.q, s.dq)
+                answers.append((a.tau.tobytes(), w.task_state(ns, a.parts, a.target),
+                                w.force(ns, a.force), w.torques(ns, a.tau, a.parts)))
+            assert answers[1:] == answers[:1] * 2, f"step {k}"
+            sim.answer(sim.clamp(a.tau))
+    finally:
+        sim.world.close()
