@@ -88,6 +88,22 @@ def _bench(args) -> int:
               f"{r['median_with_s']:.2f} s, without {r['median_without_s']:.2f} s "
               f"({r['overhead_percent']:+.1f} %); recording {r['recording_mb']:.1f} MB")
         print(f"wrote {bench.write_results('recording', r)}")
+    if args.what == "study":
+        print("a 3 s paper run in-process and over ROS "
+              "(about 15 s) ...", flush=True)
+        r = bench.bench_study(progress=lambda text: print(text, flush=True))
+        print(f"in-process: {r['inproc_steps_per_s']:8.0f} control steps/s (both cores and "
+              f"the recording; x{r['inproc_realtime_factor']:.1f} real time)")
+        print(f"3 s paper run, in-process, fresh worker: {r['inproc_cold_wall_s']:6.2f} s wall")
+        print(f"3 s paper run, in-process, warm worker:  {r['inproc_warm_wall_s']:6.2f} s wall "
+              f"({r['inproc_warm_runs_per_s']:.2f} runs/s; the loop {r['inproc_warm_loop_s']:.2f}"
+              " s, the rest set-up and the metrics from the recording)")
+        print(f"3 s paper run, ric run over ROS:         {r['ros_process_wall_s']:6.2f} s wall "
+              f"({r['ros_runs_per_s']:.2f} runs/s; start-up {r['ros_startup_s']:.2f} s, loop "
+              f"{r['ros_loop_wall_s']:.2f} s at {r['ros_steps_per_s']:.0f} steps/s)")
+        print(f"in-process (warm) against ric run: x{r['speedup']:.1f} the runs per second"
+              f"; same metrics: {'yes' if r['same_metrics'] else 'NO'}")
+        print(f"wrote {bench.write_results('study', r)}")
     if args.what == "world":
         rows = bench.bench_world(args.n)
         for r in rows:
@@ -131,8 +147,13 @@ def _run(args) -> int:
         print("\r" + line if tty else line, end="" if tty else "\n", flush=True)
 
     sim_mode = "realtime" if args.realtime else "lockstep"
+    if args.realtime and args.transport == "inproc":
+        print("ric run: --realtime needs --transport ros (an in-process run is lockstep)",
+              file=sys.stderr)
+        return 2
     print(f"ric run: {args.mode or 'mode from ' + str(args.config or 'config/crank_task.yaml')}"
-          f", {sim_mode}", flush=True)
+          f", {sim_mode}" + (", in-process" if args.transport == "inproc" else ""),
+          flush=True)
     def ready(system):
         print(f"nodes up in ROS domain {system.domain_id} (discovery: this machine only); "
               f"logs in {system.out}", flush=True)
@@ -149,7 +170,7 @@ def _run(args) -> int:
         m = run(config=args.config, mode=args.mode, lockstep=not args.realtime,
                 duration=args.duration, out=args.out, domain_id=args.domain_id,
                 progress=progress, on_ready=ready, low_latency=not args.no_low_latency,
-                limits=limits, namespace=args.namespace,
+                limits=limits, namespace=args.namespace, transport=args.transport,
                 foxglove=(args.foxglove_host, args.foxglove_port) if args.foxglove else None)
     except Interrupted as exc:
         print(f"\nric run: {exc}; nodes stopped", file=sys.stderr)
@@ -283,10 +304,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ric", description="Redundant Impedance Control on ROS 2")
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="print benchmark figures")
-    b.add_argument("what", choices=["law", "loop", "realtime", "recording", "world"],
+    b.add_argument("what", choices=["law", "loop", "realtime", "recording", "study", "world"],
                    help="law: one control step per mode and arm; loop: lockstep steps/s "
                         "against a ping-pong ceiling; realtime: 10 s at 1 kHz; recording: "
-                        "the recorder's cost; world: pybullet steps/s")
+                        "the recorder's cost; study: a 3 s paper run in-process against "
+                        "ric run over ROS; world: pybullet steps/s")
     b.add_argument("-n", type=int, default=3000, help="calls per row (default 3000)")
     b.add_argument("--rounds", type=_positive_int, default=3, metavar="N",
                    help="loop: interleaved rounds of the loop and the ping-pong; the "
@@ -308,6 +330,10 @@ def build_parser() -> argparse.ArgumentParser:
     g = r.add_mutually_exclusive_group()
     g.add_argument("--lockstep", action="store_true", help="deterministic lockstep (default)")
     g.add_argument("--realtime", action="store_true", help="simulate on the wall clock")
+    r.add_argument("--transport", choices=["ros", "inproc"], default="ros",
+                   help="ros: the two nodes as processes over DDS (default); inproc: their "
+                        "per-step code stepped in this process, lockstep, no DDS: the same "
+                        "states, commands and metrics, without the transport's cost")
     r.add_argument("--duration", type=float, help="simulated seconds (default: turn + 1 s)")
     r.add_argument("--out", help="output folder (default runs/<time>-<mode>)")
     r.add_argument("--domain-id", type=int, help="ROS domain id (default: a free private one)")

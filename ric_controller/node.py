@@ -1,14 +1,16 @@
 """The ``ric_controller`` node: RIC torques from the simulator's state, event-driven.
 
 Subscribes /joint_states and /ft_sensor/wrench; for every state (paired with the wrench
-of the same stamp when it comes) computes one torque with :func:`compute_torque` and
-publishes /effort_commands stamped with the state it answers. Publishes what it computed
-on /ric_controller/* and /diagnostics at 1 Hz (wall clock). With ``command_interface:
-forward_effort`` the torques go out as a ros2_control JointGroupEffortController takes them
-instead (std_msgs/Float64MultiArray on ``command_topic``, in ``command_joints`` order). The
-state's stamp is the time of the law and of the trajectory: simulation time by default;
-with use_sim_time false, a driver's clock, checked against the newest state only. Every
-topic name is relative, so the node's namespace moves them.
+of the same stamp when it comes) computes one torque with its
+:class:`~ric_controller.core.ControllerCore` (the per-step work, shared with the
+in-process run) and publishes /effort_commands stamped with the state it answers.
+Publishes what it computed on /ric_controller/* and /diagnostics at 1 Hz (wall clock).
+With ``command_interface: forward_effort`` the torques go out as a ros2_control
+JointGroupEffortController takes them instead (std_msgs/Float64MultiArray on
+``command_topic``, in ``command_joints`` order). The state's stamp is the time of the law
+and of the trajectory: simulation time by default; with use_sim_time false, a driver's
+clock, checked against the newest state only. Every topic name is relative, so the node's
+namespace moves them.
 
 Parameters come from a ROS 2 params file and can be changed while running; every change is
 validated as a whole before anything changes, and accepted gain, weight, θ_d and mode
@@ -26,9 +28,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from array import array
-from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -46,15 +45,13 @@ from ric_msgs_py import cdr
 from ric_msgs_py import diagnostics as diag
 from ric_msgs_py.description import publish_robot_description
 from ric_msgs_py.diagnostics import WARN, DiagnosticsReport, Verdict, Window
-from ric_msgs_py.fastnp import all_true, any_true
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare, fill_defaults
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
-from .force_filter import FRAMES, ForceFilter
-from .law import MODES, ControlState, Gains, Target, compute_torque
+from .core import TORQUE_PARTS, ControllerCore, check_params, computed_defaults
+from .force_filter import FRAMES
+from .law import MODES
 from .model import RobotModel
-from .task import PolarTask
-from .trajectory import CrankTrajectory
 
 # A state stamped further ahead than this of both /clock and the newest state accepted
 # is refused (a fault or an attack). Both, because /clock comes at a lower rate than the
@@ -62,9 +59,6 @@ from .trajectory import CrankTrajectory
 # many steps; and a margin of a second, because a controller that stalled finds the next
 # state queued far ahead of the last one it took.
 FUTURE_TOLERANCE_NS = 1_000_000_000
-# Wrenches kept for pairing with states: a sensor at 4x the state rate over the steps of a
-# controller that fell behind.
-WRENCH_BUFFER = 64
 # Wall-clock time a state waits for the wrench of its own stamp, while the sensor stamps
 # its wrenches as the states (the simulator publishes a step's wrench just before its
 # state: it is in flight). Generous, so that a loaded machine does not change a lockstep
@@ -72,8 +66,6 @@ WRENCH_BUFFER = 64
 # the simulator's watchdog brakes meanwhile). A sensor on its own clock is never waited for.
 WRENCH_WAIT_S = 0.5
 COMPUTE_WINDOW = 1000  # compute times behind /diagnostics' percentiles: the last steps
-GAIN_PARAMS = ("M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight")
-TORQUE_PARTS = ("tau", "tau_effector", "tau_comp", "tau_joint")
 
 
 def shared_params():
@@ -163,6 +155,52 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
     )
 
 
+def model_from_params(p: dict) -> RobotModel:
+    """The controller's robot model from the shared parameters ``p``."""
+    from ric_sim.node import package_urdf
+
+    try:
+        return RobotModel(p["urdf_path"] or package_urdf(), "ee", friction=p["friction"])
+    except (ValueError, RuntimeError) as exc:
+        raise ParameterConfigError("urdf_path", str(exc)) from None
+
+
+def part_names(joints: list[str]) -> list[str]:
+    """The names of /ric_controller/torques' values: each part, each joint."""
+    return [f"{part}.{j}" for part in TORQUE_PARTS for j in joints]
+
+
+class InternalsWriter:
+    """The step's quantities as /ric_controller/* publishes them, serialized in place
+    (:mod:`ric_msgs_py.cdr`): the same bytes from the node and from an in-process run."""
+
+    def __init__(self, joints: list[str], labels) -> None:
+        self._task = cdr.JointStateWriter(
+            [*labels, *(f"{n}_d" for n in labels), *(f"d{n}" for n in labels)])
+        self._zeros = np.zeros(len(labels))
+        self._force = cdr.WrenchWriter(contract.WORLD_FRAME)
+        self._torques = cdr.JointStateWriter(part_names(joints),
+                                             counts=(0, 0, len(TORQUE_PARTS) * len(joints)))
+
+    def task_state(self, stamp: int, parts, target) -> bytes:
+        """/ric_controller/task_state: X, X_d and dX per task coordinate (positions),
+        their rates (velocities), the task force and the target's acceleration
+        (efforts)."""
+        return self._task.write(
+            stamp, np.concatenate([parts.x, target.x_d, parts.dx]),
+            np.concatenate([parts.xdot, target.dx_d, parts.xdot - target.dx_d]),
+            np.concatenate([parts.f_task, target.ddx_d, self._zeros]))
+
+    def force(self, stamp: int, f_filtered) -> bytes:
+        """/ric_controller/force: the filtered force the law took, world frame."""
+        return self._force.write(stamp, f_filtered)
+
+    def torques(self, stamp: int, tau_sent, parts) -> bytes:
+        """/ric_controller/torques: the torque sent, then the law's parts."""
+        return self._torques.write(stamp, effort=np.concatenate(
+            [tau_sent, parts.tau_effector, parts.tau_comp, parts.tau_joint]))
+
+
 def format_errors(errors: list[tuple[str, str]]) -> str:
     return "; ".join(r if n == "gains" else f"{n}: {r}" for n, r in errors)
 
@@ -181,17 +219,34 @@ class _ForwardEffortWriter:
         return self._writer.write(effort[self._order])
 
 
-@dataclass
-class _Blend:
-    """A first-order transition from ``old`` gains/mode and ``old_q_d`` to the live target."""
-
-    old: Gains
-    old_q_d: np.ndarray
-    started_ns: int
+def _core_attribute(name: str, doc: str) -> property:
+    """The node's view of its core's ``name``."""
+    return property(lambda self: getattr(self.core, name),
+                    lambda self, value: setattr(self.core, name, value), doc=doc)
 
 
 class ControllerNode(Node):
-    """RIC controller node (see module docstring)."""
+    """RIC controller node (see module docstring). The per-step computation is its
+    :class:`~ric_controller.core.ControllerCore` (``self.core``); the attributes below are
+    the core's."""
+
+    params = _core_attribute("params", "every parameter value in use")
+    gains = _core_attribute("gains", "the live target gains")
+    q_d = _core_attribute("q_d", "the live target posture θ_d (m,) [rad]")
+    blend = _core_attribute("blend", "the blend after a parameter change, or None")
+    limits = _core_attribute("limits", "torque limits (m,) [Nm]")
+    trajectory = _core_attribute("trajectory", "the crank trajectory")
+    task = _core_attribute("task", "the polar task about the crank centre")
+    _wrenches = _core_attribute("wrenches", "wrenches kept for pairing")
+    _wrench_last_ns = _core_attribute("wrench_last_ns", "stamp of the last wrench")
+    _wrench_synced = _core_attribute("wrench_synced", "the last step had its own wrench")
+    _f_filtered = _core_attribute("f_filtered", "the force the law took, world frame")
+    _last_t_ns = _core_attribute("last_t_ns", "stamp of the last state answered")
+    _last_tau = _core_attribute("last_tau", "the last command (m,) [Nm]")
+    non_finite_torques = _core_attribute("non_finite_torques", "non-finite torques")
+    clamped_torques = _core_attribute("clamped_torques", "commands at a torque limit")
+    rate_limited_torques = _core_attribute("rate_limited_torques", "rate-limited commands")
+    force_fallback_steps = _core_attribute("force_fallback_steps", "steps at zero force")
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__(contract.CONTROLLER_NODE, **node_kwargs)
@@ -202,44 +257,26 @@ class ControllerNode(Node):
         if "use_sim_time" not in self._parameter_overrides:
             self.set_parameters([Parameter("use_sim_time", value=True)])
         shared = declare(self, shared_params())
-        from ric_sim.node import package_urdf
-
-        try:
-            self.model = RobotModel(shared["urdf_path"] or package_urdf(), "ee",
-                                    friction=shared["friction"])
-        except (ValueError, RuntimeError) as exc:
-            raise ParameterConfigError("urdf_path", str(exc)) from None
+        self.model = model_from_params(shared)
         m = self.model.m
         self.specs = {s.name: s for s in controller_params(m)}
-        self.params = declare(self, self.specs.values())
-        self.params.update(shared)
+        params = declare(self, self.specs.values())
+        params.update(shared)
         self.arm_joints = list(self.model.joint_names)
-        self.q0 = np.deg2rad(shared["initial_joint_angles_deg"])
-        p0 = self.model.evaluate(self.q0, np.zeros(m)).p
-        radius = shared["crank.radius"]
-        centre = (np.array(shared["crank.centre"]) if shared["crank.centre"]
-                  else p0[:2] + np.array([radius, 0.0]))
-        self.task = PolarTask(centre)
-        self.phi_initial = self.task.coordinates(p0, math.pi)[0]
-        self.radius = radius
-        fill_defaults(self, [*shared_params(), *self.specs.values()], self.params, {
-            "crank.centre": centre, "q_d_deg": shared["initial_joint_angles_deg"],
-            "torque_limits": self.model.effort_limits, "command_joints": self.arm_joints})
+        defaults = computed_defaults(self.model, params)
+        defaults["command_joints"] = self.arm_joints
+        fill_defaults(self, [*shared_params(), *self.specs.values()], params, defaults)
         try:
-            command_order = contract.command_order(self.params["command_joints"],
-                                                   self.arm_joints)
+            command_order = contract.command_order(params["command_joints"], self.arm_joints)
         except ValueError as exc:
             raise ParameterConfigError("command_joints", str(exc)) from None
-        self._x_previous = self._x_start()
-        errors = self._check(self.params)
+        errors = self._check(params)
         if errors:
             raise ParameterConfigError(*errors[0])
-        self.gains = self._gains_from(self.params)  # live target
-        self.q_d = self._q_d_from(self.params)
-        self.blend: _Blend | None = None
-        self.limits = self._limits_from(self.params)
-        self.trajectory = self._new_trajectory(self.phi_initial,
-                                               self.params["trajectory.start_s"])
+        self.rejected = contract.Rejections(self.get_logger(), "input")
+        self.core = ControllerCore(self.model, params, contract.WORLD_FRAME,
+                                   self.get_logger(), self.rejected)
+        centre, radius = self.task.centre, self.core.radius
         self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
         self._driver_clock = not self.get_parameter("use_sim_time").value
         # Held by the control path while it works, and by every executor callback.
@@ -277,34 +314,19 @@ class ControllerNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
 
-        self.rejected = contract.Rejections(self.get_logger(), "input")
         self.skipped_late_states = 0
         self.steps = 0
-        self.non_finite_torques = 0
-        self.clamped_torques = 0
-        self.rate_limited_torques = 0
-        self._last_tau = np.zeros(self.model.m)
-        self._tau_before = self._last_tau
         self._pending_state = None  # (stamp_ns, q, dq)
         self._newest_state_ns = None  # stamp of the newest state accepted
         self._reset_announced = False  # the simulator announced a reset not yet acted on
-        # (stamp_ns, frame, force (3,) in that frame, or None for a refused one), in the
-        # order they came; and the stamp of the last one that came
-        self._wrenches = deque(maxlen=WRENCH_BUFFER)
-        self._wrench_last_ns = -1
-        self._wrench_synced = True  # the last step found the wrench of its own stamp
         self._wrench_frames = self.model.link_names | {contract.WORLD_FRAME}
         self._pending_since = 0.0  # monotonic time the pending state came
-        self.force_fallback_steps = 0
-        self.force_filter = ForceFilter(self.task)
-        self._f_filtered = self.force_filter.world  # the force the law took, world frame
-        self._last_t_ns = None
         self._last_valid_wall = time.monotonic()
         self._compute_us = np.full(COMPUTE_WINDOW, np.nan)  # ring of the last steps' [µs]
         self._compute_n = 0
         self._rate_window = (time.monotonic(), 0)
         self.achieved_rate = 0.0
-        self._part_names = [f"{part}.{j}" for part in TORQUE_PARTS for j in self.arm_joints]
+        self._internals = InternalsWriter(self.arm_joints, self.task.labels)
         self._cmd_writer = (
             _ForwardEffortWriter(command_order)
             if self.params["command_interface"] == "forward_effort"
@@ -320,29 +342,9 @@ class ControllerNode(Node):
         self._publish_diagnostics()
 
     # -- parameters --------------------------------------------------------------------
-    def _gains_from(self, p: dict) -> Gains:
-        return Gains.from_diagonals(p["M_e"], p["B_e"], p["K_e"], p["M_j_des"], p["B_j_des"],
-                                    p["K_j_des"], p["weight"], mode=p["mode"],
-                                    damping=p["singularity_damping"])
-
-    def _q_d_from(self, p: dict) -> np.ndarray:
-        return np.deg2rad(p["q_d_deg"]) if p["q_d_deg"] else self.q0.copy()
-
-    def _limits_from(self, p: dict) -> np.ndarray:
-        return (np.array(p["torque_limits"], float) if p["torque_limits"]
-                else self.model.effort_limits.copy())
-
     def _check(self, p: dict) -> list[tuple[str, str]]:
-        """Every (parameter, reason) that makes ``p`` unusable; ``gains`` stands for a
-        reason that concerns the gains together (its text names the matrix)."""
-        errors = [(name, reason) for name, spec in self.specs.items()
-                  if (reason := spec.check(p[name]))]
-        if not errors:
-            try:
-                self._gains_from(p)
-            except ValueError as exc:
-                errors += [("gains", e) for e in str(exc).split("; ")]
-        return errors
+        """Every (parameter, reason) that makes ``p`` unusable (core.check_params)."""
+        return check_params(self.specs, p)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate the whole request (no side effects here)."""
@@ -383,62 +385,18 @@ class ControllerNode(Node):
                     value = [] if value is None else list(value)
                 new_params[prm.name] = value
                 changed.add(prm.name)
-        law_changed = bool(changed & {*GAIN_PARAMS, "mode", "singularity_damping", "q_d_deg"})
-        gains = self._gains_from(new_params) if law_changed else None
-        q_d = self._q_d_from(new_params) if law_changed else None
-        limits = self._limits_from(new_params) if "torque_limits" in changed else None
+        prepared = self.core.prepare(new_params, changed)
         with self.lock:
-            if law_changed:
-                now = self._last_t_ns or 0
-                # Start from where the law is now (possibly mid-way through a blend).
-                self.blend = _Blend(old=self._blended_gains(now),
-                                    old_q_d=self._blended_q_d(now), started_ns=now)
-                self.gains, self.q_d = gains, q_d
-            if limits is not None:
-                self.limits = limits
-            self.params = new_params
+            self.core.apply(prepared)
             self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
         self.get_logger().info("parameters changed: " + ", ".join(sorted(changed)))
 
-    # -- blending ----------------------------------------------------------------------
-    def _alpha(self, t_ns: int) -> float:
-        """Blend weight of the new values, 0 → 1 (first order, rate independent)."""
-        if self.blend is None:
-            return 1.0
-        tau = self.params["gain_blend_tau_s"]
-        if tau <= 0:
-            return 1.0
-        a = 1.0 - math.exp(-max(0, t_ns - self.blend.started_ns) * 1e-9 / tau)
-        return 1.0 if a > 0.9999 else a
-
-    def _blended_gains(self, t_ns: int) -> Gains:
-        a = self._alpha(t_ns)
-        if a >= 1.0:
-            return self.gains
-        old, new = self.blend.old, self.gains
-        return Gains.trusted(  # convex combinations of valid gains are valid
-            **{k: (1 - a) * getattr(old, k) + a * getattr(new, k) for k in GAIN_PARAMS},
-            mode=new.mode, damping=(1 - a) * old.damping + a * new.damping)
-
-    def _blended_q_d(self, t_ns: int) -> np.ndarray:
-        a = self._alpha(t_ns)
-        if a >= 1.0 or self.blend is None:
-            return self.q_d
-        return (1 - a) * self.blend.old_q_d + a * self.q_d
-
     # -- trajectory --------------------------------------------------------------------
-    def _new_trajectory(self, phi_0: float, t_start: float) -> CrankTrajectory:
-        return CrankTrajectory(phi_0=phi_0, r_0=self.radius,
-                               t_f=self.params["trajectory.t_f"],
-                               turns=self.params["trajectory.turns"], t_start=t_start)
-
     def _on_start_turn(self, request, response):
-        t = (self._last_t_ns or 0) * 1e-9
-        x_d, _, _ = self.trajectory.sample(t)
-        self.trajectory = self._new_trajectory(float(x_d[0]), t)
+        phi, t = self.core.start_turn()
         response.success = True
         response.message = (f"turn of {self.trajectory.turns:g} in {self.trajectory.t_f:g} s "
-                            f"from phi = {math.degrees(x_d[0]):.1f} deg at t = {t:.3f} s")
+                            f"from phi = {math.degrees(phi):.1f} deg at t = {t:.3f} s")
         self.get_logger().info(response.message)
         return response
 
@@ -494,11 +452,9 @@ class ControllerNode(Node):
         except contract.ContractError as exc:
             self.rejected.add(f"wrench_{exc.kind}", str(exc))
             if exc.stamp_ns is not None:  # a measurement at that time, but no usable one
-                self._wrenches.append((exc.stamp_ns, None, None))
-                self._wrench_last_ns = exc.stamp_ns
+                self.core.add_wrench(exc.stamp_ns, None, None)
             return
-        self._wrenches.append((stamp, frame, force))
-        self._wrench_last_ns = stamp
+        self.core.add_wrench(stamp, frame, force)
 
     def _accept_state(self, data: bytes) -> bool:
         """Validate a serialized state; a good one becomes the pending state (True)."""
@@ -535,8 +491,9 @@ class ControllerNode(Node):
             return False
         if self._driver_clock and self._last_t_ns is None and self._pending_state is None:
             # the first state (of the run, or after a reset) is the trajectory's origin
-            self.trajectory = self._new_trajectory(
-                self.phi_initial, stamp * 1e-9 + self.params["trajectory.start_s"])
+            core = self.core
+            core.trajectory = core.new_trajectory(
+                core.phi_initial, stamp * 1e-9 + self.params["trajectory.start_s"])
         # A state the simulator re-sends (same stamp) is answered again: with dt = 0 the
         # step is the same computation and changes no state of the controller.
         # A state still waiting for its wrench is superseded by a newer one (counted, in
@@ -586,116 +543,21 @@ class ControllerNode(Node):
             return
         self._step(*self._pending_state)
 
-    def _paired_force(self, stamp: int, q: np.ndarray) -> np.ndarray:
-        """The measured force (3,) [N], world frame, for the state at ``stamp`` with joint
-        positions ``q``: the newest wrench stamped within [stamp − max_wrench_age_s,
-        stamp + wrench_tolerance_s], turned from its frame into the world frame at ``q``.
-        None qualifies, or it was refused: zero force, counted (``force_fallback_steps``)."""
-        w = self._wrenches[-1] if self._wrenches else None
-        if w is None or w[0] != stamp:  # (the lockstep simulation: the last one is it)
-            lo = stamp - round(self.params["max_wrench_age_s"] * 1e9)
-            hi = stamp + round(self.params["wrench_tolerance_s"] * 1e9)
-            w = None
-            for c in reversed(self._wrenches):  # newest first: they come in stamp order
-                if c[0] < lo:
-                    break
-                if c[0] <= hi and (w is None or c[0] > w[0]):
-                    w = c
-        self._wrench_synced = w is not None and w[0] == stamp
-        if w is None or w[2] is None:
-            self.force_fallback_steps += 1
-            self.get_logger().warning(
-                f"no usable wrench within max_wrench_age_s of the state at "
-                f"{stamp * 1e-9:.3f} s: zero force ({self.force_fallback_steps} steps so far)",
-                throttle_duration_sec=1.0)
-            return np.zeros(3)
-        if w[1] == contract.WORLD_FRAME:
-            return w[2]
-        return np.dot(self.model.link_placement(q, w[1])[0], w[2])
-
     def _restart(self, stamp: int) -> None:
         """Simulation time went back (the simulator was reset): start over."""
         self.get_logger().info(f"simulation time went back to {stamp * 1e-9:.3f} s: "
                                "restarting filter and trajectory")
         self._reset_announced = False
-        self.force_filter.reset()
-        self._f_filtered = self.force_filter.world
-        self._last_t_ns = None
-        # the old run's wrenches go; one of the new run that came already stays
-        keep = [w for w in self._wrenches
-                if w[0] <= stamp + round(self.params["wrench_tolerance_s"] * 1e9)]
-        self._wrenches.clear()
-        self._wrenches.extend(keep)
-        self._wrench_last_ns = keep[-1][0] if keep else -1
-        self.blend = None
-        self._last_tau = np.zeros(self.model.m)
-        self.trajectory = self._new_trajectory(self.phi_initial,
-                                               self.params["trajectory.start_s"])
-        self._x_previous = self._x_start()
-
-    def _x_start(self) -> np.ndarray:
-        """The measured X the first step continues from: the initial posture's."""
-        return np.array((self.phi_initial, self.radius))
+        self.core.restart(stamp)
 
     # -- the control step --------------------------------------------------------------
     def _step(self, stamp: int, q: np.ndarray, dq: np.ndarray) -> None:
         t0 = time.perf_counter()
         self._pending_state = None
-        force = self._paired_force(stamp, q)
-        dt = None if self._last_t_ns is None else (stamp - self._last_t_ns) * 1e-9
-        frame = self.params["force_filter_frame"]
-        self._f_filtered = self.force_filter.update(
-            force, dt, self.params["force_filter_tau_s"], frame,
-            self.model.ee_position(q) if frame == "task" else None)
-        t = stamp * 1e-9
-        x_d, dx_d, ddx_d = self.trajectory.sample(t)
-        m = self.model.m
-        gains = self._blended_gains(stamp)
-        target = Target(x_d, dx_d, ddx_d, self._blended_q_d(stamp), np.zeros(m), np.zeros(m))
-        state = ControlState(q, dq, self._f_filtered)
-        try:
-            # φ continuous from the last measurement: a crank that fell more than π behind
-            # its target is behind, not ahead (the branch nearest φ_d would say ahead).
-            parts = compute_torque(state, target, gains, self.model, self.task,
-                                   self._x_previous)
-            a = self._alpha(stamp)
-            if a < 1.0 and self.blend.old.mode != gains.mode:
-                # Mode change: blend the torques of the two laws.
-                old_law = Gains.trusted(**{k: getattr(gains, k) for k in GAIN_PARAMS},
-                                        mode=self.blend.old.mode, damping=gains.damping)
-                old_parts = compute_torque(state, target, old_law, self.model, self.task,
-                                           self._x_previous)
-                for name in TORQUE_PARTS:
-                    setattr(parts, name, (1 - a) * getattr(old_parts, name)
-                            + a * getattr(parts, name))
-            elif a >= 1.0:
-                self.blend = None
-        except (ValueError, FloatingPointError) as exc:
-            self.rejected.add("law", str(exc))
+        out = self.core.step(stamp, q, dq)
+        if out is None:
             return
-        self._x_previous = parts.x
-        tau = parts.tau
-        if not all_true(np.isfinite(tau)):
-            self.non_finite_torques += 1
-            self.get_logger().error("the law produced a non-finite torque; nothing sent",
-                                    throttle_duration_sec=1.0)
-            return
-        # np.minimum/maximum and any_true(a != b): the same as np.clip and np.array_equal
-        # here, in a third of the time (no Python wrapper), which counts in the per-step path
-        limited = np.minimum(np.maximum(tau, -self.limits), self.limits)
-        if any_true(limited != tau):
-            self.clamped_torques += 1
-        step = self.params["max_torque_step"]
-        if step > 0:
-            # A re-sent state is answered from the same previous torque as the first time.
-            prev = self._tau_before if stamp == self._last_t_ns else self._last_tau
-            self._tau_before = prev
-            moved = prev + np.minimum(np.maximum(limited - prev, -step), step)
-            if any_true(moved != limited):
-                self.rate_limited_torques += 1
-            limited = moved
-        self._last_tau = limited
-        self._last_t_ns = stamp
+        parts, target, limited = out.parts, out.target, out.tau
         # serialized in place (ric_msgs_py.cdr): no message object for rclpy to convert
         self.pub_cmd.publish(self._cmd_writer.write(stamp, effort=limited))
         compute_us = (time.perf_counter() - t0) * 1e6
@@ -713,24 +575,14 @@ class ControllerNode(Node):
         if self.pub_task.get_subscription_count():
             self._publish_task(stamp, parts, target, labels)
         if self.pub_force.get_subscription_count():
-            self.pub_force.publish(contract.wrench_msg(stamp, self._f_filtered))
+            self.pub_force.publish(self._internals.force(stamp, self._f_filtered))
         if self.pub_torques.get_subscription_count():
-            values = np.concatenate([tau_sent, parts.tau_effector, parts.tau_comp,
-                                     parts.tau_joint])
-            msg = JointState()
-            msg.header.stamp = contract.ns_to_stamp(stamp)
-            msg.name = self._part_names
-            msg.effort = array("d", values)
-            self.pub_torques.publish(msg)
+            self.pub_torques.publish(self._internals.torques(stamp, tau_sent, parts))
         if self.pub_compute.get_subscription_count():
             self.pub_compute.publish(Float64(data=compute_us))
 
     def _publish_task(self, stamp, parts, target, labels) -> None:
-        self.pub_task.publish(contract.joint_state_msg(
-            stamp, [*labels, *(f"{n}_d" for n in labels), *(f"d{n}" for n in labels)],
-            [*parts.x, *target.x_d, *parts.dx],
-            [*parts.xdot, *target.dx_d, *(parts.xdot - target.dx_d)],
-            [*parts.f_task, *target.ddx_d, *np.zeros(len(labels))]))
+        self.pub_task.publish(self._internals.task_state(stamp, parts, target))
 
     # -- diagnostics -------------------------------------------------------------------
     def diagnostics_values(self) -> dict:
