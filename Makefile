@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # DDS traffic stays on this machine; the test fixtures also pick private domain ids.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: demo compare sweep test bench venv clean
+.PHONY: demo compare sweep test lint bench venv clean
 
 venv: $(STAMP)
 
@@ -37,9 +37,13 @@ sweep: $(STAMP)
 		--axis ric_controller.force_filter_tau_s=0.05,0.2 --axis factor=30
 	rm -rf docs/sweep/runs docs/sweep/configs docs/sweep/*/runs docs/sweep/*/configs
 
-## Run the whole test suite.
-test: $(STAMP)
+## Lint (ruff, configured in pyproject.toml), then run the whole test suite.
+test: lint
 	$(VENV)/bin/python -m pytest
+
+## The linter alone.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check ric_controller ric_sim ric_msgs_py ric_bringup test
 
 ## Print the benchmark figures of the control law.
 bench: $(STAMP)

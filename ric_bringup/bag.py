@@ -39,8 +39,14 @@ def typestore():
 def qos_from_rclpy(profile) -> object:
     """The rosbags ``Qos`` of an rclpy ``QoSProfile`` (what metadata.yaml lists as a
     publisher's offered QoS)."""
-    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
-                                    QosReliability, QosTime)
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
 
     def t(duration) -> QosTime:
         ns = duration.nanoseconds
@@ -60,8 +66,8 @@ class BagRecorder:
     """Writes raw CDR messages of several topics into a rosbag2 bag folder.
 
     ``folder`` is created if needed (a run's folder holds its other files beside the bag);
-    the MCAP file is ``folder/<folder name>_0.mcap``. ``metadata``: the run's own description, stored as
-    an MCAP metadata record (values JSON-encoded).
+    the MCAP file is ``folder/<folder name>_0.mcap``. ``metadata``: the run's own
+    description, stored as an MCAP metadata record (values JSON-encoded).
     """
 
     def __init__(self, folder: str | Path, metadata: dict | None = None) -> None:

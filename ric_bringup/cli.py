@@ -69,9 +69,9 @@ def _bench(args) -> int:
             a = away["latency_us"]
             print(f"away from the stalls (states published more than {away['before_ms']:g} ms "
                   f"before and {away['after_ms']:g} ms after each): {away['states']} of the "
-                  f"{away['states'] + away['left_out']} answered states, latency p50 {a['p50']:.0f} "
-                  f"us, p99 {a['p99']:.0f} us, max {a['max']:.0f} us; missed deadlines "
-                  f"{away['missed_deadlines']} of {away['missed_in_all']}")
+                  f"{away['states'] + away['left_out']} answered states, latency p50 "
+                  f"{a['p50']:.0f} us, p99 {a['p99']:.0f} us, max {a['max']:.0f} us; "
+                  f"missed deadlines {away['missed_deadlines']} of {away['missed_in_all']}")
         _low_latency_note(r)
         _cpus_note(r["cpus"])
         print(f"wrote {bench.write_results('realtime', r)}")
@@ -204,9 +204,8 @@ def _partial_metrics(out) -> None:
     """After an early end, the metrics of what was recorded, if anything was."""
     from pathlib import Path
 
-    from .metrics import metrics_from_recording
-
     from .bag import bag_file
+    from .metrics import metrics_from_recording
 
     rec = Path(out) if out else None
     try:

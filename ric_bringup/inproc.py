@@ -16,7 +16,7 @@ here they are stepped in the order the lockstep ROS loop steps them:
 
 Parameters are those each node would declare from the same params file (same defaults,
 same checks, the same computed defaults), and the outputs those of a ROS run: the params
-file, ``run.mcap`` (the same topics, the messages serialized by the same writers) and
+file, a rosbag2 bag (the same topics, the messages serialized by the same writers) and
 ``metrics.json``. What differs is what measures the transport or the wall clock:
 /diagnostics (one final report per node: no latency, the compute time in-process),
 /ric_controller/compute_time (measured here), /rosout (nothing logged to it), and the
@@ -142,7 +142,7 @@ def _diagnostics(name: str, hardware: str, values: dict, level: int, message: st
 def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=None) -> dict:
     """Run the params file ``cfg`` (prepared as :func:`orchestrator.run` prepares it, with
     ``stop_at_s``) for ``duration`` simulated seconds in this process, recording into
-    ``out/run.mcap`` with metadata ``record``. Returns {"wall_s", "startup_s",
+    the bag in ``out`` with metadata ``record``. Returns {"wall_s", "startup_s",
     "diagnostics": {status name: {key: value}}, "recording": path}."""
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
@@ -155,7 +155,7 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
 
     from .monitor import recorded_topics
     from .orchestrator import Interrupted, RunError
-    from .recording import McapRecorder, type_name_of
+    from .recording import type_name_of
 
     wall0 = time.monotonic()
     out.mkdir(parents=True, exist_ok=True)
@@ -164,10 +164,16 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
         sim, sim_p, ctl, ctl_p = build(cfg)
     except ParameterConfigError as exc:
         raise RunError(f"in-process run: {exc}") from None
-    path = out / "run.mcap"
-    rec = McapRecorder(path, {**record, "params": cfg})
+    from .orchestrator import make_recorder
+
+    path = out  # the run's folder is its bag, as a ROS run's
+    rec, _ = make_recorder(cfg, out, record)
     for topic, cls, _ in recorded_topics():
         rec.add_topic(topic, type_name_of(cls))
+    # the URDF, as both nodes publish it on /robot_description in a ROS run
+    from ric_msgs_py.description import description_cdr
+
+    rec.write(contract.ROBOT_DESCRIPTION, description_cdr(sim.world.config.urdf_path), 0)
     arm = list(sim.world.joint_names)
     m = len(arm)
     state_w = cdr.JointStateWriter(arm + [contract.CRANK_JOINT])

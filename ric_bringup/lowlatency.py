@@ -28,7 +28,7 @@ class LowLatencyIdle:
         self.reason = "" if enabled else "turned off"
         self._fd = None
 
-    def __enter__(self) -> "LowLatencyIdle":
+    def __enter__(self) -> LowLatencyIdle:
         if not self.enabled:
             return self
         try:

@@ -8,7 +8,6 @@ import numpy as np
 
 import ric_msgs_py as contract
 
-
 # The stability verdict (README "Metrics"): a run is stable when its commanded torque is
 # finite, sits at a torque limit or at the rate limit in at most this share of the steps,
 # and the rms of its second difference (τ[k+1] − 2τ[k] + τ[k−1], the worst joint) stays
@@ -284,7 +283,7 @@ def split_recording(msgs: dict) -> tuple[list[dict], list[dict], list[dict]]:
         cuts[j].append((t, event))
     events.sort(key=lambda e: (e["epoch"], e["kind"] != "reset", e["t_s"]))
     segments = []
-    for j, (logs, stamps) in enumerate(epoch_states):
+    for j, (_logs, stamps) in enumerate(epoch_states):
         bounds = [(0 if j else -1, "reset" if j else "start", [])]
         for t, ev in sorted(cuts[j], key=lambda c: c[0]):
             if bounds[-1][0] == t:
@@ -324,9 +323,9 @@ def metrics_from_recording(path, duration: float | None = None) -> dict:
     of the run up to its first reset (all of it, if none); when the run was reset or a
     parameter changed while it ran, ``events`` lists what happened and when, and
     ``segments`` the metrics of each stretch between them, with its parameters."""
+    from .config import node_params
     from .monitor import STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
-    from .config import node_params
 
     topics, meta = read_recording(path)
     msgs = {t: deserialize(topics, t)

@@ -20,8 +20,12 @@ from ric_msgs_py.process import make_executor
 def recorded_topics():
     """(topic, message class, subscription QoS) of everything a run records."""
     from rcl_interfaces.msg import Log, ParameterEvent
-    from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
-                           qos_profile_parameter_events)
+    from rclpy.qos import (
+        DurabilityPolicy,
+        QoSProfile,
+        ReliabilityPolicy,
+        qos_profile_parameter_events,
+    )
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64, String, UInt32
 

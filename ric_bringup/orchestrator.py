@@ -25,8 +25,15 @@ from pathlib import Path
 import yaml
 
 from .bag import bag_file
-from .config import (_set, check_namespace, in_namespace, load_config,  # noqa: F401 (API)
-                     namespace_args, node_params, prepare_config)
+from .config import (  # noqa: F401 (API)
+    _set,
+    check_namespace,
+    in_namespace,
+    load_config,
+    namespace_args,
+    node_params,
+    prepare_config,
+)
 from .errors import Interrupted, NodeCrashed, RunError  # noqa: F401 (API)
 from .metrics import metrics_from_recording
 from .rosenv import reserve_domain, ros_environment
@@ -101,6 +108,25 @@ def node_cpus() -> dict:
     return {contract.CONTROLLER_NODE: {"cpu": cpus[0]}, contract.SIM_NODE: {"cpu": cpus[1]}}
 
 
+def make_recorder(cfg: dict, folder: Path, record: dict, foxglove=None):
+    """(recorder, live view or None) of a run: its rosbag2 bag in ``folder`` with the arm's
+    and the crank's transforms (from the params file ``cfg``) and ``record`` as metadata;
+    with ``foxglove`` (host, port), a Foxglove server fed the same. Both transports use it,
+    so a ROS run and an in-process run record alike."""
+    from .bag import BagRecorder, Fanout
+    from .transforms import TransformRecorder, TransformTree, scene_from_params
+
+    urdf, crank = scene_from_params(node_params(cfg, "ric_sim"))
+    tree = TransformTree(urdf, crank=crank)
+    recorder = TransformRecorder(BagRecorder(folder, {**record, "params": cfg}), tree)
+    if foxglove is None:
+        return recorder, None
+    from .foxglove_view import FoxgloveView
+
+    view = FoxgloveView(tree, urdf, *foxglove)
+    return Fanout(recorder, view), view
+
+
 class System:
     """Both nodes running as processes, watched by a :class:`Monitor` — a context manager.
 
@@ -123,6 +149,7 @@ class System:
         (:mod:`ric_bringup.lowlatency`; ``self.low_latency.active`` says if it took);
         ``namespace``: both nodes in it (``--ros-args -r __ns:=...``), watched there."""
         import ric_msgs_py as contract
+
         from .lowlatency import LowLatencyIdle
 
         self.low_latency = LowLatencyIdle(low_latency)
@@ -146,7 +173,7 @@ class System:
         self.ready_timeout = ready_timeout
         self.exit_codes: dict[str, int] = {}
 
-    def __enter__(self) -> "System":
+    def __enter__(self) -> System:
         from .monitor import Monitor
 
         self.reservation = reserve_domain(self._domain)
@@ -171,21 +198,11 @@ class System:
 
     def _recorder(self):
         """The bag (with the arm's transforms) and, if asked for, the live view."""
-        from .bag import BagRecorder, Fanout
-        from .transforms import TransformRecorder, TransformTree, scene_from_params
-
         if self.recording is None:
             return None
-        urdf, crank = scene_from_params(node_params(self.cfg, "ric_sim"))
-        tree = TransformTree(urdf, crank=crank)
-        bag = BagRecorder(self.recording, {**self.record, "params": self.cfg})
-        recorder = TransformRecorder(bag, tree)
-        if self.foxglove is None:
-            return recorder
-        from .foxglove_view import FoxgloveView
-
-        self.view = FoxgloveView(tree, urdf, *self.foxglove)
-        return Fanout(recorder, self.view)
+        recorder, self.view = make_recorder(self.cfg, self.recording, self.record,
+                                            self.foxglove)
+        return recorder
 
     def _wait_ready(self) -> None:
         """Both nodes on the graph and data flowing on every topic (the simulator holds

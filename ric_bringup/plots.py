@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .figures import headless as _mpl, save as _save
-
+from .figures import headless as _mpl
+from .figures import save as _save
 from .metrics import crank_tracking
 
 STICK_PERIOD_S = 0.1
@@ -15,11 +15,12 @@ STICK_PERIOD_S = 0.1
 
 def load_run(recording: str | Path) -> dict:
     """Series and parameters of a recorded run, plus the arm's joint points along it."""
+    import ric_msgs_py as contract
+
+    from .config import node_params
     from .metrics import impedance_residual
     from .monitor import STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
-    from .config import node_params
-    import ric_msgs_py as contract
 
     topics, meta = read_recording(recording)
     msgs = {t: deserialize(topics, t) for t in (*STEP_TOPICS, contract.DIAGNOSTICS)}

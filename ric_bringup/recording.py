@@ -149,8 +149,8 @@ def read_recording(path: str | Path) -> tuple[dict, dict]:
     was killed gives every message up to its last flushed chunk.
     """
     from mcap.exceptions import McapError
-    from mcap.stream_reader import StreamReader
     from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
 
     from .bag import bag_file
 

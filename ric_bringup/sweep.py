@@ -22,9 +22,9 @@ from pathlib import Path
 
 import yaml
 
+from .config import load_config, node_params, prepare_config
 from .jobs import run_jobs
 from .paths import DEFAULT_CONFIG
-from .config import load_config, node_params, prepare_config
 
 PROJECTIONS = ("ric", "consistent")
 DEFAULT_FACTORS = (1.0, 3.0, 10.0, 30.0, 50.0, 100.0)

@@ -86,14 +86,14 @@ class Gains:
 
     @classmethod
     def from_diagonals(cls, M_e, B_e, K_e, M_j_des, B_j_des, K_j_des, weight, mode="ric",
-                       damping=0.0) -> "Gains":
+                       damping=0.0) -> Gains:
         """Gains from the diagonals of every matrix (the form of the paper's values)."""
         d = np.diag
         return cls(d(M_e), d(B_e), d(K_e), d(M_j_des), d(B_j_des), d(K_j_des),
                    np.asarray(weight, dtype=float), mode, damping)
 
     @classmethod
-    def trusted(cls, **fields) -> "Gains":
+    def trusted(cls, **fields) -> Gains:
         """Gains from fields known to be valid (a convex combination of validated gains, or
         validated gains with another mode), without re-validating: the per-step path of a
         blend uses it."""
@@ -140,7 +140,7 @@ def validate_gains(g: Gains) -> list[str]:
     return errors
 
 
-def _derive(g: "Gains") -> None:
+def _derive(g: Gains) -> None:
     """Matrices the per-step path uses, computed once per set of gains:
     ``_G_eff`` = −M_e⁻¹ [K_e, B_e, I] (l, 3l), so that M_e⁻¹(−K_e dX − B_e dẊ − F) is one
     product with [dX; dẊ; F]; ``_G_joint`` = [B_j*, K_j*, −M_j*] (m, 3m), so that

@@ -84,7 +84,7 @@ class QuinticPath:
     coefficients: np.ndarray
 
     @classmethod
-    def between(cls, x0, v0, a0, x1, T: float, t0: float = 0.0) -> "QuinticPath":
+    def between(cls, x0, v0, a0, x1, T: float, t0: float = 0.0) -> QuinticPath:
         """The path from position, velocity and acceleration (n,) each to rest at x1 (n,)."""
         if not (math.isfinite(T) and T > 0):
             raise ValueError(ERR_DURATION.format(value=T))

@@ -7,7 +7,6 @@ can be compared with a state's stamp for equality.
 
 from __future__ import annotations
 
-
 from array import array
 from collections import Counter
 

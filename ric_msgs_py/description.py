@@ -18,3 +18,16 @@ def publish_robot_description(node, urdf_path: str):
                                 contract.DESCRIPTION_QOS)
     pub.publish(String(data=Path(urdf_path).read_text()))
     return pub
+
+
+def description_cdr(urdf_path: str) -> bytes:
+    """The serialized std_msgs/String of the URDF at ``urdf_path``, as a publisher sends it
+    (for a recording written without ROS)."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    data = serialize_message(String(data=Path(urdf_path).read_text()))
+    # a string message ends with its terminating NUL, padded to 4 bytes; rclpy's buffer
+    # can hold slack past that, which no publisher puts on the wire
+    n = 4 + 4 + int.from_bytes(data[4:8], "little")
+    return data[:n + (-n % 4)]

@@ -11,8 +11,7 @@ import re
 import weakref
 from dataclasses import dataclass, field
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
 # Type names as ``ros2 param describe`` prints them.
 TYPE_NAMES = {bool: "boolean", int: "integer", float: "double", str: "string",
@@ -185,8 +184,7 @@ def declare(node, specs) -> dict:
     now, writable: :func:`fill_defaults` must give it the node's value before the node
     serves its parameters (rclpy's GetParameters answers nothing at all to a request that
     names a parameter without a value, and ``ros2 param dump`` names them all)."""
-    from rclpy.exceptions import (InvalidParameterTypeException,
-                                  InvalidParameterValueException)
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     from rclpy.parameter import Parameter
 
     values = {}
@@ -219,7 +217,7 @@ def declare(node, specs) -> dict:
 
 
 # node -> {name: kind} of its double and double-array parameters
-_NUMBER_PARAMS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_NUMBER_PARAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _accept_numbers_as_text(node, specs) -> None:

@@ -39,6 +39,7 @@ def _no_fastdds_file_left_by_a_run():
     must not be stale once it has ended. Only this run's files: other test sessions may be
     running on the machine."""
     from procs import fastdds_files_of, left_behind
+
     from ric_bringup.orchestrator import System
 
     enter, exit_ = System.__enter__, System.__exit__

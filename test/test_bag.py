@@ -30,7 +30,8 @@ def _messages():
     W, WS = ts.types["geometry_msgs/msg/Wrench"], ts.types["geometry_msgs/msg/WrenchStamped"]
     V = ts.types["geometry_msgs/msg/Vector3"]
     D = ts.types["diagnostic_msgs/msg/DiagnosticArray"]
-    DS, KV = ts.types["diagnostic_msgs/msg/DiagnosticStatus"], ts.types["diagnostic_msgs/msg/KeyValue"]
+    DS = ts.types["diagnostic_msgs/msg/DiagnosticStatus"]
+    KV = ts.types["diagnostic_msgs/msg/KeyValue"]
     S = ts.types["std_msgs/msg/String"]
     none = np.zeros(0)
     out = []

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import PLANAR_URDF
+
 from ric_controller.law import ControlState, Gains, Target, compute_torque
 from ric_controller.model import RobotModel
 from ric_controller.task import PolarTask

@@ -2,6 +2,7 @@
 commands CI runs."""
 
 from conftest import ROOT
+
 from ric_bringup.docs import parameter_table
 
 

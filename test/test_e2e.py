@@ -7,14 +7,14 @@ each other is part of what is tested.
 
 import json
 import signal
-from pathlib import Path
 import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
-
 from procs import RIC, alive, node_children, ros_env, wait_for
+
 from ric_bringup.bag import bag_file
 from ric_bringup.orchestrator import format_summary
 
@@ -363,13 +363,14 @@ def test_the_bag_passes_an_mcap_validator(runs):
     assert r.returncode == 0
 
 
-def test_recorded_transforms_put_the_arm_where_the_model_and_the_crank_where_the_simulator_has_them(runs):
+def test_recorded_transforms_put_the_arm_and_the_crank_where_model_and_simulator_have_them(
+        runs):
     """/tf chained as tf2 would: the end-effector frame where the controller's model puts it
     for the recorded joint angles (1e-9 m), the crank handle where the simulator puts it for
     the recorded crank angle (pybullet's single precision)."""
+    from conftest import PLANAR_URDF
     from rosbags.rosbag2 import Reader
 
-    from conftest import PLANAR_URDF
     from ric_bringup.bag import typestore
     from ric_bringup.transforms import HANDLE_FRAME, Transform, compose
     from ric_controller.model import RobotModel

@@ -11,18 +11,18 @@ import time
 import numpy as np
 import pytest
 import rclpy
+from conftest import PLANAR_URDF
 from geometry_msgs.msg import WrenchStamped
+from procs import RIC, alive, fastdds_files_of, left_behind, ros_env
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from conftest import PLANAR_URDF
-from procs import RIC, alive, fastdds_files_of, left_behind, ros_env
-from ric_controller.model import RobotModel
 from ric_bringup import run
 from ric_bringup.orchestrator import System, prepare_config
+from ric_controller.model import RobotModel
 
 ARM = ["joint1", "joint2", "joint3", "joint4"]
 Q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])

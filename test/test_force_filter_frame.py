@@ -85,7 +85,6 @@ def crank_turn(context, source: str) -> dict:
 @pytest.fixture(scope="module")
 def runs():
     import rclpy
-
     from conftest import _RESERVATION
 
     ctx = rclpy.Context()

@@ -14,6 +14,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
+from sim_harness import SimHarness
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 import ric_msgs_py as contract
@@ -21,7 +22,6 @@ from ric_controller.node import ControllerNode
 from ric_msgs_py import cdr
 from ric_msgs_py.params import ParameterConfigError
 from ric_sim.node import SimNode
-from sim_harness import SimHarness
 
 Q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])
 ARM = ["joint1", "joint2", "joint3", "joint4"]

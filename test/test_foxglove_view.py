@@ -7,13 +7,17 @@ import json
 import struct
 import time
 
-import numpy as np
 import pytest
 
 import ric_msgs_py as contract
 from ric_bringup.bag import typestore
-from ric_bringup.foxglove_view import (TOPIC_DESCRIPTION, TOPIC_IMPEDANCE, TOPIC_SCENE,
-                                       TOPIC_TF, FoxgloveView)
+from ric_bringup.foxglove_view import (
+    TOPIC_DESCRIPTION,
+    TOPIC_IMPEDANCE,
+    TOPIC_SCENE,
+    TOPIC_TF,
+    FoxgloveView,
+)
 from ric_bringup.transforms import TransformTree, scene_from_params
 from ric_msgs_py import cdr
 
@@ -160,6 +164,7 @@ def _layout_topics(node, out):
 
 def test_the_shipped_layout_names_only_topics_the_system_serves():
     from conftest import CONFIG
+
     from ric_bringup.monitor import recorded_topics
 
     layout = json.loads((CONFIG / "foxglove" / "ric.json").read_text())

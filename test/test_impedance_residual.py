@@ -3,7 +3,6 @@ trajectories whose residual is known in closed form, and the series a run is mea
 from."""
 
 import numpy as np
-import pytest
 
 import ric_msgs_py as contract
 from ric_bringup.metrics import impedance_residual

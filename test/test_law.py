@@ -4,10 +4,10 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import PLANAR_URDF
 from helpers import IIWA_EE, IIWA_URDF, expected_torque
-from ric_controller.law import (ERR_MODE, MODES, ControlState, Gains, Target, compute_torque)
+
+from ric_controller.law import ERR_MODE, MODES, ControlState, Gains, Target, compute_torque
 from ric_controller.model import RobotModel
 from ric_controller.task import CartesianTask, PolarTask
 
@@ -151,7 +151,8 @@ def test_iiwa_with_a_cartesian_task():
 @pytest.mark.parametrize("field,value,message", [
     ("mode", "admittance", ERR_MODE.format(modes=MODES, value="admittance")),
     ("K_e", np.diag([-1.0, 10.0]), "K_e must have non-negative diagonal entries"),
-    ("M_e", np.diag([0.0, 0.1]), "M_e must be positive definite (symmetric, every diagonal entry > 0)"),
+    ("M_e", np.diag([0.0, 0.1]),
+     "M_e must be positive definite (symmetric, every diagonal entry > 0)"),
     ("B_j_des", np.eye(3), "B_j_des must be a finite (4, 4) matrix, got shape (3, 3)"),
     ("M_e", np.array([[0.1, 0.2], [0.2, 0.1]]),
      "M_e must be positive definite (symmetric, every diagonal entry > 0)"),

@@ -9,7 +9,6 @@ import re
 from pathlib import Path
 
 import pytest
-
 from conftest import ROOT
 
 PACKAGES = ("ric_controller", "ric_sim", "ric_msgs_py", "ric_bringup")

@@ -5,9 +5,9 @@ arm (KUKA iiwa)."""
 import numpy as np
 import pybullet
 import pytest
-
 from conftest import PLANAR_URDF
 from helpers import IIWA_EE, IIWA_URDF, BulletArm
+
 from ric_controller.model import RobotModel
 
 

@@ -236,10 +236,11 @@ def loop_faults(live) -> int:
 
 def largest_step(live, params, q_d):
     """Set θ_d; return (largest change of τ_joint from one command to the next over the
-    next 50 commands, the largest change per control step between them, joint angles before and after 0.8 s, whether the loop kept every
-    deadline meanwhile). In realtime a controller that fell behind skips states, and
-    across such a gap of k steps the blend has moved on by k steps: per step, its change
-    is no larger than over one step, while a jump stays a jump over k steps."""
+    next 50 commands, the largest change per control step between them, joint angles
+    before and after 0.8 s, whether the loop kept every deadline meanwhile). In realtime a
+    controller that fell behind skips states, and across such a gap of k steps the blend
+    has moved on by k steps: per step, its change is no larger than over one step, while a
+    jump stays a jump over k steps."""
     topic = contract.CONTROLLER_TOPICS["torques"]
     faults0 = loop_faults(live)
     n0 = len(live.monitor.raw[topic])
@@ -284,6 +285,7 @@ def expected_tau_joint(live, params, t_from, t_to, q_d_deg):
     (helpers.expected_torque), with θ_d = ``q_d_deg``."""
     from conftest import PLANAR_URDF
     from helpers import expected_torque
+
     from ric_controller.law import ControlState, Gains, Target
     from ric_controller.model import RobotModel
     from ric_controller.task import PolarTask

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import ric_msgs_py as contract
-from ric_bringup.metrics import (RIPPLE_LIMIT_NM, compute_metrics, torque_stability)
+from ric_bringup.metrics import RIPPLE_LIMIT_NM, compute_metrics, torque_stability
 from ric_bringup.monitor import series_from_records
 
 RATE_HZ = 1000.0

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-
-from helpers import IIWA_EE, IIWA_URDF, BulletArm, planar_fk
 from conftest import PLANAR_URDF
+from helpers import IIWA_EE, IIWA_URDF, BulletArm, planar_fk
+
 from ric_controller.model import ERR_FRICTION, RobotModel
 
 RNG = np.random.default_rng(7)

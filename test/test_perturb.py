@@ -7,8 +7,8 @@ import tempfile
 
 import numpy as np
 import pytest
-
 from conftest import PLANAR_URDF
+
 from ric_controller.model import RobotModel
 from ric_sim.perturb import Perturbation, massive_links, perturbed_urdf, sample
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from helpers import IIWA_EE, IIWA_URDF
+
 from ric_controller.law import MODES, ControlState, Gains, Target, torque_law
 from ric_controller.model import RobotModel
 from ric_controller.pose_task import PoseTask, orientation_error, rotation_vector

@@ -4,8 +4,8 @@ and a readable file however the run ends."""
 import json
 import signal
 import struct
-from pathlib import Path
 import subprocess
+from pathlib import Path
 
 import pytest
 import rclpy
@@ -14,10 +14,10 @@ from mcap.reader import make_reader
 from mcap.records import DataEnd, Footer
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
+from procs import RIC, fastdds_files_of, left_behind, node_children, ros_env, wait_for
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from procs import RIC, fastdds_files_of, left_behind, node_children, ros_env, wait_for
 from ric_bringup.monitor import Monitor
 from ric_bringup.recording import McapRecorder, read_recording
 

@@ -13,10 +13,10 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt32
 from std_srvs.srv import Trigger
+from test_controller_node import Harness, stamps
 
 import ric_msgs_py as contract
 from ric_bringup.orchestrator import System, prepare_config
-from test_controller_node import Harness, stamps
 
 ARM = ["joint1", "joint2", "joint3", "joint4"]
 NAMES = ARM + [contract.CRANK_JOINT]

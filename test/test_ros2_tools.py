@@ -25,15 +25,25 @@ import time
 import pytest
 import rclpy
 import yaml
-from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType
-from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,
-                                SetParameters, SetParametersAtomically)
+from conftest import ROOT
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import (
+    DescribeParameters,
+    GetParameters,
+    ListParameters,
+    SetParameters,
+    SetParametersAtomically,
+)
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import (Parameter, get_parameter_value, parameter_dict_from_yaml_file,
-                             parameter_value_to_python)
+from rclpy.parameter import (
+    Parameter,
+    get_parameter_value,
+    parameter_dict_from_yaml_file,
+    parameter_value_to_python,
+)
 
 import ric_msgs_py as contract
-from conftest import ROOT
 from ric_bringup.orchestrator import node_params, prepare_config, run
 from ric_controller.node import ControllerNode, controller_params, shared_params
 from ric_sim.node import SIM_PARAMS, SimNode

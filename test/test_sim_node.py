@@ -6,10 +6,10 @@ import time
 
 import numpy as np
 import pytest
+from sim_harness import SimHarness
 from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
-from sim_harness import SimHarness
 
 
 @pytest.fixture
@@ -145,7 +145,7 @@ def test_watchdog_zeroes_torque_after_its_timeout(harness_factory):
 def test_reset_restores_the_initial_state(harness_factory):
     h = harness_factory(mode="lockstep", deadline_s=5.0)
     h.wait_matched()
-    for k in range(50):
+    for _ in range(50):
         h.step_and_wait([20.0, -10.0, 5.0, 2.0])
     moved = np.array(h.states[-1].position[:4])
     q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])
@@ -164,9 +164,9 @@ def test_reset_restores_the_initial_state(harness_factory):
 
 
 def test_invalid_parameter_stops_the_node_naming_it(ros_context):
-    from ric_msgs_py.params import ParameterConfigError
     from rclpy.parameter import Parameter
 
+    from ric_msgs_py.params import ParameterConfigError
     from ric_sim.node import SimNode
 
     with pytest.raises(ParameterConfigError) as exc:

@@ -9,8 +9,15 @@ from pathlib import Path
 
 import pytest
 
-from ric_bringup.study import (LocalEngine, RayEngine, check_runner, expand, load_spec,
-                               read_table, run_study, summary)
+from ric_bringup.study import (
+    LocalEngine,
+    check_runner,
+    expand,
+    load_spec,
+    read_table,
+    run_study,
+    summary,
+)
 
 
 def _spec(tmp_path: Path, body: str):

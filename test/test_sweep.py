@@ -4,11 +4,11 @@ import json
 import subprocess
 
 import pytest
-
 from procs import RIC, ros_env
+
 from ric_bringup import run
-from ric_bringup.paths import DEFAULT_CONFIG
 from ric_bringup.orchestrator import load_config, node_params
+from ric_bringup.paths import DEFAULT_CONFIG
 from ric_bringup.sweep import cell_name, cell_params, parse_axis, scaled_gains
 
 

@@ -4,11 +4,10 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import PLANAR_URDF
+
 from ric_controller.model import RobotModel
-from ric_controller.task import (ERR_CENTRE, CartesianTask, PolarTask, unwrap_angle,
-                                 wrap_to_pi)
+from ric_controller.task import ERR_CENTRE, CartesianTask, PolarTask, unwrap_angle, wrap_to_pi
 from ric_controller.trajectory import ERR_TF, CrankTrajectory
 
 RNG = np.random.default_rng(11)

@@ -6,12 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import PLANAR_URDF
 
 from ric_bringup.transforms import HANDLE_FRAME, TransformTree, compose, tf_message_cdr
 from ric_controller.model import RobotModel
 from ric_sim.world import CrankWorld, WorldConfig
-
-from conftest import PLANAR_URDF
 
 Q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])
 

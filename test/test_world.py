@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import PLANAR_URDF
+
 from ric_controller.model import RobotModel
 from ric_sim.world import ERR_CONFIG, CrankWorld, WorldConfig
 

@@ -8,9 +8,9 @@ import time
 import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
+from test_controller_node import Harness, stamps
 
 import ric_msgs_py as contract
-from test_controller_node import Harness, stamps
 
 Q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])
 MS = 1_000_000

@@ -8,8 +8,13 @@ recorder alone. Every function prints or returns figures; none asserts a speed.
 
 from .law import _cases, bench_law, plot_law, print_table, time_law
 from .loop import _light_run, bench_loop, bench_pingpong, bench_recording, bench_world
-from .realtime import (away_from_stalls, bench_realtime, bench_wakeup, machine_stopped_ms,
-                       plot_realtime)
+from .realtime import (
+                       away_from_stalls,
+                       bench_realtime,
+                       bench_wakeup,
+                       machine_stopped_ms,
+                       plot_realtime,
+)
 from .results import machine, write_results
 from .study import bench_study
 

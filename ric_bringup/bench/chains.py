@@ -12,7 +12,8 @@ def planar_chain_urdf(m: int, length: float = 0.28, mass: float = 3.392, com: fl
     ``ee`` frame at the tip of the last link."""
     if m < 1:
         raise ValueError(f"a chain needs at least one joint, got {m}")
-    parts = [f'<?xml version="1.0"?>\n<robot name="planar{m}">\n  <link name="base_link"><inertial><mass value="0"/>'
+    parts = [f'<?xml version="1.0"?>\n<robot name="planar{m}">\n'
+             '  <link name="base_link"><inertial><mass value="0"/>'
              '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>']
     parent, offset = "base_link", 0.0
     for i in range(1, m + 1):

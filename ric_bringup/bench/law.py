@@ -143,7 +143,8 @@ def plot_law(rows: list[dict], path: Path) -> Path:
     """Cost of one control step against the number of joints m (rows of
     :func:`bench_law`): median (solid) and p99 (dotted) of the planar chains per mode, and
     the planar arm and the iiwa as single points."""
-    from ..figures import headless as _mpl, save as _save
+    from ..figures import headless as _mpl
+    from ..figures import save as _save
 
     fig, ax = _mpl().subplots(figsize=(8, 5))
     markers = {"planar arm": "s", "iiwa": "^"}

@@ -20,7 +20,8 @@ def plot_realtime(timing: dict, stalls: list[dict], period_us: float, path: Path
     ``timing``: arrays of the simulator's ``timing_log``; ``stalls``: the probes' reports
     (:mod:`ric_bringup.bench.stallprobe`, with their ``stalls`` list); times on the monotonic
     clock [s]."""
-    from ..figures import headless as _mpl, save as _save
+    from ..figures import headless as _mpl
+    from ..figures import save as _save
 
     sent, lat = np.asarray(timing["sent_s"]), np.asarray(timing["latency_us"])
     missed = np.asarray(timing["missed_s"])
