@@ -71,7 +71,7 @@ def declared_values(cfg: dict, node: str, specs) -> dict:
     refused, as the node refuses it) and the spec's checks; a bad one raises
     :class:`ParameterConfigError` naming it. Names the node does not declare are ignored,
     as rclpy ignores them."""
-    from .orchestrator import node_params
+    from .config import node_params
 
     given = node_params(cfg, node)
     values = {}
@@ -153,8 +153,8 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     from ric_sim.core import clock_every
     from ric_sim.node import state_bytes
 
+    from .errors import Interrupted, RunError
     from .monitor import recorded_topics
-    from .orchestrator import Interrupted, RunError
     from .recording import type_name_of
 
     wall0 = time.monotonic()
@@ -164,7 +164,7 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
         sim, sim_p, ctl, ctl_p = build(cfg)
     except ParameterConfigError as exc:
         raise RunError(f"in-process run: {exc}") from None
-    from .orchestrator import make_recorder
+    from .recorders import make_recorder
 
     path = out  # the run's folder is its bag, as a ROS run's
     rec, _ = make_recorder(cfg, out, record)

@@ -108,25 +108,6 @@ def node_cpus() -> dict:
     return {contract.CONTROLLER_NODE: {"cpu": cpus[0]}, contract.SIM_NODE: {"cpu": cpus[1]}}
 
 
-def make_recorder(cfg: dict, folder: Path, record: dict, foxglove=None):
-    """(recorder, live view or None) of a run: its rosbag2 bag in ``folder`` with the arm's
-    and the crank's transforms (from the params file ``cfg``) and ``record`` as metadata;
-    with ``foxglove`` (host, port), a Foxglove server fed the same. Both transports use it,
-    so a ROS run and an in-process run record alike."""
-    from .bag import BagRecorder, Fanout
-    from .transforms import TransformRecorder, TransformTree, scene_from_params
-
-    urdf, crank = scene_from_params(node_params(cfg, "ric_sim"))
-    tree = TransformTree(urdf, crank=crank)
-    recorder = TransformRecorder(BagRecorder(folder, {**record, "params": cfg}), tree)
-    if foxglove is None:
-        return recorder, None
-    from .foxglove_view import FoxgloveView
-
-    view = FoxgloveView(tree, urdf, *foxglove)
-    return Fanout(recorder, view), view
-
-
 class System:
     """Both nodes running as processes, watched by a :class:`Monitor` — a context manager.
 
@@ -200,6 +181,8 @@ class System:
         """The bag (with the arm's transforms) and, if asked for, the live view."""
         if self.recording is None:
             return None
+        from .recorders import make_recorder
+
         recorder, self.view = make_recorder(self.cfg, self.recording, self.record,
                                             self.foxglove)
         return recorder
