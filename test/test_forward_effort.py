@@ -228,7 +228,7 @@ def test_on_a_drivers_clock_the_states_stamps_are_the_time(ros_context):
         assert h.ctl.skipped_late_states == 0 and h.ctl.rejected.total() == 0
         assert h.ctl.trajectory.t_start == pytest.approx(t0 * 1e-9)
         phi_d = task[-1].position[2]  # (phi, r, phi_d, ...): at the start of the turn
-        assert phi_d == pytest.approx(h.ctl.phi_initial, abs=1e-6)
+        assert phi_d == pytest.approx(h.ctl.core.phi_initial, abs=1e-6)
         # a state far ahead of the newest one is still refused
         h.state(t0 + 10 * 1_000_000_000, *broadcaster_state(Q0, np.zeros(4)))
         assert h.spin_until(lambda: h.ctl.rejected["state_future_stamp"] == 1)
