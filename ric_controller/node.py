@@ -625,14 +625,14 @@ class ControllerNode(Node):
             values["steps"], values["skipped_late_states"], values["rejected_inputs"],
             values["non_finite_torques"]))
         v = Verdict()
-        rates = dict.fromkeys(("rejected_per_s", "skipped_state_share"), "")
+        rates = dict.fromkeys(("rejections_per_s", "skipped_state_share"), "")
         rates["window_s"] = f"{span:.1f}"
         if values["stale_state"]:
             v.add(WARN, f"no valid state for {values['state_age_s']} s: sending nothing "
                         "(the simulator's watchdog brakes the arm)")
         if span > 0:
             share = skipped / max(steps + skipped, 1)
-            rates.update(rejected_per_s=f"{rejected / span:.1f}",
+            rates.update(rejections_per_s=f"{rejected / span:.1f}",
                          skipped_state_share=f"{share:.3f}")
             v.check(rejected / span, diag.REJECTED_PER_S,
                     f"{rejected / span:.1f} rejected inputs/s over {span:.0f} s")

@@ -643,14 +643,14 @@ class SimNode(Node):
         span, (steps, missed, watchdog, rej) = self._window.update(
             now, (s["steps"], s["missed_deadlines"], s["watchdog_steps"], rejected))
         v = Verdict()
-        rates = dict.fromkeys(("rejected_per_s", "missed_deadline_share", "watchdog_share",
+        rates = dict.fromkeys(("rejections_per_s", "missed_deadline_share", "watchdog_share",
                                "rate_fraction"), "")
         rates["window_s"] = f"{span:.1f}"
         if s["watchdog_active"]:
             v.add(ERROR, "watchdog: stale commands, zero torque")
         if span > 0:
             per_step = 1.0 / max(steps, 1)
-            rates.update(rejected_per_s=f"{rej / span:.1f}",
+            rates.update(rejections_per_s=f"{rej / span:.1f}",
                          missed_deadline_share=f"{missed * per_step:.3f}",
                          watchdog_share=f"{watchdog * per_step:.3f}")
             v.check(rej / span, diag.REJECTED_PER_S,

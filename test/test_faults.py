@@ -601,8 +601,8 @@ def test_killed_simulator_is_reported_by_the_controller_and_ric_run(tmp_path):
     from procs import node_children, wait_for
 
     kids = node_children(p.pid)
-    assert wait_for(lambda: (tmp_path / "b" / "run.mcap").exists()
-                    and (tmp_path / "b" / "run.mcap").stat().st_size > 200_000, 60)
+    bag = tmp_path / "b" / "b_0.mcap"  # the MCAP file of the run's rosbag2 bag
+    assert wait_for(lambda: bag.exists() and bag.stat().st_size > 200_000, 60)
     shm_files = fastdds_files_of([p.pid, *kids])
     sim = next(pid for pid, cmd in kids.items() if "ric_sim" in cmd)
     os.kill(sim, signal.SIGKILL)
@@ -623,7 +623,7 @@ def test_singular_posture_and_unreachable_trajectory_keep_torques_finite(tmp_pat
     m = run(mode="ric", duration=2.5, out=tmp_path, params=params)
     assert m["finite"]
     assert m["peak_torque_nm"] <= 100.0 + 1e-9
-    series = load_run(tmp_path / "run.mcap")["series"]
+    series = load_run(tmp_path)["series"]
     assert np.all(np.isfinite(series["tau"]))
     assert np.abs(series["cmd_effort"]).max() <= 100.0 + 1e-9
 

@@ -77,6 +77,11 @@ def test_round_trip_of_published_messages(tmp_path, domain_id):
         assert list(a.effort) == list(b.effort)
 
 
+def run_file(out):
+    """The MCAP file of the rosbag2 bag a run writes into its folder ``out``."""
+    return out / f"{out.name}_0.mcap"
+
+
 def start_run(tmp_path, seconds=60):
     p = subprocess.Popen([RIC, "run", "--mode", "ric", "--duration", str(seconds), "--out",
                           str(tmp_path), "--no-plot"], env=ros_env(),
@@ -84,8 +89,8 @@ def start_run(tmp_path, seconds=60):
     kids = node_children(p.pid)
     assert kids, "ric run did not start its nodes"
     # wait until the run is under way: the recording grows past its first flushes
-    assert wait_for(lambda: (tmp_path / "run.mcap").exists()
-                    and (tmp_path / "run.mcap").stat().st_size > 300_000, 60)
+    assert wait_for(lambda: (run_file(tmp_path)).exists()
+                    and (run_file(tmp_path)).stat().st_size > 300_000, 60)
     return p, kids, fastdds_files_of([p.pid, *kids])
 
 
@@ -100,12 +105,12 @@ def test_interrupted_run_leaves_a_readable_recording_and_its_metrics(tmp_path, h
     assert json.loads((tmp_path / "exit_codes.json").read_text()) == {
         "ric_sim": 0, "ric_controller": 0}
     assert left_behind(shm_files) == [], "the run left Fast DDS files in /dev/shm"
-    topics, meta = read_recording(tmp_path / "run.mcap")
+    topics, meta = read_recording(run_file(tmp_path))
     assert meta["duration_s"] == 60.0
     assert len(topics[contract.JOINT_STATES][1]) > 100
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["ended_early"] and m["steps"] > 100
-    _, got = decoded(tmp_path / "run.mcap")  # the file is complete: summary and all
+    _, got = decoded(run_file(tmp_path))  # the file is complete: summary and all
     assert len(got[contract.JOINT_STATES]) == len(topics[contract.JOINT_STATES][1])
 
 
@@ -119,10 +124,10 @@ def test_recording_survives_a_killed_controller(tmp_path):
     assert p.returncode == 1 and "ric_controller" in err
     # ric run removed the files the killed node left in /dev/shm
     assert shm_files and left_behind(shm_files) == [], "Fast DDS files were left in /dev/shm"
-    _, got = decoded(tmp_path / "run.mcap")  # complete, summary and all
+    _, got = decoded(run_file(tmp_path))  # complete, summary and all
     n_states, n_cmds = len(got[contract.JOINT_STATES]), len(got[contract.EFFORT_COMMANDS])
     assert n_states > 100 and n_cmds > 100
-    topics, _ = read_recording(tmp_path / "run.mcap")
+    topics, _ = read_recording(run_file(tmp_path))
     assert len(topics[contract.JOINT_STATES][1]) == n_states
     assert len(topics[contract.EFFORT_COMMANDS][1]) == n_cmds
     m = json.loads((tmp_path / "metrics.json").read_text())
