@@ -151,6 +151,7 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     from ric_controller.node import InternalsWriter
     from ric_msgs_py.diagnostics import OK, WARN
     from ric_sim.core import clock_every
+    from ric_sim.ft_output import ft_output
     from ric_sim.node import state_bytes
 
     from .errors import Interrupted, RunError
@@ -178,6 +179,7 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     m = len(arm)
     state_w = cdr.JointStateWriter(arm + [contract.CRANK_JOINT])
     wrench_w = cdr.WrenchWriter(contract.WORLD_FRAME)
+    ft = ft_output(sim_p)  # the simulator's F/T output, as its node writes it
     cmd_w = cdr.JointStateWriter(arm, counts=(0, 0, m))
     internals_w = InternalsWriter(arm, ctl.task.labels)
     topics = contract.CONTROLLER_TOPICS
@@ -195,11 +197,12 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
             if sim.k % every == 0:
                 rec.write(contract.CLOCK, serialize_message(
                     Clock(clock=contract.ns_to_stamp(ns))), ns)
-            rec.write(contract.WRENCH, wrench_w.write(ns, s.force), ns)
+            force, torque = ft.wrench(ns, s.force)
+            rec.write(contract.WRENCH, wrench_w.write(ns, force, torque), ns)
             rec.write(contract.JOINT_STATES, state_bytes(state_w, ns, s), ns)
             # the controller: the wrench, then the state it pairs with
             t0 = time.perf_counter()
-            ctl.add_wrench(ns, contract.WORLD_FRAME, s.force)
+            ctl.add_wrench(ns, contract.WORLD_FRAME, force)
             step = ctl.step(ns, s.q, s.dq)
             us = (time.perf_counter() - t0) * 1e6
             if step is not None:

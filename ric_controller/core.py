@@ -6,7 +6,8 @@ answers (the node adds the topics, validation of what arrives, parameters and
 diagnostics), and what ``ric run --transport inproc`` steps against the simulator's world
 in one process: both call the same methods, so both compute the same torques, bit for bit.
 
-A step: pair the state with a wrench (:meth:`ControllerCore.paired_force`), low-pass the
+A step: pair the state with a wrench (:meth:`ControllerCore.paired_force`; the tool's
+weight and the tared offset taken off in the sensor's frame), low-pass the
 force, sample the crank trajectory (eq. 19), blend gains, θ_d and mode after a parameter
 change, compute the torque (:func:`~ric_controller.law.compute_torque`, eq. 3-7), then
 limit it (torque limits, then the rate limit).
@@ -21,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .force_filter import ForceFilter
+from .ft_sensor import Tare, tool_wrench
 from .law import ControlState, Gains, Target, TorqueParts, compute_torque
 from .model import RobotModel
 from .task import PolarTask
@@ -144,6 +146,11 @@ class ControllerCore:
         self.wrench_synced = True  # the last step found the wrench of its own stamp
         self.force_filter = ForceFilter(self.task)
         self.f_filtered = self.force_filter.world  # the force the law took, world frame
+        # F/T sensor: the offset ~/tare found (sensor frame), the window being collected
+        # (end stamp) and how the last window ended (ok, message)
+        self.tare = Tare()
+        self.tare_until_ns = None
+        self.tare_result = None
 
     # -- parameters --------------------------------------------------------------------
     def _q_d_from(self, p: dict) -> np.ndarray:
@@ -222,6 +229,9 @@ class ControllerCore:
         """Simulation time went back to ``stamp`` (the simulator was reset): start over."""
         self.force_filter.reset()
         self.f_filtered = self.force_filter.world
+        if self.tare.collecting:
+            self.tare.abandon()
+            self.tare_result = (False, "the simulation was reset during the tare window")
         self.last_t_ns = None
         # the old run's wrenches go; one of the new run that came already stays
         keep = [w for w in self.wrenches
@@ -242,11 +252,40 @@ class ControllerCore:
         self.wrenches.append((stamp, frame, force))
         self.wrench_last_ns = stamp
 
-    def paired_force(self, stamp: int, q: np.ndarray) -> np.ndarray:
+    def begin_tare(self) -> None:
+        """Collect the readings of the next ``ft.tare_window_s`` of states (from the next
+        one on); ``tare_result`` says how it ended."""
+        offset = self.tare.offset  # kept until the new window ends
+        self.tare = Tare(self.params["ft.tare_max_joint_speed"],
+                         self.params["ft.tare_max_force"])
+        self.tare.offset = offset
+        self.tare.begin()
+        self.tare_until_ns = None
+        self.tare_result = None
+
+    def _tare_sample(self, stamp: int, reading: np.ndarray, dq: np.ndarray,
+                     tool: np.ndarray) -> None:
+        """One reading (3,) [N], sensor frame, of the window being collected."""
+        if self.tare_until_ns is None:
+            self.tare_until_ns = stamp + round(self.params["ft.tare_window_s"] * 1e9)
+        reason = self.tare.add(reading, dq, tool)
+        if reason is not None:
+            self.tare_result = (False, reason)
+        elif stamp >= self.tare_until_ns:
+            n = self.tare.count
+            offset = self.tare.finish()
+            self.tare_result = (True, f"offset {np.round(offset, 4).tolist()} N (sensor "
+                                      f"frame), the mean of {n} readings")
+
+    def paired_force(self, stamp: int, q: np.ndarray, dq: np.ndarray | None = None
+                     ) -> np.ndarray:
         """The measured force (3,) [N], world frame, for the state at ``stamp`` with joint
-        positions ``q``: the newest wrench stamped within [stamp − max_wrench_age_s,
-        stamp + wrench_tolerance_s], turned from its frame into the world frame at ``q``.
-        None qualifies, or it was refused: zero force, counted (``force_fallback_steps``)."""
+        positions ``q`` (and velocities ``dq``, for a tare window): the newest wrench
+        stamped within [stamp − max_wrench_age_s, stamp + wrench_tolerance_s], less the
+        tool's weight (``tool.mass`` at ``tool.com``) and the tared offset, both in the
+        sensor's frame, turned from that frame into the world frame at ``q``.
+        None qualifies, or it was refused: zero force, counted (``force_fallback_steps``)
+        (and a tare window being collected is abandoned)."""
         w = self.wrenches[-1] if self.wrenches else None
         if w is None or w[0] != stamp:  # (the lockstep simulation: the last one is it)
             lo = stamp - round(self.params["max_wrench_age_s"] * 1e9)
@@ -264,10 +303,23 @@ class ControllerCore:
                 f"no usable wrench within max_wrench_age_s of the state at "
                 f"{stamp * 1e-9:.3f} s: zero force ({self.force_fallback_steps} steps so far)",
                 throttle_duration_sec=1.0)
+            if self.tare.collecting:
+                self.tare.abandon()
+                self.tare_result = (False, "no usable wrench paired with a state")
             return np.zeros(3)
-        if w[1] == self.world_frame:
-            return w[2]
-        return np.dot(self.model.link_placement(q, w[1])[0], w[2])
+        mass = self.params["tool.mass"]
+        if not (mass or self.tare.collecting or np.count_nonzero(self.tare.offset)):
+            # the plain sensor (the default): the reading is the force
+            if w[1] == self.world_frame:
+                return w[2]
+            return np.dot(self.model.link_placement(q, w[1])[0], w[2])
+        R = (np.eye(3) if w[1] == self.world_frame
+             else self.model.link_placement(q, w[1])[0])
+        tool = tool_wrench(mass, self.params["tool.com"], R)[:3]
+        if self.tare.collecting:
+            self._tare_sample(stamp, w[2], np.zeros(self.model.m) if dq is None else dq,
+                              tool)
+        return np.dot(R, self.tare.apply(w[2], tool))
 
     # -- the control step --------------------------------------------------------------
     def step(self, stamp: int, q: np.ndarray, dq: np.ndarray) -> Step | None:
@@ -275,7 +327,7 @@ class ControllerCore:
         velocities ``dq`` (m,) [rad/s], paired with the wrenches added so far: the
         command to send, or None when there is none (the law refused the state, counted
         in ``rejected``, or gave a non-finite torque, counted in ``non_finite_torques``)."""
-        force = self.paired_force(stamp, q)
+        force = self.paired_force(stamp, q, dq)
         dt = None if self.last_t_ns is None else (stamp - self.last_t_ns) * 1e-9
         frame, tau_f = self.params["force_filter_frame"], self.params["force_filter_tau_s"]
         if dt != 0.0 or tau_f <= 0:

@@ -70,6 +70,15 @@ class Tare:
     def collecting(self) -> bool:
         return self._samples is not None
 
+    @property
+    def count(self) -> int:
+        """Readings in the window so far."""
+        return len(self._samples) if self._samples is not None else 0
+
+    def abandon(self) -> None:
+        """Drop the window (the offset stays as it was)."""
+        self._samples = None
+
     def add(self, reading: np.ndarray, dq: np.ndarray, tool: np.ndarray) -> str | None:
         """One reading (6,) while collecting, with the joint speeds (m,) and the tool's
         weight (6,) at that posture; a reason (and the window abandoned) if the arm moves

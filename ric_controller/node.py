@@ -65,6 +65,8 @@ FUTURE_TOLERANCE_NS = 1_000_000_000
 # result; paid once when such a sensor stops (then it is no longer waited for: in realtime
 # the simulator's watchdog brakes meanwhile). A sensor on its own clock is never waited for.
 WRENCH_WAIT_S = 0.5
+# Wall-clock time ~/tare waits for its window's states, beyond the window itself.
+TARE_WAIT_S = 5.0
 COMPUTE_WINDOW = 1000  # compute times behind /diagnostics' percentiles: the last steps
 
 
@@ -121,6 +123,18 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
         ParamSpec("wrench_tolerance_s", 0.0005, "How far a wrench's stamp may lie after the "
                   "state's and still be paired with it (a sensor clock a little ahead) "
                   "[s].", 0.0, 1.0),
+        ParamSpec("tool.mass", 0.0, "Mass of the tool behind the F/T sensor [kg]: its "
+                  "weight, turned into the sensor's frame at each step's posture, is taken "
+                  "off every reading (0: none).", 0.0, 1000.0),
+        ParamSpec("tool.com", [0.0, 0.0, 0.0], "The tool's centre of mass, sensor frame "
+                  "[m].", -10.0, 10.0, length=3),
+        ParamSpec("ft.tare_window_s", 0.1, "~/tare averages the readings (tool weight "
+                  "removed) over this much state time and takes the mean off every later "
+                  "reading [s].", 1e-3, 10.0),
+        ParamSpec("ft.tare_max_joint_speed", 0.01, "~/tare is refused while any joint "
+                  "moves faster than this [rad/s].", 0.0, 100.0),
+        ParamSpec("ft.tare_max_force", 20.0, "~/tare is refused while the force (tool "
+                  "weight removed) is above this: the arm is in contact [N].", 0.0, 1e4),
         ParamSpec("gain_blend_tau_s", 0.05, "Time constant of the blend from old to new gains "
                   "and mode after a parameter change [s] (0: immediate).", 0.0, 10.0),
         ParamSpec("singularity_damping", 1e-6, "Damped least squares: lambda^2 added to every "
@@ -311,6 +325,9 @@ class ControllerNode(Node):
         self._resets_topic = self.resolve_topic_name(rel(contract.SIM_RESETS))
         self.create_service(Trigger, "~/start_turn",
                             locked(self.lock, self._on_start_turn))
+        # not locked: it waits (in this thread) for the control path to collect the window
+        self._tare_done = threading.Event()
+        self.create_service(Trigger, "~/tare", self._on_tare)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
 
@@ -398,6 +415,24 @@ class ControllerNode(Node):
         response.message = (f"turn of {self.trajectory.turns:g} in {self.trajectory.t_f:g} s "
                             f"from phi = {math.degrees(phi):.1f} deg at t = {t:.3f} s")
         self.get_logger().info(response.message)
+        return response
+
+    def _on_tare(self, request, response):
+        """Average the F/T readings (tool weight removed) over ``ft.tare_window_s`` of
+        states and take that offset off every later reading; refused while the arm moves
+        or is in contact (core.ControllerCore.begin_tare)."""
+        with self.lock:
+            self._tare_done.clear()
+            self.core.begin_tare()
+        done = self._tare_done.wait(TARE_WAIT_S + self.params["ft.tare_window_s"])
+        with self.lock:
+            if not done and self.core.tare_result is None:
+                self.core.tare.abandon()
+                self.core.tare_result = (
+                    False, f"no states came within {TARE_WAIT_S:g} s beyond the window")
+            response.success, response.message = self.core.tare_result
+        log = self.get_logger()
+        (log.info if response.success else log.warning)(f"tare: {response.message}")
         return response
 
     # -- inputs ------------------------------------------------------------------------
@@ -555,6 +590,8 @@ class ControllerNode(Node):
         t0 = time.perf_counter()
         self._pending_state = None
         out = self.core.step(stamp, q, dq)
+        if self.core.tare_result is not None and not self._tare_done.is_set():
+            self._tare_done.set()
         if out is None:
             return
         parts, target, limited = out.parts, out.target, out.tau

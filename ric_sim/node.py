@@ -56,6 +56,7 @@ from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare, fill_de
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
 from .core import SimCore, clock_every
+from .ft_output import ft_output
 from .world import CrankWorld, WorldConfig, WorldState
 
 SHARED_PARAMS = (
@@ -135,6 +136,13 @@ SIM_PARAMS = SHARED_PARAMS + (
               "last 20000 answered states, when it was published (monotonic clock [s]) and "
               "its state-to-command latency [us], and when each deadline was missed. "
               "Empty: none. ric bench realtime draws its timeline from it.", read_only=True),
+    ParamSpec("ft.bias", [0.0] * 6, "Constant bias added to the F/T output: force [N] then "
+              "torque [Nm], world frame (the sensor's offset, for ~/tare).", length=6,
+              read_only=True),
+    ParamSpec("ft.noise_std", 0.0, "Standard deviation of white noise on each component of "
+              "the F/T output's force [N].", 0.0, 1e3, read_only=True),
+    ParamSpec("ft.seed", 0, "Seed of the F/T noise (the reading at a stamp is drawn from "
+              "(seed, stamp): reproducible).", 0, 2**31 - 1, read_only=True),
 )
 
 
@@ -231,6 +239,7 @@ class SimNode(Node):
         self.add_on_set_parameters_callback(locked(self.lock, self._on_set_parameters))
         self._state_writer = cdr.JointStateWriter(self.state_names)
         self._wrench_writer = cdr.WrenchWriter(contract.WORLD_FRAME)
+        self._ft = ft_output(p)
 
         # Reliable with a deep history: best-effort subscribers such as rclpy's time source
         # still match, and a recorder gets every tick.
@@ -326,7 +335,7 @@ class SimNode(Node):
         # Serialized in place from templates (ric_msgs_py.cdr): cheaper than building
         # message objects for rclpy to convert. The wrench first: a controller woken by
         # the state finds its wrench already in.
-        self.pub_wrench.publish(self._wrench_writer.write(ns, s.force))
+        self.pub_wrench.publish(self._wrench_writer.write(ns, *self._ft.wrench(ns, s.force)))
         self.pub_state.publish(state_bytes(self._state_writer, ns, s))
         if self.pub_clock is not None and (resend or self.k % self.clock_every == 0):
             self.pub_clock.publish(Clock(clock=contract.ns_to_stamp(ns)))
