@@ -149,6 +149,7 @@ class ControllerCore:
         # F/T sensor: the offset ~/tare found (sensor frame), the window being collected
         # (end stamp) and how the last window ended (ok, message)
         self.tare = Tare()
+        self.tare.offset = np.zeros(3)  # the wrenches carry forces (3,) only
         self.tare_until_ns = None
         self.tare_result = None
 
