@@ -142,7 +142,7 @@ SIM_PARAMS = SHARED_PARAMS + (
     ParamSpec("ft.noise_std", 0.0, "Standard deviation of white noise on each component of "
               "the F/T output's force [N].", 0.0, 1e3, read_only=True),
     ParamSpec("ft.seed", 0, "Seed of the F/T noise (the reading at a stamp is drawn from "
-              "(seed, stamp): reproducible).", 0, 2**31 - 1, read_only=True),
+              "(seed, stamp): reproducible).", 0, 10**9, read_only=True),
 )
 
 
