@@ -376,7 +376,29 @@ def main(argv: list[str] | None = None) -> int:
                      check_runner if args.check else RUNNERS[args.transport])
     failed = sum(bool(r.get("error")) for r in rows)
     print(f"table: {out / TABLE} ({len(rows)} runs, {failed} failed)")
+    print(f"summary: {write_summary(spec, rows, out)}")
     return 1 if failed else 0
+
+
+SUMMARY_METRICS = ("crank_tracking_max_deg", "crank_tracking_rms_deg",
+                   "joint_excursion_deg.joint1", "joint_excursion_deg.joint4",
+                   "torque_ripple_rms_nm", "check")
+
+
+def write_summary(spec: StudySpec, rows: list[dict], out: Path) -> Path:
+    """``summary.md``: per grid cell, the runs, the failures, and mean / max of the metrics
+    the table has (of :data:`SUMMARY_METRICS`), and how many runs were stable."""
+    present = [m for m in SUMMARY_METRICS if any(m in r for r in rows)]
+    by = list(spec.grid)
+    text = (f"# Study {spec.name}: {len(rows)} runs\n\n"
+            f"Per cell of the grid ({', '.join(by) or 'no grid'}), over its repetitions and "
+            "random draws; every row is in runs.csv.\n\n" + summary(rows, by, present))
+    if any("stable" in r for r in rows):
+        stable = sum(str(r.get("stable")) == "True" for r in rows)
+        text += f"\n{stable} of {len(rows)} runs stable (the torque-based verdict).\n"
+    path = out / "summary.md"
+    path.write_text(text)
+    return path
 
 
 if __name__ == "__main__":

@@ -124,3 +124,19 @@ def test_ray_gives_the_same_table_as_local_processes_and_stays_on_loopback(tmp_p
     left = subprocess.run(["pgrep", "-f", f"ray.*{tmp_path.name}|gcs_server|raylet"],
                           capture_output=True, text=True).stdout.split()
     assert left == [], f"Ray processes left: {left}"
+
+
+def test_the_summary_has_a_row_per_cell_with_the_tables_means(tmp_path):
+    from ric_bringup.study import write_summary
+
+    spec = _spec(tmp_path, SPEC)
+    rows = run_study(spec, tmp_path / "s", LocalEngine(jobs=2), check_runner,
+                     progress=lambda s: None)
+    text = write_summary(spec, rows, tmp_path / "s").read_text()
+    cells = [line for line in text.splitlines() if line.startswith("| ")][1:]
+    assert len(cells) == 4  # 2 modes x 2 frictions
+    for line in cells:
+        mode, friction = line.strip("| ").split(" | ")[:2]
+        mine = [float(r["check"]) for r in read_table(tmp_path / "s" / "runs.csv")
+                if r["ric_controller.mode"] == mode and r["ric_sim.crank.friction"] == friction]
+        assert f"{sum(mine) / len(mine):.3g} / {max(mine):.3g}" in line
