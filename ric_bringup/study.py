@@ -13,6 +13,7 @@ A spec (YAML)::
     random:                             # drawn per run from its seed
       ric_controller.force_filter_tau_s: {uniform: [0.02, 0.08]}
       ric_sim.crank.friction: {choice: [0.0, 0.1]}
+      ric_sim.perturb.seed: {integers: [1, 1000000]}   # a model error per run
 
 Each run has an id made of its inputs, so a study interrupted and started again skips the
 runs already in its table (``runs.csv``, one row per run, written as each ends) and
@@ -41,7 +42,8 @@ NODES = ("ric_sim", "ric_controller")
 ERR_SPEC = "study spec {path}: {reason}"
 ERR_NAME = "parameter {name!r} must be <node>.<parameter> with node one of {nodes}"
 ERR_RANDOM = ("random parameter {name!r}: give {{uniform: [low, high]}}, "
-              "{{normal: [mean, std]}} or {{choice: [v1, v2, ...]}}, got {value!r}")
+              "{{normal: [mean, std]}}, {{integers: [low, high]}} or "
+              "{{choice: [v1, v2, ...]}}, got {value!r}")
 TABLE = "runs.csv"
 LOOPBACK = "127.0.0.1"
 SINGLE_NODE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"  # 0: Ray's single-node, loopback mode
@@ -92,6 +94,7 @@ def load_spec(path: str | Path) -> StudySpec:
         ok = isinstance(dist, dict) and len(dist) == 1 and (
             ("uniform" in dist and len(dist["uniform"]) == 2)
             or ("normal" in dist and len(dist["normal"]) == 2)
+            or ("integers" in dist and len(dist["integers"]) == 2)
             or ("choice" in dist and len(dist["choice"]) > 0))
         if not ok:
             raise ValueError(ERR_RANDOM.format(name=name, value=dist))
@@ -105,6 +108,9 @@ def _draw(dist: dict, rng: np.random.Generator):
         return float(rng.uniform(*dist["uniform"]))
     if "normal" in dist:
         return float(rng.normal(*dist["normal"]))
+    if "integers" in dist:  # low to high, both included
+        low, high = dist["integers"]
+        return int(rng.integers(low, high + 1))
     choices = dist["choice"]
     return choices[int(rng.integers(len(choices)))]
 

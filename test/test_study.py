@@ -35,6 +35,7 @@ SPEC = """
       ric_sim.crank.friction: [0.0, 0.1]
     random:
       ric_controller.force_filter_tau_s: {uniform: [0.02, 0.08]}
+      ric_sim.perturb.seed: {integers: [1, 3]}
 """
 
 
@@ -46,6 +47,8 @@ def test_a_spec_expands_to_every_cell_times_its_repetitions(tmp_path):
     assert rows == expand(spec)  # fixed order, fixed draws
     taus = [r["inputs"]["ric_controller.force_filter_tau_s"] for r in rows]
     assert all(0.02 <= t <= 0.08 for t in taus) and len(set(taus)) == 3  # one per seed
+    ints = [r["inputs"]["ric_sim.perturb.seed"] for r in rows]
+    assert all(isinstance(i, int) and 1 <= i <= 3 for i in ints)
     cells = {(r["inputs"]["ric_controller.mode"], r["inputs"]["ric_sim.crank.friction"])
              for r in rows}
     assert cells == {("ric", 0.0), ("ric", 0.1), ("consistent", 0.0), ("consistent", 0.1)}
