@@ -135,6 +135,22 @@ SIM_PARAMS = SHARED_PARAMS + (
               "last 20000 answered states, when it was published (monotonic clock [s]) and "
               "its state-to-command latency [us], and when each deadline was missed. "
               "Empty: none. ric bench realtime draws its timeline from it.", read_only=True),
+    ParamSpec("perturb.seed", 0, "Model error the controller does not know: a seed other "
+              "than 0 loads the arm with each link's mass, inertia and centre of mass "
+              "perturbed as drawn from it (perturb.mass_rel, perturb.inertia_rel, "
+              "perturb.com_shift_m); the controller keeps the URDF as it is. 0: none.", 0,
+              2**31 - 1, read_only=True),
+    ParamSpec("perturb.mass_rel", 0.1, "With perturb.seed: each link's mass is scaled by a "
+              "factor uniform in [1 - mass_rel, 1 + mass_rel].", 0.0, 0.99, read_only=True),
+    ParamSpec("perturb.inertia_rel", 0.1, "With perturb.seed: each link's rotational "
+              "inertia is scaled by a factor uniform in [1 - inertia_rel, 1 + inertia_rel].",
+              0.0, 0.99, read_only=True),
+    ParamSpec("perturb.com_shift_m", 0.0, "With perturb.seed: each link's centre of mass "
+              "is shifted by a vector uniform in the cube of this half-side [m].", 0.0, 1.0,
+              read_only=True),
+    ParamSpec("perturb.friction_scale", 1.0, "The simulated joint friction is friction "
+              "times this; the controller's model keeps friction.", 0.0, 100.0,
+              read_only=True),
 )
 
 
@@ -144,6 +160,9 @@ WORLD_TO_PARAM = {
     "time_step": "rate_hz", "crank_radius": "crank.radius", "crank_inertia": "crank.inertia",
     "crank_friction": "crank.friction", "crank_centre": "crank.centre",
     "effort_limits": "effort_limits", "ee_link": "urdf_path",
+    "perturb_seed": "perturb.seed", "perturb_mass_rel": "perturb.mass_rel",
+    "perturb_inertia_rel": "perturb.inertia_rel", "perturb_com_shift_m": "perturb.com_shift_m",
+    "friction_scale": "perturb.friction_scale",
 }
 
 
@@ -165,7 +184,11 @@ def world_from_params(p: dict) -> CrankWorld:
             crank_radius=p["crank.radius"], crank_inertia=p["crank.inertia"],
             crank_friction=p["crank.friction"],
             crank_centre=tuple(p["crank.centre"]) or None,
-            effort_limits=tuple(p["effort_limits"]) or None))
+            effort_limits=tuple(p["effort_limits"]) or None,
+            perturb_seed=p["perturb.seed"], perturb_mass_rel=p["perturb.mass_rel"],
+            perturb_inertia_rel=p["perturb.inertia_rel"],
+            perturb_com_shift_m=p["perturb.com_shift_m"],
+            friction_scale=p["perturb.friction_scale"]))
     except ValueError as exc:
         field, _, reason = str(exc).replace("world parameter ", "", 1).partition(": ")
         raise ParameterConfigError(WORLD_TO_PARAM.get(field, field), reason) from None

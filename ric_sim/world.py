@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._quiet import quiet_stdout
+from .perturb import perturbed_urdf, sample
 
 with quiet_stdout():  # pybullet prints its build time on import
     import pybullet
@@ -72,6 +73,14 @@ class WorldConfig:
         with_crank: False gives the free arm alone.
         effort_limits: (m,) torque limits [Nm]; None → the URDF's effort limits.
         solver_iterations: pybullet constraint-solver iterations per step.
+        perturb_seed: model error the controller does not know: != 0 loads the URDF with
+            each massive link's mass, inertia and centre of mass perturbed as
+            :func:`ric_sim.perturb.sample` draws them from this seed; 0: the URDF as it is.
+        perturb_mass_rel, perturb_inertia_rel: half-width of the uniform factor on each
+            link's mass and inertia (factor in [1 − rel, 1 + rel]).
+        perturb_com_shift_m: half-side of the cube each centre-of-mass shift is drawn in [m].
+        friction_scale: the simulated joint friction is ``friction`` times this (the
+            controller's model keeps ``friction``).
     """
 
     urdf_path: str
@@ -86,6 +95,11 @@ class WorldConfig:
     with_crank: bool = True
     effort_limits: tuple | None = None
     solver_iterations: int = 100
+    perturb_seed: int = 0
+    perturb_mass_rel: float = 0.1
+    perturb_inertia_rel: float = 0.1
+    perturb_com_shift_m: float = 0.0
+    friction_scale: float = 1.0
 
 
 def _check(cond: bool, name: str, reason: str) -> None:
@@ -133,8 +147,8 @@ class CrankWorld:
         c.setGravity(0.0, 0.0, -9.81)
         c.setTimeStep(config.time_step)
         c.setPhysicsEngineParameter(numSolverIterations=config.solver_iterations)
-        self.arm = c.loadURDF(config.urdf_path, useFixedBase=True,
-                              flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        self.perturbation = None
+        self.arm = self._load_arm(config)
         self.joints: list[int] = []
         self.joint_names: list[str] = []
         limits = []
@@ -153,7 +167,8 @@ class CrankWorld:
                                       else limits, dtype=float)
         _check(self.effort_limits.shape == (self.m,) and np.all(self.effort_limits > 0),
                "effort_limits", f"need {self.m} positive values")
-        self.friction = np.broadcast_to(np.asarray(config.friction, float), (self.m,)).copy()
+        self.friction = config.friction_scale * np.broadcast_to(
+            np.asarray(config.friction, float), (self.m,))
         _check(np.all(np.isfinite(self.friction)) and np.all(self.friction >= 0), "friction",
                "must be finite and >= 0")
         self.q0 = np.asarray(config.q0, dtype=float)
@@ -185,6 +200,34 @@ class CrankWorld:
         if cfg.crank_centre is not None:
             _check(len(cfg.crank_centre) == 2 and all(map(math.isfinite, cfg.crank_centre)),
                    "crank_centre", "must be two finite numbers (x, y) in metres")
+        _check(isinstance(cfg.perturb_seed, (int, np.integer)) and cfg.perturb_seed >= 0,
+               "perturb_seed", "must be an integer >= 0")
+        for name in ("perturb_mass_rel", "perturb_inertia_rel"):
+            v = getattr(cfg, name)
+            _check(math.isfinite(v) and 0 <= v < 1, name, "must be in [0, 1)")
+        _check(math.isfinite(cfg.perturb_com_shift_m) and cfg.perturb_com_shift_m >= 0,
+               "perturb_com_shift_m", "must be >= 0 m")
+        _check(math.isfinite(cfg.friction_scale) and cfg.friction_scale >= 0,
+               "friction_scale", "must be finite and >= 0")
+
+    def _load_arm(self, cfg: WorldConfig) -> int:
+        """The arm's body: the URDF as it is, or perturbed as drawn from ``perturb_seed``."""
+        flags = pybullet.URDF_USE_INERTIA_FROM_FILE
+        if cfg.perturb_seed == 0:
+            return self.client.loadURDF(cfg.urdf_path, useFixedBase=True, flags=flags)
+        with open(cfg.urdf_path) as f:
+            text = f.read()
+        self.perturbation = sample(text, cfg.perturb_seed, cfg.perturb_mass_rel,
+                                   cfg.perturb_inertia_rel, cfg.perturb_com_shift_m)
+        # meshes named relative to the original file are found from its directory
+        self.client.setAdditionalSearchPath(os.path.dirname(os.path.abspath(cfg.urdf_path)))
+        fd, path = tempfile.mkstemp(prefix="ric-perturbed-", suffix=".urdf")
+        with os.fdopen(fd, "w") as f:
+            f.write(perturbed_urdf(text, self.perturbation))
+        try:
+            return self.client.loadURDF(path, useFixedBase=True, flags=flags)
+        finally:
+            os.unlink(path)
 
     def _free_dynamics(self, body: int) -> None:
         """No hidden damping, no velocity motors: torque control only."""
