@@ -139,7 +139,7 @@ SIM_PARAMS = SHARED_PARAMS + (
               "than 0 loads the arm with each link's mass, inertia and centre of mass "
               "perturbed as drawn from it (perturb.mass_rel, perturb.inertia_rel, "
               "perturb.com_shift_m); the controller keeps the URDF as it is. 0: none.", 0,
-              2**31 - 1, read_only=True),
+              10**9, read_only=True),
     ParamSpec("perturb.mass_rel", 0.1, "With perturb.seed: each link's mass is scaled by a "
               "factor uniform in [1 - mass_rel, 1 + mass_rel].", 0.0, 0.99, read_only=True),
     ParamSpec("perturb.inertia_rel", 0.1, "With perturb.seed: each link's rotational "
