@@ -138,3 +138,16 @@ def test_a_lockstep_run_with_a_perturbation_differs_from_the_nominal_and_repeats
     assert once == twice
     assert once["crank_tracking_max_deg"] != nominal["crank_tracking_max_deg"]
     assert once["joint_excursion_deg"] != nominal["joint_excursion_deg"]
+
+
+@pytest.mark.parametrize("field, value", [
+    ("perturb_seed", -3), ("perturb_seed", 2.0), ("perturb_mass_rel", 1.0),
+    ("perturb_inertia_rel", float("nan")), ("perturb_com_shift_m", -0.01),
+    ("friction_scale", float("inf")),
+])
+def test_the_world_refuses_a_bad_perturbation_naming_its_field(field, value):
+    """The world's own checks, for a caller that builds a WorldConfig without the node."""
+    from ric_sim.world import CrankWorld, WorldConfig
+
+    with pytest.raises(ValueError, match=f"world parameter {field}: "):
+        CrankWorld(WorldConfig(urdf_path=str(PLANAR_URDF), **{field: value}))
