@@ -151,6 +151,11 @@ SIM_PARAMS = SHARED_PARAMS + (
     ParamSpec("perturb.friction_scale", 1.0, "The simulated joint friction is friction "
               "times this; the controller's model keeps friction.", 0.0, 100.0,
               read_only=True),
+    ParamSpec("perturb.initial_posture_std_deg", 0.0, "With perturb.seed: a normal noise "
+              "of this standard deviation on the initial joint angles [deg], along the "
+              "arm's self-motion (the end-effector starts where initial_joint_angles_deg "
+              "puts it, so the crank holds); the controller's desired posture stays "
+              "initial_joint_angles_deg. 0: none.", 0.0, 30.0, read_only=True),
 )
 
 
@@ -163,6 +168,7 @@ WORLD_TO_PARAM = {
     "perturb_seed": "perturb.seed", "perturb_mass_rel": "perturb.mass_rel",
     "perturb_inertia_rel": "perturb.inertia_rel", "perturb_com_shift_m": "perturb.com_shift_m",
     "friction_scale": "perturb.friction_scale",
+    "initial_posture_std": "perturb.initial_posture_std_deg",
 }
 
 
@@ -188,7 +194,8 @@ def world_from_params(p: dict) -> CrankWorld:
             perturb_seed=p["perturb.seed"], perturb_mass_rel=p["perturb.mass_rel"],
             perturb_inertia_rel=p["perturb.inertia_rel"],
             perturb_com_shift_m=p["perturb.com_shift_m"],
-            friction_scale=p["perturb.friction_scale"]))
+            friction_scale=p["perturb.friction_scale"],
+            initial_posture_std=math.radians(p["perturb.initial_posture_std_deg"])))
     except ValueError as exc:
         field, _, reason = str(exc).replace("world parameter ", "", 1).partition(": ")
         raise ParameterConfigError(WORLD_TO_PARAM.get(field, field), reason) from None

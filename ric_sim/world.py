@@ -81,6 +81,10 @@ class WorldConfig:
         perturb_com_shift_m: half-side of the cube each centre-of-mass shift is drawn in [m].
         friction_scale: the simulated joint friction is ``friction`` times this (the
             controller's model keeps ``friction``).
+        initial_posture_std: with ``perturb_seed``: standard deviation of a normal noise
+            on the initial joint angles [rad], taken along the arm's self-motion: the
+            end-effector starts where ``q0`` puts it (the closed chain and the crank
+            geometry the controller computes from ``q0`` hold).
     """
 
     urdf_path: str
@@ -100,6 +104,7 @@ class WorldConfig:
     perturb_inertia_rel: float = 0.1
     perturb_com_shift_m: float = 0.0
     friction_scale: float = 1.0
+    initial_posture_std: float = 0.0
 
 
 def _check(cond: bool, name: str, reason: str) -> None:
@@ -177,6 +182,9 @@ class CrankWorld:
         self._free_dynamics(self.arm)
         for j, q in zip(self.joints, self.q0):
             c.resetJointState(self.arm, j, float(q), 0.0)
+        self._p_start = self.ee_position()  # where q0 puts the end-effector
+        if config.initial_posture_std > 0:
+            self.q0 = self._noisy_start(config)
         self.crank = None
         self.constraint = None
         self.crank_centre = None
@@ -209,6 +217,10 @@ class CrankWorld:
                "perturb_com_shift_m", "must be >= 0 m")
         _check(math.isfinite(cfg.friction_scale) and cfg.friction_scale >= 0,
                "friction_scale", "must be finite and >= 0")
+        _check(math.isfinite(cfg.initial_posture_std) and cfg.initial_posture_std >= 0,
+               "initial_posture_std", "must be finite and >= 0")
+        _check(cfg.initial_posture_std == 0 or cfg.perturb_seed != 0, "initial_posture_std",
+               "is drawn from the perturbation seed, which is 0 (none)")
 
     def _load_arm(self, cfg: WorldConfig) -> int:
         """The arm's body: the URDF as it is, or perturbed as drawn from ``perturb_seed``."""
@@ -228,6 +240,26 @@ class CrankWorld:
             return self.client.loadURDF(path, useFixedBase=True, flags=flags)
         finally:
             os.unlink(path)
+
+    def _noisy_start(self, cfg: WorldConfig) -> np.ndarray:
+        """q0 (m,) plus a normal noise drawn from ``perturb_seed`` (a stream apart from the
+        inertial draws), then moved back along the self-motion until the end-effector is at
+        its nominal start (Newton steps on the position Jacobian's pseudo-inverse)."""
+        c = self.client
+        rng = np.random.default_rng((cfg.perturb_seed, 1))
+        q = self.q0 + rng.normal(0.0, cfg.initial_posture_std, self.m)
+        zeros = [0.0] * self.m
+        for _ in range(50):
+            for j, qj in zip(self.joints, q):
+                c.resetJointState(self.arm, j, float(qj), 0.0)
+            e = self._p_start - self.ee_position()
+            if np.linalg.norm(e) < 1e-12:
+                return q
+            J = np.array(c.calculateJacobian(self.arm, self.ee_index, [0.0, 0.0, 0.0],
+                                             q.tolist(), zeros, zeros)[0])
+            q = q + np.linalg.pinv(J) @ e
+        _check(False, "initial_posture_std", "the noisy posture cannot keep the "
+               "end-effector at its start (noise too large?)")
 
     def _free_dynamics(self, body: int) -> None:
         """No hidden damping, no velocity motors: torque control only."""
@@ -253,7 +285,7 @@ class CrankWorld:
         cfg, c = self.config, self.client
         p0 = self.ee_position()
         centre = (np.asarray(cfg.crank_centre, float) if cfg.crank_centre is not None
-                  else p0[:2] + np.array([cfg.crank_radius, 0.0]))
+                  else self._p_start[:2] + np.array([cfg.crank_radius, 0.0]))
         self.crank_centre = centre
         to_ee = p0[:2] - centre
         # The crank joint angle is the handle's polar angle about the centre.

@@ -151,3 +151,42 @@ def test_the_world_refuses_a_bad_perturbation_naming_its_field(field, value):
 
     with pytest.raises(ValueError, match=f"world parameter {field}: "):
         CrankWorld(WorldConfig(urdf_path=str(PLANAR_URDF), **{field: value}))
+
+
+def test_initial_posture_noise_moves_the_start_along_the_self_motion_only():
+    sim = {"perturb.seed": 3, "perturb.mass_rel": 0.0, "perturb.inertia_rel": 0.0,
+           "perturb.initial_posture_std_deg": 5.0}
+    s0, _, _, _ = build(_cfg({}))
+    s, _, ctl, ctl_p = build(_cfg(sim))
+    s2, _, _, _ = build(_cfg(sim))
+    try:
+        q_nominal, q = s0.world.state().q, s.world.state().q
+        # the arm starts elsewhere, by a few degrees ...
+        assert 0.5 < np.rad2deg(np.abs(q - q_nominal)).max() < 20.0
+        # ... with its end-effector (so the crank's handle) where the nominal start puts it
+        np.testing.assert_allclose(s.world.ee_position(), s0.world.ee_position(), atol=1e-10)
+        np.testing.assert_array_equal(s.world.crank_centre, s0.world.crank_centre)
+        # the same draw twice; and the controller's desired posture is still the nominal one
+        np.testing.assert_array_equal(s2.world.state().q, q)
+        np.testing.assert_allclose(ctl.q0, q_nominal, atol=1e-12)
+        # a reset goes back to the perturbed start, not the nominal one
+        s.world.step(np.ones(4), 20)
+        np.testing.assert_array_equal(s.world.reset().q, q)
+    finally:
+        for x in (s0, s, s2):
+            x.world.close()
+
+
+def test_initial_posture_noise_without_a_seed_is_refused():
+    with pytest.raises(ParameterConfigError, match="'perturb.initial_posture_std_deg': is "
+                       "drawn from the perturbation seed"):
+        build(_cfg({"perturb.initial_posture_std_deg": 2.0}))
+
+
+def test_a_lockstep_run_from_a_noisy_posture_differs_and_repeats(tmp_path):
+    sim = {"perturb.seed": 3, "perturb.mass_rel": 0.0, "perturb.inertia_rel": 0.0,
+           "perturb.initial_posture_std_deg": 3.0}
+    nominal = _numbers(tmp_path, "nominal", None)
+    once, twice = _numbers(tmp_path, "once", sim), _numbers(tmp_path, "twice", sim)
+    assert once == twice
+    assert once["joint_excursion_deg"] != nominal["joint_excursion_deg"]
