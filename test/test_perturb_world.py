@@ -190,3 +190,17 @@ def test_a_lockstep_run_from_a_noisy_posture_differs_and_repeats(tmp_path):
     once, twice = _numbers(tmp_path, "once", sim), _numbers(tmp_path, "twice", sim)
     assert once == twice
     assert once["joint_excursion_deg"] != nominal["joint_excursion_deg"]
+
+
+def test_a_perturbed_ros_run_is_the_perturbed_inproc_run(tmp_path):
+    """Both transports build the world from the same params: over ROS (the simulator
+    node's params file) the perturbed run gives the in-process run's numbers."""
+    sim = {"perturb.seed": 3, "perturb.com_shift_m": 0.01, "perturb.friction_scale": 1.3,
+           "perturb.initial_posture_std_deg": 3.0}
+    kwargs = {"mode": "ric", "duration": 0.5, "params": {"ric_sim": sim}}
+    ros = run(out=tmp_path / "ros", transport="ros", **kwargs)
+    inproc = run(out=tmp_path / "inproc", transport="inproc", **kwargs)
+    assert ros["parameters"]["ric_sim"]["perturb.seed"] == 3
+    assert {k: ros[k] for k in METRICS} == {k: inproc[k] for k in METRICS}
+    nominal = run(out=tmp_path / "nominal", transport="inproc", mode="ric", duration=0.5)
+    assert inproc["joint_excursion_deg"] != nominal["joint_excursion_deg"]
