@@ -431,8 +431,11 @@ class ControllerNode(Node):
                 self.core.tare_result = (
                     False, f"no states came within {TARE_WAIT_S:g} s beyond the window")
             response.success, response.message = self.core.tare_result
-        log = self.get_logger()
-        (log.info if response.success else log.warning)(f"tare: {response.message}")
+        # two call sites: rclpy refuses a call site that changes its severity
+        if response.success:
+            self.get_logger().info(f"tare: {response.message}")
+        else:
+            self.get_logger().warning(f"tare: {response.message}")
         return response
 
     # -- inputs ------------------------------------------------------------------------

@@ -162,3 +162,12 @@ def test_the_tools_weight_is_taken_off_in_a_turned_sensor_frame(tare_harness, se
         reading = R.T @ (np.array(contact) + mass * GRAVITY)
         np.testing.assert_allclose(h.force_of(reading, frame="ft_sensor"), contact,
                                    rtol=0, atol=1e-9)
+
+
+def test_a_refused_tare_keeps_the_offset_found_before(tare_harness):
+    h = tare_harness()
+    assert h.tare(lambda stamp: BIAS[:3]).success
+    res = h.tare(lambda stamp: BIAS[:3], dq=np.array([0.2, 0.0, 0.0, 0.0]))
+    assert not res.success and "moving" in res.message
+    np.testing.assert_allclose(h.force_of(np.add(BIAS[:3], (4.0, 5.0, 6.0))), [4.0, 5.0, 6.0],
+                               rtol=0, atol=1e-12)
