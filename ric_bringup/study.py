@@ -383,6 +383,9 @@ def main(argv: list[str] | None = None) -> int:
     failed = sum(bool(r.get("error")) for r in rows)
     print(f"table: {out / TABLE} ({len(rows)} runs, {failed} failed)")
     print(f"summary: {write_summary(spec, rows, out)}")
+    figure = write_figure(spec, rows, out)
+    if figure is not None:
+        print(f"figure: {figure}")
     return 1 if failed else 0
 
 
@@ -405,6 +408,44 @@ def write_summary(spec: StudySpec, rows: list[dict], out: Path) -> Path:
     path = out / "summary.md"
     path.write_text(text)
     return path
+
+
+def write_figure(spec: StudySpec, rows: list[dict], out: Path) -> Path | None:
+    """``study.png``: per grid cell, the distribution of the crank tracking error (left) and
+    the trade-off of each run, the weighted joints' excursion against the tracking error
+    (right); None when the table has no such metrics (a ``--check`` study)."""
+    from .figures import headless, save
+
+    ok = [r for r in rows if not r.get("error") and "crank_tracking_max_deg" in r]
+    if not ok:
+        return None
+    plt = headless()
+    by = [n for n in spec.grid if len(spec.grid[n]) > 1]
+    cells: dict[str, list[dict]] = {}
+    for r in ok:
+        label = ", ".join(f"{n.split('.', 1)[1]}={r[n]}" for n in by) or "all"
+        cells.setdefault(label, []).append(r)
+    fig, (left, right) = plt.subplots(1, 2, figsize=(13, 5))
+    labels = sorted(cells)
+    left.boxplot([[_number(r["crank_tracking_max_deg"]) for r in cells[k]] for k in labels])
+    left.set_xticks(range(1, len(labels) + 1), labels, rotation=15, fontsize=8)
+    left.set_ylabel("crank tracking error, max [deg]")
+    left.set_yscale("log")
+    left.set_title(f"{spec.name}: tracking error per cell ({len(ok)} runs)")
+    for k in labels:
+        rs = cells[k]
+        x = [_number(r["crank_tracking_max_deg"]) for r in rs]
+        y = [max(_number(r.get("joint_excursion_deg.joint1")),
+                 _number(r.get("joint_excursion_deg.joint4"))) for r in rs]
+        right.plot(x, y, "o", alpha=0.5, ms=4, label=k)
+    right.set_xscale("log")
+    right.set_xlabel("crank tracking error, max [deg]")
+    right.set_ylabel("excursion of joints 1 and 4, max [deg]")
+    right.set_title("what each run traded")
+    right.legend(fontsize=8)
+    for ax in (left, right):
+        ax.grid(alpha=0.3, which="both")
+    return save(fig, out / "study.png")
 
 
 if __name__ == "__main__":

@@ -143,3 +143,23 @@ def test_the_summary_has_a_row_per_cell_with_the_tables_means(tmp_path):
         mine = [float(r["check"]) for r in read_table(tmp_path / "s" / "runs.csv")
                 if r["ric_controller.mode"] == mode and r["ric_sim.crank.friction"] == friction]
         assert f"{sum(mine) / len(mine):.3g} / {max(mine):.3g}" in line
+
+
+def test_the_figure_draws_a_study_with_metrics_and_skips_a_check_study(tmp_path):
+    from PIL import Image
+
+    from ric_bringup.study import write_figure
+
+    spec = _spec(tmp_path, SPEC)
+    rows = expand(spec)
+    table = [{**r["inputs"], "run_id": r["run_id"], "error": "",
+              "crank_tracking_max_deg": 0.02 if r["inputs"]["ric_controller.mode"] ==
+              "consistent" else 3.2, "joint_excursion_deg.joint1": 12.9,
+              "joint_excursion_deg.joint4": 5.0} for r in rows]
+    path = write_figure(spec, table, tmp_path)
+    import numpy as np
+
+    with Image.open(path) as img:
+        assert img.size[0] > 1000 and np.unique(np.asarray(img.convert("L"))).size > 20
+    check_rows = [{"run_id": t["run_id"], "error": "", "check": 1.0} for t in table]
+    assert write_figure(spec, check_rows, tmp_path) is None
