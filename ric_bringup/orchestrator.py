@@ -404,6 +404,15 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
                    system.monitor.diagnostics, limits, transport)
 
 
+def simulated_span(metrics: dict, duration: float) -> float:
+    """The simulated time a run advanced [s]: ``duration``, or, when the run was cut into
+    segments (a reset sends the simulation back to t = 0), the sum of their spans — so the
+    realtime factor of a run that kept up reads 1 across resets too."""
+    segments = metrics.get("segments") or []
+    span = sum(seg["t_end_s"] - seg["t_start_s"] for seg in segments)
+    return span if segments and span > 0 else float(duration)
+
+
 def _finish(recording: Path, duration: float, complete: bool, wall: float, startup: float,
             low_latency: bool, domain_id, out: Path, diagnostics: dict, limits: dict,
             transport: str) -> dict:
@@ -413,7 +422,8 @@ def _finish(recording: Path, duration: float, complete: bool, wall: float, start
     metrics["complete"] = complete and metrics["samples"].get("states", 0) == \
         metrics["steps"] + 1 and len(set(metrics["samples"].values())) == 1
     metrics["wall_time_s"] = wall
-    metrics["realtime_factor"] = duration / wall if wall > 0 else math.nan
+    metrics["simulated_s"] = simulated_span(metrics, duration)
+    metrics["realtime_factor"] = metrics["simulated_s"] / wall if wall > 0 else math.nan
     metrics["startup_s"] = startup
     metrics["low_latency_idle"] = low_latency
     metrics["domain_id"] = domain_id

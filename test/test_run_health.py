@@ -211,3 +211,17 @@ def test_lockstep_run_with_a_controller_paused_past_the_deadline_exits_non_zero(
     assert code == 3, (out, err)
     assert re.search(r"missed deadlines: \d+ of 2000 steps .*, at most 0 %", err), err
     assert m["health"]["signals"]["missed_deadlines"] >= 1
+
+
+def test_the_realtime_factor_counts_the_simulated_time_of_every_segment():
+    """After a reset the simulation runs from t = 0 again: a run that kept up advanced the
+    sum of its segments, not its planned duration."""
+    from ric_bringup.orchestrator import simulated_span
+
+    assert simulated_span({"segments": []}, 3.0) == 3.0
+    reset_at_2 = {"segments": [{"t_start_s": 0.0, "t_end_s": 2.0},
+                               {"t_start_s": 0.0, "t_end_s": 3.0}]}
+    assert simulated_span(reset_at_2, 3.0) == 5.0
+    changed_at_1 = {"segments": [{"t_start_s": 0.0, "t_end_s": 1.0},
+                                 {"t_start_s": 1.0, "t_end_s": 3.0}]}
+    assert simulated_span(changed_at_1, 3.0) == 3.0
