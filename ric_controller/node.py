@@ -71,8 +71,7 @@ COMPUTE_WINDOW = 1000  # compute times behind /diagnostics' percentiles: the las
 
 
 def shared_params():
-    # Imported here so the controller does not depend on the simulator package at import.
-    from ric_sim.node import SHARED_PARAMS
+    from ric_msgs_py.robot import SHARED_PARAMS
 
     return SHARED_PARAMS
 
@@ -171,7 +170,7 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
 
 def model_from_params(p: dict) -> RobotModel:
     """The controller's robot model from the shared parameters ``p``."""
-    from ric_sim.node import package_urdf
+    from ric_msgs_py.robot import package_urdf
 
     try:
         return RobotModel(p["urdf_path"] or package_urdf(), "ee", friction=p["friction"])
@@ -279,6 +278,7 @@ class ControllerNode(Node):
         self.arm_joints = list(self.model.joint_names)
         defaults = computed_defaults(self.model, params)
         defaults["command_joints"] = self.arm_joints
+        defaults["controlled_joints"] = self.arm_joints
         fill_defaults(self, [*shared_params(), *self.specs.values()], params, defaults)
         try:
             command_order = contract.command_order(params["command_joints"], self.arm_joints)

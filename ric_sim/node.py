@@ -48,7 +48,7 @@ from std_msgs.msg import Float64MultiArray, UInt32
 from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
-from ric_msgs_py import cdr
+from ric_msgs_py import cdr, robot
 from ric_msgs_py import diagnostics as diag
 from ric_msgs_py.description import publish_robot_description
 from ric_msgs_py.diagnostics import ERROR, OK, DiagnosticsReport, Verdict, Window
@@ -59,30 +59,7 @@ from .core import SimCore, clock_every
 from .ft_output import ft_output
 from .world import CrankWorld, WorldConfig, WorldState
 
-SHARED_PARAMS = (
-    ParamSpec("urdf_path", "", "Arm description (URDF). Empty: the package's "
-              "config/robots/planar4.urdf.", read_only=True),
-    ParamSpec("initial_joint_angles_deg", [90.0, 30.0, -110.0, -40.0],
-              "Initial joint angles [deg], relative as in the URDF.", length=4,
-              read_only=True),
-    ParamSpec("friction", 10.0, "Viscous friction of every arm joint [Nms/rad].", 0.0, 1e3,
-              read_only=True),
-    ParamSpec("crank.radius", 0.15, "Crank radius [m].", 1e-3, 2.0, read_only=True),
-    ParamSpec("crank.centre", [], "Crank centre (x, y) in the world frame [m].", length=2,
-              allow_empty=True, read_only=True,
-              computed="the initial end-effector position + (radius, 0), so the "
-              "end-effector starts at crank angle pi"),
-    ParamSpec("rt_priority", 0, "SCHED_FIFO priority (1-98) of the node's control path and "
-              "its DDS threads, as real-time control loops run; 0: the normal scheduler. "
-              "Needs CAP_SYS_NICE; if the kernel refuses, the node says so and runs on.", 0,
-              98, read_only=True),
-    ParamSpec("cpu", -1, "CPU the node's process runs on (its control path and DDS "
-              "threads); -1: any, as the kernel chooses. Give each node a CPU of its own "
-              "(ric bench does: ric_controller on the first it may use, ric_sim on the "
-              "second): a node kept on one CPU keeps its caches warm and is never woken "
-              "where the other is working. If the kernel refuses, the node says so and runs "
-              "on any CPU.", -1, 4095, read_only=True),
-)
+SHARED_PARAMS = robot.SHARED_PARAMS
 
 SIM_PARAMS = SHARED_PARAMS + (
     ParamSpec("mode", "lockstep", "How the simulation advances: lockstep waits for the "
@@ -180,10 +157,7 @@ WORLD_TO_PARAM = {
 }
 
 
-def package_urdf() -> str:
-    from pathlib import Path
-
-    return str(Path(__file__).resolve().parents[1] / "config" / "robots" / "planar4.urdf")
+package_urdf = robot.package_urdf
 
 
 def world_from_params(p: dict) -> CrankWorld:
@@ -243,6 +217,7 @@ class SimNode(Node):
         self.world = world_from_params(p)
         self.core = SimCore(self.world, p["rate_hz"], p["substeps"])
         fill_defaults(self, SIM_PARAMS, p, {"crank.centre": self.world.crank_centre,
+                                            "controlled_joints": list(self.world.joint_names),
                                             "effort_limits": self.world.effort_limits,
                                             "command_joints": self.world.joint_names})
         self.forward = p["command_interface"] == "forward_effort"

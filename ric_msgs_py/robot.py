@@ -1,0 +1,204 @@
+"""The arm a scenario names, read the same way by both nodes: the URDF (its path resolved,
+its mesh paths made absolute, an optional spherical probe added behind the end-effector),
+the joints the controller drives and those held still, and the parameters that say so.
+
+Both the simulator (pybullet) and the controller (Pinocchio) build their model from
+:func:`urdf_text`, so the two see the same links, the same probe and the same joints; the
+tests compare their M and h. No rclpy here beyond the parameter specs.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+from .params import ParamSpec
+
+PACKAGE_ROOT = Path(__file__).resolve().parents[1]
+# A URDF path that starts so is looked up in the pybullet_data package pybullet installs
+# (kuka_iiwa/model.urdf, franka_panda/panda.urdf, ...).
+PYBULLET_DATA = "pybullet_data/"
+PROBE_LINK = "ric_probe"
+PROBE_JOINT = "ric_probe_joint"
+MOVABLE = ("revolute", "continuous", "prismatic")
+
+ERR_URDF = "no URDF file {path!r} (resolved to {resolved!r})"
+ERR_PARENT = "probe.parent_link {link!r} is no link of the URDF; links: {links}"
+ERR_JOINTS = "controlled_joints: {name!r} is no movable joint of the URDF; movable: {movable}"
+ERR_REPEAT = "controlled_joints names {name!r} twice"
+ERR_TYPE = "controlled_joints: {name!r} is a {kind} joint; the controller drives revolute joints"
+
+
+def package_urdf() -> str:
+    """The paper's planar arm, shipped with the package."""
+    return str(PACKAGE_ROOT / "config" / "robots" / "planar4.urdf")
+
+
+def resolve_urdf_path(path: str) -> str:
+    """The file a ``urdf_path`` parameter names: "" → the planar arm; ``pybullet_data/…``
+    → inside the pybullet_data package; a relative path → from the working directory, else
+    from the package root (so a scenario's ``config/robots/…`` works from anywhere)."""
+    if not path:
+        return package_urdf()
+    if path.startswith(PYBULLET_DATA):
+        import pybullet_data
+
+        resolved = os.path.join(pybullet_data.getDataPath(), path[len(PYBULLET_DATA):])
+    elif os.path.isabs(path) or os.path.exists(path):
+        resolved = os.path.abspath(path)
+    else:
+        resolved = str(PACKAGE_ROOT / path)
+    if not os.path.isfile(resolved):
+        raise ValueError(ERR_URDF.format(path=path, resolved=resolved))
+    return resolved
+
+
+@dataclass(frozen=True)
+class Probe:
+    """A rigid sphere fixed behind a link (a tool tip that touches things), joined by the
+    fixed joint ``ric_probe_joint`` whose reaction the simulator's F/T sensor measures.
+
+    Attributes:
+        parent_link: the link it is fixed to.
+        offset: (3,) the sphere's centre in the parent link's frame [m].
+        radius: [m]; mass: [kg] (a solid sphere's inertia).
+    """
+
+    parent_link: str
+    offset: tuple = (0.0, 0.0, 0.05)
+    radius: float = 0.02
+    mass: float = 0.1
+
+
+def _absolute_meshes(text: str, base: str) -> str:
+    """Mesh file names relative to the URDF's folder made absolute, so the text can be
+    loaded from anywhere (a temporary file, or Pinocchio from a string)."""
+    def fix(match: re.Match) -> str:
+        name = match.group(2)
+        if name.startswith(("/", "package://", "file://")):
+            return match.group(0)
+        return f'{match.group(1)}{os.path.join(base, name)}"'
+
+    return re.sub(r'(filename\s*=\s*")([^"]+)"', fix, text)
+
+
+def _probe_xml(probe: Probe) -> str:
+    i = 0.4 * probe.mass * probe.radius ** 2  # solid sphere
+    x, y, z = (float(v) for v in probe.offset)
+    r = probe.radius
+    return f"""
+  <joint name="{PROBE_JOINT}" type="fixed">
+    <parent link="{probe.parent_link}"/><child link="{PROBE_LINK}"/>
+    <origin xyz="{x} {y} {z}" rpy="0 0 0"/>
+  </joint>
+  <link name="{PROBE_LINK}">
+    <inertial><origin xyz="0 0 0"/><mass value="{probe.mass}"/>
+      <inertia ixx="{i}" ixy="0" ixz="0" iyy="{i}" iyz="0" izz="{i}"/></inertial>
+    <visual><geometry><sphere radius="{r}"/></geometry></visual>
+    <collision><geometry><sphere radius="{r}"/></geometry></collision>
+  </link>
+"""
+
+
+def urdf_text(path: str, probe: Probe | None = None) -> str:
+    """The URDF both nodes load: the file at ``path`` (resolved as
+    :func:`resolve_urdf_path`), mesh paths absolute, and the probe link added."""
+    resolved = resolve_urdf_path(path)
+    text = _absolute_meshes(Path(resolved).read_text(), os.path.dirname(resolved))
+    if probe is None:
+        return text
+    links = link_names(text)
+    if probe.parent_link not in links:
+        raise ValueError(ERR_PARENT.format(link=probe.parent_link, links=links))
+    end = text.rindex("</robot>")
+    return text[:end] + _probe_xml(probe) + text[end:]
+
+
+def link_names(text: str) -> list[str]:
+    return [e.get("name") for e in ET.fromstring(text).iter("link")]
+
+
+def movable_joints(text: str) -> list[tuple[str, str]]:
+    """(name, type) of every joint that is not fixed, in the URDF's order."""
+    return [(e.get("name"), e.get("type")) for e in ET.fromstring(text).iter("joint")
+            if e.get("type") in MOVABLE]
+
+
+def controlled_joints(text: str, requested) -> tuple[str, ...]:
+    """The joints the controller drives: ``requested`` (names, in their order), or when
+    empty every revolute joint of the URDF. The other movable joints are held."""
+    movable = dict(movable_joints(text))
+    if not requested:
+        return tuple(n for n, kind in movable.items() if kind in ("revolute", "continuous"))
+    seen = set()
+    for name in requested:
+        if name not in movable:
+            raise ValueError(ERR_JOINTS.format(name=name, movable=list(movable)))
+        if name in seen:
+            raise ValueError(ERR_REPEAT.format(name=name))
+        if movable[name] == "prismatic":
+            raise ValueError(ERR_TYPE.format(name=name, kind="prismatic"))
+        seen.add(name)
+    return tuple(requested)
+
+
+def probe_from_params(p: dict) -> Probe | None:
+    """The probe the shared parameters ``p`` describe, or None (``probe.parent_link``
+    empty)."""
+    if not p["probe.parent_link"]:
+        return None
+    return Probe(p["probe.parent_link"], tuple(p["probe.offset"]), p["probe.radius"],
+                 p["probe.mass"])
+
+
+def robot_text(p: dict) -> str:
+    """The URDF text of the shared parameters ``p`` (ValueError naming what is wrong)."""
+    return urdf_text(p["urdf_path"], probe_from_params(p))
+
+
+# The parameters both nodes declare with the same values (a params file's /** section, or
+# both nodes' sections): the arm and its place in the world.
+SHARED_PARAMS = (
+    ParamSpec("urdf_path", "", "Arm description (URDF). Empty: the package's "
+              "config/robots/planar4.urdf; pybullet_data/<path>: a robot of the pybullet_data "
+              "package (pybullet_data/kuka_iiwa/model.urdf, "
+              "pybullet_data/franka_panda/panda.urdf); a relative path: from the working "
+              "directory, else from the package root.", read_only=True),
+    ParamSpec("ee_link", "ee", "The end-effector: the URDF link (or ric_probe, the probe) "
+              "whose origin the task controls.", read_only=True),
+    ParamSpec("controlled_joints", [], "The joints the controller drives, in this order; "
+              "every other movable joint (a gripper's fingers) is held at its initial "
+              "position.", allow_empty=True, read_only=True, strings=True,
+              computed="every revolute joint of the URDF, in its order"),
+    ParamSpec("initial_joint_angles_deg", [90.0, 30.0, -110.0, -40.0],
+              "Initial angles of the controlled joints [deg], relative as in the URDF; one "
+              "per controlled joint.", read_only=True),
+    ParamSpec("friction", 10.0, "Viscous friction of every controlled joint [Nms/rad].",
+              0.0, 1e3, read_only=True),
+    ParamSpec("probe.parent_link", "", "A spherical probe (a tool tip, link ric_probe) is "
+              "fixed behind this link; its fixed joint carries the simulator's F/T sensor. "
+              "Empty: no probe.", read_only=True),
+    ParamSpec("probe.offset", [0.0, 0.0, 0.05], "The probe's centre in its parent link's "
+              "frame [m].", length=3, read_only=True),
+    ParamSpec("probe.radius", 0.02, "The probe's radius [m].", 1e-3, 0.5, read_only=True),
+    ParamSpec("probe.mass", 0.1, "The probe's mass [kg] (both nodes' models carry it).",
+              1e-3, 100.0, read_only=True),
+    ParamSpec("crank.radius", 0.15, "Crank radius [m].", 1e-3, 2.0, read_only=True),
+    ParamSpec("crank.centre", [], "Crank centre (x, y) in the world frame [m].", length=2,
+              allow_empty=True, read_only=True,
+              computed="the initial end-effector position + (radius, 0), so the "
+              "end-effector starts at crank angle pi"),
+    ParamSpec("rt_priority", 0, "SCHED_FIFO priority (1-98) of the node's control path and "
+              "its DDS threads, as real-time control loops run; 0: the normal scheduler. "
+              "Needs CAP_SYS_NICE; if the kernel refuses, the node says so and runs on.", 0,
+              98, read_only=True),
+    ParamSpec("cpu", -1, "CPU the node's process runs on (its control path and DDS "
+              "threads); -1: any, as the kernel chooses. Give each node a CPU of its own "
+              "(ric bench does: ric_controller on the first it may use, ric_sim on the "
+              "second): a node kept on one CPU keeps its caches warm and is never woken "
+              "where the other is working. If the kernel refuses, the node says so and runs "
+              "on any CPU.", -1, 4095, read_only=True),
+)
