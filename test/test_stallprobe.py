@@ -11,9 +11,11 @@ import time
 
 def test_a_stall_is_seen_and_a_signal_ends_the_probe_with_its_report():
     p = subprocess.Popen([sys.executable, "-m", "ric_bringup.bench.stallprobe", "-1", "60"],
-                         stdout=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(1.0)  # started and sleeping its 1 ms periods
+        # its loop has started (on a loaded machine the start-up alone can take seconds)
+        assert p.stderr.readline().strip() == "probing"
+        time.sleep(0.2)
         stopped_at = time.monotonic()
         os.kill(p.pid, signal.SIGSTOP)  # a stall of 0.3 s that nothing in it could avoid
         time.sleep(0.3)

@@ -6,7 +6,8 @@ machine's host, say) did not run it.
 
     python -m ric_bringup.bench.stallprobe CPU DURATION_S [RT_PRIORITY]   # prints JSON
 
-SIGINT or SIGTERM ends the probe early; it still prints what it saw.
+SIGINT or SIGTERM ends the probe early; it still prints what it saw. It writes
+"probing" on stderr when its loop starts (a caller that stops it can wait for that).
 """
 
 from __future__ import annotations
@@ -33,11 +34,11 @@ def sched_fifo(rt_priority: int) -> bool:
     return True
 
 
-def probe(cpu: int, duration_s: float, rt_priority: int = 0) -> dict:
+def probe(cpu: int, duration_s: float, rt_priority: int = 0, started=None) -> dict:
     """Sleep PERIOD_S for ``duration_s`` on CPU ``cpu`` (-1: any); wake-ups more than
     STALL_S late: count, longest and total [ms], and ``stalls``: [start, length] of each
     of the first MAX_LISTED, start on the monotonic clock [s] (every process shares it),
-    length [ms]."""
+    length [ms]. ``started()`` is called once the loop is about to start."""
     if cpu >= 0:
         os.sched_setaffinity(0, {cpu})
     fifo = sched_fifo(rt_priority)
@@ -48,6 +49,8 @@ def probe(cpu: int, duration_s: float, rt_priority: int = 0) -> dict:
     clock = time.monotonic
     start = clock()
     end = start + duration_s
+    if started is not None:
+        started()
     while (t0 := clock()) < end and not stopped:
         time.sleep(PERIOD_S)
         late = clock() - t0 - PERIOD_S
@@ -63,4 +66,5 @@ def probe(cpu: int, duration_s: float, rt_priority: int = 0) -> dict:
 if __name__ == "__main__":
     args = sys.argv[1:]
     print(json.dumps(probe(int(args[0]), float(args[1]),
-                           int(args[2]) if len(args) > 2 else 0)))
+                           int(args[2]) if len(args) > 2 else 0,
+                           lambda: print("probing", file=sys.stderr, flush=True))))
