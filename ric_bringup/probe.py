@@ -1,5 +1,8 @@
-"""``python -m ric_bringup.probe T``: wait until the simulator publishes a state stamped at
-or after T seconds, then print what was seen as JSON (used to check a two-host set-up)."""
+"""``python -m ric_bringup.probe T [--start]``: wait until the simulator publishes a state
+stamped at or after T seconds, then print what was seen as JSON (used to check a two-host
+set-up). With ``--start`` the simulator is held at t = 0 (``wait_for_start``): the probe
+calls its ~/start once the first state reached it, so it sees the run from its start however
+long discovery took."""
 
 from __future__ import annotations
 
@@ -9,12 +12,13 @@ import time
 
 import rclpy
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
 from ric_msgs_py.process import make_executor
 
 
-def main(t_end: float, timeout: float = 60.0) -> int:
+def main(t_end: float, timeout: float = 60.0, start: bool = False) -> int:
     rclpy.init()
     node = rclpy.create_node("ric_probe")
     seen = {"states": 0, "commands": 0, "first_crank": None, "last_crank": None,
@@ -37,6 +41,13 @@ def main(t_end: float, timeout: float = 60.0) -> int:
     ex = make_executor()
     ex.add_node(node)
     end = time.monotonic() + timeout
+    if start:
+        client = node.create_client(Trigger, f"/{contract.SIM_NODE}/start")
+        while not seen["states"] and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        if client.wait_for_service(timeout_sec=max(0.0, end - time.monotonic())):
+            future = client.call_async(Trigger.Request())
+            ex.spin_until_future_complete(future, timeout_sec=max(0.0, end - time.monotonic()))
     while seen["last_stamp_s"] < t_end - 1e-9 and time.monotonic() < end:
         ex.spin_once(timeout_sec=0.05)
     node.destroy_node()
@@ -46,4 +57,4 @@ def main(t_end: float, timeout: float = 60.0) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(float(sys.argv[1])))
+    sys.exit(main(float(sys.argv[1]), start="--start" in sys.argv[2:]))

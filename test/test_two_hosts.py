@@ -47,7 +47,10 @@ def test_simulator_and_controller_on_two_hosts(two_hosts, tmp_path):
     try:
         params = tmp_path / "params.yaml"
         params.write_text(DEFAULT_CONFIG.read_text()
-                          + "\nric_sim:\n  ros__parameters:\n    stop_at_s: 1.0\n")
+                          + "\nric_sim:\n  ros__parameters:\n    stop_at_s: 1.0\n"
+                          # held at t = 0 until the probe, once it sees the states, starts
+                          # it: on a loaded machine discovery can take longer than the run
+                          "    wait_for_start: true\n")
         (a, ip_a), (b, ip_b) = two_hosts["A"], two_hosts["B"]
 
         def env(peer):
@@ -65,7 +68,8 @@ def test_simulator_and_controller_on_two_hosts(two_hosts, tmp_path):
         ctl = start(b, ip_a, "-m", "ric_controller", "--ros-args", "--params-file",
                     str(params), stdout=logs["ctl"], stderr=subprocess.STDOUT)
         try:
-            probe = start(a, ip_b, "-m", "ric_bringup.probe", "1.0", stdout=subprocess.PIPE,
+            probe = start(a, ip_b, "-m", "ric_bringup.probe", "1.0", "--start",
+                          stdout=subprocess.PIPE,
                           stderr=subprocess.PIPE, text=True)
             out, err = probe.communicate(timeout=120)
             assert probe.returncode == 0, f"{out}\n{err}\n" + (tmp_path / "sim.log").read_text()
