@@ -26,6 +26,7 @@ as Fast DDS writes ROS 2 messages).
 from __future__ import annotations
 
 import struct
+from typing import NoReturn
 
 import numpy as np
 
@@ -51,7 +52,7 @@ class _Reader:
         self.pos = 0
         self.order = order
 
-    def fail(self, why: str):
+    def fail(self, why: str) -> NoReturn:
         raise ContractError("malformed", f"{self.what}: {why}")
 
     def _align(self, size: int) -> None:
@@ -302,7 +303,8 @@ class JointStateWriter:
             t.u32(c)
             offsets.append(t.doubles(c))
         self._buf = t.message()
-        self._views = [np.frombuffer(self._buf, "<f8", c, o) if c else None
+        # an empty field gets an empty view: writing nothing into it is a no-op
+        self._views = [np.frombuffer(self._buf, "<f8", c, o) if c else np.empty(0)
                        for c, o in zip(counts, offsets)]
 
     def write(self, stamp_ns: int, position=None, velocity=None, effort=None) -> bytes:

@@ -10,6 +10,7 @@ import math
 import re
 import weakref
 from dataclasses import dataclass, field
+from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
@@ -54,7 +55,7 @@ class ParamSpec:
     """
 
     name: str
-    default: object
+    default: Any  # bool | int | float | str | list, the parameter's type
     description: str
     low: float | None = None
     high: float | None = None
@@ -271,6 +272,7 @@ def fill_defaults(node, specs, values: dict, defaults: dict) -> dict:
             continue
         if not values[spec.name]:
             given = defaults[spec.name]
+            value: list
             if spec.kind == "str[]":
                 kind, value = Parameter.Type.STRING_ARRAY, [str(v) for v in given]
             else:

@@ -118,12 +118,12 @@ def urdf_text(path: str, probe: Probe | None = None) -> str:
 
 
 def link_names(text: str) -> list[str]:
-    return [e.get("name") for e in ET.fromstring(text).iter("link")]
+    return [e.get("name", "") for e in ET.fromstring(text).iter("link")]
 
 
 def movable_joints(text: str) -> list[tuple[str, str]]:
     """(name, type) of every joint that is not fixed, in the URDF's order."""
-    return [(e.get("name"), e.get("type")) for e in ET.fromstring(text).iter("joint")
+    return [(e.get("name", ""), e.get("type", "")) for e in ET.fromstring(text).iter("joint")
             if e.get("type") in MOVABLE]
 
 
