@@ -37,13 +37,14 @@ sweep: $(STAMP)
 		--axis ric_controller.force_filter_tau_s=0.05,0.2 --axis factor=30
 	rm -rf docs/sweep/runs docs/sweep/configs docs/sweep/*/runs docs/sweep/*/configs
 
-## Lint (ruff, configured in pyproject.toml), then run the whole test suite.
+## Lint (ruff, mypy: configured in pyproject.toml), then run the whole test suite.
 test: lint
 	$(VENV)/bin/python -m pytest
 
-## The linter alone.
+## The linter and the type checker (both configured in pyproject.toml).
 lint: $(STAMP)
 	$(VENV)/bin/ruff check ric_controller ric_sim ric_msgs_py ric_bringup test
+	$(VENV)/bin/mypy
 
 ## Print the benchmark figures of the control law.
 bench: $(STAMP)
