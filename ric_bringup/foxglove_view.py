@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from pathlib import Path
 
@@ -43,7 +44,8 @@ class FoxgloveView:
 
     Args:
         tree: the run's frames (:class:`~ric_bringup.transforms.TransformTree`).
-        urdf_path: the URDF sent on /robot_description; its folder is served as assets.
+        urdf_path: the URDF sent on /robot_description, a file's path or the URDF text
+            itself; the mesh files it names (and a path's folder) are served as assets.
         host, port: where the WebSocket server listens (port 0: any free port).
     """
 
@@ -58,7 +60,13 @@ class FoxgloveView:
         self._store = typestore()
         self.counts: dict[str, int] = {}
         self._context = foxglove.Context()  # channels of this view only
-        self._urdf_dir = Path(urdf_path).resolve().parent
+        text = (urdf_path if urdf_path.lstrip().startswith("<")
+                else Path(urdf_path).read_text())
+        self._urdf_dir = (None if urdf_path.lstrip().startswith("<")
+                          else Path(urdf_path).resolve().parent)
+        # the files the URDF names by absolute path (robot_text makes mesh paths absolute)
+        self._named = {Path(f).resolve() for f in re.findall(r'filename\s*=\s*"(/[^"]+)"',
+                                                             text)}
         self.server = foxglove.start_server(
             name="ric", host=host, port=port, context=self._context,
             asset_handler=self._asset)
@@ -70,13 +78,15 @@ class FoxgloveView:
                                            context=self._context)
         self._description = self._raw_channel(TOPIC_DESCRIPTION, "std_msgs/msg/String")
         self._urdf_cdr = bytes(self._store.serialize_cdr(
-            self._store.types["std_msgs/msg/String"](data=Path(urdf_path).read_text()),
+            self._store.types["std_msgs/msg/String"](data=text),
             "std_msgs/msg/String"))
         self._sent_description = -math.inf
         self._frames = FrameSource(tree)
         self._tree = tree
         self._path: list[list[float]] = []
         self._force = np.zeros(3)
+        self._force_frame = tree.world_frame
+        self._wrench_frames = frozenset(tree.frame_names) | {tree.world_frame}
         self._target: np.ndarray | None = None
         self._next_scene_ns = 0
         import ric_msgs_py as contract
@@ -130,8 +140,18 @@ class FoxgloveView:
                                 context=self._context)
 
     def _asset(self, uri: str) -> bytes | None:
-        """A mesh the URDF names, from the URDF's folder (nothing outside it)."""
-        rel = uri.split("://", 1)[-1].lstrip("/")
+        """A mesh the URDF names: a file it names by absolute path, or one from the URDF's
+        folder (nothing else)."""
+        path_part = uri.split("://", 1)[-1]
+        try:
+            named = Path("/" + path_part.lstrip("/")).resolve()
+        except OSError:
+            named = None
+        if named in self._named and named.is_file():
+            return named.read_bytes()
+        if self._urdf_dir is None:
+            return None
+        rel = path_part.lstrip("/")
         for candidate in (self._urdf_dir / rel, self._urdf_dir / Path(rel).name):
             try:
                 path = candidate.resolve()
@@ -150,10 +170,12 @@ class FoxgloveView:
 
     def _on_wrench(self, data: bytes) -> None:
         try:
-            _, force = self._contract.parse_wrench_cdr(data)
+            _, frame, force = self._contract.parse_wrench_in_frame_cdr(data,
+                                                                      self._wrench_frames)
         except self._contract.ContractError:
             return
         self._force = np.asarray(force, float)
+        self._force_frame = frame
 
     def _on_state(self, data: bytes, log_time_ns: int) -> None:
         due = self._frames.transforms(data)
@@ -197,6 +219,9 @@ class FoxgloveView:
                                            for p in self._path],
                                    color=m.Color(r=0.85, g=0.2, b=0.2, a=1.0))])]
         norm = float(np.linalg.norm(self._force))
+        # the arrow starts at the sensor frame's origin, in that frame (the world frame's
+        # force at the end-effector)
+        origin = ee if self._force_frame == world else np.zeros(3)
         if norm > 1e-9:
             d = self._force / norm
             # the rotation taking +x onto the force's direction
@@ -208,17 +233,22 @@ class FoxgloveView:
                              y=float(axis[1] * math.sin(half)),
                              z=float(axis[2] * math.sin(half)), w=math.cos(half))
             entities.append(m.SceneEntity(
-                timestamp=ts, frame_id=world, id="force",
+                timestamp=ts, frame_id=self._force_frame, id="force",
                 arrows=[m.ArrowPrimitive(
-                    pose=m.Pose(position=m.Vector3(x=ee[0], y=ee[1], z=ee[2]), orientation=q),
+                    pose=m.Pose(position=m.Vector3(x=float(origin[0]), y=float(origin[1]),
+                                                   z=float(origin[2])), orientation=q),
                     shaft_length=min(0.3, 0.01 * norm), shaft_diameter=0.006,
                     head_length=0.02, head_diameter=0.015,
                     color=m.Color(r=0.1, g=0.4, b=0.9, a=1.0))]))
         task = self._last_task
+        p = None
         if task and self._tree.crank is not None and "phi_d" in task:
             centre, radius = self._tree.crank
             phi_d, r_d = task["phi_d"], task.get("r_d", radius)
             p = centre + np.array([r_d * math.cos(phi_d), r_d * math.sin(phi_d), 0.0])
+        elif task and all(k in task for k in ("x_d", "y_d", "z_d")):
+            p = np.array([task["x_d"], task["y_d"], task["z_d"]])  # position and pose tasks
+        if p is not None:
             entities.append(m.SceneEntity(
                 timestamp=ts, frame_id=world, id="target",
                 spheres=[m.SpherePrimitive(

@@ -13,10 +13,11 @@ def make_recorder(cfg: dict, folder: Path, record: dict, foxglove=None):
     with ``foxglove`` (host, port), a Foxglove server fed the same. Both transports use it,
     so a ROS run and an in-process run record alike."""
     from .bag import BagRecorder, Fanout
-    from .transforms import TransformRecorder, TransformTree, scene_from_params
+    from .transforms import TransformRecorder, scene_from_params, tree_from_params
 
-    urdf, crank = scene_from_params(node_params(cfg, "ric_sim"))
-    tree = TransformTree(urdf, crank=crank)
+    sim = node_params(cfg, "ric_sim")
+    urdf, _ = scene_from_params(sim)  # the URDF text, the probe included
+    tree = tree_from_params(sim)
     recorder = TransformRecorder(BagRecorder(folder, {**record, "params": cfg}), tree)
     if foxglove is None:
         return recorder, None

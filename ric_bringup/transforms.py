@@ -36,9 +36,17 @@ class Transform:
     rotation: np.ndarray
 
 
-def _urdf_joints(path: str) -> list[tuple[str, str, str, str]]:
-    """(name, type, parent link, child link) of every joint of a URDF, in file order."""
-    root = ET.parse(path).getroot()
+def _urdf_root(urdf: str):
+    """The parsed URDF of ``urdf``: a file's path, or the URDF text itself."""
+    if urdf.lstrip().startswith("<"):
+        return ET.fromstring(urdf)
+    return ET.parse(urdf).getroot()
+
+
+def _urdf_joints(urdf: str) -> list[tuple[str, str, str, str]]:
+    """(name, type, parent link, child link) of every joint of a URDF (path or text), in
+    file order."""
+    root = _urdf_root(urdf)
     return [(j.get("name"), j.get("type"), j.find("parent").get("link"),
              j.find("child").get("link")) for j in root.findall("joint")]
 
@@ -59,7 +67,8 @@ class TransformTree:
     """Transforms of one arm (URDF) and, optionally, a crank.
 
     Args:
-        urdf_path: the arm's URDF.
+        urdf_path: the arm's URDF: a file's path, or the URDF text itself (as
+            :func:`ric_msgs_py.robot.robot_text` gives it, the probe included).
         world_frame: the fixed frame of the world (the wrench's frame); a static identity
             transform joins it to the URDF's root link when they differ.
         crank: (centre (2,), radius, height z) of a crank in the world frame, or None.
@@ -71,14 +80,18 @@ class TransformTree:
         import pinocchio as pin
 
         self._pin = pin
-        self.model = pin.buildModelFromUrdf(str(urdf_path))
+        urdf = str(urdf_path)
+        self.model = (pin.buildModelFromXML(urdf) if urdf.lstrip().startswith("<")
+                      else pin.buildModelFromUrdf(urdf))
         self.data = self.model.createData()
         self.world_frame = world_frame
         self.ee_frame = ee_frame
         self.joint_names = [self.model.names[i] for i in range(1, self.model.njoints)]
+        # every frame of the URDF by name: the frames a wrench may be given in
+        self.frame_names = [f.name for f in self.model.frames]
         self._joints = []
         children = set()
-        for name, kind, parent, child in _urdf_joints(str(urdf_path)):
+        for name, kind, parent, child in _urdf_joints(urdf):
             ids = []
             for link in (parent, child):
                 if not self.model.existFrame(link, pin.FrameType.BODY):
@@ -92,6 +105,22 @@ class TransformTree:
         if crank is not None:
             centre, radius, z = crank
             self.crank = (np.array([centre[0], centre[1], z], float), float(radius))
+
+    def configuration(self, angles: dict[str, float]) -> np.ndarray:
+        """The model's joint vector (every movable joint, in the model's order) with
+        ``angles`` {joint name: angle [rad]}; any other joint at 0 clipped into its limits
+        (where the simulator holds a joint nobody controls)."""
+        q = np.clip(np.zeros(self.model.nq), self.model.lowerPositionLimit,
+                    self.model.upperPositionLimit)
+        for i, name in enumerate(self.joint_names):
+            if name in angles:
+                q[i] = angles[name]
+        return q
+
+    def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """Position (3,) of ``frame`` in the world at the joint vector ``q`` [m]."""
+        self._placements(q)
+        return self.data.oMf[self.model.getFrameId(frame)].translation.copy()
 
     def _placements(self, q: np.ndarray) -> None:
         self._pin.framesForwardKinematics(self.model, self.data, np.asarray(q, float))
@@ -166,22 +195,41 @@ def tf_message_cdr(transforms: list[Transform], stamp_ns: int, store=None) -> by
     return bytes(store.serialize_cdr(msg, "tf2_msgs/msg/TFMessage"))
 
 
-def scene_from_params(params: dict) -> tuple[str, tuple | None]:
-    """(URDF path, crank (centre (2,), radius, z) or None) of a run from its parameters
-    ({name: value} of one node, shared ones included), as the simulator builds them: the
-    crank centre defaults to the initial end-effector position + (radius, 0)."""
-    from ric_controller.model import RobotModel
-    from ric_sim.node import package_urdf
+def tree_from_params(params: dict, world_frame: str = "world") -> TransformTree:
+    """The transforms of a run from its parameters ({name: value} of one node, shared
+    ones included), as the simulator builds its world: the URDF of
+    :func:`ric_msgs_py.robot.robot_text` (the probe included), the end-effector link, and
+    the crank in the crank environment, its centre by default the initial end-effector
+    position + (radius, 0). Parameters of older runs that lack a name take its default."""
+    from ric_msgs_py import robot
 
-    urdf = params.get("urdf_path") or package_urdf()
-    if "crank.radius" not in params:
-        return urdf, None
-    model = RobotModel(urdf, "ee", friction=0.0)
-    q0 = np.deg2rad(params.get("initial_joint_angles_deg", [90.0, 30.0, -110.0, -40.0]))
-    p0 = model.evaluate(q0, np.zeros(model.m)).p
-    radius = float(params["crank.radius"])
-    centre = params.get("crank.centre") or (p0[:2] + np.array([radius, 0.0])).tolist()
-    return urdf, (np.asarray(centre, float), radius, float(p0[2]))
+    shared = {s.name: s.default for s in robot.SHARED_PARAMS}
+    p = {**shared, **{k: v for k, v in params.items() if k in shared}}
+    text = robot.robot_text(p)
+    ee = params.get("ee_link", "ee")
+    tree = TransformTree(text, world_frame, ee_frame=ee)
+    if params.get("environment", "crank") != "crank":
+        return tree
+    names = robot.controlled_joints(text, p["controlled_joints"])
+    q0 = tree.configuration(dict(zip(names, np.deg2rad(p["initial_joint_angles_deg"]))))
+    p0 = tree.frame_position(q0, ee)
+    radius = float(p["crank.radius"])
+    centre = p["crank.centre"] or (p0[:2] + np.array([radius, 0.0])).tolist()
+    tree.crank = (np.array([centre[0], centre[1], p0[2]], float), radius)
+    return tree
+
+
+def scene_from_params(params: dict) -> tuple[str, tuple | None]:
+    """(URDF text, crank (centre (2,), radius, z) or None) of a run from its parameters,
+    as :func:`tree_from_params` builds them."""
+    from ric_msgs_py import robot
+
+    tree = tree_from_params(params)
+    shared = {s.name: s.default for s in robot.SHARED_PARAMS}
+    text = robot.robot_text({**shared, **{k: v for k, v in params.items() if k in shared}})
+    if tree.crank is None:
+        return text, None
+    return text, (tree.crank[0][:2].copy(), tree.crank[1], float(tree.crank[0][2]))
 
 
 TF_RATE_HZ = 50.0  # transforms per simulated second in a recording and a live view

@@ -138,11 +138,39 @@ def test_server_listens_on_loopback_only(view):
     assert listening_addresses(view.port) == {"127.0.0.1"}
 
 
-def test_assets_come_from_the_urdf_folder_only(view, tmp_path):
-    urdf_name = next(view._urdf_dir.glob("*.urdf")).name
-    assert view._asset(f"package://robots/{urdf_name}") is not None
-    assert view._asset("file:///etc/passwd") is None
-    assert view._asset("package://../../../../etc/passwd") is None
+def test_assets_come_from_the_urdf_folder_only():
+    from conftest import PLANAR_URDF
+
+    v = FoxgloveView(TransformTree(str(PLANAR_URDF)), str(PLANAR_URDF), port=0)
+    try:
+        assert v._asset(f"package://robots/{PLANAR_URDF.name}") is not None
+        assert v._asset("file:///etc/passwd") is None
+        assert v._asset("package://../../../../etc/passwd") is None
+    finally:
+        v.close()
+
+
+def test_a_urdf_given_as_text_serves_the_meshes_it_names_and_nothing_else():
+    import re
+    from pathlib import Path
+
+    from ric_msgs_py import robot
+
+    params = {s.name: s.default for s in robot.SHARED_PARAMS}
+    text = robot.robot_text({**params, "urdf_path": "pybullet_data/kuka_iiwa/model.urdf"})
+    meshes = re.findall(r'filename="(/[^"]+)"', text)
+    assert len(meshes) >= 8  # robot_text made every mesh path absolute
+    v = FoxgloveView(TransformTree(text), text, port=0)
+    try:
+        assert v._asset(meshes[0]) == Path(meshes[0]).read_bytes()
+        assert v._asset("file://" + meshes[1]) == Path(meshes[1]).read_bytes()
+        folder = Path(meshes[0]).parent
+        unnamed = next(f for f in folder.iterdir() if str(f) not in meshes)
+        assert v._asset(str(unnamed)) is None  # beside a named mesh, but not named
+        assert v._asset(meshes[0] + "/../../model.urdf") is None
+        assert v._asset("file:///etc/passwd") is None
+    finally:
+        v.close()
 
 
 def _layout_topics(node, out):

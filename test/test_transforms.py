@@ -80,3 +80,29 @@ def test_tf_message_decodes_to_the_transforms():
         r = got.transform.rotation
         np.testing.assert_array_equal([r.x, r.y, r.z, r.w], want.rotation)
         assert abs(np.linalg.norm(want.rotation) - 1.0) < 1e-12
+
+
+def test_any_arm_from_its_parameters_with_its_probe_and_held_fingers():
+    import pinocchio as pin
+
+    from ric_bringup.transforms import tree_from_params
+    from ric_msgs_py import robot
+
+    params = {"urdf_path": "pybullet_data/franka_panda/panda.urdf", "ee_link": "ric_probe",
+              "environment": "free", "probe.parent_link": "panda_hand",
+              "probe.offset": [0.0, 0.0, 0.1],
+              "initial_joint_angles_deg": [0.0, -45.0, 0.0, -135.0, 0.0, 90.0, 45.0]}
+    tree = tree_from_params(params)
+    assert tree.crank is None
+    assert {"panda_finger_joint1", "panda_finger_joint2"} <= set(tree.joint_names)
+    q = np.random.default_rng(1).uniform(-1.0, 1.0, len(tree.joint_names))
+    q[-2:] = 0.02  # fingers
+    p, R = compose(tree.static() + tree.moving(q), "ric_probe", "world")
+    # the same text built by Pinocchio directly, the probe 0.1 m along the hand's z axis
+    shared = {s.name: s.default for s in robot.SHARED_PARAMS}
+    model = pin.buildModelFromXML(robot.robot_text({**shared, **params}))
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    hand = data.oMf[model.getFrameId("panda_hand")]
+    np.testing.assert_allclose(p, hand.translation + 0.1 * hand.rotation[:, 2], atol=1e-12)
+    np.testing.assert_allclose(R, hand.rotation, atol=1e-12)
