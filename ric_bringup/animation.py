@@ -1,9 +1,10 @@
 """An animation of a run (GIF), drawn headless from its recording.
 
-The arm in the plane of the crank at the recording's own pace: links and joints, the crank
-circle, the end-effector's path so far, the target point X_d of the controller, and the
-simulated time in a corner. ``animate_compare`` draws several runs side by side, one panel
-per mode, on the same axes and the same clock.
+The arm at the recording's own pace: links and joints, the end-effector's path so far, the
+target point X_d of the controller, and the simulated time in a corner. A planar arm is
+drawn in the plane of its crank (with the crank circle); an arm in space in two views,
+from the front (x-z) and from above (x-y). :func:`animate` draws several runs side by side,
+one panel (or pair of panels) per mode, on the same axes and the same clock.
 """
 
 from __future__ import annotations
@@ -28,10 +29,14 @@ def at(times: np.ndarray, t: float) -> int:
     return min(int(np.searchsorted(times, t - 1e-12)), len(times) - 1)
 
 
+VIEWS = {2: (("", (0, 1)),), 3: (("front", (0, 2)), ("top", (0, 1)))}  # axes drawn
+AXIS_NAMES = "xyz"
+
+
 def frame(run: dict, t: float) -> dict:
-    """What one panel shows at simulated time ``t``: ``arm`` (m + 1, 2) joint and tip
-    points, ``trail`` (k, 2) the tip's path so far, ``target`` (2,) X_d or None, and
-    ``t`` the stamp of the state shown [s]."""
+    """What one panel shows at simulated time ``t``: ``arm`` (k, D) joint and tip points
+    (D = 2 in a crank's plane, 3 in space), ``trail`` (i, D) the tip's path so far,
+    ``target`` (D,) X_d as a point or None, and ``t`` the stamp of the state shown [s]."""
     st = run["series"]["state_t"]
     i = at(st, t)
     t_task, p_task = target_points(run)
@@ -41,23 +46,31 @@ def frame(run: dict, t: float) -> dict:
 
 
 def target_points(run: dict) -> tuple[np.ndarray, np.ndarray]:
-    """The controller's target X_d as a world point (K, 2) at its stamps (K,): the point
-    at angle φ_d and distance r_d from the crank centre (polar task)."""
+    """The controller's target X_d as a world point (K, D) at its stamps (K,): for the
+    polar task the point at angle φ_d and distance r_d from the crank centre; for the
+    position and pose tasks its first three coordinates."""
     s = run["series"]
+    dim = run["points"].shape[-1]
     if "task_t" not in s or not len(s["task_t"]):
-        return np.zeros(0), np.zeros((0, 2))
+        return np.zeros(0), np.zeros((0, dim))
+    if run.get("centre") is None:
+        return s["task_t"], s["x_d"][:, :dim]
     phi_d, r_d = s["x_d"][:, 0], s["x_d"][:, 1]
     pts = run["centre"] + np.column_stack([np.cos(phi_d), np.sin(phi_d)]) * r_d[:, None]
     return s["task_t"], pts
 
 
-def _limits(runs: list[dict]) -> tuple[tuple[float, float], tuple[float, float]]:
-    pts = np.concatenate([r["points"].reshape(-1, 2) for r in runs])
-    centre = np.array([r["centre"] for r in runs])
-    radius = max(r["radius"] for r in runs)
-    lo = np.minimum(pts.min(axis=0), centre.min(axis=0) - radius) - 0.05
-    hi = np.maximum(pts.max(axis=0), centre.max(axis=0) + radius) + 0.05
-    return (lo[0], hi[0]), (lo[1], hi[1])
+def _limits(runs: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) (D,) of every point drawn, the crank circles included, with a margin."""
+    dim = runs[0]["points"].shape[-1]
+    pts = np.concatenate([r["points"].reshape(-1, dim) for r in runs])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    for r in runs:
+        if r.get("centre") is not None:
+            c = np.asarray(r["centre"], float)
+            lo[:2] = np.minimum(lo[:2], c - r["radius"])
+            hi[:2] = np.maximum(hi[:2], c + r["radius"])
+    return lo - 0.05, hi + 0.05
 
 
 def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
@@ -69,38 +82,45 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
 
     plt = _mpl()
     loaded = list(runs.values())
-    n = len(loaded)
+    dim = loaded[0]["points"].shape[-1]
+    views = VIEWS[dim]
+    n = len(loaded) * len(views)
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.4), squeeze=False)
-    axes = axes[0]
-    xlim, ylim = _limits(loaded)
+    axes = iter(axes[0])
+    lo, hi = _limits(loaded)
     frame_t = frame_times(loaded, fps)
     artists = []
-    for ax, (title, run) in zip(axes, runs.items()):
-        ax.set_xlim(*xlim)
-        ax.set_ylim(*ylim)
-        ax.set_aspect("equal")
-        ax.grid(alpha=0.3)
-        ax.set_title(title)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.add_patch(plt.Circle(run["centre"], run["radius"], fill=False, ls="--",
-                                color="0.5"))
-        ax.plot(*run["centre"], "+", color="0.4")
-        arm, = ax.plot([], [], "-o", color="tab:blue", lw=2.5, ms=5)
-        trail, = ax.plot([], [], color="tab:red", lw=1.0, alpha=0.8, label="end-effector")
-        goal, = ax.plot([], [], "x", color="tab:green", ms=9, mew=2, label="target X_d")
-        clock = ax.text(0.03, 0.95, "", transform=ax.transAxes, va="top", family="monospace")
-        ax.legend(loc="lower right", fontsize=7)
-        artists.append((run, arm, trail, goal, clock))
+    for title, run in runs.items():
+        for view, (i, j) in views:
+            ax = next(axes)
+            ax.set_xlim(lo[i], hi[i])
+            ax.set_ylim(lo[j], hi[j])
+            ax.set_aspect("equal")
+            ax.grid(alpha=0.3)
+            ax.set_title(f"{title} ({view})" if view else title)
+            ax.set_xlabel(f"{AXIS_NAMES[i]} [m]")
+            ax.set_ylabel(f"{AXIS_NAMES[j]} [m]")
+            if run.get("centre") is not None:
+                ax.add_patch(plt.Circle(run["centre"], run["radius"], fill=False, ls="--",
+                                        color="0.5"))
+                ax.plot(*run["centre"], "+", color="0.4")
+            arm, = ax.plot([], [], "-o", color="tab:blue", lw=2.5, ms=5)
+            trail, = ax.plot([], [], color="tab:red", lw=1.0, alpha=0.8,
+                             label="end-effector")
+            goal, = ax.plot([], [], "x", color="tab:green", ms=9, mew=2, label="target X_d")
+            clock = ax.text(0.03, 0.95, "", transform=ax.transAxes, va="top",
+                            family="monospace")
+            ax.legend(loc="lower right", fontsize=7)
+            artists.append((run, (i, j), arm, trail, goal, clock))
 
     def draw(k):
         out = []
-        for run, arm, trail, goal, clock in artists:
+        for run, (i, j), arm, trail, goal, clock in artists:
             f = frame(run, frame_t[k])
-            arm.set_data(f["arm"][:, 0], f["arm"][:, 1])
-            trail.set_data(f["trail"][:, 0], f["trail"][:, 1])
+            arm.set_data(f["arm"][:, i], f["arm"][:, j])
+            trail.set_data(f["trail"][:, i], f["trail"][:, j])
             if f["target"] is not None:
-                goal.set_data([f["target"][0]], [f["target"][1]])
+                goal.set_data([f["target"][i]], [f["target"][j]])
             clock.set_text(f"t = {f['t']:5.2f} s")
             out += [arm, trail, goal, clock]
         return out
