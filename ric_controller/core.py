@@ -152,6 +152,7 @@ class ControllerCore:
         self.tare.offset = np.zeros(3)  # the wrenches carry forces (3,) only
         self.tare_until_ns = None
         self.tare_result = None
+        self.tared = False  # a ~/tare has succeeded (ft.wait_for_tare: the force loop closes)
 
     # -- parameters --------------------------------------------------------------------
     def _q_d_from(self, p: dict) -> np.ndarray:
@@ -275,6 +276,7 @@ class ControllerCore:
         elif stamp >= self.tare_until_ns:
             n = self.tare.count
             offset = self.tare.finish()
+            self.tared = True
             self.tare_result = (True, f"offset {np.round(offset, 4).tolist()} N (sensor "
                                       f"frame), the mean of {n} readings")
 
@@ -329,6 +331,10 @@ class ControllerCore:
         command to send, or None when there is none (the law refused the state, counted
         in ``rejected``, or gave a non-finite torque, counted in ``non_finite_torques``)."""
         force = self.paired_force(stamp, q, dq)
+        if self.params["ft.wait_for_tare"] and not self.tared:
+            # an untared offset read in closed loop is pushed into the contact by the
+            # force feedback, where no tare can see it any more: the loop stays open
+            force = np.zeros(3)
         dt = None if self.last_t_ns is None else (stamp - self.last_t_ns) * 1e-9
         frame, tau_f = self.params["force_filter_frame"], self.params["force_filter_tau_s"]
         if dt != 0.0 or tau_f <= 0:

@@ -134,6 +134,10 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
                   "moves faster than this [rad/s].", 0.0, 100.0),
         ParamSpec("ft.tare_max_force", 20.0, "~/tare is refused while the force (tool "
                   "weight removed) is above this: the arm is in contact [N].", 0.0, 1e4),
+        ParamSpec("ft.wait_for_tare", False, "The law takes no measured force until a "
+                  "~/tare has succeeded (tare a real arm before its force loop closes: in a "
+                  "held contact the force feedback turns a sensor's offset into a real "
+                  "contact force, which the sensor then reads as no force)."),
         ParamSpec("gain_blend_tau_s", 0.05, "Time constant of the blend from old to new gains "
                   "and mode after a parameter change [s] (0: immediate).", 0.0, 10.0),
         ParamSpec("singularity_damping", 1e-6, "Damped least squares: lambda^2 added to every "
