@@ -67,8 +67,9 @@ class Monitor:
         ``namespace``: the nodes' namespace ("" or "/left"): the contract's topics are
         watched there (and kept and recorded under their root names, so readers need not
         know it). ``command_topic``: the controller's forward_effort topic (relative to the
-        namespace), None for the JointState commands on /effort_commands; a forward
-        command is not recorded (it carries no stamp)."""
+        namespace), None for the JointState commands on /effort_commands; its
+        Float64MultiArray commands are recorded in its place (a relative name under its
+        root name, as the contract's topics), with no stamp: by the time they came."""
         from .recording import type_name_of
 
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -80,11 +81,19 @@ class Monitor:
         self.executor.add_node(self.node)
         self.recorder = recorder
         self.ns = namespace.rstrip("/")
-        topics = [t for t in recorded_topics() if (topics is None or t[0] in topics)
-                  and not (command_topic and t[0] == contract.EFFORT_COMMANDS)]
+        self._names = {}  # recorded name -> the topic's name on the graph, where they differ
         self.command_topic = (self.name(contract.EFFORT_COMMANDS) if not command_topic
                               else command_topic if command_topic.startswith("/")
                               else f"{self.ns}/{command_topic}")
+        topics = [t for t in recorded_topics() if topics is None or t[0] in topics]
+        self._command_watched = any(t[0] == contract.EFFORT_COMMANDS for t in topics)
+        if command_topic and self._command_watched:  # the forward commands in their place
+            from std_msgs.msg import Float64MultiArray
+
+            recorded = "/" + command_topic.lstrip("/")
+            self._names[recorded] = self.command_topic
+            topics = [t for t in topics if t[0] != contract.EFFORT_COMMANDS] + [
+                (recorded, Float64MultiArray, contract.RECORD_QOS)]
         self.watched = {t[0] for t in topics}
         self.types = {topic: cls for topic, cls, _ in topics}
         self.raw: dict[str, list] = {topic: [] for topic, _, _ in topics}
@@ -105,6 +114,8 @@ class Monitor:
     def name(self, topic: str) -> str:
         """Where the nodes' ``topic`` (a root name of the contract) is in the namespace;
         /rosout and /parameter_events stay where every node has them."""
+        if topic in self._names:
+            return self._names[topic]
         return topic if topic in ("/rosout", "/parameter_events") else self.ns + topic
 
     def _recorder(self, topic: str):
@@ -170,7 +181,7 @@ class Monitor:
                 and n.count_subscribers(self.name(contract.JOINT_STATES)) >= 1 + mine(
                     contract.JOINT_STATES)
                 and n.count_publishers(cmd) >= 1
-                and n.count_subscribers(cmd) >= 1 + mine(contract.EFFORT_COMMANDS))
+                and n.count_subscribers(cmd) >= 1 + int(self._command_watched))
 
     def data_flows(self) -> bool:
         """Every per-step topic the monitor watches has reached it at least once."""
