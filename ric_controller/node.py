@@ -137,7 +137,7 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
         ParamSpec("ft.wait_for_tare", False, "The law takes no measured force until a "
                   "~/tare has succeeded (tare a real arm before its force loop closes: in a "
                   "held contact the force feedback turns a sensor's offset into a real "
-                  "contact force, which the sensor then reads as no force)."),
+                  "contact force, which the sensor then reads as no force).", read_only=True),
         ParamSpec("gain_blend_tau_s", 0.05, "Time constant of the blend from old to new gains "
                   "and mode after a parameter change [s] (0: immediate).", 0.0, 10.0),
         ParamSpec("singularity_damping", 1e-6, "Damped least squares: lambda^2 added to every "
