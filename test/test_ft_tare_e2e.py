@@ -6,9 +6,10 @@ the tared offset. An untared biased run does not.
 
 The controller keeps its force loop open until the tare (ft.wait_for_tare): the arm holds
 the crank from t = 0, and a closed force loop turns an offset along the crank's bearing
-into a real contact force at once (the law's feedthrough (I - Lambda M_e^-1) f gains
-about -14 there), so that the sensor reads almost nothing there and a tare finds almost
-none of it (measured: 0.006 N of a 3 N bias).
+into a real contact force at once: with the law's feedthrough (I - Lambda M_e^-1) f the
+arm pushes (1 - M_e / Lambda) of it into the bearing (Lambda_rr 6.1 kg at the start
+posture, M_e 0.1 kg), the sensor reads about M_e / Lambda (2 %) of it and a tare finds
+that little (measured: 0.006 N of a 3 N bias).
 
 The three runs have the same noise (one seed: the noise of a stamp is the same in each)
 and pause at t = 1 ms (stop_at_s) while ~/tare is called, so that the window is the same
