@@ -12,8 +12,10 @@ posture, M_e 0.1 kg), the sensor reads about M_e / Lambda (2 %) of it and a tare
 that little (measured: 0.006 N of a 3 N bias).
 
 The three runs have the same noise (one seed: the noise of a stamp is the same in each)
-and pause at t = 1 ms (stop_at_s) while ~/tare is called, so that the window is the same
-stamps. tool.mass stays 0: the tool's weight is not part of this.
+and pause at t = 1 ms (stop_at_s) while ~/tare is called, so that its window opens at the
+next state (should the request come after the resume, a few ms later: the arm is still
+as still, and the bounds are from the offset found). tool.mass stays 0: the tool's
+weight is not part of this.
 """
 
 import math
