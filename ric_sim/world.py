@@ -1,11 +1,21 @@
-"""The pybullet world of the crank experiment: the planar arm, a free crank and the
-closed chain between them. Pure pybullet; no rclpy and nothing of the control law.
+"""The pybullet world: a fixed-base serial arm loaded from URDF text (the paper's planar
+arm, a KUKA iiwa, a Franka Panda, ...) in one environment: ``crank`` (a free crank and the
+closed chain between it and the end-effector, the paper's experiment), ``free`` (nothing
+else) or ``wall`` (a fixed box). Pure pybullet; no rclpy and nothing of the control law.
 
-Frames: world frame with z up; the arm moves in the horizontal x-y plane (gravity along
-−z gives no joint torque). The crank turns about a fixed vertical axis through
-``crank_centre``; its joint angle is the polar angle φ of the handle about the centre, so
-the end-effector starts at crank angle π when the centre is the initial end-effector
-position + (radius, 0).
+Joints: the controlled joints are torque-controlled with an explicit viscous friction; every
+other movable joint (a gripper's fingers) is held at 0 clipped into its limits by a
+position motor. Gravity acts along −z of the world frame (the planar arm moves in the
+horizontal x-y plane: no joint torque from it).
+
+Crank: it turns about a fixed vertical axis through ``crank_centre``; its joint angle is the
+polar angle φ of the handle about the centre, so the end-effector starts at crank angle π
+when the centre is the initial end-effector position + (radius, 0).
+
+Wrench of a state (``force``, ``torque``, frame :attr:`ArmWorld.wrench_frame`): with an F/T
+joint (``ft_joint``, the probe's), what the joint's parent side (the flange) exerts on its
+child (the probe), in the child link's frame, torque about its origin; else, in the crank,
+the force the end-effector exerts on the handle, world frame; else zero, world frame.
 """
 
 from __future__ import annotations
@@ -26,6 +36,13 @@ with quiet_stdout():  # pybullet prints its build time on import
     from pybullet_utils import bullet_client
 
 ERR_CONFIG = "world parameter {name}: {reason}"
+ENVIRONMENTS = ("crank", "free", "wall")
+WORLD_FRAME = "world"
+WALL_HALF_EXTENTS = (0.5, 0.5, 0.025)  # a 1 m x 1 m face, 0.05 m thick
+GRAVITY = (0.0, 0.0, -9.81)
+# Read-only zeros: the default of a state's wrench parts, shared (no allocation per step).
+ZERO3 = np.zeros(3)
+ZERO3.flags.writeable = False
 
 CRANK_URDF = """<?xml version="1.0"?>
 <robot name="crank">
@@ -57,10 +74,14 @@ CRANK_URDF = """<?xml version="1.0"?>
 
 @dataclass(frozen=True)
 class WorldConfig:
-    """Parameters of the crank world.
+    """Parameters of the world.
 
     Attributes:
-        urdf_path: arm description (revolute joints, an end-effector link ``ee_link``).
+        urdf_path: arm description (revolute joints, an end-effector link ``ee_link``);
+            with ``urdf_text`` only the file it came from (perturbation, logs).
+        urdf_text: the URDF to load (mesh paths absolute); "": the file ``urdf_path``.
+        controlled_joints: names of the torque-controlled joints, in their order (q's);
+            (): every revolute joint in the URDF's order. Every other movable joint is held.
         ee_link: name of the end-effector link.
         time_step: physics time step [s].
         friction: viscous friction of each arm joint [Nms/rad], applied explicitly.
@@ -70,7 +91,17 @@ class WorldConfig:
         crank_friction: viscous friction of the crank axis [Nms/rad].
         crank_centre: (x, y) of the crank axis [m]; None → initial end-effector position
             + (crank_radius, 0), so the end-effector starts at crank angle π.
-        with_crank: False gives the free arm alone.
+        with_crank: False with environment ``crank`` gives the free arm alone.
+        environment: ``crank`` | ``free`` | ``wall``.
+        wall_point: (3,) a point of the wall's surface, world frame [m] (``wall``).
+        wall_normal: (3,) its outward normal (toward the arm), world frame.
+        ft_joint: the fixed joint whose force/torque sensor gives the state's wrench (the
+            probe's ``ric_probe_joint``); "": none.
+        disturbance_link: the link pushed by ``disturbance_force`` (3,) [N], world frame, at
+            its (URDF) origin, at every physics step from ``disturbance_start`` [s] for
+            ``disturbance_duration`` [s]; "": none.
+        drive_gravity_compensation: add g(q) (pybullet's inverse dynamics at dq = ddq = 0)
+            to the clamped command, as Franka's drives do.
         effort_limits: (m,) torque limits [Nm]; None → the URDF's effort limits.
         solver_iterations: pybullet constraint-solver iterations per step.
         perturb_seed: model error the controller does not know: != 0 loads the URDF with
@@ -88,6 +119,8 @@ class WorldConfig:
     """
 
     urdf_path: str
+    urdf_text: str = ""
+    controlled_joints: tuple = ()
     ee_link: str = "ee"
     time_step: float = 0.001
     friction: float | tuple = 10.0
@@ -105,6 +138,15 @@ class WorldConfig:
     perturb_com_shift_m: float = 0.0
     friction_scale: float = 1.0
     initial_posture_std: float = 0.0
+    environment: str = "crank"
+    wall_point: tuple = (0.6, 0.0, 0.4)
+    wall_normal: tuple = (-1.0, 0.0, 0.0)
+    ft_joint: str = ""
+    disturbance_link: str = ""
+    disturbance_force: tuple = (0.0, 0.0, 0.0)
+    disturbance_start: float = 0.0
+    disturbance_duration: float = 0.0
+    drive_gravity_compensation: bool = False
 
 
 def _check(cond: bool, name: str, reason: str) -> None:
@@ -121,7 +163,13 @@ class WorldState:
         q, dq: (m,) arm joint positions [rad] and velocities [rad/s].
         tau: (m,) torque the motors applied (clamped command, friction excluded) [Nm].
         crank_angle, crank_velocity: crank joint angle φ [rad] (continuous) and rate.
-        force: (3,) force the end-effector exerts on the crank, world frame [N].
+        force, torque: (3,) the wrench of the state (module docstring) [N], [Nm], in the
+            world's ``wrench_frame``: in the crank without a probe, the force the
+            end-effector exerts on the crank, world frame.
+        disturbance: (3,) the force the disturbance applies from this state on, world
+            frame [N] (zero outside its window).
+        held_q, held_dq, held_tau: the held joints' positions, velocities and motor forces
+            (lists, in the world's ``held_names`` order).
     """
 
     t: float
@@ -131,10 +179,16 @@ class WorldState:
     crank_angle: float = 0.0
     crank_velocity: float = 0.0
     force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    torque: np.ndarray = field(default_factory=lambda: ZERO3)
+    disturbance: np.ndarray = field(default_factory=lambda: ZERO3)
+    held_q: list | tuple = ()
+    held_dq: list | tuple = ()
+    held_tau: list | tuple = ()
 
 
-class CrankWorld:
-    """One pybullet DIRECT client holding the arm, the crank and their closed chain."""
+class ArmWorld:
+    """One pybullet DIRECT client holding the arm and its environment (the crank and
+    their closed chain, a wall, or nothing)."""
 
     def __init__(self, config: WorldConfig) -> None:
         self.config = config
@@ -148,38 +202,33 @@ class CrankWorld:
         self._calls = tuple(functools.partial(f, **cid) for f in (
             pybullet.getJointStates, pybullet.getJointState, pybullet.setJointMotorControlArray,
             pybullet.setJointMotorControl2, pybullet.stepSimulation,
-            pybullet.getConstraintState))
-        c.setGravity(0.0, 0.0, -9.81)
+            pybullet.getConstraintState, pybullet.applyExternalForce, pybullet.getLinkState,
+            pybullet.calculateInverseDynamics))
+        c.setGravity(*GRAVITY)
         c.setTimeStep(config.time_step)
         c.setPhysicsEngineParameter(numSolverIterations=config.solver_iterations)
         self.perturbation = None
+        self.environment = config.environment
+        if self.environment == "crank" and not config.with_crank:
+            self.environment = "free"
         self.arm = self._load_arm(config)
-        self.joints: list[int] = []
-        self.joint_names: list[str] = []
-        limits = []
-        self.ee_index = -1
-        for j in range(c.getNumJoints(self.arm)):
-            info = c.getJointInfo(self.arm, j)
-            if info[2] == pybullet.JOINT_REVOLUTE:
-                self.joints.append(j)
-                self.joint_names.append(info[1].decode())
-                limits.append(info[10])
-            if info[12].decode() == config.ee_link:
-                self.ee_index = j
-        _check(self.ee_index >= 0, "ee_link", f"the URDF has no link named {config.ee_link!r}")
+        self._find_joints(config)
         self.m = len(self.joints)
         self.effort_limits = np.array(config.effort_limits if config.effort_limits is not None
-                                      else limits, dtype=float)
+                                      else self._urdf_efforts, dtype=float)
         _check(self.effort_limits.shape == (self.m,) and np.all(self.effort_limits > 0),
-               "effort_limits", f"need {self.m} positive values")
+               "effort_limits", f"need {self.m} positive values (one per controlled joint), "
+               f"got {self.effort_limits.size}")
         self.friction = config.friction_scale * np.broadcast_to(
             np.asarray(config.friction, float), (self.m,))
         _check(np.all(np.isfinite(self.friction)) and np.all(self.friction >= 0), "friction",
                "must be finite and >= 0")
         self.q0 = np.asarray(config.q0, dtype=float)
         _check(self.q0.shape == (self.m,) and np.all(np.isfinite(self.q0)), "q0",
-               f"need {self.m} finite joint angles")
+               f"need {self.m} finite joint angles (one per controlled joint: "
+               f"{', '.join(self.joint_names)}), got {self.q0.size}")
         self._free_dynamics(self.arm)
+        self._hold_joints()
         for j, q in zip(self.joints, self.q0):
             c.resetJointState(self.arm, j, float(q), 0.0)
         self._p_start = self.ee_position()  # where q0 puts the end-effector
@@ -188,15 +237,94 @@ class CrankWorld:
         self.crank = None
         self.constraint = None
         self.crank_centre = None
-        if config.with_crank:
+        self.wall = None
+        if self.environment == "crank":
             self._add_crank()
+        elif self.environment == "wall":
+            self._add_wall()
+        self._setup_ft(config)
+        self._setup_disturbance(config)
+        self._drive_gravity = bool(config.drive_gravity_compensation)
         self.t = 0.0
         self.tau = np.zeros(self.m)
         self.steps = 0
 
+    def _find_joints(self, cfg: WorldConfig) -> None:
+        """Controlled joints (indices ``joints``, names ``joint_names``), held joints
+        (``held``, ``held_names``, their values ``held_q``), every movable joint in
+        pybullet's order (``dofs``; ``_dof_of``: each controlled joint's place among
+        them), the end-effector link ``ee_index`` and every link's index by name."""
+        c = self.client
+        movable, revolute, info_of = [], [], {}
+        self.link_index = {}  # the links a joint moves (not the fixed base)
+        for j in range(c.getNumJoints(self.arm)):
+            info = c.getJointInfo(self.arm, j)
+            name = info[1].decode()
+            info_of[name] = info
+            self.link_index[info[12].decode()] = j
+            if info[2] in (pybullet.JOINT_REVOLUTE, pybullet.JOINT_PRISMATIC):
+                movable.append(name)
+                if info[2] == pybullet.JOINT_REVOLUTE:
+                    revolute.append(name)
+        names = list(cfg.controlled_joints) or revolute
+        for name in names:
+            _check(name in revolute, "controlled_joints",
+                   f"{name!r} is no revolute joint of the URDF; revolute: {revolute}")
+        _check(len(set(names)) == len(names), "controlled_joints", "names a joint twice")
+        self.joint_names = list(names)
+        self.joints = [info_of[n][0] for n in names]
+        self._urdf_efforts = [info_of[n][10] for n in names]
+        self.held_names = [n for n in movable if n not in names]
+        self.held = [info_of[n][0] for n in self.held_names]
+        # 0 clipped into the limits (pybullet gives lower > upper for an unlimited joint)
+        self.held_q = [min(max(0.0, info_of[n][8]), info_of[n][9])
+                       if info_of[n][8] <= info_of[n][9] else 0.0 for n in self.held_names]
+        self._held_force = [info_of[n][10] if info_of[n][10] > 0 else 1e3
+                            for n in self.held_names]
+        self.dofs = [info_of[n][0] for n in movable]
+        self._dof_of = [movable.index(n) for n in names]
+        self.joint_limits = np.array([info_of[n][8:10] for n in names], dtype=float)
+        _check(cfg.ee_link in self.link_index, "ee_link",
+               f"the URDF has no link named {cfg.ee_link!r}")
+        self.ee_index = self.link_index[cfg.ee_link]
+
+    def _hold_joints(self) -> None:
+        """Held joints at their values, kept there by position motors (set once: pybullet
+        keeps a motor's setting until it is changed)."""
+        if not self.held:
+            return
+        c = self.client
+        for j, q in zip(self.held, self.held_q):
+            c.resetJointState(self.arm, j, q, 0.0)
+        c.setJointMotorControlArray(self.arm, self.held, pybullet.POSITION_CONTROL,
+                                    targetPositions=self.held_q,
+                                    targetVelocities=[0.0] * len(self.held),
+                                    forces=self._held_force)
+
+    def all_positions(self, q) -> list:
+        """Positions of every movable joint (pybullet's order, as its dynamics calls take
+        them) with the controlled joints at ``q`` (m,) and the held at their values."""
+        out = [0.0] * len(self.dofs)
+        for j, v in zip(self.held, self.held_q):
+            out[self.dofs.index(j)] = v
+        for i, v in zip(self._dof_of, q):
+            out[i] = float(v)
+        return out
+
     @staticmethod
     def _validate_basic(cfg: WorldConfig) -> None:
-        _check(os.path.isfile(cfg.urdf_path), "urdf_path", f"no file {cfg.urdf_path!r}")
+        if not cfg.urdf_text:
+            _check(os.path.isfile(cfg.urdf_path), "urdf_path", f"no file {cfg.urdf_path!r}")
+        _check(cfg.environment in ENVIRONMENTS, "environment",
+               f"must be one of {', '.join(ENVIRONMENTS)}, got {cfg.environment!r}")
+        for name in ("wall_point", "wall_normal", "disturbance_force"):
+            v = getattr(cfg, name)
+            _check(len(v) == 3 and all(map(math.isfinite, v)), name,
+                   "must be three finite numbers")
+        _check(np.linalg.norm(cfg.wall_normal) > 1e-9, "wall_normal", "must not be zero")
+        for name in ("disturbance_start", "disturbance_duration"):
+            v = getattr(cfg, name)
+            _check(math.isfinite(v) and v >= 0, name, "must be finite and >= 0 s")
         _check(math.isfinite(cfg.time_step) and 0 < cfg.time_step <= 0.01, "time_step",
                "must be in (0, 0.01] s")
         _check(math.isfinite(cfg.crank_radius) and cfg.crank_radius > 0, "crank_radius",
@@ -223,19 +351,27 @@ class CrankWorld:
                "is drawn from the perturbation seed, which is 0 (none)")
 
     def _load_arm(self, cfg: WorldConfig) -> int:
-        """The arm's body: the URDF as it is, or perturbed as drawn from ``perturb_seed``."""
+        """The arm's body: the URDF (``urdf_text``, else the file) as it is, or perturbed as
+        drawn from ``perturb_seed``."""
         flags = pybullet.URDF_USE_INERTIA_FROM_FILE
-        if cfg.perturb_seed == 0:
+        if cfg.perturb_seed == 0 and not cfg.urdf_text:
             return self.client.loadURDF(cfg.urdf_path, useFixedBase=True, flags=flags)
-        with open(cfg.urdf_path) as f:
-            text = f.read()
-        self.perturbation = sample(text, cfg.perturb_seed, cfg.perturb_mass_rel,
-                                   cfg.perturb_inertia_rel, cfg.perturb_com_shift_m)
-        # meshes named relative to the original file are found from its directory
-        self.client.setAdditionalSearchPath(os.path.dirname(os.path.abspath(cfg.urdf_path)))
-        fd, path = tempfile.mkstemp(prefix="ric-perturbed-", suffix=".urdf")
+        if cfg.urdf_text:
+            text = cfg.urdf_text
+        else:
+            with open(cfg.urdf_path) as f:
+                text = f.read()
+        if cfg.perturb_seed != 0:
+            self.perturbation = sample(text, cfg.perturb_seed, cfg.perturb_mass_rel,
+                                       cfg.perturb_inertia_rel, cfg.perturb_com_shift_m)
+            text = perturbed_urdf(text, self.perturbation)
+        if cfg.urdf_path:
+            # meshes named relative to the original file are found from its directory
+            self.client.setAdditionalSearchPath(
+                os.path.dirname(os.path.abspath(cfg.urdf_path)))
+        fd, path = tempfile.mkstemp(prefix="ric-arm-", suffix=".urdf")
         with os.fdopen(fd, "w") as f:
-            f.write(perturbed_urdf(text, self.perturbation))
+            f.write(text)
         try:
             return self.client.loadURDF(path, useFixedBase=True, flags=flags)
         finally:
@@ -248,7 +384,7 @@ class CrankWorld:
         c = self.client
         rng = np.random.default_rng((cfg.perturb_seed, 1))
         q = self.q0 + rng.normal(0.0, cfg.initial_posture_std, self.m)
-        zeros = [0.0] * self.m
+        zeros = [0.0] * len(self.dofs)
         for _ in range(50):
             for j, qj in zip(self.joints, q):
                 c.resetJointState(self.arm, j, float(qj), 0.0)
@@ -256,7 +392,8 @@ class CrankWorld:
             if np.linalg.norm(e) < 1e-12:
                 return q
             J = np.array(c.calculateJacobian(self.arm, self.ee_index, [0.0, 0.0, 0.0],
-                                             q.tolist(), zeros, zeros)[0])
+                                             self.all_positions(q), zeros, zeros)[0])
+            J = J[:, self._dof_of]
             q = q + np.linalg.pinv(J) @ e
         _check(False, "initial_posture_std", "the noisy posture cannot keep the "
                "end-effector at its start (noise too large?)")
@@ -312,9 +449,77 @@ class CrankWorld:
             [0, 0, 0], [0, 0, 0])
         c.changeConstraint(self.constraint, maxForce=1e6)
 
+    def _add_wall(self) -> None:
+        """A fixed box whose face through ``wall_point`` faces ``wall_normal``."""
+        cfg, c = self.config, self.client
+        n = np.asarray(cfg.wall_normal, float)
+        n = n / np.linalg.norm(n)
+        self.wall_normal = n
+        self.wall_point = np.asarray(cfg.wall_point, float)
+        # the box's z axis along the normal: a rotation about z × n by the angle between
+        axis = np.cross([0.0, 0.0, 1.0], n)
+        angle = math.atan2(np.linalg.norm(axis), n[2])
+        axis = axis / np.linalg.norm(axis) if np.linalg.norm(axis) > 1e-12 else np.array(
+            [1.0, 0.0, 0.0])
+        quat = c.getQuaternionFromAxisAngle(axis.tolist(), angle)
+        half = WALL_HALF_EXTENTS
+        shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
+        visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half)
+        self.wall = c.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=shape,
+                                      baseVisualShapeIndex=visual,
+                                      basePosition=(self.wall_point - half[2] * n).tolist(),
+                                      baseOrientation=quat)
+
+    def _setup_ft(self, cfg: WorldConfig) -> None:
+        """The F/T sensor of ``ft_joint`` (a fixed joint): ``ft_index``, -1 without."""
+        self.ft_index = -1
+        self.wrench_frame = WORLD_FRAME
+        if not cfg.ft_joint:
+            return
+        c = self.client
+        for j in range(c.getNumJoints(self.arm)):
+            info = c.getJointInfo(self.arm, j)
+            if info[1].decode() == cfg.ft_joint:
+                self.ft_index = j
+                self.wrench_frame = info[12].decode()
+        _check(self.ft_index >= 0, "ft_joint", f"the URDF has no joint {cfg.ft_joint!r}")
+        c.enableJointForceTorqueSensor(self.arm, self.ft_index, True)
+        self._ft_mass = c.getDynamicsInfo(self.arm, self.ft_index)[0]
+
+    def _setup_disturbance(self, cfg: WorldConfig) -> None:
+        """``_disturbance``: None, or (link index, force (3,), first step, end step): the
+        physics steps k with first <= k < end push the link."""
+        self._disturbance = None
+        if not cfg.disturbance_link:
+            return
+        _check(cfg.disturbance_link in self.link_index, "disturbance_link",
+               f"the URDF has no movable link {cfg.disturbance_link!r}; links: "
+               f"{sorted(self.link_index)}")
+        first = round(cfg.disturbance_start / cfg.time_step)
+        self._disturbance = (self.link_index[cfg.disturbance_link],
+                             np.asarray(cfg.disturbance_force, float), first,
+                             first + round(cfg.disturbance_duration / cfg.time_step))
+
+    def disturbance_now(self) -> np.ndarray:
+        """The disturbance force (3,) [N], world frame, the next physics step applies."""
+        d = self._disturbance
+        if d is None or not d[2] <= self.steps < d[3]:
+            return ZERO3
+        return d[1]
+
+    def gravity_torque(self) -> np.ndarray:
+        """g(q) (m,) [Nm] of the controlled joints at the current posture (every movable
+        joint where it is), from pybullet's inverse dynamics at dq = ddq = 0."""
+        q = [s[0] for s in self._calls[0](self.arm, self.dofs)]
+        zeros = [0.0] * len(q)
+        g = self._calls[8](self.arm, q, zeros, zeros)
+        return np.array([g[i] for i in self._dof_of])
+
     def reset(self) -> WorldState:
         """Back to the initial posture, at rest, time 0."""
         c = self.client
+        for j, q in zip(self.held, self.held_q):
+            c.resetJointState(self.arm, j, q, 0.0)
         for j, q in zip(self.joints, self.q0):
             c.resetJointState(self.arm, j, float(q), 0.0)
         if self.crank is not None:
@@ -329,22 +534,31 @@ class CrankWorld:
         return np.minimum(np.maximum(tau, -self.effort_limits), self.effort_limits)
 
     def step(self, tau: np.ndarray, substeps: int = 1, crank_torque: float = 0.0) -> WorldState:
-        """Apply joint torques ``tau`` (m,) [Nm] (clamped to the limits) for ``substeps``
-        physics steps, friction re-evaluated at every one, and return the new state.
+        """Apply joint torques ``tau`` (m,) [Nm] (clamped to the limits; with
+        ``drive_gravity_compensation`` g(q) added after) for ``substeps`` physics steps,
+        friction (and g(q)) re-evaluated at every one, and return the new state.
 
         ``crank_torque`` [Nm] is an external torque on the crank axis (a disturbance or a
         load), added to the crank's own friction."""
-        get_states, get_state, set_array, set_one, step, _ = self._calls
+        get_states, get_state, set_array, set_one, step, _, push, link_state = self._calls[:8]
         self.tau = self.clamp(np.asarray(tau, dtype=float))
         for _ in range(substeps):
             dq = np.array([s[1] for s in get_states(self.arm, self.joints)])
-            set_array(self.arm, self.joints, pybullet.TORQUE_CONTROL,
-                      forces=(self.tau - self.friction * dq).tolist())
+            forces = self.tau - self.friction * dq
+            if self._drive_gravity:
+                forces = forces + self.gravity_torque()
+            set_array(self.arm, self.joints, pybullet.TORQUE_CONTROL, forces=forces.tolist())
             if self.crank is not None:
                 friction = self.config.crank_friction
                 # the crank's velocity is read only when there is friction to take from it
                 w = get_state(self.crank, 0)[1] if friction else 0.0
                 set_one(self.crank, 0, pybullet.TORQUE_CONTROL, force=crank_torque - friction * w)
+            d = self._disturbance
+            if d is not None and d[2] <= self.steps < d[3]:
+                # at the link's URDF origin (pybullet's link frame is its centre of mass);
+                # pybullet clears external forces after every step
+                origin = link_state(self.arm, d[0], computeForwardKinematics=True)[4]
+                push(self.arm, d[0], d[1].tolist(), origin, pybullet.WORLD_FRAME)
             step()
             self.t += self.config.time_step
             self.steps += 1
@@ -361,16 +575,41 @@ class CrankWorld:
             return np.zeros(3)
         return np.array(self._calls[5](self.constraint)[:3])
 
+    def ft_wrench(self) -> tuple[np.ndarray, np.ndarray]:
+        """(force (3,) [N], torque (3,) [Nm]) the F/T joint's parent side exerts on its
+        child (the probe), in the child link's frame, torque about its origin.
+
+        pybullet's joint reaction of the last step is the child's side of it (the sign
+        flips; the static tests pin sign and frame), in the child's link frame, which for
+        the probe (its centre of mass at its origin, no rotation) is the probe's frame.
+        Before the first step (start, reset) there is no reaction yet: the tool at rest,
+        −m Rᵀ g (the probe's centre of mass at its origin: no torque)."""
+        if self.steps == 0:
+            quat = self._calls[7](self.arm, self.ft_index, computeForwardKinematics=True)[5]
+            R = np.array(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
+            return -self._ft_mass * (R.T @ np.array(GRAVITY)), np.zeros(3)
+        r = self._calls[1](self.arm, self.ft_index)[2]
+        return -np.array(r[:3]), -np.array(r[3:])
+
     def state(self) -> WorldState:
         get_states, get_state = self._calls[:2]
         states = get_states(self.arm, self.joints)
         q = np.array([s[0] for s in states])
         dq = np.array([s[1] for s in states])
         ws = WorldState(self.t, q, dq, self.tau.copy())
+        if self.held:
+            held = get_states(self.arm, self.held)
+            ws.held_q = [s[0] for s in held]
+            ws.held_dq = [s[1] for s in held]
+            ws.held_tau = [s[3] for s in held]
         if self.crank is not None:
             pos, vel = get_state(self.crank, 0)[:2]
             ws.crank_angle, ws.crank_velocity = pos, vel
             ws.force = self.constraint_force()
+        if self.ft_index >= 0:
+            ws.force, ws.torque = self.ft_wrench()
+        if self._disturbance is not None:
+            ws.disturbance = self.disturbance_now()
         return ws
 
     def close(self) -> None:
@@ -378,3 +617,7 @@ class CrankWorld:
             self.client.disconnect()
         except pybullet.error:
             pass
+
+
+# The world of the paper's crank experiment is one environment of the arm's world.
+CrankWorld = ArmWorld
