@@ -9,9 +9,12 @@ one process: both call the same methods, so both simulate the same arm, bit for 
 
 from __future__ import annotations
 
+import dataclasses
+from collections import deque
+
 import numpy as np
 
-from .world import CrankWorld, WorldState
+from .world import ArmWorld, WorldState
 
 
 def clock_every(rate_hz: float, clock_rate_hz: float) -> int:
@@ -23,19 +26,32 @@ class SimCore:
     """The world, the index of its current step and what the steps applied.
 
     Args:
-        world: the crank world (initial posture, t = 0).
+        world: the arm's world (initial posture, t = 0).
         rate_hz: control steps per simulated second; state k is stamped k * step_ns.
         substeps: physics steps per control step.
+        delay_steps: an extra measurement delay d: the state published at step k
+            (``state``) carries q, dq, effort and the wrench of step k − d (of step 0 while
+            k < d); its disturbance is that of step k (what the world applies, not a
+            measurement).
     """
 
-    def __init__(self, world: CrankWorld, rate_hz: float, substeps: int) -> None:
+    def __init__(self, world: ArmWorld, rate_hz: float, substeps: int,
+                 delay_steps: int = 0) -> None:
         self.world = world
         self.substeps = substeps
         self.step_ns = int(round(1e9 / rate_hz))
         self.k = 0  # index of the current state; its stamp is k * step_ns
         self.clamped_commands = 0
         self.last_valid = np.zeros(world.m)  # the last command applied as an answer
-        self.state = world.state()  # the state of step k (force: its wrench)
+        self.delay_steps = int(delay_steps)
+        if self.delay_steps < 0:
+            raise ValueError(f"delay_steps must be >= 0, got {delay_steps!r}")
+        self.state = world.state()  # the state of step k as published (force: its wrench)
+        self._delayed = None
+        if self.delay_steps:
+            # the states of steps k - d .. k, oldest first
+            self._delayed = deque([self.state] * (self.delay_steps + 1),
+                                  maxlen=self.delay_steps + 1)
 
     @property
     def stamp_ns(self) -> int:
@@ -53,7 +69,17 @@ class SimCore:
         """Apply ``tau`` (m,) [Nm] for one control step: the state of step k + 1."""
         self.state = self.world.step(tau, self.substeps)
         self.k += 1
+        if self._delayed is not None:
+            self.state = self._published(self.state)
         return self.state
+
+    def _published(self, now: WorldState) -> WorldState:
+        """With a delay: the state d steps before ``now``, with ``now``'s disturbance."""
+        self._delayed.append(now)
+        old = self._delayed[0]
+        if old.disturbance is now.disturbance:
+            return old
+        return dataclasses.replace(old, disturbance=now.disturbance)
 
     def answer(self, tau: np.ndarray) -> WorldState:
         """Step with the command (clamped) that answered the current state."""
@@ -69,5 +95,7 @@ class SimCore:
         """Back to the initial posture at t = 0."""
         self.state = self.world.reset()
         self.k = 0
+        if self._delayed is not None:
+            self._delayed.extend([self.state] * (self.delay_steps + 1))
         self.last_valid = np.zeros(self.world.m)
         return self.state

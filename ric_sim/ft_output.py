@@ -31,16 +31,17 @@ class FtOutput:
         self.seed = int(seed)
         self.plain = not np.count_nonzero(self.bias) and self.noise_std == 0.0
 
-    def wrench(self, stamp_ns: int, force: np.ndarray) -> tuple[np.ndarray, tuple]:
-        """(force (3,) [N], torque (3,) [Nm]) reported for the contact ``force`` (3,) at
-        ``stamp_ns``."""
-        if self.plain:  # the default: the contact force itself, bit for bit
-            return force, ZERO_TORQUE
+    def wrench(self, stamp_ns: int, force: np.ndarray,
+               torque=ZERO_TORQUE) -> tuple[np.ndarray, tuple]:
+        """(force (3,) [N], torque (3,) [Nm]) reported for the contact wrench ``force``
+        (3,), ``torque`` (3,) at ``stamp_ns``."""
+        if self.plain:  # the default: the contact wrench itself, bit for bit
+            return force, torque
         f = force + self.bias[:3]
         if self.noise_std > 0.0:
             rng = np.random.default_rng((self.seed, stamp_ns))
             f = f + rng.normal(0.0, self.noise_std, 3)
-        return f, self.bias[3:]
+        return f, torque + self.bias[3:]
 
 
 def ft_output(p: dict) -> FtOutput:

@@ -1,7 +1,10 @@
-"""The ``ric_sim`` node: steps the pybullet crank world and speaks the topic contract.
+"""The ``ric_sim`` node: steps the pybullet world of an arm and speaks the topic contract.
 
-Publishes /clock, /joint_states (arm joints + crank joint; effort = the torque the motors
-applied), /ft_sensor/wrench (force the end-effector exerts on the crank, world frame) and
+Publishes /clock, /joint_states (the controlled joints, then the held joints, then the
+crank joint in the crank environment; effort = the torque the motors applied),
+/ft_sensor/wrench (with a probe: what the flange exerts on the probe, frame ``ric_probe``;
+else in the crank the force the end-effector exerts on it, else zero, frame ``world``),
+~/disturbance (with ``disturbance.link``: the force pushing it, frame ``world``) and
 /diagnostics; subscribes /effort_commands; serves ~/reset (std_srvs/Trigger).
 
 Modes:
@@ -57,7 +60,7 @@ from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
 from .core import SimCore, clock_every
 from .ft_output import ft_output
-from .world import CrankWorld, WorldConfig, WorldState
+from .world import ENVIRONMENTS, ArmWorld, WorldConfig, WorldState
 
 SHARED_PARAMS = robot.SHARED_PARAMS
 
@@ -89,8 +92,31 @@ SIM_PARAMS = SHARED_PARAMS + (
               read_only=True),
     ParamSpec("crank.friction", 0.0, "Viscous friction of the crank axis [Nms/rad].", 0.0,
               1e3, read_only=True),
-    ParamSpec("effort_limits", [], "Torque limit of each arm joint [Nm].", length=4,
-              allow_empty=True, low=0.0, read_only=True, computed="the URDF's effort limits"),
+    ParamSpec("effort_limits", [], "Torque limit of each controlled joint [Nm], one per "
+              "controlled joint.", allow_empty=True, low=0.0, read_only=True,
+              computed="the URDF's effort limits"),
+    ParamSpec("environment", "crank", "What the arm is in: crank (the paper's: the "
+              "end-effector tied to a free crank), free (nothing) or wall (a fixed box, "
+              "wall.point, wall.normal).", choices=ENVIRONMENTS, read_only=True),
+    ParamSpec("wall.point", [0.6, 0.0, 0.4], "environment wall: a point of the wall's "
+              "surface, world frame [m].", length=3, read_only=True),
+    ParamSpec("wall.normal", [-1.0, 0.0, 0.0], "environment wall: the surface's outward "
+              "normal (toward the arm), world frame; a 1 m x 1 m box 0.05 m thick lies "
+              "behind it.", length=3, read_only=True),
+    ParamSpec("disturbance.link", "", "A link the simulator pushes with disturbance.force "
+              "(at its origin, world frame) at every physics step from disturbance.start_s "
+              "for disturbance.duration_s, published on ~/disturbance with every state. "
+              "Empty: none.", read_only=True),
+    ParamSpec("disturbance.force", [0.0, 0.0, 0.0], "The disturbance's force, world frame "
+              "[N].", length=3, read_only=True),
+    ParamSpec("disturbance.start_s", 0.0, "Simulation time the disturbance starts [s].", 0.0,
+              1e9, read_only=True),
+    ParamSpec("disturbance.duration_s", 0.0, "How long the disturbance pushes [s].", 0.0,
+              1e9, read_only=True),
+    ParamSpec("drive_gravity_compensation", False, "The simulated drives add g(q) "
+              "(pybullet's inverse dynamics at rest) to the commanded torque after the effort "
+              "limits clamp it, as Franka's drives do; the effort published stays the "
+              "command.", read_only=True),
     ParamSpec("command_interface", "joint_state", "How commands come in: joint_state "
               "(sensor_msgs/JointState on /effort_commands, stamped with the state it "
               "answers, matched by name) or forward_effort (std_msgs/Float64MultiArray on "
@@ -134,8 +160,12 @@ SIM_PARAMS = SHARED_PARAMS + (
               "arm's self-motion (the end-effector starts where initial_joint_angles_deg "
               "puts it, so the crank holds); the controller's desired posture stays "
               "initial_joint_angles_deg. 0: none.", 0.0, 30.0, read_only=True),
+    ParamSpec("perturb.delay_steps", 0, "An extra measurement delay: the state published at "
+              "step k carries q, dq, effort and the wrench of step k - delay_steps (stamped "
+              "k). 0: none.", 0, 10_000, read_only=True),
     ParamSpec("ft.bias", [0.0] * 6, "Constant bias added to the F/T output: force [N] then "
-              "torque [Nm], world frame (the sensor's offset, for ~/tare).", length=6,
+              "torque [Nm], in the wrench's frame (the sensor's offset, for ~/tare).",
+              length=6,
               read_only=True),
     ParamSpec("ft.noise_std", 0.0, "Standard deviation of white noise on each component of "
               "the F/T output's force [N].", 0.0, 1e3, read_only=True),
@@ -149,23 +179,47 @@ WORLD_TO_PARAM = {
     "urdf_path": "urdf_path", "q0": "initial_joint_angles_deg", "friction": "friction",
     "time_step": "rate_hz", "crank_radius": "crank.radius", "crank_inertia": "crank.inertia",
     "crank_friction": "crank.friction", "crank_centre": "crank.centre",
-    "effort_limits": "effort_limits", "ee_link": "urdf_path",
+    "effort_limits": "effort_limits", "ee_link": "ee_link",
     "perturb_seed": "perturb.seed", "perturb_mass_rel": "perturb.mass_rel",
     "perturb_inertia_rel": "perturb.inertia_rel", "perturb_com_shift_m": "perturb.com_shift_m",
     "friction_scale": "perturb.friction_scale",
     "initial_posture_std": "perturb.initial_posture_std_deg",
+    "controlled_joints": "controlled_joints", "environment": "environment",
+    "wall_point": "wall.point", "wall_normal": "wall.normal", "ft_joint": "probe.parent_link",
+    "disturbance_link": "disturbance.link", "disturbance_force": "disturbance.force",
+    "disturbance_start": "disturbance.start_s",
+    "disturbance_duration": "disturbance.duration_s",
 }
 
 
 package_urdf = robot.package_urdf
 
 
-def world_from_params(p: dict) -> CrankWorld:
-    """The crank world of the simulator's parameters ``p``; a bad value raises
-    :class:`ParameterConfigError` naming the parameter."""
+def _robot(p: dict) -> tuple[str, str, tuple]:
+    """(resolved URDF path, the URDF text both nodes load, the controlled joints) of the
+    shared parameters ``p``; ParameterConfigError naming the parameter at fault."""
     try:
-        return CrankWorld(WorldConfig(
-            urdf_path=p["urdf_path"] or package_urdf(),
+        path = robot.resolve_urdf_path(p["urdf_path"])
+    except ValueError as exc:
+        raise ParameterConfigError("urdf_path", str(exc)) from None
+    try:
+        text = robot.robot_text(p)
+    except ValueError as exc:
+        raise ParameterConfigError("probe.parent_link", str(exc)) from None
+    try:
+        joints = robot.controlled_joints(text, p["controlled_joints"])
+    except ValueError as exc:
+        raise ParameterConfigError("controlled_joints", str(exc)) from None
+    return path, text, joints
+
+
+def world_from_params(p: dict) -> ArmWorld:
+    """The world of the simulator's parameters ``p``; a bad value raises
+    :class:`ParameterConfigError` naming the parameter."""
+    path, text, joints = _robot(p)
+    try:
+        return ArmWorld(WorldConfig(
+            urdf_path=path, urdf_text=text, controlled_joints=joints, ee_link=p["ee_link"],
             time_step=1.0 / (p["rate_hz"] * p["substeps"]),
             friction=p["friction"],
             q0=tuple(np.deg2rad(p["initial_joint_angles_deg"])),
@@ -177,18 +231,46 @@ def world_from_params(p: dict) -> CrankWorld:
             perturb_inertia_rel=p["perturb.inertia_rel"],
             perturb_com_shift_m=p["perturb.com_shift_m"],
             friction_scale=p["perturb.friction_scale"],
-            initial_posture_std=math.radians(p["perturb.initial_posture_std_deg"])))
+            initial_posture_std=math.radians(p["perturb.initial_posture_std_deg"]),
+            environment=p["environment"], wall_point=tuple(p["wall.point"]),
+            wall_normal=tuple(p["wall.normal"]),
+            ft_joint=robot.PROBE_JOINT if p["probe.parent_link"] else "",
+            disturbance_link=p["disturbance.link"],
+            disturbance_force=tuple(p["disturbance.force"]),
+            disturbance_start=p["disturbance.start_s"],
+            disturbance_duration=p["disturbance.duration_s"],
+            drive_gravity_compensation=p["drive_gravity_compensation"]))
     except ValueError as exc:
         field, _, reason = str(exc).replace("world parameter ", "", 1).partition(": ")
         raise ParameterConfigError(WORLD_TO_PARAM.get(field, field), reason) from None
 
 
-def state_bytes(writer: cdr.JointStateWriter, stamp_ns: int, s: WorldState) -> bytes:
-    """/joint_states of the world state ``s``, serialized: the arm joints and the crank
-    joint (its effort 0: nothing drives it)."""
+def state_names(world: ArmWorld) -> list[str]:
+    """The joints of /joint_states: the controlled joints, the held joints, then the
+    crank joint (in the crank environment)."""
+    crank = [contract.CRANK_JOINT] if world.crank is not None else []
+    return list(world.joint_names) + list(world.held_names) + crank
+
+
+def state_bytes(writer: cdr.JointStateWriter, stamp_ns: int, s: WorldState,
+                crank: bool = True) -> bytes:
+    """/joint_states of the world state ``s``, serialized in the order of
+    :func:`state_names`: the controlled joints, the held joints (effort: their position
+    motors' force) and, with ``crank``, the crank joint (its effort 0: nothing drives
+    it)."""
     # lists, not (*array, x): iterating a numpy array costs a numpy scalar per value
-    return writer.write(stamp_ns, s.q.tolist() + [s.crank_angle],
-                        s.dq.tolist() + [s.crank_velocity], s.tau.tolist() + [0.0])
+    if crank and not s.held_q:  # the paper's arm in the crank
+        return writer.write(stamp_ns, s.q.tolist() + [s.crank_angle],
+                            s.dq.tolist() + [s.crank_velocity], s.tau.tolist() + [0.0])
+    q, dq, tau = s.q.tolist(), s.dq.tolist(), s.tau.tolist()
+    q += s.held_q
+    dq += s.held_dq
+    tau += s.held_tau
+    if crank:
+        q.append(s.crank_angle)
+        dq.append(s.crank_velocity)
+        tau.append(0.0)
+    return writer.write(stamp_ns, q, dq, tau)
 
 
 def _core_attribute(name: str, doc: str) -> property:
@@ -215,8 +297,9 @@ class SimNode(Node):
         super().__init__(contract.SIM_NODE, **node_kwargs)
         p = self.params = declare(self, SIM_PARAMS)
         self.world = world_from_params(p)
-        self.core = SimCore(self.world, p["rate_hz"], p["substeps"])
-        fill_defaults(self, SIM_PARAMS, p, {"crank.centre": self.world.crank_centre,
+        self.core = SimCore(self.world, p["rate_hz"], p["substeps"], p["perturb.delay_steps"])
+        centre = self.world.crank_centre
+        fill_defaults(self, SIM_PARAMS, p, {"crank.centre": [] if centre is None else centre,
                                             "controlled_joints": list(self.world.joint_names),
                                             "effort_limits": self.world.effort_limits,
                                             "command_joints": self.world.joint_names})
@@ -238,12 +321,14 @@ class SimNode(Node):
         # /clock every clock_every-th step (and whenever the state is re-sent or reset).
         self.clock_every = clock_every(p["rate_hz"], p["clock_rate_hz"])
         self.arm_joints = list(self.world.joint_names)
-        self.state_names = self.arm_joints + [contract.CRANK_JOINT]
+        self.state_names = state_names(self.world)
+        self._crank = self.world.crank is not None
         # Held by the control path while it works, and by every executor callback.
         self.lock = threading.RLock()
         self.add_on_set_parameters_callback(locked(self.lock, self._on_set_parameters))
         self._state_writer = cdr.JointStateWriter(self.state_names)
-        self._wrench_writer = cdr.WrenchWriter(contract.WORLD_FRAME)
+        self._wrench_writer = cdr.WrenchWriter(self.world.wrench_frame)
+        self._disturbance_writer = cdr.WrenchWriter(contract.WORLD_FRAME)
         self._ft = ft_output(p)
 
         # Reliable with a deep history: best-effort subscribers such as rclpy's time source
@@ -258,7 +343,11 @@ class SimNode(Node):
         self.pub_wrench = self.create_publisher(WrenchStamped, rel(contract.WRENCH),
                                                 contract.STATE_PUB_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, rel(contract.DIAGNOSTICS), 10)
-        self.pub_description = publish_robot_description(self, p["urdf_path"] or package_urdf())
+        # with every state while a disturbance is configured (none: the topic stays quiet)
+        self.pub_disturbance = self.create_publisher(WrenchStamped, "~/disturbance",
+                                                     contract.STATE_PUB_QOS)
+        self._publish_disturbance = bool(p["disturbance.link"])
+        self.pub_description = publish_robot_description(self, self.world.config.urdf_path)
         self.pub_resets = self.create_publisher(UInt32, rel(contract.SIM_RESETS),
                                                 contract.RESET_QOS)
         self.resets = 0
@@ -301,10 +390,13 @@ class SimNode(Node):
         self._report = DiagnosticsReport(f"{contract.SIM_NODE}: loop", "pybullet")
         self._window = Window()  # the reports' counts, for the rates of their level
         self.create_timer(1.0, self._publish_diagnostics)
+        where = self.world.environment
+        if centre is not None:
+            where += (f": centre {np.round(centre, 4).tolist()} m, radius "
+                      f"{p['crank.radius']} m")
         self.get_logger().info(
-            f"{self.mode} at {p['rate_hz']:g} Hz x {self.substeps} substeps, crank centre "
-            f"{np.round(self.world.crank_centre, 4).tolist()} m, radius "
-            f"{p['crank.radius']} m")
+            f"{self.mode} at {p['rate_hz']:g} Hz x {self.substeps} substeps, "
+            f"{self.world.m} controlled joints, {where}")
         self.publish_state()
         # Status at once instead of a second later; and the first report, several times
         # slower than the next ones (code run for the first time), is not paid in the loop.
@@ -334,14 +426,17 @@ class SimNode(Node):
 
     def publish_state(self, resend: bool = True) -> None:
         """State and wrench of step k (and /clock on its schedule, or when ``resend``)."""
-        # after a step, the state the step returned; else (start, reset, re-send) read it
-        s = self.core.state if not resend else self.world.state()
+        # the state of step k as published (after a step, a start, a reset: the core's)
+        s = self.core.state
         ns = self.stamp_ns
         # Serialized in place from templates (ric_msgs_py.cdr): cheaper than building
         # message objects for rclpy to convert. The wrench first: a controller woken by
         # the state finds its wrench already in.
-        self.pub_wrench.publish(self._wrench_writer.write(ns, *self._ft.wrench(ns, s.force)))
-        self.pub_state.publish(state_bytes(self._state_writer, ns, s))
+        self.pub_wrench.publish(self._wrench_writer.write(
+            ns, *self._ft.wrench(ns, s.force, s.torque)))
+        if self._publish_disturbance:
+            self.pub_disturbance.publish(self._disturbance_writer.write(ns, s.disturbance))
+        self.pub_state.publish(state_bytes(self._state_writer, ns, s, self._crank))
         if self.pub_clock is not None and (resend or self.k % self.clock_every == 0):
             self.pub_clock.publish(Clock(clock=contract.ns_to_stamp(ns)))
         self._published_at = time.monotonic()
