@@ -23,6 +23,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import re
 import tempfile
 from dataclasses import dataclass, field
 
@@ -147,6 +148,17 @@ class WorldConfig:
     disturbance_start: float = 0.0
     disturbance_duration: float = 0.0
     drive_gravity_compensation: bool = False
+
+
+def _package_meshes(text: str, base: str) -> str:
+    """``package://x`` mesh names that are files below ``base`` (the URDF's folder, as the
+    Panda of pybullet_data names its meshes) made absolute: loaded from a temporary file,
+    pybullet would look for them beside that file."""
+    def fix(match: re.Match) -> str:
+        path = os.path.join(base, match.group(2))
+        return f'{match.group(1)}{path}"' if os.path.isfile(path) else match.group(0)
+
+    return re.sub(r'(filename\s*=\s*")package://([^"]+)"', fix, text)
 
 
 def _check(cond: bool, name: str, reason: str) -> None:
@@ -367,8 +379,9 @@ class ArmWorld:
             text = perturbed_urdf(text, self.perturbation)
         if cfg.urdf_path:
             # meshes named relative to the original file are found from its directory
-            self.client.setAdditionalSearchPath(
-                os.path.dirname(os.path.abspath(cfg.urdf_path)))
+            base = os.path.dirname(os.path.abspath(cfg.urdf_path))
+            self.client.setAdditionalSearchPath(base)
+            text = _package_meshes(text, base)
         fd, path = tempfile.mkstemp(prefix="ric-arm-", suffix=".urdf")
         with os.fdopen(fd, "w") as f:
             f.write(text)

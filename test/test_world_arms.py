@@ -1,0 +1,88 @@
+"""The simulator's world for any serial arm: pybullet's M(q) and h(q, dq) of the controlled
+joints against Pinocchio's from the same URDF text (the planar arm, the KUKA iiwa with a
+probe, the Franka Panda with its fingers held), limits from the URDF, held joints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ric_msgs_py import robot
+from ric_sim.world import ArmWorld, CrankWorld, WorldConfig
+
+IIWA = "pybullet_data/kuka_iiwa/model.urdf"
+PANDA = "pybullet_data/franka_panda/panda.urdf"
+PROBE = robot.Probe("lbr_iiwa_link_7", (0.01, -0.02, 0.06), 0.02, 0.4)
+ARMS = {
+    # name: (urdf_path, probe, ee_link)
+    "planar": ("", None, "ee"),
+    "iiwa_probe": (IIWA, PROBE, robot.PROBE_LINK),
+    "panda": (PANDA, None, "panda_hand"),
+}
+
+
+def make_world(name: str, **kwargs) -> ArmWorld:
+    path, probe, ee = ARMS[name]
+    text = robot.urdf_text(path, probe)
+    joints = robot.controlled_joints(text, [])
+    kwargs.setdefault("q0", tuple(np.zeros(len(joints))))
+    kwargs.setdefault("environment", "free")
+    return ArmWorld(WorldConfig(robot.resolve_urdf_path(path), urdf_text=text,
+                                controlled_joints=joints, ee_link=ee, **kwargs))
+
+
+def pinocchio_model(world: ArmWorld):
+    """Pinocchio's model of the world's URDF text, the held joints locked at the world's
+    held values (the controller's model, built independently here)."""
+    full = pin.buildModelFromXML(world.config.urdf_text)
+    if not world.held_names:
+        return full
+    q_ref = pin.neutral(full)
+    for name, value in zip(world.held_names, world.held_q):
+        q_ref[full.joints[full.getJointId(name)].idx_q] = value
+    return pin.buildReducedModel(full, [full.getJointId(n) for n in world.held_names], q_ref)
+
+
+@pytest.fixture(params=list(ARMS))
+def arm(request):
+    w = make_world(request.param)
+    yield w
+    w.close()
+
+
+def test_the_arms_joints_are_the_urdfs(arm):
+    model = pinocchio_model(arm)
+    assert [model.names[j] for j in range(1, model.njoints)] == arm.joint_names
+    if "panda_joint1" in arm.joint_names:
+        assert arm.m == 7 and arm.held_names == ["panda_finger_joint1", "panda_finger_joint2"]
+        assert arm.held_q == [0.0, 0.0]  # 0 is inside the fingers' limits [0, 0.04]
+    np.testing.assert_array_equal(arm.effort_limits, model.effortLimit)
+    np.testing.assert_array_equal(arm.joint_limits[:, 0], model.lowerPositionLimit)
+    np.testing.assert_array_equal(arm.joint_limits[:, 1], model.upperPositionLimit)
+
+
+def test_pybullet_and_pinocchio_agree_on_M_and_h(arm):
+    """M(q) and h(q, dq) = C(q, dq) dq + g(q) of the controlled joints, at random postures
+    within the limits and random velocities (held joints at their values, at rest)."""
+    model = pinocchio_model(arm)
+    data = model.createData()
+    c, idx = arm.client, arm._dof_of
+    rng = np.random.default_rng(16)
+    lo, hi = arm.joint_limits[:, 0], arm.joint_limits[:, 1]
+    lo, hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
+    for _ in range(5):
+        q = rng.uniform(lo, hi)
+        dq = rng.normal(0.0, 1.0, arm.m)
+        q_all = arm.all_positions(q)
+        dq_all = [0.0] * len(q_all)
+        for i, v in zip(idx, dq):
+            dq_all[i] = float(v)
+        M_bullet = np.array(c.calculateMassMatrix(arm.arm, q_all))[np.ix_(idx, idx)]
+        h_bullet = np.array(c.calculateInverseDynamics(arm.arm, q_all, dq_all,
+                                                       [0.0] * len(q_all)))[idx]
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        h = pin.rnea(model, data, q, dq, np.zeros(arm.m))
+        np.testing.assert_allclose(M_bullet, M, rtol=1e-9, atol=1e-9 * np.abs(M).max())
+        np.testing.assert_allclose(h_bullet, h, rtol=1e-9, atol=1e-9 * np.abs(h).max())
