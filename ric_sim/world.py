@@ -243,6 +243,7 @@ class ArmWorld:
         self._hold_joints()
         for j, q in zip(self.joints, self.q0):
             c.resetJointState(self.arm, j, float(q), 0.0)
+        self._check_friction_stable(config)
         self._p_start = self.ee_position()  # where q0 puts the end-effector
         if config.initial_posture_std > 0:
             self.q0 = self._noisy_start(config)
@@ -299,6 +300,23 @@ class ArmWorld:
         _check(cfg.ee_link in self.link_index, "ee_link",
                f"the URDF has no link named {cfg.ee_link!r}")
         self.ee_index = self.link_index[cfg.ee_link]
+
+    def _check_friction_stable(self, cfg: WorldConfig) -> None:
+        """The explicit friction −b dq of a physics step (pybullet's semi-implicit Euler)
+        scales the velocity by I − dt M⁻¹ B: it is stable only while dt λ_max(M⁻¹ B) < 2,
+        and a light wrist (the iiwa's last link) breaks that with the planar arm's
+        10 Nms/rad at 1 ms. Refused with a margin of 2 (M changes with q) at q0."""
+        if not np.count_nonzero(self.friction):
+            return
+        M = np.array(self.client.calculateMassMatrix(self.arm, self.all_positions(self.q0)))
+        M = M[np.ix_(self._dof_of, self._dof_of)]
+        rate = np.linalg.eigvals(np.linalg.solve(M, np.diag(self.friction))).real.max()
+        _check(rate * cfg.time_step < 1.0, "friction",
+               f"{self.friction.max():g} Nms/rad is too much for an explicit friction at a "
+               f"physics step of {cfg.time_step:g} s with this arm (the step would amplify "
+               f"the velocity): dt * max eig(M^-1 B) = {rate * cfg.time_step:.2f}, needs < 1; "
+               f"use at most {self.friction.max() / (rate * cfg.time_step):.3g} Nms/rad or "
+               "more substeps")
 
     def _hold_joints(self) -> None:
         """Held joints at their values, kept there by position motors (set once: pybullet
@@ -592,9 +610,10 @@ class ArmWorld:
         """(force (3,) [N], torque (3,) [Nm]) the F/T joint's parent side exerts on its
         child (the probe), in the child link's frame, torque about its origin.
 
-        pybullet's joint reaction of the last step is the child's side of it (the sign
-        flips; the static tests pin sign and frame), in the child's link frame, which for
-        the probe (its centre of mass at its origin, no rotation) is the probe's frame.
+        pybullet's joint reaction of the last step is this wrench (the static tests pin
+        sign, frame and moment point), in the child's link frame, moment about its centre
+        of mass: for the probe (its centre of mass at its origin, no rotation) the probe's
+        frame and centre.
         Before the first step (start, reset) there is no reaction yet: the tool at rest,
         −m Rᵀ g (the probe's centre of mass at its origin: no torque)."""
         if self.steps == 0:
@@ -602,7 +621,7 @@ class ArmWorld:
             R = np.array(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
             return -self._ft_mass * (R.T @ np.array(GRAVITY)), np.zeros(3)
         r = self._calls[1](self.arm, self.ft_index)[2]
-        return -np.array(r[:3]), -np.array(r[3:])
+        return np.array(r[:3]), np.array(r[3:])
 
     def state(self) -> WorldState:
         get_states, get_state = self._calls[:2]

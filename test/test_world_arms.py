@@ -28,6 +28,8 @@ def make_world(name: str, **kwargs) -> ArmWorld:
     joints = robot.controlled_joints(text, [])
     kwargs.setdefault("q0", tuple(np.zeros(len(joints))))
     kwargs.setdefault("environment", "free")
+    kwargs.setdefault("friction", 0.5)  # 10 (the planar arm's) is unstable for the iiwa's wrist
+    kwargs.setdefault("ft_joint", robot.PROBE_JOINT if probe else "")
     return ArmWorld(WorldConfig(robot.resolve_urdf_path(path), urdf_text=text,
                                 controlled_joints=joints, ee_link=ee, **kwargs))
 
@@ -86,3 +88,12 @@ def test_pybullet_and_pinocchio_agree_on_M_and_h(arm):
         h = pin.rnea(model, data, q, dq, np.zeros(arm.m))
         np.testing.assert_allclose(M_bullet, M, rtol=1e-9, atol=1e-9 * np.abs(M).max())
         np.testing.assert_allclose(h_bullet, h, rtol=1e-9, atol=1e-9 * np.abs(h).max())
+
+
+def test_a_friction_the_explicit_step_cannot_take_is_refused_naming_it():
+    """The planar arm's 10 Nms/rad at 1 ms makes the iiwa's light wrist blow up (the
+    velocity grows by |1 − dt b / M| > 1 each step): refused, with what would do."""
+    with pytest.raises(ValueError, match=r"^world parameter friction: 10 Nms/rad is too much"):
+        make_world("iiwa_probe", friction=10.0)
+    w = make_world("iiwa_probe", friction=10.0, time_step=1e-4)  # or more substeps
+    w.close()
