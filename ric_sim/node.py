@@ -397,6 +397,12 @@ class SimNode(Node):
         self.get_logger().info(
             f"{self.mode} at {p['rate_hz']:g} Hz x {self.substeps} substeps, "
             f"{self.world.m} controlled joints, {where}")
+        if self.world.friction_step_factor > 1.0:
+            self.get_logger().warning(
+                f"friction {p['friction']} Nms/rad is too much for an explicit friction at a "
+                f"physics step of {self.world.config.time_step:g} s with this arm: dt * max "
+                f"eig(M^-1 B) = {self.world.friction_step_factor:.2f} (unstable above 2); "
+                "lower friction or raise substeps")
         self.publish_state()
         # Status at once instead of a second later; and the first report, several times
         # slower than the next ones (code run for the first time), is not paid in the loop.

@@ -243,7 +243,7 @@ class ArmWorld:
         self._hold_joints()
         for j, q in zip(self.joints, self.q0):
             c.resetJointState(self.arm, j, float(q), 0.0)
-        self._check_friction_stable(config)
+        self.friction_step_factor = self._friction_step_factor(config)
         self._p_start = self.ee_position()  # where q0 puts the end-effector
         if config.initial_posture_std > 0:
             self.q0 = self._noisy_start(config)
@@ -301,22 +301,17 @@ class ArmWorld:
                f"the URDF has no link named {cfg.ee_link!r}")
         self.ee_index = self.link_index[cfg.ee_link]
 
-    def _check_friction_stable(self, cfg: WorldConfig) -> None:
-        """The explicit friction −b dq of a physics step (pybullet's semi-implicit Euler)
-        scales the velocity by I − dt M⁻¹ B: it is stable only while dt λ_max(M⁻¹ B) < 2,
-        and a light wrist (the iiwa's last link) breaks that with the planar arm's
-        10 Nms/rad at 1 ms. Refused with a margin of 2 (M changes with q) at q0."""
+    def _friction_step_factor(self, cfg: WorldConfig) -> float:
+        """dt λ_max(M(q0)⁻¹ B): the explicit friction −b dq of a physics step (pybullet's
+        semi-implicit Euler) scales the velocity by I − dt M⁻¹ B, stable only while this
+        is < 2; a light wrist (the iiwa's last link) breaks that with the planar arm's
+        10 Nms/rad at 1 ms. Above 1 (a margin: M changes with q) the node warns."""
         if not np.count_nonzero(self.friction):
-            return
+            return 0.0
         M = np.array(self.client.calculateMassMatrix(self.arm, self.all_positions(self.q0)))
         M = M[np.ix_(self._dof_of, self._dof_of)]
-        rate = np.linalg.eigvals(np.linalg.solve(M, np.diag(self.friction))).real.max()
-        _check(rate * cfg.time_step < 1.0, "friction",
-               f"{self.friction.max():g} Nms/rad is too much for an explicit friction at a "
-               f"physics step of {cfg.time_step:g} s with this arm (the step would amplify "
-               f"the velocity): dt * max eig(M^-1 B) = {rate * cfg.time_step:.2f}, needs < 1; "
-               f"use at most {self.friction.max() / (rate * cfg.time_step):.3g} Nms/rad or "
-               "more substeps")
+        return float(np.linalg.eigvals(np.linalg.solve(M, np.diag(self.friction))).real.max()
+                     * cfg.time_step)
 
     def _hold_joints(self) -> None:
         """Held joints at their values, kept there by position motors (set once: pybullet

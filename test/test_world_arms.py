@@ -90,10 +90,19 @@ def test_pybullet_and_pinocchio_agree_on_M_and_h(arm):
         np.testing.assert_allclose(h_bullet, h, rtol=1e-9, atol=1e-9 * np.abs(h).max())
 
 
-def test_a_friction_the_explicit_step_cannot_take_is_refused_naming_it():
+def test_the_world_knows_a_friction_the_explicit_step_cannot_take():
     """The planar arm's 10 Nms/rad at 1 ms makes the iiwa's light wrist blow up (the
-    velocity grows by |1 − dt b / M| > 1 each step): refused, with what would do."""
-    with pytest.raises(ValueError, match=r"^world parameter friction: 10 Nms/rad is too much"):
-        make_world("iiwa_probe", friction=10.0)
-    w = make_world("iiwa_probe", friction=10.0, time_step=1e-4)  # or more substeps
-    w.close()
+    velocity grows by |1 − dt b / M| > 1 each step); the node warns of it."""
+    w = make_world("iiwa_probe", friction=10.0)
+    try:
+        assert w.friction_step_factor > 2.0
+        s = w.step(np.zeros(7))
+        for _ in range(100):
+            s = w.step(w.gravity_torque())
+        assert np.abs(s.dq).max() > 1.0  # round-off grown to a fling
+    finally:
+        w.close()
+    for friction, time_step in ((0.5, 1e-3), (10.0, 1e-4)):
+        w = make_world("iiwa_probe", friction=friction, time_step=time_step)
+        assert w.friction_step_factor < 1.0
+        w.close()
