@@ -495,6 +495,15 @@ class ArmWorld:
                                       baseVisualShapeIndex=visual,
                                       basePosition=(self.wall_point - half[2] * n).tolist(),
                                       baseOrientation=quat)
+        # an arm that starts inside the wall would be flung out of it at the first step
+        c.performCollisionDetection()
+        inside = [(p[3], p[8]) for p in c.getClosestPoints(self.arm, self.wall, 0.0)
+                  if p[8] < -1e-4]
+        if inside:
+            names = {j: n for n, j in self.link_index.items()}
+            link, depth = min(inside, key=lambda x: x[1])
+            _check(False, "wall_point", f"the arm at its initial posture is inside the wall "
+                   f"(link {names.get(link, link)!r} by {-depth * 1e3:.1f} mm)")
 
     def _setup_ft(self, cfg: WorldConfig) -> None:
         """The F/T sensor of ``ft_joint`` (a fixed joint): ``ft_index``, -1 without."""

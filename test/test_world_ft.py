@@ -129,3 +129,10 @@ def test_the_wall_is_a_fixed_box_behind_its_surface():
         assert c.getDynamicsInfo(world.wall, -1)[0] == 0.0  # fixed
     finally:
         world.close()
+
+
+def test_an_arm_that_starts_inside_the_wall_is_refused():
+    with pytest.raises(ValueError, match="^world parameter wall_point: the arm at its initial "
+                       "posture is inside the wall"):
+        make_world("iiwa_probe", environment="wall", wall_point=(0.0, 0.0, 0.5),
+                   wall_normal=(1.0, 0.0, 0.0))
