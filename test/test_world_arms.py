@@ -106,3 +106,16 @@ def test_the_world_knows_a_friction_the_explicit_step_cannot_take():
         w = make_world("iiwa_probe", friction=friction, time_step=time_step)
         assert w.friction_step_factor < 1.0
         w.close()
+
+
+def test_the_held_joints_stay_at_their_values_while_the_arm_swings():
+    """The Panda falling under gravity (zero torque) for half a second: its fingers, held
+    by position motors at 0, do not open (free, they would slide along the swinging hand)."""
+    w = make_world("panda", q0=tuple(np.deg2rad([0.0, -30.0, 0.0, -120.0, 0.0, 90.0, 45.0])))
+    try:
+        for _ in range(500):
+            s = w.step(np.zeros(7))
+        assert np.abs(s.q - w.q0).max() > 0.3  # it swung
+        np.testing.assert_allclose(s.held_q, 0.0, atol=1e-4)
+    finally:
+        w.close()
