@@ -22,10 +22,10 @@ ARMS = {
 }
 
 
-def make_world(name: str, **kwargs) -> ArmWorld:
+def make_world(name: str, joints=(), **kwargs) -> ArmWorld:
     path, probe, ee = ARMS[name]
     text = robot.urdf_text(path, probe)
-    joints = robot.controlled_joints(text, [])
+    joints = robot.controlled_joints(text, list(joints))
     kwargs.setdefault("q0", tuple(np.zeros(len(joints))))
     kwargs.setdefault("environment", "free")
     kwargs.setdefault("friction", 0.5)  # 10 (the planar arm's) is unstable for the iiwa's wrist
@@ -46,22 +46,31 @@ def pinocchio_model(world: ArmWorld):
     return pin.buildReducedModel(full, [full.getJointId(n) for n in world.held_names], q_ref)
 
 
-@pytest.fixture(params=list(ARMS))
+# the iiwa driven in another order, its third joint held at 0
+REORDERED = tuple(f"lbr_iiwa_joint_{i}" for i in (7, 6, 5, 4, 2, 1))
+
+
+@pytest.fixture(params=list(ARMS) + ["iiwa_reordered"])
 def arm(request):
-    w = make_world(request.param)
+    if request.param == "iiwa_reordered":
+        w = make_world("iiwa_probe", joints=REORDERED, q0=tuple(np.zeros(6)))
+        assert w.held_names == ["lbr_iiwa_joint_3"] and w.joint_names == list(REORDERED)
+    else:
+        w = make_world(request.param)
     yield w
     w.close()
 
 
 def test_the_arms_joints_are_the_urdfs(arm):
     model = pinocchio_model(arm)
-    assert [model.names[j] for j in range(1, model.njoints)] == arm.joint_names
+    assert sorted(model.names[j] for j in range(1, model.njoints)) == sorted(arm.joint_names)
+    ids = [model.getJointId(n) - 1 for n in arm.joint_names]
     if "panda_joint1" in arm.joint_names:
         assert arm.m == 7 and arm.held_names == ["panda_finger_joint1", "panda_finger_joint2"]
         assert arm.held_q == [0.0, 0.0]  # 0 is inside the fingers' limits [0, 0.04]
-    np.testing.assert_array_equal(arm.effort_limits, model.effortLimit)
-    np.testing.assert_array_equal(arm.joint_limits[:, 0], model.lowerPositionLimit)
-    np.testing.assert_array_equal(arm.joint_limits[:, 1], model.upperPositionLimit)
+    np.testing.assert_array_equal(arm.effort_limits, model.effortLimit[ids])
+    np.testing.assert_array_equal(arm.joint_limits[:, 0], model.lowerPositionLimit[ids])
+    np.testing.assert_array_equal(arm.joint_limits[:, 1], model.upperPositionLimit[ids])
 
 
 def test_pybullet_and_pinocchio_agree_on_M_and_h(arm):
@@ -83,9 +92,13 @@ def test_pybullet_and_pinocchio_agree_on_M_and_h(arm):
         M_bullet = np.array(c.calculateMassMatrix(arm.arm, q_all))[np.ix_(idx, idx)]
         h_bullet = np.array(c.calculateInverseDynamics(arm.arm, q_all, dq_all,
                                                        [0.0] * len(q_all)))[idx]
-        M = pin.crba(model, data, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        h = pin.rnea(model, data, q, dq, np.zeros(arm.m))
+        # Pinocchio's joints in the URDF's order, the world's in its controlled order
+        order = [model.getJointId(n) - 1 for n in arm.joint_names]
+        q_pin, dq_pin = np.zeros(arm.m), np.zeros(arm.m)
+        q_pin[order], dq_pin[order] = q, dq
+        M = pin.crba(model, data, q_pin)
+        M = (np.triu(M) + np.triu(M, 1).T)[np.ix_(order, order)]
+        h = pin.rnea(model, data, q_pin, dq_pin, np.zeros(arm.m))[order]
         np.testing.assert_allclose(M_bullet, M, rtol=1e-9, atol=1e-9 * np.abs(M).max())
         np.testing.assert_allclose(h_bullet, h, rtol=1e-9, atol=1e-9 * np.abs(h).max())
 
