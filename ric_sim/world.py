@@ -214,7 +214,10 @@ class ArmWorld:
         self._calls = tuple(functools.partial(f, **cid) for f in (
             pybullet.getJointStates, pybullet.getJointState, pybullet.setJointMotorControlArray,
             pybullet.setJointMotorControl2, pybullet.stepSimulation,
-            pybullet.getConstraintState, pybullet.applyExternalForce, pybullet.getLinkState,
+            pybullet.getConstraintState))
+        # those of the features (disturbance, drives' gravity, the probe's reading)
+        self._feature_calls = tuple(functools.partial(f, **cid) for f in (
+            pybullet.applyExternalForce, pybullet.getLinkState,
             pybullet.calculateInverseDynamics))
         c.setGravity(*GRAVITY)
         c.setTimeStep(config.time_step)
@@ -547,7 +550,7 @@ class ArmWorld:
         joint where it is), from pybullet's inverse dynamics at dq = ddq = 0."""
         q = [s[0] for s in self._calls[0](self.arm, self.dofs)]
         zeros = [0.0] * len(q)
-        g = self._calls[8](self.arm, q, zeros, zeros)
+        g = self._feature_calls[2](self.arm, q, zeros, zeros)
         return np.array([g[i] for i in self._dof_of])
 
     def reset(self) -> WorldState:
@@ -575,7 +578,7 @@ class ArmWorld:
 
         ``crank_torque`` [Nm] is an external torque on the crank axis (a disturbance or a
         load), added to the crank's own friction."""
-        get_states, get_state, set_array, set_one, step, _, push, link_state = self._calls[:8]
+        get_states, get_state, set_array, set_one, step, _ = self._calls
         self.tau = self.clamp(np.asarray(tau, dtype=float))
         for _ in range(substeps):
             dq = np.array([s[1] for s in get_states(self.arm, self.joints)])
@@ -592,6 +595,7 @@ class ArmWorld:
             if d is not None and d[2] <= self.steps < d[3]:
                 # at the link's URDF origin (pybullet's link frame is its centre of mass);
                 # pybullet clears external forces after every step
+                push, link_state = self._feature_calls[:2]
                 origin = link_state(self.arm, d[0], computeForwardKinematics=True)[4]
                 push(self.arm, d[0], d[1].tolist(), origin, pybullet.WORLD_FRAME)
             step()
@@ -621,7 +625,8 @@ class ArmWorld:
         Before the first step (start, reset) there is no reaction yet: the tool at rest,
         −m Rᵀ g (the probe's centre of mass at its origin: no torque)."""
         if self.steps == 0:
-            quat = self._calls[7](self.arm, self.ft_index, computeForwardKinematics=True)[5]
+            quat = self._feature_calls[1](self.arm, self.ft_index,
+                                          computeForwardKinematics=True)[5]
             R = np.array(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
             return -self._ft_mass * (R.T @ np.array(GRAVITY)), np.zeros(3)
         r = self._calls[1](self.arm, self.ft_index)[2]
