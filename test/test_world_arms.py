@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 
 from ric_msgs_py import robot
-from ric_sim.world import ArmWorld, CrankWorld, WorldConfig
+from ric_sim.world import ArmWorld, WorldConfig
 
 IIWA = "pybullet_data/kuka_iiwa/model.urdf"
 PANDA = "pybullet_data/franka_panda/panda.urdf"

@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pybullet
 import pytest
-from test_world_arms import IIWA, PROBE, make_world
+from test_world_arms import PROBE, make_world
 
 from ric_msgs_py import robot
 
