@@ -151,7 +151,9 @@ def _run(args) -> int:
         print("ric run: --realtime needs --transport ros (an in-process run is lockstep)",
               file=sys.stderr)
         return 2
-    print(f"ric run: {args.mode or 'mode from ' + str(args.config or 'config/crank_task.yaml')}"
+    source = " + ".join(str(s) for s in (args.scenario, args.config) if s) \
+        or "config/crank_task.yaml"
+    print(f"ric run: {source}: {args.mode or 'mode from the file'}"
           f", {sim_mode}" + (", in-process" if args.transport == "inproc" else ""),
           flush=True)
     def ready(system):
@@ -167,7 +169,8 @@ def _run(args) -> int:
     limits = {name: getattr(args, name) for name in HEALTH_LIMITS
               if getattr(args, name) is not None}
     try:
-        m = run(config=args.config, mode=args.mode, lockstep=not args.realtime,
+        m = run(config=args.config, scenario=args.scenario, mode=args.mode,
+                lockstep=not args.realtime,
                 duration=args.duration, out=args.out, domain_id=args.domain_id,
                 progress=progress, on_ready=ready, low_latency=not args.no_low_latency,
                 limits=limits, namespace=args.namespace, transport=args.transport,
@@ -248,10 +251,25 @@ def _plot(args) -> int:
 
 def _compare(args) -> int:
     from .compare import compare
+    from .errors import RunError
 
-    compare(args.out, config=args.config, jobs=args.jobs)
+    try:
+        compare(args.out, config=args.config, jobs=args.jobs, scenario=args.scenario)
+    except RunError as exc:
+        print(f"ric compare: {exc}", file=sys.stderr)
+        return 2
     print(f"table: {args.out}/compare.md")
     print(f"figure: {args.out}/compare.png")
+    return 0
+
+
+def _scenarios(args) -> int:
+    from .scenarios import list_scenarios
+
+    rows = list_scenarios()
+    width = max(len(n) for n, _ in rows)
+    for name, text in rows:
+        print(f"{name:<{width}}  {text}")
     return 0
 
 
@@ -267,6 +285,7 @@ def _params(args) -> int:
 
 
 def _sweep(args) -> int:
+    from .errors import RunError
     from .sweep import FACTOR, MODE_AXIS, PROJECTIONS, parse_axis, sweep
 
     try:
@@ -277,8 +296,8 @@ def _sweep(args) -> int:
             axes = axes or [parse_axis(f"{FACTOR}=1,3,10,30,50,100")]
             axes.append((MODE_AXIS, list(PROJECTIONS)))
         rows = sweep(args.out, duration=args.duration, config=args.config, jobs=args.jobs,
-                     axes=axes, unclamped=args.unclamped)
-    except ValueError as exc:
+                     axes=axes, unclamped=args.unclamped, scenario=args.scenario)
+    except (ValueError, RunError) as exc:
         print(f"ric sweep: {exc}", file=sys.stderr)
         return 2
     print(f"table: {args.out}/sweep.md")
@@ -287,6 +306,10 @@ def _sweep(args) -> int:
         print(f"figure: {args.out}/tradeoff.png")
     print(f"{sum(r['stable'] for r in rows.values())} of {len(rows)} runs stable")
     return 0
+
+
+SCENARIO_HELP = ("a scenario: a name of config/scenarios/ (ric scenarios lists them) or the "
+                 "path of a params file; default: the paper's crank")
 
 
 def _positive_int(text: str) -> int:
@@ -322,8 +345,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="loop, realtime: let the nodes and the ping-pong run on any CPU "
                         "instead of one each (their cpu parameter)")
     b.set_defaults(func=_bench)
-    r = sub.add_parser("run", help="run the crank experiment headless and write its metrics")
-    r.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
+    r = sub.add_parser("run", help="run a scenario (default: the paper's crank) headless and "
+                                   "write its metrics")
+    r.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml); "
+                                    "with --scenario, layered over it: its values win")
+    r.add_argument("--scenario", metavar="NAME|PATH", help=SCENARIO_HELP)
     r.add_argument("--mode", choices=["conventional", "ric", "consistent"],
                    help="controller mode (default: the config's)")
     g = r.add_mutually_exclusive_group()
@@ -378,9 +404,14 @@ def build_parser() -> argparse.ArgumentParser:
     cp = sub.add_parser("compare", help="run conventional, ric and consistent; one figure "
                                         "and a table")
     cp.add_argument("--out", default="runs/compare", help="output folder (runs/compare)")
-    cp.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
+    cp.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml); "
+                                     "with --scenario, layered over it: its values win")
+    cp.add_argument("--scenario", metavar="NAME|PATH", help=SCENARIO_HELP)
     cp.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
     cp.set_defaults(func=_compare)
+    sc = sub.add_parser("scenarios", help="list the scenarios of config/scenarios/, one line "
+                                          "each (ric run --scenario NAME)")
+    sc.set_defaults(func=_scenarios)
     p_ = sub.add_parser("params", help="print the table of every node parameter (Markdown)")
     p_.add_argument("--update", metavar="FILE",
                     help="rewrite the table between the params markers of FILE")
@@ -400,7 +431,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="lift every torque clamp (torque_limits, effort_limits, "
                          "max_torque_step) in every run: a verdict the clamps cannot hide")
     sw.add_argument("--duration", type=float, help="simulated seconds per run")
-    sw.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
+    sw.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml); "
+                                     "with --scenario, layered over it: its values win")
+    sw.add_argument("--scenario", metavar="NAME|PATH", help=SCENARIO_HELP)
     sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
     sw.set_defaults(func=_sweep)
     s = sub.add_parser("sim", help="run the simulator node alone (arguments after 'sim' "

@@ -39,7 +39,7 @@ def compare_table(metrics: dict) -> str:
 
 
 def compare(out: str | Path, config: str | None = None, jobs: int | None = None,
-            progress=print) -> dict:
+            progress=print, scenario: str | None = None) -> dict:
     """Run every mode in lockstep (``jobs`` at a time, each `ric run` its own process and
     domain), then write ``compare.png`` and ``compare.md`` into ``out``; the metrics."""
     from .jobs import run_jobs
@@ -54,6 +54,8 @@ def compare(out: str | Path, config: str | None = None, jobs: int | None = None,
                "--no-plot", "--out", str(out / mode)]
         if config:
             cmd += ["--config", str(config)]
+        if scenario:
+            cmd += ["--scenario", str(scenario)]
         job_list.append((mode, cmd))
     progress(f"ric compare: {len(MODES)} runs, {jobs} at a time")
     run_jobs(job_list, jobs, progress)

@@ -150,10 +150,17 @@ def namespace_args(namespace: str) -> list[str]:
 
 
 def prepare_config(config: str | Path | None = None, mode: str | None = None,
-                   lockstep: bool = True, params: dict | None = None) -> dict:
-    """The params-file contents of a run: ``config`` with mode, simulation mode and
+                   lockstep: bool = True, params: dict | None = None,
+                   scenario: str | Path | None = None) -> dict:
+    """The params-file contents of a run: ``config`` (or the ``scenario``, with ``config``
+    layered over it: :func:`scenarios.load_run_config`) with mode, simulation mode and
     ``params`` ({node: {dotted name: value}}) written in."""
-    cfg = copy.deepcopy(load_config(Path(config or DEFAULT_CONFIG)))
+    if scenario is None:
+        cfg = copy.deepcopy(load_config(Path(config or DEFAULT_CONFIG)))
+    else:
+        from .scenarios import load_run_config
+
+        cfg = load_run_config(config, scenario)
     if mode is not None:
         _set(cfg, "ric_controller", "mode", mode)
     _set(cfg, "ric_sim", "mode", "lockstep" if lockstep else "realtime")

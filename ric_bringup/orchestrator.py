@@ -37,6 +37,7 @@ from .config import (  # noqa: F401 (API)
 from .errors import Interrupted, NodeCrashed, RunError  # noqa: F401 (API)
 from .metrics import metrics_from_recording
 from .rosenv import reserve_domain, ros_environment
+from .scenarios import run_params
 from .shm import remove_stale_fastdds_files
 
 NODES = ("ric_sim", "ric_controller")
@@ -324,14 +325,18 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         ready_timeout: float = READY_TIMEOUT_S, on_ready=None,
         low_latency: bool = True, limits: dict | None = None,
         foxglove: tuple[str, int] | None = None, namespace: str = "",
-        transport: str = "ros") -> dict:
+        transport: str = "ros", scenario: str | Path | None = None) -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
     Args:
-        config: ROS 2 params file (default ``config/crank_task.yaml``).
+        config: ROS 2 params file (default ``config/crank_task.yaml``); with
+            ``scenario``, layered over the scenario's file (its values win).
+        scenario: a scenario's name (``config/scenarios/NAME.yaml``) or params file;
+            its ``ric_run`` section may set the duration (:mod:`.scenarios`).
         mode: controller mode (``conventional``, ``ric``, ``consistent``); None: the file's.
         lockstep: lockstep (deterministic) or realtime simulation.
-        duration: simulated seconds; None: the turn plus 1 s to settle.
+        duration: simulated seconds; None: the scenario's ``ric_run.duration_s``, else
+            the turn plus 1 s to settle.
         out: output folder (created); None: ``runs/<time>-<mode>``.
         params: extra parameters, {node: {name: value}} (dotted names for groups).
         domain_id: ROS domain id; None: a free private one.
@@ -360,11 +365,12 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     if transport == "inproc" and not lockstep:
         raise ValueError("an in-process run is lockstep: realtime needs the ROS transport")
     limits = health_limits("lockstep" if lockstep else "realtime", limits)
-    cfg = prepare_config(config, mode, lockstep, params)
+    cfg = prepare_config(config, mode, lockstep, params, scenario)
     ctl = node_params(cfg, "ric_controller")
     mode = ctl.get("mode", "ric")
     if duration is None:
-        duration = ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0
+        duration = run_params(cfg)["duration_s"] or (
+            ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0)
     _set(cfg, "ric_sim", "stop_at_s", float(duration))
     out = Path(out or Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{mode}")
     wall0 = time.monotonic()

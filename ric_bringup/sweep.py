@@ -22,9 +22,9 @@ from pathlib import Path
 
 import yaml
 
-from .config import load_config, node_params, prepare_config
+from .config import node_params, prepare_config
 from .jobs import run_jobs
-from .paths import DEFAULT_CONFIG
+from .scenarios import load_run_config
 
 PROJECTIONS = ("ric", "consistent")
 DEFAULT_FACTORS = (1.0, 3.0, 10.0, 30.0, 50.0, 100.0)
@@ -275,11 +275,13 @@ def plot_tradeoff(rows: dict, fi: int, pi: int, path: Path) -> Path:
 
 def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = None,
           config: str | Path | None = None, jobs: int | None = None, progress=print,
-          axes: list[tuple[str, list]] | None = None, unclamped: bool = False) -> dict:
+          axes: list[tuple[str, list]] | None = None, unclamped: bool = False,
+          scenario: str | Path | None = None) -> dict:
     """One lockstep run per cell of ``axes`` ([(name, values), ...]; default: ``factors``
     × the two projections). Writes sweep.md, sweep.json, sweep.png (the verdict per cell)
     and, for a factor × projection study, tradeoff.png into ``out``; each run's folder is
-    under ``out/runs``; ``unclamped`` lifts every torque clamp in every run. Returns
+    under ``out/runs``; ``unclamped`` lifts every torque clamp in every run; every run
+    starts from ``scenario`` (with ``config`` over it) or ``config``. Returns
     {(value per axis, ...): row}."""
     out = Path(out)
     axes = axes or default_axes(factors)
@@ -287,12 +289,13 @@ def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = Non
     if len(set(names)) != len(names):
         raise ValueError(ERR_TWICE.format(name=next(n for n in names if names.count(n) > 1)))
     (out / "configs").mkdir(parents=True, exist_ok=True)
-    base = node_params(load_config(Path(config or DEFAULT_CONFIG)), "ric_controller")
+    base = node_params(load_run_config(config, scenario), "ric_controller")
     job_list, dirs = [], {}
     for key in itertools.product(*(v for _, v in axes)):
         cell = dict(zip(names, key))
         name = cell_name(cell)
-        cfg = prepare_config(config, None, True, cell_params(base, cell, unclamped))
+        cfg = prepare_config(config, None, True, cell_params(base, cell, unclamped),
+                             scenario)
         cfg_path = out / "configs" / f"{name}.yaml"
         cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
         cmd = [sys.executable, "-m", "ric_bringup.cli", "run", "--config", str(cfg_path),
