@@ -33,12 +33,10 @@ def urdf_effort_limits(urdf_path: str, joints: list[str]) -> np.ndarray:
     """The ``effort`` limit [Nm] of each joint of ``joints`` in the URDF (inf if none)."""
     import xml.etree.ElementTree as ET
 
-    if not urdf_path:
-        from ric_sim.node import package_urdf
+    from ric_msgs_py.robot import resolve_urdf_path
 
-        urdf_path = package_urdf()
     found = {}
-    for j in ET.parse(urdf_path).getroot().iter("joint"):
+    for j in ET.parse(resolve_urdf_path(urdf_path)).getroot().iter("joint"):
         lim = j.find("limit")
         if lim is not None and lim.get("effort") is not None:
             found[j.get("name")] = float(lim.get("effort"))
@@ -116,12 +114,224 @@ def truncate(series: dict, t_end: float) -> dict:
                            ("cmd_t", ("cmd_effort",)),
                            ("task_t", ("x", "x_d", "dx", "xdot", "dx_d", "f_task", "ddx_d")),
                            ("torque_t", ("tau", "tau_effector", "tau_comp", "tau_joint")),
-                           ("force_t", ("force",))):
+                           ("force_t", ("force",)), ("ft_t", ("ft",)),
+                           ("push_t", ("push",))):
         if time_key in series:
             keep = series[time_key] <= t_end + 1e-9
             out[time_key] = series[time_key][keep]
             for k in keys:
                 out[k] = series[k][keep]
+    return out
+
+
+# The scenarios' metrics (position and pose tasks, contact, disturbance): README "Metrics".
+CONTACT_THRESHOLD_N = 0.5  # a normal force above this is contact [N]
+CONTACT_WINDOW_S = 1.0  # the contact force's mean and std: over the run's last second
+POSTURE_TOLERANCE_DEG = 0.5  # back at θ_d: every joint within this of it [deg]
+
+
+def _shared(params: dict) -> dict:
+    """The shared parameters (ric_msgs_py.robot.SHARED_PARAMS) a node's ``params`` hold,
+    defaults where they do not."""
+    from ric_msgs_py.robot import SHARED_PARAMS
+
+    return {s.name: params.get(s.name, s.default) for s in SHARED_PARAMS}
+
+
+class Kinematics:
+    """Forward kinematics of the run's arm as both nodes load it (ric_msgs_py.robot's
+    robot_text: the URDF, its probe), from recorded joint states by name.
+
+    Args:
+        params: a node's parameters (the shared ones are read: urdf_path, ee_link, probe.*).
+        joint_names: the names of the recorded /joint_states (controlled and held joints);
+            every other joint of the URDF stays at 0.
+    """
+
+    def __init__(self, params: dict, joint_names: list[str]) -> None:
+        import pinocchio as pin
+
+        from ric_msgs_py.robot import robot_text
+
+        self.shared = _shared(params)
+        self.model = pin.buildModelFromXML(robot_text(self.shared))
+        self.data = self.model.createData()
+        self._idx = [(i, self.model.idx_qs[self.model.getJointId(n)])
+                     for i, n in enumerate(joint_names) if self.model.existJointName(n)]
+
+    def frames(self, q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
+        """(positions (K, 3) [m], rotations (K, 3, 3)) of ``frame`` in the world (the URDF
+        root) at every row of the recorded positions ``q`` (K, n)."""
+        import pinocchio as pin
+
+        fid = self.model.getFrameId(frame)
+        if fid >= len(self.model.frames):
+            raise ValueError(f"the URDF has no frame {frame!r}")
+        x = pin.neutral(self.model)
+        p, R = np.zeros((len(q), 3)), np.zeros((len(q), 3, 3))
+        for k, row in enumerate(q):
+            for i, j in self._idx:
+                x[j] = row[i]
+            pin.framesForwardKinematics(self.model, self.data, x)
+            p[k], R[k] = self.data.oMf[fid].translation, self.data.oMf[fid].rotation
+        return p, R
+
+
+def _common(series: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(stamps, state rows, task rows) of the stamps with both a state and a task message."""
+    return np.intersect1d(series["state_t"], series["task_t"], return_indices=True)
+
+
+def _max_rms(v: np.ndarray) -> tuple[float, float]:
+    return (_f(np.abs(v).max()), _f(np.sqrt(np.mean(v ** 2)))) if len(v) else (math.nan,) * 2
+
+
+def theta_d(ctl: dict, q0: np.ndarray) -> np.ndarray:
+    """θ_d (m,) [rad] of the joint impedance as the controller takes it: ``q_d_deg``, or
+    where unset the initial joint angles (``q0``, the first recorded posture, if those do
+    not fit the arm)."""
+    deg = ctl.get("q_d_deg") or _shared(ctl)["initial_joint_angles_deg"]
+    return np.radians(deg) if len(deg) == len(q0) else np.asarray(q0, float)
+
+
+def posture_error(series: dict, ctl: dict) -> dict:
+    """|q − θ_d| [deg] of the weighted joints (weight above the smallest: those the joint
+    (null-space) impedance is meant to hold), max and rms over the run and at its end;
+    θ_d is ``q_d_deg``, or the initial posture where unset (as the controller takes it)."""
+    names = series["joint_names"]
+    weight = np.array(ctl.get("weight") or [], float)
+    m = len(weight)
+    if not m or m > len(names):
+        return {"posture_error_max_deg": {}, "posture_error_rms_deg": {},
+                "posture_error_final_deg": {}}
+    q = series["q"][:, :m]  # the controlled joints come first in /joint_states
+    err = np.degrees(q - theta_d(ctl, q[0]))
+    held = [i for i in range(m) if weight[i] > weight.min()] or list(range(m))
+    return {"posture_error_max_deg": {names[i]: _f(np.abs(err[:, i]).max()) for i in held},
+            "posture_error_rms_deg": {names[i]: _f(np.sqrt(np.mean(err[:, i] ** 2)))
+                                      for i in held},
+            "posture_error_final_deg": {names[i]: _f(abs(err[-1, i])) for i in held}}
+
+
+def pose_metrics(series: dict, ctl: dict, sim: dict) -> dict:
+    """Position and orientation error of a ``position`` or ``pose`` run, from the recorded
+    joint states by forward kinematics (:class:`Kinematics`) against the X_d the controller
+    published for the same stamp; the contact force when the simulator has a wall.
+
+    Position error |p − p_d| [mm]; orientation error |log(R R_dᵀ)| [deg] with R_d =
+    exp(r_d) from X_d for ``pose``, the initial orientation for ``position`` (the task
+    leaves it free: this is its drift). Keys ``position_error_{max,rms}_mm``,
+    ``orientation_error_{max,rms}_deg``, ``orientation_reference`` and, with a wall,
+    ``contact`` (:func:`contact_metrics`)."""
+    import pinocchio as pin
+
+    out: dict = {"position_error_max_mm": math.nan, "position_error_rms_mm": math.nan,
+                 "orientation_error_max_deg": math.nan, "orientation_error_rms_deg": math.nan,
+                 "orientation_reference": "x_d" if ctl.get("task") == "pose" else "initial"}
+    kin = Kinematics(ctl, series["joint_names"])
+    if "task_t" in series:
+        t, i, k = _common(series)
+        p, R = kin.frames(series["q"][i], kin.shared["ee_link"])
+        x_d = series["x_d"][k]
+        pos = np.linalg.norm(p - x_d[:, :3], axis=1) * 1e3
+        if x_d.shape[1] >= 6:
+            rot = [np.linalg.norm(pin.log3(Rk @ pin.exp3(r).T)) for Rk, r in zip(R, x_d[:, 3:6])]
+        else:
+            rot = [np.linalg.norm(pin.log3(Rk @ R[0].T)) for Rk in R]
+        rot = np.degrees(rot)
+        out["position_error_max_mm"], out["position_error_rms_mm"] = _max_rms(pos)
+        out["orientation_error_max_deg"], out["orientation_error_rms_deg"] = _max_rms(rot)
+        out["_pose"] = (t, pos)
+    if sim.get("environment") == "wall":
+        out["contact"] = contact_metrics(series, ctl, sim, kin)
+    return out
+
+
+def normal_force(series: dict, sim: dict, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps, normal force [N]) the end-effector presses the wall with, from
+    /ft_sensor/wrench: F_ext = R f + m g in the world frame (the reading f is in the frame
+    it names, ``ric_probe`` or ``world``; a probe of mass m reads F_ext − m Rᵀ g, its
+    weight held by the flange), normal force −F_ext · n (n the wall's outward normal: a
+    push into the wall is positive)."""
+    from ric_controller.ft_sensor import GRAVITY
+
+    if "ft_t" not in series:
+        return np.zeros(0), np.zeros(0)
+    t, i, k = np.intersect1d(series["state_t"], series["ft_t"], return_indices=True)
+    f = series["ft"][k, :3]
+    frame = series.get("ft_frame", contract.WORLD_FRAME)
+    if frame != contract.WORLD_FRAME:
+        _, R = kin.frames(series["q"][i], frame)
+        f = np.einsum("kij,kj->ki", R, f)
+    from ric_msgs_py.robot import PROBE_LINK
+
+    if frame == PROBE_LINK:
+        f = f + kin.shared["probe.mass"] * GRAVITY
+    n = np.asarray(sim.get("wall.normal", [0.0, 0.0, 1.0]), float)
+    return t, -np.dot(f, n / np.linalg.norm(n))
+
+
+def contact_metrics(series: dict, ctl: dict, sim: dict, kin: Kinematics) -> dict:
+    """The contact with the wall: normal force [N] (:func:`normal_force`) mean and std over
+    the run's last ``CONTACT_WINDOW_S``, its minimum over the contact phase (from the first
+    sample above ``CONTACT_THRESHOLD_N`` to the end), how often it dropped to or below the
+    threshold in that phase (losses of contact), when the phase began; and the force the
+    target asks for at rest: K_e along the normal times the depth of X_d's probe front
+    (the end-effector point less the probe's radius along n) behind the surface."""
+    t, fn = normal_force(series, sim, kin)
+    out = {"force_mean_n": math.nan, "force_std_n": math.nan, "force_min_n": math.nan,
+           "losses": 0, "start_s": math.nan, "expected_force_n": math.nan}
+    n = np.asarray(sim.get("wall.normal", [0.0, 0.0, 1.0]), float)
+    n = n / np.linalg.norm(n)
+    if "task_t" in series and "wall.point" in sim:
+        radius = kin.shared["probe.radius"] if kin.shared["probe.parent_link"] else 0.0
+        depth = -np.dot(series["x_d"][-1, :3] - radius * n - np.asarray(sim["wall.point"]), n)
+        K = np.asarray(ctl.get("K_e", [0.0, 0.0, 0.0]), float)[:3]
+        out["expected_force_n"] = _f(np.dot(n * K, n) * depth)
+    touching = fn > CONTACT_THRESHOLD_N
+    if not touching.any():
+        return out
+    first = int(np.argmax(touching))
+    phase = touching[first:]
+    last = t >= t[-1] - CONTACT_WINDOW_S + 1e-9
+    out.update(force_mean_n=_f(fn[last].mean()), force_std_n=_f(fn[last].std()),
+               force_min_n=_f(fn[first:].min()), start_s=_f(t[first]),
+               losses=int(np.sum(phase[:-1] & ~phase[1:])))
+    return out
+
+
+def disturbance_metrics(series: dict, ctl: dict, sim: dict, pose=None) -> dict | None:
+    """The window in which the simulator pushed (/ric_sim/disturbance non-zero), the push,
+    the end-effector's largest position error from its start to the end of the run [mm],
+    the largest joint deviation from θ_d in that time [deg], and how long after the
+    release every controlled joint was back within ``POSTURE_TOLERANCE_DEG`` of θ_d for
+    good (NaN: not by the end of the run); None when nothing was pushed."""
+    if "push_t" not in series:
+        return None
+    on = np.linalg.norm(series["push"][:, :3], axis=1) > 0.0
+    if not on.any():
+        return None
+    t = series["push_t"]
+    start, end = float(t[np.argmax(on)]), float(t[len(on) - 1 - np.argmax(on[::-1])])
+    out = {"link": sim.get("disturbance.link", ""), "start_s": start, "end_s": end,
+           "peak_force_n": _f(np.linalg.norm(series["push"][:, :3], axis=1).max()),
+           "position_error_max_mm": math.nan}
+    if pose is not None:
+        tp, pos = pose
+        out["position_error_max_mm"] = _max_rms(pos[tp >= start - 1e-9])[0]
+    m = len(ctl.get("weight") or []) or series["q"].shape[1]
+    q = series["q"][:, :m]
+    dev = np.degrees(np.abs(q - theta_d(ctl, q[0]))).max(axis=1)
+    ts = series["state_t"]
+    out["posture_deviation_max_deg"] = _f(dev[ts >= start - 1e-9].max()) \
+        if np.any(ts >= start - 1e-9) else math.nan
+    after = ts > end + 1e-9
+    out_of = after & (dev > POSTURE_TOLERANCE_DEG)
+    if not after.any() or out_of[-1]:
+        out["recovery_s"] = math.nan
+    else:
+        out["recovery_s"] = _f(ts[np.nonzero(out_of)[0][-1] + 1] - end) if out_of.any() \
+            else _f(ts[np.argmax(after)] - end)
     return out
 
 
@@ -135,11 +345,25 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
         raise ValueError("the run published fewer than two states: nothing to measure")
     q, crank = series["q"], np.unwrap(series["crank"])
     names = series["joint_names"]
-    m["crank_angle_final_deg"] = _f(math.degrees(crank[-1] - crank[0]))
+    kind = ctl.get("task", "polar")
+    m["task"] = kind
+    m["crank_angle_final_deg"] = _f(math.degrees(crank[-1] - crank[0]) if kind == "polar"
+                                    else math.nan)
     exc = np.degrees(np.abs(q - q[0]).max(axis=0))
     m["joint_excursion_deg"] = {n: _f(v) for n, v in zip(names, exc)}
+    m.update(posture_error(series, ctl))
     m["peak_torque_nm"] = _f(np.abs(series["effort"]).max())
-    if "task_t" in series:
+    if kind != "polar":
+        m.update(pose_metrics(series, ctl, sim))
+        m["disturbance"] = disturbance_metrics(series, ctl, sim, m.get("_pose"))
+        m.pop("_pose", None)
+    if "task_t" in series and kind != "polar":
+        m["crank_tracking_max_deg"] = m["crank_tracking_rms_deg"] = math.nan
+        m["radius_error_max_mm"] = math.nan
+        res = impedance_residual(series, ctl)
+        m["ee_impedance_residual_rms"] = {n: _f(np.sqrt(np.mean(res[:, i] ** 2)))
+                                          for i, n in enumerate(series["task_names"])}
+    elif "task_t" in series:
         dphi = np.degrees(crank_tracking(series))
         m["crank_tracking_max_deg"] = _f(np.abs(dphi).max())
         m["crank_tracking_rms_deg"] = _f(np.sqrt(np.mean(dphi ** 2)))
@@ -166,10 +390,13 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
                             + _diag(series, contract.CONTROLLER_NODE, "rejected_inputs"))
     m["control_latency_us"] = latency_us(series)
     m["finite"] = bool(np.all(np.isfinite(series["effort"])) and np.all(np.isfinite(q)))
-    urdf = urdf_effort_limits(sim.get("urdf_path", ctl.get("urdf_path", "")), names)
+    tau = series.get("cmd_effort", np.zeros((0, len(names))))
+    # the commands drive the controlled joints, the first of /joint_states (held joints,
+    # a gripper's fingers, come after them)
+    urdf = urdf_effort_limits(sim.get("urdf_path", ctl.get("urdf_path", "")),
+                              names[:tau.shape[1]])
     limits = np.minimum(_limits(ctl.get("torque_limits"), urdf),
                         _limits(sim.get("effort_limits"), urdf))
-    tau = series.get("cmd_effort", np.zeros((0, len(names))))
     m.update(torque_stability(tau, limits, float(ctl.get("max_torque_step",
                                                          _default("max_torque_step")))))
     m["stable"] = m["stable"] and m["finite"]
@@ -324,7 +551,7 @@ def metrics_from_recording(path, duration: float | None = None) -> dict:
     parameter changed while it ran, ``events`` lists what happened and when, and
     ``segments`` the metrics of each stretch between them, with its parameters."""
     from .config import node_params
-    from .monitor import STEP_TOPICS, series_from_messages
+    from .monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
 
     topics, meta = read_recording(path)
@@ -339,6 +566,10 @@ def metrics_from_recording(path, duration: float | None = None) -> dict:
     first = {t: [r for seg in segments if seg["epoch"] == 0 for r in seg["msgs"].get(t, [])]
              for t in STEP_TOPICS}
     first[contract.DIAGNOSTICS] = msgs[contract.DIAGNOSTICS]
+    # the applied disturbance is no step topic (not cut into segments): the first epoch's
+    resets = _resets(msgs.get(contract.JOINT_STATES, []))
+    first[DISTURBANCE] = [r for r in deserialize(topics, DISTURBANCE)
+                          if not resets or r[0] < resets[0][0]]
     series = series_from_messages(first)
     if duration is None:
         planned = float(meta.get("duration_s", math.inf))

@@ -36,7 +36,7 @@ def recorded_topics():
         (t["task_state"], JointState, q), (t["torques"], JointState, q),
         (t["force"], WrenchStamped, q), (t["compute_time"], Float64, q),
         (contract.DIAGNOSTICS, DiagnosticArray, q),
-        (contract.SIM_RESETS, UInt32, q),
+        (contract.SIM_RESETS, UInt32, q), (DISTURBANCE, WrenchStamped, q),
         (contract.ROBOT_DESCRIPTION, String, contract.DESCRIPTION_QOS),
         ("/parameter_events", ParameterEvent, qos_profile_parameter_events),
         # /rosout keeps its last 1000 lines for late joiners: take them (the nodes' start-up
@@ -44,6 +44,12 @@ def recorded_topics():
         ("/rosout", Log, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                                     durability=DurabilityPolicy.TRANSIENT_LOCAL)),
     )
+
+
+# The simulator's applied disturbance (its ~/disturbance: frame world, zero outside the
+# window), recorded beside the step topics but not waited for (a world without one may
+# not publish it).
+DISTURBANCE = f"/{contract.SIM_NODE}/disturbance"
 
 
 # Topics that carry a stamp and one message per control step.
@@ -279,12 +285,17 @@ def series_from_messages(msgs: dict, diagnostics: dict | None = None) -> dict:
     torques = [(st(m), list(m.name), list(m.effort)) for _, m in get(t["torques"])]
     forces = [(st(m), [m.wrench.force.x, m.wrench.force.y, m.wrench.force.z])
               for _, m in get(t["force"])]
+    wrench = lambda m: [m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,  # noqa: E731
+                        m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z]
+    sensor = [(st(m), wrench(m), m.header.frame_id) for _, m in get(contract.WRENCH)]
+    pushes = [(st(m), wrench(m)) for _, m in get(DISTURBANCE)]
     if diagnostics is None:
         diagnostics = {}
         for _, m in get(contract.DIAGNOSTICS):
             for status in m.status:
                 diagnostics[status.name] = diag_values(status)
-    return series_from_records(states, commands, task, torques, forces, diagnostics)
+    return series_from_records(states, commands, task, torques, forces, diagnostics,
+                               sensor, pushes)
 
 
 def _dedupe(rows):
@@ -323,13 +334,17 @@ def simulator_states(states: list) -> list:
     return rows
 
 
-def series_from_records(states, commands, task, torques, forces, diagnostics) -> dict:
+def series_from_records(states, commands, task, torques, forces, diagnostics,
+                        sensor=(), pushes=()) -> dict:
     """Arrays of a run, one row per simulation stamp (re-sent duplicates dropped).
 
     Keys: state_t (N,), joint_names, q, dq, effort (N, m), crank (N,);
     cmd_t (K,), cmd_effort (K, m); task_t (K,), task_names, x, x_d, dx,
     xdot, dx_d, f_task (K, l); torque_t, tau, tau_effector, tau_comp, tau_joint (K, m);
-    force_t, force (K, 3); diagnostics {status name: {key: value}}.
+    force_t, force (K, 3); diagnostics {status name: {key: value}}; from ``sensor``
+    (stamp, wrench (6,), frame_id) of /ft_sensor/wrench: ft_t, ft (K, 6) (force [N],
+    torque [Nm]), ft_frame (the first message's frame); from ``pushes`` (stamp, wrench)
+    of /ric_sim/disturbance: push_t, push (K, 6), world frame.
     """
     s: dict = {"diagnostics": diagnostics}
     states = _dedupe(simulator_states(states))
@@ -370,4 +385,13 @@ def series_from_records(states, commands, task, torques, forces, diagnostics) ->
     if forces:
         s["force_t"] = np.array([r[0] for r in forces]) * 1e-9
         s["force"] = np.array([r[1] for r in forces])
+    sensor = _dedupe(sensor)
+    if sensor:
+        s["ft_t"] = np.array([r[0] for r in sensor]) * 1e-9
+        s["ft"] = np.array([r[1] for r in sensor])
+        s["ft_frame"] = sensor[0][2]
+    pushes = _dedupe(pushes)
+    if pushes:
+        s["push_t"] = np.array([r[0] for r in pushes]) * 1e-9
+        s["push"] = np.array([r[1] for r in pushes])
     return s
