@@ -143,7 +143,8 @@ def _run(args) -> int:
     tty = sys.stdout.isatty()
 
     def progress(t, crank, target):
-        line = f"  t = {t:6.3f} s   crank {crank:7.2f} deg   target {target:7.2f} deg"
+        line = f"  t = {t:6.3f} s" + (f"   crank {crank:7.2f} deg   target {target:7.2f} deg"
+                                      if crank == crank else "")  # NaN: no crank
         print("\r" + line if tty else line, end="" if tty else "\n", flush=True)
 
     sim_mode = "realtime" if args.realtime else "lockstep"

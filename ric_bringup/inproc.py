@@ -182,6 +182,7 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     ft = ft_output(sim_p)  # the simulator's F/T output, as its node writes it
     cmd_w = cdr.JointStateWriter(arm, counts=(0, 0, m))
     internals_w = InternalsWriter(arm, ctl.task.labels)
+    polar = tuple(ctl.task.labels) == ("phi", "r")
     topics = contract.CONTROLLER_TOPICS
     every = clock_every(sim_p["rate_hz"], sim_p["clock_rate_hz"])
     stop_ns = round(sim_p["stop_at_s"] * 1e9)
@@ -229,8 +230,11 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
                 phi0 = step.target.x_d[0]
             now = time.monotonic()
             if progress is not None and now - last_progress > 0.5 and step is not None:
-                progress(ns * 1e-9, math.degrees(step.parts.x[0] - phi0),
-                         math.degrees(step.target.x_d[0] - phi0))
+                if polar:
+                    progress(ns * 1e-9, math.degrees(step.parts.x[0] - phi0),
+                             math.degrees(step.target.x_d[0] - phi0))
+                else:  # no crank angle to show
+                    progress(ns * 1e-9, math.nan, math.nan)
                 last_progress = now
         wall = time.monotonic() - started
         rejected = dict(ctl.rejected)

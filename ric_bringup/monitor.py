@@ -232,10 +232,13 @@ class Monitor:
         return self.sim_time
 
     def crank_progress(self) -> tuple[float, float]:
-        """(crank angle turned, target angle turned) [deg] from the controller's topics."""
+        """(crank angle turned, target angle turned) [deg] from the controller's topics;
+        NaN for a task without the crank's angle (position, pose)."""
         last = self._last(contract.CONTROLLER_TOPICS["task_state"])
         if last is None:
             return 0.0, 0.0
+        if list(last.name[:1]) != ["phi"]:
+            return math.nan, math.nan
         if self._phi0 is None:
             self._phi0 = last.position[2]
         return (math.degrees(last.position[0] - self._phi0),

@@ -467,11 +467,39 @@ class _SignalCatcher:
         self._old = {}
 
 
+def _task_summary(m: dict) -> list[str]:
+    """The lines of a position / pose run's result (task, errors, contact, disturbance)."""
+    lines = [f"mode {m['mode']}, task {m['task']}: position error max "
+             f"{m['position_error_max_mm']:.3f} mm, rms {m['position_error_rms_mm']:.3f} mm; "
+             f"orientation error max {m['orientation_error_max_deg']:.3f} deg, rms "
+             f"{m['orientation_error_rms_deg']:.3f} deg"
+             + (" (from the start)" if m["orientation_reference"] == "initial" else "")]
+    if m.get("posture_error_max_deg"):
+        lines.append("posture error |q - theta_d|, max [deg]: " + ", ".join(
+            f"{k} {v:.3f}" for k, v in m["posture_error_max_deg"].items()))
+    c = m.get("contact")
+    if c:
+        lines.append(f"contact: normal force over the last 1 s {c['force_mean_n']:.3f} N "
+                     f"(std {c['force_std_n']:.4f} N; asked for {c['expected_force_n']:.3f} N)"
+                     f", min in contact {c['force_min_n']:.3f} N, {c['losses']} losses of "
+                     f"contact, first contact at {c['start_s']:.3f} s")
+    d = m.get("disturbance")
+    if d:
+        lines.append(f"disturbance: {d['peak_force_n']:.1f} N on {d['link'] or '?'} "
+                     f"{d['start_s']:.3f}-{d['end_s']:.3f} s; position error from then on "
+                     f"max {d['position_error_max_mm']:.3f} mm; joints off theta_d by up to "
+                     f"{d['posture_deviation_max_deg']:.3f} deg, back within "
+                     f"{d['recovery_s']:.3f} s of the release")
+    return lines
+
+
 def format_summary(m: dict) -> str:
-    lines = [
+    crank = [
         f"mode {m['mode']}: crank turned {m['crank_angle_final_deg']:.2f} deg; tracking error "
         f"max {m['crank_tracking_max_deg']:.3f} deg, rms {m['crank_tracking_rms_deg']:.3f} deg; "
-        f"radius error max {m['radius_error_max_mm']:.3f} mm",
+        f"radius error max {m['radius_error_max_mm']:.3f} mm"]
+    lines = [
+        *(crank if m.get("task", "polar") == "polar" else _task_summary(m)),
         "joint excursion [deg]: " + ", ".join(f"{k} {v:.2f}"
                                               for k, v in m["joint_excursion_deg"].items()),
         f"{m['steps']} steps, {m['missed_deadlines']} missed deadlines, "

@@ -19,16 +19,19 @@ def load_run(recording: str | Path) -> dict:
 
     from .config import node_params
     from .metrics import impedance_residual
-    from .monitor import STEP_TOPICS, series_from_messages
+    from .monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
 
     topics, meta = read_recording(recording)
-    msgs = {t: deserialize(topics, t) for t in (*STEP_TOPICS, contract.DIAGNOSTICS)}
+    msgs = {t: deserialize(topics, t)
+            for t in (*STEP_TOPICS, contract.DIAGNOSTICS, DISTURBANCE)}
     series = series_from_messages(msgs)
     cfg = meta.get("params", {})
     ctl = node_params(cfg, "ric_controller")
-    run = {"series": series, "ctl": ctl, "meta": meta, "mode": ctl.get("mode", "ric")}
-    run.update(_geometry(series, ctl))
+    run = {"series": series, "ctl": ctl, "sim": node_params(cfg, "ric_sim"), "meta": meta,
+           "mode": ctl.get("mode", "ric"), "task": ctl.get("task", "polar")}
+    run.update(_geometry(series, ctl) if run["task"] == "polar"
+               else _task_geometry(series, ctl, run["sim"]))
     if "task_t" in series:
         run["residual"] = impedance_residual(series, ctl)
     return run
@@ -55,6 +58,32 @@ def _geometry(series: dict, ctl: dict) -> dict:
         pts.append(np.vstack([joints, tip]))
     return {"points": np.array(pts), "centre": centre, "radius": radius,
             "joint_names": list(model.joint_names)}
+
+
+def _task_geometry(series: dict, ctl: dict, sim: dict) -> dict:
+    """A position / pose run's end-effector path (forward kinematics of the recorded
+    states, :class:`metrics.Kinematics`), its target path X_d, and their errors over time
+    (as the metrics take them), with the wall's normal force where there is one."""
+    import pinocchio as pin
+
+    from .metrics import Kinematics, normal_force
+
+    kin = Kinematics(ctl, series["joint_names"])
+    out = {"joint_names": series["joint_names"], "ee": np.zeros((0, 3))}
+    if "state_t" in series:
+        out["ee"], R = kin.frames(series["q"], kin.shared["ee_link"])
+    if "task_t" in series:
+        t, i, k = np.intersect1d(series["state_t"], series["task_t"], return_indices=True)
+        x_d = series["x_d"][k]
+        R_d = ([pin.exp3(r) for r in x_d[:, 3:6]] if x_d.shape[1] >= 6
+               else [R[i[0]]] * len(k))
+        out.update(err_t=t, ee_d=x_d[:, :3],
+                   pos_err_mm=np.linalg.norm(out["ee"][i] - x_d[:, :3], axis=1) * 1e3,
+                   rot_err_deg=np.degrees([np.linalg.norm(pin.log3(R[j] @ Rd.T))
+                                           for j, Rd in zip(i, R_d)]))
+    if sim.get("environment") == "wall":
+        out["contact_t"], out["contact_n"] = normal_force(series, sim, kin)
+    return out
 
 
 def draw_sticks(ax, run: dict, title: str | None = None) -> None:
@@ -91,11 +120,108 @@ def draw_joints(ax, run: dict, title: str | None = None) -> None:
     ax.grid(alpha=0.3)
 
 
+PROJECTIONS = (("y", "z", "front (y-z)"), ("x", "z", "side (x-z)"))
+AXIS = {"x": 0, "y": 1, "z": 2}
+
+
+def draw_path(ax, run: dict, plane: tuple[str, str, str], title: str | None = None) -> None:
+    """The end-effector's path (actual, from the joint states) and X_d's, projected on
+    ``plane`` (first axis, second axis, name), world frame [m]."""
+    a, b, name = plane
+    ee = run["ee"]
+    ax.plot(ee[:, AXIS[a]], ee[:, AXIS[b]], color="tab:red", lw=1.2, label="actual")
+    if "ee_d" in run:
+        ax.plot(run["ee_d"][:, AXIS[a]], run["ee_d"][:, AXIS[b]], "--", color="0.3", lw=1.0,
+                label="desired X_d")
+    if len(ee):
+        ax.plot(ee[0, AXIS[a]], ee[0, AXIS[b]], "o", color="tab:green", ms=4, label="start")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(f"{a} [m]")
+    ax.set_ylabel(f"{b} [m]")
+    ax.set_title(title or f"{run['mode']}: end-effector path, {name}")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+
+
+def _shade_disturbance(ax, run: dict) -> None:
+    s = run["series"]
+    if "push_t" in s:
+        on = np.linalg.norm(s["push"][:, :3], axis=1) > 0
+        if on.any():
+            ax.axvspan(s["push_t"][on][0], s["push_t"][on][-1], color="tab:orange",
+                       alpha=0.15, label="disturbance")
+
+
+def draw_errors(axes, run: dict, title: str | None = None) -> None:
+    """Position error [mm] and orientation error [deg] over time on ``axes`` (two axes),
+    the disturbance window shaded."""
+    if "err_t" in run:
+        axes[0].plot(run["err_t"], run["pos_err_mm"], color="tab:blue")
+        axes[1].plot(run["err_t"], run["rot_err_deg"], color="tab:purple")
+    axes[0].set_ylabel("position error [mm]")
+    ref = "X_d" if run["task"] == "pose" else "the start"
+    axes[1].set_ylabel(f"orientation error\nfrom {ref} [deg]")
+    for ax in axes:
+        _shade_disturbance(ax, run)
+        ax.grid(alpha=0.3)
+    axes[0].set_title(title or f"{run['mode']}: end-effector errors")
+    axes[-1].set_xlabel("t [s]")
+
+
+def draw_torques(plt, run: dict):
+    """One axis per joint: the commanded torque and its parts over time; the figure."""
+    s = run["series"]
+    m = s["tau"].shape[1]
+    fig, axes = plt.subplots(m, 1, figsize=(9, 2.1 * m), sharex=True)
+    for i, ax in enumerate(np.atleast_1d(axes)):
+        for part, style in (("tau", "-"), ("tau_effector", "--"), ("tau_comp", ":"),
+                            ("tau_joint", "-.")):
+            ax.plot(s["torque_t"], s[part][:, i], style, label=part, lw=1.0)
+        ax.set_ylabel(f"{run['joint_names'][i]} [Nm]")
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].legend(fontsize=8, ncol=4)
+    np.atleast_1d(axes)[0].set_title(f"{run['mode']}: torque per joint and its parts")
+    np.atleast_1d(axes)[-1].set_xlabel("t [s]")
+    return fig
+
+
+def plot_task_run(out_dir: Path, run: dict) -> list[Path]:
+    """The figures of a position / pose run: ee_path.png (two projections, actual against
+    X_d), errors.png (position and orientation error over time; the wall's normal force
+    below them where there is a wall), joints.png, torques.png; their paths."""
+    plt = _mpl()
+    s = run["series"]
+    paths = []
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5))
+    for ax, plane in zip(axes, PROJECTIONS):
+        draw_path(ax, run, plane)
+    paths.append(_save(fig, out_dir / "ee_path.png"))
+    contact = "contact_t" in run
+    fig, axes = plt.subplots(3 if contact else 2, 1, figsize=(9, 7 if contact else 5),
+                             sharex=True)
+    draw_errors(axes[:2], run)
+    if contact:
+        axes[2].plot(run["contact_t"], run["contact_n"], color="tab:brown")
+        axes[2].set_ylabel("normal force [N]")
+        axes[2].grid(alpha=0.3)
+        axes[2].set_xlabel("t [s]")
+    paths.append(_save(fig, out_dir / "errors.png"))
+    fig, ax = plt.subplots(figsize=(9, 5))
+    draw_joints(ax, run)
+    _shade_disturbance(ax, run)
+    paths.append(_save(fig, out_dir / "joints.png"))
+    if "tau" in s:
+        paths.append(_save(draw_torques(plt, run), out_dir / "torques.png"))
+    return paths
+
+
 def plot_run(out_dir: str | Path, recording: str | Path | None = None) -> list[Path]:
     """Write the run's figures into ``out_dir``; their paths."""
     plt = _mpl()
     out_dir = Path(out_dir)
     run = load_run(recording or out_dir)
+    if run["task"] != "polar":
+        return plot_task_run(out_dir, run)
     s = run["series"]
     paths = []
 
@@ -121,18 +247,7 @@ def plot_run(out_dir: str | Path, recording: str | Path | None = None) -> list[P
         ax.grid(alpha=0.3)
     paths.append(_save(fig, out_dir / "crank.png"))
 
-    m = s["tau"].shape[1]
-    fig, axes = plt.subplots(m, 1, figsize=(9, 2.1 * m), sharex=True)
-    for i, ax in enumerate(np.atleast_1d(axes)):
-        for part, style in (("tau", "-"), ("tau_effector", "--"), ("tau_comp", ":"),
-                            ("tau_joint", "-.")):
-            ax.plot(s["torque_t"], s[part][:, i], style, label=part, lw=1.0)
-        ax.set_ylabel(f"{run['joint_names'][i]} [Nm]")
-        ax.grid(alpha=0.3)
-    np.atleast_1d(axes)[0].legend(fontsize=8, ncol=4)
-    np.atleast_1d(axes)[0].set_title(f"{run['mode']}: torque per joint and its parts")
-    np.atleast_1d(axes)[-1].set_xlabel("t [s]")
-    paths.append(_save(fig, out_dir / "torques.png"))
+    paths.append(_save(draw_torques(plt, run), out_dir / "torques.png"))
 
     fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
     res = run["residual"]
@@ -156,6 +271,8 @@ def plot_compare(runs: dict, out_dir: str | Path) -> Path:
     animated side by side."""
     plt = _mpl()
     loaded = {mode: load_run(rec) for mode, rec in runs.items()}
+    if any(r["task"] != "polar" for r in loaded.values()):
+        return plot_task_compare(loaded, Path(out_dir))
     n = len(loaded)
     fig, axes = plt.subplots(2, n, figsize=(5.2 * n, 9.5))
     axes = np.array(axes).reshape(2, n)
@@ -177,3 +294,23 @@ def plot_compare(runs: dict, out_dir: str | Path) -> Path:
 
     animate(loaded, Path(out_dir) / "compare.gif")  # the three modes side by side, one clock
     return path
+
+
+def plot_task_compare(loaded: dict, out_dir: Path) -> Path:
+    """``compare.png`` of position / pose runs, a column per mode: the end-effector path
+    (front projection, actual against X_d), its position and orientation errors, and the
+    joint angles, every row on one scale."""
+    plt = _mpl()
+    n = len(loaded)
+    fig, axes = plt.subplots(4, n, figsize=(5.2 * n, 14), squeeze=False)
+    for col, (mode, run) in enumerate(loaded.items()):
+        draw_path(axes[0, col], run, PROJECTIONS[0], title=f"{mode}: {PROJECTIONS[0][2]}")
+        draw_errors(axes[1:3, col], run, title=f"{mode}: end-effector errors")
+        draw_joints(axes[3, col], run, title=f"{mode}: joint angles")
+    for row in range(1, 4):
+        lo = min(ax.get_ylim()[0] for ax in axes[row])
+        hi = max(ax.get_ylim()[1] for ax in axes[row])
+        for ax in axes[row]:
+            ax.set_ylim(lo, hi)
+    fig.suptitle("End-effector path, errors and joint angles under each control law")
+    return _save(fig, out_dir / "compare.png")

@@ -171,10 +171,11 @@ def scene_from_params(params: dict) -> tuple[str, tuple | None]:
     ({name: value} of one node, shared ones included), as the simulator builds them: the
     crank centre defaults to the initial end-effector position + (radius, 0)."""
     from ric_controller.model import RobotModel
-    from ric_sim.node import package_urdf
+    from ric_msgs_py.robot import resolve_urdf_path
 
-    urdf = params.get("urdf_path") or package_urdf()
-    if "crank.radius" not in params:
+    urdf = resolve_urdf_path(params.get("urdf_path", ""))
+    # a scenario's world without a crank (environment free or wall) has none to draw
+    if "crank.radius" not in params or params.get("environment", "crank") != "crank":
         return urdf, None
     model = RobotModel(urdf, "ee", friction=0.0)
     q0 = np.deg2rad(params.get("initial_joint_angles_deg", [90.0, 30.0, -110.0, -40.0]))
