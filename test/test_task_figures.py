@@ -1,0 +1,135 @@
+"""Figures, the compare table and the metrics of position / pose runs, from synthetic
+recordings written as a run writes them (its bag, its params as metadata): the arm moves
+along a made-up joint motion, X_d is its forward kinematics moved by a known offset, the
+simulator pushes for a known window."""
+
+import json
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from rclpy.serialization import serialize_message
+
+import ric_msgs_py as contract
+from ric_bringup.compare import compare_table
+from ric_bringup.config import load_config, node_params, prepare_config
+from ric_bringup.metrics import Kinematics, metrics_from_recording
+from ric_bringup.monitor import DISTURBANCE, recorded_topics
+from ric_bringup.plots import plot_compare, plot_run
+from ric_bringup.recorders import make_recorder
+from ric_bringup.recording import type_name_of
+from ric_bringup.scenarios import scenario_path
+from ric_controller.core import TORQUE_PARTS
+from ric_msgs_py.robot import PROBE_LINK
+
+RATE_HZ = 1000.0
+T = np.arange(601) / RATE_HZ
+NS = (T * 1e9).round().astype(int)
+OFFSET_MM = 2.5
+PUSH = (0.2, 0.4)  # [s]
+
+
+def record_run(folder, name, mode="ric"):
+    """A synthetic recording of scenario ``name``: the arm's joints swing by a few
+    degrees, X_d is the end-effector OFFSET_MM above its actual position (orientation
+    exact), the simulator pushes 20 N in PUSH, the F/T sensor reads 5 N into the wall."""
+    cfg = prepare_config(scenario=name, mode=mode)
+    ctl = node_params(cfg, "ric_controller")
+    sim = node_params(cfg, "ric_sim")
+    joints = ctl.get("controlled_joints") or [f"lbr_iiwa_joint_{i}" for i in range(1, 8)]
+    q0 = np.radians(ctl["initial_joint_angles_deg"])
+    q = q0 + np.radians(3.0) * np.sin(2 * math.pi * T)[:, None] * np.linspace(0.3, 1.0, 7)
+    kin = Kinematics(ctl, joints)
+    p, R = kin.frames(q, kin.shared["ee_link"])
+    labels = ["x", "y", "z", "rx", "ry", "rz"]
+    x = np.hstack((p, [pin.log3(Rk) for Rk in R]))
+    x_d = x + np.array([0.0, 0.0, OFFSET_MM * 1e-3, 0.0, 0.0, 0.0])
+    rec, _ = make_recorder(cfg, folder, {"duration_s": float(T[-1]), "mode": mode})
+    for topic, cls, _ in recorded_topics():
+        rec.add_topic(topic, type_name_of(cls))
+    topics = contract.CONTROLLER_TOPICS
+    names = [*labels, *(f"{n}_d" for n in labels), *(f"d{n}" for n in labels)]
+    if "probe.parent_link" in ctl:
+        _, R_probe = kin.frames(q, PROBE_LINK)
+    for k, ns in enumerate(NS):
+        ns = int(ns)
+        w = lambda topic, msg: rec.write(topic, serialize_message(msg), ns)  # noqa: E731
+        w(contract.JOINT_STATES, contract.joint_state_msg(ns, joints, q[k], [0.0] * 7,
+                                                          [1.0] * 7))
+        if "probe.parent_link" in ctl:  # 5 N into the wall, probe frame, weight held
+            F = -5.0 * np.array(sim["wall.normal"]) + [0.0, 0.0, ctl["probe.mass"] * 9.81]
+            w(contract.WRENCH, contract.wrench_msg(ns, R_probe[k].T @ F, frame=PROBE_LINK))
+        else:
+            w(contract.WRENCH, contract.wrench_msg(ns, [0.0] * 3))
+        w(contract.EFFORT_COMMANDS, contract.joint_state_msg(ns, joints, [], [], [1.0] * 7))
+        w(topics["task_state"], contract.joint_state_msg(
+            ns, names, [*x[k], *x_d[k], *(x[k] - x_d[k])], [0.0] * 18, [0.0] * 18))
+        w(topics["torques"], contract.joint_state_msg(
+            ns, [f"{part}.{j}" for part in TORQUE_PARTS for j in joints], [], [],
+            list(np.sin(np.arange(28) + T[k]))))
+        w(topics["force"], contract.wrench_msg(ns, [0.0] * 3))
+        pushed = PUSH[0] <= T[k] < PUSH[1] and "disturbance.link" in sim
+        w(DISTURBANCE, contract.wrench_msg(ns, [0.0, 20.0 if pushed else 0.0, 0.0]))
+    rec.close()
+    return folder
+
+
+@pytest.mark.parametrize("name", ["iiwa_circle", "iiwa_wall", "iiwa_elbow_push"])
+def test_a_task_runs_figures_and_metrics_come_from_its_recording(tmp_path, name):
+    folder = record_run(tmp_path / name, name)
+    paths = plot_run(folder)
+    assert {p.name for p in paths} == {"ee_path.png", "errors.png", "joints.png",
+                                       "torques.png"}
+    for p in paths:
+        assert p.stat().st_size > 10_000  # drawn, not an empty canvas
+    m = metrics_from_recording(folder)
+    assert m["task"] == "pose"
+    assert m["position_error_max_mm"] == pytest.approx(OFFSET_MM, abs=1e-9)
+    assert m["position_error_rms_mm"] == pytest.approx(OFFSET_MM, abs=1e-9)
+    assert m["orientation_error_max_deg"] == pytest.approx(0.0, abs=1e-6)
+    if name == "iiwa_wall":
+        assert m["contact"]["force_mean_n"] == pytest.approx(5.0)
+        assert m["contact"]["losses"] == 0
+    else:
+        assert "contact" not in m
+    if name == "iiwa_elbow_push":
+        assert (m["disturbance"]["start_s"], m["disturbance"]["end_s"]) == pytest.approx(
+            (PUSH[0], PUSH[1] - 1e-3))
+    else:
+        assert m["disturbance"] is None
+
+
+def test_compare_writes_the_three_mode_table_and_figure_of_a_scenario(tmp_path):
+    runs = {mode: record_run(tmp_path / mode, "iiwa_circle", mode)
+            for mode in ("conventional", "ric", "consistent")}
+    metrics = {}
+    for mode, folder in runs.items():
+        metrics[mode] = {**metrics_from_recording(folder), "wall_time_s": 1.0}
+    table = compare_table(metrics)
+    lines = table.splitlines()
+    assert lines[0] == "| metric | `conventional` | `ric` | `consistent` |"
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in lines[2:]}
+    assert rows["position error, max [mm]"].endswith(f"| {OFFSET_MM:.3f} | {OFFSET_MM:.3f} "
+                                                     f"| {OFFSET_MM:.3f} |")
+    for j in range(1, 8):
+        assert f"lbr_iiwa_joint_{j} excursion [deg]" in rows
+    assert list(metrics["ric"]["posture_error_max_deg"]) == ["lbr_iiwa_joint_3"]
+    assert "lbr_iiwa_joint_3 posture error, max [deg]" in rows
+    assert "crank tracking error, max [deg]" not in rows
+    path = plot_compare(runs, tmp_path)
+    assert path.name == "compare.png" and path.stat().st_size > 10_000
+    json.dumps(metrics)  # JSON-ready, as compare.json holds them
+
+
+def test_the_paper_keeps_its_table():
+    from ric_bringup.compare import ROWS
+
+    m = {"task": "polar", "crank_angle_final_deg": 360.0, "crank_tracking_max_deg": 3.229,
+         "crank_tracking_rms_deg": 1.123, "radius_error_max_mm": 1.0,
+         "joint_excursion_deg": {f"joint{i}": 1.0 for i in range(1, 5)},
+         "peak_torque_nm": 10.0, "ee_impedance_residual_rms": {"phi": 0.1, "r": 0.2},
+         "steps": 3000, "wall_time_s": 1.0}
+    lines = compare_table({"ric": m}).splitlines()[2:]
+    assert [line.split(" | ")[0].lstrip("| ") for line in lines] == [r[0] for r in ROWS]
+    assert load_config(scenario_path("paper"))  # the default scenario is there
