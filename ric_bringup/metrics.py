@@ -124,7 +124,7 @@ def truncate(series: dict, t_end: float) -> dict:
     return out
 
 
-# The scenarios' metrics (position and pose tasks, contact, disturbance): README "Metrics".
+# The scenarios' metrics (position and pose tasks, contact, disturbance): docs/scenarios.md.
 CONTACT_THRESHOLD_N = 0.5  # a normal force above this is contact [N]
 CONTACT_WINDOW_S = 1.0  # the contact force's mean and std: over the run's last second
 POSTURE_TOLERANCE_DEG = 0.5  # back at θ_d: every joint within this of it [deg]

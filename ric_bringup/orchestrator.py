@@ -331,7 +331,7 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     Args:
         config: ROS 2 params file (default ``config/crank_task.yaml``); with
             ``scenario``, layered over the scenario's file (its values win).
-        scenario: a scenario's name (``config/scenarios/NAME.yaml``) or params file;
+        scenario: a scenario's name (``config/scenarios/<name>.yaml``) or params file;
             its ``ric_run`` section may set the duration (:mod:`.scenarios`).
         mode: controller mode (``conventional``, ``ric``, ``consistent``); None: the file's.
         lockstep: lockstep (deterministic) or realtime simulation.
