@@ -78,11 +78,12 @@ def declared_values(cfg: dict, node: str, specs) -> dict:
     for spec in specs:
         if spec.name not in given:
             value = (list(map(float, spec.default)) if spec.kind == "float[]"
-                     else spec.default)
+                     else list(spec.default) if spec.kind == "str[]" else spec.default)
         else:
             value = given[spec.name]
-            if spec.kind == "float[]":
-                ok = isinstance(value, list) and all(type(v) is float for v in value)
+            if spec.kind in ("float[]", "str[]"):  # names (controlled_joints) or numbers
+                item = float if spec.kind == "float[]" else str
+                ok = isinstance(value, list) and all(type(v) is item for v in value)
             else:
                 ok = type(value) is _KINDS[spec.kind]
             if not ok:

@@ -19,6 +19,7 @@ from ric_msgs_py.process import make_executor
 
 def recorded_topics():
     """(topic, message class, subscription QoS) of everything a run records."""
+    from geometry_msgs.msg import PoseStamped
     from rcl_interfaces.msg import Log, ParameterEvent
     from rclpy.qos import (
         DurabilityPolicy,
@@ -37,6 +38,7 @@ def recorded_topics():
         (t["force"], WrenchStamped, q), (t["compute_time"], Float64, q),
         (contract.DIAGNOSTICS, DiagnosticArray, q),
         (contract.SIM_RESETS, UInt32, q), (DISTURBANCE, WrenchStamped, q),
+        (TARGET_POSE, PoseStamped, q),
         (contract.ROBOT_DESCRIPTION, String, contract.DESCRIPTION_QOS),
         ("/parameter_events", ParameterEvent, qos_profile_parameter_events),
         # /rosout keeps its last 1000 lines for late joiners: take them (the nodes' start-up
@@ -50,6 +52,9 @@ def recorded_topics():
 # window), recorded beside the step topics but not waited for (a world without one may
 # not publish it).
 DISTURBANCE = f"/{contract.SIM_NODE}/disturbance"
+# The controller's live target (geometry_msgs/PoseStamped), which a scenario's ric_run
+# section may send during the run; recorded, so the recording says when it came.
+TARGET_POSE = f"{contract.CONTROLLER_NS}/target_pose"
 
 
 # Topics that carry a stamp and one message per control step.
@@ -106,6 +111,7 @@ class Monitor:
         self._diag_seen: dict[str, float] = {}
         self.sim_time = 0.0
         self._phi0 = None
+        self._target_pub = None
         self._last_state_wall = time.monotonic()
 
     def name(self, topic: str) -> str:
@@ -200,6 +206,27 @@ class Monitor:
                 raise RuntimeError("the simulator did not answer ~/start")
         finally:
             self.node.destroy_client(client)
+
+    def send_target_pose(self, stamp_ns: int, position, orientation_xyzw,
+                         frame: str = contract.WORLD_FRAME) -> None:
+        """Publish a target pose (position [m], unit quaternion (x, y, z, w)) to the
+        controller's ~/target_pose, stamped ``stamp_ns``. Reliable and transient-local:
+        it matches a subscription of either durability, and one that joins late."""
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        if self._target_pub is None:
+            self._target_pub = self.node.create_publisher(
+                PoseStamped, self.ns + TARGET_POSE, QoSProfile(
+                    depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        msg = PoseStamped()
+        msg.header.stamp = contract.ns_to_stamp(stamp_ns)
+        msg.header.frame_id = frame
+        p, o = msg.pose.position, msg.pose.orientation
+        p.x, p.y, p.z = (float(v) for v in position)
+        o.x, o.y, o.z, o.w = (float(v) for v in orientation_xyzw)
+        self._target_pub.publish(msg)
 
     def last_stamp_ns(self, topic: str) -> int:
         msg = self._last(topic)

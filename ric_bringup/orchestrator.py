@@ -379,6 +379,10 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     if transport == "inproc":
         from .inproc import run_inproc
 
+        if run_params(cfg)["target_pose.at_s"] >= 0:
+            raise RunError("an in-process run cannot send the scenario's target pose yet: "
+                           "use --transport ros")
+
         r = run_inproc(cfg, float(duration), out, record, progress)
         return _finish(r["recording"], duration, True, r["wall_s"], r["startup_s"], False,
                        None, out, r["diagnostics"], limits, transport)
@@ -390,8 +394,15 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         monitor = system.monitor
         started_wall = time.monotonic()
         last_progress = 0.0
+        target = run_params(cfg)
+        send_at = target["target_pose.at_s"] if target["target_pose.at_s"] >= 0 else math.inf
         while monitor.update_sim_time() < duration:
             system.check()
+            if monitor.sim_time >= send_at:  # lockstep: the run is this far, give or take
+                monitor.send_target_pose(round(monitor.sim_time * 1e9),
+                                         target["target_pose.position"],
+                                         target["target_pose.orientation"])
+                send_at = math.inf
             monitor.spin(0.02)
             if monitor.stalled_for() > 30.0:
                 raise RunError(f"no state for 30 s at t = {monitor.sim_time:.3f} s; logs in "

@@ -199,3 +199,19 @@ def test_a_bad_run_section_is_refused(tmp_path):
     cfg = {RUN_SECTION: {"ros__parameters": {"duration_s": -1.0}}}
     with pytest.raises(RunError, match="duration_s"):
         run_params(cfg)
+
+
+def test_the_in_process_runner_reads_a_scenarios_joint_names():
+    """controlled_joints is a list of names: the in-process runner declares it as the
+    nodes do, and refuses a number among them naming the parameter."""
+    from ric_bringup.inproc import declared_values
+    from ric_msgs_py.params import ParameterConfigError
+
+    cfg = load_config(scenario_path("panda_circle"))
+    got = declared_values(cfg, "ric_sim", SHARED_PARAMS)
+    assert got["controlled_joints"] == [f"panda_joint{i}" for i in range(1, 8)]
+    assert declared_values(load_config(DEFAULT_CONFIG), "ric_sim",
+                           SHARED_PARAMS)["controlled_joints"] == []
+    cfg["/**"]["ros__parameters"]["controlled_joints"][2] = 3.0
+    with pytest.raises(ParameterConfigError, match="controlled_joints"):
+        declared_values(cfg, "ric_sim", SHARED_PARAMS)
