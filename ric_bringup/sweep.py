@@ -42,13 +42,22 @@ ERR_VALUE = "axis {name!r}: {value!r} is not a valid value ({reason})"
 ERR_TWICE = "axis {name!r} given twice"
 
 
+def weighted_joints(base: dict) -> tuple[int, ...]:
+    """The joints the factor scales: those weighted above the smallest weight in ``base``
+    (controller parameters): the paper's joints 1 and 4, a scenario's null-space joint;
+    joints 1 and 4 when every weight is the same."""
+    w = [float(x) for x in base.get("weight") or []]
+    return (tuple(i for i, x in enumerate(w) if x > min(w)) or WEIGHTED) if w else WEIGHTED
+
+
 def scaled_gains(base: dict, factor: float) -> dict:
-    """M_j*, B_j*, K_j* of ``base`` (controller parameters) with joints 1 and 4 scaled."""
+    """M_j*, B_j*, K_j* of ``base`` (controller parameters) with the weighted joints
+    (:func:`weighted_joints`: the paper's joints 1 and 4) scaled."""
     out = {}
     for name, scale in (("M_j_des", factor), ("K_j_des", factor),
                         ("B_j_des", math.sqrt(factor))):
         v = [float(x) for x in base[name]]
-        for i in WEIGHTED:
+        for i in weighted_joints(base):
             v[i] *= scale
         out[name] = v
     return out
@@ -138,14 +147,24 @@ def cell_name(cell: dict) -> str:
 
 def judge(m: dict) -> dict:
     """One sweep row from a run's metrics; the verdict is the run's own (``stable``,
-    from its torque signal)."""
+    from its torque signal). A position / pose run's row has the end-effector's position
+    and orientation error in place of the crank's tracking, and the excursion of its
+    weighted joints (those of ``posture_error_max_deg``) in place of joints 1 and 4."""
     exc = m["joint_excursion_deg"]
-    return {"joint1_deg": exc["joint1"], "joint4_deg": exc["joint4"],
-            "weighted_excursion_deg": max(exc["joint1"], exc["joint4"]),
-            "tracking_max_deg": m["crank_tracking_max_deg"],
-            "tracking_rms_deg": m["crank_tracking_rms_deg"],
+    if m.get("task", "polar") == "polar":
+        row = {"joint1_deg": exc["joint1"], "joint4_deg": exc["joint4"],
+               "weighted_excursion_deg": max(exc["joint1"], exc["joint4"]),
+               "tracking_max_deg": m["crank_tracking_max_deg"],
+               "tracking_rms_deg": m["crank_tracking_rms_deg"],
+               "residual_rms_phi": m["ee_impedance_residual_rms"].get("phi", math.nan)}
+    else:
+        held = list(m.get("posture_error_max_deg") or exc)
+        row = {"weighted_excursion_deg": max(exc[j] for j in held),
+               "position_error_max_mm": m["position_error_max_mm"],
+               "position_error_rms_mm": m["position_error_rms_mm"],
+               "orientation_error_max_deg": m["orientation_error_max_deg"]}
+    return {**row,
             "peak_torque_nm": m["peak_torque_nm"],
-            "residual_rms_phi": m["ee_impedance_residual_rms"].get("phi", math.nan),
             "torque_saturation_fraction": m["torque_saturation_fraction"],
             "torque_rate_limited_fraction": m["torque_rate_limited_fraction"],
             "torque_ripple_rms_nm": m["torque_ripple_rms_nm"],
@@ -168,16 +187,35 @@ def _cell_text(value) -> str:
     return f"{value:g}" if isinstance(value, float) else f"`{value}`"
 
 
+def _tracking(r: dict) -> float:
+    return r["tracking_max_deg"] if "tracking_max_deg" in r else r["position_error_max_mm"]
+
+
+def _polar(rows: dict) -> bool:
+    return all("tracking_max_deg" in r for r in rows.values())
+
+
+def _track(r: dict) -> str:
+    """A cell's tracking in a word: the crank's, or the end-effector's position error."""
+    return (f"track {r['tracking_max_deg']:.3g}°" if "tracking_max_deg" in r
+            else f"pos {r['position_error_max_mm']:.3g} mm")
+
+
 def sweep_table(axes: list, rows: dict) -> str:
     names = [n for n, _ in axes]
-    lines = ["| " + " | ".join(names) + " | joint 1 [deg] | joint 4 [deg] | tracking max "
-             "[deg] | tracking rms [deg] | peak torque [Nm] | at limit [%] | rate-limited "
-             "[%] | ripple rms [Nm] | stable |",
+    polar = _polar(rows)
+    head = ("joint 1 [deg] | joint 4 [deg] | tracking max [deg] | tracking rms [deg]"
+            if polar else "weighted joints, excursion max [deg] | position error max [mm] | "
+            "position error rms [mm] | orientation error max [deg]")
+    lines = ["| " + " | ".join(names) + f" | {head} | peak torque [Nm] | at limit [%] | "
+             "rate-limited [%] | ripple rms [Nm] | stable |",
              "|" + "---:|" * len(names) + "---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for key, r in rows.items():
-        lines.append("| " + " | ".join(_cell_text(v) for v in key) + " | "
-                     f"{r['joint1_deg']:.2f} | {r['joint4_deg']:.2f} | "
-                     f"{r['tracking_max_deg']:.3f} | {r['tracking_rms_deg']:.3f} | "
+        cells = (f"{r['joint1_deg']:.2f} | {r['joint4_deg']:.2f} | "
+                 f"{r['tracking_max_deg']:.3f} | {r['tracking_rms_deg']:.3f} | " if polar
+                 else f"{r['weighted_excursion_deg']:.2f} | {r['position_error_max_mm']:.3f} "
+                 f"| {r['position_error_rms_mm']:.3f} | {r['orientation_error_max_deg']:.3f} | ")
+        lines.append("| " + " | ".join(_cell_text(v) for v in key) + " | " + cells +
                      f"{r['peak_torque_nm']:.1f} | "
                      f"{100 * r['torque_saturation_fraction']:.1f} | "
                      f"{100 * r['torque_rate_limited_fraction']:.1f} | "
@@ -209,7 +247,7 @@ def plot_grid(axes: list, rows: dict, path: Path, unclamped: bool = False) -> Pa
         color = "#b7e4b0" if r["stable"] else "#f2a7a0"
         ax.add_patch(plt.Rectangle((cx - 0.48, cy - 0.46), 0.96, 0.92, color=color))
         ax.text(cx, cy, f"{'stable' if r['stable'] else 'UNSTABLE'}\n"
-                f"track {r['tracking_max_deg']:.3g}°\nripple {r['torque_ripple_rms_nm']:.2g} Nm"
+                f"{_track(r)}\nripple {r['torque_ripple_rms_nm']:.2g} Nm"
                 f"\nat limit {100 * r['torque_saturation_fraction']:.0f} %",
                 ha="center", va="center", fontsize=7.5)
     ax.set_xlim(-0.5, len(xs) - 0.5)
@@ -248,23 +286,29 @@ def plot_tradeoff(rows: dict, fi: int, pi: int, path: Path) -> Path:
     for proj, color in zip(PROJECTIONS, ("tab:orange", "tab:blue")):
         pts = sorted(((k[fi], r) for k, r in rows.items() if k[pi] == proj),
                      key=lambda x: x[0])
-        x = [r["tracking_max_deg"] for _, r in pts]
+        x = [_tracking(r) for _, r in pts]
         y = [r["weighted_excursion_deg"] for _, r in pts]
         ax.plot(x, y, "-", color=color, alpha=0.6)
         for f, r in pts:
             marker = "o" if r["stable"] else "X"
-            ax.plot(r["tracking_max_deg"], r["weighted_excursion_deg"], marker, color=color,
+            ax.plot(_tracking(r), r["weighted_excursion_deg"], marker, color=color,
                     ms=8 if r["stable"] else 11, mec="k" if not r["stable"] else color)
-            ax.annotate(f"×{f:g}", (r["tracking_max_deg"], r["weighted_excursion_deg"]),
+            ax.annotate(f"×{f:g}", (_tracking(r), r["weighted_excursion_deg"]),
                         textcoords="offset points", xytext=(6, 4), fontsize=8, color=color)
         ax.plot([], [], "o-", color=color, label=f"{proj} projection")
     ax.plot([], [], "X", color="0.3", ms=10, label="unstable run (torque verdict)")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("crank tracking error, max [deg]  (end-effector)")
-    ax.set_ylabel("excursion of joints 1 and 4, max [deg]")
-    ax.set_title("Joint impedance of joints 1 and 4 scaled by the factor: what each "
-                 "projection trades", fontsize=10)
+    if _polar(rows):
+        ax.set_xlabel("crank tracking error, max [deg]  (end-effector)")
+        ax.set_ylabel("excursion of joints 1 and 4, max [deg]")
+        ax.set_title("Joint impedance of joints 1 and 4 scaled by the factor: what each "
+                     "projection trades", fontsize=10)
+    else:
+        ax.set_xlabel("end-effector position error, max [mm]")
+        ax.set_ylabel("excursion of the weighted joints, max [deg]")
+        ax.set_title("Joint impedance of the weighted joints scaled by the factor: what "
+                     "each projection trades", fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend()
     fig.tight_layout()
@@ -307,13 +351,16 @@ def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = Non
     progress(f"ric sweep: {len(job_list)} runs, {jobs or os.cpu_count()} at a time")
     run_jobs(job_list, jobs or os.cpu_count() or 1, progress)
     rows = {key: judge(json.loads((d / "metrics.json").read_text())) for key, d in dirs.items()}
+    held = weighted_joints(base)
+    joints = ("joints 1 and 4" if held == WEIGHTED else "joint" + "s" * (len(held) > 1) + " "
+              + ", ".join(str(i + 1) for i in held))
     from .metrics import RATE_LIMITED_LIMIT, RIPPLE_LIMIT_NM, SATURATION_LIMIT
 
     (out / "sweep.md").write_text(
         "# Sweep: " + " × ".join(names) + (", torque clamps lifted" if unclamped else "")
         + "\n\n"
-        + ("`factor`: M_j*, K_j* of joints 1 and 4 times the factor, B_j* times its square "
-           "root. " if FACTOR in names else "")
+        + ((f"`factor`: M_j*, K_j* of {joints} times the factor, B_j* times its square "
+            "root. ") if FACTOR in names else "")
         + f"Stable = finite commanded torque, at a torque limit in at most "
         f"{100 * SATURATION_LIMIT:g} % of the steps, at the rate limit in at most "
         f"{100 * RATE_LIMITED_LIMIT:g} %, and rms of its second difference below "

@@ -133,3 +133,24 @@ def test_the_paper_keeps_its_table():
     lines = compare_table({"ric": m}).splitlines()[2:]
     assert [line.split(" | ")[0].lstrip("| ") for line in lines] == [r[0] for r in ROWS]
     assert load_config(scenario_path("paper"))  # the default scenario is there
+
+
+def test_a_sweep_of_a_scenario_scales_its_weighted_joint_and_tables_its_errors(tmp_path):
+    from ric_bringup.sweep import judge, plot_grid, scaled_gains, sweep_table
+
+    base = node_params(load_config(scenario_path("iiwa_circle")), "ric_controller")
+    scaled = scaled_gains(base, 4.0)
+    for name, scale in (("M_j_des", 4.0), ("K_j_des", 4.0), ("B_j_des", 2.0)):
+        want = [v * (scale if i == 2 else 1.0) for i, v in enumerate(base[name])]
+        assert scaled[name] == pytest.approx(want), name  # joint 3 alone
+    paper = node_params(load_config(scenario_path("paper")), "ric_controller")
+    assert scaled_gains(paper, 4.0)["K_j_des"] == [4000.0, 100.0, 100.0, 4000.0]
+    m = metrics_from_recording(record_run(tmp_path / "run", "iiwa_circle"))
+    row = judge(m)
+    assert row["position_error_max_mm"] == pytest.approx(OFFSET_MM)
+    assert row["weighted_excursion_deg"] == m["joint_excursion_deg"]["lbr_iiwa_joint_3"]
+    axes = [("ric_controller.mode", ["ric"])]
+    table = sweep_table(axes, {("ric",): row})
+    assert "position error max [mm]" in table.splitlines()[0]
+    assert f"| {OFFSET_MM:.3f} |" in table.splitlines()[2]
+    assert plot_grid(axes, {("ric",): row}, tmp_path / "sweep.png").stat().st_size > 5_000
