@@ -224,13 +224,28 @@ def _partial_metrics(out) -> None:
           f"{rec / 'metrics.json'}", file=sys.stderr)
 
 
+def _params_file(args) -> dict | None:
+    """The params file ``--scenario`` / ``--config`` name for a recording without its own
+    (None: the recording's own)."""
+    if not (args.scenario or args.config):
+        return None
+    from .scenarios import load_run_config
+
+    return load_run_config(args.config, args.scenario)
+
+
 def _metrics(args) -> int:
     from pathlib import Path
 
+    from .errors import RunError
     from .metrics import metrics_from_recording
     from .orchestrator import format_summary
 
-    m = metrics_from_recording(args.recording)
+    try:
+        m = metrics_from_recording(args.recording, params_file=_params_file(args))
+    except (ValueError, RunError) as exc:
+        print(f"ric metrics: {exc}", file=sys.stderr)
+        return 2
     m.setdefault("wall_time_s", float("nan"))
     m.setdefault("realtime_factor", float("nan"))
     rec = Path(args.recording)
@@ -243,9 +258,15 @@ def _metrics(args) -> int:
 
 
 def _plot(args) -> int:
+    from .errors import RunError
     from .plots import plot_run
 
-    for path in plot_run(args.dir):
+    try:
+        paths = plot_run(args.dir, params_file=_params_file(args))
+    except (ValueError, RunError) as exc:
+        print(f"ric plot: {exc}", file=sys.stderr)
+        return 2
+    for path in paths:
         print(f"figure: {path}")
     return 0
 
@@ -311,6 +332,13 @@ def _sweep(args) -> int:
 
 SCENARIO_HELP = ("a scenario: a name of config/scenarios/ (ric scenarios lists them) or the "
                  "path of a params file; default: the paper's crank")
+
+
+def _recording_params(parser) -> None:
+    what = ("for a recording that carries no parameters of its own (a bag recorded with "
+            "ros2 bag record); a run's recording by ric run carries its own")
+    parser.add_argument("--scenario", metavar="NAME|PATH", help="the run's scenario, " + what)
+    parser.add_argument("--config", help="the run's params file (over --scenario), " + what)
 
 
 def _positive_int(text: str) -> int:
@@ -398,9 +426,11 @@ def build_parser() -> argparse.ArgumentParser:
     mt = sub.add_parser("metrics", help="compute a run's metrics from its recording alone")
     mt.add_argument("recording", help="a run's folder (a rosbag2 bag) or an MCAP file")
     mt.add_argument("--out", help="where to write the metrics (default: beside it)")
+    _recording_params(mt)
     mt.set_defaults(func=_metrics)
     pl = sub.add_parser("plot", help="draw the figures of a run from its recording")
     pl.add_argument("dir", help="the run's folder (its rosbag2 bag, or an older run.mcap)")
+    _recording_params(pl)
     pl.set_defaults(func=_plot)
     cp = sub.add_parser("compare", help="run conventional, ric and consistent; one figure "
                                         "and a table")

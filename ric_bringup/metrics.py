@@ -542,8 +542,22 @@ def split_recording(msgs: dict) -> tuple[list[dict], list[dict], list[dict]]:
     return events, segments, initial
 
 
-def metrics_from_recording(path, duration: float | None = None) -> dict:
-    """The metrics of a run from its MCAP recording alone (parameters from its metadata).
+def recording_params(meta: dict, params_file: dict | None, path) -> dict:
+    """The params file of a recorded run: the one in its metadata (``ric run`` writes it
+    there), or ``params_file`` for a recording that carries none (a bag recorded with
+    ``ros2 bag record``, say). ValueError when both are there: the recording's own are
+    the run's."""
+    own = meta.get("params")
+    if params_file is not None and own:
+        raise ValueError(f"{path} carries its run's own parameters; a scenario or config is "
+                         "for a recording without them")
+    return params_file if params_file is not None else (own or {})
+
+
+def metrics_from_recording(path, duration: float | None = None,
+                           params_file: dict | None = None) -> dict:
+    """The metrics of a run from its MCAP recording alone (parameters from its metadata,
+    or ``params_file`` for a recording without them: :func:`recording_params`).
 
     ``duration`` defaults to the run's planned duration, or to the last recorded state
     when the run ended early (interrupted, or a node crashed). The top-level metrics are
@@ -558,7 +572,7 @@ def metrics_from_recording(path, duration: float | None = None) -> dict:
     msgs = {t: deserialize(topics, t)
             for t in (*STEP_TOPICS, contract.DIAGNOSTICS, "/parameter_events")}
     events, segments, initial = split_recording(msgs)
-    cfg = meta.get("params", {})
+    cfg = recording_params(meta, params_file, path)
     params = {n: node_params(cfg, n) for n in ("ric_controller", "ric_sim")}
     for ev in initial:
         params[ev["node"]].update(ev["changes"])

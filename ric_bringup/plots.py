@@ -13,12 +13,13 @@ from .metrics import crank_tracking
 STICK_PERIOD_S = 0.1
 
 
-def load_run(recording: str | Path) -> dict:
-    """Series and parameters of a recorded run, plus the arm's joint points along it."""
+def load_run(recording: str | Path, params_file: dict | None = None) -> dict:
+    """Series and parameters of a recorded run (``params_file`` for a recording without
+    its own: :func:`metrics.recording_params`), plus the arm's geometry along it."""
     import ric_msgs_py as contract
 
     from .config import node_params
-    from .metrics import impedance_residual
+    from .metrics import impedance_residual, recording_params
     from .monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
 
@@ -26,7 +27,7 @@ def load_run(recording: str | Path) -> dict:
     msgs = {t: deserialize(topics, t)
             for t in (*STEP_TOPICS, contract.DIAGNOSTICS, DISTURBANCE)}
     series = series_from_messages(msgs)
-    cfg = meta.get("params", {})
+    cfg = recording_params(meta, params_file, recording)
     ctl = node_params(cfg, "ric_controller")
     run = {"series": series, "ctl": ctl, "sim": node_params(cfg, "ric_sim"), "meta": meta,
            "mode": ctl.get("mode", "ric"), "task": ctl.get("task", "polar")}
@@ -215,11 +216,13 @@ def plot_task_run(out_dir: Path, run: dict) -> list[Path]:
     return paths
 
 
-def plot_run(out_dir: str | Path, recording: str | Path | None = None) -> list[Path]:
-    """Write the run's figures into ``out_dir``; their paths."""
+def plot_run(out_dir: str | Path, recording: str | Path | None = None,
+             params_file: dict | None = None) -> list[Path]:
+    """Write the run's figures into ``out_dir``; their paths (``params_file``: see
+    :func:`load_run`)."""
     plt = _mpl()
     out_dir = Path(out_dir)
-    run = load_run(recording or out_dir)
+    run = load_run(recording or out_dir, params_file)
     if run["task"] != "polar":
         return plot_task_run(out_dir, run)
     s = run["series"]

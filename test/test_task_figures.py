@@ -12,6 +12,8 @@ import pytest
 from rclpy.serialization import serialize_message
 
 import ric_msgs_py as contract
+from ric_bringup import cli
+from ric_bringup.bag import BagRecorder
 from ric_bringup.compare import compare_table
 from ric_bringup.config import load_config, node_params, prepare_config
 from ric_bringup.metrics import Kinematics, metrics_from_recording
@@ -30,10 +32,12 @@ OFFSET_MM = 2.5
 PUSH = (0.2, 0.4)  # [s]
 
 
-def record_run(folder, name, mode="ric"):
+def record_run(folder, name, mode="ric", own_params=True):
     """A synthetic recording of scenario ``name``: the arm's joints swing by a few
     degrees, X_d is the end-effector OFFSET_MM above its actual position (orientation
-    exact), the simulator pushes 20 N in PUSH, the F/T sensor reads 5 N into the wall."""
+    exact), the simulator pushes 20 N in PUSH, the F/T sensor reads 5 N into the wall.
+    Without ``own_params``, a bag without the run's parameters (as ros2 bag record
+    writes one)."""
     cfg = prepare_config(scenario=name, mode=mode)
     ctl = node_params(cfg, "ric_controller")
     sim = node_params(cfg, "ric_sim")
@@ -45,7 +49,8 @@ def record_run(folder, name, mode="ric"):
     labels = ["x", "y", "z", "rx", "ry", "rz"]
     x = np.hstack((p, [pin.log3(Rk) for Rk in R]))
     x_d = x + np.array([0.0, 0.0, OFFSET_MM * 1e-3, 0.0, 0.0, 0.0])
-    rec, _ = make_recorder(cfg, folder, {"duration_s": float(T[-1]), "mode": mode})
+    record = {"duration_s": float(T[-1]), "mode": mode}
+    rec = make_recorder(cfg, folder, record)[0] if own_params else BagRecorder(folder, record)
     for topic, cls, _ in recorded_topics():
         rec.add_topic(topic, type_name_of(cls))
     topics = contract.CONTROLLER_TOPICS
@@ -154,3 +159,17 @@ def test_a_sweep_of_a_scenario_scales_its_weighted_joint_and_tables_its_errors(t
     assert "position error max [mm]" in table.splitlines()[0]
     assert f"| {OFFSET_MM:.3f} |" in table.splitlines()[2]
     assert plot_grid(axes, {("ric",): row}, tmp_path / "sweep.png").stat().st_size > 5_000
+
+
+def test_a_recording_without_its_parameters_takes_a_scenario(tmp_path, capsys):
+    folder = record_run(tmp_path / "bag", "iiwa_circle", own_params=False)
+    m = metrics_from_recording(folder, params_file=load_config(scenario_path("iiwa_circle")))
+    assert m["position_error_max_mm"] == pytest.approx(OFFSET_MM, abs=1e-9)
+    assert cli.main(["metrics", str(folder), "--scenario", "iiwa_circle"]) == 0
+    assert json.loads((folder / "metrics.json").read_text())["task"] == "pose"
+    assert cli.main(["plot", str(folder), "--scenario", "iiwa_circle"]) == 0
+    assert (folder / "ee_path.png").exists()
+    # a run's own recording: its parameters are the run's, a scenario is refused
+    own = record_run(tmp_path / "own", "iiwa_circle")
+    assert cli.main(["metrics", str(own), "--scenario", "iiwa_wall"]) == 2
+    assert "carries its run's own parameters" in capsys.readouterr().err
