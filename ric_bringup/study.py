@@ -5,6 +5,7 @@ A spec (YAML)::
 
     name: robustness
     config: config/crank_task.yaml      # the params file every run starts from
+    # scenario: iiwa_circle             # or a scenario (config/scenarios/), config over it
     duration: 3.0                       # simulated seconds per run (default: the file's)
     repetitions: 5                      # runs per grid cell, each with its own seed
     seed: 1
@@ -58,6 +59,7 @@ class StudySpec:
 
     name: str
     config: str | None = None
+    scenario: str | None = None
     duration: float | None = None
     repetitions: int = 1
     seed: int = 0
@@ -163,6 +165,11 @@ KEEP = ("crank_tracking_max_deg", "crank_tracking_rms_deg", "joint_excursion_deg
         "peak_torque_nm", "ee_impedance_residual_rms", "steps", "missed_deadlines",
         "finite", "stable", "torque_saturation_fraction", "torque_rate_limited_fraction",
         "torque_ripple_rms_nm", "healthy")
+# ... and of a position / pose run (a scenario's): its end-effector errors, posture error,
+# contact and disturbance
+TASK_KEEP = ("task", "position_error_max_mm", "position_error_rms_mm",
+             "orientation_error_max_deg", "orientation_error_rms_deg", "posture_error_max_deg",
+             "contact", "disturbance")
 
 
 def _run_row(row: dict, spec: dict, out_dir: str, transport: str) -> dict:
@@ -171,8 +178,9 @@ def _run_row(row: dict, spec: dict, out_dir: str, transport: str) -> dict:
     run_dir = Path(out_dir) / "runs" / row["run_id"]
     m = run(config=spec.get("config"), lockstep=True, duration=spec.get("duration"),
             out=run_dir, params=params_of(row["inputs"]), low_latency=False,
-            transport=transport)
-    return {k: m[k] for k in KEEP if k in m} | {"params_file": str(run_dir / "params.yaml")}
+            transport=transport, scenario=spec.get("scenario"))
+    keep = KEEP + (TASK_KEEP if m.get("task", "polar") != "polar" else ())
+    return {k: m[k] for k in keep if k in m} | {"params_file": str(run_dir / "params.yaml")}
 
 
 def ros_runner(row: dict, spec: dict, out_dir: str) -> dict:
@@ -308,7 +316,7 @@ def run_study(spec: StudySpec, out: str | Path, engine, runner=inproc_runner,
     done = {r["run_id"]: r for r in read_table(table)}
     todo = [r for r in rows if r["run_id"] not in done]
     results = dict(done)
-    spec_d = {"config": spec.config, "duration": spec.duration}
+    spec_d = {"config": spec.config, "duration": spec.duration, "scenario": spec.scenario}
     t0, failed = time.monotonic(), 0
     progress(f"ric study {spec.name}: {len(rows)} runs, {len(done)} already done, "
              f"{len(todo)} to run on {engine.name}")

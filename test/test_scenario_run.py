@@ -9,6 +9,7 @@ from ric_bringup.errors import RunError
 from ric_bringup.monitor import TARGET_POSE
 from ric_bringup.orchestrator import run
 from ric_bringup.recording import deserialize, read_recording
+from ric_bringup.scenarios import scenario_path
 
 TARGET = {"at_s": 0.3, "position": [0.4, 0.5, 0.0], "orientation": [0.0, 0.0, 0.6, 0.8]}
 
@@ -39,3 +40,22 @@ def test_an_in_process_run_refuses_a_target_it_cannot_send(tmp_path):
     with pytest.raises(RunError, match="target pose"):
         run(scenario="paper", config=_scenario(tmp_path), out=tmp_path / "run",
             transport="inproc")
+
+
+def test_a_study_runs_its_scenario(tmp_path):
+    from ric_bringup.study import inproc_runner, load_spec
+
+    scenario = tmp_path / "short_paper.yaml"
+    scenario.write_text(yaml.safe_dump(
+        {**yaml.safe_load(scenario_path("paper").read_text()),
+         "ric_run": {"ros__parameters": {"duration_s": 0.2}}}))
+    spec_file = tmp_path / "spec.yaml"
+    spec_file.write_text(yaml.safe_dump({"scenario": str(scenario),
+                                         "grid": {"ric_controller.mode": ["consistent"]}}))
+    spec = load_spec(spec_file)
+    assert spec.scenario == str(scenario)
+    row = {"run_id": "one", "inputs": {"ric_controller.mode": "consistent"}}
+    got = inproc_runner(row, {"config": None, "duration": None, "scenario": spec.scenario},
+                        str(tmp_path))
+    assert got["steps"] == 200  # the scenario's duration, not the paper's 3 s
+    assert "position_error_max_mm" not in got  # a polar run keeps the crank's columns
