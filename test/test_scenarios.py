@@ -215,3 +215,81 @@ def test_the_in_process_runner_reads_a_scenarios_joint_names():
     cfg["/**"]["ros__parameters"]["controlled_joints"][2] = 3.0
     with pytest.raises(ParameterConfigError, match="controlled_joints"):
         declared_values(cfg, "ric_sim", SHARED_PARAMS)
+
+
+MARGIN_DEG = 20.0  # every joint at least this far from its limits
+SIGMA_MIN = 0.15  # smallest singular value of the 6 x m Jacobian (m and rad mixed: 0.23 / 0.20)
+
+
+def _arm(cfg):
+    shared = {s.name: s.default for s in SHARED_PARAMS} | node_params(cfg, "ric_controller")
+    text = robot_text(shared)
+    model = pin.buildModelFromXML(text)
+    joints = controlled_joints(text, shared["controlled_joints"])
+    iq = [model.idx_qs[model.getJointId(n)] for n in joints]
+    iv = [model.idx_vs[model.getJointId(n)] for n in joints]
+    q = pin.neutral(model)
+    q[iq] = np.radians(shared["initial_joint_angles_deg"])
+    return model, model.getFrameId(shared["ee_link"]), q, iq, iv
+
+
+def _margin_and_sigma(model, fid, q, iq, iv):
+    data = model.createData()
+    J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:, iv]
+    margin = np.degrees(np.minimum(q[iq] - model.lowerPositionLimit[iq],
+                                   model.upperPositionLimit[iq] - q[iq])).min()
+    return margin, np.linalg.svd(J, compute_uv=False).min()
+
+
+@pytest.mark.parametrize("name", ["iiwa_circle", "panda_circle", "panda_circle_drives"])
+def test_the_circle_stays_away_from_joint_limits_and_singularities(name):
+    """Inverse kinematics along the whole circle, orientation held (what the pose task asks
+    for), from the scenario's start: every joint keeps MARGIN_DEG from its limits, the
+    Jacobian keeps SIGMA_MIN."""
+    cfg = load_config(scenario_path(name))
+    ctl = node_params(cfg, "ric_controller")
+    model, fid, q, iq, iv = _arm(cfg)
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    p0, R0 = data.oMf[fid].translation.copy(), data.oMf[fid].rotation.copy()
+    offset, n = np.array(ctl["circle.centre_offset"]), np.array(ctl["circle.normal"])
+    assert abs(np.dot(offset, n)) < 1e-12 and np.linalg.norm(offset) == pytest.approx(0.1)
+    c = p0 + offset
+    u = -offset / np.linalg.norm(offset)
+    v = np.cross(n / np.linalg.norm(n), u)
+    worst_margin, worst_sigma = math.inf, math.inf
+    for a in np.linspace(0.0, 2 * math.pi, 49):
+        target = c + 0.1 * (math.cos(a) * u + math.sin(a) * v)
+        for _ in range(100):
+            pin.framesForwardKinematics(model, data, q)
+            M = data.oMf[fid]
+            e = np.concatenate((M.translation - target, pin.log3(M.rotation @ R0.T)))
+            if np.linalg.norm(e) < 1e-10:
+                break
+            J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:, iv]
+            q[iv] -= np.linalg.pinv(J) @ e
+        assert np.linalg.norm(e) < 1e-8, f"no inverse kinematics at {math.degrees(a):.0f} deg"
+        margin, sigma = _margin_and_sigma(model, fid, q, iq, iv)
+        worst_margin, worst_sigma = min(worst_margin, margin), min(worst_sigma, sigma)
+    assert worst_margin > MARGIN_DEG
+    assert worst_sigma > SIGMA_MIN
+
+
+@pytest.mark.parametrize("name", ["iiwa_wall", "iiwa_elbow_push"])
+def test_a_held_posture_is_away_from_joint_limits_and_singularities(name):
+    margin, sigma = _margin_and_sigma(*_arm(load_config(scenario_path(name))))
+    assert margin > MARGIN_DEG and sigma > SIGMA_MIN
+
+
+def test_the_iiwas_null_space_leaves_its_elbow_and_moves_the_weighted_joint():
+    """Why joint 3 and not joint 4 carries the null-space impedance (iiwa_circle's
+    comment): at the start, the Jacobian's null space has no share on joint 4 and the
+    largest on joint 3, the one weighted."""
+    cfg = load_config(scenario_path("iiwa_circle"))
+    model, fid, q, iq, iv = _arm(cfg)
+    J = pin.computeFrameJacobian(model, model.createData(), q, fid,
+                                 pin.LOCAL_WORLD_ALIGNED)[:, iv]
+    null = np.linalg.svd(J)[2][-1]
+    assert abs(null[3]) < 1e-9
+    weight = node_params(cfg, "ric_controller")["weight"]
+    assert int(np.argmax(np.abs(null))) == int(np.argmax(weight)) == 2
