@@ -18,6 +18,7 @@ from ric_bringup.compare import compare_table
 from ric_bringup.config import load_config, node_params, prepare_config
 from ric_bringup.metrics import Kinematics, metrics_from_recording
 from ric_bringup.monitor import DISTURBANCE, recorded_topics
+from ric_bringup.orchestrator import format_summary
 from ric_bringup.plots import plot_compare, plot_run
 from ric_bringup.recorders import make_recorder
 from ric_bringup.recording import type_name_of
@@ -103,6 +104,10 @@ def test_a_task_runs_figures_and_metrics_come_from_its_recording(tmp_path, name)
             (PUSH[0], PUSH[1] - 1e-3))
     else:
         assert m["disturbance"] is None
+    summary = format_summary({**m, "wall_time_s": 1.0, "realtime_factor": 1.0})
+    assert f"position error max {OFFSET_MM:.3f} mm" in summary and "crank" not in summary
+    assert ("contact:" in summary) == (name == "iiwa_wall")
+    assert ("disturbance:" in summary) == (name == "iiwa_elbow_push")
 
 
 def test_compare_writes_the_three_mode_table_and_figure_of_a_scenario(tmp_path):
