@@ -388,7 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ros: the two nodes as processes over DDS (default); inproc: their "
                         "per-step code stepped in this process, lockstep, no DDS: the same "
                         "states, commands and metrics, without the transport's cost")
-    r.add_argument("--duration", type=float, help="simulated seconds (default: turn + 1 s)")
+    r.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's "
+                                                       "ric_run.duration_s, else turn + 1 s)")
     r.add_argument("--out", help="output folder (default runs/<time>-<mode>)")
     r.add_argument("--domain-id", type=int, help="ROS domain id (default: a free private one)")
     r.add_argument("--namespace", default="", metavar="NAME",
