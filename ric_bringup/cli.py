@@ -143,7 +143,8 @@ def _run(args) -> int:
     tty = sys.stdout.isatty()
 
     def progress(t, crank, target):
-        line = f"  t = {t:6.3f} s   crank {crank:7.2f} deg   target {target:7.2f} deg"
+        line = f"  t = {t:6.3f} s" + (f"   crank {crank:7.2f} deg   target {target:7.2f} deg"
+                                      if crank == crank else "")  # NaN: no crank
         print("\r" + line if tty else line, end="" if tty else "\n", flush=True)
 
     sim_mode = "realtime" if args.realtime else "lockstep"
@@ -151,7 +152,9 @@ def _run(args) -> int:
         print("ric run: --realtime needs --transport ros (an in-process run is lockstep)",
               file=sys.stderr)
         return 2
-    print(f"ric run: {args.mode or 'mode from ' + str(args.config or 'config/crank_task.yaml')}"
+    source = " + ".join(str(s) for s in (args.scenario, args.config) if s) \
+        or "config/crank_task.yaml"
+    print(f"ric run: {source}: {args.mode or 'mode from the file'}"
           f", {sim_mode}" + (", in-process" if args.transport == "inproc" else ""),
           flush=True)
     def ready(system):
@@ -167,7 +170,8 @@ def _run(args) -> int:
     limits = {name: getattr(args, name) for name in HEALTH_LIMITS
               if getattr(args, name) is not None}
     try:
-        m = run(config=args.config, mode=args.mode, lockstep=not args.realtime,
+        m = run(config=args.config, scenario=args.scenario, mode=args.mode,
+                lockstep=not args.realtime,
                 duration=args.duration, out=args.out, domain_id=args.domain_id,
                 progress=progress, on_ready=ready, low_latency=not args.no_low_latency,
                 limits=limits, namespace=args.namespace, transport=args.transport,
@@ -220,13 +224,28 @@ def _partial_metrics(out) -> None:
           f"{rec / 'metrics.json'}", file=sys.stderr)
 
 
+def _params_file(args) -> dict | None:
+    """The params file ``--scenario`` / ``--config`` name for a recording without its own
+    (None: the recording's own)."""
+    if not (args.scenario or args.config):
+        return None
+    from .scenarios import load_run_config
+
+    return load_run_config(args.config, args.scenario)
+
+
 def _metrics(args) -> int:
     from pathlib import Path
 
+    from .errors import RunError
     from .metrics import metrics_from_recording
     from .orchestrator import format_summary
 
-    m = metrics_from_recording(args.recording)
+    try:
+        m = metrics_from_recording(args.recording, params_file=_params_file(args))
+    except (ValueError, RunError) as exc:
+        print(f"ric metrics: {exc}", file=sys.stderr)
+        return 2
     m.setdefault("wall_time_s", float("nan"))
     m.setdefault("realtime_factor", float("nan"))
     rec = Path(args.recording)
@@ -239,19 +258,40 @@ def _metrics(args) -> int:
 
 
 def _plot(args) -> int:
+    from .errors import RunError
     from .plots import plot_run
 
-    for path in plot_run(args.dir):
+    try:
+        paths = plot_run(args.dir, params_file=_params_file(args))
+    except (ValueError, RunError) as exc:
+        print(f"ric plot: {exc}", file=sys.stderr)
+        return 2
+    for path in paths:
         print(f"figure: {path}")
     return 0
 
 
 def _compare(args) -> int:
     from .compare import compare
+    from .errors import RunError
 
-    compare(args.out, config=args.config, jobs=args.jobs)
+    try:
+        compare(args.out, config=args.config, jobs=args.jobs, scenario=args.scenario)
+    except RunError as exc:
+        print(f"ric compare: {exc}", file=sys.stderr)
+        return 2
     print(f"table: {args.out}/compare.md")
     print(f"figure: {args.out}/compare.png")
+    return 0
+
+
+def _scenarios(args) -> int:
+    from .scenarios import list_scenarios
+
+    rows = list_scenarios()
+    width = max(len(n) for n, _ in rows)
+    for name, text in rows:
+        print(f"{name:<{width}}  {text}")
     return 0
 
 
@@ -267,6 +307,7 @@ def _params(args) -> int:
 
 
 def _sweep(args) -> int:
+    from .errors import RunError
     from .sweep import FACTOR, MODE_AXIS, PROJECTIONS, parse_axis, sweep
 
     try:
@@ -277,8 +318,8 @@ def _sweep(args) -> int:
             axes = axes or [parse_axis(f"{FACTOR}=1,3,10,30,50,100")]
             axes.append((MODE_AXIS, list(PROJECTIONS)))
         rows = sweep(args.out, duration=args.duration, config=args.config, jobs=args.jobs,
-                     axes=axes, unclamped=args.unclamped)
-    except ValueError as exc:
+                     axes=axes, unclamped=args.unclamped, scenario=args.scenario)
+    except (ValueError, RunError) as exc:
         print(f"ric sweep: {exc}", file=sys.stderr)
         return 2
     print(f"table: {args.out}/sweep.md")
@@ -287,6 +328,17 @@ def _sweep(args) -> int:
         print(f"figure: {args.out}/tradeoff.png")
     print(f"{sum(r['stable'] for r in rows.values())} of {len(rows)} runs stable")
     return 0
+
+
+SCENARIO_HELP = ("a scenario: a name of config/scenarios/ (ric scenarios lists them) or the "
+                 "path of a params file; default: the paper's crank")
+
+
+def _recording_params(parser) -> None:
+    what = ("for a recording that carries no parameters of its own (a bag recorded with "
+            "ros2 bag record); a run's recording by ric run carries its own")
+    parser.add_argument("--scenario", metavar="NAME|PATH", help="the run's scenario, " + what)
+    parser.add_argument("--config", help="the run's params file (over --scenario), " + what)
 
 
 def _positive_int(text: str) -> int:
@@ -322,8 +374,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="loop, realtime: let the nodes and the ping-pong run on any CPU "
                         "instead of one each (their cpu parameter)")
     b.set_defaults(func=_bench)
-    r = sub.add_parser("run", help="run the crank experiment headless and write its metrics")
-    r.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
+    r = sub.add_parser("run", help="run a scenario (default: the paper's crank) headless and "
+                                   "write its metrics")
+    r.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml); "
+                                    "with --scenario, layered over it: its values win")
+    r.add_argument("--scenario", metavar="NAME|PATH", help=SCENARIO_HELP)
     r.add_argument("--mode", choices=["conventional", "ric", "consistent"],
                    help="controller mode (default: the config's)")
     g = r.add_mutually_exclusive_group()
@@ -333,7 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ros: the two nodes as processes over DDS (default); inproc: their "
                         "per-step code stepped in this process, lockstep, no DDS: the same "
                         "states, commands and metrics, without the transport's cost")
-    r.add_argument("--duration", type=float, help="simulated seconds (default: turn + 1 s)")
+    r.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's "
+                                                       "ric_run.duration_s, else turn + 1 s)")
     r.add_argument("--out", help="output folder (default runs/<time>-<mode>)")
     r.add_argument("--domain-id", type=int, help="ROS domain id (default: a free private one)")
     r.add_argument("--namespace", default="", metavar="NAME",
@@ -371,16 +427,23 @@ def build_parser() -> argparse.ArgumentParser:
     mt = sub.add_parser("metrics", help="compute a run's metrics from its recording alone")
     mt.add_argument("recording", help="a run's folder (a rosbag2 bag) or an MCAP file")
     mt.add_argument("--out", help="where to write the metrics (default: beside it)")
+    _recording_params(mt)
     mt.set_defaults(func=_metrics)
     pl = sub.add_parser("plot", help="draw the figures of a run from its recording")
     pl.add_argument("dir", help="the run's folder (its rosbag2 bag, or an older run.mcap)")
+    _recording_params(pl)
     pl.set_defaults(func=_plot)
     cp = sub.add_parser("compare", help="run conventional, ric and consistent; one figure "
                                         "and a table")
     cp.add_argument("--out", default="runs/compare", help="output folder (runs/compare)")
-    cp.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
+    cp.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml); "
+                                     "with --scenario, layered over it: its values win")
+    cp.add_argument("--scenario", metavar="NAME|PATH", help=SCENARIO_HELP)
     cp.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
     cp.set_defaults(func=_compare)
+    sc = sub.add_parser("scenarios", help="list the scenarios of config/scenarios/, one line "
+                                          "each (ric run --scenario NAME)")
+    sc.set_defaults(func=_scenarios)
     p_ = sub.add_parser("params", help="print the table of every node parameter (Markdown)")
     p_.add_argument("--update", metavar="FILE",
                     help="rewrite the table between the params markers of FILE")
@@ -400,7 +463,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="lift every torque clamp (torque_limits, effort_limits, "
                          "max_torque_step) in every run: a verdict the clamps cannot hide")
     sw.add_argument("--duration", type=float, help="simulated seconds per run")
-    sw.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
+    sw.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml); "
+                                     "with --scenario, layered over it: its values win")
+    sw.add_argument("--scenario", metavar="NAME|PATH", help=SCENARIO_HELP)
     sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
     sw.set_defaults(func=_sweep)
     s = sub.add_parser("sim", help="run the simulator node alone (arguments after 'sim' "

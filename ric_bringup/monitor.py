@@ -19,6 +19,7 @@ from ric_msgs_py.process import make_executor
 
 def recorded_topics():
     """(topic, message class, subscription QoS) of everything a run records."""
+    from geometry_msgs.msg import PoseStamped
     from rcl_interfaces.msg import Log, ParameterEvent
     from rclpy.qos import (
         DurabilityPolicy,
@@ -36,7 +37,8 @@ def recorded_topics():
         (t["task_state"], JointState, q), (t["torques"], JointState, q),
         (t["force"], WrenchStamped, q), (t["compute_time"], Float64, q),
         (contract.DIAGNOSTICS, DiagnosticArray, q),
-        (contract.SIM_RESETS, UInt32, q),
+        (contract.SIM_RESETS, UInt32, q), (DISTURBANCE, WrenchStamped, q),
+        (TARGET_POSE, PoseStamped, q),
         (contract.ROBOT_DESCRIPTION, String, contract.DESCRIPTION_QOS),
         ("/parameter_events", ParameterEvent, qos_profile_parameter_events),
         # /rosout keeps its last 1000 lines for late joiners: take them (the nodes' start-up
@@ -44,6 +46,15 @@ def recorded_topics():
         ("/rosout", Log, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                                     durability=DurabilityPolicy.TRANSIENT_LOCAL)),
     )
+
+
+# The simulator's applied disturbance (its ~/disturbance: frame world, zero outside the
+# window), recorded beside the step topics but not waited for (a world without one may
+# not publish it).
+DISTURBANCE = f"/{contract.SIM_NODE}/disturbance"
+# The controller's live target (geometry_msgs/PoseStamped), which a scenario's ric_run
+# section may send during the run; recorded, so the recording says when it came.
+TARGET_POSE = f"{contract.CONTROLLER_NS}/target_pose"
 
 
 # Topics that carry a stamp and one message per control step.
@@ -109,6 +120,7 @@ class Monitor:
         self._diag_seen: dict[str, float] = {}
         self.sim_time = 0.0
         self._phi0 = None
+        self._target_pub = None
         self._last_state_wall = time.monotonic()
 
     def name(self, topic: str) -> str:
@@ -206,6 +218,27 @@ class Monitor:
         finally:
             self.node.destroy_client(client)
 
+    def send_target_pose(self, stamp_ns: int, position, orientation_xyzw,
+                         frame: str = contract.WORLD_FRAME) -> None:
+        """Publish a target pose (position [m], unit quaternion (x, y, z, w)) to the
+        controller's ~/target_pose, stamped ``stamp_ns``. Reliable and transient-local:
+        it matches a subscription of either durability, and one that joins late."""
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        if self._target_pub is None:
+            self._target_pub = self.node.create_publisher(
+                PoseStamped, self.ns + TARGET_POSE, QoSProfile(
+                    depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        msg = PoseStamped()
+        msg.header.stamp = contract.ns_to_stamp(stamp_ns)
+        msg.header.frame_id = frame
+        p, o = msg.pose.position, msg.pose.orientation
+        p.x, p.y, p.z = (float(v) for v in position)
+        o.x, o.y, o.z, o.w = (float(v) for v in orientation_xyzw)
+        self._target_pub.publish(msg)
+
     def last_stamp_ns(self, topic: str) -> int:
         msg = self._last(topic)
         return -1 if msg is None else contract.stamp_to_ns(msg.header.stamp)
@@ -237,10 +270,13 @@ class Monitor:
         return self.sim_time
 
     def crank_progress(self) -> tuple[float, float]:
-        """(crank angle turned, target angle turned) [deg] from the controller's topics."""
+        """(crank angle turned, target angle turned) [deg] from the controller's topics;
+        NaN for a task without the crank's angle (position, pose)."""
         last = self._last(contract.CONTROLLER_TOPICS["task_state"])
         if last is None:
             return 0.0, 0.0
+        if list(last.name[:1]) != ["phi"]:
+            return math.nan, math.nan
         if self._phi0 is None:
             self._phi0 = last.position[2]
         return (math.degrees(last.position[0] - self._phi0),
@@ -290,12 +326,17 @@ def series_from_messages(msgs: dict, diagnostics: dict | None = None) -> dict:
     torques = [(st(m), list(m.name), list(m.effort)) for _, m in get(t["torques"])]
     forces = [(st(m), [m.wrench.force.x, m.wrench.force.y, m.wrench.force.z])
               for _, m in get(t["force"])]
+    wrench = lambda m: [m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,  # noqa: E731
+                        m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z]
+    sensor = [(st(m), wrench(m), m.header.frame_id) for _, m in get(contract.WRENCH)]
+    pushes = [(st(m), wrench(m)) for _, m in get(DISTURBANCE)]
     if diagnostics is None:
         diagnostics = {}
         for _, m in get(contract.DIAGNOSTICS):
             for status in m.status:
                 diagnostics[status.name] = diag_values(status)
-    return series_from_records(states, commands, task, torques, forces, diagnostics)
+    return series_from_records(states, commands, task, torques, forces, diagnostics,
+                               sensor, pushes)
 
 
 def _dedupe(rows):
@@ -334,13 +375,17 @@ def simulator_states(states: list) -> list:
     return rows
 
 
-def series_from_records(states, commands, task, torques, forces, diagnostics) -> dict:
+def series_from_records(states, commands, task, torques, forces, diagnostics,
+                        sensor=(), pushes=()) -> dict:
     """Arrays of a run, one row per simulation stamp (re-sent duplicates dropped).
 
     Keys: state_t (N,), joint_names, q, dq, effort (N, m), crank (N,);
     cmd_t (K,), cmd_effort (K, m); task_t (K,), task_names, x, x_d, dx,
     xdot, dx_d, f_task (K, l); torque_t, tau, tau_effector, tau_comp, tau_joint (K, m);
-    force_t, force (K, 3); diagnostics {status name: {key: value}}.
+    force_t, force (K, 3); diagnostics {status name: {key: value}}; from ``sensor``
+    (stamp, wrench (6,), frame_id) of /ft_sensor/wrench: ft_t, ft (K, 6) (force [N],
+    torque [Nm]), ft_frame (the first message's frame); from ``pushes`` (stamp, wrench)
+    of /ric_sim/disturbance: push_t, push (K, 6), world frame.
     """
     s: dict = {"diagnostics": diagnostics}
     states = _dedupe(simulator_states(states))
@@ -381,4 +426,13 @@ def series_from_records(states, commands, task, torques, forces, diagnostics) ->
     if forces:
         s["force_t"] = np.array([r[0] for r in forces]) * 1e-9
         s["force"] = np.array([r[1] for r in forces])
+    sensor = _dedupe(sensor)
+    if sensor:
+        s["ft_t"] = np.array([r[0] for r in sensor]) * 1e-9
+        s["ft"] = np.array([r[1] for r in sensor])
+        s["ft_frame"] = sensor[0][2]
+    pushes = _dedupe(pushes)
+    if pushes:
+        s["push_t"] = np.array([r[0] for r in pushes]) * 1e-9
+        s["push"] = np.array([r[1] for r in pushes])
     return s

@@ -37,6 +37,7 @@ from .config import (  # noqa: F401 (API)
 from .errors import Interrupted, NodeCrashed, RunError  # noqa: F401 (API)
 from .metrics import metrics_from_recording
 from .rosenv import reserve_domain, ros_environment
+from .scenarios import run_params
 from .shm import remove_stale_fastdds_files
 
 NODES = ("ric_sim", "ric_controller")
@@ -324,14 +325,18 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         ready_timeout: float = READY_TIMEOUT_S, on_ready=None,
         low_latency: bool = True, limits: dict | None = None,
         foxglove: tuple[str, int] | None = None, namespace: str = "",
-        transport: str = "ros") -> dict:
+        transport: str = "ros", scenario: str | Path | None = None) -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
     Args:
-        config: ROS 2 params file (default ``config/crank_task.yaml``).
+        config: ROS 2 params file (default ``config/crank_task.yaml``); with
+            ``scenario``, layered over the scenario's file (its values win).
+        scenario: a scenario's name (``config/scenarios/<name>.yaml``) or params file;
+            its ``ric_run`` section may set the duration (:mod:`.scenarios`).
         mode: controller mode (``conventional``, ``ric``, ``consistent``); None: the file's.
         lockstep: lockstep (deterministic) or realtime simulation.
-        duration: simulated seconds; None: the turn plus 1 s to settle.
+        duration: simulated seconds; None: the scenario's ``ric_run.duration_s``, else
+            the turn plus 1 s to settle.
         out: output folder (created); None: ``runs/<time>-<mode>``.
         params: extra parameters, {node: {name: value}} (dotted names for groups).
         domain_id: ROS domain id; None: a free private one.
@@ -360,11 +365,12 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     if transport == "inproc" and not lockstep:
         raise ValueError("an in-process run is lockstep: realtime needs the ROS transport")
     limits = health_limits("lockstep" if lockstep else "realtime", limits)
-    cfg = prepare_config(config, mode, lockstep, params)
+    cfg = prepare_config(config, mode, lockstep, params, scenario)
     ctl = node_params(cfg, "ric_controller")
     mode = ctl.get("mode", "ric")
     if duration is None:
-        duration = ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0
+        duration = run_params(cfg)["duration_s"] or (
+            ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0)
     _set(cfg, "ric_sim", "stop_at_s", float(duration))
     out = Path(out or Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{mode}")
     wall0 = time.monotonic()
@@ -372,6 +378,10 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
               "sim_mode": "lockstep" if lockstep else "realtime", "transport": transport}
     if transport == "inproc":
         from .inproc import run_inproc
+
+        if run_params(cfg)["target_pose.at_s"] >= 0:
+            raise RunError("an in-process run cannot send the scenario's target pose yet: "
+                           "use --transport ros")
 
         r = run_inproc(cfg, float(duration), out, record, progress)
         return _finish(r["recording"], duration, True, r["wall_s"], r["startup_s"], False,
@@ -384,8 +394,15 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         monitor = system.monitor
         started_wall = time.monotonic()
         last_progress = 0.0
+        target = run_params(cfg)
+        send_at = target["target_pose.at_s"] if target["target_pose.at_s"] >= 0 else math.inf
         while monitor.update_sim_time() < duration:
             system.check()
+            if monitor.sim_time >= send_at:  # lockstep: the run is this far, give or take
+                monitor.send_target_pose(round(monitor.sim_time * 1e9),
+                                         target["target_pose.position"],
+                                         target["target_pose.orientation"])
+                send_at = math.inf
             monitor.spin(0.02)
             if monitor.stalled_for() > 30.0:
                 raise RunError(f"no state for 30 s at t = {monitor.sim_time:.3f} s; logs in "
@@ -461,11 +478,39 @@ class _SignalCatcher:
         self._old = {}
 
 
+def _task_summary(m: dict) -> list[str]:
+    """The lines of a position / pose run's result (task, errors, contact, disturbance)."""
+    lines = [f"mode {m['mode']}, task {m['task']}: position error max "
+             f"{m['position_error_max_mm']:.3f} mm, rms {m['position_error_rms_mm']:.3f} mm; "
+             f"orientation error max {m['orientation_error_max_deg']:.3f} deg, rms "
+             f"{m['orientation_error_rms_deg']:.3f} deg"
+             + (" (from the start)" if m["orientation_reference"] == "initial" else "")]
+    if m.get("posture_error_max_deg"):
+        lines.append("posture error |q - theta_d|, max [deg]: " + ", ".join(
+            f"{k} {v:.3f}" for k, v in m["posture_error_max_deg"].items()))
+    c = m.get("contact")
+    if c:
+        lines.append(f"contact: normal force over the last 1 s {c['force_mean_n']:.3f} N "
+                     f"(std {c['force_std_n']:.4f} N; asked for {c['expected_force_n']:.3f} N)"
+                     f", min in contact {c['force_min_n']:.3f} N, {c['losses']} losses of "
+                     f"contact, first contact at {c['start_s']:.3f} s")
+    d = m.get("disturbance")
+    if d:
+        lines.append(f"disturbance: {d['peak_force_n']:.1f} N on {d['link'] or '?'} "
+                     f"{d['start_s']:.3f}-{d['end_s']:.3f} s; position error from then on "
+                     f"max {d['position_error_max_mm']:.3f} mm; joints off theta_d by up to "
+                     f"{d['posture_deviation_max_deg']:.3f} deg, back within "
+                     f"{d['recovery_s']:.3f} s of the release")
+    return lines
+
+
 def format_summary(m: dict) -> str:
-    lines = [
+    crank = [
         f"mode {m['mode']}: crank turned {m['crank_angle_final_deg']:.2f} deg; tracking error "
         f"max {m['crank_tracking_max_deg']:.3f} deg, rms {m['crank_tracking_rms_deg']:.3f} deg; "
-        f"radius error max {m['radius_error_max_mm']:.3f} mm",
+        f"radius error max {m['radius_error_max_mm']:.3f} mm"]
+    lines = [
+        *(crank if m.get("task", "polar") == "polar" else _task_summary(m)),
         "joint excursion [deg]: " + ", ".join(f"{k} {v:.2f}"
                                               for k, v in m["joint_excursion_deg"].items()),
         f"{m['steps']} steps, {m['missed_deadlines']} missed deadlines, "
