@@ -1,15 +1,18 @@
 """What a real force/torque sensor needs before its reading is F_ext: the tool's weight taken
 out, and its offset (bias) tared away.
 
-A sensor at the flange measures, in its own frame s, the wrench the tool exerts on it: the
-contact wrench the tool passes on plus the tool's own weight. With the tool's mass m and
-centre of mass c (sensor frame), and R the sensor's orientation in the world frame,
+Convention (both nodes): a sensor at the flange reports, in its own frame s, the wrench its
+parent side (the flange) exerts on its child side (the tool). For a massless tool that is
+exactly F_ext, the force the end-effector exerts on the environment (eq. (1)): the flange
+pushes the tool, the tool the environment. A tool of mass m with its centre of mass at c
+(sensor frame) must also be held up, so with R the sensor's orientation in the world frame
+and g gravity in the world frame (0, 0, −9.81) the sensor reads
 
-    F_tool = m Rᵀ g,    τ_tool = c × F_tool          (g: gravity in the world frame)
+    reading = F_ext + F_tool + offset,   F_tool = −m Rᵀ g,   τ_tool = c × F_tool,
 
-and the wrench of the contact alone is the reading less (F_tool, τ_tool) less the offset.
-Sign: the sensor reads what is applied to it; the controller's F_ext is what the
-end-effector exerts on the environment, which is the same wrench seen from the tool side.
+(F_tool: the tool's weight as the sensor reads it, pointing up in the world), and the
+contact wrench is the reading less (F_tool, τ_tool) less the offset: F_ext = reading +
+m Rᵀ g − offset.
 """
 
 from __future__ import annotations
@@ -29,7 +32,8 @@ ERR_EMPTY = "no wrench was received during the tare window"
 
 def tool_wrench(mass: float, com, R_world_sensor: np.ndarray,
                 gravity: np.ndarray = GRAVITY) -> np.ndarray:
-    """The tool's weight as the sensor reads it: (6,) (force [N], torque [Nm]), sensor frame.
+    """The tool's weight as the sensor reads it: (6,) (force [N], torque [Nm]), sensor frame:
+    the wrench (−m Rᵀ g, c × (−m Rᵀ g)) the flange exerts to hold the tool still.
 
     Args:
         mass: tool mass [kg].
@@ -42,7 +46,7 @@ def tool_wrench(mass: float, com, R_world_sensor: np.ndarray,
     c = np.asarray(com, dtype=float)
     if c.shape != (3,) or not np.all(np.isfinite(c)):
         raise ValueError(ERR_COM.format(value=com))
-    f = mass * np.dot(np.asarray(R_world_sensor, float).T, gravity)
+    f = -mass * np.dot(np.asarray(R_world_sensor, float).T, gravity)
     return np.concatenate((f, np.cross(c, f)))
 
 

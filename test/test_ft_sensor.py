@@ -13,26 +13,28 @@ from ric_controller.ft_sensor import ERR_EMPTY, GRAVITY, Tare, tool_wrench
 
 
 def test_tool_weight_in_the_sensor_frame_by_hand():
-    # sensor upside down (z down): the weight along +z of the sensor, torque from the offset
+    # sensor upside down (z down): the flange holds the tool up, i.e. toward the world's
+    # +z, which is the sensor's -z; the torque from the offset centre of mass
     R = np.diag([1.0, -1.0, -1.0])
     w = tool_wrench(2.0, [0.1, 0.0, 0.05], R)
-    np.testing.assert_allclose(w[:3], [0.0, 0.0, 2.0 * 9.81], atol=1e-12)
-    np.testing.assert_allclose(w[3:], np.cross([0.1, 0.0, 0.05], [0.0, 0.0, 19.62]),
+    np.testing.assert_allclose(w[:3], [0.0, 0.0, -2.0 * 9.81], atol=1e-12)
+    np.testing.assert_allclose(w[3:], np.cross([0.1, 0.0, 0.05], [0.0, 0.0, -19.62]),
                                atol=1e-12)
-    # any orientation: the force has the weight's size and points along R^T g
+    # any orientation: the force has the weight's size and points against g (up)
     for _ in range(10):
         R = pin.exp3(np.random.default_rng().normal(size=3))
         f = tool_wrench(1.5, [0.0, 0.0, 0.0], R)[:3]
-        np.testing.assert_allclose(R @ f, 1.5 * GRAVITY, atol=1e-12)
+        np.testing.assert_allclose(R @ f, -1.5 * GRAVITY, atol=1e-12)
     with pytest.raises(ValueError, match="tool mass"):
         tool_wrench(-1.0, [0, 0, 0], np.eye(3))
 
 
 def test_tool_weight_matches_pybulletss_force_torque_sensor():
     """A tool block hanging from a fixed joint with a force/torque sensor, the base tilted: at
-    rest the sensor reads the tool's weight in its own frame (pybullet reports the reaction
-    on the child, so the sign flips). Forces only: pybullet's link frame is the link's centre
-    of mass, so its moment is taken about that point, not about the sensor."""
+    rest pybullet's sensor reads the force the parent exerts on the child (holding it up),
+    in the child's frame: the convention of /ft_sensor/wrench, and tool_wrench's. Forces
+    only: pybullet's link frame is the link's centre of mass, so its moment is taken about
+    that point, not about the sensor."""
     c = BulletClient(connection_mode=pybullet.DIRECT)
     try:
         c.setGravity(*GRAVITY)
@@ -48,7 +50,7 @@ def test_tool_weight_matches_pybulletss_force_torque_sensor():
         c.enableJointForceTorqueSensor(base, 0, True)
         for _ in range(20):
             c.stepSimulation()
-        reading = -np.array(c.getJointState(base, 0)[2])
+        reading = np.array(c.getJointState(base, 0)[2])
         quat = c.getLinkState(base, 0, computeForwardKinematics=True)[5]
         R = np.array(c.getMatrixFromQuaternion(quat)).reshape(3, 3)
         np.testing.assert_allclose(reading[:3], tool_wrench(mass, com, R)[:3], atol=1e-6)

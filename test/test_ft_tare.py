@@ -157,9 +157,10 @@ def test_the_tools_weight_is_taken_off_in_a_turned_sensor_frame(tare_harness, se
     mass, com = 1.5, [0.01, 0.02, 0.05]
     h = tare_harness(urdf_path=str(sensor_urdf), tool__mass=mass, tool__com=com)
     R, _ = h.ctl.model.link_placement(Q0, "ft_sensor")
-    # the sensor reads, in its own frame, the contact plus the tool's weight (world: m g)
+    # the sensor reads, in its own frame, the contact plus the force holding the tool up
+    # (world: -m g)
     for contact in ([0.0, 0.0, 0.0], [6.0, -4.0, 2.0]):
-        reading = R.T @ (np.array(contact) + mass * GRAVITY)
+        reading = R.T @ (np.array(contact) - mass * GRAVITY)
         np.testing.assert_allclose(h.force_of(reading, frame="ft_sensor"), contact,
                                    rtol=0, atol=1e-9)
 
