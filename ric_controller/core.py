@@ -8,9 +8,17 @@ in one process: both call the same methods, so both compute the same torques, bi
 
 A step: pair the state with a wrench (:meth:`ControllerCore.paired_force`; the tool's
 weight and the tared offset taken off in the sensor's frame), low-pass the
-force, sample the crank trajectory (eq. 19), blend gains, θ_d and mode after a parameter
-change, compute the torque (:func:`~ric_controller.law.compute_torque`, eq. 3-7), then
-limit it (torque limits, then the rate limit).
+force, sample the target trajectory (the crank's turn of eq. 19, a circle, a held pose or a
+move to a target pose), blend gains, θ_d and mode after a parameter change, take the
+desired contact force F_d off the force, compute the torque
+(:func:`~ric_controller.law.compute_torque`, eq. 3-7), then limit it (torque limits, then
+the rate limit).
+
+Tasks (parameter ``task``): ``polar`` (the paper's crank coordinates (φ, r), l = 2),
+``position`` (the end-effector point, world frame, l = 3), ``pose`` (point and orientation,
+l = 6, :mod:`~ric_controller.pose_task`). Live targets (:meth:`ControllerCore.target_pose`,
+:meth:`~ControllerCore.target_wrench`, :meth:`~ControllerCore.joint_posture`) refuse a bad
+one, counted in ``rejected`` as ``target_pose_<why>`` etc., and keep the last good one.
 """
 
 from __future__ import annotations
@@ -20,26 +28,60 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from .force_filter import ForceFilter
 from .ft_sensor import Tare, tool_wrench
 from .law import ControlState, Gains, Target, TorqueParts, compute_torque
 from .model import RobotModel
-from .task import PolarTask
-from .trajectory import CrankTrajectory
+from .pose_task import PoseTask
+from .task import CartesianTask, PolarTask
+from .trajectory import CircleTrajectory, CrankTrajectory, Hold, PoseMove, QuinticPath, \
+    move_duration
 
 # Wrenches kept for pairing with states: a sensor at 4x the state rate over the steps of a
 # controller that fell behind.
 WRENCH_BUFFER = 64
 GAIN_PARAMS = ("M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight")
 TORQUE_PARTS = ("tau", "tau_effector", "tau_comp", "tau_joint")
+TASKS = ("polar", "position", "pose")
+TRAJECTORIES = ("crank", "circle", "hold")
+# The target impedance's defaults per task (diagonals per task coordinate). polar: the
+# paper's. position: 2 kg, 800 N/m, critically damped (80 Ns/m; 20 rad/s); pose: that and,
+# per rotation axis, 0.05 kg m², 30 Nm/rad, critically damped (2.45 Nms/rad; 24.5 rad/s).
+TASK_GAINS = {
+    "polar": {"M_e": [2.25e-3, 0.1], "B_e": [0.45, 2.0], "K_e": [22.5, 10.0]},
+    "position": {"M_e": [2.0] * 3, "B_e": [80.0] * 3, "K_e": [800.0] * 3},
+    "pose": {"M_e": [2.0] * 3 + [0.05] * 3, "B_e": [80.0] * 3 + [2.45] * 3,
+             "K_e": [800.0] * 3 + [30.0] * 3},
+}
+TASK_DIM = {"polar": 2, "position": 3, "pose": 6}
+# |q| of a target orientation may differ from 1 by this much (it is normalised)
+QUATERNION_TOLERANCE = 1e-3
+ERR_GAIN_LENGTH = "needs {l} values (one per coordinate of the {task} task: {labels}), got {n}"
+ERR_TRAJECTORY = "{kind!r} does not go with task {task!r} (crank: polar; circle, hold: " \
+                 "position or pose)"
+
+
+def task_gain(p: dict, name: str) -> list:
+    """``M_e``, ``B_e`` or ``K_e`` of ``p``, or the task's default when it is []."""
+    return p[name] or TASK_GAINS[p["task"]][name]
 
 
 def gains_from(p: dict) -> Gains:
     """The law's gains from the parameters ``p`` (diagonals; ValueError if not valid)."""
-    return Gains.from_diagonals(p["M_e"], p["B_e"], p["K_e"], p["M_j_des"], p["B_j_des"],
-                                p["K_j_des"], p["weight"], mode=p["mode"],
-                                damping=p["singularity_damping"])
+    return Gains.from_diagonals(task_gain(p, "M_e"), task_gain(p, "B_e"), task_gain(p, "K_e"),
+                                p["M_j_des"], p["B_j_des"], p["K_j_des"], p["weight"],
+                                mode=p["mode"], damping=p["singularity_damping"])
+
+
+def make_task(model: RobotModel, p: dict):
+    """The task ``p["task"]`` names: PolarTask about the crank centre, CartesianTask(3) or
+    PoseTask."""
+    kind = p["task"]
+    if kind == "polar":
+        return PolarTask(crank_centre(model, p))
+    return CartesianTask(3) if kind == "position" else PoseTask()
 
 
 def check_params(specs: dict, p: dict) -> list[tuple[str, str]]:
@@ -48,12 +90,33 @@ def check_params(specs: dict, p: dict) -> list[tuple[str, str]]:
     together (its text names the matrix)."""
     errors = [(name, reason) for name, spec in specs.items()
               if (reason := spec.check(p[name]))]
+    if errors:
+        return errors
+    task, l = p["task"], TASK_DIM[p["task"]]
+    for name in ("M_e", "B_e", "K_e"):
+        if p[name] and len(p[name]) != l:
+            errors.append((name, ERR_GAIN_LENGTH.format(
+                l=l, task=task, labels=", ".join(TASK_LABELS[task]), n=len(p[name]))))
+    kind = p["trajectory.kind"]
+    if (kind == "crank") != (task == "polar"):
+        errors.append(("trajectory.kind", ERR_TRAJECTORY.format(kind=kind, task=task)))
+    elif kind == "circle":
+        try:
+            CircleTrajectory(np.zeros(3), p["circle.centre_offset"], p["circle.normal"])
+        except ValueError as exc:
+            name = "circle.normal" if "circle.normal must" in str(exc) else \
+                "circle.centre_offset"
+            errors.append((name, str(exc)))
     if not errors:
         try:
             gains_from(p)
         except ValueError as exc:
             errors += [("gains", e) for e in str(exc).split("; ")]
     return errors
+
+
+TASK_LABELS = {"polar": PolarTask.labels, "position": ("x", "y", "z"),
+               "pose": PoseTask.labels}
 
 
 def crank_centre(model: RobotModel, p: dict) -> np.ndarray:
@@ -69,7 +132,8 @@ def crank_centre(model: RobotModel, p: dict) -> np.ndarray:
 def computed_defaults(model: RobotModel, p: dict) -> dict:
     """The values of the parameters whose default is computed at start."""
     return {"crank.centre": crank_centre(model, p), "q_d_deg": p["initial_joint_angles_deg"],
-            "torque_limits": model.effort_limits}
+            "torque_limits": model.effort_limits,
+            **{name: task_gain(p, name) for name in ("M_e", "B_e", "K_e")}}
 
 
 @dataclass
@@ -123,15 +187,28 @@ class ControllerCore:
         m = model.m
         self.q0 = np.deg2rad(params["initial_joint_angles_deg"])
         self.radius = params["crank.radius"]
-        self.task = PolarTask(crank_centre(model, params))
-        self.phi_initial = self.task.coordinates(
-            model.evaluate(self.q0, np.zeros(m)).p, math.pi)[0]
+        self.task_kind = params["task"]
+        self.task = make_task(model, params)
+        terms0 = model.evaluate(self.q0, np.zeros(m))
+        if self.task_kind == "polar":
+            self.phi_initial = self.task.coordinates(terms0.p, math.pi)[0]
+            self.x_initial = np.array((self.phi_initial, self.radius))
+        else:
+            # X of the initial posture: the point (position), and log R (pose)
+            self.x_initial = (terms0.p.copy() if self.task_kind == "position"
+                              else np.concatenate((terms0.p, pin.log3(terms0.R))))
         self.gains = gains_from(params)  # live target
         self.q_d = self._q_d_from(params)
         self.blend: Blend | None = None
         self.limits = self._limits_from(params)
-        self.trajectory = self.new_trajectory(self.phi_initial, params["trajectory.start_s"])
+        self.trajectory = self.initial_trajectory(params["trajectory.start_s"])
         self.x_previous = self._x_start()
+        # live targets: the desired contact wrench F_d (6,) world frame (None: none), the
+        # reach sphere a target pose must lie in (centre, radius)
+        self.f_desired = None
+        self.reach = (model.base_point(), params["target.reach_radius"]
+                      or model.chain_length())
+        self.root_link = model.root_link
         self.non_finite_torques = 0
         self.clamped_torques = 0
         self.rate_limited_torques = 0
@@ -166,7 +243,8 @@ class ControllerCore:
         ``changed`` changed, built outside the control path's lock."""
         law_changed = bool(changed & {*GAIN_PARAMS, "mode", "singularity_damping", "q_d_deg"})
         gains = gains_from(new_params) if law_changed else None
-        q_d = self._q_d_from(new_params) if law_changed else None
+        # θ_d only when q_d_deg changed: one ~/joint_posture set stays otherwise
+        q_d = self._q_d_from(new_params) if "q_d_deg" in changed else None
         limits = self._limits_from(new_params) if "torque_limits" in changed else None
         return new_params, gains, q_d, limits
 
@@ -178,7 +256,9 @@ class ControllerCore:
             # Start from where the law is now (possibly mid-way through a blend).
             self.blend = Blend(old=self.blended_gains(now), old_q_d=self.blended_q_d(now),
                                started_ns=now)
-            self.gains, self.q_d = gains, q_d
+            self.gains = gains
+            if q_d is not None:
+                self.q_d = q_d
         if limits is not None:
             self.limits = limits
         self.params = new_params
@@ -215,16 +295,44 @@ class ControllerCore:
                                t_f=self.params["trajectory.t_f"],
                                turns=self.params["trajectory.turns"], t_start=t_start)
 
+    def _circle(self, p_start: np.ndarray, centre: np.ndarray, t_start: float
+                ) -> CircleTrajectory:
+        p = self.params
+        rotation = None if self.task_kind == "position" else self.x_initial[3:]
+        return CircleTrajectory(p_start, centre - p_start, p["circle.normal"],
+                                p["trajectory.t_f"], p["trajectory.turns"], t_start, rotation)
+
+    def initial_trajectory(self, t_start: float):
+        """The trajectory ``trajectory.kind`` names, from the initial posture, starting at
+        ``t_start`` [s]: the crank's turn (eq. 19), the circle (:class:`CircleTrajectory`,
+        centre the initial point + ``circle.centre_offset``), or the initial X held."""
+        kind = self.params["trajectory.kind"]
+        if kind == "crank":
+            return self.new_trajectory(self.phi_initial, t_start)
+        if kind == "circle":
+            p0 = self.x_initial[:3]
+            return self._circle(p0, p0 + np.asarray(self.params["circle.centre_offset"]),
+                                t_start)
+        return Hold(self.x_initial.copy())
+
     def start_turn(self) -> tuple[float, float]:
-        """A new turn from the target's φ now; (that φ [rad], the time now [s])."""
+        """A new turn from the target now (the crank: from its φ; the circle: from its
+        point, about the same centre); (that φ [rad] or 0.0, the time now [s]). ValueError
+        for a trajectory that has no turn (hold, a move to a target pose)."""
         t = (self.last_t_ns or 0) * 1e-9
         x_d, _, _ = self.trajectory.sample(t)
-        self.trajectory = self.new_trajectory(float(x_d[0]), t)
-        return float(x_d[0]), t
+        if isinstance(self.trajectory, CrankTrajectory):
+            self.trajectory = self.new_trajectory(float(x_d[0]), t)
+            return float(x_d[0]), t
+        if isinstance(self.trajectory, CircleTrajectory):
+            self.trajectory = self._circle(x_d[:3], self.trajectory.centre, t)
+            return 0.0, t
+        raise ValueError(f"no turn to start: the target is held or moving to a target pose "
+                         f"(trajectory.kind {self.params['trajectory.kind']})")
 
     def _x_start(self) -> np.ndarray:
         """The measured X the first step continues from: the initial posture's."""
-        return np.array((self.phi_initial, self.radius))
+        return self.x_initial.copy()
 
     def restart(self, stamp: int) -> None:
         """Simulation time went back to ``stamp`` (the simulator was reset): start over."""
@@ -242,9 +350,101 @@ class ControllerCore:
         self.wrench_last_ns = keep[-1][0] if keep else -1
         self.blend = None
         self.last_tau = np.zeros(self.model.m)
-        self.trajectory = self.new_trajectory(self.phi_initial,
-                                              self.params["trajectory.start_s"])
+        self.trajectory = self.initial_trajectory(self.params["trajectory.start_s"])
         self.x_previous = self._x_start()
+
+    # -- live targets ------------------------------------------------------------------
+    def _refuse(self, topic: str, why: str, text: str) -> bool:
+        self.rejected.add(f"{topic}_{why}", text)
+        return False
+
+    def target_pose(self, frame: str, position, quaternion) -> bool:
+        """Move X_d to the pose ``position`` (3,) [m], ``quaternion`` (4,) (x, y, z, w) in
+        ``frame`` (world, or the URDF's root link): a :class:`QuinticPath` (position
+        task; the orientation is not used) or :class:`PoseMove` (pose task) from the
+        current X_d, Ẋ_d, Ẍ_d (no jump), of ``target.duration_s`` or longer where
+        ``target.max_linear_speed`` / ``target.max_angular_speed`` require it. A bad target
+        is refused (counted as ``target_pose_<why>``; False) and the last good one kept."""
+        topic = "target_pose"
+        position = np.asarray(position, dtype=float)
+        quaternion = np.asarray(quaternion, dtype=float)
+        if self.task_kind == "polar":
+            return self._refuse(topic, "task", "the polar task takes no target pose")
+        if np.count_nonzero(np.isfinite(position)) != 3 \
+                or np.count_nonzero(np.isfinite(quaternion)) != 4:
+            return self._refuse(topic, "non_finite", "position or orientation not finite")
+        if frame not in (self.world_frame, self.root_link):
+            return self._refuse(topic, "frame", f"frame {frame!r} is neither "
+                                f"{self.world_frame!r} nor the root link {self.root_link!r}")
+        norm = float(np.linalg.norm(quaternion))
+        if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+            return self._refuse(topic, "quaternion", f"quaternion of norm {norm:.4g}, not 1 "
+                                f"(within {QUATERNION_TOLERANCE:g})")
+        centre, radius = self.reach
+        dist = float(np.linalg.norm(position - centre))
+        if dist > radius:
+            return self._refuse(topic, "reach", f"target {np.round(position, 4).tolist()} m "
+                                f"is {dist:.3f} m from the first joint, beyond the arm's "
+                                f"reach of {radius:.3f} m (target.reach_radius)")
+        qx, qy, qz, qw = quaternion / norm
+        R1 = pin.Quaternion(qw, qx, qy, qz).toRotationMatrix()
+        p = self.params
+        t = (self.last_t_ns or 0) * 1e-9
+        x, v, a = self.trajectory.sample(t)
+        T = move_duration(x[:3], v[:3], a[:3], position, p["target.duration_s"],
+                          p["target.max_linear_speed"])
+        if self.task_kind == "position":
+            self.trajectory = QuinticPath.between(x, v, a, position, T, t)
+            return True
+        R0 = pin.exp3(x[3:])
+        T = max(T, move_duration(np.zeros(3), v[3:], a[3:], pin.log3(R1 @ R0.T), T,
+                                 p["target.max_angular_speed"]))
+        self.trajectory = PoseMove(x[:3], v[:3], a[:3], R0, v[3:], a[3:], position, R1, T, t)
+        return True
+
+    def target_wrench(self, frame: str, force, torque) -> bool:
+        """The desired contact wrench F_d: ``force`` (3,) [N] and ``torque`` (3,) [Nm] in
+        ``frame`` (world, or the URDF's root link), the wrench the end-effector is to exert
+        on the environment; fed forward: the law takes F_ext − F_d (the torque only with
+        the pose task). Zero removes it. A bad one is refused (``target_wrench_<why>``)."""
+        topic = "target_wrench"
+        w = np.concatenate((np.asarray(force, dtype=float), np.asarray(torque, dtype=float)))
+        if np.count_nonzero(np.isfinite(w)) != 6:
+            return self._refuse(topic, "non_finite", "force or torque not finite")
+        if frame not in (self.world_frame, self.root_link):
+            return self._refuse(topic, "frame", f"frame {frame!r} is neither "
+                                f"{self.world_frame!r} nor the root link {self.root_link!r}")
+        self.f_desired = w if np.count_nonzero(w) else None
+        return True
+
+    def joint_posture(self, names, positions) -> bool:
+        """θ_d [rad] of the joints ``names`` (the others keep theirs), reached through the
+        first-order blend of a θ_d change (``gain_blend_tau_s``). A bad message is refused
+        (``joint_posture_<why>``: unknown or repeated names, a count of positions that is
+        not the count of names, a value not finite or outside the joint's limits)."""
+        topic, joints = "joint_posture", self.model.joint_names
+        names, positions = list(names), np.asarray(positions, dtype=float)
+        unknown = [n for n in names if n not in joints]
+        if unknown or not names or len(set(names)) != len(names):
+            return self._refuse(topic, "names", f"names {names} must be distinct joints of "
+                                f"{list(joints)}")
+        if positions.shape != (len(names),):
+            return self._refuse(topic, "length", f"{positions.size} positions for "
+                                f"{len(names)} names")
+        if np.count_nonzero(np.isfinite(positions)) != len(names):
+            return self._refuse(topic, "non_finite", "a position is not finite")
+        idx = [joints.index(n) for n in names]
+        lo, hi = self.model.lower_limits[idx], self.model.upper_limits[idx]
+        if np.count_nonzero((positions < lo) | (positions > hi)):
+            return self._refuse(topic, "limit", f"positions {positions.tolist()} outside the "
+                                f"joints' limits [{lo.tolist()}, {hi.tolist()}] rad")
+        q_d = self.q_d.copy()
+        q_d[idx] = positions
+        now = self.last_t_ns or 0
+        self.blend = Blend(old=self.blended_gains(now), old_q_d=self.blended_q_d(now),
+                           started_ns=now)
+        self.q_d = q_d
+        return True
 
     # -- wrenches ----------------------------------------------------------------------
     def add_wrench(self, stamp: int, frame: str | None, force: np.ndarray | None) -> None:
@@ -342,7 +542,12 @@ class ControllerCore:
         m = self.model.m
         gains = self.blended_gains(stamp)
         target = Target(x_d, dx_d, ddx_d, self.blended_q_d(stamp), np.zeros(m), np.zeros(m))
-        state = ControlState(q, dq, self.f_filtered)
+        f = self.f_filtered
+        if self.f_desired is not None:  # F_d fed forward: the law takes F_ext − F_d
+            f = f - self.f_desired[:3]
+            if self.task_kind == "pose":
+                f = np.concatenate((f, -self.f_desired[3:]))
+        state = ControlState(q, dq, f)
         try:
             # φ continuous from the last measurement: a crank that fell more than π behind
             # its target is behind, not ahead (the branch nearest φ_d would say ahead).

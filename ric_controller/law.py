@@ -160,7 +160,8 @@ class ControlState:
     Attributes:
         q, dq: (m,) joint positions [rad] and velocities [rad/s].
         f_ext: (3,) force the end-effector exerts on the environment, world frame [N]
-            (the paper's F_ext; in the experiment, the low-passed sensor force).
+            (the paper's F_ext; in the experiment, the low-passed sensor force, less a
+            desired contact force F_d); for the pose task also (6,), a wrench (F, τ).
     """
 
     q: np.ndarray
@@ -272,7 +273,7 @@ def compute_torque(state: ControlState, target: Target, gains: Gains, model: Rob
         target: X_d, Ẋ_d, Ẍ_d (l,) and θ_d, θ̇_d, θ̈_d (m,).
         gains: impedance gains and mode.
         model: the arm's :class:`RobotModel`.
-        task: a task (``PolarTask`` or ``CartesianTask``) of dimension l.
+        task: a task (``PolarTask``, ``CartesianTask``, ``PoseTask``) of dimension l.
         x_previous: (l,) the previous step's measured X. Its φ selects the branch of φ:
             a crank turns continuously, so φ is the angle within π of the last one, and
             dX = X − X_d can exceed π when the crank falls that far behind. None: the
@@ -282,7 +283,5 @@ def compute_torque(state: ControlState, target: Target, gains: Gains, model: Rob
         :class:`TorqueParts`. No hidden state: the same inputs give the same torque.
     """
     terms = model.evaluate(state.q, state.dq)
-    reference = target.x_d if x_previous is None else x_previous
-    task_terms = task.evaluate(terms.p, terms.J, terms.dJ_dq, state.dq, reference=reference,
-                               f_world=state.f_ext)
+    task_terms = task.terms(terms, state.dq, target.x_d, x_previous, state.f_ext)
     return torque_law(terms, task_terms, task_terms.f, state, target, gains)

@@ -5,6 +5,11 @@ same URDF, and the tests compare them.
 
 Frames: every vector is in the world frame (the URDF root). The end-effector point is the
 origin of the frame named ``ee_frame``.
+
+The model takes the URDF as a path or as its text (what ``ric_msgs_py.robot.robot_text``
+gives both nodes), and can be reduced to the controlled joints: every other movable joint
+(a gripper's fingers) is locked at 0.0 clipped into its URDF limits, where the simulator
+holds it.
 """
 
 from __future__ import annotations
@@ -16,6 +21,9 @@ import pinocchio as pin
 
 ERR_UNKNOWN_FRAME = "URDF {path!r} has no frame named {frame!r}; frames: {frames}"
 ERR_FRICTION = "friction must be a finite, non-negative scalar or one value per joint ({m})"
+ERR_UNKNOWN_JOINT = "URDF {path!r} has no movable joint {name!r}; movable: {movable}"
+ERR_JOINT_ORDER = ("the controlled joints must be named in the URDF's order {order}, got "
+                   "{given}")
 ERR_NOT_REVOLUTE = (
     "URDF {path!r}: joint {name!r} is not a one-degree-of-freedom joint; "
     "the model supports revolute and prismatic joints only"
@@ -53,11 +61,20 @@ class RobotModel:
     """Pinocchio model of a serial arm with viscous joint friction.
 
     Args:
-        urdf_path: path of the URDF file.
+        urdf_path: path of the URDF file, or the URDF's text (a string starting with ``<``).
         ee_frame: name of the end-effector frame (link or joint) in the URDF.
         friction: viscous friction coefficient [Nms/rad], a scalar for every joint or an
             (m,) array; it enters h as ``friction * dq``.
-        gravity: (3,) gravity vector in the world frame [m/s²].
+        gravity: (3,) gravity vector in the world frame [m/s²]; zero for drives that
+            compensate gravity themselves (h then has no gravity term).
+        controlled_joints: names of the joints the model keeps, in the URDF's order; None:
+            every movable joint. The others are locked at 0.0 clipped into their limits.
+
+    Attributes:
+        urdf_path: the file's path, or "" when the text was given.
+        urdf_text: the URDF's text.
+        m: number of (controlled) joints; joint_names: their names (m,).
+        effort_limits, lower_limits, upper_limits: (m,) from the URDF [Nm], [rad].
     """
 
     def __init__(
@@ -66,9 +83,18 @@ class RobotModel:
         ee_frame: str = "ee",
         friction: float | np.ndarray = 10.0,
         gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
+        controlled_joints=None,
     ) -> None:
-        self.urdf_path = str(urdf_path)
-        self.model = pin.buildModelFromUrdf(self.urdf_path)
+        source = str(urdf_path)
+        if source.lstrip().startswith("<"):
+            self.urdf_path, self.urdf_text = "", source
+            full = pin.buildModelFromXML(source)
+        else:
+            self.urdf_path = source
+            with open(source) as f:
+                self.urdf_text = f.read()
+            full = pin.buildModelFromUrdf(source)
+        self.model = self._reduced(full, controlled_joints)
         self.model.gravity.linear = np.asarray(gravity, dtype=float)
         self.data = self.model.createData()
         for jid in range(1, self.model.njoints):
@@ -86,10 +112,14 @@ class RobotModel:
         self.m = self.model.nv
         self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
         self.effort_limits = np.array(self.model.effortLimit, dtype=float)
+        self.lower_limits = np.array(self.model.lowerPositionLimit, dtype=float)
+        self.upper_limits = np.array(self.model.upperPositionLimit, dtype=float)
         # The URDF's links, by name: the frames a sensor may report a wrench in.
         self._link_ids = {f.name: i for i, f in enumerate(self.model.frames)
                           if f.type == pin.FrameType.BODY}
         self.link_names = frozenset(self._link_ids)
+        # the URDF's root link (the base): the frame of the world, as a URDF names it
+        self.root_link = self.model.frames[1].name if self.model.nframes > 1 else "world"
         self.friction = self._check_friction(friction)
         self._zero = np.zeros(self.m)
         # Pinocchio >= 3 fills the whole of M and M⁻¹; older releases only the upper
@@ -97,6 +127,49 @@ class RobotModel:
         probe = self._raw_evaluate(np.linspace(0.1, 0.7, self.m), np.zeros(self.m))
         self._mirror = not (np.array_equal(probe.M, probe.M.T)
                             and np.array_equal(probe.Minv, probe.Minv.T))
+
+    def _reduced(self, full: pin.Model, controlled_joints) -> pin.Model:
+        """``full`` with every movable joint not in ``controlled_joints`` locked at 0.0
+        clipped into its limits (None: ``full`` itself)."""
+        if controlled_joints is None:
+            return full
+        names = list(full.names[1:])
+        where = self.urdf_path or "(text)"
+        for name in controlled_joints:
+            if name not in names:
+                raise ValueError(ERR_UNKNOWN_JOINT.format(path=where, name=name,
+                                                          movable=names))
+        order = [n for n in names if n in controlled_joints]
+        if order != list(controlled_joints):
+            raise ValueError(ERR_JOINT_ORDER.format(order=order, given=list(controlled_joints)))
+        locked = [full.getJointId(n) for n in names if n not in controlled_joints]
+        if not locked:
+            return full
+        q_ref = pin.neutral(full)
+        for jid in locked:
+            i, nq = full.joints[jid].idx_q, full.joints[jid].nq
+            # 0 clipped into the limits (a one-DOF joint; others keep their neutral)
+            if nq == 1:
+                q_ref[i] = min(max(0.0, full.lowerPositionLimit[i]), full.upperPositionLimit[i])
+        return pin.buildReducedModel(full, locked, q_ref)
+
+    def chain_length(self) -> float:
+        """The length of the chain from the first joint's origin to the end-effector [m]:
+        the sum of the distances between successive joint origins on the way, then to the
+        end-effector frame. No point the end-effector reaches is farther from the first
+        joint (the radius of the arm's reach sphere)."""
+        model = self.model
+        frame = model.frames[self._fid]
+        length = float(np.linalg.norm(frame.placement.translation))
+        jid = frame.parentJoint
+        while jid > 1:
+            length += float(np.linalg.norm(model.jointPlacements[jid].translation))
+            jid = model.parents[jid]
+        return length
+
+    def base_point(self) -> np.ndarray:
+        """The first joint's origin (3,), world frame [m] (fixed: its parent is the base)."""
+        return np.array(self.model.jointPlacements[1].translation, dtype=float)
 
     def _check_friction(self, friction) -> np.ndarray:
         f = np.broadcast_to(np.asarray(friction, dtype=float), (self.m,)).copy() \

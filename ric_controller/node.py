@@ -28,10 +28,11 @@ from __future__ import annotations
 import math
 import threading
 import time
+import xml.etree.ElementTree as ET
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -48,10 +49,14 @@ from ric_msgs_py.diagnostics import WARN, DiagnosticsReport, Verdict, Window
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare, fill_defaults
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
-from .core import TORQUE_PARTS, ControllerCore, check_params, computed_defaults
+from .core import TASK_GAINS, TASKS, TORQUE_PARTS, TRAJECTORIES, ControllerCore, check_params, \
+    computed_defaults
 from .force_filter import FRAMES
 from .law import MODES
+from .ft_sensor import GRAVITY
 from .model import RobotModel
+
+ERR_INITIAL_LENGTH = ("needs one angle per controlled joint: {m} ({joints}), got {n}")
 
 # A state stamped further ahead than this of both /clock and the newest state accepted
 # is refused (a fault or an attack). Both, because /clock comes at a lower rate than the
@@ -67,27 +72,59 @@ FUTURE_TOLERANCE_NS = 1_000_000_000
 WRENCH_WAIT_S = 0.5
 # Wall-clock time ~/tare waits for its window's states, beyond the window itself.
 TARE_WAIT_S = 5.0
+# The live targets (~/target_pose ...): the last one counts; a few kept for a burst.
+TARGET_QOS = 10
 COMPUTE_WINDOW = 1000  # compute times behind /diagnostics' percentiles: the last steps
 
 
+GRAVITY_COMPENSATION = ParamSpec(
+    "gravity_compensation", True, "The model's bias torque h includes gravity, so the law "
+    "compensates it; false: gravity left out of the model, for drives that compensate "
+    "gravity themselves (as Franka's do).", read_only=True)
+
+
 def shared_params():
+    """The parameters the controller's model is built from (:func:`model_from_params`):
+    those both nodes share and the controller's ``gravity_compensation``."""
     from ric_msgs_py.robot import SHARED_PARAMS
 
-    return SHARED_PARAMS
+    return (*SHARED_PARAMS, GRAVITY_COMPENSATION)
+
+
+def _gain_default(name: str) -> str:
+    return "per task: " + "; ".join(
+        f"{task} [{', '.join(f'{v:g}' for v in gains[name])}]"
+        for task, gains in TASK_GAINS.items())
+
+
+TASK_PARAM = ParamSpec(
+    "task", "polar", "Task coordinates X of the end-effector: polar (the paper's crank "
+    "coordinates phi, r about crank.centre; l = 2), position (the end-effector point x, y, "
+    "z in the world frame; l = 3) or pose (point and orientation x, y, z, rx, ry, rz; the "
+    "orientation error is the rotation vector log(R R_d^T) in the world frame; l = 6).",
+    choices=TASKS, read_only=True)
 
 
 def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
-    """The controller's own parameters for an arm of m joints (task: polar, l = 2)."""
+    """The controller's own parameters for an arm of m joints (M_e, B_e, K_e: one value per
+    coordinate of the task, checked by core.check_params)."""
+    units = ("polar: phi [{r}], r [{t}]; position: x, y, z [{t}]; pose: x, y, z [{t}], "
+             "rx, ry, rz [{r}]")
     return (
+        TASK_PARAM,
+        GRAVITY_COMPENSATION,
         ParamSpec("mode", "ric", "Control law: conventional (eq. 3-5), ric (eq. 6-7 with the "
                   "projector of eq. 16) or consistent (eq. 6-7 with the dynamically "
                   "consistent projector).", choices=MODES),
-        ParamSpec("M_e", [2.25e-3, 0.1], "Target end-effector inertia, diagonal in polar "
-                  "coordinates (phi [kg m^2], r [kg]).", length=2, low=0.0),
-        ParamSpec("B_e", [0.45, 2.0], "Target end-effector damping, diagonal (phi [Nms/rad], "
-                  "r [Ns/m]).", length=2, low=0.0),
-        ParamSpec("K_e", [22.5, 10.0], "Target end-effector stiffness, diagonal (phi "
-                  "[Nm/rad], r [N/m]).", length=2, low=0.0),
+        ParamSpec("M_e", [], "Target end-effector inertia, diagonal, one value per task "
+                  "coordinate (" + units.format(r="kg m^2", t="kg") + ").", low=0.0,
+                  allow_empty=True, computed=_gain_default("M_e")),
+        ParamSpec("B_e", [], "Target end-effector damping, diagonal (" + units.format(
+                  r="Nms/rad", t="Ns/m") + ").", low=0.0, allow_empty=True,
+                  computed=_gain_default("B_e")),
+        ParamSpec("K_e", [], "Target end-effector stiffness, diagonal (" + units.format(
+                  r="Nm/rad", t="N/m") + ").", low=0.0, allow_empty=True,
+                  computed=_gain_default("K_e")),
         ParamSpec("M_j_des", [0.001, 0.0001, 0.0001, 0.001][:m] + [0.0001] * (m - 4),
                   "Desired joint inertia M_j*, diagonal [kg m^2].", length=m, low=0.0),
         ParamSpec("B_j_des", [2.0, 0.2, 0.2, 2.0][:m] + [0.2] * (m - 4),
@@ -99,13 +136,37 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
                   "joint's desired impedance.", length=m, low=0.0),
         ParamSpec("q_d_deg", [], "Desired joint posture theta_d [deg].", length=m,
                   allow_empty=True, computed="the initial joint angles"),
-        ParamSpec("trajectory.t_f", 2.0, "Duration of one crank turn, eq. (19) [s]; used "
-                  "from the next turn on.", 0.05, 600.0),
+        ParamSpec("trajectory.kind", "crank", "The target trajectory X_d(t): crank (task "
+                  "polar: turns of the crank angle, eq. (19)), circle (task position or "
+                  "pose: a circle from the initial end-effector point, see circle.*, its "
+                  "angle on eq. (19)'s time law; orientation held) or hold (position or "
+                  "pose: the initial pose held until a target comes on ~/target_pose).",
+                  choices=TRAJECTORIES, read_only=True),
+        ParamSpec("circle.centre_offset", [0.0, 0.1, 0.0], "trajectory.kind circle: from "
+                  "the initial end-effector point to the circle's centre, world frame; its "
+                  "length is the radius [m].", length=3, read_only=True),
+        ParamSpec("circle.normal", [1.0, 0.0, 0.0], "trajectory.kind circle: the normal "
+                  "of the circle's plane, world frame (perpendicular to circle.centre_offset;"
+                  " positive turns go counter-clockwise about it).", length=3,
+                  read_only=True),
+        ParamSpec("trajectory.t_f", 2.0, "Duration of one crank turn, eq. (19), or of one "
+                  "trajectory of circle turns [s]; used from the next turn on.", 0.05, 600.0),
         ParamSpec("trajectory.turns", 1.0, "Turns per trajectory (negative: clockwise); used "
                   "from the next turn on.", -100.0, 100.0),
         ParamSpec("trajectory.start_s", 0.0, "Simulation time at which the first turn "
                   "starts [s]; with use_sim_time false (a driver's clock), the time after "
                   "the first state.", 0.0, 1e6, read_only=True),
+        ParamSpec("target.duration_s", 2.0, "~/target_pose: shortest duration of the "
+                  "quintic move of X_d to a target pose (rest at its end, no jump at its "
+                  "start) [s].", 1e-3, 600.0),
+        ParamSpec("target.max_linear_speed", 0.25, "~/target_pose: a move lasts long enough "
+                  "that the target point's speed stays below this [m/s].", 1e-4, 100.0),
+        ParamSpec("target.max_angular_speed", 1.0, "~/target_pose: a move lasts long enough "
+                  "that the target orientation turns slower than this [rad/s].", 1e-4,
+                  100.0),
+        ParamSpec("target.reach_radius", 0.0, "~/target_pose: a target point farther than "
+                  "this from the first joint's origin is refused [m]; 0: the chain's length "
+                  "from the first joint to the end-effector.", 0.0, 100.0, read_only=True),
         ParamSpec("force_filter_tau_s", 0.05, "Time constant of the first-order low-pass on "
                   "the measured force [s] (0: unfiltered; docs/paper.md explains why an "
                   "unfiltered force destabilises this loop).", 0.0, 10.0),
@@ -169,13 +230,33 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
 
 
 def model_from_params(p: dict) -> RobotModel:
-    """The controller's robot model from the shared parameters ``p``."""
-    from ric_msgs_py.robot import package_urdf
+    """The controller's robot model from the parameters ``p`` (:func:`shared_params`): the
+    URDF as ``robot_text`` gives it, ``ee_link`` its end-effector frame, reduced to the
+    ``controlled_joints``, gravity left out with ``gravity_compensation`` false (default
+    true). The length of ``initial_joint_angles_deg`` is checked against its joints.
+    Raises :class:`ParameterConfigError` naming the parameter at fault."""
+    from ric_msgs_py import robot
 
     try:
-        return RobotModel(p["urdf_path"] or package_urdf(), "ee", friction=p["friction"])
+        text = robot.robot_text(p)
+        joints = robot.controlled_joints(text, p["controlled_joints"])
+    except (ValueError, OSError, ET.ParseError) as exc:
+        name = "controlled_joints" if "controlled_joints" in str(exc) else "urdf_path"
+        name = "probe.parent_link" if "probe.parent_link" in str(exc) else name
+        raise ParameterConfigError(name, str(exc)) from None
+    gravity = GRAVITY if p.get("gravity_compensation", True) else (0.0, 0.0, 0.0)
+    try:
+        model = RobotModel(text, p["ee_link"], friction=p["friction"], gravity=gravity,
+                           controlled_joints=joints)
     except (ValueError, RuntimeError) as exc:
-        raise ParameterConfigError("urdf_path", str(exc)) from None
+        name = "ee_link" if "no frame named" in str(exc) else (
+            "controlled_joints" if "controlled joints" in str(exc) else "urdf_path")
+        raise ParameterConfigError(name, str(exc)) from None
+    n = len(p["initial_joint_angles_deg"])
+    if n != model.m:
+        raise ParameterConfigError("initial_joint_angles_deg", ERR_INITIAL_LENGTH.format(
+            n=n, m=model.m, joints=list(model.joint_names)))
+    return model
 
 
 def part_names(joints: list[str]) -> list[str]:
@@ -248,8 +329,8 @@ class ControllerNode(Node):
     q_d = _core_attribute("q_d", "the live target posture θ_d (m,) [rad]")
     blend = _core_attribute("blend", "the blend after a parameter change, or None")
     limits = _core_attribute("limits", "torque limits (m,) [Nm]")
-    trajectory = _core_attribute("trajectory", "the crank trajectory")
-    task = _core_attribute("task", "the polar task about the crank centre")
+    trajectory = _core_attribute("trajectory", "the target trajectory (or move) X_d(t)")
+    task = _core_attribute("task", "the task (polar, position or pose)")
     _wrenches = _core_attribute("wrenches", "wrenches kept for pairing")
     _wrench_last_ns = _core_attribute("wrench_last_ns", "stamp of the last wrench")
     _wrench_synced = _core_attribute("wrench_synced", "the last step had its own wrench")
@@ -272,7 +353,7 @@ class ControllerNode(Node):
         shared = declare(self, shared_params())
         self.model = model_from_params(shared)
         m = self.model.m
-        self.specs = {s.name: s for s in controller_params(m)}
+        self.specs = {s.name: s for s in controller_params(m) if s.name not in shared}
         params = declare(self, self.specs.values())
         params.update(shared)
         self.arm_joints = list(self.model.joint_names)
@@ -290,7 +371,6 @@ class ControllerNode(Node):
         self.rejected = contract.Rejections(self.get_logger(), "input")
         self.core = ControllerCore(self.model, params, contract.WORLD_FRAME,
                                    self.get_logger(), self.rejected)
-        centre, radius = self.task.centre, self.core.radius
         self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
         self._driver_clock = not self.get_parameter("use_sim_time").value
         # Held by the control path while it works, and by every executor callback.
@@ -314,7 +394,8 @@ class ControllerNode(Node):
         self.pub_force = self.create_publisher(WrenchStamped, rel(t["force"]), q)
         self.pub_torques = self.create_publisher(JointState, rel(t["torques"]), q)
         self.pub_compute = self.create_publisher(Float64, rel(t["compute_time"]), q)
-        self.pub_description = publish_robot_description(self, self.model.urdf_path)
+        self.pub_description = publish_robot_description(
+            self, self.model.urdf_path, text=self.model.urdf_text)
         self.pub_diag = self.create_publisher(DiagnosticArray, rel(contract.DIAGNOSTICS), 10)
         self.inputs = ControlInputs(self, [
             (JointState, rel(contract.JOINT_STATES), contract.CONTROL_QOS),
@@ -325,6 +406,12 @@ class ControllerNode(Node):
         self._resets_topic = self.resolve_topic_name(rel(contract.SIM_RESETS))
         self.create_service(Trigger, "~/start_turn",
                             locked(self.lock, self._on_start_turn))
+        targets = contract.CONTROLLER_TARGETS
+        for kind, name in ((PoseStamped, "target_pose"), (WrenchStamped, "target_wrench"),
+                           (JointState, "joint_posture")):
+            self.create_subscription(kind, rel(targets[name]),
+                                     locked(self.lock, getattr(self, f"_on_{name}")),
+                                     TARGET_QOS)
         # not locked: it waits (in this thread) for the control path to collect the window
         self._tare_done = threading.Event()
         self.create_service(Trigger, "~/tare", self._on_tare)
@@ -350,13 +437,24 @@ class ControllerNode(Node):
             else cdr.JointStateWriter(self.arm_joints, counts=(0, 0, m)))
         self._report = DiagnosticsReport(f"{contract.CONTROLLER_NODE}: loop", "ric")
         self._window = Window()  # the reports' counts, for the rates of their level
-        self.get_logger().info(
-            f"mode {self.gains.mode}, crank centre {np.round(centre, 4).tolist()} m, "
-            f"radius {radius} m, turn of {self.params['trajectory.t_f']} s from "
-            f"t = {self.params['trajectory.start_s']} s")
+        self.get_logger().info(f"mode {self.gains.mode}, {self._describe_task()}")
         # Status at once instead of a second later; and the first report, several times
         # slower than the next ones (code run for the first time), is not paid in the loop.
         self._publish_diagnostics()
+
+    def _describe_task(self) -> str:
+        p, core = self.params, self.core
+        when = f"{p['trajectory.t_f']} s from t = {p['trajectory.start_s']} s"
+        if core.task_kind == "polar":
+            return (f"task polar, crank centre {np.round(self.task.centre, 4).tolist()} m, "
+                    f"radius {core.radius} m, turn of {when}")
+        text = (f"task {core.task_kind} of {self.model.ee_frame}, {self.model.m} joints "
+                f"({', '.join(self.model.joint_names)}), trajectory {p['trajectory.kind']}")
+        if p["trajectory.kind"] == "circle":
+            c = core.trajectory
+            text += (f" of radius {c.radius:.3f} m about {np.round(c.centre, 4).tolist()} m,"
+                     f" {p['trajectory.turns']:g} turns in {when}")
+        return text + f"; targets within {core.reach[1]:.3f} m of the first joint"
 
     # -- parameters --------------------------------------------------------------------
     def _check(self, p: dict) -> list[tuple[str, str]]:
@@ -410,12 +508,31 @@ class ControllerNode(Node):
 
     # -- trajectory --------------------------------------------------------------------
     def _on_start_turn(self, request, response):
-        phi, t = self.core.start_turn()
+        try:
+            phi, t = self.core.start_turn()
+        except ValueError as exc:
+            response.success, response.message = False, str(exc)
+            return response
         response.success = True
         response.message = (f"turn of {self.trajectory.turns:g} in {self.trajectory.t_f:g} s "
                             f"from phi = {math.degrees(phi):.1f} deg at t = {t:.3f} s")
         self.get_logger().info(response.message)
         return response
+
+    # -- live targets (executor thread, under the lock) ---------------------------------
+    def _on_target_pose(self, msg: PoseStamped) -> None:
+        p, o = msg.pose.position, msg.pose.orientation
+        if self.core.target_pose(msg.header.frame_id, (p.x, p.y, p.z), (o.x, o.y, o.z, o.w)):
+            self.get_logger().info(
+                f"target pose ({p.x:.4g}, {p.y:.4g}, {p.z:.4g}) m: a move of "
+                f"{self.core.trajectory.T:.3g} s", throttle_duration_sec=1.0)
+
+    def _on_target_wrench(self, msg: WrenchStamped) -> None:
+        f, t = msg.wrench.force, msg.wrench.torque
+        self.core.target_wrench(msg.header.frame_id, (f.x, f.y, f.z), (t.x, t.y, t.z))
+
+    def _on_joint_posture(self, msg: JointState) -> None:
+        self.core.joint_posture(msg.name, msg.position)
 
     def _on_tare(self, request, response):
         """Average the F/T readings (tool weight removed) over ``ft.tare_window_s`` of
@@ -530,8 +647,8 @@ class ControllerNode(Node):
         if self._driver_clock and self._last_t_ns is None and self._pending_state is None:
             # the first state (of the run, or after a reset) is the trajectory's origin
             core = self.core
-            core.trajectory = core.new_trajectory(
-                core.phi_initial, stamp * 1e-9 + self.params["trajectory.start_s"])
+            core.trajectory = core.initial_trajectory(
+                stamp * 1e-9 + self.params["trajectory.start_s"])
         # A state the simulator re-sends (same stamp) is answered again: with dt = 0 the
         # step is the same computation and changes no state of the controller.
         # A state still waiting for its wrench is superseded by a newer one (counted, in
@@ -704,5 +821,6 @@ class ControllerNode(Node):
 
 def main(argv: list[str] | None = None) -> int:
     return run_control_node(ControllerNode, contract.CONTROLLER_NODE, argv,
-                            lambda: [*shared_params(), *controller_params(4)],
+                            lambda: [*shared_params(), *(s for s in controller_params(4)
+                                                         if s is not GRAVITY_COMPENSATION)],
                             __doc__.split("\n\n")[0])

@@ -20,6 +20,13 @@ is then
 with Ẋ_d = (v_d, ω_d) and Ẍ_d = (a_d, ω̇_d); for small errors ė = ω − ω_d, and K_e's
 rotational block is a torsional stiffness [Nm/rad] about the error axis.
 
+Jacobian and drift: the exact rate of e is ė = J_l(e)⁻¹ (ω − exp(e) ω_d) (J_l the left
+Jacobian of SO(3); = ω − ω_d + O(|e|)). The task uses the geometric rows instead: J_ω
+(ω = J_ω dq) and J̇_ω dq (the angular acceleration at ddq = 0), so J and J̇ dq are
+exactly the end-effector frame's Jacobian and classical acceleration in world axes
+(Pinocchio's LOCAL_WORLD_ALIGNED) and Jᵀ F_ext is the joint torque of a wrench at the
+end-effector point; the tests check them against finite differences of R(q).
+
 F_ext is a wrench (F, τ) at the end-effector point in the world frame [N, Nm]: Jᵀ F_ext is
 its joint torque. A three-entry force is a pure force (τ = 0).
 """
@@ -55,7 +62,8 @@ class PoseTask:
     labels = ("x", "y", "z", "rx", "ry", "rz")
     units = ("m", "m", "m", "rad", "rad", "rad")
 
-    def terms(self, model_terms, dq: np.ndarray, reference: np.ndarray | None = None,
+    def terms(self, model_terms, dq: np.ndarray, x_d: np.ndarray | None = None,
+              x_previous: np.ndarray | None = None,
               f_world: np.ndarray | None = None) -> TaskTerms:
         """Task terms from the model's terms at one state.
 
@@ -63,16 +71,17 @@ class PoseTask:
             model_terms: :class:`~ric_controller.model.ModelTerms` (p, R, J, J_w, dJ_dq,
                 dJ_w_dq).
             dq: (m,) joint velocities.
-            reference: (6,) X_d: its last three entries r_d = log(R_d) give the target
+            x_d: (6,) X_d: its last three entries r_d = log(R_d) give the target
                 orientation; None: R_d = R (no orientation error).
+            x_previous: unused (no branch to choose: e is taken from R_d directly).
             f_world: (3,) force or (6,) wrench at the end-effector, world frame.
         """
         t = model_terms
         J = np.vstack((t.J, t.J_w))
-        if reference is None:
+        if x_d is None:
             r_d, e = pin.log3(t.R), np.zeros(3)
         else:
-            r_d = np.asarray(reference[3:6], dtype=float)
+            r_d = np.asarray(x_d[3:6], dtype=float)
             e = orientation_error(t.R, pin.exp3(r_d))
         f = None
         if f_world is not None:
@@ -82,6 +91,11 @@ class PoseTask:
                          dJ_dq=np.concatenate((t.dJ_dq, t.dJ_w_dq)), f=f)
 
     def force_to_task(self, p: np.ndarray, f_world: np.ndarray) -> np.ndarray:
+        """The wrench (6,) of a world force (3,) or wrench (6,) at the end-effector."""
         f = np.zeros(6)
         f[:len(f_world)] = f_world
         return f
+
+    def force_to_world(self, p: np.ndarray, f_task: np.ndarray) -> np.ndarray:
+        """The world force (3,) of a task wrench (6,) (the force filter's output)."""
+        return np.array(f_task[:3], dtype=float)

@@ -4,7 +4,10 @@ Polar coordinates (the paper's section 4): X = (φ, r) about the crank centre c 
 horizontal plane, with d = p_xy − c, φ = atan2(d_y, d_x), r = |d|.
 
 Every task maps the world-frame point quantities of :class:`~ric_controller.model.ModelTerms`
-to task quantities: x (l,), its rate (l,), J (l, m), J̇ dq (l,).
+to task quantities: x (l,), its rate (l,), J (l, m), J̇ dq (l,). The law and the force
+filter call every task (polar, position, :class:`~ric_controller.pose_task.PoseTask`) the
+same way: ``terms(model_terms, dq, x_d, x_previous, f_world)``, ``force_to_task(p, f)``,
+``force_to_world(p, f_task)``, with ``dim``, ``labels`` and ``units``.
 """
 
 from __future__ import annotations
@@ -125,6 +128,18 @@ class PolarTask:
         return TaskTerms(x=np.array((phi, r)), xdot=np.array((phi_dot, r_dot)), J=J,
                          dJ_dq=drift, f=f)
 
+    def terms(self, model_terms, dq: np.ndarray, x_d: np.ndarray | None = None,
+              x_previous: np.ndarray | None = None,
+              f_world: np.ndarray | None = None) -> TaskTerms:
+        """The task terms at the state of ``model_terms``
+        (:class:`~ric_controller.model.ModelTerms`) with joint velocities ``dq`` (m,): φ on
+        the branch within π of ``x_previous`` (the previous measured X: a crank turns
+        continuously), else of ``x_d`` (a single state), else (−π, π]; ``f_world`` (≥2,)
+        a world force to express in task coordinates as well (:meth:`evaluate`)."""
+        reference = x_d if x_previous is None else x_previous
+        return self.evaluate(model_terms.p, model_terms.J, model_terms.dJ_dq, dq,
+                             reference=reference, f_world=f_world)
+
     def force_to_task(self, p: np.ndarray, f_world: np.ndarray) -> np.ndarray:
         """Task force (torque about the centre [Nm], radial force [N]) equivalent to the
         world force ``f_world`` (≥2,) [N] at ``p``: Jᵀ F_task = J_xyᵀ F_xy."""
@@ -143,7 +158,8 @@ class PolarTask:
 
 
 class CartesianTask:
-    """Cartesian task X = p_xy (dim 2) or p (dim 3) in the world frame [m]."""
+    """Cartesian task X = p_xy (dim 2) or p (dim 3, the ``position`` task) in the world
+    frame [m]; a world force is its own task force."""
 
     def __init__(self, dim: int = 2) -> None:
         if dim not in (2, 3):
@@ -163,8 +179,13 @@ class CartesianTask:
             f=None if f_world is None else np.array(f_world[: self.dim], dtype=float),
         )
 
+    def terms(self, model_terms, dq, x_d=None, x_previous=None, f_world=None) -> TaskTerms:
+        """As :meth:`PolarTask.terms` (no branch to choose: ``x_d``, ``x_previous`` unused)."""
+        t = model_terms
+        return self.evaluate(t.p, t.J, t.dJ_dq, dq, f_world=f_world)
+
     def force_to_task(self, p: np.ndarray, f_world: np.ndarray) -> np.ndarray:
         return np.array(f_world[: self.dim], dtype=float)
 
     def force_to_world(self, p: np.ndarray, f_task: np.ndarray) -> np.ndarray:
-        return np.array(f_task, dtype=float)
+        return np.array(f_task[: self.dim], dtype=float)

@@ -189,3 +189,95 @@ class PoseMove:
         if t >= self.t0 + self.T:
             return self.R1
         return self._omega(t)[0]
+
+
+def _time_law(t: float, t_f: float, t_start: float) -> tuple[float, float, float]:
+    """(s, ṡ, s̈) of eq. (19)'s time law 10 σ³ − 15 σ⁴ + 6 σ⁵, σ = (t − t_start)/t_f
+    clipped to [0, 1]."""
+    sigma = (t - t_start) / t_f
+    if sigma <= 0.0:
+        return 0.0, 0.0, 0.0
+    if sigma >= 1.0:
+        return 1.0, 0.0, 0.0
+    s2 = sigma * sigma
+    s3 = s2 * sigma
+    return (10.0 * s3 - 15.0 * s3 * sigma + 6.0 * s3 * s2,
+            (30.0 * s2 - 60.0 * s3 + 30.0 * s2 * s2) / t_f,
+            (60.0 * sigma - 180.0 * s2 + 120.0 * s3) / (t_f * t_f))
+
+
+ERR_NORMAL = "circle.normal must be a finite non-zero vector, got {value!r}"
+ERR_IN_PLANE = ("circle.centre_offset {offset!r} must be non-zero and perpendicular to "
+                "circle.normal {normal!r} (the circle's plane holds the start and the centre)")
+
+
+class CircleTrajectory:
+    """The end-effector point along a circle, world frame, with the time law of eq. (19).
+
+    The circle has centre c = p_start + ``centre_offset`` and lies in the plane through
+    p_start normal to ``normal`` (the offset must lie in it); its radius is
+    |centre_offset|. The angle θ(t) = 2π·turns·s(t) (s of eq. (19), duration t_f per trajectory,
+    starting at ``t_start``; positive turns counter-clockwise about the normal):
+
+        p_d = c + Rot(n, θ) (p_start − c),   v_d = θ̇ n × d,   a_d = θ̈ n × d + θ̇² n × (n × d)
+
+    with d = p_d − c. At rest at both ends.
+
+    Args:
+        p_start: (3,) start point [m]; centre_offset: (3,) [m]; normal: (3,) the plane's
+            normal (any length > 0).
+        t_f, turns, t_start: as :class:`CrankTrajectory`.
+        rotation: (3,) log R_d of an orientation to hold (the pose task): X_d is then
+            (p_d, rotation) with zero angular velocity and acceleration; None: X_d = p_d.
+    """
+
+    def __init__(self, p_start, centre_offset, normal, t_f: float = 2.0, turns: float = 1.0,
+                 t_start: float = 0.0, rotation=None) -> None:
+        if not (math.isfinite(t_f) and t_f > 0):
+            raise ValueError(ERR_TF.format(value=t_f))
+        if not math.isfinite(turns):
+            raise ValueError(ERR_TURNS.format(value=turns))
+        n = np.asarray(normal, dtype=float)
+        if n.shape != (3,) or not np.all(np.isfinite(n)) or np.linalg.norm(n) == 0:
+            raise ValueError(ERR_NORMAL.format(value=normal))
+        self.normal = n / np.linalg.norm(n)
+        offset = np.asarray(centre_offset, dtype=float)
+        size = float(np.linalg.norm(offset)) if offset.shape == (3,) else 0.0
+        if not (math.isfinite(size) and size > 1e-9) \
+                or abs(float(np.dot(offset, self.normal))) > 1e-6 * size:
+            raise ValueError(ERR_IN_PLANE.format(offset=list(centre_offset),
+                                                 normal=list(normal)))
+        self.p_start = np.asarray(p_start, dtype=float)
+        self.centre = self.p_start + offset
+        self.radius = size
+        self.t_f, self.turns, self.t_start = float(t_f), float(turns), float(t_start)
+        self.rotation = None if rotation is None else np.asarray(rotation, dtype=float)
+        # d = c0 cos θ + c1 sin θ about the centre (c0 = p_start − c, c1 = n × c0)
+        self._c0 = self.p_start - self.centre
+        self._c1 = np.cross(self.normal, self._c0)
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """X_d, Ẋ_d, Ẍ_d at time ``t`` [s]: (3,) each, or (6,) with the held rotation."""
+        s, ds, dds = _time_law(t, self.t_f, self.t_start)
+        amp = 2.0 * math.pi * self.turns
+        th, dth, ddth = amp * s, amp * ds, amp * dds
+        c, sn = math.cos(th), math.sin(th)
+        d = self._c0 * c + self._c1 * sn
+        nd = self._c1 * c - self._c0 * sn  # n × d
+        p, v, a = self.centre + d, dth * nd, ddth * nd - dth * dth * d
+        if self.rotation is None:
+            return p, v, a
+        z = np.zeros(3)
+        return np.concatenate((p, self.rotation)), np.concatenate((v, z)), \
+            np.concatenate((a, z))
+
+
+@dataclass(frozen=True)
+class Hold:
+    """X_d held at ``x`` (l,) from the start, at rest."""
+
+    x: np.ndarray
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        z = np.zeros(len(self.x))
+        return self.x.copy(), z, z.copy()

@@ -22,7 +22,7 @@ from .fastnp import all_true
 __all__ = [
     "MAX_ABS_POSITION", "MAX_ABS_VELOCITY", "MAX_ABS_EFFORT", "MAX_ABS_FORCE",
     "CLOCK", "JOINT_STATES", "WRENCH", "EFFORT_COMMANDS", "DIAGNOSTICS", "CONTROLLER_NS",
-    "CONTROLLER_TOPICS", "SIM_NODE", "CONTROLLER_NODE", "CRANK_JOINT", "WORLD_FRAME",
+    "CONTROLLER_TOPICS", "CONTROLLER_TARGETS", "SIM_NODE", "CONTROLLER_NODE", "CRANK_JOINT", "WORLD_FRAME",
     "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "RECORD_QOS", "ContractError",
     "SIM_RESETS", "RESET_QOS", "ROBOT_DESCRIPTION", "DESCRIPTION_QOS",
     "Rejections", "stamp_to_ns", "ns_to_stamp", "set_stamp",
@@ -47,6 +47,14 @@ CONTROLLER_TOPICS = {
     "force": f"{CONTROLLER_NS}/force",  # WrenchStamped: the filtered F_ext the law used
     "torques": f"{CONTROLLER_NS}/torques",  # JointState per part: tau, effector, comp, joint
     "compute_time": f"{CONTROLLER_NS}/compute_time",  # std_msgs/Float64 [µs]
+}
+# The controller's live targets (it subscribes): geometry_msgs/PoseStamped (frame world or
+# the URDF's root link), geometry_msgs/WrenchStamped (a desired contact wrench F_d, same
+# frames), sensor_msgs/JointState (θ_d of the joints it names, positions [rad]).
+CONTROLLER_TARGETS = {
+    "target_pose": f"{CONTROLLER_NS}/target_pose",
+    "target_wrench": f"{CONTROLLER_NS}/target_wrench",
+    "joint_posture": f"{CONTROLLER_NS}/joint_posture",
 }
 
 # The controller's command interfaces: our own (JointState on /effort_commands, stamped

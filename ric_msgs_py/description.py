@@ -8,15 +8,16 @@ from pathlib import Path
 from . import contract
 
 
-def publish_robot_description(node, urdf_path: str):
-    """Publish the URDF at ``urdf_path`` once on /robot_description (std_msgs/String,
-    transient local: later subscribers get it too); the publisher, to keep alive."""
+def publish_robot_description(node, urdf_path: str, text: str | None = None):
+    """Publish the URDF at ``urdf_path`` (or its ``text``, when given) once on
+    /robot_description (std_msgs/String, transient local: later subscribers get it too);
+    the publisher, to keep alive."""
     from std_msgs.msg import String
 
     # relative: in a namespace (--ros-args -r __ns:=/left) it is /left/robot_description
     pub = node.create_publisher(String, contract.relative(contract.ROBOT_DESCRIPTION),
                                 contract.DESCRIPTION_QOS)
-    pub.publish(String(data=Path(urdf_path).read_text()))
+    pub.publish(String(data=Path(urdf_path).read_text() if text is None else text))
     return pub
 
 

@@ -64,7 +64,7 @@ def test_task_deviation_is_position_error_and_orientation_error(iiwa):
     R_d = pin.exp3(RNG.normal(size=3) * 0.3) @ t.R
     p_d = t.p + [0.01, -0.02, 0.03]
     x_d = np.concatenate((p_d, rotation_vector(R_d)))
-    tt = task.terms(t, dq, reference=x_d, f_world=np.array([1.0, 2.0, 3.0]))
+    tt = task.terms(t, dq, x_d, f_world=np.array([1.0, 2.0, 3.0]))
     dx = tt.x - x_d
     np.testing.assert_allclose(dx[:3], t.p - p_d, atol=1e-15)
     np.testing.assert_allclose(pin.exp3(dx[3:]) @ R_d, t.R, atol=1e-12)
@@ -95,7 +95,7 @@ def test_closed_loop_is_the_target_impedance_plus_the_leak_for_the_pose_task(iiw
                                             rotation_vector(R_d))),
                         dx_d=RNG.normal(size=6) * 0.1, ddx_d=RNG.normal(size=6) * 0.1,
                         q_d=Q0, dq_d=np.zeros(7), ddq_d=np.zeros(7))
-        tt = task.terms(terms, dq, reference=target.x_d, f_world=wrench)
+        tt = task.terms(terms, dq, target.x_d, f_world=wrench)
         parts = torque_law(terms, tt, tt.f, state, target, g)
         # the arm's own equation under τ and the wrench, solved independently of the law
         ddq = np.linalg.solve(terms.M, parts.tau - terms.h - tt.J.T @ tt.f)
