@@ -1,0 +1,277 @@
+"""The controller's targets on plain values (ControllerCore, no ROS): trajectory.kind
+circle | hold, a move to a target pose (quintic, from the current X_d without a jump,
+within the speed limits), a desired contact wrench fed forward, a joint posture by name,
+and every bad target refused, counted and the last good one kept."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from helpers import IIWA_EE
+
+from ric_controller.core import ControllerCore, check_params, computed_defaults
+from ric_controller.node import controller_params, model_from_params, shared_params
+from ric_controller.pose_task import orientation_error
+from ric_controller.trajectory import CircleTrajectory
+
+Q0_DEG = [0.0, 40.0, 0.0, -80.0, 0.0, 50.0, 0.0]
+STEP_NS = 1_000_000
+
+
+class Counted(Counter):
+    def add(self, kind, why):
+        self[kind] += 1
+        self.last = why
+
+
+def build(**over):
+    """A ControllerCore for the iiwa as the node builds it (defaults, computed defaults,
+    checked), ``over`` overriding parameters (``__`` for ``.``); (core, errors)."""
+    over = {k.replace("__", "."): v for k, v in over.items()}
+    base = {"urdf_path": "pybullet_data/kuka_iiwa/model.urdf", "ee_link": IIWA_EE,
+            "initial_joint_angles_deg": Q0_DEG, "task": "pose", "trajectory.kind": "hold"}
+    base.update(over)
+    p = {s.name: (list(s.default) if isinstance(s.default, list) else s.default)
+         for s in shared_params()}
+    p.update({k: v for k, v in base.items() if k in p})
+    model = model_from_params(p)
+    specs = {s.name: s for s in controller_params(model.m)}
+    params = {s.name: (list(s.default) if isinstance(s.default, list) else s.default)
+              for s in specs.values()}
+    params.update({k: v for k, v in base.items() if k in params})
+    params.update(p)
+    for name, value in computed_defaults(model, params).items():
+        params[name] = params[name] or [float(v) for v in value]
+    errors = check_params(specs, params)
+    if errors:
+        return None, errors
+    return ControllerCore(model, params, "world", None, Counted()), []
+
+
+def core_for(**over) -> ControllerCore:
+    core, errors = build(**over)
+    assert not errors, errors
+    return core
+
+
+def run(core, t_s):
+    """One step at ``t_s`` at the initial posture, at rest, no force."""
+    core.add_wrench(round(t_s * 1e9), "world", np.zeros(3))
+    out = core.step(round(t_s * 1e9), core.q0, np.zeros(core.model.m))
+    assert out is not None
+    return out
+
+
+def initial_pose(core):
+    t = core.model.evaluate(core.q0, np.zeros(core.model.m))
+    return t.p, t.R
+
+
+# -- trajectories ------------------------------------------------------------------------
+def test_hold_keeps_the_initial_pose_at_rest():
+    core = core_for()
+    p0, R0 = initial_pose(core)
+    out = run(core, 1.0)
+    np.testing.assert_allclose(out.target.x_d[:3], p0, atol=1e-15)
+    np.testing.assert_allclose(pin.exp3(out.target.x_d[3:]), R0, atol=1e-12)
+    np.testing.assert_array_equal(out.target.dx_d, np.zeros(6))
+    np.testing.assert_allclose(out.parts.dx, 0.0, atol=1e-12)  # at the target: no error
+
+
+def test_the_circle_starts_at_rest_at_the_initial_point_and_turns_about_its_centre():
+    offset, normal = [0.0, 0.1, 0.0], [1.0, 0.0, 0.0]
+    core = core_for(trajectory__kind="circle", circle__centre_offset=offset,
+                    circle__normal=normal, trajectory__t_f=4.0, trajectory__turns=1.0)
+    p0, R0 = initial_pose(core)
+    c = core.trajectory
+    assert isinstance(c, CircleTrajectory)
+    np.testing.assert_allclose(c.centre, p0 + offset)
+    x, v, a = c.sample(0.0)
+    np.testing.assert_allclose(x[:3], p0, atol=1e-15)
+    np.testing.assert_array_equal(np.concatenate((v, a)), np.zeros(12))
+    np.testing.assert_allclose(c.sample(4.0)[0][:3], p0, atol=1e-12)  # one turn
+    np.testing.assert_allclose(c.sample(2.0)[0][:3], p0 + 2 * np.array(offset), atol=1e-12)
+    h = 1e-6
+    for t in np.linspace(0.1, 3.9, 9):
+        x, v, a = c.sample(t)
+        assert np.linalg.norm(x[:3] - c.centre) == pytest.approx(0.1, abs=1e-12)
+        assert abs(np.dot(x[:3] - p0, normal)) < 1e-12  # in the plane
+        np.testing.assert_allclose(pin.exp3(x[3:]), R0, atol=1e-12)  # orientation held
+        np.testing.assert_allclose(v, (c.sample(t + h)[0] - c.sample(t - h)[0]) / (2 * h),
+                                   atol=1e-7)
+        np.testing.assert_allclose(a, (c.sample(t + h)[1] - c.sample(t - h)[1]) / (2 * h),
+                                   atol=1e-6)
+    # counter-clockwise about the normal: at the start it moves along n × (p0 − c)
+    v = c.sample(0.5)[1][:3]
+    assert np.dot(v, np.cross(normal, p0 - c.centre)) > 0
+
+
+@pytest.mark.parametrize("over, name", [
+    (dict(trajectory__kind="crank"), "trajectory.kind"),
+    (dict(task="polar", trajectory__kind="hold"), "trajectory.kind"),
+    (dict(M_e=[1.0, 1.0, 1.0]), "M_e"),
+    (dict(task="position", K_e=[1.0] * 6), "K_e"),
+    (dict(trajectory__kind="circle", circle__centre_offset=[0.1, 0.1, 0.0]),
+     "circle.centre_offset"),
+    (dict(trajectory__kind="circle", circle__normal=[0.0, 0.0, 0.0]), "circle.normal"),
+])
+def test_parameters_that_do_not_fit_the_task_are_refused_naming_them(over, name):
+    core, errors = build(**over)
+    assert core is None and errors[0][0] == name, errors
+
+
+def test_the_task_gains_default_per_task():
+    for task, l in (("position", 3), ("pose", 6)):
+        core = core_for(task=task)
+        assert core.gains.l == l and core.task.dim == l
+    core = core_for(task="position")
+    np.testing.assert_array_equal(np.diag(core.gains.K_e), [800.0] * 3)
+
+
+# -- a move to a target pose ---------------------------------------------------------------
+def _pose_goal(core, dp, rot):
+    p0, R0 = initial_pose(core)
+    R1 = pin.exp3(np.asarray(rot, float)) @ R0
+    q = pin.Quaternion(R1)
+    return p0 + dp, R1, (q.x, q.y, q.z, q.w)
+
+
+def test_a_target_pose_is_reached_along_a_quintic_within_the_speed_limits():
+    core = core_for(target__duration_s=0.5, target__max_linear_speed=0.1,
+                    target__max_angular_speed=0.5)
+    run(core, 0.0)
+    p1, R1, quat = _pose_goal(core, [0.1, -0.05, 0.08], [0.0, 0.4, 0.3])
+    assert core.target_pose("world", p1, quat)
+    move = core.trajectory
+    # a slow limit makes the move longer than target.duration_s
+    dist = np.linalg.norm(p1 - initial_pose(core)[0])
+    assert move.T >= 1.875 * dist / 0.1 > 0.5
+    speeds, turns = [], []
+    for t in np.linspace(0.0, move.T, 301):
+        _, v, _ = move.sample(t)
+        speeds.append(np.linalg.norm(v[:3]))
+        turns.append(np.linalg.norm(v[3:]))
+    assert max(speeds) <= 0.1 * (1 + 1e-6) and max(turns) <= 0.5 * (1 + 1e-6)
+    x, v, a = move.sample(move.T + 0.1)
+    np.testing.assert_allclose(x[:3], p1, atol=1e-12)
+    np.testing.assert_allclose(orientation_error(pin.exp3(x[3:]), R1), 0.0, atol=1e-9)
+    np.testing.assert_array_equal(np.concatenate((v, a)), np.zeros(12))
+
+
+def test_a_new_target_during_a_move_starts_from_the_current_target_without_a_jump():
+    core = core_for(target__duration_s=1.0)
+    run(core, 0.0)
+    _, _, quat = _pose_goal(core, [0.05, 0.05, 0.0], [0.3, 0.0, 0.0])
+    assert core.target_pose("world", initial_pose(core)[0] + [0.05, 0.05, 0.0], quat)
+    run(core, 0.4)
+    before = core.trajectory.sample(0.4)
+    _, _, quat = _pose_goal(core, [-0.05, 0.0, 0.05], [0.0, -0.3, 0.2])
+    assert core.target_pose("world", initial_pose(core)[0] + [-0.05, 0.0, 0.05], quat)
+    after = core.trajectory.sample(0.4)
+    # the same X_d (the orientation as a rotation), Ẋ_d and Ẍ_d where the new move starts
+    np.testing.assert_allclose(after[0][:3], before[0][:3], atol=1e-12)
+    np.testing.assert_allclose(orientation_error(pin.exp3(after[0][3:]),
+                                                 pin.exp3(before[0][3:])), 0.0, atol=1e-12)
+    np.testing.assert_allclose(after[1], before[1], atol=1e-9)
+    np.testing.assert_allclose(after[2], before[2], atol=1e-5)  # ω̇ by a central difference
+    assert np.linalg.norm(before[1]) > 0.01  # it was moving
+
+
+def test_the_position_task_moves_its_point_and_ignores_the_orientation():
+    core = core_for(task="position")
+    run(core, 0.0)
+    p1 = initial_pose(core)[0] + [0.0, 0.1, -0.05]
+    assert core.target_pose("world", p1, (0.0, 0.0, 0.0, 1.0))
+    x, v, a = core.trajectory.sample(100.0)
+    np.testing.assert_allclose(x, p1, atol=1e-12)
+    assert x.shape == (3,)
+
+
+@pytest.mark.parametrize("frame, position, quat, why", [
+    ("world", (math.nan, 0.0, 0.5), (0, 0, 0, 1), "non_finite"),
+    ("world", (0.3, 0.0, 0.5), (0, 0, math.inf, 1), "non_finite"),
+    ("tool0", (0.3, 0.0, 0.5), (0, 0, 0, 1), "frame"),
+    ("world", (0.3, 0.0, 0.5), (0, 0, 0, 0.5), "quaternion"),
+    ("world", (0.3, 0.0, 0.5), (0, 0, 0, 0), "quaternion"),
+    ("world", (1.0, 0.8, 0.5), (0, 0, 0, 1), "reach"),
+])
+def test_a_bad_target_pose_is_refused_counted_and_the_last_good_one_kept(frame, position,
+                                                                       quat, why):
+    core = core_for()
+    run(core, 0.0)
+    assert core.target_pose("lbr_iiwa_link_0", (0.3, 0.0, 0.5), (0, 0, 0, 1))  # root link
+    good = core.trajectory
+    assert not core.target_pose(frame, position, quat)
+    assert core.rejected == {f"target_pose_{why}": 1}
+    assert core.trajectory is good
+
+
+def test_the_polar_task_refuses_a_target_pose():
+    core = core_for(urdf_path="", ee_link="ee",
+                    initial_joint_angles_deg=[90.0, 30.0, -110.0, -40.0], task="polar",
+                    trajectory__kind="crank")
+    assert not core.target_pose("world", (0.3, 0.0, 0.0), (0, 0, 0, 1))
+    assert core.rejected == {"target_pose_task": 1}
+
+
+# -- desired wrench, joint posture ---------------------------------------------------------
+@pytest.mark.parametrize("task", ["position", "pose"])
+def test_the_law_takes_the_measured_force_less_the_desired_one(task):
+    measured, desired = np.array([2.0, -1.0, 5.0]), np.array([0.0, 0.0, 8.0])
+    torque = np.array([0.1, 0.0, -0.2])
+    a, b = core_for(task=task), core_for(task=task, force_filter_tau_s=0.0)
+    a.params["force_filter_tau_s"] = 0.0
+    assert a.target_wrench("world", desired, torque)
+    a.add_wrench(0, "world", measured)
+    b.add_wrench(0, "world", measured - desired)
+    sa = a.step(0, a.q0, np.zeros(7))
+    sb = b.step(0, b.q0, np.zeros(7))
+    want = np.concatenate((measured - desired, -torque))[:a.task.dim]
+    np.testing.assert_allclose(sa.parts.f_task, want, atol=1e-15)
+    if task == "position":  # a force-only task: the same torque as the force less F_d
+        np.testing.assert_array_equal(sa.tau, sb.tau)
+    np.testing.assert_array_equal(sa.force, measured)  # /ric_controller/force: measured
+    assert a.target_wrench("world", np.zeros(3), np.zeros(3)) and a.f_desired is None
+    assert not a.target_wrench("world", (math.nan, 0, 0), np.zeros(3))
+    assert not a.target_wrench("tool0", (1.0, 0, 0), np.zeros(3))
+    assert a.rejected == {"target_wrench_non_finite": 1, "target_wrench_frame": 1}
+
+
+def test_a_joint_posture_by_name_is_blended_in():
+    core = core_for(gain_blend_tau_s=0.05)
+    run(core, 0.0)
+    q_d0 = core.q_d.copy()
+    assert core.joint_posture(["lbr_iiwa_joint_3", "lbr_iiwa_joint_1"], [0.4, -0.2])
+    want = q_d0.copy()
+    want[[2, 0]] = [0.4, -0.2]
+    np.testing.assert_array_equal(core.q_d, want)
+    out = run(core, 0.0)  # no time yet: still the old posture
+    np.testing.assert_allclose(out.target.q_d, q_d0, atol=1e-15)
+    out = run(core, 0.05)  # one time constant: 63 % of the way
+    np.testing.assert_allclose(out.target.q_d, q_d0 + (1 - math.exp(-1)) * (want - q_d0),
+                               atol=1e-12)
+    np.testing.assert_allclose(run(core, 2.0).target.q_d, want, atol=1e-15)
+    # a later gain change does not undo it
+    core.apply(core.prepare({**core.params, "K_j_des": [10.0] * 7}, {"K_j_des"}))
+    np.testing.assert_array_equal(core.q_d, want)
+
+
+@pytest.mark.parametrize("names, positions, why", [
+    (["elbow"], [0.1], "names"),
+    (["lbr_iiwa_joint_1", "lbr_iiwa_joint_1"], [0.1, 0.2], "names"),
+    ([], [], "names"),
+    (["lbr_iiwa_joint_1"], [0.1, 0.2], "length"),
+    (["lbr_iiwa_joint_1"], [math.nan], "non_finite"),
+    (["lbr_iiwa_joint_2"], [3.0], "limit"),
+])
+def test_a_bad_joint_posture_is_refused_and_the_last_good_one_kept(names, positions, why):
+    core = core_for()
+    assert core.joint_posture(["lbr_iiwa_joint_4"], [-1.0])
+    good = core.q_d.copy()
+    assert not core.joint_posture(names, positions)
+    assert core.rejected == {f"joint_posture_{why}": 1}
+    np.testing.assert_array_equal(core.q_d, good)
