@@ -140,22 +140,28 @@ def _pose_goal(core, dp, rot):
     return p0 + dp, R1, (q.x, q.y, q.z, q.w)
 
 
-def test_a_target_pose_is_reached_along_a_quintic_within_the_speed_limits():
-    core = core_for(target__duration_s=0.5, target__max_linear_speed=0.1,
-                    target__max_angular_speed=0.5)
+@pytest.mark.parametrize("dp, rot, linear, angular", [
+    ([0.1, -0.05, 0.08], [0.0, 0.4, 0.3], 0.1, 0.5),  # the linear limit sets the duration
+    ([0.01, 0.0, 0.0], [0.0, 1.2, 0.0], 0.25, 0.3),  # the angular one does
+])
+def test_a_target_pose_is_reached_along_a_quintic_within_the_speed_limits(dp, rot, linear,
+                                                                          angular):
+    core = core_for(target__duration_s=0.5, target__max_linear_speed=linear,
+                    target__max_angular_speed=angular)
     run(core, 0.0)
-    p1, R1, quat = _pose_goal(core, [0.1, -0.05, 0.08], [0.0, 0.4, 0.3])
+    p1, R1, quat = _pose_goal(core, dp, rot)
     assert core.target_pose("world", p1, quat)
     move = core.trajectory
-    # a slow limit makes the move longer than target.duration_s
-    dist = np.linalg.norm(p1 - initial_pose(core)[0])
-    assert move.T >= 1.875 * dist / 0.1 > 0.5
+    # a slow limit makes the move longer than target.duration_s (a rest-to-rest quintic
+    # peaks at 15/8 of its mean speed)
+    slowest = max(np.linalg.norm(dp) / linear, np.linalg.norm(rot) / angular)
+    assert move.T >= 1.875 * slowest * (1 - 1e-9) > 0.5
     speeds, turns = [], []
     for t in np.linspace(0.0, move.T, 301):
         _, v, _ = move.sample(t)
         speeds.append(np.linalg.norm(v[:3]))
         turns.append(np.linalg.norm(v[3:]))
-    assert max(speeds) <= 0.1 * (1 + 1e-6) and max(turns) <= 0.5 * (1 + 1e-6)
+    assert max(speeds) <= linear * (1 + 1e-6) and max(turns) <= angular * (1 + 1e-6)
     x, v, a = move.sample(move.T + 0.1)
     np.testing.assert_allclose(x[:3], p1, atol=1e-12)
     np.testing.assert_allclose(orientation_error(pin.exp3(x[3:]), R1), 0.0, atol=1e-9)
