@@ -69,9 +69,9 @@ def crank_turn(context, source: str) -> dict:
         world.close()
         node.destroy_node()
     t, dx, xdot, dx_d, f_task = (np.array(c) for c in zip(*rows))
-    spec = {s.name: s.default for s in controller_params(4)}
+    # the gains in use (M_e, B_e, K_e: the polar task's defaults, computed at start)
     residual = impedance_residual({"task_t": t, "xdot": xdot, "dx_d": dx_d, "dx": dx,
-                                   "f_task": f_task}, spec)
+                                   "f_task": f_task}, node.params)
     dphi = np.degrees(dx[:, 0])
     return {"tracking_max_deg": float(np.abs(dphi).max()),
             "tracking_rms_deg": float(np.sqrt(np.mean(dphi ** 2))),
