@@ -185,8 +185,11 @@ def test_target_wrench_and_joint_posture_are_taken_or_refused(arm):
     assert h.ctl.q_d[2] == 0.3
 
 
-def test_the_initial_angles_must_match_the_arms_joints(ros_context):
-    with pytest.raises(ParameterConfigError, match="initial_joint_angles_deg"):
+@pytest.mark.parametrize("name", ["initial_joint_angles_deg", "weight", "K_j_des",
+                                  "torque_limits", "q_d_deg"])
+def test_per_joint_parameters_must_match_the_arms_joints(ros_context, name):
+    """The planar arm's four values for the iiwa's seven joints: refused, naming them."""
+    with pytest.raises(ParameterConfigError) as exc:
         ControllerNode(context=ros_context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in {**IIWA_PARAMS,
-                                                "initial_joint_angles_deg": [0.0] * 4}.items()])
+            Parameter(k, value=v) for k, v in {**IIWA_PARAMS, name: [1.0] * 4}.items()])
+    assert exc.value.name == name, str(exc.value)
