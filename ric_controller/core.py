@@ -36,8 +36,14 @@ from .law import ControlState, Gains, Target, TorqueParts, compute_torque
 from .model import RobotModel
 from .pose_task import PoseTask
 from .task import CartesianTask, PolarTask
-from .trajectory import CircleTrajectory, CrankTrajectory, Hold, PoseMove, QuinticPath, \
-    move_duration
+from .trajectory import (
+    CircleTrajectory,
+    CrankTrajectory,
+    Hold,
+    PoseMove,
+    QuinticPath,
+    move_duration,
+)
 
 # Wrenches kept for pairing with states: a sensor at 4x the state rate over the steps of a
 # controller that fell behind.

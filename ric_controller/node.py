@@ -49,14 +49,21 @@ from ric_msgs_py.diagnostics import WARN, DiagnosticsReport, Verdict, Window
 from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare, fill_defaults
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
-from .core import TASK_GAINS, TASKS, TORQUE_PARTS, TRAJECTORIES, ControllerCore, check_params, \
-    computed_defaults
+from .core import (
+    TASK_GAINS,
+    TASKS,
+    TORQUE_PARTS,
+    TRAJECTORIES,
+    ControllerCore,
+    check_params,
+    computed_defaults,
+)
 from .force_filter import FRAMES
-from .law import MODES
 from .ft_sensor import GRAVITY
+from .law import MODES
 from .model import RobotModel
 
-ERR_INITIAL_LENGTH = ("needs one angle per controlled joint: {m} ({joints}), got {n}")
+ERR_INITIAL_LENGTH = "needs one angle per controlled joint: {m} ({joints}), got {n}"
 
 # A state stamped further ahead than this of both /clock and the newest state accepted
 # is refused (a fault or an attack). Both, because /clock comes at a lower rate than the

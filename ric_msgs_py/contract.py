@@ -22,8 +22,8 @@ from .fastnp import all_true
 __all__ = [
     "MAX_ABS_POSITION", "MAX_ABS_VELOCITY", "MAX_ABS_EFFORT", "MAX_ABS_FORCE",
     "CLOCK", "JOINT_STATES", "WRENCH", "EFFORT_COMMANDS", "DIAGNOSTICS", "CONTROLLER_NS",
-    "CONTROLLER_TOPICS", "CONTROLLER_TARGETS", "SIM_NODE", "CONTROLLER_NODE", "CRANK_JOINT", "WORLD_FRAME",
-    "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "RECORD_QOS", "ContractError",
+    "CONTROLLER_TOPICS", "CONTROLLER_TARGETS", "SIM_NODE", "CONTROLLER_NODE", "CRANK_JOINT",
+    "WORLD_FRAME", "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "RECORD_QOS", "ContractError",
     "SIM_RESETS", "RESET_QOS", "ROBOT_DESCRIPTION", "DESCRIPTION_QOS",
     "Rejections", "stamp_to_ns", "ns_to_stamp", "set_stamp",
     "joint_state_msg", "parse_joint_state", "effort_command_msg", "parse_effort_command",
