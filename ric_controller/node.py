@@ -5,6 +5,10 @@ of the same stamp when it comes) computes one torque with its
 :class:`~ric_controller.core.ControllerCore` (the per-step work, shared with the
 in-process run) and publishes /effort_commands stamped with the state it answers.
 Publishes what it computed on /ric_controller/* and /diagnostics at 1 Hz (wall clock).
+Takes live targets on ~/target_pose (geometry_msgs/PoseStamped: X_d moves there),
+~/target_wrench (geometry_msgs/WrenchStamped: a desired contact wrench F_d, fed forward)
+and ~/joint_posture (sensor_msgs/JointState: θ_d by joint name), in the executor thread;
+a bad one is refused and counted (core.ControllerCore.target_pose etc.).
 With ``command_interface: forward_effort`` the torques go out as a ros2_control
 JointGroupEffortController takes them instead (std_msgs/Float64MultiArray on
 ``command_topic``, in ``command_joints`` order). The state's stamp is the time of the law
