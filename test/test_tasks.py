@@ -70,6 +70,29 @@ def test_the_panda_model_is_reduced_to_its_arm_with_the_fingers_held_at_zero():
         arm.close()
 
 
+def test_the_iiwa_with_a_probe_matches_pybullet_loading_the_same_text(tmp_path):
+    """The model from robot_text (the probe's link added behind link 7) against pybullet
+    loading that very text: M and h, the probe's mass included."""
+    p = params(urdf_path="pybullet_data/kuka_iiwa/model.urdf", ee_link="ric_probe",
+               probe__parent_link=IIWA_EE, probe__mass=0.8, friction=0.0,
+               initial_joint_angles_deg=[0.0] * 7)
+    model = model_from_params(p)
+    path = tmp_path / "iiwa_probe.urdf"
+    path.write_text(robot_text(p))
+    arm = BulletArm(str(path))
+    bare = RobotModel(IIWA_URDF, IIWA_EE, friction=0.0)
+    try:
+        for _ in range(5):
+            q, dq = RNG.uniform(-2, 2, 7), RNG.uniform(-2, 2, 7)
+            t = model.evaluate(q, dq)
+            np.testing.assert_allclose(t.M, arm.mass_matrix(q), atol=1e-8, rtol=0)
+            np.testing.assert_allclose(t.h, arm.inverse_dynamics(q, dq, np.zeros(7)),
+                                       atol=1e-8, rtol=0)
+        assert np.abs(t.M - bare.evaluate(q, dq).M).max() > 1e-3  # the probe weighs
+    finally:
+        arm.close()
+
+
 def test_a_held_joint_is_locked_at_zero_clipped_into_its_limits():
     # the planar arm with joint4 limited to [0.2, 1.0]: held, it is locked at 0.2
     text = PLANAR_URDF.read_text()
