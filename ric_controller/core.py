@@ -411,8 +411,9 @@ class ControllerCore:
     def target_wrench(self, frame: str, force, torque) -> bool:
         """The desired contact wrench F_d: ``force`` (3,) [N] and ``torque`` (3,) [Nm] in
         ``frame`` (world, or the URDF's root link), the wrench the end-effector is to exert
-        on the environment; fed forward: the law takes F_ext − F_d (the torque only with
-        the pose task). Zero removes it. A bad one is refused (``target_wrench_<why>``)."""
+        on the environment; the target impedance then answers F_ext − F_d
+        (:func:`~ric_controller.law.compute_torque`; the torque only with the pose task).
+        Zero removes it. A bad one is refused (``target_wrench_<why>``)."""
         topic = "target_wrench"
         w = np.concatenate((np.asarray(force, dtype=float), np.asarray(torque, dtype=float)))
         if np.count_nonzero(np.isfinite(w)) != 6:
@@ -548,12 +549,11 @@ class ControllerCore:
         m = self.model.m
         gains = self.blended_gains(stamp)
         target = Target(x_d, dx_d, ddx_d, self.blended_q_d(stamp), np.zeros(m), np.zeros(m))
-        f = self.f_filtered
-        if self.f_desired is not None:  # F_d fed forward: the law takes F_ext − F_d
-            f = f - self.f_desired[:3]
-            if self.task_kind == "pose":
-                f = np.concatenate((f, -self.f_desired[3:]))
-        state = ControlState(q, dq, f)
+        # F_d: the pose task takes a wrench, the others a force
+        f_d = self.f_desired
+        if f_d is not None and self.task_kind != "pose":
+            f_d = f_d[:3]
+        state = ControlState(q, dq, self.f_filtered, f_d)
         try:
             # φ continuous from the last measurement: a crank that fell more than π behind
             # its target is behind, not ahead (the branch nearest φ_d would say ahead).

@@ -160,13 +160,16 @@ class ControlState:
     Attributes:
         q, dq: (m,) joint positions [rad] and velocities [rad/s].
         f_ext: (3,) force the end-effector exerts on the environment, world frame [N]
-            (the paper's F_ext; in the experiment, the low-passed sensor force, less a
-            desired contact force F_d); for the pose task also (6,), a wrench (F, τ).
+            (the paper's F_ext; in the experiment, the low-passed sensor force); for the
+            pose task also (6,), a wrench (F, τ) [N, Nm].
+        f_desired: (3,) or (6,) the desired contact force (wrench) F_d, world frame, or
+            None: the target impedance then answers F_ext − F_d (:func:`compute_torque`).
     """
 
     q: np.ndarray
     dq: np.ndarray
     f_ext: np.ndarray
+    f_desired: np.ndarray | None = None
 
 
 @dataclass(slots=True)
@@ -279,9 +282,31 @@ def compute_torque(state: ControlState, target: Target, gains: Gains, model: Rob
             dX = X − X_d can exceed π when the crank falls that far behind. None: the
             branch nearest X_d (a single state with no history).
 
+    A desired contact force F_d (``state.f_desired``): the impedance answers the force
+    error, M_e dẌ + B_e dẊ + K_e dX = −(F_ext − F_d). The law is evaluated with F_ext − F_d
+    (its eq. (4) term (I − Λ M_e⁻¹) F) and Jᵀ F_d is added back, so that Jᵀ F_ext still
+    cancels the measured contact force on the arm: τ = τ(F_ext − F_d) + Jᵀ F_d. The
+    joint-acceleration resolution is unchanged by it (Jᵀ F cancels out there).
+
     Returns:
-        :class:`TorqueParts`. No hidden state: the same inputs give the same torque.
+        :class:`TorqueParts` (``f_task``: F_ext − F_d in task coordinates). No hidden
+        state: the same inputs give the same torque.
     """
     terms = model.evaluate(state.q, state.dq)
-    task_terms = task.terms(terms, state.dq, target.x_d, x_previous, state.f_ext)
-    return torque_law(terms, task_terms, task_terms.f, state, target, gains)
+    f_d = state.f_desired
+    f = state.f_ext if f_d is None else _less(state.f_ext, f_d)
+    task_terms = task.terms(terms, state.dq, target.x_d, x_previous, f)
+    parts = torque_law(terms, task_terms, task_terms.f, state, target, gains)
+    if f_d is not None:
+        jt_fd = dot(task_terms.J.T, task.force_to_task(terms.p, f_d))
+        parts.tau = parts.tau + jt_fd
+        parts.tau_effector = parts.tau_effector + jt_fd
+    return parts
+
+
+def _less(f: np.ndarray, f_d: np.ndarray) -> np.ndarray:
+    """f − f_d of a force (3,) and a force or wrench (3,)/(6,): the longer's length."""
+    out = np.zeros(max(len(f), len(f_d)))
+    out[:len(f)] = f
+    out[:len(f_d)] -= f_d
+    return out

@@ -14,6 +14,7 @@ import pytest
 from helpers import IIWA_EE
 
 from ric_controller.core import ControllerCore, check_params, computed_defaults
+from ric_controller.law import ControlState, compute_torque
 from ric_controller.node import controller_params, model_from_params, shared_params
 from ric_controller.pose_task import orientation_error
 from ric_controller.trajectory import CircleTrajectory
@@ -226,20 +227,22 @@ def test_the_polar_task_refuses_a_target_pose():
 
 # -- desired wrench, joint posture ---------------------------------------------------------
 @pytest.mark.parametrize("task", ["position", "pose"])
-def test_the_law_takes_the_measured_force_less_the_desired_one(task):
+def test_the_impedance_answers_the_measured_force_less_the_desired_one(task):
     measured, desired = np.array([2.0, -1.0, 5.0]), np.array([0.0, 0.0, 8.0])
     torque = np.array([0.1, 0.0, -0.2])
-    a, b = core_for(task=task), core_for(task=task, force_filter_tau_s=0.0)
-    a.params["force_filter_tau_s"] = 0.0
+    a = core_for(task=task, force_filter_tau_s=0.0)
     assert a.target_wrench("world", desired, torque)
     a.add_wrench(0, "world", measured)
-    b.add_wrench(0, "world", measured - desired)
     sa = a.step(0, a.q0, np.zeros(7))
-    sb = b.step(0, b.q0, np.zeros(7))
-    want = np.concatenate((measured - desired, -torque))[:a.task.dim]
-    np.testing.assert_allclose(sa.parts.f_task, want, atol=1e-15)
-    if task == "position":  # a force-only task: the same torque as the force less F_d
-        np.testing.assert_array_equal(sa.tau, sb.tau)
+    error = np.concatenate((measured - desired, -torque))[:a.task.dim]
+    np.testing.assert_allclose(sa.parts.f_task, error, atol=1e-15)
+    # τ = τ(F_ext − F_d) + Jᵀ F_d: the measured contact force is still cancelled on the arm
+    t = a.model.evaluate(a.q0, np.zeros(7))
+    J = np.vstack((t.J, t.J_w))[:a.task.dim]
+    fd = np.concatenate((desired, torque))[:a.task.dim]
+    plain = compute_torque(ControlState(a.q0, np.zeros(7), error), sa.target, a.gains,
+                           a.model, a.task)
+    np.testing.assert_allclose(sa.parts.tau, plain.tau + J.T @ fd, atol=1e-9)
     np.testing.assert_array_equal(sa.force, measured)  # /ric_controller/force: measured
     assert a.target_wrench("world", np.zeros(3), np.zeros(3)) and a.f_desired is None
     assert not a.target_wrench("world", (math.nan, 0, 0), np.zeros(3))
@@ -281,3 +284,51 @@ def test_a_bad_joint_posture_is_refused_and_the_last_good_one_kept(names, positi
     assert not core.joint_posture(names, positions)
     assert core.rejected == {f"joint_posture_{why}": 1}
     np.testing.assert_array_equal(core.q_d, good)
+
+
+# -- closed loop against Pinocchio's forward dynamics ------------------------------------
+def _settle_under(core, push, steps=1500, dt=1e-3):
+    """Lockstep the core against the model's own forward dynamics (aba) while the
+    environment pushes the end-effector with ``push`` (3,) [N], world frame; the sensor
+    reads F_ext = −push (the force the end-effector exerts on the environment, what a
+    massless tool's sensor reports). The last step's output."""
+    m, pm = core.model, core.model.model
+    data = pm.createData()
+    fid = pm.getFrameId(m.ee_frame)
+    jid = pm.frames[fid].parentJoint
+    q, dq = core.q0.copy(), np.zeros(m.m)
+    for k in range(steps):
+        ns = k * round(dt * 1e9)
+        core.add_wrench(ns, "world", -np.asarray(push, float))
+        out = core.step(ns, q, dq)
+        pin.forwardKinematics(pm, data, q, dq)
+        p = pin.updateFramePlacement(pm, data, fid).translation
+        fext = [pin.Force.Zero() for _ in range(pm.njoints)]
+        fext[jid] = data.oMi[jid].actInv(pin.Force(np.asarray(push, float),
+                                                   np.cross(p, push)))
+        ddq = pin.aba(pm, data, q, dq, out.tau - m.friction * dq, fext)
+        dq = dq + dt * ddq
+        q = q + dt * dq
+    return out, dq
+
+
+@pytest.mark.parametrize("task", ["position", "pose"])
+def test_pushed_the_end_effector_settles_where_the_target_stiffness_puts_it(task):
+    """At rest M_e dẌ + B_e dẊ + K_e dX = −F_ext leaves dX = −K_e⁻¹ F_ext (consistent
+    mode: the law's closed loop is the target impedance); with F_d = F_ext fed forward
+    the same push leaves no deflection."""
+    push = np.array([5.0, -3.0, 8.0])
+    # joint damping an explicit 1 kHz integration of the iiwa's light wrist (link 7: a
+    # few 1e-3 kg m² about its axis, in the position task's null space) keeps stable
+    gains = dict(task=task, mode="consistent", friction=0.5, M_j_des=[0.0] * 7,
+                 B_j_des=[5.0] * 4 + [1.0, 1.0, 0.2], K_j_des=[50.0] * 7)
+    out, dq = _settle_under(core_for(**gains), push)
+    assert np.abs(dq).max() < 1e-4  # at rest
+    np.testing.assert_allclose(out.parts.dx[:3], push / 800.0, rtol=1e-4, atol=1e-7)
+    if task == "pose":  # a force at the end-effector point turns nothing
+        np.testing.assert_allclose(out.parts.dx[3:], 0.0, atol=1e-6)
+    core = core_for(**gains)
+    assert core.target_wrench("world", -push, np.zeros(3))
+    out, _ = _settle_under(core, push)
+    # none of the 10 mm deflection left, to the 1e-4 the deflection itself was checked to
+    np.testing.assert_allclose(out.parts.dx, 0.0, atol=1e-4 * np.abs(push / 800.0).max())
