@@ -111,6 +111,22 @@ def test_the_circle_starts_at_rest_at_the_initial_point_and_turns_about_its_cent
     assert np.dot(v, np.cross(normal, p0 - c.centre)) > 0
 
 
+def test_start_turn_restarts_the_circle_from_its_point_and_refuses_a_hold():
+    core = core_for(trajectory__kind="circle", trajectory__t_f=1.0, trajectory__turns=0.25)
+    centre = core.trajectory.centre
+    run(core, 2.0)  # a quarter turn done
+    x_end = core.trajectory.sample(2.0)[0]
+    core.start_turn()
+    c = core.trajectory
+    np.testing.assert_array_equal(c.centre, centre)
+    np.testing.assert_allclose(c.sample(2.0)[0], x_end, atol=1e-15)
+    # the second quarter: a half turn from the start in all, opposite the start point
+    np.testing.assert_allclose(c.sample(3.0)[0][:3], 2 * centre - core.x_initial[:3],
+                               atol=1e-12)
+    with pytest.raises(ValueError, match="no turn"):
+        core_for().start_turn()
+
+
 @pytest.mark.parametrize("over, name", [
     (dict(trajectory__kind="crank"), "trajectory.kind"),
     (dict(task="polar", trajectory__kind="hold"), "trajectory.kind"),
