@@ -13,8 +13,9 @@ def urdf_string(urdf: str) -> str:
     return urdf if urdf.lstrip().startswith("<") else Path(urdf).read_text()
 
 
-def publish_robot_description(node, urdf_path: str):
-    """Publish the URDF ``urdf_path`` (a path, or the text itself) once on
+def publish_robot_description(node, urdf_path: str, text: str | None = None):
+    """Publish the URDF ``urdf_path`` (a path, or the text itself; or its ``text``, when
+    given) once on
     /robot_description (std_msgs/String, transient local: later subscribers get it too);
     the publisher, to keep alive."""
     from std_msgs.msg import String
@@ -22,7 +23,7 @@ def publish_robot_description(node, urdf_path: str):
     # relative: in a namespace (--ros-args -r __ns:=/left) it is /left/robot_description
     pub = node.create_publisher(String, contract.relative(contract.ROBOT_DESCRIPTION),
                                 contract.DESCRIPTION_QOS)
-    pub.publish(String(data=urdf_string(urdf_path)))
+    pub.publish(String(data=urdf_string(urdf_path) if text is None else text))
     return pub
 
 

@@ -347,7 +347,9 @@ class SimNode(Node):
         self.pub_disturbance = self.create_publisher(WrenchStamped, "~/disturbance",
                                                      contract.STATE_PUB_QOS)
         self._publish_disturbance = bool(p["disturbance.link"])
-        self.pub_description = publish_robot_description(self, self.world.config.urdf_path)
+        # the URDF the world loaded: the probe included
+        self.pub_description = publish_robot_description(
+            self, self.world.config.urdf_path, text=self.world.config.urdf_text or None)
         self.pub_resets = self.create_publisher(UInt32, rel(contract.SIM_RESETS),
                                                 contract.RESET_QOS)
         self.resets = 0
