@@ -19,7 +19,10 @@ namespace moves them.
 Parameters come from a ROS 2 params file and can be changed while running; every change is
 validated as a whole before anything changes, and accepted gain, weight, θ_d and mode
 changes reach the law through a first-order blend (time constant ``gain_blend_tau_s``)
-so the torque has no jump.
+so the torque has no jump. The parameter table, the model built from it and the checks
+of a change are in :mod:`ric_controller.node_params`; the values and level of
+/diagnostics in :mod:`ric_controller.node_diagnostics`; this module is the node itself:
+its wiring and the control path.
 
 Threads: the control path (state and wrench in, torque out) runs in the process's main
 thread on its own wait set (:class:`~ric_msgs_py.process.ControlInputs`); parameters,
@@ -32,7 +35,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-import xml.etree.ElementTree as ET
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -47,27 +49,21 @@ from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
 from ric_msgs_py import cdr
-from ric_msgs_py import diagnostics as diag
 from ric_msgs_py.description import publish_robot_description
-from ric_msgs_py.diagnostics import WARN, DiagnosticsReport, Verdict, Window
-from ric_msgs_py.params import ParameterConfigError, ParamSpec, declare, fill_defaults
+from ric_msgs_py.diagnostics import DiagnosticsReport, Window
+from ric_msgs_py.params import ParameterConfigError, declare, fill_defaults
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
-from .core import (
-    TASK_GAINS,
-    TASKS,
-    TORQUE_PARTS,
-    TRAJECTORIES,
-    ControllerCore,
-    check_params,
-    computed_defaults,
+from .core import TORQUE_PARTS, ControllerCore, check_params, computed_defaults
+from .node_diagnostics import COMPUTE_WINDOW, report_values, report_verdict
+from .node_params import (
+    GRAVITY_COMPENSATION,
+    check_request,
+    controller_params,
+    model_from_params,
+    request_values,
+    shared_params,
 )
-from .force_filter import FRAMES
-from .ft_sensor import GRAVITY
-from .law import MODES
-from .model import RobotModel
-
-ERR_INITIAL_LENGTH = "needs one angle per controlled joint: {m} ({joints}), got {n}"
 
 # A state stamped further ahead than this of both /clock and the newest state accepted
 # is refused (a fault or an attack). Both, because /clock comes at a lower rate than the
@@ -85,193 +81,6 @@ WRENCH_WAIT_S = 0.5
 TARE_WAIT_S = 5.0
 # The live targets (~/target_pose ...): the last one counts; a few kept for a burst.
 TARGET_QOS = 10
-COMPUTE_WINDOW = 1000  # compute times behind /diagnostics' percentiles: the last steps
-
-
-GRAVITY_COMPENSATION = ParamSpec(
-    "gravity_compensation", True, "The model's bias torque h includes gravity, so the law "
-    "compensates it; false: gravity left out of the model, for drives that compensate "
-    "gravity themselves (as Franka's do).", read_only=True)
-
-
-def shared_params():
-    """The parameters the controller's model is built from (:func:`model_from_params`):
-    those both nodes share and the controller's ``gravity_compensation``."""
-    from ric_msgs_py.robot import SHARED_PARAMS
-
-    return (*SHARED_PARAMS, GRAVITY_COMPENSATION)
-
-
-def _gain_default(name: str) -> str:
-    return "per task: " + "; ".join(
-        f"{task} [{', '.join(f'{v:g}' for v in gains[name])}]"
-        for task, gains in TASK_GAINS.items())
-
-
-TASK_PARAM = ParamSpec(
-    "task", "polar", "Task coordinates X of the end-effector: polar (the paper's crank "
-    "coordinates phi, r about crank.centre; l = 2), position (the end-effector point x, y, "
-    "z in the world frame; l = 3) or pose (point and orientation x, y, z, rx, ry, rz; the "
-    "orientation error is the rotation vector log(R R_d^T) in the world frame; l = 6).",
-    choices=TASKS, read_only=True)
-
-
-def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
-    """The controller's own parameters for an arm of m joints (M_e, B_e, K_e: one value per
-    coordinate of the task, checked by core.check_params)."""
-    units = ("polar: phi [{r}], r [{t}]; position: x, y, z [{t}]; pose: x, y, z [{t}], "
-             "rx, ry, rz [{r}]")
-    return (
-        TASK_PARAM,
-        GRAVITY_COMPENSATION,
-        ParamSpec("mode", "ric", "Control law: conventional (eq. 3-5), ric (eq. 6-7 with the "
-                  "projector of eq. 16) or consistent (eq. 6-7 with the dynamically "
-                  "consistent projector).", choices=MODES),
-        ParamSpec("M_e", [], "Target end-effector inertia, diagonal, one value per task "
-                  "coordinate (" + units.format(r="kg m^2", t="kg") + ").", low=0.0,
-                  allow_empty=True, computed=_gain_default("M_e")),
-        ParamSpec("B_e", [], "Target end-effector damping, diagonal (" + units.format(
-                  r="Nms/rad", t="Ns/m") + ").", low=0.0, allow_empty=True,
-                  computed=_gain_default("B_e")),
-        ParamSpec("K_e", [], "Target end-effector stiffness, diagonal (" + units.format(
-                  r="Nm/rad", t="N/m") + ").", low=0.0, allow_empty=True,
-                  computed=_gain_default("K_e")),
-        ParamSpec("M_j_des", [0.001, 0.0001, 0.0001, 0.001][:m] + [0.0001] * (m - 4),
-                  "Desired joint inertia M_j*, diagonal [kg m^2].", length=m, low=0.0),
-        ParamSpec("B_j_des", [2.0, 0.2, 0.2, 2.0][:m] + [0.2] * (m - 4),
-                  "Desired joint damping B_j*, diagonal [Nms/rad].", length=m, low=0.0),
-        ParamSpec("K_j_des", [1000.0, 100.0, 100.0, 1000.0][:m] + [100.0] * (m - 4),
-                  "Desired joint stiffness K_j*, diagonal [Nm/rad].", length=m, low=0.0),
-        ParamSpec("weight", [50.0, 1.0, 1.0, 50.0][:m] + [1.0] * (m - 4),
-                  "Weighting W of eq. (13), diagonal, > 0: a larger weight keeps more of that "
-                  "joint's desired impedance.", length=m, low=0.0),
-        ParamSpec("q_d_deg", [], "Desired joint posture theta_d [deg].", length=m,
-                  allow_empty=True, computed="the initial joint angles"),
-        ParamSpec("trajectory.kind", "crank", "The target trajectory X_d(t): crank (task "
-                  "polar: turns of the crank angle, eq. (19)), circle (task position or "
-                  "pose: a circle from the initial end-effector point, see circle.*, its "
-                  "angle on eq. (19)'s time law; orientation held) or hold (position or "
-                  "pose: the initial pose held until a target comes on ~/target_pose).",
-                  choices=TRAJECTORIES, read_only=True),
-        ParamSpec("circle.centre_offset", [0.0, 0.1, 0.0], "trajectory.kind circle: from "
-                  "the initial end-effector point to the circle's centre, world frame; its "
-                  "length is the radius [m].", length=3, read_only=True),
-        ParamSpec("circle.normal", [1.0, 0.0, 0.0], "trajectory.kind circle: the normal "
-                  "of the circle's plane, world frame (perpendicular to circle.centre_offset;"
-                  " positive turns go counter-clockwise about it).", length=3,
-                  read_only=True),
-        ParamSpec("trajectory.t_f", 2.0, "Duration of one crank turn, eq. (19), or of one "
-                  "trajectory of circle turns [s]; used from the next turn on.", 0.05, 600.0),
-        ParamSpec("trajectory.turns", 1.0, "Turns per trajectory (negative: clockwise); used "
-                  "from the next turn on.", -100.0, 100.0),
-        ParamSpec("trajectory.start_s", 0.0, "Simulation time at which the first turn "
-                  "starts [s]; with use_sim_time false (a driver's clock), the time after "
-                  "the first state.", 0.0, 1e6, read_only=True),
-        ParamSpec("target.duration_s", 2.0, "~/target_pose: shortest duration of the "
-                  "quintic move of X_d to a target pose (rest at its end, no jump at its "
-                  "start) [s].", 1e-3, 600.0),
-        ParamSpec("target.max_linear_speed", 0.25, "~/target_pose: a move lasts long enough "
-                  "that the target point's speed stays below this [m/s].", 1e-4, 100.0),
-        ParamSpec("target.max_angular_speed", 1.0, "~/target_pose: a move lasts long enough "
-                  "that the target orientation turns slower than this [rad/s].", 1e-4,
-                  100.0),
-        ParamSpec("target.reach_radius", 0.0, "~/target_pose: a target point farther than "
-                  "this from the first joint's origin is refused [m]; 0: the chain's length "
-                  "from the first joint to the end-effector.", 0.0, 100.0, read_only=True),
-        ParamSpec("force_filter_tau_s", 0.05, "Time constant of the first-order low-pass on "
-                  "the measured force [s] (0: unfiltered; docs/paper.md explains why an "
-                  "unfiltered force destabilises this loop).", 0.0, 10.0),
-        ParamSpec("force_filter_frame", "task", "Coordinates the force is low-passed in: "
-                  "world (then converted to task coordinates at each step's posture) or "
-                  "task (converted first, so the filter does not turn the radial force of "
-                  "a crank that turns into a tangential one).", choices=FRAMES),
-        ParamSpec("max_wrench_age_s", 0.05, "Each state is answered with the newest wrench "
-                  "stamped at most this long before it (and at most wrench_tolerance_s "
-                  "after it): a sensor on its own clock, at any rate. With no such wrench, "
-                  "or when it was refused, the step takes zero force (the filtered force "
-                  "decays to zero with force_filter_tau_s) and counts it in "
-                  "force_fallback_steps [s].", 0.0, 10.0),
-        ParamSpec("wrench_tolerance_s", 0.0005, "How far a wrench's stamp may lie after the "
-                  "state's and still be paired with it (a sensor clock a little ahead) "
-                  "[s].", 0.0, 1.0),
-        ParamSpec("tool.mass", 0.0, "Mass of the tool behind the F/T sensor [kg]: its "
-                  "weight, turned into the sensor's frame at each step's posture, is taken "
-                  "off every reading (0: none).", 0.0, 1000.0),
-        ParamSpec("tool.com", [0.0, 0.0, 0.0], "The tool's centre of mass, sensor frame "
-                  "[m].", -10.0, 10.0, length=3),
-        ParamSpec("ft.tare_window_s", 0.1, "~/tare averages the readings (tool weight "
-                  "removed) over this much state time and takes the mean off every later "
-                  "reading [s].", 1e-3, 10.0),
-        ParamSpec("ft.tare_max_joint_speed", 0.01, "~/tare is refused while any joint "
-                  "moves faster than this [rad/s].", 0.0, 100.0),
-        ParamSpec("ft.tare_max_force", 20.0, "~/tare is refused while the force (tool "
-                  "weight removed) is above this: the arm is in contact [N].", 0.0, 1e4),
-        ParamSpec("ft.wait_for_tare", False, "The law takes no measured force until a "
-                  "~/tare has succeeded (tare a real arm before its force loop closes: in a "
-                  "held contact the force feedback turns a sensor's offset into a real "
-                  "contact force, which the sensor then reads as no force).", read_only=True),
-        ParamSpec("gain_blend_tau_s", 0.05, "Time constant of the blend from old to new gains "
-                  "and mode after a parameter change [s] (0: immediate).", 0.0, 10.0),
-        ParamSpec("singularity_damping", 1e-6, "Damped least squares: lambda^2 added to every "
-                  "task-space matrix that is inverted.", 0.0, 1.0),
-        ParamSpec("torque_limits", [], "Limit of each commanded torque [Nm].", length=m,
-                  allow_empty=True, low=0.0, computed="the URDF's effort limits"),
-        ParamSpec("max_torque_step", 20.0, "Largest change of a commanded torque from one "
-                  "control step to the next [Nm]; 0 turns the rate limit off.", 0.0, 1e4),
-        ParamSpec("input_timeout_s", 0.1, "Wall-clock time without a valid state after which "
-                  "the controller reports a stale state in /diagnostics [s].", 1e-3, 60.0),
-        ParamSpec("max_state_lag_s", 0.001, "A state older than the newest simulation time "
-                  "on /clock (with use_sim_time false: than the newest state) by more than "
-                  "this is skipped, not answered: in realtime a controller that fell behind "
-                  "catches up instead of answering old states [s].", 0.0, 10.0),
-        ParamSpec("command_interface", "joint_state", "How torques go out: joint_state "
-                  "(sensor_msgs/JointState on /effort_commands, stamped with the state it "
-                  "answers, matched by name: the simulator's contract) or forward_effort "
-                  "(std_msgs/Float64MultiArray on command_topic, one value per joint of "
-                  "command_joints in that order: a ros2_control "
-                  "effort_controllers/JointGroupEffortController).",
-                  choices=contract.COMMAND_INTERFACES, read_only=True),
-        ParamSpec("command_topic", contract.FORWARD_COMMANDS, "forward_effort: the topic "
-                  "of the effort controller's commands (/<controller name>/commands; a "
-                  "relative name moves with the node's namespace).", read_only=True),
-        ParamSpec("command_joints", [], "forward_effort: the joints of the effort "
-                  "controller, in its order (its joints parameter); each controlled joint "
-                  "exactly once.", allow_empty=True, read_only=True, strings=True,
-                  computed="the URDF's controlled joints, in their order"),
-        ParamSpec("publish_internals", True, "Publish the computed quantities on "
-                  "/ric_controller/* (task state, force, torque parts, compute time); a "
-                  "topic nobody subscribes to is skipped."),
-    )
-
-
-def model_from_params(p: dict) -> RobotModel:
-    """The controller's robot model from the parameters ``p`` (:func:`shared_params`): the
-    URDF as ``robot_text`` gives it, ``ee_link`` its end-effector frame, reduced to the
-    ``controlled_joints``, gravity left out with ``gravity_compensation`` false (default
-    true). The length of ``initial_joint_angles_deg`` is checked against its joints.
-    Raises :class:`ParameterConfigError` naming the parameter at fault."""
-    from ric_msgs_py import robot
-
-    try:
-        text = robot.robot_text(p)
-        joints = robot.controlled_joints(text, p["controlled_joints"])
-    except (ValueError, OSError, ET.ParseError) as exc:
-        name = "controlled_joints" if "controlled_joints" in str(exc) else "urdf_path"
-        name = "probe.parent_link" if "probe.parent_link" in str(exc) else name
-        raise ParameterConfigError(name, str(exc)) from None
-    gravity = GRAVITY if p.get("gravity_compensation", True) else (0.0, 0.0, 0.0)
-    try:
-        model = RobotModel(text, p["ee_link"], friction=p["friction"], gravity=gravity,
-                           controlled_joints=joints)
-    except (ValueError, RuntimeError) as exc:
-        name = "ee_link" if "no frame named" in str(exc) else (
-            "controlled_joints" if "controlled joints" in str(exc) else "urdf_path")
-        raise ParameterConfigError(name, str(exc)) from None
-    n = len(p["initial_joint_angles_deg"])
-    if n != model.m:
-        raise ParameterConfigError("initial_joint_angles_deg", ERR_INITIAL_LENGTH.format(
-            n=n, m=model.m, joints=list(model.joint_names)))
-    return model
 
 
 def part_names(joints: list[str]) -> list[str]:
@@ -308,10 +117,6 @@ class InternalsWriter:
         """/ric_controller/torques: the torque sent, then the law's parts."""
         return self._torques.write(stamp, effort=np.concatenate(
             [tau_sent, parts.tau_effector, parts.tau_comp, parts.tau_joint]))
-
-
-def format_errors(errors: list[tuple[str, str]]) -> str:
-    return "; ".join(r if n == "gains" else f"{n}: {r}" for n, r in errors)
 
 
 class _ForwardEffortWriter:
@@ -380,7 +185,7 @@ class ControllerNode(Node):
             command_order = contract.command_order(params["command_joints"], self.arm_joints)
         except ValueError as exc:
             raise ParameterConfigError("command_joints", str(exc)) from None
-        errors = self._check(params)
+        errors = check_params(self.specs, params)
         if errors:
             raise ParameterConfigError(*errors[0])
         self.rejected = contract.Rejections(self.get_logger(), "input")
@@ -471,50 +276,16 @@ class ControllerNode(Node):
                      f" {p['trajectory.turns']:g} turns in {when}")
         return text + f"; targets within {core.reach[1]:.3f} m of the first joint"
 
-    # -- parameters --------------------------------------------------------------------
-    def _check(self, p: dict) -> list[tuple[str, str]]:
-        """Every (parameter, reason) that makes ``p`` unusable (core.check_params)."""
-        return check_params(self.specs, p)
-
+    # -- parameters (node_params: the table, the checks) -------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate the whole request (no side effects here)."""
-        candidate = dict(self.params)
-        for prm in params:
-            if prm.name == "use_sim_time":
-                if prm.value != self.get_parameter("use_sim_time").value:
-                    # The law's time and the lag check run on /clock: on the wall clock
-                    # every state would look old and be skipped, and the arm left to the
-                    # simulator's watchdog.
-                    return SetParametersResult(
-                        successful=False, reason="use_sim_time: the time source cannot "
-                        "change while the controller runs (its states are stamped in "
-                        "simulation time); set it at start-up")
-                continue
-            if prm.name not in self.specs:
-                if prm.name in candidate:  # shared, read-only by descriptor
-                    return SetParametersResult(successful=False,
-                                               reason=f"{prm.name}: read-only")
-                continue
-            value = prm.value
-            if self.specs[prm.name].kind == "float[]" and value is not None:
-                value = list(value)
-            candidate[prm.name] = [] if value is None else value
-        errors = self._check(candidate)
-        if errors:
-            return SetParametersResult(successful=False, reason=format_errors(errors))
-        return SetParametersResult(successful=True)
+        return check_request(self.specs, self.params,
+                             self.get_parameter("use_sim_time").value, params)
 
     def _after_set_parameters(self, params: list[Parameter]) -> None:
         """Apply an accepted request: the law blends toward the new values. The new gains
         are built first; the control path waits only for the swap."""
-        changed, new_params = set(), dict(self.params)
-        for prm in params:
-            if prm.name in self.specs:
-                value = prm.value
-                if self.specs[prm.name].kind == "float[]":
-                    value = [] if value is None else list(value)
-                new_params[prm.name] = value
-                changed.add(prm.name)
+        new_params, changed = request_values(self.specs, self.params, params)
         prepared = self.core.prepare(new_params, changed)
         with self.lock:
             self.core.apply(prepared)
@@ -756,63 +527,25 @@ class ControllerNode(Node):
     def _publish_task(self, stamp, parts, target, labels) -> None:
         self.pub_task.publish(self._internals.task_state(stamp, parts, target))
 
-    # -- diagnostics -------------------------------------------------------------------
+    # -- diagnostics (node_diagnostics: the values, the verdict) -----------------------
     def diagnostics_values(self) -> dict:
         """What /diagnostics reports but the window's rates. What the control path changes
         is read under the lock at one instant (plain reads and one copy of the compute
         times); the percentiles are computed while it goes on."""
         with self.lock:
-            us = self._compute_us[:min(self._compute_n, COMPUTE_WINDOW)].copy()
-            rejected = dict(self.rejected)
-            steps, skipped = self.steps, self.skipped_late_states
-            non_finite, clamped = self.non_finite_torques, self.clamped_torques
-            rate_limited, last_valid = self.rate_limited_torques, self._last_valid_wall
-            mode, blending = self.gains.mode, self.blend is not None
-            timeout = self.params["input_timeout_s"]
-            fallback_steps = self.force_fallback_steps
-        # also with no step yet (0.0): the start-up report runs np.percentile's code for
-        # the first time, ten times slower than later, before the loop instead of in it
-        p50, p99 = np.percentile(us if us.size else np.zeros(1), [50, 99])
-        stale = time.monotonic() - last_valid
-        return {
-            "mode": mode, "steps": steps,
-            "achieved_rate_hz": f"{self.achieved_rate:.1f}",
-            "compute_us_p50": f"{p50:.1f}", "compute_us_p99": f"{p99:.1f}",
-            "rejected_inputs": sum(rejected.values()),
-            **{f"rejected_{k}": v for k, v in sorted(rejected.items())},
-            "skipped_late_states": skipped,
-            "non_finite_torques": non_finite,
-            "clamped_torques": clamped,
-            "rate_limited_torques": rate_limited,
-            "force_fallback_steps": fallback_steps,
-            "state_age_s": f"{stale:.3f}",
-            "stale_state": stale > timeout,
-            "blending": blending,
-        }
-
-    def _verdict(self, values: dict, now: float) -> tuple[int, str, dict]:
-        """Level, message and the window's rates of a report (see
-        :mod:`ric_msgs_py.diagnostics` for the window and its thresholds)."""
-        span, (steps, skipped, rejected, non_finite) = self._window.update(now, (
-            values["steps"], values["skipped_late_states"], values["rejected_inputs"],
-            values["non_finite_torques"]))
-        v = Verdict()
-        rates = dict.fromkeys(("rejections_per_s", "skipped_state_share"), "")
-        rates["window_s"] = f"{span:.1f}"
-        if values["stale_state"]:
-            v.add(WARN, f"no valid state for {values['state_age_s']} s: sending nothing "
-                        "(the simulator's watchdog brakes the arm)")
-        if span > 0:
-            share = skipped / max(steps + skipped, 1)
-            rates.update(rejections_per_s=f"{rejected / span:.1f}",
-                         skipped_state_share=f"{share:.3f}")
-            v.check(rejected / span, diag.REJECTED_PER_S,
-                    f"{rejected / span:.1f} rejected inputs/s over {span:.0f} s")
-            v.check(share, diag.SKIPPED_STATE_SHARE,
-                    f"skipped {100 * share:.1f} % of the states of {span:.0f} s as late")
-            v.check(non_finite / span, diag.NON_FINITE_PER_S,
-                    f"{non_finite} non-finite torques (not sent) in {span:.0f} s")
-        return v.level, v.message("running"), rates
+            snap = {
+                "compute_us": self._compute_us[:min(self._compute_n, COMPUTE_WINDOW)].copy(),
+                "rejected": dict(self.rejected),
+                "steps": self.steps, "skipped_late_states": self.skipped_late_states,
+                "non_finite_torques": self.non_finite_torques,
+                "clamped_torques": self.clamped_torques,
+                "rate_limited_torques": self.rate_limited_torques,
+                "last_valid_wall": self._last_valid_wall,
+                "mode": self.gains.mode, "blending": self.blend is not None,
+                "input_timeout_s": self.params["input_timeout_s"],
+                "force_fallback_steps": self.force_fallback_steps,
+            }
+        return report_values(snap, self.achieved_rate)
 
     def _publish_diagnostics(self) -> None:
         # Not under the lock as a whole (diagnostics_values takes it for its copies): on
@@ -824,7 +557,7 @@ class ControllerNode(Node):
         self.achieved_rate = (values["steps"] - n0) / max(now - t0, 1e-9)
         self._rate_window = (now, values["steps"])
         values["achieved_rate_hz"] = f"{self.achieved_rate:.1f}"
-        level, message, rates = self._verdict(values, now)
+        level, message, rates = report_verdict(self._window, values, now)
         values.update(rates)
         self.pub_diag.publish(self._report.fill(level, message, values,
                                                 self.get_clock().now().to_msg()))
