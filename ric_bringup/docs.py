@@ -8,8 +8,8 @@ def parameter_table() -> str:
     """Markdown table of every parameter of both nodes (section, name, default, what it
     accepts, runtime-changeable, description). A default the node computes at start is
     said in words, as its descriptor says it."""
-    from ric_controller.node import controller_params
-    from ric_sim.node import SHARED_PARAMS, SIM_PARAMS
+    from ric_controller.node_params import controller_params
+    from ric_sim.node_params import SHARED_PARAMS, SIM_PARAMS
 
     rows = ["| node | parameter | default | accepts | live | meaning |",
             "|---|---|---|---|---|---|"]

@@ -100,9 +100,9 @@ def build(cfg: dict, log_name: str = "ric_inproc"):
     the nodes set themselves up: (sim core, sim params, controller core, controller
     params). Raises :class:`ParameterConfigError` as the node that would refuse it."""
     from ric_controller.core import ControllerCore, check_params, computed_defaults
-    from ric_controller.node import controller_params, model_from_params, shared_params
+    from ric_controller.node_params import controller_params, model_from_params, shared_params
     from ric_sim.core import SimCore
-    from ric_sim.node import SIM_PARAMS, world_from_params
+    from ric_sim.node_params import SIM_PARAMS, world_from_params
 
     sim_p = declared_values(cfg, contract.SIM_NODE, SIM_PARAMS)
     world = world_from_params(sim_p)

@@ -45,7 +45,7 @@ def urdf_effort_limits(urdf_path: str, joints: list[str]) -> np.ndarray:
 
 def _default(name: str):
     """The controller's default of parameter ``name`` (for a params file without it)."""
-    from ric_controller.node import controller_params
+    from ric_controller.node_params import controller_params
 
     return next(s.default for s in controller_params() if s.name == name)
 

@@ -43,7 +43,7 @@ def _geometry(series: dict, ctl: dict) -> dict:
     import pinocchio as pin
 
     from ric_controller.model import RobotModel
-    from ric_sim.node import package_urdf
+    from ric_msgs_py.robot import package_urdf
 
     model = RobotModel(ctl.get("urdf_path") or package_urdf(), "ee", friction=0.0)
     q0 = np.deg2rad(ctl.get("initial_joint_angles_deg", [90.0, 30.0, -110.0, -40.0]))

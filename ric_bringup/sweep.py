@@ -65,9 +65,9 @@ def scaled_gains(base: dict, factor: float) -> dict:
 
 def _specs(node: str) -> dict:
     if node == "ric_sim":
-        from ric_sim.node import SIM_PARAMS as specs
+        from ric_sim.node_params import SIM_PARAMS as specs
     else:
-        from ric_controller.node import controller_params, shared_params
+        from ric_controller.node_params import controller_params, shared_params
 
         specs = shared_params() + controller_params()
     return {s.name: s for s in specs}

@@ -8,7 +8,7 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 from ric_msgs_py.dds import PROFILE, PROFILE_ENV
-from ric_sim.node import SIM_PARAMS
+from ric_sim.node_params import SIM_PARAMS
 
 PEER = str(Path(__file__).with_name("dds_peer.py"))
 N = 3000

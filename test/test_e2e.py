@@ -255,7 +255,7 @@ def test_a_crank_that_falls_more_than_half_a_turn_behind_is_driven_forward(tmp_p
     lead and wound it back to 0°; the metric, from the simulator's crank, shows the lag."""
     from ric_bringup import run
     from ric_controller.model import RobotModel
-    from ric_sim.node import package_urdf
+    from ric_msgs_py.robot import package_urdf
 
     model = RobotModel(package_urdf(), "ee")
     p0 = model.evaluate(np.deg2rad([90.0, 30.0, -110.0, -40.0]), np.zeros(4)).p

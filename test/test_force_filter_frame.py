@@ -20,8 +20,9 @@ from rclpy.parameter import Parameter
 from ric_bringup.metrics import impedance_residual
 from ric_controller.force_filter import ideal_force
 from ric_controller.law import ControlState, Target
-from ric_controller.node import ControllerNode, controller_params
-from ric_sim.node import package_urdf
+from ric_controller.node import ControllerNode
+from ric_controller.node_params import controller_params
+from ric_msgs_py.robot import package_urdf
 from ric_sim.world import CrankWorld, WorldConfig
 
 STEP_NS = 1_000_000

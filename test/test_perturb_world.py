@@ -2,7 +2,7 @@
 ric_sim): the simulated arm is the perturbed one — its M and h, as pybullet computes them,
 are those of the perturbed URDF — while the controller's model, built from the same params
 file, stays the nominal arm. Both transports build the world from the same params
-(:func:`ric_sim.node.world_from_params`), so the world of the in-process runner's build is
+(:func:`ric_sim.node_params.world_from_params`), so the world of the in-process runner's build is
 the world of a ROS run."""
 
 from __future__ import annotations

@@ -45,8 +45,10 @@ from rclpy.parameter import (
 
 import ric_msgs_py as contract
 from ric_bringup.orchestrator import node_params, prepare_config, run
-from ric_controller.node import ControllerNode, controller_params, shared_params
-from ric_sim.node import SIM_PARAMS, SimNode
+from ric_controller.node import ControllerNode
+from ric_controller.node_params import controller_params, shared_params
+from ric_sim.node import SimNode
+from ric_sim.node_params import SIM_PARAMS
 
 NODES = {contract.CONTROLLER_NODE: ControllerNode, contract.SIM_NODE: SimNode}
 SPECS = {contract.CONTROLLER_NODE: [*shared_params(), *controller_params(4)],

@@ -25,9 +25,9 @@ from ric_bringup.scenarios import (
     scenario_names,
     scenario_path,
 )
-from ric_controller.node import controller_params
+from ric_controller.node_params import controller_params
 from ric_msgs_py.robot import SHARED_PARAMS, controlled_joints, link_names, robot_text
-from ric_sim.node import SIM_PARAMS
+from ric_sim.node_params import SIM_PARAMS
 
 EXPECTED = {"paper", "iiwa_circle", "iiwa_wall", "iiwa_elbow_push", "panda_circle",
             "panda_circle_drives"}

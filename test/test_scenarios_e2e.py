@@ -19,8 +19,8 @@ theirs.
 import pytest
 
 from ric_bringup.orchestrator import run
-from ric_controller.node import controller_params
-from ric_sim.node import SIM_PARAMS
+from ric_controller.node_params import controller_params
+from ric_sim.node_params import SIM_PARAMS
 
 READY = ("environment" in {s.name for s in SIM_PARAMS}
          and "task" in {s.name for s in controller_params()})

@@ -15,7 +15,7 @@ from helpers import IIWA_EE
 
 from ric_controller.core import ControllerCore, check_params, computed_defaults
 from ric_controller.law import ControlState, compute_torque
-from ric_controller.node import controller_params, model_from_params, shared_params
+from ric_controller.node_params import controller_params, model_from_params, shared_params
 from ric_controller.pose_task import orientation_error
 from ric_controller.trajectory import CircleTrajectory
 
