@@ -68,6 +68,7 @@ def test_no_import_circles():
 
 def test_rclpy_only_in_the_node_modules():
     allowed_prefixes = ("ric_msgs_py", "ric_bringup")  # the contract, the orchestrator
+    # not node_params, node_diagnostics: the nodes' tables and reports are plain Python
     nodes = {"ric_controller.node", "ric_sim.node"}
     offenders = []
     for name, path in modules().items():
