@@ -4,14 +4,12 @@ parameters, and writing a run's values where the node will see them."""
 
 from __future__ import annotations
 
-import copy
 import re
 from pathlib import Path
 
 import yaml
 
 from .errors import RunError
-from .paths import DEFAULT_CONFIG
 
 
 def load_config(path: Path) -> dict:
@@ -147,25 +145,3 @@ def namespace_args(namespace: str) -> list[str]:
     if not namespace:
         return []
     return ["-r", f"__ns:={namespace}", "-r", f"/clock:={namespace}/clock"]
-
-
-def prepare_config(config: str | Path | None = None, mode: str | None = None,
-                   lockstep: bool = True, params: dict | None = None,
-                   scenario: str | Path | None = None) -> dict:
-    """The params-file contents of a run: ``config`` (or the ``scenario``, with ``config``
-    layered over it: :func:`scenarios.load_run_config`) with mode, simulation mode and
-    ``params`` ({node: {dotted name: value}}) written in."""
-    if scenario is None:
-        cfg = copy.deepcopy(load_config(Path(config or DEFAULT_CONFIG)))
-    else:
-        from .scenarios import load_run_config
-
-        cfg = load_run_config(config, scenario)
-    if mode is not None:
-        _set(cfg, "ric_controller", "mode", mode)
-    _set(cfg, "ric_sim", "mode", "lockstep" if lockstep else "realtime")
-    _set(cfg, "ric_sim", "wait_for_start", True)
-    for node, values in (params or {}).items():
-        for name, value in values.items():
-            _set(cfg, node, name, copy.deepcopy(value))  # no YAML aliases: rcl refuses them
-    return cfg

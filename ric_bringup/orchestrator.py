@@ -32,12 +32,11 @@ from .config import (  # noqa: F401 (API)
     load_config,
     namespace_args,
     node_params,
-    prepare_config,
 )
 from .errors import Interrupted, NodeCrashed, RunError  # noqa: F401 (API)
 from .metrics import metrics_from_recording
 from .rosenv import reserve_domain, ros_environment
-from .scenarios import run_params
+from .scenarios import prepare_config, run_params  # noqa: F401 (API)
 from .shm import remove_stale_fastdds_files
 
 NODES = ("ric_sim", "ric_controller")

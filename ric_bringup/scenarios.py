@@ -114,3 +114,23 @@ def run_params(cfg: dict) -> dict:
             raise RunError(f"{RUN_SECTION}.{name}: {reason}")
         out[name] = value
     return out
+
+
+def prepare_config(config: str | Path | None = None, mode: str | None = None,
+                   lockstep: bool = True, params: dict | None = None,
+                   scenario: str | Path | None = None) -> dict:
+    """The params-file contents of a run: ``config`` (or the ``scenario``, with ``config``
+    layered over it: :func:`load_run_config`) with mode, simulation mode and
+    ``params`` ({node: {dotted name: value}}) written in."""
+    if scenario is None:
+        cfg = copy.deepcopy(load_config(Path(config or DEFAULT_CONFIG)))
+    else:
+        cfg = load_run_config(config, scenario)
+    if mode is not None:
+        _set(cfg, "ric_controller", "mode", mode)
+    _set(cfg, "ric_sim", "mode", "lockstep" if lockstep else "realtime")
+    _set(cfg, "ric_sim", "wait_for_start", True)
+    for node, values in (params or {}).items():
+        for name, value in values.items():
+            _set(cfg, node, name, copy.deepcopy(value))  # no YAML aliases: rcl refuses them
+    return cfg

@@ -22,9 +22,9 @@ from pathlib import Path
 
 import yaml
 
-from .config import node_params, prepare_config
+from .config import node_params
 from .jobs import run_jobs
-from .scenarios import load_run_config
+from .scenarios import load_run_config, prepare_config
 
 PROJECTIONS = ("ric", "consistent")
 DEFAULT_FACTORS = (1.0, 3.0, 10.0, 30.0, 50.0, 100.0)

@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 
 from ric_bringup import cli
-from ric_bringup.config import _flatten, _sections, load_config, node_params, prepare_config
+from ric_bringup.config import _flatten, _sections, load_config, node_params
 from ric_bringup.errors import RunError
 from ric_bringup.paths import DEFAULT_CONFIG, SCENARIO_DIR
 from ric_bringup.scenarios import (
@@ -21,6 +21,7 @@ from ric_bringup.scenarios import (
     layer,
     list_scenarios,
     load_run_config,
+    prepare_config,
     run_params,
     scenario_names,
     scenario_path,

@@ -15,14 +15,14 @@ import ric_msgs_py as contract
 from ric_bringup import cli
 from ric_bringup.bag import BagRecorder
 from ric_bringup.compare import compare_table
-from ric_bringup.config import load_config, node_params, prepare_config
+from ric_bringup.config import load_config, node_params
 from ric_bringup.metrics import Kinematics, metrics_from_recording
 from ric_bringup.monitor import DISTURBANCE, recorded_topics
 from ric_bringup.orchestrator import format_summary
 from ric_bringup.plots import plot_compare, plot_run
 from ric_bringup.recorders import make_recorder
 from ric_bringup.recording import type_name_of
-from ric_bringup.scenarios import scenario_path
+from ric_bringup.scenarios import prepare_config, scenario_path
 from ric_controller.core import TORQUE_PARTS
 from ric_msgs_py.robot import PROBE_LINK
 
