@@ -30,6 +30,7 @@ import itertools
 import json
 import math
 import os
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -40,7 +41,8 @@ import yaml
 
 NODES = ("ric_sim", "ric_controller")
 ERR_SPEC = "study spec {path}: {reason}"
-ERR_NAME = "parameter {name!r} must be <node>.<parameter> with node one of {nodes}"
+ERR_NAME = ("parameter {name!r} must be <node>.<parameter>, <node>.<parameter>[i,j,...] "
+            "(elements of a list parameter) or 'factor', with node one of {nodes}")
 ERR_RANDOM = ("random parameter {name!r}: give {{uniform: [low, high]}}, "
               "{{normal: [mean, std]}}, {{integers: [low, high]}} or "
               "{{choice: [v1, v2, ...]}}, got {value!r}")
@@ -65,8 +67,19 @@ class StudySpec:
     random: dict = field(default_factory=dict)
 
 
+FACTOR = "factor"  # the joint impedance of joints 1 and 4 scaled (as `ric sweep` has it)
+WEIGHTED = (0, 3)  # joints 1 and 4, the joints the paper's weighting favours
+ELEMENTS = re.compile(r"^(?P<name>[^\[\]]+)\[(?P<idx>\d+(?:\s*,\s*\d+)*)\]$")
+ERR_ELEMENT = ("parameter {name!r}: {param!r} of the config is not a list with elements "
+               "{idx} (it is {value!r})")
+ERR_BASE = "{what} needs the list parameter {param!r} in the params file"
+
+
 def _check_name(name: str) -> None:
-    node, _, param = name.partition(".")
+    if name == FACTOR:
+        return
+    m = ELEMENTS.match(name)
+    node, _, param = (m["name"] if m else name).partition(".")
     if node not in NODES or not param:
         raise ValueError(ERR_NAME.format(name=name, nodes=NODES))
 
@@ -138,13 +151,63 @@ def expand(spec: StudySpec) -> list[dict]:
     return out
 
 
-def params_of(inputs: dict) -> dict:
-    """{node: {param: value}} of a run's inputs, as :func:`orchestrator.run` takes them."""
+def base_params(config: str | None) -> dict:
+    """{node: {param: value}} of the params file ``config`` (default: the paper's), the
+    values that ``factor`` and ``node.param[i]`` inputs change."""
+    from .config import load_config, node_params
+    from .paths import DEFAULT_CONFIG
+
+    cfg = load_config(Path(config or DEFAULT_CONFIG))
+    return {node: node_params(cfg, node) for node in NODES}
+
+
+def scaled_gains(base: dict, factor: float) -> dict:
+    """M_j*, B_j*, K_j* of ``base`` (controller parameters) with joints 1 and 4 scaled:
+    M_j* and K_j* by ``factor``, B_j* by its square root (the damping ratio kept)."""
+    out = {}
+    for name, scale in (("M_j_des", factor), ("K_j_des", factor),
+                        ("B_j_des", math.sqrt(factor))):
+        if not isinstance(base.get(name), list):
+            raise ValueError(ERR_BASE.format(what="factor", param=name))
+        v = [float(x) for x in base[name]]
+        for i in WEIGHTED:
+            v[i] *= scale
+        out[name] = v
+    return out
+
+
+def params_of(inputs: dict, base: dict | None = None) -> dict:
+    """{node: {param: value}} of a run's inputs, as :func:`orchestrator.run` takes them.
+
+    ``node.param`` sets the parameter; ``node.param[i,j]`` sets elements i and j of the
+    list parameter (the rest as in ``base``, {node: {param: value}} of the params file:
+    :func:`base_params`); ``factor`` scales the joint impedance of joints 1 and 4
+    (:func:`scaled_gains`)."""
     out: dict = {}
     for name, value in inputs.items():
-        node, _, param = name.partition(".")
-        out.setdefault(node, {})[param] = value
+        if name == FACTOR:
+            out.setdefault("ric_controller", {}).update(
+                scaled_gains(base["ric_controller"], float(value)))
+            continue
+        m = ELEMENTS.match(name)
+        node, _, param = (m["name"] if m else name).partition(".")
+        if m is None:
+            out.setdefault(node, {})[param] = value
+            continue
+        idx = [int(i) for i in m["idx"].split(",")]
+        current = out.get(node, {}).get(param, (base or {}).get(node, {}).get(param))
+        if not isinstance(current, list) or max(idx) >= len(current):
+            raise ValueError(ERR_ELEMENT.format(name=name, param=param, idx=idx,
+                                                value=current))
+        current = [float(x) for x in current]
+        for i in idx:
+            current[i] = float(value)
+        out.setdefault(node, {})[param] = current
     return out
+
+
+def _needs_base(inputs: dict) -> bool:
+    return any(n == FACTOR or ELEMENTS.match(n) for n in inputs)
 
 
 def flatten(metrics: dict, prefix: str = "") -> dict:
@@ -166,13 +229,21 @@ KEEP = ("crank_tracking_max_deg", "crank_tracking_rms_deg", "joint_excursion_deg
 
 
 def _run_row(row: dict, spec: dict, out_dir: str, transport: str) -> dict:
+    m, run_dir = run_metrics(row, spec, out_dir, transport)
+    return {k: m[k] for k in KEEP if k in m} | {"params_file": str(run_dir / "params.yaml")}
+
+
+def run_metrics(row: dict, spec: dict, out_dir: str, transport: str) -> tuple[dict, Path]:
+    """Run a row (lockstep, in ``out_dir/runs/<dir or run id>``): all its metrics, and
+    its folder."""
     from .orchestrator import run
 
-    run_dir = Path(out_dir) / "runs" / row["run_id"]
+    run_dir = Path(out_dir) / "runs" / row.get("dir", row["run_id"])
+    base = base_params(spec.get("config")) if _needs_base(row["inputs"]) else None
     m = run(config=spec.get("config"), lockstep=True, duration=spec.get("duration"),
-            out=run_dir, params=params_of(row["inputs"]), low_latency=False,
+            out=run_dir, params=params_of(row["inputs"], base), low_latency=False,
             transport=transport)
-    return {k: m[k] for k in KEEP if k in m} | {"params_file": str(run_dir / "params.yaml")}
+    return m, run_dir
 
 
 def ros_runner(row: dict, spec: dict, out_dir: str) -> dict:
@@ -217,40 +288,62 @@ def _safe(runner, row: dict, spec: dict, out_dir: str) -> dict:
         metrics, error = runner(row, spec, out_dir), ""
     except Exception as exc:  # a run that fails is a row too, marked, not the end
         metrics, error = {}, f"{type(exc).__name__}: {exc}"
-    return {"run_id": row["run_id"], "seed": row["seed"], **row["inputs"],
-            **flatten(metrics), "error": error, "wall_s": round(time.monotonic() - t0, 3)}
+    return {"run_id": row["run_id"], "seed": row["seed"], **row.get("tags", {}),
+            **row["inputs"], **flatten(metrics), "error": error, "wall_s": round(time.monotonic() - t0, 3)}
 
 
 class LocalEngine:
-    """Runs on this machine, ``jobs`` worker processes at a time."""
+    """Runs on this machine, ``jobs`` worker processes at a time. Used as a context
+    (``with engine:``), its workers stay up between calls of :meth:`map` (the rounds of a
+    tune); otherwise each call starts and stops its own."""
 
     name = "local"
 
     def __init__(self, jobs: int | None = None) -> None:
         self.jobs = jobs or os.cpu_count() or 1
+        self._pool = None
 
-    def map(self, runner, rows, spec: dict, out_dir: str):
+    def _start(self):
         import concurrent.futures as cf
         import multiprocessing as mp
 
         # spawn: a worker starts clean (no rclpy context or threads of this process)
-        with cf.ProcessPoolExecutor(self.jobs, mp_context=mp.get_context("spawn")) as pool:
+        return cf.ProcessPoolExecutor(self.jobs, mp_context=mp.get_context("spawn"))
+
+    def __enter__(self):
+        self._pool = self._start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._pool.shutdown(cancel_futures=True)
+        self._pool = None
+
+    def map(self, runner, rows, spec: dict, out_dir: str):
+        import concurrent.futures as cf
+
+        pool = self._pool or self._start()
+        try:
             futures = [pool.submit(_safe, runner, r, spec, out_dir) for r in rows]
             for f in cf.as_completed(futures):
                 yield f.result()
+        finally:
+            if pool is not self._pool:
+                pool.shutdown(cancel_futures=True)
 
 
 class RayEngine:
     """Runs as Ray tasks, one per run: on a local Ray (started here, bound to 127.0.0.1,
     no dashboard, shut down at the end however the study ends) or on the cluster at
-    ``address``."""
+    ``address``. Used as a context (``with engine:``), Ray stays up between calls of
+    :meth:`map`; otherwise each call starts and stops it."""
 
     name = "ray"
 
     def __init__(self, address: str | None = None, jobs: int | None = None) -> None:
         self.address, self.jobs = address, jobs
+        self._held = False
 
-    def map(self, runner, rows, spec: dict, out_dir: str):
+    def _start(self):
         local = not self.address
         if local and "ray" not in sys.modules:
             # Ray's single-node mode: every Ray server of this machine's Ray on 127.0.0.1
@@ -268,13 +361,35 @@ class RayEngine:
                     raise RuntimeError(ERR_NOT_LOOPBACK.format(ip=ip, env=SINGLE_NODE_ENV))
             else:
                 ray.init(address=self.address, logging_level="ERROR", runtime_env=env)
+        except BaseException:
+            if ray.is_initialized():
+                ray.shutdown()
+            raise
+        return ray
+
+    def __enter__(self):
+        self._start()
+        self._held = True
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import ray
+
+        self._held = False
+        if ray.is_initialized():
+            ray.shutdown()
+
+    def map(self, runner, rows, spec: dict, out_dir: str):
+        owned = not self._held
+        ray = self._start() if owned else sys.modules["ray"]
+        try:
             task = ray.remote(num_cpus=1)(_safe)
             pending = [task.remote(runner, r, spec, out_dir) for r in rows]
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)
                 yield ray.get(done[0])
         finally:
-            if ray.is_initialized():
+            if owned and ray.is_initialized():
                 ray.shutdown()
 
 
@@ -297,28 +412,40 @@ def _write_table(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)  # never half a table on disk
 
 
-def run_study(spec: StudySpec, out: str | Path, engine, runner=inproc_runner,
-              progress=print) -> list[dict]:
-    """Run every row of ``spec`` not yet in ``out/runs.csv`` on ``engine``; the table is
-    rewritten as each run ends. Returns all rows (old and new) in the spec's order."""
+def run_rows(rows: list[dict], out: str | Path, engine, runner, spec_d: dict, label: str,
+             progress=print, before: list[dict] = ()) -> list[dict]:
+    """Run every one of ``rows`` ({"run_id", "seed", "inputs"}, optionally "dir": its
+    folder under ``out/runs`` and "tags": columns to add) not yet in ``out/runs.csv`` on
+    ``engine``. The table, rewritten as each run ends, holds the rows ``before`` (earlier
+    results to keep) and then ``rows``. Returns the rows' results in their order."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     table = out / TABLE
-    rows = expand(spec)
     done = {r["run_id"]: r for r in read_table(table)}
     todo = [r for r in rows if r["run_id"] not in done]
     results = dict(done)
-    spec_d = {"config": spec.config, "duration": spec.duration}
+    keep = [r for r in before if r["run_id"] not in {x["run_id"] for x in rows}]
     t0, failed = time.monotonic(), 0
-    progress(f"ric study {spec.name}: {len(rows)} runs, {len(done)} already done, "
+    progress(f"{label}: {len(rows)} runs, {len(rows) - len(todo)} already done, "
              f"{len(todo)} to run on {engine.name}")
     for k, row in enumerate(engine.map(runner, todo, spec_d, str(out)), start=1):
         results[row["run_id"]] = row
         failed += bool(row.get("error"))
-        _write_table(table, [results[r["run_id"]] for r in rows if r["run_id"] in results])
+        _write_table(table, keep + [results[r["run_id"]] for r in rows
+                                    if r["run_id"] in results])
         left = (time.monotonic() - t0) / k * (len(todo) - k)
         progress(f"  {k}/{len(todo)} done, {failed} failed, about {left:.0f} s left")
     return [results[r["run_id"]] for r in rows]
+
+
+def run_study(spec: StudySpec, out: str | Path, engine, runner=inproc_runner,
+              progress=print, rows: list[dict] | None = None) -> list[dict]:
+    """Run every row of ``spec`` (or ``rows``, the spec's rows with folders or tags of
+    their own) not yet in ``out/runs.csv`` on ``engine``; the table is rewritten as each
+    run ends. Returns all rows (old and new) in the spec's order."""
+    return run_rows(expand(spec) if rows is None else rows, out, engine, runner,
+                    {"config": spec.config, "duration": spec.duration},
+                    f"ric study {spec.name}", progress)
 
 
 def _number(v) -> float:
@@ -347,6 +474,29 @@ def summary(rows: list[dict], by: list[str], metrics: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def add_engine_options(p, out_default: str = "runs/study-<name>") -> None:
+    """The options every command built on studies takes (``ric study``, ``ric tune``,
+    ``ric sweep``): --engine, --address, --jobs, --out, --transport."""
+    p.add_argument("--engine", choices=("local", "ray"), default="local",
+                   help="local worker processes (default) or Ray tasks")
+    p.add_argument("--address", help="with --engine ray: an existing Ray cluster to join "
+                                     "(default: a local Ray on 127.0.0.1, shut down at the end)")
+    p.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
+    if out_default:
+        p.add_argument("--out", help=f"output folder (default {out_default})")
+    p.add_argument("--transport", choices=tuple(RUNNERS), default="inproc",
+                   help="inproc: each run in its worker's process, no DDS (default; the "
+                        "same table as ros, bit for bit, without the start-up and the "
+                        "transport); ros: each run as two node processes in a private "
+                        "ROS domain")
+
+
+def engine_of(args) -> LocalEngine | RayEngine:
+    """The engine the options of :func:`add_engine_options` ask for."""
+    return (RayEngine(args.address, args.jobs) if args.engine == "ray"
+            else LocalEngine(args.jobs))
+
+
 def main(argv: list[str] | None = None) -> int:
     """``ric study SPEC.yaml [--engine local|ray] [--address A] [--jobs N] [--out DIR]
     [--transport inproc|ros]``."""
@@ -355,17 +505,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="ric study", description="run a study: a table of runs "
                                 "over grids and random samples of node parameters")
     p.add_argument("spec", help="the study's YAML file")
-    p.add_argument("--engine", choices=("local", "ray"), default="local",
-                   help="local worker processes (default) or Ray tasks")
-    p.add_argument("--address", help="with --engine ray: an existing Ray cluster to join "
-                                     "(default: a local Ray on 127.0.0.1, shut down at the end)")
-    p.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
-    p.add_argument("--out", help="output folder (default runs/study-<name>)")
-    p.add_argument("--transport", choices=tuple(RUNNERS), default="inproc",
-                   help="inproc: each run in its worker's process, no DDS (default; the "
-                        "same table as ros, bit for bit, without the start-up and the "
-                        "transport); ros: each run as two node processes in a private "
-                        "ROS domain")
+    add_engine_options(p)
     p.add_argument("--check", action="store_true",
                    help="run each row as a millisecond computation instead of a simulation: "
                         "tries the spec and the engine before a long study")
@@ -375,8 +515,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"ric study: {exc}", file=sys.stderr)
         return 2
-    engine = (RayEngine(args.address, args.jobs) if args.engine == "ray"
-              else LocalEngine(args.jobs))
+    engine = engine_of(args)
     out = Path(args.out or f"runs/study-{spec.name}")
     rows = run_study(spec, out, engine,
                      check_runner if args.check else RUNNERS[args.transport])
