@@ -89,21 +89,7 @@ def _bench(args) -> int:
               f"({r['overhead_percent']:+.1f} %); recording {r['recording_mb']:.1f} MB")
         print(f"wrote {bench.write_results('recording', r)}")
     if args.what == "study":
-        print("a 3 s paper run in-process and over ROS "
-              "(about 15 s) ...", flush=True)
-        r = bench.bench_study(progress=lambda text: print(text, flush=True))
-        print(f"in-process: {r['inproc_steps_per_s']:8.0f} control steps/s (both cores and "
-              f"the recording; x{r['inproc_realtime_factor']:.1f} real time)")
-        print(f"3 s paper run, in-process, fresh worker: {r['inproc_cold_wall_s']:6.2f} s wall")
-        print(f"3 s paper run, in-process, warm worker:  {r['inproc_warm_wall_s']:6.2f} s wall "
-              f"({r['inproc_warm_runs_per_s']:.2f} runs/s; the loop {r['inproc_warm_loop_s']:.2f}"
-              " s, the rest set-up and the metrics from the recording)")
-        print(f"3 s paper run, ric run over ROS:         {r['ros_process_wall_s']:6.2f} s wall "
-              f"({r['ros_runs_per_s']:.2f} runs/s; start-up {r['ros_startup_s']:.2f} s, loop "
-              f"{r['ros_loop_wall_s']:.2f} s at {r['ros_steps_per_s']:.0f} steps/s)")
-        print(f"in-process (warm) against ric run: x{r['speedup']:.1f} the runs per second"
-              f"; same metrics: {'yes' if r['same_metrics'] else 'NO'}")
-        print(f"wrote {bench.write_results('study', r)}")
+        _bench_study(args)
     if args.what == "world":
         rows = bench.bench_world(args.n)
         for r in rows:
@@ -121,6 +107,19 @@ def _bench(args) -> int:
         print(f"wrote {bench.write_results('law', rows)}")
         print(f"figure: {bench.plot_law(rows, Path('bench/law_scaling.png'))}")
     return 0
+
+
+def _bench_study(args) -> None:
+    from . import bench
+    from .bench.study import print_study
+
+    print(f"a {args.duration:g} s paper run in-process and over ROS, then 2 batches of "
+          f"{args.runs} in-process runs on the local engine and on Ray with 1 and 2 "
+          "workers ...", flush=True)
+    r = bench.bench_study(duration=args.duration, runs=args.runs,
+                          progress=lambda text: print(text, flush=True))
+    print_study(r)
+    print(f"wrote {bench.write_results('study', r)}")
 
 
 def _cpus_note(cpus: dict) -> None:
@@ -267,6 +266,7 @@ def _params(args) -> int:
 
 
 def _sweep(args) -> int:
+    from .study import engine_of
     from .sweep import FACTOR, MODE_AXIS, PROJECTIONS, parse_axis, sweep
 
     try:
@@ -276,11 +276,16 @@ def _sweep(args) -> int:
         if not args.axis:  # the factor study: both projections unless one was fixed
             axes = axes or [parse_axis(f"{FACTOR}=1,3,10,30,50,100")]
             axes.append((MODE_AXIS, list(PROJECTIONS)))
-        rows = sweep(args.out, duration=args.duration, config=args.config, jobs=args.jobs,
-                     axes=axes, unclamped=args.unclamped)
+        rows = sweep(args.out, duration=args.duration, config=args.config, axes=axes,
+                     unclamped=args.unclamped, engine=engine_of(args),
+                     transport=args.transport)
     except ValueError as exc:
         print(f"ric sweep: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:  # runs that failed: the others are in the table
+        print(f"ric sweep: {exc}", file=sys.stderr)
+        return 1
+    print(f"runs: {args.out}/runs.csv")
     print(f"table: {args.out}/sweep.md")
     print(f"figure: {args.out}/sweep.png")
     if (Path(args.out) / "tradeoff.png").exists():
@@ -307,7 +312,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="law: one control step per mode and arm; loop: lockstep steps/s "
                         "against a ping-pong ceiling; realtime: 10 s at 1 kHz; recording: "
                         "the recorder's cost; study: a 3 s paper run in-process against "
-                        "ric run over ROS; world: pybullet steps/s")
+                        "ric run over ROS, and runs/s on the local engine and on Ray with "
+                        "1 and 2 workers; world: pybullet steps/s")
     b.add_argument("-n", type=int, default=3000, help="calls per row (default 3000)")
     b.add_argument("--rounds", type=_positive_int, default=3, metavar="N",
                    help="loop: interleaved rounds of the loop and the ping-pong; the "
@@ -321,6 +327,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--no-pin", action="store_true",
                    help="loop, realtime: let the nodes and the ping-pong run on any CPU "
                         "instead of one each (their cpu parameter)")
+    b.add_argument("--runs", type=_positive_int, default=8, metavar="N",
+                   help="study: runs per batch on each engine (default 8)")
+    b.add_argument("--duration", type=float, default=3.0, metavar="S",
+                   help="study: simulated seconds per run (default 3, the paper's run)")
     b.set_defaults(func=_bench)
     r = sub.add_parser("run", help="run the crank experiment headless and write its metrics")
     r.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
@@ -402,6 +412,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--duration", type=float, help="simulated seconds per run")
     sw.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml)")
     sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
+    from .study import add_engine_options
+
+    add_engine_options(sw, out_default=None, jobs=False)  # --engine, --address, --transport
     sw.set_defaults(func=_sweep)
     s = sub.add_parser("sim", help="run the simulator node alone (arguments after 'sim' "
                                    "go to the node, e.g. --ros-args --params-file F; "
@@ -416,6 +429,10 @@ def build_parser() -> argparse.ArgumentParser:
                                       "parameters, on local processes or Ray (ric study --help)",
                         add_help=False)
     st.set_defaults(func=None)
+    tu = sub.add_parser("tune", help="search the gains that minimise an objective under "
+                                     "constraints, in rounds of study runs (ric tune --help)",
+                        add_help=False)
+    tu.set_defaults(func=None)
     return p
 
 
@@ -429,10 +446,11 @@ def main(argv: list[str] | None = None) -> int:
         from ric_controller.node import main as controller_main
 
         return controller_main(["ric_controller", *argv[1:]])
-    if argv and argv[0] == "study":  # its own options (ric study --help)
+    if argv and argv[0] in ("study", "tune"):  # their own options (ric study --help)
         from .study import main as study_main
+        from .tune import main as tune_main
 
-        return study_main(argv[1:])
+        return {"study": study_main, "tune": tune_main}[argv[0]](argv[1:])
     args = build_parser().parse_args(argv)
     return args.func(args)
 

@@ -47,6 +47,9 @@ ERR_RANDOM = ("random parameter {name!r}: give {{uniform: [low, high]}}, "
               "{{normal: [mean, std]}}, {{integers: [low, high]}} or "
               "{{choice: [v1, v2, ...]}}, got {value!r}")
 TABLE = "runs.csv"
+SETTINGS = "study.json"  # what every run of a table shares (config, duration)
+ERR_SETTINGS = ("{out} holds runs of other settings ({old}, not {new}): they would be taken "
+                "as done; remove it or choose another output folder")
 LOOPBACK = "127.0.0.1"
 SINGLE_NODE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"  # 0: Ray's single-node, loopback mode
 ERR_NOT_LOOPBACK = ("the local Ray came up on {ip}, not on 127.0.0.1: ray was imported before "
@@ -289,7 +292,8 @@ def _safe(runner, row: dict, spec: dict, out_dir: str) -> dict:
     except Exception as exc:  # a run that fails is a row too, marked, not the end
         metrics, error = {}, f"{type(exc).__name__}: {exc}"
     return {"run_id": row["run_id"], "seed": row["seed"], **row.get("tags", {}),
-            **row["inputs"], **flatten(metrics), "error": error, "wall_s": round(time.monotonic() - t0, 3)}
+            **row["inputs"], **flatten(metrics), "error": error,
+            "wall_s": round(time.monotonic() - t0, 3)}
 
 
 class LocalEngine:
@@ -422,6 +426,11 @@ def run_rows(rows: list[dict], out: str | Path, engine, runner, spec_d: dict, la
     out.mkdir(parents=True, exist_ok=True)
     table = out / TABLE
     done = {r["run_id"]: r for r in read_table(table)}
+    settings = out / SETTINGS
+    if done and settings.exists() and json.loads(settings.read_text()) != spec_d:
+        raise ValueError(ERR_SETTINGS.format(out=out, old=settings.read_text().strip(),
+                                             new=json.dumps(spec_d)))
+    settings.write_text(json.dumps(spec_d))
     todo = [r for r in rows if r["run_id"] not in done]
     results = dict(done)
     keep = [r for r in before if r["run_id"] not in {x["run_id"] for x in rows}]
@@ -474,14 +483,18 @@ def summary(rows: list[dict], by: list[str], metrics: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def add_engine_options(p, out_default: str = "runs/study-<name>") -> None:
+def add_engine_options(p, out_default: str | None = "runs/study-<name>",
+                       jobs: bool = True) -> None:
     """The options every command built on studies takes (``ric study``, ``ric tune``,
-    ``ric sweep``): --engine, --address, --jobs, --out, --transport."""
+    ``ric sweep``): --engine, --address, --jobs, --out, --transport (--out and --jobs
+    left to the caller with ``out_default=None``, ``jobs=False``)."""
     p.add_argument("--engine", choices=("local", "ray"), default="local",
                    help="local worker processes (default) or Ray tasks")
     p.add_argument("--address", help="with --engine ray: an existing Ray cluster to join "
                                      "(default: a local Ray on 127.0.0.1, shut down at the end)")
-    p.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
+    if jobs:
+        p.add_argument("--jobs", type=int,
+                       help="runs at a time (default: the number of cores)")
     if out_default:
         p.add_argument("--out", help=f"output folder (default {out_default})")
     p.add_argument("--transport", choices=tuple(RUNNERS), default="inproc",
@@ -512,13 +525,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     try:
         spec = load_spec(args.spec)
+        out = Path(args.out or f"runs/study-{spec.name}")
+        rows = run_study(spec, out, engine_of(args),
+                         check_runner if args.check else RUNNERS[args.transport])
     except ValueError as exc:
         print(f"ric study: {exc}", file=sys.stderr)
         return 2
-    engine = engine_of(args)
-    out = Path(args.out or f"runs/study-{spec.name}")
-    rows = run_study(spec, out, engine,
-                     check_runner if args.check else RUNNERS[args.transport])
     failed = sum(bool(r.get("error")) for r in rows)
     print(f"table: {out / TABLE} ({len(rows)} runs, {failed} failed)")
     print(f"summary: {write_summary(spec, rows, out)}")

@@ -8,29 +8,37 @@ joints the weighting W favours) scaled, M_j* and K_j* by the factor and B_j* by 
 root (so the joints' damping ratio stays the same). The default study is ``factor`` ×
 ``ric_controller.mode`` (the two projections): what "very large" joint impedance buys.
 An axis of one value fixes that parameter for every run.
+
+A sweep is a study (:mod:`ric_bringup.study`) with a grid of its axes and one run per
+cell: it runs on the study's engines (``--engine local|ray``, in-process by default, as
+bit-identical ROS runs with ``--transport ros``), keeps the study's table (``runs.csv``,
+one row per cell) and resumes from it, and writes its own table and figures from it.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 import math
-import os
 import re
-import sys
 from pathlib import Path
 
-import yaml
-
-from .config import load_config, node_params, prepare_config
-from .jobs import run_jobs
-from .paths import DEFAULT_CONFIG
+from .study import (
+    FACTOR,
+    LocalEngine,
+    StudySpec,
+    base_params,
+    expand,
+    params_of,
+    run_metrics,
+    run_study,
+    scaled_gains,  # noqa: F401  (the sweep's factor, where it always was)
+)
 
 PROJECTIONS = ("ric", "consistent")
 DEFAULT_FACTORS = (1.0, 3.0, 10.0, 30.0, 50.0, 100.0)
-FACTOR = "factor"
 MODE_AXIS = "ric_controller.mode"
-WEIGHTED = (0, 3)  # joints 1 and 4
 NODES = ("ric_sim", "ric_controller")
 
 ERR_AXIS = ("axis {text!r}: expected NAME=V1,V2,... with NAME 'factor', 'ric_sim.PARAM' or "
@@ -40,18 +48,6 @@ ERR_KIND = ("axis {name!r}: {param} is a list parameter; an axis takes a numeric
             "choice) parameter")
 ERR_VALUE = "axis {name!r}: {value!r} is not a valid value ({reason})"
 ERR_TWICE = "axis {name!r} given twice"
-
-
-def scaled_gains(base: dict, factor: float) -> dict:
-    """M_j*, B_j*, K_j* of ``base`` (controller parameters) with joints 1 and 4 scaled."""
-    out = {}
-    for name, scale in (("M_j_des", factor), ("K_j_des", factor),
-                        ("B_j_des", math.sqrt(factor))):
-        v = [float(x) for x in base[name]]
-        for i in WEIGHTED:
-            v[i] *= scale
-        out[name] = v
-    return out
 
 
 def _specs(node: str) -> dict:
@@ -118,12 +114,8 @@ def cell_params(base: dict, cell: dict, unclamped: bool = False) -> dict:
     """{node: {name: value}} of one cell ({axis name: value}); with ``unclamped``, every
     torque clamp lifted (:func:`unclamped_params`)."""
     params: dict = unclamped_params(len(base["M_j_des"])) if unclamped else {}
-    for name, value in cell.items():
-        if name == FACTOR:
-            params.setdefault("ric_controller", {}).update(scaled_gains(base, value))
-        else:
-            node, _, param = name.partition(".")
-            params.setdefault(node, {})[param] = value
+    for node, values in params_of(cell, {"ric_controller": base}).items():
+        params.setdefault(node, {}).update(values)
     return params
 
 
@@ -273,37 +265,66 @@ def plot_tradeoff(rows: dict, fi: int, pi: int, path: Path) -> Path:
     return path
 
 
+def sweep_runner(row: dict, spec: dict, out_dir: str, transport: str = "inproc") -> dict:
+    """One cell's lockstep run (study runner, in ``out_dir/runs/<cell name>``): its sweep
+    row (:func:`judge`)."""
+    m, _ = run_metrics(row, spec, out_dir, transport)
+    return judge(m)
+
+
+_INTS = ("rejected_inputs", "missed_deadlines")
+
+
+def _typed(row: dict) -> dict:
+    """A sweep row as :func:`judge` gives it, from a study row (its table's text when
+    read back: the floats' text is their repr, so the numbers are the same)."""
+    out = {}
+    for k in ("joint1_deg", "joint4_deg", "weighted_excursion_deg", "tracking_max_deg",
+              "tracking_rms_deg", "peak_torque_nm", "residual_rms_phi",
+              "torque_saturation_fraction", "torque_rate_limited_fraction",
+              "torque_ripple_rms_nm", *_INTS, "stable"):
+        v = row[k]
+        out[k] = (v if not isinstance(v, str) else v == "True" if k == "stable"
+                  else int(v) if k in _INTS else float(v))
+    return out
+
+
 def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = None,
           config: str | Path | None = None, jobs: int | None = None, progress=print,
-          axes: list[tuple[str, list]] | None = None, unclamped: bool = False) -> dict:
+          axes: list[tuple[str, list]] | None = None, unclamped: bool = False,
+          engine=None, transport: str = "inproc") -> dict:
     """One lockstep run per cell of ``axes`` ([(name, values), ...]; default: ``factors``
-    × the two projections). Writes sweep.md, sweep.json, sweep.png (the verdict per cell)
-    and, for a factor × projection study, tradeoff.png into ``out``; each run's folder is
-    under ``out/runs``; ``unclamped`` lifts every torque clamp in every run. Returns
-    {(value per axis, ...): row}."""
+    × the two projections), as a study with a grid of the axes on ``engine`` (default:
+    ``jobs`` local worker processes), each run ``transport`` (inproc or ros). Writes
+    runs.csv (the study's table: a sweep started again runs only the cells it lacks),
+    sweep.md, sweep.json, sweep.png (the verdict per cell) and, for a factor × projection
+    study, tradeoff.png into ``out``; each run's folder is ``out/runs/<cell name>``;
+    ``unclamped`` lifts every torque clamp in every run. Returns {(value per axis, ...):
+    row}; RuntimeError naming the cells whose runs failed (the others are in runs.csv)."""
     out = Path(out)
     axes = axes or default_axes(factors)
     names = [n for n, _ in axes]
     if len(set(names)) != len(names):
         raise ValueError(ERR_TWICE.format(name=next(n for n in names if names.count(n) > 1)))
-    (out / "configs").mkdir(parents=True, exist_ok=True)
-    base = node_params(load_config(Path(config or DEFAULT_CONFIG)), "ric_controller")
-    job_list, dirs = [], {}
-    for key in itertools.product(*(v for _, v in axes)):
-        cell = dict(zip(names, key))
-        name = cell_name(cell)
-        cfg = prepare_config(config, None, True, cell_params(base, cell, unclamped))
-        cfg_path = out / "configs" / f"{name}.yaml"
-        cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
-        cmd = [sys.executable, "-m", "ric_bringup.cli", "run", "--config", str(cfg_path),
-               "--lockstep", "--no-plot", "--out", str(out / "runs" / name)]
-        if duration is not None:
-            cmd += ["--duration", str(duration)]
-        job_list.append((name, cmd))
-        dirs[key] = out / "runs" / name
-    progress(f"ric sweep: {len(job_list)} runs, {jobs or os.cpu_count()} at a time")
-    run_jobs(job_list, jobs or os.cpu_count() or 1, progress)
-    rows = {key: judge(json.loads((d / "metrics.json").read_text())) for key, d in dirs.items()}
+    config = str(config) if config is not None else None
+    grid = dict(axes)
+    if unclamped:
+        m = len(base_params(config)["ric_controller"]["M_j_des"])
+        grid.update({f"{node}.{k}": [v] for node, values in unclamped_params(m).items()
+                     for k, v in values.items()})
+    spec = StudySpec(name="sweep", config=config, duration=duration, grid=grid)
+    rows = [{**r, "dir": cell_name({n: r["inputs"][n] for n in names})}
+            for r in expand(spec)]
+    engine = engine or LocalEngine(jobs)
+    results = run_study(spec, out, engine, functools.partial(sweep_runner,
+                                                             transport=transport),
+                        progress=progress, rows=rows)
+    failed = [f"{r['dir']}: {res['error']}" for r, res in zip(rows, results) if res["error"]]
+    if failed:
+        raise RuntimeError(f"{len(failed)} of {len(rows)} runs failed (the others are in "
+                           f"{out / 'runs.csv'}): " + "; ".join(failed))
+    rows = {tuple(r["inputs"][n] for n in names): _typed(res)
+            for r, res in zip(rows, results)}
     from .metrics import RATE_LIMITED_LIMIT, RIPPLE_LIMIT_NM, SATURATION_LIMIT
 
     (out / "sweep.md").write_text(

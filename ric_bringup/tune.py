@@ -250,7 +250,7 @@ def run_tune(spec: TuneSpec, out: str | Path, engine, runner=inproc_runner,
 
 def _fmt(v) -> str:
     x = _number(v)
-    return f"{x:.4g}" if math.isfinite(x) else str(v)
+    return f"{x:.4g}" if math.isfinite(x) and not isinstance(v, bool) else str(v)
 
 
 def write_result(spec: TuneSpec, result: dict, out: Path) -> Path:
@@ -273,8 +273,8 @@ def write_result(spec: TuneSpec, result: dict, out: Path) -> Path:
                   for c in dict.fromkeys([*spec.minimise, *spec.constraints])]
         if best.get("params_file"):
             lines += ["", f"Run it again: `ric run --transport inproc --config "
-                      f"{best['params_file']}`" + (f" --duration {spec.duration:g}"
-                                                    if spec.duration else "")]
+                      f"{best['params_file']}" + (f" --duration {spec.duration:g}"
+                                                   if spec.duration else "") + "`"]
         lines.append("")
     lines += ["| round | runs | feasible | failed | best in round | best so far |",
               "|---:|---:|---:|---:|---:|---:|"]
@@ -351,11 +351,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     try:
         spec = load_tune(args.spec)
+        out = Path(args.out or f"runs/tune-{spec.name}")
+        result = run_tune(spec, out, engine_of(args), RUNNERS[args.transport])
     except ValueError as exc:
         print(f"ric tune: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out or f"runs/tune-{spec.name}")
-    result = run_tune(spec, out, engine_of(args), RUNNERS[args.transport])
     print(f"table: {out / TABLE} ({len(result['rows'])} runs)")
     print(f"result: {write_result(spec, result, out)}")
     print(f"figure: {write_figure(spec, result, out)}")

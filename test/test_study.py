@@ -163,3 +163,17 @@ def test_the_figure_draws_a_study_with_metrics_and_skips_a_check_study(tmp_path)
         assert img.size[0] > 1000 and np.unique(np.asarray(img.convert("L"))).size > 20
     check_rows = [{"run_id": t["run_id"], "error": "", "check": 1.0} for t in table]
     assert write_figure(spec, check_rows, tmp_path) is None
+
+
+def test_a_table_of_other_settings_is_refused_not_taken_as_done(tmp_path):
+    """The run ids are made of the inputs; the config and duration every run shares are
+    kept beside the table, and a study of other ones into it is refused, not resumed."""
+    spec = _spec(tmp_path, SPEC)
+    run_study(spec, tmp_path / "s", LocalEngine(jobs=2), check_runner, progress=lambda s: None)
+    longer = _spec(tmp_path, SPEC + "    duration: 5.0\n")
+    with pytest.raises(ValueError, match="holds runs of other settings"):
+        run_study(longer, tmp_path / "s", LocalEngine(jobs=2), check_runner,
+                  progress=lambda s: None)
+    told = []
+    run_study(spec, tmp_path / "s", LocalEngine(jobs=2), check_runner, progress=told.append)
+    assert "12 already done, 0 to run" in told[0]

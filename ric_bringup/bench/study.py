@@ -1,9 +1,12 @@
 """What a study's run costs: the paper's run in-process (``ric run --transport inproc``)
-against the same run over ROS, as ``ric sweep`` pays for it today (a ``ric run``
-process: interpreter start-up, two node processes, DDS discovery, the run)."""
+against the same run over ROS (a ``ric run`` process: interpreter start-up, two node
+processes, DDS discovery, the run), and batches of in-process runs on the study's
+engines — this machine's worker processes, and a local Ray of 1 and of 2 workers — as
+runs per second, from which a cluster's figure follows on paper."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import tempfile
@@ -11,44 +14,106 @@ import time
 from pathlib import Path
 
 DURATION_S = 3.0  # the paper's run: a 2 s turn and 1 s to settle
+RUNS = 8  # runs per batch on each engine
 
 
-def bench_study(progress=print) -> dict:
-    """Wall time [s] of a 3 s paper run: in-process in a fresh worker (``cold``: the
-    first run in this process pays for the imports, the model and the world) and in a
-    warm one (the next run), and as a ``ric run`` process over ROS; the in-process steps
-    per second (its loop: both cores and the recording); runs per second of each."""
+def _engine_rates(engine, runs: int, duration: float, out: Path, progress) -> dict:
+    """Runs per second of ``engine`` on batches of ``runs`` in-process paper runs: the
+    first batch on fresh workers (``cold``: each pays its imports, model and world), the
+    second on the same workers (``warm``); and the engine's start-up [s]."""
+    from ..study import inproc_runner
+
+    spec = {"config": None, "duration": duration}
+    r: dict = {"workers": engine.jobs}
+    t0 = time.monotonic()
+    with engine:
+        r["start_s"] = time.monotonic() - t0
+        for batch in ("cold", "warm"):
+            rows = [{"run_id": f"{engine.name}{engine.jobs}-{batch}-{k}", "seed": 0,
+                     "inputs": {}} for k in range(runs)]
+            t0 = time.monotonic()
+            results = list(engine.map(inproc_runner, rows, spec, str(out)))
+            wall = time.monotonic() - t0
+            failed = [x["error"] for x in results if x["error"]]
+            if failed:
+                raise RuntimeError(f"{engine.name}: {len(failed)} runs failed: {failed[0]}")
+            r[f"{batch}_wall_s"] = wall
+            r[f"{batch}_runs_per_s"] = runs / wall
+            progress(f"  {engine.name}, {engine.jobs} worker(s), {batch}: {runs} runs in "
+                     f"{wall:.1f} s")
+    return r
+
+
+def bench_study(duration: float = DURATION_S, runs: int = RUNS, progress=print) -> dict:
+    """Wall time [s] of a paper run of ``duration`` simulated seconds: in-process in a
+    fresh worker (``cold``: the first run in this process pays for the imports, the model
+    and the world) and in a warm one (the next run), and as a ``ric run`` process over
+    ROS; the in-process steps per second (its loop: both cores and the recording); runs
+    per second of each; and runs per second of batches of ``runs`` such runs on the local
+    engine (one worker per core) and on a local Ray of 1 and of 2 workers."""
     from ..orchestrator import run
+    from ..study import LocalEngine, RayEngine
 
-    r: dict = {"duration_s": DURATION_S}
+    r: dict = {"duration_s": duration, "runs_per_batch": runs}
     with tempfile.TemporaryDirectory(prefix="ric-bench-study-") as tmp:
         tmp = Path(tmp)
         for name in ("cold", "warm"):
             progress(f"in-process run ({name}) ...")
             t0 = time.monotonic()
-            m = run(out=tmp / f"inproc-{name}", duration=DURATION_S, transport="inproc")
+            m = run(out=tmp / f"inproc-{name}", duration=duration, transport="inproc")
             r[f"inproc_{name}_wall_s"] = time.monotonic() - t0
             r[f"inproc_{name}_loop_s"] = m["wall_time_s"]
         r["inproc_steps"] = m["steps"]
         r["inproc_steps_per_s"] = m["steps"] / m["wall_time_s"]
         r["inproc_realtime_factor"] = m["realtime_factor"]
-        progress("ric run over ROS (a process, as ric sweep starts one per run) ...")
+        progress("ric run over ROS (a process per run, as ric sweep started them) ...")
         ric = str(Path(sys.executable).parent / "ric")
         t0 = time.monotonic()
-        p = subprocess.run([ric, "run", "--no-plot", "--duration", str(DURATION_S), "--out",
+        p = subprocess.run([ric, "run", "--no-plot", "--duration", str(duration), "--out",
                             str(tmp / "ros")], capture_output=True, text=True)
         r["ros_process_wall_s"] = time.monotonic() - t0
         if p.returncode != 0:
             raise RuntimeError(f"ric run failed ({p.returncode}): {p.stderr.strip()}")
-        import json
-
         ros = json.loads((tmp / "ros" / "metrics.json").read_text())
         r["ros_loop_wall_s"] = ros["wall_time_s"]
         r["ros_startup_s"] = ros["startup_s"]
         r["ros_steps_per_s"] = ros["steps"] / ros["wall_time_s"]
         r["same_metrics"] = all(ros[k] == m[k] for k in ("crank_tracking_max_deg",
                                                           "joint_excursion_deg", "steps"))
+        r["engines"] = {}
+        for key, engine in (("local", LocalEngine()), ("ray_1", RayEngine(jobs=1)),
+                            ("ray_2", RayEngine(jobs=2))):
+            progress(f"engine {engine.name}, {engine.jobs} worker(s): 2 batches of {runs} "
+                     "in-process runs ...")
+            r["engines"][key] = _engine_rates(engine, runs, duration, tmp / key, progress)
     r["inproc_warm_runs_per_s"] = 1.0 / r["inproc_warm_wall_s"]
     r["ros_runs_per_s"] = 1.0 / r["ros_process_wall_s"]
     r["speedup"] = r["ros_process_wall_s"] / r["inproc_warm_wall_s"]
+    one = r["engines"]["ray_1"]["warm_runs_per_s"]
+    r["ray_per_worker_runs_per_s"] = one
+    r["ray_2_scaling"] = r["engines"]["ray_2"]["warm_runs_per_s"] / one
     return r
+
+
+def print_study(r: dict) -> None:
+    """The figures of :func:`bench_study`, a line each."""
+    d = r["duration_s"]
+    print(f"in-process: {r['inproc_steps_per_s']:8.0f} control steps/s (both cores and "
+          f"the recording; x{r['inproc_realtime_factor']:.1f} real time)")
+    print(f"{d:g} s paper run, in-process, fresh worker: {r['inproc_cold_wall_s']:6.2f} s wall")
+    print(f"{d:g} s paper run, in-process, warm worker:  {r['inproc_warm_wall_s']:6.2f} s wall "
+          f"({r['inproc_warm_runs_per_s']:.2f} runs/s; the loop {r['inproc_warm_loop_s']:.2f}"
+          " s, the rest set-up and the metrics from the recording)")
+    print(f"{d:g} s paper run, ric run over ROS:         {r['ros_process_wall_s']:6.2f} s wall "
+          f"({r['ros_runs_per_s']:.2f} runs/s; start-up {r['ros_startup_s']:.2f} s, loop "
+          f"{r['ros_loop_wall_s']:.2f} s at {r['ros_steps_per_s']:.0f} steps/s)")
+    print(f"in-process (warm) against ric run: x{r['speedup']:.1f} the runs per second"
+          f"; same metrics: {'yes' if r['same_metrics'] else 'NO'}")
+    for key, label in (("local", "local engine"), ("ray_1", "Ray"), ("ray_2", "Ray")):
+        e = r["engines"][key]
+        print(f"{label}, {e['workers']} worker(s): {e['warm_runs_per_s']:6.2f} runs/s warm, "
+              f"{e['cold_runs_per_s']:6.2f} runs/s on fresh workers (batches of "
+              f"{r['runs_per_batch']} {d:g} s runs; start-up {e['start_s']:.1f} s)")
+    print(f"on paper, a cluster of N workers like these: about "
+          f"{r['ray_per_worker_runs_per_s']:.2f} x N runs/s (Ray 1 worker, warm); 2 workers "
+          f"here gave x{r['ray_2_scaling']:.2f} of 1")
