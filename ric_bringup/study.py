@@ -237,11 +237,15 @@ def _run_row(row: dict, spec: dict, out_dir: str, transport: str) -> dict:
 
 
 def run_metrics(row: dict, spec: dict, out_dir: str, transport: str) -> tuple[dict, Path]:
-    """Run a row (lockstep, in ``out_dir/runs/<dir or run id>``): all its metrics, and
-    its folder."""
+    """Run a row (lockstep, in ``out_dir/runs/<dir or run id>``, replacing what a run cut
+    short left there): all its metrics, and its folder."""
     from .orchestrator import run
 
     run_dir = Path(out_dir) / "runs" / row.get("dir", row["run_id"])
+    if run_dir.exists():  # a run cut short (its row is not in the table): start it afresh
+        import shutil
+
+        shutil.rmtree(run_dir)
     base = base_params(spec.get("config")) if _needs_base(row["inputs"]) else None
     m = run(config=spec.get("config"), lockstep=True, duration=spec.get("duration"),
             out=run_dir, params=params_of(row["inputs"], base), low_latency=False,

@@ -131,3 +131,37 @@ def test_the_table_names_runs_that_were_disturbed():
     assert "factor3-moderic (7 rejected inputs, 0 missed deadlines)" in note
     assert "factor1" not in note
     assert _disturbed(["factor", "ric_controller.mode"], {(1.0, "ric"): clean}) == ""
+
+
+def test_a_sweep_is_a_study_started_again_it_runs_only_the_cells_it_lacks(tmp_path):
+    """The sweep's cells are a study's rows (runs.csv): a cell whose row is gone from the
+    table is run again, the others are not, and the sweep's table and figures come out
+    the same; the unclamped parameters reach every run through the study."""
+    import csv
+
+    from ric_bringup.study import read_table
+    from ric_bringup.sweep import sweep
+
+    axes = [("factor", [1.0, 3.0]), ("ric_controller.mode", ["ric"])]
+    told = []
+    first = sweep(tmp_path, duration=0.3, jobs=2, axes=axes, unclamped=True,
+                  progress=told.append)
+    assert "2 runs, 0 already done, 2 to run" in told[0]
+    m = json.loads((tmp_path / "runs" / "factor3-moderic" / "metrics.json").read_text())
+    assert min(m["parameters"]["ric_sim"]["effort_limits"]) >= 1e6
+    assert m["parameters"]["ric_controller"]["max_torque_step"] == 0.0
+    assert m["parameters"]["ric_controller"]["K_j_des"] == [3000.0, 100.0, 100.0, 3000.0]
+    table = read_table(tmp_path / "runs.csv")
+    kept = [r for r in table if r["factor"] == "1.0"]
+    with open(tmp_path / "runs.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(table[0]))
+        w.writeheader()
+        w.writerows(kept)
+    md, js = (tmp_path / "sweep.md").read_text(), (tmp_path / "sweep.json").read_text()
+    told = []
+    again = sweep(tmp_path, duration=0.3, jobs=2, axes=axes, unclamped=True,
+                  progress=told.append)
+    assert "2 runs, 1 already done, 1 to run" in told[0]
+    assert again == first  # the row read back from the table: the same numbers and types
+    assert (tmp_path / "sweep.md").read_text() == md
+    assert (tmp_path / "sweep.json").read_text() == js
