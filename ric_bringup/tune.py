@@ -331,8 +331,9 @@ def write_figure(spec: TuneSpec, result: dict, out: Path) -> Path:
         ax.set_yscale("log")
     ax.set_xticks(range(len(result["rounds"])))
     ax.set_xlabel("round")
-    ax.set_ylabel("objective: max of " + ", ".join(spec.minimise))
-    ax.set_title(f"ric tune {spec.name}: each round's runs", fontsize=10)
+    ax.set_ylabel("objective" if len(spec.minimise) > 1 else spec.minimise[0])
+    ax.set_title(f"ric tune {spec.name}: each round's runs; objective: the largest of\n"
+                 + ", ".join(spec.minimise), fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     return save(fig, out / "tune.png")

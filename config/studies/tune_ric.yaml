@@ -1,7 +1,7 @@
 # The paper's crank turn under its own projection (ric): the desired joint impedance and
 # the weighting of joints 1 and 4 (the joints W favours) that keep those joints stillest,
 # with the crank's tracking error within 3.3 deg (the paper's run: 3.229 deg) and a stable,
-# healthy run. 6 rounds of 8 runs.
+# healthy run. 6 rounds of 12 runs.
 #   .venv/bin/ric tune config/studies/tune_ric.yaml
 name: tune_ric
 config: config/crank_task.yaml
@@ -20,5 +20,5 @@ constraints:
   stable: true
   healthy: true
 rounds: 6
-samples: 8
-shrink: 0.5
+samples: 12
+shrink: 0.6
