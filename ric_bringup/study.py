@@ -166,7 +166,8 @@ def base_params(config: str | None) -> dict:
 
 def scaled_gains(base: dict, factor: float) -> dict:
     """M_j*, B_j*, K_j* of ``base`` (controller parameters) with joints 1 and 4 scaled:
-    M_j* and K_j* by ``factor``, B_j* by its square root (the damping ratio kept)."""
+    M_j* and K_j* by ``factor``, B_j* by its square root (the natural frequency kept; the
+    damping ratio B/(2 sqrt(K M)) divided by the square root of ``factor``)."""
     out = {}
     for name, scale in (("M_j_des", factor), ("K_j_des", factor),
                         ("B_j_des", math.sqrt(factor))):

@@ -5,7 +5,8 @@ see :func:`ric_bringup.metrics.torque_stability`).
 An axis is a parameter of either node, ``ric_sim.NAME`` or ``ric_controller.NAME``, with
 the values to take, or ``factor``: the desired joint impedance of joints 1 and 4 (the
 joints the weighting W favours) scaled, M_j* and K_j* by the factor and B_j* by its square
-root (so the joints' damping ratio stays the same). The default study is ``factor`` ×
+root (so the joints' natural frequency stays the same; their damping ratio
+B/(2 sqrt(K M)) falls by the factor's square root). The default study is ``factor`` ×
 ``ric_controller.mode`` (the two projections): what "very large" joint impedance buys.
 An axis of one value fixes that parameter for every run.
 
