@@ -49,8 +49,10 @@ from .study import (
     _check_name,
     _number,
     add_engine_options,
+    base_params,
     engine_of,
     inproc_runner,
+    params_of,
     run_id,
     run_rows,
 )
@@ -117,6 +119,9 @@ def load_tune(path: str | Path) -> TuneSpec:
         if isinstance(cond, dict) and (not cond or set(cond) - {"max", "min"} or not all(
                 isinstance(v, (int, float)) for v in cond.values())):
             raise ValueError(ERR_CONSTRAINT.format(name=name, value=cond))
+    # the inputs as a run takes them, before any run: a list element that is not there
+    lows = {n: next(iter(d.values()))[0] for n, d in spec.space.items()}
+    params_of({**spec.fixed, **lows}, base_params(spec.config))
     if not (isinstance(spec.rounds, int) and spec.rounds >= 1):
         raise bad("rounds must be >= 1")
     if not (isinstance(spec.samples, int) and spec.samples >= 2):

@@ -127,6 +127,8 @@ def test_an_interrupted_tune_started_again_computes_only_the_runs_it_lacks(tmp_p
     (("ric_controller.a: {uniform: [0.0, 1.0]}", "ric_controller.a: {log_uniform: [0.0, 1.0]}"),
      "low > 0"),
     (("ric_controller.a:", "a:"), "<node>.<parameter>"),
+    (("ric_controller.a:", "ric_controller.mode[0]:"), "'mode' of the config is not a list"),
+    (("ric_controller.a:", "ric_controller.K_j_des[4]:"), "not a list with elements \\[4\\]"),
     (("g: {max: 0.8}", "g: {below: 0.8}"), "constraint 'g'"),
     (("minimise: f", "minimise: []"), "minimise needs"),
     (("shrink: 0.5", "shrink: 1.5"), "shrink"),
