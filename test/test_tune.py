@@ -137,3 +137,35 @@ def test_an_interrupted_tune_started_again_computes_only_the_runs_it_lacks(tmp_p
 def test_a_bad_tune_spec_is_refused_naming_what_is_wrong(tmp_path, change, words):
     with pytest.raises(ValueError, match=words):
         _spec(tmp_path, SPEC.replace(*change))
+
+
+def test_a_tune_on_ray_gives_the_local_engines_table_and_best(tmp_path):
+    """The same spec on a local Ray of 2 workers (in a process of its own, as `ric tune
+    --engine ray` runs) and on local processes: the same runs, results and best."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    pytest.importorskip("ray")
+    spec = _spec(tmp_path, SPEC.replace("rounds: 6", "rounds: 3").replace("samples: 12",
+                                                                        "samples: 6"))
+    local = run_tune(spec, tmp_path / "local", LocalEngine(jobs=2), synthetic_runner, _quiet)
+    here = Path(__file__).parent
+    code = textwrap.dedent(f"""
+        import json
+        from ric_bringup.study import RayEngine
+        from ric_bringup.tune import load_tune, run_tune
+        from test_tune import synthetic_runner
+        r = run_tune(load_tune({str(tmp_path / 'tune.yaml')!r}), {str(tmp_path / 'ray')!r},
+                     RayEngine(jobs=2), synthetic_runner, lambda s: None)
+        print(json.dumps(r["best"]["run_id"]))
+    """)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(here.parent), str(here)])}
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert json.loads(p.stdout.strip().splitlines()[-1]) == local["best"]["run_id"]
+    on_ray = _strip(read_table(tmp_path / "ray" / "runs.csv"))
+    assert on_ray == _strip(read_table(tmp_path / "local" / "runs.csv"))
+    assert len(on_ray) == 3 * 6
