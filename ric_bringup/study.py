@@ -453,11 +453,10 @@ def run_rows(rows: list[dict], out: str | Path, engine, runner, spec_d: dict, la
 
 
 def run_study(spec: StudySpec, out: str | Path, engine, runner=inproc_runner,
-              progress=print, rows: list[dict] | None = None) -> list[dict]:
-    """Run every row of ``spec`` (or ``rows``, the spec's rows with folders or tags of
-    their own) not yet in ``out/runs.csv`` on ``engine``; the table is rewritten as each
-    run ends. Returns all rows (old and new) in the spec's order."""
-    return run_rows(expand(spec) if rows is None else rows, out, engine, runner,
+              progress=print) -> list[dict]:
+    """Run every row of ``spec`` not yet in ``out/runs.csv`` on ``engine``; the table is
+    rewritten as each run ends. Returns all rows (old and new) in the spec's order."""
+    return run_rows(expand(spec), out, engine, runner,
                     {"config": spec.config, "duration": spec.duration},
                     f"ric study {spec.name}", progress)
 

@@ -33,7 +33,7 @@ from .study import (
     expand,
     params_of,
     run_metrics,
-    run_study,
+    run_rows,
     scaled_gains,  # noqa: F401  (the sweep's factor, where it always was)
 )
 
@@ -317,9 +317,9 @@ def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = Non
     rows = [{**r, "dir": cell_name({n: r["inputs"][n] for n in names})}
             for r in expand(spec)]
     engine = engine or LocalEngine(jobs)
-    results = run_study(spec, out, engine, functools.partial(sweep_runner,
-                                                             transport=transport),
-                        progress=progress, rows=rows)
+    results = run_rows(rows, out, engine, functools.partial(sweep_runner, transport=transport),
+                       {"config": spec.config, "duration": spec.duration}, "ric sweep",
+                       progress)
     failed = [f"{r['dir']}: {res['error']}" for r, res in zip(rows, results) if res["error"]]
     if failed:
         raise RuntimeError(f"{len(failed)} of {len(rows)} runs failed (the others are in "
