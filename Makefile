@@ -28,7 +28,12 @@ compare: $(STAMP)
 
 ## The studies of the README (docs/sweep), 42 lockstep runs: the stiffness trade-off
 ## (joint impedance factor x projection), and what limits it: the force filter, the rate.
+## Each study's table (runs.csv, study.json) is removed before and after: a sweep reuses
+## the rows of a table it finds (they would be stale after a change of the code).
+SWEEP_TABLES = docs/sweep/runs.csv docs/sweep/study.json docs/sweep/*/runs.csv \
+	docs/sweep/*/study.json
 sweep: $(STAMP)
+	rm -f $(SWEEP_TABLES)
 	$(VENV)/bin/ric sweep --out docs/sweep
 	$(VENV)/bin/ric sweep --out docs/sweep/filter --axis factor=1,10,30,100 \
 		--axis ric_controller.force_filter_tau_s=0.01,0.05,0.2 \
@@ -36,6 +41,7 @@ sweep: $(STAMP)
 	$(VENV)/bin/ric sweep --out docs/sweep/rate --axis ric_sim.rate_hz=1000,2000,4000 \
 		--axis ric_controller.force_filter_tau_s=0.05,0.2 --axis factor=30
 	rm -rf docs/sweep/runs docs/sweep/configs docs/sweep/*/runs docs/sweep/*/configs
+	rm -f $(SWEEP_TABLES)
 
 ## Lint (ruff, mypy: configured in pyproject.toml), then run the whole test suite.
 test: lint
