@@ -177,3 +177,14 @@ def test_a_table_of_other_settings_is_refused_not_taken_as_done(tmp_path):
     told = []
     run_study(spec, tmp_path / "s", LocalEngine(jobs=2), check_runner, progress=told.append)
     assert "12 already done, 0 to run" in told[0]
+
+
+def test_a_table_of_another_scenario_is_refused_not_taken_as_done(tmp_path):
+    """The same inputs from another scenario are other runs: the scenario is one of the
+    settings kept beside the table."""
+    spec = _spec(tmp_path, SPEC)
+    run_study(spec, tmp_path / "s", LocalEngine(jobs=2), check_runner, progress=lambda s: None)
+    iiwa = _spec(tmp_path, SPEC + "    scenario: iiwa_circle\n")
+    with pytest.raises(ValueError, match="holds runs of other settings"):
+        run_study(iiwa, tmp_path / "s", LocalEngine(jobs=2), check_runner,
+                  progress=lambda s: None)

@@ -165,3 +165,53 @@ def test_a_sweep_is_a_study_started_again_it_runs_only_the_cells_it_lacks(tmp_pa
     assert again == first  # the row read back from the table: the same numbers and types
     assert (tmp_path / "sweep.md").read_text() == md
     assert (tmp_path / "sweep.json").read_text() == js
+
+
+def test_ric_sweep_refuses_an_unknown_scenario_before_running_anything(tmp_path):
+    p = subprocess.run([RIC, "sweep", "--out", str(tmp_path / "s"), "--scenario", "nosuch",
+                        "--factors", "1,3"], env=ros_env(), capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 2, p.stderr  # a bad input, not runs that failed (1)
+    assert "ric sweep: no scenario 'nosuch'; scenarios: paper" in p.stderr
+    assert not (tmp_path / "s").exists()
+
+
+def test_a_sweep_of_a_scenario_is_a_study_of_its_runs_scaling_its_weighted_joint(tmp_path):
+    """``ric sweep --scenario iiwa_circle`` as a study: every run is the scenario's (a pose
+    task on the iiwa), the factor scales its weighted joint (joint 3), not the paper's 1 and
+    4, the scenario is a setting of the table, and a cell whose row is gone is run again
+    while the pose runs' rows read back from runs.csv give the same sweep. Over ROS: an
+    in-process run of an environment without a crank fails in ric_bringup/inproc.py."""
+    import csv
+
+    from ric_bringup.study import read_table
+    from ric_bringup.sweep import sweep
+
+    axes = [("factor", [1.0, 4.0]), ("ric_controller.mode", ["consistent"])]
+    told = []
+    first = sweep(tmp_path, duration=0.2, jobs=2, axes=axes, scenario="iiwa_circle",
+                  transport="ros", progress=told.append)
+    assert "2 runs, 0 already done, 2 to run" in told[0]
+    m = json.loads((tmp_path / "runs" / "factor4-modeconsistent" / "metrics.json").read_text())
+    assert m["task"] == "pose"
+    ctl = m["parameters"]["ric_controller"]
+    assert ctl["K_j_des"] == [50.0, 50.0, 2000.0, 50.0, 50.0, 50.0, 50.0]
+    assert [b / 2.0 if i == 2 else b for i, b in enumerate(ctl["B_j_des"])] == \
+        json.loads((tmp_path / "runs" / "factor1-modeconsistent" / "metrics.json")
+                   .read_text())["parameters"]["ric_controller"]["B_j_des"]
+    assert "M_j*, K_j* of joint 3 times the factor" in (tmp_path / "sweep.md").read_text()
+    assert json.loads((tmp_path / "study.json").read_text())["scenario"] == "iiwa_circle"
+    assert set(first[(1.0, "consistent")]) >= {"position_error_max_mm",
+                                               "orientation_error_max_deg"}
+    table = read_table(tmp_path / "runs.csv")
+    with open(tmp_path / "runs.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(table[0]))
+        w.writeheader()
+        w.writerows(r for r in table if r["factor"] == "1.0")
+    md = (tmp_path / "sweep.md").read_text()
+    told = []
+    again = sweep(tmp_path, duration=0.2, jobs=2, axes=axes, scenario="iiwa_circle",
+                  transport="ros", progress=told.append)
+    assert "2 runs, 1 already done, 1 to run" in told[0]
+    assert again == first
+    assert (tmp_path / "sweep.md").read_text() == md

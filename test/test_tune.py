@@ -169,3 +169,31 @@ def test_a_tune_on_ray_gives_the_local_engines_table_and_best(tmp_path):
     on_ray = _strip(read_table(tmp_path / "ray" / "runs.csv"))
     assert on_ray == _strip(read_table(tmp_path / "local" / "runs.csv"))
     assert len(on_ray) == 3 * 6
+
+
+def scenario_runner(row, spec, out_dir):
+    return {"f": row["inputs"]["ric_controller.K_j_des[6]"], "scenario": spec["scenario"]}
+
+
+SCENARIO_SPEC = """
+    name: iiwa
+    scenario: iiwa_circle
+    space:
+      ric_controller.K_j_des[6]: {log_uniform: [10.0, 1000.0]}
+    minimise: f
+    rounds: 1
+    samples: 2
+"""
+
+
+def test_a_tune_of_a_scenario_searches_its_parameters_and_runs_it(tmp_path):
+    """A tune spec's scenario is the params file its elements are of (the iiwa's joint 7,
+    which the paper's arm has not) and what every run starts from."""
+    spec = _spec(tmp_path, SCENARIO_SPEC)
+    result = run_tune(spec, tmp_path / "t", LocalEngine(jobs=1), scenario_runner, _quiet)
+    assert [r["scenario"] for r in result["rows"]] == ["iiwa_circle"] * 2
+    assert result["best"]["f"] == min(r["f"] for r in result["rows"])
+    with pytest.raises(ValueError, match="not a list with elements \\[6\\]"):
+        _spec(tmp_path, SCENARIO_SPEC.replace("scenario: iiwa_circle", "scenario: paper"))
+    with pytest.raises(ValueError, match="no scenario 'nosuch'"):
+        _spec(tmp_path, SCENARIO_SPEC.replace("iiwa_circle", "nosuch"))
