@@ -30,10 +30,9 @@ compare: $(STAMP)
 ## (joint impedance factor x projection), and what limits it: the force filter, the rate.
 ## Each study's table (runs.csv, study.json) is removed before and after: a sweep reuses
 ## the rows of a table it finds (they would be stale after a change of the code).
-SWEEP_TABLES = docs/sweep/runs.csv docs/sweep/study.json docs/sweep/*/runs.csv \
-	docs/sweep/*/study.json
+RM_SWEEP_TABLES = find docs/sweep \( -name runs.csv -o -name study.json \) -delete
 sweep: $(STAMP)
-	rm -f $(SWEEP_TABLES)
+	$(RM_SWEEP_TABLES)
 	$(VENV)/bin/ric sweep --out docs/sweep
 	$(VENV)/bin/ric sweep --out docs/sweep/filter --axis factor=1,10,30,100 \
 		--axis ric_controller.force_filter_tau_s=0.01,0.05,0.2 \
@@ -41,7 +40,7 @@ sweep: $(STAMP)
 	$(VENV)/bin/ric sweep --out docs/sweep/rate --axis ric_sim.rate_hz=1000,2000,4000 \
 		--axis ric_controller.force_filter_tau_s=0.05,0.2 --axis factor=30
 	rm -rf docs/sweep/runs docs/sweep/configs docs/sweep/*/runs docs/sweep/*/configs
-	rm -f $(SWEEP_TABLES)
+	$(RM_SWEEP_TABLES)
 
 ## Lint (ruff, mypy: configured in pyproject.toml), then run the whole test suite.
 test: lint
