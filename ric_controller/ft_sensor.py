@@ -87,6 +87,8 @@ class Tare:
         """One reading (6,) while collecting, with the joint speeds (m,) and the tool's
         weight (6,) at that posture; a reason (and the window abandoned) if the arm moves
         or is in contact."""
+        if self._samples is None:
+            return "no tare window is being collected"
         speed = float(np.max(np.abs(dq))) if len(dq) else 0.0
         net = np.asarray(reading, float) - tool
         reason = None

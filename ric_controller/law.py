@@ -34,7 +34,7 @@ Sign convention: F_ext is the force the end-effector exerts on the environment (
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -75,6 +75,12 @@ class Gains:
     weight: np.ndarray
     mode: str = "ric"
     damping: float = 0.0
+    # derived by _derive, once per set of gains (not arguments, not compared)
+    _inv_w2: np.ndarray = field(init=False, repr=False, compare=False)
+    _M_e_inv: np.ndarray = field(init=False, repr=False, compare=False)
+    _damping_eye: np.ndarray = field(init=False, repr=False, compare=False)
+    _G_eff: np.ndarray = field(init=False, repr=False, compare=False)
+    _G_joint: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight"):

@@ -48,7 +48,7 @@ class Perturbation:
 def perturbed_urdf(text: str, p: Perturbation) -> str:
     """The URDF ``text`` with every link's ``<inertial>`` changed by ``p``."""
     root = ET.fromstring(text)
-    links = {link.get("name"): link for link in root.findall("link")}
+    links = {link.get("name", ""): link for link in root.findall("link")}
     for table in (p.mass_scale, p.inertia_scale, p.com_shift):
         for name in table:
             if name not in links:
@@ -59,12 +59,13 @@ def perturbed_urdf(text: str, p: Perturbation) -> str:
             continue
         mass = inertial.find("mass")
         if mass is not None and name in p.mass_scale:
-            mass.set("value", repr(float(mass.get("value")) * p.mass_scale[name]))
+            mass.set("value", repr(float(mass.get("value", "0")) * p.mass_scale[name]))
         inertia = inertial.find("inertia")
         if inertia is not None and name in p.inertia_scale:
             for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
-                if inertia.get(key) is not None:
-                    inertia.set(key, repr(float(inertia.get(key)) * p.inertia_scale[name]))
+                value = inertia.get(key)
+                if value is not None:
+                    inertia.set(key, repr(float(value) * p.inertia_scale[name]))
         if name in p.com_shift:
             origin = inertial.find("origin")
             if origin is None:
@@ -79,8 +80,8 @@ def massive_links(text: str) -> list[str]:
     out = []
     for link in ET.fromstring(text).findall("link"):
         mass = link.find("inertial/mass")
-        if mass is not None and float(mass.get("value")) > 0:
-            out.append(link.get("name"))
+        if mass is not None and float(mass.get("value", "0")) > 0:
+            out.append(link.get("name", ""))
     return out
 
 
