@@ -106,11 +106,17 @@ def build(cfg: dict, log_name: str = "ric_inproc"):
 
     sim_p = declared_values(cfg, contract.SIM_NODE, SIM_PARAMS)
     world = world_from_params(sim_p)
-    for name, value in (("crank.centre", world.crank_centre),
-                        ("effort_limits", world.effort_limits)):
-        sim_p[name] = sim_p[name] or [float(v) for v in value]
-    sim = SimCore(world, sim_p["rate_hz"], sim_p["substeps"])
     try:
+        # the computed defaults the node fills in (crank.centre: none outside the crank)
+        centre = world.crank_centre
+        for name, value in (("crank.centre", [] if centre is None else centre),
+                            ("controlled_joints", world.joint_names),
+                            ("effort_limits", world.effort_limits),
+                            ("command_joints", world.joint_names)):
+            sim_p[name] = sim_p[name] or [v if isinstance(v, str) else float(v)
+                                          for v in value]
+        sim = SimCore(world, sim_p["rate_hz"], sim_p["substeps"],
+                      sim_p["perturb.delay_steps"])
         shared = declared_values(cfg, contract.CONTROLLER_NODE, shared_params())
         model = model_from_params(shared)
         specs = {s.name: s for s in controller_params(model.m)}
@@ -118,6 +124,8 @@ def build(cfg: dict, log_name: str = "ric_inproc"):
         ctl_p.update(shared)
         for name, value in computed_defaults(model, ctl_p).items():
             ctl_p[name] = ctl_p[name] or [float(v) for v in value]
+        for name in ("command_joints", "controlled_joints"):
+            ctl_p[name] = ctl_p[name] or list(model.joint_names)
         errors = check_params(specs, ctl_p)
         if errors:
             raise ParameterConfigError(*errors[0])
@@ -153,15 +161,17 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     from ric_msgs_py.diagnostics import OK, WARN
     from ric_sim.core import clock_every
     from ric_sim.ft_output import ft_output
-    from ric_sim.node import state_bytes
+    from ric_sim.node import state_bytes, state_names
 
     from .errors import Interrupted, RunError
-    from .monitor import recorded_topics
+    from .monitor import DISTURBANCE, TARGET_POSE, recorded_topics, target_pose_message
     from .recording import type_name_of
+    from .scenarios import run_params
 
     wall0 = time.monotonic()
     out.mkdir(parents=True, exist_ok=True)
     (out / "params.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    target = run_params(cfg)  # the scenario's target pose, sent at its time
     try:
         sim, sim_p, ctl, ctl_p = build(cfg)
     except ParameterConfigError as exc:
@@ -172,14 +182,22 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     rec, _ = make_recorder(cfg, out, record)
     for topic, cls, _ in recorded_topics():
         rec.add_topic(topic, type_name_of(cls))
-    # the URDF, as both nodes publish it on /robot_description in a ROS run
+    # the URDF the world loaded (the probe included), as both nodes publish it on
+    # /robot_description in a ROS run
     from ric_msgs_py.description import description_cdr
 
-    rec.write(contract.ROBOT_DESCRIPTION, description_cdr(sim.world.config.urdf_path), 0)
-    arm = list(sim.world.joint_names)
+    world = sim.world
+    rec.write(contract.ROBOT_DESCRIPTION, description_cdr(
+        world.config.urdf_text or world.config.urdf_path), 0)
+    arm = list(world.joint_names)
     m = len(arm)
-    state_w = cdr.JointStateWriter(arm + [contract.CRANK_JOINT])
-    wrench_w = cdr.WrenchWriter(contract.WORLD_FRAME)
+    # the simulator node's writers: the state's joints, the wrench in its sensor's frame
+    state_w = cdr.JointStateWriter(state_names(world))
+    crank = world.crank is not None
+    wrench_frame = world.wrench_frame
+    wrench_w = cdr.WrenchWriter(wrench_frame)
+    disturbance_w = cdr.WrenchWriter(contract.WORLD_FRAME) if sim_p["disturbance.link"] \
+        else None
     ft = ft_output(sim_p)  # the simulator's F/T output, as its node writes it
     cmd_w = cdr.JointStateWriter(arm, counts=(0, 0, m))
     internals_w = InternalsWriter(arm, ctl.task.labels)
@@ -189,22 +207,40 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     stop_ns = round(sim_p["stop_at_s"] * 1e9)
     internals = ctl_p["publish_internals"]
     fallback = sim_p["fallback"]
+    # The scenario's target pose: given to the controller once the simulation reaches
+    # target_pose.at_s, before it answers that state (a message taken between two
+    # control steps; the move starts from the last state answered, see
+    # ControllerCore.target_pose).
+    target_ns = (round(target["target_pose.at_s"] * 1e9) if target["target_pose.at_s"] >= 0
+                 else None)
     missed, answered, compute_us = 0, 0, []
     started = time.monotonic()
     last_progress, phi0 = started, None
     try:
         while True:
             ns, s = sim.stamp_ns, sim.state
-            # the simulator's publish_state: /clock on its schedule, the wrench, the state
+            # the simulator's publish_state: the wrench, the disturbance, the state, then
+            # /clock on its schedule
+            force, torque = ft.wrench(ns, s.force, s.torque)
+            rec.write(contract.WRENCH, wrench_w.write(ns, force, torque), ns)
+            if disturbance_w is not None:
+                rec.write(DISTURBANCE, disturbance_w.write(ns, s.disturbance), ns)
+            rec.write(contract.JOINT_STATES, state_bytes(state_w, ns, s, crank), ns)
             if sim.k % every == 0:
                 rec.write(contract.CLOCK, serialize_message(
                     Clock(clock=contract.ns_to_stamp(ns))), ns)
-            force, torque = ft.wrench(ns, s.force)
-            rec.write(contract.WRENCH, wrench_w.write(ns, force, torque), ns)
-            rec.write(contract.JOINT_STATES, state_bytes(state_w, ns, s), ns)
+            if target_ns is not None and ns >= target_ns:
+                msg = target_pose_message(ns, target["target_pose.position"],
+                                   target["target_pose.orientation"])
+                rec.write(TARGET_POSE, serialize_message(msg), ns)
+                # what the node's ~/target_pose callback gives its core
+                pos, o = msg.pose.position, msg.pose.orientation
+                ctl.target_pose(msg.header.frame_id, (pos.x, pos.y, pos.z),
+                                (o.x, o.y, o.z, o.w))
+                target_ns = None
             # the controller: the wrench, then the state it pairs with
             t0 = time.perf_counter()
-            ctl.add_wrench(ns, contract.WORLD_FRAME, force)
+            ctl.add_wrench(ns, wrench_frame, force)
             step = ctl.step(ns, s.q, s.dq)
             us = (time.perf_counter() - t0) * 1e6
             if step is not None:

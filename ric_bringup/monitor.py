@@ -57,6 +57,22 @@ DISTURBANCE = f"/{contract.SIM_NODE}/disturbance"
 TARGET_POSE = f"{contract.CONTROLLER_NS}/target_pose"
 
 
+
+def target_pose_message(stamp_ns: int, position, orientation_xyzw,
+                        frame: str = contract.WORLD_FRAME):
+    """The geometry_msgs/PoseStamped of a target pose (position [m], unit quaternion (x,
+    y, z, w)), as a run sends it to the controller's ~/target_pose."""
+    from geometry_msgs.msg import PoseStamped
+
+    msg = PoseStamped()
+    msg.header.stamp = contract.ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame
+    p, o = msg.pose.position, msg.pose.orientation
+    p.x, p.y, p.z = (float(v) for v in position)
+    o.x, o.y, o.z, o.w = (float(v) for v in orientation_xyzw)
+    return msg
+
+
 # Topics that carry a stamp and one message per control step.
 STEP_TOPICS = (contract.JOINT_STATES, contract.WRENCH, contract.EFFORT_COMMANDS,
                contract.CONTROLLER_TOPICS["task_state"], contract.CONTROLLER_TOPICS["torques"],
@@ -231,13 +247,8 @@ class Monitor:
                 PoseStamped, self.ns + TARGET_POSE, QoSProfile(
                     depth=1, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        msg = PoseStamped()
-        msg.header.stamp = contract.ns_to_stamp(stamp_ns)
-        msg.header.frame_id = frame
-        p, o = msg.pose.position, msg.pose.orientation
-        p.x, p.y, p.z = (float(v) for v in position)
-        o.x, o.y, o.z, o.w = (float(v) for v in orientation_xyzw)
-        self._target_pub.publish(msg)
+        self._target_pub.publish(target_pose_message(stamp_ns, position, orientation_xyzw,
+                                                     frame))
 
     def last_stamp_ns(self, topic: str) -> int:
         msg = self._last(topic)

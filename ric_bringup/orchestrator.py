@@ -379,10 +379,6 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     if transport == "inproc":
         from .inproc import run_inproc
 
-        if run_params(cfg)["target_pose.at_s"] >= 0:
-            raise RunError("an in-process run cannot send the scenario's target pose yet: "
-                           "use --transport ros")
-
         r = run_inproc(cfg, float(duration), out, record, progress)
         return _finish(r["recording"], duration, True, r["wall_s"], r["startup_s"], False,
                        None, out, r["diagnostics"], limits, transport)

@@ -1,0 +1,141 @@
+"""``ric run --transport inproc`` is the lockstep ROS run, bit for bit, for a 7-DOF arm
+too (issue 19 point 1), and it sends a scenario's target pose at its time.
+
+Each case runs over ROS (two node processes, DDS) and in one process, and compares the
+two recordings and metrics as test_inproc.py does for the paper's crank:
+
+- ``iiwa_circle``: the iiwa's pose task (l = 6 on m = 7) drawing its circle, free space;
+- ``iiwa_wall_press``: the iiwa_wall scenario's probe pushed into the wall by a circle
+  (no target pose: see below), with what the crank never has: the wrench of the probe's
+  F/T joint in the probe's frame (noisy), the tool's weight taken off it, the elbow pushed
+  by a disturbance (recorded on /ric_sim/disturbance) and one step of measurement delay.
+
+The scenario's target pose is not compared over ROS bit for bit: a ROS run sends it once
+the orchestrator has seen the simulation reach ``target_pose.at_s`` (wall clock), so the
+step at which the controller takes it varies by a few steps from run to run. What is
+checked instead: the in-process run takes it just before answering the state at at_s,
+and a ROS run is the same bytes up to that state and takes it no earlier.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import ric_msgs_py as contract
+from ric_bringup.monitor import DISTURBANCE, STEP_TOPICS, TARGET_POSE
+from ric_bringup.orchestrator import run
+from ric_bringup.recording import deserialize, read_recording
+from test_inproc import WALL_CLOCK_METRICS, _first_per_stamp, _stamp
+
+CASES = {
+    "iiwa_circle": {"scenario": "iiwa_circle", "mode": "consistent", "duration": 1.5},
+    "iiwa_wall_press": {"scenario": "iiwa_wall", "mode": "consistent", "duration": 1.2,
+                        "params": {
+                            "ric_run": {"target_pose.at_s": -1.0},
+                            # a 30 mm circle in the x-z plane: its far point is 30 mm
+                            # behind the wall's surface (the probe starts 30 mm in front)
+                            "ric_controller": {"trajectory.kind": "circle",
+                                               "trajectory.t_f": 1.0,
+                                               "circle.centre_offset": [0.03, 0.0, 0.0],
+                                               "circle.normal": [0.0, 1.0, 0.0]},
+                            "ric_sim": {"disturbance.link": "lbr_iiwa_link_4",
+                                        "disturbance.force": [0.0, 10.0, 0.0],
+                                        "disturbance.start_s": 0.2,
+                                        "disturbance.duration_s": 0.4,
+                                        "perturb.delay_steps": 1,
+                                        "ft.noise_std": 0.05, "ft.seed": 7}}},
+}
+
+
+@pytest.fixture(scope="module", params=list(CASES))
+def both(request, tmp_path_factory):
+    base = tmp_path_factory.mktemp(request.param)
+    kwargs = CASES[request.param]
+    ros = run(out=base / "ros", transport="ros", **kwargs)
+    inproc = run(out=base / "inproc", transport="inproc", **kwargs)
+    return request.param, ros, inproc
+
+
+def test_every_state_command_and_controller_quantity_is_the_same_bytes(both):
+    case, ros, inproc = both
+    a, _ = read_recording(ros["recording"])
+    b, _ = read_recording(inproc["recording"])
+    steps = ros["steps"]
+    assert steps >= 1000 and ros["healthy"] and ros["missed_deadlines"] == 0
+    topics = STEP_TOPICS + ((DISTURBANCE,) if case == "iiwa_wall_press" else ())
+    for topic in topics:
+        ra, rb = _first_per_stamp(a[topic][1]), _first_per_stamp(b[topic][1])
+        assert sorted(ra) == sorted(rb) == [k * 1_000_000 for k in range(steps + 1)], topic
+        assert {d for _, d in a[topic][1] if _stamp(d) == 0} == {rb[0]}, topic
+        different = [k for k in ra if ra[k] != rb[k]]
+        assert not different, f"{topic}: {len(different)} stamps differ, first at {different[0]}"
+    assert {d for _, d in a[contract.CLOCK][1]} == {d for _, d in b[contract.CLOCK][1]}
+
+
+def test_the_metrics_are_the_same_but_those_of_the_wall_clock(both):
+    _, ros, inproc = both
+    assert set(ros) == set(inproc)
+    same = sorted(set(ros) - WALL_CLOCK_METRICS)
+    differ = [k for k in same if json.dumps(ros[k], sort_keys=True)
+              != json.dumps(inproc[k], sort_keys=True)]
+    assert not differ, {k: (ros[k], inproc[k]) for k in differ}
+    assert "position_error_max_mm" in same and "orientation_error_max_deg" in same
+
+
+def test_the_press_case_goes_through_the_contact_the_probe_and_the_disturbance(both):
+    """The second case is worth its runs only if the probe touches the wall (its F/T
+    joint's wrench, in its own frame, reaches the law) and the elbow is pushed."""
+    case, _, inproc = both
+    if case != "iiwa_wall_press":
+        pytest.skip("the free-space circle")
+    topics, _ = read_recording(inproc["recording"])
+    wrenches = deserialize(topics, contract.WRENCH)
+    assert {m.header.frame_id for _, m in wrenches} == {"ric_probe"}
+    force = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]
+                      for _, m in wrenches])
+    assert np.max(np.linalg.norm(force, axis=1)) > 10.0  # pressed: K_e x tens of mm
+    pushes = [m.wrench.force.y for _, m in deserialize(topics, DISTURBANCE)]
+    assert max(pushes) == 10.0 and min(pushes) == 0.0
+    assert inproc["contact"]["start_s"] < 1.0
+
+
+def _x_d(topics) -> dict:
+    """{stamp ns: X_d (6,)} of a recording's task state (first message per stamp)."""
+    out = {}
+    for _, m in deserialize(topics, contract.CONTROLLER_TOPICS["task_state"]):
+        out.setdefault(contract.stamp_to_ns(m.header.stamp), np.array(m.position[6:12]))
+    return out
+
+
+def test_the_target_pose_of_a_scenario_is_taken_at_its_time(tmp_path):
+    """iiwa_wall's target (at 0.5 s): the in-process run records it at 0.5 s and the
+    controller takes it before answering that state: X_d holds the initial pose exactly
+    until then and moves from that state on. A ROS run of the same scenario is the same
+    bytes until then, and takes the target no earlier (a few steps later, as its
+    orchestrator sees the simulation's time)."""
+    kwargs = {"scenario": "iiwa_wall", "mode": "consistent", "duration": 0.7}
+    inproc = run(out=tmp_path / "inproc", transport="inproc", **kwargs)
+    ros = run(out=tmp_path / "ros", transport="ros", **kwargs)
+    b, _ = read_recording(inproc["recording"])
+    sent = deserialize(b, TARGET_POSE)
+    assert len(sent) == 1
+    at = contract.stamp_to_ns(sent[0][1].header.stamp)
+    assert at == 500_000_000
+    p = sent[0][1].pose.position
+    assert (p.x, p.y, p.z) == (0.7708, 0.0, 0.3741)
+    x_d = _x_d(b)
+    before = [x_d[k] for k in sorted(x_d) if k < at]
+    assert len(before) == 500 and all(np.array_equal(x, before[0]) for x in before)
+    assert not np.array_equal(x_d[at], before[0])
+    assert x_d[at + 100_000_000][0] > before[0][0]  # toward the wall (+x)
+
+    a, _ = read_recording(ros["recording"])
+    assert len(deserialize(a, TARGET_POSE)) == 1
+    for topic in STEP_TOPICS:
+        ra, rb = _first_per_stamp(a[topic][1]), _first_per_stamp(b[topic][1])
+        assert all(ra[k] == rb[k] for k in rb if k < at), topic
+    ros_x_d = _x_d(a)
+    assert all(np.array_equal(ros_x_d[k], before[0]) for k in ros_x_d if k < at)
