@@ -13,8 +13,8 @@ def _bench(args) -> int:
 
     if args.what == "loop":
         print("lockstep crank loop (two node processes, no recorder) and the plain rclpy "
-              f"ping-pong ceiling, {args.rounds} interleaved rounds (about "
-              f"{8 * args.rounds} s) ...", flush=True)
+              f"ping-pong ceiling, {args.rounds} interleaved rounds, then the iiwa_circle "
+              f"loop over ROS and in-process (about {20 * args.rounds} s) ...", flush=True)
         r = bench.bench_loop(rounds=args.rounds, low_latency=not args.no_low_latency,
                              rt_priority=args.rt_priority, pin=not args.no_pin,
                              progress=lambda text: print(text, flush=True))
@@ -31,6 +31,7 @@ def _bench(args) -> int:
         print(f"nodes at SCHED_FIFO {r['rt_priority']}" if r["rt_priority"]
               else "nodes on the normal scheduler")
         _cpus_note(r["cpus"])
+        bench.print_scenario_loop(r["scenario_loop"])
         print(f"wrote {bench.write_results('loop', r)}")
     if args.what == "realtime":
         print("10 s of the crank experiment in realtime at 1 kHz (no recorder) ...",
@@ -357,7 +358,8 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="print benchmark figures")
     b.add_argument("what", choices=["law", "loop", "realtime", "recording", "study", "world"],
                    help="law: one control step per mode and arm; loop: lockstep steps/s "
-                        "against a ping-pong ceiling; realtime: 10 s at 1 kHz; recording: "
+                        "against a ping-pong ceiling, and iiwa_circle's over ROS and "
+                        "in-process; realtime: 10 s at 1 kHz; recording: "
                         "the recorder's cost; study: a 3 s paper run in-process against "
                         "ric run over ROS; world: pybullet steps/s")
     b.add_argument("-n", type=int, default=3000, help="calls per row (default 3000)")

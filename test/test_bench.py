@@ -17,16 +17,70 @@ from ric_controller.law import MODES
 def test_law_benchmark_has_a_row_per_arm_and_mode_and_draws_them(tmp_path):
     told = []
     rows = bench.bench_law(n=5, rounds=2, warm_s=0.0, progress=told.append, paced_n=0)
-    assert told == ["round 1 of 2: 6 arms x 3 modes", "round 2 of 2: 6 arms x 3 modes"]
-    cases = {"planar arm": 4, "iiwa": 7, **{f"planar chain m={m}": m for m in (4, 8, 16, 32)}}
+    assert told == ["round 1 of 2: 7 arms x 3 modes", "round 2 of 2: 7 arms x 3 modes"]
+    # (m, l) of each case: the iiwa with the position and the pose task
+    cases = {"planar arm": (4, 2), "iiwa": (7, 3), "iiwa pose": (7, 6),
+             **{f"planar chain m={m}": (m, 2) for m in (4, 8, 16, 32)}}
     assert {(r["case"], r["mode"]) for r in rows} == {(c, m) for c in cases for m in MODES}
     for r in rows:
-        assert r["m"] == cases[r["case"]]
+        assert (r["m"], r["l"]) == cases[r["case"]]
         assert 0 < r["median_us"] <= r["p99_us"] and np.isfinite(r["p99_us"])
 
     path = bench.plot_law(rows, tmp_path / "sub" / "law_scaling.png")
     with Image.open(path) as img:
         assert img.size[0] > 600 and np.unique(np.asarray(img.convert("L"))).size > 20
+
+
+def test_the_law_for_the_iiwa_pose_task_is_a_6d_pose_law_and_prints_against_its_target(
+        capsys):
+    """The iiwa pose row times the pose task's law (six task coordinates, the torque of a
+    pose error), and the table ends with its line against the 45 µs target."""
+    from ric_controller.law import ControlState, Target, compute_torque
+    from ric_controller.pose_task import PoseTask
+
+    case = {c[0]: c for c in bench._cases()}["iiwa pose"]
+    _, model, q0, kind = case
+    assert kind == "pose" and model.m == 7
+    # the step it times gives a 6-D task state and a finite torque
+    m = model.m
+    x = PoseTask().terms(model.evaluate(q0, np.zeros(m)), np.zeros(m)).x
+    parts = compute_torque(ControlState(q0, np.zeros(m), np.zeros(3)),
+                           Target(x + 0.01, np.zeros(6), np.zeros(6), q0, np.zeros(m),
+                                  np.zeros(m)), bench.law._gains(m, 6, "ric"), model,
+                           PoseTask())
+    assert parts.x.shape == (6,) and np.all(np.isfinite(parts.tau)) and np.any(parts.tau)
+
+    rows = [{"case": "iiwa pose", "m": 7, "l": 6, "mode": mode, "median_us": us,
+             "p99_us": 2 * us} for mode, us in (("ric", 30.0), ("consistent", 50.0))]
+    bench.print_table(rows)
+    out = capsys.readouterr().out
+    assert "iiwa pose              7  6 ric" in out
+    assert ("iiwa, pose task (m = 7, l = 6): median ric 30.0 µs, consistent 50.0 µs; "
+            "target 45 µs: missed (by the slowest mode)") in out
+    bench.print_table(rows[:1])
+    assert "target 45 µs: met" in capsys.readouterr().out
+
+
+def test_the_iiwa_circle_loop_is_measured_over_ros_and_in_process_and_printed():
+    # no capsys: the monitor's executor enables faulthandler, which needs a real stderr
+    import contextlib
+    import io
+
+    r = bench.bench_scenario_loop(duration=0.1, rounds=1, low_latency=False, rt_priority=0,
+                                  pin=False)
+    assert (r["scenario"], r["mode"]) == ("iiwa_circle", "consistent")
+    for key in ("ros", "inproc"):
+        assert len(r[f"rounds_{key}_steps_per_s"]) == 1 and r[f"{key}_steps_per_s"] > 0
+    assert len(r["load_average"]) == 3
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        bench.print_scenario_loop(r)
+    lines = out.getvalue().splitlines()
+    assert [line.split(":")[0] for line in lines] == [
+        "iiwa_circle loop (lockstep, consistent), over ROS",
+        "iiwa_circle loop (lockstep, consistent), in-process",
+        "load average at the end (1, 5, 15 min)"]
+    assert all("control steps/s" in line and "target 2000: " in line for line in lines[:2])
 
 
 def test_realtime_figure_draws_latencies_misses_and_stalls(tmp_path):

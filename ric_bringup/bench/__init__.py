@@ -7,7 +7,15 @@ recorder alone. Every function prints or returns figures; none asserts a speed.
 """
 
 from .law import _cases, bench_law, plot_law, print_table, time_law
-from .loop import _light_run, bench_loop, bench_pingpong, bench_recording, bench_world
+from .loop import (
+    _light_run,
+    bench_loop,
+    bench_pingpong,
+    bench_recording,
+    bench_scenario_loop,
+    bench_world,
+    print_scenario_loop,
+)
 from .realtime import (
                        away_from_stalls,
                        bench_realtime,
@@ -19,6 +27,7 @@ from .results import machine, write_results
 from .study import bench_study
 
 __all__ = ["bench_law", "plot_law", "print_table", "time_law", "bench_loop", "bench_pingpong",
-           "bench_recording", "bench_world", "bench_realtime", "bench_wakeup",
+           "bench_recording", "bench_world", "bench_scenario_loop", "print_scenario_loop",
+           "bench_realtime", "bench_wakeup",
            "machine_stopped_ms", "away_from_stalls", "plot_realtime", "machine",
            "write_results", "bench_study", "_cases", "_light_run"]

@@ -11,12 +11,15 @@ import numpy as np
 
 from ric_controller.law import MODES, ControlState, Gains, Target, compute_torque
 from ric_controller.model import RobotModel
+from ric_controller.pose_task import PoseTask
 from ric_controller.task import CartesianTask, PolarTask
 
 from ..paths import PLANAR_URDF
 from .chains import write_planar_chain
 
 Q0_PLANAR = np.deg2rad([90.0, 30.0, -110.0, -40.0])
+# l of each task kind of the cases
+TASK_DIM = {"polar": 2, "cartesian2": 2, "cartesian3": 3, "pose": 6}
 
 
 def _gains(m: int, l: int, mode: str) -> Gains:
@@ -32,13 +35,20 @@ def _gains(m: int, l: int, mode: str) -> Gains:
                  np.diag(w * 0.04), np.diag(w * 20.0), w, mode=mode, damping=1e-6)
 
 
+# The iiwa's cases: the posture of the iiwa_circle scenario
+Q0_IIWA = np.deg2rad([0.0, 30.0, 0.0, -90.0, 0.0, 60.0, 0.0])
+
+
 def _cases():
+    """(case, model, q0, task kind) of every row: the paper's arm, the iiwa with the
+    position task (l = 3) and the pose task (l = 6), and planar chains of m joints."""
     import pybullet_data
 
     yield "planar arm", RobotModel(PLANAR_URDF), Q0_PLANAR, "polar"
-    yield "iiwa", RobotModel(pybullet_data.getDataPath() + "/kuka_iiwa/model.urdf",
-                             "lbr_iiwa_link_7", friction=0.5), \
-        np.array([0.1, 0.5, -0.2, -1.2, 0.3, 0.8, 0.0]), "cartesian3"
+    iiwa = RobotModel(pybullet_data.getDataPath() + "/kuka_iiwa/model.urdf",
+                      "lbr_iiwa_link_7", friction=0.5)
+    yield "iiwa", iiwa, Q0_IIWA, "cartesian3"
+    yield "iiwa pose", iiwa, Q0_IIWA, "pose"
     for m in (4, 8, 16, 32):
         q0 = np.full(m, 0.6 / m)
         q0[0] = 0.3
@@ -62,6 +72,10 @@ def time_law(model: RobotModel, q0: np.ndarray, task_kind: str, mode: str,
     if task_kind == "polar":
         task = PolarTask(p0[:2] + np.array([0.15, 0.0]))
         x_d = np.array([math.pi, 0.15])
+    elif task_kind == "pose":  # X_d: the initial pose, 1 cm and a few degrees away
+        task = PoseTask()
+        x_d = task.terms(model.evaluate(q0, np.zeros(m)), np.zeros(m)).x + np.array(
+            [0.01, 0.0, -0.01, 0.05, -0.03, 0.02])
     else:
         task = CartesianTask(2 if task_kind == "cartesian2" else 3)
         x_d = p0[: task.dim].copy()
@@ -115,11 +129,12 @@ def bench_law(n: int = 3000, rounds: int = 3, warm_s: float = 0.3,
             for mode in MODES:
                 us = time_law(model, q0, kind, mode, n, warm_s=warm_s)
                 key = (name, mode)
-                if key not in results or np.median(us) < np.median(results[key][1]):
-                    results[key] = (model.m, us)
-    rows = {key: {"case": key[0], "m": m, "mode": key[1], "median_us": float(np.median(us)),
-                  "p99_us": float(np.percentile(us, 99)), "rounds": rounds}
-            for key, (m, us) in results.items()}
+                if key not in results or np.median(us) < np.median(results[key][2]):
+                    results[key] = (model.m, TASK_DIM[kind], us)
+    rows = {key: {"case": key[0], "m": m, "l": l, "mode": key[1],
+                  "median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
+                  "rounds": rounds}
+            for key, (m, l, us) in results.items()}
     if paced_n > 0:
         if progress is not None:
             progress(f"at 1 kHz: {paced_n} calls per row, asleep and busy between calls "
@@ -136,18 +151,20 @@ def bench_law(n: int = 3000, rounds: int = 3, warm_s: float = 0.3,
     return list(rows.values())
 
 
+# issue 16: one control step of the iiwa with the pose task (m = 7, l = 6), median [µs]
+POSE_TARGET_US = 45.0
 MODE_COLORS = {"conventional": "tab:gray", "ric": "tab:blue", "consistent": "tab:orange"}
 
 
 def plot_law(rows: list[dict], path: Path) -> Path:
     """Cost of one control step against the number of joints m (rows of
     :func:`bench_law`): median (solid) and p99 (dotted) of the planar chains per mode, and
-    the planar arm and the iiwa as single points."""
+    the planar arm and the iiwa (position and pose task) as single points."""
     from ..figures import headless as _mpl
     from ..figures import save as _save
 
     fig, ax = _mpl().subplots(figsize=(8, 5))
-    markers = {"planar arm": "s", "iiwa": "^"}
+    markers = {"planar arm": "s", "iiwa": "^", "iiwa pose": "D"}
     for mode in MODES:
         color = MODE_COLORS.get(mode, "k")
         chain = sorted((r["m"], r["median_us"], r["p99_us"]) for r in rows
@@ -178,14 +195,21 @@ def plot_law(rows: list[dict], path: Path) -> Path:
 def print_table(rows: list[dict]) -> None:
     """The law's rows; the 1 kHz columns where :func:`bench_law` measured them."""
     paced = all("median_1khz_sleep_us" in r for r in rows)
-    head = f"{'case':<20} {'m':>3} {'mode':<13} {'median µs':>10} {'p99 µs':>9}"
+    head = f"{'case':<20} {'m':>3} {'l':>2} {'mode':<13} {'median µs':>10} {'p99 µs':>9}"
     print(head + (f" {'1 kHz asleep':>13} {'1 kHz busy':>11}" if paced else ""))
     for r in rows:
-        line = (f"{r['case']:<20} {r['m']:>3} {r['mode']:<13} {r['median_us']:>10.1f} "
-                f"{r['p99_us']:>9.1f}")
+        line = (f"{r['case']:<20} {r['m']:>3} {r['l']:>2} {r['mode']:<13} "
+                f"{r['median_us']:>10.1f} {r['p99_us']:>9.1f}")
         if paced:
             line += f" {r['median_1khz_sleep_us']:>13.1f} {r['median_1khz_spin_us']:>11.1f}"
         print(line)
     if paced:
         print("1 kHz columns: median of one call per millisecond, the thread asleep or busy "
               "in a loop of its own between calls")
+    pose = {r["mode"]: r["median_us"] for r in rows if r["case"] == "iiwa pose"}
+    if pose:
+        worst = max(pose.values())
+        print("iiwa, pose task (m = 7, l = 6): median " + ", ".join(
+            f"{mode} {us:.1f} µs" for mode, us in pose.items())
+            + f"; target {POSE_TARGET_US:g} µs: {'met' if worst <= POSE_TARGET_US else 'missed'}"
+            + ("" if worst <= POSE_TARGET_US else " (by the slowest mode)"))

@@ -1,8 +1,10 @@
 """`ric bench loop | world | recording`: the lockstep loop over ROS 2 against a plain rclpy
-ping-pong ceiling, the pybullet world alone, and the recorder's cost."""
+ping-pong ceiling (and a 7-DOF scenario's loop, over ROS and in-process), the pybullet
+world alone, and the recorder's cost."""
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -120,6 +122,61 @@ def _schedule_params(rt_priority: int, pin: bool) -> dict:
     return {"/**": {"rt_priority": rt_priority}, **(node_cpus() if pin else {})}
 
 
+# The 7-DOF loop of ``ric bench loop``: the scenario, its mode (the one that tracks: the
+# steps cost the same, but an arm that diverges into its limits is no loop to time) and
+# the simulated seconds per round.
+SCENARIO_LOOP = ("iiwa_circle", "consistent", 2.0)
+SCENARIO_LOOP_TARGET = 2000.0  # control steps per second (issue 16)
+
+
+def bench_scenario_loop(scenario: str = SCENARIO_LOOP[0], mode: str = SCENARIO_LOOP[1],
+                        duration: float = SCENARIO_LOOP[2], rounds: int = 3,
+                        low_latency: bool = True, rt_priority: int = 50, pin: bool = True,
+                        progress=None) -> dict:
+    """A scenario's lockstep loop in control steps per wall second, the median of
+    ``rounds`` interleaved rounds of each: over ROS (the two node processes, watched
+    through /diagnostics only, as :func:`bench_loop`'s crank: ``rt_priority``, ``pin``)
+    and in-process (``ric run --transport inproc``'s loop: both cores and the recording;
+    its start-up and the metrics are not timed)."""
+    import tempfile
+
+    from ..orchestrator import prepare_config, run
+
+    ros, inproc, held = [], [], []
+    schedule = _schedule_params(rt_priority, pin)
+    for k in range(rounds):
+        cfg = prepare_config(mode=mode, lockstep=True, params=schedule, scenario=scenario)
+        r = _light_run(cfg, duration, low_latency)
+        ros.append(r["steps"] / r["wall_s"])
+        held.append(r["low_latency_idle"])
+        with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
+            m = run(scenario=scenario, mode=mode, duration=duration, out=d,
+                    transport="inproc")
+        inproc.append(m["steps"] / m["wall_time_s"])
+        if progress is not None:
+            progress(f"round {k + 1} of {rounds}: {scenario} loop over ROS {ros[-1]:.0f}, "
+                     f"in-process {inproc[-1]:.0f} steps/s")
+    return {"scenario": scenario, "mode": mode, "duration_s": duration,
+            "ros_steps_per_s": float(np.median(ros)), "rounds_ros_steps_per_s": ros,
+            "inproc_steps_per_s": float(np.median(inproc)),
+            "rounds_inproc_steps_per_s": inproc, "target_steps_per_s": SCENARIO_LOOP_TARGET,
+            "low_latency_idle": all(held), "rt_priority": rt_priority,
+            "load_average": [round(v, 2) for v in os.getloadavg()]}
+
+
+def print_scenario_loop(r: dict) -> None:
+    """The lines of :func:`bench_scenario_loop`'s figures, each against the target."""
+    rounds = lambda k: ", ".join(f"{v:.0f}" for v in r[k])  # noqa: E731
+    target = r["target_steps_per_s"]
+    for how, key in (("over ROS", "ros"), ("in-process", "inproc")):
+        v = r[f"{key}_steps_per_s"]
+        print(f"{r['scenario']} loop (lockstep, {r['mode']}), {how + ':':<11} {v:8.0f} "
+              f"control steps/s (rounds: {rounds(f'rounds_{key}_steps_per_s')}); "
+              f"target {target:.0f}: {'met' if v >= target else 'missed'}")
+    print("load average at the end (1, 5, 15 min): "
+          + ", ".join(f"{v:.2f}" for v in r["load_average"]))
+
+
 def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True,
                rt_priority: int = 50, pin: bool = True, progress=None) -> dict:
     """Lockstep crank run (control steps per wall second, ric) and, interleaved with it
@@ -127,7 +184,8 @@ def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True,
     ``rt_priority``: SCHED_FIFO priority of the nodes (0: none); ``pin``: each node on a
     CPU of its own. The ping-pong runs on the same CPUs, both at that priority and on the
     normal scheduler, and the ceiling is the faster of the two. ``progress(text)``, if
-    given, is told each round's figures."""
+    given, is told each round's figures. Then the 7-DOF loop (``scenario_loop``:
+    :func:`bench_scenario_loop` of :data:`SCENARIO_LOOP`, as many rounds)."""
     from contextlib import nullcontext
 
     import ric_msgs_py as contract
@@ -155,7 +213,9 @@ def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True,
     steps_per_s = float(np.median(loops))
     medians = {prio: float(np.median(v)) for prio, v in ceilings.items()}
     ceiling = max(medians.values())
-    return {"steps_per_s": steps_per_s, "pingpong_per_s": ceiling,
+    scenario = bench_scenario_loop(rounds=rounds, low_latency=low_latency,
+                                   rt_priority=rt_priority, pin=pin, progress=progress)
+    return {"scenario_loop": scenario, "steps_per_s": steps_per_s, "pingpong_per_s": ceiling,
             "ratio": steps_per_s / ceiling, "rounds_steps_per_s": loops,
             "pingpong_by_rt_priority": {str(k): {"median": medians[k], "rounds": v}
                                         for k, v in ceilings.items()},

@@ -13,9 +13,12 @@ import numpy as np
 def machine() -> dict:
     import os
 
+    # the load average (1, 5, 15 min) when the figures were taken: other work on the
+    # machine slows them down
     return {"python": platform.python_version(), "machine": platform.machine(),
             "processor": platform.processor() or platform.machine(), "cores": os.cpu_count(),
-            "numpy": np.__version__}
+            "numpy": np.__version__,
+            "load_average": [round(v, 2) for v in os.getloadavg()]}
 
 
 def write_results(section: str, rows, path: Path = Path("bench/results.json")) -> Path:
