@@ -23,12 +23,13 @@ import json
 
 import numpy as np
 import pytest
+from test_inproc import WALL_CLOCK_METRICS, _first_per_stamp, _stamp
 
 import ric_msgs_py as contract
 from ric_bringup.monitor import DISTURBANCE, STEP_TOPICS, TARGET_POSE
 from ric_bringup.orchestrator import run
 from ric_bringup.recording import deserialize, read_recording
-from test_inproc import WALL_CLOCK_METRICS, _first_per_stamp, _stamp
+from ric_bringup.scenarios import scenario_names
 
 CASES = {
     "iiwa_circle": {"scenario": "iiwa_circle", "mode": "consistent", "duration": 1.5},
@@ -139,3 +140,28 @@ def test_the_target_pose_of_a_scenario_is_taken_at_its_time(tmp_path):
         assert all(ra[k] == rb[k] for k in rb if k < at), topic
     ros_x_d = _x_d(a)
     assert all(np.array_equal(ros_x_d[k], before[0]) for k in ros_x_d if k < at)
+
+
+@pytest.mark.parametrize("scenario", scenario_names())
+def test_every_scenario_runs_in_process_and_records_what_its_simulator_publishes(
+        tmp_path, scenario):
+    """Each scenario's in-process run records the simulator node's /joint_states (its
+    joints: controlled, held, crank), its wrench in the sensor's frame and, with a
+    disturbance, /ric_sim/disturbance; every state is answered."""
+    from ric_bringup.inproc import build
+    from ric_bringup.orchestrator import prepare_config
+    from ric_sim.node import state_names
+
+    m = run(scenario=scenario, out=tmp_path, transport="inproc", duration=0.1)
+    assert m["complete"] and m["steps"] == 100 and m["missed_deadlines"] == 0
+    sim, sim_p, _, _ = build(prepare_config(scenario=scenario))
+    try:
+        names, frame = state_names(sim.world), sim.world.wrench_frame
+    finally:
+        sim.world.close()
+    topics, _ = read_recording(m["recording"])
+    states = deserialize(topics, contract.JOINT_STATES)
+    assert len(states) == 101 and all(list(s.name) == names for _, s in states)
+    assert {w.header.frame_id for _, w in deserialize(topics, contract.WRENCH)} == {frame}
+    pushed = deserialize(topics, DISTURBANCE) if DISTURBANCE in topics else []
+    assert len(pushed) == (101 if sim_p["disturbance.link"] else 0)
