@@ -4,12 +4,18 @@ The simulator's world (:class:`~ric_sim.core.SimCore`) and the controller's per-
 (:class:`~ric_controller.core.ControllerCore`) are the very objects the two nodes step;
 here they are stepped in the order the lockstep ROS loop steps them:
 
-1. the simulator has state k (stamp k * step_ns) and its wrench (the force of the step
-   that led to it); /clock, the wrench and the state are recorded, in that order;
-2. the controller takes the wrench (paired with the state of its stamp), then answers the
+1. the simulator has state k (stamp k * step_ns) and its wrench (the F/T reading of the
+   step that led to it, in the sensor's frame); the wrench, the disturbance (when one is
+   configured), the state and /clock (on its schedule) are recorded, in the order its
+   node publishes them;
+2. once the simulation reaches a scenario's ``ric_run`` ``target_pose.at_s``, the target
+   goes to the controller as its ~/target_pose callback gives it (recorded on
+   /ric_controller/target_pose), before it takes state k: X_d moves from the last state
+   answered (a ROS run sends it when its orchestrator sees that time, a few steps later);
+3. the controller takes the wrench (paired with the state of its stamp), then answers the
    state: filter, trajectory, blend, law, torque and rate limits; the command and the
    controller's quantities are recorded;
-3. the simulator clamps the command to its effort limits and steps with it; when the
+4. the simulator clamps the command to its effort limits and steps with it; when the
    controller sent nothing (the law refused the state, or its torque was not finite) the
    step applies ``fallback`` and counts a missed deadline, as the node does when no
    command comes.
