@@ -129,6 +129,24 @@ SCENARIO_LOOP = ("iiwa_circle", "consistent", 2.0)
 SCENARIO_LOOP_TARGET = 2000.0  # control steps per second (issue 16)
 
 
+def _inproc_loop(scenario: str, mode: str, duration: float, rt_priority: int,
+                 cpu: int) -> float:
+    """Control steps per wall second of one in-process run's loop, in this process (a
+    worker of its own) at the nodes' schedule: SCHED_FIFO ``rt_priority`` (0: none), on
+    CPU ``cpu`` (-1: any)."""
+    import logging
+    import tempfile
+
+    from ric_msgs_py.process import apply_schedule
+
+    from ..orchestrator import run
+
+    apply_schedule(logging.getLogger("ric_bench"), rt_priority, cpu)
+    with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
+        m = run(scenario=scenario, mode=mode, duration=duration, out=d, transport="inproc")
+    return m["steps"] / m["wall_time_s"]
+
+
 def bench_scenario_loop(scenario: str = SCENARIO_LOOP[0], mode: str = SCENARIO_LOOP[1],
                         duration: float = SCENARIO_LOOP[2], rounds: int = 3,
                         low_latency: bool = True, rt_priority: int = 50, pin: bool = True,
@@ -137,22 +155,31 @@ def bench_scenario_loop(scenario: str = SCENARIO_LOOP[0], mode: str = SCENARIO_L
     ``rounds`` interleaved rounds of each: over ROS (the two node processes, watched
     through /diagnostics only, as :func:`bench_loop`'s crank: ``rt_priority``, ``pin``)
     and in-process (``ric run --transport inproc``'s loop: both cores and the recording;
-    its start-up and the metrics are not timed)."""
-    import tempfile
+    its start-up and the metrics are not timed), in a worker process at the controller
+    node's schedule (the same SCHED_FIFO priority and CPU), so that both loops compete
+    alike with whatever else runs on the machine."""
+    import multiprocessing
+    from contextlib import nullcontext
 
-    from ..orchestrator import prepare_config, run
+    import ric_msgs_py as contract
+
+    from ..lowlatency import LowLatencyIdle
+    from ..orchestrator import prepare_config
 
     ros, inproc, held = [], [], []
     schedule = _schedule_params(rt_priority, pin)
+    cpu = schedule.get(contract.CONTROLLER_NODE, {}).get("cpu", -1)
+    spawn = multiprocessing.get_context("spawn")  # a fresh interpreter: no ROS state
     for k in range(rounds):
         cfg = prepare_config(mode=mode, lockstep=True, params=schedule, scenario=scenario)
         r = _light_run(cfg, duration, low_latency)
         ros.append(r["steps"] / r["wall_s"])
         held.append(r["low_latency_idle"])
-        with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
-            m = run(scenario=scenario, mode=mode, duration=duration, out=d,
-                    transport="inproc")
-        inproc.append(m["steps"] / m["wall_time_s"])
+        with LowLatencyIdle() if low_latency else nullcontext() as hold, \
+                spawn.Pool(1) as worker:
+            inproc.append(worker.apply(_inproc_loop, (scenario, mode, duration,
+                                                      rt_priority, cpu)))
+            held.append(bool(hold and hold.active))
         if progress is not None:
             progress(f"round {k + 1} of {rounds}: {scenario} loop over ROS {ros[-1]:.0f}, "
                      f"in-process {inproc[-1]:.0f} steps/s")
@@ -160,7 +187,7 @@ def bench_scenario_loop(scenario: str = SCENARIO_LOOP[0], mode: str = SCENARIO_L
             "ros_steps_per_s": float(np.median(ros)), "rounds_ros_steps_per_s": ros,
             "inproc_steps_per_s": float(np.median(inproc)),
             "rounds_inproc_steps_per_s": inproc, "target_steps_per_s": SCENARIO_LOOP_TARGET,
-            "low_latency_idle": all(held), "rt_priority": rt_priority,
+            "low_latency_idle": all(held), "rt_priority": rt_priority, "inproc_cpu": cpu,
             "load_average": [round(v, 2) for v in os.getloadavg()]}
 
 
