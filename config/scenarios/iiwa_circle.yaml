@@ -24,7 +24,12 @@
     ee_link: lbr_iiwa_link_7
     controlled_joints: []              # every revolute joint: lbr_iiwa_joint_1 .. _7
     initial_joint_angles_deg: [0.0, 30.0, 0.0, -90.0, 0.0, 60.0, 0.0]
-    friction: 1.0                      # viscous friction of every joint [Nms/rad]
+    # viscous friction of every joint [Nms/rad]. ric_sim warns: its explicit friction's
+    # dt * max eig(M^-1 B) is 1.03 here (the wrist's 1e-3 kg m^2), past its margin of 1 but
+    # below 2, where it would be unstable. It damps conventional's falling null space: at
+    # 0.5 joint 3 is at -119 deg after 2 s, at 1.0 at -16 deg. Tracking (consistent) is the
+    # same at 1.0, 0.5 and 0.1: 0.041 mm.
+    friction: 1.0
 
 ric_sim:
   ros__parameters:
@@ -37,7 +42,10 @@ ric_sim:
 ric_controller:
   ros__parameters:
     use_sim_time: true
-    mode: ric
+    # consistent, not ric: the paper's static projection (eq. (16)) lets the joint
+    # impedance into the task, and on this arm, with these gains, that loop is unstable
+    # (docs/scenarios.md); ric compare runs all three.
+    mode: consistent
     task: pose
     gravity_compensation: true
     # Target impedance, (x, y, z, rx, ry, rz), world frame. Translation: 2 kg, 1000 N/m,

@@ -1,0 +1,123 @@
+"""The circle scenarios (iiwa_circle, panda_circle, panda_circle_drives): physics, not
+recorded numbers.
+
+What the physics says (docs/scenarios.md, "iiwa_circle"):
+
+- The task loop of ``conventional`` and ``consistent`` is the same, exactly decoupled
+  target impedance: ``consistent``'s joint impedance acts through Γ_c, and J M⁻¹ Γ_c = 0.
+  With an exact model the error left is the sampled loop's (the torque held over a step),
+  first order in the step: halving the step halves it.
+- ``conventional`` (eq. (3)-(5)) compensates only the task part of h, τ_comp = Jᵀ Λ J M⁻¹ h:
+  the self-motion is left to gravity, and at these postures that is an unstable
+  equilibrium (one real eigenvalue of the linearised closed loop above 0): the null space
+  drifts. ``consistent`` holds it with the joint impedance.
+- The paper's static projection (``ric``, eq. (16)) lets the joint impedance into the task
+  (M_e J M⁻¹ τ_joint): on the iiwa, whose wrist is light, at these gains the loop is
+  unstable (a complex pair above 0); on the Panda it is stable.
+- panda_circle / panda_circle_drives: gravity added by the controller's model or by the
+  simulated drives (the same g(q): pybullet's and Pinocchio's agree to 1e-14 Nm) gives the
+  same task loop; only the null-space part of g differs (``consistent`` leaves it to the
+  joint impedance when the controller compensates), which J M⁻¹ Γ_c keeps out of the task.
+"""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ric_bringup.config import node_params
+from ric_bringup.orchestrator import run
+from ric_bringup.scenarios import load_run_config
+from ric_controller.core import gains_from, make_task
+from ric_controller.law import ControlState, Target, compute_torque
+from ric_controller.node import controller_params, model_from_params, shared_params
+
+# Simulated seconds of the iiwa runs: conventional's joint 3 is at about -16 deg by then,
+# far from its -170 deg limit (it reaches it at about 2.6 s), so both laws still act on an
+# arm clear of its limits.
+WINDOW_S = 2.0
+
+
+def _controller_params(scenario: str, m: int = 7) -> dict:
+    p = {s.name: s.default for s in (*shared_params(), *controller_params(m))}
+    p.update(node_params(load_run_config(scenario=scenario), "ric_controller"))
+    return p
+
+
+def closed_loop_eigenvalues(scenario: str, mode: str) -> np.ndarray:
+    """Eigenvalues (2m,) [1/s] of the closed loop d/dt (q, dq) linearised at the scenario's
+    initial posture at rest, X_d and θ_d held there, the controller's model taken as the
+    arm (central differences of M⁻¹(τ − h))."""
+    p = _controller_params(scenario)
+    model = model_from_params(p)
+    task = make_task(model, p)
+    gains = gains_from({**p, "mode": mode})
+    m = model.m
+    q0 = np.deg2rad(p["initial_joint_angles_deg"])
+    t0 = model.evaluate(q0, np.zeros(m))
+    x0 = np.concatenate((t0.p, pin.log3(t0.R)))
+    target = Target(x0, np.zeros(6), np.zeros(6), q0, np.zeros(m), np.zeros(m))
+
+    def ddq(q, dq):
+        tau = compute_torque(ControlState(q, dq, np.zeros(6)), target, gains, model, task).tau
+        terms = model.evaluate(q, dq)
+        return np.linalg.solve(terms.M, tau - terms.h)
+
+    A = np.zeros((2 * m, 2 * m))
+    A[:m, m:] = np.eye(m)
+    eps = 1e-6
+    for i in range(2 * m):
+        d = np.zeros(2 * m)
+        d[i] = eps
+        A[m:, i] = (ddq(q0 + d[:m], d[m:]) - ddq(q0 - d[:m], -d[m:])) / (2 * eps)
+    return np.linalg.eigvals(A)
+
+
+@pytest.mark.parametrize("scenario", ["iiwa_circle", "panda_circle"])
+def test_conventional_leaves_the_null_space_to_gravity_consistent_holds_it(scenario):
+    conv = closed_loop_eigenvalues(scenario, "conventional")
+    unstable = conv[conv.real > 0]
+    assert len(unstable) == 1  # the self-motion (one degree of freedom) falling
+    assert abs(unstable[0].imag) < 1e-9  # a fall, not an oscillation
+    assert closed_loop_eigenvalues(scenario, "consistent").real.max() < 0
+
+
+def test_the_papers_static_projection_destabilises_the_iiwa_not_the_panda():
+    iiwa = closed_loop_eigenvalues("iiwa_circle", "ric")
+    worst = iiwa[iiwa.real.argmax()]
+    assert worst.real > 0 and abs(worst.imag) > 0  # an oscillation that grows
+    assert closed_loop_eigenvalues("panda_circle", "ric").real.max() < 0
+
+
+def _run(tmp_path, name, mode, tag="", **kw):
+    m = run(scenario=name, mode=mode, out=tmp_path / f"{name}-{mode}{tag}",
+            low_latency=False, **kw)
+    assert m["healthy"], m["health_problems"]
+    assert m["stable"]
+    return m
+
+
+def test_iiwa_consistent_tracks_like_conventional_and_holds_the_elbow(tmp_path):
+    conv = _run(tmp_path, "iiwa_circle", "conventional", duration=WINDOW_S)
+    cons = _run(tmp_path, "iiwa_circle", "consistent", duration=WINDOW_S)
+    cons_2k = _run(tmp_path, "iiwa_circle", "consistent", "-2k", duration=WINDOW_S,
+                   params={"ric_sim": {"rate_hz": 2000.0}})
+    joint = "lbr_iiwa_joint_3"
+    assert list(cons["posture_error_max_deg"]) == [joint]
+    # the premise: conventional's arm is still clear of joint 3's limit (170 deg)
+    assert conv["joint_excursion_deg"][joint] < 90.0
+    # the exactly decoupled loop's error is the sampled loop's: first order in the step
+    for key in ("position_error_max_mm", "position_error_rms_mm"):
+        assert cons_2k[key] == pytest.approx(cons[key] / 2, rel=0.1), key
+        # the same task loop in both laws: the same error, but for the configuration
+        # (conventional's null space has moved, joint 3 by ~16 deg)
+        assert conv[key] == pytest.approx(cons[key], rel=0.1), key
+    # consistent holds the weighted joint; conventional's null space falls away
+    assert cons["posture_error_max_deg"][joint] < 0.1 * conv["posture_error_max_deg"][joint]
+
+
+def test_the_panda_tracks_alike_whoever_compensates_gravity(tmp_path):
+    own = _run(tmp_path, "panda_circle", "consistent", duration=WINDOW_S)
+    drives = _run(tmp_path, "panda_circle_drives", "consistent", duration=WINDOW_S)
+    assert own["position_error_max_mm"] > 0  # a sampled loop: never exactly on X_d
+    for key in ("position_error_max_mm", "position_error_rms_mm"):
+        assert drives[key] == pytest.approx(own[key], rel=0.05), key
