@@ -75,9 +75,13 @@ def closed_loop_eigenvalues(scenario: str, mode: str) -> np.ndarray:
 @pytest.mark.parametrize("scenario", ["iiwa_circle", "panda_circle"])
 def test_conventional_leaves_the_null_space_to_gravity_consistent_holds_it(scenario):
     conv = closed_loop_eigenvalues(scenario, "conventional")
-    unstable = conv[conv.real > 0]
+    unstable = conv[conv.real > 1e-3]
     assert len(unstable) == 1  # the self-motion (one degree of freedom) falling
     assert abs(unstable[0].imag) < 1e-9  # a fall, not an oscillation
+    # and fast enough to show in the run: it grows e-fold within the circle's 4 s (a
+    # null space left neutral, h compensated whole, would give 0: no drift but from the
+    # motion)
+    assert unstable[0].real > 1.0 / 4.0
     assert closed_loop_eigenvalues(scenario, "consistent").real.max() < 0
 
 
