@@ -92,6 +92,21 @@ def test_the_papers_static_projection_destabilises_the_iiwa_not_the_panda():
     assert closed_loop_eigenvalues("panda_circle", "ric").real.max() < 0
 
 
+def null_space_sag_deg(scenario: str, joint: int) -> float:
+    """|q − θ_d| [deg] of ``joint`` at rest at the initial posture under ``consistent``
+    with the controller compensating gravity: τ_comp = Jᵀ Λ J M⁻¹ h leaves the null-space
+    part of g to the joint impedance. With the task held (J dθ = 0: dθ = n s, n the unit
+    null-space direction) and nᵀ Jᵀ = 0, nᵀ Γ_c = nᵀ, the self-motion's balance is
+    nᵀ K_j* n s + nᵀ g = 0."""
+    p = _controller_params(scenario)
+    model = model_from_params(p)
+    q0 = np.deg2rad(p["initial_joint_angles_deg"])
+    terms = model.evaluate(q0, np.zeros(model.m))  # at rest: h = g(q0)
+    n = np.linalg.svd(np.vstack((terms.J, terms.J_w)))[2][-1]
+    s = -(n @ terms.h) / (n @ (np.asarray(p["K_j_des"]) * n))
+    return float(np.degrees(abs(n[joint] * s)))
+
+
 def _run(tmp_path, name, mode, tag="", **kw):
     m = run(scenario=name, mode=mode, out=tmp_path / f"{name}-{mode}{tag}",
             low_latency=False, **kw)
@@ -120,8 +135,18 @@ def test_iiwa_consistent_tracks_like_conventional_and_holds_the_elbow(tmp_path):
 
 
 def test_the_panda_tracks_alike_whoever_compensates_gravity(tmp_path):
-    own = _run(tmp_path, "panda_circle", "consistent", duration=WINDOW_S)
-    drives = _run(tmp_path, "panda_circle_drives", "consistent", duration=WINDOW_S)
+    # the whole run: the turn and 1 s at rest at the start posture, where it ends
+    own = _run(tmp_path, "panda_circle", "consistent")
+    drives = _run(tmp_path, "panda_circle_drives", "consistent")
     assert own["position_error_max_mm"] > 0  # a sampled loop: never exactly on X_d
+    # the same task loop: the torques differ only by the null-space part of g, which
+    # J M⁻¹ Γ_c keeps out of the task (and the posture it leaves, below)
     for key in ("position_error_max_mm", "position_error_rms_mm"):
         assert drives[key] == pytest.approx(own[key], rel=0.05), key
+    # at rest the weighted joint sags by what the null-space gravity asks of the joint
+    # impedance when the controller compensates, and not at all when the drives do
+    joint = "panda_joint3"
+    sag = null_space_sag_deg("panda_circle", 2)
+    assert sag > 1e-3
+    assert own["posture_error_final_deg"][joint] == pytest.approx(sag, rel=0.05)
+    assert drives["posture_error_final_deg"][joint] < 0.1 * sag
