@@ -297,7 +297,31 @@ def contact_metrics(series: dict, ctl: dict, sim: dict, kin: Kinematics) -> dict
     out.update(force_mean_n=_f(fn[last].mean()), force_std_n=_f(fn[last].std()),
                force_min_n=_f(fn[first:].min()), start_s=_f(t[first]),
                losses=int(np.sum(phase[:-1] & ~phase[1:])))
+    out.update(chatter(fn[last]))
     return out
+
+
+def chatter(fn: np.ndarray) -> dict:
+    """How much the normal force ``fn`` [N] of a contact at rest (the run's last
+    ``CONTACT_WINDOW_S``) still moves: ``force_ptp_n``, its peak-to-peak [N], and
+    ``force_reversals``, how often its rate changes sign with a swing of more than 1 % of
+    the mean force between (a chattering contact bounces: its force swings by about the
+    mean itself, down to 0, at every reversal; sub-threshold numerical ripple is not
+    counted)."""
+    if not len(fn):
+        return {"force_ptp_n": math.nan, "force_reversals": 0}
+    swing = 0.01 * abs(float(fn.mean()))
+    reversals, extreme, rising = 0, float(fn[0]), None
+    for v in fn[1:]:  # a swing counts once the force has moved ``swing`` back from a peak
+        if rising is not False and v < extreme - swing:
+            reversals += rising is True
+            rising, extreme = False, v
+        elif rising is not True and v > extreme + swing:
+            reversals += rising is False
+            rising, extreme = True, v
+        elif (rising is True and v > extreme) or (rising is False and v < extreme):
+            extreme = v
+    return {"force_ptp_n": _f(np.ptp(fn)), "force_reversals": reversals}
 
 
 def disturbance_metrics(series: dict, ctl: dict, sim: dict, pose=None) -> dict | None:
@@ -332,6 +356,35 @@ def disturbance_metrics(series: dict, ctl: dict, sim: dict, pose=None) -> dict |
     else:
         out["recovery_s"] = _f(ts[np.nonzero(out_of)[0][-1] + 1] - end) if out_of.any() \
             else _f(ts[np.argmax(after)] - end)
+    out.update(push_yield(series, ctl, out["link"], start, end, dev))
+    return out
+
+
+RECOVERY_FRACTION = 0.1  # back: the joints' deviation below this share of its peak
+
+
+def push_yield(series: dict, ctl: dict, link: str, start: float, end: float,
+               dev: np.ndarray) -> dict:
+    """How far the pushed ``link``'s origin moved from where it was when the push began
+    (``link_displacement_max_mm``, from the push on, by forward kinematics of the recorded
+    states), and ``recovery_fraction_s``: from the release until the largest joint
+    deviation from θ_d (``dev`` (K,) [deg], per state) stays below ``RECOVERY_FRACTION``
+    of its peak in the push (NaN: not by the end) — a return that
+    ``POSTURE_TOLERANCE_DEG`` cannot see when the push moves the joints less than that."""
+    ts = series["state_t"]
+    out = {"link_displacement_max_mm": math.nan, "recovery_fraction_s": math.nan}
+    pushed = (ts >= start - 1e-9) & (ts <= end + 1e-9)
+    if not pushed.any():
+        return out
+    kin = Kinematics(ctl, series["joint_names"])
+    if link and kin.model.existFrame(link):
+        p, _ = kin.frames(series["q"][ts >= start - 1e-9], link)
+        out["link_displacement_max_mm"] = _f(np.linalg.norm(p - p[0], axis=1).max() * 1e3)
+    after = ts > end + 1e-9
+    out_of = after & (dev > RECOVERY_FRACTION * dev[pushed].max())
+    if after.any() and not out_of[-1]:
+        out["recovery_fraction_s"] = _f(ts[np.nonzero(out_of)[0][-1] + 1] - end) \
+            if out_of.any() else _f(ts[np.argmax(after)] - end)
     return out
 
 

@@ -13,7 +13,7 @@
     ee_link: lbr_iiwa_link_7
     controlled_joints: []
     initial_joint_angles_deg: [0.0, 30.0, 0.0, -90.0, 0.0, 60.0, 0.0]
-    friction: 1.0
+    friction: 0.1                      # [Nms/rad]: dt λ_max(M⁻¹B) = 0.10 (1.0 gives 1.03, past the simulator's stability warning)
 
 ric_sim:
   ros__parameters:

@@ -21,7 +21,7 @@
     ee_link: ric_probe
     controlled_joints: []
     initial_joint_angles_deg: [0.0, 45.0, 0.0, -90.0, 0.0, -45.0, 0.0]
-    friction: 1.0
+    friction: 0.1                      # [Nms/rad]: dt λ_max(M⁻¹B) = 0.10 (1.0 gives 1.03, past the simulator's stability warning)
     probe:
       parent_link: lbr_iiwa_link_7
       offset: [0.0, 0.0, 0.07]         # [m], flange frame
