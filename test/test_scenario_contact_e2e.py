@@ -5,6 +5,8 @@ the derivations and the three modes' tables).
 - iiwa_wall: at rest the normal force is K_e along the wall's normal times the 10 mm the
   target lies behind the surface, within 5 %, without chatter and without a loss of
   contact.
+- ``ric`` at the wall: its force at rest differs from that by the normal part of the leak
+  M_e J M⁻¹ τ_joint (computed from the recorded torques), a 0.6 % the 5 % admit.
 - the tool's weight: pressing down on a floor, the probe's weight lies along the normal;
   only with ``tool.mass`` = the probe's mass does the controller take it out of the
   F/T reading, so that the force at rest is the one the target asks for.
@@ -17,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+import ric_msgs_py as contract
 from ric_bringup.config import node_params, prepare_config
 from ric_bringup.metrics import chatter
 from ric_bringup.orchestrator import run
@@ -61,6 +64,33 @@ def test_the_probe_presses_the_wall_with_the_force_the_target_asks_for(tmp_path)
     assert c["expected_force_n"] == pytest.approx(ctl["K_e"][0] * 0.010)  # 10 mm deep
     assert c["force_mean_n"] == pytest.approx(c["expected_force_n"], rel=0.05)
     _no_chatter(c)
+    assert c["losses"] == 0
+
+
+def _series(out):
+    from ric_bringup.monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
+    from ric_bringup.recording import deserialize, read_recording
+
+    topics, _ = read_recording(out)
+    return series_from_messages({t: deserialize(topics, t) for t in (
+        *STEP_TOPICS, contract.DIAGNOSTICS, DISTURBANCE)})
+
+
+def test_ric_presses_with_the_target_force_less_the_normal_part_of_its_leak(tmp_path):
+    # At rest (dẊ = dẌ = 0) ric's closed loop is K_e dX = -F_ext + M_e J M⁻¹ τ_joint: the
+    # projection of eq. (16) is not dynamically consistent, so τ_joint reaches the task.
+    c = _run(tmp_path, "iiwa_wall", "ric")["contact"]
+    ctl, model = _controller("iiwa_wall")
+    sim = node_params(prepare_config(scenario="iiwa_wall"), "ric_sim")
+    s = _series(tmp_path / "iiwa_wall-ric")
+    t = model.evaluate(s["q"][-1], np.zeros(model.m))
+    assert s["torque_t"][-1] == s["state_t"][-1] == s["task_t"][-1]
+    leak = np.asarray(ctl["M_e"]) * (np.vstack((t.J, t.J_w)) @ t.Minv @ s["tau_joint"][-1])
+    n = -np.asarray(sim["wall.normal"]) / np.linalg.norm(sim["wall.normal"])  # into it
+    F = (-np.asarray(ctl["K_e"]) * s["dx"][-1] + leak)[:3]  # on the wall, at rest
+    assert abs(leak[:3] @ n) > 0.03  # 0.062 N: there is a leak, and it is seen
+    assert c["force_mean_n"] == pytest.approx(F @ n, abs=0.005)
+    assert c["force_mean_n"] == pytest.approx(c["expected_force_n"], rel=0.05)
     assert c["losses"] == 0
 
 
