@@ -20,9 +20,10 @@ import pinocchio as pin
 import pytest
 
 import ric_msgs_py as contract
-from ric_bringup.config import node_params, prepare_config
+from ric_bringup.config import node_params
 from ric_bringup.metrics import chatter
 from ric_bringup.orchestrator import run
+from ric_bringup.scenarios import prepare_config
 from ric_controller.node import model_from_params, shared_params
 
 
