@@ -3,7 +3,7 @@
 The arm at the recording's own pace: links and joints, the end-effector's path so far, the
 target point X_d of the controller, and the simulated time in a corner. A planar arm is
 drawn in the plane of its crank (with the crank circle); an arm in space in two views,
-from the front (x-z) and from above (x-y). :func:`animate` draws several runs side by side,
+from the side (x-z) and from the front (y-z). :func:`animate` draws several runs side by side,
 one panel (or pair of panels) per mode, on the same axes and the same clock.
 """
 
@@ -29,7 +29,9 @@ def at(times: np.ndarray, t: float) -> int:
     return min(int(np.searchsorted(times, t - 1e-12)), len(times) - 1)
 
 
-VIEWS = {2: (("", (0, 1)),), 3: (("front", (0, 2)), ("top", (0, 1)))}  # axes drawn
+# the axes drawn: a crank's plane; an arm in space from its side (x-z: the arm's shape,
+# for an arm reaching along x) and from the front (y-z)
+VIEWS = {2: (("", (0, 1)),), 3: (("side", (0, 2)), ("front", (1, 2)))}
 AXIS_NAMES = "xyz"
 
 

@@ -176,6 +176,23 @@ class Kinematics:
             p[k], R[k] = self.data.oMf[fid].translation, self.data.oMf[fid].rotation
         return p, R
 
+    def chain(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """The arm as a chain of points (K, n_joints + 1, 3) [m], world frame: every joint's
+        origin, base to tip, then ``frame``'s, at every row of ``q`` (K, n)."""
+        import pinocchio as pin
+
+        fid = self.model.getFrameId(frame)
+        x = pin.neutral(self.model)
+        out = np.zeros((len(q), self.model.njoints, 3))
+        for k, row in enumerate(q):
+            for i, j in self._idx:
+                x[j] = row[i]
+            pin.framesForwardKinematics(self.model, self.data, x)
+            for j in range(1, self.model.njoints):
+                out[k, j - 1] = self.data.oMi[j].translation
+            out[k, -1] = self.data.oMf[fid].translation
+        return out
+
 
 def _common(series: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(stamps, state rows, task rows) of the stamps with both a state and a task message."""

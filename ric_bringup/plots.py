@@ -213,7 +213,24 @@ def plot_task_run(out_dir: Path, run: dict) -> list[Path]:
     paths.append(_save(fig, out_dir / "joints.png"))
     if "tau" in s:
         paths.append(_save(draw_torques(plt, run), out_dir / "torques.png"))
+    from .animation import animate
+
+    paths.append(animate({run["mode"]: _with_chain(run)}, out_dir / "arm.gif"))
     return paths
+
+
+def _with_chain(run: dict) -> dict:
+    """A position / pose run with the points the animation draws: the arm's joint origins
+    and its end-effector (N, n_joints + 1, 3) at each state (every other state is enough
+    at the animation's 20 frames per second)."""
+    from .metrics import Kinematics
+
+    s = run["series"]
+    kin = Kinematics(run["ctl"], s["joint_names"])
+    keep = slice(None, None, 10)
+    series = {"state_t": s["state_t"][keep], "task_t": s.get("task_t", np.zeros(0)),
+              "x_d": s.get("x_d", np.zeros((0, 3)))}
+    return {"series": series, "points": kin.chain(s["q"][keep], kin.shared["ee_link"])}
 
 
 def plot_run(out_dir: str | Path, recording: str | Path | None = None,
@@ -316,4 +333,9 @@ def plot_task_compare(loaded: dict, out_dir: Path) -> Path:
         for ax in axes[row]:
             ax.set_ylim(lo, hi)
     fig.suptitle("End-effector path, errors and joint angles under each control law")
-    return _save(fig, out_dir / "compare.png")
+    path = _save(fig, out_dir / "compare.png")
+    from .animation import animate
+
+    # the modes side by side, one clock: the arm from the front and from above
+    animate({mode: _with_chain(run) for mode, run in loaded.items()}, out_dir / "compare.gif")
+    return path

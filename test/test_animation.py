@@ -62,7 +62,7 @@ def _run_3d(t_end: float) -> dict:
     flat = run["points"]
     points = np.zeros(flat.shape[:2] + (3,))
     points[..., 0], points[..., 2] = flat[..., 0], flat[..., 1]
-    points[..., 1] = 0.1  # a plane off the origin: the top view sees it as a line
+    points[..., 1] = 0.1  # a plane off the origin: the front view sees it as a line
     s = run["series"]
     s["x_d"] = np.column_stack([points[:, -1], np.zeros((len(points), 3))])  # a pose target
     return {"series": s, "points": points}
@@ -75,7 +75,7 @@ def test_an_arm_in_space_shows_its_points_and_pose_target_in_two_views(tmp_path)
     np.testing.assert_array_equal(f["target"], run["points"][500, -1])  # x_d's position
     im = Image.open(animate({"a": run, "b": _run_3d(0.5)}, tmp_path / "space.gif"))
     assert im.n_frames == round(1.0 * FPS) + 1
-    assert im.size[0] > im.size[1] * 3  # four panels: front and top view of each run
+    assert im.size[0] > im.size[1] * 3  # four panels: side and front view of each run
     im.seek(2)
     a = im.convert("RGB")
     im.seek(3)

@@ -86,7 +86,7 @@ def test_a_task_runs_figures_and_metrics_come_from_its_recording(tmp_path, name)
     folder = record_run(tmp_path / name, name)
     paths = plot_run(folder)
     assert {p.name for p in paths} == {"ee_path.png", "errors.png", "joints.png",
-                                       "torques.png"}
+                                       "torques.png", "arm.gif"}
     for p in paths:
         assert p.stat().st_size > 10_000  # drawn, not an empty canvas
     m = metrics_from_recording(folder)
@@ -129,6 +129,7 @@ def test_compare_writes_the_three_mode_table_and_figure_of_a_scenario(tmp_path):
     assert "crank tracking error, max [deg]" not in rows
     path = plot_compare(runs, tmp_path)
     assert path.name == "compare.png" and path.stat().st_size > 10_000
+    assert (tmp_path / "compare.gif").stat().st_size > 10_000  # the modes animated
     json.dumps(metrics)  # JSON-ready, as compare.json holds them
 
 
