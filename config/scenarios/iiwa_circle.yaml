@@ -24,12 +24,15 @@
     ee_link: lbr_iiwa_link_7
     controlled_joints: []              # every revolute joint: lbr_iiwa_joint_1 .. _7
     initial_joint_angles_deg: [0.0, 30.0, 0.0, -90.0, 0.0, 60.0, 0.0]
-    # viscous friction of every joint [Nms/rad]. ric_sim warns: its explicit friction's
-    # dt * max eig(M^-1 B) is 1.03 here (the wrist's 1e-3 kg m^2), past its margin of 1 but
-    # below 2, where it would be unstable. It damps conventional's falling null space: at
-    # 0.5 joint 3 is at -119 deg after 2 s, at 1.0 at -16 deg. Tracking (consistent) is the
-    # same at 1.0, 0.5 and 0.1: 0.041 mm.
-    friction: 1.0
+    # viscous friction of every joint [Nms/rad], as iiwa_wall's and iiwa_elbow_push's:
+    # ric_sim's explicit friction has dt * max eig(M^-1 B) = 0.10 here (the wrist's 1e-3
+    # kg m^2; 1.0 would give 1.03, past its margin of 1). At 1.0, modelled by the controller
+    # as the simulator applies it, ric's loop turns unstable (docs/scenarios.md: the law
+    # compensates the friction's task part only; what is left, Gamma_c B dq, a task velocity
+    # drives into the null space, and eq. (16)'s J M^-1 Gamma != 0 lets it back into the
+    # task; stable below 0.57). conventional's null space falls faster with less of it
+    # (linearised: +4.78 /s here, +1.86 at 1.0).
+    friction: 0.1
 
 ric_sim:
   ros__parameters:
@@ -43,8 +46,10 @@ ric_controller:
   ros__parameters:
     use_sim_time: true
     # consistent, not ric: the paper's static projection (eq. (16)) lets the joint
-    # impedance into the task, and on this arm, with these gains, that loop is unstable
-    # (docs/scenarios.md); ric compare runs all three.
+    # impedance into the task (M_e J M^-1 tau_joint): 1.7 mm and 3.1 deg along the circle
+    # against consistent's 0.04 mm and 0.004 deg, and its loop is stable only while the
+    # friction stays below 0.57 Nms/rad; consistent's task loop is the target impedance
+    # whatever the friction (docs/scenarios.md). ric compare runs all three.
     mode: consistent
     task: pose
     gravity_compensation: true
