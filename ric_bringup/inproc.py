@@ -8,10 +8,10 @@ here they are stepped in the order the lockstep ROS loop steps them:
    step that led to it, in the sensor's frame); the wrench, the disturbance (when one is
    configured), the state and /clock (on its schedule) are recorded, in the order its
    node publishes them;
-2. once the simulation reaches a scenario's ``ric_run`` ``target_pose.at_s``, the target
-   goes to the controller as its ~/target_pose callback gives it (recorded on
-   /ric_controller/target_pose), before it takes state k: X_d moves from the last state
-   answered (a ROS run sends it when its orchestrator sees that time, a few steps later);
+2. a scenario's ``ric_run`` target pose goes to the controller as its ~/target_pose
+   callback gives it (recorded on /ric_controller/target_pose), before it takes state 0:
+   stamped at ``target_pose.at_s``, it is held and its move starts at the state of that
+   stamp (a ROS run sends it right after the start, a few steps in: the same state);
 3. the controller takes the wrench (paired with the state of its stamp), then answers the
    state: filter, trajectory, blend, law, torque and rate limits; the command and the
    controller's quantities are recorded;
@@ -171,6 +171,7 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
 
     from .errors import Interrupted, RunError
     from .monitor import DISTURBANCE, TARGET_POSE, recorded_topics, target_pose_message
+    from .orchestrator import target_send_s
     from .recording import type_name_of
     from .scenarios import run_params
 
@@ -213,12 +214,11 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     stop_ns = round(sim_p["stop_at_s"] * 1e9)
     internals = ctl_p["publish_internals"]
     fallback = sim_p["fallback"]
-    # The scenario's target pose: given to the controller once the simulation reaches
-    # target_pose.at_s, before it answers that state (a message taken between two
-    # control steps; the move starts from the last state answered, see
-    # ControllerCore.target_pose).
-    target_ns = (round(target["target_pose.at_s"] * 1e9) if target["target_pose.at_s"] >= 0
-                 else None)
+    # The scenario's target pose: given to the controller when a ROS run sends it (at the
+    # start, orchestrator.target_send_s), stamped at target_pose.at_s: the controller
+    # holds it and starts the move at the state of that stamp (ControllerCore.target_pose)
+    send_s = target_send_s(target)
+    send_ns = round(send_s * 1e9) if send_s < math.inf else None
     missed, answered, compute_us = 0, 0, []
     started = time.monotonic()
     last_progress, phi0 = started, None
@@ -235,15 +235,17 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
             if sim.k % every == 0:
                 rec.write(contract.CLOCK, serialize_message(
                     Clock(clock=contract.ns_to_stamp(ns))), ns)
-            if target_ns is not None and ns >= target_ns:
-                msg = target_pose_message(ns, target["target_pose.position"],
-                                   target["target_pose.orientation"])
+            if send_ns is not None and ns >= send_ns:
+                msg = target_pose_message(round(target["target_pose.at_s"] * 1e9),
+                                          target["target_pose.position"],
+                                          target["target_pose.orientation"])
                 rec.write(TARGET_POSE, serialize_message(msg), ns)
                 # what the node's ~/target_pose callback gives its core
                 pos, o = msg.pose.position, msg.pose.orientation
                 ctl.target_pose(msg.header.frame_id, (pos.x, pos.y, pos.z),
-                                (o.x, o.y, o.z, o.w))
-                target_ns = None
+                                (o.x, o.y, o.z, o.w),
+                                stamp_ns=contract.stamp_to_ns(msg.header.stamp))
+                send_ns = None
             # the controller: the wrench, then the state it pairs with
             t0 = time.perf_counter()
             ctl.add_wrench(ns, wrench_frame, force)

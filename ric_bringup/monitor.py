@@ -235,18 +235,35 @@ class Monitor:
             self.node.destroy_client(client)
 
     def send_target_pose(self, stamp_ns: int, position, orientation_xyzw,
-                         frame: str = contract.WORLD_FRAME) -> None:
+                         frame: str = contract.WORLD_FRAME, timeout: float = 10.0) -> None:
         """Publish a target pose (position [m], unit quaternion (x, y, z, w)) to the
-        controller's ~/target_pose, stamped ``stamp_ns``. Reliable and transient-local:
-        it matches a subscription of either durability, and one that joins late."""
+        controller's ~/target_pose, stamped ``stamp_ns`` (when its move starts: a run
+        sends a scenario's target early, stamped at its time). Reliable and
+        transient-local: it matches a subscription of either durability, and one that
+        joins late; published once the controller's subscription has matched (a volatile
+        one would not get a message sent before), RuntimeError if it does not within
+        ``timeout`` wall seconds."""
         from geometry_msgs.msg import PoseStamped
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+        topic = self.ns + TARGET_POSE
         if self._target_pub is None:
             self._target_pub = self.node.create_publisher(
-                PoseStamped, self.ns + TARGET_POSE, QoSProfile(
+                PoseStamped, topic, QoSProfile(
                     depth=1, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.TRANSIENT_LOCAL))
+
+        def matched() -> bool:  # every subscription known (the controller's among them)
+            subs = self.node.get_subscriptions_info_by_topic(topic)
+            return (any(s.node_name == contract.CONTROLLER_NODE for s in subs)
+                    and self._target_pub.get_subscription_count() >= len(subs))
+
+        end = time.monotonic() + timeout
+        while not matched():
+            if time.monotonic() > end:
+                raise RuntimeError(f"the controller's {topic} did not match within "
+                                   f"{timeout:g} s")
+            self.executor.spin_once(timeout_sec=0.01)
         self._target_pub.publish(target_pose_message(stamp_ns, position, orientation_xyzw,
                                                      frame))
 

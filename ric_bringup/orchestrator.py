@@ -390,13 +390,18 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         started_wall = time.monotonic()
         last_progress = 0.0
         target = run_params(cfg)
-        send_at = target["target_pose.at_s"] if target["target_pose.at_s"] >= 0 else math.inf
+        send_at = target_send_s(target)
         while monitor.update_sim_time() < duration:
             system.check()
-            if monitor.sim_time >= send_at:  # lockstep: the run is this far, give or take
-                monitor.send_target_pose(round(monitor.sim_time * 1e9),
-                                         target["target_pose.position"],
-                                         target["target_pose.orientation"])
+            if monitor.sim_time >= send_at:
+                # stamped at its time: the controller starts the move at the state of that
+                # stamp however late the message comes (before it)
+                try:
+                    monitor.send_target_pose(round(target["target_pose.at_s"] * 1e9),
+                                             target["target_pose.position"],
+                                             target["target_pose.orientation"])
+                except RuntimeError as exc:
+                    raise RunError(f"{exc}; logs in {out}") from None
                 send_at = math.inf
             monitor.spin(0.02)
             if monitor.stalled_for() > 30.0:
@@ -414,6 +419,21 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     return _finish(system.recording, duration, complete, wall, started_wall - wall0,
                    system.low_latency_held, system.domain_id, out,
                    system.monitor.diagnostics, limits, transport)
+
+
+def target_send_s(target: dict) -> float:
+    """When a run sends the scenario's ``ric_run`` target pose (``target`` as
+    :func:`run_params` gives it) [s of simulation]: at the start, stamped at its
+    ``target_pose.at_s``, so that the controller holds it and starts its move exactly
+    at the state of that stamp (:meth:`ControllerCore.target_pose
+    <ric_controller.core.ControllerCore.target_pose>`); for a time beyond half the
+    controller's lead limit, that much before it. inf: no target."""
+    at = target["target_pose.at_s"]
+    if at < 0:
+        return math.inf
+    from ric_controller.core import TARGET_MAX_LEAD_NS
+
+    return max(0.0, at - TARGET_MAX_LEAD_NS * 1e-9 / 2)
 
 
 def simulated_span(metrics: dict, duration: float) -> float:

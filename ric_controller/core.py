@@ -64,6 +64,10 @@ TASK_GAINS = {
 TASK_DIM = {"polar": 2, "position": 3, "pose": 6}
 # |q| of a target orientation may differ from 1 by this much (it is normalised)
 QUATERNION_TOLERANCE = 1e-3
+# A target pose stamped further ahead of the last state than this is refused: a stamp of
+# the wall clock on simulation time (or another epoch) would otherwise hold it for ever.
+# Generous: a scenario sends its target at the start, stamped at its time.
+TARGET_MAX_LEAD_NS = 600 * 1_000_000_000
 ERR_GAIN_LENGTH = "needs {l} values (one per coordinate of the {task} task: {labels}), got {n}"
 ERR_TRAJECTORY = "{kind!r} does not go with task {task!r} (crank: polar; circle, hold: " \
                  "position or pose)"
@@ -212,6 +216,8 @@ class ControllerCore:
         # live targets: the desired contact wrench F_d (6,) world frame (None: none), the
         # reach sphere a target pose must lie in (centre, radius)
         self.f_desired = None
+        # a target pose stamped ahead of the last state: (stamp_ns, position (3,), R (3, 3))
+        self.pending_target = None
         self.reach = (model.base_point(), params["target.reach_radius"]
                       or model.chain_length())
         self.root_link = model.root_link
@@ -357,6 +363,7 @@ class ControllerCore:
         self.wrench_last_ns = keep[-1][0] if keep else -1
         self.blend = None
         self.last_tau = np.zeros(self.model.m)
+        self.pending_target = None  # the old run's time
         self.trajectory = self.initial_trajectory(self.params["trajectory.start_s"])
         self.x_previous = self._x_start()
 
@@ -365,13 +372,21 @@ class ControllerCore:
         self.rejected.add(f"{topic}_{why}", text)
         return False
 
-    def target_pose(self, frame: str, position, quaternion) -> bool:
+    def target_pose(self, frame: str, position, quaternion, stamp_ns: int = 0) -> bool:
         """Move X_d to the pose ``position`` (3,) [m], ``quaternion`` (4,) (x, y, z, w) in
         ``frame`` (world, or the URDF's root link): a :class:`QuinticPath` (position
         task; the orientation is not used) or :class:`PoseMove` (pose task) from the
-        current X_d, Ẋ_d, Ẍ_d (no jump), of ``target.duration_s`` or longer where
-        ``target.max_linear_speed`` / ``target.max_angular_speed`` require it. A bad target
-        is refused (counted as ``target_pose_<why>``; False) and the last good one kept."""
+        X_d, Ẋ_d, Ẍ_d of its start (no jump), of ``target.duration_s`` or longer where
+        ``target.max_linear_speed`` / ``target.max_angular_speed`` require it.
+
+        ``stamp_ns`` (the message's header.stamp) says when the move starts: at or before
+        the last state answered (0, unset, included) it starts at once, from that state's
+        time; ahead of it the target is pending (:attr:`pending_target`) and its move
+        starts at ``stamp_ns``, taken by the first state stamped at or after it (so a
+        target sent early starts at the same state however late it came). A later target
+        replaces a pending one. A bad target is refused (counted as
+        ``target_pose_<why>``; False) and the last good one kept; ``future_stamp``: more
+        than :data:`TARGET_MAX_LEAD_NS` ahead (a wall-clock stamp on simulation time)."""
         topic = "target_pose"
         position = np.asarray(position, dtype=float)
         quaternion = np.asarray(quaternion, dtype=float)
@@ -393,21 +408,34 @@ class ControllerCore:
             return self._refuse(topic, "reach", f"target {np.round(position, 4).tolist()} m "
                                 f"is {dist:.3f} m from the first joint, beyond the arm's "
                                 f"reach of {radius:.3f} m (target.reach_radius)")
+        now = self.last_t_ns or 0
+        if stamp_ns > now + TARGET_MAX_LEAD_NS:
+            return self._refuse(topic, "future_stamp", f"stamp {stamp_ns * 1e-9:.3f} s is "
+                                f"more than {TARGET_MAX_LEAD_NS * 1e-9:g} s ahead of the "
+                                f"last state ({now * 1e-9:.3f} s)")
         qx, qy, qz, qw = quaternion / norm
         R1 = pin.Quaternion(qw, qx, qy, qz).toRotationMatrix()
+        if stamp_ns > now:
+            self.pending_target = (stamp_ns, position, R1)
+            return True
+        self.pending_target = None  # the newest target wins
+        self._move_to(position, R1, now * 1e-9)
+        return True
+
+    def _move_to(self, position: np.ndarray, R1: np.ndarray, t: float) -> None:
+        """X_d from the trajectory's X_d, Ẋ_d, Ẍ_d at ``t`` [s] to ``position`` (3,) [m]
+        and ``R1`` (3, 3) (pose task), the move starting at ``t``."""
         p = self.params
-        t = (self.last_t_ns or 0) * 1e-9
         x, v, a = self.trajectory.sample(t)
         T = move_duration(x[:3], v[:3], a[:3], position, p["target.duration_s"],
                           p["target.max_linear_speed"])
         if self.task_kind == "position":
             self.trajectory = QuinticPath.between(x, v, a, position, T, t)
-            return True
+            return
         R0 = pin.exp3(x[3:])
         T = max(T, move_duration(np.zeros(3), v[3:], a[3:], pin.log3(R1 @ R0.T), T,
                                  p["target.max_angular_speed"]))
         self.trajectory = PoseMove(x[:3], v[:3], a[:3], R0, v[3:], a[3:], position, R1, T, t)
-        return True
 
     def target_wrench(self, frame: str, force, torque) -> bool:
         """The desired contact wrench F_d: ``force`` (3,) [N] and ``torque`` (3,) [Nm] in
@@ -551,6 +579,11 @@ class ControllerCore:
         # as it is (adding (f - state) * 0 could flip the sign of a zero): the re-sent
         # state is answered with exactly the bytes of its first answer
         t = stamp * 1e-9
+        if self.pending_target is not None and stamp >= self.pending_target[0]:
+            # a target stamped ahead: its move starts at its stamp
+            at, position, R1 = self.pending_target
+            self.pending_target = None
+            self._move_to(position, R1, at * 1e-9)
         x_d, dx_d, ddx_d = self.trajectory.sample(t)
         m = self.model.m
         gains = self.blended_gains(stamp)

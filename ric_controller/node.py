@@ -5,7 +5,8 @@ of the same stamp when it comes) computes one torque with its
 :class:`~ric_controller.core.ControllerCore` (the per-step work, shared with the
 in-process run) and publishes /effort_commands stamped with the state it answers.
 Publishes what it computed on /ric_controller/* and /diagnostics at 1 Hz (wall clock).
-Takes live targets on ~/target_pose (geometry_msgs/PoseStamped: X_d moves there),
+Takes live targets on ~/target_pose (geometry_msgs/PoseStamped: X_d moves there, from
+its header.stamp on, or at once for a stamp not ahead of the last state),
 ~/target_wrench (geometry_msgs/WrenchStamped: a desired contact wrench F_d, fed forward)
 and ~/joint_posture (sensor_msgs/JointState: θ_d by joint name), in the executor thread;
 a bad one is refused and counted (core.ControllerCore.target_pose etc.).
@@ -307,11 +308,20 @@ class ControllerNode(Node):
 
     # -- live targets (executor thread, under the lock) ---------------------------------
     def _on_target_pose(self, msg: PoseStamped) -> None:
+        """header.stamp says when the move starts (0: at once; core.ControllerCore
+        .target_pose)."""
         p, o = msg.pose.position, msg.pose.orientation
-        if self.core.target_pose(msg.header.frame_id, (p.x, p.y, p.z), (o.x, o.y, o.z, o.w)):
-            self.get_logger().info(
-                f"target pose ({p.x:.4g}, {p.y:.4g}, {p.z:.4g}) m: a move of "
-                f"{self.core.trajectory.T:.3g} s", throttle_duration_sec=1.0)
+        stamp = contract.stamp_to_ns(msg.header.stamp)
+        if not self.core.target_pose(msg.header.frame_id, (p.x, p.y, p.z),
+                                     (o.x, o.y, o.z, o.w), stamp_ns=stamp):
+            return
+        what = f"target pose ({p.x:.4g}, {p.y:.4g}, {p.z:.4g}) m"
+        if self.core.pending_target is not None:
+            self.get_logger().info(f"{what}: its move starts at t = {stamp * 1e-9:.3f} s",
+                                   throttle_duration_sec=1.0)
+        else:
+            self.get_logger().info(f"{what}: a move of {self.core.trajectory.T:.3g} s",
+                                   throttle_duration_sec=1.0)
 
     def _on_target_wrench(self, msg: WrenchStamped) -> None:
         f, t = msg.wrench.force, msg.wrench.torque
