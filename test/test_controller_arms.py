@@ -103,9 +103,10 @@ def arm(ros_context):
         h.close()
 
 
-def pose_msg(position, quat=(0.0, 0.0, 0.0, 1.0), frame="world"):
+def pose_msg(position, quat=(0.0, 0.0, 0.0, 1.0), frame="world", stamp_ns=0):
     msg = PoseStamped()
     msg.header.frame_id = frame
+    msg.header.stamp = contract.ns_to_stamp(stamp_ns)
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, position)
     (msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z,
      msg.pose.orientation.w) = map(float, quat)
@@ -145,6 +146,78 @@ def test_a_target_pose_moves_x_d_there(arm):
     end = h.x_d(h.step())
     np.testing.assert_allclose(end[:3], goal, atol=1e-12)
     np.testing.assert_allclose(pin.log3(pin.exp3(end[3:]) @ R1.T), 0.0, atol=1e-9)
+    assert not h.ctl.rejected
+
+
+def _goal(x0, dp):
+    """A target pose dp (3,) [m] from X_d x0, its orientation x0's."""
+    q = pin.Quaternion(pin.exp3(x0[3:]))
+    return x0[:3] + dp, (q.x, q.y, q.z, q.w)
+
+
+def test_a_target_pose_stamped_ahead_starts_its_move_exactly_at_its_stamp(arm):
+    """X_d is held (the same bytes) at every state before the stamp; the move starts at
+    the stamp (X_d still the start there, at rest) and moves from the next state on."""
+    h = arm()
+    x0 = h.x_d(h.step())
+    at = 10 * STEP_NS
+    h.pub_pose.publish(pose_msg(*_goal(x0, [0.05, 0.0, 0.0]), stamp_ns=at))
+    assert h.spin_until(lambda: h.ctl.core.pending_target is not None)
+    held = [h.x_d(h.step()) for _ in range(1, 10)]
+    assert all(np.array_equal(x, x0) for x in held)
+    assert not isinstance(h.ctl.trajectory, PoseMove)
+    start = h.x_d(h.step())  # the state at the stamp
+    assert h.k - 1 == 10 and isinstance(h.ctl.trajectory, PoseMove)
+    assert h.ctl.trajectory.t0 == at * 1e-9 and h.ctl.core.pending_target is None
+    np.testing.assert_allclose(start, x0, atol=1e-15)
+    assert h.x_d(h.step())[0] > x0[0]
+    assert not h.ctl.rejected
+
+
+def test_a_later_target_pose_replaces_a_pending_one(arm):
+    """The second, stamped between two states, starts at its stamp, taken by the state
+    after it."""
+    h = arm()
+    x0 = h.x_d(h.step())
+    h.pub_pose.publish(pose_msg(*_goal(x0, [0.05, 0.0, 0.0]), stamp_ns=5 * STEP_NS))
+    assert h.spin_until(lambda: h.ctl.core.pending_target is not None)
+    second = _goal(x0, [0.0, 0.0, -0.05])
+    at = 20 * STEP_NS + STEP_NS // 2
+    h.pub_pose.publish(pose_msg(*second, stamp_ns=at))
+    assert h.spin_until(lambda: h.ctl.core.pending_target[0] == at)
+    h.k = 19
+    for _ in range(2):  # the first never started; the second not before its stamp
+        np.testing.assert_array_equal(h.x_d(h.step()), x0)
+    assert h.x_d(h.step())[2] < x0[2]
+    move = h.ctl.trajectory
+    assert isinstance(move, PoseMove) and move.t0 == at * 1e-9
+    h.k = int(math.ceil((move.t0 + move.T) * 1e9 / STEP_NS)) + 1
+    np.testing.assert_allclose(h.x_d(h.step())[:3], second[0], atol=1e-12)
+
+
+def test_a_target_pose_stamped_absurdly_far_ahead_is_refused_and_counted(arm):
+    """A wall-clock stamp (seconds since 1970) on simulation time: held for ever, were it
+    taken."""
+    h = arm()
+    x0 = h.x_d(h.step())
+    h.pub_pose.publish(pose_msg(*_goal(x0, [0.05, 0.0, 0.0]), stamp_ns=time.time_ns()))
+    assert h.spin_until(lambda: h.ctl.rejected["target_pose_future_stamp"] == 1)
+    assert h.ctl.core.pending_target is None and sum(h.ctl.rejected.values()) == 1
+    h.k += 100
+    np.testing.assert_array_equal(h.x_d(h.step()), x0)
+
+
+def test_a_target_pose_stamped_0_starts_at_once_from_the_last_state(arm):
+    """Stamp 0 (unset: ``ros2 topic pub`` sends it) or one already past: the move starts
+    at the last state answered, not at the stamp (which would make X_d jump)."""
+    h = arm()
+    for _ in range(5):
+        x0 = h.x_d(h.step())
+    h.pub_pose.publish(pose_msg(*_goal(x0, [0.05, 0.0, 0.0])))
+    assert h.spin_until(lambda: isinstance(h.ctl.trajectory, PoseMove))
+    assert h.ctl.trajectory.t0 == 4 * STEP_NS * 1e-9 and h.ctl.core.pending_target is None
+    x = h.x_d(h.step())
+    assert 0.0 < x[0] - x0[0] < 1e-5  # one step into a move that starts at rest
     assert not h.ctl.rejected
 
 
