@@ -1,20 +1,19 @@
 """``ric run --transport inproc`` is the lockstep ROS run, bit for bit, for a 7-DOF arm
-too (issue 19 point 1), and it sends a scenario's target pose at its time.
+too (issue 19 point 1), a scenario's target pose included.
 
 Each case runs over ROS (two node processes, DDS) and in one process, and compares the
 two recordings and metrics as test_inproc.py does for the paper's crank:
 
 - ``iiwa_circle``: the iiwa's pose task (l = 6 on m = 7) drawing its circle, free space;
+- ``iiwa_wall``: the whole scenario as ``ric run --scenario iiwa_wall`` runs it: the
+  probe held, then moved by the scenario's target pose (at 0.5 s) into the wall and
+  pressing there. Both runs send the target at the start stamped 0.5 s, and the
+  controller starts its move at the state of that stamp however late the message came
+  (ControllerCore.target_pose), so the ROS run is the same bytes all along;
 - ``iiwa_wall_press``: the iiwa_wall scenario's probe pushed into the wall by a circle
-  (no target pose: see below), with what the crank never has: the wrench of the probe's
-  F/T joint in the probe's frame (noisy), the tool's weight taken off it, the elbow pushed
-  by a disturbance (recorded on /ric_sim/disturbance) and one step of measurement delay.
-
-The scenario's target pose is not compared over ROS bit for bit: a ROS run sends it once
-the orchestrator has seen the simulation reach ``target_pose.at_s`` (wall clock), so the
-step at which the controller takes it varies by a few steps from run to run. What is
-checked instead: the in-process run takes it just before answering the state at at_s,
-and a ROS run is the same bytes up to that state and takes it no earlier.
+  (no target pose), with what the crank never has: the wrench of the probe's F/T joint
+  in the probe's frame (noisy), the tool's weight taken off it, the elbow pushed by a
+  disturbance (recorded on /ric_sim/disturbance) and one step of measurement delay.
 """
 
 from __future__ import annotations
@@ -33,6 +32,7 @@ from ric_bringup.scenarios import scenario_names
 
 CASES = {
     "iiwa_circle": {"scenario": "iiwa_circle", "mode": "consistent", "duration": 1.5},
+    "iiwa_wall": {"scenario": "iiwa_wall"},  # its mode (ric), its 4 s, its target
     "iiwa_wall_press": {"scenario": "iiwa_wall", "mode": "consistent", "duration": 1.2,
                         "params": {
                             "ric_run": {"target_pose.at_s": -1.0},
@@ -111,35 +111,30 @@ def _x_d(topics) -> dict:
     return out
 
 
-def test_the_target_pose_of_a_scenario_is_taken_at_its_time(tmp_path):
-    """iiwa_wall's target (at 0.5 s): the in-process run records it at 0.5 s and the
-    controller takes it before answering that state: X_d holds the initial pose exactly
-    until then and moves from that state on. A ROS run of the same scenario is the same
-    bytes until then, and takes the target no earlier (a few steps later, as its
-    orchestrator sees the simulation's time)."""
-    kwargs = {"scenario": "iiwa_wall", "mode": "consistent", "duration": 0.7}
-    inproc = run(out=tmp_path / "inproc", transport="inproc", **kwargs)
-    ros = run(out=tmp_path / "ros", transport="ros", **kwargs)
+def test_the_target_pose_of_a_scenario_starts_its_move_at_its_time(both):
+    """iiwa_wall's target (at 0.5 s), sent at the start by both runs, stamped at its time
+    (the same message in both recordings): X_d holds the initial pose exactly up to the
+    state at 0.5 s, where the move starts at rest, and moves toward the wall from the
+    next state on; the probe then touches the wall."""
+    case, ros, inproc = both
+    if case != "iiwa_wall":
+        pytest.skip("no target pose")
+    a, _ = read_recording(ros["recording"])
     b, _ = read_recording(inproc["recording"])
-    sent = deserialize(b, TARGET_POSE)
-    assert len(sent) == 1
-    at = contract.stamp_to_ns(sent[0][1].header.stamp)
+    # (compared as messages: the serializers leave the alignment padding after the
+    # frame's name as it was in memory)
+    sent = [m for _, m in deserialize(b, TARGET_POSE)]
+    assert len(sent) == 1 and [m for _, m in deserialize(a, TARGET_POSE)] == sent
+    target = sent[0]
+    at = contract.stamp_to_ns(target.header.stamp)
     assert at == 500_000_000
-    p = sent[0][1].pose.position
+    p = target.pose.position
     assert (p.x, p.y, p.z) == (0.7708, 0.0, 0.3741)
     x_d = _x_d(b)
-    before = [x_d[k] for k in sorted(x_d) if k < at]
-    assert len(before) == 500 and all(np.array_equal(x, before[0]) for x in before)
-    assert not np.array_equal(x_d[at], before[0])
-    assert x_d[at + 100_000_000][0] > before[0][0]  # toward the wall (+x)
-
-    a, _ = read_recording(ros["recording"])
-    assert len(deserialize(a, TARGET_POSE)) == 1
-    for topic in STEP_TOPICS:
-        ra, rb = _first_per_stamp(a[topic][1]), _first_per_stamp(b[topic][1])
-        assert all(ra[k] == rb[k] for k in rb if k < at), topic
-    ros_x_d = _x_d(a)
-    assert all(np.array_equal(ros_x_d[k], before[0]) for k in ros_x_d if k < at)
+    held = [x_d[k] for k in sorted(x_d) if k <= at]
+    assert len(held) == 501 and all(np.array_equal(x, held[0]) for x in held)
+    assert x_d[at + 1_000_000][0] > held[0][0]  # toward the wall (+x)
+    assert 0.5 < inproc["contact"]["start_s"] < 2.5
 
 
 @pytest.mark.parametrize("scenario", scenario_names())
