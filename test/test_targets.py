@@ -204,6 +204,39 @@ def test_a_new_target_during_a_move_starts_from_the_current_target_without_a_jum
     assert np.linalg.norm(before[1]) > 0.01  # it was moving
 
 
+def test_a_target_stamped_ahead_starts_from_where_the_circle_is_at_its_stamp():
+    """Taken while X_d draws a circle, a target stamped at 1 s leaves the circle there
+    (X_d, Ẋ_d, Ẍ_d continuous), not where the circle was when the target came."""
+    core = core_for(trajectory__kind="circle", circle__centre_offset=[0.0, 0.05, 0.0],
+                    circle__normal=[1.0, 0.0, 0.0], trajectory__t_f=4.0)
+    circle = core.trajectory
+    run(core, 0.1)
+    _, _, quat = _pose_goal(core, [0.05, 0.0, 0.0], [0.0, 0.0, 0.0])
+    at = 1000 * STEP_NS
+    assert core.target_pose("world", initial_pose(core)[0] + [0.05, 0.0, 0.0], quat,
+                            stamp_ns=at)
+    for t in (k * STEP_NS * 1e-9 for k in range(101, 1000)):  # the circle, untouched
+        np.testing.assert_array_equal(run(core, t).target.x_d, circle.sample(t)[0])
+    t = at * 1e-9
+    x, v, a = (run(core, t).target.x_d, *core.trajectory.sample(t)[1:])
+    assert core.trajectory.t0 == t
+    for got, want in zip((x, v, a), circle.sample(t)):
+        np.testing.assert_allclose(got, want, atol=1e-9)
+    assert np.linalg.norm(v) > 0.05  # the circle was moving there
+    assert not core.rejected
+
+
+def test_a_reset_drops_a_pending_target():
+    core = core_for()
+    x0 = run(core, 0.1).target.x_d
+    assert core.target_pose("world", initial_pose(core)[0] + [0.05, 0.0, 0.0],
+                            _pose_goal(core, [0.05, 0.0, 0.0], [0.0, 0.0, 0.0])[2],
+                            stamp_ns=200 * STEP_NS)
+    core.restart(0)
+    for t in (0.0, 0.2, 0.3):
+        np.testing.assert_array_equal(run(core, t).target.x_d, x0)
+
+
 def test_the_position_task_moves_its_point_and_ignores_the_orientation():
     core = core_for(task="position")
     run(core, 0.0)
