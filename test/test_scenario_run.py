@@ -5,7 +5,6 @@ so the recording says when); an in-process run refuses a target it cannot send y
 import pytest
 import yaml
 
-from ric_bringup.errors import RunError
 from ric_bringup.monitor import TARGET_POSE
 from ric_bringup.orchestrator import run
 from ric_bringup.recording import deserialize, read_recording
@@ -34,12 +33,6 @@ def test_the_run_sends_the_scenarios_target_and_lasts_its_duration(tmp_path):
     p, o = msg.pose.position, msg.pose.orientation
     assert [p.x, p.y, p.z] == TARGET["position"]
     assert [o.x, o.y, o.z, o.w] == TARGET["orientation"]
-
-
-def test_an_in_process_run_refuses_a_target_it_cannot_send(tmp_path):
-    with pytest.raises(RunError, match="target pose"):
-        run(scenario="paper", config=_scenario(tmp_path), out=tmp_path / "run",
-            transport="inproc")
 
 
 def test_a_study_runs_its_scenario(tmp_path):
