@@ -21,7 +21,8 @@ SATURATION_LIMIT = 0.01
 RATE_LIMITED_LIMIT = 0.01
 RIPPLE_LIMIT_NM = 0.5     # a ripple this loud or louder is an oscillation or noise
 RIPPLE_WINDOW_S = 0.05    # the ripple's envelope and the force's fit, per window
-RIPPLE_GROWTH_LIMIT = 2.0  # growth per window, two windows running, into a loud ripple
+RIPPLE_GROWTH_LIMIT = 2.0  # growth over each of two spans running, into a loud ripple
+RIPPLE_FLOOR_NM = 0.05    # a smooth torque's ripple (the paper's run: 0.049 Nm)
 RIPPLE_TAIL = 0.25        # the share of the run, at its end, that is judged as sustained
 AT_LIMIT = 1.0 - 1e-9  # a torque within this fraction of its limit is at the limit
 
@@ -65,16 +66,24 @@ def _window_rms(d2: np.ndarray, w: int) -> np.ndarray:
 
 def ripple_growth(env: np.ndarray) -> float:
     """The largest factor by which the ripple envelope ``env`` (n,) [Nm] (rms per window)
-    grew in each of two windows running, into a window at least RIPPLE_LIMIT_NM loud; 0
-    when no window is that loud. A transient or a single kick rises in one window and then
-    falls (below 1); stationary noise wanders by its estimate's spread (about 1); a loop
-    that diverges multiplies its ripple window after window."""
+    grew over each of two spans running, into a window at least RIPPLE_LIMIT_NM loud: for
+    every such window and every span of 1, 2, 4, ... windows, the smaller of (the rms of
+    the span ending there / that of the span before) and (that / the one before it);
+    0 when no window is that loud. The envelope is floored at RIPPLE_FLOOR_NM, the ripple
+    of a smooth torque, whose own rises are no growth of an oscillation. A transient or a
+    single kick rises in one span and not in the one before (about 1 or below);
+    stationary noise wanders by its estimate's spread (about 1); a loop that diverges
+    multiplies its ripple span after span, slowly or fast."""
+    e = np.maximum(env, RIPPLE_FLOOR_NM)
     g = 0.0
-    for k in range(2, len(env)):
-        if env[k] >= RIPPLE_LIMIT_NM:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                g = max(g, float(np.nan_to_num(min(env[k] / env[k - 1],
-                                                   env[k - 1] / env[k - 2]), nan=0.0)))
+    n = 1
+    while 3 * n <= len(e):
+        for k in range(3 * n - 1, len(e)):
+            if env[k] >= RIPPLE_LIMIT_NM:
+                a, b, c = (float(np.sqrt(np.mean(e[k - i * n + 1:k - (i - 1) * n + 1] ** 2)))
+                           for i in (1, 2, 3))
+                g = max(g, min(a / b, b / c))
+        n *= 2
     return g
 
 

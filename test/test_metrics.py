@@ -39,6 +39,8 @@ def test_a_steady_lag_with_a_large_smooth_torque_is_stable():
     v = torque_stability(tau, LIMITS, max_step=20.0)
     assert v == {"torque_saturation_fraction": 0.0, "torque_rate_limited_fraction": 0.0,
                  "torque_ripple_rms_nm": pytest.approx(v["torque_ripple_rms_nm"]),
+                 "torque_ripple_growth": 0.0,
+                 "torque_ripple_unexplained_nm": pytest.approx(v["torque_ripple_unexplained_nm"]),
                  "stable": True}
     assert v["torque_ripple_rms_nm"] < 1e-3
 
