@@ -531,12 +531,13 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
 
 
 def _force_at(series: dict, cmd_t: np.ndarray) -> np.ndarray | None:
-    """The force the law was given (``force``, (K, 3)) at the command stamps ``cmd_t``,
-    or None when it was not recorded for each of them."""
+    """(K, 3) the force the law was given (``force``, low-passed, world frame [N]) at
+    the command stamps ``cmd_t``: the last one published at or before each (a lost sample
+    holds the one before); None when none was recorded before the first command."""
     ft, f = series.get("force_t"), series.get("force")
-    if ft is None or f is None or len(ft) != len(cmd_t) or not np.array_equal(ft, cmd_t):
+    if ft is None or f is None or not len(ft) or not len(cmd_t) or ft[0] > cmd_t[0]:
         return None
-    return f
+    return f[np.searchsorted(ft, cmd_t, side="right") - 1]
 
 
 def latency_us(series: dict) -> dict:
