@@ -112,7 +112,7 @@ def compare(out: str | Path, config: str | None = None, jobs: int | None = None,
     else:
         from .scenarios import description, scenario_path
 
-        what = (f"Scenario `{scenario}`: {description(scenario_path(scenario)).rstrip(".")}"
+        what = (f"Scenario `{scenario}`: {description(scenario_path(scenario)).rstrip('.')}"
                 if scenario else f"The configuration {config}")
     (out / "compare.md").write_text(
         "# Conventional impedance control vs. RIC vs. dynamically consistent RIC\n\n"

@@ -377,7 +377,7 @@ def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = Non
     held = weighted_joints(base)
     joints = ("joints 1 and 4" if held == WEIGHTED else "joint" + "s" * (len(held) > 1) + " "
               + ", ".join(str(i + 1) for i in held))
-    from .metrics import RATE_LIMITED_LIMIT, RIPPLE_LIMIT_NM, SATURATION_LIMIT
+    from .metrics import RATE_LIMITED_LIMIT, RIPPLE_GROWTH_LIMIT, RIPPLE_LIMIT_NM, SATURATION_LIMIT
 
     (out / "sweep.md").write_text(
         "# Sweep: " + " × ".join(names) + (", torque clamps lifted" if unclamped else "")
@@ -386,8 +386,10 @@ def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = Non
             "root. ") if FACTOR in names else "")
         + f"Stable = finite commanded torque, at a torque limit in at most "
         f"{100 * SATURATION_LIMIT:g} % of the steps, at the rate limit in at most "
-        f"{100 * RATE_LIMITED_LIMIT:g} %, and rms of its second difference below "
-        f"{RIPPLE_LIMIT_NM:g} Nm, judged from each recording.\n\n" + sweep_table(axes, rows)
+        f"{100 * RATE_LIMITED_LIMIT:g} %, a ripple (its second difference) that grows less "
+        f"than {RIPPLE_GROWTH_LIMIT:g}-fold and, over the run's last quarter, less than "
+        f"{RIPPLE_LIMIT_NM:g} Nm of it that the measured force does not explain "
+        "(docs/metrics.md), judged from each recording.\n\n" + sweep_table(axes, rows)
         + _disturbed(names, rows))
     (out / "sweep.json").write_text(json.dumps(
         [{**dict(zip(names, key)), **r} for key, r in rows.items()], indent=2))
