@@ -199,7 +199,9 @@ def test_realtime_run_with_a_hung_controller_exits_non_zero_naming_the_watchdog(
 
 
 def test_lockstep_run_with_a_controller_paused_past_the_deadline_exits_non_zero(tmp_path):
-    r = RicRun(tmp_path, "--lockstep", "--duration", "2",
+    # 5 s: the pause at 0.5 s lands inside the run even when its progress lines reach the
+    # test late on a loaded machine
+    r = RicRun(tmp_path, "--lockstep", "--duration", "5",
                "--config", str(config_file(tmp_path, deadline_s=0.1)))
     try:
         r.until_sim_time(0.5)
@@ -209,7 +211,7 @@ def test_lockstep_run_with_a_controller_paused_past_the_deadline_exits_non_zero(
         r.kill()
     m = r.metrics()
     assert code == 3, (out, err)
-    assert re.search(r"missed deadlines: \d+ of 2000 steps .*, at most 0 %", err), err
+    assert re.search(r"missed deadlines: \d+ of 5000 steps .*, at most 0 %", err), err
     assert m["health"]["signals"]["missed_deadlines"] >= 1
 
 
