@@ -215,9 +215,9 @@ class ControllerCore:
         self.x_previous = self._x_start()
         # live targets: the desired contact wrench F_d (6,) world frame (None: none), the
         # reach sphere a target pose must lie in (centre, radius)
-        self.f_desired = None
+        self.f_desired: np.ndarray | None = None
         # a target pose stamped ahead of the last state: (stamp_ns, position (3,), R (3, 3))
-        self.pending_target = None
+        self.pending_target: tuple[int, np.ndarray, np.ndarray] | None = None
         self.reach = (model.base_point(), params["target.reach_radius"]
                       or model.chain_length())
         self.root_link = model.root_link
@@ -227,10 +227,11 @@ class ControllerCore:
         self.force_fallback_steps = 0
         self.last_tau = np.zeros(m)
         self._tau_before = self.last_tau
-        self.last_t_ns = None
+        self.last_t_ns: int | None = None
         # (stamp_ns, frame, force (3,) in that frame, or None for a refused one), in the
         # order they came; and the stamp of the last one that came
-        self.wrenches = deque(maxlen=WRENCH_BUFFER)
+        self.wrenches: deque[tuple[int, str, np.ndarray | None]] = deque(
+            maxlen=WRENCH_BUFFER)
         self.wrench_last_ns = -1
         self.wrench_synced = True  # the last step found the wrench of its own stamp
         self.force_filter = ForceFilter(self.task)
@@ -239,8 +240,8 @@ class ControllerCore:
         # (end stamp) and how the last window ended (ok, message)
         self.tare = Tare()
         self.tare.offset = np.zeros(3)  # the wrenches carry forces (3,) only
-        self.tare_until_ns = None
-        self.tare_result = None
+        self.tare_until_ns: int | None = None
+        self.tare_result: tuple[bool, str] | None = None
         self.tared = False  # a ~/tare has succeeded (ft.wait_for_tare: the force loop closes)
 
     # -- parameters --------------------------------------------------------------------
@@ -289,7 +290,7 @@ class ControllerCore:
 
     def blended_gains(self, t_ns: int) -> Gains:
         a = self.alpha(t_ns)
-        if a >= 1.0:
+        if a >= 1.0 or self.blend is None:
             return self.gains
         old, new = self.blend.old, self.gains
         return Gains.trusted(  # convex combinations of valid gains are valid
@@ -486,7 +487,7 @@ class ControllerCore:
     def add_wrench(self, stamp: int, frame: str | None, force: np.ndarray | None) -> None:
         """A wrench that came, in the order they come: its force (3,) [N] in ``frame``, or
         None for a refused measurement at ``stamp`` (pairs as no usable one)."""
-        self.wrenches.append((stamp, frame, force))
+        self.wrenches.append((stamp, frame or "", force))  # "": no frame (a refused one)
         self.wrench_last_ns = stamp
 
     def begin_tare(self) -> None:
@@ -599,10 +600,11 @@ class ControllerCore:
             parts = compute_torque(state, target, gains, self.model, self.task,
                                    self.x_previous)
             a = self.alpha(stamp)
-            if a < 1.0 and self.blend.old.mode != gains.mode:
+            blend = self.blend
+            if a < 1.0 and blend is not None and blend.old.mode != gains.mode:
                 # Mode change: blend the torques of the two laws.
                 old_law = Gains.trusted(**{k: getattr(gains, k) for k in GAIN_PARAMS},
-                                        mode=self.blend.old.mode, damping=gains.damping)
+                                        mode=blend.old.mode, damping=gains.damping)
                 old_parts = compute_torque(state, target, old_law, self.model, self.task,
                                            self.x_previous)
                 for name in TORQUE_PARTS:

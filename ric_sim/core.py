@@ -47,7 +47,7 @@ class SimCore:
         if self.delay_steps < 0:
             raise ValueError(f"delay_steps must be >= 0, got {delay_steps!r}")
         self.state = world.state()  # the state of step k as published (force: its wrench)
-        self._delayed = None
+        self._delayed: deque[WorldState] | None = None
         if self.delay_steps:
             # the states of steps k - d .. k, oldest first
             self._delayed = deque([self.state] * (self.delay_steps + 1),
@@ -75,6 +75,7 @@ class SimCore:
 
     def _published(self, now: WorldState) -> WorldState:
         """With a delay: the state d steps before ``now``, with ``now``'s disturbance."""
+        assert self._delayed is not None  # only called with a delay
         self._delayed.append(now)
         old = self._delayed[0]
         if old.disturbance is now.disturbance:

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._quiet import quiet_stdout
-from .perturb import perturbed_urdf, sample
+from .perturb import Perturbation, perturbed_urdf, sample
 
 with quiet_stdout():  # pybullet prints its build time on import
     import pybullet
@@ -161,7 +161,7 @@ def _package_meshes(text: str, base: str) -> str:
     return re.sub(r'(filename\s*=\s*")package://([^"]+)"', fix, text)
 
 
-def _check(cond: bool, name: str, reason: str) -> None:
+def _check(cond, name: str, reason: str) -> None:  # cond: a Python or numpy bool
     if not cond:
         raise ValueError(ERR_CONFIG.format(name=name, reason=reason))
 
@@ -222,7 +222,7 @@ class ArmWorld:
         c.setGravity(*GRAVITY)
         c.setTimeStep(config.time_step)
         c.setPhysicsEngineParameter(numSolverIterations=config.solver_iterations)
-        self.perturbation = None
+        self.perturbation: Perturbation | None = None
         self.environment = config.environment
         if self.environment == "crank" and not config.with_crank:
             self.environment = "free"
@@ -250,9 +250,9 @@ class ArmWorld:
         self._p_start = self.ee_position()  # where q0 puts the end-effector
         if config.initial_posture_std > 0:
             self.q0 = self._noisy_start(config)
-        self.crank = None
+        self.crank: int | None = None  # the crank body
         self.constraint = None
-        self.crank_centre = None
+        self.crank_centre: np.ndarray | None = None
         self.wall = None
         if self.environment == "crank":
             self._add_crank()
@@ -390,9 +390,10 @@ class ArmWorld:
             with open(cfg.urdf_path) as f:
                 text = f.read()
         if cfg.perturb_seed != 0:
-            self.perturbation = sample(text, cfg.perturb_seed, cfg.perturb_mass_rel,
-                                       cfg.perturb_inertia_rel, cfg.perturb_com_shift_m)
-            text = perturbed_urdf(text, self.perturbation)
+            self.perturbation = perturbation = sample(
+                text, cfg.perturb_seed, cfg.perturb_mass_rel, cfg.perturb_inertia_rel,
+                cfg.perturb_com_shift_m)
+            text = perturbed_urdf(text, perturbation)
         if cfg.urdf_path:
             # meshes named relative to the original file are found from its directory
             base = os.path.dirname(os.path.abspath(cfg.urdf_path))
@@ -424,8 +425,9 @@ class ArmWorld:
                                              self.all_positions(q), zeros, zeros)[0])
             J = J[:, self._dof_of]
             q = q + np.linalg.pinv(J) @ e
-        _check(False, "initial_posture_std", "the noisy posture cannot keep the "
-               "end-effector at its start (noise too large?)")
+        raise ValueError(ERR_CONFIG.format(
+            name="initial_posture_std", reason="the noisy posture cannot keep the "
+            "end-effector at its start (noise too large?)"))
 
     def _free_dynamics(self, body: int) -> None:
         """No hidden damping, no velocity motors: torque control only."""
@@ -465,13 +467,13 @@ class ArmWorld:
             f.write(CRANK_URDF.format(mass=0.1, inertia=cfg.crank_inertia,
                                       radius=cfg.crank_radius, half=cfg.crank_radius / 2))
         try:
-            self.crank = c.loadURDF(path, basePosition=[centre[0], centre[1], p0[2]],
-                                    useFixedBase=True,
-                                    flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+            self.crank = crank = c.loadURDF(path, basePosition=[centre[0], centre[1], p0[2]],
+                                            useFixedBase=True,
+                                            flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
         finally:
             os.unlink(path)
-        self._free_dynamics(self.crank)
-        c.resetJointState(self.crank, 0, phi0, 0.0)
+        self._free_dynamics(crank)
+        c.resetJointState(crank, 0, phi0, 0.0)
         # Closed chain: end-effector point tied to the handle.
         self.constraint = c.createConstraint(
             self.arm, self.ee_index, self.crank, 1, pybullet.JOINT_POINT2POINT, [0, 0, 0],
