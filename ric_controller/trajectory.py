@@ -117,9 +117,15 @@ class QuinticPath:
         return max(float(np.linalg.norm(self.sample(t)[1])) for t in ts)
 
 
+MAX_MOVE_DURATION_S = 600.0  # the longest move the search tries
+
+
 def move_duration(x0, v0, a0, x1, min_duration: float, max_speed: float | None) -> float:
     """The shortest duration ≥ ``min_duration`` [s] for which the :class:`QuinticPath`
-    from (x0, v0, a0) to x1 stays within ``max_speed`` (None: no limit), in steps of 10 %."""
+    from (x0, v0, a0) to x1 stays within ``max_speed`` (None: no limit), in steps of 10 %
+    (at most MAX_MOVE_DURATION_S). When none does (the move starts faster than the limit:
+    a target taken while X_d runs fast), the duration of the slowest peak among those tried:
+    a longer move would carry the start's speed further away before it turns back."""
     if not (math.isfinite(min_duration) and min_duration > 0):
         raise ValueError(ERR_DURATION.format(value=min_duration))
     if max_speed is None:
@@ -128,12 +134,16 @@ def move_duration(x0, v0, a0, x1, min_duration: float, max_speed: float | None) 
         raise ValueError(ERR_SPEED.format(value=max_speed))
     # a rest-to-rest quintic peaks at 15/8 of the mean speed: start there
     dist = float(np.linalg.norm(np.asarray(x1, float) - np.asarray(x0, float)))
-    T = max(float(min_duration), 1.875 * dist / max_speed)
-    for _ in range(200):
-        if QuinticPath.between(x0, v0, a0, x1, T).peak_speed() <= max_speed * (1 + 1e-9):
+    T = min(max(float(min_duration), 1.875 * dist / max_speed), MAX_MOVE_DURATION_S)
+    best = (math.inf, T)
+    while True:
+        peak = QuinticPath.between(x0, v0, a0, x1, T).peak_speed()
+        if peak <= max_speed * (1 + 1e-9):
             return T
-        T *= 1.1
-    return T
+        best = min(best, (peak, T))
+        if T >= MAX_MOVE_DURATION_S:
+            return best[1]
+        T = min(T * 1.1, MAX_MOVE_DURATION_S)
 
 
 class PoseMove:

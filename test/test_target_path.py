@@ -96,3 +96,18 @@ def test_a_new_target_during_a_move_starts_from_where_the_target_is_with_no_jump
     np.testing.assert_allclose(pin.exp3(y[3:]), pin.exp3(x[3:]), atol=1e-12)
     np.testing.assert_allclose(yd, xd, atol=1e-9)
     np.testing.assert_allclose(ydd, xdd, atol=1e-4)
+
+
+def test_a_move_that_starts_faster_than_the_limit_is_the_slowest_one_tried_not_endless():
+    """A target taken while X_d runs at twice the limit: no duration meets the limit, so
+    the move is the one whose peak speed is lowest, and finite."""
+    x0, x1 = np.zeros(3), np.array([0.05, 0.0, 0.0])
+    v0 = np.array([0.0, 0.4, 0.0])  # twice the limit, across the move
+    T = move_duration(x0, v0, np.zeros(3), x1, 0.5, max_speed=0.2)
+    assert 0.5 <= T <= 600.0
+    peak = QuinticPath.between(x0, v0, np.zeros(3), x1, T).peak_speed()
+    assert peak > 0.2  # the limit cannot hold from such a start
+    for other in (0.5, T / 1.1, T * 1.1, 10.0, 100.0):  # and no other duration does better
+        if 0.5 <= other <= 600.0:
+            assert peak <= QuinticPath.between(x0, v0, np.zeros(3), x1,
+                                               other).peak_speed() + 1e-9
