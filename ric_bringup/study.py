@@ -11,6 +11,7 @@ A spec (YAML)::
     seed: 1
     grid:                               # every combination of these values
       ric_controller.mode: [ric, consistent]
+      # scenario: [paper, iiwa_circle]  # or the scenario as an axis: each row its own
     random:                             # drawn per run from its seed
       ric_controller.force_filter_tau_s: {uniform: [0.02, 0.08]}
       ric_sim.crank.friction: {choice: [0.0, 0.1]}
@@ -73,6 +74,9 @@ class StudySpec:
 
 
 FACTOR = "factor"  # the joint impedance of the weighted joints scaled (as `ric sweep` has it)
+SCENARIO = "scenario"  # a grid axis: each row's scenario (a name or a path), config over it
+ERR_SCENARIO = ("give the scenario as the spec's 'scenario:' or as a grid axis "
+                "'scenario: [...]', not both, and not as a random draw")
 WEIGHTED = (0, 3)  # joints 1 and 4, the joints the paper's weighting favours
 ELEMENTS = re.compile(r"^(?P<name>[^\[\]]+)\[(?P<idx>\d+(?:\s*,\s*\d+)*)\]$")
 ERR_ELEMENT = ("parameter {name!r}: {param!r} of the config is not a list with elements "
@@ -81,7 +85,7 @@ ERR_BASE = "{what} needs the list parameter {param!r} in the params file"
 
 
 def _check_name(name: str) -> None:
-    if name == FACTOR:
+    if name in (FACTOR, SCENARIO):
         return
     m = ELEMENTS.match(name)
     node, _, param = (m["name"] if m else name).partition(".")
@@ -102,6 +106,8 @@ def load_spec(path: str | Path) -> StudySpec:
     if unknown:
         raise ValueError(ERR_SPEC.format(path=path, reason=f"unknown keys {sorted(unknown)}"))
     spec = StudySpec(**{"name": path.stem, **data})
+    if SCENARIO in spec.random or (SCENARIO in spec.grid and spec.scenario is not None):
+        raise ValueError(ERR_SPEC.format(path=path, reason=ERR_SCENARIO))
     for name, values in spec.grid.items():
         _check_name(name)
         if not isinstance(values, list) or not values:
@@ -167,11 +173,25 @@ def base_params(config: str | None, scenario: str | None = None) -> dict:
     return {node: node_params(cfg, node) for node in NODES}
 
 
+def scenarios_of(spec) -> list:
+    """The scenarios a study's runs start from: its ``scenario`` axis's values, else
+    [its ``scenario:``] (None: the params file alone)."""
+    return list(getattr(spec, "grid", {}).get(SCENARIO) or [spec.scenario])
+
+
 def settings_of(spec) -> dict:
     """What every run of a study's table shares (a StudySpec's or a TuneSpec's params
-    file, scenario and duration): ``study.json``, so a table of other settings is refused,
-    not resumed."""
-    return {"config": spec.config, "scenario": spec.scenario, "duration": spec.duration}
+    file, scenario — the list of a ``scenario`` axis — and duration): ``study.json``, so a
+    table of other settings is refused, not resumed."""
+    scenario = (scenarios_of(spec) if SCENARIO in getattr(spec, "grid", {})
+                else spec.scenario)
+    return {"config": spec.config, "scenario": scenario, "duration": spec.duration}
+
+
+def scenario_of(row: dict, spec: dict):
+    """A row's scenario: its own (a ``scenario`` axis), else the study's (``spec``: the
+    settings, :func:`settings_of`)."""
+    return row["inputs"].get(SCENARIO, spec.get("scenario"))
 
 
 def weighted_joints(base: dict) -> tuple[int, ...]:
@@ -208,6 +228,8 @@ def params_of(inputs: dict, base: dict | None = None) -> dict:
     (:func:`scaled_gains`: the paper's joints 1 and 4)."""
     out: dict = {}
     for name, value in inputs.items():
+        if name == SCENARIO:  # not a parameter: the file the run starts from
+            continue
         if name == FACTOR:
             out.setdefault("ric_controller", {}).update(
                 scaled_gains(base["ric_controller"], float(value)))
@@ -272,11 +294,12 @@ def run_metrics(row: dict, spec: dict, out_dir: str, transport: str) -> tuple[di
         import shutil
 
         shutil.rmtree(run_dir)
-    base = (base_params(spec.get("config"), spec.get("scenario"))
+    scenario = scenario_of(row, spec)
+    base = (base_params(spec.get("config"), scenario)
             if _needs_base(row["inputs"]) else None)
     m = run(config=spec.get("config"), lockstep=True, duration=spec.get("duration"),
             out=run_dir, params=params_of(row["inputs"], base), low_latency=False,
-            transport=transport, scenario=spec.get("scenario"))
+            transport=transport, scenario=scenario)
     return m, run_dir
 
 
@@ -481,9 +504,24 @@ def run_rows(rows: list[dict], out: str | Path, engine, runner, spec_d: dict, la
 def run_study(spec: StudySpec, out: str | Path, engine, runner=inproc_runner,
               progress=print) -> list[dict]:
     """Run every row of ``spec`` not yet in ``out/runs.csv`` on ``engine``; the table is
-    rewritten as each run ends. Returns all rows (old and new) in the spec's order."""
+    rewritten as each run ends. Returns all rows (old and new) in the spec's order.
+    ValueError: a scenario that does not exist (before any run)."""
+    from .errors import RunError
+
+    if runner is not check_runner:
+        for scenario in scenarios_of(spec):
+            try:
+                base_params(spec.config, scenario)
+            except RunError as exc:
+                raise ValueError(str(exc)) from None
     return run_rows(expand(spec), out, engine, runner, settings_of(spec),
                     f"ric study {spec.name}", progress)
+
+
+def _has(row: dict, column: str) -> bool:
+    """Whether ``row`` has a value in ``column`` (a row read back from the table has every
+    column of the table, empty where its run had no such metric)."""
+    return row.get(column) not in (None, "")
 
 
 def _number(v) -> float:
@@ -494,16 +532,20 @@ def _number(v) -> float:
 
 
 def summary(rows: list[dict], by: list[str], metrics: list[str]) -> str:
-    """A Markdown table: per group of ``by`` columns, runs, failures, and mean / max of
-    each metric column."""
+    """A Markdown table: per group of ``by`` columns, runs, failures, the stable runs
+    (when the rows have the verdict), and mean / max of each metric column."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault(tuple(str(r.get(b, "")) for b in by), []).append(r)
-    head = [*by, "runs", "failed"] + [f"{m} mean / max" for m in metrics]
+    verdict = any(_has(r, "stable") for r in rows)
+    head = ([*by, "runs", "failed"] + ["stable"] * verdict
+            + [f"{m} mean / max" for m in metrics])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for key, rs in sorted(groups.items()):
         ok = [r for r in rs if not r.get("error")]
         cells = [*key, str(len(rs)), str(len(rs) - len(ok))]
+        if verdict:
+            cells.append(str(sum(str(r.get("stable")) == "True" for r in ok)))
         for m in metrics:
             v = np.array([_number(r.get(m)) for r in ok])
             v = v[np.isfinite(v)]
@@ -569,20 +611,56 @@ def main(argv: list[str] | None = None) -> int:
     return 1 if failed else 0
 
 
+# a crank run's (the paper's), then a position / pose run's (a scenario's: its weighted
+# joints' posture error, a column per joint: `.*`), then any run's
 SUMMARY_METRICS = ("crank_tracking_max_deg", "crank_tracking_rms_deg",
                    "joint_excursion_deg.joint1", "joint_excursion_deg.joint4",
+                   "position_error_max_mm", "position_error_rms_mm",
+                   "orientation_error_max_deg", "posture_error_max_deg.*",
                    "torque_ripple_rms_nm", "check")
 
 
+def summary_metrics(rows: list[dict]) -> list[str]:
+    """The columns of :data:`SUMMARY_METRICS` that ``rows`` have values in (``x.*``: every
+    such ``x.<name>`` column)."""
+    columns = list(dict.fromkeys(c for r in rows for c in r if _has(r, c)))
+    out = []
+    for m in SUMMARY_METRICS:
+        if m.endswith(".*"):
+            out += sorted(c for c in columns if c.startswith(m[:-1]))
+        elif m in columns:
+            out.append(m)
+    return out
+
+
+def by_scenario(spec: StudySpec, rows: list[dict]) -> dict:
+    """{scenario: its rows}, in the order of the spec's scenarios (one, None, without a
+    ``scenario`` axis)."""
+    if SCENARIO not in spec.grid:
+        return {spec.scenario: rows}
+    return {str(s): [r for r in rows if str(r.get(SCENARIO)) == str(s)]
+            for s in spec.grid[SCENARIO]}
+
+
 def write_summary(spec: StudySpec, rows: list[dict], out: Path) -> Path:
-    """``summary.md``: per grid cell, the runs, the failures, and mean / max of the metrics
-    the table has (of :data:`SUMMARY_METRICS`), and how many runs were stable."""
-    present = [m for m in SUMMARY_METRICS if any(m in r for r in rows)]
-    by = list(spec.grid)
+    """``summary.md``: per grid cell, the runs, the failures, how many were stable, and
+    mean / max of the metrics its runs have (of :data:`SUMMARY_METRICS`: a crank run's
+    tracking and joints 1 and 4, a pose run's end-effector and posture errors); a table
+    per scenario of a ``scenario`` axis. Axes of one value are stated above the tables,
+    not repeated in every row."""
+    fixed = {n: v[0] for n, v in spec.grid.items() if len(v) == 1}
+    by = [n for n in spec.grid if n not in fixed and n != SCENARIO]
     text = (f"# Study {spec.name}: {len(rows)} runs\n\n"
             f"Per cell of the grid ({', '.join(by) or 'no grid'}), over its repetitions and "
-            "random draws; every row is in runs.csv.\n\n" + summary(rows, by, present))
-    if any("stable" in r for r in rows):
+            "random draws; every row is in runs.csv.\n")
+    if fixed:
+        text += "Every run: " + ", ".join(f"{n} = {v}" for n, v in fixed.items()) + ".\n"
+    groups = by_scenario(spec, rows)
+    for scenario, rs in groups.items():
+        if SCENARIO in spec.grid:
+            text += f"\n## Scenario {scenario}: {len(rs)} runs\n"
+        text += "\n" + summary(rs, by, summary_metrics(rs))
+    if any(_has(r, "stable") for r in rows):
         stable = sum(str(r.get("stable")) == "True" for r in rows)
         text += f"\n{stable} of {len(rows)} runs stable (the torque-based verdict).\n"
     path = out / "summary.md"
@@ -590,41 +668,68 @@ def write_summary(spec: StudySpec, rows: list[dict], out: Path) -> Path:
     return path
 
 
+# what a panel pair plots of a crank run and of a position / pose run: (error column, its
+# axis label, the columns of the weighted joints' excursion, that axis's label)
+FIGURE_KINDS = (
+    ("crank_tracking_max_deg", "crank tracking error, max [deg]",
+     ("joint_excursion_deg.joint1", "joint_excursion_deg.joint4"),
+     "excursion of joints 1 and 4, max [deg]"),
+    ("position_error_max_mm", "position error, max [mm]", ("posture_error_max_deg.",),
+     "weighted joints' posture error, max [deg]"),
+)
+
+
+def _weighted(row: dict, columns: tuple) -> float:
+    """The largest of the ``columns`` of ``row`` (one ending in '.': every such column)."""
+    v = [_number(row[c]) for c in row if _has(row, c)
+         and any(c == k or (k.endswith(".") and c.startswith(k)) for k in columns)]
+    return max(v) if v else math.nan
+
+
 def write_figure(spec: StudySpec, rows: list[dict], out: Path) -> Path | None:
-    """``study.png``: per grid cell, the distribution of the crank tracking error (left) and
-    the trade-off of each run, the weighted joints' excursion against the tracking error
-    (right); None when the table has no such metrics (a ``--check`` study)."""
+    """``study.png``: a panel pair per scenario (one without a ``scenario`` axis): per grid
+    cell, the distribution of the tracking error (a crank run's) or of the position error
+    (a pose run's) (left), and the trade-off of each run, the weighted joints' excursion
+    (posture error) against that error (right); None when the table has no such metrics
+    (a ``--check`` study)."""
     from .figures import headless, save
 
-    ok = [r for r in rows if not r.get("error") and "crank_tracking_max_deg" in r]
-    if not ok:
+    ok = [r for r in rows if not r.get("error")]
+    panels = []
+    for scenario, rs in by_scenario(spec, ok).items():
+        for kind in FIGURE_KINDS:
+            mine = [r for r in rs if _has(r, kind[0])]
+            if mine:
+                panels.append((scenario, kind, mine))
+                break
+    if not panels:
         return None
     plt = headless()
-    by = [n for n in spec.grid if len(spec.grid[n]) > 1]
-    cells: dict[str, list[dict]] = {}
-    for r in ok:
-        label = ", ".join(f"{n.split('.', 1)[1]}={r[n]}" for n in by) or "all"
-        cells.setdefault(label, []).append(r)
-    fig, (left, right) = plt.subplots(1, 2, figsize=(13, 5))
-    labels = sorted(cells)
-    left.boxplot([[_number(r["crank_tracking_max_deg"]) for r in cells[k]] for k in labels])
-    left.set_xticks(range(1, len(labels) + 1), labels, rotation=15, fontsize=8)
-    left.set_ylabel("crank tracking error, max [deg]")
-    left.set_yscale("log")
-    left.set_title(f"{spec.name}: tracking error per cell ({len(ok)} runs)")
-    for k in labels:
-        rs = cells[k]
-        x = [_number(r["crank_tracking_max_deg"]) for r in rs]
-        y = [max(_number(r.get("joint_excursion_deg.joint1")),
-                 _number(r.get("joint_excursion_deg.joint4"))) for r in rs]
-        right.plot(x, y, "o", alpha=0.5, ms=4, label=k)
-    right.set_xscale("log")
-    right.set_xlabel("crank tracking error, max [deg]")
-    right.set_ylabel("excursion of joints 1 and 4, max [deg]")
-    right.set_title("what each run traded")
-    right.legend(fontsize=8)
-    for ax in (left, right):
-        ax.grid(alpha=0.3, which="both")
+    by = [n for n in spec.grid if len(spec.grid[n]) > 1 and n != SCENARIO]
+    fig, axes = plt.subplots(len(panels), 2, figsize=(13, 5 * len(panels)), squeeze=False)
+    for (scenario, (err, err_label, held, held_label), rs), (left, right) in zip(panels,
+                                                                                   axes):
+        cells: dict[str, list[dict]] = {}
+        for r in rs:
+            label = ", ".join(f"{n.split('.', 1)[-1]}={r[n]}" for n in by) or "all"
+            cells.setdefault(label, []).append(r)
+        labels = sorted(cells)
+        left.boxplot([[_number(r[err]) for r in cells[k]] for k in labels])
+        left.set_xticks(range(1, len(labels) + 1), labels, rotation=15, fontsize=8)
+        left.set_ylabel(err_label)
+        left.set_yscale("log")
+        name = f"{spec.name}, {scenario}" if scenario else spec.name
+        left.set_title(f"{name}: {err_label.split(',')[0]} per cell ({len(rs)} runs)")
+        for k in labels:
+            right.plot([_number(r[err]) for r in cells[k]],
+                       [_weighted(r, held) for r in cells[k]], "o", alpha=0.5, ms=4, label=k)
+        right.set_xscale("log")
+        right.set_xlabel(err_label)
+        right.set_ylabel(held_label)
+        right.set_title("what each run traded")
+        right.legend(fontsize=7)
+        for ax in (left, right):
+            ax.grid(alpha=0.3, which="both")
     return save(fig, out / "study.png")
 
 
