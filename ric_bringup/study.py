@@ -278,9 +278,13 @@ TASK_KEEP = ("task", "position_error_max_mm", "position_error_rms_mm",
              "contact", "disturbance")
 
 
+CRANK_ONLY = ("crank_tracking_max_deg", "crank_tracking_rms_deg")  # NaN without a crank
+
+
 def _run_row(row: dict, spec: dict, out_dir: str, transport: str) -> dict:
     m, run_dir = run_metrics(row, spec, out_dir, transport)
-    keep = KEEP + (TASK_KEEP if m.get("task", "polar") != "polar" else ())
+    crank = m.get("task", "polar") == "polar"
+    keep = KEEP if crank else tuple(k for k in KEEP if k not in CRANK_ONLY) + TASK_KEEP
     return {k: m[k] for k in keep if k in m} | {"params_file": str(run_dir / "params.yaml")}
 
 

@@ -50,3 +50,54 @@ def test_an_inproc_study_row_is_the_inproc_run_of_its_params_file(tmp_path):
     expected = {k: v for k, v in flatten({k: m[k] for k in KEEP if k in m}).items()}
     assert expected and "crank_tracking_max_deg" in expected
     assert {k: row[k] for k in expected} == expected
+
+
+TWO_SCENARIOS = """
+    name: two
+    duration: 0.3
+    seed: 4
+    grid:
+      scenario: [paper, iiwa_circle]
+      ric_controller.mode: [consistent]
+      factor: [2.0]
+"""
+
+
+def test_a_study_over_two_scenarios_runs_each_row_in_its_own(tmp_path):
+    """A ``scenario`` axis: each row runs its scenario (the paper's crank, the iiwa's
+    pose task) with its own metrics, its ``factor`` scales that scenario's weighted joints
+    (the paper's 1 and 4, the iiwa's 3), the summary has a table of each kind, and the
+    study started again runs nothing."""
+    from ric_bringup.study import read_table, write_summary
+
+    spec_file = tmp_path / "spec.yaml"
+    spec_file.write_text(textwrap.dedent(TWO_SCENARIOS))
+    spec, out = load_spec(spec_file), tmp_path / "study"
+    rows = run_study(spec, out, LocalEngine(jobs=1), inproc_runner, progress=lambda s: None)
+    assert [r["scenario"] for r in rows] == ["paper", "iiwa_circle"]
+    assert not any(r["error"] for r in rows), rows
+    paper, iiwa = rows
+    assert paper["crank_tracking_max_deg"] >= 0.0 and "position_error_max_mm" not in paper
+    assert iiwa["task"] == "pose" and "crank_tracking_max_deg" not in iiwa
+    assert iiwa["position_error_max_mm"] >= 0.0
+    assert iiwa["posture_error_max_deg.lbr_iiwa_joint_3"] >= 0.0
+    gains = {r["scenario"]: json.loads((out / "runs" / r["run_id"] / "metrics.json")
+                                       .read_text())["parameters"]["ric_controller"]["K_j_des"]
+             for r in rows}
+    assert gains["paper"] == [2000.0, 100.0, 100.0, 2000.0]  # the paper's 1000, 100, 100, 1000
+    assert gains["iiwa_circle"] == [50.0, 50.0, 1000.0, 50.0, 50.0, 50.0, 50.0]
+    assert json.loads((out / "study.json").read_text())["scenario"] == ["paper", "iiwa_circle"]
+
+    text = write_summary(spec, read_table(out / "runs.csv"), out).read_text()
+    paper_part, iiwa_part = text.split("## Scenario paper")[1].split("## Scenario iiwa_circle")
+    assert "crank_tracking_max_deg mean / max" in paper_part
+    assert "position_error_max_mm" not in paper_part
+    assert "position_error_max_mm mean / max" in iiwa_part
+    assert "posture_error_max_deg.lbr_iiwa_joint_3 mean / max" in iiwa_part
+    assert "crank_tracking" not in iiwa_part
+    assert f"{iiwa['position_error_max_mm']:.3g} / " in iiwa_part
+
+    told = []
+    again = run_study(spec, out, LocalEngine(jobs=1), inproc_runner, progress=told.append)
+    assert "2 already done, 0 to run" in told[0]
+    assert [r["run_id"] for r in again] == [r["run_id"] for r in rows]
