@@ -188,3 +188,90 @@ def test_a_table_of_another_scenario_is_refused_not_taken_as_done(tmp_path):
     with pytest.raises(ValueError, match="holds runs of other settings"):
         run_study(iiwa, tmp_path / "s", LocalEngine(jobs=2), check_runner,
                   progress=lambda s: None)
+
+
+TWO = SPEC.replace("grid:\n", "grid:\n      scenario: [paper, iiwa_circle]\n")
+
+
+def test_a_scenario_axis_gives_each_row_its_scenario_and_the_settings_the_list(tmp_path):
+    import json
+
+    spec = _spec(tmp_path, TWO)
+    rows = expand(spec)
+    assert len(rows) == 2 * 2 * 2 * 3 and len({r["run_id"] for r in rows}) == len(rows)
+    assert {r["inputs"]["scenario"] for r in rows} == {"paper", "iiwa_circle"}
+    run_study(spec, tmp_path / "s", LocalEngine(jobs=2), check_runner, progress=lambda s: None)
+    settings = json.loads((tmp_path / "s" / "study.json").read_text())
+    assert settings["scenario"] == ["paper", "iiwa_circle"]
+    with pytest.raises(ValueError, match="other settings"):  # a list of other scenarios
+        run_study(_spec(tmp_path, SPEC.replace("grid:\n", "grid:\n      scenario: [paper]\n")),
+                  tmp_path / "s", LocalEngine(jobs=2), check_runner, progress=lambda s: None)
+
+
+@pytest.mark.parametrize("body", [
+    TWO + "    scenario: paper\n",
+    SPEC + "      scenario: {choice: [paper, iiwa_circle]}\n",
+])
+def test_a_scenario_both_axis_and_setting_or_drawn_is_refused(tmp_path, body):
+    with pytest.raises(ValueError, match="not both"):
+        _spec(tmp_path, body)
+
+
+def test_a_scenario_that_does_not_exist_is_refused_before_any_run(tmp_path):
+    from ric_bringup.study import inproc_runner
+
+    spec = _spec(tmp_path, SPEC.replace("grid:\n", "grid:\n      scenario: [paper, nosuch]\n"))
+    with pytest.raises(ValueError, match="nosuch"):
+        run_study(spec, tmp_path / "s", LocalEngine(jobs=1), inproc_runner,
+                  progress=lambda s: None)
+    assert not (tmp_path / "s" / "runs.csv").exists()
+
+
+def _two_kinds(spec):
+    """A table as a two-scenario study's: the paper's rows with the crank's metrics, the
+    iiwa's with a pose run's (and the other kind's columns empty, as read back)."""
+    out = []
+    for r in expand(spec):
+        ric = r["inputs"]["ric_controller.mode"] == "ric"
+        row = {**r["inputs"], "run_id": r["run_id"], "error": "", "stable": "True",
+               "crank_tracking_max_deg": "", "joint_excursion_deg.joint1": "",
+               "position_error_max_mm": "", "posture_error_max_deg.lbr_iiwa_joint_3": ""}
+        if r["inputs"]["scenario"] == "paper":
+            row |= {"crank_tracking_max_deg": 3.2 if ric else 0.02,
+                    "joint_excursion_deg.joint1": 0.6 if ric else 12.9,
+                    "joint_excursion_deg.joint4": 0.5 if ric else 5.0}
+        else:
+            row |= {"position_error_max_mm": 1.7 if ric else 0.04,
+                    "posture_error_max_deg.lbr_iiwa_joint_3": 0.02 if ric else 1.5,
+                    "stable": str(ric)}
+        out.append(row)
+    return out
+
+
+def test_a_two_scenario_summary_has_each_scenarios_own_columns_and_stable_count(tmp_path):
+    from ric_bringup.study import write_summary
+
+    spec = _spec(tmp_path, TWO)
+    text = write_summary(spec, _two_kinds(spec), tmp_path).read_text()
+    paper, iiwa = text.split("## Scenario paper")[1].split("## Scenario iiwa_circle")
+    assert "crank_tracking_max_deg mean / max" in paper and "position_error" not in paper
+    assert "position_error_max_mm mean / max" in iiwa and "crank_tracking" not in iiwa
+    assert "posture_error_max_deg.lbr_iiwa_joint_3 mean / max" in iiwa
+    # per cell (mode, friction) its runs, failures, stable runs, then the metrics
+    assert "| consistent | 0.0 | 3 | 0 | 0 | 0.04 / 0.04 | 1.5 / 1.5 |" in iiwa
+    assert "| ric | 0.1 | 3 | 0 | 3 | 3.2 / 3.2 | 0.6 / 0.6 | 0.5 / 0.5 |" in paper
+
+
+def test_a_two_scenario_figure_has_a_panel_pair_per_scenario(tmp_path):
+    from PIL import Image
+
+    from ric_bringup.study import write_figure
+
+    one = _spec(tmp_path, SPEC)
+    table = [r for r in _two_kinds(_spec(tmp_path, TWO)) if r["scenario"] == "paper"]
+    with Image.open(write_figure(one, table, tmp_path)) as img:
+        w1, h1 = img.size
+    with Image.open(write_figure(_spec(tmp_path, TWO), _two_kinds(_spec(tmp_path, TWO)),
+                                 tmp_path)) as img:
+        w2, h2 = img.size
+    assert w2 == w1 and h2 > 1.8 * h1  # two rows of panels, the crank's and the pose's
