@@ -270,7 +270,8 @@ def flatten(metrics: dict, prefix: str = "") -> dict:
 KEEP = ("crank_tracking_max_deg", "crank_tracking_rms_deg", "joint_excursion_deg",
         "peak_torque_nm", "ee_impedance_residual_rms", "steps", "missed_deadlines",
         "finite", "stable", "torque_saturation_fraction", "torque_rate_limited_fraction",
-        "torque_ripple_rms_nm", "healthy")
+        "torque_ripple_rms_nm", "torque_ripple_growth", "torque_ripple_unexplained_nm",
+        "healthy")
 # ... and of a position / pose run (a scenario's): its end-effector errors, posture error,
 # contact and disturbance
 TASK_KEEP = ("task", "position_error_max_mm", "position_error_rms_mm",
@@ -694,8 +695,8 @@ def write_figure(spec: StudySpec, rows: list[dict], out: Path) -> Path | None:
     """``study.png``: a panel pair per scenario (one without a ``scenario`` axis): per grid
     cell, the distribution of the tracking error (a crank run's) or of the position error
     (a pose run's) (left), and the trade-off of each run, the weighted joints' excursion
-    (posture error) against that error (right); None when the table has no such metrics
-    (a ``--check`` study)."""
+    (posture error) against that error (right), a run the verdict finds not stable as a
+    cross; None when the table has no such metrics (a ``--check`` study)."""
     from .figures import headless, save
 
     ok = [r for r in rows if not r.get("error")]
@@ -710,28 +711,36 @@ def write_figure(spec: StudySpec, rows: list[dict], out: Path) -> Path | None:
         return None
     plt = headless()
     by = [n for n in spec.grid if len(spec.grid[n]) > 1 and n != SCENARIO]
-    fig, axes = plt.subplots(len(panels), 2, figsize=(13, 5 * len(panels)), squeeze=False)
+    fig, axes = plt.subplots(len(panels), 2, figsize=(14, 6 * len(panels)), squeeze=False)
     for (scenario, (err, err_label, held, held_label), rs), (left, right) in zip(panels,
                                                                                    axes):
         cells: dict[str, list[dict]] = {}
         for r in rs:
-            label = ", ".join(f"{n.split('.', 1)[-1]}={r[n]}" for n in by) or "all"
+            label = ", ".join(f"{n.rsplit('.', 1)[-1]}={r[n]}" for n in by) or "all"
             cells.setdefault(label, []).append(r)
         labels = sorted(cells)
         left.boxplot([[_number(r[err]) for r in cells[k]] for k in labels])
-        left.set_xticks(range(1, len(labels) + 1), labels, rotation=15, fontsize=8)
+        left.set_xticks(range(1, len(labels) + 1), labels, rotation=30, ha="right",
+                        fontsize=7)
         left.set_ylabel(err_label)
         left.set_yscale("log")
         name = f"{spec.name}, {scenario}" if scenario else spec.name
         left.set_title(f"{name}: {err_label.split(',')[0]} per cell ({len(rs)} runs)")
-        for k in labels:
-            right.plot([_number(r[err]) for r in cells[k]],
-                       [_weighted(r, held) for r in cells[k]], "o", alpha=0.5, ms=4, label=k)
+        colours = plt.get_cmap("tab20" if len(labels) > 10 else "tab10").colors
+        for k, colour in zip(labels, itertools.cycle(colours)):
+            label = k  # on the cell's first marker drawn
+            for stable, marker in ((True, "o"), (False, "x")):
+                rk = [r for r in cells[k] if (str(r.get("stable")) != "False") == stable]
+                if rk:
+                    right.plot([_number(r[err]) for r in rk],
+                               [_weighted(r, held) for r in rk], marker, color=colour,
+                               alpha=0.6, ms=4, ls="none", label=label)
+                    label = None
         right.set_xscale("log")
         right.set_xlabel(err_label)
         right.set_ylabel(held_label)
-        right.set_title("what each run traded")
-        right.legend(fontsize=7)
+        right.set_title("what each run traded (x: not stable)")
+        right.legend(fontsize=6)
         for ax in (left, right):
             ax.grid(alpha=0.3, which="both")
     return save(fig, out / "study.png")
