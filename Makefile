@@ -42,13 +42,15 @@ sweep: $(STAMP)
 	rm -rf docs/sweep/runs docs/sweep/configs docs/sweep/*/runs docs/sweep/*/configs
 	$(RM_SWEEP_TABLES)
 
-## Lint (ruff, mypy: configured in pyproject.toml), then run the whole test suite.
+## Lint (ruff check, ruff format --check, mypy), then run the whole test suite.
 test: lint
 	$(VENV)/bin/python -m pytest
 
-## The linter and the type checker (both configured in pyproject.toml).
+## The linter, the formatter's check and the type checker (configured in pyproject.toml);
+## `.venv/bin/ruff format .` formats a change before it is committed.
 lint: $(STAMP)
 	$(VENV)/bin/ruff check ric_controller ric_sim ric_msgs_py ric_bringup test
+	$(VENV)/bin/ruff format --check ric_controller ric_sim ric_msgs_py ric_bringup test
 	$(VENV)/bin/mypy
 
 ## Print the benchmark figures of the control law.

@@ -1,7 +1,7 @@
 """Orchestration of the RIC experiment: ``run`` starts the nodes, collects and measures.
 
-    from ric_bringup import run
-    metrics = run(mode="ric", lockstep=True)
+from ric_bringup import run
+metrics = run(mode="ric", lockstep=True)
 """
 
 

@@ -44,7 +44,7 @@ def frame(run: dict, t: float) -> dict:
     t_task, p_task = target_points(run)
     target = p_task[at(t_task, t)] if len(t_task) else None
     pts = run["points"]
-    return {"arm": pts[i], "trail": pts[:i + 1, -1], "target": target, "t": float(st[i])}
+    return {"arm": pts[i], "trail": pts[: i + 1, -1], "target": target, "t": float(st[i])}
 
 
 def target_points(run: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -103,15 +103,14 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
             ax.set_xlabel(f"{AXIS_NAMES[i]} [m]")
             ax.set_ylabel(f"{AXIS_NAMES[j]} [m]")
             if run.get("centre") is not None:
-                ax.add_patch(plt.Circle(run["centre"], run["radius"], fill=False, ls="--",
-                                        color="0.5"))
+                ax.add_patch(
+                    plt.Circle(run["centre"], run["radius"], fill=False, ls="--", color="0.5")
+                )
                 ax.plot(*run["centre"], "+", color="0.4")
-            arm, = ax.plot([], [], "-o", color="tab:blue", lw=2.5, ms=5)
-            trail, = ax.plot([], [], color="tab:red", lw=1.0, alpha=0.8,
-                             label="end-effector")
-            goal, = ax.plot([], [], "x", color="tab:green", ms=9, mew=2, label="target X_d")
-            clock = ax.text(0.03, 0.95, "", transform=ax.transAxes, va="top",
-                            family="monospace")
+            (arm,) = ax.plot([], [], "-o", color="tab:blue", lw=2.5, ms=5)
+            (trail,) = ax.plot([], [], color="tab:red", lw=1.0, alpha=0.8, label="end-effector")
+            (goal,) = ax.plot([], [], "x", color="tab:green", ms=9, mew=2, label="target X_d")
+            clock = ax.text(0.03, 0.95, "", transform=ax.transAxes, va="top", family="monospace")
             ax.legend(loc="lower right", fontsize=7)
             artists.append((run, (i, j), arm, trail, goal, clock))
 

@@ -52,14 +52,17 @@ def qos_from_rclpy(profile) -> object:
         ns = duration.nanoseconds
         return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
 
-    return Qos(history=QosHistory(int(profile.history)), depth=int(profile.depth),
-               reliability=QosReliability(int(profile.reliability)),
-               durability=QosDurability(int(profile.durability)),
-               deadline=t(profile.deadline), lifespan=t(profile.lifespan),
-               liveliness=QosLiveliness(int(profile.liveliness)),
-               liveliness_lease_duration=t(profile.liveliness_lease_duration),
-               avoid_ros_namespace_conventions=bool(
-                   profile.avoid_ros_namespace_conventions))
+    return Qos(
+        history=QosHistory(int(profile.history)),
+        depth=int(profile.depth),
+        reliability=QosReliability(int(profile.reliability)),
+        durability=QosDurability(int(profile.durability)),
+        deadline=t(profile.deadline),
+        lifespan=t(profile.lifespan),
+        liveliness=QosLiveliness(int(profile.liveliness)),
+        liveliness_lease_duration=t(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
 
 
 class BagRecorder:
@@ -75,16 +78,16 @@ class BagRecorder:
         self.path = self.folder / f"{self.folder.name}_0.mcap"
         for existing in (self.folder / "metadata.yaml", self.path):
             if existing.exists():
-                raise FileExistsError(ERR_EXISTS.format(folder=self.folder,
-                                                        what=existing.name))
+                raise FileExistsError(ERR_EXISTS.format(folder=self.folder, what=existing.name))
         self.folder.mkdir(parents=True, exist_ok=True)
         self._store = typestore()
         self._file = open(self.path, "wb")
         # No attachment index: the bag has no attachments, and an empty index group with
         # its summary offset is what MCAP validators report as an error.
         index = IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA
-        self._writer = Writer(self._file, chunk_size=256 * 1024,
-                              compression=CompressionType.ZSTD, index_types=index)
+        self._writer = Writer(
+            self._file, chunk_size=256 * 1024, compression=CompressionType.ZSTD, index_types=index
+        )
         self._writer.start(profile="ros2", library="ric")
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, dict] = {}  # topic -> its metadata.yaml entry
@@ -97,8 +100,10 @@ class BagRecorder:
         self._last_flush = time.monotonic()
         self._closed = False
         if metadata:
-            self._writer.add_metadata(METADATA_NAME, {
-                k: v if isinstance(v, str) else json.dumps(v) for k, v in metadata.items()})
+            self._writer.add_metadata(
+                METADATA_NAME,
+                {k: v if isinstance(v, str) else json.dumps(v) for k, v in metadata.items()},
+            )
         self._write_metadata_yaml()
 
     def add_topic(self, topic: str, type_name: str, offered_qos=()) -> None:
@@ -109,25 +114,37 @@ class BagRecorder:
         if type_name not in self._schemas:
             msgdef, _ = self._store.generate_msgdef(type_name, ros_version=2)
             self._schemas[type_name] = self._writer.register_schema(
-                name=type_name, encoding="ros2msg", data=msgdef.encode())
+                name=type_name, encoding="ros2msg", data=msgdef.encode()
+            )
         qos = dump_qos_v9(list(offered_qos))
         self._channels[topic] = self._writer.register_channel(
-            topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name],
-            metadata={"offered_qos_profiles": _yaml(qos) if qos else ""})
+            topic=topic,
+            message_encoding="cdr",
+            schema_id=self._schemas[type_name],
+            metadata={"offered_qos_profiles": _yaml(qos) if qos else ""},
+        )
         self._topics[topic] = {
-            "name": topic, "type": type_name, "serialization_format": "cdr",
+            "name": topic,
+            "type": type_name,
+            "serialization_format": "cdr",
             "offered_qos_profiles": qos,
-            "type_description_hash": self._store.hash_rihs01(type_name)}
+            "type_description_hash": self._store.hash_rihs01(type_name),
+        }
         self.counts[topic] = 0
         self._flushed[topic] = 0
 
-    def write(self, topic: str, data: bytes, log_time_ns: int,
-              publish_time_ns: int | None = None) -> None:
+    def write(
+        self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
+    ) -> None:
         if self._closed:
             return
-        self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data,
-                                 publish_time=publish_time_ns or log_time_ns,
-                                 sequence=self.counts[topic])
+        self._writer.add_message(
+            self._channels[topic],
+            log_time=log_time_ns,
+            data=data,
+            publish_time=publish_time_ns or log_time_ns,
+            sequence=self.counts[topic],
+        )
         self.counts[topic] += 1
         if self._first_ns is None:
             self._first_ns = log_time_ns
@@ -168,18 +185,28 @@ class BagRecorder:
         count = sum(self._flushed.values())
         name = self.path.name
         return {
-            "version": ROSBAG2_VERSION, "storage_identifier": "mcap",
+            "version": ROSBAG2_VERSION,
+            "storage_identifier": "mcap",
             "duration": {"nanoseconds": duration},
             "starting_time": {"nanoseconds_since_epoch": start},
             "message_count": count,
             "topics_with_message_count": [
                 {"topic_metadata": meta, "message_count": self._flushed.get(t, 0)}
-                for t, meta in self._topics.items()],
-            "compression_format": "", "compression_mode": "",
+                for t, meta in self._topics.items()
+            ],
+            "compression_format": "",
+            "compression_mode": "",
             "relative_file_paths": [name],
-            "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": start},
-                       "duration": {"nanoseconds": duration}, "message_count": count}],
-            "custom_data": None, "ros_distro": "jazzy",
+            "files": [
+                {
+                    "path": name,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {"nanoseconds": duration},
+                    "message_count": count,
+                }
+            ],
+            "custom_data": None,
+            "ros_distro": "jazzy",
         }
 
     def _write_metadata_yaml(self) -> None:
@@ -208,8 +235,9 @@ def bag_file(path: str | Path) -> Path:
         files = sorted(path.glob("*.mcap"))
         if files:
             return files[0]
-        raise FileNotFoundError(f"{path}: neither a rosbag2 bag (no metadata.yaml) nor a "
-                                "folder holding an MCAP file")
+        raise FileNotFoundError(
+            f"{path}: neither a rosbag2 bag (no metadata.yaml) nor a folder holding an MCAP file"
+        )
     return path
 
 

@@ -12,82 +12,116 @@ def _bench(args) -> int:
     from . import bench
 
     if args.what == "loop":
-        print("lockstep crank loop (two node processes, no recorder) and the plain rclpy "
-              f"ping-pong ceiling, {args.rounds} interleaved rounds, then the iiwa_circle "
-              f"loop over ROS and in-process (about {20 * args.rounds} s) ...", flush=True)
-        r = bench.bench_loop(rounds=args.rounds, low_latency=not args.no_low_latency,
-                             rt_priority=args.rt_priority, pin=not args.no_pin,
-                             progress=lambda text: print(text, flush=True))
+        print(
+            "lockstep crank loop (two node processes, no recorder) and the plain rclpy "
+            f"ping-pong ceiling, {args.rounds} interleaved rounds, then the iiwa_circle "
+            f"loop over ROS and in-process (about {20 * args.rounds} s) ...",
+            flush=True,
+        )
+        r = bench.bench_loop(
+            rounds=args.rounds,
+            low_latency=not args.no_low_latency,
+            rt_priority=args.rt_priority,
+            pin=not args.no_pin,
+            progress=lambda text: print(text, flush=True),
+        )
         rounds = lambda k: ", ".join(f"{v:.0f}" for v in r[k])  # noqa: E731
-        print(f"crank loop (lockstep, ric): {r['steps_per_s']:8.0f} control steps/s "
-              f"(rounds: {rounds('rounds_steps_per_s')})")
+        print(
+            f"crank loop (lockstep, ric): {r['steps_per_s']:8.0f} control steps/s "
+            f"(rounds: {rounds('rounds_steps_per_s')})"
+        )
         for prio, pp in r["pingpong_by_rt_priority"].items():
             how = f"SCHED_FIFO {prio}" if int(prio) else "normal scheduler"
-            print(f"ping-pong, {how + ':':<18}{pp['median']:8.0f} round trips/s (rounds: "
-                  + ", ".join(f"{v:.0f}" for v in pp["rounds"]) + ")")
+            print(
+                f"ping-pong, {how + ':':<18}{pp['median']:8.0f} round trips/s (rounds: "
+                + ", ".join(f"{v:.0f}" for v in pp["rounds"])
+                + ")"
+            )
         print(f"ping-pong ceiling (faster): {r['pingpong_per_s']:8.0f} round trips/s")
         print(f"ratio:                      {100 * r['ratio']:8.1f} %")
         _low_latency_note(r)
-        print(f"nodes at SCHED_FIFO {r['rt_priority']}" if r["rt_priority"]
-              else "nodes on the normal scheduler")
+        print(
+            f"nodes at SCHED_FIFO {r['rt_priority']}"
+            if r["rt_priority"]
+            else "nodes on the normal scheduler"
+        )
         _cpus_note(r["cpus"])
         bench.print_scenario_loop(r["scenario_loop"])
         print(f"wrote {bench.write_results('loop', r)}")
     if args.what == "realtime":
-        print("10 s of the crank experiment in realtime at 1 kHz (no recorder) ...",
-              flush=True)
-        r = bench.bench_realtime(low_latency=not args.no_low_latency,
-                                 rt_priority=args.rt_priority, pin=not args.no_pin)
+        print("10 s of the crank experiment in realtime at 1 kHz (no recorder) ...", flush=True)
+        r = bench.bench_realtime(
+            low_latency=not args.no_low_latency, rt_priority=args.rt_priority, pin=not args.no_pin
+        )
         timing = r.pop("timing")
         lat = r["latency_us"]
-        print(f"achieved rate: {r['achieved_rate_hz']:.1f} Hz (of {r['rate_hz']:.0f}); "
-              f"states {r['states_published']}, answered {r['commands_answered']}, "
-              f"missed deadlines {r['missed_deadlines']}, late ticks {r['missed_ticks']}, "
-              f"skipped by the controller {r['skipped_late_states']}, watchdog trips "
-              f"{r['watchdog_trips']}")
-        print(f"latency state -> command at the simulator: p50 {lat['p50']:.0f} us, "
-              f"p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us")
+        print(
+            f"achieved rate: {r['achieved_rate_hz']:.1f} Hz (of {r['rate_hz']:.0f}); "
+            f"states {r['states_published']}, answered {r['commands_answered']}, "
+            f"missed deadlines {r['missed_deadlines']}, late ticks {r['missed_ticks']}, "
+            f"skipped by the controller {r['skipped_late_states']}, watchdog trips "
+            f"{r['watchdog_trips']}"
+        )
+        print(
+            f"latency state -> command at the simulator: p50 {lat['p50']:.0f} us, "
+            f"p99 {lat['p99']:.0f} us, max {lat['max']:.0f} us"
+        )
         for n in r["cpu_percent"]:
-            print(f"{n:<15} CPU {r['cpu_percent'][n]:5.1f} %   peak RSS "
-                  f"{r['peak_rss_mb'][n]:6.1f} MB")
+            print(
+                f"{n:<15} CPU {r['cpu_percent'][n]:5.1f} %   peak RSS {r['peak_rss_mb'][n]:6.1f} MB"
+            )
         w = r["machine_wakeup_us"]
-        print(f"this machine's own wake-up lateness (sleep {w['period_us']:.0f} us, "
-              f"{w['samples']} times{', SCHED_FIFO' if w['sched_fifo'] else ''}): p50 "
-              f"{w['p50']:.0f} us, p99 {w['p99']:.0f} us, max {w['max']:.0f} us, "
-              f"{w['over_1ms']} over 1 ms")
+        print(
+            f"this machine's own wake-up lateness (sleep {w['period_us']:.0f} us, "
+            f"{w['samples']} times{', SCHED_FIFO' if w['sched_fifo'] else ''}): p50 "
+            f"{w['p50']:.0f} us, p99 {w['p99']:.0f} us, max {w['max']:.0f} us, "
+            f"{w['over_1ms']} over 1 ms"
+        )
         for st in r["machine_stalls_during_run"]:
             where = f"CPU {st['cpu']}" if st["cpu"] >= 0 else "any CPU"
-            print(f"machine stalls during the run, seen by a probe on {where} above the "
-                  f"nodes' priority: {st['stalls_over_1ms']} wake-ups more than 1 ms late in "
-                  f"{st['duration_s']:.0f} s, longest {st['longest_ms']:.1f} ms, "
-                  f"{st['total_ms']:.0f} ms in all")
+            print(
+                f"machine stalls during the run, seen by a probe on {where} above the "
+                f"nodes' priority: {st['stalls_over_1ms']} wake-ups more than 1 ms late in "
+                f"{st['duration_s']:.0f} s, longest {st['longest_ms']:.1f} ms, "
+                f"{st['total_ms']:.0f} ms in all"
+            )
         if r["machine_stopped_ms"] is not None:
             probed = min(st["duration_s"] for st in r["machine_stalls_during_run"])
-            print(f"the whole machine stopped (every probe stalled at once): "
-                  f"{r['machine_stopped_ms']:.0f} ms in the {probed:.0f} s probed")
+            print(
+                f"the whole machine stopped (every probe stalled at once): "
+                f"{r['machine_stopped_ms']:.0f} ms in the {probed:.0f} s probed"
+            )
         away = r["away_from_stalls"]
         if away is not None:
             a = away["latency_us"]
-            print(f"away from the stalls (states published more than {away['before_ms']:g} ms "
-                  f"before and {away['after_ms']:g} ms after each): {away['states']} of the "
-                  f"{away['states'] + away['left_out']} answered states, latency p50 "
-                  f"{a['p50']:.0f} us, p99 {a['p99']:.0f} us, max {a['max']:.0f} us; "
-                  f"missed deadlines {away['missed_deadlines']} of {away['missed_in_all']}")
+            print(
+                f"away from the stalls (states published more than {away['before_ms']:g} ms "
+                f"before and {away['after_ms']:g} ms after each): {away['states']} of the "
+                f"{away['states'] + away['left_out']} answered states, latency p50 "
+                f"{a['p50']:.0f} us, p99 {a['p99']:.0f} us, max {a['max']:.0f} us; "
+                f"missed deadlines {away['missed_deadlines']} of {away['missed_in_all']}"
+            )
         _low_latency_note(r)
         _cpus_note(r["cpus"])
         print(f"wrote {bench.write_results('realtime', r)}")
         if timing is not None:
-            path = bench.plot_realtime(timing, r["machine_stalls_during_run"],
-                                       1e6 / r["rate_hz"], Path("bench/realtime_timeline.png"))
+            path = bench.plot_realtime(
+                timing,
+                r["machine_stalls_during_run"],
+                1e6 / r["rate_hz"],
+                Path("bench/realtime_timeline.png"),
+            )
             print(f"figure: {path}")
         else:
             print("no figure: the simulator wrote no timing log")
     if args.what == "recording":
         print("lockstep crank loop with and without the recorder, 4 rounds ...", flush=True)
         r = bench.bench_recording()
-        print(f"median wall time for {r['duration_s']:g} s simulated: with recording "
-              f"{r['median_with_s']:.2f} s, without {r['median_without_s']:.2f} s "
-              f"({r['overhead_percent']:+.1f} %); recording {r['recording_mb']:.1f} MB")
+        print(
+            f"median wall time for {r['duration_s']:g} s simulated: with recording "
+            f"{r['median_with_s']:.2f} s, without {r['median_without_s']:.2f} s "
+            f"({r['overhead_percent']:+.1f} %); recording {r['recording_mb']:.1f} MB"
+        )
         print(f"wrote {bench.write_results('recording', r)}")
     if args.what == "study":
         _bench_study(args)
@@ -97,14 +131,21 @@ def _bench(args) -> int:
             print(f"{r['case']:<28} {r['steps_per_s']:>10.0f} steps/s")
         print(f"wrote {bench.write_results('world', rows)}")
     if args.what == "law":
-        print("one control step (model + law), "
-              f"{args.n} calls per row; machine: {bench.machine()}", flush=True)
-        rows = bench.bench_law(args.n, progress=lambda text: print(text, flush=True),
-                               low_latency=not args.no_low_latency)
+        print(
+            f"one control step (model + law), {args.n} calls per row; machine: {bench.machine()}",
+            flush=True,
+        )
+        rows = bench.bench_law(
+            args.n,
+            progress=lambda text: print(text, flush=True),
+            low_latency=not args.no_low_latency,
+        )
         bench.print_table(rows)
         if not all(r.get("low_latency_idle_1khz") for r in rows):
-            print("note: the CPUs were free to enter deep idle states during the 1 kHz "
-                  "columns (no write access to /dev/cpu_dma_latency, or --no-low-latency)")
+            print(
+                "note: the CPUs were free to enter deep idle states during the 1 kHz "
+                "columns (no write access to /dev/cpu_dma_latency, or --no-low-latency)"
+            )
         print(f"wrote {bench.write_results('law', rows)}")
         print(f"figure: {bench.plot_law(rows, Path('bench/law_scaling.png'))}")
     return 0
@@ -114,27 +155,36 @@ def _bench_study(args) -> None:
     from . import bench
     from .bench.study import print_study
 
-    print(f"a {args.duration:g} s paper run in-process and over ROS, then 2 batches of "
-          f"{args.runs} in-process runs on the local engine and on Ray with 1 and 2 "
-          "workers ...", flush=True)
-    r = bench.bench_study(duration=args.duration, runs=args.runs,
-                          progress=lambda text: print(text, flush=True))
+    print(
+        f"a {args.duration:g} s paper run in-process and over ROS, then 2 batches of "
+        f"{args.runs} in-process runs on the local engine and on Ray with 1 and 2 "
+        "workers ...",
+        flush=True,
+    )
+    r = bench.bench_study(
+        duration=args.duration, runs=args.runs, progress=lambda text: print(text, flush=True)
+    )
     print_study(r)
     print(f"wrote {bench.write_results('study', r)}")
 
 
 def _cpus_note(cpus: dict) -> None:
     pinned = {n: c for n, c in cpus.items() if c >= 0}
-    print("each on a CPU of its own: " + ", ".join(f"{n} on CPU {c}" for n, c in pinned.items())
-          if pinned else "nodes free to run on any CPU")
+    print(
+        "each on a CPU of its own: " + ", ".join(f"{n} on CPU {c}" for n, c in pinned.items())
+        if pinned
+        else "nodes free to run on any CPU"
+    )
 
 
 def _low_latency_note(r: dict) -> None:
     if r.get("low_latency_idle"):
         print("CPUs held out of deep idle states (/dev/cpu_dma_latency = 0) while measuring")
     else:
-        print("note: CPUs were free to enter deep idle states while measuring (no write "
-              "access to /dev/cpu_dma_latency, or --no-low-latency); figures are lower")
+        print(
+            "note: CPUs were free to enter deep idle states while measuring (no write "
+            "access to /dev/cpu_dma_latency, or --no-low-latency); figures are lower"
+        )
 
 
 def _run(args) -> int:
@@ -143,39 +193,66 @@ def _run(args) -> int:
     tty = sys.stdout.isatty()
 
     def progress(t, crank, target):
-        line = f"  t = {t:6.3f} s" + (f"   crank {crank:7.2f} deg   target {target:7.2f} deg"
-                                      if crank == crank else "")  # NaN: no crank
+        line = f"  t = {t:6.3f} s" + (
+            f"   crank {crank:7.2f} deg   target {target:7.2f} deg" if crank == crank else ""
+        )  # NaN: no crank
         print("\r" + line if tty else line, end="" if tty else "\n", flush=True)
 
     sim_mode = "realtime" if args.realtime else "lockstep"
     if args.realtime and args.transport == "inproc":
-        print("ric run: --realtime needs --transport ros (an in-process run is lockstep)",
-              file=sys.stderr)
+        print(
+            "ric run: --realtime needs --transport ros (an in-process run is lockstep)",
+            file=sys.stderr,
+        )
         return 2
-    source = " + ".join(str(s) for s in (args.scenario, args.config) if s) \
-        or "config/crank_task.yaml"
-    print(f"ric run: {source}: {args.mode or 'mode from the file'}"
-          f", {sim_mode}" + (", in-process" if args.transport == "inproc" else ""),
-          flush=True)
-    def ready(system):
-        print(f"nodes up in ROS domain {system.domain_id} (discovery: this machine only); "
-              f"logs in {system.out}", flush=True)
-        if not args.no_low_latency and not system.low_latency_held:
-            print(f"note: CPUs may enter deep idle states during the run "
-                  f"({system.low_latency.reason}); the loop runs slower", flush=True)
-        if system.view is not None:
-            print(f"Foxglove: open a Foxglove WebSocket connection to {system.view.url} "
-                  "(layout: config/foxglove/ric.json)", flush=True)
+    source = (
+        " + ".join(str(s) for s in (args.scenario, args.config) if s) or "config/crank_task.yaml"
+    )
+    print(
+        f"ric run: {source}: {args.mode or 'mode from the file'}"
+        f", {sim_mode}" + (", in-process" if args.transport == "inproc" else ""),
+        flush=True,
+    )
 
-    limits = {name: getattr(args, name) for name in HEALTH_LIMITS
-              if getattr(args, name) is not None}
+    def ready(system):
+        print(
+            f"nodes up in ROS domain {system.domain_id} (discovery: this machine only); "
+            f"logs in {system.out}",
+            flush=True,
+        )
+        if not args.no_low_latency and not system.low_latency_held:
+            print(
+                f"note: CPUs may enter deep idle states during the run "
+                f"({system.low_latency.reason}); the loop runs slower",
+                flush=True,
+            )
+        if system.view is not None:
+            print(
+                f"Foxglove: open a Foxglove WebSocket connection to {system.view.url} "
+                "(layout: config/foxglove/ric.json)",
+                flush=True,
+            )
+
+    limits = {
+        name: getattr(args, name) for name in HEALTH_LIMITS if getattr(args, name) is not None
+    }
     try:
-        m = run(config=args.config, scenario=args.scenario, mode=args.mode,
-                lockstep=not args.realtime,
-                duration=args.duration, out=args.out, domain_id=args.domain_id,
-                progress=progress, on_ready=ready, low_latency=not args.no_low_latency,
-                limits=limits, namespace=args.namespace, transport=args.transport,
-                foxglove=(args.foxglove_host, args.foxglove_port) if args.foxglove else None)
+        m = run(
+            config=args.config,
+            scenario=args.scenario,
+            mode=args.mode,
+            lockstep=not args.realtime,
+            duration=args.duration,
+            out=args.out,
+            domain_id=args.domain_id,
+            progress=progress,
+            on_ready=ready,
+            low_latency=not args.no_low_latency,
+            limits=limits,
+            namespace=args.namespace,
+            transport=args.transport,
+            foxglove=(args.foxglove_host, args.foxglove_port) if args.foxglove else None,
+        )
     except Interrupted as exc:
         print(f"\nric run: {exc}; nodes stopped", file=sys.stderr)
         _partial_metrics(args.out)
@@ -189,8 +266,10 @@ def _run(args) -> int:
     print(format_summary(m))
     from .bag import bag_file
 
-    print(f"recording: {m['out']} (rosbag2 bag: metadata.yaml, {bag_file(m['out']).name}; "
-          f"{m['recording_bytes'] / 1e6:.1f} MB)")
+    print(
+        f"recording: {m['out']} (rosbag2 bag: metadata.yaml, {bag_file(m['out']).name}; "
+        f"{m['recording_bytes'] / 1e6:.1f} MB)"
+    )
     print(f"metrics: {m['out']}/metrics.json")
     if not args.no_plot:
         from .plots import plot_run
@@ -198,8 +277,9 @@ def _run(args) -> int:
         for path in plot_run(m["out"]):
             print(f"figure: {path}")
     if not m["healthy"]:
-        print("ric run: the run was not healthy: " + "; ".join(m["health_problems"]),
-              file=sys.stderr)
+        print(
+            "ric run: the run was not healthy: " + "; ".join(m["health_problems"]), file=sys.stderr
+        )
         return 3
     return 0
 
@@ -220,8 +300,10 @@ def _partial_metrics(out) -> None:
         print(f"ric run: no metrics from {rec}: {exc}", file=sys.stderr)
         return
     (rec / "metrics.json").write_text(json.dumps(m, indent=2))
-    print(f"ric run: metrics of the recorded {m['sim_time_s']:.3f} s in "
-          f"{rec / 'metrics.json'}", file=sys.stderr)
+    print(
+        f"ric run: metrics of the recorded {m['sim_time_s']:.3f} s in {rec / 'metrics.json'}",
+        file=sys.stderr,
+    )
 
 
 def _params_file(args) -> dict | None:
@@ -249,8 +331,11 @@ def _metrics(args) -> int:
     m.setdefault("wall_time_s", float("nan"))
     m.setdefault("realtime_factor", float("nan"))
     rec = Path(args.recording)
-    out = Path(args.out) if args.out else (rec / "metrics.json" if rec.is_dir()
-                                           else rec.with_name("metrics.json"))
+    out = (
+        Path(args.out)
+        if args.out
+        else (rec / "metrics.json" if rec.is_dir() else rec.with_name("metrics.json"))
+    )
     out.write_text(json.dumps(m, indent=2))
     print(format_summary(m))
     print(f"metrics: {out}")
@@ -318,9 +403,16 @@ def _sweep(args) -> int:
         if not args.axis:  # the factor study: both projections unless one was fixed
             axes = axes or [parse_axis(f"{FACTOR}=1,3,10,30,50,100")]
             axes.append((MODE_AXIS, list(PROJECTIONS)))
-        rows = sweep(args.out, duration=args.duration, config=args.config, axes=axes,
-                     unclamped=args.unclamped, engine=engine_of(args),
-                     transport=args.transport, scenario=args.scenario)
+        rows = sweep(
+            args.out,
+            duration=args.duration,
+            config=args.config,
+            axes=axes,
+            unclamped=args.unclamped,
+            engine=engine_of(args),
+            transport=args.transport,
+            scenario=args.scenario,
+        )
     except (ValueError, RunError) as exc:  # a bad axis or scenario: nothing ran
         print(f"ric sweep: {exc}", file=sys.stderr)
         return 2
@@ -336,13 +428,17 @@ def _sweep(args) -> int:
     return 0
 
 
-SCENARIO_HELP = ("a scenario: a name of config/scenarios/ (ric scenarios lists them) or the "
-                 "path of a params file; default: the paper's crank")
+SCENARIO_HELP = (
+    "a scenario: a name of config/scenarios/ (ric scenarios lists them) or the "
+    "path of a params file; default: the paper's crank"
+)
 
 
 def _recording_params(parser) -> None:
-    what = ("for a recording that carries no parameters of its own (a bag recorded with "
-            "ros2 bag record); a run's recording by ric run carries its own")
+    what = (
+        "for a recording that carries no parameters of its own (a bag recorded with "
+        "ros2 bag record); a run's recording by ric run carries its own"
+    )
     parser.add_argument("--scenario", metavar="NAME|PATH", help="the run's scenario, " + what)
     parser.add_argument("--config", help="the run's params file (over --scenario), " + what)
 
@@ -361,80 +457,144 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ric", description="Redundant Impedance Control on ROS 2")
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="print benchmark figures")
-    b.add_argument("what", choices=["law", "loop", "realtime", "recording", "study", "world"],
-                   help="law: one control step per mode and arm; loop: lockstep steps/s "
-                        "against a ping-pong ceiling, and iiwa_circle's over ROS and "
-                        "in-process; realtime: 10 s at 1 kHz; recording: "
-                        "the recorder's cost; study: a 3 s paper run in-process against "
-                        "ric run over ROS, and runs/s on the local engine and on Ray with "
-                        "1 and 2 workers; world: pybullet steps/s")
+    b.add_argument(
+        "what",
+        choices=["law", "loop", "realtime", "recording", "study", "world"],
+        help="law: one control step per mode and arm; loop: lockstep steps/s "
+        "against a ping-pong ceiling, and iiwa_circle's over ROS and "
+        "in-process; realtime: 10 s at 1 kHz; recording: "
+        "the recorder's cost; study: a 3 s paper run in-process against "
+        "ric run over ROS, and runs/s on the local engine and on Ray with "
+        "1 and 2 workers; world: pybullet steps/s",
+    )
     b.add_argument("-n", type=int, default=3000, help="calls per row (default 3000)")
-    b.add_argument("--rounds", type=_positive_int, default=3, metavar="N",
-                   help="loop: interleaved rounds of the loop and the ping-pong; the "
-                        "medians are reported (default 3)")
-    b.add_argument("--no-low-latency", action="store_true",
-                   help="law (its 1 kHz columns), loop, realtime: let the CPUs enter deep "
-                        "idle states while measuring")
-    b.add_argument("--rt-priority", type=int, default=50, metavar="N",
-                   help="loop, realtime: SCHED_FIFO priority of the nodes and the ping-pong "
-                        "(default 50; 0: the normal scheduler)")
-    b.add_argument("--no-pin", action="store_true",
-                   help="loop, realtime: let the nodes and the ping-pong run on any CPU "
-                        "instead of one each (their cpu parameter)")
-    b.add_argument("--runs", type=_positive_int, default=8, metavar="N",
-                   help="study: runs per batch on each engine (default 8)")
-    b.add_argument("--duration", type=float, default=3.0, metavar="S",
-                   help="study: simulated seconds per run (default 3, the paper's run)")
+    b.add_argument(
+        "--rounds",
+        type=_positive_int,
+        default=3,
+        metavar="N",
+        help="loop: interleaved rounds of the loop and the ping-pong; the "
+        "medians are reported (default 3)",
+    )
+    b.add_argument(
+        "--no-low-latency",
+        action="store_true",
+        help="law (its 1 kHz columns), loop, realtime: let the CPUs enter deep "
+        "idle states while measuring",
+    )
+    b.add_argument(
+        "--rt-priority",
+        type=int,
+        default=50,
+        metavar="N",
+        help="loop, realtime: SCHED_FIFO priority of the nodes and the ping-pong "
+        "(default 50; 0: the normal scheduler)",
+    )
+    b.add_argument(
+        "--no-pin",
+        action="store_true",
+        help="loop, realtime: let the nodes and the ping-pong run on any CPU "
+        "instead of one each (their cpu parameter)",
+    )
+    b.add_argument(
+        "--runs",
+        type=_positive_int,
+        default=8,
+        metavar="N",
+        help="study: runs per batch on each engine (default 8)",
+    )
+    b.add_argument(
+        "--duration",
+        type=float,
+        default=3.0,
+        metavar="S",
+        help="study: simulated seconds per run (default 3, the paper's run)",
+    )
     b.set_defaults(func=_bench)
-    r = sub.add_parser("run", help="run a scenario (default: the paper's crank) headless and "
-                                   "write its metrics")
-    r.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml); "
-                                    "with --scenario, layered over it: its values win")
+    r = sub.add_parser(
+        "run", help="run a scenario (default: the paper's crank) headless and write its metrics"
+    )
+    r.add_argument(
+        "--config",
+        help="ROS 2 params file (default config/crank_task.yaml); "
+        "with --scenario, layered over it: its values win",
+    )
     r.add_argument("--scenario", metavar="NAME|PATH", help=SCENARIO_HELP)
-    r.add_argument("--mode", choices=["conventional", "ric", "consistent"],
-                   help="controller mode (default: the config's)")
+    r.add_argument(
+        "--mode",
+        choices=["conventional", "ric", "consistent"],
+        help="controller mode (default: the config's)",
+    )
     g = r.add_mutually_exclusive_group()
     g.add_argument("--lockstep", action="store_true", help="deterministic lockstep (default)")
     g.add_argument("--realtime", action="store_true", help="simulate on the wall clock")
-    r.add_argument("--transport", choices=["ros", "inproc"], default="ros",
-                   help="ros: the two nodes as processes over DDS (default); inproc: their "
-                        "per-step code stepped in this process, lockstep, no DDS: the same "
-                        "states, commands and metrics, without the transport's cost")
-    r.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's "
-                                                       "ric_run.duration_s, else turn + 1 s)")
+    r.add_argument(
+        "--transport",
+        choices=["ros", "inproc"],
+        default="ros",
+        help="ros: the two nodes as processes over DDS (default); inproc: their "
+        "per-step code stepped in this process, lockstep, no DDS: the same "
+        "states, commands and metrics, without the transport's cost",
+    )
+    r.add_argument(
+        "--duration",
+        type=float,
+        help="simulated seconds (default: the scenario's ric_run.duration_s, else turn + 1 s)",
+    )
     r.add_argument("--out", help="output folder (default runs/<time>-<mode>)")
     r.add_argument("--domain-id", type=int, help="ROS domain id (default: a free private one)")
-    r.add_argument("--namespace", default="", metavar="NAME",
-                   help="run both nodes in the ROS namespace NAME (/NAME/joint_states, "
-                        "/NAME/ric_controller/...), so that several arms share a domain")
+    r.add_argument(
+        "--namespace",
+        default="",
+        metavar="NAME",
+        help="run both nodes in the ROS namespace NAME (/NAME/joint_states, "
+        "/NAME/ric_controller/...), so that several arms share a domain",
+    )
     r.add_argument("--no-plot", action="store_true", help="do not draw the figures")
-    r.add_argument("--no-low-latency", action="store_true",
-                   help="let the CPUs enter deep idle states during the run (by default the "
-                        "run holds /dev/cpu_dma_latency at 0 where it may)")
+    r.add_argument(
+        "--no-low-latency",
+        action="store_true",
+        help="let the CPUs enter deep idle states during the run (by default the "
+        "run holds /dev/cpu_dma_latency at 0 where it may)",
+    )
     h = r.add_argument_group(
-        "run health", "limits past which the run counts as not healthy and ric run exits "
+        "run health",
+        "limits past which the run counts as not healthy and ric run exits "
         "3 naming each; shares are of the run's steps (defaults per simulation mode: "
-        "lockstep / realtime)")
+        "lockstep / realtime)",
+    )
     from .orchestrator import HEALTH_LIMITS
 
-    what = {"max_missed_deadline_share": "steps whose command missed its deadline",
-            "max_watchdog_share": "steps braked with zero torque by the watchdog",
-            "max_skipped_state_share": "states the controller skipped as late",
-            "min_answered_state_share": "states answered by a command (of those recorded)",
-            "max_rejected_input_share": "inputs either node refused, per step",
-            "min_realtime_factor": "simulated / wall time"}
+    what = {
+        "max_missed_deadline_share": "steps whose command missed its deadline",
+        "max_watchdog_share": "steps braked with zero torque by the watchdog",
+        "max_skipped_state_share": "states the controller skipped as late",
+        "min_answered_state_share": "states answered by a command (of those recorded)",
+        "max_rejected_input_share": "inputs either node refused, per step",
+        "min_realtime_factor": "simulated / wall time",
+    }
     for name, by_mode in HEALTH_LIMITS.items():
-        h.add_argument("--" + name.replace("_", "-"), dest=name, type=float, metavar="X",
-                       help=f"{what[name]} (default {by_mode['lockstep']:g} / "
-                            f"{by_mode['realtime']:g})")
+        h.add_argument(
+            "--" + name.replace("_", "-"),
+            dest=name,
+            type=float,
+            metavar="X",
+            help=f"{what[name]} (default {by_mode['lockstep']:g} / {by_mode['realtime']:g})",
+        )
     fx = r.add_argument_group("live view")
-    fx.add_argument("--foxglove", action="store_true",
-                    help="serve the running system to the Foxglove app (WebSocket)")
-    fx.add_argument("--foxglove-host", default="127.0.0.1",
-                    help="address the Foxglove server listens on (default 127.0.0.1: this "
-                         "machine only)")
-    fx.add_argument("--foxglove-port", type=int, default=8765,
-                    help="its port (default 8765; 0: any free one)")
+    fx.add_argument(
+        "--foxglove",
+        action="store_true",
+        help="serve the running system to the Foxglove app (WebSocket)",
+    )
+    fx.add_argument(
+        "--foxglove-host",
+        default="127.0.0.1",
+        help="address the Foxglove server listens on (default 127.0.0.1: this machine only)",
+    )
+    fx.add_argument(
+        "--foxglove-port", type=int, default=8765, help="its port (default 8765; 0: any free one)"
+    )
     r.set_defaults(func=_run)
     mt = sub.add_parser("metrics", help="compute a run's metrics from its recording alone")
     mt.add_argument("recording", help="a run's folder (a rosbag2 bag) or an MCAP file")
@@ -445,60 +605,97 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("dir", help="the run's folder (its rosbag2 bag, or an older run.mcap)")
     _recording_params(pl)
     pl.set_defaults(func=_plot)
-    cp = sub.add_parser("compare", help="run conventional, ric and consistent; one figure "
-                                        "and a table")
+    cp = sub.add_parser(
+        "compare", help="run conventional, ric and consistent; one figure and a table"
+    )
     cp.add_argument("--out", default="runs/compare", help="output folder (runs/compare)")
-    cp.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml); "
-                                     "with --scenario, layered over it: its values win")
+    cp.add_argument(
+        "--config",
+        help="ROS 2 params file (default config/crank_task.yaml); "
+        "with --scenario, layered over it: its values win",
+    )
     cp.add_argument("--scenario", metavar="NAME|PATH", help=SCENARIO_HELP)
     cp.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
     cp.set_defaults(func=_compare)
-    sc = sub.add_parser("scenarios", help="list the scenarios of config/scenarios/, one line "
-                                          "each (ric run --scenario NAME)")
+    sc = sub.add_parser(
+        "scenarios",
+        help="list the scenarios of config/scenarios/, one line each (ric run --scenario NAME)",
+    )
     sc.set_defaults(func=_scenarios)
     p_ = sub.add_parser("params", help="print the table of every node parameter (Markdown)")
-    p_.add_argument("--update", metavar="FILE",
-                    help="rewrite the table between the params markers of FILE")
+    p_.add_argument(
+        "--update", metavar="FILE", help="rewrite the table between the params markers of FILE"
+    )
     p_.set_defaults(func=_params)
-    sw = sub.add_parser("sweep", help="one lockstep run per cell of a grid of parameter "
-                                      "values (default: the joint impedance of joints 1 and "
-                                      "4 scaled, both projections): table, figure, verdicts")
+    sw = sub.add_parser(
+        "sweep",
+        help="one lockstep run per cell of a grid of parameter "
+        "values (default: the joint impedance of joints 1 and "
+        "4 scaled, both projections): table, figure, verdicts",
+    )
     sw.add_argument("--out", default="runs/sweep", help="output folder (runs/sweep)")
-    sw.add_argument("--axis", action="append", default=[], metavar="NAME=V1,V2,...",
-                    help="a parameter to sweep: 'factor' (joint impedance of joints 1 and 4 "
-                         "scaled), ric_sim.PARAM or ric_controller.PARAM; repeat for a grid "
-                         "(the figure shows the first two with several values; one value "
-                         "fixes a parameter for every run)")
-    sw.add_argument("--factors", help="shorthand for --axis factor=... (default without "
-                                      "--axis: 1,3,10,30,50,100 for both projections)")
-    sw.add_argument("--unclamped", action="store_true",
-                    help="lift every torque clamp (torque_limits, effort_limits, "
-                         "max_torque_step) in every run: a verdict the clamps cannot hide")
+    sw.add_argument(
+        "--axis",
+        action="append",
+        default=[],
+        metavar="NAME=V1,V2,...",
+        help="a parameter to sweep: 'factor' (joint impedance of joints 1 and 4 "
+        "scaled), ric_sim.PARAM or ric_controller.PARAM; repeat for a grid "
+        "(the figure shows the first two with several values; one value "
+        "fixes a parameter for every run)",
+    )
+    sw.add_argument(
+        "--factors",
+        help="shorthand for --axis factor=... (default without "
+        "--axis: 1,3,10,30,50,100 for both projections)",
+    )
+    sw.add_argument(
+        "--unclamped",
+        action="store_true",
+        help="lift every torque clamp (torque_limits, effort_limits, "
+        "max_torque_step) in every run: a verdict the clamps cannot hide",
+    )
     sw.add_argument("--duration", type=float, help="simulated seconds per run")
-    sw.add_argument("--config", help="ROS 2 params file (default config/crank_task.yaml); "
-                                     "with --scenario, layered over it: its values win")
+    sw.add_argument(
+        "--config",
+        help="ROS 2 params file (default config/crank_task.yaml); "
+        "with --scenario, layered over it: its values win",
+    )
     sw.add_argument("--scenario", metavar="NAME|PATH", help=SCENARIO_HELP)
     sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
     from .study import add_engine_options
 
     add_engine_options(sw, out_default=None, jobs=False)  # --engine, --address, --transport
     sw.set_defaults(func=_sweep)
-    s = sub.add_parser("sim", help="run the simulator node alone (arguments after 'sim' "
-                                   "go to the node, e.g. --ros-args --params-file F; "
-                                   "--help: its parameters)",
-                       add_help=False)
+    s = sub.add_parser(
+        "sim",
+        help="run the simulator node alone (arguments after 'sim' "
+        "go to the node, e.g. --ros-args --params-file F; "
+        "--help: its parameters)",
+        add_help=False,
+    )
     s.set_defaults(func=None)
-    c = sub.add_parser("controller", help="run the controller node alone (arguments after "
-                                          "'controller' go to the node; --help: its "
-                                          "parameters)", add_help=False)
+    c = sub.add_parser(
+        "controller",
+        help="run the controller node alone (arguments after "
+        "'controller' go to the node; --help: its "
+        "parameters)",
+        add_help=False,
+    )
     c.set_defaults(func=None)
-    st = sub.add_parser("study", help="a table of runs over grids and random samples of node "
-                                      "parameters, on local processes or Ray (ric study --help)",
-                        add_help=False)
+    st = sub.add_parser(
+        "study",
+        help="a table of runs over grids and random samples of node "
+        "parameters, on local processes or Ray (ric study --help)",
+        add_help=False,
+    )
     st.set_defaults(func=None)
-    tu = sub.add_parser("tune", help="search the gains that minimise an objective under "
-                                     "constraints, in rounds of study runs (ric tune --help)",
-                        add_help=False)
+    tu = sub.add_parser(
+        "tune",
+        help="search the gains that minimise an objective under "
+        "constraints, in rounds of study runs (ric tune --help)",
+        add_help=False,
+    )
     tu.set_defaults(func=None)
     return p
 

@@ -19,8 +19,7 @@ ROWS = (  # (label, getter, format)
     ("joint 3 excursion [deg]", lambda m: m["joint_excursion_deg"]["joint3"], "{:.2f}"),
     ("joint 4 excursion [deg]", lambda m: m["joint_excursion_deg"]["joint4"], "{:.2f}"),
     ("peak torque [Nm]", lambda m: m["peak_torque_nm"], "{:.1f}"),
-    ("impedance residual rms, phi [Nm]", lambda m: m["ee_impedance_residual_rms"]["phi"],
-     "{:.4f}"),
+    ("impedance residual rms, phi [Nm]", lambda m: m["ee_impedance_residual_rms"]["phi"], "{:.4f}"),
     ("impedance residual rms, r [N]", lambda m: m["ee_impedance_residual_rms"]["r"], "{:.4f}"),
     ("control steps", lambda m: m["steps"], "{:d}"),
     ("wall time [s]", lambda m: m["wall_time_s"], "{:.2f}"),
@@ -34,40 +33,63 @@ def _nested(key: str, sub: str):
 def task_rows(m: dict) -> tuple:
     """The rows of a position / pose run's table (``m``: one mode's metrics, for the
     joint names and what the run had: a wall, a disturbance)."""
-    rows = [("position error, max [mm]", lambda m: m["position_error_max_mm"], "{:.3f}"),
-            ("position error, rms [mm]", lambda m: m["position_error_rms_mm"], "{:.3f}"),
-            ("orientation error, max [deg]", lambda m: m["orientation_error_max_deg"],
-             "{:.3f}"),
-            ("orientation error, rms [deg]", lambda m: m["orientation_error_rms_deg"],
-             "{:.3f}")]
-    rows += [(f"{j} excursion [deg]", _nested("joint_excursion_deg", j), "{:.2f}")
-             for j in m["joint_excursion_deg"]]
-    rows += [(f"{j} posture error, max [deg]", _nested("posture_error_max_deg", j), "{:.3f}")
-             for j in m.get("posture_error_max_deg", {})]
-    rows += [(f"{j} posture error, rms [deg]", _nested("posture_error_rms_deg", j), "{:.3f}")
-             for j in m.get("posture_error_rms_deg", {})]
+    rows = [
+        ("position error, max [mm]", lambda m: m["position_error_max_mm"], "{:.3f}"),
+        ("position error, rms [mm]", lambda m: m["position_error_rms_mm"], "{:.3f}"),
+        ("orientation error, max [deg]", lambda m: m["orientation_error_max_deg"], "{:.3f}"),
+        ("orientation error, rms [deg]", lambda m: m["orientation_error_rms_deg"], "{:.3f}"),
+    ]
+    rows += [
+        (f"{j} excursion [deg]", _nested("joint_excursion_deg", j), "{:.2f}")
+        for j in m["joint_excursion_deg"]
+    ]
+    rows += [
+        (f"{j} posture error, max [deg]", _nested("posture_error_max_deg", j), "{:.3f}")
+        for j in m.get("posture_error_max_deg", {})
+    ]
+    rows += [
+        (f"{j} posture error, rms [deg]", _nested("posture_error_rms_deg", j), "{:.3f}")
+        for j in m.get("posture_error_rms_deg", {})
+    ]
     if "contact" in m:
-        rows += [("contact force, last 1 s mean [N]", _nested("contact", "force_mean_n"),
-                  "{:.3f}"),
-                 ("contact force, last 1 s std [N]", _nested("contact", "force_std_n"),
-                  "{:.4f}"),
-                 ("contact force, min in contact [N]", _nested("contact", "force_min_n"),
-                  "{:.3f}"),
-                 ("contact force asked for, K_e x depth [N]",
-                  _nested("contact", "expected_force_n"), "{:.3f}"),
-                 ("losses of contact", _nested("contact", "losses"), "{:d}")]
+        rows += [
+            ("contact force, last 1 s mean [N]", _nested("contact", "force_mean_n"), "{:.3f}"),
+            ("contact force, last 1 s std [N]", _nested("contact", "force_std_n"), "{:.4f}"),
+            ("contact force, min in contact [N]", _nested("contact", "force_min_n"), "{:.3f}"),
+            (
+                "contact force asked for, K_e x depth [N]",
+                _nested("contact", "expected_force_n"),
+                "{:.3f}",
+            ),
+            ("losses of contact", _nested("contact", "losses"), "{:d}"),
+        ]
     if m.get("disturbance"):
-        rows += [("position error from the push on, max [mm]",
-                  _nested("disturbance", "position_error_max_mm"), "{:.3f}"),
-                 ("joint deviation from theta_d, max [deg]",
-                  _nested("disturbance", "posture_deviation_max_deg"), "{:.3f}"),
-                 ("back at theta_d after the release [s]",
-                  _nested("disturbance", "recovery_s"), "{:.3f}")]
+        rows += [
+            (
+                "position error from the push on, max [mm]",
+                _nested("disturbance", "position_error_max_mm"),
+                "{:.3f}",
+            ),
+            (
+                "joint deviation from theta_d, max [deg]",
+                _nested("disturbance", "posture_deviation_max_deg"),
+                "{:.3f}",
+            ),
+            (
+                "back at theta_d after the release [s]",
+                _nested("disturbance", "recovery_s"),
+                "{:.3f}",
+            ),
+        ]
     rows += [("peak torque [Nm]", lambda m: m["peak_torque_nm"], "{:.1f}")]
-    rows += [(f"impedance residual rms, {n}", _nested("ee_impedance_residual_rms", n),
-              "{:.4f}") for n in m.get("ee_impedance_residual_rms", {})]
-    rows += [("control steps", lambda m: m["steps"], "{:d}"),
-             ("wall time [s]", lambda m: m["wall_time_s"], "{:.2f}")]
+    rows += [
+        (f"impedance residual rms, {n}", _nested("ee_impedance_residual_rms", n), "{:.4f}")
+        for n in m.get("ee_impedance_residual_rms", {})
+    ]
+    rows += [
+        ("control steps", lambda m: m["steps"], "{:d}"),
+        ("wall time [s]", lambda m: m["wall_time_s"], "{:.2f}"),
+    ]
     return tuple(rows)
 
 
@@ -77,16 +99,24 @@ def compare_table(metrics: dict) -> str:
     modes = list(metrics)
     first = metrics[modes[0]]
     rows = ROWS if first.get("task", "polar") == "polar" else task_rows(first)
-    lines = ["| metric | " + " | ".join(f"`{m}`" for m in modes) + " |",
-             "|---|" + "---:|" * len(modes)]
+    lines = [
+        "| metric | " + " | ".join(f"`{m}`" for m in modes) + " |",
+        "|---|" + "---:|" * len(modes),
+    ]
     for label, get, fmt in rows:
-        lines.append(f"| {label} | " + " | ".join(fmt.format(get(metrics[m])) for m in modes)
-                     + " |")
+        lines.append(
+            f"| {label} | " + " | ".join(fmt.format(get(metrics[m])) for m in modes) + " |"
+        )
     return "\n".join(lines) + "\n"
 
 
-def compare(out: str | Path, config: str | None = None, jobs: int | None = None,
-            progress=print, scenario: str | None = None) -> dict:
+def compare(
+    out: str | Path,
+    config: str | None = None,
+    jobs: int | None = None,
+    progress=print,
+    scenario: str | None = None,
+) -> dict:
     """Run every mode in lockstep (``jobs`` at a time, each `ric run` its own process and
     domain), then write ``compare.png`` and ``compare.md`` into ``out``; the metrics."""
     from .jobs import run_jobs
@@ -97,8 +127,18 @@ def compare(out: str | Path, config: str | None = None, jobs: int | None = None,
     jobs = jobs or min(len(MODES), os.cpu_count() or 1)
     job_list = []
     for mode in MODES:
-        cmd = [sys.executable, "-m", "ric_bringup.cli", "run", "--mode", mode, "--lockstep",
-               "--no-plot", "--out", str(out / mode)]
+        cmd = [
+            sys.executable,
+            "-m",
+            "ric_bringup.cli",
+            "run",
+            "--mode",
+            mode,
+            "--lockstep",
+            "--no-plot",
+            "--out",
+            str(out / mode),
+        ]
         if config:
             cmd += ["--config", str(config)]
         if scenario:
@@ -112,12 +152,15 @@ def compare(out: str | Path, config: str | None = None, jobs: int | None = None,
     else:
         from .scenarios import description, scenario_path
 
-        what = (f"Scenario `{scenario}`: {description(scenario_path(scenario)).rstrip('.')}"
-                if scenario else f"The configuration {config}")
+        what = (
+            f"Scenario `{scenario}`: {description(scenario_path(scenario)).rstrip('.')}"
+            if scenario
+            else f"The configuration {config}"
+        )
     (out / "compare.md").write_text(
         "# Conventional impedance control vs. RIC vs. dynamically consistent RIC\n\n"
-        f"{what}, lockstep, same configuration for every mode.\n\n"
-        + compare_table(metrics))
+        f"{what}, lockstep, same configuration for every mode.\n\n" + compare_table(metrics)
+    )
     (out / "compare.json").write_text(json.dumps(metrics, indent=2))
     plot_compare({m: out / m for m in MODES}, out)
     return metrics

@@ -84,7 +84,7 @@ def _pop(d: dict, name: str) -> None:
     d.pop(name, None)
     for k in list(d):
         if isinstance(d[k], dict) and name.startswith(f"{k}."):
-            _pop(d[k], name[len(k) + 1:])
+            _pop(d[k], name[len(k) + 1 :])
             if not d[k]:
                 del d[k]
 
@@ -112,10 +112,13 @@ def _set(cfg: dict, node: str, name: str, value) -> None:
         d = d.setdefault(g, {})
     d[leaf] = value
     if "*" not in node and node_params(cfg, node).get(name, value) != value:
-        later = [s for s, p in _sections(cfg) if section_matches(s, node)
-                 and name in _flatten(p)][-1]
-        raise RunError(f"cannot set {name} for {node}: the params file's section "
-                       f"{later!r}, after {key!r}, sets it too and the node would take that")
+        later = [s for s, p in _sections(cfg) if section_matches(s, node) and name in _flatten(p)][
+            -1
+        ]
+        raise RunError(
+            f"cannot set {name} for {node}: the params file's section "
+            f"{later!r}, after {key!r}, sets it too and the node would take that"
+        )
 
 
 def check_namespace(namespace: str | None) -> str:
@@ -123,8 +126,10 @@ def check_namespace(namespace: str | None) -> str:
     name ROS would refuse."""
     name = (namespace or "").strip("/")
     if name and not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*", name):
-        raise RunError(f"namespace {namespace!r}: letters, digits and '_' in names "
-                       "separated by '/', each starting with a letter or '_'")
+        raise RunError(
+            f"namespace {namespace!r}: letters, digits and '_' in names "
+            "separated by '/', each starting with a letter or '_'"
+        )
     return f"/{name}" if name else ""
 
 
@@ -134,8 +139,7 @@ def in_namespace(cfg: dict, namespace: str) -> dict:
     (``/**``) stay, they match there too."""
     if not namespace:
         return cfg
-    return {k if "*" in str(k) else f"{namespace}/{str(k).lstrip('/')}": v
-            for k, v in cfg.items()}
+    return {k if "*" in str(k) else f"{namespace}/{str(k).lstrip('/')}": v for k, v in cfg.items()}
 
 
 def namespace_args(namespace: str) -> list[str]:

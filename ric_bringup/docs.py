@@ -11,20 +11,30 @@ def parameter_table() -> str:
     from ric_controller.node_params import controller_params
     from ric_sim.node_params import SHARED_PARAMS, SIM_PARAMS
 
-    rows = ["| node | parameter | default | accepts | live | meaning |",
-            "|---|---|---|---|---|---|"]
+    rows = [
+        "| node | parameter | default | accepts | live | meaning |",
+        "|---|---|---|---|---|---|",
+    ]
     shared = {s.name for s in SHARED_PARAMS}
-    for node, specs in (("both (`/**`)", SHARED_PARAMS),
-                        ("ric_sim", [s for s in SIM_PARAMS if s.name not in shared]),
-                        ("ric_controller", controller_params(4))):
+    for node, specs in (
+        ("both (`/**`)", SHARED_PARAMS),
+        ("ric_sim", [s for s in SIM_PARAMS if s.name not in shared]),
+        ("ric_controller", controller_params(4)),
+    ):
         for s in specs:
             desc = s.description.replace("|", "\\|")
             accepts = s.accepts_text().replace("|", "\\|").replace(">=", "≥")
-            default = (f"computed at start: {s.computed}" if s.computed else
-                       f"`{s.default}`" if isinstance(s.default, str) and s.default else
-                       s.default_text())
-            rows.append(f"| {node} | `{s.name}` | {default} | {accepts} | "
-                        f"{'no' if s.read_only else 'yes'} | {desc} |")
+            default = (
+                f"computed at start: {s.computed}"
+                if s.computed
+                else f"`{s.default}`"
+                if isinstance(s.default, str) and s.default
+                else s.default_text()
+            )
+            rows.append(
+                f"| {node} | `{s.name}` | {default} | {accepts} | "
+                f"{'no' if s.read_only else 'yes'} | {desc} |"
+            )
     return "\n".join(rows)
 
 

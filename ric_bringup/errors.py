@@ -14,10 +14,14 @@ class NodeCrashed(RunError):
     """A node process exited while the run needed it."""
 
     def __init__(self, node: str, returncode: int, log: Path, sim_time: float) -> None:
-        how = (f"killed by {signal.Signals(-returncode).name}" if returncode < 0
-               else f"exit status {returncode}")
-        super().__init__(f"{node} stopped unexpectedly ({how}) at t = {sim_time:.3f} s; "
-                         f"its log: {log}")
+        how = (
+            f"killed by {signal.Signals(-returncode).name}"
+            if returncode < 0
+            else f"exit status {returncode}"
+        )
+        super().__init__(
+            f"{node} stopped unexpectedly ({how}) at t = {sim_time:.3f} s; its log: {log}"
+        )
         self.node = node
         self.returncode = returncode
 

@@ -49,8 +49,13 @@ class FoxgloveView:
         host, port: where the WebSocket server listens (port 0: any free port).
     """
 
-    def __init__(self, tree: TransformTree, urdf_path: str, host: str = DEFAULT_HOST,
-                 port: int = DEFAULT_PORT) -> None:
+    def __init__(
+        self,
+        tree: TransformTree,
+        urdf_path: str,
+        host: str = DEFAULT_HOST,
+        port: int = DEFAULT_PORT,
+    ) -> None:
         import foxglove
         from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 
@@ -60,26 +65,28 @@ class FoxgloveView:
         self._store = typestore()
         self.counts: dict[str, int] = {}
         self._context = foxglove.Context()  # channels of this view only
-        text = (urdf_path if urdf_path.lstrip().startswith("<")
-                else Path(urdf_path).read_text())
-        self._urdf_dir = (None if urdf_path.lstrip().startswith("<")
-                          else Path(urdf_path).resolve().parent)
+        text = urdf_path if urdf_path.lstrip().startswith("<") else Path(urdf_path).read_text()
+        self._urdf_dir = (
+            None if urdf_path.lstrip().startswith("<") else Path(urdf_path).resolve().parent
+        )
         # the files the URDF names by absolute path (robot_text makes mesh paths absolute)
-        self._named = {Path(f).resolve() for f in re.findall(r'filename\s*=\s*"(/[^"]+)"',
-                                                             text)}
+        self._named = {Path(f).resolve() for f in re.findall(r'filename\s*=\s*"(/[^"]+)"', text)}
         self.server = foxglove.start_server(
-            name="ric", host=host, port=port, context=self._context,
-            asset_handler=self._asset)
+            name="ric", host=host, port=port, context=self._context, asset_handler=self._asset
+        )
         self.host, self.port = host, self.server.port
         self._channels: dict[str, object] = {}
         self._tf = FrameTransformsChannel(TOPIC_TF, context=self._context)
         self._scene = SceneUpdateChannel(TOPIC_SCENE, context=self._context)
-        self._impedance = foxglove.Channel(TOPIC_IMPEDANCE, message_encoding="json",
-                                           context=self._context)
+        self._impedance = foxglove.Channel(
+            TOPIC_IMPEDANCE, message_encoding="json", context=self._context
+        )
         self._description = self._raw_channel(TOPIC_DESCRIPTION, "std_msgs/msg/String")
-        self._urdf_cdr = bytes(self._store.serialize_cdr(
-            self._store.types["std_msgs/msg/String"](data=text),
-            "std_msgs/msg/String"))
+        self._urdf_cdr = bytes(
+            self._store.serialize_cdr(
+                self._store.types["std_msgs/msg/String"](data=text), "std_msgs/msg/String"
+            )
+        )
         self._sent_description = -math.inf
         self._frames = FrameSource(tree)
         self._tree = tree
@@ -136,8 +143,7 @@ class FoxgloveView:
     def _raw_channel(self, topic: str, type_name: str):
         msgdef, _ = self._store.generate_msgdef(type_name, ros_version=2)
         schema = self._fg.Schema(name=type_name, encoding="ros2msg", data=msgdef.encode())
-        return self._fg.Channel(topic, message_encoding="cdr", schema=schema,
-                                context=self._context)
+        return self._fg.Channel(topic, message_encoding="cdr", schema=schema, context=self._context)
 
     def _asset(self, uri: str) -> bytes | None:
         """A mesh the URDF names: a file it names by absolute path, or one from the URDF's
@@ -170,8 +176,7 @@ class FoxgloveView:
 
     def _on_wrench(self, data: bytes) -> None:
         try:
-            _, frame, force = self._contract.parse_wrench_in_frame_cdr(data,
-                                                                      self._wrench_frames)
+            _, frame, force = self._contract.parse_wrench_in_frame_cdr(data, self._wrench_frames)
         except self._contract.ContractError:
             return
         self._force = np.asarray(force, float)
@@ -185,16 +190,30 @@ class FoxgloveView:
         m = self._fg.messages
         ts = m.Timestamp(sec=stamp // 1_000_000_000, nsec=stamp % 1_000_000_000)
         static = self._tree.static()
-        self._tf.log(m.FrameTransforms(transforms=[
-            m.FrameTransform(timestamp=ts, parent_frame_id=t.parent, child_frame_id=t.child,
-                             translation=m.Vector3(x=float(t.translation[0]),
-                                                   y=float(t.translation[1]),
-                                                   z=float(t.translation[2])),
-                             rotation=m.Quaternion(x=float(t.rotation[0]),
-                                                   y=float(t.rotation[1]),
-                                                   z=float(t.rotation[2]),
-                                                   w=float(t.rotation[3])))
-            for t in static + moving]), log_time=log_time_ns)
+        self._tf.log(
+            m.FrameTransforms(
+                transforms=[
+                    m.FrameTransform(
+                        timestamp=ts,
+                        parent_frame_id=t.parent,
+                        child_frame_id=t.child,
+                        translation=m.Vector3(
+                            x=float(t.translation[0]),
+                            y=float(t.translation[1]),
+                            z=float(t.translation[2]),
+                        ),
+                        rotation=m.Quaternion(
+                            x=float(t.rotation[0]),
+                            y=float(t.rotation[1]),
+                            z=float(t.rotation[2]),
+                            w=float(t.rotation[3]),
+                        ),
+                    )
+                    for t in static + moving
+                ]
+            ),
+            log_time=log_time_ns,
+        )
         if stamp < self._next_scene_ns - 1e9 / SCENE_RATE_HZ:
             self._path.clear()  # time went back: a reset
         if stamp >= self._next_scene_ns or not self._path:
@@ -209,15 +228,23 @@ class FoxgloveView:
         ee, _ = compose(transforms, self._tree.ee_frame, world)
         self._path = (self._path + [ee.tolist()])[-PATH_POINTS:]
         identity = m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
-        entities = [m.SceneEntity(
-            timestamp=ts, frame_id=world, id="ee_path",
-            lines=[m.LinePrimitive(type=m.LinePrimitiveLineType.LineStrip, thickness=0.004,
-                                   scale_invariant=False,
-                                   pose=m.Pose(position=m.Vector3(x=0.0, y=0.0, z=0.0),
-                                               orientation=identity),
-                                   points=[m.Point3(x=p[0], y=p[1], z=p[2])
-                                           for p in self._path],
-                                   color=m.Color(r=0.85, g=0.2, b=0.2, a=1.0))])]
+        entities = [
+            m.SceneEntity(
+                timestamp=ts,
+                frame_id=world,
+                id="ee_path",
+                lines=[
+                    m.LinePrimitive(
+                        type=m.LinePrimitiveLineType.LineStrip,
+                        thickness=0.004,
+                        scale_invariant=False,
+                        pose=m.Pose(position=m.Vector3(x=0.0, y=0.0, z=0.0), orientation=identity),
+                        points=[m.Point3(x=p[0], y=p[1], z=p[2]) for p in self._path],
+                        color=m.Color(r=0.85, g=0.2, b=0.2, a=1.0),
+                    )
+                ],
+            )
+        ]
         norm = float(np.linalg.norm(self._force))
         # the arrow starts at the sensor frame's origin, in that frame (the world frame's
         # force at the end-effector)
@@ -229,17 +256,34 @@ class FoxgloveView:
             s, c = float(np.linalg.norm(axis)), float(d[0])
             half = math.atan2(s, c) / 2
             axis = axis / s if s > 1e-12 else np.array([0.0, 0.0, 1.0])
-            q = m.Quaternion(x=float(axis[0] * math.sin(half)),
-                             y=float(axis[1] * math.sin(half)),
-                             z=float(axis[2] * math.sin(half)), w=math.cos(half))
-            entities.append(m.SceneEntity(
-                timestamp=ts, frame_id=self._force_frame, id="force",
-                arrows=[m.ArrowPrimitive(
-                    pose=m.Pose(position=m.Vector3(x=float(origin[0]), y=float(origin[1]),
-                                                   z=float(origin[2])), orientation=q),
-                    shaft_length=min(0.3, 0.01 * norm), shaft_diameter=0.006,
-                    head_length=0.02, head_diameter=0.015,
-                    color=m.Color(r=0.1, g=0.4, b=0.9, a=1.0))]))
+            q = m.Quaternion(
+                x=float(axis[0] * math.sin(half)),
+                y=float(axis[1] * math.sin(half)),
+                z=float(axis[2] * math.sin(half)),
+                w=math.cos(half),
+            )
+            entities.append(
+                m.SceneEntity(
+                    timestamp=ts,
+                    frame_id=self._force_frame,
+                    id="force",
+                    arrows=[
+                        m.ArrowPrimitive(
+                            pose=m.Pose(
+                                position=m.Vector3(
+                                    x=float(origin[0]), y=float(origin[1]), z=float(origin[2])
+                                ),
+                                orientation=q,
+                            ),
+                            shaft_length=min(0.3, 0.01 * norm),
+                            shaft_diameter=0.006,
+                            head_length=0.02,
+                            head_diameter=0.015,
+                            color=m.Color(r=0.1, g=0.4, b=0.9, a=1.0),
+                        )
+                    ],
+                )
+            )
         task = self._last_task
         p = None
         if task and self._tree.crank is not None and "phi_d" in task:
@@ -249,14 +293,27 @@ class FoxgloveView:
         elif task and all(k in task for k in ("x_d", "y_d", "z_d")):
             p = np.array([task["x_d"], task["y_d"], task["z_d"]])  # position and pose tasks
         if p is not None:
-            entities.append(m.SceneEntity(
-                timestamp=ts, frame_id=world, id="target",
-                spheres=[m.SpherePrimitive(
-                    pose=m.Pose(position=m.Vector3(x=p[0], y=p[1], z=p[2]), orientation=identity),
-                    size=m.Vector3(x=0.02, y=0.02, z=0.02),
-                    color=m.Color(r=0.1, g=0.7, b=0.2, a=0.9))]))
+            entities.append(
+                m.SceneEntity(
+                    timestamp=ts,
+                    frame_id=world,
+                    id="target",
+                    spheres=[
+                        m.SpherePrimitive(
+                            pose=m.Pose(
+                                position=m.Vector3(x=p[0], y=p[1], z=p[2]), orientation=identity
+                            ),
+                            size=m.Vector3(x=0.02, y=0.02, z=0.02),
+                            color=m.Color(r=0.1, g=0.7, b=0.2, a=0.9),
+                        )
+                    ],
+                )
+            )
         self._scene.log(m.SceneUpdate(entities=entities), log_time=log_time_ns)
-        values = {"t": ts.sec + ts.nsec * 1e-9, "task": task or {},
-                  "torques": self._last_torques or {},
-                  "force": dict(zip("xyz", self._force.tolist()))}
+        values = {
+            "t": ts.sec + ts.nsec * 1e-9,
+            "task": task or {},
+            "torques": self._last_torques or {},
+            "force": dict(zip("xyz", self._force.tolist())),
+        }
         self._impedance.log(json.dumps(values).encode(), log_time=log_time_ns)

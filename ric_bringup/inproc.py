@@ -83,8 +83,13 @@ def declared_values(cfg: dict, node: str, specs) -> dict:
     values = {}
     for spec in specs:
         if spec.name not in given:
-            value = (list(map(float, spec.default)) if spec.kind == "float[]"
-                     else list(spec.default) if spec.kind == "str[]" else spec.default)
+            value = (
+                list(map(float, spec.default))
+                if spec.kind == "float[]"
+                else list(spec.default)
+                if spec.kind == "str[]"
+                else spec.default
+            )
         else:
             value = given[spec.name]
             if spec.kind in ("float[]", "str[]"):  # names (controlled_joints) or numbers
@@ -115,14 +120,14 @@ def build(cfg: dict, log_name: str = "ric_inproc"):
     try:
         # the computed defaults the node fills in (crank.centre: none outside the crank)
         centre = world.crank_centre
-        for name, value in (("crank.centre", [] if centre is None else centre),
-                            ("controlled_joints", world.joint_names),
-                            ("effort_limits", world.effort_limits),
-                            ("command_joints", world.joint_names)):
-            sim_p[name] = sim_p[name] or [v if isinstance(v, str) else float(v)
-                                          for v in value]
-        sim = SimCore(world, sim_p["rate_hz"], sim_p["substeps"],
-                      sim_p["perturb.delay_steps"])
+        for name, value in (
+            ("crank.centre", [] if centre is None else centre),
+            ("controlled_joints", world.joint_names),
+            ("effort_limits", world.effort_limits),
+            ("command_joints", world.joint_names),
+        ):
+            sim_p[name] = sim_p[name] or [v if isinstance(v, str) else float(v) for v in value]
+        sim = SimCore(world, sim_p["rate_hz"], sim_p["substeps"], sim_p["perturb.delay_steps"])
         shared = declared_values(cfg, contract.CONTROLLER_NODE, shared_params())
         model = model_from_params(shared)
         specs = {s.name: s for s in controller_params(model.m)}
@@ -144,14 +149,18 @@ def build(cfg: dict, log_name: str = "ric_inproc"):
     return sim, sim_p, ctl, ctl_p
 
 
-def _diagnostics(name: str, hardware: str, values: dict, level: int, message: str,
-                 stamp_ns: int) -> bytes:
+def _diagnostics(
+    name: str, hardware: str, values: dict, level: int, message: str, stamp_ns: int
+) -> bytes:
     from rclpy.serialization import serialize_message
 
     from ric_msgs_py.diagnostics import DiagnosticsReport
 
-    return serialize_message(DiagnosticsReport(f"{name}: loop", hardware).fill(
-        level, message, values, contract.ns_to_stamp(stamp_ns)))
+    return serialize_message(
+        DiagnosticsReport(f"{name}: loop", hardware).fill(
+            level, message, values, contract.ns_to_stamp(stamp_ns)
+        )
+    )
 
 
 def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=None) -> dict:
@@ -171,9 +180,8 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
 
     from .errors import Interrupted, RunError
     from .monitor import DISTURBANCE, TARGET_POSE, recorded_topics, target_pose_message
-    from .orchestrator import target_send_s
     from .recording import type_name_of
-    from .scenarios import run_params
+    from .scenarios import run_params, target_send_s
 
     wall0 = time.monotonic()
     out.mkdir(parents=True, exist_ok=True)
@@ -194,8 +202,11 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     from ric_msgs_py.description import description_cdr
 
     world = sim.world
-    rec.write(contract.ROBOT_DESCRIPTION, description_cdr(
-        world.config.urdf_text or world.config.urdf_path), 0)
+    rec.write(
+        contract.ROBOT_DESCRIPTION,
+        description_cdr(world.config.urdf_text or world.config.urdf_path),
+        0,
+    )
     arm = list(world.joint_names)
     m = len(arm)
     # the simulator node's writers: the state's joints, the wrench in its sensor's frame
@@ -203,8 +214,7 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     crank = world.crank is not None
     wrench_frame = world.wrench_frame
     wrench_w = cdr.WrenchWriter(wrench_frame)
-    disturbance_w = cdr.WrenchWriter(contract.WORLD_FRAME) if sim_p["disturbance.link"] \
-        else None
+    disturbance_w = cdr.WrenchWriter(contract.WORLD_FRAME) if sim_p["disturbance.link"] else None
     ft = ft_output(sim_p)  # the simulator's F/T output, as its node writes it
     cmd_w = cdr.JointStateWriter(arm, counts=(0, 0, m))
     internals_w = InternalsWriter(arm, ctl.task.labels)
@@ -215,7 +225,7 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     internals = ctl_p["publish_internals"]
     fallback = sim_p["fallback"]
     # The scenario's target pose: given to the controller when a ROS run sends it (at the
-    # start, orchestrator.target_send_s), stamped at target_pose.at_s: the controller
+    # start, scenarios.target_send_s), stamped at target_pose.at_s: the controller
     # holds it and starts the move at the state of that stamp (ControllerCore.target_pose)
     send_s = target_send_s(target)
     send_ns = round(send_s * 1e9) if send_s < math.inf else None
@@ -233,18 +243,24 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
                 rec.write(DISTURBANCE, disturbance_w.write(ns, s.disturbance), ns)
             rec.write(contract.JOINT_STATES, state_bytes(state_w, ns, s, crank), ns)
             if sim.k % every == 0:
-                rec.write(contract.CLOCK, serialize_message(
-                    Clock(clock=contract.ns_to_stamp(ns))), ns)
+                rec.write(
+                    contract.CLOCK, serialize_message(Clock(clock=contract.ns_to_stamp(ns))), ns
+                )
             if send_ns is not None and ns >= send_ns:
-                msg = target_pose_message(round(target["target_pose.at_s"] * 1e9),
-                                          target["target_pose.position"],
-                                          target["target_pose.orientation"])
+                msg = target_pose_message(
+                    round(target["target_pose.at_s"] * 1e9),
+                    target["target_pose.position"],
+                    target["target_pose.orientation"],
+                )
                 rec.write(TARGET_POSE, serialize_message(msg), ns)
                 # what the node's ~/target_pose callback gives its core
                 pos, o = msg.pose.position, msg.pose.orientation
-                ctl.target_pose(msg.header.frame_id, (pos.x, pos.y, pos.z),
-                                (o.x, o.y, o.z, o.w),
-                                stamp_ns=contract.stamp_to_ns(msg.header.stamp))
+                ctl.target_pose(
+                    msg.header.frame_id,
+                    (pos.x, pos.y, pos.z),
+                    (o.x, o.y, o.z, o.w),
+                    stamp_ns=contract.stamp_to_ns(msg.header.stamp),
+                )
                 send_ns = None
             # the controller: the wrench, then the state it pairs with
             t0 = time.perf_counter()
@@ -256,13 +272,14 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
                 compute_us.append(us)
                 rec.write(contract.EFFORT_COMMANDS, cmd_w.write(ns, effort=step.tau), ns)
                 if internals:
-                    rec.write(topics["task_state"], internals_w.task_state(
-                        ns, step.parts, step.target), ns)
+                    rec.write(
+                        topics["task_state"],
+                        internals_w.task_state(ns, step.parts, step.target),
+                        ns,
+                    )
                     rec.write(topics["force"], internals_w.force(ns, step.force), ns)
-                    rec.write(topics["torques"], internals_w.torques(
-                        ns, step.tau, step.parts), ns)
-                    rec.write(topics["compute_time"], serialize_message(
-                        Float64(data=us)), ns)
+                    rec.write(topics["torques"], internals_w.torques(ns, step.tau, step.parts), ns)
+                    rec.write(topics["compute_time"], serialize_message(Float64(data=us)), ns)
             if stop_ns > 0 and ns >= stop_ns:
                 break
             # the simulator: the answer, clamped, or the fallback of a missed deadline
@@ -276,8 +293,11 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
             now = time.monotonic()
             if progress is not None and now - last_progress > 0.5 and step is not None:
                 if polar:
-                    progress(ns * 1e-9, math.degrees(step.parts.x[0] - phi0),
-                             math.degrees(step.target.x_d[0] - phi0))
+                    progress(
+                        ns * 1e-9,
+                        math.degrees(step.parts.x[0] - phi0),
+                        math.degrees(step.target.x_d[0] - phi0),
+                    )
                 else:  # no crank angle to show
                     progress(ns * 1e-9, math.nan, math.nan)
                 last_progress = now
@@ -287,36 +307,64 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
         p50, p99 = np.percentile(us, [50, 99])
         diagnostics = {
             f"{contract.SIM_NODE}: loop": {
-                "mode": "lockstep", "transport": "inproc", "steps": sim.k,
-                "sim_time_s": f"{sim.stamp_ns * 1e-9:.6f}", "run_wall_s": f"{wall:.6f}",
-                "run_steps": sim.k, "missed_deadlines": missed, "missed_ticks": 0,
-                "stale_commands": 0, "clamped_commands": sim.clamped_commands,
-                "watchdog_active": False, "watchdog_trips": 0, "watchdog_steps": 0,
-                "latency_us_p50": "nan", "latency_us_p99": "nan", "latency_us_max": "nan",
-                "latency_samples": 0, "rejected_commands": 0},
+                "mode": "lockstep",
+                "transport": "inproc",
+                "steps": sim.k,
+                "sim_time_s": f"{sim.stamp_ns * 1e-9:.6f}",
+                "run_wall_s": f"{wall:.6f}",
+                "run_steps": sim.k,
+                "missed_deadlines": missed,
+                "missed_ticks": 0,
+                "stale_commands": 0,
+                "clamped_commands": sim.clamped_commands,
+                "watchdog_active": False,
+                "watchdog_trips": 0,
+                "watchdog_steps": 0,
+                "latency_us_p50": "nan",
+                "latency_us_p99": "nan",
+                "latency_us_max": "nan",
+                "latency_samples": 0,
+                "rejected_commands": 0,
+            },
             f"{contract.CONTROLLER_NODE}: loop": {
-                "mode": ctl.gains.mode, "transport": "inproc", "steps": answered,
-                "compute_us_p50": f"{p50:.1f}", "compute_us_p99": f"{p99:.1f}",
+                "mode": ctl.gains.mode,
+                "transport": "inproc",
+                "steps": answered,
+                "compute_us_p50": f"{p50:.1f}",
+                "compute_us_p99": f"{p99:.1f}",
                 "rejected_inputs": sum(rejected.values()),
                 **{f"rejected_{k}": v for k, v in sorted(rejected.items())},
-                "skipped_late_states": 0, "non_finite_torques": ctl.non_finite_torques,
+                "skipped_late_states": 0,
+                "non_finite_torques": ctl.non_finite_torques,
                 "clamped_torques": ctl.clamped_torques,
                 "rate_limited_torques": ctl.rate_limited_torques,
                 "force_fallback_steps": ctl.force_fallback_steps,
-                "blending": ctl.blend is not None},
+                "blending": ctl.blend is not None,
+            },
         }
-        for name, hardware in ((contract.SIM_NODE, "pybullet"),
-                               (contract.CONTROLLER_NODE, "ric")):
+        for name, hardware in ((contract.SIM_NODE, "pybullet"), (contract.CONTROLLER_NODE, "ric")):
             values = diagnostics[f"{name}: loop"]
             bad = values.get("missed_deadlines", 0) or values.get("non_finite_torques", 0)
-            rec.write(contract.DIAGNOSTICS, _diagnostics(
-                name, hardware, values, WARN if bad else OK,
-                f"finished at t = {sim.stamp_ns * 1e-9:.3f} s (in-process)", sim.stamp_ns),
-                sim.stamp_ns)
+            rec.write(
+                contract.DIAGNOSTICS,
+                _diagnostics(
+                    name,
+                    hardware,
+                    values,
+                    WARN if bad else OK,
+                    f"finished at t = {sim.stamp_ns * 1e-9:.3f} s (in-process)",
+                    sim.stamp_ns,
+                ),
+                sim.stamp_ns,
+            )
     except KeyboardInterrupt:
         raise Interrupted(signal.SIGINT) from None
     finally:
         rec.close()
         sim.world.close()
-    return {"wall_s": wall, "startup_s": started - wall0, "diagnostics": diagnostics,
-            "recording": path}
+    return {
+        "wall_s": wall,
+        "startup_s": started - wall0,
+        "diagnostics": diagnostics,
+        "recording": path,
+    }

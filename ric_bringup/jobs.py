@@ -14,8 +14,9 @@ def run_jobs(jobs: list[tuple[str, list[str]]], parallel: int, progress=print) -
         while pending and len(running) < parallel:
             name, cmd = pending.pop(0)
             progress(f"  started {name}")
-            running[name] = subprocess.Popen(cmd, stdout=subprocess.PIPE,
-                                             stderr=subprocess.STDOUT, text=True)
+            running[name] = subprocess.Popen(
+                cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+            )
         for name, p in list(running.items()):
             if p.poll() is None:
                 continue

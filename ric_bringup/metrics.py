@@ -19,11 +19,11 @@ import ric_msgs_py as contract
 # other than the clamps: a joint stop); one that dies out is a transient.
 SATURATION_LIMIT = 0.01
 RATE_LIMITED_LIMIT = 0.01
-RIPPLE_LIMIT_NM = 0.5     # a ripple this loud or louder is an oscillation or noise
-RIPPLE_WINDOW_S = 0.05    # the ripple's envelope and the force's fit, per window
+RIPPLE_LIMIT_NM = 0.5  # a ripple this loud or louder is an oscillation or noise
+RIPPLE_WINDOW_S = 0.05  # the ripple's envelope and the force's fit, per window
 RIPPLE_GROWTH_LIMIT = 2.0  # growth over each of two spans running, into a loud ripple
-RIPPLE_FLOOR_NM = 0.05    # a smooth torque's ripple (the paper's run: 0.049 Nm)
-RIPPLE_TAIL = 0.25        # the share of the run, at its end, that is judged as sustained
+RIPPLE_FLOOR_NM = 0.05  # a smooth torque's ripple (the paper's run: 0.049 Nm)
+RIPPLE_TAIL = 0.25  # the share of the run, at its end, that is judged as sustained
 AT_LIMIT = 1.0 - 1e-9  # a torque within this fraction of its limit is at the limit
 
 
@@ -60,8 +60,9 @@ def _default(name: str):
 
 def _window_rms(d2: np.ndarray, w: int) -> np.ndarray:
     """(n,) rms of ``d2`` (K, m) per window of ``w`` rows, worst column (last: the rest)."""
-    return np.array([float(np.sqrt(np.mean(d2[i:i + w] ** 2, axis=0)).max())
-                     for i in range(0, len(d2), w)])
+    return np.array(
+        [float(np.sqrt(np.mean(d2[i : i + w] ** 2, axis=0)).max()) for i in range(0, len(d2), w)]
+    )
 
 
 def ripple_growth(env: np.ndarray) -> float:
@@ -80,8 +81,10 @@ def ripple_growth(env: np.ndarray) -> float:
     while 3 * n <= len(e):
         for k in range(3 * n - 1, len(e)):
             if env[k] >= RIPPLE_LIMIT_NM:
-                a, b, c = (float(np.sqrt(np.mean(e[k - i * n + 1:k - (i - 1) * n + 1] ** 2)))
-                           for i in (1, 2, 3))
+                a, b, c = (
+                    float(np.sqrt(np.mean(e[k - i * n + 1 : k - (i - 1) * n + 1] ** 2)))
+                    for i in (1, 2, 3)
+                )
                 g = max(g, min(a / b, b / c))
         n *= 2
     return g
@@ -96,14 +99,19 @@ def unexplained_ripple(d2: np.ndarray, f2: np.ndarray | None, w: int) -> np.ndar
         return d2
     res = d2.copy()
     for i in range(0, len(d2), w):
-        a, b = f2[i:i + w], d2[i:i + w]
+        a, b = f2[i : i + w], d2[i : i + w]
         if len(a) > 2 * a.shape[1] and np.any(a):
-            res[i:i + w] = b - a @ np.linalg.lstsq(a, b, rcond=None)[0]
+            res[i : i + w] = b - a @ np.linalg.lstsq(a, b, rcond=None)[0]
     return res
 
 
-def torque_stability(tau: np.ndarray, limits: np.ndarray, max_step: float,
-                     dt: float = 1e-3, force: np.ndarray | None = None) -> dict:
+def torque_stability(
+    tau: np.ndarray,
+    limits: np.ndarray,
+    max_step: float,
+    dt: float = 1e-3,
+    force: np.ndarray | None = None,
+) -> dict:
     """Stability of a run judged from its commanded torque ``tau`` (K, m) [Nm], sampled
     every ``dt`` [s], and the force the law was given at the same steps ``force`` (K, c)
     [N] (the low-passed F_ext; None: no force measured).
@@ -119,30 +127,43 @@ def torque_stability(tau: np.ndarray, limits: np.ndarray, max_step: float,
     finite = bool(tau.size and np.all(np.isfinite(tau)))
     k = len(tau)
     if not finite or k < 3:
-        return {"torque_saturation_fraction": math.nan, "torque_rate_limited_fraction": math.nan,
-                "torque_ripple_rms_nm": math.nan, "torque_ripple_growth": math.nan,
-                "torque_ripple_unexplained_nm": math.nan, "stable": False}
+        return {
+            "torque_saturation_fraction": math.nan,
+            "torque_rate_limited_fraction": math.nan,
+            "torque_ripple_rms_nm": math.nan,
+            "torque_ripple_growth": math.nan,
+            "torque_ripple_unexplained_nm": math.nan,
+            "stable": False,
+        }
     at_limit = np.any(np.abs(tau) >= AT_LIMIT * limits, axis=1)
     step = np.abs(np.diff(tau, axis=0))
-    rate_limited = (np.any(step >= AT_LIMIT * max_step, axis=1) if max_step > 0
-                    else np.zeros(k - 1, bool))
+    rate_limited = (
+        np.any(step >= AT_LIMIT * max_step, axis=1) if max_step > 0 else np.zeros(k - 1, bool)
+    )
     d2 = np.diff(tau, n=2, axis=0)
-    ripple = float(np.sqrt(np.mean(d2 ** 2, axis=0)).max())
+    ripple = float(np.sqrt(np.mean(d2**2, axis=0)).max())
     w = max(1, round(RIPPLE_WINDOW_S / dt))
     growth = ripple_growth(_window_rms(d2, w))
     f2 = None
     if force is not None and len(force) == k and np.all(np.isfinite(force)):
         f2 = np.diff(force, n=2, axis=0)
     res = unexplained_ripple(d2, f2, w)
-    tail = res[min(len(res) - 1, int(len(res) * (1.0 - RIPPLE_TAIL))):]
-    unexplained = float(np.sqrt(np.mean(tail ** 2, axis=0)).max())
+    tail = res[min(len(res) - 1, int(len(res) * (1.0 - RIPPLE_TAIL))) :]
+    unexplained = float(np.sqrt(np.mean(tail**2, axis=0)).max())
     sat, rate = float(np.mean(at_limit)), float(np.mean(rate_limited))
-    return {"torque_saturation_fraction": sat, "torque_rate_limited_fraction": rate,
-            "torque_ripple_rms_nm": ripple, "torque_ripple_growth": growth,
-            "torque_ripple_unexplained_nm": unexplained,
-            "stable": bool(sat <= SATURATION_LIMIT and rate <= RATE_LIMITED_LIMIT
-                           and growth < RIPPLE_GROWTH_LIMIT
-                           and unexplained < RIPPLE_LIMIT_NM)}
+    return {
+        "torque_saturation_fraction": sat,
+        "torque_rate_limited_fraction": rate,
+        "torque_ripple_rms_nm": ripple,
+        "torque_ripple_growth": growth,
+        "torque_ripple_unexplained_nm": unexplained,
+        "stable": bool(
+            sat <= SATURATION_LIMIT
+            and rate <= RATE_LIMITED_LIMIT
+            and growth < RIPPLE_GROWTH_LIMIT
+            and unexplained < RIPPLE_LIMIT_NM
+        ),
+    }
 
 
 def _diag(series: dict, node: str, key: str, default=0) -> int:
@@ -180,12 +201,15 @@ def crank_tracking(series: dict) -> np.ndarray:
 def truncate(series: dict, t_end: float) -> dict:
     """The series restricted to simulation time <= ``t_end``."""
     out = dict(series)
-    for time_key, keys in (("state_t", ("q", "dq", "effort", "crank")),
-                           ("cmd_t", ("cmd_effort",)),
-                           ("task_t", ("x", "x_d", "dx", "xdot", "dx_d", "f_task", "ddx_d")),
-                           ("torque_t", ("tau", "tau_effector", "tau_comp", "tau_joint")),
-                           ("force_t", ("force",)), ("ft_t", ("ft",)),
-                           ("push_t", ("push",))):
+    for time_key, keys in (
+        ("state_t", ("q", "dq", "effort", "crank")),
+        ("cmd_t", ("cmd_effort",)),
+        ("task_t", ("x", "x_d", "dx", "xdot", "dx_d", "f_task", "ddx_d")),
+        ("torque_t", ("tau", "tau_effector", "tau_comp", "tau_joint")),
+        ("force_t", ("force",)),
+        ("ft_t", ("ft",)),
+        ("push_t", ("push",)),
+    ):
         if time_key in series:
             keep = series[time_key] <= t_end + 1e-9
             out[time_key] = series[time_key][keep]
@@ -226,8 +250,11 @@ class Kinematics:
         self.shared = _shared(params)
         self.model = pin.buildModelFromXML(robot_text(self.shared))
         self.data = self.model.createData()
-        self._idx = [(i, self.model.idx_qs[self.model.getJointId(n)])
-                     for i, n in enumerate(joint_names) if self.model.existJointName(n)]
+        self._idx = [
+            (i, self.model.idx_qs[self.model.getJointId(n)])
+            for i, n in enumerate(joint_names)
+            if self.model.existJointName(n)
+        ]
 
     def frames(self, q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
         """(positions (K, 3) [m], rotations (K, 3, 3)) of ``frame`` in the world (the URDF
@@ -270,7 +297,7 @@ def _common(series: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _max_rms(v: np.ndarray) -> tuple[float, float]:
-    return (_f(np.abs(v).max()), _f(np.sqrt(np.mean(v ** 2)))) if len(v) else (math.nan,) * 2
+    return (_f(np.abs(v).max()), _f(np.sqrt(np.mean(v**2)))) if len(v) else (math.nan,) * 2
 
 
 def theta_d(ctl: dict, q0: np.ndarray) -> np.ndarray:
@@ -289,15 +316,19 @@ def posture_error(series: dict, ctl: dict) -> dict:
     weight = np.array(ctl.get("weight") or [], float)
     m = len(weight)
     if not m or m > len(names):
-        return {"posture_error_max_deg": {}, "posture_error_rms_deg": {},
-                "posture_error_final_deg": {}}
+        return {
+            "posture_error_max_deg": {},
+            "posture_error_rms_deg": {},
+            "posture_error_final_deg": {},
+        }
     q = series["q"][:, :m]  # the controlled joints come first in /joint_states
     err = np.degrees(q - theta_d(ctl, q[0]))
     held = [i for i in range(m) if weight[i] > weight.min()] or list(range(m))
-    return {"posture_error_max_deg": {names[i]: _f(np.abs(err[:, i]).max()) for i in held},
-            "posture_error_rms_deg": {names[i]: _f(np.sqrt(np.mean(err[:, i] ** 2)))
-                                      for i in held},
-            "posture_error_final_deg": {names[i]: _f(abs(err[-1, i])) for i in held}}
+    return {
+        "posture_error_max_deg": {names[i]: _f(np.abs(err[:, i]).max()) for i in held},
+        "posture_error_rms_deg": {names[i]: _f(np.sqrt(np.mean(err[:, i] ** 2))) for i in held},
+        "posture_error_final_deg": {names[i]: _f(abs(err[-1, i])) for i in held},
+    }
 
 
 def pose_metrics(series: dict, ctl: dict, sim: dict) -> dict:
@@ -312,9 +343,13 @@ def pose_metrics(series: dict, ctl: dict, sim: dict) -> dict:
     ``contact`` (:func:`contact_metrics`)."""
     import pinocchio as pin
 
-    out: dict = {"position_error_max_mm": math.nan, "position_error_rms_mm": math.nan,
-                 "orientation_error_max_deg": math.nan, "orientation_error_rms_deg": math.nan,
-                 "orientation_reference": "x_d" if ctl.get("task") == "pose" else "initial"}
+    out: dict = {
+        "position_error_max_mm": math.nan,
+        "position_error_rms_mm": math.nan,
+        "orientation_error_max_deg": math.nan,
+        "orientation_error_rms_deg": math.nan,
+        "orientation_reference": "x_d" if ctl.get("task") == "pose" else "initial",
+    }
     kin = Kinematics(ctl, series["joint_names"])
     if "task_t" in series:
         t, i, k = _common(series)
@@ -366,8 +401,14 @@ def contact_metrics(series: dict, ctl: dict, sim: dict, kin: Kinematics) -> dict
     target asks for at rest: K_e along the normal times the depth of X_d's probe front
     (the end-effector point less the probe's radius along n) behind the surface."""
     t, fn = normal_force(series, sim, kin)
-    out = {"force_mean_n": math.nan, "force_std_n": math.nan, "force_min_n": math.nan,
-           "losses": 0, "start_s": math.nan, "expected_force_n": math.nan}
+    out = {
+        "force_mean_n": math.nan,
+        "force_std_n": math.nan,
+        "force_min_n": math.nan,
+        "losses": 0,
+        "start_s": math.nan,
+        "expected_force_n": math.nan,
+    }
     n = np.asarray(sim.get("wall.normal", [0.0, 0.0, 1.0]), float)
     n = n / np.linalg.norm(n)
     if "task_t" in series and "wall.point" in sim:
@@ -381,9 +422,13 @@ def contact_metrics(series: dict, ctl: dict, sim: dict, kin: Kinematics) -> dict
     first = int(np.argmax(touching))
     phase = touching[first:]
     last = t >= t[-1] - CONTACT_WINDOW_S + 1e-9
-    out.update(force_mean_n=_f(fn[last].mean()), force_std_n=_f(fn[last].std()),
-               force_min_n=_f(fn[first:].min()), start_s=_f(t[first]),
-               losses=int(np.sum(phase[:-1] & ~phase[1:])))
+    out.update(
+        force_mean_n=_f(fn[last].mean()),
+        force_std_n=_f(fn[last].std()),
+        force_min_n=_f(fn[first:].min()),
+        start_s=_f(t[first]),
+        losses=int(np.sum(phase[:-1] & ~phase[1:])),
+    )
     out.update(chatter(fn[last]))
     return out
 
@@ -424,9 +469,13 @@ def disturbance_metrics(series: dict, ctl: dict, sim: dict, pose=None) -> dict |
         return None
     t = series["push_t"]
     start, end = float(t[np.argmax(on)]), float(t[len(on) - 1 - np.argmax(on[::-1])])
-    out = {"link": sim.get("disturbance.link", ""), "start_s": start, "end_s": end,
-           "peak_force_n": _f(np.linalg.norm(series["push"][:, :3], axis=1).max()),
-           "position_error_max_mm": math.nan}
+    out = {
+        "link": sim.get("disturbance.link", ""),
+        "start_s": start,
+        "end_s": end,
+        "peak_force_n": _f(np.linalg.norm(series["push"][:, :3], axis=1).max()),
+        "position_error_max_mm": math.nan,
+    }
     if pose is not None:
         tp, pos = pose
         out["position_error_max_mm"] = _max_rms(pos[tp >= start - 1e-9])[0]
@@ -434,15 +483,19 @@ def disturbance_metrics(series: dict, ctl: dict, sim: dict, pose=None) -> dict |
     q = series["q"][:, :m]
     dev = np.degrees(np.abs(q - theta_d(ctl, q[0]))).max(axis=1)
     ts = series["state_t"]
-    out["posture_deviation_max_deg"] = _f(dev[ts >= start - 1e-9].max()) \
-        if np.any(ts >= start - 1e-9) else math.nan
+    out["posture_deviation_max_deg"] = (
+        _f(dev[ts >= start - 1e-9].max()) if np.any(ts >= start - 1e-9) else math.nan
+    )
     after = ts > end + 1e-9
     out_of = after & (dev > POSTURE_TOLERANCE_DEG)
     if not after.any() or out_of[-1]:
         out["recovery_s"] = math.nan
     else:
-        out["recovery_s"] = _f(ts[np.nonzero(out_of)[0][-1] + 1] - end) if out_of.any() \
+        out["recovery_s"] = (
+            _f(ts[np.nonzero(out_of)[0][-1] + 1] - end)
+            if out_of.any()
             else _f(ts[np.argmax(after)] - end)
+        )
     out.update(push_yield(series, ctl, out["link"], start, end, dev))
     return out
 
@@ -450,8 +503,9 @@ def disturbance_metrics(series: dict, ctl: dict, sim: dict, pose=None) -> dict |
 RECOVERY_FRACTION = 0.1  # back: the joints' deviation below this share of its peak
 
 
-def push_yield(series: dict, ctl: dict, link: str, start: float, end: float,
-               dev: np.ndarray) -> dict:
+def push_yield(
+    series: dict, ctl: dict, link: str, start: float, end: float, dev: np.ndarray
+) -> dict:
     """How far the pushed ``link``'s origin moved from where it was when the push began
     (``link_displacement_max_mm``, from the push on, by forward kinematics of the recorded
     states), and ``recovery_fraction_s``: from the release until the largest joint
@@ -470,8 +524,11 @@ def push_yield(series: dict, ctl: dict, link: str, start: float, end: float,
     after = ts > end + 1e-9
     out_of = after & (dev > RECOVERY_FRACTION * dev[pushed].max())
     if after.any() and not out_of[-1]:
-        out["recovery_fraction_s"] = _f(ts[np.nonzero(out_of)[0][-1] + 1] - end) \
-            if out_of.any() else _f(ts[np.argmax(after)] - end)
+        out["recovery_fraction_s"] = (
+            _f(ts[np.nonzero(out_of)[0][-1] + 1] - end)
+            if out_of.any()
+            else _f(ts[np.argmax(after)] - end)
+        )
     return out
 
 
@@ -487,8 +544,9 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
     names = series["joint_names"]
     kind = ctl.get("task", "polar")
     m["task"] = kind
-    m["crank_angle_final_deg"] = _f(math.degrees(crank[-1] - crank[0]) if kind == "polar"
-                                    else math.nan)
+    m["crank_angle_final_deg"] = _f(
+        math.degrees(crank[-1] - crank[0]) if kind == "polar" else math.nan
+    )
     exc = np.degrees(np.abs(q - q[0]).max(axis=0))
     m["joint_excursion_deg"] = {n: _f(v) for n, v in zip(names, exc)}
     m.update(posture_error(series, ctl))
@@ -501,47 +559,65 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
         m["crank_tracking_max_deg"] = m["crank_tracking_rms_deg"] = math.nan
         m["radius_error_max_mm"] = math.nan
         res = impedance_residual(series, ctl)
-        m["ee_impedance_residual_rms"] = {n: _f(np.sqrt(np.mean(res[:, i] ** 2)))
-                                          for i, n in enumerate(series["task_names"])}
+        m["ee_impedance_residual_rms"] = {
+            n: _f(np.sqrt(np.mean(res[:, i] ** 2))) for i, n in enumerate(series["task_names"])
+        }
     elif "task_t" in series:
         dphi = np.degrees(crank_tracking(series))
         m["crank_tracking_max_deg"] = _f(np.abs(dphi).max())
-        m["crank_tracking_rms_deg"] = _f(np.sqrt(np.mean(dphi ** 2)))
+        m["crank_tracking_rms_deg"] = _f(np.sqrt(np.mean(dphi**2)))
         m["radius_error_max_mm"] = _f(np.abs(series["dx"][:, 1]).max() * 1e3)
         res = impedance_residual(series, ctl)
-        m["ee_impedance_residual_rms"] = {n: _f(np.sqrt(np.mean(res[:, i] ** 2)))
-                                          for i, n in enumerate(series["task_names"])}
+        m["ee_impedance_residual_rms"] = {
+            n: _f(np.sqrt(np.mean(res[:, i] ** 2))) for i, n in enumerate(series["task_names"])
+        }
     else:
         m["crank_tracking_max_deg"] = m["crank_tracking_rms_deg"] = math.nan
         m["radius_error_max_mm"] = math.nan
         m["ee_impedance_residual_rms"] = {}
     m["steps"] = int(len(series["state_t"]) - 1)
-    m["samples"] = {k: int(len(series[t])) for k, t in (
-        ("states", "state_t"), ("commands", "cmd_t"), ("task", "task_t"),
-        ("torques", "torque_t"), ("force", "force_t")) if t in series}
+    m["samples"] = {
+        k: int(len(series[t]))
+        for k, t in (
+            ("states", "state_t"),
+            ("commands", "cmd_t"),
+            ("task", "task_t"),
+            ("torques", "torque_t"),
+            ("force", "force_t"),
+        )
+        if t in series
+    }
     m["sim_time_s"] = _f(series["state_t"][-1])
     # The counters below default to 0 when a node's diagnostics never reached the
     # recording; this says whether they did, so a 0 can be told from "not measured".
     recorded = series.get("diagnostics", {})
-    m["diagnostics_recorded"] = {n: f"{n}: loop" in recorded
-                                 for n in (contract.SIM_NODE, contract.CONTROLLER_NODE)}
+    m["diagnostics_recorded"] = {
+        n: f"{n}: loop" in recorded for n in (contract.SIM_NODE, contract.CONTROLLER_NODE)
+    }
     m["missed_deadlines"] = _diag(series, contract.SIM_NODE, "missed_deadlines")
-    m["rejected_inputs"] = (_diag(series, contract.SIM_NODE, "rejected_commands")
-                            + _diag(series, contract.CONTROLLER_NODE, "rejected_inputs"))
+    m["rejected_inputs"] = _diag(series, contract.SIM_NODE, "rejected_commands") + _diag(
+        series, contract.CONTROLLER_NODE, "rejected_inputs"
+    )
     m["control_latency_us"] = latency_us(series)
     m["finite"] = bool(np.all(np.isfinite(series["effort"])) and np.all(np.isfinite(q)))
     tau = series.get("cmd_effort", np.zeros((0, len(names))))
     # the commands drive the controlled joints, the first of /joint_states (held joints,
     # a gripper's fingers, come after them)
-    urdf = urdf_effort_limits(sim.get("urdf_path", ctl.get("urdf_path", "")),
-                              names[:tau.shape[1]])
-    limits = np.minimum(_limits(ctl.get("torque_limits"), urdf),
-                        _limits(sim.get("effort_limits"), urdf))
+    urdf = urdf_effort_limits(sim.get("urdf_path", ctl.get("urdf_path", "")), names[: tau.shape[1]])
+    limits = np.minimum(
+        _limits(ctl.get("torque_limits"), urdf), _limits(sim.get("effort_limits"), urdf)
+    )
     cmd_t = series.get("cmd_t", np.zeros(0))
     dt = float(np.median(np.diff(cmd_t))) if len(cmd_t) > 1 else 1e-3
-    m.update(torque_stability(tau, limits, float(ctl.get("max_torque_step",
-                                                         _default("max_torque_step"))),
-                              dt if dt > 0 else 1e-3, _force_at(series, cmd_t)))
+    m.update(
+        torque_stability(
+            tau,
+            limits,
+            float(ctl.get("max_torque_step", _default("max_torque_step"))),
+            dt if dt > 0 else 1e-3,
+            _force_at(series, cmd_t),
+        )
+    )
     m["stable"] = m["stable"] and m["finite"]
     m["parameters"] = {"ric_controller": ctl, "ric_sim": sim}
     return m
@@ -568,13 +644,18 @@ def latency_us(series: dict) -> dict:
         except (KeyError, ValueError):
             return math.nan
 
-    return {"p50": val("latency_us_p50"), "p99": val("latency_us_p99"),
-            "max": val("latency_us_max"), "n": int(val("latency_samples") or 0)
-            if not math.isnan(val("latency_samples")) else 0}
+    return {
+        "p50": val("latency_us_p50"),
+        "p99": val("latency_us_p99"),
+        "max": val("latency_us_max"),
+        "n": int(val("latency_samples") or 0) if not math.isnan(val("latency_samples")) else 0,
+    }
 
 
-PARAMETER_NODES = {f"/{contract.CONTROLLER_NODE}": "ric_controller",
-                   f"/{contract.SIM_NODE}": "ric_sim"}
+PARAMETER_NODES = {
+    f"/{contract.CONTROLLER_NODE}": "ric_controller",
+    f"/{contract.SIM_NODE}": "ric_sim",
+}
 
 
 def _stamp(msg) -> int:
@@ -641,8 +722,10 @@ def split_recording(msgs: dict) -> tuple[list[dict], list[dict], list[dict]]:
         if not stamps or _stamp(msg) >= stamps[-1]:  # a stray past stamp joins nothing
             logs.append(log)
             stamps.append(_stamp(msg))
-    events = [{"kind": "reset", "t_s": newest * 1e-9, "epoch": j + 1}
-              for j, (_, newest) in enumerate(resets)]
+    events = [
+        {"kind": "reset", "t_s": newest * 1e-9, "epoch": j + 1}
+        for j, (_, newest) in enumerate(resets)
+    ]
     cuts = [[] for _ in epoch_states]  # per epoch: (stamp ns, event)
     initial: list[dict] = []
     for log, ev in msgs.get("/parameter_events", []):
@@ -672,19 +755,29 @@ def split_recording(msgs: dict) -> tuple[list[dict], list[dict], list[dict]]:
                 bounds.append((t, "parameters", [ev]))
         for k, (t0, why, evs) in enumerate(bounds):
             t1 = bounds[k + 1][0] if k + 1 < len(bounds) else math.inf
-            segments.append({"epoch": j, "t_start_s": max(t0, 0) * 1e-9,
-                             "t_end_s": (t1 if t1 < math.inf else (stamps[-1] if stamps
-                                                                    else 0)) * 1e-9,
-                             "started_by": why, "_from": t0, "_to": t1, "_events": evs,
-                             "msgs": {}})
+            segments.append(
+                {
+                    "epoch": j,
+                    "t_start_s": max(t0, 0) * 1e-9,
+                    "t_end_s": (t1 if t1 < math.inf else (stamps[-1] if stamps else 0)) * 1e-9,
+                    "started_by": why,
+                    "_from": t0,
+                    "_to": t1,
+                    "_events": evs,
+                    "msgs": {},
+                }
+            )
     for topic in STEP_TOPICS:
         for log, msg in msgs.get(topic, []):
             stamp = _stamp(msg)
             j = _epoch_of(log, stamp, reset_logs, epoch_states)
             for seg in segments:
                 # a change cuts at its state: that state belongs to the segment after it
-                if seg["epoch"] == j and seg["_from"] <= stamp and (
-                        stamp < seg["_to"] or seg["_to"] == math.inf):
+                if (
+                    seg["epoch"] == j
+                    and seg["_from"] <= stamp
+                    and (stamp < seg["_to"] or seg["_to"] == math.inf)
+                ):
                     seg["msgs"].setdefault(topic, []).append((log, msg))
                     break
     for seg in segments:
@@ -702,13 +795,16 @@ def recording_params(meta: dict, params_file: dict | None, path) -> dict:
     the run's."""
     own = meta.get("params")
     if params_file is not None and own:
-        raise ValueError(f"{path} carries its run's own parameters; a scenario or config is "
-                         "for a recording without them")
+        raise ValueError(
+            f"{path} carries its run's own parameters; a scenario or config is "
+            "for a recording without them"
+        )
     return params_file if params_file is not None else (own or {})
 
 
-def metrics_from_recording(path, duration: float | None = None,
-                           params_file: dict | None = None) -> dict:
+def metrics_from_recording(
+    path, duration: float | None = None, params_file: dict | None = None
+) -> dict:
     """The metrics of a run from its MCAP recording alone (parameters from its metadata,
     or ``params_file`` for a recording without them: :func:`recording_params`).
 
@@ -722,21 +818,25 @@ def metrics_from_recording(path, duration: float | None = None,
     from .recording import deserialize, read_recording
 
     topics, meta = read_recording(path)
-    msgs = {t: deserialize(topics, t)
-            for t in (*STEP_TOPICS, contract.DIAGNOSTICS, "/parameter_events")}
+    msgs = {
+        t: deserialize(topics, t) for t in (*STEP_TOPICS, contract.DIAGNOSTICS, "/parameter_events")
+    }
     events, segments, initial = split_recording(msgs)
     cfg = recording_params(meta, params_file, path)
     params = {n: node_params(cfg, n) for n in ("ric_controller", "ric_sim")}
     for ev in initial:
         params[ev["node"]].update(ev["changes"])
     # the top level: the first epoch, its segments together
-    first = {t: [r for seg in segments if seg["epoch"] == 0 for r in seg["msgs"].get(t, [])]
-             for t in STEP_TOPICS}
+    first = {
+        t: [r for seg in segments if seg["epoch"] == 0 for r in seg["msgs"].get(t, [])]
+        for t in STEP_TOPICS
+    }
     first[contract.DIAGNOSTICS] = msgs[contract.DIAGNOSTICS]
     # the applied disturbance is no step topic (not cut into segments): the first epoch's
     resets = _resets(msgs.get(contract.JOINT_STATES, []))
-    first[DISTURBANCE] = [r for r in deserialize(topics, DISTURBANCE)
-                          if not resets or r[0] < resets[0][0]]
+    first[DISTURBANCE] = [
+        r for r in deserialize(topics, DISTURBANCE) if not resets or r[0] < resets[0][0]
+    ]
     series = series_from_messages(first)
     if duration is None:
         planned = float(meta.get("duration_s", math.inf))
@@ -751,16 +851,22 @@ def metrics_from_recording(path, duration: float | None = None,
         for seg in segments:
             for node, changes in seg["changes"].items():
                 params[node] = {**params[node], **changes}
-            row = {k: seg[k] for k in ("epoch", "t_start_s", "t_end_s", "started_by",
-                                       "changes")}
+            row = {k: seg[k] for k in ("epoch", "t_start_s", "t_end_s", "started_by", "changes")}
             try:
-                sm = compute_metrics(series_from_messages(seg["msgs"], {}),
-                                     params["ric_controller"], params["ric_sim"])
+                sm = compute_metrics(
+                    series_from_messages(seg["msgs"], {}),
+                    params["ric_controller"],
+                    params["ric_sim"],
+                )
             except ValueError as exc:  # fewer than two states in it
                 row["error"] = str(exc)
             else:
-                for k in ("diagnostics_recorded", "missed_deadlines", "rejected_inputs",
-                          "control_latency_us"):
+                for k in (
+                    "diagnostics_recorded",
+                    "missed_deadlines",
+                    "rejected_inputs",
+                    "control_latency_us",
+                ):
                     sm.pop(k)  # the nodes count over their whole life, not per segment
                 row.update(sm)
             m["segments"].append(row)

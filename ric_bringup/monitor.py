@@ -32,19 +32,31 @@ def recorded_topics():
 
     t, q = contract.CONTROLLER_TOPICS, contract.RECORD_QOS
     return (
-        (contract.CLOCK, Clock, q), (contract.JOINT_STATES, JointState, q),
-        (contract.WRENCH, WrenchStamped, q), (contract.EFFORT_COMMANDS, JointState, q),
-        (t["task_state"], JointState, q), (t["torques"], JointState, q),
-        (t["force"], WrenchStamped, q), (t["compute_time"], Float64, q),
+        (contract.CLOCK, Clock, q),
+        (contract.JOINT_STATES, JointState, q),
+        (contract.WRENCH, WrenchStamped, q),
+        (contract.EFFORT_COMMANDS, JointState, q),
+        (t["task_state"], JointState, q),
+        (t["torques"], JointState, q),
+        (t["force"], WrenchStamped, q),
+        (t["compute_time"], Float64, q),
         (contract.DIAGNOSTICS, DiagnosticArray, q),
-        (contract.SIM_RESETS, UInt32, q), (DISTURBANCE, WrenchStamped, q),
+        (contract.SIM_RESETS, UInt32, q),
+        (DISTURBANCE, WrenchStamped, q),
         (TARGET_POSE, PoseStamped, q),
         (contract.ROBOT_DESCRIPTION, String, contract.DESCRIPTION_QOS),
         ("/parameter_events", ParameterEvent, qos_profile_parameter_events),
         # /rosout keeps its last 1000 lines for late joiners: take them (the nodes' start-up
         # messages come before the recorder has matched).
-        ("/rosout", Log, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                                    durability=DurabilityPolicy.TRANSIENT_LOCAL)),
+        (
+            "/rosout",
+            Log,
+            QoSProfile(
+                depth=1000,
+                reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL,
+            ),
+        ),
     )
 
 
@@ -57,9 +69,9 @@ DISTURBANCE = f"/{contract.SIM_NODE}/disturbance"
 TARGET_POSE = f"{contract.CONTROLLER_NS}/target_pose"
 
 
-
-def target_pose_message(stamp_ns: int, position, orientation_xyzw,
-                        frame: str = contract.WORLD_FRAME):
+def target_pose_message(
+    stamp_ns: int, position, orientation_xyzw, frame: str = contract.WORLD_FRAME
+):
     """The geometry_msgs/PoseStamped of a target pose (position [m], unit quaternion (x,
     y, z, w)), as a run sends it to the controller's ~/target_pose."""
     from geometry_msgs.msg import PoseStamped
@@ -74,9 +86,14 @@ def target_pose_message(stamp_ns: int, position, orientation_xyzw,
 
 
 # Topics that carry a stamp and one message per control step.
-STEP_TOPICS = (contract.JOINT_STATES, contract.WRENCH, contract.EFFORT_COMMANDS,
-               contract.CONTROLLER_TOPICS["task_state"], contract.CONTROLLER_TOPICS["torques"],
-               contract.CONTROLLER_TOPICS["force"])
+STEP_TOPICS = (
+    contract.JOINT_STATES,
+    contract.WRENCH,
+    contract.EFFORT_COMMANDS,
+    contract.CONTROLLER_TOPICS["task_state"],
+    contract.CONTROLLER_TOPICS["torques"],
+    contract.CONTROLLER_TOPICS["force"],
+)
 
 
 class Monitor:
@@ -87,8 +104,15 @@ class Monitor:
     ``recorder`` (an MCAP file) if one is given and, with ``keep``, to ``raw`` in memory.
     """
 
-    def __init__(self, domain_id: int, recorder=None, keep: bool = True,
-                 topics=None, namespace: str = "", command_topic: str | None = None) -> None:
+    def __init__(
+        self,
+        domain_id: int,
+        recorder=None,
+        keep: bool = True,
+        topics=None,
+        namespace: str = "",
+        command_topic: str | None = None,
+    ) -> None:
         """``topics``: the topics to subscribe to (default: every recorded topic); a
         benchmark that must not load the machine watches /diagnostics alone.
         ``namespace``: the nodes' namespace ("" or "/left"): the contract's topics are
@@ -101,17 +125,24 @@ class Monitor:
 
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(
+            context=self.context,
+            domain_id=domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
         self.node = rclpy.create_node("ric_monitor", context=self.context)
         self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
         self.recorder = recorder
         self.ns = namespace.rstrip("/")
         self._names = {}  # recorded name -> the topic's name on the graph, where they differ
-        self.command_topic = (self.name(contract.EFFORT_COMMANDS) if not command_topic
-                              else command_topic if command_topic.startswith("/")
-                              else f"{self.ns}/{command_topic}")
+        self.command_topic = (
+            self.name(contract.EFFORT_COMMANDS)
+            if not command_topic
+            else command_topic
+            if command_topic.startswith("/")
+            else f"{self.ns}/{command_topic}"
+        )
         topics = [t for t in recorded_topics() if topics is None or t[0] in topics]
         self._command_watched = any(t[0] == contract.EFFORT_COMMANDS for t in topics)
         if command_topic and self._command_watched:  # the forward commands in their place
@@ -120,7 +151,8 @@ class Monitor:
             recorded = "/" + command_topic.lstrip("/")
             self._names[recorded] = self.command_topic
             topics = [t for t in topics if t[0] != contract.EFFORT_COMMANDS] + [
-                (recorded, Float64MultiArray, contract.RECORD_QOS)]
+                (recorded, Float64MultiArray, contract.RECORD_QOS)
+            ]
         self.watched = {t[0] for t in topics}
         self.types = {topic: cls for topic, cls, _ in topics}
         self.raw: dict[str, list] = {topic: [] for topic, _, _ in topics}
@@ -130,8 +162,9 @@ class Monitor:
         for topic, cls, qos in topics:
             if recorder is not None:
                 recorder.add_topic(topic, type_name_of(cls))
-            self.node.create_subscription(cls, self.name(topic), self._recorder(topic), qos,
-                                          raw=True)
+            self.node.create_subscription(
+                cls, self.name(topic), self._recorder(topic), qos, raw=True
+            )
         self.diagnostics: dict[str, dict] = {}
         self._diag_seen: dict[str, float] = {}
         self.sim_time = 0.0
@@ -166,6 +199,7 @@ class Monitor:
                 self._on_diag(data)
                 if contract.JOINT_STATES not in self.watched:
                     self._last_state_wall = time.monotonic()
+
         return record
 
     def messages(self, topic: str):
@@ -205,11 +239,14 @@ class Monitor:
         mine = lambda topic: int(topic in self.watched)  # noqa: E731
         ns = self.ns or "/"
         cmd = self.command_topic
-        return ((contract.SIM_NODE, ns) in names and (contract.CONTROLLER_NODE, ns) in names
-                and n.count_subscribers(self.name(contract.JOINT_STATES)) >= 1 + mine(
-                    contract.JOINT_STATES)
-                and n.count_publishers(cmd) >= 1
-                and n.count_subscribers(cmd) >= 1 + int(self._command_watched))
+        return (
+            (contract.SIM_NODE, ns) in names
+            and (contract.CONTROLLER_NODE, ns) in names
+            and n.count_subscribers(self.name(contract.JOINT_STATES))
+            >= 1 + mine(contract.JOINT_STATES)
+            and n.count_publishers(cmd) >= 1
+            and n.count_subscribers(cmd) >= 1 + int(self._command_watched)
+        )
 
     def data_flows(self) -> bool:
         """Every per-step topic the monitor watches has reached it at least once."""
@@ -234,8 +271,14 @@ class Monitor:
         finally:
             self.node.destroy_client(client)
 
-    def send_target_pose(self, stamp_ns: int, position, orientation_xyzw,
-                         frame: str = contract.WORLD_FRAME, timeout: float = 10.0) -> None:
+    def send_target_pose(
+        self,
+        stamp_ns: int,
+        position,
+        orientation_xyzw,
+        frame: str = contract.WORLD_FRAME,
+        timeout: float = 10.0,
+    ) -> None:
         """Publish a target pose (position [m], unit quaternion (x, y, z, w)) to the
         controller's ~/target_pose, stamped ``stamp_ns`` (when its move starts: a run
         sends a scenario's target early, stamped at its time). Reliable and
@@ -249,23 +292,27 @@ class Monitor:
         topic = self.ns + TARGET_POSE
         if self._target_pub is None:
             self._target_pub = self.node.create_publisher(
-                PoseStamped, topic, QoSProfile(
-                    depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                    durability=DurabilityPolicy.TRANSIENT_LOCAL))
+                PoseStamped,
+                topic,
+                QoSProfile(
+                    depth=1,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                ),
+            )
 
         def matched() -> bool:  # every subscription known (the controller's among them)
             subs = self.node.get_subscriptions_info_by_topic(topic)
-            return (any(s.node_name == contract.CONTROLLER_NODE for s in subs)
-                    and self._target_pub.get_subscription_count() >= len(subs))
+            return any(
+                s.node_name == contract.CONTROLLER_NODE for s in subs
+            ) and self._target_pub.get_subscription_count() >= len(subs)
 
         end = time.monotonic() + timeout
         while not matched():
             if time.monotonic() > end:
-                raise RuntimeError(f"the controller's {topic} did not match within "
-                                   f"{timeout:g} s")
+                raise RuntimeError(f"the controller's {topic} did not match within {timeout:g} s")
             self.executor.spin_once(timeout_sec=0.01)
-        self._target_pub.publish(target_pose_message(stamp_ns, position, orientation_xyzw,
-                                                     frame))
+        self._target_pub.publish(target_pose_message(stamp_ns, position, orientation_xyzw, frame))
 
     def last_stamp_ns(self, topic: str) -> int:
         msg = self._last(topic)
@@ -276,8 +323,7 @@ class Monitor:
         some had not within ``timeout`` wall seconds."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            if all(self.last_stamp_ns(t) >= t_end_ns for t in STEP_TOPICS
-                   if t in self.watched):
+            if all(self.last_stamp_ns(t) >= t_end_ns for t in STEP_TOPICS if t in self.watched):
                 return True
             self.spin(0.02)
         return False
@@ -307,8 +353,10 @@ class Monitor:
             return math.nan, math.nan
         if self._phi0 is None:
             self._phi0 = last.position[2]
-        return (math.degrees(last.position[0] - self._phi0),
-                math.degrees(last.position[2] - self._phi0))
+        return (
+            math.degrees(last.position[0] - self._phi0),
+            math.degrees(last.position[2] - self._phi0),
+        )
 
     def collect_final_diagnostics(self, timeout: float) -> None:
         """Wait for one diagnostics message from each node newer than now."""
@@ -322,9 +370,9 @@ class Monitor:
 
     def series(self) -> dict:
         """The run's arrays from what was kept in memory (see :func:`series_from_messages`)."""
-        return series_from_messages({t: self.messages(t) for t in STEP_TOPICS
-                                     if t in self.watched},
-                                    self.diagnostics)
+        return series_from_messages(
+            {t: self.messages(t) for t in STEP_TOPICS if t in self.watched}, self.diagnostics
+        )
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -334,8 +382,11 @@ class Monitor:
 
 def diag_values(status) -> dict:
     d = {kv.key: kv.value for kv in status.values}
-    d["_level"] = int.from_bytes(status.level, "little") \
-        if isinstance(status.level, bytes) else int(status.level)
+    d["_level"] = (
+        int.from_bytes(status.level, "little")
+        if isinstance(status.level, bytes)
+        else int(status.level)
+    )
     d["_message"] = status.message
     return d
 
@@ -346,16 +397,24 @@ def series_from_messages(msgs: dict, diagnostics: dict | None = None) -> dict:
     t = contract.CONTROLLER_TOPICS
     st = lambda m: contract.stamp_to_ns(m.header.stamp)  # noqa: E731
     get = lambda topic: msgs.get(topic, [])  # noqa: E731
-    states = [(st(m), list(m.name), list(m.position), list(m.velocity), list(m.effort))
-              for _, m in get(contract.JOINT_STATES)]
+    states = [
+        (st(m), list(m.name), list(m.position), list(m.velocity), list(m.effort))
+        for _, m in get(contract.JOINT_STATES)
+    ]
     commands = [(st(m), list(m.name), list(m.effort)) for _, m in get(contract.EFFORT_COMMANDS)]
-    task = [(st(m), list(m.name), list(m.position), list(m.velocity), list(m.effort))
-            for _, m in get(t["task_state"])]
+    task = [
+        (st(m), list(m.name), list(m.position), list(m.velocity), list(m.effort))
+        for _, m in get(t["task_state"])
+    ]
     torques = [(st(m), list(m.name), list(m.effort)) for _, m in get(t["torques"])]
-    forces = [(st(m), [m.wrench.force.x, m.wrench.force.y, m.wrench.force.z])
-              for _, m in get(t["force"])]
-    wrench = lambda m: [m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,  # noqa: E731
-                        m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z]
+    forces = [
+        (st(m), [m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]) for _, m in get(t["force"])
+    ]
+
+    def wrench(m):
+        w = m.wrench
+        return [w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]
+
     sensor = [(st(m), wrench(m), m.header.frame_id) for _, m in get(contract.WRENCH)]
     pushes = [(st(m), wrench(m)) for _, m in get(DISTURBANCE)]
     if diagnostics is None:
@@ -363,8 +422,7 @@ def series_from_messages(msgs: dict, diagnostics: dict | None = None) -> dict:
         for _, m in get(contract.DIAGNOSTICS):
             for status in m.status:
                 diagnostics[status.name] = diag_values(status)
-    return series_from_records(states, commands, task, torques, forces, diagnostics,
-                               sensor, pushes)
+    return series_from_records(states, commands, task, torques, forces, diagnostics, sensor, pushes)
 
 
 def _dedupe(rows):
@@ -391,8 +449,11 @@ def simulator_states(states: list) -> list:
     n = len(names)
 
     def sound(r):
-        return (tuple(r[1]) == names and all(len(a) == n for a in r[2:5])
-                and all(np.isfinite(a).all() for a in r[2:5]))
+        return (
+            tuple(r[1]) == names
+            and all(len(a) == n for a in r[2:5])
+            and all(np.isfinite(a).all() for a in r[2:5])
+        )
 
     rows = [r for r in states if sound(r)]
     stamps = sorted({r[0] for r in rows})
@@ -403,8 +464,9 @@ def simulator_states(states: list) -> list:
     return rows
 
 
-def series_from_records(states, commands, task, torques, forces, diagnostics,
-                        sensor=(), pushes=()) -> dict:
+def series_from_records(
+    states, commands, task, torques, forces, diagnostics, sensor=(), pushes=()
+) -> dict:
     """Arrays of a run, one row per simulation stamp (re-sent duplicates dropped).
 
     Keys: state_t (N,), joint_names, q, dq, effort (N, m), crank (N,);
@@ -426,8 +488,9 @@ def series_from_records(states, commands, task, torques, forces, diagnostics,
         s["q"] = np.array([[r[2][i] for i in arm] for r in states])
         s["dq"] = np.array([[r[3][i] for i in arm] for r in states])
         s["effort"] = np.array([[r[4][i] for i in arm] for r in states])
-        s["crank"] = (np.array([r[2][ci] for r in states]) if ci is not None
-                      else np.zeros(len(states)))
+        s["crank"] = (
+            np.array([r[2][ci] for r in states]) if ci is not None else np.zeros(len(states))
+        )
     commands = _dedupe(commands)
     if commands:
         s["cmd_t"] = np.array([r[0] for r in commands]) * 1e-9
@@ -440,16 +503,16 @@ def series_from_records(states, commands, task, torques, forces, diagnostics,
         vel = np.array([r[3] for r in task])
         eff = np.array([r[4] for r in task])
         s["task_t"] = np.array([r[0] for r in task]) * 1e-9
-        s["x"], s["x_d"], s["dx"] = pos[:, :l], pos[:, l:2 * l], pos[:, 2 * l:]
-        s["xdot"], s["dx_d"] = vel[:, :l], vel[:, l:2 * l]
-        s["f_task"], s["ddx_d"] = eff[:, :l], eff[:, l:2 * l]
+        s["x"], s["x_d"], s["dx"] = pos[:, :l], pos[:, l : 2 * l], pos[:, 2 * l :]
+        s["xdot"], s["dx_d"] = vel[:, :l], vel[:, l : 2 * l]
+        s["f_task"], s["ddx_d"] = eff[:, :l], eff[:, l : 2 * l]
     torques = _dedupe(torques)
     if torques:
         vals = np.array([r[2] for r in torques])
         m = vals.shape[1] // 4
         s["torque_t"] = np.array([r[0] for r in torques]) * 1e-9
         for k, part in enumerate(("tau", "tau_effector", "tau_comp", "tau_joint")):
-            s[part] = vals[:, k * m:(k + 1) * m]
+            s[part] = vals[:, k * m : (k + 1) * m]
     forces = _dedupe(forces)
     if forces:
         s["force_t"] = np.array([r[0] for r in forces]) * 1e-9

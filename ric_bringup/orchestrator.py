@@ -36,7 +36,7 @@ from .config import (  # noqa: F401 (API)
 from .errors import Interrupted, NodeCrashed, RunError  # noqa: F401 (API)
 from .metrics import metrics_from_recording
 from .rosenv import reserve_domain, ros_environment
-from .scenarios import prepare_config, run_params  # noqa: F401 (API)
+from .scenarios import prepare_config, run_params, target_send_s  # noqa: F401 (API)
 from .shm import remove_stale_fastdds_files
 
 NODES = ("ric_sim", "ric_controller")
@@ -48,8 +48,9 @@ READY_TIMEOUT_S = 60.0
 class _Processes:
     """The node processes of one run."""
 
-    def __init__(self, out: Path, env: dict, params_file: Path,
-                 ros_args: list[str] | None = None) -> None:
+    def __init__(
+        self, out: Path, env: dict, params_file: Path, ros_args: list[str] | None = None
+    ) -> None:
         self.out, self.env, self.params_file = out, env, params_file
         self.ros_args = list(ros_args or [])
         self.procs: dict[str, subprocess.Popen] = {}
@@ -66,11 +67,22 @@ class _Processes:
             from ric_msgs_py.process import PARENT_ENV
 
             self.procs[node] = subprocess.Popen(
-                [sys.executable, "-m", node, "--ros-args", "--params-file",
-                 str(self.params_file), *self.ros_args, "--disable-external-lib-logs"],
-                env={**self.env, PARENT_ENV: str(os.getpid())}, stdout=f,
-                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                start_new_session=True)
+                [
+                    sys.executable,
+                    "-m",
+                    node,
+                    "--ros-args",
+                    "--params-file",
+                    str(self.params_file),
+                    *self.ros_args,
+                    "--disable-external-lib-logs",
+                ],
+                env={**self.env, PARENT_ENV: str(os.getpid())},
+                stdout=f,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+            )
 
     def exited(self) -> list[tuple[str, int]]:
         return [(n, p.returncode) for n, p in self.procs.items() if p.poll() is not None]
@@ -78,8 +90,11 @@ class _Processes:
     def stop(self) -> dict[str, int]:
         """SIGINT to every node still running, then SIGTERM, then SIGKILL, by PID."""
         codes = {}
-        for sig, wait in ((signal.SIGINT, STOP_TIMEOUT_S), (signal.SIGTERM, 2.0),
-                          (signal.SIGKILL, 2.0)):
+        for sig, wait in (
+            (signal.SIGINT, STOP_TIMEOUT_S),
+            (signal.SIGTERM, 2.0),
+            (signal.SIGKILL, 2.0),
+        ):
             alive = [p for p in self.procs.values() if p.poll() is None]
             for p in alive:
                 try:
@@ -116,10 +131,19 @@ class System:
     the domain and removes Fast DDS files that dead processes left in /dev/shm.
     """
 
-    def __init__(self, cfg: dict, out: str | Path, domain_id: int | None = None,
-                 ready_timeout: float = READY_TIMEOUT_S, record: dict | None = None,
-                 keep: bool = True, monitor_topics=None, low_latency: bool = True,
-                 foxglove: tuple[str, int] | None = None, namespace: str = "") -> None:
+    def __init__(
+        self,
+        cfg: dict,
+        out: str | Path,
+        domain_id: int | None = None,
+        ready_timeout: float = READY_TIMEOUT_S,
+        record: dict | None = None,
+        keep: bool = True,
+        monitor_topics=None,
+        low_latency: bool = True,
+        foxglove: tuple[str, int] | None = None,
+        namespace: str = "",
+    ) -> None:
         """``record``: write every topic, and the transforms of the arm and the crank, into
         ``out`` as a rosbag2 bag with this metadata (None: no recording); ``foxglove``:
         (host, port) of a live Foxglove server fed with the same (None: none);
@@ -145,11 +169,15 @@ class System:
         self.out.mkdir(parents=True, exist_ok=True)
         self.namespace = check_namespace(namespace)
         ctl = node_params(cfg, contract.CONTROLLER_NODE)
-        self.command_topic = (ctl.get("command_topic", contract.FORWARD_COMMANDS)
-                              if ctl.get("command_interface") == "forward_effort" else None)
+        self.command_topic = (
+            ctl.get("command_topic", contract.FORWARD_COMMANDS)
+            if ctl.get("command_interface") == "forward_effort"
+            else None
+        )
         self.params_file = self.out / "params.yaml"
-        self.params_file.write_text(yaml.safe_dump(in_namespace(cfg, self.namespace),
-                                                   sort_keys=False))
+        self.params_file.write_text(
+            yaml.safe_dump(in_namespace(cfg, self.namespace), sort_keys=False)
+        )
         self._domain = domain_id
         self.ready_timeout = ready_timeout
         self.exit_codes: dict[str, int] = {}
@@ -160,15 +188,22 @@ class System:
         self.reservation = reserve_domain(self._domain)
         self.domain_id = self.reservation.domain_id
         self.env = ros_environment(self.domain_id)
-        self.procs = _Processes(self.out, self.env, self.params_file,
-                                namespace_args(self.namespace))
+        self.procs = _Processes(
+            self.out, self.env, self.params_file, namespace_args(self.namespace)
+        )
         self.signals = _SignalCatcher()
         self.low_latency.__enter__()
         self.low_latency_held = self.low_latency.active
         try:
             recorder = self._recorder()
-            self.monitor = Monitor(self.domain_id, recorder, self.keep, self.monitor_topics,
-                                   self.namespace, self.command_topic)
+            self.monitor = Monitor(
+                self.domain_id,
+                recorder,
+                self.keep,
+                self.monitor_topics,
+                self.namespace,
+                self.command_topic,
+            )
             for node in NODES:
                 self.procs.start(node)
             self._wait_ready()
@@ -183,8 +218,7 @@ class System:
             return None
         from .recorders import make_recorder
 
-        recorder, self.view = make_recorder(self.cfg, self.recording, self.record,
-                                            self.foxglove)
+        recorder, self.view = make_recorder(self.cfg, self.recording, self.record, self.foxglove)
         return recorder
 
     def _wait_ready(self) -> None:
@@ -200,8 +234,10 @@ class System:
                 except RuntimeError as exc:
                     raise RunError(f"{exc}; logs in {self.out}") from None
                 return
-        raise RunError(f"the nodes did not appear on the ROS graph within "
-                       f"{self.ready_timeout:.0f} s; logs in {self.out}")
+        raise RunError(
+            f"the nodes did not appear on the ROS graph within "
+            f"{self.ready_timeout:.0f} s; logs in {self.out}"
+        )
 
     def pid(self, node: str) -> int:
         return self.procs.procs[node].pid
@@ -250,16 +286,18 @@ def health_limits(sim_mode: str, overrides: dict | None = None) -> dict:
     ``overrides`` ({limit: value}) in place of the defaults."""
     unknown = set(overrides or {}) - set(HEALTH_LIMITS)
     if unknown:
-        raise ValueError(f"unknown health limits {sorted(unknown)}; known: "
-                         f"{sorted(HEALTH_LIMITS)}")
-    return {name: float((overrides or {}).get(name, by_mode[sim_mode]))
-            for name, by_mode in HEALTH_LIMITS.items()}
+        raise ValueError(f"unknown health limits {sorted(unknown)}; known: {sorted(HEALTH_LIMITS)}")
+    return {
+        name: float((overrides or {}).get(name, by_mode[sim_mode]))
+        for name, by_mode in HEALTH_LIMITS.items()
+    }
 
 
 def run_health(m: dict, diagnostics: dict, limits: dict) -> tuple[dict, list[str]]:
     """The run's health signals, from its metrics ``m`` and the nodes' last
     ``diagnostics`` ({status name: {key: value}}), and every limit they break (text naming
     the cause, the count and the limit); no problem: a healthy run."""
+
     def diag(node, key):
         try:
             return int(float(diagnostics.get(f"{node}: loop", {}).get(key, 0)))
@@ -275,14 +313,16 @@ def run_health(m: dict, diagnostics: dict, limits: dict) -> tuple[dict, list[str
         "skipped_states": diag(contract.CONTROLLER_NODE, "skipped_late_states"),
         # forward_effort commands carry no stamp and are not recorded: the simulator's
         # count of states answered (each timed by its first command) stands for them
-        "answered_states": (m["samples"].get("commands", 0)
-                            or diag(contract.SIM_NODE, "latency_samples")),
+        "answered_states": (
+            m["samples"].get("commands", 0) or diag(contract.SIM_NODE, "latency_samples")
+        ),
         "rejected_inputs": m["rejected_inputs"],
         "non_finite_torques": diag(contract.CONTROLLER_NODE, "non_finite_torques"),
     }
     states = max(m["samples"].get("states", 0), 1)
     signals = {
-        **counts, "steps": m["steps"],
+        **counts,
+        "steps": m["steps"],
         "missed_deadline_share": counts["missed_deadlines"] / steps,
         "watchdog_share": counts["watchdog_steps"] / steps,
         "skipped_state_share": counts["skipped_states"] / steps,
@@ -294,37 +334,79 @@ def run_health(m: dict, diagnostics: dict, limits: dict) -> tuple[dict, list[str
 
     def share(what, count, of, value, limit, most=True):
         if (value > limit) if most else (value < limit):
-            problems.append(f"{what}: {count} of {of} ({100 * value:.1f} %), "
-                            f"{'at most' if most else 'at least'} {100 * limit:g} %")
+            problems.append(
+                f"{what}: {count} of {of} ({100 * value:.1f} %), "
+                f"{'at most' if most else 'at least'} {100 * limit:g} %"
+            )
 
-    share("missed deadlines", counts["missed_deadlines"], f"{m['steps']} steps",
-          signals["missed_deadline_share"], limits["max_missed_deadline_share"])
-    share("watchdog (zero torque)", counts["watchdog_steps"], f"{m['steps']} steps",
-          signals["watchdog_share"], limits["max_watchdog_share"])
-    share("states skipped by the controller", counts["skipped_states"],
-          f"{m['steps']} steps", signals["skipped_state_share"],
-          limits["max_skipped_state_share"])
-    share("states answered", counts["answered_states"], f"{states} states",
-          signals["answered_state_share"], limits["min_answered_state_share"], most=False)
-    share("rejected inputs", counts["rejected_inputs"], f"{m['steps']} steps",
-          signals["rejected_input_share"], limits["max_rejected_input_share"])
+    share(
+        "missed deadlines",
+        counts["missed_deadlines"],
+        f"{m['steps']} steps",
+        signals["missed_deadline_share"],
+        limits["max_missed_deadline_share"],
+    )
+    share(
+        "watchdog (zero torque)",
+        counts["watchdog_steps"],
+        f"{m['steps']} steps",
+        signals["watchdog_share"],
+        limits["max_watchdog_share"],
+    )
+    share(
+        "states skipped by the controller",
+        counts["skipped_states"],
+        f"{m['steps']} steps",
+        signals["skipped_state_share"],
+        limits["max_skipped_state_share"],
+    )
+    share(
+        "states answered",
+        counts["answered_states"],
+        f"{states} states",
+        signals["answered_state_share"],
+        limits["min_answered_state_share"],
+        most=False,
+    )
+    share(
+        "rejected inputs",
+        counts["rejected_inputs"],
+        f"{m['steps']} steps",
+        signals["rejected_input_share"],
+        limits["max_rejected_input_share"],
+    )
     if counts["non_finite_torques"] or not m["finite"]:
-        problems.append(f"non-finite values: {counts['non_finite_torques']} torques not "
-                        f"sent, {'finite' if m['finite'] else 'NaN or inf in'} the recorded "
-                        "state and effort")
+        problems.append(
+            f"non-finite values: {counts['non_finite_torques']} torques not "
+            f"sent, {'finite' if m['finite'] else 'NaN or inf in'} the recorded "
+            "state and effort"
+        )
     if not m["realtime_factor"] >= limits["min_realtime_factor"]:
-        problems.append(f"realtime factor {m['realtime_factor']:.2f}, at least "
-                        f"{limits['min_realtime_factor']:g}")
+        problems.append(
+            f"realtime factor {m['realtime_factor']:.2f}, at least "
+            f"{limits['min_realtime_factor']:g}"
+        )
     return signals, problems
 
 
-def run(config: str | Path | None = None, mode: str | None = None, lockstep: bool = True,
-        duration: float | None = None, out: str | Path | None = None,
-        params: dict | None = None, domain_id: int | None = None, progress=None,
-        ready_timeout: float = READY_TIMEOUT_S, on_ready=None,
-        low_latency: bool = True, limits: dict | None = None,
-        foxglove: tuple[str, int] | None = None, namespace: str = "",
-        transport: str = "ros", scenario: str | Path | None = None) -> dict:
+def run(
+    config: str | Path | None = None,
+    mode: str | None = None,
+    lockstep: bool = True,
+    duration: float | None = None,
+    out: str | Path | None = None,
+    params: dict | None = None,
+    domain_id: int | None = None,
+    progress=None,
+    ready_timeout: float = READY_TIMEOUT_S,
+    on_ready=None,
+    low_latency: bool = True,
+    limits: dict | None = None,
+    foxglove: tuple[str, int] | None = None,
+    namespace: str = "",
+    transport: str = "ros",
+    scenario: str | Path | None = None,
+) -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
     Args:
@@ -369,20 +451,45 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
     mode = ctl.get("mode", "ric")
     if duration is None:
         duration = run_params(cfg)["duration_s"] or (
-            ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0)
+            ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0
+        )
     _set(cfg, "ric_sim", "stop_at_s", float(duration))
     out = Path(out or Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{mode}")
     wall0 = time.monotonic()
-    record = {"duration_s": float(duration), "mode": mode,
-              "sim_mode": "lockstep" if lockstep else "realtime", "transport": transport}
+    record = {
+        "duration_s": float(duration),
+        "mode": mode,
+        "sim_mode": "lockstep" if lockstep else "realtime",
+        "transport": transport,
+    }
     if transport == "inproc":
         from .inproc import run_inproc
 
         r = run_inproc(cfg, float(duration), out, record, progress)
-        return _finish(r["recording"], duration, True, r["wall_s"], r["startup_s"], False,
-                       None, out, r["diagnostics"], limits, transport)
-    system = System(cfg, out, domain_id, ready_timeout, record=record, keep=False,
-                    low_latency=low_latency, foxglove=foxglove, namespace=namespace)
+        return _finish(
+            r["recording"],
+            duration,
+            True,
+            r["wall_s"],
+            r["startup_s"],
+            False,
+            None,
+            out,
+            r["diagnostics"],
+            limits,
+            transport,
+        )
+    system = System(
+        cfg,
+        out,
+        domain_id,
+        ready_timeout,
+        record=record,
+        keep=False,
+        low_latency=low_latency,
+        foxglove=foxglove,
+        namespace=namespace,
+    )
     with system:
         if on_ready is not None:
             on_ready(system)
@@ -397,16 +504,17 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
                 # stamped at its time: the controller starts the move at the state of that
                 # stamp however late the message comes (before it)
                 try:
-                    monitor.send_target_pose(round(target["target_pose.at_s"] * 1e9),
-                                             target["target_pose.position"],
-                                             target["target_pose.orientation"])
+                    monitor.send_target_pose(
+                        round(target["target_pose.at_s"] * 1e9),
+                        target["target_pose.position"],
+                        target["target_pose.orientation"],
+                    )
                 except RuntimeError as exc:
                     raise RunError(f"{exc}; logs in {out}") from None
                 send_at = math.inf
             monitor.spin(0.02)
             if monitor.stalled_for() > 30.0:
-                raise RunError(f"no state for 30 s at t = {monitor.sim_time:.3f} s; logs in "
-                               f"{out}")
+                raise RunError(f"no state for 30 s at t = {monitor.sim_time:.3f} s; logs in {out}")
             now = time.monotonic()
             if progress is not None and now - last_progress > 0.5:
                 progress(monitor.sim_time, *monitor.crank_progress())
@@ -416,24 +524,19 @@ def run(config: str | Path | None = None, mode: str | None = None, lockstep: boo
         complete = monitor.drain(round(duration * 1e9), timeout=30.0)
         monitor.collect_final_diagnostics(timeout=2.5)
         system.check()
-    return _finish(system.recording, duration, complete, wall, started_wall - wall0,
-                   system.low_latency_held, system.domain_id, out,
-                   system.monitor.diagnostics, limits, transport)
-
-
-def target_send_s(target: dict) -> float:
-    """When a run sends the scenario's ``ric_run`` target pose (``target`` as
-    :func:`run_params` gives it) [s of simulation]: at the start, stamped at its
-    ``target_pose.at_s``, so that the controller holds it and starts its move exactly
-    at the state of that stamp (:meth:`ControllerCore.target_pose
-    <ric_controller.core.ControllerCore.target_pose>`); for a time beyond half the
-    controller's lead limit, that much before it. inf: no target."""
-    at = target["target_pose.at_s"]
-    if at < 0:
-        return math.inf
-    from ric_controller.core import TARGET_MAX_LEAD_NS
-
-    return max(0.0, at - TARGET_MAX_LEAD_NS * 1e-9 / 2)
+    return _finish(
+        system.recording,
+        duration,
+        complete,
+        wall,
+        started_wall - wall0,
+        system.low_latency_held,
+        system.domain_id,
+        out,
+        system.monitor.diagnostics,
+        limits,
+        transport,
+    )
 
 
 def simulated_span(metrics: dict, duration: float) -> float:
@@ -445,14 +548,27 @@ def simulated_span(metrics: dict, duration: float) -> float:
     return span if segments and span > 0 else float(duration)
 
 
-def _finish(recording: Path, duration: float, complete: bool, wall: float, startup: float,
-            low_latency: bool, domain_id, out: Path, diagnostics: dict, limits: dict,
-            transport: str) -> dict:
+def _finish(
+    recording: Path,
+    duration: float,
+    complete: bool,
+    wall: float,
+    startup: float,
+    low_latency: bool,
+    domain_id,
+    out: Path,
+    diagnostics: dict,
+    limits: dict,
+    transport: str,
+) -> dict:
     """The metrics of a run from its recording, with the facts of the run itself (wall
     time, start-up, health) added; written to ``out/metrics.json``."""
     metrics = metrics_from_recording(recording, duration)
-    metrics["complete"] = complete and metrics["samples"].get("states", 0) == \
-        metrics["steps"] + 1 and len(set(metrics["samples"].values())) == 1
+    metrics["complete"] = (
+        complete
+        and metrics["samples"].get("states", 0) == metrics["steps"] + 1
+        and len(set(metrics["samples"].values())) == 1
+    )
     metrics["wall_time_s"] = wall
     metrics["simulated_s"] = simulated_span(metrics, duration)
     metrics["realtime_factor"] = metrics["simulated_s"] / wall if wall > 0 else math.nan
@@ -495,27 +611,35 @@ class _SignalCatcher:
 
 def _task_summary(m: dict) -> list[str]:
     """The lines of a position / pose run's result (task, errors, contact, disturbance)."""
-    lines = [f"mode {m['mode']}, task {m['task']}: position error max "
-             f"{m['position_error_max_mm']:.3f} mm, rms {m['position_error_rms_mm']:.3f} mm; "
-             f"orientation error max {m['orientation_error_max_deg']:.3f} deg, rms "
-             f"{m['orientation_error_rms_deg']:.3f} deg"
-             + (" (from the start)" if m["orientation_reference"] == "initial" else "")]
+    lines = [
+        f"mode {m['mode']}, task {m['task']}: position error max "
+        f"{m['position_error_max_mm']:.3f} mm, rms {m['position_error_rms_mm']:.3f} mm; "
+        f"orientation error max {m['orientation_error_max_deg']:.3f} deg, rms "
+        f"{m['orientation_error_rms_deg']:.3f} deg"
+        + (" (from the start)" if m["orientation_reference"] == "initial" else "")
+    ]
     if m.get("posture_error_max_deg"):
-        lines.append("posture error |q - theta_d|, max [deg]: " + ", ".join(
-            f"{k} {v:.3f}" for k, v in m["posture_error_max_deg"].items()))
+        lines.append(
+            "posture error |q - theta_d|, max [deg]: "
+            + ", ".join(f"{k} {v:.3f}" for k, v in m["posture_error_max_deg"].items())
+        )
     c = m.get("contact")
     if c:
-        lines.append(f"contact: normal force over the last 1 s {c['force_mean_n']:.3f} N "
-                     f"(std {c['force_std_n']:.4f} N; asked for {c['expected_force_n']:.3f} N)"
-                     f", min in contact {c['force_min_n']:.3f} N, {c['losses']} losses of "
-                     f"contact, first contact at {c['start_s']:.3f} s")
+        lines.append(
+            f"contact: normal force over the last 1 s {c['force_mean_n']:.3f} N "
+            f"(std {c['force_std_n']:.4f} N; asked for {c['expected_force_n']:.3f} N)"
+            f", min in contact {c['force_min_n']:.3f} N, {c['losses']} losses of "
+            f"contact, first contact at {c['start_s']:.3f} s"
+        )
     d = m.get("disturbance")
     if d:
-        lines.append(f"disturbance: {d['peak_force_n']:.1f} N on {d['link'] or '?'} "
-                     f"{d['start_s']:.3f}-{d['end_s']:.3f} s; position error from then on "
-                     f"max {d['position_error_max_mm']:.3f} mm; joints off theta_d by up to "
-                     f"{d['posture_deviation_max_deg']:.3f} deg, back within "
-                     f"{d['recovery_s']:.3f} s of the release")
+        lines.append(
+            f"disturbance: {d['peak_force_n']:.1f} N on {d['link'] or '?'} "
+            f"{d['start_s']:.3f}-{d['end_s']:.3f} s; position error from then on "
+            f"max {d['position_error_max_mm']:.3f} mm; joints off theta_d by up to "
+            f"{d['posture_deviation_max_deg']:.3f} deg, back within "
+            f"{d['recovery_s']:.3f} s of the release"
+        )
     return lines
 
 
@@ -523,11 +647,12 @@ def format_summary(m: dict) -> str:
     crank = [
         f"mode {m['mode']}: crank turned {m['crank_angle_final_deg']:.2f} deg; tracking error "
         f"max {m['crank_tracking_max_deg']:.3f} deg, rms {m['crank_tracking_rms_deg']:.3f} deg; "
-        f"radius error max {m['radius_error_max_mm']:.3f} mm"]
+        f"radius error max {m['radius_error_max_mm']:.3f} mm"
+    ]
     lines = [
         *(crank if m.get("task", "polar") == "polar" else _task_summary(m)),
-        "joint excursion [deg]: " + ", ".join(f"{k} {v:.2f}"
-                                              for k, v in m["joint_excursion_deg"].items()),
+        "joint excursion [deg]: "
+        + ", ".join(f"{k} {v:.2f}" for k, v in m["joint_excursion_deg"].items()),
         f"{m['steps']} steps, {m['missed_deadlines']} missed deadlines, "
         f"{m['rejected_inputs']} rejected inputs; wall {m['wall_time_s']:.2f} s "
         f"(x{m['realtime_factor']:.2f} real time); latency p50 "
@@ -535,21 +660,30 @@ def format_summary(m: dict) -> str:
     ]
     if m.get("segments"):
         n_resets = sum(e["kind"] == "reset" for e in m["events"])
-        lines.append(f"{len(m['segments'])} segments, cut at {n_resets} resets and "
-                     f"{len(m['events']) - n_resets} parameter changes (the figures above: "
-                     "the run up to its first reset; metrics.json 'segments': each one's)")
+        lines.append(
+            f"{len(m['segments'])} segments, cut at {n_resets} resets and "
+            f"{len(m['events']) - n_resets} parameter changes (the figures above: "
+            "the run up to its first reset; metrics.json 'segments': each one's)"
+        )
         for k, seg in enumerate(m["segments"]):
             what = seg["started_by"] + "".join(
                 f" {node} {', '.join(f'{name}={value}' for name, value in ch.items())}"
-                for node, ch in seg["changes"].items())
+                for node, ch in seg["changes"].items()
+            )
             after = f" after reset {seg['epoch']}" if seg["epoch"] else ""
-            lines.append(f"  segment {k}: t {seg['t_start_s']:.3f}-{seg['t_end_s']:.3f} s"
-                         f"{after} ({what}): " + (
-                             seg["error"] if "error" in seg else
-                             f"mode {seg['mode']}, tracking max "
-                             f"{seg['crank_tracking_max_deg']:.3f} deg, "
-                             f"{'stable' if seg['stable'] else 'NOT stable'}"))
+            lines.append(
+                f"  segment {k}: t {seg['t_start_s']:.3f}-{seg['t_end_s']:.3f} s"
+                f"{after} ({what}): "
+                + (
+                    seg["error"]
+                    if "error" in seg
+                    else f"mode {seg['mode']}, tracking max "
+                    f"{seg['crank_tracking_max_deg']:.3f} deg, "
+                    f"{'stable' if seg['stable'] else 'NOT stable'}"
+                )
+            )
     if "healthy" in m:
-        lines.append("run healthy" if m["healthy"] else
-                     "RUN NOT HEALTHY: " + "; ".join(m["health_problems"]))
+        lines.append(
+            "run healthy" if m["healthy"] else "RUN NOT HEALTHY: " + "; ".join(m["health_problems"])
+        )
     return "\n".join(lines)

@@ -24,15 +24,23 @@ def load_run(recording: str | Path, params_file: dict | None = None) -> dict:
     from .recording import deserialize, read_recording
 
     topics, meta = read_recording(recording)
-    msgs = {t: deserialize(topics, t)
-            for t in (*STEP_TOPICS, contract.DIAGNOSTICS, DISTURBANCE)}
+    msgs = {t: deserialize(topics, t) for t in (*STEP_TOPICS, contract.DIAGNOSTICS, DISTURBANCE)}
     series = series_from_messages(msgs)
     cfg = recording_params(meta, params_file, recording)
     ctl = node_params(cfg, "ric_controller")
-    run = {"series": series, "ctl": ctl, "sim": node_params(cfg, "ric_sim"), "meta": meta,
-           "mode": ctl.get("mode", "ric"), "task": ctl.get("task", "polar")}
-    run.update(_geometry(series, ctl) if run["task"] == "polar"
-               else _task_geometry(series, ctl, run["sim"]))
+    run = {
+        "series": series,
+        "ctl": ctl,
+        "sim": node_params(cfg, "ric_sim"),
+        "meta": meta,
+        "mode": ctl.get("mode", "ric"),
+        "task": ctl.get("task", "polar"),
+    }
+    run.update(
+        _geometry(series, ctl)
+        if run["task"] == "polar"
+        else _task_geometry(series, ctl, run["sim"])
+    )
     if "task_t" in series:
         run["residual"] = impedance_residual(series, ctl)
     return run
@@ -57,8 +65,12 @@ def _geometry(series: dict, ctl: dict) -> dict:
         joints = [model.data.oMi[j].translation[:2].copy() for j in range(1, model.model.njoints)]
         tip = model.data.oMf[model.model.getFrameId("ee")].translation[:2].copy()
         pts.append(np.vstack([joints, tip]))
-    return {"points": np.array(pts), "centre": centre, "radius": radius,
-            "joint_names": list(model.joint_names)}
+    return {
+        "points": np.array(pts),
+        "centre": centre,
+        "radius": radius,
+        "joint_names": list(model.joint_names),
+    }
 
 
 def _task_geometry(series: dict, ctl: dict, sim: dict) -> dict:
@@ -76,12 +88,15 @@ def _task_geometry(series: dict, ctl: dict, sim: dict) -> dict:
     if "task_t" in series:
         t, i, k = np.intersect1d(series["state_t"], series["task_t"], return_indices=True)
         x_d = series["x_d"][k]
-        R_d = ([pin.exp3(r) for r in x_d[:, 3:6]] if x_d.shape[1] >= 6
-               else [R[i[0]]] * len(k))
-        out.update(err_t=t, ee_d=x_d[:, :3],
-                   pos_err_mm=np.linalg.norm(out["ee"][i] - x_d[:, :3], axis=1) * 1e3,
-                   rot_err_deg=np.degrees([np.linalg.norm(pin.log3(R[j] @ Rd.T))
-                                           for j, Rd in zip(i, R_d)]))
+        R_d = [pin.exp3(r) for r in x_d[:, 3:6]] if x_d.shape[1] >= 6 else [R[i[0]]] * len(k)
+        out.update(
+            err_t=t,
+            ee_d=x_d[:, :3],
+            pos_err_mm=np.linalg.norm(out["ee"][i] - x_d[:, :3], axis=1) * 1e3,
+            rot_err_deg=np.degrees(
+                [np.linalg.norm(pin.log3(R[j] @ Rd.T)) for j, Rd in zip(i, R_d)]
+            ),
+        )
     if sim.get("environment") == "wall":
         out["contact_t"], out["contact_n"] = normal_force(series, sim, kin)
     return out
@@ -132,8 +147,14 @@ def draw_path(ax, run: dict, plane: tuple[str, str, str], title: str | None = No
     ee = run["ee"]
     ax.plot(ee[:, AXIS[a]], ee[:, AXIS[b]], color="tab:red", lw=1.2, label="actual")
     if "ee_d" in run:
-        ax.plot(run["ee_d"][:, AXIS[a]], run["ee_d"][:, AXIS[b]], "--", color="0.3", lw=1.0,
-                label="desired X_d")
+        ax.plot(
+            run["ee_d"][:, AXIS[a]],
+            run["ee_d"][:, AXIS[b]],
+            "--",
+            color="0.3",
+            lw=1.0,
+            label="desired X_d",
+        )
     if len(ee):
         ax.plot(ee[0, AXIS[a]], ee[0, AXIS[b]], "o", color="tab:green", ms=4, label="start")
     ax.set_aspect("equal", adjustable="datalim")
@@ -149,8 +170,13 @@ def _shade_disturbance(ax, run: dict) -> None:
     if "push_t" in s:
         on = np.linalg.norm(s["push"][:, :3], axis=1) > 0
         if on.any():
-            ax.axvspan(s["push_t"][on][0], s["push_t"][on][-1], color="tab:orange",
-                       alpha=0.15, label="disturbance")
+            ax.axvspan(
+                s["push_t"][on][0],
+                s["push_t"][on][-1],
+                color="tab:orange",
+                alpha=0.15,
+                label="disturbance",
+            )
 
 
 def draw_errors(axes, run: dict, title: str | None = None) -> None:
@@ -175,8 +201,12 @@ def draw_torques(plt, run: dict):
     m = s["tau"].shape[1]
     fig, axes = plt.subplots(m, 1, figsize=(9, 2.1 * m), sharex=True)
     for i, ax in enumerate(np.atleast_1d(axes)):
-        for part, style in (("tau", "-"), ("tau_effector", "--"), ("tau_comp", ":"),
-                            ("tau_joint", "-.")):
+        for part, style in (
+            ("tau", "-"),
+            ("tau_effector", "--"),
+            ("tau_comp", ":"),
+            ("tau_joint", "-."),
+        ):
             ax.plot(s["torque_t"], s[part][:, i], style, label=part, lw=1.0)
         ax.set_ylabel(f"{run['joint_names'][i]} [Nm]")
         ax.grid(alpha=0.3)
@@ -198,8 +228,7 @@ def plot_task_run(out_dir: Path, run: dict) -> list[Path]:
         draw_path(ax, run, plane)
     paths.append(_save(fig, out_dir / "ee_path.png"))
     contact = "contact_t" in run
-    fig, axes = plt.subplots(3 if contact else 2, 1, figsize=(9, 7 if contact else 5),
-                             sharex=True)
+    fig, axes = plt.subplots(3 if contact else 2, 1, figsize=(9, 7 if contact else 5), sharex=True)
     draw_errors(axes[:2], run)
     if contact:
         axes[2].plot(run["contact_t"], run["contact_n"], color="tab:brown")
@@ -228,13 +257,17 @@ def _with_chain(run: dict) -> dict:
     s = run["series"]
     kin = Kinematics(run["ctl"], s["joint_names"])
     keep = slice(None, None, 10)
-    series = {"state_t": s["state_t"][keep], "task_t": s.get("task_t", np.zeros(0)),
-              "x_d": s.get("x_d", np.zeros((0, 3)))}
+    series = {
+        "state_t": s["state_t"][keep],
+        "task_t": s.get("task_t", np.zeros(0)),
+        "x_d": s.get("x_d", np.zeros((0, 3))),
+    }
     return {"series": series, "points": kin.chain(s["q"][keep], kin.shared["ee_link"])}
 
 
-def plot_run(out_dir: str | Path, recording: str | Path | None = None,
-             params_file: dict | None = None) -> list[Path]:
+def plot_run(
+    out_dir: str | Path, recording: str | Path | None = None, params_file: dict | None = None
+) -> list[Path]:
     """Write the run's figures into ``out_dir``; their paths (``params_file``: see
     :func:`load_run`)."""
     plt = _mpl()
@@ -275,8 +308,9 @@ def plot_run(out_dir: str | Path, recording: str | Path | None = None,
         axes[i].plot(t, res[:, i])
         axes[i].set_ylabel(f"{name} [{unit}]")
         axes[i].grid(alpha=0.3)
-    axes[0].set_title(f"{run['mode']}: end-effector impedance residual "
-                      "M_e dẌ + B_e dẊ + K_e dX + F_ext")
+    axes[0].set_title(
+        f"{run['mode']}: end-effector impedance residual M_e dẌ + B_e dẊ + K_e dX + F_ext"
+    )
     axes[-1].set_xlabel("t [s]")
     paths.append(_save(fig, out_dir / "impedance_residual.png"))
     from .animation import animate
@@ -296,9 +330,17 @@ def plot_compare(runs: dict, out_dir: str | Path) -> Path:
     n = len(loaded)
     fig, axes = plt.subplots(2, n, figsize=(5.2 * n, 9.5))
     axes = np.array(axes).reshape(2, n)
-    lims = np.array([[r["points"][..., 0].min(), r["points"][..., 0].max(),
-                      r["points"][..., 1].min(), r["points"][..., 1].max()]
-                     for r in loaded.values()])
+    lims = np.array(
+        [
+            [
+                r["points"][..., 0].min(),
+                r["points"][..., 0].max(),
+                r["points"][..., 1].min(),
+                r["points"][..., 1].max(),
+            ]
+            for r in loaded.values()
+        ]
+    )
     for col, (mode, run) in enumerate(loaded.items()):
         draw_sticks(axes[0, col], run, title=f"{mode}")
         axes[0, col].set_xlim(lims[:, 0].min() - 0.05, lims[:, 1].max() + 0.05)

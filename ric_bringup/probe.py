@@ -21,8 +21,13 @@ from ric_msgs_py.process import make_executor
 def main(t_end: float, timeout: float = 60.0, start: bool = False) -> int:
     rclpy.init()
     node = rclpy.create_node("ric_probe")
-    seen = {"states": 0, "commands": 0, "first_crank": None, "last_crank": None,
-            "last_stamp_s": -1.0}
+    seen = {
+        "states": 0,
+        "commands": 0,
+        "first_crank": None,
+        "last_crank": None,
+        "last_stamp_s": -1.0,
+    }
 
     def on_state(msg):
         seen["states"] += 1
@@ -36,8 +41,7 @@ def main(t_end: float, timeout: float = 60.0, start: bool = False) -> int:
         seen["commands"] += 1
 
     node.create_subscription(JointState, contract.JOINT_STATES, on_state, contract.RECORD_QOS)
-    node.create_subscription(JointState, contract.EFFORT_COMMANDS, on_command,
-                             contract.RECORD_QOS)
+    node.create_subscription(JointState, contract.EFFORT_COMMANDS, on_command, contract.RECORD_QOS)
     ex = make_executor()
     ex.add_node(node)
     end = time.monotonic() + timeout

@@ -19,8 +19,23 @@ from pathlib import Path
 from mcap.writer import CompressionType, Writer
 
 SEPARATOR = "=" * 80
-BUILTINS = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
-            "int32", "uint32", "int64", "uint64", "string", "wstring"}
+BUILTINS = {
+    "bool",
+    "byte",
+    "char",
+    "float32",
+    "float64",
+    "int8",
+    "uint8",
+    "int16",
+    "uint16",
+    "int32",
+    "uint32",
+    "int64",
+    "uint64",
+    "string",
+    "wstring",
+}
 FLUSH_PERIOD_S = 0.5
 METADATA_NAME = "ric_run"
 
@@ -43,8 +58,9 @@ def _definition(pkg: str, kind: str, name: str) -> str:
         f = d / pkg / kind / f"{name}.msg"
         if f.is_file():
             return f.read_text()
-    raise FileNotFoundError(ERR_NO_DEFINITION.format(type=f"{pkg}/{kind}/{name}",
-                                                     where=[str(d) for d in _share_dirs()]))
+    raise FileNotFoundError(
+        ERR_NO_DEFINITION.format(type=f"{pkg}/{kind}/{name}", where=[str(d) for d in _share_dirs()])
+    )
 
 
 def _field_types(text: str, pkg: str) -> list[str]:
@@ -100,32 +116,42 @@ class McapRecorder:
     def __init__(self, path: str | Path, metadata: dict | None = None) -> None:
         self.path = Path(path)
         self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, chunk_size=256 * 1024,
-                              compression=CompressionType.ZSTD)
+        self._writer = Writer(self._file, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
         self._writer.start(profile="ros2", library="ric")
         self._channels: dict[str, int] = {}
         self.counts: dict[str, int] = {}
         self._last_flush = time.monotonic()
         self._closed = False
         if metadata:
-            self._writer.add_metadata(METADATA_NAME, {k: json.dumps(v) if not isinstance(
-                v, str) else v for k, v in metadata.items()})
+            self._writer.add_metadata(
+                METADATA_NAME,
+                {k: json.dumps(v) if not isinstance(v, str) else v for k, v in metadata.items()},
+            )
 
     def add_topic(self, topic: str, type_name: str, qos_yaml: str = "") -> None:
         schema_id = self._writer.register_schema(
-            name=type_name, encoding="ros2msg", data=schema_text(type_name).encode())
+            name=type_name, encoding="ros2msg", data=schema_text(type_name).encode()
+        )
         self._channels[topic] = self._writer.register_channel(
-            topic=topic, message_encoding="cdr", schema_id=schema_id,
-            metadata={"offered_qos_profiles": qos_yaml})
+            topic=topic,
+            message_encoding="cdr",
+            schema_id=schema_id,
+            metadata={"offered_qos_profiles": qos_yaml},
+        )
         self.counts[topic] = 0
 
-    def write(self, topic: str, data: bytes, log_time_ns: int,
-              publish_time_ns: int | None = None) -> None:
+    def write(
+        self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
+    ) -> None:
         if self._closed:
             return
-        self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data,
-                                 publish_time=publish_time_ns or log_time_ns,
-                                 sequence=self.counts[topic])
+        self._writer.add_message(
+            self._channels[topic],
+            log_time=log_time_ns,
+            data=data,
+            publish_time=publish_time_ns or log_time_ns,
+            sequence=self.counts[topic],
+        )
         self.counts[topic] += 1
 
     def maybe_flush(self) -> None:
@@ -164,8 +190,9 @@ def read_recording(path: str | Path) -> tuple[dict, dict]:
                     channels[record.id] = record.topic
                     topics.setdefault(record.topic, (schemas.get(record.schema_id, ""), []))
                 elif isinstance(record, Message):
-                    topics[channels[record.channel_id]][1].append((record.log_time,
-                                                                   bytes(record.data)))
+                    topics[channels[record.channel_id]][1].append(
+                        (record.log_time, bytes(record.data))
+                    )
                 elif isinstance(record, Metadata) and record.name == METADATA_NAME:
                     metadata = {k: _json_or_text(v) for k, v in record.metadata.items()}
         except (McapError, EOFError, ValueError, KeyError, struct_error()):

@@ -11,6 +11,7 @@ sent to the controller during the run. Its first comment line is its one-line de
 from __future__ import annotations
 
 import copy
+import math
 from pathlib import Path
 
 from ric_msgs_py.params import ParamSpec
@@ -24,15 +25,32 @@ RUN_SECTION = "ric_run"
 
 # What the orchestrator reads from a scenario's ric_run section.
 RUN_PARAMS = (
-    ParamSpec("duration_s", 0.0, "Simulated seconds of the run; 0: the trajectory's "
-              "start_s + t_f + 1 s (ric run --duration wins).", 0.0, 1e6),
-    ParamSpec("target_pose.at_s", -1.0, "Simulation time at which the run sends "
-              "target_pose.position / .orientation to /ric_controller/target_pose; "
-              "negative: no target.", -1.0, 1e6),
-    ParamSpec("target_pose.position", [0.0, 0.0, 0.0], "The target's position, world [m].",
-              length=3),
-    ParamSpec("target_pose.orientation", [0.0, 0.0, 0.0, 1.0], "The target's orientation, "
-              "a unit quaternion (x, y, z, w), world frame.", length=4),
+    ParamSpec(
+        "duration_s",
+        0.0,
+        "Simulated seconds of the run; 0: the trajectory's "
+        "start_s + t_f + 1 s (ric run --duration wins).",
+        0.0,
+        1e6,
+    ),
+    ParamSpec(
+        "target_pose.at_s",
+        -1.0,
+        "Simulation time at which the run sends "
+        "target_pose.position / .orientation to /ric_controller/target_pose; "
+        "negative: no target.",
+        -1.0,
+        1e6,
+    ),
+    ParamSpec(
+        "target_pose.position", [0.0, 0.0, 0.0], "The target's position, world [m].", length=3
+    ),
+    ParamSpec(
+        "target_pose.orientation",
+        [0.0, 0.0, 0.0, 1.0],
+        "The target's orientation, a unit quaternion (x, y, z, w), world frame.",
+        length=4,
+    ),
 )
 
 
@@ -52,8 +70,10 @@ def scenario_path(scenario: str | Path) -> Path:
         return path
     named = SCENARIO_DIR / f"{scenario}.yaml"
     if not named.is_file():
-        raise RunError(f"no scenario {str(scenario)!r}; scenarios: "
-                       f"{', '.join(scenario_names())} (or the path of a params file)")
+        raise RunError(
+            f"no scenario {str(scenario)!r}; scenarios: "
+            f"{', '.join(scenario_names())} (or the path of a params file)"
+        )
     return named
 
 
@@ -82,8 +102,7 @@ def layer(base: dict, overlay: dict) -> dict:
     return out
 
 
-def load_run_config(config: str | Path | None = None,
-                    scenario: str | Path | None = None) -> dict:
+def load_run_config(config: str | Path | None = None, scenario: str | Path | None = None) -> dict:
     """The params file of a run: the scenario's (default: the paper's
     ``config/crank_task.yaml``), with ``config`` layered over it when both are given
     (:func:`layer`: the config's values win); ``config`` alone is the whole file, as
@@ -104,8 +123,9 @@ def run_params(cfg: dict) -> dict:
     specs = {s.name: s for s in RUN_PARAMS}
     unknown = sorted(set(given) - set(specs))
     if unknown:
-        raise RunError(f"{RUN_SECTION}: unknown parameter(s) {', '.join(unknown)}; known: "
-                       f"{', '.join(specs)}")
+        raise RunError(
+            f"{RUN_SECTION}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(specs)}"
+        )
     out = {}
     for name, spec in specs.items():
         value = given.get(name, spec.default)
@@ -116,9 +136,13 @@ def run_params(cfg: dict) -> dict:
     return out
 
 
-def prepare_config(config: str | Path | None = None, mode: str | None = None,
-                   lockstep: bool = True, params: dict | None = None,
-                   scenario: str | Path | None = None) -> dict:
+def prepare_config(
+    config: str | Path | None = None,
+    mode: str | None = None,
+    lockstep: bool = True,
+    params: dict | None = None,
+    scenario: str | Path | None = None,
+) -> dict:
     """The params-file contents of a run: ``config`` (or the ``scenario``, with ``config``
     layered over it: :func:`load_run_config`) with mode, simulation mode and
     ``params`` ({node: {dotted name: value}}) written in."""
@@ -134,3 +158,18 @@ def prepare_config(config: str | Path | None = None, mode: str | None = None,
         for name, value in values.items():
             _set(cfg, node, name, copy.deepcopy(value))  # no YAML aliases: rcl refuses them
     return cfg
+
+
+def target_send_s(target: dict) -> float:
+    """When a run sends the scenario's ``ric_run`` target pose (``target`` as
+    :func:`run_params` gives it) [s of simulation]: at the start, stamped at its
+    ``target_pose.at_s``, so that the controller holds it and starts its move exactly
+    at the state of that stamp (:meth:`ControllerCore.target_pose
+    <ric_controller.core.ControllerCore.target_pose>`); for a time beyond half the
+    controller's lead limit, that much before it. inf: no target."""
+    at = target["target_pose.at_s"]
+    if at < 0:
+        return math.inf
+    from ric_controller.core import TARGET_MAX_LEAD_NS
+
+    return max(0.0, at - TARGET_MAX_LEAD_NS * 1e-9 / 2)

@@ -60,7 +60,7 @@ def stale_fastdds_files(shm_dir: Path = SHM_DIR, min_age_s: float = MIN_AGE_S) -
     for p in shm_dir.iterdir():
         name = p.name
         if name.startswith("sem.fastrtps_") and name.endswith("_mutex"):
-            base = name[len("sem."):-len("_mutex")]
+            base = name[len("sem.") : -len("_mutex")]
         elif name.startswith("fastrtps_"):
             base = name.removesuffix("_el")
         else:

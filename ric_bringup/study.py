@@ -43,20 +43,28 @@ import yaml
 
 NODES = ("ric_sim", "ric_controller")
 ERR_SPEC = "study spec {path}: {reason}"
-ERR_NAME = ("parameter {name!r} must be <node>.<parameter>, <node>.<parameter>[i,j,...] "
-            "(elements of a list parameter) or 'factor', with node one of {nodes}")
-ERR_RANDOM = ("random parameter {name!r}: give {{uniform: [low, high]}}, "
-              "{{normal: [mean, std]}}, {{integers: [low, high]}} or "
-              "{{choice: [v1, v2, ...]}}, got {value!r}")
+ERR_NAME = (
+    "parameter {name!r} must be <node>.<parameter>, <node>.<parameter>[i,j,...] "
+    "(elements of a list parameter) or 'factor', with node one of {nodes}"
+)
+ERR_RANDOM = (
+    "random parameter {name!r}: give {{uniform: [low, high]}}, "
+    "{{normal: [mean, std]}}, {{integers: [low, high]}} or "
+    "{{choice: [v1, v2, ...]}}, got {value!r}"
+)
 TABLE = "runs.csv"
 SETTINGS = "study.json"  # what every run of a table shares (config, scenario, duration)
-ERR_SETTINGS = ("{out} holds runs of other settings ({old}, not {new}): they would be taken "
-                "as done; remove it or choose another output folder")
+ERR_SETTINGS = (
+    "{out} holds runs of other settings ({old}, not {new}): they would be taken "
+    "as done; remove it or choose another output folder"
+)
 LOOPBACK = "127.0.0.1"
 SINGLE_NODE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"  # 0: Ray's single-node, loopback mode
-ERR_NOT_LOOPBACK = ("the local Ray came up on {ip}, not on 127.0.0.1: ray was imported before "
-                    "the study could ask for its single-node mode; start again with {env}=0 "
-                    "in the environment")
+ERR_NOT_LOOPBACK = (
+    "the local Ray came up on {ip}, not on 127.0.0.1: ray was imported before "
+    "the study could ask for its single-node mode; start again with {env}=0 "
+    "in the environment"
+)
 
 
 @dataclass(frozen=True)
@@ -75,12 +83,16 @@ class StudySpec:
 
 FACTOR = "factor"  # the joint impedance of the weighted joints scaled (as `ric sweep` has it)
 SCENARIO = "scenario"  # a grid axis: each row's scenario (a name or a path), config over it
-ERR_SCENARIO = ("give the scenario as the spec's 'scenario:' or as a grid axis "
-                "'scenario: [...]', not both, and not as a random draw")
+ERR_SCENARIO = (
+    "give the scenario as the spec's 'scenario:' or as a grid axis "
+    "'scenario: [...]', not both, and not as a random draw"
+)
 WEIGHTED = (0, 3)  # joints 1 and 4, the joints the paper's weighting favours
 ELEMENTS = re.compile(r"^(?P<name>[^\[\]]+)\[(?P<idx>\d+(?:\s*,\s*\d+)*)\]$")
-ERR_ELEMENT = ("parameter {name!r}: {param!r} of the config is not a list with elements "
-               "{idx} (it is {value!r})")
+ERR_ELEMENT = (
+    "parameter {name!r}: {param!r} of the config is not a list with elements "
+    "{idx} (it is {value!r})"
+)
 ERR_BASE = "{what} needs the list parameter {param!r} in the params file"
 
 
@@ -111,15 +123,21 @@ def load_spec(path: str | Path) -> StudySpec:
     for name, values in spec.grid.items():
         _check_name(name)
         if not isinstance(values, list) or not values:
-            raise ValueError(ERR_SPEC.format(path=path,
-                                             reason=f"grid {name!r} needs a list of values"))
+            raise ValueError(
+                ERR_SPEC.format(path=path, reason=f"grid {name!r} needs a list of values")
+            )
     for name, dist in spec.random.items():
         _check_name(name)
-        ok = isinstance(dist, dict) and len(dist) == 1 and (
-            ("uniform" in dist and len(dist["uniform"]) == 2)
-            or ("normal" in dist and len(dist["normal"]) == 2)
-            or ("integers" in dist and len(dist["integers"]) == 2)
-            or ("choice" in dist and len(dist["choice"]) > 0))
+        ok = (
+            isinstance(dist, dict)
+            and len(dist) == 1
+            and (
+                ("uniform" in dist and len(dist["uniform"]) == 2)
+                or ("normal" in dist and len(dist["normal"]) == 2)
+                or ("integers" in dist and len(dist["integers"]) == 2)
+                or ("choice" in dist and len(dist["choice"]) > 0)
+            )
+        )
         if not ok:
             raise ValueError(ERR_RANDOM.format(name=name, value=dist))
     if not (isinstance(spec.repetitions, int) and spec.repetitions >= 1):
@@ -157,8 +175,7 @@ def expand(spec: StudySpec) -> list[dict]:
             rng = np.random.default_rng(seed)
             inputs = dict(zip(names, cell))
             inputs.update({n: _draw(d, rng) for n, d in sorted(spec.random.items())})
-            out.append({"run_id": run_id({**inputs, "seed": seed}), "seed": seed,
-                        "inputs": inputs})
+            out.append({"run_id": run_id({**inputs, "seed": seed}), "seed": seed, "inputs": inputs})
     return out
 
 
@@ -183,8 +200,7 @@ def settings_of(spec) -> dict:
     """What every run of a study's table shares (a StudySpec's or a TuneSpec's params
     file, scenario — the list of a ``scenario`` axis — and duration): ``study.json``, so a
     table of other settings is refused, not resumed."""
-    scenario = (scenarios_of(spec) if SCENARIO in getattr(spec, "grid", {})
-                else spec.scenario)
+    scenario = scenarios_of(spec) if SCENARIO in getattr(spec, "grid", {}) else spec.scenario
     return {"config": spec.config, "scenario": scenario, "duration": spec.duration}
 
 
@@ -208,8 +224,7 @@ def scaled_gains(base: dict, factor: float) -> dict:
     ``factor``, B_j* by its square root (the natural frequency kept; the damping ratio
     B/(2 sqrt(K M)) divided by the square root of ``factor``)."""
     out = {}
-    for name, scale in (("M_j_des", factor), ("K_j_des", factor),
-                        ("B_j_des", math.sqrt(factor))):
+    for name, scale in (("M_j_des", factor), ("K_j_des", factor), ("B_j_des", math.sqrt(factor))):
         if not isinstance(base.get(name), list):
             raise ValueError(ERR_BASE.format(what="factor", param=name))
         v = [float(x) for x in base[name]]
@@ -232,7 +247,8 @@ def params_of(inputs: dict, base: dict | None = None) -> dict:
             continue
         if name == FACTOR:
             out.setdefault("ric_controller", {}).update(
-                scaled_gains(base["ric_controller"], float(value)))
+                scaled_gains(base["ric_controller"], float(value))
+            )
             continue
         m = ELEMENTS.match(name)
         node, _, param = (m["name"] if m else name).partition(".")
@@ -242,8 +258,7 @@ def params_of(inputs: dict, base: dict | None = None) -> dict:
         idx = [int(i) for i in m["idx"].split(",")]
         current = out.get(node, {}).get(param, (base or {}).get(node, {}).get(param))
         if not isinstance(current, list) or max(idx) >= len(current):
-            raise ValueError(ERR_ELEMENT.format(name=name, param=param, idx=idx,
-                                                value=current))
+            raise ValueError(ERR_ELEMENT.format(name=name, param=param, idx=idx, value=current))
         current = [float(x) for x in current]
         for i in idx:
             current[i] = float(value)
@@ -267,16 +282,35 @@ def flatten(metrics: dict, prefix: str = "") -> dict:
     return out
 
 
-KEEP = ("crank_tracking_max_deg", "crank_tracking_rms_deg", "joint_excursion_deg",
-        "peak_torque_nm", "ee_impedance_residual_rms", "steps", "missed_deadlines",
-        "finite", "stable", "torque_saturation_fraction", "torque_rate_limited_fraction",
-        "torque_ripple_rms_nm", "torque_ripple_growth", "torque_ripple_unexplained_nm",
-        "healthy")
+KEEP = (
+    "crank_tracking_max_deg",
+    "crank_tracking_rms_deg",
+    "joint_excursion_deg",
+    "peak_torque_nm",
+    "ee_impedance_residual_rms",
+    "steps",
+    "missed_deadlines",
+    "finite",
+    "stable",
+    "torque_saturation_fraction",
+    "torque_rate_limited_fraction",
+    "torque_ripple_rms_nm",
+    "torque_ripple_growth",
+    "torque_ripple_unexplained_nm",
+    "healthy",
+)
 # ... and of a position / pose run (a scenario's): its end-effector errors, posture error,
 # contact and disturbance
-TASK_KEEP = ("task", "position_error_max_mm", "position_error_rms_mm",
-             "orientation_error_max_deg", "orientation_error_rms_deg", "posture_error_max_deg",
-             "contact", "disturbance")
+TASK_KEEP = (
+    "task",
+    "position_error_max_mm",
+    "position_error_rms_mm",
+    "orientation_error_max_deg",
+    "orientation_error_rms_deg",
+    "posture_error_max_deg",
+    "contact",
+    "disturbance",
+)
 
 
 CRANK_ONLY = ("crank_tracking_max_deg", "crank_tracking_rms_deg")  # NaN without a crank
@@ -300,11 +334,17 @@ def run_metrics(row: dict, spec: dict, out_dir: str, transport: str) -> tuple[di
 
         shutil.rmtree(run_dir)
     scenario = scenario_of(row, spec)
-    base = (base_params(spec.get("config"), scenario)
-            if _needs_base(row["inputs"]) else None)
-    m = run(config=spec.get("config"), lockstep=True, duration=spec.get("duration"),
-            out=run_dir, params=params_of(row["inputs"], base), low_latency=False,
-            transport=transport, scenario=scenario)
+    base = base_params(spec.get("config"), scenario) if _needs_base(row["inputs"]) else None
+    m = run(
+        config=spec.get("config"),
+        lockstep=True,
+        duration=spec.get("duration"),
+        out=run_dir,
+        params=params_of(row["inputs"], base),
+        low_latency=False,
+        transport=transport,
+        scenario=scenario,
+    )
     return m, run_dir
 
 
@@ -350,9 +390,15 @@ def _safe(runner, row: dict, spec: dict, out_dir: str) -> dict:
         metrics, error = runner(row, spec, out_dir), ""
     except Exception as exc:  # a run that fails is a row too, marked, not the end
         metrics, error = {}, f"{type(exc).__name__}: {exc}"
-    return {"run_id": row["run_id"], "seed": row["seed"], **row.get("tags", {}),
-            **row["inputs"], **flatten(metrics), "error": error,
-            "wall_s": round(time.monotonic() - t0, 3)}
+    return {
+        "run_id": row["run_id"],
+        "seed": row["seed"],
+        **row.get("tags", {}),
+        **row["inputs"],
+        **flatten(metrics),
+        "error": error,
+        "wall_s": round(time.monotonic() - t0, 3),
+    }
 
 
 class LocalEngine:
@@ -417,8 +463,12 @@ class RayEngine:
         env = {"env_vars": {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}}
         try:
             if local:
-                ctx = ray.init(num_cpus=self.jobs or os.cpu_count(), include_dashboard=False,
-                               logging_level="ERROR", runtime_env=env)
+                ctx = ray.init(
+                    num_cpus=self.jobs or os.cpu_count(),
+                    include_dashboard=False,
+                    logging_level="ERROR",
+                    runtime_env=env,
+                )
                 ip = ctx.address_info.get("node_ip_address")
                 if ip != LOOPBACK:
                     raise RuntimeError(ERR_NOT_LOOPBACK.format(ip=ip, env=SINGLE_NODE_ENV))
@@ -475,8 +525,16 @@ def _write_table(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)  # never half a table on disk
 
 
-def run_rows(rows: list[dict], out: str | Path, engine, runner, spec_d: dict, label: str,
-             progress=print, before: list[dict] = ()) -> list[dict]:
+def run_rows(
+    rows: list[dict],
+    out: str | Path,
+    engine,
+    runner,
+    spec_d: dict,
+    label: str,
+    progress=print,
+    before: list[dict] = (),
+) -> list[dict]:
     """Run every one of ``rows`` ({"run_id", "seed", "inputs"}, optionally "dir": its
     folder under ``out/runs`` and "tags": columns to add) not yet in ``out/runs.csv`` on
     ``engine``. The table, rewritten as each run ends, holds the rows ``before`` (earlier
@@ -487,27 +545,30 @@ def run_rows(rows: list[dict], out: str | Path, engine, runner, spec_d: dict, la
     done = {r["run_id"]: r for r in read_table(table)}
     settings = out / SETTINGS
     if done and settings.exists() and json.loads(settings.read_text()) != spec_d:
-        raise ValueError(ERR_SETTINGS.format(out=out, old=settings.read_text().strip(),
-                                             new=json.dumps(spec_d)))
+        raise ValueError(
+            ERR_SETTINGS.format(out=out, old=settings.read_text().strip(), new=json.dumps(spec_d))
+        )
     settings.write_text(json.dumps(spec_d))
     todo = [r for r in rows if r["run_id"] not in done]
     results = dict(done)
     keep = [r for r in before if r["run_id"] not in {x["run_id"] for x in rows}]
     t0, failed = time.monotonic(), 0
-    progress(f"{label}: {len(rows)} runs, {len(rows) - len(todo)} already done, "
-             f"{len(todo)} to run on {engine.name}")
+    progress(
+        f"{label}: {len(rows)} runs, {len(rows) - len(todo)} already done, "
+        f"{len(todo)} to run on {engine.name}"
+    )
     for k, row in enumerate(engine.map(runner, todo, spec_d, str(out)), start=1):
         results[row["run_id"]] = row
         failed += bool(row.get("error"))
-        _write_table(table, keep + [results[r["run_id"]] for r in rows
-                                    if r["run_id"] in results])
+        _write_table(table, keep + [results[r["run_id"]] for r in rows if r["run_id"] in results])
         left = (time.monotonic() - t0) / k * (len(todo) - k)
         progress(f"  {k}/{len(todo)} done, {failed} failed, about {left:.0f} s left")
     return [results[r["run_id"]] for r in rows]
 
 
-def run_study(spec: StudySpec, out: str | Path, engine, runner=inproc_runner,
-              progress=print) -> list[dict]:
+def run_study(
+    spec: StudySpec, out: str | Path, engine, runner=inproc_runner, progress=print
+) -> list[dict]:
     """Run every row of ``spec`` not yet in ``out/runs.csv`` on ``engine``; the table is
     rewritten as each run ends. Returns all rows (old and new) in the spec's order.
     ValueError: a scenario that does not exist (before any run)."""
@@ -519,8 +580,9 @@ def run_study(spec: StudySpec, out: str | Path, engine, runner=inproc_runner,
                 base_params(spec.config, scenario)
             except RunError as exc:
                 raise ValueError(str(exc)) from None
-    return run_rows(expand(spec), out, engine, runner, settings_of(spec),
-                    f"ric study {spec.name}", progress)
+    return run_rows(
+        expand(spec), out, engine, runner, settings_of(spec), f"ric study {spec.name}", progress
+    )
 
 
 def _has(row: dict, column: str) -> bool:
@@ -543,8 +605,7 @@ def summary(rows: list[dict], by: list[str], metrics: list[str]) -> str:
     for r in rows:
         groups.setdefault(tuple(str(r.get(b, "")) for b in by), []).append(r)
     verdict = any(_has(r, "stable") for r in rows)
-    head = ([*by, "runs", "failed"] + ["stable"] * verdict
-            + [f"{m} mean / max" for m in metrics])
+    head = [*by, "runs", "failed"] + ["stable"] * verdict + [f"{m} mean / max" for m in metrics]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for key, rs in sorted(groups.items()):
         ok = [r for r in rs if not r.get("error")]
@@ -559,31 +620,39 @@ def summary(rows: list[dict], by: list[str], metrics: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def add_engine_options(p, out_default: str | None = "runs/study-<name>",
-                       jobs: bool = True) -> None:
+def add_engine_options(p, out_default: str | None = "runs/study-<name>", jobs: bool = True) -> None:
     """The options every command built on studies takes (``ric study``, ``ric tune``,
     ``ric sweep``): --engine, --address, --jobs, --out, --transport (--out and --jobs
     left to the caller with ``out_default=None``, ``jobs=False``)."""
-    p.add_argument("--engine", choices=("local", "ray"), default="local",
-                   help="local worker processes (default) or Ray tasks")
-    p.add_argument("--address", help="with --engine ray: an existing Ray cluster to join "
-                                     "(default: a local Ray on 127.0.0.1, shut down at the end)")
+    p.add_argument(
+        "--engine",
+        choices=("local", "ray"),
+        default="local",
+        help="local worker processes (default) or Ray tasks",
+    )
+    p.add_argument(
+        "--address",
+        help="with --engine ray: an existing Ray cluster to join "
+        "(default: a local Ray on 127.0.0.1, shut down at the end)",
+    )
     if jobs:
-        p.add_argument("--jobs", type=int,
-                       help="runs at a time (default: the number of cores)")
+        p.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
     if out_default:
         p.add_argument("--out", help=f"output folder (default {out_default})")
-    p.add_argument("--transport", choices=tuple(RUNNERS), default="inproc",
-                   help="inproc: each run in its worker's process, no DDS (default; the "
-                        "same table as ros, bit for bit, without the start-up and the "
-                        "transport); ros: each run as two node processes in a private "
-                        "ROS domain")
+    p.add_argument(
+        "--transport",
+        choices=tuple(RUNNERS),
+        default="inproc",
+        help="inproc: each run in its worker's process, no DDS (default; the "
+        "same table as ros, bit for bit, without the start-up and the "
+        "transport); ros: each run as two node processes in a private "
+        "ROS domain",
+    )
 
 
 def engine_of(args) -> LocalEngine | RayEngine:
     """The engine the options of :func:`add_engine_options` ask for."""
-    return (RayEngine(args.address, args.jobs) if args.engine == "ray"
-            else LocalEngine(args.jobs))
+    return RayEngine(args.address, args.jobs) if args.engine == "ray" else LocalEngine(args.jobs)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -591,19 +660,25 @@ def main(argv: list[str] | None = None) -> int:
     [--transport inproc|ros]``."""
     import argparse
 
-    p = argparse.ArgumentParser(prog="ric study", description="run a study: a table of runs "
-                                "over grids and random samples of node parameters")
+    p = argparse.ArgumentParser(
+        prog="ric study",
+        description="run a study: a table of runs over grids and random samples of node parameters",
+    )
     p.add_argument("spec", help="the study's YAML file")
     add_engine_options(p)
-    p.add_argument("--check", action="store_true",
-                   help="run each row as a millisecond computation instead of a simulation: "
-                        "tries the spec and the engine before a long study")
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="run each row as a millisecond computation instead of a simulation: "
+        "tries the spec and the engine before a long study",
+    )
     args = p.parse_args(argv)
     try:
         spec = load_spec(args.spec)
         out = Path(args.out or f"runs/study-{spec.name}")
-        rows = run_study(spec, out, engine_of(args),
-                         check_runner if args.check else RUNNERS[args.transport])
+        rows = run_study(
+            spec, out, engine_of(args), check_runner if args.check else RUNNERS[args.transport]
+        )
     except ValueError as exc:
         print(f"ric study: {exc}", file=sys.stderr)
         return 2
@@ -618,11 +693,18 @@ def main(argv: list[str] | None = None) -> int:
 
 # a crank run's (the paper's), then a position / pose run's (a scenario's: its weighted
 # joints' posture error, a column per joint: `.*`), then any run's
-SUMMARY_METRICS = ("crank_tracking_max_deg", "crank_tracking_rms_deg",
-                   "joint_excursion_deg.joint1", "joint_excursion_deg.joint4",
-                   "position_error_max_mm", "position_error_rms_mm",
-                   "orientation_error_max_deg", "posture_error_max_deg.*",
-                   "torque_ripple_rms_nm", "check")
+SUMMARY_METRICS = (
+    "crank_tracking_max_deg",
+    "crank_tracking_rms_deg",
+    "joint_excursion_deg.joint1",
+    "joint_excursion_deg.joint4",
+    "position_error_max_mm",
+    "position_error_rms_mm",
+    "orientation_error_max_deg",
+    "posture_error_max_deg.*",
+    "torque_ripple_rms_nm",
+    "check",
+)
 
 
 def summary_metrics(rows: list[dict]) -> list[str]:
@@ -643,8 +725,9 @@ def by_scenario(spec: StudySpec, rows: list[dict]) -> dict:
     ``scenario`` axis)."""
     if SCENARIO not in spec.grid:
         return {spec.scenario: rows}
-    return {str(s): [r for r in rows if str(r.get(SCENARIO)) == str(s)]
-            for s in spec.grid[SCENARIO]}
+    return {
+        str(s): [r for r in rows if str(r.get(SCENARIO)) == str(s)] for s in spec.grid[SCENARIO]
+    }
 
 
 def write_summary(spec: StudySpec, rows: list[dict], out: Path) -> Path:
@@ -655,9 +738,11 @@ def write_summary(spec: StudySpec, rows: list[dict], out: Path) -> Path:
     not repeated in every row."""
     fixed = {n: v[0] for n, v in spec.grid.items() if len(v) == 1}
     by = [n for n in spec.grid if n not in fixed and n != SCENARIO]
-    text = (f"# Study {spec.name}: {len(rows)} runs\n\n"
-            f"Per cell of the grid ({', '.join(by) or 'no grid'}), over its repetitions and "
-            "random draws; every row is in runs.csv.\n")
+    text = (
+        f"# Study {spec.name}: {len(rows)} runs\n\n"
+        f"Per cell of the grid ({', '.join(by) or 'no grid'}), over its repetitions and "
+        "random draws; every row is in runs.csv.\n"
+    )
     if fixed:
         text += "Every run: " + ", ".join(f"{n} = {v}" for n, v in fixed.items()) + ".\n"
     groups = by_scenario(spec, rows)
@@ -676,18 +761,28 @@ def write_summary(spec: StudySpec, rows: list[dict], out: Path) -> Path:
 # what a panel pair plots of a crank run and of a position / pose run: (error column, its
 # axis label, the columns of the weighted joints' excursion, that axis's label)
 FIGURE_KINDS = (
-    ("crank_tracking_max_deg", "crank tracking error, max [deg]",
-     ("joint_excursion_deg.joint1", "joint_excursion_deg.joint4"),
-     "excursion of joints 1 and 4, max [deg]"),
-    ("position_error_max_mm", "position error, max [mm]", ("posture_error_max_deg.",),
-     "weighted joints' posture error, max [deg]"),
+    (
+        "crank_tracking_max_deg",
+        "crank tracking error, max [deg]",
+        ("joint_excursion_deg.joint1", "joint_excursion_deg.joint4"),
+        "excursion of joints 1 and 4, max [deg]",
+    ),
+    (
+        "position_error_max_mm",
+        "position error, max [mm]",
+        ("posture_error_max_deg.",),
+        "weighted joints' posture error, max [deg]",
+    ),
 )
 
 
 def _weighted(row: dict, columns: tuple) -> float:
     """The largest of the ``columns`` of ``row`` (one ending in '.': every such column)."""
-    v = [_number(row[c]) for c in row if _has(row, c)
-         and any(c == k or (k.endswith(".") and c.startswith(k)) for k in columns)]
+    v = [
+        _number(row[c])
+        for c in row
+        if _has(row, c) and any(c == k or (k.endswith(".") and c.startswith(k)) for k in columns)
+    ]
     return max(v) if v else math.nan
 
 
@@ -712,16 +807,14 @@ def write_figure(spec: StudySpec, rows: list[dict], out: Path) -> Path | None:
     plt = headless()
     by = [n for n in spec.grid if len(spec.grid[n]) > 1 and n != SCENARIO]
     fig, axes = plt.subplots(len(panels), 2, figsize=(14, 6 * len(panels)), squeeze=False)
-    for (scenario, (err, err_label, held, held_label), rs), (left, right) in zip(panels,
-                                                                                   axes):
+    for (scenario, (err, err_label, held, held_label), rs), (left, right) in zip(panels, axes):
         cells: dict[str, list[dict]] = {}
         for r in rs:
             label = ", ".join(f"{n.rsplit('.', 1)[-1]}={r[n]}" for n in by) or "all"
             cells.setdefault(label, []).append(r)
         labels = sorted(cells)
         left.boxplot([[_number(r[err]) for r in cells[k]] for k in labels])
-        left.set_xticks(range(1, len(labels) + 1), labels, rotation=30, ha="right",
-                        fontsize=7)
+        left.set_xticks(range(1, len(labels) + 1), labels, rotation=30, ha="right", fontsize=7)
         left.set_ylabel(err_label)
         left.set_yscale("log")
         name = f"{spec.name}, {scenario}" if scenario else spec.name
@@ -732,9 +825,16 @@ def write_figure(spec: StudySpec, rows: list[dict], out: Path) -> Path | None:
             for stable, marker in ((True, "o"), (False, "x")):
                 rk = [r for r in cells[k] if (str(r.get("stable")) != "False") == stable]
                 if rk:
-                    right.plot([_number(r[err]) for r in rk],
-                               [_weighted(r, held) for r in rk], marker, color=colour,
-                               alpha=0.6, ms=4, ls="none", label=label)
+                    right.plot(
+                        [_number(r[err]) for r in rk],
+                        [_weighted(r, held) for r in rk],
+                        marker,
+                        color=colour,
+                        alpha=0.6,
+                        ms=4,
+                        ls="none",
+                        label=label,
+                    )
                     label = None
         right.set_xscale("log")
         right.set_xlabel(err_label)

@@ -46,11 +46,14 @@ DEFAULT_FACTORS = (1.0, 3.0, 10.0, 30.0, 50.0, 100.0)
 MODE_AXIS = "ric_controller.mode"
 NODES = ("ric_sim", "ric_controller")
 
-ERR_AXIS = ("axis {text!r}: expected NAME=V1,V2,... with NAME 'factor', 'ric_sim.PARAM' or "
-            "'ric_controller.PARAM'")
+ERR_AXIS = (
+    "axis {text!r}: expected NAME=V1,V2,... with NAME 'factor', 'ric_sim.PARAM' or "
+    "'ric_controller.PARAM'"
+)
 ERR_PARAM = "axis {name!r}: {node} has no parameter {param!r}"
-ERR_KIND = ("axis {name!r}: {param} is a list parameter; an axis takes a numeric (or "
-            "choice) parameter")
+ERR_KIND = (
+    "axis {name!r}: {param} is a list parameter; an axis takes a numeric (or choice) parameter"
+)
 ERR_VALUE = "axis {name!r}: {value!r} is not a valid value ({reason})"
 ERR_TWICE = "axis {name!r} given twice"
 
@@ -88,13 +91,24 @@ def parse_axis(text: str) -> tuple[str, list]:
     out = []
     for v in raw:
         try:
-            value = ({"true": True, "false": False}[v.lower()] if kind is bool
-                     else int(v) if kind is int else float(v) if kind is float else v)
+            value = (
+                {"true": True, "false": False}[v.lower()]
+                if kind is bool
+                else int(v)
+                if kind is int
+                else float(v)
+                if kind is float
+                else v
+            )
         except (KeyError, ValueError):
-            raise ValueError(ERR_VALUE.format(name=name, value=v,
-                                              reason=f"a {kind.__name__}")) from None
-        reason = spec.check(value) if spec is not None else (
-            None if math.isfinite(value) and value > 0 else "a factor > 0")
+            raise ValueError(
+                ERR_VALUE.format(name=name, value=v, reason=f"a {kind.__name__}")
+            ) from None
+        reason = (
+            spec.check(value)
+            if spec is not None
+            else (None if math.isfinite(value) and value > 0 else "a factor > 0")
+        )
         if reason:
             raise ValueError(ERR_VALUE.format(name=name, value=v, reason=reason))
         out.append(value)
@@ -111,8 +125,10 @@ UNCLAMPED_NM = 1e6
 def unclamped_params(m: int = 4) -> dict:
     """Parameters that lift every clamp on the torque (both nodes' limits far beyond any
     torque the arm takes, no rate limit), so that the verdict sees what they would hide."""
-    return {"ric_controller": {"torque_limits": [UNCLAMPED_NM] * m, "max_torque_step": 0.0},
-            "ric_sim": {"effort_limits": [UNCLAMPED_NM] * m}}
+    return {
+        "ric_controller": {"torque_limits": [UNCLAMPED_NM] * m, "max_torque_step": 0.0},
+        "ric_sim": {"effort_limits": [UNCLAMPED_NM] * m},
+    }
 
 
 def cell_params(base: dict, cell: dict, unclamped: bool = False) -> dict:
@@ -140,35 +156,47 @@ def judge(m: dict) -> dict:
     weighted joints (those of ``posture_error_max_deg``) in place of joints 1 and 4."""
     exc = m["joint_excursion_deg"]
     if m.get("task", "polar") == "polar":
-        row = {"joint1_deg": exc["joint1"], "joint4_deg": exc["joint4"],
-               "weighted_excursion_deg": max(exc["joint1"], exc["joint4"]),
-               "tracking_max_deg": m["crank_tracking_max_deg"],
-               "tracking_rms_deg": m["crank_tracking_rms_deg"],
-               "residual_rms_phi": m["ee_impedance_residual_rms"].get("phi", math.nan)}
+        row = {
+            "joint1_deg": exc["joint1"],
+            "joint4_deg": exc["joint4"],
+            "weighted_excursion_deg": max(exc["joint1"], exc["joint4"]),
+            "tracking_max_deg": m["crank_tracking_max_deg"],
+            "tracking_rms_deg": m["crank_tracking_rms_deg"],
+            "residual_rms_phi": m["ee_impedance_residual_rms"].get("phi", math.nan),
+        }
     else:
         held = list(m.get("posture_error_max_deg") or exc)
-        row = {"weighted_excursion_deg": max(exc[j] for j in held),
-               "position_error_max_mm": m["position_error_max_mm"],
-               "position_error_rms_mm": m["position_error_rms_mm"],
-               "orientation_error_max_deg": m["orientation_error_max_deg"]}
-    return {**row,
-            "peak_torque_nm": m["peak_torque_nm"],
-            "torque_saturation_fraction": m["torque_saturation_fraction"],
-            "torque_rate_limited_fraction": m["torque_rate_limited_fraction"],
-            "torque_ripple_rms_nm": m["torque_ripple_rms_nm"],
-            "stable": bool(m["stable"]),
-            # a lockstep run refuses nothing and misses no deadline unless something else
-            # (a stray publisher in its domain, say) disturbed it: its numbers are suspect
-            "rejected_inputs": m["rejected_inputs"], "missed_deadlines": m["missed_deadlines"]}
+        row = {
+            "weighted_excursion_deg": max(exc[j] for j in held),
+            "position_error_max_mm": m["position_error_max_mm"],
+            "position_error_rms_mm": m["position_error_rms_mm"],
+            "orientation_error_max_deg": m["orientation_error_max_deg"],
+        }
+    return {
+        **row,
+        "peak_torque_nm": m["peak_torque_nm"],
+        "torque_saturation_fraction": m["torque_saturation_fraction"],
+        "torque_rate_limited_fraction": m["torque_rate_limited_fraction"],
+        "torque_ripple_rms_nm": m["torque_ripple_rms_nm"],
+        "stable": bool(m["stable"]),
+        # a lockstep run refuses nothing and misses no deadline unless something else
+        # (a stray publisher in its domain, say) disturbed it: its numbers are suspect
+        "rejected_inputs": m["rejected_inputs"],
+        "missed_deadlines": m["missed_deadlines"],
+    }
 
 
 def _disturbed(names: list, rows: dict) -> str:
     """A note naming the runs that refused inputs or missed deadlines (empty if none)."""
-    bad = [f"{cell_name(dict(zip(names, key)))} ({r['rejected_inputs']} rejected inputs, "
-           f"{r['missed_deadlines']} missed deadlines)" for key, r in rows.items()
-           if r["rejected_inputs"] or r["missed_deadlines"]]
-    return ("\n**Disturbed runs** (their numbers are suspect): " + "; ".join(bad) + "\n"
-            if bad else "")
+    bad = [
+        f"{cell_name(dict(zip(names, key)))} ({r['rejected_inputs']} rejected inputs, "
+        f"{r['missed_deadlines']} missed deadlines)"
+        for key, r in rows.items()
+        if r["rejected_inputs"] or r["missed_deadlines"]
+    ]
+    return (
+        "\n**Disturbed runs** (their numbers are suspect): " + "; ".join(bad) + "\n" if bad else ""
+    )
 
 
 def _cell_text(value) -> str:
@@ -185,30 +213,46 @@ def _polar(rows: dict) -> bool:
 
 def _track(r: dict) -> str:
     """A cell's tracking in a word: the crank's, or the end-effector's position error."""
-    return (f"track {r['tracking_max_deg']:.3g}°" if "tracking_max_deg" in r
-            else f"pos {r['position_error_max_mm']:.3g} mm")
+    return (
+        f"track {r['tracking_max_deg']:.3g}°"
+        if "tracking_max_deg" in r
+        else f"pos {r['position_error_max_mm']:.3g} mm"
+    )
 
 
 def sweep_table(axes: list, rows: dict) -> str:
     names = [n for n, _ in axes]
     polar = _polar(rows)
-    head = ("joint 1 [deg] | joint 4 [deg] | tracking max [deg] | tracking rms [deg]"
-            if polar else "weighted joints, excursion max [deg] | position error max [mm] | "
-            "position error rms [mm] | orientation error max [deg]")
-    lines = ["| " + " | ".join(names) + f" | {head} | peak torque [Nm] | at limit [%] | "
-             "rate-limited [%] | ripple rms [Nm] | stable |",
-             "|" + "---:|" * len(names) + "---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    head = (
+        "joint 1 [deg] | joint 4 [deg] | tracking max [deg] | tracking rms [deg]"
+        if polar
+        else "weighted joints, excursion max [deg] | position error max [mm] | "
+        "position error rms [mm] | orientation error max [deg]"
+    )
+    lines = [
+        "| " + " | ".join(names) + f" | {head} | peak torque [Nm] | at limit [%] | "
+        "rate-limited [%] | ripple rms [Nm] | stable |",
+        "|" + "---:|" * len(names) + "---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
     for key, r in rows.items():
-        cells = (f"{r['joint1_deg']:.2f} | {r['joint4_deg']:.2f} | "
-                 f"{r['tracking_max_deg']:.3f} | {r['tracking_rms_deg']:.3f} | " if polar
-                 else f"{r['weighted_excursion_deg']:.2f} | {r['position_error_max_mm']:.3f} "
-                 f"| {r['position_error_rms_mm']:.3f} | {r['orientation_error_max_deg']:.3f} | ")
-        lines.append("| " + " | ".join(_cell_text(v) for v in key) + " | " + cells +
-                     f"{r['peak_torque_nm']:.1f} | "
-                     f"{100 * r['torque_saturation_fraction']:.1f} | "
-                     f"{100 * r['torque_rate_limited_fraction']:.1f} | "
-                     f"{r['torque_ripple_rms_nm']:.3f} | "
-                     f"{'yes' if r['stable'] else '**no**'} |")
+        cells = (
+            f"{r['joint1_deg']:.2f} | {r['joint4_deg']:.2f} | "
+            f"{r['tracking_max_deg']:.3f} | {r['tracking_rms_deg']:.3f} | "
+            if polar
+            else f"{r['weighted_excursion_deg']:.2f} | {r['position_error_max_mm']:.3f} "
+            f"| {r['position_error_rms_mm']:.3f} | {r['orientation_error_max_deg']:.3f} | "
+        )
+        lines.append(
+            "| "
+            + " | ".join(_cell_text(v) for v in key)
+            + " | "
+            + cells
+            + f"{r['peak_torque_nm']:.1f} | "
+            f"{100 * r['torque_saturation_fraction']:.1f} | "
+            f"{100 * r['torque_rate_limited_fraction']:.1f} | "
+            f"{r['torque_ripple_rms_nm']:.3f} | "
+            f"{'yes' if r['stable'] else '**no**'} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -227,17 +271,22 @@ def plot_grid(axes: list, rows: dict, path: Path, unclamped: bool = False) -> Pa
     xi, up = varied[0], varied[1:]
     xs = axes[xi][1]
     ys = list(itertools.product(*(axes[i][1] for i in up)))  # [()] with no second axis
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.45 * len(xs) + 2.5),
-                                    max(3.2, 1.0 * len(ys) + 2.2)))
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.45 * len(xs) + 2.5), max(3.2, 1.0 * len(ys) + 2.2)))
     for key, r in rows.items():
         cx = xs.index(key[xi])
         cy = ys.index(tuple(key[i] for i in up))
         color = "#b7e4b0" if r["stable"] else "#f2a7a0"
         ax.add_patch(plt.Rectangle((cx - 0.48, cy - 0.46), 0.96, 0.92, color=color))
-        ax.text(cx, cy, f"{'stable' if r['stable'] else 'UNSTABLE'}\n"
-                f"{_track(r)}\nripple {r['torque_ripple_rms_nm']:.2g} Nm"
-                f"\nat limit {100 * r['torque_saturation_fraction']:.0f} %",
-                ha="center", va="center", fontsize=7.5)
+        ax.text(
+            cx,
+            cy,
+            f"{'stable' if r['stable'] else 'UNSTABLE'}\n"
+            f"{_track(r)}\nripple {r['torque_ripple_rms_nm']:.2g} Nm"
+            f"\nat limit {100 * r['torque_saturation_fraction']:.0f} %",
+            ha="center",
+            va="center",
+            fontsize=7.5,
+        )
     ax.set_xlim(-0.5, len(xs) - 0.5)
     ax.set_ylim(-0.5, len(ys) - 0.5)
     ax.set_xticks(range(len(xs)), [_tick(v) for v in xs])
@@ -248,7 +297,8 @@ def plot_grid(axes: list, rows: dict, path: Path, unclamped: bool = False) -> Pa
     else:
         ax.set_yticks([])
     title = "Stability verdict per run (from the commanded torque)" + (
-        ", torque clamps lifted" if unclamped else "")
+        ", torque clamps lifted" if unclamped else ""
+    )
     if fixed:
         title += "\n" + ", ".join(fixed)
     ax.set_title(title, fontsize=10)
@@ -272,17 +322,28 @@ def plot_tradeoff(rows: dict, fi: int, pi: int, path: Path) -> Path:
 
     fig, ax = plt.subplots(figsize=(8, 5.5))
     for proj, color in zip(PROJECTIONS, ("tab:orange", "tab:blue")):
-        pts = sorted(((k[fi], r) for k, r in rows.items() if k[pi] == proj),
-                     key=lambda x: x[0])
+        pts = sorted(((k[fi], r) for k, r in rows.items() if k[pi] == proj), key=lambda x: x[0])
         x = [_tracking(r) for _, r in pts]
         y = [r["weighted_excursion_deg"] for _, r in pts]
         ax.plot(x, y, "-", color=color, alpha=0.6)
         for f, r in pts:
             marker = "o" if r["stable"] else "X"
-            ax.plot(_tracking(r), r["weighted_excursion_deg"], marker, color=color,
-                    ms=8 if r["stable"] else 11, mec="k" if not r["stable"] else color)
-            ax.annotate(f"×{f:g}", (_tracking(r), r["weighted_excursion_deg"]),
-                        textcoords="offset points", xytext=(6, 4), fontsize=8, color=color)
+            ax.plot(
+                _tracking(r),
+                r["weighted_excursion_deg"],
+                marker,
+                color=color,
+                ms=8 if r["stable"] else 11,
+                mec="k" if not r["stable"] else color,
+            )
+            ax.annotate(
+                f"×{f:g}",
+                (_tracking(r), r["weighted_excursion_deg"]),
+                textcoords="offset points",
+                xytext=(6, 4),
+                fontsize=8,
+                color=color,
+            )
         ax.plot([], [], "o-", color=color, label=f"{proj} projection")
     ax.plot([], [], "X", color="0.3", ms=10, label="unstable run (torque verdict)")
     ax.set_xscale("log")
@@ -290,13 +351,18 @@ def plot_tradeoff(rows: dict, fi: int, pi: int, path: Path) -> Path:
     if _polar(rows):
         ax.set_xlabel("crank tracking error, max [deg]  (end-effector)")
         ax.set_ylabel("excursion of joints 1 and 4, max [deg]")
-        ax.set_title("Joint impedance of joints 1 and 4 scaled by the factor: what each "
-                     "projection trades", fontsize=10)
+        ax.set_title(
+            "Joint impedance of joints 1 and 4 scaled by the factor: what each projection trades",
+            fontsize=10,
+        )
     else:
         ax.set_xlabel("end-effector position error, max [mm]")
         ax.set_ylabel("excursion of the weighted joints, max [deg]")
-        ax.set_title("Joint impedance of the weighted joints scaled by the factor: what "
-                     "each projection trades", fontsize=10)
+        ax.set_title(
+            "Joint impedance of the weighted joints scaled by the factor: what "
+            "each projection trades",
+            fontsize=10,
+        )
     ax.grid(alpha=0.3, which="both")
     ax.legend()
     fig.tight_layout()
@@ -314,11 +380,23 @@ def sweep_runner(row: dict, spec: dict, out_dir: str, transport: str = "inproc")
 
 _INTS = ("rejected_inputs", "missed_deadlines")
 # judge's columns: a crank run's, a position / pose run's, both
-_JUDGED = ("joint1_deg", "joint4_deg", "weighted_excursion_deg", "tracking_max_deg",
-           "tracking_rms_deg", "residual_rms_phi", "position_error_max_mm",
-           "position_error_rms_mm", "orientation_error_max_deg", "peak_torque_nm",
-           "torque_saturation_fraction", "torque_rate_limited_fraction",
-           "torque_ripple_rms_nm", *_INTS, "stable")
+_JUDGED = (
+    "joint1_deg",
+    "joint4_deg",
+    "weighted_excursion_deg",
+    "tracking_max_deg",
+    "tracking_rms_deg",
+    "residual_rms_phi",
+    "position_error_max_mm",
+    "position_error_rms_mm",
+    "orientation_error_max_deg",
+    "peak_torque_nm",
+    "torque_saturation_fraction",
+    "torque_rate_limited_fraction",
+    "torque_ripple_rms_nm",
+    *_INTS,
+    "stable",
+)
 
 
 def _typed(row: dict) -> dict:
@@ -330,15 +408,31 @@ def _typed(row: dict) -> dict:
         v = row.get(k, "")
         if v == "":
             continue
-        out[k] = (v if not isinstance(v, str) else v == "True" if k == "stable"
-                  else int(v) if k in _INTS else float(v))
+        out[k] = (
+            v
+            if not isinstance(v, str)
+            else v == "True"
+            if k == "stable"
+            else int(v)
+            if k in _INTS
+            else float(v)
+        )
     return out
 
 
-def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = None,
-          config: str | Path | None = None, jobs: int | None = None, progress=print,
-          axes: list[tuple[str, list]] | None = None, unclamped: bool = False,
-          engine=None, transport: str = "inproc", scenario: str | Path | None = None) -> dict:
+def sweep(
+    out: str | Path,
+    factors=DEFAULT_FACTORS,
+    duration: float | None = None,
+    config: str | Path | None = None,
+    jobs: int | None = None,
+    progress=print,
+    axes: list[tuple[str, list]] | None = None,
+    unclamped: bool = False,
+    engine=None,
+    transport: str = "inproc",
+    scenario: str | Path | None = None,
+) -> dict:
     """One lockstep run per cell of ``axes`` ([(name, values), ...]; default: ``factors``
     × the two projections), as a study with a grid of the axes on ``engine`` (default:
     ``jobs`` local worker processes), each run ``transport`` (inproc or ros). Writes
@@ -359,40 +453,62 @@ def sweep(out: str | Path, factors=DEFAULT_FACTORS, duration: float | None = Non
     grid = dict(axes)
     if unclamped:
         m = len(base["M_j_des"])
-        grid.update({f"{node}.{k}": [v] for node, values in unclamped_params(m).items()
-                     for k, v in values.items()})
-    spec = StudySpec(name="sweep", config=config, scenario=scenario, duration=duration,
-                     grid=grid)
-    rows = [{**r, "dir": cell_name({n: r["inputs"][n] for n in names})}
-            for r in expand(spec)]
+        grid.update(
+            {
+                f"{node}.{k}": [v]
+                for node, values in unclamped_params(m).items()
+                for k, v in values.items()
+            }
+        )
+    spec = StudySpec(name="sweep", config=config, scenario=scenario, duration=duration, grid=grid)
+    rows = [{**r, "dir": cell_name({n: r["inputs"][n] for n in names})} for r in expand(spec)]
     engine = engine or LocalEngine(jobs)
-    results = run_rows(rows, out, engine, functools.partial(sweep_runner, transport=transport),
-                       settings_of(spec), "ric sweep", progress)
+    results = run_rows(
+        rows,
+        out,
+        engine,
+        functools.partial(sweep_runner, transport=transport),
+        settings_of(spec),
+        "ric sweep",
+        progress,
+    )
     failed = [f"{r['dir']}: {res['error']}" for r, res in zip(rows, results) if res["error"]]
     if failed:
-        raise RuntimeError(f"{len(failed)} of {len(rows)} runs failed (the others are in "
-                           f"{out / 'runs.csv'}): " + "; ".join(failed))
-    rows = {tuple(r["inputs"][n] for n in names): _typed(res)
-            for r, res in zip(rows, results)}
+        raise RuntimeError(
+            f"{len(failed)} of {len(rows)} runs failed (the others are in "
+            f"{out / 'runs.csv'}): " + "; ".join(failed)
+        )
+    rows = {tuple(r["inputs"][n] for n in names): _typed(res) for r, res in zip(rows, results)}
     held = weighted_joints(base)
-    joints = ("joints 1 and 4" if held == WEIGHTED else "joint" + "s" * (len(held) > 1) + " "
-              + ", ".join(str(i + 1) for i in held))
+    joints = (
+        "joints 1 and 4"
+        if held == WEIGHTED
+        else "joint" + "s" * (len(held) > 1) + " " + ", ".join(str(i + 1) for i in held)
+    )
     from .metrics import RATE_LIMITED_LIMIT, RIPPLE_GROWTH_LIMIT, RIPPLE_LIMIT_NM, SATURATION_LIMIT
 
     (out / "sweep.md").write_text(
-        "# Sweep: " + " × ".join(names) + (", torque clamps lifted" if unclamped else "")
+        "# Sweep: "
+        + " × ".join(names)
+        + (", torque clamps lifted" if unclamped else "")
         + "\n\n"
-        + ((f"`factor`: M_j*, K_j* of {joints} times the factor, B_j* times its square "
-            "root. ") if FACTOR in names else "")
+        + (
+            (f"`factor`: M_j*, K_j* of {joints} times the factor, B_j* times its square root. ")
+            if FACTOR in names
+            else ""
+        )
         + f"Stable = finite commanded torque, at a torque limit in at most "
         f"{100 * SATURATION_LIMIT:g} % of the steps, at the rate limit in at most "
         f"{100 * RATE_LIMITED_LIMIT:g} %, a ripple (its second difference) that grows less "
         f"than {RIPPLE_GROWTH_LIMIT:g}-fold and, over the run's last quarter, less than "
         f"{RIPPLE_LIMIT_NM:g} Nm of it that the measured force does not explain "
-        "(docs/metrics.md), judged from each recording.\n\n" + sweep_table(axes, rows)
-        + _disturbed(names, rows))
-    (out / "sweep.json").write_text(json.dumps(
-        [{**dict(zip(names, key)), **r} for key, r in rows.items()], indent=2))
+        "(docs/metrics.md), judged from each recording.\n\n"
+        + sweep_table(axes, rows)
+        + _disturbed(names, rows)
+    )
+    (out / "sweep.json").write_text(
+        json.dumps([{**dict(zip(names, key)), **r} for key, r in rows.items()], indent=2)
+    )
     plot_grid(axes, rows, out / "sweep.png", unclamped)
     if FACTOR in names and MODE_AXIS in names:
         plot_tradeoff(rows, names.index(FACTOR), names.index(MODE_AXIS), out / "tradeoff.png")

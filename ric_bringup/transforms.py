@@ -47,8 +47,10 @@ def _urdf_joints(urdf: str) -> list[tuple[str, str, str, str]]:
     """(name, type, parent link, child link) of every joint of a URDF (path or text), in
     file order."""
     root = _urdf_root(urdf)
-    return [(j.get("name"), j.get("type"), j.find("parent").get("link"),
-             j.find("child").get("link")) for j in root.findall("joint")]
+    return [
+        (j.get("name"), j.get("type"), j.find("parent").get("link"), j.find("child").get("link"))
+        for j in root.findall("joint")
+    ]
 
 
 def _quaternion(R: np.ndarray) -> np.ndarray:
@@ -75,14 +77,18 @@ class TransformTree:
         ee_frame: the end-effector's link.
     """
 
-    def __init__(self, urdf_path: str, world_frame: str = "world", crank=None,
-                 ee_frame: str = "ee") -> None:
+    def __init__(
+        self, urdf_path: str, world_frame: str = "world", crank=None, ee_frame: str = "ee"
+    ) -> None:
         import pinocchio as pin
 
         self._pin = pin
         urdf = str(urdf_path)
-        self.model = (pin.buildModelFromXML(urdf) if urdf.lstrip().startswith("<")
-                      else pin.buildModelFromUrdf(urdf))
+        self.model = (
+            pin.buildModelFromXML(urdf)
+            if urdf.lstrip().startswith("<")
+            else pin.buildModelFromUrdf(urdf)
+        )
         self.data = self.model.createData()
         self.world_frame = world_frame
         self.ee_frame = ee_frame
@@ -110,8 +116,9 @@ class TransformTree:
         """The model's joint vector (every movable joint, in the model's order) with
         ``angles`` {joint name: angle [rad]}; any other joint at 0 clipped into its limits
         (where the simulator holds a joint nobody controls)."""
-        q = np.clip(np.zeros(self.model.nq), self.model.lowerPositionLimit,
-                    self.model.upperPositionLimit)
+        q = np.clip(
+            np.zeros(self.model.nq), self.model.lowerPositionLimit, self.model.upperPositionLimit
+        )
         for i, name in enumerate(self.joint_names):
             if name in angles:
                 q[i] = angles[name]
@@ -129,35 +136,49 @@ class TransformTree:
         """The transforms that never change: fixed joints, world → root, world → crank."""
         out = []
         if self.root != self.world_frame:
-            out.append(Transform(self.world_frame, self.root, np.zeros(3),
-                                 np.array([0.0, 0.0, 0.0, 1.0])))
+            out.append(
+                Transform(self.world_frame, self.root, np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))
+            )
         self._placements(self._pin.neutral(self.model))
         for moving, parent, child, pid, cid in self._joints:
             if not moving:
-                out.append(Transform(parent, child, *_relative(self.data.oMf[pid],
-                                                               self.data.oMf[cid])))
+                out.append(
+                    Transform(parent, child, *_relative(self.data.oMf[pid], self.data.oMf[cid]))
+                )
         if self.crank is not None:
-            out.append(Transform(self.world_frame, CRANK_FRAME, self.crank[0].copy(),
-                                 np.array([0.0, 0.0, 0.0, 1.0])))
+            out.append(
+                Transform(
+                    self.world_frame,
+                    CRANK_FRAME,
+                    self.crank[0].copy(),
+                    np.array([0.0, 0.0, 0.0, 1.0]),
+                )
+            )
         return out
 
     def moving(self, q: np.ndarray, crank_angle: float | None = None) -> list[Transform]:
         """The transforms of the moving joints at joint angles ``q`` (m,) [rad], and the
         crank handle at ``crank_angle`` [rad] if there is a crank."""
         self._placements(q)
-        out = [Transform(parent, child, *_relative(self.data.oMf[pid], self.data.oMf[cid]))
-               for moving, parent, child, pid, cid in self._joints if moving]
+        out = [
+            Transform(parent, child, *_relative(self.data.oMf[pid], self.data.oMf[cid]))
+            for moving, parent, child, pid, cid in self._joints
+            if moving
+        ]
         if self.crank is not None and crank_angle is not None:
             c, s = math.cos(crank_angle), math.sin(crank_angle)
-            out.append(Transform(CRANK_FRAME, HANDLE_FRAME,
-                                 np.array([self.crank[1] * c, self.crank[1] * s, 0.0]),
-                                 np.array([0.0, 0.0, math.sin(crank_angle / 2),
-                                           math.cos(crank_angle / 2)])))
+            out.append(
+                Transform(
+                    CRANK_FRAME,
+                    HANDLE_FRAME,
+                    np.array([self.crank[1] * c, self.crank[1] * s, 0.0]),
+                    np.array([0.0, 0.0, math.sin(crank_angle / 2), math.cos(crank_angle / 2)]),
+                )
+            )
         return out
 
 
-def compose(transforms: list[Transform], frame: str, root: str) -> tuple[np.ndarray,
-                                                                        np.ndarray]:
+def compose(transforms: list[Transform], frame: str, root: str) -> tuple[np.ndarray, np.ndarray]:
     """Position (3,) and rotation matrix (3, 3) of ``frame`` in ``root`` by chaining the
     parent → child transforms of ``transforms`` (as a tf2 buffer would)."""
     import pinocchio as pin
@@ -184,14 +205,28 @@ def tf_message_cdr(transforms: list[Transform], stamp_ns: int, store=None) -> by
     Vector3, Quaternion = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
     Tf, Ts = T["geometry_msgs/msg/Transform"], T["geometry_msgs/msg/TransformStamped"]
     stamp = Time(sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000))
-    msg = T["tf2_msgs/msg/TFMessage"](transforms=[
-        Ts(header=Header(stamp=stamp, frame_id=t.parent), child_frame_id=t.child,
-           transform=Tf(translation=Vector3(x=float(t.translation[0]),
-                                            y=float(t.translation[1]),
-                                            z=float(t.translation[2])),
-                        rotation=Quaternion(x=float(t.rotation[0]), y=float(t.rotation[1]),
-                                            z=float(t.rotation[2]), w=float(t.rotation[3]))))
-        for t in transforms])
+    msg = T["tf2_msgs/msg/TFMessage"](
+        transforms=[
+            Ts(
+                header=Header(stamp=stamp, frame_id=t.parent),
+                child_frame_id=t.child,
+                transform=Tf(
+                    translation=Vector3(
+                        x=float(t.translation[0]),
+                        y=float(t.translation[1]),
+                        z=float(t.translation[2]),
+                    ),
+                    rotation=Quaternion(
+                        x=float(t.rotation[0]),
+                        y=float(t.rotation[1]),
+                        z=float(t.rotation[2]),
+                        w=float(t.rotation[3]),
+                    ),
+                ),
+            )
+            for t in transforms
+        ]
+    )
     return bytes(store.serialize_cdr(msg, "tf2_msgs/msg/TFMessage"))
 
 
@@ -257,12 +292,11 @@ class FrameSource:
             stamp, q, _, _ = self._parse(state_cdr, self._names)
         except self._error:
             return None
-        if self._next_ns is not None and self._next_ns - self._period_ns < stamp < \
-                self._next_ns:
+        if self._next_ns is not None and self._next_ns - self._period_ns < stamp < self._next_ns:
             return None
         self._next_ns = stamp + self._period_ns  # a reset (stamp back to 0) starts again
         crank = float(q[self._m]) if self.tree.crank else None
-        return stamp, self.tree.moving(q[:self._m], crank)
+        return stamp, self.tree.moving(q[: self._m], crank)
 
 
 class TransformRecorder:
@@ -299,8 +333,7 @@ class TransformRecorder:
             self._static_written = True
         due = self._frames.transforms(data)
         if due is not None:
-            self.inner.write(self.TF, tf_message_cdr(due[1], due[0], self._store),
-                             log_time_ns)
+            self.inner.write(self.TF, tf_message_cdr(due[1], due[0], self._store), log_time_ns)
 
     def maybe_flush(self) -> None:
         self.inner.maybe_flush()

@@ -61,10 +61,14 @@ from .study import (
 )
 
 ERR_SPEC = "tune spec {path}: {reason}"
-ERR_RANGE = ("space {name!r}: give {{uniform: [low, high]}} or {{log_uniform: [low, high]}} "
-             "with low < high (log: low > 0), got {value!r}")
-ERR_CONSTRAINT = ("constraint {name!r}: give {{max: x}}, {{min: x}}, both, or a value the "
-                  "column must equal, got {value!r}")
+ERR_RANGE = (
+    "space {name!r}: give {{uniform: [low, high]}} or {{log_uniform: [low, high]}} "
+    "with low < high (log: low > 0), got {value!r}"
+)
+ERR_CONSTRAINT = (
+    "constraint {name!r}: give {{max: x}}, {{min: x}}, both, or a value the "
+    "column must equal, got {value!r}"
+)
 DIGITS = 6  # significant digits of a sampled value: readable params files, stable run ids
 
 
@@ -114,14 +118,21 @@ def load_tune(path: str | Path) -> TuneSpec:
     for name, dist in spec.space.items():
         kind = next(iter(dist), None) if isinstance(dist, dict) and len(dist) == 1 else None
         lo_hi = dist.get(kind) if kind in ("uniform", "log_uniform") else None
-        ok = (isinstance(lo_hi, list) and len(lo_hi) == 2
-              and all(isinstance(v, (int, float)) and math.isfinite(v) for v in lo_hi)
-              and lo_hi[0] < lo_hi[1] and (kind == "uniform" or lo_hi[0] > 0))
+        ok = (
+            isinstance(lo_hi, list)
+            and len(lo_hi) == 2
+            and all(isinstance(v, (int, float)) and math.isfinite(v) for v in lo_hi)
+            and lo_hi[0] < lo_hi[1]
+            and (kind == "uniform" or lo_hi[0] > 0)
+        )
         if not ok:
             raise ValueError(ERR_RANGE.format(name=name, value=dist))
     for name, cond in spec.constraints.items():
-        if isinstance(cond, dict) and (not cond or set(cond) - {"max", "min"} or not all(
-                isinstance(v, (int, float)) for v in cond.values())):
+        if isinstance(cond, dict) and (
+            not cond
+            or set(cond) - {"max", "min"}
+            or not all(isinstance(v, (int, float)) for v in cond.values())
+        ):
             raise ValueError(ERR_CONSTRAINT.format(name=name, value=cond))
     # the inputs as a run takes them, before any run: a list element that is not there
     lows = {n: next(iter(d.values()))[0] for n, d in spec.space.items()}
@@ -141,22 +152,27 @@ def load_tune(path: str | Path) -> TuneSpec:
 
 def _value(dist: dict, u: float) -> float:
     """The value at ``u`` in [0, 1] of a range (log ranges uniform in the logarithm)."""
-    (kind, (lo, hi)), = dist.items()
-    v = (lo + u * (hi - lo) if kind == "uniform"
-         else math.exp(math.log(lo) + u * (math.log(hi) - math.log(lo))))
+    ((kind, (lo, hi)),) = dist.items()
+    v = (
+        lo + u * (hi - lo)
+        if kind == "uniform"
+        else math.exp(math.log(lo) + u * (math.log(hi) - math.log(lo)))
+    )
     return float(f"{v:.{DIGITS}g}")
 
 
 def _unit(dist: dict, v: float) -> float:
     """The inverse of :func:`_value`: where ``v`` lies in the range, in [0, 1]."""
-    (kind, (lo, hi)), = dist.items()
-    u = ((v - lo) / (hi - lo) if kind == "uniform"
-         else (math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo)))
+    ((kind, (lo, hi)),) = dist.items()
+    u = (
+        (v - lo) / (hi - lo)
+        if kind == "uniform"
+        else (math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo))
+    )
     return min(max(u, 0.0), 1.0)
 
 
-def latin_hypercube(rng: np.random.Generator, n: int, lo: np.ndarray,
-                    hi: np.ndarray) -> np.ndarray:
+def latin_hypercube(rng: np.random.Generator, n: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """``n`` points in the box [lo, hi] (shape (d,) each), one in each of the n slices of
     every coordinate: (n, d)."""
     d = lo.size
@@ -220,20 +236,22 @@ def round_rows(spec: TuneSpec, k: int, centre: np.ndarray | None) -> list[dict]:
     d = len(spec.space)
     lo, hi = np.zeros(d), np.ones(d)
     if k > 0 and centre is not None:
-        half = 0.5 * spec.shrink ** k
+        half = 0.5 * spec.shrink**k
         lo, hi = np.clip(centre - half, 0, 1), np.clip(centre + half, 0, 1)
     rng = np.random.default_rng(np.random.SeedSequence([spec.seed, k]))
     rows = []
     for u in latin_hypercube(rng, spec.samples, lo, hi):
-        inputs = {**spec.fixed,
-                  **{n: _value(dist, x) for (n, dist), x in zip(spec.space.items(), u)}}
-        rows.append({"run_id": run_id(inputs), "seed": spec.seed, "inputs": inputs,
-                     "tags": {"round": k}})
+        inputs = {
+            **spec.fixed,
+            **{n: _value(dist, x) for (n, dist), x in zip(spec.space.items(), u)},
+        }
+        rows.append(
+            {"run_id": run_id(inputs), "seed": spec.seed, "inputs": inputs, "tags": {"round": k}}
+        )
     return rows
 
 
-def run_tune(spec: TuneSpec, out: str | Path, engine, runner=inproc_runner,
-             progress=print) -> dict:
+def run_tune(spec: TuneSpec, out: str | Path, engine, runner=inproc_runner, progress=print) -> dict:
     """Run the rounds of ``spec`` on ``engine`` (each a batch of study runs; the runs
     already in ``out/runs.csv`` are not run again). Returns {"rows": every run in order,
     "best": the incumbent row or None, "rounds": per round its runs, feasible ones and the
@@ -245,19 +263,34 @@ def run_tune(spec: TuneSpec, out: str | Path, engine, runner=inproc_runner,
     with engine:
         for k in range(spec.rounds):
             batch = round_rows(spec, k, _centre(spec, rows) if rows else None)
-            got = run_rows(batch, out, engine, runner, spec_d,
-                           f"ric tune {spec.name}, round {k + 1}/{spec.rounds}", progress,
-                           before=rows)
+            got = run_rows(
+                batch,
+                out,
+                engine,
+                runner,
+                spec_d,
+                f"ric tune {spec.name}, round {k + 1}/{spec.rounds}",
+                progress,
+                before=rows,
+            )
             rows += got
             best = incumbent(spec, rows)
-            rounds.append({"round": k, "runs": len(got),
-                           "feasible": sum(feasible(spec, r) for r in got),
-                           "failed": sum(bool(r.get("error")) for r in got),
-                           "best_in_round": min((objective(spec, r) for r in got
-                                                 if feasible(spec, r)), default=math.nan),
-                           "best_so_far": math.nan if best is None else objective(spec, best)})
-            progress(f"  round {k + 1}: {rounds[-1]['feasible']} of {len(got)} feasible; best "
-                     f"so far {rounds[-1]['best_so_far']:.4g}")
+            rounds.append(
+                {
+                    "round": k,
+                    "runs": len(got),
+                    "feasible": sum(feasible(spec, r) for r in got),
+                    "failed": sum(bool(r.get("error")) for r in got),
+                    "best_in_round": min(
+                        (objective(spec, r) for r in got if feasible(spec, r)), default=math.nan
+                    ),
+                    "best_so_far": math.nan if best is None else objective(spec, best),
+                }
+            )
+            progress(
+                f"  round {k + 1}: {rounds[-1]['feasible']} of {len(got)} feasible; best "
+                f"so far {rounds[-1]['best_so_far']:.4g}"
+            )
     return {"rows": rows, "best": incumbent(spec, rows), "rounds": rounds}
 
 
@@ -272,37 +305,62 @@ def write_result(spec: TuneSpec, result: dict, out: Path) -> Path:
     best, rows = result["best"], result["rows"]
     obj = " and ".join(f"`{c}`" for c in spec.minimise)
     cons = ", ".join(f"`{n}` {_cond_text(c)}" for n, c in spec.constraints.items()) or "none"
-    lines = [f"# Tune {spec.name}: {len(rows)} runs in {len(result['rounds'])} rounds", "",
-             f"Minimised: the largest of {obj}. Constraints: {cons}.", ""]
+    lines = [
+        f"# Tune {spec.name}: {len(rows)} runs in {len(result['rounds'])} rounds",
+        "",
+        f"Minimised: the largest of {obj}. Constraints: {cons}.",
+        "",
+    ]
     if best is None:
         lines += ["**No run met the constraints**: there is no best to report.", ""]
     else:
-        lines += [f"Best feasible run `{best['run_id']}` (round {best.get('round')}): "
-                  f"objective **{objective(spec, best):.4g}**.", "",
-                  "| input | value |", "|---|---|"]
+        lines += [
+            f"Best feasible run `{best['run_id']}` (round {best.get('round')}): "
+            f"objective **{objective(spec, best):.4g}**.",
+            "",
+            "| input | value |",
+            "|---|---|",
+        ]
         lines += [f"| `{n}` | {_fmt(best[n])} |" for n in spec.space]
         lines += ["", "| column | value |", "|---|---|"]
-        lines += [f"| `{c}` | {_fmt(best.get(c))} |"
-                  for c in dict.fromkeys([*spec.minimise, *spec.constraints])]
+        lines += [
+            f"| `{c}` | {_fmt(best.get(c))} |"
+            for c in dict.fromkeys([*spec.minimise, *spec.constraints])
+        ]
         if best.get("params_file"):
-            lines += ["", f"Run it again: `ric run --transport inproc --config "
-                      f"{best['params_file']}" + (f" --duration {spec.duration:g}"
-                                                   if spec.duration else "") + "`"]
+            lines += [
+                "",
+                f"Run it again: `ric run --transport inproc --config "
+                f"{best['params_file']}"
+                + (f" --duration {spec.duration:g}" if spec.duration else "")
+                + "`",
+            ]
         lines.append("")
-    lines += ["| round | runs | feasible | failed | best in round | best so far |",
-              "|---:|---:|---:|---:|---:|---:|"]
-    lines += [f"| {r['round']} | {r['runs']} | {r['feasible']} | {r['failed']} | "
-              f"{_fmt(r['best_in_round'])} | {_fmt(r['best_so_far'])} |"
-              for r in result["rounds"]]
+    lines += [
+        "| round | runs | feasible | failed | best in round | best so far |",
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
+    lines += [
+        f"| {r['round']} | {r['runs']} | {r['feasible']} | {r['failed']} | "
+        f"{_fmt(r['best_in_round'])} | {_fmt(r['best_so_far'])} |"
+        for r in result["rounds"]
+    ]
     top = sorted((r for r in rows if feasible(spec, r)), key=lambda r: objective(spec, r))[:5]
     if top:
         names = list(spec.space)
-        lines += ["", "The five best feasible runs:", "",
-                  "| run | round | " + " | ".join(f"`{n}`" for n in names)
-                  + " | objective |", "|---|---:|" + "---:|" * (len(names) + 1)]
-        lines += [f"| `{r['run_id']}` | {r.get('round')} | "
-                  + " | ".join(_fmt(r[n]) for n in names)
-                  + f" | {objective(spec, r):.4g} |" for r in top]
+        lines += [
+            "",
+            "The five best feasible runs:",
+            "",
+            "| run | round | " + " | ".join(f"`{n}`" for n in names) + " | objective |",
+            "|---|---:|" + "---:|" * (len(names) + 1),
+        ]
+        lines += [
+            f"| `{r['run_id']}` | {r.get('round')} | "
+            + " | ".join(_fmt(r[n]) for n in names)
+            + f" | {objective(spec, r):.4g} |"
+            for r in top
+        ]
     path = out / "tune.md"
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -325,16 +383,28 @@ def write_figure(spec: TuneSpec, result: dict, out: Path) -> Path:
     rng = np.random.default_rng(0)  # the jitter only spreads the dots of a round
     rows = result["rows"]
     failed = sum(bool(r.get("error")) for r in rows)
-    for ok, style, label in ((True, dict(marker="o", color="tab:blue"), "feasible"),
-                             (False, dict(marker="x", color="tab:red"), "infeasible")):
-        pts = [(int(_number(r.get("round"))), objective(spec, r)) for r in rows
-               if feasible(spec, r) == ok and math.isfinite(objective(spec, r))]
+    for ok, style, label in (
+        (True, dict(marker="o", color="tab:blue"), "feasible"),
+        (False, dict(marker="x", color="tab:red"), "infeasible"),
+    ):
+        pts = [
+            (int(_number(r.get("round"))), objective(spec, r))
+            for r in rows
+            if feasible(spec, r) == ok and math.isfinite(objective(spec, r))
+        ]
         if pts:
             x, y = np.array(pts).T
-            ax.plot(x + rng.uniform(-0.15, 0.15, x.size), y, ls="none", alpha=0.7,
-                    label=f"{label} ({len(pts)})", **style)
-    so_far = [(r["round"], r["best_so_far"]) for r in result["rounds"]
-              if math.isfinite(r["best_so_far"])]
+            ax.plot(
+                x + rng.uniform(-0.15, 0.15, x.size),
+                y,
+                ls="none",
+                alpha=0.7,
+                label=f"{label} ({len(pts)})",
+                **style,
+            )
+    so_far = [
+        (r["round"], r["best_so_far"]) for r in result["rounds"] if math.isfinite(r["best_so_far"])
+    ]
     if so_far:
         ax.step(*np.array(so_far).T, where="post", color="k", label="best feasible so far")
     if failed:
@@ -345,8 +415,11 @@ def write_figure(spec: TuneSpec, result: dict, out: Path) -> Path:
     ax.set_xticks(range(len(result["rounds"])))
     ax.set_xlabel("round")
     ax.set_ylabel("objective" if len(spec.minimise) > 1 else spec.minimise[0])
-    ax.set_title(f"ric tune {spec.name}: each round's runs; objective: the largest of\n"
-                 + ", ".join(spec.minimise), fontsize=9)
+    ax.set_title(
+        f"ric tune {spec.name}: each round's runs; objective: the largest of\n"
+        + ", ".join(spec.minimise),
+        fontsize=9,
+    )
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     return save(fig, out / "tune.png")
@@ -357,9 +430,12 @@ def main(argv: list[str] | None = None) -> int:
     [--transport inproc|ros]``: exit 0 with a feasible best, 1 without."""
     import argparse
 
-    p = argparse.ArgumentParser(prog="ric tune", description="search the parameters that "
-                                "minimise an objective under constraints, in rounds of "
-                                "study runs")
+    p = argparse.ArgumentParser(
+        prog="ric tune",
+        description="search the parameters that "
+        "minimise an objective under constraints, in rounds of "
+        "study runs",
+    )
     p.add_argument("spec", help="the tune's YAML file")
     add_engine_options(p, "runs/tune-<name>")
     args = p.parse_args(argv)
@@ -377,8 +453,10 @@ def main(argv: list[str] | None = None) -> int:
     if best is None:
         print("ric tune: no run met the constraints", file=sys.stderr)
         return 1
-    print(f"best: objective {objective(spec, best):.4g} with "
-          + ", ".join(f"{n} = {_fmt(best[n])}" for n in spec.space))
+    print(
+        f"best: objective {objective(spec, best):.4g} with "
+        + ", ".join(f"{n} = {_fmt(best[n])}" for n in spec.space)
+    )
     return 0
 
 

@@ -58,8 +58,11 @@ TRAJECTORIES = ("crank", "circle", "hold")
 TASK_GAINS = {
     "polar": {"M_e": [2.25e-3, 0.1], "B_e": [0.45, 2.0], "K_e": [22.5, 10.0]},
     "position": {"M_e": [2.0] * 3, "B_e": [80.0] * 3, "K_e": [800.0] * 3},
-    "pose": {"M_e": [2.0] * 3 + [0.05] * 3, "B_e": [80.0] * 3 + [2.45] * 3,
-             "K_e": [800.0] * 3 + [30.0] * 3},
+    "pose": {
+        "M_e": [2.0] * 3 + [0.05] * 3,
+        "B_e": [80.0] * 3 + [2.45] * 3,
+        "K_e": [800.0] * 3 + [30.0] * 3,
+    },
 }
 TASK_DIM = {"polar": 2, "position": 3, "pose": 6}
 # |q| of a target orientation may differ from 1 by this much (it is normalised)
@@ -69,8 +72,9 @@ QUATERNION_TOLERANCE = 1e-3
 # Generous: a scenario sends its target at the start, stamped at its time.
 TARGET_MAX_LEAD_NS = 600 * 1_000_000_000
 ERR_GAIN_LENGTH = "needs {l} values (one per coordinate of the {task} task: {labels}), got {n}"
-ERR_TRAJECTORY = "{kind!r} does not go with task {task!r} (crank: polar; circle, hold: " \
-                 "position or pose)"
+ERR_TRAJECTORY = (
+    "{kind!r} does not go with task {task!r} (crank: polar; circle, hold: position or pose)"
+)
 
 
 def task_gain(p: dict, name: str) -> list:
@@ -80,9 +84,17 @@ def task_gain(p: dict, name: str) -> list:
 
 def gains_from(p: dict) -> Gains:
     """The law's gains from the parameters ``p`` (diagonals; ValueError if not valid)."""
-    return Gains.from_diagonals(task_gain(p, "M_e"), task_gain(p, "B_e"), task_gain(p, "K_e"),
-                                p["M_j_des"], p["B_j_des"], p["K_j_des"], p["weight"],
-                                mode=p["mode"], damping=p["singularity_damping"])
+    return Gains.from_diagonals(
+        task_gain(p, "M_e"),
+        task_gain(p, "B_e"),
+        task_gain(p, "K_e"),
+        p["M_j_des"],
+        p["B_j_des"],
+        p["K_j_des"],
+        p["weight"],
+        mode=p["mode"],
+        damping=p["singularity_damping"],
+    )
 
 
 def make_task(model: RobotModel, p: dict):
@@ -98,15 +110,20 @@ def check_params(specs: dict, p: dict) -> list[tuple[str, str]]:
     """Every (parameter, reason) that makes ``p`` unusable, ``specs`` {name: ParamSpec}
     being the controller's own; ``gains`` stands for a reason that concerns the gains
     together (its text names the matrix)."""
-    errors = [(name, reason) for name, spec in specs.items()
-              if (reason := spec.check(p[name]))]
+    errors = [(name, reason) for name, spec in specs.items() if (reason := spec.check(p[name]))]
     if errors:
         return errors
     task, l = p["task"], TASK_DIM[p["task"]]
     for name in ("M_e", "B_e", "K_e"):
         if p[name] and len(p[name]) != l:
-            errors.append((name, ERR_GAIN_LENGTH.format(
-                l=l, task=task, labels=", ".join(TASK_LABELS[task]), n=len(p[name]))))
+            errors.append(
+                (
+                    name,
+                    ERR_GAIN_LENGTH.format(
+                        l=l, task=task, labels=", ".join(TASK_LABELS[task]), n=len(p[name])
+                    ),
+                )
+            )
     kind = p["trajectory.kind"]
     if (kind == "crank") != (task == "polar"):
         errors.append(("trajectory.kind", ERR_TRAJECTORY.format(kind=kind, task=task)))
@@ -114,8 +131,7 @@ def check_params(specs: dict, p: dict) -> list[tuple[str, str]]:
         try:
             CircleTrajectory(np.zeros(3), p["circle.centre_offset"], p["circle.normal"])
         except ValueError as exc:
-            name = "circle.normal" if "circle.normal must" in str(exc) else \
-                "circle.centre_offset"
+            name = "circle.normal" if "circle.normal must" in str(exc) else "circle.centre_offset"
             errors.append((name, str(exc)))
     if not errors:
         try:
@@ -125,8 +141,7 @@ def check_params(specs: dict, p: dict) -> list[tuple[str, str]]:
     return errors
 
 
-TASK_LABELS = {"polar": PolarTask.labels, "position": ("x", "y", "z"),
-               "pose": PoseTask.labels}
+TASK_LABELS = {"polar": PolarTask.labels, "position": ("x", "y", "z"), "pose": PoseTask.labels}
 
 
 def crank_centre(model: RobotModel, p: dict) -> np.ndarray:
@@ -141,9 +156,12 @@ def crank_centre(model: RobotModel, p: dict) -> np.ndarray:
 
 def computed_defaults(model: RobotModel, p: dict) -> dict:
     """The values of the parameters whose default is computed at start."""
-    return {"crank.centre": crank_centre(model, p), "q_d_deg": p["initial_joint_angles_deg"],
-            "torque_limits": model.effort_limits,
-            **{name: task_gain(p, name) for name in ("M_e", "B_e", "K_e")}}
+    return {
+        "crank.centre": crank_centre(model, p),
+        "q_d_deg": p["initial_joint_angles_deg"],
+        "torque_limits": model.effort_limits,
+        **{name: task_gain(p, name) for name in ("M_e", "B_e", "K_e")},
+    }
 
 
 @dataclass
@@ -187,8 +205,9 @@ class ControllerCore:
         rejected: counts a step the law refused (``add(kind, why)``); None: not counted.
     """
 
-    def __init__(self, model: RobotModel, params: dict, world_frame: str = "world",
-                 log=None, rejected=None) -> None:
+    def __init__(
+        self, model: RobotModel, params: dict, world_frame: str = "world", log=None, rejected=None
+    ) -> None:
         self.model = model
         self.params = params
         self.world_frame = world_frame
@@ -205,8 +224,11 @@ class ControllerCore:
             self.x_initial = np.array((self.phi_initial, self.radius))
         else:
             # X of the initial posture: the point (position), and log R (pose)
-            self.x_initial = (terms0.p.copy() if self.task_kind == "position"
-                              else np.concatenate((terms0.p, pin.log3(terms0.R))))
+            self.x_initial = (
+                terms0.p.copy()
+                if self.task_kind == "position"
+                else np.concatenate((terms0.p, pin.log3(terms0.R)))
+            )
         self.gains = gains_from(params)  # live target
         self.q_d = self._q_d_from(params)
         self.blend: Blend | None = None
@@ -218,8 +240,7 @@ class ControllerCore:
         self.f_desired: np.ndarray | None = None
         # a target pose stamped ahead of the last state: (stamp_ns, position (3,), R (3, 3))
         self.pending_target: tuple[int, np.ndarray, np.ndarray] | None = None
-        self.reach = (model.base_point(), params["target.reach_radius"]
-                      or model.chain_length())
+        self.reach = (model.base_point(), params["target.reach_radius"] or model.chain_length())
         self.root_link = model.root_link
         self.non_finite_torques = 0
         self.clamped_torques = 0
@@ -230,8 +251,7 @@ class ControllerCore:
         self.last_t_ns: int | None = None
         # (stamp_ns, frame, force (3,) in that frame, or None for a refused one), in the
         # order they came; and the stamp of the last one that came
-        self.wrenches: deque[tuple[int, str, np.ndarray | None]] = deque(
-            maxlen=WRENCH_BUFFER)
+        self.wrenches: deque[tuple[int, str, np.ndarray | None]] = deque(maxlen=WRENCH_BUFFER)
         self.wrench_last_ns = -1
         self.wrench_synced = True  # the last step found the wrench of its own stamp
         self.force_filter = ForceFilter(self.task)
@@ -249,8 +269,11 @@ class ControllerCore:
         return np.deg2rad(p["q_d_deg"]) if p["q_d_deg"] else self.q0.copy()
 
     def _limits_from(self, p: dict) -> np.ndarray:
-        return (np.array(p["torque_limits"], float) if p["torque_limits"]
-                else self.model.effort_limits.copy())
+        return (
+            np.array(p["torque_limits"], float)
+            if p["torque_limits"]
+            else self.model.effort_limits.copy()
+        )
 
     def prepare(self, new_params: dict, changed: set) -> tuple:
         """What :meth:`apply` needs for accepted parameters ``new_params`` of which
@@ -268,8 +291,9 @@ class ControllerCore:
         if gains is not None:
             now = self.last_t_ns or 0
             # Start from where the law is now (possibly mid-way through a blend).
-            self.blend = Blend(old=self.blended_gains(now), old_q_d=self.blended_q_d(now),
-                               started_ns=now)
+            self.blend = Blend(
+                old=self.blended_gains(now), old_q_d=self.blended_q_d(now), started_ns=now
+            )
             self.gains = gains
             if q_d is not None:
                 self.q_d = q_d
@@ -295,7 +319,9 @@ class ControllerCore:
         old, new = self.blend.old, self.gains
         return Gains.trusted(  # convex combinations of valid gains are valid
             **{k: (1 - a) * getattr(old, k) + a * getattr(new, k) for k in GAIN_PARAMS},
-            mode=new.mode, damping=(1 - a) * old.damping + a * new.damping)
+            mode=new.mode,
+            damping=(1 - a) * old.damping + a * new.damping,
+        )
 
     def blended_q_d(self, t_ns: int) -> np.ndarray:
         a = self.alpha(t_ns)
@@ -305,16 +331,26 @@ class ControllerCore:
 
     # -- trajectory --------------------------------------------------------------------
     def new_trajectory(self, phi_0: float, t_start: float) -> CrankTrajectory:
-        return CrankTrajectory(phi_0=phi_0, r_0=self.radius,
-                               t_f=self.params["trajectory.t_f"],
-                               turns=self.params["trajectory.turns"], t_start=t_start)
+        return CrankTrajectory(
+            phi_0=phi_0,
+            r_0=self.radius,
+            t_f=self.params["trajectory.t_f"],
+            turns=self.params["trajectory.turns"],
+            t_start=t_start,
+        )
 
-    def _circle(self, p_start: np.ndarray, centre: np.ndarray, t_start: float
-                ) -> CircleTrajectory:
+    def _circle(self, p_start: np.ndarray, centre: np.ndarray, t_start: float) -> CircleTrajectory:
         p = self.params
         rotation = None if self.task_kind == "position" else self.x_initial[3:]
-        return CircleTrajectory(p_start, centre - p_start, p["circle.normal"],
-                                p["trajectory.t_f"], p["trajectory.turns"], t_start, rotation)
+        return CircleTrajectory(
+            p_start,
+            centre - p_start,
+            p["circle.normal"],
+            p["trajectory.t_f"],
+            p["trajectory.turns"],
+            t_start,
+            rotation,
+        )
 
     def initial_trajectory(self, t_start: float):
         """The trajectory ``trajectory.kind`` names, from the initial posture, starting at
@@ -325,8 +361,7 @@ class ControllerCore:
             return self.new_trajectory(self.phi_initial, t_start)
         if kind == "circle":
             p0 = self.x_initial[:3]
-            return self._circle(p0, p0 + np.asarray(self.params["circle.centre_offset"]),
-                                t_start)
+            return self._circle(p0, p0 + np.asarray(self.params["circle.centre_offset"]), t_start)
         return Hold(self.x_initial.copy())
 
     def start_turn(self) -> tuple[float, float]:
@@ -341,8 +376,10 @@ class ControllerCore:
         if isinstance(self.trajectory, CircleTrajectory):
             self.trajectory = self._circle(x_d[:3], self.trajectory.centre, t)
             return 0.0, t
-        raise ValueError(f"no turn to start: the target is held or moving to a target pose "
-                         f"(trajectory.kind {self.params['trajectory.kind']})")
+        raise ValueError(
+            f"no turn to start: the target is held or moving to a target pose "
+            f"(trajectory.kind {self.params['trajectory.kind']})"
+        )
 
     def _x_start(self) -> np.ndarray:
         """The measured X the first step continues from: the initial posture's."""
@@ -357,8 +394,11 @@ class ControllerCore:
             self.tare_result = (False, "the simulation was reset during the tare window")
         self.last_t_ns = None
         # the old run's wrenches go; one of the new run that came already stays
-        keep = [w for w in self.wrenches
-                if w[0] <= stamp + round(self.params["wrench_tolerance_s"] * 1e9)]
+        keep = [
+            w
+            for w in self.wrenches
+            if w[0] <= stamp + round(self.params["wrench_tolerance_s"] * 1e9)
+        ]
         self.wrenches.clear()
         self.wrenches.extend(keep)
         self.wrench_last_ns = keep[-1][0] if keep else -1
@@ -393,27 +433,44 @@ class ControllerCore:
         quaternion = np.asarray(quaternion, dtype=float)
         if self.task_kind == "polar":
             return self._refuse(topic, "task", "the polar task takes no target pose")
-        if np.count_nonzero(np.isfinite(position)) != 3 \
-                or np.count_nonzero(np.isfinite(quaternion)) != 4:
+        if (
+            np.count_nonzero(np.isfinite(position)) != 3
+            or np.count_nonzero(np.isfinite(quaternion)) != 4
+        ):
             return self._refuse(topic, "non_finite", "position or orientation not finite")
         if frame not in (self.world_frame, self.root_link):
-            return self._refuse(topic, "frame", f"frame {frame!r} is neither "
-                                f"{self.world_frame!r} nor the root link {self.root_link!r}")
+            return self._refuse(
+                topic,
+                "frame",
+                f"frame {frame!r} is neither "
+                f"{self.world_frame!r} nor the root link {self.root_link!r}",
+            )
         norm = float(np.linalg.norm(quaternion))
         if abs(norm - 1.0) > QUATERNION_TOLERANCE:
-            return self._refuse(topic, "quaternion", f"quaternion of norm {norm:.4g}, not 1 "
-                                f"(within {QUATERNION_TOLERANCE:g})")
+            return self._refuse(
+                topic,
+                "quaternion",
+                f"quaternion of norm {norm:.4g}, not 1 (within {QUATERNION_TOLERANCE:g})",
+            )
         centre, radius = self.reach
         dist = float(np.linalg.norm(position - centre))
         if dist > radius:
-            return self._refuse(topic, "reach", f"target {np.round(position, 4).tolist()} m "
-                                f"is {dist:.3f} m from the first joint, beyond the arm's "
-                                f"reach of {radius:.3f} m (target.reach_radius)")
+            return self._refuse(
+                topic,
+                "reach",
+                f"target {np.round(position, 4).tolist()} m "
+                f"is {dist:.3f} m from the first joint, beyond the arm's "
+                f"reach of {radius:.3f} m (target.reach_radius)",
+            )
         now = self.last_t_ns or 0
         if stamp_ns > now + TARGET_MAX_LEAD_NS:
-            return self._refuse(topic, "future_stamp", f"stamp {stamp_ns * 1e-9:.3f} s is "
-                                f"more than {TARGET_MAX_LEAD_NS * 1e-9:g} s ahead of the "
-                                f"last state ({now * 1e-9:.3f} s)")
+            return self._refuse(
+                topic,
+                "future_stamp",
+                f"stamp {stamp_ns * 1e-9:.3f} s is "
+                f"more than {TARGET_MAX_LEAD_NS * 1e-9:g} s ahead of the "
+                f"last state ({now * 1e-9:.3f} s)",
+            )
         qx, qy, qz, qw = quaternion / norm
         R1 = pin.Quaternion(qw, qx, qy, qz).toRotationMatrix()
         if stamp_ns > now:
@@ -428,14 +485,19 @@ class ControllerCore:
         and ``R1`` (3, 3) (pose task), the move starting at ``t``."""
         p = self.params
         x, v, a = self.trajectory.sample(t)
-        T = move_duration(x[:3], v[:3], a[:3], position, p["target.duration_s"],
-                          p["target.max_linear_speed"])
+        T = move_duration(
+            x[:3], v[:3], a[:3], position, p["target.duration_s"], p["target.max_linear_speed"]
+        )
         if self.task_kind == "position":
             self.trajectory = QuinticPath.between(x, v, a, position, T, t)
             return
         R0 = pin.exp3(x[3:])
-        T = max(T, move_duration(np.zeros(3), v[3:], a[3:], pin.log3(R1 @ R0.T), T,
-                                 p["target.max_angular_speed"]))
+        T = max(
+            T,
+            move_duration(
+                np.zeros(3), v[3:], a[3:], pin.log3(R1 @ R0.T), T, p["target.max_angular_speed"]
+            ),
+        )
         self.trajectory = PoseMove(x[:3], v[:3], a[:3], R0, v[3:], a[3:], position, R1, T, t)
 
     def target_wrench(self, frame: str, force, torque) -> bool:
@@ -449,8 +511,12 @@ class ControllerCore:
         if np.count_nonzero(np.isfinite(w)) != 6:
             return self._refuse(topic, "non_finite", "force or torque not finite")
         if frame not in (self.world_frame, self.root_link):
-            return self._refuse(topic, "frame", f"frame {frame!r} is neither "
-                                f"{self.world_frame!r} nor the root link {self.root_link!r}")
+            return self._refuse(
+                topic,
+                "frame",
+                f"frame {frame!r} is neither "
+                f"{self.world_frame!r} nor the root link {self.root_link!r}",
+            )
         self.f_desired = w if np.count_nonzero(w) else None
         return True
 
@@ -463,23 +529,30 @@ class ControllerCore:
         names, positions = list(names), np.asarray(positions, dtype=float)
         unknown = [n for n in names if n not in joints]
         if unknown or not names or len(set(names)) != len(names):
-            return self._refuse(topic, "names", f"names {names} must be distinct joints of "
-                                f"{list(joints)}")
+            return self._refuse(
+                topic, "names", f"names {names} must be distinct joints of {list(joints)}"
+            )
         if positions.shape != (len(names),):
-            return self._refuse(topic, "length", f"{positions.size} positions for "
-                                f"{len(names)} names")
+            return self._refuse(
+                topic, "length", f"{positions.size} positions for {len(names)} names"
+            )
         if np.count_nonzero(np.isfinite(positions)) != len(names):
             return self._refuse(topic, "non_finite", "a position is not finite")
         idx = [joints.index(n) for n in names]
         lo, hi = self.model.lower_limits[idx], self.model.upper_limits[idx]
         if np.count_nonzero((positions < lo) | (positions > hi)):
-            return self._refuse(topic, "limit", f"positions {positions.tolist()} outside the "
-                                f"joints' limits [{lo.tolist()}, {hi.tolist()}] rad")
+            return self._refuse(
+                topic,
+                "limit",
+                f"positions {positions.tolist()} outside the "
+                f"joints' limits [{lo.tolist()}, {hi.tolist()}] rad",
+            )
         q_d = self.q_d.copy()
         q_d[idx] = positions
         now = self.last_t_ns or 0
-        self.blend = Blend(old=self.blended_gains(now), old_q_d=self.blended_q_d(now),
-                           started_ns=now)
+        self.blend = Blend(
+            old=self.blended_gains(now), old_q_d=self.blended_q_d(now), started_ns=now
+        )
         self.q_d = q_d
         return True
 
@@ -494,15 +567,15 @@ class ControllerCore:
         """Collect the readings of the next ``ft.tare_window_s`` of states (from the next
         one on); ``tare_result`` says how it ended."""
         offset = self.tare.offset  # kept until the new window ends
-        self.tare = Tare(self.params["ft.tare_max_joint_speed"],
-                         self.params["ft.tare_max_force"])
+        self.tare = Tare(self.params["ft.tare_max_joint_speed"], self.params["ft.tare_max_force"])
         self.tare.offset = offset
         self.tare.begin()
         self.tare_until_ns = None
         self.tare_result = None
 
-    def _tare_sample(self, stamp: int, reading: np.ndarray, dq: np.ndarray,
-                     tool: np.ndarray) -> None:
+    def _tare_sample(
+        self, stamp: int, reading: np.ndarray, dq: np.ndarray, tool: np.ndarray
+    ) -> None:
         """One reading (3,) [N], sensor frame, of the window being collected."""
         if self.tare_until_ns is None:
             self.tare_until_ns = stamp + round(self.params["ft.tare_window_s"] * 1e9)
@@ -513,11 +586,12 @@ class ControllerCore:
             n = self.tare.count
             offset = self.tare.finish()
             self.tared = True
-            self.tare_result = (True, f"offset {np.round(offset, 4).tolist()} N (sensor "
-                                      f"frame), the mean of {n} readings")
+            self.tare_result = (
+                True,
+                f"offset {np.round(offset, 4).tolist()} N (sensor frame), the mean of {n} readings",
+            )
 
-    def paired_force(self, stamp: int, q: np.ndarray, dq: np.ndarray | None = None
-                     ) -> np.ndarray:
+    def paired_force(self, stamp: int, q: np.ndarray, dq: np.ndarray | None = None) -> np.ndarray:
         """The measured force (3,) [N], world frame, for the state at ``stamp`` with joint
         positions ``q`` (and velocities ``dq``, for a tare window): the newest wrench
         stamped within [stamp − max_wrench_age_s, stamp + wrench_tolerance_s], less the
@@ -541,7 +615,8 @@ class ControllerCore:
             self.log.warning(
                 f"no usable wrench within max_wrench_age_s of the state at "
                 f"{stamp * 1e-9:.3f} s: zero force ({self.force_fallback_steps} steps so far)",
-                throttle_duration_sec=1.0)
+                throttle_duration_sec=1.0,
+            )
             if self.tare.collecting:
                 self.tare.abandon()
                 self.tare_result = (False, "no usable wrench paired with a state")
@@ -552,12 +627,10 @@ class ControllerCore:
             if w[1] == self.world_frame:
                 return w[2]
             return np.dot(self.model.link_placement(q, w[1])[0], w[2])
-        R = (np.eye(3) if w[1] == self.world_frame
-             else self.model.link_placement(q, w[1])[0])
+        R = np.eye(3) if w[1] == self.world_frame else self.model.link_placement(q, w[1])[0]
         tool = tool_wrench(mass, self.params["tool.com"], R)[:3]
         if self.tare.collecting:
-            self._tare_sample(stamp, w[2], np.zeros(self.model.m) if dq is None else dq,
-                              tool)
+            self._tare_sample(stamp, w[2], np.zeros(self.model.m) if dq is None else dq, tool)
         return np.dot(R, self.tare.apply(w[2], tool))
 
     # -- the control step --------------------------------------------------------------
@@ -575,7 +648,8 @@ class ControllerCore:
         frame, tau_f = self.params["force_filter_frame"], self.params["force_filter_tau_s"]
         if dt != 0.0 or tau_f <= 0:
             self.f_filtered = self.force_filter.update(
-                force, dt, tau_f, frame, self.model.ee_position(q) if frame == "task" else None)
+                force, dt, tau_f, frame, self.model.ee_position(q) if frame == "task" else None
+            )
         # else a re-sent state: a low-pass takes nothing in no time, and the filter is left
         # as it is (adding (f - state) * 0 could flip the sign of a zero): the re-sent
         # state is answered with exactly the bytes of its first answer
@@ -597,19 +671,23 @@ class ControllerCore:
         try:
             # φ continuous from the last measurement: a crank that fell more than π behind
             # its target is behind, not ahead (the branch nearest φ_d would say ahead).
-            parts = compute_torque(state, target, gains, self.model, self.task,
-                                   self.x_previous)
+            parts = compute_torque(state, target, gains, self.model, self.task, self.x_previous)
             a = self.alpha(stamp)
             blend = self.blend
             if a < 1.0 and blend is not None and blend.old.mode != gains.mode:
                 # Mode change: blend the torques of the two laws.
-                old_law = Gains.trusted(**{k: getattr(gains, k) for k in GAIN_PARAMS},
-                                        mode=blend.old.mode, damping=gains.damping)
-                old_parts = compute_torque(state, target, old_law, self.model, self.task,
-                                           self.x_previous)
+                old_law = Gains.trusted(
+                    **{k: getattr(gains, k) for k in GAIN_PARAMS},
+                    mode=blend.old.mode,
+                    damping=gains.damping,
+                )
+                old_parts = compute_torque(
+                    state, target, old_law, self.model, self.task, self.x_previous
+                )
                 for name in TORQUE_PARTS:
-                    setattr(parts, name, (1 - a) * getattr(old_parts, name)
-                            + a * getattr(parts, name))
+                    setattr(
+                        parts, name, (1 - a) * getattr(old_parts, name) + a * getattr(parts, name)
+                    )
             elif a >= 1.0:
                 self.blend = None
         except (ValueError, FloatingPointError) as exc:
@@ -621,8 +699,9 @@ class ControllerCore:
         # a few booleans, which counts in the per-step path)
         if np.count_nonzero(np.isfinite(tau)) != tau.size:
             self.non_finite_torques += 1
-            self.log.error("the law produced a non-finite torque; nothing sent",
-                           throttle_duration_sec=1.0)
+            self.log.error(
+                "the law produced a non-finite torque; nothing sent", throttle_duration_sec=1.0
+            )
             return None
         # np.minimum/maximum: the same as np.clip here, without its wrapper's cost
         limited = np.minimum(np.maximum(tau, -self.limits), self.limits)

@@ -36,8 +36,14 @@ class ForceFilter:
         self.world = np.zeros(3)
         self._task_f = None
 
-    def update(self, force: np.ndarray, dt: float | None, tau_f: float, frame: str = "world",
-               p: np.ndarray | None = None) -> np.ndarray:
+    def update(
+        self,
+        force: np.ndarray,
+        dt: float | None,
+        tau_f: float,
+        frame: str = "world",
+        p: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Filter one sample and return the force (3,) the law takes, world frame.
 
         Args:
@@ -59,18 +65,18 @@ class ForceFilter:
             return self.world
         f_task = self.task.force_to_task(p, force)
         if self._task_f is None:  # started, or switched to from world: from where it is
-            self._task_f = (f_task.copy() if tau_f <= 0
-                            else self.task.force_to_task(p, self.world))
+            self._task_f = f_task.copy() if tau_f <= 0 else self.task.force_to_task(p, self.world)
         else:
             self._task_f += (f_task - self._task_f) * a
         out = self.world.copy()
         planar = self.task.force_to_world(p, self._task_f)
-        out[:len(planar)] = planar
+        out[: len(planar)] = planar
         return out
 
 
-def ideal_force(state, target, gains, model, task, crank_inertia: float,
-                crank_friction: float = 0.0) -> np.ndarray:
+def ideal_force(
+    state, target, gains, model, task, crank_inertia: float, crank_friction: float = 0.0
+) -> np.ndarray:
     """A delay-free ideal sensor, for comparisons only: the force F (3,) [N], world frame,
     that the end-effector exerts on the crank handle at this very instant under the torque
     the law computes from that same F (a real sensor reports it only afterwards, and
@@ -103,13 +109,13 @@ def ideal_force(state, target, gains, model, task, crank_inertia: float,
     A = np.zeros((m + 3, m + 3))  # unknowns: θ̈, F_x, F_y, α
     b = np.zeros(m + 3)
     A[:m, :m] = terms.M
-    A[:m, m:m + 2] = J_xy.T - dtau_df
+    A[:m, m : m + 2] = J_xy.T - dtau_df
     b[:m] = tau_0 - terms.h
-    A[m, m:m + 2] = (d[1], -d[0])  # −(d × F)
+    A[m, m : m + 2] = (d[1], -d[0])  # −(d × F)
     A[m, m + 2] = crank_inertia
     b[m] = -crank_friction * omega
-    A[m + 1:, :m] = J_xy
-    A[m + 1:, m + 2] = (d[1], -d[0])  # −ẑ × d
-    b[m + 1:] = -omega * omega * d - terms.dJ_dq[:2]
+    A[m + 1 :, :m] = J_xy
+    A[m + 1 :, m + 2] = (d[1], -d[0])  # −ẑ × d
+    b[m + 1 :] = -omega * omega * d - terms.dJ_dq[:2]
     x = np.linalg.solve(A, b)
     return np.array([x[m], x[m + 1], 0.0])

@@ -23,15 +23,19 @@ GRAVITY = np.array([0.0, 0.0, -9.81])
 
 ERR_MASS = "tool mass must be finite and >= 0 kg, got {value!r}"
 ERR_COM = "tool centre of mass must be three finite numbers (sensor frame) [m], got {value!r}"
-ERR_MOVING = ("the arm is moving (largest joint speed {speed:.3g} rad/s > {limit:g}): tare "
-              "only while it is still")
-ERR_CONTACT = ("force {force:.3g} N above {limit:g} N after the tool's weight: tare only out "
-               "of contact")
+ERR_MOVING = (
+    "the arm is moving (largest joint speed {speed:.3g} rad/s > {limit:g}): tare "
+    "only while it is still"
+)
+ERR_CONTACT = (
+    "force {force:.3g} N above {limit:g} N after the tool's weight: tare only out of contact"
+)
 ERR_EMPTY = "no wrench was received during the tare window"
 
 
-def tool_wrench(mass: float, com, R_world_sensor: np.ndarray,
-                gravity: np.ndarray = GRAVITY) -> np.ndarray:
+def tool_wrench(
+    mass: float, com, R_world_sensor: np.ndarray, gravity: np.ndarray = GRAVITY
+) -> np.ndarray:
     """The tool's weight as the sensor reads it: (6,) (force [N], torque [Nm]), sensor frame:
     the wrench (−m Rᵀ g, c × (−m Rᵀ g)) the flange exerts to hold the tool still.
 
@@ -95,8 +99,7 @@ class Tare:
         if speed > self.max_joint_speed:
             reason = ERR_MOVING.format(speed=speed, limit=self.max_joint_speed)
         elif np.linalg.norm(net[:3]) > self.max_force:
-            reason = ERR_CONTACT.format(force=float(np.linalg.norm(net[:3])),
-                                        limit=self.max_force)
+            reason = ERR_CONTACT.format(force=float(np.linalg.norm(net[:3])), limit=self.max_force)
         if reason is not None:
             self._samples = None
             return reason

@@ -91,12 +91,22 @@ class Gains:
         _derive(self)  # derived once here, not in the per-step path
 
     @classmethod
-    def from_diagonals(cls, M_e, B_e, K_e, M_j_des, B_j_des, K_j_des, weight, mode="ric",
-                       damping=0.0) -> Gains:
+    def from_diagonals(
+        cls, M_e, B_e, K_e, M_j_des, B_j_des, K_j_des, weight, mode="ric", damping=0.0
+    ) -> Gains:
         """Gains from the diagonals of every matrix (the form of the paper's values)."""
         d = np.diag
-        return cls(d(M_e), d(B_e), d(K_e), d(M_j_des), d(B_j_des), d(K_j_des),
-                   np.asarray(weight, dtype=float), mode, damping)
+        return cls(
+            d(M_e),
+            d(B_e),
+            d(K_e),
+            d(M_j_des),
+            d(B_j_des),
+            d(K_j_des),
+            np.asarray(weight, dtype=float),
+            mode,
+            damping,
+        )
 
     @classmethod
     def trusted(cls, **fields) -> Gains:
@@ -125,15 +135,22 @@ def validate_gains(g: Gains) -> list[str]:
         errors.append(ERR_MODE.format(modes=MODES, value=g.mode))
     l = g.M_e.shape[0] if g.M_e.ndim == 2 else -1
     m = g.weight.shape[0] if g.weight.ndim == 1 else -1
-    for name, n in (("M_e", l), ("B_e", l), ("K_e", l),
-                    ("M_j_des", m), ("B_j_des", m), ("K_j_des", m)):
+    for name, n in (
+        ("M_e", l),
+        ("B_e", l),
+        ("K_e", l),
+        ("M_j_des", m),
+        ("B_j_des", m),
+        ("K_j_des", m),
+    ):
         a = getattr(g, name)
         if n < 1 or a.shape != (n, n):
             errors.append(ERR_SHAPE.format(name=name, shape=f"({n}, {n})", got=a.shape))
         elif not np.all(np.isfinite(a)):
             errors.append(ERR_FINITE.format(name=name))
-        elif name == "M_e" and (np.any(np.diag(a) <= 0) or not np.allclose(a, a.T)
-                                or np.linalg.eigvalsh(a).min() <= 0):
+        elif name == "M_e" and (
+            np.any(np.diag(a) <= 0) or not np.allclose(a, a.T) or np.linalg.eigvalsh(a).min() <= 0
+        ):
             errors.append(ERR_POSITIVE.format(name=name))
         elif name != "M_e" and np.any(np.diag(a) < 0):
             errors.append(ERR_NONNEG.format(name=name))
@@ -222,8 +239,14 @@ class TorqueParts:
     Gamma: np.ndarray | None
 
 
-def torque_law(terms: ModelTerms, task_terms: TaskTerms, f_task: np.ndarray,
-               state: ControlState, target: Target, gains: Gains) -> TorqueParts:
+def torque_law(
+    terms: ModelTerms,
+    task_terms: TaskTerms,
+    f_task: np.ndarray,
+    state: ControlState,
+    target: Target,
+    gains: Gains,
+) -> TorqueParts:
     """RIC / conventional torque from already evaluated model and task terms.
 
     Args:
@@ -239,8 +262,7 @@ def torque_law(terms: ModelTerms, task_terms: TaskTerms, f_task: np.ndarray,
     MinvJt = dot(Minv, Jt)  # (m, l)
     task_mobility = dot(J, MinvJt)  # J M⁻¹ Jᵀ (l, l)
     S = task_mobility + gains._damping_eye if gains.damping else task_mobility
-    u_eff = (dot(gains._G_eff, np.concatenate((dx, ddx, f_task)))
-             + (target.ddx_d - task_terms.dJ_dq))
+    u_eff = dot(gains._G_eff, np.concatenate((dx, ddx, f_task))) + (target.ddx_d - task_terms.dJ_dq)
     # Λ = S⁻¹ applied to the right-hand sides of (4) and (5) in one solve; J M⁻¹ h is
     # hᵀ (M⁻¹ Jᵀ), M⁻¹ being symmetric.
     lam_u = solve(S, np.array((u_eff, dot(h, MinvJt))).T)  # (l, 2)
@@ -254,27 +276,55 @@ def torque_law(terms: ModelTerms, task_terms: TaskTerms, f_task: np.ndarray,
 
     if gains.mode == "conventional":
         ddq = dot(Minv, tau_free)
-        return TorqueParts(tau_0, tau_effector, tau_comp, np.zeros_like(tau_0), ddq,
-                           task_terms.x, task_terms.xdot, dx, f_task, None)
+        return TorqueParts(
+            tau_0,
+            tau_effector,
+            tau_comp,
+            np.zeros_like(tau_0),
+            ddq,
+            task_terms.x,
+            task_terms.xdot,
+            dx,
+            f_task,
+            None,
+        )
 
     if gains.mode == "ric":
-        Gamma = _paper_projector(J, gains._inv_w2,
-                                 gains._damping_eye if gains.damping else None)  # eq. (16)
+        Gamma = _paper_projector(
+            J, gains._inv_w2, gains._damping_eye if gains.damping else None
+        )  # eq. (16)
     else:
         Gamma = _consistent_projector(J, MinvJt, S)
     # τ_joint = −Γ [M_j*(θ̈ − θ̈_d) + B_j* dθ̇ + K_j* dθ]  (eq. (7) with (15), (17), (18))
     #         = −Γ (M_j* θ̈ + z),   z = B_j* dθ̇ + K_j* dθ − M_j* θ̈_d.
-    z = dot(gains._G_joint, np.concatenate((state.dq - target.dq_d, state.q - target.q_d,
-                                            target.ddq_d)))
+    z = dot(
+        gains._G_joint, np.concatenate((state.dq - target.dq_d, state.q - target.q_d, target.ddq_d))
+    )
     # Resolve θ̈ through the model (module docstring): (M + Γ M_j*) θ̈ = τ₀ − Γ z − h − Jᵀ F.
     ddq = solve(terms.M + dot(Gamma, gains.M_j_des), tau_free - dot(Gamma, z))
     tau_joint = -dot(Gamma, dot(gains.M_j_des, ddq) + z)
-    return TorqueParts(tau_0 + tau_joint, tau_effector, tau_comp, tau_joint, ddq,
-                       task_terms.x, task_terms.xdot, dx, f_task, Gamma)
+    return TorqueParts(
+        tau_0 + tau_joint,
+        tau_effector,
+        tau_comp,
+        tau_joint,
+        ddq,
+        task_terms.x,
+        task_terms.xdot,
+        dx,
+        f_task,
+        Gamma,
+    )
 
 
-def compute_torque(state: ControlState, target: Target, gains: Gains, model: RobotModel,
-                   task, x_previous: np.ndarray | None = None) -> TorqueParts:
+def compute_torque(
+    state: ControlState,
+    target: Target,
+    gains: Gains,
+    model: RobotModel,
+    task,
+    x_previous: np.ndarray | None = None,
+) -> TorqueParts:
     """The whole torque of one control step, eq. (3)-(7).
 
     Args:
@@ -313,6 +363,6 @@ def compute_torque(state: ControlState, target: Target, gains: Gains, model: Rob
 def _less(f: np.ndarray, f_d: np.ndarray) -> np.ndarray:
     """f − f_d of a force (3,) and a force or wrench (3,)/(6,): the longer's length."""
     out = np.zeros(max(len(f), len(f_d)))
-    out[:len(f)] = f
-    out[:len(f_d)] -= f_d
+    out[: len(f)] = f
+    out[: len(f_d)] -= f_d
     return out

@@ -22,8 +22,7 @@ import pinocchio as pin
 ERR_UNKNOWN_FRAME = "URDF {path!r} has no frame named {frame!r}; frames: {frames}"
 ERR_FRICTION = "friction must be a finite, non-negative scalar or one value per joint ({m})"
 ERR_UNKNOWN_JOINT = "URDF {path!r} has no movable joint {name!r}; movable: {movable}"
-ERR_JOINT_ORDER = ("the controlled joints must be named in the URDF's order {order}, got "
-                   "{given}")
+ERR_JOINT_ORDER = "the controlled joints must be named in the URDF's order {order}, got {given}"
 ERR_NOT_REVOLUTE = (
     "URDF {path!r}: joint {name!r} is not a one-degree-of-freedom joint; "
     "the model supports revolute and prismatic joints only"
@@ -115,8 +114,9 @@ class RobotModel:
         self.lower_limits = np.array(self.model.lowerPositionLimit, dtype=float)
         self.upper_limits = np.array(self.model.upperPositionLimit, dtype=float)
         # The URDF's links, by name: the frames a sensor may report a wrench in.
-        self._link_ids = {f.name: i for i, f in enumerate(self.model.frames)
-                          if f.type == pin.FrameType.BODY}
+        self._link_ids = {
+            f.name: i for i, f in enumerate(self.model.frames) if f.type == pin.FrameType.BODY
+        }
         self.link_names = frozenset(self._link_ids)
         # the URDF's root link (the base): the frame of the world, as a URDF names it
         self.root_link = self.model.frames[1].name if self.model.nframes > 1 else "world"
@@ -125,8 +125,9 @@ class RobotModel:
         # Pinocchio >= 3 fills the whole of M and M⁻¹; older releases only the upper
         # triangle. Find out once instead of mirroring at every step.
         probe = self._raw_evaluate(np.linspace(0.1, 0.7, self.m), np.zeros(self.m))
-        self._mirror = not (np.array_equal(probe.M, probe.M.T)
-                            and np.array_equal(probe.Minv, probe.Minv.T))
+        self._mirror = not (
+            np.array_equal(probe.M, probe.M.T) and np.array_equal(probe.Minv, probe.Minv.T)
+        )
 
     def _reduced(self, full: pin.Model, controlled_joints) -> pin.Model:
         """``full`` with every movable joint not in ``controlled_joints`` locked at 0.0
@@ -137,8 +138,7 @@ class RobotModel:
         where = self.urdf_path or "(text)"
         for name in controlled_joints:
             if name not in names:
-                raise ValueError(ERR_UNKNOWN_JOINT.format(path=where, name=name,
-                                                          movable=names))
+                raise ValueError(ERR_UNKNOWN_JOINT.format(path=where, name=name, movable=names))
         order = [n for n in names if n in controlled_joints]
         if order != list(controlled_joints):
             raise ValueError(ERR_JOINT_ORDER.format(order=order, given=list(controlled_joints)))
@@ -172,8 +172,11 @@ class RobotModel:
         return np.array(self.model.jointPlacements[1].translation, dtype=float)
 
     def _check_friction(self, friction) -> np.ndarray:
-        f = np.broadcast_to(np.asarray(friction, dtype=float), (self.m,)).copy() \
-            if np.ndim(friction) == 0 else np.asarray(friction, dtype=float)
+        f = (
+            np.broadcast_to(np.asarray(friction, dtype=float), (self.m,)).copy()
+            if np.ndim(friction) == 0
+            else np.asarray(friction, dtype=float)
+        )
         if f.shape != (self.m,) or not np.all(np.isfinite(f)) or np.any(f < 0):
             raise ValueError(ERR_FRICTION.format(m=self.m))
         return f
@@ -205,8 +208,9 @@ class RobotModel:
         M = pin.crba(model, data, q)
         Minv = pin.computeMinverse(model, data, q)
         h = pin.nonLinearEffects(model, data, q, dq) + self.friction * dq
-        return ModelTerms(M=M, Minv=Minv, h=h, p=p, J=J6[:3], dJ_dq=dJ_dq, R=R, J_w=J6[3:],
-                          dJ_w_dq=dJ_w_dq)
+        return ModelTerms(
+            M=M, Minv=Minv, h=h, p=p, J=J6[:3], dJ_dq=dJ_dq, R=R, J_w=J6[3:], dJ_w_dq=dJ_w_dq
+        )
 
     def link_placement(self, q: np.ndarray, link: str) -> tuple[np.ndarray, np.ndarray]:
         """(R (3, 3), p (3,)): orientation and origin of the URDF link ``link`` in the world

@@ -95,20 +95,24 @@ class InternalsWriter:
 
     def __init__(self, joints: list[str], labels) -> None:
         self._task = cdr.JointStateWriter(
-            [*labels, *(f"{n}_d" for n in labels), *(f"d{n}" for n in labels)])
+            [*labels, *(f"{n}_d" for n in labels), *(f"d{n}" for n in labels)]
+        )
         self._zeros = np.zeros(len(labels))
         self._force = cdr.WrenchWriter(contract.WORLD_FRAME)
-        self._torques = cdr.JointStateWriter(part_names(joints),
-                                             counts=(0, 0, len(TORQUE_PARTS) * len(joints)))
+        self._torques = cdr.JointStateWriter(
+            part_names(joints), counts=(0, 0, len(TORQUE_PARTS) * len(joints))
+        )
 
     def task_state(self, stamp: int, parts, target) -> bytes:
         """/ric_controller/task_state: X, X_d and dX per task coordinate (positions),
         their rates (velocities), the task force and the target's acceleration
         (efforts)."""
         return self._task.write(
-            stamp, np.concatenate([parts.x, target.x_d, parts.dx]),
+            stamp,
+            np.concatenate([parts.x, target.x_d, parts.dx]),
             np.concatenate([parts.xdot, target.dx_d, parts.xdot - target.dx_d]),
-            np.concatenate([parts.f_task, target.ddx_d, self._zeros]))
+            np.concatenate([parts.f_task, target.ddx_d, self._zeros]),
+        )
 
     def force(self, stamp: int, f_filtered) -> bytes:
         """/ric_controller/force: the filtered force the law took, world frame."""
@@ -116,8 +120,10 @@ class InternalsWriter:
 
     def torques(self, stamp: int, tau_sent, parts) -> bytes:
         """/ric_controller/torques: the torque sent, then the law's parts."""
-        return self._torques.write(stamp, effort=np.concatenate(
-            [tau_sent, parts.tau_effector, parts.tau_comp, parts.tau_joint]))
+        return self._torques.write(
+            stamp,
+            effort=np.concatenate([tau_sent, parts.tau_effector, parts.tau_comp, parts.tau_joint]),
+        )
 
 
 class _ForwardEffortWriter:
@@ -136,8 +142,11 @@ class _ForwardEffortWriter:
 
 def _core_attribute(name: str, doc: str) -> property:
     """The node's view of its core's ``name``."""
-    return property(lambda self: getattr(self.core, name),
-                    lambda self, value: setattr(self.core, name, value), doc=doc)
+    return property(
+        lambda self: getattr(self.core, name),
+        lambda self, value: setattr(self.core, name, value),
+        doc=doc,
+    )
 
 
 class ControllerNode(Node):
@@ -190,8 +199,9 @@ class ControllerNode(Node):
         if errors:
             raise ParameterConfigError(*errors[0])
         self.rejected = contract.Rejections(self.get_logger(), "input")
-        self.core = ControllerCore(self.model, params, contract.WORLD_FRAME,
-                                   self.get_logger(), self.rejected)
+        self.core = ControllerCore(
+            self.model, params, contract.WORLD_FRAME, self.get_logger(), self.rejected
+        )
         self._max_lag_ns = round(self.params["max_state_lag_s"] * 1e9)
         self._driver_clock = not self.get_parameter("use_sim_time").value
         # Held by the control path while it works, and by every executor callback.
@@ -201,13 +211,13 @@ class ControllerNode(Node):
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
         if self.params["command_interface"] == "forward_effort":
-            self.pub_cmd = self.create_publisher(Float64MultiArray,
-                                                 self.params["command_topic"],
-                                                 contract.COMMAND_QOS)
+            self.pub_cmd = self.create_publisher(
+                Float64MultiArray, self.params["command_topic"], contract.COMMAND_QOS
+            )
         else:
-            self.pub_cmd = self.create_publisher(JointState,
-                                                 contract.relative(contract.EFFORT_COMMANDS),
-                                                 contract.COMMAND_QOS)
+            self.pub_cmd = self.create_publisher(
+                JointState, contract.relative(contract.EFFORT_COMMANDS), contract.COMMAND_QOS
+            )
         t = contract.CONTROLLER_TOPICS
         q = contract.STATE_PUB_QOS
         rel = contract.relative  # every name relative: --ros-args -r __ns:=/left moves them
@@ -216,23 +226,34 @@ class ControllerNode(Node):
         self.pub_torques = self.create_publisher(JointState, rel(t["torques"]), q)
         self.pub_compute = self.create_publisher(Float64, rel(t["compute_time"]), q)
         self.pub_description = publish_robot_description(
-            self, self.model.urdf_path, text=self.model.urdf_text)
+            self, self.model.urdf_path, text=self.model.urdf_text
+        )
         self.pub_diag = self.create_publisher(DiagnosticArray, rel(contract.DIAGNOSTICS), 10)
-        self.inputs = ControlInputs(self, [
-            (JointState, rel(contract.JOINT_STATES), contract.CONTROL_QOS),
-            (WrenchStamped, rel(contract.WRENCH), contract.CONTROL_QOS),
-            (UInt32, rel(contract.SIM_RESETS), contract.RESET_QOS)], raw=True)
+        self.inputs = ControlInputs(
+            self,
+            [
+                (JointState, rel(contract.JOINT_STATES), contract.CONTROL_QOS),
+                (WrenchStamped, rel(contract.WRENCH), contract.CONTROL_QOS),
+                (UInt32, rel(contract.SIM_RESETS), contract.RESET_QOS),
+            ],
+            raw=True,
+        )
         # the simulator's announcements as this node's namespace puts them (its publisher
         # is checked by name on that topic)
         self._resets_topic = self.resolve_topic_name(rel(contract.SIM_RESETS))
-        self.create_service(Trigger, "~/start_turn",
-                            locked(self.lock, self._on_start_turn))
+        self.create_service(Trigger, "~/start_turn", locked(self.lock, self._on_start_turn))
         targets = contract.CONTROLLER_TARGETS
-        for kind, name in ((PoseStamped, "target_pose"), (WrenchStamped, "target_wrench"),
-                           (JointState, "joint_posture")):
-            self.create_subscription(kind, rel(targets[name]),
-                                     locked(self.lock, getattr(self, f"_on_{name}")),
-                                     TARGET_QOS)
+        for kind, name in (
+            (PoseStamped, "target_pose"),
+            (WrenchStamped, "target_wrench"),
+            (JointState, "joint_posture"),
+        ):
+            self.create_subscription(
+                kind,
+                rel(targets[name]),
+                locked(self.lock, getattr(self, f"_on_{name}")),
+                TARGET_QOS,
+            )
         # not locked: it waits (in this thread) for the control path to collect the window
         self._tare_done = threading.Event()
         self.create_service(Trigger, "~/tare", self._on_tare)
@@ -255,7 +276,8 @@ class ControllerNode(Node):
         self._cmd_writer = (
             _ForwardEffortWriter(command_order)
             if self.params["command_interface"] == "forward_effort"
-            else cdr.JointStateWriter(self.arm_joints, counts=(0, 0, m)))
+            else cdr.JointStateWriter(self.arm_joints, counts=(0, 0, m))
+        )
         self._report = DiagnosticsReport(f"{contract.CONTROLLER_NODE}: loop", "ric")
         self._window = Window()  # the reports' counts, for the rates of their level
         self.get_logger().info(f"mode {self.gains.mode}, {self._describe_task()}")
@@ -267,21 +289,28 @@ class ControllerNode(Node):
         p, core = self.params, self.core
         when = f"{p['trajectory.t_f']} s from t = {p['trajectory.start_s']} s"
         if core.task_kind == "polar":
-            return (f"task polar, crank centre {np.round(self.task.centre, 4).tolist()} m, "
-                    f"radius {core.radius} m, turn of {when}")
-        text = (f"task {core.task_kind} of {self.model.ee_frame}, {self.model.m} joints "
-                f"({', '.join(self.model.joint_names)}), trajectory {p['trajectory.kind']}")
+            return (
+                f"task polar, crank centre {np.round(self.task.centre, 4).tolist()} m, "
+                f"radius {core.radius} m, turn of {when}"
+            )
+        text = (
+            f"task {core.task_kind} of {self.model.ee_frame}, {self.model.m} joints "
+            f"({', '.join(self.model.joint_names)}), trajectory {p['trajectory.kind']}"
+        )
         if p["trajectory.kind"] == "circle":
             c = core.trajectory
-            text += (f" of radius {c.radius:.3f} m about {np.round(c.centre, 4).tolist()} m,"
-                     f" {p['trajectory.turns']:g} turns in {when}")
+            text += (
+                f" of radius {c.radius:.3f} m about {np.round(c.centre, 4).tolist()} m,"
+                f" {p['trajectory.turns']:g} turns in {when}"
+            )
         return text + f"; targets within {core.reach[1]:.3f} m of the first joint"
 
     # -- parameters (node_params: the table, the checks) -------------------------------
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate the whole request (no side effects here)."""
-        return check_request(self.specs, self.params,
-                             self.get_parameter("use_sim_time").value, params)
+        return check_request(
+            self.specs, self.params, self.get_parameter("use_sim_time").value, params
+        )
 
     def _after_set_parameters(self, params: list[Parameter]) -> None:
         """Apply an accepted request: the law blends toward the new values. The new gains
@@ -301,8 +330,10 @@ class ControllerNode(Node):
             response.success, response.message = False, str(exc)
             return response
         response.success = True
-        response.message = (f"turn of {self.trajectory.turns:g} in {self.trajectory.t_f:g} s "
-                            f"from phi = {math.degrees(phi):.1f} deg at t = {t:.3f} s")
+        response.message = (
+            f"turn of {self.trajectory.turns:g} in {self.trajectory.t_f:g} s "
+            f"from phi = {math.degrees(phi):.1f} deg at t = {t:.3f} s"
+        )
         self.get_logger().info(response.message)
         return response
 
@@ -312,16 +343,19 @@ class ControllerNode(Node):
         .target_pose)."""
         p, o = msg.pose.position, msg.pose.orientation
         stamp = contract.stamp_to_ns(msg.header.stamp)
-        if not self.core.target_pose(msg.header.frame_id, (p.x, p.y, p.z),
-                                     (o.x, o.y, o.z, o.w), stamp_ns=stamp):
+        if not self.core.target_pose(
+            msg.header.frame_id, (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), stamp_ns=stamp
+        ):
             return
         what = f"target pose ({p.x:.4g}, {p.y:.4g}, {p.z:.4g}) m"
         if self.core.pending_target is not None:
-            self.get_logger().info(f"{what}: its move starts at t = {stamp * 1e-9:.3f} s",
-                                   throttle_duration_sec=1.0)
+            self.get_logger().info(
+                f"{what}: its move starts at t = {stamp * 1e-9:.3f} s", throttle_duration_sec=1.0
+            )
         else:
-            self.get_logger().info(f"{what}: a move of {self.core.trajectory.T:.3g} s",
-                                   throttle_duration_sec=1.0)
+            self.get_logger().info(
+                f"{what}: a move of {self.core.trajectory.T:.3g} s", throttle_duration_sec=1.0
+            )
 
     def _on_target_wrench(self, msg: WrenchStamped) -> None:
         f, t = msg.wrench.force, msg.wrench.torque
@@ -342,7 +376,9 @@ class ControllerNode(Node):
             if not done and self.core.tare_result is None:
                 self.core.tare.abandon()
                 self.core.tare_result = (
-                    False, f"no states came within {TARE_WAIT_S:g} s beyond the window")
+                    False,
+                    f"no states came within {TARE_WAIT_S:g} s beyond the window",
+                )
             response.success, response.message = self.core.tare_result
         # two call sites: rclpy refuses a call site that changes its severity
         if response.success:
@@ -362,8 +398,7 @@ class ControllerNode(Node):
         # cost a second wake-up per step. Only a state still missing its wrench waits on
         # the wrench topic as well; a turn that times out takes the wrenches that came
         # meanwhile (so a stream of wrenches alone is still validated and counted).
-        ready = self.inputs.wait(max_wait_s,
-                                 (0, 2) if self._pending_state is None else (0, 1, 2))
+        ready = self.inputs.wait(max_wait_s, (0, 2) if self._pending_state is None else (0, 1, 2))
         with self.lock:
             if 2 in ready:  # before the states: the simulator announces a reset first
                 self._take_resets()
@@ -398,8 +433,7 @@ class ControllerNode(Node):
     def _on_wrench(self, data: bytes) -> None:
         """One serialized wrench: validate, keep it or count why not."""
         try:
-            stamp, frame, force = contract.parse_wrench_in_frame_cdr(data,
-                                                                     self._wrench_frames)
+            stamp, frame, force = contract.parse_wrench_in_frame_cdr(data, self._wrench_frames)
         except contract.ContractError as exc:
             self.rejected.add(f"wrench_{exc.kind}", str(exc))
             if exc.stamp_ns is not None:  # a measurement at that time, but no usable one
@@ -419,9 +453,12 @@ class ControllerNode(Node):
         now = (self._newest_state_ns or 0) if self._driver_clock else self._sim_time_ns()
         known = max(now, self._newest_state_ns or 0)
         if known > 0 and stamp > known + FUTURE_TOLERANCE_NS:
-            self.rejected.add("state_future_stamp", f"stamp {stamp * 1e-9:.3f} s is ahead of the "
-                                               f"simulation clock ({now * 1e-9:.3f} s) and "
-                                               "of the last state")
+            self.rejected.add(
+                "state_future_stamp",
+                f"stamp {stamp * 1e-9:.3f} s is ahead of the "
+                f"simulation clock ({now * 1e-9:.3f} s) and "
+                "of the last state",
+            )
             return False
         if self._last_t_ns is not None and stamp < self._last_t_ns:
             if not self._reset_announced:
@@ -432,7 +469,8 @@ class ControllerNode(Node):
                 self.rejected.add(
                     "state_unannounced_reset" if stamp == 0 else "state_past_stamp",
                     f"stamp {stamp * 1e-9:.3f} s is older than the last state "
-                    f"({self._last_t_ns * 1e-9:.3f} s) and no reset was announced")
+                    f"({self._last_t_ns * 1e-9:.3f} s) and no reset was announced",
+                )
                 return False
             # The simulator was reset: the first state before the last one starts the
             # controller over (normally t = 0, published right after the announcement).
@@ -444,7 +482,8 @@ class ControllerNode(Node):
             # the first state (of the run, or after a reset) is the trajectory's origin
             core = self.core
             core.trajectory = core.initial_trajectory(
-                stamp * 1e-9 + self.params["trajectory.start_s"])
+                stamp * 1e-9 + self.params["trajectory.start_s"]
+            )
         # A state the simulator re-sends (same stamp) is answered again: with dt = 0 the
         # step is the same computation and changes no state of the controller.
         # A state still waiting for its wrench is superseded by a newer one (counted, in
@@ -466,12 +505,14 @@ class ControllerNode(Node):
             except contract.ContractError as exc:
                 self.rejected.add(f"reset_{exc.kind}", str(exc))
                 continue
-            nodes = [p.node_name for p in
-                     self.get_publishers_info_by_topic(self._resets_topic)]
+            nodes = [p.node_name for p in self.get_publishers_info_by_topic(self._resets_topic)]
             if nodes != [contract.SIM_NODE]:
-                self.rejected.add("reset_untrusted", f"reset {count} announced on "
-                                  f"{self._resets_topic}, published by {nodes}, not by "
-                                  f"{contract.SIM_NODE} alone")
+                self.rejected.add(
+                    "reset_untrusted",
+                    f"reset {count} announced on "
+                    f"{self._resets_topic}, published by {nodes}, not by "
+                    f"{contract.SIM_NODE} alone",
+                )
                 continue
             self.get_logger().info(f"the simulator announced reset {count}")
             self._reset_announced = self._last_t_ns is not None
@@ -489,15 +530,19 @@ class ControllerNode(Node):
         simulation keeps its exact pairing. Any other sensor is not waited for."""
         if self._pending_state is None:
             return
-        if (self._wrench_synced and self._wrench_last_ns < self._pending_state[0]
-                and time.monotonic() - self._pending_since < WRENCH_WAIT_S):
+        if (
+            self._wrench_synced
+            and self._wrench_last_ns < self._pending_state[0]
+            and time.monotonic() - self._pending_since < WRENCH_WAIT_S
+        ):
             return
         self._step(*self._pending_state)
 
     def _restart(self, stamp: int) -> None:
         """Simulation time went back (the simulator was reset): start over."""
-        self.get_logger().info(f"simulation time went back to {stamp * 1e-9:.3f} s: "
-                               "restarting filter and trajectory")
+        self.get_logger().info(
+            f"simulation time went back to {stamp * 1e-9:.3f} s: restarting filter and trajectory"
+        )
         self._reset_announced = False
         self.core.restart(stamp)
 
@@ -544,14 +589,16 @@ class ControllerNode(Node):
         times); the percentiles are computed while it goes on."""
         with self.lock:
             snap = {
-                "compute_us": self._compute_us[:min(self._compute_n, COMPUTE_WINDOW)].copy(),
+                "compute_us": self._compute_us[: min(self._compute_n, COMPUTE_WINDOW)].copy(),
                 "rejected": dict(self.rejected),
-                "steps": self.steps, "skipped_late_states": self.skipped_late_states,
+                "steps": self.steps,
+                "skipped_late_states": self.skipped_late_states,
                 "non_finite_torques": self.non_finite_torques,
                 "clamped_torques": self.clamped_torques,
                 "rate_limited_torques": self.rate_limited_torques,
                 "last_valid_wall": self._last_valid_wall,
-                "mode": self.gains.mode, "blending": self.blend is not None,
+                "mode": self.gains.mode,
+                "blending": self.blend is not None,
                 "input_timeout_s": self.params["input_timeout_s"],
                 "force_fallback_steps": self.force_fallback_steps,
             }
@@ -569,8 +616,9 @@ class ControllerNode(Node):
         values["achieved_rate_hz"] = f"{self.achieved_rate:.1f}"
         level, message, rates = report_verdict(self._window, values, now)
         values.update(rates)
-        self.pub_diag.publish(self._report.fill(level, message, values,
-                                                self.get_clock().now().to_msg()))
+        self.pub_diag.publish(
+            self._report.fill(level, message, values, self.get_clock().now().to_msg())
+        )
 
     def destroy_node(self):
         self.inputs.destroy()
@@ -578,7 +626,13 @@ class ControllerNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_control_node(ControllerNode, contract.CONTROLLER_NODE, argv,
-                            lambda: [*shared_params(), *(s for s in controller_params(4)
-                                                         if s is not GRAVITY_COMPENSATION)],
-                            __doc__.split("\n\n")[0])
+    return run_control_node(
+        ControllerNode,
+        contract.CONTROLLER_NODE,
+        argv,
+        lambda: [
+            *shared_params(),
+            *(s for s in controller_params(4) if s is not GRAVITY_COMPENSATION),
+        ],
+        __doc__.split("\n\n")[0],
+    )

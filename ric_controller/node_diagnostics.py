@@ -33,9 +33,11 @@ def report_values(snap: dict, achieved_rate: float) -> dict:
     stale = time.monotonic() - snap["last_valid_wall"]
     rejected = snap["rejected"]
     return {
-        "mode": snap["mode"], "steps": snap["steps"],
+        "mode": snap["mode"],
+        "steps": snap["steps"],
         "achieved_rate_hz": f"{achieved_rate:.1f}",
-        "compute_us_p50": f"{p50:.1f}", "compute_us_p99": f"{p99:.1f}",
+        "compute_us_p50": f"{p50:.1f}",
+        "compute_us_p99": f"{p99:.1f}",
         "rejected_inputs": sum(rejected.values()),
         **{f"rejected_{k}": v for k, v in sorted(rejected.items())},
         "skipped_late_states": snap["skipped_late_states"],
@@ -53,23 +55,40 @@ def report_verdict(window: Window, values: dict, now: float) -> tuple[int, str, 
     """Level, message and the window's rates of a report of :func:`report_values`;
     ``window`` (the reports' counts) is updated with this one's at ``now`` (monotonic
     [s])."""
-    span, (steps, skipped, rejected, non_finite) = window.update(now, (
-        values["steps"], values["skipped_late_states"], values["rejected_inputs"],
-        values["non_finite_torques"]))
+    span, (steps, skipped, rejected, non_finite) = window.update(
+        now,
+        (
+            values["steps"],
+            values["skipped_late_states"],
+            values["rejected_inputs"],
+            values["non_finite_torques"],
+        ),
+    )
     v = Verdict()
     rates = dict.fromkeys(("rejections_per_s", "skipped_state_share"), "")
     rates["window_s"] = f"{span:.1f}"
     if values["stale_state"]:
-        v.add(WARN, f"no valid state for {values['state_age_s']} s: sending nothing "
-                    "(the simulator's watchdog brakes the arm)")
+        v.add(
+            WARN,
+            f"no valid state for {values['state_age_s']} s: sending nothing "
+            "(the simulator's watchdog brakes the arm)",
+        )
     if span > 0:
         share = skipped / max(steps + skipped, 1)
-        rates.update(rejections_per_s=f"{rejected / span:.1f}",
-                     skipped_state_share=f"{share:.3f}")
-        v.check(rejected / span, diag.REJECTED_PER_S,
-                f"{rejected / span:.1f} rejected inputs/s over {span:.0f} s")
-        v.check(share, diag.SKIPPED_STATE_SHARE,
-                f"skipped {100 * share:.1f} % of the states of {span:.0f} s as late")
-        v.check(non_finite / span, diag.NON_FINITE_PER_S,
-                f"{non_finite} non-finite torques (not sent) in {span:.0f} s")
+        rates.update(rejections_per_s=f"{rejected / span:.1f}", skipped_state_share=f"{share:.3f}")
+        v.check(
+            rejected / span,
+            diag.REJECTED_PER_S,
+            f"{rejected / span:.1f} rejected inputs/s over {span:.0f} s",
+        )
+        v.check(
+            share,
+            diag.SKIPPED_STATE_SHARE,
+            f"skipped {100 * share:.1f} % of the states of {span:.0f} s as late",
+        )
+        v.check(
+            non_finite / span,
+            diag.NON_FINITE_PER_S,
+            f"{non_finite} non-finite torques (not sent) in {span:.0f} s",
+        )
     return v.level, v.message("running"), rates

@@ -25,9 +25,13 @@ from .model import RobotModel
 ERR_INITIAL_LENGTH = "needs one angle per controlled joint: {m} ({joints}), got {n}"
 
 GRAVITY_COMPENSATION = ParamSpec(
-    "gravity_compensation", True, "The model's bias torque h includes gravity, so the law "
+    "gravity_compensation",
+    True,
+    "The model's bias torque h includes gravity, so the law "
     "compensates it; false: gravity left out of the model, for drives that compensate "
-    "gravity themselves (as Franka's do).", read_only=True)
+    "gravity themselves (as Franka's do).",
+    read_only=True,
+)
 
 
 def shared_params():
@@ -40,143 +44,367 @@ def shared_params():
 
 def _gain_default(name: str) -> str:
     return "per task: " + "; ".join(
-        f"{task} [{', '.join(f'{v:g}' for v in gains[name])}]"
-        for task, gains in TASK_GAINS.items())
+        f"{task} [{', '.join(f'{v:g}' for v in gains[name])}]" for task, gains in TASK_GAINS.items()
+    )
 
 
 TASK_PARAM = ParamSpec(
-    "task", "polar", "Task coordinates X of the end-effector: polar (the paper's crank "
+    "task",
+    "polar",
+    "Task coordinates X of the end-effector: polar (the paper's crank "
     "coordinates phi, r about crank.centre; l = 2), position (the end-effector point x, y, "
     "z in the world frame; l = 3) or pose (point and orientation x, y, z, rx, ry, rz; the "
     "orientation error is the rotation vector log(R R_d^T) in the world frame; l = 6).",
-    choices=TASKS, read_only=True)
+    choices=TASKS,
+    read_only=True,
+)
 
 
 def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
     """The controller's own parameters for an arm of m joints (M_e, B_e, K_e: one value per
     coordinate of the task, checked by core.check_params)."""
-    units = ("polar: phi [{r}], r [{t}]; position: x, y, z [{t}]; pose: x, y, z [{t}], "
-             "rx, ry, rz [{r}]")
+    units = (
+        "polar: phi [{r}], r [{t}]; position: x, y, z [{t}]; pose: x, y, z [{t}], rx, ry, rz [{r}]"
+    )
     return (
         TASK_PARAM,
         GRAVITY_COMPENSATION,
-        ParamSpec("mode", "ric", "Control law: conventional (eq. 3-5), ric (eq. 6-7 with the "
-                  "projector of eq. 16) or consistent (eq. 6-7 with the dynamically "
-                  "consistent projector).", choices=MODES),
-        ParamSpec("M_e", [], "Target end-effector inertia, diagonal, one value per task "
-                  "coordinate (" + units.format(r="kg m^2", t="kg") + ").", low=0.0,
-                  allow_empty=True, computed=_gain_default("M_e")),
-        ParamSpec("B_e", [], "Target end-effector damping, diagonal (" + units.format(
-                  r="Nms/rad", t="Ns/m") + ").", low=0.0, allow_empty=True,
-                  computed=_gain_default("B_e")),
-        ParamSpec("K_e", [], "Target end-effector stiffness, diagonal (" + units.format(
-                  r="Nm/rad", t="N/m") + ").", low=0.0, allow_empty=True,
-                  computed=_gain_default("K_e")),
-        ParamSpec("M_j_des", [0.001, 0.0001, 0.0001, 0.001][:m] + [0.0001] * (m - 4),
-                  "Desired joint inertia M_j*, diagonal [kg m^2].", length=m, low=0.0),
-        ParamSpec("B_j_des", [2.0, 0.2, 0.2, 2.0][:m] + [0.2] * (m - 4),
-                  "Desired joint damping B_j*, diagonal [Nms/rad].", length=m, low=0.0),
-        ParamSpec("K_j_des", [1000.0, 100.0, 100.0, 1000.0][:m] + [100.0] * (m - 4),
-                  "Desired joint stiffness K_j*, diagonal [Nm/rad].", length=m, low=0.0),
-        ParamSpec("weight", [50.0, 1.0, 1.0, 50.0][:m] + [1.0] * (m - 4),
-                  "Weighting W of eq. (13), diagonal, > 0: a larger weight keeps more of that "
-                  "joint's desired impedance.", length=m, low=0.0),
-        ParamSpec("q_d_deg", [], "Desired joint posture theta_d [deg].", length=m,
-                  allow_empty=True, computed="the initial joint angles"),
-        ParamSpec("trajectory.kind", "crank", "The target trajectory X_d(t): crank (task "
-                  "polar: turns of the crank angle, eq. (19)), circle (task position or "
-                  "pose: a circle from the initial end-effector point, see circle.*, its "
-                  "angle on eq. (19)'s time law; orientation held) or hold (position or "
-                  "pose: the initial pose held until a target comes on ~/target_pose).",
-                  choices=TRAJECTORIES, read_only=True),
-        ParamSpec("circle.centre_offset", [0.0, 0.1, 0.0], "trajectory.kind circle: from "
-                  "the initial end-effector point to the circle's centre, world frame; its "
-                  "length is the radius [m].", length=3, read_only=True),
-        ParamSpec("circle.normal", [1.0, 0.0, 0.0], "trajectory.kind circle: the normal "
-                  "of the circle's plane, world frame (perpendicular to circle.centre_offset;"
-                  " positive turns go counter-clockwise about it).", length=3,
-                  read_only=True),
-        ParamSpec("trajectory.t_f", 2.0, "Duration of one crank turn, eq. (19), or of one "
-                  "trajectory of circle turns [s]; used from the next turn on.", 0.05, 600.0),
-        ParamSpec("trajectory.turns", 1.0, "Turns per trajectory (negative: clockwise); used "
-                  "from the next turn on.", -100.0, 100.0),
-        ParamSpec("trajectory.start_s", 0.0, "Simulation time at which the first turn "
-                  "starts [s]; with use_sim_time false (a driver's clock), the time after "
-                  "the first state.", 0.0, 1e6, read_only=True),
-        ParamSpec("target.duration_s", 2.0, "~/target_pose: shortest duration of the "
-                  "quintic move of X_d to a target pose (rest at its end, no jump at its "
-                  "start) [s].", 1e-3, 600.0),
-        ParamSpec("target.max_linear_speed", 0.25, "~/target_pose: a move lasts long enough "
-                  "that the target point's speed stays below this [m/s].", 1e-4, 100.0),
-        ParamSpec("target.max_angular_speed", 1.0, "~/target_pose: a move lasts long enough "
-                  "that the target orientation turns slower than this [rad/s].", 1e-4,
-                  100.0),
-        ParamSpec("target.reach_radius", 0.0, "~/target_pose: a target point farther than "
-                  "this from the first joint's origin is refused [m]; 0: the chain's length "
-                  "from the first joint to the end-effector.", 0.0, 100.0, read_only=True),
-        ParamSpec("force_filter_tau_s", 0.05, "Time constant of the first-order low-pass on "
-                  "the measured force [s] (0: unfiltered; docs/paper.md explains why an "
-                  "unfiltered force destabilises this loop).", 0.0, 10.0),
-        ParamSpec("force_filter_frame", "task", "Coordinates the force is low-passed in: "
-                  "world (then converted to task coordinates at each step's posture) or "
-                  "task (converted first, so the filter does not turn the radial force of "
-                  "a crank that turns into a tangential one).", choices=FRAMES),
-        ParamSpec("max_wrench_age_s", 0.05, "Each state is answered with the newest wrench "
-                  "stamped at most this long before it (and at most wrench_tolerance_s "
-                  "after it): a sensor on its own clock, at any rate. With no such wrench, "
-                  "or when it was refused, the step takes zero force (the filtered force "
-                  "decays to zero with force_filter_tau_s) and counts it in "
-                  "force_fallback_steps [s].", 0.0, 10.0),
-        ParamSpec("wrench_tolerance_s", 0.0005, "How far a wrench's stamp may lie after the "
-                  "state's and still be paired with it (a sensor clock a little ahead) "
-                  "[s].", 0.0, 1.0),
-        ParamSpec("tool.mass", 0.0, "Mass of the tool behind the F/T sensor [kg]: its "
-                  "weight, turned into the sensor's frame at each step's posture, is taken "
-                  "off every reading (0: none).", 0.0, 1000.0),
-        ParamSpec("tool.com", [0.0, 0.0, 0.0], "The tool's centre of mass, sensor frame "
-                  "[m].", -10.0, 10.0, length=3),
-        ParamSpec("ft.tare_window_s", 0.1, "~/tare averages the readings (tool weight "
-                  "removed) over this much state time and takes the mean off every later "
-                  "reading [s].", 1e-3, 10.0),
-        ParamSpec("ft.tare_max_joint_speed", 0.01, "~/tare is refused while any joint "
-                  "moves faster than this [rad/s].", 0.0, 100.0),
-        ParamSpec("ft.tare_max_force", 20.0, "~/tare is refused while the force (tool "
-                  "weight removed) is above this: the arm is in contact [N].", 0.0, 1e4),
-        ParamSpec("ft.wait_for_tare", False, "The law takes no measured force until a "
-                  "~/tare has succeeded (tare a real arm before its force loop closes: in a "
-                  "held contact the force feedback turns a sensor's offset into a real "
-                  "contact force, which the sensor then reads as no force).", read_only=True),
-        ParamSpec("gain_blend_tau_s", 0.05, "Time constant of the blend from old to new gains "
-                  "and mode after a parameter change [s] (0: immediate).", 0.0, 10.0),
-        ParamSpec("singularity_damping", 1e-6, "Damped least squares: lambda^2 added to every "
-                  "task-space matrix that is inverted.", 0.0, 1.0),
-        ParamSpec("torque_limits", [], "Limit of each commanded torque [Nm].", length=m,
-                  allow_empty=True, low=0.0, computed="the URDF's effort limits"),
-        ParamSpec("max_torque_step", 20.0, "Largest change of a commanded torque from one "
-                  "control step to the next [Nm]; 0 turns the rate limit off.", 0.0, 1e4),
-        ParamSpec("input_timeout_s", 0.1, "Wall-clock time without a valid state after which "
-                  "the controller reports a stale state in /diagnostics [s].", 1e-3, 60.0),
-        ParamSpec("max_state_lag_s", 0.001, "A state older than the newest simulation time "
-                  "on /clock (with use_sim_time false: than the newest state) by more than "
-                  "this is skipped, not answered: in realtime a controller that fell behind "
-                  "catches up instead of answering old states [s].", 0.0, 10.0),
-        ParamSpec("command_interface", "joint_state", "How torques go out: joint_state "
-                  "(sensor_msgs/JointState on /effort_commands, stamped with the state it "
-                  "answers, matched by name: the simulator's contract) or forward_effort "
-                  "(std_msgs/Float64MultiArray on command_topic, one value per joint of "
-                  "command_joints in that order: a ros2_control "
-                  "effort_controllers/JointGroupEffortController).",
-                  choices=contract.COMMAND_INTERFACES, read_only=True),
-        ParamSpec("command_topic", contract.FORWARD_COMMANDS, "forward_effort: the topic "
-                  "of the effort controller's commands (/<controller name>/commands; a "
-                  "relative name moves with the node's namespace).", read_only=True),
-        ParamSpec("command_joints", [], "forward_effort: the joints of the effort "
-                  "controller, in its order (its joints parameter); each controlled joint "
-                  "exactly once.", allow_empty=True, read_only=True, strings=True,
-                  computed="the URDF's controlled joints, in their order"),
-        ParamSpec("publish_internals", True, "Publish the computed quantities on "
-                  "/ric_controller/* (task state, force, torque parts, compute time); a "
-                  "topic nobody subscribes to is skipped."),
+        ParamSpec(
+            "mode",
+            "ric",
+            "Control law: conventional (eq. 3-5), ric (eq. 6-7 with the "
+            "projector of eq. 16) or consistent (eq. 6-7 with the dynamically "
+            "consistent projector).",
+            choices=MODES,
+        ),
+        ParamSpec(
+            "M_e",
+            [],
+            "Target end-effector inertia, diagonal, one value per task "
+            "coordinate (" + units.format(r="kg m^2", t="kg") + ").",
+            low=0.0,
+            allow_empty=True,
+            computed=_gain_default("M_e"),
+        ),
+        ParamSpec(
+            "B_e",
+            [],
+            "Target end-effector damping, diagonal (" + units.format(r="Nms/rad", t="Ns/m") + ").",
+            low=0.0,
+            allow_empty=True,
+            computed=_gain_default("B_e"),
+        ),
+        ParamSpec(
+            "K_e",
+            [],
+            "Target end-effector stiffness, diagonal (" + units.format(r="Nm/rad", t="N/m") + ").",
+            low=0.0,
+            allow_empty=True,
+            computed=_gain_default("K_e"),
+        ),
+        ParamSpec(
+            "M_j_des",
+            [0.001, 0.0001, 0.0001, 0.001][:m] + [0.0001] * (m - 4),
+            "Desired joint inertia M_j*, diagonal [kg m^2].",
+            length=m,
+            low=0.0,
+        ),
+        ParamSpec(
+            "B_j_des",
+            [2.0, 0.2, 0.2, 2.0][:m] + [0.2] * (m - 4),
+            "Desired joint damping B_j*, diagonal [Nms/rad].",
+            length=m,
+            low=0.0,
+        ),
+        ParamSpec(
+            "K_j_des",
+            [1000.0, 100.0, 100.0, 1000.0][:m] + [100.0] * (m - 4),
+            "Desired joint stiffness K_j*, diagonal [Nm/rad].",
+            length=m,
+            low=0.0,
+        ),
+        ParamSpec(
+            "weight",
+            [50.0, 1.0, 1.0, 50.0][:m] + [1.0] * (m - 4),
+            "Weighting W of eq. (13), diagonal, > 0: a larger weight keeps more of that "
+            "joint's desired impedance.",
+            length=m,
+            low=0.0,
+        ),
+        ParamSpec(
+            "q_d_deg",
+            [],
+            "Desired joint posture theta_d [deg].",
+            length=m,
+            allow_empty=True,
+            computed="the initial joint angles",
+        ),
+        ParamSpec(
+            "trajectory.kind",
+            "crank",
+            "The target trajectory X_d(t): crank (task "
+            "polar: turns of the crank angle, eq. (19)), circle (task position or "
+            "pose: a circle from the initial end-effector point, see circle.*, its "
+            "angle on eq. (19)'s time law; orientation held) or hold (position or "
+            "pose: the initial pose held until a target comes on ~/target_pose).",
+            choices=TRAJECTORIES,
+            read_only=True,
+        ),
+        ParamSpec(
+            "circle.centre_offset",
+            [0.0, 0.1, 0.0],
+            "trajectory.kind circle: from "
+            "the initial end-effector point to the circle's centre, world frame; its "
+            "length is the radius [m].",
+            length=3,
+            read_only=True,
+        ),
+        ParamSpec(
+            "circle.normal",
+            [1.0, 0.0, 0.0],
+            "trajectory.kind circle: the normal "
+            "of the circle's plane, world frame (perpendicular to circle.centre_offset;"
+            " positive turns go counter-clockwise about it).",
+            length=3,
+            read_only=True,
+        ),
+        ParamSpec(
+            "trajectory.t_f",
+            2.0,
+            "Duration of one crank turn, eq. (19), or of one "
+            "trajectory of circle turns [s]; used from the next turn on.",
+            0.05,
+            600.0,
+        ),
+        ParamSpec(
+            "trajectory.turns",
+            1.0,
+            "Turns per trajectory (negative: clockwise); used from the next turn on.",
+            -100.0,
+            100.0,
+        ),
+        ParamSpec(
+            "trajectory.start_s",
+            0.0,
+            "Simulation time at which the first turn "
+            "starts [s]; with use_sim_time false (a driver's clock), the time after "
+            "the first state.",
+            0.0,
+            1e6,
+            read_only=True,
+        ),
+        ParamSpec(
+            "target.duration_s",
+            2.0,
+            "~/target_pose: shortest duration of the "
+            "quintic move of X_d to a target pose (rest at its end, no jump at its "
+            "start) [s].",
+            1e-3,
+            600.0,
+        ),
+        ParamSpec(
+            "target.max_linear_speed",
+            0.25,
+            "~/target_pose: a move lasts long enough "
+            "that the target point's speed stays below this [m/s].",
+            1e-4,
+            100.0,
+        ),
+        ParamSpec(
+            "target.max_angular_speed",
+            1.0,
+            "~/target_pose: a move lasts long enough "
+            "that the target orientation turns slower than this [rad/s].",
+            1e-4,
+            100.0,
+        ),
+        ParamSpec(
+            "target.reach_radius",
+            0.0,
+            "~/target_pose: a target point farther than "
+            "this from the first joint's origin is refused [m]; 0: the chain's length "
+            "from the first joint to the end-effector.",
+            0.0,
+            100.0,
+            read_only=True,
+        ),
+        ParamSpec(
+            "force_filter_tau_s",
+            0.05,
+            "Time constant of the first-order low-pass on "
+            "the measured force [s] (0: unfiltered; docs/paper.md explains why an "
+            "unfiltered force destabilises this loop).",
+            0.0,
+            10.0,
+        ),
+        ParamSpec(
+            "force_filter_frame",
+            "task",
+            "Coordinates the force is low-passed in: "
+            "world (then converted to task coordinates at each step's posture) or "
+            "task (converted first, so the filter does not turn the radial force of "
+            "a crank that turns into a tangential one).",
+            choices=FRAMES,
+        ),
+        ParamSpec(
+            "max_wrench_age_s",
+            0.05,
+            "Each state is answered with the newest wrench "
+            "stamped at most this long before it (and at most wrench_tolerance_s "
+            "after it): a sensor on its own clock, at any rate. With no such wrench, "
+            "or when it was refused, the step takes zero force (the filtered force "
+            "decays to zero with force_filter_tau_s) and counts it in "
+            "force_fallback_steps [s].",
+            0.0,
+            10.0,
+        ),
+        ParamSpec(
+            "wrench_tolerance_s",
+            0.0005,
+            "How far a wrench's stamp may lie after the "
+            "state's and still be paired with it (a sensor clock a little ahead) "
+            "[s].",
+            0.0,
+            1.0,
+        ),
+        ParamSpec(
+            "tool.mass",
+            0.0,
+            "Mass of the tool behind the F/T sensor [kg]: its "
+            "weight, turned into the sensor's frame at each step's posture, is taken "
+            "off every reading (0: none).",
+            0.0,
+            1000.0,
+        ),
+        ParamSpec(
+            "tool.com",
+            [0.0, 0.0, 0.0],
+            "The tool's centre of mass, sensor frame [m].",
+            -10.0,
+            10.0,
+            length=3,
+        ),
+        ParamSpec(
+            "ft.tare_window_s",
+            0.1,
+            "~/tare averages the readings (tool weight "
+            "removed) over this much state time and takes the mean off every later "
+            "reading [s].",
+            1e-3,
+            10.0,
+        ),
+        ParamSpec(
+            "ft.tare_max_joint_speed",
+            0.01,
+            "~/tare is refused while any joint moves faster than this [rad/s].",
+            0.0,
+            100.0,
+        ),
+        ParamSpec(
+            "ft.tare_max_force",
+            20.0,
+            "~/tare is refused while the force (tool "
+            "weight removed) is above this: the arm is in contact [N].",
+            0.0,
+            1e4,
+        ),
+        ParamSpec(
+            "ft.wait_for_tare",
+            False,
+            "The law takes no measured force until a "
+            "~/tare has succeeded (tare a real arm before its force loop closes: in a "
+            "held contact the force feedback turns a sensor's offset into a real "
+            "contact force, which the sensor then reads as no force).",
+            read_only=True,
+        ),
+        ParamSpec(
+            "gain_blend_tau_s",
+            0.05,
+            "Time constant of the blend from old to new gains "
+            "and mode after a parameter change [s] (0: immediate).",
+            0.0,
+            10.0,
+        ),
+        ParamSpec(
+            "singularity_damping",
+            1e-6,
+            "Damped least squares: lambda^2 added to every task-space matrix that is inverted.",
+            0.0,
+            1.0,
+        ),
+        ParamSpec(
+            "torque_limits",
+            [],
+            "Limit of each commanded torque [Nm].",
+            length=m,
+            allow_empty=True,
+            low=0.0,
+            computed="the URDF's effort limits",
+        ),
+        ParamSpec(
+            "max_torque_step",
+            20.0,
+            "Largest change of a commanded torque from one "
+            "control step to the next [Nm]; 0 turns the rate limit off.",
+            0.0,
+            1e4,
+        ),
+        ParamSpec(
+            "input_timeout_s",
+            0.1,
+            "Wall-clock time without a valid state after which "
+            "the controller reports a stale state in /diagnostics [s].",
+            1e-3,
+            60.0,
+        ),
+        ParamSpec(
+            "max_state_lag_s",
+            0.001,
+            "A state older than the newest simulation time "
+            "on /clock (with use_sim_time false: than the newest state) by more than "
+            "this is skipped, not answered: in realtime a controller that fell behind "
+            "catches up instead of answering old states [s].",
+            0.0,
+            10.0,
+        ),
+        ParamSpec(
+            "command_interface",
+            "joint_state",
+            "How torques go out: joint_state "
+            "(sensor_msgs/JointState on /effort_commands, stamped with the state it "
+            "answers, matched by name: the simulator's contract) or forward_effort "
+            "(std_msgs/Float64MultiArray on command_topic, one value per joint of "
+            "command_joints in that order: a ros2_control "
+            "effort_controllers/JointGroupEffortController).",
+            choices=contract.COMMAND_INTERFACES,
+            read_only=True,
+        ),
+        ParamSpec(
+            "command_topic",
+            contract.FORWARD_COMMANDS,
+            "forward_effort: the topic "
+            "of the effort controller's commands (/<controller name>/commands; a "
+            "relative name moves with the node's namespace).",
+            read_only=True,
+        ),
+        ParamSpec(
+            "command_joints",
+            [],
+            "forward_effort: the joints of the effort "
+            "controller, in its order (its joints parameter); each controlled joint "
+            "exactly once.",
+            allow_empty=True,
+            read_only=True,
+            strings=True,
+            computed="the URDF's controlled joints, in their order",
+        ),
+        ParamSpec(
+            "publish_internals",
+            True,
+            "Publish the computed quantities on "
+            "/ric_controller/* (task state, force, torque parts, compute time); a "
+            "topic nobody subscribes to is skipped.",
+        ),
     )
 
 
@@ -197,16 +425,22 @@ def model_from_params(p: dict) -> RobotModel:
         raise ParameterConfigError(name, str(exc)) from None
     gravity = GRAVITY if p.get("gravity_compensation", True) else (0.0, 0.0, 0.0)
     try:
-        model = RobotModel(text, p["ee_link"], friction=p["friction"], gravity=gravity,
-                           controlled_joints=joints)
+        model = RobotModel(
+            text, p["ee_link"], friction=p["friction"], gravity=gravity, controlled_joints=joints
+        )
     except (ValueError, RuntimeError) as exc:
-        name = "ee_link" if "no frame named" in str(exc) else (
-            "controlled_joints" if "controlled joints" in str(exc) else "urdf_path")
+        name = (
+            "ee_link"
+            if "no frame named" in str(exc)
+            else ("controlled_joints" if "controlled joints" in str(exc) else "urdf_path")
+        )
         raise ParameterConfigError(name, str(exc)) from None
     n = len(p["initial_joint_angles_deg"])
     if n != model.m:
-        raise ParameterConfigError("initial_joint_angles_deg", ERR_INITIAL_LENGTH.format(
-            n=n, m=model.m, joints=list(model.joint_names)))
+        raise ParameterConfigError(
+            "initial_joint_angles_deg",
+            ERR_INITIAL_LENGTH.format(n=n, m=model.m, joints=list(model.joint_names)),
+        )
     return model
 
 
@@ -216,8 +450,9 @@ def format_errors(errors: list[tuple[str, str]]) -> str:
     return "; ".join(r if n == "gains" else f"{n}: {r}" for n, r in errors)
 
 
-def check_request(specs: dict[str, ParamSpec], params: dict, use_sim_time: bool,
-                  request) -> SetParametersResult:
+def check_request(
+    specs: dict[str, ParamSpec], params: dict, use_sim_time: bool, request
+) -> SetParametersResult:
     """Validate a parameter request (rclpy Parameters) as a whole against the values in
     use ``params`` and the node's own ``specs`` (core.check_params); no side effects.
     ``use_sim_time``: the node's time source now, which a request may not change."""
@@ -229,14 +464,15 @@ def check_request(specs: dict[str, ParamSpec], params: dict, use_sim_time: bool,
                 # every state would look old and be skipped, and the arm left to the
                 # simulator's watchdog.
                 return SetParametersResult(
-                    successful=False, reason="use_sim_time: the time source cannot "
+                    successful=False,
+                    reason="use_sim_time: the time source cannot "
                     "change while the controller runs (its states are stamped in "
-                    "simulation time); set it at start-up")
+                    "simulation time); set it at start-up",
+                )
             continue
         if prm.name not in specs:
             if prm.name in candidate:  # shared, read-only by descriptor
-                return SetParametersResult(successful=False,
-                                           reason=f"{prm.name}: read-only")
+                return SetParametersResult(successful=False, reason=f"{prm.name}: read-only")
             continue
         value = prm.value
         if specs[prm.name].kind == "float[]" and value is not None:
@@ -248,8 +484,7 @@ def check_request(specs: dict[str, ParamSpec], params: dict, use_sim_time: bool,
     return SetParametersResult(successful=True)
 
 
-def request_values(specs: dict[str, ParamSpec], params: dict,
-                   request) -> tuple[dict, set[str]]:
+def request_values(specs: dict[str, ParamSpec], params: dict, request) -> tuple[dict, set[str]]:
     """An accepted request's outcome: every parameter value (``params`` with the request's
     values of the node's own ``specs``) and the names it changed, for
     core.ControllerCore.prepare."""

@@ -49,8 +49,11 @@ def orientation_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
 def rotation_vector(R: np.ndarray) -> np.ndarray:
     """r = log(R) (3,) [rad], |r| ≤ π: the form of a target orientation in X_d."""
     R = np.asarray(R, dtype=float)
-    if R.shape != (3, 3) or not np.allclose(np.dot(R, R.T), np.eye(3), atol=1e-9) \
-            or np.linalg.det(R) < 0:
+    if (
+        R.shape != (3, 3)
+        or not np.allclose(np.dot(R, R.T), np.eye(3), atol=1e-9)
+        or np.linalg.det(R) < 0
+    ):
         raise ValueError(ERR_ROTATION.format(value=R))
     return pin.log3(R)
 
@@ -62,9 +65,14 @@ class PoseTask:
     labels = ("x", "y", "z", "rx", "ry", "rz")
     units = ("m", "m", "m", "rad", "rad", "rad")
 
-    def terms(self, model_terms, dq: np.ndarray, x_d: np.ndarray | None = None,
-              x_previous: np.ndarray | None = None,
-              f_world: np.ndarray | None = None) -> TaskTerms:
+    def terms(
+        self,
+        model_terms,
+        dq: np.ndarray,
+        x_d: np.ndarray | None = None,
+        x_previous: np.ndarray | None = None,
+        f_world: np.ndarray | None = None,
+    ) -> TaskTerms:
         """Task terms from the model's terms at one state.
 
         Args:
@@ -86,14 +94,19 @@ class PoseTask:
         f = None
         if f_world is not None:
             f = np.zeros(6)
-            f[:len(f_world)] = f_world
-        return TaskTerms(x=np.concatenate((t.p, r_d + e)), xdot=np.dot(J, dq), J=J,
-                         dJ_dq=np.concatenate((t.dJ_dq, t.dJ_w_dq)), f=f)
+            f[: len(f_world)] = f_world
+        return TaskTerms(
+            x=np.concatenate((t.p, r_d + e)),
+            xdot=np.dot(J, dq),
+            J=J,
+            dJ_dq=np.concatenate((t.dJ_dq, t.dJ_w_dq)),
+            f=f,
+        )
 
     def force_to_task(self, p: np.ndarray, f_world: np.ndarray) -> np.ndarray:
         """The wrench (6,) of a world force (3,) or wrench (6,) at the end-effector."""
         f = np.zeros(6)
-        f[:len(f_world)] = f_world
+        f[: len(f_world)] = f_world
         return f
 
     def force_to_world(self, p: np.ndarray, f_task: np.ndarray) -> np.ndarray:

@@ -90,8 +90,15 @@ class PolarTask:
         dx, dy = p[0] - self.centre[0], p[1] - self.centre[1]
         return np.array([unwrap_angle(math.atan2(dy, dx), phi_reference), math.hypot(dx, dy)])
 
-    def evaluate(self, p, J_p, dJ_dq_p, dq, reference: np.ndarray | None = None,
-                 f_world: np.ndarray | None = None) -> TaskTerms:
+    def evaluate(
+        self,
+        p,
+        J_p,
+        dJ_dq_p,
+        dq,
+        reference: np.ndarray | None = None,
+        f_world: np.ndarray | None = None,
+    ) -> TaskTerms:
         """Task terms from the world point terms.
 
         Args:
@@ -122,23 +129,39 @@ class PolarTask:
         # Differentiating φ̇ r² = d×v and ṙ r = d·v once more (with ddq = 0):
         #   φ̈ = (d × a)/r² − 2 ṙ φ̇ / r,   r̈ = (d·a + |v|² − ṙ²)/r.
         ax, ay = dJ_dq_p[:2].tolist()
-        drift = np.array(((dx * ay - dy * ax) / r2 - 2.0 * r_dot * phi_dot / r,
-                          (dx * ax + dy * ay + vx * vx + vy * vy - r_dot * r_dot) / r))
+        drift = np.array(
+            (
+                (dx * ay - dy * ax) / r2 - 2.0 * r_dot * phi_dot / r,
+                (dx * ax + dy * ay + vx * vx + vy * vy - r_dot * r_dot) / r,
+            )
+        )
         f = None if f_world is None else _polar_force(dx, dy, r, f_world)
-        return TaskTerms(x=np.array((phi, r)), xdot=np.array((phi_dot, r_dot)), J=J,
-                         dJ_dq=drift, f=f)
+        return TaskTerms(
+            x=np.array((phi, r)), xdot=np.array((phi_dot, r_dot)), J=J, dJ_dq=drift, f=f
+        )
 
-    def terms(self, model_terms, dq: np.ndarray, x_d: np.ndarray | None = None,
-              x_previous: np.ndarray | None = None,
-              f_world: np.ndarray | None = None) -> TaskTerms:
+    def terms(
+        self,
+        model_terms,
+        dq: np.ndarray,
+        x_d: np.ndarray | None = None,
+        x_previous: np.ndarray | None = None,
+        f_world: np.ndarray | None = None,
+    ) -> TaskTerms:
         """The task terms at the state of ``model_terms``
         (:class:`~ric_controller.model.ModelTerms`) with joint velocities ``dq`` (m,): φ on
         the branch within π of ``x_previous`` (the previous measured X: a crank turns
         continuously), else of ``x_d`` (a single state), else (−π, π]; ``f_world`` (≥2,)
         a world force to express in task coordinates as well (:meth:`evaluate`)."""
         reference = x_d if x_previous is None else x_previous
-        return self.evaluate(model_terms.p, model_terms.J, model_terms.dJ_dq, dq,
-                             reference=reference, f_world=f_world)
+        return self.evaluate(
+            model_terms.p,
+            model_terms.J,
+            model_terms.dJ_dq,
+            dq,
+            reference=reference,
+            f_world=f_world,
+        )
 
     def force_to_task(self, p: np.ndarray, f_world: np.ndarray) -> np.ndarray:
         """Task force (torque about the centre [Nm], radial force [N]) equivalent to the
@@ -174,7 +197,9 @@ class CartesianTask:
     def evaluate(self, p, J_p, dJ_dq_p, dq, reference=None, f_world=None) -> TaskTerms:
         J = J_p[: self.dim].copy()
         return TaskTerms(
-            x=np.array(p[: self.dim], dtype=float), xdot=J @ dq, J=J,
+            x=np.array(p[: self.dim], dtype=float),
+            xdot=J @ dq,
+            J=J,
             dJ_dq=np.array(dJ_dq_p[: self.dim], dtype=float),
             f=None if f_world is None else np.array(f_world[: self.dim], dtype=float),
         )

@@ -91,11 +91,12 @@ class QuinticPath:
         x0, v0, a0, x1 = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (x0, v0, a0, x1))
         # c0..c2 from the start; c3..c5 solve x, v, a = (x1, 0, 0) at τ = T
         c0, c1, c2 = x0, v0, a0 / 2.0
-        d = x1 - (c0 + c1 * T + c2 * T ** 2)
+        d = x1 - (c0 + c1 * T + c2 * T**2)
         dv = -(c1 + 2.0 * c2 * T)
         da = -(2.0 * c2)
-        A = np.array([[T ** 3, T ** 4, T ** 5], [3 * T ** 2, 4 * T ** 3, 5 * T ** 4],
-                      [6 * T, 12 * T ** 2, 20 * T ** 3]])
+        A = np.array(
+            [[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]]
+        )
         c345 = np.linalg.solve(A, np.vstack((d, dv, da)))
         return cls(float(t0), float(T), np.vstack((c0, c1, c2, c345)))
 
@@ -157,16 +158,16 @@ class PoseMove:
     :class:`~ric_controller.pose_task.PoseTask` takes them.
     """
 
-    def __init__(self, p0, v0, a0, R0, w0, dw0, p1, R1, duration: float,
-                 t0: float = 0.0) -> None:
+    def __init__(self, p0, v0, a0, R0, w0, dw0, p1, R1, duration: float, t0: float = 0.0) -> None:
         import pinocchio as pin
 
         self._pin = pin
         self.R0 = np.asarray(R0, dtype=float)
         self.R1 = np.asarray(R1, dtype=float)
         self.position = QuinticPath.between(p0, v0, a0, p1, duration, t0)
-        self.rotation = QuinticPath.between(np.zeros(3), w0, dw0,
-                                            pin.log3(self.R1 @ self.R0.T), duration, t0)
+        self.rotation = QuinticPath.between(
+            np.zeros(3), w0, dw0, pin.log3(self.R1 @ self.R0.T), duration, t0
+        )
         self.t0, self.T = float(t0), float(duration)
 
     def _omega(self, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -184,13 +185,19 @@ class PoseMove:
         p, v, a = self.position.sample(t)
         if t < self.t0 or t >= self.t0 + self.T:  # held before the move, at rest after it
             R = self.R0 if t < self.t0 else self.R1
-            return (np.concatenate((p, self._pin.log3(R))), np.concatenate((v, np.zeros(3))),
-                    np.concatenate((a, np.zeros(3))))
+            return (
+                np.concatenate((p, self._pin.log3(R))),
+                np.concatenate((v, np.zeros(3))),
+                np.concatenate((a, np.zeros(3))),
+            )
         R, w = self._omega(t)
         h = 1e-6 * max(self.T, 1.0)  # ω̇ by a central difference of the closed form of ω
         dw = (self._omega(t + h)[1] - self._omega(t - h)[1]) / (2.0 * h)
-        return (np.concatenate((p, self._pin.log3(R))), np.concatenate((v, w)),
-                np.concatenate((a, dw)))
+        return (
+            np.concatenate((p, self._pin.log3(R))),
+            np.concatenate((v, w)),
+            np.concatenate((a, dw)),
+        )
 
     def orientation(self, t: float) -> np.ndarray:
         """R_d(t) (3, 3)."""
@@ -211,14 +218,18 @@ def _time_law(t: float, t_f: float, t_start: float) -> tuple[float, float, float
         return 1.0, 0.0, 0.0
     s2 = sigma * sigma
     s3 = s2 * sigma
-    return (10.0 * s3 - 15.0 * s3 * sigma + 6.0 * s3 * s2,
-            (30.0 * s2 - 60.0 * s3 + 30.0 * s2 * s2) / t_f,
-            (60.0 * sigma - 180.0 * s2 + 120.0 * s3) / (t_f * t_f))
+    return (
+        10.0 * s3 - 15.0 * s3 * sigma + 6.0 * s3 * s2,
+        (30.0 * s2 - 60.0 * s3 + 30.0 * s2 * s2) / t_f,
+        (60.0 * sigma - 180.0 * s2 + 120.0 * s3) / (t_f * t_f),
+    )
 
 
 ERR_NORMAL = "circle.normal must be a finite non-zero vector, got {value!r}"
-ERR_IN_PLANE = ("circle.centre_offset {offset!r} must be non-zero and perpendicular to "
-                "circle.normal {normal!r} (the circle's plane holds the start and the centre)")
+ERR_IN_PLANE = (
+    "circle.centre_offset {offset!r} must be non-zero and perpendicular to "
+    "circle.normal {normal!r} (the circle's plane holds the start and the centre)"
+)
 
 
 class CircleTrajectory:
@@ -241,8 +252,16 @@ class CircleTrajectory:
             (p_d, rotation) with zero angular velocity and acceleration; None: X_d = p_d.
     """
 
-    def __init__(self, p_start, centre_offset, normal, t_f: float = 2.0, turns: float = 1.0,
-                 t_start: float = 0.0, rotation=None) -> None:
+    def __init__(
+        self,
+        p_start,
+        centre_offset,
+        normal,
+        t_f: float = 2.0,
+        turns: float = 1.0,
+        t_start: float = 0.0,
+        rotation=None,
+    ) -> None:
         if not (math.isfinite(t_f) and t_f > 0):
             raise ValueError(ERR_TF.format(value=t_f))
         if not math.isfinite(turns):
@@ -253,10 +272,11 @@ class CircleTrajectory:
         self.normal = n / np.linalg.norm(n)
         offset = np.asarray(centre_offset, dtype=float)
         size = float(np.linalg.norm(offset)) if offset.shape == (3,) else 0.0
-        if not (math.isfinite(size) and size > 1e-9) \
-                or abs(float(np.dot(offset, self.normal))) > 1e-6 * size:
-            raise ValueError(ERR_IN_PLANE.format(offset=list(centre_offset),
-                                                 normal=list(normal)))
+        if (
+            not (math.isfinite(size) and size > 1e-9)
+            or abs(float(np.dot(offset, self.normal))) > 1e-6 * size
+        ):
+            raise ValueError(ERR_IN_PLANE.format(offset=list(centre_offset), normal=list(normal)))
         self.p_start = np.asarray(p_start, dtype=float)
         self.centre = self.p_start + offset
         self.radius = size
@@ -278,8 +298,7 @@ class CircleTrajectory:
         if self.rotation is None:
             return p, v, a
         z = np.zeros(3)
-        return np.concatenate((p, self.rotation)), np.concatenate((v, z)), \
-            np.concatenate((a, z))
+        return np.concatenate((p, self.rotation)), np.concatenate((v, z)), np.concatenate((a, z))
 
 
 @dataclass(frozen=True)

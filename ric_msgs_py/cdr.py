@@ -75,7 +75,7 @@ class _Reader:
         n = self.u32()  # bytes including the terminating NUL
         if n == 0 or n > _MAX_NAME_BYTES or self.pos + n > len(self.buf):
             self.fail(f"string of {n} bytes")
-        raw = bytes(self.buf[self.pos:self.pos + n - 1])
+        raw = bytes(self.buf[self.pos : self.pos + n - 1])
         self.pos += n
         try:
             return raw.decode("utf-8")
@@ -118,7 +118,7 @@ def _read_joint_state(data: bytes, what: str):
     r._align(4)
     start = r.pos
     seen = _names_seen.get(what)
-    if seen is not None and r.buf[start:start + seen[2]] == seen[0]:
+    if seen is not None and r.buf[start : start + seen[2]] == seen[0]:
         names = seen[1]
         r.pos = start + seen[2]
     else:
@@ -126,7 +126,7 @@ def _read_joint_state(data: bytes, what: str):
         if n > _MAX_COUNT:
             r.fail(f"{n} joint names")
         names = [r.string() for _ in range(n)]
-        _names_seen[what] = (bytes(r.buf[start:r.pos]), names, r.pos - start)
+        _names_seen[what] = (bytes(r.buf[start : r.pos]), names, r.pos - start)
     blocks = []
     for _ in range(3):
         values = r.double_sequence()
@@ -199,8 +199,7 @@ class MessageLayout:
             if data[a:b] != ref:
                 return None
         sec, nanosec = _STAMP.unpack_from(data, 4)
-        return (sec * 1_000_000_000 + nanosec,
-                np.frombuffer(data, "<f8", self.count, self.first))
+        return (sec * 1_000_000_000 + nanosec, np.frombuffer(data, "<f8", self.count, self.first))
 
 
 _STAMP = struct.Struct("<iI")
@@ -304,8 +303,10 @@ class JointStateWriter:
             offsets.append(t.doubles(c))
         self._buf = t.message()
         # an empty field gets an empty view: writing nothing into it is a no-op
-        self._views = [np.frombuffer(self._buf, "<f8", c, o) if c else np.empty(0)
-                       for c, o in zip(counts, offsets)]
+        self._views = [
+            np.frombuffer(self._buf, "<f8", c, o) if c else np.empty(0)
+            for c, o in zip(counts, offsets)
+        ]
 
     def write(self, stamp_ns: int, position=None, velocity=None, effort=None) -> bytes:
         """The message's bytes; each given array fills its field (shape = its count)."""

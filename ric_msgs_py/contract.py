@@ -20,16 +20,50 @@ from .errors import ContractError
 from .fastnp import all_true
 
 __all__ = [
-    "MAX_ABS_POSITION", "MAX_ABS_VELOCITY", "MAX_ABS_EFFORT", "MAX_ABS_FORCE",
-    "CLOCK", "JOINT_STATES", "WRENCH", "EFFORT_COMMANDS", "DIAGNOSTICS", "CONTROLLER_NS",
-    "CONTROLLER_TOPICS", "CONTROLLER_TARGETS", "SIM_NODE", "CONTROLLER_NODE", "CRANK_JOINT",
-    "WORLD_FRAME", "CONTROL_QOS", "STATE_PUB_QOS", "COMMAND_QOS", "RECORD_QOS", "ContractError",
-    "SIM_RESETS", "RESET_QOS", "ROBOT_DESCRIPTION", "DESCRIPTION_QOS",
-    "Rejections", "stamp_to_ns", "ns_to_stamp", "set_stamp",
-    "joint_state_msg", "parse_joint_state", "effort_command_msg", "parse_effort_command",
-    "wrench_msg", "parse_wrench", "parse_joint_state_cdr", "parse_effort_command_cdr",
-    "parse_wrench_cdr", "parse_wrench_in_frame_cdr", "parse_forward_effort_cdr",
-    "command_order", "COMMAND_INTERFACES", "FORWARD_COMMANDS", "relative",
+    "MAX_ABS_POSITION",
+    "MAX_ABS_VELOCITY",
+    "MAX_ABS_EFFORT",
+    "MAX_ABS_FORCE",
+    "CLOCK",
+    "JOINT_STATES",
+    "WRENCH",
+    "EFFORT_COMMANDS",
+    "DIAGNOSTICS",
+    "CONTROLLER_NS",
+    "CONTROLLER_TOPICS",
+    "CONTROLLER_TARGETS",
+    "SIM_NODE",
+    "CONTROLLER_NODE",
+    "CRANK_JOINT",
+    "WORLD_FRAME",
+    "CONTROL_QOS",
+    "STATE_PUB_QOS",
+    "COMMAND_QOS",
+    "RECORD_QOS",
+    "ContractError",
+    "SIM_RESETS",
+    "RESET_QOS",
+    "ROBOT_DESCRIPTION",
+    "DESCRIPTION_QOS",
+    "Rejections",
+    "stamp_to_ns",
+    "ns_to_stamp",
+    "set_stamp",
+    "joint_state_msg",
+    "parse_joint_state",
+    "effort_command_msg",
+    "parse_effort_command",
+    "wrench_msg",
+    "parse_wrench",
+    "parse_joint_state_cdr",
+    "parse_effort_command_cdr",
+    "parse_wrench_cdr",
+    "parse_wrench_in_frame_cdr",
+    "parse_forward_effort_cdr",
+    "command_order",
+    "COMMAND_INTERFACES",
+    "FORWARD_COMMANDS",
+    "relative",
 ]
 
 # Topics, as tools see them in the root namespace. The nodes create them relative
@@ -87,9 +121,12 @@ WORLD_FRAME = "world"
 
 def _reliable(depth: int) -> QoSProfile:
     """RELIABLE, VOLATILE (a late joiner must not act on old data), KEEP_LAST ``depth``."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
 
 # Subscribing to state and wrench for control: RELIABLE so that lockstep never loses a
@@ -114,9 +151,12 @@ RESET_QOS = _reliable(10)
 # The arm's URDF (std_msgs/String), as robot_state_publisher offers it: reliable and
 # transient local, so a viewer that connects later still gets it.
 ROBOT_DESCRIPTION = "/robot_description"
-DESCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DESCRIPTION_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 
 # Values no real arm produces: beyond them a message is refused as a fault, not clamped.
@@ -135,9 +175,10 @@ class Rejections(Counter):
 
     def add(self, kind: str, why: str) -> None:
         self[kind] += 1
-        self._logger.warning(f"rejected {self._what} ({kind}): {why}; "
-                             f"{sum(self.values())} rejected so far",
-                             throttle_duration_sec=1.0)
+        self._logger.warning(
+            f"rejected {self._what} ({kind}): {why}; {sum(self.values())} rejected so far",
+            throttle_duration_sec=1.0,
+        )
 
 
 def stamp_to_ns(stamp) -> int:
@@ -199,12 +240,13 @@ def _joint_state_values(msg_names, position, velocity, effort, names):
     idx = _index(msg_names, names, "joint state")
     n = len(msg_names)
     if len(position) != n or len(velocity) != n:
-        raise ContractError("length", f"joint state: {n} names but {len(position)} "
-                                      f"positions and {len(velocity)} velocities")
+        raise ContractError(
+            "length",
+            f"joint state: {n} names but {len(position)} positions and {len(velocity)} velocities",
+        )
     q = np.asarray(position, dtype=float)[idx]
     dq = np.asarray(velocity, dtype=float)[idx]
-    eff = (np.asarray(effort, dtype=float)[idx] if len(effort) == n
-           else np.zeros(len(idx)))
+    eff = np.asarray(effort, dtype=float)[idx] if len(effort) == n else np.zeros(len(idx))
     _check_range(q, MAX_ABS_POSITION, "joint state", "position [rad]")
     _check_range(dq, MAX_ABS_VELOCITY, "joint state", "velocity [rad/s]")
     return q, dq, eff
@@ -253,13 +295,14 @@ def parse_joint_state_cdr(data: bytes, names):
         values = fast[1]
         # One test for both ranges (False for NaN too); a value out of range takes the
         # full parse below, which says which one.
-        if all_true(np.abs(values[:2 * m]) <= _state_limits(m)):
-            effort = values[2 * m:] if len(values) > 2 * m else np.zeros(m)
-            return fast[0], values[:m], values[m:2 * m], effort
+        if all_true(np.abs(values[: 2 * m]) <= _state_limits(m)):
+            effort = values[2 * m :] if len(values) > 2 * m else np.zeros(m)
+            return fast[0], values[:m], values[m : 2 * m], effort
     stamp, _, msg_names, position, velocity, effort = _cdr.joint_state_fields(data)
     q, dq, eff = _joint_state_values(msg_names, position, velocity, effort, names)
-    _learn_layout(key, data, msg_names, names,
-                  (0, 1, 2) if len(effort) == len(msg_names) else (0, 1))
+    _learn_layout(
+        key, data, msg_names, names, (0, 1, 2) if len(effort) == len(msg_names) else (0, 1)
+    )
     return stamp, q, dq, eff
 
 
@@ -286,14 +329,16 @@ def _effort_values(got, effort, names) -> np.ndarray:
     # A name list seen before passed these checks (only then does _index keep it).
     seen = _last_index.get((tuple(names), "effort command"))
     if (seen is None or seen[0] != list(got)) and (
-            len(got) != len(names) or set(got) != set(names)):
+        len(got) != len(names) or set(got) != set(names)
+    ):
         unknown = sorted(set(got) - set(names))
         missing = sorted(set(names) - set(got))
-        raise ContractError("names", f"effort command: unknown joints {unknown}, missing "
-                                     f"{missing} (expected {list(names)})")
+        raise ContractError(
+            "names",
+            f"effort command: unknown joints {unknown}, missing {missing} (expected {list(names)})",
+        )
     if len(effort) != len(got):
-        raise ContractError("length", f"effort command: {len(got)} names but "
-                                      f"{len(effort)} efforts")
+        raise ContractError("length", f"effort command: {len(got)} names but {len(effort)} efforts")
     idx = _index(got, names, "effort command")
     tau = np.asarray(effort, dtype=float)[idx]
     _check_range(tau, MAX_ABS_EFFORT, "effort command", "effort [Nm]")
@@ -327,8 +372,10 @@ def parse_forward_effort_cdr(data: bytes, count: int) -> np.ndarray:
     ``out_of_range``, ``malformed``)."""
     tau = _cdr.float64_array_fields(data, "forward effort command")
     if len(tau) != count:
-        raise ContractError("length", f"forward effort command: {len(tau)} values, "
-                                      f"expected {count} (one per command joint)")
+        raise ContractError(
+            "length",
+            f"forward effort command: {len(tau)} values, expected {count} (one per command joint)",
+        )
     _check_range(tau, MAX_ABS_EFFORT, "forward effort command", "effort [Nm]")
     return np.array(tau, dtype=float)
 
@@ -365,8 +412,11 @@ def parse_wrench(msg: WrenchStamped, frames=WORLD_ONLY) -> np.ndarray:
 
 def _force_values(frame: str, force: np.ndarray, frames=WORLD_ONLY) -> np.ndarray:
     if frame not in frames:
-        expected = (repr(WORLD_FRAME) if frames == WORLD_ONLY
-                    else f"one of the arm's frames or {WORLD_FRAME!r}")
+        expected = (
+            repr(WORLD_FRAME)
+            if frames == WORLD_ONLY
+            else f"one of the arm's frames or {WORLD_FRAME!r}"
+        )
         raise ContractError("frame", f"wrench: frame {frame!r}, expected {expected}")
     force = np.array(force, dtype=float)
     _check_range(force, MAX_ABS_FORCE, "wrench", "force [N]")
@@ -410,5 +460,3 @@ _FORCE = np.arange(3)  # the force among a wrench's six doubles
 
 # At the end: cdr raises this module's ContractError.
 from . import cdr as _cdr  # noqa: E402  (cdr needs only .errors: no circle)
-
-

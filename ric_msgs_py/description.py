@@ -21,8 +21,9 @@ def publish_robot_description(node, urdf_path: str, text: str | None = None):
     from std_msgs.msg import String
 
     # relative: in a namespace (--ros-args -r __ns:=/left) it is /left/robot_description
-    pub = node.create_publisher(String, contract.relative(contract.ROBOT_DESCRIPTION),
-                                contract.DESCRIPTION_QOS)
+    pub = node.create_publisher(
+        String, contract.relative(contract.ROBOT_DESCRIPTION), contract.DESCRIPTION_QOS
+    )
     pub.publish(String(data=urdf_string(urdf_path) if text is None else text))
     return pub
 
@@ -37,4 +38,4 @@ def description_cdr(urdf_path: str) -> bytes:
     # a string message ends with its terminating NUL, padded to 4 bytes; rclpy's buffer
     # can hold slack past that, which no publisher puts on the wire
     n = 4 + 4 + int.from_bytes(data[4:8], "little")
-    return data[:n + (-n % 4)]
+    return data[: n + (-n % 4)]

@@ -59,13 +59,19 @@ class Verdict:
         self.level = OK
         self.problems: list[str] = []
 
-    def check(self, value: float, limits: tuple[float, float], text: str,
-              below: bool = False) -> None:
+    def check(
+        self, value: float, limits: tuple[float, float], text: str, below: bool = False
+    ) -> None:
         """``value`` against ``limits`` (warn, error): above one (``below``: under it)
         raises the level to it; ``text`` describes the problem."""
         warn, error = limits
-        level = (ERROR if (value < error if below else value > error) else
-                 WARN if (value < warn if below else value > warn) else OK)
+        level = (
+            ERROR
+            if (value < error if below else value > error)
+            else WARN
+            if (value < warn if below else value > warn)
+            else OK
+        )
         self.add(level, text)
 
     def add(self, level: int, text: str) -> None:

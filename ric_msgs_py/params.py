@@ -15,11 +15,19 @@ from typing import Any
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
 # Type names as ``ros2 param describe`` prints them.
-TYPE_NAMES = {bool: "boolean", int: "integer", float: "double", str: "string",
-              "float[]": "double array", "str[]": "string array"}
+TYPE_NAMES = {
+    bool: "boolean",
+    int: "integer",
+    float: "double",
+    str: "string",
+    "float[]": "double array",
+    "str[]": "string array",
+}
 _TYPES = {
-    bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
-    float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
+    bool: ParameterType.PARAMETER_BOOL,
+    int: ParameterType.PARAMETER_INTEGER,
+    float: ParameterType.PARAMETER_DOUBLE,
+    str: ParameterType.PARAMETER_STRING,
     "float[]": ParameterType.PARAMETER_DOUBLE_ARRAY,
     "str[]": ParameterType.PARAMETER_STRING_ARRAY,
 }
@@ -82,8 +90,7 @@ class ParamSpec:
             return "names" + ("" if self.length is None else f", {self.length} of them")
         if self.kind != "float[]":
             return ""
-        parts = [f"{self.length} finite values" if self.length is not None
-                 else "finite values"]
+        parts = [f"{self.length} finite values" if self.length is not None else "finite values"]
         if self.low is not None:
             parts.append(f"each >= {self.low:g}")
         if self.allow_empty:
@@ -119,17 +126,28 @@ class ParamSpec:
             text += f" Default, computed at start: {self.computed}."
         # Array bounds go in additional_constraints only: ROS's range fields are for scalars
         # (rclpy applies floating_point_range to a double, never to a double array).
-        d = ParameterDescriptor(description=text, type=_TYPES[self.kind],
-                                read_only=self.read_only,
-                                additional_constraints=self.constraints())
+        d = ParameterDescriptor(
+            description=text,
+            type=_TYPES[self.kind],
+            read_only=self.read_only,
+            additional_constraints=self.constraints(),
+        )
         if self.kind is float and (self.low is not None or self.high is not None):
-            d.floating_point_range = [FloatingPointRange(
-                from_value=float(-math.inf if self.low is None else self.low),
-                to_value=float(math.inf if self.high is None else self.high), step=0.0)]
+            d.floating_point_range = [
+                FloatingPointRange(
+                    from_value=float(-math.inf if self.low is None else self.low),
+                    to_value=float(math.inf if self.high is None else self.high),
+                    step=0.0,
+                )
+            ]
         if self.kind is int and (self.low is not None or self.high is not None):
-            d.integer_range = [IntegerRange(
-                from_value=int(-2**62 if self.low is None else self.low),
-                to_value=int(2**62 if self.high is None else self.high), step=1)]
+            d.integer_range = [
+                IntegerRange(
+                    from_value=int(-(2**62) if self.low is None else self.low),
+                    to_value=int(2**62 if self.high is None else self.high),
+                    step=1,
+                )
+            ]
         return d
 
     def check(self, value) -> str | None:
@@ -139,14 +157,22 @@ class ParamSpec:
                 return f"expected a number, got {value!r}"
             if not math.isfinite(value):
                 return f"must be finite, got {value!r}"
-            if self.low is not None and value < self.low or \
-                    self.high is not None and value > self.high:
+            if (
+                self.low is not None
+                and value < self.low
+                or self.high is not None
+                and value > self.high
+            ):
                 return f"must be in [{self.low}, {self.high}], got {value!r}"
         elif self.kind is int:
             if isinstance(value, bool) or not isinstance(value, int):
                 return f"expected an integer, got {value!r}"
-            if self.low is not None and value < self.low or \
-                    self.high is not None and value > self.high:
+            if (
+                self.low is not None
+                and value < self.low
+                or self.high is not None
+                and value > self.high
+            ):
                 return f"must be in [{self.low}, {self.high}], got {value!r}"
         elif self.kind is str:
             if not isinstance(value, str):
@@ -159,8 +185,11 @@ class ParamSpec:
         elif self.kind == "str[]":
             if isinstance(value, str) or not all(isinstance(v, str) for v in value):
                 return f"expected a list of names, got {value!r}"
-            if self.length is not None and len(value) != self.length and \
-                    not (self.allow_empty and len(value) == 0):
+            if (
+                self.length is not None
+                and len(value) != self.length
+                and not (self.allow_empty and len(value) == 0)
+            ):
                 return f"needs {self.length} names, got {len(value)}"
         else:
             try:
@@ -169,8 +198,11 @@ class ParamSpec:
                 return f"expected a list of numbers, got {value!r}"
             if not all(math.isfinite(v) for v in values):
                 return f"must be finite, got {list(value)!r}"
-            if self.length is not None and len(values) != self.length and \
-                    not (self.allow_empty and len(values) == 0):
+            if (
+                self.length is not None
+                and len(values) != self.length
+                and not (self.allow_empty and len(values) == 0)
+            ):
                 return f"needs {self.length} values, got {len(values)}"
             if self.low is not None and any(v < self.low for v in values):
                 return f"every value must be >= {self.low}, got {list(value)!r}"
@@ -194,8 +226,9 @@ def declare(node, specs) -> dict:
         descriptor = spec.descriptor()
         if spec.computed:
             # An empty list has no element type in ROS 2: the type now, the value later.
-            default = (Parameter.Type.STRING_ARRAY if spec.kind == "str[]"
-                       else Parameter.Type.DOUBLE_ARRAY)
+            default = (
+                Parameter.Type.STRING_ARRAY if spec.kind == "str[]" else Parameter.Type.DOUBLE_ARRAY
+            )
             descriptor.read_only = False  # until fill_defaults has set it
         try:
             p = node.declare_parameter(spec.name, default, descriptor)
@@ -204,8 +237,9 @@ def declare(node, specs) -> dict:
         except InvalidParameterValueException as exc:
             got = re.search(r"value: ([^:]+)", str(exc))
             raise ParameterConfigError(
-                spec.name, f"must be in [{spec.low}, {spec.high}]"
-                + (f", got {got.group(1)}" if got else "")) from None
+                spec.name,
+                f"must be in [{spec.low}, {spec.high}]" + (f", got {got.group(1)}" if got else ""),
+            ) from None
         value = p.value
         if spec.kind in ("float[]", "str[]"):
             value = [] if value is None else list(value)
@@ -247,15 +281,19 @@ def _numbers_from_text(kinds: dict):
             if kinds[p.name] is float:
                 return Parameter(p.name, Parameter.Type.DOUBLE, float(text))
             if text.startswith("[") and text.endswith("]") and text[1:-1].strip():
-                return Parameter(p.name, Parameter.Type.DOUBLE_ARRAY,
-                                 [float(v) for v in text[1:-1].split(",")])
+                return Parameter(
+                    p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in text[1:-1].split(",")]
+                )
         except ValueError:
             pass
         return p  # refused by rclpy for its type, as it was
 
     def callback(params):
-        return [convert(p) if p.name in kinds and p.type_ == Parameter.Type.STRING else p
-                for p in params]
+        return [
+            convert(p) if p.name in kinds and p.type_ == Parameter.Type.STRING else p
+            for p in params
+        ]
+
     return callback
 
 
@@ -304,12 +342,24 @@ def usage_text(node: str, summary: str, specs) -> str:
         "",
     ]
     rows = [("name", "type", "default", "accepts", "live")]
-    rows += [(s.name, TYPE_NAMES[s.kind], s.default_text() if not s.computed else "computed",
-              s.accepts_text(), "no" if s.read_only else "yes") for s in specs]
+    rows += [
+        (
+            s.name,
+            TYPE_NAMES[s.kind],
+            s.default_text() if not s.computed else "computed",
+            s.accepts_text(),
+            "no" if s.read_only else "yes",
+        )
+        for s in specs
+    ]
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
     for i, row in enumerate(rows):
         lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths)) + "  " + row[4])
         if i:
-            lines += textwrap.wrap(specs[i - 1].descriptor().description, 88,
-                                   initial_indent="    ", subsequent_indent="    ")
+            lines += textwrap.wrap(
+                specs[i - 1].descriptor().description,
+                88,
+                initial_indent="    ",
+                subsequent_indent="    ",
+            )
     return "\n".join(lines)

@@ -68,11 +68,11 @@ class ControlInputs:
             for msg_type, topic, qos in topics:
                 check_is_valid_msg_type(msg_type)
                 with node.handle:
-                    self._subs.append(_rclpy.Subscription(node.handle, msg_type, topic,
-                                                          qos.get_c_qos_profile()))
+                    self._subs.append(
+                        _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
+                    )
                 self._types.append(msg_type)
-            self._wait_set = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0,
-                                            node.context.handle)
+            self._wait_set = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0, node.context.handle)
             self._pointers = [s.pointer for s in self._subs]
         except Exception:
             self.destroy()
@@ -111,9 +111,11 @@ class ControlInputs:
 def locked(lock, fn):
     """``fn`` wrapped to run holding ``lock`` (for executor callbacks that change what
     the control path uses)."""
+
     def call(*args):
         with lock:
             return fn(*args)
+
     return call
 
 
@@ -124,8 +126,10 @@ def set_realtime_priority(logger, priority: int) -> bool:
         for tid in os.listdir("/proc/self/task"):
             os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
     except (PermissionError, OSError) as exc:
-        logger.warning(f"rt_priority {priority}: the kernel refused SCHED_FIFO ({exc}); "
-                       "running with the normal scheduler")
+        logger.warning(
+            f"rt_priority {priority}: the kernel refused SCHED_FIFO ({exc}); "
+            "running with the normal scheduler"
+        )
         return False
     logger.info(f"control path and DDS threads at SCHED_FIFO priority {priority}")
     return True
@@ -142,8 +146,9 @@ def pin_to_cpu(logger, cpu: int) -> bool:
             except ProcessLookupError:  # a thread that ended meanwhile
                 pass
     except OSError as exc:
-        logger.warning(f"cpu {cpu}: the kernel refused to run the node there ({exc}); "
-                       "running on any CPU")
+        logger.warning(
+            f"cpu {cpu}: the kernel refused to run the node there ({exc}); running on any CPU"
+        )
         return False
     logger.info(f"control path and DDS threads on CPU {cpu}")
     return True
@@ -228,8 +233,9 @@ def run_control_node(make_node, name: str, argv=None, specs=None, summary: str =
         done = threading.Event()
 
         params = getattr(node, "params", {})
-        apply_schedule(node.get_logger(), int(params.get("rt_priority", 0)),
-                       int(params.get("cpu", -1)))
+        apply_schedule(
+            node.get_logger(), int(params.get("rt_priority", 0)), int(params.get("cpu", -1))
+        )
 
         # The executor thread keeps the priority too: it takes the GIL now and then, and
         # preempted while holding it, it would hold up the control path.

@@ -46,7 +46,7 @@ def resolve_urdf_path(path: str) -> str:
     if path.startswith(PYBULLET_DATA):
         import pybullet_data
 
-        resolved = os.path.join(pybullet_data.getDataPath(), path[len(PYBULLET_DATA):])
+        resolved = os.path.join(pybullet_data.getDataPath(), path[len(PYBULLET_DATA) :])
     elif os.path.isabs(path) or os.path.exists(path):
         resolved = os.path.abspath(path)
     else:
@@ -76,6 +76,7 @@ class Probe:
 def _absolute_meshes(text: str, base: str) -> str:
     """Mesh file names relative to the URDF's folder made absolute, so the text can be
     loaded from anywhere (a temporary file, or Pinocchio from a string)."""
+
     def fix(match: re.Match) -> str:
         name = match.group(2)
         if name.startswith(("/", "package://", "file://")):
@@ -86,7 +87,7 @@ def _absolute_meshes(text: str, base: str) -> str:
 
 
 def _probe_xml(probe: Probe) -> str:
-    i = 0.4 * probe.mass * probe.radius ** 2  # solid sphere
+    i = 0.4 * probe.mass * probe.radius**2  # solid sphere
     x, y, z = (float(v) for v in probe.offset)
     r = probe.radius
     return f"""
@@ -123,8 +124,11 @@ def link_names(text: str) -> list[str]:
 
 def movable_joints(text: str) -> list[tuple[str, str]]:
     """(name, type) of every joint that is not fixed, in the URDF's order."""
-    return [(e.get("name", ""), e.get("type", "")) for e in ET.fromstring(text).iter("joint")
-            if e.get("type") in MOVABLE]
+    return [
+        (e.get("name", ""), e.get("type", ""))
+        for e in ET.fromstring(text).iter("joint")
+        if e.get("type") in MOVABLE
+    ]
 
 
 def controlled_joints(text: str, requested) -> tuple[str, ...]:
@@ -150,8 +154,9 @@ def probe_from_params(p: dict) -> Probe | None:
     empty)."""
     if not p["probe.parent_link"]:
         return None
-    return Probe(p["probe.parent_link"], tuple(p["probe.offset"]), p["probe.radius"],
-                 p["probe.mass"])
+    return Probe(
+        p["probe.parent_link"], tuple(p["probe.offset"]), p["probe.radius"], p["probe.mass"]
+    )
 
 
 def robot_text(p: dict) -> str:
@@ -162,43 +167,104 @@ def robot_text(p: dict) -> str:
 # The parameters both nodes declare with the same values (a params file's /** section, or
 # both nodes' sections): the arm and its place in the world.
 SHARED_PARAMS = (
-    ParamSpec("urdf_path", "", "Arm description (URDF). Empty: the package's "
-              "config/robots/planar4.urdf; pybullet_data/<path>: a robot of the pybullet_data "
-              "package (pybullet_data/kuka_iiwa/model.urdf, "
-              "pybullet_data/franka_panda/panda.urdf); a relative path: from the working "
-              "directory, else from the package root.", read_only=True),
-    ParamSpec("ee_link", "ee", "The end-effector: the URDF link (or ric_probe, the probe) "
-              "whose origin the task controls.", read_only=True),
-    ParamSpec("controlled_joints", [], "The joints the controller drives, in this order; "
-              "every other movable joint (a gripper's fingers) is held at its initial "
-              "position.", allow_empty=True, read_only=True, strings=True,
-              computed="every revolute joint of the URDF, in its order"),
-    ParamSpec("initial_joint_angles_deg", [90.0, 30.0, -110.0, -40.0],
-              "Initial angles of the controlled joints [deg], relative as in the URDF; one "
-              "per controlled joint.", read_only=True),
-    ParamSpec("friction", 10.0, "Viscous friction of every controlled joint [Nms/rad].",
-              0.0, 1e3, read_only=True),
-    ParamSpec("probe.parent_link", "", "A spherical probe (a tool tip, link ric_probe) is "
-              "fixed behind this link; its fixed joint carries the simulator's F/T sensor. "
-              "Empty: no probe.", read_only=True),
-    ParamSpec("probe.offset", [0.0, 0.0, 0.05], "The probe's centre in its parent link's "
-              "frame [m].", length=3, read_only=True),
+    ParamSpec(
+        "urdf_path",
+        "",
+        "Arm description (URDF). Empty: the package's "
+        "config/robots/planar4.urdf; pybullet_data/<path>: a robot of the pybullet_data "
+        "package (pybullet_data/kuka_iiwa/model.urdf, "
+        "pybullet_data/franka_panda/panda.urdf); a relative path: from the working "
+        "directory, else from the package root.",
+        read_only=True,
+    ),
+    ParamSpec(
+        "ee_link",
+        "ee",
+        "The end-effector: the URDF link (or ric_probe, the probe) whose origin the task controls.",
+        read_only=True,
+    ),
+    ParamSpec(
+        "controlled_joints",
+        [],
+        "The joints the controller drives, in this order; "
+        "every other movable joint (a gripper's fingers) is held at its initial "
+        "position.",
+        allow_empty=True,
+        read_only=True,
+        strings=True,
+        computed="every revolute joint of the URDF, in its order",
+    ),
+    ParamSpec(
+        "initial_joint_angles_deg",
+        [90.0, 30.0, -110.0, -40.0],
+        "Initial angles of the controlled joints [deg], relative as in the URDF; one "
+        "per controlled joint.",
+        read_only=True,
+    ),
+    ParamSpec(
+        "friction",
+        10.0,
+        "Viscous friction of every controlled joint [Nms/rad].",
+        0.0,
+        1e3,
+        read_only=True,
+    ),
+    ParamSpec(
+        "probe.parent_link",
+        "",
+        "A spherical probe (a tool tip, link ric_probe) is "
+        "fixed behind this link; its fixed joint carries the simulator's F/T sensor. "
+        "Empty: no probe.",
+        read_only=True,
+    ),
+    ParamSpec(
+        "probe.offset",
+        [0.0, 0.0, 0.05],
+        "The probe's centre in its parent link's frame [m].",
+        length=3,
+        read_only=True,
+    ),
     ParamSpec("probe.radius", 0.02, "The probe's radius [m].", 1e-3, 0.5, read_only=True),
-    ParamSpec("probe.mass", 0.1, "The probe's mass [kg] (both nodes' models carry it).",
-              1e-3, 100.0, read_only=True),
+    ParamSpec(
+        "probe.mass",
+        0.1,
+        "The probe's mass [kg] (both nodes' models carry it).",
+        1e-3,
+        100.0,
+        read_only=True,
+    ),
     ParamSpec("crank.radius", 0.15, "Crank radius [m].", 1e-3, 2.0, read_only=True),
-    ParamSpec("crank.centre", [], "Crank centre (x, y) in the world frame [m].", length=2,
-              allow_empty=True, read_only=True,
-              computed="the initial end-effector position + (radius, 0), so the "
-              "end-effector starts at crank angle pi"),
-    ParamSpec("rt_priority", 0, "SCHED_FIFO priority (1-98) of the node's control path and "
-              "its DDS threads, as real-time control loops run; 0: the normal scheduler. "
-              "Needs CAP_SYS_NICE; if the kernel refuses, the node says so and runs on.", 0,
-              98, read_only=True),
-    ParamSpec("cpu", -1, "CPU the node's process runs on (its control path and DDS "
-              "threads); -1: any, as the kernel chooses. Give each node a CPU of its own "
-              "(ric bench does: ric_controller on the first it may use, ric_sim on the "
-              "second): a node kept on one CPU keeps its caches warm and is never woken "
-              "where the other is working. If the kernel refuses, the node says so and runs "
-              "on any CPU.", -1, 4095, read_only=True),
+    ParamSpec(
+        "crank.centre",
+        [],
+        "Crank centre (x, y) in the world frame [m].",
+        length=2,
+        allow_empty=True,
+        read_only=True,
+        computed="the initial end-effector position + (radius, 0), so the "
+        "end-effector starts at crank angle pi",
+    ),
+    ParamSpec(
+        "rt_priority",
+        0,
+        "SCHED_FIFO priority (1-98) of the node's control path and "
+        "its DDS threads, as real-time control loops run; 0: the normal scheduler. "
+        "Needs CAP_SYS_NICE; if the kernel refuses, the node says so and runs on.",
+        0,
+        98,
+        read_only=True,
+    ),
+    ParamSpec(
+        "cpu",
+        -1,
+        "CPU the node's process runs on (its control path and DDS "
+        "threads); -1: any, as the kernel chooses. Give each node a CPU of its own "
+        "(ric bench does: ric_controller on the first it may use, ric_sim on the "
+        "second): a node kept on one CPU keeps its caches warm and is never woken "
+        "where the other is working. If the kernel refuses, the node says so and runs "
+        "on any CPU.",
+        -1,
+        4095,
+        read_only=True,
+    ),
 )

@@ -35,8 +35,9 @@ class SimCore:
             measurement).
     """
 
-    def __init__(self, world: ArmWorld, rate_hz: float, substeps: int,
-                 delay_steps: int = 0) -> None:
+    def __init__(
+        self, world: ArmWorld, rate_hz: float, substeps: int, delay_steps: int = 0
+    ) -> None:
         self.world = world
         self.substeps = substeps
         self.step_ns = int(round(1e9 / rate_hz))
@@ -50,8 +51,9 @@ class SimCore:
         self._delayed: deque[WorldState] | None = None
         if self.delay_steps:
             # the states of steps k - d .. k, oldest first
-            self._delayed = deque([self.state] * (self.delay_steps + 1),
-                                  maxlen=self.delay_steps + 1)
+            self._delayed = deque(
+                [self.state] * (self.delay_steps + 1), maxlen=self.delay_steps + 1
+            )
 
     @property
     def stamp_ns(self) -> int:

@@ -31,8 +31,9 @@ class FtOutput:
         self.seed = int(seed)
         self.plain = not np.count_nonzero(self.bias) and self.noise_std == 0.0
 
-    def wrench(self, stamp_ns: int, force: np.ndarray,
-               torque=ZERO_TORQUE) -> tuple[np.ndarray, tuple]:
+    def wrench(
+        self, stamp_ns: int, force: np.ndarray, torque=ZERO_TORQUE
+    ) -> tuple[np.ndarray, tuple]:
         """(force (3,) [N], torque (3,) [Nm]) reported for the contact wrench ``force``
         (3,), ``torque`` (3,) at ``stamp_ns``."""
         if self.plain:  # the default: the contact wrench itself, bit for bit

@@ -76,16 +76,21 @@ def state_names(world: ArmWorld) -> list[str]:
     return list(world.joint_names) + list(world.held_names) + crank
 
 
-def state_bytes(writer: cdr.JointStateWriter, stamp_ns: int, s: WorldState,
-                crank: bool = True) -> bytes:
+def state_bytes(
+    writer: cdr.JointStateWriter, stamp_ns: int, s: WorldState, crank: bool = True
+) -> bytes:
     """/joint_states of the world state ``s``, serialized in the order of
     :func:`state_names`: the controlled joints, the held joints (effort: their position
     motors' force) and, with ``crank``, the crank joint (its effort 0: nothing drives
     it)."""
     # lists, not (*array, x): iterating a numpy array costs a numpy scalar per value
     if crank and not s.held_q:  # the paper's arm in the crank
-        return writer.write(stamp_ns, s.q.tolist() + [s.crank_angle],
-                            s.dq.tolist() + [s.crank_velocity], s.tau.tolist() + [0.0])
+        return writer.write(
+            stamp_ns,
+            s.q.tolist() + [s.crank_angle],
+            s.dq.tolist() + [s.crank_velocity],
+            s.tau.tolist() + [0.0],
+        )
     q, dq, tau = s.q.tolist(), s.dq.tolist(), s.tau.tolist()
     q += s.held_q
     dq += s.held_dq
@@ -99,8 +104,11 @@ def state_bytes(writer: cdr.JointStateWriter, stamp_ns: int, s: WorldState,
 
 def _core_attribute(name: str, doc: str) -> property:
     """The node's view of its core's ``name``."""
-    return property(lambda self: getattr(self.core, name),
-                    lambda self, value: setattr(self.core, name, value), doc=doc)
+    return property(
+        lambda self: getattr(self.core, name),
+        lambda self, value: setattr(self.core, name, value),
+        doc=doc,
+    )
 
 
 # Realtime: a tick later than this fraction of a period restarts the schedule.
@@ -121,18 +129,29 @@ class SimNode(Node):
         self.world = world_from_params(p)
         self.core = SimCore(self.world, p["rate_hz"], p["substeps"], p["perturb.delay_steps"])
         centre = self.world.crank_centre
-        fill_defaults(self, SIM_PARAMS, p, {"crank.centre": [] if centre is None else centre,
-                                            "controlled_joints": list(self.world.joint_names),
-                                            "effort_limits": self.world.effort_limits,
-                                            "command_joints": self.world.joint_names})
+        fill_defaults(
+            self,
+            SIM_PARAMS,
+            p,
+            {
+                "crank.centre": [] if centre is None else centre,
+                "controlled_joints": list(self.world.joint_names),
+                "effort_limits": self.world.effort_limits,
+                "command_joints": self.world.joint_names,
+            },
+        )
         self.forward = p["command_interface"] == "forward_effort"
         if self.forward and p["mode"] != "realtime":
-            raise ParameterConfigError("command_interface", "forward_effort needs mode "
-                                       "realtime: its commands carry no stamp, so none can "
-                                       "be matched to a lockstep state")
+            raise ParameterConfigError(
+                "command_interface",
+                "forward_effort needs mode "
+                "realtime: its commands carry no stamp, so none can "
+                "be matched to a lockstep state",
+            )
         try:
-            self._command_order = contract.command_order(p["command_joints"],
-                                                         self.world.joint_names)
+            self._command_order = contract.command_order(
+                p["command_joints"], self.world.joint_names
+            )
         except ValueError as exc:
             raise ParameterConfigError("command_joints", str(exc)) from None
         # forward_effort: a command's values -> arm order (tau[inverse] = values)
@@ -157,28 +176,40 @@ class SimNode(Node):
         # still match, and a recorder gets every tick.
         # Every name relative: --ros-args -r __ns:=/left moves them.
         rel = contract.relative
-        self.pub_clock = (self.create_publisher(Clock, rel(contract.CLOCK),
-                                                contract.STATE_PUB_QOS)
-                          if p["publish_clock"] else None)
-        self.pub_state = self.create_publisher(JointState, rel(contract.JOINT_STATES),
-                                               contract.STATE_PUB_QOS)
-        self.pub_wrench = self.create_publisher(WrenchStamped, rel(contract.WRENCH),
-                                                contract.STATE_PUB_QOS)
+        self.pub_clock = (
+            self.create_publisher(Clock, rel(contract.CLOCK), contract.STATE_PUB_QOS)
+            if p["publish_clock"]
+            else None
+        )
+        self.pub_state = self.create_publisher(
+            JointState, rel(contract.JOINT_STATES), contract.STATE_PUB_QOS
+        )
+        self.pub_wrench = self.create_publisher(
+            WrenchStamped, rel(contract.WRENCH), contract.STATE_PUB_QOS
+        )
         self.pub_diag = self.create_publisher(DiagnosticArray, rel(contract.DIAGNOSTICS), 10)
         # with every state while a disturbance is configured (none: the topic stays quiet)
-        self.pub_disturbance = self.create_publisher(WrenchStamped, "~/disturbance",
-                                                     contract.STATE_PUB_QOS)
+        self.pub_disturbance = self.create_publisher(
+            WrenchStamped, "~/disturbance", contract.STATE_PUB_QOS
+        )
         self._publish_disturbance = bool(p["disturbance.link"])
         # the URDF the world loaded: the probe included
         self.pub_description = publish_robot_description(
-            self, self.world.config.urdf_path, text=self.world.config.urdf_text or None)
-        self.pub_resets = self.create_publisher(UInt32, rel(contract.SIM_RESETS),
-                                                contract.RESET_QOS)
+            self, self.world.config.urdf_path, text=self.world.config.urdf_text or None
+        )
+        self.pub_resets = self.create_publisher(
+            UInt32, rel(contract.SIM_RESETS), contract.RESET_QOS
+        )
         self.resets = 0
-        self.inputs = ControlInputs(self, [
-            (Float64MultiArray, p["command_topic"], contract.COMMAND_QOS) if self.forward
-            else (JointState, rel(contract.EFFORT_COMMANDS), contract.COMMAND_QOS)],
-            raw=True)
+        self.inputs = ControlInputs(
+            self,
+            [
+                (Float64MultiArray, p["command_topic"], contract.COMMAND_QOS)
+                if self.forward
+                else (JointState, rel(contract.EFFORT_COMMANDS), contract.COMMAND_QOS)
+            ],
+            raw=True,
+        )
         self.create_service(Trigger, "~/reset", locked(self.lock, self._on_reset))
         self.create_service(Trigger, "~/start", locked(self.lock, self._on_start))
         self.started = not p["wait_for_start"]
@@ -216,17 +247,18 @@ class SimNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
         where = self.world.environment
         if centre is not None:
-            where += (f": centre {np.round(centre, 4).tolist()} m, radius "
-                      f"{p['crank.radius']} m")
+            where += f": centre {np.round(centre, 4).tolist()} m, radius {p['crank.radius']} m"
         self.get_logger().info(
             f"{self.mode} at {p['rate_hz']:g} Hz x {self.substeps} substeps, "
-            f"{self.world.m} controlled joints, {where}")
+            f"{self.world.m} controlled joints, {where}"
+        )
         if self.world.friction_step_factor > 1.0:
             self.get_logger().warning(
                 f"friction {p['friction']} Nms/rad is too much for an explicit friction at a "
                 f"physics step of {self.world.config.time_step:g} s with this arm: dt * max "
                 f"eig(M^-1 B) = {self.world.friction_step_factor:.2f} (unstable above 2); "
-                "lower friction or raise substeps")
+                "lower friction or raise substeps"
+            )
         self.publish_state()
         # Status at once instead of a second later; and the first report, several times
         # slower than the next ones (code run for the first time), is not paid in the loop.
@@ -254,8 +286,9 @@ class SimNode(Node):
         # Serialized in place from templates (ric_msgs_py.cdr): cheaper than building
         # message objects for rclpy to convert. The wrench first: a controller woken by
         # the state finds its wrench already in.
-        self.pub_wrench.publish(self._wrench_writer.write(
-            ns, *self._ft.wrench(ns, s.force, s.torque)))
+        self.pub_wrench.publish(
+            self._wrench_writer.write(ns, *self._ft.wrench(ns, s.force, s.torque))
+        )
         if self._publish_disturbance:
             self.pub_disturbance.publish(self._disturbance_writer.write(ns, s.disturbance))
         self.pub_state.publish(state_bytes(self._state_writer, ns, s, self._crank))
@@ -342,8 +375,9 @@ class SimNode(Node):
                 # came: not applied, and no fault of the sender's
                 self.stale_commands += 1
                 return
-            self.rejected.add("future_stamp", f"stamp {stamp} ns is ahead of the simulation "
-                                         f"({self.stamp_ns} ns)")
+            self.rejected.add(
+                "future_stamp", f"stamp {stamp} ns is ahead of the simulation ({self.stamp_ns} ns)"
+            )
             return
         sent = self._publish_wall.pop(stamp, None)
         if sent is not None and self.started:
@@ -358,8 +392,10 @@ class SimNode(Node):
                 self.stale_commands += 1
             return
         if self._newest is not None and stamp < self._newest[0]:
-            self.rejected.add("past_stamp", f"stamp {stamp} ns is older than the newest command "
-                                       f"({self._newest[0]} ns)")
+            self.rejected.add(
+                "past_stamp",
+                f"stamp {stamp} ns is older than the newest command ({self._newest[0]} ns)",
+            )
             return
         self._newest = (stamp, clamped)
         if stamp == self.stamp_ns:
@@ -438,13 +474,15 @@ class SimNode(Node):
         if self._answer is not None:
             tau, self._answer = self._answer, None
             if not self._engaged:
-                self.get_logger().info(f"controller answered at t = {self.stamp_ns * 1e-9:.3f}"
-                                       " s: stepping")
+                self.get_logger().info(
+                    f"controller answered at t = {self.stamp_ns * 1e-9:.3f} s: stepping"
+                )
             self._engaged = True
             self._advance(tau, answer=True)
             if self.finished:
-                self.get_logger().info(f"reached stop_at_s: holding at t = "
-                                       f"{self.stamp_ns * 1e-9:.3f} s")
+                self.get_logger().info(
+                    f"reached stop_at_s: holding at t = {self.stamp_ns * 1e-9:.3f} s"
+                )
             return
         waited = time.monotonic() - self._published_at
         if not self._engaged:
@@ -456,7 +494,9 @@ class SimNode(Node):
             self.get_logger().warning(
                 f"no command within {self.params['deadline_s']} s for t = "
                 f"{self.stamp_ns * 1e-9:.3f} s: applying '{self.params['fallback']}' "
-                f"({self.missed_deadlines} missed)", throttle_duration_sec=1.0)
+                f"({self.missed_deadlines} missed)",
+                throttle_duration_sec=1.0,
+            )
             self._advance(self.core.fallback(self.params["fallback"]))
 
     def _missed_deadline(self, at: float) -> None:
@@ -491,10 +531,11 @@ class SimNode(Node):
             self.get_logger().warning(
                 f"no command for {now - self._newest_wall:.3f} s (command_timeout_s "
                 f"{self.params['command_timeout_s']} s): applying zero torque"
-                if self.forward else
-                f"newest command answers t = {self._newest[0] * 1e-9:.3f} s, older than the "
+                if self.forward
+                else f"newest command answers t = {self._newest[0] * 1e-9:.3f} s, older than the "
                 f"{self.params['watchdog_s']} s watchdog: applying zero torque",
-                throttle_duration_sec=1.0)
+                throttle_duration_sec=1.0,
+            )
         self._answered = False
         self._advance(tau)
 
@@ -524,24 +565,32 @@ class SimNode(Node):
     # -- diagnostics (node_diagnostics: the values, the verdict) -----------------------
     def latency_us(self) -> np.ndarray:
         """State-to-command latencies [µs] of the last LATENCY_WINDOW commands."""
-        return self._latency[:min(self.latency_samples, LATENCY_WINDOW)].copy()
+        return self._latency[: min(self.latency_samples, LATENCY_WINDOW)].copy()
 
     def _snapshot(self) -> dict:
         """What a report reads of the control path's state, at one instant: taken under
         ``self.lock`` (plain reads, a few microseconds), formatted outside it."""
         return {
-            "steps": self.k, "stamp_ns": self.stamp_ns, "achieved_rate": self.achieved_rate,
-            "run_started": self._run_started, "run_wall": self._run_wall,
-            "missed_deadlines": self.missed_deadlines, "missed_ticks": self.missed_ticks,
-            "stale_commands": self.stale_commands, "clamped_commands": self.clamped_commands,
-            "watchdog_active": self.watchdog_active, "watchdog_trips": self.watchdog_trips,
-            "watchdog_steps": self.watchdog_steps, "latency_max_us": self.latency_max_us,
-            "latency_samples": self.latency_samples, "finished": self.finished,
-            "started": self.started, "engaged": self._engaged,
+            "steps": self.k,
+            "stamp_ns": self.stamp_ns,
+            "achieved_rate": self.achieved_rate,
+            "run_started": self._run_started,
+            "run_wall": self._run_wall,
+            "missed_deadlines": self.missed_deadlines,
+            "missed_ticks": self.missed_ticks,
+            "stale_commands": self.stale_commands,
+            "clamped_commands": self.clamped_commands,
+            "watchdog_active": self.watchdog_active,
+            "watchdog_trips": self.watchdog_trips,
+            "watchdog_steps": self.watchdog_steps,
+            "latency_max_us": self.latency_max_us,
+            "latency_samples": self.latency_samples,
+            "finished": self.finished,
+            "started": self.started,
+            "engaged": self._engaged,
         }
 
-    def diagnostics_values(self, lat: np.ndarray | None = None,
-                           snap: dict | None = None) -> dict:
+    def diagnostics_values(self, lat: np.ndarray | None = None, snap: dict | None = None) -> dict:
         """What /diagnostics reports but the rejection counts and the window's rates;
         ``lat``: :meth:`latency_us` and ``snap``: :meth:`_snapshot`, taken by the caller
         under the lock (None: taken here)."""
@@ -559,12 +608,19 @@ class SimNode(Node):
         now = time.monotonic()
         values = self.diagnostics_values(lat, snap)
         total = sum(rejected.values())
-        level, message, rates = report_verdict(self._window, self.mode, self.period_s,
-                                               snap, total, now)
-        values.update({"rejected_commands": total,
-                       **{f"rejected_{k}": v for k, v in sorted(rejected.items())}, **rates})
-        self.pub_diag.publish(self._report.fill(level, message, values,
-                                                contract.ns_to_stamp(snap["stamp_ns"])))
+        level, message, rates = report_verdict(
+            self._window, self.mode, self.period_s, snap, total, now
+        )
+        values.update(
+            {
+                "rejected_commands": total,
+                **{f"rejected_{k}": v for k, v in sorted(rejected.items())},
+                **rates,
+            }
+        )
+        self.pub_diag.publish(
+            self._report.fill(level, message, values, contract.ns_to_stamp(snap["stamp_ns"]))
+        )
 
     def timing(self) -> dict:
         """What ``timing_log`` holds, oldest first: ``sent_s`` (n,) when each answered
@@ -574,8 +630,11 @@ class SimNode(Node):
         n = min(self.latency_samples, LATENCY_WINDOW)
         start = self.latency_samples % LATENCY_WINDOW if n == LATENCY_WINDOW else 0
         order = (np.arange(n) + start) % LATENCY_WINDOW
-        return {"sent_s": self._latency_sent[order], "latency_us": self._latency[order],
-                "missed_s": np.array(self._missed_at, dtype=float)}
+        return {
+            "sent_s": self._latency_sent[order],
+            "latency_us": self._latency[order],
+            "missed_s": np.array(self._missed_at, dtype=float),
+        }
 
     def _write_timing_log(self) -> None:
         path = self.params["timing_log"]
@@ -595,5 +654,6 @@ class SimNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    return run_control_node(SimNode, contract.SIM_NODE, argv, lambda: SIM_PARAMS,
-                            __doc__.split("\n\n")[0])
+    return run_control_node(
+        SimNode, contract.SIM_NODE, argv, lambda: SIM_PARAMS, __doc__.split("\n\n")[0]
+    )

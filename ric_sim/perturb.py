@@ -85,8 +85,9 @@ def massive_links(text: str) -> list[str]:
     return out
 
 
-def sample(text: str, seed: int, mass_rel: float = 0.1, inertia_rel: float = 0.1,
-           com_shift_m: float = 0.0) -> Perturbation:
+def sample(
+    text: str, seed: int, mass_rel: float = 0.1, inertia_rel: float = 0.1, com_shift_m: float = 0.0
+) -> Perturbation:
     """A perturbation drawn from ``seed``: each massive link's mass and inertia scaled by
     a factor uniform in [1 − rel, 1 + rel], its centre of mass shifted by a vector uniform
     in the cube of half-side ``com_shift_m``."""
@@ -95,5 +96,7 @@ def sample(text: str, seed: int, mass_rel: float = 0.1, inertia_rel: float = 0.1
     return Perturbation(
         mass_scale={n: float(rng.uniform(1 - mass_rel, 1 + mass_rel)) for n in links},
         inertia_scale={n: float(rng.uniform(1 - inertia_rel, 1 + inertia_rel)) for n in links},
-        com_shift={n: tuple(rng.uniform(-com_shift_m, com_shift_m, 3).tolist())
-                   for n in links} if com_shift_m > 0 else {})
+        com_shift={n: tuple(rng.uniform(-com_shift_m, com_shift_m, 3).tolist()) for n in links}
+        if com_shift_m > 0
+        else {},
+    )

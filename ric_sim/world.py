@@ -154,6 +154,7 @@ def _package_meshes(text: str, base: str) -> str:
     """``package://x`` mesh names that are files below ``base`` (the URDF's folder, as the
     Panda of pybullet_data names its meshes) made absolute: loaded from a temporary file,
     pybullet would look for them beside that file."""
+
     def fix(match: re.Match) -> str:
         path = os.path.join(base, match.group(2))
         return f'{match.group(1)}{path}"' if os.path.isfile(path) else match.group(0)
@@ -211,14 +212,26 @@ class ArmWorld:
         # The per-step calls, bound once: BulletClient builds a new partial on every
         # attribute access.
         cid = {"physicsClientId": c._client}
-        self._calls = tuple(functools.partial(f, **cid) for f in (
-            pybullet.getJointStates, pybullet.getJointState, pybullet.setJointMotorControlArray,
-            pybullet.setJointMotorControl2, pybullet.stepSimulation,
-            pybullet.getConstraintState))
+        self._calls = tuple(
+            functools.partial(f, **cid)
+            for f in (
+                pybullet.getJointStates,
+                pybullet.getJointState,
+                pybullet.setJointMotorControlArray,
+                pybullet.setJointMotorControl2,
+                pybullet.stepSimulation,
+                pybullet.getConstraintState,
+            )
+        )
         # those of the features (disturbance, drives' gravity, the probe's reading)
-        self._feature_calls = tuple(functools.partial(f, **cid) for f in (
-            pybullet.applyExternalForce, pybullet.getLinkState,
-            pybullet.calculateInverseDynamics))
+        self._feature_calls = tuple(
+            functools.partial(f, **cid)
+            for f in (
+                pybullet.applyExternalForce,
+                pybullet.getLinkState,
+                pybullet.calculateInverseDynamics,
+            )
+        )
         c.setGravity(*GRAVITY)
         c.setTimeStep(config.time_step)
         c.setPhysicsEngineParameter(numSolverIterations=config.solver_iterations)
@@ -229,19 +242,31 @@ class ArmWorld:
         self.arm = self._load_arm(config)
         self._find_joints(config)
         self.m = len(self.joints)
-        self.effort_limits = np.array(config.effort_limits if config.effort_limits is not None
-                                      else self._urdf_efforts, dtype=float)
-        _check(self.effort_limits.shape == (self.m,) and np.all(self.effort_limits > 0),
-               "effort_limits", f"need {self.m} positive values (one per controlled joint), "
-               f"got {self.effort_limits.size}")
+        self.effort_limits = np.array(
+            config.effort_limits if config.effort_limits is not None else self._urdf_efforts,
+            dtype=float,
+        )
+        _check(
+            self.effort_limits.shape == (self.m,) and np.all(self.effort_limits > 0),
+            "effort_limits",
+            f"need {self.m} positive values (one per controlled joint), "
+            f"got {self.effort_limits.size}",
+        )
         self.friction = config.friction_scale * np.broadcast_to(
-            np.asarray(config.friction, float), (self.m,))
-        _check(np.all(np.isfinite(self.friction)) and np.all(self.friction >= 0), "friction",
-               "must be finite and >= 0")
+            np.asarray(config.friction, float), (self.m,)
+        )
+        _check(
+            np.all(np.isfinite(self.friction)) and np.all(self.friction >= 0),
+            "friction",
+            "must be finite and >= 0",
+        )
         self.q0 = np.asarray(config.q0, dtype=float)
-        _check(self.q0.shape == (self.m,) and np.all(np.isfinite(self.q0)), "q0",
-               f"need {self.m} finite joint angles (one per controlled joint: "
-               f"{', '.join(self.joint_names)}), got {self.q0.size}")
+        _check(
+            self.q0.shape == (self.m,) and np.all(np.isfinite(self.q0)),
+            "q0",
+            f"need {self.m} finite joint angles (one per controlled joint: "
+            f"{', '.join(self.joint_names)}), got {self.q0.size}",
+        )
         self._free_dynamics(self.arm)
         self._hold_joints()
         for j, q in zip(self.joints, self.q0):
@@ -284,8 +309,11 @@ class ArmWorld:
                     revolute.append(name)
         names = list(cfg.controlled_joints) or revolute
         for name in names:
-            _check(name in revolute, "controlled_joints",
-                   f"{name!r} is no revolute joint of the URDF; revolute: {revolute}")
+            _check(
+                name in revolute,
+                "controlled_joints",
+                f"{name!r} is no revolute joint of the URDF; revolute: {revolute}",
+            )
         _check(len(set(names)) == len(names), "controlled_joints", "names a joint twice")
         self.joint_names = list(names)
         self.joints = [info_of[n][0] for n in names]
@@ -293,15 +321,17 @@ class ArmWorld:
         self.held_names = [n for n in movable if n not in names]
         self.held = [info_of[n][0] for n in self.held_names]
         # 0 clipped into the limits (pybullet gives lower > upper for an unlimited joint)
-        self.held_q = [min(max(0.0, info_of[n][8]), info_of[n][9])
-                       if info_of[n][8] <= info_of[n][9] else 0.0 for n in self.held_names]
-        self._held_force = [info_of[n][10] if info_of[n][10] > 0 else 1e3
-                            for n in self.held_names]
+        self.held_q = [
+            min(max(0.0, info_of[n][8]), info_of[n][9]) if info_of[n][8] <= info_of[n][9] else 0.0
+            for n in self.held_names
+        ]
+        self._held_force = [info_of[n][10] if info_of[n][10] > 0 else 1e3 for n in self.held_names]
         self.dofs = [info_of[n][0] for n in movable]
         self._dof_of = [movable.index(n) for n in names]
         self.joint_limits = np.array([info_of[n][8:10] for n in names], dtype=float)
-        _check(cfg.ee_link in self.link_index, "ee_link",
-               f"the URDF has no link named {cfg.ee_link!r}")
+        _check(
+            cfg.ee_link in self.link_index, "ee_link", f"the URDF has no link named {cfg.ee_link!r}"
+        )
         self.ee_index = self.link_index[cfg.ee_link]
 
     def _friction_step_factor(self, cfg: WorldConfig) -> float:
@@ -313,8 +343,9 @@ class ArmWorld:
             return 0.0
         M = np.array(self.client.calculateMassMatrix(self.arm, self.all_positions(self.q0)))
         M = M[np.ix_(self._dof_of, self._dof_of)]
-        return float(np.linalg.eigvals(np.linalg.solve(M, np.diag(self.friction))).real.max()
-                     * cfg.time_step)
+        return float(
+            np.linalg.eigvals(np.linalg.solve(M, np.diag(self.friction))).real.max() * cfg.time_step
+        )
 
     def _hold_joints(self) -> None:
         """Held joints at their values, kept there by position motors (set once: pybullet
@@ -324,10 +355,14 @@ class ArmWorld:
         c = self.client
         for j, q in zip(self.held, self.held_q):
             c.resetJointState(self.arm, j, q, 0.0)
-        c.setJointMotorControlArray(self.arm, self.held, pybullet.POSITION_CONTROL,
-                                    targetPositions=self.held_q,
-                                    targetVelocities=[0.0] * len(self.held),
-                                    forces=self._held_force)
+        c.setJointMotorControlArray(
+            self.arm,
+            self.held,
+            pybullet.POSITION_CONTROL,
+            targetPositions=self.held_q,
+            targetVelocities=[0.0] * len(self.held),
+            forces=self._held_force,
+        )
 
     def all_positions(self, q) -> list:
         """Positions of every movable joint (pybullet's order, as its dynamics calls take
@@ -343,40 +378,72 @@ class ArmWorld:
     def _validate_basic(cfg: WorldConfig) -> None:
         if not cfg.urdf_text:
             _check(os.path.isfile(cfg.urdf_path), "urdf_path", f"no file {cfg.urdf_path!r}")
-        _check(cfg.environment in ENVIRONMENTS, "environment",
-               f"must be one of {', '.join(ENVIRONMENTS)}, got {cfg.environment!r}")
+        _check(
+            cfg.environment in ENVIRONMENTS,
+            "environment",
+            f"must be one of {', '.join(ENVIRONMENTS)}, got {cfg.environment!r}",
+        )
         for name in ("wall_point", "wall_normal", "disturbance_force"):
             v = getattr(cfg, name)
-            _check(len(v) == 3 and all(map(math.isfinite, v)), name,
-                   "must be three finite numbers")
+            _check(len(v) == 3 and all(map(math.isfinite, v)), name, "must be three finite numbers")
         _check(np.linalg.norm(cfg.wall_normal) > 1e-9, "wall_normal", "must not be zero")
         for name in ("disturbance_start", "disturbance_duration"):
             v = getattr(cfg, name)
             _check(math.isfinite(v) and v >= 0, name, "must be finite and >= 0 s")
-        _check(math.isfinite(cfg.time_step) and 0 < cfg.time_step <= 0.01, "time_step",
-               "must be in (0, 0.01] s")
-        _check(math.isfinite(cfg.crank_radius) and cfg.crank_radius > 0, "crank_radius",
-               "must be > 0 m")
-        _check(math.isfinite(cfg.crank_inertia) and cfg.crank_inertia > 0, "crank_inertia",
-               "must be > 0 kg m²")
-        _check(math.isfinite(cfg.crank_friction) and cfg.crank_friction >= 0, "crank_friction",
-               "must be >= 0 Nms/rad")
+        _check(
+            math.isfinite(cfg.time_step) and 0 < cfg.time_step <= 0.01,
+            "time_step",
+            "must be in (0, 0.01] s",
+        )
+        _check(
+            math.isfinite(cfg.crank_radius) and cfg.crank_radius > 0,
+            "crank_radius",
+            "must be > 0 m",
+        )
+        _check(
+            math.isfinite(cfg.crank_inertia) and cfg.crank_inertia > 0,
+            "crank_inertia",
+            "must be > 0 kg m²",
+        )
+        _check(
+            math.isfinite(cfg.crank_friction) and cfg.crank_friction >= 0,
+            "crank_friction",
+            "must be >= 0 Nms/rad",
+        )
         if cfg.crank_centre is not None:
-            _check(len(cfg.crank_centre) == 2 and all(map(math.isfinite, cfg.crank_centre)),
-                   "crank_centre", "must be two finite numbers (x, y) in metres")
-        _check(isinstance(cfg.perturb_seed, (int, np.integer)) and cfg.perturb_seed >= 0,
-               "perturb_seed", "must be an integer >= 0")
+            _check(
+                len(cfg.crank_centre) == 2 and all(map(math.isfinite, cfg.crank_centre)),
+                "crank_centre",
+                "must be two finite numbers (x, y) in metres",
+            )
+        _check(
+            isinstance(cfg.perturb_seed, (int, np.integer)) and cfg.perturb_seed >= 0,
+            "perturb_seed",
+            "must be an integer >= 0",
+        )
         for name in ("perturb_mass_rel", "perturb_inertia_rel"):
             v = getattr(cfg, name)
             _check(math.isfinite(v) and 0 <= v < 1, name, "must be in [0, 1)")
-        _check(math.isfinite(cfg.perturb_com_shift_m) and cfg.perturb_com_shift_m >= 0,
-               "perturb_com_shift_m", "must be >= 0 m")
-        _check(math.isfinite(cfg.friction_scale) and cfg.friction_scale >= 0,
-               "friction_scale", "must be finite and >= 0")
-        _check(math.isfinite(cfg.initial_posture_std) and cfg.initial_posture_std >= 0,
-               "initial_posture_std", "must be finite and >= 0")
-        _check(cfg.initial_posture_std == 0 or cfg.perturb_seed != 0, "initial_posture_std",
-               "is drawn from the perturbation seed, which is 0 (none)")
+        _check(
+            math.isfinite(cfg.perturb_com_shift_m) and cfg.perturb_com_shift_m >= 0,
+            "perturb_com_shift_m",
+            "must be >= 0 m",
+        )
+        _check(
+            math.isfinite(cfg.friction_scale) and cfg.friction_scale >= 0,
+            "friction_scale",
+            "must be finite and >= 0",
+        )
+        _check(
+            math.isfinite(cfg.initial_posture_std) and cfg.initial_posture_std >= 0,
+            "initial_posture_std",
+            "must be finite and >= 0",
+        )
+        _check(
+            cfg.initial_posture_std == 0 or cfg.perturb_seed != 0,
+            "initial_posture_std",
+            "is drawn from the perturbation seed, which is 0 (none)",
+        )
 
     def _load_arm(self, cfg: WorldConfig) -> int:
         """The arm's body: the URDF (``urdf_text``, else the file) as it is, or perturbed as
@@ -391,8 +458,12 @@ class ArmWorld:
                 text = f.read()
         if cfg.perturb_seed != 0:
             self.perturbation = perturbation = sample(
-                text, cfg.perturb_seed, cfg.perturb_mass_rel, cfg.perturb_inertia_rel,
-                cfg.perturb_com_shift_m)
+                text,
+                cfg.perturb_seed,
+                cfg.perturb_mass_rel,
+                cfg.perturb_inertia_rel,
+                cfg.perturb_com_shift_m,
+            )
             text = perturbed_urdf(text, perturbation)
         if cfg.urdf_path:
             # meshes named relative to the original file are found from its directory
@@ -421,63 +492,92 @@ class ArmWorld:
             e = self._p_start - self.ee_position()
             if np.linalg.norm(e) < 1e-12:
                 return q
-            J = np.array(c.calculateJacobian(self.arm, self.ee_index, [0.0, 0.0, 0.0],
-                                             self.all_positions(q), zeros, zeros)[0])
+            J = np.array(
+                c.calculateJacobian(
+                    self.arm, self.ee_index, [0.0, 0.0, 0.0], self.all_positions(q), zeros, zeros
+                )[0]
+            )
             J = J[:, self._dof_of]
             q = q + np.linalg.pinv(J) @ e
-        raise ValueError(ERR_CONFIG.format(
-            name="initial_posture_std", reason="the noisy posture cannot keep the "
-            "end-effector at its start (noise too large?)"))
+        raise ValueError(
+            ERR_CONFIG.format(
+                name="initial_posture_std",
+                reason="the noisy posture cannot keep the "
+                "end-effector at its start (noise too large?)",
+            )
+        )
 
     def _free_dynamics(self, body: int) -> None:
         """No hidden damping, no velocity motors: torque control only."""
         c = self.client
         n = c.getNumJoints(body)
         for link in range(-1, n):
-            c.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0,
-                             jointDamping=0.0)
-        c.setJointMotorControlArray(body, list(range(n)), pybullet.VELOCITY_CONTROL,
-                                    forces=[0.0] * n)
+            c.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0)
+        c.setJointMotorControlArray(
+            body, list(range(n)), pybullet.VELOCITY_CONTROL, forces=[0.0] * n
+        )
 
     def ee_position(self) -> np.ndarray:
         """End-effector position (3,), world frame [m]."""
-        return np.array(self.client.getLinkState(self.arm, self.ee_index,
-                                                 computeForwardKinematics=True)[4])
+        return np.array(
+            self.client.getLinkState(self.arm, self.ee_index, computeForwardKinematics=True)[4]
+        )
 
     def handle_position(self) -> np.ndarray:
         """Crank handle position (3,), world frame [m]."""
-        return np.array(self.client.getLinkState(self.crank, 1,
-                                                 computeForwardKinematics=True)[4])
+        return np.array(self.client.getLinkState(self.crank, 1, computeForwardKinematics=True)[4])
 
     def _add_crank(self) -> None:
         cfg, c = self.config, self.client
         p0 = self.ee_position()
-        centre = (np.asarray(cfg.crank_centre, float) if cfg.crank_centre is not None
-                  else self._p_start[:2] + np.array([cfg.crank_radius, 0.0]))
+        centre = (
+            np.asarray(cfg.crank_centre, float)
+            if cfg.crank_centre is not None
+            else self._p_start[:2] + np.array([cfg.crank_radius, 0.0])
+        )
         self.crank_centre = centre
         to_ee = p0[:2] - centre
         # The crank joint angle is the handle's polar angle about the centre.
         phi0 = math.atan2(to_ee[1], to_ee[0])
         gap = abs(math.hypot(*to_ee) - cfg.crank_radius)
-        _check(gap < 1e-6, "crank_centre",
-               f"the initial end-effector is {math.hypot(*to_ee):.4f} m from the centre, "
-               f"not the crank radius {cfg.crank_radius} m")
+        _check(
+            gap < 1e-6,
+            "crank_centre",
+            f"the initial end-effector is {math.hypot(*to_ee):.4f} m from the centre, "
+            f"not the crank radius {cfg.crank_radius} m",
+        )
         fd, path = tempfile.mkstemp(prefix="ric-crank-", suffix=".urdf")
         with os.fdopen(fd, "w") as f:
-            f.write(CRANK_URDF.format(mass=0.1, inertia=cfg.crank_inertia,
-                                      radius=cfg.crank_radius, half=cfg.crank_radius / 2))
+            f.write(
+                CRANK_URDF.format(
+                    mass=0.1,
+                    inertia=cfg.crank_inertia,
+                    radius=cfg.crank_radius,
+                    half=cfg.crank_radius / 2,
+                )
+            )
         try:
-            self.crank = crank = c.loadURDF(path, basePosition=[centre[0], centre[1], p0[2]],
-                                            useFixedBase=True,
-                                            flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+            self.crank = crank = c.loadURDF(
+                path,
+                basePosition=[centre[0], centre[1], p0[2]],
+                useFixedBase=True,
+                flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+            )
         finally:
             os.unlink(path)
         self._free_dynamics(crank)
         c.resetJointState(crank, 0, phi0, 0.0)
         # Closed chain: end-effector point tied to the handle.
         self.constraint = c.createConstraint(
-            self.arm, self.ee_index, self.crank, 1, pybullet.JOINT_POINT2POINT, [0, 0, 0],
-            [0, 0, 0], [0, 0, 0])
+            self.arm,
+            self.ee_index,
+            self.crank,
+            1,
+            pybullet.JOINT_POINT2POINT,
+            [0, 0, 0],
+            [0, 0, 0],
+            [0, 0, 0],
+        )
         c.changeConstraint(self.constraint, maxForce=1e6)
 
     def _add_wall(self) -> None:
@@ -490,25 +590,36 @@ class ArmWorld:
         # the box's z axis along the normal: a rotation about z × n by the angle between
         axis = np.cross([0.0, 0.0, 1.0], n)
         angle = math.atan2(np.linalg.norm(axis), n[2])
-        axis = axis / np.linalg.norm(axis) if np.linalg.norm(axis) > 1e-12 else np.array(
-            [1.0, 0.0, 0.0])
+        axis = (
+            axis / np.linalg.norm(axis)
+            if np.linalg.norm(axis) > 1e-12
+            else np.array([1.0, 0.0, 0.0])
+        )
         quat = c.getQuaternionFromAxisAngle(axis.tolist(), angle)
         half = WALL_HALF_EXTENTS
         shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
         visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half)
-        self.wall = c.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=shape,
-                                      baseVisualShapeIndex=visual,
-                                      basePosition=(self.wall_point - half[2] * n).tolist(),
-                                      baseOrientation=quat)
+        self.wall = c.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=shape,
+            baseVisualShapeIndex=visual,
+            basePosition=(self.wall_point - half[2] * n).tolist(),
+            baseOrientation=quat,
+        )
         # an arm that starts inside the wall would be flung out of it at the first step
         c.performCollisionDetection()
-        inside = [(p[3], p[8]) for p in c.getClosestPoints(self.arm, self.wall, 0.0)
-                  if p[8] < -1e-4]
+        inside = [
+            (p[3], p[8]) for p in c.getClosestPoints(self.arm, self.wall, 0.0) if p[8] < -1e-4
+        ]
         if inside:
             names = {j: n for n, j in self.link_index.items()}
             link, depth = min(inside, key=lambda x: x[1])
-            _check(False, "wall_point", f"the arm at its initial posture is inside the wall "
-                   f"(link {names.get(link, link)!r} by {-depth * 1e3:.1f} mm)")
+            _check(
+                False,
+                "wall_point",
+                f"the arm at its initial posture is inside the wall "
+                f"(link {names.get(link, link)!r} by {-depth * 1e3:.1f} mm)",
+            )
 
     def _setup_ft(self, cfg: WorldConfig) -> None:
         """The F/T sensor of ``ft_joint`` (a fixed joint): ``ft_index``, -1 without."""
@@ -532,13 +643,19 @@ class ArmWorld:
         self._disturbance = None
         if not cfg.disturbance_link:
             return
-        _check(cfg.disturbance_link in self.link_index, "disturbance_link",
-               f"the URDF has no movable link {cfg.disturbance_link!r}; links: "
-               f"{sorted(self.link_index)}")
+        _check(
+            cfg.disturbance_link in self.link_index,
+            "disturbance_link",
+            f"the URDF has no movable link {cfg.disturbance_link!r}; links: "
+            f"{sorted(self.link_index)}",
+        )
         first = round(cfg.disturbance_start / cfg.time_step)
-        self._disturbance = (self.link_index[cfg.disturbance_link],
-                             np.asarray(cfg.disturbance_force, float), first,
-                             first + round(cfg.disturbance_duration / cfg.time_step))
+        self._disturbance = (
+            self.link_index[cfg.disturbance_link],
+            np.asarray(cfg.disturbance_force, float),
+            first,
+            first + round(cfg.disturbance_duration / cfg.time_step),
+        )
 
     def disturbance_now(self) -> np.ndarray:
         """The disturbance force (3,) [N], world frame, the next physics step applies."""
@@ -627,8 +744,7 @@ class ArmWorld:
         Before the first step (start, reset) there is no reaction yet: the tool at rest,
         −m Rᵀ g (the probe's centre of mass at its origin: no torque)."""
         if self.steps == 0:
-            quat = self._feature_calls[1](self.arm, self.ft_index,
-                                          computeForwardKinematics=True)[5]
+            quat = self._feature_calls[1](self.arm, self.ft_index, computeForwardKinematics=True)[5]
             R = np.array(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
             return -self._ft_mass * (R.T @ np.array(GRAVITY)), np.zeros(3)
         r = self._calls[1](self.arm, self.ft_index)[2]

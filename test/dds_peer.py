@@ -1,9 +1,9 @@
 """A publisher or a subscriber of many states, for test_dds: run as a process.
 
-    python dds_peer.py sub N     # prints "ready", "first" when the first state came, then
-                                 # "done COUNT MONOTONIC_TIME" once it has N + 1
-    python dds_peer.py pub N     # prints "matched"; on a line of stdin publishes one state,
-                                 # on the next N more
+python dds_peer.py sub N     # prints "ready", "first" when the first state came, then
+                             # "done COUNT MONOTONIC_TIME" once it has N + 1
+python dds_peer.py pub N     # prints "matched"; on a line of stdin publishes one state,
+                             # on the next N more
 """
 
 import sys

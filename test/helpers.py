@@ -30,7 +30,8 @@ class BulletArm:
             urdf, useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE
         )
         self.joints = [
-            j for j in range(self.client.getNumJoints(self.body))
+            j
+            for j in range(self.client.getNumJoints(self.body))
             if self.client.getJointInfo(self.body, j)[2] != pybullet.JOINT_FIXED
         ]
 
@@ -38,8 +39,11 @@ class BulletArm:
         return np.array(self.client.calculateMassMatrix(self.body, list(map(float, q))))
 
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
-        return np.array(self.client.calculateInverseDynamics(
-            self.body, list(map(float, q)), list(map(float, dq)), list(map(float, ddq))))
+        return np.array(
+            self.client.calculateInverseDynamics(
+                self.body, list(map(float, q)), list(map(float, dq)), list(map(float, ddq))
+            )
+        )
 
     def close(self):
         self.client.disconnect()
@@ -58,16 +62,24 @@ def expected_torque(model, task, state, target, g):
     Lam = np.linalg.inv(J @ np.linalg.solve(M, J.T) + g.damping * np.eye(l))
     M_e_inv = np.linalg.inv(g.M_e)
     dX, ddX = tt.x - target.x_d, tt.xdot - target.dx_d
-    tau_0 = J.T @ (Lam @ (M_e_inv @ (-g.K_e @ dX - g.B_e @ ddX) + target.ddx_d - tt.dJ_dq)
-                   + (np.eye(l) - Lam @ M_e_inv) @ f)  # eq. (4)
+    tau_0 = J.T @ (
+        Lam @ (M_e_inv @ (-g.K_e @ dX - g.B_e @ ddX) + target.ddx_d - tt.dJ_dq)
+        + (np.eye(l) - Lam @ M_e_inv) @ f
+    )  # eq. (4)
     tau_0 = tau_0 + J.T @ Lam @ J @ np.linalg.solve(M, h)  # eq. (5)
     if g.mode == "conventional":
         return tau_0, np.zeros(model.m)
-    Gamma = (paper_projector(J, g.weight, g.damping) if g.mode == "ric"
-             else consistent_projector(J, M, g.damping))
+    Gamma = (
+        paper_projector(J, g.weight, g.damping)
+        if g.mode == "ric"
+        else consistent_projector(J, M, g.damping)
+    )
     # M θ̈ + h + Jᵀ F = τ₀ + τ_joint,  τ_joint = −Γ(M_j* (θ̈ − θ̈_d) + B_j* dθ̇ + K_j* dθ)
-    z = g.B_j_des @ (state.dq - target.dq_d) + g.K_j_des @ (state.q - target.q_d) \
+    z = (
+        g.B_j_des @ (state.dq - target.dq_d)
+        + g.K_j_des @ (state.q - target.q_d)
         - g.M_j_des @ target.ddq_d
+    )
     ddq = np.linalg.solve(M + Gamma @ g.M_j_des, tau_0 - h - J.T @ f - Gamma @ z)
     tau_joint = -Gamma @ (g.M_j_des @ ddq + z)
     return tau_0 + tau_joint, tau_joint

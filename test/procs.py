@@ -14,11 +14,14 @@ def node_children(pid: int, timeout: float = 30.0) -> dict[int, str] | None:
     """The two node processes of the ``ric run`` with ``pid``, once both have started their
     own program (a child caught between fork and exec still shows its parent's command
     line): {pid: command line}, or None after ``timeout``."""
+
     def both():
         kids = children(pid)
-        started = sum(any(f"-m {n}" in c for n in ("ric_sim", "ric_controller"))
-                      for c in kids.values())
+        started = sum(
+            any(f"-m {n}" in c for n in ("ric_sim", "ric_controller")) for c in kids.values()
+        )
         return kids if len(kids) == 2 and started == 2 else None
+
     return wait_for(both, timeout)
 
 
@@ -69,8 +72,11 @@ def fastdds_files_of(pids) -> set[str]:
     for pid in pids:
         try:
             with open(f"/proc/{pid}/maps") as f:
-                out.update(line.split(None, 5)[-1].strip().removesuffix(" (deleted)")
-                           for line in f if "/dev/shm/" in line)
+                out.update(
+                    line.split(None, 5)[-1].strip().removesuffix(" (deleted)")
+                    for line in f
+                    if "/dev/shm/" in line
+                )
             for fd in Path(f"/proc/{pid}/fd").iterdir():
                 try:
                     target = os.readlink(fd)

@@ -21,12 +21,15 @@ class SimHarness:
         self.probe = rclpy.create_node("probe", context=context)
         self.states: list[JointState] = []
         self.diagnostics: list[DiagnosticArray] = []
-        self.probe.create_subscription(JointState, contract.JOINT_STATES, self.states.append,
-                                       contract.RECORD_QOS)
-        self.probe.create_subscription(DiagnosticArray, contract.DIAGNOSTICS,
-                                       self.diagnostics.append, 10)
-        self.pub = self.probe.create_publisher(JointState, contract.EFFORT_COMMANDS,
-                                               contract.COMMAND_QOS)
+        self.probe.create_subscription(
+            JointState, contract.JOINT_STATES, self.states.append, contract.RECORD_QOS
+        )
+        self.probe.create_subscription(
+            DiagnosticArray, contract.DIAGNOSTICS, self.diagnostics.append, 10
+        )
+        self.pub = self.probe.create_publisher(
+            JointState, contract.EFFORT_COMMANDS, contract.COMMAND_QOS
+        )
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.sim)
         self.executor.add_node(self.probe)
@@ -50,8 +53,13 @@ class SimHarness:
         return predicate()
 
     def wait_matched(self, timeout: float = 5.0) -> None:
-        ok = self.spin_until(lambda: self.pub.get_subscription_count() > 0
-                             and self.sim.pub_state.get_subscription_count() >= 1, timeout)
+        ok = self.spin_until(
+            lambda: (
+                self.pub.get_subscription_count() > 0
+                and self.sim.pub_state.get_subscription_count() >= 1
+            ),
+            timeout,
+        )
         assert ok, "probe and simulator did not discover each other"
 
     def last_stamp(self) -> int:
@@ -61,8 +69,9 @@ class SimHarness:
         """Answer the current state and wait until the probe has the next one."""
         k = self.sim.k
         self.send(k * self.sim.step_ns, efforts, names)
-        assert self.spin_until(lambda: self.last_stamp() == (k + 1) * self.sim.step_ns), \
+        assert self.spin_until(lambda: self.last_stamp() == (k + 1) * self.sim.step_ns), (
             f"no state for step {k + 1}"
+        )
 
     def send(self, stamp_ns: int, efforts, names=None) -> None:
         self.pub.publish(contract.effort_command_msg(stamp_ns, names or self.arm, efforts))

@@ -30,7 +30,7 @@ def test_each_frame_shows_the_recorded_state_of_its_time():
         i = int(round(t * 1000))
         assert f["t"] == run["series"]["state_t"][i]
         np.testing.assert_array_equal(f["arm"], run["points"][i])
-        np.testing.assert_array_equal(f["trail"], run["points"][:i + 1, -1])
+        np.testing.assert_array_equal(f["trail"], run["points"][: i + 1, -1])
         phi = run["series"]["x_d"][i, 0]
         np.testing.assert_allclose(f["target"], 0.3 * np.array([np.cos(phi), np.sin(phi)]))
 

@@ -37,19 +37,56 @@ def _messages():
     out = []
     for k in range(300):
         stamp = H(stamp=T(sec=0, nanosec=k * 1_000_000), frame_id="")
-        out.append(("/joint_states", JS(header=stamp, name=["joint1", "joint2"],
-                                        position=np.array([0.1 * k, -0.2]),
-                                        velocity=np.array([float(k), 0.0]),
-                                        effort=np.array([1.5, 2.5]))))
-        out.append(("/effort_commands", JS(header=stamp, name=["joint1", "joint2"],
-                                           position=none, velocity=none,
-                                           effort=np.array([float(k), -float(k)]))))
-        out.append(("/ft_sensor/wrench", WS(header=H(stamp=stamp.stamp, frame_id="world"),
-                                            wrench=W(force=V(x=0.5 * k, y=0.0, z=0.0),
-                                                     torque=V(x=0.0, y=0.0, z=0.0)))))
-    out.append(("/diagnostics", D(header=H(stamp=T(sec=0, nanosec=0), frame_id=""), status=[
-        DS(level=0, name="ric_sim: loop", message="running", hardware_id="",
-           values=[KV(key="steps", value="3")])])))
+        out.append(
+            (
+                "/joint_states",
+                JS(
+                    header=stamp,
+                    name=["joint1", "joint2"],
+                    position=np.array([0.1 * k, -0.2]),
+                    velocity=np.array([float(k), 0.0]),
+                    effort=np.array([1.5, 2.5]),
+                ),
+            )
+        )
+        out.append(
+            (
+                "/effort_commands",
+                JS(
+                    header=stamp,
+                    name=["joint1", "joint2"],
+                    position=none,
+                    velocity=none,
+                    effort=np.array([float(k), -float(k)]),
+                ),
+            )
+        )
+        out.append(
+            (
+                "/ft_sensor/wrench",
+                WS(
+                    header=H(stamp=stamp.stamp, frame_id="world"),
+                    wrench=W(force=V(x=0.5 * k, y=0.0, z=0.0), torque=V(x=0.0, y=0.0, z=0.0)),
+                ),
+            )
+        )
+    out.append(
+        (
+            "/diagnostics",
+            D(
+                header=H(stamp=T(sec=0, nanosec=0), frame_id=""),
+                status=[
+                    DS(
+                        level=0,
+                        name="ric_sim: loop",
+                        message="running",
+                        hardware_id="",
+                        values=[KV(key="steps", value="3")],
+                    )
+                ],
+            ),
+        )
+    )
     out.append(("/robot_description", S(data="<robot/>")))
     return [(t, m.__msgtype__, bytes(ts.serialize_cdr(m, m.__msgtype__))) for t, m in out]
 
@@ -75,8 +112,7 @@ def test_rosbags_opens_the_folder_and_decodes_every_message(tmp_path):
     store = STORE
     with Reader(tmp_path / "bag") as reader:
         assert reader.message_count == len(msgs)
-        got = [(c.topic, store.deserialize_cdr(raw, c.msgtype))
-               for c, _, raw in reader.messages()]
+        got = [(c.topic, store.deserialize_cdr(raw, c.msgtype)) for c, _, raw in reader.messages()]
         hashes = {c.topic: c.digest for c in reader.connections}
     assert [t for t, _ in got] == [t for t, _, _ in msgs]
     js = [m for t, m in got if t == "/joint_states"]
@@ -95,16 +131,21 @@ def test_one_schema_per_type_and_the_metadata_counts(tmp_path):
     assert bag_file(tmp_path / "run") == tmp_path / "run" / "run_0.mcap"
     with open(bag_file(tmp_path / "run"), "rb") as f:
         summary = make_reader(f).get_summary()
-    assert sorted(s.name for s in summary.schemas.values()) == sorted(
-        {n for _, n, _ in msgs})
+    assert sorted(s.name for s in summary.schemas.values()) == sorted({n for _, n, _ in msgs})
     assert len(summary.channels) == 5
     info = yaml.safe_load((tmp_path / "run" / "metadata.yaml").read_text())
     info = info["rosbag2_bagfile_information"]
     assert info["storage_identifier"] == "mcap" and info["version"] == 9
-    counts = {t["topic_metadata"]["name"]: t["message_count"]
-              for t in info["topics_with_message_count"]}
-    assert counts == {"/joint_states": 300, "/effort_commands": 300,
-                      "/ft_sensor/wrench": 300, "/diagnostics": 1, "/robot_description": 1}
+    counts = {
+        t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]
+    }
+    assert counts == {
+        "/joint_states": 300,
+        "/effort_commands": 300,
+        "/ft_sensor/wrench": 300,
+        "/diagnostics": 1,
+        "/robot_description": 1,
+    }
     qos = info["topics_with_message_count"][0]["topic_metadata"]["offered_qos_profiles"]
     assert qos[0]["reliability"] == "reliable" and qos[0]["history"] == "keep_last"
     _, meta = read_recording(bag_file(tmp_path / "run"))
@@ -114,9 +155,12 @@ def test_one_schema_per_type_and_the_metadata_counts(tmp_path):
 def test_an_mcap_validator_finds_no_error(tmp_path):
     _record(tmp_path / "bag", _messages())
     exe = Path(sys.executable).parent / "pymcap-cli"
-    r = subprocess.run([str(exe), "doctor", "--format", "jsonl",
-                        str(bag_file(tmp_path / "bag"))],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [str(exe), "doctor", "--format", "jsonl", str(bag_file(tmp_path / "bag"))],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     lines = [json.loads(line) for line in r.stdout.splitlines() if line.strip()]
     summary = [x for x in lines if x.get("type") == "summary"]
     findings = [x for x in lines if x.get("type") == "finding"]
@@ -139,8 +183,9 @@ def test_a_writer_that_never_closed_leaves_every_flushed_message(tmp_path):
     topics, _ = read_recording(bag_file(killed))
     info = yaml.safe_load((killed / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     on_disk = {t: len(rows) for t, (_, rows) in topics.items()}
-    promised = {t["topic_metadata"]["name"]: t["message_count"]
-                for t in info["topics_with_message_count"]}
+    promised = {
+        t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]
+    }
     assert sum(promised.values()) == half
     assert all(on_disk.get(t, 0) >= n for t, n in promised.items()), (on_disk, promised)
 

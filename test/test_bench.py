@@ -19,8 +19,12 @@ def test_law_benchmark_has_a_row_per_arm_and_mode_and_draws_them(tmp_path):
     rows = bench.bench_law(n=5, rounds=2, warm_s=0.0, progress=told.append, paced_n=0)
     assert told == ["round 1 of 2: 7 arms x 3 modes", "round 2 of 2: 7 arms x 3 modes"]
     # (m, l) of each case: the iiwa with the position and the pose task
-    cases = {"planar arm": (4, 2), "iiwa": (7, 3), "iiwa pose": (7, 6),
-             **{f"planar chain m={m}": (m, 2) for m in (4, 8, 16, 32)}}
+    cases = {
+        "planar arm": (4, 2),
+        "iiwa": (7, 3),
+        "iiwa pose": (7, 6),
+        **{f"planar chain m={m}": (m, 2) for m in (4, 8, 16, 32)},
+    }
     assert {(r["case"], r["mode"]) for r in rows} == {(c, m) for c in cases for m in MODES}
     for r in rows:
         assert (r["m"], r["l"]) == cases[r["case"]]
@@ -31,8 +35,7 @@ def test_law_benchmark_has_a_row_per_arm_and_mode_and_draws_them(tmp_path):
         assert img.size[0] > 600 and np.unique(np.asarray(img.convert("L"))).size > 20
 
 
-def test_the_law_for_the_iiwa_pose_task_is_a_6d_pose_law_and_prints_against_its_target(
-        capsys):
+def test_the_law_for_the_iiwa_pose_task_is_a_6d_pose_law_and_prints_against_its_target(capsys):
     """The iiwa pose row times the pose task's law (six task coordinates, the torque of a
     pose error), and the table ends with its line against the 45 µs target."""
     from ric_controller.law import ControlState, Target, compute_torque
@@ -44,19 +47,26 @@ def test_the_law_for_the_iiwa_pose_task_is_a_6d_pose_law_and_prints_against_its_
     # the step it times gives a 6-D task state and a finite torque
     m = model.m
     x = PoseTask().terms(model.evaluate(q0, np.zeros(m)), np.zeros(m)).x
-    parts = compute_torque(ControlState(q0, np.zeros(m), np.zeros(3)),
-                           Target(x + 0.01, np.zeros(6), np.zeros(6), q0, np.zeros(m),
-                                  np.zeros(m)), bench.law._gains(m, 6, "ric"), model,
-                           PoseTask())
+    parts = compute_torque(
+        ControlState(q0, np.zeros(m), np.zeros(3)),
+        Target(x + 0.01, np.zeros(6), np.zeros(6), q0, np.zeros(m), np.zeros(m)),
+        bench.law._gains(m, 6, "ric"),
+        model,
+        PoseTask(),
+    )
     assert parts.x.shape == (6,) and np.all(np.isfinite(parts.tau)) and np.any(parts.tau)
 
-    rows = [{"case": "iiwa pose", "m": 7, "l": 6, "mode": mode, "median_us": us,
-             "p99_us": 2 * us} for mode, us in (("ric", 30.0), ("consistent", 50.0))]
+    rows = [
+        {"case": "iiwa pose", "m": 7, "l": 6, "mode": mode, "median_us": us, "p99_us": 2 * us}
+        for mode, us in (("ric", 30.0), ("consistent", 50.0))
+    ]
     bench.print_table(rows)
     out = capsys.readouterr().out
     assert "iiwa pose              7  6 ric" in out
-    assert ("iiwa, pose task (m = 7, l = 6): median ric 30.0 µs, consistent 50.0 µs; "
-            "target 45 µs: missed (by the slowest mode)") in out
+    assert (
+        "iiwa, pose task (m = 7, l = 6): median ric 30.0 µs, consistent 50.0 µs; "
+        "target 45 µs: missed (by the slowest mode)"
+    ) in out
     bench.print_table(rows[:1])
     assert "target 45 µs: met" in capsys.readouterr().out
 
@@ -66,8 +76,9 @@ def test_the_iiwa_circle_loop_is_measured_over_ros_and_in_process_and_printed():
     import contextlib
     import io
 
-    r = bench.bench_scenario_loop(duration=0.1, rounds=1, low_latency=False, rt_priority=0,
-                                  pin=False)
+    r = bench.bench_scenario_loop(
+        duration=0.1, rounds=1, low_latency=False, rt_priority=0, pin=False
+    )
     assert (r["scenario"], r["mode"]) == ("iiwa_circle", "consistent")
     for key in ("ros", "inproc"):
         assert len(r[f"rounds_{key}_steps_per_s"]) == 1 and r[f"{key}_steps_per_s"] > 0
@@ -79,7 +90,8 @@ def test_the_iiwa_circle_loop_is_measured_over_ros_and_in_process_and_printed():
     assert [line.split(":")[0] for line in lines] == [
         "iiwa_circle loop (lockstep, consistent), over ROS",
         "iiwa_circle loop (lockstep, consistent), in-process",
-        "load average at the end (1, 5, 15 min)"]
+        "load average at the end (1, 5, 15 min)",
+    ]
     assert all("control steps/s" in line and "target 2000: " in line for line in lines[:2])
 
 
@@ -89,8 +101,10 @@ def test_realtime_figure_draws_latencies_misses_and_stalls(tmp_path):
     latency = rng.lognormal(np.log(250.0), 0.3, sent.size)
     latency[700:720] = 3000.0  # answers held up by a stall
     timing = {"sent_s": sent, "latency_us": latency, "missed_s": sent[700:720:2]}
-    stalls = [{"cpu": 0, "stalls": [[100.7, 20.0], [50.0, 5.0]]},  # one before the run
-              {"cpu": 1, "stalls": []}]
+    stalls = [
+        {"cpu": 0, "stalls": [[100.7, 20.0], [50.0, 5.0]]},  # one before the run
+        {"cpu": 1, "stalls": []},
+    ]
     path = bench.plot_realtime(timing, stalls, 1000.0, tmp_path / "realtime.png")
     with Image.open(path) as img:
         assert img.size[0] > 800 and np.unique(np.asarray(img.convert("L"))).size > 20
@@ -99,8 +113,9 @@ def test_realtime_figure_draws_latencies_misses_and_stalls(tmp_path):
 def test_a_light_run_returns_the_simulators_timing_log():
     from ric_bringup.orchestrator import prepare_config
 
-    r = bench._light_run(prepare_config(mode="ric", lockstep=True), 0.2, low_latency=False,
-                         timing=True)
+    r = bench._light_run(
+        prepare_config(mode="ric", lockstep=True), 0.2, low_latency=False, timing=True
+    )
     t = r["timing"]
     assert t is not None and set(t) == {"sent_s", "latency_us", "missed_s"}
     # every state of the run answered (lockstep), in order
@@ -124,16 +139,18 @@ def test_law_at_1khz_paces_its_calls_and_adds_its_columns(capsys):
     _, model, q0, kind = next(bench._cases())
     for between in ("sleep", "spin"):
         t0 = time.perf_counter()
-        us = bench.time_law(model, q0, kind, "ric", n=20, warm_s=0.0, period_s=0.005,
-                            between=between)
+        us = bench.time_law(
+            model, q0, kind, "ric", n=20, warm_s=0.0, period_s=0.005, between=between
+        )
         assert time.perf_counter() - t0 >= 20 * 0.005  # one call per period, not back to back
         assert us.shape == (20,) and np.all(us > 0)
     with pytest.raises(ValueError, match="between must be 'sleep' or 'spin'"):
         bench.time_law(model, q0, kind, "ric", n=1, warm_s=0.0, period_s=0.001, between="nap")
 
     told = []
-    rows = bench.bench_law(n=3, rounds=1, warm_s=0.0, progress=told.append, paced_n=2,
-                           low_latency=False)
+    rows = bench.bench_law(
+        n=3, rounds=1, warm_s=0.0, progress=told.append, paced_n=2, low_latency=False
+    )
     assert told[-1].startswith("at 1 kHz: 2 calls per row")
     for r in rows:
         assert r["median_1khz_sleep_us"] > 0 and r["median_1khz_spin_us"] > 0
@@ -152,13 +169,15 @@ spans = st.lists(st.tuples(st.integers(0, 990), st.integers(1, 40)), max_size=12
 @given(st.lists(spans, min_size=2, max_size=3))
 def test_machine_stopped_is_the_time_every_probe_was_stalled_at_once(per_probe):
     # stalls on a millisecond grid: [start, length] with start in s, length in ms
-    probes = [{"cpu": k, "stalls": [[a * 1e-3, float(ms)] for a, ms in p]}
-              for k, p in enumerate(per_probe)]
+    probes = [
+        {"cpu": k, "stalls": [[a * 1e-3, float(ms)] for a, ms in p]}
+        for k, p in enumerate(per_probe)
+    ]
     grid = np.ones(1100, dtype=bool)  # brute force: each millisecond stalled on every CPU?
     for p in per_probe:
         stalled = np.zeros(1100, dtype=bool)
         for a, ms in p:
-            stalled[a:a + ms] = True
+            stalled[a : a + ms] = True
         grid &= stalled
     assert bench.machine_stopped_ms(probes) == pytest.approx(grid.sum(), abs=1e-6)
 

@@ -23,9 +23,14 @@ from ric_msgs_py.params import ParameterConfigError
 IIWA = [f"lbr_iiwa_joint_{i}" for i in range(1, 8)]
 Q0_DEG = [0.0, 40.0, 0.0, -80.0, 0.0, 50.0, 0.0]
 STEP_NS = 5_000_000
-IIWA_PARAMS = {"urdf_path": "pybullet_data/kuka_iiwa/model.urdf",
-               "ee_link": "lbr_iiwa_link_7", "initial_joint_angles_deg": Q0_DEG,
-               "task": "pose", "trajectory.kind": "hold", "target.duration_s": 0.5}
+IIWA_PARAMS = {
+    "urdf_path": "pybullet_data/kuka_iiwa/model.urdf",
+    "ee_link": "lbr_iiwa_link_7",
+    "initial_joint_angles_deg": Q0_DEG,
+    "task": "pose",
+    "trajectory.kind": "hold",
+    "target.duration_s": 0.5,
+}
 
 
 class ArmHarness:
@@ -34,24 +39,27 @@ class ArmHarness:
 
     def __init__(self, context, **params):
         given = {**IIWA_PARAMS, **{k.replace("__", "."): v for k, v in params.items()}}
-        self.ctl = ControllerNode(context=context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in given.items()])
+        self.ctl = ControllerNode(
+            context=context, parameter_overrides=[Parameter(k, value=v) for k, v in given.items()]
+        )
         self.probe = rclpy.create_node("probe", context=context)
         self.task, self.torques, self.commands = [], [], []
         q, t = contract.RECORD_QOS, contract.CONTROLLER_TOPICS
         self.probe.create_subscription(JointState, t["task_state"], self.task.append, q)
         self.probe.create_subscription(JointState, t["torques"], self.torques.append, q)
-        self.probe.create_subscription(JointState, contract.EFFORT_COMMANDS,
-                                       self.commands.append, q)
-        self.pub_state = self.probe.create_publisher(JointState, contract.JOINT_STATES,
-                                                     contract.STATE_PUB_QOS)
-        self.pub_wrench = self.probe.create_publisher(WrenchStamped, contract.WRENCH,
-                                                      contract.STATE_PUB_QOS)
+        self.probe.create_subscription(
+            JointState, contract.EFFORT_COMMANDS, self.commands.append, q
+        )
+        self.pub_state = self.probe.create_publisher(
+            JointState, contract.JOINT_STATES, contract.STATE_PUB_QOS
+        )
+        self.pub_wrench = self.probe.create_publisher(
+            WrenchStamped, contract.WRENCH, contract.STATE_PUB_QOS
+        )
         targets = contract.CONTROLLER_TARGETS
         self.pub_pose = self.probe.create_publisher(PoseStamped, targets["target_pose"], 10)
         self.pub_fd = self.probe.create_publisher(WrenchStamped, targets["target_wrench"], 10)
-        self.pub_posture = self.probe.create_publisher(JointState, targets["joint_posture"],
-                                                       10)
+        self.pub_posture = self.probe.create_publisher(JointState, targets["joint_posture"], 10)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.ctl)
         self.executor.add_node(self.probe)
@@ -74,15 +82,15 @@ class ArmHarness:
         stamp = self.k * STEP_NS
         self.k += 1
         self.pub_wrench.publish(contract.wrench_msg(stamp, (0.0, 0.0, 0.0)))
-        self.pub_state.publish(contract.joint_state_msg(stamp, IIWA, self.q0, [0.0] * 7,
-                                                        [0.0] * 7))
-        assert self.spin_until(lambda: self.task and contract.stamp_to_ns(
-            self.task[-1].header.stamp) == stamp)
+        self.pub_state.publish(contract.joint_state_msg(stamp, IIWA, self.q0, [0.0] * 7, [0.0] * 7))
+        assert self.spin_until(
+            lambda: self.task and contract.stamp_to_ns(self.task[-1].header.stamp) == stamp
+        )
         return self.task[-1]
 
     def x_d(self, msg):
         n = len(msg.name) // 3
-        return np.array(msg.position[n:2 * n])
+        return np.array(msg.position[n : 2 * n])
 
     def close(self):
         self.executor.shutdown()
@@ -108,26 +116,30 @@ def pose_msg(position, quat=(0.0, 0.0, 0.0, 1.0), frame="world", stamp_ns=0):
     msg.header.frame_id = frame
     msg.header.stamp = contract.ns_to_stamp(stamp_ns)
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, position)
-    (msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z,
-     msg.pose.orientation.w) = map(float, quat)
+    (
+        msg.pose.orientation.x,
+        msg.pose.orientation.y,
+        msg.pose.orientation.z,
+        msg.pose.orientation.w,
+    ) = map(float, quat)
     return msg
 
 
-@pytest.mark.parametrize("task, labels", [
-    ("pose", ["x", "y", "z", "rx", "ry", "rz"]), ("position", ["x", "y", "z"])])
+@pytest.mark.parametrize(
+    "task, labels", [("pose", ["x", "y", "z", "rx", "ry", "rz"]), ("position", ["x", "y", "z"])]
+)
 def test_task_state_and_torques_name_what_they_carry(arm, task, labels):
     h = arm(task=task)
     msg = h.step()
-    assert list(msg.name) == [*labels, *(f"{n}_d" for n in labels),
-                              *(f"d{n}" for n in labels)]
+    assert list(msg.name) == [*labels, *(f"{n}_d" for n in labels), *(f"d{n}" for n in labels)]
     assert h.spin_until(lambda: h.torques and h.commands)
-    assert list(h.torques[-1].name) == [f"{part}.{j}" for part in
-                                        ("tau", "tau_effector", "tau_comp", "tau_joint")
-                                        for j in IIWA]
+    assert list(h.torques[-1].name) == [
+        f"{part}.{j}" for part in ("tau", "tau_effector", "tau_comp", "tau_joint") for j in IIWA
+    ]
     assert list(h.commands[-1].name) == IIWA
     assert all(math.isfinite(v) for v in h.commands[-1].effort)
     # holding the initial pose at rest: no deviation, and the law holds the arm up
-    np.testing.assert_allclose(msg.position[2 * len(labels):], 0.0, atol=1e-9)
+    np.testing.assert_allclose(msg.position[2 * len(labels) :], 0.0, atol=1e-9)
     assert abs(h.commands[-1].effort[1]) > 1.0
 
 
@@ -221,12 +233,15 @@ def test_a_target_pose_stamped_0_starts_at_once_from_the_last_state(arm):
     assert not h.ctl.rejected
 
 
-@pytest.mark.parametrize("msg, why", [
-    (pose_msg((math.nan, 0.0, 0.8)), "target_pose_non_finite"),
-    (pose_msg((0.2, 0.0, 0.8), frame="tool0"), "target_pose_frame"),
-    (pose_msg((0.2, 0.0, 0.8), quat=(0.0, 0.0, 0.0, 0.9)), "target_pose_quaternion"),
-    (pose_msg((2.0, 0.0, 0.8)), "target_pose_reach"),
-])
+@pytest.mark.parametrize(
+    "msg, why",
+    [
+        (pose_msg((math.nan, 0.0, 0.8)), "target_pose_non_finite"),
+        (pose_msg((0.2, 0.0, 0.8), frame="tool0"), "target_pose_frame"),
+        (pose_msg((0.2, 0.0, 0.8), quat=(0.0, 0.0, 0.0, 0.9)), "target_pose_quaternion"),
+        (pose_msg((2.0, 0.0, 0.8)), "target_pose_reach"),
+    ],
+)
 def test_a_bad_target_pose_is_refused_and_counted(arm, msg, why):
     h = arm()
     x0 = h.x_d(h.step())
@@ -258,11 +273,16 @@ def test_target_wrench_and_joint_posture_are_taken_or_refused(arm):
     assert h.ctl.q_d[2] == 0.3
 
 
-@pytest.mark.parametrize("name", ["initial_joint_angles_deg", "weight", "K_j_des",
-                                  "torque_limits", "q_d_deg"])
+@pytest.mark.parametrize(
+    "name", ["initial_joint_angles_deg", "weight", "K_j_des", "torque_limits", "q_d_deg"]
+)
 def test_per_joint_parameters_must_match_the_arms_joints(ros_context, name):
     """The planar arm's four values for the iiwa's seven joints: refused, naming them."""
     with pytest.raises(ParameterConfigError) as exc:
-        ControllerNode(context=ros_context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in {**IIWA_PARAMS, name: [1.0] * 4}.items()])
+        ControllerNode(
+            context=ros_context,
+            parameter_overrides=[
+                Parameter(k, value=v) for k, v in {**IIWA_PARAMS, name: [1.0] * 4}.items()
+            ],
+        )
     assert exc.value.name == name, str(exc.value)

@@ -29,25 +29,32 @@ class Harness:
         self.probe = rclpy.create_node("probe", context=context)
         self.commands, self.diags, self.task, self.torques = [], [], [], []
         q = contract.RECORD_QOS
-        self.probe.create_subscription(JointState, contract.EFFORT_COMMANDS,
-                                       self.commands.append, q)
-        self.probe.create_subscription(JointState, contract.CONTROLLER_TOPICS["torques"],
-                                       self.torques.append, q)
-        self.probe.create_subscription(JointState, contract.CONTROLLER_TOPICS["task_state"],
-                                       self.task.append, q)
-        self.probe.create_subscription(DiagnosticArray, contract.DIAGNOSTICS,
-                                       self.diags.append, 10)
-        self.pub_state = self.probe.create_publisher(JointState, contract.JOINT_STATES,
-                                                     contract.STATE_PUB_QOS)
-        self.pub_wrench = self.probe.create_publisher(WrenchStamped, contract.WRENCH,
-                                                      contract.STATE_PUB_QOS)
+        self.probe.create_subscription(
+            JointState, contract.EFFORT_COMMANDS, self.commands.append, q
+        )
+        self.probe.create_subscription(
+            JointState, contract.CONTROLLER_TOPICS["torques"], self.torques.append, q
+        )
+        self.probe.create_subscription(
+            JointState, contract.CONTROLLER_TOPICS["task_state"], self.task.append, q
+        )
+        self.probe.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self.diags.append, 10)
+        self.pub_state = self.probe.create_publisher(
+            JointState, contract.JOINT_STATES, contract.STATE_PUB_QOS
+        )
+        self.pub_wrench = self.probe.create_publisher(
+            WrenchStamped, contract.WRENCH, contract.STATE_PUB_QOS
+        )
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.ctl)
         self.executor.add_node(self.probe)
-        assert self.spin_until(lambda: self.pub_state.get_subscription_count() > 0
-                               and self.pub_wrench.get_subscription_count() > 0
-                               and len(self.probe.get_publishers_info_by_topic(
-                                   contract.EFFORT_COMMANDS)) > 0)
+        assert self.spin_until(
+            lambda: (
+                self.pub_state.get_subscription_count() > 0
+                and self.pub_wrench.get_subscription_count() > 0
+                and len(self.probe.get_publishers_info_by_topic(contract.EFFORT_COMMANDS)) > 0
+            )
+        )
 
     def spin_until(self, pred, timeout=5.0):
         end = time.monotonic() + timeout
@@ -59,10 +66,11 @@ class Harness:
         return pred()
 
     def state(self, stamp_ns, q=Q0, dq=np.zeros(4), names=NAMES, wrench=(0.0, 0.0, 0.0)):
-        pos = [*q, math.pi][:len(names)]
-        vel = [*dq, 0.0][:len(names)]
-        self.pub_state.publish(contract.joint_state_msg(stamp_ns, names, pos, vel,
-                                                        [0.0] * len(names)))
+        pos = [*q, math.pi][: len(names)]
+        vel = [*dq, 0.0][: len(names)]
+        self.pub_state.publish(
+            contract.joint_state_msg(stamp_ns, names, pos, vel, [0.0] * len(names))
+        )
         if wrench is not None:
             self.pub_wrench.publish(contract.wrench_msg(stamp_ns, wrench))
 
@@ -111,11 +119,14 @@ def test_waits_for_the_wrench_of_the_same_stamp(harness):
     assert h.spin_until(lambda: len(h.commands) == 2)
 
 
-@pytest.mark.parametrize("bad,kind", [
-    (dict(q=[math.nan, *Q0[1:]]), "state_non_finite"),
-    (dict(dq=[0.0, math.inf, 0.0, 0.0]), "state_non_finite"),
-    (dict(names=["joint1", "joint2", "joint3", "elbow", contract.CRANK_JOINT]), "state_names"),
-])
+@pytest.mark.parametrize(
+    "bad,kind",
+    [
+        (dict(q=[math.nan, *Q0[1:]]), "state_non_finite"),
+        (dict(dq=[0.0, math.inf, 0.0, 0.0]), "state_non_finite"),
+        (dict(names=["joint1", "joint2", "joint3", "elbow", contract.CRANK_JOINT]), "state_names"),
+    ],
+)
 def test_bad_states_are_refused_and_counted(harness, bad, kind):
     h = harness()
     h.state(0)
@@ -134,8 +145,9 @@ def test_bad_wrench_is_refused(harness):
     msg = contract.wrench_msg(0, (1.0, 0.0, 0.0))
     msg.header.frame_id = "tool0"
     h.pub_wrench.publish(msg)
-    assert h.spin_until(lambda: h.ctl.rejected["wrench_non_finite"] == 1
-                        and h.ctl.rejected["wrench_frame"] == 1), dict(h.ctl.rejected)
+    assert h.spin_until(
+        lambda: h.ctl.rejected["wrench_non_finite"] == 1 and h.ctl.rejected["wrench_frame"] == 1
+    ), dict(h.ctl.rejected)
 
 
 def test_stale_state_is_reported(harness):
@@ -145,8 +157,13 @@ def test_stale_state_is_reported(harness):
     time.sleep(0.3)
 
     def stale_reported():
-        return any(kv.key == "stale_state" and kv.value == "True"
-                   for d in h.diags for s in d.status for kv in s.values)
+        return any(
+            kv.key == "stale_state" and kv.value == "True"
+            for d in h.diags
+            for s in d.status
+            for kv in s.values
+        )
+
     assert h.spin_until(stale_reported, timeout=3.0)
     assert len(h.commands) == 1  # nothing new was sent
 
@@ -206,8 +223,12 @@ def law_torque(msg):
 
 
 # Joint deviations that make the joint impedance (K_j* up to 1000 Nm/rad) demand tens of Nm.
-DEMANDING = [np.zeros(4), np.array([0.3, -0.2, 0.2, -0.3]), np.array([-0.3, 0.1, -0.2, 0.3]),
-             np.array([0.02, 0.0, 0.0, -0.02])]
+DEMANDING = [
+    np.zeros(4),
+    np.array([0.3, -0.2, 0.2, -0.3]),
+    np.array([-0.3, 0.1, -0.2, 0.3]),
+    np.array([0.02, 0.0, 0.0, -0.02]),
+]
 
 
 def test_a_torque_beyond_the_limits_is_clamped_to_them_and_counted(harness):

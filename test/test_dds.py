@@ -40,12 +40,17 @@ def test_samples_a_stalled_reader_missed_are_repaired():
     shared-memory queue is full); RELIABLE repairs every one of them once it resumes."""
     procs = []
     try:
-        sub = subprocess.Popen([sys.executable, PEER, "sub", str(N)], stdout=subprocess.PIPE,
-                               text=True)
+        sub = subprocess.Popen(
+            [sys.executable, PEER, "sub", str(N)], stdout=subprocess.PIPE, text=True
+        )
         procs.append(sub)
         assert sub.stdout.readline().strip() == "ready"
-        pub = subprocess.Popen([sys.executable, PEER, "pub", str(N)], stdin=subprocess.PIPE,
-                               stdout=subprocess.PIPE, text=True)
+        pub = subprocess.Popen(
+            [sys.executable, PEER, "pub", str(N)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
         procs.append(pub)
         assert pub.stdout.readline().strip() == "matched"
         pub.stdin.write("one\n")

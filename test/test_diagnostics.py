@@ -10,9 +10,17 @@ from ric_msgs_py.diagnostics import OK, WARN, DiagnosticsReport
 
 
 def fresh(name, hw, level, message, values, stamp):
-    arr = DiagnosticArray(status=[DiagnosticStatus(
-        level=level, name=name, message=message, hardware_id=hw,
-        values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])])
+    arr = DiagnosticArray(
+        status=[
+            DiagnosticStatus(
+                level=level,
+                name=name,
+                message=message,
+                hardware_id=hw,
+                values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
+            )
+        ]
+    )
     arr.header.stamp = stamp
     return arr
 
@@ -23,8 +31,12 @@ def test_each_fill_carries_exactly_its_values_as_a_fresh_message_would():
         (OK, "running", {"steps": 10, "rate": "999.5", "stale": False}, Time(sec=1)),
         (OK, "running", {"steps": 11, "rate": "1000.1", "stale": False}, Time(sec=2)),
         # a new key (a first rejection of a kind): the value list is built again
-        (WARN, "stale", {"steps": 11, "rejected_nan": 1, "rate": "0.0", "stale": True},
-         Time(sec=3, nanosec=5)),
+        (
+            WARN,
+            "stale",
+            {"steps": 11, "rejected_nan": 1, "rate": "0.0", "stale": True},
+            Time(sec=3, nanosec=5),
+        ),
         (OK, "running", {"steps": 12}, Time(sec=4)),
     ]
     first = None
@@ -33,5 +45,6 @@ def test_each_fill_carries_exactly_its_values_as_a_fresh_message_would():
         first = first or msg
         assert msg is first  # one object, refilled
         assert serialize_message(msg) == serialize_message(
-            fresh("node: loop", "hw", level, message, values, stamp))
+            fresh("node: loop", "hw", level, message, values, stamp)
+        )
         assert [kv.key for kv in msg.status[0].values] == list(values)

@@ -18,8 +18,7 @@ from ric_msgs_py.diagnostics import ERROR, OK, WARN
 
 def status(msgs, node):
     """(level, message) of every report of ``node`` so far."""
-    return [(st.level, st.message) for d in msgs for st in d.status
-            if st.name == f"{node}: loop"]
+    return [(st.level, st.message) for d in msgs for st in d.status if st.name == f"{node}: loop"]
 
 
 def reports_after(msgs, node, n):
@@ -34,6 +33,7 @@ def until_level(spin_until, msgs, node, level, timeout=15.0):
     def seen():
         found[:] = [m for lv, m in reports_after(msgs, node, n) if lv == level]
         return bool(found)
+
     assert spin_until(seen, timeout), (level, reports_after(msgs, node, n))
     return found[0]
 
@@ -80,8 +80,10 @@ def test_simulator_rejections_raise_warn_then_error_then_ok_again(sim):
     assert "rejected commands/s" in until_level(h.spin_until, h.diagnostics, node, ERROR)
     # nothing rejected any more: OK once the window has passed
     n = len(status(h.diagnostics, node))
-    assert until_level(h.spin_until, h.diagnostics, node, OK, timeout=20.0) == \
-        "waiting for a controller"
+    assert (
+        until_level(h.spin_until, h.diagnostics, node, OK, timeout=20.0)
+        == "waiting for a controller"
+    )
     later = reports_after(h.diagnostics, node, n)
     assert len(later) >= diag.WINDOW_REPORTS - 1, later  # not before the window passed
 
@@ -143,6 +145,7 @@ def test_controller_rejections_and_skipped_states_raise_error_then_ok_again(cont
         def step():
             good_state()
             return pred()
+
         return step
 
     assert h.spin_until(answering(lambda: (status(h.diags, node) or [(None,)])[-1][0] == OK))
@@ -151,21 +154,26 @@ def test_controller_rejections_and_skipped_states_raise_error_then_ok_again(cont
     def hostile():  # ten bad states a turn: well above 100 a second
         for _ in range(10):
             h.state(1_000, q=np.array(q_bad))
-        return any(lv == ERROR and "rejected inputs/s" in m
-                   for lv, m in reports_after(h.diags, node, n))
+        return any(
+            lv == ERROR and "rejected inputs/s" in m for lv, m in reports_after(h.diags, node, n)
+        )
+
     assert h.spin_until(hostile, timeout=15.0), reports_after(h.diags, node, n)
     assert h.ctl.rejected["state_non_finite"] > 100
 
     n = len(status(h.diags, node))
-    assert h.spin_until(answering(lambda: any(
-        lv == OK for lv, _ in reports_after(h.diags, node, n))), timeout=20.0), \
-        reports_after(h.diags, node, n)
+    assert h.spin_until(
+        answering(lambda: any(lv == OK for lv, _ in reports_after(h.diags, node, n))), timeout=20.0
+    ), reports_after(h.diags, node, n)
     # a clock far ahead of the states: every state is late and skipped
     pub_clock = h.probe.create_publisher(Clock, contract.CLOCK, contract.STATE_PUB_QOS)
     assert h.spin_until(lambda: pub_clock.get_subscription_count() > 0)
     pub_clock.publish(Clock(clock=contract.ns_to_stamp(stamp[0] + 100_000_000_000)))
     n = len(status(h.diags, node))
-    assert h.spin_until(answering(lambda: any(
-        lv == ERROR and "as late" in m for lv, m in reports_after(h.diags, node, n))),
-        timeout=15.0), reports_after(h.diags, node, n)
+    assert h.spin_until(
+        answering(
+            lambda: any(lv == ERROR and "as late" in m for lv, m in reports_after(h.diags, node, n))
+        ),
+        timeout=15.0,
+    ), reports_after(h.diags, node, n)
     assert h.ctl.skipped_late_states > 0

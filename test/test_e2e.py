@@ -27,16 +27,26 @@ def compare_dir(tmp_path_factory):
     # ROS's own log files (if any process writes them) go here, not to the user's ~/.ros
     env = {**ros_env(), "ROS_HOME": str(base / "ros_home")}
     env.pop("ROS_LOG_DIR", None)
-    p = subprocess.run([RIC, "compare", "--out", str(base), "--jobs", "3"], env=env,
-                       capture_output=True, text=True, timeout=600)
+    p = subprocess.run(
+        [RIC, "compare", "--out", str(base), "--jobs", "3"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert p.returncode == 0, f"ric compare failed:\n{p.stdout}\n{p.stderr}"
     return base
 
 
 @pytest.fixture(scope="module")
 def runs(compare_dir):
-    return {mode: {"metrics": json.loads((compare_dir / mode / "metrics.json").read_text()),
-                   "out": compare_dir / mode} for mode in MODES}
+    return {
+        mode: {
+            "metrics": json.loads((compare_dir / mode / "metrics.json").read_text()),
+            "out": compare_dir / mode,
+        }
+        for mode in MODES
+    }
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -77,12 +87,27 @@ def test_consistent_tracks_the_crank_exactly(runs):
 
 def test_metrics_hold_what_a_user_needs(runs):
     m = runs["ric"]["metrics"]
-    for key in ("crank_angle_final_deg", "crank_tracking_max_deg", "crank_tracking_rms_deg",
-                "radius_error_max_mm", "joint_excursion_deg", "ee_impedance_residual_rms",
-                "steps", "missed_deadlines", "rejected_inputs", "wall_time_s",
-                "realtime_factor", "control_latency_us", "mode", "parameters",
-                "torque_saturation_fraction", "torque_rate_limited_fraction",
-                "torque_ripple_rms_nm", "stable", "diagnostics_recorded"):
+    for key in (
+        "crank_angle_final_deg",
+        "crank_tracking_max_deg",
+        "crank_tracking_rms_deg",
+        "radius_error_max_mm",
+        "joint_excursion_deg",
+        "ee_impedance_residual_rms",
+        "steps",
+        "missed_deadlines",
+        "rejected_inputs",
+        "wall_time_s",
+        "realtime_factor",
+        "control_latency_us",
+        "mode",
+        "parameters",
+        "torque_saturation_fraction",
+        "torque_rate_limited_fraction",
+        "torque_ripple_rms_nm",
+        "stable",
+        "diagnostics_recorded",
+    ):
         assert key in m, key
     assert set(m["control_latency_us"]) >= {"p50", "p99"}
     assert m["parameters"]["ric_controller"]["weight"] == [50.0, 1.0, 1.0, 50.0]
@@ -107,36 +132,54 @@ def test_what_the_nodes_log_is_in_their_run_directory_and_nowhere_else(compare_d
 
 
 def test_lockstep_is_deterministic(runs, tmp_path):
-    p = subprocess.run([RIC, "run", "--mode", "ric", "--lockstep", "--out", str(tmp_path)],
-                       env=ros_env(), capture_output=True, text=True, timeout=300)
+    p = subprocess.run(
+        [RIC, "run", "--mode", "ric", "--lockstep", "--out", str(tmp_path)],
+        env=ros_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
     # the run names what it wrote: recording, metrics and every figure
     assert f"metrics: {tmp_path}/metrics.json" in p.stdout
-    assert (f"recording: {tmp_path} (rosbag2 bag: metadata.yaml, {tmp_path.name}_0.mcap"
-            in p.stdout)
-    figures = [line.split(": ", 1)[1] for line in p.stdout.splitlines()
-               if line.startswith("figure: ")]
+    assert f"recording: {tmp_path} (rosbag2 bag: metadata.yaml, {tmp_path.name}_0.mcap" in p.stdout
+    figures = [
+        line.split(": ", 1)[1] for line in p.stdout.splitlines() if line.startswith("figure: ")
+    ]
     assert len(figures) == 5 and all(Path(f).stat().st_size > 10_000 for f in figures)
     assert Path(figures[-1]).name == "arm.gif"
     again = json.loads((tmp_path / "metrics.json").read_text())
     first = runs["ric"]["metrics"]
-    for key in ("crank_angle_final_deg", "crank_tracking_max_deg", "crank_tracking_rms_deg",
-                "joint_excursion_deg"):
+    for key in (
+        "crank_angle_final_deg",
+        "crank_tracking_max_deg",
+        "crank_tracking_rms_deg",
+        "joint_excursion_deg",
+    ):
         assert again[key] == first[key], key
 
 
 def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
-    p = subprocess.Popen([RIC, "run", "--mode", "ric", "--duration", "60", "--out",
-                          str(tmp_path)], env=ros_env(), stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [RIC, "run", "--mode", "ric", "--duration", "60", "--out", str(tmp_path)],
+        env=ros_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         kids = node_children(p.pid)
         assert kids, "ric run did not start its two nodes"
         ctl = next(pid for pid, cmd in kids.items() if "ric_controller" in cmd)
         sim = next(pid for pid, cmd in kids.items() if "ric_sim" in cmd)
         # let it run until the controller is answering
-        assert wait_for(lambda: "t = " in (tmp_path / "ric_controller.log").read_text()
-                        or (tmp_path / "ric_controller.log").stat().st_size > 0, 30)
+        assert wait_for(
+            lambda: (
+                "t = " in (tmp_path / "ric_controller.log").read_text()
+                or (tmp_path / "ric_controller.log").stat().st_size > 0
+            ),
+            30,
+        )
         time.sleep(2.0)
         import os
 
@@ -159,16 +202,20 @@ def test_nodes_end_with_an_orchestrator_killed_outright(tmp_path):
     """SIGKILL gives `ric run` no chance to stop its nodes; the kernel ends them then."""
     import os
 
-    p = subprocess.Popen([RIC, "run", "--realtime", "--duration", "120", "--no-plot",
-                          "--out", str(tmp_path)], env=ros_env(), stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL)
+    p = subprocess.Popen(
+        [RIC, "run", "--realtime", "--duration", "120", "--no-plot", "--out", str(tmp_path)],
+        env=ros_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     kids = node_children(p.pid)
     try:
         assert kids, "ric run did not start its two nodes"
         os.kill(p.pid, signal.SIGKILL)
         p.wait(timeout=30)
-        assert wait_for(lambda: not any(alive(k) for k in kids), 30), \
+        assert wait_for(lambda: not any(alive(k) for k in kids), 30), (
             "a node outlived its orchestrator"
+        )
     finally:
         for k in kids or {}:
             if alive(k):
@@ -183,8 +230,11 @@ def test_compare_writes_the_figure_and_a_table_of_the_runs_metrics(compare_dir, 
     with Image.open(compare_dir / "compare.png") as img:
         assert img.size[0] > 1200 and img.size[1] > 800
     table = (compare_dir / "compare.md").read_text()
-    lines = {line.split(" | ")[0].lstrip("| "): line for line in table.splitlines()
-             if line.startswith("| ")}
+    lines = {
+        line.split(" | ")[0].lstrip("| "): line
+        for line in table.splitlines()
+        if line.startswith("| ")
+    }
     for label, get, fmt in ROWS:
         cells = [c.strip() for c in lines[label].strip("|").split("|")[1:]]
         assert cells == [fmt.format(get(runs[m]["metrics"])) for m in MODES], label
@@ -193,14 +243,25 @@ def test_compare_writes_the_figure_and_a_table_of_the_runs_metrics(compare_dir, 
 def test_metrics_are_reproduced_from_the_recording_alone(runs, tmp_path):
     rec = runs["consistent"]["out"]  # the run's folder: a rosbag2 bag
     out = tmp_path / "m.json"
-    p = subprocess.run([RIC, "metrics", str(rec), "--out", str(out)], capture_output=True,
-                       text=True, timeout=120)
+    p = subprocess.run(
+        [RIC, "metrics", str(rec), "--out", str(out)], capture_output=True, text=True, timeout=120
+    )
     assert p.returncode == 0, p.stderr
     again = json.loads(out.read_text())
     first = runs["consistent"]["metrics"]
-    for key in ("crank_angle_final_deg", "crank_tracking_max_deg", "crank_tracking_rms_deg",
-                "radius_error_max_mm", "joint_excursion_deg", "ee_impedance_residual_rms",
-                "steps", "samples", "missed_deadlines", "control_latency_us", "parameters"):
+    for key in (
+        "crank_angle_final_deg",
+        "crank_tracking_max_deg",
+        "crank_tracking_rms_deg",
+        "radius_error_max_mm",
+        "joint_excursion_deg",
+        "ee_impedance_residual_rms",
+        "steps",
+        "samples",
+        "missed_deadlines",
+        "control_latency_us",
+        "parameters",
+    ):
         assert again[key] == first[key], key
 
 
@@ -230,8 +291,7 @@ def test_metrics_agree_with_an_independent_read_of_the_recording(runs):
     # crank angle turned: the simulator's crank joint, first to last state (1 kHz: no step
     # of the crank comes near π, so no unwrapping is needed)
     assert max(abs(b - a) for a, b in zip(crank, crank[1:])) < 0.1
-    assert m["crank_angle_final_deg"] == pytest.approx(np.degrees(crank[-1] - crank[0]),
-                                                       abs=1e-9)
+    assert m["crank_angle_final_deg"] == pytest.approx(np.degrees(crank[-1] - crank[0]), abs=1e-9)
     # tracking: that crank angle against the target the controller published for the stamp
     stamps = [t for t in sorted(msgs["/joint_states"]) if t <= end and t in task]
     by_t = dict(zip(sorted(t for t in msgs["/joint_states"] if t <= end), crank))
@@ -241,11 +301,12 @@ def test_metrics_agree_with_an_independent_read_of_the_recording(runs):
     err = np.degrees(np.array(err) + 2 * np.pi * turns)
     assert len(stamps) == m["steps"] + 1
     assert m["crank_tracking_max_deg"] == pytest.approx(np.abs(err).max(), abs=1e-9)
-    assert m["crank_tracking_rms_deg"] == pytest.approx(np.sqrt(np.mean(err ** 2)), abs=1e-9)
+    assert m["crank_tracking_rms_deg"] == pytest.approx(np.sqrt(np.mean(err**2)), abs=1e-9)
     # the excursion of joint 1 from the same read
     q1 = [s.position[list(s.name).index("joint1")] for s in states]
     assert m["joint_excursion_deg"]["joint1"] == pytest.approx(
-        np.degrees(max(abs(q - q1[0]) for q in q1)), abs=1e-9)
+        np.degrees(max(abs(q - q1[0]) for q in q1)), abs=1e-9
+    )
 
 
 def test_a_crank_that_falls_more_than_half_a_turn_behind_is_driven_forward(tmp_path):
@@ -280,8 +341,11 @@ def test_a_live_parameter_change_cuts_the_metrics_into_segments(tmp_path):
     def set_k_e(monitor):
         client = monitor.node.create_client(SetParameters, "/ric_controller/set_parameters")
         assert client.wait_for_service(timeout_sec=10.0)
-        future = client.call_async(SetParameters.Request(
-            parameters=[Parameter("K_e", value=[40.0, 10.0]).to_parameter_msg()]))
+        future = client.call_async(
+            SetParameters.Request(
+                parameters=[Parameter("K_e", value=[40.0, 10.0]).to_parameter_msg()]
+            )
+        )
         end = time.monotonic() + 10.0
         while not future.done() and time.monotonic() < end:
             monitor.executor.spin_once(timeout_sec=0.01)
@@ -291,8 +355,7 @@ def test_a_live_parameter_change_cuts_the_metrics_into_segments(tmp_path):
         if t > 1.0 and "result" not in state:
             set_k_e(state["system"].monitor)
 
-    m = run(mode="ric", out=tmp_path, on_ready=lambda s: state.update(system=s),
-            progress=progress)
+    m = run(mode="ric", out=tmp_path, on_ready=lambda s: state.update(system=s), progress=progress)
     assert state["result"].results[0].successful
     (ev,) = m["events"]
     assert ev["kind"] == "parameters" and ev["node"] == "ric_controller"
@@ -314,8 +377,7 @@ def test_plot_draws_every_figure_from_the_recording(runs, tmp_path):
 
     # a recording in the layout of earlier versions (one run.mcap) is drawn too
     shutil.copy(bag_file(runs["ric"]["out"]), tmp_path / "run.mcap")
-    p = subprocess.run([RIC, "plot", str(tmp_path)], capture_output=True, text=True,
-                       timeout=120)
+    p = subprocess.run([RIC, "plot", str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     names = {"posture_and_joints.png", "crank.png", "torques.png", "impedance_residual.png"}
     assert {f.name for f in tmp_path.glob("*.png")} == names
@@ -343,28 +405,41 @@ def test_a_run_is_a_rosbag2_bag_that_rosbags_reads_and_decodes_whole(runs):
             for conn, _, raw in reader.messages():
                 store.deserialize_cdr(raw, conn.msgtype)  # raises on any undecodable one
                 counts[conn.topic] = counts.get(conn.topic, 0) + 1
-        assert {"/tf", "/tf_static", "/robot_description", "/joint_states",
-                "/effort_commands", "/diagnostics"} <= set(counts)
+        assert {
+            "/tf",
+            "/tf_static",
+            "/robot_description",
+            "/joint_states",
+            "/effort_commands",
+            "/diagnostics",
+        } <= set(counts)
     info = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert {t["topic_metadata"]["name"]: t["message_count"]
-            for t in info["topics_with_message_count"] if t["message_count"]} == counts
-    assert all(t["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
-               for t in info["topics_with_message_count"])
+    assert {
+        t["topic_metadata"]["name"]: t["message_count"]
+        for t in info["topics_with_message_count"]
+        if t["message_count"]
+    } == counts
+    assert all(
+        t["topic_metadata"]["type_description_hash"].startswith("RIHS01_")
+        for t in info["topics_with_message_count"]
+    )
 
 
 def test_the_bag_passes_an_mcap_validator(runs):
     exe = Path(__import__("sys").executable).parent / "pymcap-cli"
-    r = subprocess.run([str(exe), "doctor", "--format", "jsonl",
-                        str(bag_file(runs["consistent"]["out"]))],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [str(exe), "doctor", "--format", "jsonl", str(bag_file(runs["consistent"]["out"]))],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     lines = [json.loads(line) for line in r.stdout.splitlines() if line.strip()]
     summary = [x for x in lines if x.get("type") == "summary"][0]
     assert summary["errors"] == 0 and summary["warnings"] == 0 and summary["complete"], lines
     assert r.returncode == 0
 
 
-def test_recorded_transforms_put_the_arm_and_the_crank_where_model_and_simulator_have_them(
-        runs):
+def test_recorded_transforms_put_the_arm_and_the_crank_where_model_and_simulator_have_them(runs):
     """/tf chained as tf2 would: the end-effector frame where the controller's model puts it
     for the recorded joint angles (1e-9 m), the crank handle where the simulator puts it for
     the recorded crank angle (pybullet's single precision)."""
@@ -383,23 +458,46 @@ def test_recorded_transforms_put_the_arm_and_the_crank_where_model_and_simulator
         for conn, _, raw in reader.messages():
             if conn.topic in ("/tf", "/tf_static"):
                 msg = store.deserialize_cdr(raw, conn.msgtype)
-                rows = [(t.header.stamp.sec * 10**9 + t.header.stamp.nanosec, Transform(
-                    t.header.frame_id, t.child_frame_id,
-                    np.array([t.transform.translation.x, t.transform.translation.y,
-                              t.transform.translation.z]),
-                    np.array([t.transform.rotation.x, t.transform.rotation.y,
-                              t.transform.rotation.z, t.transform.rotation.w])))
-                    for t in msg.transforms]
+                rows = [
+                    (
+                        t.header.stamp.sec * 10**9 + t.header.stamp.nanosec,
+                        Transform(
+                            t.header.frame_id,
+                            t.child_frame_id,
+                            np.array(
+                                [
+                                    t.transform.translation.x,
+                                    t.transform.translation.y,
+                                    t.transform.translation.z,
+                                ]
+                            ),
+                            np.array(
+                                [
+                                    t.transform.rotation.x,
+                                    t.transform.rotation.y,
+                                    t.transform.rotation.z,
+                                    t.transform.rotation.w,
+                                ]
+                            ),
+                        ),
+                    )
+                    for t in msg.transforms
+                ]
                 (static if conn.topic == "/tf_static" else tfs).append(rows)
             elif conn.topic == "/joint_states":
                 msg = store.deserialize_cdr(raw, conn.msgtype)
-                states.setdefault(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
-                                  (list(msg.name), np.array(msg.position)))
+                states.setdefault(
+                    msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                    (list(msg.name), np.array(msg.position)),
+                )
     assert len(static) == 1 and len(tfs) > 100  # 3 s at 50 Hz
     model = RobotModel(str(PLANAR_URDF), "ee", friction=0.0)
     params = runs["ric"]["metrics"]["parameters"]["ric_sim"]
-    world = CrankWorld(WorldConfig(urdf_path=str(PLANAR_URDF), q0=tuple(
-        np.deg2rad(params["initial_joint_angles_deg"]))))
+    world = CrankWorld(
+        WorldConfig(
+            urdf_path=str(PLANAR_URDF), q0=tuple(np.deg2rad(params["initial_joint_angles_deg"]))
+        )
+    )
     try:
         for rows in tfs[::25]:
             stamp = rows[0][0]
@@ -407,11 +505,11 @@ def test_recorded_transforms_put_the_arm_and_the_crank_where_model_and_simulator
             q = pos[:4]
             frames = [t for _, t in static[0]] + [t for _, t in rows]
             p_ee, _ = compose(frames, "ee", "world")
-            np.testing.assert_allclose(p_ee, model.evaluate(q, np.zeros(4)).p, atol=1e-9,
-                                       rtol=0)
+            np.testing.assert_allclose(p_ee, model.evaluate(q, np.zeros(4)).p, atol=1e-9, rtol=0)
             world.client.resetJointState(world.crank, 0, float(pos[names.index("crank_joint")]))
             p_handle, _ = compose(frames, HANDLE_FRAME, "world")
-            np.testing.assert_allclose(p_handle, world.handle_position(),
-                                       atol=float(np.finfo(np.float32).eps), rtol=0)
+            np.testing.assert_allclose(
+                p_handle, world.handle_position(), atol=float(np.finfo(np.float32).eps), rtol=0
+            )
     finally:
         world.close()

@@ -50,6 +50,7 @@ def diag(system, node, key):
 
 def hostile_commands(now_ns):
     """(message, the simulator's rejection kind) for every hostile command variant."""
+
     def cmd(effort, names=ARM, stamp=now_ns):
         return contract.effort_command_msg(stamp, names, effort)
 
@@ -124,6 +125,7 @@ def _keep_what_the_nodes_sent(mon) -> None:
     """Drop what the hostile publishers sent from what the monitor kept: the series the
     fixture builds at its end take every message of the control topics, and one that is
     malformed crashed them before monitor.simulator_states kept only the simulator's."""
+
     def ours(topic, data):
         try:
             msg = deserialize_message(data, mon.types[topic])
@@ -131,8 +133,13 @@ def _keep_what_the_nodes_sent(mon) -> None:
             return False
         if topic == contract.EFFORT_COMMANDS:
             e = np.array(msg.effort)
-            return (list(msg.name) == ARM and e.shape == (4,) and np.all(np.isfinite(e))
-                    and np.all(np.abs(e) <= 1e5) and MARK not in e)
+            return (
+                list(msg.name) == ARM
+                and e.shape == (4,)
+                and np.all(np.isfinite(e))
+                and np.all(np.abs(e) <= 1e5)
+                and MARK not in e
+            )
         ok = contract.stamp_to_ns(msg.header.stamp) % STEP_NS == 0
         if topic == contract.JOINT_STATES:
             ok = ok and list(msg.name) == ARM + [contract.CRANK_JOINT] and len(msg.position) == 5
@@ -153,12 +160,20 @@ def test_hostile_publisher_is_refused_counted_and_applies_nothing(live):
     pub_wrench = node.create_publisher(WrenchStamped, contract.WRENCH, contract.STATE_PUB_QOS)
     mon = live.monitor
     sim_kinds = ("non_finite", "out_of_range", "length", "names", "past_stamp", "future_stamp")
-    ctl_kinds = ("state_non_finite", "state_out_of_range", "state_length", "state_names",
-                 "state_past_stamp", "state_future_stamp")
+    ctl_kinds = (
+        "state_non_finite",
+        "state_out_of_range",
+        "state_length",
+        "state_names",
+        "state_past_stamp",
+        "state_future_stamp",
+    )
 
     def counts():
-        return ({k: diag(live, contract.SIM_NODE, f"rejected_{k}") for k in sim_kinds},
-                {k: diag(live, contract.CONTROLLER_NODE, f"rejected_{k}") for k in ctl_kinds})
+        return (
+            {k: diag(live, contract.SIM_NODE, f"rejected_{k}") for k in sim_kinds},
+            {k: diag(live, contract.CONTROLLER_NODE, f"rejected_{k}") for k in ctl_kinds},
+        )
 
     try:
         # Matched on the publisher's side is not yet matched on the nodes' side: what is
@@ -168,8 +183,10 @@ def test_hostile_publisher_is_refused_counted_and_applies_nothing(live):
             mon.spin(0.02)
         first = counts()
         end = time.monotonic() + 60.0
-        while counts()[0]["names"] == first[0]["names"] or \
-                counts()[1]["state_names"] == first[1]["state_names"]:
+        while (
+            counts()[0]["names"] == first[0]["names"]
+            or counts()[1]["state_names"] == first[1]["state_names"]
+        ):
             assert time.monotonic() < end, "the nodes never counted a hostile message"
             now_ns = sim_now_ns(mon)
             pub_cmd.publish(hostile_commands(now_ns)[4][0])
@@ -203,8 +220,7 @@ def test_hostile_publisher_is_refused_counted_and_applies_nothing(live):
 
     def since_before():
         sim, ctl = counts()
-        return ({k: sim[k] - sim_before[k] for k in sim},
-                {k: ctl[k] - ctl_before[k] for k in ctl})
+        return ({k: sim[k] - sim_before[k] for k in sim}, {k: ctl[k] - ctl_before[k] for k in ctl})
 
     assert wait_diag(live, lambda: since_before()[0] == sent_cmd), (since_before(), sent_cmd)
     # The controller's state queue (CONTROL_QOS, 100 deep, KEEP_LAST: the newest state is
@@ -217,8 +233,10 @@ def test_hostile_publisher_is_refused_counted_and_applies_nothing(live):
     # attack (a property, not a rate: on a loaded machine both may have run slowly)
     step_ns = STEP_NS
     settle(live, 0.3)
-    torques = [deserialize_message(d, JointState) for _, d in
-               mon.raw[contract.CONTROLLER_TOPICS["torques"]][n_torques0:]]
+    torques = [
+        deserialize_message(d, JointState)
+        for _, d in mon.raw[contract.CONTROLLER_TOPICS["torques"]][n_torques0:]
+    ]
     answered = np.array([contract.stamp_to_ns(m.header.stamp) for m in torques])
     assert answered.max() > t_attack_end, "the controller stopped answering"
     # it answered no refused state: every command it sent answers a state of the
@@ -247,7 +265,7 @@ def garbage(msg) -> list[bytes]:
     from rclpy.serialization import serialize_message
 
     data = serialize_message(msg)
-    return [data[:len(data) // 2], data[:9], b"\x00\x01\x00\x00" + b"\xff" * 11]
+    return [data[: len(data) // 2], data[:9], b"\x00\x01\x00\x00" + b"\xff" * 11]
 
 
 def test_raw_bytes_that_are_no_message_are_refused_and_counted_as_malformed(live):
@@ -258,32 +276,47 @@ def test_raw_bytes_that_are_no_message_are_refused_and_counted_as_malformed(live
     rclpy.init(context=ctx, domain_id=live.domain_id)
     node = rclpy.create_node("raw_bytes", context=ctx)
     pubs = {
-        contract.EFFORT_COMMANDS: (node.create_publisher(JointState, contract.EFFORT_COMMANDS,
-                                                         contract.COMMAND_QOS),
-                                   garbage(contract.effort_command_msg(0, ARM, [0.0] * 4))),
-        contract.JOINT_STATES: (node.create_publisher(JointState, contract.JOINT_STATES,
-                                                      contract.STATE_PUB_QOS),
-                                garbage(contract.joint_state_msg(
-                                    0, ARM + [contract.CRANK_JOINT], [0.0] * 5, [0.0] * 5,
-                                    [0.0] * 5))),
-        contract.WRENCH: (node.create_publisher(WrenchStamped, contract.WRENCH,
-                                                contract.STATE_PUB_QOS),
-                          garbage(contract.wrench_msg(0, (0.0, 0.0, 0.0)))),
+        contract.EFFORT_COMMANDS: (
+            node.create_publisher(JointState, contract.EFFORT_COMMANDS, contract.COMMAND_QOS),
+            garbage(contract.effort_command_msg(0, ARM, [0.0] * 4)),
+        ),
+        contract.JOINT_STATES: (
+            node.create_publisher(JointState, contract.JOINT_STATES, contract.STATE_PUB_QOS),
+            garbage(
+                contract.joint_state_msg(
+                    0, ARM + [contract.CRANK_JOINT], [0.0] * 5, [0.0] * 5, [0.0] * 5
+                )
+            ),
+        ),
+        contract.WRENCH: (
+            node.create_publisher(WrenchStamped, contract.WRENCH, contract.STATE_PUB_QOS),
+            garbage(contract.wrench_msg(0, (0.0, 0.0, 0.0))),
+        ),
     }
-    counted = {contract.EFFORT_COMMANDS: (contract.SIM_NODE, "rejected_malformed"),
-               contract.JOINT_STATES: (contract.CONTROLLER_NODE, "rejected_state_malformed"),
-               contract.WRENCH: (contract.CONTROLLER_NODE, "rejected_wrench_malformed")}
+    counted = {
+        contract.EFFORT_COMMANDS: (contract.SIM_NODE, "rejected_malformed"),
+        contract.JOINT_STATES: (contract.CONTROLLER_NODE, "rejected_state_malformed"),
+        contract.WRENCH: (contract.CONTROLLER_NODE, "rejected_wrench_malformed"),
+    }
 
     def rejections():
-        return {n: {k: v for k, v in mon.diagnostics[f"{n}: loop"].items()
-                    if k.startswith("rejected_")}
-                for n in (contract.SIM_NODE, contract.CONTROLLER_NODE)}
+        return {
+            n: {k: v for k, v in mon.diagnostics[f"{n}: loop"].items() if k.startswith("rejected_")}
+            for n in (contract.SIM_NODE, contract.CONTROLLER_NODE)
+        }
 
-    assert wait_diag(live, lambda: all(f"{n}: loop" in mon.diagnostics
-                                       for n in (contract.SIM_NODE, contract.CONTROLLER_NODE)))
+    assert wait_diag(
+        live,
+        lambda: all(
+            f"{n}: loop" in mon.diagnostics for n in (contract.SIM_NODE, contract.CONTROLLER_NODE)
+        ),
+    )
     before = rejections()
-    got = lambda topic: diag(live, *counted[topic]) - int(  # noqa: E731
-        before[counted[topic][0]].get(counted[topic][1], 0))
+
+    def got(topic):
+        node, key = counted[topic]
+        return diag(live, node, key) - int(before[node].get(key, 0))
+
     sent = {t: 0 for t in pubs}
     n_torques0 = mon.count[contract.CONTROLLER_TOPICS["torques"]]
     try:
@@ -308,8 +341,13 @@ def test_raw_bytes_that_are_no_message_are_refused_and_counted_as_malformed(live
     after = rejections()
     for n in after:
         changed = {k for k in after[n] if after[n][k] != before[n].get(k, "0")}
-        assert changed <= {"rejected_commands", "rejected_inputs", "rejected_malformed",
-                           "rejected_state_malformed", "rejected_wrench_malformed"}, changed
+        assert changed <= {
+            "rejected_commands",
+            "rejected_inputs",
+            "rejected_malformed",
+            "rejected_state_malformed",
+            "rejected_wrench_malformed",
+        }, changed
     # and the controller goes on answering the simulator
     n_torques = mon.count[contract.CONTROLLER_TOPICS["torques"]]
     settle(live, 0.3)
@@ -317,16 +355,29 @@ def test_raw_bytes_that_are_no_message_are_refused_and_counted_as_malformed(live
 
 
 def _pv(pv):
-    return {1: pv.bool_value, 2: pv.integer_value, 3: pv.double_value, 4: pv.string_value,
-            8: list(pv.double_array_value)}.get(pv.type)
+    return {
+        1: pv.bool_value,
+        2: pv.integer_value,
+        3: pv.double_value,
+        4: pv.string_value,
+        8: list(pv.double_array_value),
+    }.get(pv.type)
 
 
 def bad_values(name, current):
     """Values certainly refused for a parameter whose current value is ``current``."""
     if isinstance(current, list):
         n = len(current)
-        out = [[math.nan] * n, [math.inf] + current[1:], current + [1.0], current[:-1],
-               "text", True, 3, [-1.0] + current[1:]]
+        out = [
+            [math.nan] * n,
+            [math.inf] + current[1:],
+            current + [1.0],
+            current[:-1],
+            "text",
+            True,
+            3,
+            [-1.0] + current[1:],
+        ]
         if name in ("M_e", "weight"):
             out.append([0.0] + current[1:])
         if name == "q_d_deg":
@@ -358,9 +409,22 @@ def test_parameter_abuse_is_refused_with_reasons_and_changes_nothing(live):
         assert future.done()
         return future.result()
 
-    tunable = ["mode", "M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight",
-               "trajectory.t_f", "force_filter_tau_s", "gain_blend_tau_s",
-               "singularity_damping", "max_torque_step", "input_timeout_s"]
+    tunable = [
+        "mode",
+        "M_e",
+        "B_e",
+        "K_e",
+        "M_j_des",
+        "B_j_des",
+        "K_j_des",
+        "weight",
+        "trajectory.t_f",
+        "force_filter_tau_s",
+        "gain_blend_tau_s",
+        "singularity_damping",
+        "max_torque_step",
+        "input_timeout_s",
+    ]
     every = tunable + ["urdf_path", "crank.radius", "initial_joint_angles_deg", "friction"]
 
     def snapshot():
@@ -376,16 +440,23 @@ def test_parameter_abuse_is_refused_with_reasons_and_changes_nothing(live):
             request = [Parameter(f"no_such_parameter_{i}", value=1.0)]
         elif kind < 0.2:
             name = rng.choice(["urdf_path", "crank.radius", "friction"])  # read-only
-            request = [Parameter(name, value=good_value(name, before[name], rng)
-                                 if name != "urdf_path" else "/tmp/other.urdf")]
+            request = [
+                Parameter(
+                    name,
+                    value=good_value(name, before[name], rng)
+                    if name != "urdf_path"
+                    else "/tmp/other.urdf",
+                )
+            ]
         else:
             n_bad = rng.choice([1, 1, 2])
             names = rng.sample(tunable, k=min(len(tunable), n_bad + rng.choice([0, 1, 2])))
             request = []
             for k, name in enumerate(names):
                 if k < n_bad:
-                    request.append(Parameter(name, value=rng.choice(bad_values(name,
-                                                                               before[name]))))
+                    request.append(
+                        Parameter(name, value=rng.choice(bad_values(name, before[name])))
+                    )
                 else:
                     request.append(Parameter(name, value=good_value(name, before[name], rng)))
         atomic = len(request) > 1 or rng.random() < 0.5
@@ -401,8 +472,9 @@ def test_parameter_abuse_is_refused_with_reasons_and_changes_nothing(live):
         live.check()
         if i % 25 == 0:  # interleave accepted changes, so the refusals meet a moving target
             name = rng.choice(tunable[1:8])
-            result = wait(client.set_parameters([Parameter(
-                name, value=good_value(name, before[name], rng))])).results[0]
+            result = wait(
+                client.set_parameters([Parameter(name, value=good_value(name, before[name], rng))])
+            ).results[0]
             assert result.successful, result.reason
             accepted += 1
     assert refused == 300 and accepted == 12
@@ -425,13 +497,11 @@ def test_killed_controller_lets_the_simulator_brake_the_arm(tmp_path):
             mon.spin(0.05)
             if mon.count[contract.EFFORT_COMMANDS] != n_cmd:
                 n_cmd, quiet_since = mon.count[contract.EFFORT_COMMANDS], time.monotonic()
-        cmds = [deserialize_message(d, JointState) for _, d in
-                mon.raw[contract.EFFORT_COMMANDS]]
+        cmds = [deserialize_message(d, JointState) for _, d in mon.raw[contract.EFFORT_COMMANDS]]
         t_last = max(contract.stamp_to_ns(c.header.stamp) for c in cmds) * 1e-9
         while mon.update_sim_time() < t_last + 1.5:
             mon.spin(0.02)
-        rows = [deserialize_message(d, JointState) for _, d in
-                mon.raw[contract.JOINT_STATES][n0:]]
+        rows = [deserialize_message(d, JointState) for _, d in mon.raw[contract.JOINT_STATES][n0:]]
         t = np.array([contract.stamp_to_ns(m.header.stamp) * 1e-9 for m in rows])
         eff = np.array([m.effort[:4] for m in rows])
         vel = np.array([m.velocity[:4] for m in rows])
@@ -448,8 +518,10 @@ def test_killed_controller_lets_the_simulator_brake_the_arm(tmp_path):
 def rows(mon, topic, since=0):
     """(stamps [ns], efforts (n, 4)) of what the monitor got on ``topic`` since row ``since``."""
     msgs = [deserialize_message(d, JointState) for _, d in mon.raw[topic][since:]]
-    return (np.array([contract.stamp_to_ns(m.header.stamp) for m in msgs]),
-            np.array([list(m.effort[:4]) for m in msgs]))
+    return (
+        np.array([contract.stamp_to_ns(m.header.stamp) for m in msgs]),
+        np.array([list(m.effort[:4]) for m in msgs]),
+    )
 
 
 def wait_until_the_simulation_goes_on_without_commands(system, lead_ns: int) -> None:
@@ -462,22 +534,24 @@ def wait_until_the_simulation_goes_on_without_commands(system, lead_ns: int) -> 
         system.check()
         mon.spin(0.05)
         if mon.count[contract.EFFORT_COMMANDS] != n_cmd:
-            n_cmd, since = mon.count[contract.EFFORT_COMMANDS], mon.last_stamp_ns(
-                contract.JOINT_STATES)
+            n_cmd, since = (
+                mon.count[contract.EFFORT_COMMANDS],
+                mon.last_stamp_ns(contract.JOINT_STATES),
+            )
         elif mon.last_stamp_ns(contract.JOINT_STATES) >= since + lead_ns:
             return
         assert time.monotonic() < end, "the simulator did not go on without the controller"
 
 
 @pytest.mark.parametrize("fallback", ["zero", "hold"])
-def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tmp_path,
-                                                                              fallback):
+def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tmp_path, fallback):
     """SIGSTOP: each step waits ``deadline_s`` for the answer, then applies ``fallback`` (zero
     torque, or the last command applied again) and counts a missed deadline; SIGCONT: the
     controller answers again and the simulator applies its commands."""
     step_ns = 1_000_000
-    cfg = prepare_config(mode="ric", lockstep=True,
-                         params={"ric_sim": {"deadline_s": 0.2, "fallback": fallback}})
+    cfg = prepare_config(
+        mode="ric", lockstep=True, params={"ric_sim": {"deadline_s": 0.2, "fallback": fallback}}
+    )
     with System(cfg, tmp_path) as system:
         mon = system.monitor
         while mon.update_sim_time() < 0.5:  # mid-turn: the arm is moving
@@ -504,8 +578,13 @@ def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tm
         # (a controller stopped half-way through a step may send that step's answer once
         # it resumes: too late, it is not applied)
         t_resume = cmd_t[cmd_t >= s_cont].min()
-        t_c = max(s for s in command if s < s_cont and s + step_ns in after
-                  and np.array_equal(after[s + step_ns], command[s]))
+        t_c = max(
+            s
+            for s in command
+            if s < s_cont
+            and s + step_ns in after
+            and np.array_equal(after[s + step_ns], command[s])
+        )
         last = command[t_c]
         # every state after it up to that first answer shows the fallback
         fallback_steps = [s for s in after if t_c + step_ns < s <= t_resume]
@@ -514,8 +593,12 @@ def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tm
         for s in fallback_steps:
             np.testing.assert_array_equal(after[s], expect)
         # counted: at least the fallback steps seen (more may come before the resume)
-        assert wait_diag(system, lambda: diag(system, contract.SIM_NODE, "missed_deadlines")
-                         - missed0 >= len(fallback_steps))
+        assert wait_diag(
+            system,
+            lambda: (
+                diag(system, contract.SIM_NODE, "missed_deadlines") - missed0 >= len(fallback_steps)
+            ),
+        )
         # and after the resume the simulator applies the controller's commands again
         answered = {s: c for s, c in zip(cmd_t, cmd) if s > t_resume}
         # (an answer that missed its deadline on a loaded machine gets the fallback instead)
@@ -532,8 +615,7 @@ def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tm
         assert n_stopped < len(mon.raw[contract.JOINT_STATES])
 
 
-def test_hung_controller_in_realtime_lets_the_watchdog_brake_until_it_answers_again(
-        tmp_path):
+def test_hung_controller_in_realtime_lets_the_watchdog_brake_until_it_answers_again(tmp_path):
     """SIGSTOP: once the newest command is older than ``watchdog_s`` the simulator applies
     zero torque and reports the watchdog; SIGCONT: the controller answers again, the
     simulator applies its commands and the watchdog is released."""
@@ -555,8 +637,10 @@ def test_hung_controller_in_realtime_lets_the_watchdog_brake_until_it_answers_ag
             s_cont = mon.last_stamp_ns(contract.JOINT_STATES)
         finally:
             os.kill(ctl, signal.SIGCONT)
-        assert wait_diag(system, lambda: mon.diagnostics[f"{contract.SIM_NODE}: loop"].get(
-            "watchdog_active") == "False"), "the watchdog was not released"
+        assert wait_diag(
+            system,
+            lambda: mon.diagnostics[f"{contract.SIM_NODE}: loop"].get("watchdog_active") == "False",
+        ), "the watchdog was not released"
         n_cmd = mon.count[contract.EFFORT_COMMANDS]
         while mon.count[contract.EFFORT_COMMANDS] < n_cmd + 100:
             system.check()
@@ -589,15 +673,21 @@ def test_killed_simulator_is_reported_by_the_controller_and_ric_run(tmp_path):
         stale = False
         while time.monotonic() < end and not stale:
             mon.spin(0.05)
-            stale = mon.diagnostics.get(f"{contract.CONTROLLER_NODE}: loop", {}).get(
-                "stale_state") == "True"
+            stale = (
+                mon.diagnostics.get(f"{contract.CONTROLLER_NODE}: loop", {}).get("stale_state")
+                == "True"
+            )
         assert stale, "the controller did not report the stale state"
         sent_after = mon.count[contract.EFFORT_COMMANDS] - n_cmd
         mon.spin(1.0)
         assert mon.count[contract.EFFORT_COMMANDS] - n_cmd == sent_after  # it stopped sending
-    p = subprocess.Popen([RIC, "run", "--duration", "60", "--no-plot", "--out",
-                          str(tmp_path / "b")], env=ros_env(), stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [RIC, "run", "--duration", "60", "--no-plot", "--out", str(tmp_path / "b")],
+        env=ros_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     from procs import node_children, wait_for
 
     kids = node_children(p.pid)
@@ -612,12 +702,14 @@ def test_killed_simulator_is_reported_by_the_controller_and_ric_run(tmp_path):
     assert shm_files and left_behind(shm_files) == [], "Fast DDS files were left in /dev/shm"
 
 
-@pytest.mark.parametrize("case,params", [
-    ("stretched arm", {"/**": {"initial_joint_angles_deg": [0.0, 0.0, 0.0, 0.0]}}),
-    ("crank beyond reach", {"/**": {"crank": {"radius": 0.6}}}),
-])
-def test_singular_posture_and_unreachable_trajectory_keep_torques_finite(tmp_path, case,
-                                                                          params):
+@pytest.mark.parametrize(
+    "case,params",
+    [
+        ("stretched arm", {"/**": {"initial_joint_angles_deg": [0.0, 0.0, 0.0, 0.0]}}),
+        ("crank beyond reach", {"/**": {"crank": {"radius": 0.6}}}),
+    ],
+)
+def test_singular_posture_and_unreachable_trajectory_keep_torques_finite(tmp_path, case, params):
     from ric_bringup.plots import load_run
 
     m = run(mode="ric", duration=2.5, out=tmp_path, params=params)

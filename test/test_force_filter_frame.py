@@ -40,8 +40,8 @@ def crank_turn(context, source: str) -> dict:
     world = CrankWorld(WorldConfig(urdf_path=package_urdf()))
     rows, used, measured, limited, errors = [], [], [], [], []
     node._publish_internals = lambda stamp, parts, target, tau, us: rows.append(
-        (stamp * 1e-9, parts.dx.copy(), parts.xdot.copy(), target.dx_d.copy(),
-         parts.f_task.copy()))
+        (stamp * 1e-9, parts.dx.copy(), parts.xdot.copy(), target.dx_d.copy(), parts.f_task.copy())
+    )
     try:
         s = world.state()
         for k in range(STEPS + 1):
@@ -49,9 +49,15 @@ def crank_turn(context, source: str) -> dict:
             x_d, dx_d, ddx_d = node.trajectory.sample(stamp * 1e-9)
             m = node.model.m
             target = Target(x_d, dx_d, ddx_d, node.q_d, np.zeros(m), np.zeros(m))
-            ideal = ideal_force(ControlState(s.q, s.dq, None), target, node.gains,
-                                node.model, node.task, world.config.crank_inertia,
-                                world.config.crank_friction)
+            ideal = ideal_force(
+                ControlState(s.q, s.dq, None),
+                target,
+                node.gains,
+                node.model,
+                node.task,
+                world.config.crank_inertia,
+                world.config.crank_friction,
+            )
             force = ideal if source == "ideal" else s.force
             node._wrenches.append((stamp, "world", force))
             node._wrench_last_ns = stamp
@@ -59,8 +65,9 @@ def crank_turn(context, source: str) -> dict:
             node._step(stamp, s.q, s.dq)
             # the force the law took against the ideal one, in task coordinates
             p = node.model.ee_position(s.q)
-            errors.append(node.task.force_to_task(p, node._f_filtered)
-                          - node.task.force_to_task(p, ideal))
+            errors.append(
+                node.task.force_to_task(p, node._f_filtered) - node.task.force_to_task(p, ideal)
+            )
             used.append(node._f_filtered.copy())
             limited.append(node.rate_limited_torques + node.clamped_torques > n_limited)
             if k < STEPS:
@@ -71,16 +78,21 @@ def crank_turn(context, source: str) -> dict:
         node.destroy_node()
     t, dx, xdot, dx_d, f_task = (np.array(c) for c in zip(*rows))
     # the gains in use (M_e, B_e, K_e: the polar task's defaults, computed at start)
-    residual = impedance_residual({"task_t": t, "xdot": xdot, "dx_d": dx_d, "dx": dx,
-                                   "f_task": f_task}, node.params)
+    residual = impedance_residual(
+        {"task_t": t, "xdot": xdot, "dx_d": dx_d, "dx": dx, "f_task": f_task}, node.params
+    )
     dphi = np.degrees(dx[:, 0])
-    return {"tracking_max_deg": float(np.abs(dphi).max()),
-            "tracking_rms_deg": float(np.sqrt(np.mean(dphi ** 2))),
-            "residual_rms": np.sqrt(np.mean(residual ** 2, axis=0)),
-            "used": np.array(used[:STEPS]), "measured": np.array(measured),
-            "f_task": f_task, "fallbacks": node.force_fallback_steps,
-            "limited": np.array(limited[:STEPS]),
-            "force_error_rms": np.sqrt(np.mean(np.array(errors) ** 2, axis=0))}
+    return {
+        "tracking_max_deg": float(np.abs(dphi).max()),
+        "tracking_rms_deg": float(np.sqrt(np.mean(dphi**2))),
+        "residual_rms": np.sqrt(np.mean(residual**2, axis=0)),
+        "used": np.array(used[:STEPS]),
+        "measured": np.array(measured),
+        "f_task": f_task,
+        "fallbacks": node.force_fallback_steps,
+        "limited": np.array(limited[:STEPS]),
+        "force_error_rms": np.sqrt(np.mean(np.array(errors) ** 2, axis=0)),
+    }
 
 
 @pytest.fixture(scope="module")
@@ -94,23 +106,28 @@ def runs():
         out = {source: crank_turn(ctx, source) for source in ("world", "task", "ideal")}
     finally:
         ctx.try_shutdown()
-    print("\nforce source | tracking max, rms [deg] | impedance residual rms phi [Nm], r [N] "
-          "| force - ideal rms phi [Nm], r [N]")
+    print(
+        "\nforce source | tracking max, rms [deg] | impedance residual rms phi [Nm], r [N] "
+        "| force - ideal rms phi [Nm], r [N]"
+    )
     for source, r in out.items():
-        print(f"{source:12s} | {r['tracking_max_deg']:.3f}, {r['tracking_rms_deg']:.3f} | "
-              f"{r['residual_rms'][0]:.4f}, {r['residual_rms'][1]:.3f} | "
-              f"{r['force_error_rms'][0]:.4f}, {r['force_error_rms'][1]:.3f}")
+        print(
+            f"{source:12s} | {r['tracking_max_deg']:.3f}, {r['tracking_rms_deg']:.3f} | "
+            f"{r['residual_rms'][0]:.4f}, {r['residual_rms'][1]:.3f} | "
+            f"{r['force_error_rms'][0]:.4f}, {r['force_error_rms'][1]:.3f}"
+        )
     return out
 
 
 def test_the_ideal_sensor_reads_the_force_of_the_step_it_is_used_in(runs):
     r = runs["ideal"]
+
     # what pybullet then measured in that step is the force the law took, but for the
     # difference of a 1 ms step from the instant (1.1 % rms here); the filters are far off
     def off(source):
         run = runs[source]
         err = run["used"][:, :2] - run["measured"][:, :2]
-        return np.sqrt(np.mean(err ** 2)) / np.sqrt(np.mean(run["measured"][:, :2] ** 2))
+        return np.sqrt(np.mean(err**2)) / np.sqrt(np.mean(run["measured"][:, :2] ** 2))
 
     assert off("ideal") < 0.02 and off("world") > 0.2 and off("task") > 0.2
     assert r["fallbacks"] == 0 and math.isfinite(r["tracking_max_deg"])
@@ -123,12 +140,15 @@ def test_the_default_filter_frame_is_the_one_closer_to_the_ideal_sensor(runs):
 
     def distance(source):
         r = runs[source]
-        return (abs(r["tracking_max_deg"] - ideal["tracking_max_deg"]),
-                abs(r["tracking_rms_deg"] - ideal["tracking_rms_deg"]),
-                r["force_error_rms"][0])  # the tangential force the law took, vs ideal
+        return (
+            abs(r["tracking_max_deg"] - ideal["tracking_max_deg"]),
+            abs(r["tracking_rms_deg"] - ideal["tracking_rms_deg"]),
+            r["force_error_rms"][0],
+        )  # the tangential force the law took, vs ideal
 
-    assert all(d < o for d, o in zip(distance(default), distance(other))), (
-        {s: distance(s) for s in ("world", "task")})
+    assert all(d < o for d, o in zip(distance(default), distance(other))), {
+        s: distance(s) for s in ("world", "task")
+    }
 
 
 def test_a_turning_force_lags_in_the_world_frame_and_not_in_task_coordinates():

@@ -62,19 +62,27 @@ class ControllerProbe:
         self.ctl = ControllerNode(context=context, parameter_overrides=overrides)
         self.probe = rclpy.create_node("probe", context=context)
         self.commands, self.old_commands = [], []
-        self.probe.create_subscription(Float64MultiArray, TOPIC, self.commands.append,
-                                       contract.RECORD_QOS)
-        self.probe.create_subscription(JointState, contract.EFFORT_COMMANDS,
-                                       self.old_commands.append, contract.RECORD_QOS)
-        self.pub_state = self.probe.create_publisher(JointState, contract.JOINT_STATES,
-                                                     contract.STATE_PUB_QOS)
-        self.pub_wrench = self.probe.create_publisher(WrenchStamped, contract.WRENCH,
-                                                      contract.STATE_PUB_QOS)
+        self.probe.create_subscription(
+            Float64MultiArray, TOPIC, self.commands.append, contract.RECORD_QOS
+        )
+        self.probe.create_subscription(
+            JointState, contract.EFFORT_COMMANDS, self.old_commands.append, contract.RECORD_QOS
+        )
+        self.pub_state = self.probe.create_publisher(
+            JointState, contract.JOINT_STATES, contract.STATE_PUB_QOS
+        )
+        self.pub_wrench = self.probe.create_publisher(
+            WrenchStamped, contract.WRENCH, contract.STATE_PUB_QOS
+        )
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.ctl)
         self.executor.add_node(self.probe)
-        assert self.spin_until(lambda: self.pub_state.get_subscription_count() > 0
-                               and len(self.probe.get_publishers_info_by_topic(TOPIC)) > 0)
+        assert self.spin_until(
+            lambda: (
+                self.pub_state.get_subscription_count() > 0
+                and len(self.probe.get_publishers_info_by_topic(TOPIC)) > 0
+            )
+        )
 
     def spin_until(self, pred, timeout=5.0):
         end = time.monotonic() + timeout
@@ -88,8 +96,7 @@ class ControllerProbe:
     def state(self, stamp_ns, names, q, dq):
         """A state as joint_state_broadcaster sends it: its own joint order, extra
         joints."""
-        self.pub_state.publish(contract.joint_state_msg(stamp_ns, names, q, dq,
-                                                        [0.0] * len(names)))
+        self.pub_state.publish(contract.joint_state_msg(stamp_ns, names, q, dq, [0.0] * len(names)))
         self.pub_wrench.publish(contract.wrench_msg(stamp_ns, (0.0, 0.0, 0.0)))
 
     def close(self):
@@ -108,8 +115,12 @@ def broadcaster_state(q, dq):
 
 def test_controller_sends_forward_commands_in_command_joints_order(ros_context):
     # no rate limit: the first torque is the law's, different on every joint
-    h = ControllerProbe(ros_context, command_interface="forward_effort",
-                        command_joints=COMMAND_JOINTS, max_torque_step=0.0)
+    h = ControllerProbe(
+        ros_context,
+        command_interface="forward_effort",
+        command_joints=COMMAND_JOINTS,
+        max_torque_step=0.0,
+    )
     try:
         assert h.ctl.get_parameter("command_joints").value == COMMAND_JOINTS
         q = Q0 + np.array([0.004, -0.002, 0.003, 0.001])  # off the target: a torque on each
@@ -124,8 +135,9 @@ def test_controller_sends_forward_commands_in_command_joints_order(ros_context):
         # a state without a controlled joint: refused, counted, nothing sent
         names, pos, vel = broadcaster_state(q, dq)
         i = names.index("joint2")
-        h.state(1_000_000, names[:i] + names[i + 1:], pos[:i] + pos[i + 1:],
-                vel[:i] + vel[i + 1:])
+        h.state(
+            1_000_000, names[:i] + names[i + 1 :], pos[:i] + pos[i + 1 :], vel[:i] + vel[i + 1 :]
+        )
         assert h.spin_until(lambda: h.ctl.rejected["state_names"] == 1)
         h.state(2_000_000, *broadcaster_state(q, dq))
         assert h.spin_until(lambda: len(h.commands) == 2)
@@ -136,15 +148,25 @@ def test_controller_sends_forward_commands_in_command_joints_order(ros_context):
 
 def test_controller_refuses_command_joints_that_miss_a_joint(ros_context):
     with pytest.raises(ParameterConfigError, match="command_joints.*exactly once"):
-        ControllerNode(context=ros_context, parameter_overrides=[
-            Parameter("command_interface", value="forward_effort"),
-            Parameter("command_joints", value=ARM[:3])])
+        ControllerNode(
+            context=ros_context,
+            parameter_overrides=[
+                Parameter("command_interface", value="forward_effort"),
+                Parameter("command_joints", value=ARM[:3]),
+            ],
+        )
 
 
 # -- the simulator as the robot side ------------------------------------------------------
 def forward_sim(context, **params):
-    h = SimHarness(context, mode="realtime", rate_hz=200.0, command_interface="forward_effort",
-                   command_joints=COMMAND_JOINTS, **params)
+    h = SimHarness(
+        context,
+        mode="realtime",
+        rate_hz=200.0,
+        command_interface="forward_effort",
+        command_joints=COMMAND_JOINTS,
+        **params,
+    )
     h.fwd = h.probe.create_publisher(Float64MultiArray, TOPIC, contract.COMMAND_QOS)
     assert h.spin_until(lambda: h.fwd.get_subscription_count() > 0)
     return h
@@ -167,10 +189,15 @@ def test_sim_applies_forward_commands_in_their_joint_order(ros_context):
         h.close()
 
 
-@pytest.mark.parametrize("data,kind", [([1.0, 2.0, 3.0], "length"),
-                                       ([1.0, 2.0, 3.0, 4.0, 5.0], "length"),
-                                       ([1.0, math.nan, 3.0, 4.0], "non_finite"),
-                                       ([1.0, 2.0, math.inf, 4.0], "non_finite")])
+@pytest.mark.parametrize(
+    "data,kind",
+    [
+        ([1.0, 2.0, 3.0], "length"),
+        ([1.0, 2.0, 3.0, 4.0, 5.0], "length"),
+        ([1.0, math.nan, 3.0, 4.0], "non_finite"),
+        ([1.0, 2.0, math.inf, 4.0], "non_finite"),
+    ],
+)
 def test_sim_drops_a_bad_forward_command_and_counts_it(ros_context, data, kind):
     h = forward_sim(ros_context, command_timeout_s=5.0)
     try:
@@ -206,8 +233,10 @@ def test_sim_applies_zero_torque_after_the_command_timeout(ros_context):
 
 def test_sim_refuses_forward_effort_in_lockstep(ros_context):
     with pytest.raises(ParameterConfigError, match="command_interface.*realtime"):
-        SimNode(context=ros_context, parameter_overrides=[
-            Parameter("command_interface", value="forward_effort")])
+        SimNode(
+            context=ros_context,
+            parameter_overrides=[Parameter("command_interface", value="forward_effort")],
+        )
 
 
 # -- a driver's clock ----------------------------------------------------------------------
@@ -219,8 +248,9 @@ def test_on_a_drivers_clock_the_states_stamps_are_the_time(ros_context):
     try:
         t0 = 1_000_000_000 * 1_000_000_000 // 7  # about 4.5 years after the epoch
         task = []
-        h.probe.create_subscription(JointState, contract.CONTROLLER_TOPICS["task_state"],
-                                    task.append, contract.RECORD_QOS)
+        h.probe.create_subscription(
+            JointState, contract.CONTROLLER_TOPICS["task_state"], task.append, contract.RECORD_QOS
+        )
         h.spin_until(lambda: h.ctl.pub_task.get_subscription_count() > 0)
         for k in range(5):
             h.state(t0 + k * 1_000_000, *broadcaster_state(Q0, np.zeros(4)))

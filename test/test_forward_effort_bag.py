@@ -23,8 +23,10 @@ def test_a_forward_effort_run_records_its_commands_and_rosbags_reads_them(tmp_pa
     from ric_bringup.bag import typestore
 
     config = forward_config(tmp_path)
-    assert yaml.safe_load(config.read_text())["ric_controller"]["ros__parameters"][
-        "command_joints"] == ORDER
+    assert (
+        yaml.safe_load(config.read_text())["ric_controller"]["ros__parameters"]["command_joints"]
+        == ORDER
+    )
     r = RicRun(tmp_path, "--realtime", "--config", str(config), "--duration", "0.6")
     try:
         code, out, err = r.finish(timeout=120)
@@ -47,8 +49,9 @@ def test_a_forward_effort_run_records_its_commands_and_rosbags_reads_them(tmp_pa
     # realtime: most states are answered (and the state re-sent before the start too)
     assert len(commands) > 0.5 * steps, (len(commands), steps)
     info = yaml.safe_load((r.out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    counts = {t["topic_metadata"]["name"]: t["message_count"]
-              for t in info["topics_with_message_count"]}
+    counts = {
+        t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]
+    }
     assert counts[COMMANDS] == len(commands)
     assert all(len(c) == len(ORDER) and np.all(np.isfinite(c)) for c in commands)
     # each command is a torque the controller published (its total τ, by joint name), in

@@ -59,10 +59,8 @@ def forward_config(tmp_path, driver_clock=False):
 
 
 @pytest.mark.parametrize("driver_clock", [False, True], ids=["sim_time", "driver_clock"])
-def test_realtime_run_over_forward_effort_reaches_the_papers_excursions(tmp_path,
-                                                                        driver_clock):
-    r = RicRun(tmp_path, "--realtime", "--config",
-               str(forward_config(tmp_path, driver_clock)))
+def test_realtime_run_over_forward_effort_reaches_the_papers_excursions(tmp_path, driver_clock):
+    r = RicRun(tmp_path, "--realtime", "--config", str(forward_config(tmp_path, driver_clock)))
     try:
         code, out, err = r.finish(timeout=180)
     finally:
@@ -70,8 +68,7 @@ def test_realtime_run_over_forward_effort_reaches_the_papers_excursions(tmp_path
     assert code in (0, 3), (code, out, err)  # completed, healthy or not
     m = r.metrics()
     params = yaml.safe_load((r.out / "params.yaml").read_text())
-    assert params["ric_controller"]["ros__parameters"]["command_interface"] == \
-        "forward_effort"
+    assert params["ric_controller"]["ros__parameters"]["command_interface"] == "forward_effort"
     assert "commands" not in m["samples"]  # nothing went on /effort_commands
     assert m["health"]["signals"]["answered_state_share"] > 0.5, m["health"]
     assert m["health"]["signals"]["skipped_state_share"] < 0.3, m["health"]
@@ -83,6 +80,13 @@ def test_realtime_run_over_forward_effort_reaches_the_papers_excursions(tmp_path
     # latency by the newest state published before each command: measured, finite
     lat = m["control_latency_us"]
     assert lat["n"] > 0.5 * m["steps"] and 0 < lat["p50"] <= lat["p99"], lat
-    print(json.dumps({"excursions_deg": exc, "latency_us": lat,
-                      "realtime_factor": m["realtime_factor"],
-                      "missed_deadlines": m["missed_deadlines"]}))
+    print(
+        json.dumps(
+            {
+                "excursions_deg": exc,
+                "latency_us": lat,
+                "realtime_factor": m["realtime_factor"],
+                "missed_deadlines": m["missed_deadlines"],
+            }
+        )
+    )

@@ -85,15 +85,29 @@ def _client(view):
 def test_channels_are_advertised_and_their_messages_arrive(view):
     ws, channels = _client(view)
     try:
-        assert {TOPIC_TF, TOPIC_SCENE, TOPIC_IMPEDANCE, TOPIC_DESCRIPTION,
-                contract.JOINT_STATES} <= set(channels)
+        assert {
+            TOPIC_TF,
+            TOPIC_SCENE,
+            TOPIC_IMPEDANCE,
+            TOPIC_DESCRIPTION,
+            contract.JOINT_STATES,
+        } <= set(channels)
         js = channels[contract.JOINT_STATES]
         assert (js["encoding"], js["schemaName"], js["schemaEncoding"]) == (
-            "cdr", "sensor_msgs/msg/JointState", "ros2msg")
+            "cdr",
+            "sensor_msgs/msg/JointState",
+            "ros2msg",
+        )
         assert "float64[] position" in js["schema"]
         by_id = {c["id"]: t for t, c in channels.items()}
-        ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-            {"id": cid, "channelId": cid} for cid in by_id]}))
+        ws.send(
+            json.dumps(
+                {
+                    "op": "subscribe",
+                    "subscriptions": [{"id": cid, "channelId": cid} for cid in by_id],
+                }
+            )
+        )
         names = list(view._tree.joint_names) + [contract.CRANK_JOINT]
         state = cdr.JointStateWriter(names)
         task = cdr.JointStateWriter(["phi", "r", "phi_d", "r_d", "dphi", "dr"])
@@ -112,16 +126,30 @@ def test_channels_are_advertised_and_their_messages_arrive(view):
         got: dict[str, list[bytes]] = {}
         for k in range(300):
             q = [1.57 + 0.001 * k, 0.5, -1.9, -0.7, 3.1]
-            view.write(contract.JOINT_STATES, bytes(state.write(k * 1_000_000, q, [0.0] * 5,
-                                                                [0.0] * 5)), time.time_ns())
-            view.write(contract.CONTROLLER_TOPICS["task_state"], bytes(task.write(
-                k * 1_000_000, [3.1, 0.15, 3.2, 0.15, -0.1, 0.0], [0.0] * 6, [0.0] * 6)),
-                time.time_ns())
+            view.write(
+                contract.JOINT_STATES,
+                bytes(state.write(k * 1_000_000, q, [0.0] * 5, [0.0] * 5)),
+                time.time_ns(),
+            )
+            view.write(
+                contract.CONTROLLER_TOPICS["task_state"],
+                bytes(
+                    task.write(
+                        k * 1_000_000, [3.1, 0.15, 3.2, 0.15, -0.1, 0.0], [0.0] * 6, [0.0] * 6
+                    )
+                ),
+                time.time_ns(),
+            )
             view.maybe_flush()
             _drain(ws, by_id, got, until=lambda: False, timeout=0.005)
         # a loaded machine sends late: take what is still on its way
-        _drain(ws, by_id, got, timeout=30.0,
-               until=lambda: len(got.get(contract.JOINT_STATES, [])) >= 300)
+        _drain(
+            ws,
+            by_id,
+            got,
+            timeout=30.0,
+            until=lambda: len(got.get(contract.JOINT_STATES, [])) >= 300,
+        )
         assert len(got[contract.JOINT_STATES]) == 300  # every state, unchanged
         assert len(got[TOPIC_TF]) >= 10  # 0.3 s at 50 Hz, less what was queued at the end
         assert got[TOPIC_SCENE]
@@ -197,13 +225,16 @@ def test_the_shipped_layout_names_only_topics_the_system_serves():
 
     layout = json.loads((CONFIG / "foxglove" / "ric.json").read_text())
     served = {t for t, _, _ in recorded_topics()} | {
-        TOPIC_TF, TOPIC_SCENE, TOPIC_IMPEDANCE, TOPIC_DESCRIPTION}
+        TOPIC_TF,
+        TOPIC_SCENE,
+        TOPIC_IMPEDANCE,
+        TOPIC_DESCRIPTION,
+    }
     named = _layout_topics(layout["configById"], set())
     assert named and named <= served, named - served
 
     def panels(node):
-        return [node] if isinstance(node, str) else panels(node["first"]) + panels(
-            node["second"])
+        return [node] if isinstance(node, str) else panels(node["first"]) + panels(node["second"])
 
     assert sorted(panels(layout["layout"])) == sorted(layout["configById"])
 
@@ -242,10 +273,24 @@ def test_ric_run_foxglove_serves_the_run_on_loopback_to_a_client(tmp_path):
     from procs import RIC, ros_env
     from websockets.sync.client import connect
 
-    p = subprocess.Popen([RIC, "run", "--foxglove", "--foxglove-port", "0", "--no-plot",
-                          "--duration", "6", "--out", str(tmp_path / "run")],
-                         env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
+    p = subprocess.Popen(
+        [
+            RIC,
+            "run",
+            "--foxglove",
+            "--foxglove-port",
+            "0",
+            "--no-plot",
+            "--duration",
+            "6",
+            "--out",
+            str(tmp_path / "run"),
+        ],
+        env=ros_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         url = None
         for line in p.stdout:
@@ -256,8 +301,7 @@ def test_ric_run_foxglove_serves_the_run_on_loopback_to_a_client(tmp_path):
         assert {ip for ip, _ in tcp_listeners(p.pid)} == {"127.0.0.1"}
         with connect(url, subprotocols=["foxglove.sdk.v1"]) as ws:
             channels, got, end = {}, {}, time.monotonic() + 60
-            while time.monotonic() < end and not (
-                    {TOPIC_TF, contract.JOINT_STATES} <= set(got)):
+            while time.monotonic() < end and not ({TOPIC_TF, contract.JOINT_STATES} <= set(got)):
                 try:
                     msg = ws.recv(timeout=0.5)
                 except TimeoutError:
@@ -265,13 +309,25 @@ def test_ric_run_foxglove_serves_the_run_on_loopback_to_a_client(tmp_path):
                 if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
                     new = {c["id"]: c["topic"] for c in json.loads(msg)["channels"]}
                     channels.update(new)
-                    ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                        {"id": cid, "channelId": cid} for cid in new]}))
+                    ws.send(
+                        json.dumps(
+                            {
+                                "op": "subscribe",
+                                "subscriptions": [{"id": cid, "channelId": cid} for cid in new],
+                            }
+                        )
+                    )
                 elif isinstance(msg, bytes) and msg[0] == 1:
                     topic = channels[struct.unpack_from("<I", msg, 1)[0]]
                     got[topic] = got.get(topic, 0) + 1
-        assert {TOPIC_TF, TOPIC_SCENE, TOPIC_IMPEDANCE, TOPIC_DESCRIPTION,
-                contract.JOINT_STATES, contract.EFFORT_COMMANDS} <= set(channels.values())
+        assert {
+            TOPIC_TF,
+            TOPIC_SCENE,
+            TOPIC_IMPEDANCE,
+            TOPIC_DESCRIPTION,
+            contract.JOINT_STATES,
+            contract.EFFORT_COMMANDS,
+        } <= set(channels.values())
         assert got.get(TOPIC_TF) and got.get(contract.JOINT_STATES), got
         assert p.wait(timeout=120) == 0, p.stderr.read()
     finally:

@@ -44,11 +44,18 @@ def _sim_wrenches(context, steps=5, **params):
     h = SimHarness(context, mode="lockstep", deadline_s=5.0, **params)
     got = {}
     try:
-        h.probe.create_subscription(WrenchStamped, contract.WRENCH, lambda m: got.setdefault(
-            contract.stamp_to_ns(m.header.stamp),
-            (np.array([m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]),
-             np.array([m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z]))),
-            contract.RECORD_QOS)
+        h.probe.create_subscription(
+            WrenchStamped,
+            contract.WRENCH,
+            lambda m: got.setdefault(
+                contract.stamp_to_ns(m.header.stamp),
+                (
+                    np.array([m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]),
+                    np.array([m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z]),
+                ),
+            ),
+            contract.RECORD_QOS,
+        )
         h.wait_matched()
         for _ in range(steps):
             h.step_and_wait([1.0, -0.5, 0.0, 0.0])
@@ -75,18 +82,22 @@ def test_the_sim_node_publishes_the_contact_force_with_bias_and_noise(ros_contex
 def test_the_inproc_run_writes_the_same_sensor_output(tmp_path, noise):
     """The first state (t = 0) is the same with and without bias: its wrench differs by
     exactly the sensor's output, as the ric_sim node writes it."""
+
     def first_wrench(out, params):
         m = run(out=out, transport="inproc", duration=0.01, params=params)
         topics, _ = read_recording(m["recording"])
         msg = deserialize(topics, contract.WRENCH)[0][1]
         assert contract.stamp_to_ns(msg.header.stamp) == 0
         w = msg.wrench
-        return (np.array([w.force.x, w.force.y, w.force.z]),
-                np.array([w.torque.x, w.torque.y, w.torque.z]))
+        return (
+            np.array([w.force.x, w.force.y, w.force.z]),
+            np.array([w.torque.x, w.torque.y, w.torque.z]),
+        )
 
     f, _ = first_wrench(tmp_path / "plain", {})
-    got_f, got_t = first_wrench(tmp_path / "biased", {"ric_sim": {
-        "ft.bias": BIAS, "ft.noise_std": noise, "ft.seed": 5}})
+    got_f, got_t = first_wrench(
+        tmp_path / "biased", {"ric_sim": {"ft.bias": BIAS, "ft.noise_std": noise, "ft.seed": 5}}
+    )
     want_f, want_t = FtOutput(BIAS, noise, 5).wrench(0, f)
     np.testing.assert_allclose(got_f, want_f, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(got_t, want_t)

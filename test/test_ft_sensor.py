@@ -18,8 +18,7 @@ def test_tool_weight_in_the_sensor_frame_by_hand():
     R = np.diag([1.0, -1.0, -1.0])
     w = tool_wrench(2.0, [0.1, 0.0, 0.05], R)
     np.testing.assert_allclose(w[:3], [0.0, 0.0, -2.0 * 9.81], atol=1e-12)
-    np.testing.assert_allclose(w[3:], np.cross([0.1, 0.0, 0.05], [0.0, 0.0, -19.62]),
-                               atol=1e-12)
+    np.testing.assert_allclose(w[3:], np.cross([0.1, 0.0, 0.05], [0.0, 0.0, -19.62]), atol=1e-12)
     # any orientation: the force has the weight's size and points against g (up)
     for _ in range(10):
         R = pin.exp3(np.random.default_rng().normal(size=3))
@@ -40,13 +39,21 @@ def test_tool_weight_matches_pybulletss_force_torque_sensor():
         c.setGravity(*GRAVITY)
         mass, com = 1.3, np.array([0.02, -0.01, 0.08])
         base = c.createMultiBody(
-            baseMass=0.0, baseCollisionShapeIndex=-1, basePosition=[0, 0, 1],
+            baseMass=0.0,
+            baseCollisionShapeIndex=-1,
+            basePosition=[0, 0, 1],
             baseOrientation=c.getQuaternionFromEuler([0.4, -0.3, 0.2]),
-            linkMasses=[mass], linkCollisionShapeIndices=[-1], linkVisualShapeIndices=[-1],
-            linkPositions=[[0, 0, 0]], linkOrientations=[[0, 0, 0, 1]],
+            linkMasses=[mass],
+            linkCollisionShapeIndices=[-1],
+            linkVisualShapeIndices=[-1],
+            linkPositions=[[0, 0, 0]],
+            linkOrientations=[[0, 0, 0, 1]],
             linkInertialFramePositions=[com.tolist()],
-            linkInertialFrameOrientations=[[0, 0, 0, 1]], linkParentIndices=[0],
-            linkJointTypes=[pybullet.JOINT_FIXED], linkJointAxis=[[0, 0, 1]])
+            linkInertialFrameOrientations=[[0, 0, 0, 1]],
+            linkParentIndices=[0],
+            linkJointTypes=[pybullet.JOINT_FIXED],
+            linkJointAxis=[[0, 0, 1]],
+        )
         c.enableJointForceTorqueSensor(base, 0, True)
         for _ in range(20):
             c.stepSimulation()

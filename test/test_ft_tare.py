@@ -28,8 +28,7 @@ class TareHarness(SensorHarness):
 
     def __init__(self, context, **params):
         super().__init__(context, **{"ft__tare_window_s": WINDOW_S, **params})
-        self.client = self.probe.create_client(Trigger,
-                                               f"/{contract.CONTROLLER_NODE}/tare")
+        self.client = self.probe.create_client(Trigger, f"/{contract.CONTROLLER_NODE}/tare")
         assert self.spin_until(lambda: self.client.service_is_ready())
         self.k = 0
 
@@ -115,8 +114,7 @@ def test_tare_is_refused_with_the_reason_in_contact(tare_harness):
     np.testing.assert_array_equal(h.force_of((4.0, 5.0, 6.0)), [4.0, 5.0, 6.0])
 
 
-def test_a_tared_biased_noisy_sensor_reads_as_the_unbiased_one_within_the_noise(
-        tare_harness):
+def test_a_tared_biased_noisy_sensor_reads_as_the_unbiased_one_within_the_noise(tare_harness):
     """The simulator's F/T output (ric_sim.ft_output) with a bias and white noise, tared at
     rest, then in contact: the force the law takes is the unbiased sensor's, to within the
     error of a mean of the window's noise."""
@@ -141,13 +139,16 @@ def test_a_tared_biased_noisy_sensor_reads_as_the_unbiased_one_within_the_noise(
 def sensor_urdf(tmp_path):
     """The planar arm with an F/T sensor frame at the end-effector, turned out of the arm's
     plane (so gravity has components along all of its axes)."""
-    text = PLANAR_URDF.read_text().replace("</robot>", """
+    text = PLANAR_URDF.read_text().replace(
+        "</robot>",
+        """
   <joint name="ft_mount" type="fixed">
     <parent link="ee"/><child link="ft_sensor"/>
     <origin xyz="0 0 0" rpy="0.4 -0.9 0.3"/>
   </joint>
   <link name="ft_sensor"/>
-</robot>""")
+</robot>""",
+    )
     path = tmp_path / "planar4_ft.urdf"
     path.write_text(text)
     return path
@@ -161,8 +162,9 @@ def test_the_tools_weight_is_taken_off_in_a_turned_sensor_frame(tare_harness, se
     # (world: -m g)
     for contact in ([0.0, 0.0, 0.0], [6.0, -4.0, 2.0]):
         reading = R.T @ (np.array(contact) - mass * GRAVITY)
-        np.testing.assert_allclose(h.force_of(reading, frame="ft_sensor"), contact,
-                                   rtol=0, atol=1e-9)
+        np.testing.assert_allclose(
+            h.force_of(reading, frame="ft_sensor"), contact, rtol=0, atol=1e-9
+        )
 
 
 def test_a_refused_tare_keeps_the_offset_found_before(tare_harness):
@@ -170,5 +172,6 @@ def test_a_refused_tare_keeps_the_offset_found_before(tare_harness):
     assert h.tare(lambda stamp: BIAS[:3]).success
     res = h.tare(lambda stamp: BIAS[:3], dq=np.array([0.2, 0.0, 0.0, 0.0]))
     assert not res.success and "moving" in res.message
-    np.testing.assert_allclose(h.force_of(np.add(BIAS[:3], (4.0, 5.0, 6.0))), [4.0, 5.0, 6.0],
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        h.force_of(np.add(BIAS[:3], (4.0, 5.0, 6.0))), [4.0, 5.0, 6.0], rtol=0, atol=1e-12
+    )

@@ -62,21 +62,34 @@ def crank_run(out, bias, tare):
     """A lockstep run with the sensor's ``bias`` and the noise; with ``tare``, ~/tare is
     called at the pause (the force loop open until it succeeds). (the tare's response or
     None, the run's arrays)."""
-    params = {"ric_controller": {"trajectory.start_s": START_S, "ft.wait_for_tare": tare},
-              "ric_sim": {"ft.bias": list(bias), "ft.noise_std": NOISE, "ft.seed": 7,
-                          "stop_at_s": PAUSE_S}}
+    params = {
+        "ric_controller": {"trajectory.start_s": START_S, "ft.wait_for_tare": tare},
+        "ric_sim": {
+            "ft.bias": list(bias),
+            "ft.noise_std": NOISE,
+            "ft.seed": 7,
+            "stop_at_s": PAUSE_S,
+        },
+    }
     cfg = prepare_config(None, "ric", True, params)
-    record = {"duration_s": DURATION, "mode": "ric", "sim_mode": "lockstep",
-              "transport": "ros"}
+    record = {"duration_s": DURATION, "mode": "ric", "sim_mode": "lockstep", "transport": "ros"}
     response = None
     with System(cfg, out, record=record, keep=False) as system:
         m = system.monitor
         _spin_until(m, lambda: m.update_sim_time() >= PAUSE_S - 1e-9, "pause")
-        tared = (_call(m, Trigger, f"/{contract.CONTROLLER_NODE}/tare", Trigger.Request())
-                 if tare else None)
-        resume = _call(m, SetParameters, f"/{contract.SIM_NODE}/set_parameters",
-                       SetParameters.Request(parameters=[
-                           Parameter("stop_at_s", value=DURATION).to_parameter_msg()]))
+        tared = (
+            _call(m, Trigger, f"/{contract.CONTROLLER_NODE}/tare", Trigger.Request())
+            if tare
+            else None
+        )
+        resume = _call(
+            m,
+            SetParameters,
+            f"/{contract.SIM_NODE}/set_parameters",
+            SetParameters.Request(
+                parameters=[Parameter("stop_at_s", value=DURATION).to_parameter_msg()]
+            ),
+        )
         _spin_until(m, resume.done, "answer to set_parameters")
         assert resume.result().results[0].successful
         if tared is not None:
@@ -92,9 +105,11 @@ def crank_run(out, bias, tare):
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("ft_tare_e2e")
-    out = {"unbiased": crank_run(base / "unbiased", (0.0,) * 6, tare=False),
-           "tared": crank_run(base / "tared", BIAS, tare=True),
-           "untared": crank_run(base / "untared", BIAS, tare=False)}
+    out = {
+        "unbiased": crank_run(base / "unbiased", (0.0,) * 6, tare=False),
+        "tared": crank_run(base / "tared", BIAS, tare=True),
+        "untared": crank_run(base / "untared", BIAS, tare=False),
+    }
     t = out["unbiased"][1]["state_t"]
     for _, s in out.values():  # the same stamps, so the runs compare row by row
         assert np.array_equal(s["state_t"], t)
@@ -174,4 +189,8 @@ def test_an_untared_biased_run_does_not(runs):
     # ... and the bounds are of the right size: the whole bias moves the run within them
     crank_b, joint_b = bounds(np.array(BIAS[:3]), postures(runs))
     assert crank <= crank_b and np.all(joints <= joint_b), (
-        np.degrees(crank), np.degrees(crank_b), np.degrees(joints), np.degrees(joint_b))
+        np.degrees(crank),
+        np.degrees(crank_b),
+        np.degrees(joints),
+        np.degrees(joint_b),
+    )

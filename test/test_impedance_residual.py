@@ -16,8 +16,15 @@ def series_of(t, dX, d_xdot, f_task):
     are made up (the residual depends on the deviations only)."""
     x_d = np.column_stack([np.pi + 0.3 * t + 2.0 * t**2, 0.15 + 0.01 * t**2])
     dx_d = np.column_stack([0.3 + 4.0 * t, 0.02 * t])
-    return {"task_t": t, "x": x_d + dX, "x_d": x_d, "dx": dX, "xdot": dx_d + d_xdot,
-            "dx_d": dx_d, "f_task": f_task}
+    return {
+        "task_t": t,
+        "x": x_d + dX,
+        "x_d": x_d,
+        "dx": dX,
+        "xdot": dx_d + d_xdot,
+        "dx_d": dx_d,
+        "f_task": f_task,
+    }
 
 
 def test_residual_of_a_quadratic_deviation_is_exact():
@@ -31,8 +38,9 @@ def test_residual_of_a_quadratic_deviation_is_exact():
     f = np.column_stack([0.05 * np.sin(7 * t), 1.0 + 0 * t])
     M, B, K = (np.array(CTL[k]) for k in ("M_e", "B_e", "K_e"))
     expected = M * a + B * d_xdot + K * dX + f
-    np.testing.assert_allclose(impedance_residual(series_of(t, dX, d_xdot, f), CTL), expected,
-                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        impedance_residual(series_of(t, dX, d_xdot, f), CTL), expected, rtol=1e-9, atol=1e-12
+    )
 
 
 def test_residual_of_a_trajectory_that_is_the_target_impedance_is_the_differences_error():

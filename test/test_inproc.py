@@ -33,18 +33,33 @@ from ric_bringup.monitor import STEP_TOPICS
 from ric_bringup.orchestrator import run
 from ric_bringup.recording import deserialize, read_recording
 
-WALL_CLOCK_METRICS = {"control_latency_us", "wall_time_s", "realtime_factor", "startup_s",
-                      "low_latency_idle", "domain_id", "transport", "out", "recording",
-                      "recording_bytes", "health"}
+WALL_CLOCK_METRICS = {
+    "control_latency_us",
+    "wall_time_s",
+    "realtime_factor",
+    "startup_s",
+    "low_latency_idle",
+    "domain_id",
+    "transport",
+    "out",
+    "recording",
+    "recording_bytes",
+    "health",
+}
 
 # The paper's run; and a run that goes through every limit: the conventional law with the
 # force low-passed in world coordinates, rate-limited by the controller and clamped by the
 # simulator's effort limits (the crank falls far behind: any difference would grow).
 SCENARIOS = {
     "paper": {"mode": "ric"},
-    "limits": {"mode": "conventional", "duration": 1.0, "params": {
-        "ric_controller": {"force_filter_frame": "world", "max_torque_step": 0.2},
-        "ric_sim": {"effort_limits": [3.0, 3.0, 3.0, 3.0], "fallback": "hold"}}},
+    "limits": {
+        "mode": "conventional",
+        "duration": 1.0,
+        "params": {
+            "ric_controller": {"force_filter_frame": "world", "max_torque_step": 0.2},
+            "ric_sim": {"effort_limits": [3.0, 3.0, 3.0, 3.0], "fallback": "hold"},
+        },
+    },
 }
 
 
@@ -91,8 +106,11 @@ def test_the_metrics_are_the_same_but_those_of_the_wall_clock(both):
     assert set(ros) == set(inproc)
     same = sorted(set(ros) - WALL_CLOCK_METRICS)
     # as written to metrics.json (NaN included), key by key
-    differ = [k for k in same if json.dumps(ros[k], sort_keys=True)
-              != json.dumps(inproc[k], sort_keys=True)]
+    differ = [
+        k
+        for k in same
+        if json.dumps(ros[k], sort_keys=True) != json.dumps(inproc[k], sort_keys=True)
+    ]
     assert not differ, {k: (ros[k], inproc[k]) for k in differ}
     assert "crank_tracking_max_deg" in same and "joint_excursion_deg" in same
 
@@ -111,15 +129,17 @@ def test_the_limits_scenario_goes_through_every_limit(both):
     assert np.any(np.abs(series["cmd_effort"][:-1]) > np.abs(series["effort"][1:]) + 1e-9)
 
 
-@pytest.mark.parametrize("params, words", [
-    ({"ric_controller": {"force_filter_tau_s": 20.0}}, "'force_filter_tau_s': must be in"),
-    ({"ric_controller": {"gain_blend_tau_s": 1}}, "'gain_blend_tau_s': wrong type"),
-    ({"ric_controller": {"weight": [50.0, 1.0, 1.0]}}, "'weight': needs 4 values"),
-    ({"ric_sim": {"crank.radius": 3.0}}, "'crank.radius': must be in"),
-    ({"ric_sim": {"fallback": "brake"}}, "'fallback': must be one of"),
-])
-def test_a_parameter_a_node_would_refuse_stops_the_inproc_run_naming_it(tmp_path, params,
-                                                                        words):
+@pytest.mark.parametrize(
+    "params, words",
+    [
+        ({"ric_controller": {"force_filter_tau_s": 20.0}}, "'force_filter_tau_s': must be in"),
+        ({"ric_controller": {"gain_blend_tau_s": 1}}, "'gain_blend_tau_s': wrong type"),
+        ({"ric_controller": {"weight": [50.0, 1.0, 1.0]}}, "'weight': needs 4 values"),
+        ({"ric_sim": {"crank.radius": 3.0}}, "'crank.radius': must be in"),
+        ({"ric_sim": {"fallback": "brake"}}, "'fallback': must be one of"),
+    ],
+)
+def test_a_parameter_a_node_would_refuse_stops_the_inproc_run_naming_it(tmp_path, params, words):
     from ric_bringup.orchestrator import RunError
 
     with pytest.raises(RunError, match=words):
@@ -127,17 +147,22 @@ def test_a_parameter_a_node_would_refuse_stops_the_inproc_run_naming_it(tmp_path
 
 
 def test_a_step_the_controller_does_not_answer_applies_the_fallback_and_is_counted(
-        tmp_path, monkeypatch):
+    tmp_path, monkeypatch
+):
     """As the node: no command for a state (the law refused it, or its torque was not
     finite) is a missed deadline, and the simulator applies ``fallback`` for that step."""
     from ric_controller.core import ControllerCore
 
     step = ControllerCore.step
     unanswered = {k * 1_000_000 for k in range(100, 110)}
-    monkeypatch.setattr(ControllerCore, "step", lambda self, stamp, q, dq: (
-        None if stamp in unanswered else step(self, stamp, q, dq)))
-    m = run(out=tmp_path, transport="inproc", duration=0.2,
-            params={"ric_sim": {"fallback": "hold"}})
+    monkeypatch.setattr(
+        ControllerCore,
+        "step",
+        lambda self, stamp, q, dq: None if stamp in unanswered else step(self, stamp, q, dq),
+    )
+    m = run(
+        out=tmp_path, transport="inproc", duration=0.2, params={"ric_sim": {"fallback": "hold"}}
+    )
     assert m["missed_deadlines"] == 10 and not m["healthy"]
     topics, _ = read_recording(m["recording"])
     from ric_bringup.monitor import series_from_messages
@@ -153,8 +178,12 @@ def test_ric_run_refuses_a_realtime_inproc_run(tmp_path):
 
     from procs import RIC
 
-    p = subprocess.run([RIC, "run", "--transport", "inproc", "--realtime", "--out",
-                        str(tmp_path)], capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [RIC, "run", "--transport", "inproc", "--realtime", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 2 and "--realtime needs --transport ros" in p.stderr
     with pytest.raises(ValueError, match="lockstep"):
         run(out=tmp_path, transport="inproc", lockstep=False)
@@ -176,8 +205,14 @@ def test_a_re_sent_state_is_answered_with_the_bytes_of_its_first_answer():
             for _ in range(3):
                 ctl.add_wrench(ns, contract.WORLD_FRAME, s.force.copy())
                 a = ctl.step(ns, s.q, s.dq)
-                answers.append((a.tau.tobytes(), w.task_state(ns, a.parts, a.target),
-                                w.force(ns, a.force), w.torques(ns, a.tau, a.parts)))
+                answers.append(
+                    (
+                        a.tau.tobytes(),
+                        w.task_state(ns, a.parts, a.target),
+                        w.force(ns, a.force),
+                        w.torques(ns, a.tau, a.parts),
+                    )
+                )
             assert answers[1:] == answers[:1] * 2, f"step {k}"
             sim.answer(sim.clamp(a.tau))
     finally:

@@ -33,21 +33,31 @@ from ric_bringup.scenarios import scenario_names
 CASES = {
     "iiwa_circle": {"scenario": "iiwa_circle", "mode": "consistent", "duration": 1.5},
     "iiwa_wall": {"scenario": "iiwa_wall"},  # its mode (ric), its 4 s, its target
-    "iiwa_wall_press": {"scenario": "iiwa_wall", "mode": "consistent", "duration": 1.2,
-                        "params": {
-                            "ric_run": {"target_pose.at_s": -1.0},
-                            # a 30 mm circle in the x-z plane: its far point is 30 mm
-                            # behind the wall's surface (the probe starts 30 mm in front)
-                            "ric_controller": {"trajectory.kind": "circle",
-                                               "trajectory.t_f": 1.0,
-                                               "circle.centre_offset": [0.03, 0.0, 0.0],
-                                               "circle.normal": [0.0, 1.0, 0.0]},
-                            "ric_sim": {"disturbance.link": "lbr_iiwa_link_4",
-                                        "disturbance.force": [0.0, 10.0, 0.0],
-                                        "disturbance.start_s": 0.2,
-                                        "disturbance.duration_s": 0.4,
-                                        "perturb.delay_steps": 1,
-                                        "ft.noise_std": 0.05, "ft.seed": 7}}},
+    "iiwa_wall_press": {
+        "scenario": "iiwa_wall",
+        "mode": "consistent",
+        "duration": 1.2,
+        "params": {
+            "ric_run": {"target_pose.at_s": -1.0},
+            # a 30 mm circle in the x-z plane: its far point is 30 mm
+            # behind the wall's surface (the probe starts 30 mm in front)
+            "ric_controller": {
+                "trajectory.kind": "circle",
+                "trajectory.t_f": 1.0,
+                "circle.centre_offset": [0.03, 0.0, 0.0],
+                "circle.normal": [0.0, 1.0, 0.0],
+            },
+            "ric_sim": {
+                "disturbance.link": "lbr_iiwa_link_4",
+                "disturbance.force": [0.0, 10.0, 0.0],
+                "disturbance.start_s": 0.2,
+                "disturbance.duration_s": 0.4,
+                "perturb.delay_steps": 1,
+                "ft.noise_std": 0.05,
+                "ft.seed": 7,
+            },
+        },
+    },
 }
 
 
@@ -80,8 +90,11 @@ def test_the_metrics_are_the_same_but_those_of_the_wall_clock(both):
     _, ros, inproc = both
     assert set(ros) == set(inproc)
     same = sorted(set(ros) - WALL_CLOCK_METRICS)
-    differ = [k for k in same if json.dumps(ros[k], sort_keys=True)
-              != json.dumps(inproc[k], sort_keys=True)]
+    differ = [
+        k
+        for k in same
+        if json.dumps(ros[k], sort_keys=True) != json.dumps(inproc[k], sort_keys=True)
+    ]
     assert not differ, {k: (ros[k], inproc[k]) for k in differ}
     assert "position_error_max_mm" in same and "orientation_error_max_deg" in same
 
@@ -95,8 +108,7 @@ def test_the_press_case_goes_through_the_contact_the_probe_and_the_disturbance(b
     topics, _ = read_recording(inproc["recording"])
     wrenches = deserialize(topics, contract.WRENCH)
     assert {m.header.frame_id for _, m in wrenches} == {"ric_probe"}
-    force = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]
-                      for _, m in wrenches])
+    force = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for _, m in wrenches])
     assert np.max(np.linalg.norm(force, axis=1)) > 10.0  # pressed: K_e x tens of mm
     pushes = [m.wrench.force.y for _, m in deserialize(topics, DISTURBANCE)]
     assert max(pushes) == 10.0 and min(pushes) == 0.0
@@ -139,7 +151,8 @@ def test_the_target_pose_of_a_scenario_starts_its_move_at_its_time(both):
 
 @pytest.mark.parametrize("scenario", scenario_names())
 def test_every_scenario_runs_in_process_and_records_what_its_simulator_publishes(
-        tmp_path, scenario):
+    tmp_path, scenario
+):
     """Each scenario's in-process run records the simulator node's /joint_states (its
     joints: controlled, held, crank), its wrench in the sensor's frame and, with a
     disturbance, /ric_sim/disturbance; every state is answered."""

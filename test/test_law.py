@@ -18,10 +18,16 @@ Q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])
 def paper_gains(mode="ric", damping=0.0):
     """Table values of section 4."""
     return Gains.from_diagonals(
-        M_e=[2.25e-3, 0.1], B_e=[0.45, 2.0], K_e=[22.5, 10.0],
-        M_j_des=[0.001, 0.0001, 0.0001, 0.001], B_j_des=[2.0, 0.2, 0.2, 2.0],
-        K_j_des=[1000.0, 100.0, 100.0, 1000.0], weight=[50.0, 1.0, 1.0, 50.0],
-        mode=mode, damping=damping)
+        M_e=[2.25e-3, 0.1],
+        B_e=[0.45, 2.0],
+        K_e=[22.5, 10.0],
+        M_j_des=[0.001, 0.0001, 0.0001, 0.001],
+        B_j_des=[2.0, 0.2, 0.2, 2.0],
+        K_j_des=[1000.0, 100.0, 100.0, 1000.0],
+        weight=[50.0, 1.0, 1.0, 50.0],
+        mode=mode,
+        damping=damping,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -40,9 +46,14 @@ def random_case(model, task):
     dq = RNG.uniform(-1.0, 1.0, 4)
     state = ControlState(q, dq, np.array([*RNG.normal(size=2) * 5.0, 0.0]))
     x_now = task.coordinates(model.evaluate(q, dq).p, math.pi)
-    target = Target(x_d=x_now + RNG.normal(size=2) * [0.05, 0.002],
-                    dx_d=RNG.normal(size=2), ddx_d=RNG.normal(size=2),
-                    q_d=Q0, dq_d=RNG.normal(size=4) * 0.1, ddq_d=RNG.normal(size=4) * 0.1)
+    target = Target(
+        x_d=x_now + RNG.normal(size=2) * [0.05, 0.002],
+        dx_d=RNG.normal(size=2),
+        ddx_d=RNG.normal(size=2),
+        q_d=Q0,
+        dq_d=RNG.normal(size=4) * 0.1,
+        ddq_d=RNG.normal(size=4) * 0.1,
+    )
     return state, target
 
 
@@ -75,19 +86,22 @@ def test_closed_loop_is_the_target_impedance_plus_the_joint_leak(model, task, mo
         np.testing.assert_allclose(ddq, parts.ddq, atol=1e-9)
         ddX = tt.J @ ddq + tt.dJ_dq
         dX = tt.x - target.x_d
-        residual = (g.M_e @ (ddX - target.ddx_d) + g.B_e @ (tt.xdot - target.dx_d)
-                    + g.K_e @ dX + f)
+        residual = g.M_e @ (ddX - target.ddx_d) + g.B_e @ (tt.xdot - target.dx_d) + g.K_e @ dX + f
         leak = g.M_e @ tt.J @ np.linalg.solve(terms.M, parts.tau_joint)
         np.testing.assert_allclose(residual, leak, atol=1e-9)
         # τ_joint is exactly eq. (7) with the acceleration the arm really has.
         dq_err, q_err = state.dq - target.dq_d, state.q - target.q_d
         if mode != "conventional":
             G = parts.Gamma
-            expect = -(G @ g.M_j_des) @ (ddq - target.ddq_d) - (G @ g.B_j_des) @ dq_err \
+            expect = (
+                -(G @ g.M_j_des) @ (ddq - target.ddq_d)
+                - (G @ g.B_j_des) @ dq_err
                 - (G @ g.K_j_des) @ q_err
+            )
             np.testing.assert_allclose(parts.tau_joint, expect, atol=1e-9)
-        np.testing.assert_allclose(parts.tau, parts.tau_effector + parts.tau_comp
-                                   + parts.tau_joint, atol=1e-12)
+        np.testing.assert_allclose(
+            parts.tau, parts.tau_effector + parts.tau_comp + parts.tau_joint, atol=1e-12
+        )
         leaks.append(np.abs(leak).max())
     if mode == "ric":
         # The paper's projection is only static: its joint impedance does leak.
@@ -116,12 +130,20 @@ def test_no_hidden_state(model, task):
 def test_stretched_out_arm_gives_finite_torque(model, mode):
     """At q = 0 the planar Jacobian has rank 1: damping keeps the law finite."""
     task = CartesianTask(2)
-    g = Gains.from_diagonals([0.1, 0.1], [2.0, 2.0], [10.0, 10.0], [0.001] * 4, [0.2] * 4,
-                             [100.0] * 4, [50.0, 1.0, 1.0, 50.0], mode=mode, damping=1e-4)
+    g = Gains.from_diagonals(
+        [0.1, 0.1],
+        [2.0, 2.0],
+        [10.0, 10.0],
+        [0.001] * 4,
+        [0.2] * 4,
+        [100.0] * 4,
+        [50.0, 1.0, 1.0, 50.0],
+        mode=mode,
+        damping=1e-4,
+    )
     q = np.zeros(4)
     state = ControlState(q, np.zeros(4), np.zeros(3))
-    target = Target(np.array([1.2, 0.05]), np.zeros(2), np.zeros(2), q, np.zeros(4),
-                    np.zeros(4))
+    target = Target(np.array([1.2, 0.05]), np.zeros(2), np.zeros(2), q, np.zeros(4), np.zeros(4))
     parts = compute_torque(state, target, g, model, task)
     tau, _ = expected_torque(model, task, state, target, g)
     assert np.abs(tau).max() > 1.0  # the target is out of reach: the law pulls
@@ -132,13 +154,20 @@ def test_iiwa_with_a_cartesian_task():
     model = RobotModel(IIWA_URDF, IIWA_EE, friction=0.5)
     task = CartesianTask(3)
     m = model.m
-    g = Gains(np.eye(3) * 2.0, np.eye(3) * 40.0, np.eye(3) * 400.0, np.eye(m) * 0.01,
-              np.eye(m) * 1.0, np.eye(m) * 50.0, np.ones(m), mode="ric")
+    g = Gains(
+        np.eye(3) * 2.0,
+        np.eye(3) * 40.0,
+        np.eye(3) * 400.0,
+        np.eye(m) * 0.01,
+        np.eye(m) * 1.0,
+        np.eye(m) * 50.0,
+        np.ones(m),
+        mode="ric",
+    )
     q = np.array([0.1, 0.5, -0.2, -1.2, 0.3, 0.8, 0.0])
     state = ControlState(q, RNG.normal(size=m) * 0.2, np.zeros(3))
     x = model.evaluate(q, state.dq).p
-    target = Target(x + [0.01, 0.0, -0.01], np.zeros(3), np.zeros(3), q, np.zeros(m),
-                    np.zeros(m))
+    target = Target(x + [0.01, 0.0, -0.01], np.zeros(3), np.zeros(3), q, np.zeros(m), np.zeros(m))
     parts = compute_torque(state, target, g, model, task)
     tau, tau_joint = expected_torque(model, task, state, target, g)
     np.testing.assert_allclose(parts.tau, tau, rtol=1e-9, atol=1e-9)
@@ -148,23 +177,37 @@ def test_iiwa_with_a_cartesian_task():
     np.testing.assert_allclose(np.linalg.pinv(terms.J.T) @ parts.tau_joint, 0.0, atol=1e-8)
 
 
-@pytest.mark.parametrize("field,value,message", [
-    ("mode", "admittance", ERR_MODE.format(modes=MODES, value="admittance")),
-    ("K_e", np.diag([-1.0, 10.0]), "K_e must have non-negative diagonal entries"),
-    ("M_e", np.diag([0.0, 0.1]),
-     "M_e must be positive definite (symmetric, every diagonal entry > 0)"),
-    ("B_j_des", np.eye(3), "B_j_des must be a finite (4, 4) matrix, got shape (3, 3)"),
-    ("M_e", np.array([[0.1, 0.2], [0.2, 0.1]]),
-     "M_e must be positive definite (symmetric, every diagonal entry > 0)"),
-    ("weight", np.array([1.0, np.nan, 1.0, 1.0]), "weight must be finite"),
-    ("weight", np.array([1.0, 0.0, 1.0, 1.0]),
-     "weight must be positive definite (symmetric, every diagonal entry > 0)"),
-    ("damping", -1.0, "singularity damping must be finite and >= 0, got -1.0"),
-])
+@pytest.mark.parametrize(
+    "field,value,message",
+    [
+        ("mode", "admittance", ERR_MODE.format(modes=MODES, value="admittance")),
+        ("K_e", np.diag([-1.0, 10.0]), "K_e must have non-negative diagonal entries"),
+        (
+            "M_e",
+            np.diag([0.0, 0.1]),
+            "M_e must be positive definite (symmetric, every diagonal entry > 0)",
+        ),
+        ("B_j_des", np.eye(3), "B_j_des must be a finite (4, 4) matrix, got shape (3, 3)"),
+        (
+            "M_e",
+            np.array([[0.1, 0.2], [0.2, 0.1]]),
+            "M_e must be positive definite (symmetric, every diagonal entry > 0)",
+        ),
+        ("weight", np.array([1.0, np.nan, 1.0, 1.0]), "weight must be finite"),
+        (
+            "weight",
+            np.array([1.0, 0.0, 1.0, 1.0]),
+            "weight must be positive definite (symmetric, every diagonal entry > 0)",
+        ),
+        ("damping", -1.0, "singularity damping must be finite and >= 0, got -1.0"),
+    ],
+)
 def test_invalid_gains_are_refused_with_the_reason(field, value, message):
     base = paper_gains()
-    kwargs = {k: getattr(base, k) for k in ("M_e", "B_e", "K_e", "M_j_des", "B_j_des",
-                                            "K_j_des", "weight", "mode", "damping")}
+    kwargs = {
+        k: getattr(base, k)
+        for k in ("M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight", "mode", "damping")
+    }
     kwargs[field] = value
     with pytest.raises(ValueError) as exc:
         Gains(**kwargs)

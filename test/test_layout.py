@@ -34,7 +34,7 @@ def imports(name: str, path: Path, known: set[str]) -> set[str]:
             base = node.module or ""
             if node.level:
                 parts = pkg.split(".")
-                base = ".".join(parts[:len(parts) - node.level + 1] + ([base] if base else []))
+                base = ".".join(parts[: len(parts) - node.level + 1] + ([base] if base else []))
             targets = [base] + [f"{base}.{a.name}" for a in node.names]
         else:
             continue
@@ -46,8 +46,10 @@ def test_no_import_circles():
     mods = modules()
     graph = {n: imports(n, p, set(mods)) for n, p in mods.items()}
     # a package's __init__ re-exporting its own modules is not a circle of the design
-    graph = {n: {d for d in deps if not (n.startswith(d + ".") and d in PACKAGES)}
-             for n, deps in graph.items()}
+    graph = {
+        n: {d for d in deps if not (n.startswith(d + ".") and d in PACKAGES)}
+        for n, deps in graph.items()
+    }
     state: dict[str, int] = {}
     cycles = []
 
@@ -55,7 +57,7 @@ def test_no_import_circles():
         state[n] = 1
         for d in graph[n]:
             if state.get(d) == 1:
-                cycles.append(path[path.index(d):] + [d] if d in path else [n, d])
+                cycles.append(path[path.index(d) :] + [d] if d in path else [n, d])
             elif d not in state:
                 visit(d, path + [d])
         state[n] = 2
@@ -84,8 +86,9 @@ def python_blocks(md: Path) -> list[str]:
     return re.findall(r"```python\n(.*?)```", md.read_text(), re.S)
 
 
-@pytest.mark.parametrize("block", [b for b in python_blocks(ROOT / "README.md")
-                                   if "compute_torque" in b])
+@pytest.mark.parametrize(
+    "block", [b for b in python_blocks(ROOT / "README.md") if "compute_torque" in b]
+)
 def test_the_readmes_law_example_runs_as_printed(block, monkeypatch):
     monkeypatch.chdir(ROOT)
     scope: dict = {}

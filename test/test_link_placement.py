@@ -17,8 +17,9 @@ def test_every_link_placement_matches_pybullet(urdf, ee):
     arm = BulletArm(urdf)
     c = arm.client
     try:
-        links = {c.getJointInfo(arm.body, j)[12].decode(): j
-                 for j in range(c.getNumJoints(arm.body))}
+        links = {
+            c.getJointInfo(arm.body, j)[12].decode(): j for j in range(c.getNumJoints(arm.body))
+        }
         base = c.getBodyInfo(arm.body)[0].decode()
         assert model.link_names == {*links, base}
         rng = np.random.default_rng(7)

@@ -11,14 +11,17 @@ from pathlib import Path
 from conftest import ROOT
 
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
-DOC_PATH = re.compile(r"(?<![\w/.])((?:docs|config|test|ric_\w+)/[\w./-]+\.(?:md|png|gif|json|"
-                      r"yaml|xml|urdf|py))")
+DOC_PATH = re.compile(
+    r"(?<![\w/.])((?:docs|config|test|ric_\w+)/[\w./-]+\.(?:md|png|gif|json|"
+    r"yaml|xml|urdf|py))"
+)
 OUTSIDE = re.compile(r"\.\./shared|DESIGN\.md|STYLE\.md")
 
 
 def tracked(*patterns: str) -> list[Path]:
-    out = subprocess.run(["git", "ls-files", *patterns], cwd=ROOT, capture_output=True,
-                         text=True, check=True).stdout.split()
+    out = subprocess.run(
+        ["git", "ls-files", *patterns], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
     return [ROOT / p for p in out]
 
 

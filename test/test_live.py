@@ -64,8 +64,13 @@ def get(live, params, name):
 def _pv(pv):
     """The Python value of a rcl_interfaces/ParameterValue."""
     t = pv.type
-    return {1: pv.bool_value, 2: pv.integer_value, 3: pv.double_value, 4: pv.string_value,
-            8: list(pv.double_array_value)}.get(t)
+    return {
+        1: pv.bool_value,
+        2: pv.integer_value,
+        3: pv.double_value,
+        4: pv.string_value,
+        8: list(pv.double_array_value),
+    }.get(t)
 
 
 def settle(live, sim_seconds):
@@ -104,13 +109,21 @@ def test_graph_shows_both_nodes_topics_and_parameter_services(live):
         assert topics.get(topic) == [type_name], (topic, topics.get(topic))
     for node in (contract.SIM_NODE, contract.CONTROLLER_NODE):
         services = {s for s, _ in n.get_service_names_and_types_by_node(node, "/")}
-        for srv in ("get_parameters", "set_parameters", "set_parameters_atomically",
-                    "describe_parameters", "list_parameters", "get_parameter_types"):
+        for srv in (
+            "get_parameters",
+            "set_parameters",
+            "set_parameters_atomically",
+            "describe_parameters",
+            "list_parameters",
+            "get_parameter_types",
+        ):
             assert f"/{node}/{srv}" in services, (node, srv)
     assert f"/{contract.SIM_NODE}/reset" in {
-        s for s, _ in n.get_service_names_and_types_by_node(contract.SIM_NODE, "/")}
+        s for s, _ in n.get_service_names_and_types_by_node(contract.SIM_NODE, "/")
+    }
     assert f"/{contract.CONTROLLER_NODE}/start_turn" in {
-        s for s, _ in n.get_service_names_and_types_by_node(contract.CONTROLLER_NODE, "/")}
+        s for s, _ in n.get_service_names_and_types_by_node(contract.CONTROLLER_NODE, "/")
+    }
 
 
 def test_states_come_one_step_apart_and_never_ahead_of_the_wall_clock(live):
@@ -121,8 +134,9 @@ def test_states_come_one_step_apart_and_never_ahead_of_the_wall_clock(live):
     settle(live, 1.0)
     period_ns = round(1e9 / RATE_HZ)
     received = np.array([r[0] for r in rows])
-    stamps = np.array([contract.stamp_to_ns(deserialize_message(r[1], JointState).header.stamp)
-                       for r in rows])
+    stamps = np.array(
+        [contract.stamp_to_ns(deserialize_message(r[1], JointState).header.stamp) for r in rows]
+    )
     assert stamps.max() >= 1_000_000_000
     # state k + 1 goes out at tick k, T0 + k periods or later, T0 after ~/start (the states
     # stamped 0 are the one held before it)
@@ -152,9 +166,23 @@ def test_each_node_runs_on_its_own_cpu(live):
 
 def test_every_parameter_is_described(live, params):
     names = wait(live, params.list_parameters()).result.names
-    for name in ("mode", "M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight",
-                 "q_d_deg", "trajectory.t_f", "force_filter_tau_s", "gain_blend_tau_s",
-                 "singularity_damping", "torque_limits", "input_timeout_s"):
+    for name in (
+        "mode",
+        "M_e",
+        "B_e",
+        "K_e",
+        "M_j_des",
+        "B_j_des",
+        "K_j_des",
+        "weight",
+        "q_d_deg",
+        "trajectory.t_f",
+        "force_filter_tau_s",
+        "gain_blend_tau_s",
+        "singularity_damping",
+        "torque_limits",
+        "input_timeout_s",
+    ):
         assert name in names, name
     descs = wait(live, params.describe_parameters(list(names))).descriptors
     for d in descs:
@@ -167,15 +195,17 @@ def test_every_parameter_is_described(live, params):
     assert "conventional" in by_name["mode"].additional_constraints
 
 
-@pytest.mark.parametrize("name,bad,why", [
-    ("K_e", [math.nan, 10.0], "must be finite"),
-    ("weight", [1.0, 1.0, 1.0], "needs 4 values, got 3"),
-    ("K_j_des", [-1000.0, 100.0, 100.0, 1000.0], "every value must be >= 0.0"),
-    ("mode", "admittance", "must be one of ['conventional', 'ric', 'consistent']"),
-    ("M_e", [0.0, 0.1], "M_e must be positive definite"),
-])
-def test_invalid_values_are_refused_with_a_reason_and_change_nothing(live, params, name, bad,
-                                                                     why):
+@pytest.mark.parametrize(
+    "name,bad,why",
+    [
+        ("K_e", [math.nan, 10.0], "must be finite"),
+        ("weight", [1.0, 1.0, 1.0], "needs 4 values, got 3"),
+        ("K_j_des", [-1000.0, 100.0, 100.0, 1000.0], "every value must be >= 0.0"),
+        ("mode", "admittance", "must be one of ['conventional', 'ric', 'consistent']"),
+        ("M_e", [0.0, 0.1], "M_e must be positive definite"),
+    ],
+)
+def test_invalid_values_are_refused_with_a_reason_and_change_nothing(live, params, name, bad, why):
     before = _pv(get(live, params, name))
     result = wait(live, params.set_parameters([Parameter(name, value=bad)])).results[0]
     assert not result.successful
@@ -191,9 +221,15 @@ def test_wrong_type_is_refused(live, params):
 def test_atomic_request_with_one_bad_value_changes_nothing(live, params):
     before_ke = _pv(get(live, params, "K_e"))
     before_w = _pv(get(live, params, "weight"))
-    result = wait(live, params.set_parameters_atomically([
-        Parameter("K_e", value=[30.0, 12.0]), Parameter("weight", value=[50.0, 1.0, -1.0, 50.0]),
-    ])).result
+    result = wait(
+        live,
+        params.set_parameters_atomically(
+            [
+                Parameter("K_e", value=[30.0, 12.0]),
+                Parameter("weight", value=[50.0, 1.0, -1.0, 50.0]),
+            ]
+        ),
+    ).result
     assert not result.successful
     assert "weight" in result.reason
     assert _pv(get(live, params, "K_e")) == before_ke
@@ -206,8 +242,7 @@ def joint_positions(live, since_row):
 
 
 def set_ok(live, params, **values):
-    result = wait(live, params.set_parameters([Parameter(k, value=v)
-                                               for k, v in values.items()]))
+    result = wait(live, params.set_parameters([Parameter(k, value=v) for k, v in values.items()]))
     for r in result.results:
         assert r.successful, r.reason
 
@@ -251,7 +286,9 @@ def largest_step(live, params, q_d):
     settle(live, 0.8)
     q_after = joint_positions(live, s0)[-1]
     kept = loop_faults(live) == faults0
-    msgs = [deserialize_message(r[1], JointState) for r in live.monitor.raw[topic][n0 - 1:n0 + 50]]
+    msgs = [
+        deserialize_message(r[1], JointState) for r in live.monitor.raw[topic][n0 - 1 : n0 + 50]
+    ]
     tj = np.array([m.effort for m in msgs])[:, 12:16]
     t = np.array([contract.stamp_to_ns(m.header.stamp) for m in msgs])
     steps = np.diff(t) / round(1e9 / RATE_HZ)
@@ -290,37 +327,68 @@ def expected_tau_joint(live, params, t_from, t_to, q_d_deg):
     from ric_controller.model import RobotModel
     from ric_controller.task import PolarTask
 
-    names = ["mode", "M_e", "B_e", "K_e", "M_j_des", "B_j_des", "K_j_des", "weight",
-             "singularity_damping", "friction", "crank.radius"]
+    names = [
+        "mode",
+        "M_e",
+        "B_e",
+        "K_e",
+        "M_j_des",
+        "B_j_des",
+        "K_j_des",
+        "weight",
+        "singularity_damping",
+        "friction",
+        "crank.radius",
+    ]
     values = wait(live, params.get_parameters(names)).values
     assert len(values) == len(names)
     p = dict(zip(names, (_pv(v) for v in values)))
-    g = Gains.from_diagonals(p["M_e"], p["B_e"], p["K_e"], p["M_j_des"], p["B_j_des"],
-                             p["K_j_des"], p["weight"], mode=p["mode"],
-                             damping=p["singularity_damping"])
+    g = Gains.from_diagonals(
+        p["M_e"],
+        p["B_e"],
+        p["K_e"],
+        p["M_j_des"],
+        p["B_j_des"],
+        p["K_j_des"],
+        p["weight"],
+        mode=p["mode"],
+        damping=p["singularity_damping"],
+    )
     model = RobotModel(PLANAR_URDF, "ee", friction=p["friction"])
     p0 = model.evaluate(np.deg2rad(Q0_DEG), np.zeros(4)).p
     task = PolarTask(p0[:2] + np.array([p["crank.radius"], 0.0]))
     t = contract.CONTROLLER_TOPICS
 
     def by_stamp(topic):
-        msgs = [deserialize_message(d, live.monitor.types[topic])
-                for _, d in live.monitor.raw[topic][-2000:]]
-        return {s: m for m in msgs
-                if t_from <= (s := contract.stamp_to_ns(m.header.stamp)) * 1e-9 <= t_to}
+        msgs = [
+            deserialize_message(d, live.monitor.types[topic])
+            for _, d in live.monitor.raw[topic][-2000:]
+        ]
+        return {
+            s: m
+            for m in msgs
+            if t_from <= (s := contract.stamp_to_ns(m.header.stamp)) * 1e-9 <= t_to
+        }
 
     torques = by_stamp(t["torques"])
     assert len(torques) >= 5, len(torques)
-    states, forces, targets = (by_stamp(k) for k in (
-        contract.JOINT_STATES, t["force"], t["task_state"]))
+    states, forces, targets = (
+        by_stamp(k) for k in (contract.JOINT_STATES, t["force"], t["task_state"])
+    )
     got, expect = [], []
     for stamp, msg in torques.items():
         st, f, x = states[stamp], forces[stamp].wrench.force, targets[stamp]
-        state = ControlState(np.array(st.position[:4]), np.array(st.velocity[:4]),
-                             np.array([f.x, f.y, f.z]))
-        target = Target(np.array(x.position[2:4]), np.array(x.velocity[2:4]),
-                        np.array(x.effort[2:4]), np.deg2rad(q_d_deg), np.zeros(4),
-                        np.zeros(4))
+        state = ControlState(
+            np.array(st.position[:4]), np.array(st.velocity[:4]), np.array([f.x, f.y, f.z])
+        )
+        target = Target(
+            np.array(x.position[2:4]),
+            np.array(x.velocity[2:4]),
+            np.array(x.effort[2:4]),
+            np.deg2rad(q_d_deg),
+            np.zeros(4),
+            np.zeros(4),
+        )
         got.append(np.array(msg.effort[12:16]))
         expect.append(expected_torque(model, task, state, target, g)[1])
     return np.array(got), np.array(expect)
@@ -352,7 +420,9 @@ def test_each_mode_computes_the_joint_torque_of_its_projector(live, params):
             with_new = [close(a, b) for a, b in zip(tau_joint, new)]
             assert all(n or close(a, o) for n, a, o in zip(with_new, tau_joint, old)), mode
             # and the new θ_d's torque is there and not small
-            assert sum(with_new) >= 3 and max(np.abs(b).max() for b, n in zip(new, with_new)
-                                               if n) > 0.1, mode
+            assert (
+                sum(with_new) >= 3
+                and max(np.abs(b).max() for b, n in zip(new, with_new) if n) > 0.1
+            ), mode
     finally:
         set_ok(live, params, gain_blend_tau_s=0.05, mode="ric", q_d_deg=list(Q0_DEG))

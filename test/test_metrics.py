@@ -37,11 +37,14 @@ def test_a_steady_lag_with_a_large_smooth_torque_is_stable():
     # a crank held back by friction: the torque rises to a large plateau, no oscillation
     tau = four(60.0 * (1.0 - np.exp(-T / 0.2)))
     v = torque_stability(tau, LIMITS, max_step=20.0)
-    assert v == {"torque_saturation_fraction": 0.0, "torque_rate_limited_fraction": 0.0,
-                 "torque_ripple_rms_nm": pytest.approx(v["torque_ripple_rms_nm"]),
-                 "torque_ripple_growth": 0.0,
-                 "torque_ripple_unexplained_nm": pytest.approx(v["torque_ripple_unexplained_nm"]),
-                 "stable": True}
+    assert v == {
+        "torque_saturation_fraction": 0.0,
+        "torque_rate_limited_fraction": 0.0,
+        "torque_ripple_rms_nm": pytest.approx(v["torque_ripple_rms_nm"]),
+        "torque_ripple_growth": 0.0,
+        "torque_ripple_unexplained_nm": pytest.approx(v["torque_ripple_unexplained_nm"]),
+        "stable": True,
+    }
     assert v["torque_ripple_rms_nm"] < 1e-3
 
 
@@ -89,12 +92,21 @@ def synthetic_series(crank, phi_reported, diagnostics):
     ns = (T * 1e9).round().astype(int)
     phi_d = math.pi + 2 * math.pi * np.clip(T / 2.0, 0.0, 1.0)
     names = [*JOINTS, contract.CRANK_JOINT]
-    states = [(int(t), names, [0.1, 0.2, 0.3, 0.4, float(c)], [0.0] * 5, [1.0] * 5)
-              for t, c in zip(ns, crank)]
+    states = [
+        (int(t), names, [0.1, 0.2, 0.3, 0.4, float(c)], [0.0] * 5, [1.0] * 5)
+        for t, c in zip(ns, crank)
+    ]
     commands = [(int(t), JOINTS, [1.0, 1.0, 1.0, 1.0]) for t in ns]
-    task = [(int(t), ["phi", "r", "phi_d", "r_d", "dphi", "dr"],
-             [p, 0.15, pd, 0.15, p - pd, 0.0], [0.0] * 6, [0.0] * 6)
-            for t, p, pd in zip(ns, phi_reported, phi_d)]
+    task = [
+        (
+            int(t),
+            ["phi", "r", "phi_d", "r_d", "dphi", "dr"],
+            [p, 0.15, pd, 0.15, p - pd, 0.0],
+            [0.0] * 6,
+            [0.0] * 6,
+        )
+        for t, p, pd in zip(ns, phi_reported, phi_d)
+    ]
     return series_from_records(states, commands, task, [], [], diagnostics), phi_d
 
 
@@ -118,15 +130,15 @@ def test_diagnostics_that_never_reached_the_recording_are_said_so():
     phi_d = math.pi + 2 * math.pi * np.clip(T / 2.0, 0.0, 1.0)
     series, _ = synthetic_series(phi_d, phi_d, {})
     m = compute_metrics(series, {}, {})
-    assert m["diagnostics_recorded"] == {contract.SIM_NODE: False,
-                                         contract.CONTROLLER_NODE: False}
+    assert m["diagnostics_recorded"] == {contract.SIM_NODE: False, contract.CONTROLLER_NODE: False}
     assert m["missed_deadlines"] == 0  # the default, hence the flag
-    diag = {f"{contract.SIM_NODE}: loop": {"missed_deadlines": "3"},
-            f"{contract.CONTROLLER_NODE}: loop": {"rejected_inputs": "2"}}
+    diag = {
+        f"{contract.SIM_NODE}: loop": {"missed_deadlines": "3"},
+        f"{contract.CONTROLLER_NODE}: loop": {"rejected_inputs": "2"},
+    }
     series, _ = synthetic_series(phi_d, phi_d, diag)
     m = compute_metrics(series, {}, {})
-    assert m["diagnostics_recorded"] == {contract.SIM_NODE: True,
-                                         contract.CONTROLLER_NODE: True}
+    assert m["diagnostics_recorded"] == {contract.SIM_NODE: True, contract.CONTROLLER_NODE: True}
     assert m["missed_deadlines"] == 3 and m["rejected_inputs"] == 2
 
 
@@ -155,9 +167,12 @@ def _write_run(path, epochs, events, stray=None):
         rec.write(topic, serialize_message(msg), log[0])
 
     def js(stamp_ns, names, pos, eff=()):
-        m = JointState(name=names, position=[float(p) for p in pos],
-                       velocity=[0.0] * len(pos), effort=[float(e) for e in eff] or
-                       [0.0] * len(pos))
+        m = JointState(
+            name=names,
+            position=[float(p) for p in pos],
+            velocity=[0.0] * len(pos),
+            effort=[float(e) for e in eff] or [0.0] * len(pos),
+        )
         m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 10**9)
         return m
 
@@ -166,8 +181,9 @@ def _write_run(path, epochs, events, stray=None):
         for k in range(round(t_end * 100) + 1):
             t = k * 10_000_000
             crank = math.pi + rate * t * 1e-9
-            write("/joint_states", js(t, [*JOINTS, contract.CRANK_JOINT],
-                                      [0.1, 0.2, 0.3, 0.4, crank]))
+            write(
+                "/joint_states", js(t, [*JOINTS, contract.CRANK_JOINT], [0.1, 0.2, 0.3, 0.4, crank])
+            )
             if late is not None:
                 write("/effort_commands", late)
                 late = None
@@ -176,19 +192,27 @@ def _write_run(path, epochs, events, stray=None):
                 late = cmd
             else:
                 write("/effort_commands", cmd)
-            write("/ric_controller/task_state", js(
-                t, ["phi", "r", "phi_d", "r_d", "dphi", "dr"],
-                [crank, 0.15, crank, 0.15, 0.0, 0.0]))
+            write(
+                "/ric_controller/task_state",
+                js(
+                    t,
+                    ["phi", "r", "phi_d", "r_d", "dphi", "dr"],
+                    [crank, 0.15, crank, 0.15, 0.0, 0.0],
+                ),
+            )
             for ep, after, node, changes in events:
                 if ep == e and k == round(after * 100):
                     ev = ParameterEvent(node=node)
                     ev.changed_parameters = [
-                        Parameter(name=n, value=RclpyParameter(n, value=v)
-                                  .get_parameter_value()) for n, v in changes.items()]
+                        Parameter(name=n, value=RclpyParameter(n, value=v).get_parameter_value())
+                        for n, v in changes.items()
+                    ]
                     write("/parameter_events", ev)
             if stray is not None and stray[0] == e and k == round(stray[1] * 100):
-                write("/joint_states", js(round(stray[2] * 1e9), [*JOINTS,
-                                          contract.CRANK_JOINT], [9.0] * 5))
+                write(
+                    "/joint_states",
+                    js(round(stray[2] * 1e9), [*JOINTS, contract.CRANK_JOINT], [9.0] * 5),
+                )
     if late is not None:
         write("/effort_commands", late)
     rec.close()
@@ -198,15 +222,22 @@ def test_a_reset_and_a_live_change_cut_the_run_into_segments(tmp_path):
     from ric_bringup.metrics import metrics_from_recording
 
     path = tmp_path / "run.mcap"
-    _write_run(path, epochs=[(1.0, math.radians(90.0)), (0.5, math.radians(-60.0))],
-               events=[(0, 0.4, "/ric_controller", {"K_e": [30.0, 10.0]}),
-                       (1, 0.2, "/ric_sim", {"stop_at_s": 2.0}),
-                       (0, 0.6, "/someone_else", {"x": 1.0})],
-               stray=(0, 0.7, 0.0))
+    _write_run(
+        path,
+        epochs=[(1.0, math.radians(90.0)), (0.5, math.radians(-60.0))],
+        events=[
+            (0, 0.4, "/ric_controller", {"K_e": [30.0, 10.0]}),
+            (1, 0.2, "/ric_sim", {"stop_at_s": 2.0}),
+            (0, 0.6, "/someone_else", {"x": 1.0}),
+        ],
+        stray=(0, 0.7, 0.0),
+    )
     m = metrics_from_recording(path)
     assert [(e["kind"], e.get("node"), e["t_s"]) for e in m["events"]] == [
-        ("parameters", "ric_controller", 0.4), ("reset", None, 1.0),
-        ("parameters", "ric_sim", 0.2)]
+        ("parameters", "ric_controller", 0.4),
+        ("reset", None, 1.0),
+        ("parameters", "ric_sim", 0.2),
+    ]
     # the top level: the run up to its reset, whole (the late answer included, the
     # stray state no reset)
     assert m["sim_time_s"] == pytest.approx(1.0)
@@ -214,8 +245,11 @@ def test_a_reset_and_a_live_change_cut_the_run_into_segments(tmp_path):
     assert m["crank_angle_final_deg"] == pytest.approx(90.0)
     segs = m["segments"]
     assert [(s["epoch"], s["started_by"], s["t_start_s"], s["t_end_s"]) for s in segs] == [
-        (0, "start", 0.0, pytest.approx(0.4)), (0, "parameters", pytest.approx(0.4), 1.0),
-        (1, "reset", 0.0, pytest.approx(0.2)), (1, "parameters", pytest.approx(0.2), 0.5)]
+        (0, "start", 0.0, pytest.approx(0.4)),
+        (0, "parameters", pytest.approx(0.4), 1.0),
+        (1, "reset", 0.0, pytest.approx(0.2)),
+        (1, "parameters", pytest.approx(0.2), 0.5),
+    ]
     # each segment's metrics over its own stretch, with the parameters then in force
     assert segs[0]["crank_angle_final_deg"] == pytest.approx(90.0 * 0.39)
     assert segs[1]["crank_angle_final_deg"] == pytest.approx(90.0 * 0.6)

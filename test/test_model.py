@@ -55,10 +55,15 @@ def test_mass_matrix_and_bias_match_pybullet(which, planar, iiwa):
             ddq = RNG.uniform(-5.0, 5.0, model.m)
             t = model.evaluate(q, dq)
             np.testing.assert_allclose(t.M, arm.mass_matrix(q), atol=1e-8, rtol=0)
-            np.testing.assert_allclose(t.h, arm.inverse_dynamics(q, dq, np.zeros(model.m)),
-                                       atol=1e-8, rtol=0)
-            np.testing.assert_allclose(model.inverse_dynamics(q, dq, ddq),
-                                       arm.inverse_dynamics(q, dq, ddq), atol=1e-8, rtol=0)
+            np.testing.assert_allclose(
+                t.h, arm.inverse_dynamics(q, dq, np.zeros(model.m)), atol=1e-8, rtol=0
+            )
+            np.testing.assert_allclose(
+                model.inverse_dynamics(q, dq, ddq),
+                arm.inverse_dynamics(q, dq, ddq),
+                atol=1e-8,
+                rtol=0,
+            )
             np.testing.assert_allclose(t.M @ t.Minv, np.eye(model.m), atol=1e-9)
             np.testing.assert_allclose(t.M, t.M.T, atol=0)
     finally:
@@ -73,14 +78,17 @@ def test_jacobian_and_drift_against_finite_differences(which, planar, iiwa):
         q = RNG.uniform(-2.0, 2.0, model.m)
         dq = RNG.uniform(-2.0, 2.0, model.m)
         t = model.evaluate(q, dq)
-        J_fd = np.column_stack([
-            (model.evaluate(q + eps * e, dq).p - model.evaluate(q - eps * e, dq).p) / (2 * eps)
-            for e in np.eye(model.m)
-        ])
+        J_fd = np.column_stack(
+            [
+                (model.evaluate(q + eps * e, dq).p - model.evaluate(q - eps * e, dq).p) / (2 * eps)
+                for e in np.eye(model.m)
+            ]
+        )
         np.testing.assert_allclose(t.J, J_fd, atol=1e-8)
         # Along q(s) = q + s dq (so ddq = 0), d/ds [J(q(s)) dq] is the drift J̇ dq.
-        d_fd = (model.evaluate(q + eps * dq, dq).J @ dq
-                - model.evaluate(q - eps * dq, dq).J @ dq) / (2 * eps)
+        d_fd = (
+            model.evaluate(q + eps * dq, dq).J @ dq - model.evaluate(q - eps * dq, dq).J @ dq
+        ) / (2 * eps)
         np.testing.assert_allclose(t.dJ_dq, d_fd, atol=1e-7)
 
 
@@ -88,11 +96,13 @@ def test_viscous_friction_enters_h():
     with_f = RobotModel(PLANAR_URDF, friction=10.0)
     without = RobotModel(PLANAR_URDF, friction=0.0)
     q, dq = RNG.uniform(-1, 1, 4), RNG.uniform(-1, 1, 4)
-    np.testing.assert_allclose(with_f.evaluate(q, dq).h - without.evaluate(q, dq).h, 10.0 * dq,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        with_f.evaluate(q, dq).h - without.evaluate(q, dq).h, 10.0 * dq, atol=1e-12
+    )
     per_joint = RobotModel(PLANAR_URDF, friction=[1.0, 2.0, 3.0, 4.0])
-    np.testing.assert_allclose(per_joint.evaluate(q, dq).h - without.evaluate(q, dq).h,
-                               [1, 2, 3, 4] * dq, atol=1e-12)
+    np.testing.assert_allclose(
+        per_joint.evaluate(q, dq).h - without.evaluate(q, dq).h, [1, 2, 3, 4] * dq, atol=1e-12
+    )
 
 
 def test_gravity_gives_no_torque_in_the_horizontal_plane(planar):

@@ -20,11 +20,16 @@ def test_namespace_helpers():
     assert check_namespace("") == "" and check_namespace("/arms/left") == "/arms/left"
     with pytest.raises(RunError, match="namespace"):
         check_namespace("le ft")
-    cfg = {"/**": {"ros__parameters": {"a": 1}}, "ric_sim": {"ros__parameters": {"b": 2}},
-           "/ric_controller": {"ros__parameters": {"c": 3}}}
+    cfg = {
+        "/**": {"ros__parameters": {"a": 1}},
+        "ric_sim": {"ros__parameters": {"b": 2}},
+        "/ric_controller": {"ros__parameters": {"c": 3}},
+    }
     assert in_namespace(cfg, "/left") == {
-        "/**": {"ros__parameters": {"a": 1}}, "/left/ric_sim": {"ros__parameters": {"b": 2}},
-        "/left/ric_controller": {"ros__parameters": {"c": 3}}}
+        "/**": {"ros__parameters": {"a": 1}},
+        "/left/ric_sim": {"ros__parameters": {"b": 2}},
+        "/left/ric_controller": {"ros__parameters": {"c": 3}},
+    }
     assert namespace_args("/left") == ["-r", "__ns:=/left", "-r", "/clock:=/left/clock"]
 
 
@@ -33,19 +38,38 @@ def graph(node):
     only: the test's own probe and the monitors are in the root namespace)."""
     out = {}
     for topic, _ in node.get_topic_names_and_types():
-        infos = [*node.get_publishers_info_by_topic(topic),
-                 *node.get_subscriptions_info_by_topic(topic)]
-        out[topic] = {i.node_namespace for i in infos
-                      if i.node_name in ("ric_sim", "ric_controller")}
+        infos = [
+            *node.get_publishers_info_by_topic(topic),
+            *node.get_subscriptions_info_by_topic(topic),
+        ]
+        out[topic] = {
+            i.node_namespace for i in infos if i.node_name in ("ric_sim", "ric_controller")
+        }
     return out
 
 
-def test_two_arm_systems_in_one_domain_keep_to_their_namespaces(tmp_path, domain_id,
-                                                                 ros_context):
-    runs = {ns: subprocess.Popen(
-        [RIC, "run", "--lockstep", "--no-plot", "--namespace", ns, "--domain-id",
-         str(domain_id), "--out", str(tmp_path / ns)], env=ros_env(),
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for ns in ("left", "right")}
+def test_two_arm_systems_in_one_domain_keep_to_their_namespaces(tmp_path, domain_id, ros_context):
+    runs = {
+        ns: subprocess.Popen(
+            [
+                RIC,
+                "run",
+                "--lockstep",
+                "--no-plot",
+                "--namespace",
+                ns,
+                "--domain-id",
+                str(domain_id),
+                "--out",
+                str(tmp_path / ns),
+            ],
+            env=ros_env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for ns in ("left", "right")
+    }
     probe = rclpy.create_node("probe", context=ros_context)
     seen = {}
     try:
@@ -53,8 +77,12 @@ def test_two_arm_systems_in_one_domain_keep_to_their_namespaces(tmp_path, domain
         end = time.monotonic() + 120
         while time.monotonic() < end and any(p.poll() is None for p in runs.values()):
             names = set(probe.get_node_names_and_namespaces())
-            if {("ric_sim", "/left"), ("ric_controller", "/left"), ("ric_sim", "/right"),
-                    ("ric_controller", "/right")} <= names:
+            if {
+                ("ric_sim", "/left"),
+                ("ric_controller", "/left"),
+                ("ric_sim", "/right"),
+                ("ric_controller", "/right"),
+            } <= names:
                 for topic, users in graph(probe).items():
                     seen.setdefault(topic, set()).update(users)
             time.sleep(0.2)
@@ -68,8 +96,15 @@ def test_two_arm_systems_in_one_domain_keep_to_their_namespaces(tmp_path, domain
     for ns, p in runs.items():
         assert p.returncode == 0, (ns, outs[ns])
     assert seen, "the two systems were never up at the same time"
-    for base in ("joint_states", "ft_sensor/wrench", "effort_commands", "clock",
-                 "ric_sim/resets", "ric_controller/task_state", "diagnostics"):
+    for base in (
+        "joint_states",
+        "ft_sensor/wrench",
+        "effort_commands",
+        "clock",
+        "ric_sim/resets",
+        "ric_controller/task_state",
+        "diagnostics",
+    ):
         assert f"/{base}" not in seen, (base, sorted(seen))
         for ns in ("left", "right"):
             assert seen.get(f"/{ns}/{base}") == {f"/{ns}"}, (base, seen.get(f"/{ns}/{base}"))

@@ -26,8 +26,7 @@ SEED = 5
 KINDS = {
     "mass": {"perturb.mass_rel": 0.2, "perturb.inertia_rel": 0.0},
     "inertia": {"perturb.mass_rel": 0.0, "perturb.inertia_rel": 0.2},
-    "com": {"perturb.mass_rel": 0.0, "perturb.inertia_rel": 0.0,
-            "perturb.com_shift_m": 0.01},
+    "com": {"perturb.mass_rel": 0.0, "perturb.inertia_rel": 0.0, "perturb.com_shift_m": 0.01},
 }
 
 
@@ -56,8 +55,14 @@ def _built(sim: dict):
     s, _, ctl, _ = build(_cfg(sim))
     try:
         M, h = _world_terms(s.world)
-        return (M, h, ctl.model.evaluate(Q, np.zeros(4)), s.world.perturbation,
-                s.world.friction.copy(), ctl.model.friction.copy())
+        return (
+            M,
+            h,
+            ctl.model.evaluate(Q, np.zeros(4)),
+            s.world.perturbation,
+            s.world.friction.copy(),
+            ctl.model.friction.copy(),
+        )
     finally:
         s.world.close()
 
@@ -67,8 +72,13 @@ def test_each_perturbation_changes_the_simulated_arm_and_not_the_controllers_mod
     sim = {"perturb.seed": SEED, **KINDS[kind]}
     M, h, ctl_terms, p, _, _ = _built(sim)
     text = PLANAR_URDF.read_text()
-    drawn = sample(text, SEED, sim["perturb.mass_rel"], sim["perturb.inertia_rel"],
-                   sim.get("perturb.com_shift_m", 0.0))
+    drawn = sample(
+        text,
+        SEED,
+        sim["perturb.mass_rel"],
+        sim["perturb.inertia_rel"],
+        sim.get("perturb.com_shift_m", 0.0),
+    )
     assert p == drawn
     perturbed = _model(perturbed_urdf(text, drawn)).evaluate(Q, DQ)
     nominal = _model(text).evaluate(Q, DQ)
@@ -83,8 +93,14 @@ def test_each_perturbation_changes_the_simulated_arm_and_not_the_controllers_mod
 
 def test_a_seed_of_0_is_the_nominal_world_exactly():
     M0, h0, _, p0, _, _ = _built({})
-    M, h, _, p, _, _ = _built({"perturb.seed": 0, "perturb.mass_rel": 0.5,
-                               "perturb.inertia_rel": 0.5, "perturb.com_shift_m": 0.05})
+    M, h, _, p, _, _ = _built(
+        {
+            "perturb.seed": 0,
+            "perturb.mass_rel": 0.5,
+            "perturb.inertia_rel": 0.5,
+            "perturb.com_shift_m": 0.05,
+        }
+    )
     assert p is None and p0 is None
     np.testing.assert_array_equal(M, M0)
     np.testing.assert_array_equal(h, h0)
@@ -109,24 +125,36 @@ def test_friction_scale_changes_the_simulated_friction_and_not_the_controllers()
     np.testing.assert_array_equal(f_nominal, f_ctl)
 
 
-@pytest.mark.parametrize("sim, words", [
-    ({"perturb.seed": -1}, "'perturb.seed': must be in"),
-    ({"perturb.mass_rel": 1.5}, "'perturb.mass_rel': must be in"),
-    ({"perturb.friction_scale": -0.5}, "'perturb.friction_scale': must be in"),
-    ({"perturb.seed": 1.0}, "'perturb.seed': wrong type"),
-])
+@pytest.mark.parametrize(
+    "sim, words",
+    [
+        ({"perturb.seed": -1}, "'perturb.seed': must be in"),
+        ({"perturb.mass_rel": 1.5}, "'perturb.mass_rel': must be in"),
+        ({"perturb.friction_scale": -0.5}, "'perturb.friction_scale': must be in"),
+        ({"perturb.seed": 1.0}, "'perturb.seed': wrong type"),
+    ],
+)
 def test_a_bad_perturbation_is_refused_naming_its_parameter(sim, words):
     with pytest.raises(ParameterConfigError, match=words):
         build(_cfg(sim))
 
 
-METRICS = ("crank_tracking_max_deg", "crank_tracking_rms_deg", "joint_excursion_deg",
-           "peak_torque_nm")
+METRICS = (
+    "crank_tracking_max_deg",
+    "crank_tracking_rms_deg",
+    "joint_excursion_deg",
+    "peak_torque_nm",
+)
 
 
 def _numbers(tmp_path, name: str, sim: dict | None) -> dict:
-    m = run(out=tmp_path / name, transport="inproc", mode="ric", duration=1.0,
-            params={"ric_sim": sim} if sim else None)
+    m = run(
+        out=tmp_path / name,
+        transport="inproc",
+        mode="ric",
+        duration=1.0,
+        params={"ric_sim": sim} if sim else None,
+    )
     return {k: m[k] for k in METRICS}
 
 
@@ -140,11 +168,17 @@ def test_a_lockstep_run_with_a_perturbation_differs_from_the_nominal_and_repeats
     assert once["joint_excursion_deg"] != nominal["joint_excursion_deg"]
 
 
-@pytest.mark.parametrize("field, value", [
-    ("perturb_seed", -3), ("perturb_seed", 2.0), ("perturb_mass_rel", 1.0),
-    ("perturb_inertia_rel", float("nan")), ("perturb_com_shift_m", -0.01),
-    ("friction_scale", float("inf")),
-])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("perturb_seed", -3),
+        ("perturb_seed", 2.0),
+        ("perturb_mass_rel", 1.0),
+        ("perturb_inertia_rel", float("nan")),
+        ("perturb_com_shift_m", -0.01),
+        ("friction_scale", float("inf")),
+    ],
+)
 def test_the_world_refuses_a_bad_perturbation_naming_its_field(field, value):
     """The world's own checks, for a caller that builds a WorldConfig without the node."""
     from ric_sim.world import CrankWorld, WorldConfig
@@ -154,8 +188,12 @@ def test_the_world_refuses_a_bad_perturbation_naming_its_field(field, value):
 
 
 def test_initial_posture_noise_moves_the_start_along_the_self_motion_only():
-    sim = {"perturb.seed": 3, "perturb.mass_rel": 0.0, "perturb.inertia_rel": 0.0,
-           "perturb.initial_posture_std_deg": 5.0}
+    sim = {
+        "perturb.seed": 3,
+        "perturb.mass_rel": 0.0,
+        "perturb.inertia_rel": 0.0,
+        "perturb.initial_posture_std_deg": 5.0,
+    }
     s0, _, _, _ = build(_cfg({}))
     s, _, ctl, ctl_p = build(_cfg(sim))
     s2, _, _, _ = build(_cfg(sim))
@@ -178,14 +216,20 @@ def test_initial_posture_noise_moves_the_start_along_the_self_motion_only():
 
 
 def test_initial_posture_noise_without_a_seed_is_refused():
-    with pytest.raises(ParameterConfigError, match="'perturb.initial_posture_std_deg': is "
-                       "drawn from the perturbation seed"):
+    with pytest.raises(
+        ParameterConfigError,
+        match="'perturb.initial_posture_std_deg': is drawn from the perturbation seed",
+    ):
         build(_cfg({"perturb.initial_posture_std_deg": 2.0}))
 
 
 def test_a_lockstep_run_from_a_noisy_posture_differs_and_repeats(tmp_path):
-    sim = {"perturb.seed": 3, "perturb.mass_rel": 0.0, "perturb.inertia_rel": 0.0,
-           "perturb.initial_posture_std_deg": 3.0}
+    sim = {
+        "perturb.seed": 3,
+        "perturb.mass_rel": 0.0,
+        "perturb.inertia_rel": 0.0,
+        "perturb.initial_posture_std_deg": 3.0,
+    }
     nominal = _numbers(tmp_path, "nominal", None)
     once, twice = _numbers(tmp_path, "once", sim), _numbers(tmp_path, "twice", sim)
     assert once == twice
@@ -195,8 +239,12 @@ def test_a_lockstep_run_from_a_noisy_posture_differs_and_repeats(tmp_path):
 def test_a_perturbed_ros_run_is_the_perturbed_inproc_run(tmp_path):
     """Both transports build the world from the same params: over ROS (the simulator
     node's params file) the perturbed run gives the in-process run's numbers."""
-    sim = {"perturb.seed": 3, "perturb.com_shift_m": 0.01, "perturb.friction_scale": 1.3,
-           "perturb.initial_posture_std_deg": 3.0}
+    sim = {
+        "perturb.seed": 3,
+        "perturb.com_shift_m": 0.01,
+        "perturb.friction_scale": 1.3,
+        "perturb.initial_posture_std_deg": 3.0,
+    }
     kwargs = {"mode": "ric", "duration": 0.5, "params": {"ric_sim": sim}}
     ros = run(out=tmp_path / "ros", transport="ros", **kwargs)
     inproc = run(out=tmp_path / "inproc", transport="inproc", **kwargs)

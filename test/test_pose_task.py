@@ -75,10 +75,16 @@ def test_task_deviation_is_position_error_and_orientation_error(iiwa):
 
 def pose_gains(mode):
     return Gains.from_diagonals(
-        M_e=[2.0, 2.0, 2.0, 0.05, 0.05, 0.05], B_e=[80.0, 80.0, 80.0, 2.0, 2.0, 2.0],
-        K_e=[800.0, 800.0, 800.0, 30.0, 30.0, 30.0], M_j_des=[0.01] * 7,
-        B_j_des=[2.0] * 7, K_j_des=[50.0] * 7, weight=[1, 1, 1, 10, 1, 1, 1],
-        mode=mode, damping=0.0)
+        M_e=[2.0, 2.0, 2.0, 0.05, 0.05, 0.05],
+        B_e=[80.0, 80.0, 80.0, 2.0, 2.0, 2.0],
+        K_e=[800.0, 800.0, 800.0, 30.0, 30.0, 30.0],
+        M_j_des=[0.01] * 7,
+        B_j_des=[2.0] * 7,
+        K_j_des=[50.0] * 7,
+        weight=[1, 1, 1, 10, 1, 1, 1],
+        mode=mode,
+        damping=0.0,
+    )
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -91,17 +97,25 @@ def test_closed_loop_is_the_target_impedance_plus_the_leak_for_the_pose_task(iiw
         state = ControlState(q, dq, wrench)
         terms = iiwa.evaluate(q, dq)
         R_d = pin.exp3(RNG.normal(size=3) * 0.2) @ terms.R
-        target = Target(x_d=np.concatenate((terms.p + RNG.normal(size=3) * 0.01,
-                                            rotation_vector(R_d))),
-                        dx_d=RNG.normal(size=6) * 0.1, ddx_d=RNG.normal(size=6) * 0.1,
-                        q_d=Q0, dq_d=np.zeros(7), ddq_d=np.zeros(7))
+        target = Target(
+            x_d=np.concatenate((terms.p + RNG.normal(size=3) * 0.01, rotation_vector(R_d))),
+            dx_d=RNG.normal(size=6) * 0.1,
+            ddx_d=RNG.normal(size=6) * 0.1,
+            q_d=Q0,
+            dq_d=np.zeros(7),
+            ddq_d=np.zeros(7),
+        )
         tt = task.terms(terms, dq, target.x_d, f_world=wrench)
         parts = torque_law(terms, tt, tt.f, state, target, g)
         # the arm's own equation under τ and the wrench, solved independently of the law
         ddq = np.linalg.solve(terms.M, parts.tau - terms.h - tt.J.T @ tt.f)
         ddX = tt.J @ ddq + tt.dJ_dq
-        residual = (g.M_e @ (ddX - target.ddx_d) + g.B_e @ (tt.xdot - target.dx_d)
-                    + g.K_e @ (tt.x - target.x_d) + tt.f)
+        residual = (
+            g.M_e @ (ddX - target.ddx_d)
+            + g.B_e @ (tt.xdot - target.dx_d)
+            + g.K_e @ (tt.x - target.x_d)
+            + tt.f
+        )
         leak = g.M_e @ tt.J @ np.linalg.solve(terms.M, parts.tau_joint)
         np.testing.assert_allclose(residual, leak, atol=1e-8)
         leaks.append(np.abs(leak).max())

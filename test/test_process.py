@@ -33,8 +33,9 @@ def _matched(pub, timeout=5.0):
 
 def test_wait_on_a_subset_of_topics(ros_context):
     node = rclpy.create_node("process_test", context=ros_context)
-    inputs = ControlInputs(node, [(String, A, contract.CONTROL_QOS),
-                                  (String, B, contract.CONTROL_QOS)])
+    inputs = ControlInputs(
+        node, [(String, A, contract.CONTROL_QOS), (String, B, contract.CONTROL_QOS)]
+    )
     try:
         pub_a = node.create_publisher(String, A, contract.STATE_PUB_QOS)
         pub_b = node.create_publisher(String, B, contract.STATE_PUB_QOS)

@@ -22,7 +22,7 @@ def usable_weights(w, J):
     1e-9 check in double precision are skipped (the paper's spread is 50). The closed
     form's error grows as cond(J W⁻¹)² · ε: the spread of W alone does not bound it (a
     spread of 51 with cond(J) = 22 gave cond(J W⁻¹) = 669 and an error of 1.04e-9)."""
-    w = np.array(w[:J.shape[1]])
+    w = np.array(w[: J.shape[1]])
     assume(w.max() / w.min() < 1e3 and np.linalg.cond(J / w) < 200)
     return w
 
@@ -49,7 +49,7 @@ def brute_force_minimiser(J, w, M_des):
     m = J.shape[1]
     P = np.linalg.pinv(J.T)
     _, s, Vt = np.linalg.svd(P)
-    N = Vt[np.sum(s > 1e-12):].T  # (m, m − l)
+    N = Vt[np.sum(s > 1e-12) :].T  # (m, m − l)
     W = np.diag(w)
     A = np.kron(np.eye(m), W @ N)
     b = (W @ M_des).flatten(order="F")
@@ -88,11 +88,13 @@ def test_eq16_is_the_weighted_least_squares_optimum(lm, seed, w):
 def test_unit_weight_gives_the_plain_null_space_projector(lm, seed):
     l, m = lm
     J = full_rank_J(seed, l, m)
-    np.testing.assert_allclose(paper_projector(J, np.ones(m)),
-                               np.eye(m) - np.linalg.pinv(J) @ J, atol=1e-10)
+    np.testing.assert_allclose(
+        paper_projector(J, np.ones(m)), np.eye(m) - np.linalg.pinv(J) @ J, atol=1e-10
+    )
     # Any multiple of I is the same projector.
-    np.testing.assert_allclose(paper_projector(J, 7.5 * np.ones(m)),
-                               np.eye(m) - np.linalg.pinv(J) @ J, atol=1e-10)
+    np.testing.assert_allclose(
+        paper_projector(J, 7.5 * np.ones(m)), np.eye(m) - np.linalg.pinv(J) @ J, atol=1e-10
+    )
 
 
 def test_appendix_second_form_violates_condition_9():
@@ -105,8 +107,9 @@ def test_appendix_second_form_violates_condition_9():
     assert residual > 1e-3
     np.testing.assert_allclose(np.linalg.pinv(J.T) @ paper_projector(J, w), 0.0, atol=1e-10)
     # With W = c·I both forms agree, which is why the erratum is easy to miss.
-    np.testing.assert_allclose(appendix_second_form(J, 3.0 * np.ones(4)),
-                               paper_projector(J, 3.0 * np.ones(4)), atol=1e-10)
+    np.testing.assert_allclose(
+        appendix_second_form(J, 3.0 * np.ones(4)), paper_projector(J, 3.0 * np.ones(4)), atol=1e-10
+    )
 
 
 @settings(max_examples=40, deadline=None)
@@ -134,15 +137,20 @@ def test_projectors_at_a_singular_jacobian_are_the_damped_closed_forms():
     inv_w2, uu = 1.0 / w**2, u @ u
     Gamma = paper_projector(J, w, damping=lam2)
     np.testing.assert_allclose(
-        Gamma, np.eye(4) - uu * np.outer(inv_w2 * v, v) / (uu * (inv_w2 @ v) + lam2),
-        rtol=0, atol=1e-9)
+        Gamma,
+        np.eye(4) - uu * np.outer(inv_w2 * v, v) / (uu * (inv_w2 @ v) + lam2),
+        rtol=0,
+        atol=1e-9,
+    )
     Gc = consistent_projector(J, np.eye(4), damping=lam2)
-    np.testing.assert_allclose(Gc, np.eye(4) - uu * np.outer(v, v) / (uu * (v @ v) + lam2),
-                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        Gc, np.eye(4) - uu * np.outer(v, v) / (uu * (v @ v) + lam2), rtol=0, atol=1e-9
+    )
 
 
-@pytest.mark.parametrize("bad", [[1.0, 1.0, 1.0], [1.0, 0.0, 1.0, 1.0], [1.0, -2.0, 1.0, 1.0],
-                                 [1.0, np.nan, 1.0, 1.0]])
+@pytest.mark.parametrize(
+    "bad", [[1.0, 1.0, 1.0], [1.0, 0.0, 1.0, 1.0], [1.0, -2.0, 1.0, 1.0], [1.0, np.nan, 1.0, 1.0]]
+)
 def test_bad_weights_are_refused(bad):
     with pytest.raises(ValueError) as exc:
         paper_projector(np.ones((2, 4)) + np.eye(2, 4), np.array(bad))

@@ -50,13 +50,21 @@ def test_round_trip_of_published_messages(tmp_path, domain_id):
     pub = node.create_publisher(JointState, contract.JOINT_STATES, contract.STATE_PUB_QOS)
     try:
         assert wait_for(lambda: (monitor.spin(0.02), pub.get_subscription_count() > 0)[1], 10)
-        sent = [contract.joint_state_msg(k * 1_000_000, ["joint1", "joint2"],
-                                         [0.1 * k, -0.2 * k], [k, k + 0.5], [1e-3 * k, 7.0])
-                for k in range(200)]
+        sent = [
+            contract.joint_state_msg(
+                k * 1_000_000,
+                ["joint1", "joint2"],
+                [0.1 * k, -0.2 * k],
+                [k, k + 0.5],
+                [1e-3 * k, 7.0],
+            )
+            for k in range(200)
+        ]
         for msg in sent:
             pub.publish(msg)
-        assert wait_for(lambda: (monitor.spin(0.02),
-                                 monitor.count[contract.JOINT_STATES] == 200)[1], 10)
+        assert wait_for(
+            lambda: (monitor.spin(0.02), monitor.count[contract.JOINT_STATES] == 200)[1], 10
+        )
     finally:
         node.destroy_node()
         pub_ctx.try_shutdown()
@@ -69,8 +77,10 @@ def test_round_trip_of_published_messages(tmp_path, domain_id):
     states = got[contract.JOINT_STATES]
     assert len(states) == len(sent)
     for a, b in zip(states, sent):
-        assert (a.header.stamp.sec, a.header.stamp.nanosec) == (b.header.stamp.sec,
-                                                                b.header.stamp.nanosec)
+        assert (a.header.stamp.sec, a.header.stamp.nanosec) == (
+            b.header.stamp.sec,
+            b.header.stamp.nanosec,
+        )
         assert list(a.name) == list(b.name)
         assert list(a.position) == list(b.position)
         assert list(a.velocity) == list(b.velocity)
@@ -83,14 +93,29 @@ def run_file(out):
 
 
 def start_run(tmp_path, seconds=60):
-    p = subprocess.Popen([RIC, "run", "--mode", "ric", "--duration", str(seconds), "--out",
-                          str(tmp_path), "--no-plot"], env=ros_env(),
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [
+            RIC,
+            "run",
+            "--mode",
+            "ric",
+            "--duration",
+            str(seconds),
+            "--out",
+            str(tmp_path),
+            "--no-plot",
+        ],
+        env=ros_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     kids = node_children(p.pid)
     assert kids, "ric run did not start its nodes"
     # wait until the run is under way: the recording grows past its first flushes
-    assert wait_for(lambda: (run_file(tmp_path)).exists()
-                    and (run_file(tmp_path)).stat().st_size > 300_000, 60)
+    assert wait_for(
+        lambda: (run_file(tmp_path)).exists() and (run_file(tmp_path)).stat().st_size > 300_000, 60
+    )
     return p, kids, fastdds_files_of([p.pid, *kids])
 
 
@@ -103,7 +128,9 @@ def test_interrupted_run_leaves_a_readable_recording_and_its_metrics(tmp_path, h
     assert not any(Path(f"/proc/{pid}").exists() for pid in kids), "a node or a zombie is left"
     # both nodes stopped on a signal they handle, none was killed (SIGKILL: -9)
     assert json.loads((tmp_path / "exit_codes.json").read_text()) == {
-        "ric_sim": 0, "ric_controller": 0}
+        "ric_sim": 0,
+        "ric_controller": 0,
+    }
     assert left_behind(shm_files) == [], "the run left Fast DDS files in /dev/shm"
     topics, meta = read_recording(run_file(tmp_path))
     assert meta["duration_s"] == 60.0
@@ -142,8 +169,13 @@ def test_the_strict_decoder_refuses_a_truncated_recording(tmp_path):
     from rclpy.serialization import serialize_message
 
     for k in range(2000):
-        rec.write(contract.JOINT_STATES, serialize_message(contract.joint_state_msg(
-            k * 1_000_000, ["joint1"], [0.1 * k], [0.0], [0.0])), k * 1_000_000)
+        rec.write(
+            contract.JOINT_STATES,
+            serialize_message(
+                contract.joint_state_msg(k * 1_000_000, ["joint1"], [0.1 * k], [0.0], [0.0])
+            ),
+            k * 1_000_000,
+        )
     rec.close()
     data = (tmp_path / "run.mcap").read_bytes()
     _, got = decoded(tmp_path / "run.mcap")

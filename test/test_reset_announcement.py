@@ -49,8 +49,7 @@ def announcer(h, context, name):
 def run_steps(h, first, n, force=(3.0, 0.0, 0.0)):
     for k in range(first, first + n):
         h.state(k * MS, wrench=force)
-        assert h.spin_until(lambda k=k: stamps(h.commands)[-1:] == [k * MS]), \
-            dict(h.ctl.rejected)
+        assert h.spin_until(lambda k=k: stamps(h.commands)[-1:] == [k * MS]), dict(h.ctl.rejected)
 
 
 def test_a_forged_state_at_t0_is_refused_counted_and_restarts_nothing(node_harness):
@@ -90,8 +89,7 @@ def test_an_announcement_beside_another_publisher_is_refused(node_harness, ros_c
     h = node_harness()
     announcer(h, ros_context, contract.SIM_NODE)  # the simulator, silent
     _, forged = announcer(h, ros_context, "hostile")
-    assert h.spin_until(lambda: len(h.ctl.get_publishers_info_by_topic(
-        contract.SIM_RESETS)) == 2)
+    assert h.spin_until(lambda: len(h.ctl.get_publishers_info_by_topic(contract.SIM_RESETS)) == 2)
     run_steps(h, 0, 10)
     forged.publish(UInt32(data=1))
     assert h.spin_until(lambda: h.ctl.rejected["reset_untrusted"] == 1)
@@ -143,8 +141,7 @@ def test_hostile_t0_states_mid_run_and_a_genuine_reset(tmp_path):
         ctx = rclpy.Context()
         rclpy.init(context=ctx, domain_id=system.domain_id)
         node = rclpy.create_node("hostile", context=ctx)
-        pub_state = node.create_publisher(JointState, contract.JOINT_STATES,
-                                          contract.STATE_PUB_QOS)
+        pub_state = node.create_publisher(JointState, contract.JOINT_STATES, contract.STATE_PUB_QOS)
         pub_reset = node.create_publisher(UInt32, contract.SIM_RESETS, contract.RESET_QOS)
         forged = contract.joint_state_msg(0, NAMES, [*Q0, math.pi], [0.0] * 5, [0.0] * 5)
         sent = 0
@@ -168,8 +165,7 @@ def test_hostile_t0_states_mid_run_and_a_genuine_reset(tmp_path):
         assert _ctl_diag(mon, "rejected_reset_untrusted") == sent // 2
         cmds = _stamped(mon, contract.EFFORT_COMMANDS, JointState, n_cmd0)
         stamps = [contract.stamp_to_ns(c.header.stamp) for c in cmds]
-        assert max(stamps) > t_attack * 1e9 and min(stamps) > 0, \
-            "a command answered a forged state"
+        assert max(stamps) > t_attack * 1e9 and min(stamps) > 0, "a command answered a forged state"
         # neither filter nor trajectory started over: the filtered force never falls back
         # to its initial zero (a restarted filter is exactly zero for its first step), and
         # phi_d never jumps
@@ -178,8 +174,9 @@ def test_hostile_t0_states_mid_run_and_a_genuine_reset(tmp_path):
         assert contract.stamp_to_ns(forces[-1].header.stamp) > t_attack * 1e9
         assert all((f.x, f.y, f.z) != (0.0, 0.0, 0.0) for f in after)
         task = _stamped(mon, task_topic, JointState)
-        phi_d = np.array([t.position[2] for t in task if t.header.stamp.sec
-                          or t.header.stamp.nanosec])
+        phi_d = np.array(
+            [t.position[2] for t in task if t.header.stamp.sec or t.header.stamp.nanosec]
+        )
         assert np.abs(np.diff(phi_d)).max() < 0.01  # rad per step
 
         # the genuine reset, once the hostile publisher has left the graph
@@ -191,9 +188,11 @@ def test_hostile_t0_states_mid_run_and_a_genuine_reset(tmp_path):
 
         def since_reset():
             """Stamps of the commands from the first one at t = 0 after the reset on."""
-            cmds = [contract.stamp_to_ns(c.header.stamp)
-                    for c in _stamped(mon, contract.EFFORT_COMMANDS, JointState, n_cmd1)]
-            return cmds[cmds.index(0):] if 0 in cmds else []
+            cmds = [
+                contract.stamp_to_ns(c.header.stamp)
+                for c in _stamped(mon, contract.EFFORT_COMMANDS, JointState, n_cmd1)
+            ]
+            return cmds[cmds.index(0) :] if 0 in cmds else []
 
         end = time.monotonic() + 30.0
         while time.monotonic() < end and max(since_reset(), default=0) < 0.2e9:

@@ -51,8 +51,10 @@ from ric_sim.node import SimNode
 from ric_sim.node_params import SIM_PARAMS
 
 NODES = {contract.CONTROLLER_NODE: ControllerNode, contract.SIM_NODE: SimNode}
-SPECS = {contract.CONTROLLER_NODE: [*shared_params(), *controller_params(4)],
-         contract.SIM_NODE: list(SIM_PARAMS)}
+SPECS = {
+    contract.CONTROLLER_NODE: [*shared_params(), *controller_params(4)],
+    contract.SIM_NODE: list(SIM_PARAMS),
+}
 
 
 class Tool:
@@ -90,12 +92,17 @@ class Tool:
 
     def dump(self, target: str, timeout: float = 10.0) -> tuple[str, dict]:
         """``ros2 param dump /target``'s output, and {name: value}."""
-        names = sorted(self.call(target, ListParameters, "list_parameters",
-                                 ListParameters.Request(), timeout).result.names)
-        response = self.call(target, GetParameters, "get_parameters",
-                             GetParameters.Request(names=names))
-        assert len(response.values) == len(names), \
+        names = sorted(
+            self.call(
+                target, ListParameters, "list_parameters", ListParameters.Request(), timeout
+            ).result.names
+        )
+        response = self.call(
+            target, GetParameters, "get_parameters", GetParameters.Request(names=names)
+        )
+        assert len(response.values) == len(names), (
             f"GetParameters answered {len(response.values)} values for {len(names)} names"
+        )
         values = [parameter_value_to_python(v) for v in response.values]
         assert ParameterType.PARAMETER_NOT_SET not in [v.type for v in response.values]
         out = {f"/{target}": {"ros__parameters": {}}}
@@ -104,8 +111,12 @@ class Tool:
         return yaml.dump(out, default_flow_style=False), dict(zip(names, values))
 
     def describe(self, target: str, names: list[str]) -> dict:
-        response = self.call(target, DescribeParameters, "describe_parameters",
-                             DescribeParameters.Request(names=names))
+        response = self.call(
+            target,
+            DescribeParameters,
+            "describe_parameters",
+            DescribeParameters.Request(names=names),
+        )
         return {d.name: d for d in response.descriptors}
 
     def close(self) -> None:
@@ -157,19 +168,29 @@ def test_dump_holds_every_value_and_loads_back_both_ways(tool, tmp_path, name):
 
     # (b) ros2 param load DUMP after live changes: every writable value back, every
     # read-only one refused by name (it can only be given at start) and unchanged
-    changes = ([Parameter("mode", value="conventional"), Parameter("K_e", value=[30.0, 12.0]),
-                Parameter("q_d_deg", value=[80.0, 30.0, -110.0, -40.0]),
-                Parameter("torque_limits", value=[50.0] * 4)]
-               if name == contract.CONTROLLER_NODE else
-               [Parameter("fallback", value="hold"), Parameter("watchdog_s", value=0.2)])
-    result = tool.call(name, SetParameters, "set_parameters", SetParameters.Request(
-        parameters=[p.to_parameter_msg() for p in changes]))
+    changes = (
+        [
+            Parameter("mode", value="conventional"),
+            Parameter("K_e", value=[30.0, 12.0]),
+            Parameter("q_d_deg", value=[80.0, 30.0, -110.0, -40.0]),
+            Parameter("torque_limits", value=[50.0] * 4),
+        ]
+        if name == contract.CONTROLLER_NODE
+        else [Parameter("fallback", value="hold"), Parameter("watchdog_s", value=0.2)]
+    )
+    result = tool.call(
+        name,
+        SetParameters,
+        "set_parameters",
+        SetParameters.Request(parameters=[p.to_parameter_msg() for p in changes]),
+    )
     assert all(r.successful for r in result.results), result
     assert tool.dump(name)[1] != values
     loaded = list(parameter_dict_from_yaml_file(str(path), True).values())
     assert sorted(p.name for p in loaded) == sorted(values)
-    result = tool.call(name, SetParameters, "set_parameters",
-                       SetParameters.Request(parameters=loaded))
+    result = tool.call(
+        name, SetParameters, "set_parameters", SetParameters.Request(parameters=loaded)
+    )
     read_only = {s.name for s in SPECS[name] if s.read_only} | {"start_type_description_service"}
     for p, r in zip(loaded, result.results):
         if p.name in read_only:
@@ -178,27 +199,37 @@ def test_dump_holds_every_value_and_loads_back_both_ways(tool, tmp_path, name):
             assert r.successful, (p.name, r.reason)
     assert tool.dump(name)[1] == values
     # ... and the file's writable values in one atomic request are accepted as a whole
-    result = tool.call(name, SetParametersAtomically, "set_parameters_atomically",
-                       SetParametersAtomically.Request(
-                           parameters=[p for p in loaded if p.name not in read_only]))
+    result = tool.call(
+        name,
+        SetParametersAtomically,
+        "set_parameters_atomically",
+        SetParametersAtomically.Request(parameters=[p for p in loaded if p.name not in read_only]),
+    )
     assert result.result.successful, result.result.reason
     assert tool.dump(name)[1] == values
 
 
 def test_a_node_process_started_with_a_dump_has_its_values(tool, tmp_path):
     # as a user starts it: python -m ric_controller --ros-args --params-file DUMP
-    node = tool.start(contract.CONTROLLER_NODE, parameter_overrides=[
-        Parameter("mode", value="consistent"), Parameter("q_d_deg", value=[85.0, 30.0,
-                                                                           -110.0, -40.0])])
+    node = tool.start(
+        contract.CONTROLLER_NODE,
+        parameter_overrides=[
+            Parameter("mode", value="consistent"),
+            Parameter("q_d_deg", value=[85.0, 30.0, -110.0, -40.0]),
+        ],
+    )
     text, values = tool.dump(contract.CONTROLLER_NODE)
     tool.stop(node)
     path = tmp_path / "dump.yaml"
     path.write_text(text)
     log = tmp_path / "ric_controller.log"
     with open(log, "w") as f:
-        proc = subprocess.Popen([sys.executable, "-m", "ric_controller", "--ros-args",
-                                 "--params-file", str(path)], cwd=ROOT,
-                                stdout=f, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "ric_controller", "--ros-args", "--params-file", str(path)],
+            cwd=ROOT,
+            stdout=f,
+            stderr=subprocess.STDOUT,
+        )
     try:
         # a generous wait for the process to come up (imports, model), not a speed limit
         assert tool.dump(contract.CONTROLLER_NODE, timeout=60.0)[1] == values
@@ -216,15 +247,29 @@ def test_set_takes_numbers_that_yaml_reads_as_text(tool):
     # ros2 param set /ric_controller NAME VALUE types VALUE by its YAML 1.1 text, where
     # 1e-06 and [0.001, 1e-05] are strings; the node reads them as the numbers they are
     tool.start(contract.CONTROLLER_NODE)
-    requests = {"singularity_damping": "1e-06", "M_j_des": "[0.001, 1e-05, 0.0001, 0.001]",
-                "K_e": "stiff", "gain_blend_tau_s": "[0.1]"}
-    result = tool.call(contract.CONTROLLER_NODE, SetParameters, "set_parameters",
-                       SetParameters.Request(parameters=[
-                           ParameterMsg(name=n, value=get_parameter_value(v))
-                           for n, v in requests.items()]))
+    requests = {
+        "singularity_damping": "1e-06",
+        "M_j_des": "[0.001, 1e-05, 0.0001, 0.001]",
+        "K_e": "stiff",
+        "gain_blend_tau_s": "[0.1]",
+    }
+    result = tool.call(
+        contract.CONTROLLER_NODE,
+        SetParameters,
+        "set_parameters",
+        SetParameters.Request(
+            parameters=[
+                ParameterMsg(name=n, value=get_parameter_value(v)) for n, v in requests.items()
+            ]
+        ),
+    )
     ok = {n: r.successful for n, r in zip(requests, result.results)}
-    assert ok == {"singularity_damping": True, "M_j_des": True, "K_e": False,
-                  "gain_blend_tau_s": False}
+    assert ok == {
+        "singularity_damping": True,
+        "M_j_des": True,
+        "K_e": False,
+        "gain_blend_tau_s": False,
+    }
     values = tool.dump(contract.CONTROLLER_NODE)[1]
     assert values["singularity_damping"] == 1e-06
     assert values["M_j_des"] == [0.001, 1e-05, 0.0001, 0.001]
@@ -233,15 +278,24 @@ def test_set_takes_numbers_that_yaml_reads_as_text(tool):
 
 def test_describe_shows_the_constraints_of_lists_and_choices(tool):
     tool.start(contract.CONTROLLER_NODE)
-    d = tool.describe(contract.CONTROLLER_NODE,
-                      ["mode", "K_j_des", "weight", "M_e", "q_d_deg", "torque_limits",
-                       "force_filter_tau_s", "crank.centre"])
+    d = tool.describe(
+        contract.CONTROLLER_NODE,
+        [
+            "mode",
+            "K_j_des",
+            "weight",
+            "M_e",
+            "q_d_deg",
+            "torque_limits",
+            "force_filter_tau_s",
+            "crank.centre",
+        ],
+    )
     assert d["mode"].additional_constraints == "one of: conventional, ric, consistent"
     for n in ("K_j_des", "weight", "torque_limits"):
         assert d[n].additional_constraints.startswith("4 finite values, each >= 0"), n
     # one value per task coordinate: the length depends on the task (core.check_params)
-    assert d["M_e"].additional_constraints == \
-        "finite values, each >= 0, [] stands for the default"
+    assert d["M_e"].additional_constraints == "finite values, each >= 0, [] stands for the default"
     assert "per task: polar [0.00225, 0.1]" in d["M_e"].description
     assert d["q_d_deg"].additional_constraints == "4 finite values, [] stands for the default"
     assert "initial joint angles" in d["q_d_deg"].description
@@ -256,8 +310,7 @@ def test_describe_shows_the_constraints_of_lists_and_choices(tool):
     d = tool.describe(contract.SIM_NODE, ["fallback", "mode", "cpu", "effort_limits"])
     assert d["fallback"].additional_constraints == "one of: zero, hold"
     assert d["mode"].additional_constraints == "one of: lockstep, realtime"
-    assert (d["cpu"].integer_range[0].from_value, d["cpu"].integer_range[0].to_value) == \
-        (-1, 4095)
+    assert (d["cpu"].integer_range[0].from_value, d["cpu"].integer_range[0].to_value) == (-1, 4095)
     assert d["effort_limits"].read_only
     assert "URDF's effort limits" in d["effort_limits"].description
 
@@ -290,17 +343,29 @@ LAYOUTS = [
 
 
 @pytest.mark.parametrize("cfg,namespace", LAYOUTS)
-def test_params_file_sections_are_matched_as_rclpy_matches_them(ros_context, tmp_path, cfg,
-                                                               namespace):
+def test_params_file_sections_are_matched_as_rclpy_matches_them(
+    ros_context, tmp_path, cfg, namespace
+):
     path = tmp_path / "p.yaml"
     path.write_text(yaml.safe_dump(cfg, sort_keys=False))
-    node = rclpy.create_node("ric_controller", namespace=namespace, context=ros_context,
-                             cli_args=["--ros-args", "--params-file", str(path)],
-                             automatically_declare_parameters_from_overrides=True)
+    node = rclpy.create_node(
+        "ric_controller",
+        namespace=namespace,
+        context=ros_context,
+        cli_args=["--ros-args", "--params-file", str(path)],
+        automatically_declare_parameters_from_overrides=True,
+    )
     try:
-        got = {p.name: p.value for p in node.get_parameters(
-            [n for n in node.list_parameters([], 0).names
-             if n not in ("use_sim_time", "start_type_description_service")])}
+        got = {
+            p.name: p.value
+            for p in node.get_parameters(
+                [
+                    n
+                    for n in node.list_parameters([], 0).names
+                    if n not in ("use_sim_time", "start_type_description_service")
+                ]
+            )
+        }
     finally:
         node.destroy_node()
     fqn = node_params(cfg, (namespace.rstrip("/") + "/ric_controller"))
@@ -310,12 +375,17 @@ def test_params_file_sections_are_matched_as_rclpy_matches_them(ros_context, tmp
 
 
 def test_options_are_written_where_the_node_reads_them(tmp_path):
-    cfg = {"/ric_controller": {rp: {"mode": "consistent", "trajectory": {"t_f": 3.0}}},
-           "/**": {rp: {"friction": 5.0}}}
+    cfg = {
+        "/ric_controller": {rp: {"mode": "consistent", "trajectory": {"t_f": 3.0}}},
+        "/**": {rp: {"friction": 5.0}},
+    }
     path = tmp_path / "dump.yaml"
     path.write_text(yaml.safe_dump(cfg))
-    out = prepare_config(path, mode="conventional", params={
-        "ric_controller": {"trajectory.t_f": 4.0}, "/**": {"rt_priority": 0}})
+    out = prepare_config(
+        path,
+        mode="conventional",
+        params={"ric_controller": {"trajectory.t_f": 4.0}, "/**": {"rt_priority": 0}},
+    )
     assert set(out) == {"/ric_controller", "/**", "ric_sim"}  # no second controller section
     ctl = node_params(out, "ric_controller")
     assert ctl["mode"] == "conventional" and ctl["trajectory.t_f"] == 4.0
@@ -325,8 +395,13 @@ def test_options_are_written_where_the_node_reads_them(tmp_path):
 
 
 def test_run_with_a_dumped_config_reports_what_the_node_ran(tool, tmp_path):
-    tool.start(contract.CONTROLLER_NODE, parameter_overrides=[
-        Parameter("mode", value="consistent"), Parameter("K_e", value=[30.0, 12.0])])
+    tool.start(
+        contract.CONTROLLER_NODE,
+        parameter_overrides=[
+            Parameter("mode", value="consistent"),
+            Parameter("K_e", value=[30.0, 12.0]),
+        ],
+    )
     text, values = tool.dump(contract.CONTROLLER_NODE)
     path = tmp_path / "ric_controller.yaml"
     path.write_text(text)
@@ -338,16 +413,30 @@ def test_run_with_a_dumped_config_reports_what_the_node_ran(tool, tmp_path):
     assert "mode consistent" in log, log
 
 
-@pytest.mark.parametrize("argv", [
-    [sys.executable, "-m", "ric_controller", "--help"],
-    [sys.executable, "-m", "ric_bringup.cli", "controller", "--help"],
-    [sys.executable, "-m", "ric_bringup.cli", "sim", "-h", "--ros-args", "-p", "rate_hz:=500.0"],
-], ids=["python -m ric_controller", "ric controller", "ric sim"])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        [sys.executable, "-m", "ric_controller", "--help"],
+        [sys.executable, "-m", "ric_bringup.cli", "controller", "--help"],
+        [
+            sys.executable,
+            "-m",
+            "ric_bringup.cli",
+            "sim",
+            "-h",
+            "--ros-args",
+            "-p",
+            "rate_hz:=500.0",
+        ],
+    ],
+    ids=["python -m ric_controller", "ric controller", "ric sim"],
+)
 def test_help_prints_the_parameter_table_and_starts_nothing(ros_context, argv):
     name = contract.SIM_NODE if "sim" in argv else contract.CONTROLLER_NODE
     probe = rclpy.create_node("help_probe", context=ros_context)
-    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(
+        argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         seen = set()
         end = time.monotonic() + 60.0
@@ -363,14 +452,14 @@ def test_help_prints_the_parameter_table_and_starts_nothing(ros_context, argv):
         probe.destroy_node()
     assert proc.returncode == 0, err
     assert out.startswith("usage: ")
-    rows = {line.split()[0]: line for line in out.splitlines()
-            if line and not line.startswith(" ")}
+    rows = {line.split()[0]: line for line in out.splitlines() if line and not line.startswith(" ")}
     for spec in SPECS[name]:
         assert spec.name in rows, spec.name
         row = rows[spec.name]
         assert row.split()[-1] == ("no" if spec.read_only else "yes"), row
         assert spec.accepts_text() in row, row
     mode = rows["mode"].split()
-    assert mode[1] == "string" and mode[2] == ("ric" if name == contract.CONTROLLER_NODE
-                                               else "lockstep"), mode
+    assert mode[1] == "string" and mode[2] == (
+        "ric" if name == contract.CONTROLLER_NODE else "lockstep"
+    ), mode
     assert "Default, computed at start: the URDF's effort limits." in " ".join(out.split())

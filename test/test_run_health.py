@@ -18,15 +18,23 @@ from ric_bringup.orchestrator import health_limits, run_health
 
 
 def metrics(steps=3000, missed=0, answered=None, rejected=0, finite=True, factor=1.0):
-    return {"steps": steps, "samples": {"states": steps + 1,
-                                        "commands": steps + 1 if answered is None else answered},
-            "rejected_inputs": rejected, "finite": finite, "realtime_factor": factor}
+    return {
+        "steps": steps,
+        "samples": {"states": steps + 1, "commands": steps + 1 if answered is None else answered},
+        "rejected_inputs": rejected,
+        "finite": finite,
+        "realtime_factor": factor,
+    }
 
 
 def diagnostics(missed=0, watchdog=0, skipped=0, non_finite=0):
-    return {"ric_sim: loop": {"missed_deadlines": str(missed), "watchdog_steps": str(watchdog)},
-            "ric_controller: loop": {"skipped_late_states": str(skipped),
-                                     "non_finite_torques": str(non_finite)}}
+    return {
+        "ric_sim: loop": {"missed_deadlines": str(missed), "watchdog_steps": str(watchdog)},
+        "ric_controller: loop": {
+            "skipped_late_states": str(skipped),
+            "non_finite_torques": str(non_finite),
+        },
+    }
 
 
 def test_the_issues_run_is_unhealthy_and_a_normal_one_healthy():
@@ -34,24 +42,35 @@ def test_the_issues_run_is_unhealthy_and_a_normal_one_healthy():
     # use_sim_time false at 1 kHz for 120 s: every state skipped, the watchdog braking
     signals, problems = run_health(
         metrics(120_000, answered=400, factor=0.97),
-        diagnostics(missed=69_572, watchdog=119_000, skipped=119_500), rt)
+        diagnostics(missed=69_572, watchdog=119_000, skipped=119_500),
+        rt,
+    )
     assert signals["missed_deadline_share"] == pytest.approx(0.5798, abs=1e-4)
     text = "; ".join(problems)
     assert "missed deadlines: 69572 of 120000 steps (58.0 %), at most 30 %" in text
     assert "watchdog (zero torque): 119000 of 120000 steps" in text
     assert "states skipped by the controller" in text and "states answered" in text
     # 1.5 % missed, a few states skipped: the realtime run of a loaded machine
-    assert run_health(metrics(3000, answered=2900, factor=0.93),
-                      diagnostics(missed=45, skipped=60), rt)[1] == []
+    assert (
+        run_health(
+            metrics(3000, answered=2900, factor=0.93), diagnostics(missed=45, skipped=60), rt
+        )[1]
+        == []
+    )
     # lockstep misses no deadline at all; NaN anywhere is never healthy
     lock = health_limits("lockstep")
     assert run_health(metrics(), diagnostics(), lock)[1] == []
-    assert "missed deadlines: 1 of 3000 steps" in run_health(metrics(), diagnostics(1),
-                                                             lock)[1][0]
+    assert "missed deadlines: 1 of 3000 steps" in run_health(metrics(), diagnostics(1), lock)[1][0]
     assert "non-finite" in run_health(metrics(finite=False), diagnostics(), lock)[1][0]
     # the user's limits replace the defaults
-    assert run_health(metrics(), diagnostics(1), health_limits(
-        "lockstep", {"max_missed_deadline_share": 0.01}))[1] == []
+    assert (
+        run_health(
+            metrics(),
+            diagnostics(1),
+            health_limits("lockstep", {"max_missed_deadline_share": 0.01}),
+        )[1]
+        == []
+    )
     with pytest.raises(ValueError, match="unknown health limits"):
         health_limits("lockstep", {"max_missed": 0.1})
 
@@ -69,9 +88,13 @@ class RicRun:
 
     def __init__(self, tmp_path, *args):
         self.out = tmp_path / "run"
-        self.p = subprocess.Popen([RIC, "run", "--no-plot", "--out", str(self.out), *args],
-                                  env=ros_env(), stdout=subprocess.PIPE,
-                                  stderr=subprocess.PIPE, text=True)
+        self.p = subprocess.Popen(
+            [RIC, "run", "--no-plot", "--out", str(self.out), *args],
+            env=ros_env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         self.lines = []
 
     def wait_line(self, pattern, timeout=60.0):
@@ -128,8 +151,14 @@ def test_realtime_run_refuses_a_new_time_source_and_keeps_answering(tmp_path):
     from ric_bringup.plots import load_run
 
     # 500 Hz: a rate this 2-core machine holds in realtime while other tests run
-    r = RicRun(tmp_path, "--realtime", "--duration", "3",
-               "--config", str(config_file(tmp_path, rate_hz=500.0)))
+    r = RicRun(
+        tmp_path,
+        "--realtime",
+        "--duration",
+        "3",
+        "--config",
+        str(config_file(tmp_path, rate_hz=500.0)),
+    )
     try:
         domain = int(r.wait_line(r"ROS domain (\d+)").group(1))
         ctx = rclpy.Context()
@@ -182,8 +211,14 @@ def test_normal_lockstep_run_is_healthy_and_exits_0(tmp_path):
 
 
 def test_realtime_run_with_a_hung_controller_exits_non_zero_naming_the_watchdog(tmp_path):
-    r = RicRun(tmp_path, "--realtime", "--duration", "4",
-               "--config", str(config_file(tmp_path, rate_hz=500.0)))
+    r = RicRun(
+        tmp_path,
+        "--realtime",
+        "--duration",
+        "4",
+        "--config",
+        str(config_file(tmp_path, rate_hz=500.0)),
+    )
     try:
         r.until_sim_time(1.0)
         pause_controller(r, 1.0)
@@ -201,8 +236,14 @@ def test_realtime_run_with_a_hung_controller_exits_non_zero_naming_the_watchdog(
 def test_lockstep_run_with_a_controller_paused_past_the_deadline_exits_non_zero(tmp_path):
     # 5 s: the pause at 0.5 s lands inside the run even when its progress lines reach the
     # test late on a loaded machine
-    r = RicRun(tmp_path, "--lockstep", "--duration", "5",
-               "--config", str(config_file(tmp_path, deadline_s=0.1)))
+    r = RicRun(
+        tmp_path,
+        "--lockstep",
+        "--duration",
+        "5",
+        "--config",
+        str(config_file(tmp_path, deadline_s=0.1)),
+    )
     try:
         r.until_sim_time(0.5)
         pause_controller(r, 1.0)
@@ -221,9 +262,11 @@ def test_the_realtime_factor_counts_the_simulated_time_of_every_segment():
     from ric_bringup.orchestrator import simulated_span
 
     assert simulated_span({"segments": []}, 3.0) == 3.0
-    reset_at_2 = {"segments": [{"t_start_s": 0.0, "t_end_s": 2.0},
-                               {"t_start_s": 0.0, "t_end_s": 3.0}]}
+    reset_at_2 = {
+        "segments": [{"t_start_s": 0.0, "t_end_s": 2.0}, {"t_start_s": 0.0, "t_end_s": 3.0}]
+    }
     assert simulated_span(reset_at_2, 3.0) == 5.0
-    changed_at_1 = {"segments": [{"t_start_s": 0.0, "t_end_s": 1.0},
-                                 {"t_start_s": 1.0, "t_end_s": 3.0}]}
+    changed_at_1 = {
+        "segments": [{"t_start_s": 0.0, "t_end_s": 1.0}, {"t_start_s": 1.0, "t_end_s": 3.0}]
+    }
     assert simulated_span(changed_at_1, 3.0) == 3.0

@@ -52,8 +52,9 @@ def _controller_params(scenario: str, m: int = 7) -> dict:
     return p
 
 
-def closed_loop_matrix(scenario: str, mode: str, friction: float | None = None,
-                       arm_friction: float | None = None) -> np.ndarray:
+def closed_loop_matrix(
+    scenario: str, mode: str, friction: float | None = None, arm_friction: float | None = None
+) -> np.ndarray:
     """A (2m, 2m) [1/s, 1/s²] of the closed loop d/dt (q, dq) = A (q, dq) linearised at the
     scenario's initial posture at rest, X_d and θ_d held there, the controller's model
     taken as the arm (central differences of M⁻¹(τ − h)). ``friction``: the viscous
@@ -129,8 +130,9 @@ def test_ric_on_the_iiwa_is_stable_at_its_friction_and_the_modelled_friction_des
     assert worst.real > 0 and abs(worst.imag) > 0
     # not the friction itself: the arm applying 1.0 that the controller does not model
     # (nothing of it compensated) leaves the loop stable
-    assert closed_loop_eigenvalues("iiwa_circle", "ric", friction=0.0,
-                                   arm_friction=1.0).real.max() < 0
+    assert (
+        closed_loop_eigenvalues("iiwa_circle", "ric", friction=0.0, arm_friction=1.0).real.max() < 0
+    )
 
 
 def test_the_friction_tau_comp_leaves_destabilises_ric_through_the_null_space():
@@ -145,13 +147,15 @@ def test_the_friction_tau_comp_leaves_destabilises_ric_through_the_null_space():
     model = model_from_params(p)
     terms = model.evaluate(np.deg2rad(p["initial_joint_angles_deg"]), np.zeros(model.m))
     J = np.vstack((terms.J, terms.J_w))
-    T = np.column_stack((terms.Minv @ J.T @ np.linalg.inv(J @ terms.Minv @ J.T),
-                         np.linalg.svd(J)[2][-1]))  # (m, m): (Ẋ, ṡ) -> dq
+    T = np.column_stack(
+        (terms.Minv @ J.T @ np.linalg.inv(J @ terms.Minv @ J.T), np.linalg.svd(J)[2][-1])
+    )  # (m, m): (Ẋ, ṡ) -> dq
     m, l = model.m, J.shape[0]
     A = closed_loop_matrix("iiwa_circle", "ric", friction=1.0)
     assert np.linalg.eigvals(A).real.max() > 0
-    friction_part = np.linalg.solve(T, (A - closed_loop_matrix(
-        "iiwa_circle", "ric", friction=0.0))[m:, m:] @ T)  # in (Ẋ, ṡ) coordinates
+    friction_part = np.linalg.solve(
+        T, (A - closed_loop_matrix("iiwa_circle", "ric", friction=0.0))[m:, m:] @ T
+    )  # in (Ẋ, ṡ) coordinates
     path = np.zeros((m, m))
     path[l:, :l] = friction_part[l:, :l]  # the null-space row, the task-velocity columns
     A[m:, m:] -= T @ path @ np.linalg.inv(T)
@@ -183,8 +187,7 @@ def null_space_sag_deg(scenario: str, joint: int) -> float:
 
 
 def _run(tmp_path, name, mode, tag="", **kw):
-    m = run(scenario=name, mode=mode, out=tmp_path / f"{name}-{mode}{tag}",
-            low_latency=False, **kw)
+    m = run(scenario=name, mode=mode, out=tmp_path / f"{name}-{mode}{tag}", low_latency=False, **kw)
     assert m["healthy"], m["health_problems"]
     assert m["stable"]
     return m
@@ -193,8 +196,14 @@ def _run(tmp_path, name, mode, tag="", **kw):
 def test_iiwa_consistent_tracks_like_conventional_and_holds_the_elbow(tmp_path):
     conv = _run(tmp_path, "iiwa_circle", "conventional", duration=WINDOW_S)
     cons = _run(tmp_path, "iiwa_circle", "consistent", duration=WINDOW_S)
-    cons_2k = _run(tmp_path, "iiwa_circle", "consistent", "-2k", duration=WINDOW_S,
-                   params={"ric_sim": {"rate_hz": 2000.0}})
+    cons_2k = _run(
+        tmp_path,
+        "iiwa_circle",
+        "consistent",
+        "-2k",
+        duration=WINDOW_S,
+        params={"ric_sim": {"rate_hz": 2000.0}},
+    )
     joint = "lbr_iiwa_joint_3"
     assert list(cons["posture_error_max_deg"]) == [joint]
     # the premise: conventional's arm is still clear of joint 3's limit (170 deg)

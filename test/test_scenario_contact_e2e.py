@@ -28,8 +28,9 @@ from ric_controller.node import model_from_params, shared_params
 
 
 def _run(tmp_path, name, mode, params=None):
-    m = run(scenario=name, mode=mode, out=tmp_path / f"{name}-{mode}", low_latency=False,
-            params=params)
+    m = run(
+        scenario=name, mode=mode, out=tmp_path / f"{name}-{mode}", low_latency=False, params=params
+    )
     assert m["healthy"], m["health_problems"]
     assert m["stable"]
     return m
@@ -73,8 +74,9 @@ def _series(out):
     from ric_bringup.recording import deserialize, read_recording
 
     topics, _ = read_recording(out)
-    return series_from_messages({t: deserialize(topics, t) for t in (
-        *STEP_TOPICS, contract.DIAGNOSTICS, DISTURBANCE)})
+    return series_from_messages(
+        {t: deserialize(topics, t) for t in (*STEP_TOPICS, contract.DIAGNOSTICS, DISTURBANCE)}
+    )
 
 
 def test_ric_presses_with_the_target_force_less_the_normal_part_of_its_leak(tmp_path):
@@ -99,12 +101,15 @@ def test_ric_presses_with_the_target_force_less_the_normal_part_of_its_leak(tmp_
 # at (0.6681, 0, 0.2790) m; the floor's surface 30 mm below its front (normal +z), the
 # target 10 mm below the surface. A 0.5 kg tool: its weight (4.9 N) along the normal.
 FLOOR_POINT = [0.6681, 0.0, 0.2290]
-FLOOR = {"/**": {"initial_joint_angles_deg": [0.0, 50.0, 0.0, -70.0, 0.0, 60.0, 0.0],
-                 "probe.mass": 0.5},
-         "ric_sim": {"wall.point": FLOOR_POINT, "wall.normal": [0.0, 0.0, 1.0]},
-         "ric_controller": {"tool.mass": 0.5, "tool.com": [0.0, 0.0, 0.0]},
-         "ric_run": {"target_pose.position": [0.6681, 0.0, 0.2390],
-                     "target_pose.orientation": [0.0, 1.0, 0.0, 0.0]}}
+FLOOR = {
+    "/**": {"initial_joint_angles_deg": [0.0, 50.0, 0.0, -70.0, 0.0, 60.0, 0.0], "probe.mass": 0.5},
+    "ric_sim": {"wall.point": FLOOR_POINT, "wall.normal": [0.0, 0.0, 1.0]},
+    "ric_controller": {"tool.mass": 0.5, "tool.com": [0.0, 0.0, 0.0]},
+    "ric_run": {
+        "target_pose.position": [0.6681, 0.0, 0.2390],
+        "target_pose.orientation": [0.0, 1.0, 0.0, 0.0],
+    },
+}
 
 
 def test_the_tool_weight_along_the_normal_is_taken_out_of_the_contact_force(tmp_path):
@@ -131,14 +136,14 @@ def push_deflection(name):
     pm, data = model.model, model.data
     pin.computeJointJacobians(pm, data, q)
     pin.framesForwardKinematics(pm, data, q)
-    J_el = pin.getFrameJacobian(pm, data, pm.getFrameId(sim["disturbance.link"]),
-                                pin.LOCAL_WORLD_ALIGNED)[:3]
+    J_el = pin.getFrameJacobian(
+        pm, data, pm.getFrameId(sim["disturbance.link"]), pin.LOCAL_WORLD_ALIGNED
+    )[:3]
     a = np.vstack((t.J, t.J_w)) @ t.Minv @ J_el.T @ np.asarray(sim["disturbance.force"])
     return np.asarray(ctl["M_e"]) * a / np.asarray(ctl["K_e"])
 
 
-def test_the_elbow_push_moves_the_hand_as_the_impedance_predicts_and_the_arm_comes_back(
-        tmp_path):
+def test_the_elbow_push_moves_the_hand_as_the_impedance_predicts_and_the_arm_comes_back(tmp_path):
     m = _run(tmp_path, "iiwa_elbow_push", "consistent")
     d = m["disturbance"]
     assert d["link"] == "lbr_iiwa_link_4"

@@ -15,14 +15,17 @@ TARGET = {"at_s": 0.3, "position": [0.4, 0.5, 0.0], "orientation": [0.0, 0.0, 0.
 
 def _scenario(tmp_path):
     path = tmp_path / "paper_with_target.yaml"
-    path.write_text("# the paper, with a target pose and a short duration\n" + yaml.safe_dump(
-        {"ric_run": {"ros__parameters": {"duration_s": 0.6, "target_pose": TARGET}}}))
+    path.write_text(
+        "# the paper, with a target pose and a short duration\n"
+        + yaml.safe_dump(
+            {"ric_run": {"ros__parameters": {"duration_s": 0.6, "target_pose": TARGET}}}
+        )
+    )
     return path
 
 
 def test_the_run_sends_the_scenarios_target_and_lasts_its_duration(tmp_path):
-    m = run(scenario="paper", config=_scenario(tmp_path), out=tmp_path / "run",
-            low_latency=False)
+    m = run(scenario="paper", config=_scenario(tmp_path), out=tmp_path / "run", low_latency=False)
     assert m["sim_time_s"] == pytest.approx(0.6)
     topics, _ = read_recording(tmp_path / "run")
     sent = deserialize(topics, TARGET_POSE)
@@ -39,16 +42,23 @@ def test_a_study_runs_its_scenario(tmp_path):
     from ric_bringup.study import inproc_runner, load_spec
 
     scenario = tmp_path / "short_paper.yaml"
-    scenario.write_text(yaml.safe_dump(
-        {**yaml.safe_load(scenario_path("paper").read_text()),
-         "ric_run": {"ros__parameters": {"duration_s": 0.2}}}))
+    scenario.write_text(
+        yaml.safe_dump(
+            {
+                **yaml.safe_load(scenario_path("paper").read_text()),
+                "ric_run": {"ros__parameters": {"duration_s": 0.2}},
+            }
+        )
+    )
     spec_file = tmp_path / "spec.yaml"
-    spec_file.write_text(yaml.safe_dump({"scenario": str(scenario),
-                                         "grid": {"ric_controller.mode": ["consistent"]}}))
+    spec_file.write_text(
+        yaml.safe_dump({"scenario": str(scenario), "grid": {"ric_controller.mode": ["consistent"]}})
+    )
     spec = load_spec(spec_file)
     assert spec.scenario == str(scenario)
     row = {"run_id": "one", "inputs": {"ric_controller.mode": "consistent"}}
-    got = inproc_runner(row, {"config": None, "duration": None, "scenario": spec.scenario},
-                        str(tmp_path))
+    got = inproc_runner(
+        row, {"config": None, "duration": None, "scenario": spec.scenario}, str(tmp_path)
+    )
     assert got["steps"] == 200  # the scenario's duration, not the paper's 3 s
     assert "position_error_max_mm" not in got  # a polar run keeps the crank's columns

@@ -30,18 +30,38 @@ from ric_controller.node_params import controller_params
 from ric_msgs_py.robot import SHARED_PARAMS, controlled_joints, link_names, robot_text
 from ric_sim.node_params import SIM_PARAMS
 
-EXPECTED = {"paper", "iiwa_circle", "iiwa_wall", "iiwa_elbow_push", "panda_circle",
-            "panda_circle_drives"}
+EXPECTED = {
+    "paper",
+    "iiwa_circle",
+    "iiwa_wall",
+    "iiwa_elbow_push",
+    "panda_circle",
+    "panda_circle_drives",
+}
 # The parameters the scenario contract adds to each node, with their types; the nodes of
 # this branch may not declare them yet.
-NEW_SIM = {"environment": str, "wall.point": list, "wall.normal": list,
-           "disturbance.link": str, "disturbance.force": list, "disturbance.start_s": float,
-           "disturbance.duration_s": float, "drive_gravity_compensation": bool,
-           "perturb.delay_steps": int}
-NEW_CTL = {"task": str, "gravity_compensation": bool, "trajectory.kind": str,
-           "circle.centre_offset": list, "circle.normal": list, "target.duration_s": float,
-           "target.max_linear_speed": float, "target.max_angular_speed": float,
-           "target.reach_radius": float}
+NEW_SIM = {
+    "environment": str,
+    "wall.point": list,
+    "wall.normal": list,
+    "disturbance.link": str,
+    "disturbance.force": list,
+    "disturbance.start_s": float,
+    "disturbance.duration_s": float,
+    "drive_gravity_compensation": bool,
+    "perturb.delay_steps": int,
+}
+NEW_CTL = {
+    "task": str,
+    "gravity_compensation": bool,
+    "trajectory.kind": str,
+    "circle.centre_offset": list,
+    "circle.normal": list,
+    "target.duration_s": float,
+    "target.max_linear_speed": float,
+    "target.max_angular_speed": float,
+    "target.reach_radius": float,
+}
 ROS = {"use_sim_time": bool}  # every rclpy node declares it
 KINDS = {float: float, int: int, str: str, bool: bool, "float[]": list, "str[]": list}
 TASK_DIM = {"polar": 2, "position": 3, "pose": 6}
@@ -54,8 +74,12 @@ def _declared(specs, new: dict) -> dict:
 SHARED = _declared(SHARED_PARAMS, {})
 SIM = _declared(SIM_PARAMS, NEW_SIM)
 CTL = _declared(controller_params(), NEW_CTL)
-BY_SECTION = {"/**": SHARED, "ric_sim": SIM, "ric_controller": CTL,
-              RUN_SECTION: {s.name: KINDS[s.kind] for s in RUN_PARAMS}}
+BY_SECTION = {
+    "/**": SHARED,
+    "ric_sim": SIM,
+    "ric_controller": CTL,
+    RUN_SECTION: {s.name: KINDS[s.kind] for s in RUN_PARAMS},
+}
 
 
 def _type_ok(value, kind) -> bool:
@@ -63,7 +87,8 @@ def _type_ok(value, kind) -> bool:
         return type(value) is float
     if kind is list:
         return isinstance(value, list) and (
-            all(type(v) is float for v in value) or all(type(v) is str for v in value))
+            all(type(v) is float for v in value) or all(type(v) is str for v in value)
+        )
     return type(value) is kind
 
 
@@ -84,8 +109,7 @@ def test_a_scenario_names_only_parameters_the_nodes_declare(scenario):
     for section, params in sections.items():
         declared = BY_SECTION[section]
         for name, value in _flatten(params).items():
-            assert name in declared, f"{scenario}: {section} sets {name!r}, which no node " \
-                                     "declares"
+            assert name in declared, f"{scenario}: {section} sets {name!r}, which no node declares"
             assert _type_ok(value, declared[name]), f"{scenario}: {name} = {value!r}"
     run_params(cfg)  # the orchestrator's section: known names, good values
 
@@ -97,7 +121,8 @@ def test_a_scenario_fits_its_arm(scenario):
     cfg = load_config(scenario_path(scenario))
     ctl = node_params(cfg, "ric_controller")
     shared = {s.name: s.default for s in SHARED_PARAMS} | {
-        k: v for k, v in node_params(cfg, "ric_sim").items() if k in SHARED}
+        k: v for k, v in node_params(cfg, "ric_sim").items() if k in SHARED
+    }
     text = robot_text(shared)
     joints = controlled_joints(text, shared["controlled_joints"])
     m = len(joints)
@@ -107,8 +132,11 @@ def test_a_scenario_fits_its_arm(scenario):
     l = TASK_DIM[ctl.get("task", "polar")]
     for name in ("M_e", "B_e", "K_e"):
         assert len(ctl[name]) == l, name
-    assert shared["ee_link"] == "ee" and not shared["urdf_path"] or \
-        shared["ee_link"] in link_names(text)
+    assert (
+        shared["ee_link"] == "ee"
+        and not shared["urdf_path"]
+        or shared["ee_link"] in link_names(text)
+    )
     model = pin.buildModelFromXML(text)
     for name, deg in zip(joints, shared["initial_joint_angles_deg"]):
         i = model.idx_qs[model.getJointId(name)]
@@ -140,8 +168,9 @@ def test_the_wall_target_is_10_mm_behind_the_wall_at_the_start_orientation():
     sim = node_params(cfg, "ric_sim")
     run = run_params(cfg)
     text = robot_text(shared)
-    start = _pose(text, shared["ee_link"], controlled_joints(text, []),
-                  shared["initial_joint_angles_deg"])
+    start = _pose(
+        text, shared["ee_link"], controlled_joints(text, []), shared["initial_joint_angles_deg"]
+    )
     n = np.array(sim["wall.normal"])
     target = np.array(run["target_pose.position"])
     x, y, z, w = run["target_pose.orientation"]
@@ -177,17 +206,20 @@ def test_an_unknown_scenario_names_the_known_ones(tmp_path):
 
 def test_a_config_over_a_scenario_wins(tmp_path):
     over = tmp_path / "over.yaml"
-    over.write_text("ric_controller:\n  ros__parameters:\n    mode: consistent\n"
-                    "    K_e: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]\n"
-                    "/**:\n  ros__parameters:\n    friction: 2.0\n")
+    over.write_text(
+        "ric_controller:\n  ros__parameters:\n    mode: consistent\n"
+        "    K_e: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]\n"
+        "/**:\n  ros__parameters:\n    friction: 2.0\n"
+    )
     cfg = load_run_config(over, "iiwa_circle")
     ctl = node_params(cfg, "ric_controller")
     assert ctl["mode"] == "consistent" and ctl["K_e"] == [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
     assert node_params(cfg, "ric_sim")["friction"] == 2.0
     # the rest is the scenario's
     base = node_params(load_config(scenario_path("iiwa_circle")), "ric_controller")
-    assert {k: v for k, v in ctl.items() if k not in ("mode", "K_e", "friction")} == \
-        {k: v for k, v in base.items() if k not in ("mode", "K_e", "friction")}
+    assert {k: v for k, v in ctl.items() if k not in ("mode", "K_e", "friction")} == {
+        k: v for k, v in base.items() if k not in ("mode", "K_e", "friction")
+    }
     # --config alone is the whole file, as before scenarios
     assert load_run_config(over) == load_config(over)
     assert layer({}, load_config(over)) == load_config(over)
@@ -211,8 +243,10 @@ def test_the_in_process_runner_reads_a_scenarios_joint_names():
     cfg = load_config(scenario_path("panda_circle"))
     got = declared_values(cfg, "ric_sim", SHARED_PARAMS)
     assert got["controlled_joints"] == [f"panda_joint{i}" for i in range(1, 8)]
-    assert declared_values(load_config(DEFAULT_CONFIG), "ric_sim",
-                           SHARED_PARAMS)["controlled_joints"] == []
+    assert (
+        declared_values(load_config(DEFAULT_CONFIG), "ric_sim", SHARED_PARAMS)["controlled_joints"]
+        == []
+    )
     cfg["/**"]["ros__parameters"]["controlled_joints"][2] = 3.0
     with pytest.raises(ParameterConfigError, match="controlled_joints"):
         declared_values(cfg, "ric_sim", SHARED_PARAMS)
@@ -237,8 +271,9 @@ def _arm(cfg):
 def _margin_and_sigma(model, fid, q, iq, iv):
     data = model.createData()
     J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:, iv]
-    margin = np.degrees(np.minimum(q[iq] - model.lowerPositionLimit[iq],
-                                   model.upperPositionLimit[iq] - q[iq])).min()
+    margin = np.degrees(
+        np.minimum(q[iq] - model.lowerPositionLimit[iq], model.upperPositionLimit[iq] - q[iq])
+    ).min()
     return margin, np.linalg.svd(J, compute_uv=False).min()
 
 
@@ -288,8 +323,7 @@ def test_the_iiwas_null_space_leaves_its_elbow_and_moves_the_weighted_joint():
     largest on joint 3, the one weighted."""
     cfg = load_config(scenario_path("iiwa_circle"))
     model, fid, q, iq, iv = _arm(cfg)
-    J = pin.computeFrameJacobian(model, model.createData(), q, fid,
-                                 pin.LOCAL_WORLD_ALIGNED)[:, iv]
+    J = pin.computeFrameJacobian(model, model.createData(), q, fid, pin.LOCAL_WORLD_ALIGNED)[:, iv]
     null = np.linalg.svd(J)[2][-1]
     assert abs(null[3]) < 1e-9
     weight = node_params(cfg, "ric_controller")["weight"]

@@ -79,14 +79,21 @@ def test_lockstep_missed_deadline_applies_the_fallback(harness_factory):
     assert h.states[-1].effort[0] == 0.0  # zero-torque fallback
 
 
-@pytest.mark.parametrize("bad,kind", [
-    (dict(efforts=[float("nan"), 0.0, 0.0, 0.0]), "non_finite"),
-    (dict(efforts=[1.0, 2.0, 3.0]), "length"),
-    (dict(efforts=[1.0, 0.0, 0.0, 0.0], names=["joint1", "joint2", "joint3", "elbow"]),
-     "names"),
-    (dict(efforts=[1.0] * 5, names=["joint1", "joint2", "joint3", "joint4", "joint5"]),
-     "names"),
-])
+@pytest.mark.parametrize(
+    "bad,kind",
+    [
+        (dict(efforts=[float("nan"), 0.0, 0.0, 0.0]), "non_finite"),
+        (dict(efforts=[1.0, 2.0, 3.0]), "length"),
+        (
+            dict(efforts=[1.0, 0.0, 0.0, 0.0], names=["joint1", "joint2", "joint3", "elbow"]),
+            "names",
+        ),
+        (
+            dict(efforts=[1.0] * 5, names=["joint1", "joint2", "joint3", "joint4", "joint5"]),
+            "names",
+        ),
+    ],
+)
 def test_bad_commands_are_rejected_counted_and_not_applied(harness_factory, bad, kind):
     h = harness_factory(mode="lockstep", deadline_s=5.0)
     h.wait_matched()
@@ -106,9 +113,15 @@ def test_bad_commands_are_rejected_counted_and_not_applied(harness_factory, bad,
     # the node keeps running: a valid command still steps
     h.send(0, [0.0] * 4)
     assert h.spin_until(lambda: h.sim.k == 1)
-    assert h.spin_until(lambda: any(
-        kv.key == f"rejected_{kind}" and kv.value == "3"
-        for d in h.diagnostics for st in d.status for kv in st.values), 3.0)
+    assert h.spin_until(
+        lambda: any(
+            kv.key == f"rejected_{kind}" and kv.value == "3"
+            for d in h.diagnostics
+            for st in d.status
+            for kv in st.values
+        ),
+        3.0,
+    )
 
 
 def test_commands_are_matched_by_name_not_position(harness_factory):
@@ -136,8 +149,9 @@ def test_watchdog_zeroes_torque_after_its_timeout(harness_factory):
     assert h.spin_until(lambda: h.sim.watchdog_active, 3.0)
     assert h.spin_until(lambda: h.states[-1].effort[0] == 0.0, 2.0)
     # zero torque only once the command is older than the watchdog, in simulation time
-    first_zero = next(s for s in h.states if contract.stamp_to_ns(s.header.stamp) > sent_at
-                      and s.effort[0] == 0.0)
+    first_zero = next(
+        s for s in h.states if contract.stamp_to_ns(s.header.stamp) > sent_at and s.effort[0] == 0.0
+    )
     assert (contract.stamp_to_ns(first_zero.header.stamp) - sent_at) * 1e-9 >= 0.05 - 1e-9
     assert h.sim.watchdog_trips == 1
 
@@ -170,18 +184,17 @@ def test_invalid_parameter_stops_the_node_naming_it(ros_context):
     from ric_sim.node import SimNode
 
     with pytest.raises(ParameterConfigError) as exc:
-        SimNode(context=ros_context,
-                parameter_overrides=[Parameter("fallback", value="brake")])
+        SimNode(context=ros_context, parameter_overrides=[Parameter("fallback", value="brake")])
     assert str(exc.value) == "parameter 'fallback': must be one of ['zero', 'hold'], got 'brake'"
     with pytest.raises(ParameterConfigError) as exc:
-        SimNode(context=ros_context,
-                parameter_overrides=[Parameter("crank.centre", value=[0.0, 0.0])])
+        SimNode(
+            context=ros_context, parameter_overrides=[Parameter("crank.centre", value=[0.0, 0.0])]
+        )
     assert exc.value.name == "crank.centre"
     assert "not the crank radius 0.15 m" in exc.value.reason
 
 
-def test_realtime_counts_a_state_unanswered_by_the_next_tick_as_a_missed_deadline(
-        harness_factory):
+def test_realtime_counts_a_state_unanswered_by_the_next_tick_as_a_missed_deadline(harness_factory):
     # 100 ms per step (10 Hz, 10 physics substeps): this test's thread plays the
     # controller, and a hiccup of the machine must not make it miss a deadline itself
     h = harness_factory(mode="realtime", rate_hz=10.0, substeps=10)
@@ -216,8 +229,7 @@ def test_realtime_counts_a_state_unanswered_by_the_next_tick_as_a_missed_deadlin
         gc.enable()
 
 
-def test_timing_log_holds_each_answer_and_each_miss_when_the_node_stops(ros_context,
-                                                                        tmp_path):
+def test_timing_log_holds_each_answer_and_each_miss_when_the_node_stops(ros_context, tmp_path):
     path = tmp_path / "timing.npz"
     t0 = time.monotonic()  # state 0 goes out as the node starts
     h = SimHarness(ros_context, mode="lockstep", deadline_s=0.05, timing_log=str(path))

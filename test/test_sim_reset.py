@@ -34,9 +34,10 @@ class RunningSim:
         self.executor.add_node(self.sim)
         self.errors: list[BaseException] = []
         self.done = threading.Event()
-        self.threads = [threading.Thread(target=self._loop, args=(f,), daemon=True)
-                        for f in (self.sim.control_turn,
-                                  lambda: self.executor.spin_once(timeout_sec=0.05))]
+        self.threads = [
+            threading.Thread(target=self._loop, args=(f,), daemon=True)
+            for f in (self.sim.control_turn, lambda: self.executor.spin_once(timeout_sec=0.05))
+        ]
         for t in self.threads:
             t.start()
 
@@ -83,8 +84,7 @@ def test_many_resets_during_a_realtime_run_neither_crash_nor_miscount(ros_contex
         seen.append(stamp)
         pub.publish(contract.effort_command_msg(stamp, sim.arm_joints, [0.0] * 4))
 
-    probe.create_subscription(JointState, contract.JOINT_STATES, answer,
-                              contract.CONTROL_QOS)
+    probe.create_subscription(JointState, contract.JOINT_STATES, answer, contract.CONTROL_QOS)
     client = probe.create_client(Trigger, f"/{contract.SIM_NODE}/reset")
 
     def spin_until(pred, timeout=10.0):
@@ -99,9 +99,9 @@ def test_many_resets_during_a_realtime_run_neither_crash_nor_miscount(ros_contex
         step = sim.step_ns
         for i in range(RESETS):
             # stepping, and answered: the probe's commands are applied
-            assert spin_until(lambda: seen and seen[-1] >= STEPS_BETWEEN * step
-                              and sim.latency_samples > 0), \
-                f"no stepping after reset {i}: {sim.diagnostics_values()}"
+            assert spin_until(
+                lambda: seen and seen[-1] >= STEPS_BETWEEN * step and sim.latency_samples > 0
+            ), f"no stepping after reset {i}: {sim.diagnostics_values()}"
             n = len(seen)
             future = client.call_async(Trigger.Request())
             assert spin_until(future.done), f"no answer to reset {i}"
@@ -152,9 +152,11 @@ def test_reset_after_reset_through_the_service_in_a_realtime_run(tmp_path):
                 self.n = len(self.rows)
 
             def __call__(self):
-                new, self.n = self.rows[self.n:], len(self.rows)
-                self.stamps += [contract.stamp_to_ns(deserialize_message(
-                    d, JointState).header.stamp) for _, d in new]
+                new, self.n = self.rows[self.n :], len(self.rows)
+                self.stamps += [
+                    contract.stamp_to_ns(deserialize_message(d, JointState).header.stamp)
+                    for _, d in new
+                ]
                 return self.stamps
 
         def reset(i):
@@ -171,10 +173,12 @@ def test_reset_after_reset_through_the_service_in_a_realtime_run(tmp_path):
             assert spin_until(lambda: 0 in states()), f"no state at t = 0 after reset {i}"
 
             def after():
-                return states()[states().index(0):]
+                return states()[states().index(0) :]
+
             assert spin_until(lambda: max(after()) >= 50_000_000), f"no stepping after {i}"
-            assert spin_until(lambda: any(0 < s <= max(after()) for s in commands()[-5:])), \
+            assert spin_until(lambda: any(0 < s <= max(after()) for s in commands()[-5:])), (
                 f"not answered after reset {i}"
+            )
             t_end = time.monotonic() + rng.uniform(0.05, 0.2)
             spin_until(lambda: time.monotonic() > t_end)
 
@@ -182,8 +186,9 @@ def test_reset_after_reset_through_the_service_in_a_realtime_run(tmp_path):
             reset(i)
         mon.collect_final_diagnostics(timeout=5.0)  # a report from each after the last
         system.check()
-        sim, ctl = (mon.diagnostics[f"{n}: loop"]
-                    for n in (contract.SIM_NODE, contract.CONTROLLER_NODE))
+        sim, ctl = (
+            mon.diagnostics[f"{n}: loop"] for n in (contract.SIM_NODE, contract.CONTROLLER_NODE)
+        )
         assert sim["rejected_commands"] == "0", sim
         assert ctl["rejected_inputs"] == "0", ctl
         assert ctl["non_finite_torques"] == "0"

@@ -33,8 +33,7 @@ def four(column):
 def feedthrough(force):
     """(K, 4) torque of a force (K, 3) through a gain that turns with the arm, as
     Jᵀ(I − ΛM_e⁻¹) does along the crank."""
-    g = np.array([[40.0, -25.0, 10.0], [60.0, 30.0, -20.0], [15.0, 45.0, 5.0],
-                  [-10.0, 20.0, 30.0]])
+    g = np.array([[40.0, -25.0, 10.0], [60.0, 30.0, -20.0], [15.0, 45.0, 5.0], [-10.0, 20.0, 30.0]])
     turn = 1.0 + 0.5 * np.sin(2 * math.pi * 0.3 * T)
     return np.einsum("k,jc,kc->kj", turn, g, force)
 
@@ -83,8 +82,7 @@ def test_a_slowly_growing_oscillation_the_force_explains_is_unstable():
     # a force-feedback loop that diverges: the force grows (3.3/s, about ×1.2 per 50 ms)
     # and the torque answers it through the law's feedthrough; the force explains all of
     # the ripple (what is left is the gain's turn within a window), the growth fails it
-    force = 1e-4 * np.exp(T / 0.3)[:, None] * np.cos(2 * math.pi * 40.0 * T[:, None]
-                                                       + np.arange(3))
+    force = 1e-4 * np.exp(T / 0.3)[:, None] * np.cos(2 * math.pi * 40.0 * T[:, None] + np.arange(3))
     tau = four(0.0) + feedthrough(force)
     v = loud(torque_stability(tau, np.full(4, 1e6), 0.0, DT, force))
     assert v["torque_ripple_unexplained_nm"] < 0.1 * RIPPLE_LIMIT_NM
@@ -95,8 +93,11 @@ def test_a_slowly_growing_oscillation_the_force_explains_is_unstable():
 def test_a_sustained_oscillation_below_the_clamps_without_a_force_is_unstable():
     # a limit cycle held by something other than the clamps (a joint stop): it neither
     # grows nor dies, and no force drives it
-    v = loud(torque_stability(four(2.0 * np.sin(2 * math.pi * 125.0 * T)), LIMITS, 0.0, DT,
-                              np.zeros((len(T), 3))))
+    v = loud(
+        torque_stability(
+            four(2.0 * np.sin(2 * math.pi * 125.0 * T)), LIMITS, 0.0, DT, np.zeros((len(T), 3))
+        )
+    )
     assert v["torque_ripple_growth"] < RIPPLE_GROWTH_LIMIT
     assert v["torque_ripple_unexplained_nm"] >= RIPPLE_LIMIT_NM
     assert v["stable"] is False
@@ -111,15 +112,21 @@ def test_a_clamped_limit_cycle_is_unstable_whatever_its_ripple():
 
 
 # Real runs, in-process (lockstep): the numbers are in docs/metrics.md.
-X30 = {"K_j_des": [30000.0, 100.0, 100.0, 30000.0], "M_j_des": [0.03, 0.0001, 0.0001, 0.03],
-       "B_j_des": [10.954, 0.2, 0.2, 10.954]}
+X30 = {
+    "K_j_des": [30000.0, 100.0, 100.0, 30000.0],
+    "M_j_des": [0.03, 0.0001, 0.0001, 0.03],
+    "B_j_des": [10.954, 0.2, 0.2, 10.954],
+}
 UNCLAMPED = {"torque_limits": [1.0e6] * 4, "max_torque_step": 0.0}
 
 
-@pytest.mark.parametrize("name, kwargs", [
-    ("ft noise", {"scenario": "paper", "params": {"ric_sim": {"ft": {"noise_std": 0.5}}}}),
-    ("start-up", {"scenario": "iiwa_circle", "duration": 0.2}),
-])
+@pytest.mark.parametrize(
+    "name, kwargs",
+    [
+        ("ft noise", {"scenario": "paper", "params": {"ric_sim": {"ft": {"noise_std": 0.5}}}}),
+        ("start-up", {"scenario": "iiwa_circle", "duration": 0.2}),
+    ],
+)
 def test_real_runs_driven_by_noise_or_a_transient_are_stable(tmp_path, name, kwargs):
     m = run(out=tmp_path, transport="inproc", **kwargs)
     assert m["torque_ripple_rms_nm"] >= RIPPLE_LIMIT_NM  # the old rule failed them
@@ -129,8 +136,12 @@ def test_real_runs_driven_by_noise_or_a_transient_are_stable(tmp_path, name, kwa
 
 
 def test_the_unclamped_x30_run_diverges_and_is_unstable(tmp_path):
-    m = run(out=tmp_path, transport="inproc", scenario="paper", params={
-        "ric_controller": {**X30, **UNCLAMPED}, "ric_sim": {"effort_limits": [1.0e6] * 4}})
+    m = run(
+        out=tmp_path,
+        transport="inproc",
+        scenario="paper",
+        params={"ric_controller": {**X30, **UNCLAMPED}, "ric_sim": {"effort_limits": [1.0e6] * 4}},
+    )
     assert m["torque_saturation_fraction"] == 0.0
     assert m["torque_rate_limited_fraction"] == 0.0
     assert m["torque_ripple_growth"] >= RIPPLE_GROWTH_LIMIT

@@ -10,8 +10,12 @@ import time
 
 
 def test_a_stall_is_seen_and_a_signal_ends_the_probe_with_its_report():
-    p = subprocess.Popen([sys.executable, "-m", "ric_bringup.bench.stallprobe", "-1", "60"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "ric_bringup.bench.stallprobe", "-1", "60"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         # its loop has started (on a loaded machine the start-up alone can take seconds)
         assert p.stderr.readline().strip() == "probing"

@@ -49,17 +49,21 @@ def test_a_spec_expands_to_every_cell_times_its_repetitions(tmp_path):
     assert all(0.02 <= t <= 0.08 for t in taus) and len(set(taus)) == 3  # one per seed
     ints = [r["inputs"]["ric_sim.perturb.seed"] for r in rows]
     assert all(isinstance(i, int) and 1 <= i <= 3 for i in ints)
-    cells = {(r["inputs"]["ric_controller.mode"], r["inputs"]["ric_sim.crank.friction"])
-             for r in rows}
+    cells = {
+        (r["inputs"]["ric_controller.mode"], r["inputs"]["ric_sim.crank.friction"]) for r in rows
+    }
     assert cells == {("ric", 0.0), ("ric", 0.1), ("consistent", 0.0), ("consistent", 0.1)}
 
 
-@pytest.mark.parametrize("body, words", [
-    ("grid: {mode: [ric]}", "<node>.<parameter>"),
-    ("random: {ric_controller.x: {gauss: [0, 1]}}", "uniform"),
-    ("repetitions: 0", "repetitions"),
-    ("colour: red", "unknown keys"),
-])
+@pytest.mark.parametrize(
+    "body, words",
+    [
+        ("grid: {mode: [ric]}", "<node>.<parameter>"),
+        ("random: {ric_controller.x: {gauss: [0, 1]}}", "uniform"),
+        ("repetitions: 0", "repetitions"),
+        ("colour: red", "unknown keys"),
+    ],
+)
 def test_a_bad_spec_is_refused_naming_what_is_wrong(tmp_path, body, words):
     with pytest.raises(ValueError, match=words):
         _spec(tmp_path, body)
@@ -71,8 +75,9 @@ def _strip(rows):
 
 def test_an_interrupted_study_started_again_runs_only_what_is_missing(tmp_path):
     spec = _spec(tmp_path, SPEC)
-    whole = run_study(spec, tmp_path / "a", LocalEngine(jobs=2), check_runner,
-                      progress=lambda s: None)
+    whole = run_study(
+        spec, tmp_path / "a", LocalEngine(jobs=2), check_runner, progress=lambda s: None
+    )
     # interrupted after 5 runs: the table on disk holds those
     table = tmp_path / "b" / "runs.csv"
     run_study(spec, tmp_path / "b", LocalEngine(jobs=2), check_runner, progress=lambda s: None)
@@ -82,8 +87,9 @@ def test_an_interrupted_study_started_again_runs_only_what_is_missing(tmp_path):
         w.writeheader()
         w.writerows(kept)
     told = []
-    resumed = run_study(spec, tmp_path / "b", LocalEngine(jobs=2), check_runner,
-                        progress=told.append)
+    resumed = run_study(
+        spec, tmp_path / "b", LocalEngine(jobs=2), check_runner, progress=told.append
+    )
     assert "5 already done, 7 to run" in told[0]
     assert _strip(read_table(table)) == _strip(read_table(tmp_path / "a" / "runs.csv"))
     assert [r["run_id"] for r in resumed] == [r["run_id"] for r in whole]
@@ -97,8 +103,7 @@ def failing_runner(row, spec, out_dir):
 
 def test_a_failed_run_is_a_marked_row_and_the_study_goes_on(tmp_path):
     spec = _spec(tmp_path, SPEC)
-    rows = run_study(spec, tmp_path, LocalEngine(jobs=2), failing_runner,
-                     progress=lambda s: None)
+    rows = run_study(spec, tmp_path, LocalEngine(jobs=2), failing_runner, progress=lambda s: None)
     failed = [r for r in rows if r["error"]]
     assert len(failed) == 6 and all("the node crashed" in r["error"] for r in failed)
     table = summary(rows, ["ric_controller.mode"], ["check"])
@@ -114,18 +119,35 @@ def test_ray_gives_the_same_table_as_local_processes_and_stays_on_loopback(tmp_p
 
     pytest.importorskip("ray")
     spec = _spec(tmp_path, SPEC)
-    local = run_study(spec, tmp_path / "local", LocalEngine(jobs=2), check_runner,
-                      progress=lambda s: None)
-    r = subprocess.run([sys.executable, "-m", "ric_bringup.study", str(tmp_path / "spec.yaml"),
-                        "--engine", "ray", "--jobs", "2", "--check", "--out",
-                        str(tmp_path / "ray")], capture_output=True, text=True, timeout=300)
+    local = run_study(
+        spec, tmp_path / "local", LocalEngine(jobs=2), check_runner, progress=lambda s: None
+    )
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ric_bringup.study",
+            str(tmp_path / "spec.yaml"),
+            "--engine",
+            "ray",
+            "--jobs",
+            "2",
+            "--check",
+            "--out",
+            str(tmp_path / "ray"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     on_ray = read_table(tmp_path / "ray" / "runs.csv")
     assert _strip(on_ray) == _strip(read_table(tmp_path / "local" / "runs.csv"))
     assert len(on_ray) == len(local)
     assert {row["host"] for row in on_ray} == {"127.0.0.1"}
-    left = subprocess.run(["pgrep", "-f", f"ray.*{tmp_path.name}|gcs_server|raylet"],
-                          capture_output=True, text=True).stdout.split()
+    left = subprocess.run(
+        ["pgrep", "-f", f"ray.*{tmp_path.name}|gcs_server|raylet"], capture_output=True, text=True
+    ).stdout.split()
     assert left == [], f"Ray processes left: {left}"
 
 
@@ -133,15 +155,19 @@ def test_the_summary_has_a_row_per_cell_with_the_tables_means(tmp_path):
     from ric_bringup.study import write_summary
 
     spec = _spec(tmp_path, SPEC)
-    rows = run_study(spec, tmp_path / "s", LocalEngine(jobs=2), check_runner,
-                     progress=lambda s: None)
+    rows = run_study(
+        spec, tmp_path / "s", LocalEngine(jobs=2), check_runner, progress=lambda s: None
+    )
     text = write_summary(spec, rows, tmp_path / "s").read_text()
     cells = [line for line in text.splitlines() if line.startswith("| ")][1:]
     assert len(cells) == 4  # 2 modes x 2 frictions
     for line in cells:
         mode, friction = line.strip("| ").split(" | ")[:2]
-        mine = [float(r["check"]) for r in read_table(tmp_path / "s" / "runs.csv")
-                if r["ric_controller.mode"] == mode and r["ric_sim.crank.friction"] == friction]
+        mine = [
+            float(r["check"])
+            for r in read_table(tmp_path / "s" / "runs.csv")
+            if r["ric_controller.mode"] == mode and r["ric_sim.crank.friction"] == friction
+        ]
         assert f"{sum(mine) / len(mine):.3g} / {max(mine):.3g}" in line
 
 
@@ -152,10 +178,19 @@ def test_the_figure_draws_a_study_with_metrics_and_skips_a_check_study(tmp_path)
 
     spec = _spec(tmp_path, SPEC)
     rows = expand(spec)
-    table = [{**r["inputs"], "run_id": r["run_id"], "error": "",
-              "crank_tracking_max_deg": 0.02 if r["inputs"]["ric_controller.mode"] ==
-              "consistent" else 3.2, "joint_excursion_deg.joint1": 12.9,
-              "joint_excursion_deg.joint4": 5.0} for r in rows]
+    table = [
+        {
+            **r["inputs"],
+            "run_id": r["run_id"],
+            "error": "",
+            "crank_tracking_max_deg": 0.02
+            if r["inputs"]["ric_controller.mode"] == "consistent"
+            else 3.2,
+            "joint_excursion_deg.joint1": 12.9,
+            "joint_excursion_deg.joint4": 5.0,
+        }
+        for r in rows
+    ]
     path = write_figure(spec, table, tmp_path)
     import numpy as np
 
@@ -172,8 +207,9 @@ def test_a_table_of_other_settings_is_refused_not_taken_as_done(tmp_path):
     run_study(spec, tmp_path / "s", LocalEngine(jobs=2), check_runner, progress=lambda s: None)
     longer = _spec(tmp_path, SPEC + "    duration: 5.0\n")
     with pytest.raises(ValueError, match="holds runs of other settings"):
-        run_study(longer, tmp_path / "s", LocalEngine(jobs=2), check_runner,
-                  progress=lambda s: None)
+        run_study(
+            longer, tmp_path / "s", LocalEngine(jobs=2), check_runner, progress=lambda s: None
+        )
     told = []
     run_study(spec, tmp_path / "s", LocalEngine(jobs=2), check_runner, progress=told.append)
     assert "12 already done, 0 to run" in told[0]
@@ -186,8 +222,7 @@ def test_a_table_of_another_scenario_is_refused_not_taken_as_done(tmp_path):
     run_study(spec, tmp_path / "s", LocalEngine(jobs=2), check_runner, progress=lambda s: None)
     iiwa = _spec(tmp_path, SPEC + "    scenario: iiwa_circle\n")
     with pytest.raises(ValueError, match="holds runs of other settings"):
-        run_study(iiwa, tmp_path / "s", LocalEngine(jobs=2), check_runner,
-                  progress=lambda s: None)
+        run_study(iiwa, tmp_path / "s", LocalEngine(jobs=2), check_runner, progress=lambda s: None)
 
 
 TWO = SPEC.replace("grid:\n", "grid:\n      scenario: [paper, iiwa_circle]\n")
@@ -204,14 +239,22 @@ def test_a_scenario_axis_gives_each_row_its_scenario_and_the_settings_the_list(t
     settings = json.loads((tmp_path / "s" / "study.json").read_text())
     assert settings["scenario"] == ["paper", "iiwa_circle"]
     with pytest.raises(ValueError, match="other settings"):  # a list of other scenarios
-        run_study(_spec(tmp_path, SPEC.replace("grid:\n", "grid:\n      scenario: [paper]\n")),
-                  tmp_path / "s", LocalEngine(jobs=2), check_runner, progress=lambda s: None)
+        run_study(
+            _spec(tmp_path, SPEC.replace("grid:\n", "grid:\n      scenario: [paper]\n")),
+            tmp_path / "s",
+            LocalEngine(jobs=2),
+            check_runner,
+            progress=lambda s: None,
+        )
 
 
-@pytest.mark.parametrize("body", [
-    TWO + "    scenario: paper\n",
-    SPEC + "      scenario: {choice: [paper, iiwa_circle]}\n",
-])
+@pytest.mark.parametrize(
+    "body",
+    [
+        TWO + "    scenario: paper\n",
+        SPEC + "      scenario: {choice: [paper, iiwa_circle]}\n",
+    ],
+)
 def test_a_scenario_both_axis_and_setting_or_drawn_is_refused(tmp_path, body):
     with pytest.raises(ValueError, match="not both"):
         _spec(tmp_path, body)
@@ -222,8 +265,7 @@ def test_a_scenario_that_does_not_exist_is_refused_before_any_run(tmp_path):
 
     spec = _spec(tmp_path, SPEC.replace("grid:\n", "grid:\n      scenario: [paper, nosuch]\n"))
     with pytest.raises(ValueError, match="nosuch"):
-        run_study(spec, tmp_path / "s", LocalEngine(jobs=1), inproc_runner,
-                  progress=lambda s: None)
+        run_study(spec, tmp_path / "s", LocalEngine(jobs=1), inproc_runner, progress=lambda s: None)
     assert not (tmp_path / "s" / "runs.csv").exists()
 
 
@@ -233,17 +275,28 @@ def _two_kinds(spec):
     out = []
     for r in expand(spec):
         ric = r["inputs"]["ric_controller.mode"] == "ric"
-        row = {**r["inputs"], "run_id": r["run_id"], "error": "", "stable": "True",
-               "crank_tracking_max_deg": "", "joint_excursion_deg.joint1": "",
-               "position_error_max_mm": "", "posture_error_max_deg.lbr_iiwa_joint_3": ""}
+        row = {
+            **r["inputs"],
+            "run_id": r["run_id"],
+            "error": "",
+            "stable": "True",
+            "crank_tracking_max_deg": "",
+            "joint_excursion_deg.joint1": "",
+            "position_error_max_mm": "",
+            "posture_error_max_deg.lbr_iiwa_joint_3": "",
+        }
         if r["inputs"]["scenario"] == "paper":
-            row |= {"crank_tracking_max_deg": 3.2 if ric else 0.02,
-                    "joint_excursion_deg.joint1": 0.6 if ric else 12.9,
-                    "joint_excursion_deg.joint4": 0.5 if ric else 5.0}
+            row |= {
+                "crank_tracking_max_deg": 3.2 if ric else 0.02,
+                "joint_excursion_deg.joint1": 0.6 if ric else 12.9,
+                "joint_excursion_deg.joint4": 0.5 if ric else 5.0,
+            }
         else:
-            row |= {"position_error_max_mm": 1.7 if ric else 0.04,
-                    "posture_error_max_deg.lbr_iiwa_joint_3": 0.02 if ric else 1.5,
-                    "stable": str(ric)}
+            row |= {
+                "position_error_max_mm": 1.7 if ric else 0.04,
+                "posture_error_max_deg.lbr_iiwa_joint_3": 0.02 if ric else 1.5,
+                "stable": str(ric),
+            }
         out.append(row)
     return out
 
@@ -271,7 +324,8 @@ def test_a_two_scenario_figure_has_a_panel_pair_per_scenario(tmp_path):
     table = [r for r in _two_kinds(_spec(tmp_path, TWO)) if r["scenario"] == "paper"]
     with Image.open(write_figure(one, table, tmp_path)) as img:
         w1, h1 = img.size
-    with Image.open(write_figure(_spec(tmp_path, TWO), _two_kinds(_spec(tmp_path, TWO)),
-                                 tmp_path)) as img:
+    with Image.open(
+        write_figure(_spec(tmp_path, TWO), _two_kinds(_spec(tmp_path, TWO)), tmp_path)
+    ) as img:
         w2, h2 = img.size
     assert w2 == w1 and h2 > 1.8 * h1  # two rows of panels, the crank's and the pose's

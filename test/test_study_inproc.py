@@ -21,7 +21,8 @@ from ric_bringup.study import (
 
 def test_an_inproc_study_row_is_the_inproc_run_of_its_params_file(tmp_path):
     spec_file = tmp_path / "spec.yaml"
-    spec_file.write_text(textwrap.dedent("""
+    spec_file.write_text(
+        textwrap.dedent("""
         name: one
         duration: 1.0
         seed: 3
@@ -30,21 +31,43 @@ def test_an_inproc_study_row_is_the_inproc_run_of_its_params_file(tmp_path):
         random:
           ric_controller.force_filter_tau_s: {uniform: [0.02, 0.08]}
           ric_sim.crank.friction: {uniform: [0.0, 0.2]}
-    """))
-    rows = run_study(load_spec(spec_file), tmp_path / "study", LocalEngine(jobs=1),
-                     inproc_runner, progress=lambda s: None)
+    """)
+    )
+    rows = run_study(
+        load_spec(spec_file),
+        tmp_path / "study",
+        LocalEngine(jobs=1),
+        inproc_runner,
+        progress=lambda s: None,
+    )
     assert len(rows) == 1 and not rows[0]["error"], rows
     row = rows[0]
     out = tmp_path / "run"
-    p = subprocess.run([RIC, "run", "--transport", "inproc", "--config", row["params_file"],
-                        "--duration", "1.0", "--out", str(out), "--no-plot"],
-                       capture_output=True, text=True, timeout=300)
+    p = subprocess.run(
+        [
+            RIC,
+            "run",
+            "--transport",
+            "inproc",
+            "--config",
+            row["params_file"],
+            "--duration",
+            "1.0",
+            "--out",
+            str(out),
+            "--no-plot",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
     m = json.loads((out / "metrics.json").read_text())
     # the drawn parameters reached the run
     params = m["parameters"]
-    assert params["ric_controller"]["force_filter_tau_s"] == \
-        row["ric_controller.force_filter_tau_s"]
+    assert (
+        params["ric_controller"]["force_filter_tau_s"] == row["ric_controller.force_filter_tau_s"]
+    )
     assert params["ric_sim"]["crank.friction"] == row["ric_sim.crank.friction"] > 0.0
     assert params["ric_controller"]["mode"] == "consistent"
     expected = {k: v for k, v in flatten({k: m[k] for k in KEEP if k in m}).items()}
@@ -81,9 +104,12 @@ def test_a_study_over_two_scenarios_runs_each_row_in_its_own(tmp_path):
     assert iiwa["task"] == "pose" and "crank_tracking_max_deg" not in iiwa
     assert iiwa["position_error_max_mm"] >= 0.0
     assert iiwa["posture_error_max_deg.lbr_iiwa_joint_3"] >= 0.0
-    gains = {r["scenario"]: json.loads((out / "runs" / r["run_id"] / "metrics.json")
-                                       .read_text())["parameters"]["ric_controller"]["K_j_des"]
-             for r in rows}
+    gains = {
+        r["scenario"]: json.loads((out / "runs" / r["run_id"] / "metrics.json").read_text())[
+            "parameters"
+        ]["ric_controller"]["K_j_des"]
+        for r in rows
+    }
     assert gains["paper"] == [2000.0, 100.0, 100.0, 2000.0]  # the paper's 1000, 100, 100, 1000
     assert gains["iiwa_circle"] == [50.0, 50.0, 1000.0, 50.0, 50.0, 50.0, 50.0]
     assert json.loads((out / "study.json").read_text())["scenario"] == ["paper", "iiwa_circle"]

@@ -40,8 +40,9 @@ def test_rest_to_rest_is_the_papers_profile():
     path = QuinticPath.between([0.0], [0.0], [0.0], [2 * np.pi], T=2.0)
     for t in (0.25, 1.0, 1.5):
         s = t / 2.0
-        assert path.sample(t)[0][0] == pytest.approx(2 * np.pi * (10 * s**3 - 15 * s**4
-                                                                  + 6 * s**5), abs=1e-12)
+        assert path.sample(t)[0][0] == pytest.approx(
+            2 * np.pi * (10 * s**3 - 15 * s**4 + 6 * s**5), abs=1e-12
+        )
 
 
 def test_duration_grows_until_the_speed_limit_holds():
@@ -66,8 +67,18 @@ def _rotation(scale=1.0):
 def test_pose_move_orientation_rates_against_finite_differences_of_the_rotation():
     R0, R1 = _rotation(), _rotation()
     w0, dw0 = RNG.normal(size=3), RNG.normal(size=3)
-    move = PoseMove(np.zeros(3), np.zeros(3), np.zeros(3), R0, w0, dw0,
-                    np.ones(3) * 0.1, R1, duration=1.5, t0=0.2)
+    move = PoseMove(
+        np.zeros(3),
+        np.zeros(3),
+        np.zeros(3),
+        R0,
+        w0,
+        dw0,
+        np.ones(3) * 0.1,
+        R1,
+        duration=1.5,
+        t0=0.2,
+    )
     np.testing.assert_allclose(move.orientation(0.2), R0, atol=1e-12)
     np.testing.assert_allclose(move.orientation(1.7 - 1e-10), R1, atol=1e-8)
     _, xd, xdd = move.sample(0.2)
@@ -85,12 +96,31 @@ def test_pose_move_orientation_rates_against_finite_differences_of_the_rotation(
 
 def test_a_new_target_during_a_move_starts_from_where_the_target_is_with_no_jump():
     R0 = _rotation(0.5)
-    first = PoseMove(np.zeros(3), np.zeros(3), np.zeros(3), R0, np.zeros(3), np.zeros(3),
-                     np.array([0.2, 0.1, 0.0]), _rotation(0.5), duration=2.0)
+    first = PoseMove(
+        np.zeros(3),
+        np.zeros(3),
+        np.zeros(3),
+        R0,
+        np.zeros(3),
+        np.zeros(3),
+        np.array([0.2, 0.1, 0.0]),
+        _rotation(0.5),
+        duration=2.0,
+    )
     t = 0.8
     x, xd, xdd = first.sample(t)
-    second = PoseMove(x[:3], xd[:3], xdd[:3], first.orientation(t), xd[3:], xdd[3:],
-                      np.array([-0.1, 0.3, 0.2]), _rotation(0.5), duration=2.0, t0=t)
+    second = PoseMove(
+        x[:3],
+        xd[:3],
+        xdd[:3],
+        first.orientation(t),
+        xd[3:],
+        xdd[3:],
+        np.array([-0.1, 0.3, 0.2]),
+        _rotation(0.5),
+        duration=2.0,
+        t0=t,
+    )
     y, yd, ydd = second.sample(t)
     np.testing.assert_allclose(y[:3], x[:3], atol=1e-15)
     np.testing.assert_allclose(pin.exp3(y[3:]), pin.exp3(x[3:]), atol=1e-12)
@@ -109,5 +139,4 @@ def test_a_move_that_starts_faster_than_the_limit_is_the_slowest_one_tried_not_e
     assert peak > 0.2  # the limit cannot hold from such a start
     for other in (0.5, T / 1.1, T * 1.1, 10.0, 100.0):  # and no other duration does better
         if 0.5 <= other <= 600.0:
-            assert peak <= QuinticPath.between(x0, v0, np.zeros(3), x1,
-                                               other).peak_speed() + 1e-9
+            assert peak <= QuinticPath.between(x0, v0, np.zeros(3), x1, other).peak_speed() + 1e-9

@@ -33,16 +33,25 @@ def build(**over):
     """A ControllerCore for the iiwa as the node builds it (defaults, computed defaults,
     checked), ``over`` overriding parameters (``__`` for ``.``); (core, errors)."""
     over = {k.replace("__", "."): v for k, v in over.items()}
-    base = {"urdf_path": "pybullet_data/kuka_iiwa/model.urdf", "ee_link": IIWA_EE,
-            "initial_joint_angles_deg": Q0_DEG, "task": "pose", "trajectory.kind": "hold"}
+    base = {
+        "urdf_path": "pybullet_data/kuka_iiwa/model.urdf",
+        "ee_link": IIWA_EE,
+        "initial_joint_angles_deg": Q0_DEG,
+        "task": "pose",
+        "trajectory.kind": "hold",
+    }
     base.update(over)
-    p = {s.name: (list(s.default) if isinstance(s.default, list) else s.default)
-         for s in shared_params()}
+    p = {
+        s.name: (list(s.default) if isinstance(s.default, list) else s.default)
+        for s in shared_params()
+    }
     p.update({k: v for k, v in base.items() if k in p})
     model = model_from_params(p)
     specs = {s.name: s for s in controller_params(model.m)}
-    params = {s.name: (list(s.default) if isinstance(s.default, list) else s.default)
-              for s in specs.values()}
+    params = {
+        s.name: (list(s.default) if isinstance(s.default, list) else s.default)
+        for s in specs.values()
+    }
     params.update({k: v for k, v in base.items() if k in params})
     params.update(p)
     for name, value in computed_defaults(model, params).items():
@@ -85,8 +94,13 @@ def test_hold_keeps_the_initial_pose_at_rest():
 
 def test_the_circle_starts_at_rest_at_the_initial_point_and_turns_about_its_centre():
     offset, normal = [0.0, 0.1, 0.0], [1.0, 0.0, 0.0]
-    core = core_for(trajectory__kind="circle", circle__centre_offset=offset,
-                    circle__normal=normal, trajectory__t_f=4.0, trajectory__turns=1.0)
+    core = core_for(
+        trajectory__kind="circle",
+        circle__centre_offset=offset,
+        circle__normal=normal,
+        trajectory__t_f=4.0,
+        trajectory__turns=1.0,
+    )
     p0, R0 = initial_pose(core)
     c = core.trajectory
     assert isinstance(c, CircleTrajectory)
@@ -102,10 +116,12 @@ def test_the_circle_starts_at_rest_at_the_initial_point_and_turns_about_its_cent
         assert np.linalg.norm(x[:3] - c.centre) == pytest.approx(0.1, abs=1e-12)
         assert abs(np.dot(x[:3] - p0, normal)) < 1e-12  # in the plane
         np.testing.assert_allclose(pin.exp3(x[3:]), R0, atol=1e-12)  # orientation held
-        np.testing.assert_allclose(v, (c.sample(t + h)[0] - c.sample(t - h)[0]) / (2 * h),
-                                   atol=1e-7)
-        np.testing.assert_allclose(a, (c.sample(t + h)[1] - c.sample(t - h)[1]) / (2 * h),
-                                   atol=1e-6)
+        np.testing.assert_allclose(
+            v, (c.sample(t + h)[0] - c.sample(t - h)[0]) / (2 * h), atol=1e-7
+        )
+        np.testing.assert_allclose(
+            a, (c.sample(t + h)[1] - c.sample(t - h)[1]) / (2 * h), atol=1e-6
+        )
     # counter-clockwise about the normal: at the start it moves along n × (p0 − c)
     v = c.sample(0.5)[1][:3]
     assert np.dot(v, np.cross(normal, p0 - c.centre)) > 0
@@ -121,21 +137,25 @@ def test_start_turn_restarts_the_circle_from_its_point_and_refuses_a_hold():
     np.testing.assert_array_equal(c.centre, centre)
     np.testing.assert_allclose(c.sample(2.0)[0], x_end, atol=1e-15)
     # the second quarter: a half turn from the start in all, opposite the start point
-    np.testing.assert_allclose(c.sample(3.0)[0][:3], 2 * centre - core.x_initial[:3],
-                               atol=1e-12)
+    np.testing.assert_allclose(c.sample(3.0)[0][:3], 2 * centre - core.x_initial[:3], atol=1e-12)
     with pytest.raises(ValueError, match="no turn"):
         core_for().start_turn()
 
 
-@pytest.mark.parametrize("over, name", [
-    (dict(trajectory__kind="crank"), "trajectory.kind"),
-    (dict(task="polar", trajectory__kind="hold"), "trajectory.kind"),
-    (dict(M_e=[1.0, 1.0, 1.0]), "M_e"),
-    (dict(task="position", K_e=[1.0] * 6), "K_e"),
-    (dict(trajectory__kind="circle", circle__centre_offset=[0.1, 0.1, 0.0]),
-     "circle.centre_offset"),
-    (dict(trajectory__kind="circle", circle__normal=[0.0, 0.0, 0.0]), "circle.normal"),
-])
+@pytest.mark.parametrize(
+    "over, name",
+    [
+        (dict(trajectory__kind="crank"), "trajectory.kind"),
+        (dict(task="polar", trajectory__kind="hold"), "trajectory.kind"),
+        (dict(M_e=[1.0, 1.0, 1.0]), "M_e"),
+        (dict(task="position", K_e=[1.0] * 6), "K_e"),
+        (
+            dict(trajectory__kind="circle", circle__centre_offset=[0.1, 0.1, 0.0]),
+            "circle.centre_offset",
+        ),
+        (dict(trajectory__kind="circle", circle__normal=[0.0, 0.0, 0.0]), "circle.normal"),
+    ],
+)
 def test_parameters_that_do_not_fit_the_task_are_refused_naming_them(over, name):
     core, errors = build(**over)
     assert core is None and errors[0][0] == name, errors
@@ -157,14 +177,17 @@ def _pose_goal(core, dp, rot):
     return p0 + dp, R1, (q.x, q.y, q.z, q.w)
 
 
-@pytest.mark.parametrize("dp, rot, linear, angular", [
-    ([0.1, -0.05, 0.08], [0.0, 0.4, 0.3], 0.1, 0.5),  # the linear limit sets the duration
-    ([0.01, 0.0, 0.0], [0.0, 1.2, 0.0], 0.25, 0.3),  # the angular one does
-])
-def test_a_target_pose_is_reached_along_a_quintic_within_the_speed_limits(dp, rot, linear,
-                                                                          angular):
-    core = core_for(target__duration_s=0.5, target__max_linear_speed=linear,
-                    target__max_angular_speed=angular)
+@pytest.mark.parametrize(
+    "dp, rot, linear, angular",
+    [
+        ([0.1, -0.05, 0.08], [0.0, 0.4, 0.3], 0.1, 0.5),  # the linear limit sets the duration
+        ([0.01, 0.0, 0.0], [0.0, 1.2, 0.0], 0.25, 0.3),  # the angular one does
+    ],
+)
+def test_a_target_pose_is_reached_along_a_quintic_within_the_speed_limits(dp, rot, linear, angular):
+    core = core_for(
+        target__duration_s=0.5, target__max_linear_speed=linear, target__max_angular_speed=angular
+    )
     run(core, 0.0)
     p1, R1, quat = _pose_goal(core, dp, rot)
     assert core.target_pose("world", p1, quat)
@@ -197,8 +220,9 @@ def test_a_new_target_during_a_move_starts_from_the_current_target_without_a_jum
     after = core.trajectory.sample(0.4)
     # the same X_d (the orientation as a rotation), Ẋ_d and Ẍ_d where the new move starts
     np.testing.assert_allclose(after[0][:3], before[0][:3], atol=1e-12)
-    np.testing.assert_allclose(orientation_error(pin.exp3(after[0][3:]),
-                                                 pin.exp3(before[0][3:])), 0.0, atol=1e-12)
+    np.testing.assert_allclose(
+        orientation_error(pin.exp3(after[0][3:]), pin.exp3(before[0][3:])), 0.0, atol=1e-12
+    )
     np.testing.assert_allclose(after[1], before[1], atol=1e-9)
     np.testing.assert_allclose(after[2], before[2], atol=1e-5)  # ω̇ by a central difference
     assert np.linalg.norm(before[1]) > 0.01  # it was moving
@@ -207,14 +231,17 @@ def test_a_new_target_during_a_move_starts_from_the_current_target_without_a_jum
 def test_a_target_stamped_ahead_starts_from_where_the_circle_is_at_its_stamp():
     """Taken while X_d draws a circle, a target stamped at 1 s leaves the circle there
     (X_d, Ẋ_d, Ẍ_d continuous), not where the circle was when the target came."""
-    core = core_for(trajectory__kind="circle", circle__centre_offset=[0.0, 0.05, 0.0],
-                    circle__normal=[1.0, 0.0, 0.0], trajectory__t_f=4.0)
+    core = core_for(
+        trajectory__kind="circle",
+        circle__centre_offset=[0.0, 0.05, 0.0],
+        circle__normal=[1.0, 0.0, 0.0],
+        trajectory__t_f=4.0,
+    )
     circle = core.trajectory
     run(core, 0.1)
     _, _, quat = _pose_goal(core, [0.05, 0.0, 0.0], [0.0, 0.0, 0.0])
     at = 1000 * STEP_NS
-    assert core.target_pose("world", initial_pose(core)[0] + [0.05, 0.0, 0.0], quat,
-                            stamp_ns=at)
+    assert core.target_pose("world", initial_pose(core)[0] + [0.05, 0.0, 0.0], quat, stamp_ns=at)
     for t in (k * STEP_NS * 1e-9 for k in range(101, 1000)):  # the circle, untouched
         np.testing.assert_array_equal(run(core, t).target.x_d, circle.sample(t)[0])
     t = at * 1e-9
@@ -229,9 +256,12 @@ def test_a_target_stamped_ahead_starts_from_where_the_circle_is_at_its_stamp():
 def test_a_reset_drops_a_pending_target():
     core = core_for()
     x0 = run(core, 0.1).target.x_d
-    assert core.target_pose("world", initial_pose(core)[0] + [0.05, 0.0, 0.0],
-                            _pose_goal(core, [0.05, 0.0, 0.0], [0.0, 0.0, 0.0])[2],
-                            stamp_ns=200 * STEP_NS)
+    assert core.target_pose(
+        "world",
+        initial_pose(core)[0] + [0.05, 0.0, 0.0],
+        _pose_goal(core, [0.05, 0.0, 0.0], [0.0, 0.0, 0.0])[2],
+        stamp_ns=200 * STEP_NS,
+    )
     core.restart(0)
     for t in (0.0, 0.2, 0.3):
         np.testing.assert_array_equal(run(core, t).target.x_d, x0)
@@ -247,16 +277,20 @@ def test_the_position_task_moves_its_point_and_ignores_the_orientation():
     assert x.shape == (3,)
 
 
-@pytest.mark.parametrize("frame, position, quat, why", [
-    ("world", (math.nan, 0.0, 0.5), (0, 0, 0, 1), "non_finite"),
-    ("world", (0.3, 0.0, 0.5), (0, 0, math.inf, 1), "non_finite"),
-    ("tool0", (0.3, 0.0, 0.5), (0, 0, 0, 1), "frame"),
-    ("world", (0.3, 0.0, 0.5), (0, 0, 0, 0.5), "quaternion"),
-    ("world", (0.3, 0.0, 0.5), (0, 0, 0, 0), "quaternion"),
-    ("world", (1.0, 0.8, 0.5), (0, 0, 0, 1), "reach"),
-])
-def test_a_bad_target_pose_is_refused_counted_and_the_last_good_one_kept(frame, position,
-                                                                       quat, why):
+@pytest.mark.parametrize(
+    "frame, position, quat, why",
+    [
+        ("world", (math.nan, 0.0, 0.5), (0, 0, 0, 1), "non_finite"),
+        ("world", (0.3, 0.0, 0.5), (0, 0, math.inf, 1), "non_finite"),
+        ("tool0", (0.3, 0.0, 0.5), (0, 0, 0, 1), "frame"),
+        ("world", (0.3, 0.0, 0.5), (0, 0, 0, 0.5), "quaternion"),
+        ("world", (0.3, 0.0, 0.5), (0, 0, 0, 0), "quaternion"),
+        ("world", (1.0, 0.8, 0.5), (0, 0, 0, 1), "reach"),
+    ],
+)
+def test_a_bad_target_pose_is_refused_counted_and_the_last_good_one_kept(
+    frame, position, quat, why
+):
     core = core_for()
     run(core, 0.0)
     assert core.target_pose("lbr_iiwa_link_0", (0.3, 0.0, 0.5), (0, 0, 0, 1))  # root link
@@ -267,9 +301,13 @@ def test_a_bad_target_pose_is_refused_counted_and_the_last_good_one_kept(frame, 
 
 
 def test_the_polar_task_refuses_a_target_pose():
-    core = core_for(urdf_path="", ee_link="ee",
-                    initial_joint_angles_deg=[90.0, 30.0, -110.0, -40.0], task="polar",
-                    trajectory__kind="crank")
+    core = core_for(
+        urdf_path="",
+        ee_link="ee",
+        initial_joint_angles_deg=[90.0, 30.0, -110.0, -40.0],
+        task="polar",
+        trajectory__kind="crank",
+    )
     assert not core.target_pose("world", (0.3, 0.0, 0.0), (0, 0, 0, 1))
     assert core.rejected == {"target_pose_task": 1}
 
@@ -283,14 +321,15 @@ def test_the_impedance_answers_the_measured_force_less_the_desired_one(task):
     assert a.target_wrench("world", desired, torque)
     a.add_wrench(0, "world", measured)
     sa = a.step(0, a.q0, np.zeros(7))
-    error = np.concatenate((measured - desired, -torque))[:a.task.dim]
+    error = np.concatenate((measured - desired, -torque))[: a.task.dim]
     np.testing.assert_allclose(sa.parts.f_task, error, atol=1e-15)
     # τ = τ(F_ext − F_d) + Jᵀ F_d: the measured contact force is still cancelled on the arm
     t = a.model.evaluate(a.q0, np.zeros(7))
-    J = np.vstack((t.J, t.J_w))[:a.task.dim]
-    fd = np.concatenate((desired, torque))[:a.task.dim]
-    plain = compute_torque(ControlState(a.q0, np.zeros(7), error), sa.target, a.gains,
-                           a.model, a.task)
+    J = np.vstack((t.J, t.J_w))[: a.task.dim]
+    fd = np.concatenate((desired, torque))[: a.task.dim]
+    plain = compute_torque(
+        ControlState(a.q0, np.zeros(7), error), sa.target, a.gains, a.model, a.task
+    )
     np.testing.assert_allclose(sa.parts.tau, plain.tau + J.T @ fd, atol=1e-9)
     np.testing.assert_array_equal(sa.force, measured)  # /ric_controller/force: measured
     assert a.target_wrench("world", np.zeros(3), np.zeros(3)) and a.f_desired is None
@@ -310,22 +349,26 @@ def test_a_joint_posture_by_name_is_blended_in():
     out = run(core, 0.0)  # no time yet: still the old posture
     np.testing.assert_allclose(out.target.q_d, q_d0, atol=1e-15)
     out = run(core, 0.05)  # one time constant: 63 % of the way
-    np.testing.assert_allclose(out.target.q_d, q_d0 + (1 - math.exp(-1)) * (want - q_d0),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        out.target.q_d, q_d0 + (1 - math.exp(-1)) * (want - q_d0), atol=1e-12
+    )
     np.testing.assert_allclose(run(core, 2.0).target.q_d, want, atol=1e-15)
     # a later gain change does not undo it
     core.apply(core.prepare({**core.params, "K_j_des": [10.0] * 7}, {"K_j_des"}))
     np.testing.assert_array_equal(core.q_d, want)
 
 
-@pytest.mark.parametrize("names, positions, why", [
-    (["elbow"], [0.1], "names"),
-    (["lbr_iiwa_joint_1", "lbr_iiwa_joint_1"], [0.1, 0.2], "names"),
-    ([], [], "names"),
-    (["lbr_iiwa_joint_1"], [0.1, 0.2], "length"),
-    (["lbr_iiwa_joint_1"], [math.nan], "non_finite"),
-    (["lbr_iiwa_joint_2"], [3.0], "limit"),
-])
+@pytest.mark.parametrize(
+    "names, positions, why",
+    [
+        (["elbow"], [0.1], "names"),
+        (["lbr_iiwa_joint_1", "lbr_iiwa_joint_1"], [0.1, 0.2], "names"),
+        ([], [], "names"),
+        (["lbr_iiwa_joint_1"], [0.1, 0.2], "length"),
+        (["lbr_iiwa_joint_1"], [math.nan], "non_finite"),
+        (["lbr_iiwa_joint_2"], [3.0], "limit"),
+    ],
+)
 def test_a_bad_joint_posture_is_refused_and_the_last_good_one_kept(names, positions, why):
     core = core_for()
     assert core.joint_posture(["lbr_iiwa_joint_4"], [-1.0])
@@ -353,8 +396,7 @@ def _settle_under(core, push, steps=1500, dt=1e-3):
         pin.forwardKinematics(pm, data, q, dq)
         p = pin.updateFramePlacement(pm, data, fid).translation
         fext = [pin.Force.Zero() for _ in range(pm.njoints)]
-        fext[jid] = data.oMi[jid].actInv(pin.Force(np.asarray(push, float),
-                                                   np.cross(p, push)))
+        fext[jid] = data.oMi[jid].actInv(pin.Force(np.asarray(push, float), np.cross(p, push)))
         ddq = pin.aba(pm, data, q, dq, out.tau - m.friction * dq, fext)
         dq = dq + dt * ddq
         q = q + dt * dq
@@ -369,8 +411,14 @@ def test_pushed_the_end_effector_settles_where_the_target_stiffness_puts_it(task
     push = np.array([5.0, -3.0, 8.0])
     # joint damping an explicit 1 kHz integration of the iiwa's light wrist (link 7: a
     # few 1e-3 kg m² about its axis, in the position task's null space) keeps stable
-    gains = dict(task=task, mode="consistent", friction=0.5, M_j_des=[0.0] * 7,
-                 B_j_des=[5.0] * 4 + [1.0, 1.0, 0.2], K_j_des=[50.0] * 7)
+    gains = dict(
+        task=task,
+        mode="consistent",
+        friction=0.5,
+        M_j_des=[0.0] * 7,
+        B_j_des=[5.0] * 4 + [1.0, 1.0, 0.2],
+        K_j_des=[50.0] * 7,
+    )
     out, dq = _settle_under(core_for(**gains), push)
     assert np.abs(dq).max() < 1e-4  # at rest
     np.testing.assert_allclose(out.parts.dx[:3], push / 800.0, rtol=1e-4, atol=1e-7)

@@ -61,19 +61,29 @@ def record_run(folder, name, mode="ric", own_params=True):
     for k, ns in enumerate(NS):
         ns = int(ns)
         w = lambda topic, msg: rec.write(topic, serialize_message(msg), ns)  # noqa: E731
-        w(contract.JOINT_STATES, contract.joint_state_msg(ns, joints, q[k], [0.0] * 7,
-                                                          [1.0] * 7))
+        w(contract.JOINT_STATES, contract.joint_state_msg(ns, joints, q[k], [0.0] * 7, [1.0] * 7))
         if "probe.parent_link" in ctl:  # 5 N into the wall, probe frame, weight held
             F = -5.0 * np.array(sim["wall.normal"]) + [0.0, 0.0, ctl["probe.mass"] * 9.81]
             w(contract.WRENCH, contract.wrench_msg(ns, R_probe[k].T @ F, frame=PROBE_LINK))
         else:
             w(contract.WRENCH, contract.wrench_msg(ns, [0.0] * 3))
         w(contract.EFFORT_COMMANDS, contract.joint_state_msg(ns, joints, [], [], [1.0] * 7))
-        w(topics["task_state"], contract.joint_state_msg(
-            ns, names, [*x[k], *x_d[k], *(x[k] - x_d[k])], [0.0] * 18, [0.0] * 18))
-        w(topics["torques"], contract.joint_state_msg(
-            ns, [f"{part}.{j}" for part in TORQUE_PARTS for j in joints], [], [],
-            list(np.sin(np.arange(28) + T[k]))))
+        w(
+            topics["task_state"],
+            contract.joint_state_msg(
+                ns, names, [*x[k], *x_d[k], *(x[k] - x_d[k])], [0.0] * 18, [0.0] * 18
+            ),
+        )
+        w(
+            topics["torques"],
+            contract.joint_state_msg(
+                ns,
+                [f"{part}.{j}" for part in TORQUE_PARTS for j in joints],
+                [],
+                [],
+                list(np.sin(np.arange(28) + T[k])),
+            ),
+        )
         w(topics["force"], contract.wrench_msg(ns, [0.0] * 3))
         pushed = PUSH[0] <= T[k] < PUSH[1] and "disturbance.link" in sim
         w(DISTURBANCE, contract.wrench_msg(ns, [0.0, 20.0 if pushed else 0.0, 0.0]))
@@ -85,8 +95,13 @@ def record_run(folder, name, mode="ric", own_params=True):
 def test_a_task_runs_figures_and_metrics_come_from_its_recording(tmp_path, name):
     folder = record_run(tmp_path / name, name)
     paths = plot_run(folder)
-    assert {p.name for p in paths} == {"ee_path.png", "errors.png", "joints.png",
-                                       "torques.png", "arm.gif"}
+    assert {p.name for p in paths} == {
+        "ee_path.png",
+        "errors.png",
+        "joints.png",
+        "torques.png",
+        "arm.gif",
+    }
     for p in paths:
         assert p.stat().st_size > 10_000  # drawn, not an empty canvas
     m = metrics_from_recording(folder)
@@ -101,7 +116,8 @@ def test_a_task_runs_figures_and_metrics_come_from_its_recording(tmp_path, name)
         assert "contact" not in m
     if name == "iiwa_elbow_push":
         assert (m["disturbance"]["start_s"], m["disturbance"]["end_s"]) == pytest.approx(
-            (PUSH[0], PUSH[1] - 1e-3))
+            (PUSH[0], PUSH[1] - 1e-3)
+        )
     else:
         assert m["disturbance"] is None
     summary = format_summary({**m, "wall_time_s": 1.0, "realtime_factor": 1.0})
@@ -111,8 +127,10 @@ def test_a_task_runs_figures_and_metrics_come_from_its_recording(tmp_path, name)
 
 
 def test_compare_writes_the_three_mode_table_and_figure_of_a_scenario(tmp_path):
-    runs = {mode: record_run(tmp_path / mode, "iiwa_circle", mode)
-            for mode in ("conventional", "ric", "consistent")}
+    runs = {
+        mode: record_run(tmp_path / mode, "iiwa_circle", mode)
+        for mode in ("conventional", "ric", "consistent")
+    }
     metrics = {}
     for mode, folder in runs.items():
         metrics[mode] = {**metrics_from_recording(folder), "wall_time_s": 1.0}
@@ -120,8 +138,9 @@ def test_compare_writes_the_three_mode_table_and_figure_of_a_scenario(tmp_path):
     lines = table.splitlines()
     assert lines[0] == "| metric | `conventional` | `ric` | `consistent` |"
     rows = {line.split(" | ")[0].lstrip("| "): line for line in lines[2:]}
-    assert rows["position error, max [mm]"].endswith(f"| {OFFSET_MM:.3f} | {OFFSET_MM:.3f} "
-                                                     f"| {OFFSET_MM:.3f} |")
+    assert rows["position error, max [mm]"].endswith(
+        f"| {OFFSET_MM:.3f} | {OFFSET_MM:.3f} | {OFFSET_MM:.3f} |"
+    )
     for j in range(1, 8):
         assert f"lbr_iiwa_joint_{j} excursion [deg]" in rows
     assert list(metrics["ric"]["posture_error_max_deg"]) == ["lbr_iiwa_joint_3"]
@@ -136,11 +155,18 @@ def test_compare_writes_the_three_mode_table_and_figure_of_a_scenario(tmp_path):
 def test_the_paper_keeps_its_table():
     from ric_bringup.compare import ROWS
 
-    m = {"task": "polar", "crank_angle_final_deg": 360.0, "crank_tracking_max_deg": 3.229,
-         "crank_tracking_rms_deg": 1.123, "radius_error_max_mm": 1.0,
-         "joint_excursion_deg": {f"joint{i}": 1.0 for i in range(1, 5)},
-         "peak_torque_nm": 10.0, "ee_impedance_residual_rms": {"phi": 0.1, "r": 0.2},
-         "steps": 3000, "wall_time_s": 1.0}
+    m = {
+        "task": "polar",
+        "crank_angle_final_deg": 360.0,
+        "crank_tracking_max_deg": 3.229,
+        "crank_tracking_rms_deg": 1.123,
+        "radius_error_max_mm": 1.0,
+        "joint_excursion_deg": {f"joint{i}": 1.0 for i in range(1, 5)},
+        "peak_torque_nm": 10.0,
+        "ee_impedance_residual_rms": {"phi": 0.1, "r": 0.2},
+        "steps": 3000,
+        "wall_time_s": 1.0,
+    }
     lines = compare_table({"ric": m}).splitlines()[2:]
     assert [line.split(" | ")[0].lstrip("| ") for line in lines] == [r[0] for r in ROWS]
     assert load_config(scenario_path("paper"))  # the default scenario is there

@@ -45,8 +45,10 @@ def records(ctl, q, x_d, labels, ft=None, ft_frame=PROBE_LINK, push=None):
     states = [(int(t), names, list(row), [0.0] * m, [1.0] * m) for t, row in zip(NS, q)]
     commands = [(int(t), names, [1.0] * m) for t in NS]
     task_names = [*labels, *(f"{n}_d" for n in labels), *(f"d{n}" for n in labels)]
-    task = [(int(t), task_names, [*xd, *xd, *([0.0] * l)], [0.0] * 3 * l, [0.0] * 3 * l)
-            for t, xd in zip(NS, x_d)]
+    task = [
+        (int(t), task_names, [*xd, *xd, *([0.0] * l)], [0.0] * 3 * l, [0.0] * 3 * l)
+        for t, xd in zip(NS, x_d)
+    ]
     sensor = [] if ft is None else [(int(t), list(w), ft_frame) for t, w in zip(NS, ft)]
     pushes = [] if push is None else [(int(t), list(w)) for t, w in zip(NS, push)]
     return series_from_records(states, commands, task, [], [], {}, sensor, pushes)
@@ -76,13 +78,13 @@ def test_pose_errors_are_those_put_between_the_arm_and_x_d():
     assert m["position_error_rms_mm"] == pytest.approx(np.sqrt(np.mean((size * 1e3) ** 2)))
     assert m["orientation_error_max_deg"] == pytest.approx(5.0, abs=1e-7)
     assert m["orientation_error_rms_deg"] == pytest.approx(
-        np.sqrt(np.mean(np.degrees(angle) ** 2)), abs=1e-7)
+        np.sqrt(np.mean(np.degrees(angle) ** 2)), abs=1e-7
+    )
     # joint excursions (today's key) and the weighted joint's posture error
     exc = np.degrees(np.abs(q - q[0]).max(axis=0))
     assert list(m["joint_excursion_deg"].values()) == pytest.approx(exc)
     err3 = np.degrees(q[:, 2] - np.radians(ctl["initial_joint_angles_deg"][2]))
-    assert m["posture_error_max_deg"] == {"lbr_iiwa_joint_3": pytest.approx(
-        np.abs(err3).max())}
+    assert m["posture_error_max_deg"] == {"lbr_iiwa_joint_3": pytest.approx(np.abs(err3).max())}
     assert m["posture_error_final_deg"]["lbr_iiwa_joint_3"] == pytest.approx(abs(err3[-1]))
     assert math.isnan(m["crank_tracking_max_deg"]) and m["disturbance"] is None
     assert "contact" not in m
@@ -90,8 +92,7 @@ def test_pose_errors_are_those_put_between_the_arm_and_x_d():
 
 def test_a_position_task_reports_the_orientation_drift_from_the_start():
     ctl, sim = scenario("iiwa_circle")
-    ctl = {**ctl, "task": "position", "M_e": [2.0] * 3, "B_e": [89.4] * 3,
-           "K_e": [1000.0] * 3}
+    ctl = {**ctl, "task": "position", "M_e": [2.0] * 3, "B_e": [89.4] * 3, "K_e": [1000.0] * 3}
     q = joint_motion(ctl)
     p, R = fk(ctl, q)
     s = records(ctl, q, p, ["x", "y", "z"])
@@ -122,15 +123,19 @@ def test_the_contact_force_is_the_normal_force_the_probe_presses_with(normal):
     q = joint_motion(ctl, amplitude_deg=0.5)
     p, R = fk(ctl, q)
     # out of contact for 1 s, a ramp to 10 N, one 4 ms loss of contact, 10 N ± 0.2 N
-    fn = np.clip((T - 1.0) / 0.2, 0.0, 1.0) * 10.0 + 0.2 * np.sin(2 * math.pi * 7 * T) * (
-        T > 1.2)
+    fn = np.clip((T - 1.0) / 0.2, 0.0, 1.0) * 10.0 + 0.2 * np.sin(2 * math.pi * 7 * T) * (T > 1.2)
     fn[(T > 1.5) & (T <= 1.504)] = 0.0
     r = np.array([pin.log3(Rk) for Rk in R])
     # X_d: the probe's front 10 mm behind the surface (x_d = wall + (radius − 10 mm) n)
     n = np.array(sim["wall.normal"])
     x_d = np.tile(np.array(sim["wall.point"]) + (ctl["probe.radius"] - 0.010) * n, (len(T), 1))
-    s = records(ctl, q, np.hstack((x_d, r)), ["x", "y", "z", "rx", "ry", "rz"],
-                ft=wall_reading(ctl, sim, q, fn))
+    s = records(
+        ctl,
+        q,
+        np.hstack((x_d, r)),
+        ["x", "y", "z", "rx", "ry", "rz"],
+        ft=wall_reading(ctl, sim, q, fn),
+    )
     c = compute_metrics(s, ctl, sim)["contact"]
     last = T >= T[-1] - 1.0 + 1e-9
     assert c["force_mean_n"] == pytest.approx(fn[last].mean(), abs=1e-9)
@@ -149,8 +154,14 @@ def test_a_reading_in_the_world_frame_of_a_massless_tool_is_taken_as_it_is():
     p, R = fk(ctl, q)
     n = np.array(sim["wall.normal"])
     ft = np.tile(np.concatenate((-7.0 * n, np.zeros(3))), (len(T), 1))
-    s = records(ctl, q, np.hstack((p, [pin.log3(Rk) for Rk in R])),
-                ["x", "y", "z", "rx", "ry", "rz"], ft=ft, ft_frame=contract.WORLD_FRAME)
+    s = records(
+        ctl,
+        q,
+        np.hstack((p, [pin.log3(Rk) for Rk in R])),
+        ["x", "y", "z", "rx", "ry", "rz"],
+        ft=ft,
+        ft_frame=contract.WORLD_FRAME,
+    )
     c = compute_metrics(s, ctl, sim)["contact"]
     assert c["force_mean_n"] == pytest.approx(7.0) and c["losses"] == 0
 
@@ -161,16 +172,21 @@ def test_the_disturbance_window_and_the_recovery_after_it():
     # joint 3 swings out 5 deg while pushed (1-2 s), then decays with 0.1 s: back within
     # the tolerance 0.1 s · ln(5 / tolerance) after the release
     dev = np.where((T > 1.0) & (T <= 2.0), 5.0, 0.0) + np.where(
-        T > 2.0, 5.0 * np.exp(-(T - 2.0) / 0.1), 0.0)
+        T > 2.0, 5.0 * np.exp(-(T - 2.0) / 0.1), 0.0
+    )
     q = np.tile(q0, (len(T), 1))
     q[:, 2] += np.radians(dev)
     p, R = fk(ctl, q)
     size = np.where((T > 1.0) & (T <= 2.0), 4e-3, 1e-3)  # the hand held 4 mm off
     push = np.zeros((len(T), 6))
     push[(T >= 1.0) & (T < 2.0), 1] = 20.0
-    s = records(ctl, q, np.hstack((p - size[:, None] * [0.0, 1.0, 0.0],
-                                   [pin.log3(Rk) for Rk in R])),
-                ["x", "y", "z", "rx", "ry", "rz"], push=push)
+    s = records(
+        ctl,
+        q,
+        np.hstack((p - size[:, None] * [0.0, 1.0, 0.0], [pin.log3(Rk) for Rk in R])),
+        ["x", "y", "z", "rx", "ry", "rz"],
+        push=push,
+    )
     d = compute_metrics(s, ctl, sim)["disturbance"]
     assert d["link"] == "lbr_iiwa_link_4"
     assert (d["start_s"], d["end_s"]) == pytest.approx((1.0, 1.999))
@@ -188,6 +204,11 @@ def test_a_posture_never_recovered_says_so():
     p, R = fk(ctl, q)
     push = np.zeros((len(T), 6))
     push[(T >= 1.0) & (T < 2.0), 1] = 20.0
-    s = records(ctl, q, np.hstack((p, [pin.log3(Rk) for Rk in R])),
-                ["x", "y", "z", "rx", "ry", "rz"], push=push)
+    s = records(
+        ctl,
+        q,
+        np.hstack((p, [pin.log3(Rk) for Rk in R])),
+        ["x", "y", "z", "rx", "ry", "rz"],
+        push=push,
+    )
     assert math.isnan(compute_metrics(s, ctl, sim)["disturbance"]["recovery_s"])

@@ -48,8 +48,9 @@ def test_task_jacobian_and_drift_against_finite_differences(model, task, make_ta
             return tk.evaluate(t.p, t.J, t.dJ_dq, dq, reference=np.array([math.pi, 0.15]))
 
         tt = terms(q)
-        J_fd = np.column_stack([(x_of(q + eps * e) - x_of(q - eps * e)) / (2 * eps)
-                                for e in np.eye(4)])
+        J_fd = np.column_stack(
+            [(x_of(q + eps * e) - x_of(q - eps * e)) / (2 * eps) for e in np.eye(4)]
+        )
         np.testing.assert_allclose(tt.J, J_fd, atol=1e-7)
         np.testing.assert_allclose(tt.xdot, tt.J @ dq, atol=1e-12)
         # Along q(s) = q + s·dq the task acceleration is the drift alone.
@@ -123,8 +124,9 @@ def test_trajectory_is_the_papers_polynomial():
     tr = CrankTrajectory(phi_0=0.0, r_0=0.15, t_f=2.0, turns=1.0)
     for t in np.linspace(0.0, 2.0, 41):
         tf = 2.0
-        literal = (20 * math.pi * t**3 / tf**3 - 30 * math.pi * t**4 / tf**4
-                   + 12 * math.pi * t**5 / tf**5)
+        literal = (
+            20 * math.pi * t**3 / tf**3 - 30 * math.pi * t**4 / tf**4 + 12 * math.pi * t**5 / tf**5
+        )
         x, _, _ = tr.sample(t)
         assert x[0] == pytest.approx(literal, abs=1e-12)
         assert x[1] == 0.15
@@ -135,10 +137,12 @@ def test_trajectory_derivatives_against_finite_differences():
     h = 1e-6
     for t in np.linspace(0.31, 2.29, 30):
         x, v, a = tr.sample(t)
-        np.testing.assert_allclose(v, (tr.sample(t + h)[0] - tr.sample(t - h)[0]) / (2 * h),
-                                   atol=1e-7)
-        np.testing.assert_allclose(a, (tr.sample(t + h)[1] - tr.sample(t - h)[1]) / (2 * h),
-                                   atol=1e-6)
+        np.testing.assert_allclose(
+            v, (tr.sample(t + h)[0] - tr.sample(t - h)[0]) / (2 * h), atol=1e-7
+        )
+        np.testing.assert_allclose(
+            a, (tr.sample(t + h)[1] - tr.sample(t - h)[1]) / (2 * h), atol=1e-6
+        )
 
 
 def test_trajectory_rests_before_and_after():

@@ -27,8 +27,12 @@ def test_fixed_joints_are_static_and_revolute_joints_move():
     static = {(t.parent, t.child) for t in tree.static()}
     moving = {(t.parent, t.child) for t in tree.moving(Q0)}
     assert static == {("world", "base_link"), ("link4", "ee")}
-    assert moving == {("base_link", "link1"), ("link1", "link2"), ("link2", "link3"),
-                      ("link3", "link4")}
+    assert moving == {
+        ("base_link", "link1"),
+        ("link1", "link2"),
+        ("link2", "link3"),
+        ("link3", "link4"),
+    }
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -40,20 +44,23 @@ def test_end_effector_frame_is_where_the_model_puts_it(seed):
     np.testing.assert_allclose(p, model.evaluate(q, np.zeros(4)).p, atol=1e-9, rtol=0)
     # a planar arm about z: the ee frame is turned by the sum of the joint angles
     a = q.sum()
-    np.testing.assert_allclose(R, [[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0],
-                                   [0, 0, 1]], atol=1e-12)
+    np.testing.assert_allclose(
+        R, [[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]], atol=1e-12
+    )
 
 
 def test_crank_handle_is_where_the_simulator_has_it(world):
     world.reset()
-    tree = TransformTree(PLANAR_URDF, crank=(world.crank_centre, 0.15,
-                                             float(world.ee_position()[2])))
+    tree = TransformTree(
+        PLANAR_URDF, crank=(world.crank_centre, 0.15, float(world.ee_position()[2]))
+    )
     rng = np.random.default_rng(3)
     for _ in range(4):
         for _ in range(150):  # push the arm around so the crank turns
             state = world.step(rng.uniform(-20, 20, 4))
-        p, _ = compose(tree.static() + tree.moving(state.q, state.crank_angle),
-                       HANDLE_FRAME, "world")
+        p, _ = compose(
+            tree.static() + tree.moving(state.q, state.crank_angle), HANDLE_FRAME, "world"
+        )
         handle = world.handle_position()
         # pybullet reports link positions in single precision (each value is a float32)
         assert all(float(np.float32(v)) == v for v in handle)
@@ -69,14 +76,15 @@ def test_tf_message_decodes_to_the_transforms():
     tree = TransformTree(PLANAR_URDF)
     tfs = tree.moving(Q0)
     store = typestore()
-    msg = store.deserialize_cdr(tf_message_cdr(tfs, 1_500_000_123, store),
-                                "tf2_msgs/msg/TFMessage")
+    msg = store.deserialize_cdr(tf_message_cdr(tfs, 1_500_000_123, store), "tf2_msgs/msg/TFMessage")
     assert [t.child_frame_id for t in msg.transforms] == [t.child for t in tfs]
     for got, want in zip(msg.transforms, tfs):
         assert got.header.frame_id == want.parent
         assert (got.header.stamp.sec, got.header.stamp.nanosec) == (1, 500_000_123)
-        np.testing.assert_array_equal([got.transform.translation.x, got.transform.translation.y,
-                                       got.transform.translation.z], want.translation)
+        np.testing.assert_array_equal(
+            [got.transform.translation.x, got.transform.translation.y, got.transform.translation.z],
+            want.translation,
+        )
         r = got.transform.rotation
         np.testing.assert_array_equal([r.x, r.y, r.z, r.w], want.rotation)
         assert abs(np.linalg.norm(want.rotation) - 1.0) < 1e-12
@@ -88,10 +96,14 @@ def test_any_arm_from_its_parameters_with_its_probe_and_held_fingers():
     from ric_bringup.transforms import tree_from_params
     from ric_msgs_py import robot
 
-    params = {"urdf_path": "pybullet_data/franka_panda/panda.urdf", "ee_link": "ric_probe",
-              "environment": "free", "probe.parent_link": "panda_hand",
-              "probe.offset": [0.0, 0.0, 0.1],
-              "initial_joint_angles_deg": [0.0, -45.0, 0.0, -135.0, 0.0, 90.0, 45.0]}
+    params = {
+        "urdf_path": "pybullet_data/franka_panda/panda.urdf",
+        "ee_link": "ric_probe",
+        "environment": "free",
+        "probe.parent_link": "panda_hand",
+        "probe.offset": [0.0, 0.0, 0.1],
+        "initial_joint_angles_deg": [0.0, -45.0, 0.0, -135.0, 0.0, 90.0, 45.0],
+    }
     tree = tree_from_params(params)
     assert tree.crank is None
     assert {"panda_finger_joint1", "panda_finger_joint2"} <= set(tree.joint_names)

@@ -75,8 +75,9 @@ def test_the_search_finds_the_constrained_optimum_and_reports_only_a_feasible_be
     assert objective(spec, best) == min(ok) == result["rounds"][-1]["best_so_far"]
     # later rounds look closer to the incumbent: the last round's runs are near it
     last = [r for r in rows if r["round"] == 5]
-    assert max(math.hypot(r["ric_controller.a"] - a, r["ric_controller.b"] - b)
-               for r in last) < 0.05
+    assert (
+        max(math.hypot(r["ric_controller.a"] - a, r["ric_controller.b"] - b) for r in last) < 0.05
+    )
     text = write_result(spec, result, tmp_path / "t").read_text()
     assert f"objective **{objective(spec, best):.4g}**" in text
     assert f"| `ric_controller.a` | {a:.4g} |" in text
@@ -87,8 +88,9 @@ def test_the_search_finds_the_constrained_optimum_and_reports_only_a_feasible_be
 
 
 def test_with_no_feasible_run_nothing_is_reported_as_best(tmp_path):
-    spec = _spec(tmp_path, SPEC.replace("g: {max: 0.8}", "g: {max: -1.0}")
-                 .replace("rounds: 6", "rounds: 2"))
+    spec = _spec(
+        tmp_path, SPEC.replace("g: {max: 0.8}", "g: {max: -1.0}").replace("rounds: 6", "rounds: 2")
+    )
     result = run_tune(spec, tmp_path / "t", LocalEngine(jobs=2), synthetic_runner, _quiet)
     assert result["best"] is None
     assert all(math.isnan(r["best_so_far"]) for r in result["rounds"])
@@ -105,7 +107,7 @@ def test_an_interrupted_tune_started_again_computes_only_the_runs_it_lacks(tmp_p
     # interrupted in its third round: the table on disk holds 2 rounds and 5 runs
     out = tmp_path / "b"
     run_tune(spec, out, LocalEngine(jobs=2), synthetic_runner, _quiet)
-    kept = read_table(out / "runs.csv")[:2 * 12 + 5]
+    kept = read_table(out / "runs.csv")[: 2 * 12 + 5]
     with open(out / "runs.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(kept[0]))
         w.writeheader()
@@ -121,19 +123,29 @@ def test_an_interrupted_tune_started_again_computes_only_the_runs_it_lacks(tmp_p
     assert resumed["rounds"] == whole["rounds"]
 
 
-@pytest.mark.parametrize("change, words", [
-    (("ric_controller.a: {uniform: [0.0, 1.0]}", "ric_controller.a: {uniform: [1.0, 0.0]}"),
-     "low < high"),
-    (("ric_controller.a: {uniform: [0.0, 1.0]}", "ric_controller.a: {log_uniform: [0.0, 1.0]}"),
-     "low > 0"),
-    (("ric_controller.a:", "a:"), "<node>.<parameter>"),
-    (("ric_controller.a:", "ric_controller.mode[0]:"), "'mode' of the config is not a list"),
-    (("ric_controller.a:", "ric_controller.K_j_des[4]:"), "not a list with elements \\[4\\]"),
-    (("g: {max: 0.8}", "g: {below: 0.8}"), "constraint 'g'"),
-    (("minimise: f", "minimise: []"), "minimise needs"),
-    (("shrink: 0.5", "shrink: 1.5"), "shrink"),
-    (("rounds: 6", "rounds: 6\n    colour: red"), "unknown keys"),
-])
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        (
+            ("ric_controller.a: {uniform: [0.0, 1.0]}", "ric_controller.a: {uniform: [1.0, 0.0]}"),
+            "low < high",
+        ),
+        (
+            (
+                "ric_controller.a: {uniform: [0.0, 1.0]}",
+                "ric_controller.a: {log_uniform: [0.0, 1.0]}",
+            ),
+            "low > 0",
+        ),
+        (("ric_controller.a:", "a:"), "<node>.<parameter>"),
+        (("ric_controller.a:", "ric_controller.mode[0]:"), "'mode' of the config is not a list"),
+        (("ric_controller.a:", "ric_controller.K_j_des[4]:"), "not a list with elements \\[4\\]"),
+        (("g: {max: 0.8}", "g: {below: 0.8}"), "constraint 'g'"),
+        (("minimise: f", "minimise: []"), "minimise needs"),
+        (("shrink: 0.5", "shrink: 1.5"), "shrink"),
+        (("rounds: 6", "rounds: 6\n    colour: red"), "unknown keys"),
+    ],
+)
 def test_a_bad_tune_spec_is_refused_naming_what_is_wrong(tmp_path, change, words):
     with pytest.raises(ValueError, match=words):
         _spec(tmp_path, SPEC.replace(*change))
@@ -148,8 +160,9 @@ def test_a_tune_on_ray_gives_the_local_engines_table_and_best(tmp_path):
     import sys
 
     pytest.importorskip("ray")
-    spec = _spec(tmp_path, SPEC.replace("rounds: 6", "rounds: 3").replace("samples: 12",
-                                                                        "samples: 6"))
+    spec = _spec(
+        tmp_path, SPEC.replace("rounds: 6", "rounds: 3").replace("samples: 12", "samples: 6")
+    )
     local = run_tune(spec, tmp_path / "local", LocalEngine(jobs=2), synthetic_runner, _quiet)
     here = Path(__file__).parent
     code = textwrap.dedent(f"""
@@ -157,13 +170,14 @@ def test_a_tune_on_ray_gives_the_local_engines_table_and_best(tmp_path):
         from ric_bringup.study import RayEngine
         from ric_bringup.tune import load_tune, run_tune
         from test_tune import synthetic_runner
-        r = run_tune(load_tune({str(tmp_path / 'tune.yaml')!r}), {str(tmp_path / 'ray')!r},
+        r = run_tune(load_tune({str(tmp_path / "tune.yaml")!r}), {str(tmp_path / "ray")!r},
                      RayEngine(jobs=2), synthetic_runner, lambda s: None)
         print(json.dumps(r["best"]["run_id"]))
     """)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(here.parent), str(here)])}
-    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                       timeout=300)
+    p = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300
+    )
     assert p.returncode == 0, p.stdout + p.stderr
     assert json.loads(p.stdout.strip().splitlines()[-1]) == local["best"]["run_id"]
     on_ray = _strip(read_table(tmp_path / "ray" / "runs.csv"))

@@ -13,8 +13,10 @@ import pytest
 from ric_bringup.paths import DEFAULT_CONFIG
 from ric_bringup.rosenv import reserve_domain, ros_environment
 
-pytestmark = pytest.mark.skipif(os.geteuid() != 0 or shutil.which("ip") is None,
-                                reason="network namespaces need root and iproute2")
+pytestmark = pytest.mark.skipif(
+    os.geteuid() != 0 or shutil.which("ip") is None,
+    reason="network namespaces need root and iproute2",
+)
 
 
 def sh(*args):
@@ -46,11 +48,12 @@ def test_simulator_and_controller_on_two_hosts(two_hosts, tmp_path):
     res = reserve_domain()
     try:
         params = tmp_path / "params.yaml"
-        params.write_text(DEFAULT_CONFIG.read_text()
-                          + "\nric_sim:\n  ros__parameters:\n    stop_at_s: 1.0\n"
-                          # held at t = 0 until the probe, once it sees the states, starts
-                          # it: on a loaded machine discovery can take longer than the run
-                          "    wait_for_start: true\n")
+        params.write_text(
+            DEFAULT_CONFIG.read_text() + "\nric_sim:\n  ros__parameters:\n    stop_at_s: 1.0\n"
+            # held at t = 0 until the probe, once it sees the states, starts
+            # it: on a loaded machine discovery can take longer than the run
+            "    wait_for_start: true\n"
+        )
         (a, ip_a), (b, ip_b) = two_hosts["A"], two_hosts["B"]
 
         def env(peer):
@@ -59,18 +62,45 @@ def test_simulator_and_controller_on_two_hosts(two_hosts, tmp_path):
             return e
 
         def start(ns, peer, *cmd, **kw):
-            return subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, *cmd],
-                                    env=env(peer), **kw)
+            return subprocess.Popen(
+                ["ip", "netns", "exec", ns, sys.executable, *cmd], env=env(peer), **kw
+            )
 
         logs = {n: open(tmp_path / f"{n}.log", "w") for n in ("sim", "ctl")}
-        sim = start(a, ip_b, "-m", "ric_sim", "--ros-args", "--params-file", str(params),
-                    stdout=logs["sim"], stderr=subprocess.STDOUT)
-        ctl = start(b, ip_a, "-m", "ric_controller", "--ros-args", "--params-file",
-                    str(params), stdout=logs["ctl"], stderr=subprocess.STDOUT)
+        sim = start(
+            a,
+            ip_b,
+            "-m",
+            "ric_sim",
+            "--ros-args",
+            "--params-file",
+            str(params),
+            stdout=logs["sim"],
+            stderr=subprocess.STDOUT,
+        )
+        ctl = start(
+            b,
+            ip_a,
+            "-m",
+            "ric_controller",
+            "--ros-args",
+            "--params-file",
+            str(params),
+            stdout=logs["ctl"],
+            stderr=subprocess.STDOUT,
+        )
         try:
-            probe = start(a, ip_b, "-m", "ric_bringup.probe", "1.0", "--start",
-                          stdout=subprocess.PIPE,
-                          stderr=subprocess.PIPE, text=True)
+            probe = start(
+                a,
+                ip_b,
+                "-m",
+                "ric_bringup.probe",
+                "1.0",
+                "--start",
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
             out, err = probe.communicate(timeout=120)
             assert probe.returncode == 0, f"{out}\n{err}\n" + (tmp_path / "sim.log").read_text()
             seen = json.loads(out)
@@ -109,8 +139,13 @@ print(json.dumps(names))
 def look(ns, env, name, seconds):
     """Node names seen from namespace ``ns`` once ``name`` shows up or after ``seconds``;
     the look-up process must itself have worked (exit 0, its own node in the graph)."""
-    p = subprocess.run(["ip", "netns", "exec", ns, sys.executable, "-c", LOOK, name,
-                        str(seconds)], env=env, capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        ["ip", "netns", "exec", ns, sys.executable, "-c", LOOK, name, str(seconds)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0, f"the look-up failed ({p.returncode}): {p.stderr}"
     names = json.loads(p.stdout)
     assert "look" in names, names
@@ -122,9 +157,12 @@ def test_without_a_static_peer_the_hosts_do_not_see_each_other(two_hosts, tmp_pa
     try:
         (a, _), (b, _) = two_hosts["A"], two_hosts["B"]
         e = ros_environment(res.domain_id)
-        ctl = subprocess.Popen(["ip", "netns", "exec", b, sys.executable, "-m",
-                                "ric_controller"], env=e, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.DEVNULL)
+        ctl = subprocess.Popen(
+            ["ip", "netns", "exec", b, sys.executable, "-m", "ric_controller"],
+            env=e,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         try:
             # the controller is up and seen on its own host ...
             assert "ric_controller" in look(b, e, "ric_controller", 60)

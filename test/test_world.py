@@ -109,12 +109,15 @@ def test_worlds_in_one_process_are_independent():
         b.close()
 
 
-@pytest.mark.parametrize("field,value,reason", [
-    ("crank_radius", -0.1, "must be > 0 m"),
-    ("time_step", 0.5, "must be in (0, 0.01] s"),
-    ("urdf_path", "/nonexistent.urdf", "no file '/nonexistent.urdf'"),
-    ("crank_centre", (0.0, 0.0), None),
-])
+@pytest.mark.parametrize(
+    "field,value,reason",
+    [
+        ("crank_radius", -0.1, "must be > 0 m"),
+        ("time_step", 0.5, "must be in (0, 0.01] s"),
+        ("urdf_path", "/nonexistent.urdf", "no file '/nonexistent.urdf'"),
+        ("crank_centre", (0.0, 0.0), None),
+    ],
+)
 def test_bad_world_parameters_name_the_parameter(field, value, reason):
     with pytest.raises(ValueError) as exc:
         CrankWorld(WorldConfig(**{"urdf_path": URDF, field: value}))

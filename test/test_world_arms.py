@@ -30,8 +30,15 @@ def make_world(name: str, joints=(), **kwargs) -> ArmWorld:
     kwargs.setdefault("environment", "free")
     kwargs.setdefault("friction", 0.5)  # 10 (the planar arm's) is unstable for the iiwa's wrist
     kwargs.setdefault("ft_joint", robot.PROBE_JOINT if probe else "")
-    return ArmWorld(WorldConfig(robot.resolve_urdf_path(path), urdf_text=text,
-                                controlled_joints=joints, ee_link=ee, **kwargs))
+    return ArmWorld(
+        WorldConfig(
+            robot.resolve_urdf_path(path),
+            urdf_text=text,
+            controlled_joints=joints,
+            ee_link=ee,
+            **kwargs,
+        )
+    )
 
 
 def pinocchio_model(world: ArmWorld):
@@ -90,8 +97,9 @@ def test_pybullet_and_pinocchio_agree_on_M_and_h(arm):
         for i, v in zip(idx, dq):
             dq_all[i] = float(v)
         M_bullet = np.array(c.calculateMassMatrix(arm.arm, q_all))[np.ix_(idx, idx)]
-        h_bullet = np.array(c.calculateInverseDynamics(arm.arm, q_all, dq_all,
-                                                       [0.0] * len(q_all)))[idx]
+        h_bullet = np.array(c.calculateInverseDynamics(arm.arm, q_all, dq_all, [0.0] * len(q_all)))[
+            idx
+        ]
         # Pinocchio's joints in the URDF's order, the world's in its controlled order
         order = [model.getJointId(n) - 1 for n in arm.joint_names]
         q_pin, dq_pin = np.zeros(arm.m), np.zeros(arm.m)

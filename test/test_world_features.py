@@ -25,9 +25,15 @@ def test_the_disturbance_gives_the_arm_the_impulse_of_its_force_at_the_links_ori
     momentum M dq grows by J(origin)ᵀ F T (Pinocchio's Jacobian of the link's URDF origin,
     which pybullet's link frame, the centre of mass, is not)."""
     F = np.array([20.0, 0.0, 0.0])
-    world = make_world("iiwa_probe", q0=tuple(Q_IIWA), friction=0.0,
-                       disturbance_link="lbr_iiwa_link_4", disturbance_force=tuple(F),
-                       disturbance_start=0.005, disturbance_duration=0.010)
+    world = make_world(
+        "iiwa_probe",
+        q0=tuple(Q_IIWA),
+        friction=0.0,
+        disturbance_link="lbr_iiwa_link_4",
+        disturbance_force=tuple(F),
+        disturbance_start=0.005,
+        disturbance_duration=0.010,
+    )
     try:
         states = [world.state()] + [world.step(world.gravity_torque()) for _ in range(20)]
     finally:
@@ -80,16 +86,16 @@ def test_with_the_drives_compensating_gravity_a_zero_command_holds_the_arm(drive
 def test_the_effort_limits_clamp_the_command_before_the_drives_add_gravity():
     """From rest with the drives compensating, the first step's acceleration is
     M⁻¹ clamp(τ): g(q) cancels gravity exactly, whatever the clamp took off."""
-    world = make_world("panda", q0=tuple(Q_PANDA), drive_gravity_compensation=True,
-                       friction=0.0)
+    world = make_world("panda", q0=tuple(Q_PANDA), drive_gravity_compensation=True, friction=0.0)
     try:
         tau = np.array([0.0, 500.0, 0.0, -300.0, 0.0, 0.0, 0.0])
         s = world.step(tau)
         clamped = np.clip(tau, -world.effort_limits, world.effort_limits)
         np.testing.assert_array_equal(s.tau, clamped)
         model, data = pin_model(world)
-        reduced = pin.buildReducedModel(model, [model.getJointId(n) for n in world.held_names],
-                                        pin.neutral(model))
+        reduced = pin.buildReducedModel(
+            model, [model.getJointId(n) for n in world.held_names], pin.neutral(model)
+        )
         rdata = reduced.createData()
         M = pin.crba(reduced, rdata, Q_PANDA)
         M = np.triu(M) + np.triu(M, 1).T
@@ -106,9 +112,14 @@ def test_a_delay_of_d_steps_publishes_the_states_of_d_steps_earlier():
     commands = rng.normal(0.0, 2.0, (12, 7))
     cores = {}
     for delay in (0, d):
-        world = make_world("iiwa_probe", q0=tuple(Q_IIWA), disturbance_link="lbr_iiwa_link_4",
-                           disturbance_force=(0.0, 5.0, 0.0), disturbance_start=0.004,
-                           disturbance_duration=0.004)
+        world = make_world(
+            "iiwa_probe",
+            q0=tuple(Q_IIWA),
+            disturbance_link="lbr_iiwa_link_4",
+            disturbance_force=(0.0, 5.0, 0.0),
+            disturbance_start=0.004,
+            disturbance_duration=0.004,
+        )
         core = SimCore(world, 1000.0, 1, delay_steps=delay)
         published = [core.state]
         for tau in commands:

@@ -65,12 +65,16 @@ def test_a_push_off_the_centre_reads_minus_the_push_and_its_moment_about_the_cen
     F = np.array([4.0, -3.0, 2.0])
     d_local = np.array([0.0, 0.015, 0.01])  # probe frame, from its centre
     d = R @ d_local
-    J = np.array(c.calculateJacobian(iiwa.arm, iiwa.ft_index, d_local.tolist(),
-                                     iiwa.all_positions(Q0), [0.0] * 7, [0.0] * 7)[0])
+    J = np.array(
+        c.calculateJacobian(
+            iiwa.arm, iiwa.ft_index, d_local.tolist(), iiwa.all_positions(Q0), [0.0] * 7, [0.0] * 7
+        )[0]
+    )
 
     def push():
-        c.applyExternalForce(iiwa.arm, iiwa.ft_index, F.tolist(), (centre + d).tolist(),
-                             pybullet.WORLD_FRAME)
+        c.applyExternalForce(
+            iiwa.arm, iiwa.ft_index, F.tolist(), (centre + d).tolist(), pybullet.WORLD_FRAME
+        )
 
     s = hold(iiwa, 50, lambda: -J.T @ F, before_step=push)
     np.testing.assert_allclose(s.q, Q0, atol=1e-6)
@@ -85,13 +89,25 @@ def test_the_probe_pressed_against_the_wall_reads_the_push_and_the_tool_weight()
     centre, R = probe_pose(free)
     free.close()
     n = -R[:, 2]  # the probe points into the wall (the rest of the arm behind it)
-    world = make_world("iiwa_probe", q0=tuple(Q0), environment="wall",
-                       wall_point=tuple(centre - PROBE.radius * n), wall_normal=tuple(n))
+    world = make_world(
+        "iiwa_probe",
+        q0=tuple(Q0),
+        environment="wall",
+        wall_point=tuple(centre - PROBE.radius * n),
+        wall_normal=tuple(n),
+    )
     try:
         F = -8.0 * n  # into the wall
-        J = np.array(world.client.calculateJacobian(
-            world.arm, world.ft_index, [0.0, 0.0, 0.0], world.all_positions(Q0),
-            [0.0] * 7, [0.0] * 7)[0])
+        J = np.array(
+            world.client.calculateJacobian(
+                world.arm,
+                world.ft_index,
+                [0.0, 0.0, 0.0],
+                world.all_positions(Q0),
+                [0.0] * 7,
+                [0.0] * 7,
+            )[0]
+        )
         s = hold(world, 1000, lambda: J.T @ F)
         # pressed, at rest (but a slow drift along the self-motion, which nothing holds)
         np.testing.assert_allclose(s.dq, 0.0, atol=1e-4)
@@ -119,8 +135,9 @@ def test_without_a_probe_the_free_world_reads_a_zero_wrench_in_the_world_frame()
 
 def test_the_wall_is_a_fixed_box_behind_its_surface():
     n = np.array([0.0, -1.0, 0.0])
-    world = make_world("iiwa_probe", environment="wall", wall_point=(0.1, 0.7, 0.5),
-                       wall_normal=tuple(n))
+    world = make_world(
+        "iiwa_probe", environment="wall", wall_point=(0.1, 0.7, 0.5), wall_normal=tuple(n)
+    )
     try:
         c = world.client
         lo, hi = map(np.array, c.getAABB(world.wall))
@@ -132,7 +149,13 @@ def test_the_wall_is_a_fixed_box_behind_its_surface():
 
 
 def test_an_arm_that_starts_inside_the_wall_is_refused():
-    with pytest.raises(ValueError, match="^world parameter wall_point: the arm at its initial "
-                       "posture is inside the wall"):
-        make_world("iiwa_probe", environment="wall", wall_point=(0.0, 0.0, 0.5),
-                   wall_normal=(1.0, 0.0, 0.0))
+    with pytest.raises(
+        ValueError,
+        match="^world parameter wall_point: the arm at its initial posture is inside the wall",
+    ):
+        make_world(
+            "iiwa_probe",
+            environment="wall",
+            wall_point=(0.0, 0.0, 0.5),
+            wall_normal=(1.0, 0.0, 0.0),
+        )

@@ -25,11 +25,14 @@ class SensorHarness(Harness):
     a probe that records that force."""
 
     def __init__(self, context, **params):
-        super().__init__(context, force_filter_tau_s=0.0, force_filter_frame="world",
-                         **params)
+        super().__init__(context, force_filter_tau_s=0.0, force_filter_frame="world", **params)
         self.forces = []
-        self.probe.create_subscription(WrenchStamped, contract.CONTROLLER_TOPICS["force"],
-                                       self.forces.append, contract.RECORD_QOS)
+        self.probe.create_subscription(
+            WrenchStamped,
+            contract.CONTROLLER_TOPICS["force"],
+            self.forces.append,
+            contract.RECORD_QOS,
+        )
         assert self.spin_until(lambda: self.ctl.pub_force.get_subscription_count() > 0)
 
     def turn_until(self, pred, timeout=5.0):
@@ -50,8 +53,9 @@ class SensorHarness(Harness):
         """Publish a state (no wrench with it) and wait for its command."""
         n = len(self.commands)
         self.state(stamp_ns, q=q, wrench=None)
-        assert self.turn_until(lambda: len(self.commands) == n + 1 and len(self.forces) == n + 1), \
+        assert self.turn_until(lambda: len(self.commands) == n + 1 and len(self.forces) == n + 1), (
             f"state at {stamp_ns} ns not answered; rejected {dict(self.ctl.rejected)}"
+        )
         assert stamps(self.commands)[-1] == stamp_ns
         f = self.forces[-1].wrench.force
         return np.array([f.x, f.y, f.z])
@@ -84,8 +88,9 @@ def test_a_sensor_on_its_own_clock_at_any_rate_is_paired_with_every_state(sensor
     # wrenches from one sensor period before the first state, 0.3 ms off the state grid,
     # each with a force of its own so the pairing shows
     wrench_stamps = [T0_NS + OFFSET_NS + j * period for j in range(-1, int(n_states * rate))]
-    events = sorted([(s, "w") for s in wrench_stamps]
-                    + [(T0_NS + k * STATE_NS, "s") for k in range(n_states)])
+    events = sorted(
+        [(s, "w") for s in wrench_stamps] + [(T0_NS + k * STATE_NS, "s") for k in range(n_states)]
+    )
     sent, used = [], []
     for stamp, kind in events:
         if kind == "w":
@@ -130,8 +135,13 @@ def test_no_wrench_at_all_every_state_answered_with_zero_force_and_counted(senso
     assert h.ctl.force_fallback_steps == 50
 
     def reported():
-        return any(kv.key == "force_fallback_steps" and int(kv.value) == 50
-                   for d in h.diags for s in d.status for kv in s.values)
+        return any(
+            kv.key == "force_fallback_steps" and int(kv.value) == 50
+            for d in h.diags
+            for s in d.status
+            for kv in s.values
+        )
+
     assert h.turn_until(reported, timeout=3.0)
 
 
@@ -159,10 +169,10 @@ def rot_z(angle):
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-@pytest.mark.parametrize("frame,joints", [("link4", 4), ("ee", 4), ("link2", 2),
-                                          ("base_link", 0), ("world", 0)])
-def test_a_wrench_in_a_frame_of_the_arm_is_turned_into_the_world_frame(sensor, frame,
-                                                                       joints):
+@pytest.mark.parametrize(
+    "frame,joints", [("link4", 4), ("ee", 4), ("link2", 2), ("base_link", 0), ("world", 0)]
+)
+def test_a_wrench_in_a_frame_of_the_arm_is_turned_into_the_world_frame(sensor, frame, joints):
     h = sensor()
     q = np.deg2rad([70.0, 35.0, -100.0, -50.0])
     f_sensor = np.array([3.0, -1.0, 0.25])
@@ -185,20 +195,22 @@ def test_a_wrench_in_an_unknown_frame_is_refused_and_the_fallback_used(sensor):
     assert h.ctl.force_fallback_steps == 1
 
 
-def test_the_cdr_parser_gives_the_frame_and_reads_a_publishers_next_wrench_in_one_view(
-        monkeypatch):
+def test_the_cdr_parser_gives_the_frame_and_reads_a_publishers_next_wrench_in_one_view(monkeypatch):
     from ric_msgs_py import cdr
 
     frames = frozenset({"world", "link4"})
     writer = cdr.WrenchWriter("link4")
-    assert contract.parse_wrench_in_frame_cdr(writer.write(1, (0.1, 0.2, 0.3)),
-                                              frames)[1] == "link4"
+    assert (
+        contract.parse_wrench_in_frame_cdr(writer.write(1, (0.1, 0.2, 0.3)), frames)[1] == "link4"
+    )
 
     def full_parse(*_):
         raise AssertionError("parsed in full")
+
     monkeypatch.setattr(cdr, "wrench_fields", full_parse)
     stamp, frame, force = contract.parse_wrench_in_frame_cdr(
-        writer.write(2_000_000_001, (4.0, -5.0, 6.0)), frames)
+        writer.write(2_000_000_001, (4.0, -5.0, 6.0)), frames
+    )
     assert (stamp, frame, force.tolist()) == (2_000_000_001, "link4", [4.0, -5.0, 6.0])
 
 

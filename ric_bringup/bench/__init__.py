@@ -17,17 +17,34 @@ from .loop import (
     print_scenario_loop,
 )
 from .realtime import (
-                       away_from_stalls,
-                       bench_realtime,
-                       bench_wakeup,
-                       machine_stopped_ms,
-                       plot_realtime,
+    away_from_stalls,
+    bench_realtime,
+    bench_wakeup,
+    machine_stopped_ms,
+    plot_realtime,
 )
 from .results import machine, write_results
 from .study import bench_study
 
-__all__ = ["bench_law", "plot_law", "print_table", "time_law", "bench_loop", "bench_pingpong",
-           "bench_recording", "bench_world", "bench_scenario_loop", "print_scenario_loop",
-           "bench_realtime", "bench_wakeup",
-           "machine_stopped_ms", "away_from_stalls", "plot_realtime", "machine",
-           "write_results", "bench_study", "_cases", "_light_run"]
+__all__ = [
+    "bench_law",
+    "plot_law",
+    "print_table",
+    "time_law",
+    "bench_loop",
+    "bench_pingpong",
+    "bench_recording",
+    "bench_world",
+    "bench_scenario_loop",
+    "print_scenario_loop",
+    "bench_realtime",
+    "bench_wakeup",
+    "machine_stopped_ms",
+    "away_from_stalls",
+    "plot_realtime",
+    "machine",
+    "write_results",
+    "bench_study",
+    "_cases",
+    "_light_run",
+]

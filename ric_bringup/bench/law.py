@@ -25,14 +25,30 @@ TASK_DIM = {"polar": 2, "cartesian2": 2, "cartesian3": 3, "pose": 6}
 def _gains(m: int, l: int, mode: str) -> Gains:
     """Paper-like gains for any m, l: heavier impedance on the first and last joint."""
     if l == 2 and m == 4:
-        return Gains.from_diagonals([2.25e-3, 0.1], [0.45, 2.0], [22.5, 10.0],
-                                    [0.001, 0.0001, 0.0001, 0.001], [2.0, 0.2, 0.2, 2.0],
-                                    [1000.0, 100.0, 100.0, 1000.0], [50.0, 1.0, 1.0, 50.0],
-                                    mode=mode, damping=1e-6)
+        return Gains.from_diagonals(
+            [2.25e-3, 0.1],
+            [0.45, 2.0],
+            [22.5, 10.0],
+            [0.001, 0.0001, 0.0001, 0.001],
+            [2.0, 0.2, 0.2, 2.0],
+            [1000.0, 100.0, 100.0, 1000.0],
+            [50.0, 1.0, 1.0, 50.0],
+            mode=mode,
+            damping=1e-6,
+        )
     w = np.ones(m)
     w[0] = w[-1] = 50.0
-    return Gains(np.eye(l) * 0.1, np.eye(l) * 2.0, np.eye(l) * 10.0, np.diag(w * 2e-5),
-                 np.diag(w * 0.04), np.diag(w * 20.0), w, mode=mode, damping=1e-6)
+    return Gains(
+        np.eye(l) * 0.1,
+        np.eye(l) * 2.0,
+        np.eye(l) * 10.0,
+        np.diag(w * 2e-5),
+        np.diag(w * 0.04),
+        np.diag(w * 20.0),
+        w,
+        mode=mode,
+        damping=1e-6,
+    )
 
 
 # The iiwa's cases: the posture of the iiwa_circle scenario
@@ -45,8 +61,9 @@ def _cases():
     import pybullet_data
 
     yield "planar arm", RobotModel(PLANAR_URDF), Q0_PLANAR, "polar"
-    iiwa = RobotModel(pybullet_data.getDataPath() + "/kuka_iiwa/model.urdf",
-                      "lbr_iiwa_link_7", friction=0.5)
+    iiwa = RobotModel(
+        pybullet_data.getDataPath() + "/kuka_iiwa/model.urdf", "lbr_iiwa_link_7", friction=0.5
+    )
     yield "iiwa", iiwa, Q0_IIWA, "cartesian3"
     yield "iiwa pose", iiwa, Q0_IIWA, "pose"
     for m in (4, 8, 16, 32):
@@ -55,9 +72,17 @@ def _cases():
         yield f"planar chain m={m}", RobotModel(write_planar_chain(m)), q0, "cartesian2"
 
 
-def time_law(model: RobotModel, q0: np.ndarray, task_kind: str, mode: str,
-             n: int = 3000, rng=None, warm_s: float = 0.3, period_s: float = 0.0,
-             between: str = "sleep") -> np.ndarray:
+def time_law(
+    model: RobotModel,
+    q0: np.ndarray,
+    task_kind: str,
+    mode: str,
+    n: int = 3000,
+    rng=None,
+    warm_s: float = 0.3,
+    period_s: float = 0.0,
+    between: str = "sleep",
+) -> np.ndarray:
     """Wall time [µs] of ``n`` calls of :func:`compute_torque` at states near ``q0``, after
     ``warm_s`` of calls that are not timed.
 
@@ -75,14 +100,21 @@ def time_law(model: RobotModel, q0: np.ndarray, task_kind: str, mode: str,
     elif task_kind == "pose":  # X_d: the initial pose, 1 cm and a few degrees away
         task = PoseTask()
         x_d = task.terms(model.evaluate(q0, np.zeros(m)), np.zeros(m)).x + np.array(
-            [0.01, 0.0, -0.01, 0.05, -0.03, 0.02])
+            [0.01, 0.0, -0.01, 0.05, -0.03, 0.02]
+        )
     else:
         task = CartesianTask(2 if task_kind == "cartesian2" else 3)
         x_d = p0[: task.dim].copy()
     gains = _gains(m, task.dim, mode)
     l = task.dim
-    states = [ControlState(q0 + rng.normal(size=m) * 0.05, rng.normal(size=m) * 0.5,
-                           np.array([*rng.normal(size=2), 0.0])) for _ in range(64)]
+    states = [
+        ControlState(
+            q0 + rng.normal(size=m) * 0.05,
+            rng.normal(size=m) * 0.5,
+            np.array([*rng.normal(size=2), 0.0]),
+        )
+        for _ in range(64)
+    ]
     target = Target(x_d, np.zeros(l), np.zeros(l), q0, np.zeros(m), np.zeros(m))
     warm_until = time.perf_counter() + warm_s  # caches and clock frequency settle first
     while time.perf_counter() < warm_until:
@@ -105,8 +137,14 @@ def time_law(model: RobotModel, q0: np.ndarray, task_kind: str, mode: str,
     return out
 
 
-def bench_law(n: int = 3000, rounds: int = 3, warm_s: float = 0.3,
-              progress=None, paced_n: int = 300, low_latency: bool = True) -> list[dict]:
+def bench_law(
+    n: int = 3000,
+    rounds: int = 3,
+    warm_s: float = 0.3,
+    progress=None,
+    paced_n: int = 300,
+    low_latency: bool = True,
+) -> list[dict]:
     """Every case and mode timed in ``rounds`` interleaved rounds of ``n`` calls; each row
     reports the round with the lowest median (a virtual machine's neighbours slow some
     rounds down; the fastest round is the code's own cost). ``progress(text)``, if given,
@@ -131,21 +169,39 @@ def bench_law(n: int = 3000, rounds: int = 3, warm_s: float = 0.3,
                 key = (name, mode)
                 if key not in results or np.median(us) < np.median(results[key][2]):
                     results[key] = (model.m, TASK_DIM[kind], us)
-    rows = {key: {"case": key[0], "m": m, "l": l, "mode": key[1],
-                  "median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
-                  "rounds": rounds}
-            for key, (m, l, us) in results.items()}
+    rows = {
+        key: {
+            "case": key[0],
+            "m": m,
+            "l": l,
+            "mode": key[1],
+            "median_us": float(np.median(us)),
+            "p99_us": float(np.percentile(us, 99)),
+            "rounds": rounds,
+        }
+        for key, (m, l, us) in results.items()
+    }
     if paced_n > 0:
         if progress is not None:
-            progress(f"at 1 kHz: {paced_n} calls per row, asleep and busy between calls "
-                     f"(about {2 * paced_n * len(rows) / 1000:.0f} s)")
+            progress(
+                f"at 1 kHz: {paced_n} calls per row, asleep and busy between calls "
+                f"(about {2 * paced_n * len(rows) / 1000:.0f} s)"
+            )
         with LowLatencyIdle(enabled=low_latency) as hold:
             for name, model, q0, kind in cases:
                 for mode in MODES:
                     row = rows[(name, mode)]
                     for between in ("sleep", "spin"):
-                        us = time_law(model, q0, kind, mode, paced_n, warm_s=warm_s,
-                                      period_s=1e-3, between=between)
+                        us = time_law(
+                            model,
+                            q0,
+                            kind,
+                            mode,
+                            paced_n,
+                            warm_s=warm_s,
+                            period_s=1e-3,
+                            between=between,
+                        )
                         row[f"median_1khz_{between}_us"] = float(np.median(us))
                     row["low_latency_idle_1khz"] = hold.active
     return list(rows.values())
@@ -167,16 +223,18 @@ def plot_law(rows: list[dict], path: Path) -> Path:
     markers = {"planar arm": "s", "iiwa": "^", "iiwa pose": "D"}
     for mode in MODES:
         color = MODE_COLORS.get(mode, "k")
-        chain = sorted((r["m"], r["median_us"], r["p99_us"]) for r in rows
-                       if r["mode"] == mode and r["case"].startswith("planar chain"))
+        chain = sorted(
+            (r["m"], r["median_us"], r["p99_us"])
+            for r in rows
+            if r["mode"] == mode and r["case"].startswith("planar chain")
+        )
         if chain:
             m, med, p99 = zip(*chain)
             ax.plot(m, med, "o-", color=color, label=f"{mode}, planar chains: median")
             ax.plot(m, p99, ":", color=color, alpha=0.8, label=f"{mode}: p99")
         for r in rows:
             if r["mode"] == mode and r["case"] in markers:
-                ax.plot(r["m"], r["median_us"], markers[r["case"]], color=color, ms=9,
-                        mec="k")
+                ax.plot(r["m"], r["median_us"], markers[r["case"]], color=color, ms=9, mec="k")
     for case, marker in markers.items():
         ax.plot([], [], marker, color="w", mec="k", ms=9, label=f"{case}: median")
     ms = sorted({r["m"] for r in rows})
@@ -198,18 +256,24 @@ def print_table(rows: list[dict]) -> None:
     head = f"{'case':<20} {'m':>3} {'l':>2} {'mode':<13} {'median µs':>10} {'p99 µs':>9}"
     print(head + (f" {'1 kHz asleep':>13} {'1 kHz busy':>11}" if paced else ""))
     for r in rows:
-        line = (f"{r['case']:<20} {r['m']:>3} {r['l']:>2} {r['mode']:<13} "
-                f"{r['median_us']:>10.1f} {r['p99_us']:>9.1f}")
+        line = (
+            f"{r['case']:<20} {r['m']:>3} {r['l']:>2} {r['mode']:<13} "
+            f"{r['median_us']:>10.1f} {r['p99_us']:>9.1f}"
+        )
         if paced:
             line += f" {r['median_1khz_sleep_us']:>13.1f} {r['median_1khz_spin_us']:>11.1f}"
         print(line)
     if paced:
-        print("1 kHz columns: median of one call per millisecond, the thread asleep or busy "
-              "in a loop of its own between calls")
+        print(
+            "1 kHz columns: median of one call per millisecond, the thread asleep or busy "
+            "in a loop of its own between calls"
+        )
     pose = {r["mode"]: r["median_us"] for r in rows if r["case"] == "iiwa pose"}
     if pose:
         worst = max(pose.values())
-        print("iiwa, pose task (m = 7, l = 6): median " + ", ".join(
-            f"{mode} {us:.1f} µs" for mode, us in pose.items())
+        print(
+            "iiwa, pose task (m = 7, l = 6): median "
+            + ", ".join(f"{mode} {us:.1f} µs" for mode, us in pose.items())
             + f"; target {POSE_TARGET_US:g} µs: {'met' if worst <= POSE_TARGET_US else 'missed'}"
-            + ("" if worst <= POSE_TARGET_US else " (by the slowest mode)"))
+            + ("" if worst <= POSE_TARGET_US else " (by the slowest mode)")
+        )

@@ -20,8 +20,10 @@ def bench_world(n: int = 3000) -> list[dict]:
     from ric_sim.world import CrankWorld, WorldConfig
 
     rows = []
-    for name, cfg in (("arm + crank (closed chain)", WorldConfig(str(PLANAR_URDF))),
-                      ("arm alone", WorldConfig(str(PLANAR_URDF), with_crank=False))):
+    for name, cfg in (
+        ("arm + crank (closed chain)", WorldConfig(str(PLANAR_URDF))),
+        ("arm alone", WorldConfig(str(PLANAR_URDF), with_crank=False)),
+    ):
         world = CrankWorld(cfg)
         tau = np.array([1.0, -0.5, 0.2, 0.1])
         for _ in range(200):
@@ -34,8 +36,9 @@ def bench_world(n: int = 3000) -> list[dict]:
     return rows
 
 
-def bench_pingpong(n: int = 3000, clock_every: int = 10, rt_priority: int = 0,
-                   cpus: tuple[int, int] = (-1, -1)) -> float:
+def bench_pingpong(
+    n: int = 3000, clock_every: int = 10, rt_priority: int = 0, cpus: tuple[int, int] = (-1, -1)
+) -> float:
     """Round trips per second of the plain rclpy ping-pong (two processes); ``cpus``: the
     CPU of pong (the controller's side) and of ping (the simulator's), -1: any."""
     import subprocess
@@ -49,17 +52,41 @@ def bench_pingpong(n: int = 3000, clock_every: int = 10, rt_priority: int = 0,
     import tempfile
 
     log = tempfile.TemporaryFile()
-    pong = subprocess.Popen([sys.executable, "-m", "ric_bringup.bench.pingpong", "pong",
-                             str(rt_priority), str(cpus[0])], env=env, stdout=log,
-                            stderr=subprocess.STDOUT)
+    pong = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "ric_bringup.bench.pingpong",
+            "pong",
+            str(rt_priority),
+            str(cpus[0]),
+        ],
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
     try:
-        out = subprocess.run([sys.executable, "-m", "ric_bringup.bench.pingpong", "ping", str(n),
-                              str(clock_every), str(rt_priority), str(cpus[1])],
-                             env=env, capture_output=True, text=True, timeout=300)
+        out = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "ric_bringup.bench.pingpong",
+                "ping",
+                str(n),
+                str(clock_every),
+                str(rt_priority),
+                str(cpus[1]),
+            ],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         if out.returncode != 0:
             log.seek(0)
-            raise RuntimeError(f"ping-pong failed: {out.stderr}\npong: "
-                               f"{log.read().decode(errors='replace')}")
+            raise RuntimeError(
+                f"ping-pong failed: {out.stderr}\npong: {log.read().decode(errors='replace')}"
+            )
         return float(out.stdout.strip().splitlines()[-1])
     finally:
         pong.send_signal(2)
@@ -87,8 +114,9 @@ def _light_run(cfg: dict, duration: float, low_latency: bool, timing: bool = Fal
         log = Path(d) / "sim_timing.npz"
         if timing:
             _set(cfg, "ric_sim", "timing_log", str(log))
-        with System(cfg, d, keep=False, monitor_topics=(contract.DIAGNOSTICS,),
-                    low_latency=low_latency) as system:
+        with System(
+            cfg, d, keep=False, monitor_topics=(contract.DIAGNOSTICS,), low_latency=low_latency
+        ) as system:
             mon = system.monitor
             nodes = (contract.SIM_NODE, contract.CONTROLLER_NODE)
             # CPU of the run itself, without the start-up (imports, model loading)
@@ -110,9 +138,15 @@ def _light_run(cfg: dict, duration: float, low_latency: bool, timing: bool = Fal
         timings = dict(np.load(log)) if timing and log.exists() else None
     sim = dict(mon.diagnostics[sim_key])
     ctl = dict(mon.diagnostics.get(f"{contract.CONTROLLER_NODE}: loop", {}))
-    return {"sim": sim, "controller": ctl, "stats": stats, "low_latency_idle": held,
-            "steps": int(sim["run_steps"]), "wall_s": float(sim["run_wall_s"]),
-            "timing": timings}
+    return {
+        "sim": sim,
+        "controller": ctl,
+        "stats": stats,
+        "low_latency_idle": held,
+        "steps": int(sim["run_steps"]),
+        "wall_s": float(sim["run_wall_s"]),
+        "timing": timings,
+    }
 
 
 def _schedule_params(rt_priority: int, pin: bool) -> dict:
@@ -129,8 +163,7 @@ SCENARIO_LOOP = ("iiwa_circle", "consistent", 2.0)
 SCENARIO_LOOP_TARGET = 2000.0  # control steps per second (issue 16)
 
 
-def _inproc_loop(scenario: str, mode: str, duration: float, rt_priority: int,
-                 cpu: int) -> float:
+def _inproc_loop(scenario: str, mode: str, duration: float, rt_priority: int, cpu: int) -> float:
     """Control steps per wall second of one in-process run's loop, in this process (a
     worker of its own) at the nodes' schedule: SCHED_FIFO ``rt_priority`` (0: none), on
     CPU ``cpu`` (-1: any)."""
@@ -147,10 +180,16 @@ def _inproc_loop(scenario: str, mode: str, duration: float, rt_priority: int,
     return m["steps"] / m["wall_time_s"]
 
 
-def bench_scenario_loop(scenario: str = SCENARIO_LOOP[0], mode: str = SCENARIO_LOOP[1],
-                        duration: float = SCENARIO_LOOP[2], rounds: int = 3,
-                        low_latency: bool = True, rt_priority: int = 50, pin: bool = True,
-                        progress=None) -> dict:
+def bench_scenario_loop(
+    scenario: str = SCENARIO_LOOP[0],
+    mode: str = SCENARIO_LOOP[1],
+    duration: float = SCENARIO_LOOP[2],
+    rounds: int = 3,
+    low_latency: bool = True,
+    rt_priority: int = 50,
+    pin: bool = True,
+    progress=None,
+) -> dict:
     """A scenario's lockstep loop in control steps per wall second, the median of
     ``rounds`` interleaved rounds of each: over ROS (the two node processes, watched
     through /diagnostics only, as :func:`bench_loop`'s crank: ``rt_priority``, ``pin``)
@@ -175,20 +214,28 @@ def bench_scenario_loop(scenario: str = SCENARIO_LOOP[0], mode: str = SCENARIO_L
         r = _light_run(cfg, duration, low_latency)
         ros.append(r["steps"] / r["wall_s"])
         held.append(r["low_latency_idle"])
-        with LowLatencyIdle() if low_latency else nullcontext() as hold, \
-                spawn.Pool(1) as worker:
-            inproc.append(worker.apply(_inproc_loop, (scenario, mode, duration,
-                                                      rt_priority, cpu)))
+        with LowLatencyIdle() if low_latency else nullcontext() as hold, spawn.Pool(1) as worker:
+            inproc.append(worker.apply(_inproc_loop, (scenario, mode, duration, rt_priority, cpu)))
             held.append(bool(hold and hold.active))
         if progress is not None:
-            progress(f"round {k + 1} of {rounds}: {scenario} loop over ROS {ros[-1]:.0f}, "
-                     f"in-process {inproc[-1]:.0f} steps/s")
-    return {"scenario": scenario, "mode": mode, "duration_s": duration,
-            "ros_steps_per_s": float(np.median(ros)), "rounds_ros_steps_per_s": ros,
-            "inproc_steps_per_s": float(np.median(inproc)),
-            "rounds_inproc_steps_per_s": inproc, "target_steps_per_s": SCENARIO_LOOP_TARGET,
-            "low_latency_idle": all(held), "rt_priority": rt_priority, "inproc_cpu": cpu,
-            "load_average": [round(v, 2) for v in os.getloadavg()]}
+            progress(
+                f"round {k + 1} of {rounds}: {scenario} loop over ROS {ros[-1]:.0f}, "
+                f"in-process {inproc[-1]:.0f} steps/s"
+            )
+    return {
+        "scenario": scenario,
+        "mode": mode,
+        "duration_s": duration,
+        "ros_steps_per_s": float(np.median(ros)),
+        "rounds_ros_steps_per_s": ros,
+        "inproc_steps_per_s": float(np.median(inproc)),
+        "rounds_inproc_steps_per_s": inproc,
+        "target_steps_per_s": SCENARIO_LOOP_TARGET,
+        "low_latency_idle": all(held),
+        "rt_priority": rt_priority,
+        "inproc_cpu": cpu,
+        "load_average": [round(v, 2) for v in os.getloadavg()],
+    }
 
 
 def print_scenario_loop(r: dict) -> None:
@@ -197,15 +244,25 @@ def print_scenario_loop(r: dict) -> None:
     target = r["target_steps_per_s"]
     for how, key in (("over ROS", "ros"), ("in-process", "inproc")):
         v = r[f"{key}_steps_per_s"]
-        print(f"{r['scenario']} loop (lockstep, {r['mode']}), {how + ':':<11} {v:8.0f} "
-              f"control steps/s (rounds: {rounds(f'rounds_{key}_steps_per_s')}); "
-              f"target {target:.0f}: {'met' if v >= target else 'missed'}")
-    print("load average at the end (1, 5, 15 min): "
-          + ", ".join(f"{v:.2f}" for v in r["load_average"]))
+        print(
+            f"{r['scenario']} loop (lockstep, {r['mode']}), {how + ':':<11} {v:8.0f} "
+            f"control steps/s (rounds: {rounds(f'rounds_{key}_steps_per_s')}); "
+            f"target {target:.0f}: {'met' if v >= target else 'missed'}"
+        )
+    print(
+        "load average at the end (1, 5, 15 min): "
+        + ", ".join(f"{v:.2f}" for v in r["load_average"])
+    )
 
 
-def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True,
-               rt_priority: int = 50, pin: bool = True, progress=None) -> dict:
+def bench_loop(
+    duration: float = 5.0,
+    rounds: int = 3,
+    low_latency: bool = True,
+    rt_priority: int = 50,
+    pin: bool = True,
+    progress=None,
+) -> dict:
     """Lockstep crank run (control steps per wall second, ric) and, interleaved with it
     in the same invocation, the ping-pong ceiling; the median of ``rounds`` of each.
     ``rt_priority``: SCHED_FIFO priority of the nodes (0: none); ``pin``: each node on a
@@ -223,8 +280,10 @@ def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True,
     loops, held = [], []
     ceilings: dict[int, list] = {rt_priority: [], 0: []}
     schedule = _schedule_params(rt_priority, pin)
-    cpus = (schedule.get(contract.CONTROLLER_NODE, {}).get("cpu", -1),
-            schedule.get(contract.SIM_NODE, {}).get("cpu", -1))
+    cpus = (
+        schedule.get(contract.CONTROLLER_NODE, {}).get("cpu", -1),
+        schedule.get(contract.SIM_NODE, {}).get("cpu", -1),
+    )
     for k in range(rounds):
         cfg = prepare_config(mode="ric", lockstep=True, params=schedule)
         r = _light_run(cfg, duration, low_latency)
@@ -235,20 +294,31 @@ def bench_loop(duration: float = 5.0, rounds: int = 3, low_latency: bool = True,
                 ceilings[prio].append(bench_pingpong(rt_priority=prio, cpus=cpus))
             held.append(bool(hold and hold.active))
         if progress is not None:
-            progress(f"round {k + 1} of {rounds}: loop {loops[-1]:.0f} steps/s, ping-pong "
-                     + ", ".join(f"{v[-1]:.0f}" for v in ceilings.values()) + " round trips/s")
+            progress(
+                f"round {k + 1} of {rounds}: loop {loops[-1]:.0f} steps/s, ping-pong "
+                + ", ".join(f"{v[-1]:.0f}" for v in ceilings.values())
+                + " round trips/s"
+            )
     steps_per_s = float(np.median(loops))
     medians = {prio: float(np.median(v)) for prio, v in ceilings.items()}
     ceiling = max(medians.values())
-    scenario = bench_scenario_loop(rounds=rounds, low_latency=low_latency,
-                                   rt_priority=rt_priority, pin=pin, progress=progress)
-    return {"scenario_loop": scenario, "steps_per_s": steps_per_s, "pingpong_per_s": ceiling,
-            "ratio": steps_per_s / ceiling, "rounds_steps_per_s": loops,
-            "pingpong_by_rt_priority": {str(k): {"median": medians[k], "rounds": v}
-                                        for k, v in ceilings.items()},
-            "duration_s": duration, "low_latency_idle": all(held),
-            "rt_priority": rt_priority, "cpus": {contract.CONTROLLER_NODE: cpus[0],
-                                                    contract.SIM_NODE: cpus[1]}}
+    scenario = bench_scenario_loop(
+        rounds=rounds, low_latency=low_latency, rt_priority=rt_priority, pin=pin, progress=progress
+    )
+    return {
+        "scenario_loop": scenario,
+        "steps_per_s": steps_per_s,
+        "pingpong_per_s": ceiling,
+        "ratio": steps_per_s / ceiling,
+        "rounds_steps_per_s": loops,
+        "pingpong_by_rt_priority": {
+            str(k): {"median": medians[k], "rounds": v} for k, v in ceilings.items()
+        },
+        "duration_s": duration,
+        "low_latency_idle": all(held),
+        "rt_priority": rt_priority,
+        "cpus": {contract.CONTROLLER_NODE: cpus[0], contract.SIM_NODE: cpus[1]},
+    }
 
 
 def bench_recording(rounds: int = 4, duration: float = 3.0) -> dict:
@@ -274,6 +344,11 @@ def bench_recording(rounds: int = 4, duration: float = 3.0) -> dict:
                 if key == "with":
                     size = bag_file(Path(d)).stat().st_size
     med = {k: float(np.median(v)) for k, v in walls.items()}
-    return {"wall_s": walls, "median_with_s": med["with"], "median_without_s": med["without"],
-            "overhead_percent": 100.0 * (med["with"] / med["without"] - 1.0),
-            "recording_mb": size / 1e6, "duration_s": duration}
+    return {
+        "wall_s": walls,
+        "median_with_s": med["with"],
+        "median_without_s": med["without"],
+        "overhead_percent": 100.0 * (med["with"] / med["without"] - 1.0),
+        "recording_mb": size / 1e6,
+        "duration_s": duration,
+    }

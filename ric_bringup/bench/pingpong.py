@@ -29,8 +29,12 @@ import ric_msgs_py as contract
 from ric_msgs_py.process import ControlInputs, StopFlag, apply_schedule
 
 NAMES = ["joint1", "joint2", "joint3", "joint4", contract.CRANK_JOINT]
-STATE, WRENCH, CLOCK, CMD = "/pingpong/state", "/pingpong/wrench", "/pingpong/clock", \
-    "/pingpong/cmd"
+STATE, WRENCH, CLOCK, CMD = (
+    "/pingpong/state",
+    "/pingpong/wrench",
+    "/pingpong/clock",
+    "/pingpong/cmd",
+)
 
 
 # as the nodes run: no ROS log files of their own (~/.ros/log)
@@ -44,8 +48,10 @@ def pong(rt_priority: int = 0, cpu: int = -1) -> int:
     node = rclpy.create_node("pong")
     apply_schedule(node.get_logger(), rt_priority, cpu)
     pub = node.create_publisher(JointState, CMD, contract.COMMAND_QOS)
-    inputs = ControlInputs(node, [(JointState, STATE, contract.CONTROL_QOS),
-                                  (WrenchStamped, WRENCH, contract.CONTROL_QOS)])
+    inputs = ControlInputs(
+        node,
+        [(JointState, STATE, contract.CONTROL_QOS), (WrenchStamped, WRENCH, contract.CONTROL_QOS)],
+    )
     cmd = contract.effort_command_msg(0, NAMES[:4], [0.0] * 4)
     state = wrench = None
     while not stop and rclpy.ok():
@@ -81,8 +87,11 @@ def ping(n: int, clock_every: int = 10, rt_priority: int = 0, cpu: int = -1) -> 
     pub_wrench = node.create_publisher(WrenchStamped, WRENCH, q)
     inputs = ControlInputs(node, [(JointState, CMD, contract.CONTROL_QOS)])
     end = time.monotonic() + 30
-    while (pub_state.get_subscription_count() == 0 or pub_wrench.get_subscription_count() == 0
-           or node.count_publishers(CMD) == 0) and time.monotonic() < end:
+    while (
+        pub_state.get_subscription_count() == 0
+        or pub_wrench.get_subscription_count() == 0
+        or node.count_publishers(CMD) == 0
+    ) and time.monotonic() < end:
         time.sleep(0.05)
     time.sleep(0.5)  # let the matching finish on both sides
     state = contract.joint_state_msg(0, NAMES, [0.0] * 5, [0.0] * 5, [0.0] * 5)

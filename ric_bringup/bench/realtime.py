@@ -29,31 +29,51 @@ def plot_realtime(timing: dict, stalls: list[dict], period_us: float, path: Path
     sent, lat = sent[ok], lat[ok]
     t0 = sent[0] if sent.size else 0.0
     t1 = sent[-1] if sent.size else 1.0
-    fig, (ax, hist) = _mpl().subplots(2, 1, figsize=(10, 7.5),
-                                      gridspec_kw={"height_ratios": [2.2, 1]})
+    fig, (ax, hist) = _mpl().subplots(
+        2, 1, figsize=(10, 7.5), gridspec_kw={"height_ratios": [2.2, 1]}
+    )
     shades = ("tab:purple", "tab:green", "tab:brown", "tab:olive")
     for probe, color in zip(stalls, shades):
-        spans = [(a, b) for a, b in _stall_spans(probe)
-                 if b >= t0 and a <= t1]  # the run's own, not start-up's
+        spans = [
+            (a, b) for a, b in _stall_spans(probe) if b >= t0 and a <= t1
+        ]  # the run's own, not start-up's
         where = f"CPU {probe['cpu']}" if probe.get("cpu", -1) >= 0 else "any CPU"
         for k, (a, b) in enumerate(spans):
-            ax.axvspan(a - t0, b - t0, color=color, alpha=0.25, lw=0,
-                       label=f"machine stall > 1 ms on {where} ({len(spans)})" if k == 0
-                       else None)
-    ax.plot(sent - t0, lat, ".", ms=2, color="tab:blue",
-            label=f"latency of each answered state ({lat.size})")
-    ax.axhline(period_us, color="k", lw=1, ls="--", label=f"deadline: one period, "
-               f"{period_us:g} µs")
+            ax.axvspan(
+                a - t0,
+                b - t0,
+                color=color,
+                alpha=0.25,
+                lw=0,
+                label=f"machine stall > 1 ms on {where} ({len(spans)})" if k == 0 else None,
+            )
+    ax.plot(
+        sent - t0,
+        lat,
+        ".",
+        ms=2,
+        color="tab:blue",
+        label=f"latency of each answered state ({lat.size})",
+    )
+    ax.axhline(period_us, color="k", lw=1, ls="--", label=f"deadline: one period, {period_us:g} µs")
     if missed.size:
         top = max(float(lat.max()) if lat.size else period_us, period_us) * 1.6
-        ax.plot(missed - t0, np.full(missed.size, top), "|", color="tab:red", ms=10,
-                label=f"missed deadline ({missed.size})")
+        ax.plot(
+            missed - t0,
+            np.full(missed.size, top),
+            "|",
+            color="tab:red",
+            ms=10,
+            label=f"missed deadline ({missed.size})",
+        )
     ax.set_yscale("log")
     ax.set_xlim(0, max(t1 - t0, 1e-3))
     ax.set_xlabel("wall-clock time since the first timed state [s]")
     ax.set_ylabel("state → command at the simulator [µs]")
-    ax.set_title("Realtime run: latency of every answered state, misses and the machine's "
-                 "own stalls", fontsize=10)
+    ax.set_title(
+        "Realtime run: latency of every answered state, misses and the machine's own stalls",
+        fontsize=10,
+    )
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3)
     if lat.size:
@@ -74,8 +94,9 @@ def plot_realtime(timing: dict, stalls: list[dict], period_us: float, path: Path
     return _save(fig, path)
 
 
-def bench_wakeup(n: int = 5000, period_s: float = 0.0005, rt_priority: int = 50,
-                 low_latency: bool = True) -> dict:
+def bench_wakeup(
+    n: int = 5000, period_s: float = 0.0005, rt_priority: int = 50, low_latency: bool = True
+) -> dict:
     """How late this machine wakes a thread that sleeps ``period_s`` (what cyclictest
     measures), under the same idle-state request and scheduling as the realtime run: the
     floor under any realtime figure of the nodes. Overshoot in µs."""
@@ -97,9 +118,15 @@ def bench_wakeup(n: int = 5000, period_s: float = 0.0005, rt_priority: int = 50,
     finally:
         if fifo:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    return {"period_us": period_s * 1e6, "samples": n, "sched_fifo": fifo,
-            "p50": float(np.percentile(late, 50)), "p99": float(np.percentile(late, 99)),
-            "max": float(late.max()), "over_1ms": int((late > 1000).sum())}
+    return {
+        "period_us": period_s * 1e6,
+        "samples": n,
+        "sched_fifo": fifo,
+        "p50": float(np.percentile(late, 50)),
+        "p99": float(np.percentile(late, 99)),
+        "max": float(late.max()),
+        "over_1ms": int((late > 1000).sum()),
+    }
 
 
 def _merged(spans) -> np.ndarray:
@@ -140,8 +167,9 @@ def machine_stopped_ms(probes: list[dict]) -> float | None:
     return float((common[:, 1] - common[:, 0]).sum() * 1e3)
 
 
-def away_from_stalls(timing: dict, probes: list[dict], before_s: float = 0.001,
-                     after_s: float = 0.010) -> dict:
+def away_from_stalls(
+    timing: dict, probes: list[dict], before_s: float = 0.001, after_s: float = 0.010
+) -> dict:
     """The realtime figures of the states published away from the machine's stalls:
     outside [start − ``before_s``, end + ``after_s``] of every stall any probe saw (a
     stall holds up the answers of the states just before it and, on caches it left
@@ -165,12 +193,19 @@ def away_from_stalls(timing: dict, probes: list[dict], before_s: float = 0.001,
     kept = latency[~near(sent)]
     missed = np.asarray(timing["missed_s"], dtype=float)
     nan = float("nan")
-    return {"before_ms": before_s * 1e3, "after_ms": after_s * 1e3,
-            "states": int(kept.size), "left_out": int(sent.size - kept.size),
-            "latency_us": {"p50": float(np.percentile(kept, 50)) if kept.size else nan,
-                           "p99": float(np.percentile(kept, 99)) if kept.size else nan,
-                           "max": float(kept.max()) if kept.size else nan},
-            "missed_deadlines": int((~near(missed)).sum()), "missed_in_all": int(missed.size)}
+    return {
+        "before_ms": before_s * 1e3,
+        "after_ms": after_s * 1e3,
+        "states": int(kept.size),
+        "left_out": int(sent.size - kept.size),
+        "latency_us": {
+            "p50": float(np.percentile(kept, 50)) if kept.size else nan,
+            "p99": float(np.percentile(kept, 99)) if kept.size else nan,
+            "max": float(kept.max()) if kept.size else nan,
+        },
+        "missed_deadlines": int((~near(missed)).sum()),
+        "missed_in_all": int(missed.size),
+    }
 
 
 class _StallProbes:
@@ -184,9 +219,21 @@ class _StallProbes:
         import subprocess
         import sys
 
-        self.procs = [subprocess.Popen(
-            [sys.executable, "-m", "ric_bringup.bench.stallprobe", str(c), "3600",
-             str(self.rt_priority)], stdout=subprocess.PIPE, text=True) for c in self.cpus]
+        self.procs = [
+            subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "ric_bringup.bench.stallprobe",
+                    str(c),
+                    "3600",
+                    str(self.rt_priority),
+                ],
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            for c in self.cpus
+        ]
         return self
 
     def __exit__(self, *exc) -> None:
@@ -200,8 +247,13 @@ class _StallProbes:
                 self.results.append(json.loads(out))
 
 
-def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0,
-                   low_latency: bool = True, rt_priority: int = 50, pin: bool = True) -> dict:
+def bench_realtime(
+    duration: float = 10.0,
+    rate_hz: float = 1000.0,
+    low_latency: bool = True,
+    rt_priority: int = 50,
+    pin: bool = True,
+) -> dict:
     """``duration`` simulated seconds in realtime at ``rate_hz``: achieved rate, latency
     from state to command arrival at the simulator, missed deadlines, CPU and peak
     memory per process, and (``timing``) when each state went out, its latency and each
@@ -220,12 +272,14 @@ def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0,
     return {
         "timing": r["timing"],
         "machine_stopped_ms": machine_stopped_ms(probes.results),
-        "away_from_stalls": (away_from_stalls(r["timing"], probes.results)
-                             if r["timing"] is not None else None),
-        "rate_hz": rate_hz, "duration_s": duration, "wall_time_s": r["wall_s"],
+        "away_from_stalls": (
+            away_from_stalls(r["timing"], probes.results) if r["timing"] is not None else None
+        ),
+        "rate_hz": rate_hz,
+        "duration_s": duration,
+        "wall_time_s": r["wall_s"],
         "achieved_rate_hz": r["steps"] / r["wall_s"],
-        "latency_us": {k: float(sim.get(f"latency_us_{k}", "nan")) for k in ("p50", "p99",
-                                                                            "max")},
+        "latency_us": {k: float(sim.get(f"latency_us_{k}", "nan")) for k in ("p50", "p99", "max")},
         "commands_answered": int(float(sim.get("latency_samples", 0))),
         "states_published": r["steps"],
         "missed_deadlines": int(sim.get("missed_deadlines", 0)),
@@ -234,7 +288,9 @@ def bench_realtime(duration: float = 10.0, rate_hz: float = 1000.0,
         "skipped_late_states": int(ctl.get("skipped_late_states", 0)),
         "cpu_percent": {n: s["cpu_percent"] for n, s in r["stats"].items()},
         "peak_rss_mb": {n: s["peak_rss_mb"] for n, s in r["stats"].items()},
-        "low_latency_idle": r["low_latency_idle"], "rt_priority": rt_priority,
+        "low_latency_idle": r["low_latency_idle"],
+        "rt_priority": rt_priority,
         "cpus": {n: v["cpu"] for n, v in schedule.items() if "cpu" in v},
-        "machine_wakeup_us": wakeup, "machine_stalls_during_run": probes.results,
+        "machine_wakeup_us": wakeup,
+        "machine_stalls_during_run": probes.results,
     }

@@ -15,17 +15,20 @@ def machine() -> dict:
 
     # the load average (1, 5, 15 min) when the figures were taken: other work on the
     # machine slows them down
-    return {"python": platform.python_version(), "machine": platform.machine(),
-            "processor": platform.processor() or platform.machine(), "cores": os.cpu_count(),
-            "numpy": np.__version__,
-            "load_average": [round(v, 2) for v in os.getloadavg()]}
+    return {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "processor": platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "numpy": np.__version__,
+        "load_average": [round(v, 2) for v in os.getloadavg()],
+    }
 
 
 def write_results(section: str, rows, path: Path = Path("bench/results.json")) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     data = json.loads(path.read_text()) if path.exists() else {}
-    data[section] = {"machine": machine(), "when": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                     "rows": rows}
+    data[section] = {"machine": machine(), "when": time.strftime("%Y-%m-%dT%H:%M:%S"), "rows": rows}
     path.write_text(json.dumps(data, indent=2))
     return path
 
@@ -37,6 +40,9 @@ def _proc_stats(pid: int) -> dict:
     ticks = os.sysconf("SC_CLK_TCK")
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     cpu = (int(fields[11]) + int(fields[12])) / ticks
-    hwm = next(line for line in Path(f"/proc/{pid}/status").read_text().splitlines()
-               if line.startswith("VmHWM"))
+    hwm = next(
+        line
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines()
+        if line.startswith("VmHWM")
+    )
     return {"cpu_s": cpu, "peak_rss_mb": int(hwm.split()[1]) / 1024}

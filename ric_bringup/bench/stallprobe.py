@@ -56,15 +56,26 @@ def probe(cpu: int, duration_s: float, rt_priority: int = 0, started=None) -> di
         late = clock() - t0 - PERIOD_S
         if late > STALL_S:
             stalls.append((t0 + PERIOD_S, late))
-    return {"cpu": cpu, "duration_s": clock() - start, "sched_fifo": fifo,
-            "stalls_over_1ms": len(stalls),
-            "longest_ms": 1e3 * max((late for _, late in stalls), default=0.0),
-            "total_ms": 1e3 * sum(late for _, late in stalls),
-            "stalls": [[t, 1e3 * late] for t, late in stalls[:MAX_LISTED]]}
+    return {
+        "cpu": cpu,
+        "duration_s": clock() - start,
+        "sched_fifo": fifo,
+        "stalls_over_1ms": len(stalls),
+        "longest_ms": 1e3 * max((late for _, late in stalls), default=0.0),
+        "total_ms": 1e3 * sum(late for _, late in stalls),
+        "stalls": [[t, 1e3 * late] for t, late in stalls[:MAX_LISTED]],
+    }
 
 
 if __name__ == "__main__":
     args = sys.argv[1:]
-    print(json.dumps(probe(int(args[0]), float(args[1]),
-                           int(args[2]) if len(args) > 2 else 0,
-                           lambda: print("probing", file=sys.stderr, flush=True))))
+    print(
+        json.dumps(
+            probe(
+                int(args[0]),
+                float(args[1]),
+                int(args[2]) if len(args) > 2 else 0,
+                lambda: print("probing", file=sys.stderr, flush=True),
+            )
+        )
+    )

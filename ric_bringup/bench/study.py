@@ -29,8 +29,10 @@ def _engine_rates(engine, runs: int, duration: float, out: Path, progress) -> di
     with engine:
         r["start_s"] = time.monotonic() - t0
         for batch in ("cold", "warm"):
-            rows = [{"run_id": f"{engine.name}{engine.jobs}-{batch}-{k}", "seed": 0,
-                     "inputs": {}} for k in range(runs)]
+            rows = [
+                {"run_id": f"{engine.name}{engine.jobs}-{batch}-{k}", "seed": 0, "inputs": {}}
+                for k in range(runs)
+            ]
             t0 = time.monotonic()
             results = list(engine.map(inproc_runner, rows, spec, str(out)))
             wall = time.monotonic() - t0
@@ -39,8 +41,9 @@ def _engine_rates(engine, runs: int, duration: float, out: Path, progress) -> di
                 raise RuntimeError(f"{engine.name}: {len(failed)} runs failed: {failed[0]}")
             r[f"{batch}_wall_s"] = wall
             r[f"{batch}_runs_per_s"] = runs / wall
-            progress(f"  {engine.name}, {engine.jobs} worker(s), {batch}: {runs} runs in "
-                     f"{wall:.1f} s")
+            progress(
+                f"  {engine.name}, {engine.jobs} worker(s), {batch}: {runs} runs in {wall:.1f} s"
+            )
     return r
 
 
@@ -69,8 +72,11 @@ def bench_study(duration: float = DURATION_S, runs: int = RUNS, progress=print) 
         progress("ric run over ROS (a process per run, as ric sweep started them) ...")
         ric = str(Path(sys.executable).parent / "ric")
         t0 = time.monotonic()
-        p = subprocess.run([ric, "run", "--no-plot", "--duration", str(duration), "--out",
-                            str(tmp / "ros")], capture_output=True, text=True)
+        p = subprocess.run(
+            [ric, "run", "--no-plot", "--duration", str(duration), "--out", str(tmp / "ros")],
+            capture_output=True,
+            text=True,
+        )
         r["ros_process_wall_s"] = time.monotonic() - t0
         if p.returncode != 0:
             raise RuntimeError(f"ric run failed ({p.returncode}): {p.stderr.strip()}")
@@ -78,13 +84,19 @@ def bench_study(duration: float = DURATION_S, runs: int = RUNS, progress=print) 
         r["ros_loop_wall_s"] = ros["wall_time_s"]
         r["ros_startup_s"] = ros["startup_s"]
         r["ros_steps_per_s"] = ros["steps"] / ros["wall_time_s"]
-        r["same_metrics"] = all(ros[k] == m[k] for k in ("crank_tracking_max_deg",
-                                                          "joint_excursion_deg", "steps"))
+        r["same_metrics"] = all(
+            ros[k] == m[k] for k in ("crank_tracking_max_deg", "joint_excursion_deg", "steps")
+        )
         r["engines"] = {}
-        for key, engine in (("local", LocalEngine()), ("ray_1", RayEngine(jobs=1)),
-                            ("ray_2", RayEngine(jobs=2))):
-            progress(f"engine {engine.name}, {engine.jobs} worker(s): 2 batches of {runs} "
-                     "in-process runs ...")
+        for key, engine in (
+            ("local", LocalEngine()),
+            ("ray_1", RayEngine(jobs=1)),
+            ("ray_2", RayEngine(jobs=2)),
+        ):
+            progress(
+                f"engine {engine.name}, {engine.jobs} worker(s): 2 batches of {runs} "
+                "in-process runs ..."
+            )
             r["engines"][key] = _engine_rates(engine, runs, duration, tmp / key, progress)
     r["inproc_warm_runs_per_s"] = 1.0 / r["inproc_warm_wall_s"]
     r["ros_runs_per_s"] = 1.0 / r["ros_process_wall_s"]
@@ -98,22 +110,34 @@ def bench_study(duration: float = DURATION_S, runs: int = RUNS, progress=print) 
 def print_study(r: dict) -> None:
     """The figures of :func:`bench_study`, a line each."""
     d = r["duration_s"]
-    print(f"in-process: {r['inproc_steps_per_s']:8.0f} control steps/s (both cores and "
-          f"the recording; x{r['inproc_realtime_factor']:.1f} real time)")
+    print(
+        f"in-process: {r['inproc_steps_per_s']:8.0f} control steps/s (both cores and "
+        f"the recording; x{r['inproc_realtime_factor']:.1f} real time)"
+    )
     print(f"{d:g} s paper run, in-process, fresh worker: {r['inproc_cold_wall_s']:6.2f} s wall")
-    print(f"{d:g} s paper run, in-process, warm worker:  {r['inproc_warm_wall_s']:6.2f} s wall "
-          f"({r['inproc_warm_runs_per_s']:.2f} runs/s; the loop {r['inproc_warm_loop_s']:.2f}"
-          " s, the rest set-up and the metrics from the recording)")
-    print(f"{d:g} s paper run, ric run over ROS:         {r['ros_process_wall_s']:6.2f} s wall "
-          f"({r['ros_runs_per_s']:.2f} runs/s; start-up {r['ros_startup_s']:.2f} s, loop "
-          f"{r['ros_loop_wall_s']:.2f} s at {r['ros_steps_per_s']:.0f} steps/s)")
-    print(f"in-process (warm) against ric run: x{r['speedup']:.1f} the runs per second"
-          f"; same metrics: {'yes' if r['same_metrics'] else 'NO'}")
+    print(
+        f"{d:g} s paper run, in-process, warm worker:  {r['inproc_warm_wall_s']:6.2f} s wall "
+        f"({r['inproc_warm_runs_per_s']:.2f} runs/s; the loop {r['inproc_warm_loop_s']:.2f}"
+        " s, the rest set-up and the metrics from the recording)"
+    )
+    print(
+        f"{d:g} s paper run, ric run over ROS:         {r['ros_process_wall_s']:6.2f} s wall "
+        f"({r['ros_runs_per_s']:.2f} runs/s; start-up {r['ros_startup_s']:.2f} s, loop "
+        f"{r['ros_loop_wall_s']:.2f} s at {r['ros_steps_per_s']:.0f} steps/s)"
+    )
+    print(
+        f"in-process (warm) against ric run: x{r['speedup']:.1f} the runs per second"
+        f"; same metrics: {'yes' if r['same_metrics'] else 'NO'}"
+    )
     for key, label in (("local", "local engine"), ("ray_1", "Ray"), ("ray_2", "Ray")):
         e = r["engines"][key]
-        print(f"{label}, {e['workers']} worker(s): {e['warm_runs_per_s']:6.2f} runs/s warm, "
-              f"{e['cold_runs_per_s']:6.2f} runs/s on fresh workers (batches of "
-              f"{r['runs_per_batch']} {d:g} s runs; start-up {e['start_s']:.1f} s)")
-    print(f"on paper, a cluster of N workers like these: about "
-          f"{r['ray_per_worker_runs_per_s']:.2f} x N runs/s (Ray 1 worker, warm); 2 workers "
-          f"here gave x{r['ray_2_scaling']:.2f} of 1")
+        print(
+            f"{label}, {e['workers']} worker(s): {e['warm_runs_per_s']:6.2f} runs/s warm, "
+            f"{e['cold_runs_per_s']:6.2f} runs/s on fresh workers (batches of "
+            f"{r['runs_per_batch']} {d:g} s runs; start-up {e['start_s']:.1f} s)"
+        )
+    print(
+        f"on paper, a cluster of N workers like these: about "
+        f"{r['ray_per_worker_runs_per_s']:.2f} x N runs/s (Ray 1 worker, warm); 2 workers "
+        f"here gave x{r['ray_2_scaling']:.2f} of 1"
+    )
