@@ -413,6 +413,14 @@ class ControllerCore:
         self.rejected.add(f"{topic}_{why}", text)
         return False
 
+    def _refuse_frame(self, topic: str, frame: str) -> bool:
+        """A target given in a frame it may not be in (world or the root link only)."""
+        return self._refuse(
+            topic,
+            "frame",
+            f"frame {frame!r} is neither {self.world_frame!r} nor the root link {self.root_link!r}",
+        )
+
     def target_pose(self, frame: str, position, quaternion, stamp_ns: int = 0) -> bool:
         """Move X_d to the pose ``position`` (3,) [m], ``quaternion`` (4,) (x, y, z, w) in
         ``frame`` (world, or the URDF's root link): a :class:`QuinticPath` (position
@@ -439,12 +447,7 @@ class ControllerCore:
         ):
             return self._refuse(topic, "non_finite", "position or orientation not finite")
         if frame not in (self.world_frame, self.root_link):
-            return self._refuse(
-                topic,
-                "frame",
-                f"frame {frame!r} is neither "
-                f"{self.world_frame!r} nor the root link {self.root_link!r}",
-            )
+            return self._refuse_frame(topic, frame)
         norm = float(np.linalg.norm(quaternion))
         if abs(norm - 1.0) > QUATERNION_TOLERANCE:
             return self._refuse(
@@ -511,12 +514,7 @@ class ControllerCore:
         if np.count_nonzero(np.isfinite(w)) != 6:
             return self._refuse(topic, "non_finite", "force or torque not finite")
         if frame not in (self.world_frame, self.root_link):
-            return self._refuse(
-                topic,
-                "frame",
-                f"frame {frame!r} is neither "
-                f"{self.world_frame!r} nor the root link {self.root_link!r}",
-            )
+            return self._refuse_frame(topic, frame)
         self.f_desired = w if np.count_nonzero(w) else None
         return True
 
