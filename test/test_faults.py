@@ -561,6 +561,14 @@ def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tm
         missed0 = diag(system, contract.SIM_NODE, "missed_deadlines")
         os.kill(ctl, signal.SIGSTOP)
         try:
+            # The simulator's own count dates the stop: on a loaded machine the monitor can
+            # take a backlog of states before the commands that came with them, and so see
+            # the simulation "go on without commands" before the controller has missed a
+            # single deadline.
+            assert wait_diag(
+                system,
+                lambda: diag(system, contract.SIM_NODE, "missed_deadlines") - missed0 >= 5,
+            ), "the simulator did not miss deadlines while the controller was stopped"
             wait_until_the_simulation_goes_on_without_commands(system, 5 * step_ns)
             n_stopped = len(mon.raw[contract.JOINT_STATES])
             s_cont = mon.last_stamp_ns(contract.JOINT_STATES)
