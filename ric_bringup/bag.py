@@ -16,15 +16,14 @@ the file with its summary and index.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from pathlib import Path
 
-from mcap.writer import CompressionType, IndexType, Writer
+from mcap.writer import IndexType
 
-FLUSH_PERIOD_S = 0.5
-METADATA_NAME = "ric_run"  # the run's own metadata record (parameters, duration, mode)
+from .recording import FLUSH_PERIOD_S, McapRecorder
+
 ROSBAG2_VERSION = 9  # the metadata layout of Jazzy's rosbag2
 ERR_EXISTS = "{folder} holds a bag already ({what}): a bag is never written over"
 
@@ -65,7 +64,7 @@ def qos_from_rclpy(profile) -> object:
     )
 
 
-class BagRecorder:
+class BagRecorder(McapRecorder):
     """Writes raw CDR messages of several topics into a rosbag2 bag folder.
 
     ``folder`` is created if needed (a run's folder holds its other files beside the bag);
@@ -75,35 +74,22 @@ class BagRecorder:
 
     def __init__(self, folder: str | Path, metadata: dict | None = None) -> None:
         self.folder = Path(folder).resolve()
-        self.path = self.folder / f"{self.folder.name}_0.mcap"
-        for existing in (self.folder / "metadata.yaml", self.path):
+        path = self.folder / f"{self.folder.name}_0.mcap"
+        for existing in (self.folder / "metadata.yaml", path):
             if existing.exists():
                 raise FileExistsError(ERR_EXISTS.format(folder=self.folder, what=existing.name))
         self.folder.mkdir(parents=True, exist_ok=True)
         self._store = typestore()
-        self._file = open(self.path, "wb")
-        # No attachment index: the bag has no attachments, and an empty index group with
-        # its summary offset is what MCAP validators report as an error.
-        index = IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA
-        self._writer = Writer(
-            self._file, chunk_size=256 * 1024, compression=CompressionType.ZSTD, index_types=index
-        )
-        self._writer.start(profile="ros2", library="ric")
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, dict] = {}  # topic -> its metadata.yaml entry
-        self._channels: dict[str, int] = {}
-        self.counts: dict[str, int] = {}
         self._flushed: dict[str, int] = {}
         self._first_ns: int | None = None
         self._last_ns = 0
         self._flushed_span = (None, 0)
-        self._last_flush = time.monotonic()
-        self._closed = False
-        if metadata:
-            self._writer.add_metadata(
-                METADATA_NAME,
-                {k: v if isinstance(v, str) else json.dumps(v) for k, v in metadata.items()},
-            )
+        # No attachment index: the bag has no attachments, and an empty index group with
+        # its summary offset is what MCAP validators report as an error.
+        index = IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA
+        super().__init__(path, metadata, index_types=index)
         self._write_metadata_yaml()
 
     def add_topic(self, topic: str, type_name: str, offered_qos=()) -> None:
@@ -138,14 +124,7 @@ class BagRecorder:
     ) -> None:
         if self._closed:
             return
-        self._writer.add_message(
-            self._channels[topic],
-            log_time=log_time_ns,
-            data=data,
-            publish_time=publish_time_ns or log_time_ns,
-            sequence=self.counts[topic],
-        )
-        self.counts[topic] += 1
+        super().write(topic, data, log_time_ns, publish_time_ns)
         if self._first_ns is None:
             self._first_ns = log_time_ns
         self._last_ns = max(self._last_ns, log_time_ns)

@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 SEPARATOR = "=" * 80
 BUILTINS = {
@@ -37,7 +37,7 @@ BUILTINS = {
     "wstring",
 }
 FLUSH_PERIOD_S = 0.5
-METADATA_NAME = "ric_run"
+METADATA_NAME = "ric_run"  # the run's own metadata record (parameters, duration, mode)
 
 ERR_NO_DEFINITION = "no message definition for {type} (looked in {where})"
 
@@ -111,12 +111,26 @@ def message_class(type_name: str):
 
 
 class McapRecorder:
-    """Writes raw CDR messages of several topics to one MCAP file."""
+    """Writes raw CDR messages of several topics to one MCAP file.
 
-    def __init__(self, path: str | Path, metadata: dict | None = None) -> None:
+    ``metadata``: the run's own description, stored as an MCAP metadata record (values
+    JSON-encoded); ``index_types``: the indexes the file's summary holds.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        metadata: dict | None = None,
+        index_types: IndexType = IndexType.ALL,
+    ) -> None:
         self.path = Path(path)
         self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
+        self._writer = Writer(
+            self._file,
+            chunk_size=256 * 1024,
+            compression=CompressionType.ZSTD,
+            index_types=index_types,
+        )
         self._writer.start(profile="ros2", library="ric")
         self._channels: dict[str, int] = {}
         self.counts: dict[str, int] = {}
