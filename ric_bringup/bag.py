@@ -83,8 +83,6 @@ class BagRecorder(McapRecorder):
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, dict] = {}  # topic -> its metadata.yaml entry
         self._flushed: dict[str, int] = {}
-        self._first_ns: int | None = None
-        self._last_ns = 0
         self._flushed_span = (None, 0)
         # No attachment index: the bag has no attachments, and an empty index group with
         # its summary offset is what MCAP validators report as an error.
@@ -118,16 +116,6 @@ class BagRecorder(McapRecorder):
         }
         self.counts[topic] = 0
         self._flushed[topic] = 0
-
-    def write(
-        self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
-    ) -> None:
-        if self._closed:
-            return
-        super().write(topic, data, log_time_ns, publish_time_ns)
-        if self._first_ns is None:
-            self._first_ns = log_time_ns
-        self._last_ns = max(self._last_ns, log_time_ns)
 
     def maybe_flush(self) -> None:
         """Flush to disk if the last flush is FLUSH_PERIOD_S old (call it often)."""

@@ -134,6 +134,8 @@ class McapRecorder:
         self._writer.start(profile="ros2", library="ric")
         self._channels: dict[str, int] = {}
         self.counts: dict[str, int] = {}
+        self._first_ns: int | None = None  # the span of the log times written [ns]
+        self._last_ns = 0
         self._last_flush = time.monotonic()
         self._closed = False
         if metadata:
@@ -167,6 +169,9 @@ class McapRecorder:
             sequence=self.counts[topic],
         )
         self.counts[topic] += 1
+        if self._first_ns is None:
+            self._first_ns = log_time_ns
+        self._last_ns = max(self._last_ns, log_time_ns)
 
     def maybe_flush(self) -> None:
         now = time.monotonic()
