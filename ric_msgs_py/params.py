@@ -150,6 +150,18 @@ class ParamSpec:
             ]
         return d
 
+    def _out_of_range(self, value) -> str | None:
+        """Why the number ``value`` is outside [low, high], or None."""
+        if self.low is not None and value < self.low or self.high is not None and value > self.high:
+            return f"must be in [{self.low}, {self.high}], got {value!r}"
+        return None
+
+    def _wrong_length(self, n: int, what: str) -> str | None:
+        """Why ``n`` ``what`` (names, values) are not the array's length, or None."""
+        if self.length is not None and n != self.length and not (self.allow_empty and n == 0):
+            return f"needs {self.length} {what}, got {n}"
+        return None
+
     def check(self, value) -> str | None:
         """Why ``value`` is not acceptable, or None."""
         if self.kind is float:
@@ -157,23 +169,11 @@ class ParamSpec:
                 return f"expected a number, got {value!r}"
             if not math.isfinite(value):
                 return f"must be finite, got {value!r}"
-            if (
-                self.low is not None
-                and value < self.low
-                or self.high is not None
-                and value > self.high
-            ):
-                return f"must be in [{self.low}, {self.high}], got {value!r}"
+            return self._out_of_range(value)
         elif self.kind is int:
             if isinstance(value, bool) or not isinstance(value, int):
                 return f"expected an integer, got {value!r}"
-            if (
-                self.low is not None
-                and value < self.low
-                or self.high is not None
-                and value > self.high
-            ):
-                return f"must be in [{self.low}, {self.high}], got {value!r}"
+            return self._out_of_range(value)
         elif self.kind is str:
             if not isinstance(value, str):
                 return f"expected a string, got {value!r}"
@@ -185,12 +185,7 @@ class ParamSpec:
         elif self.kind == "str[]":
             if isinstance(value, str) or not all(isinstance(v, str) for v in value):
                 return f"expected a list of names, got {value!r}"
-            if (
-                self.length is not None
-                and len(value) != self.length
-                and not (self.allow_empty and len(value) == 0)
-            ):
-                return f"needs {self.length} names, got {len(value)}"
+            return self._wrong_length(len(value), "names")
         else:
             try:
                 values = [float(v) for v in value]
@@ -198,12 +193,9 @@ class ParamSpec:
                 return f"expected a list of numbers, got {value!r}"
             if not all(math.isfinite(v) for v in values):
                 return f"must be finite, got {list(value)!r}"
-            if (
-                self.length is not None
-                and len(values) != self.length
-                and not (self.allow_empty and len(values) == 0)
-            ):
-                return f"needs {self.length} values, got {len(values)}"
+            wrong = self._wrong_length(len(values), "values")
+            if wrong:
+                return wrong
             if self.low is not None and any(v < self.low for v in values):
                 return f"every value must be >= {self.low}, got {list(value)!r}"
         return None
