@@ -91,16 +91,12 @@ class PoseTask:
         else:
             r_d = np.asarray(x_d[3:6], dtype=float)
             e = orientation_error(t.R, pin.exp3(r_d))
-        f = None
-        if f_world is not None:
-            f = np.zeros(6)
-            f[: len(f_world)] = f_world
         return TaskTerms(
             x=np.concatenate((t.p, r_d + e)),
             xdot=np.dot(J, dq),
             J=J,
             dJ_dq=np.concatenate((t.dJ_dq, t.dJ_w_dq)),
-            f=f,
+            f=None if f_world is None else self.force_to_task(t.p, f_world),
         )
 
     def force_to_task(self, p: np.ndarray, f_world: np.ndarray) -> np.ndarray:
