@@ -464,6 +464,21 @@ def simulator_states(states: list) -> list:
     return rows
 
 
+def _stamps_s(rows) -> np.ndarray:
+    """(N,) [s] of rows whose first entry is a stamp [ns]."""
+    return np.array([r[0] for r in rows]) * 1e-9
+
+
+def _stamped(s: dict, rows, t_key: str, key: str, column: int = 1) -> list:
+    """Into ``s``: ``t_key`` the stamps [s] and ``key`` the ``column`` of ``rows``
+    (re-sent duplicates dropped), if any are left; the rows left."""
+    rows = _dedupe(rows)
+    if rows:
+        s[t_key] = _stamps_s(rows)
+        s[key] = np.array([r[column] for r in rows])
+    return rows
+
+
 def series_from_records(
     states, commands, task, torques, forces, diagnostics, sensor=(), pushes=()
 ) -> dict:
@@ -484,17 +499,14 @@ def series_from_records(
         arm = [i for i, n in enumerate(names) if n != contract.CRANK_JOINT]
         ci = names.index(contract.CRANK_JOINT) if contract.CRANK_JOINT in names else None
         s["joint_names"] = [names[i] for i in arm]
-        s["state_t"] = np.array([r[0] for r in states]) * 1e-9
+        s["state_t"] = _stamps_s(states)
         s["q"] = np.array([[r[2][i] for i in arm] for r in states])
         s["dq"] = np.array([[r[3][i] for i in arm] for r in states])
         s["effort"] = np.array([[r[4][i] for i in arm] for r in states])
         s["crank"] = (
             np.array([r[2][ci] for r in states]) if ci is not None else np.zeros(len(states))
         )
-    commands = _dedupe(commands)
-    if commands:
-        s["cmd_t"] = np.array([r[0] for r in commands]) * 1e-9
-        s["cmd_effort"] = np.array([r[2] for r in commands])
+    _stamped(s, commands, "cmd_t", "cmd_effort", column=2)
     task = _dedupe(task)
     if task:
         l = len(task[0][1]) // 3
@@ -502,7 +514,7 @@ def series_from_records(
         pos = np.array([r[2] for r in task])
         vel = np.array([r[3] for r in task])
         eff = np.array([r[4] for r in task])
-        s["task_t"] = np.array([r[0] for r in task]) * 1e-9
+        s["task_t"] = _stamps_s(task)
         s["x"], s["x_d"], s["dx"] = pos[:, :l], pos[:, l : 2 * l], pos[:, 2 * l :]
         s["xdot"], s["dx_d"] = vel[:, :l], vel[:, l : 2 * l]
         s["f_task"], s["ddx_d"] = eff[:, :l], eff[:, l : 2 * l]
@@ -510,20 +522,12 @@ def series_from_records(
     if torques:
         vals = np.array([r[2] for r in torques])
         m = vals.shape[1] // 4
-        s["torque_t"] = np.array([r[0] for r in torques]) * 1e-9
+        s["torque_t"] = _stamps_s(torques)
         for k, part in enumerate(("tau", "tau_effector", "tau_comp", "tau_joint")):
             s[part] = vals[:, k * m : (k + 1) * m]
-    forces = _dedupe(forces)
-    if forces:
-        s["force_t"] = np.array([r[0] for r in forces]) * 1e-9
-        s["force"] = np.array([r[1] for r in forces])
-    sensor = _dedupe(sensor)
+    _stamped(s, forces, "force_t", "force")
+    sensor = _stamped(s, sensor, "ft_t", "ft")
     if sensor:
-        s["ft_t"] = np.array([r[0] for r in sensor]) * 1e-9
-        s["ft"] = np.array([r[1] for r in sensor])
         s["ft_frame"] = sensor[0][2]
-    pushes = _dedupe(pushes)
-    if pushes:
-        s["push_t"] = np.array([r[0] for r in pushes]) * 1e-9
-        s["push"] = np.array([r[1] for r in pushes])
+    _stamped(s, pushes, "push_t", "push")
     return s
