@@ -162,6 +162,11 @@ def _package_meshes(text: str, base: str) -> str:
     return re.sub(r'(filename\s*=\s*")package://([^"]+)"', fix, text)
 
 
+def _bound(client: int, *functions) -> tuple:
+    """pybullet's ``functions`` with ``physicsClientId=client`` bound."""
+    return tuple(functools.partial(f, physicsClientId=client) for f in functions)
+
+
 def _check(cond, name: str, reason: str) -> None:  # cond: a Python or numpy bool
     if not cond:
         raise ValueError(ERR_CONFIG.format(name=name, reason=reason))
@@ -211,26 +216,21 @@ class ArmWorld:
         c = self.client
         # The per-step calls, bound once: BulletClient builds a new partial on every
         # attribute access.
-        cid = {"physicsClientId": c._client}
-        self._calls = tuple(
-            functools.partial(f, **cid)
-            for f in (
-                pybullet.getJointStates,
-                pybullet.getJointState,
-                pybullet.setJointMotorControlArray,
-                pybullet.setJointMotorControl2,
-                pybullet.stepSimulation,
-                pybullet.getConstraintState,
-            )
+        self._calls = _bound(
+            c._client,
+            pybullet.getJointStates,
+            pybullet.getJointState,
+            pybullet.setJointMotorControlArray,
+            pybullet.setJointMotorControl2,
+            pybullet.stepSimulation,
+            pybullet.getConstraintState,
         )
         # those of the features (disturbance, drives' gravity, the probe's reading)
-        self._feature_calls = tuple(
-            functools.partial(f, **cid)
-            for f in (
-                pybullet.applyExternalForce,
-                pybullet.getLinkState,
-                pybullet.calculateInverseDynamics,
-            )
+        self._feature_calls = _bound(
+            c._client,
+            pybullet.applyExternalForce,
+            pybullet.getLinkState,
+            pybullet.calculateInverseDynamics,
         )
         c.setGravity(*GRAVITY)
         c.setTimeStep(config.time_step)
