@@ -156,6 +156,19 @@ def _schedule_params(rt_priority: int, pin: bool) -> dict:
     return {"/**": {"rt_priority": rt_priority}, **(node_cpus() if pin else {})}
 
 
+def _cpu_of(schedule: dict, node: str) -> int:
+    """The CPU :func:`_schedule_params` gives ``node`` (-1: any)."""
+    return schedule.get(node, {}).get("cpu", -1)
+
+
+def _ros_round(cfg: dict, duration: float, low_latency: bool, held: list) -> float:
+    """Control steps per wall second of one lockstep run of ``cfg`` over ROS
+    (:func:`_light_run`); onto ``held``, whether the CPUs were kept out of deep idle."""
+    r = _light_run(cfg, duration, low_latency)
+    held.append(r["low_latency_idle"])
+    return r["steps"] / r["wall_s"]
+
+
 # The 7-DOF loop of ``ric bench loop``: the scenario, its mode (the one that tracks: the
 # steps cost the same, but an arm that diverges into its limits is no loop to time) and
 # the simulated seconds per round.
@@ -198,7 +211,6 @@ def bench_scenario_loop(
     node's schedule (the same SCHED_FIFO priority and CPU), so that both loops compete
     alike with whatever else runs on the machine."""
     import multiprocessing
-    from contextlib import nullcontext
 
     import ric_msgs_py as contract
 
@@ -207,16 +219,14 @@ def bench_scenario_loop(
 
     ros, inproc, held = [], [], []
     schedule = _schedule_params(rt_priority, pin)
-    cpu = schedule.get(contract.CONTROLLER_NODE, {}).get("cpu", -1)
+    cpu = _cpu_of(schedule, contract.CONTROLLER_NODE)
     spawn = multiprocessing.get_context("spawn")  # a fresh interpreter: no ROS state
     for k in range(rounds):
         cfg = prepare_config(mode=mode, lockstep=True, params=schedule, scenario=scenario)
-        r = _light_run(cfg, duration, low_latency)
-        ros.append(r["steps"] / r["wall_s"])
-        held.append(r["low_latency_idle"])
-        with LowLatencyIdle() if low_latency else nullcontext() as hold, spawn.Pool(1) as worker:
+        ros.append(_ros_round(cfg, duration, low_latency, held))
+        with LowLatencyIdle(low_latency) as hold, spawn.Pool(1) as worker:
             inproc.append(worker.apply(_inproc_loop, (scenario, mode, duration, rt_priority, cpu)))
-            held.append(bool(hold and hold.active))
+            held.append(hold.active)
         if progress is not None:
             progress(
                 f"round {k + 1} of {rounds}: {scenario} loop over ROS {ros[-1]:.0f}, "
@@ -270,8 +280,6 @@ def bench_loop(
     normal scheduler, and the ceiling is the faster of the two. ``progress(text)``, if
     given, is told each round's figures. Then the 7-DOF loop (``scenario_loop``:
     :func:`bench_scenario_loop` of :data:`SCENARIO_LOOP`, as many rounds)."""
-    from contextlib import nullcontext
-
     import ric_msgs_py as contract
 
     from ..lowlatency import LowLatencyIdle
@@ -280,19 +288,14 @@ def bench_loop(
     loops, held = [], []
     ceilings: dict[int, list] = {rt_priority: [], 0: []}
     schedule = _schedule_params(rt_priority, pin)
-    cpus = (
-        schedule.get(contract.CONTROLLER_NODE, {}).get("cpu", -1),
-        schedule.get(contract.SIM_NODE, {}).get("cpu", -1),
-    )
+    cpus = (_cpu_of(schedule, contract.CONTROLLER_NODE), _cpu_of(schedule, contract.SIM_NODE))
     for k in range(rounds):
         cfg = prepare_config(mode="ric", lockstep=True, params=schedule)
-        r = _light_run(cfg, duration, low_latency)
-        loops.append(r["steps"] / r["wall_s"])
-        held.append(r["low_latency_idle"])
-        with LowLatencyIdle() if low_latency else nullcontext() as hold:
+        loops.append(_ros_round(cfg, duration, low_latency, held))
+        with LowLatencyIdle(low_latency) as hold:
             for prio in ceilings:
                 ceilings[prio].append(bench_pingpong(rt_priority=prio, cpus=cpus))
-            held.append(bool(hold and hold.active))
+            held.append(hold.active)
         if progress is not None:
             progress(
                 f"round {k + 1} of {rounds}: loop {loops[-1]:.0f} steps/s, ping-pong "

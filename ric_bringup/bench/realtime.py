@@ -101,7 +101,6 @@ def bench_wakeup(
     measures), under the same idle-state request and scheduling as the realtime run: the
     floor under any realtime figure of the nodes. Overshoot in µs."""
     import os
-    from contextlib import nullcontext
 
     from ..lowlatency import LowLatencyIdle
     from .stallprobe import sched_fifo
@@ -109,7 +108,7 @@ def bench_wakeup(
     fifo = sched_fifo(rt_priority)
     late = np.empty(n)
     try:
-        with LowLatencyIdle() if low_latency else nullcontext():
+        with LowLatencyIdle(low_latency):
             clock = time.perf_counter
             for i in range(n):
                 t0 = clock()
