@@ -200,11 +200,7 @@ def _run(args) -> int:
 
     sim_mode = "realtime" if args.realtime else "lockstep"
     if args.realtime and args.transport == "inproc":
-        print(
-            "ric run: --realtime needs --transport ros (an in-process run is lockstep)",
-            file=sys.stderr,
-        )
-        return 2
+        return _refused("run", "--realtime needs --transport ros (an in-process run is lockstep)")
     source = (
         " + ".join(str(s) for s in (args.scenario, args.config) if s) or "config/crank_task.yaml"
     )
@@ -306,6 +302,12 @@ def _partial_metrics(out) -> None:
     )
 
 
+def _refused(command: str, why: object) -> int:
+    """Exit status 2, once ``ric command`` has said on stderr why it did not start."""
+    print(f"ric {command}: {why}", file=sys.stderr)
+    return 2
+
+
 def _params_file(args) -> dict | None:
     """The params file ``--scenario`` / ``--config`` name for a recording without its own
     (None: the recording's own)."""
@@ -326,8 +328,7 @@ def _metrics(args) -> int:
     try:
         m = metrics_from_recording(args.recording, params_file=_params_file(args))
     except (ValueError, RunError) as exc:
-        print(f"ric metrics: {exc}", file=sys.stderr)
-        return 2
+        return _refused("metrics", exc)
     m.setdefault("wall_time_s", float("nan"))
     m.setdefault("realtime_factor", float("nan"))
     rec = Path(args.recording)
@@ -349,8 +350,7 @@ def _plot(args) -> int:
     try:
         paths = plot_run(args.dir, params_file=_params_file(args))
     except (ValueError, RunError) as exc:
-        print(f"ric plot: {exc}", file=sys.stderr)
-        return 2
+        return _refused("plot", exc)
     for path in paths:
         print(f"figure: {path}")
     return 0
@@ -363,8 +363,7 @@ def _compare(args) -> int:
     try:
         compare(args.out, config=args.config, jobs=args.jobs, scenario=args.scenario)
     except RunError as exc:
-        print(f"ric compare: {exc}", file=sys.stderr)
-        return 2
+        return _refused("compare", exc)
     print(f"table: {args.out}/compare.md")
     print(f"figure: {args.out}/compare.png")
     return 0
@@ -414,8 +413,7 @@ def _sweep(args) -> int:
             scenario=args.scenario,
         )
     except (ValueError, RunError) as exc:  # a bad axis or scenario: nothing ran
-        print(f"ric sweep: {exc}", file=sys.stderr)
-        return 2
+        return _refused("sweep", exc)
     except RuntimeError as exc:  # runs that failed: the others are in the table
         print(f"ric sweep: {exc}", file=sys.stderr)
         return 1
@@ -432,6 +430,16 @@ SCENARIO_HELP = (
     "a scenario: a name of config/scenarios/ (ric scenarios lists them) or the "
     "path of a params file; default: the paper's crank"
 )
+
+
+def _run_config(parser) -> None:
+    """``--config`` and ``--scenario`` of the commands that run a scenario."""
+    parser.add_argument(
+        "--config",
+        help="ROS 2 params file (default config/crank_task.yaml); "
+        "with --scenario, layered over it: its values win",
+    )
+    parser.add_argument("--scenario", metavar="NAME|PATH", help=SCENARIO_HELP)
 
 
 def _recording_params(parser) -> None:
@@ -514,12 +522,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser(
         "run", help="run a scenario (default: the paper's crank) headless and write its metrics"
     )
-    r.add_argument(
-        "--config",
-        help="ROS 2 params file (default config/crank_task.yaml); "
-        "with --scenario, layered over it: its values win",
-    )
-    r.add_argument("--scenario", metavar="NAME|PATH", help=SCENARIO_HELP)
+    _run_config(r)
     r.add_argument(
         "--mode",
         choices=["conventional", "ric", "consistent"],
@@ -609,12 +612,7 @@ def build_parser() -> argparse.ArgumentParser:
         "compare", help="run conventional, ric and consistent; one figure and a table"
     )
     cp.add_argument("--out", default="runs/compare", help="output folder (runs/compare)")
-    cp.add_argument(
-        "--config",
-        help="ROS 2 params file (default config/crank_task.yaml); "
-        "with --scenario, layered over it: its values win",
-    )
-    cp.add_argument("--scenario", metavar="NAME|PATH", help=SCENARIO_HELP)
+    _run_config(cp)
     cp.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
     cp.set_defaults(func=_compare)
     sc = sub.add_parser(
@@ -656,47 +654,38 @@ def build_parser() -> argparse.ArgumentParser:
         "max_torque_step) in every run: a verdict the clamps cannot hide",
     )
     sw.add_argument("--duration", type=float, help="simulated seconds per run")
-    sw.add_argument(
-        "--config",
-        help="ROS 2 params file (default config/crank_task.yaml); "
-        "with --scenario, layered over it: its values win",
-    )
-    sw.add_argument("--scenario", metavar="NAME|PATH", help=SCENARIO_HELP)
+    _run_config(sw)
     sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
     from .study import add_engine_options
 
     add_engine_options(sw, out_default=None, jobs=False)  # --engine, --address, --transport
     sw.set_defaults(func=_sweep)
-    s = sub.add_parser(
-        "sim",
-        help="run the simulator node alone (arguments after 'sim' "
-        "go to the node, e.g. --ros-args --params-file F; "
-        "--help: its parameters)",
-        add_help=False,
-    )
-    s.set_defaults(func=None)
-    c = sub.add_parser(
-        "controller",
-        help="run the controller node alone (arguments after "
-        "'controller' go to the node; --help: its "
-        "parameters)",
-        add_help=False,
-    )
-    c.set_defaults(func=None)
-    st = sub.add_parser(
-        "study",
-        help="a table of runs over grids and random samples of node "
-        "parameters, on local processes or Ray (ric study --help)",
-        add_help=False,
-    )
-    st.set_defaults(func=None)
-    tu = sub.add_parser(
-        "tune",
-        help="search the gains that minimise an objective under "
-        "constraints, in rounds of study runs (ric tune --help)",
-        add_help=False,
-    )
-    tu.set_defaults(func=None)
+    # commands whose arguments are their own: main hands them over before parsing
+    for name, text in (
+        (
+            "sim",
+            "run the simulator node alone (arguments after 'sim' "
+            "go to the node, e.g. --ros-args --params-file F; "
+            "--help: its parameters)",
+        ),
+        (
+            "controller",
+            "run the controller node alone (arguments after "
+            "'controller' go to the node; --help: its "
+            "parameters)",
+        ),
+        (
+            "study",
+            "a table of runs over grids and random samples of node "
+            "parameters, on local processes or Ray (ric study --help)",
+        ),
+        (
+            "tune",
+            "search the gains that minimise an objective under "
+            "constraints, in rounds of study runs (ric tune --help)",
+        ),
+    ):
+        sub.add_parser(name, help=text, add_help=False).set_defaults(func=None)
     return p
 
 
