@@ -22,7 +22,7 @@ from pathlib import Path
 
 from mcap.writer import IndexType
 
-from .recording import FLUSH_PERIOD_S, McapRecorder
+from .mcapfile import FLUSH_PERIOD_S, McapFile
 
 ROSBAG2_VERSION = 9  # the metadata layout of Jazzy's rosbag2
 ERR_EXISTS = "{folder} holds a bag already ({what}): a bag is never written over"
@@ -64,7 +64,7 @@ def qos_from_rclpy(profile) -> object:
     )
 
 
-class BagRecorder(McapRecorder):
+class BagRecorder(McapFile):
     """Writes raw CDR messages of several topics into a rosbag2 bag folder.
 
     ``folder`` is created if needed (a run's folder holds its other files beside the bag);

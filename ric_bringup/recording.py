@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from mcap.writer import CompressionType, IndexType, Writer
+from .mcapfile import FLUSH_PERIOD_S, METADATA_NAME, McapFile
 
 SEPARATOR = "=" * 80
 BUILTINS = {
@@ -36,8 +36,6 @@ BUILTINS = {
     "string",
     "wstring",
 }
-FLUSH_PERIOD_S = 0.5
-METADATA_NAME = "ric_run"  # the run's own metadata record (parameters, duration, mode)
 
 ERR_NO_DEFINITION = "no message definition for {type} (looked in {where})"
 
@@ -110,39 +108,10 @@ def message_class(type_name: str):
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
-class McapRecorder:
-    """Writes raw CDR messages of several topics to one MCAP file.
-
-    ``metadata``: the run's own description, stored as an MCAP metadata record (values
-    JSON-encoded); ``index_types``: the indexes the file's summary holds.
-    """
-
-    def __init__(
-        self,
-        path: str | Path,
-        metadata: dict | None = None,
-        index_types: IndexType = IndexType.ALL,
-    ) -> None:
-        self.path = Path(path)
-        self._file = open(self.path, "wb")
-        self._writer = Writer(
-            self._file,
-            chunk_size=256 * 1024,
-            compression=CompressionType.ZSTD,
-            index_types=index_types,
-        )
-        self._writer.start(profile="ros2", library="ric")
-        self._channels: dict[str, int] = {}
-        self.counts: dict[str, int] = {}
-        self._first_ns: int | None = None  # the span of the log times written [ns]
-        self._last_ns = 0
-        self._last_flush = time.monotonic()
-        self._closed = False
-        if metadata:
-            self._writer.add_metadata(
-                METADATA_NAME,
-                {k: json.dumps(v) if not isinstance(v, str) else v for k, v in metadata.items()},
-            )
+class McapRecorder(McapFile):
+    """Writes raw CDR messages of several topics to one MCAP file (see
+    :class:`~ric_bringup.mcapfile.McapFile`), each topic's schema from the installed
+    message definitions (:func:`schema_text`)."""
 
     def add_topic(self, topic: str, type_name: str, qos_yaml: str = "") -> None:
         schema_id = self._writer.register_schema(
@@ -155,23 +124,6 @@ class McapRecorder:
             metadata={"offered_qos_profiles": qos_yaml},
         )
         self.counts[topic] = 0
-
-    def write(
-        self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
-    ) -> None:
-        if self._closed:
-            return
-        self._writer.add_message(
-            self._channels[topic],
-            log_time=log_time_ns,
-            data=data,
-            publish_time=publish_time_ns or log_time_ns,
-            sequence=self.counts[topic],
-        )
-        self.counts[topic] += 1
-        if self._first_ns is None:
-            self._first_ns = log_time_ns
-        self._last_ns = max(self._last_ns, log_time_ns)
 
     def maybe_flush(self) -> None:
         now = time.monotonic()
