@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from mcap.writer import CompressionType, Writer
+from .mcapfile import FLUSH_PERIOD_S, METADATA_NAME, McapFile
 
 SEPARATOR = "=" * 80
 BUILTINS = {
@@ -36,8 +36,6 @@ BUILTINS = {
     "string",
     "wstring",
 }
-FLUSH_PERIOD_S = 0.5
-METADATA_NAME = "ric_run"
 
 ERR_NO_DEFINITION = "no message definition for {type} (looked in {where})"
 
@@ -110,23 +108,10 @@ def message_class(type_name: str):
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
-class McapRecorder:
-    """Writes raw CDR messages of several topics to one MCAP file."""
-
-    def __init__(self, path: str | Path, metadata: dict | None = None) -> None:
-        self.path = Path(path)
-        self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
-        self._writer.start(profile="ros2", library="ric")
-        self._channels: dict[str, int] = {}
-        self.counts: dict[str, int] = {}
-        self._last_flush = time.monotonic()
-        self._closed = False
-        if metadata:
-            self._writer.add_metadata(
-                METADATA_NAME,
-                {k: json.dumps(v) if not isinstance(v, str) else v for k, v in metadata.items()},
-            )
+class McapRecorder(McapFile):
+    """Writes raw CDR messages of several topics to one MCAP file (see
+    :class:`~ric_bringup.mcapfile.McapFile`), each topic's schema from the installed
+    message definitions (:func:`schema_text`)."""
 
     def add_topic(self, topic: str, type_name: str, qos_yaml: str = "") -> None:
         schema_id = self._writer.register_schema(
@@ -139,20 +124,6 @@ class McapRecorder:
             metadata={"offered_qos_profiles": qos_yaml},
         )
         self.counts[topic] = 0
-
-    def write(
-        self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
-    ) -> None:
-        if self._closed:
-            return
-        self._writer.add_message(
-            self._channels[topic],
-            log_time=log_time_ns,
-            data=data,
-            publish_time=publish_time_ns or log_time_ns,
-            sequence=self.counts[topic],
-        )
-        self.counts[topic] += 1
 
     def maybe_flush(self) -> None:
         now = time.monotonic()
