@@ -485,7 +485,8 @@ def series_from_records(
     """Arrays of a run, one row per simulation stamp (re-sent duplicates dropped).
 
     Keys: state_t (N,), joint_names, q, dq, effort (N, m), crank (N,);
-    cmd_t (K,), cmd_effort (K, m); task_t (K,), task_names, x, x_d, dx,
+    cmd_t (K,), cmd_effort (K, m) (without stamped commands: torque_t, tau); task_t (K,),
+    task_names, x, x_d, dx,
     xdot, dx_d, f_task (K, l); torque_t, tau, tau_effector, tau_comp, tau_joint (K, m);
     force_t, force (K, 3); diagnostics {status name: {key: value}}; from ``sensor``
     (stamp, wrench (6,), frame_id) of /ft_sensor/wrench: ft_t, ft (K, 6) (force [N],
@@ -525,6 +526,11 @@ def series_from_records(
         s["torque_t"] = _stamps_s(torques)
         for k, part in enumerate(("tau", "tau_effector", "tau_comp", "tau_joint")):
             s[part] = vals[:, k * m : (k + 1) * m]
+        if "cmd_t" not in s:
+            # forward_effort: the commands (Float64MultiArray) carry no stamp; the torque
+            # the controller sent is also its torques' first part, stamped with the state
+            # it answers, so the command series (and the stability verdict) come from there
+            s["cmd_t"], s["cmd_effort"] = s["torque_t"], s["tau"]
     _stamped(s, forces, "force_t", "force")
     sensor = _stamped(s, sensor, "ft_t", "ft")
     if sensor:
