@@ -3,6 +3,7 @@ machine-local ROS 2 domain before any test touches rclpy."""
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 from pathlib import Path
@@ -82,3 +83,34 @@ def ros_context(domain_id):
     rclpy.init(context=ctx, domain_id=domain_id)
     yield ctx
     ctx.try_shutdown()
+
+
+@pytest.fixture
+def harnesses(ros_context):
+    """``make(cls, **params)``: ``cls(ros_context, **params)`` (a harness of
+    :mod:`node_harness` or :mod:`sim_harness`), closed after the test."""
+    made = []
+
+    def make(cls, **params):
+        made.append(cls(ros_context, **params))
+        return made[-1]
+
+    yield make
+    for h in made:
+        h.close()
+
+
+@pytest.fixture
+def controller(harnesses):
+    """``make(**params)``: a :class:`node_harness.Harness` (the planar arm's controller)."""
+    from node_harness import Harness
+
+    return functools.partial(harnesses, Harness)
+
+
+@pytest.fixture
+def sim(harnesses):
+    """``make(**params)``: a :class:`sim_harness.SimHarness`."""
+    from sim_harness import SimHarness
+
+    return functools.partial(harnesses, SimHarness)

@@ -3,16 +3,15 @@ pybullet_data) and the position and pose tasks: its torques and task state name 
 they carry, and the live targets (~/target_pose, ~/target_wrench, ~/joint_posture) are
 taken, or refused and counted with the last good one kept."""
 
+import functools
 import math
 import time
 
 import numpy as np
 import pinocchio as pin
 import pytest
-import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
+from node_harness import ControllerHarness, overrides
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
@@ -28,54 +27,29 @@ IIWA_PARAMS = {
     "ee_link": "lbr_iiwa_link_7",
     "initial_joint_angles_deg": Q0_DEG,
     "task": "pose",
-    "trajectory.kind": "hold",
-    "target.duration_s": 0.5,
+    "trajectory__kind": "hold",
+    "target__duration_s": 0.5,
 }
 
 
-class ArmHarness:
+class ArmHarness(ControllerHarness):
     """The controller node for the iiwa and a probe node that feeds it states (at the
     initial posture, at rest, zero wrench) and targets, and records what it publishes."""
 
     def __init__(self, context, **params):
-        given = {**IIWA_PARAMS, **{k.replace("__", "."): v for k, v in params.items()}}
-        self.ctl = ControllerNode(
-            context=context, parameter_overrides=[Parameter(k, value=v) for k, v in given.items()]
-        )
-        self.probe = rclpy.create_node("probe", context=context)
-        self.task, self.torques, self.commands = [], [], []
-        q, t = contract.RECORD_QOS, contract.CONTROLLER_TOPICS
-        self.probe.create_subscription(JointState, t["task_state"], self.task.append, q)
-        self.probe.create_subscription(JointState, t["torques"], self.torques.append, q)
-        self.probe.create_subscription(
-            JointState, contract.EFFORT_COMMANDS, self.commands.append, q
-        )
-        self.pub_state = self.probe.create_publisher(
-            JointState, contract.JOINT_STATES, contract.STATE_PUB_QOS
-        )
-        self.pub_wrench = self.probe.create_publisher(
-            WrenchStamped, contract.WRENCH, contract.STATE_PUB_QOS
-        )
+        super().__init__(context, **{**IIWA_PARAMS, **params})
+        t = contract.CONTROLLER_TOPICS
+        self.task = self.record(JointState, t["task_state"])
+        self.torques = self.record(JointState, t["torques"])
+        self.commands = self.record(JointState, contract.EFFORT_COMMANDS)
         targets = contract.CONTROLLER_TARGETS
-        self.pub_pose = self.probe.create_publisher(PoseStamped, targets["target_pose"], 10)
-        self.pub_fd = self.probe.create_publisher(WrenchStamped, targets["target_wrench"], 10)
-        self.pub_posture = self.probe.create_publisher(JointState, targets["joint_posture"], 10)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.ctl)
-        self.executor.add_node(self.probe)
+        self.pub_pose = self.publisher(PoseStamped, targets["target_pose"], 10)
+        self.pub_fd = self.publisher(WrenchStamped, targets["target_wrench"], 10)
+        self.pub_posture = self.publisher(JointState, targets["joint_posture"], 10)
         pubs = (self.pub_state, self.pub_wrench, self.pub_pose, self.pub_fd, self.pub_posture)
         assert self.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs))
         self.k = 0
         self.q0 = np.deg2rad(Q0_DEG)
-
-    def spin_until(self, pred, timeout=5.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if pred():
-                return True
-            self.executor.spin_once(timeout_sec=0.005)
-            self.ctl.control_turn(0.005)
-        return pred()
 
     def step(self):
         """The next state; returns its task_state message."""
@@ -92,23 +66,10 @@ class ArmHarness:
         n = len(msg.name) // 3
         return np.array(msg.position[n : 2 * n])
 
-    def close(self):
-        self.executor.shutdown()
-        self.probe.destroy_node()
-        self.ctl.destroy_node()
-
 
 @pytest.fixture
-def arm(ros_context):
-    made = []
-
-    def make(**params):
-        made.append(ArmHarness(ros_context, **params))
-        return made[-1]
-
-    yield make
-    for h in made:
-        h.close()
+def arm(harnesses):
+    return functools.partial(harnesses, ArmHarness)
 
 
 def pose_msg(position, quat=(0.0, 0.0, 0.0, 1.0), frame="world", stamp_ns=0):
@@ -280,9 +241,6 @@ def test_per_joint_parameters_must_match_the_arms_joints(ros_context, name):
     """The planar arm's four values for the iiwa's seven joints: refused, naming them."""
     with pytest.raises(ParameterConfigError) as exc:
         ControllerNode(
-            context=ros_context,
-            parameter_overrides=[
-                Parameter(k, value=v) for k, v in {**IIWA_PARAMS, name: [1.0] * 4}.items()
-            ],
+            context=ros_context, parameter_overrides=overrides({**IIWA_PARAMS, name: [1.0] * 4})
         )
     assert exc.value.name == name, str(exc.value)

@@ -6,99 +6,14 @@ import time
 
 import numpy as np
 import pytest
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
+from node_harness import ARM, Q0, stamps
 from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
-from ric_controller.node import ControllerNode
-
-Q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])
-ARM = ["joint1", "joint2", "joint3", "joint4"]
-NAMES = ARM + [contract.CRANK_JOINT]
 
 
-class Harness:
-    def __init__(self, context, **params):
-        overrides = [Parameter(k.replace("__", "."), value=v) for k, v in params.items()]
-        self.ctl = ControllerNode(context=context, parameter_overrides=overrides)
-        self.probe = rclpy.create_node("probe", context=context)
-        self.commands, self.diags, self.task, self.torques = [], [], [], []
-        q = contract.RECORD_QOS
-        self.probe.create_subscription(
-            JointState, contract.EFFORT_COMMANDS, self.commands.append, q
-        )
-        self.probe.create_subscription(
-            JointState, contract.CONTROLLER_TOPICS["torques"], self.torques.append, q
-        )
-        self.probe.create_subscription(
-            JointState, contract.CONTROLLER_TOPICS["task_state"], self.task.append, q
-        )
-        self.probe.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self.diags.append, 10)
-        self.pub_state = self.probe.create_publisher(
-            JointState, contract.JOINT_STATES, contract.STATE_PUB_QOS
-        )
-        self.pub_wrench = self.probe.create_publisher(
-            WrenchStamped, contract.WRENCH, contract.STATE_PUB_QOS
-        )
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.ctl)
-        self.executor.add_node(self.probe)
-        assert self.spin_until(
-            lambda: (
-                self.pub_state.get_subscription_count() > 0
-                and self.pub_wrench.get_subscription_count() > 0
-                and len(self.probe.get_publishers_info_by_topic(contract.EFFORT_COMMANDS)) > 0
-            )
-        )
-
-    def spin_until(self, pred, timeout=5.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if pred():
-                return True
-            self.executor.spin_once(timeout_sec=0.005)
-            self.ctl.control_turn(0.005)
-        return pred()
-
-    def state(self, stamp_ns, q=Q0, dq=np.zeros(4), names=NAMES, wrench=(0.0, 0.0, 0.0)):
-        pos = [*q, math.pi][: len(names)]
-        vel = [*dq, 0.0][: len(names)]
-        self.pub_state.publish(
-            contract.joint_state_msg(stamp_ns, names, pos, vel, [0.0] * len(names))
-        )
-        if wrench is not None:
-            self.pub_wrench.publish(contract.wrench_msg(stamp_ns, wrench))
-
-    def close(self):
-        self.executor.shutdown()
-        self.probe.destroy_node()
-        self.ctl.destroy_node()
-
-
-@pytest.fixture
-def harness(ros_context):
-    made = []
-
-    def make(**params):
-        made.append(Harness(ros_context, **params))
-        return made[-1]
-
-    yield make
-    for h in made:
-        h.close()
-
-
-def stamps(msgs):
-    return [contract.stamp_to_ns(m.header.stamp) for m in msgs]
-
-
-def test_one_command_per_state_with_its_stamp(harness):
-    h = harness()
+def test_one_command_per_state_with_its_stamp(controller):
+    h = controller()
     for k in range(5):
         h.state(k * 1_000_000)
         assert h.spin_until(lambda: len(h.commands) == k + 1)
@@ -108,8 +23,8 @@ def test_one_command_per_state_with_its_stamp(harness):
     assert all(math.isfinite(e) for e in cmd.effort)
 
 
-def test_waits_for_the_wrench_of_the_same_stamp(harness):
-    h = harness()
+def test_waits_for_the_wrench_of_the_same_stamp(controller):
+    h = controller()
     h.state(0)
     assert h.spin_until(lambda: len(h.commands) == 1)
     h.state(1_000_000, wrench=None)  # its wrench has not come yet
@@ -127,8 +42,8 @@ def test_waits_for_the_wrench_of_the_same_stamp(harness):
         (dict(names=["joint1", "joint2", "joint3", "elbow", contract.CRANK_JOINT]), "state_names"),
     ],
 )
-def test_bad_states_are_refused_and_counted(harness, bad, kind):
-    h = harness()
+def test_bad_states_are_refused_and_counted(controller, bad, kind):
+    h = controller()
     h.state(0)
     assert h.spin_until(lambda: len(h.commands) == 1)
     h.state(1_000_000, **bad)
@@ -139,8 +54,8 @@ def test_bad_states_are_refused_and_counted(harness, bad, kind):
     assert h.spin_until(lambda: len(h.commands) == 2)  # and it keeps working
 
 
-def test_bad_wrench_is_refused(harness):
-    h = harness()
+def test_bad_wrench_is_refused(controller):
+    h = controller()
     h.pub_wrench.publish(contract.wrench_msg(0, (math.nan, 0.0, 0.0)))
     msg = contract.wrench_msg(0, (1.0, 0.0, 0.0))
     msg.header.frame_id = "tool0"
@@ -150,8 +65,8 @@ def test_bad_wrench_is_refused(harness):
     ), dict(h.ctl.rejected)
 
 
-def test_stale_state_is_reported(harness):
-    h = harness(input_timeout_s=0.2)
+def test_stale_state_is_reported(controller):
+    h = controller(input_timeout_s=0.2)
     h.state(0)
     assert h.spin_until(lambda: len(h.commands) == 1)
     time.sleep(0.3)
@@ -168,8 +83,8 @@ def test_stale_state_is_reported(harness):
     assert len(h.commands) == 1  # nothing new was sent
 
 
-def test_start_turn_starts_a_new_turn_from_the_end_of_the_last(harness):
-    h = harness(trajectory__t_f=0.5)
+def test_start_turn_starts_a_new_turn_from_the_end_of_the_last(controller):
+    h = controller(trajectory__t_f=0.5)
     h.state(0)
     assert h.spin_until(lambda: len(h.task) == 1)
     h.state(600_000_000)  # after the first turn
@@ -185,8 +100,8 @@ def test_start_turn_starts_a_new_turn_from_the_end_of_the_last(harness):
     assert h.task[-1].position[2] == pytest.approx(3 * math.pi + math.pi, abs=1e-9)
 
 
-def test_a_state_far_ahead_of_the_last_one_is_refused(harness):
-    h = harness()
+def test_a_state_far_ahead_of_the_last_one_is_refused(controller):
+    h = controller()
     h.state(1_000_000)
     assert h.spin_until(lambda: len(h.commands) == 1)
     h.state(5_000_000_000)  # 5 s after a state at 1 ms, no /clock at all
@@ -196,12 +111,12 @@ def test_a_state_far_ahead_of_the_last_one_is_refused(harness):
     assert stamps(h.commands) == [1_000_000, 2_000_000]
 
 
-def test_a_lagging_clock_does_not_refuse_the_next_state(harness):
+def test_a_lagging_clock_does_not_refuse_the_next_state(controller):
     """/clock comes at a lower rate than the states and may lag them on a loaded machine:
     states one step apart are answered even when they run far ahead of it."""
     from rosgraph_msgs.msg import Clock
 
-    h = harness()
+    h = controller()
     pub_clock = h.probe.create_publisher(Clock, contract.CLOCK, contract.STATE_PUB_QOS)
     assert h.spin_until(lambda: pub_clock.get_subscription_count() > 0)
     pub_clock.publish(Clock(clock=contract.ns_to_stamp(100_000_000)))
@@ -231,9 +146,9 @@ DEMANDING = [
 ]
 
 
-def test_a_torque_beyond_the_limits_is_clamped_to_them_and_counted(harness):
+def test_a_torque_beyond_the_limits_is_clamped_to_them_and_counted(controller):
     limits = np.array([5.0, 4.0, 3.0, 2.0])
-    h = harness(torque_limits=limits.tolist(), max_torque_step=0.0)
+    h = controller(torque_limits=limits.tolist(), max_torque_step=0.0)
     for k, dev in enumerate(DEMANDING):
         h.state(k * 1_000_000, q=Q0 + dev)
         assert h.spin_until(lambda: len(h.commands) == k + 1 and len(h.torques) == k + 1)
@@ -248,9 +163,9 @@ def test_a_torque_beyond_the_limits_is_clamped_to_them_and_counted(harness):
     assert h.ctl.rate_limited_torques == 0
 
 
-def test_a_torque_jump_is_limited_to_max_torque_step_and_counted(harness):
+def test_a_torque_jump_is_limited_to_max_torque_step_and_counted(controller):
     step = 0.5
-    h = harness(max_torque_step=step, torque_limits=[1e4] * 4)  # no clamp in the way
+    h = controller(max_torque_step=step, torque_limits=[1e4] * 4)  # no clamp in the way
     for k, dev in enumerate([*DEMANDING, DEMANDING[-1]]):
         h.state(k * 1_000_000, q=Q0 + dev)
         assert h.spin_until(lambda: len(h.commands) == k + 1 and len(h.torques) == k + 1)

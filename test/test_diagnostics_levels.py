@@ -7,9 +7,6 @@ import math
 import time
 
 import numpy as np
-import pytest
-from sim_harness import SimHarness
-from test_controller_node import Harness
 
 import ric_msgs_py as contract
 from ric_msgs_py import diagnostics as diag
@@ -36,32 +33,6 @@ def until_level(spin_until, msgs, node, level, timeout=15.0):
 
     assert spin_until(seen, timeout), (level, reports_after(msgs, node, n))
     return found[0]
-
-
-@pytest.fixture
-def sim(ros_context):
-    made = []
-
-    def make(**params):
-        made.append(SimHarness(ros_context, **params))
-        return made[-1]
-
-    yield make
-    for h in made:
-        h.close()
-
-
-@pytest.fixture
-def controller(ros_context):
-    made = []
-
-    def make(**params):
-        made.append(Harness(ros_context, **params))
-        return made[-1]
-
-    yield make
-    for h in made:
-        h.close()
 
 
 def test_simulator_rejections_raise_warn_then_error_then_ok_again(sim):

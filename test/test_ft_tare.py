@@ -2,14 +2,15 @@
 sensor's offset (refused, with the reason, while the arm moves or is in contact), and the
 tool's weight is taken off in the sensor's frame, however that frame is turned."""
 
+import functools
 import threading
 import time
 
 import numpy as np
 import pytest
+from node_harness import Q0, stamps
 from std_srvs.srv import Trigger
-from test_controller_node import stamps
-from test_wrench_pairing import Q0, STATE_NS, T0_NS, SensorHarness
+from test_wrench_pairing import STATE_NS, T0_NS, SensorHarness
 
 import ric_msgs_py as contract
 from ric_bringup.paths import PLANAR_URDF
@@ -54,7 +55,7 @@ class TareHarness(SensorHarness):
         try:
             future = self.client.call_async(Trigger.Request())
             # the window starts at the first state after the call: wait until it is open
-            assert self.turn(lambda: self.ctl.core.tare.collecting or future.done())
+            assert self.control_until(lambda: self.ctl.core.tare.collecting or future.done())
             for _ in range(200):
                 if future.done():
                     break
@@ -62,14 +63,14 @@ class TareHarness(SensorHarness):
                 n = self.ctl.steps
                 stamp = T0_NS + self.k * STATE_NS
                 self.send(reading(stamp), dq=dq, frame=frame)
-                assert self.turn(lambda: self.ctl.steps > n or future.done())
-            assert self.turn(future.done)
+                assert self.control_until(lambda: self.ctl.steps > n or future.done())
+            assert self.control_until(future.done)
         finally:
             stop.set()
             spinner.join()
         return future.result()
 
-    def turn(self, pred, timeout=10.0):
+    def control_until(self, pred, timeout=10.0):
         """Run the control path (the executor spins elsewhere) until ``pred``."""
         end = time.monotonic() + timeout
         while time.monotonic() < end and not pred():
@@ -85,16 +86,8 @@ class TareHarness(SensorHarness):
 
 
 @pytest.fixture
-def tare_harness(ros_context):
-    made = []
-
-    def make(**params):
-        made.append(TareHarness(ros_context, **params))
-        return made[-1]
-
-    yield make
-    for h in made:
-        h.close()
+def tare_harness(harnesses):
+    return functools.partial(harnesses, TareHarness)
 
 
 def test_tare_is_refused_with_the_reason_while_the_arm_moves(tare_harness):

@@ -9,32 +9,16 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import WrenchStamped
+from node_harness import NAMES, Q0, stamps
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt32
 from std_srvs.srv import Trigger
-from test_controller_node import Harness, stamps
 
 import ric_msgs_py as contract
 from ric_bringup.orchestrator import System, prepare_config
 
-ARM = ["joint1", "joint2", "joint3", "joint4"]
-NAMES = ARM + [contract.CRANK_JOINT]
-Q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])
 MS = 1_000_000
-
-
-@pytest.fixture
-def node_harness(ros_context):
-    made = []
-
-    def make(**params):
-        made.append(Harness(ros_context, **params))
-        return made[-1]
-
-    yield make
-    for h in made:
-        h.close()
 
 
 def announcer(h, context, name):
@@ -52,8 +36,8 @@ def run_steps(h, first, n, force=(3.0, 0.0, 0.0)):
         assert h.spin_until(lambda k=k: stamps(h.commands)[-1:] == [k * MS]), dict(h.ctl.rejected)
 
 
-def test_a_forged_state_at_t0_is_refused_counted_and_restarts_nothing(node_harness):
-    h = node_harness()
+def test_a_forged_state_at_t0_is_refused_counted_and_restarts_nothing(controller):
+    h = controller()
     run_steps(h, 0, 20)
     f_before = h.ctl._f_filtered.copy()
     assert np.linalg.norm(f_before) > 0.1  # the filter has moved towards the 3 N
@@ -68,8 +52,8 @@ def test_a_forged_state_at_t0_is_refused_counted_and_restarts_nothing(node_harne
     assert stamps(h.commands)[-2:] == [19 * MS, 20 * MS]
 
 
-def test_the_simulators_announcement_restarts_once(node_harness, ros_context):
-    h = node_harness()
+def test_the_simulators_announcement_restarts_once(controller, ros_context):
+    h = controller()
     _, pub = announcer(h, ros_context, contract.SIM_NODE)
     run_steps(h, 0, 10)
     pub.publish(UInt32(data=1))
@@ -85,8 +69,8 @@ def test_the_simulators_announcement_restarts_once(node_harness, ros_context):
     assert stamps(h.commands)[-1] == 5 * MS and not h.ctl.rejected["reset_untrusted"]
 
 
-def test_an_announcement_beside_another_publisher_is_refused(node_harness, ros_context):
-    h = node_harness()
+def test_an_announcement_beside_another_publisher_is_refused(controller, ros_context):
+    h = controller()
     announcer(h, ros_context, contract.SIM_NODE)  # the simulator, silent
     _, forged = announcer(h, ros_context, "hostile")
     assert h.spin_until(lambda: len(h.ctl.get_publishers_info_by_topic(contract.SIM_RESETS)) == 2)
@@ -98,8 +82,8 @@ def test_an_announcement_beside_another_publisher_is_refused(node_harness, ros_c
     assert stamps(h.commands)[-1] == 9 * MS and len(h.commands) == 10
 
 
-def test_bytes_that_are_no_announcement_are_refused(node_harness, ros_context):
-    h = node_harness()
+def test_bytes_that_are_no_announcement_are_refused(controller, ros_context):
+    h = controller()
     _, pub = announcer(h, ros_context, contract.SIM_NODE)
     run_steps(h, 0, 3)
     pub.publish(b"\x00\x01\x00\x00\x07")  # a CDR header and one byte: no UInt32

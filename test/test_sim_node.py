@@ -12,26 +12,12 @@ from std_srvs.srv import Trigger
 import ric_msgs_py as contract
 
 
-@pytest.fixture
-def harness_factory(ros_context):
-    made = []
-
-    def make(**params):
-        h = SimHarness(ros_context, **params)
-        made.append(h)
-        return h
-
-    yield make
-    for h in made:
-        h.close()
-
-
 def stamps(states):
     return [contract.stamp_to_ns(s.header.stamp) for s in states]
 
 
-def test_realtime_publishes_at_the_configured_rate(harness_factory):
-    h = harness_factory(mode="realtime", rate_hz=100.0)
+def test_realtime_publishes_at_the_configured_rate(sim):
+    h = sim(mode="realtime", rate_hz=100.0)
     h.wait_matched()
     assert h.spin_until(lambda: len(h.states) > 0)
     h.states.clear()
@@ -49,8 +35,8 @@ def test_realtime_publishes_at_the_configured_rate(harness_factory):
     assert len(msg.position) == len(msg.velocity) == len(msg.effort) == 5
 
 
-def test_lockstep_waits_and_advances_one_step_per_answer(harness_factory):
-    h = harness_factory(mode="lockstep", deadline_s=5.0)
+def test_lockstep_waits_and_advances_one_step_per_answer(sim):
+    h = sim(mode="lockstep", deadline_s=5.0)
     h.wait_matched()
     h.spin_for(0.4)
     assert h.sim.k == 0 and set(stamps(h.states)) == {0}, "advanced without a command"
@@ -70,8 +56,8 @@ def test_lockstep_waits_and_advances_one_step_per_answer(harness_factory):
     assert h.states[-1].effort[0] == pytest.approx(1.0)
 
 
-def test_lockstep_missed_deadline_applies_the_fallback(harness_factory):
-    h = harness_factory(mode="lockstep", deadline_s=0.05)
+def test_lockstep_missed_deadline_applies_the_fallback(sim):
+    h = sim(mode="lockstep", deadline_s=0.05)
     h.wait_matched()
     h.send(0, [5.0, 0.0, 0.0, 0.0])
     assert h.spin_until(lambda: h.sim.k >= 1)
@@ -94,8 +80,8 @@ def test_lockstep_missed_deadline_applies_the_fallback(harness_factory):
         ),
     ],
 )
-def test_bad_commands_are_rejected_counted_and_not_applied(harness_factory, bad, kind):
-    h = harness_factory(mode="lockstep", deadline_s=5.0)
+def test_bad_commands_are_rejected_counted_and_not_applied(sim, bad, kind):
+    h = sim(mode="lockstep", deadline_s=5.0)
     h.wait_matched()
     names = bad.get("names")
     efforts = bad["efforts"]
@@ -124,23 +110,23 @@ def test_bad_commands_are_rejected_counted_and_not_applied(harness_factory, bad,
     )
 
 
-def test_commands_are_matched_by_name_not_position(harness_factory):
-    h = harness_factory(mode="lockstep", deadline_s=5.0)
+def test_commands_are_matched_by_name_not_position(sim):
+    h = sim(mode="lockstep", deadline_s=5.0)
     h.wait_matched()
     h.step_and_wait([4.0, 3.0, 2.0, 1.0], names=list(reversed(h.arm)))
     assert list(h.states[-1].effort[:4]) == [1.0, 2.0, 3.0, 4.0]
 
 
-def test_efforts_are_clamped_to_the_limits(harness_factory):
-    h = harness_factory(mode="lockstep", deadline_s=5.0)
+def test_efforts_are_clamped_to_the_limits(sim):
+    h = sim(mode="lockstep", deadline_s=5.0)
     h.wait_matched()
     h.step_and_wait([1e4, -1e4, 0.0, 0.0])
     assert list(h.states[-1].effort[:2]) == [100.0, -100.0]
     assert h.sim.clamped_commands == 1
 
 
-def test_watchdog_zeroes_torque_after_its_timeout(harness_factory):
-    h = harness_factory(mode="realtime", rate_hz=200.0, watchdog_s=0.05)
+def test_watchdog_zeroes_torque_after_its_timeout(sim):
+    h = sim(mode="realtime", rate_hz=200.0, watchdog_s=0.05)
     h.wait_matched()
     h.spin_until(lambda: h.sim.k > 2)
     h.send(h.sim.stamp_ns, [2.0, 0.0, 0.0, 0.0])
@@ -156,8 +142,8 @@ def test_watchdog_zeroes_torque_after_its_timeout(harness_factory):
     assert h.sim.watchdog_trips == 1
 
 
-def test_reset_restores_the_initial_state(harness_factory):
-    h = harness_factory(mode="lockstep", deadline_s=5.0)
+def test_reset_restores_the_initial_state(sim):
+    h = sim(mode="lockstep", deadline_s=5.0)
     h.wait_matched()
     for _ in range(50):
         h.step_and_wait([20.0, -10.0, 5.0, 2.0])
@@ -194,10 +180,10 @@ def test_invalid_parameter_stops_the_node_naming_it(ros_context):
     assert "not the crank radius 0.15 m" in exc.value.reason
 
 
-def test_realtime_counts_a_state_unanswered_by_the_next_tick_as_a_missed_deadline(harness_factory):
+def test_realtime_counts_a_state_unanswered_by_the_next_tick_as_a_missed_deadline(sim):
     # 100 ms per step (10 Hz, 10 physics substeps): this test's thread plays the
     # controller, and a hiccup of the machine must not make it miss a deadline itself
-    h = harness_factory(mode="realtime", rate_hz=10.0, substeps=10)
+    h = sim(mode="realtime", rate_hz=10.0, substeps=10)
     h.wait_matched()
     answered = set()
 

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
 from rclpy.parameter import Parameter
-from sim_harness import SimHarness
 
 import ric_msgs_py as contract
 from ric_msgs_py import robot
@@ -31,28 +30,14 @@ PANDA = {
 }
 
 
-@pytest.fixture
-def harness(ros_context):
-    made = []
-
-    def make(**params):
-        h = SimHarness(ros_context, **params)
-        made.append(h)
-        return h
-
-    yield make
-    for h in made:
-        h.close()
-
-
 def listen(h, topic):
     got = []
     h.probe.create_subscription(WrenchStamped, topic, got.append, contract.RECORD_QOS)
     return got
 
 
-def test_the_iiwa_publishes_its_joints_the_probes_wrench_and_the_disturbance(harness):
-    h = harness(
+def test_the_iiwa_publishes_its_joints_the_probes_wrench_and_the_disturbance(sim):
+    h = sim(
         mode="lockstep",
         **IIWA,
         disturbance__link="lbr_iiwa_link_4",
@@ -80,8 +65,8 @@ def test_the_iiwa_publishes_its_joints_the_probes_wrench_and_the_disturbance(har
     assert [by_stamp[k * step] for k in range(7)] == [0.0, 0.0, 20.0, 20.0, 0.0, 0.0, 0.0]
 
 
-def test_without_a_disturbance_the_topic_stays_quiet(harness):
-    h = harness(mode="lockstep", **IIWA)
+def test_without_a_disturbance_the_topic_stays_quiet(sim):
+    h = sim(mode="lockstep", **IIWA)
     pushes = listen(h, "/ric_sim/disturbance")
     h.wait_matched()
     assert h.spin_until(lambda: h.states)
@@ -90,8 +75,8 @@ def test_without_a_disturbance_the_topic_stays_quiet(harness):
     assert pushes == []
 
 
-def test_the_panda_lists_its_arm_then_its_held_fingers_and_its_drives_hold_it(harness):
-    h = harness(mode="lockstep", **PANDA)
+def test_the_panda_lists_its_arm_then_its_held_fingers_and_its_drives_hold_it(sim):
+    h = sim(mode="lockstep", **PANDA)
     h.wait_matched()
     assert h.spin_until(lambda: h.states)
     assert h.arm == [f"panda_joint{i}" for i in range(1, 8)]

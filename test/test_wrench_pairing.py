@@ -2,17 +2,16 @@
 frame of the arm, or none at all. Every state is answered, with the newest wrench in its
 window turned into the world frame, or with the counted zero-force fallback."""
 
+import functools
 import math
-import time
 
 import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
-from test_controller_node import Harness, stamps
+from node_harness import Q0, Harness, stamps
 
 import ric_msgs_py as contract
 
-Q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])
 MS = 1_000_000
 STATE_NS = 5 * MS  # states at 200 Hz
 OFFSET_NS = 300_000  # each wrench 0.3 ms after a state: a sensor on its own clock
@@ -26,23 +25,12 @@ class SensorHarness(Harness):
 
     def __init__(self, context, **params):
         super().__init__(context, force_filter_tau_s=0.0, force_filter_frame="world", **params)
-        self.forces = []
-        self.probe.create_subscription(
-            WrenchStamped,
-            contract.CONTROLLER_TOPICS["force"],
-            self.forces.append,
-            contract.RECORD_QOS,
-        )
+        self.forces = self.record(WrenchStamped, contract.CONTROLLER_TOPICS["force"])
         assert self.spin_until(lambda: self.ctl.pub_force.get_subscription_count() > 0)
 
     def turn_until(self, pred, timeout=5.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if pred():
-                return True
-            self.executor.spin_once(timeout_sec=0.0)
-            self.ctl.control_turn(0.001)
-        return pred()
+        """spin_until in short turns: the executor not waiting, the control path 1 ms."""
+        return self.spin_until(pred, timeout, spin_s=0.0, control_s=0.001)
 
     def send_wrench(self, stamp_ns, force, frame=contract.WORLD_FRAME):
         """Publish a wrench and wait until the controller has taken it."""
@@ -62,16 +50,8 @@ class SensorHarness(Harness):
 
 
 @pytest.fixture
-def sensor(ros_context):
-    made = []
-
-    def make(**params):
-        made.append(SensorHarness(ros_context, **params))
-        return made[-1]
-
-    yield make
-    for h in made:
-        h.close()
+def sensor(harnesses):
+    return functools.partial(harnesses, SensorHarness)
 
 
 def expected(sent, stamp, age_ns, tol_ns):
