@@ -7,11 +7,29 @@ import pybullet
 import pybullet_data
 from pybullet_utils import bullet_client
 
+from ric_controller.law import Gains
 from ric_controller.projection import consistent_projector, paper_projector
 
 IIWA_URDF = pybullet_data.getDataPath() + "/kuka_iiwa/model.urdf"
 IIWA_EE = "lbr_iiwa_link_7"
 LINK_LENGTHS = np.array([0.28, 0.28, 0.28, 0.25])
+
+
+def iiwa_pose_gains(mode, M_e, B_e, K_e) -> Gains:
+    """Gains of a pose task (l = 6) on the iiwa (m = 7): the task's diagonals ``M_e``,
+    ``B_e``, ``K_e`` (6,) as given, M_j* 0.01, B_j* 2, K_j* 50 on every joint, the fourth
+    joint weighted 10 in eq. (16), no singularity damping."""
+    return Gains.from_diagonals(
+        M_e=M_e,
+        B_e=B_e,
+        K_e=K_e,
+        M_j_des=[0.01] * 7,
+        B_j_des=[2.0] * 7,
+        K_j_des=[50.0] * 7,
+        weight=[1, 1, 1, 10, 1, 1, 1],
+        mode=mode,
+        damping=0.0,
+    )
 
 
 def planar_fk(q: np.ndarray, lengths=LINK_LENGTHS) -> np.ndarray:

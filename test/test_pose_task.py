@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from helpers import IIWA_EE, IIWA_URDF
+from helpers import IIWA_EE, IIWA_URDF, iiwa_pose_gains
 
-from ric_controller.law import MODES, ControlState, Gains, Target, torque_law
+from ric_controller.law import MODES, ControlState, Target, torque_law
 from ric_controller.model import RobotModel
 from ric_controller.pose_task import PoseTask, orientation_error, rotation_vector
 
@@ -74,16 +74,11 @@ def test_task_deviation_is_position_error_and_orientation_error(iiwa):
 
 
 def pose_gains(mode):
-    return Gains.from_diagonals(
+    return iiwa_pose_gains(
+        mode,
         M_e=[2.0, 2.0, 2.0, 0.05, 0.05, 0.05],
         B_e=[80.0, 80.0, 80.0, 2.0, 2.0, 2.0],
         K_e=[800.0, 800.0, 800.0, 30.0, 30.0, 30.0],
-        M_j_des=[0.01] * 7,
-        B_j_des=[2.0] * 7,
-        K_j_des=[50.0] * 7,
-        weight=[1, 1, 1, 10, 1, 1, 1],
-        mode=mode,
-        damping=0.0,
     )
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pybullet_data
 import pytest
-from helpers import IIWA_EE, IIWA_URDF, BulletArm
+from helpers import IIWA_EE, IIWA_URDF, BulletArm, iiwa_pose_gains
 
 from ric_bringup.paths import PLANAR_URDF
 from ric_controller.law import MODES, ControlState, Gains, Target, compute_torque
@@ -123,23 +123,14 @@ def test_a_held_joint_is_locked_at_zero_clipped_into_its_limits():
 
 
 def test_gravity_compensation_false_leaves_gravity_out_of_h():
-    on = model_from_params(
-        params(
-            urdf_path="pybullet_data/kuka_iiwa/model.urdf",
-            ee_link=IIWA_EE,
-            friction=0.0,
-            initial_joint_angles_deg=[0.0] * 7,
-        )
+    iiwa = dict(
+        urdf_path="pybullet_data/kuka_iiwa/model.urdf",
+        ee_link=IIWA_EE,
+        friction=0.0,
+        initial_joint_angles_deg=[0.0] * 7,
     )
-    off = model_from_params(
-        params(
-            urdf_path="pybullet_data/kuka_iiwa/model.urdf",
-            ee_link=IIWA_EE,
-            friction=0.0,
-            initial_joint_angles_deg=[0.0] * 7,
-            gravity_compensation=False,
-        )
-    )
+    on = model_from_params(params(**iiwa))
+    off = model_from_params(params(**iiwa, gravity_compensation=False))
     q, dq = Q_IIWA, RNG.uniform(-1, 1, 7)
     g = on.evaluate(q, np.zeros(7)).h
     assert np.abs(g).max() > 1.0  # the iiwa's gravity torque is no small thing
@@ -252,16 +243,11 @@ def test_the_orientation_error_changes_at_the_angular_velocity_near_the_target(i
 
 
 def pose_gains(mode):
-    return Gains.from_diagonals(
+    return iiwa_pose_gains(
+        mode,
         M_e=[2.0, 2.5, 3.0, 0.05, 0.06, 0.04],
         B_e=[80.0, 60.0, 70.0, 2.0, 2.5, 1.5],
         K_e=[800.0, 600.0, 900.0, 30.0, 25.0, 35.0],
-        M_j_des=[0.01] * 7,
-        B_j_des=[2.0] * 7,
-        K_j_des=[50.0] * 7,
-        weight=[1, 1, 1, 10, 1, 1, 1],
-        mode=mode,
-        damping=0.0,
     )
 
 
