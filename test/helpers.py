@@ -15,6 +15,21 @@ IIWA_EE = "lbr_iiwa_link_7"
 LINK_LENGTHS = np.array([0.28, 0.28, 0.28, 0.25])
 
 
+def paper_gains(mode="ric", damping=0.0) -> Gains:
+    """Table values of section 4."""
+    return Gains.from_diagonals(
+        M_e=[2.25e-3, 0.1],
+        B_e=[0.45, 2.0],
+        K_e=[22.5, 10.0],
+        M_j_des=[0.001, 0.0001, 0.0001, 0.001],
+        B_j_des=[2.0, 0.2, 0.2, 2.0],
+        K_j_des=[1000.0, 100.0, 100.0, 1000.0],
+        weight=[50.0, 1.0, 1.0, 50.0],
+        mode=mode,
+        damping=damping,
+    )
+
+
 def iiwa_pose_gains(mode, M_e, B_e, K_e) -> Gains:
     """Gains of a pose task (l = 6) on the iiwa (m = 7): the task's diagonals ``M_e``,
     ``B_e``, ``K_e`` (6,) as given, M_j* 0.01, B_j* 2, K_j* 50 on every joint, the fourth

@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 from conftest import PLANAR_URDF
+from helpers import paper_gains
 
-from ric_controller.law import ControlState, Gains, Target, compute_torque
+from ric_controller.law import ControlState, Target, compute_torque
 from ric_controller.model import RobotModel
 from ric_controller.task import PolarTask
 
@@ -25,16 +26,7 @@ def model():
 def test_a_crank_200_deg_behind_is_driven_forward(model, mode):
     p0 = model.evaluate(Q0, np.zeros(4)).p
     task = PolarTask(p0[:2] + np.array([0.15, 0.0]))  # φ(Q0) = π
-    gains = Gains.from_diagonals(
-        M_e=[2.25e-3, 0.1],
-        B_e=[0.45, 2.0],
-        K_e=[22.5, 10.0],
-        M_j_des=[0.001, 0.0001, 0.0001, 0.001],
-        B_j_des=[2.0, 0.2, 0.2, 2.0],
-        K_j_des=[1000.0, 100.0, 100.0, 1000.0],
-        weight=[50.0, 1.0, 1.0, 50.0],
-        mode=mode,
-    )
+    gains = paper_gains(mode)
     state = ControlState(Q0, np.zeros(4), np.zeros(3))
     target = Target(
         np.array([math.pi + LAG, 0.15]), np.zeros(2), np.zeros(2), Q0, np.zeros(4), np.zeros(4)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 from conftest import PLANAR_URDF
-from helpers import IIWA_EE, IIWA_URDF, expected_torque
+from helpers import IIWA_EE, IIWA_URDF, expected_torque, paper_gains
 
 from ric_controller.law import ERR_MODE, MODES, ControlState, Gains, Target, compute_torque
 from ric_controller.model import RobotModel
@@ -13,21 +13,6 @@ from ric_controller.task import CartesianTask, PolarTask
 
 RNG = np.random.default_rng(5)
 Q0 = np.deg2rad([90.0, 30.0, -110.0, -40.0])
-
-
-def paper_gains(mode="ric", damping=0.0):
-    """Table values of section 4."""
-    return Gains.from_diagonals(
-        M_e=[2.25e-3, 0.1],
-        B_e=[0.45, 2.0],
-        K_e=[22.5, 10.0],
-        M_j_des=[0.001, 0.0001, 0.0001, 0.001],
-        B_j_des=[2.0, 0.2, 0.2, 2.0],
-        K_j_des=[1000.0, 100.0, 100.0, 1000.0],
-        weight=[50.0, 1.0, 1.0, 50.0],
-        mode=mode,
-        damping=damping,
-    )
 
 
 @pytest.fixture(scope="module")
