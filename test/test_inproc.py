@@ -63,13 +63,17 @@ SCENARIOS = {
 }
 
 
-@pytest.fixture(scope="module", params=list(SCENARIOS))
-def both(request, tmp_path_factory):
+def run_both(request, tmp_path_factory, kwargs) -> tuple[dict, dict]:
+    """The metrics of the run of ``kwargs`` over ROS and of the same run in-process."""
     base = tmp_path_factory.mktemp(request.param)
-    kwargs = SCENARIOS[request.param]
     ros = run(out=base / "ros", transport="ros", **kwargs)
     inproc = run(out=base / "inproc", transport="inproc", **kwargs)
     return ros, inproc
+
+
+@pytest.fixture(scope="module", params=list(SCENARIOS))
+def both(request, tmp_path_factory):
+    return run_both(request, tmp_path_factory, SCENARIOS[request.param])
 
 
 def _stamp(data: bytes) -> int:
@@ -84,13 +88,11 @@ def _first_per_stamp(rows) -> dict:
     return out
 
 
-def test_every_state_command_and_controller_quantity_is_the_same_bytes(both):
-    ros, inproc = both
-    a, _ = read_recording(ros["recording"])
-    b, _ = read_recording(inproc["recording"])
-    steps = ros["steps"]
-    assert steps > 900 and ros["healthy"] and ros["missed_deadlines"] == 0
-    for topic in STEP_TOPICS:
+def assert_same_bytes(a, b, topics, steps):
+    """Recordings ``a`` (ROS) and ``b`` (in-process) hold, on each of ``topics``, one
+    message a 1 ms step of ``steps`` (and t = 0), the same bytes at each stamp; and the
+    same /clock messages."""
+    for topic in topics:
         ra, rb = _first_per_stamp(a[topic][1]), _first_per_stamp(b[topic][1])
         assert sorted(ra) == sorted(rb) == [k * 1_000_000 for k in range(steps + 1)], topic
         # every answer of the held state at t = 0, the same bytes
@@ -100,18 +102,33 @@ def test_every_state_command_and_controller_quantity_is_the_same_bytes(both):
     assert {d for _, d in a[contract.CLOCK][1]} == {d for _, d in b[contract.CLOCK][1]}
 
 
-def test_the_metrics_are_the_same_but_those_of_the_wall_clock(both):
-    ros, inproc = both
-    assert ros["transport"] == "ros" and inproc["transport"] == "inproc"
+def same_metrics(ros, inproc) -> list[str]:
+    """The metrics but those of the wall clock, asserted equal as written to metrics.json
+    (NaN included), key by key."""
     assert set(ros) == set(inproc)
     same = sorted(set(ros) - WALL_CLOCK_METRICS)
-    # as written to metrics.json (NaN included), key by key
     differ = [
         k
         for k in same
         if json.dumps(ros[k], sort_keys=True) != json.dumps(inproc[k], sort_keys=True)
     ]
     assert not differ, {k: (ros[k], inproc[k]) for k in differ}
+    return same
+
+
+def test_every_state_command_and_controller_quantity_is_the_same_bytes(both):
+    ros, inproc = both
+    a, _ = read_recording(ros["recording"])
+    b, _ = read_recording(inproc["recording"])
+    steps = ros["steps"]
+    assert steps > 900 and ros["healthy"] and ros["missed_deadlines"] == 0
+    assert_same_bytes(a, b, STEP_TOPICS, steps)
+
+
+def test_the_metrics_are_the_same_but_those_of_the_wall_clock(both):
+    ros, inproc = both
+    assert ros["transport"] == "ros" and inproc["transport"] == "inproc"
+    same = same_metrics(ros, inproc)
     assert "crank_tracking_max_deg" in same and "joint_excursion_deg" in same
 
 

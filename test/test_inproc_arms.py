@@ -18,11 +18,9 @@ two recordings and metrics as test_inproc.py does for the paper's crank:
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
-from test_inproc import WALL_CLOCK_METRICS, _first_per_stamp, _stamp
+from test_inproc import assert_same_bytes, run_both, same_metrics
 
 import ric_msgs_py as contract
 from ric_bringup.monitor import DISTURBANCE, STEP_TOPICS, TARGET_POSE
@@ -63,11 +61,7 @@ CASES = {
 
 @pytest.fixture(scope="module", params=list(CASES))
 def both(request, tmp_path_factory):
-    base = tmp_path_factory.mktemp(request.param)
-    kwargs = CASES[request.param]
-    ros = run(out=base / "ros", transport="ros", **kwargs)
-    inproc = run(out=base / "inproc", transport="inproc", **kwargs)
-    return request.param, ros, inproc
+    return request.param, *run_both(request, tmp_path_factory, CASES[request.param])
 
 
 def test_every_state_command_and_controller_quantity_is_the_same_bytes(both):
@@ -77,25 +71,12 @@ def test_every_state_command_and_controller_quantity_is_the_same_bytes(both):
     steps = ros["steps"]
     assert steps >= 1000 and ros["healthy"] and ros["missed_deadlines"] == 0
     topics = STEP_TOPICS + ((DISTURBANCE,) if case == "iiwa_wall_press" else ())
-    for topic in topics:
-        ra, rb = _first_per_stamp(a[topic][1]), _first_per_stamp(b[topic][1])
-        assert sorted(ra) == sorted(rb) == [k * 1_000_000 for k in range(steps + 1)], topic
-        assert {d for _, d in a[topic][1] if _stamp(d) == 0} == {rb[0]}, topic
-        different = [k for k in ra if ra[k] != rb[k]]
-        assert not different, f"{topic}: {len(different)} stamps differ, first at {different[0]}"
-    assert {d for _, d in a[contract.CLOCK][1]} == {d for _, d in b[contract.CLOCK][1]}
+    assert_same_bytes(a, b, topics, steps)
 
 
 def test_the_metrics_are_the_same_but_those_of_the_wall_clock(both):
     _, ros, inproc = both
-    assert set(ros) == set(inproc)
-    same = sorted(set(ros) - WALL_CLOCK_METRICS)
-    differ = [
-        k
-        for k in same
-        if json.dumps(ros[k], sort_keys=True) != json.dumps(inproc[k], sort_keys=True)
-    ]
-    assert not differ, {k: (ros[k], inproc[k]) for k in differ}
+    same = same_metrics(ros, inproc)
     assert "position_error_max_mm" in same and "orientation_error_max_deg" in same
 
 

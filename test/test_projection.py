@@ -27,6 +27,12 @@ def usable_weights(w, J):
     return w
 
 
+def weighted_J(lm, seed, w):
+    """A full-rank J (l, m) for ``lm`` = (l, m) and its usable weights (m,)."""
+    J = full_rank_J(seed, *lm)
+    return J, usable_weights(w, J)
+
+
 def literal_eq16(J, w):
     """Eq. (16) as printed: Γ = I − {J⁺ (W⁻¹ J⁺)⁺ W⁻¹}ᵀ, with pseudo-inverses."""
     Winv = np.diag(1.0 / w)
@@ -60,9 +66,8 @@ def brute_force_minimiser(J, w, M_des):
 @settings(max_examples=60, deadline=None)
 @given(dims, st.integers(0, 2**31), weights)
 def test_eq16_satisfies_conditions_9_to_11(lm, seed, w):
-    l, m = lm
-    J = full_rank_J(seed, l, m)
-    w = usable_weights(w, J)
+    J, w = weighted_J(lm, seed, w)
+    m = J.shape[1]
     Gamma = paper_projector(J, w)
     rng = np.random.default_rng(seed + 1)
     for _ in range(3):  # M_j*, B_j*, K_j*: any matrix, (9)-(11) alike
@@ -74,10 +79,8 @@ def test_eq16_satisfies_conditions_9_to_11(lm, seed, w):
 @settings(max_examples=40, deadline=None)
 @given(dims, st.integers(0, 2**31), weights)
 def test_eq16_is_the_weighted_least_squares_optimum(lm, seed, w):
-    l, m = lm
-    J = full_rank_J(seed, l, m)
-    w = usable_weights(w, J)
-    M_des = np.diag(np.random.default_rng(seed + 2).uniform(1e-4, 10.0, m))
+    J, w = weighted_J(lm, seed, w)
+    M_des = np.diag(np.random.default_rng(seed + 2).uniform(1e-4, 10.0, J.shape[1]))
     expected = brute_force_minimiser(J, w, M_des)
     got = paper_projector(J, w) @ M_des
     np.testing.assert_allclose(got, expected, atol=1e-7 * np.abs(M_des).max())
