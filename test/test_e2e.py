@@ -81,6 +81,17 @@ def test_ric_holds_joints_1_and_4_and_moves_2_and_3(runs):
     assert m["crank_tracking_max_deg"] < 5.0
 
 
+# the crank's own metrics in metrics.json
+CRANK_METRICS = (
+    "crank_angle_final_deg",
+    "crank_tracking_max_deg",
+    "crank_tracking_rms_deg",
+    "radius_error_max_mm",
+    "joint_excursion_deg",
+    "ee_impedance_residual_rms",
+)
+
+
 def test_consistent_tracks_the_crank_exactly(runs):
     assert runs["consistent"]["metrics"]["crank_tracking_max_deg"] < 0.1
 
@@ -88,12 +99,7 @@ def test_consistent_tracks_the_crank_exactly(runs):
 def test_metrics_hold_what_a_user_needs(runs):
     m = runs["ric"]["metrics"]
     for key in (
-        "crank_angle_final_deg",
-        "crank_tracking_max_deg",
-        "crank_tracking_rms_deg",
-        "radius_error_max_mm",
-        "joint_excursion_deg",
-        "ee_impedance_residual_rms",
+        *CRANK_METRICS,
         "steps",
         "missed_deadlines",
         "rejected_inputs",
@@ -250,12 +256,7 @@ def test_metrics_are_reproduced_from_the_recording_alone(runs, tmp_path):
     again = json.loads(out.read_text())
     first = runs["consistent"]["metrics"]
     for key in (
-        "crank_angle_final_deg",
-        "crank_tracking_max_deg",
-        "crank_tracking_rms_deg",
-        "radius_error_max_mm",
-        "joint_excursion_deg",
-        "ee_impedance_residual_rms",
+        *CRANK_METRICS,
         "steps",
         "samples",
         "missed_deadlines",

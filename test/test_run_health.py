@@ -141,6 +141,22 @@ def pause_controller(run, wall_s):
         os.kill(ctl, signal.SIGCONT)
 
 
+def run_paused(tmp_path, clock, duration, at_s, **sim):
+    """`ric run` (``clock``: --realtime or --lockstep) for ``duration`` [s] with the
+    simulator's parameters ``sim``, its controller paused for 1 s of wall clock from
+    simulation time ``at_s`` [s] on; (exit code, stdout, stderr, metrics)."""
+    r = RicRun(
+        tmp_path, clock, "--duration", duration, "--config", str(config_file(tmp_path, **sim))
+    )
+    try:
+        r.until_sim_time(at_s)
+        pause_controller(r, 1.0)
+        code, out, err = r.finish()
+    finally:
+        r.kill()
+    return code, out, err, r.metrics()
+
+
 def test_realtime_run_refuses_a_new_time_source_and_keeps_answering(tmp_path):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -211,21 +227,7 @@ def test_normal_lockstep_run_is_healthy_and_exits_0(tmp_path):
 
 
 def test_realtime_run_with_a_hung_controller_exits_non_zero_naming_the_watchdog(tmp_path):
-    r = RicRun(
-        tmp_path,
-        "--realtime",
-        "--duration",
-        "4",
-        "--config",
-        str(config_file(tmp_path, rate_hz=500.0)),
-    )
-    try:
-        r.until_sim_time(1.0)
-        pause_controller(r, 1.0)
-        code, out, err = r.finish()
-    finally:
-        r.kill()
-    m = r.metrics()
+    code, out, err, m = run_paused(tmp_path, "--realtime", "4", 1.0, rate_hz=500.0)
     assert code == 3, (out, err)
     assert not m["healthy"]
     assert "RUN NOT HEALTHY" in out and "watchdog (zero torque)" in err, err
@@ -236,21 +238,7 @@ def test_realtime_run_with_a_hung_controller_exits_non_zero_naming_the_watchdog(
 def test_lockstep_run_with_a_controller_paused_past_the_deadline_exits_non_zero(tmp_path):
     # 5 s: the pause at 0.5 s lands inside the run even when its progress lines reach the
     # test late on a loaded machine
-    r = RicRun(
-        tmp_path,
-        "--lockstep",
-        "--duration",
-        "5",
-        "--config",
-        str(config_file(tmp_path, deadline_s=0.1)),
-    )
-    try:
-        r.until_sim_time(0.5)
-        pause_controller(r, 1.0)
-        code, out, err = r.finish()
-    finally:
-        r.kill()
-    m = r.metrics()
+    code, out, err, m = run_paused(tmp_path, "--lockstep", "5", 0.5, deadline_s=0.1)
     assert code == 3, (out, err)
     assert re.search(r"missed deadlines: \d+ of 5000 steps .*, at most 0 %", err), err
     assert m["health"]["signals"]["missed_deadlines"] >= 1
