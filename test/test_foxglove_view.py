@@ -23,6 +23,9 @@ from ric_msgs_py import cdr
 
 pytest.importorskip("websockets")
 
+# the topics the view makes itself (beside those it passes on from the run)
+VIEW_TOPICS = {TOPIC_TF, TOPIC_SCENE, TOPIC_IMPEDANCE, TOPIC_DESCRIPTION}
+
 
 def listening_addresses(port: int) -> set[str]:
     """Local IPv4/IPv6 addresses with a socket listening on ``port`` (from /proc/net)."""
@@ -85,13 +88,7 @@ def _client(view):
 def test_channels_are_advertised_and_their_messages_arrive(view):
     ws, channels = _client(view)
     try:
-        assert {
-            TOPIC_TF,
-            TOPIC_SCENE,
-            TOPIC_IMPEDANCE,
-            TOPIC_DESCRIPTION,
-            contract.JOINT_STATES,
-        } <= set(channels)
+        assert {*VIEW_TOPICS, contract.JOINT_STATES} <= set(channels)
         js = channels[contract.JOINT_STATES]
         assert (js["encoding"], js["schemaName"], js["schemaEncoding"]) == (
             "cdr",
@@ -224,12 +221,7 @@ def test_the_shipped_layout_names_only_topics_the_system_serves():
     from ric_bringup.monitor import recorded_topics
 
     layout = json.loads((CONFIG / "foxglove" / "ric.json").read_text())
-    served = {t for t, _, _ in recorded_topics()} | {
-        TOPIC_TF,
-        TOPIC_SCENE,
-        TOPIC_IMPEDANCE,
-        TOPIC_DESCRIPTION,
-    }
+    served = {t for t, _, _ in recorded_topics()} | VIEW_TOPICS
     named = _layout_topics(layout["configById"], set())
     assert named and named <= served, named - served
 
@@ -320,14 +312,9 @@ def test_ric_run_foxglove_serves_the_run_on_loopback_to_a_client(tmp_path):
                 elif isinstance(msg, bytes) and msg[0] == 1:
                     topic = channels[struct.unpack_from("<I", msg, 1)[0]]
                     got[topic] = got.get(topic, 0) + 1
-        assert {
-            TOPIC_TF,
-            TOPIC_SCENE,
-            TOPIC_IMPEDANCE,
-            TOPIC_DESCRIPTION,
-            contract.JOINT_STATES,
-            contract.EFFORT_COMMANDS,
-        } <= set(channels.values())
+        assert {*VIEW_TOPICS, contract.JOINT_STATES, contract.EFFORT_COMMANDS} <= set(
+            channels.values()
+        )
         assert got.get(TOPIC_TF) and got.get(contract.JOINT_STATES), got
         assert p.wait(timeout=120) == 0, p.stderr.read()
     finally:

@@ -74,12 +74,9 @@ def test_task_deviation_is_position_error_and_orientation_error(iiwa):
 
 
 def pose_gains(mode):
-    return iiwa_pose_gains(
-        mode,
-        M_e=[2.0, 2.0, 2.0, 0.05, 0.05, 0.05],
-        B_e=[80.0, 80.0, 80.0, 2.0, 2.0, 2.0],
-        K_e=[800.0, 800.0, 800.0, 30.0, 30.0, 30.0],
-    )
+    # M_e, B_e, K_e: one value on the position axes, one on the orientation axes
+    diagonals = ([2.0] * 3 + [0.05] * 3, [80.0] * 3 + [2.0] * 3, [800.0] * 3 + [30.0] * 3)
+    return iiwa_pose_gains(mode, *diagonals)
 
 
 @pytest.mark.parametrize("mode", MODES)

@@ -230,16 +230,20 @@ def test_a_sweep_of_a_scenario_is_a_study_of_its_runs_scaling_its_weighted_joint
     from ric_bringup.sweep import sweep
 
     axes = [("factor", [1.0, 4.0]), ("ric_controller.mode", ["consistent"])]
+
+    def run_sweep(told):
+        return sweep(
+            tmp_path,
+            duration=0.2,
+            jobs=2,
+            axes=axes,
+            scenario="iiwa_circle",
+            transport="ros",
+            progress=told.append,
+        )
+
     told = []
-    first = sweep(
-        tmp_path,
-        duration=0.2,
-        jobs=2,
-        axes=axes,
-        scenario="iiwa_circle",
-        transport="ros",
-        progress=told.append,
-    )
+    first = run_sweep(told)
     assert "2 runs, 0 already done, 2 to run" in told[0]
     m = json.loads((tmp_path / "runs" / "factor4-modeconsistent" / "metrics.json").read_text())
     assert m["task"] == "pose"
@@ -258,15 +262,7 @@ def test_a_sweep_of_a_scenario_is_a_study_of_its_runs_scaling_its_weighted_joint
         w.writerows(r for r in table if r["factor"] == "1.0")
     md = (tmp_path / "sweep.md").read_text()
     told = []
-    again = sweep(
-        tmp_path,
-        duration=0.2,
-        jobs=2,
-        axes=axes,
-        scenario="iiwa_circle",
-        transport="ros",
-        progress=told.append,
-    )
+    again = run_sweep(told)
     assert "2 runs, 1 already done, 1 to run" in told[0]
     assert again == first
     assert (tmp_path / "sweep.md").read_text() == md

@@ -66,29 +66,23 @@ def test_simulator_and_controller_on_two_hosts(two_hosts, tmp_path):
                 ["ip", "netns", "exec", ns, sys.executable, *cmd], env=env(peer), **kw
             )
 
-        logs = {n: open(tmp_path / f"{n}.log", "w") for n in ("sim", "ctl")}
-        sim = start(
-            a,
-            ip_b,
-            "-m",
-            "ric_sim",
-            "--ros-args",
-            "--params-file",
-            str(params),
-            stdout=logs["sim"],
-            stderr=subprocess.STDOUT,
-        )
-        ctl = start(
-            b,
-            ip_a,
-            "-m",
-            "ric_controller",
-            "--ros-args",
-            "--params-file",
-            str(params),
-            stdout=logs["ctl"],
-            stderr=subprocess.STDOUT,
-        )
+        def node(ns, peer, package, log):
+            """The node of ``package`` with the parameters, its output in ``log``.log."""
+            out = open(tmp_path / f"{log}.log", "w")
+            return start(
+                ns,
+                peer,
+                "-m",
+                package,
+                "--ros-args",
+                "--params-file",
+                str(params),
+                stdout=out,
+                stderr=subprocess.STDOUT,
+            )
+
+        sim = node(a, ip_b, "ric_sim", "sim")
+        ctl = node(b, ip_a, "ric_controller", "ctl")
         try:
             probe = start(
                 a,
