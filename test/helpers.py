@@ -47,6 +47,17 @@ def iiwa_pose_gains(mode, M_e, B_e, K_e) -> Gains:
     )
 
 
+def param_value(pv):
+    """The Python value of a rcl_interfaces/ParameterValue."""
+    return {
+        1: pv.bool_value,
+        2: pv.integer_value,
+        3: pv.double_value,
+        4: pv.string_value,
+        8: list(pv.double_array_value),
+    }.get(pv.type)
+
+
 def planar_fk(q: np.ndarray, lengths=LINK_LENGTHS) -> np.ndarray:
     """Tip position (x, y) of a planar chain with relative joint angles ``q``."""
     angles = np.cumsum(q)

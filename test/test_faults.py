@@ -1,6 +1,7 @@
 """Faults and attacks on a running system: hostile publishers, parameter abuse, killed
 nodes, singular postures. Every fault must end in a refusal or a brake, never in motion."""
 
+import contextlib
 import math
 import os
 import random
@@ -13,6 +14,7 @@ import pytest
 import rclpy
 from conftest import PLANAR_URDF
 from geometry_msgs.msg import WrenchStamped
+from helpers import param_value
 from procs import RIC, alive, fastdds_files_of, left_behind, ros_env
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -22,6 +24,7 @@ from sensor_msgs.msg import JointState
 import ric_msgs_py as contract
 from ric_bringup import run
 from ric_bringup.orchestrator import System, prepare_config
+from ric_controller.core import GAIN_PARAMS
 from ric_controller.model import RobotModel
 
 ARM = ["joint1", "joint2", "joint3", "joint4"]
@@ -354,16 +357,6 @@ def test_raw_bytes_that_are_no_message_are_refused_and_counted_as_malformed(live
     assert mon.count[contract.CONTROLLER_TOPICS["torques"]] > n_torques > n_torques0
 
 
-def _pv(pv):
-    return {
-        1: pv.bool_value,
-        2: pv.integer_value,
-        3: pv.double_value,
-        4: pv.string_value,
-        8: list(pv.double_array_value),
-    }.get(pv.type)
-
-
 def bad_values(name, current):
     """Values certainly refused for a parameter whose current value is ``current``."""
     if isinstance(current, list):
@@ -411,13 +404,7 @@ def test_parameter_abuse_is_refused_with_reasons_and_changes_nothing(live):
 
     tunable = [
         "mode",
-        "M_e",
-        "B_e",
-        "K_e",
-        "M_j_des",
-        "B_j_des",
-        "K_j_des",
-        "weight",
+        *GAIN_PARAMS,
         "trajectory.t_f",
         "force_filter_tau_s",
         "gain_blend_tau_s",
@@ -429,7 +416,7 @@ def test_parameter_abuse_is_refused_with_reasons_and_changes_nothing(live):
 
     def snapshot():
         vals = wait(client.get_parameters(every)).values
-        return {n: _pv(v) for n, v in zip(every, vals)}
+        return {n: param_value(v) for n, v in zip(every, vals)}
 
     rng = random.Random(1234)
     refused = accepted = 0
@@ -543,6 +530,25 @@ def wait_until_the_simulation_goes_on_without_commands(system, lead_ns: int) -> 
         assert time.monotonic() < end, "the simulator did not go on without the controller"
 
 
+def run_until(system, t_s):
+    """Spin the monitor, checking the nodes, until the simulation time is ``t_s`` [s]."""
+    while system.monitor.update_sim_time() < t_s:
+        system.check()
+        system.monitor.spin(0.02)
+
+
+@contextlib.contextmanager
+def controller_stopped(system):
+    """The controller's process stopped (SIGSTOP) in the block and continued (SIGCONT)
+    after it, however the block ends."""
+    ctl = system.pid(contract.CONTROLLER_NODE)
+    os.kill(ctl, signal.SIGSTOP)
+    try:
+        yield
+    finally:
+        os.kill(ctl, signal.SIGCONT)
+
+
 @pytest.mark.parametrize("fallback", ["zero", "hold"])
 def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tmp_path, fallback):
     """SIGSTOP: each step waits ``deadline_s`` for the answer, then applies ``fallback`` (zero
@@ -554,13 +560,9 @@ def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tm
     )
     with System(cfg, tmp_path) as system:
         mon = system.monitor
-        while mon.update_sim_time() < 0.5:  # mid-turn: the arm is moving
-            system.check()
-            mon.spin(0.02)
-        ctl = system.pid(contract.CONTROLLER_NODE)
+        run_until(system, 0.5)  # mid-turn: the arm is moving
         missed0 = diag(system, contract.SIM_NODE, "missed_deadlines")
-        os.kill(ctl, signal.SIGSTOP)
-        try:
+        with controller_stopped(system):
             # The simulator's own count dates the stop: on a loaded machine the monitor can
             # take a backlog of states before the commands that came with them, and so see
             # the simulation "go on without commands" before the controller has missed a
@@ -572,8 +574,6 @@ def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tm
             wait_until_the_simulation_goes_on_without_commands(system, 5 * step_ns)
             n_stopped = len(mon.raw[contract.JOINT_STATES])
             s_cont = mon.last_stamp_ns(contract.JOINT_STATES)
-        finally:
-            os.kill(ctl, signal.SIGCONT)
         n_cmd = mon.count[contract.EFFORT_COMMANDS]
         while mon.count[contract.EFFORT_COMMANDS] < n_cmd + 200:  # answering again
             system.check()
@@ -631,20 +631,14 @@ def test_hung_controller_in_realtime_lets_the_watchdog_brake_until_it_answers_ag
     cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": 500.0}})
     with System(cfg, tmp_path) as system:
         mon = system.monitor
-        while mon.update_sim_time() < 0.5:
-            system.check()
-            mon.spin(0.02)
-        ctl = system.pid(contract.CONTROLLER_NODE)
+        run_until(system, 0.5)
         trips0 = diag(system, contract.SIM_NODE, "watchdog_trips")
-        os.kill(ctl, signal.SIGSTOP)
-        try:
+        with controller_stopped(system):
             wait_until_the_simulation_goes_on_without_commands(system, 300_000_000)
             mon.collect_final_diagnostics(timeout=5.0)
             assert mon.diagnostics[f"{contract.SIM_NODE}: loop"]["watchdog_active"] == "True"
             t_stop_seen = mon.update_sim_time()
             s_cont = mon.last_stamp_ns(contract.JOINT_STATES)
-        finally:
-            os.kill(ctl, signal.SIGCONT)
         assert wait_diag(
             system,
             lambda: mon.diagnostics[f"{contract.SIM_NODE}: loop"].get("watchdog_active") == "False",

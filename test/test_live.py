@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import param_value
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.serialization import deserialize_message
@@ -15,6 +16,7 @@ from sensor_msgs.msg import JointState
 import ric_msgs_py as contract
 from ric_bringup.monitor import Monitor
 from ric_bringup.orchestrator import System, node_cpus, prepare_config
+from ric_controller.core import GAIN_PARAMS, gains_from
 
 Q0_DEG = [90.0, 30.0, -110.0, -40.0]
 
@@ -59,18 +61,6 @@ def wait(live, future, timeout=10.0):
 
 def get(live, params, name):
     return wait(live, params.get_parameters([name])).values[0]
-
-
-def _pv(pv):
-    """The Python value of a rcl_interfaces/ParameterValue."""
-    t = pv.type
-    return {
-        1: pv.bool_value,
-        2: pv.integer_value,
-        3: pv.double_value,
-        4: pv.string_value,
-        8: list(pv.double_array_value),
-    }.get(t)
 
 
 def settle(live, sim_seconds):
@@ -168,13 +158,7 @@ def test_every_parameter_is_described(live, params):
     names = wait(live, params.list_parameters()).result.names
     for name in (
         "mode",
-        "M_e",
-        "B_e",
-        "K_e",
-        "M_j_des",
-        "B_j_des",
-        "K_j_des",
-        "weight",
+        *GAIN_PARAMS,
         "q_d_deg",
         "trajectory.t_f",
         "force_filter_tau_s",
@@ -206,11 +190,11 @@ def test_every_parameter_is_described(live, params):
     ],
 )
 def test_invalid_values_are_refused_with_a_reason_and_change_nothing(live, params, name, bad, why):
-    before = _pv(get(live, params, name))
+    before = param_value(get(live, params, name))
     result = wait(live, params.set_parameters([Parameter(name, value=bad)])).results[0]
     assert not result.successful
     assert why in result.reason, result.reason
-    assert _pv(get(live, params, name)) == before
+    assert param_value(get(live, params, name)) == before
 
 
 def test_wrong_type_is_refused(live, params):
@@ -219,8 +203,8 @@ def test_wrong_type_is_refused(live, params):
 
 
 def test_atomic_request_with_one_bad_value_changes_nothing(live, params):
-    before_ke = _pv(get(live, params, "K_e"))
-    before_w = _pv(get(live, params, "weight"))
+    before_ke = param_value(get(live, params, "K_e"))
+    before_w = param_value(get(live, params, "weight"))
     result = wait(
         live,
         params.set_parameters_atomically(
@@ -232,8 +216,8 @@ def test_atomic_request_with_one_bad_value_changes_nothing(live, params):
     ).result
     assert not result.successful
     assert "weight" in result.reason
-    assert _pv(get(live, params, "K_e")) == before_ke
-    assert _pv(get(live, params, "weight")) == before_w
+    assert param_value(get(live, params, "K_e")) == before_ke
+    assert param_value(get(live, params, "weight")) == before_w
 
 
 def joint_positions(live, since_row):
@@ -282,7 +266,7 @@ def largest_step(live, params, q_d):
     s0 = len(live.monitor.raw[contract.JOINT_STATES])
     q_before = joint_positions(live, s0 - 1)[-1]
     set_ok(live, params, q_d_deg=q_d)
-    assert _pv(get(live, params, "q_d_deg")) == q_d
+    assert param_value(get(live, params, "q_d_deg")) == q_d
     settle(live, 0.8)
     q_after = joint_positions(live, s0)[-1]
     kept = loop_faults(live) == faults0
@@ -323,37 +307,22 @@ def expected_tau_joint(live, params, t_from, t_to, q_d_deg):
     from conftest import PLANAR_URDF
     from helpers import expected_torque
 
-    from ric_controller.law import ControlState, Gains, Target
+    from ric_controller.law import ControlState, Target
     from ric_controller.model import RobotModel
     from ric_controller.task import PolarTask
 
     names = [
         "mode",
-        "M_e",
-        "B_e",
-        "K_e",
-        "M_j_des",
-        "B_j_des",
-        "K_j_des",
-        "weight",
+        *GAIN_PARAMS,
         "singularity_damping",
+        "task",
         "friction",
         "crank.radius",
     ]
     values = wait(live, params.get_parameters(names)).values
     assert len(values) == len(names)
-    p = dict(zip(names, (_pv(v) for v in values)))
-    g = Gains.from_diagonals(
-        p["M_e"],
-        p["B_e"],
-        p["K_e"],
-        p["M_j_des"],
-        p["B_j_des"],
-        p["K_j_des"],
-        p["weight"],
-        mode=p["mode"],
-        damping=p["singularity_damping"],
-    )
+    p = dict(zip(names, (param_value(v) for v in values)))
+    g = gains_from(p)
     model = RobotModel(PLANAR_URDF, "ee", friction=p["friction"])
     p0 = model.evaluate(np.deg2rad(Q0_DEG), np.zeros(4)).p
     task = PolarTask(p0[:2] + np.array([p["crank.radius"], 0.0]))
@@ -403,7 +372,7 @@ def test_each_mode_computes_the_joint_torque_of_its_projector(live, params):
             set_ok(live, params, mode=mode)
             settle(live, 0.3)
             unset = not wait(live, params.get_parameters(["q_d_deg"])).values
-            q_d_old = list(Q0_DEG) if unset else _pv(get(live, params, "q_d_deg")) or Q0_DEG
+            q_d_old = list(Q0_DEG) if unset else param_value(get(live, params, "q_d_deg")) or Q0_DEG
             q_d = [Q0_DEG[0] + (1.0 if k % 2 == 0 else -1.0), *Q0_DEG[1:]]
             t0 = live.monitor.update_sim_time()
             set_ok(live, params, q_d_deg=q_d)
