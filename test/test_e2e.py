@@ -165,14 +165,16 @@ def test_lockstep_is_deterministic(runs, tmp_path):
         assert again[key] == first[key], key
 
 
-def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
-    p = subprocess.Popen(
-        [RIC, "run", "--mode", "ric", "--duration", "60", "--out", str(tmp_path)],
-        env=ros_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
+def start_ric_run(*args, output=subprocess.PIPE):
+    """`ric run` with ``args`` as a user starts it; its stdout and stderr to ``output``
+    (text)."""
+    return subprocess.Popen(
+        [RIC, "run", *args], env=ros_env(), stdout=output, stderr=output, text=True
     )
+
+
+def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
+    p = start_ric_run("--mode", "ric", "--duration", "60", "--out", str(tmp_path))
     try:
         kids = node_children(p.pid)
         assert kids, "ric run did not start its two nodes"
@@ -208,11 +210,14 @@ def test_nodes_end_with_an_orchestrator_killed_outright(tmp_path):
     """SIGKILL gives `ric run` no chance to stop its nodes; the kernel ends them then."""
     import os
 
-    p = subprocess.Popen(
-        [RIC, "run", "--realtime", "--duration", "120", "--no-plot", "--out", str(tmp_path)],
-        env=ros_env(),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+    p = start_ric_run(
+        "--realtime",
+        "--duration",
+        "120",
+        "--no-plot",
+        "--out",
+        str(tmp_path),
+        output=subprocess.DEVNULL,
     )
     kids = node_children(p.pid)
     try:
