@@ -7,11 +7,55 @@ import pybullet
 import pybullet_data
 from pybullet_utils import bullet_client
 
+from ric_controller.law import Gains
 from ric_controller.projection import consistent_projector, paper_projector
 
 IIWA_URDF = pybullet_data.getDataPath() + "/kuka_iiwa/model.urdf"
 IIWA_EE = "lbr_iiwa_link_7"
 LINK_LENGTHS = np.array([0.28, 0.28, 0.28, 0.25])
+
+
+def paper_gains(mode="ric", damping=0.0) -> Gains:
+    """Table values of section 4."""
+    return Gains.from_diagonals(
+        M_e=[2.25e-3, 0.1],
+        B_e=[0.45, 2.0],
+        K_e=[22.5, 10.0],
+        M_j_des=[0.001, 0.0001, 0.0001, 0.001],
+        B_j_des=[2.0, 0.2, 0.2, 2.0],
+        K_j_des=[1000.0, 100.0, 100.0, 1000.0],
+        weight=[50.0, 1.0, 1.0, 50.0],
+        mode=mode,
+        damping=damping,
+    )
+
+
+def iiwa_pose_gains(mode, M_e, B_e, K_e) -> Gains:
+    """Gains of a pose task (l = 6) on the iiwa (m = 7): the task's diagonals ``M_e``,
+    ``B_e``, ``K_e`` (6,) as given, M_j* 0.01, B_j* 2, K_j* 50 on every joint, the fourth
+    joint weighted 10 in eq. (16), no singularity damping."""
+    return Gains.from_diagonals(
+        M_e=M_e,
+        B_e=B_e,
+        K_e=K_e,
+        M_j_des=[0.01] * 7,
+        B_j_des=[2.0] * 7,
+        K_j_des=[50.0] * 7,
+        weight=[1, 1, 1, 10, 1, 1, 1],
+        mode=mode,
+        damping=0.0,
+    )
+
+
+def param_value(pv):
+    """The Python value of a rcl_interfaces/ParameterValue."""
+    return {
+        1: pv.bool_value,
+        2: pv.integer_value,
+        3: pv.double_value,
+        4: pv.string_value,
+        8: list(pv.double_array_value),
+    }.get(pv.type)
 
 
 def planar_fk(q: np.ndarray, lengths=LINK_LENGTHS) -> np.ndarray:

@@ -81,6 +81,17 @@ def test_ric_holds_joints_1_and_4_and_moves_2_and_3(runs):
     assert m["crank_tracking_max_deg"] < 5.0
 
 
+# the crank's own metrics in metrics.json
+CRANK_METRICS = (
+    "crank_angle_final_deg",
+    "crank_tracking_max_deg",
+    "crank_tracking_rms_deg",
+    "radius_error_max_mm",
+    "joint_excursion_deg",
+    "ee_impedance_residual_rms",
+)
+
+
 def test_consistent_tracks_the_crank_exactly(runs):
     assert runs["consistent"]["metrics"]["crank_tracking_max_deg"] < 0.1
 
@@ -88,12 +99,7 @@ def test_consistent_tracks_the_crank_exactly(runs):
 def test_metrics_hold_what_a_user_needs(runs):
     m = runs["ric"]["metrics"]
     for key in (
-        "crank_angle_final_deg",
-        "crank_tracking_max_deg",
-        "crank_tracking_rms_deg",
-        "radius_error_max_mm",
-        "joint_excursion_deg",
-        "ee_impedance_residual_rms",
+        *CRANK_METRICS,
         "steps",
         "missed_deadlines",
         "rejected_inputs",
@@ -159,14 +165,16 @@ def test_lockstep_is_deterministic(runs, tmp_path):
         assert again[key] == first[key], key
 
 
-def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
-    p = subprocess.Popen(
-        [RIC, "run", "--mode", "ric", "--duration", "60", "--out", str(tmp_path)],
-        env=ros_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
+def start_ric_run(*args, output=subprocess.PIPE):
+    """`ric run` with ``args`` as a user starts it; its stdout and stderr to ``output``
+    (text)."""
+    return subprocess.Popen(
+        [RIC, "run", *args], env=ros_env(), stdout=output, stderr=output, text=True
     )
+
+
+def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
+    p = start_ric_run("--mode", "ric", "--duration", "60", "--out", str(tmp_path))
     try:
         kids = node_children(p.pid)
         assert kids, "ric run did not start its two nodes"
@@ -202,11 +210,14 @@ def test_nodes_end_with_an_orchestrator_killed_outright(tmp_path):
     """SIGKILL gives `ric run` no chance to stop its nodes; the kernel ends them then."""
     import os
 
-    p = subprocess.Popen(
-        [RIC, "run", "--realtime", "--duration", "120", "--no-plot", "--out", str(tmp_path)],
-        env=ros_env(),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+    p = start_ric_run(
+        "--realtime",
+        "--duration",
+        "120",
+        "--no-plot",
+        "--out",
+        str(tmp_path),
+        output=subprocess.DEVNULL,
     )
     kids = node_children(p.pid)
     try:
@@ -250,12 +261,7 @@ def test_metrics_are_reproduced_from_the_recording_alone(runs, tmp_path):
     again = json.loads(out.read_text())
     first = runs["consistent"]["metrics"]
     for key in (
-        "crank_angle_final_deg",
-        "crank_tracking_max_deg",
-        "crank_tracking_rms_deg",
-        "radius_error_max_mm",
-        "joint_excursion_deg",
-        "ee_impedance_residual_rms",
+        *CRANK_METRICS,
         "steps",
         "samples",
         "missed_deadlines",

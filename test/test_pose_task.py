@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from helpers import IIWA_EE, IIWA_URDF
+from helpers import IIWA_EE, IIWA_URDF, iiwa_pose_gains
 
-from ric_controller.law import MODES, ControlState, Gains, Target, torque_law
+from ric_controller.law import MODES, ControlState, Target, torque_law
 from ric_controller.model import RobotModel
 from ric_controller.pose_task import PoseTask, orientation_error, rotation_vector
 
@@ -74,17 +74,9 @@ def test_task_deviation_is_position_error_and_orientation_error(iiwa):
 
 
 def pose_gains(mode):
-    return Gains.from_diagonals(
-        M_e=[2.0, 2.0, 2.0, 0.05, 0.05, 0.05],
-        B_e=[80.0, 80.0, 80.0, 2.0, 2.0, 2.0],
-        K_e=[800.0, 800.0, 800.0, 30.0, 30.0, 30.0],
-        M_j_des=[0.01] * 7,
-        B_j_des=[2.0] * 7,
-        K_j_des=[50.0] * 7,
-        weight=[1, 1, 1, 10, 1, 1, 1],
-        mode=mode,
-        damping=0.0,
-    )
+    # M_e, B_e, K_e: one value on the position axes, one on the orientation axes
+    diagonals = ([2.0] * 3 + [0.05] * 3, [80.0] * 3 + [2.0] * 3, [800.0] * 3 + [30.0] * 3)
+    return iiwa_pose_gains(mode, *diagonals)
 
 
 @pytest.mark.parametrize("mode", MODES)
