@@ -311,8 +311,9 @@ def run_health(m: dict, diagnostics: dict, limits: dict) -> tuple[dict, list[str
         "missed_deadlines": diag(contract.SIM_NODE, "missed_deadlines"),
         "watchdog_steps": diag(contract.SIM_NODE, "watchdog_steps"),
         "skipped_states": diag(contract.CONTROLLER_NODE, "skipped_late_states"),
-        # forward_effort commands carry no stamp and are not recorded: the simulator's
-        # count of states answered (each timed by its first command) stands for them
+        # forward_effort commands carry no stamp: the series counts the torques the
+        # controller sent, by the stamp of the state each answers (the simulator's count
+        # of states answered, each timed by its first command, where there is neither)
         "answered_states": (
             m["samples"].get("commands", 0) or diag(contract.SIM_NODE, "latency_samples")
         ),

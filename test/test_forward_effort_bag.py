@@ -60,3 +60,9 @@ def test_a_forward_effort_run_records_its_commands_and_rosbags_reads_them(tmp_pa
     got = [tuple(np.round(c, 9)) for c in commands]
     assert sum(c in sent for c in got) >= 0.9 * len(got), (got[:3], sorted(sent)[:3])
     assert any(np.abs(c).max() > 1e-3 for c in commands)  # not zeros
+    # the stability verdict is judged on the torques sent (a forward command has no stamp
+    # of its own): the signals it decides on are there, not NaN
+    m = r.metrics()
+    for key in ("torque_ripple_rms_nm", "torque_ripple_growth", "torque_saturation_fraction"):
+        assert np.isfinite(m[key]), (key, m[key])
+    assert m["samples"]["commands"] > 0.5 * steps
