@@ -60,12 +60,40 @@ TASK_PARAM = ParamSpec(
 )
 
 
+def _task_gain(name: str, what: str, rot: str, trans: str) -> ParamSpec:
+    """The target end-effector gain ``name`` (M_e, B_e, K_e): diagonal, one value per
+    coordinate of the task, of ``what``; in units ``rot`` for a rotation coordinate,
+    ``trans`` for a translation; empty: the task's default."""
+    units = (
+        f"polar: phi [{rot}], r [{trans}]; position: x, y, z [{trans}]; "
+        f"pose: x, y, z [{trans}], rx, ry, rz [{rot}]"
+    )
+    return ParamSpec(
+        name,
+        [],
+        f"Target end-effector {what} ({units}).",
+        low=0.0,
+        allow_empty=True,
+        computed=_gain_default(name),
+    )
+
+
+def _joint_diagonal(name: str, m: int, outer: float, inner: float, description: str) -> ParamSpec:
+    """The per-joint diagonal ``name`` (m,) of the joint-space impedance or its weight:
+    ``outer`` for the first and fourth joints (the paper's arm: its first and last) and
+    ``inner`` for every other."""
+    return ParamSpec(
+        name,
+        [outer, inner, inner, outer][:m] + [inner] * (m - 4),
+        description,
+        length=m,
+        low=0.0,
+    )
+
+
 def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
     """The controller's own parameters for an arm of m joints (M_e, B_e, K_e: one value per
     coordinate of the task, checked by core.check_params)."""
-    units = (
-        "polar: phi [{r}], r [{t}]; position: x, y, z [{t}]; pose: x, y, z [{t}], rx, ry, rz [{r}]"
-    )
     return (
         TASK_PARAM,
         GRAVITY_COMPENSATION,
@@ -77,59 +105,23 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
             "consistent projector).",
             choices=MODES,
         ),
-        ParamSpec(
-            "M_e",
-            [],
-            "Target end-effector inertia, diagonal, one value per task "
-            "coordinate (" + units.format(r="kg m^2", t="kg") + ").",
-            low=0.0,
-            allow_empty=True,
-            computed=_gain_default("M_e"),
+        _task_gain("M_e", "inertia, diagonal, one value per task coordinate", "kg m^2", "kg"),
+        _task_gain("B_e", "damping, diagonal", "Nms/rad", "Ns/m"),
+        _task_gain("K_e", "stiffness, diagonal", "Nm/rad", "N/m"),
+        _joint_diagonal(
+            "M_j_des", m, 0.001, 0.0001, "Desired joint inertia M_j*, diagonal [kg m^2]."
         ),
-        ParamSpec(
-            "B_e",
-            [],
-            "Target end-effector damping, diagonal (" + units.format(r="Nms/rad", t="Ns/m") + ").",
-            low=0.0,
-            allow_empty=True,
-            computed=_gain_default("B_e"),
+        _joint_diagonal("B_j_des", m, 2.0, 0.2, "Desired joint damping B_j*, diagonal [Nms/rad]."),
+        _joint_diagonal(
+            "K_j_des", m, 1000.0, 100.0, "Desired joint stiffness K_j*, diagonal [Nm/rad]."
         ),
-        ParamSpec(
-            "K_e",
-            [],
-            "Target end-effector stiffness, diagonal (" + units.format(r="Nm/rad", t="N/m") + ").",
-            low=0.0,
-            allow_empty=True,
-            computed=_gain_default("K_e"),
-        ),
-        ParamSpec(
-            "M_j_des",
-            [0.001, 0.0001, 0.0001, 0.001][:m] + [0.0001] * (m - 4),
-            "Desired joint inertia M_j*, diagonal [kg m^2].",
-            length=m,
-            low=0.0,
-        ),
-        ParamSpec(
-            "B_j_des",
-            [2.0, 0.2, 0.2, 2.0][:m] + [0.2] * (m - 4),
-            "Desired joint damping B_j*, diagonal [Nms/rad].",
-            length=m,
-            low=0.0,
-        ),
-        ParamSpec(
-            "K_j_des",
-            [1000.0, 100.0, 100.0, 1000.0][:m] + [100.0] * (m - 4),
-            "Desired joint stiffness K_j*, diagonal [Nm/rad].",
-            length=m,
-            low=0.0,
-        ),
-        ParamSpec(
+        _joint_diagonal(
             "weight",
-            [50.0, 1.0, 1.0, 50.0][:m] + [1.0] * (m - 4),
+            m,
+            50.0,
+            1.0,
             "Weighting W of eq. (13), diagonal, > 0: a larger weight keeps more of that "
             "joint's desired impedance.",
-            length=m,
-            low=0.0,
         ),
         ParamSpec(
             "q_d_deg",
