@@ -1,12 +1,15 @@
-"""The ``ric_controller`` node's /diagnostics: the values of a report and its verdict.
+"""The ``ric_controller`` node's /diagnostics: the values of a report and its verdict,
+and the node's side of them.
 
 The node reads what the control path changes at one instant, under its lock
-(``ControllerNode.diagnostics_values``); :func:`report_values` formats that snapshot and
-:func:`report_verdict` gives the report's level from the rates over the last reports
-(:mod:`ric_msgs_py.diagnostics` holds the window and its thresholds). Both run outside
-the lock, while the control path goes on.
+(:meth:`ControllerReports.diagnostics_values`); :func:`report_values` formats that
+snapshot and :func:`report_verdict` gives the report's level from the rates over the
+last reports (:mod:`ric_msgs_py.diagnostics` holds the window and its thresholds). Both
+run outside the lock, while the control path goes on.
 
-Plain Python: no rclpy.
+:class:`ControllerReports` is a part of :class:`~ric_controller.node.ControllerNode` (a
+mixin): the ring of compute times the control path fills, and the 1 Hz report (the
+executor's timer). Plain Python: no rclpy.
 """
 
 from __future__ import annotations
@@ -15,8 +18,9 @@ import time
 
 import numpy as np
 
+import ric_msgs_py as contract
 from ric_msgs_py import diagnostics as diag
-from ric_msgs_py.diagnostics import WARN, Verdict, Window
+from ric_msgs_py.diagnostics import WARN, DiagnosticsReport, Verdict, Window
 
 COMPUTE_WINDOW = 1000  # compute times behind /diagnostics' percentiles: the last steps
 
@@ -92,3 +96,58 @@ def report_verdict(window: Window, values: dict, now: float) -> tuple[int, str, 
             f"{non_finite} non-finite torques (not sent) in {span:.0f} s",
         )
     return v.level, v.message("running"), rates
+
+
+class ControllerReports:
+    """The node's /diagnostics (see module docstring): ``pub_diag`` publishes them."""
+
+    def _init_reports(self) -> None:
+        self._last_valid_wall = time.monotonic()
+        self._compute_us = np.full(COMPUTE_WINDOW, np.nan)  # ring of the last steps' [µs]
+        self._compute_n = 0
+        self._rate_window = (time.monotonic(), 0)
+        self.achieved_rate = 0.0
+        self._report = DiagnosticsReport(f"{contract.CONTROLLER_NODE}: loop", "ric")
+        self._window = Window()  # the reports' counts, for the rates of their level
+
+    def _record_compute(self, compute_us: float) -> None:
+        """A step's compute time [µs], into the ring."""
+        self._compute_us[self._compute_n % COMPUTE_WINDOW] = compute_us
+        self._compute_n += 1
+
+    def diagnostics_values(self) -> dict:
+        """What /diagnostics reports but the window's rates. What the control path changes
+        is read under the lock at one instant (plain reads and one copy of the compute
+        times); the percentiles are computed while it goes on."""
+        with self.lock:
+            snap = {
+                "compute_us": self._compute_us[: min(self._compute_n, COMPUTE_WINDOW)].copy(),
+                "rejected": dict(self.rejected),
+                "steps": self.steps,
+                "skipped_late_states": self.skipped_late_states,
+                "non_finite_torques": self.non_finite_torques,
+                "clamped_torques": self.clamped_torques,
+                "rate_limited_torques": self.rate_limited_torques,
+                "last_valid_wall": self._last_valid_wall,
+                "mode": self.gains.mode,
+                "blending": self.blend is not None,
+                "input_timeout_s": self.params["input_timeout_s"],
+                "force_fallback_steps": self.force_fallback_steps,
+            }
+        return report_values(snap, self.achieved_rate)
+
+    def _publish_diagnostics(self) -> None:
+        # Not under the lock as a whole (diagnostics_values takes it for its copies): on
+        # cold caches a report takes up to a millisecond, longer than a control step.
+        now = time.monotonic()
+        values = self.diagnostics_values()
+        # the rate from this report's own step count (read with the rest under the lock)
+        t0, n0 = self._rate_window
+        self.achieved_rate = (values["steps"] - n0) / max(now - t0, 1e-9)
+        self._rate_window = (now, values["steps"])
+        values["achieved_rate_hz"] = f"{self.achieved_rate:.1f}"
+        level, message, rates = report_verdict(self._window, values, now)
+        values.update(rates)
+        self.pub_diag.publish(
+            self._report.fill(level, message, values, self.get_clock().now().to_msg())
+        )
