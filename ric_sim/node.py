@@ -33,10 +33,13 @@ thread on its own wait set (:class:`~ric_msgs_py.process.ControlInputs`); parame
 services and the diagnostics timer are served by an executor in a second thread, under
 ``self.lock``.
 
-The parameter table, the world built from it and the check of a change are in
-:mod:`ric_sim.node_params`; the values and level of /diagnostics in
-:mod:`ric_sim.node_diagnostics`; this module is the node itself: its wiring, the state
-out, the commands in and the stepping.
+The node is this module and its parts, one concern each (mixins of :class:`SimNode`):
+this module wires it (parameters, publishers, subscriptions, services) and steps the
+world (lockstep or realtime, ~/start, ~/reset); :mod:`ric_sim.node_io` publishes the
+state and checks the commands that come in (a bad one dropped and counted);
+:mod:`ric_sim.node_diagnostics` keeps the latencies and missed deadlines, publishes
+/diagnostics and writes ``timing_log``. The parameter table, the world built from it
+and the check of a change are in :mod:`ric_sim.node_params`.
 """
 
 from __future__ import annotations
@@ -44,7 +47,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections import Counter, OrderedDict, deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -56,50 +58,24 @@ from std_msgs.msg import Float64MultiArray, UInt32
 from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
-from ric_msgs_py import cdr
 from ric_msgs_py.description import publish_robot_description
-from ric_msgs_py.diagnostics import DiagnosticsReport, Window
-from ric_msgs_py.params import ParameterConfigError, declare, fill_defaults
+from ric_msgs_py.params import declare, fill_defaults
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
 
 from .core import SimCore, clock_every
-from .ft_output import ft_output
-from .node_diagnostics import LATENCY_WINDOW, report_values, report_verdict
-from .node_params import SIM_PARAMS, check_request, world_from_params
-from .world import ArmWorld, WorldState
+from .node_diagnostics import SimReports
+from .node_io import SimIO, state_bytes, state_names
+from .node_params import (
+    SIM_PARAMS,
+    check_request,
+    command_order,
+    describe_world,
+    friction_warning,
+    world_from_params,
+)
 
-
-def state_names(world: ArmWorld) -> list[str]:
-    """The joints of /joint_states: the controlled joints, the held joints, then the
-    crank joint (in the crank environment)."""
-    crank = [contract.CRANK_JOINT] if world.crank is not None else []
-    return list(world.joint_names) + list(world.held_names) + crank
-
-
-def state_bytes(
-    writer: cdr.JointStateWriter, stamp_ns: int, s: WorldState, crank: bool = True
-) -> bytes:
-    """/joint_states of the world state ``s``, serialized in the order of
-    :func:`state_names`: the controlled joints, the held joints (effort: their position
-    motors' force) and, with ``crank``, the crank joint (its effort 0: nothing drives
-    it)."""
-    # lists, not (*array, x): iterating a numpy array costs a numpy scalar per value
-    if crank and not s.held_q:  # the paper's arm in the crank
-        return writer.write(
-            stamp_ns,
-            s.q.tolist() + [s.crank_angle],
-            s.dq.tolist() + [s.crank_velocity],
-            s.tau.tolist() + [0.0],
-        )
-    q, dq, tau = s.q.tolist(), s.dq.tolist(), s.tau.tolist()
-    q += s.held_q
-    dq += s.held_dq
-    tau += s.held_tau
-    if crank:
-        q.append(s.crank_angle)
-        dq.append(s.crank_velocity)
-        tau.append(0.0)
-    return writer.write(stamp_ns, q, dq, tau)
+# Names other modules take from here (the in-process run, the tests).
+__all__ = ["SimNode", "main", "state_bytes", "state_names"]
 
 
 def _core_attribute(name: str, doc: str) -> property:
@@ -115,7 +91,7 @@ def _core_attribute(name: str, doc: str) -> property:
 LATE_TICK_FRACTION = 0.2
 
 
-class SimNode(Node):
+class SimNode(SimIO, SimReports, Node):
     """pybullet crank world behind the topic contract (see module docstring). The
     per-step computation is its :class:`~ric_sim.core.SimCore` (``self.core``); the
     attributes below are the core's."""
@@ -141,19 +117,7 @@ class SimNode(Node):
             },
         )
         self.forward = p["command_interface"] == "forward_effort"
-        if self.forward and p["mode"] != "realtime":
-            raise ParameterConfigError(
-                "command_interface",
-                "forward_effort needs mode "
-                "realtime: its commands carry no stamp, so none can "
-                "be matched to a lockstep state",
-            )
-        try:
-            self._command_order = contract.command_order(
-                p["command_joints"], self.world.joint_names
-            )
-        except ValueError as exc:
-            raise ParameterConfigError("command_joints", str(exc)) from None
+        self._command_order = command_order(p, self.world.joint_names)
         # forward_effort: a command's values -> arm order (tau[inverse] = values)
         self._command_inverse = np.argsort(self._command_order)
         self.mode = p["mode"]
@@ -167,10 +131,6 @@ class SimNode(Node):
         # Held by the control path while it works, and by every executor callback.
         self.lock = threading.RLock()
         self.add_on_set_parameters_callback(locked(self.lock, self._on_set_parameters))
-        self._state_writer = cdr.JointStateWriter(self.state_names)
-        self._wrench_writer = cdr.WrenchWriter(self.world.wrench_frame)
-        self._disturbance_writer = cdr.WrenchWriter(contract.WORLD_FRAME)
-        self._ft = ft_output(p)
 
         # Reliable with a deep history: best-effort subscribers such as rclpy's time source
         # still match, and a recorder gets every tick.
@@ -215,8 +175,8 @@ class SimNode(Node):
         self.started = not p["wait_for_start"]
 
         self.rejected = contract.Rejections(self.get_logger(), "effort command")
-        self.stale_commands = 0
-        self.missed_deadlines = 0
+        self._init_io()
+        self._init_reports()
         self.watchdog_trips = 0
         self.watchdog_active = False
         self.watchdog_steps = 0  # realtime steps with zero torque from the watchdog
@@ -224,41 +184,16 @@ class SimNode(Node):
         self._newest = None  # realtime: (stamp_ns, efforts)
         self._newest_wall = 0.0  # forward_effort: monotonic time the newest command came
         self._engaged = False
-        self._published_at = 0.0
-        # Wall time each recent state was published, to time its command's arrival.
-        self._publish_wall: OrderedDict[int, float] = OrderedDict()
-        # Latency of the last LATENCY_WINDOW commands (a ring), and the worst of the run.
-        self._latency = np.full(LATENCY_WINDOW, np.nan)
-        self._latency_sent = np.full(LATENCY_WINDOW, np.nan)  # when each of those went out
-        self._missed_at = deque(maxlen=LATENCY_WINDOW)  # monotonic time of each miss
-        self.latency_samples = 0
-        self.latency_max_us = math.nan
-        self._rate_window = (time.monotonic(), 0)
-        self.achieved_rate = 0.0
         self.missed_ticks = 0
-        self._run_started = None  # (wall time, step) of the first step
-        self._run_wall = None  # (wall seconds, steps) from the first step to stop_at_s
         self.period_s = 1.0 / p["rate_hz"]
         self._next_tick = None  # realtime: wall-clock time of the next step
         self._answered = True  # realtime: the current state's command has come
         self._stamp_before_reset = -1  # the last state's stamp before the last ~/reset
-        self._report = DiagnosticsReport(f"{contract.SIM_NODE}: loop", "pybullet")
-        self._window = Window()  # the reports' counts, for the rates of their level
         self.create_timer(1.0, self._publish_diagnostics)
-        where = self.world.environment
-        if centre is not None:
-            where += f": centre {np.round(centre, 4).tolist()} m, radius {p['crank.radius']} m"
-        self.get_logger().info(
-            f"{self.mode} at {p['rate_hz']:g} Hz x {self.substeps} substeps, "
-            f"{self.world.m} controlled joints, {where}"
-        )
-        if self.world.friction_step_factor > 1.0:
-            self.get_logger().warning(
-                f"friction {p['friction']} Nms/rad is too much for an explicit friction at a "
-                f"physics step of {self.world.config.time_step:g} s with this arm: dt * max "
-                f"eig(M^-1 B) = {self.world.friction_step_factor:.2f} (unstable above 2); "
-                "lower friction or raise substeps"
-            )
+        self.get_logger().info(describe_world(self.world, p))
+        warning = friction_warning(self.world, p)
+        if warning is not None:
+            self.get_logger().warning(warning)
         self.publish_state()
         # Status at once instead of a second later; and the first report, several times
         # slower than the next ones (code run for the first time), is not paid in the loop.
@@ -273,135 +208,16 @@ class SimNode(Node):
                     self.params[prm.name] = prm.value
         return result
 
-    # -- state out ---------------------------------------------------------------------
     @property
     def stamp_ns(self) -> int:
         return self.core.stamp_ns
 
-    def publish_state(self, resend: bool = True) -> None:
-        """State and wrench of step k (and /clock on its schedule, or when ``resend``)."""
-        # the state of step k as published (after a step, a start, a reset: the core's)
-        s = self.core.state
-        ns = self.stamp_ns
-        # Serialized in place from templates (ric_msgs_py.cdr): cheaper than building
-        # message objects for rclpy to convert. The wrench first: a controller woken by
-        # the state finds its wrench already in.
-        self.pub_wrench.publish(
-            self._wrench_writer.write(ns, *self._ft.wrench(ns, s.force, s.torque))
-        )
-        if self._publish_disturbance:
-            self.pub_disturbance.publish(self._disturbance_writer.write(ns, s.disturbance))
-        self.pub_state.publish(state_bytes(self._state_writer, ns, s, self._crank))
-        if self.pub_clock is not None and (resend or self.k % self.clock_every == 0):
-            self.pub_clock.publish(Clock(clock=contract.ns_to_stamp(ns)))
-        self._published_at = time.monotonic()
-        # The first publication of a state counts, once running: the answer to a state
-        # held before the start would otherwise be timed from its first publication.
-        if self.started and ns not in self._publish_wall:
-            self._publish_wall[ns] = self._published_at
-            if len(self._publish_wall) > 1000:
-                self._publish_wall.popitem(last=False)
+    @property
+    def finished(self) -> bool:
+        stop = self.params["stop_at_s"]
+        return stop > 0 and self.stamp_ns >= round(stop * 1e9)
 
-    def _advance(self, tau: np.ndarray, answer: bool = False) -> None:
-        """One step with ``tau`` (``answer``: the command that answered the state)."""
-        now = time.monotonic()
-        if self._run_started is None:
-            self._run_started = (now, self.k)
-        if answer:
-            self.core.answer(tau)
-        else:
-            self.core.advance(tau)
-        t0, n0 = self._rate_window
-        if now - t0 >= 1.0:
-            self.achieved_rate = (self.k - n0) / (now - t0)
-            self._rate_window = (now, self.k)
-        self.publish_state(resend=False)
-        if self.finished and self._run_wall is None:
-            w0, k0 = self._run_started
-            self._run_wall = (time.monotonic() - w0, self.k - k0)
-
-    # -- commands in -------------------------------------------------------------------
-    def _on_forward_command(self, data: bytes) -> None:
-        """One serialized Float64MultiArray: the forward command controller's size check,
-        and a message with a non-finite value dropped, both counted. It answers the newest
-        state published before it came (its latency is timed from that state)."""
-        try:
-            values = contract.parse_forward_effort_cdr(data, len(self._command_order))
-        except contract.ContractError as exc:
-            self.rejected.add(exc.kind, str(exc))
-            return
-        now = time.monotonic()
-        # the newest state published (the current one), timed by its first answer only
-        sent = self._publish_wall.pop(self.stamp_ns, None)
-        if sent is not None and self.started:
-            self._record_latency((now - sent) * 1e6, sent)
-        tau = values[self._command_inverse]
-        clamped = self.core.clamp(tau)
-        self._newest = (self.stamp_ns, clamped)
-        self._newest_wall = now
-        self._answered = True
-
-    def _record_latency(self, us: float, sent: float) -> None:
-        i = self.latency_samples % LATENCY_WINDOW
-        self._latency[i] = us
-        self._latency_sent[i] = sent
-        self.latency_samples += 1
-        if not us <= self.latency_max_us:  # also the first (max is NaN)
-            self.latency_max_us = us
-
-    def _command_fresh(self, now: float) -> bool:
-        """Realtime: the newest command may still be applied: joint_state, it answers a
-        state at most watchdog_s (simulation time) old; forward_effort, it came at most
-        command_timeout_s (wall clock) ago."""
-        if self._newest is None:
-            return False
-        if self.forward:
-            return now - self._newest_wall <= self.params["command_timeout_s"]
-        return (self.stamp_ns - self._newest[0]) * 1e-9 <= self.params["watchdog_s"]
-
-    def _on_command(self, data: bytes) -> None:
-        """One serialized effort command: validate, then use it or count why not."""
-        if self.forward:
-            self._on_forward_command(data)
-            return
-        try:
-            stamp, tau = contract.parse_effort_command_cdr(data, self.arm_joints)
-        except contract.ContractError as exc:
-            self.rejected.add(exc.kind, str(exc))
-            return
-        if stamp > self.stamp_ns:
-            if stamp <= self._stamp_before_reset:
-                # the answer to a state from before the last ~/reset, in flight when it
-                # came: not applied, and no fault of the sender's
-                self.stale_commands += 1
-                return
-            self.rejected.add(
-                "future_stamp", f"stamp {stamp} ns is ahead of the simulation ({self.stamp_ns} ns)"
-            )
-            return
-        sent = self._publish_wall.pop(stamp, None)
-        if sent is not None and self.started:
-            # state published -> its command received, both on this node's wall clock
-            self._record_latency((time.monotonic() - sent) * 1e6, sent)
-        clamped = self.core.clamp(tau)
-        if self.mode == "lockstep":
-            if stamp == self.stamp_ns:
-                self._answer = clamped
-                self.lockstep_poll()  # step now: event-driven, no polling delay
-            else:
-                self.stale_commands += 1
-            return
-        if self._newest is not None and stamp < self._newest[0]:
-            self.rejected.add(
-                "past_stamp",
-                f"stamp {stamp} ns is older than the newest command ({self._newest[0]} ns)",
-            )
-            return
-        self._newest = (stamp, clamped)
-        if stamp == self.stamp_ns:
-            self._answered = True
-
-    # -- the control path --------------------------------------------------------------
+    # -- the control path (the main thread) --------------------------------------------
     def control_turn(self, max_wait_s: float = 0.01) -> None:
         """Wait for commands (at most ``max_wait_s``, less when a realtime step is due),
         handle every one that came, and step when it is time."""
@@ -445,22 +261,6 @@ class SimNode(Node):
         return None
 
     # -- stepping ----------------------------------------------------------------------
-    def _hold(self) -> None:
-        """Not started yet: keep the initial state visible to late subscribers."""
-        if time.monotonic() - self._published_at > 0.05:
-            self.publish_state()
-
-    def _on_start(self, request, response):
-        response.success = not self.started
-        response.message = "started" if not self.started else "already running"
-        self.started = True
-        return response
-
-    @property
-    def finished(self) -> bool:
-        stop = self.params["stop_at_s"]
-        return stop > 0 and self.stamp_ns >= round(stop * 1e9)
-
     def lockstep_poll(self) -> None:
         """Lockstep: step if the answer to the current state has come, else watch the
         deadline (called on every answer and by a wall-clock timer)."""
@@ -499,11 +299,6 @@ class SimNode(Node):
             )
             self._advance(self.core.fallback(self.params["fallback"]))
 
-    def _missed_deadline(self, at: float) -> None:
-        """Count a missed deadline and keep when it was (monotonic [s], for timing_log)."""
-        self.missed_deadlines += 1
-        self._missed_at.append(at)
-
     def _realtime_tick(self, now: float) -> None:
         """One realtime step, due at ``self._next_tick`` (``now`` >= it)."""
         # A fixed schedule, so the rate does not drift with the work per step; jitter up
@@ -539,16 +334,43 @@ class SimNode(Node):
         self._answered = False
         self._advance(tau)
 
+    def _advance(self, tau: np.ndarray, answer: bool = False) -> None:
+        """One step with ``tau`` (``answer``: the command that answered the state)."""
+        now = time.monotonic()
+        if self._run_started is None:
+            self._run_started = (now, self.k)
+        if answer:
+            self.core.answer(tau)
+        else:
+            self.core.advance(tau)
+        t0, n0 = self._rate_window
+        if now - t0 >= 1.0:
+            self.achieved_rate = (self.k - n0) / (now - t0)
+            self._rate_window = (now, self.k)
+        self.publish_state(resend=False)
+        if self.finished and self._run_wall is None:
+            w0, k0 = self._run_started
+            self._run_wall = (time.monotonic() - w0, self.k - k0)
+
+    def _hold(self) -> None:
+        """Not started yet: keep the initial state visible to late subscribers."""
+        if time.monotonic() - self._published_at > 0.05:
+            self.publish_state()
+
+    # -- services (the executor thread) ------------------------------------------------
+    def _on_start(self, request, response):
+        response.success = not self.started
+        response.message = "started" if not self.started else "already running"
+        self.started = True
+        return response
+
     def _on_reset(self, request, response):
         self._stamp_before_reset = self.stamp_ns
         self.core.reset()
         self._answer, self._newest, self._engaged = None, None, False
         self._next_tick, self._answered = None, True
-        self._run_started, self._run_wall = None, None
         self._publish_wall.clear()
-        self._latency[:] = np.nan
-        self._latency_sent[:] = np.nan
-        self.latency_samples, self.latency_max_us = 0, math.nan
+        self._restart_timing()
         self.watchdog_active = False
         self._announce_reset()
         self.publish_state()
@@ -561,90 +383,6 @@ class SimNode(Node):
         out: only an announced return in time restarts it (contract.SIM_RESETS)."""
         self.resets += 1
         self.pub_resets.publish(UInt32(data=self.resets))
-
-    # -- diagnostics (node_diagnostics: the values, the verdict) -----------------------
-    def latency_us(self) -> np.ndarray:
-        """State-to-command latencies [µs] of the last LATENCY_WINDOW commands."""
-        return self._latency[: min(self.latency_samples, LATENCY_WINDOW)].copy()
-
-    def _snapshot(self) -> dict:
-        """What a report reads of the control path's state, at one instant: taken under
-        ``self.lock`` (plain reads, a few microseconds), formatted outside it."""
-        return {
-            "steps": self.k,
-            "stamp_ns": self.stamp_ns,
-            "achieved_rate": self.achieved_rate,
-            "run_started": self._run_started,
-            "run_wall": self._run_wall,
-            "missed_deadlines": self.missed_deadlines,
-            "missed_ticks": self.missed_ticks,
-            "stale_commands": self.stale_commands,
-            "clamped_commands": self.clamped_commands,
-            "watchdog_active": self.watchdog_active,
-            "watchdog_trips": self.watchdog_trips,
-            "watchdog_steps": self.watchdog_steps,
-            "latency_max_us": self.latency_max_us,
-            "latency_samples": self.latency_samples,
-            "finished": self.finished,
-            "started": self.started,
-            "engaged": self._engaged,
-        }
-
-    def diagnostics_values(self, lat: np.ndarray | None = None, snap: dict | None = None) -> dict:
-        """What /diagnostics reports but the rejection counts and the window's rates;
-        ``lat``: :meth:`latency_us` and ``snap``: :meth:`_snapshot`, taken by the caller
-        under the lock (None: taken here)."""
-        lat = self.latency_us() if lat is None else lat
-        s = self._snapshot() if snap is None else snap
-        return report_values(self.mode, lat, s)
-
-    def _publish_diagnostics(self) -> None:
-        # Only the copies under the lock: the percentiles are computed while the control
-        # path goes on.
-        with self.lock:
-            lat = self.latency_us()
-            rejected = Counter(self.rejected)
-            snap = self._snapshot()
-        now = time.monotonic()
-        values = self.diagnostics_values(lat, snap)
-        total = sum(rejected.values())
-        level, message, rates = report_verdict(
-            self._window, self.mode, self.period_s, snap, total, now
-        )
-        values.update(
-            {
-                "rejected_commands": total,
-                **{f"rejected_{k}": v for k, v in sorted(rejected.items())},
-                **rates,
-            }
-        )
-        self.pub_diag.publish(
-            self._report.fill(level, message, values, contract.ns_to_stamp(snap["stamp_ns"]))
-        )
-
-    def timing(self) -> dict:
-        """What ``timing_log`` holds, oldest first: ``sent_s`` (n,) when each answered
-        state was published and ``latency_us`` (n,) the arrival of its command after that
-        (both of the last LATENCY_WINDOW answers), ``missed_s`` (k,) when each deadline was
-        missed; times on the monotonic clock [s], which every process shares."""
-        n = min(self.latency_samples, LATENCY_WINDOW)
-        start = self.latency_samples % LATENCY_WINDOW if n == LATENCY_WINDOW else 0
-        order = (np.arange(n) + start) % LATENCY_WINDOW
-        return {
-            "sent_s": self._latency_sent[order],
-            "latency_us": self._latency[order],
-            "missed_s": np.array(self._missed_at, dtype=float),
-        }
-
-    def _write_timing_log(self) -> None:
-        path = self.params["timing_log"]
-        if not path:
-            return
-        try:
-            with open(path, "wb") as f:  # the path as given (np.savez would add .npz)
-                np.savez(f, **self.timing())
-        except OSError as exc:
-            self.get_logger().error(f"timing_log: could not write {path!r} ({exc})")
 
     def destroy_node(self):
         self._write_timing_log()

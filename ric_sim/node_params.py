@@ -1,6 +1,8 @@
 """The ``ric_sim`` node's parameters: the table (:data:`SIM_PARAMS`, the shared ones
-first), the world built from them (:func:`world_from_params`), and the check of a change
-at run time (:func:`check_request`).
+first), the world built from them (:func:`world_from_params`) and its commands' joint
+order (:func:`command_order`), what the node logs of them at start-up
+(:func:`describe_world`, :func:`friction_warning`), and the check of a change at run
+time (:func:`check_request`).
 
 Plain Python: no rclpy (the node, :mod:`ric_sim.node`, registers the callback).
 """
@@ -410,6 +412,47 @@ def world_from_params(p: dict) -> ArmWorld:
     except ValueError as exc:
         field, _, reason = str(exc).replace("world parameter ", "", 1).partition(": ")
         raise ParameterConfigError(WORLD_TO_PARAM.get(field, field), reason) from None
+
+
+def command_order(p: dict, joints) -> np.ndarray:
+    """The commands' joint order (:func:`ric_msgs_py.contract.command_order` of
+    ``command_joints`` against the arm's ``joints``); forward_effort only in realtime.
+    Raises :class:`ParameterConfigError` naming the parameter at fault."""
+    if p["command_interface"] == "forward_effort" and p["mode"] != "realtime":
+        raise ParameterConfigError(
+            "command_interface",
+            "forward_effort needs mode "
+            "realtime: its commands carry no stamp, so none can "
+            "be matched to a lockstep state",
+        )
+    try:
+        return contract.command_order(p["command_joints"], joints)
+    except ValueError as exc:
+        raise ParameterConfigError("command_joints", str(exc)) from None
+
+
+def describe_world(world: ArmWorld, p: dict) -> str:
+    """The start-up line of the world built from ``p``: mode, rate, joints, environment."""
+    where = world.environment
+    centre = world.crank_centre
+    if centre is not None:
+        where += f": centre {np.round(centre, 4).tolist()} m, radius {p['crank.radius']} m"
+    return (
+        f"{p['mode']} at {p['rate_hz']:g} Hz x {p['substeps']} substeps, "
+        f"{world.m} controlled joints, {where}"
+    )
+
+
+def friction_warning(world: ArmWorld, p: dict) -> str | None:
+    """Why ``friction`` is too much for the physics step of ``world``, or None."""
+    if not world.friction_step_factor > 1.0:
+        return None
+    return (
+        f"friction {p['friction']} Nms/rad is too much for an explicit friction at a "
+        f"physics step of {world.config.time_step:g} s with this arm: dt * max "
+        f"eig(M^-1 B) = {world.friction_step_factor:.2f} (unstable above 2); "
+        "lower friction or raise substeps"
+    )
 
 
 def check_request(request) -> SetParametersResult:
