@@ -102,6 +102,7 @@ class ControllerReports:
     """The node's /diagnostics (see module docstring): ``pub_diag`` publishes them."""
 
     def _init_reports(self) -> None:
+        """The timing kept for the reports, and the report itself."""
         self._last_valid_wall = time.monotonic()
         self._compute_us = np.full(COMPUTE_WINDOW, np.nan)  # ring of the last steps' [µs]
         self._compute_n = 0

@@ -134,6 +134,7 @@ class SimReports:
     them."""
 
     def _init_reports(self) -> None:
+        """The timing kept for the reports and ``timing_log``, and the report itself."""
         self.missed_deadlines = 0
         # Latency of the last LATENCY_WINDOW commands (a ring), and the worst of the run.
         self._latency = np.full(LATENCY_WINDOW, np.nan)
@@ -157,6 +158,8 @@ class SimReports:
         self.latency_samples, self.latency_max_us = 0, math.nan
 
     def _record_latency(self, us: float, sent: float) -> None:
+        """A command's latency ``us`` [µs] after its state went out at ``sent`` (monotonic
+        [s]), into the ring."""
         i = self.latency_samples % LATENCY_WINDOW
         self._latency[i] = us
         self._latency_sent[i] = sent
