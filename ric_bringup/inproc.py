@@ -172,11 +172,11 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
 
-    from ric_controller.node import InternalsWriter
+    from ric_controller.node_io import InternalsWriter
     from ric_msgs_py.diagnostics import OK, WARN
     from ric_sim.core import clock_every
     from ric_sim.ft_output import ft_output
-    from ric_sim.node import state_bytes, state_names
+    from ric_sim.node_io import state_bytes, state_names
 
     from .errors import Interrupted, RunError
     from .monitor import DISTURBANCE, TARGET_POSE, recorded_topics, target_pose_message
