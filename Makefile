@@ -17,8 +17,11 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-## Run the paper's experiment headless (lockstep, mode ric) and write its results.
+## Run the paper's experiment headless (lockstep, mode ric) and write its results
+## (runs/demo is the demo's own folder: each demo writes it anew; a bag is never
+## written over, so the last one goes first).
 demo: $(STAMP)
+	rm -rf runs/demo
 	$(VENV)/bin/ric run --mode ric --out runs/demo
 
 ## Run the three control laws and regenerate the README's comparison (docs/compare).

@@ -64,6 +64,15 @@ def qos_from_rclpy(profile) -> object:
     )
 
 
+def refuse_existing_bag(folder: str | Path) -> None:
+    """Raise FileExistsError when ``folder`` holds a bag (its metadata.yaml or its
+    ``<folder name>_0.mcap``): a run checks this before it writes anything there."""
+    folder = Path(folder).resolve()
+    for existing in (folder / "metadata.yaml", folder / f"{folder.name}_0.mcap"):
+        if existing.exists():
+            raise FileExistsError(ERR_EXISTS.format(folder=folder, what=existing.name))
+
+
 class BagRecorder(McapFile):
     """Writes raw CDR messages of several topics into a rosbag2 bag folder.
 
@@ -74,10 +83,8 @@ class BagRecorder(McapFile):
 
     def __init__(self, folder: str | Path, metadata: dict | None = None) -> None:
         self.folder = Path(folder).resolve()
+        refuse_existing_bag(self.folder)
         path = self.folder / f"{self.folder.name}_0.mcap"
-        for existing in (self.folder / "metadata.yaml", path):
-            if existing.exists():
-                raise FileExistsError(ERR_EXISTS.format(folder=self.folder, what=existing.name))
         self.folder.mkdir(parents=True, exist_ok=True)
         self._store = typestore()
         self._schemas: dict[str, int] = {}

@@ -249,6 +249,8 @@ def _run(args) -> int:
             transport=args.transport,
             foxglove=(args.foxglove_host, args.foxglove_port) if args.foxglove else None,
         )
+    except FileExistsError as exc:  # --out names the folder of an earlier run
+        return _refused("run", f"{exc}; name another --out, or remove that folder")
     except Interrupted as exc:
         print(f"\nric run: {exc}; nodes stopped", file=sys.stderr)
         _partial_metrics(args.out)

@@ -178,12 +178,14 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     from ric_sim.ft_output import ft_output
     from ric_sim.node_io import state_bytes, state_names
 
+    from .bag import refuse_existing_bag
     from .errors import Interrupted, RunError
     from .monitor import DISTURBANCE, TARGET_POSE, recorded_topics, target_pose_message
     from .recording import type_name_of
     from .scenarios import run_params, target_send_s
 
     wall0 = time.monotonic()
+    refuse_existing_bag(out)  # before a file of this run is written there
     out.mkdir(parents=True, exist_ok=True)
     (out / "params.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     target = run_params(cfg)  # the scenario's target pose, sent at its time

@@ -166,6 +166,10 @@ class System:
         self.foxglove = foxglove
         self.view = None
         self.out = Path(out)
+        if record is not None:
+            from .bag import refuse_existing_bag
+
+            refuse_existing_bag(self.out)  # before a file of this run is written there
         self.out.mkdir(parents=True, exist_ok=True)
         self.namespace = check_namespace(namespace)
         ctl = node_params(cfg, contract.CONTROLLER_NODE)

@@ -30,6 +30,7 @@ import yaml
 from conftest import CONFIG
 from test_run_health import RicRun
 
+import ric_msgs_py as contract
 from ric_bringup.orchestrator import node_cpus
 
 RATE_HZ = 500.0  # a rate this 2-core machine holds in realtime while other tests run
@@ -69,7 +70,11 @@ def test_realtime_run_over_forward_effort_reaches_the_papers_excursions(tmp_path
     m = r.metrics()
     params = yaml.safe_load((r.out / "params.yaml").read_text())
     assert params["ric_controller"]["ros__parameters"]["command_interface"] == "forward_effort"
-    assert "commands" not in m["samples"]  # nothing went on /effort_commands
+    info = yaml.safe_load((r.out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    topics = {t["topic_metadata"]["name"] for t in info["topics_with_message_count"]}
+    assert contract.EFFORT_COMMANDS not in topics  # nothing went on /effort_commands
+    # the command series is the torque sent, stamped by the state it answers
+    assert m["samples"]["commands"] == m["samples"]["torques"], m["samples"]
     assert m["health"]["signals"]["answered_state_share"] > 0.5, m["health"]
     assert m["health"]["signals"]["skipped_state_share"] < 0.3, m["health"]
     assert m["crank_angle_final_deg"] == pytest.approx(360.0, abs=1.0)

@@ -206,6 +206,28 @@ def test_ric_run_refuses_a_realtime_inproc_run(tmp_path):
         run(out=tmp_path, transport="inproc", lockstep=False)
 
 
+@pytest.mark.parametrize("transport", ["inproc", "ros"])
+def test_ric_run_refuses_an_out_folder_that_holds_a_bag(tmp_path, transport):
+    """A bag is never written over: ``--out`` naming an earlier run's folder is refused
+    with exit 2 and the reason, before anything starts, and the folder is left as it was."""
+    import subprocess
+
+    from procs import RIC
+
+    (tmp_path / "metadata.yaml").write_text("earlier run\n")
+    p = subprocess.run(
+        [RIC, "run", "--transport", transport, "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    assert "holds a bag already (metadata.yaml)" in p.stderr and "another --out" in p.stderr
+    assert "Traceback" not in p.stderr
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["metadata.yaml"]
+    assert (tmp_path / "metadata.yaml").read_text() == "earlier run\n"
+
+
 def test_a_re_sent_state_is_answered_with_the_bytes_of_its_first_answer():
     """The simulator re-sends the state at t = 0 until the run starts (and after a
     missed deadline): each answer must be the first one, to the sign of every zero."""
