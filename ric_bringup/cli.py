@@ -364,6 +364,8 @@ def _compare(args) -> int:
 
     try:
         compare(args.out, config=args.config, jobs=args.jobs, scenario=args.scenario)
+    except FileExistsError as exc:  # --out holds an earlier comparison
+        return _refused("compare", f"{exc}; name another --out, or remove that folder")
     except RunError as exc:
         return _refused("compare", exc)
     print(f"table: {args.out}/compare.md")

@@ -119,10 +119,13 @@ def compare(
 ) -> dict:
     """Run every mode in lockstep (``jobs`` at a time, each `ric run` its own process and
     domain), then write ``compare.png`` and ``compare.md`` into ``out``; the metrics."""
+    from .bag import refuse_existing_bag
     from .jobs import run_jobs
     from .plots import plot_compare
 
     out = Path(out)
+    for mode in MODES:  # before any run starts: a bag is never written over
+        refuse_existing_bag(out / mode)
     out.mkdir(parents=True, exist_ok=True)
     jobs = jobs or min(len(MODES), os.cpu_count() or 1)
     job_list = []

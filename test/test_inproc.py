@@ -228,6 +228,24 @@ def test_ric_run_refuses_an_out_folder_that_holds_a_bag(tmp_path, transport):
     assert (tmp_path / "metadata.yaml").read_text() == "earlier run\n"
 
 
+def test_ric_compare_refuses_an_out_folder_that_holds_a_comparison(tmp_path):
+    """The same for ``ric compare``: one mode's folder holding a bag stops it before any
+    run starts (no other mode's folder is made)."""
+    import subprocess
+
+    from procs import RIC
+
+    (tmp_path / "ric").mkdir()
+    (tmp_path / "ric" / "metadata.yaml").write_text("earlier run\n")
+    p = subprocess.run(
+        [RIC, "compare", "--out", str(tmp_path)], capture_output=True, text=True, timeout=120
+    )
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    assert "ric compare:" in p.stderr and "holds a bag already" in p.stderr
+    assert "Traceback" not in p.stderr
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["ric"]
+
+
 def test_a_re_sent_state_is_answered_with_the_bytes_of_its_first_answer():
     """The simulator re-sends the state at t = 0 until the run starts (and after a
     missed deadline): each answer must be the first one, to the sign of every zero."""
