@@ -493,6 +493,13 @@ def test_killed_controller_lets_the_simulator_brake_the_arm(tmp_path):
         eff = np.array([m.effort[:4] for m in rows])
         vel = np.array([m.velocity[:4] for m in rows])
         watchdog, step = 0.05, 1.0 / 500.0
+        # A process killed half-way through a publication can reach one reader and not the
+        # other: the simulator may have applied a last command the monitor never got. Each
+        # new command shows as a new applied torque, so that dates it too (a command held
+        # past the watchdog shows as the same torque, and is not taken for a new one).
+        new = [s for s, a, b in zip(t[1:], eff[:-1], eff[1:]) if np.any(b != a) and np.any(b != 0)]
+        if new:
+            t_last = max(t_last, new[-1] - step)
         late = t > t_last + watchdog + 2 * step
         assert late.sum() > 500  # a second of simulation after the controller went silent
         np.testing.assert_array_equal(eff[late], 0.0)  # zero torque after the watchdog
