@@ -19,11 +19,28 @@ class NodeCrashed(RunError):
             if returncode < 0
             else f"exit status {returncode}"
         )
+        said = last_line(log)
         super().__init__(
-            f"{node} stopped unexpectedly ({how}) at t = {sim_time:.3f} s; its log: {log}"
+            f"{node} stopped unexpectedly ({how}) at t = {sim_time:.3f} s"
+            + (f", its last line: {said}" if said else "")
+            + f"; its log: {log}"
         )
         self.node = node
         self.returncode = returncode
+
+
+def last_line(log: Path, tail_bytes: int = 4096) -> str:
+    """The last non-empty line of a node's log (where a node that refused to start says
+    why), at most 300 characters; "" when there is none or no log."""
+    try:
+        with open(log, "rb") as f:
+            f.seek(0, 2)
+            f.seek(max(0, f.tell() - tail_bytes))
+            text = f.read().decode("utf-8", "replace")
+    except OSError:
+        return ""
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    return lines[-1][:300] if lines else ""
 
 
 class Interrupted(RunError):
