@@ -359,18 +359,37 @@ def _plot(args) -> int:
 
 
 def _compare(args) -> int:
-    from .compare import compare
+    from .compare import CompareFailed, compare, unhealthy
     from .errors import RunError
 
+    if args.duration is not None and not args.duration > 0:  # NaN too
+        return _refused("compare", f"--duration {args.duration}: simulated seconds, above 0")
     try:
-        compare(args.out, config=args.config, jobs=args.jobs, scenario=args.scenario)
+        metrics = compare(
+            args.out,
+            config=args.config,
+            jobs=args.jobs,
+            scenario=args.scenario,
+            duration=args.duration,
+        )
     except FileExistsError as exc:  # --out holds an earlier comparison
         return _refused("compare", f"{exc}; name another --out, or remove that folder")
+    except CompareFailed as exc:  # a run that left no metrics: a crash, a refusal
+        print(f"ric compare: {exc}", file=sys.stderr)
+        return 1
     except RunError as exc:
         return _refused("compare", exc)
+    except KeyboardInterrupt:  # the runs are stopped already (run_jobs)
+        print("\nric compare: interrupted; runs stopped", file=sys.stderr)
+        return 130
     print(f"table: {args.out}/compare.md")
     print(f"figure: {args.out}/compare.png")
-    return 0
+    bad = unhealthy(metrics)
+    for mode, problems in bad.items():
+        print(
+            f"ric compare: the {mode} run was not healthy: " + "; ".join(problems), file=sys.stderr
+        )
+    return 3 if bad else 0
 
 
 def _scenarios(args) -> int:
@@ -618,6 +637,12 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--out", default="runs/compare", help="output folder (runs/compare)")
     _run_config(cp)
     cp.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
+    cp.add_argument(
+        "--duration",
+        type=float,
+        help="simulated seconds per run (default: the scenario's ric_run.duration_s, "
+        "else turn + 1 s)",
+    )
     cp.set_defaults(func=_compare)
     sc = sub.add_parser(
         "scenarios",

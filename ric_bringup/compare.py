@@ -7,6 +7,8 @@ import os
 import sys
 from pathlib import Path
 
+from .errors import RunError
+
 MODES = ("conventional", "ric", "consistent")
 
 ROWS = (  # (label, getter, format)
@@ -110,15 +112,42 @@ def compare_table(metrics: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+class CompareFailed(RunError):
+    """A mode's `ric run` ended without its metrics (it crashed or did not start); the
+    message names each such mode, its exit code and what it said last."""
+
+
+def _last_words(log: str, lines: int = 6) -> str:
+    """The end of a run's output, where `ric run` says why it stopped."""
+    tail = [line for line in log.strip().splitlines() if line.strip()][-lines:]
+    return "\n".join("    " + line for line in tail)
+
+
+def unhealthy(metrics: dict) -> dict:
+    """{mode: its health problems} of the modes whose run was not healthy."""
+    return {
+        m: v.get("health_problems", []) for m, v in metrics.items() if not v.get("healthy", True)
+    }
+
+
 def compare(
     out: str | Path,
     config: str | None = None,
     jobs: int | None = None,
     progress=print,
     scenario: str | None = None,
+    duration: float | None = None,
 ) -> dict:
     """Run every mode in lockstep (``jobs`` at a time, each `ric run` its own process and
-    domain), then write ``compare.png`` and ``compare.md`` into ``out``; the metrics."""
+    domain; ``duration`` [s] of simulated time, default the scenario's), then write
+    ``compare.png`` and ``compare.md`` into ``out``; the metrics of every mode.
+
+    Every mode runs to its end, whatever the others do. A run that was not healthy still
+    has its column (``compare.md`` names it and its problems under the table; the caller
+    tells from :func:`unhealthy`). Raises:
+        CompareFailed: a mode's run left no metrics; the others' runs stay in their
+            folders, and no table or figure is written.
+    """
     from .bag import refuse_existing_bag
     from .jobs import run_jobs
     from .plots import plot_compare
@@ -146,9 +175,21 @@ def compare(
             cmd += ["--config", str(config)]
         if scenario:
             cmd += ["--scenario", str(scenario)]
+        if duration is not None:
+            cmd += ["--duration", repr(float(duration))]
         job_list.append((mode, cmd))
     progress(f"ric compare: {len(MODES)} runs, {jobs} at a time")
-    run_jobs(job_list, jobs, progress)
+    results = run_jobs(job_list, jobs, progress)
+    # exit 0: healthy; 3: not healthy, its metrics written; anything else: no result
+    failed = {m: r for m, r in results.items() if r[0] not in (0, 3)}
+    if failed:
+        raise CompareFailed(
+            "no comparison: "
+            + "; ".join(
+                f"the {m} run failed (exit code {code}), its last words:\n{_last_words(log)}"
+                for m, (code, log) in failed.items()
+            )
+        )
     metrics = {m: json.loads((out / m / "metrics.json").read_text()) for m in MODES}
     if metrics[MODES[0]].get("task", "polar") == "polar" and scenario in (None, "paper"):
         what = "The paper's crank turn (one turn in 2 s, then 1 s at rest)"
@@ -162,7 +203,12 @@ def compare(
         )
     (out / "compare.md").write_text(
         "# Conventional impedance control vs. RIC vs. dynamically consistent RIC\n\n"
-        f"{what}, lockstep, same configuration for every mode.\n\n" + compare_table(metrics)
+        f"{what}, lockstep, same configuration for every mode.\n\n"
+        + compare_table(metrics)
+        + "".join(
+            f"\n**The `{m}` run was not healthy**: {'; '.join(problems)}.\n"
+            for m, problems in unhealthy(metrics).items()
+        )
     )
     (out / "compare.json").write_text(json.dumps(metrics, indent=2))
     plot_compare({m: out / m for m in MODES}, out)

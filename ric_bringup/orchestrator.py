@@ -431,8 +431,9 @@ def run(
         low_latency: keep the CPUs out of deep idle states during the run (see
             :mod:`ric_bringup.lowlatency`; ``metrics["low_latency_idle"]`` says if it took).
         limits: health limits in place of :data:`HEALTH_LIMITS`' defaults ({limit:
-            value}); ``metrics["healthy"]`` is False, and ``metrics["health_problems"]``
-            names each, when the run breaks one.
+            value}), over the params file's ``ric_run.health.<limit>`` values;
+            ``metrics["healthy"]`` is False, and ``metrics["health_problems"]`` names
+            each, when the run breaks one.
         foxglove: (host, port) to serve the running system to the Foxglove app on
             (:mod:`ric_bringup.foxglove_view`); None: no live view.
         namespace: run both nodes in this ROS namespace ("/left": /left/joint_states,
@@ -450,12 +451,18 @@ def run(
         raise ValueError(f"transport must be one of {TRANSPORTS}, got {transport!r}")
     if transport == "inproc" and not lockstep:
         raise ValueError("an in-process run is lockstep: realtime needs the ROS transport")
-    limits = health_limits("lockstep" if lockstep else "realtime", limits)
     cfg = prepare_config(config, mode, lockstep, params, scenario)
+    section = run_params(cfg)
+    try:  # the params file's ric_run.health.<limit>, then the caller's over them
+        limits = health_limits(
+            "lockstep" if lockstep else "realtime", {**section["health"], **(limits or {})}
+        )
+    except ValueError as exc:
+        raise RunError(f"ric_run.health: {exc}") from None
     ctl = node_params(cfg, "ric_controller")
     mode = ctl.get("mode", "ric")
     if duration is None:
-        duration = run_params(cfg)["duration_s"] or (
+        duration = section["duration_s"] or (
             ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0
         )
     _set(cfg, "ric_sim", "stop_at_s", float(duration))

@@ -22,6 +22,7 @@ from .paths import DEFAULT_CONFIG, SCENARIO_DIR
 
 DEFAULT_SCENARIO = "paper"
 RUN_SECTION = "ric_run"
+HEALTH_PREFIX = "health."  # ric_run.health.<limit>: a health limit of the run
 
 # What the orchestrator reads from a scenario's ric_run section.
 RUN_PARAMS = (
@@ -114,19 +115,28 @@ def load_run_config(config: str | Path | None = None, scenario: str | Path | Non
 
 
 def run_params(cfg: dict) -> dict:
-    """The ``ric_run`` section's values (defaults for those it does not set); RunError
-    naming a parameter it does not know or a bad value."""
+    """The ``ric_run`` section's values (defaults for those it does not set), and under
+    ``"health"`` its ``health.<limit>`` values ({limit: value}: the run's health limits in
+    place of the simulation mode's defaults; the orchestrator refuses an unknown limit);
+    RunError naming a parameter it does not know or a bad value."""
     given: dict = {}
     for section, params in _sections(cfg):  # its own section only: /** is the nodes'
         if section.lstrip("/") == RUN_SECTION:
             _flatten(params, "", given)
     specs = {s.name: s for s in RUN_PARAMS}
+    health = {k: given.pop(k) for k in list(given) if k.startswith(HEALTH_PREFIX)}
     unknown = sorted(set(given) - set(specs))
     if unknown:
         raise RunError(
-            f"{RUN_SECTION}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(specs)}"
+            f"{RUN_SECTION}: unknown parameter(s) {', '.join(unknown)}; known: "
+            f"{', '.join(specs)}, {HEALTH_PREFIX}<limit>"
         )
-    out = {}
+    out: dict = {"health": {}}
+    for name, value in health.items():
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not (ok and math.isfinite(value) and value >= 0):
+            raise RunError(f"{RUN_SECTION}.{name}: {value!r} is no finite number >= 0")
+        out["health"][name[len(HEALTH_PREFIX) :]] = float(value)
     for name, spec in specs.items():
         value = given.get(name, spec.default)
         reason = spec.check(value)

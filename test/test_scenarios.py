@@ -232,6 +232,40 @@ def test_a_bad_run_section_is_refused(tmp_path):
     cfg = {RUN_SECTION: {"ros__parameters": {"duration_s": -1.0}}}
     with pytest.raises(RunError, match="duration_s"):
         run_params(cfg)
+    for bad in (-0.1, float("nan"), "fast", True):
+        cfg = {RUN_SECTION: {"ros__parameters": {"health": {"min_realtime_factor": bad}}}}
+        with pytest.raises(RunError, match="health.min_realtime_factor.*finite number"):
+            run_params(cfg)
+
+
+def test_health_limits_from_the_run_section_and_the_callers_over_them(tmp_path):
+    from ric_bringup.orchestrator import HEALTH_LIMITS, run
+
+    cfg = {RUN_SECTION: {"ros__parameters": {"health": {"max_rejected_input_share": 0.2}}}}
+    assert run_params(cfg)["health"] == {"max_rejected_input_share": 0.2}
+    assert run_params({})["health"] == {}  # none: the simulation mode's defaults
+    # a limit nobody knows is refused by the run before anything starts, naming the known
+    own = tmp_path / "own.yaml"
+    own.write_text("ric_run:\n  ros__parameters:\n    health.max_missed_deadlines: 0.1\n")
+    with pytest.raises(RunError, match="ric_run.health: unknown health limits.*max_missed"):
+        run(config=own, out=tmp_path / "run", transport="inproc", duration=0.01)
+    assert not (tmp_path / "run").exists()
+    # the file's limit, and the caller's (ric run's options) over it
+    own.write_text(
+        "ric_run:\n  ros__parameters:\n    health.min_realtime_factor: 1000.0\n"
+        "    health.max_rejected_input_share: 0.5\n"
+    )
+    m = run(
+        config=own,
+        out=tmp_path / "run",
+        transport="inproc",
+        duration=0.05,
+        limits={"max_rejected_input_share": 0.25},
+    )
+    limits = m["health"]["limits"]
+    assert limits["min_realtime_factor"] == 1000.0 and limits["max_rejected_input_share"] == 0.25
+    assert limits["max_watchdog_share"] == HEALTH_LIMITS["max_watchdog_share"]["lockstep"]
+    assert not m["healthy"] and any("realtime factor" in p for p in m["health_problems"])
 
 
 def test_the_in_process_runner_reads_a_scenarios_joint_names():
