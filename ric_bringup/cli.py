@@ -416,7 +416,7 @@ def _params(args) -> int:
 def _sweep(args) -> int:
     from .errors import RunError
     from .study import engine_of
-    from .sweep import FACTOR, MODE_AXIS, PROJECTIONS, parse_axis, sweep
+    from .sweep import FACTOR, MODE_AXIS, PROJECTIONS, cell_name, parse_axis, sweep
 
     try:
         axes = [parse_axis(a) for a in args.axis]
@@ -446,6 +446,14 @@ def _sweep(args) -> int:
     if (Path(args.out) / "tradeoff.png").exists():
         print(f"figure: {args.out}/tradeoff.png")
     print(f"{sum(r['stable'] for r in rows.values())} of {len(rows)} runs stable")
+    names = [name for name, _ in axes]
+    sick = [cell_name(dict(zip(names, k))) for k, r in rows.items() if r.get("healthy") is False]
+    if sick:  # results still, but said (metrics.md, Health)
+        print(
+            f"ric sweep: {len(sick)} of {len(rows)} runs not healthy: {', '.join(sick)} "
+            "(each run's metrics.json names the cause)",
+            file=sys.stderr,
+        )
     return 0
 
 

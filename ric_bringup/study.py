@@ -688,7 +688,19 @@ def main(argv: list[str] | None = None) -> int:
     figure = write_figure(spec, rows, out)
     if figure is not None:
         print(f"figure: {figure}")
+    sick = unhealthy_rows(rows)
+    if sick:  # results still (a study may explore where runs break), but said
+        print(
+            f"ric study: {len(sick)} of {len(rows)} runs not healthy (column healthy; each "
+            f"run's metrics.json names the cause), e.g. {sick[0].get('params_file', '?')}",
+            file=sys.stderr,
+        )
     return 1 if failed else 0
+
+
+def unhealthy_rows(rows: list[dict]) -> list[dict]:
+    """The rows of runs that completed but were not healthy (metrics.md, Health)."""
+    return [r for r in rows if not r.get("error") and str(r.get("healthy")) == "False"]
 
 
 # a crank run's (the paper's), then a position / pose run's (a scenario's: its weighted
@@ -753,6 +765,12 @@ def write_summary(spec: StudySpec, rows: list[dict], out: Path) -> Path:
     if any(_has(r, "stable") for r in rows):
         stable = sum(str(r.get("stable")) == "True" for r in rows)
         text += f"\n{stable} of {len(rows)} runs stable (the torque-based verdict).\n"
+    if any(_has(r, "healthy") for r in rows):
+        healthy = sum(str(r.get("healthy")) == "True" for r in rows)
+        text += (
+            f"\n{healthy} of {len(rows)} runs healthy (deadlines, rejected inputs, finite "
+            "values: each run's metrics.json names what broke).\n"
+        )
     path = out / "summary.md"
     path.write_text(text)
     return path

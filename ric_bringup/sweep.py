@@ -183,6 +183,7 @@ def judge(m: dict) -> dict:
         # (a stray publisher in its domain, say) disturbed it: its numbers are suspect
         "rejected_inputs": m["rejected_inputs"],
         "missed_deadlines": m["missed_deadlines"],
+        "healthy": bool(m.get("healthy", True)),
     }
 
 
@@ -396,7 +397,9 @@ _JUDGED = (
     "torque_ripple_rms_nm",
     *_INTS,
     "stable",
+    "healthy",
 )
+_BOOLS = ("stable", "healthy")
 
 
 def _typed(row: dict) -> dict:
@@ -412,7 +415,7 @@ def _typed(row: dict) -> dict:
             v
             if not isinstance(v, str)
             else v == "True"
-            if k == "stable"
+            if k in _BOOLS
             else int(v)
             if k in _INTS
             else float(v)

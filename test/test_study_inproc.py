@@ -127,3 +127,42 @@ def test_a_study_over_two_scenarios_runs_each_row_in_its_own(tmp_path):
     again = run_study(spec, out, LocalEngine(jobs=1), inproc_runner, progress=told.append)
     assert "2 already done, 0 to run" in told[0]
     assert [r["run_id"] for r in again] == [r["run_id"] for r in rows]
+
+
+def test_a_study_says_how_many_of_its_runs_were_not_healthy(tmp_path):
+    """Runs that complete but break a health limit are rows like any other (a study may
+    explore where runs break), and the study says how many: on stderr, naming a run's
+    params file, and in its summary."""
+    import yaml
+
+    from ric_bringup.paths import DEFAULT_CONFIG
+
+    cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    # a limit no lockstep run meets, from the params file as a user sets one
+    cfg["ric_run"] = {"ros__parameters": {"health": {"min_realtime_factor": 1000.0}}}
+    config = tmp_path / "strict.yaml"
+    config.write_text(yaml.safe_dump(cfg))
+    spec_file = tmp_path / "spec.yaml"
+    spec_file.write_text(
+        textwrap.dedent(f"""
+        name: strict
+        config: {config}
+        duration: 0.05
+        grid:
+          ric_controller.mode: [ric, consistent]
+    """)
+    )
+    out = tmp_path / "study"
+    p = subprocess.run(
+        [RIC, "study", str(spec_file), "--out", str(out), "--jobs", "1"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert p.returncode == 0, (p.stdout, p.stderr)  # results, not failures
+    assert "ric study: 2 of 2 runs not healthy" in p.stderr, p.stderr
+    assert "params.yaml" in p.stderr
+    assert "0 of 2 runs healthy" in (out / "summary.md").read_text()
+    for run in (out / "runs").iterdir():
+        m = json.loads((run / "metrics.json").read_text())
+        assert not m["healthy"] and "realtime factor" in m["health_problems"][0]

@@ -266,3 +266,25 @@ def test_a_sweep_of_a_scenario_is_a_study_of_its_runs_scaling_its_weighted_joint
     assert "2 runs, 1 already done, 1 to run" in told[0]
     assert again == first
     assert (tmp_path / "sweep.md").read_text() == md
+
+
+def test_ric_sweep_names_its_runs_that_were_not_healthy(tmp_path):
+    """A sweep's runs that break a health limit stay in its table (results, exit 0), and
+    the sweep names them on stderr; the row says so as it comes back from the table."""
+    import yaml
+
+    cfg = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    cfg["ric_run"] = {"ros__parameters": {"health": {"min_realtime_factor": 1000.0}}}
+    config = tmp_path / "strict.yaml"
+    config.write_text(yaml.safe_dump(cfg))
+    cmd = [RIC, "sweep", "--out", str(tmp_path / "s"), "--config", str(config)]
+    cmd += ["--duration", "0.05", "--axis", "ric_controller.mode=ric,consistent"]
+    for _ in range(2):  # run, then read back from its table
+        p = subprocess.run(cmd, env=ros_env(), capture_output=True, text=True, timeout=300)
+        assert p.returncode == 0, (p.stdout, p.stderr)
+        assert "ric sweep: 2 of 2 runs not healthy: moderic, modeconsistent" in p.stderr, p.stderr
+    rows = json.loads((tmp_path / "s" / "sweep.json").read_text())
+    assert [(r["ric_controller.mode"], r["healthy"]) for r in rows] == [
+        ("ric", False),
+        ("consistent", False),
+    ]
