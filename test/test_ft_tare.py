@@ -160,6 +160,25 @@ def test_the_tools_weight_is_taken_off_in_a_turned_sensor_frame(tare_harness, se
         )
 
 
+def test_the_offset_is_taken_off_in_the_sensors_frame_before_it_is_turned(
+    tare_harness, sensor_urdf
+):
+    """A sensor turned out of the arm's plane, with a bias in its own frame: the tare's
+    offset comes off the reading in that frame, then the force is turned into the world
+    (offset taken off after the turn, the force would be off by R b - b, 3.6 N here)."""
+    h = tare_harness(urdf_path=str(sensor_urdf))
+    R, _ = h.ctl.model.link_placement(Q0, "ft_sensor")
+    bias = np.array(BIAS[:3])
+    assert np.linalg.norm(R @ bias - bias) > 1.0  # the test can tell the two apart
+    res = h.tare(lambda stamp: bias, frame="ft_sensor")
+    assert res.success, res.message
+    for contact in ([6.0, -4.0, 2.0], [0.0, 3.0, -7.0]):
+        reading = R.T @ np.array(contact) + bias
+        np.testing.assert_allclose(
+            h.force_of(reading, frame="ft_sensor"), contact, rtol=0, atol=1e-9
+        )
+
+
 def test_a_refused_tare_keeps_the_offset_found_before(tare_harness):
     h = tare_harness()
     assert h.tare(lambda stamp: BIAS[:3]).success
