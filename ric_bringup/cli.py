@@ -187,6 +187,26 @@ def _low_latency_note(r: dict) -> None:
         )
 
 
+def _bad_run_inputs(args) -> str | None:
+    """Why ``--duration``, ``--scenario`` or ``--config`` cannot make a run (None: they
+    can), found before any node starts or any file is written."""
+    import math
+
+    from .errors import RunError
+    from .scenarios import load_run_config
+
+    duration = getattr(args, "duration", None)
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        return f"--duration {duration}: simulated seconds, a finite number above 0"
+    try:
+        load_run_config(args.config, args.scenario)
+    except RunError as exc:
+        return str(exc)
+    except (OSError, ValueError) as exc:  # a missing or unreadable params file
+        return f"--config {args.config}: {exc}"
+    return None
+
+
 def _run(args) -> int:
     from .orchestrator import HEALTH_LIMITS, Interrupted, RunError, format_summary, run
 
@@ -201,6 +221,8 @@ def _run(args) -> int:
     sim_mode = "realtime" if args.realtime else "lockstep"
     if args.realtime and args.transport == "inproc":
         return _refused("run", "--realtime needs --transport ros (an in-process run is lockstep)")
+    if why := _bad_run_inputs(args):
+        return _refused("run", why)
     source = (
         " + ".join(str(s) for s in (args.scenario, args.config) if s) or "config/crank_task.yaml"
     )
@@ -329,7 +351,7 @@ def _metrics(args) -> int:
 
     try:
         m = metrics_from_recording(args.recording, params_file=_params_file(args))
-    except (ValueError, RunError) as exc:
+    except (ValueError, RunError, OSError) as exc:  # OSError: no such recording
         return _refused("metrics", exc)
     m.setdefault("wall_time_s", float("nan"))
     m.setdefault("realtime_factor", float("nan"))
@@ -351,7 +373,7 @@ def _plot(args) -> int:
 
     try:
         paths = plot_run(args.dir, params_file=_params_file(args))
-    except (ValueError, RunError) as exc:
+    except (ValueError, RunError, OSError) as exc:  # OSError: no such recording
         return _refused("plot", exc)
     for path in paths:
         print(f"figure: {path}")
@@ -362,8 +384,8 @@ def _compare(args) -> int:
     from .compare import CompareFailed, compare, unhealthy
     from .errors import RunError
 
-    if args.duration is not None and not args.duration > 0:  # NaN too
-        return _refused("compare", f"--duration {args.duration}: simulated seconds, above 0")
+    if why := _bad_run_inputs(args):  # before any of the three runs starts
+        return _refused("compare", why)
     try:
         metrics = compare(
             args.out,

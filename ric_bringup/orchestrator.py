@@ -451,6 +451,8 @@ def run(
         raise ValueError(f"transport must be one of {TRANSPORTS}, got {transport!r}")
     if transport == "inproc" and not lockstep:
         raise ValueError("an in-process run is lockstep: realtime needs the ROS transport")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration {duration}: simulated seconds, a finite number above 0")
     cfg = prepare_config(config, mode, lockstep, params, scenario)
     section = run_params(cfg)
     try:  # the params file's ric_run.health.<limit>, then the caller's over them
