@@ -4,11 +4,14 @@ exit 1 naming each such mode and what it said, with no traceback and no table. E
 runs to its end either way."""
 
 import json
+import os
+import signal
 import subprocess
+import time
 from pathlib import Path
 
 import yaml
-from procs import RIC, ros_env
+from procs import RIC, alive, children, node_children, ros_env, wait_for
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "crank_task.yaml"
 MODES = ("conventional", "ric", "consistent")
@@ -70,3 +73,35 @@ def test_a_duration_that_is_no_positive_number_is_refused_before_any_run(tmp_pat
         assert p.returncode == 2, (bad, p.stdout, p.stderr)
         assert "--duration" in p.stderr and "above 0" in p.stderr
         assert not (tmp_path / "cmp").exists()
+
+
+def test_ctrl_c_stops_every_run_and_exits_130(tmp_path):
+    """SIGINT to `ric compare` alone (not its process group, so the runs hear it from
+    ric compare only): every running `ric run` is stopped with its nodes, and the
+    comparison exits 130 saying so, with no table."""
+    out = tmp_path / "cmp"
+    p = subprocess.Popen(
+        [RIC, "compare", "--out", str(out), "--jobs", "2", "--duration", "30"],
+        env=ros_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        # both runs started and their nodes up: 2 ric run children with 2 nodes each
+        runs = wait_for(lambda: len(children(p.pid)) == 2 and children(p.pid), 60)
+        assert runs, "ric compare did not start two runs"
+        nodes = {pid: node_children(pid) for pid in runs}
+        assert all(nodes.values()), nodes
+        time.sleep(1.0)
+        os.kill(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 130, err
+    assert "ric compare: interrupted; runs stopped" in err and "Traceback" not in err
+    left = [pid for pid in [*runs, *(k for n in nodes.values() for k in n)] if alive(pid)]
+    assert not left, f"left running: {left}"
+    assert not (out / "compare.md").exists()
