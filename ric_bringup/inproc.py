@@ -266,7 +266,7 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
                 send_ns = None
             # the controller: the wrench, then the state it pairs with
             t0 = time.perf_counter()
-            ctl.add_wrench(ns, wrench_frame, force)
+            ctl.add_wrench(ns, wrench_frame, force, torque)
             step = ctl.step(ns, s.q, s.dq)
             us = (time.perf_counter() - t0) * 1e6
             if step is not None:
@@ -279,7 +279,7 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
                         internals_w.task_state(ns, step.parts, step.target),
                         ns,
                     )
-                    rec.write(topics["force"], internals_w.force(ns, step.force), ns)
+                    rec.write(topics["force"], internals_w.force(ns, step.force, step.moment), ns)
                     rec.write(topics["torques"], internals_w.torques(ns, step.tau, step.parts), ns)
                     rec.write(topics["compute_time"], serialize_message(Float64(data=us)), ns)
             if stop_ns > 0 and ns >= stop_ns:

@@ -75,6 +75,9 @@ ERR_GAIN_LENGTH = "needs {l} values (one per coordinate of the {task} task: {lab
 ERR_TRAJECTORY = (
     "{kind!r} does not go with task {task!r} (crank: polar; circle, hold: position or pose)"
 )
+ERR_USE_TORQUE = (
+    "ft.use_torque needs task 'pose': a {task!r} task has no rotation to answer a moment with"
+)
 
 
 def task_gain(p: dict, name: str) -> list:
@@ -124,6 +127,8 @@ def check_params(specs: dict, p: dict) -> list[tuple[str, str]]:
                     ),
                 )
             )
+    if p.get("ft.use_torque") and task != "pose":
+        errors.append(("ft.use_torque", ERR_USE_TORQUE.format(task=task)))
     kind = p["trajectory.kind"]
     if (kind == "crank") != (task == "polar"):
         errors.append(("trajectory.kind", ERR_TRAJECTORY.format(kind=kind, task=task)))
@@ -177,12 +182,14 @@ class Blend:
 class Step:
     """What one step computed: the command ``tau`` (m,) [Nm] after the limits, the law's
     ``parts`` (before them) and the ``target`` it tracked; ``force``: (3,) [N], world
-    frame, the filtered force the law took."""
+    frame, the filtered force the law took; ``moment`` (3,) [Nm], world frame, about the
+    end-effector point: the filtered moment it took (zero without ``ft.use_torque``)."""
 
     tau: np.ndarray
     parts: TorqueParts
     target: Target
     force: np.ndarray
+    moment: np.ndarray
 
 
 class _Quiet:
@@ -249,17 +256,22 @@ class ControllerCore:
         self.last_tau = np.zeros(m)
         self._tau_before = self.last_tau
         self.last_t_ns: int | None = None
-        # (stamp_ns, frame, force (3,) in that frame, or None for a refused one), in the
-        # order they came; and the stamp of the last one that came
-        self.wrenches: deque[tuple[int, str, np.ndarray | None]] = deque(maxlen=WRENCH_BUFFER)
+        # (stamp_ns, frame, force (3,) and torque (3,) in that frame, or None for a refused
+        # one), in the order they came; and the stamp of the last one that came
+        self.wrenches: deque[tuple[int, str, np.ndarray | None, np.ndarray | None]] = deque(
+            maxlen=WRENCH_BUFFER
+        )
         self.wrench_last_ns = -1
         self.wrench_synced = True  # the last step found the wrench of its own stamp
         self.force_filter = ForceFilter(self.task)
         self.f_filtered = self.force_filter.world  # the force the law took, world frame
+        # ft.use_torque: the measured moment about the end-effector point (3,) [Nm], world
+        # frame, and its low-pass (the moment the law took); zero without
+        self.moment = np.zeros(3)
+        self.m_filtered = np.zeros(3)
         # F/T sensor: the offset ~/tare found (sensor frame), the window being collected
         # (end stamp) and how the last window ended (ok, message)
-        self.tare = Tare()
-        self.tare.offset = np.zeros(3)  # the wrenches carry forces (3,) only
+        self.tare = Tare()  # its offset (6,): force and torque, sensor frame
         self.tare_until_ns: int | None = None
         self.tare_result: tuple[bool, str] | None = None
         self.tared = False  # a ~/tare has succeeded (ft.wait_for_tare: the force loop closes)
@@ -389,6 +401,7 @@ class ControllerCore:
         """Simulation time went back to ``stamp`` (the simulator was reset): start over."""
         self.force_filter.reset()
         self.f_filtered = self.force_filter.world
+        self.m_filtered = np.zeros(3)
         if self.tare.collecting:
             self.tare.abandon()
             self.tare_result = (False, "the simulation was reset during the tare window")
@@ -555,10 +568,18 @@ class ControllerCore:
         return True
 
     # -- wrenches ----------------------------------------------------------------------
-    def add_wrench(self, stamp: int, frame: str | None, force: np.ndarray | None) -> None:
-        """A wrench that came, in the order they come: its force (3,) [N] in ``frame``, or
-        None for a refused measurement at ``stamp`` (pairs as no usable one)."""
-        self.wrenches.append((stamp, frame or "", force))  # "": no frame (a refused one)
+    def add_wrench(
+        self,
+        stamp: int,
+        frame: str | None,
+        force: np.ndarray | None,
+        torque: np.ndarray | None = None,
+    ) -> None:
+        """A wrench that came, in the order they come: its force (3,) [N] and torque (3,)
+        [Nm, about the frame's origin] in ``frame`` (None: no torque known, zero), or
+        ``force`` None for a refused measurement at ``stamp`` (pairs as no usable one)."""
+        # "": no frame (a refused one)
+        self.wrenches.append((stamp, frame or "", force, torque))
         self.wrench_last_ns = stamp
 
     def begin_tare(self) -> None:
@@ -574,7 +595,7 @@ class ControllerCore:
     def _tare_sample(
         self, stamp: int, reading: np.ndarray, dq: np.ndarray, tool: np.ndarray
     ) -> None:
-        """One reading (3,) [N], sensor frame, of the window being collected."""
+        """One reading (6,) [N, Nm], sensor frame, of the window being collected."""
         if self.tare_until_ns is None:
             self.tare_until_ns = stamp + round(self.params["ft.tare_window_s"] * 1e9)
         reason = self.tare.add(reading, dq, tool)
@@ -586,7 +607,8 @@ class ControllerCore:
             self.tared = True
             self.tare_result = (
                 True,
-                f"offset {np.round(offset, 4).tolist()} N (sensor frame), the mean of {n} readings",
+                f"offset {np.round(offset[:3], 4).tolist()} N and "
+                f"{np.round(offset[3:], 4).tolist()} Nm (sensor frame), the mean of {n} readings",
             )
 
     def paired_force(self, stamp: int, q: np.ndarray, dq: np.ndarray | None = None) -> np.ndarray:
@@ -596,7 +618,12 @@ class ControllerCore:
         tool's weight (``tool.mass`` at ``tool.com``) and the tared offset, both in the
         sensor's frame, turned from that frame into the world frame at ``q``.
         None qualifies, or it was refused: zero force, counted (``force_fallback_steps``)
-        (and a tare window being collected is abandoned)."""
+        (and a tare window being collected is abandoned).
+
+        With ``ft.use_torque`` it sets :attr:`moment` too: the wrench's torque, less the
+        tool's and the offset's, turned into the world frame and carried from the
+        sensor's origin to the end-effector point p, m_p = R τ_s + (o_s − p) × R f_s
+        (zero when no wrench qualifies)."""
         w = self.wrenches[-1] if self.wrenches else None
         if w is None or w[0] != stamp:  # (the lockstep simulation: the last one is it)
             lo = stamp - round(self.params["max_wrench_age_s"] * 1e9)
@@ -608,6 +635,7 @@ class ControllerCore:
                 if c[0] <= hi and (w is None or c[0] > w[0]):
                     w = c
         self.wrench_synced = w is not None and w[0] == stamp
+        use_torque = self.params["ft.use_torque"]
         if w is None or w[2] is None:
             self.force_fallback_steps += 1
             self.log.warning(
@@ -618,18 +646,30 @@ class ControllerCore:
             if self.tare.collecting:
                 self.tare.abandon()
                 self.tare_result = (False, "no usable wrench paired with a state")
+            if use_torque:
+                self.moment = np.zeros(3)
             return np.zeros(3)
         mass = self.params["tool.mass"]
-        if not (mass or self.tare.collecting or np.count_nonzero(self.tare.offset)):
+        if not (mass or self.tare.collecting or np.count_nonzero(self.tare.offset) or use_torque):
             # the plain sensor (the default): the reading is the force
             if w[1] == self.world_frame:
                 return w[2]
             return np.dot(self.model.link_placement(q, w[1])[0], w[2])
-        R = np.eye(3) if w[1] == self.world_frame else self.model.link_placement(q, w[1])[0]
-        tool = tool_wrench(mass, self.params["tool.com"], R)[:3]
+        world = w[1] == self.world_frame
+        R, origin = (np.eye(3), None) if world else self.model.link_placement(q, w[1])
+        reading = np.concatenate((w[2], np.zeros(3) if w[3] is None else w[3]))
+        tool = tool_wrench(mass, self.params["tool.com"], R)
         if self.tare.collecting:
-            self._tare_sample(stamp, w[2], np.zeros(self.model.m) if dq is None else dq, tool)
-        return np.dot(R, self.tare.apply(w[2], tool))
+            self._tare_sample(stamp, reading, np.zeros(self.model.m) if dq is None else dq, tool)
+        net = self.tare.apply(reading, tool)
+        force = np.dot(R, net[:3])
+        if use_torque:
+            # a wrench in the world frame: its torque is about the end-effector point
+            moment = np.dot(R, net[3:])
+            if origin is not None:
+                moment += np.cross(origin - self.model.ee_position(q), force)
+            self.moment = moment
+        return force
 
     # -- the control step --------------------------------------------------------------
     def step(self, stamp: int, q: np.ndarray, dq: np.ndarray) -> Step | None:
@@ -638,16 +678,22 @@ class ControllerCore:
         command to send, or None when there is none (the law refused the state, counted
         in ``rejected``, or gave a non-finite torque, counted in ``non_finite_torques``)."""
         force = self.paired_force(stamp, q, dq)
+        use_torque = self.params["ft.use_torque"]
         if self.params["ft.wait_for_tare"] and not self.tared:
             # an untared offset read in closed loop is pushed into the contact by the
             # force feedback, where no tare can see it any more: the loop stays open
             force = np.zeros(3)
+            self.moment = np.zeros(3)
         dt = None if self.last_t_ns is None else (stamp - self.last_t_ns) * 1e-9
         frame, tau_f = self.params["force_filter_frame"], self.params["force_filter_tau_s"]
         if dt != 0.0 or tau_f <= 0:
             self.f_filtered = self.force_filter.update(
                 force, dt, tau_f, frame, self.model.ee_position(q) if frame == "task" else None
             )
+            if use_torque:  # the moment's low-pass: the force's (a pose task's
+                # coordinates are the world's, so its frame makes no difference)
+                a = 1.0 if tau_f <= 0 else (0.0 if dt is None else 1.0 - math.exp(-dt / tau_f))
+                self.m_filtered = self.m_filtered + (self.moment - self.m_filtered) * a
         # else a re-sent state: a low-pass takes nothing in no time, and the filter is left
         # as it is (adding (f - state) * 0 could flip the sign of a zero): the re-sent
         # state is answered with exactly the bytes of its first answer
@@ -665,7 +711,10 @@ class ControllerCore:
         f_d = self.f_desired
         if f_d is not None and self.task_kind != "pose":
             f_d = f_d[:3]
-        state = ControlState(q, dq, self.f_filtered, f_d)
+        f_ext = self.f_filtered
+        if use_torque:  # the pose task's wrench: force, then the moment about p
+            f_ext = np.concatenate((f_ext, self.m_filtered))
+        state = ControlState(q, dq, f_ext, f_d)
         try:
             # φ continuous from the last measurement: a crank that fell more than π behind
             # its target is behind, not ahead (the branch nearest φ_d would say ahead).
@@ -716,4 +765,4 @@ class ControllerCore:
             limited = moved
         self.last_tau = limited
         self.last_t_ns = stamp
-        return Step(limited, parts, target, self.f_filtered)
+        return Step(limited, parts, target, self.f_filtered, self.m_filtered)

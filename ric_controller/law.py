@@ -184,7 +184,7 @@ class ControlState:
         q, dq: (m,) joint positions [rad] and velocities [rad/s].
         f_ext: (3,) force the end-effector exerts on the environment, world frame [N]
             (the paper's F_ext; in the experiment, the low-passed sensor force); for the
-            pose task also (6,), a wrench (F, τ) [N, Nm].
+            pose task also (6,), a wrench (F, τ) [N, Nm], τ about the end-effector point.
         f_desired: (3,) or (6,) the desired contact force (wrench) F_d, world frame, or
             None: the target impedance then answers F_ext − F_d (:func:`compute_torque`).
     """

@@ -63,9 +63,10 @@ class InternalsWriter:
             np.concatenate([parts.f_task, target.ddx_d, self._zeros]),
         )
 
-    def force(self, stamp: int, f_filtered) -> bytes:
-        """/ric_controller/force: the filtered force the law took, world frame."""
-        return self._force.write(stamp, f_filtered)
+    def force(self, stamp: int, f_filtered, m_filtered=(0.0, 0.0, 0.0)) -> bytes:
+        """/ric_controller/force: the filtered force the law took, world frame, and the
+        moment about the end-effector point (zero without ft.use_torque)."""
+        return self._force.write(stamp, f_filtered, m_filtered)
 
     def torques(self, stamp: int, tau_sent, parts) -> bytes:
         """/ric_controller/torques: the torque sent, then the law's parts."""
@@ -110,13 +111,15 @@ class ControllerIO:
     def _on_wrench(self, data: bytes) -> None:
         """One serialized wrench: validate, keep it or count why not."""
         try:
-            stamp, frame, force = contract.parse_wrench_in_frame_cdr(data, self._wrench_frames)
+            stamp, frame, force, torque = contract.parse_wrench6_in_frame_cdr(
+                data, self._wrench_frames
+            )
         except contract.ContractError as exc:
             self.rejected.add(f"wrench_{exc.kind}", str(exc))
             if exc.stamp_ns is not None:  # a measurement at that time, but no usable one
                 self.core.add_wrench(exc.stamp_ns, None, None)
             return
-        self.core.add_wrench(stamp, frame, force)
+        self.core.add_wrench(stamp, frame, force, torque)
 
     def _accept_state(self, data: bytes) -> bool:
         """Validate a serialized state; a good one becomes the pending state (True)."""
@@ -209,7 +212,9 @@ class ControllerIO:
         if self.pub_task.get_subscription_count():
             self._publish_task(stamp, parts, target, labels)
         if self.pub_force.get_subscription_count():
-            self.pub_force.publish(self._internals.force(stamp, self._f_filtered))
+            self.pub_force.publish(
+                self._internals.force(stamp, self._f_filtered, self.core.m_filtered)
+            )
         if self.pub_torques.get_subscription_count():
             self.pub_torques.publish(self._internals.torques(stamp, tau_sent, parts))
         if self.pub_compute.get_subscription_count():

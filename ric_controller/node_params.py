@@ -301,6 +301,14 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
             1e4,
         ),
         ParamSpec(
+            "ft.use_torque",
+            False,
+            "The law takes the measured torque too (task pose only): the wrench's torque, "
+            "less the tool's and the tared offset's, carried to the end-effector point, as "
+            "the moment F_ext's rotational part. False: the moment is taken as zero.",
+            read_only=True,
+        ),
+        ParamSpec(
             "ft.wait_for_tare",
             False,
             "The law takes no measured force until a "

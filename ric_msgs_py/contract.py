@@ -24,6 +24,7 @@ __all__ = [
     "MAX_ABS_VELOCITY",
     "MAX_ABS_EFFORT",
     "MAX_ABS_FORCE",
+    "MAX_ABS_TORQUE",
     "CLOCK",
     "JOINT_STATES",
     "WRENCH",
@@ -58,6 +59,7 @@ __all__ = [
     "parse_joint_state_cdr",
     "parse_effort_command_cdr",
     "parse_wrench_cdr",
+    "parse_wrench6_in_frame_cdr",
     "parse_wrench_in_frame_cdr",
     "parse_forward_effort_cdr",
     "command_order",
@@ -164,6 +166,7 @@ MAX_ABS_POSITION = 1e3  # rad
 MAX_ABS_VELOCITY = 1e4  # rad/s
 MAX_ABS_EFFORT = 1e5  # Nm
 MAX_ABS_FORCE = 1e6  # N
+MAX_ABS_TORQUE = 1e6  # Nm
 
 
 class Rejections(Counter):
@@ -432,30 +435,44 @@ def parse_wrench_cdr(data: bytes) -> tuple[int, np.ndarray]:
 
 def parse_wrench_in_frame_cdr(data: bytes, frames: frozenset) -> tuple[int, str, np.ndarray]:
     """(stamp_ns, frame_id, force (3,) in that frame) of a serialized WrenchStamped whose
-    frame is one of ``frames``, checked as :func:`parse_wrench` does. A refusal of a
-    message whose stamp could be read carries it (``ContractError.stamp_ns``)."""
+    frame is one of ``frames``, checked as :func:`parse_wrench6_in_frame_cdr` does."""
+    stamp, frame, force, _ = parse_wrench6_in_frame_cdr(data, frames)
+    return stamp, frame, force
+
+
+def parse_wrench6_in_frame_cdr(
+    data: bytes, frames: frozenset
+) -> tuple[int, str, np.ndarray, np.ndarray]:
+    """(stamp_ns, frame_id, force (3,) [N], torque (3,) [Nm], both in that frame) of a
+    serialized WrenchStamped whose frame is one of ``frames``: a wrench in another frame
+    is refused (``frame``), a non-finite force or torque (``non_finite``) or one beyond
+    :data:`MAX_ABS_FORCE` / :data:`MAX_ABS_TORQUE` (``out_of_range``), bytes that are no
+    WrenchStamped (``malformed``). A refusal of a message whose stamp could be read
+    carries it (``ContractError.stamp_ns``)."""
     key = ("wrench", frames)
     known = _layouts.get(key)
     if known is not None:
         got = known[0].values(data)
         # same bytes but stamp and values: same frame as the message the layout was
         # learned from, so the frame needs no reading
-        if got is not None and all_true(np.abs(got[1][_FORCE]) <= MAX_ABS_FORCE):
-            return got[0], known[2], got[1][_FORCE]  # (False for NaN: the full parse)
-    stamp, frame, force, _ = _cdr.wrench_fields(data)
+        if got is not None and all_true(np.abs(got[1]) <= _WRENCH_LIMITS):
+            return got[0], known[2], got[1][:3].copy(), got[1][3:].copy()  # NaN: full parse
+    stamp, frame, force, torque = _cdr.wrench_fields(data)
     try:
         force = _force_values(frame, force, frames)
+        torque = np.array(torque, dtype=float)
+        _check_range(torque, MAX_ABS_TORQUE, "wrench", "torque [Nm]")
     except ContractError as exc:
         exc.stamp_ns = stamp
         raise
     # accepted in full: a message laid out as this one (frame and all) needs no parse
     layout = _cdr.MessageLayout.of_wrench(data)
     if layout is not None:
-        _layouts[key] = (layout, _FORCE, frame)
-    return stamp, frame, force
+        _layouts[key] = (layout, None, frame)
+    return stamp, frame, force, torque
 
 
-_FORCE = np.arange(3)  # the force among a wrench's six doubles
+_WRENCH_LIMITS = np.array([MAX_ABS_FORCE] * 3 + [MAX_ABS_TORQUE] * 3)
 
 
 # At the end: cdr raises this module's ContractError.

@@ -128,6 +128,12 @@ def test_garbage_is_refused_or_read_never_crashes(data):
         ),  # a state's effort: finite
         (lambda d: c.parse_effort_command_cdr(d, ARM), (c.MAX_ABS_EFFORT,)),
         (c.parse_wrench_cdr, (c.MAX_ABS_FORCE,)),
+        (  # the torque too, where the controller takes it (ft.use_torque)
+            lambda d: (lambda o: (o[0], o[2], o[3]))(
+                c.parse_wrench6_in_frame_cdr(d, frozenset({c.WORLD_FRAME}))
+            ),
+            (c.MAX_ABS_FORCE, c.MAX_ABS_TORQUE),
+        ),
     ):
         try:
             out = parse(data)

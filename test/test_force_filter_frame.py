@@ -59,7 +59,7 @@ def crank_turn(context, source: str) -> dict:
                 world.config.crank_friction,
             )
             force = ideal if source == "ideal" else s.force
-            node._wrenches.append((stamp, "world", force))
+            node.core.add_wrench(stamp, "world", force)
             node._wrench_last_ns = stamp
             n_limited = node.rate_limited_torques + node.clamped_torques
             node._step(stamp, s.q, s.dq)

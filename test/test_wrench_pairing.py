@@ -194,6 +194,27 @@ def test_the_cdr_parser_gives_the_frame_and_reads_a_publishers_next_wrench_in_on
     assert (stamp, frame, force.tolist()) == (2_000_000_001, "link4", [4.0, -5.0, 6.0])
 
 
+@pytest.mark.parametrize("bad, kind", [(np.nan, "non_finite"), (2e6, "out_of_range")])
+def test_a_wrench_whose_torque_is_bad_is_refused_once_its_layout_is_known_too(bad, kind):
+    """The torque is checked as the force is, in the full parse and in the one-view read
+    of a publisher's next message (its layout learned from a good one)."""
+    from ric_msgs_py import cdr
+
+    frames = frozenset({"world", "link5"})
+    writer = cdr.WrenchWriter("link5")
+    for stamp in (1, 2):  # the first: parsed in full; the second: the layout's view
+        got = contract.parse_wrench6_in_frame_cdr(
+            writer.write(stamp, (0.1, 0.2, 0.3), (0.4, -0.5, 0.6)), frames
+        )
+        assert got[0] == stamp and got[1] == "link5"
+        assert got[2].tolist() == [0.1, 0.2, 0.3] and got[3].tolist() == [0.4, -0.5, 0.6]
+    with pytest.raises(contract.ContractError) as e:
+        contract.parse_wrench6_in_frame_cdr(
+            writer.write(3, (0.1, 0.2, 0.3), (0.0, bad, 0.0)), frames
+        )
+    assert e.value.kind == kind and e.value.stamp_ns == 3 and "torque" in str(e.value)
+
+
 def test_a_refused_wrench_carries_its_stamp():
     from rclpy.serialization import serialize_message
 

@@ -1,0 +1,124 @@
+"""``ft.use_torque``: the F/T sensor's torque reaches the pose task's law as the moment of
+F_ext about the end-effector point. Checked against Pinocchio's placements of the
+sensor and the end-effector computed here (not through the controller's model), against
+the law called with that wrench, and end to end in an in-process press on the wall."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ric_bringup.inproc import build
+from ric_bringup.scenarios import prepare_config
+from ric_controller.core import ERR_USE_TORQUE, check_params
+from ric_controller.ft_sensor import GRAVITY
+from ric_controller.law import ControlState, compute_torque
+
+# a sensor at the flange, 70 mm behind the end-effector point (the probe's centre): a
+# wrench may come in any link frame of the URDF
+SENSOR = "lbr_iiwa_link_7"
+F_S = np.array([3.0, -4.0, 12.0])  # a reading in the sensor's frame [N]
+T_S = np.array([0.3, 0.5, -0.2])  # [Nm], about the sensor's origin
+
+
+def cores(**ctl):
+    """The iiwa_wall scenario's cores, the controller's parameters ``ctl`` over it."""
+    cfg = prepare_config(
+        scenario="iiwa_wall", params={"ric_controller": {"force_filter_tau_s": 0.0, **ctl}}
+    )
+    sim, _, core, params = build(cfg)
+    return sim, core, params
+
+
+@pytest.fixture(scope="module")
+def placements():
+    """(R_s, o_s, p_ee) at the initial posture, from Pinocchio and the world's URDF text."""
+    sim, core, params = cores()
+    try:
+        model = pin.buildModelFromXML(sim.world.config.urdf_text)
+        data = model.createData()
+        q = pin.neutral(model)
+        for name, v in zip(sim.world.joint_names, sim.state.q):
+            q[model.idx_qs[model.getJointId(name)]] = v
+        pin.framesForwardKinematics(model, data, q)
+        s = data.oMf[model.getFrameId(SENSOR)]
+        e = data.oMf[model.getFrameId(params["ee_link"])]
+        return s.rotation.copy(), s.translation.copy(), e.translation.copy(), sim.state.q.copy()
+    finally:
+        sim.world.close()
+
+
+def test_the_moment_is_the_sensors_torque_carried_to_the_end_effector_point(placements):
+    R, o_s, p_ee, q = placements
+    mass, com = 0.4, np.array([0.01, -0.02, 0.03])
+    sim, core, _ = cores(**{"ft.use_torque": True, "tool.mass": mass, "tool.com": com.tolist()})
+    sim.world.close()
+    # the reading: the contact, plus the tool held up (in the sensor frame)
+    f_tool = -mass * R.T @ GRAVITY
+    core.add_wrench(7, SENSOR, F_S + f_tool, T_S + np.cross(com, f_tool))
+    force = core.paired_force(7, q)
+    f_w = R @ F_S
+    np.testing.assert_allclose(force, f_w, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(core.moment, R @ T_S + np.cross(o_s - p_ee, f_w), rtol=0, atol=1e-12)
+    # the lever arm counts here: 70 mm from the flange to the probe's centre
+    assert np.linalg.norm(o_s - p_ee) == pytest.approx(0.07, abs=0.01)
+
+
+def test_the_law_takes_the_wrench_with_its_moment_and_without_it_takes_none(placements):
+    R, o_s, p_ee, q = placements
+    dq = np.zeros_like(q)
+    for use in (True, False):
+        sim, core, _ = cores(**{"ft.use_torque": use, "tool.mass": 0.0})
+        sim.world.close()
+        core.add_wrench(0, SENSOR, F_S, T_S)
+        step = core.step(0, q, dq)
+        f_w = R @ F_S
+        want_m = R @ T_S + np.cross(o_s - p_ee, f_w) if use else np.zeros(3)
+        np.testing.assert_allclose(step.force, f_w, rtol=0, atol=1e-12)
+        # the first sample of a low-pass with tau 0 is the sample itself
+        np.testing.assert_allclose(step.moment, want_m, rtol=0, atol=1e-12)
+        f_ext = np.concatenate((step.force, step.moment)) if use else step.force
+        parts = compute_torque(
+            ControlState(q, dq, f_ext), step.target, core.gains, core.model, core.task
+        )
+        np.testing.assert_allclose(step.parts.tau, parts.tau, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(step.parts.f_task[3:], want_m, rtol=0, atol=1e-12)
+
+
+def test_a_task_without_rotation_refuses_the_torque_naming_it():
+    sim, core, params = cores()
+    sim.world.close()
+    from ric_controller.node_params import controller_params
+
+    specs = {s.name: s for s in controller_params(core.model.m)}
+    for task, kind in (("position", "hold"), ("polar", "crank")):
+        p = {**params, "ft.use_torque": True, "task": task, "trajectory.kind": kind}
+        p.update({k: params[k][:3] for k in ("M_e", "B_e", "K_e")} if task == "position" else {})
+        errors = dict(check_params(specs, p))
+        assert errors.get("ft.use_torque") == ERR_USE_TORQUE.format(task=task), errors
+
+
+def test_a_press_on_the_wall_with_the_torque_taken_still_presses_k_e_times_the_depth(tmp_path):
+    """The whole in-process run, the sensor at the probe's centre (the end-effector point):
+    the moment is taken and published, finite, and the force at rest is still K_e x 10 mm
+    within 5 %, stable, with no loss of contact."""
+    from ric_bringup import run
+    from ric_bringup.recording import deserialize, read_recording
+
+    m = run(
+        scenario="iiwa_wall",
+        transport="inproc",
+        out=tmp_path / "run",
+        params={"ric_controller": {"ft.use_torque": True}},
+    )
+    assert m["stable"] and m["healthy"], (m["stable"], m["health_problems"])
+    c = m["contact"]
+    assert c["losses"] == 0
+    assert c["force_mean_n"] == pytest.approx(c["expected_force_n"], rel=0.05)
+    topics, _ = read_recording(tmp_path / "run")
+    moments = np.array(
+        [
+            [w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z]
+            for _, w in deserialize(topics, "/ric_controller/force")
+        ]
+    )
+    assert np.all(np.isfinite(moments)) and np.abs(moments).max() > 0
