@@ -656,18 +656,15 @@ class ControllerCore:
                 return w[2]
             return np.dot(self.model.link_placement(q, w[1])[0], w[2])
         world = w[1] == self.world_frame
-        R, origin = (np.eye(3), None) if world else self.model.link_placement(q, w[1])
+        R, origin = (np.eye(3), np.zeros(3)) if world else self.model.link_placement(q, w[1])
         reading = np.concatenate((w[2], np.zeros(3) if w[3] is None else w[3]))
         tool = tool_wrench(mass, self.params["tool.com"], R)
         if self.tare.collecting:
             self._tare_sample(stamp, reading, np.zeros(self.model.m) if dq is None else dq, tool)
         net = self.tare.apply(reading, tool)
         force = np.dot(R, net[:3])
-        if use_torque:
-            # a wrench in the world frame: its torque is about the end-effector point
-            moment = np.dot(R, net[3:])
-            if origin is not None:
-                moment += np.cross(origin - self.model.ee_position(q), force)
+        if use_torque:  # a wrench's torque is about its frame's origin (world: 0)
+            moment = np.dot(R, net[3:]) + np.cross(origin - self.model.ee_position(q), force)
             self.moment = moment
         return force
 

@@ -61,6 +61,12 @@ def test_the_moment_is_the_sensors_torque_carried_to_the_end_effector_point(plac
     np.testing.assert_allclose(core.moment, R @ T_S + np.cross(o_s - p_ee, f_w), rtol=0, atol=1e-12)
     # the lever arm counts here: 70 mm from the flange to the probe's centre
     assert np.linalg.norm(o_s - p_ee) == pytest.approx(0.07, abs=0.01)
+    # a wrench in the world frame: its torque is about the world's origin (ROS's
+    # WrenchStamped: about its frame's origin), carried to p the same way
+    f_tool_w = -mass * GRAVITY  # the tool held up, read in the world frame
+    core.add_wrench(8, "world", F_S + f_tool_w, T_S + np.cross(com, f_tool_w))
+    np.testing.assert_allclose(core.paired_force(8, q), F_S, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(core.moment, T_S + np.cross(-p_ee, F_S), rtol=0, atol=1e-12)
 
 
 def test_the_law_takes_the_wrench_with_its_moment_and_without_it_takes_none(placements):
