@@ -193,17 +193,24 @@ def _bad_run_inputs(args) -> str | None:
     import math
 
     from .errors import RunError
-    from .scenarios import load_run_config
+    from .orchestrator import health_limits
+    from .scenarios import load_run_config, run_params
 
     duration = getattr(args, "duration", None)
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         return f"--duration {duration}: simulated seconds, a finite number above 0"
     try:
-        load_run_config(args.config, args.scenario)
+        cfg = load_run_config(args.config, args.scenario)
     except RunError as exc:
         return str(exc)
     except (OSError, ValueError) as exc:  # a missing or unreadable params file
         return f"--config {args.config}: {exc}"
+    try:  # the file's ric_run section: known names, good values, known health limits
+        health_limits("lockstep", run_params(cfg)["health"])
+    except RunError as exc:
+        return str(exc)
+    except ValueError as exc:
+        return f"ric_run.health: {exc}"
     return None
 
 

@@ -18,6 +18,8 @@ from ric_bringup import run
         (["run", "--duration", "nan"], "--duration nan: simulated seconds"),
         (["compare", "--scenario", "nosuch"], "no scenario 'nosuch'"),
         (["compare", "--duration", "inf"], "--duration inf: simulated seconds"),
+        (["run", "--config", "bad_health.yaml"], "ric_run.health: unknown health limits"),
+        (["compare", "--config", "bad_section.yaml"], "ric_run: unknown parameter(s) duration"),
         (["metrics", "nosuch"], "No such file or directory: 'nosuch'"),
         (["plot", "nosuch"], "No such file or directory: 'nosuch'"),
     ],
@@ -26,6 +28,10 @@ def test_inputs_that_cannot_make_a_run_are_refused_before_anything_starts(tmp_pa
     """Exit 2 with the reason, no traceback, no folder written and no node started (the
     simulator used to start and die on a negative duration; an unknown scenario made
     ric compare start three runs that each failed)."""
+    (tmp_path / "bad_health.yaml").write_text(
+        "ric_run:\n  ros__parameters:\n    health:\n      max_missed_deadlines: 0.1\n"
+    )
+    (tmp_path / "bad_section.yaml").write_text("ric_run:\n  ros__parameters:\n    duration: 3.0\n")
     out = tmp_path / "out"
     extra = ["--out", str(out)] if args[0] in ("run", "compare") else []
     p = subprocess.run(
