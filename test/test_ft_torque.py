@@ -103,28 +103,55 @@ def test_a_task_without_rotation_refuses_the_torque_naming_it():
         assert errors.get("ft.use_torque") == ERR_USE_TORQUE.format(task=task), errors
 
 
-def test_a_press_on_the_wall_with_the_torque_taken_still_presses_k_e_times_the_depth(tmp_path):
-    """The whole in-process run, the sensor at the probe's centre (the end-effector point):
-    the moment is taken and published, finite, and the force at rest is still K_e x 10 mm
-    within 5 %, stable, with no loss of contact."""
+TILTED = np.array([-1.0, 0.0, 1.0]) / np.sqrt(2)  # the wall's normal, 45 deg off the press
+
+
+def tilted_press(tmp_path, use_torque):
+    """The iiwa_wall press on a wall tilted 45 deg through the same surface point, the
+    target 10 mm behind it along its normal; ``consistent`` (the task loop is the target
+    impedance): its metrics and the moments it published."""
     from ric_bringup import run
     from ric_bringup.recording import deserialize, read_recording
 
+    point = np.array([0.7808, 0.0, 0.3741])  # the scenario's wall.point
+    target = point + (0.02 - 0.010) * TILTED  # the probe's centre: radius less 10 mm
+    out = tmp_path / f"torque_{use_torque}"
     m = run(
         scenario="iiwa_wall",
         transport="inproc",
-        out=tmp_path / "run",
-        params={"ric_controller": {"ft.use_torque": True}},
+        mode="consistent",
+        out=out,
+        params={
+            "ric_controller": {"ft.use_torque": use_torque},
+            "ric_sim": {"wall.normal": TILTED.tolist()},
+            "ric_run": {"target_pose.position": target.tolist()},
+        },
     )
-    assert m["stable"] and m["healthy"], (m["stable"], m["health_problems"])
-    c = m["contact"]
-    assert c["losses"] == 0
-    assert c["force_mean_n"] == pytest.approx(c["expected_force_n"], rel=0.05)
-    topics, _ = read_recording(tmp_path / "run")
+    topics, _ = read_recording(out)
     moments = np.array(
         [
             [w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z]
             for _, w in deserialize(topics, "/ric_controller/force")
         ]
     )
-    assert np.all(np.isfinite(moments)) and np.abs(moments).max() > 0
+    return m, moments
+
+
+def test_on_a_tilted_wall_the_friction_torque_taken_closes_the_press_to_k_e_times_the_depth(
+    tmp_path,
+):
+    """On a tilted wall the probe slides a little as it loads, then friction holds it: a
+    torque about the probe's centre (the end-effector point) that the force alone does not
+    carry. Left out, the rotational coupling M_e Λ⁻¹ (0, τ) shifts the force at rest by
+    several per cent; taken (ft.use_torque), the press is K_e x 10 mm to within 1 %."""
+    with_torque, moments = tilted_press(tmp_path, True)
+    without, none = tilted_press(tmp_path, False)
+    for m in (with_torque, without):
+        assert m["stable"] and m["healthy"] and m["contact"]["losses"] == 0, m["health_problems"]
+    asked = with_torque["contact"]["expected_force_n"]
+    assert asked == pytest.approx(10.0, rel=1e-6)
+    assert with_torque["contact"]["force_mean_n"] == pytest.approx(asked, rel=0.01)
+    assert abs(without["contact"]["force_mean_n"] / asked - 1) > 0.03, without["contact"]
+    # taken and published: nonzero while in contact; zero on the topic without it
+    assert np.all(np.isfinite(moments)) and np.abs(moments[-100:]).max() > 1e-3
+    assert not np.any(none)
