@@ -130,6 +130,17 @@ def _bench(args) -> int:
         for r in rows:
             print(f"{r['case']:<28} {r['steps_per_s']:>10.0f} steps/s")
         print(f"wrote {bench.write_results('world', rows)}")
+    if args.what == "law" and args.instructions:
+        from .bench.instructions import NoValgrind, count_law, print_counts
+
+        try:
+            counts = count_law(progress=lambda text: print(text, flush=True))
+        except NoValgrind as exc:
+            print(f"ric bench law --instructions: {exc}", file=sys.stderr)
+            return 2
+        print_counts(counts)
+        print(f"wrote {bench.write_results('law_instructions', counts)}")
+        return 0
     if args.what == "law":
         print(
             f"one control step (model + law), {args.n} calls per row; machine: {bench.machine()}",
@@ -536,6 +547,12 @@ def build_parser() -> argparse.ArgumentParser:
         "1 and 2 workers; world: pybullet steps/s",
     )
     b.add_argument("-n", type=int, default=3000, help="calls per row (default 3000)")
+    b.add_argument(
+        "--instructions",
+        action="store_true",
+        help="law: count the instructions of one control step under valgrind's "
+        "callgrind (a figure the machine's speed does not move) instead of timing it",
+    )
     b.add_argument(
         "--rounds",
         type=_positive_int,

@@ -203,3 +203,58 @@ def test_figures_away_from_stalls_leave_out_the_states_around_each_stall():
     assert a["missed_deadlines"] == 1 and a["missed_in_all"] == 4
     none = bench.away_from_stalls(timing, [{"cpu": 0, "stalls": []}])
     assert none["left_out"] == 0 and none["latency_us"]["max"] == 5000.0
+
+
+def test_the_instruction_counts_worker_runs_the_named_case_and_refuses_an_unknown_one(
+    monkeypatch,
+):
+    """The process callgrind counts makes the law calls of its case (checked by counting
+    the calls), and an unknown case stops it naming the cases."""
+    from ric_bringup.bench import instructions
+
+    calls = []
+    import ric_controller.law as law_module
+
+    real = law_module.compute_torque
+
+    def counted(*args, **kw):
+        calls.append(args[4].dim)  # the task's dimension: the case's own task
+        return real(*args, **kw)
+
+    monkeypatch.setattr(law_module, "compute_torque", counted)
+    instructions._worker("iiwa pose", "ric", 5)
+    assert calls == [6] * 5
+    with pytest.raises(SystemExit, match="no case 'nope'; cases: planar arm, iiwa pose"):
+        instructions._worker("nope", "ric", 1)
+
+
+def test_the_instruction_counts_are_the_difference_of_two_totals_per_extra_call(monkeypatch):
+    """One step's count is (total of n_long calls - total of n_short) / (n_long - n_short):
+    what both processes share (start-up, imports, the model) cancels."""
+    from ric_bringup.bench import instructions
+
+    setup, per_call = (
+        {"planar arm": 7_000_000, "iiwa pose": 9_000_000},
+        {"ric": 300, "conventional": 100},
+    )
+    monkeypatch.setattr(instructions.shutil, "which", lambda name: "/usr/bin/valgrind")
+    monkeypatch.setattr(
+        instructions, "_count", lambda case, mode, n, out: setup[case] + per_call[mode] * n
+    )
+    rows = instructions.count_law(modes=("ric", "conventional"), n_short=10, n_long=30)
+    got = {(r["case"], r["mode"]): r["instructions_per_step"] for r in rows}
+    assert got == {
+        ("planar arm", "ric"): 300,
+        ("planar arm", "conventional"): 100,
+        ("iiwa pose", "ric"): 300,
+        ("iiwa pose", "conventional"): 100,
+    }
+    assert {(r["m"], r["l"]) for r in rows} == {(4, 2), (7, 6)}
+
+
+def test_the_instruction_counts_without_valgrind_are_a_clear_error(monkeypatch):
+    from ric_bringup.bench import instructions
+
+    monkeypatch.setattr(instructions.shutil, "which", lambda name: None)
+    with pytest.raises(instructions.NoValgrind, match="valgrind is not installed"):
+        instructions.count_law()

@@ -72,6 +72,37 @@ def _cases():
         yield f"planar chain m={m}", RobotModel(write_planar_chain(m)), q0, "cartesian2"
 
 
+def law_inputs(model: RobotModel, q0: np.ndarray, task_kind: str, mode: str, rng=None):
+    """(task, gains, target, states) of a case: the crank 0.15 m ahead (polar), the initial
+    pose 1 cm and a few degrees away (pose), the initial point (cartesian); 64 states near
+    ``q0`` (seeded: the same on every call)."""
+    rng = rng or np.random.default_rng(0)
+    m = model.m
+    p0 = model.evaluate(q0, np.zeros(m)).p
+    if task_kind == "polar":
+        task = PolarTask(p0[:2] + np.array([0.15, 0.0]))
+        x_d = np.array([math.pi, 0.15])
+    elif task_kind == "pose":
+        task = PoseTask()
+        x_d = task.terms(model.evaluate(q0, np.zeros(m)), np.zeros(m)).x + np.array(
+            [0.01, 0.0, -0.01, 0.05, -0.03, 0.02]
+        )
+    else:
+        task = CartesianTask(2 if task_kind == "cartesian2" else 3)
+        x_d = p0[: task.dim].copy()
+    l = task.dim
+    states = [
+        ControlState(
+            q0 + rng.normal(size=m) * 0.05,
+            rng.normal(size=m) * 0.5,
+            np.array([*rng.normal(size=2), 0.0]),
+        )
+        for _ in range(64)
+    ]
+    target = Target(x_d, np.zeros(l), np.zeros(l), q0, np.zeros(m), np.zeros(m))
+    return task, _gains(m, l, mode), target, states
+
+
 def time_law(
     model: RobotModel,
     q0: np.ndarray,
@@ -91,31 +122,7 @@ def time_law(
     state) or busy in a loop of its own (``"spin"``); 0: back to back."""
     if between not in ("sleep", "spin"):
         raise ValueError(f"between must be 'sleep' or 'spin', not {between!r}")
-    rng = rng or np.random.default_rng(0)
-    m = model.m
-    p0 = model.evaluate(q0, np.zeros(m)).p
-    if task_kind == "polar":
-        task = PolarTask(p0[:2] + np.array([0.15, 0.0]))
-        x_d = np.array([math.pi, 0.15])
-    elif task_kind == "pose":  # X_d: the initial pose, 1 cm and a few degrees away
-        task = PoseTask()
-        x_d = task.terms(model.evaluate(q0, np.zeros(m)), np.zeros(m)).x + np.array(
-            [0.01, 0.0, -0.01, 0.05, -0.03, 0.02]
-        )
-    else:
-        task = CartesianTask(2 if task_kind == "cartesian2" else 3)
-        x_d = p0[: task.dim].copy()
-    gains = _gains(m, task.dim, mode)
-    l = task.dim
-    states = [
-        ControlState(
-            q0 + rng.normal(size=m) * 0.05,
-            rng.normal(size=m) * 0.5,
-            np.array([*rng.normal(size=2), 0.0]),
-        )
-        for _ in range(64)
-    ]
-    target = Target(x_d, np.zeros(l), np.zeros(l), q0, np.zeros(m), np.zeros(m))
+    task, gains, target, states = law_inputs(model, q0, task_kind, mode, rng)
     warm_until = time.perf_counter() + warm_s  # caches and clock frequency settle first
     while time.perf_counter() < warm_until:
         compute_torque(states[0], target, gains, model, task)
