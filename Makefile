@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # DDS traffic stays on this machine; the test fixtures also pick private domain ids.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: demo compare sweep test lint bench venv clean
+.PHONY: demo compare sweep test test-fast lint bench venv clean
 
 venv: $(STAMP)
 
@@ -48,6 +48,11 @@ sweep: $(STAMP)
 ## Lint (ruff check, ruff format --check, mypy), then run the whole test suite.
 test: lint
 	$(VENV)/bin/python -m pytest
+
+## The unit tier alone (test/tiers.py): pure functions and in-process objects, no ROS
+## context and no process, in about a minute; `make test` runs every tier.
+test-fast: $(STAMP)
+	$(VENV)/bin/python -m pytest -m unit -q
 
 ## The linter, the formatter's check and the type checker (configured in pyproject.toml);
 ## `.venv/bin/ruff format .` formats a change before it is committed.

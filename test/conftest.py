@@ -22,6 +22,22 @@ CONFIG = ROOT / "config"
 PLANAR_URDF = CONFIG / "robots" / "planar4.urdf"
 
 
+def pytest_collection_modifyitems(config, items):
+    """Each test carries its file's tier as a marker (``-m unit``, ``-m "not system"``)."""
+    from tiers import tier_of
+
+    for item in items:
+        item.add_marker(getattr(pytest.mark, tier_of(item.path.name)))
+
+
+@pytest.fixture(autouse=True)
+def _tier_guard(request, monkeypatch):
+    """A unit test uses no ROS context and no process, a node test no process."""
+    from tiers import guard, tier_of
+
+    guard(tier_of(request.node.path.name), monkeypatch)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _clean_shared_memory():
     """Fast DDS files that processes killed by the tests left in /dev/shm are removed (after

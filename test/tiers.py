@@ -1,0 +1,87 @@
+"""The suite's three tiers, and a guard that keeps each file in the tier it is listed in.
+
+- ``unit``: pure functions and in-process objects (the law, the model, the world, the
+  cores, the metrics of a series), each test a matter of seconds: no ROS context, no
+  process. ``make test-fast`` runs this tier alone.
+- ``node``: one node or its harness in a private rclpy Context of this process: no process.
+- ``system``: whole runs, as real processes (``ric run``, the nodes, the CLI, DDS between
+  them) or in one process (``--transport inproc``), and the animations drawn from them.
+
+A file not listed is ``system`` (run by ``make test``, never by ``make test-fast``). The
+guard makes the table true: a ``unit`` test that creates an rclpy Context or starts a
+process, or a ``node`` test that starts a process, fails naming the tier to move it to.
+"""
+
+from __future__ import annotations
+
+UNIT = {
+    "test_tiers.py",
+    "test_crank_branch.py",
+    "test_ft_sensor.py",
+    "test_impedance_residual.py",
+    "test_link_placement.py",
+    "test_model.py",
+    "test_perturb.py",
+    "test_projection.py",
+    "test_pose_task.py",
+    "test_series_commands.py",
+    "test_shm.py",
+    "test_target_path.py",
+    "test_targets.py",
+    "test_task_metrics.py",
+    "test_task_trajectory.py",
+    "test_tasks.py",
+    "test_transforms.py",
+    "test_world.py",
+    "test_world_arms.py",
+    "test_world_features.py",
+    "test_world_ft.py",
+}
+NODE = {
+    "test_cdr.py",
+    "test_controller_arms.py",
+    "test_controller_node.py",
+    "test_diagnostics.py",
+    "test_diagnostics_levels.py",
+    "test_force_filter_frame.py",
+    "test_forward_effort.py",
+    "test_ft_tare.py",
+    "test_sim_node.py",
+    "test_sim_node_arms.py",
+    "test_wrench_pairing.py",
+}
+TIERS = ("unit", "node", "system")
+
+
+def tier_of(filename: str) -> str:
+    return "unit" if filename in UNIT else "node" if filename in NODE else "system"
+
+
+class WrongTier(AssertionError):
+    pass
+
+
+def guard(tier: str, monkeypatch) -> None:
+    """Make a test of ``tier`` fail when it does what its tier excludes."""
+    if tier == "system":
+        return
+    import subprocess
+
+    def no_process(self, args, *a, **kw):
+        raise WrongTier(
+            f"a {tier}-tier test started a process ({args!r}): list its file as system "
+            "in test/tiers.py"
+        )
+
+    monkeypatch.setattr(subprocess.Popen, "__init__", no_process)
+    if tier == "unit":
+        import rclpy
+
+        def no_context(*a, **kw):
+            raise WrongTier(
+                "a unit-tier test created an rclpy Context: list its file as node (or "
+                "system) in test/tiers.py"
+            )
+
+        monkeypatch.setattr(rclpy, "init", no_context)
+        monkeypatch.setattr(rclpy.Context, "init", no_context)
