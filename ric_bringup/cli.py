@@ -215,7 +215,14 @@ def _bad_run_inputs(args) -> str | None:
 
 
 def _run(args) -> int:
-    from .orchestrator import HEALTH_LIMITS, Interrupted, RunError, format_summary, run
+    from .orchestrator import (
+        HEALTH_LIMITS,
+        Interrupted,
+        RunError,
+        SetupRefused,
+        format_summary,
+        run,
+    )
 
     tty = sys.stdout.isatty()
 
@@ -277,9 +284,12 @@ def _run(args) -> int:
             namespace=args.namespace,
             transport=args.transport,
             foxglove=(args.foxglove_host, args.foxglove_port) if args.foxglove else None,
+            on_warning=lambda w: print(f"warning: {w}", file=sys.stderr, flush=True),
         )
     except FileExistsError as exc:  # --out names the folder of an earlier run
         return _refused("run", f"{exc}; name another --out, or remove that folder")
+    except SetupRefused as exc:  # nothing started
+        return _refused("run", exc)
     except Interrupted as exc:
         print(f"\nric run: {exc}; nodes stopped", file=sys.stderr)
         _partial_metrics(args.out)

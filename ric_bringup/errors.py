@@ -10,6 +10,12 @@ class RunError(RuntimeError):
     """The run could not be completed; the message says why."""
 
 
+class SetupRefused(RunError):
+    """The run's set-up was refused before anything started (a parameter one of the
+    nodes would refuse: a posture outside the limits, a mesh not found, a law without a
+    null space); ``ric run`` exits 2."""
+
+
 class NodeCrashed(RunError):
     """A node process exited while the run needed it."""
 

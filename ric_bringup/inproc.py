@@ -149,6 +149,36 @@ def build(cfg: dict, log_name: str = "ric_inproc"):
     return sim, sim_p, ctl, ctl_p
 
 
+def setup_warnings_of(sim, sim_p: dict, ctl, ctl_p: dict) -> list[str]:
+    """The warnings both nodes log at start for the cores of :func:`build`: the
+    controller's of its initial posture (ric_controller.setup_checks) and the
+    simulator's of its friction step."""
+    from ric_controller.setup_checks import setup_warnings
+    from ric_sim.node_params import friction_warning
+
+    out = [f"{contract.CONTROLLER_NODE}: {w}" for w in setup_warnings(ctl.model, ctl_p)]
+    friction = friction_warning(sim.world, sim_p)
+    if friction is not None:
+        out.append(f"{contract.SIM_NODE}: {friction}")
+    return out
+
+
+def check_setup(cfg: dict) -> list[str]:
+    """Check the params file ``cfg`` as both nodes will at their start, before any
+    starts: their warnings (:func:`setup_warnings_of`); raises
+    :class:`~ric_bringup.errors.SetupRefused` naming the parameter either would refuse."""
+    from .errors import SetupRefused
+
+    try:
+        sim, sim_p, ctl, ctl_p = build(cfg)
+    except ParameterConfigError as exc:
+        raise SetupRefused(str(exc)) from None
+    try:
+        return setup_warnings_of(sim, sim_p, ctl, ctl_p)
+    finally:
+        sim.world.close()
+
+
 def _diagnostics(
     name: str, hardware: str, values: dict, level: int, message: str, stamp_ns: int
 ) -> bytes:
@@ -163,11 +193,15 @@ def _diagnostics(
     )
 
 
-def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=None) -> dict:
+def run_inproc(
+    cfg: dict, duration: float, out: Path, record: dict, progress=None, on_warning=None
+) -> dict:
     """Run the params file ``cfg`` (prepared as :func:`orchestrator.run` prepares it, with
     ``stop_at_s``) for ``duration`` simulated seconds in this process, recording into
-    the bag in ``out`` with metadata ``record``. Returns {"wall_s", "startup_s",
-    "diagnostics": {status name: {key: value}}, "recording": path}."""
+    the bag in ``out`` with metadata ``record``; each set-up warning goes to
+    ``on_warning`` (a refusal raises :class:`~ric_bringup.errors.SetupRefused`).
+    Returns {"wall_s", "startup_s", "diagnostics": {status name: {key: value}},
+    "recording": path}."""
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
@@ -179,20 +213,23 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     from ric_sim.node_io import state_bytes, state_names
 
     from .bag import refuse_existing_bag
-    from .errors import Interrupted, RunError
+    from .errors import Interrupted, SetupRefused
     from .monitor import DISTURBANCE, TARGET_POSE, recorded_topics, target_pose_message
     from .recording import type_name_of
     from .scenarios import run_params, target_send_s
 
     wall0 = time.monotonic()
     refuse_existing_bag(out)  # before a file of this run is written there
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "params.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     target = run_params(cfg)  # the scenario's target pose, sent at its time
-    try:
+    try:  # both nodes' checks, before any file of the run is written
         sim, sim_p, ctl, ctl_p = build(cfg)
     except ParameterConfigError as exc:
-        raise RunError(f"in-process run: {exc}") from None
+        raise SetupRefused(f"in-process run: {exc}") from None
+    if on_warning is not None:
+        for warning in setup_warnings_of(sim, sim_p, ctl, ctl_p):
+            on_warning(warning)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "params.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     from .recorders import make_recorder
 
     path = out  # the run's folder is its bag, as a ROS run's

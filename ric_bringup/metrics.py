@@ -250,11 +250,14 @@ class Kinematics:
         self.shared = _shared(params)
         self.model = pin.buildModelFromXML(robot_text(self.shared))
         self.data = self.model.createData()
-        self._idx = [
-            (i, self.model.idx_qs[self.model.getJointId(n)])
-            for i, n in enumerate(joint_names)
-            if self.model.existJointName(n)
-        ]
+        self._named = [(i, n) for i, n in enumerate(joint_names) if self.model.existJointName(n)]
+
+    def configuration(self, row: np.ndarray) -> np.ndarray:
+        """Pinocchio's configuration of one recorded row of positions (n,), by name (a
+        continuous joint's angle as its (cos, sin); the other joints of the URDF at 0)."""
+        from ric_controller.model import configuration_of
+
+        return configuration_of(self.model, {n: row[i] for i, n in self._named})
 
     def frames(self, q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
         """(positions (K, 3) [m], rotations (K, 3, 3)) of ``frame`` in the world (the URDF
@@ -264,12 +267,9 @@ class Kinematics:
         fid = self.model.getFrameId(frame)
         if fid >= len(self.model.frames):
             raise ValueError(f"the URDF has no frame {frame!r}")
-        x = pin.neutral(self.model)
         p, R = np.zeros((len(q), 3)), np.zeros((len(q), 3, 3))
         for k, row in enumerate(q):
-            for i, j in self._idx:
-                x[j] = row[i]
-            pin.framesForwardKinematics(self.model, self.data, x)
+            pin.framesForwardKinematics(self.model, self.data, self.configuration(row))
             p[k], R[k] = self.data.oMf[fid].translation, self.data.oMf[fid].rotation
         return p, R
 
@@ -279,12 +279,9 @@ class Kinematics:
         import pinocchio as pin
 
         fid = self.model.getFrameId(frame)
-        x = pin.neutral(self.model)
         out = np.zeros((len(q), self.model.njoints, 3))
         for k, row in enumerate(q):
-            for i, j in self._idx:
-                x[j] = row[i]
-            pin.framesForwardKinematics(self.model, self.data, x)
+            pin.framesForwardKinematics(self.model, self.data, self.configuration(row))
             for j in range(1, self.model.njoints):
                 out[k, j - 1] = self.data.oMi[j].translation
             out[k, -1] = self.data.oMf[fid].translation
@@ -549,6 +546,10 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
     )
     exc = np.degrees(np.abs(q - q[0]).max(axis=0))
     m["joint_excursion_deg"] = {n: _f(v) for n, v in zip(names, exc)}
+    # the joints nobody controls (held by the simulator, locked in the controller's
+    # model): /joint_states carries them after the controlled ones
+    n_ctl = _controlled_count(series, ctl, sim)
+    m["held_joint_excursion_deg"] = {n: _f(v) for n, v in zip(names[n_ctl:], exc[n_ctl:])}
     m.update(posture_error(series, ctl))
     m["peak_torque_nm"] = _f(np.abs(series["effort"]).max())
     if kind != "polar":
@@ -621,6 +622,18 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
     m["stable"] = m["stable"] and m["finite"]
     m["parameters"] = {"ric_controller": ctl, "ric_sim": sim}
     return m
+
+
+def _controlled_count(series: dict, ctl: dict, sim: dict) -> int:
+    """How many of /joint_states' joints (the first ones) the controller drives: its
+    ``controlled_joints``, else as many as a command carries, else one per initial angle."""
+    for p in (ctl, sim):
+        if p.get("controlled_joints"):
+            return len(p["controlled_joints"])
+    tau = series.get("cmd_effort")
+    if tau is not None and len(tau):
+        return int(tau.shape[1])
+    return len(_shared({**sim, **ctl})["initial_joint_angles_deg"])
 
 
 def _force_at(series: dict, cmd_t: np.ndarray) -> np.ndarray | None:

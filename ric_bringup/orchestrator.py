@@ -33,7 +33,7 @@ from .config import (  # noqa: F401 (API)
     namespace_args,
     node_params,
 )
-from .errors import Interrupted, NodeCrashed, RunError  # noqa: F401 (API)
+from .errors import Interrupted, NodeCrashed, RunError, SetupRefused  # noqa: F401 (API)
 from .metrics import metrics_from_recording
 from .rosenv import reserve_domain, ros_environment
 from .scenarios import prepare_config, run_params, target_send_s  # noqa: F401 (API)
@@ -411,6 +411,7 @@ def run(
     namespace: str = "",
     transport: str = "ros",
     scenario: str | Path | None = None,
+    on_warning=None,
 ) -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
@@ -442,7 +443,11 @@ def run(
             per-step code stepped in this process, lockstep only: :mod:`.inproc`; the
             same states, commands and metrics; ``domain_id``, ``ready_timeout``,
             ``on_ready`` and ``low_latency`` do not apply).
+        on_warning: callable(text) called with each warning of the set-up (both nodes'
+            checks, made before either starts: ric_controller.setup_checks, the
+            simulator's friction step).
     Raises:
+        SetupRefused: a parameter either node would refuse (nothing started).
         NodeCrashed: a node exited during the run (the other one is stopped first).
         Interrupted: SIGINT/SIGTERM arrived (the nodes are stopped first).
         RunError: the nodes did not come up.
@@ -479,7 +484,7 @@ def run(
     if transport == "inproc":
         from .inproc import run_inproc
 
-        r = run_inproc(cfg, float(duration), out, record, progress)
+        r = run_inproc(cfg, float(duration), out, record, progress, on_warning)
         return _finish(
             r["recording"],
             duration,
@@ -493,6 +498,13 @@ def run(
             limits,
             transport,
         )
+    from .inproc import check_setup
+
+    # both nodes' checks of the set-up, here before either starts: a refusal raises
+    # SetupRefused (ric run exits 2), a warning goes to on_warning
+    for warning in check_setup(cfg):
+        if on_warning is not None:
+            on_warning(warning)
     system = System(
         cfg,
         out,

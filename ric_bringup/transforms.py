@@ -116,13 +116,9 @@ class TransformTree:
         """The model's joint vector (every movable joint, in the model's order) with
         ``angles`` {joint name: angle [rad]}; any other joint at 0 clipped into its limits
         (where the simulator holds a joint nobody controls)."""
-        q = np.clip(
-            np.zeros(self.model.nq), self.model.lowerPositionLimit, self.model.upperPositionLimit
-        )
-        for i, name in enumerate(self.joint_names):
-            if name in angles:
-                q[i] = angles[name]
-        return q
+        from ric_controller.model import configuration_of
+
+        return configuration_of(self.model, angles)
 
     def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
         """Position (3,) of ``frame`` in the world at the joint vector ``q`` [m]."""
@@ -130,7 +126,15 @@ class TransformTree:
         return self.data.oMf[self.model.getFrameId(frame)].translation.copy()
 
     def _placements(self, q: np.ndarray) -> None:
-        self._pin.framesForwardKinematics(self.model, self.data, np.asarray(q, float))
+        """Every frame's placement at ``q``: Pinocchio's configuration (nq,), or one angle
+        per joint in the model's order (a continuous joint's is turned into its
+        (cos, sin))."""
+        q = np.asarray(q, float)
+        if len(q) != self.model.nq:
+            from ric_controller.model import configuration_of
+
+            q = configuration_of(self.model, dict(zip(self.joint_names, q)))
+        self._pin.framesForwardKinematics(self.model, self.data, q)
 
     def static(self) -> list[Transform]:
         """The transforms that never change: fixed joints, world → root, world → crank."""

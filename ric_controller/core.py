@@ -78,6 +78,15 @@ ERR_TRAJECTORY = (
 ERR_USE_TORQUE = (
     "ft.use_torque needs task 'pose': a {task!r} task has no rotation to answer a moment with"
 )
+# l >= m: J (l x m) has no null space, so the joint impedance has nowhere to act: ric's
+# projector (eq. 16) and the consistent one are zero in exact arithmetic, and what the
+# damped inverses leave of them only disturbs the task.
+ERR_NO_NULL_SPACE = (
+    "{mode} needs a null space: the {task} task has l = {l} coordinates and the arm m = {m} "
+    "controlled joints, so no joint motion leaves the task alone and the joint impedance "
+    "has nowhere to act; use mode conventional, a task of fewer coordinates (position), "
+    "or control more joints"
+)
 
 
 def task_gain(p: dict, name: str) -> list:
@@ -127,6 +136,9 @@ def check_params(specs: dict, p: dict) -> list[tuple[str, str]]:
                     ),
                 )
             )
+    m = len(p["weight"])
+    if p["mode"] in ("ric", "consistent") and l >= m:
+        errors.append(("mode", ERR_NO_NULL_SPACE.format(mode=p["mode"], task=task, l=l, m=m)))
     if p.get("ft.use_torque") and task != "pose":
         errors.append(("ft.use_torque", ERR_USE_TORQUE.format(task=task)))
     kind = p["trajectory.kind"]

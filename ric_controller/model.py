@@ -8,8 +8,14 @@ origin of the frame named ``ee_frame``.
 
 The model takes the URDF as a path or as its text (what ``ric_msgs_py.robot.robot_text``
 gives both nodes), and can be reduced to the controlled joints: every other movable joint
-(a gripper's fingers) is locked at 0.0 clipped into its URDF limits, where the simulator
-holds it.
+(a gripper's fingers) is locked where the simulator holds it (``locked_positions``, from
+``ric_msgs_py.robot.held_positions``; else 0.0 clipped into its URDF limits).
+
+Continuous joints: Pinocchio gives a continuous (unbounded revolute) joint two
+configuration values (cos θ, sin θ) and one velocity. Every method here takes and gives
+the joint angle θ (m,) as for a revolute joint; :meth:`RobotModel.configuration` turns
+the angles into Pinocchio's configuration (nq,), and the limits of such a joint are
+(−inf, inf).
 """
 
 from __future__ import annotations
@@ -25,8 +31,24 @@ ERR_UNKNOWN_JOINT = "URDF {path!r} has no movable joint {name!r}; movable: {mova
 ERR_JOINT_ORDER = "the controlled joints must be named in the URDF's order {order}, got {given}"
 ERR_NOT_REVOLUTE = (
     "URDF {path!r}: joint {name!r} is not a one-degree-of-freedom joint; "
-    "the model supports revolute and prismatic joints only"
+    "the model supports revolute, continuous and prismatic joints only"
 )
+
+
+def configuration_of(model: pin.Model, angles: dict[str, float]) -> np.ndarray:
+    """Pinocchio's configuration (nq,) of the full ``model`` with the joints named in
+    ``angles`` {name: angle [rad] or position [m]} there, every other one-value joint at 0
+    clipped into its limits and every continuous joint at its angle's (cos, sin)
+    (angle 0 when not named)."""
+    x = np.clip(np.zeros(model.nq), model.lowerPositionLimit, model.upperPositionLimit)
+    for jid in range(1, model.njoints):
+        j, name = model.joints[jid], model.names[jid]
+        if j.nq == 1 and name in angles:
+            x[j.idx_q] = angles[name]
+        elif j.nq == 2 and j.nv == 1:
+            th = angles.get(name, 0.0)
+            x[j.idx_q : j.idx_q + 2] = np.cos(th), np.sin(th)
+    return x
 
 
 @dataclass(slots=True)
@@ -67,7 +89,8 @@ class RobotModel:
         gravity: (3,) gravity vector in the world frame [m/s²]; zero for drives that
             compensate gravity themselves (h then has no gravity term).
         controlled_joints: names of the joints the model keeps, in the URDF's order; None:
-            every movable joint. The others are locked at 0.0 clipped into their limits.
+            every movable joint. The others are locked at ``locked_positions``
+            ({name: position}), or where missing at 0.0 clipped into their limits.
 
     Attributes:
         urdf_path: the file's path, or "" when the text was given.
@@ -83,6 +106,7 @@ class RobotModel:
         friction: float | np.ndarray = 10.0,
         gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
         controlled_joints=None,
+        locked_positions: dict | None = None,
     ) -> None:
         source = str(urdf_path)
         if source.lstrip().startswith("<"):
@@ -93,14 +117,10 @@ class RobotModel:
             with open(source) as f:
                 self.urdf_text = f.read()
             full = pin.buildModelFromUrdf(source)
-        self.model = self._reduced(full, controlled_joints)
+        self.model = self._reduced(full, controlled_joints, locked_positions or {})
         self.model.gravity.linear = np.asarray(gravity, dtype=float)
         self.data = self.model.createData()
-        for jid in range(1, self.model.njoints):
-            if self.model.joints[jid].nq != 1 or self.model.joints[jid].nv != 1:
-                raise ValueError(
-                    ERR_NOT_REVOLUTE.format(path=self.urdf_path, name=self.model.names[jid])
-                )
+        self._angles_of(self.model)
         if not self.model.existFrame(ee_frame):
             frames = [f.name for f in self.model.frames]
             raise ValueError(
@@ -111,8 +131,13 @@ class RobotModel:
         self.m = self.model.nv
         self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
         self.effort_limits = np.array(self.model.effortLimit, dtype=float)
-        self.lower_limits = np.array(self.model.lowerPositionLimit, dtype=float)
-        self.upper_limits = np.array(self.model.upperPositionLimit, dtype=float)
+        lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
+        self.lower_limits = np.array(
+            [lo[i] if c is None else -np.inf for i, c in zip(self._iq, self._cs)], dtype=float
+        )
+        self.upper_limits = np.array(
+            [hi[i] if c is None else np.inf for i, c in zip(self._iq, self._cs)], dtype=float
+        )
         # The URDF's links, by name: the frames a sensor may report a wrench in.
         self._link_ids = {
             f.name: i for i, f in enumerate(self.model.frames) if f.type == pin.FrameType.BODY
@@ -129,9 +154,43 @@ class RobotModel:
             np.array_equal(probe.M, probe.M.T) and np.array_equal(probe.Minv, probe.Minv.T)
         )
 
-    def _reduced(self, full: pin.Model, controlled_joints) -> pin.Model:
-        """``full`` with every movable joint not in ``controlled_joints`` locked at 0.0
-        clipped into its limits (None: ``full`` itself)."""
+    def _angles_of(self, model: pin.Model) -> None:
+        """Where each joint's angle goes in Pinocchio's configuration: ``_iq`` (m,) its
+        first index, ``_cs`` (m,) None for a one-value joint, True for a (cos, sin) one;
+        ValueError naming a joint with more than one degree of freedom."""
+        self._iq, self._cs = [], []
+        for jid in range(1, model.njoints):
+            j = model.joints[jid]
+            if j.nv != 1 or j.nq not in (1, 2):
+                raise ValueError(
+                    ERR_NOT_REVOLUTE.format(path=self.urdf_path, name=model.names[jid])
+                )
+            self._iq.append(j.idx_q)
+            self._cs.append(True if j.nq == 2 else None)
+        self._plain = model.nq == model.nv
+        cs = [k for k, c in enumerate(self._cs) if c]
+        one = [k for k, c in enumerate(self._cs) if not c]
+        self._cont = np.array(cs, dtype=int)
+        self._cont_q = np.array([self._iq[k] for k in cs], dtype=int)
+        self._one = np.array(one, dtype=int)
+        self._one_q = np.array([self._iq[k] for k in one], dtype=int)
+        self._nq = model.nq
+
+    def configuration(self, q: np.ndarray) -> np.ndarray:
+        """Pinocchio's configuration (nq,) of the joint angles ``q`` (m,) [rad]: ``q``
+        itself without continuous joints, else each such joint's (cos θ, sin θ)."""
+        if self._plain:
+            return q
+        x = np.empty(self._nq)
+        x[self._one_q] = q[self._one]
+        th = q[self._cont]
+        x[self._cont_q] = np.cos(th)
+        x[self._cont_q + 1] = np.sin(th)
+        return x
+
+    def _reduced(self, full: pin.Model, controlled_joints, locked_positions: dict) -> pin.Model:
+        """``full`` with every movable joint not in ``controlled_joints`` locked at
+        ``locked_positions`` or 0.0 clipped into its limits (None: ``full`` itself)."""
         if controlled_joints is None:
             return full
         names = list(full.names[1:])
@@ -148,9 +207,14 @@ class RobotModel:
         q_ref = pin.neutral(full)
         for jid in locked:
             i, nq = full.joints[jid].idx_q, full.joints[jid].nq
-            # 0 clipped into the limits (a one-DOF joint; others keep their neutral)
+            name = full.names[jid]
+            # where the simulator holds it; else 0 clipped into the limits
             if nq == 1:
-                q_ref[i] = min(max(0.0, full.lowerPositionLimit[i]), full.upperPositionLimit[i])
+                default = min(max(0.0, full.lowerPositionLimit[i]), full.upperPositionLimit[i])
+                q_ref[i] = locked_positions.get(name, default)
+            elif nq == 2:  # continuous: (cos, sin) of the angle
+                th = locked_positions.get(name, 0.0)
+                q_ref[i : i + 2] = np.cos(th), np.sin(th)
         return pin.buildReducedModel(full, locked, q_ref)
 
     def chain_length(self) -> float:
@@ -194,6 +258,7 @@ class RobotModel:
 
     def _raw_evaluate(self, q: np.ndarray, dq: np.ndarray) -> ModelTerms:
         model, data, fid = self.model, self.data, self._fid
+        q = self.configuration(q)
         # Forward kinematics with zero acceleration: the frame's classical acceleration
         # is then exactly the drift J̇ dq.
         pin.forwardKinematics(model, data, q, dq, self._zero)
@@ -218,15 +283,16 @@ class RobotModel:
         frame has world coordinates R v (a force measured in a sensor link, for instance).
         Returns fresh arrays; raises KeyError for a name that is no link of the URDF."""
         fid = self._link_ids[link]
-        pin.forwardKinematics(self.model, self.data, q)
+        pin.forwardKinematics(self.model, self.data, self.configuration(q))
         placement = pin.updateFramePlacement(self.model, self.data, fid)
         return placement.rotation.copy(), placement.translation.copy()
 
     def ee_position(self, q: np.ndarray) -> np.ndarray:
         """End-effector position p (3,), world frame [m], at joint positions ``q`` (m,)."""
-        pin.forwardKinematics(self.model, self.data, q)
+        pin.forwardKinematics(self.model, self.data, self.configuration(q))
         return pin.updateFramePlacement(self.model, self.data, self._fid).translation.copy()
 
     def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Joint torques (m,) for the motion (q, dq, ddq) in free space, friction included."""
-        return pin.rnea(self.model, self.data, q, dq, ddq) + self.friction * dq
+        x = self.configuration(q)
+        return pin.rnea(self.model, self.data, x, dq, ddq) + self.friction * dq

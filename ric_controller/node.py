@@ -69,6 +69,7 @@ from .node_params import (
     shared_params,
 )
 from .node_targets import ControllerTargets
+from .setup_checks import setup_warnings
 
 # Names other modules take from here (the in-process run, the tests).
 __all__ = [
@@ -146,6 +147,8 @@ class ControllerNode(ControllerIO, ControllerTargets, ControllerReports, Node):
         errors = check_params(self.specs, params)
         if errors:
             raise ParameterConfigError(*errors[0])
+        for warning in setup_warnings(self.model, params):
+            self.get_logger().warning(warning)
         self.rejected = contract.Rejections(self.get_logger(), "input")
         self.core = ControllerCore(
             self.model, params, contract.WORLD_FRAME, self.get_logger(), self.rejected

@@ -21,6 +21,7 @@ from .force_filter import FRAMES
 from .ft_sensor import GRAVITY
 from .law import MODES
 from .model import RobotModel
+from .setup_checks import posture_refusal
 
 ERR_INITIAL_LENGTH = "needs one angle per controlled joint: {m} ({joints}), got {n}"
 
@@ -412,21 +413,32 @@ def model_from_params(p: dict) -> RobotModel:
     """The controller's robot model from the parameters ``p`` (:func:`shared_params`): the
     URDF as ``robot_text`` gives it, ``ee_link`` its end-effector frame, reduced to the
     ``controlled_joints``, gravity left out with ``gravity_compensation`` false (default
-    true). The length of ``initial_joint_angles_deg`` is checked against its joints.
+    true). ``initial_joint_angles_deg`` is checked against its joints: one angle each,
+    within its limits.
     Raises :class:`ParameterConfigError` naming the parameter at fault."""
     from ric_msgs_py import robot
 
     try:
         text = robot.robot_text(p)
         joints = robot.controlled_joints(text, p["controlled_joints"])
+        held = robot.held_positions(text, joints)
     except (ValueError, OSError, ET.ParseError) as exc:
-        name = "controlled_joints" if "controlled_joints" in str(exc) else "urdf_path"
+        name = (
+            "controlled_joints"
+            if "controlled_joints" in str(exc) or "mimics" in str(exc)
+            else "urdf_path"
+        )
         name = "probe.parent_link" if "probe.parent_link" in str(exc) else name
         raise ParameterConfigError(name, str(exc)) from None
     gravity = GRAVITY if p.get("gravity_compensation", True) else (0.0, 0.0, 0.0)
     try:
         model = RobotModel(
-            text, p["ee_link"], friction=p["friction"], gravity=gravity, controlled_joints=joints
+            text,
+            p["ee_link"],
+            friction=p["friction"],
+            gravity=gravity,
+            controlled_joints=joints,
+            locked_positions=held,
         )
     except (ValueError, RuntimeError) as exc:
         name = (
@@ -441,6 +453,9 @@ def model_from_params(p: dict) -> RobotModel:
             "initial_joint_angles_deg",
             ERR_INITIAL_LENGTH.format(n=n, m=model.m, joints=list(model.joint_names)),
         )
+    why = posture_refusal(model, p["initial_joint_angles_deg"])
+    if why is not None:
+        raise ParameterConfigError("initial_joint_angles_deg", why)
     return model
 
 

@@ -9,12 +9,13 @@ tests compare their M and h. No rclpy here beyond the parameter specs.
 
 from __future__ import annotations
 
+import math
 import os
-import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import urdf_files
 from .params import ParamSpec
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
@@ -29,6 +30,15 @@ ERR_URDF = "no URDF file {path!r} (resolved to {resolved!r})"
 ERR_PARENT = "probe.parent_link {link!r} is no link of the URDF; links: {links}"
 ERR_JOINTS = "controlled_joints: {name!r} is no movable joint of the URDF; movable: {movable}"
 ERR_REPEAT = "controlled_joints names {name!r} twice"
+ERR_PARSE = "URDF {path!r} is no XML: {reason}"
+ERR_MIMIC = (
+    "controlled_joints: {name!r} mimics {master!r} (a <mimic> joint follows its master); "
+    "it cannot be controlled"
+)
+ERR_MIMIC_MASTER = (
+    "joint {name!r} mimics {master!r}, which is controlled: a held joint cannot follow a "
+    "moving one; control neither, or make {name!r} fixed"
+)
 ERR_TYPE = "controlled_joints: {name!r} is a {kind} joint; the controller drives revolute joints"
 
 
@@ -38,11 +48,19 @@ def package_urdf() -> str:
 
 
 def resolve_urdf_path(path: str) -> str:
-    """The file a ``urdf_path`` parameter names: "" → the planar arm; ``pybullet_data/…``
+    """The file a ``urdf_path`` parameter names: "" → the planar arm; ``package://pkg/…``
+    → in the description package ``pkg``, found as ROS finds it (AMENT_PREFIX_PATH,
+    ROS_PACKAGE_PATH, :mod:`ric_msgs_py.urdf_files`), ``file://…`` → that file;
+    ``pybullet_data/…``
     → inside the pybullet_data package; a relative path → from the working directory, else
     from the package root (so a scenario's ``config/robots/…`` works from anywhere)."""
     if not path:
         return package_urdf()
+    if path.startswith((urdf_files.PACKAGE_SCHEME, urdf_files.FILE_SCHEME)):
+        try:
+            return urdf_files.resolve_file(path, os.getcwd())
+        except ValueError as exc:
+            raise ValueError(f"urdf_path {path!r}: {exc}") from None
     if path.startswith(PYBULLET_DATA):
         import pybullet_data
 
@@ -73,19 +91,6 @@ class Probe:
     mass: float = 0.1
 
 
-def _absolute_meshes(text: str, base: str) -> str:
-    """Mesh file names relative to the URDF's folder made absolute, so the text can be
-    loaded from anywhere (a temporary file, or Pinocchio from a string)."""
-
-    def fix(match: re.Match) -> str:
-        name = match.group(2)
-        if name.startswith(("/", "package://", "file://")):
-            return match.group(0)
-        return f'{match.group(1)}{os.path.join(base, name)}"'
-
-    return re.sub(r'(filename\s*=\s*")([^"]+)"', fix, text)
-
-
 def _probe_xml(probe: Probe) -> str:
     i = 0.4 * probe.mass * probe.radius**2  # solid sphere
     x, y, z = (float(v) for v in probe.offset)
@@ -106,9 +111,21 @@ def _probe_xml(probe: Probe) -> str:
 
 def urdf_text(path: str, probe: Probe | None = None) -> str:
     """The URDF both nodes load: the file at ``path`` (resolved as
-    :func:`resolve_urdf_path`), mesh paths absolute, and the probe link added."""
+    :func:`resolve_urdf_path`), its meshes' paths absolute (``package://`` found as ROS
+    finds it, :mod:`ric_msgs_py.urdf_files`), a zero ``<inertial>`` in every link without
+    one, and the probe link added. ValueError naming a mesh that is not found, a joint
+    that moves no mass, a file that is no XML."""
     resolved = resolve_urdf_path(path)
-    text = _absolute_meshes(Path(resolved).read_text(), os.path.dirname(resolved))
+    text = Path(resolved).read_text()
+    try:
+        text = urdf_files.absolute_meshes(text, os.path.dirname(resolved))
+        text = urdf_files.explicit_inertials(text)
+    except ET.ParseError as exc:
+        raise ValueError(ERR_PARSE.format(path=resolved, reason=exc)) from None
+    except ValueError as exc:
+        raise ValueError(f"URDF {resolved!r}: {exc}") from None
+    for joint in urdf_files.massless_joints(text):
+        raise ValueError(f"URDF {resolved!r}: " + urdf_files.ERR_MASSLESS.format(joint=joint))
     if probe is None:
         return text
     links = link_names(text)
@@ -124,29 +141,103 @@ def link_names(text: str) -> list[str]:
 
 def movable_joints(text: str) -> list[tuple[str, str]]:
     """(name, type) of every joint that is not fixed, in the URDF's order."""
-    return [
-        (e.get("name", ""), e.get("type", ""))
-        for e in ET.fromstring(text).iter("joint")
-        if e.get("type") in MOVABLE
-    ]
+    return [(j.name, j.kind) for j in joint_table(text).values()]
+
+
+@dataclass(frozen=True)
+class Joint:
+    """A movable joint of a URDF.
+
+    Attributes:
+        name, kind: its name and type (revolute, continuous, prismatic).
+        lower, upper: its position limits [rad] or [m]; -inf, inf for a continuous joint.
+        effort: its effort limit [Nm] or [N] (0 when the URDF gives none).
+        mimic: (master joint, multiplier, offset) of a ``<mimic>`` joint, else None.
+    """
+
+    name: str
+    kind: str
+    lower: float
+    upper: float
+    effort: float
+    mimic: tuple[str, float, float] | None = None
+
+
+def joint_table(text: str) -> dict[str, Joint]:
+    """{name: :class:`Joint`} of every movable joint of the URDF ``text``, in its order."""
+    out = {}
+    for e in ET.fromstring(text).iter("joint"):
+        kind = e.get("type", "")
+        if kind not in MOVABLE:
+            continue
+        limit = e.find("limit")
+        attrs = limit.attrib if limit is not None else {}
+        lower, upper = float(attrs.get("lower", 0.0)), float(attrs.get("upper", 0.0))
+        if kind == "continuous":
+            lower, upper = -math.inf, math.inf
+        mimic = e.find("mimic")
+        out[e.get("name", "")] = Joint(
+            e.get("name", ""),
+            kind,
+            lower,
+            upper,
+            float(attrs.get("effort", 0.0)),
+            None
+            if mimic is None
+            else (
+                mimic.get("joint", ""),
+                float(mimic.get("multiplier", "1")),
+                float(mimic.get("offset", "0")),
+            ),
+        )
+    return out
 
 
 def controlled_joints(text: str, requested) -> tuple[str, ...]:
     """The joints the controller drives: ``requested`` (names, in their order), or when
-    empty every revolute joint of the URDF. The other movable joints are held."""
-    movable = dict(movable_joints(text))
+    empty every revolute (or continuous) joint of the URDF that mimics none. The other
+    movable joints are held (:func:`held_positions`). A mimic joint is never controlled:
+    it follows its master."""
+    table = joint_table(text)
+    movable = {n: j.kind for n, j in table.items()}
     if not requested:
-        return tuple(n for n, kind in movable.items() if kind in ("revolute", "continuous"))
+        return tuple(
+            n for n, j in table.items() if j.kind in ("revolute", "continuous") and not j.mimic
+        )
     seen = set()
     for name in requested:
         if name not in movable:
             raise ValueError(ERR_JOINTS.format(name=name, movable=list(movable)))
         if name in seen:
             raise ValueError(ERR_REPEAT.format(name=name))
+        mimic = table[name].mimic
+        if mimic is not None:
+            raise ValueError(ERR_MIMIC.format(name=name, master=mimic[0]))
         if movable[name] == "prismatic":
             raise ValueError(ERR_TYPE.format(name=name, kind="prismatic"))
         seen.add(name)
     return tuple(requested)
+
+
+def held_positions(text: str, controlled) -> dict[str, float]:
+    """{name: position} of every movable joint not in ``controlled``, in the URDF's order:
+    where both nodes hold it (the simulator by a stiff position hold, the controller's
+    model locked there): 0 clipped into its limits; a ``<mimic>`` joint at multiplier x
+    its master's position + offset (its master held too: ValueError naming it
+    otherwise)."""
+    table = joint_table(text)
+    out = {}
+    for name, j in table.items():
+        if name not in controlled:
+            out[name] = min(max(0.0, j.lower), j.upper) if j.lower <= j.upper else 0.0
+    for name, j in table.items():
+        if j.mimic is None or name in controlled:
+            continue
+        master, k, offset = j.mimic
+        if master in controlled:
+            raise ValueError(ERR_MIMIC_MASTER.format(name=name, master=master))
+        out[name] = k * out.get(master, 0.0) + offset
+    return out
 
 
 def probe_from_params(p: dict) -> Probe | None:
@@ -171,7 +262,10 @@ SHARED_PARAMS = (
         "urdf_path",
         "",
         "Arm description (URDF). Empty: the package's "
-        "config/robots/planar4.urdf; pybullet_data/<path>: a robot of the pybullet_data "
+        "config/robots/planar4.urdf; package://<pkg>/<path>: in the description package "
+        "<pkg>, found through AMENT_PREFIX_PATH (<prefix>/share/<pkg>), ROS_PACKAGE_PATH "
+        "or Python's cmeel prefix (its meshes so too); pybullet_data/<path>: a robot of the "
+        "pybullet_data "
         "package (pybullet_data/kuka_iiwa/model.urdf, "
         "pybullet_data/franka_panda/panda.urdf); a relative path: from the working "
         "directory, else from the package root.",
@@ -187,12 +281,14 @@ SHARED_PARAMS = (
         "controlled_joints",
         [],
         "The joints the controller drives, in this order; "
-        "every other movable joint (a gripper's fingers) is held at its initial "
-        "position.",
+        "every other movable joint (a gripper's fingers, another arm) is held: at 0 "
+        "clipped into its limits (a mimic joint where its master puts it), locked "
+        "there in the controller's model and held there by the simulator's stiff "
+        "position motors (metrics: held_joint_excursion_deg).",
         allow_empty=True,
         read_only=True,
         strings=True,
-        computed="every revolute joint of the URDF, in its order",
+        computed="every revolute or continuous joint of the URDF that mimics none, in its order",
     ),
     ParamSpec(
         "initial_joint_angles_deg",

@@ -18,7 +18,14 @@ import ric_msgs_py as contract
 from ric_msgs_py import robot
 from ric_msgs_py.params import ParameterConfigError, ParamSpec
 
-from .world import ENVIRONMENTS, ArmWorld, WorldConfig
+from .world import (
+    ENVIRONMENTS,
+    HOLD_FORCE,
+    HOLD_POSITION_GAIN,
+    HOLD_VELOCITY_GAIN,
+    ArmWorld,
+    WorldConfig,
+)
 
 SHARED_PARAMS = robot.SHARED_PARAMS
 
@@ -355,9 +362,10 @@ WORLD_TO_PARAM = {
 }
 
 
-def _robot(p: dict) -> tuple[str, str, tuple]:
-    """(resolved URDF path, the URDF text both nodes load, the controlled joints) of the
-    shared parameters ``p``; ParameterConfigError naming the parameter at fault."""
+def _robot(p: dict) -> tuple[str, str, tuple, dict]:
+    """(resolved URDF path, the URDF text both nodes load, the controlled joints, where
+    the others are held) of the shared parameters ``p``; ParameterConfigError naming the
+    parameter at fault."""
     try:
         path = robot.resolve_urdf_path(p["urdf_path"])
     except ValueError as exc:
@@ -365,18 +373,20 @@ def _robot(p: dict) -> tuple[str, str, tuple]:
     try:
         text = robot.robot_text(p)
     except ValueError as exc:
-        raise ParameterConfigError("probe.parent_link", str(exc)) from None
+        name = "probe.parent_link" if "probe.parent_link" in str(exc) else "urdf_path"
+        raise ParameterConfigError(name, str(exc)) from None
     try:
         joints = robot.controlled_joints(text, p["controlled_joints"])
+        held = robot.held_positions(text, joints)
     except ValueError as exc:
         raise ParameterConfigError("controlled_joints", str(exc)) from None
-    return path, text, joints
+    return path, text, joints, held
 
 
 def world_from_params(p: dict) -> ArmWorld:
     """The world of the simulator's parameters ``p``; a bad value raises
     :class:`ParameterConfigError` naming the parameter."""
-    path, text, joints = _robot(p)
+    path, text, joints, held = _robot(p)
     try:
         return ArmWorld(
             WorldConfig(
@@ -407,6 +417,7 @@ def world_from_params(p: dict) -> ArmWorld:
                 disturbance_start=p["disturbance.start_s"],
                 disturbance_duration=p["disturbance.duration_s"],
                 drive_gravity_compensation=p["drive_gravity_compensation"],
+                held_positions=tuple(held.items()),
             )
         )
     except ValueError as exc:
@@ -437,9 +448,16 @@ def describe_world(world: ArmWorld, p: dict) -> str:
     centre = world.crank_centre
     if centre is not None:
         where += f": centre {np.round(centre, 4).tolist()} m, radius {p['crank.radius']} m"
+    held = ""
+    if world.held_names:
+        held = (
+            f"; {len(world.held_names)} held joints ({', '.join(world.held_names)}) kept "
+            f"where the controller's model locks them by position motors (gains "
+            f"{HOLD_POSITION_GAIN:g}, {HOLD_VELOCITY_GAIN:g}, up to {HOLD_FORCE:g} Nm or N)"
+        )
     return (
         f"{p['mode']} at {p['rate_hz']:g} Hz x {p['substeps']} substeps, "
-        f"{world.m} controlled joints, {where}"
+        f"{world.m} controlled joints, {where}{held}"
     )
 
 

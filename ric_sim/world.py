@@ -23,11 +23,12 @@ from __future__ import annotations
 import functools
 import math
 import os
-import re
 import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from ric_msgs_py import urdf_files
 
 from ._quiet import quiet_stdout
 from .perturb import Perturbation, perturbed_urdf, sample
@@ -41,6 +42,14 @@ ENVIRONMENTS = ("crank", "free", "wall")
 WORLD_FRAME = "world"
 WALL_HALF_EXTENTS = (0.5, 0.5, 0.025)  # a 1 m x 1 m face, 0.05 m thick
 GRAVITY = (0.0, 0.0, -9.81)
+# The hold of a joint the controller does not control (its model has it locked): a
+# pybullet position motor solved with the contact constraints, asked to cancel the whole
+# position error in one step (gain 1) and the whole velocity (gain 1), with up to this
+# force [Nm] or [N] whatever the URDF's effort limit: a drive holds a locked joint, its
+# limit is the controlled joints'. The run's held_joint_excursion_deg says how well.
+HOLD_POSITION_GAIN = 1.0
+HOLD_VELOCITY_GAIN = 1.0
+HOLD_FORCE = 1e5
 # Read-only zeros: the default of a state's wrench parts, shared (no allocation per step).
 ZERO3 = np.zeros(3)
 ZERO3.flags.writeable = False
@@ -104,6 +113,9 @@ class WorldConfig:
         drive_gravity_compensation: add g(q) (pybullet's inverse dynamics at dq = ddq = 0)
             to the clamped command, as Franka's drives do.
         effort_limits: (m,) torque limits [Nm]; None → the URDF's effort limits.
+        held_positions: ((name, position), ...) where each held joint is held
+            (ric_msgs_py.robot.held_positions: the controller's model locks them there);
+            (): 0 clipped into its limits.
         solver_iterations: pybullet constraint-solver iterations per step.
         perturb_seed: model error the controller does not know: != 0 loads the URDF with
             each massive link's mass, inertia and centre of mass perturbed as
@@ -148,18 +160,7 @@ class WorldConfig:
     disturbance_start: float = 0.0
     disturbance_duration: float = 0.0
     drive_gravity_compensation: bool = False
-
-
-def _package_meshes(text: str, base: str) -> str:
-    """``package://x`` mesh names that are files below ``base`` (the URDF's folder, as the
-    Panda of pybullet_data names its meshes) made absolute: loaded from a temporary file,
-    pybullet would look for them beside that file."""
-
-    def fix(match: re.Match) -> str:
-        path = os.path.join(base, match.group(2))
-        return f'{match.group(1)}{path}"' if os.path.isfile(path) else match.group(0)
-
-    return re.sub(r'(filename\s*=\s*")package://([^"]+)"', fix, text)
+    held_positions: tuple = ()
 
 
 def _bound(client: int, *functions) -> tuple:
@@ -267,6 +268,17 @@ class ArmWorld:
             f"need {self.m} finite joint angles (one per controlled joint: "
             f"{', '.join(self.joint_names)}), got {self.q0.size}",
         )
+        lo, hi = self.joint_limits[:, 0], self.joint_limits[:, 1]
+        limited = lo <= hi  # pybullet gives lower > upper for a continuous joint
+        outside = limited & ((self.q0 < lo - 1e-9) | (self.q0 > hi + 1e-9))
+        for i in np.flatnonzero(outside)[:1]:
+            _check(
+                False,
+                "q0",
+                f"joint {self.joint_names[i]!r} starts at {math.degrees(self.q0[i]):.3f} deg, "
+                f"outside its limits [{math.degrees(lo[i]):.3f}, {math.degrees(hi[i]):.3f}] "
+                "deg; choose an angle within them",
+            )
         self._free_dynamics(self.arm)
         self._hold_joints()
         for j, q in zip(self.joints, self.q0):
@@ -321,11 +333,15 @@ class ArmWorld:
         self.held_names = [n for n in movable if n not in names]
         self.held = [info_of[n][0] for n in self.held_names]
         # 0 clipped into the limits (pybullet gives lower > upper for an unlimited joint)
+        given = dict(cfg.held_positions)
         self.held_q = [
-            min(max(0.0, info_of[n][8]), info_of[n][9]) if info_of[n][8] <= info_of[n][9] else 0.0
+            float(given[n])
+            if n in given
+            else min(max(0.0, info_of[n][8]), info_of[n][9])
+            if info_of[n][8] <= info_of[n][9]
+            else 0.0
             for n in self.held_names
         ]
-        self._held_force = [info_of[n][10] if info_of[n][10] > 0 else 1e3 for n in self.held_names]
         self.dofs = [info_of[n][0] for n in movable]
         self._dof_of = [movable.index(n) for n in names]
         self.joint_limits = np.array([info_of[n][8:10] for n in names], dtype=float)
@@ -348,7 +364,8 @@ class ArmWorld:
         )
 
     def _hold_joints(self) -> None:
-        """Held joints at their values, kept there by position motors (set once: pybullet
+        """Held joints at their values, kept there by stiff position motors (gains
+        HOLD_POSITION_GAIN, HOLD_VELOCITY_GAIN, up to HOLD_FORCE; set once: pybullet
         keeps a motor's setting until it is changed)."""
         if not self.held:
             return
@@ -361,7 +378,9 @@ class ArmWorld:
             pybullet.POSITION_CONTROL,
             targetPositions=self.held_q,
             targetVelocities=[0.0] * len(self.held),
-            forces=self._held_force,
+            forces=[HOLD_FORCE] * len(self.held),
+            positionGains=[HOLD_POSITION_GAIN] * len(self.held),
+            velocityGains=[HOLD_VELOCITY_GAIN] * len(self.held),
         )
 
     def all_positions(self, q) -> list:
@@ -449,8 +468,6 @@ class ArmWorld:
         """The arm's body: the URDF (``urdf_text``, else the file) as it is, or perturbed as
         drawn from ``perturb_seed``."""
         flags = pybullet.URDF_USE_INERTIA_FROM_FILE
-        if cfg.perturb_seed == 0 and not cfg.urdf_text:
-            return self.client.loadURDF(cfg.urdf_path, useFixedBase=True, flags=flags)
         if cfg.urdf_text:
             text = cfg.urdf_text
         else:
@@ -465,11 +482,12 @@ class ArmWorld:
                 cfg.perturb_com_shift_m,
             )
             text = perturbed_urdf(text, perturbation)
-        if cfg.urdf_path:
-            # meshes named relative to the original file are found from its directory
+        if not cfg.urdf_text:
+            # the file as both nodes load it (ric_msgs_py.robot.urdf_text does this for
+            # the nodes): its meshes found as ROS finds them, a link without inertia
+            # massless
             base = os.path.dirname(os.path.abspath(cfg.urdf_path))
-            self.client.setAdditionalSearchPath(base)
-            text = _package_meshes(text, base)
+            text = urdf_files.explicit_inertials(urdf_files.absolute_meshes(text, base))
         fd, path = tempfile.mkstemp(prefix="ric-arm-", suffix=".urdf")
         with os.fdopen(fd, "w") as f:
             f.write(text)

@@ -62,7 +62,8 @@ def test_a_run_that_leaves_no_metrics_fails_the_comparison_naming_each_mode(tmp_
     assert "Traceback" not in p.stderr
     for mode in MODES:
         assert f"the {mode} run failed (exit code" in p.stderr, p.stderr
-        assert f"ended with exit code 1: {mode}" in p.stdout  # the progress, as it happens
+        # each run refuses the missing URDF before its nodes start (exit 2)
+        assert f"ended with exit code 2: {mode}" in p.stdout  # the progress, as it happens
     assert "no_such_arm.urdf" in p.stderr  # what the runs said: the cause
     assert not (out / "compare.md").exists()
 
