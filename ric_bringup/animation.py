@@ -2,9 +2,11 @@
 
 The arm at the recording's own pace: links and joints, the end-effector's path so far, the
 target point X_d of the controller, and the simulated time in a corner. A planar arm is
-drawn in the plane of its crank (with the crank circle); an arm in space in two views,
-from the side (x-z) and from the front (y-z). :func:`animate` draws several runs side by side,
-one panel (or pair of panels) per mode, on the same axes and the same clock.
+drawn in the plane of its crank (with the crank circle); an arm in space in two views, in
+perspective (3-D) and from the front (y-z). A tree (two arms, a hand's fingers) is drawn
+branch by branch (a run's ``branches``: polylines of its points), never as one line
+through every link. :func:`animate` draws several runs side by side, one panel (or pair of
+panels) per mode, on the same axes and the same clock.
 """
 
 from __future__ import annotations
@@ -29,9 +31,9 @@ def at(times: np.ndarray, t: float) -> int:
     return min(int(np.searchsorted(times, t - 1e-12)), len(times) - 1)
 
 
-# the axes drawn: a crank's plane; an arm in space from its side (x-z: the arm's shape,
-# for an arm reaching along x) and from the front (y-z)
-VIEWS = {2: (("", (0, 1)),), 3: (("side", (0, 2)), ("front", (1, 2)))}
+# the axes drawn: a crank's plane; an arm in space in perspective (all three axes: a
+# 7-joint arm's elbow and wrist read only so) and from the front (y-z)
+VIEWS = {2: (("", (0, 1)),), 3: (("3-D", (0, 1, 2)), ("front", (1, 2)))}
 AXIS_NAMES = "xyz"
 
 
@@ -62,6 +64,12 @@ def target_points(run: dict) -> tuple[np.ndarray, np.ndarray]:
     return s["task_t"], pts
 
 
+def branches(run: dict) -> list[list[int]]:
+    """The polylines of a run's points (indices): its ``branches``, or one chain through
+    every point (a serial arm's joints, then its tip)."""
+    return run.get("branches") or [list(range(run["points"].shape[1]))]
+
+
 def _limits(runs: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     """(lo, hi) (D,) of every point drawn, the crank circles included, with a margin."""
     dim = runs[0]["points"].shape[-1]
@@ -87,47 +95,67 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
     dim = loaded[0]["points"].shape[-1]
     views = VIEWS[dim]
     n = len(loaded) * len(views)
-    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 4.4), squeeze=False)
-    axes = iter(axes[0])
+    fig = plt.figure(figsize=(4.2 * n, 4.4))
     lo, hi = _limits(loaded)
     frame_t = frame_times(loaded, fps)
     artists = []
+    k = 0
     for title, run in runs.items():
-        for view, (i, j) in views:
-            ax = next(axes)
-            ax.set_xlim(lo[i], hi[i])
-            ax.set_ylim(lo[j], hi[j])
-            ax.set_aspect("equal")
-            ax.grid(alpha=0.3)
+        for view, axes_ij in views:
+            k += 1
+            spatial = len(axes_ij) == 3
+            ax = fig.add_subplot(1, n, k, **({"projection": "3d"} if spatial else {}))
+            ax.set_xlim(lo[axes_ij[0]], hi[axes_ij[0]])
+            ax.set_ylim(lo[axes_ij[1]], hi[axes_ij[1]])
+            if spatial:
+                ax.set_zlim(lo[2], hi[2])
+                ax.set_box_aspect(tuple(hi - lo))  # metres the same along every axis
+                ax.view_init(elev=20.0, azim=-60.0)
+                ax.set_zlabel("z [m]")
+            else:
+                ax.set_aspect("equal")
+                ax.grid(alpha=0.3)
             ax.set_title(f"{title} ({view})" if view else title)
-            ax.set_xlabel(f"{AXIS_NAMES[i]} [m]")
-            ax.set_ylabel(f"{AXIS_NAMES[j]} [m]")
+            ax.set_xlabel(f"{AXIS_NAMES[axes_ij[0]]} [m]")
+            ax.set_ylabel(f"{AXIS_NAMES[axes_ij[1]]} [m]")
             if run.get("centre") is not None:
                 ax.add_patch(
                     plt.Circle(run["centre"], run["radius"], fill=False, ls="--", color="0.5")
                 )
                 ax.plot(*run["centre"], "+", color="0.4")
-            (arm,) = ax.plot([], [], "-o", color="tab:blue", lw=2.5, ms=5)
-            (trail,) = ax.plot([], [], color="tab:red", lw=1.0, alpha=0.8, label="end-effector")
-            (goal,) = ax.plot([], [], "x", color="tab:green", ms=9, mew=2, label="target X_d")
-            clock = ax.text(0.03, 0.95, "", transform=ax.transAxes, va="top", family="monospace")
+            empty = ([],) * len(axes_ij)
+            arm = [ax.plot(*empty, "-o", color="tab:blue", lw=2.5, ms=4)[0] for _ in branches(run)]
+            (trail,) = ax.plot(*empty, color="tab:red", lw=1.0, alpha=0.8, label="end-effector")
+            (goal,) = ax.plot(*empty, "x", color="tab:green", ms=9, mew=2, label="target X_d")
+            clock = (ax.text2D if spatial else ax.text)(
+                0.03, 0.95, "", transform=ax.transAxes, va="top", family="monospace"
+            )
             ax.legend(loc="lower right", fontsize=7)
-            artists.append((run, (i, j), arm, trail, goal, clock))
+            artists.append((run, axes_ij, list(zip(branches(run), arm)), trail, goal, clock))
+
+    def put(line, pts, axes_ij):
+        if len(axes_ij) == 3:
+            line.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
+        else:
+            line.set_data(pts[:, axes_ij[0]], pts[:, axes_ij[1]])
 
     def draw(k):
         out = []
-        for run, (i, j), arm, trail, goal, clock in artists:
+        for run, axes_ij, arm, trail, goal, clock in artists:
             f = frame(run, frame_t[k])
-            arm.set_data(f["arm"][:, i], f["arm"][:, j])
-            trail.set_data(f["trail"][:, i], f["trail"][:, j])
+            for branch, line in arm:
+                put(line, f["arm"][branch], axes_ij)
+            put(trail, f["trail"], axes_ij)
             if f["target"] is not None:
-                goal.set_data([f["target"][i]], [f["target"][j]])
+                put(goal, f["target"][None, :], axes_ij)
             clock.set_text(f"t = {f['t']:5.2f} s")
-            out += [arm, trail, goal, clock]
+            out += [line for _, line in arm] + [trail, goal, clock]
         return out
 
     fig.tight_layout()
-    anim = FuncAnimation(fig, draw, frames=len(frame_t), blit=True)
+    # 3-D axes are redrawn whole (blitting keeps their old projection)
+    spatial = dim == 3
+    anim = FuncAnimation(fig, draw, frames=len(frame_t), blit=not spatial)
     path = Path(path)
     anim.save(path, writer=PillowWriter(fps=fps), dpi=DPI)
     plt.close(fig)

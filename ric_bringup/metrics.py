@@ -274,18 +274,48 @@ class Kinematics:
         return p, R
 
     def chain(self, q: np.ndarray, frame: str) -> np.ndarray:
-        """The arm as a chain of points (K, n_joints + 1, 3) [m], world frame: every joint's
-        origin, base to tip, then ``frame``'s, at every row of ``q`` (K, n)."""
+        """The arm's points (K, n_joints + 2, 3) [m], world frame, at every row of ``q``
+        (K, n): the base (the URDF root's origin), every joint's origin in the model's
+        order, then ``frame``'s origin; :meth:`branches` says which points are joined."""
         import pinocchio as pin
 
         fid = self.model.getFrameId(frame)
-        out = np.zeros((len(q), self.model.njoints, 3))
+        out = np.zeros((len(q), self.model.njoints + 1, 3))
         for k, row in enumerate(q):
             pin.framesForwardKinematics(self.model, self.data, self.configuration(row))
             for j in range(1, self.model.njoints):
-                out[k, j - 1] = self.data.oMi[j].translation
+                out[k, j] = self.data.oMi[j].translation
             out[k, -1] = self.data.oMf[fid].translation
         return out
+
+    def branches(self, frame: str) -> list[list[int]]:
+        """The polylines that draw the tree of :meth:`chain`'s points (indices into them):
+        from the base along each joint's first child, and a new polyline from a joint to
+        each other child (another arm, a finger); ``frame`` hangs from its joint."""
+        model = self.model
+        ee = model.njoints
+        parent = {j: int(model.parents[j]) for j in range(1, model.njoints)}
+        parent[ee] = int(model.frames[model.getFrameId(frame)].parentJoint)
+        return tree_polylines(parent)
+
+
+def tree_polylines(parent: dict[int, int], root: int = 0) -> list[list[int]]:
+    """Polylines covering every edge of the tree {node: its parent} once: each starts at
+    the root or at a branching node and follows first children (in node order) down to a
+    leaf. A chain is one polyline."""
+    children: dict[int, list[int]] = {}
+    for node in sorted(parent):
+        children.setdefault(parent[node], []).append(node)
+    lines, starts = [], [(root, c) for c in children.get(root, [])]
+    while starts:
+        a, b = starts.pop(0)
+        line = [a, b]
+        while children.get(line[-1]):
+            first, *others = children[line[-1]]
+            starts += [(line[-1], c) for c in others]
+            line.append(first)
+        lines.append(line)
+    return lines
 
 
 def _common(series: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -249,9 +249,10 @@ def plot_task_run(out_dir: Path, run: dict) -> list[Path]:
 
 
 def _with_chain(run: dict) -> dict:
-    """A position / pose run with the points the animation draws: the arm's joint origins
-    and its end-effector (N, n_joints + 1, 3) at each state (every other state is enough
-    at the animation's 20 frames per second)."""
+    """A position / pose run with the points the animation draws: the base, the arm's
+    joint origins and its end-effector (N, n_joints + 2, 3) at each state (every tenth
+    state is enough at the animation's 20 frames per second), and the polylines of its
+    tree (``branches``: one per arm, finger, head)."""
     from .metrics import Kinematics
 
     s = run["series"]
@@ -262,7 +263,8 @@ def _with_chain(run: dict) -> dict:
         "task_t": s.get("task_t", np.zeros(0)),
         "x_d": s.get("x_d", np.zeros((0, 3))),
     }
-    return {"series": series, "points": kin.chain(s["q"][keep], kin.shared["ee_link"])}
+    ee = kin.shared["ee_link"]
+    return {"series": series, "points": kin.chain(s["q"][keep], ee), "branches": kin.branches(ee)}
 
 
 def plot_run(

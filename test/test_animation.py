@@ -75,8 +75,27 @@ def test_an_arm_in_space_shows_its_points_and_pose_target_in_two_views(tmp_path)
     np.testing.assert_array_equal(f["target"], run["points"][500, -1])  # x_d's position
     im = Image.open(animate({"a": run, "b": _run_3d(0.5)}, tmp_path / "space.gif"))
     assert im.n_frames == round(1.0 * FPS) + 1
-    assert im.size[0] > im.size[1] * 3  # four panels: side and front view of each run
+    assert im.size[0] > im.size[1] * 3  # four panels: 3-D and front view of each run
     im.seek(2)
     a = im.convert("RGB")
     im.seek(3)
     assert ImageChops.difference(a, im.convert("RGB")).getbbox() is not None
+
+
+def test_a_tree_is_drawn_branch_by_branch(tmp_path):
+    """A 'Y': base 0 -> 1, which carries two arms 2 and 3; drawn as two polylines (0-1-2
+    and 1-3), never the one line 0-1-2-3 that would join the two tips."""
+    from ric_bringup.animation import branches
+    from ric_bringup.metrics import tree_polylines
+
+    assert tree_polylines({1: 0, 2: 1, 3: 1}) == [[0, 1, 2], [1, 3]]
+    assert tree_polylines({1: 0, 2: 1, 3: 2}) == [[0, 1, 2, 3]]  # a chain: one line
+    assert tree_polylines({1: 0, 2: 0, 3: 2, 4: 1}) == [[0, 1, 4], [0, 2, 3]]
+    run = _run_3d(0.3)
+    y = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 2.0], [0.0, 1.0, 2.0]])
+    run["points"] = np.repeat(y[None], len(run["series"]["state_t"]), axis=0)
+    assert branches(run) == [[0, 1, 2, 3]]  # without branches: a chain
+    run["branches"] = [[0, 1, 2], [1, 3]]
+    assert branches(run) == run["branches"]
+    im = Image.open(animate({"y": run}, tmp_path / "tree.gif"))
+    assert im.n_frames == round(0.3 * FPS) + 1

@@ -324,6 +324,25 @@ def test_mimic_joints_follow_their_master_and_are_never_controlled():
         robot.controlled_joints(panda, [*joints, "panda_finger_joint2"])
 
 
+def test_baxters_tree_is_drawn_as_its_arms_head_and_fingers():
+    from ric_bringup.metrics import Kinematics
+
+    names = list(robot.joint_table(robot.urdf_text(ARMS["baxter"][0])))
+    kin = Kinematics({"urdf_path": ARMS["baxter"][0], "ee_link": "left_gripper"}, names)
+    lines = kin.branches("left_gripper")
+    model = kin.model
+    edges = [(a, b) for line in lines for a, b in zip(line, line[1:])]
+    ee = model.njoints
+    expected = {(int(model.parents[j]), j) for j in range(1, model.njoints)}
+    expected.add((int(model.frames[model.getFrameId("left_gripper")].parentJoint), ee))
+    assert sorted(edges) == sorted(expected)  # every link once, and only links
+    from_base = {model.names[line[1]] for line in lines if line[0] == 0}
+    assert from_base == {"head_pan", "left_s0", "right_s0"}
+    points = kin.chain(np.zeros((1, len(names))), "left_gripper")
+    assert points.shape == (1, model.njoints + 1, 3)
+    np.testing.assert_array_equal(points[0, 0], np.zeros(3))  # the base
+
+
 # -- a run: the task tracked, the held joints held ----------------------------------------
 
 
