@@ -405,3 +405,36 @@ def test_a_posture_at_a_singularity_is_warned_naming_the_singular_value():
     (warning,) = check_setup(cfg)
     assert "near a singularity of the pose task" in warning
     assert "smallest singular value of its Jacobian is 0.0000" in warning
+
+
+def test_a_posture_whose_gravity_takes_most_of_a_joints_limit_is_warned_naming_it():
+    cfg = scenario("baxter")
+    # the arm stretched forward: its shoulder lifts it all (48 of its 50 Nm)
+    q0 = [0.0, -30.0, 0.0, 60.0, 0.0, 60.0, 0.0]
+    cfg["/**"]["ros__parameters"]["initial_joint_angles_deg"] = q0
+    (warning,) = check_setup(cfg)
+    assert "gravity torque at joint 'left_s1'" in warning and "of its effort limit 50.0" in warning
+
+
+# -- both nodes over DDS --------------------------------------------------------------
+
+
+def test_both_nodes_run_a_shipped_arm_over_dds_as_in_process(tmp_path):
+    """The panda of example-robot-data (DAE meshes behind package://, a mimic finger held)
+    as two node processes over DDS, and in one process: the same bytes on every step
+    topic and the same metrics (the held fingers' excursion included)."""
+    from test_inproc import assert_same_bytes, same_metrics
+
+    from ric_bringup.monitor import STEP_TOPICS
+    from ric_bringup.recording import read_recording
+
+    kwargs = {"scenario": write(tmp_path, scenario("panda")), "duration": 1.0}
+    ros = run(out=tmp_path / "ros", transport="ros", **kwargs)
+    inproc = run(out=tmp_path / "inproc", transport="inproc", **kwargs)
+    assert ros["healthy"] and ros["missed_deadlines"] == 0 and ros["steps"] >= 1000
+    assert set(ros["held_joint_excursion_deg"]) == {"panda_finger_joint1", "panda_finger_joint2"}
+    assert max(ros["held_joint_excursion_deg"].values()) < 0.5
+    assert "held_joint_excursion_deg" in same_metrics(ros, inproc)
+    a, _ = read_recording(ros["recording"])
+    b, _ = read_recording(inproc["recording"])
+    assert_same_bytes(a, b, STEP_TOPICS, ros["steps"])
