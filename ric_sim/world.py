@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ric_msgs_py import urdf_files
+from ric_msgs_py import robot, urdf_files
 
 from ._quiet import quiet_stdout
 from .perturb import Perturbation, perturbed_urdf, sample
@@ -319,7 +319,13 @@ class ArmWorld:
                 movable.append(name)
                 if info[2] == pybullet.JOINT_REVOLUTE:
                     revolute.append(name)
-        names = list(cfg.controlled_joints) or revolute
+        # the joints both nodes select (ric_msgs_py.robot: every revolute or continuous
+        # joint that mimics none, by default) and where the others are held
+        try:
+            names = list(robot.controlled_joints(self.urdf, cfg.controlled_joints))
+            given = dict(cfg.held_positions) or robot.held_positions(self.urdf, names)
+        except ValueError as exc:
+            _check(False, "controlled_joints", str(exc).removeprefix("controlled_joints: "))
         for name in names:
             _check(
                 name in revolute,
@@ -332,16 +338,7 @@ class ArmWorld:
         self._urdf_efforts = [info_of[n][10] for n in names]
         self.held_names = [n for n in movable if n not in names]
         self.held = [info_of[n][0] for n in self.held_names]
-        # 0 clipped into the limits (pybullet gives lower > upper for an unlimited joint)
-        given = dict(cfg.held_positions)
-        self.held_q = [
-            float(given[n])
-            if n in given
-            else min(max(0.0, info_of[n][8]), info_of[n][9])
-            if info_of[n][8] <= info_of[n][9]
-            else 0.0
-            for n in self.held_names
-        ]
+        self.held_q = [float(given[n]) for n in self.held_names]
         self.dofs = [info_of[n][0] for n in movable]
         self._dof_of = [movable.index(n) for n in names]
         self.joint_limits = np.array([info_of[n][8:10] for n in names], dtype=float)
@@ -464,15 +461,23 @@ class ArmWorld:
             "is drawn from the perturbation seed, which is 0 (none)",
         )
 
+    @staticmethod
+    def _text(cfg: WorldConfig) -> str:
+        """The URDF as both nodes load it: ``urdf_text``, or the file made so
+        (ric_msgs_py.robot.urdf_text does this for the nodes: its meshes found as ROS
+        finds them, a link without inertia massless)."""
+        if cfg.urdf_text:
+            return cfg.urdf_text
+        with open(cfg.urdf_path) as f:
+            text = f.read()
+        base = os.path.dirname(os.path.abspath(cfg.urdf_path))
+        return urdf_files.explicit_inertials(urdf_files.absolute_meshes(text, base))
+
     def _load_arm(self, cfg: WorldConfig) -> int:
         """The arm's body: the URDF (``urdf_text``, else the file) as it is, or perturbed as
         drawn from ``perturb_seed``."""
         flags = pybullet.URDF_USE_INERTIA_FROM_FILE
-        if cfg.urdf_text:
-            text = cfg.urdf_text
-        else:
-            with open(cfg.urdf_path) as f:
-                text = f.read()
+        self.urdf = text = self._text(cfg)  # as loaded, unperturbed (its joints)
         if cfg.perturb_seed != 0:
             self.perturbation = perturbation = sample(
                 text,
@@ -482,12 +487,6 @@ class ArmWorld:
                 cfg.perturb_com_shift_m,
             )
             text = perturbed_urdf(text, perturbation)
-        if not cfg.urdf_text:
-            # the file as both nodes load it (ric_msgs_py.robot.urdf_text does this for
-            # the nodes): its meshes found as ROS finds them, a link without inertia
-            # massless
-            base = os.path.dirname(os.path.abspath(cfg.urdf_path))
-            text = urdf_files.explicit_inertials(urdf_files.absolute_meshes(text, base))
         fd, path = tempfile.mkstemp(prefix="ric-arm-", suffix=".urdf")
         with os.fdopen(fd, "w") as f:
             f.write(text)
