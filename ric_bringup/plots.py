@@ -60,7 +60,7 @@ def _geometry(series: dict, ctl: dict) -> dict:
     centre = np.array(ctl.get("crank.centre") or (p0[:2] + [radius, 0.0]))
     pts = []
     for q in series.get("q", np.zeros((0, model.m))):
-        pin.forwardKinematics(model.model, model.data, q)
+        pin.forwardKinematics(model.model, model.data, model.configuration(q))
         pin.updateFramePlacements(model.model, model.data)
         joints = [model.data.oMi[j].translation[:2].copy() for j in range(1, model.model.njoints)]
         tip = model.data.oMf[model.model.getFrameId("ee")].translation[:2].copy()
