@@ -435,6 +435,10 @@ def test_both_nodes_run_a_shipped_arm_over_dds_as_in_process(tmp_path):
     assert set(ros["held_joint_excursion_deg"]) == {"panda_finger_joint1", "panda_finger_joint2"}
     assert max(ros["held_joint_excursion_deg"].values()) < 0.5
     assert "held_joint_excursion_deg" in same_metrics(ros, inproc)
+    # the simulator says how it holds them
+    log = (tmp_path / "ros" / "ric_sim.log").read_text()
+    assert "2 held joints (panda_finger_joint1, panda_finger_joint2)" in log
+    assert "by position motors (gains 1, 1, up to 100000 Nm or N)" in log
     a, _ = read_recording(ros["recording"])
     b, _ = read_recording(inproc["recording"])
     assert_same_bytes(a, b, STEP_TOPICS, ros["steps"])
