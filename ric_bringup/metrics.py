@@ -250,11 +250,14 @@ class Kinematics:
         self.shared = _shared(params)
         self.model = pin.buildModelFromXML(robot_text(self.shared))
         self.data = self.model.createData()
-        self._idx = [
-            (i, self.model.idx_qs[self.model.getJointId(n)])
-            for i, n in enumerate(joint_names)
-            if self.model.existJointName(n)
-        ]
+        self._named = [(i, n) for i, n in enumerate(joint_names) if self.model.existJointName(n)]
+
+    def configuration(self, row: np.ndarray) -> np.ndarray:
+        """Pinocchio's configuration of one recorded row of positions (n,), by name (a
+        continuous joint's angle as its (cos, sin); the other joints of the URDF at 0)."""
+        from ric_controller.model import configuration_of
+
+        return configuration_of(self.model, {n: row[i] for i, n in self._named})
 
     def frames(self, q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
         """(positions (K, 3) [m], rotations (K, 3, 3)) of ``frame`` in the world (the URDF
@@ -264,31 +267,55 @@ class Kinematics:
         fid = self.model.getFrameId(frame)
         if fid >= len(self.model.frames):
             raise ValueError(f"the URDF has no frame {frame!r}")
-        x = pin.neutral(self.model)
         p, R = np.zeros((len(q), 3)), np.zeros((len(q), 3, 3))
         for k, row in enumerate(q):
-            for i, j in self._idx:
-                x[j] = row[i]
-            pin.framesForwardKinematics(self.model, self.data, x)
+            pin.framesForwardKinematics(self.model, self.data, self.configuration(row))
             p[k], R[k] = self.data.oMf[fid].translation, self.data.oMf[fid].rotation
         return p, R
 
     def chain(self, q: np.ndarray, frame: str) -> np.ndarray:
-        """The arm as a chain of points (K, n_joints + 1, 3) [m], world frame: every joint's
-        origin, base to tip, then ``frame``'s, at every row of ``q`` (K, n)."""
+        """The arm's points (K, n_joints + 2, 3) [m], world frame, at every row of ``q``
+        (K, n): the base (the URDF root's origin), every joint's origin in the model's
+        order, then ``frame``'s origin; :meth:`branches` says which points are joined."""
         import pinocchio as pin
 
         fid = self.model.getFrameId(frame)
-        x = pin.neutral(self.model)
-        out = np.zeros((len(q), self.model.njoints, 3))
+        out = np.zeros((len(q), self.model.njoints + 1, 3))
         for k, row in enumerate(q):
-            for i, j in self._idx:
-                x[j] = row[i]
-            pin.framesForwardKinematics(self.model, self.data, x)
+            pin.framesForwardKinematics(self.model, self.data, self.configuration(row))
             for j in range(1, self.model.njoints):
-                out[k, j - 1] = self.data.oMi[j].translation
+                out[k, j] = self.data.oMi[j].translation
             out[k, -1] = self.data.oMf[fid].translation
         return out
+
+    def branches(self, frame: str) -> list[list[int]]:
+        """The polylines that draw the tree of :meth:`chain`'s points (indices into them):
+        from the base along each joint's first child, and a new polyline from a joint to
+        each other child (another arm, a finger); ``frame`` hangs from its joint."""
+        model = self.model
+        ee = model.njoints
+        parent = {j: int(model.parents[j]) for j in range(1, model.njoints)}
+        parent[ee] = int(model.frames[model.getFrameId(frame)].parentJoint)
+        return tree_polylines(parent)
+
+
+def tree_polylines(parent: dict[int, int], root: int = 0) -> list[list[int]]:
+    """Polylines covering every edge of the tree {node: its parent} once: each starts at
+    the root or at a branching node and follows first children (in node order) down to a
+    leaf. A chain is one polyline."""
+    children: dict[int, list[int]] = {}
+    for node in sorted(parent):
+        children.setdefault(parent[node], []).append(node)
+    lines, starts = [], [(root, c) for c in children.get(root, [])]
+    while starts:
+        a, b = starts.pop(0)
+        line = [a, b]
+        while children.get(line[-1]):
+            first, *others = children[line[-1]]
+            starts += [(line[-1], c) for c in others]
+            line.append(first)
+        lines.append(line)
+    return lines
 
 
 def _common(series: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -549,6 +576,10 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
     )
     exc = np.degrees(np.abs(q - q[0]).max(axis=0))
     m["joint_excursion_deg"] = {n: _f(v) for n, v in zip(names, exc)}
+    # the joints nobody controls (held by the simulator, locked in the controller's
+    # model): /joint_states carries them after the controlled ones
+    n_ctl = _controlled_count(series, ctl, sim)
+    m["held_joint_excursion_deg"] = {n: _f(v) for n, v in zip(names[n_ctl:], exc[n_ctl:])}
     m.update(posture_error(series, ctl))
     m["peak_torque_nm"] = _f(np.abs(series["effort"]).max())
     if kind != "polar":
@@ -621,6 +652,18 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
     m["stable"] = m["stable"] and m["finite"]
     m["parameters"] = {"ric_controller": ctl, "ric_sim": sim}
     return m
+
+
+def _controlled_count(series: dict, ctl: dict, sim: dict) -> int:
+    """How many of /joint_states' joints (the first ones) the controller drives: its
+    ``controlled_joints``, else as many as a command carries, else one per initial angle."""
+    for p in (ctl, sim):
+        if p.get("controlled_joints"):
+            return len(p["controlled_joints"])
+    tau = series.get("cmd_effort")
+    if tau is not None and len(tau):
+        return int(tau.shape[1])
+    return len(_shared({**sim, **ctl})["initial_joint_angles_deg"])
 
 
 def _force_at(series: dict, cmd_t: np.ndarray) -> np.ndarray | None:

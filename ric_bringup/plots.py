@@ -60,7 +60,7 @@ def _geometry(series: dict, ctl: dict) -> dict:
     centre = np.array(ctl.get("crank.centre") or (p0[:2] + [radius, 0.0]))
     pts = []
     for q in series.get("q", np.zeros((0, model.m))):
-        pin.forwardKinematics(model.model, model.data, q)
+        pin.forwardKinematics(model.model, model.data, model.configuration(q))
         pin.updateFramePlacements(model.model, model.data)
         joints = [model.data.oMi[j].translation[:2].copy() for j in range(1, model.model.njoints)]
         tip = model.data.oMf[model.model.getFrameId("ee")].translation[:2].copy()
@@ -249,9 +249,10 @@ def plot_task_run(out_dir: Path, run: dict) -> list[Path]:
 
 
 def _with_chain(run: dict) -> dict:
-    """A position / pose run with the points the animation draws: the arm's joint origins
-    and its end-effector (N, n_joints + 1, 3) at each state (every other state is enough
-    at the animation's 20 frames per second)."""
+    """A position / pose run with the points the animation draws: the base, the arm's
+    joint origins and its end-effector (N, n_joints + 2, 3) at each state (every tenth
+    state is enough at the animation's 20 frames per second), and the polylines of its
+    tree (``branches``: one per arm, finger, head)."""
     from .metrics import Kinematics
 
     s = run["series"]
@@ -262,7 +263,8 @@ def _with_chain(run: dict) -> dict:
         "task_t": s.get("task_t", np.zeros(0)),
         "x_d": s.get("x_d", np.zeros((0, 3))),
     }
-    return {"series": series, "points": kin.chain(s["q"][keep], kin.shared["ee_link"])}
+    ee = kin.shared["ee_link"]
+    return {"series": series, "points": kin.chain(s["q"][keep], ee), "branches": kin.branches(ee)}
 
 
 def plot_run(
