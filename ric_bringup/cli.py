@@ -750,6 +750,11 @@ def build_parser() -> argparse.ArgumentParser:
             "search the gains that minimise an objective under "
             "constraints, in rounds of study runs (ric tune --help)",
         ),
+        (
+            "scenario",
+            "ric scenario new --urdf PATH --ee LINK: write a scenario file for an arm, "
+            "its posture and gains derived from the URDF (ric scenario new --help)",
+        ),
     ):
         sub.add_parser(name, help=text, add_help=False).set_defaults(func=None)
     return p
@@ -765,6 +770,10 @@ def main(argv: list[str] | None = None) -> int:
         from ric_controller.node import main as controller_main
 
         return controller_main(["ric_controller", *argv[1:]])
+    if argv and argv[0] == "scenario":  # ric scenario new ...: its own options
+        from .scenario_new import main as scenario_main
+
+        return scenario_main(argv[1:])
     if argv and argv[0] in ("study", "tune"):  # their own options (ric study --help)
         from .study import main as study_main
         from .tune import main as tune_main
