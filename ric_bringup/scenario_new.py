@@ -62,6 +62,7 @@ T_F = 4.0  # [s] one turn
 MIN_LIMIT_MARGIN_DEG = 15.0  # along the circle, from every joint limit
 CANDIDATES = 400
 REFINED = 24  # candidates followed along the whole circle
+SCORE_SHARE = 0.6  # of the best score: postures counted as good
 PATH_POINTS = 48
 IK_TOL = 1e-8  # [m, rad]
 EFFORT_SHARE = 0.5  # of a joint's effort limit, at most, for gravity at the start
@@ -246,6 +247,7 @@ class PathCheck:
     sigma_min: float
     margin_deg: float
     margin_joint: str
+    leak_gain: float = math.nan
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     normal: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
@@ -285,7 +287,9 @@ def check_posture(arm: Arm, task: str, q0: np.ndarray, radius: float) -> PathChe
     )
 
 
-def choose_posture(arm: Arm, task: str, radius: float, seed: int = 0) -> PathCheck:
+def choose_posture(
+    arm: Arm, task: str, radius: float, seed: int = 0, weight: str | None = None
+) -> PathCheck:
     """The best posture of CANDIDATES random ones (:class:`PathCheck.score`), sampled in
     the middle half of every joint's range (continuous joints: ±90 deg), rounded to
     0.1 deg; its end-effector at 35-75 % of the arm's reach from the base, the circle's
@@ -309,16 +313,34 @@ def choose_posture(arm: Arm, task: str, radius: float, seed: int = 0) -> PathChe
         s = np.linalg.svd(task_jacobian(J6, task), compute_uv=False)[-1]
         quick.append((s * min(1.0, float(limit_margin_deg(arm, q).min()) / 45.0), q))
     quick.sort(key=lambda t: -t[0])
-    best = None
-    for _, q in quick[:REFINED]:
-        c = check_posture(arm, task, q, radius)
-        if c is not None and (best is None or c.score > best.score):
-            best = c
-    if best is None:
+    checked = [c for _, q in quick[:REFINED] if (c := check_posture(arm, task, q, radius))]
+    if not checked:
         raise ScenarioError(
             ERR_NO_POSTURE.format(radius=radius, margin=MIN_LIMIT_MARGIN_DEG, tried=CANDIDATES)
         )
-    return best
+    # Of the postures nearly as far from singularity and limits as the best, the one whose
+    # null-space motion accelerates the task least per unit of the weighted joint's
+    # holding torque: ric's leak M_e J M^-1 tau_joint (eq. (16) projects tau_joint onto
+    # the static null space, so tau_joint ~ n: its leak ~ J M^-1 n). A null-space motion
+    # through a light wrist joint (M^-1 large) leaks most.
+    top = max(c.score for c in checked)
+    good = [c for c in checked if c.score >= SCORE_SHARE * top]
+    for c in good:
+        c.leak_gain = leak_gain(arm, task, c.q0, weight)
+    return min(good, key=lambda c: c.leak_gain)
+
+
+def leak_gain(arm: Arm, task: str, q0: np.ndarray, weight: str | None) -> float:
+    """|J M^-1 n| at q0, n the null-space motion that turns the weighted joint (``weight``,
+    else :func:`choose_weighted`'s) by 1 rad: the task acceleration per unit of holding
+    torque along n, the leak of ric's static projection (eq. (16))."""
+    m = len(q0)
+    t = arm.model.evaluate(q0, np.zeros(m))
+    J = task_jacobian(np.vstack([t.J, t.J_w]), task)
+    w, _, _ = choose_weighted(arm, J, weight)
+    Z = np.linalg.svd(J)[2][J.shape[0] :].T
+    n = Z @ Z[w]
+    return float(np.linalg.norm(J @ t.Minv @ (n / n[w])))
 
 
 def null_space_shares(J: np.ndarray) -> np.ndarray:
@@ -400,7 +422,7 @@ def design(
         raise ScenarioError(ERR_WEIGHT.format(name=weight, joints=", ".join(arm.joints)))
     reach = arm.model.chain_length()
     r = radius if radius is not None else _sig(min(RADIUS, RADIUS_OF_REACH * reach), 2)
-    check = choose_posture(arm, task, r, seed)
+    check = choose_posture(arm, task, r, seed, weight)
     q0 = check.q0
     terms = arm.model.evaluate(q0, np.zeros(m))
     J = task_jacobian(np.vstack([terms.J, terms.J_w]), task)
