@@ -51,8 +51,8 @@ OMEGA_ROT = 50.0
 OMEGA_JOINT = 100.0  # the joint impedance's bandwidth, as the paper's and the iiwa's
 ZETA = 1.0  # critical damping everywhere
 M_E_SHARE = 0.5  # M_e = half the mean eigenvalue of Lambda's block: lighter than the arm
-M_J_SHARE = 0.01  # M_j* = 1 % of M_ii; the weighted joint 10 %
-M_J_SHARE_WEIGHTED = 0.1
+M_J_SHARE = 0.01  # M_j* = 1 % of M_ii; the weighted joint its own M_ww
+M_J_SHARE_WEIGHTED = 1.0
 WEIGHT = 50.0  # the paper's weight of its held joints
 FRICTION_MARGIN = 0.1  # dt * lambda_max(M^-1 B) of the simulator's explicit friction
 FRICTION_MAX = 1.0  # [Nms/rad]
@@ -194,7 +194,7 @@ def circle_plane(arm: Arm, p0: np.ndarray, radius: float) -> tuple[np.ndarray, n
     d = p0 - arm.model.base_point()
     d[2] = 0.0
     n = d / np.linalg.norm(d) if np.linalg.norm(d) > 1e-6 else np.array([1.0, 0.0, 0.0])
-    return np.array([0.0, 0.0, -radius]), n
+    return np.array([0.0, 0.0, -radius]), np.round(n, 4)  # as the file writes it
 
 
 def circle_points(p0: np.ndarray, offset: np.ndarray, normal: np.ndarray, n: int) -> np.ndarray:
@@ -202,7 +202,7 @@ def circle_points(p0: np.ndarray, offset: np.ndarray, normal: np.ndarray, n: int
     ``normal``, from p0 on, counter-clockwise about the normal."""
     c = p0 + offset
     r0 = p0 - c
-    v = np.cross(normal, r0)
+    v = np.cross(normal / np.linalg.norm(normal), r0)
     phi = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
     return c + np.outer(np.cos(phi), r0) + np.outer(np.sin(phi), v)
 
@@ -659,6 +659,8 @@ def run_command(args: argparse.Namespace) -> int:
     try:
         if args.radius is not None and not (math.isfinite(args.radius) and args.radius > 0):
             raise ScenarioError(f"--radius {args.radius}: a length above 0 [m]")
+        if args.out and Path(args.out).exists():  # before the search: it takes seconds
+            raise ScenarioError(ERR_EXISTS.format(path=args.out))
         d = design(args.urdf, args.ee, args.task, args.weight, args.radius, args.seed)
         out = Path(args.out or f"{d.arm.name}_{args.task}_circle.yaml")
         if out.exists():
