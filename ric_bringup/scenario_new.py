@@ -51,7 +51,7 @@ OMEGA_ROT = 50.0
 OMEGA_JOINT = 100.0  # the joint impedance's bandwidth, as the paper's and the iiwa's
 ZETA = 1.0  # critical damping everywhere
 M_E_SHARE = 0.5  # M_e = half the mean eigenvalue of Lambda's block: lighter than the arm
-M_J_SHARE = 0.01  # M_j* = 1 % of M_ii; the weighted joint its own M_ww
+M_J_SHARE = 0.1  # M_j* = 10 % of M_ii; the weighted joint its own M_ww (ten times)
 M_J_SHARE_WEIGHTED = 1.0
 WEIGHT = 50.0  # the paper's weight of its held joints
 FRICTION_MARGIN = 0.1  # dt * lambda_max(M^-1 B) of the simulator's explicit friction
@@ -63,6 +63,7 @@ MIN_LIMIT_MARGIN_DEG = 15.0  # along the circle, from every joint limit
 CANDIDATES = 400
 REFINED = 24  # candidates followed along the whole circle
 SCORE_SHARE = 0.6  # of the best score: postures counted as good
+STABLE_MARGIN = 2.0  # [1/s] the linearised loop's slowest decay, at least
 PATH_POINTS = 48
 IK_TOL = 1e-8  # [m, rad]
 EFFORT_SHARE = 0.5  # of a joint's effort limit, at most, for gravity at the start
@@ -287,13 +288,13 @@ def check_posture(arm: Arm, task: str, q0: np.ndarray, radius: float) -> PathChe
     )
 
 
-def choose_posture(
-    arm: Arm, task: str, radius: float, seed: int = 0, weight: str | None = None
-) -> PathCheck:
-    """The best posture of CANDIDATES random ones (:class:`PathCheck.score`), sampled in
-    the middle half of every joint's range (continuous joints: ±90 deg), rounded to
-    0.1 deg; its end-effector at 35-75 % of the arm's reach from the base, the circle's
-    lowest point above the base's floor. Deterministic for a seed."""
+def candidate_postures(arm: Arm, task: str, radius: float, seed: int = 0) -> list[PathCheck]:
+    """The postures from which the circle can be drawn (:func:`check_posture`), of the
+    REFINED farthest from singularity among CANDIDATES random ones sampled in the middle
+    half of every joint's range (continuous joints: ±90 deg), rounded to 0.1 deg; each
+    with its end-effector at 35-75 % of the arm's reach from the base, the circle's lowest
+    point above the base's floor, gravity within EFFORT_SHARE of every effort limit.
+    Deterministic for a seed; ScenarioError when there is none."""
     rng = np.random.default_rng(seed)
     lo = np.where(np.isfinite(arm.lower), arm.lower, -math.pi / 2)
     hi = np.where(np.isfinite(arm.upper), arm.upper, math.pi / 2)
@@ -318,16 +319,7 @@ def choose_posture(
         raise ScenarioError(
             ERR_NO_POSTURE.format(radius=radius, margin=MIN_LIMIT_MARGIN_DEG, tried=CANDIDATES)
         )
-    # Of the postures nearly as far from singularity and limits as the best, the one whose
-    # null-space motion accelerates the task least per unit of the weighted joint's
-    # holding torque: ric's leak M_e J M^-1 tau_joint (eq. (16) projects tau_joint onto
-    # the static null space, so tau_joint ~ n: its leak ~ J M^-1 n). A null-space motion
-    # through a light wrist joint (M^-1 large) leaks most.
-    top = max(c.score for c in checked)
-    good = [c for c in checked if c.score >= SCORE_SHARE * top]
-    for c in good:
-        c.leak_gain = leak_gain(arm, task, c.q0, weight)
-    return min(good, key=lambda c: c.leak_gain)
+    return checked
 
 
 def leak_gain(arm: Arm, task: str, q0: np.ndarray, weight: str | None) -> float:
@@ -396,6 +388,9 @@ class Design:
     null_dir: np.ndarray | None
     gravity: np.ndarray
     max_torque_step: float
+    slowest: dict = field(default_factory=dict)  # {mode: largest real part [1/s]}
+    stable_postures: int = 0
+    postures: int = 0
 
 
 def design(
@@ -407,7 +402,14 @@ def design(
     seed: int = 0,
 ) -> Design:
     """Everything ``ric scenario new`` decides (module docstring); ScenarioError for what
-    it refuses."""
+    it refuses.
+
+    Of the postures the circle can be drawn from (:func:`candidate_postures`), each with
+    its gains (:func:`derive`), those whose closed loop, linearised at the start at rest,
+    is stable under ric and consistent (every eigenvalue's real part below
+    -STABLE_MARGIN); of those within SCORE_SHARE of the best score, the one with the
+    smallest leak gain (:func:`leak_gain`). With no such posture, the same choice among
+    all, the file and the command saying that ric's loop is unstable there."""
     if task not in TASK_DIMS:
         raise ScenarioError(ERR_TASK.format(task=task, tasks=", ".join(TASK_DIMS)))
     arm = load_arm(urdf, ee)
@@ -422,7 +424,25 @@ def design(
         raise ScenarioError(ERR_WEIGHT.format(name=weight, joints=", ".join(arm.joints)))
     reach = arm.model.chain_length()
     r = radius if radius is not None else _sig(min(RADIUS, RADIUS_OF_REACH * reach), 2)
-    check = choose_posture(arm, task, r, seed, weight)
+    designs = [derive(arm, task, c, r, weight) for c in candidate_postures(arm, task, r, seed)]
+    for d in designs:
+        d.slowest = {mode: slowest_eigenvalue(d, mode) for mode in ("ric", "consistent")}
+    stable = [d for d in designs if max(d.slowest.values()) < -STABLE_MARGIN]
+    pool = stable or designs
+    top = max(d.check.score for d in pool)
+    best = min(
+        (d for d in pool if d.check.score >= SCORE_SHARE * top), key=lambda d: d.check.leak_gain
+    )
+    best.slowest["conventional"] = slowest_eigenvalue(best, "conventional")
+    best.stable_postures = len(stable)
+    best.postures = len(designs)
+    return best
+
+
+def derive(arm: Arm, task: str, check: PathCheck, radius: float, weight: str | None) -> Design:
+    """The gains, weighted joint and friction at the posture of ``check`` (module
+    docstring, point 4)."""
+    m = len(arm.joints)
     q0 = check.q0
     terms = arm.model.evaluate(q0, np.zeros(m))
     J = task_jacobian(np.vstack([terms.J, terms.J_w]), task)
@@ -442,6 +462,7 @@ def design(
         K_e += [ke] * 3
         B_e += [be] * 3
     w, shares, outside = choose_weighted(arm, J, weight)
+    check.leak_gain = leak_gain(arm, task, q0, arm.joints[w])
     M_diag = np.diag(terms.M).copy()
     M_j = [_sig((M_J_SHARE_WEIGHTED if i == w else M_J_SHARE) * M_diag[i]) for i in range(m)]
     K_j = [_sig(mj * OMEGA_JOINT**2) for mj in M_j]
@@ -456,14 +477,14 @@ def design(
     gravity = terms.h.copy()  # dq = 0, no friction: g(q0)
     step = max(TORQUE_STEP, _sig(1.25 * float(np.abs(gravity).max()), 2))
     null_dir = None
-    if m - l == 1:
+    if m - TASK_DIMS[task] == 1:
         null_dir = np.linalg.svd(J)[2][-1]
         null_dir = null_dir / null_dir[np.argmax(np.abs(null_dir))]
     return Design(
         arm=arm,
         task=task,
         check=check,
-        radius=r,
+        radius=radius,
         weighted=w,
         shares=shares,
         outside=outside,
@@ -482,6 +503,48 @@ def design(
         gravity=gravity,
         max_torque_step=step,
     )
+
+
+def closed_loop_matrix(d: Design, mode: str) -> np.ndarray:
+    """A (2m, 2m) [1/s, 1/s^2] of the closed loop d/dt (q, dq) = A (q, dq) under the law
+    ``mode`` with the gains of ``d``, linearised at its start posture at rest (X_d and
+    theta_d held there), the controller's model with its friction taken as the arm:
+    central differences of M^-1 (tau - h)."""
+    from ric_controller.law import ControlState, Gains, Target, compute_torque
+    from ric_controller.pose_task import PoseTask
+    from ric_controller.task import CartesianTask
+
+    arm, m = d.arm, len(d.arm.joints)
+    model = RobotModel(arm.text, arm.ee, friction=d.friction, controlled_joints=list(arm.joints))
+    task = PoseTask() if d.task == "pose" else CartesianTask(3)
+    gains = Gains.from_diagonals(
+        d.M_e, d.B_e, d.K_e, d.M_j, d.B_j, d.K_j, d.weight, mode=mode, damping=1e-6
+    )
+    q0 = d.check.q0
+    t0 = model.evaluate(q0, np.zeros(m))
+    x0 = np.concatenate((t0.p, pin.log3(t0.R))) if d.task == "pose" else t0.p.copy()
+    z = np.zeros(len(x0))
+    target = Target(x0, z, z, q0, np.zeros(m), np.zeros(m))
+
+    def ddq(q, dq):
+        tau = compute_torque(ControlState(q, dq, np.zeros(6)), target, gains, model, task).tau
+        terms = model.evaluate(q, dq)
+        return np.linalg.solve(terms.M, tau - terms.h)
+
+    A = np.zeros((2 * m, 2 * m))
+    A[:m, m:] = np.eye(m)
+    eps = 1e-6
+    for i in range(2 * m):
+        e = np.zeros(2 * m)
+        e[i] = eps
+        A[m:, i] = (ddq(q0 + e[:m], e[m:]) - ddq(q0 - e[:m], -e[m:])) / (2 * eps)
+    return A
+
+
+def slowest_eigenvalue(d: Design, mode: str) -> float:
+    """The largest real part of the eigenvalues of :func:`closed_loop_matrix` [1/s]:
+    below 0, the loop is stable at the start; its distance from 0 is the slowest decay."""
+    return float(np.linalg.eigvals(closed_loop_matrix(d, mode)).real.max())
 
 
 def _f(x: float) -> str:
@@ -521,8 +584,8 @@ def render(d: Design, command: str = "") -> str:
             if arm.held
             else "."
         ),
-        f"# Posture: the best of {CANDIDATES} random postures in the middle half of the joint",
-        "# ranges, each followed around the whole circle by inverse kinematics"
+        f"# Posture: from {CANDIDATES} random postures in the middle half of the joint ranges, the",
+        f"# {REFINED} farthest from singularity followed around the circle by inverse kinematics"
         + (" (orientation held)" if task == "pose" else "")
         + ":",
         f"# the end-effector starts at {_vec(p0)} m; along the circle every joint keeps",
@@ -542,6 +605,24 @@ def render(d: Design, command: str = "") -> str:
     ]
     if d.null_dir is not None:
         lines.append(f"# The null-space direction: {_vec(d.null_dir, 2)}.")
+    lines += [
+        "#",
+        "# Stability: the closed loop linearised at the start at rest (the controller's model",
+        "# as the arm), the largest real part of its eigenvalues: "
+        + ", ".join(f"{k} {v:+.2f} /s" for k, v in d.slowest.items())
+        + ".",
+        f"# {d.stable_postures} of the {d.postures} postures that draw the circle had ric and "
+        f"consistent below {-STABLE_MARGIN:g} /s;",
+        "# of those nearly as far from singularity as the best, this one's null-space motion",
+        f"# leaks least into the task under ric (|J M^-1 n| = {d.check.leak_gain:.3g}, n turning "
+        "the weighted joint by 1 rad)."
+        if d.stable_postures
+        else "# none had: ric's loop is not stable at this posture (consistent's file mode is).",
+    ]
+    if d.slowest.get("conventional", -1.0) > 0:
+        lines.append(
+            "# conventional leaves the null space to gravity (eq. (5)): it falls from the start."
+        )
     lines += ["#", "# Gains, scaled to this arm at the start posture:"]
     for k, omega in (("translation", OMEGA_TRANS), ("rotation", OMEGA_ROT)):
         if k in d.lam_eigs:
@@ -558,7 +639,7 @@ def render(d: Design, command: str = "") -> str:
         "#   At a fixed bandwidth the task errors of ric's leak and of the sampled loop do not",
         "#   depend on M_e (dX = omega^-2 J M^-1 tau); M_e sets how far a push moves the hand.",
         f"# - joint impedance: M_j* = {M_J_SHARE:g} x the diagonal of M (the weighted joint "
-        f"{M_J_SHARE_WEIGHTED:g} x),",
+        f"{M_J_SHARE_WEIGHTED:g} x: ten times stiffer, as the paper's held joints),",
         f"#   K_j* = M_j* ({OMEGA_JOINT:g} rad/s)^2, B_j* critical; diagonal of M "
         f"{_vec(d.M_diag)} kg m^2.",
         f"# - friction: the smallest eigenvalue of M along the circle is {d.M_min_path:.3g} kg m^2"
@@ -687,6 +768,16 @@ def run_command(args: argparse.Namespace) -> int:
         f">= {c.margin_deg:.0f} deg from the limits, smallest singular value {c.sigma_min:.3f}"
     )
     print(f"weighted joint {d.arm.joints[d.weighted]}; friction {d.friction:g} Nms/rad")
+    print(
+        "linearised at the start, largest real part: "
+        + ", ".join(f"{k} {v:+.2f} /s" for k, v in d.slowest.items())
+    )
+    if not d.stable_postures:
+        print(
+            f"ric scenario new: warning: ric's loop is not stable at any of the {d.postures} "
+            "postures that draw the circle; the file's mode is consistent",
+            file=sys.stderr,
+        )
     print(f"run it: ric run --scenario {out} [--mode ric|consistent|conventional]")
     return 0
 

@@ -21,7 +21,9 @@ from ric_bringup.orchestrator import run
 from ric_bringup.scenario_new import (
     OMEGA_JOINT,
     OMEGA_TRANS,
+    STABLE_MARGIN,
     ScenarioError,
+    closed_loop_matrix,
     design,
     render,
 )
@@ -110,12 +112,35 @@ def test_the_gains_are_scaled_to_the_arms_inertia(arm5):
     M_j, K_j = np.array(ctl["M_j_des"]), np.array(ctl["K_j_des"])
     share = M_j / np.diag(t.M)
     w = d.weighted
-    assert share[w] == pytest.approx(1.0, rel=5e-3)
-    assert np.delete(share, w) == pytest.approx(0.01, rel=5e-3)
+    assert share[w] == pytest.approx(1.0, rel=5e-3)  # ten times the others'
+    assert np.delete(share, w) == pytest.approx(0.1, rel=5e-3)
     assert K_j == pytest.approx(M_j * OMEGA_JOINT**2, rel=5e-3)
     smallest = min(np.linalg.eigvalsh(model.evaluate(q, np.zeros(5)).M)[0] for q in d.check.path)
     friction = _section(cfg, "/**")["friction"]
     assert 1e-3 * friction / smallest == pytest.approx(0.1, rel=0.02)
+
+
+def test_the_posture_is_one_where_the_linearised_loops_are_stable(arm5):
+    """consistent's task loop is exactly the target impedance (J M^-1 Gamma_c = 0): its
+    linearised loop has the critically damped double root -omega of each of the three
+    coordinates; every eigenvalue of ric's and consistent's loops decays, and the file
+    says so."""
+    d, path, _ = arm5
+    eig = np.linalg.eigvals(closed_loop_matrix(d, "consistent"))
+    # the six nearest -omega: three roots pairs of M_e s^2 + B_e s + K_e = 0. A double root
+    # splits by the square root of a perturbation (the gains' rounding, the friction), but
+    # a pair keeps its sum -B_e/M_e and, to first order, its product K_e/M_e.
+    near = eig[np.argsort(np.abs(eig + OMEGA_TRANS))[:6]]
+    M_e, B_e, K_e = d.M_e[0], d.B_e[0], d.K_e[0]
+    assert near.real.mean() == pytest.approx(-B_e / (2 * M_e), rel=0.01)
+    assert np.mean(np.abs(near) ** 2) == pytest.approx(K_e / M_e, rel=0.02)
+    for mode in ("ric", "consistent"):
+        assert d.slowest[mode] < -STABLE_MARGIN
+        worst = np.linalg.eigvals(closed_loop_matrix(d, mode)).real.max()
+        assert worst == pytest.approx(d.slowest[mode])
+    assert d.slowest["conventional"] > 0  # gravity's null-space part: it falls
+    text = path.read_text()
+    assert f"ric {d.slowest['ric']:+.2f} /s" in text
 
 
 @pytest.mark.parametrize("mode", ["consistent", "ric"])
