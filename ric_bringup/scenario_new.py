@@ -248,7 +248,6 @@ class PathCheck:
     sigma_min: float
     margin_deg: float
     margin_joint: str
-    leak_gain: float = math.nan
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     normal: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
@@ -322,19 +321,6 @@ def candidate_postures(arm: Arm, task: str, radius: float, seed: int = 0) -> lis
     return checked
 
 
-def leak_gain(arm: Arm, task: str, q0: np.ndarray, weight: str | None) -> float:
-    """|J M^-1 n| at q0, n the null-space motion that turns the weighted joint (``weight``,
-    else :func:`choose_weighted`'s) by 1 rad: the task acceleration per unit of holding
-    torque along n, the leak of ric's static projection (eq. (16))."""
-    m = len(q0)
-    t = arm.model.evaluate(q0, np.zeros(m))
-    J = task_jacobian(np.vstack([t.J, t.J_w]), task)
-    w, _, _ = choose_weighted(arm, J, weight)
-    Z = np.linalg.svd(J)[2][J.shape[0] :].T
-    n = Z @ Z[w]
-    return float(np.linalg.norm(J @ t.Minv @ (n / n[w])))
-
-
 def null_space_shares(J: np.ndarray) -> np.ndarray:
     """(m,) diagonal of the kinematic null-space projector I - J+ J: the share of each
     joint's motion the task does not see (their sum is m - l)."""
@@ -389,6 +375,7 @@ class Design:
     gravity: np.ndarray
     max_torque_step: float
     slowest: dict = field(default_factory=dict)  # {mode: largest real part [1/s]}
+    leak: tuple = (math.nan, math.nan)  # ric's task offset at rest: [m], [rad]
     stable_postures: int = 0
     postures: int = 0
 
@@ -408,7 +395,8 @@ def design(
     its gains (:func:`derive`), those whose closed loop, linearised at the start at rest,
     is stable under ric and consistent (every eigenvalue's real part below
     -STABLE_MARGIN); of those within SCORE_SHARE of the best score, the one with the
-    smallest leak gain (:func:`leak_gain`). With no such posture, the same choice among
+    smallest leak of ric at rest (:func:`rest_leak`: metres, plus radians times the
+    reach). With no such posture, the same choice among
     all, the file and the command saying that ric's loop is unstable there."""
     if task not in TASK_DIMS:
         raise ScenarioError(ERR_TASK.format(task=task, tasks=", ".join(TASK_DIMS)))
@@ -430,9 +418,10 @@ def design(
     stable = [d for d in designs if max(d.slowest.values()) < -STABLE_MARGIN]
     pool = stable or designs
     top = max(d.check.score for d in pool)
-    best = min(
-        (d for d in pool if d.check.score >= SCORE_SHARE * top), key=lambda d: d.check.leak_gain
-    )
+    good = [d for d in pool if d.check.score >= SCORE_SHARE * top]
+    for d in good:
+        d.leak = rest_leak(d)
+    best = min(good, key=lambda d: d.leak[0] + reach * d.leak[1])
     best.slowest["conventional"] = slowest_eigenvalue(best, "conventional")
     best.stable_postures = len(stable)
     best.postures = len(designs)
@@ -462,7 +451,6 @@ def derive(arm: Arm, task: str, check: PathCheck, radius: float, weight: str | N
         K_e += [ke] * 3
         B_e += [be] * 3
     w, shares, outside = choose_weighted(arm, J, weight)
-    check.leak_gain = leak_gain(arm, task, q0, arm.joints[w])
     M_diag = np.diag(terms.M).copy()
     M_j = [_sig((M_J_SHARE_WEIGHTED if i == w else M_J_SHARE) * M_diag[i]) for i in range(m)]
     K_j = [_sig(mj * OMEGA_JOINT**2) for mj in M_j]
@@ -541,6 +529,34 @@ def closed_loop_matrix(d: Design, mode: str) -> np.ndarray:
     return A
 
 
+def rest_leak(d: Design) -> tuple[float, float]:
+    """(|translation| [m], |rotation| [rad]) of the task offset ric holds at the start
+    at rest: its closed loop is M_e dX'' + B_e dX' + K_e dX = M_e J M^-1 tau_joint, so at
+    rest dX = K_e^-1 M_e J M^-1 tau_joint, with tau_joint the law's at the start posture
+    (the part of gravity outside the task is left to the joint impedance, eq. (5); ric's
+    eq. (16) keeps it out of the task statically only). A light joint on the null-space
+    motion (M^-1 large) makes it large. The rotation is 0 for a position task."""
+    from ric_controller.law import ControlState, Gains, Target, compute_torque
+    from ric_controller.pose_task import PoseTask
+    from ric_controller.task import CartesianTask
+
+    arm, m = d.arm, len(d.arm.joints)
+    model = RobotModel(arm.text, arm.ee, friction=d.friction, controlled_joints=list(arm.joints))
+    task = PoseTask() if d.task == "pose" else CartesianTask(3)
+    gains = Gains.from_diagonals(
+        d.M_e, d.B_e, d.K_e, d.M_j, d.B_j, d.K_j, d.weight, mode="ric", damping=1e-6
+    )
+    q0 = d.check.q0
+    t0 = model.evaluate(q0, np.zeros(m))
+    x0 = np.concatenate((t0.p, pin.log3(t0.R))) if d.task == "pose" else t0.p.copy()
+    z = np.zeros(len(x0))
+    target = Target(x0, z, z, q0, np.zeros(m), np.zeros(m))
+    parts = compute_torque(ControlState(q0, np.zeros(m), np.zeros(6)), target, gains, model, task)
+    J = task_jacobian(np.vstack([t0.J, t0.J_w]), d.task)
+    dX = np.array(d.M_e) / np.array(d.K_e) * (J @ t0.Minv @ parts.tau_joint)
+    return float(np.linalg.norm(dX[:3])), float(np.linalg.norm(dX[3:]))
+
+
 def slowest_eigenvalue(d: Design, mode: str) -> float:
     """The largest real part of the eigenvalues of :func:`closed_loop_matrix` [1/s]:
     below 0, the loop is stable at the start; its distance from 0 is the slowest decay."""
@@ -613,9 +629,10 @@ def render(d: Design, command: str = "") -> str:
         + ".",
         f"# {d.stable_postures} of the {d.postures} postures that draw the circle had ric and "
         f"consistent below {-STABLE_MARGIN:g} /s;",
-        "# of those nearly as far from singularity as the best, this one's null-space motion",
-        f"# leaks least into the task under ric (|J M^-1 n| = {d.check.leak_gain:.3g}, n turning "
-        "the weighted joint by 1 rad)."
+        "# of those nearly as far from singularity as the best, the one where ric leaks least",
+        "# at rest (dX = K_e^-1 M_e J M^-1 tau_joint, gravity outside the task left to the joint",
+        f"# impedance): {1e3 * d.leak[0]:.3g} mm"
+        + (f", {math.degrees(d.leak[1]):.3g} deg." if d.task == "pose" else ".")
         if d.stable_postures
         else "# none had: ric's loop is not stable at this posture (consistent's file mode is).",
     ]

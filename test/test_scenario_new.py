@@ -218,4 +218,4 @@ def test_the_search_is_deterministic(arm5):
     a = arm5[0]
     b = design(ARM5, "tool0", "position")
     assert np.array_equal(a.check.q0, b.check.q0)
-    assert math.isfinite(a.check.leak_gain)
+    assert math.isfinite(a.leak[0]) and a.leak[1] == 0.0  # a position task: no rotation
