@@ -64,6 +64,7 @@ CANDIDATES = 400
 REFINED = 24  # candidates followed along the whole circle
 SCORE_SHARE = 0.6  # of the best score: postures counted as good
 STABLE_MARGIN = 2.0  # [1/s] the linearised loop's slowest decay, at least
+STABILITY_EVERY = 4  # linearised at every 4th point of the circle (12 of 48)
 PATH_POINTS = 48
 IK_TOL = 1e-8  # [m, rad]
 EFFORT_SHARE = 0.5  # of a joint's effort limit, at most, for gravity at the start
@@ -392,9 +393,9 @@ def design(
     it refuses.
 
     Of the postures the circle can be drawn from (:func:`candidate_postures`), each with
-    its gains (:func:`derive`), those whose closed loop, linearised at the start at rest,
-    is stable under ric and consistent (every eigenvalue's real part below
-    -STABLE_MARGIN); of those within SCORE_SHARE of the best score, the one with the
+    its gains (:func:`derive`), those whose closed loop, linearised at rest at the start
+    and at points of the circle, is stable under ric and consistent (every eigenvalue's
+    real part below -STABLE_MARGIN); of those within SCORE_SHARE of the best score, the one with the
     smallest leak of ric at rest (:func:`rest_leak`: metres, plus radians times the
     reach). With no such posture, the same choice among
     all, the file and the command saying that ric's loop is unstable there."""
@@ -493,11 +494,12 @@ def derive(arm: Arm, task: str, check: PathCheck, radius: float, weight: str | N
     )
 
 
-def closed_loop_matrix(d: Design, mode: str) -> np.ndarray:
+def closed_loop_matrix(d: Design, mode: str, q: np.ndarray | None = None) -> np.ndarray:
     """A (2m, 2m) [1/s, 1/s^2] of the closed loop d/dt (q, dq) = A (q, dq) under the law
-    ``mode`` with the gains of ``d``, linearised at its start posture at rest (X_d and
-    theta_d held there), the controller's model with its friction taken as the arm:
-    central differences of M^-1 (tau - h)."""
+    ``mode`` with the gains of ``d``, linearised at rest at posture ``q`` (default: the
+    start) with X_d there and theta_d the start posture (a point of the circle as the
+    law holds it), the controller's model with its friction taken as the arm: central
+    differences of M^-1 (tau - h)."""
     from ric_controller.law import ControlState, Gains, Target, compute_torque
     from ric_controller.pose_task import PoseTask
     from ric_controller.task import CartesianTask
@@ -508,11 +510,11 @@ def closed_loop_matrix(d: Design, mode: str) -> np.ndarray:
     gains = Gains.from_diagonals(
         d.M_e, d.B_e, d.K_e, d.M_j, d.B_j, d.K_j, d.weight, mode=mode, damping=1e-6
     )
-    q0 = d.check.q0
+    q0 = d.check.q0 if q is None else q
     t0 = model.evaluate(q0, np.zeros(m))
     x0 = np.concatenate((t0.p, pin.log3(t0.R))) if d.task == "pose" else t0.p.copy()
     z = np.zeros(len(x0))
-    target = Target(x0, z, z, q0, np.zeros(m), np.zeros(m))
+    target = Target(x0, z, z, d.check.q0, np.zeros(m), np.zeros(m))
 
     def ddq(q, dq):
         tau = compute_torque(ControlState(q, dq, np.zeros(6)), target, gains, model, task).tau
@@ -558,9 +560,11 @@ def rest_leak(d: Design) -> tuple[float, float]:
 
 
 def slowest_eigenvalue(d: Design, mode: str) -> float:
-    """The largest real part of the eigenvalues of :func:`closed_loop_matrix` [1/s]:
-    below 0, the loop is stable at the start; its distance from 0 is the slowest decay."""
-    return float(np.linalg.eigvals(closed_loop_matrix(d, mode)).real.max())
+    """The largest real part of the eigenvalues of :func:`closed_loop_matrix` [1/s], at
+    the start and at every STABILITY_EVERY-th point of the circle: below 0, the loop is
+    stable at each; its distance from 0 is the slowest decay."""
+    points = [d.check.q0, *d.check.path[STABILITY_EVERY::STABILITY_EVERY]]
+    return max(float(np.linalg.eigvals(closed_loop_matrix(d, mode, q)).real.max()) for q in points)
 
 
 def _f(x: float) -> str:
@@ -623,8 +627,8 @@ def render(d: Design, command: str = "") -> str:
         lines.append(f"# The null-space direction: {_vec(d.null_dir, 2)}.")
     lines += [
         "#",
-        "# Stability: the closed loop linearised at the start at rest (the controller's model",
-        "# as the arm), the largest real part of its eigenvalues: "
+        "# Stability: the closed loop linearised at rest at the start and at 11 points of the",
+        "# circle (the controller's model as the arm), the largest real part of its eigenvalues: "
         + ", ".join(f"{k} {v:+.2f} /s" for k, v in d.slowest.items())
         + ".",
         f"# {d.stable_postures} of the {d.postures} postures that draw the circle had ric and "
@@ -786,7 +790,7 @@ def run_command(args: argparse.Namespace) -> int:
     )
     print(f"weighted joint {d.arm.joints[d.weighted]}; friction {d.friction:g} Nms/rad")
     print(
-        "linearised at the start, largest real part: "
+        "linearised along the circle, largest real part: "
         + ", ".join(f"{k} {v:+.2f} /s" for k, v in d.slowest.items())
     )
     if not d.stable_postures:

@@ -135,9 +135,10 @@ def test_the_posture_is_one_where_the_linearised_loops_are_stable(arm5):
     assert near.real.mean() == pytest.approx(-B_e / (2 * M_e), rel=0.01)
     assert np.mean(np.abs(near) ** 2) == pytest.approx(K_e / M_e, rel=0.02)
     for mode in ("ric", "consistent"):
-        assert d.slowest[mode] < -STABLE_MARGIN
-        worst = np.linalg.eigvals(closed_loop_matrix(d, mode)).real.max()
-        assert worst == pytest.approx(d.slowest[mode])
+        assert d.slowest[mode] < -STABLE_MARGIN  # at the start and along the circle
+        for q in (d.check.q0, d.check.path[len(d.check.path) // 2]):
+            worst = np.linalg.eigvals(closed_loop_matrix(d, mode, q)).real.max()
+            assert worst <= d.slowest[mode] + 1e-9
     assert d.slowest["conventional"] > 0  # gravity's null-space part: it falls
     text = path.read_text()
     assert f"ric {d.slowest['ric']:+.2f} /s" in text
