@@ -23,6 +23,7 @@ from ric_bringup.scenario_new import (
     OMEGA_TRANS,
     STABLE_MARGIN,
     ScenarioError,
+    candidate_postures,
     closed_loop_matrix,
     design,
     render,
@@ -216,7 +217,10 @@ def test_an_existing_file_is_not_overwritten(capsys, tmp_path):
 
 
 def test_the_search_is_deterministic(arm5):
-    a = arm5[0]
-    b = design(ARM5, "tool0", "position")
-    assert np.array_equal(a.check.q0, b.check.q0)
-    assert math.isfinite(a.leak[0]) and a.leak[1] == 0.0  # a position task: no rotation
+    """The same seed draws the same postures (the file is the same every time)."""
+    d = arm5[0]
+    again = candidate_postures(d.arm, "position", d.radius, seed=0)
+    assert any(np.array_equal(c.q0, d.check.q0) for c in again)
+    other = candidate_postures(d.arm, "position", d.radius, seed=1)
+    assert not any(np.array_equal(c.q0, d.check.q0) for c in other)
+    assert math.isfinite(d.leak[0]) and d.leak[1] == 0.0  # a position task: no rotation
