@@ -1,5 +1,6 @@
 # One-command entry points. Each creates the virtualenv in .venv when it is missing or
-# older than pyproject.toml, so a fresh clone needs nothing installed beforehand.
+# older than pyproject.toml (or the interface packages of interfaces/), so a fresh clone
+# needs nothing installed beforehand but Python 3.11, a C/C++ compiler, make and CMake.
 PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.installed
@@ -11,10 +12,17 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
 venv: $(STAMP)
 
-$(STAMP): pyproject.toml
+# The message packages the registry lacks (tf2_msgs: /tf, /tf_static) are built from
+# interfaces/ into the venv after the rest (interfaces/build.sh; about 15-30 s on 2 cores).
+INTERFACES := interfaces/build.sh interfaces/requirements-build.txt interfaces/cmake/ric_interfaces.cmake \
+	$(wildcard interfaces/*/package.xml interfaces/*/CMakeLists.txt interfaces/*/pyproject.toml \
+	interfaces/*/msg/*.msg)
+
+$(STAMP): pyproject.toml $(INTERFACES)
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --upgrade pip
 	$(VENV)/bin/python -m pip install --quiet -e '.[test]'
+	bash interfaces/build.sh $(VENV)/bin/python
 	touch $(STAMP)
 
 ## Run the paper's experiment headless (lockstep, mode ric) and write its results
@@ -61,4 +69,4 @@ bench: $(STAMP)
 	$(VENV)/bin/ric bench law
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info interfaces/*/build
