@@ -741,6 +741,12 @@ def build_parser() -> argparse.ArgumentParser:
             "parameters)",
         ),
         (
+            "state-publisher",
+            "robot_state_publisher's job for any URDF: /tf, /tf_static and "
+            "/robot_description from /joint_states (arguments after "
+            "'state-publisher' go to the node; --help: its parameters)",
+        ),
+        (
             "study",
             "a table of runs over grids and random samples of node "
             "parameters, on local processes or Ray (ric study --help)",
@@ -765,6 +771,10 @@ def main(argv: list[str] | None = None) -> int:
         from ric_controller.node import main as controller_main
 
         return controller_main(["ric_controller", *argv[1:]])
+    if argv and argv[0] == "state-publisher":
+        from ric_state_publisher.node import main as state_publisher_main
+
+        return state_publisher_main(["ric_state_publisher", *argv[1:]])
     if argv and argv[0] in ("study", "tune"):  # their own options (ric study --help)
         from .study import main as study_main
         from .tune import main as tune_main

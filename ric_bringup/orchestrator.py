@@ -178,6 +178,13 @@ class System:
             if ctl.get("command_interface") == "forward_effort"
             else None
         )
+        from .live_tf import NODE as TF_NODE
+        from .live_tf import state_publisher_params, tf_available
+
+        # the live /tf (a state publisher node), where tf2_msgs is installed
+        self.nodes = (*NODES, TF_NODE) if tf_available() else NODES
+        if TF_NODE in self.nodes:
+            cfg = {**cfg, TF_NODE: {"ros__parameters": state_publisher_params(cfg, self.namespace)}}
         self.params_file = self.out / "params.yaml"
         self.params_file.write_text(
             yaml.safe_dump(in_namespace(cfg, self.namespace), sort_keys=False)
@@ -208,7 +215,7 @@ class System:
                 self.namespace,
                 self.command_topic,
             )
-            for node in NODES:
+            for node in self.nodes:
                 self.procs.start(node)
             self._wait_ready()
         except BaseException:
@@ -234,6 +241,10 @@ class System:
             self.monitor.spin(0.05)
             if self.monitor.graph_ready() and self.monitor.data_flows():
                 try:
+                    if len(self.nodes) > len(NODES):  # the live /tf: the simulator's crank
+                        from .live_tf import sync_crank
+
+                        sync_crank(self.monitor, self.namespace)
                     self.monitor.start_simulation()
                 except RuntimeError as exc:
                     raise RunError(f"{exc}; logs in {self.out}") from None

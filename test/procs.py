@@ -11,16 +11,18 @@ RIC = str(Path(sys.executable).parent / "ric")
 
 
 def node_children(pid: int, timeout: float = 30.0) -> dict[int, str] | None:
-    """The two node processes of the ``ric run`` with ``pid``, once both have started their
-    own program (a child caught between fork and exec still shows its parent's command
-    line): {pid: command line}, or None after ``timeout``."""
+    """The two node processes (simulator and controller) of the ``ric run`` with ``pid``,
+    once both have started their own program (a child caught between fork and exec still
+    shows its parent's command line): {pid: command line}, or None after ``timeout``. (The
+    run's state publisher, a third child, is not among them.)"""
 
     def both():
-        kids = children(pid)
-        started = sum(
-            any(f"-m {n}" in c for n in ("ric_sim", "ric_controller")) for c in kids.values()
-        )
-        return kids if len(kids) == 2 and started == 2 else None
+        kids = {
+            k: c
+            for k, c in children(pid).items()
+            if any(f"-m {n}" in c for n in ("ric_sim", "ric_controller"))
+        }
+        return kids if len(kids) == 2 else None
 
     return wait_for(both, timeout)
 

@@ -1,0 +1,241 @@
+"""The link frames of a URDF tree, joint by joint, as robot_state_publisher computes them
+(no rclpy here: the node and the tests call it alike).
+
+Each URDF joint joins its parent link to its child link by one transform: the joint's
+``origin`` (xyz, then roll-pitch-yaw about the fixed axes x, y, z), then its motion at
+position ``q``: a rotation by ``q`` [rad] about ``axis`` (revolute, continuous) or a
+translation by ``q`` [m] along it (prismatic), ``axis`` given in the joint frame. A fixed
+joint's transform never changes (``/tf_static``); a moving joint's is published from the
+positions of a /joint_states message (``/tf``). A mimic joint follows its leader:
+``q = multiplier * q_leader + offset``.
+
+As robot_state_publisher (KDL) does: a floating joint is left out (no transform), a planar
+or unknown joint is taken as fixed. Any tree works (a link may have several child joints);
+the URDF must have one root link.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import numpy as np
+
+MOVING = ("revolute", "continuous", "prismatic")
+SKIPPED = ("floating",)
+
+ERR_NOT_URDF = "robot_description is no URDF: {why}"
+ERR_NO_JOINT_PART = "URDF joint {joint!r} has no {part}"
+ERR_ROOTS = "URDF has {count} root links ({roots}); a robot description is one tree"
+ERR_TWO_PARENTS = "URDF link {link!r} is the child of two joints ({a!r}, {b!r})"
+ERR_MIMIC = "URDF joint {joint!r} mimics {leader!r}, which is no moving joint of the URDF"
+ERR_AXIS = "URDF joint {joint!r}: axis {axis} has no direction"
+ERR_NUMBER = "URDF joint {joint!r}: {what} {text!r} is not {count} finite numbers"
+
+
+@dataclass(frozen=True)
+class Transform:
+    """parent → child: ``translation`` (3,) [m] and ``rotation`` (4,) quaternion x, y, z, w
+    of the child frame in the parent frame."""
+
+    parent: str
+    child: str
+    translation: np.ndarray
+    rotation: np.ndarray
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One URDF joint: ``kind`` as the URDF names it; ``xyz`` (3,) [m] and ``rpy_quat`` (4,)
+    x, y, z, w its origin in the parent link; ``axis`` (3,) unit, in the joint frame;
+    ``mimic``: (leader joint, multiplier, offset) or None."""
+
+    name: str
+    kind: str
+    parent: str
+    child: str
+    xyz: np.ndarray
+    rpy_quat: np.ndarray
+    axis: np.ndarray
+    mimic: tuple[str, float, float] | None
+
+    @property
+    def moving(self) -> bool:
+        return self.kind in MOVING
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a ⊗ b of quaternions (4,) x, y, z, w: rotation b, then a."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
+    )
+
+
+def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The vector v (3,) turned by the unit quaternion q (4,) x, y, z, w."""
+    u, w = q[:3], q[3]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def quat_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """The quaternion x, y, z, w of R = Rz(yaw) Ry(pitch) Rx(roll) (URDF's ``rpy``)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return np.array(
+        [
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
+        ]
+    )
+
+
+def _numbers(element, attr: str, default: str, joint: str, what: str) -> np.ndarray:
+    text = default if element is None else element.get(attr, default)
+    try:
+        values = np.array([float(v) for v in text.split()])
+    except ValueError:
+        values = np.array([])
+    if values.shape != (3,) or not np.all(np.isfinite(values)):
+        raise ValueError(ERR_NUMBER.format(joint=joint, what=what, text=text, count=3))
+    return values
+
+
+def parse_joints(urdf: str) -> list[Joint]:
+    """Every joint of the URDF text ``urdf``, in file order. Raises ValueError naming what
+    is wrong (not XML, a joint without parent or child, a zero axis, bad numbers)."""
+    try:
+        root = ET.fromstring(urdf)
+    except ET.ParseError as exc:
+        raise ValueError(ERR_NOT_URDF.format(why=exc)) from None
+    if root.tag != "robot":
+        raise ValueError(ERR_NOT_URDF.format(why=f"its root element is <{root.tag}>, not <robot>"))
+    joints = []
+    for j in root.findall("joint"):
+        name, kind = j.get("name", ""), j.get("type", "fixed")
+        links = []
+        for part in ("parent", "child"):
+            el = j.find(part)
+            if el is None or not el.get("link"):
+                raise ValueError(ERR_NO_JOINT_PART.format(joint=name, part=part))
+            links.append(el.get("link"))
+        origin = j.find("origin")
+        xyz = _numbers(origin, "xyz", "0 0 0", name, "origin xyz")
+        rpy = _numbers(origin, "rpy", "0 0 0", name, "origin rpy")
+        axis = _numbers(j.find("axis"), "xyz", "1 0 0", name, "axis")
+        norm = float(np.linalg.norm(axis))
+        if kind in MOVING and norm == 0.0:
+            raise ValueError(ERR_AXIS.format(joint=name, axis=axis.tolist()))
+        m = j.find("mimic")
+        mimic = None
+        if m is not None:
+            mimic = (
+                m.get("joint", ""),
+                float(m.get("multiplier", "1")),
+                float(m.get("offset", "0")),
+            )
+        joints.append(
+            Joint(
+                name, kind, links[0], links[1], xyz, quat_from_rpy(*rpy),
+                axis / norm if norm else axis, mimic,
+            )
+        )  # fmt: skip
+    return joints
+
+
+class UrdfTree:
+    """The transforms of a URDF (text): its fixed joints once, its moving joints from
+    positions.
+
+    Attributes:
+        root: the root link (the one that is no joint's child).
+        links: every link that a joint names, the root first.
+        moving: the moving joints by name (revolute, continuous, prismatic).
+        fixed: the fixed joints (planar and unknown kinds included, as KDL takes them).
+        skipped: the joints left out (floating): their child has no transform.
+    """
+
+    def __init__(self, urdf: str) -> None:
+        joints = parse_joints(urdf)
+        parent_of: dict[str, str] = {}
+        for j in joints:
+            if j.child in parent_of:
+                raise ValueError(
+                    ERR_TWO_PARENTS.format(link=j.child, a=parent_of[j.child], b=j.name)
+                )
+            parent_of[j.child] = j.name
+        try:
+            declared = [link.get("name") for link in ET.fromstring(urdf).findall("link")]
+        except ET.ParseError:  # pragma: no cover - parse_joints raised already
+            declared = []
+        named = list(dict.fromkeys([*declared, *(j.parent for j in joints)]))
+        roots = [link for link in named if link not in parent_of]
+        if len(roots) != 1:
+            raise ValueError(ERR_ROOTS.format(count=len(roots), roots=roots))
+        self.root = roots[0]
+        self.links = [self.root, *(j.child for j in joints)]
+        self.moving = {j.name: j for j in joints if j.moving}
+        self.fixed = [j for j in joints if not j.moving and j.kind not in SKIPPED]
+        self.skipped = [j for j in joints if j.kind in SKIPPED]
+        for j in self.moving.values():
+            if j.mimic is not None and j.mimic[0] not in self.moving:
+                raise ValueError(ERR_MIMIC.format(joint=j.name, leader=j.mimic[0]))
+
+    @staticmethod
+    def joint_transform(j: Joint, q: float = 0.0, prefix: str = "") -> Transform:
+        """parent → child of joint ``j`` at position ``q`` (ignored for a fixed joint)."""
+        translation, rotation = j.xyz.copy(), j.rpy_quat.copy()
+        if j.kind in ("revolute", "continuous"):
+            s = math.sin(q / 2)
+            rotation = quat_multiply(j.rpy_quat, np.array([*(j.axis * s), math.cos(q / 2)]))
+        elif j.kind == "prismatic":
+            translation = j.xyz + quat_rotate(j.rpy_quat, j.axis * q)
+        return Transform(prefix + j.parent, prefix + j.child, translation, rotation)
+
+    def static(self, prefix: str = "") -> list[Transform]:
+        """The fixed joints' transforms, frame names with ``prefix``."""
+        return [self.joint_transform(j, 0.0, prefix) for j in self.fixed]
+
+    def with_mimics(self, positions: dict[str, float]) -> dict[str, float]:
+        """``positions`` {joint: q} and, for each mimic joint whose leader is in it and that
+        is not itself, q = multiplier * q_leader + offset."""
+        out = dict(positions)
+        for j in self.moving.values():
+            if j.mimic is not None and j.mimic[0] in positions and j.name not in positions:
+                leader, multiplier, offset = j.mimic
+                out[j.name] = multiplier * positions[leader] + offset
+        return out
+
+    def moving_transforms(self, positions: dict[str, float], prefix: str = "") -> list[Transform]:
+        """The transforms of the moving joints named in ``positions`` {joint: q} (and their
+        mimics); a name that is no moving joint of the URDF is passed over, as
+        robot_state_publisher does; a moving joint not in ``positions`` gets none."""
+        return [
+            self.joint_transform(self.moving[name], q, prefix)
+            for name, q in self.with_mimics(positions).items()
+            if name in self.moving
+        ]
+
+
+def chain(transforms: list[Transform], frame: str, root: str) -> tuple[np.ndarray, np.ndarray]:
+    """Position (3,) and quaternion (4,) x, y, z, w of ``frame`` in ``root``, chaining the
+    parent → child ``transforms`` (as a tf2 buffer does). KeyError: no path to ``root``."""
+    by_child = {t.child: t for t in transforms}
+    p, q = np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])
+    while frame != root:
+        t = by_child[frame]
+        p = t.translation + quat_rotate(t.rotation, p)
+        q = quat_multiply(t.rotation, q)
+        frame = t.parent
+    return p, q

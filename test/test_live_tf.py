@@ -1,0 +1,168 @@
+"""The live /tf and /tf_static of a running ``ric run``, read as a ROS user's tools read
+them (a subscription and the graph API): their type and its hash, /tf_static's
+durability, and the transforms chained into the end-effector's pose and the crank handle's
+position, against the controller's model (Pinocchio) and the simulator (pybullet)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ric_msgs_py as contract
+from ric_bringup.config import node_params
+from ric_bringup.live_tf import tf_available
+from ric_bringup.orchestrator import prepare_config, run
+
+pytestmark = pytest.mark.skipif(
+    not tf_available(), reason="tf2_msgs is not installed (make venv builds it)"
+)
+
+# Jazzy's tf2_msgs/msg/TFMessage: what any ROS 2 Jazzy node expects on /tf
+TF_TYPE = "tf2_msgs/msg/TFMessage"
+TF_HASH = "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"
+
+
+def _transforms(msgs):
+    """(parent, child, translation (3,), quaternion (4,) x, y, z, w) of TransformStamped."""
+    from ric_state_publisher.core import Transform
+
+    out = []
+    for ts in msgs:
+        t, r = ts.transform.translation, ts.transform.rotation
+        out.append(
+            Transform(
+                ts.header.frame_id,
+                ts.child_frame_id,
+                np.array([t.x, t.y, t.z]),
+                np.array([r.x, r.y, r.z, r.w]),
+            )
+        )
+    return out
+
+
+def _listen(system, got):
+    """Subscribe the run's monitor node (spun by the run) to /tf, /tf_static and
+    /joint_states; the graph's view of /tf and /tf_static is taken while the run goes on."""
+    from sensor_msgs.msg import JointState
+    from tf2_msgs.msg import TFMessage
+
+    from ric_state_publisher.node import TF_QOS, TF_STATIC_QOS
+
+    node = system.monitor.node
+    got["node"] = node
+    node.create_subscription(TFMessage, "/tf", got["tf"].append, TF_QOS)
+    node.create_subscription(TFMessage, "/tf_static", got["static"].append, TF_STATIC_QOS)
+    node.create_subscription(JointState, "/joint_states", got["states"].append, contract.RECORD_QOS)
+
+
+def _graph(got):
+    node = got["node"]
+    for topic in ("/tf", "/tf_static"):
+        known = got["info"].get(topic)
+        # a publisher's node name arrives after the publisher itself: ask again until then
+        if not known or any(i.node_name == "_NODE_NAME_UNKNOWN_" for i in known):
+            got["info"][topic] = node.get_publishers_info_by_topic(topic)
+
+
+def _stamp(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+@pytest.mark.parametrize("scenario", ["paper", "iiwa_circle", "panda_circle"])
+def test_live_tf_chains_to_the_models_end_effector_and_the_simulators_crank(scenario, tmp_path):
+    import pinocchio as pin
+
+    from ric_msgs_py import robot
+    from ric_state_publisher.core import chain, quat_rotate
+
+    got = {"tf": [], "static": [], "states": [], "info": {}}
+    m = run(
+        scenario=scenario,
+        duration=0.6,
+        out=tmp_path,
+        on_ready=lambda s: _listen(s, got),
+        progress=lambda *a: _graph(got),
+    )
+    assert m["healthy"], m["health_problems"]
+
+    # the graph: both topics of Jazzy's TFMessage, by the state publisher; static latched
+    for topic in ("/tf", "/tf_static"):
+        (info,) = got["info"][topic]
+        assert info.node_name == "ric_state_publisher"
+        assert info.topic_type == TF_TYPE
+        assert str(info.topic_type_hash) == TF_HASH
+    from rclpy.qos import DurabilityPolicy
+
+    assert got["info"]["/tf_static"][0].qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+
+    cfg = prepare_config(None, None, True, None, scenario)
+    sim = node_params(cfg, contract.SIM_NODE)
+    shared = {s.name: s.default for s in robot.SHARED_PARAMS}
+    text = robot.robot_text({**shared, **{k: v for k, v in sim.items() if k in shared}})
+    ee = sim.get("ee_link", "ee")
+    model = pin.buildModelFromXML(text)
+    data = model.createData()
+
+    # the last one: sent again once the simulator's crank centre was known
+    fixed = _transforms(got["static"][-1].transforms)
+    states = {_stamp(s): s for s in got["states"]}
+    assert len(got["tf"]) >= 10  # 0.6 s of states at 50 transforms a second
+    worst_ee = worst_handle = worst_pybullet = 0.0
+    world = None
+    if sim.get("environment", "crank") == "crank":
+        from ric_sim.node_params import world_from_params
+
+        world = world_from_params({**shared, **{s.name: s.default for s in _sim_specs()}, **sim})
+    try:
+        for msg in got["tf"]:
+            stamp = _stamp(msg.transforms[0])
+            state = states[stamp]  # every transform answers a state the simulator sent
+            q = pin.neutral(model)
+            for name, value in zip(state.name, state.position):
+                if model.existJointName(name):
+                    jid = model.getJointId(name)
+                    q[model.joints[jid].idx_q] = value
+            pin.framesForwardKinematics(model, data, q)
+            placement = data.oMf[model.getFrameId(ee)]
+            tree = fixed + _transforms(msg.transforms)
+            p, quat = chain(tree, ee, contract.WORLD_FRAME)
+            worst_ee = max(worst_ee, float(np.abs(p - placement.translation).max()))
+            # orientation: the chained rotation turns each axis as the model's does
+            for k in range(3):
+                axis = np.eye(3)[k]
+                worst_ee = max(
+                    worst_ee,
+                    float(np.abs(quat_rotate(quat, axis) - placement.rotation[:, k]).max()),
+                )
+            if world is not None:
+                angle = state.position[list(state.name).index(contract.CRANK_JOINT)]
+                h, _ = chain(tree, "crank_handle", contract.WORLD_FRAME)
+                # the simulator's crank: the centre it loaded the crank at, its radius, and
+                # the crank joint's angle (the handle's polar angle about the centre)
+                centre = np.array(world.client.getBasePositionAndOrientation(world.crank)[0])
+                radius = float(sim["crank.radius"])
+                handle = centre + radius * np.array([np.cos(angle), np.sin(angle), 0.0])
+                worst_handle = max(worst_handle, float(np.abs(h - handle).max()))
+                # pybullet's own link state of the handle: it reports link positions
+                # rounded to single precision (a crank at the origin reports its handle
+                # 6e-9 m off 0.15 m, float32(0.15); angles 1e-7 rad off), so it agrees to
+                # that precision only
+                world.client.resetJointState(world.crank, 0, angle, 0.0)
+                worst_pybullet = max(
+                    worst_pybullet, float(np.abs(h - world.handle_position()).max())
+                )
+    finally:
+        if world is not None:
+            world.close()
+    print(f"{scenario}: {len(got['tf'])} /tf messages, end-effector within {worst_ee:.2e}, "
+          f"crank handle within {worst_handle:.2e} (pybullet's link state "
+          f"{worst_pybullet:.2e})")  # fmt: skip
+    assert worst_ee < 1e-9
+    assert worst_handle < 1e-9
+    assert worst_pybullet < 1e-7
+
+
+def _sim_specs():
+    from ric_sim.node_params import SIM_PARAMS
+
+    return SIM_PARAMS
