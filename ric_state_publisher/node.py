@@ -161,6 +161,7 @@ class StatePublisherNode(Node):
         self.last_callback_ns = -1
         self.warned_missing: set[str] = set()
         self.invalid_messages = 0
+        self.states_seen = 0  # /joint_states messages received
         self._names_published: tuple[str, ...] = ()  # the names of the last state published
         from tf2_msgs.msg import TFMessage
 
@@ -281,6 +282,7 @@ class StatePublisherNode(Node):
     def on_joint_state_cdr(self, data: bytes) -> None:
         """A serialized JointState: its stamp (the first field, after the 4-byte CDR
         header) decides whether it is due before it is deserialized."""
+        self.states_seen += 1
         if len(data) >= 12 and self._names_published:
             sec = int.from_bytes(data[4:8], "little", signed=True)
             stamp_ns = sec * 1_000_000_000 + int.from_bytes(data[8:12], "little")
