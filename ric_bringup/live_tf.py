@@ -2,10 +2,13 @@
 (:mod:`ric_state_publisher`), which publishes /tf, /tf_static and /robot_description on
 the run's ROS graph from the simulator's /joint_states.
 
-What the tree holds: the arm's links from its URDF (the probe included), ``world`` → the
-arm's root link (the simulator puts the arm's base at the world's origin), and in the crank
-environment ``world`` → ``crank`` (its centre) and ``crank`` → ``crank_handle`` (moving,
-from ``crank_joint``).
+What the tree holds: the arm's links from its URDF (the probe included, the frame its
+F/T wrench is given in), ``world`` → the arm's root link (the simulator puts the arm's base
+at the world's origin); in the crank environment ``world`` → ``crank`` (its centre, as the
+simulator has it) and ``crank`` → ``crank_handle`` (moving, from ``crank_joint``); with a
+wall, ``world`` → ``wall`` (on its surface, z along its outward normal); the task's frame
+``task`` (the crank's centre for the polar task, else the world) and the controller's live
+target ``task`` → ``target`` (from /ric_controller/task_state's targets).
 
 In a namespace (``ric run --namespace left``) the node publishes /left/tf and
 /left/tf_static (its topics are relative, as every node's of the run) and puts ``left/``
@@ -16,13 +19,18 @@ before every frame name (``frame_prefix``), so remapping them to /tf and /tf_sta
 from __future__ import annotations
 
 import importlib.util
+import math
 import time
+
+import numpy as np
 
 import ric_msgs_py as contract
 
 from .config import node_params
 
 NODE = "ric_state_publisher"
+CRANK, TASK, WALL = "crank", "task", "wall"
+IDENTITY = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
 WHY_NOT = (
     "no live /tf: tf2_msgs' type support is not installed in this environment "
     "(`make venv` builds it from interfaces/)"
@@ -45,7 +53,9 @@ def state_publisher_params(cfg: dict, namespace: str = "") -> dict:
     parameters decide the arm and the crank, as they decide the simulated world)."""
     from .transforms import TF_RATE_HZ, scene_from_params
 
-    text, crank = scene_from_params(node_params(cfg, contract.SIM_NODE))
+    sim = node_params(cfg, contract.SIM_NODE)
+    text, crank = scene_from_params(sim)
+    task = node_params(cfg, contract.CONTROLLER_NODE).get("task", "polar")
     params = {
         "use_sim_time": True,
         "robot_description": text,
@@ -56,7 +66,26 @@ def state_publisher_params(cfg: dict, namespace: str = "") -> dict:
     if crank is not None:  # (a params file cannot type an empty list: left out then)
         centre, radius, z = crank
         params["crank_circle"] = [float(centre[0]), float(centre[1]), float(z), float(radius)]
+    # the task's frame: the crank's centre for the polar task, else the world
+    task_parent = CRANK if task == "polar" and crank is not None else contract.WORLD_FRAME
+    extra = [TASK, task_parent, *IDENTITY]
+    if sim.get("environment") == "wall":
+        extra += [WALL, contract.WORLD_FRAME, *wall_pose(sim["wall.point"], sim["wall.normal"])]
+    params["extra_static"] = [repr(float(v)) if not isinstance(v, str) else v for v in extra]
+    params["task_state_topic"] = contract.CONTROLLER_TOPICS["task_state"]
     return params
+
+
+def wall_pose(point, normal) -> list[float]:
+    """x, y, z, qx, qy, qz, qw of the wall's frame: origin ``point`` on its surface, z axis
+    along its outward ``normal`` (the simulator's box is turned so)."""
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    axis = np.cross([0.0, 0.0, 1.0], n)
+    s = float(np.linalg.norm(axis))
+    angle = math.atan2(s, n[2])
+    axis = axis / s if s > 1e-12 else np.array([1.0, 0.0, 0.0])
+    q = [*(axis * math.sin(angle / 2)), math.cos(angle / 2)]
+    return [*map(float, point), *map(float, q)]
 
 
 def _call(monitor, srv_type, name: str, request, timeout: float):

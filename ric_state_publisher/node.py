@@ -84,6 +84,33 @@ WARN_INVALID = "ignored a JointState message: {n} names but {p} positions"
 WARN_BACKWARDS = "joint states moved back in time: publishing transforms again from now"
 
 
+TASK_FRAME, TARGET_FRAME = "task", "target"
+
+
+def target_transform(values: dict[str, float], prefix: str = "") -> Transform | None:
+    """``task`` → ``target`` of a task state's targets {name: value}: polar (``phi_d``,
+    ``r_d``: the point at angle phi_d [rad] and distance r_d [m] about the task frame's
+    origin, its x axis turned by phi_d about z), position (``x_d``, ``y_d``[, ``z_d``] [m])
+    or pose (and ``rx_d``, ``ry_d``, ``rz_d``: the rotation vector [rad] of the target
+    orientation); None for a state without targets or with a non-finite one."""
+    if "phi_d" in values and "r_d" in values:
+        phi, r = values["phi_d"], values["r_d"]
+        p = np.array([r * math.cos(phi), r * math.sin(phi), 0.0])
+        q = np.array([0.0, 0.0, math.sin(phi / 2), math.cos(phi / 2)])
+    elif "x_d" in values and "y_d" in values:
+        p = np.array([values["x_d"], values["y_d"], values.get("z_d", 0.0)])
+        rv = np.array([values.get(k, 0.0) for k in ("rx_d", "ry_d", "rz_d")])
+        angle = float(np.linalg.norm(rv))
+        q = np.array([0.0, 0.0, 0.0, 1.0])
+        if angle > 0.0:
+            q = np.array([*(rv / angle * math.sin(angle / 2)), math.cos(angle / 2)])
+    else:
+        return None
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+        return None
+    return Transform(prefix + TASK_FRAME, prefix + TARGET_FRAME, p, q)
+
+
 def _descriptor(text: str, read_only: bool = False) -> ParameterDescriptor:
     return ParameterDescriptor(description=text, read_only=read_only)
 
@@ -141,6 +168,16 @@ class StatePublisherNode(Node):
             Parameter.Type.STRING_ARRAY,
             _descriptor("fixed frames: name, parent, x, y, z, qx, qy, qz, qw, ..."),
         )
+        self.declare_parameter(
+            "task_state_topic",
+            "",
+            _descriptor(
+                "a controller's task state (JointState with <label>_d targets, as "
+                "/ric_controller/task_state): its target as the frame 'target' under 'task'; "
+                "'' for none",
+                read_only=True,
+            ),
+        )
         text = self.get_parameter("robot_description").value
         if not text:
             raise ValueError(ERR_EMPTY)
@@ -182,6 +219,12 @@ class StatePublisherNode(Node):
             qos_profile_sensor_data,
             raw=True,
         )
+        topic = str(self.get_parameter("task_state_topic").value)
+        self.target_published_ns: int | None = None
+        if topic:
+            self.create_subscription(
+                JointState, contract.relative(topic), self.on_task_state_cdr, 10, raw=True
+            )
         self.add_on_set_parameters_callback(self._check)
         self.add_post_set_parameters_callback(self._apply)
         self.pub_description.publish(String(data=text))
@@ -335,6 +378,30 @@ class StatePublisherNode(Node):
         for n in names:
             self.last_published_ns[n] = stamp_ns
         self._names_published = tuple(names)
+
+    def on_task_state_cdr(self, data: bytes) -> None:
+        """A serialized task state: its target (``<label>_d`` positions) as ``task`` →
+        ``target`` on /tf, at most publish_frequency per second of stamps."""
+        if len(data) < 12:
+            return
+        stamp_ns = int.from_bytes(data[4:8], "little", signed=True) * 1_000_000_000
+        stamp_ns += int.from_bytes(data[8:12], "little")
+        last = self.target_published_ns
+        period = int(1e9 / self.frequency)
+        if last is not None and last <= stamp_ns < last + period and not self.ignore_timestamp:
+            return
+        from rclpy.serialization import deserialize_message
+
+        try:
+            msg = deserialize_message(data, JointState)
+        except Exception:  # noqa: BLE001 - a malformed message is counted, not fatal
+            self.invalid_messages += 1
+            return
+        t = target_transform(dict(zip(msg.name, msg.position)), self.prefix)
+        if t is None:
+            return
+        self.target_published_ns = stamp_ns
+        self.pub_tf.publish(self._message([t], msg.header.stamp))
 
     def _handle(self, angle: float) -> Transform:
         """crank → crank_handle: on the circle at ``angle`` [rad], turned with it."""

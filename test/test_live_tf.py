@@ -53,6 +53,21 @@ def _listen(system, got):
     node.create_subscription(TFMessage, "/tf", got["tf"].append, TF_QOS)
     node.create_subscription(TFMessage, "/tf_static", got["static"].append, TF_STATIC_QOS)
     node.create_subscription(JointState, "/joint_states", got["states"].append, contract.RECORD_QOS)
+    node.create_subscription(
+        JointState,
+        contract.CONTROLLER_TOPICS["task_state"],
+        got["task"].append,
+        contract.RECORD_QOS,
+    )
+    from geometry_msgs.msg import WrenchStamped
+
+    for topic in (contract.WRENCH, contract.CONTROLLER_TOPICS["force"]):
+        node.create_subscription(
+            WrenchStamped,
+            topic,
+            lambda m, t=topic: got["wrench_frames"].add((t, m.header.frame_id)),
+            10,
+        )
 
 
 def _graph(got):
@@ -75,7 +90,7 @@ def test_live_tf_chains_to_the_models_end_effector_and_the_simulators_crank(scen
     from ric_msgs_py import robot
     from ric_state_publisher.core import chain, quat_rotate
 
-    got = {"tf": [], "static": [], "states": [], "info": {}}
+    got = {"tf": [], "static": [], "states": [], "task": [], "wrench_frames": set(), "info": {}}
     m = run(
         scenario=scenario,
         duration=0.6,
@@ -106,7 +121,14 @@ def test_live_tf_chains_to_the_models_end_effector_and_the_simulators_crank(scen
     # the last one: sent again once the simulator's crank centre was known
     fixed = _transforms(got["static"][-1].transforms)
     states = {_stamp(s): s for s in got["states"]}
-    assert len(got["tf"]) >= 10  # 0.6 s of states at 50 transforms a second
+    # the arm's (and crank's) transforms; the target comes in messages of its own
+    # (this listener joins once the run has started: the first states may come before it)
+    joint_msgs = [
+        m
+        for m in got["tf"]
+        if m.transforms[0].child_frame_id != "target" and _stamp(m.transforms[0]) in states
+    ]
+    assert len(joint_msgs) >= 10  # 0.6 s of states at 50 transforms a second
     worst_ee = worst_handle = worst_pybullet = 0.0
     world = None
     if sim.get("environment", "crank") == "crank":
@@ -114,9 +136,9 @@ def test_live_tf_chains_to_the_models_end_effector_and_the_simulators_crank(scen
 
         world = world_from_params({**shared, **{s.name: s.default for s in _sim_specs()}, **sim})
     try:
-        for msg in got["tf"]:
+        for msg in joint_msgs:
             stamp = _stamp(msg.transforms[0])
-            state = states[stamp]  # every transform answers a state the simulator sent
+            state = states[stamp]
             q = pin.neutral(model)
             for name, value in zip(state.name, state.position):
                 if model.existJointName(name):
@@ -154,15 +176,79 @@ def test_live_tf_chains_to_the_models_end_effector_and_the_simulators_crank(scen
     finally:
         if world is not None:
             world.close()
-    print(f"{scenario}: {len(got['tf'])} /tf messages, end-effector within {worst_ee:.2e}, "
+    print(f"{scenario}: {len(joint_msgs)} /tf messages, end-effector within {worst_ee:.2e}, "
           f"crank handle within {worst_handle:.2e} (pybullet's link state "
           f"{worst_pybullet:.2e})")  # fmt: skip
     assert worst_ee < 1e-9
     assert worst_handle < 1e-9
     assert worst_pybullet < 1e-7
 
+    # the controller's live target: task -> target where the task state's targets put it
+    tasks = {_stamp(t): t for t in got["task"]}
+    targets = [
+        m
+        for m in got["tf"]
+        if m.transforms[0].child_frame_id == "target" and _stamp(m.transforms[0]) in tasks
+    ]
+    assert len(targets) >= 10
+    worst_target = 0.0
+    for msg in targets:
+        x_d = dict(
+            zip(tasks[_stamp(msg.transforms[0])].name, tasks[_stamp(msg.transforms[0])].position)
+        )
+        p, _ = chain(fixed + _transforms(msg.transforms), "target", contract.WORLD_FRAME)
+        if "phi_d" in x_d:  # polar: about the crank's centre
+            c = _transforms(
+                [t for t in got["static"][-1].transforms if t.child_frame_id == "crank"]
+            )[0]
+            want = c.translation + x_d["r_d"] * np.array(
+                [np.cos(x_d["phi_d"]), np.sin(x_d["phi_d"]), 0]
+            )
+        else:
+            want = np.array([x_d["x_d"], x_d["y_d"], x_d["z_d"]])
+        worst_target = max(worst_target, float(np.abs(p - want).max()))
+    assert worst_target < 1e-12
+    # every wrench is stamped in a frame of the tree
+    frames = {t.child for t in fixed} | {t.parent for t in fixed}
+    frames |= {t.child for m in got["tf"] for t in _transforms(m.transforms)}
+    assert {f for _, f in got["wrench_frames"]} <= frames, got["wrench_frames"]
+    assert {t for t, _ in got["wrench_frames"]} == {
+        contract.WRENCH,
+        contract.CONTROLLER_TOPICS["force"],
+    }
+
 
 def _sim_specs():
     from ric_sim.node_params import SIM_PARAMS
 
     return SIM_PARAMS
+
+
+def test_the_wall_frame_is_the_simulated_walls_surface():
+    """``wall``: origin on the surface point, z along the outward normal, as the simulator
+    turns its box (the box's centre lies half its thickness behind the surface)."""
+    from ric_bringup.live_tf import state_publisher_params
+    from ric_msgs_py import robot
+    from ric_sim.node_params import SIM_PARAMS, world_from_params
+    from ric_sim.world import WALL_HALF_EXTENTS
+    from ric_state_publisher.core import quat_rotate
+
+    cfg = prepare_config(None, None, True, None, "iiwa_wall")
+    extra = state_publisher_params(cfg)["extra_static"]
+    k = extra.index("wall")
+    name, parent, *v = extra[k : k + 9]
+    assert parent == "world"
+    v = np.array([float(x) for x in v])
+    sim = node_params(cfg, contract.SIM_NODE)
+    shared = {s.name: s.default for s in robot.SHARED_PARAMS}
+    world = world_from_params({**shared, **{s.name: s.default for s in SIM_PARAMS}, **sim})
+    try:
+        box_p, box_q = world.client.getBasePositionAndOrientation(world.wall)
+        normal = quat_rotate(np.array(box_q), np.array([0.0, 0.0, 1.0]))
+        surface = np.array(box_p) + WALL_HALF_EXTENTS[2] * normal
+    finally:
+        world.close()
+    z_axis = quat_rotate(v[3:], np.array([0.0, 0.0, 1.0]))
+    # pybullet keeps the box's pose in single precision (see the crank above)
+    assert np.abs(z_axis - normal).max() < 1e-7
+    assert np.abs(v[:3] - surface).max() < 1e-7
