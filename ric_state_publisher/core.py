@@ -239,3 +239,138 @@ def chain(transforms: list[Transform], frame: str, root: str) -> tuple[np.ndarra
         q = quat_multiply(t.rotation, q)
         frame = t.parent
     return p, q
+
+
+CRANK_FRAME, HANDLE_FRAME = "crank", "crank_handle"
+TASK_FRAME, TARGET_FRAME = "task", "target"
+IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+NEVER = -(2**62)  # the last publication of a joint never published
+
+
+def target_transform(values: dict[str, float], prefix: str = "") -> Transform | None:
+    """``task`` → ``target`` of a task state's targets {name: value}: polar (``phi_d``,
+    ``r_d``: the point at angle phi_d [rad] and distance r_d [m] about the task frame's
+    origin, its x axis turned by phi_d about z), position (``x_d``, ``y_d``[, ``z_d``] [m])
+    or pose (and ``rx_d``, ``ry_d``, ``rz_d``: the rotation vector [rad] of the target
+    orientation); None for a state without targets or with a non-finite one."""
+    if "phi_d" in values and "r_d" in values:
+        phi, r = values["phi_d"], values["r_d"]
+        p = np.array([r * math.cos(phi), r * math.sin(phi), 0.0])
+        q = np.array([0.0, 0.0, math.sin(phi / 2), math.cos(phi / 2)])
+    elif "x_d" in values and "y_d" in values:
+        p = np.array([values["x_d"], values["y_d"], values.get("z_d", 0.0)])
+        rv = np.array([values.get(k, 0.0) for k in ("rx_d", "ry_d", "rz_d")])
+        angle = float(np.linalg.norm(rv))
+        q = IDENTITY.copy()
+        if angle > 0.0:
+            q = np.array([*(rv / angle * math.sin(angle / 2)), math.cos(angle / 2)])
+    else:
+        return None
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+        return None
+    return Transform(prefix + TASK_FRAME, prefix + TARGET_FRAME, p, q)
+
+
+class SceneFrames:
+    """What the state publisher sends, message by message, without ROS: the node and an
+    in-process run (its recording) call it alike, so a run has one source of transforms.
+
+    Args:
+        tree: the robot's :class:`UrdfTree`.
+        frequency: publish_frequency [Hz]: a state is due once the least recently sent of
+            its joints was sent 1/frequency earlier (by stamps), or when stamps go back.
+        ignore_timestamp: every state is due.
+        prefix: frame_prefix, before every frame name.
+        world_frame: "" or the frame joined to the root link by an identity.
+        crank: (centre (3,) in the world frame [m], radius [m]) or None.
+        extra: more fixed transforms (their names get the prefix too).
+    """
+
+    def __init__(
+        self,
+        tree: UrdfTree,
+        frequency: float = 20.0,
+        ignore_timestamp: bool = False,
+        prefix: str = "",
+        world_frame: str = "",
+        crank: tuple[np.ndarray, float] | None = None,
+        extra: list[Transform] | tuple = (),
+    ) -> None:
+        self.tree, self.frequency, self.ignore_timestamp = tree, frequency, ignore_timestamp
+        self.prefix, self.world_frame, self.crank = prefix, world_frame, crank
+        self.extra = list(extra)
+        self.last_published_ns: dict[str, int] = {}
+        self.target_published_ns: int | None = None
+        self.seen: set[str] = set()  # the moving joints some state has named
+
+    def static(self) -> list[Transform]:
+        """Every fixed frame: the URDF's fixed joints, world → root, world → crank centre
+        and ``extra``."""
+        pre = self.prefix
+        out = self.tree.static(pre)
+        if self.world_frame and self.world_frame != self.tree.root:
+            out.append(
+                Transform(pre + self.world_frame, pre + self.tree.root, np.zeros(3), IDENTITY)
+            )
+        if self.crank is not None and self.world_frame:
+            out.append(
+                Transform(pre + self.world_frame, pre + CRANK_FRAME, self.crank[0].copy(), IDENTITY)
+            )
+        out += [
+            Transform(pre + t.parent, pre + t.child, t.translation, t.rotation) for t in self.extra
+        ]
+        return out
+
+    def forget(self) -> None:
+        """Time went back (a bag played again, a reset): the next states are due."""
+        self.last_published_ns.clear()
+        self.target_published_ns = None
+
+    def due(self, stamp_ns: int, names) -> bool:
+        """Whether a state of ``names`` stamped ``stamp_ns`` is to be sent."""
+        if self.ignore_timestamp:
+            return True
+        oldest = min((self.last_published_ns.get(n, NEVER) for n in names), default=0)
+        return stamp_ns >= oldest + int(1e9 / self.frequency) or stamp_ns < oldest
+
+    def joint_state(self, stamp_ns: int, names, positions) -> list[Transform] | None:
+        """The moving transforms of a state (names and positions of one length), or None
+        when it is not due. ``crank_joint`` places the crank handle when there is a crank."""
+        names = list(names)
+        if not self.due(stamp_ns, names):
+            return None
+        by_name = dict(zip(names, (float(p) for p in positions)))
+        out = self.tree.moving_transforms(by_name, self.prefix)
+        if self.crank is not None and CRANK_JOINT in by_name:
+            angle, radius = by_name[CRANK_JOINT], self.crank[1]
+            out.append(
+                Transform(
+                    self.prefix + CRANK_FRAME,
+                    self.prefix + HANDLE_FRAME,
+                    np.array([radius * math.cos(angle), radius * math.sin(angle), 0.0]),
+                    np.array([0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2)]),
+                )
+            )
+        self.seen.update(self.tree.with_mimics(by_name))
+        for n in names:
+            self.last_published_ns[n] = stamp_ns
+        return out
+
+    def missing(self) -> list[str]:
+        """The moving joints no state has named so far (their child links have none)."""
+        return [n for n in self.tree.moving if n not in self.seen]
+
+    def task_state(self, stamp_ns: int, values: dict[str, float]) -> Transform | None:
+        """task → target of a task state {name: value} when due (at most ``frequency``
+        per second of stamps), else None."""
+        last = self.target_published_ns
+        period = int(1e9 / self.frequency)
+        if last is not None and last <= stamp_ns < last + period and not self.ignore_timestamp:
+            return None
+        t = target_transform(values, self.prefix)
+        if t is not None:
+            self.target_published_ns = stamp_ns
+        return t
+
+
+CRANK_JOINT = "crank_joint"

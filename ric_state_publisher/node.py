@@ -50,14 +50,12 @@ from rclpy.qos import (
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from ric_bringup.transforms import CRANK_FRAME, HANDLE_FRAME
 from ric_msgs_py import contract
 
-from .core import Transform, UrdfTree
+from .core import SceneFrames, Transform, UrdfTree
 
 NODE_NAME = "ric_state_publisher"
 TF, TF_STATIC = "/tf", "/tf_static"
-CRANK_JOINT = contract.CRANK_JOINT
 # tf2_ros's broadcasters: /tf reliable, volatile, 100 deep; /tf_static reliable, transient
 # local, 1 deep (one message holds every fixed frame, so a late listener gets them all).
 TF_QOS = QoSProfile(
@@ -82,33 +80,6 @@ WARN_MISSING = (
 )
 WARN_INVALID = "ignored a JointState message: {n} names but {p} positions"
 WARN_BACKWARDS = "joint states moved back in time: publishing transforms again from now"
-
-
-TASK_FRAME, TARGET_FRAME = "task", "target"
-
-
-def target_transform(values: dict[str, float], prefix: str = "") -> Transform | None:
-    """``task`` → ``target`` of a task state's targets {name: value}: polar (``phi_d``,
-    ``r_d``: the point at angle phi_d [rad] and distance r_d [m] about the task frame's
-    origin, its x axis turned by phi_d about z), position (``x_d``, ``y_d``[, ``z_d``] [m])
-    or pose (and ``rx_d``, ``ry_d``, ``rz_d``: the rotation vector [rad] of the target
-    orientation); None for a state without targets or with a non-finite one."""
-    if "phi_d" in values and "r_d" in values:
-        phi, r = values["phi_d"], values["r_d"]
-        p = np.array([r * math.cos(phi), r * math.sin(phi), 0.0])
-        q = np.array([0.0, 0.0, math.sin(phi / 2), math.cos(phi / 2)])
-    elif "x_d" in values and "y_d" in values:
-        p = np.array([values["x_d"], values["y_d"], values.get("z_d", 0.0)])
-        rv = np.array([values.get(k, 0.0) for k in ("rx_d", "ry_d", "rz_d")])
-        angle = float(np.linalg.norm(rv))
-        q = np.array([0.0, 0.0, 0.0, 1.0])
-        if angle > 0.0:
-            q = np.array([*(rv / angle * math.sin(angle / 2)), math.cos(angle / 2)])
-    else:
-        return None
-    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
-        return None
-    return Transform(prefix + TASK_FRAME, prefix + TARGET_FRAME, p, q)
 
 
 def _descriptor(text: str, read_only: bool = False) -> ParameterDescriptor:
@@ -141,6 +112,8 @@ def _crank(values) -> tuple[np.ndarray, float] | None:
 
 
 class StatePublisherNode(Node):
+    """The node (see the module's text); its transforms come from :class:`SceneFrames`."""
+
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self.declare_parameter(
@@ -178,23 +151,19 @@ class StatePublisherNode(Node):
                 read_only=True,
             ),
         )
-        text = self.get_parameter("robot_description").value
-        if not text:
-            raise ValueError(ERR_EMPTY)
-        frequency = float(self.get_parameter("publish_frequency").value)
-        if not 0.0 < frequency <= 1000.0:
-            raise ValueError(ERR_FREQUENCY)
-        self.tree = UrdfTree(text)
-        self.frequency = frequency
-        self.ignore_timestamp = bool(self.get_parameter("ignore_timestamp").value)
-        self.prefix = str(self.get_parameter("frame_prefix").value)
-        self.world_frame = str(self.get_parameter("world_frame").value)
-        circle = self.get_parameter_or("crank_circle", Parameter("c", value=[])).value
-        self.crank = _crank(circle or [])
-        self.extra = _extra(
-            list(self.get_parameter_or("extra_static", Parameter("e", value=[])).value or [])
-        )
-        self.last_published_ns: dict[str, int] = {}
+        self.values = {
+            name: self.get_parameter_or(name, Parameter(name, value=None)).value
+            for name in (
+                "robot_description",
+                "publish_frequency",
+                "ignore_timestamp",
+                "frame_prefix",
+                "world_frame",
+                "crank_circle",
+                "extra_static",
+            )
+        }
+        self.frames = self._frames(self.values)
         self.last_callback_ns = -1
         self.warned_missing: set[str] = set()
         self.invalid_messages = 0
@@ -220,92 +189,70 @@ class StatePublisherNode(Node):
             raw=True,
         )
         topic = str(self.get_parameter("task_state_topic").value)
-        self.target_published_ns: int | None = None
         if topic:
             self.create_subscription(
                 JointState, contract.relative(topic), self.on_task_state_cdr, 10, raw=True
             )
         self.add_on_set_parameters_callback(self._check)
         self.add_post_set_parameters_callback(self._apply)
-        self.pub_description.publish(String(data=text))
+        self.pub_description.publish(String(data=self.values["robot_description"]))
         self.publish_static()
+        tree = self.frames.tree
         self.get_logger().info(
-            f"robot initialized: root {self.tree.root!r}, {len(self.tree.moving)} moving, "
-            f"{len(self.tree.fixed)} fixed joints"
-            + (f", {len(self.tree.skipped)} floating left out" if self.tree.skipped else "")
+            f"robot initialized: root {tree.root!r}, {len(tree.moving)} moving, "
+            f"{len(tree.fixed)} fixed joints"
+            + (f", {len(tree.skipped)} floating left out" if tree.skipped else "")
+        )
+
+    @property
+    def tree(self) -> UrdfTree:
+        return self.frames.tree
+
+    @staticmethod
+    def _frames(v: dict) -> SceneFrames:
+        """The frames of parameter values ``v``; ValueError naming what is wrong."""
+        if not v["robot_description"]:
+            raise ValueError(ERR_EMPTY)
+        frequency = float(v["publish_frequency"])
+        if not 0.0 < frequency <= 1000.0:
+            raise ValueError(ERR_FREQUENCY)
+        return SceneFrames(
+            UrdfTree(v["robot_description"]),
+            frequency,
+            bool(v["ignore_timestamp"]),
+            str(v["frame_prefix"]),
+            str(v["world_frame"]),
+            _crank(v["crank_circle"] or []),
+            _extra(list(v["extra_static"] or [])),
         )
 
     # -- parameters: check in the on-set callback, apply after ---------------------
     def _check(self, params) -> SetParametersResult:
-        for p in params:
-            try:
-                if p.name == "robot_description":
-                    if not p.value:
-                        raise ValueError(ERR_EMPTY)
-                    UrdfTree(p.value)
-                elif p.name == "publish_frequency" and not 0.0 < float(p.value) <= 1000.0:
-                    raise ValueError(ERR_FREQUENCY)
-                elif p.name == "crank_circle":
-                    _crank(p.value or [])
-                elif p.name == "extra_static":
-                    _extra(list(p.value or []))
-            except ValueError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
+        try:
+            self._frames({**self.values, **{p.name: p.value for p in params}})
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
     def _apply(self, params) -> None:
-        static = False
-        for p in params:
-            if p.name == "robot_description":
-                self.tree = UrdfTree(p.value)
-                self.pub_description.publish(String(data=p.value))
-                self.last_published_ns.clear()
-                self.warned_missing.clear()
-                static = True
-            elif p.name == "publish_frequency":
-                self.frequency = float(p.value)
-            elif p.name == "ignore_timestamp":
-                self.ignore_timestamp = bool(p.value)
-            elif p.name == "frame_prefix":
-                self.prefix = str(p.value)
-                static = True
-            elif p.name == "world_frame":
-                self.world_frame = str(p.value)
-                static = True
-            elif p.name == "crank_circle":
-                self.crank = _crank(p.value or [])
-                static = True
-            elif p.name == "extra_static":
-                self.extra = _extra(list(p.value or []))
-                static = True
-        if static:
-            self.publish_static()
+        changed = {p.name: p.value for p in params if p.name in self.values}
+        if not changed:
+            return
+        self.values.update(changed)
+        self.frames = self._frames(self.values)
+        self._names_published = ()
+        if "robot_description" in changed:
+            self.pub_description.publish(String(data=self.values["robot_description"]))
+            self.warned_missing.clear()
+        self.publish_static()
 
     # -- transforms --------------------------------------------------------------------
     def static_transforms(self) -> list[Transform]:
-        """Every fixed frame: the URDF's fixed joints, world → root, the crank's centre and
-        ``extra_static``, frame names with the prefix."""
-        out = self.tree.static(self.prefix)
-        ident = np.array([0.0, 0.0, 0.0, 1.0])
-        if self.world_frame and self.world_frame != self.tree.root:
-            out.append(
-                Transform(self.prefix + self.world_frame, self.prefix + self.tree.root,
-                          np.zeros(3), ident)
-            )  # fmt: skip
-        if self.crank is not None and self.world_frame:
-            out.append(
-                Transform(self.prefix + self.world_frame, self.prefix + CRANK_FRAME,
-                          self.crank[0].copy(), ident)
-            )  # fmt: skip
-        for t in self.extra:
-            out.append(
-                Transform(self.prefix + t.parent, self.prefix + t.child, t.translation, t.rotation)
-            )
-        return out
+        return self.frames.static()
 
     def publish_static(self) -> None:
         stamp = self.get_clock().now().to_msg()
-        self.pub_static.publish(self._message(self.static_transforms(), stamp))
+        self.pub_static.publish(self._message(self.frames.static(), stamp))
 
     def _message(self, transforms: list[Transform], stamp):
         from geometry_msgs.msg import TransformStamped
@@ -326,10 +273,9 @@ class StatePublisherNode(Node):
         """A serialized JointState: its stamp (the first field, after the 4-byte CDR
         header) decides whether it is due before it is deserialized."""
         self.states_seen += 1
+        self._check_time()
         if len(data) >= 12 and self._names_published:
-            sec = int.from_bytes(data[4:8], "little", signed=True)
-            stamp_ns = sec * 1_000_000_000 + int.from_bytes(data[8:12], "little")
-            if not self._due(stamp_ns, self._names_published) and not self._went_back():
+            if not self.frames.due(_cdr_stamp_ns(data), self._names_published):
                 return
         from rclpy.serialization import deserialize_message
 
@@ -340,17 +286,14 @@ class StatePublisherNode(Node):
             return
         self.on_joint_state(msg)
 
-    def _went_back(self) -> bool:
-        return self.last_callback_ns > self.get_clock().now().nanoseconds
-
-    def _due(self, stamp_ns: int, names) -> bool:
-        """Whether a state of ``names`` stamped ``stamp_ns`` is to be published: its least
-        recently published joint's last transform is 1/publish_frequency older (a joint
-        never published: due), or the stamp went back (a new run of stamps)."""
-        if self.ignore_timestamp:
-            return True
-        oldest = min((self.last_published_ns.get(n, -(2**62)) for n in names), default=0)
-        return stamp_ns >= oldest + int(1e9 / self.frequency) or stamp_ns < oldest
+    def _check_time(self) -> None:
+        """The node's clock went back (a bag played again, a simulator reset): publish
+        from the next state on, as robot_state_publisher does."""
+        now = self.get_clock().now().nanoseconds
+        if self.last_callback_ns > now:
+            self.get_logger().warning(WARN_BACKWARDS)
+            self.frames.forget()
+        self.last_callback_ns = now
 
     def on_joint_state(self, msg: JointState) -> None:
         names, positions = list(msg.name), list(msg.position)
@@ -361,35 +304,28 @@ class StatePublisherNode(Node):
                 throttle_duration_sec=5.0,
             )
             return
-        now = self.get_clock().now().nanoseconds
-        if self.last_callback_ns > now:
-            self.get_logger().warning(WARN_BACKWARDS)
-            self.last_published_ns.clear()
-        self.last_callback_ns = now
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if not self._due(stamp_ns, names):
+        transforms = self.frames.joint_state(stamp_ns, names, positions)
+        if transforms is None:
             return
-        positions_by_name = dict(zip(names, positions))
-        transforms = self.tree.moving_transforms(positions_by_name, self.prefix)
-        if self.crank is not None and CRANK_JOINT in positions_by_name:
-            transforms.append(self._handle(positions_by_name[CRANK_JOINT]))
-        self._say_missing(positions_by_name)
-        self.pub_tf.publish(self._message(transforms, msg.header.stamp))
-        for n in names:
-            self.last_published_ns[n] = stamp_ns
         self._names_published = tuple(names)
+        for name in self.frames.missing():
+            if name not in self.warned_missing:
+                self.warned_missing.add(name)
+                link = self.tree.moving[name].child
+                self.get_logger().warning(WARN_MISSING.format(joint=name, link=link))
+        self.pub_tf.publish(self._message(transforms, msg.header.stamp))
 
     def on_task_state_cdr(self, data: bytes) -> None:
         """A serialized task state: its target (``<label>_d`` positions) as ``task`` →
         ``target`` on /tf, at most publish_frequency per second of stamps."""
         if len(data) < 12:
             return
-        stamp_ns = int.from_bytes(data[4:8], "little", signed=True) * 1_000_000_000
-        stamp_ns += int.from_bytes(data[8:12], "little")
-        last = self.target_published_ns
-        period = int(1e9 / self.frequency)
-        if last is not None and last <= stamp_ns < last + period and not self.ignore_timestamp:
-            return
+        stamp_ns = _cdr_stamp_ns(data)
+        last = self.frames.target_published_ns
+        if last is not None and not self.frames.ignore_timestamp:
+            if last <= stamp_ns < last + int(1e9 / self.frames.frequency):
+                return  # not due: not deserialized
         from rclpy.serialization import deserialize_message
 
         try:
@@ -397,29 +333,16 @@ class StatePublisherNode(Node):
         except Exception:  # noqa: BLE001 - a malformed message is counted, not fatal
             self.invalid_messages += 1
             return
-        t = target_transform(dict(zip(msg.name, msg.position)), self.prefix)
-        if t is None:
-            return
-        self.target_published_ns = stamp_ns
-        self.pub_tf.publish(self._message([t], msg.header.stamp))
+        t = self.frames.task_state(stamp_ns, dict(zip(msg.name, msg.position)))
+        if t is not None:
+            self.pub_tf.publish(self._message([t], msg.header.stamp))
 
-    def _handle(self, angle: float) -> Transform:
-        """crank → crank_handle: on the circle at ``angle`` [rad], turned with it."""
-        assert self.crank is not None
-        radius = self.crank[1]
-        return Transform(
-            self.prefix + CRANK_FRAME,
-            self.prefix + HANDLE_FRAME,
-            np.array([radius * math.cos(angle), radius * math.sin(angle), 0.0]),
-            np.array([0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2)]),
-        )
 
-    def _say_missing(self, positions: dict) -> None:
-        named = self.tree.with_mimics(positions)
-        for name, j in self.tree.moving.items():
-            if name not in named and name not in self.warned_missing:
-                self.warned_missing.add(name)
-                self.get_logger().warning(WARN_MISSING.format(joint=name, link=j.child))
+def _cdr_stamp_ns(data: bytes) -> int:
+    """The header stamp [ns] of a serialized stamped message (sec, nanosec after the
+    4-byte CDR encapsulation header)."""
+    sec = int.from_bytes(data[4:8], "little", signed=True)
+    return sec * 1_000_000_000 + int.from_bytes(data[8:12], "little")
 
 
 def main(argv: list[str] | None = None) -> int:
