@@ -6,7 +6,8 @@ What a client sees:
   raw-message and diagnostics panels work on the real messages;
 - ``/robot_description`` (std_msgs/String, the URDF) once a second, for the 3-D panel's
   URDF layer, and the URDF's mesh files through the server's asset handler;
-- ``/tf`` (foxglove.FrameTransforms): every link frame and the crank's, from the states;
+- ``/tf`` (foxglove.FrameTransforms): every frame of the run's /tf and /tf_static (the
+  state publisher's: the links, the crank, the task and its target), as they come;
 - ``/ric/scene`` (foxglove.SceneUpdate): the end-effector's target, its path and the
   measured force as an arrow;
 - ``/ric/impedance`` (JSON): the task coordinates, their targets and errors, and each
@@ -26,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .transforms import FrameSource, TransformTree
+from .transforms import TransformTree
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
@@ -47,6 +48,8 @@ class FoxgloveView:
         urdf_path: the URDF sent on /robot_description, a file's path or the URDF text
             itself; the mesh files it names (and a path's folder) are served as assets.
         host, port: where the WebSocket server listens (port 0: any free port).
+        frame_prefix: what the run's state publisher puts before every frame name (a
+            namespaced run's ``left/``).
     """
 
     def __init__(
@@ -55,6 +58,7 @@ class FoxgloveView:
         urdf_path: str,
         host: str = DEFAULT_HOST,
         port: int = DEFAULT_PORT,
+        frame_prefix: str = "",
     ) -> None:
         import foxglove
         from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
@@ -88,8 +92,10 @@ class FoxgloveView:
             )
         )
         self._sent_description = -math.inf
-        self._frames = FrameSource(tree)
         self._tree = tree
+        self._prefix = frame_prefix
+        self._static: dict[str, object] = {}  # child frame -> its fixed transform
+        self._moving: dict[str, object] = {}  # child frame -> its newest transform
         self._path: list[list[float]] = []
         self._force = np.zeros(3)
         self._force_frame = tree.world_frame
@@ -99,7 +105,7 @@ class FoxgloveView:
         import ric_msgs_py as contract
 
         self._contract = contract
-        self._state_topic = contract.JOINT_STATES
+        self._tf_topics = ("/tf", "/tf_static")
         self._wrench_topic = contract.WRENCH
         self._task_topic = contract.CONTROLLER_TOPICS["task_state"]
         self._torque_topic = contract.CONTROLLER_TOPICS["torques"]
@@ -108,6 +114,9 @@ class FoxgloveView:
 
     # -- the recorder interface -------------------------------------------------------
     def add_topic(self, topic: str, type_name: str, *args) -> None:
+        if topic in self._tf_topics:  # served as foxglove FrameTransforms on /tf
+            self.counts.setdefault(topic, 0)
+            return
         if topic not in self._channels:
             self._channels[topic] = self._raw_channel(topic, type_name)
         self.counts.setdefault(topic, 0)
@@ -117,8 +126,9 @@ class FoxgloveView:
         if channel is not None:
             channel.log(data, log_time=log_time_ns)
             self.counts[topic] += 1
-        if topic == self._state_topic:
-            self._on_state(data, log_time_ns)
+        if topic in self._tf_topics:
+            self.counts[topic] = self.counts.get(topic, 0) + 1
+            self._on_tf(data, log_time_ns, static=topic == "/tf_static")
         elif topic == self._wrench_topic:
             self._on_wrench(data)
         elif topic == self._task_topic:
@@ -182,11 +192,34 @@ class FoxgloveView:
         self._force = np.asarray(force, float)
         self._force_frame = frame
 
-    def _on_state(self, data: bytes, log_time_ns: int) -> None:
-        due = self._frames.transforms(data)
-        if due is None:
+    def _on_tf(self, data: bytes, log_time_ns: int, static: bool) -> None:
+        """A TFMessage of the run (the state publisher's): kept as a tf2 buffer keeps
+        them (the newest per child frame) and served with every fixed frame; a message
+        that moves the arm also updates the scene (the end-effector's path)."""
+        from ric_state_publisher.core import Transform
+
+        try:
+            msg = self._store.deserialize_cdr(data, "tf2_msgs/msg/TFMessage")
+        except Exception:  # a malformed message is not drawn
             return
-        stamp, moving = due
+        if not msg.transforms:
+            return
+        got = {}
+        for t in msg.transforms:
+            tr, r = t.transform.translation, t.transform.rotation
+            got[t.child_frame_id] = Transform(
+                t.header.frame_id,
+                t.child_frame_id,
+                np.array([tr.x, tr.y, tr.z]),
+                np.array([r.x, r.y, r.z, r.w]),
+            )
+        (self._static if static else self._moving).update(got)
+        if static:
+            return
+        head = msg.transforms[0].header.stamp
+        stamp = head.sec * 1_000_000_000 + head.nanosec
+        moving = list(got.values())
+        static_list = list(self._static.values())
         m = self._fg.messages
         ts = m.Timestamp(sec=stamp // 1_000_000_000, nsec=stamp % 1_000_000_000)
         static = self._tree.static()
@@ -209,23 +242,29 @@ class FoxgloveView:
                             w=float(t.rotation[3]),
                         ),
                     )
-                    for t in static + moving
+                    for t in static_list + moving
                 ]
             ),
             log_time=log_time_ns,
         )
+        if set(got) <= {self._prefix + "target"}:
+            return  # the target alone: the arm has not moved
         if stamp < self._next_scene_ns - 1e9 / SCENE_RATE_HZ:
             self._path.clear()  # time went back: a reset
         if stamp >= self._next_scene_ns or not self._path:
             self._next_scene_ns = stamp + int(1e9 / SCENE_RATE_HZ)
-            self._publish_scene(static + moving, ts, log_time_ns)
+            tree = [*self._static.values(), *self._moving.values()]
+            self._publish_scene(tree, ts, log_time_ns)
 
     def _publish_scene(self, transforms, ts, log_time_ns: int) -> None:
         from .transforms import compose
 
         m = self._fg.messages
-        world = self._tree.world_frame
-        ee, _ = compose(transforms, self._tree.ee_frame, world)
+        world = self._prefix + self._tree.world_frame
+        try:
+            ee, _ = compose(transforms, self._prefix + self._tree.ee_frame, world)
+        except KeyError:  # a link the transforms do not reach yet
+            return
         self._path = (self._path + [ee.tolist()])[-PATH_POINTS:]
         identity = m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
         entities = [
@@ -248,7 +287,7 @@ class FoxgloveView:
         norm = float(np.linalg.norm(self._force))
         # the arrow starts at the sensor frame's origin, in that frame (the world frame's
         # force at the end-effector)
-        origin = ee if self._force_frame == world else np.zeros(3)
+        origin = ee if self._force_frame == self._tree.world_frame else np.zeros(3)
         if norm > 1e-9:
             d = self._force / norm
             # the rotation taking +x onto the force's direction

@@ -196,7 +196,7 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     from .recorders import make_recorder
 
     path = out  # the run's folder is its bag, as a ROS run's
-    rec, _ = make_recorder(cfg, out, record)
+    rec, _ = make_recorder(cfg, out, record, crank_centre=sim.world.crank_centre)
     for topic, cls, _ in recorded_topics():
         rec.add_topic(topic, type_name_of(cls))
     # the URDF the world loaded (the probe included), as both nodes publish it on

@@ -48,9 +48,11 @@ def frame_prefix(namespace: str) -> str:
     return f"{ns}/" if ns else ""
 
 
-def state_publisher_params(cfg: dict, namespace: str = "") -> dict:
+def state_publisher_params(cfg: dict, namespace: str = "", crank_centre=None) -> dict:
     """The state publisher's parameters for the run of params ``cfg`` (the simulator's
-    parameters decide the arm and the crank, as they decide the simulated world)."""
+    parameters decide the arm and the crank, as they decide the simulated world);
+    ``crank_centre``: (x, y) of the crank as the simulator has it, if known (a live run
+    sets it once the simulator is up, :func:`sync_crank`)."""
     from .transforms import TF_RATE_HZ, scene_from_params
 
     sim = node_params(cfg, contract.SIM_NODE)
@@ -65,6 +67,8 @@ def state_publisher_params(cfg: dict, namespace: str = "") -> dict:
     }
     if crank is not None:  # (a params file cannot type an empty list: left out then)
         centre, radius, z = crank
+        if crank_centre is not None:
+            centre = crank_centre
         params["crank_circle"] = [float(centre[0]), float(centre[1]), float(z), float(radius)]
     # the task's frame: the crank's centre for the polar task, else the world
     task_parent = CRANK if task == "polar" and crank is not None else contract.WORLD_FRAME

@@ -112,6 +112,7 @@ class Monitor:
         topics=None,
         namespace: str = "",
         command_topic: str | None = None,
+        live_tf: bool = False,
     ) -> None:
         """``topics``: the topics to subscribe to (default: every recorded topic); a
         benchmark that must not load the machine watches /diagnostics alone.
@@ -120,7 +121,9 @@ class Monitor:
         know it). ``command_topic``: the controller's forward_effort topic (relative to the
         namespace), None for the JointState commands on /effort_commands; its
         Float64MultiArray commands are recorded in its place (a relative name under its
-        root name, as the contract's topics), with no stamp: by the time they came."""
+        root name, as the contract's topics), with no stamp: by the time they came.
+        ``live_tf``: the run's state publisher runs: its /tf and /tf_static are recorded
+        too (with every other topic), and it is one more subscriber of /joint_states."""
         from .recording import type_name_of
 
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -143,7 +146,15 @@ class Monitor:
             if command_topic.startswith("/")
             else f"{self.ns}/{command_topic}"
         )
+        self.live_tf = live_tf
+        everything = topics is None
         topics = [t for t in recorded_topics() if topics is None or t[0] in topics]
+        if live_tf and everything:
+            from tf2_msgs.msg import TFMessage
+
+            from ric_state_publisher.node import TF, TF_QOS, TF_STATIC, TF_STATIC_QOS
+
+            topics += [(TF, TFMessage, TF_QOS), (TF_STATIC, TFMessage, TF_STATIC_QOS)]
         self._command_watched = any(t[0] == contract.EFFORT_COMMANDS for t in topics)
         if command_topic and self._command_watched:  # the forward commands in their place
             from std_msgs.msg import Float64MultiArray
@@ -243,7 +254,7 @@ class Monitor:
             (contract.SIM_NODE, ns) in names
             and (contract.CONTROLLER_NODE, ns) in names
             and n.count_subscribers(self.name(contract.JOINT_STATES))
-            >= 1 + mine(contract.JOINT_STATES)
+            >= 1 + mine(contract.JOINT_STATES) + int(self.live_tf)
             and n.count_publishers(cmd) >= 1
             and n.count_subscribers(cmd) >= 1 + int(self._command_watched)
         )

@@ -214,6 +214,7 @@ class System:
                 self.monitor_topics,
                 self.namespace,
                 self.command_topic,
+                live_tf=len(self.nodes) > len(NODES),
             )
             for node in self.nodes:
                 self.procs.start(node)
@@ -229,7 +230,14 @@ class System:
             return None
         from .recorders import make_recorder
 
-        recorder, self.view = make_recorder(self.cfg, self.recording, self.record, self.foxglove)
+        recorder, self.view = make_recorder(
+            self.cfg,
+            self.recording,
+            self.record,
+            self.foxglove,
+            live_tf=len(self.nodes) > len(NODES),  # the live /tf is recorded as it comes
+            namespace=self.namespace,
+        )
         return recorder
 
     def _wait_ready(self) -> None:

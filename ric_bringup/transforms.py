@@ -1,15 +1,13 @@
-"""The arm's link frames and the task's frames as tf2 transforms, for viewers and bags.
+"""The arm's link frames and the task's frames as tf2 transforms, for bags and views.
 
-Each URDF joint gives one transform, parent link → child link, as robot_state_publisher
-publishes them: a moving joint's on ``/tf`` (it changes with the joint angle), a fixed
-joint's on ``/tf_static``. The link placements come from the controller's kinematic model
-(Pinocchio, from the same URDF), so a viewer draws the arm where the controller computes
-it. The task adds its own frames: the crank's centre (static, child of the world frame)
-and its handle (moving: the crank joint angle is the handle's polar angle about the
-centre).
+The transforms a run records come from its state publisher (:mod:`ric_state_publisher`):
+live in a ROS run (the monitor records its /tf and /tf_static), and through its own code
+(:class:`TransformRecorder`) in an in-process run. :func:`tf_message_cdr` serializes a
+``tf2_msgs/msg/TFMessage`` with rosbags' Jazzy type store (no rclpy needed).
 
-Messages are ``tf2_msgs/msg/TFMessage``, serialized with rosbags' Jazzy type store (the
-type has no Python type support on PyPI, so it is written into bags, not published).
+:class:`TransformTree` (Pinocchio, from the same URDF) places the run's crank from the
+initial posture (:func:`tree_from_params`) and gives the live view its frame names; its
+joint transforms are the tests' independent check of the state publisher's.
 """
 
 from __future__ import annotations
@@ -270,43 +268,17 @@ def scene_from_params(params: dict) -> tuple[str, tuple | None]:
 TF_RATE_HZ = 50.0  # transforms per simulated second in a recording and a live view
 
 
-class FrameSource:
-    """Turns the run's serialized joint states into its transforms, at most TF_RATE_HZ
-    per simulated second (a viewer needs no more; every state is in the recording)."""
-
-    def __init__(self, tree: TransformTree, rate_hz: float = TF_RATE_HZ) -> None:
-        import ric_msgs_py as contract
-
-        self.tree = tree
-        self._names = list(tree.joint_names) + ([contract.CRANK_JOINT] if tree.crank else [])
-        self._m = len(tree.joint_names)
-        self._period_ns = int(round(1e9 / rate_hz))
-        self._next_ns: int | None = None
-        self._parse = contract.parse_joint_state_cdr
-        self._error = contract.ContractError
-
-    def transforms(self, state_cdr: bytes) -> tuple[int, list[Transform]] | None:
-        """(stamp ns, moving transforms) of a state when one is due, else None (also for a
-        state that is no valid JointState of the arm: it is not drawn)."""
-        try:
-            stamp, q, _, _ = self._parse(state_cdr, self._names)
-        except self._error:
-            return None
-        if self._next_ns is not None and self._next_ns - self._period_ns < stamp < self._next_ns:
-            return None
-        self._next_ns = stamp + self._period_ns  # a reset (stamp back to 0) starts again
-        crank = float(q[self._m]) if self.tree.crank else None
-        return stamp, self.tree.moving(q[: self._m], crank)
-
-
 class TransformRecorder:
     """A recorder (``add_topic``/``write``/``maybe_flush``/``close``, as
-    :class:`~ric_bringup.bag.BagRecorder`) that also writes ``/tf`` (from every state,
-    at TF_RATE_HZ) and, once, ``/tf_static``, both tf2_msgs/msg/TFMessage."""
+    :class:`~ric_bringup.bag.BagRecorder`) that also writes ``/tf`` and, once, ``/tf_static``
+    (tf2_msgs/msg/TFMessage), for a run without a live state publisher (in-process): the
+    transforms come from the state publisher's own code
+    (:class:`ric_state_publisher.core.SceneFrames`) fed the states and task states written,
+    so they are what the live node publishes in a ROS run."""
 
     TF, TF_STATIC = "/tf", "/tf_static"
 
-    def __init__(self, inner, tree: TransformTree) -> None:
+    def __init__(self, inner, frames) -> None:
         import ric_msgs_py as contract
 
         from .bag import typestore
@@ -314,26 +286,60 @@ class TransformRecorder:
         self.inner = inner
         self.counts = inner.counts
         self._store = typestore()
-        self._frames = FrameSource(tree)
+        self._frames = frames
         self._state_topic = contract.JOINT_STATES
-        self._static = tf_message_cdr(tree.static(), 0, self._store)
+        self._task_topic = contract.CONTROLLER_TOPICS["task_state"]
+        self._parse = contract.parse_joint_state_cdr
+        self._static = tf_message_cdr(frames.static(), 0, self._store)
         inner.add_topic(self.TF, "tf2_msgs/msg/TFMessage")
         inner.add_topic(self.TF_STATIC, "tf2_msgs/msg/TFMessage")
         self._static_written = False
+        self._last_stamp: int | None = None
+        self._names: list[str] = []  # the joints of the last state sent
 
     def add_topic(self, topic: str, type_name: str, *args) -> None:
         self.inner.add_topic(topic, type_name, *args)
 
+    def _joint_state(self, data: bytes) -> tuple[int, list, list] | None:
+        try:
+            msg = self._store.deserialize_cdr(data, "sensor_msgs/msg/JointState")
+        except Exception:  # a malformed state is the nodes' to refuse; it is not drawn
+            return None
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        return stamp, list(msg.name), [float(p) for p in msg.position]
+
     def write(self, topic: str, data: bytes, log_time_ns: int, *args) -> None:
         self.inner.write(topic, data, log_time_ns, *args)
-        if topic != self._state_topic:
-            return
-        if not self._static_written:
-            self.inner.write(self.TF_STATIC, self._static, log_time_ns)
-            self._static_written = True
-        due = self._frames.transforms(data)
-        if due is not None:
-            self.inner.write(self.TF, tf_message_cdr(due[1], due[0], self._store), log_time_ns)
+        if topic == self._state_topic:
+            if not self._static_written:
+                self.inner.write(self.TF_STATIC, self._static, log_time_ns)
+                self._static_written = True
+            if self._names and len(data) >= 12:  # not due: not deserialized (most states)
+                stamp = int.from_bytes(data[4:8], "little", signed=True) * 1_000_000_000
+                stamp += int.from_bytes(data[8:12], "little")
+                went_back = self._last_stamp is not None and stamp < self._last_stamp
+                if not went_back and not self._frames.due(stamp, self._names):
+                    self._last_stamp = stamp
+                    return
+            state = self._joint_state(data)
+            if state is None or len(state[1]) != len(state[2]):
+                return
+            stamp, names, positions = state
+            if self._last_stamp is not None and stamp < self._last_stamp:
+                self._frames.forget()  # a reset: as the live node, publish again from now
+            self._last_stamp = stamp
+            moving = self._frames.joint_state(stamp, names, positions)
+            if moving is not None:
+                self._names = names
+                self.inner.write(self.TF, tf_message_cdr(moving, stamp, self._store), log_time_ns)
+        elif topic == self._task_topic:
+            state = self._joint_state(data)
+            if state is None:
+                return
+            stamp, names, positions = state
+            target = self._frames.task_state(stamp, dict(zip(names, positions)))
+            if target is not None:
+                self.inner.write(self.TF, tf_message_cdr([target], stamp, self._store), log_time_ns)
 
     def maybe_flush(self) -> None:
         self.inner.maybe_flush()

@@ -374,3 +374,59 @@ class SceneFrames:
 
 
 CRANK_JOINT = "crank_joint"
+
+
+ERR_FREQUENCY = "publish_frequency must be above 0 and at most 1000 Hz"
+ERR_EMPTY = "robot_description must not be empty"
+ERR_CRANK = "crank_circle must be [] or [x, y, z, radius] (finite, radius > 0)"
+ERR_EXTRA = "extra_static must be groups of 9: name, parent, x, y, z, qx, qy, qz, qw"
+
+
+def extra_transforms(values) -> list[Transform]:
+    """Fixed transforms of a flat list of strings: name, parent, x, y, z, qx, qy, qz, qw,
+    ... (the quaternion normalized). ValueError: not groups of 9, or bad numbers."""
+    values = list(values or [])
+    if len(values) % 9:
+        raise ValueError(ERR_EXTRA)
+    out = []
+    for k in range(0, len(values), 9):
+        name, parent, *numbers = values[k : k + 9]
+        try:
+            v = np.array([float(x) for x in numbers])
+        except ValueError:
+            raise ValueError(ERR_EXTRA) from None
+        if not np.all(np.isfinite(v)) or np.linalg.norm(v[3:]) == 0.0:
+            raise ValueError(ERR_EXTRA)
+        out.append(Transform(parent, name, v[:3], v[3:] / np.linalg.norm(v[3:])))
+    return out
+
+
+def crank_circle(values) -> tuple[np.ndarray, float] | None:
+    """(centre (3,), radius) of [x, y, z, radius], or None for []."""
+    values = list(values or [])
+    if not values:
+        return None
+    if len(values) != 4 or not all(math.isfinite(v) for v in values) or values[3] <= 0:
+        raise ValueError(ERR_CRANK)
+    return np.array(values[:3], float), float(values[3])
+
+
+def frames_from_values(v: dict) -> SceneFrames:
+    """The :class:`SceneFrames` of the state publisher's parameter values ``v`` (name:
+    value, as the node declares them; a missing one takes the node's default). ValueError
+    naming what is wrong."""
+    text = v.get("robot_description") or ""
+    if not text:
+        raise ValueError(ERR_EMPTY)
+    frequency = float(v.get("publish_frequency", 20.0))
+    if not 0.0 < frequency <= 1000.0:
+        raise ValueError(ERR_FREQUENCY)
+    return SceneFrames(
+        UrdfTree(text),
+        frequency,
+        bool(v.get("ignore_timestamp", False)),
+        str(v.get("frame_prefix", "") or ""),
+        str(v.get("world_frame", "") or ""),
+        crank_circle(v.get("crank_circle")),
+        extra_transforms(v.get("extra_static")),
+    )

@@ -34,9 +34,6 @@ back in time (a bag played again, a simulator reset) the next state is published
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -52,7 +49,7 @@ from std_msgs.msg import String
 
 from ric_msgs_py import contract
 
-from .core import SceneFrames, Transform, UrdfTree
+from .core import SceneFrames, Transform, UrdfTree, frames_from_values
 
 NODE_NAME = "ric_state_publisher"
 TF, TF_STATIC = "/tf", "/tf_static"
@@ -70,10 +67,6 @@ TF_STATIC_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
-ERR_FREQUENCY = "publish_frequency must be above 0 and at most 1000 Hz"
-ERR_EMPTY = "robot_description must not be empty"
-ERR_CRANK = "crank_circle must be [] or [x, y, z, radius] (finite, radius > 0)"
-ERR_EXTRA = "extra_static must be groups of 9: name, parent, x, y, z, qx, qy, qz, qw"
 WARN_MISSING = (
     "joint {joint!r} is in no /joint_states message so far: link {link!r} and the links "
     "below it have no transform on /tf until one names it"
@@ -84,31 +77,6 @@ WARN_BACKWARDS = "joint states moved back in time: publishing transforms again f
 
 def _descriptor(text: str, read_only: bool = False) -> ParameterDescriptor:
     return ParameterDescriptor(description=text, read_only=read_only)
-
-
-def _extra(values: list[str]) -> list[Transform]:
-    if len(values) % 9:
-        raise ValueError(ERR_EXTRA)
-    out = []
-    for k in range(0, len(values), 9):
-        name, parent, *numbers = values[k : k + 9]
-        try:
-            v = np.array([float(x) for x in numbers])
-        except ValueError:
-            raise ValueError(ERR_EXTRA) from None
-        if not np.all(np.isfinite(v)) or np.linalg.norm(v[3:]) == 0.0:
-            raise ValueError(ERR_EXTRA)
-        out.append(Transform(parent, name, v[:3], v[3:] / np.linalg.norm(v[3:])))
-    return out
-
-
-def _crank(values) -> tuple[np.ndarray, float] | None:
-    values = list(values)
-    if not values:
-        return None
-    if len(values) != 4 or not all(math.isfinite(v) for v in values) or values[3] <= 0:
-        raise ValueError(ERR_CRANK)
-    return np.array(values[:3], float), float(values[3])
 
 
 class StatePublisherNode(Node):
@@ -211,20 +179,7 @@ class StatePublisherNode(Node):
     @staticmethod
     def _frames(v: dict) -> SceneFrames:
         """The frames of parameter values ``v``; ValueError naming what is wrong."""
-        if not v["robot_description"]:
-            raise ValueError(ERR_EMPTY)
-        frequency = float(v["publish_frequency"])
-        if not 0.0 < frequency <= 1000.0:
-            raise ValueError(ERR_FREQUENCY)
-        return SceneFrames(
-            UrdfTree(v["robot_description"]),
-            frequency,
-            bool(v["ignore_timestamp"]),
-            str(v["frame_prefix"]),
-            str(v["world_frame"]),
-            _crank(v["crank_circle"] or []),
-            _extra(list(v["extra_static"] or [])),
-        )
+        return frames_from_values({k: x for k, x in v.items() if x is not None})
 
     # -- parameters: check in the on-set callback, apply after ---------------------
     def _check(self, params) -> SetParametersResult:

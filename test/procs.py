@@ -98,3 +98,11 @@ def left_behind(files) -> list[str]:
 
     stale = {str(p) for p in stale_fastdds_files()}
     return sorted(f for f in files if f in stale)
+
+
+def clean_exit_codes() -> dict[str, int]:
+    """The exit codes of a run's nodes that all stopped cleanly: the simulator, the
+    controller and, where tf2_msgs is installed, the state publisher."""
+    from ric_bringup.live_tf import NODE, tf_available
+
+    return {"ric_sim": 0, "ric_controller": 0, **({NODE: 0} if tf_available() else {})}

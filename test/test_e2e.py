@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from procs import RIC, alive, node_children, ros_env, wait_for
+from procs import RIC, alive, clean_exit_codes, node_children, ros_env, wait_for
 
 from ric_bringup.bag import bag_file
 from ric_bringup.orchestrator import format_summary
@@ -124,7 +124,7 @@ def test_metrics_hold_what_a_user_needs(runs):
 def test_nodes_exit_cleanly_at_the_end(runs):
     for mode in MODES:
         codes = json.loads((runs[mode]["out"] / "exit_codes.json").read_text())
-        assert codes == {"ric_sim": 0, "ric_controller": 0}, (mode, codes)
+        assert codes == clean_exit_codes(), (mode, codes)
 
 
 def test_what_the_nodes_log_is_in_their_run_directory_and_nowhere_else(compare_dir, runs):
@@ -496,7 +496,10 @@ def test_recorded_transforms_put_the_arm_and_the_crank_where_model_and_simulator
                     msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
                     (list(msg.name), np.array(msg.position)),
                 )
-    assert len(static) == 1 and len(tfs) > 100  # 3 s at 50 Hz
+    # the live state publisher sends its fixed frames again once it has the simulator's
+    # crank centre (a tf2 listener takes the newest); the target's transforms come alone
+    tfs = [rows for rows in tfs if rows[0][1].child != "target"]
+    assert 1 <= len(static) <= 2 and len(tfs) > 100  # 3 s at 50 Hz
     model = RobotModel(str(PLANAR_URDF), "ee", friction=0.0)
     params = runs["ric"]["metrics"]["parameters"]["ric_sim"]
     world = CrankWorld(
@@ -509,7 +512,7 @@ def test_recorded_transforms_put_the_arm_and_the_crank_where_model_and_simulator
             stamp = rows[0][0]
             names, pos = states[stamp]
             q = pos[:4]
-            frames = [t for _, t in static[0]] + [t for _, t in rows]
+            frames = [t for _, t in static[-1]] + [t for _, t in rows]
             p_ee, _ = compose(frames, "ee", "world")
             np.testing.assert_allclose(p_ee, model.evaluate(q, np.zeros(4)).p, atol=1e-9, rtol=0)
             world.client.resetJointState(world.crank, 0, float(pos[names.index("crank_joint")]))

@@ -53,6 +53,8 @@ def view():
     v = FoxgloveView(TransformTree(urdf, crank=crank), urdf, port=0)
     v.add_topic(contract.JOINT_STATES, "sensor_msgs/msg/JointState")
     v.add_topic(contract.CONTROLLER_TOPICS["task_state"], "sensor_msgs/msg/JointState")
+    v.add_topic("/tf", "tf2_msgs/msg/TFMessage")
+    v.add_topic("/tf_static", "tf2_msgs/msg/TFMessage")
     yield v
     v.close()
 
@@ -107,6 +109,15 @@ def test_channels_are_advertised_and_their_messages_arrive(view):
         )
         names = list(view._tree.joint_names) + [contract.CRANK_JOINT]
         state = cdr.JointStateWriter(names)
+        # the view draws the run's /tf: the state publisher's, made by its own code here
+        from ric_bringup.live_tf import state_publisher_params
+        from ric_bringup.transforms import tf_message_cdr
+        from ric_state_publisher.core import frames_from_values
+
+        frames = frames_from_values(
+            state_publisher_params({"/**": {"ros__parameters": {"crank.radius": 0.15}}})
+        )
+        view.write("/tf_static", tf_message_cdr(frames.static(), 0), time.time_ns())
         task = cdr.JointStateWriter(["phi", "r", "phi_d", "r_d", "dphi", "dr"])
         # The protocol does not acknowledge a subscription: the first message on the
         # description channel (sent once a second) says the server has it.
@@ -128,6 +139,9 @@ def test_channels_are_advertised_and_their_messages_arrive(view):
                 bytes(state.write(k * 1_000_000, q, [0.0] * 5, [0.0] * 5)),
                 time.time_ns(),
             )
+            moving = frames.joint_state(k * 1_000_000, names, q)
+            if moving is not None:
+                view.write("/tf", tf_message_cdr(moving, k * 1_000_000), time.time_ns())
             view.write(
                 contract.CONTROLLER_TOPICS["task_state"],
                 bytes(

@@ -14,7 +14,15 @@ from mcap.reader import make_reader
 from mcap.records import DataEnd, Footer
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
-from procs import RIC, fastdds_files_of, left_behind, node_children, ros_env, wait_for
+from procs import (
+    RIC,
+    clean_exit_codes,
+    fastdds_files_of,
+    left_behind,
+    node_children,
+    ros_env,
+    wait_for,
+)
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
@@ -127,10 +135,7 @@ def test_interrupted_run_leaves_a_readable_recording_and_its_metrics(tmp_path, h
     assert p.returncode == 130, err
     assert not any(Path(f"/proc/{pid}").exists() for pid in kids), "a node or a zombie is left"
     # both nodes stopped on a signal they handle, none was killed (SIGKILL: -9)
-    assert json.loads((tmp_path / "exit_codes.json").read_text()) == {
-        "ric_sim": 0,
-        "ric_controller": 0,
-    }
+    assert json.loads((tmp_path / "exit_codes.json").read_text()) == clean_exit_codes()
     assert left_behind(shm_files) == [], "the run left Fast DDS files in /dev/shm"
     topics, meta = read_recording(run_file(tmp_path))
     assert meta["duration_s"] == 60.0
