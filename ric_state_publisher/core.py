@@ -124,12 +124,13 @@ def parse_joints(urdf: str) -> list[Joint]:
     joints = []
     for j in root.findall("joint"):
         name, kind = j.get("name", ""), j.get("type", "fixed")
-        links = []
+        links: list[str] = []
         for part in ("parent", "child"):
             el = j.find(part)
-            if el is None or not el.get("link"):
+            link = None if el is None else el.get("link")
+            if not link:
                 raise ValueError(ERR_NO_JOINT_PART.format(joint=name, part=part))
-            links.append(el.get("link"))
+            links.append(link)
         origin = j.find("origin")
         xyz = _numbers(origin, "xyz", "0 0 0", name, "origin xyz")
         rpy = _numbers(origin, "rpy", "0 0 0", name, "origin rpy")
@@ -179,11 +180,11 @@ class UrdfTree:
             declared = [link.get("name") for link in ET.fromstring(urdf).findall("link")]
         except ET.ParseError:  # pragma: no cover - parse_joints raised already
             declared = []
-        named = list(dict.fromkeys([*declared, *(j.parent for j in joints)]))
+        named = list(dict.fromkeys([*(d for d in declared if d), *(j.parent for j in joints)]))
         roots = [link for link in named if link not in parent_of]
         if len(roots) != 1:
             raise ValueError(ERR_ROOTS.format(count=len(roots), roots=roots))
-        self.root = roots[0]
+        self.root: str = roots[0]
         self.links = [self.root, *(j.child for j in joints)]
         self.moving = {j.name: j for j in joints if j.moving}
         self.fixed = [j for j in joints if not j.moving and j.kind not in SKIPPED]

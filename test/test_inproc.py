@@ -274,3 +274,38 @@ def test_a_re_sent_state_is_answered_with_the_bytes_of_its_first_answer():
             sim.answer(sim.clamp(a.tau))
     finally:
         sim.world.close()
+
+
+def test_both_record_the_state_publishers_transforms(both):
+    """/tf: the live state publisher's (ROS) and its own code's in process, the same
+    transforms at the same stamps (it takes the states by stamp, so it sends at the same
+    ones); /tf_static: the same fixed frames, the crank where the simulator has it."""
+    from ric_bringup.bag import typestore
+    from ric_bringup.live_tf import tf_available
+
+    if not tf_available():
+        pytest.skip("tf2_msgs is not installed (make venv builds it): no live /tf")
+    store = typestore()
+
+    def frames(rows):
+        out = {}
+        for _, data in rows:
+            msg = store.deserialize_cdr(data, "tf2_msgs/msg/TFMessage")
+            for t in msg.transforms:
+                stamp = t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec
+                tr, r = t.transform.translation, t.transform.rotation
+                out[(stamp, t.header.frame_id, t.child_frame_id)] = (
+                    tr.x, tr.y, tr.z, r.x, r.y, r.z, r.w,
+                )  # fmt: skip
+        return out
+
+    ros, inproc = both
+    a, _ = read_recording(ros["recording"])
+    b, _ = read_recording(inproc["recording"])
+    tf_a, tf_b = frames(a["/tf"][1]), frames(b["/tf"][1])
+    assert len(tf_b) > 100
+    assert tf_a == tf_b
+    # the fixed frames: the last message of each (stamps differ: the node's clock at start)
+    static_a = {k[1:]: v for k, v in frames(a["/tf_static"][1][-1:]).items()}
+    static_b = {k[1:]: v for k, v in frames(b["/tf_static"][1][-1:]).items()}
+    assert static_a == static_b
