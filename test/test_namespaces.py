@@ -10,6 +10,7 @@ import pytest
 import rclpy
 from procs import RIC, ros_env
 
+from ric_bringup.live_tf import tf_available
 from ric_bringup.orchestrator import RunError, check_namespace, in_namespace, namespace_args
 
 PAPER_DEG = {"joint1": 0.62, "joint2": 64.47, "joint3": 67.93, "joint4": 0.52}
@@ -43,7 +44,9 @@ def graph(node):
             *node.get_subscriptions_info_by_topic(topic),
         ]
         out[topic] = {
-            i.node_namespace for i in infos if i.node_name in ("ric_sim", "ric_controller")
+            i.node_namespace
+            for i in infos
+            if i.node_name in ("ric_sim", "ric_controller", "ric_state_publisher")
         }
     return out
 
@@ -104,6 +107,7 @@ def test_two_arm_systems_in_one_domain_keep_to_their_namespaces(tmp_path, domain
         "ric_sim/resets",
         "ric_controller/task_state",
         "diagnostics",
+        *(("tf", "tf_static") if tf_available() else ()),
     ):
         assert f"/{base}" not in seen, (base, sorted(seen))
         for ns in ("left", "right"):
@@ -118,3 +122,18 @@ def test_two_arm_systems_in_one_domain_keep_to_their_namespaces(tmp_path, domain
         assert m["complete"], m["samples"]
         for j, deg in PAPER_DEG.items():  # lockstep: the single system's numbers
             assert m["joint_excursion_deg"][j] == pytest.approx(deg, abs=0.01), (ns, j)
+    if tf_available():  # each system's frames under its own prefix: one tree, no clash
+        from rosbags.rosbag2 import Reader
+
+        from ric_bringup.bag import typestore
+
+        store = typestore()
+        for ns in ("left", "right"):
+            frames = set()
+            with Reader(tmp_path / ns) as reader:
+                tf = [c for c in reader.connections if c.topic in ("/tf", "/tf_static")]
+                for conn, _, raw in reader.messages(connections=tf):
+                    for t in store.deserialize_cdr(raw, conn.msgtype).transforms:
+                        frames |= {t.header.frame_id, t.child_frame_id}
+            assert {f"{ns}/world", f"{ns}/base_link", f"{ns}/ee", f"{ns}/crank_handle"} <= frames
+            assert all(f.startswith(f"{ns}/") for f in frames), sorted(frames)
