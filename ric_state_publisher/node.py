@@ -300,11 +300,37 @@ def _cdr_stamp_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + int.from_bytes(data[8:12], "little")
 
 
+USAGE = (
+    "usage: ric state-publisher [--urdf FILE] [--ros-args -p publish_frequency:=50.0 ...]\n"
+    "  --urdf FILE  the robot description from a file (or -p robot_description:=... /\n"
+    "               a params file; a URDF with comments or colons is best given so)"
+)
+
+
+def _own_args(argv: list[str]) -> tuple[list[str], str | None]:
+    """(argv without ``--urdf FILE``, FILE or None); ``--urdf`` outside ``--ros-args``."""
+    out, urdf, ros, k = [], None, False, 0
+    while k < len(argv):
+        arg = argv[k]
+        if arg == "--ros-args":
+            ros = True
+        elif arg == "--" and ros:
+            ros = False
+        elif not ros and arg == "--urdf" and k + 1 < len(argv):
+            urdf = argv[k + 1]
+            k += 2
+            continue
+        out.append(arg)
+        k += 1
+    return out, urdf
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM; a robot description or parameter it cannot use
     ends it with status 2 and the reason."""
     import os
     import sys
+    from pathlib import Path
 
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -314,15 +340,23 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = sys.argv if argv is None else argv
     if wants_help(argv):
-        print(f"usage: ric state-publisher --ros-args -p robot_description:=<URDF>\n\n{__doc__}")
+        print(f"{USAGE}\n\n{__doc__}")
         return 0
+    argv, urdf = _own_args(list(argv))
+    overrides = []
+    if urdf is not None:
+        try:
+            overrides = [Parameter("robot_description", value=Path(urdf).read_text())]
+        except OSError as exc:
+            print(f"{NODE_NAME}: --urdf {urdf}: {exc.strerror}", file=sys.stderr)
+            return 2
     stop = StopFlag()
     exit_with_parent()
     use_project_profile(os.environ)
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     try:
         try:
-            node = StatePublisherNode()
+            node = StatePublisherNode(parameter_overrides=overrides)
         except ValueError as exc:
             print(f"{NODE_NAME}: {exc}", file=sys.stderr)
             return 2
