@@ -43,7 +43,81 @@ def load_run(recording: str | Path, params_file: dict | None = None) -> dict:
     )
     if "task_t" in series:
         run["residual"] = impedance_residual(series, ctl)
+    from ric_msgs_py import robot
+
+    shared = {p.name: p.default for p in robot.SHARED_PARAMS}
+    run["tf"] = tf_chain(topics, {**shared, **ctl}.get("ee_link", "ee"))
     return run
+
+
+def tf_chain(topics: dict, ee_frame: str) -> dict | None:
+    """The arm as the run's own /tf and /tf_static put it (what the state publisher
+    sent): ``state_t`` (K,) [s], the stamps of the /tf messages that move the arm, and
+    ``points`` (K, n + 1, 3) [m], world frame: the origin of the child link of every moving
+    joint on the path from the root link to ``ee_frame``, base to tip, then ``ee_frame``'s.
+    None for a recording without them (older runs)."""
+    from ric_state_publisher.core import Transform, chain
+
+    from .bag import typestore
+
+    if "/tf" not in topics or "/tf_static" not in topics:
+        return None
+    store = typestore()
+
+    def transforms(data):
+        out = []
+        for t in store.deserialize_cdr(data, "tf2_msgs/msg/TFMessage").transforms:
+            tr, r = t.transform.translation, t.transform.rotation
+            stamp = t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec
+            out.append(
+                (stamp, Transform(t.header.frame_id, t.child_frame_id,
+                                  np.array([tr.x, tr.y, tr.z]), np.array([r.x, r.y, r.z, r.w])))
+            )  # fmt: skip
+        return out
+
+    static_rows = topics["/tf_static"][1]
+    if not static_rows:
+        return None
+    fixed = {t.child: t for _, t in transforms(static_rows[-1][1])}
+    latest: dict[str, Transform] = {}
+    stamps, points, path = [], [], None
+    world = next((t.parent for t in fixed.values() if t.parent.endswith("world")), "world")
+    ee_frame = world[: -len("world")] + ee_frame  # a namespaced run's frame_prefix
+    for _, data in topics["/tf"][1]:
+        rows = transforms(data)
+        if not rows or all(t.child.endswith("target") for _, t in rows):
+            continue
+        latest.update({t.child: t for _, t in rows})
+        tree = {**latest, **fixed}
+        if path is None:  # the links from the root to the tip, through moving joints
+            try:
+                link, path = ee_frame, []
+                while link != world:
+                    if link in latest:
+                        path.append(link)
+                    link = tree[link].parent
+            except KeyError:
+                return None
+            path = path[::-1]
+        try:
+            pts = [chain(list(tree.values()), link, world)[0] for link in (*path, ee_frame)]
+        except KeyError:
+            continue
+        stamps.append(rows[0][0] * 1e-9)
+        points.append(pts)
+    if not points:
+        return None
+    return {"state_t": np.array(stamps), "points": np.array(points)}
+
+
+def _animated(run: dict, dim: int) -> dict:
+    """The run as the animation draws it: the arm from the run's /tf (:func:`tf_chain`)
+    where the recording has it, else the points computed from its joint angles."""
+    tf = run.get("tf")
+    if tf is None:
+        return run
+    series = {**run["series"], "state_t": tf["state_t"]}
+    return {**run, "series": series, "points": tf["points"][..., :dim]}
 
 
 def _geometry(series: dict, ctl: dict) -> dict:
@@ -255,6 +329,13 @@ def _with_chain(run: dict) -> dict:
     from .metrics import Kinematics
 
     s = run["series"]
+    if run.get("tf") is not None:  # the run's own /tf, as a viewer sees it
+        series = {
+            "state_t": run["tf"]["state_t"],
+            "task_t": s.get("task_t", np.zeros(0)),
+            "x_d": s.get("x_d", np.zeros((0, 3))),
+        }
+        return {"series": series, "points": run["tf"]["points"]}
     kin = Kinematics(run["ctl"], s["joint_names"])
     keep = slice(None, None, 10)
     series = {
@@ -315,7 +396,7 @@ def plot_run(
     paths.append(_save(fig, out_dir / "impedance_residual.png"))
     from .animation import animate
 
-    paths.append(animate({run["mode"]: run}, out_dir / "arm.gif"))
+    paths.append(animate({run["mode"]: _animated(run, 2)}, out_dir / "arm.gif"))
     return paths
 
 
@@ -354,7 +435,8 @@ def plot_compare(runs: dict, out_dir: str | Path) -> Path:
     path = _save(fig, Path(out_dir) / "compare.png")
     from .animation import animate
 
-    animate(loaded, Path(out_dir) / "compare.gif")  # the three modes side by side, one clock
+    # the three modes side by side, one clock
+    animate({m: _animated(r, 2) for m, r in loaded.items()}, Path(out_dir) / "compare.gif")
     return path
 
 

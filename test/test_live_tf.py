@@ -208,6 +208,22 @@ def test_live_tf_chains_to_the_models_end_effector_and_the_simulators_crank(scen
             want = np.array([x_d["x_d"], x_d["y_d"], x_d["z_d"]])
         worst_target = max(worst_target, float(np.abs(p - want).max()))
     assert worst_target < 1e-12
+    # the animation draws the arm from the recorded /tf: where the model puts its joints
+    from ric_bringup.metrics import Kinematics
+    from ric_bringup.plots import load_run
+
+    drawn = load_run(tmp_path)
+    kin = Kinematics(drawn["ctl"], drawn["series"]["joint_names"])
+    s = drawn["series"]
+    rows = np.searchsorted(s["state_t"], drawn["tf"]["state_t"])
+    assert np.allclose(s["state_t"][rows], drawn["tf"]["state_t"], atol=1e-12, rtol=0)
+    every = kin.chain(s["q"][rows], kin.shared["ee_link"])  # every joint's origin, then ee
+    drawn_points = drawn["tf"]["points"]  # the joints from the base to the tip, then ee
+    n = drawn_points.shape[1] - 1  # (the model's joints are depth first: the path's first)
+    want_points = np.concatenate([every[:, :n], every[:, -1:]], axis=1)
+    assert drawn_points.shape == want_points.shape
+    assert n == {"paper": 4, "iiwa_circle": 7, "panda_circle": 7}[scenario]  # the arm joints
+    assert np.abs(drawn_points - want_points).max() < 1e-9
     # every wrench is stamped in a frame of the tree
     frames = {t.child for t in fixed} | {t.parent for t in fixed}
     frames |= {t.child for m in got["tf"] for t in _transforms(m.transforms)}
