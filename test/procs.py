@@ -11,16 +11,18 @@ RIC = str(Path(sys.executable).parent / "ric")
 
 
 def node_children(pid: int, timeout: float = 30.0) -> dict[int, str] | None:
-    """The two node processes of the ``ric run`` with ``pid``, once both have started their
-    own program (a child caught between fork and exec still shows its parent's command
-    line): {pid: command line}, or None after ``timeout``."""
+    """The two node processes (simulator and controller) of the ``ric run`` with ``pid``,
+    once both have started their own program (a child caught between fork and exec still
+    shows its parent's command line): {pid: command line}, or None after ``timeout``. (The
+    run's state publisher, a third child, is not among them.)"""
 
     def both():
-        kids = children(pid)
-        started = sum(
-            any(f"-m {n}" in c for n in ("ric_sim", "ric_controller")) for c in kids.values()
-        )
-        return kids if len(kids) == 2 and started == 2 else None
+        kids = {
+            k: c
+            for k, c in children(pid).items()
+            if any(f"-m {n}" in c for n in ("ric_sim", "ric_controller"))
+        }
+        return kids if len(kids) == 2 else None
 
     return wait_for(both, timeout)
 
@@ -96,3 +98,11 @@ def left_behind(files) -> list[str]:
 
     stale = {str(p) for p in stale_fastdds_files()}
     return sorted(f for f in files if f in stale)
+
+
+def clean_exit_codes() -> dict[str, int]:
+    """The exit codes of a run's nodes that all stopped cleanly: the simulator, the
+    controller and, where tf2_msgs is installed, the state publisher."""
+    from ric_bringup.live_tf import NODE, tf_available
+
+    return {"ric_sim": 0, "ric_controller": 0, **({NODE: 0} if tf_available() else {})}
