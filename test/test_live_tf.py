@@ -13,9 +13,13 @@ from ric_bringup.config import node_params
 from ric_bringup.live_tf import tf_available
 from ric_bringup.orchestrator import prepare_config, run
 
-pytestmark = pytest.mark.skipif(
-    not tf_available(), reason="tf2_msgs is not installed (make venv builds it)"
-)
+
+@pytest.fixture(autouse=True)
+def _tf2_msgs_built():
+    """make venv builds tf2_msgs (interfaces/build.sh): without it these tests fail, they
+    are not skipped, so that an install that lost it cannot pass."""
+    assert tf_available(), "tf2_msgs is not installed: make venv builds it (interfaces/build.sh)"
+
 
 # Jazzy's tf2_msgs/msg/TFMessage: what any ROS 2 Jazzy node expects on /tf
 TF_TYPE = "tf2_msgs/msg/TFMessage"

@@ -15,9 +15,13 @@ import pytest
 
 from ric_bringup.live_tf import tf_available
 
-pytestmark = pytest.mark.skipif(
-    not tf_available(), reason="tf2_msgs is not installed (make venv builds it)"
-)
+
+@pytest.fixture(autouse=True)
+def _tf2_msgs_built():
+    """make venv builds tf2_msgs (interfaces/build.sh): without it these tests fail, they
+    are not skipped, so that an install that lost it cannot pass."""
+    assert tf_available(), "tf2_msgs is not installed: make venv builds it (interfaces/build.sh)"
+
 
 # base ─┬─ torso_yaw (revolute z) ── torso ─┬─ left_pitch (revolute y) ── left_arm
 #       │                                    │      └─ left_tool (fixed) ── left_hand
