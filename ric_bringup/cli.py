@@ -303,12 +303,19 @@ def _run(args) -> int:
 
         for path in plot_run(m["out"]):
             print(f"figure: {path}")
+    from .control_verdict import CONTROL_FAILED_EXIT
+
+    failed = not m.get("control_ok", True)
+    if failed:  # a CI that runs ric run fails when the controller fails
+        print(
+            "ric run: the controller failed: " + "; ".join(m["control_problems"]), file=sys.stderr
+        )
     if not m["healthy"]:
         print(
             "ric run: the run was not healthy: " + "; ".join(m["health_problems"]), file=sys.stderr
         )
         return 3
-    return 0
+    return CONTROL_FAILED_EXIT if failed else 0
 
 
 def _partial_metrics(out) -> None:
@@ -413,6 +420,11 @@ def _compare(args) -> int:
         return 130
     print(f"table: {args.out}/compare.md")
     print(f"figure: {args.out}/compare.png")
+    # said, not an exit status: a comparison contrasts laws, and one may fail by design
+    for mode, v in metrics.items():
+        if not v.get("control_ok", True):
+            problems = "; ".join(v["control_problems"])
+            print(f"ric compare: the {mode} controller failed: {problems}", file=sys.stderr)
     bad = unhealthy(metrics)
     for mode, problems in bad.items():
         print(

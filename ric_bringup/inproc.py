@@ -172,8 +172,9 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
 
+    from ric_controller.node_diagnostics import guard_event_message, guard_values
     from ric_controller.node_io import InternalsWriter
-    from ric_msgs_py.diagnostics import OK, WARN
+    from ric_msgs_py.diagnostics import ERROR, OK, WARN
     from ric_sim.core import clock_every
     from ric_sim.ft_output import ft_output
     from ric_sim.node_io import state_bytes, state_names
@@ -269,6 +270,10 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
             ctl.add_wrench(ns, wrench_frame, force, torque)
             step = ctl.step(ns, s.q, s.dq)
             us = (time.perf_counter() - t0) * 1e6
+            if ctl.guard.events:  # what the node publishes on /ric_controller/guard
+                for event in ctl.guard.take_events():
+                    msg = guard_event_message(event, contract.ns_to_stamp(event.t_ns))
+                    rec.write(contract.GUARD_EVENTS, serialize_message(msg), ns)
             if step is not None:
                 answered += 1
                 compute_us.append(us)
@@ -342,18 +347,20 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
                 "rate_limited_torques": ctl.rate_limited_torques,
                 "force_fallback_steps": ctl.force_fallback_steps,
                 "blending": ctl.blend is not None,
+                **guard_values(ctl.guard),
             },
         }
         for name, hardware in ((contract.SIM_NODE, "pybullet"), (contract.CONTROLLER_NODE, "ric")):
             values = diagnostics[f"{name}: loop"]
             bad = values.get("missed_deadlines", 0) or values.get("non_finite_torques", 0)
+            level = ERROR if values.get("guard_tripped") else WARN if bad else OK
             rec.write(
                 contract.DIAGNOSTICS,
                 _diagnostics(
                     name,
                     hardware,
                     values,
-                    WARN if bad else OK,
+                    level,
                     f"finished at t = {sim.stamp_ns * 1e-9:.3f} s (in-process)",
                     sim.stamp_ns,
                 ),

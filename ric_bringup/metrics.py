@@ -843,6 +843,9 @@ def metrics_from_recording(
         last = float(series["state_t"][-1]) if "state_t" in series else 0.0
         duration = min(planned, last)
     m = compute_metrics(series, params["ric_controller"], params["ric_sim"], duration)
+    from .control_verdict import control_report
+
+    m.update(control_report(m, topics, params["ric_controller"]))  # guard, task error
     m["recording"] = str(path)
     m["ended_early"] = duration < float(meta.get("duration_s", duration)) - 1e-9
     m["events"] = events

@@ -41,6 +41,7 @@ def recorded_topics():
         (t["force"], WrenchStamped, q),
         (t["compute_time"], Float64, q),
         (contract.DIAGNOSTICS, DiagnosticArray, q),
+        (contract.GUARD_EVENTS, DiagnosticArray, q),
         (contract.SIM_RESETS, UInt32, q),
         (DISTURBANCE, WrenchStamped, q),
         (TARGET_POSE, PoseStamped, q),

@@ -697,7 +697,14 @@ def format_summary(m: dict) -> str:
                 )
             )
     if "healthy" in m:
+        from .control_verdict import control_line
+
         lines.append(
-            "run healthy" if m["healthy"] else "RUN NOT HEALTHY: " + "; ".join(m["health_problems"])
+            (
+                "run healthy"
+                if m["healthy"]
+                else "RUN NOT HEALTHY: " + "; ".join(m["health_problems"])
+            )
+            + f"; control: {control_line(m)}"
         )
     return "\n".join(lines)

@@ -298,6 +298,9 @@ KEEP = (
     "torque_ripple_growth",
     "torque_ripple_unexplained_nm",
     "healthy",
+    "control_ok",  # the control verdict (control_verdict.py): stable, task error, guard
+    "task_error",
+    "guard",
 )
 # ... and of a position / pose run (a scenario's): its end-effector errors, posture error,
 # contact and disturbance
@@ -695,6 +698,14 @@ def main(argv: list[str] | None = None) -> int:
             f"run's metrics.json names the cause), e.g. {sick[0].get('params_file', '?')}",
             file=sys.stderr,
         )
+    control = [r for r in rows if not r.get("error") and str(r.get("control_ok")) == "False"]
+    if control:  # results still: a study explores where the control breaks
+        print(
+            f"ric study: the controller failed in {len(control)} of {len(rows)} runs (column "
+            f"control_ok; guard.trips, task_error.diverged say why), e.g. "
+            f"{control[0].get('params_file', '?')}",
+            file=sys.stderr,
+        )
     return 1 if failed else 0
 
 
@@ -770,6 +781,14 @@ def write_summary(spec: StudySpec, rows: list[dict], out: Path) -> Path:
         text += (
             f"\n{healthy} of {len(rows)} runs healthy (deadlines, rejected inputs, finite "
             "values: each run's metrics.json names what broke).\n"
+        )
+    if any(_has(r, "control_ok") for r in rows):
+        failed = [r for r in rows if str(r.get("control_ok")) == "False"]
+        tripped = sum(int(r.get("guard.trips") or 0) > 0 for r in rows)
+        text += (
+            f"\n{len(failed)} of {len(rows)} runs where the controller failed (not stable, "
+            f"task error diverged or the guard tripped; column control_ok); the guard "
+            f"tripped in {tripped}.\n"
         )
     path = out / "summary.md"
     path.write_text(text)

@@ -32,6 +32,7 @@ import pinocchio as pin
 
 from .force_filter import ForceFilter
 from .ft_sensor import Tare, tool_wrench
+from .guard import Guard, task_axes
 from .law import ControlState, Gains, Target, TorqueParts, compute_torque
 from .model import RobotModel
 from .pose_task import PoseTask
@@ -275,6 +276,12 @@ class ControllerCore:
         self.tare_until_ns: int | None = None
         self.tare_result: tuple[bool, str] | None = None
         self.tared = False  # a ~/tare has succeeded (ft.wait_for_tare: the force loop closes)
+        # the guard (ric_controller.guard), and what ~/recover judges from: the last
+        # state's dq, dX and the law's torque there
+        self.guard = Guard(*task_axes(self.task_kind), m)
+        self._last_dq: np.ndarray | None = None
+        self._last_dx: np.ndarray | None = None
+        self._last_tau_law: np.ndarray | None = None
 
     # -- parameters --------------------------------------------------------------------
     def _q_d_from(self, p: dict) -> np.ndarray:
@@ -417,6 +424,7 @@ class ControllerCore:
         self.wrench_last_ns = keep[-1][0] if keep else -1
         self.blend = None
         self.last_tau = np.zeros(self.model.m)
+        self.guard.reset()  # its signals start over; a trip stays latched until ~/recover
         self.pending_target = None  # the old run's time
         self.trajectory = self.initial_trajectory(self.params["trajectory.start_s"])
         self.x_previous = self._x_start()
@@ -739,14 +747,45 @@ class ControllerCore:
             return None
         self.x_previous = parts.x
         tau = parts.tau
+        p = self.params
+        guard = self.guard
         # np.count_nonzero, not .all()/.any() (ric_msgs_py.fastnp: a third of the time on
         # a few booleans, which counts in the per-step path)
-        if np.count_nonzero(np.isfinite(tau)) != tau.size:
+        finite = np.count_nonzero(np.isfinite(tau)) == tau.size
+        if not finite:
             self.non_finite_torques += 1
             self.log.error(
-                "the law produced a non-finite torque; nothing sent", throttle_duration_sec=1.0
+                "the law produced a non-finite torque; "
+                + ("the guard's reaction sent" if p["guard.enabled"] else "nothing sent"),
+                throttle_duration_sec=1.0,
             )
-            return None
+            if not p["guard.enabled"] and guard.tripped is None:
+                return None
+        self._last_dq, self._last_dx, self._last_tau_law = dq, parts.dx, tau
+        limited = self._limited(tau, stamp) if finite else tau
+        if guard.tripped is None and p["guard.enabled"]:
+            internals_finite = (
+                finite
+                and np.count_nonzero(np.isfinite(parts.dx)) == parts.dx.size
+                and np.count_nonzero(np.isfinite(self.f_filtered)) == 3
+            )
+            trip = guard.observe(p, stamp, tau, limited, parts.dx, internals_finite)
+            if trip is not None:
+                self.log.error(
+                    f"{trip.text}; reaction {p['guard.reaction']} until ~/recover "
+                    f"({guard.trips} trips so far)"
+                )
+                guard.start_reaction(self.last_tau)
+        if guard.tripped is not None:
+            M, g = self.model.hold_terms(q)
+            limited = self._limited(guard.reaction(p, stamp, dq, M, g), stamp)
+        self.last_tau = limited
+        self.last_t_ns = stamp
+        return Step(limited, parts, target, self.f_filtered, self.m_filtered)
+
+    def _limited(self, tau: np.ndarray, stamp: int) -> np.ndarray:
+        """``tau`` (m,) [Nm] clamped to the torque limits, then moved at most
+        ``max_torque_step`` from the last command (each counted when it acted)."""
         # np.minimum/maximum: the same as np.clip here, without its wrapper's cost
         limited = np.minimum(np.maximum(tau, -self.limits), self.limits)
         if np.count_nonzero(limited != tau):
@@ -760,6 +799,25 @@ class ControllerCore:
             if np.count_nonzero(moved != limited):
                 self.rate_limited_torques += 1
             limited = moved
-        self.last_tau = limited
-        self.last_t_ns = stamp
-        return Step(limited, parts, target, self.f_filtered, self.m_filtered)
+        return limited
+
+    def recover(self) -> tuple[bool, str]:
+        """``~/recover``: leave the guard's reaction, refused with the reason while the
+        joints still move or the trip's cause is still there
+        (:meth:`~ric_controller.guard.Guard.recover_refusal`). Accepted, the law takes
+        over again with X_d held at the X measured last (the trajectory the trip
+        interrupted is not resumed: its target has moved on). (accepted, message)."""
+        guard = self.guard
+        why = guard.recover_refusal(
+            self.params, self._last_dq, self._last_dx, self._last_tau_law, self.limits
+        )
+        if why is not None:
+            return False, why
+        now = self.last_t_ns or 0
+        trip = guard.recover(now)
+        self.trajectory = Hold(self.x_previous.copy())
+        self.pending_target = None
+        return True, (
+            f"recovered at t = {now * 1e-9:.4f} s from the trip at {trip.t_ns * 1e-9:.4f} s "
+            f"({trip.cause}); the target held at the present X"
+        )

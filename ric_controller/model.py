@@ -192,6 +192,16 @@ class RobotModel:
             t.Minv = np.triu(t.Minv) + np.triu(t.Minv, 1).T
         return t
 
+    def hold_terms(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The joint-space inertia M(q) (m, m) [kg m²] and the gravity torque g(q) (m,)
+        [Nm] (zero with the model's gravity left out) at ``q`` (m,): what the guard's
+        hold needs, without the task's terms."""
+        model, data = self.model, self.data
+        M = pin.crba(model, data, q)
+        if self._mirror:
+            M = np.triu(M) + np.triu(M, 1).T
+        return M.copy(), pin.computeGeneralizedGravity(model, data, q).copy()
+
     def _raw_evaluate(self, q: np.ndarray, dq: np.ndarray) -> ModelTerms:
         model, data, fid = self.model, self.data, self._fid
         # Forward kinematics with zero acceleration: the frame's classical acceleration

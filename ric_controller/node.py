@@ -58,7 +58,7 @@ from ric_msgs_py.params import ParameterConfigError, declare, fill_defaults
 from ric_msgs_py.process import ControlInputs, run_control_node
 
 from .core import ControllerCore, check_params, computed_defaults
-from .node_diagnostics import ControllerReports
+from .node_diagnostics import ControllerReports, guard_event_message
 from .node_io import ControllerIO, InternalsWriter
 from .node_params import (
     GRAVITY_COMPENSATION,
@@ -177,6 +177,9 @@ class ControllerNode(ControllerIO, ControllerTargets, ControllerReports, Node):
             self, self.model.urdf_path, text=self.model.urdf_text
         )
         self.pub_diag = self.create_publisher(DiagnosticArray, rel(contract.DIAGNOSTICS), 10)
+        self.pub_guard = self.create_publisher(
+            DiagnosticArray, rel(contract.GUARD_EVENTS), contract.GUARD_QOS
+        )
         self.inputs = ControlInputs(
             self,
             [
@@ -312,6 +315,8 @@ class ControllerNode(ControllerIO, ControllerTargets, ControllerReports, Node):
         out = self.core.step(stamp, q, dq)
         if self.core.tare_result is not None and not self._tare_done.is_set():
             self._tare_done.set()
+        if self.core.guard.events:  # a trip (rare): its event (/diagnostics: next report)
+            self._publish_guard_events()
         if out is None:
             return
         parts, target, limited = out.parts, out.target, out.tau
@@ -323,6 +328,12 @@ class ControllerNode(ControllerIO, ControllerTargets, ControllerReports, Node):
         self._last_valid_wall = time.monotonic()
         if self.params["publish_internals"]:
             self._publish_internals(stamp, parts, target, limited, compute_us)
+
+    def _publish_guard_events(self) -> None:
+        """The guard's new events on /ric_controller/guard, stamped with their state's
+        stamp."""
+        for event in self.core.guard.take_events():
+            self.pub_guard.publish(guard_event_message(event, contract.ns_to_stamp(event.t_ns)))
 
     def destroy_node(self):
         self.inputs.destroy()

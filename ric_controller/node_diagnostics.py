@@ -17,12 +17,63 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 import ric_msgs_py as contract
 from ric_msgs_py import diagnostics as diag
-from ric_msgs_py.diagnostics import WARN, DiagnosticsReport, Verdict, Window
+from ric_msgs_py.diagnostics import ERROR, OK, WARN, DiagnosticsReport, Verdict, Window
 
 COMPUTE_WINDOW = 1000  # compute times behind /diagnostics' percentiles: the last steps
+
+
+def guard_values(guard) -> dict:
+    """The guard's part of /diagnostics (a :class:`~ric_controller.guard.Guard`): whether
+    it is tripped, how often it tripped, the cause, and the largest value each detector
+    has seen (its margin to the thresholds)."""
+    trip = guard.tripped
+    pk = guard.peaks
+    return {
+        "guard_tripped": trip is not None,
+        "guard_trips": guard.trips,
+        "guard_cause": "" if trip is None else trip.cause,
+        "guard_trip_s": "" if trip is None else f"{trip.t_ns * 1e-9:.4f}",
+        "guard_peak_position_error_m": f"{pk['position_error_m']:.6g}",
+        "guard_peak_rotation_error_deg": f"{pk['rotation_error_deg']:.6g}",
+        "guard_peak_saturation_s": f"{pk['saturation_s']:.6g}",
+        "guard_peak_ripple_rms_nm": f"{pk['ripple_rms_nm']:.6g}",
+        "guard_peak_ripple_growth": f"{pk['ripple_growth']:.6g}",
+    }
+
+
+def guard_event_message(event, stamp) -> DiagnosticArray:
+    """The guard's ``event`` (:class:`~ric_controller.guard.GuardEvent`) as
+    /ric_controller/guard carries it (:data:`ric_msgs_py.contract.GUARD_EVENTS`), stamped
+    ``stamp`` (builtin_interfaces/Time, the state's)."""
+    trip = event.trip
+    tripped = event.kind == "trip"
+    status = DiagnosticStatus(
+        level=ERROR if tripped else OK,
+        name=contract.GUARD_STATUS,
+        hardware_id="ric",
+        message=trip.text
+        if tripped
+        else f"recovered at t = {event.t_ns * 1e-9:.4f} s from: {trip.text}",
+        values=[
+            KeyValue(key=k, value=str(v))
+            for k, v in (
+                ("event", event.kind),
+                ("cause", trip.cause),
+                ("value", f"{trip.value:.6g}"),
+                ("limit", f"{trip.limit:.6g}"),
+                ("trips", event.trips),
+                ("t_s", f"{event.t_ns * 1e-9:.6f}"),
+                ("trip_t_s", f"{trip.t_ns * 1e-9:.6f}"),
+            )
+        ],
+    )
+    msg = DiagnosticArray(status=[status])
+    msg.header.stamp = stamp
+    return msg
 
 
 def report_values(snap: dict, achieved_rate: float) -> dict:
@@ -52,6 +103,7 @@ def report_values(snap: dict, achieved_rate: float) -> dict:
         "state_age_s": f"{stale:.3f}",
         "stale_state": stale > snap["input_timeout_s"],
         "blending": snap["blending"],
+        **snap.get("guard", {}),
     }
 
 
@@ -71,6 +123,12 @@ def report_verdict(window: Window, values: dict, now: float) -> tuple[int, str, 
     v = Verdict()
     rates = dict.fromkeys(("rejections_per_s", "skipped_state_share"), "")
     rates["window_s"] = f"{span:.1f}"
+    if values.get("guard_tripped"):
+        v.add(
+            ERROR,
+            f"guard tripped at t = {values['guard_trip_s']} s ({values['guard_cause']}): "
+            "its reaction holds the arm until ~/recover",
+        )
     if values["stale_state"]:
         v.add(
             WARN,
@@ -134,6 +192,7 @@ class ControllerReports:
                 "blending": self.blend is not None,
                 "input_timeout_s": self.params["input_timeout_s"],
                 "force_fallback_steps": self.force_fallback_steps,
+                "guard": guard_values(self.core.guard),
             }
         return report_values(snap, self.achieved_rate)
 

@@ -19,6 +19,7 @@ from ric_msgs_py.params import ParameterConfigError, ParamSpec
 from .core import TASK_GAINS, TASKS, TRAJECTORIES, check_params
 from .force_filter import FRAMES
 from .ft_sensor import GRAVITY
+from .guard import REACTIONS
 from .law import MODES
 from .model import RobotModel
 
@@ -88,6 +89,102 @@ def _joint_diagonal(name: str, m: int, outer: float, inner: float, description: 
         description,
         length=m,
         low=0.0,
+    )
+
+
+def guard_params() -> tuple[ParamSpec, ...]:
+    """The guard's parameters (:mod:`ric_controller.guard`): its detectors' thresholds and
+    its reaction. The defaults trip on none of the shipped scenarios in any mode and on a
+    diverging loop within tens of milliseconds (docs/safety.md)."""
+    return (
+        ParamSpec(
+            "guard.enabled",
+            True,
+            "The guard watches every step and, when the loop fails, latches "
+            "guard.reaction until ~/recover (false: no guard; a non-finite torque is then "
+            "not sent).",
+        ),
+        ParamSpec(
+            "guard.reaction",
+            "hold",
+            "What the guard commands once tripped: hold (gravity compensation and "
+            "joint damping, tau = g(q) - guard.hold_damping_per_s M(q) dq) or zero "
+            "(zero torque, for drives that brake and compensate gravity themselves); "
+            "ramped in from the last command over guard.ramp_s, then limited as any "
+            "command.",
+            choices=REACTIONS,
+        ),
+        ParamSpec(
+            "guard.max_position_error_m",
+            0.5,
+            "The guard trips when a translation coordinate of the task error "
+            "dX (r of the polar task, x, y, z) exceeds this [m].",
+            1e-4,
+            100.0,
+        ),
+        ParamSpec(
+            "guard.max_rotation_error_deg",
+            90.0,
+            "The guard trips when a rotation coordinate of the task error dX (phi "
+            "of the polar task, the pose task's rotation vector) exceeds this [deg].",
+            0.01,
+            3600.0,
+        ),
+        ParamSpec(
+            "guard.saturation_window_s",
+            0.05,
+            "The guard trips when the law's torque has been held at a torque "
+            "limit or the rate limit for longer than this (time at a limit counts "
+            "up, time off it down) [s]; 0: never for that.",
+            0.0,
+            10.0,
+        ),
+        ParamSpec(
+            "guard.ripple_window_s",
+            0.02,
+            "Window of the guard's torque ripple: the rms, worst joint, of the "
+            "law's torque's second difference over this much state time [s].",
+            1e-3,
+            1.0,
+        ),
+        ParamSpec(
+            "guard.ripple_floor_nm",
+            5.0,
+            "The ripple trips the guard only once a window's rms is at least this loud [Nm].",
+            0.0,
+            1e6,
+        ),
+        ParamSpec(
+            "guard.ripple_growth",
+            2.0,
+            "The guard trips when the ripple grew by this factor or more over "
+            "each of the last three windows (and is loud: guard.ripple_floor_nm).",
+            1.01,
+            1e6,
+        ),
+        ParamSpec(
+            "guard.hold_damping_per_s",
+            20.0,
+            "guard.reaction hold: the damping rate zeta of the hold, tau = g(q) - "
+            "zeta M(q) dq: every joint's velocity decays as exp(-zeta t) [1/s].",
+            0.0,
+            1e3,
+        ),
+        ParamSpec(
+            "guard.ramp_s",
+            0.01,
+            "The reaction is ramped in linearly from the last command over this [s] (0: at once).",
+            0.0,
+            10.0,
+        ),
+        ParamSpec(
+            "guard.recover_max_joint_speed",
+            0.05,
+            "~/recover is refused while a joint moves faster than this [rad/s] "
+            "(and while the cause of the trip is still there).",
+            0.0,
+            100.0,
+        ),
     )
 
 
@@ -349,6 +446,7 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
             0.0,
             1e4,
         ),
+        *guard_params(),
         ParamSpec(
             "input_timeout_s",
             0.1,

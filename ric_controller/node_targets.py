@@ -5,7 +5,8 @@ at once for a stamp not ahead of the last state), ~/target_wrench
 (geometry_msgs/WrenchStamped: a desired contact wrench F_d, fed forward) and
 ~/joint_posture (sensor_msgs/JointState: θ_d by joint name) are handed to the core, which
 refuses and counts a bad one (core.ControllerCore.target_pose etc.); ~/start_turn starts
-a crank turn, ~/tare takes the F/T sensor's offset.
+a crank turn, ~/tare takes the F/T sensor's offset, ~/recover leaves the guard's
+reaction (:mod:`ric_controller.guard`).
 
 :class:`ControllerTargets` is a part of :class:`~ric_controller.node.ControllerNode` (a
 mixin): its callbacks run in the executor thread, under the node's lock but ~/tare's
@@ -36,6 +37,7 @@ class ControllerTargets:
     def _serve_targets(self) -> None:
         """Subscribe the live targets and serve ~/start_turn and ~/tare."""
         self.create_service(Trigger, "~/start_turn", locked(self.lock, self._on_start_turn))
+        self.create_service(Trigger, "~/recover", locked(self.lock, self._on_recover))
         targets = contract.CONTROLLER_TARGETS
         for kind, name in (
             (PoseStamped, "target_pose"),
@@ -64,6 +66,17 @@ class ControllerTargets:
             f"from phi = {math.degrees(phi):.1f} deg at t = {t:.3f} s"
         )
         self.get_logger().info(response.message)
+        return response
+
+    def _on_recover(self, request, response):
+        """Leave the guard's reaction; refused with the reason while the arm moves or the
+        trip's cause is still there (core.ControllerCore.recover)."""
+        response.success, response.message = self.core.recover()
+        if response.success:
+            self.get_logger().info(f"recover: {response.message}")
+            self._publish_guard_events()
+        else:
+            self.get_logger().warning(f"recover refused: {response.message}")
         return response
 
     def _on_target_pose(self, msg: PoseStamped) -> None:

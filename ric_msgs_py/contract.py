@@ -33,6 +33,9 @@ __all__ = [
     "CONTROLLER_NS",
     "CONTROLLER_TOPICS",
     "CONTROLLER_TARGETS",
+    "GUARD_EVENTS",
+    "GUARD_QOS",
+    "GUARD_STATUS",
     "SIM_NODE",
     "CONTROLLER_NODE",
     "CRANK_JOINT",
@@ -84,6 +87,12 @@ CONTROLLER_TOPICS = {
     "torques": f"{CONTROLLER_NS}/torques",  # JointState per part: tau, effector, comp, joint
     "compute_time": f"{CONTROLLER_NS}/compute_time",  # std_msgs/Float64 [µs]
 }
+# The controller's guard (ric_controller.guard): diagnostic_msgs/DiagnosticArray, one
+# status named GUARD_STATUS per event, header.stamp the state's stamp at it, level ERROR
+# for a trip (message: its cause; values: event, cause, value, limit, trips, t_s) and OK
+# for a recovery. A standard type, so any ROS 2 tool echoes and records it.
+GUARD_EVENTS = f"{CONTROLLER_NS}/guard"
+GUARD_STATUS = "ric_controller: guard"
 # The controller's live targets (it subscribes): geometry_msgs/PoseStamped (frame world or
 # the URDF's root link), geometry_msgs/WrenchStamped (a desired contact wrench F_d, same
 # frames), sensor_msgs/JointState (θ_d of the joints it names, positions [rad]).
@@ -147,6 +156,14 @@ STATE_PUB_QOS = _reliable(10000)
 COMMAND_QOS = _reliable(10000)
 # Recorders and test probes: reliable with a deep queue, so no sample is dropped.
 RECORD_QOS = _reliable(20000)
+# Guard events: reliable and transient local, a few deep, as a latched status: a tool
+# that starts after a trip still learns of it (a recorder's volatile reader matches it).
+GUARD_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 # Reset announcements: reliable and volatile (a controller that starts later has nothing
 # to restart); a few deep, so that resets in quick succession are each seen.
 RESET_QOS = _reliable(10)

@@ -78,6 +78,9 @@ class ControllerHarness(NodeHarness):
     joint states and the wrench."""
 
     def __init__(self, context, **params):
+        # The states a test feeds do not follow the torques: the guard would see an arm
+        # stalled against its torque limits and (rightly) trip. Tests of the guard enable it.
+        params.setdefault("guard__enabled", False)
         self.ctl = ControllerNode(context=context, parameter_overrides=overrides(params))
         super().__init__(context, self.ctl)
         self.pub_state = self.publisher(JointState, contract.JOINT_STATES)
