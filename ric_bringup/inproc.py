@@ -354,6 +354,7 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
             values = diagnostics[f"{name}: loop"]
             bad = values.get("missed_deadlines", 0) or values.get("non_finite_torques", 0)
             level = ERROR if values.get("guard_tripped") else WARN if bad else OK
+            trip = ctl.guard.tripped if name == contract.CONTROLLER_NODE else None
             rec.write(
                 contract.DIAGNOSTICS,
                 _diagnostics(
@@ -361,7 +362,8 @@ def run_inproc(cfg: dict, duration: float, out: Path, record: dict, progress=Non
                     hardware,
                     values,
                     level,
-                    f"finished at t = {sim.stamp_ns * 1e-9:.3f} s (in-process)",
+                    f"finished at t = {sim.stamp_ns * 1e-9:.3f} s (in-process)"
+                    + ("" if trip is None else f"; {trip.text}, held until ~/recover"),
                     sim.stamp_ns,
                 ),
                 sim.stamp_ns,

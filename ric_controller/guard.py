@@ -108,7 +108,7 @@ class Guard:
         self._t1: np.ndarray | None = None  # the law's torque one and two steps back
         self._t2: np.ndarray | None = None
         self._last_ns: int | None = None
-        self._saturation_s = 0.0
+        self._saturation_ns = 0  # time at a limit, counted up and down (integer: exact)
         self._window_start_ns: int | None = None
         self._window_sum = 0.0
         self._window_n = 0
@@ -130,10 +130,10 @@ class Guard:
         or None (also while tripped: the latch holds)."""
         if self.tripped is not None or not p["guard.enabled"]:
             return None
-        dt = 0.0 if self._last_ns is None else (t_ns - self._last_ns) * 1e-9
-        if dt < 0:  # time went back (a reset not announced yet): start the signals over
+        dt_ns = 0 if self._last_ns is None else t_ns - self._last_ns
+        if dt_ns < 0:  # time went back (a reset not announced yet): start the signals over
             self.reset()
-            dt = 0.0
+            dt_ns = 0
         self._last_ns = t_ns
         if not finite:
             return self._trip(t_ns, "non_finite", math.nan, 0.0, "a non-finite internal")
@@ -158,18 +158,19 @@ class Guard:
             )
         # at a limit: the clamp or the rate limit changed the law's torque
         if np.count_nonzero(tau_sent != tau_law):
-            self._saturation_s += dt
+            self._saturation_ns += dt_ns
         else:
-            self._saturation_s = max(0.0, self._saturation_s - dt)
-        pk["saturation_s"] = max(pk["saturation_s"], self._saturation_s)
+            self._saturation_ns = max(0, self._saturation_ns - dt_ns)
+        held = self._saturation_ns * 1e-9
+        pk["saturation_s"] = max(pk["saturation_s"], held)
         window = p["guard.saturation_window_s"]
-        if window > 0 and self._saturation_s > window:
+        if window > 0 and self._saturation_ns > round(window * 1e9):
             return self._trip(
                 t_ns,
                 "saturation",
-                self._saturation_s,
+                held,
                 window,
-                f"the torque held at its limits for {self._saturation_s:.3f} s "
+                f"the torque held at its limits for {held:.3f} s "
                 f"(more on than off), beyond {window:g} s",
             )
         return self._ripple(p, t_ns, tau_law)
