@@ -7,7 +7,7 @@ recording. ``ric run`` prints it beside its health and exits 4 when it failed
 The task error's bound is the one the run's controller watched online: the guard's
 ``guard.max_position_error_m`` and ``guard.max_rotation_error_deg`` (the scenario's, else
 their defaults), whether or not the guard was enabled. A task error that reaches it has
-diverged: no shipped scenario comes within a fifth of the defaults in any mode, and a
+diverged: the shipped scenarios reach at most a third of the defaults in any mode, and a
 loop that only oscillates within them is what ``stable`` judges.
 """
 
@@ -81,8 +81,9 @@ def task_error(m: dict, ctl: dict) -> dict:
     bound_deg = float(
         ctl.get("guard.max_rotation_error_deg", _default("guard.max_rotation_error_deg"))
     )
-    values = [v for v in (trans, rot) if v is not None]
-    finite = all(math.isfinite(v) for v in values) and m.get("finite", True)
+    # NaN: not measured (a run without /ric_controller/task_state); a non-finite run
+    # says so in "finite"
+    finite = bool(m.get("finite", True))
     beyond = [
         f"{name} error {v:.4g} {unit}, bound {b:g} {unit}"
         for name, v, b, unit in (

@@ -282,6 +282,7 @@ class ControllerCore:
         self._last_dq: np.ndarray | None = None
         self._last_dx: np.ndarray | None = None
         self._last_tau_law: np.ndarray | None = None
+        self._at_limit = False  # the last _limited changed the torque it was given
 
     # -- parameters --------------------------------------------------------------------
     def _q_d_from(self, p: dict) -> np.ndarray:
@@ -764,12 +765,8 @@ class ControllerCore:
         self._last_dq, self._last_dx, self._last_tau_law = dq, parts.dx, tau
         limited = self._limited(tau, stamp) if finite else tau
         if guard.tripped is None and p["guard.enabled"]:
-            internals_finite = (
-                finite
-                and np.count_nonzero(np.isfinite(parts.dx)) == parts.dx.size
-                and np.count_nonzero(np.isfinite(self.f_filtered)) == 3
-            )
-            trip = guard.observe(p, stamp, tau, limited, parts.dx, internals_finite)
+            finite = finite and math.isfinite(sum(self.f_filtered.tolist()))
+            trip = guard.observe(p, stamp, tau, self._at_limit, parts.dx, finite)
             if trip is not None:
                 self.log.error(
                     f"{trip.text}; reaction {p['guard.reaction']} until ~/recover "
@@ -788,7 +785,8 @@ class ControllerCore:
         ``max_torque_step`` from the last command (each counted when it acted)."""
         # np.minimum/maximum: the same as np.clip here, without its wrapper's cost
         limited = np.minimum(np.maximum(tau, -self.limits), self.limits)
-        if np.count_nonzero(limited != tau):
+        self._at_limit = bool(np.count_nonzero(limited != tau))  # for the guard
+        if self._at_limit:
             self.clamped_torques += 1
         step = self.params["max_torque_step"]
         if step > 0:
@@ -798,6 +796,7 @@ class ControllerCore:
             moved = prev + np.minimum(np.maximum(limited - prev, -step), step)
             if np.count_nonzero(moved != limited):
                 self.rate_limited_torques += 1
+                self._at_limit = True
             limited = moved
         return limited
 

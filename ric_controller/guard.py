@@ -89,8 +89,8 @@ class Guard:
     """
 
     def __init__(self, translation, rotation, m: int) -> None:
-        self.translation = np.asarray(translation, dtype=int)
-        self.rotation = np.asarray(rotation, dtype=int)
+        self._translation = tuple(int(i) for i in translation)
+        self._rotation = tuple(int(i) for i in rotation)
         self.m = m
         self.trips = 0
         self.tripped: Trip | None = None
@@ -105,8 +105,8 @@ class Guard:
 
     def reset(self) -> None:
         """Forget the signals' history (a restart, a recovery); the count of trips stays."""
-        self._t1: np.ndarray | None = None  # the law's torque one and two steps back
-        self._t2: np.ndarray | None = None
+        self._t1: list[float] | None = None  # the law's torque one and two steps back
+        self._t2: list[float] | None = None
         self._last_ns: int | None = None
         self._saturation_ns = 0  # time at a limit, counted up and down (integer: exact)
         self._window_start_ns: int | None = None
@@ -115,19 +115,29 @@ class Guard:
         self._windows: list[float] = []  # the last windows' rms (floored)
 
     # -- detection -----------------------------------------------------------------------
+    # Python floats, not numpy, on these few values: a handful of numpy calls on arrays of
+    # 2-7 would cost tens of microseconds per step, in the control path.
+    def task_errors(self, dx) -> tuple[float, float]:
+        """(largest |translation| [m], largest |rotation| [deg]) of dX ``dx`` (l,)."""
+        d = dx.tolist()
+        e_pos = max([abs(d[i]) for i in self._translation], default=0.0)
+        e_rot = max([abs(d[i]) for i in self._rotation], default=0.0)
+        return e_pos, math.degrees(e_rot)
+
     def observe(
         self,
         p: dict,
         t_ns: int,
         tau_law: np.ndarray,
-        tau_sent: np.ndarray,
+        at_limit: bool,
         dx: np.ndarray,
         finite: bool,
     ) -> Trip | None:
         """One step's signals: the law's torque ``tau_law`` (m,) [Nm] before the limits,
-        the command ``tau_sent`` (m,) after them, dX ``dx`` (l,) and whether every
-        internal was finite (``finite``); ``p`` the controller's parameters. A new trip,
-        or None (also while tripped: the latch holds)."""
+        whether the clamp or the rate limit changed it (``at_limit``), dX ``dx`` (l,) and
+        whether the other internals were finite (``finite``: the torque, the force);
+        ``p`` the controller's parameters. A new trip, or None (also while tripped: the
+        latch holds)."""
         if self.tripped is not None or not p["guard.enabled"]:
             return None
         dt_ns = 0 if self._last_ns is None else t_ns - self._last_ns
@@ -135,52 +145,49 @@ class Guard:
             self.reset()
             dt_ns = 0
         self._last_ns = t_ns
-        if not finite:
+        e_pos, e_rot = self.task_errors(dx)
+        if not (finite and math.isfinite(e_pos) and math.isfinite(e_rot)):
             return self._trip(t_ns, "non_finite", math.nan, 0.0, "a non-finite internal")
-        e_pos = float(np.abs(dx[self.translation]).max()) if self.translation.size else 0.0
-        e_rot = math.degrees(float(np.abs(dx[self.rotation]).max())) if self.rotation.size else 0.0
         pk = self.peaks
-        pk["position_error_m"] = max(pk["position_error_m"], e_pos)
-        pk["rotation_error_deg"] = max(pk["rotation_error_deg"], e_rot)
-        if e_pos > p["guard.max_position_error_m"]:
-            lim = p["guard.max_position_error_m"]
+        if e_pos > pk["position_error_m"]:
+            pk["position_error_m"] = e_pos
+        if e_rot > pk["rotation_error_deg"]:
+            pk["rotation_error_deg"] = e_rot
+        lim = p["guard.max_position_error_m"]
+        if e_pos > lim:
             return self._trip(
                 t_ns, "task_error", e_pos, lim, f"position error {e_pos:.4f} m beyond {lim:g} m"
             )
-        if e_rot > p["guard.max_rotation_error_deg"]:
-            lim = p["guard.max_rotation_error_deg"]
+        lim = p["guard.max_rotation_error_deg"]
+        if e_rot > lim:
             return self._trip(
-                t_ns,
-                "task_error",
-                e_rot,
-                lim,
-                f"rotation error {e_rot:.2f} deg beyond {lim:g} deg",
+                t_ns, "task_error", e_rot, lim, f"rotation error {e_rot:.2f} deg beyond {lim:g} deg"
             )
-        # at a limit: the clamp or the rate limit changed the law's torque
-        if np.count_nonzero(tau_sent != tau_law):
+        if at_limit:
             self._saturation_ns += dt_ns
-        else:
+            held = self._saturation_ns * 1e-9
+            if held > pk["saturation_s"]:
+                pk["saturation_s"] = held
+            window = p["guard.saturation_window_s"]
+            if window > 0 and self._saturation_ns > round(window * 1e9):
+                return self._trip(
+                    t_ns,
+                    "saturation",
+                    held,
+                    window,
+                    f"the torque held at its limits for {held:.3f} s "
+                    f"(more on than off), beyond {window:g} s",
+                )
+        elif self._saturation_ns:
             self._saturation_ns = max(0, self._saturation_ns - dt_ns)
-        held = self._saturation_ns * 1e-9
-        pk["saturation_s"] = max(pk["saturation_s"], held)
-        window = p["guard.saturation_window_s"]
-        if window > 0 and self._saturation_ns > round(window * 1e9):
-            return self._trip(
-                t_ns,
-                "saturation",
-                held,
-                window,
-                f"the torque held at its limits for {held:.3f} s "
-                f"(more on than off), beyond {window:g} s",
-            )
-        return self._ripple(p, t_ns, tau_law)
+        return self._ripple(p, t_ns, tau_law.tolist())
 
-    def _ripple(self, p: dict, t_ns: int, tau: np.ndarray) -> Trip | None:
+    def _ripple(self, p: dict, t_ns: int, tau: list[float]) -> Trip | None:
         t1, t2 = self._t1, self._t2
         self._t2, self._t1 = t1, tau
         if t2 is None or t1 is None:
             return None
-        d2 = float(np.abs(tau - 2.0 * t1 + t2).max())
+        d2 = max([abs(a - 2.0 * b + c) for a, b, c in zip(tau, t1, t2)])
         if self._window_start_ns is None:
             self._window_start_ns = t_ns
         self._window_sum += d2 * d2
@@ -264,13 +271,10 @@ class Guard:
         ):
             return ERR_NON_FINITE
         if trip.cause == "task_error" and dx is not None:
-            e_pos = float(np.abs(dx[self.translation]).max()) if self.translation.size else 0.0
-            e_rot = (
-                math.degrees(float(np.abs(dx[self.rotation]).max())) if self.rotation.size else 0.0
-            )
-            if e_pos > p["guard.max_position_error_m"]:
+            e_pos, e_rot = self.task_errors(dx)
+            if not e_pos <= p["guard.max_position_error_m"]:
                 return ERR_TASK_ERROR.format(what=f"position {e_pos:.4f} m")
-            if e_rot > p["guard.max_rotation_error_deg"]:
+            if not e_rot <= p["guard.max_rotation_error_deg"]:
                 return ERR_TASK_ERROR.format(what=f"rotation {e_rot:.2f} deg")
         if trip.cause == "saturation" and tau_law is not None:
             over = np.abs(tau_law) - limits

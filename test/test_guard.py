@@ -29,9 +29,8 @@ def feed(guard, taus, sent=None, dx=None, p=P):
     """Observe torques ``taus`` (K, m), one per ms; the time of the trip [s] or None."""
     dx = np.zeros(2) if dx is None else dx
     for k, tau in enumerate(taus):
-        trip = guard.observe(
-            p, k * DT_NS, tau, tau if sent is None else sent[k], dx, bool(np.all(np.isfinite(tau)))
-        )
+        at_limit = sent is not None and bool(np.any(sent[k] != tau))
+        trip = guard.observe(p, k * DT_NS, tau, at_limit, dx, bool(np.all(np.isfinite(tau))))
         if trip is not None:
             return trip.t_ns * 1e-9
     return None
@@ -265,15 +264,18 @@ def test_the_unfiltered_force_loop_trips_the_guard_and_no_torque_passes_the_limi
 
 
 # Every shipped scenario in every mode, over what decides it: the paper's turn (its
-# burst), the circles into the stretch where conventional's null space hits the joint
-# stops (from 2.7 s), the wall's approach and contact, the push and the release.
-SHIPPED = {
-    "paper": 2.2,
-    "iiwa_circle": 3.5,
-    "iiwa_elbow_push": 3.2,
-    "iiwa_wall": 3.0,
-    "panda_circle": 1.0,
-    "panda_circle_drives": 1.0,
+# burst); conventional's circles into the stretch where its null space hits the joint
+# stops again and again (from 2.7 s: 56 Nm of ripple, the loudest after the wall), the
+# push and after; the wall's approach and contact (90 Nm of ripple under conventional);
+# the other laws' circles over their start (the first command's jump) and the push and
+# its release. Without /ric_controller/* (the guard does not depend on them): twice as fast.
+SHIPPED = {  # scenario: (conventional's duration, the others') [s]
+    "paper": (2.2, 2.2),
+    "iiwa_circle": (3.5, 1.5),
+    "iiwa_elbow_push": (3.2, 2.5),
+    "iiwa_wall": (3.0, 3.0),
+    "panda_circle": (1.0, 1.0),
+    "panda_circle_drives": (1.0, 1.0),
 }
 
 
@@ -287,10 +289,11 @@ def test_no_shipped_scenario_trips_the_guard(tmp_path, scenario, mode):
         mode=mode,
         transport="inproc",
         out=tmp_path / "run",
-        duration=SHIPPED[scenario],
+        duration=SHIPPED[scenario][mode != "conventional"],
+        params={"ric_controller": {"publish_internals": False}},
     )
     assert m["guard"]["trips"] == 0, m["guard"]["first_trip"]
-    assert not m["task_error"]["diverged"]
+    assert m["guard"]["events"] == []
 
 
 def _ric(args):
