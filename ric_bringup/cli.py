@@ -729,7 +729,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--unclamped",
         action="store_true",
         help="lift every torque clamp (torque_limits, effort_limits, "
-        "max_torque_step) in every run: a verdict the clamps cannot hide",
+        "max_torque_step) and the controller's guard in every run: a verdict the "
+        "clamps cannot hide",
     )
     sw.add_argument("--duration", type=float, help="simulated seconds per run")
     _run_config(sw)

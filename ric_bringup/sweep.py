@@ -124,9 +124,14 @@ UNCLAMPED_NM = 1e6
 
 def unclamped_params(m: int = 4) -> dict:
     """Parameters that lift every clamp on the torque (both nodes' limits far beyond any
-    torque the arm takes, no rate limit), so that the verdict sees what they would hide."""
+    torque the arm takes, no rate limit) and the controller's guard, which would hold the
+    arm once the loop diverges, so that the verdict sees what they would hide."""
     return {
-        "ric_controller": {"torque_limits": [UNCLAMPED_NM] * m, "max_torque_step": 0.0},
+        "ric_controller": {
+            "torque_limits": [UNCLAMPED_NM] * m,
+            "max_torque_step": 0.0,
+            "guard.enabled": False,
+        },
         "ric_sim": {"effort_limits": [UNCLAMPED_NM] * m},
     }
 

@@ -140,6 +140,10 @@ class Guard:
         latch holds)."""
         if self.tripped is not None or not p["guard.enabled"]:
             return None
+        if t_ns == self._last_ns:
+            # a re-sent state (the simulator's handshake at t = 0): seen already, and a
+            # second look would count its ripple twice
+            return None
         dt_ns = 0 if self._last_ns is None else t_ns - self._last_ns
         if dt_ns < 0:  # time went back (a reset not announced yet): start the signals over
             self.reset()

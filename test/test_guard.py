@@ -3,6 +3,7 @@ is known by construction, its reaction against pybullet's dynamics, ~/recover's 
 then real in-process runs: a diverging loop trips it within 100 ms and the arm is held, no
 shipped scenario trips it in any mode, and ``ric run`` exits 4 on the diverging run."""
 
+import json
 import math
 import os
 import subprocess
@@ -64,6 +65,21 @@ def test_a_growing_ripple_trips_the_guard_and_a_kick_a_decaying_ring_or_a_loud_s
     steady = (300 * osc)[:, None] * np.ones(2)  # 100 Nm of ripple, growing by nothing
     for tau in (kick, decaying, steady):
         assert feed(Guard([1], [0], 2), tau) is None
+
+
+def test_a_state_answered_twice_is_observed_once():
+    t = np.arange(400) * 1e-3
+    growing = (0.5 * np.exp(math.log(4) / 0.02 * t) * np.sin(2 * np.pi * 80 * t))[:, None]
+    once = feed(Guard([1], [0], 1), growing)
+    g = Guard([1], [0], 1)
+    twice = None
+    for k, tau in enumerate(growing):  # the simulator re-sends a state: same stamp
+        for _ in range(2):
+            trip = g.observe(P, k * DT_NS, tau, False, np.zeros(2), True)
+            twice = twice if trip is None else trip.t_ns * 1e-9
+        if twice is not None:
+            break
+    assert once is not None and twice == once
 
 
 def test_a_torque_held_at_its_limits_trips_after_the_window_and_one_that_touches_them_does_not():
@@ -400,3 +416,36 @@ def test_recover_over_the_service_is_refused_while_the_cause_persists_and_accept
     h.state(k[0] * 1_000_000, q=Q0 + np.array([0.0, 0.01, 0.0, 0.0]))
     assert h.spin_until(lambda: len(h.commands) > n)
     assert h.commands[-1].effort[1] < -0.1
+
+
+def test_a_ros_run_that_diverges_publishes_records_and_exits_4_as_the_inproc_run(tmp_path):
+    from procs import RIC, ros_env
+
+    from ric_bringup.control_verdict import guard_events
+    from ric_bringup.recording import read_recording
+
+    cfg = {"ric_controller": {"ros__parameters": {**X30, **UNCLAMPED}}}
+    cfg["ric_sim"] = {"ros__parameters": {"effort_limits": [1e6] * 4}}
+    path = tmp_path / "diverging.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    runs = {}
+    for transport in ("ros", "inproc"):
+        out = tmp_path / transport
+        r = subprocess.run(
+            [RIC, "run", "--scenario", "paper", "--config", str(path), "--duration", "0.5"]
+            + ["--no-plot", "--transport", transport, "--out", str(out)],
+            capture_output=True,
+            text=True,
+            env=ros_env(),
+            timeout=300,
+        )
+        assert r.returncode == 4, (transport, r.stdout, r.stderr)
+        m = json.loads((out / "metrics.json").read_text())
+        runs[transport] = (m, guard_events(read_recording(out)[0]))
+    (ros, ros_events), (inproc, inproc_events) = runs["ros"], runs["inproc"]
+    assert ros["guard"]["trips"] == 1 and ros["healthy"]
+    # the node trips at the state the in-process core trips at, for the same cause
+    assert ros["guard"]["first_trip_s"] == inproc["guard"]["first_trip_s"]
+    assert ros["guard"]["first_cause"] == inproc["guard"]["first_cause"] == "ripple_growth"
+    assert [e["event"] for e in ros_events] == ["trip"]
+    assert ros_events[0]["message"] == inproc_events[0]["message"]

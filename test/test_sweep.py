@@ -156,6 +156,7 @@ def test_unclamped_runs_lift_every_clamp_with_values_both_nodes_accept():
     ctl, sim = params["ric_controller"], params["ric_sim"]
     assert min(ctl["torque_limits"]) >= 1e6 and min(sim["effort_limits"]) >= 1e6
     assert ctl["max_torque_step"] == 0.0  # 0: the rate limit off
+    assert ctl["guard.enabled"] is False  # nor does the guard hold the arm
     for node, values in params.items():
         specs = _specs(node)
         for name, value in values.items():
