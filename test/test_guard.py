@@ -449,3 +449,46 @@ def test_a_ros_run_that_diverges_publishes_records_and_exits_4_as_the_inproc_run
     assert ros["guard"]["first_cause"] == inproc["guard"]["first_cause"] == "ripple_growth"
     assert [e["event"] for e in ros_events] == ["trip"]
     assert ros_events[0]["message"] == inproc_events[0]["message"]
+
+
+def test_recover_on_a_diverging_run_is_refused_while_the_arm_moves_then_it_trips_again():
+    """In-process, step by step: the paper x30 (clamped) trips; ~/recover at once is
+    refused (the joints still move), once the hold has stopped them it is accepted, and
+    with the gains that diverged still set the loop diverges and trips again, counted."""
+    from ric_bringup.inproc import build
+    from ric_bringup.scenarios import prepare_config
+    from ric_sim.ft_output import ft_output
+
+    cfg = prepare_config(scenario="paper", params={"ric_controller": X30})
+    sim, sim_p, ctl, _ = build(cfg)
+    ft = ft_output(sim_p)
+    try:
+
+        def step():
+            ns, s = sim.stamp_ns, sim.state
+            force, torque = ft.wrench(ns, s.force, s.torque)
+            ctl.add_wrench(ns, sim.world.wrench_frame, force, torque)
+            out = ctl.step(ns, s.q, s.dq)
+            sim.answer(sim.clamp(out.tau))
+            return ns, s
+
+        while ctl.guard.tripped is None and sim.stamp_ns < 1_000_000_000:
+            step()
+        trip = ctl.guard.tripped
+        assert trip is not None and trip.t_ns < 300_000_000
+        ok, why = ctl.recover()
+        assert not ok and why.startswith("the arm still moves")
+        while True:  # held until the joints are at rest
+            _, s = step()
+            if np.abs(s.dq).max() < P["guard.recover_max_joint_speed"]:
+                break
+        ok, why = ctl.recover()
+        assert ok, why
+        assert ctl.guard.tripped is None and ctl.guard.trips == 1
+        start = sim.stamp_ns
+        while ctl.guard.tripped is None and sim.stamp_ns < start + 1_000_000_000:
+            step()
+        assert ctl.guard.trips == 2  # the same gains, the same loop: tripped again
+        assert [e.kind for e in ctl.guard.take_events()] == ["trip", "recover", "trip"]
+    finally:
+        sim.world.close()
