@@ -50,12 +50,39 @@ def guard_events(topics) -> list[dict]:
     return events
 
 
-def guard_summary(events: list[dict]) -> dict:
-    """metrics.json's ``guard``: the trips, the first one's time and cause, and whether
-    the run ended tripped (no recovery after the last trip)."""
+def guard_peaks(topics) -> dict:
+    """The largest value each of the guard's detectors saw, from the controller's last
+    /diagnostics in a recording (``guard_peak_*``; {} when none came): the run's margin
+    to the thresholds."""
+    from .recording import deserialize
+
+    peaks: dict = {}
+    for rec in deserialize(topics, contract.DIAGNOSTICS):
+        for st in rec[-1].status:
+            if st.name.startswith(contract.CONTROLLER_NODE):
+                found = {
+                    kv.key.removeprefix("guard_peak_"): kv.value
+                    for kv in st.values
+                    if kv.key.startswith("guard_peak_")
+                }
+                if found:
+                    peaks = found
+    out = {}
+    for key, value in peaks.items():
+        try:
+            out[key] = float(value)
+        except ValueError:
+            out[key] = math.nan
+    return out
+
+
+def guard_summary(events: list[dict], peaks: dict | None = None) -> dict:
+    """metrics.json's ``guard``: the trips, the first one's time and cause, whether the
+    run ended tripped (no recovery after the last trip), and the detectors' ``peaks``."""
     trips = [e for e in events if e["event"] == "trip"]
     latched = bool(events) and events[-1]["event"] == "trip"
     return {
+        "peaks": peaks or {},
         "trips": len(trips),
         "first_trip_s": trips[0]["t_s"] if trips else None,
         "first_cause": trips[0]["cause"] if trips else None,
@@ -106,7 +133,7 @@ def task_error(m: dict, ctl: dict) -> dict:
 def control_report(m: dict, topics, ctl: dict) -> dict:
     """The keys the control verdict adds to a run's metrics ``m``: ``guard``,
     ``task_error``, ``control_ok`` and ``control_problems`` (each reason it failed)."""
-    guard = guard_summary(guard_events(topics))
+    guard = guard_summary(guard_events(topics), guard_peaks(topics))
     err = task_error(m, ctl)
     problems = []
     if not m.get("stable", True):

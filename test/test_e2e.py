@@ -327,7 +327,13 @@ def test_a_crank_that_falls_more_than_half_a_turn_behind_is_driven_forward(tmp_p
     model = RobotModel(package_urdf(), "ee")
     p0 = model.evaluate(np.deg2rad([90.0, 30.0, -110.0, -40.0]), np.zeros(4)).p
     centre = [float(p0[0]) - 0.15, float(p0[1])]
-    m = run(mode="ric", out=tmp_path, params={"/**": {"crank.centre": centre}})
+    # without the guard, which holds the arm once the crank is 90° behind: the law's own
+    # answer to a lost crank is the subject here
+    m = run(
+        mode="ric",
+        out=tmp_path,
+        params={"/**": {"crank.centre": centre}, "ric_controller": {"guard.enabled": False}},
+    )
     assert m["crank_tracking_max_deg"] > 180.0
     assert abs(m["crank_angle_final_deg"] - 360.0) < 5.0, m["crank_angle_final_deg"]
     # ... a run that lost the crank for a while is not a stable run

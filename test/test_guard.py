@@ -310,6 +310,9 @@ def test_no_shipped_scenario_trips_the_guard(tmp_path, scenario, mode):
     )
     assert m["guard"]["trips"] == 0, m["guard"]["first_trip"]
     assert m["guard"]["events"] == []
+    pk = m["guard"]["peaks"]  # what it saw, from the controller's last /diagnostics
+    assert 0 < pk["rotation_error_deg"] < P["guard.max_rotation_error_deg"]
+    assert pk["saturation_s"] <= P["guard.saturation_window_s"]
 
 
 def _ric(args):

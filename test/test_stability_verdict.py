@@ -117,7 +117,8 @@ X30 = {
     "M_j_des": [0.03, 0.0001, 0.0001, 0.03],
     "B_j_des": [10.954, 0.2, 0.2, 10.954],
 }
-UNCLAMPED = {"torque_limits": [1.0e6] * 4, "max_torque_step": 0.0}
+# every protection lifted: the clamps, and the guard that would hold the arm at 0.19 s
+UNCLAMPED = {"torque_limits": [1.0e6] * 4, "max_torque_step": 0.0, "guard.enabled": False}
 
 
 @pytest.mark.parametrize(
