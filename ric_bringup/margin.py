@@ -1,0 +1,400 @@
+"""The stability margin of the sampled closed loop at postures along a run's path.
+
+The loop is everything one control step does: the law, the force filter, the measurement
+delay, the rate, the crank's closed chain or the wall's contact. Whether it is stable at a
+posture is measured, not guessed: the very cores a run steps (:func:`ric_bringup.inproc.build`)
+are *parked* at that posture, the target held there (the trajectory frozen at that time:
+zero target velocity and acceleration), the torque clamps and the rate limit lifted (the
+margin is of the linear loop: a clamp only hides growth), the F/T noise off (a stable loop
+driven by noise never decays below it), and the arm let go from the state the path had
+there (its own velocity) with a small fixed kick on every joint. The deviation then decays
+(a stable loop) or grows (an unstable one) by a factor ``rho`` per step, which the envelope
+of the joint velocity gives (:func:`decay_factor`); one that passes a bound
+far beyond the effort limits has diverged.
+
+``rho`` is the spectral radius of the sampled loop's linearisation at that posture, as far
+as the kick excites its modes: :func:`identified_radius` computes that radius the other
+way, from the eigenvalues of the one-step map ``d[k+1] = A d[k]`` identified by least
+squares from the same parked run (``d`` the differences of the measured state: they
+remove the unknown equilibrium), and the tests hold the two to each other.
+
+Postures come from a planned in-process run of the scenario (the run ``ric run`` would
+make, before any real run: :func:`planned_margin`) or from a recorded run's params file
+(the planned run of the recording's parameters is the recorded run, bit for bit: lockstep).
+The states of the postures are snapshots taken during that one run: pybullet's
+``saveState``/``restoreState`` (which restores the bodies' positions and velocities; the
+crank's constraint and the wall are objects of the world, unchanged) and a copy of the
+controller core and of the simulator core's step index and delayed states.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import ric_msgs_py as contract
+
+# The parked run: this long at most [s] (it stops early once the deviation grew by
+# GROWTH_STOP), kicked at its first step with KICK_SHARE of each joint's effort limit
+# (alternating in sign, so every joint moves and the kick is no pure self-motion).
+PARK_S = 1.0
+KICK_SHARE = 1e-3
+GROWTH_STOP = 1e3
+# a parked run has diverged once a torque passes GROWTH_STOP times the largest effort limit
+DIVERGED_NM = GROWTH_STOP
+WINDOW_S = 0.01  # the envelope's window
+FLOOR = 1e-12  # an envelope below this (Nm per step², rad/s) is rounding
+# the simulator's floor is reached when the envelope rose this far above it; a decay is
+# fitted down to this factor above it
+FLOOR_REACHED = 30.0
+FLOOR_MARGIN = 10.0
+# rho within this of 1 cannot be told from 1 with a parked run of PARK_S (the fit's
+# resolution): |sigma| below RESOLUTION_PER_S reads "marginal", which is not stable.
+RESOLUTION_PER_S = 0.5
+POSTURES = 12
+UNLIMITED = 1.0e9  # the lifted clamps [Nm]
+
+
+@dataclass
+class Posture:
+    """The margin at one posture of the path.
+
+    Attributes:
+        t_s: the time of the path the posture is at [s].
+        q_deg: the joint angles there (m,) [deg].
+        rho: the deviation's growth factor per control step (< 1: it decays).
+        sigma_per_s: the decay rate ln(rho) * rate_hz [1/s] (< 0: it decays).
+        rho_identified: the spectral radius of the identified one-step map (nan: not
+            computed).
+        diverged: the parked run grew by GROWTH_STOP before its end.
+    """
+
+    t_s: float
+    q_deg: list
+    rho: float
+    sigma_per_s: float
+    rho_identified: float = math.nan
+    diverged: bool = False
+
+    @property
+    def margin_per_s(self) -> float:
+        """-sigma [1/s]: how fast a deviation dies out (< 0: it grows)."""
+        return -self.sigma_per_s
+
+    @property
+    def stable(self) -> bool:
+        return bool(math.isfinite(self.sigma_per_s) and self.sigma_per_s < -RESOLUTION_PER_S)
+
+
+@dataclass
+class Margin:
+    """The margin along a path: per posture, the weakest, and the verdict."""
+
+    rate_hz: float
+    postures: list = field(default_factory=list)
+
+    @property
+    def weakest(self) -> Posture:
+        return max(
+            self.postures, key=lambda p: p.sigma_per_s if math.isfinite(p.sigma_per_s) else math.inf
+        )
+
+    @property
+    def stable(self) -> bool:
+        return bool(self.postures) and all(p.stable for p in self.postures)
+
+    def as_dict(self) -> dict:
+        w = self.weakest
+        return {
+            "method": "parked run decay (target held, clamps lifted)",
+            "rate_hz": self.rate_hz,
+            "resolution_per_s": RESOLUTION_PER_S,
+            "stable": self.stable,
+            "weakest": {**dataclasses.asdict(w), "margin_per_s": w.margin_per_s},
+            "postures": [
+                {**dataclasses.asdict(p), "margin_per_s": p.margin_per_s, "stable": p.stable}
+                for p in self.postures
+            ],
+        }
+
+
+# -- the envelope's growth ---------------------------------------------------------------
+def window_rms(e: np.ndarray, w: int) -> np.ndarray:
+    """RMS of ``e`` (n,) over consecutive windows of ``w`` samples (the last partial one
+    dropped)."""
+    n = len(e) // w
+    return np.sqrt(np.mean(e[: n * w].reshape(n, w) ** 2, axis=1))
+
+
+def _theil_sen(x: np.ndarray, y: np.ndarray) -> float:
+    """The median of the slopes between all pairs of points at least a quarter of the
+    span apart: a line fit that isolated bursts (the constraint solver's) do not pull."""
+    i, j = np.triu_indices(len(x), k=max(1, len(x) // 4))
+    return float(np.median((y[j] - y[i]) / (x[j] - x[i])))
+
+
+def _floor(env: np.ndarray) -> float:
+    """The envelope's floor: the median of its last fifth (at least FLOOR)."""
+    return max(FLOOR, float(np.median(env[-max(2, len(env) // 5) :])))
+
+
+def fit_span(env: np.ndarray) -> tuple[int, int]:
+    """The windows [start, end) of the envelope ``env`` a decay is fitted over.
+
+    The simulator has a floor of its own (the crank's constraint solver leaves a ripple of
+    some 0.05 Nm in the torque's second difference and 5e-4 rad/s in the joint velocity of
+    an arm at rest), so a decay is fitted from the envelope's peak down to
+    ``FLOOR_MARGIN`` times the floor (the median of the last fifth of the windows), over
+    the later half of those windows (the early ones carry the fast modes that die first:
+    the slowest mode is what the margin is). When no floor is reached (a slow decay, or
+    growth): the later half of all the windows."""
+    n = len(env)
+    floor = _floor(env)
+    peak = int(np.argmax(env))
+    end = n
+    if env[peak] > FLOOR_REACHED * floor:
+        below = np.flatnonzero(env[peak:] < FLOOR_MARGIN * floor)
+        end = peak + (int(below[0]) if len(below) else n - peak)
+    else:
+        peak = 1  # after the kick's window
+    start = peak + (end - peak) // 2 if end - peak >= 6 else peak
+    return start, end
+
+
+def decay_factor(signal: np.ndarray, w: int) -> float:
+    """The per-sample growth factor of the envelope of ``signal`` (n, c): the windowed RMS
+    (``w`` samples) of its norm over the channels, its log fitted by a line
+    (:func:`_theil_sen`) over :func:`fit_span`'s windows. nan when fewer than 3 windows
+    qualify."""
+    e = np.sqrt(np.sum(np.asarray(signal, float) ** 2, axis=1))
+    env = window_rms(e, w)
+    if len(env) < 4 or not np.all(np.isfinite(env)):
+        return math.nan
+    start, end = fit_span(env)
+    idx = np.arange(start, end)
+    idx = idx[env[idx] > FLOOR]
+    if len(idx) < 3:
+        return math.nan
+    slope = _theil_sen(idx.astype(float), np.log(env[idx]))
+    return float(math.exp(slope / w))
+
+
+def identified_radius(x: np.ndarray) -> float:
+    """The spectral radius of A in d[k+1] = A d[k], d the first differences of the state
+    samples ``x`` (n, c), fitted by least squares (each channel scaled to unit RMS; the
+    min-norm solution, so directions the data never moves in read as eigenvalue 0)."""
+    d = np.diff(np.asarray(x, float), axis=0)
+    scale = np.sqrt(np.mean(d**2, axis=0))
+    keep = scale > 0
+    d = d[:, keep] / scale[keep]
+    X, Y = d[:-1], d[1:]
+    A = np.linalg.lstsq(X, Y, rcond=1e-10)[0].T
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
+# -- snapshots -----------------------------------------------------------------------------
+@dataclass
+class _Snapshot:
+    k: int
+    bullet: int
+    state: object
+    delayed: deque | None
+    world_t: float
+    world_steps: int
+    world_tau: np.ndarray
+    last_valid: np.ndarray
+    ctl: object
+
+
+def _copy_core(ctl):
+    """A copy of the controller core's state (the model, task and loggers shared)."""
+    memo = {id(getattr(ctl, n)): getattr(ctl, n) for n in ("model", "task", "log", "rejected")}
+    return copy.deepcopy(ctl, memo)
+
+
+def _snapshot(sim, ctl) -> _Snapshot:
+    w = sim.world
+    return _Snapshot(
+        sim.k,
+        w.client.saveState(),
+        sim.state,
+        None if sim._delayed is None else deque(sim._delayed, maxlen=sim._delayed.maxlen),
+        w.t,
+        w.steps,
+        w.tau.copy(),
+        sim.last_valid.copy(),
+        _copy_core(ctl),
+    )
+
+
+def _restore(sim, snap: _Snapshot):
+    w = sim.world
+    w.client.restoreState(snap.bullet)
+    w.t, w.steps, w.tau = snap.world_t, snap.world_steps, snap.world_tau.copy()
+    sim.k, sim.state, sim.last_valid = snap.k, snap.state, snap.last_valid.copy()
+    if snap.delayed is not None:
+        sim._delayed = deque(snap.delayed, maxlen=snap.delayed.maxlen)
+    return _copy_core(snap.ctl)
+
+
+# -- the runs ------------------------------------------------------------------------------
+def _loop(
+    sim, ctl, ft, wrench_frame, steps: int, target=None, on_state=None, kick=None, bound=math.inf
+):
+    """Step the cores as :func:`ric_bringup.inproc.run_inproc` does, ``steps`` times;
+    ``on_state(sim, ctl)`` before each state is answered; ``kick`` (m,) [Nm] added to the
+    first command; a parked run (no ``on_state``) stops once a torque passes ``bound``
+    [Nm]. Returns per step (tau (m,), dq (m,), the state vector for
+    :func:`identified_radius`)."""
+    from .scenarios import target_send_s
+
+    send_ns = None
+    if target is not None:
+        send_s = target_send_s(target)
+        send_ns = round(send_s * 1e9) if send_s < math.inf else None
+    taus, dqs, xs = [], [], []
+    for i in range(steps):
+        ns, s = sim.stamp_ns, sim.state
+        if on_state is not None:
+            on_state(sim, ctl)
+        force, torque = ft.wrench(ns, s.force, s.torque)
+        if send_ns is not None and ns >= send_ns:
+            ctl.target_pose(
+                contract.WORLD_FRAME,
+                target["target_pose.position"],
+                _xyzw(target["target_pose.orientation"]),
+                stamp_ns=round(target["target_pose.at_s"] * 1e9),
+            )
+            send_ns = None
+        ctl.add_wrench(ns, wrench_frame, force, torque)
+        step = ctl.step(ns, s.q, s.dq)
+        if step is None:
+            sim.advance(sim.fallback("zero"))
+            continue
+        tau = step.tau if kick is None or i else step.tau + kick
+        taus.append(tau)
+        dqs.append(s.dq)
+        xs.append(np.concatenate((s.q, s.dq, force, step.force, tau)))
+        if on_state is None:  # a parked run: stop once it clearly diverges
+            if not np.all(np.abs(tau) < bound):  # (a NaN too)
+                break
+            sim.advance(tau)
+        else:
+            sim.answer(sim.clamp(step.tau))
+    return np.array(taus), np.array(dqs), np.array(xs)
+
+
+def _xyzw(orientation) -> tuple:
+    """The scenario's target orientation as (x, y, z, w) (it is written so)."""
+    return tuple(float(v) for v in orientation)
+
+
+def _parked(sim, ctl, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float) -> Posture:
+    from ric_controller.trajectory import Hold
+
+    ctl = _restore(sim, snap)
+    t = snap.k * sim.step_ns * 1e-9
+    x_d = ctl.trajectory.sample(t)[0]
+    ctl.trajectory = Hold(np.asarray(x_d, float).copy())
+    ctl.pending_target = None
+    ctl.blend = None
+    m = ctl.model.m
+    ctl.limits = np.full(m, UNLIMITED)
+    ctl.params = {**ctl.params, "max_torque_step": 0.0}
+    limits = sim.world.effort_limits
+    sim.world.effort_limits = np.full(m, UNLIMITED)
+    try:
+        kick = KICK_SHARE * limits * np.where(np.arange(m) % 2, -1.0, 1.0)
+        steps = max(30, round(PARK_S * rate_hz))
+        bound = DIVERGED_NM * float(np.max(limits))
+        tau, dq, x = _loop(sim, ctl, ft_plain, wrench_frame, steps, kick=kick, bound=bound)
+    finally:
+        sim.world.effort_limits = limits
+    w = max(3, round(WINDOW_S * rate_hz))
+    diverged = len(tau) < steps
+    if diverged:
+        # it grew from the kick's size past DIVERGED_NM times the limit within len(tau)
+        # steps: at least this factor per step (a fit needs more windows than it took)
+        grown = DIVERGED_NM * float(np.max(limits)) / float(np.max(np.abs(kick)))
+        rho = grown ** (1.0 / max(1, len(tau)))
+        start, end = 0, 0
+    else:
+        # the joint velocity: every mode of the loop moves the joints. (The torque's
+        # second difference, tried too, has floors of its own: the crank's constraint
+        # solver leaves 0.05 Nm of it under load and 1e-10 Nm at rest, above where the
+        # joint velocity still decays cleanly, and a fit cannot tell a floor from a slow
+        # mode; a loop that diverges is caught by the torque's bound above.)
+        rho = decay_factor(dq, w)
+        # the one-step map is identified over the span the joint velocity is fitted over
+        env = window_rms(np.sqrt(np.sum(dq**2, axis=1)), w)
+        start, end = fit_span(env) if len(env) >= 4 else (0, len(x) // w)
+        start, end = start * w, end * w
+    sigma = math.log(rho) * rate_hz if rho > 0 else math.nan
+    q = snap.state.q
+    return Posture(
+        t_s=t,
+        q_deg=[round(float(v), 3) for v in np.degrees(q)],
+        rho=rho,
+        sigma_per_s=sigma,
+        rho_identified=(
+            identified_radius(x[start:end]) if end - start > 3 * x.shape[1] else math.nan
+        ),
+        diverged=diverged,
+    )
+
+
+def planned_margin(cfg: dict, duration: float, postures: int = POSTURES) -> Margin:
+    """The margin at ``postures`` postures evenly in time over ``duration`` [s] of the
+    lockstep run of the params file ``cfg`` (prepared as :func:`orchestrator.run`
+    prepares it), the first at t = 0, the last at the end."""
+    from ric_sim.ft_output import FtOutput, ft_output
+
+    from .inproc import build
+    from .scenarios import run_params
+
+    sim, sim_p, ctl, ctl_p = build(cfg, "ric_margin")
+    try:
+        rate = sim_p["rate_hz"]
+        n = max(1, round(duration * rate))
+        n_post = max(1, int(postures))
+        at = sorted({min(n - 1, round(i * n / max(1, n_post - 1))) for i in range(n_post)})
+        snaps: list[_Snapshot] = []
+
+        def take(sim_, ctl_):
+            if len(snaps) < len(at) and sim_.k == at[len(snaps)]:
+                snaps.append(_snapshot(sim_, ctl_))
+
+        ft = ft_output(sim_p)
+        frame = sim.world.wrench_frame
+        _loop(sim, ctl, ft, frame, n, target=run_params(cfg), on_state=take)
+        # the noise off: a stable loop driven by noise never decays below it
+        ft_plain = FtOutput(sim_p["ft.bias"], 0.0, sim_p["ft.seed"])
+        out = Margin(rate_hz=rate)
+        for snap in snaps:
+            out.postures.append(_parked(sim, ctl, ft_plain, frame, snap, rate))
+        for snap in snaps:
+            sim.world.client.removeState(snap.bullet)
+        return out
+    finally:
+        sim.world.close()
+
+
+def margin_of_run(folder: str | Path, postures: int = POSTURES) -> Margin:
+    """The margin along a recorded run's path: its params file's planned run (a lockstep
+    run is deterministic, so it is the recorded run), over its duration."""
+    import yaml
+
+    folder = Path(folder)
+    cfg = yaml.safe_load((folder / "params.yaml").read_text())
+    from .config import node_params
+
+    stop = float(node_params(cfg, contract.SIM_NODE).get("stop_at_s", 0.0) or 0.0)
+    if stop <= 0:
+        raise ValueError(f"{folder}/params.yaml has no ric_sim stop_at_s: not a run's folder")
+    return planned_margin(cfg, stop, postures)
