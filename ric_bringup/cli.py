@@ -277,6 +277,7 @@ def _run(args) -> int:
             namespace=args.namespace,
             transport=args.transport,
             foxglove=(args.foxglove_host, args.foxglove_port) if args.foxglove else None,
+            margin_postures=0 if args.no_margin else args.margin_postures,
         )
     except FileExistsError as exc:  # --out names the folder of an earlier run
         return _refused("run", f"{exc}; name another --out, or remove that folder")
@@ -363,6 +364,9 @@ def _metrics(args) -> int:
     m.setdefault("wall_time_s", float("nan"))
     m.setdefault("realtime_factor", float("nan"))
     rec = Path(args.recording)
+    from .margin import saved_margin, verdict
+
+    verdict(m, saved_margin(rec))  # the margin its run computed, when it did
     out = (
         Path(args.out)
         if args.out
@@ -614,6 +618,10 @@ def build_parser() -> argparse.ArgumentParser:
         "/NAME/ric_controller/...), so that several arms share a domain",
     )
     r.add_argument("--no-plot", action="store_true", help="do not draw the figures")
+    from .margin import add_parser as margin_parser
+    from .margin import add_run_options as margin_options
+
+    margin_options(r)
     r.add_argument(
         "--no-low-latency",
         action="store_true",
@@ -726,6 +734,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_engine_options(sw, out_default=None, jobs=False)  # --engine, --address, --transport
     sw.set_defaults(func=_sweep)
+    margin_parser(sub)
     # commands whose arguments are their own: main hands them over before parsing
     for name, text in (
         (

@@ -32,6 +32,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import sys
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -58,6 +59,9 @@ FLOOR_MARGIN = 10.0
 # resolution): |sigma| below RESOLUTION_PER_S reads "marginal", which is not stable.
 RESOLUTION_PER_S = 0.5
 POSTURES = 12
+# the one-step map is identified from at least this many samples per state coordinate
+# (fewer: the crank's solver floor is reached early, and the fit is the floor's)
+LS_SAMPLES = 10
 UNLIMITED = 1.0e9  # the lifted clamps [Nm]
 
 
@@ -343,7 +347,7 @@ def _parked(sim, ctl, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float) -
         rho=rho,
         sigma_per_s=sigma,
         rho_identified=(
-            identified_radius(x[start:end]) if end - start > 3 * x.shape[1] else math.nan
+            identified_radius(x[start:end]) if end - start >= LS_SAMPLES * x.shape[1] else math.nan
         ),
         diverged=diverged,
     )
@@ -398,3 +402,272 @@ def margin_of_run(folder: str | Path, postures: int = POSTURES) -> Margin:
     if stop <= 0:
         raise ValueError(f"{folder}/params.yaml has no ric_sim stop_at_s: not a run's folder")
     return planned_margin(cfg, stop, postures)
+
+
+# -- the verdict -------------------------------------------------------------------------
+def verdict(m: dict, margin: dict | None) -> dict:
+    """The stability verdict of a run's metrics ``m`` (changed in place and returned),
+    from the ``margin`` along its path (:meth:`Margin.as_dict`; None: not computed) and
+    the run itself (docs/metrics.md):
+
+    - ``stable``: every torque and state finite, the loop stable at every posture of the
+      path (its margin above the resolution), and no oscillation left at the end of the
+      run that the measured force does not explain (``torque_ripple_unexplained_nm``
+      below the signal rule's limit: a limit cycle of something the linear loop does not
+      have, a joint stop). Without a margin, the signal rule's verdict;
+    - ``stable_signals``: the signal rule's verdict (:func:`metrics.torque_stability`),
+      kept as evidence beside its columns;
+    - ``stable_by``: which of the two decided; ``stability_problems``: why not stable;
+    - ``margin_weakest_per_s``, ``margin_weakest_rho``, ``margin_weakest_t_s``: the
+      weakest posture's margin (−σ [1/s]), growth factor per step and time of the path.
+    """
+    from .metrics import RIPPLE_LIMIT_NM
+
+    signals = bool(m.get("stable_signals", m.get("stable", False)))
+    m["stable_signals"] = signals
+    problems = []
+    if not m.get("finite", True):
+        problems.append("a torque or state was not finite")
+    if margin is None:
+        m["stable_by"] = "signals"
+        if signals:
+            m["stable"] = not problems
+        else:
+            m["stable"] = False
+            problems.append("the torque's signals (saturation, rate limit, ripple growth)")
+        m["stability_problems"] = problems
+        return m
+    m["stable_by"] = "margin"
+    m["stability_margin"] = margin
+    w = margin["weakest"]
+    m["margin_weakest_per_s"] = w["margin_per_s"]
+    m["margin_weakest_rho"] = w["rho"]
+    m["margin_weakest_t_s"] = w["t_s"]
+    if not margin["stable"]:
+        problems.append(
+            f"the loop is not stable at t = {w['t_s']:.3f} s of the path "
+            f"(rho {w['rho']:.4g} per step, sigma {w['sigma_per_s']:.4g} 1/s"
+            + (", diverged" if w.get("diverged") else "")
+            + ")"
+        )
+    unexplained = m.get("torque_ripple_unexplained_nm", 0.0)
+    if isinstance(unexplained, float) and unexplained >= RIPPLE_LIMIT_NM:
+        problems.append(
+            f"an oscillation of {unexplained:.3g} Nm the measured force does not explain "
+            "lasts to the end of the run"
+        )
+    m["stable"] = not problems
+    m["stability_problems"] = problems
+    return m
+
+
+def summary_line(m: dict) -> str:
+    """The verdict's line of a run's summary."""
+    if "stable" not in m:
+        return ""
+    by = m.get("stable_by", "signals")
+    if by == "margin":
+        margin = (
+            f"weakest margin {m['margin_weakest_per_s']:.3g} 1/s "
+            f"(rho {m['margin_weakest_rho']:.6f} per step) at t = {m['margin_weakest_t_s']:.3f} s"
+        )
+    else:
+        margin = "no margin computed: the torque's signals decided"
+    head = "stable" if m["stable"] else "NOT STABLE: " + "; ".join(m.get("stability_problems", []))
+    return f"{head}; {margin}"
+
+
+# -- output ------------------------------------------------------------------------------
+def table(margin: Margin) -> str:
+    """The margin per posture, as text lines."""
+    lines = [
+        f"{'t [s]':>7} {'rho/step':>10} {'sigma [1/s]':>12} {'rho (LS)':>10}  verdict  q [deg]"
+    ]
+    for p in margin.postures:
+        lines.append(
+            f"{p.t_s:7.3f} {p.rho:10.6f} {p.sigma_per_s:12.3f} {p.rho_identified:10.6f}  "
+            f"{'stable  ' if p.stable else 'UNSTABLE'} "
+            f"{', '.join(f'{v:.1f}' for v in p.q_deg)}" + ("  (diverged)" if p.diverged else "")
+        )
+    return "\n".join(lines)
+
+
+def plot(margin: Margin, path: Path, title: str = "") -> Path:
+    """The margin −σ over the path (a point per posture; red: not stable)."""
+    from .figures import headless
+    from .figures import save as save_fig
+
+    plt = headless()
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    t = [p.t_s for p in margin.postures]
+    mg = [p.margin_per_s for p in margin.postures]
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.axhspan(-RESOLUTION_PER_S, RESOLUTION_PER_S, color="0.85", lw=0)
+    ax.plot(t, mg, "-", color="0.6", lw=1)
+    for p in margin.postures:
+        ax.plot(p.t_s, p.margin_per_s, "o" if p.stable else "x", color="C0" if p.stable else "C3")
+    if any(not p.stable for p in margin.postures):
+        ax.set_yscale("symlog", linthresh=10.0)
+    w = margin.weakest
+    ax.annotate(f"weakest {w.margin_per_s:.3g} 1/s", (w.t_s, w.margin_per_s))
+    ax.set_xlabel("posture: time of the path [s]")
+    ax.set_ylabel("margin -sigma [1/s]")
+    ax.set_title(title or "stability margin along the path (> 0: a deviation decays)")
+    return save_fig(fig, path)
+
+
+# exit code of ``ric margin`` when the loop is not stable at some posture of the path
+EXIT_NOT_STABLE = 4
+
+
+def write(margin: Margin, out: Path, title: str = "") -> tuple[Path, Path]:
+    """``margin.json`` and ``margin.png`` in ``out`` (created)."""
+    import json
+
+    out.mkdir(parents=True, exist_ok=True)
+    js = out / "margin.json"
+    js.write_text(json.dumps(margin.as_dict(), indent=2))
+    return js, plot(margin, out / "margin.png", title)
+
+
+def from_dict(d: dict) -> Margin:
+    """A :class:`Margin` from its :meth:`Margin.as_dict`."""
+    names = {f.name for f in dataclasses.fields(Posture)}
+    return Margin(
+        rate_hz=d["rate_hz"],
+        postures=[Posture(**{k: v for k, v in p.items() if k in names}) for p in d["postures"]],
+    )
+
+
+def cli(args) -> int:
+    """``ric margin``: the margin along a scenario's planned path or a recorded run's."""
+    import time
+
+    from ric_msgs_py.params import ParameterConfigError
+
+    from .config import node_params
+    from .errors import RunError
+    from .scenarios import prepare_config, run_params
+
+    started = time.monotonic()
+    try:
+        if args.run:
+            folder = Path(args.run)
+            if not (folder / "params.yaml").is_file():
+                print(
+                    f"ric margin: {folder} holds no params.yaml: not a run's folder",
+                    file=sys.stderr,
+                )
+                return 2
+            margin = margin_of_run(folder, args.postures)
+            out = Path(args.out) if args.out else folder
+            what = str(folder)
+        else:
+            cfg = prepare_config(args.config, args.mode, True, None, args.scenario)
+            section = run_params(cfg)
+            ctl = node_params(cfg, contract.CONTROLLER_NODE)
+            duration = (
+                args.duration
+                or section["duration_s"]
+                or (ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0)
+            )
+            margin = planned_margin(cfg, float(duration), args.postures)
+            mode = ctl.get("mode", "ric")
+            name = Path(str(args.scenario or "crank_task")).stem
+            out = Path(args.out or Path("runs") / f"margin-{name}-{mode}")
+            what = f"{name}, mode {mode}, {duration:g} s planned"
+    except (RunError, ParameterConfigError, ValueError, OSError) as exc:
+        print(f"ric margin: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"ric margin: {what}: {len(margin.postures)} postures, parked {PARK_S:g} s each "
+        f"({time.monotonic() - started:.1f} s)"
+    )
+    print(table(margin))
+    w = margin.weakest
+    print(
+        f"weakest posture: t = {w.t_s:.3f} s, q = [{', '.join(f'{v:.2f}' for v in w.q_deg)}] deg: "
+        f"rho {w.rho:.6f} per step, sigma {w.sigma_per_s:.3f} 1/s, margin {w.margin_per_s:.3f} 1/s"
+    )
+    js, png = write(margin, out, f"stability margin: {what}")
+    print(f"margin: {js}\nfigure: {png}")
+    if margin.stable:
+        print("stable at every posture of the path")
+        return 0
+    bad = [p for p in margin.postures if not p.stable]
+    print(
+        f"ric margin: NOT stable at {len(bad)} of {len(margin.postures)} postures "
+        f"(t = {', '.join(f'{p.t_s:.3f}' for p in bad)} s)",
+        file=sys.stderr,
+    )
+    return EXIT_NOT_STABLE
+
+
+def add_parser(sub) -> None:
+    """The ``ric margin`` subcommand."""
+    p = sub.add_parser(
+        "margin",
+        help="the stability margin of the sampled loop at postures along a scenario's "
+        "path (or a recorded run's): per posture, the weakest, a figure",
+    )
+    p.add_argument("run", nargs="?", help="a run's folder (its params.yaml): its path")
+    p.add_argument("--scenario", help="scenario name or params file (default: the paper's crank)")
+    p.add_argument("--config", help="ROS 2 params file, over the scenario (or alone)")
+    p.add_argument("--mode", choices=["conventional", "ric", "consistent"])
+    p.add_argument("--duration", type=float, help="simulated seconds of the path")
+    p.add_argument(
+        "--postures",
+        type=int,
+        default=POSTURES,
+        help=f"postures along the path (default {POSTURES})",
+    )
+    p.add_argument(
+        "--out",
+        help="folder of margin.json and margin.png "
+        "(default: the run's folder, or runs/margin-<scenario>-<mode>)",
+    )
+    p.set_defaults(func=cli)
+
+
+# postures of the margin a ``ric run`` computes before it runs (fewer than ``ric margin``'s
+# default: it runs before every run)
+RUN_POSTURES = 8
+
+
+def add_run_options(parser) -> None:
+    """``ric run``'s margin options."""
+    parser.add_argument(
+        "--no-margin",
+        action="store_true",
+        help="do not compute the stability margin along the path before the run "
+        "(the verdict then comes from the torque's signals alone)",
+    )
+    parser.add_argument(
+        "--margin-postures",
+        type=int,
+        default=RUN_POSTURES,
+        metavar="K",
+        help=f"postures of the margin along the path (default {RUN_POSTURES})",
+    )
+
+
+def run_margin(cfg: dict, duration: float, postures: int) -> dict | None:
+    """The margin of a run about to start (:meth:`Margin.as_dict`), or None when its
+    parameters cannot build the cores (the run itself then says why)."""
+    from ric_msgs_py.params import ParameterConfigError
+
+    try:
+        return planned_margin(cfg, duration, postures).as_dict()
+    except ParameterConfigError:
+        return None
+
+
+def saved_margin(recording: Path) -> dict | None:
+    """The margin a run computed (``margin.json`` in its folder), or None."""
+    import json
+
+    path = (recording if recording.is_dir() else recording.parent) / "margin.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None

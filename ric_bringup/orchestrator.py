@@ -411,6 +411,7 @@ def run(
     namespace: str = "",
     transport: str = "ros",
     scenario: str | Path | None = None,
+    margin_postures: int = 0,
 ) -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
@@ -442,6 +443,9 @@ def run(
             per-step code stepped in this process, lockstep only: :mod:`.inproc`; the
             same states, commands and metrics; ``domain_id``, ``ready_timeout``,
             ``on_ready`` and ``low_latency`` do not apply).
+        margin_postures: compute the stability margin at this many postures along the
+            path before the run (:mod:`.margin`; 0: none): ``stable`` then comes from it
+            and the run (``margin.json`` in ``out``), else from the torque's signals.
     Raises:
         NodeCrashed: a node exited during the run (the other one is stopped first).
         Interrupted: SIGINT/SIGTERM arrived (the nodes are stopped first).
@@ -476,6 +480,11 @@ def run(
         "sim_mode": "lockstep" if lockstep else "realtime",
         "transport": transport,
     }
+    margin = None
+    if margin_postures > 0:
+        from .margin import run_margin
+
+        margin = run_margin(cfg, float(duration), margin_postures)
     if transport == "inproc":
         from .inproc import run_inproc
 
@@ -492,6 +501,7 @@ def run(
             r["diagnostics"],
             limits,
             transport,
+            margin,
         )
     system = System(
         cfg,
@@ -550,6 +560,7 @@ def run(
         system.monitor.diagnostics,
         limits,
         transport,
+        margin,
     )
 
 
@@ -574,9 +585,12 @@ def _finish(
     diagnostics: dict,
     limits: dict,
     transport: str,
+    margin: dict | None = None,
 ) -> dict:
     """The metrics of a run from its recording, with the facts of the run itself (wall
-    time, start-up, health) added; written to ``out/metrics.json``."""
+    time, start-up, health) added, and the stability verdict from ``margin`` (the margin
+    along its path, also written to ``out/margin.json``; None: from the torque's signals);
+    written to ``out/metrics.json``."""
     metrics = metrics_from_recording(recording, duration)
     metrics["complete"] = (
         complete
@@ -596,6 +610,11 @@ def _finish(
     metrics["health"] = {"signals": signals, "limits": limits}
     metrics["healthy"] = not problems
     metrics["health_problems"] = problems
+    from .margin import verdict
+
+    verdict(metrics, margin)
+    if margin is not None:
+        (out / "margin.json").write_text(json.dumps(margin, indent=2))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
 
@@ -696,6 +715,10 @@ def format_summary(m: dict) -> str:
                     f"{'stable' if seg['stable'] else 'NOT stable'}"
                 )
             )
+    from .margin import summary_line
+
+    if summary_line(m):
+        lines.append(summary_line(m))
     if "healthy" in m:
         lines.append(
             "run healthy" if m["healthy"] else "RUN NOT HEALTHY: " + "; ".join(m["health_problems"])
