@@ -55,6 +55,11 @@ FLOOR = 1e-12  # an envelope below this (Nm per step², rad/s) is rounding
 # fitted down to this factor above it
 FLOOR_REACHED = 30.0
 FLOOR_MARGIN = 10.0
+# the last fifth of the envelope is a floor when it changes by less than this factor
+FLAT = 2.0
+# ... and scatters about its line by more than this (in ln), or lies this far below the peak
+SCATTER = 0.02
+RELATIVE_FLOOR = 1e-8
 # rho within this of 1 cannot be told from 1 with a parked run of PARK_S (the fit's
 # resolution): |sigma| below RESOLUTION_PER_S reads "marginal", which is not stable.
 RESOLUTION_PER_S = 0.5
@@ -143,9 +148,22 @@ def _theil_sen(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.median((y[j] - y[i]) / (x[j] - x[i])))
 
 
-def _floor(env: np.ndarray) -> float:
-    """The envelope's floor: the median of its last fifth (at least FLOOR)."""
-    return max(FLOOR, float(np.median(env[-max(2, len(env) // 5) :])))
+def _floor(env: np.ndarray) -> float | None:
+    """The envelope's floor, or None when it reaches none: the median of its last fifth
+    when that fifth is flat (it changes by less than FLAT over it, its slope fitted) and
+    is no clean exponential (its log scatters about the line by more than SCATTER, or it
+    lies RELATIVE_FLOOR below the peak: rounding). A slow mode, smooth, is no floor."""
+    tail = env[-max(3, len(env) // 5) :]
+    if not np.all(tail > 0):
+        return FLOOR
+    x, y = np.arange(len(tail), dtype=float), np.log(tail)
+    slope = _theil_sen(x, y)
+    if abs(slope) * len(tail) > math.log(FLAT):
+        return None
+    scatter = float(np.std(y - slope * x - np.median(y - slope * x)))
+    if scatter < SCATTER and tail.max() > RELATIVE_FLOOR * env.max():
+        return None
+    return max(FLOOR, float(np.median(tail)))
 
 
 def fit_span(env: np.ndarray) -> tuple[int, int]:
@@ -154,7 +172,7 @@ def fit_span(env: np.ndarray) -> tuple[int, int]:
     The simulator has a floor of its own (the crank's constraint solver leaves a ripple of
     some 0.05 Nm in the torque's second difference and 5e-4 rad/s in the joint velocity of
     an arm at rest), so a decay is fitted from the envelope's peak down to
-    ``FLOOR_MARGIN`` times the floor (the median of the last fifth of the windows), over
+    ``FLOOR_MARGIN`` times the floor (:func:`_floor`), over
     the later half of those windows (the early ones carry the fast modes that die first:
     the slowest mode is what the margin is). When no floor is reached (a slow decay, or
     growth): the later half of all the windows."""
@@ -162,7 +180,7 @@ def fit_span(env: np.ndarray) -> tuple[int, int]:
     floor = _floor(env)
     peak = int(np.argmax(env))
     end = n
-    if env[peak] > FLOOR_REACHED * floor:
+    if floor is not None and env[peak] > FLOOR_REACHED * floor:
         below = np.flatnonzero(env[peak:] < FLOOR_MARGIN * floor)
         end = peak + (int(below[0]) if len(below) else n - peak)
     else:
