@@ -371,10 +371,17 @@ def _parked(sim, ctl, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float) -
     )
 
 
-def planned_margin(cfg: dict, duration: float, postures: int = POSTURES) -> Margin:
+def planned_margin(
+    cfg: dict, duration: float, postures: int = POSTURES, at_s: list | None = None
+) -> Margin:
     """The margin at ``postures`` postures evenly in time over ``duration`` [s] of the
     lockstep run of the params file ``cfg`` (prepared as :func:`orchestrator.run`
-    prepares it), the first at t = 0, the last at the end."""
+    prepares it), the first at t = 0, the last at the end; or at the times ``at_s`` [s]
+    (within the duration) instead. ValueError: no postures, or a duration not above 0."""
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration {duration}: simulated seconds, a finite number above 0")
+    if int(postures) < 1 and not at_s:
+        raise ValueError(f"postures {postures}: at least 1")
     from ric_sim.ft_output import FtOutput, ft_output
 
     from .inproc import build
@@ -384,8 +391,11 @@ def planned_margin(cfg: dict, duration: float, postures: int = POSTURES) -> Marg
     try:
         rate = sim_p["rate_hz"]
         n = max(1, round(duration * rate))
-        n_post = max(1, int(postures))
-        at = sorted({min(n - 1, round(i * n / max(1, n_post - 1))) for i in range(n_post)})
+        if at_s:
+            at = sorted({min(n - 1, max(0, round(t * rate))) for t in at_s})
+        else:
+            n_post = int(postures)
+            at = sorted({min(n - 1, round(i * n / max(1, n_post - 1))) for i in range(n_post)})
         snaps: list[_Snapshot] = []
 
         def take(sim_, ctl_):
