@@ -26,6 +26,15 @@ ROWS = (  # (label, getter, format)
     ("control steps", lambda m: m["steps"], "{:d}"),
     ("wall time [s]", lambda m: m["wall_time_s"], "{:.2f}"),
 )
+# the verdict and the weakest stability margin along the path (docs/metrics.md)
+VERDICT_ROWS = (
+    ("stable", lambda m: "yes" if m.get("stable") else "no", "{}"),
+    (
+        "weakest stability margin [1/s]",
+        lambda m: m.get("margin_weakest_per_s", float("nan")),
+        "{:.1f}",
+    ),
+)
 
 
 def _nested(key: str, sub: str):
@@ -100,7 +109,7 @@ def compare_table(metrics: dict) -> str:
     paper's rows for a polar (crank) run, :func:`task_rows` for a position / pose run."""
     modes = list(metrics)
     first = metrics[modes[0]]
-    rows = ROWS if first.get("task", "polar") == "polar" else task_rows(first)
+    rows = (ROWS if first.get("task", "polar") == "polar" else task_rows(first)) + VERDICT_ROWS
     lines = [
         "| metric | " + " | ".join(f"`{m}`" for m in modes) + " |",
         "|---|" + "---:|" * len(modes),

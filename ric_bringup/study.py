@@ -16,6 +16,9 @@ A spec (YAML)::
       ric_controller.force_filter_tau_s: {uniform: [0.02, 0.08]}
       ric_sim.crank.friction: {choice: [0.0, 0.1]}
       ric_sim.perturb.seed: {integers: [1, 1000000]}   # a model error per run
+    # margin: 8                         # the stability margin at 8 postures of each run's
+                                        # path (ric_bringup.margin): `stable` from it, and
+                                        # its margin_weakest_* columns (0, the default: none)
 
 Each run has an id made of its inputs, so a study interrupted and started again skips the
 runs already in its table (``runs.csv``, one row per run, written as each ends) and
@@ -79,6 +82,16 @@ class StudySpec:
     seed: int = 0
     grid: dict = field(default_factory=dict)
     random: dict = field(default_factory=dict)
+    margin: int = 0  # postures of the stability margin per run (0: none)
+
+
+ERR_MARGIN = "margin must be a whole number of postures >= 0, got {value!r}"
+
+
+def check_margin(value) -> None:
+    """ValueError unless ``value`` is a study's or a tune's ``margin`` (postures >= 0)."""
+    if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+        raise ValueError(ERR_MARGIN.format(value=value))
 
 
 FACTOR = "factor"  # the joint impedance of the weighted joints scaled (as `ric sweep` has it)
@@ -142,6 +155,10 @@ def load_spec(path: str | Path) -> StudySpec:
             raise ValueError(ERR_RANDOM.format(name=name, value=dist))
     if not (isinstance(spec.repetitions, int) and spec.repetitions >= 1):
         raise ValueError(ERR_SPEC.format(path=path, reason="repetitions must be >= 1"))
+    try:
+        check_margin(spec.margin)
+    except ValueError as exc:
+        raise ValueError(ERR_SPEC.format(path=path, reason=exc)) from None
     return spec
 
 
@@ -201,7 +218,10 @@ def settings_of(spec) -> dict:
     file, scenario — the list of a ``scenario`` axis — and duration): ``study.json``, so a
     table of other settings is refused, not resumed."""
     scenario = scenarios_of(spec) if SCENARIO in getattr(spec, "grid", {}) else spec.scenario
-    return {"config": spec.config, "scenario": scenario, "duration": spec.duration}
+    settings = {"config": spec.config, "scenario": scenario, "duration": spec.duration}
+    if getattr(spec, "margin", 0):  # only when set: the tables of before stay resumable
+        settings["margin"] = spec.margin
+    return settings
 
 
 def scenario_of(row: dict, spec: dict):
@@ -297,6 +317,11 @@ KEEP = (
     "torque_ripple_rms_nm",
     "torque_ripple_growth",
     "torque_ripple_unexplained_nm",
+    "stable_signals",
+    "stable_by",
+    "margin_weakest_per_s",
+    "margin_weakest_rho",
+    "margin_weakest_t_s",
     "healthy",
 )
 # ... and of a position / pose run (a scenario's): its end-effector errors, posture error,
@@ -344,6 +369,7 @@ def run_metrics(row: dict, spec: dict, out_dir: str, transport: str) -> tuple[di
         low_latency=False,
         transport=transport,
         scenario=scenario,
+        margin_postures=int(spec.get("margin") or 0),
     )
     return m, run_dir
 
@@ -742,6 +768,14 @@ def by_scenario(spec: StudySpec, rows: list[dict]) -> dict:
     }
 
 
+def _verdict_kind(rows: list[dict]) -> str:
+    """Which verdict a table's ``stable`` is: the margin's (docs/metrics.md) or the
+    torque's signals' (a study without ``margin``)."""
+    if any(str(r.get("stable_by")) == "margin" for r in rows):
+        return "the verdict from the stability margin along each path and the run"
+    return "the torque's signals; set margin: K for the verdict from the margin"
+
+
 def write_summary(spec: StudySpec, rows: list[dict], out: Path) -> Path:
     """``summary.md``: per grid cell, the runs, the failures, how many were stable, and
     mean / max of the metrics its runs have (of :data:`SUMMARY_METRICS`: a crank run's
@@ -764,7 +798,7 @@ def write_summary(spec: StudySpec, rows: list[dict], out: Path) -> Path:
         text += "\n" + summary(rs, by, summary_metrics(rs))
     if any(_has(r, "stable") for r in rows):
         stable = sum(str(r.get("stable")) == "True" for r in rows)
-        text += f"\n{stable} of {len(rows)} runs stable (the torque-based verdict).\n"
+        text += f"\n{stable} of {len(rows)} runs stable ({_verdict_kind(rows)}).\n"
     if any(_has(r, "healthy") for r in rows):
         healthy = sum(str(r.get("healthy")) == "True" for r in rows)
         text += (

@@ -18,6 +18,8 @@ A spec (YAML)::
     constraints:                       # a run that misses one is infeasible
       crank_tracking_max_deg: {max: 3.3}
       stable: true
+      # margin_weakest_per_s: {min: 10.0}  # with margin: the loop's weakest margin [1/s]
+    # margin: 8                        # the stability margin at 8 postures of each run
     rounds: 5                          # rounds of `samples` runs each
     samples: 8
     shrink: 0.5                        # each round's box: this times the last one's
@@ -52,6 +54,7 @@ from .study import (
     _number,
     add_engine_options,
     base_params,
+    check_margin,
     engine_of,
     inproc_runner,
     params_of,
@@ -88,6 +91,7 @@ class TuneSpec:
     rounds: int = 4
     samples: int = 8
     shrink: float = 0.5
+    margin: int = 0  # postures of the stability margin per run (0: none)
 
 
 def load_tune(path: str | Path) -> TuneSpec:
@@ -111,6 +115,10 @@ def load_tune(path: str | Path) -> TuneSpec:
     if not data.get("minimise") or not all(isinstance(c, str) for c in data["minimise"]):
         raise bad("minimise needs a metric column or a list of them (the largest counts)")
     spec = TuneSpec(**{"name": path.stem, **data})
+    try:
+        check_margin(spec.margin)
+    except ValueError as exc:
+        raise bad(exc) from None
     if not spec.space:
         raise bad("space is empty: nothing to search")
     for name in [*spec.fixed, *spec.space]:

@@ -176,3 +176,36 @@ def test_without_a_margin_the_signals_decide(tmp_path):
     m = _run(tmp_path, "plain", {}, 0.3, postures=0)
     assert m["stable_by"] == "signals" and m["stable"] is m["stable_signals"] is True
     assert not (tmp_path / "plain" / "margin.json").exists()
+
+
+# -- studies and tunes ---------------------------------------------------------------------
+def test_a_study_with_margin_has_its_columns(tmp_path):
+    from ric_bringup.study import inproc_runner, load_spec, settings_of
+
+    path = tmp_path / "s.yaml"
+    path.write_text(
+        "scenario: paper\nduration: 0.3\nmargin: 2\ngrid:\n  ric_controller.mode: [ric]\n"
+    )
+    spec = load_spec(path)
+    settings = settings_of(spec)
+    assert settings["margin"] == 2
+    row = inproc_runner(
+        {"inputs": {"ric_controller.mode": "ric"}, "run_id": "r0"}, settings, str(tmp_path)
+    )
+    assert row["stable_by"] == "margin" and row["stable"] is True
+    assert row["margin_weakest_per_s"] > 10.0 and 0.0 <= row["margin_weakest_t_s"] <= 0.3
+    path.write_text("scenario: paper\nmargin: -1\n")
+    with pytest.raises(ValueError, match="margin must be a whole number"):
+        load_spec(path)
+
+
+def test_a_tune_refuses_a_bad_margin(tmp_path):
+    from ric_bringup.tune import load_tune
+
+    path = tmp_path / "t.yaml"
+    path.write_text(
+        "minimise: crank_tracking_max_deg\nmargin: 1.5\n"
+        "space:\n  ric_controller.force_filter_tau_s: {uniform: [0.02, 0.1]}\n"
+    )
+    with pytest.raises(ValueError, match="margin must be a whole number"):
+        load_tune(path)

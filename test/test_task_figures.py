@@ -153,7 +153,7 @@ def test_compare_writes_the_three_mode_table_and_figure_of_a_scenario(tmp_path):
 
 
 def test_the_paper_keeps_its_table():
-    from ric_bringup.compare import ROWS
+    from ric_bringup.compare import ROWS, VERDICT_ROWS
 
     m = {
         "task": "polar",
@@ -168,7 +168,9 @@ def test_the_paper_keeps_its_table():
         "wall_time_s": 1.0,
     }
     lines = compare_table({"ric": m}).splitlines()[2:]
-    assert [line.split(" | ")[0].lstrip("| ") for line in lines] == [r[0] for r in ROWS]
+    # the paper's rows, then the verdict's (stable, the weakest margin)
+    names = [line.split(" | ")[0].lstrip("| ") for line in lines]
+    assert names == [r[0] for r in ROWS + VERDICT_ROWS]
     assert load_config(scenario_path("paper"))  # the default scenario is there
 
 
