@@ -467,6 +467,7 @@ def _sweep(args) -> int:
             engine=engine_of(args),
             transport=args.transport,
             scenario=args.scenario,
+            margin=args.margin,
         )
     except (ValueError, RunError) as exc:  # a bad axis or scenario: nothing ran
         return _refused("sweep", exc)
@@ -728,6 +729,14 @@ def build_parser() -> argparse.ArgumentParser:
         "max_torque_step) in every run: a verdict the clamps cannot hide",
     )
     sw.add_argument("--duration", type=float, help="simulated seconds per run")
+    sw.add_argument(
+        "--margin",
+        type=int,
+        default=8,
+        metavar="K",
+        help="postures of each run's stability margin, which decides its verdict "
+        "(default 8; 0: none, the verdict from the torque's signals)",
+    )
     _run_config(sw)
     sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
     from .study import add_engine_options

@@ -59,7 +59,8 @@ FLOOR_MARGIN = 10.0
 FLAT = 2.0
 # ... and scatters about its line by more than this (in ln), or lies this far below the peak
 SCATTER = 0.02
-RELATIVE_FLOOR = 1e-8
+RELATIVE_FLOOR = 1e-3
+FLAT_CREEP = 1.2
 # rho within this of 1 cannot be told from 1 with a parked run of PARK_S (the fit's
 # resolution): |sigma| below RESOLUTION_PER_S reads "marginal", which is not stable.
 RESOLUTION_PER_S = 0.5
@@ -151,19 +152,21 @@ def _theil_sen(x: np.ndarray, y: np.ndarray) -> float:
 def _floor(env: np.ndarray) -> float | None:
     """The envelope's floor, or None when it reaches none: the median of its last fifth
     when that fifth is flat (it changes by less than FLAT over it, its slope fitted) and
-    is no clean exponential (its log scatters about the line by more than SCATTER, or it
-    lies RELATIVE_FLOOR below the peak: rounding). A slow mode, smooth, is no floor."""
+    scatters about its line by more than SCATTER (the constraint solver's noise), or
+    when it is flatter still (less than FLAT_CREEP) and lies more than 1/RELATIVE_FLOOR
+    below the peak (rounding; or the crank's creep under load: pybullet's constraint
+    lets a loaded handle creep at some 5e-4 rad/s, a steady, smooth velocity). A slow
+    mode, smooth, is no floor: it is fitted."""
     tail = env[-max(3, len(env) // 5) :]
     if not np.all(tail > 0):
         return FLOOR
     x, y = np.arange(len(tail), dtype=float), np.log(tail)
     slope = _theil_sen(x, y)
-    if abs(slope) * len(tail) > math.log(FLAT):
-        return None
+    change = abs(slope) * len(tail)
     scatter = float(np.std(y - slope * x - np.median(y - slope * x)))
-    if scatter < SCATTER and tail.max() > RELATIVE_FLOOR * env.max():
-        return None
-    return max(FLOOR, float(np.median(tail)))
+    noisy = change < math.log(FLAT) and scatter > SCATTER
+    creep = change < math.log(FLAT_CREEP) and tail.max() < RELATIVE_FLOOR * env.max()
+    return max(FLOOR, float(np.median(tail))) if noisy or creep else None
 
 
 def fit_span(env: np.ndarray) -> tuple[int, int]:

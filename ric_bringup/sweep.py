@@ -179,6 +179,10 @@ def judge(m: dict) -> dict:
         "torque_rate_limited_fraction": m["torque_rate_limited_fraction"],
         "torque_ripple_rms_nm": m["torque_ripple_rms_nm"],
         "stable": bool(m["stable"]),
+        # the verdict's evidence: the weakest margin along the path (nan: none computed)
+        # and the torque's signal rule
+        "margin_weakest_per_s": m.get("margin_weakest_per_s", math.nan),
+        "stable_signals": bool(m.get("stable_signals", m["stable"])),
         # a lockstep run refuses nothing and misses no deadline unless something else
         # (a stray publisher in its domain, say) disturbed it: its numbers are suspect
         "rejected_inputs": m["rejected_inputs"],
@@ -232,8 +236,8 @@ def sweep_table(axes: list, rows: dict) -> str:
     )
     lines = [
         "| " + " | ".join(names) + f" | {head} | peak torque [Nm] | at limit [%] | "
-        "rate-limited [%] | ripple rms [Nm] | stable |",
-        "|" + "---:|" * len(names) + "---:|---:|---:|---:|---:|---:|---:|---:|---|",
+        "rate-limited [%] | ripple rms [Nm] | margin [1/s] | stable |",
+        "|" + "---:|" * len(names) + "---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for key, r in rows.items():
         cells = (
@@ -252,9 +256,19 @@ def sweep_table(axes: list, rows: dict) -> str:
             f"{100 * r['torque_saturation_fraction']:.1f} | "
             f"{100 * r['torque_rate_limited_fraction']:.1f} | "
             f"{r['torque_ripple_rms_nm']:.3f} | "
+            f"{_margin_text(r.get('margin_weakest_per_s'))} | "
             f"{'yes' if r['stable'] else '**no**'} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _margin_text(v) -> str:
+    """The weakest margin's cell: −σ [1/s], ``-`` when the run computed none."""
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return "-"
+    return "-" if math.isnan(v) else f"{v:.3g}"
 
 
 def plot_grid(axes: list, rows: dict, path: Path, unclamped: bool = False) -> Path:
@@ -435,6 +449,7 @@ def sweep(
     engine=None,
     transport: str = "inproc",
     scenario: str | Path | None = None,
+    margin: int = 0,
 ) -> dict:
     """One lockstep run per cell of ``axes`` ([(name, values), ...]; default: ``factors``
     × the two projections), as a study with a grid of the axes on ``engine`` (default:
@@ -443,8 +458,10 @@ def sweep(
     sweep.md, sweep.json, sweep.png (the verdict per cell) and, for a factor × projection
     study, tradeoff.png into ``out``; each run's folder is ``out/runs/<cell name>``;
     ``unclamped`` lifts every torque clamp in every run; every run starts from
-    ``scenario`` (with ``config`` over it) or ``config``. Returns {(value per axis, ...):
-    row}; RuntimeError naming the cells whose runs failed (the others are in runs.csv)."""
+    ``scenario`` (with ``config`` over it) or ``config``; ``margin``: postures of each
+    run's stability margin (0: none, the verdict from the torque's signals). Returns
+    {(value per axis, ...): row}; RuntimeError naming the cells whose runs failed (the
+    others are in runs.csv)."""
     out = Path(out)
     axes = axes or default_axes(factors)
     names = [n for n, _ in axes]
@@ -463,7 +480,9 @@ def sweep(
                 for k, v in values.items()
             }
         )
-    spec = StudySpec(name="sweep", config=config, scenario=scenario, duration=duration, grid=grid)
+    spec = StudySpec(
+        name="sweep", config=config, scenario=scenario, duration=duration, grid=grid, margin=margin
+    )
     rows = [{**r, "dir": cell_name({n: r["inputs"][n] for n in names})} for r in expand(spec)]
     engine = engine or LocalEngine(jobs)
     results = run_rows(
@@ -500,12 +519,20 @@ def sweep(
             if FACTOR in names
             else ""
         )
-        + f"Stable = finite commanded torque, at a torque limit in at most "
-        f"{100 * SATURATION_LIMIT:g} % of the steps, at the rate limit in at most "
-        f"{100 * RATE_LIMITED_LIMIT:g} %, a ripple (its second difference) that grows less "
-        f"than {RIPPLE_GROWTH_LIMIT:g}-fold and, over the run's last quarter, less than "
-        f"{RIPPLE_LIMIT_NM:g} Nm of it that the measured force does not explain "
-        "(docs/metrics.md), judged from each recording.\n\n"
+        + (
+            "Stable = finite commanded torque, the sampled loop stable at "
+            f"{margin} postures of the run's path (its margin, the decay rate of a deviation "
+            "parked there with the clamps lifted, above 0: the weakest in `margin`) and no "
+            "oscillation the measured force does not explain at the end of the run "
+            "(docs/metrics.md).\n\n"
+            if margin
+            else f"Stable = finite commanded torque, at a torque limit in at most "
+            f"{100 * SATURATION_LIMIT:g} % of the steps, at the rate limit in at most "
+            f"{100 * RATE_LIMITED_LIMIT:g} %, a ripple (its second difference) that grows less "
+            f"than {RIPPLE_GROWTH_LIMIT:g}-fold and, over the run's last quarter, less than "
+            f"{RIPPLE_LIMIT_NM:g} Nm of it that the measured force does not explain "
+            "(docs/metrics.md, the torque's signals), judged from each recording.\n\n"
+        )
         + sweep_table(axes, rows)
         + _disturbed(names, rows)
     )

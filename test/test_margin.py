@@ -35,6 +35,17 @@ def test_decay_factor_stops_at_a_noisy_floor():
     assert math.log(rho) * 1000 == pytest.approx(-30.0, rel=0.05)
 
 
+def test_decay_factor_stops_at_a_smooth_creep_far_below():
+    """A decay at 30/s onto a steady value 1e-4 below its start (the crank's handle
+    creeping under load): the creep is no mode; a slow mode, smooth and holding a good
+    part of the start, is one."""
+    t = np.arange(1000) * 1e-3
+    creep = np.exp(-30 * t) + 1e-4
+    assert math.log(mg.decay_factor(creep[:, None], 10)) * 1000 == pytest.approx(-30, rel=0.05)
+    slow = np.exp(-30 * t) + 0.05 * np.exp(-0.8 * t)
+    assert math.log(mg.decay_factor(slow[:, None], 10)) * 1000 == pytest.approx(-0.8, abs=0.2)
+
+
 def test_identified_radius_of_a_known_map():
     """A 3-state linear map with eigenvalues 0.97, 0.9 ± 0.1j, an unknown equilibrium."""
     rng = np.random.default_rng(2)
