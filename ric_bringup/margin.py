@@ -606,7 +606,8 @@ def cli(args) -> int:
             mode = ctl.get("mode", "ric")
             name = Path(str(args.scenario or "crank_task")).stem
             out = Path(args.out or Path("runs") / f"margin-{name}-{mode}")
-            what = f"{name}, mode {mode}, {duration:g} s planned"
+            over = f" + {args.config}" if args.config and args.scenario else ""
+            what = f"{name}{over}, mode {mode}, {duration:g} s planned"
     except (RunError, ParameterConfigError, ValueError, OSError) as exc:
         print(f"ric margin: {exc}", file=sys.stderr)
         return 2

@@ -220,3 +220,28 @@ def test_a_tune_refuses_a_bad_margin(tmp_path):
     )
     with pytest.raises(ValueError, match="margin must be a whole number"):
         load_tune(path)
+
+
+def test_a_snapshot_of_the_crank_restores_its_run():
+    """The postures' states are snapshots (pybullet saveState/restoreState and copies of
+    the cores) taken during one planned run: restored, the crank's closed chain goes on
+    as the run went on from there (the same states, to rounding)."""
+    from ric_bringup.inproc import build
+    from ric_sim.ft_output import ft_output
+
+    sim, sim_p, ctl, _ = build(_cfg("paper"))
+    try:
+        ft, frame = ft_output(sim_p), sim.world.wrench_frame
+        mg._loop(sim, ctl, ft, frame, 700, on_state=lambda s, c: None)
+        snap = mg._snapshot(sim, ctl)
+        mg._loop(sim, ctl, ft, frame, 200, on_state=lambda s, c: None)
+        after = sim.state
+        ctl2 = mg._restore(sim, snap)
+        assert sim.k == 700
+        mg._loop(sim, ctl2, ft, frame, 200, on_state=lambda s, c: None)
+        assert sim.k == 900
+        np.testing.assert_allclose(sim.state.q, after.q, atol=1e-9)
+        np.testing.assert_allclose(sim.state.dq, after.dq, atol=1e-7)
+        assert sim.state.crank_angle == pytest.approx(after.crank_angle, abs=1e-9)
+    finally:
+        sim.world.close()
