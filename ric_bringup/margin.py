@@ -45,6 +45,10 @@ import ric_msgs_py as contract
 # GROWTH_STOP), kicked at its first step with KICK_SHARE of each joint's effort limit
 # (alternating in sign, so every joint moves and the kick is no pure self-motion).
 PARK_S = 1.0
+# ... from the path's velocity there times this: the path's own motion, small (a loop held
+# at its target from full speed would first have to stop the arm, a large motion of its
+# own: the iiwa's light wrist, stopped from the circle's speed, spins at 30 rad/s)
+VELOCITY_SHARE = 0.01
 KICK_SHARE = 1e-3
 GROWTH_STOP = 1e3
 # a parked run has diverged once a torque passes GROWTH_STOP times the largest effort limit
@@ -239,7 +243,10 @@ class _Snapshot:
 
 def _copy_core(ctl):
     """A copy of the controller core's state (the model, task and loggers shared)."""
+    import pinocchio
+
     memo = {id(getattr(ctl, n)): getattr(ctl, n) for n in ("model", "task", "log", "rejected")}
+    memo[id(pinocchio)] = pinocchio  # a pose move keeps the module (it cannot be copied)
     return copy.deepcopy(ctl, memo)
 
 
@@ -320,6 +327,29 @@ def _xyzw(orientation) -> tuple:
     return tuple(float(v) for v in orientation)
 
 
+def _slow_down(sim, share: float) -> None:
+    """Every body's velocity times ``share`` (arm joints and crank alike: the closed
+    chain's velocity constraint is linear, so the scaled motion still meets it), in the
+    world and in the states the simulator core publishes (the delayed ones too)."""
+    w = sim.world
+    c = w.client
+    now = w.state()  # the world's own (the published state is d steps older)
+    for j, q, dq in zip(w.joints, now.q, now.dq):
+        c.resetJointState(w.arm, j, float(q), float(share * dq))
+    if w.crank is not None:
+        c.resetJointState(w.crank, 0, float(now.crank_angle), float(share * now.crank_velocity))
+
+    def scaled(state):
+        out = dataclasses.replace(state, dq=share * state.dq)
+        if w.crank is not None:
+            out.crank_velocity = share * state.crank_velocity
+        return out
+
+    if sim._delayed is not None:
+        sim._delayed = deque((scaled(x) for x in sim._delayed), maxlen=sim._delayed.maxlen)
+    sim.state = scaled(sim.state)
+
+
 def _parked(sim, ctl, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float) -> Posture:
     from ric_controller.trajectory import Hold
 
@@ -329,6 +359,9 @@ def _parked(sim, ctl, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float) -
     ctl.trajectory = Hold(np.asarray(x_d, float).copy())
     ctl.pending_target = None
     ctl.blend = None
+    _slow_down(sim, VELOCITY_SHARE)
+    # a scheduled push on a link is an input, not part of the loop: none while parked
+    push, sim.world._disturbance = sim.world._disturbance, None
     m = ctl.model.m
     ctl.limits = np.full(m, UNLIMITED)
     ctl.params = {**ctl.params, "max_torque_step": 0.0}
@@ -341,6 +374,7 @@ def _parked(sim, ctl, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float) -
         tau, dq, x = _loop(sim, ctl, ft_plain, wrench_frame, steps, kick=kick, bound=bound)
     finally:
         sim.world.effort_limits = limits
+        sim.world._disturbance = push
     w = max(3, round(WINDOW_S * rate_hz))
     diverged = len(tau) < steps
     if diverged:

@@ -245,3 +245,60 @@ def test_a_snapshot_of_the_crank_restores_its_run():
         assert sim.state.crank_angle == pytest.approx(after.crank_angle, abs=1e-9)
     finally:
         sim.world.close()
+
+
+def test_ric_on_the_iiwa_against_the_continuous_linearisation():
+    """iiwa_circle under the paper's projection: the wrist's lightly damped pair (about
+    42 rad/s) loses its damping along the circle (the friction the law leaves, fed through
+    the static projection's leak: docs/scenarios.md) and crosses zero near 1.8 s. The
+    margin against the eigenvalues of the continuous closed loop linearised at each
+    posture (the controller's model as the arm, the target held there, central
+    differences: an independent computation with no sampling): within 0.75/s, the shift
+    the sampled loop's one-step hold makes at 42 rad/s (a phase lag of ω·dt = 0.04 rad on
+    a pair damped at a few 1/s), and the same sign where it is unstable."""
+    import pinocchio as pin
+
+    from ric_bringup.config import node_params
+    from ric_bringup.scenarios import load_run_config
+    from ric_controller.core import gains_from, make_task
+    from ric_controller.law import ControlState, Target, compute_torque
+    from ric_controller.node_params import controller_params, model_from_params, shared_params
+
+    m = mg.planned_margin(_cfg("iiwa_circle", mode="ric"), 2.8, at_s=[1.36, 1.82, 2.73])
+    p = {s.name: s.default for s in (*shared_params(), *controller_params(7))}
+    p.update(node_params(load_run_config(scenario="iiwa_circle"), "ric_controller"))
+    model = model_from_params(p)
+    task, gains = make_task(model, p), gains_from({**p, "mode": "ric"})
+    q_d = np.deg2rad(p["initial_joint_angles_deg"])
+
+    def abscissa(q0):
+        t0 = model.evaluate(q0, np.zeros(7))
+        target = Target(
+            np.concatenate((t0.p, pin.log3(t0.R))),
+            np.zeros(6),
+            np.zeros(6),
+            q_d,
+            np.zeros(7),
+            np.zeros(7),
+        )
+
+        def ddq(q, dq):
+            tau = compute_torque(ControlState(q, dq, np.zeros(6)), target, gains, model, task).tau
+            terms = model.evaluate(q, dq)
+            return np.linalg.solve(terms.M, tau - terms.h)
+
+        A = np.zeros((14, 14))
+        A[:7, 7:] = np.eye(7)
+        for i in range(14):
+            d = np.zeros(14)
+            d[i] = 1e-6
+            A[7:, i] = (ddq(q0 + d[:7], d[7:]) - ddq(q0 - d[:7], -d[7:])) / 2e-6
+        return float(np.linalg.eigvals(A).real.max())
+
+    found = []
+    for post in m.postures:
+        s = abscissa(np.deg2rad(post.q_deg))
+        found.append((post.sigma_per_s, s))
+        assert post.sigma_per_s == pytest.approx(s, abs=0.75)
+    assert found[1][0] > 0 and found[1][1] > 0  # unstable near 1.8 s, both ways
+    assert not m.stable and m.weakest is m.postures[1]
