@@ -66,7 +66,8 @@ SCATTER = 0.02
 RELATIVE_FLOOR = 1e-3
 FLAT_CREEP = 1.2
 # rho within this of 1 cannot be told from 1 with a parked run of PARK_S (the fit's
-# resolution): |sigma| below RESOLUTION_PER_S reads "marginal", which is not stable.
+# resolution): |sigma| below RESOLUTION_PER_S reads "marginal" (no growth resolved:
+# stable), sigma above it "unstable".
 RESOLUTION_PER_S = 0.5
 POSTURES = 12
 # the one-step map is identified from at least this many samples per state coordinate
@@ -103,7 +104,14 @@ class Posture:
 
     @property
     def stable(self) -> bool:
-        return bool(math.isfinite(self.sigma_per_s) and self.sigma_per_s < -RESOLUTION_PER_S)
+        """A deviation does not grow here (σ below the resolution; a marginal one too)."""
+        return bool(math.isfinite(self.sigma_per_s) and self.sigma_per_s < RESOLUTION_PER_S)
+
+    @property
+    def marginal(self) -> bool:
+        """|σ| within the resolution: neither decay nor growth is resolved (a neutral
+        mode, such as a self-motion without stiffness)."""
+        return bool(abs(self.sigma_per_s) < RESOLUTION_PER_S)
 
 
 @dataclass
@@ -132,7 +140,12 @@ class Margin:
             "stable": self.stable,
             "weakest": {**dataclasses.asdict(w), "margin_per_s": w.margin_per_s},
             "postures": [
-                {**dataclasses.asdict(p), "margin_per_s": p.margin_per_s, "stable": p.stable}
+                {
+                    **dataclasses.asdict(p),
+                    "margin_per_s": p.margin_per_s,
+                    "stable": p.stable,
+                    "marginal": p.marginal,
+                }
                 for p in self.postures
             ],
         }
@@ -350,7 +363,9 @@ def _slow_down(sim, share: float) -> None:
     sim.state = scaled(sim.state)
 
 
-def _parked(sim, ctl, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float) -> Posture:
+def _park_once(sim, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float, share: float):
+    """One parked run from ``snap``, kicked by ``share`` of each joint's effort limit
+    (alternating in sign; 0: not kicked): (tau, dq, state vectors, its steps, the limits)."""
     from ric_controller.trajectory import Hold
 
     ctl = _restore(sim, snap)
@@ -368,19 +383,31 @@ def _parked(sim, ctl, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float) -
     limits = sim.world.effort_limits
     sim.world.effort_limits = np.full(m, UNLIMITED)
     try:
-        kick = KICK_SHARE * limits * np.where(np.arange(m) % 2, -1.0, 1.0)
+        kick = share * limits * np.where(np.arange(m) % 2, -1.0, 1.0)
         steps = max(30, round(PARK_S * rate_hz))
         bound = DIVERGED_NM * float(np.max(limits))
         tau, dq, x = _loop(sim, ctl, ft_plain, wrench_frame, steps, kick=kick, bound=bound)
     finally:
         sim.world.effort_limits = limits
         sim.world._disturbance = push
+    return tau, dq, x, steps, limits
+
+
+def _parked(sim, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float) -> Posture:
+    """The margin at the posture of ``snap``, from one kicked parked run.
+
+    (Tried too: the deviation of the kicked run from the same run unkicked, which would
+    cancel what the simulator does on its own. It does not cancel the loaded crank's
+    creep, which the kick changes: the two runs' velocities part by a steady amount that
+    reads as a neutral mode. The floor rules of :func:`_floor` handle the creep.)"""
+    tau, dq, x, steps, limits = _park_once(sim, ft_plain, wrench_frame, snap, rate_hz, KICK_SHARE)
+    t = snap.k * sim.step_ns * 1e-9
     w = max(3, round(WINDOW_S * rate_hz))
     diverged = len(tau) < steps
     if diverged:
         # it grew from the kick's size past DIVERGED_NM times the limit within len(tau)
         # steps: at least this factor per step (a fit needs more windows than it took)
-        grown = DIVERGED_NM * float(np.max(limits)) / float(np.max(np.abs(kick)))
+        grown = DIVERGED_NM / KICK_SHARE
         rho = grown ** (1.0 / max(1, len(tau)))
         start, end = 0, 0
     else:
@@ -446,7 +473,7 @@ def planned_margin(
         ft_plain = FtOutput(sim_p["ft.bias"], 0.0, sim_p["ft.seed"])
         out = Margin(rate_hz=rate)
         for snap in snaps:
-            out.postures.append(_parked(sim, ctl, ft_plain, frame, snap, rate))
+            out.postures.append(_parked(sim, ft_plain, frame, snap, rate))
         for snap in snaps:
             sim.world.client.removeState(snap.bullet)
         return out
@@ -536,6 +563,8 @@ def summary_line(m: dict) -> str:
             f"weakest margin {m['margin_weakest_per_s']:.3g} 1/s "
             f"(rho {m['margin_weakest_rho']:.6f} per step) at t = {m['margin_weakest_t_s']:.3f} s"
         )
+        if abs(m["margin_weakest_per_s"]) < RESOLUTION_PER_S:
+            margin += " (marginal: neither decay nor growth resolved)"
     else:
         margin = "no margin computed: the torque's signals decided"
     head = "stable" if m["stable"] else "NOT STABLE: " + "; ".join(m.get("stability_problems", []))
@@ -551,7 +580,7 @@ def table(margin: Margin) -> str:
     for p in margin.postures:
         lines.append(
             f"{p.t_s:7.3f} {p.rho:10.6f} {p.sigma_per_s:12.3f} {p.rho_identified:10.6f}  "
-            f"{'stable  ' if p.stable else 'UNSTABLE'} "
+            f"{('marginal' if p.marginal else 'stable  ') if p.stable else 'UNSTABLE'} "
             f"{', '.join(f'{v:.1f}' for v in p.q_deg)}" + ("  (diverged)" if p.diverged else "")
         )
     return "\n".join(lines)
