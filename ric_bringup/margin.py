@@ -123,9 +123,10 @@ class Margin:
 
     @property
     def weakest(self) -> Posture:
-        return max(
-            self.postures, key=lambda p: p.sigma_per_s if math.isfinite(p.sigma_per_s) else math.inf
-        )
+        """The posture of the largest σ (one without a fit, σ nan, only when no posture
+        has one: an arm pinned at its joint stops gives no motion to fit)."""
+        fitted = [p for p in self.postures if math.isfinite(p.sigma_per_s)]
+        return max(fitted, key=lambda p: p.sigma_per_s) if fitted else self.postures[0]
 
     @property
     def stable(self) -> bool:
