@@ -411,9 +411,11 @@ _JUDGED = (
     "torque_ripple_rms_nm",
     *_INTS,
     "stable",
+    "margin_weakest_per_s",
+    "stable_signals",
     "healthy",
 )
-_BOOLS = ("stable", "healthy")
+_BOOLS = ("stable", "stable_signals", "healthy")
 
 
 def _typed(row: dict) -> dict:
