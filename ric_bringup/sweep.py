@@ -179,10 +179,14 @@ def judge(m: dict) -> dict:
         "torque_rate_limited_fraction": m["torque_rate_limited_fraction"],
         "torque_ripple_rms_nm": m["torque_ripple_rms_nm"],
         "stable": bool(m["stable"]),
-        # the verdict's evidence: the weakest margin along the path (nan: none computed)
-        # and the torque's signal rule
-        "margin_weakest_per_s": m.get("margin_weakest_per_s", math.nan),
+        # the verdict's evidence: the torque's signal rule, and the weakest margin along
+        # the path (left out when none was computed: a table's empty cell)
         "stable_signals": bool(m.get("stable_signals", m["stable"])),
+        **(
+            {"margin_weakest_per_s": m["margin_weakest_per_s"]}
+            if "margin_weakest_per_s" in m
+            else {}
+        ),
         # a lockstep run refuses nothing and misses no deadline unless something else
         # (a stray publisher in its domain, say) disturbed it: its numbers are suspect
         "rejected_inputs": m["rejected_inputs"],

@@ -56,6 +56,7 @@ def test_an_inproc_study_row_is_the_inproc_run_of_its_params_file(tmp_path):
             "--out",
             str(out),
             "--no-plot",
+            "--no-margin",  # as the study, whose spec asks for no margin
         ],
         capture_output=True,
         text=True,
