@@ -420,6 +420,14 @@ def _parked(sim, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float) -> Pos
         rho = decay_factor(dq, w)
         # the one-step map is identified over the span the joint velocity is fitted over
         env = window_rms(np.sqrt(np.sum(dq**2, axis=1)), w)
+        if not math.isfinite(rho) and len(env) and np.all(np.isfinite(env)) and env.max() > 0:
+            # too few windows above the floor to fit: the deviation fell to the floor
+            # within a window or two of its peak. At least the decay from the peak to the
+            # floor over the rest of the run, a margin on the safe side
+            peak = int(np.argmax(env))
+            floor = max(FLOOR, float(np.median(env[-max(2, len(env) // 5) :])))
+            if floor < env[peak]:
+                rho = (floor / env[peak]) ** (1.0 / ((len(env) - peak) * w))
         start, end = fit_span(env) if len(env) >= 4 else (0, len(x) // w)
         start, end = start * w, end * w
     sigma = math.log(rho) * rate_hz if rho > 0 else math.nan
