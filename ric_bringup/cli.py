@@ -296,6 +296,7 @@ def _run(args) -> int:
             transport=args.transport,
             foxglove=(args.foxglove_host, args.foxglove_port) if args.foxglove else None,
             on_warning=lambda w: print(f"warning: {w}", file=sys.stderr, flush=True),
+            margin_postures=0 if args.no_margin else args.margin_postures,
         )
     except FileExistsError as exc:  # --out names the folder of an earlier run
         return _refused("run", f"{exc}; name another --out, or remove that folder")
@@ -391,6 +392,9 @@ def _metrics(args) -> int:
     m.setdefault("wall_time_s", float("nan"))
     m.setdefault("realtime_factor", float("nan"))
     rec = Path(args.recording)
+    from .margin import saved_margin, verdict
+
+    verdict(m, saved_margin(rec))  # the margin its run computed, when it did
     out = (
         Path(args.out)
         if args.out
@@ -496,6 +500,7 @@ def _sweep(args) -> int:
             engine=engine_of(args),
             transport=args.transport,
             scenario=args.scenario,
+            margin=args.margin,
         )
     except (ValueError, RunError) as exc:  # a bad axis or scenario: nothing ran
         return _refused("sweep", exc)
@@ -653,6 +658,10 @@ def build_parser() -> argparse.ArgumentParser:
         "/NAME/ric_controller/...), so that several arms share a domain",
     )
     r.add_argument("--no-plot", action="store_true", help="do not draw the figures")
+    from .margin import add_parser as margin_parser
+    from .margin import add_run_options as margin_options
+
+    margin_options(r)
     r.add_argument(
         "--no-low-latency",
         action="store_true",
@@ -760,12 +769,21 @@ def build_parser() -> argparse.ArgumentParser:
         "clamps cannot hide",
     )
     sw.add_argument("--duration", type=float, help="simulated seconds per run")
+    sw.add_argument(
+        "--margin",
+        type=int,
+        default=8,
+        metavar="K",
+        help="postures of each run's stability margin, which decides its verdict "
+        "(default 8; 0: none, the verdict from the torque's signals)",
+    )
     _run_config(sw)
     sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
     from .study import add_engine_options
 
     add_engine_options(sw, out_default=None, jobs=False)  # --engine, --address, --transport
     sw.set_defaults(func=_sweep)
+    margin_parser(sub)
     # commands whose arguments are their own: main hands them over before parsing
     for name, text in (
         (

@@ -26,6 +26,15 @@ ROWS = (  # (label, getter, format)
     ("control steps", lambda m: m["steps"], "{:d}"),
     ("wall time [s]", lambda m: m["wall_time_s"], "{:.2f}"),
 )
+# the verdict and the weakest stability margin along the path (docs/metrics.md)
+VERDICT_ROWS = (
+    ("stable", lambda m: "yes" if m.get("stable") else "no", "{}"),
+    (
+        "weakest stability margin [1/s]",
+        lambda m: m.get("margin_weakest_per_s", float("nan")),
+        "{:.1f}",
+    ),
+)
 
 
 def _nested(key: str, sub: str):
@@ -100,7 +109,7 @@ def compare_table(metrics: dict) -> str:
     paper's rows for a polar (crank) run, :func:`task_rows` for a position / pose run."""
     modes = list(metrics)
     first = metrics[modes[0]]
-    rows = ROWS if first.get("task", "polar") == "polar" else task_rows(first)
+    rows = (ROWS if first.get("task", "polar") == "polar" else task_rows(first)) + VERDICT_ROWS
     lines = [
         "| metric | " + " | ".join(f"`{m}`" for m in modes) + " |",
         "|---|" + "---:|" * len(modes),
@@ -180,8 +189,11 @@ def compare(
         job_list.append((mode, cmd))
     progress(f"ric compare: {len(MODES)} runs, {jobs} at a time")
     results = run_jobs(job_list, jobs, progress)
-    # exit 0: healthy; 3: not healthy, its metrics written; anything else: no result
-    failed = {m: r for m, r in results.items() if r[0] not in (0, 3)}
+    from .control_verdict import CONTROL_FAILED_EXIT
+
+    # exit 0: healthy; 3: not healthy, 4: its controller failed, its metrics written either
+    # way; anything else: no result
+    failed = {m: r for m, r in results.items() if r[0] not in (0, 3, CONTROL_FAILED_EXIT)}
     if failed:
         raise CompareFailed(
             "no comparison: "

@@ -133,12 +133,21 @@ def task_error(m: dict, ctl: dict) -> dict:
 def control_report(m: dict, topics, ctl: dict) -> dict:
     """The keys the control verdict adds to a run's metrics ``m``: ``guard``,
     ``task_error``, ``control_ok`` and ``control_problems`` (each reason it failed)."""
-    guard = guard_summary(guard_events(topics), guard_peaks(topics))
-    err = task_error(m, ctl)
+    out = {"guard": guard_summary(guard_events(topics), guard_peaks(topics))}
+    out["task_error"] = task_error(m, ctl)
+    out.update(control_verdict({**m, **out}))
+    return out
+
+
+def control_verdict(m: dict) -> dict:
+    """``control_ok`` and ``control_problems`` of a run's metrics ``m`` from its ``stable``,
+    ``task_error`` and ``guard``: computed again whenever ``stable`` changes (the margin's
+    verdict, :func:`ric_bringup.margin.verdict`, decides it after the recording's)."""
+    err, guard = m.get("task_error"), m.get("guard") or {"trips": 0}
     problems = []
     if not m.get("stable", True):
         problems.append("not stable")
-    if err["diverged"]:
+    if err is not None and err["diverged"]:
         problems.append("task error diverged: " + "; ".join(err["beyond"]))
     if guard["trips"]:
         problems.append(
@@ -146,12 +155,7 @@ def control_report(m: dict, topics, ctl: dict) -> dict:
             f"({guard['first_cause']})"
             + ("; still tripped at the end" if guard["tripped_at_end"] else "")
         )
-    return {
-        "guard": guard,
-        "task_error": err,
-        "control_ok": not problems,
-        "control_problems": problems,
-    }
+    return {"control_ok": not problems, "control_problems": problems}
 
 
 def control_line(m: dict) -> str:
