@@ -33,9 +33,15 @@ def guard_events(topics) -> list[dict]:
     "trips", "message"}], in the order they came."""
     from .recording import deserialize
 
+    return guard_events_of(rec[-1] for rec in deserialize(topics, contract.GUARD_EVENTS))
+
+
+def guard_events_of(messages) -> list[dict]:
+    """:func:`guard_events` of the /ric_controller/guard messages themselves (the
+    recording's, deserialized, or those an in-process run made)."""
     events = []
-    for rec in deserialize(topics, contract.GUARD_EVENTS):
-        for st in rec[-1].status:
+    for msg in messages:
+        for st in msg.status:
             if st.name != contract.GUARD_STATUS:
                 continue
             v = {kv.key: kv.value for kv in st.values}
@@ -56,9 +62,14 @@ def guard_peaks(topics) -> dict:
     to the thresholds."""
     from .recording import deserialize
 
+    return guard_peaks_of(rec[-1] for rec in deserialize(topics, contract.DIAGNOSTICS))
+
+
+def guard_peaks_of(messages) -> dict:
+    """:func:`guard_peaks` of the /diagnostics messages themselves, in their order."""
     peaks: dict = {}
-    for rec in deserialize(topics, contract.DIAGNOSTICS):
-        for st in rec[-1].status:
+    for msg in messages:
+        for st in msg.status:
             if st.name.startswith(contract.CONTROLLER_NODE):
                 found = {
                     kv.key.removeprefix("guard_peak_"): kv.value
@@ -133,7 +144,12 @@ def task_error(m: dict, ctl: dict) -> dict:
 def control_report(m: dict, topics, ctl: dict) -> dict:
     """The keys the control verdict adds to a run's metrics ``m``: ``guard``,
     ``task_error``, ``control_ok`` and ``control_problems`` (each reason it failed)."""
-    out = {"guard": guard_summary(guard_events(topics), guard_peaks(topics))}
+    return control_report_of(m, guard_events(topics), guard_peaks(topics), ctl)
+
+
+def control_report_of(m: dict, events: list[dict], peaks: dict, ctl: dict) -> dict:
+    """:func:`control_report` from the guard's ``events`` and ``peaks`` themselves."""
+    out = {"guard": guard_summary(events, peaks)}
     out["task_error"] = task_error(m, ctl)
     out.update(control_verdict({**m, **out}))
     return out

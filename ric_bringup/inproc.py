@@ -179,29 +179,106 @@ def check_setup(cfg: dict) -> list[str]:
         sim.world.close()
 
 
-def _diagnostics(
-    name: str, hardware: str, values: dict, level: int, message: str, stamp_ns: int
-) -> bytes:
-    from rclpy.serialization import serialize_message
-
+def _diagnostics(name: str, hardware: str, values: dict, level: int, message: str, stamp_ns: int):
+    """The node ``name``'s final /diagnostics message (DiagnosticArray)."""
     from ric_msgs_py.diagnostics import DiagnosticsReport
 
-    return serialize_message(
-        DiagnosticsReport(f"{name}: loop", hardware).fill(
-            level, message, values, contract.ns_to_stamp(stamp_ns)
-        )
+    return DiagnosticsReport(f"{name}: loop", hardware).fill(
+        level, message, values, contract.ns_to_stamp(stamp_ns)
     )
 
 
+RECORD = ("none", "metrics", "bag")  # what a run keeps: nothing, metrics.json, the bag too
+
+
+class MemoryRecording:
+    """The values an in-process run recorded, kept as the rows
+    :func:`~ric_bringup.monitor.series_from_records` takes, so that its metrics come from
+    them by the code that computes them from its bag (:func:`metrics`): one metrics path,
+    two sources. A row holds what the message of its topic carries (the same values, the
+    writers' inputs), appended per step, nothing serialized."""
+
+    def __init__(self, cfg: dict) -> None:
+        self.cfg = cfg  # the run's params file
+        self.states: list = []  # (stamp ns, names, q, dq, effort) of /joint_states
+        self.commands: list = []  # (stamp ns, names, effort) of the effort commands
+        self.task: list = []  # (stamp ns, names, positions, velocities, efforts)
+        self.torques: list = []  # (stamp ns, names, efforts) of /ric_controller/torques
+        self.forces: list = []  # (stamp ns, force (3,)) of /ric_controller/force
+        self.sensor: list = []  # (stamp ns, wrench (6,), frame) of the F/T sensor
+        self.pushes: list = []  # (stamp ns, wrench (6,)) of the applied disturbance
+        self.guard: list = []  # the /ric_controller/guard messages
+        self.diagnostics: list = []  # the /diagnostics messages
+
+    def series(self) -> dict:
+        """The run's arrays (:func:`~ric_bringup.monitor.series_from_records`), the
+        diagnostics the last status of each name, as a bag's are read."""
+        from .monitor import diag_values, series_from_records
+
+        diagnostics = {}
+        for msg in self.diagnostics:
+            for status in msg.status:
+                diagnostics[status.name] = diag_values(status)
+        return series_from_records(
+            self.states,
+            self.commands,
+            self.task,
+            self.torques,
+            self.forces,
+            diagnostics,
+            self.sensor,
+            self.pushes,
+        )
+
+    def metrics(self, duration: float, planned_s: float, recording=None) -> dict:
+        """The run's metrics over [0, ``duration``] of the ``planned_s`` it was to run, as
+        :func:`~ric_bringup.metrics.metrics_from_recording` gives them from its bag. An
+        in-process run has no reset and no parameter change: no events, one segment."""
+        from .config import node_params
+        from .control_verdict import guard_events_of, guard_peaks_of
+        from .metrics import metrics_from_series
+
+        params = {n: node_params(self.cfg, n) for n in ("ric_controller", "ric_sim")}
+        return metrics_from_series(
+            self.series(),
+            params,
+            duration,
+            planned_s,
+            guard_events_of(self.guard),
+            guard_peaks_of(self.diagnostics),
+            None if recording is None else str(recording),
+        )
+
+
+class _NoBag:
+    """The recorder of a run that keeps no bag: takes every message, writes none."""
+
+    def add_topic(self, topic: str, type_name: str) -> None:
+        pass
+
+    def write(self, topic: str, data: bytes, log_ns: int) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
 def run_inproc(
-    cfg: dict, duration: float, out: Path, record: dict, progress=None, on_warning=None
+    cfg: dict,
+    duration: float,
+    out: Path,
+    record: dict,
+    progress=None,
+    on_warning=None,
+    keep: str = "bag",
 ) -> dict:
     """Run the params file ``cfg`` (prepared as :func:`orchestrator.run` prepares it, with
     ``stop_at_s``) for ``duration`` simulated seconds in this process, recording into
-    the bag in ``out`` with metadata ``record``; each set-up warning goes to
-    ``on_warning`` (a refusal raises :class:`~ric_bringup.errors.SetupRefused`).
+    the bag in ``out`` with metadata ``record`` when ``keep`` is ``bag`` (``metrics``:
+    no bag, ``params.yaml`` in ``out``; ``none``: no file at all); each set-up warning goes
+    to ``on_warning`` (a refusal raises :class:`~ric_bringup.errors.SetupRefused`).
     Returns {"wall_s", "startup_s", "diagnostics": {status name: {key: value}},
-    "recording": path}."""
+    "recording": path or None, "memory": :class:`MemoryRecording`}."""
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
@@ -211,7 +288,7 @@ def run_inproc(
     from ric_msgs_py.diagnostics import ERROR, OK, WARN
     from ric_sim.core import clock_every
     from ric_sim.ft_output import ft_output
-    from ric_sim.node_io import state_bytes, state_names
+    from ric_sim.node_io import state_lists, state_names
 
     from .bag import refuse_existing_bag
     from .errors import Interrupted, SetupRefused
@@ -219,8 +296,12 @@ def run_inproc(
     from .recording import type_name_of
     from .scenarios import run_params, target_send_s
 
+    if keep not in RECORD:
+        raise ValueError(f"record must be one of {RECORD}, got {keep!r}")
+    bag = keep == "bag"
     wall0 = time.monotonic()
-    refuse_existing_bag(out)  # before a file of this run is written there
+    if bag:
+        refuse_existing_bag(out)  # before a file of this run is written there
     target = run_params(cfg)  # the scenario's target pose, sent at its time
     try:  # both nodes' checks, before any file of the run is written
         sim, sim_p, ctl, ctl_p = build(cfg)
@@ -229,12 +310,17 @@ def run_inproc(
     if on_warning is not None:
         for warning in setup_warnings_of(sim, sim_p, ctl, ctl_p):
             on_warning(warning)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "params.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    if keep != "none":
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "params.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     from .recorders import make_recorder
 
-    path = out  # the run's folder is its bag, as a ROS run's
-    rec, _ = make_recorder(cfg, out, record, crank_centre=sim.world.crank_centre)
+    path = out if bag else None  # the run's folder is its bag, as a ROS run's
+    if bag:
+        rec, _ = make_recorder(cfg, out, record, crank_centre=sim.world.crank_centre)
+    else:
+        rec = _NoBag()
+    mem = MemoryRecording(cfg)
     for topic, cls, _ in recorded_topics():
         rec.add_topic(topic, type_name_of(cls))
     # the URDF the world loaded (the probe included), as both nodes publish it on
@@ -250,7 +336,8 @@ def run_inproc(
     arm = list(world.joint_names)
     m = len(arm)
     # the simulator node's writers: the state's joints, the wrench in its sensor's frame
-    state_w = cdr.JointStateWriter(state_names(world))
+    state_n = state_names(world)
+    state_w = cdr.JointStateWriter(state_n)
     crank = world.crank is not None
     wrench_frame = world.wrench_frame
     wrench_w = cdr.WrenchWriter(wrench_frame)
@@ -258,6 +345,7 @@ def run_inproc(
     ft = ft_output(sim_p)  # the simulator's F/T output, as its node writes it
     cmd_w = cdr.JointStateWriter(arm, counts=(0, 0, m))
     internals_w = InternalsWriter(arm, ctl.task.labels)
+    task_n, torque_n = internals_w.task_names, internals_w.torque_names
     polar = tuple(ctl.task.labels) == ("phi", "r")
     topics = contract.CONTROLLER_TOPICS
     every = clock_every(sim_p["rate_hz"], sim_p["clock_rate_hz"])
@@ -278,11 +366,18 @@ def run_inproc(
             # the simulator's publish_state: the wrench, the disturbance, the state, then
             # /clock on its schedule
             force, torque = ft.wrench(ns, s.force, s.torque)
-            rec.write(contract.WRENCH, wrench_w.write(ns, force, torque), ns)
+            values = state_lists(s, crank)
+            mem.sensor.append((ns, [*force, *torque], wrench_frame))
+            mem.states.append((ns, state_n, *values))
+            if bag:
+                rec.write(contract.WRENCH, wrench_w.write(ns, force, torque), ns)
             if disturbance_w is not None:
-                rec.write(DISTURBANCE, disturbance_w.write(ns, s.disturbance), ns)
-            rec.write(contract.JOINT_STATES, state_bytes(state_w, ns, s, crank), ns)
-            if sim.k % every == 0:
+                mem.pushes.append((ns, [*s.disturbance, 0.0, 0.0, 0.0]))
+                if bag:
+                    rec.write(DISTURBANCE, disturbance_w.write(ns, s.disturbance), ns)
+            if bag:
+                rec.write(contract.JOINT_STATES, state_w.write(ns, *values), ns)
+            if bag and sim.k % every == 0:
                 rec.write(
                     contract.CLOCK, serialize_message(Clock(clock=contract.ns_to_stamp(ns))), ns
                 )
@@ -310,19 +405,24 @@ def run_inproc(
             if ctl.guard.events:  # what the node publishes on /ric_controller/guard
                 for event in ctl.guard.take_events():
                     msg = guard_event_message(event, contract.ns_to_stamp(event.t_ns))
+                    mem.guard.append(msg)
                     rec.write(contract.GUARD_EVENTS, serialize_message(msg), ns)
             if step is not None:
                 answered += 1
                 compute_us.append(us)
-                rec.write(contract.EFFORT_COMMANDS, cmd_w.write(ns, effort=step.tau), ns)
+                mem.commands.append((ns, arm, step.tau.tolist()))
+                if bag:
+                    rec.write(contract.EFFORT_COMMANDS, cmd_w.write(ns, effort=step.tau), ns)
                 if internals:
-                    rec.write(
-                        topics["task_state"],
-                        internals_w.task_state(ns, step.parts, step.target),
-                        ns,
-                    )
+                    task = internals_w.task_values(step.parts, step.target)
+                    parts = internals_w.torque_values(step.tau, step.parts)
+                    mem.task.append((ns, task_n, *(v.tolist() for v in task)))
+                    mem.forces.append((ns, [*step.force]))
+                    mem.torques.append((ns, torque_n, parts.tolist()))
+                if internals and bag:
+                    rec.write(topics["task_state"], internals_w.task_w.write(ns, *task), ns)
                     rec.write(topics["force"], internals_w.force(ns, step.force, step.moment), ns)
-                    rec.write(topics["torques"], internals_w.torques(ns, step.tau, step.parts), ns)
+                    rec.write(topics["torques"], internals_w.torques_w.write(ns, effort=parts), ns)
                     rec.write(topics["compute_time"], serialize_message(Float64(data=us)), ns)
             if stop_ns > 0 and ns >= stop_ns:
                 break
@@ -392,19 +492,17 @@ def run_inproc(
             bad = values.get("missed_deadlines", 0) or values.get("non_finite_torques", 0)
             level = ERROR if values.get("guard_tripped") else WARN if bad else OK
             trip = ctl.guard.tripped if name == contract.CONTROLLER_NODE else None
-            rec.write(
-                contract.DIAGNOSTICS,
-                _diagnostics(
-                    name,
-                    hardware,
-                    values,
-                    level,
-                    f"finished at t = {sim.stamp_ns * 1e-9:.3f} s (in-process)"
-                    + ("" if trip is None else f"; {trip.text}, held until ~/recover"),
-                    sim.stamp_ns,
-                ),
+            msg = _diagnostics(
+                name,
+                hardware,
+                values,
+                level,
+                f"finished at t = {sim.stamp_ns * 1e-9:.3f} s (in-process)"
+                + ("" if trip is None else f"; {trip.text}, held until ~/recover"),
                 sim.stamp_ns,
             )
+            mem.diagnostics.append(msg)
+            rec.write(contract.DIAGNOSTICS, serialize_message(msg), sim.stamp_ns)
     except KeyboardInterrupt:
         raise Interrupted(signal.SIGINT) from None
     finally:
@@ -415,4 +513,5 @@ def run_inproc(
         "startup_s": started - wall0,
         "diagnostics": diagnostics,
         "recording": path,
+        "memory": mem,
     }

@@ -845,6 +845,35 @@ def recording_params(meta: dict, params_file: dict | None, path) -> dict:
     return params_file if params_file is not None else (own or {})
 
 
+def metrics_from_series(
+    series: dict,
+    params: dict,
+    duration: float,
+    planned_s: float,
+    guard_events: list[dict],
+    guard_peaks: dict,
+    recording: str | None,
+) -> dict:
+    """The metrics of a run (its first epoch) from its arrays ``series``
+    (:func:`monitor.series_from_records`), the nodes' parameters ``params`` {"ric_controller":
+    {...}, "ric_sim": {...}}, over [0, ``duration``] of the ``planned_s`` it was to run, with
+    the guard's events and peaks (:func:`control_verdict.control_report_of`); ``recording``:
+    its bag, None when none was written. The one path both sources take: a bag read back
+    (:func:`metrics_from_recording`) and the values an in-process run held
+    (:class:`~ric_bringup.inproc.MemoryRecording`). ``events`` and ``segments`` empty: the
+    caller fills them when the run was reset or changed while it ran."""
+    from .control_verdict import control_report_of
+
+    ctl = params["ric_controller"]
+    m = compute_metrics(series, ctl, params["ric_sim"], duration)
+    m.update(control_report_of(m, guard_events, guard_peaks, ctl))  # guard, task error
+    m["recording"] = recording
+    m["ended_early"] = duration < planned_s - 1e-9
+    m["events"] = []
+    m["segments"] = []
+    return m
+
+
 def metrics_from_recording(
     path, duration: float | None = None, params_file: dict | None = None
 ) -> dict:
@@ -885,12 +914,17 @@ def metrics_from_recording(
         planned = float(meta.get("duration_s", math.inf))
         last = float(series["state_t"][-1]) if "state_t" in series else 0.0
         duration = min(planned, last)
-    m = compute_metrics(series, params["ric_controller"], params["ric_sim"], duration)
-    from .control_verdict import control_report
+    from .control_verdict import guard_events, guard_peaks
 
-    m.update(control_report(m, topics, params["ric_controller"]))  # guard, task error
-    m["recording"] = str(path)
-    m["ended_early"] = duration < float(meta.get("duration_s", duration)) - 1e-9
+    m = metrics_from_series(
+        series,
+        params,
+        duration,
+        float(meta.get("duration_s", duration)),
+        guard_events(topics),
+        guard_peaks(topics),
+        str(path),
+    )
     m["events"] = events
     m["segments"] = []
     if len(segments) > 1:

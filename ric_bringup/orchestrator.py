@@ -432,6 +432,7 @@ def run(
     scenario: str | Path | None = None,
     on_warning=None,
     margin_postures: int = 0,
+    keep: str = "bag",
 ) -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
@@ -469,6 +470,10 @@ def run(
         margin_postures: compute the stability margin at this many postures along the
             path before the run (:mod:`.margin`; 0: none): ``stable`` then comes from it
             and the run (``margin.json`` in ``out``), else from the torque's signals.
+        keep: what the run leaves in ``out``: ``bag`` (its rosbag2 bag, ``params.yaml``,
+            ``metrics.json``), ``metrics`` (no bag: the metrics computed from the values the
+            run held) or ``none`` (no file: the metrics are only returned); in-process
+            only, a ROS run records its bag.
     Raises:
         SetupRefused: a parameter either node would refuse (nothing started).
         NodeCrashed: a node exited during the run (the other one is stopped first).
@@ -479,6 +484,8 @@ def run(
         raise ValueError(f"transport must be one of {TRANSPORTS}, got {transport!r}")
     if transport == "inproc" and not lockstep:
         raise ValueError("an in-process run is lockstep: realtime needs the ROS transport")
+    if keep != "bag" and transport != "inproc":
+        raise ValueError(f"record {keep!r} is for an in-process run: a ROS run records its bag")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration {duration}: simulated seconds, a finite number above 0")
     cfg = prepare_config(config, mode, lockstep, params, scenario)
@@ -512,7 +519,7 @@ def run(
     if transport == "inproc":
         from .inproc import run_inproc
 
-        r = run_inproc(cfg, float(duration), out, record, progress, on_warning)
+        r = run_inproc(cfg, float(duration), out, record, progress, on_warning, keep)
         return _finish(
             r["recording"],
             duration,
@@ -526,6 +533,8 @@ def run(
             limits,
             transport,
             margin,
+            None if keep == "bag" else r["memory"],
+            keep != "none",
         )
     from .inproc import check_setup
 
@@ -617,12 +626,19 @@ def _finish(
     limits: dict,
     transport: str,
     margin: dict | None = None,
+    memory=None,
+    write: bool = True,
 ) -> dict:
-    """The metrics of a run from its recording, with the facts of the run itself (wall
-    time, start-up, health) added, and the stability verdict from ``margin`` (the margin
-    along its path, also written to ``out/margin.json``; None: from the torque's signals);
-    written to ``out/metrics.json``."""
-    metrics = metrics_from_recording(recording, duration)
+    """The metrics of a run from its recording (or from ``memory``, the values an
+    in-process run held: :class:`~ric_bringup.inproc.MemoryRecording`, by the same code),
+    with the facts of the run itself (wall time, start-up, health) added, and the
+    stability verdict from ``margin`` (the margin along its path, also written to
+    ``out/margin.json``; None: from the torque's signals); written to
+    ``out/metrics.json`` unless not ``write``."""
+    if memory is None:
+        metrics = metrics_from_recording(recording, duration)
+    else:
+        metrics = memory.metrics(duration, duration, None)
     metrics["complete"] = (
         complete
         and metrics["samples"].get("states", 0) == metrics["steps"] + 1
@@ -636,7 +652,7 @@ def _finish(
     metrics["domain_id"] = domain_id
     metrics["transport"] = transport
     metrics["out"] = str(out)
-    metrics["recording_bytes"] = bag_file(recording).stat().st_size
+    metrics["recording_bytes"] = 0 if recording is None else bag_file(recording).stat().st_size
     signals, problems = run_health(metrics, diagnostics, limits)
     metrics["health"] = {"signals": signals, "limits": limits}
     metrics["healthy"] = not problems
@@ -644,9 +660,10 @@ def _finish(
     from .margin import verdict
 
     verdict(metrics, margin)
-    if margin is not None:
+    if write and margin is not None:
         (out / "margin.json").write_text(json.dumps(margin, indent=2))
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    if write:
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
 
 

@@ -43,21 +43,24 @@ class InternalsWriter:
     (:mod:`ric_msgs_py.cdr`): the same bytes from the node and from an in-process run."""
 
     def __init__(self, joints: list[str], labels) -> None:
-        self._task = cdr.JointStateWriter(
-            [*labels, *(f"{n}_d" for n in labels), *(f"d{n}" for n in labels)]
-        )
+        self.task_names = [*labels, *(f"{n}_d" for n in labels), *(f"d{n}" for n in labels)]
+        self.task_w = cdr.JointStateWriter(self.task_names)
         self._zeros = np.zeros(len(labels))
         self._force = cdr.WrenchWriter(contract.WORLD_FRAME)
-        self._torques = cdr.JointStateWriter(
-            part_names(joints), counts=(0, 0, len(TORQUE_PARTS) * len(joints))
+        self.torque_names = part_names(joints)  # the names /ric_controller/torques carries
+        self.torques_w = cdr.JointStateWriter(
+            self.torque_names, counts=(0, 0, len(TORQUE_PARTS) * len(joints))
         )
 
     def task_state(self, stamp: int, parts, target) -> bytes:
-        """/ric_controller/task_state: X, X_d and dX per task coordinate (positions),
-        their rates (velocities), the task force and the target's acceleration
-        (efforts)."""
-        return self._task.write(
-            stamp,
+        """/ric_controller/task_state: :meth:`task_values` serialized."""
+        return self.task_w.write(stamp, *self.task_values(parts, target))
+
+    def task_values(self, parts, target) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(positions, velocities, efforts) of /ric_controller/task_state: X, X_d and dX
+        per task coordinate, their rates, the task force and the target's acceleration
+        (zero-padded), each (3 l,)."""
+        return (
             np.concatenate([parts.x, target.x_d, parts.dx]),
             np.concatenate([parts.xdot, target.dx_d, parts.xdot - target.dx_d]),
             np.concatenate([parts.f_task, target.ddx_d, self._zeros]),
@@ -70,10 +73,13 @@ class InternalsWriter:
 
     def torques(self, stamp: int, tau_sent, parts) -> bytes:
         """/ric_controller/torques: the torque sent, then the law's parts."""
-        return self._torques.write(
-            stamp,
-            effort=np.concatenate([tau_sent, parts.tau_effector, parts.tau_comp, parts.tau_joint]),
-        )
+        return self.torques_w.write(stamp, effort=self.torque_values(tau_sent, parts))
+
+    @staticmethod
+    def torque_values(tau_sent, parts) -> np.ndarray:
+        """(4 m,) efforts of /ric_controller/torques: the torque sent, τ_effector, τ_comp,
+        τ_joint."""
+        return np.concatenate([tau_sent, parts.tau_effector, parts.tau_comp, parts.tau_joint])
 
 
 class ForwardEffortWriter:

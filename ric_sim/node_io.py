@@ -39,13 +39,18 @@ def state_bytes(
     writer: cdr.JointStateWriter, stamp_ns: int, s: WorldState, crank: bool = True
 ) -> bytes:
     """/joint_states of the world state ``s``, serialized in the order of
-    :func:`state_names`: the controlled joints, the held joints (effort: their position
-    motors' force) and, with ``crank``, the crank joint (its effort 0: nothing drives
-    it)."""
+    :func:`state_names`: :func:`state_lists`."""
+    return writer.write(stamp_ns, *state_lists(s, crank))
+
+
+def state_lists(s: WorldState, crank: bool = True) -> tuple[list, list, list]:
+    """(positions, velocities, efforts) of /joint_states for the world state ``s``, in
+    the order of :func:`state_names`: the controlled joints, the held joints (effort: their
+    position motors' force) and, with ``crank``, the crank joint (its effort 0: nothing
+    drives it)."""
     # lists, not (*array, x): iterating a numpy array costs a numpy scalar per value
     if crank and not s.held_q:  # the paper's arm in the crank
-        return writer.write(
-            stamp_ns,
+        return (
             s.q.tolist() + [s.crank_angle],
             s.dq.tolist() + [s.crank_velocity],
             s.tau.tolist() + [0.0],
@@ -58,7 +63,7 @@ def state_bytes(
         q.append(s.crank_angle)
         dq.append(s.crank_velocity)
         tau.append(0.0)
-    return writer.write(stamp_ns, q, dq, tau)
+    return q, dq, tau
 
 
 class SimIO:
