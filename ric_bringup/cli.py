@@ -248,6 +248,14 @@ def _run(args) -> int:
         return _refused("run", "--realtime needs --transport ros (an in-process run is lockstep)")
     if why := _bad_run_inputs(args):
         return _refused("run", why)
+    if args.record != "bag" and args.transport != "inproc":
+        return _refused(
+            "run", "--record none|metrics needs --transport inproc (a ROS run records its bag)"
+        )
+    if args.record != "bag" and not args.no_plot:
+        return _refused(
+            "run", "--record none|metrics draws no figures (they come from the bag): add --no-plot"
+        )
     source = (
         " + ".join(str(s) for s in (args.scenario, args.config) if s) or "config/crank_task.yaml"
     )
@@ -297,6 +305,7 @@ def _run(args) -> int:
             foxglove=(args.foxglove_host, args.foxglove_port) if args.foxglove else None,
             on_warning=lambda w: print(f"warning: {w}", file=sys.stderr, flush=True),
             margin_postures=0 if args.no_margin else args.margin_postures,
+            keep=args.record,
         )
     except FileExistsError as exc:  # --out names the folder of an earlier run
         return _refused("run", f"{exc}; name another --out, or remove that folder")
@@ -315,11 +324,13 @@ def _run(args) -> int:
     print(format_summary(m))
     from .bag import bag_file
 
-    print(
-        f"recording: {m['out']} (rosbag2 bag: metadata.yaml, {bag_file(m['out']).name}; "
-        f"{m['recording_bytes'] / 1e6:.1f} MB)"
-    )
-    print(f"metrics: {m['out']}/metrics.json")
+    if args.record == "bag":
+        print(
+            f"recording: {m['out']} (rosbag2 bag: metadata.yaml, {bag_file(m['out']).name}; "
+            f"{m['recording_bytes'] / 1e6:.1f} MB)"
+        )
+    if args.record != "none":
+        print(f"metrics: {m['out']}/metrics.json")
     if not args.no_plot:
         from .plots import plot_run
 
@@ -642,6 +653,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="ros: the two nodes as processes over DDS (default); inproc: their "
         "per-step code stepped in this process, lockstep, no DDS: the same "
         "states, commands and metrics, without the transport's cost",
+    )
+    r.add_argument(
+        "--record",
+        choices=["none", "metrics", "bag"],
+        default="bag",
+        help="what the run keeps in --out: bag (default: its rosbag2 bag, params.yaml, "
+        "metrics.json), metrics (no bag: the metrics from the values the run held, by "
+        "the same code) or none (no file: the summary only); in-process runs only",
     )
     r.add_argument(
         "--duration",

@@ -19,6 +19,11 @@ A spec (YAML)::
     # margin: 8                         # the stability margin at 8 postures of each run's
                                         # path (ric_bringup.margin): `stable` from it, and
                                         # its margin_weakest_* columns (0, the default: none)
+    # record: metrics                   # what each run keeps in runs/<id>/: metrics (the
+                                        # default: metrics.json and params.yaml, no bag),
+                                        # bag (its rosbag2 bag too) or none (no files; the
+                                        # row in runs.csv only). In-process runs; a ROS
+                                        # run always records its bag
 
 Each run has an id made of its inputs, so a study interrupted and started again skips the
 runs already in its table (``runs.csv``, one row per run, written as each ends) and
@@ -83,8 +88,11 @@ class StudySpec:
     grid: dict = field(default_factory=dict)
     random: dict = field(default_factory=dict)
     margin: int = 0  # postures of the stability margin per run (0: none)
+    record: str = "metrics"  # what each run keeps in its folder: none | metrics | bag
 
 
+RECORD = ("none", "metrics", "bag")  # a run's record: ric_bringup.inproc.RECORD
+ERR_RECORD = "record must be one of none, metrics, bag, got {value!r}"
 ERR_MARGIN = "margin must be a whole number of postures >= 0, got {value!r}"
 
 
@@ -159,6 +167,8 @@ def load_spec(path: str | Path) -> StudySpec:
         check_margin(spec.margin)
     except ValueError as exc:
         raise ValueError(ERR_SPEC.format(path=path, reason=exc)) from None
+    if spec.record not in RECORD:
+        raise ValueError(ERR_SPEC.format(path=path, reason=ERR_RECORD.format(value=spec.record)))
     return spec
 
 
@@ -348,7 +358,10 @@ def _run_row(row: dict, spec: dict, out_dir: str, transport: str) -> dict:
     m, run_dir = run_metrics(row, spec, out_dir, transport)
     crank = m.get("task", "polar") == "polar"
     keep = KEEP if crank else tuple(k for k in KEEP if k not in CRANK_ONLY) + TASK_KEEP
-    return {k: m[k] for k in keep if k in m} | {"params_file": str(run_dir / "params.yaml")}
+    params_file = run_dir / "params.yaml"
+    return {k: m[k] for k in keep if k in m} | {
+        "params_file": str(params_file) if params_file.exists() else ""  # record: none
+    }
 
 
 def run_metrics(row: dict, spec: dict, out_dir: str, transport: str) -> tuple[dict, Path]:
@@ -373,6 +386,8 @@ def run_metrics(row: dict, spec: dict, out_dir: str, transport: str) -> tuple[di
         transport=transport,
         scenario=scenario,
         margin_postures=int(spec.get("margin") or 0),
+        # what the run keeps (a study's record:; a ROS run records its bag)
+        keep=spec.get("record", "bag") if transport == "inproc" else "bag",
     )
     return m, run_dir
 
@@ -573,11 +588,13 @@ def run_rows(
     table = out / TABLE
     done = {r["run_id"]: r for r in read_table(table)}
     settings = out / SETTINGS
-    if done and settings.exists() and json.loads(settings.read_text()) != spec_d:
+    # what the runs keep on disk (record:) changes no number: not a setting of the table
+    spec_s = {k: v for k, v in spec_d.items() if k != "record"}
+    if done and settings.exists() and json.loads(settings.read_text()) != spec_s:
         raise ValueError(
-            ERR_SETTINGS.format(out=out, old=settings.read_text().strip(), new=json.dumps(spec_d))
+            ERR_SETTINGS.format(out=out, old=settings.read_text().strip(), new=json.dumps(spec_s))
         )
-    settings.write_text(json.dumps(spec_d))
+    settings.write_text(json.dumps(spec_s))
     todo = [r for r in rows if r["run_id"] not in done]
     results = dict(done)
     keep = [r for r in before if r["run_id"] not in {x["run_id"] for x in rows}]
@@ -609,9 +626,8 @@ def run_study(
                 base_params(spec.config, scenario)
             except RunError as exc:
                 raise ValueError(str(exc)) from None
-    return run_rows(
-        expand(spec), out, engine, runner, settings_of(spec), f"ric study {spec.name}", progress
-    )
+    spec_d = {**settings_of(spec), "record": spec.record}
+    return run_rows(expand(spec), out, engine, runner, spec_d, f"ric study {spec.name}", progress)
 
 
 def _has(row: dict, column: str) -> bool:

@@ -137,3 +137,67 @@ def test_an_unknown_record_choice_is_refused(tmp_path):
     with pytest.raises(ValueError, match="record must be one of"):
         run_inproc(cfg, 0.1, tmp_path / "x", {}, keep="everything")
     assert not (tmp_path / "x").exists()
+
+
+STUDY = """name: kept
+duration: 0.2
+grid:
+  ric_controller.mode: [ric, consistent]
+"""
+
+
+def test_a_study_keeps_what_its_record_says_and_the_same_table(tmp_path):
+    from ric_bringup.study import LocalEngine, inproc_runner, load_spec, run_study
+
+    tables, files = {}, {}
+    for record in (None, "bag", "none"):  # None: the default, metrics
+        spec_file = tmp_path / f"{record}.yaml"
+        spec_file.write_text(STUDY + (f"record: {record}\n" if record else ""))
+        spec = load_spec(spec_file)
+        assert spec.record == (record or "metrics")
+        out = tmp_path / f"study-{record}"
+        rows = run_study(spec, out, LocalEngine(jobs=1), inproc_runner, progress=lambda s: None)
+        assert len(rows) == 2 and not any(r["error"] for r in rows), rows
+        # the columns but the run's file and its wall time (the wall clock's)
+        tables[record] = [
+            {k: v for k, v in r.items() if k not in ("params_file", "wall_s")} for r in rows
+        ]
+        runs = out / "runs"
+        files[record] = (
+            sorted(p.name for d in runs.iterdir() for p in d.iterdir()) if (runs.exists()) else []
+        )
+        if record == "none":
+            assert all(r["params_file"] == "" for r in rows)
+    assert files[None] == sorted(["metrics.json", "params.yaml"] * 2)
+    assert "metadata.yaml" in files["bag"] and "metrics.json" in files["bag"]
+    assert files["none"] == []
+    for record in ("bag", "none"):
+        differ = [
+            (k, a[k], b.get(k))
+            for a, b in zip(tables[None], tables[record])
+            for k in a
+            if json.dumps(a[k]) != json.dumps(b.get(k))
+        ]
+        assert not differ and len(tables[record]) == 2, (record, differ)
+
+
+def test_a_study_spec_with_an_unknown_record_is_refused(tmp_path):
+    from ric_bringup.study import load_spec
+
+    spec_file = tmp_path / "bad.yaml"
+    spec_file.write_text(STUDY + "record: all\n")
+    with pytest.raises(ValueError, match="record must be one of none, metrics, bag"):
+        load_spec(spec_file)
+
+
+def test_ric_run_record_is_refused_where_it_cannot_apply(tmp_path, capsys):
+    from ric_bringup.cli import main
+
+    common = ["run", "--scenario", "paper", "--duration", "0.1", "--out", str(tmp_path / "x")]
+    assert main([*common, "--record", "metrics", "--no-plot"]) != 0  # a ROS run
+    assert "needs --transport inproc" in capsys.readouterr().err
+    assert main([*common, "--record", "metrics", "--transport", "inproc"]) != 0
+    assert "--no-plot" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+    assert main([*common, "--record", "none", "--transport", "inproc", "--no-plot"]) == 0
+    assert not (tmp_path / "x").exists()

@@ -66,6 +66,13 @@ def bench_study(duration: float = DURATION_S, runs: int = RUNS, progress=print) 
             m = run(out=tmp / f"inproc-{name}", duration=duration, transport="inproc")
             r[f"inproc_{name}_wall_s"] = time.monotonic() - t0
             r[f"inproc_{name}_loop_s"] = m["wall_time_s"]
+        # a study's run (record: metrics, its default): no bag, the metrics from the
+        # values the run held
+        progress("in-process run (warm, record: metrics) ...")
+        t0 = time.monotonic()
+        mm = run(out=tmp / "inproc-metrics", duration=duration, transport="inproc", keep="metrics")
+        r["inproc_metrics_wall_s"] = time.monotonic() - t0
+        r["inproc_metrics_loop_s"] = mm["wall_time_s"]
         r["inproc_steps"] = m["steps"]
         r["inproc_steps_per_s"] = m["steps"] / m["wall_time_s"]
         r["inproc_realtime_factor"] = m["realtime_factor"]
@@ -85,7 +92,8 @@ def bench_study(duration: float = DURATION_S, runs: int = RUNS, progress=print) 
         r["ros_startup_s"] = ros["startup_s"]
         r["ros_steps_per_s"] = ros["steps"] / ros["wall_time_s"]
         r["same_metrics"] = all(
-            ros[k] == m[k] for k in ("crank_tracking_max_deg", "joint_excursion_deg", "steps")
+            ros[k] == m[k] == mm[k]
+            for k in ("crank_tracking_max_deg", "joint_excursion_deg", "steps")
         )
         r["engines"] = {}
         for key, engine in (
@@ -100,7 +108,9 @@ def bench_study(duration: float = DURATION_S, runs: int = RUNS, progress=print) 
             r["engines"][key] = _engine_rates(engine, runs, duration, tmp / key, progress)
     r["inproc_warm_runs_per_s"] = 1.0 / r["inproc_warm_wall_s"]
     r["ros_runs_per_s"] = 1.0 / r["ros_process_wall_s"]
-    r["speedup"] = r["ros_process_wall_s"] / r["inproc_warm_wall_s"]
+    r["inproc_metrics_runs_per_s"] = 1.0 / r["inproc_metrics_wall_s"]
+    r["speedup_bag"] = r["ros_process_wall_s"] / r["inproc_warm_wall_s"]
+    r["speedup"] = r["ros_process_wall_s"] / r["inproc_metrics_wall_s"]
     one = r["engines"]["ray_1"]["warm_runs_per_s"]
     r["ray_per_worker_runs_per_s"] = one
     r["ray_2_scaling"] = r["engines"]["ray_2"]["warm_runs_per_s"] / one
@@ -121,12 +131,18 @@ def print_study(r: dict) -> None:
         " s, the rest set-up and the metrics from the recording)"
     )
     print(
+        f"{d:g} s paper run, in-process, warm, record: metrics: "
+        f"{r['inproc_metrics_wall_s']:6.2f} s wall ({r['inproc_metrics_runs_per_s']:.2f} "
+        f"runs/s; the loop {r['inproc_metrics_loop_s']:.2f} s; no bag, the metrics from memory)"
+    )
+    print(
         f"{d:g} s paper run, ric run over ROS:         {r['ros_process_wall_s']:6.2f} s wall "
         f"({r['ros_runs_per_s']:.2f} runs/s; start-up {r['ros_startup_s']:.2f} s, loop "
         f"{r['ros_loop_wall_s']:.2f} s at {r['ros_steps_per_s']:.0f} steps/s)"
     )
     print(
-        f"in-process (warm) against ric run: x{r['speedup']:.1f} the runs per second"
+        f"in-process (warm, record: metrics) against ric run: x{r['speedup']:.1f} the runs "
+        f"per second (x{r['speedup_bag']:.1f} with its bag)"
         f"; same metrics: {'yes' if r['same_metrics'] else 'NO'}"
     )
     for key, label in (("local", "local engine"), ("ray_1", "Ray"), ("ray_2", "Ray")):
