@@ -533,7 +533,7 @@ def run(
             limits,
             transport,
             margin,
-            None if keep == "bag" else r["memory"],
+            r["memory"],  # the metrics from the values it held, its bag or not
             keep != "none",
         )
     from .inproc import check_setup
@@ -638,7 +638,7 @@ def _finish(
     if memory is None:
         metrics = metrics_from_recording(recording, duration)
     else:
-        metrics = memory.metrics(duration, duration, None)
+        metrics = memory.metrics(duration, duration, recording)
     metrics["complete"] = (
         complete
         and metrics["samples"].get("states", 0) == metrics["steps"] + 1
