@@ -297,6 +297,7 @@ def _run(args) -> int:
             foxglove=(args.foxglove_host, args.foxglove_port) if args.foxglove else None,
             on_warning=lambda w: print(f"warning: {w}", file=sys.stderr, flush=True),
             margin_postures=0 if args.no_margin else args.margin_postures,
+            on_stage=lambda text: print(text, flush=True),
         )
     except FileExistsError as exc:  # --out names the folder of an earlier run
         return _refused("run", f"{exc}; name another --out, or remove that folder")

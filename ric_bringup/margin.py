@@ -754,7 +754,7 @@ def add_run_options(parser) -> None:
     parser.add_argument(
         "--no-margin",
         action="store_true",
-        help="do not compute the stability margin along the path before the run "
+        help="do not compute the stability margin along the path after the run "
         "(the verdict then comes from the torque's signals alone)",
     )
     parser.add_argument(
@@ -767,7 +767,7 @@ def add_run_options(parser) -> None:
 
 
 def run_margin(cfg: dict, duration: float, postures: int) -> dict | None:
-    """The margin of a run about to start (:meth:`Margin.as_dict`), or None when its
+    """The margin along the path of a run's parameters (:meth:`Margin.as_dict`), or None when its
     parameters cannot build the cores (the run itself then says why)."""
     from ric_msgs_py.params import ParameterConfigError
 

@@ -432,6 +432,7 @@ def run(
     scenario: str | Path | None = None,
     on_warning=None,
     margin_postures: int = 0,
+    on_stage=None,
 ) -> dict:
     """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
 
@@ -467,8 +468,9 @@ def run(
             checks, made before either starts: ric_controller.setup_checks, the
             simulator's friction step).
         margin_postures: compute the stability margin at this many postures along the
-            path before the run (:mod:`.margin`; 0: none): ``stable`` then comes from it
+            path after the run (:mod:`.margin`; 0: none): ``stable`` then comes from it
             and the run (``margin.json`` in ``out``), else from the torque's signals.
+        on_stage: callable(text) told when a long stage after the run starts.
     Raises:
         SetupRefused: a parameter either node would refuse (nothing started).
         NodeCrashed: a node exited during the run (the other one is stopped first).
@@ -504,11 +506,18 @@ def run(
         "sim_mode": "lockstep" if lockstep else "realtime",
         "transport": transport,
     }
-    margin = None
-    if margin_postures > 0:
+
+    def margin():
+        """The stability margin along the run's path, computed once the run has ended
+        (before, it would delay the nodes' start by seconds: they do not need it)."""
+        if margin_postures <= 0:
+            return None
         from .margin import run_margin
 
-        margin = run_margin(cfg, float(duration), margin_postures)
+        if on_stage is not None:
+            on_stage(f"the run has ended; its stability margin at {margin_postures} postures")
+        return run_margin(cfg, float(duration), margin_postures)
+
     if transport == "inproc":
         from .inproc import run_inproc
 
@@ -525,7 +534,7 @@ def run(
             r["diagnostics"],
             limits,
             transport,
-            margin,
+            margin(),
         )
     from .inproc import check_setup
 
@@ -591,7 +600,7 @@ def run(
         system.monitor.diagnostics,
         limits,
         transport,
-        margin,
+        margin(),
     )
 
 
