@@ -85,9 +85,12 @@ def _limits(runs: list[dict]) -> tuple[np.ndarray, np.ndarray]:
 
 def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
     """Write one GIF with a panel per run ({title: run of :func:`plots.load_run`}); every
-    panel shows the state of the same simulated time. Returns the path."""
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    panel shows the state of the same simulated time. Returns the path.
 
+    The figure is drawn once: its axes, circles and legends are rendered a single time
+    into the Agg canvas and kept as a background; each frame restores that background and
+    draws only the moving artists (arm, trail, target, clock) over it. The view of every
+    axis is fixed (limits, 3-D camera), so the background stays valid for every frame."""
     from .figures import headless as _mpl
 
     plt = _mpl()
@@ -95,10 +98,11 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
     dim = loaded[0]["points"].shape[-1]
     views = VIEWS[dim]
     n = len(loaded) * len(views)
-    fig = plt.figure(figsize=(4.2 * n, 4.4))
+    fig = plt.figure(figsize=(4.2 * n, 4.4), dpi=DPI)
     lo, hi = _limits(loaded)
     frame_t = frame_times(loaded, fps)
     artists = []
+    legends = []
     k = 0
     for title, run in runs.items():
         for view, axes_ij in views:
@@ -130,8 +134,11 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
             clock = (ax.text2D if spatial else ax.text)(
                 0.03, 0.95, "", transform=ax.transAxes, va="top", family="monospace"
             )
-            ax.legend(loc="lower right", fontsize=7)
-            artists.append((run, axes_ij, list(zip(branches(run), arm)), trail, goal, clock))
+            legends.append(ax.legend(loc="lower right", fontsize=7))
+            moving = [*arm, trail, goal, clock]
+            for a in moving:
+                a.set_animated(True)  # left out of the background, drawn per frame
+            artists.append((ax, run, axes_ij, list(zip(branches(run), arm)), trail, goal, clock))
 
     def put(line, pts, axes_ij):
         if len(axes_ij) == 3:
@@ -139,24 +146,51 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
         else:
             line.set_data(pts[:, axes_ij[0]], pts[:, axes_ij[1]])
 
-    def draw(k):
-        out = []
-        for run, axes_ij, arm, trail, goal, clock in artists:
-            f = frame(run, frame_t[k])
+    fig.tight_layout()
+    canvas = fig.canvas
+    canvas.draw()  # the background: everything but the moving artists, once
+    background = canvas.copy_from_bbox(fig.bbox)
+    # the legends stay on top of the arm, as in a full redraw
+    keys = [canvas.copy_from_bbox(leg.get_window_extent()) for leg in legends]
+    images = []
+    palette = None
+    for t in frame_t:
+        canvas.restore_region(background)
+        for ax, run, axes_ij, arm, trail, goal, clock in artists:
+            f = frame(run, t)
             for branch, line in arm:
                 put(line, f["arm"][branch], axes_ij)
             put(trail, f["trail"], axes_ij)
             if f["target"] is not None:
                 put(goal, f["target"][None, :], axes_ij)
             clock.set_text(f"t = {f['t']:5.2f} s")
-            out += [line for _, line in arm] + [trail, goal, clock]
-        return out
-
-    fig.tight_layout()
-    # 3-D axes are redrawn whole (blitting keeps their old projection)
-    spatial = dim == 3
-    anim = FuncAnimation(fig, draw, frames=len(frame_t), blit=not spatial)
-    path = Path(path)
-    anim.save(path, writer=PillowWriter(fps=fps), dpi=DPI)
+            for a in (trail, *(line for _, line in arm), goal, clock):
+                ax.draw_artist(a)
+        for key in keys:
+            canvas.restore_region(key)
+        image, palette = _indexed(np.asarray(canvas.buffer_rgba()), palette)
+        images.append(image)
     plt.close(fig)
+    path = Path(path)
+    images[0].save(
+        path,
+        save_all=True,
+        append_images=images[1:],
+        duration=round(1000 / fps),  # the run's own pace
+        loop=0,
+    )
     return path
+
+
+def _indexed(rgba: np.ndarray, palette):
+    """One frame (H, W, 4) as a GIF's palette image, and the palette: the first frame's
+    own (adaptive, 255 colours) reused for every frame, so that colours do not flicker
+    between frames and no frame pays for choosing its palette."""
+    from PIL import Image
+
+    rgb = Image.fromarray(np.ascontiguousarray(rgba[..., :3]))
+    if palette is None:
+        palette = rgb.quantize(colors=255, method=Image.Quantize.MEDIANCUT)
+    # the first frame too goes through the shared mapping (it rounds a colour by a few
+    # levels at most): every frame then shows the background in the same colour
+    return rgb.quantize(palette=palette, dither=Image.Dither.NONE), palette
