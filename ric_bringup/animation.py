@@ -98,7 +98,7 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
     dim = loaded[0]["points"].shape[-1]
     views = VIEWS[dim]
     n = len(loaded) * len(views)
-    fig = plt.figure(figsize=(4.2 * n, 4.4), dpi=DPI)
+    fig = plt.figure(figsize=(4.2 * n, 4.4))
     lo, hi = _limits(loaded)
     frame_t = frame_times(loaded, fps)
     artists = []
@@ -147,14 +147,14 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
             line.set_data(pts[:, axes_ij[0]], pts[:, axes_ij[1]])
 
     fig.tight_layout()
+    fig.set_dpi(DPI)  # laid out as for a PNG, drawn at the GIF's resolution
     canvas = fig.canvas
     canvas.draw()  # the background: everything but the moving artists, once
     background = canvas.copy_from_bbox(fig.bbox)
     # the legends stay on top of the arm, as in a full redraw
     keys = [canvas.copy_from_bbox(leg.get_window_extent()) for leg in legends]
-    images = []
-    palette = None
-    for t in frame_t:
+
+    def render(t: float) -> np.ndarray:
         canvas.restore_region(background)
         for ax, run, axes_ij, arm, trail, goal, clock in artists:
             f = frame(run, t)
@@ -168,8 +168,11 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
                 ax.draw_artist(a)
         for key in keys:
             canvas.restore_region(key)
-        image, palette = _indexed(np.asarray(canvas.buffer_rgba()), palette)
-        images.append(image)
+        return np.asarray(canvas.buffer_rgba())[..., :3]
+
+    # the last frame holds every colour the animation shows (the whole trail among them)
+    palette = Palette(render(frame_t[-1]))
+    images = [palette.image(render(t)) for t in frame_t]
     plt.close(fig)
     path = Path(path)
     images[0].save(
@@ -182,15 +185,47 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
     return path
 
 
-def _indexed(rgba: np.ndarray, palette):
-    """One frame (H, W, 4) as a GIF's palette image, and the palette: the first frame's
-    own (adaptive, 255 colours) reused for every frame, so that colours do not flicker
-    between frames and no frame pays for choosing its palette."""
-    from PIL import Image
+class Palette:
+    """The 255 colours of every frame of a GIF, chosen once (median cut of one frame
+    (H, W, 3) uint8), so that colours do not flicker between frames and no frame pays for
+    choosing its own. Each colour is mapped to its nearest palette entry exactly (a table
+    over the 2^24 colours, filled as colours appear): the white background stays white."""
 
-    rgb = Image.fromarray(np.ascontiguousarray(rgba[..., :3]))
-    if palette is None:
-        palette = rgb.quantize(colors=255, method=Image.Quantize.MEDIANCUT)
-    # the first frame too goes through the shared mapping (it rounds a colour by a few
-    # levels at most): every frame then shows the background in the same colour
-    return rgb.quantize(palette=palette, dither=Image.Dither.NONE), palette
+    UNKNOWN = 255  # a table entry not yet filled (the palette uses entries 0..254)
+
+    def __init__(self, rgb: np.ndarray):
+        from PIL import Image
+
+        chosen = Image.fromarray(np.ascontiguousarray(rgb)).quantize(
+            colors=255, method=Image.Quantize.MEDIANCUT
+        )
+        flat = chosen.getpalette() or []
+        n = min(255, len(flat) // 3)
+        self.colours = np.array(flat[: 3 * n], dtype=np.int32).reshape(n, 3)
+        self.table = np.full(1 << 24, self.UNKNOWN, dtype=np.uint8)
+        self.flat = bytes(np.pad(self.colours, ((0, 256 - n), (0, 0))).astype(np.uint8).ravel())
+
+    def indices(self, rgb: np.ndarray) -> np.ndarray:
+        """(H, W) palette index of each pixel of ``rgb`` (H, W, 3) uint8."""
+        key = (
+            (rgb[..., 0].astype(np.uint32) << 16)
+            | (rgb[..., 1].astype(np.uint32) << 8)
+            | rgb[..., 2].astype(np.uint32)
+        )
+        idx = self.table[key]
+        new = np.unique(key[idx == self.UNKNOWN])
+        if len(new):
+            c = np.column_stack([new >> 16, (new >> 8) & 255, new & 255]).astype(np.int32)
+            d = ((c[:, None, :] - self.colours[None, :, :]) ** 2).sum(axis=2)
+            self.table[new] = d.argmin(axis=1).astype(np.uint8)
+            idx = self.table[key]
+        return idx
+
+    def image(self, rgb: np.ndarray):
+        """``rgb`` (H, W, 3) uint8 as a palette ("P") image of these colours."""
+        from PIL import Image
+
+        idx = np.ascontiguousarray(self.indices(rgb))
+        im = Image.frombuffer("P", (idx.shape[1], idx.shape[0]), idx.tobytes(), "raw", "P", 0, 1)
+        im.putpalette(self.flat)
+        return im
