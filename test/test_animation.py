@@ -99,3 +99,50 @@ def test_a_tree_is_drawn_branch_by_branch(tmp_path):
     assert branches(run) == run["branches"]
     im = Image.open(animate({"y": run}, tmp_path / "tree.gif"))
     assert im.n_frames == round(0.3 * FPS) + 1
+
+
+def _elbow_run(elbow_from: float) -> dict:
+    """Base and tip fixed, the elbow moving from height ``elbow_from`` to 0 in 0.5 s and
+    resting after; two fixed points, never drawn, keep both variants' axes the same."""
+    t = np.arange(0.0, 1.0 + 1e-9, 0.001)
+    h = elbow_from * np.clip(1.0 - t / 0.5, 0.0, None)
+    n = len(t)
+    points = np.zeros((n, 5, 2))
+    points[:, 1] = np.column_stack([np.full(n, 0.15), h])
+    points[:, 2] = [0.3, 0.0]
+    points[:, 3], points[:, 4] = [0.15, 0.1], [0.15, -0.1]
+    series = {"state_t": t, "task_t": t, "x_d": points[:, 2].copy()}
+    return {"series": series, "points": points, "branches": [[0, 1, 2]]}
+
+
+def test_a_frame_shows_its_time_alone_with_no_trace_of_earlier_frames(tmp_path):
+    """Two runs that end in the same pose after their elbows came from opposite sides:
+    once both rest, their frames are the same picture (each frame is drawn on a clean
+    background, nothing left of the arm where it was before); while they move, they
+    differ."""
+    up = Image.open(animate({"arm": _elbow_run(+0.1)}, tmp_path / "up.gif"))
+    down = Image.open(animate({"arm": _elbow_run(-0.1)}, tmp_path / "down.gif"))
+    assert up.size == down.size
+    up.seek(2)
+    down.seek(2)
+    assert ImageChops.difference(up.convert("RGB"), down.convert("RGB")).getbbox() is not None
+    for k in (round(0.6 * FPS), round(1.0 * FPS)):
+        up.seek(k)
+        down.seek(k)
+        assert ImageChops.difference(up.convert("RGB"), down.convert("RGB")).getbbox() is None
+
+
+def test_the_gif_palette_keeps_the_colours_it_was_chosen_from():
+    """Colours of the frame the palette comes from come back exactly (the white
+    background stays white); a colour it did not see goes to its nearest entry."""
+    from ric_bringup.animation import Palette
+
+    rng = np.random.default_rng(3)
+    colours = np.vstack([[255, 255, 255], [31, 119, 180], rng.integers(0, 256, (40, 3))])
+    rgb = colours[rng.integers(0, len(colours), (60, 80))].astype(np.uint8)
+    palette = Palette(rgb)
+    np.testing.assert_array_equal(np.asarray(palette.image(rgb).convert("RGB")), rgb)
+    near_white = np.full((2, 2, 3), 250, dtype=np.uint8)
+    out = np.asarray(palette.image(near_white).convert("RGB")).astype(int)
+    d = ((colours[None, :, :] - 250) ** 2).sum(axis=2).min()
+    assert ((out[0, 0] - 250) ** 2).sum() == d
