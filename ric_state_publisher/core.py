@@ -81,9 +81,17 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """The vector v (3,) turned by the unit quaternion q (4,) x, y, z, w."""
-    u, w = q[:3], q[3]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    # v + w t + u × t with t = 2 u × v, written out: np.cross costs tens of µs on (3,)
+    x, y, z, w = (float(c) for c in q)
+    a, b, c = (float(c) for c in v)
+    tx, ty, tz = 2.0 * (y * c - z * b), 2.0 * (z * a - x * c), 2.0 * (x * b - y * a)
+    return np.array(
+        [
+            a + w * tx + y * tz - z * ty,
+            b + w * ty + z * tx - x * tz,
+            c + w * tz + x * ty - y * tx,
+        ]
+    )
 
 
 def quat_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:

@@ -277,3 +277,24 @@ def test_a_robot_description_it_cannot_use_is_refused_with_the_reason(ros_contex
                 context=ros_context,
                 parameter_overrides=[Parameter("robot_description", value=text)],
             )
+
+
+def test_quat_rotate_turns_a_vector_as_the_rotation_matrix_of_its_quaternion():
+    """quat_rotate (x, y, z, w) against the rotation matrix of the same unit quaternion,
+    written here from its components."""
+    from ric_state_publisher.core import quat_rotate
+
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        x, y, z, w = rng.normal(size=4)
+        n = math.sqrt(x * x + y * y + z * z + w * w)
+        x, y, z, w = x / n, y / n, z / n, w / n
+        R = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+            ]
+        )
+        v = rng.normal(size=3)
+        np.testing.assert_allclose(quat_rotate(np.array([x, y, z, w]), v), R @ v, atol=1e-12)
