@@ -652,7 +652,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="run both nodes in the ROS namespace NAME (/NAME/joint_states, "
         "/NAME/ric_controller/...), so that several arms share a domain",
     )
-    r.add_argument("--no-plot", action="store_true", help="do not draw the figures")
+    r.add_argument(
+        "--no-plot",
+        "--no-plots",
+        dest="no_plot",
+        action="store_true",
+        help="do not draw the figures nor the animation (ric plot draws them later)",
+    )
     r.add_argument(
         "--no-low-latency",
         action="store_true",
