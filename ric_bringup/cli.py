@@ -11,6 +11,16 @@ from pathlib import Path
 def _bench(args) -> int:
     from . import bench
 
+    if args.what == "figures":
+        print(
+            "the figures and arm.gif of a 5 s iiwa_circle run and of the 3 s paper run, "
+            f"ric plot timed {args.rounds} time(s) each ...",
+            flush=True,
+        )
+        rows = bench.bench_figures(rounds=args.rounds, progress=lambda t: print(t, flush=True))
+        bench.print_figures(rows)
+        print(f"wrote {bench.write_results('figures', rows)}")
+
     if args.what == "loop":
         print(
             "lockstep crank loop (two node processes, no recorder) and the plain rclpy "
@@ -560,8 +570,9 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="print benchmark figures")
     b.add_argument(
         "what",
-        choices=["law", "loop", "realtime", "recording", "study", "world"],
-        help="law: one control step per mode and arm; loop: lockstep steps/s "
+        choices=["figures", "law", "loop", "realtime", "recording", "study", "world"],
+        help="figures: ric plot of a 5 s iiwa_circle run and of the 3 s paper run; "
+        "law: one control step per mode and arm; loop: lockstep steps/s "
         "against a ping-pong ceiling, and iiwa_circle's over ROS and "
         "in-process; realtime: 10 s at 1 kHz; recording: "
         "the recorder's cost; study: a 3 s paper run in-process against "
@@ -580,8 +591,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive_int,
         default=3,
         metavar="N",
-        help="loop: interleaved rounds of the loop and the ping-pong; the "
-        "medians are reported (default 3)",
+        help="loop: interleaved rounds of the loop and the ping-pong; figures: "
+        "ric plot runs per run; the medians are reported (default 3)",
     )
     b.add_argument(
         "--no-low-latency",

@@ -6,6 +6,7 @@ loop set against the machine's own stalls (``realtime``, ``stallprobe``), the wo
 recorder alone. Every function prints or returns figures; none asserts a speed.
 """
 
+from .figures import bench_figures, print_figures
 from .law import _cases, bench_law, plot_law, print_table, time_law
 from .loop import (
     _light_run,
@@ -27,6 +28,8 @@ from .results import machine, write_results
 from .study import bench_study
 
 __all__ = [
+    "bench_figures",
+    "print_figures",
     "bench_law",
     "plot_law",
     "print_table",
