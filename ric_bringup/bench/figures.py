@@ -16,7 +16,7 @@ RUNS = (("iiwa_circle", 5.0), ("paper", 3.0))  # (scenario, simulated seconds)
 
 def bench_figures(rounds: int = 1, progress=print) -> list[dict]:
     """For each run of :data:`RUNS` (made in-process first, not timed): the wall time [s]
-    of ``ric plot`` on its folder (the median of ``rounds``), and of the stages in this
+    and CPU time [s] of ``ric plot`` on its folder (medians of ``rounds``), and in this
     process: the whole :func:`plots.plot_run` (first, cold), then, warm, reading the
     recording (:func:`plots.load_run`) and the animation alone (:func:`animation.animate`);
     the GIF's frames."""
@@ -34,11 +34,13 @@ def bench_figures(rounds: int = 1, progress=print) -> list[dict]:
             folder = Path(tmp) / scenario
             progress(f"{duration:g} s {scenario} run, in-process (not timed) ...")
             run(scenario=scenario, duration=duration, out=folder, transport="inproc")
-            walls = []
+            walls, cpus = [], []
             for _ in range(rounds):
+                c0 = _children_cpu_s()
                 t0 = time.monotonic()
                 p = subprocess.run([ric, "plot", str(folder)], capture_output=True, text=True)
                 walls.append(time.monotonic() - t0)
+                cpus.append(_children_cpu_s() - c0)  # what other work on the machine moves less
                 if p.returncode != 0:
                     raise RuntimeError(f"ric plot failed ({p.returncode}): {p.stderr.strip()}")
             # in this process: the whole, cold as in ric plot (its imports, the 3-D
@@ -62,6 +64,7 @@ def bench_figures(rounds: int = 1, progress=print) -> list[dict]:
                     "joints": len(loaded["joint_names"]),
                     "ric_plot_wall_s": float(np.median(walls)),
                     "ric_plot_rounds_s": walls,
+                    "ric_plot_cpu_s": float(np.median(cpus)),
                     "load_run_s": t_load,
                     "animation_s": t_gif,
                     "plot_run_s": t_all,
@@ -73,12 +76,21 @@ def bench_figures(rounds: int = 1, progress=print) -> list[dict]:
     return rows
 
 
+def _children_cpu_s() -> float:
+    """CPU seconds (user + system) of this process's waited-for children so far."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def print_figures(rows: list[dict]) -> None:
     """The figures of :func:`bench_figures`, a line each run."""
     for r in rows:
         print(
             f"{r['duration_s']:g} s {r['scenario']} run ({r['mode']}, {r['joints']} joints): "
-            f"ric plot {r['ric_plot_wall_s']:5.2f} s wall ({len(r['figures']) - 1} PNGs and "
+            f"ric plot {r['ric_plot_wall_s']:5.2f} s wall, {r['ric_plot_cpu_s']:.2f} s CPU "
+            f"({len(r['figures']) - 1} PNGs and "
             f"arm.gif of {r['gif_frames']} frames); in this process plot_run "
             f"{r['plot_run_s']:.2f} s, of which (warm) reading the recording "
             f"{r['load_run_s']:.2f} s, arm.gif {r['animation_s']:.2f} s"
