@@ -53,8 +53,9 @@ def load_run(recording: str | Path, params_file: dict | None = None) -> dict:
 def tf_chain(topics: dict, ee_frame: str) -> dict | None:
     """The arm as the run's own /tf and /tf_static put it (what the state publisher
     sent): ``state_t`` (K,) [s], the stamps of the /tf messages that move the arm, and
-    ``points`` (K, n + 1, 3) [m], world frame: the origin of the child link of every moving
-    joint on the path from the root link to ``ee_frame``, base to tip, then ``ee_frame``'s.
+    ``points`` (K, n + 2, 3) [m], world frame: the origin of the root link (the arm's base),
+    of the child link of every moving joint on the path from it to ``ee_frame``, base to
+    tip, then ``ee_frame``'s (as :meth:`metrics.Kinematics.chain` of a serial arm).
     None for a recording without them (older runs)."""
     from ric_state_publisher.core import Transform, chain
 
@@ -89,16 +90,18 @@ def tf_chain(topics: dict, ee_frame: str) -> dict | None:
             continue
         latest.update({t.child: t for _, t in rows})
         tree = {**latest, **fixed}
-        if path is None:  # the links from the root to the tip, through moving joints
+        if path is None:  # the root link, then the links to the tip through moving joints
             try:
-                link, path = ee_frame, []
+                link, path, root = ee_frame, [], ee_frame
                 while link != world:
                     if link in latest:
                         path.append(link)
-                    link = tree[link].parent
+                    root, link = link, tree[link].parent
             except KeyError:
                 return None
             path = path[::-1]
+            if root not in path:  # the arm starts at its base (a pedestal is drawn too)
+                path.insert(0, root)
         try:
             pts = [chain(list(tree.values()), link, world)[0] for link in (*path, ee_frame)]
         except KeyError:

@@ -221,12 +221,13 @@ def test_live_tf_chains_to_the_models_end_effector_and_the_simulators_crank(scen
     s = drawn["series"]
     rows = np.searchsorted(s["state_t"], drawn["tf"]["state_t"])
     assert np.allclose(s["state_t"][rows], drawn["tf"]["state_t"], atol=1e-12, rtol=0)
-    every = kin.chain(s["q"][rows], kin.shared["ee_link"])  # every joint's origin, then ee
-    drawn_points = drawn["tf"]["points"]  # the joints from the base to the tip, then ee
+    # the base, every joint's origin, then ee
+    every = kin.chain(s["q"][rows], kin.shared["ee_link"])
+    drawn_points = drawn["tf"]["points"]  # the base, the joints to the tip, then ee
     n = drawn_points.shape[1] - 1  # (the model's joints are depth first: the path's first)
     want_points = np.concatenate([every[:, :n], every[:, -1:]], axis=1)
     assert drawn_points.shape == want_points.shape
-    assert n == {"paper": 4, "iiwa_circle": 7, "panda_circle": 7}[scenario]  # the arm joints
+    assert n - 1 == {"paper": 4, "iiwa_circle": 7, "panda_circle": 7}[scenario]  # the joints
     assert np.abs(drawn_points - want_points).max() < 1e-9
     # every wrench is stamped in a frame of the tree
     frames = {t.child for t in fixed} | {t.parent for t in fixed}
