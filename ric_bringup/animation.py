@@ -85,9 +85,12 @@ def _limits(runs: list[dict]) -> tuple[np.ndarray, np.ndarray]:
 
 def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
     """Write one GIF with a panel per run ({title: run of :func:`plots.load_run`}); every
-    panel shows the state of the same simulated time. Returns the path."""
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    panel shows the state of the same simulated time. Returns the path.
 
+    The figure is drawn once: its axes, circles and legends are rendered a single time
+    into the Agg canvas and kept as a background; each frame restores that background and
+    draws only the moving artists (arm, trail, target, clock) over it. The view of every
+    axis is fixed (limits, 3-D camera), so the background stays valid for every frame."""
     from .figures import headless as _mpl
 
     plt = _mpl()
@@ -99,6 +102,7 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
     lo, hi = _limits(loaded)
     frame_t = frame_times(loaded, fps)
     artists = []
+    legends = []
     k = 0
     for title, run in runs.items():
         for view, axes_ij in views:
@@ -130,8 +134,11 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
             clock = (ax.text2D if spatial else ax.text)(
                 0.03, 0.95, "", transform=ax.transAxes, va="top", family="monospace"
             )
-            ax.legend(loc="lower right", fontsize=7)
-            artists.append((run, axes_ij, list(zip(branches(run), arm)), trail, goal, clock))
+            legends.append(ax.legend(loc="lower right", fontsize=7))
+            moving = [*arm, trail, goal, clock]
+            for a in moving:
+                a.set_animated(True)  # left out of the background, drawn per frame
+            artists.append((ax, run, axes_ij, list(zip(branches(run), arm)), trail, goal, clock))
 
     def put(line, pts, axes_ij):
         if len(axes_ij) == 3:
@@ -139,24 +146,86 @@ def animate(runs: dict[str, dict], path: str | Path, fps: int = FPS) -> Path:
         else:
             line.set_data(pts[:, axes_ij[0]], pts[:, axes_ij[1]])
 
-    def draw(k):
-        out = []
-        for run, axes_ij, arm, trail, goal, clock in artists:
-            f = frame(run, frame_t[k])
+    fig.tight_layout()
+    fig.set_dpi(DPI)  # laid out as for a PNG, drawn at the GIF's resolution
+    canvas = fig.canvas
+    canvas.draw()  # the background: everything but the moving artists, once
+    background = canvas.copy_from_bbox(fig.bbox)
+    # the legends stay on top of the arm, as in a full redraw
+    keys = [canvas.copy_from_bbox(leg.get_window_extent()) for leg in legends]
+
+    def render(t: float) -> np.ndarray:
+        canvas.restore_region(background)
+        for ax, run, axes_ij, arm, trail, goal, clock in artists:
+            f = frame(run, t)
             for branch, line in arm:
                 put(line, f["arm"][branch], axes_ij)
             put(trail, f["trail"], axes_ij)
             if f["target"] is not None:
                 put(goal, f["target"][None, :], axes_ij)
             clock.set_text(f"t = {f['t']:5.2f} s")
-            out += [line for _, line in arm] + [trail, goal, clock]
-        return out
+            for a in (trail, *(line for _, line in arm), goal, clock):
+                ax.draw_artist(a)
+        for key in keys:
+            canvas.restore_region(key)
+        return np.asarray(canvas.buffer_rgba())[..., :3]
 
-    fig.tight_layout()
-    # 3-D axes are redrawn whole (blitting keeps their old projection)
-    spatial = dim == 3
-    anim = FuncAnimation(fig, draw, frames=len(frame_t), blit=not spatial)
-    path = Path(path)
-    anim.save(path, writer=PillowWriter(fps=fps), dpi=DPI)
+    # the last frame holds every colour the animation shows (the whole trail among them)
+    palette = Palette(render(frame_t[-1]))
+    images = [palette.image(render(t)) for t in frame_t]
     plt.close(fig)
+    path = Path(path)
+    images[0].save(
+        path,
+        save_all=True,
+        append_images=images[1:],
+        duration=round(1000 / fps),  # the run's own pace
+        loop=0,
+    )
     return path
+
+
+class Palette:
+    """The 255 colours of every frame of a GIF, chosen once (median cut of one frame
+    (H, W, 3) uint8), so that colours do not flicker between frames and no frame pays for
+    choosing its own. Each colour is mapped to its nearest palette entry exactly (a table
+    over the 2^24 colours, filled as colours appear): the white background stays white."""
+
+    UNKNOWN = 255  # a table entry not yet filled (the palette uses entries 0..254)
+
+    def __init__(self, rgb: np.ndarray):
+        from PIL import Image
+
+        chosen = Image.fromarray(np.ascontiguousarray(rgb)).quantize(
+            colors=255, method=Image.Quantize.MEDIANCUT
+        )
+        flat = chosen.getpalette() or []
+        n = min(255, len(flat) // 3)
+        self.colours = np.array(flat[: 3 * n], dtype=np.int32).reshape(n, 3)
+        self.table = np.full(1 << 24, self.UNKNOWN, dtype=np.uint8)
+        self.flat = bytes(np.pad(self.colours, ((0, 256 - n), (0, 0))).astype(np.uint8).ravel())
+
+    def indices(self, rgb: np.ndarray) -> np.ndarray:
+        """(H, W) palette index of each pixel of ``rgb`` (H, W, 3) uint8."""
+        key = (
+            (rgb[..., 0].astype(np.uint32) << 16)
+            | (rgb[..., 1].astype(np.uint32) << 8)
+            | rgb[..., 2].astype(np.uint32)
+        )
+        idx = self.table[key]
+        new = np.unique(key[idx == self.UNKNOWN])
+        if len(new):
+            c = np.column_stack([new >> 16, (new >> 8) & 255, new & 255]).astype(np.int32)
+            d = ((c[:, None, :] - self.colours[None, :, :]) ** 2).sum(axis=2)
+            self.table[new] = d.argmin(axis=1).astype(np.uint8)
+            idx = self.table[key]
+        return idx
+
+    def image(self, rgb: np.ndarray):
+        """``rgb`` (H, W, 3) uint8 as a palette ("P") image of these colours."""
+        from PIL import Image
+
+        idx = np.ascontiguousarray(self.indices(rgb))
+        im = Image.frombuffer("P", (idx.shape[1], idx.shape[0]), idx.tobytes(), "raw", "P", 0, 1)
+        im.putpalette(self.flat)
+        return im
