@@ -461,6 +461,9 @@ def planned_margin(
     from .scenarios import run_params
 
     sim, sim_p, ctl, ctl_p = build(cfg, "ric_margin")
+    # the margin is the law's: the guard's hold would stop a diverging path at its trip
+    # and park the hold instead of the loop
+    ctl.params = {**ctl.params, "guard.enabled": False}
     try:
         rate = sim_p["rate_hz"]
         n = max(1, round(duration * rate))
