@@ -11,6 +11,16 @@ from pathlib import Path
 def _bench(args) -> int:
     from . import bench
 
+    if args.what == "figures":
+        print(
+            "the figures and arm.gif of a 5 s iiwa_circle run and of the 3 s paper run, "
+            f"ric plot timed {args.rounds} time(s) each ...",
+            flush=True,
+        )
+        rows = bench.bench_figures(rounds=args.rounds, progress=lambda t: print(t, flush=True))
+        bench.print_figures(rows)
+        print(f"wrote {bench.write_results('figures', rows)}")
+
     if args.what == "loop":
         print(
             "lockstep crank loop (two node processes, no recorder) and the plain rclpy "
@@ -306,6 +316,7 @@ def _run(args) -> int:
             on_warning=lambda w: print(f"warning: {w}", file=sys.stderr, flush=True),
             margin_postures=0 if args.no_margin else args.margin_postures,
             keep=args.record,
+            on_stage=lambda text: print(text, flush=True),
         )
     except FileExistsError as exc:  # --out names the folder of an earlier run
         return _refused("run", f"{exc}; name another --out, or remove that folder")
@@ -576,8 +587,9 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="print benchmark figures")
     b.add_argument(
         "what",
-        choices=["law", "loop", "realtime", "recording", "study", "world"],
-        help="law: one control step per mode and arm; loop: lockstep steps/s "
+        choices=["figures", "law", "loop", "realtime", "recording", "study", "world"],
+        help="figures: ric plot of a 5 s iiwa_circle run and of the 3 s paper run; "
+        "law: one control step per mode and arm; loop: lockstep steps/s "
         "against a ping-pong ceiling, and iiwa_circle's over ROS and "
         "in-process; realtime: 10 s at 1 kHz; recording: "
         "the recorder's cost; study: a 3 s paper run in-process against "
@@ -596,8 +608,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive_int,
         default=3,
         metavar="N",
-        help="loop: interleaved rounds of the loop and the ping-pong; the "
-        "medians are reported (default 3)",
+        help="loop: interleaved rounds of the loop and the ping-pong; figures: "
+        "ric plot runs per run; the medians are reported (default 3)",
     )
     b.add_argument(
         "--no-low-latency",
@@ -676,7 +688,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="run both nodes in the ROS namespace NAME (/NAME/joint_states, "
         "/NAME/ric_controller/...), so that several arms share a domain",
     )
-    r.add_argument("--no-plot", action="store_true", help="do not draw the figures")
+    r.add_argument(
+        "--no-plot",
+        "--no-plots",
+        dest="no_plot",
+        action="store_true",
+        help="do not draw the figures nor the animation (ric plot draws them later)",
+    )
     from .margin import add_parser as margin_parser
     from .margin import add_run_options as margin_options
 
