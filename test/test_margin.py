@@ -175,8 +175,10 @@ def test_a_burst_that_dies_out_is_stable(tmp_path):
 
 def test_a_run_unstable_at_one_posture_is_not_stable(tmp_path):
     """The 10 ms force filter: its run reaches the end (the turn carries it through the
-    unstable postures), and is not stable."""
-    m = _run(tmp_path, "filter10", {"ric_controller": {"force_filter_tau_s": 0.01}}, 3.0, 8)
+    unstable postures), and is not stable. The guard off: it would hold the arm at 0.82 s
+    (test_guard.py), and the run would not be carried through."""
+    ctl = {"force_filter_tau_s": 0.01, "guard.enabled": False}
+    m = _run(tmp_path, "filter10", {"ric_controller": ctl}, 3.0, 8)
     assert m["crank_angle_final_deg"] == pytest.approx(360.0, abs=1.0)
     assert m["stable"] is False
     assert any("not stable at t =" in p for p in m["stability_problems"])
