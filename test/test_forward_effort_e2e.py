@@ -52,6 +52,13 @@ def forward_config(tmp_path, driver_clock=False):
     # node on a CPU of its own, at SCHED_FIFO priority (a kernel that refuses it is said
     # in the node's log and the node runs on normally)
     cfg["/**"]["ros__parameters"]["rt_priority"] = 50
+    # The guard off: on this machine the realtime run has a few missed deadlines and
+    # watchdog steps (zero torque), and the stable loop's answer to them is a ripple burst
+    # that grows by about 2x over three 20 ms windows, as a diverging loop's does (the
+    # paper x30 grows 2-2.9x per window): the guard's ripple detector trips on it at about
+    # 1.6 s (docs/safety.md, "What the guard cannot tell apart"). What is tested here is
+    # the command interface's physics, not the guard (test_guard.py).
+    ctl["guard.enabled"] = False
     for node, values in node_cpus().items():
         cfg[node]["ros__parameters"].update(values)
     path = tmp_path / "forward.yaml"
