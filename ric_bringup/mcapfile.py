@@ -1,5 +1,6 @@
 """What both recorders write alike: one MCAP file of raw CDR messages, one channel per
-topic, chunks compressed with zstd, and the run's own metadata record.
+topic, chunks compressed with zstd (a chunk that zstd does not make smaller stored as it
+is), and the run's own metadata record.
 
 :class:`~ric_bringup.bag.BagRecorder` (a run's rosbag2 bag) and
 :class:`~ric_bringup.recording.McapRecorder` (a lone MCAP file) build on it; each
@@ -12,10 +13,35 @@ import json
 import time
 from pathlib import Path
 
+import zstandard
 from mcap.writer import CompressionType, IndexType, Writer
 
 FLUSH_PERIOD_S = 0.5
 METADATA_NAME = "ric_run"  # the run's own metadata record (parameters, duration, mode)
+# a chunk below this is compressed on trial first: only a small one can come out larger
+TRIAL_BELOW_BYTES = 64 * 1024
+
+
+class _Writer(Writer):
+    """mcap's Writer, but a chunk that zstd would not make smaller is stored uncompressed
+    (MCAP gives each chunk its own compression). A flush twice a second, or the close, can
+    leave a chunk of a few small messages, which zstd's frame makes larger: a validator
+    flags that. (Overrides the Writer's private chunk finaliser, of mcap 1.6.0 as pinned.)"""
+
+    def _Writer__finalize_chunk(self) -> None:
+        builder = self._Writer__chunk_builder  # type: ignore[attr-defined]
+        raw = b""
+        if builder is not None and builder.num_messages and builder.count < TRIAL_BELOW_BYTES:
+            raw = builder.record_writer._buffer.getvalue()
+        if raw and len(zstandard.compress(raw)) >= len(raw):
+            kept = self._Writer__compression  # type: ignore[has-type]
+            self._Writer__compression = CompressionType.NONE
+            try:
+                super()._Writer__finalize_chunk()  # type: ignore[misc]
+            finally:
+                self._Writer__compression = kept
+        else:
+            super()._Writer__finalize_chunk()  # type: ignore[misc]
 
 
 class McapFile:
@@ -34,7 +60,7 @@ class McapFile:
     ) -> None:
         self.path = Path(path)
         self._file = open(self.path, "wb")
-        self._writer = Writer(
+        self._writer = _Writer(
             self._file,
             chunk_size=256 * 1024,
             compression=CompressionType.ZSTD,

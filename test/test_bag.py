@@ -197,3 +197,54 @@ def test_a_bag_is_never_written_over_but_shares_its_folder(tmp_path):
     with pytest.raises(FileExistsError, match="never written over"):
         BagRecorder(tmp_path / "run")
     assert (tmp_path / "run" / "params.yaml").read_text() == "x"
+
+
+def test_a_chunk_zstd_would_not_shrink_is_stored_as_it_is_and_the_validator_passes(tmp_path):
+    """Flushed after every message, each chunk holds one short line of random text, which
+    zstd's frame mostly makes no smaller: such a chunk is stored uncompressed, the chunks
+    read back and a validator finds no warning (it flagged such a chunk of a run's bag as
+    inefficiently compressed); a chunk of many alike messages is still compressed."""
+    import random
+
+    from mcap.reader import make_reader
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    ts = typestore()
+    S = ts.types["std_msgs/msg/String"]
+    rng = random.Random(0)
+    rec = BagRecorder(tmp_path / "bag", {"mode": "ric", "duration_s": 3.0})
+    rec.add_topic("/lines", "std_msgs/msg/String")
+    for i in range(8):
+        text = "".join(rng.choice("abcdefghijklmnopqrstuvwxyz0123456789") for _ in range(40))
+        rec.write("/lines", bytes(ts.serialize_cdr(S(data=text), S.__msgtype__)), 10**9 + i)
+        rec.flush()
+    same = bytes(ts.serialize_cdr(S(data="the same line " * 4), S.__msgtype__))
+    for i in range(2000):
+        rec.write("/lines", same, 2 * 10**9 + i)
+    rec.close()
+    path = bag_file(tmp_path / "bag")
+    with open(path, "rb") as f:
+        chunks = [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
+    import zstandard
+
+    # each chunk compressed exactly when zstd makes it smaller, some short ones not
+    for c in chunks:
+        if c.compression == "":
+            assert len(zstandard.compress(c.data)) >= len(c.data) == c.uncompressed_size
+        else:
+            assert c.compression == "zstd" and len(c.data) < c.uncompressed_size
+    assert sum(c.compression == "" for c in chunks) >= 3
+    assert chunks[-1].compression == "zstd"
+    with open(path, "rb") as f:
+        assert sum(1 for _ in make_reader(f).iter_messages()) == 8 + 2000
+    exe = Path(sys.executable).parent / "pymcap-cli"
+    r = subprocess.run(
+        [str(exe), "doctor", "--format", "jsonl", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    lines = [json.loads(line) for line in r.stdout.splitlines() if line.strip()]
+    bad = [x for x in lines if x.get("type") == "finding" and x["severity"] != "info"]
+    assert bad == [] and r.returncode == 0, lines

@@ -52,12 +52,10 @@ def forward_config(tmp_path, driver_clock=False):
     # node on a CPU of its own, at SCHED_FIFO priority (a kernel that refuses it is said
     # in the node's log and the node runs on normally)
     cfg["/**"]["ros__parameters"]["rt_priority"] = 50
-    # The guard off: on this machine the realtime run has a few missed deadlines and
-    # watchdog steps (zero torque), and the stable loop's answer to them is a ripple burst
-    # that grows by about 2x over three 20 ms windows, as a diverging loop's does (the
-    # paper x30 grows 2-2.9x per window): the guard's ripple detector trips on it at about
-    # 1.6 s (docs/safety.md, "What the guard cannot tell apart"). What is tested here is
-    # the command interface's physics, not the guard (test_guard.py).
+    # The guard off: at 500 Hz in realtime the command comes one period late, and with
+    # that delay the paper's loop is unstable at postures of the turn (ric margin with
+    # perturb.delay_steps 1 at 500 Hz: -576 1/s at 1.636 s); the guard trips at 1.608 s,
+    # rightly (docs/safety.md). What is tested here is the command interface, as before.
     ctl["guard.enabled"] = False
     for node, values in node_cpus().items():
         cfg[node]["ros__parameters"].update(values)
