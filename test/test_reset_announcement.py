@@ -130,7 +130,18 @@ def test_hostile_t0_states_mid_run_and_a_genuine_reset(tmp_path):
         forged = contract.joint_state_msg(0, NAMES, [*Q0, math.pi], [0.0] * 5, [0.0] * 5)
         sent = 0
         try:
-            while pub_state.get_subscription_count() < 2 or pub_reset.get_subscription_count() < 1:
+            # every subscriber of the states matched, the controller's among them (the
+            # monitor and the state publisher subscribe too: a count alone can be reached
+            # before the controller is matched, and its first forged state then lost)
+            def matched():
+                subs = node.get_subscriptions_info_by_topic(contract.JOINT_STATES)
+                return (
+                    any(i.node_name == contract.CONTROLLER_NODE for i in subs)
+                    and pub_state.get_subscription_count() >= len(subs)
+                    and pub_reset.get_subscription_count() >= 1
+                )
+
+            while not matched():
                 mon.spin(0.02)
             t_attack = mon.update_sim_time()
             for k in range(40):
