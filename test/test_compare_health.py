@@ -87,6 +87,10 @@ def test_ctrl_c_stops_every_run_and_exits_130(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # Ctrl-C's default action, whatever this suite inherited: a shell without job
+        # control starts a background command with SIGINT ignored, and the child would
+        # inherit that (then ignore the test's SIGINT, as it should)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         # both runs started and their nodes up: 2 ric run children with 2 nodes each
