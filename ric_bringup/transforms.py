@@ -14,24 +14,15 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
 
 import numpy as np
+
+# one parent → child transform type for the recording's and the state publisher's frames
+from ric_state_publisher.core import Transform
 
 ERR_NO_LINK = "URDF {path}: joint {joint!r} names link {link!r}, which the model does not have"
 CRANK_FRAME = "crank"
 HANDLE_FRAME = "crank_handle"
-
-
-@dataclass(frozen=True)
-class Transform:
-    """parent → child: ``translation`` (3,) [m] and ``rotation`` (4,) quaternion x, y, z, w
-    of the child frame in the parent frame."""
-
-    parent: str
-    child: str
-    translation: np.ndarray
-    rotation: np.ndarray
 
 
 def _urdf_root(urdf: str):
