@@ -38,24 +38,10 @@ import pinocchio as pin
 
 from .task import TaskTerms
 
-ERR_ROTATION = "orientation must be a rotation matrix (3, 3), got {value!r}"
-
 
 def orientation_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
     """e = log(R R_dᵀ) (3,) [rad], world frame: R = exp(e) R_d."""
     return pin.log3(np.dot(R, R_d.T))
-
-
-def rotation_vector(R: np.ndarray) -> np.ndarray:
-    """r = log(R) (3,) [rad], |r| ≤ π: the form of a target orientation in X_d."""
-    R = np.asarray(R, dtype=float)
-    if (
-        R.shape != (3, 3)
-        or not np.allclose(np.dot(R, R.T), np.eye(3), atol=1e-9)
-        or np.linalg.det(R) < 0
-    ):
-        raise ValueError(ERR_ROTATION.format(value=R))
-    return pin.log3(R)
 
 
 class PoseTask:

@@ -26,11 +26,6 @@ ERR_CART_DIM = "Cartesian task dimension must be 2 (x, y) or 3 (x, y, z), got {d
 TWO_PI = 2.0 * math.pi
 
 
-def wrap_to_pi(angle: float) -> float:
-    """Angle [rad] wrapped into [−π, π)."""
-    return (angle + math.pi) % TWO_PI - math.pi
-
-
 def unwrap_angle(raw: float, reference: float) -> float:
     """The angle equal to ``raw`` modulo 2π that lies nearest to ``reference`` [rad].
 

@@ -61,7 +61,6 @@ __all__ = [
     "parse_wrench",
     "parse_joint_state_cdr",
     "parse_effort_command_cdr",
-    "parse_wrench_cdr",
     "parse_wrench6_in_frame_cdr",
     "parse_wrench_in_frame_cdr",
     "parse_forward_effort_cdr",
@@ -441,13 +440,6 @@ def _force_values(frame: str, force: np.ndarray, frames=WORLD_ONLY) -> np.ndarra
     force = np.array(force, dtype=float)
     _check_range(force, MAX_ABS_FORCE, "wrench", "force [N]")
     return force
-
-
-def parse_wrench_cdr(data: bytes) -> tuple[int, np.ndarray]:
-    """(stamp_ns, force (3,)) of a serialized WrenchStamped in the world frame, checked as
-    :func:`parse_wrench` does (and ``malformed`` for bytes that are no WrenchStamped)."""
-    stamp, _, force = parse_wrench_in_frame_cdr(data, WORLD_ONLY)
-    return stamp, force
 
 
 def parse_wrench_in_frame_cdr(data: bytes, frames: frozenset) -> tuple[int, str, np.ndarray]:

@@ -1,8 +1,8 @@
-"""Boolean reductions for the per-step path.
+"""A boolean reduction for the per-step path.
 
-``mask.all()`` and ``mask.any()`` on a few booleans go through numpy's general reduction
-machinery: about 0.6 µs each here, against 0.2 µs for ``np.count_nonzero``, and the
-control path of each node makes several per step. Same results, NaN included (a
+``mask.all()`` on a few booleans goes through numpy's general reduction machinery: about
+0.6 µs here, against 0.2 µs for ``np.count_nonzero``, and the control path of each node
+makes several per step. Same results, NaN included (a
 comparison with NaN is False before it gets here).
 """
 
@@ -14,8 +14,3 @@ import numpy as np
 def all_true(mask: np.ndarray) -> bool:
     """``mask.all()`` of a boolean array."""
     return np.count_nonzero(mask) == mask.size
-
-
-def any_true(mask: np.ndarray) -> bool:
-    """``mask.any()`` of a boolean array."""
-    return np.count_nonzero(mask) != 0

@@ -5,7 +5,7 @@ The paper's crank turn in lockstep, in one process: the controller node's own co
 wrench of its stamp) against the pybullet world of the simulator. Three force sources:
 the measured force low-passed in world coordinates, the same low-passed in task
 coordinates, and an ideal sensor: the force of the very instant the torque acts,
-unfiltered (``force_filter.ideal_force`` solves the closed chain and the law together,
+unfiltered (``oracles.ideal_force`` solves the closed chain and the law together,
 with the simulator's crank inertia and friction; pybullet then measures that force in
 the step, to 1 % rms). The default ``force_filter_frame`` must be the one closer to the
 ideal.
@@ -15,10 +15,10 @@ import math
 
 import numpy as np
 import pytest
+from oracles import ideal_force, wrap_to_pi
 from rclpy.parameter import Parameter
 
 from ric_bringup.metrics import impedance_residual
-from ric_controller.force_filter import ideal_force
 from ric_controller.law import ControlState, Target
 from ric_controller.node import ControllerNode
 from ric_controller.node_params import controller_params
@@ -156,7 +156,7 @@ def test_a_turning_force_lags_in_the_world_frame_and_not_in_task_coordinates():
     frame it lags by atan(ω τ_f) and shrinks by 1/√(1 + (ω τ_f)²) (a first-order filter
     on a rotating vector); in task coordinates it stays exactly radial and whole."""
     from ric_controller.force_filter import ForceFilter
-    from ric_controller.task import PolarTask, wrap_to_pi
+    from ric_controller.task import PolarTask
 
     task, omega, tau_f, dt, radial = PolarTask((0.0, 0.0)), 6.0, 0.05, 1e-4, 10.0
     filters = {frame: ForceFilter(task) for frame in ("world", "task")}

@@ -9,10 +9,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from helpers import IIWA_EE, IIWA_URDF, iiwa_pose_gains
+from oracles import rotation_vector
 
 from ric_controller.law import MODES, ControlState, Target, torque_law
 from ric_controller.model import RobotModel
-from ric_controller.pose_task import PoseTask, orientation_error, rotation_vector
+from ric_controller.pose_task import PoseTask, orientation_error
 
 RNG = np.random.default_rng(11)
 Q0 = np.array([0.1, 0.6, -0.2, -1.2, 0.3, 0.8, 0.1])
@@ -36,8 +37,6 @@ def test_orientation_error_is_the_rotation_from_the_target_to_the_measured():
         assert np.linalg.norm(e) <= np.pi + 1e-12
         np.testing.assert_allclose(pin.exp3(e) @ R_d, R, atol=1e-12)
     np.testing.assert_allclose(orientation_error(R_d, R_d), 0.0, atol=1e-12)
-    with pytest.raises(ValueError, match="rotation matrix"):
-        rotation_vector(np.diag([1.0, 1.0, -1.0]))
 
 
 def test_angular_jacobian_and_drift_against_finite_differences(iiwa):

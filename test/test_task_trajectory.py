@@ -7,7 +7,7 @@ import pytest
 from conftest import PLANAR_URDF
 
 from ric_controller.model import RobotModel
-from ric_controller.task import ERR_CENTRE, CartesianTask, PolarTask, unwrap_angle, wrap_to_pi
+from ric_controller.task import ERR_CENTRE, CartesianTask, PolarTask, unwrap_angle
 from ric_controller.trajectory import ERR_TF, CrankTrajectory
 
 RNG = np.random.default_rng(11)
@@ -79,7 +79,6 @@ def test_deviation_is_taken_on_the_branch_of_the_target(model):
     p = 0.15 * np.array([math.cos(math.pi + 0.01), math.sin(math.pi + 0.01)])
     x = task.coordinates(p, math.pi - 0.01)
     assert x[0] - (math.pi - 0.01) == pytest.approx(0.02, abs=1e-12)
-    assert wrap_to_pi(math.pi) == pytest.approx(-math.pi)
     # −π + 0.1 ≡ π + 0.1 (mod 2π); nearest to 4π is 3π + 0.1.
     assert unwrap_angle(-math.pi + 0.1, 4 * math.pi) == pytest.approx(3 * math.pi + 0.1)
 

@@ -10,12 +10,13 @@ import pinocchio as pin
 import pybullet_data
 import pytest
 from helpers import IIWA_EE, IIWA_URDF, BulletArm, iiwa_pose_gains
+from oracles import rotation_vector
 
 from ric_bringup.paths import PLANAR_URDF
 from ric_controller.law import MODES, ControlState, Gains, Target, compute_torque
 from ric_controller.model import RobotModel
 from ric_controller.node_params import model_from_params, shared_params
-from ric_controller.pose_task import PoseTask, orientation_error, rotation_vector
+from ric_controller.pose_task import PoseTask, orientation_error
 from ric_controller.task import CartesianTask, PolarTask
 from ric_msgs_py.params import ParameterConfigError
 from ric_msgs_py.robot import robot_text
