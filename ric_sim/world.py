@@ -1,7 +1,10 @@
 """The pybullet world: a fixed-base serial arm loaded from URDF text (the paper's planar
-arm, a KUKA iiwa, a Franka Panda, ...) in one environment: ``crank`` (a free crank and the
-closed chain between it and the end-effector, the paper's experiment), ``free`` (nothing
-else) or ``wall`` (a fixed box). Pure pybullet; no rclpy and nothing of the control law.
+arm, a KUKA iiwa, a Franka Panda, ...) in one environment of ``config/environments/``, a
+folder each (``environment.yaml``: its kind and fixed parameters, and the files it names):
+``crank`` (a free crank and the closed chain between it and the end-effector, the paper's
+experiment), ``free`` (nothing else) or ``wall`` (a fixed box). An environment is built by
+its ``kind`` (:data:`ENVIRONMENT_KINDS`), so a new folder of a known kind (another wall)
+needs no code. Pure pybullet; no rclpy and nothing of the control law.
 
 Joints: the controlled joints are torque-controlled with an explicit viscous friction; every
 other movable joint (a gripper's fingers) is held at 0 clipped into its limits by a
@@ -24,9 +27,12 @@ import functools
 import math
 import os
 import tempfile
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+import yaml  # type: ignore[import-untyped]  # (no stubs in the venv)
 
 from ric_msgs_py import robot, urdf_files
 
@@ -38,9 +44,16 @@ with quiet_stdout():  # pybullet prints its build time on import
     from pybullet_utils import bullet_client
 
 ERR_CONFIG = "world parameter {name}: {reason}"
-ENVIRONMENTS = ("crank", "free", "wall")
+ERR_ENVIRONMENT = "environment folder {folder}: {reason}"
+ENVIRONMENT_DIR = robot.PACKAGE_ROOT / "config" / "environments"
+ENVIRONMENT_FILE = "environment.yaml"
+# What each kind of environment reads from its environment.yaml's parameters (and files).
+ENVIRONMENT_KINDS = {
+    "crank": ("mass", "constraint_max_force"),
+    "free": (),
+    "wall": ("half_extents",),
+}
 WORLD_FRAME = "world"
-WALL_HALF_EXTENTS = (0.5, 0.5, 0.025)  # a 1 m x 1 m face, 0.05 m thick
 GRAVITY = (0.0, 0.0, -9.81)
 # The hold of a joint the controller does not control (its model has it locked): a
 # pybullet position motor solved with the contact constraints, asked to cancel the whole
@@ -53,33 +66,6 @@ HOLD_FORCE = 1e5
 # Read-only zeros: the default of a state's wrench parts, shared (no allocation per step).
 ZERO3 = np.zeros(3)
 ZERO3.flags.writeable = False
-
-CRANK_URDF = """<?xml version="1.0"?>
-<robot name="crank">
-  <link name="crank_base">
-    <inertial><origin xyz="0 0 0"/><mass value="0"/>
-      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>
-  </link>
-  <joint name="crank_joint" type="continuous">
-    <parent link="crank_base"/><child link="crank_link"/>
-    <origin xyz="0 0 0"/><axis xyz="0 0 1"/>
-  </joint>
-  <link name="crank_link">
-    <inertial><origin xyz="0 0 0"/><mass value="{mass}"/>
-      <inertia ixx="{inertia}" ixy="0" ixz="0" iyy="{inertia}" iyz="0" izz="{inertia}"/>
-    </inertial>
-    <visual><origin xyz="{half} 0 0" rpy="0 1.5708 0"/>
-      <geometry><cylinder radius="0.01" length="{radius}"/></geometry></visual>
-  </link>
-  <joint name="crank_handle_joint" type="fixed">
-    <parent link="crank_link"/><child link="crank_handle"/><origin xyz="{radius} 0 0"/>
-  </joint>
-  <link name="crank_handle">
-    <inertial><origin xyz="0 0 0"/><mass value="0"/>
-      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>
-  </link>
-</robot>
-"""
 
 
 @dataclass(frozen=True)
@@ -161,6 +147,86 @@ class WorldConfig:
     disturbance_duration: float = 0.0
     drive_gravity_compensation: bool = False
     held_positions: tuple = ()
+
+
+@dataclass(frozen=True)
+class Environment:
+    """An environment folder of ``config/environments/``.
+
+    Attributes:
+        name: the folder's name (the ``environment`` parameter's value).
+        kind: how it is built (a key of :data:`ENVIRONMENT_KINDS`).
+        parameters: its fixed parameters, as its environment.yaml gives them.
+        urdf: the absolute path of the body's URDF it names ("" for none).
+    """
+
+    name: str
+    kind: str
+    parameters: dict
+    urdf: str = ""
+
+
+def environment_names(folder: Path = ENVIRONMENT_DIR) -> tuple[str, ...]:
+    """The environments on disk: every folder of ``folder`` with an environment.yaml, sorted."""
+    return tuple(sorted(p.parent.name for p in folder.glob(f"*/{ENVIRONMENT_FILE}")))
+
+
+def load_environment(name: str, folder: Path = ENVIRONMENT_DIR) -> Environment:
+    """The environment ``name`` (its folder in ``folder``); ValueError naming what is wrong
+    (no such folder, an unknown kind, a parameter its kind needs missing, a URDF it names
+    that is not there)."""
+    root = folder / name
+    path = root / ENVIRONMENT_FILE
+    if not path.is_file():
+        raise ValueError(ERR_ENVIRONMENT.format(folder=root, reason=f"no {ENVIRONMENT_FILE}"))
+    data = yaml.safe_load(path.read_text()) or {}
+    kind = data.get("kind", "")
+    if kind not in ENVIRONMENT_KINDS:
+        raise ValueError(
+            ERR_ENVIRONMENT.format(
+                folder=root, reason=f"kind {kind!r}, known: {', '.join(ENVIRONMENT_KINDS)}"
+            )
+        )
+    params = dict(data.get("parameters") or {})
+    missing = [k for k in ENVIRONMENT_KINDS[kind] if k not in params]
+    if missing:
+        raise ValueError(
+            ERR_ENVIRONMENT.format(folder=root, reason=f"parameters missing: {', '.join(missing)}")
+        )
+    urdf = ""
+    if data.get("urdf"):
+        urdf = str(root / data["urdf"])
+        if not os.path.isfile(urdf):
+            raise ValueError(ERR_ENVIRONMENT.format(folder=root, reason=f"no file {urdf}"))
+    return Environment(name, kind, params, urdf)
+
+
+ENVIRONMENTS = environment_names()
+# The wall's box: a 1 m x 1 m face, 0.05 m thick (config/environments/wall).
+WALL_HALF_EXTENTS = tuple(float(v) for v in load_environment("wall").parameters["half_extents"])
+
+
+def crank_urdf(env: Environment, radius: float, inertia: float) -> str:
+    """The crank's URDF text (its folder's file) with the crank link's mass (the folder's),
+    its inertia ``inertia`` [kg m²] about every axis, the handle at ``radius`` [m] and the
+    rod drawn from the axis to it."""
+    root = ET.parse(env.urdf).getroot()
+    link = root.find("link[@name='crank_link']")
+    handle = root.find("joint[@name='crank_handle_joint']/origin")
+    if link is None or handle is None:
+        raise ValueError(
+            ERR_ENVIRONMENT.format(
+                folder=env.name, reason="the crank URDF needs crank_link and crank_handle_joint"
+            )
+        )
+    link.find("inertial/mass").set("value", str(env.parameters["mass"]))  # type: ignore[union-attr]
+    inertia_el = link.find("inertial/inertia")
+    for axis in ("ixx", "iyy", "izz"):
+        inertia_el.set(axis, str(inertia))  # type: ignore[union-attr]
+    link.find("visual/origin").set("xyz", f"{radius / 2} 0 0")  # type: ignore[union-attr]
+    link.find("visual/geometry/cylinder").set("length", str(radius))  # type: ignore[union-attr]
+    handle.set("xyz", f"{radius} 0 0")
+    return ET.tostring(root, encoding="unicode")
 
 
 def _bound(client: int, *functions) -> tuple:
@@ -291,10 +357,11 @@ class ArmWorld:
         self.constraint = None
         self.crank_centre: np.ndarray | None = None
         self.wall = None
-        if self.environment == "crank":
-            self._add_crank()
-        elif self.environment == "wall":
-            self._add_wall()
+        try:
+            env = load_environment(self.environment)
+        except ValueError as exc:
+            raise ValueError(ERR_CONFIG.format(name="environment", reason=exc)) from None
+        self._ADD[env.kind](self, env)
         self._setup_ft(config)
         self._setup_disturbance(config)
         self._drive_gravity = bool(config.drive_gravity_compensation)
@@ -544,7 +611,7 @@ class ArmWorld:
         """Crank handle position (3,), world frame [m]."""
         return np.array(self.client.getLinkState(self.crank, 1, computeForwardKinematics=True)[4])
 
-    def _add_crank(self) -> None:
+    def _add_crank(self, env: Environment) -> None:
         cfg, c = self.config, self.client
         p0 = self.ee_position()
         centre = (
@@ -565,14 +632,7 @@ class ArmWorld:
         )
         fd, path = tempfile.mkstemp(prefix="ric-crank-", suffix=".urdf")
         with os.fdopen(fd, "w") as f:
-            f.write(
-                CRANK_URDF.format(
-                    mass=0.1,
-                    inertia=cfg.crank_inertia,
-                    radius=cfg.crank_radius,
-                    half=cfg.crank_radius / 2,
-                )
-            )
+            f.write(crank_urdf(env, cfg.crank_radius, cfg.crank_inertia))
         try:
             self.crank = crank = c.loadURDF(
                 path,
@@ -595,10 +655,14 @@ class ArmWorld:
             [0, 0, 0],
             [0, 0, 0],
         )
-        c.changeConstraint(self.constraint, maxForce=1e6)
+        c.changeConstraint(self.constraint, maxForce=float(env.parameters["constraint_max_force"]))
 
-    def _add_wall(self) -> None:
-        """A fixed box whose face through ``wall_point`` faces ``wall_normal``."""
+    def _add_free(self, env: Environment) -> None:
+        """Nothing besides the arm."""
+
+    def _add_wall(self, env: Environment) -> None:
+        """A fixed box (half extents: the folder's) whose face through ``wall_point`` faces
+        ``wall_normal``."""
         cfg, c = self.config, self.client
         n = np.asarray(cfg.wall_normal, float)
         n = n / np.linalg.norm(n)
@@ -613,7 +677,7 @@ class ArmWorld:
             else np.array([1.0, 0.0, 0.0])
         )
         quat = c.getQuaternionFromAxisAngle(axis.tolist(), angle)
-        half = WALL_HALF_EXTENTS
+        half = tuple(float(v) for v in env.parameters["half_extents"])
         shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
         visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half)
         self.wall = c.createMultiBody(
@@ -766,6 +830,9 @@ class ArmWorld:
             return -self._ft_mass * (R.T @ np.array(GRAVITY)), np.zeros(3)
         r = self._calls[1](self.arm, self.ft_index)[2]
         return np.array(r[:3]), np.array(r[3:])
+
+    # how each kind of environment (ENVIRONMENT_KINDS) is added to the world
+    _ADD = {"crank": _add_crank, "free": _add_free, "wall": _add_wall}
 
     def state(self) -> WorldState:
         get_states, get_state = self._calls[:2]

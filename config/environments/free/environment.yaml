@@ -1,0 +1,3 @@
+# Free space: the arm alone, nothing to touch (the circle and push scenarios).
+kind: free
+parameters: {}
