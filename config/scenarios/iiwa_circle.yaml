@@ -20,7 +20,7 @@
 
 /**:
   ros__parameters:
-    urdf_path: pybullet_data/kuka_iiwa/model.urdf
+    urdf_path: iiwa                    # config/robots/iiwa: pybullet_data/kuka_iiwa/model.urdf
     ee_link: lbr_iiwa_link_7
     controlled_joints: []              # every revolute joint: lbr_iiwa_joint_1 .. _7
     initial_joint_angles_deg: [0.0, 30.0, 0.0, -90.0, 0.0, 60.0, 0.0]

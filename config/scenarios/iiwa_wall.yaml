@@ -17,7 +17,7 @@
 
 /**:
   ros__parameters:
-    urdf_path: pybullet_data/kuka_iiwa/model.urdf
+    urdf_path: iiwa                    # config/robots/iiwa: pybullet_data/kuka_iiwa/model.urdf
     ee_link: ric_probe
     controlled_joints: []
     initial_joint_angles_deg: [0.0, 45.0, 0.0, -90.0, 0.0, -45.0, 0.0]

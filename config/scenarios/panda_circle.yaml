@@ -18,7 +18,7 @@
 
 /**:
   ros__parameters:
-    urdf_path: pybullet_data/franka_panda/panda.urdf
+    urdf_path: panda                   # config/robots/panda: pybullet_data/franka_panda/panda.urdf
     ee_link: panda_grasptarget
     controlled_joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4,
                         panda_joint5, panda_joint6, panda_joint7]

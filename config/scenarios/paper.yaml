@@ -7,7 +7,7 @@
 # Read by both nodes, so the crank geometry and the arm are written once.
 /**:
   ros__parameters:
-    urdf_path: ""                      # empty: config/robots/planar4.urdf of this package
+    urdf_path: ""                      # empty: the robot planar4 (config/robots/planar4/)
     initial_joint_angles_deg: [90.0, 30.0, -110.0, -40.0]
     friction: 10.0                     # viscous friction of every arm joint [Nms/rad]
     crank:

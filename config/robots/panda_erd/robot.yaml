@@ -1,0 +1,28 @@
+# Franka Emika Panda (7 arm joints, a mimic finger), from example-robot-data.
+description: "Franka Emika Panda (7 arm joints, a mimic finger), from example-robot-data"
+urdf: package://example-robot-data/robots/panda_description/urdf/panda.urdf
+source:
+  package: example-robot-data        # PyPI; a test dependency of pyproject.toml
+  version: 6.0.0
+  file: package://example-robot-data/robots/panda_description/urdf/panda.urdf
+  sha256: 63792d2679f22c4e41cda2c4d9d903644e628970ad0656b9eec8485113941555
+  upstream: https://github.com/frankaemika/franka_ros/tree/noetic-devel/franka_description  # as panda_description/README.md says
+licence:
+  name: Apache-2.0
+  file: package://example-robot-data/robots/panda_description/LICENSE
+  says: "Apache License"
+frames:
+  base: panda_link0
+  tip: panda_hand
+controlled_joints: []                # every revolute or continuous joint that mimics none
+# A posture inside the limits where the task Jacobian's smallest singular value is above
+# 0.1 (test/test_description_packages.py runs iiwa_circle's circle from it).
+posture_deg:
+  panda_joint1: 0.0
+  panda_joint2: -30.0
+  panda_joint3: 0.0
+  panda_joint4: -120.0
+  panda_joint5: 0.0
+  panda_joint6: 90.0
+  panda_joint7: 45.0
+joints: {}
