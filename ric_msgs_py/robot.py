@@ -160,16 +160,18 @@ def file_sha256(path: str) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _pybullet_data(path: str) -> str:
+    """The file ``pybullet_data/<rest>`` names inside the pybullet_data package."""
+    import pybullet_data
+
+    return os.path.join(pybullet_data.getDataPath(), path[len(PYBULLET_DATA) :])
+
+
 def _resolve_file(path: str, base: str) -> str:
     """``path`` as :func:`resolve_urdf_path` resolves it, a relative path from ``base``."""
     if path.startswith((urdf_files.PACKAGE_SCHEME, urdf_files.FILE_SCHEME)):
         return urdf_files.resolve_file(path, base)
-    if path.startswith(PYBULLET_DATA):
-        import pybullet_data
-
-        resolved = os.path.join(pybullet_data.getDataPath(), path[len(PYBULLET_DATA) :])
-    else:
-        resolved = os.path.join(base, path)
+    resolved = _pybullet_data(path) if path.startswith(PYBULLET_DATA) else os.path.join(base, path)
     if not os.path.isfile(resolved):
         raise ValueError(urdf_files.ERR_NO_FILE.format(path=resolved))
     return os.path.abspath(resolved)
@@ -196,9 +198,7 @@ def resolve_urdf_path(path: str) -> str:
         except ValueError as exc:
             raise ValueError(f"urdf_path {path!r}: {exc}") from None
     if path.startswith(PYBULLET_DATA):
-        import pybullet_data
-
-        resolved = os.path.join(pybullet_data.getDataPath(), path[len(PYBULLET_DATA) :])
+        resolved = _pybullet_data(path)
     elif os.path.isabs(path) or os.path.exists(path):
         resolved = os.path.abspath(path)
     else:

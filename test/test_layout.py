@@ -1,6 +1,8 @@
-"""The layout holds: no import circles between the project's modules, rclpy only in the
-node modules of ric_controller and ric_sim (the law and the world are plain Python), and
-the README's Python examples run as printed."""
+"""The layout holds: no import circles between the project's modules, no import running
+back up the packages' floors (:data:`LAYERS`, the rule docs/architecture.md states and
+test/test_architecture.py holds it to), rclpy only in the node modules of ric_controller,
+ric_sim and ric_state_publisher (the law, the world and the state publisher's core are
+plain Python), and the README's Python examples run as printed."""
 
 from __future__ import annotations
 
@@ -11,7 +13,18 @@ from pathlib import Path
 import pytest
 from conftest import ROOT
 
-PACKAGES = ("ric_controller", "ric_sim", "ric_msgs_py", "ric_bringup")
+PACKAGES = ("ric_controller", "ric_sim", "ric_msgs_py", "ric_bringup", "ric_state_publisher")
+# What each package may import of the others: the floors (ric_msgs_py at the bottom, the
+# two nodes' packages and the state publisher on it, ric_bringup on top of them all).
+LAYERS = {
+    "ric_msgs_py": set(),
+    "ric_controller": {"ric_msgs_py"},
+    "ric_sim": {"ric_msgs_py"},
+    "ric_state_publisher": {"ric_msgs_py"},
+    "ric_bringup": {"ric_msgs_py", "ric_controller", "ric_sim", "ric_state_publisher"},
+}
+# The only modules outside ric_msgs_py and ric_bringup that may import rclpy.
+RCLPY_NODES = {"ric_controller.node", "ric_sim.node", "ric_state_publisher.node"}
 
 
 def modules() -> dict[str, Path]:
@@ -68,13 +81,24 @@ def test_no_import_circles():
     assert cycles == []
 
 
+def test_no_import_runs_back_up_the_floors():
+    mods = modules()
+    upward = sorted(
+        (name, dep)
+        for name, path in mods.items()
+        for dep in imports(name, path, set(mods))
+        if dep.split(".")[0] != name.split(".")[0]
+        and dep.split(".")[0] not in LAYERS[name.split(".")[0]]
+    )
+    assert upward == []
+
+
 def test_rclpy_only_in_the_node_modules():
     allowed_prefixes = ("ric_msgs_py", "ric_bringup")  # the contract, the orchestrator
     # not node_params, node_diagnostics: the nodes' tables and reports are plain Python
-    nodes = {"ric_controller.node", "ric_sim.node"}
     offenders = []
     for name, path in modules().items():
-        if name.startswith(allowed_prefixes) or name in nodes:
+        if name.startswith(allowed_prefixes) or name in RCLPY_NODES:
             continue
         text = path.read_text()
         if re.search(r"^\s*(import rclpy|from rclpy)", text, re.M):
