@@ -2,11 +2,9 @@
 its mesh paths made absolute, an optional spherical probe added behind the end-effector),
 the joints the controller drives and those held still, and the parameters that say so.
 
-Robots are folders of ``config/robots/``, one per arm (:class:`RobotFolder`): a
-``robot.yaml`` (its URDF, or where the URDF comes from, with the package's version, the
-file's sha256 and its licence; the base and tip frames; a nominal posture and per-joint
-defaults by joint name) and a README. A scenario names a robot by its folder's name
-(``urdf_path: iiwa``); :func:`resolve_urdf_path` reads the folder's ``robot.yaml``.
+A scenario names its robot by the name of its folder of ``config/robots/``
+(``urdf_path: iiwa``, :mod:`ric_msgs_py.robot_folders`); :func:`resolve_urdf_path` reads
+the folder's ``robot.yaml`` for the URDF.
 
 Both the simulator (pybullet) and the controller (Pinocchio) build their model from
 :func:`urdf_text`, so the two see the same links, the same probe and the same joints; the
@@ -15,27 +13,23 @@ tests compare their M and h. No rclpy here beyond the parameter specs.
 
 from __future__ import annotations
 
-import hashlib
 import math
 import os
-import re
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-
-import yaml  # type: ignore[import-untyped]  # (no stubs in the venv)
 
 from . import urdf_files
 from .params import ParamSpec
+from .robot_folders import (
+    DEFAULT_ROBOT,
+    PACKAGE_ROOT,
+    PYBULLET_DATA,
+    is_robot_name,
+    load_robot,
+    pybullet_data_file,
+)
 
-PACKAGE_ROOT = Path(__file__).resolve().parents[1]
-ROBOT_DIR = PACKAGE_ROOT / "config" / "robots"
-ROBOT_FILE = "robot.yaml"
-# A urdf_path that is a robot's name (a folder of ROBOT_DIR), not a path.
-_ROBOT_NAME = re.compile(r"[A-Za-z0-9_-]+")
-# A URDF path that starts so is looked up in the pybullet_data package pybullet installs
-# (kuka_iiwa/model.urdf, franka_panda/panda.urdf, ...).
-PYBULLET_DATA = "pybullet_data/"
 PROBE_LINK = "ric_probe"
 PROBE_JOINT = "ric_probe_joint"
 MOVABLE = ("revolute", "continuous", "prismatic")
@@ -54,127 +48,11 @@ ERR_MIMIC_MASTER = (
     "moving one; control neither, or make {name!r} fixed"
 )
 ERR_TYPE = "controlled_joints: {name!r} is a {kind} joint; the controller drives revolute joints"
-ERR_ROBOT = "robot {name!r} ({folder}): {reason}"
-DEFAULT_ROBOT = "planar4"  # the paper's arm: an empty urdf_path
-
-
-@dataclass(frozen=True)
-class RobotFolder:
-    """A robot of ``config/robots/<name>/``, as its ``robot.yaml`` describes it.
-
-    Attributes:
-        name: the folder's name (what a scenario's ``urdf_path`` names).
-        folder: the folder.
-        urdf: where its URDF is, as ``urdf_path`` would name it: a file of the folder
-            (relative to it), ``pybullet_data/…`` or ``package://…``.
-        description: one line: what arm this is.
-        base, tip: the frames (URDF links) of its base and of its end-effector.
-        controlled_joints: the joints the controller drives, in order; (): every revolute
-            or continuous joint that mimics none (:func:`controlled_joints`).
-        posture_deg: {controlled joint: angle [deg]}, a nominal posture inside the limits.
-        joints: {joint: {parameter: value}}, per-joint defaults the project has for this
-            arm (friction [Nms/rad], M_j_des [kg m²], B_j_des [Nms/rad], K_j_des [Nm/rad],
-            weight), by joint name.
-        source: where the URDF comes from: ``package`` (the PyPI package or "this project"),
-            ``version``, ``file``, ``sha256`` of that file as shipped, ``upstream``.
-        licence: ``name`` (SPDX where the file says one), ``file`` (the package's file that
-            says it, named as ``urdf``), ``says`` (the words of that file that say it).
-    """
-
-    name: str
-    folder: Path
-    urdf: str
-    description: str
-    base: str
-    tip: str
-    controlled_joints: tuple = ()
-    posture_deg: dict = field(default_factory=dict)
-    joints: dict = field(default_factory=dict)
-    source: dict = field(default_factory=dict)
-    licence: dict = field(default_factory=dict)
-
-    def resolve(self, name: str) -> str:
-        """The absolute path of a file this robot's yaml names (``urdf``, the licence's
-        ``file``): ``pybullet_data/…``, ``package://…``, ``file://…``, or a path relative
-        to the folder; ValueError when it is no file."""
-        return _resolve_file(name, str(self.folder))
-
-    def urdf_file(self) -> str:
-        """The absolute path of its URDF."""
-        return self.resolve(self.urdf)
-
-
-def robot_names(folder: Path = ROBOT_DIR) -> tuple[str, ...]:
-    """The robots on disk: every folder of ``folder`` with a robot.yaml, sorted."""
-    return tuple(sorted(p.parent.name for p in folder.glob(f"*/{ROBOT_FILE}")))
-
-
-def is_robot_name(value: str, folder: Path = ROBOT_DIR) -> bool:
-    """Whether a ``urdf_path`` value names a robot folder (not a file)."""
-    return bool(_ROBOT_NAME.fullmatch(value)) and (folder / value / ROBOT_FILE).is_file()
-
-
-def load_robot(name: str, folder: Path = ROBOT_DIR) -> RobotFolder:
-    """The robot of ``folder/name/robot.yaml``; ValueError naming what is missing."""
-    root = folder / name
-    path = root / ROBOT_FILE
-
-    def fail(reason: str):
-        return ValueError(ERR_ROBOT.format(name=name, folder=root, reason=reason))
-
-    if not path.is_file():
-        raise fail(f"no {ROBOT_FILE}; robots: {', '.join(robot_names(folder))}")
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise fail(f"{ROBOT_FILE} is no YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise fail(f"{ROBOT_FILE} is no mapping")
-    missing = [k for k in ("urdf", "description", "frames", "source", "licence") if k not in data]
-    frames = data.get("frames") or {}
-    missing += [f"frames.{k}" for k in ("base", "tip") if k not in frames]
-    if missing:
-        raise fail(f"{ROBOT_FILE} lacks {', '.join(missing)}")
-    return RobotFolder(
-        name=name,
-        folder=root,
-        urdf=str(data["urdf"]),
-        description=str(data["description"]),
-        base=str(frames["base"]),
-        tip=str(frames["tip"]),
-        controlled_joints=tuple(data.get("controlled_joints") or ()),
-        posture_deg={str(k): float(v) for k, v in (data.get("posture_deg") or {}).items()},
-        joints={str(k): dict(v) for k, v in (data.get("joints") or {}).items()},
-        source=dict(data["source"]),
-        licence=dict(data["licence"]),
-    )
 
 
 def package_urdf() -> str:
     """The paper's planar arm, shipped with the package (robot ``planar4``)."""
     return load_robot(DEFAULT_ROBOT).urdf_file()
-
-
-def file_sha256(path: str) -> str:
-    """The sha256 of a file's bytes, hex (a robot's ``source.sha256``)."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-def _pybullet_data(path: str) -> str:
-    """The file ``pybullet_data/<rest>`` names inside the pybullet_data package."""
-    import pybullet_data
-
-    return os.path.join(pybullet_data.getDataPath(), path[len(PYBULLET_DATA) :])
-
-
-def _resolve_file(path: str, base: str) -> str:
-    """``path`` as :func:`resolve_urdf_path` resolves it, a relative path from ``base``."""
-    if path.startswith((urdf_files.PACKAGE_SCHEME, urdf_files.FILE_SCHEME)):
-        return urdf_files.resolve_file(path, base)
-    resolved = _pybullet_data(path) if path.startswith(PYBULLET_DATA) else os.path.join(base, path)
-    if not os.path.isfile(resolved):
-        raise ValueError(urdf_files.ERR_NO_FILE.format(path=resolved))
-    return os.path.abspath(resolved)
 
 
 def resolve_urdf_path(path: str) -> str:
@@ -198,7 +76,7 @@ def resolve_urdf_path(path: str) -> str:
         except ValueError as exc:
             raise ValueError(f"urdf_path {path!r}: {exc}") from None
     if path.startswith(PYBULLET_DATA):
-        resolved = _pybullet_data(path)
+        resolved = pybullet_data_file(path)
     elif os.path.isabs(path) or os.path.exists(path):
         resolved = os.path.abspath(path)
     else:

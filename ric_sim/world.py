@@ -1,10 +1,10 @@
 """The pybullet world: a fixed-base serial arm loaded from URDF text (the paper's planar
 arm, a KUKA iiwa, a Franka Panda, ...) in one environment of ``config/environments/``, a
-folder each (``environment.yaml``: its kind and fixed parameters, and the files it names):
+folder each (:mod:`ric_sim.environment`: its kind, fixed parameters and files):
 ``crank`` (a free crank and the closed chain between it and the end-effector, the paper's
 experiment), ``free`` (nothing else) or ``wall`` (a fixed box). An environment is built by
-its ``kind`` (:data:`ENVIRONMENT_KINDS`), so a new folder of a known kind (another wall)
-needs no code. Pure pybullet; no rclpy and nothing of the control law.
+its ``kind`` (:attr:`ArmWorld._ADD`), so a new folder of a known kind (another wall) needs
+no code. Pure pybullet; no rclpy and nothing of the control law.
 
 Joints: the controlled joints are torque-controlled with an explicit viscous friction; every
 other movable joint (a gripper's fingers) is held at 0 clipped into its limits by a
@@ -27,16 +27,22 @@ import functools
 import math
 import os
 import tempfile
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
-import yaml  # type: ignore[import-untyped]  # (no stubs in the venv)
 
 from ric_msgs_py import robot, urdf_files
 
 from ._quiet import quiet_stdout
+
+# ENVIRONMENTS (the folders on disk: the node's choices), WALL_HALF_EXTENTS: here too
+from .environment import (  # noqa: F401
+    ENVIRONMENTS,
+    WALL_HALF_EXTENTS,
+    Environment,
+    crank_urdf,
+    load_environment,
+)
 from .perturb import Perturbation, perturbed_urdf, sample
 
 with quiet_stdout():  # pybullet prints its build time on import
@@ -44,15 +50,6 @@ with quiet_stdout():  # pybullet prints its build time on import
     from pybullet_utils import bullet_client
 
 ERR_CONFIG = "world parameter {name}: {reason}"
-ERR_ENVIRONMENT = "environment folder {folder}: {reason}"
-ENVIRONMENT_DIR = robot.PACKAGE_ROOT / "config" / "environments"
-ENVIRONMENT_FILE = "environment.yaml"
-# What each kind of environment reads from its environment.yaml's parameters (and files).
-ENVIRONMENT_KINDS = {
-    "crank": ("mass", "constraint_max_force"),
-    "free": (),
-    "wall": ("half_extents",),
-}
 WORLD_FRAME = "world"
 GRAVITY = (0.0, 0.0, -9.81)
 # The hold of a joint the controller does not control (its model has it locked): a
@@ -147,86 +144,6 @@ class WorldConfig:
     disturbance_duration: float = 0.0
     drive_gravity_compensation: bool = False
     held_positions: tuple = ()
-
-
-@dataclass(frozen=True)
-class Environment:
-    """An environment folder of ``config/environments/``.
-
-    Attributes:
-        name: the folder's name (the ``environment`` parameter's value).
-        kind: how it is built (a key of :data:`ENVIRONMENT_KINDS`).
-        parameters: its fixed parameters, as its environment.yaml gives them.
-        urdf: the absolute path of the body's URDF it names ("" for none).
-    """
-
-    name: str
-    kind: str
-    parameters: dict
-    urdf: str = ""
-
-
-def environment_names(folder: Path = ENVIRONMENT_DIR) -> tuple[str, ...]:
-    """The environments on disk: every folder of ``folder`` with an environment.yaml, sorted."""
-    return tuple(sorted(p.parent.name for p in folder.glob(f"*/{ENVIRONMENT_FILE}")))
-
-
-def load_environment(name: str, folder: Path = ENVIRONMENT_DIR) -> Environment:
-    """The environment ``name`` (its folder in ``folder``); ValueError naming what is wrong
-    (no such folder, an unknown kind, a parameter its kind needs missing, a URDF it names
-    that is not there)."""
-    root = folder / name
-    path = root / ENVIRONMENT_FILE
-    if not path.is_file():
-        raise ValueError(ERR_ENVIRONMENT.format(folder=root, reason=f"no {ENVIRONMENT_FILE}"))
-    data = yaml.safe_load(path.read_text()) or {}
-    kind = data.get("kind", "")
-    if kind not in ENVIRONMENT_KINDS:
-        raise ValueError(
-            ERR_ENVIRONMENT.format(
-                folder=root, reason=f"kind {kind!r}, known: {', '.join(ENVIRONMENT_KINDS)}"
-            )
-        )
-    params = dict(data.get("parameters") or {})
-    missing = [k for k in ENVIRONMENT_KINDS[kind] if k not in params]
-    if missing:
-        raise ValueError(
-            ERR_ENVIRONMENT.format(folder=root, reason=f"parameters missing: {', '.join(missing)}")
-        )
-    urdf = ""
-    if data.get("urdf"):
-        urdf = str(root / data["urdf"])
-        if not os.path.isfile(urdf):
-            raise ValueError(ERR_ENVIRONMENT.format(folder=root, reason=f"no file {urdf}"))
-    return Environment(name, kind, params, urdf)
-
-
-ENVIRONMENTS = environment_names()
-# The wall's box: a 1 m x 1 m face, 0.05 m thick (config/environments/wall).
-WALL_HALF_EXTENTS = tuple(float(v) for v in load_environment("wall").parameters["half_extents"])
-
-
-def crank_urdf(env: Environment, radius: float, inertia: float) -> str:
-    """The crank's URDF text (its folder's file) with the crank link's mass (the folder's),
-    its inertia ``inertia`` [kg m²] about every axis, the handle at ``radius`` [m] and the
-    rod drawn from the axis to it."""
-    root = ET.parse(env.urdf).getroot()
-    link = root.find("link[@name='crank_link']")
-    handle = root.find("joint[@name='crank_handle_joint']/origin")
-    if link is None or handle is None:
-        raise ValueError(
-            ERR_ENVIRONMENT.format(
-                folder=env.name, reason="the crank URDF needs crank_link and crank_handle_joint"
-            )
-        )
-    link.find("inertial/mass").set("value", str(env.parameters["mass"]))  # type: ignore[union-attr]
-    inertia_el = link.find("inertial/inertia")
-    for axis in ("ixx", "iyy", "izz"):
-        inertia_el.set(axis, str(inertia))  # type: ignore[union-attr]
-    link.find("visual/origin").set("xyz", f"{radius / 2} 0 0")  # type: ignore[union-attr]
-    link.find("visual/geometry/cylinder").set("length", str(radius))  # type: ignore[union-attr]
-    handle.set("xyz", f"{radius} 0 0")
-    return ET.tostring(root, encoding="unicode")
 
 
 def _bound(client: int, *functions) -> tuple:

@@ -13,7 +13,7 @@ import re
 from pathlib import Path
 
 from conftest import ROOT
-from test_layout import LAYERS, PACKAGES
+from test_layout import LAYERS, PACKAGES, import_targets, package_of
 
 PAGE = ROOT / "docs" / "architecture.md"
 TEXT = PAGE.read_text()
@@ -110,22 +110,15 @@ def test_the_table_of_ros_imports_is_what_the_files_import():
 def _module_level_imports(name: str, path: Path, known: set[str]) -> set[str]:
     """The project modules importing ``name`` loads: its module-level imports (not those
     inside functions), each with the packages above it (their __init__ runs first)."""
-    pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    pkg = package_of(name, path)
     out: set[str] = set()
 
     def visit(body):
         for node in body:
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 continue
-            if isinstance(node, ast.Import):
-                targets = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                base = node.module or ""
-                if node.level:
-                    parts = pkg.split(".")
-                    base = ".".join(parts[: len(parts) - node.level + 1] + ([base] if base else []))
-                targets = [base] + [f"{base}.{a.name}" for a in node.names]
-            else:
+            targets = import_targets(node, pkg)
+            if targets is None:  # a block run at import (if, try, a class body): its imports
                 for field in ("body", "orelse", "handlers", "finalbody"):
                     visit(getattr(node, field, []) or [])
                 continue

@@ -36,21 +36,30 @@ def modules() -> dict[str, Path]:
     return out
 
 
+def import_targets(node: ast.AST, pkg: str) -> list[str] | None:
+    """The dotted names an import statement ``node`` of a module of package ``pkg`` names
+    (``from a import b``: ``a`` and ``a.b``, relative ones made absolute); None for a node
+    that is no import."""
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names]
+    if isinstance(node, ast.ImportFrom):
+        base = node.module or ""
+        if node.level:
+            parts = pkg.split(".")
+            base = ".".join(parts[: len(parts) - node.level + 1] + ([base] if base else []))
+        return [base] + [f"{base}.{a.name}" for a in node.names]
+    return None
+
+
+def package_of(name: str, path: Path) -> str:
+    return name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+
+
 def imports(name: str, path: Path, known: set[str]) -> set[str]:
     """Project modules that ``name`` imports anywhere in its file (lazy imports too)."""
-    pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
     out = set()
     for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            targets = [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                parts = pkg.split(".")
-                base = ".".join(parts[: len(parts) - node.level + 1] + ([base] if base else []))
-            targets = [base] + [f"{base}.{a.name}" for a in node.names]
-        else:
-            continue
+        targets = import_targets(node, package_of(name, path)) or []
         out |= {t for t in targets if t in known and t != name}
     return out
 

@@ -27,10 +27,12 @@ from ric_bringup.config import load_config
 from ric_bringup.paths import SCENARIO_DIR
 from ric_controller.model import RobotModel
 from ric_msgs_py import robot
+from ric_msgs_py import robot_folders as folders
+from ric_sim import environment as environments
 from ric_sim import world
 
-ROBOTS = robot.robot_names()
-ENVIRONMENTS = world.environment_names()
+ROBOTS = folders.robot_names()
+ENVIRONMENTS = environments.environment_names()
 OWN = "this project"
 # Per-joint defaults a robot may give, and what the controller accepts for each.
 JOINT_DEFAULTS = {
@@ -51,7 +53,7 @@ def _installed(package: str) -> str | None:
 
 @pytest.fixture(params=ROBOTS)
 def arm(request):
-    r = robot.load_robot(request.param)
+    r = folders.load_robot(request.param)
     package = r.source.get("package", "")
     if package != OWN and package != "pybullet" and _installed(package) is None:
         pytest.skip(f"{package} (a test dependency, pyproject.toml) is not installed")
@@ -79,7 +81,7 @@ def test_the_urdf_is_the_file_its_source_records(arm):
         assert arm.folder in Path(path).parents
     else:  # a package's file: pinned by the installed version and the file's bytes
         assert str(src["version"]) == _installed(src["package"])
-        assert robot.file_sha256(path) == src["sha256"]
+        assert folders.file_sha256(path) == src["sha256"]
 
 
 def test_the_licence_file_says_what_robot_yaml_says(arm):
@@ -158,14 +160,14 @@ def test_both_engines_load_it_and_it_steps_finite(arm):
 
 def test_a_robot_yaml_without_frames_is_refused_naming_them(tmp_path):
     (tmp_path / "bad").mkdir()
-    (tmp_path / "bad" / robot.ROBOT_FILE).write_text("urdf: x.urdf\ndescription: d\n")
+    (tmp_path / "bad" / folders.ROBOT_FILE).write_text("urdf: x.urdf\ndescription: d\n")
     with pytest.raises(ValueError, match=r"lacks frames, source, licence, frames.base"):
-        robot.load_robot("bad", tmp_path)
-    assert robot.robot_names(tmp_path) == ("bad",)
+        folders.load_robot("bad", tmp_path)
+    assert folders.robot_names(tmp_path) == ("bad",)
 
 
 def test_a_robot_name_that_is_no_folder_is_no_robot():
-    assert robot.is_robot_name("iiwa") and not robot.is_robot_name("no_such_robot")
+    assert folders.is_robot_name("iiwa") and not folders.is_robot_name("no_such_robot")
     with pytest.raises(ValueError, match="no URDF file 'no_such_robot'"):
         robot.resolve_urdf_path("no_such_robot")
 
@@ -175,7 +177,7 @@ def test_a_robot_name_that_is_no_folder_is_no_robot():
 
 @pytest.fixture(params=ENVIRONMENTS)
 def env(request):
-    return world.load_environment(request.param)
+    return environments.load_environment(request.param)
 
 
 def test_every_environment_the_simulator_offers_is_a_folder():
@@ -184,8 +186,8 @@ def test_every_environment_the_simulator_offers_is_a_folder():
 
 
 def test_the_environment_has_a_readme_and_its_kinds_parameters(env):
-    assert (world.ENVIRONMENT_DIR / env.name / "README.md").is_file()
-    assert set(world.ENVIRONMENT_KINDS[env.kind]) <= set(env.parameters)
+    assert (environments.ENVIRONMENT_DIR / env.name / "README.md").is_file()
+    assert set(environments.ENVIRONMENT_KINDS[env.kind]) <= set(env.parameters)
 
 
 def test_pybullet_builds_the_environment_around_the_paper_arm_and_steps_it(env):
@@ -221,8 +223,8 @@ def test_an_environment_urdf_loads_in_pybullet_as_it_is(env):
 
 
 def test_the_crank_urdf_takes_the_runs_radius_and_inertia():
-    env = world.load_environment("crank")
-    root = ET.fromstring(world.crank_urdf(env, 0.2, 0.004))
+    env = environments.load_environment("crank")
+    root = ET.fromstring(environments.crank_urdf(env, 0.2, 0.004))
     link = root.find("link[@name='crank_link']")
     assert link.find("inertial/inertia").get("izz") == "0.004"
     assert link.find("visual/geometry/cylinder").get("length") == "0.2"
@@ -231,9 +233,9 @@ def test_the_crank_urdf_takes_the_runs_radius_and_inertia():
 
 def test_an_environment_of_no_known_kind_is_refused_naming_the_kinds(tmp_path):
     (tmp_path / "moon").mkdir()
-    (tmp_path / "moon" / world.ENVIRONMENT_FILE).write_text("kind: moon\n")
+    (tmp_path / "moon" / environments.ENVIRONMENT_FILE).write_text("kind: moon\n")
     with pytest.raises(ValueError, match="kind 'moon', known: crank, free, wall"):
-        world.load_environment("moon", tmp_path)
+        environments.load_environment("moon", tmp_path)
 
 
 # -- scenarios ---------------------------------------------------------------------
@@ -244,10 +246,10 @@ def test_a_scenario_names_its_robot_and_environment_by_folder(path):
     cfg = load_config(path)
     shared = cfg.get("/**", {}).get("ros__parameters", {})
     sim = cfg.get("ric_sim", {}).get("ros__parameters", {})
-    name = shared.get("urdf_path", "") or robot.DEFAULT_ROBOT
+    name = shared.get("urdf_path", "") or folders.DEFAULT_ROBOT
     assert name in ROBOTS, f"{path.name}: urdf_path {name!r} is no robot folder"
     assert sim.get("environment", "crank") in ENVIRONMENTS
-    arm = robot.load_robot(name)
+    arm = folders.load_robot(name)
     ee = shared.get("ee_link", "ee")
     probe = shared.get("probe", {}).get("parent_link", "")
     assert ee == arm.tip or (ee == robot.PROBE_LINK and probe == arm.tip)
