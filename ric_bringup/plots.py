@@ -128,9 +128,10 @@ def _geometry(series: dict, ctl: dict) -> dict:
     import pinocchio as pin
 
     from ric_controller.model import RobotModel
-    from ric_msgs_py.robot import package_urdf
+    from ric_msgs_py.robot import resolve_urdf_path
 
-    model = RobotModel(ctl.get("urdf_path") or package_urdf(), "ee", friction=0.0)
+    # urdf_path may name a robot folder or a package:// URL, as the nodes accept it
+    model = RobotModel(resolve_urdf_path(ctl.get("urdf_path", "")), "ee", friction=0.0)
     q0 = np.deg2rad(ctl.get("initial_joint_angles_deg", [90.0, 30.0, -110.0, -40.0]))
     radius = float(ctl.get("crank.radius", 0.15))
     p0 = model.evaluate(q0, np.zeros(model.m)).p
