@@ -277,8 +277,9 @@ def run_inproc(
     the bag in ``out`` with metadata ``record`` when ``keep`` is ``bag`` (``metrics``:
     no bag, ``params.yaml`` in ``out``; ``none``: no file at all); each set-up warning goes
     to ``on_warning`` (a refusal raises :class:`~ric_bringup.errors.SetupRefused`).
-    Returns {"wall_s", "startup_s", "diagnostics": {status name: {key: value}},
-    "recording": path or None, "memory": :class:`MemoryRecording`}."""
+    Returns {"wall_s" (the step loop's), "cpu_s" (its CPU time), "startup_s",
+    "diagnostics": {status name: {key: value}}, "recording": path or None, "memory":
+    :class:`MemoryRecording`}."""
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
@@ -359,6 +360,7 @@ def run_inproc(
     send_ns = round(send_s * 1e9) if send_s < math.inf else None
     missed, answered, compute_us = 0, 0, []
     started = time.monotonic()
+    cpu0 = time.process_time()  # the loop's CPU time: what other work on the machine moves least
     last_progress, phi0 = started, None
     try:
         while True:
@@ -446,6 +448,7 @@ def run_inproc(
                     progress(ns * 1e-9, math.nan, math.nan)
                 last_progress = now
         wall = time.monotonic() - started
+        cpu = time.process_time() - cpu0
         rejected = dict(ctl.rejected)
         us = np.array(compute_us) if compute_us else np.full(1, np.nan)
         p50, p99 = np.percentile(us, [50, 99])
@@ -510,6 +513,7 @@ def run_inproc(
         sim.world.close()
     return {
         "wall_s": wall,
+        "cpu_s": cpu,
         "startup_s": started - wall0,
         "diagnostics": diagnostics,
         "recording": path,

@@ -53,6 +53,12 @@ def _worker(case: str, mode: str, n: int) -> None:
 def _count(case: str, mode: str, n: int, out: Path) -> int:
     """Instructions the worker process executes with ``n`` calls (callgrind's total,
     written to the file ``out``)."""
+    return _count_cmd([__name__, case, mode, str(n)], out, f"({case}, {mode}, n={n})")
+
+
+def _count_cmd(module_args: list[str], out: Path, label: str) -> int:
+    """Instructions of ``python -m *module_args`` under callgrind (its total, written to
+    the file ``out``); ``label`` names the worker in an error."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
     cmd = [
         "valgrind",
@@ -60,20 +66,17 @@ def _count(case: str, mode: str, n: int, out: Path) -> int:
         f"--callgrind-out-file={out}",
         sys.executable,
         "-m",
-        __name__,
-        case,
-        mode,
-        str(n),
+        *module_args,
     ]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True)
     if done.returncode != 0:
         tail = "\n".join(done.stderr.strip().splitlines()[-5:])
-        raise RuntimeError(f"the counted worker ({case}, {mode}, n={n}) failed:\n{tail}")
+        raise RuntimeError(f"the counted worker {label} failed:\n{tail}")
     found = _TOTALS.search(out.read_text()) if out.exists() else None
     if found is None:
         # the interpreter re-executed itself out of valgrind's sight (a .pth bootstrap
         # that sets the library path): callgrind then saw no instruction of the work
-        raise RuntimeError(f"callgrind wrote no total for ({case}, {mode}, n={n}) in {out}")
+        raise RuntimeError(f"callgrind wrote no total for {label} in {out}")
     return int(found.group(1))
 
 
