@@ -134,7 +134,7 @@ def _bench(args) -> int:
         )
         print(f"wrote {bench.write_results('recording', r)}")
     if args.what == "study":
-        _bench_study(args)
+        return _bench_study(args)
     if args.what == "world":
         rows = bench.bench_world(args.n)
         for r in rows:
@@ -172,7 +172,7 @@ def _bench(args) -> int:
     return 0
 
 
-def _bench_study(args) -> None:
+def _bench_study(args) -> int:
     from . import bench
     from .bench.study import print_study
 
@@ -182,11 +182,28 @@ def _bench_study(args) -> None:
         "workers ...",
         flush=True,
     )
+    if args.instructions:  # the step against its floor in instructions, nothing timed
+        from .bench.instructions import NoValgrind
+        from .bench.steps import count_steps, instruction_lines
+
+        try:
+            counts = count_steps(progress=lambda text: print(text, flush=True))
+        except NoValgrind as exc:
+            print(f"ric bench study --instructions: {exc}", file=sys.stderr)
+            return 2
+        for line in instruction_lines(counts):
+            print(line)
+        print(f"wrote {bench.write_results('study_instructions', counts)}")
+        return 0
     r = bench.bench_study(
-        duration=args.duration, runs=args.runs, progress=lambda text: print(text, flush=True)
+        duration=args.duration,
+        runs=args.runs,
+        progress=lambda text: print(text, flush=True),
+        rounds=args.rounds,
     )
     print_study(r)
     print(f"wrote {bench.write_results('study', r)}")
+    return 0
 
 
 def _cpus_note(cpus: dict) -> None:
@@ -601,7 +618,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--instructions",
         action="store_true",
         help="law: count the instructions of one control step under valgrind's "
-        "callgrind (a figure the machine's speed does not move) instead of timing it",
+        "callgrind (a figure the machine's speed does not move) instead of timing it; "
+        "study: count those of the in-process runner's step and of its floor",
     )
     b.add_argument(
         "--rounds",
@@ -609,7 +627,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=3,
         metavar="N",
         help="loop: interleaved rounds of the loop and the ping-pong; figures: "
-        "ric plot runs per run; the medians are reported (default 3)",
+        "ric plot runs per run; study: interleaved rounds of the runner's step and its "
+        "floor, and of the in-process run and ric run; the medians are reported (default 3)",
     )
     b.add_argument(
         "--no-low-latency",

@@ -15,7 +15,7 @@ from procs import RIC, ros_env
 def test_bench_study_prints_runs_per_second_of_every_engine_and_the_steps_per_second(tmp_path):
     pytest.importorskip("ray")
     p = subprocess.run(
-        [RIC, "bench", "study", "--runs", "2", "--duration", "0.3"],
+        [RIC, "bench", "study", "--runs", "2", "--duration", "0.3", "--rounds", "2"],
         cwd=tmp_path,
         env=ros_env(),
         capture_output=True,
@@ -29,6 +29,13 @@ def test_bench_study_prints_runs_per_second_of_every_engine_and_the_steps_per_se
         rf"0\.3 s paper run, in-process, warm worker: +{number} s wall",
         rf"0\.3 s paper run, ric run over ROS: +{number} s wall",
         r"same metrics: yes",
+        # the runner's step against its floor, for both scenarios, and the 10x target's line
+        rf"step, paper: runner/floor x{number} CPU time \(target <= 2: (NOT )?met\), "
+        rf"x{number} wall",
+        rf"step, iiwa_circle: runner/floor x{number} CPU time",
+        rf"runs/s, 0\.3 s paper run: in-process \(warm, record: metrics\) {number}, ric run "
+        rf"{number}: x{number} \(target >= 10: (NOT )?met; medians of 2 interleaved rounds, "
+        rf"per round x{number} x{number}; load average",
         rf"local engine, [0-9]+ worker\(s\): +{number} runs/s warm, +{number} runs/s on "
         "fresh workers",
         rf"Ray, 1 worker\(s\): +{number} runs/s warm",
@@ -40,3 +47,7 @@ def test_bench_study_prints_runs_per_second_of_every_engine_and_the_steps_per_se
     assert set(r["engines"]) == {"local", "ray_1", "ray_2"}
     assert [r["engines"][k]["workers"] for k in ("ray_1", "ray_2")] == [1, 2]
     assert r["runs_per_batch"] == 2 and r["duration_s"] == 0.3
+    assert len(r["inproc_metrics_walls_s"]) == len(r["ros_process_walls_s"]) == 2
+    assert set(r["steps"]) == {"paper", "iiwa_circle"}
+    for s in r["steps"].values():
+        assert len(s["runner_cpu_us"]) == len(s["floor_cpu_us"]) == 2
