@@ -191,44 +191,178 @@ def _diagnostics(name: str, hardware: str, values: dict, level: int, message: st
 RECORD = ("none", "metrics", "bag")  # what a run keeps: nothing, metrics.json, the bag too
 
 
-class MemoryRecording:
-    """The values an in-process run recorded, kept as the rows
-    :func:`~ric_bringup.monitor.series_from_records` takes, so that its metrics come from
-    them by the code that computes them from its bag (:func:`metrics`): one metrics path,
-    two sources. A row holds what the message of its topic carries (the same values, the
-    writers' inputs), appended per step, nothing serialized."""
+class Rows:
+    """A table of float64 rows (``width`` values each) with their stamps [ns], appended in
+    stamp order into arrays allocated ahead (``capacity`` rows; doubled when full): a step
+    fills its row in place, nothing is built per step."""
 
-    def __init__(self, cfg: dict) -> None:
-        self.cfg = cfg  # the run's params file
-        self.states: list = []  # (stamp ns, names, q, dq, effort) of /joint_states
-        self.commands: list = []  # (stamp ns, names, effort) of the effort commands
-        self.task: list = []  # (stamp ns, names, positions, velocities, efforts)
-        self.torques: list = []  # (stamp ns, names, efforts) of /ric_controller/torques
-        self.forces: list = []  # (stamp ns, force (3,)) of /ric_controller/force
-        self.sensor: list = []  # (stamp ns, wrench (6,), frame) of the F/T sensor
-        self.pushes: list = []  # (stamp ns, wrench (6,)) of the applied disturbance
+    def __init__(self, width: int, capacity: int) -> None:
+        self.values = np.empty((max(1, capacity), width))
+        self.stamps = np.empty(max(1, capacity), dtype=np.int64)
+        self.n = 0
+
+    def next(self, stamp_ns: int) -> np.ndarray:
+        """The next row (width,), stamped ``stamp_ns``, to be filled."""
+        if self.n == self.stamps.size:
+            self.values = np.concatenate((self.values, np.empty_like(self.values)))
+            self.stamps = np.concatenate((self.stamps, np.empty_like(self.stamps)))
+        self.stamps[self.n] = stamp_ns
+        row = self.values[self.n]
+        self.n += 1
+        return row
+
+    def filled(self) -> tuple[np.ndarray, np.ndarray]:
+        """(stamps (N,) [ns], values (N, width)) of the rows appended."""
+        return self.stamps[: self.n], self.values[: self.n]
+
+    def records(self, *columns) -> list:
+        """The rows as :func:`~ric_bringup.monitor.series_from_records` takes them:
+        (stamp, then per ``columns`` entry a list of values (a slice) or the entry itself
+        (names, a frame))."""
+        stamps, values = self.filled()
+        return [
+            (int(t), *(v[c].tolist() if isinstance(c, slice) else c for c in columns))
+            for t, v in zip(stamps.tolist(), values)
+        ]
+
+
+class MemoryRecording:
+    """The values an in-process run recorded, so that its metrics come from them by the
+    code that computes them from its bag (:func:`metrics`): one metrics path, two
+    sources. Each topic's rows hold what its message carries (the same values, the
+    writers' inputs), written per step into arrays allocated for the whole run
+    (:class:`Rows`), nothing serialized, no object built per step.
+
+    Args:
+        cfg: the run's params file.
+        state_names: the joints of /joint_states (ric_sim.node_io.state_names' order).
+        arm: the controlled joints (the commands' names); ``task_names`` and
+            ``torque_names`` those of /ric_controller/task_state and /torques.
+        wrench_frame: the F/T reading's frame; ``pushes``: a disturbance is recorded.
+        capacity: the run's states (rows allocated ahead; more grow the arrays).
+    """
+
+    def __init__(
+        self,
+        cfg: dict,
+        state_names: list[str],
+        arm: list[str],
+        task_names: list[str],
+        torque_names: list[str],
+        wrench_frame: str,
+        pushes: bool,
+        capacity: int,
+    ) -> None:
+        self.cfg = cfg
+        self.state_names, self.arm, self.wrench_frame = state_names, arm, wrench_frame
+        self.task_names, self.torque_names = task_names, torque_names
+        n, m, l3 = len(state_names), len(arm), len(task_names)
+        self.states = Rows(3 * n, capacity)  # positions, velocities, efforts
+        self.sensor = Rows(6, capacity)  # force, torque of the F/T reading
+        self.pushes = Rows(6, capacity) if pushes else None  # the disturbance's wrench
+        self.commands = Rows(m, capacity)  # the effort command
+        # X, X_d, dX, Xdot, dX_d, F_task, ddX_d (each l): /task_state's values but its
+        # two derived blocks (Xdot - dX_d, zeros), which the series does not take
+        self.task = Rows(7 * (l3 // 3), capacity)
+        self.torques = Rows(4 * m, capacity)  # the torque sent, then the law's parts
+        self.forces = Rows(3, capacity)  # the filtered force the law took
         self.guard: list = []  # the /ric_controller/guard messages
         self.diagnostics: list = []  # the /diagnostics messages
 
-    def series(self) -> dict:
-        """The run's arrays (:func:`~ric_bringup.monitor.series_from_records`), the
-        diagnostics the last status of each name, as a bag's are read."""
-        from .monitor import diag_values, series_from_records
+    def _diagnostics(self) -> dict:
+        from .monitor import diag_values
 
         diagnostics = {}
         for msg in self.diagnostics:
             for status in msg.status:
                 diagnostics[status.name] = diag_values(status)
-        return series_from_records(
-            self.states,
-            self.commands,
-            self.task,
-            self.torques,
-            self.forces,
-            diagnostics,
-            self.sensor,
-            self.pushes,
+        return diagnostics
+
+    def records(self) -> tuple:
+        """The rows of every topic as :func:`~ric_bringup.monitor.series_from_records`
+        takes them (states, commands, task, torques, forces, sensor, pushes), as a bag's
+        messages give them."""
+        n, l = len(self.state_names), self.task.values.shape[1] // 7
+        states = self.states.records(
+            self.state_names, slice(0, n), slice(n, 2 * n), slice(2 * n, 3 * n)
         )
+        tv = self.task.filled()[1]
+        x, x_d, dx, xdot, dx_d, f_task, ddx_d = (tv[:, k * l : (k + 1) * l] for k in range(7))
+        # /task_state: (X, X_d, dX), (Xdot, dX_d, Xdot - dX_d), (F_task, ddX_d, 0)
+        pos = np.concatenate((x, x_d, dx), axis=1)
+        vel = np.concatenate((xdot, dx_d, xdot - dx_d), axis=1)
+        eff = np.concatenate((f_task, ddx_d, np.zeros_like(f_task)), axis=1)
+        task = [
+            (int(t), self.task_names, a.tolist(), b.tolist(), c.tolist())
+            for t, a, b, c in zip(self.task.filled()[0].tolist(), pos, vel, eff)
+        ]
+        return (
+            states,
+            self.commands.records(self.arm, slice(None)),
+            task,
+            self.torques.records(self.torque_names, slice(None)),
+            self.forces.records(slice(None)),
+            self.sensor.records(slice(None), self.wrench_frame),
+            [] if self.pushes is None else self.pushes.records(slice(None)),
+        )
+
+    def series(self) -> dict:
+        """The run's arrays, as :func:`~ric_bringup.monitor.series_from_records` gives them
+        from the rows of :meth:`records` (the diagnostics the last status of each name, as
+        a bag's are read), taken from the arrays directly: their rows are the simulator's
+        states one per stamp, in order, nothing to drop. A run with a non-finite state
+        (which that function leaves out) goes through it."""
+        from .monitor import series_from_records
+
+        diagnostics = self._diagnostics()
+        stamps, values = self.states.filled()
+        if not stamps.size or not np.isfinite(values).all():
+            states, commands, task, torques, forces, sensor, pushes = self.records()
+            return series_from_records(
+                states, commands, task, torques, forces, diagnostics, sensor, pushes
+            )
+        s: dict = {"diagnostics": diagnostics}
+        names, n = self.state_names, len(self.state_names)
+        arm = [i for i, name in enumerate(names) if name != contract.CRANK_JOINT]
+        s["joint_names"] = [names[i] for i in arm]
+        s["state_t"] = stamps * 1e-9
+        s["q"] = values[:, arm]
+        s["dq"] = values[:, [n + i for i in arm]]
+        s["effort"] = values[:, [2 * n + i for i in arm]]
+        s["crank"] = (
+            values[:, names.index(contract.CRANK_JOINT)].copy()
+            if contract.CRANK_JOINT in names
+            else np.zeros(len(stamps))
+        )
+        t, v = self.commands.filled()
+        if t.size:
+            s["cmd_t"], s["cmd_effort"] = t * 1e-9, v.copy()
+        t, v = self.task.filled()
+        if t.size:
+            l = v.shape[1] // 7
+            s["task_names"] = self.task_names[:l]
+            s["task_t"] = t * 1e-9
+            for k, key in enumerate(("x", "x_d", "dx", "xdot", "dx_d", "f_task", "ddx_d")):
+                s[key] = v[:, k * l : (k + 1) * l].copy()
+        t, v = self.torques.filled()
+        if t.size:
+            m = v.shape[1] // 4
+            s["torque_t"] = t * 1e-9
+            for k, part in enumerate(("tau", "tau_effector", "tau_comp", "tau_joint")):
+                s[part] = v[:, k * m : (k + 1) * m].copy()
+        for rows, t_key, key in (
+            (self.forces, "force_t", "force"),
+            (self.sensor, "ft_t", "ft"),
+            (self.pushes, "push_t", "push"),
+        ):
+            if rows is not None and rows.n:
+                t, v = rows.filled()
+                s[t_key], s[key] = t * 1e-9, v.copy()
+                if key == "ft":
+                    s["ft_frame"] = self.wrench_frame
+        return s
+
+    # the stamps [s]: int64 ns times 1e-9, as monitor._stamps_s makes them from the ints
 
     def metrics(self, duration: float, planned_s: float, recording=None) -> dict:
         """The run's metrics over [0, ``duration``] of the ``planned_s`` it was to run, as
@@ -321,7 +455,6 @@ def run_inproc(
         rec, _ = make_recorder(cfg, out, record, crank_centre=sim.world.crank_centre)
     else:
         rec = _NoBag()
-    mem = MemoryRecording(cfg)
     for topic, cls, _ in recorded_topics():
         rec.add_topic(topic, type_name_of(cls))
     # the URDF the world loaded (the probe included), as both nodes publish it on
@@ -351,6 +484,23 @@ def run_inproc(
     topics = contract.CONTROLLER_TOPICS
     every = clock_every(sim_p["rate_hz"], sim_p["clock_rate_hz"])
     stop_ns = round(sim_p["stop_at_s"] * 1e9)
+    # rows for every state of the run (a run without its stop grows them as it goes)
+    capacity = stop_ns // sim.step_ns + 2 if stop_ns > 0 else 4096
+    mem = MemoryRecording(
+        cfg,
+        state_n,
+        arm,
+        task_n,
+        torque_n,
+        wrench_frame,
+        disturbance_w is not None,
+        capacity,
+    )
+    # the state's columns: the controlled joints, the held joints, the crank (the
+    # /joint_states order); positions, then velocities, then efforts
+    n_state, held = len(state_n), len(world.held_names)
+    mh = m + held
+    l = len(ctl.task.labels)
     internals = ctl_p["publish_internals"]
     fallback = sim_p["fallback"]
     # The scenario's target pose: given to the controller when a ROS run sends it (at the
@@ -368,17 +518,31 @@ def run_inproc(
             # the simulator's publish_state: the wrench, the disturbance, the state, then
             # /clock on its schedule
             force, torque = ft.wrench(ns, s.force, s.torque)
-            values = state_lists(s, crank)
-            mem.sensor.append((ns, [*force, *torque], wrench_frame))
-            mem.states.append((ns, state_n, *values))
+            row = mem.sensor.next(ns)
+            row[:3] = force
+            row[3:] = torque
+            row = mem.states.next(ns)
+            row[:m] = s.q
+            row[n_state : n_state + m] = s.dq
+            row[2 * n_state : 2 * n_state + m] = s.tau
+            if held:
+                row[m:mh] = s.held_q
+                row[n_state + m : n_state + mh] = s.held_dq
+                row[2 * n_state + m : 2 * n_state + mh] = s.held_tau
+            if crank:
+                row[n_state - 1] = s.crank_angle
+                row[2 * n_state - 1] = s.crank_velocity
+                row[3 * n_state - 1] = 0.0
             if bag:
                 rec.write(contract.WRENCH, wrench_w.write(ns, force, torque), ns)
             if disturbance_w is not None:
-                mem.pushes.append((ns, [*s.disturbance, 0.0, 0.0, 0.0]))
+                row = mem.pushes.next(ns)
+                row[:3] = s.disturbance
+                row[3:] = 0.0
                 if bag:
                     rec.write(DISTURBANCE, disturbance_w.write(ns, s.disturbance), ns)
             if bag:
-                rec.write(contract.JOINT_STATES, state_w.write(ns, *values), ns)
+                rec.write(contract.JOINT_STATES, state_w.write(ns, *state_lists(s, crank)), ns)
             if bag and sim.k % every == 0:
                 rec.write(
                     contract.CLOCK, serialize_message(Clock(clock=contract.ns_to_stamp(ns))), ns
@@ -412,16 +576,29 @@ def run_inproc(
             if step is not None:
                 answered += 1
                 compute_us.append(us)
-                mem.commands.append((ns, arm, step.tau.tolist()))
+                mem.commands.next(ns)[:] = step.tau
                 if bag:
                     rec.write(contract.EFFORT_COMMANDS, cmd_w.write(ns, effort=step.tau), ns)
                 if internals:
+                    # the values /task_state, /torques and /force carry (InternalsWriter)
+                    pt, tg = step.parts, step.target
+                    row = mem.task.next(ns)
+                    row[:l] = pt.x
+                    row[l : 2 * l] = tg.x_d
+                    row[2 * l : 3 * l] = pt.dx
+                    row[3 * l : 4 * l] = pt.xdot
+                    row[4 * l : 5 * l] = tg.dx_d
+                    row[5 * l : 6 * l] = pt.f_task
+                    row[6 * l :] = tg.ddx_d
+                    row = mem.torques.next(ns)
+                    row[:m] = step.tau
+                    row[m : 2 * m] = pt.tau_effector
+                    row[2 * m : 3 * m] = pt.tau_comp
+                    row[3 * m :] = pt.tau_joint
+                    mem.forces.next(ns)[:] = step.force
+                if internals and bag:
                     task = internals_w.task_values(step.parts, step.target)
                     parts = internals_w.torque_values(step.tau, step.parts)
-                    mem.task.append((ns, task_n, *(v.tolist() for v in task)))
-                    mem.forces.append((ns, [*step.force]))
-                    mem.torques.append((ns, torque_n, parts.tolist()))
-                if internals and bag:
                     rec.write(topics["task_state"], internals_w.task_w.write(ns, *task), ns)
                     rec.write(topics["force"], internals_w.force(ns, step.force, step.moment), ns)
                     rec.write(topics["torques"], internals_w.torques_w.write(ns, effort=parts), ns)
