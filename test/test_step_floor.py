@@ -81,3 +81,31 @@ def test_the_printer_says_whether_the_target_is_met():
         "step, paper: runner/floor x1.20 instructions (target <= 2: met); runner 1,200,000, "
         "floor 1,000,000 instructions per step (callgrind, 800 steps)"
     ]
+
+
+def test_the_counted_step_is_the_difference_of_two_runs_per_extra_step(monkeypatch):
+    """One step's count is (total of the long run - total of the short) / (their steps'
+    difference), for the runner and the floor alike: set-up and imports cancel."""
+    import shutil
+
+    from ric_bringup.bench import instructions, steps
+
+    setup = {"runner": 9_000_000_000, "floor": 8_000_000_000}
+    per_step = {("runner", "paper"): 1_100, ("floor", "paper"): 1_000}
+    seen = []
+
+    def fake(module_args, out, label):
+        _, kind, scenario, duration = module_args
+        seen.append((kind, scenario, duration))
+        return setup[kind] + per_step[kind, scenario] * round(float(duration) * 1000)
+
+    monkeypatch.setattr(shutil, "which", lambda name: "/usr/bin/valgrind")
+    monkeypatch.setattr(instructions, "_count_cmd", fake)
+    r = steps.count_steps(scenarios=("paper",), short_s=0.1, long_s=0.5)
+    assert r == {"paper": {"runner": 1_100, "floor": 1_000, "ratio": 1.1, "steps": 400}}
+    assert sorted(seen) == sorted(
+        (k, "paper", d) for k in ("runner", "floor") for d in ("0.1", "0.5")
+    )
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    with pytest.raises(instructions.NoValgrind, match="valgrind is not installed"):
+        steps.count_steps()
