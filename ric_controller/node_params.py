@@ -9,12 +9,14 @@ Plain Python: no rclpy (the node, :mod:`ric_controller.node`, registers the call
 
 from __future__ import annotations
 
+import functools
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 from rcl_interfaces.msg import SetParametersResult
 
 import ric_msgs_py as contract
-from ric_msgs_py.params import ParameterConfigError, ParamSpec
+from ric_msgs_py.params import ParameterConfigError, ParamSpec, load_schema
 
 from .core import TASK_GAINS, TASKS, TRAJECTORIES, check_params
 from .force_filter import FRAMES
@@ -25,6 +27,32 @@ from .model import RobotModel
 from .setup_checks import posture_refusal
 
 ERR_INITIAL_LENGTH = "needs one angle per controlled joint: {m} ({joints}), got {n}"
+
+# The controller's own parameters as data: name, type, default (or its rule), meaning, bounds.
+SCHEMA = Path(__file__).with_name("parameters.yaml")
+
+
+def _outer_inner(name: str, m: int, outer: float, inner: float) -> dict:
+    """The default of a per-joint diagonal (m,): ``outer`` for the first and fourth joints
+    (the paper's arm: its first and last), ``inner`` for every other."""
+    return {"default": [outer, inner, inner, outer][:m] + [inner] * (m - 4)}
+
+
+def _task_gains(name: str, m: int) -> dict:
+    """A target end-effector gain (M_e, B_e, K_e): [] in the file, the task's default
+    (core.TASK_GAINS) in use, as the node computes it at start."""
+    return {"default": [], "computed": _gain_default(name)}
+
+
+# default_rule of the schema -> the function that gives the default for m controlled joints
+DEFAULT_RULES = {"outer_inner": _outer_inner, "task_gains": _task_gains}
+
+
+@functools.cache
+def schema_params(m: int = 4) -> tuple[ParamSpec, ...]:
+    """The controller's own parameters for an arm of m joints, as :data:`SCHEMA` says."""
+    return load_schema(SCHEMA, m, DEFAULT_RULES)
+
 
 GRAVITY_COMPENSATION = ParamSpec(
     "gravity_compensation",

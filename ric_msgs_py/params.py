@@ -50,7 +50,10 @@ class ParamSpec:
         name: full parameter name (dots for groups, e.g. ``crank.radius``).
         default: default value; its type is the parameter's type (a list means float[]).
         description: what it means, with its unit.
-        low, high: inclusive range for scalars (None: unbounded).
+        low, high: inclusive range for scalars, the bounds of every element for an
+            array (None: unbounded).
+        low_exclusive: ``low`` itself is refused (a value must be above it): the law
+            refuses a zero weight or target inertia, so their bound is ``> 0``.
         choices: allowed strings (checked by the node; in the descriptor's constraints).
         length: required length of an array, or None; ``allow_empty`` admits [] too
             (meaning: the default).
@@ -73,6 +76,7 @@ class ParamSpec:
     read_only: bool = False
     computed: str = ""
     strings: bool = False
+    low_exclusive: bool = False
     kind: object = field(init=False)
 
     def __post_init__(self) -> None:
@@ -92,7 +96,7 @@ class ParamSpec:
             return ""
         parts = [f"{self.length} finite values" if self.length is not None else "finite values"]
         if self.low is not None:
-            parts.append(f"each >= {self.low:g}")
+            parts.append(f"each {'>' if self.low_exclusive else '>='} {self.low:g}")
         if self.allow_empty:
             parts.append("[] stands for the default")
         return ", ".join(parts)
@@ -118,7 +122,7 @@ class ParamSpec:
             return ""
         lo = "" if self.low is None else f"{self.low:g}"
         hi = "" if self.high is None else f"{self.high:g}"
-        return f"[{lo}, {hi}]"
+        return f"{'(' if self.low_exclusive else '['}{lo}, {hi}]"
 
     def descriptor(self) -> ParameterDescriptor:
         text = self.description
@@ -150,10 +154,17 @@ class ParamSpec:
             ]
         return d
 
+    def _below(self, value) -> bool:
+        """``value`` is under the lower bound (or on it, where it is exclusive)."""
+        if self.low is None:
+            return False
+        return value <= self.low if self.low_exclusive else value < self.low
+
     def _out_of_range(self, value) -> str | None:
-        """Why the number ``value`` is outside [low, high], or None."""
-        if self.low is not None and value < self.low or self.high is not None and value > self.high:
-            return f"must be in [{self.low}, {self.high}], got {value!r}"
+        """Why the number ``value`` is outside [low, high] ((low, high]), or None."""
+        if self._below(value) or self.high is not None and value > self.high:
+            lo = "(" if self.low_exclusive else "["
+            return f"must be in {lo}{self.low}, {self.high}], got {value!r}"
         return None
 
     def _wrong_length(self, n: int, what: str) -> str | None:
@@ -196,8 +207,11 @@ class ParamSpec:
             wrong = self._wrong_length(len(values), "values")
             if wrong:
                 return wrong
-            if self.low is not None and any(v < self.low for v in values):
-                return f"every value must be >= {self.low}, got {list(value)!r}"
+            if any(self._below(v) for v in values):
+                op = ">" if self.low_exclusive else ">="
+                return f"every value must be {op} {self.low}, got {list(value)!r}"
+            if self.high is not None and any(v > self.high for v in values):
+                return f"every value must be <= {self.high}, got {list(value)!r}"
         return None
 
 
@@ -355,3 +369,138 @@ def usage_text(node: str, summary: str, specs) -> str:
                 subsequent_indent="    ",
             )
     return "\n".join(lines)
+
+
+# The schema's type names (as generate_parameter_library writes them) -> a default of that
+# type for ParamSpec, which takes its kind from the default.
+_SCHEMA_TYPES = ("bool", "int", "double", "string", "double_array", "string_array")
+_ENTRY_KEYS = {
+    "type",
+    "default",
+    "default_rule",
+    "rule_args",
+    "computed_at_start",
+    "description",
+    "read_only",
+    "validation",
+}
+_VALIDATION_KEYS = {"choices", "size", "allow_empty", "bounds", "element_bounds"}
+_BOUND_KEYS = {"lower", "upper", "lower_exclusive"}
+
+
+class SchemaError(ValueError):
+    """A parameter schema file that does not say what a parameter is; names the entry."""
+
+
+def load_schema(path, m: int | None = None, rules: dict | None = None) -> tuple[ParamSpec, ...]:
+    """The :class:`ParamSpec` of every entry of the parameter schema ``path`` (YAML), in
+    the file's order.
+
+    An entry, ``name: {...}``: ``type`` (bool, int, double, string, double_array,
+    string_array), ``description``, optional ``read_only``; its default one of
+    ``default`` (the value), ``computed_at_start`` (the node computes it at start; the
+    text says what it is) or ``default_rule`` (a name of ``rules``, called as
+    ``rules[name](param_name, m, **rule_args)``, returning the ParamSpec fields it
+    decides: ``default`` or ``computed``); ``validation``: ``choices``, ``size`` (an
+    array's length: a number, or ``per_joint``: ``m``), ``allow_empty`` ([] stands for
+    the default), ``bounds`` (a scalar's) or ``element_bounds`` (each element's), each
+    ``{lower, upper, lower_exclusive}``.
+
+    ``m``: the controlled joints, for ``per_joint`` sizes and the rules (None: the file
+    may have neither). Raises :class:`SchemaError` naming the entry at fault."""
+    from pathlib import Path
+
+    import yaml
+
+    entries = yaml.safe_load(Path(path).read_text())
+    if not isinstance(entries, dict):
+        raise SchemaError(f"{path}: expected a map of parameter names to entries")
+    return tuple(_spec_of(name, e, m, rules or {}, path) for name, e in entries.items())
+
+
+def _spec_of(name: str, e, m: int | None, rules: dict, path) -> ParamSpec:
+    def fail(why: str):
+        return SchemaError(f"{path}: parameter {name!r}: {why}")
+
+    if not isinstance(e, dict):
+        raise fail("expected a map (type, default, description, ...)")
+    unknown = set(e) - _ENTRY_KEYS
+    if unknown:
+        raise fail(f"unknown keys {sorted(unknown)}")
+    kind = e.get("type")
+    if kind not in _SCHEMA_TYPES:
+        raise fail(f"type must be one of {list(_SCHEMA_TYPES)}, got {kind!r}")
+    if not isinstance(e.get("description"), str) or not e["description"].strip():
+        raise fail("needs a description")
+    given = [k for k in ("default", "default_rule", "computed_at_start") if k in e]
+    if len(given) != 1:
+        raise fail(f"needs exactly one of default, default_rule, computed_at_start, got {given}")
+    v = e.get("validation") or {}
+    unknown = set(v) - _VALIDATION_KEYS
+    if unknown:
+        raise fail(f"unknown validation keys {sorted(unknown)}")
+    array = kind.endswith("_array")
+    bounds = v.get("element_bounds" if array else "bounds") or {}
+    if v.get("bounds" if array else "element_bounds"):
+        raise fail("an array has element_bounds, a scalar bounds")
+    if set(bounds) - _BOUND_KEYS:
+        raise fail(f"unknown bound keys {sorted(set(bounds) - _BOUND_KEYS)}")
+    size = v.get("size")
+    if size == "per_joint":
+        if m is None:
+            raise fail("size per_joint needs the number of controlled joints")
+        size = m
+    elif size is not None and not (isinstance(size, int) and size > 0):
+        raise fail(f"size must be a positive integer or per_joint, got {size!r}")
+    fields: dict[str, Any] = {}
+    if "default_rule" in e:
+        rule = rules.get(e["default_rule"])
+        if rule is None:
+            raise fail(f"unknown default_rule {e['default_rule']!r} (known: {sorted(rules)})")
+        fields = dict(rule(name, m, **(e.get("rule_args") or {})))
+        fields.setdefault("default", [] if array else None)
+    elif "computed_at_start" in e:
+        fields = {"default": [], "computed": str(e["computed_at_start"])}
+    else:
+        fields = {"default": _typed(e["default"], kind, fail)}
+    if fields.get("computed") and not array:
+        raise fail("only an array's default can be computed at start")
+    number = float if kind in ("double", "double_array") else int
+    low, high = (
+        None if bounds.get(k) is None else _typed(bounds[k], number.__name__, fail)
+        for k in ("lower", "upper")
+    )
+    return ParamSpec(
+        name,
+        description=" ".join(e["description"].split()),
+        low=low,
+        high=high,
+        low_exclusive=bool(bounds.get("lower_exclusive", False)),
+        choices=tuple(v.get("choices") or ()),
+        length=size,
+        allow_empty=bool(v.get("allow_empty", False)),
+        read_only=bool(e.get("read_only", False)),
+        strings=kind == "string_array",
+        **fields,
+    )
+
+
+def _typed(value, kind: str, fail):
+    """``value`` as the schema's type ``kind`` says (a YAML ``1e-4`` reads as text:
+    YAML 1.1 needs ``1.0e-4`` for a number)."""
+    try:
+        if kind == "bool" and isinstance(value, bool):
+            return value
+        if kind == "int" and isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if kind in ("double", "float") and not isinstance(value, bool):
+            return float(value)
+        if kind == "string" and isinstance(value, str):
+            return value
+        if kind == "double_array" and isinstance(value, list):
+            return [float(x) for x in value]
+        if kind == "string_array" and isinstance(value, list):
+            return [str(x) for x in value]
+    except (TypeError, ValueError):
+        pass
+    raise fail(f"{value!r} is not a {kind}")

@@ -1,0 +1,112 @@
+# The parameters both nodes declare with the same values (a params file's /** section, or both
+# nodes' sections): the arm and its place in the world. Format: ric_controller/parameters.yaml
+# (ric_msgs_py/params.py load_schema).
+urdf_path:
+  type: string
+  default: ''
+  description: >-
+    Arm description: a robot of the package's config/robots/ by name (iiwa, panda, planar4, ...:
+    the URDF its robot.yaml names). Empty: the robot planar4, the paper's arm; package://<pkg>/<path>:
+    in the description package <pkg>, found through AMENT_PREFIX_PATH (<prefix>/share/<pkg>),
+    ROS_PACKAGE_PATH or Python's cmeel prefix (its meshes so too); pybullet_data/<path>: a robot
+    of the pybullet_data package (pybullet_data/kuka_iiwa/model.urdf, pybullet_data/franka_panda/panda.urdf);
+    a relative path: from the working directory, else from the package root.
+  read_only: true
+ee_link:
+  type: string
+  default: ee
+  description: >-
+    The end-effector: the URDF link (or ric_probe, the probe) whose origin the task controls.
+  read_only: true
+controlled_joints:
+  type: string_array
+  computed_at_start: every revolute or continuous joint of the URDF that mimics none, in its order
+  description: >-
+    The joints the controller drives, in this order; every other movable joint (a gripper's fingers,
+    another arm) is held: at 0 clipped into its limits (a mimic joint where its master puts it),
+    locked there in the controller's model and held there by the simulator's stiff position motors
+    (metrics: held_joint_excursion_deg).
+  read_only: true
+  validation: {allow_empty: true}
+initial_joint_angles_deg:
+  type: double_array
+  default: [90.0, 30.0, -110.0, -40.0]
+  description: >-
+    Initial angles of the controlled joints [deg], relative as in the URDF; one per controlled
+    joint.
+  read_only: true
+friction:
+  type: double
+  default: 10.0
+  description: >-
+    Viscous friction of every controlled joint [Nms/rad].
+  read_only: true
+  validation:
+    bounds: {lower: 0.0, upper: 1000.0}
+probe.parent_link:
+  type: string
+  default: ''
+  description: >-
+    A spherical probe (a tool tip, link ric_probe) is fixed behind this link; its fixed joint
+    carries the simulator's F/T sensor. Empty: no probe.
+  read_only: true
+probe.offset:
+  type: double_array
+  default: [0.0, 0.0, 0.05]
+  description: >-
+    The probe's centre in its parent link's frame [m].
+  read_only: true
+  validation: {size: 3}
+probe.radius:
+  type: double
+  default: 0.02
+  description: >-
+    The probe's radius [m].
+  read_only: true
+  validation:
+    bounds: {lower: 0.001, upper: 0.5}
+probe.mass:
+  type: double
+  default: 0.1
+  description: >-
+    The probe's mass [kg] (both nodes' models carry it).
+  read_only: true
+  validation:
+    bounds: {lower: 0.001, upper: 100.0}
+crank.radius:
+  type: double
+  default: 0.15
+  description: >-
+    Crank radius [m].
+  read_only: true
+  validation:
+    bounds: {lower: 0.001, upper: 2.0}
+crank.centre:
+  type: double_array
+  computed_at_start: the initial end-effector position + (radius, 0), so the end-effector starts at crank
+    angle pi
+  description: >-
+    Crank centre (x, y) in the world frame [m].
+  read_only: true
+  validation: {size: 2, allow_empty: true}
+rt_priority:
+  type: int
+  default: 0
+  description: >-
+    SCHED_FIFO priority (1-98) of the node's control path and its DDS threads, as real-time control
+    loops run; 0: the normal scheduler. Needs CAP_SYS_NICE; if the kernel refuses, the node says
+    so and runs on.
+  read_only: true
+  validation:
+    bounds: {lower: 0, upper: 98}
+cpu:
+  type: int
+  default: -1
+  description: >-
+    CPU the node's process runs on (its control path and DDS threads); -1: any, as the kernel
+    chooses. Give each node a CPU of its own (ric bench does: ric_controller on the first it may
+    use, ric_sim on the second): a node kept on one CPU keeps its caches warm and is never woken
+    where the other is working. If the kernel refuses, the node says so and runs on any CPU.
+  read_only: true
+  validation:
+    bounds: {lower: -1, upper: 4095}
