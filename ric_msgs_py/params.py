@@ -418,6 +418,18 @@ def load_schema(path, m: int | None = None, rules: dict | None = None) -> tuple[
     return tuple(_spec_of(name, e, m, rules or {}, path) for name, e in entries.items())
 
 
+def check_choices(specs, choices: dict, path) -> None:
+    """Raise SchemaError unless every parameter of ``choices`` ({name: the values the code
+    knows}) lists exactly those, in ``specs`` (a schema's choices are data, their meanings
+    code: the two must not drift apart)."""
+    for s in specs:
+        if s.name in choices and tuple(s.choices) != tuple(choices[s.name]):
+            raise SchemaError(
+                f"{path}: parameter {s.name!r}: choices {list(s.choices)} are not the "
+                f"code's {list(choices[s.name])}"
+            )
+
+
 def _spec_of(name: str, e, m: int | None, rules: dict, path) -> ParamSpec:
     def fail(why: str):
         return SchemaError(f"{path}: parameter {name!r}: {why}")

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import urdf_files
-from .params import ParamSpec
+from .params import load_schema
 from .robot_folders import (
     DEFAULT_ROBOT,
     PACKAGE_ROOT,
@@ -268,112 +268,6 @@ def robot_text(p: dict) -> str:
 
 
 # The parameters both nodes declare with the same values (a params file's /** section, or
-# both nodes' sections): the arm and its place in the world.
-SHARED_PARAMS = (
-    ParamSpec(
-        "urdf_path",
-        "",
-        "Arm description: a robot of the package's config/robots/ by name (iiwa, panda, "
-        "planar4, ...: the URDF its robot.yaml names). Empty: the robot planar4, the "
-        "paper's arm; package://<pkg>/<path>: in the description package "
-        "<pkg>, found through AMENT_PREFIX_PATH (<prefix>/share/<pkg>), ROS_PACKAGE_PATH "
-        "or Python's cmeel prefix (its meshes so too); pybullet_data/<path>: a robot of the "
-        "pybullet_data "
-        "package (pybullet_data/kuka_iiwa/model.urdf, "
-        "pybullet_data/franka_panda/panda.urdf); a relative path: from the working "
-        "directory, else from the package root.",
-        read_only=True,
-    ),
-    ParamSpec(
-        "ee_link",
-        "ee",
-        "The end-effector: the URDF link (or ric_probe, the probe) whose origin the task controls.",
-        read_only=True,
-    ),
-    ParamSpec(
-        "controlled_joints",
-        [],
-        "The joints the controller drives, in this order; "
-        "every other movable joint (a gripper's fingers, another arm) is held: at 0 "
-        "clipped into its limits (a mimic joint where its master puts it), locked "
-        "there in the controller's model and held there by the simulator's stiff "
-        "position motors (metrics: held_joint_excursion_deg).",
-        allow_empty=True,
-        read_only=True,
-        strings=True,
-        computed="every revolute or continuous joint of the URDF that mimics none, in its order",
-    ),
-    ParamSpec(
-        "initial_joint_angles_deg",
-        [90.0, 30.0, -110.0, -40.0],
-        "Initial angles of the controlled joints [deg], relative as in the URDF; one "
-        "per controlled joint.",
-        read_only=True,
-    ),
-    ParamSpec(
-        "friction",
-        10.0,
-        "Viscous friction of every controlled joint [Nms/rad].",
-        0.0,
-        1e3,
-        read_only=True,
-    ),
-    ParamSpec(
-        "probe.parent_link",
-        "",
-        "A spherical probe (a tool tip, link ric_probe) is "
-        "fixed behind this link; its fixed joint carries the simulator's F/T sensor. "
-        "Empty: no probe.",
-        read_only=True,
-    ),
-    ParamSpec(
-        "probe.offset",
-        [0.0, 0.0, 0.05],
-        "The probe's centre in its parent link's frame [m].",
-        length=3,
-        read_only=True,
-    ),
-    ParamSpec("probe.radius", 0.02, "The probe's radius [m].", 1e-3, 0.5, read_only=True),
-    ParamSpec(
-        "probe.mass",
-        0.1,
-        "The probe's mass [kg] (both nodes' models carry it).",
-        1e-3,
-        100.0,
-        read_only=True,
-    ),
-    ParamSpec("crank.radius", 0.15, "Crank radius [m].", 1e-3, 2.0, read_only=True),
-    ParamSpec(
-        "crank.centre",
-        [],
-        "Crank centre (x, y) in the world frame [m].",
-        length=2,
-        allow_empty=True,
-        read_only=True,
-        computed="the initial end-effector position + (radius, 0), so the "
-        "end-effector starts at crank angle pi",
-    ),
-    ParamSpec(
-        "rt_priority",
-        0,
-        "SCHED_FIFO priority (1-98) of the node's control path and "
-        "its DDS threads, as real-time control loops run; 0: the normal scheduler. "
-        "Needs CAP_SYS_NICE; if the kernel refuses, the node says so and runs on.",
-        0,
-        98,
-        read_only=True,
-    ),
-    ParamSpec(
-        "cpu",
-        -1,
-        "CPU the node's process runs on (its control path and DDS "
-        "threads); -1: any, as the kernel chooses. Give each node a CPU of its own "
-        "(ric bench does: ric_controller on the first it may use, ric_sim on the "
-        "second): a node kept on one CPU keeps its caches warm and is never woken "
-        "where the other is working. If the kernel refuses, the node says so and runs "
-        "on any CPU.",
-        -1,
-        4095,
-        read_only=True,
-    ),
-)
+# both nodes' sections): the arm and its place in the world, as the schema says.
+SHARED_SCHEMA = Path(__file__).with_name("shared_parameters.yaml")
+SHARED_PARAMS = load_schema(SHARED_SCHEMA)

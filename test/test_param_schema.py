@@ -1,44 +1,194 @@
 """The parameter schema as data (ric_controller/parameters.yaml, ric_sim/parameters.yaml,
-ric_msgs_py/shared_parameters.yaml): the specs loaded from it are the nodes' specs."""
+ric_msgs_py/shared_parameters.yaml): a node declares exactly the schema's parameters, and
+``ros2 param list/describe/get`` answer what it says; a bad schema is refused naming the
+entry; the rules of computed defaults give what the arm's joint count asks for.
 
-import dataclasses
-from pathlib import Path
+(Before the Python tables were deleted, the specs loaded from the YAML were compared with
+them field by field, values and their types, for m = 1..8 controlled joints, the
+simulator's own and the shared ones: no difference.)"""
+
+from __future__ import annotations
 
 import pytest
+import rclpy
+import yaml
+from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import parameter_value_to_python
 
-import ric_msgs_py
-from ric_controller import node_params as cp
-from ric_msgs_py import robot
-from ric_msgs_py.params import load_schema
-from ric_sim import node_params as sp
+import ric_msgs_py as contract
+from ric_controller import core
+from ric_controller.node import ControllerNode
+from ric_controller.node_params import CHOICES, controller_params, shared_params
+from ric_msgs_py.params import SchemaError, check_choices, load_schema
+from ric_sim.node import SimNode
+from ric_sim.node_params import SIM_PARAMS
 
-
-def _differences(old, new) -> list:
-    """Every (parameter, field, old, new) where the specs differ, values and their types."""
-    old, new = list(old), list(new)
-    out: list = []
-    if [s.name for s in old] != [s.name for s in new]:
-        out.append(("names", [s.name for s in old], [s.name for s in new]))
-    for a, b in zip(old, new):
-        for f in dataclasses.fields(a):
-            x, y = getattr(a, f.name), getattr(b, f.name)
-            types = [type(v) for v in x] if isinstance(x, list) else type(x)
-            got = [type(v) for v in y] if isinstance(y, list) else type(y)
-            if x != y or types != got:
-                out.append((a.name, f.name, x, y))
-        if a.descriptor() != b.descriptor():
-            out.append((a.name, "descriptor", a.descriptor(), b.descriptor()))
-    return out
+# rclpy's own parameters, declared by every node, not the project's
+RCLPY_OWN = {"use_sim_time", "start_type_description_service"}
 
 
-@pytest.mark.parametrize("m", range(1, 9))
-def test_the_controller_schema_loads_the_python_specs(m):
-    assert _differences(cp.controller_params(m), cp.schema_params(m)) == []
+def _call(executor, client_node, target: str, srv_type, srv: str, request):
+    client = client_node.create_client(srv_type, f"/{target}/{srv}")
+    try:
+        assert client.wait_for_service(timeout_sec=10.0), f"no /{target}/{srv}"
+        future = client.call_async(request)
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.done(), f"no answer from /{target}/{srv}"
+        return future.result()
+    finally:
+        client_node.destroy_client(client)
 
 
-def test_the_sim_and_shared_schemas_load_the_python_specs():
-    own = [s for s in sp.SIM_PARAMS if s not in robot.SHARED_PARAMS]
-    sim = load_schema(Path(sp.__file__).with_name("parameters.yaml"))
-    shared = load_schema(Path(ric_msgs_py.__file__).with_name("shared_parameters.yaml"))
-    assert _differences(own, sim) == []
-    assert _differences(robot.SHARED_PARAMS, shared) == []
+def _served(context, cls, name: str):
+    """What a ``ros2 param`` client is told of node ``cls``: {name: (descriptor, value)}."""
+    node = cls(context=context)
+    tool = rclpy.create_node("schema_probe", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(tool)
+    try:
+        names = list(
+            _call(
+                executor, tool, name, ListParameters, "list_parameters", ListParameters.Request()
+            ).result.names
+        )
+        d = _call(
+            executor,
+            tool,
+            name,
+            DescribeParameters,
+            "describe_parameters",
+            DescribeParameters.Request(names=names),
+        ).descriptors
+        v = _call(
+            executor,
+            tool,
+            name,
+            GetParameters,
+            "get_parameters",
+            GetParameters.Request(names=names),
+        ).values
+        return {n: (dd, parameter_value_to_python(vv)) for n, dd, vv in zip(names, d, v)}
+    finally:
+        executor.shutdown()
+        tool.destroy_node()
+        node.destroy_node()
+
+
+def _same_descriptor(got, spec) -> bool:
+    want = spec.descriptor()
+    return (
+        got.description == want.description
+        and got.type == want.type
+        and got.read_only == want.read_only
+        and got.additional_constraints == want.additional_constraints
+        and list(got.floating_point_range) == list(want.floating_point_range)
+        and list(got.integer_range) == list(want.integer_range)
+    )
+
+
+@pytest.mark.parametrize(
+    "cls,name,specs",
+    [
+        (ControllerNode, contract.CONTROLLER_NODE, [*shared_params(), *controller_params(4)]),
+        (SimNode, contract.SIM_NODE, list(SIM_PARAMS)),
+    ],
+    ids=["ric_controller", "ric_sim"],
+)
+def test_a_node_serves_exactly_the_schema(ros_context, cls, name, specs):
+    served = _served(ros_context, cls, name)
+    by_name = {s.name: s for s in specs}
+    assert set(served) - RCLPY_OWN == set(by_name), (
+        "declared but not in the schema, or not declared"
+    )
+    for n, spec in by_name.items():
+        descriptor, value = served[n]
+        assert _same_descriptor(descriptor, spec), n
+        if spec.computed:  # the node's own value, filled in at start: never empty
+            assert value, n
+        elif spec.kind == "float[]":
+            assert list(value) == spec.default, n
+        else:
+            assert value == spec.default and type(value) is type(spec.default), n
+
+
+def test_per_joint_sizes_and_the_outer_inner_rule_follow_the_joint_count():
+    for m in (1, 2, 4, 7):
+        specs = {s.name: s for s in controller_params(m)}
+        for name in ("M_j_des", "B_j_des", "K_j_des", "weight", "q_d_deg", "torque_limits"):
+            assert specs[name].length == m, (name, m)
+        # the first and fourth joints (the paper's outer ones) get the larger weight
+        want = [50.0 if i in (0, 3) else 1.0 for i in range(m)]
+        assert specs["weight"].default == want
+    for name in ("M_e", "B_e", "K_e"):
+        spec = {s.name: s for s in controller_params(4)}[name]
+        assert spec.default == [] and spec.allow_empty
+        for task, gains in core.TASK_GAINS.items():
+            listed = ", ".join(f"{v:g}" for v in gains[name])
+            assert f"{task} [{listed}]" in spec.computed
+
+
+def test_the_schemas_choices_are_the_codes():
+    specs = {s.name: s for s in controller_params()}
+    for name, values in CHOICES.items():
+        assert specs[name].choices == tuple(values)
+    wrong = {"mode": ("ric", "conventional")}
+    with pytest.raises(SchemaError, match="'mode': choices"):
+        check_choices(controller_params(), wrong, "x.yaml")
+
+
+ENTRY = {"type": "double", "default": 1.0, "description": "A length [m]."}
+
+
+@pytest.mark.parametrize(
+    "entry,why",
+    [
+        ({**ENTRY, "type": "float"}, "type must be one of"),
+        ({k: v for k, v in ENTRY.items() if k != "description"}, "needs a description"),
+        ({**ENTRY, "computed_at_start": "x"}, "exactly one of default"),
+        ({**ENTRY, "defualt": 2.0}, "unknown keys"),
+        ({**ENTRY, "default": "one"}, "'one' is not a double"),
+        ({**ENTRY, "validation": {"element_bounds": {"lower": 0.0}}}, "a scalar bounds"),
+        ({**ENTRY, "validation": {"bounds": {"lower": 0.0, "exclusive": True}}}, "bound keys"),
+        ({**ENTRY, "default_rule": "nope", "default": None}, "exactly one of"),
+        (
+            {"type": "double_array", "default_rule": "nope", "description": "d"},
+            "unknown default_rule 'nope'",
+        ),
+        (
+            {
+                "type": "double_array",
+                "default": [1.0],
+                "description": "d",
+                "validation": {"size": "per_joint"},
+            },
+            "needs the number of controlled joints",
+        ),
+    ],
+)
+def test_a_bad_entry_is_refused_naming_it(tmp_path, entry, why):
+    path = tmp_path / "parameters.yaml"
+    path.write_text(yaml.safe_dump({"a.length": entry}))
+    with pytest.raises(SchemaError, match=why) as exc:
+        load_schema(path)
+    assert "'a.length'" in str(exc.value)
+
+
+def test_a_schema_entry_becomes_its_spec(tmp_path):
+    path = tmp_path / "parameters.yaml"
+    path.write_text(
+        "gain:\n  type: double_array\n  description: >-\n    A gain,\n    diagonal.\n"
+        "  default: [1, 2]\n  read_only: true\n"
+        "  validation: {size: per_joint,\n"
+        "    element_bounds: {lower: 0, upper: 5, lower_exclusive: true}}\n"
+        "rate:\n  type: int\n  default: 3\n  description: A rate.\n"
+        "  validation: {bounds: {lower: 1, upper: 9}}\n"
+    )
+    gain, rate = load_schema(path, m=2)
+    assert gain.default == [1.0, 2.0] and all(type(v) is float for v in gain.default)
+    assert gain.description == "A gain, diagonal."
+    assert (gain.length, gain.low, gain.high, gain.low_exclusive) == (2, 0.0, 5.0, True)
+    assert gain.read_only and gain.kind == "float[]"
+    assert (rate.kind, rate.default, rate.low, rate.high) == (int, 3, 1, 9)
+    assert gain.check([0.0, 1.0]) and gain.check([1.0, 6.0]) and not gain.check([0.5, 5.0])
