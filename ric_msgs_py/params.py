@@ -410,7 +410,7 @@ def load_schema(path, m: int | None = None, rules: dict | None = None) -> tuple[
     may have neither). Raises :class:`SchemaError` naming the entry at fault."""
     from pathlib import Path
 
-    import yaml
+    import yaml  # type: ignore[import-untyped]  # (no stubs in the venv)
 
     entries = yaml.safe_load(Path(path).read_text())
     if not isinstance(entries, dict):
