@@ -6,19 +6,20 @@ from __future__ import annotations
 
 def parameter_table() -> str:
     """Markdown table of every parameter of both nodes (section, name, default, what it
-    accepts, runtime-changeable, description). A default the node computes at start is
-    said in words, as its descriptor says it."""
+    accepts, runtime-changeable, description), from their schemas
+    (ric_msgs_py/shared_parameters.yaml, ric_sim/parameters.yaml,
+    ric_controller/parameters.yaml, as the nodes load them). A default the node computes
+    at start is said in words, as its descriptor says it."""
     from ric_controller.node_params import controller_params
-    from ric_sim.node_params import SHARED_PARAMS, SIM_PARAMS
+    from ric_sim.node_params import SHARED_PARAMS, SIM_OWN_PARAMS
 
     rows = [
         "| node | parameter | default | accepts | live | meaning |",
         "|---|---|---|---|---|---|",
     ]
-    shared = {s.name for s in SHARED_PARAMS}
     for node, specs in (
         ("both (`/**`)", SHARED_PARAMS),
-        ("ric_sim", [s for s in SIM_PARAMS if s.name not in shared]),
+        ("ric_sim", SIM_OWN_PARAMS),
         ("ric_controller", controller_params(4)),
     ):
         for s in specs:

@@ -37,7 +37,7 @@ M_e:
     r [kg]; position: x, y, z [kg]; pose: x, y, z [kg], rx, ry, rz [kg m^2]).
   validation:
     allow_empty: true
-    element_bounds: {lower: 0.0}
+    element_bounds: {lower: 0.0, lower_exclusive: true}
 B_e:
   type: double_array
   default_rule: task_gains
@@ -92,7 +92,7 @@ weight:
     impedance.
   validation:
     size: per_joint
-    element_bounds: {lower: 0.0}
+    element_bounds: {lower: 0.0, lower_exclusive: true}
 q_d_deg:
   type: double_array
   computed_at_start: the initial joint angles

@@ -95,8 +95,12 @@ class ParamSpec:
         if self.kind != "float[]":
             return ""
         parts = [f"{self.length} finite values" if self.length is not None else "finite values"]
-        if self.low is not None:
+        if self.low is not None and self.high is not None:
+            parts.append(f"each in {self.accepts_range()}")
+        elif self.low is not None:
             parts.append(f"each {'>' if self.low_exclusive else '>='} {self.low:g}")
+        elif self.high is not None:
+            parts.append(f"each <= {self.high:g}")
         if self.allow_empty:
             parts.append("[] stands for the default")
         return ", ".join(parts)
@@ -120,6 +124,11 @@ class ParamSpec:
             return self.constraints()
         if self.low is None and self.high is None:
             return ""
+        return self.accepts_range()
+
+    def accepts_range(self) -> str:
+        """The range as a table shows it: [low, high], (low, high] where low is excluded,
+        an end left empty where unbounded."""
         lo = "" if self.low is None else f"{self.low:g}"
         hi = "" if self.high is None else f"{self.high:g}"
         return f"{'(' if self.low_exclusive else '['}{lo}, {hi}]"

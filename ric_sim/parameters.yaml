@@ -13,7 +13,8 @@ rate_hz:
   type: double
   default: 1000.0
   description: >-
-    Control rate: states published per simulated second [Hz].
+    Control rate: states published per simulated second [Hz]; rate_hz x substeps at least
+    100 (a physics step of at most 0.01 s).
   read_only: true
   validation:
     bounds: {lower: 10.0, upper: 20000.0}
@@ -97,7 +98,7 @@ effort_limits:
   read_only: true
   validation:
     allow_empty: true
-    element_bounds: {lower: 0.0}
+    element_bounds: {lower: 0.0, lower_exclusive: true}
 environment:
   type: string
   default: crank

@@ -186,7 +186,7 @@ def test_every_parameter_is_described(live, params):
         ("weight", [1.0, 1.0, 1.0], "needs 4 values, got 3"),
         ("K_j_des", [-1000.0, 100.0, 100.0, 1000.0], "every value must be >= 0.0"),
         ("mode", "admittance", "must be one of ['conventional', 'ric', 'consistent']"),
-        ("M_e", [0.0, 0.1], "M_e must be positive definite"),
+        ("M_e", [0.0, 0.1], "every value must be > 0.0"),
     ],
 )
 def test_invalid_values_are_refused_with_a_reason_and_change_nothing(live, params, name, bad, why):

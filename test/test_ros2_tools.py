@@ -292,10 +292,12 @@ def test_describe_shows_the_constraints_of_lists_and_choices(tool):
         ],
     )
     assert d["mode"].additional_constraints == "one of: conventional, ric, consistent"
-    for n in ("K_j_des", "weight", "torque_limits"):
+    for n in ("K_j_des", "torque_limits"):
         assert d[n].additional_constraints.startswith("4 finite values, each >= 0"), n
+    # the law refuses a zero weight or target inertia: their bound is excluded
+    assert d["weight"].additional_constraints == "4 finite values, each > 0"
     # one value per task coordinate: the length depends on the task (core.check_params)
-    assert d["M_e"].additional_constraints == "finite values, each >= 0, [] stands for the default"
+    assert d["M_e"].additional_constraints == "finite values, each > 0, [] stands for the default"
     assert "per task: polar [0.00225, 0.1]" in d["M_e"].description
     assert d["q_d_deg"].additional_constraints == "4 finite values, [] stands for the default"
     assert "initial joint angles" in d["q_d_deg"].description
