@@ -180,7 +180,9 @@ def impedance_residual(series: dict, ctl: dict) -> np.ndarray:
     t = series["task_t"]
     d_xdot = series["xdot"] - series["dx_d"]
     dd = np.gradient(d_xdot, t, axis=0) if len(t) > 2 else np.zeros_like(d_xdot)
-    M_e, B_e, K_e = (np.array(ctl.get(k, [0.0, 0.0]), float) for k in ("M_e", "B_e", "K_e"))
+    from ric_controller.node_params import task_gains_of
+
+    M_e, B_e, K_e = (np.array(g, float) for g in task_gains_of(ctl).values())
     return dd * M_e + d_xdot * B_e + series["dx"] * K_e + series["f_task"]
 
 
@@ -441,7 +443,9 @@ def contact_metrics(series: dict, ctl: dict, sim: dict, kin: Kinematics) -> dict
     if "task_t" in series and "wall.point" in sim:
         radius = kin.shared["probe.radius"] if kin.shared["probe.parent_link"] else 0.0
         depth = -np.dot(series["x_d"][-1, :3] - radius * n - np.asarray(sim["wall.point"]), n)
-        K = np.asarray(ctl.get("K_e", [0.0, 0.0, 0.0]), float)[:3]
+        from ric_controller.node_params import task_gains_of
+
+        K = np.asarray(task_gains_of(ctl)["K_e"], float)[:3]
         out["expected_force_n"] = _f(np.dot(n * K, n) * depth)
     touching = fn > CONTACT_THRESHOLD_N
     if not touching.any():

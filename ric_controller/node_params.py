@@ -101,6 +101,16 @@ def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
     return schema_params(m)
 
 
+def task_gains_of(ctl: dict) -> dict[str, list[float]]:
+    """M_e, B_e, K_e (each (l,), one value per task coordinate) as the controller takes
+    them from ``ctl``, a params file's (or a run's) values of its parameters: the value
+    given, or where unset or [] the task's default (the schema's rule ``task_gains``,
+    core.TASK_GAINS), for the task ``ctl`` names (unset: the schema's default task).
+    Why: a params file may say ``K_e: []`` (the default), which no array broadcasts."""
+    task = ctl.get("task") or next(s.default for s in schema_params() if s.name == "task")
+    return {n: [float(v) for v in ctl.get(n) or TASK_GAINS[task][n]] for n in ("M_e", "B_e", "K_e")}
+
+
 def model_from_params(p: dict) -> RobotModel:
     """The controller's robot model from the parameters ``p`` (:func:`shared_params`): the
     URDF as ``robot_text`` gives it, ``ee_link`` its end-effector frame, reduced to the
