@@ -20,7 +20,7 @@ import ric_msgs_py as contract
 from ric_controller import core
 from ric_controller.node import ControllerNode
 from ric_controller.node_params import CHOICES, controller_params, shared_params
-from ric_msgs_py.params import SchemaError, check_choices, load_schema
+from ric_msgs_py.params import ParameterConfigError, SchemaError, check_choices, load_schema
 from ric_sim.node import SimNode
 from ric_sim.node_params import SIM_PARAMS
 
@@ -192,3 +192,39 @@ def test_a_schema_entry_becomes_its_spec(tmp_path):
     assert gain.read_only and gain.kind == "float[]"
     assert (rate.kind, rate.default, rate.low, rate.high) == (int, 3, 1, 9)
     assert gain.check([0.0, 1.0]) and gain.check([1.0, 6.0]) and not gain.check([0.5, 5.0])
+
+
+def _node_from_file(domain_id, tmp_path, cls, section: dict):
+    """``cls`` started as ``--ros-args --params-file F`` starts it, F holding ``section``
+    for every node; returns (node or None, the ParameterConfigError or None)."""
+    path = tmp_path / "params.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": section}}))
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id, args=["--ros-args", "--params-file", str(path)])
+    try:
+        node = cls(context=ctx)
+        values = {n: node.get_parameter(n).value for n in section}
+        node.destroy_node()
+        return values, None
+    except ParameterConfigError as exc:
+        return None, exc
+    finally:
+        ctx.try_shutdown()
+
+
+def test_a_params_file_at_an_excluded_bound_is_refused_naming_it(domain_id, tmp_path):
+    _, err = _node_from_file(
+        domain_id, tmp_path, ControllerNode, {"weight": [50.0, 1.0, 0.0, 50.0]}
+    )
+    assert err is not None and err.name == "weight" and "> 0" in err.reason
+    _, err = _node_from_file(domain_id, tmp_path, SimNode, {"effort_limits": [0.0] * 4})
+    assert err is not None and err.name == "effort_limits" and "> 0" in err.reason
+
+
+def test_empty_computed_defaults_in_a_params_file_get_the_nodes_values(domain_id, tmp_path):
+    given = {"K_e": [], "torque_limits": [], "q_d_deg": [], "crank.centre": []}
+    values, err = _node_from_file(domain_id, tmp_path, ControllerNode, given)
+    assert err is None
+    assert list(values["K_e"]) == core.TASK_GAINS["polar"]["K_e"]
+    assert list(values["q_d_deg"]) == [90.0, 30.0, -110.0, -40.0]
+    assert len(values["torque_limits"]) == 4 and len(values["crank.centre"]) == 2
