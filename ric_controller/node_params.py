@@ -9,6 +9,7 @@ Plain Python: no rclpy (the node, :mod:`ric_controller.node`, registers the call
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -97,8 +98,13 @@ def guard_params() -> tuple[ParamSpec, ...]:
 
 def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
     """The controller's own parameters for an arm of m joints (M_e, B_e, K_e: one value per
-    coordinate of the task, checked by core.check_params), as :data:`SCHEMA` says."""
-    return schema_params(m)
+    coordinate of the task, checked by core.check_params), as :data:`SCHEMA` says. Each
+    call has lists of its own (a caller may change a default it took), the other specs are
+    the same objects every time."""
+    return tuple(
+        dataclasses.replace(s, default=list(s.default)) if isinstance(s.default, list) else s
+        for s in schema_params(m)
+    )
 
 
 def task_gains_of(ctl: dict) -> dict[str, list[float]]:

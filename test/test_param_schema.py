@@ -228,3 +228,9 @@ def test_empty_computed_defaults_in_a_params_file_get_the_nodes_values(domain_id
     assert list(values["K_e"]) == core.TASK_GAINS["polar"]["K_e"]
     assert list(values["q_d_deg"]) == [90.0, 30.0, -110.0, -40.0]
     assert len(values["torque_limits"]) == 4 and len(values["crank.centre"]) == 2
+
+
+def test_a_default_a_caller_changes_is_its_own():
+    weight = next(s for s in controller_params(4) if s.name == "weight")
+    weight.default[0] = -1.0
+    assert next(s for s in controller_params(4) if s.name == "weight").default[0] == 50.0
