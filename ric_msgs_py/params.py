@@ -2,7 +2,10 @@
 type, description, range and constraints, so ``ros2 param describe`` tells a user what
 each means and what it accepts, and bad values are refused with a reason naming the
 parameter. Every parameter holds a value, also those whose default the node computes at
-start (:func:`fill_defaults`), so ``ros2 param get/dump`` show the values in use."""
+start (:func:`fill_defaults`), so ``ros2 param get/dump`` show the values in use.
+
+The tables are data: each node's parameter schema (YAML, :func:`load_schema`) gives every
+parameter's type, default or the rule that computes it, description and validation."""
 
 from __future__ import annotations
 
@@ -53,7 +56,9 @@ class ParamSpec:
         low, high: inclusive range for scalars, the bounds of every element for an
             array (None: unbounded).
         low_exclusive: ``low`` itself is refused (a value must be above it): the law
-            refuses a zero weight or target inertia, so their bound is ``> 0``.
+            refuses a zero weight or target inertia, so their bound is ``> 0``. For an
+            array's elements (a schema refuses it for a scalar, whose ROS range is
+            inclusive).
         choices: allowed strings (checked by the node; in the descriptor's constraints).
         length: required length of an array, or None; ``allow_empty`` admits [] too
             (meaning: the default).
@@ -466,6 +471,9 @@ def _spec_of(name: str, e, m: int | None, rules: dict, path) -> ParamSpec:
         raise fail("an array has element_bounds, a scalar bounds")
     if set(bounds) - _BOUND_KEYS:
         raise fail(f"unknown bound keys {sorted(set(bounds) - _BOUND_KEYS)}")
+    if bounds.get("lower_exclusive") and not array:
+        # describe's floating_point_range / integer_range are inclusive: it could not say it
+        raise fail("lower_exclusive is for element_bounds; a scalar's range is inclusive")
     size = v.get("size")
     if size == "per_joint":
         if m is None:

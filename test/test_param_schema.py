@@ -153,6 +153,10 @@ ENTRY = {"type": "double", "default": 1.0, "description": "A length [m]."}
         ({**ENTRY, "validation": {"bounds": {"lower": 0.0, "exclusive": True}}}, "bound keys"),
         ({**ENTRY, "default_rule": "nope", "default": None}, "exactly one of"),
         (
+            {**ENTRY, "validation": {"bounds": {"lower": 0.0, "lower_exclusive": True}}},
+            "a scalar's range is inclusive",
+        ),
+        (
             {"type": "double_array", "default_rule": "nope", "description": "d"},
             "unknown default_rule 'nope'",
         ),
