@@ -36,12 +36,15 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import itertools
 import json
 import math
 import os
 import re
+import shutil
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -89,8 +92,12 @@ class StudySpec:
     random: dict = field(default_factory=dict)
     margin: int = 0  # postures of the stability margin per run (0: none)
     record: str = "metrics"  # what each run keeps in its folder: none | metrics | bag
+    artifacts: dict = field(default_factory=dict)  # {bags: a path every host shares}
 
 
+ERR_ARTIFACTS = (
+    "artifacts takes {{bags: PATH}} (a folder every host of the cluster sees), got {value!r}"
+)
 RECORD = ("none", "metrics", "bag")  # a run's record: ric_bringup.inproc.RECORD
 ERR_RECORD = "record must be one of none, metrics, bag, got {value!r}"
 ERR_MARGIN = "margin must be a whole number of postures >= 0, got {value!r}"
@@ -169,6 +176,12 @@ def load_spec(path: str | Path) -> StudySpec:
         raise ValueError(ERR_SPEC.format(path=path, reason=exc)) from None
     if spec.record not in RECORD:
         raise ValueError(ERR_SPEC.format(path=path, reason=ERR_RECORD.format(value=spec.record)))
+    a = spec.artifacts
+    if (
+        not (isinstance(a, dict) and set(a) <= {"bags"} and isinstance(a.get("bags", ""), str))
+        or a.get("bags") == ""
+    ):
+        raise ValueError(ERR_SPEC.format(path=path, reason=ERR_ARTIFACTS.format(value=a)))
     return spec
 
 
@@ -358,9 +371,11 @@ def _run_row(row: dict, spec: dict, out_dir: str, transport: str) -> dict:
     m, run_dir = run_metrics(row, spec, out_dir, transport)
     crank = m.get("task", "polar") == "polar"
     keep = KEEP if crank else tuple(k for k in KEEP if k not in CRANK_ONLY) + TASK_KEEP
-    params_file = run_dir / "params.yaml"
+    # the file's name in the run's folder; the driver, which stores the folder, makes it
+    # the path there (store_artifacts)
+    params_file = run_dir / PARAMS
     return {k: m[k] for k in keep if k in m} | {
-        "params_file": str(params_file) if params_file.exists() else ""  # record: none
+        "params_file": PARAMS if params_file.exists() else ""  # record: none
     }
 
 
@@ -369,7 +384,7 @@ def run_metrics(row: dict, spec: dict, out_dir: str, transport: str) -> tuple[di
     short left there): all its metrics, and its folder."""
     from .orchestrator import run
 
-    run_dir = Path(out_dir) / "runs" / row.get("dir", row["run_id"])
+    run_dir = Path(out_dir) / "runs" / run_dir_name(row)
     if run_dir.exists():  # a run cut short (its row is not in the table): start it afresh
         import shutil
 
@@ -416,25 +431,96 @@ def check_runner(row: dict, spec: dict, out_dir: str) -> dict:
     A = rng.normal(size=(6, 6))
     x = float(np.linalg.norm(np.linalg.solve(A @ A.T + np.eye(6), rng.normal(size=6))))
     numbers = [v for v in row["inputs"].values() if isinstance(v, (int, float))]
-    host = "local"
-    try:
-        import ray
+    host = node = "local"
+    ray = sys.modules.get("ray")  # a Ray worker has it; a local worker needs no import
+    if ray is not None and ray.is_initialized():
+        host = ray.util.get_node_ip_address()
+        node = ray.get_runtime_context().get_node_id()[:12]
+    return {"check": x + float(sum(numbers)), "host": host, "node": node, "pid": os.getpid()}
 
-        if ray.is_initialized():
-            host = ray.util.get_node_ip_address()
-    except ImportError:
-        pass
-    return {"check": x + float(sum(numbers)), "host": host, "pid": os.getpid()}
+
+PARAMS = "params.yaml"
+ARTIFACTS = "_artifacts"  # a result's key: the files of its run's folder, {name: bytes}
+BAG_FILES = ("metadata.yaml", "*.mcap", "*.db3")  # a rosbag2 bag's files, in a run's folder
+
+
+def run_dir_name(row: dict) -> str:
+    """The name of a row's folder under ``runs/``: its "dir", else its run id."""
+    return row.get("dir", row["run_id"])
+
+
+def _is_bag_file(path: Path) -> bool:
+    return any(path.match(pattern) for pattern in BAG_FILES)
+
+
+def _collect(scratch: Path, bags: str | None) -> dict:
+    """The files a run left in ``scratch`` (its out_dir on the host that ran it), to
+    travel back: {path in it: bytes} of its small files (its folder's metrics.json,
+    params.yaml, margin.json, a ROS run's node logs) and, without ``bags`` (a folder
+    every host sees), its bag's files too; with it, the bag's files are moved there, as
+    ``bags/<the run's folder name>/``."""
+    files = {}
+    for path in sorted(scratch.rglob("*")):
+        if not path.is_file():
+            continue
+        rel = path.relative_to(scratch)
+        if bags and _is_bag_file(path):
+            dest = Path(bags, *(rel.parts[1:] if rel.parts[0] == "runs" else rel.parts))
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            if dest.exists():  # a run cut short left its bag: this one replaces it
+                dest.unlink()
+            shutil.move(str(path), str(dest))
+        else:
+            files[str(rel)] = path.read_bytes()
+    return files
+
+
+def _clear(scratch: Path) -> None:
+    for child in scratch.iterdir():
+        if child.is_dir() and not child.is_symlink():
+            shutil.rmtree(child, ignore_errors=True)
+        else:
+            child.unlink(missing_ok=True)
+
+
+_SCRATCH: dict[int, Path] = {}  # this process's scratch folder (by pid: a fork gets its own)
+
+
+def _scratch() -> Path:
+    """The folder this worker process runs its runs in, one at a time (the ``out_dir``
+    its runner gets: emptied once the run's files are collected); removed when the
+    process exits."""
+    pid = os.getpid()
+    if pid not in _SCRATCH:
+        import atexit
+
+        _SCRATCH[pid] = Path(tempfile.mkdtemp(prefix="ric-runs-"))
+        atexit.register(shutil.rmtree, _SCRATCH[pid], True)
+    return _SCRATCH[pid]
 
 
 def _safe(runner, row: dict, spec: dict, out_dir: str) -> dict:
-    """A run's row: its inputs and metrics, or the error that ended it."""
+    """A run's row: its inputs and metrics, or the error that ended it; and the files of
+    its folder (:data:`ARTIFACTS`), which the driver stores (:func:`store_artifacts`).
+
+    The runner works in a scratch folder of the host that runs it (:func:`_scratch`),
+    emptied when the run ends however it ends: a run on another host leaves no file
+    there. Its small files come back in the result (the driver writes them where the
+    runner wrote them, its ``out`` for the scratch folder); its bag goes to
+    ``spec["bags"]`` when there is one (the study's shared path; else the driver's
+    ``out/runs`` when the engine runs on the driver's machine), else back in the result
+    with the small ones."""
     t0 = time.monotonic()
+    scratch = _scratch()
     try:
-        metrics, error = runner(row, spec, out_dir), ""
-    except Exception as exc:  # a run that fails is a row too, marked, not the end
-        metrics, error = {}, f"{type(exc).__name__}: {exc}"
-    return {
+        try:
+            metrics, error = runner(row, spec, str(scratch)), ""
+            files = _collect(scratch, spec.get("bags"))
+        except Exception as exc:  # a run that fails is a row too, marked, not the end
+            metrics, error, files = {}, f"{type(exc).__name__}: {exc}", {}
+    finally:
+        _clear(scratch)  # however the run ended, none of its files stays here
+    out = {
         "run_id": row["run_id"],
         "seed": row["seed"],
         **row.get("tags", {}),
@@ -443,6 +529,29 @@ def _safe(runner, row: dict, spec: dict, out_dir: str) -> dict:
         "error": error,
         "wall_s": round(time.monotonic() - t0, 3),
     }
+    if files:
+        out[ARTIFACTS] = files
+    return out
+
+
+def store_artifacts(result: dict, out: Path, run_dir: Path) -> dict:
+    """``result`` (:func:`_safe`'s) without its files, which are written where its runner
+    wrote them, under the driver's ``out`` instead of the worker's scratch folder; its
+    ``params_file`` (a name in its folder ``run_dir``, ``out/runs/<its folder>``) made
+    the path there."""
+    files = result.pop(ARTIFACTS, None)
+    if not files:
+        return result
+    for name, data in files.items():
+        path = out / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+    if result.get("params_file"):
+        result["params_file"] = str(run_dir / result["params_file"])
+    return result
+
+
+WINDOW_MIN = 16  # Ray tasks in flight at least (4 per CPU of the cluster otherwise)
 
 
 class LocalEngine:
@@ -451,6 +560,7 @@ class LocalEngine:
     tune); otherwise each call starts and stops its own."""
 
     name = "local"
+    local = True  # its workers see this machine's folders
 
     def __init__(self, jobs: int | None = None) -> None:
         self.jobs = jobs or os.cpu_count() or 1
@@ -484,6 +594,44 @@ class LocalEngine:
                 pool.shutdown(cancel_futures=True)
 
 
+class InlineEngine:
+    """Runs in the driver's own process, one at a time: what the driver costs per run,
+    without a worker between (``ric bench study-driver``, the driver's tests)."""
+
+    name = "inline"
+    local = True
+    jobs = 1
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+    def map(self, runner, rows, spec: dict, out_dir: str):
+        for r in rows:
+            yield _safe(runner, r, spec, out_dir)
+
+
+def windowed(submit, wait, items, window: int):
+    """Results of ``submit(item)`` for every item, as they end, with at most ``window``
+    submitted and not yet returned: ``wait(pending)`` -> (one done, the rest) never sees
+    more than ``window`` of them, so what the driver spends per run on waiting does not
+    grow with the number of runs (a wait on every pending task would cost the whole
+    list for each run that ends: quadratic in the runs)."""
+    items = iter(items)
+    pending: list = []
+    while True:
+        for item in items:
+            pending.append(submit(item))
+            if len(pending) >= window:
+                break
+        if not pending:
+            return
+        done, pending = wait(pending)
+        yield done
+
+
 class RayEngine:
     """Runs as Ray tasks, one per run: on a local Ray (started here, bound to 127.0.0.1,
     no dashboard, shut down at the end however the study ends) or on the cluster at
@@ -495,6 +643,11 @@ class RayEngine:
     def __init__(self, address: str | None = None, jobs: int | None = None) -> None:
         self.address, self.jobs = address, jobs
         self._held = False
+
+    @property
+    def local(self) -> bool:
+        """Whether its workers see this machine's folders (a Ray started here)."""
+        return not self.address
 
     def _start(self):
         local = not self.address
@@ -541,32 +694,157 @@ class RayEngine:
         ray = self._start() if owned else sys.modules["ray"]
         try:
             task = ray.remote(num_cpus=1)(_safe)
-            pending = [task.remote(runner, r, spec, out_dir) for r in rows]
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                yield ray.get(done[0])
+            # enough in flight to keep every CPU of the cluster busy, not every run at once
+            window = max(WINDOW_MIN, 4 * int(ray.cluster_resources().get("CPU", 1)))
+
+            def wait(pending):
+                done, rest = ray.wait(pending, num_returns=1)
+                return done[0], rest
+
+            for ref in windowed(
+                lambda r: task.remote(runner, r, spec, out_dir), wait, rows, window
+            ):
+                yield ray.get(ref)
         finally:
             if owned and ray.is_initialized():
                 ray.shutdown()
 
 
-def read_table(path: Path) -> list[dict]:
+def _scan_table(path: Path) -> tuple[list[str], list[dict], int, int]:
+    """``runs.csv`` read back: its columns, its complete rows, the byte length they take
+    and how many records at its end were cut short (0 or 1).
+
+    The table is appended a row at a time, so a process killed while writing leaves at
+    most its last record incomplete: one not ending with its line end, ending inside a
+    quoted field (a value with a line break), or with fewer fields than the header. That
+    record is not a result: it is left out (its run runs again). An incomplete record
+    anywhere else is a damaged table: ValueError."""
     if not path.exists():
-        return []
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
+        return [], [], 0, 0
+    data = path.read_bytes()
+    pos = 0
+
+    def lines():
+        nonlocal pos
+        for raw in io.BytesIO(data):
+            pos += len(raw)
+            yield raw.decode("utf-8", "surrogateescape")
+
+    records: list[tuple[list[str], int]] = []
+    reader = csv.reader(lines(), strict=True)
+    cut = 0
+    try:
+        for fields in reader:
+            if fields:  # a blank line is no record
+                records.append((fields, pos))
+    except csv.Error as exc:
+        if pos < len(data):
+            raise ValueError(f"{path}: not a table ({exc})") from None
+        cut = 1  # the file ends inside a quoted field: its last record cut short
+    if records and not data[: records[-1][1]].endswith(b"\n"):
+        records.pop()  # its last record has no line end: cut short
+        cut = 1
+    if not records:
+        return [], [], 0, cut
+    columns, good = records[0][0], records[0][1]
+    rows = []
+    for k, (fields, end) in enumerate(records[1:], start=2):
+        if len(fields) != len(columns):
+            if k < len(records):
+                raise ValueError(
+                    f"{path}: record {k} has {len(fields)} fields, the header {len(columns)}"
+                )
+            cut = 1
+            break
+        rows.append(dict(zip(columns, fields)))
+        good = end
+    return columns, rows, good, cut
 
 
-def _write_table(path: Path, rows: list[dict]) -> None:
-    columns: list[str] = []
-    for r in rows:
-        columns += [k for k in r if k not in columns]
-    tmp = path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=columns)
-        w.writeheader()
-        w.writerows(rows)
-    os.replace(tmp, path)  # never half a table on disk
+def read_table(path: Path) -> list[dict]:
+    """The complete rows of the table at ``path`` ([] without one): a record its writer
+    was killed in the middle of is left out (:func:`_scan_table`)."""
+    return _scan_table(path)[1]
+
+
+class TableWriter:
+    """``runs.csv`` written as runs end: each row appended and flushed (a process killed
+    loses no row it reported; at most a record cut short, which :func:`read_table` leaves
+    out), never the table rewritten per row.
+
+    The header is the table's first row's columns; a row bringing columns the header lacks
+    (a run whose task has other metrics, a first run that failed) has the table rewritten
+    once, with the header widened (at most once per new column: their number, not the
+    runs', bounds the rewrites), into a temporary file put in place whole. The driver
+    rewrites it once more at the end, in the study's order (:func:`run_rows`).
+
+    ``rows_written``, ``bytes_written`` and ``rewrites`` count what it wrote (a
+    measure of the driver's cost per run that the machine's speed does not move)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.columns: list[str] = []
+        self.rows_written = self.bytes_written = self.rewrites = 0
+        self._f = None
+        self._buf = io.StringIO()
+
+    def open(self, columns: list[str], good_bytes: int) -> None:
+        """Append to the table as read back (:func:`_scan_table`): a record cut short at
+        its end is cut off first."""
+        self.columns = list(columns)
+        if self.path.exists() and self.path.stat().st_size != good_bytes:
+            os.truncate(self.path, good_bytes)
+        self._f = open(self.path, "a", newline="", encoding="utf-8", errors="surrogateescape")
+
+    def _line(self, values) -> str:
+        self._buf.seek(0)
+        self._buf.truncate()
+        csv.writer(self._buf).writerow(values)
+        return self._buf.getvalue()
+
+    def append(self, row: dict, table: list[dict]) -> None:
+        """Add ``row``; ``table``: every row the file must then hold, ``row`` last (read
+        only when the header must widen)."""
+        if self._f is None:
+            self.open([], 0)
+        if not self.columns or any(k not in self.columns for k in row):
+            if self.rows_written or self.path.stat().st_size:
+                self.rewrite(table)
+                return
+            self.columns = list(row)
+            self._write(self._line(self.columns))
+        self._write(self._line(["" if row.get(c) is None else row[c] for c in self.columns]))
+        self.rows_written += 1
+
+    def _write(self, text: str) -> None:
+        self._f.write(text)
+        self._f.flush()
+        self.bytes_written += len(text.encode("utf-8", "surrogateescape"))
+
+    def rewrite(self, rows: list[dict]) -> None:
+        """The whole table anew: ``rows`` under the columns they have, in the order they
+        first appear; put in place whole (never half a table on disk)."""
+        columns: dict[str, None] = {}
+        for r in rows:
+            columns.update(dict.fromkeys(r))
+        self.columns = list(columns)
+        tmp = self.path.with_suffix(".csv.tmp")
+        with open(tmp, "w", newline="", encoding="utf-8", errors="surrogateescape") as f:
+            w = csv.DictWriter(f, fieldnames=self.columns)
+            w.writeheader()
+            w.writerows(rows)
+        if self._f is not None:
+            self._f.close()
+        os.replace(tmp, self.path)
+        self.rewrites += 1
+        self.rows_written += len(rows)
+        self.bytes_written += self.path.stat().st_size
+        self._f = open(self.path, "a", newline="", encoding="utf-8", errors="surrogateescape")
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.close()
+            self._f = None
 
 
 def run_rows(
@@ -578,18 +856,22 @@ def run_rows(
     label: str,
     progress=print,
     before: list[dict] = (),
+    writer: TableWriter | None = None,
 ) -> list[dict]:
     """Run every one of ``rows`` ({"run_id", "seed", "inputs"}, optionally "dir": its
     folder under ``out/runs`` and "tags": columns to add) not yet in ``out/runs.csv`` on
-    ``engine``. The table, rewritten as each run ends, holds the rows ``before`` (earlier
-    results to keep) and then ``rows``. Returns the rows' results in their order."""
+    ``engine``. Each row is appended to the table as its run ends (:class:`TableWriter`;
+    its files written into ``out/runs/<dir>``: :func:`store_artifacts`); once they have
+    all run the table is rewritten once, holding the rows ``before`` (earlier results to
+    keep) and then ``rows``, in that order. Returns the rows' results in their order."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     table = out / TABLE
-    done = {r["run_id"]: r for r in read_table(table)}
+    columns, on_disk, good_bytes, cut = _scan_table(table)
+    done = {r["run_id"]: r for r in on_disk}
     settings = out / SETTINGS
-    # what the runs keep on disk (record:) changes no number: not a setting of the table
-    spec_s = {k: v for k, v in spec_d.items() if k != "record"}
+    # what the runs keep on disk, and where, changes no number: not a setting of the table
+    spec_s = {k: v for k, v in spec_d.items() if k not in ("record", "bags")}
     if done and settings.exists() and json.loads(settings.read_text()) != spec_s:
         raise ValueError(
             ERR_SETTINGS.format(out=out, old=settings.read_text().strip(), new=json.dumps(spec_s))
@@ -597,27 +879,49 @@ def run_rows(
     settings.write_text(json.dumps(spec_s))
     todo = [r for r in rows if r["run_id"] not in done]
     results = dict(done)
-    keep = [r for r in before if r["run_id"] not in {x["run_id"] for x in rows}]
+    ids = {x["run_id"] for x in rows}
+    keep = [r for r in before if r["run_id"] not in ids]
     t0, failed = time.monotonic(), 0
+    if cut:
+        progress(f"{table}: its last row was cut short (a study killed while writing it): dropped")
     progress(
         f"{label}: {len(rows)} runs, {len(rows) - len(todo)} already done, "
         f"{len(todo)} to run on {engine.name}"
     )
-    for k, row in enumerate(engine.map(runner, todo, spec_d, str(out)), start=1):
-        results[row["run_id"]] = row
-        failed += bool(row.get("error"))
-        _write_table(table, keep + [results[r["run_id"]] for r in rows if r["run_id"] in results])
-        left = (time.monotonic() - t0) / k * (len(todo) - k)
-        progress(f"  {k}/{len(todo)} done, {failed} failed, about {left:.0f} s left")
+    dirs = {r["run_id"]: out / "runs" / run_dir_name(r) for r in todo}
+    if not spec_d.get("bags") and getattr(engine, "local", True):
+        # the engine's workers share this machine's folders: bags go straight to the runs'
+        spec_d = {**spec_d, "bags": os.path.abspath(out / "runs")}
+    writer = writer or TableWriter(table)
+    writer.open(columns, good_bytes)
+    try:
+        for k, row in enumerate(engine.map(runner, todo, spec_d, str(out)), start=1):
+            row = store_artifacts(row, out, dirs[row["run_id"]])
+            results[row["run_id"]] = row
+            on_disk.append(row)
+            failed += bool(row.get("error"))
+            writer.append(row, on_disk)
+            left = (time.monotonic() - t0) / k * (len(todo) - k)
+            progress(f"  {k}/{len(todo)} done, {failed} failed, about {left:.0f} s left")
+        if todo:  # in the study's order, once
+            writer.rewrite(keep + [results[r["run_id"]] for r in rows if r["run_id"] in results])
+    finally:
+        writer.close()
     return [results[r["run_id"]] for r in rows]
 
 
 def run_study(
-    spec: StudySpec, out: str | Path, engine, runner=inproc_runner, progress=print
+    spec: StudySpec,
+    out: str | Path,
+    engine,
+    runner=inproc_runner,
+    progress=print,
+    writer: TableWriter | None = None,
 ) -> list[dict]:
-    """Run every row of ``spec`` not yet in ``out/runs.csv`` on ``engine``; the table is
-    rewritten as each run ends. Returns all rows (old and new) in the spec's order.
-    ValueError: a scenario that does not exist (before any run)."""
+    """Run every row of ``spec`` not yet in ``out/runs.csv`` on ``engine``; each row is
+    appended to the table as its run ends (:func:`run_rows`; ``writer``: the table's, to
+    count what it writes). Returns all rows (old and
+    new) in the spec's order. ValueError: a scenario that does not exist (before any run)."""
     from .errors import RunError
 
     if runner is not check_runner:
@@ -627,7 +931,10 @@ def run_study(
             except RunError as exc:
                 raise ValueError(str(exc)) from None
     spec_d = {**settings_of(spec), "record": spec.record}
-    return run_rows(expand(spec), out, engine, runner, spec_d, f"ric study {spec.name}", progress)
+    if spec.artifacts.get("bags"):  # the driver's view of it: absolute, for every host
+        spec_d["bags"] = os.path.abspath(os.path.expanduser(spec.artifacts["bags"]))
+    label = f"ric study {spec.name}"
+    return run_rows(expand(spec), out, engine, runner, spec_d, label, progress, writer=writer)
 
 
 def _has(row: dict, column: str) -> bool:

@@ -70,7 +70,9 @@ def test_a_bad_spec_is_refused_naming_what_is_wrong(tmp_path, body, words):
 
 
 def _strip(rows):
-    return [{k: v for k, v in r.items() if k not in ("pid", "wall_s", "host")} for r in rows]
+    return [
+        {k: v for k, v in r.items() if k not in ("pid", "wall_s", "host", "node")} for r in rows
+    ]
 
 
 def test_an_interrupted_study_started_again_runs_only_what_is_missing(tmp_path):
