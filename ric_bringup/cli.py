@@ -11,6 +11,10 @@ from pathlib import Path
 def _bench(args) -> int:
     from . import bench
 
+    if args.what == "study-driver":
+        from .bench.driver import run as bench_driver
+
+        return bench_driver(args)
     if args.what == "figures":
         print(
             "the figures and arm.gif of a 5 s iiwa_circle run and of the 3 s paper run, "
@@ -587,14 +591,24 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="print benchmark figures")
     b.add_argument(
         "what",
-        choices=["figures", "law", "loop", "realtime", "recording", "study", "world"],
+        choices=[
+            "figures",
+            "law",
+            "loop",
+            "realtime",
+            "recording",
+            "study",
+            "study-driver",
+            "world",
+        ],
         help="figures: ric plot of a 5 s iiwa_circle run and of the 3 s paper run; "
         "law: one control step per mode and arm; loop: lockstep steps/s "
         "against a ping-pong ceiling, and iiwa_circle's over ROS and "
         "in-process; realtime: 10 s at 1 kHz; recording: "
         "the recorder's cost; study: a 3 s paper run in-process against "
         "ric run over ROS, and runs/s on the local engine and on Ray with "
-        "1 and 2 workers; world: pybullet steps/s",
+        "1 and 2 workers; study-driver: the study driver's cost per run for 1,000 "
+        "and 10,000 --check runs; world: pybullet steps/s",
     )
     b.add_argument("-n", type=int, default=3000, help="calls per row (default 3000)")
     b.add_argument(

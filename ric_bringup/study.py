@@ -632,6 +632,12 @@ def windowed(submit, wait, items, window: int):
         yield done
 
 
+def _on_loopback(address: str | None) -> bool:
+    """Whether a Ray address (``host:port``) names this machine's loopback."""
+    host = (address or "").rpartition(":")[0].strip("[]")
+    return host in (LOOPBACK, "localhost", "::1")
+
+
 class RayEngine:
     """Runs as Ray tasks, one per run: on a local Ray (started here, bound to 127.0.0.1,
     no dashboard, shut down at the end however the study ends) or on the cluster at
@@ -651,9 +657,11 @@ class RayEngine:
 
     def _start(self):
         local = not self.address
-        if local and "ray" not in sys.modules:
+        if (local or _on_loopback(self.address)) and "ray" not in sys.modules:
             # Ray's single-node mode: every Ray server of this machine's Ray on 127.0.0.1
-            # (Ray reads the switch when it is imported)
+            # (Ray reads the switch when it is imported); a driver joining a cluster at
+            # 127.0.0.1 needs it too: without it Ray turns that address into the
+            # machine's outward one, where a cluster bound to the loopback is not
             os.environ.setdefault(SINGLE_NODE_ENV, "0")
         import ray
 

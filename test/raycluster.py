@@ -20,6 +20,33 @@ from pathlib import Path
 
 RAY = str(Path(sys.executable).with_name("ray"))
 HOST = "127.0.0.1"
+SINGLE_NODE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+
+
+def loopback_alias() -> str:
+    """A name of this host that resolves to 127.0.0.1 without being spelled 127.0.0.1 or
+    localhost (which Ray rewrites): the host's name, or another name of 127.0.0.1 in
+    /etc/hosts. RuntimeError without one."""
+    names = [socket.gethostname()]
+    try:
+        for line in Path("/etc/hosts").read_text().splitlines():
+            fields = line.split("#")[0].split()
+            if fields and fields[0] == HOST:
+                names += fields[1:]
+    except OSError:
+        pass
+    for name in names:
+        if name in ("localhost", HOST):
+            continue
+        try:
+            if socket.gethostbyname(name) == HOST:
+                return name
+        except OSError:
+            continue
+    raise RuntimeError(
+        "no name of this host resolves to 127.0.0.1 (other than localhost): add one to "
+        "/etc/hosts to join a second node to a head bound to the loopback"
+    )
 
 
 def free_port() -> int:
@@ -43,7 +70,7 @@ class Cluster:
         self.address = ""
         self.log: list[str] = []
 
-    def _start(self, *args: str) -> None:
+    def _start(self, *args: str, env: dict | None = None) -> None:
         # each node its own ports: two nodes on one host must not share an agent's port
         ports = [
             f"--node-manager-port={free_port()}",
@@ -57,13 +84,14 @@ class Cluster:
             RAY,
             "start",
             *args,
-            f"--node-ip-address={HOST}",
             f"--num-cpus={self.cpus}",
             f"--temp-dir={self.temp}",
             "--disable-usage-stats",
             *ports,
         ]
-        p = subprocess.run(cmd, env=self.env, capture_output=True, text=True, timeout=180)
+        p = subprocess.run(
+            cmd, env={**self.env, **(env or {})}, capture_output=True, text=True, timeout=180
+        )
         self.log.append(p.stdout + p.stderr)
         if p.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)} failed:\n{p.stdout}\n{p.stderr}")
@@ -71,14 +99,22 @@ class Cluster:
     def __enter__(self) -> Cluster:
         try:
             port = free_port()
+            # Ray (2.61) turns 127.0.0.1 and localhost, as a node's address or as the
+            # head's, into the machine's outward address, and a node whose address is not
+            # 127.0.0.1 listens on every interface; except in its single-node mode, in
+            # which `ray start` refuses to join a head. So the head starts in that mode
+            # (all its servers on 127.0.0.1), and a node joins it by another name of
+            # 127.0.0.1 (loopback_alias), taking 127.0.0.1 as its own address too
             self._start(
                 "--head",
+                f"--node-ip-address={HOST}",
                 f"--port={port}",
                 "--include-dashboard=false",
+                env={SINGLE_NODE_ENV: "0"},
             )
             self.address = f"{HOST}:{port}"
             for _ in range(self.nodes - 1):
-                self._start(f"--address={self.address}")
+                self._start(f"--address={loopback_alias()}:{port}")
         except BaseException:
             self.stop()
             raise
@@ -101,6 +137,19 @@ class Cluster:
                 continue
             if self.temp.encode() in cmdline and int(proc.name) != os.getpid():
                 out.append(int(proc.name))
+        return out
+
+    def listening(self) -> set[str]:
+        """The addresses this cluster's processes listen on (TCP)."""
+        import psutil
+
+        out = set()
+        for pid in self.pids():
+            try:
+                conns = psutil.Process(pid).net_connections(kind="tcp")
+            except psutil.Error:
+                continue
+            out |= {c.laddr.ip for c in conns if c.status == psutil.CONN_LISTEN}
         return out
 
     def stop(self, grace: float = 15.0) -> None:
@@ -127,7 +176,11 @@ def nodes_alive(address: str) -> int:
         "print(sum(n['Alive'] for n in ray.nodes()))"
     )
     p = subprocess.run(
-        [sys.executable, "-c", code, address], capture_output=True, text=True, timeout=120
+        [sys.executable, "-c", code, address],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, SINGLE_NODE_ENV: "0"},  # else Ray rewrites 127.0.0.1
     )
     if p.returncode != 0:
         raise RuntimeError(p.stderr)
