@@ -124,7 +124,7 @@ def test_ray_gives_the_same_table_as_local_processes_and_stays_on_loopback(tmp_p
     local = run_study(
         spec, tmp_path / "local", LocalEngine(jobs=2), check_runner, progress=lambda s: None
     )
-    r = subprocess.run(
+    p = subprocess.Popen(
         [
             sys.executable,
             "-m",
@@ -138,17 +138,20 @@ def test_ray_gives_the_same_table_as_local_processes_and_stays_on_loopback(tmp_p
             "--out",
             str(tmp_path / "ray"),
         ],
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
         text=True,
-        timeout=300,
     )
-    assert r.returncode == 0, r.stdout + r.stderr
+    out, _ = p.communicate(timeout=300)
+    assert p.returncode == 0, out
     on_ray = read_table(tmp_path / "ray" / "runs.csv")
     assert _strip(on_ray) == _strip(read_table(tmp_path / "local" / "runs.csv"))
     assert len(on_ray) == len(local)
     assert {row["host"] for row in on_ray} == {"127.0.0.1"}
+    # its Ray's processes: those of the session Ray named after the driver's pid (other
+    # Rays may run on the machine meanwhile: theirs are not this study's)
     left = subprocess.run(
-        ["pgrep", "-f", f"ray.*{tmp_path.name}|gcs_server|raylet"], capture_output=True, text=True
+        ["pgrep", "-f", f"ray/session_[0-9_-]+_{p.pid}/"], capture_output=True, text=True
     ).stdout.split()
     assert left == [], f"Ray processes left: {left}"
 

@@ -315,3 +315,12 @@ def test_no_file_is_left_where_a_run_failed(tmp_path):
     rows = run_study(spec, tmp_path / "s", InlineEngine(), leaky_runner, _quiet)
     assert all("died half way" in r["error"] for r in rows)
     assert _files(_scratch()) == [] and not (tmp_path / "s" / "runs").exists()
+
+
+def test_the_driver_bench_reports_one_row_per_run_first_and_last():
+    from ric_bringup.bench.driver import bench_driver
+
+    (r,) = bench_driver(sizes=(400,), local=False, progress=_quiet)
+    assert r["runs"] == 400 and r["window"] == 200 and r["rewrites"] == 1
+    assert r["first"]["rows"] == r["last"]["rows"] == 1.0
+    assert r["first"]["bytes"] > 50 and r["last"]["bytes"] > 50

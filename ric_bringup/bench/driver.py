@@ -24,7 +24,8 @@ def _one(n: int, engine, out: Path) -> dict:
 
     spec_file = out / f"spec{n}.yaml"
     spec_file.write_text(SPEC.format(n=n))
-    writer = TableWriter(out / f"s{n}" / TABLE)
+    folder = out / f"s{n}-{engine.name}"
+    writer = TableWriter(folder / TABLE)
     marks: list[tuple[float, int, int]] = []
 
     def progress(text: str) -> None:
@@ -32,7 +33,7 @@ def _one(n: int, engine, out: Path) -> dict:
             marks.append((time.perf_counter(), writer.bytes_written, writer.rows_written))
 
     t0 = time.perf_counter()
-    run_study(load_spec(spec_file), out / f"s{n}", engine, check_runner, progress, writer=writer)
+    run_study(load_spec(spec_file), folder, engine, check_runner, progress, writer=writer)
     wall = time.perf_counter() - t0
     k = min(1000, n // 2)
 
@@ -50,10 +51,11 @@ def _one(n: int, engine, out: Path) -> dict:
         "engine": engine.name,
         "wall_s": wall,
         "ms_per_run": 1e3 * wall / n,
+        "window": k,
         "first": per_run(0, k),
         "last": per_run(n - 1 - k, n - 1),
         "rewrites": writer.rewrites,
-        "table_bytes": (out / f"s{n}" / TABLE).stat().st_size,
+        "table_bytes": (folder / TABLE).stat().st_size,
     }
 
 
@@ -73,19 +75,20 @@ def bench_driver(sizes=SIZES, local: bool = True, progress=print) -> list[dict]:
 
 def print_driver(rows: list[dict]) -> None:
     print(
-        f"{'runs':>6} {'engine':<7} {'ms/run':>7} | first 1000: {'ms':>6} {'bytes':>6} "
-        f"{'rows':>5} | last 1000: {'ms':>6} {'bytes':>6} {'rows':>5}"
+        f"{'runs':>6} {'engine':<7} {'ms/run':>7} | {'k':>5} | first k: {'ms':>6} {'bytes':>6} "
+        f"{'rows':>5} | last k: {'ms':>6} {'bytes':>6} {'rows':>5}"
     )
     for r in rows:
         f, la = r["first"], r["last"]
         print(
-            f"{r['runs']:>6} {r['engine']:<7} {r['ms_per_run']:>7.3f} | {'':>11} "
-            f"{f['ms']:>6.3f} {f['bytes']:>6.1f} {f['rows']:>5.2f} | {'':>10} "
+            f"{r['runs']:>6} {r['engine']:<7} {r['ms_per_run']:>7.3f} | {r['window']:>5} | "
+            f"{'':>8} {f['ms']:>6.3f} {f['bytes']:>6.1f} {f['rows']:>5.2f} | {'':>7} "
             f"{la['ms']:>6.3f} {la['bytes']:>6.1f} {la['rows']:>5.2f}"
         )
     print(
-        "per run: the wall time between two runs' ends, the bytes and rows the table "
-        "got; the table is rewritten once more at the end, in the study's order"
+        "ms/run: the whole study's wall time per run; first / last k runs (1,000, or half "
+        "the study): per run the wall time between two runs' ends, the bytes and rows the "
+        "table got (it is rewritten once more at the end, in the study's order)"
     )
 
 
