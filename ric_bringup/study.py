@@ -24,9 +24,12 @@ A spec (YAML)::
                                         # bag (its rosbag2 bag too) or none (no files; the
                                         # row in runs.csv only). In-process runs; a ROS
                                         # run always records its bag
+    # artifacts: {bags: /shared/bags}   # where bags go: a folder every host sees (default:
+                                        # the driver's runs/<id>/; the small files always
+                                        # come back to it through the engine)
 
 Each run has an id made of its inputs, so a study interrupted and started again skips the
-runs already in its table (``runs.csv``, one row per run, written as each ends) and
+runs already in its table (``runs.csv``, one row per run, appended as each ends) and
 computes only the rest: nothing computed is lost. Any row is reproduced by ``ric run``
 with the row's parameters (its ``params_file`` column names the file it ran; ``--transport
 inproc`` gives the same numbers as a ROS run, bit for bit).
