@@ -489,16 +489,40 @@ def _clear(scratch: Path) -> None:
 _SCRATCH: dict[int, Path] = {}  # this process's scratch folder (by pid: a fork gets its own)
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's: alive
+        pass
+    return True
+
+
 def _scratch() -> Path:
     """The folder this worker process runs its runs in, one at a time (the ``out_dir``
-    its runner gets: emptied once the run's files are collected); removed when the
-    process exits."""
+    its runner gets: emptied once the run's files are collected): ``ric-runs-<uid>/<pid>``
+    in the host's temp folder. Removed when the process exits; the folders of processes
+    that ended without (a Ray worker killed, a pool's worker ending by ``os._exit``) are
+    removed by the next process that makes its own."""
     pid = os.getpid()
     if pid not in _SCRATCH:
         import atexit
+        import multiprocessing.util
 
-        _SCRATCH[pid] = Path(tempfile.mkdtemp(prefix="ric-runs-"))
-        atexit.register(shutil.rmtree, _SCRATCH[pid], True)
+        base = Path(tempfile.gettempdir()) / f"ric-runs-{os.getuid()}"
+        base.mkdir(mode=0o700, exist_ok=True)
+        for old in base.iterdir():
+            if old.name.isdigit() and int(old.name) != pid and not _alive(int(old.name)):
+                shutil.rmtree(old, ignore_errors=True)
+        path = base / str(pid)
+        if path.exists():  # a process of the same id, ended: its leftovers
+            shutil.rmtree(path, ignore_errors=True)
+        path.mkdir()
+        _SCRATCH[pid] = path
+        atexit.register(shutil.rmtree, path, True)
+        # a multiprocessing worker ends by os._exit, past atexit, but runs these
+        multiprocessing.util.Finalize(None, shutil.rmtree, (path, True), exitpriority=0)
     return _SCRATCH[pid]
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 import subprocess
 import sys
 import textwrap
@@ -266,6 +267,8 @@ def test_a_runs_small_files_reach_the_drivers_folder_and_none_stay_where_it_ran(
     from ric_bringup.study import _scratch
 
     assert _files(scratch) == [] and _files(_scratch()) == []  # nothing left where it ran
+    if isinstance(engine, LocalEngine):  # its worker ended: its scratch folder with it
+        assert list((scratch / f"ric-runs-{os.getuid()}").iterdir()) == []
 
 
 def test_a_bag_goes_to_the_shared_path_the_spec_names_and_back_without_one(tmp_path):
@@ -324,3 +327,21 @@ def test_the_driver_bench_reports_one_row_per_run_first_and_last():
     assert r["runs"] == 400 and r["window"] == 200 and r["rewrites"] == 1
     assert r["first"]["rows"] == r["last"]["rows"] == 1.0
     assert r["first"]["bytes"] > 50 and r["last"]["bytes"] > 50
+
+
+def test_the_scratch_folders_of_ended_processes_are_removed(tmp_path, monkeypatch):
+    import tempfile
+
+    from ric_bringup import study
+
+    ended = subprocess.Popen(["true"])
+    ended.wait()
+    base = tmp_path / f"ric-runs-{os.getuid()}"
+    (base / str(ended.pid)).mkdir(parents=True)
+    (base / str(ended.pid) / "left.json").write_text("{}")
+    (base / str(os.getppid())).mkdir()  # a live process's: kept
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.setattr(study, "_SCRATCH", {})
+    mine = study._scratch()
+    assert mine == base / str(os.getpid()) and mine.is_dir()
+    assert sorted(p.name for p in base.iterdir()) == sorted([str(os.getpid()), str(os.getppid())])
