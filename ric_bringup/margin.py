@@ -116,10 +116,15 @@ class Posture:
 
 @dataclass
 class Margin:
-    """The margin along a path: per posture, the weakest, and the verdict."""
+    """The margin along a path: per posture, the weakest, and the verdict.
+
+    ``command_lag``: the distribution of the command lags the parked runs replayed
+    (:func:`.command_lag.summary`; a realtime run's), or None: every command answered
+    its own state (lockstep)."""
 
     rate_hz: float
     postures: list = field(default_factory=list)
+    command_lag: dict | None = None
 
     @property
     def weakest(self) -> Posture:
@@ -135,8 +140,10 @@ class Margin:
     def as_dict(self) -> dict:
         w = self.weakest
         return {
-            "method": "parked run decay (target held, clamps lifted)",
+            "method": "parked run decay (target held, clamps lifted)"
+            + ("" if self.command_lag is None else ", the run's command lags replayed"),
             "rate_hz": self.rate_hz,
+            "command_lag": self.command_lag,
             "resolution_per_s": RESOLUTION_PER_S,
             "stable": self.stable,
             "weakest": {**dataclasses.asdict(w), "margin_per_s": w.margin_per_s},
@@ -253,6 +260,9 @@ class _Snapshot:
     world_tau: np.ndarray
     last_valid: np.ndarray
     ctl: object
+    # the commands that answered the states before k, oldest first (a replayed lag
+    # applies one of them: :func:`_loop`)
+    history: tuple = ()
 
 
 def _copy_core(ctl):
@@ -264,7 +274,7 @@ def _copy_core(ctl):
     return copy.deepcopy(ctl, memo)
 
 
-def _snapshot(sim, ctl) -> _Snapshot:
+def _snapshot(sim, ctl, history: tuple = ()) -> _Snapshot:
     w = sim.world
     return _Snapshot(
         sim.k,
@@ -276,6 +286,7 @@ def _snapshot(sim, ctl) -> _Snapshot:
         w.tau.copy(),
         sim.last_valid.copy(),
         _copy_core(ctl),
+        tuple(history),
     )
 
 
@@ -291,13 +302,27 @@ def _restore(sim, snap: _Snapshot):
 
 # -- the runs ------------------------------------------------------------------------------
 def _loop(
-    sim, ctl, ft, wrench_frame, steps: int, target=None, on_state=None, kick=None, bound=math.inf
+    sim,
+    ctl,
+    ft,
+    wrench_frame,
+    steps: int,
+    target=None,
+    on_state=None,
+    kick=None,
+    bound=math.inf,
+    lags=None,
+    history: tuple = (),
 ):
     """Step the cores as :func:`ric_bringup.inproc.run_inproc` does, ``steps`` times;
     ``on_state(sim, ctl)`` before each state is answered; ``kick`` (m,) [Nm] added to the
     first command; a parked run (no ``on_state``) stops once a torque passes ``bound``
-    [Nm]. Returns per step (tau (m,), dq (m,), the state vector for
-    :func:`identified_radius`)."""
+    [Nm]. With ``lags`` (steps,) [control steps] (a parked run), step i applies the
+    command that answered the state ``lags[i]`` steps before its own, as a realtime
+    simulator applies a late answer's predecessor (:mod:`.command_lag`); ``history``:
+    the commands that answered the states before the first, oldest first (a lag reaching
+    further back applies the oldest there is). Returns per step (the command computed
+    (m,), dq (m,), the state vector for :func:`identified_radius`)."""
     from .scenarios import target_send_s
 
     send_ns = None
@@ -305,6 +330,9 @@ def _loop(
         send_s = target_send_s(target)
         send_ns = round(send_s * 1e9) if send_s < math.inf else None
     taus, dqs, xs = [], [], []
+    # the answers a lag may reach: the newest 1 + max(lags) of them
+    reach = 0 if lags is None else int(np.max(lags, initial=0))
+    answers: deque = deque(history, maxlen=1 + reach)
     for i in range(steps):
         ns, s = sim.stamp_ns, sim.state
         if on_state is not None:
@@ -330,7 +358,11 @@ def _loop(
         if on_state is None:  # a parked run: stop once it clearly diverges
             if not np.all(np.abs(tau) < bound):  # (a NaN too)
                 break
-            sim.advance(tau)
+            if lags is None:
+                sim.advance(tau)
+            else:
+                answers.append(tau)
+                sim.advance(answers[max(0, len(answers) - 1 - int(lags[i]))])
         else:
             sim.answer(sim.clamp(step.tau))
     return np.array(taus), np.array(dqs), np.array(xs)
@@ -364,9 +396,13 @@ def _slow_down(sim, share: float) -> None:
     sim.state = scaled(sim.state)
 
 
-def _park_once(sim, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float, share: float):
+def _park_once(
+    sim, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float, share: float, lags=None
+):
     """One parked run from ``snap``, kicked by ``share`` of each joint's effort limit
-    (alternating in sign; 0: not kicked): (tau, dq, state vectors, its steps, the limits)."""
+    (alternating in sign; 0: not kicked), with the run's command lags ``lags`` (None:
+    none) replayed from the snapshot's step on (cyclically past their end): (tau, dq,
+    state vectors, its steps, the limits)."""
     from ric_controller.trajectory import Hold
 
     ctl = _restore(sim, snap)
@@ -387,21 +423,36 @@ def _park_once(sim, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float, sha
         kick = share * limits * np.where(np.arange(m) % 2, -1.0, 1.0)
         steps = max(30, round(PARK_S * rate_hz))
         bound = DIVERGED_NM * float(np.max(limits))
-        tau, dq, x = _loop(sim, ctl, ft_plain, wrench_frame, steps, kick=kick, bound=bound)
+        replay = None
+        if lags is not None and len(lags):
+            replay = np.take(np.asarray(lags), np.arange(snap.k, snap.k + steps), mode="wrap")
+        tau, dq, x = _loop(
+            sim,
+            ctl,
+            ft_plain,
+            wrench_frame,
+            steps,
+            kick=kick,
+            bound=bound,
+            lags=replay,
+            history=snap.history,
+        )
     finally:
         sim.world.effort_limits = limits
         sim.world._disturbance = push
     return tau, dq, x, steps, limits
 
 
-def _parked(sim, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float) -> Posture:
+def _parked(sim, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float, lags=None) -> Posture:
     """The margin at the posture of ``snap``, from one kicked parked run.
 
     (Tried too: the deviation of the kicked run from the same run unkicked, which would
     cancel what the simulator does on its own. It does not cancel the loaded crank's
     creep, which the kick changes: the two runs' velocities part by a steady amount that
     reads as a neutral mode. The floor rules of :func:`_floor` handle the creep.)"""
-    tau, dq, x, steps, limits = _park_once(sim, ft_plain, wrench_frame, snap, rate_hz, KICK_SHARE)
+    tau, dq, x, steps, limits = _park_once(
+        sim, ft_plain, wrench_frame, snap, rate_hz, KICK_SHARE, lags
+    )
     t = snap.k * sim.step_ns * 1e-9
     w = max(3, round(WINDOW_S * rate_hz))
     diverged = len(tau) < steps
@@ -445,12 +496,22 @@ def _parked(sim, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float) -> Pos
 
 
 def planned_margin(
-    cfg: dict, duration: float, postures: int = POSTURES, at_s: list | None = None
+    cfg: dict,
+    duration: float,
+    postures: int = POSTURES,
+    at_s: list | None = None,
+    lags: np.ndarray | None = None,
 ) -> Margin:
     """The margin at ``postures`` postures evenly in time over ``duration`` [s] of the
     lockstep run of the params file ``cfg`` (prepared as :func:`orchestrator.run`
     prepares it), the first at t = 0, the last at the end; or at the times ``at_s`` [s]
-    (within the duration) instead. ValueError: no postures, or a duration not above 0."""
+    (within the duration) instead. ValueError: no postures, or a duration not above 0.
+
+    ``lags``: a realtime run's command lags, per step (:func:`.command_lag.command_lags`):
+    the parked loop at the posture of step k then applies each command as late as the
+    run applied its commands from step k on (:func:`_loop`; the path itself is the
+    lockstep one, the planned path). None: every command answers its own state, as in
+    lockstep."""
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration {duration}: simulated seconds, a finite number above 0")
     if int(postures) < 1 and not at_s:
@@ -460,6 +521,12 @@ def planned_margin(
     from .inproc import build
     from .scenarios import run_params
 
+    lag_summary = None
+    if lags is not None:
+        from .command_lag import replayed, summary
+
+        lag_summary = summary(lags)
+        lags = replayed(lags)
     sim, sim_p, ctl, ctl_p = build(cfg, "ric_margin")
     # the margin is the law's: the guard's hold would stop a diverging path at its trip
     # and park the hold instead of the loop
@@ -474,18 +541,24 @@ def planned_margin(
             at = sorted({min(n - 1, round(i * n / max(1, n_post - 1))) for i in range(n_post)})
         snaps: list[_Snapshot] = []
 
+        # the commands that answered the latest states (a replayed lag reaches back)
+        depth = 1 + (0 if lags is None else int(np.max(lags, initial=0)))
+        recent: deque = deque(maxlen=depth)
+
         def take(sim_, ctl_):
+            if sim_.k:
+                recent.append(sim_.last_valid.copy())  # the answer to state k - 1
             if len(snaps) < len(at) and sim_.k == at[len(snaps)]:
-                snaps.append(_snapshot(sim_, ctl_))
+                snaps.append(_snapshot(sim_, ctl_, tuple(recent)))
 
         ft = ft_output(sim_p)
         frame = sim.world.wrench_frame
         _loop(sim, ctl, ft, frame, n, target=run_params(cfg), on_state=take)
         # the noise off: a stable loop driven by noise never decays below it
         ft_plain = FtOutput(sim_p["ft.bias"], 0.0, sim_p["ft.seed"])
-        out = Margin(rate_hz=rate)
+        out = Margin(rate_hz=rate, command_lag=lag_summary)
         for snap in snaps:
-            out.postures.append(_parked(sim, ft_plain, frame, snap, rate))
+            out.postures.append(_parked(sim, ft_plain, frame, snap, rate, lags))
         for snap in snaps:
             sim.world.client.removeState(snap.bullet)
         return out
@@ -495,7 +568,8 @@ def planned_margin(
 
 def margin_of_run(folder: str | Path, postures: int = POSTURES) -> Margin:
     """The margin along a recorded run's path: its params file's planned run (a lockstep
-    run is deterministic, so it is the recorded run), over its duration."""
+    run is deterministic, so it is the recorded run), over its duration; a realtime
+    run's with its command lags replayed (:func:`realtime_lags`)."""
     import yaml
 
     folder = Path(folder)
@@ -505,7 +579,29 @@ def margin_of_run(folder: str | Path, postures: int = POSTURES) -> Margin:
     stop = float(node_params(cfg, contract.SIM_NODE).get("stop_at_s", 0.0) or 0.0)
     if stop <= 0:
         raise ValueError(f"{folder}/params.yaml has no ric_sim stop_at_s: not a run's folder")
-    return planned_margin(cfg, stop, postures)
+    return planned_margin(cfg, stop, postures, lags=realtime_lags(cfg, folder))
+
+
+def realtime_lags(cfg: dict, recording: str | Path | None) -> np.ndarray | None:
+    """The command lags of a realtime run's ``recording`` (:mod:`.command_lag`), or None
+    for a lockstep run (its simulator applies each state's own answer: lag 0; a missed
+    deadline there fails the run's health) or a run without a recording. ValueError: a
+    realtime recording whose lags cannot be measured (no states or no commands)."""
+    from .bag import bag_file
+    from .config import node_params
+
+    if node_params(cfg, contract.SIM_NODE).get("mode", "lockstep") != "realtime":
+        return None
+    if recording is None:
+        return None
+    try:
+        if not bag_file(recording).is_file():
+            return None
+    except (OSError, ValueError, KeyError):
+        return None
+    from .command_lag import lags_of_recording
+
+    return lags_of_recording(recording)
 
 
 # -- the verdict -------------------------------------------------------------------------
@@ -588,6 +684,12 @@ def summary_line(m: dict) -> str:
         )
         if abs(m["margin_weakest_per_s"]) < RESOLUTION_PER_S:
             margin += " (marginal: neither decay nor growth resolved)"
+        lag = (m.get("stability_margin") or {}).get("command_lag")
+        if lag:
+            margin += (
+                f", the run's command lags replayed (mean {lag['mean']:.2f} steps, "
+                f"max {lag['max']}, lag 0 in {100 * lag['share'].get('0', 0.0):.0f} % of the steps)"
+            )
     else:
         margin = "no margin computed: the torque's signals decided"
     head = "stable" if m["stable"] else "NOT STABLE: " + "; ".join(m.get("stability_problems", []))
@@ -652,6 +754,7 @@ def from_dict(d: dict) -> Margin:
     names = {f.name for f in dataclasses.fields(Posture)}
     return Margin(
         rate_hz=d["rate_hz"],
+        command_lag=d.get("command_lag"),
         postures=[Posture(**{k: v for k, v in p.items() if k in names}) for p in d["postures"]],
     )
 
@@ -701,6 +804,13 @@ def cli(args) -> int:
         f"ric margin: {what}: {len(margin.postures)} postures, parked {PARK_S:g} s each "
         f"({time.monotonic() - started:.1f} s)"
     )
+    if margin.command_lag:
+        lag = margin.command_lag
+        print(
+            f"a realtime run: its command lags replayed in every parked run (mean "
+            f"{lag['mean']:.2f} steps, max {lag['max']}, lag 0 in "
+            f"{100 * lag['share'].get('0', 0.0):.1f} % of its {lag['steps']} steps)"
+        )
     print(table(margin))
     w = margin.weakest
     print(
@@ -769,13 +879,20 @@ def add_run_options(parser) -> None:
     )
 
 
-def run_margin(cfg: dict, duration: float, postures: int) -> dict | None:
+def run_margin(
+    cfg: dict, duration: float, postures: int, recording: str | Path | None = None
+) -> dict | None:
     """The margin along the path of a run's parameters (:meth:`Margin.as_dict`), or None when its
-    parameters cannot build the cores (the run itself then says why)."""
+    parameters cannot build the cores (the run itself then says why). A realtime run's
+    ``recording`` gives the command lags its parked runs replay (:func:`realtime_lags`)."""
     from ric_msgs_py.params import ParameterConfigError
 
     try:
-        return planned_margin(cfg, duration, postures).as_dict()
+        lags = realtime_lags(cfg, recording)
+    except ValueError:
+        lags = None  # nothing to measure (the run's metrics say it answered nothing)
+    try:
+        return planned_margin(cfg, duration, postures, lags=lags).as_dict()
     except ParameterConfigError:
         return None
 

@@ -514,16 +514,17 @@ def run(
         "transport": transport,
     }
 
-    def margin():
+    def margin(recording=None):
         """The stability margin along the run's path, computed once the run has ended
-        (before, it would delay the nodes' start by seconds: they do not need it)."""
+        (before, it would delay the nodes' start by seconds: they do not need it); a
+        realtime run's with the command lags its ``recording`` shows (.margin.realtime_lags)."""
         if margin_postures <= 0:
             return None
         from .margin import run_margin
 
         if on_stage is not None:
             on_stage(f"the run has ended; its stability margin at {margin_postures} postures")
-        return run_margin(cfg, float(duration), margin_postures)
+        return run_margin(cfg, float(duration), margin_postures, recording)
 
     if transport == "inproc":
         from .inproc import run_inproc
@@ -609,7 +610,7 @@ def run(
         system.monitor.diagnostics,
         limits,
         transport,
-        margin(),
+        margin(system.recording),
     )
 
 
