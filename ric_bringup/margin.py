@@ -235,6 +235,30 @@ def decay_factor(signal: np.ndarray, w: int) -> float:
     return float(math.exp(slope / w))
 
 
+def decay_above(signal: np.ndarray, floor: float, w: int) -> float:
+    """The per-sample growth factor of the envelope of ``signal`` (n, c), as
+    :func:`decay_factor`, fitted from its peak down to FLOOR_MARGIN times ``floor`` (the
+    simulator's own floor, measured apart), over the later half of those windows; when
+    it never gets down there (a slow decay, or growth), over the later half of all of
+    them. nan when fewer than 3 windows qualify."""
+    env = window_rms(np.sqrt(np.sum(np.asarray(signal, float) ** 2, axis=1)), w)
+    n = len(env)
+    if n < 4 or not np.all(np.isfinite(env)):
+        return math.nan
+    peak = int(np.argmax(env))
+    below = np.flatnonzero(env[peak:] < FLOOR_MARGIN * floor)
+    if len(below) and env[peak] > FLOOR_REACHED * floor:
+        end = peak + int(below[0])
+        start = peak + (end - peak) // 2 if end - peak >= 6 else peak
+    else:
+        start, end = 1 + (n - 1) // 2, n
+    idx = np.arange(start, end)
+    idx = idx[env[idx] > FLOOR]
+    if len(idx) < 3:
+        return math.nan
+    return float(math.exp(_theil_sen(idx.astype(float), np.log(env[idx])) / w))
+
+
 def identified_radius(x: np.ndarray) -> float:
     """The spectral radius of A in d[k+1] = A d[k], d the first differences of the state
     samples ``x`` (n, c), fitted by least squares (each channel scaled to unit RMS; the
@@ -469,6 +493,20 @@ def _parked(sim, ft_plain, wrench_frame, snap: _Snapshot, rate_hz: float, lags=N
         # joint velocity still decays cleanly, and a fit cannot tell a floor from a slow
         # mode; a loop that diverges is caught by the torque's bound above.)
         rho = decay_factor(dq, w)
+        if lags is not None and np.any(
+            np.take(np.asarray(lags), np.arange(snap.k, snap.k + steps), mode="wrap")
+        ):
+            # A lag replayed while the deviation is down at the simulator's floor bumps
+            # that floor (the command the crank's creep changes, applied a step late),
+            # and the floor rules of _floor cannot tell the bumps from a slow mode: the
+            # floor is then the one the same parked run without the lags settles to,
+            # and the decay is fitted down to it. (Without a lag in the parked second
+            # the lockstep margin, as it is.)
+            dq0 = _park_once(sim, ft_plain, wrench_frame, snap, rate_hz, KICK_SHARE)[1]
+            floor = _floor(window_rms(np.sqrt(np.sum(dq0**2, axis=1)), w))
+            above = decay_above(dq, floor, w) if floor is not None else math.nan
+            if math.isfinite(above):
+                rho = above
         # the one-step map is identified over the span the joint velocity is fitted over
         env = window_rms(np.sqrt(np.sum(dq**2, axis=1)), w)
         if not math.isfinite(rho) and len(env) and np.all(np.isfinite(env)) and env.max() > 0:

@@ -140,3 +140,28 @@ def test_a_realtime_run_replays_its_measured_lags(tmp_path):
     late = int(np.count_nonzero(lags >= 1))
     unmatched = int(np.count_nonzero(lags < 0))
     assert late <= m["missed_deadlines"] <= late + unmatched + ties, (m["missed_deadlines"], late)
+
+
+# the lags a realtime paper run at 500 Hz over forward_effort had (its nodes each on a CPU
+# of its own at SCHED_FIFO priority): 12 of its first 946 steps late, one by two steps
+MEASURED_LATE = [21, 44, 45, 76, 349, 392, 504, 592, 609, 722, 846, 892]
+MEASURED_LAG = [1, 1, 2, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+
+
+def test_sporadic_lags_at_the_floor_leave_the_margin_of_the_loop():
+    """The paper at 500 Hz parked at 0.818 s (its weakest posture), the lags of a
+    realtime run replayed: six of them fall in the parked second, all after the
+    deviation has decayed to the simulator's floor (the crank's creep, some 1e-3 of the
+    start, reached within 0.25 s). They bump that floor; they do not change the decay
+    before it, so the margin is the lockstep one (within 2 %: the same decay, fitted down
+    to the same floor found in two ways), not the bumped floor read as a neutral mode
+    (which the floor rule alone made of it: +0.24 1/s, "marginal")."""
+    cfg = prepare_config(None, "ric", True, {"ric_sim": {"rate_hz": 500.0}}, None)
+    lags = np.zeros(946, dtype=int)
+    lags[MEASURED_LATE] = MEASURED_LAG
+    plain = mg.planned_margin(cfg, 1.0, at_s=[0.818])
+    late = mg.planned_margin(cfg, 1.0, at_s=[0.818], lags=lags)
+    s_plain, s_late = plain.postures[0].sigma_per_s, late.postures[0].sigma_per_s
+    assert s_plain < -10.0
+    assert s_late == pytest.approx(s_plain, rel=0.02), (s_late, s_plain)
+    assert late.command_lag["max"] == 2 and late.command_lag["share"]["1"] == 11 / 946
