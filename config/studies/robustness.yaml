@@ -6,11 +6,13 @@
 # measurement delay, and with and without white noise of 0.5 N on the force sensor (the
 # iiwa's circle has no contact, but its law feeds the measured wrench back: the noise
 # reaches it too). Each scenario runs its own duration (paper 3 s, iiwa_circle 5 s).
-# 2 scenarios x 2 modes x 3 delays x 2 noises = 24 cells x 9 runs = 216 runs.
+# 2 scenarios x 2 modes x 3 delays x 2 noises = 24 cells x 9 runs = 216 runs, each with
+# the stability margin at 8 postures of its path (its `stable`, docs/metrics.md).
 #   .venv/bin/ric study config/studies/robustness.yaml
 name: robustness
 repetitions: 9
 seed: 2026
+margin: 8
 grid:
   scenario: [paper, iiwa_circle]
   ric_controller.mode: [ric, consistent]

@@ -1,5 +1,6 @@
 # The robustness study's grid without the F/T noise, one run per cell, each with the
-# stability margin at 8 postures of its path (docs/studies.md: the verdicts re-derived).
+# stability margin at 8 postures of its path: a quick look (12 runs) at the verdicts the
+# full study (robustness.yaml, docs/studies.md) gives.
 #   .venv/bin/ric study config/studies/robustness_margin.yaml
 name: robustness_subset
 repetitions: 1
