@@ -106,13 +106,18 @@ def guard_summary(events: list[dict], peaks: dict | None = None) -> dict:
 def task_error(m: dict, ctl: dict) -> dict:
     """metrics.json's ``task_error``: the run's largest task error (translation [mm],
     rotation [deg]: r and φ of the crank, the end-effector's position and orientation
-    otherwise), its bound, and ``diverged`` when it reached the bound or is not finite."""
+    otherwise, the position alone for a position task), its bound, and ``diverged`` when it reached the bound or is not finite."""
     if m.get("task", "polar") == "polar":
         trans, rot = m.get("radius_error_max_mm"), m.get("crank_tracking_max_deg")
         names = ("r", "phi")
     else:
         trans, rot = m.get("position_error_max_mm"), m.get("orientation_error_max_deg")
         names = ("position", "orientation")
+        if m.get("task") == "position":
+            # a position task leaves the orientation free: its drift is not a task error
+            # (the guard's rotation bound does not see it either)
+            rot = None
+            names = ("position", "orientation (free)")
     bound_mm = 1e3 * float(
         ctl.get("guard.max_position_error_m", _default("guard.max_position_error_m"))
     )
@@ -184,8 +189,8 @@ def control_line(m: dict) -> str:
         f"task error max {err['rotation_max_deg']:.3f} deg ({b}), "
         f"{err['translation_max_mm']:.3f} mm ({a})"
         if a == "r"
-        else f"task error max {err['translation_max_mm']:.3f} mm ({a}), "
-        f"{err['rotation_max_deg']:.3f} deg ({b})"
+        else f"task error max {err['translation_max_mm']:.3f} mm ({a})"
+        + ("" if err["rotation_max_deg"] is None else f", {err['rotation_max_deg']:.3f} deg ({b})")
     )
     if m.get("control_ok", True):
         return f"stable, {text}, guard not tripped"
