@@ -37,7 +37,7 @@ from .errors import Interrupted, NodeCrashed, RunError, SetupRefused  # noqa: F4
 from .metrics import metrics_from_recording
 from .rosenv import reserve_domain, ros_environment
 from .scenarios import prepare_config, run_params, target_send_s  # noqa: F401 (API)
-from .shm import remove_stale_fastdds_files
+from .shm import owned_by, remove_groups
 
 NODES = ("ric_sim", "ric_controller")
 TRANSPORTS = ("ros", "inproc")
@@ -55,6 +55,19 @@ class _Processes:
         self.ros_args = list(ros_args or [])
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
+        # the Fast DDS groups in /dev/shm the nodes (and this process's monitor) owned
+        self.shm_groups: set[str] = set()
+
+    def note_shm(self) -> None:
+        """Note the Fast DDS files the living nodes and this process own now: once they are
+        gone, nothing else says which files were theirs (the names carry no pid)."""
+        pids = [p.pid for p in self.procs.values() if p.poll() is None] + [os.getpid()]
+        self.shm_groups |= owned_by(pids)
+
+    def remove_shm(self) -> None:
+        """Remove the noted Fast DDS files no process owns any more (those a killed node
+        left, and the ports its peers could not remove since it never closed them)."""
+        remove_groups(self.shm_groups)
 
     def start(self, node: str) -> None:
         log = self.out / f"{node}.log"
@@ -128,7 +141,8 @@ class System:
 
     ``with System(cfg, out) as system:`` starts the nodes, waits until they are on the ROS
     graph, and on exit stops them (SIGINT, then SIGTERM, then SIGKILL, by PID), releases
-    the domain and removes Fast DDS files that dead processes left in /dev/shm.
+    the domain and removes the Fast DDS files in /dev/shm that its processes owned and
+    left (a killed node's, by the pid that held their locks).
     """
 
     def __init__(
@@ -247,6 +261,7 @@ class System:
         while time.monotonic() < end:
             self.check()
             self.monitor.spin(0.05)
+            self.procs.note_shm()  # a node that dies at start-up leaves files too
             if self.monitor.graph_ready() and self.monitor.data_flows():
                 try:
                     if len(self.nodes) > len(NODES):  # the live /tf: the simulator's crank
@@ -274,6 +289,7 @@ class System:
     def __exit__(self, *exc) -> None:
         try:
             if hasattr(self, "procs"):
+                self.procs.note_shm()
                 self.exit_codes = self.procs.stop()
             if hasattr(self, "monitor"):
                 self.monitor.spin(0.05)
@@ -284,8 +300,10 @@ class System:
         finally:
             self.low_latency.close()
             self.signals.restore()
+            if hasattr(self, "procs"):
+                self.procs.remove_shm()
+            # the domain last: a run that takes it next opens ports of the same numbers
             self.reservation.release()
-            remove_stale_fastdds_files()
             (self.out / "exit_codes.json").write_text(json.dumps(self.exit_codes))
 
 

@@ -24,6 +24,7 @@ from sensor_msgs.msg import JointState
 import ric_msgs_py as contract
 from ric_bringup import run
 from ric_bringup.orchestrator import System, prepare_config
+from ric_bringup.shm import owned_by
 from ric_controller.core import GAIN_PARAMS
 from ric_controller.model import RobotModel
 
@@ -476,7 +477,10 @@ def test_killed_controller_lets_the_simulator_brake_the_arm(tmp_path):
         while mon.update_sim_time() < 0.8:  # mid-turn: the arm is moving
             mon.spin(0.02)
         n0 = mon.count[contract.JOINT_STATES]
-        os.kill(system.pid(contract.CONTROLLER_NODE), signal.SIGKILL)
+        controller = system.pid(contract.CONTROLLER_NODE)
+        its_files = fastdds_files_of([controller])
+        assert owned_by([controller]), "the controller owns no Fast DDS file: nothing is tested"
+        os.kill(controller, signal.SIGKILL)
         # The recorder's view of simulation time can lag the simulator on a loaded machine,
         # so the kill is dated by the data itself: the last command the controller got out.
         n_cmd, quiet_since = -1, time.monotonic()
@@ -507,6 +511,9 @@ def test_killed_controller_lets_the_simulator_brake_the_arm(tmp_path):
         assert int(float(mon.diagnostics[f"{contract.SIM_NODE}: loop"]["watchdog_trips"])) >= 1
         with pytest.raises(Exception, match="ric_controller stopped unexpectedly"):
             system.check()
+    # The killed controller's files are gone, and so are those it shared with its peers (a
+    # port is removed by the last process that closes it, and a killed one never does).
+    assert sorted(f for f in its_files if os.path.exists(f)) == []
 
 
 def rows(mon, topic, since=0):

@@ -3,7 +3,12 @@
 import fcntl
 import os
 
-from ric_bringup.shm import remove_stale_fastdds_files, stale_fastdds_files
+from ric_bringup.shm import (
+    owned_by,
+    remove_groups,
+    remove_stale_fastdds_files,
+    stale_fastdds_files,
+)
 
 
 def test_only_files_of_dead_owners_are_stale(tmp_path):
@@ -41,3 +46,38 @@ def test_only_files_of_dead_owners_are_stale(tmp_path):
         ]
     finally:
         os.close(live)
+
+
+def test_groups_are_owned_by_the_process_holding_their_lock_and_removed_once_free(tmp_path):
+    for name in (
+        "fastrtps_cccc",
+        "fastrtps_cccc_el",
+        "fastrtps_port7001",
+        "fastrtps_port7001_el",
+        "sem.fastrtps_port7001_mutex",
+        "fastrtps_nolock",
+    ):
+        (tmp_path / name).write_bytes(b"x")
+    held = os.open(tmp_path / "fastrtps_port7001_el", os.O_RDONLY)
+    fcntl.flock(held, fcntl.LOCK_SH)  # a port's listener holds its lock shared
+    try:
+        assert owned_by([os.getpid()], tmp_path) == {"fastrtps_port7001"}
+        assert owned_by([os.getpid() + 1_000_000], tmp_path) == set()
+        # a group still locked is kept (another open file of this process holds the lock);
+        # a port whose last listener has removed its lock file is removed
+        removed = remove_groups(["fastrtps_cccc", "fastrtps_port7001", "fastrtps_nolock"], tmp_path)
+        assert sorted(p.name for p in removed) == [
+            "fastrtps_cccc",
+            "fastrtps_cccc_el",
+            "fastrtps_nolock",
+            "fastrtps_nolock_el",
+        ]
+    finally:
+        os.close(held)
+    removed = remove_groups(["fastrtps_port7001"], tmp_path)
+    assert sorted(p.name for p in removed) == [
+        "fastrtps_port7001",
+        "fastrtps_port7001_el",
+        "sem.fastrtps_port7001_mutex",
+    ]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
