@@ -53,9 +53,15 @@ sweep: $(STAMP)
 	rm -rf docs/sweep/runs docs/sweep/configs docs/sweep/*/runs docs/sweep/*/configs
 	$(RM_SWEEP_TABLES)
 
-## Lint (ruff check, ruff format --check, mypy), then run the whole test suite.
+## Lint (ruff check, ruff format --check, mypy), then run the whole test suite: every test
+## but the serial ones on TEST_JOBS workers (pytest-xdist; each worker and each run in it
+## takes a private ROS domain of its own), then the serial ones alone (test/tiers.py: those
+## whose subject is a wall-clock timing). Both parts run; either failing fails the target.
+TEST_JOBS ?= 3
 test: lint
-	$(VENV)/bin/python -m pytest
+	$(VENV)/bin/python -m pytest -n $(TEST_JOBS) -m "not serial"; parallel=$$?; \
+	$(VENV)/bin/python -m pytest -m serial; serial=$$?; \
+	test $$parallel -eq 0 -a $$serial -eq 0
 
 ## The unit tier alone (test/tiers.py): pure functions and in-process objects, no ROS
 ## context and no process, in about a minute; `make test` runs every tier.

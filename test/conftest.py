@@ -23,11 +23,14 @@ PLANAR_URDF = CONFIG / "robots" / "planar4.urdf"
 
 
 def pytest_collection_modifyitems(config, items):
-    """Each test carries its file's tier as a marker (``-m unit``, ``-m "not system"``)."""
-    from tiers import tier_of
+    """Each test carries its file's tier as a marker (``-m unit``, ``-m "not system"``), and
+    ``serial`` when it must run alone (test/tiers.py: ``make test`` runs those after the rest)."""
+    from tiers import is_serial, tier_of
 
     for item in items:
         item.add_marker(getattr(pytest.mark, tier_of(item.path.name)))
+        if is_serial(item.nodeid):
+            item.add_marker(pytest.mark.serial)
 
 
 @pytest.fixture(autouse=True)
@@ -41,8 +44,12 @@ def _tier_guard(request, monkeypatch):
 @pytest.fixture(scope="session", autouse=True)
 def _clean_shared_memory():
     """Fast DDS files that processes killed by the tests left in /dev/shm are removed (after
-    a failure: :func:`_no_fastdds_file_left_by_a_run` has made the test fail first)."""
+    a failure: :func:`_no_fastdds_file_left_by_a_run` has made the test fail first). Not by
+    a worker of a parallel session, whose sweep could meet the files the other workers are
+    making (``make test``'s serial part sweeps after them)."""
     yield
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        return
     from ric_bringup.shm import remove_stale_fastdds_files
 
     remove_stale_fastdds_files()

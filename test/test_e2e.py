@@ -13,7 +13,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from procs import RIC, alive, clean_exit_codes, node_children, ros_env, wait_for
+from procs import (
+    RIC,
+    alive,
+    clean_exit_codes,
+    fastdds_files_of,
+    left_behind,
+    node_children,
+    ros_env,
+    wait_for,
+)
 
 from ric_bringup.bag import bag_file
 from ric_bringup.orchestrator import format_summary
@@ -191,6 +200,8 @@ def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
         time.sleep(2.0)
         import os
 
+        used = fastdds_files_of([ctl])  # its own files and those it shared with its peers
+        assert used, "the controller uses no Fast DDS file: nothing is tested"
         os.kill(ctl, signal.SIGKILL)
         out, err = p.communicate(timeout=30)
     finally:
@@ -200,10 +211,10 @@ def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
     assert "ric_controller stopped unexpectedly (killed by SIGKILL)" in err, err
     assert not alive(sim), "the simulator outlived the orchestrator"
     assert not alive(ctl)
-    # the killed process's shared-memory files were cleaned up by the orchestrator
-    from ric_bringup.shm import stale_fastdds_files
-
-    assert stale_fastdds_files(min_age_s=0.0) == []
+    # the killed process's shared-memory files were removed by the orchestrator: none is
+    # left that no living process owns (only its files: other runs, of this session or
+    # others, may have left theirs, or taken over a port number it used)
+    assert left_behind(used) == []
 
 
 def test_nodes_end_with_an_orchestrator_killed_outright(tmp_path):

@@ -511,9 +511,10 @@ def test_killed_controller_lets_the_simulator_brake_the_arm(tmp_path):
         assert int(float(mon.diagnostics[f"{contract.SIM_NODE}: loop"]["watchdog_trips"])) >= 1
         with pytest.raises(Exception, match="ric_controller stopped unexpectedly"):
             system.check()
-    # The killed controller's files are gone, and so are those it shared with its peers (a
-    # port is removed by the last process that closes it, and a killed one never does).
-    assert sorted(f for f in its_files if os.path.exists(f)) == []
+    # None of the files the killed controller used is left unowned: its own, and those it
+    # shared with its peers (a port is removed by the last process that closes it, and a
+    # killed one never does). A port number another run has taken over meanwhile is its.
+    assert left_behind(its_files) == []
 
 
 def rows(mon, topic, since=0):

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from tiers import NODE, UNIT, WrongTier, guard, tier_of
+from tiers import NODE, SERIAL, UNIT, WrongTier, guard, is_serial, tier_of
 
 HERE = Path(__file__).parent
 
@@ -16,6 +16,15 @@ def test_every_listed_file_exists_and_is_in_one_tier():
     missing = sorted(f for f in UNIT | NODE if not (HERE / f).is_file())
     assert not missing, f"test/tiers.py lists files that do not exist: {missing}"
     assert tier_of("test_tiers.py") == "unit" and tier_of("test_e2e.py") == "system"
+
+
+def test_every_serial_entry_names_a_test_file_and_matches_by_file_or_name():
+    missing = sorted(s for s in SERIAL if not (HERE / s.split("::")[0]).is_file())
+    assert not missing, f"test/tiers.py lists serial tests of files that do not exist: {missing}"
+    assert is_serial("test/test_faults.py::test_two_runs_in_parallel_do_not_see_each_other")
+    assert is_serial("test/test_diagnostics_levels.py::test_simulator_missed_deadlines_raise_x")
+    assert not is_serial("test/test_diagnostics_levels.py::test_simulator_rejections_raise_x")
+    assert not is_serial("test/test_faults_other.py::test_x")
 
 
 def test_a_unit_test_that_starts_a_process_or_a_ros_context_fails_naming_the_tier(monkeypatch):

@@ -52,9 +52,35 @@ NODE = {
 }
 TIERS = ("unit", "node", "system")
 
+# Tests whose subject is a wall-clock timing (realtime runs, a watchdog or a lockstep
+# deadline measured in wall time, deadline-miss shares, the machine's idle states): they
+# run alone after the parallel part of ``make test`` (marker ``serial``), so the other
+# runs of the suite take no CPU from them. A file, or a file's tests by name prefix.
+SERIAL = {
+    "test_diagnostics_levels.py::test_a_realtime_simulator_below_its_rate_is_an_error",
+    "test_diagnostics_levels.py::test_simulator_missed_deadlines",
+    "test_e2e.py::test_nodes_end_with_an_orchestrator_killed_outright",
+    "test_faults.py",
+    "test_forward_effort.py",
+    "test_forward_effort_bag.py",
+    "test_forward_effort_e2e.py",
+    "test_live.py",
+    "test_lowlatency.py",
+    "test_run_health.py",
+    "test_sim_node.py",
+    "test_sim_reset.py",
+    "test_stallprobe.py",
+}
+
 
 def tier_of(filename: str) -> str:
     return "unit" if filename in UNIT else "node" if filename in NODE else "system"
+
+
+def is_serial(nodeid: str) -> bool:
+    """Whether the test ``nodeid`` (``test/<file>::<name>[params]``) runs alone."""
+    name = nodeid.rsplit("/", 1)[-1]
+    return any(name == s or name.startswith(s if "::" in s else s + "::") for s in SERIAL)
 
 
 class WrongTier(AssertionError):
