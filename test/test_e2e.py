@@ -148,7 +148,8 @@ def test_what_the_nodes_log_is_in_their_run_directory_and_nowhere_else(compare_d
 
 def test_lockstep_is_deterministic(runs, tmp_path):
     p = subprocess.run(
-        [RIC, "run", "--mode", "ric", "--lockstep", "--out", str(tmp_path)],
+        # the margin is not this test's subject (test_margin.py's)
+        [RIC, "run", "--mode", "ric", "--lockstep", "--no-margin", "--out", str(tmp_path)],
         env=ros_env(),
         capture_output=True,
         text=True,

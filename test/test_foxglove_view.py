@@ -287,6 +287,7 @@ def test_ric_run_foxglove_serves_the_run_on_loopback_to_a_client(tmp_path):
             "--foxglove-port",
             "0",
             "--no-plot",
+            "--no-margin",  # not this test's subject (test_margin.py's)
             "--duration",
             "6",
             "--out",

@@ -199,5 +199,8 @@ def test_ric_run_record_is_refused_where_it_cannot_apply(tmp_path, capsys):
     assert main([*common, "--record", "metrics", "--transport", "inproc"]) != 0
     assert "--no-plot" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
-    assert main([*common, "--record", "none", "--transport", "inproc", "--no-plot"]) == 0
+    assert (
+        main([*common, "--record", "none", "--transport", "inproc", "--no-plot", "--no-margin"])
+        == 0
+    )
     assert not (tmp_path / "x").exists()

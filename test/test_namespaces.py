@@ -59,6 +59,7 @@ def test_two_arm_systems_in_one_domain_keep_to_their_namespaces(tmp_path, domain
                 "run",
                 "--lockstep",
                 "--no-plot",
+                "--no-margin",  # not this test's subject (test_margin.py's)
                 "--namespace",
                 ns,
                 "--domain-id",

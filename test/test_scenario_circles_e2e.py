@@ -187,7 +187,10 @@ def null_space_sag_deg(scenario: str, joint: int) -> float:
 
 
 def _run(tmp_path, name, mode, tag="", **kw):
-    m = run(scenario=name, mode=mode, out=tmp_path / f"{name}-{mode}{tag}", low_latency=False, **kw)
+    # in one process: the physics is the subject, and the in-process run is the ROS run bit
+    # for bit (test_inproc_arms.py, iiwa_circle)
+    out = tmp_path / f"{name}-{mode}{tag}"
+    m = run(scenario=name, mode=mode, out=out, transport="inproc", **kw)
     assert m["healthy"], m["health_problems"]
     assert m["stable"]
     return m

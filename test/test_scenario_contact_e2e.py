@@ -1,6 +1,7 @@
-"""The contact and disturbance scenarios end to end (lockstep, over ROS), asserting physics
-derived from the scenario's own parameters, not recorded results (docs/scenarios.md gives
-the derivations and the three modes' tables).
+"""The contact and disturbance scenarios end to end (lockstep, in one process: the same
+run as over ROS, bit for bit, test_inproc_arms.py), asserting physics derived from the
+scenario's own parameters, not recorded results (docs/scenarios.md gives the derivations
+and the three modes' tables).
 
 - iiwa_wall: at rest the normal force is K_e along the wall's normal times the 10 mm the
   target lies behind the surface, within 5 %, without chatter and without a loss of
@@ -28,8 +29,10 @@ from ric_controller.node import model_from_params, shared_params
 
 
 def _run(tmp_path, name, mode, params=None):
+    # in one process: the physics is the subject, and the in-process run is the ROS run bit
+    # for bit (test_inproc_arms.py: iiwa_wall, its contact, probe and disturbance)
     m = run(
-        scenario=name, mode=mode, out=tmp_path / f"{name}-{mode}", low_latency=False, params=params
+        scenario=name, mode=mode, out=tmp_path / f"{name}-{mode}", transport="inproc", params=params
     )
     assert m["healthy"], m["health_problems"]
     assert m["stable"]
