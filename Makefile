@@ -55,11 +55,12 @@ sweep: $(STAMP)
 
 ## Lint (ruff check, ruff format --check, mypy), then run the whole test suite: every test
 ## but the serial ones on TEST_JOBS workers (pytest-xdist; each worker and each run in it
-## takes a private ROS domain of its own), then the serial ones alone (test/tiers.py: those
-## whose subject is a wall-clock timing). Both parts run; either failing fails the target.
+## takes a private ROS domain of its own; a file's tests on one worker, so that a module's
+## shared run is made once), then the serial ones alone (test/tiers.py: those whose
+## subject is a wall-clock timing). Both parts run; either failing fails the target.
 TEST_JOBS ?= 3
 test: lint
-	$(VENV)/bin/python -m pytest -n $(TEST_JOBS) -m "not serial"; parallel=$$?; \
+	$(VENV)/bin/python -m pytest -n $(TEST_JOBS) --dist loadfile -m "not serial"; parallel=$$?; \
 	$(VENV)/bin/python -m pytest -m serial; serial=$$?; \
 	test $$parallel -eq 0 -a $$serial -eq 0
 

@@ -341,9 +341,12 @@ def test_a_crank_that_falls_more_than_half_a_turn_behind_is_driven_forward(tmp_p
     centre = [float(p0[0]) - 0.15, float(p0[1])]
     # without the guard, which holds the arm once the crank is 90° behind: the law's own
     # answer to a lost crank is the subject here
+    # in one process: the law is the subject (the in-process run is the ROS run bit for
+    # bit, test_inproc.py)
     m = run(
         mode="ric",
         out=tmp_path,
+        transport="inproc",
         params={"/**": {"crank.centre": centre}, "ric_controller": {"guard.enabled": False}},
     )
     assert m["crank_tracking_max_deg"] > 180.0

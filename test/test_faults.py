@@ -729,7 +729,10 @@ def test_killed_simulator_is_reported_by_the_controller_and_ric_run(tmp_path):
 def test_singular_posture_and_unreachable_trajectory_keep_torques_finite(tmp_path, case, params):
     from ric_bringup.plots import load_run
 
-    m = run(mode="ric", duration=2.5, out=tmp_path, params=params)
+    # in one process: the law's numbers are the subject, not a process's fault (the
+    # in-process run is the ROS run bit for bit, test_inproc.py; a torque the node would
+    # not send is the same missed command there)
+    m = run(mode="ric", duration=2.5, out=tmp_path, params=params, transport="inproc")
     assert m["finite"]
     assert m["peak_torque_nm"] <= 100.0 + 1e-9
     series = load_run(tmp_path)["series"]

@@ -21,7 +21,8 @@ def test_every_listed_file_exists_and_is_in_one_tier():
 def test_every_serial_entry_names_a_test_file_and_matches_by_file_or_name():
     missing = sorted(s for s in SERIAL if not (HERE / s.split("::")[0]).is_file())
     assert not missing, f"test/tiers.py lists serial tests of files that do not exist: {missing}"
-    assert is_serial("test/test_faults.py::test_two_runs_in_parallel_do_not_see_each_other")
+    assert is_serial("test/test_faults.py::test_killed_controller_lets_the_simulator_brake_it")
+    assert not is_serial("test/test_faults.py::test_two_runs_in_parallel_do_not_see_each_other")
     assert is_serial("test/test_diagnostics_levels.py::test_simulator_missed_deadlines_raise_x")
     assert not is_serial("test/test_diagnostics_levels.py::test_simulator_rejections_raise_x")
     assert not is_serial("test/test_faults_other.py::test_x")

@@ -60,7 +60,11 @@ SERIAL = {
     "test_diagnostics_levels.py::test_a_realtime_simulator_below_its_rate_is_an_error",
     "test_diagnostics_levels.py::test_simulator_missed_deadlines",
     "test_e2e.py::test_nodes_end_with_an_orchestrator_killed_outright",
-    "test_faults.py",
+    "test_faults.py::test_hostile_publisher",  # these three share a realtime system
+    "test_faults.py::test_raw_bytes",
+    "test_faults.py::test_parameter_abuse",
+    "test_faults.py::test_killed_",
+    "test_faults.py::test_hung_",
     "test_forward_effort.py",
     "test_forward_effort_bag.py",
     "test_forward_effort_e2e.py",
