@@ -30,6 +30,8 @@ def test_small_sweep_writes_table_and_figure_equal_to_single_runs(tmp_path):
             "2.2",
             "--jobs",
             "2",
+            "--margin",  # no margin: not this test's subject (test_margin.py's)
+            "0",
         ],
         env=ros_env(),
         capture_output=True,
@@ -279,7 +281,7 @@ def test_ric_sweep_names_its_runs_that_were_not_healthy(tmp_path):
     config = tmp_path / "strict.yaml"
     config.write_text(yaml.safe_dump(cfg))
     cmd = [RIC, "sweep", "--out", str(tmp_path / "s"), "--config", str(config)]
-    cmd += ["--duration", "0.05", "--axis", "ric_controller.mode=ric,consistent"]
+    cmd += ["--duration", "0.05", "--axis", "ric_controller.mode=ric,consistent", "--margin", "0"]
     for _ in range(2):  # run, then read back from its table
         p = subprocess.run(cmd, env=ros_env(), capture_output=True, text=True, timeout=300)
         assert p.returncode == 0, (p.stdout, p.stderr)
