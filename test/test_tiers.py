@@ -23,9 +23,9 @@ def test_every_serial_entry_names_a_test_file_and_matches_by_file_or_name():
     assert not missing, f"test/tiers.py lists serial tests of files that do not exist: {missing}"
     assert is_serial("test/test_faults.py::test_killed_controller_lets_the_simulator_brake_it")
     assert not is_serial("test/test_faults.py::test_two_runs_in_parallel_do_not_see_each_other")
-    assert is_serial("test/test_diagnostics_levels.py::test_simulator_missed_deadlines_raise_x")
-    assert not is_serial("test/test_diagnostics_levels.py::test_simulator_rejections_raise_x")
-    assert not is_serial("test/test_faults_other.py::test_x")
+    assert is_serial("test/test_run_health.py::test_normal_lockstep_run_is_healthy_and_exits_0")
+    assert is_serial("test/test_faults.py::test_hung_controller_in_realtime_lets_it_brake")
+    assert not is_serial("test_faults_other.py::test_x")  # a file of another name
 
 
 def test_a_unit_test_that_starts_a_process_or_a_ros_context_fails_naming_the_tier(monkeypatch):

@@ -57,8 +57,7 @@ TIERS = ("unit", "node", "system")
 # run alone after the parallel part of ``make test`` (marker ``serial``), so the other
 # runs of the suite take no CPU from them. A file, or a file's tests by name prefix.
 SERIAL = {
-    "test_diagnostics_levels.py::test_a_realtime_simulator_below_its_rate_is_an_error",
-    "test_diagnostics_levels.py::test_simulator_missed_deadlines",
+    "test_diagnostics_levels.py",  # levels from rates over wall-clock windows
     "test_e2e.py::test_nodes_end_with_an_orchestrator_killed_outright",
     "test_faults.py::test_hostile_publisher",  # these three share a realtime system
     "test_faults.py::test_raw_bytes",
