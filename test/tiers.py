@@ -73,6 +73,7 @@ SERIAL = {
     "test_sim_node.py",
     "test_sim_reset.py",
     "test_stallprobe.py",
+    "test_two_hosts.py",  # a probe counts what it took in while the run went on
 }
 
 
