@@ -13,7 +13,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from procs import RIC, alive, clean_exit_codes, node_children, ros_env, wait_for
+from procs import (
+    RIC,
+    alive,
+    clean_exit_codes,
+    fastdds_files_of,
+    left_behind,
+    node_children,
+    ros_env,
+    wait_for,
+)
 
 from ric_bringup.bag import bag_file
 from ric_bringup.orchestrator import format_summary
@@ -139,7 +148,8 @@ def test_what_the_nodes_log_is_in_their_run_directory_and_nowhere_else(compare_d
 
 def test_lockstep_is_deterministic(runs, tmp_path):
     p = subprocess.run(
-        [RIC, "run", "--mode", "ric", "--lockstep", "--out", str(tmp_path)],
+        # the margin is not this test's subject (test_margin.py's)
+        [RIC, "run", "--mode", "ric", "--lockstep", "--no-margin", "--out", str(tmp_path)],
         env=ros_env(),
         capture_output=True,
         text=True,
@@ -191,6 +201,8 @@ def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
         time.sleep(2.0)
         import os
 
+        used = fastdds_files_of([ctl])  # its own files and those it shared with its peers
+        assert used, "the controller uses no Fast DDS file: nothing is tested"
         os.kill(ctl, signal.SIGKILL)
         out, err = p.communicate(timeout=30)
     finally:
@@ -200,10 +212,10 @@ def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
     assert "ric_controller stopped unexpectedly (killed by SIGKILL)" in err, err
     assert not alive(sim), "the simulator outlived the orchestrator"
     assert not alive(ctl)
-    # the killed process's shared-memory files were cleaned up by the orchestrator
-    from ric_bringup.shm import stale_fastdds_files
-
-    assert stale_fastdds_files(min_age_s=0.0) == []
+    # the killed process's shared-memory files were removed by the orchestrator: none is
+    # left that no living process owns (only its files: other runs, of this session or
+    # others, may have left theirs, or taken over a port number it used)
+    assert left_behind(used) == []
 
 
 def test_nodes_end_with_an_orchestrator_killed_outright(tmp_path):
@@ -329,9 +341,12 @@ def test_a_crank_that_falls_more_than_half_a_turn_behind_is_driven_forward(tmp_p
     centre = [float(p0[0]) - 0.15, float(p0[1])]
     # without the guard, which holds the arm once the crank is 90° behind: the law's own
     # answer to a lost crank is the subject here
+    # in one process: the law is the subject (the in-process run is the ROS run bit for
+    # bit, test_inproc.py)
     m = run(
         mode="ric",
         out=tmp_path,
+        transport="inproc",
         params={"/**": {"crank.centre": centre}, "ric_controller": {"guard.enabled": False}},
     )
     assert m["crank_tracking_max_deg"] > 180.0
