@@ -106,7 +106,8 @@ def guard_summary(events: list[dict], peaks: dict | None = None) -> dict:
 def task_error(m: dict, ctl: dict) -> dict:
     """metrics.json's ``task_error``: the run's largest task error (translation [mm],
     rotation [deg]: r and φ of the crank, the end-effector's position and orientation
-    otherwise, the position alone for a position task), its bound, and ``diverged`` when it reached the bound or is not finite."""
+    otherwise, the position alone for a position task), its bound, and ``diverged`` when
+    it reached the bound or is not finite."""
     if m.get("task", "polar") == "polar":
         trans, rot = m.get("radius_error_max_mm"), m.get("crank_tracking_max_deg")
         names = ("r", "phi")

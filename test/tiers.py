@@ -16,6 +16,10 @@ from __future__ import annotations
 
 UNIT = {
     "test_tiers.py",
+    "test_architecture.py",
+    "test_control_verdict.py",
+    "test_param_bounds.py",
+    "test_robot_folders.py",
     "test_crank_branch.py",
     "test_ft_sensor.py",
     "test_impedance_residual.py",
@@ -39,6 +43,7 @@ UNIT = {
 }
 NODE = {
     "test_cdr.py",
+    "test_param_schema.py",
     "test_controller_arms.py",
     "test_controller_node.py",
     "test_diagnostics.py",
@@ -58,6 +63,7 @@ TIERS = ("unit", "node", "system")
 # runs of the suite take no CPU from them. A file, or a file's tests by name prefix.
 SERIAL = {
     "test_diagnostics_levels.py",  # levels from rates over wall-clock windows
+    "test_command_lag.py",  # the lags of a realtime run against its simulator's count
     "test_e2e.py::test_nodes_end_with_an_orchestrator_killed_outright",
     "test_faults.py::test_hostile_publisher",  # these three share a realtime system
     "test_faults.py::test_raw_bytes",

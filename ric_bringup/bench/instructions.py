@@ -38,14 +38,14 @@ def _worker(case: str, mode: str, n: int) -> None:
     """The counted process: ``n`` law calls of ``case`` in ``mode`` (nothing timed)."""
     from ric_controller.law import compute_torque
 
-    from . import law
+    from .law import _cases, law_inputs
 
     # the cases are built lazily: stop at the one counted (the larger chains are not built)
-    found = next((c for c in law._cases() if c[0] == case), None)
+    found = next((c for c in _cases() if c[0] == case), None)
     if found is None:
         raise SystemExit(f"no case {case!r}; cases: {', '.join(CASES)}")
     _, model, q0, kind = found
-    task, gains, target, states = law.law_inputs(model, q0, kind, mode)
+    task, gains, target, states = law_inputs(model, q0, kind, mode)
     for i in range(n):
         compute_torque(states[i % 64], target, gains, model, task)
 
