@@ -704,9 +704,14 @@ class ControllerCore:
             self.moment = np.zeros(3)
         dt = None if self.last_t_ns is None else (stamp - self.last_t_ns) * 1e-9
         frame, tau_f = self.params["force_filter_frame"], self.params["force_filter_tau_s"]
+        # the model's terms at (q, dq), once: the task-frame filter takes the point p from
+        # them, and the law the rest (None: the law evaluates them)
+        terms = None
         if dt != 0.0 or tau_f <= 0:
+            if frame == "task":
+                terms = self.model.evaluate(q, dq)
             self.f_filtered = self.force_filter.update(
-                force, dt, tau_f, frame, self.model.ee_position(q) if frame == "task" else None
+                force, dt, tau_f, frame, None if terms is None else terms.p
             )
             if use_torque:  # the moment's low-pass: the force's (a pose task's
                 # coordinates are the world's, so its frame makes no difference)
@@ -736,7 +741,11 @@ class ControllerCore:
         try:
             # φ continuous from the last measurement: a crank that fell more than π behind
             # its target is behind, not ahead (the branch nearest φ_d would say ahead).
-            parts = compute_torque(state, target, gains, self.model, self.task, self.x_previous)
+            if terms is None:
+                terms = self.model.evaluate(q, dq)
+            parts = compute_torque(
+                state, target, gains, self.model, self.task, self.x_previous, terms
+            )
             a = self.alpha(stamp)
             blend = self.blend
             if a < 1.0 and blend is not None and blend.old.mode != gains.mode:
@@ -747,7 +756,7 @@ class ControllerCore:
                     damping=gains.damping,
                 )
                 old_parts = compute_torque(
-                    state, target, old_law, self.model, self.task, self.x_previous
+                    state, target, old_law, self.model, self.task, self.x_previous, terms
                 )
                 for name in TORQUE_PARTS:
                     setattr(

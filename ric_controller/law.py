@@ -324,6 +324,7 @@ def compute_torque(
     model: RobotModel,
     task,
     x_previous: np.ndarray | None = None,
+    terms: ModelTerms | None = None,
 ) -> TorqueParts:
     """The whole torque of one control step, eq. (3)-(7).
 
@@ -337,6 +338,9 @@ def compute_torque(
             a crank turns continuously, so φ is the angle within π of the last one, and
             dX = X − X_d can exceed π when the crank falls that far behind. None: the
             branch nearest X_d (a single state with no history).
+        terms: ``model.evaluate(state.q, state.dq)`` when the caller has it already (the
+            controller core's step, whose force filter needs the same posture); None:
+            evaluated here.
 
     A desired contact force F_d (``state.f_desired``): the impedance answers the force
     error, M_e dẌ + B_e dẊ + K_e dX = −(F_ext − F_d). The law is evaluated with F_ext − F_d
@@ -348,7 +352,8 @@ def compute_torque(
         :class:`TorqueParts` (``f_task``: F_ext − F_d in task coordinates). No hidden
         state: the same inputs give the same torque.
     """
-    terms = model.evaluate(state.q, state.dq)
+    if terms is None:
+        terms = model.evaluate(state.q, state.dq)
     f_d = state.f_desired
     f = state.f_ext if f_d is None else _less(state.f_ext, f_d)
     task_terms = task.terms(terms, state.dq, target.x_d, x_previous, f)
