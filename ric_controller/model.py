@@ -146,6 +146,7 @@ class RobotModel:
         # the URDF's root link (the base): the frame of the world, as a URDF names it
         self.root_link = self.model.frames[1].name if self.model.nframes > 1 else "world"
         self.friction = self._check_friction(friction)
+        self._has_friction = bool(np.count_nonzero(self.friction))
         self._zero = np.zeros(self.m)
         # Pinocchio >= 3 fills the whole of M and M⁻¹; older releases only the upper
         # triangle. Find out once instead of mirroring at every step.
@@ -272,19 +273,32 @@ class RobotModel:
         # Forward kinematics with zero acceleration: the frame's classical acceleration
         # is then exactly the drift J̇ dq.
         pin.forwardKinematics(model, data, q, dq, self._zero)
-        placement = pin.updateFramePlacement(model, data, fid)
-        p, R = placement.translation.copy(), placement.rotation.copy()
+        # the placement's 4x4 homogeneous matrix is one fresh array: p and R are views of
+        # it (its translation and rotation properties are a conversion and a copy each)
+        H = pin.updateFramePlacement(model, data, fid).homogeneous
         pin.computeJointJacobians(model, data)  # from the placements just computed
         # crba, computeMinverse, nonLinearEffects and getFrameJacobian return arrays of
-        # their own; the frame translation and acceleration are views and are copied.
+        # their own; the acceleration's vector (linear, angular) is a view and is copied
+        # once, its halves views of that copy.
         J6 = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-        acc = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-        dJ_dq, dJ_w_dq = acc.linear.copy(), acc.angular.copy()
+        acc = pin.getFrameClassicalAcceleration(
+            model, data, fid, pin.LOCAL_WORLD_ALIGNED
+        ).vector.copy()
         M = pin.crba(model, data, q)
         Minv = pin.computeMinverse(model, data, q)
-        h = pin.nonLinearEffects(model, data, q, dq) + self.friction * dq
+        h = pin.nonLinearEffects(model, data, q, dq)
+        if self._has_friction:  # (adding a zero friction torque would change nothing)
+            h = h + self.friction * dq
         return ModelTerms(
-            M=M, Minv=Minv, h=h, p=p, J=J6[:3], dJ_dq=dJ_dq, R=R, J_w=J6[3:], dJ_w_dq=dJ_w_dq
+            M=M,
+            Minv=Minv,
+            h=h,
+            p=H[:3, 3],
+            J=J6[:3],
+            dJ_dq=acc[:3],
+            R=H[:3, :3],
+            J_w=J6[3:],
+            dJ_w_dq=acc[3:],
         )
 
     def link_placement(self, q: np.ndarray, link: str) -> tuple[np.ndarray, np.ndarray]:
