@@ -65,6 +65,8 @@ class ModelTerms:
         R: (3, 3) end-effector orientation, world frame (columns: its axes).
         J_w: (3, m) angular Jacobian, world frame: ω = J_w dq.
         dJ_w_dq: (3,) angular drift, world frame: ω̇ = J_w ddq + dJ_w_dq.
+        J6: (6, m) the frame Jacobian (J; J_w), of which J and J_w are views.
+        dJ6_dq: (6,) the drift (dJ_dq; dJ_w_dq), of which those two are views.
     """
 
     M: np.ndarray
@@ -76,6 +78,8 @@ class ModelTerms:
     R: np.ndarray
     J_w: np.ndarray
     dJ_w_dq: np.ndarray
+    J6: np.ndarray
+    dJ6_dq: np.ndarray
 
 
 class RobotModel:
@@ -299,6 +303,8 @@ class RobotModel:
             R=H[:3, :3],
             J_w=J6[3:],
             dJ_w_dq=acc[3:],
+            J6=J6,
+            dJ6_dq=acc,
         )
 
     def link_placement(self, q: np.ndarray, link: str) -> tuple[np.ndarray, np.ndarray]:

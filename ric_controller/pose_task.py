@@ -62,8 +62,7 @@ class PoseTask:
         """Task terms from the model's terms at one state.
 
         Args:
-            model_terms: :class:`~ric_controller.model.ModelTerms` (p, R, J, J_w, dJ_dq,
-                dJ_w_dq).
+            model_terms: :class:`~ric_controller.model.ModelTerms` (p, R, J6, dJ6_dq).
             dq: (m,) joint velocities.
             x_d: (6,) X_d: its last three entries r_d = log(R_d) give the target
                 orientation; None: R_d = R (no orientation error).
@@ -71,7 +70,7 @@ class PoseTask:
             f_world: (3,) force or (6,) wrench at the end-effector, world frame.
         """
         t = model_terms
-        J = np.vstack((t.J, t.J_w))
+        J = t.J6  # (J; J_w), the model's one frame Jacobian (fresh at each evaluate)
         if x_d is None:
             r_d, e = pin.log3(t.R), np.zeros(3)
         else:
@@ -81,7 +80,7 @@ class PoseTask:
             x=np.concatenate((t.p, r_d + e)),
             xdot=np.dot(J, dq),
             J=J,
-            dJ_dq=np.concatenate((t.dJ_dq, t.dJ_w_dq)),
+            dJ_dq=t.dJ6_dq,
             f=None if f_world is None else self.force_to_task(t.p, f_world),
         )
 
