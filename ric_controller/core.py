@@ -253,6 +253,9 @@ class ControllerCore:
         self.q_d = self._q_d_from(params)
         self.blend: Blend | None = None
         self.limits = self._limits_from(params)
+        # θ̇_d = θ̈_d = 0 of every step's target: one read-only zero vector, not two new ones
+        self._zero_m = np.zeros(m)
+        self._zero_m.flags.writeable = False
         self.trajectory = self.initial_trajectory(params["trajectory.start_s"])
         self.x_previous = self._x_start()
         # live targets: the desired contact wrench F_d (6,) world frame (None: none), the
@@ -727,9 +730,9 @@ class ControllerCore:
             self.pending_target = None
             self._move_to(position, R1, at * 1e-9)
         x_d, dx_d, ddx_d = self.trajectory.sample(t)
-        m = self.model.m
         gains = self.blended_gains(stamp)
-        target = Target(x_d, dx_d, ddx_d, self.blended_q_d(stamp), np.zeros(m), np.zeros(m))
+        zero = self._zero_m
+        target = Target(x_d, dx_d, ddx_d, self.blended_q_d(stamp), zero, zero)
         # F_d: the pose task takes a wrench, the others a force
         f_d = self.f_desired
         if f_d is not None and self.task_kind != "pose":
@@ -805,7 +808,8 @@ class ControllerCore:
         """``tau`` (m,) [Nm] clamped to the torque limits, then moved at most
         ``max_torque_step`` from the last command (each counted when it acted)."""
         # np.minimum/maximum: the same as np.clip here, without its wrapper's cost
-        limited = np.minimum(np.maximum(tau, -self.limits), self.limits)
+        limits = self.limits
+        limited = np.minimum(np.maximum(tau, -limits), limits)
         self._at_limit = bool(np.count_nonzero(limited != tau))  # for the guard
         if self._at_limit:
             self.clamped_torques += 1
