@@ -253,6 +253,9 @@ class ControllerCore:
         self.q_d = self._q_d_from(params)
         self.blend: Blend | None = None
         self.limits = self._limits_from(params)
+        # θ̇_d = θ̈_d = 0 of every step's target: one read-only zero vector, not two new ones
+        self._zero_m = np.zeros(m)
+        self._zero_m.flags.writeable = False
         self.trajectory = self.initial_trajectory(params["trajectory.start_s"])
         self.x_previous = self._x_start()
         # live targets: the desired contact wrench F_d (6,) world frame (None: none), the
@@ -704,9 +707,14 @@ class ControllerCore:
             self.moment = np.zeros(3)
         dt = None if self.last_t_ns is None else (stamp - self.last_t_ns) * 1e-9
         frame, tau_f = self.params["force_filter_frame"], self.params["force_filter_tau_s"]
+        # the model's terms at (q, dq), once: the task-frame filter takes the point p from
+        # them, and the law the rest (None: the law evaluates them)
+        terms = None
         if dt != 0.0 or tau_f <= 0:
+            if frame == "task":
+                terms = self.model.evaluate(q, dq)
             self.f_filtered = self.force_filter.update(
-                force, dt, tau_f, frame, self.model.ee_position(q) if frame == "task" else None
+                force, dt, tau_f, frame, None if terms is None else terms.p
             )
             if use_torque:  # the moment's low-pass: the force's (a pose task's
                 # coordinates are the world's, so its frame makes no difference)
@@ -722,9 +730,9 @@ class ControllerCore:
             self.pending_target = None
             self._move_to(position, R1, at * 1e-9)
         x_d, dx_d, ddx_d = self.trajectory.sample(t)
-        m = self.model.m
         gains = self.blended_gains(stamp)
-        target = Target(x_d, dx_d, ddx_d, self.blended_q_d(stamp), np.zeros(m), np.zeros(m))
+        zero = self._zero_m
+        target = Target(x_d, dx_d, ddx_d, self.blended_q_d(stamp), zero, zero)
         # F_d: the pose task takes a wrench, the others a force
         f_d = self.f_desired
         if f_d is not None and self.task_kind != "pose":
@@ -736,7 +744,11 @@ class ControllerCore:
         try:
             # φ continuous from the last measurement: a crank that fell more than π behind
             # its target is behind, not ahead (the branch nearest φ_d would say ahead).
-            parts = compute_torque(state, target, gains, self.model, self.task, self.x_previous)
+            if terms is None:
+                terms = self.model.evaluate(q, dq)
+            parts = compute_torque(
+                state, target, gains, self.model, self.task, self.x_previous, terms
+            )
             a = self.alpha(stamp)
             blend = self.blend
             if a < 1.0 and blend is not None and blend.old.mode != gains.mode:
@@ -747,7 +759,7 @@ class ControllerCore:
                     damping=gains.damping,
                 )
                 old_parts = compute_torque(
-                    state, target, old_law, self.model, self.task, self.x_previous
+                    state, target, old_law, self.model, self.task, self.x_previous, terms
                 )
                 for name in TORQUE_PARTS:
                     setattr(
@@ -796,7 +808,8 @@ class ControllerCore:
         """``tau`` (m,) [Nm] clamped to the torque limits, then moved at most
         ``max_torque_step`` from the last command (each counted when it acted)."""
         # np.minimum/maximum: the same as np.clip here, without its wrapper's cost
-        limited = np.minimum(np.maximum(tau, -self.limits), self.limits)
+        limits = self.limits
+        limited = np.minimum(np.maximum(tau, -limits), limits)
         self._at_limit = bool(np.count_nonzero(limited != tau))  # for the guard
         if self._at_limit:
             self.clamped_torques += 1
