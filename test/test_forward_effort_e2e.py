@@ -4,9 +4,10 @@ nodes on command_interface forward_effort (std_msgs/Float64MultiArray on
 paper's joint excursions.
 
 Tolerance, and why: the lockstep run is deterministic (0.62, 64.47, 67.93, 0.52 deg);
-realtime is not: the simulator applies the newest command on each tick (one period of
-delay, as a real drive), and on a loaded machine misses some deadlines and the
-controller skips some states. Measured here at 500 Hz with the machine holding the rate,
+realtime is not: the simulator applies the newest command on each tick (the answer to
+the current state when it came within the period; an older one where a deadline was
+missed), and on a loaded machine misses some deadlines and the controller skips some
+states. Measured here at 500 Hz with the machine holding the rate,
 the excursions matched the lockstep ones to 0.01 deg. On the normal scheduler with the
 machine loaded by other work (load average 8 on 2 cores) the loop misses a quarter to a
 half of its deadlines and the arm no longer tracks (tens of degrees off): so the nodes
@@ -52,10 +53,10 @@ def forward_config(tmp_path, driver_clock=False):
     # node on a CPU of its own, at SCHED_FIFO priority (a kernel that refuses it is said
     # in the node's log and the node runs on normally)
     cfg["/**"]["ros__parameters"]["rt_priority"] = 50
-    # The guard off: at 500 Hz in realtime the command comes one period late, and with
-    # that delay the paper's loop is unstable at postures of the turn (ric margin with
-    # perturb.delay_steps 1 at 500 Hz: -576 1/s at 1.636 s); the guard trips at 1.608 s,
-    # rightly (docs/safety.md). What is tested here is the command interface, as before.
+    # The guard off: where a realtime run misses deadlines its loop runs with their lag,
+    # which at postures of the turn makes the paper's loop unstable (one step of lag at
+    # 500 Hz: ric margin -576 1/s at 1.636 s), and the guard may then trip, rightly
+    # (docs/safety.md). What is tested here is the command interface, as before.
     ctl["guard.enabled"] = False
     for node, values in node_cpus().items():
         cfg[node]["ros__parameters"].update(values)
