@@ -106,6 +106,8 @@ def bench_study(
                     ric,
                     "run",
                     "--no-plot",
+                    # like for like: the in-process run beside it computes no margin either
+                    "--no-margin",
                     "--duration",
                     str(duration),
                     "--out",
