@@ -475,6 +475,7 @@ def _compare(args) -> int:
             jobs=args.jobs,
             scenario=args.scenario,
             duration=args.duration,
+            margin=not args.no_margin,
         )
     except FileExistsError as exc:  # --out holds an earlier comparison
         return _refused("compare", f"{exc}; name another --out, or remove that folder")
@@ -797,6 +798,11 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         help="simulated seconds per run (default: the scenario's ric_run.duration_s, "
         "else turn + 1 s)",
+    )
+    cp.add_argument(
+        "--no-margin",
+        action="store_true",
+        help="no stability margin after each run (stable is then the torque's signal rule)",
     )
     cp.set_defaults(func=_compare)
     sc = sub.add_parser(

@@ -146,9 +146,11 @@ def compare(
     progress=print,
     scenario: str | None = None,
     duration: float | None = None,
+    margin: bool = True,
 ) -> dict:
     """Run every mode in lockstep (``jobs`` at a time, each `ric run` its own process and
-    domain; ``duration`` [s] of simulated time, default the scenario's), then write
+    domain; ``duration`` [s] of simulated time, default the scenario's; ``margin`` false:
+    no stability margin after each run, ``stable`` then the signal rule's), then write
     ``compare.png`` and ``compare.md`` into ``out``; the metrics of every mode.
 
     Every mode runs to its end, whatever the others do. A run that was not healthy still
@@ -186,6 +188,8 @@ def compare(
             cmd += ["--scenario", str(scenario)]
         if duration is not None:
             cmd += ["--duration", repr(float(duration))]
+        if not margin:
+            cmd.append("--no-margin")
         job_list.append((mode, cmd))
     progress(f"ric compare: {len(MODES)} runs, {jobs} at a time")
     results = run_jobs(job_list, jobs, progress)

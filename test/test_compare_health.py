@@ -40,13 +40,15 @@ def test_an_unhealthy_run_keeps_its_column_and_the_comparison_exits_3_naming_it(
     # params file's ric_run section as a user would set one for a slow machine
     cfg = crank_config(tmp_path, "ric_run", **{"health.min_realtime_factor": 1000.0})
     out = tmp_path / "cmp"
-    p = compare(out, "--config", str(cfg), "--duration", "0.3")
+    # the margin is not this test's subject: --no-margin, which each run must then honour
+    p = compare(out, "--config", str(cfg), "--duration", "0.3", "--no-margin")
     assert p.returncode == 3, (p.stdout, p.stderr)
     assert "Traceback" not in p.stderr
     table = (out / "compare.md").read_text()
     assert (out / "compare.png").exists()
     for mode in MODES:
         m = json.loads((out / mode / "metrics.json").read_text())
+        assert m["stable_by"] == "signals" and not (out / mode / "margin.json").exists()
         assert not m["healthy"] and m["health"]["limits"]["min_realtime_factor"] == 1000.0
         assert f"the {mode} run was not healthy: realtime factor" in p.stderr, p.stderr
         assert f"**The `{mode}` run was not healthy**: realtime factor" in table
