@@ -236,58 +236,61 @@ def _shared(params: dict) -> dict:
 
 class Kinematics:
     """Forward kinematics of the run's arm as both nodes load it (ric_msgs_py.robot's
-    robot_text: the URDF, its probe), from recorded joint states by name.
+    robot_text: the URDF, its probe), from recorded joint states by name, through the
+    controller's model (:class:`ric_controller.model.RobotModel`, every movable joint of
+    the URDF kept).
 
     Args:
         params: a node's parameters (the shared ones are read: urdf_path, ee_link, probe.*).
         joint_names: the names of the recorded /joint_states (controlled and held joints);
-            every other joint of the URDF stays at 0.
+            every other joint of the URDF stays at 0 clipped into its limits.
     """
 
     def __init__(self, params: dict, joint_names: list[str]) -> None:
-        import pinocchio as pin
-
+        from ric_controller.model import RobotModel
         from ric_msgs_py.robot import robot_text
 
         self.shared = _shared(params)
-        self.model = pin.buildModelFromXML(robot_text(self.shared))
-        self.data = self.model.createData()
-        self._named = [(i, n) for i, n in enumerate(joint_names) if self.model.existJointName(n)]
+        # friction and gravity do not enter the kinematics
+        self.robot = RobotModel(
+            robot_text(self.shared), ee_frame=self.shared["ee_link"], friction=0.0
+        )
+        self.model = self.robot.model
+        index = {n: k for k, n in enumerate(self.robot.joint_names)}
+        # (row index, model index) of each recorded joint the model has
+        self._named = [(i, index[n]) for i, n in enumerate(joint_names) if n in index]
+        # a joint nobody records: 0 clipped into its limits (as the simulator holds it)
+        self._rest = np.clip(0.0, self.robot.lower_limits, self.robot.upper_limits)
 
-    def configuration(self, row: np.ndarray) -> np.ndarray:
-        """Pinocchio's configuration of one recorded row of positions (n,), by name (a
-        continuous joint's angle as its (cos, sin); the other joints of the URDF at 0)."""
-        from ric_controller.model import configuration_of
-
-        return configuration_of(self.model, {n: row[i] for i, n in self._named})
+    def angles(self, row: np.ndarray) -> np.ndarray:
+        """The model's joint angles (m,) [rad] of one recorded row of positions (n,), by
+        name; a joint the row does not name at its rest (0 clipped into its limits)."""
+        q = self._rest.copy()
+        for i, k in self._named:
+            q[k] = row[i]
+        return q
 
     def frames(self, q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
-        """(positions (K, 3) [m], rotations (K, 3, 3)) of ``frame`` in the world (the URDF
-        root) at every row of the recorded positions ``q`` (K, n)."""
-        import pinocchio as pin
-
-        fid = self.model.getFrameId(frame)
-        if fid >= len(self.model.frames):
-            raise ValueError(f"the URDF has no frame {frame!r}")
+        """(positions (K, 3) [m], rotations (K, 3, 3)) of the link ``frame`` in the world
+        (the URDF root) at every row of the recorded positions ``q`` (K, n)."""
+        if frame not in self.robot.link_names:
+            raise ValueError(f"the URDF has no link {frame!r}")
         p, R = np.zeros((len(q), 3)), np.zeros((len(q), 3, 3))
         for k, row in enumerate(q):
-            pin.framesForwardKinematics(self.model, self.data, self.configuration(row))
-            p[k], R[k] = self.data.oMf[fid].translation, self.data.oMf[fid].rotation
+            R[k], p[k] = self.robot.link_placement(self.angles(row), frame)
         return p, R
 
     def chain(self, q: np.ndarray, frame: str) -> np.ndarray:
         """The arm's points (K, n_joints + 2, 3) [m], world frame, at every row of ``q``
         (K, n): the base (the URDF root's origin), every joint's origin in the model's
-        order, then ``frame``'s origin; :meth:`branches` says which points are joined."""
-        import pinocchio as pin
-
-        fid = self.model.getFrameId(frame)
-        out = np.zeros((len(q), self.model.njoints + 1, 3))
+        order, then the link ``frame``'s origin; :meth:`branches` says which points are
+        joined."""
+        robot = self.robot
+        n = robot.m + 1  # the model's joints, the universe (the base) included
+        out = np.zeros((len(q), n + 1, 3))
         for k, row in enumerate(q):
-            pin.framesForwardKinematics(self.model, self.data, self.configuration(row))
-            for j in range(1, self.model.njoints):
-                out[k, j] = self.data.oMi[j].translation
-            out[k, -1] = self.data.oMf[fid].translation
+            out[k, 1:n] = robot.joint_origins(self.angles(row))
+            _, out[k, -1] = robot.link_placement(self.angles(row), frame)
         return out
 
     def branches(self, frame: str) -> list[list[int]]:
@@ -549,7 +552,7 @@ def push_yield(
     if not pushed.any():
         return out
     kin = Kinematics(ctl, series["joint_names"])
-    if link and kin.model.existFrame(link):
+    if link and link in kin.robot.link_names:
         p, _ = kin.frames(series["q"][ts >= start - 1e-9], link)
         out["link_displacement_max_mm"] = _f(np.linalg.norm(p - p[0], axis=1).max() * 1e3)
     after = ts > end + 1e-9

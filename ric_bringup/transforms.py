@@ -5,7 +5,8 @@ live in a ROS run (the monitor records its /tf and /tf_static), and through its 
 (:class:`TransformRecorder`) in an in-process run. :func:`tf_message_cdr` serializes a
 ``tf2_msgs/msg/TFMessage`` with rosbags' Jazzy type store (no rclpy needed).
 
-:class:`TransformTree` (Pinocchio, from the same URDF) places the run's crank from the
+:class:`TransformTree` (the controller's model,
+:class:`ric_controller.model.RobotModel`, from the same URDF) places the run's crank from the
 initial posture (:func:`tree_from_params`) and gives the live view its frame names; its
 joint transforms are the tests' independent check of the state publisher's.
 """
@@ -71,31 +72,33 @@ class TransformTree:
     ) -> None:
         import pinocchio as pin
 
+        from ric_controller.model import RobotModel
+
         self._pin = pin
         urdf = str(urdf_path)
-        self.model = (
-            pin.buildModelFromXML(urdf)
-            if urdf.lstrip().startswith("<")
-            else pin.buildModelFromUrdf(urdf)
-        )
-        self.data = self.model.createData()
+        joints = _urdf_joints(urdf)
+        # the controller's model, every movable joint kept (friction and gravity do not
+        # enter the kinematics); its end-effector frame the root link when the URDF has no
+        # ``ee_frame`` (a tree that only draws the arm needs none)
+        named = {n for j in joints for n in (j[0], j[2], j[3])}
+        root = next(iter(sorted({j[2] for j in joints} - {j[3] for j in joints})), None)
+        model_ee = ee_frame if ee_frame in named else (root or "universe")
+        self.robot = RobotModel(urdf, ee_frame=model_ee, friction=0.0)
+        self.model, self.data = self.robot.model, self.robot.data
         self.world_frame = world_frame
         self.ee_frame = ee_frame
         self.joint_names = [self.model.names[i] for i in range(1, self.model.njoints)]
         # every frame of the URDF by name: the frames a wrench may be given in
         self.frame_names = [f.name for f in self.model.frames]
         self._joints = []
-        children = set()
-        for name, kind, parent, child in _urdf_joints(urdf):
+        for name, kind, parent, child in joints:
             ids = []
             for link in (parent, child):
                 if not self.model.existFrame(link, pin.FrameType.BODY):
                     raise ValueError(ERR_NO_LINK.format(path=urdf_path, joint=name, link=link))
                 ids.append(self.model.getFrameId(link, pin.FrameType.BODY))
             self._joints.append((kind != "fixed", parent, child, *ids))
-            children.add(child)
-        parents = {p for _, p, _, _, _ in self._joints}
-        self.root = next(iter(sorted(parents - children)), self.model.frames[0].name)
+        self.root = root if root is not None else self.model.frames[0].name
         self.crank = None
         if crank is not None:
             centre, radius, z = crank
@@ -120,9 +123,7 @@ class TransformTree:
         (cos, sin))."""
         q = np.asarray(q, float)
         if len(q) != self.model.nq:
-            from ric_controller.model import configuration_of
-
-            q = configuration_of(self.model, dict(zip(self.joint_names, q)))
+            q = self.robot.configuration(q)
         self._pin.framesForwardKinematics(self.model, self.data, q)
 
     def static(self) -> list[Transform]:

@@ -317,6 +317,12 @@ class RobotModel:
         placement = pin.updateFramePlacement(self.model, self.data, fid)
         return placement.rotation.copy(), placement.translation.copy()
 
+    def joint_origins(self, q: np.ndarray) -> np.ndarray:
+        """The origins (m, 3) of the joints' frames, world frame [m], in the model's order,
+        at joint positions ``q`` (m,) [rad]. Returns a fresh array."""
+        pin.forwardKinematics(self.model, self.data, self.configuration(q))
+        return np.array([self.data.oMi[j].translation for j in range(1, self.model.njoints)])
+
     def ee_position(self, q: np.ndarray) -> np.ndarray:
         """End-effector position p (3,), world frame [m], at joint positions ``q`` (m,)."""
         pin.forwardKinematics(self.model, self.data, self.configuration(q))

@@ -44,3 +44,25 @@ def test_an_unknown_link_is_a_key_error():
     model = RobotModel(str(PLANAR_URDF), "ee")
     with pytest.raises(KeyError):
         model.link_placement(np.zeros(4), "joint1")  # a joint, not a link
+
+
+@pytest.mark.parametrize("urdf,ee", [(str(PLANAR_URDF), "ee"), (IIWA_URDF, IIWA_EE)])
+def test_joint_origins_are_pybullets_child_link_origins(urdf, ee):
+    # a URDF joint's frame is its child link's frame: pybullet's link state gives its origin
+    model = RobotModel(urdf, ee)
+    arm = BulletArm(urdf)
+    c = arm.client
+    try:
+        child = {c.getJointInfo(arm.body, j)[1].decode(): j for j in arm.joints}
+        rng = np.random.default_rng(11)
+        for _ in range(5):
+            q = rng.uniform(-2.5, 2.5, model.m)
+            for j, qj in zip(arm.joints, q):
+                c.resetJointState(arm.body, j, float(qj), 0.0)
+            origins = model.joint_origins(q)
+            assert origins.shape == (model.m, 3)
+            for k, name in enumerate(model.joint_names):
+                state = c.getLinkState(arm.body, child[name], computeForwardKinematics=True)
+                np.testing.assert_allclose(origins[k], state[4], atol=1e-6, err_msg=name)
+    finally:
+        arm.close()
