@@ -64,9 +64,9 @@ def command_lags(series: dict) -> np.ndarray:
 
 def lags_of_recording(path: str | Path) -> np.ndarray:
     """:func:`command_lags` of a recording's first epoch (up to its first reset)."""
-    from .metrics import split_recording
     from .monitor import STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
+    from .recording_series import split_recording
 
     topics, _ = read_recording(path)
     msgs = {t: deserialize(topics, t) for t in (*STEP_TOPICS, "/parameter_events")}

@@ -15,13 +15,14 @@ STICK_PERIOD_S = 0.1
 
 def load_run(recording: str | Path, params_file: dict | None = None) -> dict:
     """Series and parameters of a recorded run (``params_file`` for a recording without
-    its own: :func:`metrics.recording_params`), plus the arm's geometry along it."""
+    its own: :func:`recording_series.recording_params`), plus the arm's geometry along it."""
     import ric_msgs_py as contract
 
     from .config import node_params
-    from .metrics import impedance_residual, recording_params
+    from .metrics import impedance_residual
     from .monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
+    from .recording_series import recording_params
 
     topics, meta = read_recording(recording)
     msgs = {t: deserialize(topics, t) for t in (*STEP_TOPICS, contract.DIAGNOSTICS, DISTURBANCE)}
@@ -55,7 +56,7 @@ def tf_chain(topics: dict, ee_frame: str) -> dict | None:
     sent): ``state_t`` (K,) [s], the stamps of the /tf messages that move the arm, and
     ``points`` (K, n + 2, 3) [m], world frame: the origin of the root link (the arm's base),
     of the child link of every moving joint on the path from it to ``ee_frame``, base to
-    tip, then ``ee_frame``'s (as :meth:`metrics.Kinematics.chain` of a serial arm).
+    tip, then ``ee_frame``'s (as :meth:`kinematics.Kinematics.chain` of a serial arm).
     None for a recording without them (older runs)."""
     from ric_state_publisher.core import Transform, chain
 
@@ -153,11 +154,12 @@ def _geometry(series: dict, ctl: dict) -> dict:
 
 def _task_geometry(series: dict, ctl: dict, sim: dict) -> dict:
     """A position / pose run's end-effector path (forward kinematics of the recorded
-    states, :class:`metrics.Kinematics`), its target path X_d, and their errors over time
+    states, :class:`kinematics.Kinematics`), its target path X_d, and their errors over time
     (as the metrics take them), with the wall's normal force where there is one."""
     import pinocchio as pin
 
-    from .metrics import Kinematics, normal_force
+    from .kinematics import Kinematics
+    from .scenario_metrics import normal_force
 
     kin = Kinematics(ctl, series["joint_names"])
     out = {"joint_names": series["joint_names"], "ee": np.zeros((0, 3))}
@@ -331,7 +333,7 @@ def _with_chain(run: dict) -> dict:
     joint origins and its end-effector (N, n_joints + 2, 3) at each state (every tenth
     state is enough at the animation's 20 frames per second), and the polylines of its
     tree (``branches``: one per arm, finger, head)."""
-    from .metrics import Kinematics
+    from .kinematics import Kinematics
 
     s = run["series"]
     if run.get("tf") is not None:  # the run's own /tf, as a viewer sees it
