@@ -11,15 +11,14 @@ from .errors import RunError
 
 MODES = ("conventional", "ric", "consistent")
 
-ROWS = (  # (label, getter, format)
+CRANK_ROWS = (  # (label, getter, format)
     ("crank turned [deg]", lambda m: m["crank_angle_final_deg"], "{:.2f}"),
     ("crank tracking error, max [deg]", lambda m: m["crank_tracking_max_deg"], "{:.3f}"),
     ("crank tracking error, rms [deg]", lambda m: m["crank_tracking_rms_deg"], "{:.3f}"),
     ("radius error, max [mm]", lambda m: m["radius_error_max_mm"], "{:.3f}"),
-    ("joint 1 excursion [deg]", lambda m: m["joint_excursion_deg"]["joint1"], "{:.2f}"),
-    ("joint 2 excursion [deg]", lambda m: m["joint_excursion_deg"]["joint2"], "{:.2f}"),
-    ("joint 3 excursion [deg]", lambda m: m["joint_excursion_deg"]["joint3"], "{:.2f}"),
-    ("joint 4 excursion [deg]", lambda m: m["joint_excursion_deg"]["joint4"], "{:.2f}"),
+)
+# after a joint excursion row per joint of the run's (crank_rows)
+CRANK_TAIL_ROWS = (
     ("peak torque [Nm]", lambda m: m["peak_torque_nm"], "{:.1f}"),
     ("impedance residual rms, phi [Nm]", lambda m: m["ee_impedance_residual_rms"]["phi"], "{:.4f}"),
     ("impedance residual rms, r [N]", lambda m: m["ee_impedance_residual_rms"]["r"], "{:.4f}"),
@@ -41,6 +40,24 @@ def _nested(key: str, sub: str):
     return lambda m: m[key][sub]
 
 
+def _excursion_rows(m: dict, label=str) -> list:
+    """A row per joint of ``m`` (one mode's metrics): its excursion, labelled by
+    ``label`` of its name."""
+    return [
+        (f"{label(j)} excursion [deg]", _nested("joint_excursion_deg", j), "{:.2f}")
+        for j in m["joint_excursion_deg"]
+    ]
+
+
+def crank_rows(m: dict) -> tuple:
+    """The rows of a polar (crank) run's table, the paper's (``m``: one mode's metrics,
+    for the arm's joint names): the crank's, each joint's excursion, the torque's and the
+    impedance residual's."""
+    from .study import joint_label  # the paper's joint1 as "joint 1", as it always was
+
+    return CRANK_ROWS + tuple(_excursion_rows(m, joint_label)) + CRANK_TAIL_ROWS
+
+
 def task_rows(m: dict) -> tuple:
     """The rows of a position / pose run's table (``m``: one mode's metrics, for the
     joint names and what the run had: a wall, a disturbance)."""
@@ -50,10 +67,7 @@ def task_rows(m: dict) -> tuple:
         ("orientation error, max [deg]", lambda m: m["orientation_error_max_deg"], "{:.3f}"),
         ("orientation error, rms [deg]", lambda m: m["orientation_error_rms_deg"], "{:.3f}"),
     ]
-    rows += [
-        (f"{j} excursion [deg]", _nested("joint_excursion_deg", j), "{:.2f}")
-        for j in m["joint_excursion_deg"]
-    ]
+    rows += _excursion_rows(m)
     rows += [
         (f"{j} posture error, max [deg]", _nested("posture_error_max_deg", j), "{:.3f}")
         for j in m.get("posture_error_max_deg", {})
@@ -106,10 +120,12 @@ def task_rows(m: dict) -> tuple:
 
 def compare_table(metrics: dict) -> str:
     """Markdown table of the metrics of each mode (columns in ``metrics`` order): the
-    paper's rows for a polar (crank) run, :func:`task_rows` for a position / pose run."""
+    paper's rows for a polar (crank) run (:func:`crank_rows`), :func:`task_rows` for a
+    position / pose run."""
     modes = list(metrics)
     first = metrics[modes[0]]
-    rows = (ROWS if first.get("task", "polar") == "polar" else task_rows(first)) + VERDICT_ROWS
+    polar = first.get("task", "polar") == "polar"
+    rows = (crank_rows(first) if polar else task_rows(first)) + VERDICT_ROWS
     lines = [
         "| metric | " + " | ".join(f"`{m}`" for m in modes) + " |",
         "|---|" + "---:|" * len(modes),

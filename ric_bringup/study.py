@@ -118,7 +118,6 @@ ERR_SCENARIO = (
     "give the scenario as the spec's 'scenario:' or as a grid axis "
     "'scenario: [...]', not both, and not as a random draw"
 )
-WEIGHTED = (0, 3)  # joints 1 and 4, the joints the paper's weighting favours
 ELEMENTS = re.compile(r"^(?P<name>[^\[\]]+)\[(?P<idx>\d+(?:\s*,\s*\d+)*)\]$")
 ERR_ELEMENT = (
     "parameter {name!r}: {param!r} of the config is not a list with elements "
@@ -257,11 +256,39 @@ def scenario_of(row: dict, spec: dict):
 
 
 def weighted_joints(base: dict) -> tuple[int, ...]:
-    """The joints the factor scales: those weighted above the smallest weight in ``base``
-    (controller parameters): the paper's joints 1 and 4, a scenario's null-space joint;
-    joints 1 and 4 when every weight is the same."""
+    """The joints the factor scales (indices into the controlled joints): those weighted
+    above the smallest weight in ``base`` (controller parameters): the paper's joints 1
+    and 4, a scenario's null-space joint; every joint when every weight is the same or
+    ``base`` has none (as metrics' posture error takes them)."""
     w = [float(x) for x in base.get("weight") or []]
-    return (tuple(i for i, x in enumerate(w) if x > min(w)) or WEIGHTED) if w else WEIGHTED
+    held = tuple(i for i, x in enumerate(w) if x > min(w)) if w else ()
+    return held or tuple(range(len(w) or len(base.get("M_j_des") or [])))
+
+
+def joint_label(name: str) -> str:
+    """A joint's name as a table's label: ``joint4`` as "joint 4" (the paper's arm's
+    names), any other name as it is."""
+    m = re.fullmatch(r"joint(\d+)", name)
+    return f"joint {m[1]}" if m else name
+
+
+def joints_text(held: tuple[int, ...]) -> str:
+    """Joint indices (from 0) in words, numbered from 1: "joint 3", "joints 1 and 4",
+    "joints 1, 2 and 5"."""
+    n = [str(i + 1) for i in held]
+    if len(n) < 2:
+        return "joint " + "".join(n)
+    return "joints " + ", ".join(n[:-1]) + " and " + n[-1]
+
+
+def weighted_names(row: dict, prefix: str = "joint_excursion_deg.") -> list[str]:
+    """The weighted joints' names of a study row (flattened metrics): those with a
+    ``posture_error_max_deg.<name>`` column (metrics computes it for the weighted joints
+    only), in the order of the row's ``prefix`` columns; every joint of those columns when
+    the row has no posture error (a table written before it was kept)."""
+    names = [c[len(prefix) :] for c in row if c.startswith(prefix) and _has(row, c)]
+    held = [n for n in names if _has(row, f"posture_error_max_deg.{n}")]
+    return held or names
 
 
 def scaled_gains(base: dict, factor: float) -> dict:
@@ -373,7 +400,13 @@ CRANK_ONLY = ("crank_tracking_max_deg", "crank_tracking_rms_deg")  # NaN without
 def _run_row(row: dict, spec: dict, out_dir: str, transport: str) -> dict:
     m, run_dir = run_metrics(row, spec, out_dir, transport)
     crank = m.get("task", "polar") == "polar"
-    keep = KEEP if crank else tuple(k for k in KEEP if k not in CRANK_ONLY) + TASK_KEEP
+    # a crank run's posture error too: its columns name the weighted joints (the
+    # summary's excursion columns, :func:`weighted_names`)
+    keep = (
+        KEEP + ("posture_error_max_deg",)
+        if crank
+        else tuple(k for k in KEEP if k not in CRANK_ONLY) + TASK_KEEP
+    )
     # the file's name in the run's folder; the driver, which stores the folder, makes it
     # the path there (store_artifacts)
     params_file = run_dir / PARAMS
@@ -1098,13 +1131,14 @@ def unhealthy_rows(rows: list[dict]) -> list[dict]:
     return [r for r in rows if not r.get("error") and str(r.get("healthy")) == "False"]
 
 
-# a crank run's (the paper's), then a position / pose run's (a scenario's: its weighted
-# joints' posture error, a column per joint: `.*`), then any run's
+WEIGHTED_EXCURSION = "joint_excursion_deg.<weighted>"  # a column per weighted joint
+# a crank run's (the paper's: its weighted joints' excursion, a column per joint), then a
+# position / pose run's (a scenario's: its weighted joints' posture error, a column per
+# joint: `.*`), then any run's
 SUMMARY_METRICS = (
     "crank_tracking_max_deg",
     "crank_tracking_rms_deg",
-    "joint_excursion_deg.joint1",
-    "joint_excursion_deg.joint4",
+    WEIGHTED_EXCURSION,
     "position_error_max_mm",
     "position_error_rms_mm",
     "orientation_error_max_deg",
@@ -1114,13 +1148,26 @@ SUMMARY_METRICS = (
 )
 
 
+def _weighted_excursion(rows: list[dict]) -> list[str]:
+    """The excursion columns of the weighted joints of ``rows`` (:func:`weighted_names`)."""
+    names = dict.fromkeys(n for r in rows for n in weighted_names(r))
+    return [f"joint_excursion_deg.{n}" for n in names]
+
+
 def summary_metrics(rows: list[dict]) -> list[str]:
     """The columns of :data:`SUMMARY_METRICS` that ``rows`` have values in (``x.*``: every
-    such ``x.<name>`` column)."""
+    such ``x.<name>`` column; :data:`WEIGHTED_EXCURSION`: the weighted joints' excursion,
+    of crank runs; the posture error columns, of position / pose runs)."""
     columns = list(dict.fromkeys(c for r in rows for c in r if _has(r, c)))
+    crank = [r for r in rows if _has(r, "crank_tracking_max_deg")]
     out = []
     for m in SUMMARY_METRICS:
-        if m.endswith(".*"):
+        if m == WEIGHTED_EXCURSION:
+            out += [c for c in _weighted_excursion(crank) if c in columns]
+        elif m == "posture_error_max_deg.*":  # a pose run's; a crank run's names joints
+            if any(_has(r, "position_error_max_mm") for r in rows):
+                out += sorted(c for c in columns if c.startswith(m[:-1]))
+        elif m.endswith(".*"):
             out += sorted(c for c in columns if c.startswith(m[:-1]))
         elif m in columns:
             out.append(m)
@@ -1148,9 +1195,9 @@ def _verdict_kind(rows: list[dict]) -> str:
 def write_summary(spec: StudySpec, rows: list[dict], out: Path) -> Path:
     """``summary.md``: per grid cell, the runs, the failures, how many were stable, and
     mean / max of the metrics its runs have (of :data:`SUMMARY_METRICS`: a crank run's
-    tracking and joints 1 and 4, a pose run's end-effector and posture errors); a table
-    per scenario of a ``scenario`` axis. Axes of one value are stated above the tables,
-    not repeated in every row."""
+    tracking and its weighted joints' excursion (the paper's joints 1 and 4), a pose run's
+    end-effector and posture errors); a table per scenario of a ``scenario`` axis. Axes
+    of one value are stated above the tables, not repeated in every row."""
     fixed = {n: v[0] for n, v in spec.grid.items() if len(v) == 1}
     by = [n for n in spec.grid if n not in fixed and n != SCENARIO]
     text = (
@@ -1193,8 +1240,8 @@ FIGURE_KINDS = (
     (
         "crank_tracking_max_deg",
         "crank tracking error, max [deg]",
-        ("joint_excursion_deg.joint1", "joint_excursion_deg.joint4"),
-        "excursion of joints 1 and 4, max [deg]",
+        (WEIGHTED_EXCURSION,),
+        "excursion of the weighted joints, max [deg]",
     ),
     (
         "position_error_max_mm",
@@ -1206,7 +1253,12 @@ FIGURE_KINDS = (
 
 
 def _weighted(row: dict, columns: tuple) -> float:
-    """The largest of the ``columns`` of ``row`` (one ending in '.': every such column)."""
+    """The largest of the ``columns`` of ``row`` (one ending in '.': every such column;
+    :data:`WEIGHTED_EXCURSION`: the weighted joints' excursion columns)."""
+    if WEIGHTED_EXCURSION in columns:
+        columns = tuple(c for c in columns if c != WEIGHTED_EXCURSION) + tuple(
+            _weighted_excursion([row])
+        )
     v = [
         _number(row[c])
         for c in row

@@ -28,11 +28,12 @@ from pathlib import Path
 
 from .study import (
     FACTOR,
-    WEIGHTED,
     LocalEngine,
     StudySpec,
     base_params,
     expand,
+    joint_label,
+    joints_text,
     params_of,
     run_metrics,
     run_rows,
@@ -158,19 +159,20 @@ def judge(m: dict) -> dict:
     """One sweep row from a run's metrics; the verdict is the run's own (``stable``,
     from its torque signal). A position / pose run's row has the end-effector's position
     and orientation error in place of the crank's tracking, and the excursion of its
-    weighted joints (those of ``posture_error_max_deg``) in place of joints 1 and 4."""
+    weighted joints (those of ``posture_error_max_deg``) in place of each one's. A crank
+    run's row has a ``<joint>_deg`` column per weighted joint, its excursion (the paper's
+    ``joint1_deg``, ``joint4_deg``)."""
     exc = m["joint_excursion_deg"]
+    held = list(m.get("posture_error_max_deg") or exc)
     if m.get("task", "polar") == "polar":
         row = {
-            "joint1_deg": exc["joint1"],
-            "joint4_deg": exc["joint4"],
-            "weighted_excursion_deg": max(exc["joint1"], exc["joint4"]),
+            **{f"{j}_deg": exc[j] for j in held},
+            "weighted_excursion_deg": max(exc[j] for j in held),
             "tracking_max_deg": m["crank_tracking_max_deg"],
             "tracking_rms_deg": m["crank_tracking_rms_deg"],
             "residual_rms_phi": m["ee_impedance_residual_rms"].get("phi", math.nan),
         }
     else:
-        held = list(m.get("posture_error_max_deg") or exc)
         row = {
             "weighted_excursion_deg": max(exc[j] for j in held),
             "position_error_max_mm": m["position_error_max_mm"],
@@ -234,11 +236,21 @@ def _track(r: dict) -> str:
     )
 
 
+def _joint_columns(r: dict) -> list[str]:
+    """The ``<joint>_deg`` columns of a crank run's sweep row (:func:`judge`), in its
+    order: those of no other meaning (not one of judge's others, not a parameter's)."""
+    return [
+        k for k in r if k.endswith("_deg") and k not in _JUDGED and not any(c in k for c in ".[")
+    ]
+
+
 def sweep_table(axes: list, rows: dict) -> str:
     names = [n for n, _ in axes]
     polar = _polar(rows)
+    joints = list(dict.fromkeys(k for r in rows.values() for k in _joint_columns(r)))
     head = (
-        "joint 1 [deg] | joint 4 [deg] | tracking max [deg] | tracking rms [deg]"
+        "".join(f"{joint_label(k[: -len('_deg')])} [deg] | " for k in joints)
+        + "tracking max [deg] | tracking rms [deg]"
         if polar
         else "weighted joints, excursion max [deg] | position error max [mm] | "
         "position error rms [mm] | orientation error max [deg]"
@@ -246,12 +258,14 @@ def sweep_table(axes: list, rows: dict) -> str:
     lines = [
         "| " + " | ".join(names) + f" | {head} | peak torque [Nm] | at limit [%] | "
         "rate-limited [%] | ripple rms [Nm] | margin [1/s] | stable |",
-        "|" + "---:|" * len(names) + "---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+        # right-aligned numbers: the axes, the run's (its joints' and tracking's, or the
+        # pose errors), the torque's and the margin; the verdict
+        "|" + "---:|" * (len(names) + (len(joints) + 2 if polar else 4) + 5) + "---|",
     ]
     for key, r in rows.items():
         cells = (
-            f"{r['joint1_deg']:.2f} | {r['joint4_deg']:.2f} | "
-            f"{r['tracking_max_deg']:.3f} | {r['tracking_rms_deg']:.3f} | "
+            "".join(f"{r[k]:.2f} | " if k in r else "- | " for k in joints)
+            + f"{r['tracking_max_deg']:.3f} | {r['tracking_rms_deg']:.3f} | "
             if polar
             else f"{r['weighted_excursion_deg']:.2f} | {r['position_error_max_mm']:.3f} "
             f"| {r['position_error_rms_mm']:.3f} | {r['orientation_error_max_deg']:.3f} | "
@@ -403,10 +417,9 @@ def sweep_runner(row: dict, spec: dict, out_dir: str, transport: str = "inproc")
 
 
 _INTS = ("rejected_inputs", "missed_deadlines")
-# judge's columns: a crank run's, a position / pose run's, both
+# judge's columns (besides a crank run's weighted joints', `<joint>_deg`): a crank
+# run's, a position / pose run's, both
 _JUDGED = (
-    "joint1_deg",
-    "joint4_deg",
     "weighted_excursion_deg",
     "tracking_max_deg",
     "tracking_rms_deg",
@@ -431,7 +444,8 @@ def _typed(row: dict) -> dict:
     """A sweep row as :func:`judge` gives it, from a study row (its table's text when
     read back: the floats' text is their repr, so the numbers are the same; a column
     the run's task has not is empty there, and left out)."""
-    out = {}
+    # a crank run's joints first, as judge has them
+    out = {k: float(row[k]) for k in _joint_columns(row) if row[k] not in ("", None)}
     for k in _JUDGED:
         v = row.get(k, "")
         if v == "":
@@ -513,11 +527,7 @@ def sweep(
         )
     rows = {tuple(r["inputs"][n] for n in names): _typed(res) for r, res in zip(rows, results)}
     held = weighted_joints(base)
-    joints = (
-        "joints 1 and 4"
-        if held == WEIGHTED
-        else "joint" + "s" * (len(held) > 1) + " " + ", ".join(str(i + 1) for i in held)
-    )
+    joints = joints_text(held)
     from .metrics import RATE_LIMITED_LIMIT, RIPPLE_GROWTH_LIMIT, RIPPLE_LIMIT_NM, SATURATION_LIMIT
 
     (out / "sweep.md").write_text(

@@ -1,7 +1,8 @@
 """`ric tune SPEC.yaml`: the gains that minimise an objective under constraints, searched
 in rounds of study runs on the study's engines (this machine's processes or Ray).
 
-A spec (YAML)::
+A spec (YAML; this one the paper's arm's, whose joints are named ``joint1`` .. ``joint4``
+and weighted at 0 and 3: a metric of a joint names it as the arm does)::
 
     name: tune_ric
     config: config/crank_task.yaml     # the params file every run starts from

@@ -248,7 +248,7 @@ def test_nodes_end_with_an_orchestrator_killed_outright(tmp_path):
 def test_compare_writes_the_figure_and_a_table_of_the_runs_metrics(compare_dir, runs):
     from PIL import Image
 
-    from ric_bringup.compare import ROWS
+    from ric_bringup.compare import crank_rows
 
     with Image.open(compare_dir / "compare.png") as img:
         assert img.size[0] > 1200 and img.size[1] > 800
@@ -258,7 +258,7 @@ def test_compare_writes_the_figure_and_a_table_of_the_runs_metrics(compare_dir, 
         for line in table.splitlines()
         if line.startswith("| ")
     }
-    for label, get, fmt in ROWS:
+    for label, get, fmt in crank_rows(runs[MODES[0]]["metrics"]):
         cells = [c.strip() for c in lines[label].strip("|").split("|")[1:]]
         assert cells == [fmt.format(get(runs[m]["metrics"])) for m in MODES], label
 

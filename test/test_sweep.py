@@ -92,6 +92,7 @@ def test_small_sweep_writes_table_and_figure_equal_to_single_runs(tmp_path):
 
 def test_scaled_gains_scale_only_joints_1_and_4():
     base = {
+        "weight": [50.0, 1.0, 1.0, 50.0],  # the paper's: joints 1 and 4 weighted
         "M_j_des": [1.0, 2.0, 3.0, 4.0],
         "B_j_des": [1.0, 1.0, 1.0, 1.0],
         "K_j_des": [10.0, 20.0, 30.0, 40.0],

@@ -153,7 +153,7 @@ def test_compare_writes_the_three_mode_table_and_figure_of_a_scenario(tmp_path):
 
 
 def test_the_paper_keeps_its_table():
-    from ric_bringup.compare import ROWS, VERDICT_ROWS
+    from ric_bringup.compare import VERDICT_ROWS
 
     m = {
         "task": "polar",
@@ -170,7 +170,22 @@ def test_the_paper_keeps_its_table():
     lines = compare_table({"ric": m}).splitlines()[2:]
     # the paper's rows, then the verdict's (stable, the weakest margin)
     names = [line.split(" | ")[0].lstrip("| ") for line in lines]
-    assert names == [r[0] for r in ROWS + VERDICT_ROWS]
+    paper = [
+        "crank turned [deg]",
+        "crank tracking error, max [deg]",
+        "crank tracking error, rms [deg]",
+        "radius error, max [mm]",
+        "joint 1 excursion [deg]",
+        "joint 2 excursion [deg]",
+        "joint 3 excursion [deg]",
+        "joint 4 excursion [deg]",
+        "peak torque [Nm]",
+        "impedance residual rms, phi [Nm]",
+        "impedance residual rms, r [N]",
+        "control steps",
+        "wall time [s]",
+    ]
+    assert names == paper + [r[0] for r in VERDICT_ROWS]
     assert load_config(scenario_path("paper"))  # the default scenario is there
 
 
