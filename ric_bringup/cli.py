@@ -827,8 +827,9 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="NAME=V1,V2,...",
-        help="a parameter to sweep: 'factor' (joint impedance of joints 1 and 4 "
-        "scaled), ric_sim.PARAM or ric_controller.PARAM; repeat for a grid "
+        help="a parameter to sweep: 'factor' (joint impedance of the weighted joints "
+        "scaled: those whose weight is above the smallest, joints 1 and 4 of the paper's "
+        "arm), ric_sim.PARAM or ric_controller.PARAM; repeat for a grid "
         "(the figure shows the first two with several values; one value "
         "fixes a parameter for every run)",
     )

@@ -40,6 +40,7 @@ UNIT = {
     "test_world_arms.py",
     "test_world_features.py",
     "test_world_ft.py",
+    "test_weighted_joints.py",
 }
 NODE = {
     "test_cdr.py",
