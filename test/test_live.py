@@ -29,6 +29,11 @@ def live(tmp_path_factory):
     # each node on a CPU of its own where the machine has two (the cpu parameter)
     cfg = prepare_config(mode="ric", lockstep=False, params=node_cpus())
     cfg["ric_sim"]["ros__parameters"]["rate_hz"] = RATE_HZ
+    # The guard off: these tests switch laws and targets without a blend, and the jump can
+    # hold the torques at their limits long enough for the guard to trip and hold the arm
+    # (a third of the runs of the projector test did), which is test_guard.py's subject,
+    # not these tests'
+    cfg["ric_controller"]["ros__parameters"]["guard.enabled"] = False
     started_ns = []  # when ~/start was called, on the clock of the monitor's receive times
     start = Monitor.start_simulation
 
