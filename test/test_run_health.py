@@ -78,6 +78,10 @@ def test_the_issues_run_is_unhealthy_and_a_normal_one_healthy():
 def config_file(tmp_path, **sim):
     cfg = yaml.safe_load((CONFIG / "crank_task.yaml").read_text())
     cfg["ric_sim"]["ros__parameters"].update(sim)
+    # The guard off: these tests are about health and its exit codes; a realtime run's
+    # missed deadlines can make its loop unstable and trip the guard (exit 4, test_guard.py's
+    # subject), as one of them did on a fresh clone (ripple growth at 0.866 s at 500 Hz)
+    cfg["ric_controller"]["ros__parameters"]["guard.enabled"] = False
     path = tmp_path / "task.yaml"
     path.write_text(yaml.safe_dump(cfg))
     return path
