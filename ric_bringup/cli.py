@@ -235,8 +235,8 @@ def _bad_run_inputs(args) -> str | None:
     import math
 
     from .errors import RunError
-    from .orchestrator import health_limits
-    from .scenarios import load_run_config, run_params
+    from .running.orchestrator import health_limits
+    from .running.scenarios import load_run_config, run_params
 
     duration = getattr(args, "duration", None)
     if duration is not None and not (math.isfinite(duration) and duration > 0):
@@ -257,7 +257,7 @@ def _bad_run_inputs(args) -> str | None:
 
 
 def _run(args) -> int:
-    from .orchestrator import (
+    from .running.orchestrator import (
         HEALTH_LIMITS,
         Interrupted,
         RunError,
@@ -354,7 +354,7 @@ def _run(args) -> int:
     if tty:
         print()
     print(format_summary(m))
-    from .bag import bag_file
+    from .record.bag import bag_file
 
     if args.record == "bag":
         print(
@@ -364,11 +364,11 @@ def _run(args) -> int:
     if args.record != "none":
         print(f"metrics: {m['out']}/metrics.json")
     if not args.no_plot:
-        from .plots import plot_run
+        from .analysis.plots import plot_run
 
         for path in plot_run(m["out"]):
             print(f"figure: {path}")
-    from .control_verdict import CONTROL_FAILED_EXIT
+    from .analysis.control_verdict import CONTROL_FAILED_EXIT
 
     failed = not m.get("control_ok", True)
     if failed:  # a CI that runs ric run fails when the controller fails
@@ -387,8 +387,8 @@ def _partial_metrics(out) -> None:
     """After an early end, the metrics of what was recorded, if anything was."""
     from pathlib import Path
 
-    from .bag import bag_file
-    from .metrics import metrics_from_recording
+    from .analysis.metrics import metrics_from_recording
+    from .record.bag import bag_file
 
     rec = Path(out) if out else None
     try:
@@ -416,7 +416,7 @@ def _params_file(args) -> dict | None:
     (None: the recording's own)."""
     if not (args.scenario or args.config):
         return None
-    from .scenarios import load_run_config
+    from .running.scenarios import load_run_config
 
     return load_run_config(args.config, args.scenario)
 
@@ -424,9 +424,9 @@ def _params_file(args) -> dict | None:
 def _metrics(args) -> int:
     from pathlib import Path
 
+    from .analysis.metrics import metrics_from_recording
     from .errors import RunError
-    from .metrics import metrics_from_recording
-    from .orchestrator import format_summary
+    from .running.orchestrator import format_summary
 
     try:
         m = metrics_from_recording(args.recording, params_file=_params_file(args))
@@ -435,7 +435,7 @@ def _metrics(args) -> int:
     m.setdefault("wall_time_s", float("nan"))
     m.setdefault("realtime_factor", float("nan"))
     rec = Path(args.recording)
-    from .margin import saved_margin, verdict
+    from .analysis.margin import saved_margin, verdict
 
     verdict(m, saved_margin(rec))  # the margin its run computed, when it did
     out = (
@@ -450,8 +450,8 @@ def _metrics(args) -> int:
 
 
 def _plot(args) -> int:
+    from .analysis.plots import plot_run
     from .errors import RunError
-    from .plots import plot_run
 
     try:
         paths = plot_run(args.dir, params_file=_params_file(args))
@@ -463,8 +463,8 @@ def _plot(args) -> int:
 
 
 def _compare(args) -> int:
-    from .compare import CompareFailed, compare, unhealthy
     from .errors import RunError
+    from .studies.compare import CompareFailed, compare, unhealthy
 
     if why := _bad_run_inputs(args):  # before any of the three runs starts
         return _refused("compare", why)
@@ -503,7 +503,7 @@ def _compare(args) -> int:
 
 
 def _scenarios(args) -> int:
-    from .scenarios import list_scenarios
+    from .running.scenarios import list_scenarios
 
     rows = list_scenarios()
     width = max(len(n) for n, _ in rows)
@@ -525,8 +525,8 @@ def _params(args) -> int:
 
 def _sweep(args) -> int:
     from .errors import RunError
-    from .study import engine_of
-    from .sweep import FACTOR, MODE_AXIS, PROJECTIONS, cell_name, parse_axis, sweep
+    from .studies.study import engine_of
+    from .studies.sweep import FACTOR, MODE_AXIS, PROJECTIONS, cell_name, parse_axis, sweep
 
     try:
         axes = [parse_axis(a) for a in args.axis]
@@ -729,8 +729,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="do not draw the figures nor the animation (ric plot draws them later)",
     )
-    from .margin import add_parser as margin_parser
-    from .margin import add_run_options as margin_options
+    from .analysis.margin import add_parser as margin_parser
+    from .analysis.margin import add_run_options as margin_options
 
     margin_options(r)
     r.add_argument(
@@ -745,7 +745,7 @@ def build_parser() -> argparse.ArgumentParser:
         "3 naming each; shares are of the run's steps (defaults per simulation mode: "
         "lockstep / realtime)",
     )
-    from .orchestrator import HEALTH_LIMITS
+    from .running.orchestrator import HEALTH_LIMITS
 
     what = {
         "max_missed_deadline_share": "steps whose command missed its deadline",
@@ -856,7 +856,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _run_config(sw)
     sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
-    from .study import add_engine_options
+    from .studies.study import add_engine_options
 
     add_engine_options(sw, out_default=None, jobs=False)  # --engine, --address, --transport
     sw.set_defaults(func=_sweep)
@@ -912,7 +912,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return controller_main(["ric_controller", *argv[1:]])
     if argv and argv[0] == "scenario":  # ric scenario new ...: its own options
-        from .scenario_new import main as scenario_main
+        from .studies.scenario_new import main as scenario_main
 
         return scenario_main(argv[1:])
     if argv and argv[0] == "state-publisher":
@@ -920,8 +920,8 @@ def main(argv: list[str] | None = None) -> int:
 
         return state_publisher_main(["ric_state_publisher", *argv[1:]])
     if argv and argv[0] in ("study", "tune"):  # their own options (ric study --help)
-        from .study import main as study_main
-        from .tune import main as tune_main
+        from .studies.study import main as study_main
+        from .studies.tune import main as tune_main
 
         return {"study": study_main, "tune": tune_main}[argv[0]](argv[1:])
     args = build_parser().parse_args(argv)

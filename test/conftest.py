@@ -13,7 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ric_bringup.rosenv import reserve_domain, ros_environment  # noqa: E402
+from ric_bringup.running.rosenv import reserve_domain, ros_environment  # noqa: E402
 
 _RESERVATION = reserve_domain()
 os.environ.update(ros_environment(_RESERVATION.domain_id))
@@ -50,21 +50,21 @@ def _clean_shared_memory():
     yield
     if os.environ.get("PYTEST_XDIST_WORKER"):
         return
-    from ric_bringup.shm import remove_stale_fastdds_files
+    from ric_bringup.running.shm import remove_stale_fastdds_files
 
     remove_stale_fastdds_files()
 
 
 @pytest.fixture(scope="session", autouse=True)
 def _no_fastdds_file_left_by_a_run():
-    """Every run (a :class:`ric_bringup.orchestrator.System`) leaves no Fast DDS file in
+    """Every run (a :class:`ric_bringup.running.orchestrator.System`) leaves no Fast DDS file in
     /dev/shm: the files its node processes and this process used while it ran (taken once
     the nodes are up and again before they are stopped, so a node killed meanwhile counts)
     must not be stale once it has ended. Only this run's files: other test sessions may be
     running on the machine."""
     from procs import fastdds_files_of, left_behind
 
-    from ric_bringup.orchestrator import System
+    from ric_bringup.running.orchestrator import System
 
     enter, exit_ = System.__enter__, System.__exit__
 

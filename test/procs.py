@@ -93,8 +93,8 @@ def fastdds_files_of(pids) -> set[str]:
 
 def left_behind(files) -> list[str]:
     """Those of ``files`` that are still in /dev/shm and stale (no living process maps or
-    locks them, see ric_bringup.shm): what processes that are gone left."""
-    from ric_bringup.shm import stale_fastdds_files
+    locks them, see ric_bringup.running.shm): what processes that are gone left."""
+    from ric_bringup.running.shm import stale_fastdds_files
 
     stale = {str(p) for p in stale_fastdds_files()}
     return sorted(f for f in files if f in stale)
@@ -103,6 +103,6 @@ def left_behind(files) -> list[str]:
 def clean_exit_codes() -> dict[str, int]:
     """The exit codes of a run's nodes that all stopped cleanly: the simulator, the
     controller and, where tf2_msgs is installed, the state publisher."""
-    from ric_bringup.live_tf import NODE, tf_available
+    from ric_bringup.record.live_tf import NODE, tf_available
 
     return {"ric_sim": 0, "ric_controller": 0, **({NODE: 0} if tf_available() else {})}

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from PIL import Image, ImageChops
 
-from ric_bringup.animation import FPS, animate, frame, frame_times, target_points
+from ric_bringup.analysis.animation import FPS, animate, frame, frame_times, target_points
 
 
 def _run(t_end: float, moving_until: float) -> dict:
@@ -85,8 +85,8 @@ def test_an_arm_in_space_shows_its_points_and_pose_target_in_two_views(tmp_path)
 def test_a_tree_is_drawn_branch_by_branch(tmp_path):
     """A 'Y': base 0 -> 1, which carries two arms 2 and 3; drawn as two polylines (0-1-2
     and 1-3), never the one line 0-1-2-3 that would join the two tips."""
-    from ric_bringup.animation import branches
-    from ric_bringup.metrics import tree_polylines
+    from ric_bringup.analysis.animation import branches
+    from ric_bringup.analysis.metrics import tree_polylines
 
     assert tree_polylines({1: 0, 2: 1, 3: 1}) == [[0, 1, 2], [1, 3]]
     assert tree_polylines({1: 0, 2: 1, 3: 2}) == [[0, 1, 2, 3]]  # a chain: one line
@@ -135,7 +135,7 @@ def test_a_frame_shows_its_time_alone_with_no_trace_of_earlier_frames(tmp_path):
 def test_the_gif_palette_keeps_the_colours_it_was_chosen_from():
     """Colours of the frame the palette comes from come back exactly (the white
     background stays white); a colour it did not see goes to its nearest entry."""
-    from ric_bringup.animation import Palette
+    from ric_bringup.analysis.animation import Palette
 
     rng = np.random.default_rng(3)
     colours = np.vstack([[255, 255, 255], [31, 119, 180], rng.integers(0, 256, (40, 3))])

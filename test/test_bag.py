@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ric_bringup.bag import BagRecorder, bag_file, qos_from_rclpy, typestore
-from ric_bringup.recording import read_recording
+from ric_bringup.record.bag import BagRecorder, bag_file, qos_from_rclpy, typestore
+from ric_bringup.record.recording import read_recording
 
 STORE = typestore()
 

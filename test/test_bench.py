@@ -111,7 +111,7 @@ def test_realtime_figure_draws_latencies_misses_and_stalls(tmp_path):
 
 
 def test_a_light_run_returns_the_simulators_timing_log():
-    from ric_bringup.orchestrator import prepare_config
+    from ric_bringup.running.orchestrator import prepare_config
 
     r = bench._light_run(
         prepare_config(mode="ric", lockstep=True), 0.2, low_latency=False, timing=True

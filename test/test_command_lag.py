@@ -1,5 +1,5 @@
-"""A realtime run's command lags (ric_bringup.command_lag) and the stability margin that
-replays them (ric_bringup.margin): the lags measured on series whose answer is known by
+"""A realtime run's command lags (ric_bringup.analysis.command_lag) and the stability margin that
+replays them (ric_bringup.analysis.margin): the lags measured on series whose answer is known by
 construction and on a realtime run's bag against the simulator's own count of missed
 deadlines; a replayed constant lag against the simulator's measurement delay of as many
 steps (the same linear loop), and a replayed lag of 0 against the lockstep margin."""
@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ric_bringup import command_lag as cl
-from ric_bringup import margin as mg
-from ric_bringup.scenarios import prepare_config
+from ric_bringup.analysis import command_lag as cl
+from ric_bringup.analysis import margin as mg
+from ric_bringup.running.scenarios import prepare_config
 
 
 def _series(applied_from: list[int | None], answered: list[int]) -> dict:
@@ -96,7 +96,7 @@ def test_a_replayed_constant_lag_is_a_measurement_delay_of_as_many_steps():
 
 def test_a_lockstep_runs_bag_has_lag_zero_and_no_realtime_lags(tmp_path):
     """An in-process (lockstep) run's bag: every step applied its own state's answer."""
-    from ric_bringup.orchestrator import run
+    from ric_bringup.running.orchestrator import run
 
     run(duration=0.2, out=tmp_path / "r", transport="inproc")
     lags = cl.lags_of_recording(tmp_path / "r")
@@ -131,8 +131,8 @@ def test_a_realtime_run_replays_its_measured_lags(tmp_path):
     lags = cl.lags_of_recording(r.out)
     assert lag == cl.summary(lags) and lag["steps"] == m["steps"] == 600
     assert "command lags replayed" in out
-    from ric_bringup.monitor import STEP_TOPICS, series_from_messages
-    from ric_bringup.recording import deserialize, read_recording
+    from ric_bringup.record.monitor import STEP_TOPICS, series_from_messages
+    from ric_bringup.record.recording import deserialize, read_recording
 
     topics, _ = read_recording(r.out)
     s = series_from_messages({t: deserialize(topics, t) for t in STEP_TOPICS}, {})

@@ -1,11 +1,11 @@
-"""The task-error part of the control verdict (ric_bringup/control_verdict.py): which
+"""The task-error part of the control verdict (ric_bringup/analysis/control_verdict.py): which
 coordinates a task's error is judged on, against the guard's bounds."""
 
 from __future__ import annotations
 
 import math
 
-from ric_bringup.control_verdict import control_line, task_error
+from ric_bringup.analysis.control_verdict import control_line, task_error
 
 BOUNDS = {"guard.max_position_error_m": 0.5, "guard.max_rotation_error_deg": 90.0}
 

@@ -29,8 +29,8 @@ import pytest
 import yaml
 
 from ric_bringup.errors import SetupRefused
-from ric_bringup.inproc import build, check_setup
-from ric_bringup.orchestrator import run
+from ric_bringup.running.inproc import build, check_setup
+from ric_bringup.running.orchestrator import run
 from ric_msgs_py import robot, urdf_files
 
 PKG = "example-robot-data"
@@ -325,7 +325,7 @@ def test_mimic_joints_follow_their_master_and_are_never_controlled():
 
 
 def test_baxters_tree_is_drawn_as_its_arms_head_and_fingers():
-    from ric_bringup.metrics import Kinematics
+    from ric_bringup.analysis.metrics import Kinematics
 
     names = list(robot.joint_table(robot.urdf_text(ARMS["baxter"][0])))
     kin = Kinematics({"urdf_path": ARMS["baxter"][0], "ee_link": "left_gripper"}, names)
@@ -377,7 +377,7 @@ def test_a_posture_outside_a_joints_limits_is_refused_by_both_nodes_naming_it(tm
     cfg["/**"]["ros__parameters"]["initial_joint_angles_deg"][3] = -30.0  # joint4 >= -11 deg
     with pytest.raises(SetupRefused, match="joint 'joint4' starts at -30.000 deg, outside"):
         check_setup(cfg)
-    from ric_bringup.inproc import declared_values
+    from ric_bringup.running.inproc import declared_values
     from ric_msgs_py.params import ParameterConfigError
     from ric_sim.node_params import SIM_PARAMS, world_from_params
 
@@ -425,8 +425,8 @@ def test_both_nodes_run_a_shipped_arm_over_dds_as_in_process(tmp_path):
     topic and the same metrics (the held fingers' excursion included)."""
     from test_inproc import assert_same_bytes, same_metrics
 
-    from ric_bringup.monitor import STEP_TOPICS
-    from ric_bringup.recording import read_recording
+    from ric_bringup.record.monitor import STEP_TOPICS
+    from ric_bringup.record.recording import read_recording
 
     kwargs = {"scenario": write(tmp_path, scenario("panda")), "duration": 1.0}
     ros = run(out=tmp_path / "ros", transport="ros", **kwargs)

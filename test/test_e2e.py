@@ -24,8 +24,8 @@ from procs import (
     wait_for,
 )
 
-from ric_bringup.bag import bag_file
-from ric_bringup.orchestrator import format_summary
+from ric_bringup.record.bag import bag_file
+from ric_bringup.running.orchestrator import format_summary
 
 MODES = ("conventional", "ric", "consistent")
 
@@ -248,7 +248,7 @@ def test_nodes_end_with_an_orchestrator_killed_outright(tmp_path):
 def test_compare_writes_the_figure_and_a_table_of_the_runs_metrics(compare_dir, runs):
     from PIL import Image
 
-    from ric_bringup.compare import crank_rows
+    from ric_bringup.studies.compare import crank_rows
 
     with Image.open(compare_dir / "compare.png") as img:
         assert img.size[0] > 1200 and img.size[1] > 800
@@ -422,7 +422,7 @@ def test_a_run_is_a_rosbag2_bag_that_rosbags_reads_and_decodes_whole(runs):
     import yaml
     from rosbags.rosbag2 import Reader
 
-    from ric_bringup.bag import typestore
+    from ric_bringup.record.bag import typestore
 
     store = typestore()
     out = runs["ric"]["out"]
@@ -473,8 +473,8 @@ def test_recorded_transforms_put_the_arm_and_the_crank_where_model_and_simulator
     from conftest import PLANAR_URDF
     from rosbags.rosbag2 import Reader
 
-    from ric_bringup.bag import typestore
-    from ric_bringup.transforms import HANDLE_FRAME, Transform, compose
+    from ric_bringup.record.bag import typestore
+    from ric_bringup.record.transforms import HANDLE_FRAME, Transform, compose
     from ric_controller.model import RobotModel
     from ric_sim.world import CrankWorld, WorldConfig
 

@@ -23,8 +23,8 @@ from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
 from ric_bringup import run
-from ric_bringup.orchestrator import System, prepare_config
-from ric_bringup.shm import owned_by
+from ric_bringup.running.orchestrator import System, prepare_config
+from ric_bringup.running.shm import owned_by
 from ric_controller.core import GAIN_PARAMS
 from ric_controller.model import RobotModel
 
@@ -727,7 +727,7 @@ def test_killed_simulator_is_reported_by_the_controller_and_ric_run(tmp_path):
     ],
 )
 def test_singular_posture_and_unreachable_trajectory_keep_torques_finite(tmp_path, case, params):
-    from ric_bringup.plots import load_run
+    from ric_bringup.analysis.plots import load_run
 
     # in one process: the law's numbers are the subject, not a process's fault (the
     # in-process run is the ROS run bit for bit, test_inproc.py; a torque the node would

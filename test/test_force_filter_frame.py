@@ -18,7 +18,7 @@ import pytest
 from oracles import ideal_force, wrap_to_pi
 from rclpy.parameter import Parameter
 
-from ric_bringup.metrics import impedance_residual
+from ric_bringup.analysis.metrics import impedance_residual
 from ric_controller.law import ControlState, Target
 from ric_controller.node import ControllerNode
 from ric_controller.node_params import controller_params

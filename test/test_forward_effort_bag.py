@@ -20,7 +20,7 @@ ORDER = ["joint4", "joint3", "joint2", "joint1"]  # forward_config's command_joi
 def test_a_forward_effort_run_records_its_commands_and_rosbags_reads_them(tmp_path):
     from rosbags.rosbag2 import Reader
 
-    from ric_bringup.bag import typestore
+    from ric_bringup.record.bag import typestore
 
     config = forward_config(tmp_path)
     assert (

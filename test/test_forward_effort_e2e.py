@@ -32,7 +32,7 @@ from conftest import CONFIG
 from test_run_health import RicRun
 
 import ric_msgs_py as contract
-from ric_bringup.orchestrator import node_cpus
+from ric_bringup.running.orchestrator import node_cpus
 
 RATE_HZ = 500.0  # a rate this 2-core machine holds in realtime while other tests run
 PAPER_DEG = {"joint1": 0.62, "joint2": 64.47, "joint3": 67.93, "joint4": 0.52}

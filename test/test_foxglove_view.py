@@ -10,15 +10,15 @@ import time
 import pytest
 
 import ric_msgs_py as contract
-from ric_bringup.bag import typestore
-from ric_bringup.foxglove_view import (
+from ric_bringup.record.bag import typestore
+from ric_bringup.record.foxglove_view import (
     TOPIC_DESCRIPTION,
     TOPIC_IMPEDANCE,
     TOPIC_SCENE,
     TOPIC_TF,
     FoxgloveView,
 )
-from ric_bringup.transforms import TransformTree, scene_from_params
+from ric_bringup.record.transforms import TransformTree, scene_from_params
 from ric_msgs_py import cdr
 
 pytest.importorskip("websockets")
@@ -110,8 +110,8 @@ def test_channels_are_advertised_and_their_messages_arrive(view):
         names = list(view._tree.joint_names) + [contract.CRANK_JOINT]
         state = cdr.JointStateWriter(names)
         # the view draws the run's /tf: the state publisher's, made by its own code here
-        from ric_bringup.live_tf import state_publisher_params
-        from ric_bringup.transforms import tf_message_cdr
+        from ric_bringup.record.live_tf import state_publisher_params
+        from ric_bringup.record.transforms import tf_message_cdr
         from ric_state_publisher.core import frames_from_values
 
         frames = frames_from_values(
@@ -232,7 +232,7 @@ def _layout_topics(node, out):
 def test_the_shipped_layout_names_only_topics_the_system_serves():
     from conftest import CONFIG
 
-    from ric_bringup.monitor import recorded_topics
+    from ric_bringup.record.monitor import recorded_topics
 
     layout = json.loads((CONFIG / "foxglove" / "ric.json").read_text())
     served = {t for t, _, _ in recorded_topics()} | VIEW_TOPICS

@@ -30,10 +30,10 @@ from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
 from ric_bringup.config import load_config, node_params
-from ric_bringup.monitor import STEP_TOPICS, series_from_messages
-from ric_bringup.orchestrator import System, prepare_config
 from ric_bringup.paths import DEFAULT_CONFIG
-from ric_bringup.recording import deserialize, read_recording
+from ric_bringup.record.monitor import STEP_TOPICS, series_from_messages
+from ric_bringup.record.recording import deserialize, read_recording
+from ric_bringup.running.orchestrator import System, prepare_config
 from ric_controller.model import RobotModel
 from ric_msgs_py.robot import package_urdf
 

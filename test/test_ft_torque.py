@@ -7,8 +7,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ric_bringup.inproc import build
-from ric_bringup.scenarios import prepare_config
+from ric_bringup.running.inproc import build
+from ric_bringup.running.scenarios import prepare_config
 from ric_controller.core import ERR_USE_TORQUE, check_params
 from ric_controller.ft_sensor import GRAVITY
 from ric_controller.law import ControlState, compute_torque
@@ -111,7 +111,7 @@ def tilted_press(tmp_path, use_torque):
     target 10 mm behind it along its normal; ``consistent`` (the task loop is the target
     impedance): its metrics and the moments it published."""
     from ric_bringup import run
-    from ric_bringup.recording import deserialize, read_recording
+    from ric_bringup.record.recording import deserialize, read_recording
 
     point = np.array([0.7808, 0.0, 0.3741])  # the scenario's wall.point
     target = point + (0.02 - 0.010) * TILTED  # the probe's centre: radius less 10 mm

@@ -197,7 +197,7 @@ UNCLAMPED = {"torque_limits": [1e6] * 4, "max_torque_step": 0.0}
 
 
 def _series(out):
-    from ric_bringup.recording import deserialize, read_recording
+    from ric_bringup.record.recording import deserialize, read_recording
 
     topics, _ = read_recording(out)
     t, sent = [], []
@@ -218,7 +218,7 @@ def _series(out):
 
 
 def _run(tmp_path, name, params, duration):
-    from ric_bringup.orchestrator import run
+    from ric_bringup.running.orchestrator import run
 
     return run(
         scenario="paper",
@@ -231,7 +231,7 @@ def _run(tmp_path, name, params, duration):
 
 
 def test_a_diverging_loop_trips_the_guard_within_100_ms_and_the_arm_is_held(tmp_path):
-    from ric_bringup.control_verdict import guard_events
+    from ric_bringup.analysis.control_verdict import guard_events
 
     sim_unclamped = {"effort_limits": [1e6] * 4}
     twin = _run(
@@ -298,7 +298,7 @@ SHIPPED = {  # scenario: (conventional's duration, the others') [s]
 @pytest.mark.parametrize("mode", ["conventional", "ric", "consistent"])
 @pytest.mark.parametrize("scenario", sorted(SHIPPED))
 def test_no_shipped_scenario_trips_the_guard(tmp_path, scenario, mode):
-    from ric_bringup.orchestrator import run
+    from ric_bringup.running.orchestrator import run
 
     m = run(
         scenario=scenario,
@@ -424,8 +424,8 @@ def test_recover_over_the_service_is_refused_while_the_cause_persists_and_accept
 def test_a_ros_run_that_diverges_publishes_records_and_exits_4_as_the_inproc_run(tmp_path):
     from procs import RIC, ros_env
 
-    from ric_bringup.control_verdict import guard_events
-    from ric_bringup.recording import read_recording
+    from ric_bringup.analysis.control_verdict import guard_events
+    from ric_bringup.record.recording import read_recording
 
     cfg = {"ric_controller": {"ros__parameters": {**X30, **UNCLAMPED}}}
     cfg["ric_sim"] = {"ros__parameters": {"effort_limits": [1e6] * 4}}
@@ -458,8 +458,8 @@ def test_recover_on_a_diverging_run_is_refused_while_the_arm_moves_then_it_trips
     """In-process, step by step: the paper x30 (clamped) trips; ~/recover at once is
     refused (the joints still move), once the hold has stopped them it is accepted, and
     with the gains that diverged still set the loop diverges and trips again, counted."""
-    from ric_bringup.inproc import build
-    from ric_bringup.scenarios import prepare_config
+    from ric_bringup.running.inproc import build
+    from ric_bringup.running.scenarios import prepare_config
     from ric_sim.ft_output import ft_output
 
     cfg = prepare_config(scenario="paper", params={"ric_controller": X30})

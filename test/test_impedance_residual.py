@@ -5,8 +5,8 @@ from."""
 import numpy as np
 
 import ric_msgs_py as contract
-from ric_bringup.metrics import impedance_residual
-from ric_bringup.monitor import series_from_records
+from ric_bringup.analysis.metrics import impedance_residual
+from ric_bringup.record.monitor import series_from_records
 
 CTL = {"M_e": [2.25e-3, 0.1], "B_e": [0.45, 2.0], "K_e": [22.5, 10.0]}
 

@@ -1,7 +1,7 @@
 """``ric run --transport inproc`` is the lockstep ROS run, bit for bit.
 
 The same scenario is run over ROS (two node processes, DDS) and in one process (the
-nodes' own per-step cores, :mod:`ric_bringup.inproc`), and the two recordings and
+nodes' own per-step cores, :mod:`ric_bringup.running.inproc`), and the two recordings and
 metrics are compared:
 
 - every per-step message (joint states, wrenches, effort commands and the controller's
@@ -29,9 +29,9 @@ import numpy as np
 import pytest
 
 import ric_msgs_py as contract
-from ric_bringup.monitor import STEP_TOPICS
-from ric_bringup.orchestrator import run
-from ric_bringup.recording import deserialize, read_recording
+from ric_bringup.record.monitor import STEP_TOPICS
+from ric_bringup.record.recording import deserialize, read_recording
+from ric_bringup.running.orchestrator import run
 
 WALL_CLOCK_METRICS = {
     "control_latency_us",
@@ -139,7 +139,7 @@ def test_the_limits_scenario_goes_through_every_limit(both):
         pytest.skip("the paper's scenario")
     assert inproc["torque_rate_limited_fraction"] > 0.1
     assert inproc["peak_torque_nm"] == 3.0  # the simulator clamped the commands
-    from ric_bringup.monitor import series_from_messages
+    from ric_bringup.record.monitor import series_from_messages
 
     topics, _ = read_recording(inproc["recording"])
     series = series_from_messages({t: deserialize(topics, t) for t in STEP_TOPICS})
@@ -157,7 +157,7 @@ def test_the_limits_scenario_goes_through_every_limit(both):
     ],
 )
 def test_a_parameter_a_node_would_refuse_stops_the_inproc_run_naming_it(tmp_path, params, words):
-    from ric_bringup.orchestrator import RunError
+    from ric_bringup.running.orchestrator import RunError
 
     with pytest.raises(RunError, match=words):
         run(out=tmp_path, transport="inproc", duration=0.1, params=params)
@@ -182,7 +182,7 @@ def test_a_step_the_controller_does_not_answer_applies_the_fallback_and_is_count
     )
     assert m["missed_deadlines"] == 10 and not m["healthy"]
     topics, _ = read_recording(m["recording"])
-    from ric_bringup.monitor import series_from_messages
+    from ric_bringup.record.monitor import series_from_messages
 
     s = series_from_messages({t: deserialize(topics, t) for t in STEP_TOPICS})
     assert len(s["cmd_t"]) == len(s["state_t"]) - 10
@@ -249,8 +249,8 @@ def test_ric_compare_refuses_an_out_folder_that_holds_a_comparison(tmp_path):
 def test_a_re_sent_state_is_answered_with_the_bytes_of_its_first_answer():
     """The simulator re-sends the state at t = 0 until the run starts (and after a
     missed deadline): each answer must be the first one, to the sign of every zero."""
-    from ric_bringup.inproc import build
-    from ric_bringup.orchestrator import prepare_config
+    from ric_bringup.running.inproc import build
+    from ric_bringup.running.orchestrator import prepare_config
     from ric_controller.node import InternalsWriter
 
     sim, _, ctl, _ = build(prepare_config())
@@ -280,8 +280,8 @@ def test_both_record_the_state_publishers_transforms(both):
     """/tf: the live state publisher's (ROS) and its own code's in process, the same
     transforms at the same stamps (it takes the states by stamp, so it sends at the same
     ones); /tf_static: the same fixed frames, the crank where the simulator has it."""
-    from ric_bringup.bag import typestore
-    from ric_bringup.live_tf import tf_available
+    from ric_bringup.record.bag import typestore
+    from ric_bringup.record.live_tf import tf_available
 
     if not tf_available():
         pytest.skip("tf2_msgs is not installed (make venv builds it): no live /tf")

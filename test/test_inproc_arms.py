@@ -23,10 +23,10 @@ import pytest
 from test_inproc import assert_same_bytes, run_both, same_metrics
 
 import ric_msgs_py as contract
-from ric_bringup.monitor import DISTURBANCE, STEP_TOPICS, TARGET_POSE
-from ric_bringup.orchestrator import run
-from ric_bringup.recording import deserialize, read_recording
-from ric_bringup.scenarios import scenario_names
+from ric_bringup.record.monitor import DISTURBANCE, STEP_TOPICS, TARGET_POSE
+from ric_bringup.record.recording import deserialize, read_recording
+from ric_bringup.running.orchestrator import run
+from ric_bringup.running.scenarios import scenario_names
 
 CASES = {
     "iiwa_circle": {"scenario": "iiwa_circle", "mode": "consistent", "duration": 1.5},
@@ -137,8 +137,8 @@ def test_every_scenario_runs_in_process_and_records_what_its_simulator_publishes
     """Each scenario's in-process run records the simulator node's /joint_states (its
     joints: controlled, held, crank), its wrench in the sensor's frame and, with a
     disturbance, /ric_sim/disturbance; every state is answered."""
-    from ric_bringup.inproc import build
-    from ric_bringup.orchestrator import prepare_config
+    from ric_bringup.running.inproc import build
+    from ric_bringup.running.orchestrator import prepare_config
     from ric_sim.node import state_names
 
     m = run(scenario=scenario, out=tmp_path, transport="inproc", duration=0.1)

@@ -14,8 +14,8 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from ric_bringup.monitor import Monitor
-from ric_bringup.orchestrator import System, node_cpus, prepare_config
+from ric_bringup.record.monitor import Monitor
+from ric_bringup.running.orchestrator import System, node_cpus, prepare_config
 from ric_controller.core import GAIN_PARAMS, gains_from
 
 Q0_DEG = [90.0, 30.0, -110.0, -40.0]

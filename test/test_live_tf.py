@@ -10,8 +10,8 @@ import pytest
 
 import ric_msgs_py as contract
 from ric_bringup.config import node_params
-from ric_bringup.live_tf import tf_available
-from ric_bringup.orchestrator import prepare_config, run
+from ric_bringup.record.live_tf import tf_available
+from ric_bringup.running.orchestrator import prepare_config, run
 
 
 @pytest.fixture(autouse=True)
@@ -213,8 +213,8 @@ def test_live_tf_chains_to_the_models_end_effector_and_the_simulators_crank(scen
         worst_target = max(worst_target, float(np.abs(p - want).max()))
     assert worst_target < 1e-12
     # the animation draws the arm from the recorded /tf: where the model puts its joints
-    from ric_bringup.metrics import Kinematics
-    from ric_bringup.plots import load_run
+    from ric_bringup.analysis.metrics import Kinematics
+    from ric_bringup.analysis.plots import load_run
 
     drawn = load_run(tmp_path)
     kin = Kinematics(drawn["ctl"], drawn["series"]["joint_names"])
@@ -248,7 +248,7 @@ def _sim_specs():
 def test_the_wall_frame_is_the_simulated_walls_surface():
     """``wall``: origin on the surface point, z along the outward normal, as the simulator
     turns its box (the box's centre lies half its thickness behind the surface)."""
-    from ric_bringup.live_tf import state_publisher_params
+    from ric_bringup.record.live_tf import state_publisher_params
     from ric_msgs_py import robot
     from ric_sim.node_params import SIM_PARAMS, world_from_params
     from ric_sim.world import WALL_HALF_EXTENTS

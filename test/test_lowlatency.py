@@ -3,7 +3,7 @@
 import os
 import struct
 
-from ric_bringup.lowlatency import LowLatencyIdle
+from ric_bringup.running.lowlatency import LowLatencyIdle
 
 
 def test_holds_a_zero_latency_request_while_open(tmp_path):

@@ -1,4 +1,4 @@
-"""The stability margin along the path (ric_bringup.margin) against known answers, the
+"""The stability margin along the path (ric_bringup.analysis.margin) against known answers, the
 verdict it gives a run, and its two methods against each other. In-process, short."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from ric_bringup import margin as mg
-from ric_bringup.scenarios import prepare_config
+from ric_bringup.analysis import margin as mg
+from ric_bringup.running.scenarios import prepare_config
 
 
 def _cfg(scenario: str, params: dict | None = None, mode: str | None = None) -> dict:
@@ -141,7 +141,7 @@ def test_bad_input_is_refused():
 
 # -- the verdict of runs ---------------------------------------------------------------
 def _run(tmp_path, name: str, params: dict, duration: float, postures: int = 4) -> dict:
-    from ric_bringup.orchestrator import run
+    from ric_bringup.running.orchestrator import run
 
     return run(
         scenario="paper",
@@ -193,7 +193,7 @@ def test_without_a_margin_the_signals_decide(tmp_path):
 
 # -- studies and tunes ---------------------------------------------------------------------
 def test_a_study_with_margin_has_its_columns(tmp_path):
-    from ric_bringup.study import inproc_runner, load_spec, settings_of
+    from ric_bringup.studies.study import inproc_runner, load_spec, settings_of
 
     path = tmp_path / "s.yaml"
     path.write_text(
@@ -213,7 +213,7 @@ def test_a_study_with_margin_has_its_columns(tmp_path):
 
 
 def test_a_tune_refuses_a_bad_margin(tmp_path):
-    from ric_bringup.tune import load_tune
+    from ric_bringup.studies.tune import load_tune
 
     path = tmp_path / "t.yaml"
     path.write_text(
@@ -228,7 +228,7 @@ def test_a_snapshot_of_the_crank_restores_its_run():
     """The postures' states are snapshots (pybullet saveState/restoreState and copies of
     the cores) taken during one planned run: restored, the crank's closed chain goes on
     as the run went on from there (the same states, to rounding)."""
-    from ric_bringup.inproc import build
+    from ric_bringup.running.inproc import build
     from ric_sim.ft_output import ft_output
 
     sim, sim_p, ctl, _ = build(_cfg("paper"))
@@ -261,7 +261,7 @@ def test_ric_on_the_iiwa_against_the_continuous_linearisation():
     import pinocchio as pin
 
     from ric_bringup.config import node_params
-    from ric_bringup.scenarios import load_run_config
+    from ric_bringup.running.scenarios import load_run_config
     from ric_controller.core import gains_from, make_task
     from ric_controller.law import ControlState, Target, compute_torque
     from ric_controller.node_params import controller_params, model_from_params, shared_params

@@ -1,4 +1,4 @@
-"""An in-process run's memory (ric_bringup.inproc.MemoryRecording): the arrays its series
+"""An in-process run's memory (ric_bringup.running.inproc.MemoryRecording): the arrays its series
 takes straight from the rows equal what monitor.series_from_records gives from the same
 rows as a bag's messages give them, bit for bit; a run with a non-finite state goes
 through that function (which leaves such a state out); the rows grow past their
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from ric_bringup.bench.steps import run_runner, scenario_config
-from ric_bringup.inproc import Rows
-from ric_bringup.monitor import series_from_records
+from ric_bringup.record.monitor import series_from_records
+from ric_bringup.running.inproc import Rows
 
 
 def _same(a: dict, b: dict) -> list[str]:

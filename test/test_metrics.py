@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import ric_msgs_py as contract
-from ric_bringup.metrics import RIPPLE_LIMIT_NM, compute_metrics, torque_stability
-from ric_bringup.monitor import series_from_records
+from ric_bringup.analysis.metrics import RIPPLE_LIMIT_NM, compute_metrics, torque_stability
+from ric_bringup.record.monitor import series_from_records
 
 RATE_HZ = 1000.0
 T = np.arange(3000) / RATE_HZ
@@ -153,7 +153,7 @@ def _write_run(path, epochs, events, stray=None):
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
-    from ric_bringup.recording import McapRecorder
+    from ric_bringup.record.recording import McapRecorder
 
     cfg = {"ric_controller": {"ros__parameters": {"K_e": [22.5, 10.0], "mode": "ric"}}}
     rec = McapRecorder(path, {"duration_s": epochs[0][0], "params": cfg})
@@ -219,7 +219,7 @@ def _write_run(path, epochs, events, stray=None):
 
 
 def test_a_reset_and_a_live_change_cut_the_run_into_segments(tmp_path):
-    from ric_bringup.metrics import metrics_from_recording
+    from ric_bringup.analysis.metrics import metrics_from_recording
 
     path = tmp_path / "run.mcap"
     _write_run(
@@ -264,7 +264,7 @@ def test_a_reset_and_a_live_change_cut_the_run_into_segments(tmp_path):
 
 
 def test_a_run_without_events_has_no_segments(tmp_path):
-    from ric_bringup.metrics import metrics_from_recording
+    from ric_bringup.analysis.metrics import metrics_from_recording
 
     _write_run(tmp_path / "run.mcap", epochs=[(1.0, 1.0)], events=[])
     m = metrics_from_recording(tmp_path / "run.mcap")

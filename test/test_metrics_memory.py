@@ -1,8 +1,8 @@
 """An in-process run's metrics from the values it held equal those from its bag.
 
 One in-process run per shipped scenario records its bag and keeps its values in memory
-(:class:`ric_bringup.inproc.MemoryRecording`); both go through
-:func:`ric_bringup.metrics.metrics_from_series`, the one path of the metrics. Every key
+(:class:`ric_bringup.running.inproc.MemoryRecording`); both go through
+:func:`ric_bringup.analysis.metrics.metrics_from_series`, the one path of the metrics. Every key
 is compared, floats exactly (the bag carries float64, read back bit for bit; NaN equals
 NaN), counts and strings exactly. Only ``recording`` differs by design (the memory's
 names no bag): it is compared to None. No wall-clock key is in either (those are added
@@ -24,11 +24,11 @@ from pathlib import Path
 
 import pytest
 
+from ric_bringup.analysis.metrics import metrics_from_recording
 from ric_bringup.config import _set
-from ric_bringup.inproc import run_inproc
-from ric_bringup.metrics import metrics_from_recording
-from ric_bringup.orchestrator import run
-from ric_bringup.scenarios import prepare_config
+from ric_bringup.running.inproc import run_inproc
+from ric_bringup.running.orchestrator import run
+from ric_bringup.running.scenarios import prepare_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted(p.stem for p in (ROOT / "config" / "scenarios").glob("*.yaml"))
@@ -147,7 +147,7 @@ grid:
 
 
 def test_a_study_keeps_what_its_record_says_and_the_same_table(tmp_path):
-    from ric_bringup.study import LocalEngine, inproc_runner, load_spec, run_study
+    from ric_bringup.studies.study import LocalEngine, inproc_runner, load_spec, run_study
 
     tables, files = {}, {}
     for record in (None, "bag", "none"):  # None: the default, metrics
@@ -182,7 +182,7 @@ def test_a_study_keeps_what_its_record_says_and_the_same_table(tmp_path):
 
 
 def test_a_study_spec_with_an_unknown_record_is_refused(tmp_path):
-    from ric_bringup.study import load_spec
+    from ric_bringup.studies.study import load_spec
 
     spec_file = tmp_path / "bad.yaml"
     spec_file.write_text(STUDY + "record: all\n")

@@ -10,8 +10,8 @@ import pytest
 import rclpy
 from procs import RIC, ros_env
 
-from ric_bringup.live_tf import tf_available
-from ric_bringup.orchestrator import RunError, check_namespace, in_namespace, namespace_args
+from ric_bringup.record.live_tf import tf_available
+from ric_bringup.running.orchestrator import RunError, check_namespace, in_namespace, namespace_args
 
 PAPER_DEG = {"joint1": 0.62, "joint2": 64.47, "joint3": 67.93, "joint4": 0.52}
 
@@ -126,7 +126,7 @@ def test_two_arm_systems_in_one_domain_keep_to_their_namespaces(tmp_path, domain
     if tf_available():  # each system's frames under its own prefix: one tree, no clash
         from rosbags.rosbag2 import Reader
 
-        from ric_bringup.bag import typestore
+        from ric_bringup.record.bag import typestore
 
         store = typestore()
         for ns in ("left", "right"):

@@ -26,8 +26,8 @@ from procs import (
 from sensor_msgs.msg import JointState
 
 import ric_msgs_py as contract
-from ric_bringup.monitor import Monitor
-from ric_bringup.recording import McapRecorder, read_recording
+from ric_bringup.record.monitor import Monitor
+from ric_bringup.record.recording import McapRecorder, read_recording
 
 
 def decoded(path):

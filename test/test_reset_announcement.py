@@ -16,7 +16,7 @@ from std_msgs.msg import UInt32
 from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
-from ric_bringup.orchestrator import System, prepare_config
+from ric_bringup.running.orchestrator import System, prepare_config
 
 MS = 1_000_000
 

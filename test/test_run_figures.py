@@ -7,7 +7,7 @@ from __future__ import annotations
 from PIL import Image
 
 from ric_bringup import cli
-from ric_bringup.animation import FPS
+from ric_bringup.analysis.animation import FPS
 
 DURATION_S = 0.3
 

@@ -14,7 +14,7 @@ import yaml
 from conftest import CONFIG
 from procs import RIC, node_children, ros_env
 
-from ric_bringup.orchestrator import health_limits, run_health
+from ric_bringup.running.orchestrator import health_limits, run_health
 
 
 def metrics(steps=3000, missed=0, answered=None, rejected=0, finite=True, factor=1.0):
@@ -168,7 +168,7 @@ def test_realtime_run_refuses_a_new_time_source_and_keeps_answering(tmp_path):
     from rclpy.parameter_client import AsyncParameterClient
 
     import ric_msgs_py as contract
-    from ric_bringup.plots import load_run
+    from ric_bringup.analysis.plots import load_run
 
     # 500 Hz: a rate this 2-core machine holds in realtime while other tests run
     r = RicRun(
@@ -251,7 +251,7 @@ def test_lockstep_run_with_a_controller_paused_past_the_deadline_exits_non_zero(
 def test_the_realtime_factor_counts_the_simulated_time_of_every_segment():
     """After a reset the simulation runs from t = 0 again: a run that kept up advanced the
     sum of its segments, not its planned duration."""
-    from ric_bringup.orchestrator import simulated_span
+    from ric_bringup.running.orchestrator import simulated_span
 
     assert simulated_span({"segments": []}, 3.0) == 3.0
     reset_at_2 = {

@@ -30,8 +30,8 @@ import pinocchio as pin
 import pytest
 
 from ric_bringup.config import node_params
-from ric_bringup.orchestrator import run
-from ric_bringup.scenarios import load_run_config
+from ric_bringup.running.orchestrator import run
+from ric_bringup.running.scenarios import load_run_config
 from ric_controller.core import gains_from, make_task
 from ric_controller.law import ControlState, Target, compute_torque
 from ric_controller.node import controller_params, model_from_params, shared_params

@@ -21,10 +21,10 @@ import pinocchio as pin
 import pytest
 
 import ric_msgs_py as contract
+from ric_bringup.analysis.metrics import chatter
 from ric_bringup.config import node_params
-from ric_bringup.metrics import chatter
-from ric_bringup.orchestrator import run
-from ric_bringup.scenarios import prepare_config
+from ric_bringup.running.orchestrator import run
+from ric_bringup.running.scenarios import prepare_config
 from ric_controller.node import model_from_params, shared_params
 
 
@@ -73,8 +73,8 @@ def test_the_probe_presses_the_wall_with_the_force_the_target_asks_for(tmp_path)
 
 
 def _series(out):
-    from ric_bringup.monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
-    from ric_bringup.recording import deserialize, read_recording
+    from ric_bringup.record.monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
+    from ric_bringup.record.recording import deserialize, read_recording
 
     topics, _ = read_recording(out)
     return series_from_messages(

@@ -17,8 +17,8 @@ import pytest
 
 from ric_bringup import cli
 from ric_bringup.config import load_config
-from ric_bringup.orchestrator import run
-from ric_bringup.scenario_new import (
+from ric_bringup.running.orchestrator import run
+from ric_bringup.studies.scenario_new import (
     OMEGA_JOINT,
     OMEGA_TRANS,
     STABLE_MARGIN,

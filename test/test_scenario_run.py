@@ -5,10 +5,10 @@ so the recording says when); an in-process run refuses a target it cannot send y
 import pytest
 import yaml
 
-from ric_bringup.monitor import TARGET_POSE
-from ric_bringup.orchestrator import run
-from ric_bringup.recording import deserialize, read_recording
-from ric_bringup.scenarios import scenario_path
+from ric_bringup.record.monitor import TARGET_POSE
+from ric_bringup.record.recording import deserialize, read_recording
+from ric_bringup.running.orchestrator import run
+from ric_bringup.running.scenarios import scenario_path
 
 TARGET = {"at_s": 0.3, "position": [0.4, 0.5, 0.0], "orientation": [0.0, 0.0, 0.6, 0.8]}
 
@@ -39,7 +39,7 @@ def test_the_run_sends_the_scenarios_target_and_lasts_its_duration(tmp_path):
 
 
 def test_a_study_runs_its_scenario(tmp_path):
-    from ric_bringup.study import inproc_runner, load_spec
+    from ric_bringup.studies.study import inproc_runner, load_spec
 
     scenario = tmp_path / "short_paper.yaml"
     scenario.write_text(

@@ -14,7 +14,7 @@ from ric_bringup import cli
 from ric_bringup.config import _flatten, _sections, load_config, node_params
 from ric_bringup.errors import RunError
 from ric_bringup.paths import DEFAULT_CONFIG, SCENARIO_DIR
-from ric_bringup.scenarios import (
+from ric_bringup.running.scenarios import (
     RUN_PARAMS,
     RUN_SECTION,
     description,
@@ -239,7 +239,7 @@ def test_a_bad_run_section_is_refused(tmp_path):
 
 
 def test_health_limits_from_the_run_section_and_the_callers_over_them(tmp_path):
-    from ric_bringup.orchestrator import HEALTH_LIMITS, run
+    from ric_bringup.running.orchestrator import HEALTH_LIMITS, run
 
     cfg = {RUN_SECTION: {"ros__parameters": {"health": {"max_rejected_input_share": 0.2}}}}
     assert run_params(cfg)["health"] == {"max_rejected_input_share": 0.2}
@@ -271,7 +271,7 @@ def test_health_limits_from_the_run_section_and_the_callers_over_them(tmp_path):
 def test_the_in_process_runner_reads_a_scenarios_joint_names():
     """controlled_joints is a list of names: the in-process runner declares it as the
     nodes do, and refuses a number among them naming the parameter."""
-    from ric_bringup.inproc import declared_values
+    from ric_bringup.running.inproc import declared_values
     from ric_msgs_py.params import ParameterConfigError
 
     cfg = load_config(scenario_path("panda_circle"))

@@ -5,8 +5,8 @@ state it answers; the stability verdict is judged on it either way."""
 
 import numpy as np
 
-from ric_bringup.metrics import torque_stability
-from ric_bringup.monitor import series_from_records
+from ric_bringup.analysis.metrics import torque_stability
+from ric_bringup.record.monitor import series_from_records
 
 NAMES = ["joint1", "joint2"]
 PARTS = [f"{p}.{j}" for p in ("tau", "tau_effector", "tau_comp", "tau_joint") for j in NAMES]

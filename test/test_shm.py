@@ -3,7 +3,7 @@
 import fcntl
 import os
 
-from ric_bringup.shm import (
+from ric_bringup.running.shm import (
     owned_by,
     remove_groups,
     remove_stale_fastdds_files,

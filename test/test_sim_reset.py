@@ -130,7 +130,7 @@ def test_reset_after_reset_through_the_service_in_a_realtime_run(tmp_path):
 
     from rclpy.serialization import deserialize_message
 
-    from ric_bringup.orchestrator import System, prepare_config
+    from ric_bringup.running.orchestrator import System, prepare_config
 
     rng = random.Random(15)
     with System(prepare_config(mode="ric", lockstep=False), tmp_path) as system:

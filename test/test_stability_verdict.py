@@ -10,13 +10,13 @@ import math
 import numpy as np
 import pytest
 
-from ric_bringup.metrics import (
+from ric_bringup.analysis.metrics import (
     RIPPLE_GROWTH_LIMIT,
     RIPPLE_LIMIT_NM,
     SATURATION_LIMIT,
     torque_stability,
 )
-from ric_bringup.orchestrator import run
+from ric_bringup.running.orchestrator import run
 
 DT = 1e-3
 T = np.arange(3000) * DT

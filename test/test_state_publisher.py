@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from ric_bringup.live_tf import tf_available
+from ric_bringup.record.live_tf import tf_available
 
 
 @pytest.fixture(autouse=True)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from ric_bringup.study import (
+from ric_bringup.studies.study import (
     TABLE,
     InlineEngine,
     LocalEngine,
@@ -150,7 +150,7 @@ def test_a_damaged_record_in_the_middle_is_an_error_not_a_silent_loss(tmp_path):
 KILLER = """
 import os, signal, sys
 from pathlib import Path
-from ric_bringup.study import InlineEngine, check_runner, load_spec, run_study
+from ric_bringup.studies.study import InlineEngine, check_runner, load_spec, run_study
 
 def runner(row, spec, out_dir):
     # the 8th run of this process never ends: the driver is killed in it
@@ -264,7 +264,7 @@ def test_a_runs_small_files_reach_the_drivers_folder_and_none_stay_where_it_ran(
     assert sorted(p.name for p in run_dir.iterdir()) == ["metrics.json", "params.yaml"]
     assert rows[0]["params_file"] == str(run_dir / "params.yaml")
     assert read_table(tmp_path / "s" / TABLE)[0]["params_file"] == str(run_dir / "params.yaml")
-    from ric_bringup.study import _scratch
+    from ric_bringup.studies.study import _scratch
 
     assert _files(scratch) == [] and _files(_scratch()) == []  # nothing left where it ran
     if isinstance(engine, LocalEngine):  # its worker ended: its scratch folder with it
@@ -312,7 +312,7 @@ def leaky_runner(row, spec, out_dir):
 
 
 def test_no_file_is_left_where_a_run_failed(tmp_path):
-    from ric_bringup.study import _scratch
+    from ric_bringup.studies.study import _scratch
 
     spec = _spec(tmp_path, BIG.format(n=3))
     rows = run_study(spec, tmp_path / "s", InlineEngine(), leaky_runner, _quiet)
@@ -332,7 +332,7 @@ def test_the_driver_bench_reports_one_row_per_run_first_and_last():
 def test_the_scratch_folders_of_ended_processes_are_removed(tmp_path, monkeypatch):
     import tempfile
 
-    from ric_bringup import study
+    from ric_bringup.studies import study
 
     ended = subprocess.Popen(["true"])
     ended.wait()

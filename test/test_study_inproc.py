@@ -9,7 +9,7 @@ import textwrap
 
 from procs import RIC
 
-from ric_bringup.study import (
+from ric_bringup.studies.study import (
     KEEP,
     LocalEngine,
     flatten,
@@ -92,7 +92,7 @@ def test_a_study_over_two_scenarios_runs_each_row_in_its_own(tmp_path):
     pose task) with its own metrics, its ``factor`` scales that scenario's weighted joints
     (the paper's 1 and 4, the iiwa's 3), the summary has a table of each kind, and the
     study started again runs nothing."""
-    from ric_bringup.study import read_table, write_summary
+    from ric_bringup.studies.study import read_table, write_summary
 
     spec_file = tmp_path / "spec.yaml"
     spec_file.write_text(textwrap.dedent(TWO_SCENARIOS))

@@ -7,9 +7,9 @@ import pytest
 from procs import RIC, ros_env
 
 from ric_bringup import run
-from ric_bringup.orchestrator import load_config, node_params
 from ric_bringup.paths import DEFAULT_CONFIG
-from ric_bringup.sweep import cell_name, cell_params, parse_axis, scaled_gains
+from ric_bringup.running.orchestrator import load_config, node_params
+from ric_bringup.studies.sweep import cell_name, cell_params, parse_axis, scaled_gains
 
 
 def test_small_sweep_writes_table_and_figure_equal_to_single_runs(tmp_path):
@@ -80,7 +80,7 @@ def test_small_sweep_writes_table_and_figure_equal_to_single_runs(tmp_path):
     assert row["peak_torque_nm"] == m["peak_torque_nm"]
     assert row["stable"] is True
     # stability is judged from the recorded data: each row's run left its recording
-    from ric_bringup.bag import bag_file
+    from ric_bringup.record.bag import bag_file
 
     assert (
         bag_file(tmp_path / "runs" / "factor10-modeconsistent-force_filter_tau_s0.04")
@@ -152,7 +152,7 @@ def test_ric_sweep_refuses_a_bad_axis_before_running_anything(tmp_path):
 
 
 def test_unclamped_runs_lift_every_clamp_with_values_both_nodes_accept():
-    from ric_bringup.sweep import _specs
+    from ric_bringup.studies.sweep import _specs
 
     base = {"M_j_des": [1.0] * 4, "B_j_des": [1.0] * 4, "K_j_des": [1.0] * 4}
     params = cell_params(base, {"factor": 1.0}, unclamped=True)
@@ -167,7 +167,7 @@ def test_unclamped_runs_lift_every_clamp_with_values_both_nodes_accept():
 
 
 def test_the_table_names_runs_that_were_disturbed():
-    from ric_bringup.sweep import _disturbed
+    from ric_bringup.studies.sweep import _disturbed
 
     clean = {"rejected_inputs": 0, "missed_deadlines": 0}
     rows = {(1.0, "ric"): clean, (3.0, "ric"): {"rejected_inputs": 7, "missed_deadlines": 0}}
@@ -183,8 +183,8 @@ def test_a_sweep_is_a_study_started_again_it_runs_only_the_cells_it_lacks(tmp_pa
     the same; the unclamped parameters reach every run through the study."""
     import csv
 
-    from ric_bringup.study import read_table
-    from ric_bringup.sweep import sweep
+    from ric_bringup.studies.study import read_table
+    from ric_bringup.studies.sweep import sweep
 
     axes = [("factor", [1.0, 3.0]), ("ric_controller.mode", ["ric"])]
     told = []
@@ -227,11 +227,11 @@ def test_a_sweep_of_a_scenario_is_a_study_of_its_runs_scaling_its_weighted_joint
     task on the iiwa), the factor scales its weighted joint (joint 3), not the paper's 1 and
     4, the scenario is a setting of the table, and a cell whose row is gone is run again
     while the pose runs' rows read back from runs.csv give the same sweep. Over ROS: an
-    in-process run of an environment without a crank fails in ric_bringup/inproc.py."""
+    in-process run of an environment without a crank fails in ric_bringup/running/inproc.py."""
     import csv
 
-    from ric_bringup.study import read_table
-    from ric_bringup.sweep import sweep
+    from ric_bringup.studies.study import read_table
+    from ric_bringup.studies.sweep import sweep
 
     axes = [("factor", [1.0, 4.0]), ("ric_controller.mode", ["consistent"])]
 

@@ -13,16 +13,16 @@ from rclpy.serialization import serialize_message
 
 import ric_msgs_py as contract
 from ric_bringup import cli
-from ric_bringup.bag import BagRecorder
-from ric_bringup.compare import compare_table
+from ric_bringup.analysis.metrics import Kinematics, metrics_from_recording
+from ric_bringup.analysis.plots import plot_compare, plot_run
 from ric_bringup.config import load_config, node_params
-from ric_bringup.metrics import Kinematics, metrics_from_recording
-from ric_bringup.monitor import DISTURBANCE, recorded_topics
-from ric_bringup.orchestrator import format_summary
-from ric_bringup.plots import plot_compare, plot_run
-from ric_bringup.recorders import make_recorder
-from ric_bringup.recording import type_name_of
-from ric_bringup.scenarios import prepare_config, scenario_path
+from ric_bringup.record.bag import BagRecorder
+from ric_bringup.record.monitor import DISTURBANCE, recorded_topics
+from ric_bringup.record.recorders import make_recorder
+from ric_bringup.record.recording import type_name_of
+from ric_bringup.running.orchestrator import format_summary
+from ric_bringup.running.scenarios import prepare_config, scenario_path
+from ric_bringup.studies.compare import compare_table
 from ric_controller.core import TORQUE_PARTS
 from ric_msgs_py.robot import PROBE_LINK
 
@@ -153,7 +153,7 @@ def test_compare_writes_the_three_mode_table_and_figure_of_a_scenario(tmp_path):
 
 
 def test_the_paper_keeps_its_table():
-    from ric_bringup.compare import VERDICT_ROWS
+    from ric_bringup.studies.compare import VERDICT_ROWS
 
     m = {
         "task": "polar",
@@ -190,7 +190,7 @@ def test_the_paper_keeps_its_table():
 
 
 def test_a_sweep_of_a_scenario_scales_its_weighted_joint_and_tables_its_errors(tmp_path):
-    from ric_bringup.sweep import judge, plot_grid, scaled_gains, sweep_table
+    from ric_bringup.studies.sweep import judge, plot_grid, scaled_gains, sweep_table
 
     base = node_params(load_config(scenario_path("iiwa_circle")), "ric_controller")
     scaled = scaled_gains(base, 4.0)

@@ -10,15 +10,15 @@ import pinocchio as pin
 import pytest
 
 import ric_msgs_py as contract
-from ric_bringup.config import load_config, node_params
-from ric_bringup.metrics import (
+from ric_bringup.analysis.metrics import (
     CONTACT_THRESHOLD_N,
     POSTURE_TOLERANCE_DEG,
     Kinematics,
     compute_metrics,
 )
-from ric_bringup.monitor import series_from_records
-from ric_bringup.scenarios import scenario_path
+from ric_bringup.config import load_config, node_params
+from ric_bringup.record.monitor import series_from_records
+from ric_bringup.running.scenarios import scenario_path
 from ric_controller.ft_sensor import GRAVITY
 from ric_msgs_py.robot import PROBE_LINK
 

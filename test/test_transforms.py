@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import PLANAR_URDF
 
-from ric_bringup.transforms import HANDLE_FRAME, TransformTree, compose, tf_message_cdr
+from ric_bringup.record.transforms import HANDLE_FRAME, TransformTree, compose, tf_message_cdr
 from ric_controller.model import RobotModel
 from ric_sim.world import CrankWorld, WorldConfig
 
@@ -71,7 +71,7 @@ def test_crank_handle_is_where_the_simulator_has_it(world):
 
 
 def test_tf_message_decodes_to_the_transforms():
-    from ric_bringup.bag import typestore
+    from ric_bringup.record.bag import typestore
 
     tree = TransformTree(PLANAR_URDF)
     tfs = tree.moving(Q0)
@@ -93,7 +93,7 @@ def test_tf_message_decodes_to_the_transforms():
 def test_any_arm_from_its_parameters_with_its_probe_and_held_fingers():
     import pinocchio as pin
 
-    from ric_bringup.transforms import tree_from_params
+    from ric_bringup.record.transforms import tree_from_params
     from ric_msgs_py import robot
 
     params = {

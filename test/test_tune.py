@@ -11,8 +11,15 @@ from pathlib import Path
 
 import pytest
 
-from ric_bringup.study import LocalEngine, read_table
-from ric_bringup.tune import feasible, load_tune, objective, run_tune, write_figure, write_result
+from ric_bringup.studies.study import LocalEngine, read_table
+from ric_bringup.studies.tune import (
+    feasible,
+    load_tune,
+    objective,
+    run_tune,
+    write_figure,
+    write_result,
+)
 
 # f = (a - 0.3)^2 + (b - 0.7)^2, least at (0.3, 0.7); the constraint a + b <= 0.8 cuts
 # that point off: the constrained optimum is (0.2, 0.6), f = 0.02. b above 0.95 is
@@ -167,8 +174,8 @@ def test_a_tune_on_ray_gives_the_local_engines_table_and_best(tmp_path):
     here = Path(__file__).parent
     code = textwrap.dedent(f"""
         import json
-        from ric_bringup.study import RayEngine
-        from ric_bringup.tune import load_tune, run_tune
+        from ric_bringup.studies.study import RayEngine
+        from ric_bringup.studies.tune import load_tune, run_tune
         from test_tune import synthetic_runner
         r = run_tune(load_tune({str(tmp_path / "tune.yaml")!r}), {str(tmp_path / "ray")!r},
                      RayEngine(jobs=2), synthetic_runner, lambda s: None)

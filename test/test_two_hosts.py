@@ -11,7 +11,7 @@ import sys
 import pytest
 
 from ric_bringup.paths import DEFAULT_CONFIG
-from ric_bringup.rosenv import reserve_domain, ros_environment
+from ric_bringup.running.rosenv import reserve_domain, ros_environment
 
 pytestmark = pytest.mark.skipif(
     os.geteuid() != 0 or shutil.which("ip") is None,
@@ -111,7 +111,7 @@ def test_simulator_and_controller_on_two_hosts(two_hosts, tmp_path):
         assert "controller answered at t = 0.000 s" in (tmp_path / "sim.log").read_text()
     finally:
         res.release()
-        from ric_bringup.shm import remove_stale_fastdds_files
+        from ric_bringup.running.shm import remove_stale_fastdds_files
 
         remove_stale_fastdds_files()
 
@@ -168,6 +168,6 @@ def test_without_a_static_peer_the_hosts_do_not_see_each_other(two_hosts, tmp_pa
             ctl.wait(timeout=10)
     finally:
         res.release()
-        from ric_bringup.shm import remove_stale_fastdds_files
+        from ric_bringup.running.shm import remove_stale_fastdds_files
 
         remove_stale_fastdds_files()

@@ -9,9 +9,9 @@ import math
 
 import pytest
 
-from ric_bringup import study
-from ric_bringup.compare import compare_table
-from ric_bringup.study import (
+from ric_bringup.studies import study
+from ric_bringup.studies.compare import compare_table
+from ric_bringup.studies.study import (
     flatten,
     joint_label,
     joints_text,
@@ -20,7 +20,7 @@ from ric_bringup.study import (
     weighted_joints,
     weighted_names,
 )
-from ric_bringup.sweep import _typed, judge, sweep_table
+from ric_bringup.studies.sweep import _typed, judge, sweep_table
 
 IIWA = [f"lbr_iiwa_joint_{i}" for i in range(1, 8)]
 PAPER = [f"joint{i}" for i in range(1, 5)]

@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
   Fast DDS defaults for every process ric starts (FASTRTPS_DEFAULT_PROFILES_FILE, set by
-  ric_bringup.rosenv). A reliable writer repairs a sample its reader missed (a reader
+  ric_bringup.running.rosenv). A reliable writer repairs a sample its reader missed (a reader
   that stalled while its shared-memory queue was full, say) only after the reader asks,
   and the reader asks when a heartbeat comes: every 3 s by default, longer than the
   lockstep deadline. Every 50 ms instead.

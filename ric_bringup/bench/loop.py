@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bag import bag_file
 from ..paths import PLANAR_URDF
+from ..record.bag import bag_file
 from .results import _proc_stats
 
 
@@ -44,8 +44,8 @@ def bench_pingpong(
     import subprocess
     import sys
 
-    from ..rosenv import reserve_domain, ros_environment
-    from ..shm import remove_stale_fastdds_files
+    from ..running.rosenv import reserve_domain, ros_environment
+    from ..running.shm import remove_stale_fastdds_files
 
     res = reserve_domain()
     env = ros_environment(res.domain_id)
@@ -106,7 +106,7 @@ def _light_run(cfg: dict, duration: float, low_latency: bool, timing: bool = Fal
 
     import ric_msgs_py as contract
 
-    from ..orchestrator import RunError, System, _set
+    from ..running.orchestrator import RunError, System, _set
 
     _set(cfg, "ric_sim", "stop_at_s", float(duration))
     sim_key = f"{contract.SIM_NODE}: loop"
@@ -151,7 +151,7 @@ def _light_run(cfg: dict, duration: float, low_latency: bool, timing: bool = Fal
 
 def _schedule_params(rt_priority: int, pin: bool) -> dict:
     """The nodes' ``rt_priority`` and, with ``pin``, a CPU of their own (``cpu``)."""
-    from ..orchestrator import node_cpus
+    from ..running.orchestrator import node_cpus
 
     return {"/**": {"rt_priority": rt_priority}, **(node_cpus() if pin else {})}
 
@@ -185,7 +185,7 @@ def _inproc_loop(scenario: str, mode: str, duration: float, rt_priority: int, cp
 
     from ric_msgs_py.process import apply_schedule
 
-    from ..orchestrator import run
+    from ..running.orchestrator import run
 
     apply_schedule(logging.getLogger("ric_bench"), rt_priority, cpu)
     with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
@@ -214,8 +214,8 @@ def bench_scenario_loop(
 
     import ric_msgs_py as contract
 
-    from ..lowlatency import LowLatencyIdle
-    from ..orchestrator import prepare_config
+    from ..running.lowlatency import LowLatencyIdle
+    from ..running.orchestrator import prepare_config
 
     ros, inproc, held = [], [], []
     schedule = _schedule_params(rt_priority, pin)
@@ -282,8 +282,8 @@ def bench_loop(
     :func:`bench_scenario_loop` of :data:`SCENARIO_LOOP`, as many rounds)."""
     import ric_msgs_py as contract
 
-    from ..lowlatency import LowLatencyIdle
-    from ..orchestrator import prepare_config
+    from ..running.lowlatency import LowLatencyIdle
+    from ..running.orchestrator import prepare_config
 
     loops, held = [], []
     ceilings: dict[int, list] = {rt_priority: [], 0: []}
@@ -329,7 +329,7 @@ def bench_recording(rounds: int = 4, duration: float = 3.0) -> dict:
     monitor subscribes in both), interleaved rounds; and the size of a recording."""
     import tempfile
 
-    from ..orchestrator import System, _set, prepare_config
+    from ..running.orchestrator import System, _set, prepare_config
 
     walls: dict = {"with": [], "without": []}
     size = 0

@@ -20,8 +20,8 @@ def plot_realtime(timing: dict, stalls: list[dict], period_us: float, path: Path
     ``timing``: arrays of the simulator's ``timing_log``; ``stalls``: the probes' reports
     (:mod:`ric_bringup.bench.stallprobe`, with their ``stalls`` list); times on the monotonic
     clock [s]."""
-    from ..figures import headless as _mpl
-    from ..figures import save as _save
+    from ..analysis.figures import headless as _mpl
+    from ..analysis.figures import save as _save
 
     sent, lat = np.asarray(timing["sent_s"]), np.asarray(timing["latency_us"])
     missed = np.asarray(timing["missed_s"])
@@ -102,7 +102,7 @@ def bench_wakeup(
     floor under any realtime figure of the nodes. Overshoot in µs."""
     import os
 
-    from ..lowlatency import LowLatencyIdle
+    from ..running.lowlatency import LowLatencyIdle
     from .stallprobe import sched_fifo
 
     fifo = sched_fifo(rt_priority)
@@ -258,7 +258,7 @@ def bench_realtime(
     memory per process, and (``timing``) when each state went out, its latency and each
     miss, for :func:`plot_realtime`. ``rt_priority``: SCHED_FIFO priority of both nodes
     (0: none); ``pin``: each node on a CPU of its own."""
-    from ..orchestrator import _set, prepare_config
+    from ..running.orchestrator import _set, prepare_config
 
     schedule = _schedule_params(rt_priority, pin)
     cfg = prepare_config(mode="ric", lockstep=False, params=schedule)

@@ -1,12 +1,13 @@
 """What the in-process runner's control step costs against its floor.
 
-The floor of a step of ``ric run --transport inproc`` (:func:`ric_bringup.inproc.run_inproc`)
-is what no runner can leave out: the controller core's step (the F/T reading paired, the
-filter, the trajectory, the law, the limits, the guard: :meth:`ControllerCore.step`) and
-the simulator's physics step (the command clamped, pybullet stepped, the state read:
-:meth:`SimCore.answer`). :func:`run_floor` steps only these, on the same cores set up the
-same way, so it goes through the same states as the runner, bit for bit; whatever the
-runner spends above it (recording, bookkeeping, diagnostics) is its overhead.
+The floor of a step of ``ric run --transport inproc``
+(:func:`ric_bringup.running.inproc.run_inproc`) is what no runner can leave out: the
+controller core's step (the F/T reading paired, the filter, the trajectory, the law, the
+limits, the guard: :meth:`ControllerCore.step`) and the simulator's physics step (the
+command clamped, pybullet stepped, the state read: :meth:`SimCore.answer`).
+:func:`run_floor` steps only these, on the same cores set up the same way, so it goes
+through the same states as the runner, bit for bit; whatever the runner spends above it
+(recording, bookkeeping, diagnostics) is its overhead.
 
 The machine is shared, so times are not trusted alone: the runner and the floor are
 measured in turns (A B A B ...) in one process, and the ratio of their medians is the figure.
@@ -28,7 +29,7 @@ ROUNDS = 5
 def scenario_config(scenario: str | None, duration: float) -> dict:
     """The params file a ``ric run --transport inproc`` of ``scenario`` (None or
     ``paper``: the paper's crank) would run for ``duration`` simulated seconds."""
-    from ..orchestrator import _set, prepare_config
+    from ..running.orchestrator import _set, prepare_config
 
     cfg = prepare_config(None, None, True, None, None if scenario in (None, "paper") else scenario)
     _set(cfg, "ric_sim", "stop_at_s", float(duration))
@@ -37,7 +38,7 @@ def scenario_config(scenario: str | None, duration: float) -> dict:
 
 def run_floor(cfg: dict, clock=time.perf_counter) -> dict:
     """Step the cores of the params file ``cfg`` (with ``stop_at_s``) as
-    :func:`~ric_bringup.inproc.run_inproc` steps them, and nothing else: the scenario's
+    :func:`~ric_bringup.running.inproc.run_inproc` steps them, and nothing else: the scenario's
     target pose given at its time, the F/T output's reading, the controller's step and the
     simulator's step with its answer (or its fallback). Returns {"steps", "wall_s" (the
     loop, by ``clock``), "cpu_s" (its CPU time), "controller_s", "physics_s" (their
@@ -46,8 +47,8 @@ def run_floor(cfg: dict, clock=time.perf_counter) -> dict:
     import ric_msgs_py as contract
     from ric_sim.ft_output import ft_output
 
-    from ..inproc import build
-    from ..scenarios import run_params, target_send_s
+    from ..running.inproc import build
+    from ..running.scenarios import run_params, target_send_s
 
     target = run_params(cfg)
     sim, sim_p, ctl, _ = build(cfg)
@@ -101,8 +102,8 @@ def run_floor(cfg: dict, clock=time.perf_counter) -> dict:
 def run_runner(cfg: dict, keep: str = "metrics") -> dict:
     """One in-process run of ``cfg`` (with ``stop_at_s``) by the runner, recording
     ``keep``, in a scratch folder: {"steps", "wall_s", "cpu_s" (its loop, as the runner
-    times it), "memory" (its :class:`~ric_bringup.inproc.MemoryRecording`)}."""
-    from ..inproc import run_inproc
+    times it), "memory" (its :class:`~ric_bringup.running.inproc.MemoryRecording`)}."""
+    from ..running.inproc import run_inproc
 
     duration = cfg["ric_sim"]["ros__parameters"]["stop_at_s"]
     with tempfile.TemporaryDirectory(prefix="ric-bench-steps-") as tmp:
@@ -258,7 +259,7 @@ def count_steps(
             totals = dict(zip(jobs, pool.map(count, jobs)))
     from ric_sim.node_params import SIM_PARAMS
 
-    from ..inproc import declared_values
+    from ..running.inproc import declared_values
 
     r = {}
     for sc in scenarios:

@@ -17,7 +17,7 @@ A spec (YAML)::
       ric_sim.crank.friction: {choice: [0.0, 0.1]}
       ric_sim.perturb.seed: {integers: [1, 1000000]}   # a model error per run
     # margin: 8                         # the stability margin at 8 postures of each run's
-                                        # path (ric_bringup.margin): `stable` from it, and
+                                        # path (ric_bringup.analysis.margin): `stable` from it, and
                                         # its margin_weakest_* columns (0, the default: none)
     # record: metrics                   # what each run keeps in runs/<id>/: metrics (the
                                         # default: metrics.json and params.yaml, no bag),
@@ -101,7 +101,7 @@ class StudySpec:
 ERR_ARTIFACTS = (
     "artifacts takes {{bags: PATH}} (a folder every host of the cluster sees), got {value!r}"
 )
-RECORD = ("none", "metrics", "bag")  # a run's record: ric_bringup.inproc.RECORD
+RECORD = ("none", "metrics", "bag")  # a run's record: ric_bringup.running.inproc.RECORD
 ERR_RECORD = "record must be one of none, metrics, bag, got {value!r}"
 ERR_MARGIN = "margin must be a whole number of postures >= 0, got {value!r}"
 
@@ -225,8 +225,8 @@ def base_params(config: str | None, scenario: str | None = None) -> dict:
     """{node: {param: value}} of a run's params file (the scenario's with ``config`` over
     it, or ``config``; default: the paper's: :func:`scenarios.load_run_config`), the values
     that ``factor`` and ``node.param[i]`` inputs change. RunError: no such scenario."""
-    from .config import node_params
-    from .scenarios import load_run_config
+    from ..config import node_params
+    from ..running.scenarios import load_run_config
 
     cfg = load_run_config(config, scenario)
     return {node: node_params(cfg, node) for node in NODES}
@@ -418,7 +418,7 @@ def _run_row(row: dict, spec: dict, out_dir: str, transport: str) -> dict:
 def run_metrics(row: dict, spec: dict, out_dir: str, transport: str) -> tuple[dict, Path]:
     """Run a row (lockstep, in ``out_dir/runs/<dir or run id>``, replacing what a run cut
     short left there): all its metrics, and its folder."""
-    from .orchestrator import run
+    from ..running.orchestrator import run
 
     run_dir = Path(out_dir) / "runs" / run_dir_name(row)
     if run_dir.exists():  # a run cut short (its row is not in the table): start it afresh
@@ -990,7 +990,7 @@ def run_study(
     appended to the table as its run ends (:func:`run_rows`; ``writer``: the table's, to
     count what it writes). Returns all rows (old and
     new) in the spec's order. ValueError: a scenario that does not exist (before any run)."""
-    from .errors import RunError
+    from ..errors import RunError
 
     if runner is not check_runner:
         for scenario in scenarios_of(spec):
@@ -1273,7 +1273,7 @@ def write_figure(spec: StudySpec, rows: list[dict], out: Path) -> Path | None:
     (a pose run's) (left), and the trade-off of each run, the weighted joints' excursion
     (posture error) against that error (right), a run the verdict finds not stable as a
     cross; None when the table has no such metrics (a ``--check`` study)."""
-    from .figures import headless, save
+    from ..analysis.figures import headless, save
 
     ok = [r for r in rows if not r.get("error")]
     panels = []

@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from .errors import RunError
+from ..errors import RunError
 
 MODES = ("conventional", "ric", "consistent")
 
@@ -175,9 +175,9 @@ def compare(
         CompareFailed: a mode's run left no metrics; the others' runs stay in their
             folders, and no table or figure is written.
     """
-    from .bag import refuse_existing_bag
-    from .jobs import run_jobs
-    from .plots import plot_compare
+    from ..analysis.plots import plot_compare
+    from ..record.bag import refuse_existing_bag
+    from ..running.jobs import run_jobs
 
     out = Path(out)
     for mode in MODES:  # before any run starts: a bag is never written over
@@ -209,7 +209,7 @@ def compare(
         job_list.append((mode, cmd))
     progress(f"ric compare: {len(MODES)} runs, {jobs} at a time")
     results = run_jobs(job_list, jobs, progress)
-    from .control_verdict import CONTROL_FAILED_EXIT
+    from ..analysis.control_verdict import CONTROL_FAILED_EXIT
 
     # exit 0: healthy; 3: not healthy, 4: its controller failed, its metrics written either
     # way; anything else: no result
@@ -226,7 +226,7 @@ def compare(
     if metrics[MODES[0]].get("task", "polar") == "polar" and scenario in (None, "paper"):
         what = "The paper's crank turn (one turn in 2 s, then 1 s at rest)"
     else:
-        from .scenarios import description, scenario_path
+        from ..running.scenarios import description, scenario_path
 
         what = (
             f"Scenario `{scenario}`: {description(scenario_path(scenario)).rstrip('.')}"

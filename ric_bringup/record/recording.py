@@ -110,7 +110,7 @@ def message_class(type_name: str):
 
 class McapRecorder(McapFile):
     """Writes raw CDR messages of several topics to one MCAP file (see
-    :class:`~ric_bringup.mcapfile.McapFile`), each topic's schema from the installed
+    :class:`~ric_bringup.record.mcapfile.McapFile`), each topic's schema from the installed
     message definitions (:func:`schema_text`)."""
 
     def add_topic(self, topic: str, type_name: str, qos_yaml: str = "") -> None:

@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .errors import RunError
+from ..errors import RunError
 from .study import (
     RUNNERS,
     TABLE,
@@ -385,7 +385,7 @@ def write_figure(spec: TuneSpec, result: dict, out: Path) -> Path:
     """``tune.png``: every run's objective against its round, feasible runs as dots,
     infeasible ones as crosses (failed runs counted in the legend), and the best feasible
     objective so far as a line."""
-    from .figures import headless, save
+    from ..analysis.figures import headless, save
 
     plt = headless()
     fig, ax = plt.subplots(figsize=(8, 5))

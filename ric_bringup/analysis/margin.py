@@ -2,15 +2,15 @@
 
 The loop is everything one control step does: the law, the force filter, the measurement
 delay, the rate, the crank's closed chain or the wall's contact. Whether it is stable at a
-posture is measured, not guessed: the very cores a run steps (:func:`ric_bringup.inproc.build`)
-are *parked* at that posture, the target held there (the trajectory frozen at that time:
-zero target velocity and acceleration), the torque clamps and the rate limit lifted (the
-margin is of the linear loop: a clamp only hides growth), the F/T noise off (a stable loop
-driven by noise never decays below it), and the arm let go from the state the path had
-there (its own velocity) with a small fixed kick on every joint. The deviation then decays
-(a stable loop) or grows (an unstable one) by a factor ``rho`` per step, which the envelope
-of the joint velocity gives (:func:`decay_factor`); one that passes a bound
-far beyond the effort limits has diverged.
+posture is measured, not guessed: the very cores a run steps
+(:func:`ric_bringup.running.inproc.build`) are *parked* at that posture, the target held
+there (the trajectory frozen at that time: zero target velocity and acceleration), the
+torque clamps and the rate limit lifted (the margin is of the linear loop: a clamp only
+hides growth), the F/T noise off (a stable loop driven by noise never decays below it), and
+the arm let go from the state the path had there (its own velocity) with a small fixed kick
+on every joint. The deviation then decays (a stable loop) or grows (an unstable one) by a
+factor ``rho`` per step, which the envelope of the joint velocity gives
+(:func:`decay_factor`); one that passes a bound far beyond the effort limits has diverged.
 
 ``rho`` is the spectral radius of the sampled loop's linearisation at that posture, as far
 as the kick excites its modes: :func:`identified_radius` computes that radius the other
@@ -338,7 +338,7 @@ def _loop(
     lags=None,
     history: tuple = (),
 ):
-    """Step the cores as :func:`ric_bringup.inproc.run_inproc` does, ``steps`` times;
+    """Step the cores as :func:`ric_bringup.running.inproc.run_inproc` does, ``steps`` times;
     ``on_state(sim, ctl)`` before each state is answered; ``kick`` (m,) [Nm] added to the
     first command; a parked run (no ``on_state``) stops once a torque passes ``bound``
     [Nm]. With ``lags`` (steps,) [control steps] (a parked run), step i applies the
@@ -347,7 +347,7 @@ def _loop(
     the commands that answered the states before the first, oldest first (a lag reaching
     further back applies the oldest there is). Returns per step (the command computed
     (m,), dq (m,), the state vector for :func:`identified_radius`)."""
-    from .scenarios import target_send_s
+    from ..running.scenarios import target_send_s
 
     send_ns = None
     if target is not None:
@@ -556,8 +556,8 @@ def planned_margin(
         raise ValueError(f"postures {postures}: at least 1")
     from ric_sim.ft_output import FtOutput, ft_output
 
-    from .inproc import build
-    from .scenarios import run_params
+    from ..running.inproc import build
+    from ..running.scenarios import run_params
 
     lag_summary = None
     if lags is not None:
@@ -612,7 +612,7 @@ def margin_of_run(folder: str | Path, postures: int = POSTURES) -> Margin:
 
     folder = Path(folder)
     cfg = yaml.safe_load((folder / "params.yaml").read_text())
-    from .config import node_params
+    from ..config import node_params
 
     stop = float(node_params(cfg, contract.SIM_NODE).get("stop_at_s", 0.0) or 0.0)
     if stop <= 0:
@@ -625,8 +625,8 @@ def realtime_lags(cfg: dict, recording: str | Path | None) -> np.ndarray | None:
     for a lockstep run (its simulator applies each state's own answer: lag 0; a missed
     deadline there fails the run's health) or a run without a recording. ValueError: a
     realtime recording whose lags cannot be measured (no states or no commands)."""
-    from .bag import bag_file
-    from .config import node_params
+    from ..config import node_params
+    from ..record.bag import bag_file
 
     if node_params(cfg, contract.SIM_NODE).get("mode", "lockstep") != "realtime":
         return None
@@ -803,9 +803,9 @@ def cli(args) -> int:
 
     from ric_msgs_py.params import ParameterConfigError
 
-    from .config import node_params
-    from .errors import RunError
-    from .scenarios import prepare_config, run_params
+    from ..config import node_params
+    from ..errors import RunError
+    from ..running.scenarios import prepare_config, run_params
 
     started = time.monotonic()
     try:

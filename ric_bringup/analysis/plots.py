@@ -18,11 +18,11 @@ def load_run(recording: str | Path, params_file: dict | None = None) -> dict:
     its own: :func:`recording_series.recording_params`), plus the arm's geometry along it."""
     import ric_msgs_py as contract
 
-    from .config import node_params
+    from ..config import node_params
+    from ..record.monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
+    from ..record.recording import deserialize, read_recording
+    from ..record.recording_series import recording_params
     from .metrics import impedance_residual
-    from .monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
-    from .recording import deserialize, read_recording
-    from .recording_series import recording_params
 
     topics, meta = read_recording(recording)
     msgs = {t: deserialize(topics, t) for t in (*STEP_TOPICS, contract.DIAGNOSTICS, DISTURBANCE)}
@@ -60,7 +60,7 @@ def tf_chain(topics: dict, ee_frame: str) -> dict | None:
     None for a recording without them (older runs)."""
     from ric_state_publisher.core import Transform, chain
 
-    from .bag import typestore
+    from ..record.bag import typestore
 
     if "/tf" not in topics or "/tf_static" not in topics:
         return None

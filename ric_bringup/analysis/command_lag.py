@@ -10,7 +10,7 @@ at a step is l periods of loop delay there, on top of the measurement delay the
 simulator adds (``perturb.delay_steps``). How often each lag occurs depends on the
 machine's load, not on the parameters: it is measured from the run's recording, step by
 step (:func:`command_lags`), and the stability margin of a realtime run replays it
-(:mod:`ric_bringup.margin`).
+(:mod:`ric_bringup.analysis.margin`).
 
 The measurement: /joint_states of state k + 1 carries, as its effort, the torque the
 motors applied over the step from state k (after the simulator's clamp), and each
@@ -39,7 +39,7 @@ def command_lags(series: dict) -> np.ndarray:
     for the step from the i-th state to the next (NO_LAG where no command has the
     torque applied).
 
-    ``series``: a run's arrays (:func:`ric_bringup.monitor.series_from_messages`):
+    ``series``: a run's arrays (:func:`ric_bringup.record.monitor.series_from_messages`):
     ``state_t`` (N,) [s], ``effort`` (N, >= m) [Nm], ``cmd_t`` (K,) [s], ``cmd_effort``
     (K, m) [Nm]. ValueError when it holds fewer than two states or no command."""
     if len(series.get("state_t", ())) < 2 or len(series.get("cmd_t", ())) == 0:
@@ -64,9 +64,9 @@ def command_lags(series: dict) -> np.ndarray:
 
 def lags_of_recording(path: str | Path) -> np.ndarray:
     """:func:`command_lags` of a recording's first epoch (up to its first reset)."""
-    from .monitor import STEP_TOPICS, series_from_messages
-    from .recording import deserialize, read_recording
-    from .recording_series import split_recording
+    from ..record.monitor import STEP_TOPICS, series_from_messages
+    from ..record.recording import deserialize, read_recording
+    from ..record.recording_series import split_recording
 
     topics, _ = read_recording(path)
     msgs = {t: deserialize(topics, t) for t in (*STEP_TOPICS, "/parameter_events")}

@@ -26,7 +26,7 @@ import numpy as np
 
 import ric_msgs_py as contract
 
-from .config import node_params
+from ..config import node_params
 
 NODE = "ric_state_publisher"
 CRANK, TASK, WALL = "crank", "task", "wall"

@@ -31,7 +31,7 @@ def guard_events(topics) -> list[dict]:
     """The guard's events in a recording (``topics`` as :func:`recording.read_recording`
     gives them): [{"event": trip | recover, "t_s", "trip_t_s", "cause", "value", "limit",
     "trips", "message"}], in the order they came."""
-    from .recording import deserialize
+    from ..record.recording import deserialize
 
     return guard_events_of(rec[-1] for rec in deserialize(topics, contract.GUARD_EVENTS))
 
@@ -60,7 +60,7 @@ def guard_peaks(topics) -> dict:
     """The largest value each of the guard's detectors saw, from the controller's last
     /diagnostics in a recording (``guard_peak_*``; {} when none came): the run's margin
     to the thresholds."""
-    from .recording import deserialize
+    from ..record.recording import deserialize
 
     return guard_peaks_of(rec[-1] for rec in deserialize(topics, contract.DIAGNOSTICS))
 
@@ -164,7 +164,7 @@ def control_report_of(m: dict, events: list[dict], peaks: dict, ctl: dict) -> di
 def control_verdict(m: dict) -> dict:
     """``control_ok`` and ``control_problems`` of a run's metrics ``m`` from its ``stable``,
     ``task_error`` and ``guard``: computed again whenever ``stable`` changes (the margin's
-    verdict, :func:`ric_bringup.margin.verdict`, decides it after the recording's)."""
+    verdict, :func:`ric_bringup.analysis.margin.verdict`, decides it after the recording's)."""
     err, guard = m.get("task_error"), m.get("guard") or {"trips": 0}
     problems = []
     if not m.get("stable", True):

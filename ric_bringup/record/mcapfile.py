@@ -2,8 +2,8 @@
 topic, chunks compressed with zstd (a chunk that zstd does not make smaller stored as it
 is), and the run's own metadata record.
 
-:class:`~ric_bringup.bag.BagRecorder` (a run's rosbag2 bag) and
-:class:`~ric_bringup.recording.McapRecorder` (a lone MCAP file) build on it; each
+:class:`~ric_bringup.record.bag.BagRecorder` (a run's rosbag2 bag) and
+:class:`~ric_bringup.record.recording.McapRecorder` (a lone MCAP file) build on it; each
 registers its topics and flushes in its own way.
 """
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .config import node_params
+from ..config import node_params
 
 
 def make_recorder(
@@ -23,7 +23,7 @@ def make_recorder(
     Transforms: with ``live_tf`` (a ROS run whose state publisher runs) the run's monitor
     records the live /tf and /tf_static like any other topic; otherwise they are made here
     by the state publisher's own code from the states written (its parameters as
-    :func:`~ric_bringup.live_tf.state_publisher_params` gives them, the crank at
+    :func:`~ric_bringup.record.live_tf.state_publisher_params` gives them, the crank at
     ``crank_centre`` (x, y) where the simulator has it). Either way the bag and the view get
     the same /tf: one source."""
     from ric_state_publisher.core import frames_from_values

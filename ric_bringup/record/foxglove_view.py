@@ -44,7 +44,7 @@ class FoxgloveView:
     serves what it is given to Foxglove clients.
 
     Args:
-        tree: the run's frames (:class:`~ric_bringup.transforms.TransformTree`).
+        tree: the run's frames (:class:`~ric_bringup.record.transforms.TransformTree`).
         urdf_path: the URDF sent on /robot_description, a file's path or the URDF text
             itself; the mesh files it names (and a path's folder) are served as assets.
         host, port: where the WebSocket server listens (port 0: any free port).

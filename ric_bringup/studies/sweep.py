@@ -1,17 +1,17 @@
 """`ric sweep`: one lockstep `ric run` per cell of a grid of parameter values, a table and
 a figure of the results with each run's stability verdict (judged from its torque signal,
-see :func:`ric_bringup.metrics.torque_stability`).
+see :func:`ric_bringup.analysis.metrics.torque_stability`).
 
 An axis is a parameter of either node, ``ric_sim.NAME`` or ``ric_controller.NAME``, with
 the values to take, or ``factor``: the desired joint impedance of the joints the weighting
 W favours (the paper's joints 1 and 4, a scenario's weighted joints:
-:func:`~ric_bringup.study.weighted_joints`) scaled, M_j* and K_j* by the factor and B_j*
+:func:`~ric_bringup.studies.study.weighted_joints`) scaled, M_j* and K_j* by the factor and B_j*
 by its square root (so the joints' natural frequency stays the same; their damping ratio
 B/(2 sqrt(K M)) falls by the factor's square root). The default study is ``factor`` ×
 ``ric_controller.mode`` (the two projections): what "very large" joint impedance buys.
 An axis of one value fixes that parameter for every run.
 
-A sweep is a study (:mod:`ric_bringup.study`) with a grid of its axes and one run per
+A sweep is a study (:mod:`ric_bringup.studies.study`) with a grid of its axes and one run per
 cell: it runs on the study's engines (``--engine local|ray``, in-process by default, as
 bit-identical ROS runs with ``--transport ros``), keeps the study's table (``runs.csv``,
 one row per cell) and resumes from it, and writes its own table and figures from it.
@@ -528,7 +528,12 @@ def sweep(
     rows = {tuple(r["inputs"][n] for n in names): _typed(res) for r, res in zip(rows, results)}
     held = weighted_joints(base)
     joints = joints_text(held)
-    from .metrics import RATE_LIMITED_LIMIT, RIPPLE_GROWTH_LIMIT, RIPPLE_LIMIT_NM, SATURATION_LIMIT
+    from ..analysis.metrics import (
+        RATE_LIMITED_LIMIT,
+        RIPPLE_GROWTH_LIMIT,
+        RIPPLE_LIMIT_NM,
+        SATURATION_LIMIT,
+    )
 
     (out / "sweep.md").write_text(
         "# Sweep: "

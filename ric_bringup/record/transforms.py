@@ -266,7 +266,7 @@ TF_RATE_HZ = 50.0  # transforms per simulated second in a recording and a live v
 
 class TransformRecorder:
     """A recorder (``add_topic``/``write``/``maybe_flush``/``close``, as
-    :class:`~ric_bringup.bag.BagRecorder`) that also writes ``/tf`` and, once, ``/tf_static``
+    :class:`~ric_bringup.record.bag.BagRecorder`) that also writes ``/tf`` and, once, ``/tf_static``
     (tf2_msgs/msg/TFMessage), for a run without a live state publisher (in-process): the
     transforms come from the state publisher's own code
     (:class:`ric_state_publisher.core.SceneFrames`) fed the states and task states written,

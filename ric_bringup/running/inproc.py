@@ -77,7 +77,7 @@ def declared_values(cfg: dict, node: str, specs) -> dict:
     refused, as the node refuses it) and the spec's checks; a bad one raises
     :class:`ParameterConfigError` naming it. Names the node does not declare are ignored,
     as rclpy ignores them."""
-    from .config import node_params
+    from ..config import node_params
 
     given = node_params(cfg, node)
     values = {}
@@ -167,7 +167,7 @@ def check_setup(cfg: dict) -> list[str]:
     """Check the params file ``cfg`` as both nodes will at their start, before any
     starts: their warnings (:func:`setup_warnings_of`); raises
     :class:`~ric_bringup.errors.SetupRefused` naming the parameter either would refuse."""
-    from .errors import SetupRefused
+    from ..errors import SetupRefused
 
     try:
         sim, sim_p, ctl, ctl_p = build(cfg)
@@ -216,7 +216,7 @@ class Rows:
         return self.stamps[: self.n], self.values[: self.n]
 
     def records(self, *columns) -> list:
-        """The rows as :func:`~ric_bringup.monitor.series_from_records` takes them:
+        """The rows as :func:`~ric_bringup.record.monitor.series_from_records` takes them:
         (stamp, then per ``columns`` entry a list of values (a slice) or the entry itself
         (names, a frame))."""
         stamps, values = self.filled()
@@ -270,7 +270,7 @@ class MemoryRecording:
         self.diagnostics: list = []  # the /diagnostics messages
 
     def _diagnostics(self) -> dict:
-        from .monitor import diag_values
+        from ..record.monitor import diag_values
 
         diagnostics = {}
         for msg in self.diagnostics:
@@ -279,7 +279,7 @@ class MemoryRecording:
         return diagnostics
 
     def records(self) -> tuple:
-        """The rows of every topic as :func:`~ric_bringup.monitor.series_from_records`
+        """The rows of every topic as :func:`~ric_bringup.record.monitor.series_from_records`
         takes them (states, commands, task, torques, forces, sensor, pushes), as a bag's
         messages give them."""
         n, l = len(self.state_names), self.task.values.shape[1] // 7
@@ -307,12 +307,12 @@ class MemoryRecording:
         )
 
     def series(self) -> dict:
-        """The run's arrays, as :func:`~ric_bringup.monitor.series_from_records` gives them
+        """The run's arrays, as :func:`~ric_bringup.record.monitor.series_from_records` gives them
         from the rows of :meth:`records` (the diagnostics the last status of each name, as
         a bag's are read), taken from the arrays directly: their rows are the simulator's
         states one per stamp, in order, nothing to drop. A run with a non-finite state
         (which that function leaves out) goes through it."""
-        from .monitor import series_from_records
+        from ..record.monitor import series_from_records
 
         diagnostics = self._diagnostics()
         stamps, values = self.states.filled()
@@ -366,11 +366,11 @@ class MemoryRecording:
 
     def metrics(self, duration: float, planned_s: float, recording=None) -> dict:
         """The run's metrics over [0, ``duration``] of the ``planned_s`` it was to run, as
-        :func:`~ric_bringup.metrics.metrics_from_recording` gives them from its bag. An
+        :func:`~ric_bringup.analysis.metrics.metrics_from_recording` gives them from its bag. An
         in-process run has no reset and no parameter change: no events, one segment."""
-        from .config import node_params
-        from .control_verdict import guard_events_of, guard_peaks_of
-        from .metrics import metrics_from_series
+        from ..analysis.control_verdict import guard_events_of, guard_peaks_of
+        from ..analysis.metrics import metrics_from_series
+        from ..config import node_params
 
         params = {n: node_params(self.cfg, n) for n in ("ric_controller", "ric_sim")}
         return metrics_from_series(
@@ -425,10 +425,10 @@ def run_inproc(
     from ric_sim.ft_output import ft_output
     from ric_sim.node_io import state_lists, state_names
 
-    from .bag import refuse_existing_bag
-    from .errors import Interrupted, SetupRefused
-    from .monitor import DISTURBANCE, TARGET_POSE, recorded_topics, target_pose_message
-    from .recording import type_name_of
+    from ..errors import Interrupted, SetupRefused
+    from ..record.bag import refuse_existing_bag
+    from ..record.monitor import DISTURBANCE, TARGET_POSE, recorded_topics, target_pose_message
+    from ..record.recording import type_name_of
     from .scenarios import run_params, target_send_s
 
     if keep not in RECORD:
@@ -448,7 +448,7 @@ def run_inproc(
     if keep != "none":
         out.mkdir(parents=True, exist_ok=True)
         (out / "params.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-    from .recorders import make_recorder
+    from ..record.recorders import make_recorder
 
     path = out if bag else None  # the run's folder is its bag, as a ROS run's
     if bag:

@@ -1,9 +1,10 @@
 """Metrics of a run, computed only from what the nodes published (see ``monitor``):
 :func:`compute_metrics` from its arrays, :func:`metrics_from_series` and
-:func:`metrics_from_recording` (its bag, cut into segments at resets and parameter
-changes by :mod:`~ric_bringup.recording_series`). The stability verdict is
-:mod:`~ric_bringup.stability`'s, the scenarios' metrics :mod:`~ric_bringup.scenario_metrics`',
-the forward kinematics of the recorded states :mod:`~ric_bringup.kinematics`'."""
+:func:`metrics_from_recording` (its bag, cut into segments at resets and parameter changes
+by :mod:`~ric_bringup.record.recording_series`). The stability verdict is
+:mod:`~ric_bringup.analysis.stability`'s, the scenarios' metrics
+:mod:`~ric_bringup.analysis.scenario_metrics`', the forward kinematics of the recorded
+states :mod:`~ric_bringup.analysis.kinematics`'."""
 
 from __future__ import annotations
 
@@ -13,8 +14,8 @@ import numpy as np
 
 import ric_msgs_py as contract
 
+from ..record.recording_series import recording_params, split_recording, state_resets
 from .kinematics import Kinematics, shared_params, tree_polylines
-from .recording_series import recording_params, split_recording, state_resets
 from .scenario_metrics import (
     CONTACT_THRESHOLD_N,
     POSTURE_TOLERANCE_DEG,
@@ -293,7 +294,7 @@ def metrics_from_series(
     the guard's events and peaks (:func:`control_verdict.control_report_of`); ``recording``:
     its bag, None when none was written. The one path both sources take: a bag read back
     (:func:`metrics_from_recording`) and the values an in-process run held
-    (:class:`~ric_bringup.inproc.MemoryRecording`). ``events`` and ``segments`` empty: the
+    (:class:`~ric_bringup.running.inproc.MemoryRecording`). ``events`` and ``segments`` empty: the
     caller fills them when the run was reset or changed while it ran."""
     from .control_verdict import control_report_of
 
@@ -318,9 +319,9 @@ def metrics_from_recording(
     of the run up to its first reset (all of it, if none); when the run was reset or a
     parameter changed while it ran, ``events`` lists what happened and when, and
     ``segments`` the metrics of each stretch between them, with its parameters."""
-    from .config import node_params
-    from .monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
-    from .recording import deserialize, read_recording
+    from ..config import node_params
+    from ..record.monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
+    from ..record.recording import deserialize, read_recording
 
     topics, meta = read_recording(path)
     msgs = {

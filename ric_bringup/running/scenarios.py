@@ -16,9 +16,9 @@ from pathlib import Path
 
 from ric_msgs_py.params import ParamSpec
 
-from .config import _flatten, _sections, _set, load_config
-from .errors import RunError
-from .paths import DEFAULT_CONFIG, SCENARIO_DIR
+from ..config import _flatten, _sections, _set, load_config
+from ..errors import RunError
+from ..paths import DEFAULT_CONFIG, SCENARIO_DIR
 
 DEFAULT_SCENARIO = "paper"
 RUN_SECTION = "ric_run"

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import yaml
 
-from .bag import bag_file
-from .config import (  # noqa: F401 (API)
+from ..analysis.metrics import metrics_from_recording
+from ..config import (  # noqa: F401 (API)
     _set,
     check_namespace,
     in_namespace,
@@ -33,8 +33,8 @@ from .config import (  # noqa: F401 (API)
     namespace_args,
     node_params,
 )
-from .errors import Interrupted, NodeCrashed, RunError, SetupRefused  # noqa: F401 (API)
-from .metrics import metrics_from_recording
+from ..errors import Interrupted, NodeCrashed, RunError, SetupRefused  # noqa: F401 (API)
+from ..record.bag import bag_file
 from .rosenv import reserve_domain, ros_environment
 from .scenarios import prepare_config, run_params, target_send_s  # noqa: F401 (API)
 from .shm import owned_by, remove_groups
@@ -165,7 +165,7 @@ class System:
         message in memory (``monitor.raw``);
         ``monitor_topics``: what the monitor subscribes to (default: everything recorded);
         ``low_latency``: keep the CPUs out of deep idle states while the system runs
-        (:mod:`ric_bringup.lowlatency`; ``self.low_latency.active`` says if it took);
+        (:mod:`ric_bringup.running.lowlatency`; ``self.low_latency.active`` says if it took);
         ``namespace``: both nodes in it (``--ros-args -r __ns:=...``), watched there."""
         import ric_msgs_py as contract
 
@@ -181,7 +181,7 @@ class System:
         self.view = None
         self.out = Path(out)
         if record is not None:
-            from .bag import refuse_existing_bag
+            from ..record.bag import refuse_existing_bag
 
             refuse_existing_bag(self.out)  # before a file of this run is written there
         self.out.mkdir(parents=True, exist_ok=True)
@@ -192,8 +192,8 @@ class System:
             if ctl.get("command_interface") == "forward_effort"
             else None
         )
-        from .live_tf import NODE as TF_NODE
-        from .live_tf import state_publisher_params, tf_available
+        from ..record.live_tf import NODE as TF_NODE
+        from ..record.live_tf import state_publisher_params, tf_available
 
         # the live /tf (a state publisher node), where tf2_msgs is installed
         self.nodes = (*NODES, TF_NODE) if tf_available() else NODES
@@ -208,7 +208,7 @@ class System:
         self.exit_codes: dict[str, int] = {}
 
     def __enter__(self) -> System:
-        from .monitor import Monitor
+        from ..record.monitor import Monitor
 
         self.reservation = reserve_domain(self._domain)
         self.domain_id = self.reservation.domain_id
@@ -242,7 +242,7 @@ class System:
         """The bag (with the arm's transforms) and, if asked for, the live view."""
         if self.recording is None:
             return None
-        from .recorders import make_recorder
+        from ..record.recorders import make_recorder
 
         recorder, self.view = make_recorder(
             self.cfg,
@@ -265,7 +265,7 @@ class System:
             if self.monitor.graph_ready() and self.monitor.data_flows():
                 try:
                     if len(self.nodes) > len(NODES):  # the live /tf: the simulator's crank
-                        from .live_tf import sync_crank
+                        from ..record.live_tf import sync_crank
 
                         sync_crank(self.monitor, self.namespace)
                     self.monitor.start_simulation()
@@ -470,13 +470,13 @@ def run(
         progress: callable(sim_time, crank_deg, target_deg) called about twice a second.
         on_ready: callable(system) called once the nodes are up, before t = 0.
         low_latency: keep the CPUs out of deep idle states during the run (see
-            :mod:`ric_bringup.lowlatency`; ``metrics["low_latency_idle"]`` says if it took).
+            :mod:`ric_bringup.running.lowlatency`; ``metrics["low_latency_idle"]`` says if it took).
         limits: health limits in place of :data:`HEALTH_LIMITS`' defaults ({limit:
             value}), over the params file's ``ric_run.health.<limit>`` values;
             ``metrics["healthy"]`` is False, and ``metrics["health_problems"]`` names
             each, when the run breaks one.
         foxglove: (host, port) to serve the running system to the Foxglove app on
-            (:mod:`ric_bringup.foxglove_view`); None: no live view.
+            (:mod:`ric_bringup.record.foxglove_view`); None: no live view.
         namespace: run both nodes in this ROS namespace ("/left": /left/joint_states,
             /left/ric_controller/...), so that several systems share a domain.
         transport: ``ros`` (the two nodes as processes, over DDS) or ``inproc`` (their
@@ -538,7 +538,7 @@ def run(
         realtime run's with the command lags its ``recording`` shows (.margin.realtime_lags)."""
         if margin_postures <= 0:
             return None
-        from .margin import run_margin
+        from ..analysis.margin import run_margin
 
         if on_stage is not None:
             on_stage(f"the run has ended; its stability margin at {margin_postures} postures")
@@ -658,7 +658,7 @@ def _finish(
     write: bool = True,
 ) -> dict:
     """The metrics of a run from its recording (or from ``memory``, the values an
-    in-process run held: :class:`~ric_bringup.inproc.MemoryRecording`, by the same code),
+    in-process run held: :class:`~ric_bringup.running.inproc.MemoryRecording`, by the same code),
     with the facts of the run itself (wall time, start-up, health) added, and the
     stability verdict from ``margin`` (the margin along its path, also written to
     ``out/margin.json``; None: from the torque's signals); written to
@@ -685,7 +685,7 @@ def _finish(
     metrics["health"] = {"signals": signals, "limits": limits}
     metrics["healthy"] = not problems
     metrics["health_problems"] = problems
-    from .margin import verdict
+    from ..analysis.margin import verdict
 
     verdict(metrics, margin)
     if write and margin is not None:
@@ -791,12 +791,12 @@ def format_summary(m: dict) -> str:
                     f"{'stable' if seg['stable'] else 'NOT stable'}"
                 )
             )
-    from .margin import summary_line
+    from ..analysis.margin import summary_line
 
     if summary_line(m):
         lines.append(summary_line(m))
     if "healthy" in m:
-        from .control_verdict import control_line
+        from ..analysis.control_verdict import control_line
 
         lines.append(
             (
