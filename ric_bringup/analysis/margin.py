@@ -869,52 +869,9 @@ def cli(args) -> int:
     return EXIT_NOT_STABLE
 
 
-def add_parser(sub) -> None:
-    """The ``ric margin`` subcommand."""
-    p = sub.add_parser(
-        "margin",
-        help="the stability margin of the sampled loop at postures along a scenario's "
-        "path (or a recorded run's): per posture, the weakest, a figure",
-    )
-    p.add_argument("run", nargs="?", help="a run's folder (its params.yaml): its path")
-    p.add_argument("--scenario", help="scenario name or params file (default: the paper's crank)")
-    p.add_argument("--config", help="ROS 2 params file, over the scenario (or alone)")
-    p.add_argument("--mode", choices=["conventional", "ric", "consistent"])
-    p.add_argument("--duration", type=float, help="simulated seconds of the path")
-    p.add_argument(
-        "--postures",
-        type=int,
-        default=POSTURES,
-        help=f"postures along the path (default {POSTURES})",
-    )
-    p.add_argument(
-        "--out",
-        help="folder of margin.json and margin.png "
-        "(default: the run's folder, or runs/margin-<scenario>-<mode>)",
-    )
-    p.set_defaults(func=cli)
-
-
 # postures of the margin a ``ric run`` computes before it runs (fewer than ``ric margin``'s
 # default: it runs before every run)
 RUN_POSTURES = 8
-
-
-def add_run_options(parser) -> None:
-    """``ric run``'s margin options."""
-    parser.add_argument(
-        "--no-margin",
-        action="store_true",
-        help="do not compute the stability margin along the path after the run "
-        "(the verdict then comes from the torque's signals alone)",
-    )
-    parser.add_argument(
-        "--margin-postures",
-        type=int,
-        default=RUN_POSTURES,
-        metavar="K",
-        help=f"postures of the margin along the path (default {RUN_POSTURES})",
-    )
 
 
 def run_margin(
