@@ -18,16 +18,16 @@ import pytest
 from ric_bringup import cli
 from ric_bringup.config import load_config
 from ric_bringup.running.orchestrator import run
-from ric_bringup.studies.scenario_new import (
+from ric_bringup.studies.scenario_arm import ScenarioError
+from ric_bringup.studies.scenario_file import render
+from ric_bringup.studies.scenario_gains import (
     OMEGA_JOINT,
     OMEGA_TRANS,
     STABLE_MARGIN,
-    ScenarioError,
-    candidate_postures,
     closed_loop_matrix,
-    design,
-    render,
 )
+from ric_bringup.studies.scenario_new import design
+from ric_bringup.studies.scenario_posture import candidate_postures
 from ric_controller.model import RobotModel
 from ric_msgs_py.robot import urdf_text
 
