@@ -58,7 +58,7 @@ from ric_msgs_py.params import ParameterConfigError, declare, fill_defaults
 from ric_msgs_py.process import ControlInputs, run_control_node
 
 from .core import ControllerCore, check_params, computed_defaults
-from .node_diagnostics import ControllerReports, guard_event_message
+from .node_diagnostics import ControllerReports, guard_event_messages
 from .node_io import ControllerIO, InternalsWriter
 from .node_params import (
     GRAVITY_COMPENSATION,
@@ -335,8 +335,8 @@ class ControllerNode(ControllerIO, ControllerTargets, ControllerReports, Node):
     def _publish_guard_events(self) -> None:
         """The guard's new events on /ric_controller/guard, stamped with their state's
         stamp."""
-        for event in self.core.guard.take_events():
-            self.pub_guard.publish(guard_event_message(event, contract.ns_to_stamp(event.t_ns)))
+        for msg in guard_event_messages(self.core.guard):
+            self.pub_guard.publish(msg)
 
     def destroy_node(self):
         self.inputs.destroy()

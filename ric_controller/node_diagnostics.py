@@ -45,6 +45,13 @@ def guard_values(guard) -> dict:
     }
 
 
+def guard_event_messages(guard) -> list[DiagnosticArray]:
+    """The guard's new events, taken from it (:meth:`~ric_controller.guard.Guard.take_events`),
+    each as /ric_controller/guard carries it, stamped with its state's stamp: what the node
+    publishes after a step, and an in-process run records."""
+    return [guard_event_message(e, contract.ns_to_stamp(e.t_ns)) for e in guard.take_events()]
+
+
 def guard_event_message(event, stamp) -> DiagnosticArray:
     """The guard's ``event`` (:class:`~ric_controller.guard.GuardEvent`) as
     /ric_controller/guard carries it (:data:`ric_msgs_py.contract.GUARD_EVENTS`), stamped

@@ -31,6 +31,20 @@ TARE_WAIT_S = 5.0
 TARGET_QOS = 10
 
 
+def give_target_pose(core, msg: PoseStamped) -> bool:
+    """Hand the target pose ``msg`` to the controller's ``core`` as ~/target_pose does:
+    its frame, position [m], orientation (x, y, z, w) and header.stamp [ns] (when the move
+    starts; 0: at once). The core's answer (core.ControllerCore.target_pose): False for
+    one it refused and counted. Also what an in-process run gives its core."""
+    p, o = msg.pose.position, msg.pose.orientation
+    return core.target_pose(
+        msg.header.frame_id,
+        (p.x, p.y, p.z),
+        (o.x, o.y, o.z, o.w),
+        stamp_ns=contract.stamp_to_ns(msg.header.stamp),
+    )
+
+
 class ControllerTargets:
     """The node's live targets and services (see module docstring)."""
 
@@ -82,12 +96,9 @@ class ControllerTargets:
     def _on_target_pose(self, msg: PoseStamped) -> None:
         """header.stamp says when the move starts (0: at once; core.ControllerCore
         .target_pose)."""
-        p, o = msg.pose.position, msg.pose.orientation
-        stamp = contract.stamp_to_ns(msg.header.stamp)
-        if not self.core.target_pose(
-            msg.header.frame_id, (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), stamp_ns=stamp
-        ):
+        if not give_target_pose(self.core, msg):
             return
+        p, stamp = msg.pose.position, contract.stamp_to_ns(msg.header.stamp)
         what = f"target pose ({p.x:.4g}, {p.y:.4g}, {p.z:.4g}) m"
         if self.core.pending_target is not None:
             self.get_logger().info(

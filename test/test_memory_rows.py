@@ -1,5 +1,5 @@
-"""An in-process run's memory (ric_bringup.running.inproc.MemoryRecording): the arrays its series
-takes straight from the rows equal what monitor.series_from_records gives from the same
+"""An in-process run's memory (ric_bringup.running.inproc_memory.MemoryRecording): the
+arrays its series takes straight from the rows equal what monitor.series_from_records gives from the same
 rows as a bag's messages give them, bit for bit; a run with a non-finite state goes
 through that function (which leaves such a state out); the rows grow past their
 allocation."""
@@ -11,7 +11,7 @@ import pytest
 
 from ric_bringup.bench.steps import run_runner, scenario_config
 from ric_bringup.record.monitor import series_from_records
-from ric_bringup.running.inproc import Rows
+from ric_bringup.running.inproc_memory import Rows
 
 
 def _same(a: dict, b: dict) -> list[str]:

@@ -1,7 +1,7 @@
 """An in-process run's metrics from the values it held equal those from its bag.
 
 One in-process run per shipped scenario records its bag and keeps its values in memory
-(:class:`ric_bringup.running.inproc.MemoryRecording`); both go through
+(:class:`ric_bringup.running.inproc_memory.MemoryRecording`); both go through
 :func:`ric_bringup.analysis.metrics.metrics_from_series`, the one path of the metrics. Every key
 is compared, floats exactly (the bag carries float64, read back bit for bit; NaN equals
 NaN), counts and strings exactly. Only ``recording`` differs by design (the memory's

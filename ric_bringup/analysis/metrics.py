@@ -294,8 +294,8 @@ def metrics_from_series(
     the guard's events and peaks (:func:`control_verdict.control_report_of`); ``recording``:
     its bag, None when none was written. The one path both sources take: a bag read back
     (:func:`metrics_from_recording`) and the values an in-process run held
-    (:class:`~ric_bringup.running.inproc.MemoryRecording`). ``events`` and ``segments`` empty: the
-    caller fills them when the run was reset or changed while it ran."""
+    (:class:`~ric_bringup.running.inproc_memory.MemoryRecording`). ``events`` and
+    ``segments`` empty: the caller fills them when the run was reset or changed while it ran."""
     from .control_verdict import control_report_of
 
     ctl = params["ric_controller"]

@@ -102,7 +102,7 @@ def run_floor(cfg: dict, clock=time.perf_counter) -> dict:
 def run_runner(cfg: dict, keep: str = "metrics") -> dict:
     """One in-process run of ``cfg`` (with ``stop_at_s``) by the runner, recording
     ``keep``, in a scratch folder: {"steps", "wall_s", "cpu_s" (its loop, as the runner
-    times it), "memory" (its :class:`~ric_bringup.running.inproc.MemoryRecording`)}."""
+    times it), "memory" (its :class:`~ric_bringup.running.inproc_memory.MemoryRecording`)}."""
     from ..running.inproc import run_inproc
 
     duration = cfg["ric_sim"]["ros__parameters"]["stop_at_s"]

@@ -658,8 +658,8 @@ def _finish(
     write: bool = True,
 ) -> dict:
     """The metrics of a run from its recording (or from ``memory``, the values an
-    in-process run held: :class:`~ric_bringup.running.inproc.MemoryRecording`, by the same code),
-    with the facts of the run itself (wall time, start-up, health) added, and the
+    in-process run held: :class:`~ric_bringup.running.inproc_memory.MemoryRecording`, by
+    the same code), with the facts of the run itself (wall time, start-up, health) added, and the
     stability verdict from ``margin`` (the margin along its path, also written to
     ``out/margin.json``; None: from the torque's signals); written to
     ``out/metrics.json`` unless not ``write``."""
