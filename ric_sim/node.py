@@ -152,7 +152,6 @@ class SimNode(SimIO, SimReports, Node):
         self.pub_disturbance = self.create_publisher(
             WrenchStamped, "~/disturbance", contract.STATE_PUB_QOS
         )
-        self._publish_disturbance = bool(p["disturbance.link"])
         # the URDF the world loaded: the probe included
         self.pub_description = publish_robot_description(
             self, self.world.config.urdf_path, text=self.world.config.urdf_text or None

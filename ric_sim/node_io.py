@@ -66,15 +66,36 @@ def state_lists(s: WorldState, crank: bool = True) -> tuple[list, list, list]:
     return q, dq, tau
 
 
+class StateWriters:
+    """The writers of the simulator's state out, serialized in place (:mod:`ric_msgs_py.cdr`),
+    built from the world and the node's parameters: the same bytes from the node and from
+    an in-process run.
+
+    Attributes:
+        names: the joints of /joint_states (:func:`state_names`); ``state``: its writer
+            (:func:`state_bytes`).
+        wrench: the F/T reading's writer, in the sensor's frame; ``ft``: the F/T output
+            (:func:`~ric_sim.ft_output.ft_output`: the reading as the sensor gives it).
+        disturbance: the disturbance's writer (world frame), None when no
+            ``disturbance.link`` is configured (the topic stays quiet).
+    """
+
+    def __init__(self, world: ArmWorld, params: dict) -> None:
+        self.names = state_names(world)
+        self.state = cdr.JointStateWriter(self.names)
+        self.wrench = cdr.WrenchWriter(world.wrench_frame)
+        self.disturbance = (
+            cdr.WrenchWriter(contract.WORLD_FRAME) if params["disturbance.link"] else None
+        )
+        self.ft = ft_output(params)
+
+
 class SimIO:
     """The node's state out and commands in (see module docstring)."""
 
     def _init_io(self) -> None:
         """The writers of the state out and the wall times of its publications."""
-        self._state_writer = cdr.JointStateWriter(self.state_names)
-        self._wrench_writer = cdr.WrenchWriter(self.world.wrench_frame)
-        self._disturbance_writer = cdr.WrenchWriter(contract.WORLD_FRAME)
-        self._ft = ft_output(self.params)
+        self._out = StateWriters(self.world, self.params)
         self.stale_commands = 0
         self._published_at = 0.0
         # Wall time each recent state was published, to time its command's arrival.
@@ -89,12 +110,11 @@ class SimIO:
         # Serialized in place from templates (ric_msgs_py.cdr): cheaper than building
         # message objects for rclpy to convert. The wrench first: a controller woken by
         # the state finds its wrench already in.
-        self.pub_wrench.publish(
-            self._wrench_writer.write(ns, *self._ft.wrench(ns, s.force, s.torque))
-        )
-        if self._publish_disturbance:
-            self.pub_disturbance.publish(self._disturbance_writer.write(ns, s.disturbance))
-        self.pub_state.publish(state_bytes(self._state_writer, ns, s, self._crank))
+        out = self._out
+        self.pub_wrench.publish(out.wrench.write(ns, *out.ft.wrench(ns, s.force, s.torque)))
+        if out.disturbance is not None:
+            self.pub_disturbance.publish(out.disturbance.write(ns, s.disturbance))
+        self.pub_state.publish(state_bytes(out.state, ns, s, self._crank))
         if self.pub_clock is not None and (resend or self.k % self.clock_every == 0):
             self.pub_clock.publish(Clock(clock=contract.ns_to_stamp(ns)))
         self._published_at = time.monotonic()

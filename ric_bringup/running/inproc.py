@@ -230,8 +230,7 @@ def run_inproc(
     from ric_controller.node_targets import give_target_pose
     from ric_msgs_py.diagnostics import ERROR, OK, WARN
     from ric_sim.core import clock_every
-    from ric_sim.ft_output import ft_output
-    from ric_sim.node_io import state_lists, state_names
+    from ric_sim.node_io import StateWriters, state_bytes
 
     from ..errors import Interrupted, SetupRefused
     from ..record.bag import refuse_existing_bag
@@ -279,13 +278,12 @@ def run_inproc(
     arm = list(world.joint_names)
     m = len(arm)
     # the simulator node's writers: the state's joints, the wrench in its sensor's frame
-    state_n = state_names(world)
-    state_w = cdr.JointStateWriter(state_n)
+    out_w = StateWriters(world, sim_p)
+    state_n = out_w.names
     crank = world.crank is not None
     wrench_frame = world.wrench_frame
-    wrench_w = cdr.WrenchWriter(wrench_frame)
-    disturbance_w = cdr.WrenchWriter(contract.WORLD_FRAME) if sim_p["disturbance.link"] else None
-    ft = ft_output(sim_p)  # the simulator's F/T output, as its node writes it
+    wrench_w, disturbance_w = out_w.wrench, out_w.disturbance
+    ft = out_w.ft  # the simulator's F/T output, as its node writes it
     cmd_w = cdr.JointStateWriter(arm, counts=(0, 0, m))
     internals_w = InternalsWriter(arm, ctl.task.labels)
     task_n, torque_n = internals_w.task_names, internals_w.torque_names
@@ -351,7 +349,7 @@ def run_inproc(
                 if bag:
                     rec.write(DISTURBANCE, disturbance_w.write(ns, s.disturbance), ns)
             if bag:
-                rec.write(contract.JOINT_STATES, state_w.write(ns, *state_lists(s, crank)), ns)
+                rec.write(contract.JOINT_STATES, state_bytes(out_w.state, ns, s, crank), ns)
             if bag and sim.k % every == 0:
                 rec.write(
                     contract.CLOCK, serialize_message(Clock(clock=contract.ns_to_stamp(ns))), ns
