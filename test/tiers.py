@@ -65,9 +65,6 @@ TIERS = ("unit", "node", "system")
 SERIAL = {
     "test_diagnostics_levels.py",  # levels from rates over wall-clock windows
     "test_command_lag.py",  # the lags of a realtime run against its simulator's count
-    # not a timing test: in one long process its fill test fails after some other test
-    # (an order dependence, seen on two fresh clones; passes alone; cause not yet found)
-    "test_diagnostics.py::test_each_fill_carries_exactly_its_values_as_a_fresh_message_would",
     "test_e2e.py::test_nodes_end_with_an_orchestrator_killed_outright",
     "test_faults.py::test_hostile_publisher",  # these three share a realtime system
     "test_faults.py::test_raw_bytes",
