@@ -2,6 +2,7 @@
 
 import fcntl
 import os
+from contextlib import contextmanager
 
 from ric_bringup.shm import (
     owned_by,
@@ -11,8 +12,23 @@ from ric_bringup.shm import (
 )
 
 
+@contextmanager
+def files_with_a_lock_held(folder, names, locked, how):
+    """The files ``names`` made in ``folder`` (a byte each), and ``locked`` among them
+    opened and held under ``fcntl.flock(how)`` by this process while the block runs (as
+    a living Fast DDS process holds its lock files)."""
+    for name in names:
+        (folder / name).write_bytes(b"x")
+    fd = os.open(folder / locked, os.O_RDONLY)
+    fcntl.flock(fd, how)
+    try:
+        yield
+    finally:
+        os.close(fd)
+
+
 def test_only_files_of_dead_owners_are_stale(tmp_path):
-    for name in (
+    names = (
         "fastrtps_aaaa",
         "fastrtps_aaaa_el",
         "fastrtps_bbbb",
@@ -23,11 +39,9 @@ def test_only_files_of_dead_owners_are_stale(tmp_path):
         "fastrtps_port8888",
         "sem.fastrtps_port8888_mutex",
         "unrelated",
-    ):
-        (tmp_path / name).write_bytes(b"x")
-    live = os.open(tmp_path / "fastrtps_bbbb_el", os.O_RDONLY)
-    fcntl.flock(live, fcntl.LOCK_EX)  # a living owner holds its lock
-    try:
+    )
+    # a living owner holds its lock
+    with files_with_a_lock_held(tmp_path, names, "fastrtps_bbbb_el", fcntl.LOCK_EX):
         stale = {p.name for p in stale_fastdds_files(tmp_path)}
         assert stale == {
             "fastrtps_aaaa",
@@ -44,23 +58,19 @@ def test_only_files_of_dead_owners_are_stale(tmp_path):
             "fastrtps_bbbb_el",
             "unrelated",
         ]
-    finally:
-        os.close(live)
 
 
 def test_groups_are_owned_by_the_process_holding_their_lock_and_removed_once_free(tmp_path):
-    for name in (
+    names = (
         "fastrtps_cccc",
         "fastrtps_cccc_el",
         "fastrtps_port7001",
         "fastrtps_port7001_el",
         "sem.fastrtps_port7001_mutex",
         "fastrtps_nolock",
-    ):
-        (tmp_path / name).write_bytes(b"x")
-    held = os.open(tmp_path / "fastrtps_port7001_el", os.O_RDONLY)
-    fcntl.flock(held, fcntl.LOCK_SH)  # a port's listener holds its lock shared
-    try:
+    )
+    # a port's listener holds its lock shared
+    with files_with_a_lock_held(tmp_path, names, "fastrtps_port7001_el", fcntl.LOCK_SH):
         assert owned_by([os.getpid()], tmp_path) == {"fastrtps_port7001"}
         assert owned_by([os.getpid() + 1_000_000], tmp_path) == set()
         # a group still locked is kept (another open file of this process holds the lock);
@@ -72,8 +82,6 @@ def test_groups_are_owned_by_the_process_holding_their_lock_and_removed_once_fre
             "fastrtps_nolock",
             "fastrtps_nolock_el",
         ]
-    finally:
-        os.close(held)
     removed = remove_groups(["fastrtps_port7001"], tmp_path)
     assert sorted(p.name for p in removed) == [
         "fastrtps_port7001",
