@@ -8,6 +8,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from study_rows import results
 
 from ric_bringup.study import (
     LocalEngine,
@@ -69,12 +70,6 @@ def test_a_bad_spec_is_refused_naming_what_is_wrong(tmp_path, body, words):
         _spec(tmp_path, body)
 
 
-def _strip(rows):
-    return [
-        {k: v for k, v in r.items() if k not in ("pid", "wall_s", "host", "node")} for r in rows
-    ]
-
-
 def test_an_interrupted_study_started_again_runs_only_what_is_missing(tmp_path):
     spec = _spec(tmp_path, SPEC)
     whole = run_study(
@@ -93,7 +88,7 @@ def test_an_interrupted_study_started_again_runs_only_what_is_missing(tmp_path):
         spec, tmp_path / "b", LocalEngine(jobs=2), check_runner, progress=told.append
     )
     assert "5 already done, 7 to run" in told[0]
-    assert _strip(read_table(table)) == _strip(read_table(tmp_path / "a" / "runs.csv"))
+    assert results(read_table(table)) == results(read_table(tmp_path / "a" / "runs.csv"))
     assert [r["run_id"] for r in resumed] == [r["run_id"] for r in whole]
 
 
@@ -145,7 +140,7 @@ def test_ray_gives_the_same_table_as_local_processes_and_stays_on_loopback(tmp_p
     out, _ = p.communicate(timeout=300)
     assert p.returncode == 0, out
     on_ray = read_table(tmp_path / "ray" / "runs.csv")
-    assert _strip(on_ray) == _strip(read_table(tmp_path / "local" / "runs.csv"))
+    assert results(on_ray) == results(read_table(tmp_path / "local" / "runs.csv"))
     assert len(on_ray) == len(local)
     assert {row["host"] for row in on_ray} == {"127.0.0.1"}
     # its Ray's processes: those of the session Ray named after the driver's pid (other

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 from procs import RIC
 from raycluster import Cluster, nodes_alive
+from study_rows import results
 
 from ric_bringup.study import read_table
 
@@ -38,7 +39,6 @@ RUNS = """
     random:
       ric_sim.crank.friction: {uniform: [0.0, 0.2]}
 """
-WHERE = ("pid", "wall_s", "host", "node")  # where and how fast a row ran: not its result
 
 
 def _study(spec: Path, out: Path, *engine: str) -> subprocess.CompletedProcess:
@@ -48,18 +48,6 @@ def _study(spec: Path, out: Path, *engine: str) -> subprocess.CompletedProcess:
         text=True,
         timeout=600,
     )
-
-
-def _result(rows: list[dict], out: Path) -> list[dict]:
-    """The rows without where they ran, their params file as a path in their study."""
-    return [
-        {
-            k: (str(Path(v).relative_to(out)) if k == "params_file" and v else v)
-            for k, v in r.items()
-            if k not in WHERE
-        }
-        for r in rows
-    ]
 
 
 def _alive(pid: int) -> bool:
@@ -106,7 +94,7 @@ def test_a_two_node_ray_cluster_gives_the_local_engines_table(tmp_path):
             *(("--check",) if name == "check" else ()),
         )
         assert r.returncode == 0, r.stdout + r.stderr
-    assert _result(on_ray, tmp_path / "ray-check") == _result(
+    assert results(on_ray, tmp_path / "ray-check") == results(
         read_table(tmp_path / "local-check" / "runs.csv"), tmp_path / "local-check"
     )
     ray_runs = read_table(tmp_path / "ray-runs" / "runs.csv")
@@ -114,7 +102,7 @@ def test_a_two_node_ray_cluster_gives_the_local_engines_table(tmp_path):
     assert len(ray_runs) == 2 and all(not row["error"] for row in ray_runs)
     assert "crank_tracking_max_deg" in ray_runs[0]
     # the same numbers, bit for bit (the table's text of each float is its repr)
-    assert _result(ray_runs, tmp_path / "ray-runs") == _result(local_runs, tmp_path / "local-runs")
+    assert results(ray_runs, tmp_path / "ray-runs") == results(local_runs, tmp_path / "local-runs")
     for row in ray_runs:  # each run's files reached the driver's folder
         run_dir = Path(row["params_file"]).parent
         assert run_dir.parent == tmp_path / "ray-runs" / "runs"
