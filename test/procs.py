@@ -3,11 +3,33 @@
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 RIC = str(Path(sys.executable).parent / "ric")
+
+
+def start_ric_run(*args: str, output=subprocess.PIPE) -> subprocess.Popen:
+    """`ric run` with ``args`` as a user starts it (it picks a free private domain
+    itself); its stdout and stderr to ``output`` (text)."""
+    return subprocess.Popen(
+        [RIC, "run", *args], env=ros_env(), stdout=output, stderr=output, text=True
+    )
+
+
+def kill_the_controller(p: subprocess.Popen, kids: dict[int, str]) -> tuple[str, str, set[str]]:
+    """SIGKILL the controller among ``kids`` (:func:`node_children` of the `ric run`
+    ``p``, started with ``output=PIPE``): ``p``'s (stdout, stderr) once it has ended
+    (30 s at most), and the Fast DDS files the controller used just before (its own and
+    those it shared with its peers)."""
+    ctl = next(pid for pid, cmd in kids.items() if "ric_controller" in cmd)
+    used = fastdds_files_of([ctl])
+    os.kill(ctl, signal.SIGKILL)
+    out, err = p.communicate(timeout=30)
+    return out, err, used
 
 
 def node_children(pid: int, timeout: float = 30.0) -> dict[int, str] | None:

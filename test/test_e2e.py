@@ -17,10 +17,11 @@ from procs import (
     RIC,
     alive,
     clean_exit_codes,
-    fastdds_files_of,
+    kill_the_controller,
     left_behind,
     node_children,
     ros_env,
+    start_ric_run,
     wait_for,
 )
 
@@ -175,14 +176,6 @@ def test_lockstep_is_deterministic(runs, tmp_path):
         assert again[key] == first[key], key
 
 
-def start_ric_run(*args, output=subprocess.PIPE):
-    """`ric run` with ``args`` as a user starts it; its stdout and stderr to ``output``
-    (text)."""
-    return subprocess.Popen(
-        [RIC, "run", *args], env=ros_env(), stdout=output, stderr=output, text=True
-    )
-
-
 def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
     p = start_ric_run("--mode", "ric", "--duration", "60", "--out", str(tmp_path))
     try:
@@ -199,12 +192,8 @@ def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
             30,
         )
         time.sleep(2.0)
-        import os
-
-        used = fastdds_files_of([ctl])  # its own files and those it shared with its peers
-        assert used, "the controller uses no Fast DDS file: nothing is tested"
-        os.kill(ctl, signal.SIGKILL)
-        out, err = p.communicate(timeout=30)
+        out, err, used = kill_the_controller(p, kids)
+        assert used, "the controller used no Fast DDS file: nothing is tested"
     finally:
         if p.poll() is None:
             p.kill()

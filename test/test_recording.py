@@ -4,7 +4,6 @@ and a readable file however the run ends."""
 import json
 import signal
 import struct
-import subprocess
 from pathlib import Path
 
 import pytest
@@ -15,12 +14,12 @@ from mcap.records import DataEnd, Footer
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from procs import (
-    RIC,
     clean_exit_codes,
     fastdds_files_of,
+    kill_the_controller,
     left_behind,
     node_children,
-    ros_env,
+    start_ric_run,
     wait_for,
 )
 from sensor_msgs.msg import JointState
@@ -101,22 +100,8 @@ def run_file(out):
 
 
 def start_run(tmp_path, seconds=60):
-    p = subprocess.Popen(
-        [
-            RIC,
-            "run",
-            "--mode",
-            "ric",
-            "--duration",
-            str(seconds),
-            "--out",
-            str(tmp_path),
-            "--no-plot",
-        ],
-        env=ros_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
+    p = start_ric_run(
+        "--mode", "ric", "--duration", str(seconds), "--out", str(tmp_path), "--no-plot"
     )
     kids = node_children(p.pid)
     assert kids, "ric run did not start its nodes"
@@ -148,11 +133,7 @@ def test_interrupted_run_leaves_a_readable_recording_and_its_metrics(tmp_path, h
 
 def test_recording_survives_a_killed_controller(tmp_path):
     p, kids, shm_files = start_run(tmp_path)
-    ctl = next(pid for pid, cmd in kids.items() if "ric_controller" in cmd)
-    import os
-
-    os.kill(ctl, signal.SIGKILL)
-    out, err = p.communicate(timeout=30)
+    out, err, _ = kill_the_controller(p, kids)
     assert p.returncode == 1 and "ric_controller" in err
     # ric run removed the files the killed node left in /dev/shm
     assert shm_files and left_behind(shm_files) == [], "Fast DDS files were left in /dev/shm"
