@@ -161,13 +161,16 @@ class SimNode(SimIO, SimReports, Node):
             UInt32, rel(contract.SIM_RESETS), contract.RESET_QOS
         )
         self.resets = 0
+        # Over forward_effort, the controller's stamped torques records too (input 1):
+        # what a stampless command answered (node_io.LateAnswers).
         self.inputs = ControlInputs(
             self,
             [
-                (Float64MultiArray, p["command_topic"], contract.COMMAND_QOS)
-                if self.forward
-                else (JointState, rel(contract.EFFORT_COMMANDS), contract.COMMAND_QOS)
-            ],
+                (Float64MultiArray, p["command_topic"], contract.COMMAND_QOS),
+                (JointState, rel(contract.CONTROLLER_TOPICS["torques"]), contract.STATE_PUB_QOS),
+            ]
+            if self.forward
+            else [(JointState, rel(contract.EFFORT_COMMANDS), contract.COMMAND_QOS)],
             raw=True,
         )
         self.create_service(Trigger, "~/reset", locked(self.lock, self._on_reset))
@@ -232,7 +235,7 @@ class SimNode(SimIO, SimReports, Node):
         # One command per turn: if more are queued, the next wait returns at once (in
         # lockstep one command comes per step, and a take that finds nothing costs as
         # much as one that finds a message).
-        if self.inputs.wait(max_wait_s):
+        if self.inputs.wait(max_wait_s, topics=(0,)):  # the records are taken per tick
             msg = self.inputs.take(0)
             if msg is not None:
                 with self.lock:
@@ -257,6 +260,9 @@ class SimNode(SimIO, SimReports, Node):
         # a command that came while this thread was busy made its deadline
         while (msg := self.inputs.take(0)) is not None:
             self._on_command(msg)
+        if self.forward:
+            while (msg := self.inputs.take(1)) is not None:
+                self._on_torques(msg)
         self._realtime_tick(now)
         return None
 
@@ -313,6 +319,11 @@ class SimNode(SimIO, SimReports, Node):
             self._next_tick += self.period_s
         if not self._answered and self._engaged:
             self._missed_deadline(now)
+        elif self.forward and self._engaged:
+            # a command came, but a forward command may answer an older state: its
+            # record decides (now or at a later tick)
+            for at in self._late_answers.step(self.stamp_ns, self._newest_sent, now):
+                self._missed_deadline(at)
         self._engaged = self._engaged or self._newest is not None
         tau = np.zeros(self.world.m)
         if self._command_fresh(now):
@@ -369,6 +380,7 @@ class SimNode(SimIO, SimReports, Node):
         self.core.reset()
         self._answer, self._newest, self._engaged = None, None, False
         self._next_tick, self._answered = None, True
+        self._late_answers.reset()
         self._publish_wall.clear()
         self._restart_timing()
         self.watchdog_active = False

@@ -9,6 +9,12 @@ counted in ``stale_commands``; a good one is clamped to the URDF's limits, timed
 state's publication to its arrival) and handed to the stepping (``_answer`` in lockstep,
 ``_newest`` in realtime, applied while :meth:`SimIO._command_fresh`).
 
+A forward command carries no stamp, so which state it answered is not in it: the
+controller's stamped record of the torque it sent (/ric_controller/torques, its first
+part) tells, and :class:`LateAnswers` holds a step that applied a command until that
+record decides whether the command answered the step's own state (else the step is a
+missed deadline, as a joint_state command of an older stamp is).
+
 :class:`SimIO` is a part of :class:`~ric_sim.node.SimNode` (a mixin): it runs in the
 control path's thread under the node's lock, on the node's ``core``, ``inputs`` and
 publishers. Plain Python: no rclpy.
@@ -17,8 +23,9 @@ publishers. Plain Python: no rclpy.
 from __future__ import annotations
 
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 
+import numpy as np
 from rosgraph_msgs.msg import Clock
 
 import ric_msgs_py as contract
@@ -66,6 +73,70 @@ def state_lists(s: WorldState, crank: bool = True) -> tuple[list, list, list]:
     return q, dq, tau
 
 
+# A step a record has not decided within this many later steps is taken as answered:
+# no record comes (a controller that does not publish them), the rule without records.
+RECORD_HORIZON = 256
+
+
+class LateAnswers:
+    """Realtime over forward_effort: which steps applied the answer to a state older than
+    their own (a late answer), from the controller's stamped records of what it sent.
+
+    A step from state k that applied a command (the newest one that came in its period)
+    applied k's answer exactly when the record stamped k holds that command's values
+    (float64, unchanged on the way). Records come in the order of their stamps, so a
+    record stamped after k with none stamped k says that k was not answered (skipped).
+    A step no record decides within :data:`RECORD_HORIZON` later steps counts as
+    answered. Two answers of equal torque cannot be told apart (either is on time).
+    """
+
+    def __init__(self) -> None:
+        self._steps: deque = deque()  # (stamp_ns, values (m,), tick time [s]) undecided
+        self._records: dict[int, np.ndarray] = {}  # stamp_ns -> the torque sent
+        self._newest = -1  # stamp of the newest record
+
+    def reset(self) -> None:
+        """Time went back (~/reset): the steps and records of the run before are dropped."""
+        self._steps.clear()
+        self._records.clear()
+        self._newest = -1
+
+    def step(self, stamp_ns: int, values, at: float) -> list[float]:
+        """A step from the state ``stamp_ns`` applied the command ``values`` (arm order,
+        as sent); the tick times of the steps now decided late."""
+        self._steps.append((stamp_ns, np.array(values, dtype=float), at))
+        return self._decide()
+
+    def record(self, stamp_ns: int, sent) -> list[float]:
+        """The controller sent ``sent`` (arm order) answering the state ``stamp_ns``; the
+        tick times of the steps now decided late."""
+        if stamp_ns < self._newest:  # an older run's record (before a reset): not ours
+            return []
+        self._newest = stamp_ns
+        self._records[stamp_ns] = np.array(sent, dtype=float)
+        if len(self._records) > RECORD_HORIZON:  # records no step came for
+            del self._records[min(self._records)]
+        return self._decide()
+
+    def _decide(self) -> list[float]:
+        late = []
+        while self._steps:
+            stamp, values, at = self._steps[0]
+            sent = self._records.get(stamp)
+            if sent is None and stamp >= self._newest and len(self._steps) <= RECORD_HORIZON:
+                break  # its record may still come
+            self._steps.popleft()
+            if sent is None:
+                if stamp < self._newest:  # a later state's record came first: k unanswered
+                    late.append(at)
+            elif not np.array_equal(sent, values):
+                late.append(at)
+        if self._steps:
+            for k in [k for k in self._records if k < self._steps[0][0]]:
+                del self._records[k]
+        return late
+
+
 class SimIO:
     """The node's state out and commands in (see module docstring)."""
 
@@ -77,6 +148,11 @@ class SimIO:
         self._ft = ft_output(self.params)
         self.stale_commands = 0
         self._published_at = 0.0
+        # forward_effort: the torques records and the steps they decide
+        self._late_answers = LateAnswers()
+        self._torques_layout: cdr.MessageLayout | None = None
+        self._torques_index = np.zeros(0, dtype=np.intp)
+        self._newest_sent = np.zeros(0)
         # Wall time each recent state was published, to time its command's arrival.
         self._publish_wall: OrderedDict[int, float] = OrderedDict()
 
@@ -164,9 +240,40 @@ class SimIO:
             self._record_latency((now - sent) * 1e6, sent)
         tau = values[self._command_inverse]
         clamped = self.core.clamp(tau)
+        # labelled with the current state, which it may not answer: LateAnswers decides
         self._newest = (self.stamp_ns, clamped)
+        self._newest_sent = tau
         self._newest_wall = now
         self._answered = True
+
+    def _on_torques(self, data: bytes) -> None:
+        """One serialized /ric_controller/torques of the controller: the torque it sent
+        (its first part) answering the state of its stamp, for :class:`LateAnswers`. A
+        record of a state not yet published (of a run before a ~/reset) is not one of
+        this run's; one without the arm's joints is not used (said in the log)."""
+        got = self._torques_layout.values(data) if self._torques_layout is not None else None
+        if got is None:
+            try:
+                stamp, _, names, _, _, effort = cdr.joint_state_fields(data, "torques record")
+                # names '<part>.<joint>', the torque sent the first part
+                part = names[0].split(".", 1)[0] if names else ""
+                index = np.array([names.index(f"{part}.{j}") for j in self.arm_joints])
+                sent = np.asarray(effort)[index]
+            except (contract.ContractError, ValueError, IndexError) as exc:
+                self.get_logger().warning(
+                    f"a torques record without the arm's joints is not used ({exc!r})",
+                    throttle_duration_sec=10.0,
+                )
+                return
+            self._torques_index = index
+            self._torques_layout = cdr.MessageLayout.of_joint_state(data)
+        else:
+            stamp, values = got
+            sent = values[self._torques_index]
+        if stamp > self.stamp_ns:
+            return
+        for at in self._late_answers.record(stamp, sent):
+            self._missed_deadline(at)
 
     def _command_fresh(self, now: float) -> bool:
         """Realtime: the newest command may still be applied: joint_state, it answers a

@@ -50,6 +50,7 @@ NODE = {
     "test_diagnostics.py",
     "test_diagnostics_levels.py",
     "test_force_filter_frame.py",
+    "test_forward_late_answers.py",
     "test_forward_effort.py",
     "test_ft_tare.py",
     "test_sim_node.py",
