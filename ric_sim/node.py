@@ -25,8 +25,12 @@ Commands: ``command_interface: joint_state`` (above) or ``forward_effort``, as a
 JointGroupEffortController takes them (std_msgs/Float64MultiArray on ``command_topic``, in
 the order of ``command_joints``; realtime only): a message of the wrong size or with a
 non-finite value is dropped and counted, and zero torque is applied once no command came
-for ``command_timeout_s`` (wall clock) instead of the ``watchdog_s`` rule. Every topic name
-is relative, so the node's namespace moves them; ``publish_clock: false`` leaves /clock out.
+for ``command_timeout_s`` (wall clock) instead of the ``watchdog_s`` rule. A forward
+command has no stamp: which state it answered comes from the controller's stamped records
+of what it sent (``ric_controller/torques``, taken while it publishes them), and a step
+that applied a late answer is a missed deadline (:class:`~ric_sim.node_io.LateAnswers`).
+Every topic name is relative, so the node's namespace moves them; ``publish_clock:
+false`` leaves /clock out.
 
 Threads: the control path (commands in, stepping, states out) runs in the process's main
 thread on its own wait set (:class:`~ric_msgs_py.process.ControlInputs`); parameters,
