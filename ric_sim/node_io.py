@@ -110,7 +110,7 @@ class LateAnswers:
     def record(self, stamp_ns: int, sent) -> list[float]:
         """The controller sent ``sent`` (arm order) answering the state ``stamp_ns``; the
         tick times of the steps now decided late."""
-        if stamp_ns < self._newest:  # an older run's record (before a reset): not ours
+        if stamp_ns < self._newest:  # out of order, or of the run before a reset
             return []
         self._newest = stamp_ns
         self._records[stamp_ns] = np.array(sent, dtype=float)
@@ -266,7 +266,10 @@ class SimIO:
                 )
                 return
             self._torques_index = index
-            self._torques_layout = cdr.MessageLayout.of_joint_state(data)
+            # the next ones read by a view of their values: the efforts alone (a record
+            # with positions or velocities too takes the full parse every time)
+            layout = cdr.MessageLayout.of_joint_state(data)
+            self._torques_layout = layout if layout and layout.count == len(effort) else None
         else:
             stamp, values = got
             sent = values[self._torques_index]

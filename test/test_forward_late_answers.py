@@ -155,3 +155,16 @@ def test_records_decide_in_stamp_order_and_a_reset_starts_over():
     late.reset()
     assert late.step(0, [4.0], 0.4) == []
     assert late.record(0, [4.0]) == []
+
+
+def test_a_record_without_the_arms_joints_is_not_used(loop):
+    """A torques record of other joints (another controller's) decides nothing, and a
+    record with positions as well as efforts is read as the efforts' record."""
+    other = cdr.JointStateWriter([f"tau.other{i}" for i in range(4)], counts=(0, 0, 4))
+    loop.sim._on_torques(other.write(0, effort=np.ones(4)))
+    assert loop.sim._late_answers._records == {}
+    arm = loop.sim.arm_joints
+    both = cdr.JointStateWriter(part_names(arm), counts=(16, 0, 16))
+    for _ in range(2):  # the second one as the first: no view of the wrong values
+        loop.sim._on_torques(both.write(0, position=np.full(16, 7.0), effort=np.arange(16.0)))
+        np.testing.assert_array_equal(loop.sim._late_answers._records[0], np.arange(4.0))
