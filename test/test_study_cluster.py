@@ -17,7 +17,7 @@ from procs import RIC
 from raycluster import Cluster, nodes_alive
 from study_rows import results
 
-from ric_bringup.study import read_table
+from ric_bringup.studies.study import read_table
 
 ROOT = Path(__file__).resolve().parents[1]
 
