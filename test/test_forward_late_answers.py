@@ -2,8 +2,8 @@
 command that came in a step's period counts as that step's answer only when the
 controller's stamped record of what it sent (/ric_controller/torques) says it answered
 the step's own state. The count is checked against the lags
-:func:`ric_bringup.command_lag.command_lags` measures from the same states and records,
-as it measures them from a bag."""
+:func:`ric_bringup.analysis.command_lag.command_lags` measures from the same states and
+records, as it measures them from a bag."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from node_harness import overrides
 
-from ric_bringup.command_lag import command_lags
+from ric_bringup.analysis.command_lag import command_lags
 from ric_controller.node_io import part_names
 from ric_msgs_py import cdr
 from ric_sim.node import SimNode
