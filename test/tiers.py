@@ -17,6 +17,10 @@ from __future__ import annotations
 UNIT = {
     "test_tiers.py",
     "test_architecture.py",
+    "test_blend.py",
+    "test_limiter.py",
+    "test_live_targets.py",
+    "test_pairing.py",
     "test_control_verdict.py",
     "test_param_bounds.py",
     "test_robot_folders.py",
