@@ -9,6 +9,10 @@ Modules:
                    quintic moves to a target pose.
     projection  -- joint-impedance projectors: eq. (16) and the dynamically consistent one.
     law         -- the torque of one control step, eq. (3)-(7).
+    core        -- the controller's per-step work, composing: pairing (the wrench each
+                   state takes, the tare), targets (the trajectory and the live targets),
+                   blend (gains, θ_d and mode after a change), limiter (torque and rate
+                   limits), guard; core_params (the parameters' checks together).
 
 Nothing here imports rclpy; the ROS 2 node lives in ``ric_controller.node``.
 """
