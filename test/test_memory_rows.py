@@ -1,8 +1,8 @@
 """An in-process run's memory (ric_bringup.running.inproc_memory.MemoryRecording): the
-arrays its series takes straight from the rows equal what monitor.series_from_records gives from the same
-rows as a bag's messages give them, bit for bit; a run with a non-finite state goes
-through that function (which leaves such a state out); the rows grow past their
-allocation."""
+arrays its series takes straight from the rows equal what monitor.series_from_records
+gives from the same rows as a bag's messages give them, bit for bit; a run with a
+non-finite state goes through that function (which leaves such a state out); the rows
+grow past their allocation."""
 
 from __future__ import annotations
 
