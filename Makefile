@@ -72,8 +72,8 @@ test-fast: $(STAMP)
 ## The linter, the formatter's check and the type checker (configured in pyproject.toml);
 ## `.venv/bin/ruff format .` formats a change before it is committed.
 lint: $(STAMP)
-	$(VENV)/bin/ruff check ric_controller ric_sim ric_msgs_py ric_bringup ric_state_publisher test
-	$(VENV)/bin/ruff format --check ric_controller ric_sim ric_msgs_py ric_bringup ric_state_publisher test
+	$(VENV)/bin/ruff check ric_controller ric_sim ric_msgs_py ric_bringup ric_state_publisher ric_lab test
+	$(VENV)/bin/ruff format --check ric_controller ric_sim ric_msgs_py ric_bringup ric_state_publisher ric_lab test
 	$(VENV)/bin/mypy
 
 ## Print the benchmark figures of the control law.

@@ -56,7 +56,7 @@ def ticked(cell: str) -> set[str]:
 
 
 def folder_rows() -> dict[str, list[str]]:
-    """{package folder (``ric_sim/``, ``ric_bringup/bench/``): its row's cells}."""
+    """{package folder (``ric_sim/``, ``ric_lab/bench/``): its row's cells}."""
     rows = table_rows(section("Folders, and who imports whom"))
     return {r[0].strip("`"): r for r in rows if r[0].startswith("`ric_")}
 

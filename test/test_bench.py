@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from ric_bringup import bench
 from ric_controller.law import MODES
+from ric_lab import bench
 
 
 def test_law_benchmark_has_a_row_per_arm_and_mode_and_draws_them(tmp_path):
@@ -126,12 +126,12 @@ def test_a_light_run_returns_the_simulators_timing_log():
 def test_loop_rounds_must_be_a_positive_whole_number(capsys):
     import pytest
 
-    from ric_bringup.cli import build_parser
+    from ric_lab.cli import build_parser
 
-    assert build_parser().parse_args(["bench", "loop", "--rounds", "5"]).rounds == 5
+    assert build_parser().parse_args(["loop", "--rounds", "5"]).rounds == 5
     for bad, why in (("0", "0 is not at least 1"), ("two", "'two' is not a whole number")):
         with pytest.raises(SystemExit):
-            build_parser().parse_args(["bench", "loop", "--rounds", bad])
+            build_parser().parse_args(["loop", "--rounds", bad])
         assert why in capsys.readouterr().err
 
 
@@ -210,7 +210,7 @@ def test_the_instruction_counts_worker_runs_the_named_case_and_refuses_an_unknow
 ):
     """The process callgrind counts makes the law calls of its case (checked by counting
     the calls), and an unknown case stops it naming the cases."""
-    from ric_bringup.bench import instructions
+    from ric_lab.bench import instructions
 
     calls = []
     import ric_controller.law as law_module
@@ -231,7 +231,7 @@ def test_the_instruction_counts_worker_runs_the_named_case_and_refuses_an_unknow
 def test_the_instruction_counts_are_the_difference_of_two_totals_per_extra_call(monkeypatch):
     """One step's count is (total of n_long calls - total of n_short) / (n_long - n_short):
     what both processes share (start-up, imports, the model) cancels."""
-    from ric_bringup.bench import instructions
+    from ric_lab.bench import instructions
 
     setup, per_call = (
         {"planar arm": 7_000_000, "iiwa pose": 9_000_000},
@@ -253,7 +253,7 @@ def test_the_instruction_counts_are_the_difference_of_two_totals_per_extra_call(
 
 
 def test_the_instruction_counts_without_valgrind_are_a_clear_error(monkeypatch):
-    from ric_bringup.bench import instructions
+    from ric_lab.bench import instructions
 
     monkeypatch.setattr(instructions.shutil, "which", lambda name: None)
     with pytest.raises(instructions.NoValgrind, match="valgrind is not installed"):

@@ -13,15 +13,24 @@ from pathlib import Path
 import pytest
 from conftest import ROOT
 
-PACKAGES = ("ric_controller", "ric_sim", "ric_msgs_py", "ric_bringup", "ric_state_publisher")
+PACKAGES = (
+    "ric_controller",
+    "ric_sim",
+    "ric_msgs_py",
+    "ric_bringup",
+    "ric_state_publisher",
+    "ric_lab",
+)
 # What each package may import of the others: the floors (ric_msgs_py at the bottom, the
-# two nodes' packages and the state publisher on it, ric_bringup on top of them all).
+# two nodes' packages and the state publisher on it, ric_bringup on top of them all, and
+# the benchmark lab of the source checkout above the product: nothing imports it).
 LAYERS = {
     "ric_msgs_py": set(),
     "ric_controller": {"ric_msgs_py"},
     "ric_sim": {"ric_msgs_py"},
     "ric_state_publisher": {"ric_msgs_py"},
     "ric_bringup": {"ric_msgs_py", "ric_controller", "ric_sim", "ric_state_publisher"},
+    "ric_lab": {"ric_msgs_py", "ric_controller", "ric_sim", "ric_state_publisher", "ric_bringup"},
 }
 # The only modules outside ric_msgs_py and ric_bringup that may import rclpy.
 RCLPY_NODES = {"ric_controller.node", "ric_sim.node", "ric_state_publisher.node"}
@@ -103,7 +112,8 @@ def test_no_import_runs_back_up_the_floors():
 
 
 def test_rclpy_only_in_the_node_modules():
-    allowed_prefixes = ("ric_msgs_py", "ric_bringup")  # the contract, the orchestrator
+    # the contract, the orchestrator, the lab's ping-pong and two-host probe
+    allowed_prefixes = ("ric_msgs_py", "ric_bringup", "ric_lab")
     # not node_params, node_diagnostics: the nodes' tables and reports are plain Python
     offenders = []
     for name, path in modules().items():

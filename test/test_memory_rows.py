@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ric_bringup.bench.steps import run_runner, scenario_config
 from ric_bringup.record.monitor import series_from_records
 from ric_bringup.running.inproc import Rows
+from ric_lab.bench.steps import run_runner, scenario_config
 
 
 def _same(a: dict, b: dict) -> list[str]:

@@ -11,7 +11,7 @@ import time
 
 def test_a_stall_is_seen_and_a_signal_ends_the_probe_with_its_report():
     p = subprocess.Popen(
-        [sys.executable, "-m", "ric_bringup.bench.stallprobe", "-1", "60"],
+        [sys.executable, "-m", "ric_lab.bench.stallprobe", "-1", "60"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -1,4 +1,4 @@
-"""The in-process runner's step against its floor (ric_bringup.bench.steps): the floor goes
+"""The in-process runner's step against its floor (ric_lab.bench.steps): the floor goes
 through the runner's very states, the measurements alternate, and the ratio printer says
 what it measured. Behaviour only: no time is asserted (fake measurements stand in for the
 clock)."""
@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ric_bringup.bench.steps import (
+from ric_lab.bench.steps import (
     instruction_lines,
     interleaved,
     run_floor,
@@ -88,7 +88,7 @@ def test_the_counted_step_is_the_difference_of_two_runs_per_extra_step(monkeypat
     difference), for the runner and the floor alike: set-up and imports cancel."""
     import shutil
 
-    from ric_bringup.bench import instructions, steps
+    from ric_lab.bench import instructions, steps
 
     setup = {"runner": 9_000_000_000, "floor": 8_000_000_000}
     per_step = {("runner", "paper"): 1_100, ("floor", "paper"): 1_000}

@@ -321,7 +321,7 @@ def test_no_file_is_left_where_a_run_failed(tmp_path):
 
 
 def test_the_driver_bench_reports_one_row_per_run_first_and_last():
-    from ric_bringup.bench.driver import bench_driver
+    from ric_lab.bench.driver import bench_driver
 
     (r,) = bench_driver(sizes=(400,), local=False, progress=_quiet)
     assert r["runs"] == 400 and r["window"] == 200 and r["rewrites"] == 1

@@ -88,7 +88,7 @@ def test_simulator_and_controller_on_two_hosts(two_hosts, tmp_path):
                 a,
                 ip_b,
                 "-m",
-                "ric_bringup.probe",
+                "ric_lab.probe",
                 "1.0",
                 "--start",
                 stdout=subprocess.PIPE,

@@ -4,7 +4,7 @@ counts how late it wakes. A stall it sees (a wake-up more than 1 ms late) stoppe
 thread that nothing of the project could hold up: the machine itself (a virtual
 machine's host, say) did not run it.
 
-    python -m ric_bringup.bench.stallprobe CPU DURATION_S [RT_PRIORITY]   # prints JSON
+    python -m ric_lab.bench.stallprobe CPU DURATION_S [RT_PRIORITY]   # prints JSON
 
 SIGINT or SIGTERM ends the probe early; it still prints what it saw. It writes
 "probing" on stderr when its loop starts (a caller that stops it can wait for that).

@@ -23,9 +23,9 @@ def bench_figures(rounds: int = 1, progress=print) -> list[dict]:
     import numpy as np
     from PIL import Image
 
-    from ..analysis.animation import animate
-    from ..analysis.plots import _animated, _with_chain, load_run, plot_run
-    from ..running.orchestrator import run
+    from ric_bringup.analysis.animation import animate
+    from ric_bringup.analysis.plots import _animated, _with_chain, load_run, plot_run
+    from ric_bringup.running.orchestrator import run
 
     rows = []
     ric = str(Path(sys.executable).parent / "ric")

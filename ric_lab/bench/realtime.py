@@ -18,10 +18,10 @@ def plot_realtime(timing: dict, stalls: list[dict], period_us: float, path: Path
     machine's own stalls as the probes saw them; below, the latencies' histogram.
 
     ``timing``: arrays of the simulator's ``timing_log``; ``stalls``: the probes' reports
-    (:mod:`ric_bringup.bench.stallprobe`, with their ``stalls`` list); times on the monotonic
+    (:mod:`ric_lab.bench.stallprobe`, with their ``stalls`` list); times on the monotonic
     clock [s]."""
-    from ..analysis.figures import headless as _mpl
-    from ..analysis.figures import save as _save
+    from ric_bringup.analysis.figures import headless as _mpl
+    from ric_bringup.analysis.figures import save as _save
 
     sent, lat = np.asarray(timing["sent_s"]), np.asarray(timing["latency_us"])
     missed = np.asarray(timing["missed_s"])
@@ -102,7 +102,8 @@ def bench_wakeup(
     floor under any realtime figure of the nodes. Overshoot in µs."""
     import os
 
-    from ..running.lowlatency import LowLatencyIdle
+    from ric_bringup.running.lowlatency import LowLatencyIdle
+
     from .stallprobe import sched_fifo
 
     fifo = sched_fifo(rt_priority)
@@ -175,7 +176,7 @@ def away_from_stalls(
     cold, of the next few).
 
     ``timing``: the simulator's ``timing_log`` arrays (``sent_s``, ``latency_us``,
-    ``missed_s``); ``probes``: :mod:`ric_bringup.bench.stallprobe` reports. Returns the count
+    ``missed_s``); ``probes``: :mod:`ric_lab.bench.stallprobe` reports. Returns the count
     of states kept and left out, their latency p50/p99/max [µs] (NaN if none kept), and
     the missed deadlines outside the windows and in all."""
     spans = _merged([(a - before_s, b + after_s) for p in probes for a, b in _stall_spans(p)])
@@ -208,7 +209,7 @@ def away_from_stalls(
 
 
 class _StallProbes:
-    """:mod:`ric_bringup.bench.stallprobe` on each of ``cpus`` while the block runs;
+    """:mod:`ric_lab.bench.stallprobe` on each of ``cpus`` while the block runs;
     ``results``: what each saw."""
 
     def __init__(self, cpus, rt_priority: int) -> None:
@@ -223,7 +224,7 @@ class _StallProbes:
                 [
                     sys.executable,
                     "-m",
-                    "ric_bringup.bench.stallprobe",
+                    "ric_lab.bench.stallprobe",
                     str(c),
                     "3600",
                     str(self.rt_priority),
@@ -258,7 +259,7 @@ def bench_realtime(
     memory per process, and (``timing``) when each state went out, its latency and each
     miss, for :func:`plot_realtime`. ``rt_priority``: SCHED_FIFO priority of both nodes
     (0: none); ``pin``: each node on a CPU of its own."""
-    from ..running.orchestrator import _set, prepare_config
+    from ric_bringup.running.orchestrator import _set, prepare_config
 
     schedule = _schedule_params(rt_priority, pin)
     cfg = prepare_config(mode="ric", lockstep=False, params=schedule)

@@ -1,4 +1,4 @@
-"""``python -m ric_bringup.probe T [--start]``: wait until the simulator publishes a state
+"""``python -m ric_lab.probe T [--start]``: wait until the simulator publishes a state
 stamped at or after T seconds, then print what was seen as JSON (used to check a two-host
 set-up). With ``--start`` the simulator is held at t = 0 (``wait_for_start``): the probe
 calls its ~/start once the first state reached it, so it sees the run from its start however

@@ -4,7 +4,7 @@ A wall-clock figure moves with the machine (this one runs the same code at half 
 some days); the number of instructions a step executes does not. Valgrind's callgrind counts
 them: each (arm, mode) row runs one small worker process under it twice, with ``n_short``
 and ``n_long`` calls of :func:`~ric_controller.law.compute_torque` on the states
-:func:`~ric_bringup.bench.law.time_law` uses, and the difference of the two totals divided
+:func:`~ric_lab.bench.law.time_law` uses, and the difference of the two totals divided
 by ``n_long - n_short`` is one step's count: the interpreter's start-up, the imports, the
 model's loading and the first calls' warm-up are in both totals and cancel.
 
@@ -80,6 +80,19 @@ def _count_cmd(module_args: list[str], out: Path, label: str) -> int:
     return int(found.group(1))
 
 
+def check_counting(short, long, names: tuple[str, str]) -> None:
+    """Refuse a count before any worker starts: :class:`NoValgrind` when valgrind is not on
+    the PATH, ValueError unless the long run (``long``) exceeds the short one (``short``),
+    whose difference is what is counted; ``names``: the two arguments', for the message."""
+    if shutil.which("valgrind") is None:
+        raise NoValgrind(
+            "valgrind is not installed (Debian: apt-get install valgrind): the instruction "
+            "counts need its callgrind tool"
+        )
+    if long <= short:
+        raise ValueError(f"{names[1]} ({long}) must exceed {names[0]} ({short})")
+
+
 def count_law(
     cases=CASES, modes=None, n_short: int = 20, n_long: int = 220, progress=None
 ) -> list[dict]:
@@ -89,13 +102,7 @@ def count_law(
 
     from .law import TASK_DIM, _cases
 
-    if shutil.which("valgrind") is None:
-        raise NoValgrind(
-            "valgrind is not installed (Debian: apt-get install valgrind): the instruction "
-            "counts need its callgrind tool"
-        )
-    if n_long <= n_short:
-        raise ValueError(f"n_long ({n_long}) must exceed n_short ({n_short})")
+    check_counting(n_short, n_long, ("n_short", "n_long"))
     dims = {name: (model.m, TASK_DIM[kind]) for name, model, _, kind in _cases()}
     for case in cases:
         if case not in dims:

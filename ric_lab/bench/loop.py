@@ -10,8 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..paths import PLANAR_URDF
-from ..record.bag import bag_file
+from ric_bringup.paths import PLANAR_URDF
+from ric_bringup.record.bag import bag_file
+
 from .results import _proc_stats
 
 
@@ -44,8 +45,8 @@ def bench_pingpong(
     import subprocess
     import sys
 
-    from ..running.rosenv import reserve_domain, ros_environment
-    from ..running.shm import remove_stale_fastdds_files
+    from ric_bringup.running.rosenv import reserve_domain, ros_environment
+    from ric_bringup.running.shm import remove_stale_fastdds_files
 
     res = reserve_domain()
     env = ros_environment(res.domain_id)
@@ -56,7 +57,7 @@ def bench_pingpong(
         [
             sys.executable,
             "-m",
-            "ric_bringup.bench.pingpong",
+            "ric_lab.bench.pingpong",
             "pong",
             str(rt_priority),
             str(cpus[0]),
@@ -70,7 +71,7 @@ def bench_pingpong(
             [
                 sys.executable,
                 "-m",
-                "ric_bringup.bench.pingpong",
+                "ric_lab.bench.pingpong",
                 "ping",
                 str(n),
                 str(clock_every),
@@ -105,8 +106,7 @@ def _light_run(cfg: dict, duration: float, low_latency: bool, timing: bool = Fal
     import tempfile
 
     import ric_msgs_py as contract
-
-    from ..running.orchestrator import RunError, System, _set
+    from ric_bringup.running.orchestrator import RunError, System, _set
 
     _set(cfg, "ric_sim", "stop_at_s", float(duration))
     sim_key = f"{contract.SIM_NODE}: loop"
@@ -151,7 +151,7 @@ def _light_run(cfg: dict, duration: float, low_latency: bool, timing: bool = Fal
 
 def _schedule_params(rt_priority: int, pin: bool) -> dict:
     """The nodes' ``rt_priority`` and, with ``pin``, a CPU of their own (``cpu``)."""
-    from ..running.orchestrator import node_cpus
+    from ric_bringup.running.orchestrator import node_cpus
 
     return {"/**": {"rt_priority": rt_priority}, **(node_cpus() if pin else {})}
 
@@ -183,9 +183,8 @@ def _inproc_loop(scenario: str, mode: str, duration: float, rt_priority: int, cp
     import logging
     import tempfile
 
+    from ric_bringup.running.orchestrator import run
     from ric_msgs_py.process import apply_schedule
-
-    from ..running.orchestrator import run
 
     apply_schedule(logging.getLogger("ric_bench"), rt_priority, cpu)
     with tempfile.TemporaryDirectory(prefix="ric-bench-") as d:
@@ -213,9 +212,8 @@ def bench_scenario_loop(
     import multiprocessing
 
     import ric_msgs_py as contract
-
-    from ..running.lowlatency import LowLatencyIdle
-    from ..running.orchestrator import prepare_config
+    from ric_bringup.running.lowlatency import LowLatencyIdle
+    from ric_bringup.running.orchestrator import prepare_config
 
     ros, inproc, held = [], [], []
     schedule = _schedule_params(rt_priority, pin)
@@ -281,9 +279,8 @@ def bench_loop(
     given, is told each round's figures. Then the 7-DOF loop (``scenario_loop``:
     :func:`bench_scenario_loop` of :data:`SCENARIO_LOOP`, as many rounds)."""
     import ric_msgs_py as contract
-
-    from ..running.lowlatency import LowLatencyIdle
-    from ..running.orchestrator import prepare_config
+    from ric_bringup.running.lowlatency import LowLatencyIdle
+    from ric_bringup.running.orchestrator import prepare_config
 
     loops, held = [], []
     ceilings: dict[int, list] = {rt_priority: [], 0: []}
@@ -329,7 +326,7 @@ def bench_recording(rounds: int = 4, duration: float = 3.0) -> dict:
     monitor subscribes in both), interleaved rounds; and the size of a recording."""
     import tempfile
 
-    from ..running.orchestrator import System, _set, prepare_config
+    from ric_bringup.running.orchestrator import System, _set, prepare_config
 
     walls: dict = {"with": [], "without": []}
     size = 0

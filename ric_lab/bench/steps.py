@@ -29,7 +29,7 @@ ROUNDS = 5
 def scenario_config(scenario: str | None, duration: float) -> dict:
     """The params file a ``ric run --transport inproc`` of ``scenario`` (None or
     ``paper``: the paper's crank) would run for ``duration`` simulated seconds."""
-    from ..running.orchestrator import _set, prepare_config
+    from ric_bringup.running.orchestrator import _set, prepare_config
 
     cfg = prepare_config(None, None, True, None, None if scenario in (None, "paper") else scenario)
     _set(cfg, "ric_sim", "stop_at_s", float(duration))
@@ -45,10 +45,9 @@ def run_floor(cfg: dict, clock=time.perf_counter) -> dict:
     shares, by ``clock``), "q" (the last state's joint positions (m,) [rad]), "tau" (the
     last command (m,) [Nm])}."""
     import ric_msgs_py as contract
+    from ric_bringup.running.inproc import build
+    from ric_bringup.running.scenarios import run_params, target_send_s
     from ric_sim.ft_output import ft_output
-
-    from ..running.inproc import build
-    from ..running.scenarios import run_params, target_send_s
 
     target = run_params(cfg)
     sim, sim_p, ctl, _ = build(cfg)
@@ -103,7 +102,7 @@ def run_runner(cfg: dict, keep: str = "metrics") -> dict:
     """One in-process run of ``cfg`` (with ``stop_at_s``) by the runner, recording
     ``keep``, in a scratch folder: {"steps", "wall_s", "cpu_s" (its loop, as the runner
     times it), "memory" (its :class:`~ric_bringup.running.inproc.MemoryRecording`)}."""
-    from ..running.inproc import run_inproc
+    from ric_bringup.running.inproc import run_inproc
 
     duration = cfg["ric_sim"]["ros__parameters"]["stop_at_s"]
     with tempfile.TemporaryDirectory(prefix="ric-bench-steps-") as tmp:
@@ -234,18 +233,11 @@ def count_steps(
     runner's overhead whatever the machine's load. {scenario: {"runner", "floor" (per
     step), "ratio", "steps"}}. Raises :class:`~.instructions.NoValgrind` without valgrind."""
     import os
-    import shutil
     from concurrent.futures import ThreadPoolExecutor
 
-    from .instructions import NoValgrind, _count_cmd
+    from .instructions import _count_cmd, check_counting
 
-    if shutil.which("valgrind") is None:
-        raise NoValgrind(
-            "valgrind is not installed (Debian: apt-get install valgrind): the instruction "
-            "counts need its callgrind tool"
-        )
-    if long_s <= short_s:
-        raise ValueError(f"long_s ({long_s}) must exceed short_s ({short_s})")
+    check_counting(short_s, long_s, ("short_s", "long_s"))
     jobs = [(k, sc, d) for sc in scenarios for k in ("runner", "floor") for d in (short_s, long_s)]
     if progress is not None:
         progress(f"{len(jobs)} processes under callgrind, {os.cpu_count()} at a time")
@@ -257,9 +249,8 @@ def count_steps(
 
         with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
             totals = dict(zip(jobs, pool.map(count, jobs)))
+    from ric_bringup.running.inproc import declared_values
     from ric_sim.node_params import SIM_PARAMS
-
-    from ..running.inproc import declared_values
 
     r = {}
     for sc in scenarios:

@@ -9,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ric_bringup.paths import PLANAR_URDF
 from ric_controller.law import MODES, ControlState, Gains, Target, compute_torque
 from ric_controller.model import RobotModel
 from ric_controller.pose_task import PoseTask
 from ric_controller.task import CartesianTask, PolarTask
 
-from ..paths import PLANAR_URDF
 from .chains import write_planar_chain
 
 Q0_PLANAR = np.deg2rad([90.0, 30.0, -110.0, -40.0])
@@ -163,7 +163,7 @@ def bench_law(
     CPUs held out of deep idle states as in ``loop`` and ``realtime`` (unless
     ``low_latency`` is False): what a step costs when the law's code and data have not
     just been used."""
-    from ..running.lowlatency import LowLatencyIdle
+    from ric_bringup.running.lowlatency import LowLatencyIdle
 
     cases = list(_cases())
     results: dict = {}
@@ -223,8 +223,8 @@ def plot_law(rows: list[dict], path: Path) -> Path:
     """Cost of one control step against the number of joints m (rows of
     :func:`bench_law`): median (solid) and p99 (dotted) of the planar chains per mode, and
     the planar arm and the iiwa (position and pose task) as single points."""
-    from ..analysis.figures import headless as _mpl
-    from ..analysis.figures import save as _save
+    from ric_bringup.analysis.figures import headless as _mpl
+    from ric_bringup.analysis.figures import save as _save
 
     fig, ax = _mpl().subplots(figsize=(8, 5))
     markers = {"planar arm": "s", "iiwa": "^", "iiwa pose": "D"}

@@ -6,8 +6,8 @@ Each round trip: ping publishes a wrench and a state (and a /clock every
 ``clock_every``-th round, as the simulator does), pong answers with an effort command once
 it holds both, ping waits for it.
 
-    python -m ric_bringup.bench.pingpong pong [RT_PRIORITY [CPU]]
-    python -m ric_bringup.bench.pingpong ping N [CLOCK_EVERY [RT_PRIORITY [CPU]]]   # round trips/s
+    python -m ric_lab.bench.pingpong pong [RT_PRIORITY [CPU]]
+    python -m ric_lab.bench.pingpong ping N [CLOCK_EVERY [RT_PRIORITY [CPU]]]   # round trips/s
 
 RT_PRIORITY > 0 runs the process at SCHED_FIFO, as the nodes do with ``rt_priority``;
 CPU >= 0 keeps it on that CPU, as the nodes do with ``cpu``.
