@@ -6,7 +6,7 @@ metrics = run(mode="ric", lockstep=True)
 
 
 def run(*args, **kwargs):
-    """See :func:`ric_bringup.running.orchestrator.run`."""
-    from .running.orchestrator import run as _run
+    """See :func:`ric_bringup.analysis.run_metrics.run`."""
+    from .analysis.run_metrics import run as _run
 
     return _run(*args, **kwargs)

@@ -64,13 +64,12 @@ def _bad_run_inputs(args) -> str | None:
 
 
 def _run(args) -> int:
+    from .analysis.run_metrics import format_summary, run
     from .running.orchestrator import (
         HEALTH_LIMITS,
         Interrupted,
         RunError,
         SetupRefused,
-        format_summary,
-        run,
     )
 
     tty = sys.stdout.isatty()
@@ -232,8 +231,8 @@ def _metrics(args) -> int:
     from pathlib import Path
 
     from .analysis.metrics import metrics_from_recording
+    from .analysis.run_metrics import format_summary
     from .errors import RunError
-    from .running.orchestrator import format_summary
 
     try:
         m = metrics_from_recording(args.recording, params_file=_params_file(args))

@@ -96,7 +96,7 @@ def test_a_replayed_constant_lag_is_a_measurement_delay_of_as_many_steps():
 
 def test_a_lockstep_runs_bag_has_lag_zero_and_no_realtime_lags(tmp_path):
     """An in-process (lockstep) run's bag: every step applied its own state's answer."""
-    from ric_bringup.running.orchestrator import run
+    from ric_bringup.analysis.run_metrics import run
 
     run(duration=0.2, out=tmp_path / "r", transport="inproc")
     lags = cl.lags_of_recording(tmp_path / "r")

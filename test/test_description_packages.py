@@ -28,9 +28,9 @@ import numpy as np
 import pytest
 import yaml
 
+from ric_bringup.analysis.run_metrics import run
 from ric_bringup.errors import SetupRefused
 from ric_bringup.running.inproc import build, check_setup
-from ric_bringup.running.orchestrator import run
 from ric_msgs_py import robot, urdf_files
 
 PKG = "example-robot-data"

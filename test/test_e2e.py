@@ -24,8 +24,8 @@ from procs import (
     wait_for,
 )
 
+from ric_bringup.analysis.run_metrics import format_summary
 from ric_bringup.record.bag import bag_file
-from ric_bringup.running.orchestrator import format_summary
 
 MODES = ("conventional", "ric", "consistent")
 

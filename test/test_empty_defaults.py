@@ -11,7 +11,7 @@ import math
 import pytest
 import yaml
 
-from ric_bringup.running.orchestrator import run
+from ric_bringup.analysis.run_metrics import run
 from ric_controller.core import TASK_GAINS
 from ric_controller.node_params import task_gains_of
 

@@ -8,8 +8,8 @@ from geometry_msgs.msg import WrenchStamped
 from sim_harness import SimHarness
 
 import ric_msgs_py as contract
+from ric_bringup.analysis.run_metrics import run
 from ric_bringup.record.recording import deserialize, read_recording
-from ric_bringup.running.orchestrator import run
 from ric_sim.ft_output import FtOutput
 
 BIAS = [3.0, -2.0, 1.5, 0.1, 0.2, -0.3]

@@ -218,7 +218,7 @@ def _series(out):
 
 
 def _run(tmp_path, name, params, duration):
-    from ric_bringup.running.orchestrator import run
+    from ric_bringup.analysis.run_metrics import run
 
     return run(
         scenario="paper",
@@ -298,7 +298,7 @@ SHIPPED = {  # scenario: (conventional's duration, the others') [s]
 @pytest.mark.parametrize("mode", ["conventional", "ric", "consistent"])
 @pytest.mark.parametrize("scenario", sorted(SHIPPED))
 def test_no_shipped_scenario_trips_the_guard(tmp_path, scenario, mode):
-    from ric_bringup.running.orchestrator import run
+    from ric_bringup.analysis.run_metrics import run
 
     m = run(
         scenario=scenario,

@@ -29,9 +29,9 @@ import numpy as np
 import pytest
 
 import ric_msgs_py as contract
+from ric_bringup.analysis.run_metrics import run
 from ric_bringup.record.monitor import STEP_TOPICS
 from ric_bringup.record.recording import deserialize, read_recording
-from ric_bringup.running.orchestrator import run
 
 WALL_CLOCK_METRICS = {
     "control_latency_us",

@@ -23,9 +23,9 @@ import pytest
 from test_inproc import assert_same_bytes, run_both, same_metrics
 
 import ric_msgs_py as contract
+from ric_bringup.analysis.run_metrics import run
 from ric_bringup.record.monitor import DISTURBANCE, STEP_TOPICS, TARGET_POSE
 from ric_bringup.record.recording import deserialize, read_recording
-from ric_bringup.running.orchestrator import run
 from ric_bringup.running.scenarios import scenario_names
 
 CASES = {

@@ -32,6 +32,10 @@ LAYERS = {
     "ric_bringup": {"ric_msgs_py", "ric_controller", "ric_sim", "ric_state_publisher"},
     "ric_lab": {"ric_msgs_py", "ric_controller", "ric_sim", "ric_state_publisher", "ric_bringup"},
 }
+# ric_bringup's zones, bottom to top (docs/architecture.md): a zone imports only the zones
+# below it and the modules at the package's top that they all share; those import no zone.
+ZONES = ("record", "running", "analysis", "studies")
+SHARED = {"ric_bringup.config", "ric_bringup.errors", "ric_bringup.paths"}
 # The only modules outside ric_msgs_py and ric_bringup that may import rclpy.
 RCLPY_NODES = {"ric_controller.node", "ric_sim.node", "ric_state_publisher.node"}
 
@@ -109,6 +113,29 @@ def test_no_import_runs_back_up_the_floors():
         and dep.split(".")[0] not in LAYERS[name.split(".")[0]]
     )
     assert upward == []
+
+
+def zone_of(name: str) -> int | None:
+    """The floor of ``name``'s zone in :data:`ZONES` (None: not in a zone of ric_bringup)."""
+    parts = name.split(".")
+    if parts[0] == "ric_bringup" and len(parts) >= 2 and parts[1] in ZONES:
+        return ZONES.index(parts[1])
+    return None
+
+
+def test_no_import_runs_back_up_ric_bringups_zones():
+    mods = modules()
+    upward = []
+    for name, path in mods.items():
+        floor = zone_of(name)
+        if floor is None and name not in SHARED:
+            continue  # the command, the package's API, the docs generator: above the zones
+        for dep in imports(name, path, set(mods)):
+            if not dep.startswith("ric_bringup") or dep in SHARED:
+                continue
+            if floor is None or zone_of(dep) is None or zone_of(dep) > floor:
+                upward.append((name, dep))
+    assert sorted(upward) == []
 
 
 def test_rclpy_only_in_the_node_modules():

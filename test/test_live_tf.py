@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 import ric_msgs_py as contract
+from ric_bringup.analysis.run_metrics import run
 from ric_bringup.config import node_params
 from ric_bringup.record.live_tf import tf_available
-from ric_bringup.running.orchestrator import prepare_config, run
+from ric_bringup.running.orchestrator import prepare_config
 
 
 @pytest.fixture(autouse=True)

@@ -141,7 +141,7 @@ def test_bad_input_is_refused():
 
 # -- the verdict of runs ---------------------------------------------------------------
 def _run(tmp_path, name: str, params: dict, duration: float, postures: int = 4) -> dict:
-    from ric_bringup.running.orchestrator import run
+    from ric_bringup.analysis.run_metrics import run
 
     return run(
         scenario="paper",

@@ -25,9 +25,9 @@ from pathlib import Path
 import pytest
 
 from ric_bringup.analysis.metrics import metrics_from_recording
+from ric_bringup.analysis.run_metrics import memory_metrics, run
 from ric_bringup.config import _set
 from ric_bringup.running.inproc import run_inproc
-from ric_bringup.running.orchestrator import run
 from ric_bringup.running.scenarios import prepare_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,7 +56,9 @@ def _one_run(tmp: Path, scenario: str, params: dict | None) -> tuple[dict, dict]
     _set(cfg, "ric_sim", "stop_at_s", duration)
     record = {"duration_s": duration, "mode": "x", "sim_mode": "lockstep", "transport": "inproc"}
     r = run_inproc(cfg, duration, tmp / "run", record, keep="bag")
-    return metrics_from_recording(r["recording"], duration), r["memory"].metrics(duration, duration)
+    return metrics_from_recording(r["recording"], duration), memory_metrics(
+        r["memory"], duration, duration
+    )
 
 
 def _differences(a, b, where="") -> list[str]:

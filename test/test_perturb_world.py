@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from conftest import PLANAR_URDF
 
+from ric_bringup.analysis.run_metrics import run
 from ric_bringup.running.inproc import build
-from ric_bringup.running.orchestrator import run
 from ric_controller.model import RobotModel
 from ric_msgs_py.params import ParameterConfigError
 from ric_sim.perturb import perturbed_urdf, sample

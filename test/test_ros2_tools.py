@@ -44,7 +44,8 @@ from rclpy.parameter import (
 )
 
 import ric_msgs_py as contract
-from ric_bringup.running.orchestrator import node_params, prepare_config, run
+from ric_bringup.analysis.run_metrics import run
+from ric_bringup.running.orchestrator import node_params, prepare_config
 from ric_controller.node import ControllerNode
 from ric_controller.node_params import controller_params, shared_params
 from ric_sim.node import SimNode

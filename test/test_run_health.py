@@ -14,7 +14,8 @@ import yaml
 from conftest import CONFIG
 from procs import RIC, node_children, ros_env
 
-from ric_bringup.running.orchestrator import health_limits, run_health
+from ric_bringup.analysis.run_metrics import run_health
+from ric_bringup.running.orchestrator import health_limits
 
 
 def metrics(steps=3000, missed=0, answered=None, rejected=0, finite=True, factor=1.0):
@@ -251,7 +252,7 @@ def test_lockstep_run_with_a_controller_paused_past_the_deadline_exits_non_zero(
 def test_the_realtime_factor_counts_the_simulated_time_of_every_segment():
     """After a reset the simulation runs from t = 0 again: a run that kept up advanced the
     sum of its segments, not its planned duration."""
-    from ric_bringup.running.orchestrator import simulated_span
+    from ric_bringup.analysis.run_metrics import simulated_span
 
     assert simulated_span({"segments": []}, 3.0) == 3.0
     reset_at_2 = {

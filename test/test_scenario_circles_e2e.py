@@ -29,8 +29,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from ric_bringup.analysis.run_metrics import run
 from ric_bringup.config import node_params
-from ric_bringup.running.orchestrator import run
 from ric_bringup.running.scenarios import load_run_config
 from ric_controller.core import gains_from, make_task
 from ric_controller.law import ControlState, Target, compute_torque

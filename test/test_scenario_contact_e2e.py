@@ -22,8 +22,8 @@ import pytest
 
 import ric_msgs_py as contract
 from ric_bringup.analysis.metrics import chatter
+from ric_bringup.analysis.run_metrics import run
 from ric_bringup.config import node_params
-from ric_bringup.running.orchestrator import run
 from ric_bringup.running.scenarios import prepare_config
 from ric_controller.node import model_from_params, shared_params
 

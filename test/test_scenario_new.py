@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from ric_bringup import cli
+from ric_bringup.analysis.run_metrics import run
 from ric_bringup.config import load_config
-from ric_bringup.running.orchestrator import run
 from ric_bringup.studies.scenario_new import (
     OMEGA_JOINT,
     OMEGA_TRANS,

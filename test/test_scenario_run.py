@@ -5,9 +5,9 @@ so the recording says when); an in-process run refuses a target it cannot send y
 import pytest
 import yaml
 
+from ric_bringup.analysis.run_metrics import run
 from ric_bringup.record.monitor import TARGET_POSE
 from ric_bringup.record.recording import deserialize, read_recording
-from ric_bringup.running.orchestrator import run
 from ric_bringup.running.scenarios import scenario_path
 
 TARGET = {"at_s": 0.3, "position": [0.4, 0.5, 0.0], "orientation": [0.0, 0.0, 0.6, 0.8]}

@@ -239,7 +239,8 @@ def test_a_bad_run_section_is_refused(tmp_path):
 
 
 def test_health_limits_from_the_run_section_and_the_callers_over_them(tmp_path):
-    from ric_bringup.running.orchestrator import HEALTH_LIMITS, run
+    from ric_bringup.analysis.run_metrics import run
+    from ric_bringup.running.orchestrator import HEALTH_LIMITS
 
     cfg = {RUN_SECTION: {"ros__parameters": {"health": {"max_rejected_input_share": 0.2}}}}
     assert run_params(cfg)["health"] == {"max_rejected_input_share": 0.2}

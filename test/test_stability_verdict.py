@@ -16,7 +16,7 @@ from ric_bringup.analysis.metrics import (
     SATURATION_LIMIT,
     torque_stability,
 )
-from ric_bringup.running.orchestrator import run
+from ric_bringup.analysis.run_metrics import run
 
 DT = 1e-3
 T = np.arange(3000) * DT

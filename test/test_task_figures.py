@@ -15,12 +15,12 @@ import ric_msgs_py as contract
 from ric_bringup import cli
 from ric_bringup.analysis.metrics import Kinematics, metrics_from_recording
 from ric_bringup.analysis.plots import plot_compare, plot_run
+from ric_bringup.analysis.run_metrics import format_summary
 from ric_bringup.config import load_config, node_params
 from ric_bringup.record.bag import BagRecorder
 from ric_bringup.record.monitor import DISTURBANCE, recorded_topics
 from ric_bringup.record.recorders import make_recorder
 from ric_bringup.record.recording import type_name_of
-from ric_bringup.running.orchestrator import format_summary
 from ric_bringup.running.scenarios import prepare_config, scenario_path
 from ric_bringup.studies.compare import compare_table
 from ric_controller.core import TORQUE_PARTS

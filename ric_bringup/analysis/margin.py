@@ -541,7 +541,7 @@ def planned_margin(
     lags: np.ndarray | None = None,
 ) -> Margin:
     """The margin at ``postures`` postures evenly in time over ``duration`` [s] of the
-    lockstep run of the params file ``cfg`` (prepared as :func:`orchestrator.run`
+    lockstep run of the params file ``cfg`` (prepared as :func:`ric_bringup.run`
     prepares it), the first at t = 0, the last at the end; or at the times ``at_s`` [s]
     (within the duration) instead. ValueError: no postures, or a duration not above 0.
 

@@ -364,25 +364,6 @@ class MemoryRecording:
 
     # the stamps [s]: int64 ns times 1e-9, as monitor._stamps_s makes them from the ints
 
-    def metrics(self, duration: float, planned_s: float, recording=None) -> dict:
-        """The run's metrics over [0, ``duration``] of the ``planned_s`` it was to run, as
-        :func:`~ric_bringup.analysis.metrics.metrics_from_recording` gives them from its bag. An
-        in-process run has no reset and no parameter change: no events, one segment."""
-        from ..analysis.control_verdict import guard_events_of, guard_peaks_of
-        from ..analysis.metrics import metrics_from_series
-        from ..config import node_params
-
-        params = {n: node_params(self.cfg, n) for n in ("ric_controller", "ric_sim")}
-        return metrics_from_series(
-            self.series(),
-            params,
-            duration,
-            planned_s,
-            guard_events_of(self.guard),
-            guard_peaks_of(self.diagnostics),
-            None if recording is None else str(recording),
-        )
-
 
 class _NoBag:
     """The recorder of a run that keeps no bag: takes every message, writes none."""
@@ -406,7 +387,7 @@ def run_inproc(
     on_warning=None,
     keep: str = "bag",
 ) -> dict:
-    """Run the params file ``cfg`` (prepared as :func:`orchestrator.run` prepares it, with
+    """Run the params file ``cfg`` (prepared as :func:`.orchestrator.execute` prepares it, with
     ``stop_at_s``) for ``duration`` simulated seconds in this process, recording into
     the bag in ``out`` with metadata ``record`` when ``keep`` is ``bag`` (``metrics``:
     no bag, ``params.yaml`` in ``out``; ``none``: no file at all); each set-up warning goes

@@ -1,5 +1,7 @@
 """The orchestrator: start ``ric_sim`` and ``ric_controller`` as OS processes, watch them,
-collect what they publish, stop them, and compute the run's metrics.
+collect what they publish, stop them, and return what the run left (:class:`RunResult`:
+its recording and the facts of the run); its metrics are the analysis zone's
+(:mod:`ric_bringup.analysis.run_metrics`, which :func:`ric_bringup.run` calls).
 
 Plain Python (no launch). Every process runs in a private ROS domain with discovery
 limited to this machine. Use it from Python::
@@ -20,11 +22,11 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
-from ..analysis.metrics import metrics_from_recording
 from ..config import (  # noqa: F401 (API)
     _set,
     check_namespace,
@@ -34,7 +36,6 @@ from ..config import (  # noqa: F401 (API)
     node_params,
 )
 from ..errors import Interrupted, NodeCrashed, RunError, SetupRefused  # noqa: F401 (API)
-from ..record.bag import bag_file
 from .rosenv import reserve_domain, ros_environment
 from .scenarios import prepare_config, run_params, target_send_s  # noqa: F401 (API)
 from .shm import owned_by, remove_groups
@@ -334,104 +335,29 @@ def health_limits(sim_mode: str, overrides: dict | None = None) -> dict:
     }
 
 
-def run_health(m: dict, diagnostics: dict, limits: dict) -> tuple[dict, list[str]]:
-    """The run's health signals, from its metrics ``m`` and the nodes' last
-    ``diagnostics`` ({status name: {key: value}}), and every limit they break (text naming
-    the cause, the count and the limit); no problem: a healthy run."""
+@dataclass(frozen=True)
+class RunResult:
+    """What a run leaves for its analysis (:func:`ric_bringup.analysis.run_metrics.run_metrics`
+    computes the metrics from it): where it recorded, and the facts of the run itself that
+    no recording holds."""
 
-    def diag(node, key):
-        try:
-            return int(float(diagnostics.get(f"{node}: loop", {}).get(key, 0)))
-        except ValueError:
-            return 0
-
-    import ric_msgs_py as contract
-
-    steps = max(m["steps"], 1)
-    counts = {
-        "missed_deadlines": diag(contract.SIM_NODE, "missed_deadlines"),
-        "watchdog_steps": diag(contract.SIM_NODE, "watchdog_steps"),
-        "skipped_states": diag(contract.CONTROLLER_NODE, "skipped_late_states"),
-        # forward_effort commands carry no stamp: the series counts the torques the
-        # controller sent, by the stamp of the state each answers (the simulator's count
-        # of states answered, each timed by its first command, where there is neither)
-        "answered_states": (
-            m["samples"].get("commands", 0) or diag(contract.SIM_NODE, "latency_samples")
-        ),
-        "rejected_inputs": m["rejected_inputs"],
-        "non_finite_torques": diag(contract.CONTROLLER_NODE, "non_finite_torques"),
-    }
-    states = max(m["samples"].get("states", 0), 1)
-    signals = {
-        **counts,
-        "steps": m["steps"],
-        "missed_deadline_share": counts["missed_deadlines"] / steps,
-        "watchdog_share": counts["watchdog_steps"] / steps,
-        "skipped_state_share": counts["skipped_states"] / steps,
-        "answered_state_share": counts["answered_states"] / states,
-        "rejected_input_share": counts["rejected_inputs"] / steps,
-        "realtime_factor": m["realtime_factor"],
-    }
-    problems = []
-
-    def share(what, count, of, value, limit, most=True):
-        if (value > limit) if most else (value < limit):
-            problems.append(
-                f"{what}: {count} of {of} ({100 * value:.1f} %), "
-                f"{'at most' if most else 'at least'} {100 * limit:g} %"
-            )
-
-    share(
-        "missed deadlines",
-        counts["missed_deadlines"],
-        f"{m['steps']} steps",
-        signals["missed_deadline_share"],
-        limits["max_missed_deadline_share"],
-    )
-    share(
-        "watchdog (zero torque)",
-        counts["watchdog_steps"],
-        f"{m['steps']} steps",
-        signals["watchdog_share"],
-        limits["max_watchdog_share"],
-    )
-    share(
-        "states skipped by the controller",
-        counts["skipped_states"],
-        f"{m['steps']} steps",
-        signals["skipped_state_share"],
-        limits["max_skipped_state_share"],
-    )
-    share(
-        "states answered",
-        counts["answered_states"],
-        f"{states} states",
-        signals["answered_state_share"],
-        limits["min_answered_state_share"],
-        most=False,
-    )
-    share(
-        "rejected inputs",
-        counts["rejected_inputs"],
-        f"{m['steps']} steps",
-        signals["rejected_input_share"],
-        limits["max_rejected_input_share"],
-    )
-    if counts["non_finite_torques"] or not m["finite"]:
-        problems.append(
-            f"non-finite values: {counts['non_finite_torques']} torques not "
-            f"sent, {'finite' if m['finite'] else 'NaN or inf in'} the recorded "
-            "state and effort"
-        )
-    if not m["realtime_factor"] >= limits["min_realtime_factor"]:
-        problems.append(
-            f"realtime factor {m['realtime_factor']:.2f}, at least "
-            f"{limits['min_realtime_factor']:g}"
-        )
-    return signals, problems
+    cfg: dict  # the params file the run ran, prepared ({node: {"ros__parameters": ...}})
+    recording: Path | None  # the bag folder (None: an in-process run that kept no bag)
+    duration: float  # simulated seconds the run was to advance
+    complete: bool  # everything the nodes published arrived before the end
+    wall_s: float  # wall time of the run from t = 0 [s]
+    startup_s: float  # wall time before t = 0 (the nodes' start, discovery) [s]
+    low_latency: bool  # the CPUs were held out of deep idle states
+    domain_id: int | None  # the ROS domain (None: in-process)
+    out: Path  # the run's folder
+    diagnostics: dict  # the nodes' last /diagnostics, {status name: {key: value}}
+    limits: dict  # the health limits it is held to (:func:`health_limits`)
+    transport: str  # ``ros`` or ``inproc``
+    memory: object = None  # an in-process run's values (:class:`.inproc.MemoryRecording`)
+    write: bool = True  # its metrics go to files in ``out`` (``keep`` not ``none``)
 
 
-def run(
+def execute(
     config: str | Path | None = None,
     mode: str | None = None,
     lockstep: bool = True,
@@ -449,11 +375,10 @@ def run(
     transport: str = "ros",
     scenario: str | Path | None = None,
     on_warning=None,
-    margin_postures: int = 0,
-    on_stage=None,
     keep: str = "bag",
-) -> dict:
-    """Run the crank experiment once and return its metrics (also in ``out/metrics.json``).
+) -> RunResult:
+    """Run the crank experiment once and return what it left (:class:`RunResult`); its
+    metrics: :func:`ric_bringup.run`, which takes these arguments too.
 
     Args:
         config: ROS 2 params file (default ``config/crank_task.yaml``); with
@@ -486,10 +411,6 @@ def run(
         on_warning: callable(text) called with each warning of the set-up (both nodes'
             checks, made before either starts: ric_controller.setup_checks, the
             simulator's friction step).
-        margin_postures: compute the stability margin at this many postures along the
-            path after the run (:mod:`.margin`; 0: none): ``stable`` then comes from it
-            and the run (``margin.json`` in ``out``), else from the torque's signals.
-        on_stage: callable(text) told when a long stage after the run starts.
         keep: what the run leaves in ``out``: ``bag`` (its rosbag2 bag, ``params.yaml``,
             ``metrics.json``), ``metrics`` (no bag: the metrics computed from the values the
             run held) or ``none`` (no file: the metrics are only returned); in-process
@@ -532,37 +453,25 @@ def run(
         "transport": transport,
     }
 
-    def margin(recording=None):
-        """The stability margin along the run's path, computed once the run has ended
-        (before, it would delay the nodes' start by seconds: they do not need it); a
-        realtime run's with the command lags its ``recording`` shows (.margin.realtime_lags)."""
-        if margin_postures <= 0:
-            return None
-        from ..analysis.margin import run_margin
-
-        if on_stage is not None:
-            on_stage(f"the run has ended; its stability margin at {margin_postures} postures")
-        return run_margin(cfg, float(duration), margin_postures, recording)
-
     if transport == "inproc":
         from .inproc import run_inproc
 
         r = run_inproc(cfg, float(duration), out, record, progress, on_warning, keep)
-        return _finish(
-            r["recording"],
-            duration,
-            True,
-            r["wall_s"],
-            r["startup_s"],
-            False,
-            None,
-            out,
-            r["diagnostics"],
-            limits,
-            transport,
-            margin(),
-            r["memory"],  # the metrics from the values it held, its bag or not
-            keep != "none",
+        return RunResult(
+            cfg=cfg,
+            recording=r["recording"],
+            duration=duration,
+            complete=True,
+            wall_s=r["wall_s"],
+            startup_s=r["startup_s"],
+            low_latency=False,
+            domain_id=None,
+            out=out,
+            diagnostics=r["diagnostics"],
+            limits=limits,
+            transport=transport,
+            memory=r["memory"],  # the metrics from the values it held, its bag or not
+            write=keep != "none",
         )
     from .inproc import check_setup
 
@@ -616,83 +525,20 @@ def run(
         complete = monitor.drain(round(duration * 1e9), timeout=30.0)
         monitor.collect_final_diagnostics(timeout=2.5)
         system.check()
-    return _finish(
-        system.recording,
-        duration,
-        complete,
-        wall,
-        started_wall - wall0,
-        system.low_latency_held,
-        system.domain_id,
-        out,
-        system.monitor.diagnostics,
-        limits,
-        transport,
-        margin(system.recording),
+    return RunResult(
+        cfg=cfg,
+        recording=system.recording,
+        duration=duration,
+        complete=complete,
+        wall_s=wall,
+        startup_s=started_wall - wall0,
+        low_latency=system.low_latency_held,
+        domain_id=system.domain_id,
+        out=out,
+        diagnostics=system.monitor.diagnostics,
+        limits=limits,
+        transport=transport,
     )
-
-
-def simulated_span(metrics: dict, duration: float) -> float:
-    """The simulated time a run advanced [s]: ``duration``, or, when the run was cut into
-    segments (a reset sends the simulation back to t = 0), the sum of their spans — so the
-    realtime factor of a run that kept up reads 1 across resets too."""
-    segments = metrics.get("segments") or []
-    span = sum(seg["t_end_s"] - seg["t_start_s"] for seg in segments)
-    return span if segments and span > 0 else float(duration)
-
-
-def _finish(
-    recording: Path,
-    duration: float,
-    complete: bool,
-    wall: float,
-    startup: float,
-    low_latency: bool,
-    domain_id,
-    out: Path,
-    diagnostics: dict,
-    limits: dict,
-    transport: str,
-    margin: dict | None = None,
-    memory=None,
-    write: bool = True,
-) -> dict:
-    """The metrics of a run from its recording (or from ``memory``, the values an
-    in-process run held: :class:`~ric_bringup.running.inproc.MemoryRecording`, by the same code),
-    with the facts of the run itself (wall time, start-up, health) added, and the
-    stability verdict from ``margin`` (the margin along its path, also written to
-    ``out/margin.json``; None: from the torque's signals); written to
-    ``out/metrics.json`` unless not ``write``."""
-    if memory is None:
-        metrics = metrics_from_recording(recording, duration)
-    else:
-        metrics = memory.metrics(duration, duration, recording)
-    metrics["complete"] = (
-        complete
-        and metrics["samples"].get("states", 0) == metrics["steps"] + 1
-        and len(set(metrics["samples"].values())) == 1
-    )
-    metrics["wall_time_s"] = wall
-    metrics["simulated_s"] = simulated_span(metrics, duration)
-    metrics["realtime_factor"] = metrics["simulated_s"] / wall if wall > 0 else math.nan
-    metrics["startup_s"] = startup
-    metrics["low_latency_idle"] = low_latency
-    metrics["domain_id"] = domain_id
-    metrics["transport"] = transport
-    metrics["out"] = str(out)
-    metrics["recording_bytes"] = 0 if recording is None else bag_file(recording).stat().st_size
-    signals, problems = run_health(metrics, diagnostics, limits)
-    metrics["health"] = {"signals": signals, "limits": limits}
-    metrics["healthy"] = not problems
-    metrics["health_problems"] = problems
-    from ..analysis.margin import verdict
-
-    verdict(metrics, margin)
-    if write and margin is not None:
-        (out / "margin.json").write_text(json.dumps(margin, indent=2))
-    if write:
-        (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    return metrics
 
 
 class _SignalCatcher:
@@ -716,94 +562,3 @@ class _SignalCatcher:
         for s, h in self._old.items():
             signal.signal(s, h)
         self._old = {}
-
-
-def _task_summary(m: dict) -> list[str]:
-    """The lines of a position / pose run's result (task, errors, contact, disturbance)."""
-    lines = [
-        f"mode {m['mode']}, task {m['task']}: position error max "
-        f"{m['position_error_max_mm']:.3f} mm, rms {m['position_error_rms_mm']:.3f} mm; "
-        f"orientation error max {m['orientation_error_max_deg']:.3f} deg, rms "
-        f"{m['orientation_error_rms_deg']:.3f} deg"
-        + (" (from the start)" if m["orientation_reference"] == "initial" else "")
-    ]
-    if m.get("posture_error_max_deg"):
-        lines.append(
-            "posture error |q - theta_d|, max [deg]: "
-            + ", ".join(f"{k} {v:.3f}" for k, v in m["posture_error_max_deg"].items())
-        )
-    c = m.get("contact")
-    if c:
-        lines.append(
-            f"contact: normal force over the last 1 s {c['force_mean_n']:.3f} N "
-            f"(std {c['force_std_n']:.4f} N; asked for {c['expected_force_n']:.3f} N)"
-            f", min in contact {c['force_min_n']:.3f} N, {c['losses']} losses of "
-            f"contact, first contact at {c['start_s']:.3f} s"
-        )
-    d = m.get("disturbance")
-    if d:
-        lines.append(
-            f"disturbance: {d['peak_force_n']:.1f} N on {d['link'] or '?'} "
-            f"{d['start_s']:.3f}-{d['end_s']:.3f} s; position error from then on "
-            f"max {d['position_error_max_mm']:.3f} mm; joints off theta_d by up to "
-            f"{d['posture_deviation_max_deg']:.3f} deg, back within "
-            f"{d['recovery_s']:.3f} s of the release"
-        )
-    return lines
-
-
-def format_summary(m: dict) -> str:
-    crank = [
-        f"mode {m['mode']}: crank turned {m['crank_angle_final_deg']:.2f} deg; tracking error "
-        f"max {m['crank_tracking_max_deg']:.3f} deg, rms {m['crank_tracking_rms_deg']:.3f} deg; "
-        f"radius error max {m['radius_error_max_mm']:.3f} mm"
-    ]
-    lines = [
-        *(crank if m.get("task", "polar") == "polar" else _task_summary(m)),
-        "joint excursion [deg]: "
-        + ", ".join(f"{k} {v:.2f}" for k, v in m["joint_excursion_deg"].items()),
-        f"{m['steps']} steps, {m['missed_deadlines']} missed deadlines, "
-        f"{m['rejected_inputs']} rejected inputs; wall {m['wall_time_s']:.2f} s "
-        f"(x{m['realtime_factor']:.2f} real time); latency p50 "
-        f"{m['control_latency_us']['p50']:.0f} us, p99 {m['control_latency_us']['p99']:.0f} us",
-    ]
-    if m.get("segments"):
-        n_resets = sum(e["kind"] == "reset" for e in m["events"])
-        lines.append(
-            f"{len(m['segments'])} segments, cut at {n_resets} resets and "
-            f"{len(m['events']) - n_resets} parameter changes (the figures above: "
-            "the run up to its first reset; metrics.json 'segments': each one's)"
-        )
-        for k, seg in enumerate(m["segments"]):
-            what = seg["started_by"] + "".join(
-                f" {node} {', '.join(f'{name}={value}' for name, value in ch.items())}"
-                for node, ch in seg["changes"].items()
-            )
-            after = f" after reset {seg['epoch']}" if seg["epoch"] else ""
-            lines.append(
-                f"  segment {k}: t {seg['t_start_s']:.3f}-{seg['t_end_s']:.3f} s"
-                f"{after} ({what}): "
-                + (
-                    seg["error"]
-                    if "error" in seg
-                    else f"mode {seg['mode']}, tracking max "
-                    f"{seg['crank_tracking_max_deg']:.3f} deg, "
-                    f"{'stable' if seg['stable'] else 'NOT stable'}"
-                )
-            )
-    from ..analysis.margin import summary_line
-
-    if summary_line(m):
-        lines.append(summary_line(m))
-    if "healthy" in m:
-        from ..analysis.control_verdict import control_line
-
-        lines.append(
-            (
-                "run healthy"
-                if m["healthy"]
-                else "RUN NOT HEALTHY: " + "; ".join(m["health_problems"])
-            )
-            + f"; control: {control_line(m)}"
-        )
-    return "\n".join(lines)

@@ -308,7 +308,7 @@ def scaled_gains(base: dict, factor: float) -> dict:
 
 
 def params_of(inputs: dict, base: dict | None = None) -> dict:
-    """{node: {param: value}} of a run's inputs, as :func:`orchestrator.run` takes them.
+    """{node: {param: value}} of a run's inputs, as :func:`ric_bringup.run` takes them.
 
     ``node.param`` sets the parameter; ``node.param[i,j]`` sets elements i and j of the
     list parameter (the rest as in ``base``, {node: {param: value}} of the params file:
@@ -418,7 +418,7 @@ def _run_row(row: dict, spec: dict, out_dir: str, transport: str) -> dict:
 def run_metrics(row: dict, spec: dict, out_dir: str, transport: str) -> tuple[dict, Path]:
     """Run a row (lockstep, in ``out_dir/runs/<dir or run id>``, replacing what a run cut
     short left there): all its metrics, and its folder."""
-    from ..running.orchestrator import run
+    from ..analysis.run_metrics import run
 
     run_dir = Path(out_dir) / "runs" / run_dir_name(row)
     if run_dir.exists():  # a run cut short (its row is not in the table): start it afresh

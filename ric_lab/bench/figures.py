@@ -25,7 +25,7 @@ def bench_figures(rounds: int = 1, progress=print) -> list[dict]:
 
     from ric_bringup.analysis.animation import animate
     from ric_bringup.analysis.plots import _animated, _with_chain, load_run, plot_run
-    from ric_bringup.running.orchestrator import run
+    from ric_bringup.analysis.run_metrics import run
 
     rows = []
     ric = str(Path(sys.executable).parent / "ric")

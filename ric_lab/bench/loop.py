@@ -183,7 +183,7 @@ def _inproc_loop(scenario: str, mode: str, duration: float, rt_priority: int, cp
     import logging
     import tempfile
 
-    from ric_bringup.running.orchestrator import run
+    from ric_bringup.analysis.run_metrics import run
     from ric_msgs_py.process import apply_schedule
 
     apply_schedule(logging.getLogger("ric_bench"), rt_priority, cpu)

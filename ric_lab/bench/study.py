@@ -65,7 +65,7 @@ def bench_study(
     ``rounds`` of each in turns, and their ratio (``speedup``, of the medians); and runs
     per second of batches of ``runs`` such runs on the local
     engine (one worker per core) and on a local Ray of 1 and of 2 workers."""
-    from ric_bringup.running.orchestrator import run
+    from ric_bringup.analysis.run_metrics import run
     from ric_bringup.studies.study import LocalEngine, RayEngine
 
     r: dict = {"duration_s": duration, "runs_per_batch": runs, "rounds": rounds}
