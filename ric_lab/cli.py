@@ -9,9 +9,17 @@ import argparse
 import sys
 from pathlib import Path
 
-from ric_bringup.cli import _positive_int
-
 HELP = "print benchmark figures"
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not at least 1")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
