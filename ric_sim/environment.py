@@ -1,6 +1,6 @@
 """The environments of the arm's world, as folders of ``config/environments/``: each an
 ``environment.yaml`` (its ``kind``, the parameters fixed for it, the files it names) and a
-README. :class:`ric_sim.world.ArmWorld` builds one by its kind (:data:`ENVIRONMENT_KINDS`),
+README. :mod:`ric_sim.environment_bodies` builds one by its kind (:data:`ENVIRONMENT_KINDS`),
 so a new folder of a known kind (another wall) needs no code. No pybullet, no ROS here:
 the folders read and checked, and the crank's URDF written for a run's geometry."""
 

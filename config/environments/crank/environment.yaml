@@ -2,7 +2,7 @@
 # end-effector by a point-to-point constraint (the closed chain). The run's radius, centre,
 # inertia and friction are parameters (crank.radius, crank.centre, crank.inertia,
 # crank.friction, docs/ros2.md); what is fixed is here.
-kind: crank                  # how ric_sim.world builds it
+kind: crank                  # how ric_sim.environment_bodies builds it
 urdf: crank.urdf             # the crank's body, in this folder
 parameters:
   mass: 0.1                  # the crank link's mass [kg] (its rotation sees crank.inertia only)
