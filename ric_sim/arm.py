@@ -5,8 +5,9 @@ friction, every other movable joint (a gripper's fingers) held by a stiff positi
 No ROS here beyond what ric_msgs_py loads.
 
 Its initial posture is the world's ``q0``, or the nominal posture of its robot folder
-(``config/robots/<name>/robot.yaml``, ``posture_deg`` by joint name): the generic code
-holds no arm's angles.
+(``config/robots/<name>/robot.yaml``, ``posture_deg`` by joint name), its end-effector the
+world's ``ee_link`` or the folder's ``frames.tip``: the generic code holds no arm's angles
+or link names.
 """
 
 from __future__ import annotations
@@ -32,10 +33,9 @@ HOLD_VELOCITY_GAIN = 1.0
 HOLD_FORCE = 1e5
 
 
-def folder_posture(urdf_path: str, joint_names: list) -> np.ndarray:
-    """(m,) [rad]: the ``posture_deg`` of the robot folder whose URDF is the file
-    ``urdf_path`` (symbolic links followed), in the order of ``joint_names``. ValueError
-    (field ``q0``) when no folder has that URDF or its posture lacks a joint."""
+def robot_folder_of(urdf_path: str) -> robot_folders.RobotFolder | None:
+    """The robot folder of ``config/robots/`` whose URDF is the file ``urdf_path``
+    (symbolic links followed), or None."""
     target = os.path.realpath(urdf_path)
     for name in robot_folders.robot_names():
         folder = robot_folders.load_robot(name)
@@ -43,22 +43,42 @@ def folder_posture(urdf_path: str, joint_names: list) -> np.ndarray:
             path = folder.urdf_file()
         except ValueError:  # a package this machine lacks: not this arm
             continue
-        if os.path.realpath(path) != target:
-            continue
-        missing = [n for n in joint_names if n not in folder.posture_deg]
-        check(
-            not missing,
-            "q0",
-            f"none given, and robot {name!r}'s posture_deg lacks {', '.join(missing)}",
-        )
-        return np.deg2rad([folder.posture_deg[n] for n in joint_names])
+        if os.path.realpath(path) == target:
+            return folder
+    return None
+
+
+def _folder(urdf_path: str, field: str, what: str) -> robot_folders.RobotFolder:
+    """The robot folder of ``urdf_path``; ValueError (``field``) without one."""
+    folder = robot_folder_of(urdf_path)
     check(
-        False,
-        "q0",
-        f"none given, and no robot folder of config/robots/ has the URDF {urdf_path!r}: "
-        "give the initial joint angles",
+        folder is not None,
+        field,
+        f"none given, and no robot folder of config/robots/ has the URDF {urdf_path!r} "
+        f"(its {what} would be the default): give it",
     )
-    raise AssertionError  # check raised
+    assert folder is not None  # check raised
+    return folder
+
+
+def folder_posture(urdf_path: str, joint_names: list) -> np.ndarray:
+    """(m,) [rad]: the ``posture_deg`` of the robot folder of ``urdf_path``, in the order
+    of ``joint_names``. ValueError (field ``q0``) when no folder has that URDF or its
+    posture lacks a joint."""
+    folder = _folder(urdf_path, "q0", "posture_deg")
+    missing = [n for n in joint_names if n not in folder.posture_deg]
+    check(
+        not missing,
+        "q0",
+        f"none given, and robot {folder.name!r}'s posture_deg lacks {', '.join(missing)}",
+    )
+    return np.deg2rad([folder.posture_deg[n] for n in joint_names])
+
+
+def folder_tip(urdf_path: str) -> str:
+    """The end-effector link (``frames.tip``) of the robot folder of ``urdf_path``;
+    ValueError (field ``ee_link``) when no folder has that URDF."""
+    return _folder(urdf_path, "ee_link", "frames.tip").tip
 
 
 class Arm:
@@ -74,7 +94,7 @@ class Arm:
             controlled joint's place among them.
         joint_limits: (m, 2) [rad] the controlled joints' URDF limits (lower > upper: none).
         link_index: {link name: index} of the links a joint moves (not the fixed base).
-        ee_index: the end-effector link's index.
+        ee_link, ee_index: the end-effector link's name and index.
         effort_limits: (m,) torque limits [Nm]; friction: (m,) the simulated viscous
             friction [Nms/rad] (``friction`` times ``friction_scale``).
         q0: (m,) the initial posture [rad] (with ``initial_posture_std``: the noisy one).
@@ -196,10 +216,13 @@ class Arm:
         self.dofs = [info_of[n][0] for n in movable]
         self.dof_of = [movable.index(n) for n in names]
         self.joint_limits = np.array([info_of[n][8:10] for n in names], dtype=float)
+        self.ee_link = cfg.ee_link or folder_tip(cfg.urdf_path)
         check(
-            cfg.ee_link in self.link_index, "ee_link", f"the URDF has no link named {cfg.ee_link!r}"
+            self.ee_link in self.link_index,
+            "ee_link",
+            f"the URDF has no link named {self.ee_link!r}",
         )
-        self.ee_index = self.link_index[cfg.ee_link]
+        self.ee_index = self.link_index[self.ee_link]
 
     def _check_posture(self) -> None:
         """q0: one finite angle per controlled joint, within the joint's limits."""

@@ -27,7 +27,8 @@ class WorldConfig:
         urdf_text: the URDF to load (mesh paths absolute); "": the file ``urdf_path``.
         controlled_joints: names of the torque-controlled joints, in their order (q's);
             (): every revolute joint in the URDF's order. Every other movable joint is held.
-        ee_link: name of the end-effector link.
+        ee_link: name of the end-effector link; "": the ``frames.tip`` of the robot
+            folder whose URDF ``urdf_path`` is.
         time_step: physics time step [s].
         friction: viscous friction of each arm joint [Nms/rad], applied explicitly.
         q0: (m,) initial joint angles [rad], relative as in the URDF; None: the posture of
@@ -71,7 +72,7 @@ class WorldConfig:
     urdf_path: str
     urdf_text: str = ""
     controlled_joints: tuple = ()
-    ee_link: str = "ee"
+    ee_link: str = ""
     time_step: float = 0.001
     friction: float | tuple = 10.0
     q0: tuple | None = None

@@ -40,6 +40,10 @@ UNIT = {
     "test_world_arms.py",
     "test_world_features.py",
     "test_world_ft.py",
+    "test_arm.py",
+    "test_environment_bodies.py",
+    "test_sensors.py",
+    "test_disturbance.py",
     "test_weighted_joints.py",
 }
 NODE = {
