@@ -6,8 +6,9 @@ No ROS here beyond what ric_msgs_py loads.
 
 Its initial posture is the world's ``q0``, or the nominal posture of its robot folder
 (``config/robots/<name>/robot.yaml``, ``posture_deg`` by joint name), its end-effector the
-world's ``ee_link`` or the folder's ``frames.tip``: the generic code holds no arm's angles
-or link names.
+world's ``ee_link`` or the folder's ``frames.tip``, its joint friction the world's
+``friction`` or the folder's (``joints.<name>.friction``): the generic code holds no arm's
+angles, link names or friction.
 """
 
 from __future__ import annotations
@@ -75,6 +76,20 @@ def folder_posture(urdf_path: str, joint_names: list) -> np.ndarray:
     return np.deg2rad([folder.posture_deg[n] for n in joint_names])
 
 
+def folder_friction(urdf_path: str, joint_names: list) -> np.ndarray:
+    """(m,) [Nms/rad]: the per-joint ``friction`` (``joints.<name>.friction``) of the robot
+    folder of ``urdf_path``, in the order of ``joint_names``. ValueError (field
+    ``friction``) when no folder has that URDF or it gives no friction for a joint."""
+    folder = _folder(urdf_path, "friction", "joints' friction")
+    missing = [n for n in joint_names if "friction" not in folder.joints.get(n, {})]
+    check(
+        not missing,
+        "friction",
+        f"none given, and robot {folder.name!r} gives none for {', '.join(missing)}",
+    )
+    return np.array([float(folder.joints[n]["friction"]) for n in joint_names])
+
+
 def folder_tip(urdf_path: str) -> str:
     """The end-effector link (``frames.tip``) of the robot folder of ``urdf_path``;
     ValueError (field ``ee_link``) when no folder has that URDF."""
@@ -117,9 +132,12 @@ class Arm:
             "effort_limits",
             f"need {m} positive values (one per controlled joint), got {self.effort_limits.size}",
         )
-        self.friction = config.friction_scale * np.broadcast_to(
-            np.asarray(config.friction, float), (m,)
+        friction = (
+            folder_friction(config.urdf_path, self.joint_names)
+            if config.friction is None
+            else config.friction
         )
+        self.friction = config.friction_scale * np.broadcast_to(np.asarray(friction, float), (m,))
         check(
             np.all(np.isfinite(self.friction)) and np.all(self.friction >= 0),
             "friction",

@@ -20,6 +20,7 @@ step, :meth:`~WorldEnvironment.measure` for every state and
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
 
 import numpy as np
 
@@ -64,12 +65,31 @@ class FreeEnvironment(WorldEnvironment):
     """Free space: nothing besides the arm."""
 
 
+def crank_nominal(folder: Environment) -> tuple[float, float]:
+    """(radius [m], inertia [kg m²]) the folder's crank URDF is written for: the x offset
+    of its ``crank_handle_joint`` and the ``izz`` of its ``crank_link``."""
+    root = ET.parse(folder.urdf).getroot()
+    handle = root.find("joint[@name='crank_handle_joint']/origin")
+    inertia = root.find("link[@name='crank_link']/inertial/inertia")
+    if handle is None or inertia is None:
+        raise ValueError(
+            ERR_CONFIG.format(
+                name="environment",
+                reason=f"the crank URDF of {folder.name!r} needs crank_link's inertia and "
+                "crank_handle_joint's origin",
+            )
+        )
+    return float(handle.get("xyz", "0").split()[0]), float(inertia.get("izz", "0"))
+
+
 class CrankEnvironment(WorldEnvironment):
-    """The crank (radius ``crank_radius``, inertia ``crank_inertia``, viscous friction
-    ``crank_friction``; mass and the constraint's force limit: the folder's) at the height
+    """The crank (radius ``crank_radius``, inertia ``crank_inertia``, each else the one
+    its folder's URDF is written for; viscous friction ``crank_friction``; mass and the
+    constraint's force limit: the folder's) at the height
     of the initial end-effector, its handle tied to the end-effector by a point-to-point
     constraint. It measures the crank angle φ [rad] (continuous), its rate and the force
-    the end-effector exerts on the handle (world frame) into a state."""
+    the end-effector exerts on the handle (world frame) into a state. ``radius`` [m] and
+    ``inertia`` [kg m²]: as built."""
 
     def __init__(
         self, folder: Environment, client: bullet_client.BulletClient, arm: Arm, cfg: WorldConfig
@@ -77,26 +97,32 @@ class CrankEnvironment(WorldEnvironment):
         super().__init__(folder, client, arm, cfg)
         self.client, self.arm = client, arm
         self.friction = cfg.crank_friction
+        radius, inertia = crank_nominal(folder)
+        if cfg.crank_radius is not None:
+            radius = cfg.crank_radius
+        if cfg.crank_inertia is not None:
+            inertia = cfg.crank_inertia
+        self.radius, self.inertia = radius, inertia
         p0 = arm.ee_position()
         centre = (
             np.asarray(cfg.crank_centre, float)
             if cfg.crank_centre is not None
-            else arm.p_start[:2] + np.array([cfg.crank_radius, 0.0])
+            else arm.p_start[:2] + np.array([radius, 0.0])
         )
         self.crank_centre = centre
         to_ee = p0[:2] - centre
         # The crank joint angle is the handle's polar angle about the centre.
         phi0 = math.atan2(to_ee[1], to_ee[0])
-        gap = abs(math.hypot(*to_ee) - cfg.crank_radius)
+        gap = abs(math.hypot(*to_ee) - radius)
         check(
             gap < 1e-6,
             "crank_centre",
             f"the initial end-effector is {math.hypot(*to_ee):.4f} m from the centre, "
-            f"not the crank radius {cfg.crank_radius} m",
+            f"not the crank radius {radius} m",
         )
         self.crank = crank = load_urdf_text(
             client,
-            crank_urdf(folder, cfg.crank_radius, cfg.crank_inertia),
+            crank_urdf(folder, radius, inertia),
             "ric-crank-",
             basePosition=[centre[0], centre[1], p0[2]],
             useFixedBase=True,

@@ -30,12 +30,15 @@ class WorldConfig:
         ee_link: name of the end-effector link; "": the ``frames.tip`` of the robot
             folder whose URDF ``urdf_path`` is.
         time_step: physics time step [s].
-        friction: viscous friction of each arm joint [Nms/rad], applied explicitly.
+        friction: viscous friction of each arm joint [Nms/rad] (one for all, or (m,)),
+            applied explicitly; None: the per-joint ``friction`` of the robot folder whose
+            URDF ``urdf_path`` is (``joints.<name>.friction``).
         q0: (m,) initial joint angles [rad], relative as in the URDF; None: the posture of
             the robot folder whose URDF ``urdf_path`` is (``posture_deg`` of its
             ``config/robots/<name>/robot.yaml``, by joint name; :mod:`ric_sim.arm`).
-        crank_radius: crank radius [m].
-        crank_inertia: crank inertia about its axis [kg m²].
+        crank_radius: crank radius [m]; None: the one the environment folder's crank URDF
+            is written for (its handle's offset).
+        crank_inertia: crank inertia about its axis [kg m²]; None: the folder URDF's.
         crank_friction: viscous friction of the crank axis [Nms/rad].
         crank_centre: (x, y) of the crank axis [m]; None → initial end-effector position
             + (crank_radius, 0), so the end-effector starts at crank angle π.
@@ -74,10 +77,10 @@ class WorldConfig:
     controlled_joints: tuple = ()
     ee_link: str = ""
     time_step: float = 0.001
-    friction: float | tuple = 10.0
+    friction: float | tuple | None = None
     q0: tuple | None = None
-    crank_radius: float = 0.15
-    crank_inertia: float = 1e-3
+    crank_radius: float | None = None
+    crank_inertia: float | None = None
     crank_friction: float = 0.0
     crank_centre: tuple | None = None
     with_crank: bool = True
@@ -129,12 +132,12 @@ def validate(cfg: WorldConfig) -> None:
         "must be in (0, 0.01] s",
     )
     check(
-        math.isfinite(cfg.crank_radius) and cfg.crank_radius > 0,
+        cfg.crank_radius is None or (math.isfinite(cfg.crank_radius) and cfg.crank_radius > 0),
         "crank_radius",
         "must be > 0 m",
     )
     check(
-        math.isfinite(cfg.crank_inertia) and cfg.crank_inertia > 0,
+        cfg.crank_inertia is None or (math.isfinite(cfg.crank_inertia) and cfg.crank_inertia > 0),
         "crank_inertia",
         "must be > 0 kg m²",
     )

@@ -6,12 +6,14 @@ and hand calculations."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 
 import numpy as np
 import pinocchio as pin
 import pytest
+import yaml  # type: ignore[import-untyped]
 from conftest import PLANAR_URDF
 
 from ric_msgs_py import robot
@@ -55,16 +57,27 @@ def _usable(name: str) -> bool:
 @pytest.mark.parametrize("name", folders.robot_names())
 def test_an_arm_given_no_posture_starts_at_its_robot_folders(client, name):
     """The posture (posture_deg, by joint name) and the tip of the folder, read back joint
-    by joint from pybullet by name."""
+    by joint from pybullet by name; its per-joint friction where it gives one (else the
+    world must be given a friction)."""
     if not _usable(name):
         pytest.skip(f"the URDF of {name} is not installed here")
     folder = folders.load_robot(name)
     text = robot.urdf_text(name)
     joints = robot.controlled_joints(text, list(folder.controlled_joints))
-    arm = Arm(
-        client,
-        WorldConfig(folder.urdf_file(), urdf_text=text, controlled_joints=joints, friction=0.0),
-    )
+    cfg = WorldConfig(folder.urdf_file(), urdf_text=text, controlled_joints=joints)
+    yaml_joints = yaml.safe_load((folder.folder / folders.ROBOT_FILE).read_text()).get("joints")
+    if yaml_joints:
+        arm = Arm(client, cfg)
+        np.testing.assert_array_equal(arm.friction, [yaml_joints[j]["friction"] for j in joints])
+    else:
+        with pytest.raises(ValueError) as exc:
+            Arm(client, cfg)
+        assert str(exc.value) == ERR_CONFIG.format(
+            name="friction",
+            reason=f"none given, and robot {name!r} gives none for {joints[0]}"
+            + "".join(f", {j}" for j in joints[1:]),
+        )
+        arm = Arm(client, dataclasses.replace(cfg, friction=0.0))
     table = joint_table(client, arm.body)
     for joint in joints:
         q = client.getJointState(arm.body, table[joint][0])[0]
@@ -74,13 +87,15 @@ def test_an_arm_given_no_posture_starts_at_its_robot_folders(client, name):
 
 
 def test_the_paper_arm_starts_at_the_papers_posture_from_its_folder(client):
+    """and with the paper's friction, 10 Nms/rad at every joint"""
     arm = Arm(client, WorldConfig(str(PLANAR_URDF)))
+    np.testing.assert_array_equal(arm.friction, [10.0] * 4)
     # bit for bit the angles WorldConfig's default was before the posture left it
     np.testing.assert_array_equal(arm.q0, np.deg2rad([90.0, 30.0, -110.0, -40.0]))
     assert arm.ee_link == "ee"
 
 
-def test_a_urdf_of_no_robot_folder_needs_its_posture_and_its_tip(client, tmp_path):
+def test_a_urdf_of_no_robot_folder_needs_its_tip_friction_and_posture(client, tmp_path):
     path = str(tmp_path / "copy.urdf")
     shutil.copy(PLANAR_URDF, path)
     with pytest.raises(ValueError) as exc:
@@ -88,8 +103,11 @@ def test_a_urdf_of_no_robot_folder_needs_its_posture_and_its_tip(client, tmp_pat
     assert str(exc.value).startswith("world parameter ee_link: none given, and no robot folder")
     with pytest.raises(ValueError) as exc:
         Arm(client, WorldConfig(path, ee_link="ee"))
+    assert str(exc.value).startswith("world parameter friction: none given, and no robot folder")
+    with pytest.raises(ValueError) as exc:
+        Arm(client, WorldConfig(path, ee_link="ee", friction=10.0))
     assert str(exc.value).startswith("world parameter q0: none given, and no robot folder")
-    arm = Arm(client, WorldConfig(path, q0=(0.1, 0.2, 0.3, 0.4), ee_link="ee"))
+    arm = Arm(client, WorldConfig(path, q0=(0.1, 0.2, 0.3, 0.4), ee_link="ee", friction=10.0))
     np.testing.assert_array_equal(arm.q0, [0.1, 0.2, 0.3, 0.4])
 
 
@@ -105,7 +123,7 @@ def test_a_folder_posture_that_lacks_a_joint_is_refused_naming_it(client, tmp_pa
     monkeypatch.setattr(arm_module.robot_folders, "robot_names", lambda: ("short",))
     monkeypatch.setattr(arm_module.robot_folders, "load_robot", lambda n: load(n, tmp_path))
     with pytest.raises(ValueError) as exc:
-        Arm(client, WorldConfig(str(tmp_path / "short" / "arm.urdf")))
+        Arm(client, WorldConfig(str(tmp_path / "short" / "arm.urdf"), friction=0.0))
     assert str(exc.value) == ERR_CONFIG.format(
         name="q0", reason="none given, and robot 'short''s posture_deg lacks joint4"
     )

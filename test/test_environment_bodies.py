@@ -120,3 +120,24 @@ def test_an_environment_without_a_folder_is_refused_naming_the_parameter(client)
         build_environment("moon", client, arm, WorldConfig(str(PLANAR_URDF)))
     reason = str(exc.value).removeprefix(ERR_CONFIG.format(name="environment", reason=""))
     assert reason.startswith("environment folder ") and reason.endswith("no environment.yaml")
+
+
+def test_a_crank_given_no_radius_or_inertia_is_the_one_its_folders_urdf_is(client):
+    """The folder's crank.urdf loaded as it is (pybullet's handle offset and inertia)
+    against the crank a world given neither builds, and one given both."""
+    folder = folders.load_environment("crank")
+    raw = client.loadURDF(folder.urdf, useFixedBase=True, flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+    radius = np.linalg.norm(client.getLinkState(raw, 1, computeForwardKinematics=True)[4])
+    inertia = client.getDynamicsInfo(raw, 0)[2]
+    client.removeBody(raw)
+    for given, expected in (((None, None), (radius, inertia[2])), ((0.2, 4e-3), (0.2, 4e-3))):
+        c = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        try:
+            _, env = built(c, "crank", crank_radius=given[0], crank_inertia=given[1])
+            assert isinstance(env, CrankEnvironment)
+            handle = env.handle_position()[:2] - env.crank_centre
+            # (single precision: how pybullet reports the raw file's handle offset)
+            assert np.linalg.norm(handle) == pytest.approx(expected[0], abs=1e-7)
+            assert c.getDynamicsInfo(env.crank, 0)[2] == pytest.approx((expected[1],) * 3)
+        finally:
+            c.disconnect()

@@ -50,7 +50,9 @@ def test_the_simulator_sees_the_perturbation_and_pybullet_agrees_with_pinocchio(
     p = sample(text, seed=7, mass_rel=0.1, inertia_rel=0.1, com_shift_m=0.005)
     with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
         f.write(perturbed_urdf(text, p))
-    world = CrankWorld(WorldConfig(urdf_path=f.name, ee_link="ee", q0=tuple(Q), with_crank=False))
+    world = CrankWorld(
+        WorldConfig(f.name, ee_link="ee", q0=tuple(Q), friction=10.0, with_crank=False)
+    )
     try:
         c, arm = world.client, world.arm
         M_bullet = np.array(c.calculateMassMatrix(arm, Q.tolist()))

@@ -1,8 +1,9 @@
 <?xml version="1.0"?>
 <!-- The paper's crank (section 4): a rod turning about a fixed vertical axis at its base,
-     its handle at the rod's end. Written for the nominal geometry of environment.yaml;
-     the simulator sets the run's radius and inertia (crank.radius, crank.inertia) into
-     the marked values before it loads it. -->
+     its handle at the rod's end. Written for the nominal geometry (radius 0.15 m, the
+     paper's; inertia 0.001 kg m²), which a world given no radius or inertia takes from
+     here; the simulator sets the run's radius and inertia (crank.radius, crank.inertia)
+     into the marked values before it loads it. -->
 <robot name="crank">
   <link name="crank_base">
     <inertial><origin xyz="0 0 0"/><mass value="0"/>
