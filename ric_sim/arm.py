@@ -115,10 +115,14 @@ class Arm:
         q0: (m,) the initial posture [rad] (with ``initial_posture_std``: the noisy one).
         p_start: (3,) where the nominal ``q0`` puts the end-effector, world frame [m].
         friction_step_factor: dt λ_max(M(q0)⁻¹ B) (:meth:`_friction_step_factor`).
+        resolved: {WorldConfig field: value} of what the robot folder supplied (the
+            fields the world was given none of: ``q0`` (nominal), ``ee_link``,
+            ``friction`` (per joint, unscaled)).
     """
 
     def __init__(self, client: bullet_client.BulletClient, config: WorldConfig) -> None:
         self.client, self.config = client, config
+        self.resolved: dict = {}
         self.perturbation: Perturbation | None = None
         self.body = self._load(config)
         self._find_joints(config)
@@ -132,11 +136,10 @@ class Arm:
             "effort_limits",
             f"need {m} positive values (one per controlled joint), got {self.effort_limits.size}",
         )
-        friction = (
-            folder_friction(config.urdf_path, self.joint_names)
-            if config.friction is None
-            else config.friction
-        )
+        friction = config.friction
+        if friction is None:
+            friction = tuple(folder_friction(config.urdf_path, self.joint_names).tolist())
+            self.resolved["friction"] = friction
         self.friction = config.friction_scale * np.broadcast_to(np.asarray(friction, float), (m,))
         check(
             np.all(np.isfinite(self.friction)) and np.all(self.friction >= 0),
@@ -145,6 +148,7 @@ class Arm:
         )
         if config.q0 is None:
             self.q0 = folder_posture(config.urdf_path, self.joint_names)
+            self.resolved["q0"] = tuple(float(v) for v in self.q0)
         else:
             self.q0 = np.asarray(config.q0, dtype=float)
         self._check_posture()
@@ -235,6 +239,8 @@ class Arm:
         self.dof_of = [movable.index(n) for n in names]
         self.joint_limits = np.array([info_of[n][8:10] for n in names], dtype=float)
         self.ee_link = cfg.ee_link or folder_tip(cfg.urdf_path)
+        if not cfg.ee_link:
+            self.resolved["ee_link"] = self.ee_link
         check(
             self.ee_link in self.link_index,
             "ee_link",

@@ -38,6 +38,8 @@ class WorldEnvironment:
         folder: the environment folder it was built from.
         crank, constraint: the crank's body and its closed chain (None but in a crank).
         crank_centre: (2,) the crank axis's (x, y), world frame [m] (None but in a crank).
+        resolved: {WorldConfig field: value} of what the folder supplied (the fields the
+            world was given none of).
         wall: the wall's body (None but at a wall).
     """
 
@@ -50,6 +52,7 @@ class WorldEnvironment:
         self, folder: Environment, client: bullet_client.BulletClient, arm: Arm, cfg: WorldConfig
     ) -> None:
         self.folder = folder
+        self.resolved: dict = {}
 
     def substep(self, crank_torque: float) -> None:
         """Before a physics step: ``crank_torque`` [Nm] on the crank axis (where there is one)."""
@@ -98,9 +101,13 @@ class CrankEnvironment(WorldEnvironment):
         self.client, self.arm = client, arm
         self.friction = cfg.crank_friction
         radius, inertia = crank_nominal(folder)
-        if cfg.crank_radius is not None:
+        if cfg.crank_radius is None:
+            self.resolved["crank_radius"] = radius
+        else:
             radius = cfg.crank_radius
-        if cfg.crank_inertia is not None:
+        if cfg.crank_inertia is None:
+            self.resolved["crank_inertia"] = inertia
+        else:
             inertia = cfg.crank_inertia
         self.radius, self.inertia = radius, inertia
         p0 = arm.ee_position()

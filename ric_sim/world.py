@@ -24,6 +24,7 @@ the force the end-effector exerts on the handle, world frame; else zero, world f
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -110,7 +111,8 @@ class ArmWorld:
     The arm's attributes are the world's too (``arm``: its body, ``joints``,
     ``joint_names``, ``held_names``, ``q0``, ``effort_limits``, ... as :class:`Arm` gives
     them), and the environment's (``crank``, ``crank_centre``, ``constraint``, ``wall``);
-    ``environment`` is the folder's name."""
+    ``environment`` is the folder's name; ``config`` the parameters as built (every
+    value a folder supplied, :attr:`Arm.resolved`, filled in)."""
 
     def __init__(self, config: WorldConfig) -> None:
         self.config = config
@@ -135,6 +137,8 @@ class ArmWorld:
         self.effort_limits, self.friction, self.q0 = arm.effort_limits, arm.friction, arm.q0
         self.friction_step_factor = arm.friction_step_factor
         self.scene = build_environment(self.environment, c, arm, config)
+        # the parameters as built: what the robot and environment folders supplied filled in
+        self.config = dataclasses.replace(config, **arm.resolved, **self.scene.resolved)
         self.crank, self.constraint = self.scene.crank, self.scene.constraint
         self.crank_centre, self.wall = self.scene.crank_centre, self.scene.wall
         self.joint_sensor = JointSensor(c._client, arm.body, arm.joints, arm.held)

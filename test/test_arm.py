@@ -226,3 +226,19 @@ def test_clamp_keeps_each_torque_within_its_limit(client):
     arm = Arm(client, WorldConfig(str(PLANAR_URDF), effort_limits=(10.0, 20.0, 30.0, 40.0)))
     got = arm.clamp(np.array([50.0, -50.0, 5.0, -40.0]))
     np.testing.assert_array_equal(got, [10.0, -20.0, 5.0, -40.0])
+
+
+def test_a_world_of_the_paper_arm_given_nothing_is_built_as_the_paper_says():
+    """The folders supply the paper's posture, friction (10 Nms/rad) and crank (radius
+    0.15 m; inertia 0.001 kg m², the crank URDF's), and the world's config says so."""
+    from ric_sim.world import ArmWorld
+
+    w = ArmWorld(WorldConfig(str(PLANAR_URDF)))
+    try:
+        cfg = w.config
+        assert cfg.q0 == tuple(np.deg2rad([90.0, 30.0, -110.0, -40.0]).tolist())
+        assert (cfg.ee_link, cfg.friction) == ("ee", (10.0,) * 4)
+        assert (cfg.crank_radius, cfg.crank_inertia) == (0.15, 0.001)
+        np.testing.assert_array_equal(w.state().q, cfg.q0)
+    finally:
+        w.close()
