@@ -56,7 +56,7 @@ def _folder(urdf_path: str, field: str, what: str) -> robot_folders.RobotFolder:
         folder is not None,
         field,
         f"none given, and no robot folder of config/robots/ has the URDF {urdf_path!r} "
-        f"(its {what} would be the default): give it",
+        f"to take its {what} from",
     )
     assert folder is not None  # check raised
     return folder

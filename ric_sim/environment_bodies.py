@@ -38,9 +38,9 @@ class WorldEnvironment:
         folder: the environment folder it was built from.
         crank, constraint: the crank's body and its closed chain (None but in a crank).
         crank_centre: (2,) the crank axis's (x, y), world frame [m] (None but in a crank).
+        wall: the wall's body (None but at a wall).
         resolved: {WorldConfig field: value} of what the folder supplied (the fields the
             world was given none of).
-        wall: the wall's body (None but at a wall).
     """
 
     crank: int | None = None

@@ -127,14 +127,14 @@ class ArmWorld:
         if self.environment == "crank" and not config.with_crank:
             self.environment = "free"
         self.robot = arm = Arm(c, config)
-        # what the world's users read of the arm (the values, not copies: none changes)
+        # what the world's users read of the arm (its structure: none changes after this;
+        # the values a user may change are properties below)
         self.arm = arm.body
         self.urdf, self.perturbation = arm.urdf, arm.perturbation
         self.joint_names, self.joints, self.m = arm.joint_names, arm.joints, len(arm.joints)
         self.held_names, self.held, self.held_q = arm.held_names, arm.held, arm.held_q
         self.dofs, self._dof_of, self.joint_limits = arm.dofs, arm.dof_of, arm.joint_limits
         self.link_index, self.ee_index = arm.link_index, arm.ee_index
-        self.effort_limits, self.friction, self.q0 = arm.effort_limits, arm.friction, arm.q0
         self.friction_step_factor = arm.friction_step_factor
         self.scene = build_environment(self.environment, c, arm, config)
         # the parameters as built: what the robot and environment folders supplied filled in
@@ -154,6 +154,35 @@ class ArmWorld:
         self.t = 0.0
         self.tau = np.zeros(self.m)
         self.steps = 0
+
+    # The arm's values its steps and resets use: read and set on the arm (a study lifts the
+    # limits for a while, ric_bringup.margin).
+    @property
+    def effort_limits(self) -> np.ndarray:
+        """(m,) torque limits [Nm] of the clamp."""
+        return self.robot.effort_limits
+
+    @effort_limits.setter
+    def effort_limits(self, value: np.ndarray) -> None:
+        self.robot.effort_limits = value
+
+    @property
+    def friction(self) -> np.ndarray:
+        """(m,) simulated viscous friction [Nms/rad]."""
+        return self.robot.friction
+
+    @friction.setter
+    def friction(self, value: np.ndarray) -> None:
+        self.robot.friction = value
+
+    @property
+    def q0(self) -> np.ndarray:
+        """(m,) initial posture [rad], where a reset puts the arm."""
+        return self.robot.q0
+
+    @q0.setter
+    def q0(self, value: np.ndarray) -> None:
+        self.robot.q0 = value
 
     def all_positions(self, q) -> list:
         """Every movable joint's position (:meth:`ric_sim.arm.Arm.all_positions`)."""

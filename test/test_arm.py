@@ -242,3 +242,20 @@ def test_a_world_of_the_paper_arm_given_nothing_is_built_as_the_paper_says():
         np.testing.assert_array_equal(w.state().q, cfg.q0)
     finally:
         w.close()
+
+
+def test_the_worlds_limits_friction_and_posture_are_the_arms_read_and_set():
+    """What a study changes on the world (ric_bringup.margin lifts the limits) is what the
+    arm clamps with, brakes with and resets to."""
+    from ric_sim.world import ArmWorld
+
+    w = ArmWorld(WorldConfig(str(PLANAR_URDF), with_crank=False))
+    try:
+        w.effort_limits = np.full(4, 1e3)
+        assert w.step(np.array([500.0, -500.0, 0.0, 0.0])).tau.tolist() == [500.0, -500.0, 0, 0]
+        w.q0 = np.zeros(4)
+        np.testing.assert_array_equal(w.reset().q, 0.0)
+        w.friction = np.zeros(4)
+        assert w.robot.friction is w.friction and w.robot.q0 is w.q0
+    finally:
+        w.close()
