@@ -64,7 +64,9 @@ TIERS = ("unit", "node", "system")
 # runs of the suite take no CPU from them. A file, or a file's tests by name prefix.
 SERIAL = {
     "test_diagnostics_levels.py",  # levels from rates over wall-clock windows
-    "test_command_lag.py",  # the lags of a realtime run against its simulator's count
+    # the lags of a realtime run against its simulator's count (the file's other tests are
+    # planned margins and a lockstep run: no wall clock in them)
+    "test_command_lag.py::test_a_realtime_run_replays_its_measured_lags",
     # not a timing test: in one long process its fill test fails after some other test
     # (an order dependence, seen on two fresh clones; passes alone; cause not yet found)
     "test_diagnostics.py::test_each_fill_carries_exactly_its_values_as_a_fresh_message_would",
@@ -74,13 +76,25 @@ SERIAL = {
     "test_faults.py::test_parameter_abuse",
     "test_faults.py::test_killed_",
     "test_faults.py::test_hung_",
-    "test_forward_effort.py",
+    # the simulator's realtime loop and its wall-clock command timeout; the controller's
+    # tests and the refusals there have no clock but the states' stamps
+    "test_forward_effort.py::test_sim_applies_",
+    "test_forward_effort.py::test_sim_drops_",
     "test_forward_effort_bag.py",
     "test_forward_effort_e2e.py",
     "test_live.py",
     "test_lowlatency.py",
-    "test_run_health.py",
-    "test_sim_node.py",
+    # realtime runs, a lockstep deadline (missed by a pause, or by none in a healthy run);
+    # the file's two tests of health's arithmetic have no run
+    "test_run_health.py::test_realtime_",
+    "test_run_health.py::test_normal_lockstep_",
+    "test_run_health.py::test_lockstep_run_",
+    # the realtime loop's rate, its watchdog and missed deadlines, a 50 ms lockstep deadline
+    # (the file's other tests step in lockstep with a 5 s deadline, or make no loop)
+    "test_sim_node.py::test_realtime_",
+    "test_sim_node.py::test_lockstep_missed_deadline_",
+    "test_sim_node.py::test_watchdog_",
+    "test_sim_node.py::test_timing_log_holds_",
     "test_sim_reset.py",
     "test_stallprobe.py",
     "test_two_hosts.py",  # a probe counts what it took in while the run went on
