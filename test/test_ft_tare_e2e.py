@@ -102,13 +102,28 @@ def crank_run(out, bias, tare):
     return response, series_from_messages({t: deserialize(topics, t) for t in STEP_TOPICS})
 
 
+def reference_run(out, bias):
+    """The run of ``bias`` and the noise without a tare, in one process: the lockstep ROS
+    run bit for bit (test_inproc.py), whose pause changes no state (nothing is called in
+    it), so only the tared run pays for the nodes' processes and DDS. (None, its arrays)."""
+    from ric_bringup.orchestrator import run
+
+    params = {
+        "ric_controller": {"trajectory.start_s": START_S, "ft.wait_for_tare": False},
+        "ric_sim": {"ft.bias": list(bias), "ft.noise_std": NOISE, "ft.seed": 7},
+    }
+    run(mode="ric", duration=DURATION, out=out, params=params, transport="inproc")
+    topics, _ = read_recording(out)
+    return None, series_from_messages({t: deserialize(topics, t) for t in STEP_TOPICS})
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("ft_tare_e2e")
     out = {
-        "unbiased": crank_run(base / "unbiased", (0.0,) * 6, tare=False),
+        "unbiased": reference_run(base / "unbiased", (0.0,) * 6),
         "tared": crank_run(base / "tared", BIAS, tare=True),
-        "untared": crank_run(base / "untared", BIAS, tare=False),
+        "untared": reference_run(base / "untared", BIAS),
     }
     t = out["unbiased"][1]["state_t"]
     for _, s in out.values():  # the same stamps, so the runs compare row by row
