@@ -226,8 +226,9 @@ def test_a_sweep_of_a_scenario_is_a_study_of_its_runs_scaling_its_weighted_joint
     """``ric sweep --scenario iiwa_circle`` as a study: every run is the scenario's (a pose
     task on the iiwa), the factor scales its weighted joint (joint 3), not the paper's 1 and
     4, the scenario is a setting of the table, and a cell whose row is gone is run again
-    while the pose runs' rows read back from runs.csv give the same sweep. Over ROS: an
-    in-process run of an environment without a crank fails in ric_bringup/inproc.py."""
+    while the pose runs' rows read back from runs.csv give the same sweep. In process
+    (the sweep's default): the transport is not this test's subject, and an in-process
+    iiwa_circle run is the ROS run bit for bit (test_inproc_arms.py)."""
     import csv
 
     from ric_bringup.study import read_table
@@ -242,7 +243,6 @@ def test_a_sweep_of_a_scenario_is_a_study_of_its_runs_scaling_its_weighted_joint
             jobs=2,
             axes=axes,
             scenario="iiwa_circle",
-            transport="ros",
             progress=told.append,
         )
 
