@@ -150,7 +150,16 @@ def run_paused(tmp_path, clock, duration, at_s, **sim):
     simulator's parameters ``sim``, its controller paused for 1 s of wall clock from
     simulation time ``at_s`` [s] on; (exit code, stdout, stderr, metrics)."""
     r = RicRun(
-        tmp_path, clock, "--duration", duration, "--config", str(config_file(tmp_path, **sim))
+        tmp_path,
+        clock,
+        "--duration",
+        duration,
+        "--config",
+        str(config_file(tmp_path, **sim)),
+        # no margin: not this test's subject (test_margin.py's); its exit code is health's
+        # 3, which ric run returns before the control verdict (the margin's, or the
+        # torque's signal rule without it) is read
+        "--no-margin",
     )
     try:
         r.until_sim_time(at_s)
@@ -217,7 +226,8 @@ def test_realtime_run_refuses_a_new_time_source_and_keeps_answering(tmp_path):
 
 
 def test_normal_lockstep_run_is_healthy_and_exits_0(tmp_path):
-    r = RicRun(tmp_path, "--lockstep", "--duration", "1")
+    # no margin: not this test's subject (test_margin.py's)
+    r = RicRun(tmp_path, "--lockstep", "--duration", "1", "--no-margin")
     try:
         code, out, err = r.finish()
     finally:
