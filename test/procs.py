@@ -3,11 +3,33 @@
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 RIC = str(Path(sys.executable).parent / "ric")
+
+
+def start_ric_run(*args: str, output=subprocess.PIPE) -> subprocess.Popen:
+    """`ric run` with ``args`` as a user starts it (it picks a free private domain
+    itself); its stdout and stderr to ``output`` (text)."""
+    return subprocess.Popen(
+        [RIC, "run", *args], env=ros_env(), stdout=output, stderr=output, text=True
+    )
+
+
+def kill_the_controller(p: subprocess.Popen, kids: dict[int, str]) -> tuple[str, str, set[str]]:
+    """SIGKILL the controller among ``kids`` (:func:`node_children` of the `ric run`
+    ``p``, started with ``output=PIPE``): ``p``'s (stdout, stderr) once it has ended
+    (30 s at most), and the Fast DDS files the controller used just before (its own and
+    those it shared with its peers)."""
+    ctl = next(pid for pid, cmd in kids.items() if "ric_controller" in cmd)
+    used = fastdds_files_of([ctl])
+    os.kill(ctl, signal.SIGKILL)
+    out, err = p.communicate(timeout=30)
+    return out, err, used
 
 
 def node_children(pid: int, timeout: float = 30.0) -> dict[int, str] | None:
@@ -93,8 +115,8 @@ def fastdds_files_of(pids) -> set[str]:
 
 def left_behind(files) -> list[str]:
     """Those of ``files`` that are still in /dev/shm and stale (no living process maps or
-    locks them, see ric_bringup.shm): what processes that are gone left."""
-    from ric_bringup.shm import stale_fastdds_files
+    locks them, see ric_bringup.running.shm): what processes that are gone left."""
+    from ric_bringup.running.shm import stale_fastdds_files
 
     stale = {str(p) for p in stale_fastdds_files()}
     return sorted(f for f in files if f in stale)
@@ -103,6 +125,6 @@ def left_behind(files) -> list[str]:
 def clean_exit_codes() -> dict[str, int]:
     """The exit codes of a run's nodes that all stopped cleanly: the simulator, the
     controller and, where tf2_msgs is installed, the state publisher."""
-    from ric_bringup.live_tf import NODE, tf_available
+    from ric_bringup.record.live_tf import NODE, tf_available
 
     return {"ric_sim": 0, "ric_controller": 0, **({NODE: 0} if tf_available() else {})}

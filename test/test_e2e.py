@@ -17,15 +17,16 @@ from procs import (
     RIC,
     alive,
     clean_exit_codes,
-    fastdds_files_of,
+    kill_the_controller,
     left_behind,
     node_children,
     ros_env,
+    start_ric_run,
     wait_for,
 )
 
-from ric_bringup.bag import bag_file
-from ric_bringup.orchestrator import format_summary
+from ric_bringup.record.bag import bag_file
+from ric_bringup.running.orchestrator import format_summary
 
 MODES = ("conventional", "ric", "consistent")
 
@@ -175,14 +176,6 @@ def test_lockstep_is_deterministic(runs, tmp_path):
         assert again[key] == first[key], key
 
 
-def start_ric_run(*args, output=subprocess.PIPE):
-    """`ric run` with ``args`` as a user starts it; its stdout and stderr to ``output``
-    (text)."""
-    return subprocess.Popen(
-        [RIC, "run", *args], env=ros_env(), stdout=output, stderr=output, text=True
-    )
-
-
 def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
     p = start_ric_run("--mode", "ric", "--duration", "60", "--out", str(tmp_path))
     try:
@@ -199,12 +192,8 @@ def test_killed_controller_makes_ric_run_fail_naming_it(tmp_path):
             30,
         )
         time.sleep(2.0)
-        import os
-
-        used = fastdds_files_of([ctl])  # its own files and those it shared with its peers
-        assert used, "the controller uses no Fast DDS file: nothing is tested"
-        os.kill(ctl, signal.SIGKILL)
-        out, err = p.communicate(timeout=30)
+        out, err, used = kill_the_controller(p, kids)
+        assert used, "the controller used no Fast DDS file: nothing is tested"
     finally:
         if p.poll() is None:
             p.kill()
@@ -248,7 +237,7 @@ def test_nodes_end_with_an_orchestrator_killed_outright(tmp_path):
 def test_compare_writes_the_figure_and_a_table_of_the_runs_metrics(compare_dir, runs):
     from PIL import Image
 
-    from ric_bringup.compare import crank_rows
+    from ric_bringup.studies.compare import crank_rows
 
     with Image.open(compare_dir / "compare.png") as img:
         assert img.size[0] > 1200 and img.size[1] > 800
@@ -422,7 +411,7 @@ def test_a_run_is_a_rosbag2_bag_that_rosbags_reads_and_decodes_whole(runs):
     import yaml
     from rosbags.rosbag2 import Reader
 
-    from ric_bringup.bag import typestore
+    from ric_bringup.record.bag import typestore
 
     store = typestore()
     out = runs["ric"]["out"]
@@ -473,8 +462,8 @@ def test_recorded_transforms_put_the_arm_and_the_crank_where_model_and_simulator
     from conftest import PLANAR_URDF
     from rosbags.rosbag2 import Reader
 
-    from ric_bringup.bag import typestore
-    from ric_bringup.transforms import HANDLE_FRAME, Transform, compose
+    from ric_bringup.record.bag import typestore
+    from ric_bringup.record.transforms import HANDLE_FRAME, Transform, compose
     from ric_controller.model import RobotModel
     from ric_sim.world import CrankWorld, WorldConfig
 

@@ -30,10 +30,10 @@ from std_srvs.srv import Trigger
 
 import ric_msgs_py as contract
 from ric_bringup.config import load_config, node_params
-from ric_bringup.monitor import STEP_TOPICS, series_from_messages
-from ric_bringup.orchestrator import System, prepare_config
 from ric_bringup.paths import DEFAULT_CONFIG
-from ric_bringup.recording import deserialize, read_recording
+from ric_bringup.record.monitor import STEP_TOPICS, series_from_messages
+from ric_bringup.record.recording import deserialize, read_recording
+from ric_bringup.running.orchestrator import System, prepare_config
 from ric_controller.model import RobotModel
 from ric_msgs_py.robot import package_urdf
 
@@ -106,7 +106,7 @@ def reference_run(out, bias):
     """The run of ``bias`` and the noise without a tare, in one process: the lockstep ROS
     run bit for bit (test_inproc.py), whose pause changes no state (nothing is called in
     it), so only the tared run pays for the nodes' processes and DDS. (None, its arrays)."""
-    from ric_bringup.orchestrator import run
+    from ric_bringup.running.orchestrator import run
 
     params = {
         "ric_controller": {"trajectory.start_s": START_S, "ft.wait_for_tare": False},

@@ -8,8 +8,9 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from study_rows import results
 
-from ric_bringup.study import (
+from ric_bringup.studies.study import (
     LocalEngine,
     check_runner,
     expand,
@@ -69,12 +70,6 @@ def test_a_bad_spec_is_refused_naming_what_is_wrong(tmp_path, body, words):
         _spec(tmp_path, body)
 
 
-def _strip(rows):
-    return [
-        {k: v for k, v in r.items() if k not in ("pid", "wall_s", "host", "node")} for r in rows
-    ]
-
-
 def test_an_interrupted_study_started_again_runs_only_what_is_missing(tmp_path):
     spec = _spec(tmp_path, SPEC)
     whole = run_study(
@@ -93,7 +88,7 @@ def test_an_interrupted_study_started_again_runs_only_what_is_missing(tmp_path):
         spec, tmp_path / "b", LocalEngine(jobs=2), check_runner, progress=told.append
     )
     assert "5 already done, 7 to run" in told[0]
-    assert _strip(read_table(table)) == _strip(read_table(tmp_path / "a" / "runs.csv"))
+    assert results(read_table(table)) == results(read_table(tmp_path / "a" / "runs.csv"))
     assert [r["run_id"] for r in resumed] == [r["run_id"] for r in whole]
 
 
@@ -128,7 +123,7 @@ def test_ray_gives_the_same_table_as_local_processes_and_stays_on_loopback(tmp_p
         [
             sys.executable,
             "-m",
-            "ric_bringup.study",
+            "ric_bringup.studies.study",
             str(tmp_path / "spec.yaml"),
             "--engine",
             "ray",
@@ -145,7 +140,7 @@ def test_ray_gives_the_same_table_as_local_processes_and_stays_on_loopback(tmp_p
     out, _ = p.communicate(timeout=300)
     assert p.returncode == 0, out
     on_ray = read_table(tmp_path / "ray" / "runs.csv")
-    assert _strip(on_ray) == _strip(read_table(tmp_path / "local" / "runs.csv"))
+    assert results(on_ray) == results(read_table(tmp_path / "local" / "runs.csv"))
     assert len(on_ray) == len(local)
     assert {row["host"] for row in on_ray} == {"127.0.0.1"}
     # its Ray's processes: those of the session Ray named after the driver's pid (other
@@ -157,7 +152,7 @@ def test_ray_gives_the_same_table_as_local_processes_and_stays_on_loopback(tmp_p
 
 
 def test_the_summary_has_a_row_per_cell_with_the_tables_means(tmp_path):
-    from ric_bringup.study import write_summary
+    from ric_bringup.studies.study import write_summary
 
     spec = _spec(tmp_path, SPEC)
     rows = run_study(
@@ -179,7 +174,7 @@ def test_the_summary_has_a_row_per_cell_with_the_tables_means(tmp_path):
 def test_the_figure_draws_a_study_with_metrics_and_skips_a_check_study(tmp_path):
     from PIL import Image
 
-    from ric_bringup.study import write_figure
+    from ric_bringup.studies.study import write_figure
 
     spec = _spec(tmp_path, SPEC)
     rows = expand(spec)
@@ -266,7 +261,7 @@ def test_a_scenario_both_axis_and_setting_or_drawn_is_refused(tmp_path, body):
 
 
 def test_a_scenario_that_does_not_exist_is_refused_before_any_run(tmp_path):
-    from ric_bringup.study import inproc_runner
+    from ric_bringup.studies.study import inproc_runner
 
     spec = _spec(tmp_path, SPEC.replace("grid:\n", "grid:\n      scenario: [paper, nosuch]\n"))
     with pytest.raises(ValueError, match="nosuch"):
@@ -307,7 +302,7 @@ def _two_kinds(spec):
 
 
 def test_a_two_scenario_summary_has_each_scenarios_own_columns_and_stable_count(tmp_path):
-    from ric_bringup.study import write_summary
+    from ric_bringup.studies.study import write_summary
 
     spec = _spec(tmp_path, TWO)
     text = write_summary(spec, _two_kinds(spec), tmp_path).read_text()
@@ -323,7 +318,7 @@ def test_a_two_scenario_summary_has_each_scenarios_own_columns_and_stable_count(
 def test_a_two_scenario_figure_has_a_panel_pair_per_scenario(tmp_path):
     from PIL import Image
 
-    from ric_bringup.study import write_figure
+    from ric_bringup.studies.study import write_figure
 
     one = _spec(tmp_path, SPEC)
     table = [r for r in _two_kinds(_spec(tmp_path, TWO)) if r["scenario"] == "paper"]

@@ -17,6 +17,10 @@ from __future__ import annotations
 UNIT = {
     "test_tiers.py",
     "test_architecture.py",
+    "test_blend.py",
+    "test_limiter.py",
+    "test_live_targets.py",
+    "test_pairing.py",
     "test_control_verdict.py",
     "test_param_bounds.py",
     "test_robot_folders.py",
@@ -50,6 +54,7 @@ NODE = {
     "test_diagnostics.py",
     "test_diagnostics_levels.py",
     "test_force_filter_frame.py",
+    "test_forward_late_answers.py",
     "test_forward_effort.py",
     "test_ft_tare.py",
     "test_sim_node.py",
@@ -67,9 +72,6 @@ SERIAL = {
     # the lags of a realtime run against its simulator's count (the file's other tests are
     # planned margins and a lockstep run: no wall clock in them)
     "test_command_lag.py::test_a_realtime_run_replays_its_measured_lags",
-    # not a timing test: in one long process its fill test fails after some other test
-    # (an order dependence, seen on two fresh clones; passes alone; cause not yet found)
-    "test_diagnostics.py::test_each_fill_carries_exactly_its_values_as_a_fresh_message_would",
     "test_e2e.py::test_nodes_end_with_an_orchestrator_killed_outright",
     "test_faults.py::test_hostile_publisher",  # these three share a realtime system
     "test_faults.py::test_raw_bytes",
