@@ -154,6 +154,292 @@ def _keep_what_the_nodes_sent(mon) -> None:
         mon.raw[topic][:] = [r for r in mon.raw[topic] if ours(topic, r[1])]
 
 
+def test_killed_controller_lets_the_simulator_brake_the_arm(tmp_path):
+    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": 500.0}})
+    with System(cfg, tmp_path) as system:
+        mon = system.monitor
+        while mon.update_sim_time() < 0.8:  # mid-turn: the arm is moving
+            mon.spin(0.02)
+        n0 = mon.count[contract.JOINT_STATES]
+        controller = system.pid(contract.CONTROLLER_NODE)
+        its_files = fastdds_files_of([controller])
+        assert owned_by([controller]), "the controller owns no Fast DDS file: nothing is tested"
+        os.kill(controller, signal.SIGKILL)
+        # The recorder's view of simulation time can lag the simulator on a loaded machine,
+        # so the kill is dated by the data itself: the last command the controller got out.
+        n_cmd, quiet_since = -1, time.monotonic()
+        while time.monotonic() - quiet_since < 0.5:
+            mon.spin(0.05)
+            if mon.count[contract.EFFORT_COMMANDS] != n_cmd:
+                n_cmd, quiet_since = mon.count[contract.EFFORT_COMMANDS], time.monotonic()
+        cmds = [deserialize_message(d, JointState) for _, d in mon.raw[contract.EFFORT_COMMANDS]]
+        t_last = max(contract.stamp_to_ns(c.header.stamp) for c in cmds) * 1e-9
+        while mon.update_sim_time() < t_last + 1.5:
+            mon.spin(0.02)
+        rows = [deserialize_message(d, JointState) for _, d in mon.raw[contract.JOINT_STATES][n0:]]
+        t = np.array([contract.stamp_to_ns(m.header.stamp) * 1e-9 for m in rows])
+        eff = np.array([m.effort[:4] for m in rows])
+        vel = np.array([m.velocity[:4] for m in rows])
+        watchdog, step = 0.05, 1.0 / 500.0
+        # A process killed half-way through a publication can reach one reader and not the
+        # other: the simulator may have applied a last command the monitor never got. Each
+        # new command shows as a new applied torque, so that dates it too (a command held
+        # past the watchdog shows as the same torque, and is not taken for a new one).
+        new = [s for s, a, b in zip(t[1:], eff[:-1], eff[1:]) if np.any(b != a) and np.any(b != 0)]
+        if new:
+            t_last = max(t_last, new[-1] - step)
+        late = t > t_last + watchdog + 2 * step
+        assert late.sum() > 500  # a second of simulation after the controller went silent
+        np.testing.assert_array_equal(eff[late], 0.0)  # zero torque after the watchdog
+        assert np.abs(vel[-1]).max() < 0.05, "the arm did not come to rest"
+        assert int(float(mon.diagnostics[f"{contract.SIM_NODE}: loop"]["watchdog_trips"])) >= 1
+        with pytest.raises(Exception, match="ric_controller stopped unexpectedly"):
+            system.check()
+    # None of the files the killed controller used is left unowned: its own, and those it
+    # shared with its peers (a port is removed by the last process that closes it, and a
+    # killed one never does). A port number another run has taken over meanwhile is its.
+    assert left_behind(its_files) == []
+
+
+def rows(mon, topic, since=0):
+    """(stamps [ns], efforts (n, 4)) of what the monitor got on ``topic`` since row ``since``."""
+    msgs = [deserialize_message(d, JointState) for _, d in mon.raw[topic][since:]]
+    return (
+        np.array([contract.stamp_to_ns(m.header.stamp) for m in msgs]),
+        np.array([list(m.effort[:4]) for m in msgs]),
+    )
+
+
+def wait_until_the_simulation_goes_on_without_commands(system, lead_ns: int) -> None:
+    """Until the simulation has gone on for ``lead_ns`` without a new command reaching the
+    monitor: the stopped controller has stopped sending."""
+    mon = system.monitor
+    end = time.monotonic() + 60.0
+    n_cmd, since = -1, 0
+    while True:
+        system.check()
+        mon.spin(0.05)
+        if mon.count[contract.EFFORT_COMMANDS] != n_cmd:
+            n_cmd, since = (
+                mon.count[contract.EFFORT_COMMANDS],
+                mon.last_stamp_ns(contract.JOINT_STATES),
+            )
+        elif mon.last_stamp_ns(contract.JOINT_STATES) >= since + lead_ns:
+            return
+        assert time.monotonic() < end, "the simulator did not go on without the controller"
+
+
+def run_until(system, t_s):
+    """Spin the monitor, checking the nodes, until the simulation time is ``t_s`` [s]."""
+    while system.monitor.update_sim_time() < t_s:
+        system.check()
+        system.monitor.spin(0.02)
+
+
+@contextlib.contextmanager
+def controller_stopped(system):
+    """The controller's process stopped (SIGSTOP) in the block and continued (SIGCONT)
+    after it, however the block ends."""
+    ctl = system.pid(contract.CONTROLLER_NODE)
+    os.kill(ctl, signal.SIGSTOP)
+    try:
+        yield
+    finally:
+        os.kill(ctl, signal.SIGCONT)
+
+
+@pytest.mark.parametrize("fallback", ["zero", "hold"])
+def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tmp_path, fallback):
+    """SIGSTOP: each step waits ``deadline_s`` for the answer, then applies ``fallback`` (zero
+    torque, or the last command applied again) and counts a missed deadline; SIGCONT: the
+    controller answers again and the simulator applies its commands."""
+    step_ns = 1_000_000
+    cfg = prepare_config(
+        mode="ric", lockstep=True, params={"ric_sim": {"deadline_s": 0.2, "fallback": fallback}}
+    )
+    with System(cfg, tmp_path) as system:
+        mon = system.monitor
+        run_until(system, 0.5)  # mid-turn: the arm is moving
+        missed0 = diag(system, contract.SIM_NODE, "missed_deadlines")
+        with controller_stopped(system):
+            # The simulator's own count dates the stop: on a loaded machine the monitor can
+            # take a backlog of states before the commands that came with them, and so see
+            # the simulation "go on without commands" before the controller has missed a
+            # single deadline.
+            assert wait_diag(
+                system,
+                lambda: diag(system, contract.SIM_NODE, "missed_deadlines") - missed0 >= 5,
+            ), "the simulator did not miss deadlines while the controller was stopped"
+            wait_until_the_simulation_goes_on_without_commands(system, 5 * step_ns)
+            n_stopped = len(mon.raw[contract.JOINT_STATES])
+            s_cont = mon.last_stamp_ns(contract.JOINT_STATES)
+        n_cmd = mon.count[contract.EFFORT_COMMANDS]
+        while mon.count[contract.EFFORT_COMMANDS] < n_cmd + 200:  # answering again
+            system.check()
+            mon.spin(0.05)
+        stamps, applied = rows(mon, contract.JOINT_STATES)
+        cmd_t, cmd = rows(mon, contract.EFFORT_COMMANDS)
+        after = {s: a for s, a in zip(stamps, applied)}  # state s: what step s - 1 applied
+        command = {s: c for s, c in zip(cmd_t, cmd)}
+        # the first answer after the resume, and the last command applied before the stop
+        # (a controller stopped half-way through a step may send that step's answer once
+        # it resumes: too late, it is not applied)
+        t_resume = cmd_t[cmd_t >= s_cont].min()
+        t_c = max(
+            s
+            for s in command
+            if s < s_cont
+            and s + step_ns in after
+            and np.array_equal(after[s + step_ns], command[s])
+        )
+        last = command[t_c]
+        # every state after it up to that first answer shows the fallback
+        fallback_steps = [s for s in after if t_c + step_ns < s <= t_resume]
+        assert len(fallback_steps) >= 3 and len(fallback_steps) == (t_resume - t_c) // step_ns - 1
+        expect = last if fallback == "hold" else np.zeros(4)
+        for s in fallback_steps:
+            np.testing.assert_array_equal(after[s], expect)
+        # counted: at least the fallback steps seen (more may come before the resume)
+        assert wait_diag(
+            system,
+            lambda: (
+                diag(system, contract.SIM_NODE, "missed_deadlines") - missed0 >= len(fallback_steps)
+            ),
+        )
+        # and after the resume the simulator applies the controller's commands again
+        answered = {s: c for s, c in zip(cmd_t, cmd) if s > t_resume}
+        # (an answer that missed its deadline on a loaded machine gets the fallback instead)
+        late = [s for s in sorted(answered)[-100:] if s + step_ns in after]
+        assert len(late) > 50
+        applied_answer = 0
+        for s in late:
+            fallback_now = after[s] if fallback == "hold" else np.zeros(4)
+            if np.array_equal(after[s + step_ns], answered[s]):
+                applied_answer += 1
+            else:
+                np.testing.assert_array_equal(after[s + step_ns], fallback_now)
+        assert applied_answer >= 10, applied_answer
+        assert n_stopped < len(mon.raw[contract.JOINT_STATES])
+
+
+def test_hung_controller_in_realtime_lets_the_watchdog_brake_until_it_answers_again(tmp_path):
+    """SIGSTOP: once the newest command is older than ``watchdog_s`` the simulator applies
+    zero torque and reports the watchdog; SIGCONT: the controller answers again, the
+    simulator applies its commands and the watchdog is released."""
+    step_ns, watchdog_ns = 2_000_000, 50_000_000
+    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": 500.0}})
+    with System(cfg, tmp_path) as system:
+        mon = system.monitor
+        run_until(system, 0.5)
+        trips0 = diag(system, contract.SIM_NODE, "watchdog_trips")
+        with controller_stopped(system):
+            wait_until_the_simulation_goes_on_without_commands(system, 300_000_000)
+            mon.collect_final_diagnostics(timeout=5.0)
+            assert mon.diagnostics[f"{contract.SIM_NODE}: loop"]["watchdog_active"] == "True"
+            t_stop_seen = mon.update_sim_time()
+            s_cont = mon.last_stamp_ns(contract.JOINT_STATES)
+        assert wait_diag(
+            system,
+            lambda: mon.diagnostics[f"{contract.SIM_NODE}: loop"].get("watchdog_active") == "False",
+        ), "the watchdog was not released"
+        n_cmd = mon.count[contract.EFFORT_COMMANDS]
+        while mon.count[contract.EFFORT_COMMANDS] < n_cmd + 100:
+            system.check()
+            mon.spin(0.05)
+        stamps, applied = rows(mon, contract.JOINT_STATES)
+        cmd_t, cmd = rows(mon, contract.EFFORT_COMMANDS)
+        t_resume = cmd_t[cmd_t >= s_cont].min()  # as in lockstep: the first answer after it
+        t_c = cmd_t[cmd_t < s_cont].max()  # the last before the stop (or its late answer)
+        braked = (stamps > t_c + watchdog_ns + 2 * step_ns) & (stamps <= t_resume)
+        assert braked.sum() > 0 and stamps[braked].max() * 1e-9 >= t_stop_seen - 1e-9
+        np.testing.assert_array_equal(applied[braked], 0.0)
+        assert diag(system, contract.SIM_NODE, "watchdog_trips") >= trips0 + 1
+        # after the resume: every effort applied is one of the controller's commands
+        resumed = stamps > t_resume + step_ns
+        sent = {tuple(c) for c in cmd}
+        assert resumed.sum() > 50
+        assert all(tuple(a) in sent for a in applied[resumed][-50:])
+        assert np.abs(applied[resumed][-50:]).max() > 0.0
+
+
+def test_killed_simulator_is_reported_by_the_controller_and_ric_run(tmp_path):
+    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": 500.0}})
+    with System(cfg, tmp_path / "a") as system:
+        mon = system.monitor
+        while mon.update_sim_time() < 0.3:
+            mon.spin(0.02)
+        n_cmd = mon.count[contract.EFFORT_COMMANDS]
+        os.kill(system.pid(contract.SIM_NODE), signal.SIGKILL)
+        end = time.monotonic() + 60.0  # a wait for the report, not a bound on its delay
+        stale = False
+        while time.monotonic() < end and not stale:
+            mon.spin(0.05)
+            stale = (
+                mon.diagnostics.get(f"{contract.CONTROLLER_NODE}: loop", {}).get("stale_state")
+                == "True"
+            )
+        assert stale, "the controller did not report the stale state"
+        sent_after = mon.count[contract.EFFORT_COMMANDS] - n_cmd
+        mon.spin(1.0)
+        assert mon.count[contract.EFFORT_COMMANDS] - n_cmd == sent_after  # it stopped sending
+    p = subprocess.Popen(
+        [RIC, "run", "--duration", "60", "--no-plot", "--out", str(tmp_path / "b")],
+        env=ros_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    from procs import node_children, wait_for
+
+    kids = node_children(p.pid)
+    bag = tmp_path / "b" / "b_0.mcap"  # the MCAP file of the run's rosbag2 bag
+    assert wait_for(lambda: bag.exists() and bag.stat().st_size > 200_000, 60)
+    shm_files = fastdds_files_of([p.pid, *kids])
+    sim = next(pid for pid, cmd in kids.items() if "ric_sim" in cmd)
+    os.kill(sim, signal.SIGKILL)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 1 and "ric_sim stopped unexpectedly (killed by SIGKILL)" in err
+    assert not any(alive(pid) for pid in kids)
+    assert shm_files and left_behind(shm_files) == [], "Fast DDS files were left in /dev/shm"
+
+
+@pytest.mark.parametrize(
+    "case,params",
+    [
+        ("stretched arm", {"/**": {"initial_joint_angles_deg": [0.0, 0.0, 0.0, 0.0]}}),
+        ("crank beyond reach", {"/**": {"crank": {"radius": 0.6}}}),
+    ],
+)
+def test_singular_posture_and_unreachable_trajectory_keep_torques_finite(tmp_path, case, params):
+    from ric_bringup.analysis.plots import load_run
+
+    # in one process: the law's numbers are the subject, not a process's fault (the
+    # in-process run is the ROS run bit for bit, test_inproc.py; a torque the node would
+    # not send is the same missed command there)
+    m = run(mode="ric", duration=2.5, out=tmp_path, params=params, transport="inproc")
+    assert m["finite"]
+    assert m["peak_torque_nm"] <= 100.0 + 1e-9
+    series = load_run(tmp_path)["series"]
+    assert np.all(np.isfinite(series["tau"]))
+    assert np.abs(series["cmd_effort"]).max() <= 100.0 + 1e-9
+
+
+def test_two_runs_in_parallel_do_not_see_each_other(tmp_path):
+    cfg = prepare_config(mode="ric", lockstep=True)
+    with System(cfg, tmp_path / "a") as a, System(cfg, tmp_path / "b") as b:
+        assert a.domain_id != b.domain_id
+        for s in (a, b):
+            s.monitor.spin(0.5)
+            names = [n for n, _ in s.monitor.node.get_node_names_and_namespaces()]
+            assert names.count(contract.SIM_NODE) == 1, names
+            assert names.count(contract.CONTROLLER_NODE) == 1, names
+            assert s.monitor.node.count_publishers(contract.JOINT_STATES) == 1
+
+
+# -- the shared realtime system (the module fixture ``live``) ------------------------------
+# These three come last: pytest starts a module fixture at its first test and stops it at
+# the end of the module, so the system runs only while they do, not (recording at 500 Hz)
+# behind the killed and hung runs above, whose subject is their own timing.
 def test_hostile_publisher_is_refused_counted_and_applies_nothing(live):
     settle(live, 1.0)
     ctx = rclpy.Context()
@@ -468,285 +754,3 @@ def test_parameter_abuse_is_refused_with_reasons_and_changes_nothing(live):
     assert refused == 300 and accepted == 12
     settle(live, 0.5)
     assert diag(live, contract.CONTROLLER_NODE, "non_finite_torques") == 0
-
-
-def test_killed_controller_lets_the_simulator_brake_the_arm(tmp_path):
-    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": 500.0}})
-    with System(cfg, tmp_path) as system:
-        mon = system.monitor
-        while mon.update_sim_time() < 0.8:  # mid-turn: the arm is moving
-            mon.spin(0.02)
-        n0 = mon.count[contract.JOINT_STATES]
-        controller = system.pid(contract.CONTROLLER_NODE)
-        its_files = fastdds_files_of([controller])
-        assert owned_by([controller]), "the controller owns no Fast DDS file: nothing is tested"
-        os.kill(controller, signal.SIGKILL)
-        # The recorder's view of simulation time can lag the simulator on a loaded machine,
-        # so the kill is dated by the data itself: the last command the controller got out.
-        n_cmd, quiet_since = -1, time.monotonic()
-        while time.monotonic() - quiet_since < 0.5:
-            mon.spin(0.05)
-            if mon.count[contract.EFFORT_COMMANDS] != n_cmd:
-                n_cmd, quiet_since = mon.count[contract.EFFORT_COMMANDS], time.monotonic()
-        cmds = [deserialize_message(d, JointState) for _, d in mon.raw[contract.EFFORT_COMMANDS]]
-        t_last = max(contract.stamp_to_ns(c.header.stamp) for c in cmds) * 1e-9
-        while mon.update_sim_time() < t_last + 1.5:
-            mon.spin(0.02)
-        rows = [deserialize_message(d, JointState) for _, d in mon.raw[contract.JOINT_STATES][n0:]]
-        t = np.array([contract.stamp_to_ns(m.header.stamp) * 1e-9 for m in rows])
-        eff = np.array([m.effort[:4] for m in rows])
-        vel = np.array([m.velocity[:4] for m in rows])
-        watchdog, step = 0.05, 1.0 / 500.0
-        # A process killed half-way through a publication can reach one reader and not the
-        # other: the simulator may have applied a last command the monitor never got. Each
-        # new command shows as a new applied torque, so that dates it too (a command held
-        # past the watchdog shows as the same torque, and is not taken for a new one).
-        new = [s for s, a, b in zip(t[1:], eff[:-1], eff[1:]) if np.any(b != a) and np.any(b != 0)]
-        if new:
-            t_last = max(t_last, new[-1] - step)
-        late = t > t_last + watchdog + 2 * step
-        assert late.sum() > 500  # a second of simulation after the controller went silent
-        np.testing.assert_array_equal(eff[late], 0.0)  # zero torque after the watchdog
-        assert np.abs(vel[-1]).max() < 0.05, "the arm did not come to rest"
-        assert int(float(mon.diagnostics[f"{contract.SIM_NODE}: loop"]["watchdog_trips"])) >= 1
-        with pytest.raises(Exception, match="ric_controller stopped unexpectedly"):
-            system.check()
-    # None of the files the killed controller used is left unowned: its own, and those it
-    # shared with its peers (a port is removed by the last process that closes it, and a
-    # killed one never does). A port number another run has taken over meanwhile is its.
-    assert left_behind(its_files) == []
-
-
-def rows(mon, topic, since=0):
-    """(stamps [ns], efforts (n, 4)) of what the monitor got on ``topic`` since row ``since``."""
-    msgs = [deserialize_message(d, JointState) for _, d in mon.raw[topic][since:]]
-    return (
-        np.array([contract.stamp_to_ns(m.header.stamp) for m in msgs]),
-        np.array([list(m.effort[:4]) for m in msgs]),
-    )
-
-
-def wait_until_the_simulation_goes_on_without_commands(system, lead_ns: int) -> None:
-    """Until the simulation has gone on for ``lead_ns`` without a new command reaching the
-    monitor: the stopped controller has stopped sending."""
-    mon = system.monitor
-    end = time.monotonic() + 60.0
-    n_cmd, since = -1, 0
-    while True:
-        system.check()
-        mon.spin(0.05)
-        if mon.count[contract.EFFORT_COMMANDS] != n_cmd:
-            n_cmd, since = (
-                mon.count[contract.EFFORT_COMMANDS],
-                mon.last_stamp_ns(contract.JOINT_STATES),
-            )
-        elif mon.last_stamp_ns(contract.JOINT_STATES) >= since + lead_ns:
-            return
-        assert time.monotonic() < end, "the simulator did not go on without the controller"
-
-
-def run_until(system, t_s):
-    """Spin the monitor, checking the nodes, until the simulation time is ``t_s`` [s]."""
-    while system.monitor.update_sim_time() < t_s:
-        system.check()
-        system.monitor.spin(0.02)
-
-
-@contextlib.contextmanager
-def controller_stopped(system):
-    """The controller's process stopped (SIGSTOP) in the block and continued (SIGCONT)
-    after it, however the block ends."""
-    ctl = system.pid(contract.CONTROLLER_NODE)
-    os.kill(ctl, signal.SIGSTOP)
-    try:
-        yield
-    finally:
-        os.kill(ctl, signal.SIGCONT)
-
-
-@pytest.mark.parametrize("fallback", ["zero", "hold"])
-def test_hung_controller_in_lockstep_gets_the_fallback_until_it_answers_again(tmp_path, fallback):
-    """SIGSTOP: each step waits ``deadline_s`` for the answer, then applies ``fallback`` (zero
-    torque, or the last command applied again) and counts a missed deadline; SIGCONT: the
-    controller answers again and the simulator applies its commands."""
-    step_ns = 1_000_000
-    cfg = prepare_config(
-        mode="ric", lockstep=True, params={"ric_sim": {"deadline_s": 0.2, "fallback": fallback}}
-    )
-    with System(cfg, tmp_path) as system:
-        mon = system.monitor
-        run_until(system, 0.5)  # mid-turn: the arm is moving
-        missed0 = diag(system, contract.SIM_NODE, "missed_deadlines")
-        with controller_stopped(system):
-            # The simulator's own count dates the stop: on a loaded machine the monitor can
-            # take a backlog of states before the commands that came with them, and so see
-            # the simulation "go on without commands" before the controller has missed a
-            # single deadline.
-            assert wait_diag(
-                system,
-                lambda: diag(system, contract.SIM_NODE, "missed_deadlines") - missed0 >= 5,
-            ), "the simulator did not miss deadlines while the controller was stopped"
-            wait_until_the_simulation_goes_on_without_commands(system, 5 * step_ns)
-            n_stopped = len(mon.raw[contract.JOINT_STATES])
-            s_cont = mon.last_stamp_ns(contract.JOINT_STATES)
-        n_cmd = mon.count[contract.EFFORT_COMMANDS]
-        while mon.count[contract.EFFORT_COMMANDS] < n_cmd + 200:  # answering again
-            system.check()
-            mon.spin(0.05)
-        stamps, applied = rows(mon, contract.JOINT_STATES)
-        cmd_t, cmd = rows(mon, contract.EFFORT_COMMANDS)
-        after = {s: a for s, a in zip(stamps, applied)}  # state s: what step s - 1 applied
-        command = {s: c for s, c in zip(cmd_t, cmd)}
-        # the first answer after the resume, and the last command applied before the stop
-        # (a controller stopped half-way through a step may send that step's answer once
-        # it resumes: too late, it is not applied)
-        t_resume = cmd_t[cmd_t >= s_cont].min()
-        t_c = max(
-            s
-            for s in command
-            if s < s_cont
-            and s + step_ns in after
-            and np.array_equal(after[s + step_ns], command[s])
-        )
-        last = command[t_c]
-        # every state after it up to that first answer shows the fallback
-        fallback_steps = [s for s in after if t_c + step_ns < s <= t_resume]
-        assert len(fallback_steps) >= 3 and len(fallback_steps) == (t_resume - t_c) // step_ns - 1
-        expect = last if fallback == "hold" else np.zeros(4)
-        for s in fallback_steps:
-            np.testing.assert_array_equal(after[s], expect)
-        # counted: at least the fallback steps seen (more may come before the resume)
-        assert wait_diag(
-            system,
-            lambda: (
-                diag(system, contract.SIM_NODE, "missed_deadlines") - missed0 >= len(fallback_steps)
-            ),
-        )
-        # and after the resume the simulator applies the controller's commands again
-        answered = {s: c for s, c in zip(cmd_t, cmd) if s > t_resume}
-        # (an answer that missed its deadline on a loaded machine gets the fallback instead)
-        late = [s for s in sorted(answered)[-100:] if s + step_ns in after]
-        assert len(late) > 50
-        applied_answer = 0
-        for s in late:
-            fallback_now = after[s] if fallback == "hold" else np.zeros(4)
-            if np.array_equal(after[s + step_ns], answered[s]):
-                applied_answer += 1
-            else:
-                np.testing.assert_array_equal(after[s + step_ns], fallback_now)
-        assert applied_answer >= 10, applied_answer
-        assert n_stopped < len(mon.raw[contract.JOINT_STATES])
-
-
-def test_hung_controller_in_realtime_lets_the_watchdog_brake_until_it_answers_again(tmp_path):
-    """SIGSTOP: once the newest command is older than ``watchdog_s`` the simulator applies
-    zero torque and reports the watchdog; SIGCONT: the controller answers again, the
-    simulator applies its commands and the watchdog is released."""
-    step_ns, watchdog_ns = 2_000_000, 50_000_000
-    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": 500.0}})
-    with System(cfg, tmp_path) as system:
-        mon = system.monitor
-        run_until(system, 0.5)
-        trips0 = diag(system, contract.SIM_NODE, "watchdog_trips")
-        with controller_stopped(system):
-            wait_until_the_simulation_goes_on_without_commands(system, 300_000_000)
-            mon.collect_final_diagnostics(timeout=5.0)
-            assert mon.diagnostics[f"{contract.SIM_NODE}: loop"]["watchdog_active"] == "True"
-            t_stop_seen = mon.update_sim_time()
-            s_cont = mon.last_stamp_ns(contract.JOINT_STATES)
-        assert wait_diag(
-            system,
-            lambda: mon.diagnostics[f"{contract.SIM_NODE}: loop"].get("watchdog_active") == "False",
-        ), "the watchdog was not released"
-        n_cmd = mon.count[contract.EFFORT_COMMANDS]
-        while mon.count[contract.EFFORT_COMMANDS] < n_cmd + 100:
-            system.check()
-            mon.spin(0.05)
-        stamps, applied = rows(mon, contract.JOINT_STATES)
-        cmd_t, cmd = rows(mon, contract.EFFORT_COMMANDS)
-        t_resume = cmd_t[cmd_t >= s_cont].min()  # as in lockstep: the first answer after it
-        t_c = cmd_t[cmd_t < s_cont].max()  # the last before the stop (or its late answer)
-        braked = (stamps > t_c + watchdog_ns + 2 * step_ns) & (stamps <= t_resume)
-        assert braked.sum() > 0 and stamps[braked].max() * 1e-9 >= t_stop_seen - 1e-9
-        np.testing.assert_array_equal(applied[braked], 0.0)
-        assert diag(system, contract.SIM_NODE, "watchdog_trips") >= trips0 + 1
-        # after the resume: every effort applied is one of the controller's commands
-        resumed = stamps > t_resume + step_ns
-        sent = {tuple(c) for c in cmd}
-        assert resumed.sum() > 50
-        assert all(tuple(a) in sent for a in applied[resumed][-50:])
-        assert np.abs(applied[resumed][-50:]).max() > 0.0
-
-
-def test_killed_simulator_is_reported_by_the_controller_and_ric_run(tmp_path):
-    cfg = prepare_config(mode="ric", lockstep=False, params={"ric_sim": {"rate_hz": 500.0}})
-    with System(cfg, tmp_path / "a") as system:
-        mon = system.monitor
-        while mon.update_sim_time() < 0.3:
-            mon.spin(0.02)
-        n_cmd = mon.count[contract.EFFORT_COMMANDS]
-        os.kill(system.pid(contract.SIM_NODE), signal.SIGKILL)
-        end = time.monotonic() + 60.0  # a wait for the report, not a bound on its delay
-        stale = False
-        while time.monotonic() < end and not stale:
-            mon.spin(0.05)
-            stale = (
-                mon.diagnostics.get(f"{contract.CONTROLLER_NODE}: loop", {}).get("stale_state")
-                == "True"
-            )
-        assert stale, "the controller did not report the stale state"
-        sent_after = mon.count[contract.EFFORT_COMMANDS] - n_cmd
-        mon.spin(1.0)
-        assert mon.count[contract.EFFORT_COMMANDS] - n_cmd == sent_after  # it stopped sending
-    p = subprocess.Popen(
-        [RIC, "run", "--duration", "60", "--no-plot", "--out", str(tmp_path / "b")],
-        env=ros_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    from procs import node_children, wait_for
-
-    kids = node_children(p.pid)
-    bag = tmp_path / "b" / "b_0.mcap"  # the MCAP file of the run's rosbag2 bag
-    assert wait_for(lambda: bag.exists() and bag.stat().st_size > 200_000, 60)
-    shm_files = fastdds_files_of([p.pid, *kids])
-    sim = next(pid for pid, cmd in kids.items() if "ric_sim" in cmd)
-    os.kill(sim, signal.SIGKILL)
-    out, err = p.communicate(timeout=30)
-    assert p.returncode == 1 and "ric_sim stopped unexpectedly (killed by SIGKILL)" in err
-    assert not any(alive(pid) for pid in kids)
-    assert shm_files and left_behind(shm_files) == [], "Fast DDS files were left in /dev/shm"
-
-
-@pytest.mark.parametrize(
-    "case,params",
-    [
-        ("stretched arm", {"/**": {"initial_joint_angles_deg": [0.0, 0.0, 0.0, 0.0]}}),
-        ("crank beyond reach", {"/**": {"crank": {"radius": 0.6}}}),
-    ],
-)
-def test_singular_posture_and_unreachable_trajectory_keep_torques_finite(tmp_path, case, params):
-    from ric_bringup.analysis.plots import load_run
-
-    # in one process: the law's numbers are the subject, not a process's fault (the
-    # in-process run is the ROS run bit for bit, test_inproc.py; a torque the node would
-    # not send is the same missed command there)
-    m = run(mode="ric", duration=2.5, out=tmp_path, params=params, transport="inproc")
-    assert m["finite"]
-    assert m["peak_torque_nm"] <= 100.0 + 1e-9
-    series = load_run(tmp_path)["series"]
-    assert np.all(np.isfinite(series["tau"]))
-    assert np.abs(series["cmd_effort"]).max() <= 100.0 + 1e-9
-
-
-def test_two_runs_in_parallel_do_not_see_each_other(tmp_path):
-    cfg = prepare_config(mode="ric", lockstep=True)
-    with System(cfg, tmp_path / "a") as a, System(cfg, tmp_path / "b") as b:
-        assert a.domain_id != b.domain_id
-        for s in (a, b):
-            s.monitor.spin(0.5)
-            names = [n for n, _ in s.monitor.node.get_node_names_and_namespaces()]
-            assert names.count(contract.SIM_NODE) == 1, names
-            assert names.count(contract.CONTROLLER_NODE) == 1, names
-            assert s.monitor.node.count_publishers(contract.JOINT_STATES) == 1
