@@ -14,7 +14,8 @@ import yaml
 from conftest import CONFIG
 from procs import RIC, node_children, ros_env
 
-from ric_bringup.running.orchestrator import health_limits, run_health
+from ric_bringup.analysis.run_metrics import run_health
+from ric_bringup.running.orchestrator import health_limits
 
 
 def metrics(steps=3000, missed=0, answered=None, rejected=0, finite=True, factor=1.0):
@@ -150,7 +151,16 @@ def run_paused(tmp_path, clock, duration, at_s, **sim):
     simulator's parameters ``sim``, its controller paused for 1 s of wall clock from
     simulation time ``at_s`` [s] on; (exit code, stdout, stderr, metrics)."""
     r = RicRun(
-        tmp_path, clock, "--duration", duration, "--config", str(config_file(tmp_path, **sim))
+        tmp_path,
+        clock,
+        "--duration",
+        duration,
+        "--config",
+        str(config_file(tmp_path, **sim)),
+        # no margin: not this test's subject (test_margin.py's); its exit code is health's
+        # 3, which ric run returns before the control verdict (the margin's, or the
+        # torque's signal rule without it) is read
+        "--no-margin",
     )
     try:
         r.until_sim_time(at_s)
@@ -217,7 +227,8 @@ def test_realtime_run_refuses_a_new_time_source_and_keeps_answering(tmp_path):
 
 
 def test_normal_lockstep_run_is_healthy_and_exits_0(tmp_path):
-    r = RicRun(tmp_path, "--lockstep", "--duration", "1")
+    # no margin: not this test's subject (test_margin.py's)
+    r = RicRun(tmp_path, "--lockstep", "--duration", "1", "--no-margin")
     try:
         code, out, err = r.finish()
     finally:
@@ -251,7 +262,7 @@ def test_lockstep_run_with_a_controller_paused_past_the_deadline_exits_non_zero(
 def test_the_realtime_factor_counts_the_simulated_time_of_every_segment():
     """After a reset the simulation runs from t = 0 again: a run that kept up advanced the
     sum of its segments, not its planned duration."""
-    from ric_bringup.running.orchestrator import simulated_span
+    from ric_bringup.analysis.run_metrics import simulated_span
 
     assert simulated_span({"segments": []}, 3.0) == 3.0
     reset_at_2 = {

@@ -1,9 +1,9 @@
 """The ``ric`` command: one table of its subcommands (:data:`COMMANDS`) and one way to
 reach each: ``main`` looks the first argument up in the table. A command whose arguments
 ``ric`` parses has its arguments' function (:mod:`ric_bringup.cli.arguments`) and what it
-does with them (:mod:`ric_bringup.cli.commands`, :mod:`ric_bringup.bench.report`); one
-that parses its own (a node, ``ric study``, ``ric scenario``) is handed every argument after
-its name."""
+does with them (:mod:`ric_bringup.cli.commands`); one that parses its own (a node,
+``ric study``, ``ric scenario``, ``ric bench``: the benchmark lab's, loaded from the source
+checkout) is handed every argument after its name."""
 
 from __future__ import annotations
 
@@ -38,7 +38,6 @@ class Command:
 
 
 COMMANDS: dict[str, Command] = {
-    "bench": Command("print benchmark figures", "ric_bringup.bench.report:bench", arguments.bench),
     "run": Command(
         "run a scenario (default: the paper's crank) headless and write its metrics",
         "ric_bringup.cli.commands:run",
@@ -103,6 +102,10 @@ COMMANDS: dict[str, Command] = {
         "'state-publisher' go to the node; --help: its parameters)",
         "ric_state_publisher.node:main",
         node="ric_state_publisher",
+    ),
+    "bench": Command(
+        "print benchmark figures (the benchmark lab of a source checkout; ric bench --help)",
+        "ric_bringup.cli.commands:bench",
     ),
     "study": Command(
         "a table of runs over grids and random samples of node "

@@ -9,6 +9,35 @@ import sys
 from pathlib import Path
 
 
+def bench(argv: list[str]) -> int:
+    """``ric bench ARGS``: the benchmark lab's command (``ric_lab/``), which a source
+    checkout holds beside the product's packages and the installed package leaves out;
+    where it is missing, say so and exit 2."""
+    import importlib
+    import importlib.util
+    import os
+
+    from ..paths import ROOT
+
+    # Loaded by name: the product does not depend on the lab (the lab imports the
+    # product). The checkout the running ric_bringup comes from is where it looks.
+    if importlib.util.find_spec("ric_lab") is None and (ROOT / "ric_lab" / "cli.py").is_file():
+        sys.path.append(str(ROOT))
+        # the lab's own processes (python -m ric_lab.bench.pingpong ...) find it too
+        os.environ["PYTHONPATH"] = os.pathsep.join(
+            [p for p in (os.environ.get("PYTHONPATH", ""), str(ROOT)) if p]
+        )
+    if importlib.util.find_spec("ric_lab") is None:
+        print(
+            "ric bench: the benchmark lab (ric_lab/) is not installed: it comes with a "
+            "source checkout of the project, not with the package; run ric bench there "
+            "(make bench)",
+            file=sys.stderr,
+        )
+        return 2
+    return importlib.import_module("ric_lab.cli").main(argv)
+
+
 def _bad_run_inputs(args) -> str | None:
     """Why ``--duration``, ``--scenario`` or ``--config`` cannot make a run (None: they
     can), found before any node starts or any file is written."""
@@ -37,14 +66,14 @@ def _bad_run_inputs(args) -> str | None:
 
 
 def run(args) -> int:
+    from ..analysis.run_metrics import format_summary
+    from ..analysis.run_metrics import run as run_system
     from ..running.orchestrator import (
         HEALTH_LIMITS,
         Interrupted,
         RunError,
         SetupRefused,
-        format_summary,
     )
-    from ..running.orchestrator import run as run_system
 
     tty = sys.stdout.isatty()
 
@@ -201,8 +230,8 @@ def _params_file(args) -> dict | None:
 
 def metrics(args) -> int:
     from ..analysis.metrics import metrics_from_recording
+    from ..analysis.run_metrics import format_summary
     from ..errors import RunError
-    from ..running.orchestrator import format_summary
 
     try:
         m = metrics_from_recording(args.recording, params_file=_params_file(args))

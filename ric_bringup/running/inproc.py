@@ -213,7 +213,7 @@ def run_inproc(
     on_warning=None,
     keep: str = "bag",
 ) -> dict:
-    """Run the params file ``cfg`` (prepared as :func:`orchestrator.run` prepares it, with
+    """Run the params file ``cfg`` (prepared as :func:`.orchestrator.execute` prepares it, with
     ``stop_at_s``) for ``duration`` simulated seconds in this process, recording into
     the bag in ``out`` with metadata ``record`` when ``keep`` is ``bag`` (``metrics``:
     no bag, ``params.yaml`` in ``out``; ``none``: no file at all); each set-up warning goes

@@ -183,22 +183,3 @@ class MemoryRecording:
         return s
 
     # the stamps [s]: int64 ns times 1e-9, as monitor._stamps_s makes them from the ints
-
-    def metrics(self, duration: float, planned_s: float, recording=None) -> dict:
-        """The run's metrics over [0, ``duration``] of the ``planned_s`` it was to run, as
-        :func:`~ric_bringup.analysis.metrics.metrics_from_recording` gives them from its bag. An
-        in-process run has no reset and no parameter change: no events, one segment."""
-        from ..analysis.control_verdict import guard_events_of, guard_peaks_of
-        from ..analysis.metrics import metrics_from_series
-        from ..config import node_params
-
-        params = {n: node_params(self.cfg, n) for n in ("ric_controller", "ric_sim")}
-        return metrics_from_series(
-            self.series(),
-            params,
-            duration,
-            planned_s,
-            guard_events_of(self.guard),
-            guard_peaks_of(self.diagnostics),
-            None if recording is None else str(recording),
-        )

@@ -1,6 +1,6 @@
 """What ``ric bench WHAT`` does: each benchmark run, its figures printed and written to
-``bench/`` (:func:`~ric_bringup.bench.results.write_results`). The arguments are
-ric_bringup.cli.arguments'; :data:`BENCHES` maps each ``WHAT`` to its function."""
+``bench/`` (:func:`~ric_lab.bench.results.write_results`). The arguments are
+ric_lab.cli's; :data:`BENCHES` maps each ``WHAT`` to its function."""
 
 from __future__ import annotations
 
