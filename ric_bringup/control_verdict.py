@@ -21,12 +21,6 @@ import ric_msgs_py as contract
 CONTROL_FAILED_EXIT = 4
 
 
-def _default(name: str):
-    from ric_controller.node_params import guard_params
-
-    return next(s.default for s in guard_params() if s.name == name)
-
-
 def guard_events(topics) -> list[dict]:
     """The guard's events in a recording (``topics`` as :func:`recording.read_recording`
     gives them): [{"event": trip | recover, "t_s", "trip_t_s", "cause", "value", "limit",
@@ -119,12 +113,9 @@ def task_error(m: dict, ctl: dict) -> dict:
             # (the guard's rotation bound does not see it either)
             rot = None
             names = ("position", "orientation (free)")
-    bound_mm = 1e3 * float(
-        ctl.get("guard.max_position_error_m", _default("guard.max_position_error_m"))
-    )
-    bound_deg = float(
-        ctl.get("guard.max_rotation_error_deg", _default("guard.max_rotation_error_deg"))
-    )
+    # ctl: every controller parameter (the run's configuration), the guard's bounds too
+    bound_mm = 1e3 * float(ctl["guard.max_position_error_m"])
+    bound_deg = float(ctl["guard.max_rotation_error_deg"])
     # NaN: not measured (a run without /ric_controller/task_state); a non-finite run
     # says so in "finite"
     finite = bool(m.get("finite", True))

@@ -44,6 +44,8 @@ import ric_msgs_py as contract
 from ric_msgs_py import cdr
 from ric_msgs_py.params import ParameterConfigError
 
+from .run_config import declared_values
+
 
 class _Log:
     """A ROS-logger-like front (``throttle_duration_sec`` honoured) on :mod:`logging`."""
@@ -66,44 +68,6 @@ class _Log:
 
     def error(self, msg, **kw):
         self._emit(logging.ERROR, msg, **kw)
-
-
-_KINDS = {float: float, int: int, str: str, bool: bool}
-
-
-def declared_values(cfg: dict, node: str, specs) -> dict:
-    """{name: value} that ``node`` declares from the params file ``cfg``: the file's value
-    or the spec's default, with the types rclpy accepts (an integer for a double is
-    refused, as the node refuses it) and the spec's checks; a bad one raises
-    :class:`ParameterConfigError` naming it. Names the node does not declare are ignored,
-    as rclpy ignores them."""
-    from .config import node_params
-
-    given = node_params(cfg, node)
-    values = {}
-    for spec in specs:
-        if spec.name not in given:
-            value = (
-                list(map(float, spec.default))
-                if spec.kind == "float[]"
-                else list(spec.default)
-                if spec.kind == "str[]"
-                else spec.default
-            )
-        else:
-            value = given[spec.name]
-            if spec.kind in ("float[]", "str[]"):  # names (controlled_joints) or numbers
-                item = float if spec.kind == "float[]" else str
-                ok = isinstance(value, list) and all(type(v) is item for v in value)
-            else:
-                ok = type(value) is _KINDS[spec.kind]
-            if not ok:
-                raise ParameterConfigError(spec.name, f"wrong type ({value!r})")
-        reason = spec.check(value)
-        if reason:
-            raise ParameterConfigError(spec.name, reason)
-        values[spec.name] = value
-    return values
 
 
 def build(cfg: dict, log_name: str = "ric_inproc"):
@@ -371,16 +335,18 @@ class MemoryRecording:
         from .config import node_params
         from .control_verdict import guard_events_of, guard_peaks_of
         from .metrics import metrics_from_series
+        from .run_config import run_config_of
 
-        params = {n: node_params(self.cfg, n) for n in ("ric_controller", "ric_sim")}
+        given = {n: node_params(self.cfg, n) for n in ("ric_controller", "ric_sim")}
         return metrics_from_series(
             self.series(),
-            params,
+            run_config_of(recording, self.cfg).params(),  # as a ROS run's bag gives them
             duration,
             planned_s,
             guard_events_of(self.guard),
             guard_peaks_of(self.diagnostics),
             None if recording is None else str(recording),
+            given,
         )
 
 
@@ -448,6 +414,10 @@ def run_inproc(
     if keep != "none":
         out.mkdir(parents=True, exist_ok=True)
         (out / "params.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+        from .run_config import write_resolved
+
+        # what both cores start with, resolved as for a ROS run (the same file either way)
+        write_resolved(cfg, out)
     from .recorders import make_recorder
 
     path = out if bag else None  # the run's folder is its bag, as a ROS run's

@@ -610,11 +610,11 @@ def margin_of_run(folder: str | Path, postures: int = POSTURES) -> Margin:
     run's with its command lags replayed (:func:`realtime_lags`)."""
     import yaml
 
+    from .run_config import run_config_of
+
     folder = Path(folder)
     cfg = yaml.safe_load((folder / "params.yaml").read_text())
-    from .config import node_params
-
-    stop = float(node_params(cfg, contract.SIM_NODE).get("stop_at_s", 0.0) or 0.0)
+    stop = float(run_config_of(folder, cfg).sim["stop_at_s"])
     if stop <= 0:
         raise ValueError(f"{folder}/params.yaml has no ric_sim stop_at_s: not a run's folder")
     return planned_margin(cfg, stop, postures, lags=realtime_lags(cfg, folder))
@@ -626,9 +626,9 @@ def realtime_lags(cfg: dict, recording: str | Path | None) -> np.ndarray | None:
     deadline there fails the run's health) or a run without a recording. ValueError: a
     realtime recording whose lags cannot be measured (no states or no commands)."""
     from .bag import bag_file
-    from .config import node_params
+    from .run_config import run_config_of
 
-    if node_params(cfg, contract.SIM_NODE).get("mode", "lockstep") != "realtime":
+    if run_config_of(recording, cfg).sim["mode"] != "realtime":
         return None
     if recording is None:
         return None
@@ -803,8 +803,8 @@ def cli(args) -> int:
 
     from ric_msgs_py.params import ParameterConfigError
 
-    from .config import node_params
     from .errors import RunError
+    from .run_config import resolve
     from .scenarios import prepare_config, run_params
 
     started = time.monotonic()
@@ -823,14 +823,14 @@ def cli(args) -> int:
         else:
             cfg = prepare_config(args.config, args.mode, True, None, args.scenario)
             section = run_params(cfg)
-            ctl = node_params(cfg, contract.CONTROLLER_NODE)
+            ctl = resolve(cfg).controller
             duration = (
                 args.duration
                 or section["duration_s"]
-                or (ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0)
+                or (ctl["trajectory.start_s"] + ctl["trajectory.t_f"] + 1.0)
             )
             margin = planned_margin(cfg, float(duration), args.postures)
-            mode = ctl.get("mode", "ric")
+            mode = ctl["mode"]
             name = Path(str(args.scenario or "crank_task")).stem
             out = Path(args.out or Path("runs") / f"margin-{name}-{mode}")
             over = f" + {args.config}" if args.config and args.scenario else ""

@@ -13,7 +13,7 @@ import numpy as np
 
 import ric_msgs_py as contract
 
-from .kinematics import Kinematics, shared_params, tree_polylines
+from .kinematics import Kinematics, tree_polylines
 from .recording_series import recording_params, split_recording, state_resets
 from .scenario_metrics import (
     CONTACT_THRESHOLD_N,
@@ -81,13 +81,6 @@ def urdf_effort_limits(urdf_path: str, joints: list[str]) -> np.ndarray:
     return np.array([found.get(n, math.inf) for n in joints])
 
 
-def _default(name: str):
-    """The controller's default of parameter ``name`` (for a params file without it)."""
-    from ric_controller.node_params import controller_params
-
-    return next(s.default for s in controller_params() if s.name == name)
-
-
 def _diag(series: dict, node: str, key: str, default=0) -> int:
     d = series.get("diagnostics", {}).get(f"{node}: loop", {})
     try:
@@ -144,15 +137,16 @@ def truncate(series: dict, t_end: float) -> dict:
 
 def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None = None) -> dict:
     """The run's metrics (JSON-ready) from :func:`monitor.series_from_records` arrays and
-    the controller's and simulator's parameters, over simulation time [0, duration]."""
+    the controller's and simulator's parameters (every one: the run's configuration,
+    :meth:`run_config.RunConfig.params`), over simulation time [0, duration]."""
     if duration is not None:
         series = truncate(series, duration)
-    m: dict = {"mode": ctl.get("mode", "ric"), "sim_mode": sim.get("mode", "lockstep")}
+    m: dict = {"mode": ctl["mode"], "sim_mode": sim["mode"]}
     if "state_t" not in series or len(series["state_t"]) < 2:
         raise ValueError("the run published fewer than two states: nothing to measure")
     q, crank = series["q"], np.unwrap(series["crank"])
     names = series["joint_names"]
-    kind = ctl.get("task", "polar")
+    kind = ctl["task"]
     m["task"] = kind
     m["crank_angle_final_deg"] = _f(
         math.degrees(crank[-1] - crank[0]) if kind == "polar" else math.nan
@@ -217,17 +211,15 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
     tau = series.get("cmd_effort", np.zeros((0, len(names))))
     # the commands drive the controlled joints, the first of /joint_states (held joints,
     # a gripper's fingers, come after them)
-    urdf = urdf_effort_limits(sim.get("urdf_path", ctl.get("urdf_path", "")), names[: tau.shape[1]])
-    limits = np.minimum(
-        _limits(ctl.get("torque_limits"), urdf), _limits(sim.get("effort_limits"), urdf)
-    )
+    urdf = urdf_effort_limits(sim["urdf_path"], names[: tau.shape[1]])
+    limits = np.minimum(_limits(ctl["torque_limits"], urdf), _limits(sim["effort_limits"], urdf))
     cmd_t = series.get("cmd_t", np.zeros(0))
     dt = float(np.median(np.diff(cmd_t))) if len(cmd_t) > 1 else 1e-3
     m.update(
         torque_stability(
             tau,
             limits,
-            float(ctl.get("max_torque_step", _default("max_torque_step"))),
+            float(ctl["max_torque_step"]),
             dt if dt > 0 else 1e-3,
             _force_at(series, cmd_t),
         )
@@ -239,14 +231,8 @@ def compute_metrics(series: dict, ctl: dict, sim: dict, duration: float | None =
 
 def _controlled_count(series: dict, ctl: dict, sim: dict) -> int:
     """How many of /joint_states' joints (the first ones) the controller drives: its
-    ``controlled_joints``, else as many as a command carries, else one per initial angle."""
-    for p in (ctl, sim):
-        if p.get("controlled_joints"):
-            return len(p["controlled_joints"])
-    tau = series.get("cmd_effort")
-    if tau is not None and len(tau):
-        return int(tau.shape[1])
-    return len(shared_params({**sim, **ctl})["initial_joint_angles_deg"])
+    ``controlled_joints`` (resolved: the URDF's where the file named none)."""
+    return len(ctl["controlled_joints"])
 
 
 def _force_at(series: dict, cmd_t: np.ndarray) -> np.ndarray | None:
@@ -286,6 +272,7 @@ def metrics_from_series(
     guard_events: list[dict],
     guard_peaks: dict,
     recording: str | None,
+    given: dict | None = None,
 ) -> dict:
     """The metrics of a run (its first epoch) from its arrays ``series``
     (:func:`monitor.series_from_records`), the nodes' parameters ``params`` {"ric_controller":
@@ -294,11 +281,15 @@ def metrics_from_series(
     its bag, None when none was written. The one path both sources take: a bag read back
     (:func:`metrics_from_recording`) and the values an in-process run held
     (:class:`~ric_bringup.inproc.MemoryRecording`). ``events`` and ``segments`` empty: the
-    caller fills them when the run was reset or changed while it ran."""
+    caller fills them when the run was reset or changed while it ran. ``params``: every
+    value the nodes took (:meth:`run_config.RunConfig.params`); ``given``: those the params
+    file set, recorded as the metrics' ``parameters`` (None: ``params``)."""
     from .control_verdict import control_report_of
 
     ctl = params["ric_controller"]
     m = compute_metrics(series, ctl, params["ric_sim"], duration)
+    if given is not None:
+        m["parameters"] = {n: dict(v) for n, v in given.items()}
     m.update(control_report_of(m, guard_events, guard_peaks, ctl))  # guard, task error
     m["recording"] = recording
     m["ended_early"] = duration < planned_s - 1e-9
@@ -321,6 +312,7 @@ def metrics_from_recording(
     from .config import node_params
     from .monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
+    from .run_config import run_config_of
 
     topics, meta = read_recording(path)
     msgs = {
@@ -328,9 +320,13 @@ def metrics_from_recording(
     }
     events, segments, initial = split_recording(msgs)
     cfg = recording_params(meta, params_file, path)
-    params = {n: node_params(cfg, n) for n in ("ric_controller", "ric_sim")}
+    # every value the nodes started with (the run's config.yaml, else resolved from its
+    # params file); metrics.json's "parameters" are those the files set (``given``)
+    params = run_config_of(path if params_file is None else None, cfg).params()
+    given = {n: node_params(cfg, n) for n in ("ric_controller", "ric_sim")}
     for ev in initial:
         params[ev["node"]].update(ev["changes"])
+        given[ev["node"]].update(ev["changes"])
     # the top level: the first epoch, its segments together
     first = {
         t: [r for seg in segments if seg["epoch"] == 0 for r in seg["msgs"].get(t, [])]
@@ -357,6 +353,7 @@ def metrics_from_recording(
         guard_events(topics),
         guard_peaks(topics),
         str(path),
+        given,
     )
     m["events"] = events
     m["segments"] = []
@@ -364,6 +361,7 @@ def metrics_from_recording(
         for seg in segments:
             for node, changes in seg["changes"].items():
                 params[node] = {**params[node], **changes}
+                given[node] = {**given[node], **changes}
             row = {k: seg[k] for k in ("epoch", "t_start_s", "t_end_s", "started_by", "changes")}
             try:
                 sm = compute_metrics(
@@ -381,6 +379,7 @@ def metrics_from_recording(
                     "control_latency_us",
                 ):
                     sm.pop(k)  # the nodes count over their whole life, not per segment
+                sm["parameters"] = {n: dict(v) for n, v in given.items()}
                 row.update(sm)
             m["segments"].append(row)
     return m

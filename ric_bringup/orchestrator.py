@@ -203,6 +203,10 @@ class System:
         self.params_file.write_text(
             yaml.safe_dump(in_namespace(cfg, self.namespace), sort_keys=False)
         )
+        from .run_config import write_resolved
+
+        # the values both nodes start with, for whatever reads the run afterwards
+        write_resolved(self.cfg, self.out)
         self._domain = domain_id
         self.ready_timeout = ready_timeout
         self.exit_codes: dict[str, int] = {}

@@ -15,39 +15,41 @@ STICK_PERIOD_S = 0.1
 
 def load_run(recording: str | Path, params_file: dict | None = None) -> dict:
     """Series and parameters of a recorded run (``params_file`` for a recording without
-    its own: :func:`recording_series.recording_params`), plus the arm's geometry along it."""
+    its own: :func:`recording_series.recording_params`), plus the arm's geometry along it.
+    The parameters are the run's resolved configuration (``config``, a
+    :class:`run_config.RunConfig`: the run folder's config.yaml, or resolved from the
+    params file); ``ctl``, ``sim``: every parameter of each node, as dicts."""
     import ric_msgs_py as contract
 
-    from .config import node_params
     from .metrics import impedance_residual
     from .monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
     from .recording import deserialize, read_recording
     from .recording_series import recording_params
+    from .run_config import run_config_of
 
     topics, meta = read_recording(recording)
     msgs = {t: deserialize(topics, t) for t in (*STEP_TOPICS, contract.DIAGNOSTICS, DISTURBANCE)}
     series = series_from_messages(msgs)
     cfg = recording_params(meta, params_file, recording)
-    ctl = node_params(cfg, "ric_controller")
+    config = run_config_of(recording if params_file is None else None, cfg)
+    ctl = config.controller.as_dict()
     run = {
         "series": series,
+        "config": config,
         "ctl": ctl,
-        "sim": node_params(cfg, "ric_sim"),
+        "sim": config.sim.as_dict(),
         "meta": meta,
-        "mode": ctl.get("mode", "ric"),
-        "task": ctl.get("task", "polar"),
+        "mode": ctl["mode"],
+        "task": ctl["task"],
     }
     run.update(
-        _geometry(series, ctl)
+        _geometry(series, config)
         if run["task"] == "polar"
         else _task_geometry(series, ctl, run["sim"])
     )
     if "task_t" in series:
         run["residual"] = impedance_residual(series, ctl)
-    from ric_msgs_py import robot
-
-    shared = {p.name: p.default for p in robot.SHARED_PARAMS}
-    run["tf"] = tf_chain(topics, {**shared, **ctl}.get("ee_link", "ee"))
+    run["tf"] = tf_chain(topics, config.robot.ee_link)
     return run
 
 
@@ -124,25 +126,27 @@ def _animated(run: dict, dim: int) -> dict:
     return {**run, "series": series, "points": tf["points"][..., :dim]}
 
 
-def _geometry(series: dict, ctl: dict) -> dict:
-    """Joint and tip positions (N, m + 1, 2) at each state, crank centre and radius."""
+def _geometry(series: dict, config) -> dict:
+    """Joint and tip positions (N, m + 1, 2) at each state, crank centre and radius, of
+    the run whose configuration is ``config`` (:class:`run_config.RunConfig`): its arm
+    (the URDF as both nodes load it, the probe included), its end-effector frame, the
+    crank's radius and centre the controller used."""
     import pinocchio as pin
 
     from ric_controller.model import RobotModel
-    from ric_msgs_py.robot import resolve_urdf_path
+    from ric_msgs_py.robot import robot_text
 
-    # urdf_path may name a robot folder or a package:// URL, as the nodes accept it
-    model = RobotModel(resolve_urdf_path(ctl.get("urdf_path", "")), "ee", friction=0.0)
-    q0 = np.deg2rad(ctl.get("initial_joint_angles_deg", [90.0, 30.0, -110.0, -40.0]))
-    radius = float(ctl.get("crank.radius", 0.15))
-    p0 = model.evaluate(q0, np.zeros(model.m)).p
-    centre = np.array(ctl.get("crank.centre") or (p0[:2] + [radius, 0.0]))
+    ctl = config.controller
+    ee = config.robot.ee_link
+    model = RobotModel(robot_text(ctl.as_dict()), ee, friction=0.0)
+    radius = float(ctl["crank.radius"])
+    centre = np.array(ctl["crank.centre"])
     pts = []
     for q in series.get("q", np.zeros((0, model.m))):
         pin.forwardKinematics(model.model, model.data, model.configuration(q))
         pin.updateFramePlacements(model.model, model.data)
         joints = [model.data.oMi[j].translation[:2].copy() for j in range(1, model.model.njoints)]
-        tip = model.data.oMf[model.model.getFrameId("ee")].translation[:2].copy()
+        tip = model.data.oMf[model.model.getFrameId(ee)].translation[:2].copy()
         pts.append(np.vstack([joints, tip]))
     return {
         "points": np.array(pts),
@@ -177,7 +181,7 @@ def _task_geometry(series: dict, ctl: dict, sim: dict) -> dict:
                 [np.linalg.norm(pin.log3(R[j] @ Rd.T)) for j, Rd in zip(i, R_d)]
             ),
         )
-    if sim.get("environment") == "wall":
+    if sim["environment"] == "wall":
         out["contact_t"], out["contact_n"] = normal_force(series, sim, kin)
     return out
 
@@ -186,7 +190,7 @@ def draw_sticks(ax, run: dict, title: str | None = None) -> None:
     """Stick pictures of arm and crank every 0.1 s over the turn (the paper's Fig. 3a/4a)."""
     s, pts = run["series"], run["points"]
     t = s["state_t"]
-    t_end = run["ctl"].get("trajectory.start_s", 0.0) + run["ctl"].get("trajectory.t_f", 2.0)
+    t_end = run["ctl"]["trajectory.start_s"] + run["ctl"]["trajectory.t_f"]
     marks = np.arange(0.0, min(t[-1], t_end) + 1e-9, STICK_PERIOD_S)
     idx = np.unique(np.searchsorted(t, marks).clip(0, len(t) - 1))
     cmap = _mpl().get_cmap("viridis")

@@ -10,7 +10,7 @@ import numpy as np
 
 import ric_msgs_py as contract
 
-from .kinematics import Kinematics, shared_params
+from .kinematics import Kinematics
 
 
 def _f(x) -> float:
@@ -35,7 +35,7 @@ def theta_d(ctl: dict, q0: np.ndarray) -> np.ndarray:
     """θ_d (m,) [rad] of the joint impedance as the controller takes it: ``q_d_deg``, or
     where unset the initial joint angles (``q0``, the first recorded posture, if those do
     not fit the arm)."""
-    deg = ctl.get("q_d_deg") or shared_params(ctl)["initial_joint_angles_deg"]
+    deg = ctl["q_d_deg"]  # resolved: the initial posture where the file set none
     return np.radians(deg) if len(deg) == len(q0) else np.asarray(q0, float)
 
 
@@ -44,7 +44,7 @@ def posture_error(series: dict, ctl: dict) -> dict:
     (null-space) impedance is meant to hold), max and rms over the run and at its end;
     θ_d is ``q_d_deg``, or the initial posture where unset (as the controller takes it)."""
     names = series["joint_names"]
-    weight = np.array(ctl.get("weight") or [], float)
+    weight = np.array(ctl["weight"], float)
     m = len(weight)
     if not m or m > len(names):
         return {
@@ -79,7 +79,7 @@ def pose_metrics(series: dict, ctl: dict, sim: dict) -> dict:
         "position_error_rms_mm": math.nan,
         "orientation_error_max_deg": math.nan,
         "orientation_error_rms_deg": math.nan,
-        "orientation_reference": "x_d" if ctl.get("task") == "pose" else "initial",
+        "orientation_reference": "x_d" if ctl["task"] == "pose" else "initial",
     }
     kin = Kinematics(ctl, series["joint_names"])
     if "task_t" in series:
@@ -95,7 +95,7 @@ def pose_metrics(series: dict, ctl: dict, sim: dict) -> dict:
         out["position_error_max_mm"], out["position_error_rms_mm"] = _max_rms(pos)
         out["orientation_error_max_deg"], out["orientation_error_rms_deg"] = _max_rms(rot)
         out["_pose"] = (t, pos)
-    if sim.get("environment") == "wall":
+    if sim["environment"] == "wall":
         out["contact"] = contact_metrics(series, ctl, sim, kin)
     return out
 
@@ -120,7 +120,7 @@ def normal_force(series: dict, sim: dict, kin: Kinematics) -> tuple[np.ndarray, 
 
     if frame == PROBE_LINK:
         f = f + kin.shared["probe.mass"] * GRAVITY
-    n = np.asarray(sim.get("wall.normal", [0.0, 0.0, 1.0]), float)
+    n = np.asarray(sim["wall.normal"], float)
     return t, -np.dot(f, n / np.linalg.norm(n))
 
 
@@ -140,7 +140,7 @@ def contact_metrics(series: dict, ctl: dict, sim: dict, kin: Kinematics) -> dict
         "start_s": math.nan,
         "expected_force_n": math.nan,
     }
-    n = np.asarray(sim.get("wall.normal", [0.0, 0.0, 1.0]), float)
+    n = np.asarray(sim["wall.normal"], float)
     n = n / np.linalg.norm(n)
     if "task_t" in series and "wall.point" in sim:
         radius = kin.shared["probe.radius"] if kin.shared["probe.parent_link"] else 0.0
@@ -203,7 +203,7 @@ def disturbance_metrics(series: dict, ctl: dict, sim: dict, pose=None) -> dict |
     t = series["push_t"]
     start, end = float(t[np.argmax(on)]), float(t[len(on) - 1 - np.argmax(on[::-1])])
     out = {
-        "link": sim.get("disturbance.link", ""),
+        "link": sim["disturbance.link"],
         "start_s": start,
         "end_s": end,
         "peak_force_n": _f(np.linalg.norm(series["push"][:, :3], axis=1).max()),
@@ -212,7 +212,7 @@ def disturbance_metrics(series: dict, ctl: dict, sim: dict, pose=None) -> dict |
     if pose is not None:
         tp, pos = pose
         out["position_error_max_mm"] = _max_rms(pos[tp >= start - 1e-9])[0]
-    m = len(ctl.get("weight") or []) or series["q"].shape[1]
+    m = len(ctl["weight"])
     q = series["q"][:, :m]
     dev = np.degrees(np.abs(q - theta_d(ctl, q[0]))).max(axis=1)
     ts = series["state_t"]

@@ -223,13 +223,16 @@ def expand(spec: StudySpec) -> list[dict]:
 
 def base_params(config: str | None, scenario: str | None = None) -> dict:
     """{node: {param: value}} of a run's params file (the scenario's with ``config`` over
-    it, or ``config``; default: the paper's: :func:`scenarios.load_run_config`), the values
-    that ``factor`` and ``node.param[i]`` inputs change. RunError: no such scenario."""
-    from .config import node_params
+    it, or ``config``; default: the paper's: :func:`scenarios.load_run_config`), resolved
+    as the run resolves it (:func:`run_config.resolve`: every parameter, per-joint maps as
+    arrays, the defaults the nodes compute): the values that ``factor`` and
+    ``node.param[i]`` inputs change. RunError: no such scenario or a bad per-joint map;
+    ParameterConfigError: a value a node would refuse."""
+    from .run_config import resolve
     from .scenarios import load_run_config
 
-    cfg = load_run_config(config, scenario)
-    return {node: node_params(cfg, node) for node in NODES}
+    params = resolve(load_run_config(config, scenario)).params()
+    return {node: params[node] for node in NODES}
 
 
 def scenarios_of(spec) -> list:

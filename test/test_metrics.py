@@ -9,11 +9,16 @@ import pytest
 import ric_msgs_py as contract
 from ric_bringup.metrics import RIPPLE_LIMIT_NM, compute_metrics, torque_stability
 from ric_bringup.monitor import series_from_records
+from ric_bringup.run_config import resolve
+from ric_bringup.scenarios import prepare_config
 
 RATE_HZ = 1000.0
 T = np.arange(3000) / RATE_HZ
 LIMITS = np.full(4, 100.0)
 JOINTS = ["joint1", "joint2", "joint3", "joint4"]
+# every parameter of the paper's run, as a recorded run's configuration gives them
+PAPER = resolve(prepare_config(scenario="paper")).params()
+CTL, SIM = PAPER["ric_controller"], PAPER["ric_sim"]
 
 
 def four(column):
@@ -119,7 +124,7 @@ def test_tracking_comes_from_the_simulators_crank_and_goes_beyond_half_a_turn():
     wrapped = (crank + math.pi) % (2 * math.pi) - math.pi
     # the controller's own report says it tracked perfectly
     series, _ = synthetic_series(wrapped, phi_d, {})
-    m = compute_metrics(series, {"mode": "ric"}, {"mode": "lockstep"})
+    m = compute_metrics(series, CTL, SIM)
     lag = math.degrees(phi_d[T <= 1.2][-1] - math.pi)
     assert m["crank_tracking_max_deg"] == pytest.approx(lag, abs=1e-9)
     assert lag > 180.0
@@ -129,7 +134,7 @@ def test_tracking_comes_from_the_simulators_crank_and_goes_beyond_half_a_turn():
 def test_diagnostics_that_never_reached_the_recording_are_said_so():
     phi_d = math.pi + 2 * math.pi * np.clip(T / 2.0, 0.0, 1.0)
     series, _ = synthetic_series(phi_d, phi_d, {})
-    m = compute_metrics(series, {}, {})
+    m = compute_metrics(series, CTL, SIM)
     assert m["diagnostics_recorded"] == {contract.SIM_NODE: False, contract.CONTROLLER_NODE: False}
     assert m["missed_deadlines"] == 0  # the default, hence the flag
     diag = {
@@ -137,7 +142,7 @@ def test_diagnostics_that_never_reached_the_recording_are_said_so():
         f"{contract.CONTROLLER_NODE}: loop": {"rejected_inputs": "2"},
     }
     series, _ = synthetic_series(phi_d, phi_d, diag)
-    m = compute_metrics(series, {}, {})
+    m = compute_metrics(series, CTL, SIM)
     assert m["diagnostics_recorded"] == {contract.SIM_NODE: True, contract.CONTROLLER_NODE: True}
     assert m["missed_deadlines"] == 3 and m["rejected_inputs"] == 2
 

@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 import ric_msgs_py as contract
-from ric_bringup.config import load_config, node_params
+from ric_bringup.config import load_config
 from ric_bringup.metrics import (
     CONTACT_THRESHOLD_N,
     POSTURE_TOLERANCE_DEG,
@@ -18,6 +18,7 @@ from ric_bringup.metrics import (
     compute_metrics,
 )
 from ric_bringup.monitor import series_from_records
+from ric_bringup.run_config import resolve
 from ric_bringup.scenarios import scenario_path
 from ric_controller.ft_sensor import GRAVITY
 from ric_msgs_py.robot import PROBE_LINK
@@ -28,8 +29,9 @@ NS = (T * 1e9).round().astype(int)
 
 
 def scenario(name):
-    cfg = load_config(scenario_path(name))
-    return node_params(cfg, "ric_controller"), node_params(cfg, "ric_sim")
+    """Every parameter of both nodes in the scenario ``name``, as a run resolves them."""
+    params = resolve(load_config(scenario_path(name))).params()
+    return params["ric_controller"], params["ric_sim"]
 
 
 def joint_motion(ctl, amplitude_deg=5.0):

@@ -20,6 +20,7 @@ UNIT = {
     "test_control_verdict.py",
     "test_param_bounds.py",
     "test_robot_folders.py",
+    "test_run_config.py",
     "test_crank_branch.py",
     "test_ft_sensor.py",
     "test_impedance_residual.py",
