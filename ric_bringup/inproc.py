@@ -75,7 +75,7 @@ def build(cfg: dict, log_name: str = "ric_inproc"):
     the nodes set themselves up: (sim core, sim params, controller core, controller
     params). Raises :class:`ParameterConfigError` as the node that would refuse it."""
     from ric_controller.core import ControllerCore, check_params, computed_defaults
-    from ric_controller.node_params import controller_params, model_from_params, shared_params
+    from ric_controller.node_params import arm_params, model_from_params, shared_params
     from ric_sim.core import SimCore
     from ric_sim.node_params import SIM_PARAMS, world_from_params
 
@@ -94,7 +94,7 @@ def build(cfg: dict, log_name: str = "ric_inproc"):
         sim = SimCore(world, sim_p["rate_hz"], sim_p["substeps"], sim_p["perturb.delay_steps"])
         shared = declared_values(cfg, contract.CONTROLLER_NODE, shared_params())
         model = model_from_params(shared)
-        specs = {s.name: s for s in controller_params(model.m)}
+        specs = {s.name: s for s in arm_params(shared, model)}
         ctl_p = declared_values(cfg, contract.CONTROLLER_NODE, specs.values())
         ctl_p.update(shared)
         for name, value in computed_defaults(model, ctl_p).items():

@@ -242,7 +242,7 @@ def resolve(cfg: dict) -> RunConfig:
     Raises :class:`ric_msgs_py.params.ParameterConfigError` naming a value a node would
     refuse, ValueError (:class:`ric_bringup.errors.RunError`) for a bad per-joint map."""
     from ric_controller.core import check_params, computed_defaults, crank_centre
-    from ric_controller.node_params import controller_params, model_from_params, shared_params
+    from ric_controller.node_params import arm_params, model_from_params, shared_params
     from ric_msgs_py.params import ParameterConfigError
     from ric_msgs_py.robot import SHARED_PARAMS
     from ric_sim.environment import load_environment
@@ -253,7 +253,7 @@ def resolve(cfg: dict) -> RunConfig:
     shared = declared_values(cfg, ctl_node, shared_params())
     model = model_from_params(shared)
     joints = list(model.joint_names)
-    specs = {s.name: s for s in controller_params(model.m)}
+    specs = {s.name: s for s in arm_params(shared, model)}
     ctl = declared_values(cfg, ctl_node, specs.values())
     ctl.update(shared)
     for name, value in computed_defaults(model, ctl).items():

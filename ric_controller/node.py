@@ -62,6 +62,7 @@ from .node_diagnostics import ControllerReports, guard_event_message
 from .node_io import ControllerIO, InternalsWriter
 from .node_params import (
     GRAVITY_COMPENSATION,
+    arm_params,
     check_request,
     controller_params,
     model_from_params,
@@ -131,8 +132,7 @@ class ControllerNode(ControllerIO, ControllerTargets, ControllerReports, Node):
             self.set_parameters([Parameter("use_sim_time", value=True)])
         shared = declare(self, shared_params())
         self.model = model_from_params(shared)
-        m = self.model.m
-        self.specs = {s.name: s for s in controller_params(m) if s.name not in shared}
+        self.specs = {s.name: s for s in arm_params(shared, self.model) if s.name not in shared}
         params = declare(self, self.specs.values())
         params.update(shared)
         self.arm_joints = list(self.model.joint_names)

@@ -40,10 +40,34 @@ def _gain_default(name: str) -> str:
 SCHEMA = Path(__file__).with_name("parameters.yaml")
 
 
-def _outer_inner(name: str, m: int, outer: float, inner: float) -> dict:
-    """The default of a per-joint diagonal (m,): ``outer`` for the first and fourth joints
-    (the paper's arm: its first and last), ``inner`` for every other."""
-    return {"default": [outer, inner, inner, outer][:m] + [inner] * (m - 4)}
+def _robot_joints(
+    name: str,
+    m: int,
+    otherwise: float,
+    robot: str | None = None,
+    joints: tuple[str, ...] = (),
+) -> dict:
+    """The default of a per-joint diagonal (m,) (M_j_des, B_j_des, K_j_des, weight): for
+    each controlled joint the per-joint default of its robot folder (``robot.yaml``'s
+    ``joints.<joint>.<name>``, :mod:`ric_msgs_py.robot_folders`), ``otherwise`` for a
+    joint it gives none (or an arm of no robot folder: ``robot`` "").
+
+    ``robot`` None (no arm named: the tables, ``--help``): the default robot's (an empty
+    ``urdf_path``), its joints those of its posture, where it has m of them; else
+    ``otherwise`` for every joint. The paper's outer/inner joints come from planar4's
+    robot.yaml, not from here."""
+    from ric_msgs_py import robot_folders
+
+    if robot == "":  # a URDF of no robot folder
+        return {"default": [float(otherwise)] * m}
+    folder = robot_folders.load_robot(robot_folders.DEFAULT_ROBOT if robot is None else robot)
+    if robot is None:
+        named = tuple(folder.posture_deg)
+        joints = named if len(named) == m else ()
+    if not joints:
+        return {"default": [float(otherwise)] * m}
+    given = folder.joints
+    return {"default": [float(given.get(j, {}).get(name, otherwise)) for j in joints]}
 
 
 def _task_gains(name: str, m: int) -> dict:
@@ -52,8 +76,17 @@ def _task_gains(name: str, m: int) -> dict:
     return {"default": [], "computed": _gain_default(name)}
 
 
-# default_rule of the schema -> the function that gives the default for m controlled joints
-DEFAULT_RULES = {"outer_inner": _outer_inner, "task_gains": _task_gains}
+def _rules(robot: str | None, joints: tuple[str, ...]) -> dict:
+    """default_rule of the schema -> the function that gives the default for m controlled
+    joints (``joints`` of the robot folder ``robot``: :func:`_robot_joints`)."""
+    return {
+        "robot_joints": functools.partial(_robot_joints, robot=robot, joints=joints),
+        "task_gains": _task_gains,
+    }
+
+
+# The rules the schema names (for the arm of no robot given).
+DEFAULT_RULES = _rules(None, ())
 
 
 # The choices the schema lists are the code's: parameter -> the values the code knows.
@@ -68,10 +101,14 @@ CHOICES = {
 
 
 @functools.cache
-def schema_params(m: int = 4) -> tuple[ParamSpec, ...]:
+def schema_params(
+    m: int = 4, robot: str | None = None, joints: tuple[str, ...] = ()
+) -> tuple[ParamSpec, ...]:
     """The controller's own parameters for an arm of m joints, as :data:`SCHEMA` says
-    (SchemaError where its choices are not the code's :data:`CHOICES`)."""
-    specs = load_schema(SCHEMA, m, DEFAULT_RULES)
+    (SchemaError where its choices are not the code's :data:`CHOICES`); the per-joint
+    defaults of the robot folder ``robot`` for its controlled ``joints``
+    (:func:`_robot_joints`; None: the default robot's)."""
+    specs = load_schema(SCHEMA, m, _rules(robot, tuple(joints)))
     check_choices(specs, CHOICES, SCHEMA)
     return specs
 
@@ -96,15 +133,36 @@ def guard_params() -> tuple[ParamSpec, ...]:
     return tuple(s for s in controller_params() if s.name.startswith("guard."))
 
 
-def controller_params(m: int = 4) -> tuple[ParamSpec, ...]:
+def controller_params(
+    m: int = 4, robot: str | None = None, joints: tuple[str, ...] = ()
+) -> tuple[ParamSpec, ...]:
     """The controller's own parameters for an arm of m joints (M_e, B_e, K_e: one value per
-    coordinate of the task, checked by core.check_params), as :data:`SCHEMA` says. Each
-    call has lists of its own (a caller may change a default it took), the other specs are
-    the same objects every time."""
+    coordinate of the task, checked by core.check_params), as :data:`SCHEMA` says; the
+    per-joint diagonals' defaults those the robot folder ``robot`` gives its controlled
+    ``joints`` (:func:`arm_params` for a model; None: the default robot's). Each call has
+    lists of its own (a caller may change a default it took), the other specs are the
+    same objects every time."""
     return tuple(
         dataclasses.replace(s, default=list(s.default)) if isinstance(s.default, list) else s
-        for s in schema_params(m)
+        for s in schema_params(m, robot, tuple(joints))
     )
+
+
+def robot_of(urdf_path: str) -> str:
+    """The robot folder a ``urdf_path`` names: the default robot for '', the folder's name
+    for a robot's name, "" for a URDF given by path or package."""
+    from ric_msgs_py import robot_folders
+
+    if not urdf_path:
+        return robot_folders.DEFAULT_ROBOT
+    return urdf_path if robot_folders.is_robot_name(urdf_path) else ""
+
+
+def arm_params(shared: dict, model: RobotModel) -> tuple[ParamSpec, ...]:
+    """The controller's own parameters for the arm the shared parameters ``shared`` name
+    and ``model`` is built from: its joint count, its robot folder's per-joint defaults
+    for its controlled joints."""
+    return controller_params(model.m, robot_of(shared["urdf_path"]), tuple(model.joint_names))
 
 
 def task_gains_of(ctl: dict) -> dict[str, list[float]]:

@@ -2,7 +2,8 @@
 # One entry per parameter: type, default (or default_rule, or computed_at_start), description,
 # read_only, validation (choices, size: N or per_joint, allow_empty, bounds / element_bounds
 # with lower, upper, lower_exclusive). ric_msgs_py/params.py load_schema reads it; the rules
-# are ric_controller/node_params.py DEFAULT_RULES; docs/ros2.md's table is generated from it.
+# are ric_controller/node_params.py DEFAULT_RULES (robot_joints: a robot folder's per-joint
+# defaults, task_gains: the task's); docs/ros2.md's table is generated from it.
 task:
   type: string
   default: polar
@@ -58,38 +59,42 @@ K_e:
     element_bounds: {lower: 0.0}
 M_j_des:
   type: double_array
-  default_rule: outer_inner
-  rule_args: {outer: 0.001, inner: 0.0001}
+  default_rule: robot_joints
+  rule_args: {otherwise: 0.0001}
   description: >-
-    Desired joint inertia M_j*, diagonal [kg m^2].
+    Desired joint inertia M_j*, diagonal [kg m^2]. Default: per joint, the robot folder's
+    joints.<joint>.M_j_des (config/robots/<name>/robot.yaml), else 0.0001.
   validation:
     size: per_joint
     element_bounds: {lower: 0.0}
 B_j_des:
   type: double_array
-  default_rule: outer_inner
-  rule_args: {outer: 2.0, inner: 0.2}
+  default_rule: robot_joints
+  rule_args: {otherwise: 0.2}
   description: >-
-    Desired joint damping B_j*, diagonal [Nms/rad].
+    Desired joint damping B_j*, diagonal [Nms/rad]. Default: per joint, the robot folder's
+    joints.<joint>.B_j_des (config/robots/<name>/robot.yaml), else 0.2.
   validation:
     size: per_joint
     element_bounds: {lower: 0.0}
 K_j_des:
   type: double_array
-  default_rule: outer_inner
-  rule_args: {outer: 1000.0, inner: 100.0}
+  default_rule: robot_joints
+  rule_args: {otherwise: 100.0}
   description: >-
-    Desired joint stiffness K_j*, diagonal [Nm/rad].
+    Desired joint stiffness K_j*, diagonal [Nm/rad]. Default: per joint, the robot folder's
+    joints.<joint>.K_j_des (config/robots/<name>/robot.yaml), else 100.
   validation:
     size: per_joint
     element_bounds: {lower: 0.0}
 weight:
   type: double_array
-  default_rule: outer_inner
-  rule_args: {outer: 50.0, inner: 1.0}
+  default_rule: robot_joints
+  rule_args: {otherwise: 1.0}
   description: >-
     Weighting W of eq. (13), diagonal, > 0: a larger weight keeps more of that joint's desired
-    impedance.
+    impedance. Default: per joint, the robot folder's joints.<joint>.weight
+    (config/robots/<name>/robot.yaml), else 1.
   validation:
     size: per_joint
     element_bounds: {lower: 0.0, lower_exclusive: true}

@@ -113,14 +113,31 @@ def test_a_node_serves_exactly_the_schema(ros_context, cls, name, specs):
             assert value == spec.default and type(value) is type(spec.default), n
 
 
-def test_per_joint_sizes_and_the_outer_inner_rule_follow_the_joint_count():
+def test_per_joint_sizes_follow_the_joint_count_and_defaults_the_robot_folder():
+    from ric_msgs_py.robot_folders import load_robot
+
     for m in (1, 2, 4, 7):
         specs = {s.name: s for s in controller_params(m)}
         for name in ("M_j_des", "B_j_des", "K_j_des", "weight", "q_d_deg", "torque_limits"):
             assert specs[name].length == m, (name, m)
-        # the first and fourth joints (the paper's outer ones) get the larger weight
-        want = [50.0 if i in (0, 3) else 1.0 for i in range(m)]
+        # no arm named: the default robot's (planar4, the paper's arm) where it has m joints
+        want = [50.0, 1.0, 1.0, 50.0] if m == 4 else [1.0] * m
         assert specs["weight"].default == want
+    paper = {s.name: s.default for s in controller_params(4)}
+    assert paper["K_j_des"] == [1000.0, 100.0, 100.0, 1000.0]  # the paper's numbers
+    assert paper["M_j_des"] == [0.001, 0.0001, 0.0001, 0.001]
+    assert paper["B_j_des"] == [2.0, 0.2, 0.2, 2.0]
+    # a robot folder's per-joint defaults, by its joints' names, in the order given
+    iiwa = load_robot("iiwa")
+    joints = tuple(reversed(iiwa.posture_deg))
+    specs = {s.name: s.default for s in controller_params(7, "iiwa", joints)}
+    for name in ("M_j_des", "B_j_des", "K_j_des", "weight"):
+        assert specs[name] == [iiwa.joints[j][name] for j in joints], name
+    # a robot without them (or a URDF of no folder): the schema's uniform values
+    five = [f"joint{i}" for i in range(1, 6)]
+    for robot in ("arm5_desk", ""):
+        specs = {s.name: s.default for s in controller_params(5, robot, tuple(five))}
+        assert specs["weight"] == [1.0] * 5 and specs["K_j_des"] == [100.0] * 5
     for name in ("M_e", "B_e", "K_e"):
         spec = {s.name: s for s in controller_params(4)}[name]
         assert spec.default == [] and spec.allow_empty
