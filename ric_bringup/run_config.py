@@ -25,6 +25,7 @@ from typing import Any
 import yaml
 
 import ric_msgs_py as contract
+from ric_msgs_py.params import PER_JOINT_PARAMS, ParameterConfigError, joint_map_values
 
 CONFIG_FILE = "config.yaml"
 # config.yaml's format: bump when its layout changes
@@ -333,18 +334,8 @@ def run_config_of(folder: str | Path | None, params: dict | None) -> RunConfig:
     return resolve(params or {})
 
 
-# Per-joint parameters: one value per controlled joint, in the controlled joints' order.
-# A scenario or params file may write each as {joint name: value} (joint_maps_to_arrays).
-PER_JOINT = (
-    "initial_joint_angles_deg",
-    "M_j_des",
-    "B_j_des",
-    "K_j_des",
-    "weight",
-    "q_d_deg",
-    "torque_limits",
-    "effort_limits",
-)
+# Per-joint parameters, which a scenario or params file may write as maps by joint name.
+PER_JOINT = PER_JOINT_PARAMS
 
 
 def flatten_params(params: dict, prefix: str = "", out: dict | None = None) -> dict:
@@ -392,25 +383,11 @@ def joint_maps_to_arrays(cfg: dict) -> dict:
         return cfg
     joints = _controlled_joints(out, [(d, k) for d, k in found])
     for d, k in found:
-        given = d[k]
-        unknown = [str(j) for j in given if str(j) not in joints]
-        missing = [j for j in joints if j not in {str(g) for g in given}]
-        if unknown or missing:
-            why = (
-                f"names {', '.join(unknown)}, no controlled joint of the arm"
-                if unknown
-                else f"has no value for {', '.join(missing)}"
-            )
-            raise RunError(
-                f"parameter {k!r}: the map by joint name {why} "
-                f"(its controlled joints: {', '.join(joints)})"
-            )
-        d[k] = [given[j] if j in given else given[_key_of(given, j)] for j in joints]
+        try:
+            d[k] = joint_map_values(k, d[k], joints)
+        except ParameterConfigError as exc:
+            raise RunError(str(exc)) from None
     return out
-
-
-def _key_of(given: dict, joint: str):
-    return next(g for g in given if str(g) == joint)
 
 
 def _controlled_joints(cfg: dict, maps: list[tuple[dict, str]]) -> list[str]:

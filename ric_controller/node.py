@@ -54,7 +54,7 @@ from std_msgs.msg import Float64, Float64MultiArray, UInt32
 
 import ric_msgs_py as contract
 from ric_msgs_py.description import publish_robot_description
-from ric_msgs_py.params import ParameterConfigError, declare, fill_defaults
+from ric_msgs_py.params import ParameterConfigError, declare, fill_defaults, resolve_joint_maps
 from ric_msgs_py.process import ControlInputs, run_control_node
 
 from .core import ControllerCore, check_params, computed_defaults
@@ -130,6 +130,7 @@ class ControllerNode(ControllerIO, ControllerTargets, ControllerReports, Node):
         # is where rclpy keeps what all of them gave.
         if "use_sim_time" not in self._parameter_overrides:
             self.set_parameters([Parameter("use_sim_time", value=True)])
+        resolve_joint_maps(self)  # weight: {joint1: ..} as the array, in the arm's order
         shared = declare(self, shared_params())
         self.model = model_from_params(shared)
         self.specs = {s.name: s for s in arm_params(shared, self.model) if s.name not in shared}

@@ -533,3 +533,78 @@ def _typed(value, kind: str, fail):
     except (TypeError, ValueError):
         pass
     raise fail(f"{value!r} is not a {kind}")
+
+
+# Per-joint parameters: one value per controlled joint, in the controlled joints' order. A
+# params file may write each as a map by joint name ({joint: value}, as
+# ``nullspace.weights.<joint>``), which :func:`joint_map_values` makes the array.
+PER_JOINT_PARAMS = (
+    "initial_joint_angles_deg",
+    "M_j_des",
+    "B_j_des",
+    "K_j_des",
+    "weight",
+    "q_d_deg",
+    "torque_limits",
+    "effort_limits",
+)
+
+
+def joint_map_values(name: str, given: dict, joints) -> list:
+    """The array (one value per joint of ``joints``, in that order) that the map by joint
+    name ``given`` ({joint: value}) of the per-joint parameter ``name`` stands for.
+    Raises :class:`ParameterConfigError` naming the parameter and the joints at fault when
+    the map names a joint not in ``joints`` or misses one."""
+    joints = [str(j) for j in joints]
+    by_name = {str(k): v for k, v in given.items()}
+    unknown = [j for j in by_name if j not in joints]
+    missing = [j for j in joints if j not in by_name]
+    if unknown or missing:
+        why = (
+            f"names {', '.join(unknown)}, no controlled joint of the arm"
+            if unknown
+            else f"has no value for {', '.join(missing)}"
+        )
+        raise ParameterConfigError(
+            name, f"the map by joint name {why} (its controlled joints: {', '.join(joints)})"
+        )
+    return [by_name[j] for j in joints]
+
+
+def resolve_joint_maps(node) -> None:
+    """Make every per-joint parameter (:data:`PER_JOINT_PARAMS`) that the node's params
+    file or command line gives as a map by joint name (rclpy sees ``weight.joint1``,
+    ``weight.joint2``, ...) the array the node declares, in the order of the controlled
+    joints of the arm those overrides name (``urdf_path``, ``controlled_joints``, the
+    probe). Call it before declaring: rclpy would ignore the map's names and the
+    parameter would silently keep its default. ParameterConfigError naming the parameter
+    and the joint for a map that names a joint the arm does not control or misses one."""
+    from rclpy.parameter import Parameter
+
+    overrides = node._parameter_overrides  # rclpy's: every value the node was given
+    maps: dict[str, dict] = {}
+    for key in list(overrides):
+        head, dot, joint = key.partition(".")
+        if dot and head in PER_JOINT_PARAMS and "." not in joint:
+            maps.setdefault(head, {})[joint] = overrides[key].value
+    if not maps:
+        return
+    from . import robot
+
+    given = {
+        s.name: (overrides[s.name].value if s.name in overrides else s.default)
+        for s in robot.SHARED_PARAMS
+    }
+    given = {k: list(v) if isinstance(v, tuple) else v for k, v in given.items()}
+    try:
+        text = robot.robot_text(given)
+        joints = robot.controlled_joints(text, list(given["controlled_joints"] or []))
+    except (ValueError, OSError) as exc:
+        raise ParameterConfigError(next(iter(maps)), f"its map by joint name: {exc}") from None
+    for name, values in maps.items():
+        if name in overrides:
+            raise ParameterConfigError(name, "given both as an array and as a map by joint name")
+        array = [float(v) for v in joint_map_values(name, values, joints)]
+        for joint in values:
+            del overrides[f"{name}.{joint}"]
+        overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY, array)

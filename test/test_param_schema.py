@@ -255,3 +255,25 @@ def test_a_default_a_caller_changes_is_its_own():
     weight = next(s for s in controller_params(4) if s.name == "weight")
     weight.default[0] = -1.0
     assert next(s for s in controller_params(4) if s.name == "weight").default[0] == 50.0
+
+
+def test_a_per_joint_map_in_a_params_file_is_the_array_in_the_arms_order(domain_id, tmp_path):
+    # given to the node itself (ros2 run ... --params-file): not left at its default
+    weight = {"joint4": 30.0, "joint2": 1.0, "joint1": 40.0, "joint3": 2.0}
+    values, err = _node_from_file(domain_id, tmp_path, ControllerNode, {"weight": weight})
+    assert err is None and list(values["weight"]) == [40.0, 1.0, 2.0, 30.0]
+    limits = {f"joint{i}": 50.0 + i for i in (3, 1, 4, 2)}
+    values, err = _node_from_file(domain_id, tmp_path, SimNode, {"effort_limits": limits})
+    assert err is None and list(values["effort_limits"]) == [51.0, 52.0, 53.0, 54.0]
+
+
+def test_a_per_joint_map_naming_a_joint_the_arm_lacks_is_refused(domain_id, tmp_path):
+    bad = {"joint1": 1.0, "joint2": 1.0, "joint3": 1.0, "joint9": 1.0}
+    _, err = _node_from_file(domain_id, tmp_path, ControllerNode, {"weight": bad})
+    assert err is not None and err.name == "weight" and "joint9" in err.reason
+    short = {"joint1": 80.0, "joint2": 30.0, "joint4": -40.0}
+    _, err = _node_from_file(
+        domain_id, tmp_path, ControllerNode, {"initial_joint_angles_deg": short}
+    )
+    assert err is not None and err.name == "initial_joint_angles_deg"
+    assert "no value for joint3" in err.reason
