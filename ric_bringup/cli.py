@@ -236,6 +236,7 @@ def _bad_run_inputs(args) -> str | None:
 
     from .errors import RunError
     from .orchestrator import health_limits
+    from .run_config import joint_maps_to_arrays
     from .scenarios import load_run_config, run_params
 
     duration = getattr(args, "duration", None)
@@ -243,6 +244,7 @@ def _bad_run_inputs(args) -> str | None:
         return f"--duration {duration}: simulated seconds, a finite number above 0"
     try:
         cfg = load_run_config(args.config, args.scenario)
+        joint_maps_to_arrays(cfg)  # a per-joint map naming a joint the arm lacks, or short
     except RunError as exc:
         return str(exc)
     except (OSError, ValueError) as exc:  # a missing or unreadable params file

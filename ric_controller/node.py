@@ -56,6 +56,7 @@ import ric_msgs_py as contract
 from ric_msgs_py.description import publish_robot_description
 from ric_msgs_py.params import ParameterConfigError, declare, fill_defaults, resolve_joint_maps
 from ric_msgs_py.process import ControlInputs, run_control_node
+from ric_msgs_py.robot import joint_maps_of
 
 from .core import ControllerCore, check_params, computed_defaults
 from .node_diagnostics import ControllerReports, guard_event_message
@@ -130,7 +131,9 @@ class ControllerNode(ControllerIO, ControllerTargets, ControllerReports, Node):
         # is where rclpy keeps what all of them gave.
         if "use_sim_time" not in self._parameter_overrides:
             self.set_parameters([Parameter("use_sim_time", value=True)])
-        resolve_joint_maps(self)  # weight: {joint1: ..} as the array, in the arm's order
+        # weight: {joint1: ..} as the array, in the arm's order
+        given = {k: v.value for k, v in self._parameter_overrides.items()}
+        resolve_joint_maps(self, joint_maps_of(given))
         shared = declare(self, shared_params())
         self.model = model_from_params(shared)
         self.specs = {s.name: s for s in arm_params(shared, self.model) if s.name not in shared}

@@ -571,40 +571,15 @@ def joint_map_values(name: str, given: dict, joints) -> list:
     return [by_name[j] for j in joints]
 
 
-def resolve_joint_maps(node) -> None:
-    """Make every per-joint parameter (:data:`PER_JOINT_PARAMS`) that the node's params
-    file or command line gives as a map by joint name (rclpy sees ``weight.joint1``,
-    ``weight.joint2``, ...) the array the node declares, in the order of the controlled
-    joints of the arm those overrides name (``urdf_path``, ``controlled_joints``, the
-    probe). Call it before declaring: rclpy would ignore the map's names and the
-    parameter would silently keep its default. ParameterConfigError naming the parameter
-    and the joint for a map that names a joint the arm does not control or misses one."""
+def resolve_joint_maps(node, arrays: dict) -> None:
+    """Give the node, before it declares its parameters, the arrays ``arrays``
+    ({parameter: (values, the names that carried its map by joint name)}:
+    :func:`ric_msgs_py.robot.joint_maps_of`) in place of the maps: rclpy would ignore
+    ``weight.joint1`` and the parameter would silently keep its default."""
     from rclpy.parameter import Parameter
 
     overrides = node._parameter_overrides  # rclpy's: every value the node was given
-    maps: dict[str, dict] = {}
-    for key in list(overrides):
-        head, dot, joint = key.partition(".")
-        if dot and head in PER_JOINT_PARAMS and "." not in joint:
-            maps.setdefault(head, {})[joint] = overrides[key].value
-    if not maps:
-        return
-    from . import robot
-
-    given = {
-        s.name: (overrides[s.name].value if s.name in overrides else s.default)
-        for s in robot.SHARED_PARAMS
-    }
-    given = {k: list(v) if isinstance(v, tuple) else v for k, v in given.items()}
-    try:
-        text = robot.robot_text(given)
-        joints = robot.controlled_joints(text, list(given["controlled_joints"] or []))
-    except (ValueError, OSError) as exc:
-        raise ParameterConfigError(next(iter(maps)), f"its map by joint name: {exc}") from None
-    for name, values in maps.items():
-        if name in overrides:
-            raise ParameterConfigError(name, "given both as an array and as a map by joint name")
-        array = [float(v) for v in joint_map_values(name, values, joints)]
-        for joint in values:
-            del overrides[f"{name}.{joint}"]
-        overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY, array)
+    for name, (values, keys) in arrays.items():
+        for key in keys:
+            del overrides[key]
+        overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY, values)

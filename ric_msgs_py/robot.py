@@ -271,3 +271,36 @@ def robot_text(p: dict) -> str:
 # both nodes' sections): the arm and its place in the world, as the schema says.
 SHARED_SCHEMA = Path(__file__).with_name("shared_parameters.yaml")
 SHARED_PARAMS = load_schema(SHARED_SCHEMA)
+
+
+def joint_maps_of(given: dict) -> dict[str, tuple[list[float], list[str]]]:
+    """The per-joint parameters (:data:`~ric_msgs_py.params.PER_JOINT_PARAMS`) that a
+    node's params file or command line gives as maps by joint name, as the arrays the node
+    declares: {parameter: (its values in the order of the controlled joints of the arm
+    ``given`` names (``urdf_path``, ``controlled_joints``, the probe), the names of
+    ``given`` that carry the map)}. ``given``: {dotted name: value}, every value the node
+    was given (rclpy sees ``weight: {joint1: ..}`` as ``weight.joint1``, ...). Raises
+    ParameterConfigError naming the parameter and the joint for a map that names a joint
+    the arm does not control or misses one, or a parameter given both ways."""
+    from .params import PER_JOINT_PARAMS, ParameterConfigError, joint_map_values
+
+    maps: dict[str, dict] = {}
+    for key, value in given.items():
+        head, dot, joint = key.partition(".")
+        if dot and head in PER_JOINT_PARAMS and "." not in joint:
+            maps.setdefault(head, {})[joint] = value
+    if not maps:
+        return {}
+    shared = {s.name: given.get(s.name, s.default) for s in SHARED_PARAMS}
+    shared = {k: list(v) if isinstance(v, tuple) else v for k, v in shared.items()}
+    try:
+        joints = controlled_joints(robot_text(shared), list(shared["controlled_joints"] or []))
+    except (ValueError, OSError, ET.ParseError) as exc:
+        raise ParameterConfigError(next(iter(maps)), f"its map by joint name: {exc}") from None
+    out = {}
+    for name, values in maps.items():
+        if name in given:
+            raise ParameterConfigError(name, "given both as an array and as a map by joint name")
+        array = [float(v) for v in joint_map_values(name, values, joints)]
+        out[name] = (array, [f"{name}.{j}" for j in values])
+    return out

@@ -61,6 +61,7 @@ import ric_msgs_py as contract
 from ric_msgs_py.description import publish_robot_description
 from ric_msgs_py.params import declare, fill_defaults, resolve_joint_maps
 from ric_msgs_py.process import ControlInputs, locked, run_control_node
+from ric_msgs_py.robot import joint_maps_of
 
 from .core import SimCore, clock_every
 from .node_diagnostics import SimReports
@@ -101,7 +102,9 @@ class SimNode(SimIO, SimReports, Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__(contract.SIM_NODE, **node_kwargs)
-        resolve_joint_maps(self)  # effort_limits: {joint1: ..} as the array, in the arm's order
+        # effort_limits: {joint1: ..} as the array, in the arm's order
+        given = {k: v.value for k, v in self._parameter_overrides.items()}
+        resolve_joint_maps(self, joint_maps_of(given))
         p = self.params = declare(self, SIM_PARAMS)
         self.world = world_from_params(p)
         self.core = SimCore(self.world, p["rate_hz"], p["substeps"], p["perturb.delay_steps"])

@@ -20,6 +20,8 @@ from ric_bringup import run
         (["compare", "--duration", "inf"], "--duration inf: simulated seconds"),
         (["run", "--config", "bad_health.yaml"], "ric_run.health: unknown health limits"),
         (["compare", "--config", "bad_section.yaml"], "ric_run: unknown parameter(s) duration"),
+        (["run", "--config", "bad_map.yaml"], "'weight': the map by joint name names joint9"),
+        (["compare", "--config", "short_map.yaml"], "'weight': the map by joint name has no"),
         (["metrics", "nosuch"], "No such file or directory: 'nosuch'"),
         (["plot", "nosuch"], "No such file or directory: 'nosuch'"),
     ],
@@ -32,6 +34,9 @@ def test_inputs_that_cannot_make_a_run_are_refused_before_anything_starts(tmp_pa
         "ric_run:\n  ros__parameters:\n    health:\n      max_missed_deadlines: 0.1\n"
     )
     (tmp_path / "bad_section.yaml").write_text("ric_run:\n  ros__parameters:\n    duration: 3.0\n")
+    weights = "ric_controller:\n  ros__parameters:\n    weight: {joint1: 50.0, joint2: 1.0, "
+    (tmp_path / "bad_map.yaml").write_text(weights + "joint3: 1.0, joint9: 50.0}\n")
+    (tmp_path / "short_map.yaml").write_text(weights + "joint4: 50.0}\n")
     out = tmp_path / "out"
     extra = ["--out", str(out)] if args[0] in ("run", "compare") else []
     p = subprocess.run(
