@@ -7,7 +7,7 @@ metrics, plots, the margin and the studies read it back (:func:`run_config_of`) 
 re-deriving a default from the partial params file.
 
 Where a value comes from: the params file's contents (scenario, ``--config`` layered over
-it, the CLI's values written in: :func:`ric_bringup.scenarios.prepare_config`); per-joint
+it, the CLI's values written in: :func:`ric_bringup.running.scenarios.prepare_config`); per-joint
 values written as maps by joint name (:func:`joint_maps_to_arrays`); the schema's defaults
 (the parameter YAML files, through :func:`ric_msgs_py.params.load_schema`); the defaults
 computed at start as the nodes compute them (:func:`ric_controller.core.computed_defaults`
@@ -288,7 +288,7 @@ def resolve(cfg: dict) -> RunConfig:
 def from_values(cfg: dict, ctl: dict, sim: dict) -> RunConfig:
     """The configuration of the params file ``cfg`` whose nodes declared the values
     ``ctl`` and ``sim`` ({name: value}, computed defaults filled in: as
-    :func:`ric_bringup.inproc.build` sets the nodes up, or :func:`resolve`)."""
+    :func:`ric_bringup.running.inproc.build` sets the nodes up, or :func:`resolve`)."""
     from ric_msgs_py.robot_folders import DEFAULT_ROBOT, is_robot_name
 
     from .config import node_params

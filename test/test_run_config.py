@@ -1,7 +1,7 @@
 """A run's configuration, resolved once (ric_bringup.run_config): a params file that sets
 nothing is the schema's defaults; a params file's value wins over the scenario's, the
 command line's over both; the resolved values are those the nodes set themselves up with
-(ric_bringup.inproc.build, the nodes' own start-up); config.yaml round-trips; per-joint
+(ric_bringup.running.inproc.build, the nodes' own start-up); config.yaml round-trips; per-joint
 values written as maps by joint name become the arrays the nodes take, and a map that names
 a joint the arm lacks, or misses one, is refused naming it. The consumers of a run's
 config.yaml: test_run_config_consumers.py."""
@@ -16,9 +16,9 @@ import ric_msgs_py as contract
 from ric_bringup import run_config
 from ric_bringup.config import load_config
 from ric_bringup.errors import RunError
-from ric_bringup.inproc import build
 from ric_bringup.run_config import RunConfig, joint_maps_to_arrays, resolve
-from ric_bringup.scenarios import prepare_config, scenario_names, scenario_path
+from ric_bringup.running.inproc import build
+from ric_bringup.running.scenarios import prepare_config, scenario_names, scenario_path
 from ric_controller.core import TASK_GAINS
 from ric_controller.model import RobotModel
 from ric_controller.node_params import controller_params

@@ -27,7 +27,7 @@ def _file(tmp_path, name: str, data: dict):
 def probe_run(tmp_path_factory):
     """An in-process run of the paper's crank whose params file names another posture and
     another end-effector (a probe behind link 4, its tip at the crank handle)."""
-    from ric_bringup.orchestrator import run
+    from ric_bringup.running.orchestrator import run
 
     tmp = tmp_path_factory.mktemp("probe_run")
     over = _file(
@@ -66,7 +66,7 @@ def test_a_run_writes_its_configuration_beside_its_params_file(probe_run):
 
 
 def test_the_plots_take_the_runs_end_effector_and_posture(probe_run):
-    from ric_bringup.plots import load_run
+    from ric_bringup.analysis.plots import load_run
 
     out, _ = probe_run
     run = load_run(out)
@@ -88,8 +88,8 @@ def test_the_consumers_read_the_folders_configuration(probe_run, tmp_path):
     it, not the params file."""
     import shutil
 
-    from ric_bringup.metrics import metrics_from_recording
-    from ric_bringup.plots import load_run
+    from ric_bringup.analysis.metrics import metrics_from_recording
+    from ric_bringup.analysis.plots import load_run
 
     out, m = probe_run
     copy = tmp_path / "copy"

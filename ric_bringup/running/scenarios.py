@@ -16,9 +16,9 @@ from pathlib import Path
 
 from ric_msgs_py.params import ParamSpec
 
-from .config import _flatten, _sections, _set, load_config
-from .errors import RunError
-from .paths import DEFAULT_CONFIG, SCENARIO_DIR
+from ..config import _flatten, _sections, _set, load_config
+from ..errors import RunError
+from ..paths import DEFAULT_CONFIG, SCENARIO_DIR
 
 DEFAULT_SCENARIO = "paper"
 RUN_SECTION = "ric_run"
@@ -96,7 +96,7 @@ def layer(base: dict, overlay: dict) -> dict:
     sections set in ``base`` where that section's nodes read it, so the overlay's values
     win, as a second ``--params-file`` does in ROS 2. A copy; RunError when a later
     section of ``base`` would still win over one (:func:`config._set`)."""
-    from .run_config import flatten_params
+    from ..run_config import flatten_params
 
     out = copy.deepcopy(base)
     for section, params in _sections(overlay):
@@ -172,7 +172,7 @@ def prepare_config(
     for node, values in (params or {}).items():
         for name, value in values.items():
             _set(cfg, node, name, copy.deepcopy(value))  # no YAML aliases: rcl refuses them
-    from .run_config import joint_maps_to_arrays
+    from ..run_config import joint_maps_to_arrays
 
     # the nodes take per-joint arrays: a map by joint name becomes one, in the arm's order
     return joint_maps_to_arrays(cfg)

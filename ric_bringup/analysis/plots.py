@@ -21,11 +21,11 @@ def load_run(recording: str | Path, params_file: dict | None = None) -> dict:
     params file); ``ctl``, ``sim``: every parameter of each node, as dicts."""
     import ric_msgs_py as contract
 
+    from ..record.monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
+    from ..record.recording import deserialize, read_recording
+    from ..record.recording_series import recording_params
+    from ..run_config import run_config_of
     from .metrics import impedance_residual
-    from .monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
-    from .recording import deserialize, read_recording
-    from .recording_series import recording_params
-    from .run_config import run_config_of
 
     topics, meta = read_recording(recording)
     msgs = {t: deserialize(topics, t) for t in (*STEP_TOPICS, contract.DIAGNOSTICS, DISTURBANCE)}
@@ -62,7 +62,7 @@ def tf_chain(topics: dict, ee_frame: str) -> dict | None:
     None for a recording without them (older runs)."""
     from ric_state_publisher.core import Transform, chain
 
-    from .bag import typestore
+    from ..record.bag import typestore
 
     if "/tf" not in topics or "/tf_static" not in topics:
         return None
