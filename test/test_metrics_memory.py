@@ -113,6 +113,7 @@ def test_a_run_that_keeps_metrics_only_writes_no_bag(tmp_path):
     metrics = run(out=tmp_path / "metrics", keep="metrics", **kw)
     nothing = run(out=tmp_path / "none", keep="none", **kw)
     assert sorted(p.name for p in (tmp_path / "metrics").iterdir()) == [
+        "config.yaml",
         "metrics.json",
         "params.yaml",
     ]

@@ -118,4 +118,5 @@ def test_a_two_node_ray_cluster_gives_the_local_engines_table(tmp_path):
     for row in ray_runs:  # each run's files reached the driver's folder
         run_dir = Path(row["params_file"]).parent
         assert run_dir.parent == tmp_path / "ray-runs" / "runs"
-        assert sorted(p.name for p in run_dir.iterdir()) == ["metrics.json", "params.yaml"]
+        names = sorted(p.name for p in run_dir.iterdir())
+        assert names == ["config.yaml", "metrics.json", "params.yaml"]

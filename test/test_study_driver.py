@@ -261,7 +261,11 @@ def test_a_runs_small_files_reach_the_drivers_folder_and_none_stay_where_it_ran(
     rows = run_study(spec, tmp_path / "s", engine, progress=_quiet)
     assert not rows[0]["error"], rows[0]["error"]
     run_dir = tmp_path / "s" / "runs" / rows[0]["run_id"]
-    assert sorted(p.name for p in run_dir.iterdir()) == ["metrics.json", "params.yaml"]
+    assert sorted(p.name for p in run_dir.iterdir()) == [
+        "config.yaml",
+        "metrics.json",
+        "params.yaml",
+    ]
     assert rows[0]["params_file"] == str(run_dir / "params.yaml")
     assert read_table(tmp_path / "s" / TABLE)[0]["params_file"] == str(run_dir / "params.yaml")
     from ric_bringup.studies.study import _scratch
@@ -280,6 +284,7 @@ def test_a_bag_goes_to_the_shared_path_the_spec_names_and_back_without_one(tmp_p
     bag = sorted(p.name for p in (shared / rid).iterdir())
     assert "metadata.yaml" in bag and any(n.endswith(".mcap") for n in bag)
     assert sorted(p.name for p in (tmp_path / "s" / "runs" / rid).iterdir()) == [
+        "config.yaml",
         "metrics.json",
         "params.yaml",
     ]
@@ -289,7 +294,7 @@ def test_a_bag_goes_to_the_shared_path_the_spec_names_and_back_without_one(tmp_p
     rows = run_study(plain, tmp_path / "p", RemoteLike(), progress=_quiet)
     back = tmp_path / "p" / "runs" / rows[0]["run_id"]
     names = sorted(p.name for p in back.iterdir())
-    assert {"metadata.yaml", "metrics.json", "params.yaml"} <= set(names)
+    assert {"config.yaml", "metadata.yaml", "metrics.json", "params.yaml"} <= set(names)
     assert any(n.endswith(".mcap") and (back / n).stat().st_size > 1000 for n in names)
 
 
