@@ -169,7 +169,7 @@ def test_a_study_keeps_what_its_record_says_and_the_same_table(tmp_path):
         )
         if record == "none":
             assert all(r["params_file"] == "" for r in rows)
-    assert files[None] == sorted(["metrics.json", "params.yaml"] * 2)
+    assert files[None] == sorted(["config.yaml", "metrics.json", "params.yaml"] * 2)
     assert "metadata.yaml" in files["bag"] and "metrics.json" in files["bag"]
     assert files["none"] == []
     for record in ("bag", "none"):
