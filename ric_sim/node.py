@@ -25,8 +25,12 @@ Commands: ``command_interface: joint_state`` (above) or ``forward_effort``, as a
 JointGroupEffortController takes them (std_msgs/Float64MultiArray on ``command_topic``, in
 the order of ``command_joints``; realtime only): a message of the wrong size or with a
 non-finite value is dropped and counted, and zero torque is applied once no command came
-for ``command_timeout_s`` (wall clock) instead of the ``watchdog_s`` rule. Every topic name
-is relative, so the node's namespace moves them; ``publish_clock: false`` leaves /clock out.
+for ``command_timeout_s`` (wall clock) instead of the ``watchdog_s`` rule. A forward
+command has no stamp: which state it answered comes from the controller's stamped records
+of what it sent (``ric_controller/torques``, taken while it publishes them), and a step
+that applied a late answer is a missed deadline (:class:`~ric_sim.node_io.LateAnswers`).
+Every topic name is relative, so the node's namespace moves them; ``publish_clock:
+false`` leaves /clock out.
 
 Threads: the control path (commands in, stepping, states out) runs in the process's main
 thread on its own wait set (:class:`~ric_msgs_py.process.ControlInputs`); parameters,
@@ -165,13 +169,16 @@ class SimNode(SimIO, SimReports, Node):
             UInt32, rel(contract.SIM_RESETS), contract.RESET_QOS
         )
         self.resets = 0
+        # Over forward_effort, the controller's stamped torques records too (input 1):
+        # what a stampless command answered (node_io.LateAnswers).
         self.inputs = ControlInputs(
             self,
             [
-                (Float64MultiArray, p["command_topic"], contract.COMMAND_QOS)
-                if self.forward
-                else (JointState, rel(contract.EFFORT_COMMANDS), contract.COMMAND_QOS)
-            ],
+                (Float64MultiArray, p["command_topic"], contract.COMMAND_QOS),
+                (JointState, rel(contract.CONTROLLER_TOPICS["torques"]), contract.STATE_PUB_QOS),
+            ]
+            if self.forward
+            else [(JointState, rel(contract.EFFORT_COMMANDS), contract.COMMAND_QOS)],
             raw=True,
         )
         self.create_service(Trigger, "~/reset", locked(self.lock, self._on_reset))
@@ -236,7 +243,7 @@ class SimNode(SimIO, SimReports, Node):
         # One command per turn: if more are queued, the next wait returns at once (in
         # lockstep one command comes per step, and a take that finds nothing costs as
         # much as one that finds a message).
-        if self.inputs.wait(max_wait_s):
+        if self.inputs.wait(max_wait_s, topics=(0,)):  # the records are taken per tick
             msg = self.inputs.take(0)
             if msg is not None:
                 with self.lock:
@@ -261,6 +268,9 @@ class SimNode(SimIO, SimReports, Node):
         # a command that came while this thread was busy made its deadline
         while (msg := self.inputs.take(0)) is not None:
             self._on_command(msg)
+        if self.forward:
+            while (msg := self.inputs.take(1)) is not None:
+                self._on_torques(msg)
         self._realtime_tick(now)
         return None
 
@@ -317,6 +327,11 @@ class SimNode(SimIO, SimReports, Node):
             self._next_tick += self.period_s
         if not self._answered and self._engaged:
             self._missed_deadline(now)
+        elif self.forward and self._engaged:
+            # a command came, but a forward command may answer an older state: its
+            # record decides (now or at a later tick)
+            for at in self._late_answers.step(self.stamp_ns, self._newest_sent, now):
+                self._missed_deadline(at)
         self._engaged = self._engaged or self._newest is not None
         tau = np.zeros(self.world.m)
         if self._command_fresh(now):
@@ -373,6 +388,7 @@ class SimNode(SimIO, SimReports, Node):
         self.core.reset()
         self._answer, self._newest, self._engaged = None, None, False
         self._next_tick, self._answered = None, True
+        self._late_answers.reset()
         self._publish_wall.clear()
         self._restart_timing()
         self.watchdog_active = False
