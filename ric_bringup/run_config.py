@@ -11,7 +11,7 @@ it, the CLI's values written in: :func:`ric_bringup.running.scenarios.prepare_co
 values written as maps by joint name (:func:`joint_maps_to_arrays`); the schema's defaults
 (the parameter YAML files, through :func:`ric_msgs_py.params.load_schema`); the defaults
 computed at start as the nodes compute them (:func:`ric_controller.core.computed_defaults`
-and the URDF's controlled joints and effort limits). No ROS here.
+and the URDF's controlled joints and effort limits). No node runs here.
 """
 
 from __future__ import annotations
@@ -203,8 +203,6 @@ def declared_values(cfg: dict, node: str, specs) -> dict:
     refused, as the node refuses it) and the spec's checks; a bad one raises
     :class:`ParameterConfigError` naming it. Names the node does not declare are ignored,
     as rclpy ignores them."""
-    from ric_msgs_py.params import ParameterConfigError
-
     from .config import node_params
 
     given = node_params(cfg, node)
@@ -239,12 +237,12 @@ def resolve(cfg: dict) -> RunConfig:
     as ``ric run`` writes it: scenario, params files and CLI values in): each parameter's
     value as the node declares it, its default computed at start as the node computes it
     (the simulator's crank centre through the controller's model: pybullet's forward
-    kinematics, which the simulator uses, agrees with it to 1e-7 m).
+    kinematics, which the simulator uses, agrees with it to 1e-8 m in the paper's
+    scenario; test_run_config.py holds every shipped scenario to 1e-6 m).
     Raises :class:`ric_msgs_py.params.ParameterConfigError` naming a value a node would
     refuse, ValueError (:class:`ric_bringup.errors.RunError`) for a bad per-joint map."""
     from ric_controller.core import check_params, computed_defaults, crank_centre
     from ric_controller.node_params import arm_params, model_from_params, shared_params
-    from ric_msgs_py.params import ParameterConfigError
     from ric_msgs_py.robot import SHARED_PARAMS
     from ric_sim.environment import load_environment
     from ric_sim.node_params import SIM_PARAMS
@@ -289,7 +287,7 @@ def from_values(cfg: dict, ctl: dict, sim: dict) -> RunConfig:
     """The configuration of the params file ``cfg`` whose nodes declared the values
     ``ctl`` and ``sim`` ({name: value}, computed defaults filled in: as
     :func:`ric_bringup.running.inproc.build` sets the nodes up, or :func:`resolve`)."""
-    from ric_msgs_py.robot_folders import DEFAULT_ROBOT, is_robot_name
+    from ric_controller.node_params import robot_of
 
     from .config import node_params
 
@@ -298,7 +296,7 @@ def from_values(cfg: dict, ctl: dict, sim: dict) -> RunConfig:
     url = ctl["urdf_path"]
     robot = RobotConfig(
         urdf_path=url,
-        robot=(url or DEFAULT_ROBOT) if not url or is_robot_name(url) else "",
+        robot=robot_of(url),
         ee_link=ctl["ee_link"],
         joints=tuple(ctl["controlled_joints"]),
         initial_joint_angles_deg=tuple(float(v) for v in ctl["initial_joint_angles_deg"]),
