@@ -9,7 +9,7 @@ import pytest
 import ric_msgs_py as contract
 from ric_bringup.analysis.metrics import RIPPLE_LIMIT_NM, compute_metrics, torque_stability
 from ric_bringup.record.monitor import series_from_records
-from ric_bringup.run_config import resolve
+from ric_bringup.running.run_config import resolve
 from ric_bringup.running.scenarios import prepare_config
 
 RATE_HZ = 1000.0

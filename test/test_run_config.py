@@ -13,11 +13,11 @@ import pytest
 import yaml
 
 import ric_msgs_py as contract
-from ric_bringup import run_config
 from ric_bringup.config import load_config
 from ric_bringup.errors import RunError
-from ric_bringup.run_config import RunConfig, joint_maps_to_arrays, resolve
+from ric_bringup.running import run_config
 from ric_bringup.running.inproc import build
+from ric_bringup.running.run_config import RunConfig, joint_maps_to_arrays, resolve
 from ric_bringup.running.scenarios import prepare_config, scenario_names, scenario_path
 from ric_controller.core import TASK_GAINS
 from ric_controller.model import RobotModel

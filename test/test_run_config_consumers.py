@@ -10,9 +10,9 @@ import pytest
 import yaml
 
 import ric_msgs_py as contract
-from ric_bringup import run_config
 from ric_bringup.config import load_config
-from ric_bringup.run_config import resolve
+from ric_bringup.running import run_config
+from ric_bringup.running.run_config import resolve
 from ric_controller.model import RobotModel
 from ric_msgs_py import robot
 
@@ -27,7 +27,7 @@ def _file(tmp_path, name: str, data: dict):
 def probe_run(tmp_path_factory):
     """An in-process run of the paper's crank whose params file names another posture and
     another end-effector (a probe behind link 4, its tip at the crank handle)."""
-    from ric_bringup.running.orchestrator import run
+    from ric_bringup import run
 
     tmp = tmp_path_factory.mktemp("probe_run")
     over = _file(

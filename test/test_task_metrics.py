@@ -18,7 +18,7 @@ from ric_bringup.analysis.metrics import (
 )
 from ric_bringup.config import load_config
 from ric_bringup.record.monitor import series_from_records
-from ric_bringup.run_config import resolve
+from ric_bringup.running.run_config import resolve
 from ric_bringup.running.scenarios import scenario_path
 from ric_controller.ft_sensor import GRAVITY
 from ric_msgs_py.robot import PROBE_LINK

@@ -541,7 +541,7 @@ def planned_margin(
     lags: np.ndarray | None = None,
 ) -> Margin:
     """The margin at ``postures`` postures evenly in time over ``duration`` [s] of the
-    lockstep run of the params file ``cfg`` (prepared as :func:`orchestrator.run`
+    lockstep run of the params file ``cfg`` (prepared as :func:`ric_bringup.run`
     prepares it), the first at t = 0, the last at the end; or at the times ``at_s`` [s]
     (within the duration) instead. ValueError: no postures, or a duration not above 0.
 
@@ -610,7 +610,7 @@ def margin_of_run(folder: str | Path, postures: int = POSTURES) -> Margin:
     run's with its command lags replayed (:func:`realtime_lags`)."""
     import yaml
 
-    from ..run_config import run_config_of
+    from ..running.run_config import run_config_of
 
     folder = Path(folder)
     cfg = yaml.safe_load((folder / "params.yaml").read_text())
@@ -626,7 +626,7 @@ def realtime_lags(cfg: dict, recording: str | Path | None) -> np.ndarray | None:
     deadline there fails the run's health) or a run without a recording. ValueError: a
     realtime recording whose lags cannot be measured (no states or no commands)."""
     from ..record.bag import bag_file
-    from ..run_config import run_config_of
+    from ..running.run_config import run_config_of
 
     if run_config_of(recording, cfg).sim["mode"] != "realtime":
         return None
@@ -804,7 +804,7 @@ def cli(args) -> int:
     from ric_msgs_py.params import ParameterConfigError
 
     from ..errors import RunError
-    from ..run_config import resolve
+    from ..running.run_config import resolve
     from ..running.scenarios import prepare_config, run_params
 
     started = time.monotonic()

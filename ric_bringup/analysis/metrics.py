@@ -313,7 +313,7 @@ def metrics_from_recording(
     from ..config import node_params
     from ..record.monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
     from ..record.recording import deserialize, read_recording
-    from ..run_config import run_config_of
+    from ..running.run_config import run_config_of
 
     topics, meta = read_recording(path)
     msgs = {

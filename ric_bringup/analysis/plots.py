@@ -24,7 +24,7 @@ def load_run(recording: str | Path, params_file: dict | None = None) -> dict:
     from ..record.monitor import DISTURBANCE, STEP_TOPICS, series_from_messages
     from ..record.recording import deserialize, read_recording
     from ..record.recording_series import recording_params
-    from ..run_config import run_config_of
+    from ..running.run_config import run_config_of
     from .metrics import impedance_residual
 
     topics, meta = read_recording(recording)

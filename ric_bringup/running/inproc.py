@@ -44,7 +44,7 @@ import ric_msgs_py as contract
 from ric_msgs_py import cdr
 from ric_msgs_py.params import ParameterConfigError
 
-from ..run_config import declared_values
+from .run_config import declared_values
 
 
 class _Log:
@@ -328,27 +328,6 @@ class MemoryRecording:
 
     # the stamps [s]: int64 ns times 1e-9, as monitor._stamps_s makes them from the ints
 
-    def metrics(self, duration: float, planned_s: float, recording=None) -> dict:
-        """The run's metrics over [0, ``duration``] of the ``planned_s`` it was to run, as
-        :func:`~ric_bringup.analysis.metrics.metrics_from_recording` gives them from its bag. An
-        in-process run has no reset and no parameter change: no events, one segment."""
-        from ..analysis.control_verdict import guard_events_of, guard_peaks_of
-        from ..analysis.metrics import metrics_from_series
-        from ..config import node_params
-        from ..run_config import run_config_of
-
-        given = {n: node_params(self.cfg, n) for n in ("ric_controller", "ric_sim")}
-        return metrics_from_series(
-            self.series(),
-            run_config_of(recording, self.cfg).params(),  # as a ROS run's bag gives them
-            duration,
-            planned_s,
-            guard_events_of(self.guard),
-            guard_peaks_of(self.diagnostics),
-            None if recording is None else str(recording),
-            given,
-        )
-
 
 class _NoBag:
     """The recorder of a run that keeps no bag: takes every message, writes none."""
@@ -372,7 +351,7 @@ def run_inproc(
     on_warning=None,
     keep: str = "bag",
 ) -> dict:
-    """Run the params file ``cfg`` (prepared as :func:`orchestrator.run` prepares it, with
+    """Run the params file ``cfg`` (prepared as :func:`.orchestrator.execute` prepares it, with
     ``stop_at_s``) for ``duration`` simulated seconds in this process, recording into
     the bag in ``out`` with metadata ``record`` when ``keep`` is ``bag`` (``metrics``:
     no bag, ``params.yaml`` in ``out``; ``none``: no file at all); each set-up warning goes
@@ -414,7 +393,7 @@ def run_inproc(
     if keep != "none":
         out.mkdir(parents=True, exist_ok=True)
         (out / "params.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-        from ..run_config import write_resolved
+        from .run_config import write_resolved
 
         # what both cores start with, resolved as for a ROS run (the same file either way)
         write_resolved(cfg, out)

@@ -96,7 +96,7 @@ def layer(base: dict, overlay: dict) -> dict:
     sections set in ``base`` where that section's nodes read it, so the overlay's values
     win, as a second ``--params-file`` does in ROS 2. A copy; RunError when a later
     section of ``base`` would still win over one (:func:`config._set`)."""
-    from ..run_config import flatten_params
+    from .run_config import flatten_params
 
     out = copy.deepcopy(base)
     for section, params in _sections(overlay):
@@ -159,7 +159,7 @@ def prepare_config(
     layered over it: :func:`load_run_config`) with mode, simulation mode and
     ``params`` ({node: {dotted name: value}}) written in, and every per-joint value
     written as a map by joint name made the array the nodes take
-    (:func:`ric_bringup.run_config.joint_maps_to_arrays`; RunError for a map that names a
+    (:func:`ric_bringup.running.run_config.joint_maps_to_arrays`; RunError for a map that names a
     joint the arm does not control, or misses one)."""
     if scenario is None:
         cfg = copy.deepcopy(load_config(Path(config or DEFAULT_CONFIG)))
@@ -172,7 +172,7 @@ def prepare_config(
     for node, values in (params or {}).items():
         for name, value in values.items():
             _set(cfg, node, name, copy.deepcopy(value))  # no YAML aliases: rcl refuses them
-    from ..run_config import joint_maps_to_arrays
+    from .run_config import joint_maps_to_arrays
 
     # the nodes take per-joint arrays: a map by joint name becomes one, in the arm's order
     return joint_maps_to_arrays(cfg)

@@ -171,8 +171,8 @@ class RunConfig:
         path = Path(folder) / CONFIG_FILE
         head = (
             "# The run's configuration as both nodes started with it: every parameter, "
-            "given or default\n# (ric_bringup.run_config; params.yaml is what the nodes were "
-            "given).\n"
+            "given or default\n# (ric_bringup.running.run_config; params.yaml is what the "
+            "nodes were given).\n"
         )
         path.write_text(head + yaml.safe_dump(self.to_data(), sort_keys=False))
         return path
@@ -203,7 +203,7 @@ def declared_values(cfg: dict, node: str, specs) -> dict:
     refused, as the node refuses it) and the spec's checks; a bad one raises
     :class:`ParameterConfigError` naming it. Names the node does not declare are ignored,
     as rclpy ignores them."""
-    from .config import node_params
+    from ..config import node_params
 
     given = node_params(cfg, node)
     values = {}
@@ -289,7 +289,7 @@ def from_values(cfg: dict, ctl: dict, sim: dict) -> RunConfig:
     :func:`ric_bringup.running.inproc.build` sets the nodes up, or :func:`resolve`)."""
     from ric_controller.node_params import robot_of
 
-    from .config import node_params
+    from ..config import node_params
 
     ctl_node, sim_node = contract.CONTROLLER_NODE, contract.SIM_NODE
     given = {node: node_params(cfg, node) for node in (ctl_node, sim_node)}
@@ -359,8 +359,8 @@ def joint_maps_to_arrays(cfg: dict) -> dict:
     map that names a joint the arm does not control, or misses one."""
     import copy
 
-    from .config import PARAMS_KEY
-    from .errors import RunError
+    from ..config import PARAMS_KEY
+    from ..errors import RunError
 
     found: list[tuple[dict, str]] = []
 
@@ -394,8 +394,8 @@ def _controlled_joints(cfg: dict, maps: list[tuple[dict, str]]) -> list[str]:
     section would otherwise read as parameters ``weight.joint1``, ...)."""
     from ric_msgs_py import robot
 
-    from .config import node_params
-    from .errors import RunError
+    from ..config import node_params
+    from ..errors import RunError
 
     saved = [(d, k, d.pop(k)) for d, k in maps]
     try:
