@@ -115,6 +115,7 @@ def test_a_run_that_keeps_metrics_only_writes_no_bag(tmp_path):
     metrics = run(out=tmp_path / "metrics", keep="metrics", **kw)
     nothing = run(out=tmp_path / "none", keep="none", **kw)
     assert sorted(p.name for p in (tmp_path / "metrics").iterdir()) == [
+        "config.yaml",
         "metrics.json",
         "params.yaml",
     ]
@@ -170,7 +171,7 @@ def test_a_study_keeps_what_its_record_says_and_the_same_table(tmp_path):
         )
         if record == "none":
             assert all(r["params_file"] == "" for r in rows)
-    assert files[None] == sorted(["metrics.json", "params.yaml"] * 2)
+    assert files[None] == sorted(["config.yaml", "metrics.json", "params.yaml"] * 2)
     assert "metadata.yaml" in files["bag"] and "metrics.json" in files["bag"]
     assert files["none"] == []
     for record in ("bag", "none"):
