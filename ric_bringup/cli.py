@@ -525,7 +525,7 @@ def _params(args) -> int:
 
 def _sweep(args) -> int:
     from .errors import RunError
-    from .studies.study import engine_of
+    from .studies.engines import engine_of
     from .studies.sweep import FACTOR, MODE_AXIS, PROJECTIONS, cell_name, parse_axis, sweep
 
     try:
@@ -856,7 +856,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _run_config(sw)
     sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
-    from .studies.study import add_engine_options
+    from .studies.engines import add_engine_options
 
     add_engine_options(sw, out_default=None, jobs=False)  # --engine, --address, --transport
     sw.set_defaults(func=_sweep)

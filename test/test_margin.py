@@ -193,7 +193,8 @@ def test_without_a_margin_the_signals_decide(tmp_path):
 
 # -- studies and tunes ---------------------------------------------------------------------
 def test_a_study_with_margin_has_its_columns(tmp_path):
-    from ric_bringup.studies.study import inproc_runner, load_spec, settings_of
+    from ric_bringup.studies.runners import inproc_runner
+    from ric_bringup.studies.spec import load_spec, settings_of
 
     path = tmp_path / "s.yaml"
     path.write_text(

@@ -147,7 +147,10 @@ grid:
 
 
 def test_a_study_keeps_what_its_record_says_and_the_same_table(tmp_path):
-    from ric_bringup.studies.study import LocalEngine, inproc_runner, load_spec, run_study
+    from ric_bringup.studies.engines import LocalEngine
+    from ric_bringup.studies.runners import inproc_runner
+    from ric_bringup.studies.spec import load_spec
+    from ric_bringup.studies.study import run_study
 
     tables, files = {}, {}
     for record in (None, "bag", "none"):  # None: the default, metrics
@@ -182,7 +185,7 @@ def test_a_study_keeps_what_its_record_says_and_the_same_table(tmp_path):
 
 
 def test_a_study_spec_with_an_unknown_record_is_refused(tmp_path):
-    from ric_bringup.studies.study import load_spec
+    from ric_bringup.studies.spec import load_spec
 
     spec_file = tmp_path / "bad.yaml"
     spec_file.write_text(STUDY + "record: all\n")

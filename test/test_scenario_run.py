@@ -39,7 +39,8 @@ def test_the_run_sends_the_scenarios_target_and_lasts_its_duration(tmp_path):
 
 
 def test_a_study_runs_its_scenario(tmp_path):
-    from ric_bringup.studies.study import inproc_runner, load_spec
+    from ric_bringup.studies.runners import inproc_runner
+    from ric_bringup.studies.spec import load_spec
 
     scenario = tmp_path / "short_paper.yaml"
     scenario.write_text(

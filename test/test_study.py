@@ -9,15 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from ric_bringup.studies.study import (
-    LocalEngine,
-    check_runner,
-    expand,
-    load_spec,
-    read_table,
-    run_study,
-    summary,
-)
+from ric_bringup.studies.engines import LocalEngine
+from ric_bringup.studies.runners import check_runner
+from ric_bringup.studies.spec import expand, load_spec
+from ric_bringup.studies.study import run_study
+from ric_bringup.studies.summaries import summary
+from ric_bringup.studies.table import read_table
 
 
 def _spec(tmp_path: Path, body: str):
@@ -157,7 +154,7 @@ def test_ray_gives_the_same_table_as_local_processes_and_stays_on_loopback(tmp_p
 
 
 def test_the_summary_has_a_row_per_cell_with_the_tables_means(tmp_path):
-    from ric_bringup.studies.study import write_summary
+    from ric_bringup.studies.summaries import write_summary
 
     spec = _spec(tmp_path, SPEC)
     rows = run_study(
@@ -179,7 +176,7 @@ def test_the_summary_has_a_row_per_cell_with_the_tables_means(tmp_path):
 def test_the_figure_draws_a_study_with_metrics_and_skips_a_check_study(tmp_path):
     from PIL import Image
 
-    from ric_bringup.studies.study import write_figure
+    from ric_bringup.studies.summaries import write_figure
 
     spec = _spec(tmp_path, SPEC)
     rows = expand(spec)
@@ -266,7 +263,7 @@ def test_a_scenario_both_axis_and_setting_or_drawn_is_refused(tmp_path, body):
 
 
 def test_a_scenario_that_does_not_exist_is_refused_before_any_run(tmp_path):
-    from ric_bringup.studies.study import inproc_runner
+    from ric_bringup.studies.runners import inproc_runner
 
     spec = _spec(tmp_path, SPEC.replace("grid:\n", "grid:\n      scenario: [paper, nosuch]\n"))
     with pytest.raises(ValueError, match="nosuch"):
@@ -307,7 +304,7 @@ def _two_kinds(spec):
 
 
 def test_a_two_scenario_summary_has_each_scenarios_own_columns_and_stable_count(tmp_path):
-    from ric_bringup.studies.study import write_summary
+    from ric_bringup.studies.summaries import write_summary
 
     spec = _spec(tmp_path, TWO)
     text = write_summary(spec, _two_kinds(spec), tmp_path).read_text()
@@ -323,7 +320,7 @@ def test_a_two_scenario_summary_has_each_scenarios_own_columns_and_stable_count(
 def test_a_two_scenario_figure_has_a_panel_pair_per_scenario(tmp_path):
     from PIL import Image
 
-    from ric_bringup.studies.study import write_figure
+    from ric_bringup.studies.summaries import write_figure
 
     one = _spec(tmp_path, SPEC)
     table = [r for r in _two_kinds(_spec(tmp_path, TWO)) if r["scenario"] == "paper"]

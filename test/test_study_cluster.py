@@ -16,7 +16,7 @@ import pytest
 from procs import RIC
 from raycluster import Cluster, nodes_alive
 
-from ric_bringup.studies.study import read_table
+from ric_bringup.studies.table import read_table
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -15,17 +15,11 @@ from pathlib import Path
 
 import pytest
 
-from ric_bringup.studies.study import (
-    TABLE,
-    InlineEngine,
-    LocalEngine,
-    TableWriter,
-    check_runner,
-    load_spec,
-    read_table,
-    run_study,
-    windowed,
-)
+from ric_bringup.studies.engines import InlineEngine, LocalEngine, windowed
+from ric_bringup.studies.runners import check_runner
+from ric_bringup.studies.spec import load_spec
+from ric_bringup.studies.study import run_study
+from ric_bringup.studies.table import TABLE, TableWriter, read_table
 
 
 def _spec(tmp_path: Path, body: str, name: str = "spec.yaml"):
@@ -150,7 +144,10 @@ def test_a_damaged_record_in_the_middle_is_an_error_not_a_silent_loss(tmp_path):
 KILLER = """
 import os, signal, sys
 from pathlib import Path
-from ric_bringup.studies.study import InlineEngine, check_runner, load_spec, run_study
+from ric_bringup.studies.engines import InlineEngine
+from ric_bringup.studies.runners import check_runner
+from ric_bringup.studies.spec import load_spec
+from ric_bringup.studies.study import run_study
 
 def runner(row, spec, out_dir):
     # the 8th run of this process never ends: the driver is killed in it
@@ -264,7 +261,7 @@ def test_a_runs_small_files_reach_the_drivers_folder_and_none_stay_where_it_ran(
     assert sorted(p.name for p in run_dir.iterdir()) == ["metrics.json", "params.yaml"]
     assert rows[0]["params_file"] == str(run_dir / "params.yaml")
     assert read_table(tmp_path / "s" / TABLE)[0]["params_file"] == str(run_dir / "params.yaml")
-    from ric_bringup.studies.study import _scratch
+    from ric_bringup.studies.runners import _scratch
 
     assert _files(scratch) == [] and _files(_scratch()) == []  # nothing left where it ran
     if isinstance(engine, LocalEngine):  # its worker ended: its scratch folder with it
@@ -312,7 +309,7 @@ def leaky_runner(row, spec, out_dir):
 
 
 def test_no_file_is_left_where_a_run_failed(tmp_path):
-    from ric_bringup.studies.study import _scratch
+    from ric_bringup.studies.runners import _scratch
 
     spec = _spec(tmp_path, BIG.format(n=3))
     rows = run_study(spec, tmp_path / "s", InlineEngine(), leaky_runner, _quiet)
@@ -332,7 +329,7 @@ def test_the_driver_bench_reports_one_row_per_run_first_and_last():
 def test_the_scratch_folders_of_ended_processes_are_removed(tmp_path, monkeypatch):
     import tempfile
 
-    from ric_bringup.studies import study
+    from ric_bringup.studies import runners
 
     ended = subprocess.Popen(["true"])
     ended.wait()
@@ -341,7 +338,7 @@ def test_the_scratch_folders_of_ended_processes_are_removed(tmp_path, monkeypatc
     (base / str(ended.pid) / "left.json").write_text("{}")
     (base / str(os.getppid())).mkdir()  # a live process's: kept
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    monkeypatch.setattr(study, "_SCRATCH", {})
-    mine = study._scratch()
+    monkeypatch.setattr(runners, "_SCRATCH", {})
+    mine = runners._scratch()
     assert mine == base / str(os.getpid()) and mine.is_dir()
     assert sorted(p.name for p in base.iterdir()) == sorted([str(os.getpid()), str(os.getppid())])

@@ -9,14 +9,10 @@ import textwrap
 
 from procs import RIC
 
-from ric_bringup.studies.study import (
-    KEEP,
-    LocalEngine,
-    flatten,
-    inproc_runner,
-    load_spec,
-    run_study,
-)
+from ric_bringup.studies.engines import LocalEngine
+from ric_bringup.studies.runners import KEEP, flatten, inproc_runner
+from ric_bringup.studies.spec import load_spec
+from ric_bringup.studies.study import run_study
 
 
 def test_an_inproc_study_row_is_the_inproc_run_of_its_params_file(tmp_path):
@@ -92,7 +88,8 @@ def test_a_study_over_two_scenarios_runs_each_row_in_its_own(tmp_path):
     pose task) with its own metrics, its ``factor`` scales that scenario's weighted joints
     (the paper's 1 and 4, the iiwa's 3), the summary has a table of each kind, and the
     study started again runs nothing."""
-    from ric_bringup.studies.study import read_table, write_summary
+    from ric_bringup.studies.summaries import write_summary
+    from ric_bringup.studies.table import read_table
 
     spec_file = tmp_path / "spec.yaml"
     spec_file.write_text(textwrap.dedent(TWO_SCENARIOS))

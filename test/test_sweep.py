@@ -183,8 +183,8 @@ def test_a_sweep_is_a_study_started_again_it_runs_only_the_cells_it_lacks(tmp_pa
     the same; the unclamped parameters reach every run through the study."""
     import csv
 
-    from ric_bringup.studies.study import read_table
     from ric_bringup.studies.sweep import sweep
+    from ric_bringup.studies.table import read_table
 
     axes = [("factor", [1.0, 3.0]), ("ric_controller.mode", ["ric"])]
     told = []
@@ -230,8 +230,8 @@ def test_a_sweep_of_a_scenario_is_a_study_of_its_runs_scaling_its_weighted_joint
     in-process run of an environment without a crank fails in ric_bringup/running/inproc.py."""
     import csv
 
-    from ric_bringup.studies.study import read_table
     from ric_bringup.studies.sweep import sweep
+    from ric_bringup.studies.table import read_table
 
     axes = [("factor", [1.0, 4.0]), ("ric_controller.mode", ["consistent"])]
 

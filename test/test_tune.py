@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from ric_bringup.studies.study import LocalEngine, read_table
+from ric_bringup.studies.engines import LocalEngine
+from ric_bringup.studies.table import read_table
 from ric_bringup.studies.tune import (
     feasible,
     load_tune,
@@ -174,7 +175,7 @@ def test_a_tune_on_ray_gives_the_local_engines_table_and_best(tmp_path):
     here = Path(__file__).parent
     code = textwrap.dedent(f"""
         import json
-        from ric_bringup.studies.study import RayEngine
+        from ric_bringup.studies.engines import RayEngine
         from ric_bringup.studies.tune import load_tune, run_tune
         from test_tune import synthetic_runner
         r = run_tune(load_tune({str(tmp_path / "tune.yaml")!r}), {str(tmp_path / "ray")!r},

@@ -9,17 +9,11 @@ import math
 
 import pytest
 
-from ric_bringup.studies import study
+from ric_bringup.studies import runners, summaries
 from ric_bringup.studies.compare import compare_table
-from ric_bringup.studies.study import (
-    flatten,
-    joint_label,
-    joints_text,
-    scaled_gains,
-    summary_metrics,
-    weighted_joints,
-    weighted_names,
-)
+from ric_bringup.studies.runners import flatten
+from ric_bringup.studies.spec import scaled_gains, weighted_joints
+from ric_bringup.studies.summaries import joint_label, joints_text, summary_metrics, weighted_names
 from ric_bringup.studies.sweep import _typed, judge, sweep_table
 
 IIWA = [f"lbr_iiwa_joint_{i}" for i in range(1, 8)]
@@ -134,7 +128,7 @@ def test_a_sweep_row_of_the_paper_keeps_its_columns():
 
 def _study_rows(names: list[str], held: list[str]) -> list[dict]:
     """Study rows of crank runs as _run_row keeps their metrics, flattened."""
-    keep = study.KEEP + ("posture_error_max_deg",)
+    keep = runners.KEEP + ("posture_error_max_deg",)
     rows = []
     for i, mode in enumerate(("ric", "consistent")):
         m = crank_metrics(names, held, 1.0 + i)
@@ -153,14 +147,14 @@ def test_a_study_summary_shows_the_weighted_joints_excursion():
     assert [c for c in cols if c.startswith("joint_excursion")] == [
         "joint_excursion_deg.lbr_iiwa_joint_3"
     ]
-    held = study.FIGURE_KINDS[0][2]
-    assert study._weighted(rows[1], held) == 6.0  # joint 3's excursion, scale 2
+    held = summaries.FIGURE_KINDS[0][2]
+    assert summaries._weighted(rows[1], held) == 6.0  # joint 3's excursion, scale 2
     paper = _study_rows(PAPER, ["joint1", "joint4"])
     assert [c for c in summary_metrics(paper) if c.startswith("joint_")] == [
         "joint_excursion_deg.joint1",
         "joint_excursion_deg.joint4",
     ]
-    assert study._weighted(paper[0], held) == 4.0
+    assert summaries._weighted(paper[0], held) == 4.0
 
 
 def test_a_row_read_back_from_a_table_has_its_weighted_joints_where_it_has_values():
@@ -171,7 +165,7 @@ def test_a_row_read_back_from_a_table_has_its_weighted_joints_where_it_has_value
     # a row without posture error (a table written before it was kept): every joint
     old = {k: v for k, v in row.items() if not k.startswith("posture_error")}
     assert weighted_names(old) == IIWA
-    assert math.isnan(study._weighted({}, study.FIGURE_KINDS[0][2]))
+    assert math.isnan(summaries._weighted({}, summaries.FIGURE_KINDS[0][2]))
 
 
 @pytest.mark.parametrize("names", [IIWA, PAPER])

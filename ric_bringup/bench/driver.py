@@ -20,7 +20,10 @@ random:
 
 
 def _one(n: int, engine, out: Path) -> dict:
-    from ..studies.study import TABLE, TableWriter, check_runner, load_spec, run_study
+    from ..studies.runners import check_runner
+    from ..studies.spec import load_spec
+    from ..studies.study import run_study
+    from ..studies.table import TABLE, TableWriter
 
     spec_file = out / f"spec{n}.yaml"
     spec_file.write_text(SPEC.format(n=n))
@@ -62,7 +65,7 @@ def _one(n: int, engine, out: Path) -> dict:
 def bench_driver(sizes=SIZES, local: bool = True, progress=print) -> list[dict]:
     """Per-run cost of the driver for studies of each size: on the inline engine and, with
     ``local``, on the local engine (one worker per core)."""
-    from ..studies.study import InlineEngine, LocalEngine
+    from ..studies.engines import InlineEngine, LocalEngine
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="ric-bench-driver-") as tmp:

@@ -27,7 +27,7 @@ def _engine_rates(engine, runs: int, duration: float, out: Path, progress) -> di
     """Runs per second of ``engine`` on batches of ``runs`` in-process paper runs: the
     first batch on fresh workers (``cold``: each pays its imports, model and world), the
     second on the same workers (``warm``); and the engine's start-up [s]."""
-    from ..studies.study import inproc_runner
+    from ..studies.runners import inproc_runner
 
     spec = {"config": None, "duration": duration}
     r: dict = {"workers": engine.jobs}
@@ -66,7 +66,7 @@ def bench_study(
     per second of batches of ``runs`` such runs on the local
     engine (one worker per core) and on a local Ray of 1 and of 2 workers."""
     from ..running.orchestrator import run
-    from ..studies.study import LocalEngine, RayEngine
+    from ..studies.engines import LocalEngine, RayEngine
 
     r: dict = {"duration_s": duration, "runs_per_batch": runs, "rounds": rounds}
     with tempfile.TemporaryDirectory(prefix="ric-bench-study-") as tmp:

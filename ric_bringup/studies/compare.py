@@ -53,7 +53,7 @@ def crank_rows(m: dict) -> tuple:
     """The rows of a polar (crank) run's table, the paper's (``m``: one mode's metrics,
     for the arm's joint names): the crank's, each joint's excursion, the torque's and the
     impedance residual's."""
-    from .study import joint_label  # the paper's joint1 as "joint 1", as it always was
+    from .summaries import joint_label
 
     return CRANK_ROWS + tuple(_excursion_rows(m, joint_label)) + CRANK_TAIL_ROWS
 

@@ -5,7 +5,7 @@ see :func:`ric_bringup.analysis.metrics.torque_stability`).
 An axis is a parameter of either node, ``ric_sim.NAME`` or ``ric_controller.NAME``, with
 the values to take, or ``factor``: the desired joint impedance of the joints the weighting
 W favours (the paper's joints 1 and 4, a scenario's weighted joints:
-:func:`~ric_bringup.studies.study.weighted_joints`) scaled, M_j* and K_j* by the factor and B_j*
+:func:`~ric_bringup.studies.spec.weighted_joints`) scaled, M_j* and K_j* by the factor and B_j*
 by its square root (so the joints' natural frequency stays the same; their damping ratio
 B/(2 sqrt(K M)) falls by the factor's square root). The default study is ``factor`` ×
 ``ric_controller.mode`` (the two projections): what "very large" joint impedance buys.
@@ -26,21 +26,20 @@ import math
 import re
 from pathlib import Path
 
-from .study import (
+from .engines import LocalEngine
+from .runners import run_metrics
+from .spec import (
     FACTOR,
-    LocalEngine,
     StudySpec,
     base_params,
     expand,
-    joint_label,
-    joints_text,
     params_of,
-    run_metrics,
-    run_rows,
     scaled_gains,  # noqa: F401  (the sweep's factor, where it always was)
     settings_of,
     weighted_joints,
 )
+from .summaries import joint_label, joints_text
+from .table import run_rows
 
 PROJECTIONS = ("ric", "consistent")
 DEFAULT_FACTORS = (1.0, 3.0, 10.0, 30.0, 50.0, 100.0)

@@ -48,21 +48,11 @@ import numpy as np
 import yaml
 
 from ..errors import RunError
-from .study import (
-    RUNNERS,
-    TABLE,
-    _check_name,
-    _number,
-    add_engine_options,
-    base_params,
-    check_margin,
-    engine_of,
-    inproc_runner,
-    params_of,
-    run_id,
-    run_rows,
-    settings_of,
-)
+from .engines import add_engine_options, engine_of
+from .runners import RUNNERS, inproc_runner
+from .spec import _check_name, base_params, check_margin, params_of, run_id, settings_of
+from .summaries import _number
+from .table import TABLE, run_rows
 
 ERR_SPEC = "tune spec {path}: {reason}"
 ERR_RANGE = (
