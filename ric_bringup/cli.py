@@ -435,7 +435,8 @@ def _metrics(args) -> int:
     m.setdefault("wall_time_s", float("nan"))
     m.setdefault("realtime_factor", float("nan"))
     rec = Path(args.recording)
-    from .analysis.margin import saved_margin, verdict
+    from .analysis.margin_cli import saved_margin
+    from .analysis.margin_verdict import verdict
 
     verdict(m, saved_margin(rec))  # the margin its run computed, when it did
     out = (
@@ -729,8 +730,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="do not draw the figures nor the animation (ric plot draws them later)",
     )
-    from .analysis.margin import add_parser as margin_parser
-    from .analysis.margin import add_run_options as margin_options
+    from .analysis.margin_cli import add_parser as margin_parser
+    from .analysis.margin_cli import add_run_options as margin_options
 
     margin_options(r)
     r.add_argument(

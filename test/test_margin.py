@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from ric_bringup.analysis import margin as mg
+from ric_bringup.analysis import margin_fit as fit
 from ric_bringup.running.scenarios import prepare_config
 
 
@@ -22,7 +23,7 @@ def test_decay_factor_of_a_known_exponential():
     the slow one (what dominates at the end)."""
     t = np.arange(1000) * 1e-3
     x = np.exp(-5 * t) * np.sin(2 * np.pi * 7 * t) + 30 * np.exp(-60 * t) * np.sin(90 * t)
-    rho = mg.decay_factor(x[:, None], 10)
+    rho = fit.decay_factor(x[:, None], 10)
     assert math.log(rho) * 1000 == pytest.approx(-5.0, rel=0.03)
 
 
@@ -31,7 +32,7 @@ def test_decay_factor_stops_at_a_noisy_floor():
     rng = np.random.default_rng(1)
     t = np.arange(1000) * 1e-3
     x = np.exp(-30 * t) + 1e-4 * rng.normal(size=t.size)
-    rho = mg.decay_factor(x[:, None], 10)
+    rho = fit.decay_factor(x[:, None], 10)
     assert math.log(rho) * 1000 == pytest.approx(-30.0, rel=0.05)
 
 
@@ -41,9 +42,9 @@ def test_decay_factor_stops_at_a_smooth_creep_far_below():
     part of the start, is one."""
     t = np.arange(1000) * 1e-3
     creep = np.exp(-30 * t) + 1e-4
-    assert math.log(mg.decay_factor(creep[:, None], 10)) * 1000 == pytest.approx(-30, rel=0.05)
+    assert math.log(fit.decay_factor(creep[:, None], 10)) * 1000 == pytest.approx(-30, rel=0.05)
     slow = np.exp(-30 * t) + 0.05 * np.exp(-0.8 * t)
-    assert math.log(mg.decay_factor(slow[:, None], 10)) * 1000 == pytest.approx(-0.8, abs=0.2)
+    assert math.log(fit.decay_factor(slow[:, None], 10)) * 1000 == pytest.approx(-0.8, abs=0.2)
 
 
 def test_identified_radius_of_a_known_map():
@@ -56,7 +57,7 @@ def test_identified_radius_of_a_known_map():
     for _ in range(300):
         x.append(A @ x[-1])
     x = np.array(x) + np.array([1.0, -2.0, 3.0])  # the equilibrium the differences remove
-    assert mg.identified_radius(x) == pytest.approx(0.97, abs=1e-6)
+    assert fit.identified_radius(x) == pytest.approx(0.97, abs=1e-6)
 
 
 # -- known answers of the real loop ------------------------------------------------------
@@ -229,19 +230,20 @@ def test_a_snapshot_of_the_crank_restores_its_run():
     """The postures' states are snapshots (pybullet saveState/restoreState and copies of
     the cores) taken during one planned run: restored, the crank's closed chain goes on
     as the run went on from there (the same states, to rounding)."""
+    from ric_bringup.analysis import margin_replay as replay
     from ric_bringup.running.inproc import build
     from ric_sim.ft_output import ft_output
 
     sim, sim_p, ctl, _ = build(_cfg("paper"))
     try:
         ft, frame = ft_output(sim_p), sim.world.wrench_frame
-        mg._loop(sim, ctl, ft, frame, 700, on_state=lambda s, c: None)
-        snap = mg._snapshot(sim, ctl)
-        mg._loop(sim, ctl, ft, frame, 200, on_state=lambda s, c: None)
+        replay._loop(sim, ctl, ft, frame, 700, on_state=lambda s, c: None)
+        snap = replay._snapshot(sim, ctl)
+        replay._loop(sim, ctl, ft, frame, 200, on_state=lambda s, c: None)
         after = sim.state
-        ctl2 = mg._restore(sim, snap)
+        ctl2 = replay._restore(sim, snap)
         assert sim.k == 700
-        mg._loop(sim, ctl2, ft, frame, 200, on_state=lambda s, c: None)
+        replay._loop(sim, ctl2, ft, frame, 200, on_state=lambda s, c: None)
         assert sim.k == 900
         np.testing.assert_allclose(sim.state.q, after.q, atol=1e-9)
         np.testing.assert_allclose(sim.state.dq, after.dq, atol=1e-7)

@@ -164,7 +164,8 @@ def control_report_of(m: dict, events: list[dict], peaks: dict, ctl: dict) -> di
 def control_verdict(m: dict) -> dict:
     """``control_ok`` and ``control_problems`` of a run's metrics ``m`` from its ``stable``,
     ``task_error`` and ``guard``: computed again whenever ``stable`` changes (the margin's
-    verdict, :func:`ric_bringup.analysis.margin.verdict`, decides it after the recording's)."""
+    verdict, :func:`ric_bringup.analysis.margin_verdict.verdict`, decides it after the
+    recording's)."""
     err, guard = m.get("task_error"), m.get("guard") or {"trips": 0}
     problems = []
     if not m.get("stable", True):

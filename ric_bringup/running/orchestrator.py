@@ -685,7 +685,7 @@ def _finish(
     metrics["health"] = {"signals": signals, "limits": limits}
     metrics["healthy"] = not problems
     metrics["health_problems"] = problems
-    from ..analysis.margin import verdict
+    from ..analysis.margin_verdict import verdict
 
     verdict(metrics, margin)
     if write and margin is not None:
@@ -791,7 +791,7 @@ def format_summary(m: dict) -> str:
                     f"{'stable' if seg['stable'] else 'NOT stable'}"
                 )
             )
-    from ..analysis.margin import summary_line
+    from ..analysis.margin_verdict import summary_line
 
     if summary_line(m):
         lines.append(summary_line(m))
