@@ -91,7 +91,7 @@ def _run_row(row: dict, spec: dict, out_dir: str, transport: str) -> dict:
 def run_metrics(row: dict, spec: dict, out_dir: str, transport: str) -> tuple[dict, Path]:
     """Run a row (lockstep, in ``out_dir/runs/<dir or run id>``, replacing what a run cut
     short left there): all its metrics, and its folder."""
-    from ..running.orchestrator import run
+    from ..analysis.run_metrics import run
 
     run_dir = Path(out_dir) / "runs" / run_dir_name(row)
     if run_dir.exists():  # a run cut short (its row is not in the table): start it afresh

@@ -230,7 +230,7 @@ def scaled_gains(base: dict, factor: float) -> dict:
 
 
 def params_of(inputs: dict, base: dict | None = None) -> dict:
-    """{node: {param: value}} of a run's inputs, as :func:`orchestrator.run` takes them.
+    """{node: {param: value}} of a run's inputs, as :func:`ric_bringup.run` takes them.
 
     ``node.param`` sets the parameter; ``node.param[i,j]`` sets elements i and j of the
     list parameter (the rest as in ``base``, {node: {param: value}} of the params file:
