@@ -243,7 +243,8 @@ def _metrics(args) -> int:
     m.setdefault("wall_time_s", float("nan"))
     m.setdefault("realtime_factor", float("nan"))
     rec = Path(args.recording)
-    from .analysis.margin import saved_margin, verdict
+    from .analysis.margin_cli import saved_margin
+    from .analysis.margin_verdict import verdict
 
     verdict(m, saved_margin(rec))  # the margin its run computed, when it did
     out = (
@@ -333,7 +334,7 @@ def _params(args) -> int:
 
 def _sweep(args) -> int:
     from .errors import RunError
-    from .studies.study import engine_of
+    from .studies.engines import engine_of
     from .studies.sweep import FACTOR, MODE_AXIS, PROJECTIONS, cell_name, parse_axis, sweep
 
     try:
@@ -453,8 +454,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="do not draw the figures nor the animation (ric plot draws them later)",
     )
-    from .analysis.margin import add_parser as margin_parser
-    from .analysis.margin import add_run_options as margin_options
+    from .analysis.margin_cli import add_parser as margin_parser
+    from .analysis.margin_cli import add_run_options as margin_options
 
     margin_options(r)
     r.add_argument(
@@ -580,7 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _run_config(sw)
     sw.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
-    from .studies.study import add_engine_options
+    from .studies.engines import add_engine_options
 
     add_engine_options(sw, out_default=None, jobs=False)  # --engine, --address, --transport
     sw.set_defaults(func=_sweep)

@@ -70,7 +70,7 @@ def run_metrics(result: RunResult, margin: dict | None = None) -> dict:
     metrics["health"] = {"signals": signals, "limits": r.limits}
     metrics["healthy"] = not problems
     metrics["health_problems"] = problems
-    from .margin import verdict
+    from .margin_verdict import verdict
 
     verdict(metrics, margin)
     if r.write and margin is not None:
@@ -283,7 +283,7 @@ def format_summary(m: dict) -> str:
                     f"{'stable' if seg['stable'] else 'NOT stable'}"
                 )
             )
-    from .margin import summary_line
+    from .margin_verdict import summary_line
 
     if summary_line(m):
         lines.append(summary_line(m))
