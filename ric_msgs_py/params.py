@@ -533,3 +533,53 @@ def _typed(value, kind: str, fail):
     except (TypeError, ValueError):
         pass
     raise fail(f"{value!r} is not a {kind}")
+
+
+# Per-joint parameters: one value per controlled joint, in the controlled joints' order. A
+# params file may write each as a map by joint name ({joint: value}, as
+# ``nullspace.weights.<joint>``), which :func:`joint_map_values` makes the array.
+PER_JOINT_PARAMS = (
+    "initial_joint_angles_deg",
+    "M_j_des",
+    "B_j_des",
+    "K_j_des",
+    "weight",
+    "q_d_deg",
+    "torque_limits",
+    "effort_limits",
+)
+
+
+def joint_map_values(name: str, given: dict, joints) -> list:
+    """The array (one value per joint of ``joints``, in that order) that the map by joint
+    name ``given`` ({joint: value}) of the per-joint parameter ``name`` stands for.
+    Raises :class:`ParameterConfigError` naming the parameter and the joints at fault when
+    the map names a joint not in ``joints`` or misses one."""
+    joints = [str(j) for j in joints]
+    by_name = {str(k): v for k, v in given.items()}
+    unknown = [j for j in by_name if j not in joints]
+    missing = [j for j in joints if j not in by_name]
+    if unknown or missing:
+        why = (
+            f"names {', '.join(unknown)}, no controlled joint of the arm"
+            if unknown
+            else f"has no value for {', '.join(missing)}"
+        )
+        raise ParameterConfigError(
+            name, f"the map by joint name {why} (its controlled joints: {', '.join(joints)})"
+        )
+    return [by_name[j] for j in joints]
+
+
+def resolve_joint_maps(node, arrays: dict) -> None:
+    """Give the node, before it declares its parameters, the arrays ``arrays``
+    ({parameter: (values, the names that carried its map by joint name)}:
+    :func:`ric_msgs_py.robot.joint_maps_of`) in place of the maps: rclpy would ignore
+    ``weight.joint1`` and the parameter would silently keep its default."""
+    from rclpy.parameter import Parameter
+
+    overrides = node._parameter_overrides  # rclpy's: every value the node was given
+    for name, (values, keys) in arrays.items():
+        for key in keys:
+            del overrides[key]
+        overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY, values)

@@ -115,6 +115,7 @@ def test_a_run_that_keeps_metrics_only_writes_no_bag(tmp_path):
     metrics = run(out=tmp_path / "metrics", keep="metrics", **kw)
     nothing = run(out=tmp_path / "none", keep="none", **kw)
     assert sorted(p.name for p in (tmp_path / "metrics").iterdir()) == [
+        "config.yaml",
         "metrics.json",
         "params.yaml",
     ]
@@ -149,7 +150,10 @@ grid:
 
 
 def test_a_study_keeps_what_its_record_says_and_the_same_table(tmp_path):
-    from ric_bringup.studies.study import LocalEngine, inproc_runner, load_spec, run_study
+    from ric_bringup.studies.engines import LocalEngine
+    from ric_bringup.studies.runners import inproc_runner
+    from ric_bringup.studies.spec import load_spec
+    from ric_bringup.studies.study import run_study
 
     tables, files = {}, {}
     for record in (None, "bag", "none"):  # None: the default, metrics
@@ -170,7 +174,7 @@ def test_a_study_keeps_what_its_record_says_and_the_same_table(tmp_path):
         )
         if record == "none":
             assert all(r["params_file"] == "" for r in rows)
-    assert files[None] == sorted(["metrics.json", "params.yaml"] * 2)
+    assert files[None] == sorted(["config.yaml", "metrics.json", "params.yaml"] * 2)
     assert "metadata.yaml" in files["bag"] and "metrics.json" in files["bag"]
     assert files["none"] == []
     for record in ("bag", "none"):
@@ -184,7 +188,7 @@ def test_a_study_keeps_what_its_record_says_and_the_same_table(tmp_path):
 
 
 def test_a_study_spec_with_an_unknown_record_is_refused(tmp_path):
-    from ric_bringup.studies.study import load_spec
+    from ric_bringup.studies.spec import load_spec
 
     spec_file = tmp_path / "bad.yaml"
     spec_file.write_text(STUDY + "record: all\n")

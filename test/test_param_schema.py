@@ -113,14 +113,31 @@ def test_a_node_serves_exactly_the_schema(ros_context, cls, name, specs):
             assert value == spec.default and type(value) is type(spec.default), n
 
 
-def test_per_joint_sizes_and_the_outer_inner_rule_follow_the_joint_count():
+def test_per_joint_sizes_follow_the_joint_count_and_defaults_the_robot_folder():
+    from ric_msgs_py.robot_folders import load_robot
+
     for m in (1, 2, 4, 7):
         specs = {s.name: s for s in controller_params(m)}
         for name in ("M_j_des", "B_j_des", "K_j_des", "weight", "q_d_deg", "torque_limits"):
             assert specs[name].length == m, (name, m)
-        # the first and fourth joints (the paper's outer ones) get the larger weight
-        want = [50.0 if i in (0, 3) else 1.0 for i in range(m)]
+        # no arm named: the default robot's (planar4, the paper's arm) where it has m joints
+        want = [50.0, 1.0, 1.0, 50.0] if m == 4 else [1.0] * m
         assert specs["weight"].default == want
+    paper = {s.name: s.default for s in controller_params(4)}
+    assert paper["K_j_des"] == [1000.0, 100.0, 100.0, 1000.0]  # the paper's numbers
+    assert paper["M_j_des"] == [0.001, 0.0001, 0.0001, 0.001]
+    assert paper["B_j_des"] == [2.0, 0.2, 0.2, 2.0]
+    # a robot folder's per-joint defaults, by its joints' names, in the order given
+    iiwa = load_robot("iiwa")
+    joints = tuple(reversed(iiwa.posture_deg))
+    specs = {s.name: s.default for s in controller_params(7, "iiwa", joints)}
+    for name in ("M_j_des", "B_j_des", "K_j_des", "weight"):
+        assert specs[name] == [iiwa.joints[j][name] for j in joints], name
+    # a robot without them (or a URDF of no folder): the schema's uniform values
+    five = [f"joint{i}" for i in range(1, 6)]
+    for robot in ("arm5_desk", ""):
+        specs = {s.name: s.default for s in controller_params(5, robot, tuple(five))}
+        assert specs["weight"] == [1.0] * 5 and specs["K_j_des"] == [100.0] * 5
     for name in ("M_e", "B_e", "K_e"):
         spec = {s.name: s for s in controller_params(4)}[name]
         assert spec.default == [] and spec.allow_empty
@@ -238,3 +255,25 @@ def test_a_default_a_caller_changes_is_its_own():
     weight = next(s for s in controller_params(4) if s.name == "weight")
     weight.default[0] = -1.0
     assert next(s for s in controller_params(4) if s.name == "weight").default[0] == 50.0
+
+
+def test_a_per_joint_map_in_a_params_file_is_the_array_in_the_arms_order(domain_id, tmp_path):
+    # given to the node itself (ros2 run ... --params-file): not left at its default
+    weight = {"joint4": 30.0, "joint2": 1.0, "joint1": 40.0, "joint3": 2.0}
+    values, err = _node_from_file(domain_id, tmp_path, ControllerNode, {"weight": weight})
+    assert err is None and list(values["weight"]) == [40.0, 1.0, 2.0, 30.0]
+    limits = {f"joint{i}": 50.0 + i for i in (3, 1, 4, 2)}
+    values, err = _node_from_file(domain_id, tmp_path, SimNode, {"effort_limits": limits})
+    assert err is None and list(values["effort_limits"]) == [51.0, 52.0, 53.0, 54.0]
+
+
+def test_a_per_joint_map_naming_a_joint_the_arm_lacks_is_refused(domain_id, tmp_path):
+    bad = {"joint1": 1.0, "joint2": 1.0, "joint3": 1.0, "joint9": 1.0}
+    _, err = _node_from_file(domain_id, tmp_path, ControllerNode, {"weight": bad})
+    assert err is not None and err.name == "weight" and "joint9" in err.reason
+    short = {"joint1": 80.0, "joint2": 30.0, "joint4": -40.0}
+    _, err = _node_from_file(
+        domain_id, tmp_path, ControllerNode, {"initial_joint_angles_deg": short}
+    )
+    assert err is not None and err.name == "initial_joint_angles_deg"
+    assert "no value for joint3" in err.reason

@@ -16,8 +16,9 @@ from ric_bringup.analysis.metrics import (
     Kinematics,
     compute_metrics,
 )
-from ric_bringup.config import load_config, node_params
+from ric_bringup.config import load_config
 from ric_bringup.record.monitor import series_from_records
+from ric_bringup.running.run_config import resolve
 from ric_bringup.running.scenarios import scenario_path
 from ric_controller.ft_sensor import GRAVITY
 from ric_msgs_py.robot import PROBE_LINK
@@ -28,8 +29,9 @@ NS = (T * 1e9).round().astype(int)
 
 
 def scenario(name):
-    cfg = load_config(scenario_path(name))
-    return node_params(cfg, "ric_controller"), node_params(cfg, "ric_sim")
+    """Every parameter of both nodes in the scenario ``name``, as a run resolves them."""
+    params = resolve(load_config(scenario_path(name))).params()
+    return params["ric_controller"], params["ric_sim"]
 
 
 def joint_motion(ctl, amplitude_deg=5.0):

@@ -21,12 +21,6 @@ import ric_msgs_py as contract
 CONTROL_FAILED_EXIT = 4
 
 
-def _default(name: str):
-    from ric_controller.node_params import guard_params
-
-    return next(s.default for s in guard_params() if s.name == name)
-
-
 def guard_events(topics) -> list[dict]:
     """The guard's events in a recording (``topics`` as :func:`recording.read_recording`
     gives them): [{"event": trip | recover, "t_s", "trip_t_s", "cause", "value", "limit",
@@ -119,12 +113,9 @@ def task_error(m: dict, ctl: dict) -> dict:
             # (the guard's rotation bound does not see it either)
             rot = None
             names = ("position", "orientation (free)")
-    bound_mm = 1e3 * float(
-        ctl.get("guard.max_position_error_m", _default("guard.max_position_error_m"))
-    )
-    bound_deg = float(
-        ctl.get("guard.max_rotation_error_deg", _default("guard.max_rotation_error_deg"))
-    )
+    # ctl: every controller parameter (the run's configuration), the guard's bounds too
+    bound_mm = 1e3 * float(ctl["guard.max_position_error_m"])
+    bound_deg = float(ctl["guard.max_rotation_error_deg"])
     # NaN: not measured (a run without /ric_controller/task_state); a non-finite run
     # says so in "finite"
     finite = bool(m.get("finite", True))
@@ -164,7 +155,8 @@ def control_report_of(m: dict, events: list[dict], peaks: dict, ctl: dict) -> di
 def control_verdict(m: dict) -> dict:
     """``control_ok`` and ``control_problems`` of a run's metrics ``m`` from its ``stable``,
     ``task_error`` and ``guard``: computed again whenever ``stable`` changes (the margin's
-    verdict, :func:`ric_bringup.analysis.margin.verdict`, decides it after the recording's)."""
+    verdict, :func:`ric_bringup.analysis.margin_verdict.verdict`, decides it after the
+    recording's)."""
     err, guard = m.get("task_error"), m.get("guard") or {"trips": 0}
     problems = []
     if not m.get("stable", True):

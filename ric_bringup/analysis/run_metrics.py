@@ -70,7 +70,7 @@ def run_metrics(result: RunResult, margin: dict | None = None) -> dict:
     metrics["health"] = {"signals": signals, "limits": r.limits}
     metrics["healthy"] = not problems
     metrics["health_problems"] = problems
-    from .margin import verdict
+    from .margin_verdict import verdict
 
     verdict(metrics, margin)
     if r.write and margin is not None:
@@ -87,18 +87,20 @@ def memory_metrics(memory, duration: float, planned_s: float, recording=None) ->
     :func:`~ric_bringup.analysis.metrics.metrics_from_recording` gives them from its bag. An
     in-process run has no reset and no parameter change: no events, one segment."""
     from ..config import node_params
+    from ..running.run_config import run_config_of
     from .control_verdict import guard_events_of, guard_peaks_of
     from .metrics import metrics_from_series
 
-    params = {n: node_params(memory.cfg, n) for n in ("ric_controller", "ric_sim")}
+    given = {n: node_params(memory.cfg, n) for n in ("ric_controller", "ric_sim")}
     return metrics_from_series(
         memory.series(),
-        params,
+        run_config_of(recording, memory.cfg).params(),  # as a ROS run's bag gives them
         duration,
         planned_s,
         guard_events_of(memory.guard),
         guard_peaks_of(memory.diagnostics),
         None if recording is None else str(recording),
+        given,
     )
 
 
@@ -281,7 +283,7 @@ def format_summary(m: dict) -> str:
                     f"{'stable' if seg['stable'] else 'NOT stable'}"
                 )
             )
-    from .margin import summary_line
+    from .margin_verdict import summary_line
 
     if summary_line(m):
         lines.append(summary_line(m))

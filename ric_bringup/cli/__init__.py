@@ -78,7 +78,7 @@ COMMANDS: dict[str, Command] = {
     "margin": Command(
         "the stability margin of the sampled loop at postures along a scenario's "
         "path (or a recorded run's): per posture, the weakest, a figure",
-        "ric_bringup.analysis.margin:cli",
+        "ric_bringup.analysis.margin_cli:cli",
         arguments.margin,
     ),
     # commands whose arguments are their own: main hands them over before parsing

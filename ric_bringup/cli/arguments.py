@@ -206,7 +206,7 @@ def sweep(p: argparse.ArgumentParser) -> None:
     )
     run_config(p)
     p.add_argument("--jobs", type=int, help="runs at a time (default: the number of cores)")
-    from ..studies.study import add_engine_options
+    from ..studies.engines import add_engine_options
 
     add_engine_options(p, out_default=None, jobs=False)  # --engine, --address, --transport
 
@@ -235,7 +235,7 @@ def margin(p: argparse.ArgumentParser) -> None:
 
 def margin_run_options(p: argparse.ArgumentParser) -> None:
     """``ric run``'s margin options."""
-    from ..analysis.margin import RUN_POSTURES
+    from ..analysis.margin_cli import RUN_POSTURES
 
     p.add_argument(
         "--no-margin",

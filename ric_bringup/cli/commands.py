@@ -45,6 +45,7 @@ def _bad_run_inputs(args) -> str | None:
 
     from ..errors import RunError
     from ..running.orchestrator import health_limits
+    from ..running.run_config import joint_maps_to_arrays
     from ..running.scenarios import load_run_config, run_params
 
     duration = getattr(args, "duration", None)
@@ -52,6 +53,7 @@ def _bad_run_inputs(args) -> str | None:
         return f"--duration {duration}: simulated seconds, a finite number above 0"
     try:
         cfg = load_run_config(args.config, args.scenario)
+        joint_maps_to_arrays(cfg)  # a per-joint map naming a joint the arm lacks, or short
     except RunError as exc:
         return str(exc)
     except (OSError, ValueError) as exc:  # a missing or unreadable params file
@@ -240,7 +242,8 @@ def metrics(args) -> int:
     m.setdefault("wall_time_s", float("nan"))
     m.setdefault("realtime_factor", float("nan"))
     rec = Path(args.recording)
-    from ..analysis.margin import saved_margin, verdict
+    from ..analysis.margin_cli import saved_margin
+    from ..analysis.margin_verdict import verdict
 
     verdict(m, saved_margin(rec))  # the margin its run computed, when it did
     out = (
@@ -331,7 +334,7 @@ def params(args) -> int:
 
 def sweep(args) -> int:
     from ..errors import RunError
-    from ..studies.study import engine_of
+    from ..studies.engines import engine_of
     from ..studies.sweep import FACTOR, MODE_AXIS, PROJECTIONS, cell_name, parse_axis
     from ..studies.sweep import sweep as run_sweep
 

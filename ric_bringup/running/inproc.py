@@ -44,6 +44,8 @@ import ric_msgs_py as contract
 from ric_msgs_py import cdr
 from ric_msgs_py.params import ParameterConfigError
 
+from .run_config import declared_values
+
 
 class _Log:
     """A ROS-logger-like front (``throttle_duration_sec`` honoured) on :mod:`logging`."""
@@ -68,50 +70,12 @@ class _Log:
         self._emit(logging.ERROR, msg, **kw)
 
 
-_KINDS = {float: float, int: int, str: str, bool: bool}
-
-
-def declared_values(cfg: dict, node: str, specs) -> dict:
-    """{name: value} that ``node`` declares from the params file ``cfg``: the file's value
-    or the spec's default, with the types rclpy accepts (an integer for a double is
-    refused, as the node refuses it) and the spec's checks; a bad one raises
-    :class:`ParameterConfigError` naming it. Names the node does not declare are ignored,
-    as rclpy ignores them."""
-    from ..config import node_params
-
-    given = node_params(cfg, node)
-    values = {}
-    for spec in specs:
-        if spec.name not in given:
-            value = (
-                list(map(float, spec.default))
-                if spec.kind == "float[]"
-                else list(spec.default)
-                if spec.kind == "str[]"
-                else spec.default
-            )
-        else:
-            value = given[spec.name]
-            if spec.kind in ("float[]", "str[]"):  # names (controlled_joints) or numbers
-                item = float if spec.kind == "float[]" else str
-                ok = isinstance(value, list) and all(type(v) is item for v in value)
-            else:
-                ok = type(value) is _KINDS[spec.kind]
-            if not ok:
-                raise ParameterConfigError(spec.name, f"wrong type ({value!r})")
-        reason = spec.check(value)
-        if reason:
-            raise ParameterConfigError(spec.name, reason)
-        values[spec.name] = value
-    return values
-
-
 def build(cfg: dict, log_name: str = "ric_inproc"):
     """The simulator's and the controller's cores for the params file ``cfg``, set up as
     the nodes set themselves up: (sim core, sim params, controller core, controller
     params). Raises :class:`ParameterConfigError` as the node that would refuse it."""
     from ric_controller.core import ControllerCore, check_params, computed_defaults
-    from ric_controller.node_params import controller_params, model_from_params, shared_params
+    from ric_controller.node_params import arm_params, model_from_params, shared_params
     from ric_sim.core import SimCore
     from ric_sim.node_params import SIM_PARAMS, world_from_params
 
@@ -130,7 +94,7 @@ def build(cfg: dict, log_name: str = "ric_inproc"):
         sim = SimCore(world, sim_p["rate_hz"], sim_p["substeps"], sim_p["perturb.delay_steps"])
         shared = declared_values(cfg, contract.CONTROLLER_NODE, shared_params())
         model = model_from_params(shared)
-        specs = {s.name: s for s in controller_params(model.m)}
+        specs = {s.name: s for s in arm_params(shared, model)}
         ctl_p = declared_values(cfg, contract.CONTROLLER_NODE, specs.values())
         ctl_p.update(shared)
         for name, value in computed_defaults(model, ctl_p).items():
@@ -256,6 +220,10 @@ def run_inproc(
     if keep != "none":
         out.mkdir(parents=True, exist_ok=True)
         (out / "params.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+        from .run_config import write_resolved
+
+        # what both cores start with, resolved as for a ROS run (the same file either way)
+        write_resolved(cfg, out)
     from ..record.recorders import make_recorder
 
     path = out if bag else None  # the run's folder is its bag, as a ROS run's
