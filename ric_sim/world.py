@@ -156,7 +156,7 @@ class ArmWorld:
         self.steps = 0
 
     # The arm's values its steps and resets use: read and set on the arm (a study lifts the
-    # limits for a while, ric_bringup.margin).
+    # limits for a while, ric_bringup.analysis.margin).
     @property
     def effort_limits(self) -> np.ndarray:
         """(m,) torque limits [Nm] of the clamp."""

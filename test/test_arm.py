@@ -245,7 +245,7 @@ def test_a_world_of_the_paper_arm_given_nothing_is_built_as_the_paper_says():
 
 
 def test_the_worlds_limits_friction_and_posture_are_the_arms_read_and_set():
-    """What a study changes on the world (ric_bringup.margin lifts the limits) is what the
+    """What a study changes on the world (ric_bringup.analysis.margin lifts the limits) is what the
     arm clamps with, brakes with and resets to."""
     from ric_sim.world import ArmWorld
 

@@ -106,7 +106,7 @@ def reference_run(out, bias):
     """The run of ``bias`` and the noise without a tare, in one process: the lockstep ROS
     run bit for bit (test_inproc.py), whose pause changes no state (nothing is called in
     it), so only the tared run pays for the nodes' processes and DDS. (None, its arrays)."""
-    from ric_bringup.running.orchestrator import run
+    from ric_bringup.analysis.run_metrics import run
 
     params = {
         "ric_controller": {"trajectory.start_s": START_S, "ft.wait_for_tare": False},

@@ -1,4 +1,4 @@
-"""A run's configuration, resolved once (ric_bringup.run_config): a params file that sets
+"""A run's configuration, resolved once (ric_bringup.running.run_config): a params file that sets
 nothing is the schema's defaults; a params file's value wins over the scenario's, the
 command line's over both; the resolved values are those the nodes set themselves up with
 (ric_bringup.running.inproc.build, the nodes' own start-up); config.yaml round-trips; per-joint

@@ -1,4 +1,4 @@
-"""The consumers of a run's configuration (ric_bringup.run_config) after the run: an
+"""The consumers of a run's configuration (ric_bringup.running.run_config) after the run: an
 in-process run writes config.yaml beside params.yaml; its plots take the run's own
 end-effector and posture (not the paper's "ee" and posture); plots and metrics read the
 folder's config.yaml (changed after the run, what they take changes)."""

@@ -251,11 +251,15 @@ class Monitor:
         mine = lambda topic: int(topic in self.watched)  # noqa: E731
         ns = self.ns or "/"
         cmd = self.command_topic
+        task = contract.CONTROLLER_TOPICS["task_state"]
         return (
             (contract.SIM_NODE, ns) in names
             and (contract.CONTROLLER_NODE, ns) in names
             and n.count_subscribers(self.name(contract.JOINT_STATES))
             >= 1 + mine(contract.JOINT_STATES) + int(self.live_tf)
+            # the state publisher's second input: without it matched before the start, a
+            # run's first target frames on /tf are lost (0.2-0.5 s of them were, under load)
+            and n.count_subscribers(self.name(task)) >= mine(task) + int(self.live_tf)
             and n.count_publishers(cmd) >= 1
             and n.count_subscribers(cmd) >= 1 + int(self._command_watched)
         )

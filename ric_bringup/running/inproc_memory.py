@@ -181,5 +181,3 @@ class MemoryRecording:
                 if key == "ft":
                     s["ft_frame"] = self.wrench_frame
         return s
-
-    # the stamps [s]: int64 ns times 1e-9, as monitor._stamps_s makes them from the ints
