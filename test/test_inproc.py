@@ -277,35 +277,42 @@ def test_a_re_sent_state_is_answered_with_the_bytes_of_its_first_answer():
 
 
 def test_both_record_the_state_publishers_transforms(both):
-    """/tf: the live state publisher's (ROS) and its own code's in process, the same
-    transforms at the same stamps (it takes the states by stamp, so it sends at the same
-    ones); /tf_static: the same fixed frames, the crank where the simulator has it."""
+    """/tf: every transform the live state publisher (ROS) sent is its own code's for the
+    recorded state (or task state) of that stamp, at stamps its due rule made due; when it
+    got every due state (it takes /joint_states best effort, as robot_state_publisher: under
+    load it may not), the same transforms at the same stamps as the in-process run's.
+    /tf_static: the same fixed frames, the crank where the simulator has it."""
+    from tf_replay import replay, states_by_stamp, tf_entries
+
     from ric_bringup.record.bag import typestore
-    from ric_bringup.record.live_tf import tf_available
+    from ric_bringup.record.live_tf import state_publisher_params, tf_available
+    from ric_state_publisher.core import frames_from_values
 
     if not tf_available():
         pytest.skip("tf2_msgs is not installed (make venv builds it): no live /tf")
     store = typestore()
-
-    def frames(rows):
-        out = {}
-        for _, data in rows:
-            msg = store.deserialize_cdr(data, "tf2_msgs/msg/TFMessage")
-            for t in msg.transforms:
-                stamp = t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec
-                tr, r = t.transform.translation, t.transform.rotation
-                out[(stamp, t.header.frame_id, t.child_frame_id)] = (
-                    tr.x, tr.y, tr.z, r.x, r.y, r.z, r.w,
-                )  # fmt: skip
-        return out
-
     ros, inproc = both
-    a, _ = read_recording(ros["recording"])
+    a, meta = read_recording(ros["recording"])
     b, _ = read_recording(inproc["recording"])
-    tf_a, tf_b = frames(a["/tf"][1]), frames(b["/tf"][1])
+    tf_a, tf_b = tf_entries(a["/tf"][1], store), tf_entries(b["/tf"][1], store)
     assert len(tf_b) > 100
-    assert tf_a == tf_b
+    task = contract.CONTROLLER_TOPICS["task_state"]
+    r = replay(
+        frames_from_values(state_publisher_params(meta["params"])),
+        states_by_stamp(a[contract.JOINT_STATES][1], store),
+        states_by_stamp(a[task][1], store),
+        tf_a,
+    )
+    assert not r.problems, f"{r.problems[:5]} ({len(r.problems)} in all); {r.losses()}"
+    # a node that misses most states is broken, not loaded
+    inproc_stamps = {k[0] for k in tf_b}
+    assert len(r.joint_stamps) > len(inproc_stamps) / 2, r.losses()
+    if r.lossless:
+        differ = set(tf_a) ^ set(tf_b) | {
+            k for k in tf_a.keys() & tf_b.keys() if tf_a[k] != tf_b[k]
+        }
+        assert tf_a == tf_b, f"{len(differ)} entries differ, though no state was lost"
     # the fixed frames: the last message of each (stamps differ: the node's clock at start)
-    static_a = {k[1:]: v for k, v in frames(a["/tf_static"][1][-1:]).items()}
-    static_b = {k[1:]: v for k, v in frames(b["/tf_static"][1][-1:]).items()}
+    static_a = {k[1:]: v for k, v in tf_entries(a["/tf_static"][1][-1:], store).items()}
+    static_b = {k[1:]: v for k, v in tf_entries(b["/tf_static"][1][-1:], store).items()}
     assert static_a == static_b

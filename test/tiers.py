@@ -16,6 +16,7 @@ from __future__ import annotations
 
 UNIT = {
     "test_tiers.py",
+    "test_tf_replay.py",
     "test_architecture.py",
     "test_blend.py",
     "test_limiter.py",
