@@ -509,7 +509,17 @@ def test_recorded_transforms_put_the_arm_and_the_crank_where_model_and_simulator
     # the live state publisher sends its fixed frames again once it has the simulator's
     # crank centre (a tf2 listener takes the newest); the target's transforms come alone
     tfs = [rows for rows in tfs if rows[0][1].child != "target"]
-    assert 1 <= len(static) <= 2 and len(tfs) > 100  # 3 s at 50 Hz
+    assert 1 <= len(static) <= 2
+    # 3 s at 50 Hz: 151 joint stamps when the live publisher got every due state; it takes
+    # them best effort (as robot_state_publisher), so under load it may not: then each
+    # one sent is still its own code's, at a stamp its rule made due, and the lost counted
+    r = live_tf_replay(out, store)
+    assert not r.problems, f"{r.problems[:5]} ({len(r.problems)} in all); {r.losses()}"
+    assert len(r.joint_stamps) == len(tfs), r.losses()
+    if r.lossless:
+        assert len(tfs) == 151, r.losses()
+    else:
+        assert len(tfs) > 151 / 2, r.losses()  # a node that misses most is broken
     model = RobotModel(str(PLANAR_URDF), "ee", friction=0.0)
     params = runs["ric"]["metrics"]["parameters"]["ric_sim"]
     world = CrankWorld(
@@ -532,3 +542,22 @@ def test_recorded_transforms_put_the_arm_and_the_crank_where_model_and_simulator
             )
     finally:
         world.close()
+
+
+def live_tf_replay(out, store):
+    """The live /tf of the run in ``out`` replayed against the state publisher's code."""
+    from tf_replay import replay, states_by_stamp, tf_entries
+
+    import ric_msgs_py as contract
+    from ric_bringup.record.live_tf import state_publisher_params
+    from ric_bringup.record.recording import read_recording
+    from ric_state_publisher.core import frames_from_values
+
+    topics, meta = read_recording(out)
+    task = contract.CONTROLLER_TOPICS["task_state"]
+    return replay(
+        frames_from_values(state_publisher_params(meta["params"])),
+        states_by_stamp(topics[contract.JOINT_STATES][1], store),
+        states_by_stamp(topics[task][1], store),
+        tf_entries(topics["/tf"][1], store),
+    )

@@ -279,8 +279,10 @@ def test_a_re_sent_state_is_answered_with_the_bytes_of_its_first_answer():
 def test_both_record_the_state_publishers_transforms(both):
     """/tf: every transform the live state publisher (ROS) sent is its own code's for the
     recorded state (or task state) of that stamp, at stamps its due rule made due; when it
-    got every due state (it takes /joint_states best effort, as robot_state_publisher: under
-    load it may not), the same transforms at the same stamps as the in-process run's.
+    got every due state, the same transforms at the same stamps as the in-process run's.
+    Under load it may not: it takes /joint_states best effort, as robot_state_publisher,
+    and its task-state subscription may match after the run started (nothing waits for
+    it), so the first targets are not sent; the failure message counts such states.
     /tf_static: the same fixed frames, the crank where the simulator has it."""
     from tf_replay import replay, states_by_stamp, tf_entries
 

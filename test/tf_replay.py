@@ -8,8 +8,9 @@ run that gets them all. What it must never do is send a transform that its own c
 or send a state its due rule did not make due. :func:`replay` walks a run's recorded
 states (the recorder takes them reliably) through a fresh ``SceneFrames`` beside the
 node's /tf: a recorded state that is due but was not sent is one the node cannot have
-received (counted as lost; it does not move the rule on); a sent one must be due and
-must be the code's transforms, exactly.
+received (counted as lost; it does not move the rule on), or, if the recorder's own /tf
+subscription lost it, one it sent that was not recorded; a sent one must be due and must
+be the code's transforms, exactly.
 """
 
 from __future__ import annotations
@@ -88,8 +89,9 @@ class Replay:
 
         return (
             f"{words(self.lost_states, self.joint_stamps, '/joint_states')} and "
-            f"{words(self.lost_task_states, self.task_stamps, 'task states')} never reached "
-            f"the live state publisher (it sent {len(self.joint_stamps)} joint and "
+            f"{words(self.lost_task_states, self.task_stamps, 'task states')} have no "
+            "transform in the recording: the live state publisher never had them (or the "
+            f"recorder never had its /tf; it sent {len(self.joint_stamps)} joint and "
             f"{len(self.task_stamps)} target stamps)"
         )
 
