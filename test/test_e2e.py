@@ -516,8 +516,8 @@ def test_recorded_transforms_put_the_arm_and_the_crank_where_model_and_simulator
     r = live_tf_replay(out, store)
     assert not r.problems, f"{r.problems[:5]} ({len(r.problems)} in all); {r.losses()}"
     assert len(r.joint_stamps) == len(tfs), r.losses()
-    if r.lossless:
-        assert len(tfs) == 151, r.losses()
+    if r.lossless:  # every due state sent: recorded, or counted as not
+        assert len(tfs) + len(r.unrecorded) + len(r.end_states) == 151, r.losses()
     else:
         assert len(tfs) > 151 / 2, r.losses()  # a node that misses most is broken
     model = RobotModel(str(PLANAR_URDF), "ee", friction=0.0)

@@ -309,11 +309,14 @@ def test_both_record_the_state_publishers_transforms(both):
     # a node that misses most states is broken, not loaded
     inproc_stamps = {k[0] for k in tf_b}
     assert len(r.joint_stamps) > len(inproc_stamps) / 2, r.losses()
-    if r.lossless:
-        differ = set(tf_a) ^ set(tf_b) | {
-            k for k in tf_a.keys() & tf_b.keys() if tf_a[k] != tf_b[k]
-        }
-        assert tf_a == tf_b, f"{len(differ)} entries differ, though no state was lost"
+    if r.lossless:  # then its /tf is the in-process run's, but for what was not recorded
+        unrecorded = {*r.unrecorded, *r.end_states}, {*r.unrecorded_targets, *r.end_targets}
+        expected = {k: v for k, v in tf_b.items() if k[0] not in unrecorded[k[2] == "target"]}
+        differ = set(tf_a) ^ set(expected)
+        differ |= {k for k in tf_a.keys() & expected.keys() if tf_a[k] != expected[k]}
+        assert tf_a == expected, f"{len(differ)} entries differ, though no state was lost; " + (
+            r.losses()
+        )
     # the fixed frames: the last message of each (stamps differ: the node's clock at start)
     static_a = {k[1:]: v for k, v in tf_entries(a["/tf_static"][1][-1:], store).items()}
     static_b = {k[1:]: v for k, v in tf_entries(b["/tf_static"][1][-1:], store).items()}

@@ -46,7 +46,7 @@ def node(states, tasks, lost=(), lost_tasks=()) -> dict:
 def test_a_node_that_got_every_state_is_lossless():
     states, tasks = run()
     r = replay(frames(), states, tasks, node(states, tasks))
-    assert r.lossless and not r.problems
+    assert r.lossless and r.complete and not r.problems
     assert r.joint_stamps == r.task_stamps == [k * 20_000_000 for k in range(10)]
 
 
@@ -56,10 +56,28 @@ def test_lost_states_are_counted_and_the_rule_follows_the_states_the_node_had():
     r = replay(frames(), states, tasks, sent)
     assert not r.problems
     assert r.lost_states == [20_000_000, 21_000_000] and r.lost_task_states == [40_000_000]
-    assert not r.lossless and "2 due /joint_states, first at 0.020 s, 0 before" in r.losses()
+    assert (
+        not r.lossless and "never had 2 (first at 0.020 s, 0 before the first sent)" in r.losses()
+    )
+    assert not (r.unrecorded or r.unrecorded_targets or r.end_states or r.end_targets)
     # the next state it had was due, and from it on the period counts
     assert r.joint_stamps[:3] == [0, 22_000_000, 42_000_000]
     assert sent != node(states, tasks)
+
+
+def test_transforms_sent_but_not_recorded_are_told_from_states_the_node_never_had():
+    """The recorder lost the node's /tf at 40 ms (and the targets from 180 ms): the node's
+    rule moved on, so the next stamps sent are on the 20 ms grid still."""
+    states, tasks = run()
+    full = node(states, tasks)
+    sent = {k: v for k, v in full.items() if k[0] != 40_000_000 or k[2] == "target"}
+    sent = {k: v for k, v in sent.items() if k[0] < 180_000_000 or k[2] != "target"}
+    r = replay(frames(), states, tasks, sent)
+    assert not r.problems and r.lossless and not r.complete
+    assert r.unrecorded == [40_000_000] and r.end_targets == [180_000_000]
+    assert not r.lost_states and not r.unrecorded_targets and not r.end_states
+    assert r.joint_stamps == [k * 20_000_000 for k in range(10) if k != 2]
+    assert replay(frames(), states, tasks, full).complete
 
 
 def test_a_wrong_transform_or_a_state_not_due_fails():

@@ -7,10 +7,11 @@ run that gets them all. What it must never do is send a transform that its own c
 (:class:`ric_state_publisher.core.SceneFrames`) does not give for the state of that stamp,
 or send a state its due rule did not make due. :func:`replay` walks a run's recorded
 states (the recorder takes them reliably) through a fresh ``SceneFrames`` beside the
-node's /tf: a recorded state that is due but was not sent is one the node cannot have
-received (counted as lost; it does not move the rule on), or, if the recorder's own /tf
-subscription lost it, one it sent that was not recorded; a sent one must be due and must
-be the code's transforms, exactly.
+node's /tf. A sent transform must be due and must be the code's, exactly. A due state
+with no transform in the recording was either never had by the node (its rule stays, so
+the next state it had is due at once: the stamps after the gap are off the old grid) or
+sent and its /tf not recorded (the rule moved on: the next stamp sent is the one it
+gives); which of the two explains the next stamp sent is the one counted.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass, field
 
-from ric_state_publisher.core import TARGET_FRAME, SceneFrames
+from ric_state_publisher.core import TARGET_FRAME, SceneFrames, target_transform
 
 
 def stamp_of(data: bytes) -> int:
@@ -63,37 +64,132 @@ def _entries(transforms, stamp: int) -> dict:
 
 @dataclass
 class Replay:
-    """What :func:`replay` found: the stamps sent, the due states not sent (``lost_*``:
-    the node cannot have had them), and every way the node's /tf broke its own rule."""
+    """What :func:`replay` found, by stamp [ns], for the moving joints' transforms and for
+    the target's: the stamps sent; the due states the node never had (``lost_*``: its rule
+    did not move on, the next state it had was due); the stamps the node sent but the
+    recorder has no /tf of (``unrecorded_*``: its rule moved on, the next stamp sent is
+    the one after them); ``end_*``: the due stamps after the last one sent (the run ended
+    before the node or the recorder had them: either); and every way the node's /tf broke
+    its own rule (``problems``)."""
 
     joint_stamps: list[int] = field(default_factory=list)
     task_stamps: list[int] = field(default_factory=list)
     lost_states: list[int] = field(default_factory=list)
     lost_task_states: list[int] = field(default_factory=list)
+    unrecorded: list[int] = field(default_factory=list)
+    unrecorded_targets: list[int] = field(default_factory=list)
+    end_states: list[int] = field(default_factory=list)
+    end_targets: list[int] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
 
     @property
     def lossless(self) -> bool:
+        """The node had every due state and task state."""
         return not self.lost_states and not self.lost_task_states
 
-    def losses(self) -> str:
-        """The losses in words, for a failure message: how many, and how many of them came
-        before the first stamp sent (a subscription not yet matched when the run started)."""
+    @property
+    def complete(self) -> bool:
+        """Nothing lost, and the recording holds every transform due."""
+        return self.lossless and not (
+            self.unrecorded or self.unrecorded_targets or self.end_states or self.end_targets
+        )
 
-        def words(lost, sent, what):
+    def losses(self) -> str:
+        """The losses in words, for a failure message."""
+
+        def words(lost, sent):
+            if not lost:
+                return "0"
             early = sum(1 for s in lost if not sent or s < sent[0])
-            first = (
-                f", first at {lost[0] / 1e9:.3f} s, {early} before the first sent" if lost else ""
-            )
-            return f"{len(lost)} due {what}{first}"
+            return f"{len(lost)} (first at {lost[0] / 1e9:.3f} s, {early} before the first sent)"
 
         return (
-            f"{words(self.lost_states, self.joint_stamps, '/joint_states')} and "
-            f"{words(self.lost_task_states, self.task_stamps, 'task states')} have no "
-            "transform in the recording: the live state publisher never had them (or the "
-            f"recorder never had its /tf; it sent {len(self.joint_stamps)} joint and "
-            f"{len(self.task_stamps)} target stamps)"
+            f"the live state publisher never had {words(self.lost_states, self.joint_stamps)} "
+            f"due /joint_states and {words(self.lost_task_states, self.task_stamps)} due task "
+            f"states; the recorder has no /tf of {words(self.unrecorded, self.joint_stamps)} "
+            f"joint and {words(self.unrecorded_targets, self.task_stamps)} target stamps it "
+            f"sent; {len(self.end_states)} joint and {len(self.end_targets)} target stamps due "
+            f"after the last sent; it sent {len(self.joint_stamps)} joint and "
+            f"{len(self.task_stamps)} target stamps"
         )
+
+
+class _Joints:
+    """The joints' due rule of ``frames``, asked without moving it on (``due``)."""
+
+    def __init__(self, frames: SceneFrames) -> None:
+        self.frames = frames
+
+    def due(self, stamp: int, state) -> bool:
+        return self.frames.due(stamp, state[0])
+
+    def send(self, stamp: int, state) -> dict:
+        return _entries(self.frames.joint_state(stamp, *state) or [], stamp)
+
+    def save(self):
+        return dict(self.frames.last_published_ns), set(self.frames.seen)
+
+    def restore(self, saved) -> None:
+        self.frames.last_published_ns, self.frames.seen = saved
+
+
+class _Targets(_Joints):
+    """The target's due rule of ``frames`` (a task state without targets is never due)."""
+
+    def due(self, stamp: int, state) -> bool:
+        f, last = self.frames, self.frames.target_published_ns
+        if target_transform(dict(zip(*state)), f.prefix) is None:
+            return False
+        period = int(1e9 / f.frequency)
+        return f.ignore_timestamp or last is None or not last <= stamp < last + period
+
+    def send(self, stamp: int, state) -> dict:
+        t = self.frames.task_state(stamp, dict(zip(*state)))
+        return _entries([t] if t is not None else [], stamp)
+
+    def save(self):
+        return self.frames.target_published_ns
+
+    def restore(self, saved) -> None:
+        self.frames.target_published_ns = saved
+
+
+def _walk(rule, states: dict, sent: dict, what: str, problems: list) -> tuple:
+    """(sent, lost, unrecorded, at the end) stamps of one stream; see :class:`Replay`."""
+    stamps = sorted(states)
+    done, lost, unrecorded, end = [], [], [], []
+    i = 0
+    while i < len(stamps):
+        s = stamps[i]
+        got = sent.get(s)
+        if not rule.due(s, states[s]):
+            if got is not None:
+                problems.append(f"{what} at {s} ns: that state was not due")
+            i += 1
+            continue
+        if got is not None:
+            done.append(s)
+            if got != rule.send(s, states[s]):
+                problems.append(f"{what} at {s} ns are not the code's for the state")
+            i += 1
+            continue
+        # due, not in the recording: which explains the next stamp sent, that the node
+        # had these states and sent them (its rule moved on), or that it never had them?
+        j = next((k for k in range(i, len(stamps)) if stamps[k] in sent), len(stamps))
+        saved, chain = rule.save(), []
+        for k in range(i, j):
+            if rule.due(stamps[k], states[stamps[k]]):
+                rule.send(stamps[k], states[stamps[k]])
+                chain.append(stamps[k])
+        if j == len(stamps):
+            end += chain
+        elif rule.due(stamps[j], states[stamps[j]]):
+            unrecorded += chain
+        else:
+            rule.restore(saved)
+            lost += stamps[i:j]
+        i = j
+    return done, lost, unrecorded, end
 
 
 def replay(frames: SceneFrames, states: dict, task_states: dict, sent: dict) -> Replay:
@@ -110,34 +206,10 @@ def replay(frames: SceneFrames, states: dict, task_states: dict, sent: dict) -> 
         out.problems.append(f"joint transforms at {stamp} ns, where no state was recorded")
     for stamp in sorted(set(task_by_stamp) - set(task_states)):
         out.problems.append(f"a target at {stamp} ns, where no task state was recorded")
-    for stamp in sorted(states):
-        names, positions = states[stamp]
-        got = by_stamp.get(stamp)
-        if not frames.due(stamp, names):
-            if got is not None:
-                out.problems.append(f"joint transforms at {stamp} ns: that state was not due")
-            continue
-        if got is None:
-            out.lost_states.append(stamp)  # due, not sent: the node never had it
-            continue
-        expected = _entries(frames.joint_state(stamp, names, positions) or [], stamp)
-        out.joint_stamps.append(stamp)
-        if got != expected:
-            out.problems.append(f"joint transforms at {stamp} ns are not the code's for the state")
-    for stamp in sorted(task_states):
-        names, positions = task_states[stamp]
-        got = task_by_stamp.get(stamp)
-        before = frames.target_published_ns
-        t = frames.task_state(stamp, dict(zip(names, positions)))
-        if t is None:
-            if got is not None:
-                out.problems.append(f"a target at {stamp} ns: that task state was not due")
-            continue
-        if got is None:
-            frames.target_published_ns = before  # the node never had it: the rule stays
-            out.lost_task_states.append(stamp)
-            continue
-        out.task_stamps.append(stamp)
-        if got != _entries([t], stamp):
-            out.problems.append(f"the target at {stamp} ns is not the code's for the task state")
+    out.joint_stamps, out.lost_states, out.unrecorded, out.end_states = _walk(
+        _Joints(frames), states, by_stamp, "joint transforms", out.problems
+    )
+    out.task_stamps, out.lost_task_states, out.unrecorded_targets, out.end_targets = _walk(
+        _Targets(frames), task_states, task_by_stamp, "the target", out.problems
+    )
     return out
