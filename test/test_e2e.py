@@ -515,11 +515,13 @@ def test_recorded_transforms_put_the_arm_and_the_crank_where_model_and_simulator
     # one sent is still its own code's, at a stamp its rule made due, and the lost counted
     r = live_tf_replay(out, store)
     assert not r.problems, f"{r.problems[:5]} ({len(r.problems)} in all); {r.losses()}"
-    assert len(r.joint_stamps) == len(tfs), r.losses()
+    # (the state at t = 0 is sent again when the simulator's crank centre is set)
+    stamps = {rows[0][0] for rows in tfs}
+    assert len(r.joint_stamps) == len(stamps), r.losses()
     if r.lossless:  # every due state sent: recorded, or counted as not
-        assert len(tfs) + len(r.unrecorded) + len(r.end_states) == 151, r.losses()
+        assert len(stamps) + len(r.unrecorded) + len(r.end_states) == 151, r.losses()
     else:
-        assert len(tfs) > 151 / 2, r.losses()  # a node that misses most is broken
+        assert len(stamps) > 151 / 2, r.losses()  # a node that misses most is broken
     model = RobotModel(str(PLANAR_URDF), "ee", friction=0.0)
     params = runs["ric"]["metrics"]["parameters"]["ric_sim"]
     world = CrankWorld(
