@@ -317,9 +317,11 @@ def realtime_lags(cfg: dict, recording: str | Path | None) -> np.ndarray | None:
     deadline there fails the run's health) or a run without a recording. ValueError: a
     realtime recording whose lags cannot be measured (no states or no commands)."""
     from ..record.bag import bag_file
-    from ..running.run_config import run_config_of
+    from ..running.run_config import resolve
 
-    if run_config_of(recording, cfg).sim["mode"] != "realtime":
+    # the params the caller gives decide (not the folder's config.yaml): what it asks of
+    # the recording is the run it describes
+    if resolve(cfg).sim["mode"] != "realtime":
         return None
     if recording is None:
         return None
