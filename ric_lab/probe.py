@@ -1,8 +1,8 @@
 """``python -m ric_lab.probe T [--start]``: wait until the simulator publishes a state
 stamped at or after T seconds, then print what was seen as JSON (used to check a two-host
 set-up). With ``--start`` the simulator is held at t = 0 (``wait_for_start``): the probe
-calls its ~/start once the first state reached it, so it sees the run from its start however
-long discovery took."""
+calls its ~/start once the first state reached it and the controller's commands are matched,
+so it sees the run from its start however long discovery took."""
 
 from __future__ import annotations
 
@@ -41,13 +41,18 @@ def main(t_end: float, timeout: float = 60.0, start: bool = False) -> int:
         seen["commands"] += 1
 
     node.create_subscription(JointState, contract.JOINT_STATES, on_state, contract.RECORD_QOS)
-    node.create_subscription(JointState, contract.EFFORT_COMMANDS, on_command, contract.RECORD_QOS)
+    commands = node.create_subscription(
+        JointState, contract.EFFORT_COMMANDS, on_command, contract.RECORD_QOS
+    )
     ex = make_executor()
     ex.add_node(node)
     end = time.monotonic() + timeout
     if start:
         client = node.create_client(Trigger, f"/{contract.SIM_NODE}/start")
-        while not seen["states"] and time.monotonic() < end:
+        # the states come from this host's simulator at once; the commands from the other
+        # host's controller only once this subscription has matched it: starting before
+        # that missed every command of a short run
+        while (not seen["states"] or commands.get_publisher_count() < 1) and time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
         if client.wait_for_service(timeout_sec=max(0.0, end - time.monotonic())):
             future = client.call_async(Trigger.Request())
