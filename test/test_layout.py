@@ -2,7 +2,8 @@
 back up the packages' floors (:data:`LAYERS`, the rule docs/architecture.md states and
 test/test_architecture.py holds it to), rclpy only in the node modules of ric_controller,
 ric_sim and ric_state_publisher (the law, the world and the state publisher's core are
-plain Python), and the README's Python examples run as printed."""
+plain Python), and the guide's Python example of the law (docs/guide.md, "From Python")
+runs as printed."""
 
 from __future__ import annotations
 
@@ -156,12 +157,20 @@ def python_blocks(md: Path) -> list[str]:
     return re.findall(r"```python\n(.*?)```", md.read_text(), re.S)
 
 
-@pytest.mark.parametrize(
-    "block", [b for b in python_blocks(ROOT / "README.md") if "compute_torque" in b]
-)
-def test_the_readmes_law_example_runs_as_printed(block, monkeypatch):
+# The law example of docs/guide.md ("From Python"). Its presence is a test of its own: with
+# the block gone, an empty parametrisation would skip the test below rather than fail it.
+GUIDE = ROOT / "docs" / "guide.md"
+LAW_BLOCKS = [b for b in python_blocks(GUIDE) if "compute_torque" in b]
+
+
+def test_the_guide_shows_the_law_example():
+    assert len(LAW_BLOCKS) == 1
+
+
+@pytest.mark.parametrize("block", LAW_BLOCKS)
+def test_the_guides_law_example_runs_as_printed(block, monkeypatch):
     monkeypatch.chdir(ROOT)
     scope: dict = {}
-    exec(compile(block, "README.md", "exec"), scope)
+    exec(compile(block, "docs/guide.md", "exec"), scope)
     parts = scope["parts"]
     assert parts.tau.shape == (4,) and (abs(parts.tau) < 1e3).all()
