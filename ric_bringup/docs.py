@@ -9,7 +9,8 @@ def parameter_table() -> str:
     accepts, runtime-changeable, description), from their schemas
     (ric_msgs_py/shared_parameters.yaml, ric_sim/parameters.yaml,
     ric_controller/parameters.yaml, as the nodes load them). A default the node computes
-    at start is said in words, as its descriptor says it."""
+    at start is said in words, as its descriptor says it; one a robot folder gives, as the
+    default robot's (planar4, an empty urdf_path) with the folder's key it comes from."""
     from ric_controller.node_params import controller_params
     from ric_sim.node_params import SHARED_PARAMS, SIM_OWN_PARAMS
 
@@ -25,12 +26,13 @@ def parameter_table() -> str:
         for s in specs:
             desc = s.description.replace("|", "\\|")
             accepts = s.accepts_text().replace("|", "\\|").replace(">=", "≥")
+            value = f"`{s.default}`" if isinstance(s.default, str) and s.default else s.value_text()
             default = (
                 f"computed at start: {s.computed}"
                 if s.computed
-                else f"`{s.default}`"
-                if isinstance(s.default, str) and s.default
-                else s.default_text()
+                else f"{value} ({s.source})"  # a folder's: the default robot's shown
+                if s.source
+                else value
             )
             rows.append(
                 f"| {node} | `{s.name}` | {default} | {accepts} | "

@@ -69,6 +69,7 @@ from .node_params import (
     model_from_params,
     request_values,
     shared_params,
+    shared_values,
 )
 from .node_targets import ControllerTargets
 from .setup_checks import setup_warnings
@@ -134,7 +135,8 @@ class ControllerNode(ControllerIO, ControllerTargets, ControllerReports, Node):
         # weight: {joint1: ..} as the array, in the arm's order
         given = {k: v.value for k, v in self._parameter_overrides.items()}
         resolve_joint_maps(self, joint_maps_of(given))
-        shared = declare(self, shared_params())
+        # the arm first: its robot folder gives the other shared parameters their defaults
+        shared = shared_values(lambda specs: declare(self, specs))
         self.model = model_from_params(shared)
         self.specs = {s.name: s for s in arm_params(shared, self.model) if s.name not in shared}
         params = declare(self, self.specs.values())

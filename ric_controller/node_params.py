@@ -67,7 +67,14 @@ def _robot_joints(
     if not joints:
         return {"default": [float(otherwise)] * m}
     given = folder.joints
-    return {"default": [float(given.get(j, {}).get(name, otherwise)) for j in joints]}
+    default = [float(given.get(j, {}).get(name, otherwise)) for j in joints]
+    named = sum(name in given.get(j, {}) for j in joints)
+    if not named:
+        return {"default": default}
+    source = f"robot {folder.name!r}'s joints.<joint>.{name}"
+    if named < len(joints):
+        source += f", else {otherwise:g}"
+    return {"default": default, "source": source}
 
 
 def _task_gains(name: str, m: int) -> dict:
@@ -120,10 +127,23 @@ GRAVITY_COMPENSATION = next(s for s in schema_params(4) if s.name == "gravity_co
 
 def shared_params():
     """The parameters the controller's model is built from (:func:`model_from_params`):
-    those both nodes share and the controller's ``gravity_compensation``."""
+    those both nodes share and the controller's ``gravity_compensation``; the shared
+    ones' defaults the default robot's (:func:`shared_values` gives an arm's)."""
     from ric_msgs_py.robot import SHARED_PARAMS
 
     return (*SHARED_PARAMS, GRAVITY_COMPENSATION)
+
+
+def shared_values(declare_specs) -> dict:
+    """{name: value} of :func:`shared_params` as the controller declares them
+    (``declare_specs(specs)`` -> {name: value}): the shared ones with the defaults of the
+    arm's robot folder (:func:`ric_msgs_py.robot.shared_values`), then
+    ``gravity_compensation``. Raises ParameterConfigError naming a parameter at fault."""
+    from ric_msgs_py import robot
+
+    values = robot.shared_values(declare_specs)
+    values.update(declare_specs([GRAVITY_COMPENSATION]))
+    return values
 
 
 def guard_params() -> tuple[ParamSpec, ...]:
@@ -150,12 +170,11 @@ def controller_params(
 
 def robot_of(urdf_path: str) -> str:
     """The robot folder a ``urdf_path`` names: the default robot for '', the folder's name
-    for a robot's name, "" for a URDF given by path or package."""
+    for a robot's name or for its URDF's file, "" for a URDF of no folder (the one rule
+    of both nodes, :func:`ric_msgs_py.robot_folders.folder_of`)."""
     from ric_msgs_py import robot_folders
 
-    if not urdf_path:
-        return robot_folders.DEFAULT_ROBOT
-    return urdf_path if robot_folders.is_robot_name(urdf_path) else ""
+    return robot_folders.robot_of(urdf_path)
 
 
 def arm_params(shared: dict, model: RobotModel) -> tuple[ParamSpec, ...]:

@@ -68,6 +68,11 @@ class ParamSpec:
             then []): what that default is, e.g. "the initial joint angles". The node
             declares it with :func:`declare` and gives it its value with
             :func:`fill_defaults`.
+        source: where ``default`` comes from when a folder gave it (a schema rule: "robot
+            planar4's frames.tip"); "": the schema's own value.
+        required: why there is no default (a rule found none: a URDF of no robot
+            folder); the parameter must then be given, and :func:`declare` refuses it
+            unset with this reason. ``default`` is then a placeholder of its type.
     """
 
     name: str
@@ -82,6 +87,8 @@ class ParamSpec:
     computed: str = ""
     strings: bool = False
     low_exclusive: bool = False
+    source: str = ""
+    required: str = ""
     kind: object = field(init=False)
 
     def __post_init__(self) -> None:
@@ -111,9 +118,17 @@ class ParamSpec:
         return ", ".join(parts)
 
     def default_text(self) -> str:
-        """The default as a table shows it."""
+        """The default as a table shows it (with where it comes from, a folder's)."""
         if self.computed:
             return self.computed
+        if self.required:
+            return "none: must be given"
+        if self.source:
+            return f"{self.value_text()} ({self.source})"
+        return self.value_text()
+
+    def value_text(self) -> str:
+        """The default's value as a table shows it."""
         if self.kind == "float[]":
             return "[" + ", ".join(f"{v:g}" for v in self.default) + "]"
         if isinstance(self.default, str):
@@ -142,6 +157,10 @@ class ParamSpec:
         text = self.description
         if self.computed:
             text += f" Default, computed at start: {self.computed}."
+        elif self.required:
+            text += f" No default for this arm: {self.required}."
+        elif self.source:
+            text += f" Default here: {self.value_text()}, {self.source}."
         # Array bounds go in additional_constraints only: ROS's range fields are for scalars
         # (rclpy applies floating_point_range to a double, never to a double array).
         d = ParameterDescriptor(
@@ -229,6 +248,20 @@ class ParamSpec:
         return None
 
 
+def _parameter_type(kind):
+    """rclpy's Parameter.Type of a ParamSpec's ``kind``."""
+    from rclpy.parameter import Parameter
+
+    return {
+        bool: Parameter.Type.BOOL,
+        int: Parameter.Type.INTEGER,
+        float: Parameter.Type.DOUBLE,
+        str: Parameter.Type.STRING,
+        "float[]": Parameter.Type.DOUBLE_ARRAY,
+        "str[]": Parameter.Type.STRING_ARRAY,
+    }[kind]
+
+
 def declare(node, specs) -> dict:
     """Declare every spec on ``node`` and return {name: value}. Values from a params file
     are checked; a bad one raises :class:`ParameterConfigError` naming it.
@@ -250,6 +283,8 @@ def declare(node, specs) -> dict:
                 Parameter.Type.STRING_ARRAY if spec.kind == "str[]" else Parameter.Type.DOUBLE_ARRAY
             )
             descriptor.read_only = False  # until fill_defaults has set it
+        elif spec.required:  # the type only: a value given, or none at all
+            default = _parameter_type(spec.kind)
         try:
             p = node.declare_parameter(spec.name, default, descriptor)
         except InvalidParameterTypeException as exc:
@@ -261,6 +296,8 @@ def declare(node, specs) -> dict:
                 f"must be in [{spec.low}, {spec.high}]" + (f", got {got.group(1)}" if got else ""),
             ) from None
         value = p.value
+        if spec.required and (value is None or value == [] or value == ""):
+            raise ParameterConfigError(spec.name, spec.required)
         if spec.kind in ("float[]", "str[]"):
             value = [] if value is None else list(value)
         reason = spec.check(value)
@@ -388,6 +425,15 @@ def usage_text(node: str, summary: str, specs) -> str:
 # The schema's type names (as generate_parameter_library writes them) -> a default of that
 # type for ParamSpec, which takes its kind from the default.
 _SCHEMA_TYPES = ("bool", "int", "double", "string", "double_array", "string_array")
+# A placeholder of each type for a rule that finds no default (ParamSpec.required).
+_PLACEHOLDERS: dict[str, Any] = {
+    "bool": False,
+    "int": 0,
+    "double": 0.0,
+    "string": "",
+    "double_array": [],
+    "string_array": [],
+}
 _ENTRY_KEYS = {
     "type",
     "default",
@@ -487,7 +533,7 @@ def _spec_of(name: str, e, m: int | None, rules: dict, path) -> ParamSpec:
         if rule is None:
             raise fail(f"unknown default_rule {e['default_rule']!r} (known: {sorted(rules)})")
         fields = dict(rule(name, m, **(e.get("rule_args") or {})))
-        fields.setdefault("default", [] if array else None)
+        fields.setdefault("default", _PLACEHOLDERS[kind])  # (required: a value is given)
     elif "computed_at_start" in e:
         fields = {"default": [], "computed": str(e["computed_at_start"])}
     else:

@@ -13,28 +13,25 @@ tests compare their M and h. No rclpy here beyond the parameter specs.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import urdf_files
+from . import robot_folders, urdf_files
 from .params import load_schema
-from .robot_folders import (
-    DEFAULT_ROBOT,
-    PACKAGE_ROOT,
-    PYBULLET_DATA,
-    is_robot_name,
-    load_robot,
-    pybullet_data_file,
-)
+from .robot_folders import ERR_URDF as ERR_URDF  # (re-exported: the arm's URDF, as named)
+from .robot_folders import PACKAGE_ROOT as PACKAGE_ROOT
+from .robot_folders import PYBULLET_DATA as PYBULLET_DATA
+from .robot_folders import package_urdf as package_urdf
+from .robot_folders import resolve_urdf_path
 
 PROBE_LINK = "ric_probe"
 PROBE_JOINT = "ric_probe_joint"
 MOVABLE = ("revolute", "continuous", "prismatic")
 
-ERR_URDF = "no URDF file {path!r} (resolved to {resolved!r})"
 ERR_PARENT = "probe.parent_link {link!r} is no link of the URDF; links: {links}"
 ERR_JOINTS = "controlled_joints: {name!r} is no movable joint of the URDF; movable: {movable}"
 ERR_REPEAT = "controlled_joints names {name!r} twice"
@@ -48,42 +45,6 @@ ERR_MIMIC_MASTER = (
     "moving one; control neither, or make {name!r} fixed"
 )
 ERR_TYPE = "controlled_joints: {name!r} is a {kind} joint; the controller drives revolute joints"
-
-
-def package_urdf() -> str:
-    """The paper's planar arm, shipped with the package (robot ``planar4``)."""
-    return load_robot(DEFAULT_ROBOT).urdf_file()
-
-
-def resolve_urdf_path(path: str) -> str:
-    """The file a ``urdf_path`` parameter names: "" → the planar arm (robot ``planar4``);
-    a robot's name (a folder of ``config/robots/``: ``iiwa``, ``panda``) → the URDF its
-    ``robot.yaml`` names; ``package://pkg/…`` → in the description package ``pkg``, found
-    as ROS finds it (AMENT_PREFIX_PATH, ROS_PACKAGE_PATH, :mod:`ric_msgs_py.urdf_files`),
-    ``file://…`` → that file; ``pybullet_data/…`` → inside the pybullet_data package; a
-    relative path → from the working directory, else from the package root (so a
-    scenario's ``config/robots/…`` works from anywhere)."""
-    if not path:
-        return package_urdf()
-    if is_robot_name(path) and not os.path.exists(path):
-        try:
-            return load_robot(path).urdf_file()
-        except ValueError as exc:
-            raise ValueError(f"urdf_path {path!r}: {exc}") from None
-    if path.startswith((urdf_files.PACKAGE_SCHEME, urdf_files.FILE_SCHEME)):
-        try:
-            return urdf_files.resolve_file(path, os.getcwd())
-        except ValueError as exc:
-            raise ValueError(f"urdf_path {path!r}: {exc}") from None
-    if path.startswith(PYBULLET_DATA):
-        resolved = pybullet_data_file(path)
-    elif os.path.isabs(path) or os.path.exists(path):
-        resolved = os.path.abspath(path)
-    else:
-        resolved = str(PACKAGE_ROOT / path)
-    if not os.path.isfile(resolved):
-        raise ValueError(ERR_URDF.format(path=path, resolved=resolved))
-    return resolved
 
 
 @dataclass(frozen=True)
@@ -270,7 +231,84 @@ def robot_text(p: dict) -> str:
 # The parameters both nodes declare with the same values (a params file's /** section, or
 # both nodes' sections): the arm and its place in the world, as the schema says.
 SHARED_SCHEMA = Path(__file__).with_name("shared_parameters.yaml")
-SHARED_PARAMS = load_schema(SHARED_SCHEMA)
+# The shared parameters that say which arm it is, and so which robot folder gives the
+# others their defaults (the rule robot_folder): their defaults are the schema's own.
+ARM_PARAMS = (
+    "urdf_path",
+    "controlled_joints",
+    "probe.parent_link",
+    "probe.offset",
+    "probe.radius",
+    "probe.mass",
+)
+
+
+@functools.cache
+def shared_specs(urdf_path: str | None = None, joints: tuple[str, ...] = ()) -> tuple:
+    """The shared parameters' specs (:data:`SHARED_SCHEMA`) for the arm of ``urdf_path``
+    whose controlled joints are ``joints``: the defaults of the schema's rule
+    ``robot_folder`` those of the robot folder ``urdf_path`` names
+    (:func:`ric_msgs_py.robot_folders.folder_of`, :func:`~ric_msgs_py.robot_folders.folder_default`;
+    none for a URDF of no folder: such a parameter must be given, ParamSpec.required),
+    ``crank_folder``'s those of the crank environment folder. ``urdf_path`` None (no
+    arm named: the tables, ``--help``): the default robot's, its joints those of its
+    posture. Both nodes and a run's configuration take them so (:func:`arm_specs`)."""
+    folder: robot_folders.RobotFolder | None
+    if urdf_path is None:
+        folder = robot_folders.load_robot(robot_folders.DEFAULT_ROBOT)
+        joints = tuple(folder.posture_deg)
+    else:
+        folder = robot_folders.folder_of(urdf_path)
+
+    def robot_folder(name, m, key):
+        return robot_folders.folder_default(folder, key, tuple(joints), urdf_path or "")
+
+    def crank_folder(name, m, key):
+        return robot_folders.crank_default(key)
+
+    rules = {"robot_folder": robot_folder, "crank_folder": crank_folder}
+    return load_schema(SHARED_SCHEMA, rules=rules)
+
+
+def arm_specs(given: dict) -> tuple:
+    """The shared parameters' specs for the arm the values ``given`` name ({name: value}
+    of at least :data:`ARM_PARAMS`, as a node declared them): :func:`shared_specs` for its
+    ``urdf_path`` and its controlled joints (:func:`controlled_joints` of its URDF, probe
+    included). ValueError naming what is wrong with the URDF or the joints."""
+    p = {s.name: s.default for s in SHARED_PARAMS if s.name in ARM_PARAMS}
+    p.update({k: given[k] for k in ARM_PARAMS if k in given})
+    joints = controlled_joints(robot_text(p), list(p["controlled_joints"] or []))
+    return shared_specs(p["urdf_path"], tuple(joints))
+
+
+def arm_param_at_fault(exc: Exception) -> str:
+    """The parameter of :data:`ARM_PARAMS` a URDF's or the joints' error ``exc`` is about."""
+    why = str(exc)
+    if "probe.parent_link" in why:
+        return "probe.parent_link"
+    return "controlled_joints" if "controlled_joints" in why or "mimics" in why else "urdf_path"
+
+
+def shared_values(declare_specs) -> dict:
+    """{name: value} of every shared parameter, as a node declares them: first the arm's
+    (:data:`ARM_PARAMS`), then the others with the defaults of that arm's robot folder
+    (:func:`arm_specs`). ``declare_specs(specs)`` gives the values of ``specs`` ({name:
+    value}: a node declaring them, :func:`ric_msgs_py.params.declare`, or a params file
+    read as a node would, run_config.declared_values); it raises ParameterConfigError
+    naming a parameter of the arm's folder given no value where the folder has none.
+    Raises ParameterConfigError naming the arm's parameter at fault."""
+    from .params import ParameterConfigError
+
+    values = declare_specs([s for s in SHARED_PARAMS if s.name in ARM_PARAMS])
+    try:
+        specs = arm_specs(values)
+    except (ValueError, OSError, ET.ParseError) as exc:
+        raise ParameterConfigError(arm_param_at_fault(exc), str(exc)) from None
+    values.update(declare_specs([s for s in specs if s.name not in ARM_PARAMS]))
+    return {s.name: values[s.name] for s in specs}  # in the schema's order
+
+
+SHARED_PARAMS = shared_specs()
 
 
 def joint_maps_of(given: dict) -> dict[str, tuple[list[float], list[str]]]:

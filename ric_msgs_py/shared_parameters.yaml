@@ -1,6 +1,8 @@
 # The parameters both nodes declare with the same values (a params file's /** section, or both
 # nodes' sections): the arm and its place in the world. Format: ric_controller/parameters.yaml
-# (ric_msgs_py/params.py load_schema).
+# (ric_msgs_py/params.py load_schema). The rules (ric_msgs_py/robot.py shared_specs):
+# robot_folder, the default the arm's robot folder gives (ric_msgs_py/robot_folders.py
+# folder_default: the folder urdf_path names); crank_folder, the crank environment's.
 urdf_path:
   type: string
   default: ''
@@ -14,9 +16,12 @@ urdf_path:
   read_only: true
 ee_link:
   type: string
-  default: ee
+  default_rule: robot_folder
+  rule_args: {key: tip}
   description: >-
     The end-effector: the URDF link (or ric_probe, the probe) whose origin the task controls.
+    Default: the robot folder's frames.tip (config/robots/<name>/robot.yaml); a URDF of no
+    robot folder must be given one.
   read_only: true
 controlled_joints:
   type: string_array
@@ -30,16 +35,21 @@ controlled_joints:
   validation: {allow_empty: true}
 initial_joint_angles_deg:
   type: double_array
-  default: [90.0, 30.0, -110.0, -40.0]
+  default_rule: robot_folder
+  rule_args: {key: posture_deg}
   description: >-
     Initial angles of the controlled joints [deg], relative as in the URDF; one per controlled
-    joint.
+    joint. Default: the robot folder's posture_deg, by joint name (config/robots/<name>/robot.yaml);
+    a URDF of no robot folder must be given them.
   read_only: true
 friction:
   type: double
-  default: 10.0
+  default_rule: robot_folder
+  rule_args: {key: friction}
   description: >-
-    Viscous friction of every controlled joint [Nms/rad].
+    Viscous friction of every controlled joint [Nms/rad]. Default: the robot folder's
+    joints.<joint>.friction (config/robots/<name>/robot.yaml), one value for every controlled
+    joint; a URDF of no robot folder must be given one.
   read_only: true
   validation:
     bounds: {lower: 0.0, upper: 1000.0}
@@ -75,9 +85,11 @@ probe.mass:
     bounds: {lower: 0.001, upper: 100.0}
 crank.radius:
   type: double
-  default: 0.15
+  default_rule: crank_folder
+  rule_args: {key: radius}
   description: >-
-    Crank radius [m].
+    Crank radius [m]. Default: the one the crank of config/environments/crank/ is written for
+    (its crank.urdf's handle offset).
   read_only: true
   validation:
     bounds: {lower: 0.001, upper: 2.0}

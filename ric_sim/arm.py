@@ -36,64 +36,46 @@ HOLD_FORCE = 1e5
 
 def robot_folder_of(urdf_path: str) -> robot_folders.RobotFolder | None:
     """The robot folder of ``config/robots/`` whose URDF is the file ``urdf_path``
-    (symbolic links followed), or None."""
-    target = os.path.realpath(urdf_path)
-    for name in robot_folders.robot_names():
-        folder = robot_folders.load_robot(name)
-        try:
-            path = folder.urdf_file()
-        except ValueError:  # a package this machine lacks: not this arm
-            continue
-        if os.path.realpath(path) == target:
-            return folder
-    return None
+    (symbolic links followed), or None: the rule both nodes take an arm's defaults by
+    (:func:`ric_msgs_py.robot_folders.folder_of`)."""
+    return robot_folders.folder_of(urdf_path) if urdf_path else None
 
 
-def _folder(urdf_path: str, field: str, what: str) -> robot_folders.RobotFolder:
-    """The robot folder of ``urdf_path``; ValueError (``field``) without one."""
+def _folder_value(urdf_path: str, field: str, key: str, joint_names=()):
+    """The default the robot folder of ``urdf_path`` gives ``key``
+    (:func:`ric_msgs_py.robot_folders.folder_default`); ValueError (``field``) where it
+    gives none."""
     folder = robot_folder_of(urdf_path)
-    check(
-        folder is not None,
-        field,
-        f"none given, and no robot folder of config/robots/ has the URDF {urdf_path!r} "
-        f"to take its {what} from",
-    )
-    assert folder is not None  # check raised
-    return folder
+    got = robot_folders.folder_default(folder, key, tuple(joint_names), urdf_path)
+    check("required" not in got, field, got.get("required", ""))
+    return got["default"]
 
 
 def folder_posture(urdf_path: str, joint_names: list) -> np.ndarray:
     """(m,) [rad]: the ``posture_deg`` of the robot folder of ``urdf_path``, in the order
     of ``joint_names``. ValueError (field ``q0``) when no folder has that URDF or its
     posture lacks a joint."""
-    folder = _folder(urdf_path, "q0", "posture_deg")
-    missing = [n for n in joint_names if n not in folder.posture_deg]
-    check(
-        not missing,
-        "q0",
-        f"none given, and robot {folder.name!r}'s posture_deg lacks {', '.join(missing)}",
-    )
-    return np.deg2rad([folder.posture_deg[n] for n in joint_names])
+    return np.deg2rad(_folder_value(urdf_path, "q0", "posture_deg", joint_names))
 
 
 def folder_friction(urdf_path: str, joint_names: list) -> np.ndarray:
     """(m,) [Nms/rad]: the per-joint ``friction`` (``joints.<name>.friction``) of the robot
-    folder of ``urdf_path``, in the order of ``joint_names``. ValueError (field
-    ``friction``) when no folder has that URDF or it gives no friction for a joint."""
-    folder = _folder(urdf_path, "friction", "joints' friction")
-    missing = [n for n in joint_names if "friction" not in folder.joints.get(n, {})]
-    check(
-        not missing,
-        "friction",
-        f"none given, and robot {folder.name!r} gives none for {', '.join(missing)}",
-    )
+    folder of ``urdf_path``, in the order of ``joint_names`` (the world takes one per
+    joint; the nodes' ``friction`` parameter, one value, takes it where all are one).
+    ValueError (field ``friction``) when no folder has that URDF or it gives no friction
+    for a joint."""
+    folder = robot_folder_of(urdf_path)
+    missing = robot_folders.folder_default(folder, "friction", tuple(joint_names), urdf_path)
+    why = missing.get("required", "")
+    check(folder is not None and "gives none" not in why, "friction", why)
+    assert folder is not None  # check raised
     return np.array([float(folder.joints[n]["friction"]) for n in joint_names])
 
 
 def folder_tip(urdf_path: str) -> str:
     """The end-effector link (``frames.tip``) of the robot folder of ``urdf_path``;
     ValueError (field ``ee_link``) when no folder has that URDF."""
-    return _folder(urdf_path, "ee_link", "frames.tip").tip
+    return _folder_value(urdf_path, "ee_link", "tip")
 
 
 class Arm:

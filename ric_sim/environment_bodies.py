@@ -20,9 +20,10 @@ step, :meth:`~WorldEnvironment.measure` for every state and
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 
 import numpy as np
+
+from ric_msgs_py import robot_folders
 
 from .arm import Arm
 from .bullet import bind, bullet_client, free_dynamics, load_urdf_text, pybullet
@@ -70,19 +71,19 @@ class FreeEnvironment(WorldEnvironment):
 
 def crank_nominal(folder: Environment) -> tuple[float, float]:
     """(radius [m], inertia [kg m²]) the folder's crank URDF is written for: the x offset
-    of its ``crank_handle_joint`` and the ``izz`` of its ``crank_link``."""
-    root = ET.parse(folder.urdf).getroot()
-    handle = root.find("joint[@name='crank_handle_joint']/origin")
-    inertia = root.find("link[@name='crank_link']/inertial/inertia")
-    if handle is None or inertia is None:
+    of its ``crank_handle_joint`` and the ``izz`` of its ``crank_link``
+    (:func:`ric_msgs_py.robot_folders.crank_nominal`, whence ``crank.radius`` has its
+    default)."""
+    try:
+        return robot_folders.crank_nominal(folder.urdf)
+    except ValueError:
         raise ValueError(
             ERR_CONFIG.format(
                 name="environment",
                 reason=f"the crank URDF of {folder.name!r} needs crank_link's inertia and "
                 "crank_handle_joint's origin",
             )
-        )
-    return float(handle.get("xyz", "0").split()[0]), float(inertia.get("izz", "0"))
+        ) from None
 
 
 class CrankEnvironment(WorldEnvironment):

@@ -76,6 +76,7 @@ from .node_params import (
     command_order,
     describe_world,
     friction_warning,
+    sim_values,
     world_from_params,
 )
 
@@ -109,7 +110,7 @@ class SimNode(SimIO, SimReports, Node):
         # effort_limits: {joint1: ..} as the array, in the arm's order
         given = {k: v.value for k, v in self._parameter_overrides.items()}
         resolve_joint_maps(self, joint_maps_of(given))
-        p = self.params = declare(self, SIM_PARAMS)
+        p = self.params = sim_values(lambda specs: declare(self, specs))
         self.world = world_from_params(p)
         self.core = SimCore(self.world, p["rate_hz"], p["substeps"], p["perturb.delay_steps"])
         centre = self.world.crank_centre

@@ -16,7 +16,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 
 import ric_msgs_py as contract
-from ric_msgs_py import robot
+from ric_msgs_py import robot, robot_folders
 from ric_msgs_py.params import ParameterConfigError, check_choices, load_schema
 
 from .world import (
@@ -32,7 +32,9 @@ SHARED_PARAMS = robot.SHARED_PARAMS
 
 # The simulator's own parameters as data (name, type, default, meaning, bounds).
 SCHEMA = Path(__file__).with_name("parameters.yaml")
-SIM_OWN_PARAMS = load_schema(SCHEMA)
+SIM_OWN_PARAMS = load_schema(
+    SCHEMA, rules={"crank_folder": lambda name, m, key: robot_folders.crank_default(key)}
+)
 check_choices(
     SIM_OWN_PARAMS,
     {
@@ -44,6 +46,16 @@ check_choices(
     SCHEMA,
 )
 SIM_PARAMS = SHARED_PARAMS + SIM_OWN_PARAMS
+
+
+def sim_values(declare_specs) -> dict:
+    """{name: value} of :data:`SIM_PARAMS` as the simulator declares them
+    (``declare_specs(specs)`` -> {name: value}): the shared ones with the defaults of the
+    arm's robot folder (:func:`ric_msgs_py.robot.shared_values`: the same rule as the
+    controller's), then its own. Raises ParameterConfigError naming a parameter at fault."""
+    values = robot.shared_values(declare_specs)
+    values.update(declare_specs(SIM_OWN_PARAMS))
+    return values
 
 
 # WorldConfig field -> the ROS parameter a user sets for it.

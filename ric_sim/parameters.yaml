@@ -1,5 +1,6 @@
 # The ric_sim node's own parameters (the shared ones: ric_msgs_py/shared_parameters.yaml), in
-# the format of ric_controller/parameters.yaml (ric_msgs_py/params.py load_schema).
+# the format of ric_controller/parameters.yaml (ric_msgs_py/params.py load_schema). The rule
+# crank_folder: the crank environment folder's (ric_msgs_py/robot_folders.py crank_default).
 mode:
   type: string
   default: lockstep
@@ -76,9 +77,11 @@ fallback:
     choices: [zero, hold]
 crank.inertia:
   type: double
-  default: 0.001
+  default_rule: crank_folder
+  rule_args: {key: inertia}
   description: >-
-    Crank inertia about its axis [kg m^2].
+    Crank inertia about its axis [kg m^2]. Default: the one the crank of config/environments/crank/
+    is written for (its crank.urdf's crank_link izz).
   read_only: true
   validation:
     bounds: {lower: 1.0e-06, upper: 10.0}

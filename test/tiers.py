@@ -54,6 +54,7 @@ UNIT = {
 }
 NODE = {
     "test_cdr.py",
+    "test_folder_defaults.py",
     "test_param_schema.py",
     "test_controller_arms.py",
     "test_controller_node.py",

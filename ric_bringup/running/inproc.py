@@ -75,11 +75,11 @@ def build(cfg: dict, log_name: str = "ric_inproc"):
     the nodes set themselves up: (sim core, sim params, controller core, controller
     params). Raises :class:`ParameterConfigError` as the node that would refuse it."""
     from ric_controller.core import ControllerCore, check_params, computed_defaults
-    from ric_controller.node_params import arm_params, model_from_params, shared_params
+    from ric_controller.node_params import arm_params, model_from_params, shared_values
     from ric_sim.core import SimCore
-    from ric_sim.node_params import SIM_PARAMS, world_from_params
+    from ric_sim.node_params import sim_values, world_from_params
 
-    sim_p = declared_values(cfg, contract.SIM_NODE, SIM_PARAMS)
+    sim_p = sim_values(lambda specs: declared_values(cfg, contract.SIM_NODE, specs))
     world = world_from_params(sim_p)
     try:
         # the computed defaults the node fills in (crank.centre: none outside the crank)
@@ -92,7 +92,7 @@ def build(cfg: dict, log_name: str = "ric_inproc"):
         ):
             sim_p[name] = sim_p[name] or [v if isinstance(v, str) else float(v) for v in value]
         sim = SimCore(world, sim_p["rate_hz"], sim_p["substeps"], sim_p["perturb.delay_steps"])
-        shared = declared_values(cfg, contract.CONTROLLER_NODE, shared_params())
+        shared = shared_values(lambda specs: declared_values(cfg, contract.CONTROLLER_NODE, specs))
         model = model_from_params(shared)
         specs = {s.name: s for s in arm_params(shared, model)}
         ctl_p = declared_values(cfg, contract.CONTROLLER_NODE, specs.values())

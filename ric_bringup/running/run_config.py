@@ -208,6 +208,8 @@ def declared_values(cfg: dict, node: str, specs) -> dict:
     given = node_params(cfg, node)
     values = {}
     for spec in specs:
+        if spec.required and given.get(spec.name) in (None, [], ""):
+            raise ParameterConfigError(spec.name, spec.required)  # as the node refuses it
         if spec.name not in given:
             value = (
                 list(map(float, spec.default))
@@ -242,14 +244,15 @@ def resolve(cfg: dict) -> RunConfig:
     Raises :class:`ric_msgs_py.params.ParameterConfigError` naming a value a node would
     refuse, ValueError (:class:`ric_bringup.errors.RunError`) for a bad per-joint map."""
     from ric_controller.core import check_params, computed_defaults, crank_centre
-    from ric_controller.node_params import arm_params, model_from_params, shared_params
+    from ric_controller.node_params import arm_params, model_from_params, shared_values
     from ric_msgs_py.robot import SHARED_PARAMS
     from ric_sim.environment import load_environment
-    from ric_sim.node_params import SIM_PARAMS
+    from ric_sim.node_params import sim_values
 
     cfg = joint_maps_to_arrays(cfg)  # (prepare_config did; a params file given as it is)
     ctl_node, sim_node = contract.CONTROLLER_NODE, contract.SIM_NODE
-    shared = declared_values(cfg, ctl_node, shared_params())
+    # each node's shared values with the defaults of its arm's robot folder, as it takes them
+    shared = shared_values(lambda specs: declared_values(cfg, ctl_node, specs))
     model = model_from_params(shared)
     joints = list(model.joint_names)
     specs = {s.name: s for s in arm_params(shared, model)}
@@ -263,7 +266,7 @@ def resolve(cfg: dict) -> RunConfig:
     if errors:
         raise ParameterConfigError(*errors[0])
 
-    sim = declared_values(cfg, sim_node, SIM_PARAMS)
+    sim = sim_values(lambda specs: declared_values(cfg, sim_node, specs))
     try:
         crank = load_environment(sim["environment"]).kind == "crank"
     except ValueError as exc:
