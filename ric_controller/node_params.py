@@ -71,7 +71,7 @@ def _robot_joints(
     named = sum(name in given.get(j, {}) for j in joints)
     if not named:
         return {"default": default}
-    source = f"robot {folder.name!r}'s joints.<joint>.{name}"
+    source = f"robot {folder.name}'s joints.<joint>.{name}"
     if named < len(joints):
         source += f", else {otherwise:g}"
     return {"default": default, "source": source}

@@ -160,7 +160,7 @@ class ParamSpec:
         elif self.required:
             text += f" No default for this arm: {self.required}."
         elif self.source:
-            text += f" Default here: {self.value_text()}, {self.source}."
+            text += f" Default here: {self.value_text()} ({self.source})."
         # Array bounds go in additional_constraints only: ROS's range fields are for scalars
         # (rclpy applies floating_point_range to a double, never to a double array).
         d = ParameterDescriptor(
@@ -356,17 +356,23 @@ def _numbers_from_text(kinds: dict):
 
 def fill_defaults(node, specs, values: dict, defaults: dict) -> dict:
     """Give each ``computed`` spec among ``specs`` that has no value yet (none given, or
-    []) the value the node computed and uses, ``defaults[name]``, and its final descriptor
+    []) the value the node uses: ``values[name]`` where the node took one there (a robot
+    folder's), else the one it computed, ``defaults[name]``; and its final descriptor
     (read-only where the spec is); ``values`` ({name: value}, as :func:`declare` returned
     it) is updated and returned. Call it before the parameter callbacks are added: the
     value is the node's own, not a request to check."""
+    from rclpy.exceptions import ParameterUninitializedException
     from rclpy.parameter import Parameter
 
     for spec in specs:
         if not spec.computed:
             continue
-        if not values[spec.name]:
-            given = defaults[spec.name]
+        try:  # (a value the node took from elsewhere, a robot folder's, is set here too)
+            unset = not node.get_parameter(spec.name).value
+        except ParameterUninitializedException:
+            unset = True
+        if unset:
+            given = values[spec.name] or defaults[spec.name]
             value: list
             if spec.kind == "str[]":
                 kind, value = Parameter.Type.STRING_ARRAY, [str(v) for v in given]

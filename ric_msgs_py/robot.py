@@ -277,8 +277,23 @@ def arm_specs(given: dict) -> tuple:
     included). ValueError naming what is wrong with the URDF or the joints."""
     p = {s.name: s.default for s in SHARED_PARAMS if s.name in ARM_PARAMS}
     p.update({k: given[k] for k in ARM_PARAMS if k in given})
-    joints = controlled_joints(robot_text(p), list(p["controlled_joints"] or []))
-    return shared_specs(p["urdf_path"], tuple(joints))
+    return shared_specs(p["urdf_path"], arm_joints(p))
+
+
+def folder_joints(urdf_path: str) -> list[str]:
+    """The ``controlled_joints`` of the robot folder ``urdf_path`` names (robot.yaml's;
+    [] for none, or no folder)."""
+    folder = robot_folders.folder_of(urdf_path)
+    return [] if folder is None else list(folder.controlled_joints)
+
+
+def arm_joints(p: dict) -> tuple[str, ...]:
+    """The joints the controller drives on the arm the shared parameters ``p`` name
+    (:func:`controlled_joints`): ``controlled_joints`` as given, where empty its robot
+    folder's (:func:`folder_joints`), where that is empty every revolute joint of the URDF
+    that mimics none. ValueError naming what is wrong."""
+    requested = list(p.get("controlled_joints") or []) or folder_joints(p["urdf_path"])
+    return controlled_joints(robot_text(p), requested)
 
 
 def arm_param_at_fault(exc: Exception) -> str:
@@ -300,6 +315,8 @@ def shared_values(declare_specs) -> dict:
     from .params import ParameterConfigError
 
     values = declare_specs([s for s in SHARED_PARAMS if s.name in ARM_PARAMS])
+    if not values["controlled_joints"]:  # the folder's, which fill_defaults then declares
+        values["controlled_joints"] = folder_joints(values["urdf_path"])
     try:
         specs = arm_specs(values)
     except (ValueError, OSError, ET.ParseError) as exc:
@@ -332,7 +349,7 @@ def joint_maps_of(given: dict) -> dict[str, tuple[list[float], list[str]]]:
     shared = {s.name: given.get(s.name, s.default) for s in SHARED_PARAMS}
     shared = {k: list(v) if isinstance(v, tuple) else v for k, v in shared.items()}
     try:
-        joints = controlled_joints(robot_text(shared), list(shared["controlled_joints"] or []))
+        joints = arm_joints(shared)
     except (ValueError, OSError, ET.ParseError) as exc:
         raise ParameterConfigError(next(iter(maps)), f"its map by joint name: {exc}") from None
     out = {}

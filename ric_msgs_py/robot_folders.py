@@ -257,7 +257,7 @@ def folder_default(
             "required": f"none given, and no robot folder of config/robots/ has the URDF "
             f"{urdf_path!r} to take its {what} from"
         }
-    source = f"robot {folder.name!r}'s {what}"
+    source = f"robot {folder.name}'s {what}"
     if key == "tip":
         return {"default": folder.tip, "source": source}
     if key == "posture_deg":
@@ -306,6 +306,6 @@ def crank_default(key: str) -> dict:
     value = {"radius": radius, "inertia": inertia}[key]
     return {
         "default": value,
-        "source": f"environment {CRANK_ENVIRONMENT}'s {data['urdf']} "
-        + {"radius": "(its handle's offset)", "inertia": "(its crank_link's izz)"}[key],
+        "source": f"environment {CRANK_ENVIRONMENT}'s {data['urdf']}, "
+        + {"radius": "its handle's offset", "inertia": "its crank_link's izz"}[key],
     }

@@ -25,7 +25,8 @@ ee_link:
   read_only: true
 controlled_joints:
   type: string_array
-  computed_at_start: every revolute or continuous joint of the URDF that mimics none, in its order
+  computed_at_start: the robot folder's controlled_joints (config/robots/<name>/robot.yaml), else
+    every revolute or continuous joint of the URDF that mimics none, in its order
   description: >-
     The joints the controller drives, in this order; every other movable joint (a gripper's fingers,
     another arm) is held: at 0 clipped into its limits (a mimic joint where its master puts it),

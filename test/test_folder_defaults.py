@@ -92,9 +92,9 @@ def test_a_robot_named_by_urdf_path_alone_gets_its_folders_defaults_in_both_node
         assert got == want, cls.__name__
         assert values["crank.radius"] == radius
         # ros2 param describe says whose default it is
-        assert f"robot '{name}''s frames.tip" in described["ee_link"]
-        assert f"robot '{name}''s posture_deg" in described["initial_joint_angles_deg"]
-        assert f"robot '{name}''s joints.<joint>.friction" in described["friction"]
+        assert f"robot {name}'s frames.tip" in described["ee_link"]
+        assert f"robot {name}'s posture_deg" in described["initial_joint_angles_deg"]
+        assert f"robot {name}'s joints.<joint>.friction" in described["friction"]
         assert "environment crank's crank.urdf" in described["crank.radius"]
     # a run's configuration, resolved without a node, by the same rule
     config = run_config.resolve({"/**": {"ros__parameters": {"urdf_path": name}}})
@@ -157,8 +157,8 @@ def test_the_default_robot_is_the_papers_arm_bit_for_bit():
     from ric_bringup.docs import parameter_table
 
     rows = {r.split("|")[2].strip(): r for r in parameter_table().splitlines()[2:]}
-    assert "(robot 'planar4''s frames.tip)" in rows["`ee_link`"]
-    assert "(robot 'planar4''s posture_deg)" in rows["`initial_joint_angles_deg`"]
+    assert "(robot planar4's frames.tip)" in rows["`ee_link`"]
+    assert "(robot planar4's posture_deg)" in rows["`initial_joint_angles_deg`"]
     assert "(environment crank's crank.urdf" in rows["`crank.radius`"]
 
 
@@ -171,7 +171,7 @@ def test_a_folder_whose_joints_differ_in_friction_gives_the_scalar_none():
     assert "required" in got and "not one value" in got["required"]
     assert folders.folder_default(base, "friction", joints) == {
         "default": 10.0,
-        "source": "robot 'planar4''s joints.<joint>.friction",
+        "source": "robot planar4's joints.<joint>.friction",
     }
     short = folders.folder_default(base, "posture_deg", (*joints, "joint5"))
     assert short == {"required": "none given, and robot 'planar4''s posture_deg lacks joint5"}

@@ -410,7 +410,6 @@ def _controlled_joints(cfg: dict, maps: list[tuple[dict, str]]) -> list[str]:
 
     shared = {s.name: p.get(s.name, s.default) for s in SHARED_PARAMS}
     try:
-        text = robot.robot_text(shared)
-        return list(robot.controlled_joints(text, shared["controlled_joints"]))
+        return list(robot.arm_joints(shared))
     except (ValueError, OSError) as exc:
         raise RunError(f"per-joint maps need the arm's joints: {exc}") from None

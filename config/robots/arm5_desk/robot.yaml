@@ -21,4 +21,12 @@ posture_deg:
   joint3: -64.4
   joint4: -51.4
   joint5: 83.3
-joints: {}
+# Its viscous joint friction, the nodes' friction default: dt lambda_max(M^-1 B) = 0.1
+# at the posture (dt = 1 ms; ric scenario new's rule: 0.1 M_min / dt, at most 1 Nms/rad,
+# two digits), so that the simulator's explicit friction is stable.
+joints:
+  joint1: {friction: 0.0017}
+  joint2: {friction: 0.0017}
+  joint3: {friction: 0.0017}
+  joint4: {friction: 0.0017}
+  joint5: {friction: 0.0017}

@@ -23,4 +23,14 @@ posture_deg:
   joint5: 41.5
   joint6: 42.2
   joint7: -63.2
-joints: {}
+# Its viscous joint friction, the nodes' friction default: dt lambda_max(M^-1 B) = 0.1
+# at the posture (dt = 1 ms; ric scenario new's rule: 0.1 M_min / dt, at most 1 Nms/rad,
+# two digits), so that the simulator's explicit friction is stable.
+joints:
+  joint1: {friction: 0.018}
+  joint2: {friction: 0.018}
+  joint3: {friction: 0.018}
+  joint4: {friction: 0.018}
+  joint5: {friction: 0.018}
+  joint6: {friction: 0.018}
+  joint7: {friction: 0.018}

@@ -25,4 +25,14 @@ posture_deg:
   left_w0: 0.0
   left_w1: 30.0
   left_w2: 0.0
-joints: {}
+# Its viscous joint friction, the nodes' friction default: dt lambda_max(M^-1 B) = 0.1
+# at the posture (dt = 1 ms; ric scenario new's rule: 0.1 M_min / dt, at most 1 Nms/rad,
+# two digits), so that the simulator's explicit friction is stable.
+joints:
+  left_s0: {friction: 0.96}
+  left_s1: {friction: 0.96}
+  left_e0: {friction: 0.96}
+  left_e1: {friction: 0.96}
+  left_w0: {friction: 0.96}
+  left_w1: {friction: 0.96}
+  left_w2: {friction: 0.96}

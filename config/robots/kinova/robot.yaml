@@ -24,4 +24,13 @@ posture_deg:
   j2s6s200_joint_4: 0.0
   j2s6s200_joint_5: 90.0
   j2s6s200_joint_6: 0.0
-joints: {}
+# Its viscous joint friction, the nodes' friction default: dt lambda_max(M^-1 B) = 0.1
+# at the posture (dt = 1 ms; ric scenario new's rule: 0.1 M_min / dt, at most 1 Nms/rad,
+# two digits), so that the simulator's explicit friction is stable.
+joints:
+  j2s6s200_joint_1: {friction: 0.077}
+  j2s6s200_joint_2: {friction: 0.077}
+  j2s6s200_joint_3: {friction: 0.077}
+  j2s6s200_joint_4: {friction: 0.077}
+  j2s6s200_joint_5: {friction: 0.077}
+  j2s6s200_joint_6: {friction: 0.077}

@@ -25,4 +25,14 @@ posture_deg:
   panda_joint5: 0.0
   panda_joint6: 90.0
   panda_joint7: 45.0
-joints: {}
+# Its viscous joint friction, the nodes' friction default: dt lambda_max(M^-1 B) = 0.1
+# at the posture (dt = 1 ms; ric scenario new's rule: 0.1 M_min / dt, at most 1 Nms/rad,
+# two digits), so that the simulator's explicit friction is stable.
+joints:
+  panda_joint1: {friction: 0.65}
+  panda_joint2: {friction: 0.65}
+  panda_joint3: {friction: 0.65}
+  panda_joint4: {friction: 0.65}
+  panda_joint5: {friction: 0.65}
+  panda_joint6: {friction: 0.65}
+  panda_joint7: {friction: 0.65}

@@ -25,4 +25,14 @@ posture_deg:
   joint5: 0.0
   joint6: 80.0
   joint7: 0.0
-joints: {}
+# Its viscous joint friction, the nodes' friction default: dt lambda_max(M^-1 B) = 0.1
+# at the posture (dt = 1 ms; ric scenario new's rule: 0.1 M_min / dt, at most 1 Nms/rad,
+# two digits), so that the simulator's explicit friction is stable.
+joints:
+  joint1: {friction: 0.014}
+  joint2: {friction: 0.014}
+  joint3: {friction: 0.014}
+  joint4: {friction: 0.014}
+  joint5: {friction: 0.014}
+  joint6: {friction: 0.014}
+  joint7: {friction: 0.014}
