@@ -77,6 +77,13 @@ def load_environment(name: str, folder: Path = ENVIRONMENT_DIR) -> Environment:
     return Environment(name, kind, params, urdf)
 
 
+def environment_kind(name: str, folder: Path = ENVIRONMENT_DIR) -> str:
+    """The kind of the environment ``name`` (:func:`load_environment`'s checks): what the
+    world builds for it, and what a run's analysis and transforms go by (``crank``,
+    ``free``, ``wall``), not the folder's name. ValueError as :func:`load_environment`."""
+    return load_environment(name, folder).kind
+
+
 ENVIRONMENTS = environment_names()
 # The wall's box: a 1 m x 1 m face, 0.05 m thick (config/environments/wall).
 WALL_HALF_EXTENTS = tuple(float(v) for v in load_environment("wall").parameters["half_extents"])

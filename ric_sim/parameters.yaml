@@ -103,11 +103,11 @@ environment:
   type: string
   default: crank
   description: >-
-    What the arm is in: crank (the paper's: the end-effector tied to a free crank), free (nothing)
-    or wall (a fixed box, wall.point, wall.normal).
+    What the arm is in: crank (the paper's: the end-effector tied to a free crank), free (nothing),
+    wall (a fixed box, wall.point, wall.normal) or wall_high (the same wall, twice as high).
   read_only: true
   validation:
-    choices: [crank, free, wall]
+    choices: [crank, free, wall, wall_high]
 wall.point:
   type: double_array
   default: [0.6, 0.0, 0.4]
@@ -120,7 +120,7 @@ wall.normal:
   default: [-1.0, 0.0, 0.0]
   description: >-
     environment wall: the surface's outward normal (toward the arm), world frame; a 1 m x 1 m
-    box 0.05 m thick lies behind it.
+    box 0.05 m thick lies behind it (wall_high's: 2 m x 1 m).
   read_only: true
   validation: {size: 3}
 disturbance.link:

@@ -553,12 +553,13 @@ def live_tf_replay(out, store):
     import ric_msgs_py as contract
     from ric_bringup.record.live_tf import state_publisher_params
     from ric_bringup.record.recording import read_recording
+    from ric_bringup.running.run_config import run_config_of
     from ric_state_publisher.core import frames_from_values
 
     topics, meta = read_recording(out)
     task = contract.CONTROLLER_TOPICS["task_state"]
     return replay(
-        frames_from_values(state_publisher_params(meta["params"])),
+        frames_from_values(state_publisher_params(run_config_of(out, meta["params"]))),
         states_by_stamp(topics[contract.JOINT_STATES][1], store),
         states_by_stamp(topics[task][1], store),
         tf_entries(topics["/tf"][1], store),

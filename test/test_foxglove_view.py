@@ -19,12 +19,15 @@ from ric_bringup.record.foxglove_view import (
     FoxgloveView,
 )
 from ric_bringup.record.transforms import TransformTree, scene_from_params
+from ric_bringup.running.run_config import resolve
 from ric_msgs_py import cdr
 
 pytest.importorskip("websockets")
 
 # the topics the view makes itself (beside those it passes on from the run)
 VIEW_TOPICS = {TOPIC_TF, TOPIC_SCENE, TOPIC_IMPEDANCE, TOPIC_DESCRIPTION}
+# the paper's arm at its crank of radius 0.15 m: the params file every default resolves from
+PAPER_CRANK = {"/**": {"ros__parameters": {"crank.radius": 0.15}}}
 
 
 def listening_addresses(port: int) -> set[str]:
@@ -49,7 +52,7 @@ def listening_addresses(port: int) -> set[str]:
 
 @pytest.fixture
 def view():
-    urdf, crank = scene_from_params({"crank.radius": 0.15})
+    urdf, crank = scene_from_params(resolve(PAPER_CRANK).sim.as_dict())
     v = FoxgloveView(TransformTree(urdf, crank=crank), urdf, port=0)
     v.add_topic(contract.JOINT_STATES, "sensor_msgs/msg/JointState")
     v.add_topic(contract.CONTROLLER_TOPICS["task_state"], "sensor_msgs/msg/JointState")
@@ -114,9 +117,7 @@ def test_channels_are_advertised_and_their_messages_arrive(view):
         from ric_bringup.record.transforms import tf_message_cdr
         from ric_state_publisher.core import frames_from_values
 
-        frames = frames_from_values(
-            state_publisher_params({"/**": {"ros__parameters": {"crank.radius": 0.15}}})
-        )
+        frames = frames_from_values(state_publisher_params(resolve(PAPER_CRANK)))
         view.write("/tf_static", tf_message_cdr(frames.static(), 0), time.time_ns())
         task = cdr.JointStateWriter(["phi", "r", "phi_d", "r_d", "dphi", "dr"])
         # The protocol does not acknowledge a subscription: the first message on the

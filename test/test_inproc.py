@@ -288,6 +288,7 @@ def test_both_record_the_state_publishers_transforms(both):
 
     from ric_bringup.record.bag import typestore
     from ric_bringup.record.live_tf import state_publisher_params, tf_available
+    from ric_bringup.running.run_config import run_config_of
     from ric_state_publisher.core import frames_from_values
 
     if not tf_available():
@@ -300,7 +301,7 @@ def test_both_record_the_state_publishers_transforms(both):
     assert len(tf_b) > 100
     task = contract.CONTROLLER_TOPICS["task_state"]
     r = replay(
-        frames_from_values(state_publisher_params(meta["params"])),
+        frames_from_values(state_publisher_params(run_config_of(ros["recording"], meta["params"]))),
         states_by_stamp(a[contract.JOINT_STATES][1], store),
         states_by_stamp(a[task][1], store),
         tf_a,

@@ -13,6 +13,7 @@ from ric_bringup.analysis.run_metrics import run
 from ric_bringup.config import node_params
 from ric_bringup.record.live_tf import tf_available
 from ric_bringup.running.orchestrator import prepare_config
+from ric_bringup.running.run_config import resolve
 
 
 @pytest.fixture(autouse=True)
@@ -256,7 +257,7 @@ def test_the_wall_frame_is_the_simulated_walls_surface():
     from ric_state_publisher.core import quat_rotate
 
     cfg = prepare_config(None, None, True, None, "iiwa_wall")
-    extra = state_publisher_params(cfg)["extra_static"]
+    extra = state_publisher_params(resolve(cfg))["extra_static"]
     k = extra.index("wall")
     name, parent, *v = extra[k : k + 9]
     assert parent == "world"

@@ -21,6 +21,7 @@ from ric_bringup.record.bag import BagRecorder
 from ric_bringup.record.monitor import DISTURBANCE, recorded_topics
 from ric_bringup.record.recorders import make_recorder
 from ric_bringup.record.recording import type_name_of
+from ric_bringup.running.run_config import resolve
 from ric_bringup.running.scenarios import prepare_config, scenario_path
 from ric_bringup.studies.compare import compare_table
 from ric_controller.core import TORQUE_PARTS
@@ -51,7 +52,10 @@ def record_run(folder, name, mode="ric", own_params=True):
     x = np.hstack((p, [pin.log3(Rk) for Rk in R]))
     x_d = x + np.array([0.0, 0.0, OFFSET_MM * 1e-3, 0.0, 0.0, 0.0])
     record = {"duration_s": float(T[-1]), "mode": mode}
-    rec = make_recorder(cfg, folder, record)[0] if own_params else BagRecorder(folder, record)
+    if own_params:
+        rec = make_recorder(cfg, resolve(cfg), folder, record)[0]
+    else:
+        rec = BagRecorder(folder, record)
     for topic, cls, _ in recorded_topics():
         rec.add_topic(topic, type_name_of(cls))
     topics = contract.CONTROLLER_TOPICS

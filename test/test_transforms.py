@@ -95,6 +95,7 @@ def test_any_arm_from_its_parameters_with_its_probe_and_held_fingers():
 
     from ric_bringup.record.transforms import tree_from_params
     from ric_msgs_py import robot
+    from ric_sim.node_params import SIM_PARAMS
 
     params = {
         "urdf_path": "pybullet_data/franka_panda/panda.urdf",
@@ -104,7 +105,8 @@ def test_any_arm_from_its_parameters_with_its_probe_and_held_fingers():
         "probe.offset": [0.0, 0.0, 0.1],
         "initial_joint_angles_deg": [0.0, -45.0, 0.0, -135.0, 0.0, 90.0, 45.0],
     }
-    tree = tree_from_params(params)
+    # every parameter of the simulator, as a run's configuration holds them
+    tree = tree_from_params({**{s.name: s.default for s in SIM_PARAMS}, **params})
     assert tree.crank is None
     assert {"panda_finger_joint1", "panda_finger_joint2"} <= set(tree.joint_names)
     q = np.random.default_rng(1).uniform(-1.0, 1.0, len(tree.joint_names))

@@ -54,11 +54,14 @@ def _labels(table: str) -> list[str]:
 
 
 def test_the_weighted_joints_are_those_weighted_above_the_smallest():
-    assert weighted_joints({"weight": [50.0, 1.0, 1.0, 50.0]}) == (0, 3)  # the paper's
-    assert weighted_joints({"weight": [1.0, 1.0, 50.0, 1.0, 1.0, 1.0, 1.0]}) == (2,)
+    def w(weight, m=None):  # the two parameters it reads, as a run resolves them
+        return weighted_joints({"weight": weight, "M_j_des": [1.0] * (m or len(weight))})
+
+    assert w([50.0, 1.0, 1.0, 50.0]) == (0, 3)  # the paper's
+    assert w([1.0, 1.0, 50.0, 1.0, 1.0, 1.0, 1.0]) == (2,)
     # no joint favoured: every joint, as metrics' posture error takes them
-    assert weighted_joints({"weight": [2.0] * 7}) == tuple(range(7))
-    assert weighted_joints({"M_j_des": [1.0] * 3}) == (0, 1, 2)
+    assert w([2.0] * 7) == tuple(range(7))
+    assert w([], 3) == (0, 1, 2)
     base = {
         "weight": [1.0, 1.0, 50.0, 1.0, 1.0, 1.0, 1.0],
         "M_j_des": [1.0] * 7,

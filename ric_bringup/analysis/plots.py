@@ -159,8 +159,11 @@ def _geometry(series: dict, config) -> dict:
 def _task_geometry(series: dict, ctl: dict, sim: dict) -> dict:
     """A position / pose run's end-effector path (forward kinematics of the recorded
     states, :class:`kinematics.Kinematics`), its target path X_d, and their errors over time
-    (as the metrics take them), with the wall's normal force where there is one."""
+    (as the metrics take them), with the wall's normal force in an environment of kind
+    ``wall``."""
     import pinocchio as pin
+
+    from ric_sim.environment import environment_kind
 
     from .kinematics import Kinematics
     from .scenario_metrics import normal_force
@@ -181,7 +184,7 @@ def _task_geometry(series: dict, ctl: dict, sim: dict) -> dict:
                 [np.linalg.norm(pin.log3(R[j] @ Rd.T)) for j, Rd in zip(i, R_d)]
             ),
         )
-    if sim["environment"] == "wall":
+    if environment_kind(sim["environment"]) == "wall":
         out["contact_t"], out["contact_n"] = normal_force(series, sim, kin)
     return out
 

@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 import ric_msgs_py as contract
+from ric_sim.environment import environment_kind
 
 from .kinematics import Kinematics
 
@@ -65,7 +66,8 @@ def posture_error(series: dict, ctl: dict) -> dict:
 def pose_metrics(series: dict, ctl: dict, sim: dict) -> dict:
     """Position and orientation error of a ``position`` or ``pose`` run, from the recorded
     joint states by forward kinematics (:class:`Kinematics`) against the X_d the controller
-    published for the same stamp; the contact force when the simulator has a wall.
+    published for the same stamp; the contact force when the simulator's environment is of
+    kind ``wall`` (:func:`ric_sim.environment.environment_kind`: any folder of that kind).
 
     Position error |p − p_d| [mm]; orientation error |log(R R_dᵀ)| [deg] with R_d =
     exp(r_d) from X_d for ``pose``, the initial orientation for ``position`` (the task
@@ -95,7 +97,7 @@ def pose_metrics(series: dict, ctl: dict, sim: dict) -> dict:
         out["position_error_max_mm"], out["position_error_rms_mm"] = _max_rms(pos)
         out["orientation_error_max_deg"], out["orientation_error_rms_deg"] = _max_rms(rot)
         out["_pose"] = (t, pos)
-    if sim["environment"] == "wall":
+    if environment_kind(sim["environment"]) == "wall":
         out["contact"] = contact_metrics(series, ctl, sim, kin)
     return out
 

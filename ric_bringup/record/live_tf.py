@@ -4,11 +4,12 @@ the run's ROS graph from the simulator's /joint_states.
 
 What the tree holds: the arm's links from its URDF (the probe included, the frame its
 F/T wrench is given in), ``world`` → the arm's root link (the simulator puts the arm's base
-at the world's origin); in the crank environment ``world`` → ``crank`` (its centre, as the
-simulator has it) and ``crank`` → ``crank_handle`` (moving, from ``crank_joint``); with a
-wall, ``world`` → ``wall`` (on its surface, z along its outward normal); the task's frame
-``task`` (the crank's centre for the polar task, else the world) and the controller's live
-target ``task`` → ``target`` (from /ric_controller/task_state's targets).
+at the world's origin); in an environment of kind ``crank``, ``world`` → ``crank`` (its
+centre, as the simulator has it) and ``crank`` → ``crank_handle`` (moving, from
+``crank_joint``); in one of kind ``wall``, ``world`` → ``wall`` (on its surface, z along
+its outward normal); the task's frame ``task`` (the crank's centre for the polar task,
+else the world) and the controller's live target ``task`` → ``target`` (from
+/ric_controller/task_state's targets).
 
 In a namespace (``ric run --namespace left``) the node publishes /left/tf and
 /left/tf_static (its topics are relative, as every node's of the run) and puts ``left/``
@@ -25,8 +26,6 @@ import time
 import numpy as np
 
 import ric_msgs_py as contract
-
-from ..config import node_params
 
 NODE = "ric_state_publisher"
 CRANK, TASK, WALL = "crank", "task", "wall"
@@ -48,16 +47,20 @@ def frame_prefix(namespace: str) -> str:
     return f"{ns}/" if ns else ""
 
 
-def state_publisher_params(cfg: dict, namespace: str = "", crank_centre=None) -> dict:
-    """The state publisher's parameters for the run of params ``cfg`` (the simulator's
-    parameters decide the arm and the crank, as they decide the simulated world);
+def state_publisher_params(config, namespace: str = "", crank_centre=None) -> dict:
+    """The state publisher's parameters for the run of the resolved configuration
+    ``config`` (a :class:`ric_bringup.running.run_config.RunConfig`: the simulator's
+    parameters decide the arm, the crank and the wall, as they decide the simulated world;
+    the environment's kind, not its folder's name, decides which frames there are);
     ``crank_centre``: (x, y) of the crank as the simulator has it, if known (a live run
     sets it once the simulator is up, :func:`sync_crank`)."""
+    from ric_sim.environment import environment_kind
+
     from .transforms import TF_RATE_HZ, scene_from_params
 
-    sim = node_params(cfg, contract.SIM_NODE)
+    sim = config.sim.as_dict()
     text, crank = scene_from_params(sim)
-    task = node_params(cfg, contract.CONTROLLER_NODE).get("task", "polar")
+    task = config.controller["task"]
     params = {
         "use_sim_time": True,
         "robot_description": text,
@@ -73,7 +76,7 @@ def state_publisher_params(cfg: dict, namespace: str = "", crank_centre=None) ->
     # the task's frame: the crank's centre for the polar task, else the world
     task_parent = CRANK if task == "polar" and crank is not None else contract.WORLD_FRAME
     extra = [TASK, task_parent, *IDENTITY]
-    if sim.get("environment") == "wall":
+    if environment_kind(sim["environment"]) == "wall":
         extra += [WALL, contract.WORLD_FRAME, *wall_pose(sim["wall.point"], sim["wall.normal"])]
     params["extra_static"] = [repr(float(v)) if not isinstance(v, str) else v for v in extra]
     params["task_state_topic"] = contract.CONTROLLER_TOPICS["task_state"]

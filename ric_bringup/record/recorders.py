@@ -4,11 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..config import node_params
-
 
 def make_recorder(
     cfg: dict,
+    config,
     folder: Path,
     record: dict,
     foxglove=None,
@@ -17,8 +16,12 @@ def make_recorder(
     crank_centre=None,
 ):
     """(recorder, live view or None) of a run: its rosbag2 bag in ``folder`` with ``record``
-    as metadata; with ``foxglove`` (host, port), a Foxglove server fed the same. Both
-    transports use it, so a ROS run and an in-process run record alike.
+    and the params file ``cfg`` as metadata; with ``foxglove`` (host, port), a Foxglove
+    server fed the same. Both transports use it, so a ROS run and an in-process run record
+    alike. ``config``: the run's resolved configuration
+    (:class:`ric_bringup.running.run_config.RunConfig`), which places the arm, the crank
+    and the wall; None for a params file its nodes will refuse (they say why as they
+    start): then the bag alone, no transforms and no view.
 
     Transforms: with ``live_tf`` (a ROS run whose state publisher runs) the run's monitor
     records the live /tf and /tf_static like any other topic; otherwise they are made here
@@ -32,8 +35,10 @@ def make_recorder(
     from .live_tf import state_publisher_params
     from .transforms import TransformRecorder, scene_from_params, tree_from_params
 
-    sim = node_params(cfg, "ric_sim")
     bag = BagRecorder(folder, {**record, "params": cfg})
+    if config is None:
+        return bag, None
+    sim = config.sim.as_dict()
     view = None
     sinks = bag
     if foxglove is not None:
@@ -44,7 +49,7 @@ def make_recorder(
         sinks = Fanout(bag, view)
     if live_tf:
         return sinks, view
-    params = state_publisher_params(cfg, namespace, crank_centre)
+    params = state_publisher_params(config, namespace, crank_centre)
     return TransformRecorder(sinks, frames_from_values(params)), view
 
 

@@ -6,15 +6,17 @@ live in a ROS run (the monitor records its /tf and /tf_static), and through its 
 ``tf2_msgs/msg/TFMessage`` with rosbags' Jazzy type store (no rclpy needed).
 
 :class:`TransformTree` (the controller's model,
-:class:`ric_controller.model.RobotModel`, from the same URDF) places the run's crank from the
-initial posture (:func:`tree_from_params`) and gives the live view its frame names; its
-joint transforms are the tests' independent check of the state publisher's.
+:class:`ric_controller.model.RobotModel`, from the same URDF) places the run's crank from its
+resolved configuration (:func:`tree_from_params`) and gives the live view its frame names;
+its joint transforms are the tests' independent check of the state publisher's.
 """
 
 from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -224,38 +226,50 @@ def tf_message_cdr(transforms: list[Transform], stamp_ns: int, store=None) -> by
     return bytes(store.serialize_cdr(msg, "tf2_msgs/msg/TFMessage"))
 
 
-def tree_from_params(params: dict, world_frame: str = "world") -> TransformTree:
-    """The transforms of a run from its parameters ({name: value} of one node, shared
-    ones included), as the simulator builds its world: the URDF of
-    :func:`ric_msgs_py.robot.robot_text` (the probe included), the end-effector link, and
-    the crank in the crank environment, its centre by default the initial end-effector
-    position + (radius, 0). Parameters of older runs that lack a name take its default."""
+def tree_from_params(sim: Mapping[str, Any], world_frame: str = "world") -> TransformTree:
+    """The transforms of a run from the simulator's parameters ``sim`` (every one, as the
+    run resolved them: :attr:`ric_bringup.running.run_config.RunConfig.sim`), as the
+    simulator builds its world: the URDF of :func:`ric_msgs_py.robot.robot_text` (the probe
+    included), the end-effector link, and the crank in an environment of kind ``crank``
+    (:func:`ric_sim.environment.environment_kind`), at ``crank.centre`` (the run's
+    configuration computes it where the files gave none: the initial end-effector
+    position + (radius, 0)) and the initial end-effector's height."""
     from ric_msgs_py import robot
+    from ric_sim.environment import environment_kind
 
-    shared = {s.name: s.default for s in robot.SHARED_PARAMS}
-    p = {**shared, **{k: v for k, v in params.items() if k in shared}}
+    p = _shared(sim)
     text = robot.robot_text(p)
-    ee = params.get("ee_link", "ee")
+    ee = sim["ee_link"]
     tree = TransformTree(text, world_frame, ee_frame=ee)
-    if params.get("environment", "crank") != "crank":
+    if environment_kind(sim["environment"]) != "crank":
         return tree
     names = robot.controlled_joints(text, p["controlled_joints"])
     q0 = tree.configuration(dict(zip(names, np.deg2rad(p["initial_joint_angles_deg"]))))
     p0 = tree.frame_position(q0, ee)
-    radius = float(p["crank.radius"])
-    centre = p["crank.centre"] or (p0[:2] + np.array([radius, 0.0])).tolist()
+    radius = float(sim["crank.radius"])
+    centre = list(sim["crank.centre"]) or (p0[:2] + np.array([radius, 0.0])).tolist()
     tree.crank = (np.array([centre[0], centre[1], p0[2]], float), radius)
     return tree
 
 
-def scene_from_params(params: dict) -> tuple[str, tuple | None]:
-    """(URDF text, crank (centre (2,), radius, z) or None) of a run from its parameters,
-    as :func:`tree_from_params` builds them."""
+def _shared(sim: Mapping[str, Any]) -> dict:
+    """The shared parameters (:data:`ric_msgs_py.robot.SHARED_PARAMS`: the arm, its probe)
+    of the node values ``sim``, arrays as lists."""
     from ric_msgs_py import robot
 
-    tree = tree_from_params(params)
-    shared = {s.name: s.default for s in robot.SHARED_PARAMS}
-    text = robot.robot_text({**shared, **{k: v for k, v in params.items() if k in shared}})
+    return {
+        s.name: list(sim[s.name]) if isinstance(sim[s.name], tuple) else sim[s.name]
+        for s in robot.SHARED_PARAMS
+    }
+
+
+def scene_from_params(sim: Mapping[str, Any]) -> tuple[str, tuple | None]:
+    """(URDF text, crank (centre (2,), radius, z) or None) of a run from the simulator's
+    parameters ``sim`` (every one), as :func:`tree_from_params` builds them."""
+    from ric_msgs_py import robot
+
+    tree = tree_from_params(sim)
+    text = robot.robot_text(_shared(sim))
     if tree.crank is None:
         return text, None
     return text, (tree.crank[0][:2].copy(), tree.crank[1], float(tree.crank[0][2]))

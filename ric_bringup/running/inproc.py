@@ -176,9 +176,12 @@ def run_inproc(
     progress=None,
     on_warning=None,
     keep: str = "bag",
+    config=None,
 ) -> dict:
     """Run the params file ``cfg`` (prepared as :func:`.orchestrator.execute` prepares it, with
-    ``stop_at_s``) for ``duration`` simulated seconds in this process, recording into
+    ``stop_at_s``; ``config``: its resolved configuration,
+    :class:`~ric_bringup.running.run_config.RunConfig`, None: resolved here) for
+    ``duration`` simulated seconds in this process, recording into
     the bag in ``out`` with metadata ``record`` when ``keep`` is ``bag`` (``metrics``:
     no bag, ``params.yaml`` in ``out``; ``none``: no file at all); each set-up warning goes
     to ``on_warning`` (a refusal raises :class:`~ric_bringup.errors.SetupRefused`).
@@ -217,18 +220,20 @@ def run_inproc(
     if on_warning is not None:
         for warning in setup_warnings_of(sim, sim_p, ctl, ctl_p):
             on_warning(warning)
+    if config is None:
+        from .run_config import resolve
+
+        config = resolve(cfg)  # (both nodes' checks passed: so do the rules' here)
     if keep != "none":
         out.mkdir(parents=True, exist_ok=True)
         (out / "params.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-        from .run_config import write_resolved
-
         # what both cores start with, resolved as for a ROS run (the same file either way)
-        write_resolved(cfg, out)
+        config.write(out)
     from ..record.recorders import make_recorder
 
     path = out if bag else None  # the run's folder is its bag, as a ROS run's
     if bag:
-        rec, _ = make_recorder(cfg, out, record, crank_centre=sim.world.crank_centre)
+        rec, _ = make_recorder(cfg, config, out, record, crank_centre=sim.world.crank_centre)
     else:
         rec = _NoBag()
     for topic, cls, _ in recorded_topics():

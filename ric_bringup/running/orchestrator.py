@@ -158,18 +158,20 @@ class System:
         low_latency: bool = True,
         foxglove: tuple[str, int] | None = None,
         namespace: str = "",
+        config=None,
     ) -> None:
-        """``record``: write every topic, and the transforms of the arm and the crank, into
-        ``out`` as a rosbag2 bag with this metadata (None: no recording); ``foxglove``:
-        (host, port) of a live Foxglove server fed with the same (None: none);
+        """``config``: the run's resolved configuration of ``cfg``
+        (:class:`~ric_bringup.running.run_config.RunConfig`; None: resolved here), written
+        into ``out`` as config.yaml and what the recording's transforms and the live /tf
+        are made from; ``record``: write every topic, and the transforms of the arm and
+        the crank, into ``out`` as a rosbag2 bag with this metadata (None: no recording);
+        ``foxglove``: (host, port) of a live Foxglove server fed with the same (None: none);
         ``namespace``: the nodes' ROS namespace ("" for none); ``keep``: also keep every
         message in memory (``monitor.raw``);
         ``monitor_topics``: what the monitor subscribes to (default: everything recorded);
         ``low_latency``: keep the CPUs out of deep idle states while the system runs
         (:mod:`ric_bringup.running.lowlatency`; ``self.low_latency.active`` says if it took);
         ``namespace``: both nodes in it (``--ros-args -r __ns:=...``), watched there."""
-        import ric_msgs_py as contract
-
         from .lowlatency import LowLatencyIdle
 
         self.low_latency = LowLatencyIdle(low_latency)
@@ -187,27 +189,33 @@ class System:
             refuse_existing_bag(self.out)  # before a file of this run is written there
         self.out.mkdir(parents=True, exist_ok=True)
         self.namespace = check_namespace(namespace)
-        ctl = node_params(cfg, contract.CONTROLLER_NODE)
+        from .run_config import write_resolved
+
+        # the values both nodes start with, for whatever reads the run afterwards; None
+        # for a file a node would refuse: the node says why as it starts
+        if config is None:
+            config = write_resolved(cfg, self.out)
+        else:
+            config.write(self.out)
+        self.config = config
+        ctl = config.controller if config is not None else None
         self.command_topic = (
-            ctl.get("command_topic", contract.FORWARD_COMMANDS)
-            if ctl.get("command_interface") == "forward_effort"
+            ctl["command_topic"]
+            if ctl is not None and ctl["command_interface"] == "forward_effort"
             else None
         )
         from ..record.live_tf import NODE as TF_NODE
         from ..record.live_tf import state_publisher_params, tf_available
 
         # the live /tf (a state publisher node), where tf2_msgs is installed
-        self.nodes = (*NODES, TF_NODE) if tf_available() else NODES
+        self.nodes = (*NODES, TF_NODE) if tf_available() and config is not None else NODES
         if TF_NODE in self.nodes:
-            cfg = {**cfg, TF_NODE: {"ros__parameters": state_publisher_params(cfg, self.namespace)}}
+            tf_params = state_publisher_params(config, self.namespace)
+            cfg = {**cfg, TF_NODE: {"ros__parameters": tf_params}}
         self.params_file = self.out / "params.yaml"
         self.params_file.write_text(
             yaml.safe_dump(in_namespace(cfg, self.namespace), sort_keys=False)
         )
-        from .run_config import write_resolved
-
-        # the values both nodes start with, for whatever reads the run afterwards
-        write_resolved(self.cfg, self.out)
         self._domain = domain_id
         self.ready_timeout = ready_timeout
         self.exit_codes: dict[str, int] = {}
@@ -251,6 +259,7 @@ class System:
 
         recorder, self.view = make_recorder(
             self.cfg,
+            self.config,
             self.recording,
             self.record,
             self.foxglove,
@@ -441,13 +450,24 @@ def execute(
         )
     except ValueError as exc:
         raise RunError(f"ric_run.health: {exc}") from None
-    ctl = node_params(cfg, "ric_controller")
-    mode = ctl.get("mode", "ric")
+    from ric_msgs_py.params import ParameterConfigError
+
+    from .inproc import check_setup
+    from .run_config import resolve
+
+    try:  # the configuration both nodes start with, resolved once for the whole run
+        resolved = resolve(cfg)
+    except ParameterConfigError:  # a value a node refuses: refused in the nodes' words
+        check_setup(cfg)  # (raises SetupRefused)
+        raise
+    ctl = resolved.controller
+    mode = ctl["mode"]
     if duration is None:
         duration = section["duration_s"] or (
-            ctl.get("trajectory.start_s", 0.0) + ctl.get("trajectory.t_f", 2.0) + 1.0
+            ctl["trajectory.start_s"] + ctl["trajectory.t_f"] + 1.0
         )
     _set(cfg, "ric_sim", "stop_at_s", float(duration))
+    resolved = resolved.given_to("ric_sim", {"stop_at_s": float(duration)})
     out = Path(out or Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{mode}")
     wall0 = time.monotonic()
     record = {
@@ -460,7 +480,9 @@ def execute(
     if transport == "inproc":
         from .inproc import run_inproc
 
-        r = run_inproc(cfg, float(duration), out, record, progress, on_warning, keep)
+        r = run_inproc(
+            cfg, float(duration), out, record, progress, on_warning, keep, config=resolved
+        )
         return RunResult(
             cfg=cfg,
             recording=r["recording"],
@@ -494,6 +516,7 @@ def execute(
         low_latency=low_latency,
         foxglove=foxglove,
         namespace=namespace,
+        config=resolved,
     )
     with system:
         if on_ready is not None:

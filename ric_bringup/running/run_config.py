@@ -114,6 +114,16 @@ class RunConfig:
             raise KeyError(f"no node {name!r} in a run's configuration ({', '.join(nodes)})")
         return nodes[name]
 
+    def given_to(self, name: str, values: Mapping[str, Any]) -> RunConfig:
+        """This configuration with ``values`` {name: value} given to the node ``name`` as
+        its params file would give them (a run's own ``stop_at_s``); a parameter whose
+        default is computed from another is not recomputed."""
+        n = self.node(name)
+        node = _node_config(n.node, {**n.values, **values}, n.given | set(values))
+        if name == contract.CONTROLLER_NODE:
+            return RunConfig(self.robot, node, self.sim)
+        return RunConfig(self.robot, self.controller, node)
+
     def params(self) -> dict[str, dict]:
         """{node: {name: value}}: both nodes' values as plain dicts (copies)."""
         return {

@@ -208,12 +208,13 @@ def scenario_of(row: dict, spec: dict):
 
 def weighted_joints(base: dict) -> tuple[int, ...]:
     """The joints the factor scales (indices into the controlled joints): those weighted
-    above the smallest weight in ``base`` (controller parameters): the paper's joints 1
-    and 4, a scenario's null-space joint; every joint when every weight is the same or
-    ``base`` has none (as metrics' posture error takes them)."""
-    w = [float(x) for x in base.get("weight") or []]
+    above the smallest weight in ``base`` (the controller's resolved parameters,
+    :func:`base_params`: ``weight`` and ``M_j_des``, one per controlled joint): the paper's
+    joints 1 and 4, a scenario's null-space joint; every joint when every weight is the
+    same (as metrics' posture error takes them)."""
+    w = [float(x) for x in base["weight"]]
     held = tuple(i for i, x in enumerate(w) if x > min(w)) if w else ()
-    return held or tuple(range(len(w) or len(base.get("M_j_des") or [])))
+    return held or tuple(range(len(w) or len(base["M_j_des"])))
 
 
 def scaled_gains(base: dict, factor: float) -> dict:
