@@ -119,7 +119,12 @@ class RunConfig:
         its params file would give them (a run's own ``stop_at_s``); a parameter whose
         default is computed from another is not recomputed."""
         n = self.node(name)
-        node = _node_config(n.node, {**n.values, **values}, n.given | set(values))
+        # in the order resolve() gives: the names given (file order, these last), the rest
+        new = [k for k in values if k not in n.given]
+        order = [k for k in n.values if k in n.given] + new
+        order += [k for k in n.values if k not in order]
+        merged = {k: values[k] if k in values else n.values[k] for k in order}
+        node = _node_config(n.node, merged, n.given | set(values))
         if name == contract.CONTROLLER_NODE:
             return RunConfig(self.robot, node, self.sim)
         return RunConfig(self.robot, self.controller, node)
