@@ -58,7 +58,7 @@ sweep: $(STAMP)
 ## takes a private ROS domain of its own; a file's tests on one worker, so that a module's
 ## shared run is made once), then the serial ones alone (test/tiers.py: those whose
 ## subject is a wall-clock timing). Both parts run; either failing fails the target.
-TEST_JOBS ?= 1
+TEST_JOBS ?= 2
 test: lint
 	$(VENV)/bin/python -m pytest -n $(TEST_JOBS) --dist loadfile -m "not serial"; parallel=$$?; \
 	$(VENV)/bin/python -m pytest -m serial; serial=$$?; \
