@@ -239,22 +239,44 @@ def metrics(args) -> int:
         m = metrics_from_recording(args.recording, params_file=_params_file(args))
     except (ValueError, RunError, OSError) as exc:  # OSError: no such recording
         return _refused("metrics", exc)
-    m.setdefault("wall_time_s", float("nan"))
-    m.setdefault("realtime_factor", float("nan"))
     rec = Path(args.recording)
-    from ..analysis.margin_cli import saved_margin
-    from ..analysis.margin_verdict import verdict
-
-    verdict(m, saved_margin(rec))  # the margin its run computed, when it did
     out = (
         Path(args.out)
         if args.out
         else (rec / "metrics.json" if rec.is_dir() else rec.with_name("metrics.json"))
     )
+    _keep_what_only_the_run_knew(m, out)
+    m.setdefault("wall_time_s", float("nan"))
+    m.setdefault("realtime_factor", float("nan"))
+    from ..analysis.margin_cli import saved_margin
+    from ..analysis.margin_verdict import verdict
+
+    verdict(m, saved_margin(rec))  # the margin its run computed, when it did
     out.write_text(json.dumps(m, indent=2))
     print(format_summary(m))
     print(f"metrics: {out}")
     return 0
+
+
+def _keep_what_only_the_run_knew(m: dict, out: Path) -> None:
+    """Into metrics ``m`` recomputed from a recording, the values of the metrics.json about
+    to be written over that a recording cannot give back: its run's wall clock, health,
+    transport, domain, start-up (a key the recomputation lacks, or a wall-clock figure it
+    has only as NaN). What the recording gives is recomputed and wins."""
+    import math
+
+    try:
+        before = json.loads(out.read_text())
+    except (OSError, ValueError):
+        return
+    if not isinstance(before, dict):
+        return
+    for key in ("wall_time_s", "realtime_factor"):
+        v = m.get(key)
+        if key in before and (v is None or (isinstance(v, float) and math.isnan(v))):
+            m[key] = before[key]
+    for key, value in before.items():
+        m.setdefault(key, value)
 
 
 def plot(args) -> int:
