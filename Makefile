@@ -32,12 +32,13 @@ demo: $(STAMP)
 	rm -rf runs/demo
 	$(VENV)/bin/ric run --mode ric --out runs/demo
 
-## Run the three control laws and regenerate the README's comparison (docs/compare).
+## Run the three control laws and regenerate the comparison of docs/results.md and the
+## README's animation (docs/compare).
 compare: $(STAMP)
 	$(VENV)/bin/ric compare --out docs/compare
 	rm -rf docs/compare/conventional docs/compare/ric docs/compare/consistent
 
-## The studies of the README (docs/sweep), 42 lockstep runs: the stiffness trade-off
+## The studies of docs/results.md (docs/sweep), 42 lockstep runs: the stiffness trade-off
 ## (joint impedance factor x projection), and what limits it: the force filter, the rate.
 ## Each study's table (runs.csv, study.json) is removed before and after: a sweep reuses
 ## the rows of a table it finds (they would be stale after a change of the code).

@@ -324,8 +324,9 @@ class System:
 # What a healthy run stays within, per simulation mode: {limit: {sim mode: value}}.
 # Shares are of the run's steps. Lockstep misses no deadline: a missed one applied the
 # fallback, and the run is no longer the deterministic one. Realtime at 1 kHz misses 1-2 %
-# of its deadlines on this 2-core machine at rest (README, Benchmark); a broken run (a
-# controller that answers nothing, or hangs) misses most and is braked by the watchdog.
+# of its deadlines on this 2-core machine at rest (0.8-2.3 % in docs/performance.md, "The
+# loop over ROS 2 and the realtime mode"); a broken run (a controller that answers
+# nothing, or hangs) misses most and is braked by the watchdog.
 HEALTH_LIMITS = {
     "max_missed_deadline_share": {"lockstep": 0.0, "realtime": 0.30},
     "max_watchdog_share": {"lockstep": 0.0, "realtime": 0.01},
