@@ -147,9 +147,18 @@ def sensor_urdf(tmp_path):
     return path
 
 
+def planar4_arm() -> dict:
+    """What a URDF of no robot folder states itself: the end-effector, posture and friction
+    the nodes would take from a folder, here planar4's (its folder's defaults)."""
+    from ric_msgs_py.robot import shared_specs
+
+    d = {s.name: s.default for s in shared_specs(None)}
+    return {k: d[k] for k in ("ee_link", "initial_joint_angles_deg", "friction")}
+
+
 def test_the_tools_weight_is_taken_off_in_a_turned_sensor_frame(tare_harness, sensor_urdf):
     mass, com = 1.5, [0.01, 0.02, 0.05]
-    h = tare_harness(urdf_path=str(sensor_urdf), tool__mass=mass, tool__com=com)
+    h = tare_harness(urdf_path=str(sensor_urdf), tool__mass=mass, tool__com=com, **planar4_arm())
     R, _ = h.ctl.model.link_placement(Q0, "ft_sensor")
     # the sensor reads, in its own frame, the contact plus the force holding the tool up
     # (world: -m g)
@@ -166,7 +175,7 @@ def test_the_offset_is_taken_off_in_the_sensors_frame_before_it_is_turned(
     """A sensor turned out of the arm's plane, with a bias in its own frame: the tare's
     offset comes off the reading in that frame, then the force is turned into the world
     (offset taken off after the turn, the force would be off by R b - b, 3.6 N here)."""
-    h = tare_harness(urdf_path=str(sensor_urdf))
+    h = tare_harness(urdf_path=str(sensor_urdf), **planar4_arm())
     R, _ = h.ctl.model.link_placement(Q0, "ft_sensor")
     bias = np.array(BIAS[:3])
     assert np.linalg.norm(R @ bias - bias) > 1.0  # the test can tell the two apart

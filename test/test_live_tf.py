@@ -56,9 +56,11 @@ def _listen(system, got):
 
     node = system.monitor.node
     got["node"] = node
-    node.create_subscription(TFMessage, "/tf", got["tf"].append, TF_QOS)
-    node.create_subscription(TFMessage, "/tf_static", got["static"].append, TF_STATIC_QOS)
-    node.create_subscription(JointState, "/joint_states", got["states"].append, contract.RECORD_QOS)
+    tf = node.create_subscription(TFMessage, "/tf", got["tf"].append, TF_QOS)
+    static = node.create_subscription(TFMessage, "/tf_static", got["static"].append, TF_STATIC_QOS)
+    states = node.create_subscription(
+        JointState, "/joint_states", got["states"].append, contract.RECORD_QOS
+    )
     node.create_subscription(
         JointState,
         contract.CONTROLLER_TOPICS["task_state"],
@@ -74,6 +76,16 @@ def _listen(system, got):
             lambda m, t=topic: got["wrench_frames"].add((t, m.header.frame_id)),
             10,
         )
+    # called before t = 0 (the simulator holds): the run starts once this listener is
+    # matched to the state publisher and the simulator, so that a short run on a loaded
+    # machine is not over before it hears them (it once heard no /tf of a 0.6 s run)
+    import time
+
+    end = time.monotonic() + 30.0
+    while any(s.get_publisher_count() < 1 for s in (tf, static, states)):
+        if time.monotonic() > end:
+            raise AssertionError("the listener matched no publisher of /tf or /joint_states")
+        time.sleep(0.02)
 
 
 def _graph(got):
@@ -128,7 +140,7 @@ def test_live_tf_chains_to_the_models_end_effector_and_the_simulators_crank(scen
     fixed = _transforms(got["static"][-1].transforms)
     states = {_stamp(s): s for s in got["states"]}
     # the arm's (and crank's) transforms; the target comes in messages of its own
-    # (this listener joins once the run has started: the first states may come before it)
+    # (only transforms of states this listener heard, matched before t = 0)
     joint_msgs = [
         m
         for m in got["tf"]

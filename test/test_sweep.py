@@ -109,7 +109,8 @@ def test_an_axis_takes_values_typed_as_its_parameter():
     assert values == [1, 4] and all(type(v) is int for v in values)
     assert parse_axis("ric_controller.mode=ric,consistent")[1] == ["ric", "consistent"]
     assert parse_axis("factor=3")[1] == [3.0]
-    base = {"M_j_des": [1.0] * 4, "B_j_des": [1.0] * 4, "K_j_des": [1.0] * 4}
+    # a resolved base (run_config), as base_params gives it: every per-joint array present
+    base = {"M_j_des": [1.0] * 4, "B_j_des": [1.0] * 4, "K_j_des": [1.0] * 4, "weight": [1.0] * 4}
     params = cell_params(
         base, {"factor": 4.0, "ric_sim.rate_hz": 4000.0, "ric_controller.force_filter_tau_s": 0.01}
     )
@@ -154,7 +155,8 @@ def test_ric_sweep_refuses_a_bad_axis_before_running_anything(tmp_path):
 def test_unclamped_runs_lift_every_clamp_with_values_both_nodes_accept():
     from ric_bringup.studies.sweep import _specs
 
-    base = {"M_j_des": [1.0] * 4, "B_j_des": [1.0] * 4, "K_j_des": [1.0] * 4}
+    # a resolved base (run_config), as base_params gives it: every per-joint array present
+    base = {"M_j_des": [1.0] * 4, "B_j_des": [1.0] * 4, "K_j_des": [1.0] * 4, "weight": [1.0] * 4}
     params = cell_params(base, {"factor": 1.0}, unclamped=True)
     ctl, sim = params["ric_controller"], params["ric_sim"]
     assert min(ctl["torque_limits"]) >= 1e6 and min(sim["effort_limits"]) >= 1e6

@@ -198,6 +198,8 @@ class System:
         else:
             config.write(self.out)
         self.config = config
+        # callable(system): called once the nodes are up and data flows, before t = 0
+        self.on_ready = None
         ctl = config.controller if config is not None else None
         self.command_topic = (
             ctl["command_topic"]
@@ -282,6 +284,8 @@ class System:
                         from ..record.live_tf import sync_crank
 
                         sync_crank(self.monitor, self.namespace)
+                    if self.on_ready is not None:  # before t = 0: a listener it adds sees it
+                        self.on_ready(self)
                     self.monitor.start_simulation()
                 except RuntimeError as exc:
                     raise RunError(f"{exc}; logs in {self.out}") from None
@@ -519,9 +523,8 @@ def execute(
         namespace=namespace,
         config=resolved,
     )
+    system.on_ready = on_ready
     with system:
-        if on_ready is not None:
-            on_ready(system)
         monitor = system.monitor
         started_wall = time.monotonic()
         last_progress = 0.0
