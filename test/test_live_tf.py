@@ -61,7 +61,7 @@ def _listen(system, got):
     states = node.create_subscription(
         JointState, "/joint_states", got["states"].append, contract.RECORD_QOS
     )
-    node.create_subscription(
+    task = node.create_subscription(
         JointState,
         contract.CONTROLLER_TOPICS["task_state"],
         got["task"].append,
@@ -77,14 +77,17 @@ def _listen(system, got):
             10,
         )
     # called before t = 0 (the simulator holds): the run starts once this listener is
-    # matched to the state publisher and the simulator, so that a short run on a loaded
-    # machine is not over before it hears them (it once heard no /tf of a 0.6 s run)
+    # matched to the state publisher, the simulator and the controller, so that a short run
+    # on a loaded machine is not over before it hears them (it once heard no /tf of a 0.6 s
+    # run, and once 3 of its task states)
     import time
 
     end = time.monotonic() + 30.0
-    while any(s.get_publisher_count() < 1 for s in (tf, static, states)):
+    while any(s.get_publisher_count() < 1 for s in (tf, static, states, task)):
         if time.monotonic() > end:
-            raise AssertionError("the listener matched no publisher of /tf or /joint_states")
+            raise AssertionError(
+                "the listener matched no publisher of /tf, /joint_states or the task state"
+            )
         time.sleep(0.02)
 
 
