@@ -80,6 +80,11 @@ SERIAL = {
     # planned margins and a lockstep run: no wall clock in them)
     "test_command_lag.py::test_a_realtime_run_replays_its_measured_lags",
     "test_e2e.py::test_nodes_end_with_an_orchestrator_killed_outright",
+    # counts of what the live state publisher sent in a 0.6 s run (best-effort inputs, as
+    # robot_state_publisher's): with a second worker loading the 2 cores it sent 16 of ~30
+    # arm transforms and no target frame in one fresh-clone run, 3 target frames in
+    # another; alone it sent all. A workaround: its order and load dependence is open.
+    "test_live_tf.py::test_live_tf_chains_to_the_models_end_effector_and_the_simulators_crank",
     "test_faults.py::test_hostile_publisher",  # these three share a realtime system
     "test_faults.py::test_raw_bytes",
     "test_faults.py::test_parameter_abuse",
